@@ -1,0 +1,387 @@
+//! `gaitlab check`: the quality report a researcher reads right after capture.
+
+use crate::error::Result;
+use crate::signal::events::{Contact, Cycle};
+use crate::signal::gaps::GapReport;
+use crate::signal::{Prepared, SignalSettings};
+use crate::trial::{Event, LabAxes, Subject, Trial};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+
+/// One plate (or pre-combined foot channel) in the report.
+#[derive(Debug, Clone, Serialize)]
+pub struct PlateReport {
+    pub name: String,
+    /// C3D TYPE (1–4), or 0 for pre-reduced ground reactions.
+    #[serde(rename = "type")]
+    pub plate_type: u8,
+    pub rate_hz: f64,
+    pub samples: usize,
+    /// Foot named by the file itself.
+    pub foot_in_file: Option<String>,
+    pub contacts: Vec<Contact>,
+    pub notes: Vec<String>,
+}
+
+/// The static (calibration) trial in the report.
+#[derive(Debug, Clone, Serialize)]
+pub struct StaticReport {
+    pub path: String,
+    pub frames: usize,
+    pub rate_hz: f64,
+    pub markers: Vec<String>,
+}
+
+/// The protocol part of the report (filled once a protocol is named).
+#[derive(Debug, Clone, Serialize, Default)]
+pub struct ProtocolReport {
+    pub name: String,
+    /// Markers the protocol needs that the trial lacks (dynamic and static).
+    pub missing_markers: Vec<String>,
+    /// Segments without markers, locked to their parent.
+    pub locked_segments: Vec<String>,
+    /// Scaled segment lengths (m) and factors.
+    pub segments: Vec<SegmentScale>,
+    /// Markers present in the trial but not used by the protocol.
+    pub unused_markers: Vec<String>,
+}
+
+/// Scaled length of one segment.
+#[derive(Debug, Clone, Serialize)]
+pub struct SegmentScale {
+    pub segment: String,
+    pub length_m: f64,
+    pub reference_m: f64,
+    pub factor: f64,
+    pub source: String,
+}
+
+/// Everything `check` reports.
+#[derive(Debug, Clone, Serialize)]
+pub struct CheckReport {
+    /// The trial can be analysed.
+    pub ok: bool,
+    /// Why not, when `ok` is false.
+    pub errors: Vec<String>,
+    pub trial: String,
+    pub source: String,
+    pub frames: usize,
+    pub marker_rate_hz: f64,
+    pub duration_s: f64,
+    pub first_frame: u32,
+    pub units: String,
+    pub lab: LabAxes,
+    pub subject: Subject,
+    pub markers: Vec<String>,
+    pub virtual_points: Vec<String>,
+    pub model_outputs: Vec<String>,
+    pub gaps: BTreeMap<String, GapReport>,
+    pub plates: Vec<PlateReport>,
+    pub events: Vec<Event>,
+    pub cycle: Option<Cycle>,
+    #[serde(rename = "static")]
+    pub static_trial: Option<StaticReport>,
+    pub protocol: Option<ProtocolReport>,
+    pub warnings: Vec<String>,
+}
+
+/// Build the report from a loaded trial and its signal stage.
+pub fn report(trial: &Trial, prepared: &Prepared) -> CheckReport {
+    let mut errors = Vec::new();
+    if trial.markers.frames < crate::signal::butterworth::MIN_SAMPLES {
+        errors.push(format!(
+            "{} marker frames: too few to analyse",
+            trial.markers.frames
+        ));
+    }
+    if trial.markers.markers.is_empty() {
+        errors.push("no markers".into());
+    }
+    if prepared.cycle.is_none() {
+        errors.push("no cycle to analyse (see warnings)".into());
+    }
+    let plates = trial
+        .plates
+        .iter()
+        .enumerate()
+        .map(|(i, p)| PlateReport {
+            name: p.name.clone(),
+            plate_type: p.plate_type,
+            rate_hz: p.rate_hz,
+            samples: p.samples(),
+            foot_in_file: p.foot.map(|f| f.name().to_string()),
+            contacts: prepared
+                .contacts
+                .iter()
+                .filter(|c| c.plate == i)
+                .cloned()
+                .collect(),
+            notes: p.notes.clone(),
+        })
+        .collect();
+    let mut warnings = trial.warnings.clone();
+    warnings.extend(prepared.warnings.iter().cloned());
+    CheckReport {
+        ok: errors.is_empty(),
+        errors,
+        trial: trial.name.clone(),
+        source: trial.source.display().to_string(),
+        frames: trial.markers.frames,
+        marker_rate_hz: trial.markers.rate_hz,
+        duration_s: trial.markers.duration_s(),
+        first_frame: trial.markers.first_frame,
+        units: trial.markers.source_units.name().to_string(),
+        lab: trial.lab.clone(),
+        subject: trial.subject.clone(),
+        markers: trial
+            .markers
+            .markers
+            .iter()
+            .map(|m| m.name.clone())
+            .collect(),
+        virtual_points: trial
+            .markers
+            .virtual_points
+            .iter()
+            .map(|m| m.name.clone())
+            .collect(),
+        model_outputs: trial.markers.model_outputs.clone(),
+        gaps: prepared
+            .markers
+            .iter()
+            .map(|m| (m.name.clone(), m.gaps.clone()))
+            .collect(),
+        plates,
+        events: prepared.events.clone(),
+        cycle: prepared.cycle.clone(),
+        static_trial: trial.static_markers.as_ref().map(|s| StaticReport {
+            path: s.path.display().to_string(),
+            frames: s.frames,
+            rate_hz: s.rate_hz,
+            markers: s.markers.iter().map(|m| m.name.clone()).collect(),
+        }),
+        protocol: None,
+        warnings,
+    }
+}
+
+/// Load, prepare and report in one call.
+pub fn check(trial: &Trial, settings: &SignalSettings) -> Result<CheckReport> {
+    let prepared = crate::signal::prepare(trial, settings, None)?;
+    Ok(report(trial, &prepared))
+}
+
+impl CheckReport {
+    /// The human-readable report.
+    pub fn to_text(&self) -> String {
+        let mut s = String::new();
+        let _ = writeln!(s, "trial      {}  ({})", self.trial, self.source);
+        let _ = writeln!(
+            s,
+            "status     {}",
+            if self.ok {
+                "OK — can be analysed".to_string()
+            } else {
+                format!("NOT ANALYSABLE: {}", self.errors.join("; "))
+            }
+        );
+        let mass = self
+            .subject
+            .mass_kg
+            .map_or("unknown".into(), |m| format!("{m} kg"));
+        let height = self
+            .subject
+            .height_m
+            .map_or("unknown".into(), |h| format!("{h} m"));
+        let _ = writeln!(
+            s,
+            "subject    mass {mass}, height {height} ({})",
+            self.subject.source
+        );
+        let _ = writeln!(
+            s,
+            "markers    {} frames at {} Hz ({:.3} s, first frame {}), stored in {}",
+            self.frames, self.marker_rate_hz, self.duration_s, self.first_frame, self.units
+        );
+        let _ = writeln!(
+            s,
+            "lab axes   up {}, forward {} ({})",
+            self.lab.up.name(),
+            self.lab.forward.name(),
+            self.lab.how
+        );
+        let _ = writeln!(
+            s,
+            "           {} markers: {}",
+            self.markers.len(),
+            self.markers.join(" ")
+        );
+        if !self.virtual_points.is_empty() {
+            let _ = writeln!(
+                s,
+                "           {} derived points (not used as markers): {}",
+                self.virtual_points.len(),
+                self.virtual_points.join(" ")
+            );
+        }
+        if !self.model_outputs.is_empty() {
+            let _ = writeln!(
+                s,
+                "           {} vendor model outputs ignored",
+                self.model_outputs.len()
+            );
+        }
+        let gappy: Vec<_> = self.gaps.iter().filter(|(_, g)| g.count > 0).collect();
+        if gappy.is_empty() {
+            let _ = writeln!(s, "gaps       none");
+        } else {
+            let _ = writeln!(
+                s,
+                "gaps       marker              runs  longest        missing  filled  left"
+            );
+            for (name, g) in gappy {
+                let _ = writeln!(
+                    s,
+                    "           {:<18} {:>5}  {:>4} fr {:>6.3} s {:>7}  {:>6}  {:>4}",
+                    name,
+                    g.count,
+                    g.longest_frames,
+                    g.longest_s,
+                    g.missing_frames,
+                    g.filled,
+                    g.unfilled
+                );
+            }
+        }
+        if self.plates.is_empty() {
+            let _ = writeln!(s, "plates     none");
+        }
+        for p in &self.plates {
+            let kind = if p.plate_type == 0 {
+                "pre-combined".to_string()
+            } else {
+                format!("TYPE {}", p.plate_type)
+            };
+            let file_foot = p
+                .foot_in_file
+                .as_deref()
+                .map(|f| format!(", file says {f}"))
+                .unwrap_or_default();
+            let _ = writeln!(
+                s,
+                "plate      {} ({kind}, {} Hz, {} samples{file_foot})",
+                p.name, p.rate_hz, p.samples
+            );
+            for c in &p.contacts {
+                let foot = c.foot.map_or("unassigned", |f| f.name());
+                let d = c
+                    .cop_to_foot_m
+                    .map(|d| format!(", COP {:.0} mm from foot markers", d * 1e3))
+                    .unwrap_or_default();
+                let edge = match (c.starts_loaded, c.ends_loaded) {
+                    (true, true) => " [loaded for the whole record]",
+                    (true, false) => " [already loaded at start]",
+                    (false, true) => " [still loaded at end]",
+                    _ => "",
+                };
+                let flags = if c.flags.is_empty() {
+                    String::new()
+                } else {
+                    format!(" FLAGS: {}", c.flags.join(", "))
+                };
+                let _ = writeln!(
+                    s,
+                    "             contact {:>7.3}–{:<7.3} s  {:<10} peak {:>5.0} N{d}{edge}{flags}",
+                    c.start_s, c.end_s, foot, c.peak_n
+                );
+            }
+            for n in &p.notes {
+                let _ = writeln!(s, "             note: {n}");
+            }
+        }
+        if self.events.is_empty() {
+            let _ = writeln!(s, "events     none");
+        } else {
+            let _ = writeln!(s, "events     time (s)  foot   kind         source");
+            for e in &self.events {
+                let src = match e.source {
+                    crate::trial::EventSource::Force => "force plate",
+                    crate::trial::EventSource::File => "file",
+                    crate::trial::EventSource::Kinematic => "kinematic",
+                };
+                let _ = writeln!(
+                    s,
+                    "           {:>8.3}  {:<6} {:<12} {src}",
+                    e.time_s,
+                    e.foot.name(),
+                    e.kind.name()
+                );
+            }
+        }
+        match &self.cycle {
+            Some(c) => {
+                let to = c
+                    .toe_off_s
+                    .map(|t| format!(", toe off {t:.3} s ({:.0} %)", c.toe_off_pct.unwrap_or(0.0)))
+                    .unwrap_or_default();
+                let _ = writeln!(
+                    s,
+                    "cycle      {:.3}–{:.3} s ({:.3} s), {}{to}",
+                    c.start_s,
+                    c.end_s,
+                    c.end_s - c.start_s,
+                    c.source
+                );
+            }
+            None => {
+                let _ = writeln!(s, "cycle      none");
+            }
+        }
+        if let Some(st) = &self.static_trial {
+            let _ = writeln!(
+                s,
+                "static     {} ({} frames at {} Hz, {} markers)",
+                st.path,
+                st.frames,
+                st.rate_hz,
+                st.markers.len()
+            );
+        }
+        if let Some(p) = &self.protocol {
+            let _ = writeln!(s, "protocol   {}", p.name);
+            if p.missing_markers.is_empty() {
+                let _ = writeln!(s, "           all markers the protocol needs are present");
+            } else {
+                let _ = writeln!(s, "           missing: {}", p.missing_markers.join(" "));
+            }
+            if !p.locked_segments.is_empty() {
+                let _ = writeln!(
+                    s,
+                    "           locked to their parent (no markers): {}",
+                    p.locked_segments.join(" ")
+                );
+            }
+            if !p.segments.is_empty() {
+                let _ = writeln!(
+                    s,
+                    "           segment          length    reference  factor  from"
+                );
+                for g in &p.segments {
+                    let _ = writeln!(
+                        s,
+                        "           {:<16} {:>7.4} m {:>7.4} m {:>7.3}  {}",
+                        g.segment, g.length_m, g.reference_m, g.factor, g.source
+                    );
+                }
+            }
+        }
+        if !self.warnings.is_empty() {
+            let _ = writeln!(s, "warnings");
+            for w in &self.warnings {
+                let _ = writeln!(s, "  - {w}");
+            }
+        }
+        s
+    }
+}

@@ -1,0 +1,18 @@
+//! gaitlab — inverse dynamic analysis of human gait: a 16-segment Cartesian multibody
+//! model driven by marker data, determinate inverse dynamics with Lagrange multipliers,
+//! and static optimization of 43 Hill-type muscles of the right leg.
+//!
+//! Stages, in pipeline order: [`trial`] → [`signal`] → [`model`] / [`protocol`] →
+//! [`multibody`] → [`dynamics`] → [`muscle`] → [`optim`] → [`export`]; [`pipeline`]
+//! strings them together for the [`cli`] and the [`tui`].
+
+// `!(x > 0.0)` is used on purpose to reject NaN along with non-positive values, and
+// index loops read better than iterator chains in the matrix code.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
+
+pub mod check;
+pub mod cli;
+pub mod error;
+pub mod math;
+pub mod signal;
+pub mod trial;

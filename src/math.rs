@@ -1,0 +1,53 @@
+//! Small linear-algebra vocabulary shared by every stage (nalgebra underneath).
+
+pub use nalgebra::{DMatrix, DVector, Matrix3, Matrix4, Vector3, Vector4};
+
+/// A 3-vector in metres, newtons, ... (SI everywhere inside gaitlab).
+pub type Vec3 = Vector3<f64>;
+/// A 3×3 matrix (rotations, inertia tensors).
+pub type Mat3 = Matrix3<f64>;
+
+/// A vector whose components are all NaN: the marker "gap" value.
+pub fn nan3() -> Vec3 {
+    Vec3::new(f64::NAN, f64::NAN, f64::NAN)
+}
+
+/// True when every component is finite.
+pub fn is_finite3(v: &Vec3) -> bool {
+    v.x.is_finite() && v.y.is_finite() && v.z.is_finite()
+}
+
+/// Skew-symmetric matrix ã with ã b = a × b.
+pub fn skew(a: &Vec3) -> Mat3 {
+    Mat3::new(0.0, -a.z, a.y, a.z, 0.0, -a.x, -a.y, a.x, 0.0)
+}
+
+/// Midpoint of two points.
+pub fn mid(a: &Vec3, b: &Vec3) -> Vec3 {
+    (a + b) * 0.5
+}
+
+/// Unit vector along `v`, or None when `v` is (nearly) zero or not finite.
+pub fn unit(v: &Vec3) -> Option<Vec3> {
+    let n = v.norm();
+    if n > 1e-12 && n.is_finite() {
+        Some(v / n)
+    } else {
+        None
+    }
+}
+
+/// Median of finite values (None when there are none).
+pub fn median(values: impl IntoIterator<Item = f64>) -> Option<f64> {
+    let mut v: Vec<f64> = values.into_iter().filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    let n = v.len();
+    Some(if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    })
+}

@@ -1,0 +1,388 @@
+//! Signal processing: gap filling, zero-lag Butterworth filtering, splines, force
+//! resampling, contacts, events and the analysed cycle. [`prepare`] is the pipeline stage.
+
+pub mod butterworth;
+pub mod events;
+pub mod gaps;
+pub mod resample;
+pub mod spline;
+
+use crate::error::{Error, Result};
+use crate::math::{Vec3, is_finite3, nan3};
+use crate::trial::{Event, MarkerData, MarkerTrack, Side, Trial};
+use butterworth::{CutoffConvention, LowPass};
+use events::{Contact, Cycle};
+use gaps::GapReport;
+use serde::{Deserialize, Serialize};
+
+/// Signal-processing settings (defaults: thesis values).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct SignalSettings {
+    /// Marker low-pass cut-off (Hz). Default 4.
+    pub marker_cutoff_hz: f64,
+    /// Force low-pass cut-off (Hz). Default 10.
+    pub force_cutoff_hz: f64,
+    /// Cut-off convention of the two-pass filter. Default MATLAB (as the thesis).
+    pub cutoff_convention: CutoffConvention,
+    /// Odd-reflection padding at each end (s). Default 1.
+    pub pad_s: f64,
+    /// Longest marker gap filled by spline (s). Default 0.1.
+    pub max_gap_s: f64,
+    /// Vertical force below which a foot is unloaded (N). Default 20.
+    pub contact_threshold_n: f64,
+}
+
+impl Default for SignalSettings {
+    fn default() -> Self {
+        SignalSettings {
+            marker_cutoff_hz: 4.0,
+            force_cutoff_hz: 10.0,
+            cutoff_convention: CutoffConvention::Matlab,
+            pad_s: 1.0,
+            max_gap_s: 0.1,
+            contact_threshold_n: 20.0,
+        }
+    }
+}
+
+impl SignalSettings {
+    /// Check ranges (the Nyquist limit is checked against each file's rate when filtering).
+    pub fn validate(&self) -> Result<()> {
+        if !(self.marker_cutoff_hz > 0.0) {
+            return Err(Error::setting(
+                "marker_cutoff_hz",
+                format!("{} Hz must be > 0", self.marker_cutoff_hz),
+            ));
+        }
+        if !(self.force_cutoff_hz > 0.0) {
+            return Err(Error::setting(
+                "force_cutoff_hz",
+                format!("{} Hz must be > 0", self.force_cutoff_hz),
+            ));
+        }
+        if !(self.pad_s >= 0.0) {
+            return Err(Error::setting("pad_s", "must be ≥ 0"));
+        }
+        if !(self.max_gap_s >= 0.0) {
+            return Err(Error::setting("max_gap_s", "must be ≥ 0"));
+        }
+        if !(self.contact_threshold_n > 0.0) {
+            return Err(Error::setting("contact_threshold_n", "must be > 0"));
+        }
+        Ok(())
+    }
+}
+
+/// A marker after gap filling and filtering.
+#[derive(Debug, Clone)]
+pub struct PreparedMarker {
+    pub name: String,
+    /// As read (m, ISB lab frame, NaN gaps).
+    pub raw: Vec<Vec3>,
+    /// Gap-filled and low-pass filtered; NaN where the gap was too long to fill.
+    pub filtered: Vec<Vec3>,
+    pub gaps: GapReport,
+}
+
+/// The ground reaction on one foot, at the marker rate.
+#[derive(Debug, Clone)]
+pub struct FootLoad {
+    /// Force on the foot (N, global).
+    pub force: Vec<Vec3>,
+    /// Centre of pressure (m, global); NaN while unloaded.
+    pub cop: Vec<Vec3>,
+    /// Free moment about the vertical at the COP (N·m).
+    pub free_moment: Vec<f64>,
+    /// Above the contact threshold.
+    pub loaded: Vec<bool>,
+}
+
+impl FootLoad {
+    fn zeros(n: usize) -> FootLoad {
+        FootLoad {
+            force: vec![Vec3::zeros(); n],
+            cop: vec![nan3(); n],
+            free_moment: vec![0.0; n],
+            loaded: vec![false; n],
+        }
+    }
+}
+
+/// A plate's filtered wrench at its own rate.
+#[derive(Debug, Clone)]
+pub struct PreparedPlate {
+    pub name: String,
+    pub rate_hz: f64,
+    pub start_time_s: f64,
+    pub force: Vec<Vec3>,
+    pub moment: Vec<Vec3>,
+    pub origin: Vec3,
+}
+
+/// The output of the signal stage.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    pub settings: SignalSettings,
+    pub rate_hz: f64,
+    pub frames: usize,
+    pub markers: Vec<PreparedMarker>,
+    pub plates: Vec<PreparedPlate>,
+    pub contacts: Vec<Contact>,
+    /// Force-plate and file events, merged.
+    pub events: Vec<Event>,
+    /// Ground reaction per foot at the marker rate: [right, left].
+    pub feet: [FootLoad; 2],
+    pub cycle: Option<Cycle>,
+    pub warnings: Vec<String>,
+}
+
+impl Prepared {
+    /// Filtered marker by name.
+    pub fn marker(&self, name: &str) -> Option<&PreparedMarker> {
+        self.markers.iter().find(|m| m.name == name)
+    }
+    /// Foot load of one side.
+    pub fn foot(&self, side: Side) -> &FootLoad {
+        &self.feet[if side == Side::Right { 0 } else { 1 }]
+    }
+    /// Frame index nearest to time `t`.
+    pub fn frame_at(&self, t: f64) -> usize {
+        ((t * self.rate_hz).round().max(0.0) as usize).min(self.frames.saturating_sub(1))
+    }
+}
+
+/// Fill gaps and filter every marker of a recording.
+pub fn prepare_markers(
+    data: &MarkerData,
+    s: &SignalSettings,
+    warnings: &mut Vec<String>,
+) -> Result<Vec<PreparedMarker>> {
+    let lp = LowPass {
+        cutoff_hz: s.marker_cutoff_hz,
+        convention: s.cutoff_convention,
+        pad_s: s.pad_s,
+    };
+    // Nyquist check up front, with the file named.
+    butterworth::design(s.marker_cutoff_hz, data.rate_hz, s.cutoff_convention).map_err(|e| {
+        Error::setting("marker_cutoff_hz", format!("{e} ({})", data.path.display()))
+    })?;
+    let max_gap = (s.max_gap_s * data.rate_hz).round() as usize;
+    let mut out = Vec::with_capacity(data.markers.len());
+    for m in &data.markers {
+        out.push(prepare_track(m, &lp, data.rate_hz, max_gap, warnings)?);
+    }
+    Ok(out)
+}
+
+fn prepare_track(
+    m: &MarkerTrack,
+    lp: &LowPass,
+    rate: f64,
+    max_gap: usize,
+    warnings: &mut Vec<String>,
+) -> Result<PreparedMarker> {
+    let mut filled = m.positions.clone();
+    let gaps = gaps::fill_short_gaps(&mut filled, max_gap, rate);
+    let n = filled.len();
+    let mut filtered = vec![nan3(); n];
+    let mut k = 0;
+    while k < n {
+        if !is_finite3(&filled[k]) {
+            k += 1;
+            continue;
+        }
+        let a = k;
+        while k < n && is_finite3(&filled[k]) {
+            k += 1;
+        }
+        if k - a < butterworth::MIN_SAMPLES {
+            warnings.push(format!(
+                "{}: {} frames from frame {} are too few to filter; left out",
+                m.name,
+                k - a,
+                a + 1
+            ));
+            continue;
+        }
+        for c in 0..3 {
+            let x: Vec<f64> = filled[a..k].iter().map(|p| p[c]).collect();
+            let y = lp.apply(&x, rate)?;
+            for (j, v) in y.into_iter().enumerate() {
+                filtered[a + j][c] = v;
+            }
+        }
+    }
+    Ok(PreparedMarker {
+        name: m.name.clone(),
+        raw: m.positions.clone(),
+        filtered,
+        gaps,
+    })
+}
+
+/// The signal stage: markers, forces, contacts, events, cycle.
+pub fn prepare(
+    trial: &Trial,
+    s: &SignalSettings,
+    foot_markers: Option<[Vec<usize>; 2]>,
+) -> Result<Prepared> {
+    s.validate()?;
+    let mut warnings = Vec::new();
+    let markers = prepare_markers(&trial.markers, s, &mut warnings)?;
+    let rate = trial.markers.rate_hz;
+    let frames = trial.markers.frames;
+    // Forces: filter F and M (about the surface point) at the plate rate.
+    let lpf = LowPass {
+        cutoff_hz: s.force_cutoff_hz,
+        convention: s.cutoff_convention,
+        pad_s: s.pad_s,
+    };
+    let mut plates = Vec::new();
+    let mut filtered = Vec::new();
+    for p in &trial.plates {
+        butterworth::design(s.force_cutoff_hz, p.rate_hz, s.cutoff_convention)
+            .map_err(|e| Error::setting("force_cutoff_hz", format!("{e} (plate {})", p.name)))?;
+        let mut fv = vec![Vec3::zeros(); p.samples()];
+        let mut mv = vec![Vec3::zeros(); p.samples()];
+        for c in 0..3 {
+            let fx: Vec<f64> = p.force.iter().map(|v| v[c]).collect();
+            let mx: Vec<f64> = p.moment.iter().map(|v| v[c]).collect();
+            let fy = lpf
+                .apply(&fx, p.rate_hz)
+                .map_err(|e| Error::Signal(format!("plate {}: {e}", p.name)))?;
+            let my = lpf
+                .apply(&mx, p.rate_hz)
+                .map_err(|e| Error::Signal(format!("plate {}: {e}", p.name)))?;
+            for k in 0..p.samples() {
+                fv[k][c] = fy[k];
+                mv[k][c] = my[k];
+            }
+        }
+        filtered.push((fv.clone(), mv.clone()));
+        plates.push(PreparedPlate {
+            name: p.name.clone(),
+            rate_hz: p.rate_hz,
+            start_time_s: p.start_time_s,
+            force: fv,
+            moment: mv,
+            origin: p.origin,
+        });
+    }
+    // Contacts on filtered markers (foot markers by protocol, else by name).
+    let tracks: Vec<MarkerTrack> = markers
+        .iter()
+        .map(|m| MarkerTrack {
+            name: m.name.clone(),
+            positions: m.filtered.clone(),
+        })
+        .collect();
+    let feet_idx = foot_markers.unwrap_or_else(|| events::foot_markers_by_name(&tracks));
+    if trial.plates.is_empty() {
+        warnings.push("no force data: kinetics cannot be computed".into());
+    } else if feet_idx[0].is_empty() && feet_idx[1].is_empty() {
+        warnings
+            .push("no foot markers recognised: plates cannot be assigned to feet by COP".into());
+    }
+    let contacts = events::detect_contacts(
+        &trial.plates,
+        &filtered,
+        &tracks,
+        rate,
+        &feet_idx,
+        s.contact_threshold_n,
+    );
+    for c in &contacts {
+        let p = &trial.plates[c.plate].name;
+        if c.foot.is_none() {
+            warnings.push(format!(
+                "{p}: contact {:.3}–{:.3} s not assigned to a foot",
+                c.start_s, c.end_s
+            ));
+        }
+        for f in &c.flags {
+            warnings.push(format!(
+                "{p}: contact {:.3}–{:.3} s: {}",
+                c.start_s,
+                c.end_s,
+                f.replace('_', " ")
+            ));
+        }
+    }
+    let force_events = events::contact_events(&contacts);
+    let events = events::merge_events(&force_events, &trial.file_events, 0.06);
+    // Foot loads at the marker rate.
+    let mut feet = [FootLoad::zeros(frames), FootLoad::zeros(frames)];
+    let floor = if plates.is_empty() {
+        0.0
+    } else {
+        plates.iter().map(|p| p.origin.y).sum::<f64>() / plates.len() as f64
+    };
+    let o = Vec3::new(0.0, floor, 0.0);
+    for k in 0..frames {
+        let t = k as f64 / rate;
+        let mut sum = [(Vec3::zeros(), Vec3::zeros()); 2];
+        for (pi, p) in plates.iter().enumerate() {
+            // The filtered load spreads a little beyond the raw contact: allow 50 ms.
+            let Some(c) = contacts.iter().find(|c| {
+                c.plate == pi && c.foot.is_some() && t >= c.start_s - 0.05 && t <= c.end_s + 0.05
+            }) else {
+                continue;
+            };
+            let side = if c.foot == Some(Side::Right) { 0 } else { 1 };
+            let f = resample::linear_vec3(p.start_time_s, p.rate_hz, &p.force, t);
+            let m = resample::linear_vec3(p.start_time_s, p.rate_hz, &p.moment, t);
+            if !is_finite3(&f) {
+                continue;
+            }
+            sum[side].0 += f;
+            sum[side].1 += m + (p.origin - o).cross(&f);
+        }
+        for side in 0..2 {
+            let (f, m) = sum[side];
+            if f.y > s.contact_threshold_n {
+                feet[side].force[k] = f;
+                feet[side].cop[k] = events::cop(&o, &f, &m);
+                feet[side].free_moment[k] = events::free_moment(&f, &m);
+                feet[side].loaded[k] = true;
+            }
+        }
+    }
+    let coverage = |a: f64, b: f64| -> f64 {
+        let (ka, kb) = (
+            (a * rate).round() as usize,
+            ((b * rate).round() as usize).min(frames.saturating_sub(1)),
+        );
+        if markers.is_empty() || kb <= ka {
+            return 0.0;
+        }
+        let mut present = 0usize;
+        for m in &markers {
+            present += m.filtered[ka..=kb].iter().filter(|p| is_finite3(p)).count();
+        }
+        present as f64 / (markers.len() * (kb - ka + 1)) as f64
+    };
+    let cycle = events::choose_cycle(
+        &events,
+        &contacts,
+        &trial.cycle,
+        trial.markers.duration_s(),
+        &coverage,
+        &mut warnings,
+    );
+    if cycle.is_none() {
+        warnings.push("no cycle found: no two heel strikes of one foot and no complete stance on a plate; give [cycle] start_s/end_s in the manifest".into());
+    }
+    Ok(Prepared {
+        settings: *s,
+        rate_hz: rate,
+        frames,
+        markers,
+        plates,
+        contacts,
+        events,
+        feet,
+        cycle,
+        warnings,
+    })
+}

@@ -1,0 +1,1466 @@
+//! C3D files: header, parameter section and data section (Intel, DEC and MIPS
+//! processors; integer and floating-point storage), force platforms of TYPE 1–4
+//! following the C3D specification, and events.
+//!
+//! gaitlab reads C3D itself rather than through c3dio 0.8: that crate drops the TYPE-4
+//! CAL_MATRIX, returns zero event times, and removes parameters from its table while
+//! parsing, so the FORCE_PLATFORM and EVENT groups could not be re-read (checked on the
+//! shared trials; see ARCHITECTURE.md).
+
+use super::points::{SortedPoints, sort_points};
+use super::{Event, EventKind, EventSource, ForcePlate, LengthUnit, Side};
+use crate::error::{Error, Result};
+use crate::math::{Mat3, Vec3, nan3};
+use std::collections::{BTreeMap, HashSet};
+use std::path::{Path, PathBuf};
+
+/// Byte order / float format of the file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Processor {
+    Intel,
+    Dec,
+    Mips,
+}
+
+/// The value of one parameter.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ParamData {
+    Char(Vec<u8>),
+    Byte(Vec<u8>),
+    Int(Vec<i16>),
+    Float(Vec<f32>),
+}
+
+/// A C3D parameter: dimensions (first fastest, as in the file) and data.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Param {
+    pub dims: Vec<usize>,
+    pub data: ParamData,
+}
+
+impl Param {
+    /// Numeric values as f64 (chars give an empty list).
+    pub fn numbers(&self) -> Vec<f64> {
+        match &self.data {
+            ParamData::Char(_) => vec![],
+            ParamData::Byte(b) => b.iter().map(|&x| x as f64).collect(),
+            ParamData::Int(v) => v.iter().map(|&x| x as f64).collect(),
+            ParamData::Float(v) => v.iter().map(|&x| x as f64).collect(),
+        }
+    }
+    /// Strings of a character parameter: dims[0] is the string length.
+    pub fn strings(&self) -> Vec<String> {
+        match &self.data {
+            ParamData::Char(c) => {
+                if self.dims.is_empty() {
+                    return vec![String::from_utf8_lossy(c).trim().to_string()];
+                }
+                let len = self.dims[0].max(1);
+                c.chunks(len)
+                    .map(|ch| {
+                        String::from_utf8_lossy(ch)
+                            .trim_matches(|x: char| x == '\0' || x.is_whitespace())
+                            .to_string()
+                    })
+                    .collect()
+            }
+            _ => vec![],
+        }
+    }
+    /// First numeric value.
+    pub fn scalar(&self) -> Option<f64> {
+        self.numbers().first().copied()
+    }
+}
+
+/// A parsed C3D file (raw content; see [`read`] for the interpreted trial).
+#[derive(Debug, Clone)]
+pub struct C3dFile {
+    pub path: PathBuf,
+    pub processor: Processor,
+    pub n_points: usize,
+    pub first_frame: u32,
+    pub frames: usize,
+    pub point_scale: f32,
+    pub frame_rate: f64,
+    /// Analog samples per channel per point frame.
+    pub analog_per_frame: usize,
+    /// Parameters by group and name (upper case).
+    pub params: BTreeMap<String, BTreeMap<String, Param>>,
+    /// Points: [point][frame] = (x, y, z, residual); residual < 0 means invalid.
+    pub points: Vec<Vec<[f32; 4]>>,
+    /// Analog: [channel][sample], raw values (before offset and scale).
+    pub analog_raw: Vec<Vec<f32>>,
+    /// Header events (time, label) when the file has no EVENT group.
+    pub header_events: Vec<(f32, String)>,
+}
+
+struct Reader<'a> {
+    buf: &'a [u8],
+    proc_: Processor,
+    path: &'a Path,
+}
+
+impl Reader<'_> {
+    fn bytes<const N: usize>(&self, pos: usize, what: &str) -> Result<[u8; N]> {
+        self.buf
+            .get(pos..pos + N)
+            .map(|s| s.try_into().expect("slice length"))
+            .ok_or_else(|| {
+                Error::format(
+                    self.path,
+                    what.to_string(),
+                    format!(
+                        "file ends at byte {} (needs byte {})",
+                        self.buf.len(),
+                        pos + N
+                    ),
+                )
+            })
+    }
+    fn u8(&self, pos: usize, what: &str) -> Result<u8> {
+        Ok(self.bytes::<1>(pos, what)?[0])
+    }
+    fn i8(&self, pos: usize, what: &str) -> Result<i8> {
+        Ok(self.u8(pos, what)? as i8)
+    }
+    fn i16(&self, pos: usize, what: &str) -> Result<i16> {
+        let b = self.bytes::<2>(pos, what)?;
+        Ok(match self.proc_ {
+            Processor::Mips => i16::from_be_bytes(b),
+            _ => i16::from_le_bytes(b),
+        })
+    }
+    fn u16(&self, pos: usize, what: &str) -> Result<u16> {
+        Ok(self.i16(pos, what)? as u16)
+    }
+    fn f32(&self, pos: usize, what: &str) -> Result<f32> {
+        let b = self.bytes::<4>(pos, what)?;
+        Ok(decode_f32(self.proc_, b))
+    }
+}
+
+fn decode_f32(p: Processor, b: [u8; 4]) -> f32 {
+    match p {
+        Processor::Intel => f32::from_le_bytes(b),
+        Processor::Mips => f32::from_be_bytes(b),
+        Processor::Dec => {
+            // VAX F-float: word-swapped, exponent bias 2 higher than IEEE.
+            let v = f32::from_le_bytes([b[2], b[3], b[0], b[1]]);
+            if v == 0.0 { 0.0 } else { v / 4.0 }
+        }
+    }
+}
+
+/// Parse a C3D file from disk.
+pub fn read_file(path: &Path) -> Result<C3dFile> {
+    let buf = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    parse(path, &buf)
+}
+
+/// Parse C3D bytes (`path` for messages only).
+pub fn parse(path: &Path, buf: &[u8]) -> Result<C3dFile> {
+    if buf.len() < 512 {
+        return Err(Error::format(
+            path,
+            "header",
+            format!(
+                "{} bytes: a C3D file starts with a 512-byte header",
+                buf.len()
+            ),
+        ));
+    }
+    if buf[1] != 0x50 {
+        return Err(Error::format(
+            path,
+            "header byte 2",
+            format!(
+                "expected the C3D key 0x50, found 0x{:02x}: not a C3D file",
+                buf[1]
+            ),
+        ));
+    }
+    let param_block = buf[0] as usize;
+    if param_block < 2 {
+        return Err(Error::format(
+            path,
+            "header byte 1",
+            format!("parameter section pointer {param_block} (must be ≥ 2)"),
+        ));
+    }
+    let pstart = (param_block - 1) * 512;
+    let proc_byte = *buf.get(pstart + 3).ok_or_else(|| {
+        Error::format(
+            path,
+            "header byte 1",
+            format!("parameter block {param_block} lies beyond the end of the file"),
+        )
+    })?;
+    let processor = match proc_byte {
+        84 => Processor::Intel,
+        85 => Processor::Dec,
+        86 => Processor::Mips,
+        x => {
+            return Err(Error::format(
+                path,
+                "parameter section byte 4",
+                format!("processor type {x} (expected 84 Intel, 85 DEC or 86 MIPS)"),
+            ));
+        }
+    };
+    let r = Reader {
+        buf,
+        proc_: processor,
+        path,
+    };
+    let n_points = r.u16(2, "header word 2")? as usize;
+    let analog_total = r.u16(4, "header word 3")? as usize;
+    let first = r.u16(6, "header word 4")? as u32;
+    let last = r.u16(8, "header word 5")? as u32;
+    let scale = r.f32(12, "header words 7-8")?;
+    let data_block = r.u16(16, "header word 9")? as usize;
+    let analog_per_frame = r.u16(18, "header word 10")? as usize;
+    let frame_rate = r.f32(20, "header words 11-12")? as f64;
+    if !(frame_rate > 0.0 && frame_rate.is_finite()) {
+        return Err(Error::format(
+            path,
+            "header words 11-12",
+            format!("frame rate {frame_rate} (must be > 0)"),
+        ));
+    }
+    if !scale.is_finite() || scale == 0.0 {
+        return Err(Error::format(
+            path,
+            "header words 7-8",
+            format!("point scale factor {scale} (must be non-zero)"),
+        ));
+    }
+    let params = parse_params(&r, pstart)?;
+    let header_events = parse_header_events(&r)?;
+
+    let get = |g: &str, n: &str| params.get(g).and_then(|m| m.get(n));
+    // Frame count: header, or POINT:FRAMES / TRIAL:ACTUAL_*_FIELD for long files.
+    let mut frames = if last >= first {
+        (last - first + 1) as usize
+    } else {
+        0
+    };
+    if let Some(p) = get("POINT", "FRAMES") {
+        let v = match &p.data {
+            ParamData::Int(v) => v.first().map(|&x| x as u16 as usize),
+            _ => p.scalar().map(|x| x as usize),
+        };
+        if let Some(v) = v
+            && v > frames
+        {
+            frames = v;
+        }
+    }
+    if let (Some(s), Some(e)) = (
+        get("TRIAL", "ACTUAL_START_FIELD"),
+        get("TRIAL", "ACTUAL_END_FIELD"),
+    ) {
+        let field = |p: &Param| -> Option<usize> {
+            let v = p.numbers();
+            (v.len() == 2)
+                .then(|| (v[0] as i16 as u16) as usize + 65536 * ((v[1] as i16 as u16) as usize))
+        };
+        if let (Some(s), Some(e)) = (field(s), field(e))
+            && e >= s
+            && e - s + 1 > frames
+        {
+            frames = e - s + 1;
+        }
+    }
+    if frames == 0 {
+        return Err(Error::format(
+            path,
+            "header words 4-5",
+            format!("first frame {first}, last frame {last}: no frames"),
+        ));
+    }
+    let analog_channels = analog_total.checked_div(analog_per_frame).unwrap_or(0);
+    if analog_per_frame > 0 && !analog_total.is_multiple_of(analog_per_frame) {
+        return Err(Error::format(
+            path,
+            "header words 3 and 10",
+            format!(
+                "{analog_total} analog samples per frame is not a multiple of {analog_per_frame} samples per channel"
+            ),
+        ));
+    }
+    if let Some(used) = get("ANALOG", "USED").and_then(Param::scalar)
+        && analog_per_frame > 0
+        && used as usize != analog_channels
+    {
+        return Err(Error::format(
+            path,
+            "parameter ANALOG:USED",
+            format!(
+                "{used} channels, but the header gives {analog_total} samples per frame at {analog_per_frame} per channel"
+            ),
+        ));
+    }
+    let is_float = scale < 0.0;
+    let word = if is_float { 4 } else { 2 };
+    let bytes_per_frame = word * (4 * n_points + analog_total);
+    if data_block < 2 {
+        return Err(Error::format(
+            path,
+            "header word 9",
+            format!("data section pointer {data_block} (must be ≥ 2)"),
+        ));
+    }
+    let dstart = (data_block - 1) * 512;
+    let available = buf.len().saturating_sub(dstart);
+    if available < frames * bytes_per_frame {
+        return Err(Error::format(
+            path,
+            "data section",
+            format!(
+                "truncated: {frames} frames need {} bytes from block {data_block}, the file holds {available}",
+                frames * bytes_per_frame
+            ),
+        ));
+    }
+    let unsigned_analog = get("ANALOG", "FORMAT")
+        .map(|p| {
+            p.strings()
+                .first()
+                .map(|s| s.eq_ignore_ascii_case("UNSIGNED"))
+                .unwrap_or(false)
+        })
+        .unwrap_or(false);
+    let scale_abs = scale.abs();
+    let mut points = vec![Vec::with_capacity(frames); n_points];
+    let mut analog_raw = vec![Vec::with_capacity(frames * analog_per_frame); analog_channels];
+    let read_word = |pos: usize| -> f32 {
+        let b = &buf[pos..pos + word];
+        if is_float {
+            decode_f32(processor, [b[0], b[1], b[2], b[3]])
+        } else {
+            let v = match processor {
+                Processor::Mips => i16::from_be_bytes([b[0], b[1]]),
+                _ => i16::from_le_bytes([b[0], b[1]]),
+            };
+            v as f32
+        }
+    };
+    for f in 0..frames {
+        let base = dstart + f * bytes_per_frame;
+        for (p, track) in points.iter_mut().enumerate() {
+            let o = base + p * 4 * word;
+            let (x, y, z, w) = (
+                read_word(o),
+                read_word(o + word),
+                read_word(o + 2 * word),
+                read_word(o + 3 * word),
+            );
+            let wi = w.round() as i32 as i16; // cameras (high byte) | residual (low byte)
+            let residual = if wi < 0 {
+                -1.0
+            } else {
+                (wi & 0xff) as f32 * scale_abs
+            };
+            let s = if is_float { 1.0 } else { scale_abs };
+            track.push([x * s, y * s, z * s, residual]);
+        }
+        let abase = base + 4 * n_points * word;
+        for s in 0..analog_per_frame {
+            for (c, ch) in analog_raw.iter_mut().enumerate() {
+                let o = abase + (s * analog_channels + c) * word;
+                let mut v = read_word(o);
+                if unsigned_analog && !is_float {
+                    v = (v as i16 as u16) as f32;
+                }
+                ch.push(v);
+            }
+        }
+    }
+    Ok(C3dFile {
+        path: path.to_path_buf(),
+        processor,
+        n_points,
+        first_frame: first.max(1),
+        frames,
+        point_scale: scale,
+        frame_rate,
+        analog_per_frame,
+        params,
+        points,
+        analog_raw,
+        header_events,
+    })
+}
+
+fn parse_params(r: &Reader, pstart: usize) -> Result<BTreeMap<String, BTreeMap<String, Param>>> {
+    let mut groups: BTreeMap<i8, String> = BTreeMap::new();
+    let mut raw: Vec<(i8, String, Param)> = Vec::new();
+    let mut pos = pstart + 4;
+    let end = r.buf.len();
+    for _ in 0..100_000 {
+        if pos >= end {
+            break;
+        }
+        let name_len = r.i8(pos, "parameter section")?;
+        if name_len == 0 {
+            break;
+        }
+        let id = r.i8(pos + 1, "parameter section")?;
+        let n = name_len.unsigned_abs() as usize;
+        let name_bytes = r.buf.get(pos + 2..pos + 2 + n).ok_or_else(|| {
+            Error::format(
+                r.path,
+                "parameter section",
+                format!("name at byte {} runs past the end of the file", pos + 2),
+            )
+        })?;
+        let name = String::from_utf8_lossy(name_bytes)
+            .trim()
+            .to_ascii_uppercase();
+        let off_pos = pos + 2 + n;
+        let at_s = if id < 0 {
+            format!("group {name}")
+        } else {
+            let g = groups
+                .get(&(-id))
+                .cloned()
+                .unwrap_or_else(|| format!("#{id}"));
+            format!("parameter {g}:{name}")
+        };
+        let at = || at_s.clone();
+        let offset = r.i16(off_pos, &at())?;
+        if id < 0 {
+            groups.insert(id, name.clone());
+        } else if id > 0 {
+            let t = r.i8(off_pos + 2, &at())?;
+            let nd = r.u8(off_pos + 3, &at())? as usize;
+            let mut dims = Vec::with_capacity(nd);
+            for d in 0..nd {
+                dims.push(r.u8(off_pos + 4 + d, &at())? as usize);
+            }
+            let count: usize = dims
+                .iter()
+                .product::<usize>()
+                .max(if nd == 0 { 1 } else { 0 });
+            let dpos = off_pos + 4 + nd;
+            let elem = match t {
+                -1 | 1 => 1,
+                2 => 2,
+                4 => 4,
+                x => {
+                    return Err(Error::format(
+                        r.path,
+                        at(),
+                        format!("data type {x} (expected -1 char, 1 byte, 2 integer or 4 float)"),
+                    ));
+                }
+            };
+            if dpos + count * elem > end {
+                return Err(Error::format(
+                    r.path,
+                    at(),
+                    format!("{count} values of {elem} bytes run past the end of the file"),
+                ));
+            }
+            let data = match t {
+                -1 => ParamData::Char(r.buf[dpos..dpos + count].to_vec()),
+                1 => ParamData::Byte(r.buf[dpos..dpos + count].to_vec()),
+                2 => ParamData::Int(
+                    (0..count)
+                        .map(|i| r.i16(dpos + 2 * i, ""))
+                        .collect::<Result<_>>()?,
+                ),
+                _ => ParamData::Float(
+                    (0..count)
+                        .map(|i| r.f32(dpos + 4 * i, ""))
+                        .collect::<Result<_>>()?,
+                ),
+            };
+            raw.push((id, name, Param { dims, data }));
+        }
+        if offset == 0 {
+            break;
+        }
+        if offset < 0 {
+            return Err(Error::format(
+                r.path,
+                at(),
+                format!("negative offset {offset} to the next parameter"),
+            ));
+        }
+        pos = off_pos + offset as usize;
+    }
+    let mut out: BTreeMap<String, BTreeMap<String, Param>> = BTreeMap::new();
+    for (id, name, p) in raw {
+        let g = groups
+            .get(&(-id))
+            .cloned()
+            .unwrap_or_else(|| format!("GROUP{id}"));
+        out.entry(g).or_default().insert(name, p);
+    }
+    if out.is_empty() {
+        return Err(Error::format(
+            r.path,
+            "parameter section",
+            "no parameters found (corrupt parameter block)",
+        ));
+    }
+    Ok(out)
+}
+
+fn parse_header_events(r: &Reader) -> Result<Vec<(f32, String)>> {
+    let key = r.u16(298, "header word 150")?;
+    let n = r.u16(300, "header word 151")? as usize;
+    if key != 12345 || n == 0 || n > 18 {
+        return Ok(vec![]);
+    }
+    let mut ev = Vec::new();
+    for i in 0..n {
+        let t = r.f32(304 + 4 * i, "header events")?;
+        let label = String::from_utf8_lossy(&r.buf[396 + 4 * i..400 + 4 * i])
+            .trim()
+            .to_string();
+        ev.push((t, label));
+    }
+    Ok(ev)
+}
+
+impl C3dFile {
+    /// A parameter by group and name (case-insensitive).
+    pub fn param(&self, group: &str, name: &str) -> Option<&Param> {
+        self.params
+            .get(&group.to_ascii_uppercase())
+            .and_then(|g| g.get(&name.to_ascii_uppercase()))
+    }
+
+    fn strings_with_continuations(&self, group: &str, name: &str) -> Vec<String> {
+        let mut out = self
+            .param(group, name)
+            .map(Param::strings)
+            .unwrap_or_default();
+        for k in 2..10 {
+            match self.param(group, &format!("{name}{k}")) {
+                Some(p) => out.extend(p.strings()),
+                None => break,
+            }
+        }
+        out
+    }
+
+    fn numbers_with_continuations(&self, group: &str, name: &str) -> Vec<f64> {
+        let mut out = self
+            .param(group, name)
+            .map(Param::numbers)
+            .unwrap_or_default();
+        for k in 2..10 {
+            match self.param(group, &format!("{name}{k}")) {
+                Some(p) => out.extend(p.numbers()),
+                None => break,
+            }
+        }
+        out
+    }
+
+    /// Point labels (POINT:LABELS, LABELS2, ...), one per stored point.
+    pub fn point_labels(&self) -> Vec<String> {
+        let mut l = self.strings_with_continuations("POINT", "LABELS");
+        l.truncate(self.n_points);
+        while l.len() < self.n_points {
+            l.push(format!("POINT{}", l.len() + 1));
+        }
+        l
+    }
+
+    /// Analog channel labels.
+    pub fn analog_labels(&self) -> Vec<String> {
+        let mut l = self.strings_with_continuations("ANALOG", "LABELS");
+        let n = self.analog_raw.len();
+        l.truncate(n);
+        while l.len() < n {
+            l.push(format!("A{}", l.len() + 1));
+        }
+        l
+    }
+
+    /// Analog channel units.
+    pub fn analog_units(&self) -> Vec<String> {
+        let mut u = self.strings_with_continuations("ANALOG", "UNITS");
+        u.resize(self.analog_raw.len(), String::new());
+        u
+    }
+
+    /// Analog rate (Hz).
+    pub fn analog_rate(&self) -> f64 {
+        self.param("ANALOG", "RATE")
+            .and_then(Param::scalar)
+            .filter(|r| *r > 0.0)
+            .unwrap_or(self.frame_rate * self.analog_per_frame as f64)
+    }
+
+    /// Analog values in physical units: (raw − OFFSET) × SCALE × GEN_SCALE.
+    pub fn analog_scaled(&self) -> Result<Vec<Vec<f64>>> {
+        let n = self.analog_raw.len();
+        let gen_scale = self
+            .param("ANALOG", "GEN_SCALE")
+            .and_then(Param::scalar)
+            .unwrap_or(1.0);
+        let scales = self.numbers_with_continuations("ANALOG", "SCALE");
+        let offsets = self.numbers_with_continuations("ANALOG", "OFFSET");
+        if n > 0 && scales.len() < n {
+            return Err(Error::format(
+                &self.path,
+                "parameter ANALOG:SCALE",
+                format!("{} values for {n} analog channels", scales.len()),
+            ));
+        }
+        if n > 0 && offsets.len() < n {
+            return Err(Error::format(
+                &self.path,
+                "parameter ANALOG:OFFSET",
+                format!("{} values for {n} analog channels", offsets.len()),
+            ));
+        }
+        let unsigned = self
+            .param("ANALOG", "FORMAT")
+            .map(|p| {
+                p.strings()
+                    .first()
+                    .map(|s| s.eq_ignore_ascii_case("UNSIGNED"))
+                    .unwrap_or(false)
+            })
+            .unwrap_or(false);
+        Ok(self
+            .analog_raw
+            .iter()
+            .enumerate()
+            .map(|(c, raw)| {
+                let off = if unsigned {
+                    offsets[c] as i16 as u16 as f64
+                } else {
+                    offsets[c]
+                };
+                let k = scales[c] * gen_scale;
+                raw.iter().map(|&v| (v as f64 - off) * k).collect()
+            })
+            .collect())
+    }
+
+    /// Length unit of POINT data (and of FORCE_PLATFORM geometry).
+    pub fn point_units(&self) -> Result<LengthUnit> {
+        match self.param("POINT", "UNITS").map(Param::strings) {
+            None => Ok(LengthUnit::Mm),
+            Some(s) => {
+                let u = s.first().cloned().unwrap_or_default();
+                if u.is_empty() {
+                    return Ok(LengthUnit::Mm);
+                }
+                LengthUnit::parse(&u).ok_or_else(|| {
+                    Error::format(
+                        &self.path,
+                        "parameter POINT:UNITS",
+                        format!("unknown length unit '{u}' (expected mm, cm or m)"),
+                    )
+                })
+            }
+        }
+    }
+
+    /// Labels of vendor model outputs (POINT:ANGLES, FORCES, MOMENTS, POWERS, ...).
+    pub fn model_output_labels(&self) -> HashSet<String> {
+        let mut s = HashSet::new();
+        for g in [
+            "ANGLES",
+            "FORCES",
+            "MOMENTS",
+            "POWERS",
+            "SCALARS",
+            "REACTIONS",
+            "MODELED_MARKERS",
+        ] {
+            if let Some(p) = self.param("POINT", g) {
+                s.extend(p.strings().into_iter().filter(|x| !x.is_empty()));
+            }
+        }
+        s
+    }
+}
+
+/// A C3D file interpreted as a trial's raw content (lab frame of the file, SI units).
+#[derive(Debug)]
+pub struct C3dTrial {
+    pub rate_hz: f64,
+    pub first_frame: u32,
+    pub frames: usize,
+    pub units: LengthUnit,
+    pub points: SortedPoints,
+    pub plates: Vec<ForcePlate>,
+    pub events: Vec<Event>,
+    pub mass_kg: Option<f64>,
+    pub height_m: Option<f64>,
+    pub warnings: Vec<String>,
+}
+
+/// Read and interpret a C3D file.
+pub fn read(path: &Path) -> Result<C3dTrial> {
+    let f = read_file(path)?;
+    interpret(&f)
+}
+
+/// Interpret a parsed C3D file.
+pub fn interpret(f: &C3dFile) -> Result<C3dTrial> {
+    let units = f.point_units()?;
+    let k = units.to_m();
+    let labels = f.point_labels();
+    let data: Vec<Vec<Vec3>> = f
+        .points
+        .iter()
+        .map(|track| {
+            track
+                .iter()
+                .map(|p| {
+                    let v = Vec3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+                    if p[3] < 0.0 || v == Vec3::zeros() || !crate::math::is_finite3(&v) {
+                        nan3()
+                    } else {
+                        v * k
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    let mut points = sort_points(&labels, data, &f.model_output_labels());
+    let mut warnings = std::mem::take(&mut points.warnings);
+    let plates = read_plates(f, units, &mut warnings)?;
+    let events = read_events(f, &mut warnings);
+    let mass_kg = f
+        .param("PROCESSING", "BODYMASS")
+        .or_else(|| f.param("SUBJECTS", "WEIGHT"))
+        .and_then(Param::scalar)
+        .filter(|m| *m > 0.0);
+    let height_m = f
+        .param("PROCESSING", "HEIGHT")
+        .and_then(Param::scalar)
+        .filter(|h| *h > 0.0)
+        .map(|h| if h > 3.0 { h * 1e-3 } else { h });
+    Ok(C3dTrial {
+        rate_hz: f.frame_rate,
+        first_frame: f.first_frame,
+        frames: f.frames,
+        units,
+        points,
+        plates,
+        events,
+        mass_kg,
+        height_m,
+        warnings,
+    })
+}
+
+fn moment_unit_factor(unit: &str) -> Option<f64> {
+    let u: String = unit
+        .chars()
+        .filter(|c| c.is_ascii_alphanumeric())
+        .collect::<String>()
+        .to_ascii_lowercase();
+    match u.as_str() {
+        "nmm" => Some(1e-3),
+        "nm" => Some(1.0),
+        "ncm" => Some(1e-2),
+        _ => None,
+    }
+}
+
+fn read_plates(
+    f: &C3dFile,
+    units: LengthUnit,
+    warnings: &mut Vec<String>,
+) -> Result<Vec<ForcePlate>> {
+    let used = match f.param("FORCE_PLATFORM", "USED").and_then(Param::scalar) {
+        Some(u) if u >= 1.0 => u as usize,
+        _ => return Ok(vec![]),
+    };
+    let path = &f.path;
+    let need = |name: &str| {
+        f.param("FORCE_PLATFORM", name).ok_or_else(|| {
+            Error::format(
+                path,
+                format!("parameter FORCE_PLATFORM:{name}"),
+                format!("missing (FORCE_PLATFORM:USED = {used})"),
+            )
+        })
+    };
+    let types = need("TYPE")?.numbers();
+    let channel_p = need("CHANNEL")?;
+    let corners = need("CORNERS")?.numbers();
+    let origins = need("ORIGIN")?.numbers();
+    let per_plate = channel_p.dims.first().copied().unwrap_or(6).max(1);
+    let channels = channel_p.numbers();
+    if types.len() < used {
+        return Err(Error::format(
+            path,
+            "parameter FORCE_PLATFORM:TYPE",
+            format!("{} values for {used} plates", types.len()),
+        ));
+    }
+    if corners.len() < 12 * used {
+        return Err(Error::format(
+            path,
+            "parameter FORCE_PLATFORM:CORNERS",
+            format!("{} values for {used} plates (need 12 each)", corners.len()),
+        ));
+    }
+    if origins.len() < 3 * used {
+        return Err(Error::format(
+            path,
+            "parameter FORCE_PLATFORM:ORIGIN",
+            format!("{} values for {used} plates (need 3 each)", origins.len()),
+        ));
+    }
+    if channels.len() < per_plate * used {
+        return Err(Error::format(
+            path,
+            "parameter FORCE_PLATFORM:CHANNEL",
+            format!("{} values for {used} plates", channels.len()),
+        ));
+    }
+    let cal = f.param("FORCE_PLATFORM", "CAL_MATRIX");
+    let zero = f
+        .param("FORCE_PLATFORM", "ZERO")
+        .map(Param::numbers)
+        .unwrap_or_default();
+    let analog = f.analog_scaled()?;
+    let analog_units = f.analog_units();
+    let rate = f.analog_rate();
+    let n_samples = analog.first().map_or(0, Vec::len);
+    let k = units.to_m();
+    let mut plates = Vec::new();
+    for i in 0..used {
+        let ty = types[i] as i64;
+        let name = format!("FP{}", i + 1);
+        if !(1..=4).contains(&ty) {
+            warnings.push(format!(
+                "{name}: force platform TYPE {ty} is not supported (1–4); plate ignored"
+            ));
+            continue;
+        }
+        let nch = if ty == 3 { 8 } else { 6 };
+        if per_plate < nch {
+            return Err(Error::format(
+                path,
+                "parameter FORCE_PLATFORM:CHANNEL",
+                format!("{name} (TYPE {ty}) needs {nch} channels, the parameter has {per_plate}"),
+            ));
+        }
+        let mut ch = Vec::with_capacity(nch);
+        for j in 0..nch {
+            let c = channels[i * per_plate + j] as i64;
+            if c < 1 || c as usize > analog.len() {
+                return Err(Error::format(
+                    path,
+                    "parameter FORCE_PLATFORM:CHANNEL",
+                    format!(
+                        "{name} channel {} = {c}, but the file has {} analog channels",
+                        j + 1,
+                        analog.len()
+                    ),
+                ));
+            }
+            ch.push(c as usize - 1);
+        }
+        let c: [Vec3; 4] = std::array::from_fn(|j| {
+            Vec3::new(
+                corners[12 * i + 3 * j],
+                corners[12 * i + 3 * j + 1],
+                corners[12 * i + 3 * j + 2],
+            ) * k
+        });
+        let mut notes = Vec::new();
+        let mut origin = Vec3::new(origins[3 * i], origins[3 * i + 1], origins[3 * i + 2]) * k;
+        if ty == 1 {
+            origin.x = 0.0;
+            origin.y = 0.0;
+        }
+        if origin.z > 0.0 {
+            notes.push(format!(
+                "FORCE_PLATFORM:ORIGIN stored with z = +{:.2} mm; taken as the usual negative (origin below the surface)",
+                origin.z * 1e3
+            ));
+            // The whole vector was written with the opposite convention; for Kistler
+            // (TYPE 3) x and y are the sensor offsets a, b and keep their sign.
+            if ty == 3 {
+                origin.z = -origin.z;
+            } else {
+                origin = -origin;
+            }
+        }
+        // Plate axes in the lab (C3D: corner 1 +x+y, 2 −x+y, 3 −x−y, 4 +x−y).
+        let ax = c[0] - c[1];
+        let ay0 = c[0] - c[3];
+        let az = ax.cross(&ay0);
+        let ay = az.cross(&ax);
+        let (ax, ay, az) = match (
+            crate::math::unit(&ax),
+            crate::math::unit(&ay),
+            crate::math::unit(&az),
+        ) {
+            (Some(a), Some(b), Some(cc)) => (a, b, cc),
+            _ => {
+                return Err(Error::format(
+                    path,
+                    "parameter FORCE_PLATFORM:CORNERS",
+                    format!("{name}: corners do not span a plate"),
+                ));
+            }
+        };
+        let rot = Mat3::from_columns(&[ax, ay, az]);
+        let centre = (c[0] + c[1] + c[2] + c[3]) / 4.0;
+        let half_x = 0.5 * (c[0] - c[1]).norm();
+        let half_y = 0.5 * (c[0] - c[3]).norm();
+        // Calibration matrix for TYPE 4 (stored column-major: element (r, c) at c*6 + r).
+        let cal_m: Option<[[f64; 6]; 6]> = if ty == 4 {
+            let p = cal.ok_or_else(|| {
+                Error::format(
+                    path,
+                    "parameter FORCE_PLATFORM:CAL_MATRIX",
+                    format!("missing, but {name} is TYPE 4"),
+                )
+            })?;
+            let v = p.numbers();
+            let idx4 = i; // one 6×6 block per plate, in plate order
+            if v.len() < 36 * (idx4 + 1) {
+                return Err(Error::format(
+                    path,
+                    "parameter FORCE_PLATFORM:CAL_MATRIX",
+                    format!("{} values; {name} needs block {}", v.len(), idx4 + 1),
+                ));
+            }
+            Some(std::array::from_fn(|r| {
+                std::array::from_fn(|cc| v[36 * idx4 + cc * 6 + r])
+            }))
+        } else {
+            None
+        };
+        // Moment units from the moment channels (after calibration for TYPE 4).
+        let mut m_factor = 1e-3;
+        if ty != 3 {
+            let u = &analog_units[ch[3]];
+            match moment_unit_factor(u) {
+                Some(x) => m_factor = x,
+                None if ty == 1 => {}
+                None => notes.push(format!(
+                    "moment channel units '{u}' unknown; N·{} assumed",
+                    units.name()
+                )),
+            }
+        }
+        let mut fm = plate_wrenches(
+            ty,
+            &ch,
+            &analog,
+            cal_m.as_ref(),
+            &origin,
+            k,
+            m_factor,
+            n_samples,
+        );
+        // Moment-unit check: the COP must lie on the plate.
+        if ty != 1 {
+            let inside = |fm: &[([f64; 3], [f64; 3])], s: f64| -> (usize, usize) {
+                let mut n = 0;
+                let mut ok = 0;
+                for (fv, mv) in fm {
+                    if fv[2].abs() > 50.0 {
+                        n += 1;
+                        let x = -mv[1] * s / fv[2];
+                        let y = mv[0] * s / fv[2];
+                        if x.abs() <= 1.25 * half_x && y.abs() <= 1.25 * half_y {
+                            ok += 1;
+                        }
+                    }
+                }
+                (ok, n)
+            };
+            let (ok1, n) = inside(&fm, 1.0);
+            if n > 20 && (ok1 as f64) < 0.5 * n as f64 {
+                for alt in [1e-3, 1e3] {
+                    let (ok2, _) = inside(&fm, alt);
+                    if ok2 as f64 > 0.9 * n as f64 {
+                        notes.push(format!(
+                            "moment channels labelled '{}' put the COP off the plate in {}% of loaded samples; read as {}",
+                            analog_units[ch[3]],
+                            100 - 100 * ok1 / n,
+                            if alt < 1.0 { "N·mm" } else { "N·m" }
+                        ));
+                        // Rescale moments; the origin transport term is recomputed.
+                        fm = plate_wrenches(
+                            ty,
+                            &ch,
+                            &analog,
+                            cal_m.as_ref(),
+                            &origin,
+                            k,
+                            m_factor * alt,
+                            n_samples,
+                        );
+                        break;
+                    }
+                }
+            }
+        }
+        // Baseline (FORCE_PLATFORM:ZERO), only when the plate is unloaded in that window.
+        if zero.len() >= 2 && zero[0] >= 1.0 && zero[1] >= zero[0] {
+            let a = (zero[0] as usize - 1) * f.analog_per_frame;
+            let b = ((zero[1] as usize) * f.analog_per_frame).min(n_samples);
+            if b > a {
+                let nwin = (b - a) as f64;
+                let mut mean = ([0.0; 3], [0.0; 3]);
+                for (fv, mv) in &fm[a..b] {
+                    for j in 0..3 {
+                        mean.0[j] += fv[j] / nwin;
+                        mean.1[j] += mv[j] / nwin;
+                    }
+                }
+                let fz = mean.0[2].abs();
+                if fz < 20.0 {
+                    for (fv, mv) in fm.iter_mut() {
+                        for j in 0..3 {
+                            fv[j] -= mean.0[j];
+                            mv[j] -= mean.1[j];
+                        }
+                    }
+                    let fmag = (mean.0[0].powi(2) + mean.0[1].powi(2) + mean.0[2].powi(2)).sqrt();
+                    if fmag > 1.0 {
+                        notes.push(format!(
+                            "baseline over FORCE_PLATFORM:ZERO frames {}–{} removed ({fmag:.1} N)",
+                            zero[0], zero[1]
+                        ));
+                    }
+                } else {
+                    notes.push(format!(
+                        "FORCE_PLATFORM:ZERO window is loaded ({fz:.0} N); baseline not removed"
+                    ));
+                }
+            }
+        }
+        let (force, moment): (Vec<Vec3>, Vec<Vec3>) = fm
+            .iter()
+            .map(|(fv, mv)| (rot * Vec3::from(*fv), rot * Vec3::from(*mv)))
+            .unzip();
+        plates.push(ForcePlate {
+            name,
+            rate_hz: rate,
+            start_time_s: 0.0,
+            foot: None,
+            corners: Some(c),
+            origin: centre,
+            force,
+            moment,
+            plate_type: ty as u8,
+            notes,
+        });
+    }
+    Ok(plates)
+}
+
+/// Force (N) and moment about the surface centre (N·m), plate axes, per analog sample.
+#[allow(clippy::too_many_arguments)]
+fn plate_wrenches(
+    ty: i64,
+    ch: &[usize],
+    analog: &[Vec<f64>],
+    cal: Option<&[[f64; 6]; 6]>,
+    origin_m: &Vec3,
+    length_to_m: f64,
+    moment_to_nm: f64,
+    n: usize,
+) -> Vec<([f64; 3], [f64; 3])> {
+    (0..n)
+        .map(|s| {
+            let v = |j: usize| analog[ch[j]][s];
+            let (fv, mut mv) = match ty {
+                1 => {
+                    // Fx Fy Fz, COP (x, y) relative to the surface centre, free moment Tz.
+                    let fv = Vec3::new(v(0), v(1), v(2));
+                    let cop = Vec3::new(v(3), v(4), 0.0) * length_to_m;
+                    let m = cop.cross(&fv) + Vec3::new(0.0, 0.0, v(5) * moment_to_nm);
+                    return ([fv.x, fv.y, fv.z], [m.x, m.y, m.z]);
+                }
+                3 => {
+                    // Kistler: fx12 fx34 fy14 fy23 fz1 fz2 fz3 fz4; ORIGIN = (a, b, az0).
+                    let (a, b) = (origin_m.x, origin_m.y);
+                    let fv = Vec3::new(v(0) + v(1), v(2) + v(3), v(4) + v(5) + v(6) + v(7));
+                    let mx = b * (v(4) + v(5) - v(6) - v(7));
+                    let my = a * (-v(4) + v(5) + v(6) - v(7));
+                    let mz = b * (-v(0) + v(1)) + a * (v(2) - v(3));
+                    let m = Vec3::new(mx, my, mz) + fv.cross(&Vec3::new(0.0, 0.0, origin_m.z));
+                    return ([fv.x, fv.y, fv.z], [m.x, m.y, m.z]);
+                }
+                _ => {
+                    let mut raw = [v(0), v(1), v(2), v(3), v(4), v(5)];
+                    if let Some(c) = cal {
+                        let r = raw;
+                        for (row, out) in c.iter().zip(raw.iter_mut()) {
+                            *out = row.iter().zip(&r).map(|(a, b)| a * b).sum();
+                        }
+                    }
+                    (
+                        Vec3::new(raw[0], raw[1], raw[2]),
+                        Vec3::new(raw[3], raw[4], raw[5]) * moment_to_nm,
+                    )
+                }
+            };
+            // Transport the moment from the sensor origin to the surface centre.
+            mv += fv.cross(origin_m);
+            ([fv.x, fv.y, fv.z], [mv.x, mv.y, mv.z])
+        })
+        .collect()
+}
+
+/// Map an event's context and label to (foot, kind).
+pub fn classify_event(context: &str, label: &str) -> Option<(Side, EventKind)> {
+    let text = format!("{context} {label}").to_ascii_lowercase();
+    let code: String = text.chars().filter(|c| c.is_ascii_alphabetic()).collect();
+    let foot = if text.contains("right") {
+        Some(Side::Right)
+    } else if text.contains("left") {
+        Some(Side::Left)
+    } else {
+        match code.chars().next() {
+            Some('r') => Some(Side::Right),
+            Some('l') => Some(Side::Left),
+            _ => None,
+        }
+    }?;
+    let kind = if text.contains("strike")
+        || text.contains("contact")
+        || code.ends_with("hs")
+        || code.ends_with("fs")
+        || code.ends_with("ic")
+    {
+        EventKind::HeelStrike
+    } else if text.contains("off") || code.ends_with("to") || code.ends_with("fo") {
+        EventKind::ToeOff
+    } else {
+        return None;
+    };
+    Some((foot, kind))
+}
+
+fn read_events(f: &C3dFile, warnings: &mut Vec<String>) -> Vec<Event> {
+    let offset = (f.first_frame as f64 - 1.0) / f.frame_rate;
+    let mut raw: Vec<(String, String, f64)> = Vec::new();
+    if let Some(times) = f.param("EVENT", "TIMES") {
+        let t = times.numbers();
+        let n = f
+            .param("EVENT", "USED")
+            .and_then(Param::scalar)
+            .map(|u| u as usize)
+            .unwrap_or(t.len() / 2)
+            .min(t.len() / 2);
+        let labels = f
+            .param("EVENT", "LABELS")
+            .map(Param::strings)
+            .unwrap_or_default();
+        let contexts = f
+            .param("EVENT", "CONTEXTS")
+            .map(Param::strings)
+            .unwrap_or_default();
+        if times.dims.len() == 1 && n > 0 {
+            warnings.push(format!(
+                "EVENT:TIMES stored with dims [{}] instead of [2, {n}]; read as (minutes, seconds) pairs",
+                times.dims[0]
+            ));
+        }
+        for i in 0..n {
+            // (minutes, seconds) pairs, first index fastest: [2, n] and [2n] have the same layout.
+            let time = t[2 * i] * 60.0 + t[2 * i + 1];
+            raw.push((
+                contexts.get(i).cloned().unwrap_or_default(),
+                labels.get(i).cloned().unwrap_or_default(),
+                time,
+            ));
+        }
+    } else {
+        for (t, l) in &f.header_events {
+            raw.push((String::new(), l.clone(), *t as f64));
+        }
+    }
+    let mut events = Vec::new();
+    let mut other = Vec::new();
+    for (context, label, t) in raw {
+        match classify_event(&context, &label) {
+            Some((foot, kind)) => events.push(Event {
+                foot,
+                kind,
+                time_s: t - offset,
+                source: EventSource::File,
+                label: Some(format!("{context} {label}").trim().to_string()),
+            }),
+            None => other.push(
+                format!("'{} {}'", context, label)
+                    .replace("' ", "'")
+                    .replace(" '", "'"),
+            ),
+        }
+    }
+    if !other.is_empty() {
+        warnings.push(format!(
+            "{} stored event(s) are not gait events and were skipped: {}",
+            other.len(),
+            other.join(", ")
+        ));
+    }
+    events.sort_by(|a, b| a.time_s.total_cmp(&b.time_s));
+    events
+}
+
+/// What a minimal C3D writer needs to know (used by tests and fixtures).
+#[derive(Debug, Clone, Default)]
+pub struct C3dWriteSpec {
+    pub frame_rate: f32,
+    pub first_frame: u16,
+    pub point_labels: Vec<String>,
+    /// [point][frame] (x, y, z) in mm; NaN → written as invalid (residual −1).
+    pub points: Vec<Vec<[f32; 3]>>,
+    pub analog_per_frame: usize,
+    pub analog_labels: Vec<String>,
+    pub analog_units: Vec<String>,
+    /// [channel][sample], physical values (SCALE 1, OFFSET 0).
+    pub analog: Vec<Vec<f32>>,
+    /// Extra parameters: (group, name, param).
+    pub extra: Vec<(String, String, Param)>,
+}
+
+/// Write a floating-point Intel C3D file with the given content.
+pub fn write_minimal(spec: &C3dWriteSpec) -> Vec<u8> {
+    let n_points = spec.points.len();
+    let frames = spec.points.first().map(|p| p.len()).unwrap_or_else(|| {
+        spec.analog
+            .first()
+            .map_or(0, |a| a.len() / spec.analog_per_frame.max(1))
+    });
+    let n_analog = spec.analog.len();
+    let mut params: Vec<(String, String, Param)> = Vec::new();
+    let chars = |v: &[String]| {
+        let len = v.iter().map(|s| s.len()).max().unwrap_or(1).max(1);
+        let mut d = Vec::new();
+        for s in v {
+            let mut b = s.as_bytes().to_vec();
+            b.resize(len, b' ');
+            d.extend(b);
+        }
+        Param {
+            dims: vec![len, v.len()],
+            data: ParamData::Char(d),
+        }
+    };
+    let push = |p: &mut Vec<(String, String, Param)>, g: &str, n: &str, v: Param| {
+        p.push((g.into(), n.into(), v))
+    };
+    push(
+        &mut params,
+        "POINT",
+        "USED",
+        Param {
+            dims: vec![],
+            data: ParamData::Int(vec![n_points as i16]),
+        },
+    );
+    push(
+        &mut params,
+        "POINT",
+        "SCALE",
+        Param {
+            dims: vec![],
+            data: ParamData::Float(vec![-1.0]),
+        },
+    );
+    push(
+        &mut params,
+        "POINT",
+        "RATE",
+        Param {
+            dims: vec![],
+            data: ParamData::Float(vec![spec.frame_rate]),
+        },
+    );
+    push(
+        &mut params,
+        "POINT",
+        "FRAMES",
+        Param {
+            dims: vec![],
+            data: ParamData::Int(vec![frames as i16]),
+        },
+    );
+    push(
+        &mut params,
+        "POINT",
+        "UNITS",
+        Param {
+            dims: vec![2],
+            data: ParamData::Char(b"mm".to_vec()),
+        },
+    );
+    push(&mut params, "POINT", "LABELS", chars(&spec.point_labels));
+    push(
+        &mut params,
+        "ANALOG",
+        "USED",
+        Param {
+            dims: vec![],
+            data: ParamData::Int(vec![n_analog as i16]),
+        },
+    );
+    if n_analog > 0 {
+        push(&mut params, "ANALOG", "LABELS", chars(&spec.analog_labels));
+        push(&mut params, "ANALOG", "UNITS", chars(&spec.analog_units));
+        push(
+            &mut params,
+            "ANALOG",
+            "SCALE",
+            Param {
+                dims: vec![n_analog],
+                data: ParamData::Float(vec![1.0; n_analog]),
+            },
+        );
+        push(
+            &mut params,
+            "ANALOG",
+            "OFFSET",
+            Param {
+                dims: vec![n_analog],
+                data: ParamData::Int(vec![0; n_analog]),
+            },
+        );
+        push(
+            &mut params,
+            "ANALOG",
+            "GEN_SCALE",
+            Param {
+                dims: vec![],
+                data: ParamData::Float(vec![1.0]),
+            },
+        );
+        push(
+            &mut params,
+            "ANALOG",
+            "RATE",
+            Param {
+                dims: vec![],
+                data: ParamData::Float(vec![spec.frame_rate * spec.analog_per_frame as f32]),
+            },
+        );
+    }
+    params.extend(spec.extra.iter().cloned());
+    // Parameter section.
+    let mut groups: Vec<String> = Vec::new();
+    for (g, _, _) in &params {
+        if !groups.contains(g) {
+            groups.push(g.clone());
+        }
+    }
+    let mut ps: Vec<u8> = vec![1, 0x50, 0, 84];
+    for (gi, g) in groups.iter().enumerate() {
+        let id = -((gi + 1) as i8);
+        ps.push(g.len() as u8);
+        ps.push(id as u8);
+        ps.extend(g.as_bytes());
+        ps.extend(3i16.to_le_bytes());
+        ps.push(0);
+    }
+    for (g, n, p) in &params {
+        let gid = (groups.iter().position(|x| x == g).unwrap() + 1) as i8;
+        ps.push(n.len() as u8);
+        ps.push(gid as u8);
+        ps.extend(n.as_bytes());
+        let (t, bytes): (i8, Vec<u8>) = match &p.data {
+            ParamData::Char(c) => (-1, c.clone()),
+            ParamData::Byte(b) => (1, b.clone()),
+            ParamData::Int(v) => (2, v.iter().flat_map(|x| x.to_le_bytes()).collect()),
+            ParamData::Float(v) => (4, v.iter().flat_map(|x| x.to_le_bytes()).collect()),
+        };
+        let body_len = 2 + 1 + 1 + p.dims.len() + bytes.len() + 1;
+        ps.extend((body_len as i16).to_le_bytes());
+        ps.push(t as u8);
+        ps.push(p.dims.len() as u8);
+        ps.extend(p.dims.iter().map(|&d| d as u8));
+        ps.extend(bytes);
+        ps.push(0);
+    }
+    ps.extend([0, 0]);
+    let p_blocks = ps.len().div_ceil(512);
+    ps.resize(p_blocks * 512, 0);
+    ps[2] = p_blocks as u8;
+    let data_block = 2 + p_blocks;
+    let mut h = vec![0u8; 512];
+    h[0] = 2;
+    h[1] = 0x50;
+    h[2..4].copy_from_slice(&(n_points as u16).to_le_bytes());
+    h[4..6].copy_from_slice(&((n_analog * spec.analog_per_frame) as u16).to_le_bytes());
+    let first = spec.first_frame.max(1);
+    h[6..8].copy_from_slice(&first.to_le_bytes());
+    h[8..10].copy_from_slice(&(first + frames as u16 - 1).to_le_bytes());
+    h[12..16].copy_from_slice(&(-1.0f32).to_le_bytes());
+    h[16..18].copy_from_slice(&(data_block as u16).to_le_bytes());
+    h[18..20].copy_from_slice(&(spec.analog_per_frame as u16).to_le_bytes());
+    h[20..24].copy_from_slice(&spec.frame_rate.to_le_bytes());
+    let mut out = h;
+    out.extend(ps);
+    for fr in 0..frames {
+        for p in &spec.points {
+            let v = p[fr];
+            if v.iter().any(|x| !x.is_finite()) {
+                for x in [0.0f32, 0.0, 0.0, -1.0] {
+                    out.extend(x.to_le_bytes());
+                }
+            } else {
+                for x in [v[0], v[1], v[2], 0.0] {
+                    out.extend(x.to_le_bytes());
+                }
+            }
+        }
+        for s in 0..spec.analog_per_frame {
+            for a in &spec.analog {
+                out.extend(a[fr * spec.analog_per_frame + s].to_le_bytes());
+            }
+        }
+    }
+    let blocks = out.len().div_ceil(512);
+    out.resize(blocks * 512, 0);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn event_labels_are_classified() {
+        assert_eq!(
+            classify_event("Right", "Foot Strike"),
+            Some((Side::Right, EventKind::HeelStrike))
+        );
+        assert_eq!(
+            classify_event("Left", "Foot Off"),
+            Some((Side::Left, EventKind::ToeOff))
+        );
+        assert_eq!(
+            classify_event("LHS", ""),
+            Some((Side::Left, EventKind::HeelStrike))
+        );
+        assert_eq!(
+            classify_event("RTO", ""),
+            Some((Side::Right, EventKind::ToeOff))
+        );
+        assert_eq!(classify_event("General", "Left-FP"), None);
+    }
+
+    #[test]
+    fn dec_floats_decode() {
+        // 1.0 in VAX F-float is 0x4080 0x0000 word-swapped: bytes 80 40 00 00.
+        assert_eq!(decode_f32(Processor::Dec, [0x80, 0x40, 0x00, 0x00]), 1.0);
+        assert_eq!(decode_f32(Processor::Mips, 1.5f32.to_be_bytes()), 1.5);
+    }
+}

@@ -1,0 +1,490 @@
+//! Trial manifests (`trial.toml`) and opening a trial from a manifest, a folder or a C3D.
+
+use super::lab::{self, Axis};
+use super::points::sort_points;
+use super::{CycleRequest, Event, ForcePlate, LengthUnit, MarkerData, Subject, Trial};
+use crate::error::{Error, Result};
+use crate::math::Vec3;
+use serde::Deserialize;
+use std::collections::HashSet;
+use std::path::{Path, PathBuf};
+
+/// A hand-written trial manifest.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Manifest {
+    pub name: Option<String>,
+    #[serde(default)]
+    pub subject: SubjectSpec,
+    pub markers: MarkersSpec,
+    pub forces: Option<ForcesSpec>,
+    pub lab: Option<LabSpec>,
+    #[serde(default)]
+    pub cycle: CycleRequest,
+}
+
+/// `[subject]`.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SubjectSpec {
+    pub mass_kg: Option<f64>,
+    pub height_m: Option<f64>,
+}
+
+/// `[markers]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MarkersSpec {
+    pub file: String,
+    pub protocol: Option<String>,
+    #[serde(rename = "static")]
+    pub static_file: Option<String>,
+}
+
+/// `[forces]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ForcesSpec {
+    pub file: String,
+}
+
+/// `[lab]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LabSpec {
+    pub up: Option<String>,
+    pub forward: Option<String>,
+}
+
+/// What a user pointed gaitlab at.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TrialSource {
+    /// A trial.toml manifest.
+    Manifest(PathBuf),
+    /// A bare C3D file (markers and plates in one file).
+    C3d(PathBuf),
+}
+
+impl TrialSource {
+    /// Resolve a path given on the command line: a manifest, a folder with trial.toml, or a .c3d.
+    pub fn resolve(path: &Path) -> Result<TrialSource> {
+        if path.is_dir() {
+            let m = path.join("trial.toml");
+            if m.is_file() {
+                return Ok(TrialSource::Manifest(m));
+            }
+            return Err(Error::Trial(format!(
+                "{}: folder has no trial.toml",
+                path.display()
+            )));
+        }
+        if !path.exists() {
+            return Err(Error::Trial(format!(
+                "{}: no such file or folder",
+                path.display()
+            )));
+        }
+        match ext(path).as_str() {
+            "toml" => Ok(TrialSource::Manifest(path.to_path_buf())),
+            "c3d" => Ok(TrialSource::C3d(path.to_path_buf())),
+            e => Err(Error::Trial(format!(
+                "{}: '.{e}' is not a trial; give a manifest (.toml), a folder holding trial.toml, or a .c3d",
+                path.display()
+            ))),
+        }
+    }
+    /// The path the user gave.
+    pub fn path(&self) -> &Path {
+        match self {
+            TrialSource::Manifest(p) | TrialSource::C3d(p) => p,
+        }
+    }
+}
+
+/// Options for opening a trial (command-line overrides and thresholds).
+#[derive(Debug, Clone)]
+pub struct LoadOptions {
+    /// Body mass (kg) overriding the manifest / file.
+    pub mass_kg: Option<f64>,
+    /// Height (m) overriding the manifest / file.
+    pub height_m: Option<f64>,
+    /// Vertical force below which a foot is unloaded (N).
+    pub contact_threshold_n: f64,
+}
+
+impl Default for LoadOptions {
+    fn default() -> Self {
+        LoadOptions {
+            mass_kg: None,
+            height_m: None,
+            contact_threshold_n: 20.0,
+        }
+    }
+}
+
+fn ext(p: &Path) -> String {
+    p.extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default()
+}
+
+/// Read and check a manifest.
+pub fn read_manifest(path: &Path) -> Result<Manifest> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    toml::from_str::<Manifest>(&text).map_err(|e| {
+        let at = match e.span() {
+            Some(span) => {
+                let before = &text[..span.start.min(text.len())];
+                let line = before.matches('\n').count() + 1;
+                let col = before
+                    .rfind('\n')
+                    .map_or(before.len(), |i| before.len() - i - 1)
+                    + 1;
+                format!("line {line}, column {col}")
+            }
+            None => String::new(),
+        };
+        Error::format(path, at, e.message().trim().replace('\n', " "))
+    })
+}
+
+fn resolve_file(manifest: &Path, key: &str, file: &str) -> Result<PathBuf> {
+    let p = Path::new(file);
+    let full = if p.is_absolute() {
+        p.to_path_buf()
+    } else {
+        manifest.parent().unwrap_or(Path::new(".")).join(p)
+    };
+    if !full.is_file() {
+        return Err(Error::format(
+            manifest,
+            format!("key {key}"),
+            format!("file not found: {}", full.display()),
+        ));
+    }
+    Ok(full)
+}
+
+struct RawMarkers {
+    data: MarkerData,
+    warnings: Vec<String>,
+}
+
+fn marker_data(
+    path: &Path,
+    rate_hz: f64,
+    first_frame: u32,
+    units: LengthUnit,
+    labels: &[String],
+    data: Vec<Vec<Vec3>>,
+    model_outputs: &HashSet<String>,
+) -> RawMarkers {
+    let frames = data.first().map_or(0, Vec::len);
+    let sorted = sort_points(labels, data, model_outputs);
+    RawMarkers {
+        data: MarkerData {
+            path: path.to_path_buf(),
+            rate_hz,
+            frames,
+            first_frame,
+            source_units: units,
+            markers: sorted.markers,
+            virtual_points: sorted.virtual_points,
+            model_outputs: sorted.model_outputs,
+        },
+        warnings: sorted.warnings,
+    }
+}
+
+/// Everything a marker (or combined) file gave.
+struct FileContent {
+    markers: RawMarkers,
+    start_time_s: f64,
+    plates: Vec<ForcePlate>,
+    events: Vec<Event>,
+    mass_kg: Option<f64>,
+    height_m: Option<f64>,
+    default_up: Axis,
+}
+
+fn read_marker_file(path: &Path) -> Result<FileContent> {
+    match ext(path).as_str() {
+        "trc" => {
+            let t = super::trc::read(path)?;
+            let mut m = marker_data(
+                path,
+                t.rate_hz,
+                t.first_frame,
+                t.units,
+                &t.labels,
+                t.data,
+                &HashSet::new(),
+            );
+            m.warnings.extend(t.warnings);
+            Ok(FileContent {
+                markers: m,
+                start_time_s: t.start_time_s,
+                plates: vec![],
+                events: vec![],
+                mass_kg: None,
+                height_m: None,
+                default_up: Axis {
+                    index: 1,
+                    sign: 1.0,
+                },
+            })
+        }
+        "c3d" => {
+            let c = super::c3d::read(path)?;
+            let frames = c.frames;
+            let mut warnings = c.warnings;
+            warnings.extend(c.points.warnings.iter().cloned());
+            let markers = RawMarkers {
+                data: MarkerData {
+                    path: path.to_path_buf(),
+                    rate_hz: c.rate_hz,
+                    frames,
+                    first_frame: c.first_frame,
+                    source_units: c.units,
+                    markers: c.points.markers,
+                    virtual_points: c.points.virtual_points,
+                    model_outputs: c.points.model_outputs,
+                },
+                warnings,
+            };
+            Ok(FileContent {
+                markers,
+                start_time_s: 0.0,
+                plates: c.plates,
+                events: c.events,
+                mass_kg: c.mass_kg,
+                height_m: c.height_m,
+                default_up: Axis {
+                    index: 2,
+                    sign: 1.0,
+                },
+            })
+        }
+        "csv" => {
+            let c = super::csvfmt::read_markers(path)?;
+            Ok(FileContent {
+                markers: marker_data(
+                    path,
+                    c.rate_hz,
+                    1,
+                    c.units,
+                    &c.labels,
+                    c.data,
+                    &HashSet::new(),
+                ),
+                start_time_s: c.start_time_s,
+                plates: vec![],
+                events: vec![],
+                mass_kg: None,
+                height_m: None,
+                default_up: Axis {
+                    index: 1,
+                    sign: 1.0,
+                },
+            })
+        }
+        e => Err(Error::format(
+            path,
+            "",
+            format!("'.{e}' is not a marker file (expected .trc, .c3d or .csv)"),
+        )),
+    }
+}
+
+fn read_force_file(path: &Path, threshold_n: f64, up: Option<Axis>) -> Result<Vec<ForcePlate>> {
+    match ext(path).as_str() {
+        "mot" | "sto" => super::mot::read_forces(path, threshold_n, up.map(|a| a.index)),
+        "c3d" => Ok(super::c3d::read(path)?.plates),
+        "csv" => super::csvfmt::read_forces(path, threshold_n),
+        e => Err(Error::format(
+            path,
+            "",
+            format!("'.{e}' is not a force file (expected .mot, .sto, .c3d or .csv)"),
+        )),
+    }
+}
+
+/// Open a trial.
+pub fn load_trial(source: &TrialSource, opts: &LoadOptions) -> Result<Trial> {
+    let (manifest, manifest_path) = match source {
+        TrialSource::Manifest(p) => (Some(read_manifest(p)?), Some(p.clone())),
+        TrialSource::C3d(_) => (None, None),
+    };
+    let (marker_path, force_path, static_path) = match (&manifest, &manifest_path) {
+        (Some(m), Some(mp)) => {
+            let markers = resolve_file(mp, "markers.file", &m.markers.file)?;
+            let forces = m
+                .forces
+                .as_ref()
+                .map(|f| resolve_file(mp, "forces.file", &f.file))
+                .transpose()?;
+            let stat = m
+                .markers
+                .static_file
+                .as_ref()
+                .map(|s| resolve_file(mp, "markers.static", s))
+                .transpose()?;
+            (markers, forces, stat)
+        }
+        _ => (source.path().to_path_buf(), None, None),
+    };
+    let mut warnings = Vec::new();
+    let mut content = read_marker_file(&marker_path)?;
+    warnings.append(&mut content.markers.warnings);
+    let given_up = match manifest
+        .as_ref()
+        .and_then(|m| m.lab.as_ref())
+        .and_then(|l| l.up.as_deref())
+    {
+        Some(s) => Some(Axis::parse(s).ok_or_else(|| {
+            Error::format(
+                manifest_path.as_deref().unwrap_or(Path::new("")),
+                "key lab.up",
+                format!("'{s}' is not an axis (+X, -Y, +Z, ...)"),
+            )
+        })?),
+        None => None,
+    };
+    let given_forward = match manifest
+        .as_ref()
+        .and_then(|m| m.lab.as_ref())
+        .and_then(|l| l.forward.as_deref())
+    {
+        Some(s) => Some(Axis::parse(s).ok_or_else(|| {
+            Error::format(
+                manifest_path.as_deref().unwrap_or(Path::new("")),
+                "key lab.forward",
+                format!("'{s}' is not an axis (+X, -Y, +Z, ...)"),
+            )
+        })?),
+        None => None,
+    };
+    let mut plates = match &force_path {
+        Some(fp) if *fp == marker_path => std::mem::take(&mut content.plates),
+        Some(fp) => {
+            let mut p = read_force_file(fp, opts.contact_threshold_n, given_up)?;
+            for pl in p.iter_mut() {
+                pl.start_time_s -= content.start_time_s;
+            }
+            p
+        }
+        None => std::mem::take(&mut content.plates),
+    };
+    if manifest.is_some() && force_path.is_none() && !plates.is_empty() {
+        warnings.push(
+            "the manifest names no [forces] file; using the plates stored in the marker file"
+                .into(),
+        );
+    }
+    let mut static_markers = match &static_path {
+        Some(sp) => {
+            let mut s = read_marker_file(sp)?;
+            warnings.extend(s.markers.warnings.drain(..).map(|w| format!("static: {w}")));
+            Some(s.markers.data)
+        }
+        None => None,
+    };
+    let mut markers = content.markers.data;
+    // Lab axes: detected from the dynamic trial.
+    let lab_axes = lab::detect(
+        &markers.markers,
+        &plates,
+        given_up,
+        given_forward,
+        content.default_up,
+    )?;
+    let r = lab_axes.rotation();
+    lab::map_tracks(&r, &mut markers.markers);
+    lab::map_tracks(&r, &mut markers.virtual_points);
+    if let Some(s) = static_markers.as_mut() {
+        lab::map_tracks(&r, &mut s.markers);
+        lab::map_tracks(&r, &mut s.virtual_points);
+    }
+    lab::map_plates(&r, &mut plates, opts.contact_threshold_n);
+    // Subject.
+    let mpath = manifest_path.clone().unwrap_or_else(|| marker_path.clone());
+    let spec = manifest
+        .as_ref()
+        .map(|m| m.subject.clone())
+        .unwrap_or_default();
+    let (mass_kg, mass_src) = match (opts.mass_kg, spec.mass_kg, content.mass_kg) {
+        (Some(m), _, _) => (Some(m), "command line"),
+        (None, Some(m), _) => (Some(m), "manifest"),
+        (None, None, Some(m)) => (Some(m), "C3D PROCESSING:Bodymass"),
+        _ => (None, "unknown"),
+    };
+    if let Some(m) = mass_kg
+        && !(m > 0.0 && m.is_finite() && m < 500.0)
+    {
+        let at = if opts.mass_kg.is_some() {
+            "option --mass"
+        } else {
+            "key subject.mass_kg"
+        };
+        return Err(Error::format(
+            &mpath,
+            at,
+            format!("body mass must be > 0 kg (and plausible), got {m}"),
+        ));
+    }
+    let height_m = opts.height_m.or(spec.height_m).or(content.height_m);
+    if let Some(h) = height_m
+        && !(h > 0.5 && h < 2.6)
+    {
+        let at = if opts.height_m.is_some() {
+            "option --height"
+        } else {
+            "key subject.height_m"
+        };
+        return Err(Error::format(
+            &mpath,
+            at,
+            format!("height must be in metres (0.5–2.6), got {h}"),
+        ));
+    }
+    if mass_kg.is_none() {
+        warnings.push("subject mass unknown: give [subject] mass_kg in the manifest or --mass; kinetics need it".into());
+    }
+    let name = manifest
+        .as_ref()
+        .and_then(|m| m.name.clone())
+        .unwrap_or_else(|| {
+            marker_path
+                .file_stem()
+                .map(|s| s.to_string_lossy().to_string())
+                .unwrap_or_default()
+        });
+    let cycle = manifest.as_ref().map(|m| m.cycle).unwrap_or_default();
+    if let (Some(a), Some(b)) = (cycle.start_s, cycle.end_s)
+        && b <= a
+    {
+        return Err(Error::format(
+            &mpath,
+            "key cycle.end_s",
+            format!("end {b} s is not after start {a} s"),
+        ));
+    }
+    Ok(Trial {
+        name,
+        source: source.path().to_path_buf(),
+        subject: Subject {
+            mass_kg,
+            height_m,
+            source: mass_src.into(),
+        },
+        markers,
+        static_markers,
+        plates,
+        forces_path: force_path.filter(|p| *p != marker_path),
+        file_events: content.events,
+        lab: lab_axes,
+        protocol: manifest.as_ref().and_then(|m| m.markers.protocol.clone()),
+        cycle,
+        warnings,
+    })
+}

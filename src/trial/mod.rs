@@ -1,0 +1,282 @@
+//! Trials: what was recorded (markers, ground reactions, events, subject), read from
+//! TRC, MOT/STO, C3D or gaitlab CSV files and mapped into the ISB laboratory frame
+//! (X anterior, Y up, Z right; metres, newtons).
+
+pub mod c3d;
+pub mod csvfmt;
+pub mod lab;
+pub mod manifest;
+pub mod mot;
+pub mod points;
+pub mod trc;
+
+use crate::math::Vec3;
+use serde::Serialize;
+use std::path::PathBuf;
+
+pub use lab::{Axis, LabAxes};
+pub use manifest::{TrialSource, load_trial};
+
+/// Left or right side of the body.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Side {
+    Right,
+    Left,
+}
+
+impl Side {
+    /// "right" / "left".
+    pub fn name(self) -> &'static str {
+        match self {
+            Side::Right => "right",
+            Side::Left => "left",
+        }
+    }
+    /// "r" / "l", as used in column names.
+    pub fn letter(self) -> &'static str {
+        match self {
+            Side::Right => "r",
+            Side::Left => "l",
+        }
+    }
+    /// +1 for right, −1 for left (the clinical sign factor).
+    pub fn sign(self) -> f64 {
+        match self {
+            Side::Right => 1.0,
+            Side::Left => -1.0,
+        }
+    }
+    /// The other side.
+    pub fn other(self) -> Side {
+        match self {
+            Side::Right => Side::Left,
+            Side::Left => Side::Right,
+        }
+    }
+}
+
+/// Length unit of a marker file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LengthUnit {
+    Mm,
+    Cm,
+    M,
+}
+
+impl LengthUnit {
+    /// Parse "mm", "cm", "m" (case-insensitive, surrounding spaces ignored).
+    pub fn parse(s: &str) -> Option<LengthUnit> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "mm" | "millimeters" | "millimetres" => Some(LengthUnit::Mm),
+            "cm" => Some(LengthUnit::Cm),
+            "m" | "meters" | "metres" => Some(LengthUnit::M),
+            _ => None,
+        }
+    }
+    /// Factor that converts this unit to metres.
+    pub fn to_m(self) -> f64 {
+        match self {
+            LengthUnit::Mm => 1e-3,
+            LengthUnit::Cm => 1e-2,
+            LengthUnit::M => 1.0,
+        }
+    }
+    /// Short name.
+    pub fn name(self) -> &'static str {
+        match self {
+            LengthUnit::Mm => "mm",
+            LengthUnit::Cm => "cm",
+            LengthUnit::M => "m",
+        }
+    }
+}
+
+/// One marker (or virtual point) trajectory: metres, NaN where the marker is missing.
+#[derive(Debug, Clone)]
+pub struct MarkerTrack {
+    pub name: String,
+    pub positions: Vec<Vec3>,
+}
+
+impl MarkerTrack {
+    /// Number of frames where the marker is present.
+    pub fn valid_frames(&self) -> usize {
+        self.positions
+            .iter()
+            .filter(|p| crate::math::is_finite3(p))
+            .count()
+    }
+}
+
+/// All point trajectories of one recording, already in metres and in the ISB lab frame
+/// once the trial is loaded.
+#[derive(Debug, Clone)]
+pub struct MarkerData {
+    /// File the data came from.
+    pub path: PathBuf,
+    /// Sampling rate (Hz).
+    pub rate_hz: f64,
+    /// Number of frames.
+    pub frames: usize,
+    /// Capture frame number of row 0 (1 unless the file says otherwise).
+    pub first_frame: u32,
+    /// Units found in the file (the data here are always metres).
+    pub source_units: LengthUnit,
+    /// Physical markers.
+    pub markers: Vec<MarkerTrack>,
+    /// Derived points stored in the file (joint centres, segment axes, CoM, ...): kept, not used as markers.
+    pub virtual_points: Vec<MarkerTrack>,
+    /// Labels of vendor model outputs (angles, forces, moments, powers): recognised and left out.
+    pub model_outputs: Vec<String>,
+}
+
+impl MarkerData {
+    /// Index of a physical marker by exact name.
+    pub fn index(&self, name: &str) -> Option<usize> {
+        self.markers.iter().position(|m| m.name == name)
+    }
+    /// Physical marker by exact name.
+    pub fn get(&self, name: &str) -> Option<&MarkerTrack> {
+        self.markers.iter().find(|m| m.name == name)
+    }
+    /// Duration from the first to the last frame (s).
+    pub fn duration_s(&self) -> f64 {
+        if self.frames == 0 {
+            0.0
+        } else {
+            (self.frames - 1) as f64 / self.rate_hz
+        }
+    }
+    /// Time of frame `k` in seconds from the first frame.
+    pub fn time(&self, k: usize) -> f64 {
+        k as f64 / self.rate_hz
+    }
+}
+
+/// A source of ground reactions: a force plate, or one foot's reaction already combined
+/// over plates (OpenSim .mot). Stored as the wrench about a point on the walking surface,
+/// so that filtering is linear and COP / free moment are derived afterwards.
+#[derive(Debug, Clone)]
+pub struct ForcePlate {
+    /// "FP1", "ground_r", ...
+    pub name: String,
+    /// Sampling rate (Hz).
+    pub rate_hz: f64,
+    /// Time of sample 0, in seconds from the first marker frame.
+    pub start_time_s: f64,
+    /// Foot named by the file itself (MOT `_r_`/`_l_` columns), if any.
+    pub foot: Option<Side>,
+    /// Plate outline (m, lab frame), when known.
+    pub corners: Option<[Vec3; 4]>,
+    /// Point about which `moment` is expressed: on the walking surface (m, lab frame).
+    pub origin: Vec3,
+    /// Ground reaction force acting on the subject (N, lab frame).
+    pub force: Vec<Vec3>,
+    /// Moment of the ground reaction about `origin` (N·m, lab frame).
+    pub moment: Vec<Vec3>,
+    /// Plate type (C3D TYPE 1–4) or 0 for pre-reduced data.
+    pub plate_type: u8,
+    /// What was corrected or assumed while reading this plate.
+    pub notes: Vec<String>,
+}
+
+impl ForcePlate {
+    /// Number of samples.
+    pub fn samples(&self) -> usize {
+        self.force.len()
+    }
+    /// Time of sample `k` (s from the first marker frame).
+    pub fn time(&self, k: usize) -> f64 {
+        self.start_time_s + k as f64 / self.rate_hz
+    }
+}
+
+/// Kind of gait event.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EventKind {
+    HeelStrike,
+    ToeOff,
+}
+
+impl EventKind {
+    /// "heel_strike" / "toe_off".
+    pub fn name(self) -> &'static str {
+        match self {
+            EventKind::HeelStrike => "heel_strike",
+            EventKind::ToeOff => "toe_off",
+        }
+    }
+}
+
+/// Where an event came from.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EventSource {
+    /// Threshold crossing of the vertical force on a plate.
+    Force,
+    /// Stored in the file (C3D EVENT group).
+    File,
+    /// Estimated from marker kinematics (Zeni et al. 2008).
+    Kinematic,
+}
+
+/// A gait event.
+#[derive(Debug, Clone, Serialize)]
+pub struct Event {
+    pub foot: Side,
+    pub kind: EventKind,
+    /// Seconds from the first marker frame.
+    pub time_s: f64,
+    pub source: EventSource,
+    /// Label as stored in the file (for file events).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub label: Option<String>,
+}
+
+/// Subject data.
+#[derive(Debug, Clone, Serialize)]
+pub struct Subject {
+    /// Body mass (kg); None when neither the manifest nor the file gives it.
+    pub mass_kg: Option<f64>,
+    /// Standing height (m).
+    pub height_m: Option<f64>,
+    /// Where the values came from.
+    pub source: String,
+}
+
+/// The analysed cycle as requested in the manifest.
+#[derive(Debug, Clone, Copy, Default, Serialize, serde::Deserialize, PartialEq)]
+pub struct CycleRequest {
+    pub start_s: Option<f64>,
+    pub end_s: Option<f64>,
+}
+
+/// A loaded trial: everything `check` and `run` need, in SI units and the ISB lab frame.
+#[derive(Debug, Clone)]
+pub struct Trial {
+    /// Trial name (manifest `name`, or the file stem).
+    pub name: String,
+    /// Manifest or data file this trial was opened from.
+    pub source: PathBuf,
+    pub subject: Subject,
+    pub markers: MarkerData,
+    /// Static (calibration) trial, if any.
+    pub static_markers: Option<MarkerData>,
+    /// Ground-reaction sources; empty when the trial has no force data.
+    pub plates: Vec<ForcePlate>,
+    /// Path of the force file, when separate from the marker file.
+    pub forces_path: Option<PathBuf>,
+    /// Events stored in the files.
+    pub file_events: Vec<Event>,
+    /// The lab axes and how they were found.
+    pub lab: LabAxes,
+    /// Marker protocol named by the manifest.
+    pub protocol: Option<String>,
+    /// Cycle requested by the manifest.
+    pub cycle: CycleRequest,
+    /// Things noticed while reading.
+    pub warnings: Vec<String>,
+}
