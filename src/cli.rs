@@ -25,12 +25,12 @@ pub struct TrialArgs {
     /// Height (m), overriding the manifest or file.
     #[arg(long = "height")]
     pub height_m: Option<f64>,
-    /// Marker low-pass cut-off (Hz).
-    #[arg(long = "marker-cutoff", default_value_t = 4.0)]
-    pub marker_cutoff_hz: f64,
-    /// Force low-pass cut-off (Hz).
-    #[arg(long = "force-cutoff", default_value_t = 10.0)]
-    pub force_cutoff_hz: f64,
+    /// Marker low-pass cut-off in Hz, or "none" (default 4, or the manifest's [settings]).
+    #[arg(long = "marker-cutoff", value_parser = crate::signal::cutoff_serde::parse)]
+    pub marker_cutoff_hz: Option<Option<f64>>,
+    /// Force low-pass cut-off in Hz, or "none" (default 10, or the manifest's [settings]).
+    #[arg(long = "force-cutoff", value_parser = crate::signal::cutoff_serde::parse)]
+    pub force_cutoff_hz: Option<Option<f64>>,
 }
 
 /// Subcommands.
@@ -51,11 +51,19 @@ pub fn resolve_trial(arg: &str) -> crate::error::Result<TrialSource> {
     TrialSource::resolve(&PathBuf::from(arg))
 }
 
-fn signal_settings(a: &TrialArgs) -> SignalSettings {
+/// Signal settings: command line, else the manifest's [settings], else the defaults.
+pub fn signal_settings(a: &TrialArgs, trial: &crate::trial::Trial) -> SignalSettings {
+    let d = SignalSettings::default();
     SignalSettings {
-        marker_cutoff_hz: a.marker_cutoff_hz,
-        force_cutoff_hz: a.force_cutoff_hz,
-        ..Default::default()
+        marker_cutoff_hz: a
+            .marker_cutoff_hz
+            .or(trial.settings.marker_cutoff_hz)
+            .unwrap_or(d.marker_cutoff_hz),
+        force_cutoff_hz: a
+            .force_cutoff_hz
+            .or(trial.settings.force_cutoff_hz)
+            .unwrap_or(d.force_cutoff_hz),
+        ..d
     }
 }
 
@@ -77,7 +85,7 @@ pub fn main() -> i32 {
     match cli.command {
         Some(Command::Check { trial, json }) => {
             let result =
-                load(&trial).and_then(|t| crate::check::check(&t, &signal_settings(&trial)));
+                load(&trial).and_then(|t| crate::check::check(&t, &signal_settings(&trial, &t)));
             match result {
                 Ok(rep) => {
                     if json {

@@ -12,7 +12,12 @@
 
 pub mod check;
 pub mod cli;
+pub mod data;
 pub mod error;
+pub mod kinematics;
 pub mod math;
+pub mod model;
+pub mod multibody;
+pub mod protocol;
 pub mod signal;
 pub mod trial;

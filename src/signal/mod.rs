@@ -19,10 +19,12 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct SignalSettings {
-    /// Marker low-pass cut-off (Hz). Default 4.
-    pub marker_cutoff_hz: f64,
-    /// Force low-pass cut-off (Hz). Default 10.
-    pub force_cutoff_hz: f64,
+    /// Marker low-pass cut-off (Hz); None = no filtering. Default 4.
+    #[serde(with = "cutoff_serde")]
+    pub marker_cutoff_hz: Option<f64>,
+    /// Force low-pass cut-off (Hz); None = no filtering. Default 10.
+    #[serde(with = "cutoff_serde")]
+    pub force_cutoff_hz: Option<f64>,
     /// Cut-off convention of the two-pass filter. Default MATLAB (as the thesis).
     pub cutoff_convention: CutoffConvention,
     /// Odd-reflection padding at each end (s). Default 1.
@@ -36,8 +38,8 @@ pub struct SignalSettings {
 impl Default for SignalSettings {
     fn default() -> Self {
         SignalSettings {
-            marker_cutoff_hz: 4.0,
-            force_cutoff_hz: 10.0,
+            marker_cutoff_hz: Some(4.0),
+            force_cutoff_hz: Some(10.0),
             cutoff_convention: CutoffConvention::Matlab,
             pad_s: 1.0,
             max_gap_s: 0.1,
@@ -46,19 +48,66 @@ impl Default for SignalSettings {
     }
 }
 
+/// (De)serialise an optional cut-off as a number or "none".
+pub mod cutoff_serde {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    /// Write a number, or "none".
+    pub fn serialize<S: Serializer>(v: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
+        match v {
+            Some(x) => s.serialize_f64(*x),
+            None => s.serialize_str("none"),
+        }
+    }
+
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Raw {
+        Num(f64),
+        Text(String),
+    }
+
+    /// Read a number, or "none" / "off".
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+        match Raw::deserialize(d)? {
+            Raw::Num(x) => Ok(Some(x)),
+            Raw::Text(t) if t.eq_ignore_ascii_case("none") || t.eq_ignore_ascii_case("off") => {
+                Ok(None)
+            }
+            Raw::Text(t) => Err(serde::de::Error::custom(format!(
+                "expected a cut-off in Hz or \"none\", found '{t}'"
+            ))),
+        }
+    }
+
+    /// Parse a command-line value: a number or "none".
+    pub fn parse(s: &str) -> Result<Option<f64>, String> {
+        if s.eq_ignore_ascii_case("none") || s.eq_ignore_ascii_case("off") {
+            return Ok(None);
+        }
+        s.parse::<f64>()
+            .map(Some)
+            .map_err(|_| format!("'{s}' is not a cut-off in Hz or \"none\""))
+    }
+}
+
 impl SignalSettings {
     /// Check ranges (the Nyquist limit is checked against each file's rate when filtering).
     pub fn validate(&self) -> Result<()> {
-        if !(self.marker_cutoff_hz > 0.0) {
+        if let Some(c) = self.marker_cutoff_hz
+            && !(c > 0.0)
+        {
             return Err(Error::setting(
                 "marker_cutoff_hz",
-                format!("{} Hz must be > 0", self.marker_cutoff_hz),
+                format!("{c} Hz must be > 0"),
             ));
         }
-        if !(self.force_cutoff_hz > 0.0) {
+        if let Some(c) = self.force_cutoff_hz
+            && !(c > 0.0)
+        {
             return Err(Error::setting(
                 "force_cutoff_hz",
-                format!("{} Hz must be > 0", self.force_cutoff_hz),
+                format!("{c} Hz must be > 0"),
             ));
         }
         if !(self.pad_s >= 0.0) {
@@ -158,15 +207,20 @@ pub fn prepare_markers(
     s: &SignalSettings,
     warnings: &mut Vec<String>,
 ) -> Result<Vec<PreparedMarker>> {
-    let lp = LowPass {
-        cutoff_hz: s.marker_cutoff_hz,
-        convention: s.cutoff_convention,
-        pad_s: s.pad_s,
+    let lp = match s.marker_cutoff_hz {
+        Some(cutoff_hz) => {
+            // Nyquist check up front, with the file named.
+            butterworth::design(cutoff_hz, data.rate_hz, s.cutoff_convention).map_err(|e| {
+                Error::setting("marker_cutoff_hz", format!("{e} ({})", data.path.display()))
+            })?;
+            Some(LowPass {
+                cutoff_hz,
+                convention: s.cutoff_convention,
+                pad_s: s.pad_s,
+            })
+        }
+        None => None,
     };
-    // Nyquist check up front, with the file named.
-    butterworth::design(s.marker_cutoff_hz, data.rate_hz, s.cutoff_convention).map_err(|e| {
-        Error::setting("marker_cutoff_hz", format!("{e} ({})", data.path.display()))
-    })?;
     let max_gap = (s.max_gap_s * data.rate_hz).round() as usize;
     let mut out = Vec::with_capacity(data.markers.len());
     for m in &data.markers {
@@ -177,7 +231,7 @@ pub fn prepare_markers(
 
 fn prepare_track(
     m: &MarkerTrack,
-    lp: &LowPass,
+    lp: &Option<LowPass>,
     rate: f64,
     max_gap: usize,
     warnings: &mut Vec<String>,
@@ -196,6 +250,10 @@ fn prepare_track(
         while k < n && is_finite3(&filled[k]) {
             k += 1;
         }
+        let Some(lp) = lp else {
+            filtered[a..k].copy_from_slice(&filled[a..k]);
+            continue;
+        };
         if k - a < butterworth::MIN_SAMPLES {
             warnings.push(format!(
                 "{}: {} frames from frame {} are too few to filter; left out",
@@ -233,15 +291,27 @@ pub fn prepare(
     let rate = trial.markers.rate_hz;
     let frames = trial.markers.frames;
     // Forces: filter F and M (about the surface point) at the plate rate.
-    let lpf = LowPass {
-        cutoff_hz: s.force_cutoff_hz,
+    let lpf = s.force_cutoff_hz.map(|cutoff_hz| LowPass {
+        cutoff_hz,
         convention: s.cutoff_convention,
         pad_s: s.pad_s,
-    };
+    });
     let mut plates = Vec::new();
     let mut filtered = Vec::new();
     for p in &trial.plates {
-        butterworth::design(s.force_cutoff_hz, p.rate_hz, s.cutoff_convention)
+        let Some(lpf) = &lpf else {
+            filtered.push((p.force.clone(), p.moment.clone()));
+            plates.push(PreparedPlate {
+                name: p.name.clone(),
+                rate_hz: p.rate_hz,
+                start_time_s: p.start_time_s,
+                force: p.force.clone(),
+                moment: p.moment.clone(),
+                origin: p.origin,
+            });
+            continue;
+        };
+        butterworth::design(lpf.cutoff_hz, p.rate_hz, s.cutoff_convention)
             .map_err(|e| Error::setting("force_cutoff_hz", format!("{e} (plate {})", p.name)))?;
         let mut fv = vec![Vec3::zeros(); p.samples()];
         let mut mv = vec![Vec3::zeros(); p.samples()];

@@ -21,6 +21,23 @@ pub struct Manifest {
     pub lab: Option<LabSpec>,
     #[serde(default)]
     pub cycle: CycleRequest,
+    /// Default analysis settings for this trial (command line and TUI override them).
+    #[serde(default)]
+    pub settings: ManifestSettings,
+}
+
+/// `[settings]`: per-trial defaults for the filter cut-offs (a number in Hz or "none").
+#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ManifestSettings {
+    #[serde(default, deserialize_with = "some_cutoff")]
+    pub marker_cutoff_hz: Option<Option<f64>>,
+    #[serde(default, deserialize_with = "some_cutoff")]
+    pub force_cutoff_hz: Option<Option<f64>>,
+}
+
+fn some_cutoff<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Option<f64>>, D::Error> {
+    crate::signal::cutoff_serde::deserialize(d).map(Some)
 }
 
 /// `[subject]`.
@@ -460,6 +477,7 @@ pub fn load_trial(source: &TrialSource, opts: &LoadOptions) -> Result<Trial> {
                 .unwrap_or_default()
         });
     let cycle = manifest.as_ref().map(|m| m.cycle).unwrap_or_default();
+    let settings = manifest.as_ref().map(|m| m.settings).unwrap_or_default();
     if let (Some(a), Some(b)) = (cycle.start_s, cycle.end_s)
         && b <= a
     {
@@ -485,6 +503,7 @@ pub fn load_trial(source: &TrialSource, opts: &LoadOptions) -> Result<Trial> {
         lab: lab_axes,
         protocol: manifest.as_ref().and_then(|m| m.markers.protocol.clone()),
         cycle,
+        settings,
         warnings,
     })
 }

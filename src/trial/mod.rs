@@ -277,6 +277,8 @@ pub struct Trial {
     pub protocol: Option<String>,
     /// Cycle requested by the manifest.
     pub cycle: CycleRequest,
+    /// Filter defaults from the manifest's `[settings]`.
+    pub settings: manifest::ManifestSettings,
     /// Things noticed while reading.
     pub warnings: Vec<String>,
 }

@@ -1,0 +1,495 @@
+//! Kinematic consistency (thesis §4.3): scale the model from the measured segments, place
+//! joint centres and markers in the body frames, build driver histories (base pose and
+//! relative Cardan angles), spline them, and solve positions, velocities and accelerations
+//! frame by frame so that every constraint holds.
+
+use crate::check::SegmentScale;
+use crate::error::{Error, Result};
+use crate::math::{Mat3, Vec3, is_finite3};
+use crate::model::{DriverTargets, ModelTables, ScaledModel};
+use crate::multibody::drivers::cardan_zxy;
+use crate::multibody::solve::{FrameSolution, SolveSettings, solve_frame};
+use crate::multibody::{Constant, TimeFunction};
+use crate::protocol::Measured;
+use crate::signal::spline::CubicSpline;
+use serde::Serialize;
+use std::sync::Arc;
+
+/// Reference stature of the 50th-percentile model (m), used when nothing else scales a segment.
+pub const REFERENCE_HEIGHT_M: f64 = 1.75;
+
+/// A marker placed on a body of the model.
+#[derive(Debug, Clone)]
+pub struct ModelMarker {
+    pub name: String,
+    pub body: usize,
+    /// Body-frame coordinates (m).
+    pub local: Vec3,
+}
+
+/// The model calibrated to a subject and a protocol.
+#[derive(Debug, Clone)]
+pub struct Calibrated {
+    pub model: ScaledModel,
+    pub scales: Vec<SegmentScale>,
+    /// Per segment: orientation per frame (locked segments follow their parent).
+    pub frames: Vec<Vec<Mat3>>,
+    /// Per segment: CoM per frame when measurable.
+    pub com: Vec<Option<Vec<Vec3>>>,
+    pub markers: Vec<ModelMarker>,
+    pub locked: Vec<bool>,
+}
+
+fn nan_mat() -> Mat3 {
+    Mat3::from_element(f64::NAN)
+}
+
+fn mean_finite(v: impl Iterator<Item = Vec3>) -> Option<Vec3> {
+    let (s, n) = v
+        .filter(is_finite3)
+        .fold((Vec3::zeros(), 0usize), |(s, n), p| (s + p, n + 1));
+    (n > 0).then(|| s / n as f64)
+}
+
+/// Segment lengths (mean over frames) from a measurement, per segment with a `length` entry.
+pub fn measured_lengths(
+    m: &Measured,
+    protocol: &crate::protocol::Protocol,
+    tables: &ModelTables,
+    frames: &[usize],
+) -> Vec<Option<(f64, f64)>> {
+    tables
+        .segments
+        .iter()
+        .map(|s| {
+            let spec = protocol.file.segments.get(&s.key)?;
+            let [a, b] = spec.length.as_ref()?;
+            let (pa, pb) = (m.point(a)?, m.point(b)?);
+            let d: Vec<f64> = frames
+                .iter()
+                .map(|&k| (pa[k] - pb[k]).norm())
+                .filter(|d| d.is_finite())
+                .collect();
+            if d.is_empty() {
+                return None;
+            }
+            let mean = d.iter().sum::<f64>() / d.len() as f64;
+            Some((mean, spec.reference_length_m.unwrap_or(s.length_m)))
+        })
+        .collect()
+}
+
+/// Scale the model and place joint centres and markers from the measurement.
+///
+/// `lengths`: per segment (measured mean length, reference length), from the static trial
+/// when there is one, else from the dynamic trial.
+pub fn calibrate(
+    tables: Arc<ModelTables>,
+    m: &Measured,
+    lengths: &[Option<(f64, f64)>],
+    length_source: &str,
+    mass_kg: f64,
+    height_m: Option<f64>,
+    protocol: &crate::protocol::Protocol,
+) -> Result<Calibrated> {
+    let n = tables.segments.len();
+    let frames = m.frames;
+    let measured_factors: Vec<f64> = lengths.iter().flatten().map(|(l, r)| l / r).collect();
+    let fallback = if !measured_factors.is_empty() {
+        measured_factors.iter().sum::<f64>() / measured_factors.len() as f64
+    } else {
+        height_m.map_or(1.0, |h| h / REFERENCE_HEIGHT_M)
+    };
+    let mut factors = vec![fallback; n];
+    let mut scales = Vec::new();
+    for (k, s) in tables.segments.iter().enumerate() {
+        match lengths[k] {
+            Some((l, r)) => {
+                factors[k] = l / r;
+                scales.push(SegmentScale {
+                    segment: s.key.clone(),
+                    length_m: l,
+                    reference_m: r,
+                    factor: l / r,
+                    source: length_source.to_string(),
+                });
+            }
+            None => scales.push(SegmentScale {
+                segment: s.key.clone(),
+                length_m: s.length_m * fallback,
+                reference_m: s.length_m,
+                factor: fallback,
+                source: "mean factor of the measured segments".into(),
+            }),
+        }
+    }
+    let mut model = ScaledModel::scaled(tables.clone(), &factors, mass_kg);
+    // Effective frames: locked segments follow their parent.
+    let mut eff: Vec<Vec<Mat3>> = vec![vec![nan_mat(); frames]; n];
+    let mut locked = vec![false; n];
+    let base = tables.base;
+    eff[base] = m.segment_frames[base].clone().ok_or_else(|| {
+        Error::Trial(
+            "the pelvis frame cannot be built from the markers (protocol segment 'pelvis')".into(),
+        )
+    })?;
+    for &ji in &tables.tree_order {
+        let j = &tables.joints[ji];
+        match &m.segment_frames[j.distal] {
+            Some(f) => eff[j.distal] = f.clone(),
+            None => {
+                locked[j.distal] = true;
+                eff[j.distal] = eff[j.proximal].clone();
+            }
+        }
+    }
+    // CoM tracks from the CoM-origin joint centres.
+    let mut com: Vec<Option<Vec<Vec3>>> = vec![None; n];
+    for (k, s) in tables.segments.iter().enumerate() {
+        if locked[k] {
+            continue;
+        }
+        let origins: Option<Vec<&Vec<Vec3>>> = s
+            .com_origin
+            .iter()
+            .map(|&j| m.joint_centres[j].as_ref())
+            .collect();
+        let Some(origins) = origins else { continue };
+        let offset = (s.com_standing - tables.com_origin_standing(k)) * factors[k];
+        com[k] = Some(
+            (0..frames)
+                .map(|t| {
+                    let o = origins.iter().map(|v| v[t]).sum::<Vec3>() / origins.len() as f64;
+                    o + eff[k][t] * offset
+                })
+                .collect(),
+        );
+    }
+    if com[base].is_none() {
+        return Err(Error::Trial(
+            "the pelvis CoM cannot be located: both hip joint centres are needed".into(),
+        ));
+    }
+    // Joint centres in body frames: measured means where possible.
+    for (ji, j) in tables.joints.iter().enumerate() {
+        let Some(p) = &m.joint_centres[ji] else {
+            continue;
+        };
+        for (side, body) in [(0, j.proximal), (1, j.distal)] {
+            let Some(r) = &com[body] else { continue };
+            if let Some(local) =
+                mean_finite((0..frames).map(|t| eff[body][t].transpose() * (p[t] - r[t])))
+            {
+                if side == 0 {
+                    model.joint_centres[ji].0 = local;
+                } else {
+                    model.joint_centres[ji].1 = local;
+                }
+            }
+        }
+    }
+    // Markers in body frames.
+    let mut markers = Vec::new();
+    for (name, body) in &protocol.file.markers {
+        let b = tables.segment(body).expect("checked at load");
+        let (Some(track), Some(r)) = (m.point(name), &com[b]) else {
+            continue;
+        };
+        if locked[b] {
+            continue;
+        }
+        if let Some(local) =
+            mean_finite((0..frames).map(|t| eff[b][t].transpose() * (track[t] - r[t])))
+        {
+            markers.push(ModelMarker {
+                name: name.clone(),
+                body: b,
+                local,
+            });
+        }
+    }
+    Ok(Calibrated {
+        model,
+        scales,
+        frames: eff,
+        com,
+        markers,
+        locked,
+    })
+}
+
+/// Driver histories sampled at the trial's frames (NaN where not measurable).
+#[derive(Debug, Clone)]
+pub struct Histories {
+    pub rate_hz: f64,
+    pub base_position: [Vec<f64>; 3],
+    pub base_rotation: [Vec<f64>; 3],
+    /// Per joint, per driven axis.
+    pub joints: Vec<Vec<Vec<f64>>>,
+}
+
+fn unwrap(v: &mut [f64]) {
+    let mut prev: Option<f64> = None;
+    for x in v.iter_mut() {
+        if !x.is_finite() {
+            continue;
+        }
+        if let Some(p) = prev {
+            while *x - p > std::f64::consts::PI {
+                *x -= 2.0 * std::f64::consts::PI;
+            }
+            while *x - p < -std::f64::consts::PI {
+                *x += 2.0 * std::f64::consts::PI;
+            }
+        }
+        prev = Some(*x);
+    }
+}
+
+/// Base pose and relative Cardan angles from the calibrated frames.
+pub fn histories(c: &Calibrated, rate_hz: f64) -> Histories {
+    let t = &c.model.tables;
+    let frames = c.frames[0].len();
+    let base = t.base;
+    let r = c.com[base].as_ref().expect("checked in calibrate");
+    let mut bp = [vec![0.0; frames], vec![0.0; frames], vec![0.0; frames]];
+    let mut br = [vec![0.0; frames], vec![0.0; frames], vec![0.0; frames]];
+    for k in 0..frames {
+        let a = cardan_zxy(&c.frames[base][k]);
+        for d in 0..3 {
+            bp[d][k] = r[k][d];
+            br[d][k] = a[d];
+        }
+    }
+    br.iter_mut().for_each(|v| unwrap(v));
+    let joints = t
+        .joints
+        .iter()
+        .map(|j| {
+            let mut per_axis: Vec<Vec<f64>> = j
+                .driven_axes
+                .iter()
+                .map(|&ax| {
+                    (0..frames)
+                        .map(|k| {
+                            cardan_zxy(
+                                &(c.frames[j.proximal][k].transpose() * c.frames[j.distal][k]),
+                            )[ax]
+                        })
+                        .collect()
+                })
+                .collect();
+            per_axis.iter_mut().for_each(|v| unwrap(v));
+            per_axis
+        })
+        .collect();
+    Histories {
+        rate_hz,
+        base_position: bp,
+        base_rotation: br,
+        joints,
+    }
+}
+
+fn spline_of(v: &[f64], rate: f64, what: &str) -> Result<Arc<dyn TimeFunction>> {
+    let (x, y): (Vec<f64>, Vec<f64>) = v
+        .iter()
+        .enumerate()
+        .filter(|(_, y)| y.is_finite())
+        .map(|(k, y)| (k as f64 / rate, *y))
+        .unzip();
+    if x.is_empty() {
+        return Err(Error::Trial(format!("{what}: no frame with data")));
+    }
+    if y.iter().all(|&a| a == y[0]) {
+        return Ok(Arc::new(Constant(y[0])));
+    }
+    Ok(Arc::new(
+        CubicSpline::new(&x, &y).map_err(|e| Error::Trial(format!("{what}: {e}")))?,
+    ))
+}
+
+/// Splines of the histories (through the frames that have data).
+pub fn targets(h: &Histories, tables: &ModelTables) -> Result<DriverTargets> {
+    let r = h.rate_hz;
+    let bp = [
+        spline_of(&h.base_position[0], r, "pelvis x")?,
+        spline_of(&h.base_position[1], r, "pelvis y")?,
+        spline_of(&h.base_position[2], r, "pelvis z")?,
+    ];
+    let br = [
+        spline_of(&h.base_rotation[0], r, "pelvis tilt")?,
+        spline_of(&h.base_rotation[1], r, "pelvis list")?,
+        spline_of(&h.base_rotation[2], r, "pelvis rotation")?,
+    ];
+    let joints = tables
+        .joints
+        .iter()
+        .zip(&h.joints)
+        .map(|(j, axes)| {
+            axes.iter()
+                .enumerate()
+                .map(|(a, v)| spline_of(v, r, &format!("{} {}", j.key, j.dof_names[a])))
+                .collect::<Result<Vec<_>>>()
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok(DriverTargets {
+        base_position: bp,
+        base_rotation: br,
+        joints,
+    })
+}
+
+/// Per-frame quality of the consistent kinematics.
+#[derive(Debug, Clone, Serialize)]
+pub struct FrameQuality {
+    pub frame: usize,
+    pub time_s: f64,
+    pub iterations: usize,
+    pub phi_max: f64,
+    pub velocity_residual: f64,
+    pub acceleration_residual: f64,
+    pub rank: Option<usize>,
+    pub condition: Option<f64>,
+    /// RMS distance between measured and model markers (m).
+    pub marker_rms_m: Option<f64>,
+}
+
+/// The consistent motion over the analysed frames.
+#[derive(Debug, Clone)]
+pub struct Motion {
+    pub calibrated: Calibrated,
+    /// Trial frame indices analysed.
+    pub frames: Vec<usize>,
+    pub times: Vec<f64>,
+    pub cycle_pct: Vec<f64>,
+    pub solutions: Vec<FrameSolution>,
+    pub quality: Vec<FrameQuality>,
+    /// Names of the 41 driven coordinates.
+    pub dof_names: Vec<String>,
+    /// Clinical coordinates per frame: base translations (m), angles (deg).
+    pub coordinates: Vec<Vec<f64>>,
+}
+
+impl Motion {
+    /// Largest constraint violation over the analysed frames.
+    pub fn max_constraint_violation(&self) -> f64 {
+        self.quality.iter().map(|q| q.phi_max).fold(0.0, f64::max)
+    }
+    /// RMS marker error over all analysed frames (m).
+    pub fn rms_marker_error_m(&self) -> Option<f64> {
+        let v: Vec<f64> = self.quality.iter().filter_map(|q| q.marker_rms_m).collect();
+        (!v.is_empty()).then(|| (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt())
+    }
+}
+
+/// Clinical coordinates of a consistent configuration: pelvis CoM (m), pelvis angles and
+/// joint angles (deg) with the signs of data/model/joints.csv.
+pub fn clinical_coordinates(model: &ScaledModel, q: &crate::multibody::Config) -> Vec<f64> {
+    let t = &model.tables;
+    let mut out = Vec::with_capacity(41);
+    let pb = &q.poses[t.base];
+    out.extend(pb.r.iter().copied());
+    let a = cardan_zxy(&pb.a);
+    out.extend(a.iter().map(|x| x.to_degrees()));
+    for j in &t.joints {
+        let th = cardan_zxy(&(q.poses[j.proximal].a.transpose() * q.poses[j.distal].a));
+        for (ax, sign) in j.driven_axes.iter().zip(&j.dof_signs) {
+            out.push(sign * th[*ax].to_degrees());
+        }
+    }
+    out
+}
+
+/// Solve the consistent kinematics at the trial frames `frames` (ascending).
+pub fn consistent(
+    c: Calibrated,
+    targets: &DriverTargets,
+    frames: &[usize],
+    rate_hz: f64,
+    cycle: (f64, f64),
+    measured_markers: &dyn Fn(&str, usize) -> Option<Vec3>,
+    settings: &SolveSettings,
+    progress: &mut dyn FnMut(usize, usize) -> bool,
+) -> Result<Motion> {
+    let model = &c.model;
+    let sys = model.system(targets);
+    let t = &model.tables;
+    let mut solutions: Vec<FrameSolution> = Vec::with_capacity(frames.len());
+    let mut quality = Vec::with_capacity(frames.len());
+    for (n, &k) in frames.iter().enumerate() {
+        if !progress(n, frames.len()) {
+            return Err(Error::Cancelled);
+        }
+        let time = k as f64 / rate_hz;
+        let q0 = match solutions.last() {
+            Some(prev) => prev.q.clone(),
+            None => {
+                let r = Vec3::new(
+                    targets.base_position[0].eval3(time).0,
+                    targets.base_position[1].eval3(time).0,
+                    targets.base_position[2].eval3(time).0,
+                );
+                let a = crate::multibody::drivers::rotation_zxy(&Vec3::new(
+                    targets.base_rotation[0].eval3(time).0,
+                    targets.base_rotation[1].eval3(time).0,
+                    targets.base_rotation[2].eval3(time).0,
+                ));
+                let angles: Vec<Vec3> = t
+                    .joints
+                    .iter()
+                    .enumerate()
+                    .map(|(ji, j)| {
+                        let mut th = Vec3::zeros();
+                        for (a, &ax) in j.driven_axes.iter().enumerate() {
+                            th[ax] = targets.joints[ji][a].eval3(time).0;
+                        }
+                        th
+                    })
+                    .collect();
+                model.forward_kinematics(&r, &a, &angles)
+            }
+        };
+        let sol = solve_frame(&sys, &q0, time, settings)
+            .map_err(|e| Error::Numerical(format!("frame {} ({time:.3} s): {e}", k + 1)))?;
+        let mut sq = 0.0;
+        let mut cnt = 0usize;
+        for mk in &c.markers {
+            if let Some(meas) = measured_markers(&mk.name, k) {
+                sq += (sol.q.poses[mk.body].point(&mk.local) - meas).norm_squared();
+                cnt += 1;
+            }
+        }
+        quality.push(FrameQuality {
+            frame: k,
+            time_s: time,
+            iterations: sol.iterations,
+            phi_max: sol.phi_max,
+            velocity_residual: sol.velocity_residual,
+            acceleration_residual: sol.acceleration_residual,
+            rank: sol.rank,
+            condition: sol.condition,
+            marker_rms_m: (cnt > 0).then(|| (sq / cnt as f64).sqrt()),
+        });
+        solutions.push(sol);
+    }
+    let times: Vec<f64> = frames.iter().map(|&k| k as f64 / rate_hz).collect();
+    let cycle_pct = times
+        .iter()
+        .map(|&x| 100.0 * (x - cycle.0) / (cycle.1 - cycle.0))
+        .collect();
+    let coordinates = solutions
+        .iter()
+        .map(|s| clinical_coordinates(model, &s.q))
+        .collect();
+    Ok(Motion {
+        dof_names: t.dof_names(),
+        calibrated: c,
+        frames: frames.to_vec(),
+        times,
+        cycle_pct,
+        solutions,
+        quality,
+        coordinates,
+    })
+}

@@ -1,0 +1,60 @@
+//! Technical clusters (CAST): a landmark recorded only in the static trial is expressed
+//! relative to three or more markers on the same segment, then rebuilt frame by frame in
+//! the dynamic trial by a least-squares rigid fit (SVD / Kabsch) that tolerates a missing
+//! cluster marker when four or more are used.
+
+use crate::math::{Mat3, Vec3, is_finite3};
+use std::collections::BTreeMap;
+
+/// One calibrated cluster landmark.
+#[derive(Debug, Clone)]
+pub struct ClusterLandmark {
+    /// Cluster marker positions in the static trial (mean over its frames; NaN if missing there).
+    pub reference: Vec<Vec3>,
+    /// Landmark position in the static trial.
+    pub landmark: Vec3,
+}
+
+/// Calibrated cluster landmarks by name.
+pub type StaticCalibration = BTreeMap<String, ClusterLandmark>;
+
+/// Least-squares rigid transform (R, t) with R a_i + t ≈ b_i (Kabsch; proper rotation).
+pub fn kabsch(a: &[Vec3], b: &[Vec3]) -> Option<(Mat3, Vec3)> {
+    let n = a.len();
+    if n < 3 || b.len() != n {
+        return None;
+    }
+    let ca = a.iter().sum::<Vec3>() / n as f64;
+    let cb = b.iter().sum::<Vec3>() / n as f64;
+    let mut h = Mat3::zeros();
+    for (p, q) in a.iter().zip(b) {
+        h += (p - ca) * (q - cb).transpose();
+    }
+    let svd = h.svd(true, true);
+    let (u, vt) = (svd.u?, svd.v_t?);
+    // Degenerate (collinear) clusters have a tiny second singular value.
+    let s = svd.singular_values;
+    if s[1] < 1e-12 * s[0].max(1e-300) {
+        return None;
+    }
+    let v = vt.transpose();
+    let d = (v * u.transpose()).determinant().signum();
+    let r = v * Mat3::from_diagonal(&Vec3::new(1.0, 1.0, d)) * u.transpose();
+    Some((r, cb - r * ca))
+}
+
+impl ClusterLandmark {
+    /// Rebuild the landmark from the cluster markers of one dynamic frame (NaN = missing);
+    /// None when fewer than three usable markers remain.
+    pub fn reconstruct(&self, dynamic: &[Vec3]) -> Option<Vec3> {
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for (r, d) in self.reference.iter().zip(dynamic) {
+            if is_finite3(r) && is_finite3(d) {
+                a.push(*r);
+                b.push(*d);
+            }
+        }
+        let (rot, t) = kabsch(&a, &b)?;
+        Some(rot * self.landmark + t)
+    }
+}

@@ -1,0 +1,527 @@
+//! Marker protocols (data/protocols/*.toml): how each landmark is obtained from markers,
+//! how each segment frame is built (ISB-like recipes), which joint centre is which
+//! landmark, and which segments have no markers and are locked to their parent.
+//! [`measure`] applies a protocol to filtered marker data.
+
+pub mod cluster;
+pub mod recipes;
+
+use crate::error::{Error, Result};
+use crate::math::{Mat3, Vec3, nan3};
+use crate::model::ModelTables;
+use serde::Deserialize;
+use std::collections::{BTreeMap, HashMap, HashSet};
+use std::path::{Path, PathBuf};
+
+/// A protocol file as written.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProtocolFile {
+    pub name: String,
+    pub description: Option<String>,
+    /// Canonical marker name → other names it may have in a file.
+    #[serde(default)]
+    pub aliases: BTreeMap<String, Vec<String>>,
+    #[serde(default)]
+    pub landmarks: BTreeMap<String, LandmarkSpec>,
+    pub segments: BTreeMap<String, SegmentSpec>,
+    /// Joint key → landmark giving its centre.
+    #[serde(default)]
+    pub joints: BTreeMap<String, String>,
+    /// Marker → body it moves with (for the marker error of the consistent model).
+    #[serde(default)]
+    pub markers: BTreeMap<String, String>,
+    /// Foot markers used to assign plates to feet.
+    pub feet: Option<FeetSpec>,
+}
+
+/// `[feet]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FeetSpec {
+    pub right: Vec<String>,
+    pub left: Vec<String>,
+}
+
+/// One landmark recipe (exactly one of the kinds).
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct LandmarkSpec {
+    /// Mean of two or more points.
+    pub midpoint: Option<Vec<String>>,
+    /// Another name for one marker.
+    pub marker: Option<String>,
+    /// Predictive hip joint centre: "harrington" or "bell".
+    pub hip: Option<String>,
+    pub side: Option<String>,
+    /// [right ASIS, left ASIS].
+    pub asis: Option<[String; 2]>,
+    /// [right PSIS, left PSIS] or [sacrum].
+    pub psis: Option<Vec<String>>,
+    /// Glenohumeral centre below this acromioclavicular marker.
+    pub glenohumeral: Option<String>,
+    /// Two points whose distance scales the GH offset.
+    pub width: Option<[String; 2]>,
+    /// Segment whose frame an offset is expressed in.
+    pub segment: Option<String>,
+    /// GH offset ratio k (GH = AC − k·width·η).
+    pub ratio: Option<f64>,
+    /// Offset (m) in `segment`'s frame from `from`.
+    pub offset: Option<[f64; 3]>,
+    pub from: Option<String>,
+    /// Technical cluster (≥ 3 markers on one segment) carrying a landmark calibrated on the static trial.
+    pub cluster: Option<Vec<String>>,
+    /// The landmark's definition in the static trial (a marker or landmark name there).
+    #[serde(rename = "static")]
+    pub static_def: Option<String>,
+}
+
+/// One segment's entry.
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct SegmentSpec {
+    pub frame: Option<FrameSpec>,
+    /// No markers: zero motion relative to the parent.
+    #[serde(default)]
+    pub locked: bool,
+    /// Two landmarks whose mean distance is the segment's measured length.
+    pub length: Option<[String; 2]>,
+    /// That distance on the reference (50th-percentile) model; default Table 3.1's length.
+    pub reference_length_m: Option<f64>,
+}
+
+/// A frame recipe (exactly one construction).
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct FrameSpec {
+    /// [proximal, distal]: η = unit(proximal − distal).
+    pub long_y: Option<[String; 2]>,
+    /// [back, front]: ξ = unit(front − back).
+    pub long_x: Option<[String; 2]>,
+    /// [a, b]: ζ hint = b − a, pointing to the subject's right.
+    pub right: Option<[String; 2]>,
+    /// Use ζ of another segment as the hint.
+    pub right_axis_of: Option<String>,
+    pub pelvis: Option<PelvisFrameSpec>,
+    pub thorax: Option<ThoraxFrameSpec>,
+}
+
+/// Pelvis frame: ζ from the ASIS, ξ toward the ASIS midpoint from the PSIS (or sacrum).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PelvisFrameSpec {
+    pub asis: [String; 2],
+    pub psis: Vec<String>,
+}
+
+/// Thorax frame: η = mid(top) − mid(bottom), ζ = (top[0] − top[1]) × η.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ThoraxFrameSpec {
+    /// [anterior, posterior] at the top (e.g. IJ, C7).
+    pub top: [String; 2],
+    /// [anterior, posterior] at the bottom (e.g. belly button / PX, T12 / T8).
+    pub bottom: [String; 2],
+}
+
+/// A loaded and checked protocol.
+#[derive(Debug, Clone)]
+pub struct Protocol {
+    pub file: ProtocolFile,
+    pub path: PathBuf,
+    /// Evaluation order of landmarks and frames.
+    order: Vec<Node>,
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+enum Node {
+    Landmark(String),
+    Frame(String),
+}
+
+impl Protocol {
+    /// Load a protocol by name (data/protocols/NAME.toml) or path.
+    pub fn load(name_or_path: &str, tables: &ModelTables) -> Result<Protocol> {
+        let (path, text) = if name_or_path.ends_with(".toml") || name_or_path.contains('/') {
+            let p = PathBuf::from(name_or_path);
+            let t = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
+            (p, t)
+        } else {
+            crate::data::read(&format!("protocols/{name_or_path}.toml")).map_err(|_| {
+                Error::Trial(format!(
+                    "unknown marker protocol '{name_or_path}' (shipped: {}; or give a path to a .toml)",
+                    crate::data::protocol_names().join(", ")
+                ))
+            })?
+        };
+        Protocol::parse(&path, &text, tables)
+    }
+
+    /// Parse and check protocol text.
+    pub fn parse(path: &Path, text: &str, tables: &ModelTables) -> Result<Protocol> {
+        let file: ProtocolFile = toml::from_str(text).map_err(|e| {
+            let at = e.span().map(|s| {
+                let before = &text[..s.start.min(text.len())];
+                format!("line {}", before.matches('\n').count() + 1)
+            });
+            Error::format(
+                path,
+                at.unwrap_or_default(),
+                e.message().trim().replace('\n', " "),
+            )
+        })?;
+        let err = |key: String, msg: String| Error::format(path, format!("key {key}"), msg);
+        for seg in file.segments.keys() {
+            if tables.segment(seg).is_none() {
+                return Err(err(
+                    format!("segments.{seg}"),
+                    format!(
+                        "'{seg}' is not a model segment ({})",
+                        tables
+                            .segments
+                            .iter()
+                            .map(|s| s.key.as_str())
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ),
+                ));
+            }
+        }
+        for j in file.joints.keys() {
+            if tables.joint(j).is_none() {
+                return Err(err(
+                    format!("joints.{j}"),
+                    format!("'{j}' is not a model joint"),
+                ));
+            }
+        }
+        for (m, b) in &file.markers {
+            if tables.segment(b).is_none() {
+                return Err(err(
+                    format!("markers.{m}"),
+                    format!("'{b}' is not a model segment"),
+                ));
+            }
+        }
+        for (name, l) in &file.landmarks {
+            recipes::check_landmark(name, l).map_err(|m| err(format!("landmarks.{name}"), m))?;
+        }
+        for (seg, s) in &file.segments {
+            if let Some(f) = &s.frame {
+                recipes::check_frame(f).map_err(|m| err(format!("segments.{seg}.frame"), m))?;
+            } else if !s.locked {
+                return Err(err(
+                    format!("segments.{seg}"),
+                    "needs a frame recipe or locked = true".into(),
+                ));
+            }
+        }
+        let order = topological_order(&file).map_err(|m| err("landmarks".into(), m))?;
+        Ok(Protocol {
+            file,
+            path: path.to_path_buf(),
+            order,
+        })
+    }
+
+    /// Marker names the protocol reads (canonical names), in a stable order.
+    pub fn required_markers(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        let mut seen = HashSet::new();
+        for n in &self.order {
+            let deps = match n {
+                Node::Landmark(l) => recipes::landmark_deps(&self.file.landmarks[l]),
+                Node::Frame(s) => self.file.segments[s]
+                    .frame
+                    .as_ref()
+                    .map(recipes::frame_deps)
+                    .unwrap_or_default(),
+            };
+            for d in deps.points {
+                if !self.file.landmarks.contains_key(&d) && seen.insert(d.clone()) {
+                    out.push(d);
+                }
+            }
+        }
+        for m in self.file.markers.keys() {
+            if seen.insert(m.clone()) {
+                out.push(m.clone());
+            }
+        }
+        out
+    }
+}
+
+fn topological_order(file: &ProtocolFile) -> std::result::Result<Vec<Node>, String> {
+    let mut deps: HashMap<Node, Vec<Node>> = HashMap::new();
+    for (name, l) in &file.landmarks {
+        let d = recipes::landmark_deps(l);
+        let mut v: Vec<Node> = d
+            .points
+            .iter()
+            .filter(|p| file.landmarks.contains_key(*p))
+            .map(|p| Node::Landmark(p.clone()))
+            .collect();
+        v.extend(d.segments.iter().map(|s| Node::Frame(s.clone())));
+        deps.insert(Node::Landmark(name.clone()), v);
+    }
+    for (seg, s) in &file.segments {
+        let mut v = Vec::new();
+        if let Some(f) = &s.frame {
+            let d = recipes::frame_deps(f);
+            v.extend(
+                d.points
+                    .iter()
+                    .filter(|p| file.landmarks.contains_key(*p))
+                    .map(|p| Node::Landmark(p.clone())),
+            );
+            v.extend(d.segments.iter().map(|s| Node::Frame(s.clone())));
+        }
+        deps.insert(Node::Frame(seg.clone()), v);
+    }
+    let mut order = Vec::new();
+    let mut state: HashMap<Node, u8> = HashMap::new();
+    fn visit(
+        n: &Node,
+        deps: &HashMap<Node, Vec<Node>>,
+        state: &mut HashMap<Node, u8>,
+        order: &mut Vec<Node>,
+    ) -> std::result::Result<(), String> {
+        match state.get(n) {
+            Some(2) => return Ok(()),
+            Some(1) => return Err(format!("{n:?} depends on itself")),
+            _ => {}
+        }
+        state.insert(n.clone(), 1);
+        for d in deps.get(n).into_iter().flatten() {
+            if !deps.contains_key(d) {
+                if let Node::Frame(s) = d {
+                    return Err(format!("{n:?} uses segment '{s}', which has no entry"));
+                }
+                continue;
+            }
+            visit(d, deps, state, order)?;
+        }
+        state.insert(n.clone(), 2);
+        order.push(n.clone());
+        Ok(())
+    }
+    let mut keys: Vec<&Node> = deps.keys().collect();
+    keys.sort_by_key(|n| format!("{n:?}"));
+    for n in keys {
+        visit(n, &deps, &mut state, &mut order)?;
+    }
+    Ok(order)
+}
+
+/// Landmarks, frames and joint centres measured from markers, per frame.
+#[derive(Debug, Clone)]
+pub struct Measured {
+    pub frames: usize,
+    /// Per landmark: positions (m), NaN where unavailable.
+    pub landmarks: BTreeMap<String, Vec<Vec3>>,
+    /// Per model segment: orientation per frame (NaN matrix where unavailable); None = locked.
+    pub segment_frames: Vec<Option<Vec<Mat3>>>,
+    /// Per model joint: measured centre per frame, when the protocol defines it.
+    pub joint_centres: Vec<Option<Vec<Vec3>>>,
+    /// Canonical marker name → name found in the trial.
+    pub resolved_markers: BTreeMap<String, String>,
+    /// Markers the protocol reads that the trial lacks.
+    pub missing_markers: Vec<String>,
+    /// Segments locked to their parent (by the protocol, or because their markers are missing).
+    pub locked: Vec<String>,
+    pub warnings: Vec<String>,
+}
+
+/// Look-up of marker tracks by the names of a recording.
+pub type Tracks<'a> = HashMap<&'a str, &'a [Vec3]>;
+
+impl Measured {
+    /// A landmark or marker track by name.
+    pub fn point(&self, name: &str) -> Option<&Vec<Vec3>> {
+        self.landmarks.get(name)
+    }
+}
+
+/// Calibration of cluster landmarks from a static trial (see [`cluster`]).
+pub type Calibration = cluster::StaticCalibration;
+
+/// Apply a protocol to marker tracks (already filtered, m, ISB frame).
+pub fn measure(
+    p: &Protocol,
+    tables: &ModelTables,
+    tracks: &Tracks,
+    frames: usize,
+    calibration: Option<&Calibration>,
+) -> Result<Measured> {
+    let file = &p.file;
+    let mut resolved = BTreeMap::new();
+    let mut missing = Vec::new();
+    let mut points: HashMap<String, Vec<Vec3>> = HashMap::new();
+    for m in p.required_markers() {
+        let candidates =
+            std::iter::once(m.clone()).chain(file.aliases.get(&m).cloned().unwrap_or_default());
+        match candidates
+            .into_iter()
+            .find(|c| tracks.contains_key(c.as_str()))
+        {
+            Some(found) => {
+                points.insert(m.clone(), tracks[found.as_str()].to_vec());
+                resolved.insert(m.clone(), found);
+            }
+            None => {
+                missing.push(m.clone());
+                points.insert(m.clone(), vec![nan3(); frames]);
+            }
+        }
+    }
+    let nseg = tables.segments.len();
+    let mut seg_frames: Vec<Option<Vec<Mat3>>> = vec![None; nseg];
+    let mut locked = Vec::new();
+    let mut warnings = Vec::new();
+    for node in &p.order {
+        match node {
+            Node::Landmark(name) => {
+                let v = recipes::eval_landmark(
+                    name,
+                    &file.landmarks[name],
+                    &points,
+                    &seg_frames,
+                    tables,
+                    frames,
+                    calibration,
+                    &mut warnings,
+                )?;
+                points.insert(name.clone(), v);
+            }
+            Node::Frame(seg) => {
+                let si = tables.segment(seg).expect("checked at load");
+                let spec = &file.segments[seg];
+                if spec.locked {
+                    locked.push(seg.clone());
+                    continue;
+                }
+                let f = recipes::eval_frame(
+                    spec.frame.as_ref().expect("checked"),
+                    &points,
+                    &seg_frames,
+                    tables,
+                    frames,
+                );
+                let any = f.iter().any(|m| m[(0, 0)].is_finite());
+                if any {
+                    seg_frames[si] = Some(f);
+                } else {
+                    locked.push(seg.clone());
+                    warnings.push(format!(
+                        "segment {seg}: its markers are missing; locked to its parent"
+                    ));
+                }
+            }
+        }
+    }
+    // Segments the protocol does not mention are locked too.
+    for s in &tables.segments {
+        if s.key != tables.segments[tables.base].key
+            && !file.segments.contains_key(&s.key)
+            && !locked.contains(&s.key)
+        {
+            locked.push(s.key.clone());
+        }
+    }
+    let joint_centres = tables
+        .joints
+        .iter()
+        .map(|j| {
+            file.joints
+                .get(&j.key)
+                .and_then(|l| points.get(l).cloned())
+                .filter(|v| v.iter().any(crate::math::is_finite3))
+        })
+        .collect();
+    let landmarks = points.into_iter().collect();
+    Ok(Measured {
+        frames,
+        landmarks,
+        segment_frames: seg_frames,
+        joint_centres,
+        resolved_markers: resolved,
+        missing_markers: missing,
+        locked,
+        warnings,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lbl44_loads_and_rebuilds_the_standing_frames() {
+        let tables = ModelTables::load().unwrap();
+        let p = Protocol::load("lbl44", &tables).unwrap();
+        assert_eq!(p.required_markers().len(), 44);
+        // Standing reference markers: every frame is the identity, every joint centre exact.
+        let owned: Vec<(String, Vec<Vec3>)> = tables
+            .markers
+            .iter()
+            .map(|m| (m.name.clone(), vec![m.standing; 2]))
+            .collect();
+        let tracks: Tracks = owned
+            .iter()
+            .map(|(n, v)| (n.as_str(), v.as_slice()))
+            .collect();
+        let m = measure(&p, &tables, &tracks, 2, None).unwrap();
+        assert!(
+            m.missing_markers.is_empty() && m.locked.is_empty(),
+            "{:?} {:?}",
+            m.missing_markers,
+            m.locked
+        );
+        for (k, f) in m.segment_frames.iter().enumerate() {
+            let f = f
+                .as_ref()
+                .unwrap_or_else(|| panic!("{} has no frame", tables.segments[k].key));
+            // markers.csv is rounded to 0.1 mm: frames agree to ~1e-5.
+            assert!(
+                (f[0] - Mat3::identity()).norm() < 1e-4,
+                "{}: {}",
+                tables.segments[k].key,
+                f[0]
+            );
+        }
+        for (j, c) in tables.joints.iter().zip(&m.joint_centres) {
+            let c = c.as_ref().unwrap();
+            assert!(
+                (c[0] - j.standing).norm() < 2e-4,
+                "{}: {} vs {}",
+                j.key,
+                c[0],
+                j.standing
+            );
+        }
+    }
+
+    #[test]
+    fn bad_protocols_are_refused_with_the_key() {
+        let tables = ModelTables::load().unwrap();
+        let e = Protocol::parse(
+            Path::new("p.toml"),
+            "name = \"x\"\n[segments.r_tigh]\nlocked = true\n",
+            &tables,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("segments.r_tigh"), "{e}");
+        let e = Protocol::parse(Path::new("p.toml"), "name = \"x\"\n[landmarks]\nA = { midpoint = [\"B\"] }\n[segments.pelvis]\nlocked = true\n", &tables).unwrap_err().to_string();
+        assert!(e.contains("landmarks.A"), "{e}");
+        let e = Protocol::parse(
+            Path::new("p.toml"),
+            "name = \"x\"\n[landmarks]\nA = { offset = [0,0,0], from = \"M\", segment = \"head\" }\n[segments.head]\nframe = { long_x = [\"A\", \"M\"], right = [\"M\", \"N\"] }\n",
+            &tables,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("depends on itself"), "{e}");
+    }
+}

@@ -1,0 +1,350 @@
+//! Landmark and frame recipes: checking, dependencies, and evaluation over all frames.
+
+use super::{Calibration, FrameSpec, LandmarkSpec};
+use crate::error::Result;
+use crate::math::{Mat3, Vec3, is_finite3, nan3, unit};
+use crate::model::ModelTables;
+use std::collections::HashMap;
+
+/// Names a recipe reads: points (markers or landmarks) and segment frames.
+#[derive(Debug, Default)]
+pub struct Deps {
+    pub points: Vec<String>,
+    pub segments: Vec<String>,
+}
+
+/// Check that exactly one landmark kind is given, with its fields.
+pub fn check_landmark(_name: &str, l: &LandmarkSpec) -> std::result::Result<(), String> {
+    let kinds = [
+        l.midpoint.is_some(),
+        l.marker.is_some(),
+        l.hip.is_some(),
+        l.glenohumeral.is_some(),
+        l.offset.is_some(),
+        l.cluster.is_some(),
+    ];
+    if kinds.iter().filter(|k| **k).count() != 1 {
+        return Err(
+            "give exactly one of midpoint, marker, hip, glenohumeral, offset, cluster".into(),
+        );
+    }
+    if let Some(m) = &l.midpoint
+        && m.len() < 2
+    {
+        return Err("midpoint needs at least two points".into());
+    }
+    if let Some(h) = &l.hip {
+        if h != "harrington" && h != "bell" {
+            return Err(format!("hip = '{h}': expected \"harrington\" or \"bell\""));
+        }
+        if l.asis.is_none() || l.psis.as_ref().is_none_or(|p| p.is_empty() || p.len() > 2) {
+            return Err(
+                "hip needs asis = [right, left] and psis = [right, left] or [sacrum]".into(),
+            );
+        }
+        match l.side.as_deref() {
+            Some("right") | Some("left") => {}
+            _ => return Err("hip needs side = \"right\" or \"left\"".into()),
+        }
+    }
+    if l.glenohumeral.is_some() && (l.width.is_none() || l.segment.is_none()) {
+        return Err("glenohumeral needs width = [a, b] and segment".into());
+    }
+    if l.offset.is_some() && (l.from.is_none() || l.segment.is_none()) {
+        return Err("offset needs from and segment".into());
+    }
+    if let Some(c) = &l.cluster {
+        if c.len() < 3 {
+            return Err("a cluster needs at least three markers".into());
+        }
+        if l.static_def.is_none() {
+            return Err(
+                "a cluster landmark needs static = \"<marker or landmark in the static trial>\""
+                    .into(),
+            );
+        }
+    }
+    Ok(())
+}
+
+/// Check that exactly one frame construction is given, with a ζ hint where needed.
+pub fn check_frame(f: &FrameSpec) -> std::result::Result<(), String> {
+    let kinds = [
+        f.long_y.is_some(),
+        f.long_x.is_some(),
+        f.pelvis.is_some(),
+        f.thorax.is_some(),
+    ];
+    if kinds.iter().filter(|k| **k).count() != 1 {
+        return Err("give exactly one of long_y, long_x, pelvis, thorax".into());
+    }
+    if (f.long_y.is_some() || f.long_x.is_some()) && f.right.is_none() && f.right_axis_of.is_none()
+    {
+        return Err("long_y / long_x need right = [a, b] or right_axis_of = \"segment\"".into());
+    }
+    Ok(())
+}
+
+/// What a landmark reads.
+pub fn landmark_deps(l: &LandmarkSpec) -> Deps {
+    let mut d = Deps::default();
+    let mut p = |s: &String| d.points.push(s.clone());
+    if let Some(m) = &l.midpoint {
+        m.iter().for_each(&mut p);
+    }
+    if let Some(m) = &l.marker {
+        p(m);
+    }
+    if l.hip.is_some() {
+        l.asis.iter().flatten().for_each(&mut p);
+        l.psis.iter().flatten().for_each(&mut p);
+    }
+    if let Some(g) = &l.glenohumeral {
+        p(g);
+        l.width.iter().flatten().for_each(&mut p);
+    }
+    if let Some(f) = &l.from {
+        p(f);
+    }
+    if let Some(c) = &l.cluster {
+        c.iter().for_each(&mut p);
+    }
+    if let Some(s) = &l.segment {
+        d.segments.push(s.clone());
+    }
+    d
+}
+
+/// What a frame reads.
+pub fn frame_deps(f: &FrameSpec) -> Deps {
+    let mut d = Deps::default();
+    for a in [&f.long_y, &f.long_x, &f.right].into_iter().flatten() {
+        d.points.extend(a.iter().cloned());
+    }
+    if let Some(pl) = &f.pelvis {
+        d.points.extend(pl.asis.iter().cloned());
+        d.points.extend(pl.psis.iter().cloned());
+    }
+    if let Some(t) = &f.thorax {
+        d.points.extend(t.top.iter().cloned());
+        d.points.extend(t.bottom.iter().cloned());
+    }
+    if let Some(s) = &f.right_axis_of {
+        d.segments.push(s.clone());
+    }
+    d
+}
+
+fn nan_mat() -> Mat3 {
+    Mat3::from_element(f64::NAN)
+}
+
+fn get<'a>(points: &'a HashMap<String, Vec<Vec3>>, name: &str) -> &'a [Vec3] {
+    points.get(name).map(Vec::as_slice).unwrap_or(&[])
+}
+
+fn at(track: &[Vec3], k: usize) -> Vec3 {
+    track.get(k).copied().unwrap_or_else(nan3)
+}
+
+/// Pelvis axes from ASIS (right, left) and PSIS/sacrum: ζ right, ξ anterior, η up.
+pub fn pelvis_axes(rasis: &Vec3, lasis: &Vec3, back: &Vec3) -> Option<Mat3> {
+    let z = unit(&(rasis - lasis))?;
+    let front = (rasis + lasis) * 0.5;
+    let d = front - back;
+    let x = unit(&(d - z * z.dot(&d)))?;
+    let y = z.cross(&x);
+    Some(Mat3::from_columns(&[x, y, z]))
+}
+
+/// Frame with η along `eta_dir` and ζ near `z_hint` (ISB long-axis construction).
+pub fn long_y(eta_dir: &Vec3, z_hint: &Vec3) -> Option<Mat3> {
+    let y = unit(eta_dir)?;
+    let x = unit(&y.cross(z_hint))?;
+    let z = x.cross(&y);
+    Some(Mat3::from_columns(&[x, y, z]))
+}
+
+/// Frame with ξ along `xi_dir` and ζ near `z_hint`.
+pub fn long_x(xi_dir: &Vec3, z_hint: &Vec3) -> Option<Mat3> {
+    let x = unit(xi_dir)?;
+    let y = unit(&z_hint.cross(&x))?;
+    let z = x.cross(&y);
+    Some(Mat3::from_columns(&[x, y, z]))
+}
+
+/// Hip joint centre (m) from the pelvis markers by a predictive regression.
+pub fn hip_centre(
+    method: &str,
+    right: bool,
+    rasis: &Vec3,
+    lasis: &Vec3,
+    back: &Vec3,
+) -> Option<Vec3> {
+    let a = pelvis_axes(rasis, lasis, back)?;
+    let mid = (rasis + lasis) * 0.5;
+    let pw = (rasis - lasis).norm() * 1e3;
+    let pd = (mid - back).norm() * 1e3;
+    let s = if right { 1.0 } else { -1.0 };
+    let local_mm = match method {
+        // Harrington et al. (2007), pelvic width and depth only.
+        "harrington" => Vec3::new(-0.24 * pd - 9.9, -0.30 * pw - 10.9, s * (0.33 * pw + 7.3)),
+        // Bell et al. (1990).
+        _ => Vec3::new(-0.19 * pw, -0.30 * pw, s * 0.36 * pw),
+    };
+    Some(mid + a * local_mm * 1e-3)
+}
+
+/// Evaluate one landmark over all frames.
+#[allow(clippy::too_many_arguments)]
+pub fn eval_landmark(
+    name: &str,
+    l: &LandmarkSpec,
+    points: &HashMap<String, Vec<Vec3>>,
+    frames_of: &[Option<Vec<Mat3>>],
+    tables: &ModelTables,
+    n: usize,
+    calibration: Option<&Calibration>,
+    warnings: &mut Vec<String>,
+) -> Result<Vec<Vec3>> {
+    let mut out = vec![nan3(); n];
+    if let Some(m) = &l.midpoint {
+        let tracks: Vec<&[Vec3]> = m.iter().map(|s| get(points, s)).collect();
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = tracks.iter().map(|t| at(t, k)).sum::<Vec3>() / tracks.len() as f64;
+        }
+    } else if let Some(m) = &l.marker {
+        let t = get(points, m);
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = at(t, k);
+        }
+    } else if let Some(method) = &l.hip {
+        let asis = l.asis.as_ref().expect("checked");
+        let psis = l.psis.as_ref().expect("checked");
+        let (ra, la) = (get(points, &asis[0]), get(points, &asis[1]));
+        let ps: Vec<&[Vec3]> = psis.iter().map(|s| get(points, s)).collect();
+        let right = l.side.as_deref() == Some("right");
+        for (k, o) in out.iter_mut().enumerate() {
+            let back = ps.iter().map(|t| at(t, k)).sum::<Vec3>() / ps.len() as f64;
+            if let Some(h) = hip_centre(method, right, &at(ra, k), &at(la, k), &back)
+                && is_finite3(&h)
+            {
+                *o = h;
+            }
+        }
+    } else if let Some(ac) = &l.glenohumeral {
+        let w = l.width.as_ref().expect("checked");
+        let seg = tables
+            .segment(l.segment.as_deref().expect("checked"))
+            .expect("checked at load");
+        let (act, w0, w1) = (get(points, ac), get(points, &w[0]), get(points, &w[1]));
+        let k_ratio = l.ratio.unwrap_or(0.17);
+        if let Some(f) = &frames_of[seg] {
+            for (k, o) in out.iter_mut().enumerate() {
+                let eta = f[k].column(1).into_owned();
+                *o = at(act, k) - eta * (k_ratio * (at(w0, k) - at(w1, k)).norm());
+            }
+        }
+    } else if let Some(off) = &l.offset {
+        let seg = tables
+            .segment(l.segment.as_deref().expect("checked"))
+            .expect("checked at load");
+        let from = get(points, l.from.as_deref().expect("checked"));
+        let v = Vec3::new(off[0], off[1], off[2]);
+        if let Some(f) = &frames_of[seg] {
+            for (k, o) in out.iter_mut().enumerate() {
+                *o = at(from, k) + f[k] * v;
+            }
+        }
+    } else if let Some(cl) = &l.cluster {
+        let tracks: Vec<&[Vec3]> = cl.iter().map(|s| get(points, s)).collect();
+        match calibration {
+            // Static trial itself: the landmark is its static definition.
+            None => {
+                let s = get(points, l.static_def.as_deref().expect("checked"));
+                for (k, o) in out.iter_mut().enumerate() {
+                    *o = at(s, k);
+                }
+            }
+            Some(cal) => match cal.get(name) {
+                Some(c) => {
+                    let mut dropped = 0;
+                    for (k, o) in out.iter_mut().enumerate() {
+                        let dyn_pts: Vec<Vec3> = tracks.iter().map(|t| at(t, k)).collect();
+                        match c.reconstruct(&dyn_pts) {
+                            Some(p) => *o = p,
+                            None => dropped += 1,
+                        }
+                    }
+                    if dropped > 0 {
+                        warnings.push(format!(
+                            "{name}: cluster too incomplete in {dropped} frame(s)"
+                        ));
+                    }
+                }
+                None => warnings.push(format!(
+                    "{name}: not calibrated (no static trial, or the static trial lacks it)"
+                )),
+            },
+        }
+    }
+    Ok(out)
+}
+
+/// Evaluate one segment frame over all frames (NaN where inputs are missing).
+pub fn eval_frame(
+    f: &FrameSpec,
+    points: &HashMap<String, Vec<Vec3>>,
+    frames_of: &[Option<Vec<Mat3>>],
+    tables: &ModelTables,
+    n: usize,
+) -> Vec<Mat3> {
+    let hint_of = |k: usize| -> Vec3 {
+        if let Some(r) = &f.right {
+            at(get(points, &r[1]), k) - at(get(points, &r[0]), k)
+        } else if let Some(s) = &f.right_axis_of {
+            match tables.segment(s).and_then(|i| frames_of[i].as_ref()) {
+                Some(fr) => fr[k].column(2).into_owned(),
+                None => nan3(),
+            }
+        } else {
+            nan3()
+        }
+    };
+    (0..n)
+        .map(|k| {
+            let m = if let Some([p, d]) = &f.long_y {
+                long_y(
+                    &(at(get(points, p), k) - at(get(points, d), k)),
+                    &hint_of(k),
+                )
+            } else if let Some([b, fr]) = &f.long_x {
+                long_x(
+                    &(at(get(points, fr), k) - at(get(points, b), k)),
+                    &hint_of(k),
+                )
+            } else if let Some(pl) = &f.pelvis {
+                let back = pl.psis.iter().map(|s| at(get(points, s), k)).sum::<Vec3>()
+                    / pl.psis.len() as f64;
+                pelvis_axes(
+                    &at(get(points, &pl.asis[0]), k),
+                    &at(get(points, &pl.asis[1]), k),
+                    &back,
+                )
+            } else if let Some(t) = &f.thorax {
+                let top = (at(get(points, &t.top[0]), k) + at(get(points, &t.top[1]), k)) * 0.5;
+                let bottom =
+                    (at(get(points, &t.bottom[0]), k) + at(get(points, &t.bottom[1]), k)) * 0.5;
+                let front_back = at(get(points, &t.top[0]), k) - at(get(points, &t.top[1]), k);
+                unit(&(top - bottom)).and_then(|y| {
+                    let z = unit(&front_back.cross(&y))?;
+                    Some(Mat3::from_columns(&[y.cross(&z), y, z]))
+                })
+            } else {
+                None
+            };
+            m.filter(|m| m.iter().all(|v| v.is_finite()))
+                .unwrap_or_else(nan_mat)
+        })
+        .collect()
+}
