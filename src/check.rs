@@ -90,10 +90,7 @@ pub struct CheckReport {
 pub fn report(trial: &Trial, prepared: &Prepared) -> CheckReport {
     let mut errors = Vec::new();
     if trial.markers.frames < crate::signal::butterworth::MIN_SAMPLES {
-        errors.push(format!(
-            "{} marker frames: too few to analyse",
-            trial.markers.frames
-        ));
+        errors.push(format!("{} marker frames: too few to analyse", trial.markers.frames));
     }
     if trial.markers.markers.is_empty() {
         errors.push("no markers".into());
@@ -111,12 +108,7 @@ pub fn report(trial: &Trial, prepared: &Prepared) -> CheckReport {
             rate_hz: p.rate_hz,
             samples: p.samples(),
             foot_in_file: p.foot.map(|f| f.name().to_string()),
-            contacts: prepared
-                .contacts
-                .iter()
-                .filter(|c| c.plate == i)
-                .cloned()
-                .collect(),
+            contacts: prepared.contacts.iter().filter(|c| c.plate == i).cloned().collect(),
             notes: p.notes.clone(),
         })
         .collect();
@@ -134,18 +126,8 @@ pub fn report(trial: &Trial, prepared: &Prepared) -> CheckReport {
         units: trial.markers.source_units.name().to_string(),
         lab: trial.lab.clone(),
         subject: trial.subject.clone(),
-        markers: trial
-            .markers
-            .markers
-            .iter()
-            .map(|m| m.name.clone())
-            .collect(),
-        virtual_points: trial
-            .markers
-            .virtual_points
-            .iter()
-            .map(|m| m.name.clone())
-            .collect(),
+        markers: trial.markers.markers.iter().map(|m| m.name.clone()).collect(),
+        virtual_points: trial.markers.virtual_points.iter().map(|m| m.name.clone()).collect(),
         model_outputs: trial.markers.model_outputs.clone(),
         gaps: prepared
             .markers
@@ -186,19 +168,9 @@ impl CheckReport {
                 format!("NOT ANALYSABLE: {}", self.errors.join("; "))
             }
         );
-        let mass = self
-            .subject
-            .mass_kg
-            .map_or("unknown".into(), |m| format!("{m} kg"));
-        let height = self
-            .subject
-            .height_m
-            .map_or("unknown".into(), |h| format!("{h} m"));
-        let _ = writeln!(
-            s,
-            "subject    mass {mass}, height {height} ({})",
-            self.subject.source
-        );
+        let mass = self.subject.mass_kg.map_or("unknown".into(), |m| format!("{m} kg"));
+        let height = self.subject.height_m.map_or("unknown".into(), |h| format!("{h} m"));
+        let _ = writeln!(s, "subject    mass {mass}, height {height} ({})", self.subject.source);
         let _ = writeln!(
             s,
             "markers    {} frames at {} Hz ({:.3} s, first frame {}), stored in {}",
@@ -244,13 +216,7 @@ impl CheckReport {
                 let _ = writeln!(
                     s,
                     "           {:<18} {:>5}  {:>4} fr {:>6.3} s {:>7}  {:>6}  {:>4}",
-                    name,
-                    g.count,
-                    g.longest_frames,
-                    g.longest_s,
-                    g.missing_frames,
-                    g.filled,
-                    g.unfilled
+                    name, g.count, g.longest_frames, g.longest_s, g.missing_frames, g.filled, g.unfilled
                 );
             }
         }
@@ -363,10 +329,7 @@ impl CheckReport {
                 );
             }
             if !p.segments.is_empty() {
-                let _ = writeln!(
-                    s,
-                    "           segment          length    reference  factor  from"
-                );
+                let _ = writeln!(s, "           segment          length    reference  factor  from");
                 for g in &p.segments {
                     let _ = writeln!(
                         s,

@@ -44,11 +44,39 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Run the analysis and write the results.
+    Run {
+        #[command(flatten)]
+        trial: TrialArgs,
+        /// Output folder (created if needed).
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Generate the synthetic demo trial (deterministic).
+    Demo(DemoArgs),
+}
+
+/// `gaitlab demo` arguments.
+#[derive(Debug, Clone, clap::Args)]
+pub struct DemoArgs {
+    /// Folder to write the trial into.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Gaussian marker noise (mm, per coordinate).
+    #[arg(long, default_value_t = 0.0)]
+    pub noise: f64,
+    /// Random seed for the noise.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
 }
 
 /// Resolve a trial argument ("demo" = the embedded demo trial).
 pub fn resolve_trial(arg: &str) -> crate::error::Result<TrialSource> {
-    TrialSource::resolve(&PathBuf::from(arg))
+    let p = PathBuf::from(arg);
+    if arg == "demo" && !p.exists() {
+        return TrialSource::resolve(&crate::data::demo_dir()?);
+    }
+    TrialSource::resolve(&p)
 }
 
 /// Signal settings: command line, else the manifest's [settings], else the defaults.
@@ -84,15 +112,11 @@ pub fn main() -> i32 {
     let cli = Cli::parse();
     match cli.command {
         Some(Command::Check { trial, json }) => {
-            let result =
-                load(&trial).and_then(|t| crate::check::check(&t, &signal_settings(&trial, &t)));
+            let result = load(&trial).and_then(|t| crate::check::check(&t, &signal_settings(&trial, &t)));
             match result {
                 Ok(rep) => {
                     if json {
-                        println!(
-                            "{}",
-                            serde_json::to_string_pretty(&rep).expect("report serialises")
-                        );
+                        println!("{}", serde_json::to_string_pretty(&rep).expect("report serialises"));
                     } else {
                         print!("{}", rep.to_text());
                     }
@@ -100,21 +124,86 @@ pub fn main() -> i32 {
                 }
                 Err(e) => {
                     if json {
-                        println!(
-                            "{}",
-                            serde_json::json!({"ok": false, "errors": [e.to_string()]})
-                        );
+                        println!("{}", serde_json::json!({"ok": false, "errors": [e.to_string()]}));
                     }
                     eprintln!("gaitlab: {e}");
                     2
                 }
             }
         }
+        Some(Command::Run { trial, out }) => match run_command(&trial, &out) {
+            Ok(()) => 0,
+            Err(e) => {
+                eprintln!("gaitlab: {e}");
+                2
+            }
+        },
+        Some(Command::Demo(a)) => {
+            if !(a.noise >= 0.0) {
+                eprintln!("gaitlab: --noise must be ≥ 0 mm");
+                return 2;
+            }
+            match crate::demo::write(
+                &a.out,
+                &crate::demo::DemoOptions {
+                    noise_mm: a.noise,
+                    seed: a.seed,
+                },
+            ) {
+                Ok(files) => {
+                    for f in files {
+                        println!("wrote {}", f.display());
+                    }
+                    0
+                }
+                Err(e) => {
+                    eprintln!("gaitlab: {e}");
+                    2
+                }
+            }
+        }
         None => {
-            eprintln!(
-                "gaitlab: no command (the TUI comes with a later issue); try `gaitlab check TRIAL`"
-            );
+            eprintln!("gaitlab: no command (the TUI comes with a later issue); try `gaitlab check TRIAL`");
             2
         }
     }
+}
+
+/// Pipeline settings from the command line and the trial's manifest.
+pub fn settings(a: &TrialArgs, trial: &crate::trial::Trial) -> crate::pipeline::Settings {
+    crate::pipeline::Settings {
+        signal: signal_settings(a, trial),
+        ..Default::default()
+    }
+}
+
+fn run_command(a: &TrialArgs, out: &std::path::Path) -> crate::error::Result<()> {
+    let trial = load(a)?;
+    let s = settings(a, &trial);
+    std::fs::create_dir_all(out).map_err(|e| crate::error::Error::io(out, e))?;
+    let cancel = std::sync::atomic::AtomicBool::new(false);
+    let (tx, rx) = std::sync::mpsc::channel();
+    let printer = std::thread::spawn(move || {
+        let mut last = None;
+        for p in rx {
+            let p: crate::pipeline::Progress = p;
+            if last != Some(p.stage) {
+                eprintln!("gaitlab: {} …", p.stage.name());
+                last = Some(p.stage);
+            }
+        }
+    });
+    let result = crate::pipeline::run(&trial, &s, Some(&tx), &cancel);
+    drop(tx);
+    let _ = printer.join();
+    let r = result?;
+    let mut files = crate::export::tables::write_kinematics(out, &r)?;
+    files.push(crate::export::tables::write_report(out, &trial, &r)?);
+    for f in files {
+        println!("wrote {}", f.display());
+    }
+    for w in &r.warnings {
+        eprintln!("warning: {w}");
+    }
+    Ok(())
 }

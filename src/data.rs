@@ -5,22 +5,37 @@
 use crate::error::{Error, Result};
 use std::path::PathBuf;
 
+macro_rules! embed {
+    ($($p:literal),* $(,)?) => { &[$(($p, include_str!(concat!("../data/", $p)))),*] };
+}
+
 /// (path relative to data/, content) of every embedded data file.
-const EMBEDDED: &[(&str, &str)] = &[
-    (
-        "model/segments.csv",
-        include_str!("../data/model/segments.csv"),
-    ),
-    ("model/joints.csv", include_str!("../data/model/joints.csv")),
-    (
-        "model/markers.csv",
-        include_str!("../data/model/markers.csv"),
-    ),
-    (
-        "protocols/lbl44.toml",
-        include_str!("../data/protocols/lbl44.toml"),
-    ),
+const EMBEDDED: &[(&str, &str)] = embed![
+    "model/segments.csv",
+    "model/joints.csv",
+    "model/markers.csv",
+    "protocols/lbl44.toml",
+    "demo/pattern.csv",
+    "demo/trial.toml",
+    "demo/demo.trc",
+    "demo/demo_grf.mot",
+    "demo/truth.csv",
 ];
+
+/// Folder holding the embedded demo trial, written on first use to the temporary folder
+/// (one per gaitlab version; files are rewritten only when missing or different).
+pub fn demo_dir() -> Result<PathBuf> {
+    let dir = std::env::temp_dir().join(format!("gaitlab-demo-{}", env!("CARGO_PKG_VERSION")));
+    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+    for name in ["trial.toml", "demo.trc", "demo_grf.mot", "truth.csv"] {
+        let (_, text) = read(&format!("demo/{name}"))?;
+        let p = dir.join(name);
+        if std::fs::read_to_string(&p).ok().as_deref() != Some(text.as_str()) {
+            crate::export::atomic_write(&p, text.as_bytes())?;
+        }
+    }
+    Ok(dir)
+}
 
 /// Text of a data file (e.g. "model/segments.csv"), with the path used in messages.
 pub fn read(rel: &str) -> Result<(PathBuf, String)> {
@@ -40,10 +55,7 @@ pub fn read(rel: &str) -> Result<(PathBuf, String)> {
 pub fn protocol_names() -> Vec<String> {
     EMBEDDED
         .iter()
-        .filter_map(|(n, _)| {
-            n.strip_prefix("protocols/")
-                .and_then(|s| s.strip_suffix(".toml"))
-        })
+        .filter_map(|(n, _)| n.strip_prefix("protocols/").and_then(|s| s.strip_suffix(".toml")))
         .map(str::to_string)
         .collect()
 }

@@ -129,9 +129,7 @@ pub fn calibrate(
     let mut locked = vec![false; n];
     let base = tables.base;
     eff[base] = m.segment_frames[base].clone().ok_or_else(|| {
-        Error::Trial(
-            "the pelvis frame cannot be built from the markers (protocol segment 'pelvis')".into(),
-        )
+        Error::Trial("the pelvis frame cannot be built from the markers (protocol segment 'pelvis')".into())
     })?;
     for &ji in &tables.tree_order {
         let j = &tables.joints[ji];
@@ -149,11 +147,7 @@ pub fn calibrate(
         if locked[k] {
             continue;
         }
-        let origins: Option<Vec<&Vec<Vec3>>> = s
-            .com_origin
-            .iter()
-            .map(|&j| m.joint_centres[j].as_ref())
-            .collect();
+        let origins: Option<Vec<&Vec<Vec3>>> = s.com_origin.iter().map(|&j| m.joint_centres[j].as_ref()).collect();
         let Some(origins) = origins else { continue };
         let offset = (s.com_standing - tables.com_origin_standing(k)) * factors[k];
         com[k] = Some(
@@ -177,9 +171,7 @@ pub fn calibrate(
         };
         for (side, body) in [(0, j.proximal), (1, j.distal)] {
             let Some(r) = &com[body] else { continue };
-            if let Some(local) =
-                mean_finite((0..frames).map(|t| eff[body][t].transpose() * (p[t] - r[t])))
-            {
+            if let Some(local) = mean_finite((0..frames).map(|t| eff[body][t].transpose() * (p[t] - r[t]))) {
                 if side == 0 {
                     model.joint_centres[ji].0 = local;
                 } else {
@@ -198,9 +190,7 @@ pub fn calibrate(
         if locked[b] {
             continue;
         }
-        if let Some(local) =
-            mean_finite((0..frames).map(|t| eff[b][t].transpose() * (track[t] - r[t])))
-        {
+        if let Some(local) = mean_finite((0..frames).map(|t| eff[b][t].transpose() * (track[t] - r[t]))) {
             markers.push(ModelMarker {
                 name: name.clone(),
                 body: b,
@@ -271,11 +261,7 @@ pub fn histories(c: &Calibrated, rate_hz: f64) -> Histories {
                 .iter()
                 .map(|&ax| {
                     (0..frames)
-                        .map(|k| {
-                            cardan_zxy(
-                                &(c.frames[j.proximal][k].transpose() * c.frames[j.distal][k]),
-                            )[ax]
-                        })
+                        .map(|k| cardan_zxy(&(c.frames[j.proximal][k].transpose() * c.frames[j.distal][k]))[ax])
                         .collect()
                 })
                 .collect();
@@ -401,17 +387,26 @@ pub fn clinical_coordinates(model: &ScaledModel, q: &crate::multibody::Config) -
     out
 }
 
-/// Solve the consistent kinematics at the trial frames `frames` (ascending).
+/// The frames to solve and their time base.
+#[derive(Debug, Clone)]
+pub struct Window {
+    /// Trial frame indices (ascending).
+    pub frames: Vec<usize>,
+    pub rate_hz: f64,
+    /// Analysed cycle (start, end) in s, for % of cycle.
+    pub cycle: (f64, f64),
+}
+
+/// Solve the consistent kinematics at the frames of `window`.
 pub fn consistent(
     c: Calibrated,
     targets: &DriverTargets,
-    frames: &[usize],
-    rate_hz: f64,
-    cycle: (f64, f64),
+    window: &Window,
     measured_markers: &dyn Fn(&str, usize) -> Option<Vec3>,
     settings: &SolveSettings,
     progress: &mut dyn FnMut(usize, usize) -> bool,
 ) -> Result<Motion> {
+    let (frames, rate_hz, cycle) = (window.frames.as_slice(), window.rate_hz, window.cycle);
     let model = &c.model;
     let sys = model.system(targets);
     let t = &model.tables;
@@ -478,10 +473,7 @@ pub fn consistent(
         .iter()
         .map(|&x| 100.0 * (x - cycle.0) / (cycle.1 - cycle.0))
         .collect();
-    let coordinates = solutions
-        .iter()
-        .map(|s| clinical_coordinates(model, &s.q))
-        .collect();
+    let coordinates = solutions.iter().map(|s| clinical_coordinates(model, &s.q)).collect();
     Ok(Motion {
         dof_names: t.dof_names(),
         calibrated: c,

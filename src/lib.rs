@@ -13,11 +13,15 @@
 pub mod check;
 pub mod cli;
 pub mod data;
+pub mod demo;
+pub mod dynamics;
 pub mod error;
+pub mod export;
 pub mod kinematics;
 pub mod math;
 pub mod model;
 pub mod multibody;
+pub mod pipeline;
 pub mod protocol;
 pub mod signal;
 pub mod trial;

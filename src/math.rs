@@ -30,11 +30,7 @@ pub fn mid(a: &Vec3, b: &Vec3) -> Vec3 {
 /// Unit vector along `v`, or None when `v` is (nearly) zero or not finite.
 pub fn unit(v: &Vec3) -> Option<Vec3> {
     let n = v.norm();
-    if n > 1e-12 && n.is_finite() {
-        Some(v / n)
-    } else {
-        None
-    }
+    if n > 1e-12 && n.is_finite() { Some(v / n) } else { None }
 }
 
 /// Median of finite values (None when there are none).

@@ -10,11 +10,7 @@ use gaitlab::trial::{TrialSource, load_trial};
 /// Ground reaction on the subject in the C3D lab (Z up, walking +X): force, COP (mm), free moment.
 fn reaction(k: usize) -> (Vec3, Vec3, f64) {
     let s = k as f64 * 0.01;
-    let f = Vec3::new(
-        60.0 + 20.0 * s.sin(),
-        -25.0 + 5.0 * s,
-        650.0 + 80.0 * (2.0 * s).cos(),
-    );
+    let f = Vec3::new(60.0 + 20.0 * s.sin(), -25.0 + 5.0 * s, 650.0 + 80.0 * (2.0 * s).cos());
     let c = Vec3::new(310.0 + 40.0 * s, 180.0 - 15.0 * s, 0.0);
     (f, c, 3.0 + 2.0 * s.cos())
 }
@@ -67,19 +63,10 @@ fn channels(ty: u8, k: usize, origin: Vec3, cal_inv: &[[f64; 6]; 6]) -> Vec<f32>
             ];
             let fx34 = (fp.x + ms.z / b) / 2.0;
             let fx12 = fp.x - fx34;
-            vec![
-                fx12,
-                fx34,
-                fp.y / 2.0,
-                fp.y / 2.0,
-                fz[0],
-                fz[1],
-                fz[2],
-                fz[3],
-            ]
-            .into_iter()
-            .map(|v| v as f32)
-            .collect()
+            vec![fx12, fx34, fp.y / 2.0, fp.y / 2.0, fz[0], fz[1], fz[2], fz[3]]
+                .into_iter()
+                .map(|v| v as f32)
+                .collect()
         }
         _ => {
             let mo = m_surf - fp.cross(&origin);
@@ -128,9 +115,7 @@ fn every_plate_type_reads_back_the_known_reaction() {
             }
         }
         // Pelvis and foot markers moving forward at 1 m/s, 1 m up (mm).
-        let names = [
-            "RASI", "LASI", "RPSI", "LPSI", "RHEE", "RTOE", "LHEE", "LTOE",
-        ];
+        let names = ["RASI", "LASI", "RPSI", "LPSI", "RHEE", "RTOE", "LHEE", "LTOE"];
         let offs = [
             (100.0, 120.0, 1000.0),
             (100.0, 280.0, 1000.0),
@@ -248,16 +233,9 @@ fn every_plate_type_reads_back_the_known_reaction() {
             let tz = free_moment(&f, &p.moment[k]);
             let ef = (f - to_isb(f_lab)).norm() / f_lab.norm();
             let ec = (c - to_isb(c_lab) * 1e-3).norm();
-            assert!(
-                ef < 1e-5,
-                "TYPE {ty} sample {k}: force {f:?} vs {:?}",
-                to_isb(f_lab)
-            );
+            assert!(ef < 1e-5, "TYPE {ty} sample {k}: force {f:?} vs {:?}", to_isb(f_lab));
             assert!(ec < 1e-5, "TYPE {ty} sample {k}: COP off by {ec} m");
-            assert!(
-                (tz - t).abs() < 1e-3,
-                "TYPE {ty} sample {k}: free moment {tz} vs {t}"
-            );
+            assert!((tz - t).abs() < 1e-3, "TYPE {ty} sample {k}: free moment {tz} vs {t}");
         }
         std::fs::remove_dir_all(&dir).ok();
     }

@@ -49,11 +49,7 @@ fn filtfilt_matches_scipy_to_1e9() {
         };
         let f = design(fc, fs, conv).unwrap();
         let y = filtfilt(&f, &x, pad).unwrap();
-        let err = y
-            .iter()
-            .zip(&expected)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f64::max);
+        let err = y.iter().zip(&expected).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
         assert!(err < 1e-9, "{case}: max |gaitlab − scipy| = {err:e}");
     }
 }

@@ -14,12 +14,9 @@ fn dir(name: &str) -> PathBuf {
 const TRC_OK: &str = "PathFileType\t4\t(X/Y/Z)\tw.trc\nDataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames\n100\t100\t3\t2\tmm\t100\t1\t3\nFrame#\tTime\tA\t\t\tB\t\t\n\t\tX1\tY1\tZ1\tX2\tY2\tZ2\n\n1\t0.00\t1\t2\t3\t4\t5\t6\n2\t0.01\t1\t2\t3\t4\t5\t6\n3\t0.02\t1\t2\t3\t4\t5\t6\n";
 
 fn open_err(path: &Path) -> String {
-    let r = std::panic::catch_unwind(|| {
-        TrialSource::resolve(path).and_then(|s| load_trial(&s, &LoadOptions::default()))
-    });
-    let e = r
-        .expect("reader panicked")
-        .expect_err("malformed input was accepted");
+    let r =
+        std::panic::catch_unwind(|| TrialSource::resolve(path).and_then(|s| load_trial(&s, &LoadOptions::default())));
+    let e = r.expect("reader panicked").expect_err("malformed input was accepted");
     let msg = e.to_string();
     assert!(!msg.contains('\n'), "error is not one line: {msg}");
     msg
@@ -62,14 +59,8 @@ fn wrong_column_count_names_the_line() {
 
 #[test]
 fn non_numeric_cell_names_line_column_and_marker() {
-    let e = trc_case(
-        "nan",
-        &TRC_OK.replace("3\t0.02\t1\t2\t3\t4", "3\t0.02\t1\t2\t3\tx4"),
-    );
-    assert!(
-        e.contains("line 9, column 6 (B X)") && e.contains("'x4'"),
-        "{e}"
-    );
+    let e = trc_case("nan", &TRC_OK.replace("3\t0.02\t1\t2\t3\t4", "3\t0.02\t1\t2\t3\tx4"));
+    assert!(e.contains("line 9, column 6 (B X)") && e.contains("'x4'"), "{e}");
 }
 
 #[test]
@@ -105,10 +96,7 @@ fn broken_c3d_header_and_parameter_block() {
     bad[512 + 3] = 99; // processor type
     std::fs::write(d.join("c.c3d"), &bad).unwrap();
     let e = open_err(&d.join("c.c3d"));
-    assert!(
-        e.contains("c.c3d") && e.contains("processor type 99"),
-        "{e}"
-    );
+    assert!(e.contains("c.c3d") && e.contains("processor type 99"), "{e}");
     // A parameter whose data type byte is invalid.
     let mut bad = good.clone();
     let pos = find(&bad, b"USED").unwrap();
@@ -140,9 +128,8 @@ fn broken_c3d_header_and_parameter_block() {
         }
         let p = d.join("f.c3d");
         std::fs::write(&p, &b).unwrap();
-        let r = std::panic::catch_unwind(|| {
-            TrialSource::resolve(&p).and_then(|s| load_trial(&s, &LoadOptions::default()))
-        });
+        let r =
+            std::panic::catch_unwind(|| TrialSource::resolve(&p).and_then(|s| load_trial(&s, &LoadOptions::default())));
         assert!(r.is_ok(), "panic on corrupted C3D (seed {seed})");
     }
 }
@@ -183,15 +170,9 @@ fn manifest_mass_and_missing_file() {
     );
     let m = manifest(&d, "[subject]\nmass_kg = 0\n[markers]\nfile = \"w.trc\"\n");
     assert!(open_err(&m).contains("key subject.mass_kg"));
-    let m = manifest(
-        &d,
-        "[subject]\nmass_kg = 70\n[markers]\nfile = \"nowhere.trc\"\n",
-    );
+    let m = manifest(&d, "[subject]\nmass_kg = 70\n[markers]\nfile = \"nowhere.trc\"\n");
     let e = open_err(&m);
-    assert!(
-        e.contains("key markers.file") && e.contains("nowhere.trc"),
-        "{e}"
-    );
+    assert!(e.contains("key markers.file") && e.contains("nowhere.trc"), "{e}");
     let m = manifest(
         &d,
         "[subject]\nmass_kg = 70\nheight = 1.8\n[markers]\nfile = \"w.trc\"\n",

@@ -105,13 +105,7 @@ fn random_config(rng: &mut Rng) -> Config {
     // Keep relative rotations away from the Cardan singularity (|θ2| < 90°).
     let poses = (0..3)
         .map(|_| {
-            let p = EulerParams(Vector4::new(
-                1.0,
-                0.3 * rng.f(),
-                0.3 * rng.f(),
-                0.3 * rng.f(),
-            ))
-            .normalized();
+            let p = EulerParams(Vector4::new(1.0, 0.3 * rng.f(), 0.3 * rng.f(), 0.3 * rng.f())).normalized();
             Pose::new(rng.v3(), p)
         })
         .collect();
@@ -176,8 +170,7 @@ fn gamma_matches_second_derivative_along_a_trajectory() {
             let err = (&ddphi - &predicted).amax() / predicted.amax().max(1.0);
             assert!(err < 1e-6, "{}: γ relative error {err:e}", c.label());
             // ν: dΦ/dt along the same trajectory = Φ_q v − ν.
-            let dphi =
-                (phi(c.as_ref(), &at(h), t0 + h) - phi(c.as_ref(), &at(-h), t0 - h)) / (2.0 * h);
+            let dphi = (phi(c.as_ref(), &at(h), t0 + h) - phi(c.as_ref(), &at(-h), t0 - h)) / (2.0 * h);
             let mut nu = DVector::zeros(n);
             c.nu(&q0, t0, nu.as_mut_slice());
             let err = (&dphi - (&j * &v - &nu)).amax() / dphi.amax().max(1.0);

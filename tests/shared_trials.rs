@@ -28,13 +28,7 @@ fn report_and_trial(path: &Path, mass: Option<f64>) -> (CheckReport, gaitlab::tr
 
 /// Events stored in the file, on the README's time base (s from the first frame).
 fn file_events(t: &gaitlab::trial::Trial, expected: &[(Side, EventKind, f64)]) {
-    assert_eq!(
-        t.file_events.len(),
-        expected.len(),
-        "{}: {:?}",
-        t.name,
-        t.file_events
-    );
+    assert_eq!(t.file_events.len(), expected.len(), "{}: {:?}", t.name, t.file_events);
     for (e, &(foot, kind, time)) in t.file_events.iter().zip(expected) {
         assert_eq!((e.foot, e.kind), (foot, kind), "{} event at {time}", t.name);
         close(e.time_s, time, 0.001, "file event time");
@@ -56,19 +50,8 @@ fn contacts(r: &CheckReport, expected: &[(usize, Side, f64, f64)]) {
             .contacts
             .iter()
             .find(|c| (c.start_s - a).abs() < 0.012)
-            .unwrap_or_else(|| {
-                panic!(
-                    "{}: no contact at {a} s on plate {}",
-                    r.trial, r.plates[pi].name
-                )
-            });
-        assert_eq!(
-            c.foot,
-            Some(foot),
-            "{} plate {} at {a} s",
-            r.trial,
-            r.plates[pi].name
-        );
+            .unwrap_or_else(|| panic!("{}: no contact at {a} s on plate {}", r.trial, r.plates[pi].name));
+        assert_eq!(c.foot, Some(foot), "{} plate {} at {a} s", r.trial, r.plates[pi].name);
         close(c.end_s, b, 0.012, &format!("{} contact end", r.trial));
     }
 }
@@ -157,20 +140,9 @@ fn c3d_opensim_walking2() {
             .all(|v| r.virtual_points.iter().any(|p| p == v))
     );
     assert!(r.plates.iter().all(|p| p.plate_type == 2));
-    contacts(
-        &r,
-        &[
-            (0, Side::Right, 2.675, 3.244),
-            (1, Side::Left, 2.251, 2.751),
-        ],
-    );
+    contacts(&r, &[(0, Side::Right, 2.675, 3.244), (1, Side::Left, 2.251, 2.751)]);
     assert!(r.plates[0].notes.iter().any(|n| n.contains("ORIGIN")));
-    assert!(
-        r.events.is_empty()
-            || r.events
-                .iter()
-                .all(|e| e.source == gaitlab::trial::EventSource::Force)
-    );
+    assert!(r.events.is_empty() || r.events.iter().all(|e| e.source == gaitlab::trial::EventSource::Force));
 }
 
 #[test]
@@ -180,10 +152,7 @@ fn c3d_vicon_cgm24() {
         &dir.join("c3d-vicon-cgm24-walking/pyCGM2_lower_limb_CGM24_Walking01.c3d"),
         None,
     );
-    assert_eq!(
-        (r.frames, r.marker_rate_hz, r.first_frame),
-        (493, 100.0, 63)
-    );
+    assert_eq!((r.frames, r.marker_rate_hz, r.first_frame), (493, 100.0, 63));
     assert_eq!(r.markers.len(), 28, "{:?}", r.markers);
     assert_eq!(r.model_outputs.len(), 71);
     assert_eq!(r.subject.mass_kg, Some(77.625));
@@ -218,10 +187,7 @@ fn c3d_vicon_cgm24() {
 #[test]
 fn c3d_vicon_pig_3fp() {
     let Some(dir) = shared_trials() else { return };
-    let (r, t) = report_and_trial(
-        &dir.join("c3d-vicon-pig-3fp/Vicon_analysis.c3d"),
-        Some(65.5),
-    );
+    let (r, t) = report_and_trial(&dir.join("c3d-vicon-pig-3fp/Vicon_analysis.c3d"), Some(65.5));
     assert_eq!(
         (r.frames, r.marker_rate_hz, r.markers.len(), r.plates.len()),
         (694, 120.0, 19, 3)
@@ -235,9 +201,7 @@ fn c3d_vicon_pig_3fp() {
         ],
     );
     assert!(
-        r.plates
-            .iter()
-            .all(|p| p.notes.iter().any(|n| n.contains("N·mm"))),
+        r.plates.iter().all(|p| p.notes.iter().any(|n| n.contains("N·mm"))),
         "moment-unit quirk not handled"
     );
     assert_eq!(t.file_events.len(), 17);
@@ -256,13 +220,7 @@ fn c3d_vicon_pig_fullbody() {
         (315, 100.0, 148, 35)
     );
     assert_eq!(r.subject.mass_kg, Some(47.5));
-    contacts(
-        &r,
-        &[
-            (0, Side::Right, 1.081, 1.675),
-            (1, Side::Left, 1.583, 2.190),
-        ],
-    );
+    contacts(&r, &[(0, Side::Right, 1.081, 1.675), (1, Side::Left, 1.583, 2.190)]);
     use EventKind::*;
     use Side::*;
     let mut expected: Vec<(Side, EventKind, f64)> = vec![
@@ -293,13 +251,7 @@ fn c3d_mac_walk1_type4() {
         (151, 60.0, 25, 2)
     );
     assert!(r.plates.iter().all(|p| p.plate_type == 4));
-    contacts(
-        &r,
-        &[
-            (0, Side::Left, 0.562, 1.283),
-            (1, Side::Right, 1.148, 1.880),
-        ],
-    );
+    contacts(&r, &[(0, Side::Left, 0.562, 1.283), (1, Side::Right, 1.148, 1.880)]);
     // Peak forces as README (CAL_MATRIX applied): 956 N and 1012 N within 1.5 %.
     close(r.plates[0].contacts[0].peak_n, 956.0, 15.0, "FP1 peak");
     close(r.plates[1].contacts[0].peak_n, 1012.0, 15.0, "FP2 peak");
@@ -332,17 +284,10 @@ fn c3d_cop_under_foot_and_vertical_impulse() {
             dir.join("c3d-vicon-cgm24-walking/pyCGM2_lower_limb_CGM24_Walking01.c3d"),
             77.625,
         ),
-        (
-            dir.join("c3d-vicon-pig-fullbody/PiG_Motion-FlatFoot-Full.c3d"),
-            47.5,
-        ),
+        (dir.join("c3d-vicon-pig-fullbody/PiG_Motion-FlatFoot-Full.c3d"), 47.5),
         (dir.join("c3d-mac-walk1/Walk1.c3d"), 0.0),
     ] {
-        let t = load_trial(
-            &TrialSource::resolve(&path).unwrap(),
-            &LoadOptions::default(),
-        )
-        .unwrap();
+        let t = load_trial(&TrialSource::resolve(&path).unwrap(), &LoadOptions::default()).unwrap();
         let p = gaitlab::signal::prepare(&t, &SignalSettings::default(), None).unwrap();
         for c in &p.contacts {
             assert!(
@@ -352,10 +297,7 @@ fn c3d_cop_under_foot_and_vertical_impulse() {
                 c.cop_to_foot_m
             );
             let plate = &t.plates[c.plate];
-            let (a, b) = (
-                (c.start_s * plate.rate_hz) as usize,
-                (c.end_s * plate.rate_hz) as usize,
-            );
+            let (a, b) = ((c.start_s * plate.rate_hz) as usize, (c.end_s * plate.rate_hz) as usize);
             let impulse: f64 = plate.force[a..b].iter().map(|f| f.y).sum::<f64>() / plate.rate_hz;
             // A foot partly off the plate (flagged) loads it only in part.
             if mass > 0.0 && !c.flags.iter().any(|f| f == "foot_partly_off_plate") {
@@ -378,11 +320,7 @@ fn check_cli_json_has_the_contract_keys() {
         .arg(dir.join("c3d-vicon-pig-3fp/Vicon_analysis.c3d"))
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     for k in [
         "ok",

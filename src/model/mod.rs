@@ -189,11 +189,7 @@ impl ModelTables {
                 .split_whitespace()
                 .filter_map(|s| s.parse().ok())
                 .collect();
-            let signs: Vec<f64> = r
-                .dof_signs
-                .split_whitespace()
-                .filter_map(|s| s.parse().ok())
-                .collect();
+            let signs: Vec<f64> = r.dof_signs.split_whitespace().filter_map(|s| s.parse().ok()).collect();
             let names: Vec<String> = r.dof_names.split_whitespace().map(str::to_string).collect();
             if driven.len() != r.dof || signs.len() != r.dof || names.len() != r.dof {
                 return Err(Error::format(
@@ -340,9 +336,9 @@ impl ModelTables {
     /// Names of the 41 driven coordinates (base first), e.g. "r_hip_flexion".
     pub fn dof_names(&self) -> Vec<String> {
         let mut v: Vec<String> = [
-            "pelvis_tx",
-            "pelvis_ty",
-            "pelvis_tz",
+            "pelvis_tx_m",
+            "pelvis_ty_m",
+            "pelvis_tz_m",
             "pelvis_tilt",
             "pelvis_list",
             "pelvis_rotation",
@@ -401,10 +397,8 @@ impl ScaledModel {
             .joints
             .iter()
             .map(|j| {
-                let si = (j.standing - tables.segments[j.proximal].com_standing)
-                    * length_factors[j.proximal];
-                let sj = (j.standing - tables.segments[j.distal].com_standing)
-                    * length_factors[j.distal];
+                let si = (j.standing - tables.segments[j.proximal].com_standing) * length_factors[j.proximal];
+                let sj = (j.standing - tables.segments[j.distal].com_standing) * length_factors[j.distal];
                 (si, sj)
             })
             .collect();
@@ -433,11 +427,7 @@ impl ScaledModel {
             JointType::Revolute => {
                 let w = d.axis_j.unwrap_or(Vec3::z());
                 // Two unit vectors of the proximal body perpendicular to the axis.
-                let k1 = if w.x.abs() < 0.9 {
-                    Vec3::x()
-                } else {
-                    Vec3::y()
-                };
+                let k1 = if w.x.abs() < 0.9 { Vec3::x() } else { Vec3::y() };
                 let k1 = (k1 - w * w.dot(&k1)).normalize();
                 let k2 = w.cross(&k1);
                 JointKind::Revolute {
@@ -468,11 +458,7 @@ impl ScaledModel {
             pos[j.distal] = pos[j.proximal] + rot[j.proximal] * si - rot[j.distal] * sj;
         }
         Config {
-            poses: pos
-                .iter()
-                .zip(&rot)
-                .map(|(r, a)| Pose::from_matrix(*r, a))
-                .collect(),
+            poses: pos.iter().zip(&rot).map(|(r, a)| Pose::from_matrix(*r, a)).collect(),
         }
     }
 
@@ -547,10 +533,7 @@ mod tests {
         assert!((y("r_shoulder") - y("r_elbow") - len("r_upper_arm")).abs() < 1e-12);
         assert!((y("r_elbow") - y("r_wrist") - len("r_forearm")).abs() < 1e-12);
         assert!((y("neck_head") - y("torso_neck") - len("neck")).abs() < 1e-12);
-        assert!(
-            (y("r_ankle") - len("r_foot")).abs() < 1e-12,
-            "ankle height = foot L1"
-        );
+        assert!((y("r_ankle") - len("r_foot")).abs() < 1e-12, "ankle height = foot L1");
         // The (corrected) CoM distances agree with the standing positions.
         let (path, text) = crate::data::read("model/segments.csv").unwrap();
         let mut rdr = csv::Reader::from_reader(text.as_bytes());
@@ -575,10 +558,8 @@ mod tests {
     #[test]
     fn forward_kinematics_satisfies_every_joint() {
         let t = Arc::new(ModelTables::load().unwrap());
-        let m = ScaledModel::scaled(t.clone(), &vec![1.03; 16], 75.0);
-        let angles: Vec<Vec3> = (0..15)
-            .map(|k| Vec3::new(0.1 * k as f64, -0.05, 0.2))
-            .collect();
+        let m = ScaledModel::scaled(t.clone(), &[1.03; 16], 75.0);
+        let angles: Vec<Vec3> = (0..15).map(|k| Vec3::new(0.1 * k as f64, -0.05, 0.2)).collect();
         let q = m.forward_kinematics(
             &Vec3::new(0.3, 1.0, 0.1),
             &rotation_zxy(&Vec3::new(0.1, 0.05, -0.2)),

@@ -51,14 +51,7 @@ pub fn omega_of(v: &DVector<f64>, i: Option<usize>) -> Vec3 {
 }
 
 /// Write a 1×3 or 3×3 block at (row, 6k + off).
-pub fn put(
-    jac: &mut DMatrixViewMut<f64>,
-    row: usize,
-    body: Option<usize>,
-    off: usize,
-    m: &Mat3,
-    nrows: usize,
-) {
+pub fn put(jac: &mut DMatrixViewMut<f64>, row: usize, body: Option<usize>, off: usize, m: &Mat3, nrows: usize) {
     if let Some(k) = body {
         for r in 0..nrows {
             for c in 0..3 {
@@ -69,13 +62,7 @@ pub fn put(
 }
 
 /// Write one row vector at (row, 6k + off).
-pub fn put_row(
-    jac: &mut DMatrixViewMut<f64>,
-    row: usize,
-    body: Option<usize>,
-    off: usize,
-    v: &Vec3,
-) {
+pub fn put_row(jac: &mut DMatrixViewMut<f64>, row: usize, body: Option<usize>, off: usize, v: &Vec3) {
     if let Some(k) = body {
         for c in 0..3 {
             jac[(row, 6 * k + off + c)] += v[c];
@@ -139,13 +126,7 @@ impl DotBlock {
         let (_, aj) = frame(q, Some(self.j));
         let (ag, bg) = (ai * self.a, aj * self.b);
         put_row(jac, row, self.i, 3, &self.a.cross(&(ai.transpose() * bg)));
-        put_row(
-            jac,
-            row,
-            Some(self.j),
-            3,
-            &self.b.cross(&(aj.transpose() * ag)),
-        );
+        put_row(jac, row, Some(self.j), 3, &self.b.cross(&(aj.transpose() * ag)));
     }
     /// γ = −bᵀA_i ω̃ω̃ a' − aᵀA_j ω̃ω̃ b' − 2 ȧᵀḃ (c̈ not included).
     pub fn gamma(&self, q: &Config, v: &DVector<f64>) -> f64 {

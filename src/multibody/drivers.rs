@@ -38,17 +38,7 @@ pub fn b_matrix(t: &Vec3) -> Mat3 {
 pub fn b_inverse(t: &Vec3) -> Mat3 {
     let (s1, c1) = t.x.sin_cos();
     let (s2, c2) = t.y.sin_cos();
-    Mat3::new(
-        s1 * s2 / c2,
-        -c1 * s2 / c2,
-        1.0,
-        c1,
-        s1,
-        0.0,
-        -s1 / c2,
-        c1 / c2,
-        0.0,
-    )
+    Mat3::new(s1 * s2 / c2, -c1 * s2 / c2, 1.0, c1, s1, 0.0, -s1 / c2, c1 / c2, 0.0)
 }
 
 /// Ḃ θ̇.
@@ -111,11 +101,7 @@ impl Constraint for CardanDriver {
         self.axes.len()
     }
     fn kind(&self) -> RowKind {
-        if self.is_base {
-            RowKind::Base
-        } else {
-            RowKind::Driver
-        }
+        if self.is_base { RowKind::Base } else { RowKind::Driver }
     }
     fn bodies(&self) -> (Option<usize>, usize) {
         (self.i, self.j)

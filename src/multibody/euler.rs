@@ -64,17 +64,11 @@ impl EulerParams {
             return EulerParams::identity();
         }
         let s = (0.5 * a).sin() / a;
-        EulerParams(Vector4::new(
-            (0.5 * a).cos(),
-            phi.x * s,
-            phi.y * s,
-            phi.z * s,
-        ))
+        EulerParams(Vector4::new((0.5 * a).cos(), phi.x * s, phi.y * s, phi.z * s))
     }
     /// The increment of a body-frame small rotation: A_new = A exp(Δπ̃').
     pub fn retract(&self, dpi_body: &Vec3) -> EulerParams {
-        self.mul(&EulerParams::from_rotation_vector(dpi_body))
-            .normalized()
+        self.mul(&EulerParams::from_rotation_vector(dpi_body)).normalized()
     }
     /// Renormalised to unit length.
     pub fn normalized(&self) -> EulerParams {
@@ -172,9 +166,7 @@ mod tests {
     use super::*;
 
     fn rand_p(seed: u64) -> EulerParams {
-        let mut x = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
+        let mut x = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
         let mut next = || {
             x ^= x << 13;
             x ^= x >> 7;

@@ -93,11 +93,8 @@ pub fn solve_frame(sys: &System, q0: &Config, t: f64, s: &SolveSettings) -> Resu
         }
         last = norm;
         sys.jacobian_into(&q, &mut jac);
-        let delta = linear_solve(&jac, &(-&phi)).ok_or_else(|| {
-            Error::Numerical(format!(
-                "t = {t:.3} s: constraint Jacobian cannot be solved"
-            ))
-        })?;
+        let delta = linear_solve(&jac, &(-&phi))
+            .ok_or_else(|| Error::Numerical(format!("t = {t:.3} s: constraint Jacobian cannot be solved")))?;
         q.retract(&delta);
         iterations += 1;
         if delta.amax() < s.tol && sys.phi(&q, t).amax() < s.tol {
@@ -111,9 +108,7 @@ pub fn solve_frame(sys: &System, q0: &Config, t: f64, s: &SolveSettings) -> Resu
         lu.solve(b)
             .filter(|x| x.iter().all(|v| v.is_finite()))
             .or_else(|| linear_solve(&jac, b))
-            .ok_or_else(|| {
-                Error::Numerical(format!("t = {t:.3} s: velocity equations cannot be solved"))
-            })
+            .ok_or_else(|| Error::Numerical(format!("t = {t:.3} s: velocity equations cannot be solved")))
     };
     let v = solve(&nu)?;
     let gamma = sys.gamma(&q, &v, t);
@@ -125,14 +120,7 @@ pub fn solve_frame(sys: &System, q0: &Config, t: f64, s: &SolveSettings) -> Resu
         let smax = sv.max();
         let smin = sv.min();
         let rank = sv.iter().filter(|&&x| x > 1e-10 * smax).count();
-        (
-            Some(rank),
-            Some(if smin > 0.0 {
-                smax / smin
-            } else {
-                f64::INFINITY
-            }),
-        )
+        (Some(rank), Some(if smin > 0.0 { smax / smin } else { f64::INFINITY }))
     } else {
         (None, None)
     };

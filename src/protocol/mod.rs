@@ -164,11 +164,7 @@ impl Protocol {
                 let before = &text[..s.start.min(text.len())];
                 format!("line {}", before.matches('\n').count() + 1)
             });
-            Error::format(
-                path,
-                at.unwrap_or_default(),
-                e.message().trim().replace('\n', " "),
-            )
+            Error::format(path, at.unwrap_or_default(), e.message().trim().replace('\n', " "))
         })?;
         let err = |key: String, msg: String| Error::format(path, format!("key {key}"), msg);
         for seg in file.segments.keys() {
@@ -189,18 +185,12 @@ impl Protocol {
         }
         for j in file.joints.keys() {
             if tables.joint(j).is_none() {
-                return Err(err(
-                    format!("joints.{j}"),
-                    format!("'{j}' is not a model joint"),
-                ));
+                return Err(err(format!("joints.{j}"), format!("'{j}' is not a model joint")));
             }
         }
         for (m, b) in &file.markers {
             if tables.segment(b).is_none() {
-                return Err(err(
-                    format!("markers.{m}"),
-                    format!("'{b}' is not a model segment"),
-                ));
+                return Err(err(format!("markers.{m}"), format!("'{b}' is not a model segment")));
             }
         }
         for (name, l) in &file.landmarks {
@@ -359,12 +349,8 @@ pub fn measure(
     let mut missing = Vec::new();
     let mut points: HashMap<String, Vec<Vec3>> = HashMap::new();
     for m in p.required_markers() {
-        let candidates =
-            std::iter::once(m.clone()).chain(file.aliases.get(&m).cloned().unwrap_or_default());
-        match candidates
-            .into_iter()
-            .find(|c| tracks.contains_key(c.as_str()))
-        {
+        let candidates = std::iter::once(m.clone()).chain(file.aliases.get(&m).cloned().unwrap_or_default());
+        match candidates.into_iter().find(|c| tracks.contains_key(c.as_str())) {
             Some(found) => {
                 points.insert(m.clone(), tracks[found.as_str()].to_vec());
                 resolved.insert(m.clone(), found);
@@ -413,18 +399,14 @@ pub fn measure(
                     seg_frames[si] = Some(f);
                 } else {
                     locked.push(seg.clone());
-                    warnings.push(format!(
-                        "segment {seg}: its markers are missing; locked to its parent"
-                    ));
+                    warnings.push(format!("segment {seg}: its markers are missing; locked to its parent"));
                 }
             }
         }
     }
     // Segments the protocol does not mention are locked too.
     for s in &tables.segments {
-        if s.key != tables.segments[tables.base].key
-            && !file.segments.contains_key(&s.key)
-            && !locked.contains(&s.key)
+        if s.key != tables.segments[tables.base].key && !file.segments.contains_key(&s.key) && !locked.contains(&s.key)
         {
             locked.push(s.key.clone());
         }
@@ -467,10 +449,7 @@ mod tests {
             .iter()
             .map(|m| (m.name.clone(), vec![m.standing; 2]))
             .collect();
-        let tracks: Tracks = owned
-            .iter()
-            .map(|(n, v)| (n.as_str(), v.as_slice()))
-            .collect();
+        let tracks: Tracks = owned.iter().map(|(n, v)| (n.as_str(), v.as_slice())).collect();
         let m = measure(&p, &tables, &tracks, 2, None).unwrap();
         assert!(
             m.missing_markers.is_empty() && m.locked.is_empty(),
@@ -513,7 +492,13 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("segments.r_tigh"), "{e}");
-        let e = Protocol::parse(Path::new("p.toml"), "name = \"x\"\n[landmarks]\nA = { midpoint = [\"B\"] }\n[segments.pelvis]\nlocked = true\n", &tables).unwrap_err().to_string();
+        let e = Protocol::parse(
+            Path::new("p.toml"),
+            "name = \"x\"\n[landmarks]\nA = { midpoint = [\"B\"] }\n[segments.pelvis]\nlocked = true\n",
+            &tables,
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("landmarks.A"), "{e}");
         let e = Protocol::parse(
             Path::new("p.toml"),

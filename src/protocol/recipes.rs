@@ -24,9 +24,7 @@ pub fn check_landmark(_name: &str, l: &LandmarkSpec) -> std::result::Result<(), 
         l.cluster.is_some(),
     ];
     if kinds.iter().filter(|k| **k).count() != 1 {
-        return Err(
-            "give exactly one of midpoint, marker, hip, glenohumeral, offset, cluster".into(),
-        );
+        return Err("give exactly one of midpoint, marker, hip, glenohumeral, offset, cluster".into());
     }
     if let Some(m) = &l.midpoint
         && m.len() < 2
@@ -38,9 +36,7 @@ pub fn check_landmark(_name: &str, l: &LandmarkSpec) -> std::result::Result<(), 
             return Err(format!("hip = '{h}': expected \"harrington\" or \"bell\""));
         }
         if l.asis.is_none() || l.psis.as_ref().is_none_or(|p| p.is_empty() || p.len() > 2) {
-            return Err(
-                "hip needs asis = [right, left] and psis = [right, left] or [sacrum]".into(),
-            );
+            return Err("hip needs asis = [right, left] and psis = [right, left] or [sacrum]".into());
         }
         match l.side.as_deref() {
             Some("right") | Some("left") => {}
@@ -58,10 +54,7 @@ pub fn check_landmark(_name: &str, l: &LandmarkSpec) -> std::result::Result<(), 
             return Err("a cluster needs at least three markers".into());
         }
         if l.static_def.is_none() {
-            return Err(
-                "a cluster landmark needs static = \"<marker or landmark in the static trial>\""
-                    .into(),
-            );
+            return Err("a cluster landmark needs static = \"<marker or landmark in the static trial>\"".into());
         }
     }
     Ok(())
@@ -78,8 +71,7 @@ pub fn check_frame(f: &FrameSpec) -> std::result::Result<(), String> {
     if kinds.iter().filter(|k| **k).count() != 1 {
         return Err("give exactly one of long_y, long_x, pelvis, thorax".into());
     }
-    if (f.long_y.is_some() || f.long_x.is_some()) && f.right.is_none() && f.right_axis_of.is_none()
-    {
+    if (f.long_y.is_some() || f.long_x.is_some()) && f.right.is_none() && f.right_axis_of.is_none() {
         return Err("long_y / long_x need right = [a, b] or right_axis_of = \"segment\"".into());
     }
     Ok(())
@@ -174,13 +166,7 @@ pub fn long_x(xi_dir: &Vec3, z_hint: &Vec3) -> Option<Mat3> {
 }
 
 /// Hip joint centre (m) from the pelvis markers by a predictive regression.
-pub fn hip_centre(
-    method: &str,
-    right: bool,
-    rasis: &Vec3,
-    lasis: &Vec3,
-    back: &Vec3,
-) -> Option<Vec3> {
+pub fn hip_centre(method: &str, right: bool, rasis: &Vec3, lasis: &Vec3, back: &Vec3) -> Option<Vec3> {
     let a = pelvis_axes(rasis, lasis, back)?;
     let mid = (rasis + lasis) * 0.5;
     let pw = (rasis - lasis).norm() * 1e3;
@@ -277,9 +263,7 @@ pub fn eval_landmark(
                         }
                     }
                     if dropped > 0 {
-                        warnings.push(format!(
-                            "{name}: cluster too incomplete in {dropped} frame(s)"
-                        ));
+                        warnings.push(format!("{name}: cluster too incomplete in {dropped} frame(s)"));
                     }
                 }
                 None => warnings.push(format!(
@@ -314,18 +298,11 @@ pub fn eval_frame(
     (0..n)
         .map(|k| {
             let m = if let Some([p, d]) = &f.long_y {
-                long_y(
-                    &(at(get(points, p), k) - at(get(points, d), k)),
-                    &hint_of(k),
-                )
+                long_y(&(at(get(points, p), k) - at(get(points, d), k)), &hint_of(k))
             } else if let Some([b, fr]) = &f.long_x {
-                long_x(
-                    &(at(get(points, fr), k) - at(get(points, b), k)),
-                    &hint_of(k),
-                )
+                long_x(&(at(get(points, fr), k) - at(get(points, b), k)), &hint_of(k))
             } else if let Some(pl) = &f.pelvis {
-                let back = pl.psis.iter().map(|s| at(get(points, s), k)).sum::<Vec3>()
-                    / pl.psis.len() as f64;
+                let back = pl.psis.iter().map(|s| at(get(points, s), k)).sum::<Vec3>() / pl.psis.len() as f64;
                 pelvis_axes(
                     &at(get(points, &pl.asis[0]), k),
                     &at(get(points, &pl.asis[1]), k),
@@ -333,8 +310,7 @@ pub fn eval_frame(
                 )
             } else if let Some(t) = &f.thorax {
                 let top = (at(get(points, &t.top[0]), k) + at(get(points, &t.top[1]), k)) * 0.5;
-                let bottom =
-                    (at(get(points, &t.bottom[0]), k) + at(get(points, &t.bottom[1]), k)) * 0.5;
+                let bottom = (at(get(points, &t.bottom[0]), k) + at(get(points, &t.bottom[1]), k)) * 0.5;
                 let front_back = at(get(points, &t.top[0]), k) - at(get(points, &t.top[1]), k);
                 unit(&(top - bottom)).and_then(|y| {
                     let z = unit(&front_back.cross(&y))?;
@@ -343,8 +319,7 @@ pub fn eval_frame(
             } else {
                 None
             };
-            m.filter(|m| m.iter().all(|v| v.is_finite()))
-                .unwrap_or_else(nan_mat)
+            m.filter(|m| m.iter().all(|v| v.is_finite())).unwrap_or_else(nan_mat)
         })
         .collect()
 }

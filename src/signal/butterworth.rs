@@ -31,9 +31,7 @@ pub fn winter_c() -> f64 {
 /// Design a 2nd-order Butterworth low-pass (bilinear transform, pre-warped).
 pub fn design(cutoff_hz: f64, rate_hz: f64, convention: CutoffConvention) -> Result<Biquad> {
     if !(rate_hz > 0.0 && rate_hz.is_finite()) {
-        return Err(Error::Signal(format!(
-            "sampling rate {rate_hz} Hz must be > 0"
-        )));
+        return Err(Error::Signal(format!("sampling rate {rate_hz} Hz must be > 0")));
     }
     if !(cutoff_hz > 0.0) || !cutoff_hz.is_finite() {
         return Err(Error::Signal(format!("cut-off {cutoff_hz} Hz must be > 0")));
@@ -152,9 +150,7 @@ mod tests {
         assert!(design(0.0, 100.0, CutoffConvention::Matlab).is_err());
         assert!(design(-1.0, 100.0, CutoffConvention::Matlab).is_err());
         assert!(design(50.0, 100.0, CutoffConvention::Matlab).is_err());
-        let e = design(60.0, 100.0, CutoffConvention::Matlab)
-            .unwrap_err()
-            .to_string();
+        let e = design(60.0, 100.0, CutoffConvention::Matlab).unwrap_err().to_string();
         assert!(e.contains("Nyquist"), "{e}");
         let f = design(4.0, 100.0, CutoffConvention::Matlab).unwrap();
         assert!(
@@ -186,10 +182,7 @@ mod tests {
     fn double_pass_gain_follows_the_convention() {
         // MATLAB convention: −6 dB (0.5) at f_c; Winter: −3 dB (1/√2) at f_c.
         assert!((gain_at(10.0, CutoffConvention::Matlab) - 0.5).abs() < 2e-3);
-        assert!(
-            (gain_at(10.0, CutoffConvention::Winter) - std::f64::consts::FRAC_1_SQRT_2).abs()
-                < 2e-3
-        );
+        assert!((gain_at(10.0, CutoffConvention::Winter) - std::f64::consts::FRAC_1_SQRT_2).abs() < 2e-3);
     }
 
     #[test]

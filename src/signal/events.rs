@@ -150,16 +150,8 @@ pub fn detect_contacts(
                 };
                 plate.time(i) + w.clamp(0.0, 1.0) * (plate.time(j) - plate.time(i))
             };
-            let start_s = if a == 0 {
-                plate.time(0)
-            } else {
-                cross(a - 1, a)
-            };
-            let end_s = if b == n {
-                plate.time(n - 1)
-            } else {
-                cross(b - 1, b)
-            };
+            let start_s = if a == 0 { plate.time(0) } else { cross(a - 1, a) };
+            let end_s = if b == n { plate.time(n - 1) } else { cross(b - 1, b) };
             let mut c = Contact {
                 plate: pi,
                 foot: plate.foot,
@@ -176,17 +168,7 @@ pub fn detect_contacts(
                 },
                 flags: vec![],
             };
-            assign_foot(
-                &mut c,
-                plate,
-                f,
-                m,
-                a,
-                b,
-                markers,
-                marker_rate_hz,
-                foot_markers,
-            );
+            assign_foot(&mut c, plate, f, m, a, b, markers, marker_rate_hz, foot_markers);
             contacts.push(c);
         }
     }
@@ -234,11 +216,7 @@ fn assign_foot(
     }
     let mean = |s: usize| (count[s] > 0).then(|| dist[s] / count[s] as f64);
     let by_cop = match (mean(0), mean(1)) {
-        (Some(r), Some(l)) => Some(if r <= l {
-            (Side::Right, r)
-        } else {
-            (Side::Left, l)
-        }),
+        (Some(r), Some(l)) => Some(if r <= l { (Side::Right, r) } else { (Side::Left, l) }),
         (Some(r), None) => Some((Side::Right, r)),
         (None, Some(l)) => Some((Side::Left, l)),
         _ => None,
@@ -410,9 +388,7 @@ pub fn choose_cycle(
     let toe_off = |foot: Side, a: f64, b: f64| {
         events
             .iter()
-            .filter(|e| {
-                e.foot == foot && e.kind == EventKind::ToeOff && e.time_s > a && e.time_s < b
-            })
+            .filter(|e| e.foot == foot && e.kind == EventKind::ToeOff && e.time_s > a && e.time_s < b)
             .map(|e| e.time_s)
             .next()
     };
@@ -435,7 +411,9 @@ pub fn choose_cycle(
                 source: "manifest [cycle]".into(),
             }));
         }
-        warnings.push(format!("manifest cycle {start_s}–{end_s} s lies outside the trial; choosing one from the events"));
+        warnings.push(format!(
+            "manifest cycle {start_s}–{end_s} s lies outside the trial; choosing one from the events"
+        ));
     }
     let plate_overlap = |a: f64, b: f64| -> f64 {
         contacts
@@ -456,11 +434,7 @@ pub fn choose_cycle(
                 continue;
             }
             let score = plate_overlap(a, b)
-                + if w[0].source == EventSource::Force {
-                    10.0
-                } else {
-                    0.0
-                }
+                + if w[0].source == EventSource::Force { 10.0 } else { 0.0 }
                 + marker_coverage(a, b);
             let src = format!(
                 "{} heel strike ({}) to the next ({})",

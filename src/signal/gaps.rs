@@ -109,9 +109,7 @@ mod tests {
 
     #[test]
     fn short_gaps_filled_long_and_end_gaps_kept() {
-        let mut t: Vec<Vec3> = (0..40)
-            .map(|k| Vec3::new(k as f64, (k * k) as f64, 1.0))
-            .collect();
+        let mut t: Vec<Vec3> = (0..40).map(|k| Vec3::new(k as f64, (k * k) as f64, 1.0)).collect();
         t[0] = nan3();
         for k in 10..12 {
             t[k] = nan3();
@@ -124,11 +122,7 @@ mod tests {
         assert_eq!(r.filled, 1);
         assert_eq!(r.unfilled, 2);
         assert_eq!(r.longest_frames, 10);
-        assert!(
-            (t[10].y - 100.0).abs() < 1e-9,
-            "quadratic recovered: {}",
-            t[10].y
-        );
+        assert!((t[10].y - 100.0).abs() < 1e-9, "quadratic recovered: {}", t[10].y);
         assert!(t[25].x.is_nan() && t[0].x.is_nan());
     }
 }

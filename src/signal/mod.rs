@@ -71,9 +71,7 @@ pub mod cutoff_serde {
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
         match Raw::deserialize(d)? {
             Raw::Num(x) => Ok(Some(x)),
-            Raw::Text(t) if t.eq_ignore_ascii_case("none") || t.eq_ignore_ascii_case("off") => {
-                Ok(None)
-            }
+            Raw::Text(t) if t.eq_ignore_ascii_case("none") || t.eq_ignore_ascii_case("off") => Ok(None),
             Raw::Text(t) => Err(serde::de::Error::custom(format!(
                 "expected a cut-off in Hz or \"none\", found '{t}'"
             ))),
@@ -97,18 +95,12 @@ impl SignalSettings {
         if let Some(c) = self.marker_cutoff_hz
             && !(c > 0.0)
         {
-            return Err(Error::setting(
-                "marker_cutoff_hz",
-                format!("{c} Hz must be > 0"),
-            ));
+            return Err(Error::setting("marker_cutoff_hz", format!("{c} Hz must be > 0")));
         }
         if let Some(c) = self.force_cutoff_hz
             && !(c > 0.0)
         {
-            return Err(Error::setting(
-                "force_cutoff_hz",
-                format!("{c} Hz must be > 0"),
-            ));
+            return Err(Error::setting("force_cutoff_hz", format!("{c} Hz must be > 0")));
         }
         if !(self.pad_s >= 0.0) {
             return Err(Error::setting("pad_s", "must be ≥ 0"));
@@ -210,9 +202,8 @@ pub fn prepare_markers(
     let lp = match s.marker_cutoff_hz {
         Some(cutoff_hz) => {
             // Nyquist check up front, with the file named.
-            butterworth::design(cutoff_hz, data.rate_hz, s.cutoff_convention).map_err(|e| {
-                Error::setting("marker_cutoff_hz", format!("{e} ({})", data.path.display()))
-            })?;
+            butterworth::design(cutoff_hz, data.rate_hz, s.cutoff_convention)
+                .map_err(|e| Error::setting("marker_cutoff_hz", format!("{e} ({})", data.path.display())))?;
             Some(LowPass {
                 cutoff_hz,
                 convention: s.cutoff_convention,
@@ -280,11 +271,7 @@ fn prepare_track(
 }
 
 /// The signal stage: markers, forces, contacts, events, cycle.
-pub fn prepare(
-    trial: &Trial,
-    s: &SignalSettings,
-    foot_markers: Option<[Vec<usize>; 2]>,
-) -> Result<Prepared> {
+pub fn prepare(trial: &Trial, s: &SignalSettings, foot_markers: Option<[Vec<usize>; 2]>) -> Result<Prepared> {
     s.validate()?;
     let mut warnings = Vec::new();
     let markers = prepare_markers(&trial.markers, s, &mut warnings)?;
@@ -351,8 +338,7 @@ pub fn prepare(
     if trial.plates.is_empty() {
         warnings.push("no force data: kinetics cannot be computed".into());
     } else if feet_idx[0].is_empty() && feet_idx[1].is_empty() {
-        warnings
-            .push("no foot markers recognised: plates cannot be assigned to feet by COP".into());
+        warnings.push("no foot markers recognised: plates cannot be assigned to feet by COP".into());
     }
     let contacts = events::detect_contacts(
         &trial.plates,
@@ -394,9 +380,10 @@ pub fn prepare(
         let mut sum = [(Vec3::zeros(), Vec3::zeros()); 2];
         for (pi, p) in plates.iter().enumerate() {
             // The filtered load spreads a little beyond the raw contact: allow 50 ms.
-            let Some(c) = contacts.iter().find(|c| {
-                c.plate == pi && c.foot.is_some() && t >= c.start_s - 0.05 && t <= c.end_s + 0.05
-            }) else {
+            let Some(c) = contacts
+                .iter()
+                .find(|c| c.plate == pi && c.foot.is_some() && t >= c.start_s - 0.05 && t <= c.end_s + 0.05)
+            else {
                 continue;
             };
             let side = if c.foot == Some(Side::Right) { 0 } else { 1 };

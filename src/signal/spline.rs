@@ -17,20 +17,13 @@ impl CubicSpline {
     pub fn new(x: &[f64], y: &[f64]) -> Result<CubicSpline> {
         let n = x.len();
         if n != y.len() {
-            return Err(Error::Signal(format!(
-                "spline: {n} abscissae for {} values",
-                y.len()
-            )));
+            return Err(Error::Signal(format!("spline: {n} abscissae for {} values", y.len())));
         }
         if n < 2 {
-            return Err(Error::Signal(format!(
-                "spline needs at least 2 points, got {n}"
-            )));
+            return Err(Error::Signal(format!("spline needs at least 2 points, got {n}")));
         }
         if x.windows(2).any(|w| !(w[1] > w[0])) {
-            return Err(Error::Signal(
-                "spline abscissae must increase strictly".into(),
-            ));
+            return Err(Error::Signal("spline abscissae must increase strictly".into()));
         }
         if y.iter().any(|v| !v.is_finite()) {
             return Err(Error::Signal("spline values must be finite".into()));

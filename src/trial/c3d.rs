@@ -110,11 +110,7 @@ impl Reader<'_> {
                 Error::format(
                     self.path,
                     what.to_string(),
-                    format!(
-                        "file ends at byte {} (needs byte {})",
-                        self.buf.len(),
-                        pos + N
-                    ),
+                    format!("file ends at byte {} (needs byte {})", self.buf.len(), pos + N),
                 )
             })
     }
@@ -164,20 +160,14 @@ pub fn parse(path: &Path, buf: &[u8]) -> Result<C3dFile> {
         return Err(Error::format(
             path,
             "header",
-            format!(
-                "{} bytes: a C3D file starts with a 512-byte header",
-                buf.len()
-            ),
+            format!("{} bytes: a C3D file starts with a 512-byte header", buf.len()),
         ));
     }
     if buf[1] != 0x50 {
         return Err(Error::format(
             path,
             "header byte 2",
-            format!(
-                "expected the C3D key 0x50, found 0x{:02x}: not a C3D file",
-                buf[1]
-            ),
+            format!("expected the C3D key 0x50, found 0x{:02x}: not a C3D file", buf[1]),
         ));
     }
     let param_block = buf[0] as usize;
@@ -240,11 +230,7 @@ pub fn parse(path: &Path, buf: &[u8]) -> Result<C3dFile> {
 
     let get = |g: &str, n: &str| params.get(g).and_then(|m| m.get(n));
     // Frame count: header, or POINT:FRAMES / TRIAL:ACTUAL_*_FIELD for long files.
-    let mut frames = if last >= first {
-        (last - first + 1) as usize
-    } else {
-        0
-    };
+    let mut frames = if last >= first { (last - first + 1) as usize } else { 0 };
     if let Some(p) = get("POINT", "FRAMES") {
         let v = match &p.data {
             ParamData::Int(v) => v.first().map(|&x| x as u16 as usize),
@@ -256,14 +242,10 @@ pub fn parse(path: &Path, buf: &[u8]) -> Result<C3dFile> {
             frames = v;
         }
     }
-    if let (Some(s), Some(e)) = (
-        get("TRIAL", "ACTUAL_START_FIELD"),
-        get("TRIAL", "ACTUAL_END_FIELD"),
-    ) {
+    if let (Some(s), Some(e)) = (get("TRIAL", "ACTUAL_START_FIELD"), get("TRIAL", "ACTUAL_END_FIELD")) {
         let field = |p: &Param| -> Option<usize> {
             let v = p.numbers();
-            (v.len() == 2)
-                .then(|| (v[0] as i16 as u16) as usize + 65536 * ((v[1] as i16 as u16) as usize))
+            (v.len() == 2).then(|| (v[0] as i16 as u16) as usize + 65536 * ((v[1] as i16 as u16) as usize))
         };
         if let (Some(s), Some(e)) = (field(s), field(e))
             && e >= s
@@ -357,11 +339,7 @@ pub fn parse(path: &Path, buf: &[u8]) -> Result<C3dFile> {
                 read_word(o + 3 * word),
             );
             let wi = w.round() as i32 as i16; // cameras (high byte) | residual (low byte)
-            let residual = if wi < 0 {
-                -1.0
-            } else {
-                (wi & 0xff) as f32 * scale_abs
-            };
+            let residual = if wi < 0 { -1.0 } else { (wi & 0xff) as f32 * scale_abs };
             let s = if is_float { 1.0 } else { scale_abs };
             track.push([x * s, y * s, z * s, residual]);
         }
@@ -415,17 +393,12 @@ fn parse_params(r: &Reader, pstart: usize) -> Result<BTreeMap<String, BTreeMap<S
                 format!("name at byte {} runs past the end of the file", pos + 2),
             )
         })?;
-        let name = String::from_utf8_lossy(name_bytes)
-            .trim()
-            .to_ascii_uppercase();
+        let name = String::from_utf8_lossy(name_bytes).trim().to_ascii_uppercase();
         let off_pos = pos + 2 + n;
         let at_s = if id < 0 {
             format!("group {name}")
         } else {
-            let g = groups
-                .get(&(-id))
-                .cloned()
-                .unwrap_or_else(|| format!("#{id}"));
+            let g = groups.get(&(-id)).cloned().unwrap_or_else(|| format!("#{id}"));
             format!("parameter {g}:{name}")
         };
         let at = || at_s.clone();
@@ -439,10 +412,7 @@ fn parse_params(r: &Reader, pstart: usize) -> Result<BTreeMap<String, BTreeMap<S
             for d in 0..nd {
                 dims.push(r.u8(off_pos + 4 + d, &at())? as usize);
             }
-            let count: usize = dims
-                .iter()
-                .product::<usize>()
-                .max(if nd == 0 { 1 } else { 0 });
+            let count: usize = dims.iter().product::<usize>().max(if nd == 0 { 1 } else { 0 });
             let dpos = off_pos + 4 + nd;
             let elem = match t {
                 -1 | 1 => 1,
@@ -466,16 +436,8 @@ fn parse_params(r: &Reader, pstart: usize) -> Result<BTreeMap<String, BTreeMap<S
             let data = match t {
                 -1 => ParamData::Char(r.buf[dpos..dpos + count].to_vec()),
                 1 => ParamData::Byte(r.buf[dpos..dpos + count].to_vec()),
-                2 => ParamData::Int(
-                    (0..count)
-                        .map(|i| r.i16(dpos + 2 * i, ""))
-                        .collect::<Result<_>>()?,
-                ),
-                _ => ParamData::Float(
-                    (0..count)
-                        .map(|i| r.f32(dpos + 4 * i, ""))
-                        .collect::<Result<_>>()?,
-                ),
+                2 => ParamData::Int((0..count).map(|i| r.i16(dpos + 2 * i, "")).collect::<Result<_>>()?),
+                _ => ParamData::Float((0..count).map(|i| r.f32(dpos + 4 * i, "")).collect::<Result<_>>()?),
             };
             raw.push((id, name, Param { dims, data }));
         }
@@ -493,10 +455,7 @@ fn parse_params(r: &Reader, pstart: usize) -> Result<BTreeMap<String, BTreeMap<S
     }
     let mut out: BTreeMap<String, BTreeMap<String, Param>> = BTreeMap::new();
     for (id, name, p) in raw {
-        let g = groups
-            .get(&(-id))
-            .cloned()
-            .unwrap_or_else(|| format!("GROUP{id}"));
+        let g = groups.get(&(-id)).cloned().unwrap_or_else(|| format!("GROUP{id}"));
         out.entry(g).or_default().insert(name, p);
     }
     if out.is_empty() {
@@ -535,10 +494,7 @@ impl C3dFile {
     }
 
     fn strings_with_continuations(&self, group: &str, name: &str) -> Vec<String> {
-        let mut out = self
-            .param(group, name)
-            .map(Param::strings)
-            .unwrap_or_default();
+        let mut out = self.param(group, name).map(Param::strings).unwrap_or_default();
         for k in 2..10 {
             match self.param(group, &format!("{name}{k}")) {
                 Some(p) => out.extend(p.strings()),
@@ -549,10 +505,7 @@ impl C3dFile {
     }
 
     fn numbers_with_continuations(&self, group: &str, name: &str) -> Vec<f64> {
-        let mut out = self
-            .param(group, name)
-            .map(Param::numbers)
-            .unwrap_or_default();
+        let mut out = self.param(group, name).map(Param::numbers).unwrap_or_default();
         for k in 2..10 {
             match self.param(group, &format!("{name}{k}")) {
                 Some(p) => out.extend(p.numbers()),
@@ -601,10 +554,7 @@ impl C3dFile {
     /// Analog values in physical units: (raw − OFFSET) × SCALE × GEN_SCALE.
     pub fn analog_scaled(&self) -> Result<Vec<Vec<f64>>> {
         let n = self.analog_raw.len();
-        let gen_scale = self
-            .param("ANALOG", "GEN_SCALE")
-            .and_then(Param::scalar)
-            .unwrap_or(1.0);
+        let gen_scale = self.param("ANALOG", "GEN_SCALE").and_then(Param::scalar).unwrap_or(1.0);
         let scales = self.numbers_with_continuations("ANALOG", "SCALE");
         let offsets = self.numbers_with_continuations("ANALOG", "OFFSET");
         if n > 0 && scales.len() < n {
@@ -771,11 +721,7 @@ fn moment_unit_factor(unit: &str) -> Option<f64> {
     }
 }
 
-fn read_plates(
-    f: &C3dFile,
-    units: LengthUnit,
-    warnings: &mut Vec<String>,
-) -> Result<Vec<ForcePlate>> {
+fn read_plates(f: &C3dFile, units: LengthUnit, warnings: &mut Vec<String>) -> Result<Vec<ForcePlate>> {
     let used = match f.param("FORCE_PLATFORM", "USED").and_then(Param::scalar) {
         Some(u) if u >= 1.0 => u as usize,
         _ => return Ok(vec![]),
@@ -899,11 +845,7 @@ fn read_plates(
         let ay0 = c[0] - c[3];
         let az = ax.cross(&ay0);
         let ay = az.cross(&ax);
-        let (ax, ay, az) = match (
-            crate::math::unit(&ax),
-            crate::math::unit(&ay),
-            crate::math::unit(&az),
-        ) {
+        let (ax, ay, az) = match (crate::math::unit(&ax), crate::math::unit(&ay), crate::math::unit(&az)) {
             (Some(a), Some(b), Some(cc)) => (a, b, cc),
             _ => {
                 return Err(Error::format(
@@ -954,16 +896,7 @@ fn read_plates(
                 )),
             }
         }
-        let mut fm = plate_wrenches(
-            ty,
-            &ch,
-            &analog,
-            cal_m.as_ref(),
-            &origin,
-            k,
-            m_factor,
-            n_samples,
-        );
+        let mut fm = plate_wrenches(ty, &ch, &analog, cal_m.as_ref(), &origin, k, m_factor, n_samples);
         // Moment-unit check: the COP must lie on the plate.
         if ty != 1 {
             let inside = |fm: &[([f64; 3], [f64; 3])], s: f64| -> (usize, usize) {
@@ -993,16 +926,7 @@ fn read_plates(
                             if alt < 1.0 { "N·mm" } else { "N·m" }
                         ));
                         // Rescale moments; the origin transport term is recomputed.
-                        fm = plate_wrenches(
-                            ty,
-                            &ch,
-                            &analog,
-                            cal_m.as_ref(),
-                            &origin,
-                            k,
-                            m_factor * alt,
-                            n_samples,
-                        );
+                        fm = plate_wrenches(ty, &ch, &analog, cal_m.as_ref(), &origin, k, m_factor * alt, n_samples);
                         break;
                     }
                 }
@@ -1158,14 +1082,8 @@ fn read_events(f: &C3dFile, warnings: &mut Vec<String>) -> Vec<Event> {
             .map(|u| u as usize)
             .unwrap_or(t.len() / 2)
             .min(t.len() / 2);
-        let labels = f
-            .param("EVENT", "LABELS")
-            .map(Param::strings)
-            .unwrap_or_default();
-        let contexts = f
-            .param("EVENT", "CONTEXTS")
-            .map(Param::strings)
-            .unwrap_or_default();
+        let labels = f.param("EVENT", "LABELS").map(Param::strings).unwrap_or_default();
+        let contexts = f.param("EVENT", "CONTEXTS").map(Param::strings).unwrap_or_default();
         if times.dims.len() == 1 && n > 0 {
             warnings.push(format!(
                 "EVENT:TIMES stored with dims [{}] instead of [2, {n}]; read as (minutes, seconds) pairs",
@@ -1197,11 +1115,7 @@ fn read_events(f: &C3dFile, warnings: &mut Vec<String>) -> Vec<Event> {
                 source: EventSource::File,
                 label: Some(format!("{context} {label}").trim().to_string()),
             }),
-            None => other.push(
-                format!("'{} {}'", context, label)
-                    .replace("' ", "'")
-                    .replace(" '", "'"),
-            ),
+            None => other.push(format!("'{} {}'", context, label).replace("' ", "'").replace(" '", "'")),
         }
     }
     if !other.is_empty() {
@@ -1255,9 +1169,7 @@ pub fn write_minimal(spec: &C3dWriteSpec) -> Vec<u8> {
             data: ParamData::Char(d),
         }
     };
-    let push = |p: &mut Vec<(String, String, Param)>, g: &str, n: &str, v: Param| {
-        p.push((g.into(), n.into(), v))
-    };
+    let push = |p: &mut Vec<(String, String, Param)>, g: &str, n: &str, v: Param| p.push((g.into(), n.into(), v));
     push(
         &mut params,
         "POINT",
@@ -1446,14 +1358,8 @@ mod tests {
             classify_event("Left", "Foot Off"),
             Some((Side::Left, EventKind::ToeOff))
         );
-        assert_eq!(
-            classify_event("LHS", ""),
-            Some((Side::Left, EventKind::HeelStrike))
-        );
-        assert_eq!(
-            classify_event("RTO", ""),
-            Some((Side::Right, EventKind::ToeOff))
-        );
+        assert_eq!(classify_event("LHS", ""), Some((Side::Left, EventKind::HeelStrike)));
+        assert_eq!(classify_event("RTO", ""), Some((Side::Right, EventKind::ToeOff)));
         assert_eq!(classify_event("General", "Left-FP"), None);
     }
 

@@ -173,10 +173,7 @@ pub fn read_markers(path: &Path) -> Result<CsvMarkers> {
     let mut labels = Vec::new();
     for c in f.header[1..].chunks(3) {
         let stem = c[0].strip_suffix("_x");
-        if stem.is_none()
-            || c[1] != format!("{}_y", stem.unwrap())
-            || c[2] != format!("{}_z", stem.unwrap())
-        {
+        if stem.is_none() || c[1] != format!("{}_y", stem.unwrap()) || c[2] != format!("{}_z", stem.unwrap()) {
             return Err(Error::format(
                 path,
                 format!("line {}", f.header_line),
@@ -226,9 +223,7 @@ pub fn read_forces(path: &Path, threshold_n: f64) -> Result<Vec<ForcePlate>> {
         ));
     }
     let rate_hz = rate(path, &f)?;
-    const SUFFIX: [&str; 9] = [
-        "_fx", "_fy", "_fz", "_copx", "_copy", "_copz", "_tx", "_ty", "_tz",
-    ];
+    const SUFFIX: [&str; 9] = ["_fx", "_fy", "_fz", "_copx", "_copy", "_copz", "_tx", "_ty", "_tz"];
     if f.header.first().map(String::as_str) != Some("time_s") || (f.header.len() - 1) % 9 != 0 {
         return Err(Error::format(
             path,
@@ -271,19 +266,9 @@ pub fn read_forces(path: &Path, threshold_n: f64) -> Result<Vec<ForcePlate>> {
             let fv = Vec3::new(r[base], r[base + 1], r[base + 2]);
             let c = Vec3::new(r[base + 3], r[base + 4], r[base + 5]);
             let t = Vec3::new(r[base + 6], r[base + 7], r[base + 8]);
-            if fv.y.abs() > threshold_n
-                && crate::math::is_finite3(&c)
-                && crate::math::is_finite3(&fv)
-            {
+            if fv.y.abs() > threshold_n && crate::math::is_finite3(&c) && crate::math::is_finite3(&fv) {
                 force.push(fv);
-                moment.push(
-                    (c - origin).cross(&fv)
-                        + if crate::math::is_finite3(&t) {
-                            t
-                        } else {
-                            Vec3::zeros()
-                        },
-                );
+                moment.push((c - origin).cross(&fv) + if crate::math::is_finite3(&t) { t } else { Vec3::zeros() });
             } else {
                 force.push(Vec3::zeros());
                 moment.push(Vec3::zeros());
@@ -312,10 +297,7 @@ pub fn write_markers(
     labels: &[String],
     data: &[Vec<Vec3>],
 ) -> std::io::Result<()> {
-    writeln!(
-        out,
-        "# gaitlab-markers v1\n# rate_hz = {rate_hz}\n# units = m"
-    )?;
+    writeln!(out, "# gaitlab-markers v1\n# rate_hz = {rate_hz}\n# units = m")?;
     write!(out, "time_s")?;
     for l in labels {
         write!(out, ",{l}_x,{l}_y,{l}_z")?;

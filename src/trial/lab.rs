@@ -79,14 +79,8 @@ impl LabAxes {
     /// Identity mapping (lab already ISB).
     pub fn isb() -> LabAxes {
         LabAxes {
-            up: Axis {
-                index: 1,
-                sign: 1.0,
-            },
-            forward: Axis {
-                index: 0,
-                sign: 1.0,
-            },
+            up: Axis { index: 1, sign: 1.0 },
+            forward: Axis { index: 0, sign: 1.0 },
             how: "identity".into(),
         }
     }
@@ -114,12 +108,7 @@ fn pelvis_groups(markers: &[MarkerTrack]) -> (Vec<&MarkerTrack>, Vec<&MarkerTrac
         let n = norm_name(&m.name);
         if n.contains("ASI") {
             front.push(m);
-        } else if n.contains("PSI")
-            || n.contains("SACR")
-            || n == "VSAC"
-            || n == "S2"
-            || n.ends_with("SACRAL")
-        {
+        } else if n.contains("PSI") || n.contains("SACR") || n == "VSAC" || n == "S2" || n.ends_with("SACRAL") {
             back.push(m);
         }
     }
@@ -127,11 +116,7 @@ fn pelvis_groups(markers: &[MarkerTrack]) -> (Vec<&MarkerTrack>, Vec<&MarkerTrac
 }
 
 fn mean_track(ts: &[&MarkerTrack], k: usize) -> Option<Vec3> {
-    let v: Vec<Vec3> = ts
-        .iter()
-        .map(|t| t.positions[k])
-        .filter(is_finite3)
-        .collect();
+    let v: Vec<Vec3> = ts.iter().map(|t| t.positions[k]).filter(is_finite3).collect();
     (!v.is_empty()).then(|| v.iter().sum::<Vec3>() / v.len() as f64)
 }
 
@@ -144,13 +129,7 @@ pub fn detect(
     default_up: Axis,
 ) -> Result<LabAxes> {
     let mut how = Vec::new();
-    let marker_median = |axis: usize| {
-        median(
-            markers
-                .iter()
-                .flat_map(|m| m.positions.iter().map(move |p| p[axis])),
-        )
-    };
+    let marker_median = |axis: usize| median(markers.iter().flat_map(|m| m.positions.iter().map(move |p| p[axis])));
     let up = match given_up {
         Some(u) => {
             how.push("up from the manifest".to_string());
@@ -190,10 +169,7 @@ pub fn detect(
                         (Some(m), Some(f)) if (m - f).abs() > 0.05 => (m - f).signum(),
                         _ => {
                             // Fall back to the direction of the mean ground reaction.
-                            let s: f64 = plates
-                                .iter()
-                                .flat_map(|p| p.force.iter().map(|f| f[i]))
-                                .sum();
+                            let s: f64 = plates.iter().flat_map(|p| p.force.iter().map(|f| f[i])).sum();
                             if s == 0.0 { 1.0 } else { s.signum() }
                         }
                     };
@@ -201,10 +177,7 @@ pub fn detect(
                     Axis { index: i, sign }
                 }
                 None => {
-                    how.push(format!(
-                        "up {} by convention (no force data)",
-                        default_up.name()
-                    ));
+                    how.push(format!("up {} by convention (no force data)", default_up.name()));
                     default_up
                 }
             }
@@ -238,10 +211,7 @@ pub fn detect(
                 _ => Vec3::zeros(),
             };
             if travel.norm() > 0.5 {
-                how.push(format!(
-                    "forward from the pelvis' travel ({:.2} m)",
-                    travel.norm()
-                ));
+                how.push(format!("forward from the pelvis' travel ({:.2} m)", travel.norm()));
                 Axis::from_vector(&travel, Some(up.index)).expect("non-zero travel")
             } else {
                 let mut ant = Vec3::zeros();
@@ -251,20 +221,14 @@ pub fn detect(
                     }
                 }
                 if ant.norm() > 0.0 {
-                    how.push(
-                        "forward from the pelvis' anterior direction (subject does not travel)"
-                            .into(),
-                    );
+                    how.push("forward from the pelvis' anterior direction (subject does not travel)".into());
                     Axis::from_vector(&ant, Some(up.index)).expect("non-zero")
                 } else {
                     let x = Axis {
                         index: if up.index == 0 { 1 } else { 0 },
                         sign: 1.0,
                     };
-                    how.push(format!(
-                        "forward {} by convention (no pelvis markers)",
-                        x.name()
-                    ));
+                    how.push(format!("forward {} by convention (no pelvis markers)", x.name()));
                     x
                 }
             }
@@ -317,10 +281,8 @@ pub fn map_plates(r: &Mat3, plates: &mut [ForcePlate], threshold_n: f64) {
             for m in p.moment.iter_mut() {
                 *m = -*m;
             }
-            p.notes.push(
-                "force channels give the load on the plate; negated to the reaction on the subject"
-                    .into(),
-            );
+            p.notes
+                .push("force channels give the load on the plate; negated to the reaction on the subject".into());
         }
     }
 }

@@ -90,16 +90,10 @@ impl TrialSource {
             if m.is_file() {
                 return Ok(TrialSource::Manifest(m));
             }
-            return Err(Error::Trial(format!(
-                "{}: folder has no trial.toml",
-                path.display()
-            )));
+            return Err(Error::Trial(format!("{}: folder has no trial.toml", path.display())));
         }
         if !path.exists() {
-            return Err(Error::Trial(format!(
-                "{}: no such file or folder",
-                path.display()
-            )));
+            return Err(Error::Trial(format!("{}: no such file or folder", path.display())));
         }
         match ext(path).as_str() {
             "toml" => Ok(TrialSource::Manifest(path.to_path_buf())),
@@ -153,10 +147,7 @@ pub fn read_manifest(path: &Path) -> Result<Manifest> {
             Some(span) => {
                 let before = &text[..span.start.min(text.len())];
                 let line = before.matches('\n').count() + 1;
-                let col = before
-                    .rfind('\n')
-                    .map_or(before.len(), |i| before.len() - i - 1)
-                    + 1;
+                let col = before.rfind('\n').map_or(before.len(), |i| before.len() - i - 1) + 1;
                 format!("line {line}, column {col}")
             }
             None => String::new(),
@@ -245,10 +236,7 @@ fn read_marker_file(path: &Path) -> Result<FileContent> {
                 events: vec![],
                 mass_kg: None,
                 height_m: None,
-                default_up: Axis {
-                    index: 1,
-                    sign: 1.0,
-                },
+                default_up: Axis { index: 1, sign: 1.0 },
             })
         }
         "c3d" => {
@@ -276,33 +264,19 @@ fn read_marker_file(path: &Path) -> Result<FileContent> {
                 events: c.events,
                 mass_kg: c.mass_kg,
                 height_m: c.height_m,
-                default_up: Axis {
-                    index: 2,
-                    sign: 1.0,
-                },
+                default_up: Axis { index: 2, sign: 1.0 },
             })
         }
         "csv" => {
             let c = super::csvfmt::read_markers(path)?;
             Ok(FileContent {
-                markers: marker_data(
-                    path,
-                    c.rate_hz,
-                    1,
-                    c.units,
-                    &c.labels,
-                    c.data,
-                    &HashSet::new(),
-                ),
+                markers: marker_data(path, c.rate_hz, 1, c.units, &c.labels, c.data, &HashSet::new()),
                 start_time_s: c.start_time_s,
                 plates: vec![],
                 events: vec![],
                 mass_kg: None,
                 height_m: None,
-                default_up: Axis {
-                    index: 1,
-                    sign: 1.0,
-                },
+                default_up: Axis { index: 1, sign: 1.0 },
             })
         }
         e => Err(Error::format(
@@ -393,10 +367,7 @@ pub fn load_trial(source: &TrialSource, opts: &LoadOptions) -> Result<Trial> {
         None => std::mem::take(&mut content.plates),
     };
     if manifest.is_some() && force_path.is_none() && !plates.is_empty() {
-        warnings.push(
-            "the manifest names no [forces] file; using the plates stored in the marker file"
-                .into(),
-        );
+        warnings.push("the manifest names no [forces] file; using the plates stored in the marker file".into());
     }
     let mut static_markers = match &static_path {
         Some(sp) => {
@@ -408,13 +379,7 @@ pub fn load_trial(source: &TrialSource, opts: &LoadOptions) -> Result<Trial> {
     };
     let mut markers = content.markers.data;
     // Lab axes: detected from the dynamic trial.
-    let lab_axes = lab::detect(
-        &markers.markers,
-        &plates,
-        given_up,
-        given_forward,
-        content.default_up,
-    )?;
+    let lab_axes = lab::detect(&markers.markers, &plates, given_up, given_forward, content.default_up)?;
     let r = lab_axes.rotation();
     lab::map_tracks(&r, &mut markers.markers);
     lab::map_tracks(&r, &mut markers.virtual_points);
@@ -425,10 +390,7 @@ pub fn load_trial(source: &TrialSource, opts: &LoadOptions) -> Result<Trial> {
     lab::map_plates(&r, &mut plates, opts.contact_threshold_n);
     // Subject.
     let mpath = manifest_path.clone().unwrap_or_else(|| marker_path.clone());
-    let spec = manifest
-        .as_ref()
-        .map(|m| m.subject.clone())
-        .unwrap_or_default();
+    let spec = manifest.as_ref().map(|m| m.subject.clone()).unwrap_or_default();
     let (mass_kg, mass_src) = match (opts.mass_kg, spec.mass_kg, content.mass_kg) {
         (Some(m), _, _) => (Some(m), "command line"),
         (None, Some(m), _) => (Some(m), "manifest"),
@@ -465,17 +427,15 @@ pub fn load_trial(source: &TrialSource, opts: &LoadOptions) -> Result<Trial> {
         ));
     }
     if mass_kg.is_none() {
-        warnings.push("subject mass unknown: give [subject] mass_kg in the manifest or --mass; kinetics need it".into());
+        warnings
+            .push("subject mass unknown: give [subject] mass_kg in the manifest or --mass; kinetics need it".into());
     }
-    let name = manifest
-        .as_ref()
-        .and_then(|m| m.name.clone())
-        .unwrap_or_else(|| {
-            marker_path
-                .file_stem()
-                .map(|s| s.to_string_lossy().to_string())
-                .unwrap_or_default()
-        });
+    let name = manifest.as_ref().and_then(|m| m.name.clone()).unwrap_or_else(|| {
+        marker_path
+            .file_stem()
+            .map(|s| s.to_string_lossy().to_string())
+            .unwrap_or_default()
+    });
     let cycle = manifest.as_ref().map(|m| m.cycle).unwrap_or_default();
     let settings = manifest.as_ref().map(|m| m.settings).unwrap_or_default();
     if let (Some(a), Some(b)) = (cycle.start_s, cycle.end_s)

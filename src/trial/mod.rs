@@ -103,10 +103,7 @@ pub struct MarkerTrack {
 impl MarkerTrack {
     /// Number of frames where the marker is present.
     pub fn valid_frames(&self) -> usize {
-        self.positions
-            .iter()
-            .filter(|p| crate::math::is_finite3(p))
-            .count()
+        self.positions.iter().filter(|p| crate::math::is_finite3(p)).count()
     }
 }
 

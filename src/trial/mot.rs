@@ -106,11 +106,7 @@ pub fn parse_table(path: &Path, text: &str) -> Result<StoTable> {
             ),
         ));
     }
-    Ok(StoTable {
-        header,
-        columns,
-        rows,
-    })
+    Ok(StoTable { header, columns, rows })
 }
 
 fn header_usize(header: &[(String, String)], key: &str) -> Option<usize> {
@@ -178,11 +174,7 @@ fn display_name(key: &str) -> String {
 /// Ground reactions from a .mot/.sto file, in the file's lab frame (N, m, N·m).
 /// While a foot is unloaded (vertical force below `threshold_n`) the file's COP is junk:
 /// force and moment are set to zero there, so the COP is never used.
-pub fn read_forces(
-    path: &Path,
-    threshold_n: f64,
-    up_axis: Option<usize>,
-) -> Result<Vec<ForcePlate>> {
+pub fn read_forces(path: &Path, threshold_n: f64, up_axis: Option<usize>) -> Result<Vec<ForcePlate>> {
     let table = read_table(path)?;
     forces_from_table(path, &table, threshold_n, up_axis)
 }
@@ -224,7 +216,11 @@ pub fn forces_from_table(
     if n < 2 {
         return Err(Error::format(path, "data", "fewer than 2 rows"));
     }
-    let rate_hz = (n - 1) as f64 / (times[n - 1] - times[0]);
+    let mut rate_hz = (n - 1) as f64 / (times[n - 1] - times[0]);
+    // Printed times round the rate (1000 Hz reads as 999.9999...): snap to a whole number.
+    if (rate_hz - rate_hz.round()).abs() < 1e-6 * rate_hz {
+        rate_hz = rate_hz.round();
+    }
     if !(rate_hz > 0.0 && rate_hz.is_finite()) {
         return Err(Error::format(path, "column time", "times do not increase"));
     }
@@ -250,9 +246,7 @@ pub fn forces_from_table(
                 }
             }
         }
-        (0..3)
-            .max_by(|&a, &b| sums[a].total_cmp(&sums[b]))
-            .unwrap_or(1)
+        (0..3).max_by(|&a, &b| sums[a].total_cmp(&sums[b])).unwrap_or(1)
     });
     let mut plates = Vec::new();
     for (key, g) in &groups {
@@ -265,10 +259,7 @@ pub fn forces_from_table(
                         return Err(Error::format(
                             path,
                             "column names",
-                            format!(
-                                "force group '{name}' has no {what} {} column",
-                                ["x", "y", "z"][a]
-                            ),
+                            format!("force group '{name}' has no {what} {} column", ["x", "y", "z"][a]),
                         ));
                     }
                 }
@@ -284,9 +275,7 @@ pub fn forces_from_table(
         let point = col(g.point, "point (COP)", true)?;
         let torque = col(g.torque, "torque", false)?;
         // Reference point on the floor: the median COP height while loaded.
-        let loaded: Vec<usize> = (0..n)
-            .filter(|&k| force[k][up_axis].abs() > threshold_n)
-            .collect();
+        let loaded: Vec<usize> = (0..n).filter(|&k| force[k][up_axis].abs() > threshold_n).collect();
         let floor = crate::math::median(loaded.iter().map(|&k| point[k][up_axis])).unwrap_or(0.0);
         let mut origin = Vec3::zeros();
         origin[up_axis] = floor;
@@ -355,26 +344,11 @@ mod tests {
 
     #[test]
     fn column_groups_are_recognised() {
-        assert_eq!(
-            parse_column("ground_force_vx"),
-            Some(("ground_|".into(), 'v', 0))
-        );
-        assert_eq!(
-            parse_column("1_ground_force_py"),
-            Some(("1_ground_|".into(), 'p', 1))
-        );
-        assert_eq!(
-            parse_column("ground_force_r_vz"),
-            Some(("ground_|_r".into(), 'v', 2))
-        );
-        assert_eq!(
-            parse_column("ground_torque_l_y"),
-            Some(("ground_|_l".into(), 't', 1))
-        );
-        assert_eq!(
-            parse_column("1_ground_torque_x"),
-            Some(("1_ground_|".into(), 't', 0))
-        );
+        assert_eq!(parse_column("ground_force_vx"), Some(("ground_|".into(), 'v', 0)));
+        assert_eq!(parse_column("1_ground_force_py"), Some(("1_ground_|".into(), 'p', 1)));
+        assert_eq!(parse_column("ground_force_r_vz"), Some(("ground_|_r".into(), 'v', 2)));
+        assert_eq!(parse_column("ground_torque_l_y"), Some(("ground_|_l".into(), 't', 1)));
+        assert_eq!(parse_column("1_ground_torque_x"), Some(("1_ground_|".into(), 't', 0)));
         assert_eq!(side_of("ground_|_r"), Some(Side::Right));
         assert_eq!(side_of("1_ground_|"), None);
         assert_eq!(display_name("1_ground_|"), "1_ground");

@@ -44,8 +44,7 @@ pub fn classify(label: &str, all_labels: &HashSet<String>) -> PointKind {
     }
     // Motion Analysis Cortex virtual joint points.
     const CORTEX: [&str; 12] = [
-        "VMID", "VPEL", "VRHI", "VLHI", "VRKN", "VLKN", "VRAN", "VLAN", "VRHA", "VLHA", "VRTO",
-        "VLTO",
+        "VMID", "VPEL", "VRHI", "VLHI", "VRKN", "VLKN", "VRAN", "VLAN", "VRHA", "VLHA", "VRTO", "VLTO",
     ];
     if CORTEX.contains(&up.as_str()) {
         return PointKind::Virtual;
@@ -72,11 +71,7 @@ pub fn classify(label: &str, all_labels: &HashSet<String>) -> PointKind {
 
 /// Sort points: drop model outputs, keep the first non-empty copy of duplicated labels,
 /// rename further non-empty copies `NAME#2`, ...
-pub fn sort_points(
-    labels: &[String],
-    data: Vec<Vec<Vec3>>,
-    model_output_labels: &HashSet<String>,
-) -> SortedPoints {
+pub fn sort_points(labels: &[String], data: Vec<Vec<Vec3>>, model_output_labels: &HashSet<String>) -> SortedPoints {
     let mut out = SortedPoints::default();
     let all: HashSet<String> = labels.iter().cloned().collect();
     let mut seen: HashMap<String, usize> = HashMap::new();
@@ -150,9 +145,7 @@ mod tests {
 
     #[test]
     fn segment_axes_and_joint_centres_are_virtual() {
-        let all = set(&[
-            "PELO", "PELA", "PELL", "PELP", "RASI", "RHJC", "LTOE", "LTOA",
-        ]);
+        let all = set(&["PELO", "PELA", "PELL", "PELP", "RASI", "RHJC", "LTOE", "LTOA"]);
         assert_eq!(classify("PELA", &all), PointKind::Virtual);
         assert_eq!(classify("RHJC", &all), PointKind::Virtual);
         assert_eq!(classify("RASI", &all), PointKind::Marker);
@@ -166,10 +159,7 @@ mod tests {
 
     #[test]
     fn empty_duplicates_are_dropped_and_full_ones_renamed() {
-        let labels: Vec<String> = ["RKNE", "RKNE", "VMID", "VMID"]
-            .iter()
-            .map(|s| s.to_string())
-            .collect();
+        let labels: Vec<String> = ["RKNE", "RKNE", "VMID", "VMID"].iter().map(|s| s.to_string()).collect();
         let full = vec![Vec3::new(1.0, 2.0, 3.0); 3];
         let empty = vec![crate::math::nan3(); 3];
         let data = vec![full.clone(), empty, full.clone(), full];

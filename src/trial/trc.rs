@@ -59,11 +59,7 @@ pub fn parse(path: &Path, text: &str) -> Result<TrcData> {
             ),
         ));
     }
-    let get = |k: &str| {
-        keys.iter()
-            .position(|x| x.eq_ignore_ascii_case(k))
-            .map(|i| values[i])
-    };
+    let get = |k: &str| keys.iter().position(|x| x.eq_ignore_ascii_case(k)).map(|i| values[i]);
     let num = |k: &str| -> Result<f64> {
         let v = get(k).ok_or_else(|| err(2, format!("header key '{k}' missing")))?;
         v.parse::<f64>()
@@ -164,11 +160,7 @@ pub fn parse(path: &Path, text: &str) -> Result<TrcData> {
                 })?;
             }
             let v = Vec3::new(p[0], p[1], p[2]) * scale;
-            track.push(if empty || v == Vec3::zeros() {
-                nan3()
-            } else {
-                v
-            });
+            track.push(if empty || v == Vec3::zeros() { nan3() } else { v });
         }
         rows += 1;
     }

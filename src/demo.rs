@@ -1,0 +1,816 @@
+//! The generated demo trial: the 16-segment model driven by a smooth normative walking
+//! pattern (1.81 m, 75 kg, 100 Hz, a bit more than one stride), the 44 LBL markers placed
+//! on its segments, and ground reactions for both feet computed from the whole-body
+//! dynamics (single support: the whole-body wrench; double support: a smooth split), so
+//! that the base residuals of the analysis are near zero. Deterministic for a given seed.
+
+use crate::error::{Error, Result};
+use crate::kinematics::{REFERENCE_HEIGHT_M, clinical_coordinates};
+use crate::math::{Mat3, Vec3};
+use crate::model::{DriverTargets, ModelTables, ScaledModel};
+use crate::multibody::drivers::{cardan_zxy, rotation_zxy};
+use crate::multibody::solve::{SolveSettings, solve_frame};
+use crate::multibody::{Config, Constant, Fourier, TimeFunction};
+use std::collections::BTreeMap;
+use std::f64::consts::PI;
+use std::path::Path;
+use std::sync::Arc;
+
+/// Subject height (m).
+pub const HEIGHT_M: f64 = 1.81;
+/// Subject mass (kg).
+pub const MASS_KG: f64 = 75.0;
+/// Stride time (s), as in the thesis.
+pub const STRIDE_S: f64 = 1.11;
+/// Marker rate (Hz).
+pub const MARKER_RATE_HZ: f64 = 100.0;
+/// Ground-reaction rate (Hz).
+pub const FORCE_RATE_HZ: f64 = 1000.0;
+/// Time of the first right heel strike (s).
+pub const FIRST_HEEL_STRIKE_S: f64 = 0.10;
+/// Trial duration (s).
+pub const DURATION_S: f64 = 1.35;
+/// Event phases of the right foot (fraction of the stride from right heel strike).
+pub const LEFT_TOE_OFF: f64 = 0.10;
+pub const LEFT_HEEL_STRIKE: f64 = 0.50;
+pub const RIGHT_TOE_OFF: f64 = 0.60;
+/// Share of the total vertical load a foot takes at the instant of its heel strike (and
+/// keeps until toe off): a small step, like the heel-strike transient, so that the load
+/// never crosses the 20 N contact threshold gradually.
+const MIN_SHARE: f64 = 0.04;
+
+/// Options of `gaitlab demo`.
+#[derive(Debug, Clone, Copy)]
+pub struct DemoOptions {
+    /// Gaussian marker noise (mm, per coordinate).
+    pub noise_mm: f64,
+    pub seed: u64,
+}
+
+impl Default for DemoOptions {
+    fn default() -> Self {
+        DemoOptions { noise_mm: 0.0, seed: 1 }
+    }
+}
+
+/// The files of a generated demo trial.
+#[derive(Debug, Clone)]
+pub struct DemoFiles {
+    pub files: Vec<(String, String)>,
+}
+
+fn quintic(x: f64) -> f64 {
+    let x = x.clamp(0.0, 1.0);
+    x * x * x * (10.0 - 15.0 * x + 6.0 * x * x)
+}
+
+/// Fit a periodic series (N uniform samples over one period) with K harmonics.
+fn fourier_fit(samples: &[f64], period: f64, k: usize, t0: f64, slope: f64) -> Fourier {
+    let n = samples.len() as f64;
+    let a0 = samples.iter().sum::<f64>() / n;
+    let (mut cos, mut sin) = (Vec::new(), Vec::new());
+    for h in 1..=k {
+        let (mut a, mut b) = (0.0, 0.0);
+        for (i, y) in samples.iter().enumerate() {
+            let ang = 2.0 * PI * h as f64 * i as f64 / n;
+            a += y * ang.cos();
+            b += y * ang.sin();
+        }
+        cos.push(2.0 * a / n);
+        sin.push(2.0 * b / n);
+    }
+    Fourier {
+        period_s: period,
+        a0,
+        slope,
+        cos,
+        sin,
+        t0,
+    }
+}
+
+fn load_pattern() -> Result<BTreeMap<String, Vec<f64>>> {
+    let (path, text) = crate::data::read("demo/pattern.csv")?;
+    let mut out = BTreeMap::new();
+    for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.starts_with('#')).skip(1) {
+        let mut f = line.split(',');
+        let name = f.next().unwrap_or_default().to_string();
+        let v: std::result::Result<Vec<f64>, _> = f.map(str::parse::<f64>).collect();
+        let v = v.map_err(|_| Error::format(&path, format!("line {}", i + 1), "expected numbers"))?;
+        if v.len() != 21 {
+            return Err(Error::format(
+                &path,
+                format!("line {}", i + 1),
+                format!("{} values, expected 21 (0..100 %)", v.len()),
+            ));
+        }
+        out.insert(name, v);
+    }
+    Ok(out)
+}
+
+/// The demo model and its driver histories (angles and pelvis pose as functions of time).
+pub struct DemoMotion {
+    pub model: ScaledModel,
+    pub targets: DriverTargets,
+}
+
+fn angle_target(pattern: &BTreeMap<String, Vec<f64>>, key: &str, shift: f64, sign: f64) -> Arc<dyn TimeFunction> {
+    match pattern.get(key) {
+        Some(v) => {
+            let deg: Vec<f64> = v[..20].iter().map(|d| d * sign * PI / 180.0).collect();
+            Arc::new(fourier_fit(&deg, STRIDE_S, 6, FIRST_HEEL_STRIKE_S + shift, 0.0))
+        }
+        None => Arc::new(Constant(0.0)),
+    }
+}
+
+fn eval_vec(f: &[Arc<dyn TimeFunction>; 3], t: f64) -> Vec3 {
+    Vec3::new(f[0].eval3(t).0, f[1].eval3(t).0, f[2].eval3(t).0)
+}
+
+fn joint_angles(targets: &DriverTargets, tables: &ModelTables, t: f64) -> Vec<Vec3> {
+    tables
+        .joints
+        .iter()
+        .enumerate()
+        .map(|(ji, j)| {
+            let mut th = Vec3::zeros();
+            for (a, &ax) in j.driven_axes.iter().enumerate() {
+                th[ax] = targets.joints[ji][a].eval3(t).0;
+            }
+            th
+        })
+        .collect()
+}
+
+/// Sole points (heel, metatarsal heads) of a foot, body frame.
+fn sole_points(model: &ScaledModel, foot: usize) -> (Vec3, Vec3) {
+    let t = &model.tables;
+    let s = &t.segments[foot];
+    let k = model.bodies[foot].length_factor;
+    let heel = (Vec3::new(-0.06, 0.0, s.com_standing.z) - s.com_standing) * k;
+    let toe = (Vec3::new(0.14, 0.0, s.com_standing.z) - s.com_standing) * k;
+    (heel, toe)
+}
+
+/// Where on the stance foot the floor contact is (heel → metatarsal heads), 0..1.
+fn anchor_share(stance_phase: f64) -> f64 {
+    quintic((stance_phase - 0.15) / (0.70 - 0.15))
+}
+
+/// Right foot's share of the total ground reaction at stride phase φ (0 = right HS).
+pub fn right_share(phi: f64) -> f64 {
+    let p = phi.rem_euclid(1.0);
+    if p < LEFT_TOE_OFF {
+        MIN_SHARE + (1.0 - 2.0 * MIN_SHARE) * quintic(p / LEFT_TOE_OFF)
+    } else if p < LEFT_HEEL_STRIKE {
+        1.0
+    } else if p < RIGHT_TOE_OFF {
+        1.0 - MIN_SHARE - (1.0 - 2.0 * MIN_SHARE) * quintic((p - LEFT_HEEL_STRIKE) / (RIGHT_TOE_OFF - LEFT_HEEL_STRIKE))
+    } else {
+        0.0
+    }
+}
+
+/// Stance phase of a foot (0..1 over its stance) at stride phase φ, or None in swing.
+fn stance_phase(phi: f64, right: bool) -> Option<f64> {
+    let p = if right {
+        phi.rem_euclid(1.0)
+    } else {
+        (phi - LEFT_HEEL_STRIKE).rem_euclid(1.0)
+    };
+    (p < RIGHT_TOE_OFF).then_some(p / RIGHT_TOE_OFF)
+}
+
+fn horizontal(v: Vec3) -> Vec3 {
+    Vec3::new(v.x, 0.0, v.z)
+}
+
+/// Build the demo model and motion.
+pub fn motion() -> Result<DemoMotion> {
+    let tables = Arc::new(ModelTables::load()?);
+    let factor = HEIGHT_M / REFERENCE_HEIGHT_M;
+    let model = ScaledModel::scaled(tables.clone(), &vec![factor; tables.segments.len()], MASS_KG);
+    let pattern = load_pattern()?;
+    let base_rotation: [Arc<dyn TimeFunction>; 3] = [
+        angle_target(&pattern, "pelvis_tilt", 0.0, 1.0),
+        angle_target(&pattern, "pelvis_list", 0.0, 1.0),
+        angle_target(&pattern, "pelvis_rotation", 0.0, 1.0),
+    ];
+    let joints: Vec<Vec<Arc<dyn TimeFunction>>> = tables
+        .joints
+        .iter()
+        .map(|j| {
+            j.driven_axes
+                .iter()
+                .enumerate()
+                .map(|(a, _)| {
+                    let name = &j.dof_names[a];
+                    let (key, shift) = match j.key.strip_prefix("l_") {
+                        Some(rest) => (format!("r_{rest}_{name}"), 0.5 * STRIDE_S),
+                        None => (format!("{}_{name}", j.key), 0.0),
+                    };
+                    angle_target(&pattern, &key, shift, j.dof_signs[a])
+                })
+                .collect()
+        })
+        .collect();
+    let zero: Arc<dyn TimeFunction> = Arc::new(Constant(0.0));
+    let mut targets = DriverTargets {
+        base_position: [zero.clone(), zero.clone(), zero],
+        base_rotation,
+        joints,
+    };
+    let anchored = pelvis_trajectory(&model, &targets)?;
+    design_gait(&model, &mut targets, &anchored)?;
+    Ok(DemoMotion { model, targets })
+}
+
+/// Pelvis CoM trajectory that keeps the stance foot planted on the floor (rolling from
+/// heel to metatarsal heads), blended between the feet in double support, then fitted by
+/// a periodic series plus the walking progression.
+fn pelvis_trajectory(model: &ScaledModel, targets: &DriverTargets) -> Result<Anchored> {
+    let t = &model.tables;
+    let (rf, lf) = (t.segment("r_foot").expect("model"), t.segment("l_foot").expect("model"));
+    let per = 1110usize;
+    let dt = STRIDE_S / per as f64;
+    let cycles = 4;
+    // Foot anchor point relative to the pelvis CoM, and the flat-foot heel→toe step on the floor.
+    let foot_geom = |time: f64, foot: usize, share: f64| -> (Vec3, Vec3) {
+        let a = rotation_zxy(&eval_vec(&targets.base_rotation, time));
+        let q = model.forward_kinematics(&Vec3::zeros(), &a, &joint_angles(targets, t, time));
+        let (heel, toe) = sole_points(model, foot);
+        let pose = &q.poses[foot];
+        let anchor = pose.point(&(heel + (toe - heel) * share));
+        let fwd = horizontal(pose.a * (toe - heel));
+        (anchor, fwd)
+    };
+    let mut p_hist = Vec::with_capacity(cycles * per + 1);
+    // Start in left stance (from the previous stride) with the left anchor on the floor.
+    let t_start = FIRST_HEEL_STRIKE_S;
+    let mut x0: [Option<Vec3>; 2] = [None, None];
+    {
+        let sl = stance_phase(0.0, false).expect("left stance at right HS");
+        let (fl, fwd) = foot_geom(t_start, lf, anchor_share(sl));
+        let p0 = Vec3::new(0.0, -fl.y, 0.0);
+        x0[1] = Some(horizontal(p0 + fl) - fwd * anchor_share(sl));
+    }
+    let mut prev_phase = [-1.0f64; 2];
+    for i in 0..=cycles * per {
+        let time = t_start + i as f64 * dt;
+        let phi = i as f64 / per as f64;
+        let w_r = right_share(phi);
+        let mut pred = [None, None];
+        for (s, foot, right) in [(0usize, rf, true), (1usize, lf, false)] {
+            let Some(sp) = stance_phase(phi, right) else {
+                x0[s] = None;
+                prev_phase[s] = -1.0;
+                continue;
+            };
+            let share = anchor_share(sp);
+            let (anchor, fwd) = foot_geom(time, foot, share);
+            if x0[s].is_none() || sp < prev_phase[s] {
+                // Heel strike: the heel lands where it is, on the floor.
+                let p_now = p_hist.last().copied().unwrap_or(Vec3::zeros());
+                x0[s] = Some(horizontal(p_now + anchor) - fwd * share);
+            }
+            prev_phase[s] = sp;
+            let target = x0[s].expect("set") + fwd * share;
+            pred[s] = Some(target - anchor);
+        }
+        let p = match (pred[0], pred[1]) {
+            (Some(r), Some(l)) => r * w_r + l * (1.0 - w_r),
+            (Some(r), None) => r,
+            (None, Some(l)) => l,
+            (None, None) => return Err(Error::Numerical("demo: no foot on the ground".into())),
+        };
+        p_hist.push(p);
+    }
+    let a = (cycles - 1) * per;
+    Ok(Anchored {
+        dt,
+        samples: p_hist[a..=a + per].to_vec(),
+    })
+}
+
+/// The planted-feet pelvis path of the normative angles over one stride (from right HS).
+struct Anchored {
+    dt: f64,
+    samples: Vec<Vec3>,
+}
+
+/// Leg DOF indices (joint, axis) corrected by the stance inverse kinematics.
+fn leg_dofs(tables: &ModelTables, side: &str) -> Vec<(usize, usize)> {
+    let mut v = Vec::new();
+    for j in ["hip", "knee", "ankle"] {
+        let ji = tables.joint(&format!("{side}_{j}")).expect("model joint");
+        for a in 0..tables.joints[ji].driven_axes.len() {
+            v.push((ji, a));
+        }
+    }
+    v
+}
+
+/// Global pitch (rotation about Z) and yaw (about Y) of a foot frame.
+fn pitch_yaw(a: &Mat3) -> (f64, f64) {
+    let xi = a.column(0);
+    (xi.y.atan2((xi.x * xi.x + xi.z * xi.z).sqrt()), (-xi.z).atan2(xi.x))
+}
+
+fn rot_y(a: f64) -> Mat3 {
+    let (s, c) = a.sin_cos();
+    Mat3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c)
+}
+
+/// Make the normative gait dynamically consistent: the whole-body CoM follows a linear
+/// inverted pendulum over the centre of pressure under the planted feet, and the stance
+/// legs' angles are corrected (least change from the normative ones) so that each stance
+/// foot stays planted, rolling heel → forefoot; swing legs blend the corrections in and out.
+fn design_gait(model: &ScaledModel, targets: &mut DriverTargets, anchored: &Anchored) -> Result<()> {
+    let t = &model.tables;
+    let per = anchored.samples.len() - 1;
+    let dt = anchored.dt;
+    let stride = anchored.samples[per] - anchored.samples[0];
+    let speed = stride / STRIDE_S;
+    let feet = [t.segment("r_foot").expect("model"), t.segment("l_foot").expect("model")];
+    let dofs = [leg_dofs(t, "r"), leg_dofs(t, "l")];
+    let time_of = |i: usize| FIRST_HEEL_STRIKE_S + i as f64 * dt;
+    let normative: Vec<Vec<Arc<dyn TimeFunction>>> = targets.joints.clone();
+    // Nominal pelvis: the planted-feet path, smoothed (a start for the iteration).
+    let mut pelvis: Vec<Vec3> = {
+        let fit: Vec<Fourier> = (0..3)
+            .map(|d| {
+                let y: Vec<f64> = (0..per)
+                    .map(|i| anchored.samples[i][d] - speed[d] * i as f64 * dt)
+                    .collect();
+                fourier_fit(&y, STRIDE_S, 4, FIRST_HEEL_STRIKE_S, speed[d])
+            })
+            .collect();
+        (0..=per)
+            .map(|i| {
+                Vec3::new(
+                    fit[0].eval3(time_of(i)).0,
+                    fit[1].eval3(time_of(i)).0,
+                    fit[2].eval3(time_of(i)).0,
+                )
+            })
+            .collect()
+    };
+    // Nominal footprints from the normative motion at each heel strike: heel (x, z), yaw.
+    let fk = |targets: &DriverTargets, p: &Vec3, time: f64| {
+        model.forward_kinematics(
+            p,
+            &rotation_zxy(&eval_vec(&targets.base_rotation, time)),
+            &joint_angles(targets, t, time),
+        )
+    };
+    let hs_index = [0usize, (LEFT_HEEL_STRIKE * per as f64).round() as usize];
+    let mut prints = [(Vec3::zeros(), 0.0f64); 2];
+    for s in 0..2 {
+        let time = time_of(hs_index[s]);
+        let q = fk(targets, &pelvis[hs_index[s]], time);
+        let (heel, _) = sole_points(model, feet[s]);
+        let hp = q.poses[feet[s]].point(&heel);
+        let mid = fk(targets, &pelvis[hs_index[s]], time + 0.3 * STRIDE_S);
+        let (_, yaw) = pitch_yaw(&mid.poses[feet[s]].a);
+        prints[s] = (Vec3::new(hp.x, 0.0, hp.z), yaw);
+    }
+    // Symmetric steps: the left print half a stride after the right one.
+    let width = prints[0].0.z - prints[1].0.z;
+    let mid_z = 0.5 * (prints[0].0.z + prints[1].0.z);
+    prints[0].0.z = mid_z + 0.5 * width;
+    prints[1].0 = Vec3::new(prints[0].0.x + 0.5 * stride.x, 0.0, mid_z - 0.5 * width);
+    let yaw_mean = 0.5 * (prints[0].1 - prints[1].1);
+    prints[0].1 = yaw_mean;
+    prints[1].1 = -yaw_mean;
+    // Footprint of side s active at sample i (left stance at the start belongs to the previous stride).
+    let footprint = |s: usize, i: usize| -> Vec3 {
+        let phi = i as f64 / per as f64;
+        if s == 1 && phi < LEFT_HEEL_STRIKE {
+            prints[1].0 - Vec3::new(stride.x, 0.0, 0.0)
+        } else if s == 0 && phi >= 1.0 {
+            prints[0].0 + Vec3::new(stride.x, 0.0, 0.0)
+        } else {
+            prints[s].0
+        }
+    };
+    let contact = |s: usize, i: usize, share: f64| -> Vec3 {
+        let (_, yaw) = prints[s];
+        footprint(s, i) + rot_y(yaw) * Vec3::new(0.20 * model.bodies[feet[s]].length_factor * share, 0.0, 0.0)
+    };
+    let rounds = 4;
+    for round in 0..rounds {
+        // 1. Stance inverse kinematics against the current pelvis path.
+        let mut delta = [
+            vec![vec![0.0; dofs[0].len()]; per + 1],
+            vec![vec![0.0; dofs[1].len()]; per + 1],
+        ];
+        for s in 0..2 {
+            let right = s == 0;
+            let mut d = vec![0.0; dofs[s].len()];
+            // Walk the stance from its heel strike.
+            let start = hs_index[s];
+            let n_stance = (RIGHT_TOE_OFF * per as f64).round() as usize;
+            let mut stance_samples = Vec::new();
+            for m in 0..=n_stance {
+                let i = (start + m) % per;
+                let time = time_of(start + m);
+                let phi = (start + m) as f64 / per as f64;
+                let sp = stance_phase(phi, right).unwrap_or(1.0);
+                let share = anchor_share(sp);
+                // Samples past the end of the stride belong to the next one: one stride further.
+                let p_here = pelvis[i] + Vec3::new(stride.x, 0.0, stride.z) * ((start + m) / per) as f64;
+                let qn = fk(&*targets, &p_here, time);
+                // Target orientation: the normative one, with the footprint's heading.
+                let an = qn.poses[feet[s]].a;
+                let (_, yaw_n) = pitch_yaw(&an);
+                let r_target = rot_y(prints[s].1 - yaw_n) * an;
+                let (heel, toe) = sole_points(model, feet[s]);
+                let anchor_local = heel + (toe - heel) * share;
+                let a_target = contact(s, start + m, share);
+                let residual = |d: &[f64]| -> nalgebra::SVector<f64, 6> {
+                    let mut angles = joint_angles(&*targets, t, time);
+                    for (k, &(ji, a)) in dofs[s].iter().enumerate() {
+                        angles[ji][t.joints[ji].driven_axes[a]] += d[k];
+                    }
+                    let q = model.forward_kinematics(
+                        &p_here,
+                        &rotation_zxy(&eval_vec(&targets.base_rotation, time)),
+                        &angles,
+                    );
+                    let pose = &q.poses[feet[s]];
+                    let pe = pose.point(&anchor_local) - a_target;
+                    let re = crate::multibody::euler::EulerParams::from_matrix(&(r_target.transpose() * pose.a))
+                        .rotation_vector();
+                    nalgebra::SVector::<f64, 6>::new(pe.x, pe.y, pe.z, re.x, re.y, re.z)
+                };
+                // Start from the normative angles (on the flexed-knee branch), not from the
+                // previous sample: near full extension the other branch is close.
+                d.iter_mut().for_each(|x| *x = 0.0);
+                for _ in 0..60 {
+                    let r0 = residual(&d);
+                    if r0.amax() < 1e-10 {
+                        break;
+                    }
+                    let n = d.len();
+                    let mut jac = nalgebra::DMatrix::zeros(6, n);
+                    for k in 0..n {
+                        let mut dp = d.clone();
+                        dp[k] += 1e-7;
+                        let r1 = residual(&dp);
+                        jac.set_column(k, &((r1 - r0) / 1e-7));
+                    }
+                    // Damped, weighted minimum-norm step (Levenberg–Marquardt; the knee is the
+                    // dearest DOF to change, axial rotations the cheapest), ≤ 0.05 rad per DOF.
+                    let w: Vec<f64> = dofs[s]
+                        .iter()
+                        .map(|&(ji, a)| {
+                            let name = &t.joints[ji].dof_names[a];
+                            if t.joints[ji].key.ends_with("knee") {
+                                0.3
+                            } else if name.contains("rotation") {
+                                2.0
+                            } else {
+                                1.0
+                            }
+                        })
+                        .collect();
+                    let mut jw = jac.clone();
+                    for k in 0..n {
+                        jw.column_mut(k).scale_mut(w[k].sqrt());
+                    }
+                    let jjt = &jw * jw.transpose() + nalgebra::DMatrix::identity(6, 6) * 1e-6;
+                    let Some(inv) = jjt.try_inverse() else { break };
+                    let mut step = -(jw.transpose() * inv * nalgebra::DVector::from_column_slice(r0.as_slice()));
+                    for k in 0..n {
+                        step[k] *= w[k].sqrt();
+                    }
+                    let scale = (0.05 / step.amax().max(1e-300)).min(1.0);
+                    for k in 0..n {
+                        d[k] += step[k] * scale;
+                    }
+                }
+                stance_samples.push((i, d.clone()));
+            }
+            let d_hs = stance_samples[0].1.clone();
+            let d_to = stance_samples.last().expect("stance").1.clone();
+            for (i, d) in &stance_samples {
+                delta[s][*i] = d.clone();
+            }
+            // Swing: blend the correction from toe off to the next heel strike.
+            let n_swing = per - n_stance;
+            for m in 1..n_swing {
+                let i = (start + n_stance + m) % per;
+                let u = quintic(m as f64 / n_swing as f64);
+                delta[s][i] = d_to.iter().zip(&d_hs).map(|(a, b)| a * (1.0 - u) + b * u).collect();
+            }
+            delta[s][per] = delta[s][0].clone();
+        }
+        // 2. New leg targets: normative + correction, as periodic series.
+        for s in 0..2 {
+            for (k, &(ji, a)) in dofs[s].iter().enumerate() {
+                let y: Vec<f64> = (0..per)
+                    .map(|i| normative[ji][a].eval3(time_of(i)).0 + delta[s][i][k])
+                    .collect();
+                targets.joints[ji][a] = Arc::new(fourier_fit(&y, STRIDE_S, 6, FIRST_HEEL_STRIKE_S, 0.0));
+            }
+        }
+        // 3. Pelvis from the inverted pendulum over the planted-feet centre of pressure
+        //    (the last round ends with the inverse kinematics, so the feet stay planted).
+        if round + 1 == rounds {
+            break;
+        }
+        let mut cop = Vec::with_capacity(per);
+        let mut off = Vec::with_capacity(per);
+        let mut com_y = 0.0;
+        for i in 0..per {
+            let time = time_of(i);
+            let phi = i as f64 / per as f64;
+            let q = fk(&*targets, &pelvis[i], time);
+            let com = (0..model.bodies.len())
+                .map(|b| q.poses[b].r * model.bodies[b].mass_kg)
+                .sum::<Vec3>()
+                / model.mass();
+            off.push(com - pelvis[i]);
+            com_y += com.y / per as f64;
+            let w = right_share(phi);
+            let mut c = Vec3::zeros();
+            for (s, share_w) in [(0usize, w), (1usize, 1.0 - w)] {
+                if share_w > 0.0 {
+                    let sp = stance_phase(phi, s == 0).unwrap_or(1.0);
+                    c += contact(s, i, anchor_share(sp)) * share_w;
+                }
+            }
+            cop.push(c);
+        }
+        let w0sq = 9.81 / com_y;
+        let mut series: Vec<Fourier> = Vec::new();
+        for d in 0..3 {
+            let mut f = if d == 1 {
+                // The planted-feet height, a little lower so that the stance knee stays flexed.
+                let drop = 0.015;
+                let y: Vec<f64> = (0..per).map(|i| anchored.samples[i].y - drop).collect();
+                fourier_fit(&y, STRIDE_S, 4, FIRST_HEEL_STRIKE_S, 0.0)
+            } else {
+                let y: Vec<f64> = (0..per).map(|i| cop[i][d] - speed[d] * i as f64 * dt).collect();
+                let mut f = fourier_fit(&y, STRIDE_S, 20, FIRST_HEEL_STRIKE_S, speed[d]);
+                for (n, (c, sn)) in f.cos.iter_mut().zip(f.sin.iter_mut()).enumerate() {
+                    let wn = 2.0 * PI * (n + 1) as f64 / STRIDE_S;
+                    let g = w0sq / (w0sq + wn * wn);
+                    *c *= g;
+                    *sn *= g;
+                }
+                let o: Vec<f64> = off.iter().map(|v| v[d]).collect();
+                let fo = fourier_fit(&o, STRIDE_S, 20, FIRST_HEEL_STRIKE_S, 0.0);
+                f.a0 -= fo.a0;
+                for n in 0..fo.cos.len() {
+                    f.cos[n] -= fo.cos[n];
+                    f.sin[n] -= fo.sin[n];
+                }
+                f
+            };
+            if d == 0 {
+                // Keep the footprints: the pelvis x series is anchored on sample 0.
+                f.a0 += 0.0;
+            }
+            series.push(f);
+        }
+        pelvis = (0..=per)
+            .map(|i| {
+                Vec3::new(
+                    series[0].eval3(time_of(i)).0,
+                    series[1].eval3(time_of(i)).0,
+                    series[2].eval3(time_of(i)).0,
+                )
+            })
+            .collect();
+        targets.base_position = [
+            Arc::new(series[0].clone()),
+            Arc::new(series[1].clone()),
+            Arc::new(series[2].clone()),
+        ];
+    }
+    Ok(())
+}
+
+/// Marker positions in body frames: the reference placement scaled, with the pelvis,
+/// acromioclavicular and occipital markers placed so that the protocol's predictive
+/// landmarks (Harrington HJC, GH offset, occipital offset) land on the model's joint centres.
+pub fn marker_locals(model: &ScaledModel) -> Vec<(String, usize, Vec3)> {
+    let t = &model.tables;
+    let jc = |key: &str, distal: bool| {
+        let j = t.joint(key).expect("model joint");
+        if distal {
+            model.joint_centres[j].1
+        } else {
+            model.joint_centres[j].0
+        }
+    };
+    let k = model.bodies[t.base].length_factor;
+    let mut out: Vec<(String, usize, Vec3)> = t
+        .markers
+        .iter()
+        .map(|m| {
+            let s = &t.segments[m.body];
+            (
+                m.name.clone(),
+                m.body,
+                (m.standing - s.com_standing) * model.bodies[m.body].length_factor,
+            )
+        })
+        .collect();
+    let mut set = |name: &str, v: Vec3| {
+        if let Some(e) = out.iter_mut().find(|e| e.0 == name) {
+            e.2 = v;
+        }
+    };
+    // Harrington (2007) inverted for the model's hip centres (pelvis frame, mm).
+    let h = jc("r_hip", false) * 1e3;
+    let pw = (h.z - 7.3) / 0.33;
+    let pd = 150.0 * k;
+    let mid = Vec3::new(h.x + 0.24 * pd + 9.9, h.y + 0.30 * pw + 10.9, 0.0) * 1e-3;
+    set("LT_RASIS", mid + Vec3::new(0.0, 0.0, pw / 2e3));
+    set("LT_LASIS", mid - Vec3::new(0.0, 0.0, pw / 2e3));
+    set("LT_RPSIS", mid + Vec3::new(-pd * 1e-3, 0.0, 0.045 * k));
+    set("LT_LPSIS", mid + Vec3::new(-pd * 1e-3, 0.0, -0.045 * k));
+    // Acromioclavicular markers 0.17·|RAC − LAC| above the glenohumeral centres.
+    for (side, name) in [("r_shoulder", "RUA_AC"), ("l_shoulder", "LUA_AC")] {
+        let gh = jc(side, false);
+        set(name, gh + Vec3::new(0.0, 0.17 * 2.0 * gh.z.abs(), 0.0));
+    }
+    // Occipital markers 6 cm posterior and 7 cm above the occipital condyles.
+    let nh = jc("neck_head", true);
+    let occ = nh - Vec3::new(0.06, -0.07, 0.0);
+    set("Head_ROccipital", occ + Vec3::new(0.0, 0.0, 0.055 * k));
+    set("Head_LOccipital", occ - Vec3::new(0.0, 0.0, 0.055 * k));
+    set("Head_Front", occ + Vec3::new(0.160 * k, 0.0, 0.0));
+    out
+}
+
+struct Rng(u64);
+impl Rng {
+    fn uniform(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        ((self.0.wrapping_mul(0x2545F4914F6CDD1D) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    }
+    fn normal(&mut self) -> f64 {
+        let (u, v) = (self.uniform(), self.uniform());
+        (-2.0 * u.ln()).sqrt() * (2.0 * PI * v).cos()
+    }
+}
+
+/// Consistent configuration, velocities and accelerations of the demo motion at time t.
+pub fn state_at(
+    dm: &DemoMotion,
+    sys: &crate::multibody::system::System,
+    time: f64,
+) -> Result<(Config, nalgebra::DVector<f64>, nalgebra::DVector<f64>)> {
+    let t = &dm.model.tables;
+    let a = rotation_zxy(&eval_vec(&dm.targets.base_rotation, time));
+    let q0 = dm.model.forward_kinematics(
+        &eval_vec(&dm.targets.base_position, time),
+        &a,
+        &joint_angles(&dm.targets, t, time),
+    );
+    let s = solve_frame(
+        sys,
+        &q0,
+        time,
+        &SolveSettings {
+            analyze: false,
+            ..Default::default()
+        },
+    )?;
+    Ok((s.q, s.v, s.vdot))
+}
+
+/// Generate the demo trial files.
+pub fn generate(opts: &DemoOptions) -> Result<DemoFiles> {
+    let dm = motion()?;
+    let model = &dm.model;
+    let t = &model.tables;
+    let sys = model.system(&dm.targets);
+    let locals = marker_locals(model);
+    let frames = (DURATION_S * MARKER_RATE_HZ).round() as usize + 1;
+    let mut rng = Rng(opts.seed.wrapping_mul(0x9E3779B97F4A7C15) | 1);
+    let mut marker_data: Vec<Vec<Vec3>> = vec![Vec::with_capacity(frames); locals.len()];
+    let mut truth = String::new();
+    truth.push_str(&format!(
+        "# gaitlab demo truth: consistent coordinates of the generator (pelvis m, angles deg). Right heel strikes at {:.3} and {:.3} s, right toe off at {:.3} s\n",
+        FIRST_HEEL_STRIKE_S,
+        FIRST_HEEL_STRIKE_S + STRIDE_S,
+        FIRST_HEEL_STRIKE_S + RIGHT_TOE_OFF * STRIDE_S
+    ));
+    let names = t.dof_names();
+    truth.push_str(&format!("time_s,{}\n", names.join(",")));
+    for k in 0..frames {
+        let time = k as f64 / MARKER_RATE_HZ;
+        let (q, _, _) = state_at(&dm, &sys, time)?;
+        for (i, (_, body, local)) in locals.iter().enumerate() {
+            let mut p = q.poses[*body].point(local);
+            if opts.noise_mm > 0.0 {
+                p += Vec3::new(rng.normal(), rng.normal(), rng.normal()) * (opts.noise_mm * 1e-3);
+            }
+            marker_data[i].push(p);
+        }
+        let c = clinical_coordinates(model, &q);
+        truth.push_str(&format!(
+            "{time:.3},{}\n",
+            c.iter().map(|v| format!("{v:.12}")).collect::<Vec<_>>().join(",")
+        ));
+    }
+    let labels: Vec<String> = locals.iter().map(|(n, _, _)| n.clone()).collect();
+    let mut trc = Vec::new();
+    crate::trial::trc::write(&mut trc, "demo.trc", MARKER_RATE_HZ, &labels, &marker_data)
+        .map_err(|e| Error::io(Path::new("demo.trc"), e))?;
+    // Ground reactions at 1 kHz.
+    let samples = (DURATION_S * FORCE_RATE_HZ).round() as usize + 1;
+    let (rf, lf) = (t.segment("r_foot").expect("model"), t.segment("l_foot").expect("model"));
+    let mut cols = vec!["time".to_string()];
+    for s in ["r", "l"] {
+        for q in ["vx", "vy", "vz", "px", "py", "pz"] {
+            cols.push(format!("ground_force_{s}_{q}"));
+        }
+        for q in ["x", "y", "z"] {
+            cols.push(format!("ground_torque_{s}_{q}"));
+        }
+    }
+    let mut rows = Vec::with_capacity(samples);
+    for k in 0..samples {
+        let time = k as f64 / FORCE_RATE_HZ;
+        let phi = (time - FIRST_HEEL_STRIKE_S) / STRIDE_S;
+        let (q, v, vd) = state_at(&dm, &sys, time)?;
+        let (f, m) = crate::dynamics::whole_body_wrench(model, &q, &v, &vd, &Vec3::zeros());
+        // Net COP on the floor (y = 0) and free moment.
+        let c_net = Vec3::new(m.z / f.y, 0.0, -m.x / f.y);
+        let tz = m.y - (c_net.z * f.x - c_net.x * f.z);
+        let w = [right_share(phi), 1.0 - right_share(phi)];
+        // Prescribed points under each foot (its rolling contact point), shifted together so
+        // that the weighted COP is the net COP.
+        let mut pres = [Vec3::zeros(); 2];
+        for (s, foot, right) in [(0usize, rf, true), (1usize, lf, false)] {
+            if let Some(sp) = stance_phase(phi, right) {
+                let (heel, toe) = sole_points(model, foot);
+                pres[s] = horizontal(q.poses[foot].point(&(heel + (toe - heel) * anchor_share(sp))));
+            }
+        }
+        let e = c_net - (pres[0] * w[0] + pres[1] * w[1]);
+        let mut row = vec![time];
+        for s in 0..2 {
+            if w[s] > 0.0 {
+                let c = pres[s] + e;
+                let fs = f * w[s];
+                row.extend([fs.x, fs.y, fs.z, c.x, 0.0, c.z, 0.0, tz * w[s], 0.0]);
+            } else {
+                row.extend([0.0; 9]);
+            }
+        }
+        rows.push(row);
+    }
+    let mut mot = Vec::new();
+    crate::trial::mot::write_table(&mut mot, "demo_grf.mot", false, &cols, &rows)
+        .map_err(|e| Error::io(Path::new("demo_grf.mot"), e))?;
+    let cutoff = if opts.noise_mm > 0.0 {
+        "6.0".to_string()
+    } else {
+        "\"none\"".to_string()
+    };
+    let manifest = format!(
+        "# gaitlab demo trial, generated by `gaitlab demo` (noise {} mm, seed {}); do not edit by hand.\n\
+         name = \"demo\"\n\n[subject]\nmass_kg = {MASS_KG:.1}\nheight_m = {HEIGHT_M}\n\n[markers]\nfile = \"demo.trc\"\nprotocol = \"lbl44\"\n\n\
+         [forces]\nfile = \"demo_grf.mot\"\n\n\
+         # Noise-free synthetic markers and exact ground reactions need no filtering;\n\
+         # `--marker-cutoff` / `--force-cutoff` (or the TUI settings) override this.\n\
+         [settings]\nmarker_cutoff_hz = {cutoff}\nforce_cutoff_hz = \"none\"\n",
+        opts.noise_mm, opts.seed
+    );
+    Ok(DemoFiles {
+        files: vec![
+            ("trial.toml".into(), manifest),
+            ("demo.trc".into(), String::from_utf8(trc).expect("utf8")),
+            ("demo_grf.mot".into(), String::from_utf8(mot).expect("utf8")),
+            ("truth.csv".into(), truth),
+        ],
+    })
+}
+
+/// Write the demo trial into `dir` (each file atomically).
+pub fn write(dir: &Path, opts: &DemoOptions) -> Result<Vec<std::path::PathBuf>> {
+    let files = generate(opts)?;
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let mut out = Vec::new();
+    for (name, text) in files.files {
+        let p = dir.join(name);
+        crate::export::atomic_write(&p, text.as_bytes())?;
+        out.push(p);
+    }
+    Ok(out)
+}
+
+/// Cardan angles (for tests): relative rotation of two matrices.
+pub fn relative_angles(a: &Mat3, b: &Mat3) -> Vec3 {
+    cardan_zxy(&(a.transpose() * b))
+}
