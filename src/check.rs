@@ -148,10 +148,68 @@ pub fn report(trial: &Trial, prepared: &Prepared) -> CheckReport {
     }
 }
 
-/// Load, prepare and report in one call.
+/// Load, prepare and report in one call (with the protocol part when the manifest names one).
 pub fn check(trial: &Trial, settings: &SignalSettings) -> Result<CheckReport> {
-    let prepared = crate::signal::prepare(trial, settings, None)?;
-    Ok(report(trial, &prepared))
+    let tables = std::sync::Arc::new(crate::model::ModelTables::load()?);
+    let protocol = match &trial.protocol {
+        Some(name) => Some(crate::protocol::Protocol::load(name, &tables)?),
+        None => None,
+    };
+    let feet = crate::pipeline::foot_markers(trial, protocol.as_ref());
+    let prepared = crate::signal::prepare(trial, settings, feet)?;
+    let mut rep = report(trial, &prepared);
+    if let Some(p) = &protocol {
+        let frames: Vec<usize> = match crate::pipeline::cycle_frames(&prepared) {
+            Ok((f, _)) => f,
+            Err(_) => (0..prepared.frames).collect(),
+        };
+        let mo = crate::pipeline::measure_trial(trial, &prepared, p, &tables, settings, &frames)?;
+        rep.warnings.extend(mo.warnings.iter().cloned());
+        let mut missing = mo.measured.missing_markers.clone();
+        if let Some(sm) = &mo.static_measured {
+            missing.extend(sm.missing_markers.iter().map(|m| format!("{m} (static)")));
+        } else if p.uses_clusters() {
+            missing.extend(
+                p.static_markers()
+                    .into_iter()
+                    .map(|m| format!("{m} (static trial needed)")),
+            );
+        }
+        let mass = trial.subject.mass_kg.unwrap_or(75.0);
+        let opts = crate::kinematics::CalibrateOptions {
+            neutral: None,
+            knee_axis_correction: false,
+            lengths: &mo.lengths,
+            length_source: &mo.length_source,
+            mass_kg: mass,
+            height_m: trial.subject.height_m,
+        };
+        let scales = match crate::kinematics::calibrate(tables.clone(), &mo.measured, p, &opts) {
+            Ok(c) => c.scales,
+            Err(e) => {
+                rep.errors.push(format!("protocol {}: {e}", p.file.name));
+                rep.ok = false;
+                vec![]
+            }
+        };
+        let used: std::collections::HashSet<&String> = mo.measured.resolved_markers.values().collect();
+        let unused = trial
+            .markers
+            .markers
+            .iter()
+            .map(|m| &m.name)
+            .filter(|n| !used.contains(n))
+            .cloned()
+            .collect();
+        rep.protocol = Some(ProtocolReport {
+            name: p.file.name.clone(),
+            missing_markers: missing,
+            locked_segments: mo.measured.locked.clone(),
+            segments: scales,
+            unused_markers: unused,
+        });
+    }
+    Ok(rep)
 }
 
 impl CheckReport {

@@ -15,6 +15,8 @@ const EMBEDDED: &[(&str, &str)] = embed![
     "model/joints.csv",
     "model/markers.csv",
     "protocols/lbl44.toml",
+    "protocols/opensim-gait2354.toml",
+    "protocols/rajagopal2016.toml",
     "demo/pattern.csv",
     "demo/trial.toml",
     "demo/demo.trc",

@@ -38,6 +38,42 @@ pub struct Calibrated {
     pub com: Vec<Option<Vec<Vec3>>>,
     pub markers: Vec<ModelMarker>,
     pub locked: Vec<bool>,
+    /// Rotation of each thigh frame about its long axis chosen by the knee-axis correction (deg).
+    pub knee_axis_rotation_deg: Vec<(String, f64)>,
+}
+
+/// The rotation ψ of the thigh about its η axis that minimises Σ θ2² (knee ab/adduction)
+/// over the frames (golden-section search in ±45°).
+pub fn knee_axis_offset(thigh: &[Mat3], shank: &[Mat3]) -> f64 {
+    let cost = |psi: f64| -> f64 {
+        let r = crate::multibody::drivers::rotation_zxy(&Vec3::new(0.0, 0.0, psi));
+        thigh
+            .iter()
+            .zip(shank)
+            .filter(|(a, b)| a[(0, 0)].is_finite() && b[(0, 0)].is_finite())
+            .map(|(a, b)| cardan_zxy(&((a * r).transpose() * b)).y.powi(2))
+            .sum()
+    };
+    let (mut lo, mut hi) = (-std::f64::consts::FRAC_PI_4, std::f64::consts::FRAC_PI_4);
+    let g = (5f64.sqrt() - 1.0) / 2.0;
+    let (mut x1, mut x2) = (hi - g * (hi - lo), lo + g * (hi - lo));
+    let (mut f1, mut f2) = (cost(x1), cost(x2));
+    for _ in 0..80 {
+        if f1 < f2 {
+            hi = x2;
+            x2 = x1;
+            f2 = f1;
+            x1 = hi - g * (hi - lo);
+            f1 = cost(x1);
+        } else {
+            lo = x1;
+            x1 = x2;
+            f1 = f2;
+            x2 = lo + g * (hi - lo);
+            f2 = cost(x2);
+        }
+    }
+    0.5 * (lo + hi)
 }
 
 fn nan_mat() -> Mat3 {
@@ -79,19 +115,37 @@ pub fn measured_lengths(
         .collect()
 }
 
+/// What scales and aligns the model besides the dynamic measurement.
+#[derive(Debug, Clone, Copy)]
+pub struct CalibrateOptions<'a> {
+    /// Static trial measurement whose pose is the neutral posture (knees, ankles).
+    pub neutral: Option<&'a Measured>,
+    /// Correct the knee flexion axes for varus–valgus cross-talk.
+    pub knee_axis_correction: bool,
+    /// Per segment: (measured mean length, reference length), from the static trial when
+    /// there is one, else from the dynamic trial.
+    pub lengths: &'a [Option<(f64, f64)>],
+    /// Where the lengths come from (for the report).
+    pub length_source: &'a str,
+    pub mass_kg: f64,
+    pub height_m: Option<f64>,
+}
+
 /// Scale the model and place joint centres and markers from the measurement.
-///
-/// `lengths`: per segment (measured mean length, reference length), from the static trial
-/// when there is one, else from the dynamic trial.
 pub fn calibrate(
     tables: Arc<ModelTables>,
     m: &Measured,
-    lengths: &[Option<(f64, f64)>],
-    length_source: &str,
-    mass_kg: f64,
-    height_m: Option<f64>,
     protocol: &crate::protocol::Protocol,
+    o: &CalibrateOptions,
 ) -> Result<Calibrated> {
+    let (neutral, knee_axis_correction, lengths, length_source, mass_kg, height_m) = (
+        o.neutral,
+        o.knee_axis_correction,
+        o.lengths,
+        o.length_source,
+        o.mass_kg,
+        o.height_m,
+    );
     let n = tables.segments.len();
     let frames = m.frames;
     let measured_factors: Vec<f64> = lengths.iter().flatten().map(|(l, r)| l / r).collect();
@@ -131,14 +185,38 @@ pub fn calibrate(
     eff[base] = m.segment_frames[base].clone().ok_or_else(|| {
         Error::Trial("the pelvis frame cannot be built from the markers (protocol segment 'pelvis')".into())
     })?;
+    // Neutral alignment on the static trial: each distal frame is re-referenced so that the
+    // standing pose has zero relative rotation (e.g. tibial torsion between the epicondyle
+    // and malleolus axes, which a revolute knee cannot follow).
+    let offsets = neutral
+        .map(|st| neutral_offsets(&tables, st))
+        .unwrap_or_else(|| vec![Mat3::identity(); n]);
     for &ji in &tables.tree_order {
         let j = &tables.joints[ji];
         match &m.segment_frames[j.distal] {
-            Some(f) => eff[j.distal] = f.clone(),
+            Some(f) => eff[j.distal] = f.iter().map(|a| a * offsets[j.distal].transpose()).collect(),
             None => {
                 locked[j.distal] = true;
                 eff[j.distal] = eff[j.proximal].clone();
             }
+        }
+    }
+    // Knee flexion axis: rotate each thigh frame about its long axis so that the knee's
+    // ab/adduction varies least over the trial (Baker et al. 1999, "DynaKAD"): a misplaced
+    // epicondyle axis turns knee flexion into apparent varus–valgus.
+    let mut knee_axis_rotation_deg = Vec::new();
+    if knee_axis_correction {
+        for key in ["r_knee", "l_knee"] {
+            let j = &tables.joints[tables.joint(key).expect("model joint")];
+            if locked[j.proximal] || locked[j.distal] {
+                continue;
+            }
+            let psi = knee_axis_offset(&eff[j.proximal], &eff[j.distal]);
+            let r = crate::multibody::drivers::rotation_zxy(&Vec3::new(0.0, 0.0, psi));
+            for a in eff[j.proximal].iter_mut() {
+                *a *= r;
+            }
+            knee_axis_rotation_deg.push((key.to_string(), psi.to_degrees()));
         }
     }
     // CoM tracks from the CoM-origin joint centres.
@@ -205,7 +283,40 @@ pub fn calibrate(
         com,
         markers,
         locked,
+        knee_axis_rotation_deg,
     })
+}
+
+/// Constant rotations R0_j (per segment) with Â_j = A_j R0_jᵀ giving Â_iᵀ Â_j = I in the
+/// static pose (mean over its frames), computed down the tree.
+pub fn neutral_offsets(tables: &ModelTables, st: &Measured) -> Vec<Mat3> {
+    let n = tables.segments.len();
+    let mut offsets = vec![Mat3::identity(); n];
+    let mean_frame = |f: &Vec<Mat3>| -> Option<Mat3> {
+        let v: Vec<&Mat3> = f.iter().filter(|a| a[(0, 0)].is_finite()).collect();
+        (!v.is_empty())
+            .then(|| crate::multibody::euler::orthonormalize(&(v.iter().copied().sum::<Mat3>() / v.len() as f64)))
+    };
+    let mut corrected: Vec<Option<Mat3>> = vec![None; n];
+    corrected[tables.base] = st.segment_frames[tables.base].as_ref().and_then(mean_frame);
+    for &ji in &tables.tree_order {
+        let j = &tables.joints[ji];
+        let raw = st.segment_frames[j.distal].as_ref().and_then(mean_frame);
+        // Knees and ankles only: the universal elbow and wrist keep their anatomical axes
+        // (their static pose is pronated), and hip and trunk angles stay anatomical.
+        let aligned = j.key.ends_with("knee") || j.key.ends_with("ankle");
+        match (corrected[j.proximal], raw) {
+            (Some(ai), Some(aj)) if !aligned => corrected[j.distal] = Some(ai * (ai.transpose() * aj)),
+            (Some(ai), Some(aj)) => {
+                let r0 = ai.transpose() * aj;
+                offsets[j.distal] = r0;
+                corrected[j.distal] = Some(aj * r0.transpose());
+            }
+            (Some(ai), None) => corrected[j.distal] = Some(ai),
+            _ => {}
+        }
+    }
+    offsets
 }
 
 /// Driver histories sampled at the trial's frames (NaN where not measurable).
@@ -362,6 +473,24 @@ impl Motion {
     pub fn max_constraint_violation(&self) -> f64 {
         self.quality.iter().map(|q| q.phi_max).fold(0.0, f64::max)
     }
+    /// RMS error of each model marker over the analysed frames (m).
+    pub fn marker_errors_m(&self, measured_markers: &dyn Fn(&str, usize) -> Option<Vec3>) -> Vec<(String, f64)> {
+        self.calibrated
+            .markers
+            .iter()
+            .filter_map(|mk| {
+                let (mut sq, mut n) = (0.0, 0usize);
+                for (i, &k) in self.frames.iter().enumerate() {
+                    if let Some(m) = measured_markers(&mk.name, k) {
+                        sq += (self.solutions[i].q.poses[mk.body].point(&mk.local) - m).norm_squared();
+                        n += 1;
+                    }
+                }
+                (n > 0).then(|| (mk.name.clone(), (sq / n as f64).sqrt()))
+            })
+            .collect()
+    }
+
     /// RMS marker error over all analysed frames (m).
     pub fn rms_marker_error_m(&self) -> Option<f64> {
         let v: Vec<f64> = self.quality.iter().filter_map(|q| q.marker_rms_m).collect();

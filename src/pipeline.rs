@@ -25,6 +25,10 @@ pub struct KinematicsSettings {
     pub max_iterations: usize,
     /// Rank and condition number of Φ_q at every frame (SVD). Default on.
     pub analyze: bool,
+    /// Take the static trial's pose as the neutral posture of knees and ankles. Default on.
+    pub static_alignment: bool,
+    /// Correct each knee's flexion axis for varus–valgus cross-talk (DynaKAD). Default on.
+    pub knee_axis_correction: bool,
 }
 
 impl Default for KinematicsSettings {
@@ -33,6 +37,8 @@ impl Default for KinematicsSettings {
             tolerance: 1e-10,
             max_iterations: 25,
             analyze: true,
+            static_alignment: true,
+            knee_axis_correction: true,
         }
     }
 }
@@ -148,18 +154,7 @@ pub fn run(
         Some(name) => Some(Protocol::load(name, &tables)?),
         None => None,
     };
-    let feet = protocol.as_ref().and_then(|p| p.file.feet.as_ref()).map(|f| {
-        let idx = |names: &Vec<String>| -> Vec<usize> {
-            names
-                .iter()
-                .filter_map(|n| {
-                    let cands = std::iter::once(n.clone()).chain(p_aliases(protocol.as_ref(), n));
-                    cands.into_iter().find_map(|c| trial.markers.index(&c))
-                })
-                .collect()
-        };
-        [idx(&f.right), idx(&f.left)]
-    });
+    let feet = foot_markers(trial, protocol.as_ref());
     let prepared = signal::prepare(trial, &settings.signal, feet)?;
     warnings.extend(prepared.warnings.iter().cloned());
     timings.insert("signal".into(), t0.elapsed().as_secs_f64() * 1e3);
@@ -189,25 +184,30 @@ pub fn run(
         .mass_kg
         .ok_or_else(|| Error::Trial("subject mass unknown: give [subject] mass_kg or --mass".into()))?;
     let (frames, cycle) = cycle_frames(&results.prepared)?;
-    let tr = tracks(&results.prepared);
-    let measured = protocol::measure(&proto, &tables, &tr, results.prepared.frames, None)?;
-    results.warnings.extend(measured.warnings.iter().cloned());
-    if !measured.missing_markers.is_empty() {
-        results.warnings.push(format!(
-            "markers the protocol needs but the trial lacks: {}",
-            measured.missing_markers.join(", ")
-        ));
+    let mo = measure_trial(trial, &results.prepared, &proto, &tables, &settings.signal, &frames)?;
+    results.warnings.extend(mo.warnings.iter().cloned());
+    let measured = mo.measured;
+    let neutral = if settings.kinematics.static_alignment {
+        mo.static_measured.as_ref()
+    } else {
+        None
+    };
+    let opts = kinematics::CalibrateOptions {
+        neutral,
+        knee_axis_correction: settings.kinematics.knee_axis_correction,
+        lengths: &mo.lengths,
+        length_source: &mo.length_source,
+        mass_kg: mass,
+        height_m: trial.subject.height_m,
+    };
+    let calibrated = kinematics::calibrate(tables.clone(), &measured, &proto, &opts)?;
+    for (knee, deg) in &calibrated.knee_axis_rotation_deg {
+        if deg.abs() > 15.0 {
+            results.warnings.push(format!(
+                "{knee}: the thigh frame had to turn {deg:.0}° about its long axis to remove varus–valgus cross-talk; the knee markers or the thigh cluster are probably misplaced"
+            ));
+        }
     }
-    let lengths = kinematics::measured_lengths(&measured, &proto, &tables, &frames);
-    let calibrated = kinematics::calibrate(
-        tables.clone(),
-        &measured,
-        &lengths,
-        "dynamic trial (mean over the cycle)",
-        mass,
-        trial.subject.height_m,
-        &proto,
-    )?;
     let hist = kinematics::histories(&calibrated, results.prepared.rate_hz);
     let targets = kinematics::targets(&hist, &tables)?;
     let solve = SolveSettings {
@@ -230,12 +230,12 @@ pub fn run(
         }
         !cancel.load(Ordering::Relaxed)
     };
-    let window = kinematics::Window { frames: frames.clone(), rate_hz: results.prepared.rate_hz, cycle };
-    let motion = kinematics::consistent(calibrated, &targets, &window,
-        &measured_point,
-        &solve,
-        &mut prog,
-    )?;
+    let window = kinematics::Window {
+        frames: frames.clone(),
+        rate_hz: results.prepared.rate_hz,
+        cycle,
+    };
+    let motion = kinematics::consistent(calibrated, &targets, &window, &measured_point, &solve, &mut prog)?;
     results
         .timings_ms
         .insert("kinematics".into(), t1.elapsed().as_secs_f64() * 1e3);
@@ -249,6 +249,125 @@ pub fn run(
     results.measured = Some(measured);
     results.motion = Some(motion);
     Ok(results)
+}
+
+/// The protocol applied to a trial: the dynamic measurement, the static one (if any),
+/// the cluster calibration and the segment lengths used for scaling.
+#[derive(Debug, Clone)]
+pub struct MeasureOutput {
+    pub measured: Measured,
+    pub static_measured: Option<Measured>,
+    pub calibration: protocol::Calibration,
+    /// Per segment: (measured length, reference length).
+    pub lengths: Vec<Option<(f64, f64)>>,
+    pub length_source: String,
+    pub warnings: Vec<String>,
+}
+
+/// Apply the protocol: calibrate clusters and measure segment lengths on the static trial
+/// when there is one, then measure the dynamic trial.
+pub fn measure_trial(
+    trial: &Trial,
+    prepared: &Prepared,
+    proto: &Protocol,
+    tables: &ModelTables,
+    signal: &SignalSettings,
+    frames: &[usize],
+) -> Result<MeasureOutput> {
+    let mut warnings = Vec::new();
+    let mut static_measured = None;
+    let mut calibration = protocol::Calibration::new();
+    if let Some(st) = &trial.static_markers {
+        let mut w = Vec::new();
+        let sp = signal::prepare_markers(st, signal, &mut w)?;
+        warnings.extend(w.into_iter().map(|x| format!("static: {x}")));
+        let tr: protocol::Tracks = sp.iter().map(|m| (m.name.as_str(), m.filtered.as_slice())).collect();
+        let sm = protocol::measure(proto, tables, &tr, st.frames, None)?;
+        if !sm.missing_markers.is_empty() {
+            warnings.push(format!(
+                "static trial lacks markers the protocol needs: {}",
+                sm.missing_markers.join(", ")
+            ));
+        }
+        let (cal, w2) = protocol::calibrate_clusters(proto, &sm);
+        warnings.extend(w2);
+        calibration = cal;
+        static_measured = Some(sm);
+    } else if proto.uses_clusters() {
+        warnings.push(format!("protocol {} rebuilds landmarks from clusters calibrated on a static trial, but the manifest names none ([markers] static)", proto.file.name));
+    }
+    let tr = tracks(prepared);
+    let measured = protocol::measure(proto, tables, &tr, prepared.frames, Some(&calibration))?;
+    warnings.extend(measured.warnings.iter().cloned());
+    if !measured.missing_markers.is_empty() {
+        warnings.push(format!(
+            "markers the protocol needs but the trial lacks: {}",
+            measured.missing_markers.join(", ")
+        ));
+    }
+    // CAST check: a landmark rebuilt from its cluster against the same marker when the
+    // walking trial has it too (a cluster or marker moved between the trials?).
+    for (name, l) in &proto.file.landmarks {
+        let (Some(_), Some(sdef)) = (&l.cluster, &l.static_def) else {
+            continue;
+        };
+        let (Some(rebuilt), Some(direct)) = (measured.point(name), tr.get(sdef.as_str())) else {
+            continue;
+        };
+        let d: Vec<f64> = rebuilt
+            .iter()
+            .zip(direct.iter())
+            .map(|(a, b)| (a - b).norm())
+            .filter(|x| x.is_finite())
+            .collect();
+        if !d.is_empty() {
+            let mean = d.iter().sum::<f64>() / d.len() as f64;
+            if mean > 0.01 {
+                warnings.push(format!(
+                    "{name}: rebuilt from its cluster it lies {:.0} mm from {sdef} measured in the walking trial (cluster or marker moved between the trials?)",
+                    mean * 1e3
+                ));
+            }
+        }
+    }
+    let (lengths, length_source) = match &static_measured {
+        Some(sm) => {
+            let all: Vec<usize> = (0..sm.frames).collect();
+            (
+                kinematics::measured_lengths(sm, proto, tables, &all),
+                "static trial".to_string(),
+            )
+        }
+        None => (
+            kinematics::measured_lengths(&measured, proto, tables, frames),
+            "dynamic trial (mean over the cycle)".to_string(),
+        ),
+    };
+    Ok(MeasureOutput {
+        measured,
+        static_measured,
+        calibration,
+        lengths,
+        length_source,
+        warnings,
+    })
+}
+
+/// Indices of the protocol's foot markers in the trial: [right, left].
+pub fn foot_markers(trial: &Trial, protocol: Option<&Protocol>) -> Option<[Vec<usize>; 2]> {
+    let p = protocol?;
+    let f = p.file.feet.as_ref()?;
+    let idx = |names: &Vec<String>| -> Vec<usize> {
+        names
+            .iter()
+            .filter_map(|n| {
+                std::iter::once(n.clone())
+                    .chain(p_aliases(Some(p), n))
+                    .find_map(|c| trial.markers.index(&c))
+            })
+            .collect()
+    };
+    Some([idx(&f.right), idx(&f.left)])
 }
 
 fn p_aliases(p: Option<&Protocol>, name: &str) -> Vec<String> {

@@ -93,6 +93,13 @@ pub fn report(trial: &Trial, r: &Results) -> Value {
         v["jacobian_rank_min"] = json!(q.iter().filter_map(|x| x.rank).min());
         v["segments"] = json!(m.calibrated.scales);
         v["markers_on_model"] = json!(m.calibrated.markers.len());
+        v["knee_axis_rotation_deg"] = json!(m.calibrated.knee_axis_rotation_deg);
+        if let Some(me) = &r.measured {
+            let f = |name: &str, k: usize| me.point(name).map(|v| v[k]).filter(crate::math::is_finite3);
+            let errs: serde_json::Map<String, Value> =
+                m.marker_errors_m(&f).into_iter().map(|(n, e)| (n, json!(e))).collect();
+            v["marker_rms_m"] = Value::Object(errs);
+        }
     }
     if let Some(me) = &r.measured {
         v["missing_markers"] = json!(me.missing_markers);

@@ -214,7 +214,26 @@ impl Protocol {
         })
     }
 
-    /// Marker names the protocol reads (canonical names), in a stable order.
+    /// Markers recorded only in the static trial (the `static` definitions of cluster landmarks).
+    pub fn static_markers(&self) -> Vec<String> {
+        let mut out: Vec<String> = self
+            .file
+            .landmarks
+            .values()
+            .filter_map(|l| l.static_def.clone())
+            .filter(|n| !self.file.landmarks.contains_key(n))
+            .collect();
+        out.sort();
+        out.dedup();
+        out
+    }
+
+    /// True when some landmark needs a static calibration.
+    pub fn uses_clusters(&self) -> bool {
+        self.file.landmarks.values().any(|l| l.cluster.is_some())
+    }
+
+    /// Marker names the protocol reads in the dynamic trial (canonical names), in a stable order.
     pub fn required_markers(&self) -> Vec<String> {
         let mut out = Vec::new();
         let mut seen = HashSet::new();
@@ -336,6 +355,47 @@ impl Measured {
 /// Calibration of cluster landmarks from a static trial (see [`cluster`]).
 pub type Calibration = cluster::StaticCalibration;
 
+/// Calibrate the cluster landmarks on a static trial measured in static mode
+/// (`measure(.., None)`): mean cluster-marker positions and mean landmark position.
+pub fn calibrate_clusters(p: &Protocol, static_measured: &Measured) -> (Calibration, Vec<String>) {
+    let mut cal = Calibration::new();
+    let mut warnings = Vec::new();
+    let mean = |v: &Vec<Vec3>| -> Vec3 {
+        let (s, n) = v
+            .iter()
+            .filter(|x| crate::math::is_finite3(x))
+            .fold((Vec3::zeros(), 0usize), |(s, n), x| (s + x, n + 1));
+        if n == 0 { nan3() } else { s / n as f64 }
+    };
+    for (name, l) in &p.file.landmarks {
+        let Some(cluster) = &l.cluster else { continue };
+        let Some(track) = static_measured.point(name) else {
+            continue;
+        };
+        let landmark = mean(track);
+        if !crate::math::is_finite3(&landmark) {
+            warnings.push(format!(
+                "{name}: '{}' is not in the static trial; landmark not calibrated",
+                l.static_def.as_deref().unwrap_or("?")
+            ));
+            continue;
+        }
+        let reference: Vec<Vec3> = cluster
+            .iter()
+            .map(|c| static_measured.point(c).map(&mean).unwrap_or_else(nan3))
+            .collect();
+        let present = reference.iter().filter(|r| crate::math::is_finite3(r)).count();
+        if present < 3 {
+            warnings.push(format!(
+                "{name}: only {present} of its cluster markers are in the static trial; landmark not calibrated"
+            ));
+            continue;
+        }
+        cal.insert(name.clone(), cluster::ClusterLandmark { reference, landmark });
+    }
+    (cal, warnings)
+}
+
 /// Apply a protocol to marker tracks (already filtered, m, ISB frame).
 pub fn measure(
     p: &Protocol,
@@ -348,6 +408,23 @@ pub fn measure(
     let mut resolved = BTreeMap::new();
     let mut missing = Vec::new();
     let mut points: HashMap<String, Vec<Vec3>> = HashMap::new();
+    // Static-only markers: needed (and reported missing) in the static trial only.
+    let static_mode = calibration.is_none();
+    let required_dynamic = p.required_markers();
+    for m in p.static_markers() {
+        if !static_mode && required_dynamic.contains(&m) {
+            continue; // read below with the dynamic markers
+        }
+        let candidates = std::iter::once(m.clone()).chain(file.aliases.get(&m).cloned().unwrap_or_default());
+        match candidates.into_iter().find(|c| tracks.contains_key(c.as_str())) {
+            Some(found) => {
+                points.insert(m.clone(), tracks[found.as_str()].to_vec());
+                resolved.insert(m.clone(), found);
+            }
+            None if static_mode && p.uses_clusters() => missing.push(m.clone()),
+            None => {}
+        }
+    }
     for m in p.required_markers() {
         let candidates = std::iter::once(m.clone()).chain(file.aliases.get(&m).cloned().unwrap_or_default());
         match candidates.into_iter().find(|c| tracks.contains_key(c.as_str())) {
@@ -421,6 +498,14 @@ pub fn measure(
                 .filter(|v| v.iter().any(crate::math::is_finite3))
         })
         .collect();
+    if !static_mode {
+        let required = p.required_markers();
+        for s in p.static_markers() {
+            if !required.contains(&s) {
+                points.remove(&s);
+            }
+        }
+    }
     let landmarks = points.into_iter().collect();
     Ok(Measured {
         frames,
@@ -508,5 +593,17 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("depends on itself"), "{e}");
+    }
+}
+#[cfg(test)]
+mod cluster_protocol_tests {
+    use super::*;
+    #[test]
+    fn static_markers_are_not_required_in_the_dynamic_trial() {
+        let tables = ModelTables::load().unwrap();
+        let p = Protocol::load("opensim-gait2354", &tables).unwrap();
+        let req = p.required_markers();
+        assert!(!req.iter().any(|m| m.contains("Knee")), "{req:?}");
+        assert_eq!(p.static_markers().len(), 8);
     }
 }
