@@ -198,6 +198,7 @@ fn run_command(a: &TrialArgs, out: &std::path::Path) -> crate::error::Result<()>
     let _ = printer.join();
     let r = result?;
     let mut files = crate::export::tables::write_kinematics(out, &r)?;
+    files.extend(crate::export::tables::write_dynamics(out, &r)?);
     files.push(crate::export::tables::write_report(out, &trial, &r)?);
     for f in files {
         println!("wrote {}", f.display());

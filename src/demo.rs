@@ -337,26 +337,39 @@ fn design_gait(model: &ScaledModel, targets: &mut DriverTargets, anchored: &Anch
     let dofs = [leg_dofs(t, "r"), leg_dofs(t, "l")];
     let time_of = |i: usize| FIRST_HEEL_STRIKE_S + i as f64 * dt;
     let normative: Vec<Vec<Arc<dyn TimeFunction>>> = targets.joints.clone();
+    // The normative leg angles as series, to add corrections to.
+    let normative_series: Vec<Vec<Fourier>> = dofs
+        .iter()
+        .map(|d| {
+            d.iter()
+                .map(|&(ji, a)| {
+                    let y: Vec<f64> = (0..per).map(|i| normative[ji][a].eval3(time_of(i)).0).collect();
+                    fourier_fit(&y, STRIDE_S, 6, FIRST_HEEL_STRIKE_S, 0.0)
+                })
+                .collect()
+        })
+        .collect();
     // Nominal pelvis: the planted-feet path, smoothed (a start for the iteration).
-    let mut pelvis: Vec<Vec3> = {
-        let fit: Vec<Fourier> = (0..3)
-            .map(|d| {
-                let y: Vec<f64> = (0..per)
-                    .map(|i| anchored.samples[i][d] - speed[d] * i as f64 * dt)
-                    .collect();
-                fourier_fit(&y, STRIDE_S, 4, FIRST_HEEL_STRIKE_S, speed[d])
-            })
-            .collect();
+    let mut current: Vec<Fourier> = (0..3)
+        .map(|d| {
+            let y: Vec<f64> = (0..per)
+                .map(|i| anchored.samples[i][d] - speed[d] * i as f64 * dt)
+                .collect();
+            fourier_fit(&y, STRIDE_S, 4, FIRST_HEEL_STRIKE_S, speed[d])
+        })
+        .collect();
+    let sample = |c: &[Fourier]| -> Vec<Vec3> {
         (0..=per)
             .map(|i| {
                 Vec3::new(
-                    fit[0].eval3(time_of(i)).0,
-                    fit[1].eval3(time_of(i)).0,
-                    fit[2].eval3(time_of(i)).0,
+                    c[0].eval3(time_of(i)).0,
+                    c[1].eval3(time_of(i)).0,
+                    c[2].eval3(time_of(i)).0,
                 )
             })
             .collect()
     };
+    let mut pelvis: Vec<Vec3> = sample(&current);
     // Nominal footprints from the normative motion at each heel strike: heel (x, z), yaw.
     let fk = |targets: &DriverTargets, p: &Vec3, time: f64| {
         model.forward_kinematics(
@@ -399,7 +412,7 @@ fn design_gait(model: &ScaledModel, targets: &mut DriverTargets, anchored: &Anch
         let (_, yaw) = prints[s];
         footprint(s, i) + rot_y(yaw) * Vec3::new(0.20 * model.bodies[feet[s]].length_factor * share, 0.0, 0.0)
     };
-    let rounds = 4;
+    let rounds = 8;
     for round in 0..rounds {
         // 1. Stance inverse kinematics against the current pelvis path.
         let mut delta = [
@@ -510,14 +523,24 @@ fn design_gait(model: &ScaledModel, targets: &mut DriverTargets, anchored: &Anch
         // 2. New leg targets: normative + correction, as periodic series.
         for s in 0..2 {
             for (k, &(ji, a)) in dofs[s].iter().enumerate() {
-                let y: Vec<f64> = (0..per)
-                    .map(|i| normative[ji][a].eval3(time_of(i)).0 + delta[s][i][k])
-                    .collect();
-                targets.joints[ji][a] = Arc::new(fourier_fit(&y, STRIDE_S, 6, FIRST_HEEL_STRIKE_S, 0.0));
+                // The correction has kinks at heel strike and toe off: a short series with
+                // Lanczos σ-factors keeps the accelerations free of truncation ripple.
+                let y: Vec<f64> = (0..per).map(|i| delta[s][i][k]).collect();
+                let mut corr = fourier_fit(&y, STRIDE_S, 5, FIRST_HEEL_STRIKE_S, 0.0);
+                let kmax = corr.cos.len() as f64 + 1.0;
+                for (h, (c, sn)) in corr.cos.iter_mut().zip(corr.sin.iter_mut()).enumerate() {
+                    let x = PI * (h + 1) as f64 / kmax;
+                    let sigma = x.sin() / x;
+                    *c *= sigma;
+                    *sn *= sigma;
+                }
+                let base = normative_series[s][k].clone();
+                targets.joints[ji][a] = Arc::new(blend(&base, &corr, 0.5).scaled(2.0));
             }
         }
-        // 3. Pelvis from the inverted pendulum over the planted-feet centre of pressure
-        //    (the last round ends with the inverse kinematics, so the feet stay planted).
+        // 3. Pelvis from the inverted pendulum over the planted-feet centre of pressure,
+        //    half-way each round (the loop with the inverse kinematics converges); the last
+        //    round ends with the inverse kinematics, so the feet stay planted.
         if round + 1 == rounds {
             break;
         }
@@ -576,22 +599,49 @@ fn design_gait(model: &ScaledModel, targets: &mut DriverTargets, anchored: &Anch
             }
             series.push(f);
         }
-        pelvis = (0..=per)
-            .map(|i| {
-                Vec3::new(
-                    series[0].eval3(time_of(i)).0,
-                    series[1].eval3(time_of(i)).0,
-                    series[2].eval3(time_of(i)).0,
-                )
-            })
-            .collect();
-        targets.base_position = [
-            Arc::new(series[0].clone()),
-            Arc::new(series[1].clone()),
-            Arc::new(series[2].clone()),
-        ];
+        for (c, n) in current.iter_mut().zip(&series) {
+            *c = blend(c, n, 0.5);
+        }
+        pelvis = sample(&current);
     }
+    targets.base_position = [
+        Arc::new(current[0].clone()),
+        Arc::new(current[1].clone()),
+        Arc::new(current[2].clone()),
+    ];
     Ok(())
+}
+
+impl Fourier {
+    /// Every coefficient times `k`.
+    fn scaled(&self, k: f64) -> Fourier {
+        Fourier {
+            period_s: self.period_s,
+            a0: self.a0 * k,
+            slope: self.slope * k,
+            cos: self.cos.iter().map(|c| c * k).collect(),
+            sin: self.sin.iter().map(|c| c * k).collect(),
+            t0: self.t0,
+        }
+    }
+}
+
+/// (1 − α) a + α b, coefficient by coefficient (series of equal period and phase).
+fn blend(a: &Fourier, b: &Fourier, alpha: f64) -> Fourier {
+    let n = a.cos.len().max(b.cos.len());
+    let at = |v: &Vec<f64>, k: usize| v.get(k).copied().unwrap_or(0.0);
+    Fourier {
+        period_s: a.period_s,
+        a0: (1.0 - alpha) * a.a0 + alpha * b.a0,
+        slope: (1.0 - alpha) * a.slope + alpha * b.slope,
+        cos: (0..n)
+            .map(|k| (1.0 - alpha) * at(&a.cos, k) + alpha * at(&b.cos, k))
+            .collect(),
+        sin: (0..n)
+            .map(|k| (1.0 - alpha) * at(&a.sin, k) + alpha * at(&b.sin, k))
+            .collect(),
+        t0: a.t0,
+    }
 }
 
 /// Marker positions in body frames: the reference placement scaled, with the pelvis,

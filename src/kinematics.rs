@@ -456,6 +456,8 @@ pub struct FrameQuality {
 #[derive(Debug, Clone)]
 pub struct Motion {
     pub calibrated: Calibrated,
+    /// The driver histories the frames were solved for.
+    pub targets: DriverTargets,
     /// Trial frame indices analysed.
     pub frames: Vec<usize>,
     pub times: Vec<f64>,
@@ -605,6 +607,7 @@ pub fn consistent(
     let coordinates = solutions.iter().map(|s| clinical_coordinates(model, &s.q)).collect();
     Ok(Motion {
         dof_names: t.dof_names(),
+        targets: targets.clone(),
         calibrated: c,
         frames: frames.to_vec(),
         times,

@@ -49,6 +49,7 @@ impl Default for KinematicsSettings {
 pub struct Settings {
     pub signal: SignalSettings,
     pub kinematics: KinematicsSettings,
+    pub dynamics: crate::dynamics::inverse::DynamicsSettings,
 }
 
 impl Settings {
@@ -101,6 +102,7 @@ pub struct Results {
     pub protocol: Option<Protocol>,
     pub measured: Option<Measured>,
     pub motion: Option<Motion>,
+    pub dynamics: Option<crate::dynamics::inverse::Dynamics>,
     pub timings_ms: BTreeMap<String, f64>,
     pub warnings: Vec<String>,
 }
@@ -168,6 +170,7 @@ pub fn run(
         protocol,
         measured: None,
         motion: None,
+        dynamics: None,
         timings_ms: timings,
         warnings,
     };
@@ -247,6 +250,51 @@ pub fn run(
         "kinematics consistent",
     );
     results.measured = Some(measured);
+    // Inverse dynamics (needs ground reactions).
+    if trial.plates.is_empty() {
+        results.warnings.push("no force data: inverse dynamics skipped".into());
+    } else {
+        let t2 = Instant::now();
+        let mut prog = |done: usize, total: usize| {
+            if done.is_multiple_of(10) {
+                report(
+                    progress,
+                    Stage::Dynamics,
+                    done,
+                    total,
+                    "solving the equations of motion",
+                );
+            }
+            !cancel.load(Ordering::Relaxed)
+        };
+        let d = crate::dynamics::inverse::solve(&motion, &results.prepared, mass, &settings.dynamics, &mut prog)?;
+        results
+            .timings_ms
+            .insert("dynamics".into(), t2.elapsed().as_secs_f64() * 1e3);
+        // Frames where the base must be held by ~body weight: a foot on the ground off the plates.
+        let bw = mass * 9.81;
+        let big: Vec<f64> = d
+            .frames
+            .iter()
+            .zip(&motion.times)
+            .filter(|(f, _)| f.residual_force.norm() > 0.5 * bw)
+            .map(|(_, &t)| t)
+            .collect();
+        if let (Some(a), Some(b)) = (big.first(), big.last()) {
+            results.warnings.push(format!(
+                "{} frame(s) between {a:.3} and {b:.3} s have a base residual force above 50 % of body weight: a foot on the ground without force data (off the plates)?",
+                big.len()
+            ));
+        }
+        report(
+            progress,
+            Stage::Dynamics,
+            motion.frames.len(),
+            motion.frames.len(),
+            "inverse dynamics done",
+        );
+        results.dynamics = Some(d);
+    }
     results.motion = Some(motion);
     Ok(results)
 }

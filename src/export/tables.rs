@@ -1,6 +1,7 @@
 //! CSV tables and the JSON report of a run.
 
 use crate::error::{Error, Result};
+use crate::math::Vec3;
 use crate::pipeline::Results;
 use crate::trial::Trial;
 use serde_json::{Value, json};
@@ -101,6 +102,22 @@ pub fn report(trial: &Trial, r: &Results) -> Value {
             v["marker_rms_m"] = Value::Object(errs);
         }
     }
+    if let (Some(m), Some(d)) = (&r.motion, &r.dynamics) {
+        let (fmax, mmax) = d.residual_max();
+        let (frms, mrms) = d.residual_rms();
+        let bw = d.body_mass_kg * 9.81;
+        let (ne_m, ne_f) = d.newton_euler_max_diff(m);
+        v["residual_force_max_n"] = json!(fmax);
+        v["residual_moment_max_nm"] = json!(mmax);
+        v["residual_force_rms_n"] = json!(frms);
+        v["residual_moment_rms_nm"] = json!(mrms);
+        v["residual_force_max_pct_bw"] = json!(100.0 * fmax / bw);
+        v["residual_force_rms_pct_bw"] = json!(100.0 * frms / bw);
+        v["newton_euler_max_diff_nm_per_kg"] = json!(ne_m);
+        v["newton_euler_max_force_diff_n_per_kg"] = json!(ne_f);
+        v["equation_residual_max"] = json!(d.frames.iter().map(|f| f.equation_residual).fold(0.0, f64::max));
+        v["free_moment"] = json!(d.settings.free_moment);
+    }
     if let Some(me) = &r.measured {
         v["missing_markers"] = json!(me.missing_markers);
         v["locked_segments"] = json!(me.locked);
@@ -114,4 +131,131 @@ pub fn write_report(dir: &Path, trial: &Trial, r: &Results) -> Result<PathBuf> {
     let text = serde_json::to_string_pretty(&report(trial, r)).expect("report serialises");
     crate::export::atomic_write(&p, text.as_bytes())?;
     Ok(p)
+}
+
+/// Column stem of a joint: "hip_r", "knee_l", "back".
+pub fn joint_stem(key: &str) -> String {
+    match key.split_once('_') {
+        Some((s @ ("r" | "l"), rest)) => format!("{rest}_{s}"),
+        _ => key.to_string(),
+    }
+}
+
+/// joint_moments.csv, joint_reactions.csv, residuals.csv, newton_euler.csv.
+pub fn write_dynamics(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
+    let (Some(m), Some(d)) = (&r.motion, &r.dynamics) else {
+        return Ok(vec![]);
+    };
+    let t = &m.calibrated.model.tables;
+    let kg = d.body_mass_kg;
+    let bw = kg * 9.81;
+    let mut out = Vec::new();
+    let lead = |i: usize| vec![m.times[i], m.cycle_pct[i]];
+    // Moments.
+    let mut header = vec!["time_s".to_string(), "cycle_pct".to_string()];
+    for j in &t.joints {
+        for c in ["sagittal", "frontal", "transverse"] {
+            header.push(format!("{}_{c}", joint_stem(&j.key)));
+        }
+    }
+    let rows = d.frames.iter().enumerate().map(|(i, f)| {
+        let mut row = lead(i);
+        for (j, l) in t.joints.iter().zip(&f.joints) {
+            row.extend(
+                crate::dynamics::inverse::clinical_moment(j, &l.jcs)
+                    .iter()
+                    .map(|v| v / kg),
+            );
+        }
+        row
+    });
+    let p = dir.join("joint_moments.csv");
+    write_csv(&p, &header, rows)?;
+    out.push(p);
+    // Reactions.
+    let mut header = vec!["time_s".to_string(), "cycle_pct".to_string()];
+    for j in &t.joints {
+        for c in ["x", "y", "z"] {
+            header.push(format!("{}_{c}", joint_stem(&j.key)));
+        }
+    }
+    let rows = d.frames.iter().enumerate().map(|(i, f)| {
+        let mut row = lead(i);
+        for l in &f.joints {
+            row.extend(l.force.iter().map(|v| v / kg));
+        }
+        row
+    });
+    let p = dir.join("joint_reactions.csv");
+    write_csv(&p, &header, rows)?;
+    out.push(p);
+    // Residuals.
+    let header: Vec<String> = [
+        "time_s",
+        "cycle_pct",
+        "force_x_n",
+        "force_y_n",
+        "force_z_n",
+        "moment_x_nm",
+        "moment_y_nm",
+        "moment_z_nm",
+        "force_pct_bw",
+        "moment_nm",
+        "equation_residual",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let rows = d.frames.iter().enumerate().map(|(i, f)| {
+        let mut row = lead(i);
+        row.extend(f.residual_force.iter());
+        row.extend(f.residual_moment.iter());
+        row.push(100.0 * f.residual_force.norm() / bw);
+        row.push(f.residual_moment.norm());
+        row.push(f.equation_residual);
+        row
+    });
+    let p = dir.join("residuals.csv");
+    write_csv(&p, &header, rows)?;
+    out.push(p);
+    // Newton–Euler.
+    let keys = ["r_ankle", "r_knee", "r_hip"];
+    let mut header = vec!["time_s".to_string(), "cycle_pct".to_string()];
+    for k in keys {
+        for c in ["sagittal", "frontal", "transverse"] {
+            header.push(format!("{}_{c}", joint_stem(k)));
+        }
+        for c in ["x", "y", "z"] {
+            header.push(format!("{}_force_{c}", joint_stem(k)));
+        }
+    }
+    header.push("max_abs_diff_nm_per_kg".into());
+    let rows = d.frames.iter().zip(&d.newton_euler).enumerate().map(|(i, (f, ne))| {
+        let mut row = lead(i);
+        let mut diff: f64 = 0.0;
+        for (w, key) in ne.iter().zip(keys) {
+            let ji = t.joint(key).expect("model");
+            let jd = &t.joints[ji];
+            let sol = &m.solutions[i];
+            let axes = crate::dynamics::inverse::jcs_axes(&sol.q.poses[jd.proximal].a, &sol.q.poses[jd.distal].a);
+            let jcs = Vec3::new(
+                axes.column(0).dot(&w.moment),
+                axes.column(1).dot(&w.moment),
+                axes.column(2).dot(&w.moment),
+            );
+            row.extend(
+                crate::dynamics::inverse::clinical_moment(jd, &jcs)
+                    .iter()
+                    .map(|v| v / kg),
+            );
+            row.extend(w.force.iter().map(|v| v / kg));
+            diff = diff.max((w.moment - f.joints[ji].moment).amax() / kg);
+        }
+        row.push(diff);
+        row
+    });
+    let p = dir.join("newton_euler.csv");
+    write_csv(&p, &header, rows)?;
+    out.push(p);
+    Ok(out)
 }
