@@ -75,9 +75,33 @@ fn inverse_dynamics(c: &mut Criterion) {
     });
 }
 
+fn static_optimization(c: &mut Criterion) {
+    use gaitlab::optim::static_opt::{self, Cost, SoSettings, StaticOptimizer};
+    let trial = demo_trial();
+    let r = pipeline::run(&trial, &demo_settings(), None, &AtomicBool::new(false)).unwrap();
+    let (m, d, g) = (r.motion.as_ref().unwrap(), r.dynamics.as_ref().unwrap(), r.muscles.as_ref().unwrap());
+    let so = SoSettings::default();
+    let ms = gaitlab::muscle::MuscleSettings::default();
+    c.bench_function("demo muscle geometry + moment arms (112 frames)", |b| {
+        b.iter(|| black_box(gaitlab::muscle::geometry::analyse(m, g.set.clone(), &mut |_, _| true).unwrap()))
+    });
+    for cost in [Cost::Sinmf, Cost::Ciams] {
+        // One frame of loading response (muscles alone suffice there), solver reused.
+        let mut opt = StaticOptimizer::new(g, cost, &so, &ms);
+        let n = 20;
+        opt.frame(&static_opt::input(g, m, d, n)).unwrap();
+        c.bench_function(&format!("static optimization {} one frame (reused solver)", cost.key()), |b| {
+            b.iter(|| black_box(opt.frame(&static_opt::input(g, m, d, n)).unwrap()))
+        });
+        c.bench_function(&format!("static optimization {} whole cycle (112 frames)", cost.key()), |b| {
+            b.iter(|| black_box(static_opt::solve(g, m, d, cost, &so, &ms, &mut |_, _| true).unwrap()))
+        });
+    }
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(20);
-    targets = read_and_filter, consistency, inverse_dynamics
+    targets = read_and_filter, consistency, inverse_dynamics, static_optimization
 }
 criterion_main!(benches);

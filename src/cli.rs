@@ -51,9 +51,37 @@ pub enum Command {
         /// Output folder (created if needed).
         #[arg(long)]
         out: PathBuf,
+        #[command(flatten)]
+        muscles: MuscleArgs,
     },
     /// Generate the synthetic demo trial (deterministic).
     Demo(DemoArgs),
+}
+
+/// Muscle and static-optimization options of `gaitlab run`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct MuscleArgs {
+    /// Static-optimization cost: none, sinmf (sum of squared forces), ciams (sum of cubed
+    /// stresses) or both.
+    #[arg(long, default_value = "sinmf")]
+    pub cost: crate::optim::CostChoice,
+    /// Reserve actuators at the right hip, knee and ankle (on/off).
+    #[arg(long, default_value = "on", value_parser = parse_on_off, action = clap::ArgAction::Set)]
+    pub reserves: bool,
+    /// Factor on every maximum isometric force F0.
+    #[arg(long = "f0-scale", default_value_t = 1.0)]
+    pub f0_scale: f64,
+    /// Passive muscle forces (on/off).
+    #[arg(long, default_value = "on", value_parser = parse_on_off, action = clap::ArgAction::Set)]
+    pub passive: bool,
+}
+
+fn parse_on_off(s: &str) -> Result<bool, String> {
+    match s {
+        "on" | "true" | "yes" => Ok(true),
+        "off" | "false" | "no" => Ok(false),
+        o => Err(format!("'{o}': expected on or off")),
+    }
 }
 
 /// `gaitlab demo` arguments.
@@ -131,7 +159,7 @@ pub fn main() -> i32 {
                 }
             }
         }
-        Some(Command::Run { trial, out }) => match run_command(&trial, &out) {
+        Some(Command::Run { trial, out, muscles }) => match run_command(&trial, &out, &muscles) {
             Ok(()) => 0,
             Err(e) => {
                 eprintln!("gaitlab: {e}");
@@ -177,9 +205,14 @@ pub fn settings(a: &TrialArgs, trial: &crate::trial::Trial) -> crate::pipeline::
     }
 }
 
-fn run_command(a: &TrialArgs, out: &std::path::Path) -> crate::error::Result<()> {
+fn run_command(a: &TrialArgs, out: &std::path::Path, m: &MuscleArgs) -> crate::error::Result<()> {
     let trial = load(a)?;
-    let s = settings(a, &trial);
+    let mut s = settings(a, &trial);
+    s.optimization.cost = m.cost;
+    s.optimization.reserves = m.reserves;
+    s.muscles.f0_scale = m.f0_scale;
+    s.muscles.passive = m.passive;
+    s.validate()?;
     std::fs::create_dir_all(out).map_err(|e| crate::error::Error::io(out, e))?;
     let cancel = std::sync::atomic::AtomicBool::new(false);
     let (tx, rx) = std::sync::mpsc::channel();
@@ -199,6 +232,7 @@ fn run_command(a: &TrialArgs, out: &std::path::Path) -> crate::error::Result<()>
     let r = result?;
     let mut files = crate::export::tables::write_kinematics(out, &r)?;
     files.extend(crate::export::tables::write_dynamics(out, &r)?);
+    files.extend(crate::export::muscles::write_muscles(out, &r)?);
     files.push(crate::export::tables::write_report(out, &trial, &r)?);
     for f in files {
         println!("wrote {}", f.display());

@@ -21,6 +21,8 @@ pub mod kinematics;
 pub mod math;
 pub mod model;
 pub mod multibody;
+pub mod muscle;
+pub mod optim;
 pub mod pipeline;
 pub mod protocol;
 pub mod signal;

@@ -50,12 +50,16 @@ pub struct Settings {
     pub signal: SignalSettings,
     pub kinematics: KinematicsSettings,
     pub dynamics: crate::dynamics::inverse::DynamicsSettings,
+    pub muscles: crate::muscle::MuscleSettings,
+    pub optimization: crate::optim::SoSettings,
 }
 
 impl Settings {
     /// Check ranges.
     pub fn validate(&self) -> Result<()> {
         self.signal.validate()?;
+        self.muscles.validate()?;
+        self.optimization.validate()?;
         if !(self.kinematics.tolerance > 0.0) {
             return Err(Error::setting("kinematics.tolerance", "must be > 0"));
         }
@@ -71,6 +75,7 @@ pub enum Stage {
     Kinematics,
     Dynamics,
     Muscles,
+    Optimization,
 }
 
 impl Stage {
@@ -80,7 +85,8 @@ impl Stage {
             Stage::Signal => "filtering",
             Stage::Kinematics => "kinematics",
             Stage::Dynamics => "inverse dynamics",
-            Stage::Muscles => "muscles",
+            Stage::Muscles => "muscle geometry",
+            Stage::Optimization => "static optimization",
         }
     }
 }
@@ -103,6 +109,10 @@ pub struct Results {
     pub measured: Option<Measured>,
     pub motion: Option<Motion>,
     pub dynamics: Option<crate::dynamics::inverse::Dynamics>,
+    /// Muscle set and per-frame geometry (lengths, Jacobians, moment arms).
+    pub muscles: Option<crate::muscle::MuscleGeometry>,
+    /// Static optimization, one result per cost run.
+    pub optimization: Vec<crate::optim::SoResult>,
     pub timings_ms: BTreeMap<String, f64>,
     pub warnings: Vec<String>,
 }
@@ -171,6 +181,8 @@ pub fn run(
         measured: None,
         motion: None,
         dynamics: None,
+        muscles: None,
+        optimization: Vec::new(),
         timings_ms: timings,
         warnings,
     };
@@ -296,7 +308,113 @@ pub fn run(
         results.dynamics = Some(d);
     }
     results.motion = Some(motion);
+    optimize(&mut results, settings, progress, cancel)?;
     Ok(results)
+}
+
+/// Muscle geometry and static optimization on finished kinematics and dynamics: what has
+/// to be re-run when only muscle or optimization settings change.
+pub fn optimize(
+    results: &mut Results,
+    settings: &Settings,
+    progress: Option<&Sender<Progress>>,
+    cancel: &AtomicBool,
+) -> Result<()> {
+    settings.validate()?;
+    results.settings.muscles = settings.muscles;
+    results.settings.optimization = settings.optimization;
+    results.optimization.clear();
+    results.warnings.retain(|w| !w.starts_with("muscles:") && !w.starts_with("static optimization"));
+    let Some(motion) = results.motion.as_ref() else {
+        return Ok(());
+    };
+    let t0 = Instant::now();
+    report(progress, Stage::Muscles, 0, motion.frames.len(), "scaling muscles");
+    let model = &motion.calibrated.model;
+    let tables = crate::muscle::MuscleTables::load(&model.tables)?;
+    let set = crate::muscle::scaling::scale(&tables, model, settings.muscles.standing_fibre_range)?;
+    let adjusted: Vec<&str> = set
+        .muscles
+        .iter()
+        .filter(|m| m.tendon_adjusted)
+        .map(|m| m.key.as_str())
+        .collect();
+    if !adjusted.is_empty() {
+        results.warnings.push(format!(
+            "muscles: {} tendon length(s) adjusted so the standing fibre length lies in {:.2}–{:.2} L0 ({}); see report.json muscles.scaling",
+            adjusted.len(),
+            settings.muscles.standing_fibre_range.0,
+            settings.muscles.standing_fibre_range.1,
+            adjusted.join(", ")
+        ));
+    }
+    let mut prog = |done: usize, total: usize| {
+        if done.is_multiple_of(20) {
+            report(progress, Stage::Muscles, done, total, "muscle paths and moment arms");
+        }
+        !cancel.load(Ordering::Relaxed)
+    };
+    let geo = crate::muscle::geometry::analyse(motion, set, &mut prog)?;
+    results
+        .timings_ms
+        .insert("muscles".into(), t0.elapsed().as_secs_f64() * 1e3);
+    if let Some(dynamics) = results.dynamics.as_ref() {
+        for cost in settings.optimization.cost.costs() {
+            let t1 = Instant::now();
+            let mut prog = |done: usize, total: usize| {
+                if done.is_multiple_of(10) {
+                    report(
+                        progress,
+                        Stage::Optimization,
+                        done,
+                        total,
+                        format!("{} frame by frame", cost.key().to_uppercase()),
+                    );
+                }
+                !cancel.load(Ordering::Relaxed)
+            };
+            let so = crate::optim::static_opt::solve(
+                &geo,
+                motion,
+                dynamics,
+                cost,
+                &settings.optimization,
+                &settings.muscles,
+                &mut prog,
+            )?;
+            results
+                .timings_ms
+                .insert(format!("optimization_{}", cost.key()), t1.elapsed().as_secs_f64() * 1e3);
+            let (inf, fail) = (
+                so.count(crate::optim::SoStatus::Infeasible),
+                so.count(crate::optim::SoStatus::SolverFailure),
+            );
+            let res = so.count(crate::optim::SoStatus::SolvedWithReserves);
+            if inf + fail > 0 {
+                results.warnings.push(format!(
+                    "static optimization ({}): {inf} infeasible and {fail} failed frame(s) of {}; see so_status_{}.csv",
+                    cost.key(),
+                    so.frames.len(),
+                    cost.key()
+                ));
+            }
+            if res > 0 {
+                results.warnings.push(format!(
+                    "static optimization ({}): {res} frame(s) needed reserve torques above {} N·m",
+                    cost.key(),
+                    settings.optimization.reserve_threshold_nm
+                ));
+            }
+            report(progress, Stage::Optimization, so.frames.len(), so.frames.len(), "done");
+            results.optimization.push(so);
+        }
+    } else if settings.optimization.cost != crate::optim::CostChoice::None {
+        results
+            .warnings
+            .push("static optimization skipped: no inverse dynamics (no force data)".into());
+    }
+    results.muscles = Some(geo);
+    Ok(())
 }
 
 /// The protocol applied to a trial: the dynamic measurement, the static one (if any),

@@ -1,6 +1,7 @@
 //! Exports: CSV tables, OpenSim STO/MOT and TRC, SVG figures, SAGA animation files —
 //! every file written atomically (a temporary file in the same folder, then a rename).
 
+pub mod muscles;
 pub mod tables;
 
 use crate::error::{Error, Result};

@@ -118,6 +118,7 @@ pub fn report(trial: &Trial, r: &Results) -> Value {
         v["equation_residual_max"] = json!(d.frames.iter().map(|f| f.equation_residual).fold(0.0, f64::max));
         v["free_moment"] = json!(d.settings.free_moment);
     }
+    super::muscles::report_sections(r, &mut v);
     if let Some(me) = &r.measured {
         v["missing_markers"] = json!(me.missing_markers);
         v["locked_segments"] = json!(me.locked);

@@ -135,7 +135,7 @@ struct MarkerRow {
     standing_z_m: f64,
 }
 
-fn read_csv<T: for<'de> Deserialize<'de>>(rel: &str) -> Result<Vec<T>> {
+pub(crate) fn read_csv<T: for<'de> Deserialize<'de>>(rel: &str) -> Result<Vec<T>> {
     let (path, text) = crate::data::read(rel)?;
     let mut rdr = csv::Reader::from_reader(text.as_bytes());
     let mut out = Vec::new();

@@ -1,0 +1,205 @@
+//! Muscle outputs: moment_arms.csv, activations_<cost>.csv, muscle_forces_<cost>.csv,
+//! so_status_<cost>.csv and the `so` / `muscles` sections of report.json.
+
+use super::tables::write_csv;
+use crate::error::{Error, Result};
+use crate::pipeline::Results;
+use serde_json::{Value, json};
+use std::path::{Path, PathBuf};
+
+fn num(v: f64) -> String {
+    if v.is_finite() { format!("{v:.9}") } else { String::new() }
+}
+
+/// Write every muscle table of a run.
+pub fn write_muscles(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
+    let (Some(m), Some(geo)) = (&r.motion, &r.muscles) else {
+        return Ok(vec![]);
+    };
+    let mut files = Vec::new();
+    // Moment arms of every muscle about every right-leg DOF it crosses.
+    let mut header = vec!["time_s".to_string(), "cycle_pct".to_string()];
+    let mut pairs = Vec::new();
+    for (mi, mu) in geo.set.muscles.iter().enumerate() {
+        for (k, d) in geo.dofs.iter().enumerate() {
+            if geo.crosses(mi, k) {
+                header.push(format!("{}__{}", mu.key, d.name));
+                pairs.push((k, mi));
+            }
+        }
+    }
+    let rows = geo.frames.iter().enumerate().map(|(n, g)| {
+        let mut row = vec![m.times[n], m.cycle_pct[n]];
+        row.extend(pairs.iter().map(|&(k, mi)| g.moment_arms_m[(k, mi)]));
+        row
+    });
+    let p = dir.join("moment_arms.csv");
+    write_csv(&p, &header, rows)?;
+    files.push(p);
+    let keys: Vec<String> = geo.set.muscles.iter().map(|x| x.key.clone()).collect();
+    for so in &r.optimization {
+        let c = so.cost.key();
+        let mut header = vec!["time_s".to_string(), "cycle_pct".to_string()];
+        header.extend(keys.iter().cloned());
+        let p = dir.join(format!("activations_{c}.csv"));
+        write_csv(
+            &p,
+            &header,
+            so.frames.iter().enumerate().map(|(n, f)| {
+                let mut row = vec![m.times[n], m.cycle_pct[n]];
+                row.extend(f.activations.iter().copied());
+                row
+            }),
+        )?;
+        files.push(p);
+        let p = dir.join(format!("muscle_forces_{c}.csv"));
+        write_csv(
+            &p,
+            &header,
+            so.frames.iter().enumerate().map(|(n, f)| {
+                let mut row = vec![m.times[n], m.cycle_pct[n]];
+                row.extend(f.fibre_force_n.iter().copied());
+                row
+            }),
+        )?;
+        files.push(p);
+        // Status table (mixed text and numbers).
+        let mut w = csv::Writer::from_writer(Vec::new());
+        let mut head: Vec<String> = [
+            "time_s",
+            "cycle_pct",
+            "status",
+            "solver_status",
+            "iterations",
+            &format!("objective_{}", so.cost.objective_unit().replace('^', "")),
+            "equation_residual_rel",
+            "max_activation",
+            "saturated_muscles",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        for d in &geo.dofs {
+            head.push(format!("reserve_{}_nm", d.name));
+        }
+        head.push("reserve_max_pct_of_driver_torque".into());
+        head.push("unmet_equations".into());
+        w.write_record(&head).map_err(|e| Error::Trial(e.to_string()))?;
+        for (n, f) in so.frames.iter().enumerate() {
+            let maxa = f.activations.iter().copied().filter(|a| a.is_finite()).fold(f64::NAN, f64::max);
+            let mut rec = vec![
+                num(m.times[n]),
+                num(m.cycle_pct[n]),
+                f.status.key().to_string(),
+                f.solver_status.clone(),
+                f.iterations.to_string(),
+                num(f.objective),
+                num(f.equation_residual_rel),
+                num(maxa),
+                f.saturated.iter().map(|&i| keys[i].as_str()).collect::<Vec<_>>().join(" "),
+            ];
+            rec.extend(f.reserve_nm.iter().map(|&v| num(v)));
+            rec.push(num(f.reserve_max_pct()));
+            rec.push(
+                f.unmet
+                    .iter()
+                    .map(|(d, t)| format!("{d}:{t:.1}"))
+                    .collect::<Vec<_>>()
+                    .join(" "),
+            );
+            w.write_record(&rec).map_err(|e| Error::Trial(e.to_string()))?;
+        }
+        let bytes = w.into_inner().map_err(|e| Error::Trial(e.to_string()))?;
+        let p = dir.join(format!("so_status_{c}.csv"));
+        crate::export::atomic_write(&p, &bytes)?;
+        files.push(p);
+    }
+    Ok(files)
+}
+
+/// The `muscles` and `so` sections of report.json.
+pub fn report_sections(r: &Results, v: &mut Value) {
+    let (Some(m), Some(geo)) = (&r.motion, &r.muscles) else {
+        return;
+    };
+    let scaling: Vec<Value> = geo
+        .set
+        .muscles
+        .iter()
+        .map(|x| {
+            json!({
+                "muscle": x.key,
+                "l0_m": x.l0_m,
+                "lt_m": x.lt_m,
+                "standing_lmt_reference_m": x.standing_lmt_m.0,
+                "standing_lmt_subject_m": x.standing_lmt_m.1,
+                "standing_fibre_ratio_reference": x.standing_fibre_ratio,
+                "standing_fibre_ratio_used": x.standing_fibre_ratio_used,
+                "tendon_adjusted": x.tendon_adjusted,
+            })
+        })
+        .collect();
+    let t = &m.calibrated.model.tables;
+    let body_scale: serde_json::Map<String, Value> = geo
+        .set
+        .body_scale
+        .iter()
+        .map(|(b, s)| (t.segments[*b].key.clone(), json!(s)))
+        .collect();
+    v["muscles"] = json!({
+        "count": geo.set.muscles.len(),
+        "dofs": geo.dofs.iter().map(|d| d.name.clone()).collect::<Vec<_>>(),
+        "body_scale": body_scale,
+        "scaling": scaling,
+        "scaling_notes": geo.set.warnings,
+    });
+    let mut so = serde_json::Map::new();
+    for res in &r.optimization {
+        use crate::optim::SoStatus::*;
+        let pct = |s: crate::optim::SoStatus| -> Vec<f64> {
+            res.frames
+                .iter()
+                .zip(&m.cycle_pct)
+                .filter(|(f, _)| f.status == s)
+                .map(|(_, p)| (p * 10.0).round() / 10.0)
+                .collect()
+        };
+        let max_res = res
+            .frames
+            .iter()
+            .map(|f| f.equation_residual_rel)
+            .filter(|x| x.is_finite())
+            .fold(0.0, f64::max);
+        let max_reserve = res
+            .frames
+            .iter()
+            .flat_map(|f| f.reserve_nm.iter().map(|r| r.abs()))
+            .fold(0.0, f64::max);
+        so.insert(
+            res.cost.key().into(),
+            json!({
+                "frames": res.frames.len(),
+                "frames_solved": res.count(Solved),
+                "frames_with_reserves": res.count(SolvedWithReserves),
+                "frames_infeasible": res.count(Infeasible),
+                "frames_failed": res.count(SolverFailure),
+                "infeasible_cycle_pct": pct(Infeasible),
+                "with_reserves_cycle_pct": pct(SolvedWithReserves),
+                "equation_residual_rel_max": max_res,
+                "reserve_max_nm": max_reserve,
+                "iterations_max": res.frames.iter().map(|f| f.iterations).max(),
+                "objective_unit": res.cost.objective_unit(),
+                "reserves": res.settings.reserves,
+                "reserve_weight": res.settings.reserve_weight,
+                "reserve_threshold_nm": res.settings.reserve_threshold_nm,
+                "f0_scale": res.muscle_settings.f0_scale,
+                "solver": format!("clarabel {}", clarabel_version()),
+            }),
+        );
+    }
+    v["so"] = Value::Object(so);
+}
+
+fn clarabel_version() -> &'static str {
+    "0.11"
+}

@@ -1,0 +1,157 @@
+//! Hill-type muscle with a rigid tendon (thesis §5.2, Kaplan 2000 curves; method.md §10)
+//! and constant-thickness pennation (Eqs. 5.13–5.17). Curves are normalised by F0.
+
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+/// Muscle-model settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct MuscleSettings {
+    /// Factor on every F0 (active and passive). The thesis needed 2 to solve every frame
+    /// without reserves. Default 1.
+    pub f0_scale: f64,
+    /// Maximum contraction velocity in optimal fibre lengths per second (L̇0 = k L0). Default 15.
+    pub max_velocity_l0_per_s: f64,
+    /// Multiply the activation row by cos α (tendon force = fibre force · cos α); the thesis'
+    /// Eq. 5.12 omits it. Default on.
+    pub pennation_in_row: bool,
+    /// Apply the passive element as a known force. Default on.
+    pub passive: bool,
+    /// Fibre-length range L_m/L0 accepted in the standing reference posture; outside it the
+    /// tendon length absorbs the difference (see [`crate::muscle::scaling`]). Default 0.7–1.0
+    /// (no passive tension standing: the passive element starts at L0);
+    /// (0, 100) reproduces the thesis' Eq. 5.16 literally.
+    pub standing_fibre_range: (f64, f64),
+}
+
+impl Default for MuscleSettings {
+    fn default() -> Self {
+        MuscleSettings {
+            f0_scale: 1.0,
+            max_velocity_l0_per_s: 15.0,
+            pennation_in_row: true,
+            passive: true,
+            standing_fibre_range: (0.7, 1.0),
+        }
+    }
+}
+
+impl MuscleSettings {
+    /// Check ranges.
+    pub fn validate(&self) -> crate::error::Result<()> {
+        if !(self.f0_scale > 0.0 && self.f0_scale <= 100.0) {
+            return Err(crate::error::Error::setting("muscles.f0_scale", "must be in (0, 100]"));
+        }
+        if !(self.max_velocity_l0_per_s > 0.0) {
+            return Err(crate::error::Error::setting(
+                "muscles.max_velocity_l0_per_s",
+                "must be > 0",
+            ));
+        }
+        let (lo, hi) = self.standing_fibre_range;
+        if !(lo >= 0.0 && hi > lo) {
+            return Err(crate::error::Error::setting(
+                "muscles.standing_fibre_range",
+                "expected two numbers 0 ≤ low < high",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Active force–length f_L = F_L/F0 at normalised fibre length L_m/L0 (Eq. 5.9): peak 1 at
+/// 0.95, symmetric, never exactly zero.
+pub fn force_length(l_norm: f64) -> f64 {
+    let x = l_norm - 0.95;
+    (-(2.25 * x).powi(4) - (0.25 * x).powi(2)).exp()
+}
+
+/// Force–velocity f_V = F_V/F0 at normalised fibre velocity L̇_m/L̇0, lengthening positive
+/// (Eq. 5.10): 0 below −1, arctan law up to 0.2, plateau 1 + (π/4)/atan 5 above.
+pub fn force_velocity(v_norm: f64) -> f64 {
+    let a5 = 5f64.atan();
+    if v_norm < -1.0 {
+        0.0
+    } else if v_norm <= 0.2 {
+        1.0 + (5.0 * v_norm).atan() / a5
+    } else {
+        1.0 + PI / 4.0 / a5
+    }
+}
+
+/// Passive force F_PE/F0 at normalised fibre length (Eq. 5.11): cubic above L0, 2 above 1.63 L0.
+pub fn passive(l_norm: f64) -> f64 {
+    if l_norm <= 1.0 {
+        0.0
+    } else if l_norm <= 1.63 {
+        8.0 * (l_norm - 1.0).powi(3)
+    } else {
+        2.0
+    }
+}
+
+/// Fibre state from the musculotendon length and velocity (rigid tendon, constant thickness).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Fibre {
+    /// Fibre length L_m (m).
+    pub length_m: f64,
+    /// Fibre velocity L̇_m (m/s, lengthening positive).
+    pub velocity_m_per_s: f64,
+    /// Pennation angle α (rad).
+    pub pennation_rad: f64,
+}
+
+/// Eqs. 5.14, 5.15, 5.17; None when the musculotendon is not longer than its tendon
+/// (the fibre would have to be perpendicular: the muscle is slack).
+pub fn fibre(lmt_m: f64, lmt_dot: f64, l0_m: f64, lt_m: f64, alpha0_rad: f64) -> Option<Fibre> {
+    let along = lmt_m - lt_m;
+    if !(along > 0.0) {
+        return None;
+    }
+    let thickness = l0_m * alpha0_rad.sin();
+    let length_m = along.hypot(thickness);
+    let cos = along / length_m;
+    Some(Fibre {
+        length_m,
+        velocity_m_per_s: lmt_dot * cos,
+        pennation_rad: thickness.atan2(along),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn curves_match_the_listed_values_and_are_continuous() {
+        assert!((force_length(0.95) - 1.0).abs() < 1e-15);
+        assert!((force_length(1.0) - 0.9997).abs() < 1e-4);
+        assert!((force_length(0.5) - force_length(1.4)).abs() < 1e-12);
+        assert!((force_length(0.5) - 0.345).abs() < 2e-3, "{}", force_length(0.5));
+        assert!((force_length(1.5) - 0.094).abs() < 2e-3, "{}", force_length(1.5));
+        // Continuity points.
+        assert!(force_velocity(-1.0).abs() < 1e-15);
+        assert!((force_velocity(0.2) - force_velocity(0.2 + 1e-12)).abs() < 1e-9);
+        assert!((force_velocity(0.0) - 1.0).abs() < 1e-15);
+        assert!((force_velocity(1.0) - 1.5719).abs() < 1e-4);
+        assert!((passive(1.63) - 2.0).abs() < 4.1e-4);
+        assert_eq!(passive(0.99), 0.0);
+    }
+
+    #[test]
+    fn fibre_velocity_is_the_derivative_of_fibre_length() {
+        let (l0, lt, a0) = (0.09, 0.25, 0.3);
+        let f = |lmt: f64| fibre(lmt, 0.0, l0, lt, a0).unwrap().length_m;
+        for lmt in [0.3, 0.33, 0.36] {
+            let h = 1e-6;
+            let fd = (f(lmt + h) - f(lmt - h)) / (2.0 * h);
+            let st = fibre(lmt, 1.0, l0, lt, a0).unwrap();
+            assert!((st.velocity_m_per_s - fd).abs() < 1e-8);
+            // Eq. 5.13: L_mt = L_m cos α + L_T, and constant thickness.
+            assert!((st.length_m * st.pennation_rad.cos() + lt - lmt).abs() < 1e-14);
+            assert!((st.length_m * st.pennation_rad.sin() - l0 * a0.sin()).abs() < 1e-14);
+        }
+        assert!(fibre(0.2, 0.0, l0, lt, a0).is_none());
+    }
+}

@@ -1,0 +1,242 @@
+//! The 43 Hill-type muscles of the right leg (thesis Chapter 5): the table of
+//! data/model/muscles.csv, scaling to the subject, path geometry and the Hill curves.
+//!
+//! - [`MuscleTables`]: Table 5.1 (corrected, see data/model/CORRECTIONS.md), the frames its
+//!   coordinates are expressed in (data/model/muscle_frames.csv) and the anatomical actions
+//!   used to test moment-arm signs (data/model/muscle_actions.csv).
+//! - [`scaling`]: attachment points and L0, L_T scaled to the subject (Eqs. 5.13–5.17).
+//! - [`path`]: musculotendon length, its Jacobian row and lengthening velocity.
+//! - [`hill`]: force–length, force–velocity, passive element, pennation.
+//! - [`geometry`]: per-frame lengths, velocities, Jacobians and moment arms over a motion.
+
+pub mod geometry;
+pub mod hill;
+pub mod path;
+pub mod scaling;
+
+use crate::error::{Error, Result};
+use crate::math::Vec3;
+use crate::model::ModelTables;
+use serde::Deserialize;
+use std::path::Path;
+
+pub use geometry::{MuscleGeometry, RIGHT_LEG_JOINTS};
+pub use hill::MuscleSettings;
+pub use scaling::{Muscle, MuscleSet};
+
+/// A path point fixed in a body: body index (into the model segments) and coordinates.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PathPoint {
+    pub body: usize,
+    pub local: Vec3,
+}
+
+/// One muscle as tabulated (Table 5.1 frames, reference model).
+#[derive(Debug, Clone)]
+pub struct MuscleDef {
+    /// Short key (gait2392 style, right side implied), e.g. `soleus`.
+    pub key: String,
+    pub name: String,
+    /// Maximum isometric force F0 (N).
+    pub f0_n: f64,
+    /// Pennation angle at optimal fibre length α0 (deg).
+    pub pennation_deg: f64,
+    /// Optimal fibre length L0 (m).
+    pub l0_m: f64,
+    /// Tendon (slack) length L_T (m).
+    pub lt_m: f64,
+    /// Origin, via points, insertion.
+    pub points: Vec<PathPoint>,
+    /// Corrections applied to the printed table (one per changed value).
+    pub corrections: Vec<String>,
+}
+
+/// Where a joint centre lies in a Table 5.1 body frame; `anchor` joints are the points the
+/// body's attachment coordinates are scaled about.
+#[derive(Debug, Clone)]
+pub struct FrameJoint {
+    pub body: usize,
+    pub joint: usize,
+    pub anchor: bool,
+    pub position: Vec3,
+}
+
+/// A muscle action that must hold over the gait range of motion (moment-arm sign test).
+#[derive(Debug, Clone)]
+pub struct Action {
+    pub muscle: String,
+    /// Clinical DOF name, e.g. `r_ankle_dorsiflexion`.
+    pub dof: String,
+    /// +1: the muscle's pull increases the clinical angle; −1: decreases it.
+    pub sign: f64,
+    pub source: String,
+}
+
+/// The muscle tables of data/model.
+#[derive(Debug, Clone)]
+pub struct MuscleTables {
+    pub muscles: Vec<MuscleDef>,
+    pub frames: Vec<FrameJoint>,
+    pub actions: Vec<Action>,
+}
+
+#[derive(Deserialize)]
+struct PointRow {
+    key: String,
+    name: String,
+    f0_n: f64,
+    pennation_deg: f64,
+    l0_m: f64,
+    lt_m: f64,
+    point: usize,
+    body: String,
+    x_m: f64,
+    y_m: f64,
+    z_m: f64,
+    correction: String,
+}
+
+#[derive(Deserialize)]
+struct FrameRow {
+    body: String,
+    joint: String,
+    role: String,
+    x_m: f64,
+    y_m: f64,
+    z_m: f64,
+}
+
+#[derive(Deserialize)]
+struct ActionRow {
+    key: String,
+    dof: String,
+    sign: f64,
+    source: String,
+}
+
+impl MuscleTables {
+    /// Read and check data/model/muscles.csv, muscle_frames.csv and muscle_actions.csv.
+    pub fn load(model: &ModelTables) -> Result<MuscleTables> {
+        let path = Path::new("data/model/muscles.csv");
+        let rows: Vec<PointRow> = crate::model::read_csv("model/muscles.csv")?;
+        let mut muscles: Vec<MuscleDef> = Vec::new();
+        for (i, r) in rows.iter().enumerate() {
+            let at = format!("line {}", i + 2);
+            let body = model
+                .segment(&r.body)
+                .ok_or_else(|| Error::format(path, &at, format!("unknown body '{}'", r.body)))?;
+            let fresh = muscles.last().is_none_or(|m| m.key != r.key);
+            if fresh {
+                if muscles.iter().any(|m| m.key == r.key) {
+                    return Err(Error::format(path, &at, format!("muscle '{}' is not contiguous", r.key)));
+                }
+                if !(r.f0_n > 0.0 && r.l0_m > 0.0 && r.lt_m >= 0.0 && (0.0..60.0).contains(&r.pennation_deg)) {
+                    return Err(Error::format(
+                        path,
+                        &at,
+                        format!(
+                            "'{}': expected F0 > 0, L0 > 0, LT ≥ 0 and 0 ≤ α0 < 60°, got {}, {}, {}, {}",
+                            r.key, r.f0_n, r.l0_m, r.lt_m, r.pennation_deg
+                        ),
+                    ));
+                }
+                muscles.push(MuscleDef {
+                    key: r.key.clone(),
+                    name: r.name.clone(),
+                    f0_n: r.f0_n,
+                    pennation_deg: r.pennation_deg,
+                    l0_m: r.l0_m,
+                    lt_m: r.lt_m,
+                    points: Vec::new(),
+                    corrections: Vec::new(),
+                });
+            }
+            let m = muscles.last_mut().expect("pushed above");
+            if r.point != m.points.len() + 1 {
+                return Err(Error::format(
+                    path,
+                    &at,
+                    format!("'{}': point {} follows point {}", r.key, r.point, m.points.len()),
+                ));
+            }
+            m.points.push(PathPoint {
+                body,
+                local: Vec3::new(r.x_m, r.y_m, r.z_m),
+            });
+            if !r.correction.trim().is_empty() {
+                m.corrections.push(format!("point {}: {}", r.point, r.correction.trim()));
+            }
+        }
+        for m in &muscles {
+            if m.points.len() < 2 {
+                return Err(Error::format(path, &m.key, "a muscle path needs at least 2 points"));
+            }
+        }
+        let fpath = Path::new("data/model/muscle_frames.csv");
+        let frows: Vec<FrameRow> = crate::model::read_csv("model/muscle_frames.csv")?;
+        let mut frames = Vec::new();
+        for (i, r) in frows.iter().enumerate() {
+            let at = format!("line {}", i + 2);
+            let body = model
+                .segment(&r.body)
+                .ok_or_else(|| Error::format(fpath, &at, format!("unknown body '{}'", r.body)))?;
+            let joint = model
+                .joint(&r.joint)
+                .ok_or_else(|| Error::format(fpath, &at, format!("unknown joint '{}'", r.joint)))?;
+            let j = &model.joints[joint];
+            if j.proximal != body && j.distal != body {
+                return Err(Error::format(fpath, &at, format!("{} does not touch {}", r.joint, r.body)));
+            }
+            frames.push(FrameJoint {
+                body,
+                joint,
+                anchor: match r.role.as_str() {
+                    "anchor" => true,
+                    "distal" => false,
+                    o => return Err(Error::format(fpath, &at, format!("role '{o}': expected anchor or distal"))),
+                },
+                position: Vec3::new(r.x_m, r.y_m, r.z_m),
+            });
+        }
+        for m in &muscles {
+            for p in &m.points {
+                if !frames.iter().any(|f| f.body == p.body && f.anchor) {
+                    return Err(Error::format(
+                        fpath,
+                        &m.key,
+                        format!("no anchor joint for body {}", model.segments[p.body].key),
+                    ));
+                }
+            }
+        }
+        let apath = Path::new("data/model/muscle_actions.csv");
+        let arows: Vec<ActionRow> = crate::model::read_csv("model/muscle_actions.csv")?;
+        let dofs = model.dof_names();
+        let mut actions = Vec::new();
+        for (i, r) in arows.into_iter().enumerate() {
+            let at = format!("line {}", i + 2);
+            if !muscles.iter().any(|m| m.key == r.key) {
+                return Err(Error::format(apath, &at, format!("unknown muscle '{}'", r.key)));
+            }
+            if !dofs.contains(&r.dof) {
+                return Err(Error::format(apath, &at, format!("unknown DOF '{}'", r.dof)));
+            }
+            actions.push(Action {
+                muscle: r.key,
+                dof: r.dof,
+                sign: r.sign.signum(),
+                source: r.source,
+            });
+        }
+        Ok(MuscleTables {
+            muscles,
+            frames,
+            actions,
+        })
+    }
+
+    /// Index of a muscle by key.
+    pub fn index(&self, key: &str) -> Option<usize> {
+        self.muscles.iter().position(|m| m.key == key)
+    }
+}

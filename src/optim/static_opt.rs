@@ -1,0 +1,783 @@
+//! Static optimization of the right-leg muscles, frame by frame (thesis §5.4–5.5,
+//! method.md §11), solved with clarabel.
+//!
+//! The right hip (3), knee (1) and ankle (3) drivers are removed and the muscles take
+//! their place: Σ_m Ĵ_mᵀ a_m + Φ_Jᵀ λ_J + Φ_Dᵀ λ_D + Φ_Rᵀ r = g − M v̇ − Σ_m J_mᵀ F_PE,m cos α_m,
+//! with Ĵ_m = F0 f_L f_V cos α · J_m, 0 ≤ a ≤ 1, the other multipliers free and r optional
+//! reserve actuators on the removed driver rows.
+//!
+//! Because the full Φ_q is square and regular, multiplying by Φ_q⁻ᵀ separates the free
+//! multipliers exactly: the problem in (a, r) has seven equality rows,
+//! Σ_m μ_{k,m} c_m a_m + r_k = λ_k − Σ_m μ_{k,m} p_m, where μ = Φ_q⁻ᵀ J_mᵀ (∂L_mt/∂θ_k, see
+//! [`crate::muscle::geometry`]), λ the determinate multipliers and p_m = F_PE cos α. The
+//! free multipliers follow by back-substitution and the full 96-row equations are checked
+//! at every frame (`equation_residual_rel`).
+//!
+//! Costs: SINMF = Σ F_CE² (a QP) and CIAMS = Σ (F_CE/PCSA)³ with PCSA = F0/σ (power cones
+//! (t, 1, f a) ∈ K_pow(1/3); a second-order-cone form is kept as a cross-check).
+//! One clarabel solver per problem shape is built on the first frame and updated in place
+//! for the others (same sparsity; presolve off).
+
+use crate::error::{Error, Result};
+use crate::muscle::geometry::GeometryFrame;
+use crate::muscle::{MuscleGeometry, MuscleSettings, hill};
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT, SupportedConeT::*,
+};
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+
+/// Specific muscle tension σ (N/m², Yamaguchi 2001): PCSA = F0/σ.
+pub const SPECIFIC_TENSION_N_PER_M2: f64 = 3.139e5;
+
+/// A cost function.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Cost {
+    /// Sum of squared muscle forces (thesis Eq. 5.19).
+    Sinmf,
+    /// Sum of cubed muscle stresses (thesis Eq. 5.20, Crowninshield & Brand 1981).
+    Ciams,
+}
+
+impl Cost {
+    /// File-name key.
+    pub fn key(self) -> &'static str {
+        match self {
+            Cost::Sinmf => "sinmf",
+            Cost::Ciams => "ciams",
+        }
+    }
+    /// Unit of the reported objective.
+    pub fn objective_unit(self) -> &'static str {
+        match self {
+            Cost::Sinmf => "N^2",
+            Cost::Ciams => "MPa^3",
+        }
+    }
+}
+
+/// Which costs to run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum CostChoice {
+    None,
+    #[default]
+    Sinmf,
+    Ciams,
+    Both,
+}
+
+impl CostChoice {
+    /// The costs to solve.
+    pub fn costs(self) -> Vec<Cost> {
+        match self {
+            CostChoice::None => vec![],
+            CostChoice::Sinmf => vec![Cost::Sinmf],
+            CostChoice::Ciams => vec![Cost::Ciams],
+            CostChoice::Both => vec![Cost::Sinmf, Cost::Ciams],
+        }
+    }
+}
+
+impl std::str::FromStr for CostChoice {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "none" => Ok(CostChoice::None),
+            "sinmf" => Ok(CostChoice::Sinmf),
+            "ciams" => Ok(CostChoice::Ciams),
+            "both" => Ok(CostChoice::Both),
+            o => Err(format!("unknown cost '{o}': expected none, sinmf, ciams or both")),
+        }
+    }
+}
+
+/// Cone used for the cubic cost.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum CubicCone {
+    /// (t, 1, y) ∈ K_pow(1/3) ⇔ t ≥ |y|³.
+    #[default]
+    Power,
+    /// Two rotated second-order cones: y² ≤ w, w² ≤ t y.
+    Soc,
+}
+
+/// Static-optimization settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct SoSettings {
+    /// Costs to solve. Default SINMF.
+    pub cost: CostChoice,
+    /// Reserve actuators on the right hip, knee and ankle DOFs so that every frame is
+    /// feasible. Default on.
+    pub reserves: bool,
+    /// Weight W of the reserve penalty W (r / 1 N·m)². Default 10: 1 N·m of reserve costs
+    /// far more than the muscle forces that make it (≈ 4e-4 for SINMF scaled by the
+    /// reference force, ≤ 1e-3 for CIAMS), yet the problem stays well conditioned.
+    pub reserve_weight: f64,
+    /// A frame "needs reserves" when some |reserve| exceeds this (N·m). Default 1.
+    pub reserve_threshold_nm: f64,
+    /// Force scale of the SINMF objective (conditioning only; N). Default 1000.
+    pub reference_force_n: f64,
+    /// Cone form of the cubic cost. Default power cones.
+    pub cubic_cone: CubicCone,
+    /// Solver tolerance (duality gap and feasibility, relative). Default 1e-9.
+    pub tolerance: f64,
+    /// Interior-point iteration limit. Default 200.
+    pub max_iterations: u32,
+}
+
+impl Default for SoSettings {
+    fn default() -> Self {
+        SoSettings {
+            cost: CostChoice::Sinmf,
+            reserves: true,
+            reserve_weight: 10.0,
+            reserve_threshold_nm: 1.0,
+            reference_force_n: 1000.0,
+            cubic_cone: CubicCone::Power,
+            tolerance: 1e-9,
+            max_iterations: 200,
+        }
+    }
+}
+
+impl SoSettings {
+    /// Check ranges.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.reserve_weight > 0.0) {
+            return Err(Error::setting("optimization.reserve_weight", "must be > 0"));
+        }
+        if !(self.reserve_threshold_nm >= 0.0) {
+            return Err(Error::setting("optimization.reserve_threshold_nm", "must be ≥ 0"));
+        }
+        if !(self.reference_force_n > 0.0) {
+            return Err(Error::setting("optimization.reference_force_n", "must be > 0"));
+        }
+        if !(self.tolerance > 0.0 && self.tolerance < 1e-3) {
+            return Err(Error::setting("optimization.tolerance", "must be in (0, 1e-3)"));
+        }
+        Ok(())
+    }
+}
+
+/// Outcome of one frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SoStatus {
+    /// The muscles alone (reserves below the threshold) satisfy the equations of motion.
+    Solved,
+    /// Solved, but some reserve exceeds the threshold.
+    SolvedWithReserves,
+    /// No activations in [0, 1] satisfy the equations (only without reserves).
+    Infeasible,
+    /// The solver stopped without a solution or a certificate.
+    SolverFailure,
+}
+
+impl SoStatus {
+    /// CSV / JSON name.
+    pub fn key(self) -> &'static str {
+        match self {
+            SoStatus::Solved => "solved",
+            SoStatus::SolvedWithReserves => "solved_with_reserves",
+            SoStatus::Infeasible => "infeasible",
+            SoStatus::SolverFailure => "solver_failure",
+        }
+    }
+}
+
+/// Result of one frame.
+#[derive(Debug, Clone)]
+pub struct SoFrame {
+    pub status: SoStatus,
+    /// clarabel's status.
+    pub solver_status: String,
+    pub iterations: u32,
+    /// Cost value at the solution (N² or MPa³), NaN without a solution.
+    pub objective: f64,
+    /// Activations (NaN without a solution).
+    pub activations: Vec<f64>,
+    /// Fibre force F_CE + F_PE (N).
+    pub fibre_force_n: Vec<f64>,
+    /// Musculotendon (tendon) force (F_CE + F_PE) cos α (N).
+    pub tendon_force_n: Vec<f64>,
+    /// Reserve torque per right-leg DOF, positive in the clinical direction (N·m).
+    pub reserve_nm: Vec<f64>,
+    /// The determinate driver torque per DOF, same sign convention (N·m).
+    pub driver_torque_nm: Vec<f64>,
+    /// ‖full equations of motion residual‖∞ / ‖g − M v̇‖∞ at the solution.
+    pub equation_residual_rel: f64,
+    /// Muscles at a ≥ 0.999.
+    pub saturated: Vec<usize>,
+    /// Infeasible frames: DOFs whose equation the muscles cannot meet, with the torque that
+    /// is missing (N·m, clinical sign), from a minimum-reserve restoration solve.
+    pub unmet: Vec<(String, f64)>,
+    /// All multipliers of the 96 constraint rows with the muscles in place (joint
+    /// reactions with muscle forces), when solved.
+    pub lambda: Option<DVector<f64>>,
+}
+
+impl SoFrame {
+    /// Largest reserve as a percentage of the determinate driver torque of its DOF.
+    pub fn reserve_max_pct(&self) -> f64 {
+        self.reserve_nm
+            .iter()
+            .zip(&self.driver_torque_nm)
+            .map(|(r, t)| 100.0 * r.abs() / t.abs().max(1.0))
+            .fold(0.0, f64::max)
+    }
+}
+
+/// Static optimization over a motion for one cost.
+#[derive(Debug, Clone)]
+pub struct SoResult {
+    pub cost: Cost,
+    pub settings: SoSettings,
+    pub muscle_settings: MuscleSettings,
+    pub frames: Vec<SoFrame>,
+}
+
+impl SoResult {
+    /// Frames with a given status.
+    pub fn count(&self, s: SoStatus) -> usize {
+        self.frames.iter().filter(|f| f.status == s).count()
+    }
+}
+
+/// Hill quantities of every muscle at one frame.
+#[derive(Debug, Clone)]
+pub struct HillFrame {
+    /// Row scale c_m = F0 f_L f_V (cos α) (N per unit activation).
+    pub row_scale_n: Vec<f64>,
+    /// f_L f_V (dimensionless).
+    pub flv: Vec<f64>,
+    /// F0 × scale (N).
+    pub f0_n: Vec<f64>,
+    /// Passive fibre force F_PE (N).
+    pub passive_n: Vec<f64>,
+    /// cos α.
+    pub cos_alpha: Vec<f64>,
+    /// Passive force along the path (N): F_PE cos α (or F_PE without the pennation switch).
+    pub passive_path_n: Vec<f64>,
+    /// Fibre length / L0.
+    pub fibre_length_norm: Vec<f64>,
+    /// Muscles whose musculotendon is not longer than their tendon.
+    pub slack: Vec<usize>,
+}
+
+/// Evaluate the Hill model at a frame.
+pub fn hill_frame(geo: &MuscleGeometry, g: &GeometryFrame, s: &MuscleSettings) -> HillFrame {
+    let n = geo.set.muscles.len();
+    let mut h = HillFrame {
+        row_scale_n: vec![0.0; n],
+        flv: vec![0.0; n],
+        f0_n: vec![0.0; n],
+        passive_n: vec![0.0; n],
+        cos_alpha: vec![1.0; n],
+        passive_path_n: vec![0.0; n],
+        fibre_length_norm: vec![f64::NAN; n],
+        slack: Vec::new(),
+    };
+    for (m, mu) in geo.set.muscles.iter().enumerate() {
+        let f0 = mu.f0_n * s.f0_scale;
+        h.f0_n[m] = f0;
+        let Some(fib) = hill::fibre(g.lmt_m[m], g.lmt_dot_m_per_s[m], mu.l0_m, mu.lt_m, mu.pennation0_rad) else {
+            h.slack.push(m);
+            continue;
+        };
+        let ln = fib.length_m / mu.l0_m;
+        let vn = fib.velocity_m_per_s / (s.max_velocity_l0_per_s * mu.l0_m);
+        let flv = hill::force_length(ln) * hill::force_velocity(vn);
+        let cos = fib.pennation_rad.cos();
+        let path_factor = if s.pennation_in_row { cos } else { 1.0 };
+        h.flv[m] = flv;
+        h.cos_alpha[m] = cos;
+        h.fibre_length_norm[m] = ln;
+        h.row_scale_n[m] = f0 * flv * path_factor;
+        if s.passive {
+            h.passive_n[m] = f0 * hill::passive(ln);
+            h.passive_path_n[m] = h.passive_n[m] * path_factor;
+        }
+    }
+    h
+}
+
+/// The reduced problem of one frame: E a + r = τ (rows = DOFs).
+#[derive(Debug, Clone)]
+pub struct Reduced {
+    /// E_{k,m} = μ_{k,m} c_m (N·m per unit activation).
+    pub e: DMatrix<f64>,
+    /// τ_k = λ_k − Σ_m μ_{k,m} p_m (N·m, driver sign).
+    pub tau: DVector<f64>,
+}
+
+/// Build the reduced equality of a frame.
+pub fn reduced(geo: &MuscleGeometry, g: &GeometryFrame, h: &HillFrame, lambda: &DVector<f64>) -> Reduced {
+    let (nd, nm) = (geo.dofs.len(), geo.set.muscles.len());
+    let mut e = DMatrix::zeros(nd, nm);
+    let mut tau = DVector::zeros(nd);
+    for (k, d) in geo.dofs.iter().enumerate() {
+        tau[k] = lambda[d.row];
+        for m in 0..nm {
+            let mu = g.partials[(d.row, m)];
+            e[(k, m)] = mu * h.row_scale_n[m];
+            tau[k] -= mu * h.passive_path_n[m];
+        }
+    }
+    Reduced { e, tau }
+}
+
+/// What a problem minimises.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Objective {
+    Cost(Cost),
+    /// Minimum reserves (diagnosis of infeasible frames).
+    Restoration,
+}
+
+/// CSC builder that keeps every pushed entry (also zeros) so the pattern is fixed.
+struct Csc {
+    m: usize,
+    cols: Vec<Vec<(usize, f64)>>,
+}
+
+impl Csc {
+    fn new(m: usize, n: usize) -> Csc {
+        Csc {
+            m,
+            cols: vec![Vec::new(); n],
+        }
+    }
+    fn push(&mut self, row: usize, col: usize, v: f64) {
+        self.cols[col].push((row, v));
+    }
+    fn build(mut self) -> CscMatrix<f64> {
+        let n = self.cols.len();
+        let mut colptr = Vec::with_capacity(n + 1);
+        let (mut rowval, mut nzval) = (Vec::new(), Vec::new());
+        colptr.push(0);
+        for c in self.cols.iter_mut() {
+            c.sort_by_key(|e| e.0);
+            for &(r, v) in c.iter() {
+                rowval.push(r);
+                nzval.push(v);
+            }
+            colptr.push(rowval.len());
+        }
+        CscMatrix::new(self.m, n, colptr, rowval, nzval)
+    }
+}
+
+/// One problem shape with its reusable solver.
+struct Problem {
+    objective: Objective,
+    reserves: bool,
+    cone: CubicCone,
+    nm: usize,
+    nd: usize,
+    settings: SoSettings,
+    solver: Option<DefaultSolver<f64>>,
+}
+
+/// Clarabel's answer.
+struct Answer {
+    status: SolverStatus,
+    x: Vec<f64>,
+    iterations: u32,
+    /// Solved by the retry with the plain tolerance.
+    retried: bool,
+}
+
+impl Problem {
+    fn new(objective: Objective, reserves: bool, nm: usize, nd: usize, settings: &SoSettings) -> Problem {
+        Problem {
+            objective,
+            reserves,
+            cone: settings.cubic_cone,
+            nm,
+            nd,
+            settings: *settings,
+            solver: None,
+        }
+    }
+    fn cubic(&self) -> bool {
+        self.objective == Objective::Cost(Cost::Ciams)
+    }
+    fn nr(&self) -> usize {
+        if self.reserves { self.nd } else { 0 }
+    }
+    fn n_var(&self) -> usize {
+        let extra = match (self.cubic(), self.cone) {
+            (false, _) => 0,
+            (true, CubicCone::Power) => self.nm,
+            (true, CubicCone::Soc) => 2 * self.nm,
+        };
+        self.nm + self.nr() + extra
+    }
+
+    fn data(
+        &self,
+        red: &Reduced,
+        h: &HillFrame,
+    ) -> (CscMatrix<f64>, Vec<f64>, CscMatrix<f64>, Vec<f64>, Vec<SupportedConeT<f64>>) {
+        let (nm, nd, nr) = (self.nm, self.nd, self.nr());
+        let nv = self.n_var();
+        let (t0, w0) = (nm + nr, nm + nr + nm);
+        let eps = 1e-8;
+        // P: diagonal.
+        let mut p = Csc::new(nv, nv);
+        for m in 0..nm {
+            let v = match self.objective {
+                Objective::Cost(Cost::Sinmf) => {
+                    let k = h.f0_n[m] * h.flv[m] / self.settings.reference_force_n;
+                    2.0 * k * k + 2.0 * eps
+                }
+                _ => 2.0 * eps,
+            };
+            p.push(m, m, v);
+        }
+        let w = match self.objective {
+            Objective::Restoration => 1.0,
+            _ => self.settings.reserve_weight,
+        };
+        for k in 0..nr {
+            p.push(nm + k, nm + k, 2.0 * w);
+        }
+        let mut q = vec![0.0; nv];
+        if self.cubic() {
+            for m in 0..nm {
+                q[t0 + m] = 1.0;
+            }
+        }
+        // A, b, cones.
+        let mut rows = 0;
+        let mut a = Vec::<(usize, usize, f64)>::new();
+        let mut b = Vec::new();
+        let mut cones = Vec::new();
+        for k in 0..nd {
+            for m in 0..nm {
+                a.push((rows + k, m, red.e[(k, m)]));
+            }
+            if self.reserves {
+                a.push((rows + k, nm + k, 1.0));
+            }
+            b.push(red.tau[k]);
+        }
+        rows += nd;
+        cones.push(ZeroConeT(nd));
+        for m in 0..nm {
+            a.push((rows + m, m, -1.0));
+            b.push(0.0);
+        }
+        rows += nm;
+        for m in 0..nm {
+            a.push((rows + m, m, 1.0));
+            b.push(1.0);
+        }
+        rows += nm;
+        cones.push(NonnegativeConeT(2 * nm));
+        if self.cubic() {
+            for m in 0..nm {
+                let f = h.flv[m];
+                let (t, wv) = (t0 + m, w0 + m);
+                match self.cone {
+                    CubicCone::Power => {
+                        // s = (t, 1, f a) ∈ K_pow(1/3).
+                        a.push((rows, t, -1.0));
+                        a.push((rows + 2, m, -f));
+                        b.extend([0.0, 1.0, 0.0]);
+                        rows += 3;
+                        cones.push(PowerConeT(1.0 / 3.0));
+                    }
+                    CubicCone::Soc => {
+                        // s = (w + 1, 2y, w − 1): y² ≤ w.
+                        a.push((rows, wv, -1.0));
+                        a.push((rows + 1, m, -2.0 * f));
+                        a.push((rows + 2, wv, -1.0));
+                        b.extend([1.0, 0.0, -1.0]);
+                        rows += 3;
+                        cones.push(SecondOrderConeT(3));
+                        // s = (t + y, 2w, t − y): w² ≤ t y.
+                        a.push((rows, t, -1.0));
+                        a.push((rows, m, -f));
+                        a.push((rows + 1, wv, -2.0));
+                        a.push((rows + 2, t, -1.0));
+                        a.push((rows + 2, m, f));
+                        b.extend([0.0, 0.0, 0.0]);
+                        rows += 3;
+                        cones.push(SecondOrderConeT(3));
+                    }
+                }
+            }
+        }
+        let mut am = Csc::new(rows, nv);
+        for (r, c, v) in a {
+            am.push(r, c, v);
+        }
+        (p.build(), q, am.build(), b, cones)
+    }
+
+    fn settings_with(&self, gap_rel: f64) -> DefaultSettings<f64> {
+        DefaultSettings {
+            verbose: false,
+            presolve_enable: false,
+            input_sparse_dropzeros: false,
+            max_iter: self.settings.max_iterations,
+            tol_gap_abs: self.settings.tolerance,
+            tol_gap_rel: gap_rel,
+            tol_feas: self.settings.tolerance,
+            ..DefaultSettings::default()
+        }
+    }
+
+    /// Solve; if clarabel stalls, one retry from scratch with a 10 × looser tolerance.
+    fn solve(&mut self, red: &Reduced, h: &HillFrame) -> Result<Answer> {
+        let (p, q, a, b, cones) = self.data(red, h);
+        let tight = self.settings_with(self.settings.tolerance);
+        let solver = match &mut self.solver {
+            Some(s) => {
+                let upd = s
+                    .update_P(&p.nzval)
+                    .and_then(|_| s.update_q(&q))
+                    .and_then(|_| s.update_A(&a.nzval))
+                    .and_then(|_| s.update_b(&b));
+                upd.map_err(|e| Error::Numerical(format!("static optimization: clarabel update failed: {e}")))?;
+                s
+            }
+            None => {
+                let s = DefaultSolver::new(&p, &q, &a, &b, &cones, tight)
+                    .map_err(|e| Error::Numerical(format!("static optimization: clarabel setup failed: {e}")))?;
+                self.solver.insert(s)
+            }
+        };
+        solver.solve();
+        let mut ans = Answer {
+            status: solver.solution.status,
+            x: solver.solution.x.clone(),
+            iterations: solver.solution.iterations,
+            retried: false,
+        };
+        let done = matches!(
+            ans.status,
+            SolverStatus::Solved
+                | SolverStatus::AlmostSolved
+                | SolverStatus::PrimalInfeasible
+                | SolverStatus::AlmostPrimalInfeasible
+        );
+        if !done {
+            let plain = self.settings_with(self.settings.tolerance * 10.0);
+            let mut s = DefaultSolver::new(&p, &q, &a, &b, &cones, plain)
+                .map_err(|e| Error::Numerical(format!("static optimization: clarabel setup failed: {e}")))?;
+            s.solve();
+            ans = Answer {
+                status: s.solution.status,
+                x: s.solution.x.clone(),
+                iterations: ans.iterations + s.solution.iterations,
+                retried: true,
+            };
+        }
+        Ok(ans)
+    }
+}
+
+/// The static optimization of one cost over every analysed frame.
+pub struct StaticOptimizer<'a> {
+    geo: &'a MuscleGeometry,
+    cost: Cost,
+    settings: SoSettings,
+    muscle_settings: MuscleSettings,
+    main: Problem,
+    restoration: Option<Problem>,
+    polish: Option<Problem>,
+}
+
+/// Per-frame inputs from the determinate inverse dynamics.
+pub struct FrameInput<'a> {
+    pub geometry: &'a GeometryFrame,
+    /// Determinate multipliers λ (Φ_qᵀ λ = g − M v̇).
+    pub lambda: &'a DVector<f64>,
+    /// g − M v̇.
+    pub rhs: &'a DVector<f64>,
+    /// Φ_q.
+    pub jacobian: &'a DMatrix<f64>,
+}
+
+impl<'a> StaticOptimizer<'a> {
+    /// A solver for one cost.
+    pub fn new(geo: &'a MuscleGeometry, cost: Cost, s: &SoSettings, ms: &MuscleSettings) -> StaticOptimizer<'a> {
+        let (nm, nd) = (geo.set.muscles.len(), geo.dofs.len());
+        StaticOptimizer {
+            geo,
+            cost,
+            settings: *s,
+            muscle_settings: *ms,
+            main: Problem::new(Objective::Cost(cost), s.reserves, nm, nd, s),
+            restoration: None,
+            polish: None,
+        }
+    }
+
+    /// Solve one frame.
+    pub fn frame(&mut self, input: &FrameInput) -> Result<SoFrame> {
+        let geo = self.geo;
+        let (nm, nd) = (geo.set.muscles.len(), geo.dofs.len());
+        let h = hill_frame(geo, input.geometry, &self.muscle_settings);
+        let red = reduced(geo, input.geometry, &h, input.lambda);
+        let ans = self.main.solve(&red, &h)?;
+        let driver_torque_nm: Vec<f64> = geo.dofs.iter().map(|d| -d.sign * input.lambda[d.row]).collect();
+        let solved = matches!(ans.status, SolverStatus::Solved | SolverStatus::AlmostSolved);
+        let infeasible = matches!(
+            ans.status,
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible
+        );
+        let mut out = SoFrame {
+            status: SoStatus::SolverFailure,
+            solver_status: if ans.retried {
+                format!("{:?} (retry)", ans.status)
+            } else {
+                format!("{:?}", ans.status)
+            },
+            iterations: ans.iterations,
+            objective: f64::NAN,
+            activations: vec![f64::NAN; nm],
+            fibre_force_n: vec![f64::NAN; nm],
+            tendon_force_n: vec![f64::NAN; nm],
+            reserve_nm: vec![0.0; nd],
+            driver_torque_nm,
+            equation_residual_rel: f64::NAN,
+            saturated: Vec::new(),
+            unmet: Vec::new(),
+            lambda: None,
+        };
+        if solved {
+            let mut a: Vec<f64> = ans.x[..nm].iter().map(|v| v.clamp(0.0, 1.0)).collect();
+            let r: Vec<f64> = if self.settings.reserves {
+                ans.x[nm..nm + nd].to_vec()
+            } else {
+                vec![0.0; nd]
+            };
+            // Large reserves dominate the objective and leave the muscle sharing below the
+            // solver's resolution: re-solve the muscles alone for the load left once the
+            // reserves are fixed (same optimum, resolved). Kept only if it solves.
+            if r.iter().any(|x| x.abs() > self.settings.reserve_threshold_nm) {
+                let mut rest = red.clone();
+                for k in 0..nd {
+                    rest.tau[k] -= r[k];
+                }
+                let cost = self.cost;
+                let settings = self.settings;
+                let p = self
+                    .polish
+                    .get_or_insert_with(|| Problem::new(Objective::Cost(cost), false, nm, nd, &settings));
+                let pa = p.solve(&rest, &h)?;
+                if matches!(pa.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+                    a = pa.x[..nm].iter().map(|v| v.clamp(0.0, 1.0)).collect();
+                    out.iterations += pa.iterations;
+                    out.solver_status.push_str(" + polished");
+                }
+            }
+            out.reserve_nm = geo.dofs.iter().zip(&r).map(|(d, r)| -d.sign * r).collect();
+            for m in 0..nm {
+                let active = a[m] * h.f0_n[m] * h.flv[m];
+                out.fibre_force_n[m] = active + h.passive_n[m];
+                out.tendon_force_n[m] = out.fibre_force_n[m] * h.cos_alpha[m];
+                if a[m] >= 0.999 {
+                    out.saturated.push(m);
+                }
+            }
+            out.objective = objective(self.cost, &a, &h);
+            // Back-substitution of the free multipliers and the full equations of motion.
+            let g = input.geometry;
+            let tension: DVector<f64> = DVector::from_iterator(nm, (0..nm).map(|m| h.row_scale_n[m] * a[m] + h.passive_path_n[m]));
+            let mut lambda = input.lambda - &g.partials * &tension;
+            for (k, d) in geo.dofs.iter().enumerate() {
+                lambda[d.row] = r[k];
+            }
+            let residual = input.jacobian.tr_mul(&lambda) + g.jacobian.tr_mul(&tension) - input.rhs;
+            out.equation_residual_rel = residual.amax() / input.rhs.amax().max(1e-12);
+            out.lambda = Some(lambda);
+            out.activations = a;
+            let needs = out.reserve_nm.iter().any(|r| r.abs() > self.settings.reserve_threshold_nm);
+            out.status = if needs {
+                SoStatus::SolvedWithReserves
+            } else {
+                SoStatus::Solved
+            };
+        } else if infeasible {
+            out.status = SoStatus::Infeasible;
+            // Which equations cannot be met: the smallest reserves that make it feasible.
+            let rest = self
+                .restoration
+                .get_or_insert_with(|| Problem::new(Objective::Restoration, true, nm, nd, &self.settings));
+            let ra = rest.solve(&red, &h)?;
+            if matches!(ra.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+                for (k, d) in geo.dofs.iter().enumerate() {
+                    let torque = -d.sign * ra.x[nm + k];
+                    // Small gaps too: an infeasible frame always names what it cannot meet.
+                    if torque.abs() > 1e-3 {
+                        out.unmet.push((d.name.clone(), torque));
+                    }
+                }
+            }
+        }
+        Ok(out)
+    }
+}
+
+/// Cost value in physical units: SINMF Σ F_CE² (N²); CIAMS Σ (F_CE/PCSA)³ (MPa³).
+pub fn objective(cost: Cost, a: &[f64], h: &HillFrame) -> f64 {
+    match cost {
+        Cost::Sinmf => a.iter().enumerate().map(|(m, a)| (a * h.f0_n[m] * h.flv[m]).powi(2)).sum(),
+        Cost::Ciams => {
+            let sigma_mpa = SPECIFIC_TENSION_N_PER_M2 * 1e-6;
+            a.iter().enumerate().map(|(m, a)| (sigma_mpa * a * h.flv[m]).powi(3)).sum()
+        }
+    }
+}
+
+/// Frame inputs of a motion's frame `n`.
+pub fn input<'a>(
+    geo: &'a MuscleGeometry,
+    motion: &'a crate::kinematics::Motion,
+    dynamics: &'a crate::dynamics::inverse::Dynamics,
+    n: usize,
+) -> FrameInput<'a> {
+    FrameInput {
+        geometry: &geo.frames[n],
+        lambda: &dynamics.frames[n].lambda,
+        rhs: &dynamics.frames[n].rhs,
+        jacobian: &motion.solutions[n].jacobian,
+    }
+}
+
+/// Static optimization of every frame for one cost.
+pub fn solve(
+    geo: &MuscleGeometry,
+    motion: &crate::kinematics::Motion,
+    dynamics: &crate::dynamics::inverse::Dynamics,
+    cost: Cost,
+    s: &SoSettings,
+    ms: &MuscleSettings,
+    progress: &mut dyn FnMut(usize, usize) -> bool,
+) -> Result<SoResult> {
+    s.validate()?;
+    ms.validate()?;
+    let mut opt = StaticOptimizer::new(geo, cost, s, ms);
+    let mut frames = Vec::with_capacity(geo.frames.len());
+    for n in 0..geo.frames.len() {
+        if !progress(n, geo.frames.len()) {
+            return Err(Error::Cancelled);
+        }
+        frames.push(opt.frame(&input(geo, motion, dynamics, n))?);
+    }
+    Ok(SoResult {
+        cost,
+        settings: *s,
+        muscle_settings: *ms,
+        frames,
+    })
+}
