@@ -32,12 +32,15 @@ fn read_and_filter(c: &mut Criterion) {
         return;
     }
     let src = TrialSource::resolve(&path).unwrap();
-    c.bench_function("read + filter Vicon_analysis.c3d (2.4 MB, 694 frames, 3 plates at 1800 Hz)", |b| {
-        b.iter(|| {
-            let t = load_trial(&src, &Default::default()).unwrap();
-            black_box(signal::prepare(&t, &Default::default(), None).unwrap())
-        })
-    });
+    c.bench_function(
+        "read + filter Vicon_analysis.c3d (2.4 MB, 694 frames, 3 plates at 1800 Hz)",
+        |b| {
+            b.iter(|| {
+                let t = load_trial(&src, &Default::default()).unwrap();
+                black_box(signal::prepare(&t, &Default::default(), None).unwrap())
+            })
+        },
+    );
 }
 
 fn consistency(c: &mut Criterion) {
@@ -49,17 +52,37 @@ fn consistency(c: &mut Criterion) {
     let (frames, cycle) = pipeline::cycle_frames(&prepared).unwrap();
     let mut group = c.benchmark_group("demo kinematic consistency (112 frames)");
     for analyze in [true, false] {
-        let name = if analyze { "with SVD rank/condition" } else { "without SVD" };
+        let name = if analyze {
+            "with SVD rank/condition"
+        } else {
+            "without SVD"
+        };
         group.bench_function(name, |b| {
             b.iter(|| {
                 let mo = pipeline::measure_trial(&trial, &prepared, &proto, &tables, &s.signal, &frames).unwrap();
-                let opts = kinematics::CalibrateOptions { neutral: None, knee_axis_correction: true, lengths: &mo.lengths, length_source: "dynamic", mass_kg: 75.0, height_m: Some(1.81) };
+                let opts = kinematics::CalibrateOptions {
+                    neutral: None,
+                    knee_axis_correction: true,
+                    lengths: &mo.lengths,
+                    length_source: "dynamic",
+                    mass_kg: 75.0,
+                    height_m: Some(1.81),
+                };
                 let cal = kinematics::calibrate(tables.clone(), &mo.measured, &proto, &opts).unwrap();
                 let h = kinematics::histories(&cal, prepared.rate_hz);
                 let targets = kinematics::targets(&h, &tables).unwrap();
-                let window = kinematics::Window { frames: frames.clone(), rate_hz: prepared.rate_hz, cycle: (cycle.0, cycle.1) };
-                let solve = gaitlab::multibody::solve::SolveSettings { analyze, ..Default::default() };
-                black_box(kinematics::consistent(cal, &targets, &window, &|_, _| None, &solve, &mut |_, _| true).unwrap())
+                let window = kinematics::Window {
+                    frames: frames.clone(),
+                    rate_hz: prepared.rate_hz,
+                    cycle: (cycle.0, cycle.1),
+                };
+                let solve = gaitlab::multibody::solve::SolveSettings {
+                    analyze,
+                    ..Default::default()
+                };
+                black_box(
+                    kinematics::consistent(cal, &targets, &window, &|_, _| None, &solve, &mut |_, _| true).unwrap(),
+                )
             })
         });
     }
@@ -71,7 +94,11 @@ fn inverse_dynamics(c: &mut Criterion) {
     let r = pipeline::run(&trial, &demo_settings(), None, &AtomicBool::new(false)).unwrap();
     let m = r.motion.as_ref().unwrap();
     c.bench_function("demo inverse dynamics + Newton–Euler (112 frames)", |b| {
-        b.iter(|| black_box(gaitlab::dynamics::inverse::solve(m, &r.prepared, 75.0, &Default::default(), &mut |_, _| true).unwrap()))
+        b.iter(|| {
+            black_box(
+                gaitlab::dynamics::inverse::solve(m, &r.prepared, 75.0, &Default::default(), &mut |_, _| true).unwrap(),
+            )
+        })
     });
 }
 
@@ -79,7 +106,11 @@ fn static_optimization(c: &mut Criterion) {
     use gaitlab::optim::static_opt::{self, Cost, SoSettings, StaticOptimizer};
     let trial = demo_trial();
     let r = pipeline::run(&trial, &demo_settings(), None, &AtomicBool::new(false)).unwrap();
-    let (m, d, g) = (r.motion.as_ref().unwrap(), r.dynamics.as_ref().unwrap(), r.muscles.as_ref().unwrap());
+    let (m, d, g) = (
+        r.motion.as_ref().unwrap(),
+        r.dynamics.as_ref().unwrap(),
+        r.muscles.as_ref().unwrap(),
+    );
     let so = SoSettings::default();
     let ms = gaitlab::muscle::MuscleSettings::default();
     c.bench_function("demo muscle geometry + moment arms (112 frames)", |b| {
@@ -90,12 +121,14 @@ fn static_optimization(c: &mut Criterion) {
         let mut opt = StaticOptimizer::new(g, cost, &so, &ms);
         let n = 20;
         opt.frame(&static_opt::input(g, m, d, n)).unwrap();
-        c.bench_function(&format!("static optimization {} one frame (reused solver)", cost.key()), |b| {
-            b.iter(|| black_box(opt.frame(&static_opt::input(g, m, d, n)).unwrap()))
-        });
-        c.bench_function(&format!("static optimization {} whole cycle (112 frames)", cost.key()), |b| {
-            b.iter(|| black_box(static_opt::solve(g, m, d, cost, &so, &ms, &mut |_, _| true).unwrap()))
-        });
+        c.bench_function(
+            &format!("static optimization {} one frame (reused solver)", cost.key()),
+            |b| b.iter(|| black_box(opt.frame(&static_opt::input(g, m, d, n)).unwrap())),
+        );
+        c.bench_function(
+            &format!("static optimization {} whole cycle (112 frames)", cost.key()),
+            |b| b.iter(|| black_box(static_opt::solve(g, m, d, cost, &so, &ms, &mut |_, _| true).unwrap())),
+        );
     }
 }
 

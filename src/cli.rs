@@ -53,6 +53,15 @@ pub enum Command {
         out: PathBuf,
         #[command(flatten)]
         muscles: MuscleArgs,
+        /// Also write publication figures (figures/*.svg).
+        #[arg(long)]
+        svg: bool,
+        /// Also write a SAGA animation file (<trial>.saga, docs/saga-format.md).
+        #[arg(long)]
+        saga: bool,
+        /// Also write OpenSim tables (.mot/.sto) and model_points.trc.
+        #[arg(long)]
+        sto: bool,
     },
     /// Generate the synthetic demo trial (deterministic).
     Demo(DemoArgs),
@@ -159,7 +168,14 @@ pub fn main() -> i32 {
                 }
             }
         }
-        Some(Command::Run { trial, out, muscles }) => match run_command(&trial, &out, &muscles) {
+        Some(Command::Run {
+            trial,
+            out,
+            muscles,
+            svg,
+            saga,
+            sto,
+        }) => match run_command(&trial, &out, &muscles, crate::export::ExportOptions { svg, saga, sto }) {
             Ok(()) => 0,
             Err(e) => {
                 eprintln!("gaitlab: {e}");
@@ -205,7 +221,12 @@ pub fn settings(a: &TrialArgs, trial: &crate::trial::Trial) -> crate::pipeline::
     }
 }
 
-fn run_command(a: &TrialArgs, out: &std::path::Path, m: &MuscleArgs) -> crate::error::Result<()> {
+fn run_command(
+    a: &TrialArgs,
+    out: &std::path::Path,
+    m: &MuscleArgs,
+    export: crate::export::ExportOptions,
+) -> crate::error::Result<()> {
     let trial = load(a)?;
     let mut s = settings(a, &trial);
     s.optimization.cost = m.cost;
@@ -230,10 +251,7 @@ fn run_command(a: &TrialArgs, out: &std::path::Path, m: &MuscleArgs) -> crate::e
     drop(tx);
     let _ = printer.join();
     let r = result?;
-    let mut files = crate::export::tables::write_kinematics(out, &r)?;
-    files.extend(crate::export::tables::write_dynamics(out, &r)?);
-    files.extend(crate::export::muscles::write_muscles(out, &r)?);
-    files.push(crate::export::tables::write_report(out, &trial, &r)?);
+    let files = crate::export::write_run(out, &trial, &r, export)?;
     for f in files {
         println!("wrote {}", f.display());
     }

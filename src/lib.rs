@@ -24,6 +24,7 @@ pub mod multibody;
 pub mod muscle;
 pub mod optim;
 pub mod pipeline;
+pub mod plot;
 pub mod protocol;
 pub mod signal;
 pub mod trial;

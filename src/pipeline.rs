@@ -324,7 +324,9 @@ pub fn optimize(
     results.settings.muscles = settings.muscles;
     results.settings.optimization = settings.optimization;
     results.optimization.clear();
-    results.warnings.retain(|w| !w.starts_with("muscles:") && !w.starts_with("static optimization"));
+    results
+        .warnings
+        .retain(|w| !w.starts_with("muscles:") && !w.starts_with("static optimization"));
     let Some(motion) = results.motion.as_ref() else {
         return Ok(());
     };

@@ -4,6 +4,7 @@
 //! optimality (KKT checked without clarabel), equations of motion at every solved frame,
 //! reserves-only and strong-muscle limits, power-cone vs second-order-cone CIAMS,
 //! infeasible frames reported, and both costs on the OpenSim shared trials.
+#![allow(clippy::needless_range_loop)]
 
 mod common;
 use common::{fixture, shared_trials};
@@ -84,7 +85,12 @@ fn moment_arms_equal_minus_dl_dtheta_through_forward_kinematics() {
                     d.name
                 );
                 if !g.crosses(mi, k) {
-                    assert!(arm.abs() < 1e-12, "{} does not cross {} but has arm {arm}", mu.key, d.name);
+                    assert!(
+                        arm.abs() < 1e-12,
+                        "{} does not cross {} but has arm {arm}",
+                        mu.key,
+                        d.name
+                    );
                 }
                 checked += 1;
             }
@@ -93,7 +99,8 @@ fn moment_arms_equal_minus_dl_dtheta_through_forward_kinematics() {
         let v = &m.solutions[n].v;
         for (mi, mu) in g.set.muscles.iter().enumerate() {
             let h = 1e-6;
-            let fd = (path::length(&mu.points, &q.retracted(&(v * h))) - path::length(&mu.points, &q.retracted(&(v * -h))))
+            let fd = (path::length(&mu.points, &q.retracted(&(v * h)))
+                - path::length(&mu.points, &q.retracted(&(v * -h))))
                 / (2.0 * h);
             let lv = g.frames[n].lmt_dot_m_per_s[mi];
             assert!((fd - lv).abs() < 1e-7, "{}: L̇_mt {lv} vs {fd}", mu.key);
@@ -140,8 +147,15 @@ fn moment_arm_signs_agree_with_every_muscles_action_over_the_demo() {
 fn check_solved_frames(res: &SoResult, what: &str) {
     for (n, f) in res.frames.iter().enumerate() {
         if matches!(f.status, SoStatus::Solved | SoStatus::SolvedWithReserves) {
-            assert!(f.equation_residual_rel < 1e-6, "{what} frame {n}: residual {}", f.equation_residual_rel);
-            assert!(f.activations.iter().all(|a| (0.0..=1.0).contains(a)), "{what} frame {n}");
+            assert!(
+                f.equation_residual_rel < 1e-6,
+                "{what} frame {n}: residual {}",
+                f.equation_residual_rel
+            );
+            assert!(
+                f.activations.iter().all(|a| (0.0..=1.0).contains(a)),
+                "{what} frame {n}"
+            );
         }
     }
 }
@@ -155,12 +169,25 @@ fn demo_without_reserves_reports_infeasible_frames_and_with_reserves_solves_all(
         ..Default::default()
     };
     let res = so(r, Cost::Sinmf, &none, &ms);
-    assert_eq!(res.frames.len(), r.motion.as_ref().unwrap().frames.len(), "no frame dropped");
+    assert_eq!(
+        res.frames.len(),
+        r.motion.as_ref().unwrap().frames.len(),
+        "no frame dropped"
+    );
     let infeasible: Vec<_> = res.frames.iter().filter(|f| f.status == SoStatus::Infeasible).collect();
-    assert!(!infeasible.is_empty(), "F0 × 1 without reserves should leave unsolvable frames");
+    assert!(
+        !infeasible.is_empty(),
+        "F0 × 1 without reserves should leave unsolvable frames"
+    );
     for f in &infeasible {
-        assert!(f.activations.iter().all(|a| a.is_nan()), "no activations for an infeasible frame");
-        assert!(!f.unmet.is_empty(), "an infeasible frame names the equations it cannot meet");
+        assert!(
+            f.activations.iter().all(|a| a.is_nan()),
+            "no activations for an infeasible frame"
+        );
+        assert!(
+            !f.unmet.is_empty(),
+            "an infeasible frame names the equations it cannot meet"
+        );
     }
     assert_eq!(res.count(SoStatus::SolverFailure), 0);
     check_solved_frames(&res, "sinmf without reserves");
@@ -230,7 +257,10 @@ fn sinmf_satisfies_the_kkt_conditions_checked_without_clarabel() {
             }
             let nu = at.clone().svd(true, true).solve(&rhs, 1e-12).unwrap();
             let fit = (&at * &nu - &rhs).amax();
-            assert!(fit < 1e-3 * rhs.amax().max(1e-6), "frame {n}: stationarity of the free variables fails by {fit}");
+            assert!(
+                fit < 1e-3 * rhs.amax().max(1e-6),
+                "frame {n}: stationarity of the free variables fails by {fit}"
+            );
             let gscale = (0..a.len())
                 .map(|i| 2.0 * w[i] * a[i] + (0..nd).map(|k| (red.e[(k, i)] * nu[k]).abs()).sum::<f64>())
                 .fold(0.0, f64::max);
@@ -306,7 +336,10 @@ fn ciams_power_cones_and_second_order_cones_agree() {
     for (n, (a, b)) in p.frames.iter().zip(&q.frames).enumerate() {
         assert_eq!(a.status, b.status, "frame {n}");
         // Within the reduced accuracy of an AlmostSolved frame only the objective is compared.
-        assert!((a.objective - b.objective).abs() <= 1e-3 * a.objective.abs().max(1e-9), "frame {n}");
+        assert!(
+            (a.objective - b.objective).abs() <= 1e-3 * a.objective.abs().max(1e-9),
+            "frame {n}"
+        );
         if a.solver_status.starts_with("Almost") || b.solver_status.starts_with("Almost") {
             continue;
         }
@@ -314,12 +347,25 @@ fn ciams_power_cones_and_second_order_cones_agree() {
         // that only the 1e-8 regularisation fixes.
         for (i, (x, y)) in a.fibre_force_n.iter().zip(&b.fibre_force_n).enumerate() {
             let f0 = g.set.muscles[i].f0_n;
-            assert!((x - y).abs() < 1e-3 * f0, "frame {n} muscle {i}: power {x} N vs SOC {y} N");
+            assert!(
+                (x - y).abs() < 1e-3 * f0,
+                "frame {n} muscle {i}: power {x} N vs SOC {y} N"
+            );
         }
-        assert!((a.objective - b.objective).abs() <= 2e-4 * a.objective.abs().max(1e-9), "frame {n}: {} {} vs {} {}", a.objective, a.solver_status, b.objective, b.solver_status);
+        assert!(
+            (a.objective - b.objective).abs() <= 2e-4 * a.objective.abs().max(1e-9),
+            "frame {n}: {} {} vs {} {}",
+            a.objective,
+            a.solver_status,
+            b.objective,
+            b.solver_status
+        );
         compared += 1;
     }
-    assert!(compared * 10 >= p.frames.len() * 8, "only {compared} frames fully solved by both");
+    assert!(
+        compared * 10 >= p.frames.len() * 8,
+        "only {compared} frames fully solved by both"
+    );
 }
 
 #[test]
@@ -333,7 +379,11 @@ fn both_costs_run_to_the_end_on_the_opensim_trials() {
         assert_eq!(r.optimization.len(), 2);
         for res in &r.optimization {
             assert_eq!(res.frames.len(), r.motion.as_ref().unwrap().frames.len());
-            assert_eq!(res.count(SoStatus::Infeasible) + res.count(SoStatus::SolverFailure), 0, "{name}");
+            assert_eq!(
+                res.count(SoStatus::Infeasible) + res.count(SoStatus::SolverFailure),
+                0,
+                "{name}"
+            );
             check_solved_frames(res, name);
             eprintln!(
                 "{name} {}: {} solved, {} with reserves",

@@ -2,9 +2,65 @@
 //! every file written atomically (a temporary file in the same folder, then a rename).
 
 pub mod muscles;
+pub mod opensim;
+pub mod saga;
+pub mod svg;
 pub mod tables;
 
 use crate::error::{Error, Result};
+use std::path::PathBuf;
+
+/// Which optional outputs a run writes besides the CSV tables and report.json.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ExportOptions {
+    /// figures/*.svg
+    pub svg: bool,
+    /// <trial>.saga
+    pub saga: bool,
+    /// .sto/.mot tables and model_points.trc
+    pub sto: bool,
+}
+
+/// Write every output of a run into `dir`: the one export path of the CLI and the TUI.
+pub fn write_run(
+    dir: &Path,
+    trial: &crate::trial::Trial,
+    r: &crate::pipeline::Results,
+    o: ExportOptions,
+) -> Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let mut files = tables::write_kinematics(dir, r)?;
+    files.extend(tables::write_dynamics(dir, r)?);
+    files.extend(muscles::write_muscles(dir, r)?);
+    if o.svg {
+        files.extend(svg::write_figures(&dir.join("figures"), &crate::plot::all_figures(r))?);
+    }
+    if let Some(f) = o.saga.then(|| saga::from_results(&trial.name, r)).flatten() {
+        let p = dir.join(format!("{}.saga", safe_stem(&trial.name)));
+        saga::write(&p, &f)?;
+        files.push(p);
+    }
+    if o.sto {
+        files.extend(opensim::write_all(dir, r)?);
+    }
+    files.push(tables::write_report(dir, trial, r)?);
+    Ok(files)
+}
+
+/// A file-name-safe version of a trial name.
+pub fn safe_stem(name: &str) -> String {
+    let s: String = name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    if s.is_empty() { "trial".into() } else { s }
+}
 use std::io::Write;
 use std::path::Path;
 

@@ -8,7 +8,11 @@ use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 
 fn num(v: f64) -> String {
-    if v.is_finite() { format!("{v:.9}") } else { String::new() }
+    if v.is_finite() {
+        format!("{v:.9}")
+    } else {
+        String::new()
+    }
 }
 
 /// Write every muscle table of a run.
@@ -86,7 +90,12 @@ pub fn write_muscles(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
         head.push("unmet_equations".into());
         w.write_record(&head).map_err(|e| Error::Trial(e.to_string()))?;
         for (n, f) in so.frames.iter().enumerate() {
-            let maxa = f.activations.iter().copied().filter(|a| a.is_finite()).fold(f64::NAN, f64::max);
+            let maxa = f
+                .activations
+                .iter()
+                .copied()
+                .filter(|a| a.is_finite())
+                .fold(f64::NAN, f64::max);
             let mut rec = vec![
                 num(m.times[n]),
                 num(m.cycle_pct[n]),
@@ -96,7 +105,11 @@ pub fn write_muscles(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
                 num(f.objective),
                 num(f.equation_residual_rel),
                 num(maxa),
-                f.saturated.iter().map(|&i| keys[i].as_str()).collect::<Vec<_>>().join(" "),
+                f.saturated
+                    .iter()
+                    .map(|&i| keys[i].as_str())
+                    .collect::<Vec<_>>()
+                    .join(" "),
             ];
             rec.extend(f.reserve_nm.iter().map(|&v| num(v)));
             rec.push(num(f.reserve_max_pct()));

@@ -124,7 +124,11 @@ pub fn frame(motion: &Motion, set: &MuscleSet, dofs: &[LegDof], n: usize) -> Res
 }
 
 /// Geometry over every analysed frame.
-pub fn analyse(motion: &Motion, set: MuscleSet, progress: &mut dyn FnMut(usize, usize) -> bool) -> Result<MuscleGeometry> {
+pub fn analyse(
+    motion: &Motion,
+    set: MuscleSet,
+    progress: &mut dyn FnMut(usize, usize) -> bool,
+) -> Result<MuscleGeometry> {
     let dofs = leg_dofs(motion);
     let mut frames = Vec::with_capacity(motion.frames.len());
     for n in 0..motion.frames.len() {

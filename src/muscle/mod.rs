@@ -128,7 +128,11 @@ impl MuscleTables {
             let fresh = muscles.last().is_none_or(|m| m.key != r.key);
             if fresh {
                 if muscles.iter().any(|m| m.key == r.key) {
-                    return Err(Error::format(path, &at, format!("muscle '{}' is not contiguous", r.key)));
+                    return Err(Error::format(
+                        path,
+                        &at,
+                        format!("muscle '{}' is not contiguous", r.key),
+                    ));
                 }
                 if !(r.f0_n > 0.0 && r.l0_m > 0.0 && r.lt_m >= 0.0 && (0.0..60.0).contains(&r.pennation_deg)) {
                     return Err(Error::format(
@@ -164,7 +168,8 @@ impl MuscleTables {
                 local: Vec3::new(r.x_m, r.y_m, r.z_m),
             });
             if !r.correction.trim().is_empty() {
-                m.corrections.push(format!("point {}: {}", r.point, r.correction.trim()));
+                m.corrections
+                    .push(format!("point {}: {}", r.point, r.correction.trim()));
             }
         }
         for m in &muscles {
@@ -185,7 +190,11 @@ impl MuscleTables {
                 .ok_or_else(|| Error::format(fpath, &at, format!("unknown joint '{}'", r.joint)))?;
             let j = &model.joints[joint];
             if j.proximal != body && j.distal != body {
-                return Err(Error::format(fpath, &at, format!("{} does not touch {}", r.joint, r.body)));
+                return Err(Error::format(
+                    fpath,
+                    &at,
+                    format!("{} does not touch {}", r.joint, r.body),
+                ));
             }
             frames.push(FrameJoint {
                 body,
@@ -193,7 +202,13 @@ impl MuscleTables {
                 anchor: match r.role.as_str() {
                     "anchor" => true,
                     "distal" => false,
-                    o => return Err(Error::format(fpath, &at, format!("role '{o}': expected anchor or distal"))),
+                    o => {
+                        return Err(Error::format(
+                            fpath,
+                            &at,
+                            format!("role '{o}': expected anchor or distal"),
+                        ));
+                    }
                 },
                 position: Vec3::new(r.x_m, r.y_m, r.z_m),
             });

@@ -155,8 +155,9 @@ pub fn scale(tables: &MuscleTables, model: &ScaledModel, standing_fibre_range: (
         let scale = if listed.len() >= 2 {
             let (p, q) = (listed[0], listed[1]);
             let d_ref = (p.position - q.position).norm();
-            let d_sub = (subject_joint_in(p.joint, b).expect("checked") - subject_joint_in(q.joint, b).expect("checked"))
-                .norm();
+            let d_sub = (subject_joint_in(p.joint, b).expect("checked")
+                - subject_joint_in(q.joint, b).expect("checked"))
+            .norm();
             d_sub / d_ref
         } else {
             model.bodies[b].length_factor
@@ -186,7 +187,12 @@ pub fn scale(tables: &MuscleTables, model: &ScaledModel, standing_fibre_range: (
                 }
             })
             .collect();
-        let missing = || Error::Numerical(format!("muscle {}: a body of its path is not in the standing chain", m.key));
+        let missing = || {
+            Error::Numerical(format!(
+                "muscle {}: a body of its path is not in the standing chain",
+                m.key
+            ))
+        };
         let lref = standing_length(&m.points, &ref_origin).ok_or_else(missing)?;
         let lsub = standing_length(&points, &sub_origin).ok_or_else(missing)?;
         let ratio = lsub / lref;
@@ -213,7 +219,10 @@ pub fn scale(tables: &MuscleTables, model: &ScaledModel, standing_fibre_range: (
             });
             used = target;
             if !(lt > 0.0) {
-                return Err(Error::Numerical(format!("muscle {}: no positive tendon length fits", m.key)));
+                return Err(Error::Numerical(format!(
+                    "muscle {}: no positive tendon length fits",
+                    m.key
+                )));
             }
         }
         let mut crossed = Vec::new();

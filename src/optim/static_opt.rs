@@ -22,9 +22,7 @@ use crate::error::{Error, Result};
 use crate::muscle::geometry::GeometryFrame;
 use crate::muscle::{MuscleGeometry, MuscleSettings, hill};
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT, SupportedConeT::*,
-};
+use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT, SupportedConeT::*};
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
@@ -372,6 +370,15 @@ impl Csc {
     }
 }
 
+/// P, q, A, b and the cones of one clarabel problem.
+type ProblemData = (
+    CscMatrix<f64>,
+    Vec<f64>,
+    CscMatrix<f64>,
+    Vec<f64>,
+    Vec<SupportedConeT<f64>>,
+);
+
 /// One problem shape with its reusable solver.
 struct Problem {
     objective: Objective,
@@ -419,11 +426,7 @@ impl Problem {
         self.nm + self.nr() + extra
     }
 
-    fn data(
-        &self,
-        red: &Reduced,
-        h: &HillFrame,
-    ) -> (CscMatrix<f64>, Vec<f64>, CscMatrix<f64>, Vec<f64>, Vec<SupportedConeT<f64>>) {
+    fn data(&self, red: &Reduced, h: &HillFrame) -> ProblemData {
         let (nm, nd, nr) = (self.nm, self.nd, self.nr());
         let nv = self.n_var();
         let (t0, w0) = (nm + nr, nm + nr + nm);
@@ -692,7 +695,8 @@ impl<'a> StaticOptimizer<'a> {
             out.objective = objective(self.cost, &a, &h);
             // Back-substitution of the free multipliers and the full equations of motion.
             let g = input.geometry;
-            let tension: DVector<f64> = DVector::from_iterator(nm, (0..nm).map(|m| h.row_scale_n[m] * a[m] + h.passive_path_n[m]));
+            let tension: DVector<f64> =
+                DVector::from_iterator(nm, (0..nm).map(|m| h.row_scale_n[m] * a[m] + h.passive_path_n[m]));
             let mut lambda = input.lambda - &g.partials * &tension;
             for (k, d) in geo.dofs.iter().enumerate() {
                 lambda[d.row] = r[k];
@@ -701,7 +705,10 @@ impl<'a> StaticOptimizer<'a> {
             out.equation_residual_rel = residual.amax() / input.rhs.amax().max(1e-12);
             out.lambda = Some(lambda);
             out.activations = a;
-            let needs = out.reserve_nm.iter().any(|r| r.abs() > self.settings.reserve_threshold_nm);
+            let needs = out
+                .reserve_nm
+                .iter()
+                .any(|r| r.abs() > self.settings.reserve_threshold_nm);
             out.status = if needs {
                 SoStatus::SolvedWithReserves
             } else {
@@ -731,10 +738,17 @@ impl<'a> StaticOptimizer<'a> {
 /// Cost value in physical units: SINMF Σ F_CE² (N²); CIAMS Σ (F_CE/PCSA)³ (MPa³).
 pub fn objective(cost: Cost, a: &[f64], h: &HillFrame) -> f64 {
     match cost {
-        Cost::Sinmf => a.iter().enumerate().map(|(m, a)| (a * h.f0_n[m] * h.flv[m]).powi(2)).sum(),
+        Cost::Sinmf => a
+            .iter()
+            .enumerate()
+            .map(|(m, a)| (a * h.f0_n[m] * h.flv[m]).powi(2))
+            .sum(),
         Cost::Ciams => {
             let sigma_mpa = SPECIFIC_TENSION_N_PER_M2 * 1e-6;
-            a.iter().enumerate().map(|(m, a)| (sigma_mpa * a * h.flv[m]).powi(3)).sum()
+            a.iter()
+                .enumerate()
+                .map(|(m, a)| (sigma_mpa * a * h.flv[m]).powi(3))
+                .sum()
         }
     }
 }

@@ -1,0 +1,159 @@
+//! SVG figures with plotters (SVG backend only: text is written as `<text>` elements, no
+//! font files needed). Panels are sized for a journal column: 260 × 190 px each (≈ 6.9 ×
+//! 5 cm at 96 dpi), colours from the Okabe–Ito colour-blind-safe palette.
+
+use crate::error::{Error, Result};
+use crate::plot::{Figure, Panel};
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// Okabe–Ito palette (black first).
+pub const PALETTE: [RGBColor; 8] = [
+    RGBColor(0, 0, 0),
+    RGBColor(230, 159, 0),
+    RGBColor(86, 180, 233),
+    RGBColor(0, 158, 115),
+    RGBColor(213, 94, 0),
+    RGBColor(0, 114, 178),
+    RGBColor(204, 121, 167),
+    RGBColor(240, 228, 66),
+];
+
+const PANEL_W: u32 = 260;
+const PANEL_H: u32 = 190;
+const FONT: &str = "sans-serif";
+
+fn err(e: impl std::fmt::Display) -> Error {
+    Error::Trial(format!("SVG drawing failed: {e}"))
+}
+
+/// Render a figure to SVG text.
+pub fn render(fig: &Figure) -> Result<String> {
+    let cols = fig.columns.max(1).min(fig.panels.len().max(1));
+    let rows = fig.panels.len().div_ceil(cols).max(1);
+    let (w, h) = (PANEL_W * cols as u32, PANEL_H * rows as u32 + 28);
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let (head, body) = root.split_vertically(28);
+        head.draw_text(
+            &fig.title,
+            &TextStyle::from((FONT, 13).into_font()).color(&BLACK),
+            (8, 8),
+        )
+        .map_err(err)?;
+        let areas = body.split_evenly((rows, cols));
+        // Small multiples with the same series share one legend (first panel).
+        let labels = |p: &Panel| p.series.iter().map(|s| s.label.clone()).collect::<Vec<_>>();
+        let shared = fig.panels.windows(2).all(|w| labels(&w[0]) == labels(&w[1]));
+        for (i, (area, panel)) in areas.iter().zip(&fig.panels).enumerate() {
+            draw_panel(area, panel, !shared || i == 0)?;
+        }
+        root.present().map_err(err)?;
+    }
+    Ok(svg)
+}
+
+fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>, p: &Panel, legend: bool) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let ((x0, x1), (y0, y1)) = p.bounds();
+    let mut chart = ChartBuilder::on(area)
+        .caption(&p.title, (FONT, 10))
+        .margin(4)
+        .x_label_area_size(26)
+        .y_label_area_size(40)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc(p.x_label.as_str())
+        .y_desc(p.y_label.as_str())
+        .label_style((FONT, 9))
+        .axis_desc_style((FONT, 9))
+        .x_labels(6)
+        .y_labels(5)
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .y_label_formatter(&|y| trim(*y))
+        .light_line_style(WHITE)
+        .bold_line_style(RGBColor(225, 225, 225))
+        .draw()
+        .map_err(err)?;
+    // Zero line and events first, series over them.
+    if y0 < 0.0 && y1 > 0.0 {
+        chart
+            .draw_series(LineSeries::new(
+                [(x0, 0.0), (x1, 0.0)],
+                RGBColor(150, 150, 150).stroke_width(1),
+            ))
+            .map_err(err)?;
+    }
+    for (label, x) in &p.events {
+        chart
+            .draw_series(DashedLineSeries::new(
+                [(*x, y0), (*x, y1)],
+                3,
+                3,
+                RGBColor(120, 120, 120).stroke_width(1),
+            ))
+            .map_err(err)?;
+        chart
+            .draw_series([Text::new(
+                label.clone(),
+                (*x, y1 - 0.02 * (y1 - y0)),
+                (FONT, 8).into_font().color(&RGBColor(90, 90, 90)),
+            )])
+            .map_err(err)?;
+    }
+    for s in &p.series {
+        let color = PALETTE[s.color % PALETTE.len()];
+        let style = color.stroke_width(if s.dashed { 1 } else { 2 });
+        for (i, run) in Panel::runs(s).into_iter().enumerate() {
+            let drawn = if s.dashed {
+                chart
+                    .draw_series(DashedLineSeries::new(run, 4, 3, style))
+                    .map_err(err)?
+            } else {
+                chart.draw_series(LineSeries::new(run, style)).map_err(err)?
+            };
+            if i == 0 {
+                drawn
+                    .label(s.label.as_str())
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 14, y)], style));
+            }
+        }
+    }
+    if legend && p.series.iter().any(|s| !s.label.is_empty()) {
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(RGBColor(200, 200, 200))
+            .label_font((FONT, 8))
+            .margin(3)
+            .draw()
+            .map_err(err)?;
+    }
+    Ok(())
+}
+
+/// Tick label without trailing zeros.
+fn trim(y: f64) -> String {
+    let s = format!("{y:.3}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" { "0".into() } else { s.to_string() }
+}
+
+/// Write every figure of a run into `dir` (created), atomically, as `<key>.svg`.
+pub fn write_figures(dir: &Path, figures: &[Figure]) -> Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let mut out = Vec::new();
+    for f in figures {
+        let p = dir.join(format!("{}.svg", f.key));
+        super::atomic_write(&p, render(f)?.as_bytes())?;
+        out.push(p);
+    }
+    Ok(out)
+}

@@ -1,0 +1,534 @@
+//! The plot model shared by the TUI charts and the SVG figures: a [`Figure`] is a grid of
+//! [`Panel`]s, each with labelled axes (units included), series and vertical event lines
+//! (toe off). Builders turn [`Results`] into the figures of every view, so the terminal
+//! and the publication figures always show the same numbers.
+
+use crate::dynamics::inverse::{clinical_moment, jcs_axes};
+use crate::math::Vec3;
+use crate::pipeline::Results;
+
+/// One line of a panel.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Series {
+    pub label: String,
+    /// (x, y) points; NaN y breaks the line.
+    pub points: Vec<(f64, f64)>,
+    /// Palette index (themes map it to colours).
+    pub color: usize,
+    pub dashed: bool,
+}
+
+/// One chart.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Panel {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    pub series: Vec<Series>,
+    /// Vertical lines: (label, x).
+    pub events: Vec<(String, f64)>,
+    /// Fixed x range (else from the data).
+    pub x_range: Option<(f64, f64)>,
+    /// Fixed y range (else from the data).
+    pub y_range: Option<(f64, f64)>,
+}
+
+impl Panel {
+    fn new(title: impl Into<String>, x_label: &str, y_label: &str) -> Panel {
+        Panel {
+            title: title.into(),
+            x_label: x_label.into(),
+            y_label: y_label.into(),
+            series: Vec::new(),
+            events: Vec::new(),
+            x_range: None,
+            y_range: None,
+        }
+    }
+    fn push(&mut self, label: impl Into<String>, points: Vec<(f64, f64)>, color: usize, dashed: bool) {
+        self.series.push(Series {
+            label: label.into(),
+            points,
+            color,
+            dashed,
+        });
+    }
+    /// x and y bounds over the series (and events), padded a little in y.
+    pub fn bounds(&self) -> ((f64, f64), (f64, f64)) {
+        let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+        for s in &self.series {
+            for &(x, y) in &s.points {
+                if x.is_finite() && y.is_finite() {
+                    x0 = x0.min(x);
+                    x1 = x1.max(x);
+                    y0 = y0.min(y);
+                    y1 = y1.max(y);
+                }
+            }
+        }
+        if !x0.is_finite() {
+            (x0, x1, y0, y1) = (0.0, 1.0, -1.0, 1.0);
+        }
+        if y1 - y0 < 1e-9 {
+            y0 -= 0.5;
+            y1 += 0.5;
+        } else {
+            let pad = 0.05 * (y1 - y0);
+            y0 -= pad;
+            y1 += pad;
+        }
+        (self.x_range.unwrap_or((x0, x1)), self.y_range.unwrap_or((y0, y1)))
+    }
+    /// Runs of finite points of a series (lines break at NaN).
+    pub fn runs(s: &Series) -> Vec<Vec<(f64, f64)>> {
+        let mut out = Vec::new();
+        let mut cur = Vec::new();
+        for &(x, y) in &s.points {
+            if x.is_finite() && y.is_finite() {
+                cur.push((x, y));
+            } else if !cur.is_empty() {
+                out.push(std::mem::take(&mut cur));
+            }
+        }
+        if !cur.is_empty() {
+            out.push(cur);
+        }
+        out
+    }
+}
+
+/// A grid of panels.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Figure {
+    /// File stem for exports.
+    pub key: String,
+    pub title: String,
+    pub panels: Vec<Panel>,
+    /// Columns of the grid.
+    pub columns: usize,
+}
+
+const STRIDE: &str = "% of stride";
+
+fn stride_x(r: &Results) -> Vec<f64> {
+    r.motion.as_ref().map(|m| m.cycle_pct.clone()).unwrap_or_default()
+}
+
+fn toe_off(r: &Results) -> Vec<(String, f64)> {
+    r.prepared
+        .cycle
+        .as_ref()
+        .and_then(|c| c.toe_off_pct)
+        .map(|p| vec![("toe off".to_string(), p)])
+        .unwrap_or_default()
+}
+
+fn stride_panel(r: &Results, title: impl Into<String>, y_label: &str) -> Panel {
+    let mut p = Panel::new(title, STRIDE, y_label);
+    p.events = toe_off(r);
+    p.x_range = Some((0.0, 100.0));
+    p
+}
+
+fn zip(x: &[f64], y: impl Iterator<Item = f64>) -> Vec<(f64, f64)> {
+    x.iter().copied().zip(y).collect()
+}
+
+/// Body mass used for normalisation (kg).
+fn mass(r: &Results) -> f64 {
+    r.dynamics
+        .as_ref()
+        .map(|d| d.body_mass_kg)
+        .or_else(|| r.motion.as_ref().map(|m| m.calibrated.model.mass()))
+        .unwrap_or(1.0)
+}
+
+/// Ground reactions per foot over the stride (% body weight).
+pub fn ground_reactions(r: &Results) -> Figure {
+    let x = stride_x(r);
+    let frames = r.motion.as_ref().map(|m| m.frames.clone()).unwrap_or_default();
+    let bw = mass(r) * crate::dynamics::GRAVITY.norm();
+    let mut panels = Vec::new();
+    for (axis, name) in ["anterior (X)", "vertical (Y)", "lateral, right + (Z)"]
+        .iter()
+        .enumerate()
+    {
+        let mut p = stride_panel(r, format!("ground reaction, {name}"), "force (% BW)");
+        for (side, (label, color)) in [("right", 0), ("left", 1)].iter().enumerate() {
+            let f = &r.prepared.feet[side];
+            p.push(
+                *label,
+                zip(&x, frames.iter().map(|&k| 100.0 * f.force[k][axis] / bw)),
+                *color,
+                side == 1,
+            );
+        }
+        panels.push(p);
+    }
+    Figure {
+        key: "ground_reactions".into(),
+        title: "Ground reactions".into(),
+        panels,
+        columns: 3,
+    }
+}
+
+const LEG: [(&str, &str, &str); 3] = [
+    ("hip", "r_hip", "l_hip"),
+    ("knee", "r_knee", "l_knee"),
+    ("ankle", "r_ankle", "l_ankle"),
+];
+
+/// Joint angles of hip, knee and ankle, both sides (deg).
+pub fn joint_angles(r: &Results) -> Figure {
+    let Some(m) = &r.motion else {
+        return empty("joint_angles", "Joint angles");
+    };
+    let t = &m.calibrated.model.tables;
+    let x = &m.cycle_pct;
+    let mut panels = Vec::new();
+    for (name, rk, lk) in LEG {
+        let j = &t.joints[t.joint(rk).expect("model")];
+        for dof in &j.dof_names {
+            let mut p = stride_panel(r, format!("{name} {}", dof.replace('_', " ")), "angle (deg)");
+            for (key, label, color, dashed) in [(rk, "right", 0, false), (lk, "left", 1, true)] {
+                if let Some(c) = m.dof_names.iter().position(|d| *d == format!("{key}_{dof}")) {
+                    p.push(label, zip(x, m.coordinates.iter().map(|row| row[c])), color, dashed);
+                }
+            }
+            panels.push(p);
+        }
+    }
+    Figure {
+        key: "joint_angles".into(),
+        title: "Joint angles (+ flexion, adduction, internal rotation, dorsiflexion, inversion)".into(),
+        panels,
+        columns: 3,
+    }
+}
+
+/// Joint moments per body mass, three planes, both sides, with the Newton–Euler right leg.
+pub fn joint_moments(r: &Results) -> Figure {
+    let (Some(m), Some(d)) = (&r.motion, &r.dynamics) else {
+        return empty("joint_moments", "Joint moments");
+    };
+    let t = &m.calibrated.model.tables;
+    let kg = d.body_mass_kg;
+    let x = &m.cycle_pct;
+    let planes = [
+        "sagittal (+ extensor / plantarflexor)",
+        "frontal (+ abductor / evertor)",
+        "transverse (+ internal rotator)",
+    ];
+    let mut panels = Vec::new();
+    for (li, (name, rk, lk)) in LEG.iter().enumerate() {
+        let (ri, lj) = (t.joint(rk).expect("model"), t.joint(lk).expect("model"));
+        for (c, plane) in planes.iter().enumerate() {
+            let mut p = stride_panel(r, format!("{name}, {plane}"), "moment (N·m/kg)");
+            let series = |ji: usize| {
+                let j = &t.joints[ji];
+                zip(
+                    x,
+                    d.frames
+                        .iter()
+                        .map(move |f| clinical_moment(j, &f.joints[ji].jcs)[c] / kg),
+                )
+            };
+            p.push("right", series(ri), 0, false);
+            p.push("left", series(lj), 1, true);
+            // Newton–Euler right leg (index: ankle 0, knee 1, hip 2).
+            let ne = 2 - li;
+            let j = &t.joints[ri];
+            let pts = zip(
+                x,
+                d.newton_euler.iter().zip(&m.solutions).map(|(w, sol)| {
+                    let axes = jcs_axes(&sol.q.poses[j.proximal].a, &sol.q.poses[j.distal].a);
+                    let mv = w[ne].moment;
+                    let proj = Vec3::new(
+                        axes.column(0).dot(&mv),
+                        axes.column(1).dot(&mv),
+                        axes.column(2).dot(&mv),
+                    );
+                    clinical_moment(j, &proj)[c] / kg
+                }),
+            );
+            p.push("right, Newton–Euler", pts, 2, true);
+            panels.push(p);
+        }
+    }
+    Figure {
+        key: "joint_moments".into(),
+        title: "Joint moments (multibody; right leg also by Newton–Euler)".into(),
+        panels,
+        columns: 3,
+    }
+}
+
+/// Joint reaction forces of the right leg per body mass, global X, Y, Z.
+pub fn joint_reactions(r: &Results) -> Figure {
+    let (Some(m), Some(d)) = (&r.motion, &r.dynamics) else {
+        return empty("joint_reactions", "Joint reactions");
+    };
+    let t = &m.calibrated.model.tables;
+    let x = &m.cycle_pct;
+    let mut panels = Vec::new();
+    for (name, rk, _) in LEG {
+        let ji = t.joint(rk).expect("model");
+        let mut p = stride_panel(r, format!("right {name}, force on the distal segment"), "force (N/kg)");
+        for (c, (label, color)) in [("X anterior", 0), ("Y up", 1), ("Z right", 2)].iter().enumerate() {
+            p.push(
+                *label,
+                zip(x, d.frames.iter().map(|f| f.joints[ji].force[c] / d.body_mass_kg)),
+                *color,
+                false,
+            );
+        }
+        panels.push(p);
+    }
+    Figure {
+        key: "joint_reactions".into(),
+        title: "Joint reaction forces, right leg".into(),
+        panels,
+        columns: 3,
+    }
+}
+
+/// Residual force and moment on the base body.
+pub fn residuals(r: &Results) -> Figure {
+    let (Some(m), Some(d)) = (&r.motion, &r.dynamics) else {
+        return empty("residuals", "Base residuals");
+    };
+    let x = &m.cycle_pct;
+    let mut f = stride_panel(r, "residual force on the pelvis", "force (N)");
+    let mut mo = stride_panel(r, "residual moment about the pelvis CoM", "moment (N·m)");
+    for (c, (label, color)) in [("X", 0), ("Y", 1), ("Z", 2)].iter().enumerate() {
+        f.push(
+            *label,
+            zip(x, d.frames.iter().map(|fr| fr.residual_force[c])),
+            *color,
+            false,
+        );
+        mo.push(
+            *label,
+            zip(x, d.frames.iter().map(|fr| fr.residual_moment[c])),
+            *color,
+            false,
+        );
+    }
+    Figure {
+        key: "residuals".into(),
+        title: "Base residuals (what the data leave unexplained)".into(),
+        panels: vec![f, mo],
+        columns: 2,
+    }
+}
+
+/// One marker, raw vs filtered, over the whole trial (mm).
+pub fn marker(r: &Results, index: usize) -> Figure {
+    let Some(mk) = r.prepared.markers.get(index) else {
+        return empty("marker", "Marker");
+    };
+    let rate = r.prepared.rate_hz;
+    let t: Vec<f64> = (0..mk.raw.len()).map(|k| k as f64 / rate).collect();
+    let mut panels = Vec::new();
+    for (c, axis) in ["X", "Y", "Z"].iter().enumerate() {
+        let mut p = Panel::new(format!("{} {axis}", mk.name), "time (s)", "position (mm)");
+        p.push("raw", zip(&t, mk.raw.iter().map(|v| 1000.0 * v[c])), 0, false);
+        p.push("filtered", zip(&t, mk.filtered.iter().map(|v| 1000.0 * v[c])), 1, true);
+        if let Some(cy) = &r.prepared.cycle {
+            p.events = vec![("cycle start".into(), cy.start_s), ("cycle end".into(), cy.end_s)];
+        }
+        panels.push(p);
+    }
+    let g = &mk.gaps;
+    Figure {
+        key: format!("marker_{}", mk.name),
+        title: format!(
+            "{}: {} missing frame(s) in {} gap(s), longest {} frames",
+            mk.name, g.missing_frames, g.count, g.longest_frames
+        ),
+        panels,
+        columns: 3,
+    }
+}
+
+/// Muscle keys of a run.
+pub fn muscle_keys(r: &Results) -> Vec<String> {
+    r.muscles
+        .as_ref()
+        .map(|g| g.set.muscles.iter().map(|m| m.key.clone()).collect())
+        .unwrap_or_default()
+}
+
+fn per_muscle(
+    r: &Results,
+    key: &str,
+    title: &str,
+    y_label: &str,
+    selection: &[usize],
+    value: &dyn Fn(&crate::optim::SoFrame, usize) -> f64,
+) -> Figure {
+    let keys = muscle_keys(r);
+    let x = stride_x(r);
+    let mut panels = Vec::new();
+    for &mi in selection {
+        let Some(name) = keys.get(mi) else { continue };
+        let mut p = stride_panel(r, name.clone(), y_label);
+        for (i, so) in r.optimization.iter().enumerate() {
+            p.push(
+                so.cost.key().to_uppercase(),
+                zip(&x, so.frames.iter().map(|f| value(f, mi))),
+                i,
+                i == 1,
+            );
+        }
+        if key == "activations" {
+            p.y_range = Some((0.0, 1.05));
+        }
+        panels.push(p);
+    }
+    Figure {
+        key: key.into(),
+        title: title.into(),
+        panels,
+        columns: if selection.len() > 4 { 6 } else { selection.len().max(1) },
+    }
+}
+
+/// Activations of the selected muscles, every cost overlaid.
+pub fn activations(r: &Results, selection: &[usize]) -> Figure {
+    per_muscle(
+        r,
+        "activations",
+        "Muscle activations",
+        "activation",
+        selection,
+        &|f, m| f.activations[m],
+    )
+}
+
+/// Fibre forces F_CE + F_PE of the selected muscles.
+pub fn muscle_forces(r: &Results, selection: &[usize]) -> Figure {
+    per_muscle(
+        r,
+        "muscle_forces",
+        "Muscle forces (fibre, active + passive)",
+        "force (N)",
+        selection,
+        &|f, m| f.fibre_force_n[m],
+    )
+}
+
+/// Moment arms of the selected muscles about every right-leg DOF they cross (mm).
+pub fn moment_arms(r: &Results, selection: &[usize]) -> Figure {
+    let (Some(g), Some(_)) = (&r.muscles, &r.motion) else {
+        return empty("moment_arms", "Moment arms");
+    };
+    let x = stride_x(r);
+    let mut panels = Vec::new();
+    for &mi in selection {
+        let Some(mu) = g.set.muscles.get(mi) else { continue };
+        let mut p = stride_panel(r, mu.key.clone(), "moment arm (mm)");
+        let mut color = 0;
+        for (k, d) in g.dofs.iter().enumerate() {
+            if g.crosses(mi, k) {
+                let label = d.name.trim_start_matches("r_").replace('_', " ");
+                p.push(
+                    label,
+                    zip(&x, g.frames.iter().map(|f| 1000.0 * f.moment_arms_m[(k, mi)])),
+                    color,
+                    false,
+                );
+                color += 1;
+            }
+        }
+        panels.push(p);
+    }
+    Figure {
+        key: "moment_arms".into(),
+        title: "Moment arms (+ when shortening the muscle increases the clinical angle)".into(),
+        panels,
+        columns: if selection.len() > 4 { 6 } else { selection.len().max(1) },
+    }
+}
+
+/// Static-optimization status: reserve torques per DOF, one panel per cost.
+pub fn so_status(r: &Results) -> Figure {
+    let (Some(g), Some(_)) = (&r.muscles, &r.motion) else {
+        return empty("so_status", "Optimization status");
+    };
+    let x = stride_x(r);
+    let mut panels = Vec::new();
+    for so in &r.optimization {
+        let n_res = so.count(crate::optim::SoStatus::SolvedWithReserves);
+        let n_inf = so.count(crate::optim::SoStatus::Infeasible) + so.count(crate::optim::SoStatus::SolverFailure);
+        let mut p = stride_panel(
+            r,
+            format!(
+                "{}: {} solved, {n_res} with reserves, {n_inf} infeasible/failed",
+                so.cost.key().to_uppercase(),
+                so.count(crate::optim::SoStatus::Solved)
+            ),
+            "reserve torque (N·m)",
+        );
+        for (k, d) in g.dofs.iter().enumerate() {
+            p.push(
+                d.name.trim_start_matches("r_").replace('_', " "),
+                zip(
+                    &x,
+                    so.frames.iter().map(|f| {
+                        if f.activations[0].is_nan() {
+                            f64::NAN
+                        } else {
+                            f.reserve_nm[k]
+                        }
+                    }),
+                ),
+                k,
+                false,
+            );
+        }
+        // Infeasible frames as events.
+        let mut inf: Vec<(String, f64)> = so
+            .frames
+            .iter()
+            .zip(&x)
+            .filter(|(f, _)| f.status == crate::optim::SoStatus::Infeasible)
+            .map(|(_, &p)| ("infeasible".to_string(), p))
+            .collect();
+        p.events.append(&mut inf);
+        panels.push(p);
+    }
+    Figure {
+        key: "so_status".into(),
+        title: "Static optimization: reserves and infeasible frames".into(),
+        panels,
+        columns: 1,
+    }
+}
+
+fn empty(key: &str, title: &str) -> Figure {
+    Figure {
+        key: key.into(),
+        title: format!("{title}: not available for this run"),
+        panels: Vec::new(),
+        columns: 1,
+    }
+}
+
+/// Every publication figure of a run (the SVG export set).
+pub fn all_figures(r: &Results) -> Vec<Figure> {
+    let all: Vec<usize> = (0..muscle_keys(r).len()).collect();
+    let mut v = vec![ground_reactions(r), joint_angles(r)];
+    if r.dynamics.is_some() {
+        v.extend([joint_moments(r), joint_reactions(r), residuals(r)]);
+    }
+    if r.muscles.is_some() {
+        v.push(moment_arms(r, &all));
+    }
+    if !r.optimization.is_empty() {
+        v.extend([activations(r, &all), muscle_forces(r, &all), so_status(r)]);
+    }
+    v.retain(|f| !f.panels.is_empty());
+    v
+}
