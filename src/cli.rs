@@ -12,6 +12,9 @@ use std::path::PathBuf;
 pub struct Cli {
     #[command(subcommand)]
     pub command: Option<Command>,
+    /// TUI colour theme: dark, light or high-contrast.
+    #[arg(long, global = true, default_value = "dark")]
+    pub theme: String,
 }
 
 /// Trial-opening options shared by commands.
@@ -65,6 +68,15 @@ pub enum Command {
     },
     /// Generate the synthetic demo trial (deterministic).
     Demo(DemoArgs),
+    /// Open the terminal workstation on the trials under PATHs (default: the current
+    /// folder) plus the embedded demo.
+    Tui {
+        /// Folders to search for trials (manifests, .c3d) or trial files.
+        paths: Vec<PathBuf>,
+        /// Where the export keys write (one sub-folder per trial).
+        #[arg(long, default_value = "gaitlab-out")]
+        out: PathBuf,
+    },
 }
 
 /// Muscle and static-optimization options of `gaitlab run`.
@@ -206,10 +218,15 @@ pub fn main() -> i32 {
                 }
             }
         }
-        None => {
-            eprintln!("gaitlab: no command (the TUI comes with a later issue); try `gaitlab check TRIAL`");
-            2
+        Some(Command::Tui { paths, out }) => {
+            let paths = if paths.is_empty() {
+                vec![PathBuf::from(".")]
+            } else {
+                paths
+            };
+            crate::tui::run(paths, &cli.theme, out)
         }
+        None => crate::tui::run(vec![PathBuf::from(".")], &cli.theme, PathBuf::from("gaitlab-out")),
     }
 }
 

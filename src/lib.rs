@@ -28,3 +28,4 @@ pub mod plot;
 pub mod protocol;
 pub mod signal;
 pub mod trial;
+pub mod tui;

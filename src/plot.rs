@@ -507,6 +507,17 @@ pub fn so_status(r: &Results) -> Figure {
     }
 }
 
+/// Compact DOF label for legends: "hip flex", "ankle dorsi", …
+pub fn short_dof(name: &str) -> String {
+    name.trim_start_matches("r_")
+        .trim_start_matches("l_")
+        .replace("_internal_rotation", " rot")
+        .replace("_flexion", " flex")
+        .replace("_adduction", " add")
+        .replace("_dorsiflexion", " dorsi")
+        .replace("_inversion", " inv")
+}
+
 fn empty(key: &str, title: &str) -> Figure {
     Figure {
         key: key.into(),

@@ -1,0 +1,98 @@
+//! Every key binding, in one table: the event loop maps keys to [`Action`]s through it and
+//! the help overlay lists it.
+
+use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
+
+/// What a key asks for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Action {
+    Quit,
+    Help,
+    FocusNext,
+    FocusPrev,
+    Up,
+    Down,
+    Left,
+    Right,
+    Enter,
+    Escape,
+    NextTab,
+    PrevTab,
+    Tab(usize),
+    NextPage,
+    PrevPage,
+    Run,
+    Cancel,
+    ExportView,
+    ExportAll,
+    Theme,
+}
+
+/// (keys shown in the help, description, action).
+pub const BINDINGS: &[(&str, &str, Action)] = &[
+    ("q, Ctrl-C", "quit (cancels a running analysis)", Action::Quit),
+    ("?", "show / hide this help", Action::Help),
+    (
+        "Tab, Shift-Tab",
+        "focus the next / previous pane (trials, settings, plot)",
+        Action::FocusNext,
+    ),
+    (
+        "↑ ↓ or k j",
+        "move in the focused pane (trial, setting, marker or muscle)",
+        Action::Up,
+    ),
+    (
+        "← → or h l",
+        "settings: change a choice; plot: previous / next marker or muscle; trials: previous / next view",
+        Action::Left,
+    ),
+    (
+        "Enter",
+        "trials: analyse; settings: edit or toggle; edit: commit",
+        Action::Enter,
+    ),
+    ("Esc", "close help, abandon an edit", Action::Escape),
+    ("1 … 9, 0", "show view 1 … 10", Action::Tab(0)),
+    ("] [", "next / previous view", Action::NextTab),
+    ("PgDn PgUp", "next / previous page of charts", Action::NextPage),
+    ("r", "run (or re-run) the selected trial", Action::Run),
+    ("c", "cancel the running analysis", Action::Cancel),
+    ("e", "export the current view as SVG", Action::ExportView),
+    (
+        "E",
+        "export everything: CSV, SVG figures, SAGA, OpenSim tables",
+        Action::ExportAll,
+    ),
+    ("t", "next colour theme", Action::Theme),
+];
+
+/// Map a key press to an action (None: not bound; text edits take keys before this).
+pub fn action(k: &KeyEvent) -> Option<Action> {
+    if k.modifiers.contains(KeyModifiers::CONTROL) && k.code == KeyCode::Char('c') {
+        return Some(Action::Quit);
+    }
+    Some(match k.code {
+        KeyCode::Char('q') => Action::Quit,
+        KeyCode::Char('?') => Action::Help,
+        KeyCode::Tab => Action::FocusNext,
+        KeyCode::BackTab => Action::FocusPrev,
+        KeyCode::Up | KeyCode::Char('k') => Action::Up,
+        KeyCode::Down | KeyCode::Char('j') => Action::Down,
+        KeyCode::Left | KeyCode::Char('h') => Action::Left,
+        KeyCode::Right | KeyCode::Char('l') => Action::Right,
+        KeyCode::Enter => Action::Enter,
+        KeyCode::Esc => Action::Escape,
+        KeyCode::Char(']') => Action::NextTab,
+        KeyCode::Char('[') => Action::PrevTab,
+        KeyCode::Char(d @ '0'..='9') => Action::Tab(if d == '0' { 9 } else { d as usize - '1' as usize }),
+        KeyCode::PageDown => Action::NextPage,
+        KeyCode::PageUp => Action::PrevPage,
+        KeyCode::Char('r') => Action::Run,
+        KeyCode::Char('c') => Action::Cancel,
+        KeyCode::Char('e') => Action::ExportView,
+        KeyCode::Char('E') => Action::ExportAll,
+        KeyCode::Char('t') => Action::Theme,
+        _ => return None,
+    })
+}

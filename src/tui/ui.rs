@@ -1,0 +1,393 @@
+//! Drawing: view tabs, the trial list and settings pane, charts of the current view, the
+//! status bar and the help overlay. Reads the [`App`]; never changes its logic state.
+
+use super::app::{App, FIELDS, Focus, Level, Qa, VIEWS, field_value, is_muscle_view};
+use super::keys::BINDINGS;
+use super::theme::Theme;
+use crate::plot::{Figure, Panel};
+use ratatui::Frame;
+use ratatui::layout::{Constraint, Direction, Layout, Rect};
+use ratatui::style::{Modifier, Style};
+use ratatui::symbols::Marker;
+use ratatui::text::{Line, Span};
+use ratatui::widgets::{
+    Axis, Block, Borders, Chart, Clear, Dataset, GraphType, LegendPosition, List, ListItem, ListState, Paragraph, Tabs,
+    Wrap,
+};
+
+/// Draw the whole screen.
+pub fn draw(f: &mut Frame, app: &App) {
+    let th = &app.theme;
+    let area = f.area();
+    f.render_widget(Block::default().style(th.base()), area);
+    let rows = Layout::default()
+        .direction(Direction::Vertical)
+        .constraints([Constraint::Length(1), Constraint::Min(5), Constraint::Length(1)])
+        .split(area);
+    draw_tabs(f, app, rows[0]);
+    let left_w = if area.width >= 120 { 34 } else { 26 };
+    let cols = Layout::default()
+        .direction(Direction::Horizontal)
+        .constraints([Constraint::Length(left_w), Constraint::Min(20)])
+        .split(rows[1]);
+    let left = Layout::default()
+        .direction(Direction::Vertical)
+        .constraints([Constraint::Min(4), Constraint::Length(FIELDS.len() as u16 + 2)])
+        .split(cols[0]);
+    draw_trials(f, app, left[0]);
+    draw_settings(f, app, left[1]);
+    draw_plot(f, app, cols[1]);
+    draw_status(f, app, rows[2]);
+    if app.help {
+        draw_help(f, th, area);
+    }
+}
+
+fn border(th: &Theme, title: &str, focused: bool) -> Block<'static> {
+    Block::default()
+        .borders(Borders::ALL)
+        .border_style(Style::default().fg(if focused { th.accent } else { th.muted }))
+        .title(Span::styled(
+            format!(" {title} "),
+            Style::default()
+                .fg(if focused { th.accent } else { th.foreground })
+                .add_modifier(Modifier::BOLD),
+        ))
+}
+
+fn draw_tabs(f: &mut Frame, app: &App, area: Rect) {
+    let th = &app.theme;
+    const SHORT: [&str; 10] = [
+        "Mark", "GRF", "Angle", "Mom", "React", "Resid", "Activ", "Force", "Arms", "SO",
+    ];
+    let names: &[&str] = if area.width >= 110 { &VIEWS } else { &SHORT };
+    let titles: Vec<Line> = names
+        .iter()
+        .enumerate()
+        .map(|(i, v)| Line::from(format!("{} {v}", (i + 1) % 10)))
+        .collect();
+    let tabs = Tabs::new(titles)
+        .select(app.view)
+        .style(Style::default().fg(th.muted))
+        .highlight_style(th.selected())
+        .divider("│")
+        .padding("", "");
+    f.render_widget(tabs, area);
+}
+
+fn draw_trials(f: &mut Frame, app: &App, area: Rect) {
+    let th = &app.theme;
+    let items: Vec<ListItem> = app
+        .trials
+        .iter()
+        .map(|t| {
+            let (mark, color) = match &t.qa {
+                Qa::Pending => ("…", th.muted),
+                Qa::Ok(_) => ("✓", th.ok),
+                Qa::Warn(_) => ("!", th.warning),
+                Qa::Error(_) => ("✗", th.error),
+            };
+            ListItem::new(Line::from(vec![
+                Span::styled(format!("{mark} "), Style::default().fg(color)),
+                Span::raw(t.label.clone()),
+            ]))
+        })
+        .collect();
+    let mut state = ListState::default().with_selected(Some(app.selected));
+    let list = List::new(items)
+        .block(border(th, "Trials", app.focus == Focus::Trials))
+        .highlight_style(th.selected());
+    f.render_stateful_widget(list, area, &mut state);
+}
+
+fn draw_settings(f: &mut Frame, app: &App, area: Rect) {
+    let th = &app.theme;
+    let e = app.entry();
+    let focused = app.focus == Focus::Settings;
+    let lines: Vec<Line> = FIELDS
+        .iter()
+        .enumerate()
+        .map(|(i, fl)| {
+            let sel = focused && i == app.field;
+            let value = match (&app.edit, sel) {
+                (Some(buf), true) => format!("{buf}▏"),
+                _ => field_value(e, *fl),
+            };
+            let style = if sel { th.selected() } else { th.base() };
+            let arrows = if sel && fl.is_choice() { "◂▸" } else { "" };
+            Line::from(vec![
+                Span::styled(format!("{:<15}", fl.label()), style),
+                Span::styled(
+                    format!("{value}{arrows}"),
+                    if sel { style } else { Style::default().fg(th.accent) },
+                ),
+            ])
+        })
+        .collect();
+    f.render_widget(
+        Paragraph::new(lines)
+            .block(border(th, "Settings", focused))
+            .style(th.base()),
+        area,
+    );
+}
+
+fn draw_plot(f: &mut Frame, app: &App, area: Rect) {
+    let th = &app.theme;
+    let focused = app.focus == Focus::Plot;
+    let title = VIEWS[app.view];
+    let Some(r) = app.results() else {
+        let text = match (&app.job, &app.entry().qa) {
+            (Some(j), _) if j.trial == app.selected => {
+                "analysing… the results appear here when the run finishes".to_string()
+            }
+            (_, Qa::Error(e)) => format!("This trial cannot be analysed: {e}"),
+            (_, Qa::Warn(s)) | (_, Qa::Ok(s)) => format!("{s}\n\nEnter (in Trials) or r analyses the trial."),
+            _ => "Checking the trial…".to_string(),
+        };
+        f.render_widget(
+            Paragraph::new(text)
+                .wrap(Wrap { trim: true })
+                .block(border(th, title, focused))
+                .style(th.base()),
+            area,
+        );
+        return;
+    };
+    let block = border(th, title, focused);
+    let inner = block.inner(area);
+    f.render_widget(block, area);
+    let mut chart_area = inner;
+    if is_muscle_view(app.view) {
+        let keys = crate::plot::muscle_keys(r);
+        let split = Layout::default()
+            .direction(Direction::Horizontal)
+            .constraints([
+                Constraint::Length(if inner.width >= 100 { 15 } else { 11 }),
+                Constraint::Min(10),
+            ])
+            .split(inner);
+        let items: Vec<ListItem> = keys.iter().map(|k| ListItem::new(k.clone())).collect();
+        let mut state = ListState::default().with_selected(Some(app.muscle));
+        f.render_stateful_widget(
+            List::new(items)
+                .block(
+                    Block::default()
+                        .borders(Borders::RIGHT)
+                        .border_style(Style::default().fg(th.muted)),
+                )
+                .highlight_style(th.selected()),
+            split[0],
+            &mut state,
+        );
+        chart_area = split[1];
+    }
+    // Grid of charts that fits: at least 40 × 11 cells each.
+    let cols = (chart_area.width / 48).max(1) as usize;
+    let rows = (chart_area.height / 12).max(1) as usize;
+    let per_page = cols * rows;
+    if let Ok(mut p) = app.panels_per_page.lock() {
+        *p = per_page;
+    }
+    let Some(fig) = app.figure(per_page) else { return };
+    if fig.panels.is_empty() {
+        f.render_widget(Paragraph::new(fig.title.clone()).style(th.base()), chart_area);
+        return;
+    }
+    let pages = fig.panels.len().div_ceil(per_page);
+    let page = if is_muscle_view(app.view) {
+        0
+    } else {
+        app.page.min(pages - 1)
+    };
+    let shown: Vec<&Panel> = fig.panels.iter().skip(page * per_page).take(per_page).collect();
+    let header = Layout::default()
+        .direction(Direction::Vertical)
+        .constraints([Constraint::Length(1), Constraint::Min(4)])
+        .split(chart_area);
+    let pg = if pages > 1 && !is_muscle_view(app.view) {
+        format!("  [page {}/{pages}, PgDn/PgUp]", page + 1)
+    } else {
+        String::new()
+    };
+    f.render_widget(
+        Paragraph::new(Line::from(vec![
+            Span::styled(
+                fig.title.clone(),
+                Style::default().fg(th.foreground).add_modifier(Modifier::BOLD),
+            ),
+            Span::styled(pg, Style::default().fg(th.muted)),
+        ])),
+        header[0],
+    );
+    let used_rows = shown.len().div_ceil(cols);
+    let row_areas = Layout::default()
+        .direction(Direction::Vertical)
+        .constraints(vec![Constraint::Ratio(1, used_rows as u32); used_rows])
+        .split(header[1]);
+    for (ri, ra) in row_areas.iter().enumerate() {
+        let in_row: Vec<&&Panel> = shown.iter().skip(ri * cols).take(cols).collect();
+        let cells = Layout::default()
+            .direction(Direction::Horizontal)
+            .constraints(vec![Constraint::Ratio(1, cols as u32); cols])
+            .split(*ra);
+        for (p, cell) in in_row.iter().zip(cells.iter()) {
+            draw_chart(f, th, p, *cell);
+        }
+    }
+}
+
+fn tick(v: f64) -> String {
+    let a = v.abs();
+    if a >= 100.0 || v == 0.0 {
+        format!("{v:.0}")
+    } else if a >= 10.0 {
+        format!("{v:.1}")
+    } else {
+        format!("{v:.2}")
+    }
+}
+
+/// One chart: title, axes with units, series (lines break at NaN), events, legend.
+pub fn draw_chart(f: &mut Frame, th: &Theme, p: &Panel, area: Rect) {
+    let ((x0, x1), (y0, y1)) = p.bounds();
+    type Runs = Vec<(usize, Vec<Vec<(f64, f64)>>)>;
+    let runs: Runs = p.series.iter().enumerate().map(|(i, s)| (i, Panel::runs(s))).collect();
+    let events: Vec<(String, Vec<(f64, f64)>)> = p
+        .events
+        .iter()
+        .filter(|(_, x)| *x >= x0 && *x <= x1)
+        .map(|(l, x)| (l.clone(), vec![(*x, y0), (*x, y1)]))
+        .collect();
+    let mut datasets = Vec::new();
+    let mut named_events = std::collections::BTreeSet::new();
+    for (label, pts) in &events {
+        let mut d = Dataset::default()
+            .marker(Marker::Braille)
+            .graph_type(GraphType::Line)
+            .style(Style::default().fg(th.event))
+            .data(pts);
+        if named_events.insert(label.clone()) {
+            d = d.name(label.clone());
+        }
+        datasets.push(d);
+    }
+    for (i, rs) in &runs {
+        let s = &p.series[*i];
+        for (k, run) in rs.iter().enumerate() {
+            let mut d = Dataset::default()
+                .marker(Marker::Braille)
+                .graph_type(GraphType::Line)
+                .style(Style::default().fg(th.series(s.color)))
+                .data(run);
+            if k == 0 {
+                d = d.name(s.label.clone());
+            }
+            datasets.push(d);
+        }
+    }
+    let xl = vec![
+        Span::raw(tick(x0)),
+        Span::raw(tick((x0 + x1) / 2.0)),
+        Span::raw(tick(x1)),
+    ];
+    let yl = vec![
+        Span::raw(tick(y0)),
+        Span::raw(tick((y0 + y1) / 2.0)),
+        Span::raw(tick(y1)),
+    ];
+    let chart = Chart::new(datasets)
+        .block(
+            Block::default()
+                .title(Span::styled(p.title.clone(), Style::default().fg(th.accent)))
+                .borders(Borders::TOP)
+                .border_style(Style::default().fg(th.muted)),
+        )
+        .style(th.base())
+        .x_axis(
+            Axis::default()
+                .title(Span::styled(p.x_label.clone(), Style::default().fg(th.muted)))
+                .bounds([x0, x1])
+                .labels(xl)
+                .style(Style::default().fg(th.muted)),
+        )
+        .y_axis(
+            Axis::default()
+                .title(Span::styled(p.y_label.clone(), Style::default().fg(th.muted)))
+                .bounds([y0, y1])
+                .labels(yl)
+                .style(Style::default().fg(th.muted)),
+        )
+        .legend_position(Some(LegendPosition::TopRight))
+        .hidden_legend_constraints((Constraint::Percentage(70), Constraint::Percentage(70)));
+    f.render_widget(chart, area);
+}
+
+fn draw_status(f: &mut Frame, app: &App, area: Rect) {
+    let th = &app.theme;
+    let mut spans = vec![Span::styled(
+        format!(" {} ", app.entry().label),
+        Style::default().fg(th.selection_fg).bg(th.accent),
+    )];
+    if let Some(j) = &app.job {
+        let (stage, done, total) = j
+            .last
+            .as_ref()
+            .map(|p| (p.stage.name(), p.done, p.total.max(1)))
+            .unwrap_or(("starting", 0, 1));
+        let w = 10usize;
+        let filled = (w * done / total).min(w);
+        spans.push(Span::raw(format!(" {stage} ")));
+        spans.push(Span::styled("█".repeat(filled), Style::default().fg(th.accent)));
+        spans.push(Span::styled("░".repeat(w - filled), Style::default().fg(th.muted)));
+        spans.push(Span::raw(format!(
+            " {done}/{total} · {:.1} s · c cancels ",
+            j.started.elapsed().as_secs_f64()
+        )));
+    }
+    let color = match app.message.1 {
+        Level::Info => th.foreground,
+        Level::Ok => th.ok,
+        Level::Warn => th.warning,
+        Level::Error => th.error,
+    };
+    spans.push(Span::styled(format!(" {}", app.message.0), Style::default().fg(color)));
+    f.render_widget(Paragraph::new(Line::from(spans)).style(th.base()), area);
+}
+
+fn draw_help(f: &mut Frame, th: &Theme, area: Rect) {
+    let w = area.width.saturating_sub(4).min(96);
+    let h = (BINDINGS.len() as u16 + 4).min(area.height);
+    let r = Rect {
+        x: area.x + (area.width - w) / 2,
+        y: area.y + (area.height - h) / 2,
+        width: w,
+        height: h,
+    };
+    let lines: Vec<Line> = BINDINGS
+        .iter()
+        .map(|(k, d, _)| {
+            Line::from(vec![
+                Span::styled(
+                    format!("{k:<15}"),
+                    Style::default().fg(th.accent).add_modifier(Modifier::BOLD),
+                ),
+                Span::raw(d.to_string()),
+            ])
+        })
+        .collect();
+    f.render_widget(Clear, r);
+    f.render_widget(
+        Paragraph::new(lines)
+            .wrap(Wrap { trim: false })
+            .block(border(th, "Keys (Esc or ? closes)", true))
+            .style(th.base()),
+        r,
+    );
+}
+
+/// The figure a view would export (for tests and the export key).
+pub fn current_figure(app: &App) -> Option<Figure> {
+    let per = app.panels_per_page.lock().map(|p| *p).unwrap_or(1);
+    app.figure(per)
+}

@@ -1,0 +1,233 @@
+//! The TUI with ratatui's TestBackend: every view renders the demo results at 80×24 and
+//! 160×48 with its title, axis labels and legend; key handling for navigation and for
+//! settings edits (valid values re-run what they affect, invalid ones are refused).
+
+#![allow(clippy::needless_range_loop)]
+
+use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
+use gaitlab::tui::app::{App, FIELDS, Field, Focus, Level, VIEWS};
+use gaitlab::tui::theme::Theme;
+use gaitlab::tui::ui;
+use ratatui::Terminal;
+use ratatui::backend::TestBackend;
+use std::time::{Duration, Instant};
+
+fn app_with_demo() -> App {
+    let out = std::env::temp_dir().join(format!("gaitlab-tui-test-{}", std::process::id()));
+    let mut app = App::new(vec!["demo".into()], Theme::load("dark").unwrap(), out);
+    app.run_selected();
+    wait(&mut app);
+    assert!(app.results().is_some(), "demo analysed: {}", app.message.0);
+    app
+}
+
+fn wait(app: &mut App) {
+    let t = Instant::now();
+    while app.job.is_some() && t.elapsed() < Duration::from_secs(60) {
+        app.poll();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    app.poll();
+}
+
+fn key(app: &mut App, code: KeyCode) {
+    app.key(KeyEvent::new(code, KeyModifiers::NONE));
+}
+
+fn screen(app: &App, w: u16, h: u16) -> String {
+    let mut t = Terminal::new(TestBackend::new(w, h)).unwrap();
+    t.draw(|f| ui::draw(f, app)).unwrap();
+    let buf = t.backend().buffer().clone();
+    let mut s = String::new();
+    for y in 0..h {
+        for x in 0..w {
+            s.push_str(buf[(x, y)].symbol());
+        }
+        s.push('\n');
+    }
+    s
+}
+
+#[test]
+fn every_view_renders_title_axes_and_legend_at_both_sizes() {
+    let mut app = app_with_demo();
+    for (w, h) in [(80u16, 24u16), (160, 48)] {
+        for v in 0..VIEWS.len() {
+            app.view = v;
+            app.page = 0;
+            let s = screen(&app, w, h);
+            // Render once to learn the page size, then check what the page shows.
+            let fig = ui::current_figure(&app).expect("a figure for every view");
+            assert!(!fig.panels.is_empty(), "{}: no panels", VIEWS[v]);
+            let p = &fig.panels[0];
+            let cut = |t: &str, n: usize| t.chars().take(n).collect::<String>();
+            assert!(s.contains(VIEWS[v]) || w < 110, "{w}×{h} {}: view title", VIEWS[v]);
+            assert!(
+                s.contains(&cut(&p.title, 16)),
+                "{w}×{h} {}: panel title {:?}\n{s}",
+                VIEWS[v],
+                p.title
+            );
+            assert!(s.contains(&cut(&p.x_label, 10)), "{w}×{h} {}: x label\n{s}", VIEWS[v]);
+            assert!(
+                s.contains(&cut(&p.y_label, 10)),
+                "{w}×{h} {}: y label {:?}\n{s}",
+                VIEWS[v],
+                p.y_label
+            );
+            let first = &p.series[0].label;
+            assert!(
+                s.contains(&cut(first, 8)),
+                "{w}×{h} {}: legend entry {first:?}\n{s}",
+                VIEWS[v]
+            );
+            assert!(s.contains("demo"), "status bar names the trial");
+        }
+    }
+    // Help overlay lists every key.
+    app.help = true;
+    let s = screen(&app, 160, 48);
+    for (k, _, _) in gaitlab::tui::keys::BINDINGS {
+        assert!(s.contains(k), "help lists {k}");
+    }
+}
+
+#[test]
+fn navigation_keys_move_focus_views_and_selections() {
+    let mut app = app_with_demo();
+    assert_eq!(app.focus, Focus::Trials);
+    key(&mut app, KeyCode::Tab);
+    assert_eq!(app.focus, Focus::Settings);
+    key(&mut app, KeyCode::Tab);
+    assert_eq!(app.focus, Focus::Plot);
+    key(&mut app, KeyCode::BackTab);
+    assert_eq!(app.focus, Focus::Settings);
+    key(&mut app, KeyCode::Char('7'));
+    assert_eq!(VIEWS[app.view], "Activations");
+    key(&mut app, KeyCode::Char(']'));
+    assert_eq!(VIEWS[app.view], "Forces");
+    key(&mut app, KeyCode::Char('0'));
+    assert_eq!(VIEWS[app.view], "SO status");
+    key(&mut app, KeyCode::Char('['));
+    assert_eq!(VIEWS[app.view], "Moment arms");
+    // In a muscle view the plot pane's ↓ walks the muscle list.
+    app.focus = Focus::Plot;
+    key(&mut app, KeyCode::Down);
+    key(&mut app, KeyCode::Down);
+    assert_eq!(app.muscle, 2);
+    key(&mut app, KeyCode::Up);
+    assert_eq!(app.muscle, 1);
+    // Markers view: → selects the next marker.
+    key(&mut app, KeyCode::Char('1'));
+    key(&mut app, KeyCode::Right);
+    assert_eq!(app.marker, 1);
+    // Help opens and closes; q quits.
+    key(&mut app, KeyCode::Char('?'));
+    assert!(app.help);
+    key(&mut app, KeyCode::Esc);
+    assert!(!app.help);
+    key(&mut app, KeyCode::Char('q'));
+    assert!(app.quit);
+}
+
+fn field_index(f: Field) -> usize {
+    FIELDS.iter().position(|x| *x == f).unwrap()
+}
+
+#[test]
+fn settings_edits_are_validated_and_rerun_what_they_affect() {
+    let mut app = app_with_demo();
+    app.focus = Focus::Settings;
+    // Invalid F0 scale: refused, value unchanged, nothing re-run.
+    app.field = field_index(Field::F0Scale);
+    key(&mut app, KeyCode::Enter);
+    assert!(app.edit.is_some());
+    key(&mut app, KeyCode::Backspace);
+    for c in "abc".chars() {
+        key(&mut app, KeyCode::Char(c));
+    }
+    key(&mut app, KeyCode::Enter);
+    assert_eq!(app.message.1, Level::Error, "{}", app.message.0);
+    assert!(app.message.0.contains("not a number"), "{}", app.message.0);
+    assert_eq!(app.entry().settings.muscles.f0_scale, 1.0);
+    assert!(app.job.is_none());
+    // Valid F0 scale: only the optimization re-runs.
+    key(&mut app, KeyCode::Enter);
+    key(&mut app, KeyCode::Backspace);
+    key(&mut app, KeyCode::Char('2'));
+    key(&mut app, KeyCode::Enter);
+    assert_eq!(app.entry().settings.muscles.f0_scale, 2.0);
+    assert!(
+        app.job.as_ref().is_some_and(|j| j.optimize_only),
+        "optimization-only re-run"
+    );
+    wait(&mut app);
+    assert_eq!(app.results().unwrap().settings.muscles.f0_scale, 2.0);
+    // The cost is a choice: → steps sinmf → ciams and re-runs only the optimization.
+    app.field = field_index(Field::Cost);
+    key(&mut app, KeyCode::Right);
+    assert_eq!(format!("{:?}", app.entry().settings.optimization.cost), "Ciams");
+    assert!(app.job.as_ref().is_some_and(|j| j.optimize_only));
+    wait(&mut app);
+    assert_eq!(app.results().unwrap().optimization[0].cost.key(), "ciams");
+    // A marker cut-off of 0 Hz is refused; 6 Hz re-runs from filtering.
+    app.field = field_index(Field::MarkerCutoff);
+    key(&mut app, KeyCode::Enter);
+    for _ in 0..8 {
+        key(&mut app, KeyCode::Backspace);
+    }
+    key(&mut app, KeyCode::Char('0'));
+    key(&mut app, KeyCode::Enter);
+    assert_eq!(app.message.1, Level::Error);
+    assert_eq!(app.entry().settings.signal.marker_cutoff_hz, None);
+    key(&mut app, KeyCode::Enter);
+    for _ in 0..8 {
+        key(&mut app, KeyCode::Backspace);
+    }
+    key(&mut app, KeyCode::Char('6'));
+    key(&mut app, KeyCode::Enter);
+    assert_eq!(app.entry().settings.signal.marker_cutoff_hz, Some(6.0));
+    assert!(
+        app.job.as_ref().is_some_and(|j| !j.optimize_only),
+        "full re-run from filtering"
+    );
+    wait(&mut app);
+    assert_eq!(app.results().unwrap().settings.signal.marker_cutoff_hz, Some(6.0));
+    // A malformed cycle is refused with the expected form in the message.
+    app.field = field_index(Field::Cycle);
+    key(&mut app, KeyCode::Enter);
+    for _ in 0..8 {
+        key(&mut app, KeyCode::Backspace);
+    }
+    for c in "2-1".chars() {
+        key(&mut app, KeyCode::Char(c));
+    }
+    key(&mut app, KeyCode::Enter);
+    assert!(app.message.0.contains("start-end"), "{}", app.message.0);
+    // Going back to the first settings hits the cache: no job.
+    app.field = field_index(Field::MarkerCutoff);
+    key(&mut app, KeyCode::Enter);
+    for _ in 0..8 {
+        key(&mut app, KeyCode::Backspace);
+    }
+    for c in "none".chars() {
+        key(&mut app, KeyCode::Char(c));
+    }
+    key(&mut app, KeyCode::Enter);
+    assert!(app.job.is_none(), "cached results re-used");
+    // Export of the current view names where it went.
+    app.view = 3;
+    key(&mut app, KeyCode::Char('e'));
+    assert_eq!(app.message.1, Level::Ok, "{}", app.message.0);
+    assert!(app.message.0.contains("joint_moments.svg"), "{}", app.message.0);
+    let _ = std::fs::remove_dir_all(&app.out_dir);
+}
+
+#[test]
+fn a_theme_with_true_colour_is_refused() {
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/themes/dark.toml"))
+        .unwrap()
+        .replace("accent = \"cyan\"", "accent = \"#00ffff\"");
+    let e = Theme::parse("bad", &text).unwrap_err().to_string();
+    assert!(e.contains("true colour"), "{e}");
+}

@@ -1,0 +1,60 @@
+#!/bin/sh
+# Scripted terminal session: start the gaitlab TUI under tmux (100×30), let it analyse the
+# demo, switch views, change the cost (the UI must keep answering keys while the
+# optimization re-runs), export an SVG, quit, and check that the terminal was restored.
+# Usage: tests/tui_tmux.sh path/to/gaitlab [capture-dir]
+set -eu
+BIN=$1
+WORK=$(mktemp -d)
+CAP=${2:-$WORK}
+S="gaitlab-tui-test-$$"
+trap 'tmux kill-session -t "$S" 2>/dev/null || true; rm -rf "$WORK"' EXIT
+fail() { echo "FAIL: $*"; echo "--- screen ---"; tmux capture-pane -p -t "$S" || true; exit 1; }
+screen() { tmux capture-pane -p -t "$S"; }
+wait_for() { # pattern, seconds
+  i=0
+  while [ $i -lt $(( $2 * 10 )) ]; do
+    if screen | grep -q -- "$1"; then return 0; fi
+    sleep 0.1; i=$((i + 1))
+  done
+  fail "waited $2 s for: $1"
+}
+mkdir -p "$WORK/trials"
+START=$(date +%s%N)
+tmux new-session -d -s "$S" -x 100 -y 30 \
+  "cd '$WORK/trials' && GAITLAB_TIMING=1 '$BIN' tui --out '$WORK/exports' 2>'$WORK/stderr'; echo \"exit=\$?\" > '$WORK/exit'; stty -a > '$WORK/stty'; sleep 60"
+wait_for "Trials" 20
+FIRST=$(date +%s%N)
+echo "first screen after $(( (FIRST - START) / 1000000 )) ms (tmux polling included)"
+wait_for "analysed in" 60
+screen | grep -q "demo (embedded)" || fail "trial list"
+# Views: 4 = moments.
+tmux send-keys -t "$S" 4
+wait_for "Joint moments" 5
+screen > "$CAP/moments_100x30.txt"
+# Change the cost to CIAMS (settings pane: Tab, down twice, →) and switch view at once.
+tmux send-keys -t "$S" Tab Down Down Right 7
+wait_for "Muscle activations" 5
+wait_for "optimization only\|optimization re-run" 5
+wait_for "optimization re-run in" 60
+wait_for "CIAMS" 5
+screen > "$CAP/activations_100x30.txt"
+# The UI still answers: help opens and closes.
+tmux send-keys -t "$S" '?'
+wait_for "Keys (Esc or ? closes)" 5
+tmux send-keys -t "$S" Escape
+# Export the current view as SVG.
+tmux send-keys -t "$S" e
+wait_for "wrote .*activations_glut_med_ant.svg" 10
+ls "$WORK"/exports/demo/figures/*.svg >/dev/null 2>&1 || fail "no SVG written"
+grep -q "<svg" "$WORK"/exports/demo/figures/*.svg || fail "SVG content"
+# Quit: the terminal is restored (canonical mode and echo back on, alternate screen left).
+tmux send-keys -t "$S" q
+i=0; while [ ! -f "$WORK/stty" ] && [ $i -lt 100 ]; do sleep 0.1; i=$((i + 1)); done
+[ -f "$WORK/exit" ] || fail "gaitlab did not exit"
+grep -q "exit=0" "$WORK/exit" || fail "exit status $(cat "$WORK/exit")"
+grep -q -- "-icanon" "$WORK/stty" && fail "terminal left in raw mode"
+grep -q -- "-echo " "$WORK/stty" && fail "terminal left without echo"
+screen | grep -q "Trials" && fail "alternate screen not left"
+cat "$WORK/stderr"
+echo "OK: tmux session passed"
