@@ -129,21 +129,6 @@ fn eval_vec(f: &[Arc<dyn TimeFunction>; 3], t: f64) -> Vec3 {
     Vec3::new(f[0].eval3(t).0, f[1].eval3(t).0, f[2].eval3(t).0)
 }
 
-fn joint_angles(targets: &DriverTargets, tables: &ModelTables, t: f64) -> Vec<Vec3> {
-    tables
-        .joints
-        .iter()
-        .enumerate()
-        .map(|(ji, j)| {
-            let mut th = Vec3::zeros();
-            for (a, &ax) in j.driven_axes.iter().enumerate() {
-                th[ax] = targets.joints[ji][a].eval3(t).0;
-            }
-            th
-        })
-        .collect()
-}
-
 /// Sole points (heel, metatarsal heads) of a foot, body frame.
 fn sole_points(model: &ScaledModel, foot: usize) -> (Vec3, Vec3) {
     let t = &model.tables;
@@ -239,7 +224,7 @@ fn pelvis_trajectory(model: &ScaledModel, targets: &DriverTargets) -> Result<Anc
     // Foot anchor point relative to the pelvis CoM, and the flat-foot heel→toe step on the floor.
     let foot_geom = |time: f64, foot: usize, share: f64| -> (Vec3, Vec3) {
         let a = rotation_zxy(&eval_vec(&targets.base_rotation, time));
-        let q = model.forward_kinematics(&Vec3::zeros(), &a, &joint_angles(targets, t, time));
+        let q = model.forward_kinematics(&Vec3::zeros(), &a, &targets.joint_angles(t, time));
         let (heel, toe) = sole_points(model, foot);
         let pose = &q.poses[foot];
         let anchor = pose.point(&(heel + (toe - heel) * share));
@@ -375,7 +360,7 @@ fn design_gait(model: &ScaledModel, targets: &mut DriverTargets, anchored: &Anch
         model.forward_kinematics(
             p,
             &rotation_zxy(&eval_vec(&targets.base_rotation, time)),
-            &joint_angles(targets, t, time),
+            &targets.joint_angles(t, time),
         )
     };
     let hs_index = [0usize, (LEFT_HEEL_STRIKE * per as f64).round() as usize];
@@ -443,7 +428,7 @@ fn design_gait(model: &ScaledModel, targets: &mut DriverTargets, anchored: &Anch
                 let anchor_local = heel + (toe - heel) * share;
                 let a_target = contact(s, start + m, share);
                 let residual = |d: &[f64]| -> nalgebra::SVector<f64, 6> {
-                    let mut angles = joint_angles(&*targets, t, time);
+                    let mut angles = targets.joint_angles(t, time);
                     for (k, &(ji, a)) in dofs[s].iter().enumerate() {
                         angles[ji][t.joints[ji].driven_axes[a]] += d[k];
                     }
@@ -723,7 +708,7 @@ pub fn state_at(
     let q0 = dm.model.forward_kinematics(
         &eval_vec(&dm.targets.base_position, time),
         &a,
-        &joint_angles(&dm.targets, t, time),
+        &dm.targets.joint_angles(t, time),
     );
     let s = solve_frame(
         sys,

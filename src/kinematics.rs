@@ -561,19 +561,7 @@ pub fn consistent(
                     targets.base_rotation[1].eval3(time).0,
                     targets.base_rotation[2].eval3(time).0,
                 ));
-                let angles: Vec<Vec3> = t
-                    .joints
-                    .iter()
-                    .enumerate()
-                    .map(|(ji, j)| {
-                        let mut th = Vec3::zeros();
-                        for (a, &ax) in j.driven_axes.iter().enumerate() {
-                            th[ax] = targets.joints[ji][a].eval3(time).0;
-                        }
-                        th
-                    })
-                    .collect();
-                model.forward_kinematics(&r, &a, &angles)
+                model.forward_kinematics(&r, &a, &targets.joint_angles(t, time))
             }
         };
         let sol = solve_frame(&sys, &q0, time, settings)

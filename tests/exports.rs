@@ -3,26 +3,20 @@
 //! export says why and leaves no partial file; `gaitlab run --svg --saga --sto` writes them.
 
 mod common;
-use common::{fixture, shared_trials};
+use common::{demo_settings, demo_trial, fixture, shared_trials};
 use gaitlab::export::{ExportOptions, saga, svg, write_run};
 use gaitlab::optim::CostChoice;
-use gaitlab::pipeline::{Results, Settings, run};
+use gaitlab::pipeline::{Results, run};
 use gaitlab::plot;
-use gaitlab::trial::{Trial, TrialSource, load_trial};
-use std::path::PathBuf;
+use gaitlab::trial::Trial;
 use std::sync::OnceLock;
 use std::sync::atomic::AtomicBool;
 
 fn demo() -> &'static (Trial, Results) {
     static R: OnceLock<(Trial, Results)> = OnceLock::new();
     R.get_or_init(|| {
-        let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/demo");
-        let t = load_trial(&TrialSource::resolve(&dir).unwrap(), &Default::default()).unwrap();
-        let mut s = Settings::default();
-        s.signal.marker_cutoff_hz = None;
-        s.signal.force_cutoff_hz = None;
-        s.optimization.cost = CostChoice::Both;
-        let r = run(&t, &s, None, &AtomicBool::new(false)).unwrap();
+        let t = demo_trial();
+        let r = run(&t, &demo_settings(CostChoice::Both), None, &AtomicBool::new(false)).unwrap();
         (t, r)
     })
 }

@@ -7,26 +7,25 @@
 #![allow(clippy::needless_range_loop)]
 
 mod common;
-use common::{fixture, shared_trials};
+use common::{demo_settings, demo_trial, fixture, shared_trials};
 use gaitlab::multibody::drivers::cardan_zxy;
 use gaitlab::muscle::{MuscleGeometry, MuscleSettings, MuscleTables, path};
 use gaitlab::optim::static_opt::{self, Cost, CostChoice, CubicCone, SoResult, SoSettings, SoStatus};
 use gaitlab::pipeline::{Results, Settings, run};
 use gaitlab::trial::{TrialSource, load_trial};
-use std::path::PathBuf;
 use std::sync::OnceLock;
 use std::sync::atomic::AtomicBool;
 
 fn demo() -> &'static Results {
     static R: OnceLock<Results> = OnceLock::new();
     R.get_or_init(|| {
-        let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/demo");
-        let t = load_trial(&TrialSource::resolve(&dir).unwrap(), &Default::default()).unwrap();
-        let mut s = Settings::default();
-        s.signal.marker_cutoff_hz = None;
-        s.signal.force_cutoff_hz = None;
-        s.optimization.cost = CostChoice::None;
-        run(&t, &s, None, &AtomicBool::new(false)).unwrap()
+        run(
+            &demo_trial(),
+            &demo_settings(CostChoice::None),
+            None,
+            &AtomicBool::new(false),
+        )
+        .unwrap()
     })
 }
 

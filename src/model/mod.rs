@@ -515,6 +515,25 @@ pub struct DriverTargets {
     pub joints: Vec<Vec<Arc<dyn TimeFunction>>>,
 }
 
+impl DriverTargets {
+    /// Prescribed Cardan angles of every joint at time `t` (undriven axes 0), for
+    /// [`ScaledModel::forward_kinematics`].
+    pub fn joint_angles(&self, tables: &ModelTables, t: f64) -> Vec<Vec3> {
+        tables
+            .joints
+            .iter()
+            .zip(&self.joints)
+            .map(|(j, f)| {
+                let mut th = Vec3::zeros();
+                for (&ax, f) in j.driven_axes.iter().zip(f) {
+                    th[ax] = f.eval3(t).0;
+                }
+                th
+            })
+            .collect()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

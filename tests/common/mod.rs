@@ -28,3 +28,22 @@ pub fn fixture(name: &str) -> PathBuf {
 pub fn close(a: f64, b: f64, tol: f64, what: &str) {
     assert!((a - b).abs() <= tol, "{what}: {a} vs {b} (tolerance {tol})");
 }
+
+/// The embedded demo trial, read from data/demo.
+pub fn demo_trial() -> gaitlab::trial::Trial {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/demo");
+    gaitlab::trial::load_trial(
+        &gaitlab::trial::TrialSource::resolve(&dir).unwrap(),
+        &Default::default(),
+    )
+    .unwrap()
+}
+
+/// Settings for the demo (noise-free: no filtering) with the given costs.
+pub fn demo_settings(cost: gaitlab::optim::CostChoice) -> gaitlab::pipeline::Settings {
+    let mut s = gaitlab::pipeline::Settings::default();
+    s.signal.marker_cutoff_hz = None;
+    s.signal.force_cutoff_hz = None;
+    s.optimization.cost = cost;
+    s
+}
