@@ -206,13 +206,12 @@ pub fn report_sections(r: &Results, v: &mut Value) {
                 "reserve_weight": res.settings.reserve_weight,
                 "reserve_threshold_nm": res.settings.reserve_threshold_nm,
                 "f0_scale": res.muscle_settings.f0_scale,
-                "solver": format!("clarabel {}", clarabel_version()),
+                "solver": format!("clarabel {CLARABEL_VERSION}"),
             }),
         );
     }
     v["so"] = Value::Object(so);
 }
 
-fn clarabel_version() -> &'static str {
-    "0.11"
-}
+/// clarabel's version line as pinned in Cargo.toml (keep in step when upgrading).
+const CLARABEL_VERSION: &str = "0.11";
