@@ -15,6 +15,9 @@ fn num(v: f64) -> String {
     }
 }
 
+/// One per-muscle column set of a static-optimization frame.
+type FrameValues = fn(&crate::optim::SoFrame) -> &[f64];
+
 /// Write every muscle table of a run.
 pub fn write_muscles(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
     let (Some(m), Some(geo)) = (&r.motion, &r.muscles) else {
@@ -45,28 +48,20 @@ pub fn write_muscles(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
         let c = so.cost.key();
         let mut header = vec!["time_s".to_string(), "cycle_pct".to_string()];
         header.extend(keys.iter().cloned());
-        let p = dir.join(format!("activations_{c}.csv"));
-        write_csv(
-            &p,
-            &header,
-            so.frames.iter().enumerate().map(|(n, f)| {
+        let tables: [(&str, FrameValues); 2] = [
+            ("activations", |f| &f.activations),
+            ("muscle_forces", |f| &f.fibre_force_n),
+        ];
+        for (stem, values) in tables {
+            let p = dir.join(format!("{stem}_{c}.csv"));
+            let rows = so.frames.iter().enumerate().map(|(n, f)| {
                 let mut row = vec![m.times[n], m.cycle_pct[n]];
-                row.extend(f.activations.iter().copied());
+                row.extend(values(f).iter().copied());
                 row
-            }),
-        )?;
-        files.push(p);
-        let p = dir.join(format!("muscle_forces_{c}.csv"));
-        write_csv(
-            &p,
-            &header,
-            so.frames.iter().enumerate().map(|(n, f)| {
-                let mut row = vec![m.times[n], m.cycle_pct[n]];
-                row.extend(f.fibre_force_n.iter().copied());
-                row
-            }),
-        )?;
-        files.push(p);
+            });
+            write_csv(&p, &header, rows)?;
+            files.push(p);
+        }
         // Status table (mixed text and numbers).
         let mut w = csv::Writer::from_writer(Vec::new());
         let mut head: Vec<String> = [

@@ -103,20 +103,14 @@ pub fn from_results(trial: &str, r: &Results) -> Option<SagaFile> {
             in_distal: v3(sj),
         })
         .collect();
-    let muscles: Vec<SagaMuscle> = r
-        .muscles
-        .as_ref()
-        .map(|g| {
-            g.set
-                .muscles
-                .iter()
-                .map(|mu| SagaMuscle {
-                    key: mu.key.clone(),
-                    points: mu.points.iter().map(|p| (p.body, v3(&p.local))).collect(),
-                })
-                .collect()
+    let set = r.muscles.as_ref().map(|g| &g.set.muscles[..]).unwrap_or(&[]);
+    let muscles: Vec<SagaMuscle> = set
+        .iter()
+        .map(|mu| SagaMuscle {
+            key: mu.key.clone(),
+            points: mu.points.iter().map(|p| (p.body, v3(&p.local))).collect(),
         })
-        .unwrap_or_default();
+        .collect();
     let so = r.optimization.first();
     let frames = m
         .solutions
@@ -135,22 +129,15 @@ pub fn from_results(trial: &str, r: &Results) -> Option<SagaFile> {
                 (Some(so), false) => so.frames[n].activations.clone(),
                 _ => Vec::new(),
             },
-            muscle_points: r
-                .muscles
-                .as_ref()
-                .map(|g| {
-                    g.set
-                        .muscles
+            muscle_points: set
+                .iter()
+                .map(|mu| {
+                    mu.points
                         .iter()
-                        .map(|mu| {
-                            mu.points
-                                .iter()
-                                .map(|p| v3(&s.q.poses[p.body].point(&p.local)))
-                                .collect()
-                        })
+                        .map(|p| v3(&s.q.poses[p.body].point(&p.local)))
                         .collect()
                 })
-                .unwrap_or_default(),
+                .collect(),
         })
         .collect();
     Some(SagaFile {
