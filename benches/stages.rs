@@ -1,11 +1,14 @@
 //! Criterion benchmarks of the pipeline stages: reading and filtering the largest shared
-//! trial, the kinematic consistency of the demo trial, and its inverse dynamics.
+//! trial, the protocol + kinematics stages of the demo and of subject01 (1 and 2 threads
+//! for the per-frame SVD analysis), subject01's whole run, the demo's inverse dynamics,
+//! muscle geometry and static optimization.
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use gaitlab::context::Context;
 use gaitlab::kinematics;
 use gaitlab::model::ModelTables;
 use gaitlab::pipeline::{self, Settings};
-use gaitlab::protocol::Protocol;
+use gaitlab::protocol::{Protocol, measurement};
 use gaitlab::signal;
 use gaitlab::trial::{TrialSource, load_trial};
 use std::hint::black_box;
@@ -43,13 +46,27 @@ fn read_and_filter(c: &mut Criterion) {
     );
 }
 
+/// Protocol + kinematics stages of a trial, exactly as `pipeline::run_in` calls them.
+fn kinematics_stages(ctx: &Context, trial: &gaitlab::trial::Trial, s: &Settings) -> gaitlab::kinematics::Motion {
+    let tables = Arc::new(ModelTables::load().unwrap());
+    let proto = Protocol::load(trial.protocol.as_ref().unwrap(), &tables).unwrap();
+    let feet = measurement::foot_markers(trial, Some(&proto));
+    let prepared = signal::stage(ctx, trial, &s.signal, &s.cycle_for(trial), feet).unwrap();
+    let (frames, cycle) = prepared.cycle_frames().unwrap();
+    let mo = measurement::stage(ctx, trial, &prepared, &proto, &tables, &s.signal, &frames).unwrap();
+    let window = kinematics::Window {
+        frames,
+        rate_hz: prepared.rate_hz,
+        cycle,
+    };
+    kinematics::stage(ctx, tables, &proto, &mo, &trial.subject, &window, &s.kinematics)
+        .unwrap()
+        .0
+}
+
 fn consistency(c: &mut Criterion) {
     let trial = demo_trial();
     let s = demo_settings();
-    let tables = Arc::new(ModelTables::load().unwrap());
-    let proto = Protocol::load("lbl44", &tables).unwrap();
-    let prepared = signal::prepare(&trial, &s.signal, pipeline::foot_markers(&trial, Some(&proto))).unwrap();
-    let (frames, cycle) = pipeline::cycle_frames(&prepared).unwrap();
     let mut group = c.benchmark_group("demo kinematic consistency (112 frames)");
     for analyze in [true, false] {
         let name = if analyze {
@@ -57,35 +74,31 @@ fn consistency(c: &mut Criterion) {
         } else {
             "without SVD"
         };
+        let mut s = s.clone();
+        s.kinematics.analyze = analyze;
         group.bench_function(name, |b| {
-            b.iter(|| {
-                let mo = pipeline::measure_trial(&trial, &prepared, &proto, &tables, &s.signal, &frames).unwrap();
-                let opts = kinematics::CalibrateOptions {
-                    neutral: None,
-                    knee_axis_correction: true,
-                    lengths: &mo.lengths,
-                    length_source: "dynamic",
-                    mass_kg: 75.0,
-                    height_m: Some(1.81),
-                };
-                let cal = kinematics::calibrate(tables.clone(), &mo.measured, &proto, &opts).unwrap();
-                let h = kinematics::histories(&cal, prepared.rate_hz);
-                let targets = kinematics::targets(&h, &tables).unwrap();
-                let window = kinematics::Window {
-                    frames: frames.clone(),
-                    rate_hz: prepared.rate_hz,
-                    cycle: (cycle.0, cycle.1),
-                };
-                let solve = gaitlab::multibody::solve::SolveSettings {
-                    analyze,
-                    ..Default::default()
-                };
-                black_box(
-                    kinematics::consistent(cal, &targets, &window, &|_, _| None, &solve, &mut |_, _| true).unwrap(),
-                )
-            })
+            b.iter(|| black_box(kinematics_stages(&Context::silent(), &trial, &s)))
         });
     }
+    group.finish();
+    let manifest = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/trials/opensim-subject01.toml");
+    let shared = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/trials/opensim-subject01");
+    if !shared.is_dir() {
+        eprintln!("skipped subject01 benchmarks: {} absent", shared.display());
+        return;
+    }
+    let trial = load_trial(&TrialSource::resolve(&manifest).unwrap(), &Default::default()).unwrap();
+    let s = Settings::for_trial(&trial);
+    let mut group = c.benchmark_group("subject01 (75 frames)");
+    for threads in [1, 2] {
+        let ctx = Context::silent().with_threads(threads);
+        group.bench_function(format!("protocol + kinematics stages, {threads} thread(s)"), |b| {
+            b.iter(|| black_box(kinematics_stages(&ctx, &trial, &s)))
+        });
+    }
+    group.bench_function("whole run, SINMF", |b| {
+        b.iter(|| black_box(pipeline::run_in(&Context::silent(), &trial, &s).unwrap()))
+    });
     group.finish();
 }
 

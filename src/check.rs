@@ -1,10 +1,13 @@
 //! `gaitlab check`: the quality report a researcher reads right after capture.
 
+use crate::context::Context;
 use crate::error::Result;
+pub use crate::kinematics::SegmentScale;
 use crate::signal::events::{Contact, Cycle};
 use crate::signal::gaps::GapReport;
 use crate::signal::{Prepared, SignalSettings};
 use crate::trial::{Event, LabAxes, Subject, Trial};
+use crate::warning::Warning;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -47,16 +50,6 @@ pub struct ProtocolReport {
     pub unused_markers: Vec<String>,
 }
 
-/// Scaled length of one segment.
-#[derive(Debug, Clone, Serialize)]
-pub struct SegmentScale {
-    pub segment: String,
-    pub length_m: f64,
-    pub reference_m: f64,
-    pub factor: f64,
-    pub source: String,
-}
-
 /// Everything `check` reports.
 #[derive(Debug, Clone, Serialize)]
 pub struct CheckReport {
@@ -83,7 +76,10 @@ pub struct CheckReport {
     #[serde(rename = "static")]
     pub static_trial: Option<StaticReport>,
     pub protocol: Option<ProtocolReport>,
+    /// Import notes of the readers, then the stages' warnings (messages).
     pub warnings: Vec<String>,
+    /// The stages' warnings with their stage and code.
+    pub warnings_detail: Vec<Warning>,
 }
 
 /// Build the report from a loaded trial and its signal stage.
@@ -113,7 +109,7 @@ pub fn report(trial: &Trial, prepared: &Prepared) -> CheckReport {
         })
         .collect();
     let mut warnings = trial.warnings.clone();
-    warnings.extend(prepared.warnings.iter().cloned());
+    warnings.extend(prepared.warnings.iter().map(|w| w.message.clone()));
     CheckReport {
         ok: errors.is_empty(),
         errors,
@@ -145,26 +141,38 @@ pub fn report(trial: &Trial, prepared: &Prepared) -> CheckReport {
         }),
         protocol: None,
         warnings,
+        warnings_detail: prepared.warnings.clone(),
     }
 }
 
 /// Load, prepare and report in one call (with the protocol part when the manifest names one).
 pub fn check(trial: &Trial, settings: &SignalSettings) -> Result<CheckReport> {
+    let s = crate::pipeline::Settings {
+        signal: *settings,
+        ..Default::default()
+    };
+    check_in(&Context::silent(), trial, &s)
+}
+
+/// The report through the pipeline's own stages (signal, protocol, calibration) with the
+/// cycle and cut-offs of `settings`.
+pub fn check_in(ctx: &Context, trial: &Trial, settings: &crate::pipeline::Settings) -> Result<CheckReport> {
     let tables = std::sync::Arc::new(crate::model::ModelTables::load()?);
     let protocol = match &trial.protocol {
         Some(name) => Some(crate::protocol::Protocol::load(name, &tables)?),
         None => None,
     };
-    let feet = crate::pipeline::foot_markers(trial, protocol.as_ref());
-    let prepared = crate::signal::prepare(trial, settings, feet)?;
+    let feet = crate::protocol::measurement::foot_markers(trial, protocol.as_ref());
+    let prepared = crate::signal::stage(ctx, trial, &settings.signal, &settings.cycle_for(trial), feet)?;
     let mut rep = report(trial, &prepared);
     if let Some(p) = &protocol {
-        let frames: Vec<usize> = match crate::pipeline::cycle_frames(&prepared) {
+        let frames: Vec<usize> = match prepared.cycle_frames() {
             Ok((f, _)) => f,
             Err(_) => (0..prepared.frames).collect(),
         };
-        let mo = crate::pipeline::measure_trial(trial, &prepared, p, &tables, settings, &frames)?;
-        rep.warnings.extend(mo.warnings.iter().cloned());
+        let mo = crate::protocol::measurement::stage(ctx, trial, &prepared, p, &tables, &settings.signal, &frames)?;
+        rep.warnings.extend(mo.warnings.iter().map(|w| w.message.clone()));
+        rep.warnings_detail.extend(mo.warnings.iter().cloned());
         let mut missing = mo.measured.missing_markers.clone();
         if let Some(sm) = &mo.static_measured {
             missing.extend(sm.missing_markers.iter().map(|m| format!("{m} (static)")));
@@ -312,7 +320,10 @@ impl CheckReport {
                 let flags = if c.flags.is_empty() {
                     String::new()
                 } else {
-                    format!(" FLAGS: {}", c.flags.join(", "))
+                    format!(
+                        " FLAGS: {}",
+                        c.flags.iter().map(|f| f.key()).collect::<Vec<_>>().join(", ")
+                    )
                 };
                 let _ = writeln!(
                     s,

@@ -28,11 +28,14 @@ pub struct TrialArgs {
     /// Height (m), overriding the manifest or file.
     #[arg(long = "height")]
     pub height_m: Option<f64>,
+    /// Marker protocol (data/protocols/*.toml), overriding the manifest's [markers] protocol.
+    #[arg(long)]
+    pub protocol: Option<String>,
     /// Marker low-pass cut-off in Hz, or "none" (default 4, or the manifest's [settings]).
-    #[arg(long = "marker-cutoff", value_parser = crate::signal::cutoff_serde::parse)]
+    #[arg(long = "marker-cutoff", value_parser = crate::cutoff::parse)]
     pub marker_cutoff_hz: Option<Option<f64>>,
     /// Force low-pass cut-off in Hz, or "none" (default 10, or the manifest's [settings]).
-    #[arg(long = "force-cutoff", value_parser = crate::signal::cutoff_serde::parse)]
+    #[arg(long = "force-cutoff", value_parser = crate::cutoff::parse)]
     pub force_cutoff_hz: Option<Option<f64>>,
 }
 
@@ -119,15 +122,6 @@ pub struct DemoArgs {
     pub seed: u64,
 }
 
-/// Resolve a trial argument ("demo" = the embedded demo trial).
-pub fn resolve_trial(arg: &str) -> crate::error::Result<TrialSource> {
-    let p = PathBuf::from(arg);
-    if arg == "demo" && !p.exists() {
-        return TrialSource::resolve(&crate::data::demo_dir()?);
-    }
-    TrialSource::resolve(&p)
-}
-
 /// Signal settings: command line, else the manifest's [settings], else the defaults.
 pub fn signal_settings(a: &TrialArgs, trial: &crate::trial::Trial) -> SignalSettings {
     let d = SignalSettings::default();
@@ -145,15 +139,19 @@ pub fn signal_settings(a: &TrialArgs, trial: &crate::trial::Trial) -> SignalSett
 }
 
 fn load(a: &TrialArgs) -> crate::error::Result<crate::trial::Trial> {
-    let src = resolve_trial(&a.trial)?;
-    load_trial(
+    let src = TrialSource::from_arg(&a.trial)?;
+    let mut t = load_trial(
         &src,
         &LoadOptions {
             mass_kg: a.mass_kg,
             height_m: a.height_m,
             ..Default::default()
         },
-    )
+    )?;
+    if let Some(p) = &a.protocol {
+        t.protocol = Some(p.clone());
+    }
+    Ok(t)
 }
 
 /// Run the CLI; returns the process exit code.

@@ -36,7 +36,7 @@ pub fn demo_dir() -> Result<PathBuf> {
         let (_, text) = read(&format!("demo/{name}"))?;
         let p = dir.join(name);
         if std::fs::read_to_string(&p).ok().as_deref() != Some(text.as_str()) {
-            crate::export::atomic_write(&p, text.as_bytes())?;
+            crate::io::atomic_write(&p, text.as_bytes())?;
         }
     }
     Ok(dir)

@@ -839,7 +839,7 @@ pub fn write(dir: &Path, opts: &DemoOptions) -> Result<Vec<std::path::PathBuf>> 
     let mut out = Vec::new();
     for (name, text) in files.files {
         let p = dir.join(name);
-        crate::export::atomic_write(&p, text.as_bytes())?;
+        crate::io::atomic_write(&p, text.as_bytes())?;
         out.push(p);
     }
     Ok(out)

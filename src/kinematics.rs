@@ -3,17 +3,57 @@
 //! relative Cardan angles), spline them, and solve positions, velocities and accelerations
 //! frame by frame so that every constraint holds.
 
-use crate::check::SegmentScale;
+use crate::context::{Context, Stage};
 use crate::error::{Error, Result};
 use crate::math::{Mat3, Vec3, is_finite3};
-use crate::model::{DriverTargets, ModelTables, ScaledModel};
+use crate::model::{DriverTargets, ModelTables, ScaledModel, Workspace};
 use crate::multibody::drivers::cardan_zxy;
-use crate::multibody::solve::{FrameSolution, SolveSettings, solve_frame};
+use crate::multibody::solve::{FrameSolution, SolveSettings, analyze_all, solve_frame_with};
 use crate::multibody::{Constant, TimeFunction};
-use crate::protocol::Measured;
+use crate::protocol::measurement::MeasureOutput;
+use crate::protocol::{Measured, Protocol};
 use crate::signal::spline::CubicSpline;
-use serde::Serialize;
+use crate::warning::{Code, Warning};
+use serde::{Deserialize, Serialize};
 use std::sync::Arc;
+
+/// Kinematic-analysis settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct KinematicsSettings {
+    /// Newton–Raphson tolerance on ‖Φ‖∞ (m, rad). Default 1e-10.
+    pub tolerance: f64,
+    /// Newton–Raphson iteration limit. Default 25.
+    pub max_iterations: usize,
+    /// Rank and condition number of Φ_q at every frame (SVD). Default on.
+    pub analyze: bool,
+    /// Take the static trial's pose as the neutral posture of knees and ankles. Default on.
+    pub static_alignment: bool,
+    /// Correct each knee's flexion axis for varus–valgus cross-talk (DynaKAD). Default on.
+    pub knee_axis_correction: bool,
+}
+
+impl Default for KinematicsSettings {
+    fn default() -> Self {
+        KinematicsSettings {
+            tolerance: 1e-10,
+            max_iterations: 25,
+            analyze: true,
+            static_alignment: true,
+            knee_axis_correction: true,
+        }
+    }
+}
+
+/// Scaled length of one segment.
+#[derive(Debug, Clone, Serialize)]
+pub struct SegmentScale {
+    pub segment: String,
+    pub length_m: f64,
+    pub reference_m: f64,
+    pub factor: f64,
+    pub source: String,
+}
 
 /// Reference stature of the 50th-percentile model (m), used when nothing else scales a segment.
 pub const REFERENCE_HEIGHT_M: f64 = 1.75;
@@ -85,34 +125,6 @@ fn mean_finite(v: impl Iterator<Item = Vec3>) -> Option<Vec3> {
         .filter(is_finite3)
         .fold((Vec3::zeros(), 0usize), |(s, n), p| (s + p, n + 1));
     (n > 0).then(|| s / n as f64)
-}
-
-/// Segment lengths (mean over frames) from a measurement, per segment with a `length` entry.
-pub fn measured_lengths(
-    m: &Measured,
-    protocol: &crate::protocol::Protocol,
-    tables: &ModelTables,
-    frames: &[usize],
-) -> Vec<Option<(f64, f64)>> {
-    tables
-        .segments
-        .iter()
-        .map(|s| {
-            let spec = protocol.file.segments.get(&s.key)?;
-            let [a, b] = spec.length.as_ref()?;
-            let (pa, pb) = (m.point(a)?, m.point(b)?);
-            let d: Vec<f64> = frames
-                .iter()
-                .map(|&k| (pa[k] - pb[k]).norm())
-                .filter(|d| d.is_finite())
-                .collect();
-            if d.is_empty() {
-                return None;
-            }
-            let mean = d.iter().sum::<f64>() / d.len() as f64;
-            Some((mean, spec.reference_length_m.unwrap_or(s.length_m)))
-        })
-        .collect()
 }
 
 /// What scales and aligns the model besides the dynamic measurement.
@@ -206,8 +218,9 @@ pub fn calibrate(
     // epicondyle axis turns knee flexion into apparent varus–valgus.
     let mut knee_axis_rotation_deg = Vec::new();
     if knee_axis_correction {
-        for key in ["r_knee", "l_knee"] {
-            let j = &tables.joints[tables.joint(key).expect("model joint")];
+        for ji in [tables.named.r_knee, tables.named.l_knee] {
+            let j = &tables.joints[ji];
+            let key = &j.key;
             if locked[j.proximal] || locked[j.distal] {
                 continue;
             }
@@ -458,6 +471,8 @@ pub struct Motion {
     pub calibrated: Calibrated,
     /// The driver histories the frames were solved for.
     pub targets: DriverTargets,
+    /// The constraint system of these targets, its layout and tree pattern (built once).
+    pub workspace: Arc<Workspace>,
     /// Trial frame indices analysed.
     pub frames: Vec<usize>,
     pub times: Vec<f64>,
@@ -535,12 +550,19 @@ pub fn consistent(
     window: &Window,
     measured_markers: &dyn Fn(&str, usize) -> Option<Vec3>,
     settings: &SolveSettings,
+    threads: usize,
     progress: &mut dyn FnMut(usize, usize) -> bool,
 ) -> Result<Motion> {
     let (frames, rate_hz, cycle) = (window.frames.as_slice(), window.rate_hz, window.cycle);
     let model = &c.model;
-    let sys = model.system(targets);
+    let workspace = Arc::new(model.workspace(targets));
+    let (sys, pattern) = (&workspace.system, workspace.pattern.as_ref());
     let t = &model.tables;
+    // Rank and condition (SVD) are independent per frame: done after the loop, in parallel.
+    let newton = SolveSettings {
+        analyze: false,
+        ..*settings
+    };
     let mut solutions: Vec<FrameSolution> = Vec::with_capacity(frames.len());
     let mut quality = Vec::with_capacity(frames.len());
     for (n, &k) in frames.iter().enumerate() {
@@ -564,7 +586,7 @@ pub fn consistent(
                 model.forward_kinematics(&r, &a, &targets.joint_angles(t, time))
             }
         };
-        let sol = solve_frame(&sys, &q0, time, settings)
+        let sol = solve_frame_with(sys, pattern, &q0, time, &newton)
             .map_err(|e| Error::Numerical(format!("frame {} ({time:.3} s): {e}", k + 1)))?;
         let mut sq = 0.0;
         let mut cnt = 0usize;
@@ -581,11 +603,18 @@ pub fn consistent(
             phi_max: sol.phi_max,
             velocity_residual: sol.velocity_residual,
             acceleration_residual: sol.acceleration_residual,
-            rank: sol.rank,
-            condition: sol.condition,
+            rank: None,
+            condition: None,
             marker_rms_m: (cnt > 0).then(|| (sq / cnt as f64).sqrt()),
         });
         solutions.push(sol);
+    }
+    if settings.analyze {
+        analyze_all(&mut solutions, threads);
+        for (q, s) in quality.iter_mut().zip(&solutions) {
+            q.rank = s.rank;
+            q.condition = s.condition;
+        }
     }
     let times: Vec<f64> = frames.iter().map(|&k| k as f64 / rate_hz).collect();
     let cycle_pct = times
@@ -596,6 +625,7 @@ pub fn consistent(
     Ok(Motion {
         dof_names: t.dof_names(),
         targets: targets.clone(),
+        workspace,
         calibrated: c,
         frames: frames.to_vec(),
         times,
@@ -604,4 +634,80 @@ pub fn consistent(
         quality,
         coordinates,
     })
+}
+
+/// The kinematics stage: calibrate the model on the protocol's measurement, build the
+/// driver histories and solve the consistent motion over the analysed window.
+pub fn stage(
+    ctx: &Context,
+    tables: Arc<ModelTables>,
+    protocol: &Protocol,
+    measure: &MeasureOutput,
+    body: &crate::trial::Subject,
+    window: &Window,
+    s: &KinematicsSettings,
+) -> Result<(Motion, Vec<Warning>)> {
+    let mut warnings = Vec::new();
+    let mass_kg = body
+        .mass_kg
+        .ok_or_else(|| Error::Trial("subject mass unknown: give [subject] mass_kg or --mass".into()))?;
+    let opts = CalibrateOptions {
+        neutral: if s.static_alignment {
+            measure.static_measured.as_ref()
+        } else {
+            None
+        },
+        knee_axis_correction: s.knee_axis_correction,
+        lengths: &measure.lengths,
+        length_source: &measure.length_source,
+        mass_kg,
+        height_m: body.height_m,
+    };
+    let calibrated = calibrate(tables.clone(), &measure.measured, protocol, &opts)?;
+    for (knee, deg) in &calibrated.knee_axis_rotation_deg {
+        if deg.abs() > 15.0 {
+            warnings.push(Warning::new(
+                Stage::Kinematics,
+                Code::KneeAxisRotation,
+                format!(
+                    "{knee}: the thigh frame had to turn {deg:.0}° about its long axis to remove varus–valgus cross-talk; the knee markers or the thigh cluster are probably misplaced"
+                ),
+            ));
+        }
+    }
+    let hist = histories(&calibrated, window.rate_hz);
+    let targets = targets(&hist, &tables)?;
+    let solve = SolveSettings {
+        tol: s.tolerance,
+        max_iterations: s.max_iterations,
+        analyze: s.analyze,
+    };
+    let measured = &measure.measured;
+    let measured_point =
+        |name: &str, k: usize| -> Option<Vec3> { measured.point(name).map(|v| v[k]).filter(is_finite3) };
+    let mut prog = |done: usize, total: usize| {
+        ctx.tick(
+            Stage::Kinematics,
+            done,
+            total,
+            10,
+            "solving positions, velocities, accelerations",
+        )
+    };
+    let motion = consistent(
+        calibrated,
+        &targets,
+        window,
+        &measured_point,
+        &solve,
+        ctx.threads,
+        &mut prog,
+    )?;
+    ctx.report(
+        Stage::Kinematics,
+        window.frames.len(),
+        window.frames.len(),
+        "kinematics consistent",
+    );
+    Ok((motion, warnings))
 }

@@ -12,11 +12,14 @@
 
 pub mod check;
 pub mod cli;
+pub mod context;
+pub mod cutoff;
 pub mod data;
 pub mod demo;
 pub mod dynamics;
 pub mod error;
 pub mod export;
+pub mod io;
 pub mod kinematics;
 pub mod math;
 pub mod model;
@@ -29,3 +32,4 @@ pub mod protocol;
 pub mod signal;
 pub mod trial;
 pub mod tui;
+pub mod warning;

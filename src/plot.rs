@@ -3,8 +3,6 @@
 //! (toe off). Builders turn [`Results`] into the figures of every view, so the terminal
 //! and the publication figures always show the same numbers.
 
-use crate::dynamics::inverse::{clinical_moment, jcs_axes};
-use crate::math::Vec3;
 use crate::pipeline::Results;
 
 /// One line of a panel.
@@ -106,9 +104,12 @@ pub struct Figure {
     pub panels: Vec<Panel>,
     /// Columns of the grid.
     pub columns: usize,
+    /// For a figure without panels: why, and what to do about it.
+    pub note: Option<String>,
 }
 
 const STRIDE: &str = "% of stride";
+const STANCE: &str = "% of stance";
 
 fn stride_x(r: &Results) -> Vec<f64> {
     r.motion.as_ref().map(|m| m.cycle_pct.clone()).unwrap_or_default()
@@ -124,7 +125,7 @@ fn toe_off(r: &Results) -> Vec<(String, f64)> {
 }
 
 fn stride_panel(r: &Results, title: impl Into<String>, y_label: &str) -> Panel {
-    let mut p = Panel::new(title, STRIDE, y_label);
+    let mut p = Panel::new(title, if r.stance_only() { STANCE } else { STRIDE }, y_label);
     p.events = toe_off(r);
     p.x_range = Some((0.0, 100.0));
     p
@@ -170,25 +171,31 @@ pub fn ground_reactions(r: &Results) -> Figure {
         title: "Ground reactions".into(),
         panels,
         columns: 3,
+        note: None,
     }
 }
 
-const LEG: [(&str, &str, &str); 3] = [
-    ("hip", "r_hip", "l_hip"),
-    ("knee", "r_knee", "l_knee"),
-    ("ankle", "r_ankle", "l_ankle"),
-];
+/// Hip, knee, ankle: (name, right joint, left joint).
+fn leg(t: &crate::model::ModelTables) -> [(&'static str, usize, usize); 3] {
+    let n = &t.named;
+    [
+        ("hip", n.r_hip, n.l_hip),
+        ("knee", n.r_knee, n.l_knee),
+        ("ankle", n.r_ankle, n.l_ankle),
+    ]
+}
 
 /// Joint angles of hip, knee and ankle, both sides (deg).
 pub fn joint_angles(r: &Results) -> Figure {
     let Some(m) = &r.motion else {
-        return empty("joint_angles", "Joint angles");
+        return empty(r, Needs::Motion, "joint_angles", "Joint angles");
     };
     let t = &m.calibrated.model.tables;
     let x = &m.cycle_pct;
     let mut panels = Vec::new();
-    for (name, rk, lk) in LEG {
-        let j = &t.joints[t.joint(rk).expect("model")];
+    for (name, ri, li) in leg(t) {
+        let j = &t.joints[ri];
+        let (rk, lk) = (j.key.as_str(), t.joints[li].key.as_str());
         for dof in &j.dof_names {
             let mut p = stride_panel(r, format!("{name} {}", dof.replace('_', " ")), "angle (deg)");
             for (key, label, color, dashed) in [(rk, "right", 0, false), (lk, "left", 1, true)] {
@@ -204,13 +211,14 @@ pub fn joint_angles(r: &Results) -> Figure {
         title: "Joint angles (+ flexion, adduction, internal rotation, dorsiflexion, inversion)".into(),
         panels,
         columns: 3,
+        note: None,
     }
 }
 
 /// Joint moments per body mass, three planes, both sides, with the Newton–Euler right leg.
 pub fn joint_moments(r: &Results) -> Figure {
     let (Some(m), Some(d)) = (&r.motion, &r.dynamics) else {
-        return empty("joint_moments", "Joint moments");
+        return empty(r, Needs::Dynamics, "joint_moments", "Joint moments");
     };
     let t = &m.calibrated.model.tables;
     let kg = d.body_mass_kg;
@@ -221,37 +229,15 @@ pub fn joint_moments(r: &Results) -> Figure {
         "transverse (+ internal rotator)",
     ];
     let mut panels = Vec::new();
-    for (li, (name, rk, lk)) in LEG.iter().enumerate() {
-        let (ri, lj) = (t.joint(rk).expect("model"), t.joint(lk).expect("model"));
+    for (li, (name, ri, lj)) in leg(t).into_iter().enumerate() {
         for (c, plane) in planes.iter().enumerate() {
             let mut p = stride_panel(r, format!("{name}, {plane}"), "moment (N·m/kg)");
-            let series = |ji: usize| {
-                let j = &t.joints[ji];
-                zip(
-                    x,
-                    d.frames
-                        .iter()
-                        .map(move |f| clinical_moment(j, &f.joints[ji].jcs)[c] / kg),
-                )
-            };
+            let series = |ji: usize| zip(x, d.frames.iter().map(move |f| f.joints[ji].clinical[c] / kg));
             p.push("right", series(ri), 0, false);
             p.push("left", series(lj), 1, true);
             // Newton–Euler right leg (index: ankle 0, knee 1, hip 2).
             let ne = 2 - li;
-            let j = &t.joints[ri];
-            let pts = zip(
-                x,
-                d.newton_euler.iter().zip(&m.solutions).map(|(w, sol)| {
-                    let axes = jcs_axes(&sol.q.poses[j.proximal].a, &sol.q.poses[j.distal].a);
-                    let mv = w[ne].moment;
-                    let proj = Vec3::new(
-                        axes.column(0).dot(&mv),
-                        axes.column(1).dot(&mv),
-                        axes.column(2).dot(&mv),
-                    );
-                    clinical_moment(j, &proj)[c] / kg
-                }),
-            );
+            let pts = zip(x, d.newton_euler_clinical.iter().map(|w| w[ne][c] / kg));
             p.push("right, Newton–Euler", pts, 2, true);
             panels.push(p);
         }
@@ -261,19 +247,19 @@ pub fn joint_moments(r: &Results) -> Figure {
         title: "Joint moments (multibody; right leg also by Newton–Euler)".into(),
         panels,
         columns: 3,
+        note: None,
     }
 }
 
 /// Joint reaction forces of the right leg per body mass, global X, Y, Z.
 pub fn joint_reactions(r: &Results) -> Figure {
     let (Some(m), Some(d)) = (&r.motion, &r.dynamics) else {
-        return empty("joint_reactions", "Joint reactions");
+        return empty(r, Needs::Dynamics, "joint_reactions", "Joint reactions");
     };
     let t = &m.calibrated.model.tables;
     let x = &m.cycle_pct;
     let mut panels = Vec::new();
-    for (name, rk, _) in LEG {
-        let ji = t.joint(rk).expect("model");
+    for (name, ji, _) in leg(t) {
         let mut p = stride_panel(r, format!("right {name}, force on the distal segment"), "force (N/kg)");
         for (c, (label, color)) in [("X anterior", 0), ("Y up", 1), ("Z right", 2)].iter().enumerate() {
             p.push(
@@ -290,13 +276,14 @@ pub fn joint_reactions(r: &Results) -> Figure {
         title: "Joint reaction forces, right leg".into(),
         panels,
         columns: 3,
+        note: None,
     }
 }
 
 /// Residual force and moment on the base body.
 pub fn residuals(r: &Results) -> Figure {
     let (Some(m), Some(d)) = (&r.motion, &r.dynamics) else {
-        return empty("residuals", "Base residuals");
+        return empty(r, Needs::Dynamics, "residuals", "Base residuals");
     };
     let x = &m.cycle_pct;
     let mut f = stride_panel(r, "residual force on the pelvis", "force (N)");
@@ -320,13 +307,14 @@ pub fn residuals(r: &Results) -> Figure {
         title: "Base residuals (what the data leave unexplained)".into(),
         panels: vec![f, mo],
         columns: 2,
+        note: None,
     }
 }
 
 /// One marker, raw vs filtered, over the whole trial (mm).
 pub fn marker(r: &Results, index: usize) -> Figure {
     let Some(mk) = r.prepared.markers.get(index) else {
-        return empty("marker", "Marker");
+        return empty(r, Needs::Marker, "marker", "Marker");
     };
     let rate = r.prepared.rate_hz;
     let t: Vec<f64> = (0..mk.raw.len()).map(|k| k as f64 / rate).collect();
@@ -349,6 +337,7 @@ pub fn marker(r: &Results, index: usize) -> Figure {
         ),
         panels,
         columns: 3,
+        note: None,
     }
 }
 
@@ -368,6 +357,9 @@ fn per_muscle(
     selection: &[usize],
     value: &dyn Fn(&crate::optim::SoFrame, usize) -> f64,
 ) -> Figure {
+    if r.optimization.is_empty() {
+        return empty(r, Needs::Optimization, key, title);
+    }
     let keys = muscle_keys(r);
     let x = stride_x(r);
     let mut panels = Vec::new();
@@ -392,6 +384,7 @@ fn per_muscle(
         title: title.into(),
         panels,
         columns: if selection.len() > 4 { 6 } else { selection.len().max(1) },
+        note: None,
     }
 }
 
@@ -422,7 +415,7 @@ pub fn muscle_forces(r: &Results, selection: &[usize]) -> Figure {
 /// Moment arms of the selected muscles about every right-leg DOF they cross (mm).
 pub fn moment_arms(r: &Results, selection: &[usize]) -> Figure {
     let (Some(g), Some(_)) = (&r.muscles, &r.motion) else {
-        return empty("moment_arms", "Moment arms");
+        return empty(r, Needs::Motion, "moment_arms", "Moment arms");
     };
     let x = stride_x(r);
     let mut panels = Vec::new();
@@ -449,13 +442,14 @@ pub fn moment_arms(r: &Results, selection: &[usize]) -> Figure {
         title: "Moment arms (+ when shortening the muscle increases the clinical angle)".into(),
         panels,
         columns: if selection.len() > 4 { 6 } else { selection.len().max(1) },
+        note: None,
     }
 }
 
 /// Static-optimization status: reserve torques per DOF, one panel per cost.
 pub fn so_status(r: &Results) -> Figure {
     let (Some(g), Some(_)) = (&r.muscles, &r.motion) else {
-        return empty("so_status", "Optimization status");
+        return empty(r, Needs::Optimization, "so_status", "Optimization status");
     };
     let x = stride_x(r);
     let mut panels = Vec::new();
@@ -504,6 +498,7 @@ pub fn so_status(r: &Results) -> Figure {
         title: "Static optimization: reserves and infeasible frames".into(),
         panels,
         columns: 1,
+        note: None,
     }
 }
 
@@ -518,12 +513,36 @@ pub fn short_dof(name: &str) -> String {
         .replace("_inversion", " inv")
 }
 
-fn empty(key: &str, title: &str) -> Figure {
+/// What a view needs that this run lacks, and what to do about it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum Needs {
+    Marker,
+    Motion,
+    Dynamics,
+    Optimization,
+}
+
+fn empty(r: &Results, needs: Needs, key: &str, title: &str) -> Figure {
+    let note = if needs == Needs::Marker {
+        "the trial has no markers".to_string()
+    } else if r.protocol.is_none() {
+        "no marker protocol: add `protocol = \"…\"` under [markers] in the manifest or pass --protocol (lbl44, opensim-gait2354, rajagopal2016, or your own in data/protocols)".to_string()
+    } else if r.motion.is_none() {
+        "the kinematics did not run: see the warnings (`gaitlab check`)".to_string()
+    } else if needs >= Needs::Dynamics && r.dynamics.is_none() {
+        "no force data: inverse dynamics needs ground reactions ([forces] file = … in the manifest)".to_string()
+    } else if needs == Needs::Optimization && r.optimization.is_empty() {
+        "static optimization not run: choose a cost (sinmf, ciams, both) in the settings pane or with --cost"
+            .to_string()
+    } else {
+        "nothing to show for this run".to_string()
+    };
     Figure {
         key: key.into(),
         title: format!("{title}: not available for this run"),
         panels: Vec::new(),
         columns: 1,
+        note: Some(note),
     }
 }
 

@@ -126,6 +126,7 @@ fn static_posture_matches_hand_computed_loads() {
             locked: vec![false; 16],
             knee_axis_rotation_deg: vec![],
         },
+        workspace: std::sync::Arc::new(model.workspace(&targets)),
         targets,
         frames: vec![0],
         times: vec![0.0],

@@ -339,7 +339,7 @@ fn ciams_power_cones_and_second_order_cones_agree() {
             (a.objective - b.objective).abs() <= 1e-3 * a.objective.abs().max(1e-9),
             "frame {n}"
         );
-        if a.solver_status.starts_with("Almost") || b.solver_status.starts_with("Almost") {
+        if a.solver_status.is_almost() || b.solver_status.is_almost() {
             continue;
         }
         // Compare forces: a muscle with no force capacity (f_L f_V ≈ 0) has an activation

@@ -7,6 +7,7 @@ use crate::error::{Error, Result};
 use crate::kinematics::Motion;
 use crate::math::{Mat3, Vec3};
 use crate::multibody::drivers::{b_matrix, cardan_zxy};
+use crate::warning::{Code, Warning};
 use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
 
@@ -35,6 +36,20 @@ pub struct JointLoad {
     pub centre: Vec3,
     /// Moment projected on the joint coordinate system axes (ζ_i, floating, η_j), N·m.
     pub jcs: Vec3,
+    /// Clinical components of the moment (N·m): sagittal (+ extensor / plantarflexor),
+    /// frontal (+ abductor / evertor), transverse (+ internal rotator); see [`clinical_moment`].
+    pub clinical: Vec3,
+}
+
+/// A global moment at joint `ji` resolved on its JCS and given clinical signs (N·m).
+pub fn clinical_of(joint: &crate::model::JointDef, ai: &Mat3, aj: &Mat3, moment: &Vec3) -> (Vec3, Vec3) {
+    let axes = jcs_axes(ai, aj);
+    let jcs = Vec3::new(
+        axes.column(0).dot(moment),
+        axes.column(1).dot(moment),
+        axes.column(2).dot(moment),
+    );
+    (jcs, clinical_moment(joint, &jcs))
 }
 
 /// Inverse dynamics of one frame.
@@ -65,34 +80,26 @@ pub fn frame(motion: &Motion, n: usize, reactions: &[FootReaction], s: &Dynamics
     let model = &motion.calibrated.model;
     let t = &model.tables;
     let sol = &motion.solutions[n];
-    let sys = model.system(&motion.targets);
+    let layout = &motion.workspace.layout;
     let g = force_vector(model, &sol.q, &sol.v, reactions, s.free_moment);
     let rhs = &g - mass_times(model, &sol.vdot);
-    let jt = sol.jacobian.transpose();
-    let lambda = jt
-        .clone()
-        .lu()
-        .solve(&rhs)
-        .filter(|x| x.iter().all(|v| v.is_finite()))
-        .or_else(|| crate::multibody::solve::linear_solve(&jt, &rhs))
-        .ok_or_else(|| {
-            Error::Numerical(format!(
-                "frame {}: Φ_qᵀ λ = g − M v̇ cannot be solved",
-                motion.frames[n] + 1
-            ))
-        })?;
-    let equation_residual = (&jt * &lambda - &rhs).amax();
-    // Generalized constraint force of constraint c on body k: −Φ_{q_k,c}ᵀ λ_c = [f; n'].
-    let generalized = |c: usize, k: usize| -> (Vec3, Vec3) {
-        let o = sys.offset(c);
-        let rows = sys.constraints[c].rows();
+    // The kinematics' factorisation of Φ_q solves Φ_qᵀ λ = g − M v̇.
+    let lambda = sol.solve_transpose(&rhs).ok_or_else(|| {
+        Error::Numerical(format!(
+            "frame {}: Φ_qᵀ λ = g − M v̇ cannot be solved",
+            motion.frames[n] + 1
+        ))
+    })?;
+    let equation_residual = (sol.jacobian.tr_mul(&lambda) - &rhs).amax();
+    // Generalized constraint force of the rows `rows` on body k: −Φ_{q_k}ᵀ λ = [f; n'].
+    let generalized = |rows: std::ops::Range<usize>, k: usize| -> (Vec3, Vec3) {
         let mut f = Vec3::zeros();
         let mut nb = Vec3::zeros();
-        for r in 0..rows {
-            let l = lambda[o + r];
+        for r in rows {
+            let l = lambda[r];
             for d in 0..3 {
-                f[d] -= sol.jacobian[(o + r, 6 * k + d)] * l;
-                nb[d] -= sol.jacobian[(o + r, 6 * k + 3 + d)] * l;
+                f[d] -= sol.jacobian[(r, 6 * k + d)] * l;
+                nb[d] -= sol.jacobian[(r, 6 * k + 3 + d)] * l;
             }
         }
         (f, nb)
@@ -100,28 +107,24 @@ pub fn frame(motion: &Motion, n: usize, reactions: &[FootReaction], s: &Dynamics
     let nj = t.joints.len();
     let mut joints = Vec::with_capacity(nj);
     for (ji, j) in t.joints.iter().enumerate() {
-        let (f1, n1) = generalized(ji, j.distal);
-        let (f2, n2) = generalized(nj + ji, j.distal);
+        let (f1, n1) = generalized(layout.joint(ji), j.distal);
+        let (f2, n2) = generalized(layout.driver(ji), j.distal);
         let (f, nb) = (f1 + f2, n1 + n2);
         let pose = &sol.q.poses[j.distal];
         let centre = pose.point(&model.joint_centres[ji].1);
         let moment = pose.a * nb - (centre - pose.r).cross(&f);
-        let axes = jcs_axes(&sol.q.poses[j.proximal].a, &pose.a);
-        let jcs = Vec3::new(
-            axes.column(0).dot(&moment),
-            axes.column(1).dot(&moment),
-            axes.column(2).dot(&moment),
-        );
+        let (jcs, clinical) = clinical_of(j, &sol.q.poses[j.proximal].a, &pose.a, &moment);
         joints.push(JointLoad {
             force: f,
             moment,
             centre,
             jcs,
+            clinical,
         });
     }
     let base = t.base;
-    let (fp, np) = generalized(2 * nj, base);
-    let (fo, no) = generalized(2 * nj + 1, base);
+    let (fp, np) = generalized(layout.base_position(), base);
+    let (fo, no) = generalized(layout.base_rotation(), base);
     Ok(FrameDynamics {
         joints,
         residual_force: fp + fo,
@@ -154,6 +157,8 @@ pub struct Dynamics {
     pub frames: Vec<FrameDynamics>,
     /// Right ankle, knee, hip by Newton–Euler, per frame.
     pub newton_euler: Vec<[super::newton_euler::Wrench; 3]>,
+    /// Their moments' clinical components (N·m), same order.
+    pub newton_euler_clinical: Vec<[Vec3; 3]>,
 }
 
 impl Dynamics {
@@ -178,11 +183,7 @@ impl Dynamics {
     /// all three global components (N·m/kg), and forces (N/kg).
     pub fn newton_euler_max_diff(&self, motion: &Motion) -> (f64, f64) {
         let t = &motion.calibrated.model.tables;
-        let idx = [
-            t.joint("r_ankle").expect("model"),
-            t.joint("r_knee").expect("model"),
-            t.joint("r_hip").expect("model"),
-        ];
+        let idx = t.named.right_leg_distal_first();
         let mut dm: f64 = 0.0;
         let mut df: f64 = 0.0;
         for (d, ne) in self.frames.iter().zip(&self.newton_euler) {
@@ -202,14 +203,11 @@ pub fn reactions_at(
     k: usize,
 ) -> Vec<FootReaction> {
     let mut out = Vec::new();
-    for (side, key) in [
-        (crate::trial::Side::Right, "r_foot"),
-        (crate::trial::Side::Left, "l_foot"),
-    ] {
+    for side in [crate::trial::Side::Right, crate::trial::Side::Left] {
         let f = prepared.foot(side);
         if f.loaded[k] {
             out.push(FootReaction {
-                body: tables.segment(key).expect("model"),
+                body: tables.named.foot(side),
                 force: f.force[k],
                 cop: f.cop[k],
                 free_moment: f.free_moment[k],
@@ -229,9 +227,11 @@ pub fn solve(
 ) -> Result<Dynamics> {
     let model = &motion.calibrated.model;
     let t = &model.tables;
-    let rf = t.segment("r_foot").expect("model");
+    let rf = t.named.r_foot;
+    let leg = t.named.right_leg_distal_first();
     let mut frames = Vec::with_capacity(motion.frames.len());
     let mut ne = Vec::with_capacity(motion.frames.len());
+    let mut ne_clinical = Vec::with_capacity(motion.frames.len());
     for (n, &k) in motion.frames.iter().enumerate() {
         if !progress(n, motion.frames.len()) {
             return Err(Error::Cancelled);
@@ -240,14 +240,12 @@ pub fn solve(
         let d = frame(motion, n, &reactions, s)?;
         let sol = &motion.solutions[n];
         let right = reactions.iter().find(|r| r.body == rf);
-        ne.push(super::newton_euler::right_leg(
-            model,
-            &sol.q,
-            &sol.v,
-            &sol.vdot,
-            right,
-            s.free_moment,
-        ));
+        let w = super::newton_euler::right_leg(model, &sol.q, &sol.v, &sol.vdot, right, s.free_moment);
+        ne_clinical.push(std::array::from_fn(|k| {
+            let j = &t.joints[leg[k]];
+            clinical_of(j, &sol.q.poses[j.proximal].a, &sol.q.poses[j.distal].a, &w[k].moment).1
+        }));
+        ne.push(w);
         frames.push(d);
     }
     Ok(Dynamics {
@@ -255,5 +253,55 @@ pub fn solve(
         body_mass_kg,
         frames,
         newton_euler: ne,
+        newton_euler_clinical: ne_clinical,
     })
+}
+
+/// The dynamics stage: inverse dynamics over the motion when the trial has force data
+/// (None and a warning otherwise), with the base-residual check.
+pub fn stage(
+    ctx: &crate::context::Context,
+    motion: &Motion,
+    prepared: &crate::signal::Prepared,
+    has_forces: bool,
+    body_mass_kg: f64,
+    s: &DynamicsSettings,
+) -> Result<(Option<Dynamics>, Vec<Warning>)> {
+    use crate::context::Stage;
+    if !has_forces {
+        return Ok((
+            None,
+            vec![Warning::new(
+                Stage::Dynamics,
+                Code::DynamicsSkipped,
+                "no force data: inverse dynamics skipped",
+            )],
+        ));
+    }
+    let mut prog =
+        |done: usize, total: usize| ctx.tick(Stage::Dynamics, done, total, 10, "solving the equations of motion");
+    let d = solve(motion, prepared, body_mass_kg, s, &mut prog)?;
+    let mut warnings = Vec::new();
+    // Frames where the base must be held by ~body weight: a foot on the ground off the plates.
+    let bw = body_mass_kg * 9.81;
+    let big: Vec<f64> = d
+        .frames
+        .iter()
+        .zip(&motion.times)
+        .filter(|(f, _)| f.residual_force.norm() > 0.5 * bw)
+        .map(|(_, &t)| t)
+        .collect();
+    if let (Some(a), Some(b)) = (big.first(), big.last()) {
+        warnings.push(Warning::new(
+            Stage::Dynamics,
+            Code::LargeBaseResidual,
+            format!(
+                "{} frame(s) between {a:.3} and {b:.3} s have a base residual force above 50 % of body weight: a foot on the ground without force data (off the plates)?",
+                big.len()
+            ),
+        ));
+    }
+    let n = motion.frames.len();
+    ctx.report(Stage::Dynamics, n, n, "inverse dynamics done");
+    Ok((Some(d), warnings))
 }

@@ -26,10 +26,9 @@ pub fn right_leg(
     free_moment: bool,
 ) -> [Wrench; 3] {
     let t = &model.tables;
-    let seg = |k: &str| t.segment(k).expect("model segment");
-    let jnt = |k: &str| t.joint(k).expect("model joint");
-    let (foot, shank, thigh) = (seg("r_foot"), seg("r_shank"), seg("r_thigh"));
-    let (ankle, knee, hip) = (jnt("r_ankle"), jnt("r_knee"), jnt("r_hip"));
+    let n = &t.named;
+    let (foot, shank, thigh) = (n.r_foot, n.r_shank, n.r_thigh);
+    let (ankle, knee, hip) = (n.r_ankle, n.r_knee, n.r_hip);
     // Newton's and Euler's equations of one body: m (a − g) and ḣ (global).
     let body = |k: usize| -> (Vec3, Vec3) {
         let b = &model.bodies[k];

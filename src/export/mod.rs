@@ -8,7 +8,7 @@ pub mod svg;
 pub mod tables;
 
 use crate::error::{Error, Result};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Which optional outputs a run writes besides the CSV tables and report.json.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -60,30 +60,4 @@ pub fn safe_stem(name: &str) -> String {
         })
         .collect();
     if s.is_empty() { "trial".into() } else { s }
-}
-use std::io::Write;
-use std::path::Path;
-
-/// Write `bytes` to `path` atomically: an existing file is replaced only by a complete one.
-pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = path
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().to_string())
-        .unwrap_or_else(|| "out".into());
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
-    let result = (|| -> std::io::Result<()> {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(Error::io(path, e));
-    }
-    Ok(())
 }

@@ -95,7 +95,7 @@ pub fn write_muscles(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
                 num(m.times[n]),
                 num(m.cycle_pct[n]),
                 f.status.key().to_string(),
-                f.solver_status.clone(),
+                f.solver_status.to_string(),
                 f.iterations.to_string(),
                 num(f.objective),
                 num(f.equation_residual_rel),
@@ -119,7 +119,7 @@ pub fn write_muscles(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
         }
         let bytes = w.into_inner().map_err(|e| Error::Trial(e.to_string()))?;
         let p = dir.join(format!("so_status_{c}.csv"));
-        crate::export::atomic_write(&p, &bytes)?;
+        crate::io::atomic_write(&p, &bytes)?;
         files.push(p);
     }
     Ok(files)

@@ -10,7 +10,7 @@ fn write_table(path: &Path, name: &str, in_degrees: bool, columns: &[String], ro
     let mut buf = Vec::new();
     crate::trial::mot::write_table(&mut buf, name, in_degrees, columns, rows)
         .map_err(|e| crate::error::Error::io(path, e))?;
-    super::atomic_write(path, &buf)
+    crate::io::atomic_write(path, &buf)
 }
 
 /// Write joint_angles.mot, joint_moments.sto, activations_<cost>.sto,
@@ -113,7 +113,7 @@ pub fn write_all(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
     crate::trial::trc::write(&mut buf, "model_points.trc", r.prepared.rate_hz, &labels, &data)
         .map_err(|e| crate::error::Error::io(&dir.join("model_points.trc"), e))?;
     let p = dir.join("model_points.trc");
-    super::atomic_write(&p, &buf)?;
+    crate::io::atomic_write(&p, &buf)?;
     out.push(p);
     Ok(out)
 }

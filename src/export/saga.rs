@@ -240,7 +240,7 @@ pub fn to_text(f: &SagaFile) -> String {
 
 /// Write a SAGA file atomically.
 pub fn write(path: &Path, f: &SagaFile) -> Result<()> {
-    super::atomic_write(path, to_text(f).as_bytes())
+    crate::io::atomic_write(path, to_text(f).as_bytes())
 }
 
 struct Lines<'a> {

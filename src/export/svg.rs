@@ -152,7 +152,7 @@ pub fn write_figures(dir: &Path, figures: &[Figure]) -> Result<Vec<PathBuf>> {
     let mut out = Vec::new();
     for f in figures {
         let p = dir.join(format!("{}.svg", f.key));
-        super::atomic_write(&p, render(f)?.as_bytes())?;
+        crate::io::atomic_write(&p, render(f)?.as_bytes())?;
         out.push(p);
     }
     Ok(out)

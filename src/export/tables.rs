@@ -1,7 +1,6 @@
 //! CSV tables and the JSON report of a run.
 
 use crate::error::{Error, Result};
-use crate::math::Vec3;
 use crate::pipeline::Results;
 use crate::trial::Trial;
 use serde_json::{Value, json};
@@ -25,7 +24,7 @@ fn csv_bytes(header: &[String], rows: impl Iterator<Item = Vec<f64>>) -> Result<
 
 /// Write one CSV atomically.
 pub fn write_csv(path: &Path, header: &[String], rows: impl Iterator<Item = Vec<f64>>) -> Result<()> {
-    crate::export::atomic_write(path, &csv_bytes(header, rows)?)
+    crate::io::atomic_write(path, &csv_bytes(header, rows)?)
 }
 
 /// kinematics.csv and joint_angles.csv.
@@ -71,7 +70,8 @@ pub fn report(trial: &Trial, r: &Results) -> Value {
         "protocol": r.protocol.as_ref().map(|p| p.file.name.clone()),
         "cycle": r.prepared.cycle,
         "timings_ms": r.timings_ms,
-        "warnings": r.warnings,
+        "warnings": r.warning_messages(),
+        "warnings_detail": r.warnings,
     });
     if let Some(m) = &r.motion {
         let q = &m.quality;
@@ -92,6 +92,13 @@ pub fn report(trial: &Trial, r: &Results) -> Value {
             conds.iter().sum::<f64>() / conds.len() as f64
         });
         v["jacobian_rank_min"] = json!(q.iter().filter_map(|x| x.rank).min());
+        // Provenance: how Φ_q was factorised (block-triangular over the tree, else dense LU).
+        v["jacobian_tree_factorised_frames"] = json!(
+            m.solutions
+                .iter()
+                .filter(|s| s.factor.as_ref().is_some_and(|f| f.is_tree()))
+                .count()
+        );
         v["segments"] = json!(m.calibrated.scales);
         v["markers_on_model"] = json!(m.calibrated.markers.len());
         v["knee_axis_rotation_deg"] = json!(m.calibrated.knee_axis_rotation_deg);
@@ -130,7 +137,7 @@ pub fn report(trial: &Trial, r: &Results) -> Value {
 pub fn write_report(dir: &Path, trial: &Trial, r: &Results) -> Result<PathBuf> {
     let p = dir.join("report.json");
     let text = serde_json::to_string_pretty(&report(trial, r)).expect("report serialises");
-    crate::export::atomic_write(&p, text.as_bytes())?;
+    crate::io::atomic_write(&p, text.as_bytes())?;
     Ok(p)
 }
 
@@ -161,12 +168,8 @@ pub fn write_dynamics(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
     }
     let rows = d.frames.iter().enumerate().map(|(i, f)| {
         let mut row = lead(i);
-        for (j, l) in t.joints.iter().zip(&f.joints) {
-            row.extend(
-                crate::dynamics::inverse::clinical_moment(j, &l.jcs)
-                    .iter()
-                    .map(|v| v / kg),
-            );
+        for l in &f.joints {
+            row.extend(l.clinical.iter().map(|v| v / kg));
         }
         row
     });
@@ -220,7 +223,8 @@ pub fn write_dynamics(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
     write_csv(&p, &header, rows)?;
     out.push(p);
     // Newton–Euler.
-    let keys = ["r_ankle", "r_knee", "r_hip"];
+    let leg = t.named.right_leg_distal_first();
+    let keys = leg.map(|ji| t.joints[ji].key.as_str());
     let mut header = vec!["time_s".to_string(), "cycle_pct".to_string()];
     for k in keys {
         for c in ["sagittal", "frontal", "transverse"] {
@@ -234,21 +238,8 @@ pub fn write_dynamics(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
     let rows = d.frames.iter().zip(&d.newton_euler).enumerate().map(|(i, (f, ne))| {
         let mut row = lead(i);
         let mut diff: f64 = 0.0;
-        for (w, key) in ne.iter().zip(keys) {
-            let ji = t.joint(key).expect("model");
-            let jd = &t.joints[ji];
-            let sol = &m.solutions[i];
-            let axes = crate::dynamics::inverse::jcs_axes(&sol.q.poses[jd.proximal].a, &sol.q.poses[jd.distal].a);
-            let jcs = Vec3::new(
-                axes.column(0).dot(&w.moment),
-                axes.column(1).dot(&w.moment),
-                axes.column(2).dot(&w.moment),
-            );
-            row.extend(
-                crate::dynamics::inverse::clinical_moment(jd, &jcs)
-                    .iter()
-                    .map(|v| v / kg),
-            );
+        for (k, (w, &ji)) in ne.iter().zip(&leg).enumerate() {
+            row.extend(d.newton_euler_clinical[i][k].iter().map(|v| v / kg));
             row.extend(w.force.iter().map(|v| v / kg));
             diff = diff.max((w.moment - f.joints[ji].moment).amax() / kg);
         }

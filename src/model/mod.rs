@@ -5,6 +5,7 @@ use crate::error::{Error, Result};
 use crate::math::{Mat3, Vec3};
 use crate::multibody::constraint::Constraint;
 use crate::multibody::drivers::{CardanDriver, PositionDriver, rotation_zxy};
+use crate::multibody::factor::TreePattern;
 use crate::multibody::joints::{Joint, JointKind};
 use crate::multibody::system::System;
 use crate::multibody::{Config, Pose, TimeFunction};
@@ -75,6 +76,39 @@ pub struct ModelTables {
     pub base: usize,
     /// Joints in an order where every proximal body is placed before its distal body.
     pub tree_order: Vec<usize>,
+    /// Joints and segments the code refers to by role, resolved at load.
+    pub named: Named,
+}
+
+/// Joints and segments referred to by role (the right leg's muscles, the feet that take the
+/// ground reactions, the Newton–Euler check), looked up once when the tables load so that a
+/// user table without them fails there, with the key named, and nowhere later.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Named {
+    pub r_hip: usize,
+    pub r_knee: usize,
+    pub r_ankle: usize,
+    pub l_hip: usize,
+    pub l_knee: usize,
+    pub l_ankle: usize,
+    pub r_foot: usize,
+    pub l_foot: usize,
+    pub r_shank: usize,
+    pub r_thigh: usize,
+}
+
+impl Named {
+    /// Right leg joints, distal first: ankle, knee, hip (the Newton–Euler order).
+    pub fn right_leg_distal_first(&self) -> [usize; 3] {
+        [self.r_ankle, self.r_knee, self.r_hip]
+    }
+    /// Foot segment of a side.
+    pub fn foot(&self, side: crate::trial::Side) -> usize {
+        match side {
+            crate::trial::Side::Right => self.r_foot,
+            crate::trial::Side::Left => self.l_foot,
+        }
+    }
 }
 
 #[derive(Deserialize)]
@@ -303,12 +337,38 @@ impl ModelTables {
                 ),
             ));
         }
+        let joint = |key: &str| {
+            joints
+                .iter()
+                .position(|j| j.key == key)
+                .ok_or_else(|| Error::format(path, "key", format!("the model needs a joint '{key}'")))
+        };
+        let seg_path = std::path::Path::new("data/model/segments.csv");
+        let segment = |key: &str| {
+            segments
+                .iter()
+                .position(|s| s.key == key)
+                .ok_or_else(|| Error::format(seg_path, "key", format!("the model needs a segment '{key}'")))
+        };
+        let named = Named {
+            r_hip: joint("r_hip")?,
+            r_knee: joint("r_knee")?,
+            r_ankle: joint("r_ankle")?,
+            l_hip: joint("l_hip")?,
+            l_knee: joint("l_knee")?,
+            l_ankle: joint("l_ankle")?,
+            r_foot: segment("r_foot")?,
+            l_foot: segment("l_foot")?,
+            r_shank: segment("r_shank")?,
+            r_thigh: segment("r_thigh")?,
+        };
         Ok(ModelTables {
             segments,
             joints,
             markers,
             base,
             tree_order,
+            named,
         })
     }
 
@@ -502,6 +562,63 @@ impl ScaledModel {
         }));
         System::new(t.segments.len(), c)
     }
+
+    /// The constraint system for `targets` built once, with its named layout and its tree
+    /// pattern: what every frame of a motion is solved with.
+    pub fn workspace(&self, targets: &DriverTargets) -> Workspace {
+        let system = self.system(targets);
+        let nj = self.tables.joints.len();
+        let range = |c: usize| system.offset(c)..system.offset(c) + system.constraints[c].rows();
+        let layout = ConstraintLayout {
+            joints: (0..nj).map(range).collect(),
+            drivers: (nj..2 * nj).map(range).collect(),
+            base_position: range(2 * nj),
+            base_rotation: range(2 * nj + 1),
+        };
+        let pattern = TreePattern::of(&system).map(Arc::new);
+        Workspace {
+            system,
+            layout,
+            pattern,
+        }
+    }
+}
+
+/// Where each constraint's rows are in Φ (the order [`ScaledModel::system`] stacks them:
+/// joints, drivers, base position, base orientation), by name instead of index arithmetic.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ConstraintLayout {
+    joints: Vec<std::ops::Range<usize>>,
+    drivers: Vec<std::ops::Range<usize>>,
+    base_position: std::ops::Range<usize>,
+    base_rotation: std::ops::Range<usize>,
+}
+
+impl ConstraintLayout {
+    /// Rows of joint `ji` (reaction forces and couples).
+    pub fn joint(&self, ji: usize) -> std::ops::Range<usize> {
+        self.joints[ji].clone()
+    }
+    /// Rows of the driver of joint `ji` (one per driven axis: the joint torques).
+    pub fn driver(&self, ji: usize) -> std::ops::Range<usize> {
+        self.drivers[ji].clone()
+    }
+    /// Rows of the base position driver.
+    pub fn base_position(&self) -> std::ops::Range<usize> {
+        self.base_position.clone()
+    }
+    /// Rows of the base orientation driver.
+    pub fn base_rotation(&self) -> std::ops::Range<usize> {
+        self.base_rotation.clone()
+    }
+}
+
+/// The per-motion workspace: the constraint system, its layout and its tree pattern.
+#[derive(Debug)]
+pub struct Workspace {
+    pub system: System,
+    pub layout: ConstraintLayout,
+    pub pattern: Option<Arc<TreePattern>>,
 }
 
 /// Prescribed histories of the 41 driven coordinates.

@@ -6,6 +6,7 @@
 pub mod constraint;
 pub mod drivers;
 pub mod euler;
+pub mod factor;
 pub mod joints;
 pub mod solve;
 pub mod system;

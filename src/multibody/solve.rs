@@ -2,6 +2,7 @@
 //! rotations), then velocities and accelerations from Φ_q v = ν and Φ_q v̇ = γ.
 
 use super::Config;
+use super::factor::{Factor, TreePattern};
 use super::system::System;
 use crate::error::{Error, Result};
 use nalgebra::{DMatrix, DVector};
@@ -46,6 +47,44 @@ pub struct FrameSolution {
     pub condition: Option<f64>,
     /// Φ_q at the solution.
     pub jacobian: DMatrix<f64>,
+    /// Its factorisation (None only when Φ_q is singular and least squares was used).
+    pub factor: Option<Factor>,
+}
+
+impl FrameSolution {
+    /// Solve Φ_qᵀ y = g with the kept factorisation (least squares if Φ_q is singular).
+    pub fn solve_transpose(&self, g: &DVector<f64>) -> Option<DVector<f64>> {
+        self.factor
+            .as_ref()
+            .and_then(|f| f.solve_transpose(g))
+            .or_else(|| linear_solve(&self.jacobian.transpose(), g))
+    }
+}
+
+/// Numerical rank (tolerance 1e-10 σ_max) and condition number σ_max/σ_min of Φ_q (SVD).
+pub fn rank_and_condition(jac: &DMatrix<f64>) -> (usize, f64) {
+    let sv = jac.clone().singular_values();
+    let smax = sv.max();
+    let smin = sv.min();
+    let rank = sv.iter().filter(|&&x| x > 1e-10 * smax).count();
+    (rank, if smin > 0.0 { smax / smin } else { f64::INFINITY })
+}
+
+/// Fill rank and condition of every solution, on up to `threads` threads (the SVDs are
+/// independent and are most of the cost of the kinematic analysis).
+pub fn analyze_all(solutions: &mut [FrameSolution], threads: usize) {
+    let chunk = solutions.len().div_ceil(threads.max(1)).max(1);
+    std::thread::scope(|scope| {
+        for part in solutions.chunks_mut(chunk) {
+            scope.spawn(move || {
+                for s in part {
+                    let (rank, condition) = rank_and_condition(&s.jacobian);
+                    s.rank = Some(rank);
+                    s.condition = Some(condition);
+                }
+            });
+        }
+    });
 }
 
 /// Solve J x = b: LU for a regular square J, minimum-norm least squares (SVD) otherwise.
@@ -61,8 +100,22 @@ pub fn linear_solve(j: &DMatrix<f64>, b: &DVector<f64>) -> Option<DVector<f64>> 
     svd.solve(b, 1e-10 * smax.max(1e-300)).ok()
 }
 
-/// Newton–Raphson from `q0` at time `t`, then velocities and accelerations.
+/// Newton–Raphson from `q0` at time `t`, then velocities and accelerations (the system's
+/// tree pattern is found on each call: a loop over frames uses [`solve_frame_with`]).
 pub fn solve_frame(sys: &System, q0: &Config, t: f64, s: &SolveSettings) -> Result<FrameSolution> {
+    let pattern = TreePattern::of(sys).map(std::sync::Arc::new);
+    solve_frame_with(sys, pattern.as_ref(), q0, t, s)
+}
+
+/// Newton–Raphson from `q0` at time `t`, then velocities and accelerations, with one
+/// factorisation of Φ_q per iteration (block-triangular when `pattern` is given).
+pub fn solve_frame_with(
+    sys: &System,
+    pattern: Option<&std::sync::Arc<TreePattern>>,
+    q0: &Config,
+    t: f64,
+    s: &SolveSettings,
+) -> Result<FrameSolution> {
     let mut q = q0.clone();
     let mut jac = DMatrix::zeros(sys.rows(), sys.cols());
     let mut last = f64::INFINITY;
@@ -93,7 +146,10 @@ pub fn solve_frame(sys: &System, q0: &Config, t: f64, s: &SolveSettings) -> Resu
         }
         last = norm;
         sys.jacobian_into(&q, &mut jac);
-        let delta = linear_solve(&jac, &(-&phi))
+        let rhs = -&phi;
+        let delta = Factor::new(&jac, pattern)
+            .and_then(|f| f.solve(&rhs))
+            .or_else(|| linear_solve(&jac, &rhs))
             .ok_or_else(|| Error::Numerical(format!("t = {t:.3} s: constraint Jacobian cannot be solved")))?;
         q.retract(&delta);
         iterations += 1;
@@ -103,10 +159,11 @@ pub fn solve_frame(sys: &System, q0: &Config, t: f64, s: &SolveSettings) -> Resu
     }
     sys.jacobian_into(&q, &mut jac);
     let nu = sys.nu(&q, t);
-    let lu = jac.clone().lu();
+    let factor = Factor::new(&jac, pattern);
     let solve = |b: &DVector<f64>| -> Result<DVector<f64>> {
-        lu.solve(b)
-            .filter(|x| x.iter().all(|v| v.is_finite()))
+        factor
+            .as_ref()
+            .and_then(|f| f.solve(b))
             .or_else(|| linear_solve(&jac, b))
             .ok_or_else(|| Error::Numerical(format!("t = {t:.3} s: velocity equations cannot be solved")))
     };
@@ -116,11 +173,8 @@ pub fn solve_frame(sys: &System, q0: &Config, t: f64, s: &SolveSettings) -> Resu
     let velocity_residual = (&jac * &v - &nu).amax();
     let acceleration_residual = (&jac * &vdot - &gamma).amax();
     let (rank, condition) = if s.analyze {
-        let sv = jac.clone().singular_values();
-        let smax = sv.max();
-        let smin = sv.min();
-        let rank = sv.iter().filter(|&&x| x > 1e-10 * smax).count();
-        (Some(rank), Some(if smin > 0.0 { smax / smin } else { f64::INFINITY }))
+        let (r, c) = rank_and_condition(&jac);
+        (Some(r), Some(c))
     } else {
         (None, None)
     };
@@ -135,5 +189,6 @@ pub fn solve_frame(sys: &System, q0: &Config, t: f64, s: &SolveSettings) -> Resu
         rank,
         condition,
         jacobian: jac,
+        factor,
     })
 }

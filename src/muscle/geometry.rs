@@ -13,8 +13,10 @@ use crate::error::{Error, Result};
 use crate::kinematics::Motion;
 use nalgebra::DMatrix;
 
-/// The joints whose drivers the muscles replace.
-pub const RIGHT_LEG_JOINTS: [&str; 3] = ["r_hip", "r_knee", "r_ankle"];
+/// The joints whose drivers the muscles replace (hip, knee, ankle).
+pub fn right_leg_joints(t: &crate::model::ModelTables) -> [usize; 3] {
+    [t.named.r_hip, t.named.r_knee, t.named.r_ankle]
+}
 
 /// A right-leg DOF whose driver is replaced by the muscles.
 #[derive(Debug, Clone)]
@@ -61,19 +63,15 @@ impl MuscleGeometry {
 
 /// The seven right-leg DOFs of a model, in joint order hip, knee, ankle.
 pub fn leg_dofs(motion: &Motion) -> Vec<LegDof> {
-    let model = &motion.calibrated.model;
-    let t = &model.tables;
-    let sys = model.system(&motion.targets);
-    let nj = t.joints.len();
+    let t = &motion.calibrated.model.tables;
     let mut out = Vec::new();
-    for key in RIGHT_LEG_JOINTS {
-        let ji = t.joint(key).expect("model has the right leg");
+    for ji in right_leg_joints(t) {
         let j = &t.joints[ji];
-        let o = sys.offset(nj + ji);
-        for (r, (name, sign)) in j.dof_names.iter().zip(&j.dof_signs).enumerate() {
+        let rows = motion.workspace.layout.driver(ji);
+        for (row, (name, sign)) in rows.zip(j.dof_names.iter().zip(&j.dof_signs)) {
             out.push(LegDof {
-                name: format!("{key}_{name}"),
-                row: o + r,
+                name: format!("{}_{name}", j.key),
+                row,
                 sign: *sign,
                 joint: ji,
             });
@@ -96,12 +94,11 @@ pub fn frame(motion: &Motion, set: &MuscleSet, dofs: &[LegDof], n: usize) -> Res
         lmt.push(l);
         vel.push(jac.column(m).dot(&sol.v));
     }
-    let jt = sol.jacobian.transpose();
-    let partials = jt
-        .clone()
-        .lu()
-        .solve(&jac)
-        .filter(|x| x.iter().all(|v| v.is_finite()))
+    // The kinematics' factorisation of Φ_q solves Φ_qᵀ μ = J_mᵀ for all muscles.
+    let partials = sol
+        .factor
+        .as_ref()
+        .and_then(|f| f.solve_transpose_columns(&jac))
         .ok_or_else(|| {
             Error::Numerical(format!(
                 "frame {}: Φ_q is singular, moment arms undefined",
@@ -121,6 +118,33 @@ pub fn frame(motion: &Motion, set: &MuscleSet, dofs: &[LegDof], n: usize) -> Res
         partials,
         moment_arms_m: arms,
     })
+}
+
+/// Geometry over every analysed frame, reusing the per-frame geometry of `previous` when it
+/// was computed for the same motion and the same muscle paths (the paths do not depend on
+/// the cost, F0, reserves or passive settings, so the optimization alone re-runs fast).
+pub fn analyse_reusing(
+    motion: &Motion,
+    set: MuscleSet,
+    previous: Option<&MuscleGeometry>,
+    progress: &mut dyn FnMut(usize, usize) -> bool,
+) -> Result<MuscleGeometry> {
+    if let Some(p) = previous
+        && p.frames.len() == motion.frames.len()
+        && p.set.muscles.len() == set.muscles.len()
+        && p.set
+            .muscles
+            .iter()
+            .zip(&set.muscles)
+            .all(|(a, b)| a.points == b.points)
+    {
+        return Ok(MuscleGeometry {
+            set,
+            dofs: p.dofs.clone(),
+            frames: p.frames.clone(),
+        });
+    }
+    analyse(motion, set, progress)
 }
 
 /// Geometry over every analysed frame.

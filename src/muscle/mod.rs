@@ -13,6 +13,7 @@ pub mod geometry;
 pub mod hill;
 pub mod path;
 pub mod scaling;
+pub mod stage;
 
 use crate::error::{Error, Result};
 use crate::math::Vec3;
@@ -20,7 +21,7 @@ use crate::model::ModelTables;
 use serde::Deserialize;
 use std::path::Path;
 
-pub use geometry::{MuscleGeometry, RIGHT_LEG_JOINTS};
+pub use geometry::MuscleGeometry;
 pub use hill::MuscleSettings;
 pub use scaling::{Muscle, MuscleSet};
 

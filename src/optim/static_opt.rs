@@ -188,12 +188,51 @@ impl SoStatus {
     }
 }
 
+/// What clarabel said about a frame: its status, whether the frame needed the retry with
+/// looser settings, and whether the muscle sharing was re-solved ("polished") once large
+/// reserves were fixed. Written as before: e.g. "Solved", "AlmostSolved (retry) + polished".
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SolverReport {
+    pub status: SolverStatus,
+    pub retried: bool,
+    pub polished: bool,
+}
+
+impl SolverReport {
+    /// Solved only to clarabel's reduced accuracy.
+    pub fn is_almost(&self) -> bool {
+        matches!(
+            self.status,
+            SolverStatus::AlmostSolved | SolverStatus::AlmostPrimalInfeasible | SolverStatus::AlmostDualInfeasible
+        )
+    }
+}
+
+impl std::fmt::Display for SolverReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:?}", self.status)?;
+        if self.retried {
+            f.write_str(" (retry)")?;
+        }
+        if self.polished {
+            f.write_str(" + polished")?;
+        }
+        Ok(())
+    }
+}
+
+impl Serialize for SolverReport {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
 /// Result of one frame.
 #[derive(Debug, Clone)]
 pub struct SoFrame {
     pub status: SoStatus,
     /// clarabel's status.
-    pub solver_status: String,
+    pub solver_status: SolverReport,
     pub iterations: u32,
     /// Cost value at the solution (N² or MPa³), NaN without a solution.
     pub objective: f64,
@@ -639,10 +678,10 @@ impl<'a> StaticOptimizer<'a> {
         );
         let mut out = SoFrame {
             status: SoStatus::SolverFailure,
-            solver_status: if ans.retried {
-                format!("{:?} (retry)", ans.status)
-            } else {
-                format!("{:?}", ans.status)
+            solver_status: SolverReport {
+                status: ans.status,
+                retried: ans.retried,
+                polished: false,
             },
             iterations: ans.iterations,
             objective: f64::NAN,
@@ -680,7 +719,7 @@ impl<'a> StaticOptimizer<'a> {
                 if matches!(pa.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
                     a = pa.x[..nm].iter().map(|v| v.clamp(0.0, 1.0)).collect();
                     out.iterations += pa.iterations;
-                    out.solver_status.push_str(" + polished");
+                    out.solver_status.polished = true;
                 }
             }
             out.reserve_nm = geo.dofs.iter().zip(&r).map(|(d, r)| -d.sign * r).collect();
@@ -794,4 +833,72 @@ pub fn solve(
         muscle_settings: *ms,
         frames,
     })
+}
+
+/// One cost's result with its run time.
+#[derive(Debug, Clone)]
+pub struct CostRun {
+    pub result: SoResult,
+    pub elapsed_ms: f64,
+}
+
+/// The optimization stage: every cost `s.cost` asks for, frame by frame (nothing, and a
+/// warning, without inverse dynamics).
+pub fn stage(
+    ctx: &crate::context::Context,
+    geo: &MuscleGeometry,
+    motion: &crate::kinematics::Motion,
+    dynamics: Option<&crate::dynamics::inverse::Dynamics>,
+    s: &SoSettings,
+    ms: &MuscleSettings,
+) -> Result<(Vec<CostRun>, Vec<crate::warning::Warning>)> {
+    use crate::context::Stage;
+    use crate::warning::{Code, Warning};
+    let mut warnings = Vec::new();
+    let Some(dynamics) = dynamics else {
+        if s.cost != CostChoice::None {
+            warnings.push(Warning::new(
+                Stage::Optimization,
+                Code::OptimizationSkipped,
+                "static optimization skipped: no inverse dynamics (no force data)",
+            ));
+        }
+        return Ok((Vec::new(), warnings));
+    };
+    let mut runs = Vec::new();
+    for cost in s.cost.costs() {
+        let t0 = std::time::Instant::now();
+        let message = format!("{} frame by frame", cost.key().to_uppercase());
+        let mut prog = |done: usize, total: usize| ctx.tick(Stage::Optimization, done, total, 10, &message);
+        let so = solve(geo, motion, dynamics, cost, s, ms, &mut prog)?;
+        let elapsed_ms = t0.elapsed().as_secs_f64() * 1e3;
+        let (inf, fail) = (so.count(SoStatus::Infeasible), so.count(SoStatus::SolverFailure));
+        let res = so.count(SoStatus::SolvedWithReserves);
+        if inf + fail > 0 {
+            warnings.push(Warning::new(
+                Stage::Optimization,
+                Code::OptimizationFailedFrames,
+                format!(
+                    "static optimization ({}): {inf} infeasible and {fail} failed frame(s) of {}; see so_status_{}.csv",
+                    cost.key(),
+                    so.frames.len(),
+                    cost.key()
+                ),
+            ));
+        }
+        if res > 0 {
+            warnings.push(Warning::new(
+                Stage::Optimization,
+                Code::ReservesNeeded,
+                format!(
+                    "static optimization ({}): {res} frame(s) needed reserve torques above {} N·m",
+                    cost.key(),
+                    s.reserve_threshold_nm
+                ),
+            ));
+        }
+        ctx.report(Stage::Optimization, so.frames.len(), so.frames.len(), "done");
+        runs.push(CostRun { result: so, elapsed_ms });
+    }
+    Ok((runs, warnings))
 }

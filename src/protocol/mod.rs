@@ -4,11 +4,14 @@
 //! [`measure`] applies a protocol to filtered marker data.
 
 pub mod cluster;
+pub mod measurement;
 pub mod recipes;
 
+use crate::context::Stage;
 use crate::error::{Error, Result};
 use crate::math::{Mat3, Vec3, nan3};
 use crate::model::ModelTables;
+use crate::warning::{Code, Warning};
 use serde::Deserialize;
 use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::{Path, PathBuf};
@@ -339,7 +342,7 @@ pub struct Measured {
     pub missing_markers: Vec<String>,
     /// Segments locked to their parent (by the protocol, or because their markers are missing).
     pub locked: Vec<String>,
-    pub warnings: Vec<String>,
+    pub warnings: Vec<Warning>,
 }
 
 /// Look-up of marker tracks by the names of a recording.
@@ -357,7 +360,7 @@ pub type Calibration = cluster::StaticCalibration;
 
 /// Calibrate the cluster landmarks on a static trial measured in static mode
 /// (`measure(.., None)`): mean cluster-marker positions and mean landmark position.
-pub fn calibrate_clusters(p: &Protocol, static_measured: &Measured) -> (Calibration, Vec<String>) {
+pub fn calibrate_clusters(p: &Protocol, static_measured: &Measured) -> (Calibration, Vec<Warning>) {
     let mut cal = Calibration::new();
     let mut warnings = Vec::new();
     let mean = |v: &Vec<Vec3>| -> Vec3 {
@@ -374,9 +377,13 @@ pub fn calibrate_clusters(p: &Protocol, static_measured: &Measured) -> (Calibrat
         };
         let landmark = mean(track);
         if !crate::math::is_finite3(&landmark) {
-            warnings.push(format!(
-                "{name}: '{}' is not in the static trial; landmark not calibrated",
-                l.static_def.as_deref().unwrap_or("?")
+            warnings.push(Warning::new(
+                Stage::Protocol,
+                Code::ClusterLandmark,
+                format!(
+                    "{name}: '{}' is not in the static trial; landmark not calibrated",
+                    l.static_def.as_deref().unwrap_or("?")
+                ),
             ));
             continue;
         }
@@ -386,8 +393,12 @@ pub fn calibrate_clusters(p: &Protocol, static_measured: &Measured) -> (Calibrat
             .collect();
         let present = reference.iter().filter(|r| crate::math::is_finite3(r)).count();
         if present < 3 {
-            warnings.push(format!(
-                "{name}: only {present} of its cluster markers are in the static trial; landmark not calibrated"
+            warnings.push(Warning::new(
+                Stage::Protocol,
+                Code::ClusterLandmark,
+                format!(
+                    "{name}: only {present} of its cluster markers are in the static trial; landmark not calibrated"
+                ),
             ));
             continue;
         }
@@ -476,7 +487,11 @@ pub fn measure(
                     seg_frames[si] = Some(f);
                 } else {
                     locked.push(seg.clone());
-                    warnings.push(format!("segment {seg}: its markers are missing; locked to its parent"));
+                    warnings.push(Warning::new(
+                        Stage::Protocol,
+                        Code::SegmentLocked,
+                        format!("segment {seg}: its markers are missing; locked to its parent"),
+                    ));
                 }
             }
         }

@@ -191,7 +191,7 @@ pub fn eval_landmark(
     tables: &ModelTables,
     n: usize,
     calibration: Option<&Calibration>,
-    warnings: &mut Vec<String>,
+    warnings: &mut Vec<crate::warning::Warning>,
 ) -> Result<Vec<Vec3>> {
     let mut out = vec![nan3(); n];
     if let Some(m) = &l.midpoint {
@@ -263,11 +263,17 @@ pub fn eval_landmark(
                         }
                     }
                     if dropped > 0 {
-                        warnings.push(format!("{name}: cluster too incomplete in {dropped} frame(s)"));
+                        warnings.push(crate::warning::Warning::new(
+                            crate::context::Stage::Protocol,
+                            crate::warning::Code::ClusterLandmark,
+                            format!("{name}: cluster too incomplete in {dropped} frame(s)"),
+                        ));
                     }
                 }
-                None => warnings.push(format!(
-                    "{name}: not calibrated (no static trial, or the static trial lacks it)"
+                None => warnings.push(crate::warning::Warning::new(
+                    crate::context::Stage::Protocol,
+                    crate::warning::Code::ClusterLandmark,
+                    format!("{name}: not calibrated (no static trial, or the static trial lacks it)"),
                 )),
             },
         }

@@ -24,10 +24,53 @@ pub struct Contact {
     /// Mean horizontal COP distance to the assigned foot's markers (m).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cop_to_foot_m: Option<f64>,
-    /// How the foot was decided: "cop" or "file".
-    pub assigned_by: String,
-    /// Problems: "both_feet_on_plate", "foot_partly_off_plate", "file_assignment_disagrees".
-    pub flags: Vec<String>,
+    /// How the foot was decided.
+    pub assigned_by: AssignedBy,
+    /// Problems found with the contact.
+    pub flags: Vec<ContactFlag>,
+}
+
+/// Flags compare with their keys, so scripts and tests can match `"both_feet_on_plate"`.
+impl PartialEq<str> for ContactFlag {
+    fn eq(&self, other: &str) -> bool {
+        self.key() == other
+    }
+}
+
+/// How a contact's foot was decided (serialised "cop", "file", "none").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AssignedBy {
+    /// The centre of pressure lies under that foot's markers.
+    Cop,
+    /// The file names the foot (e.g. an OpenSim GRF column prefix).
+    File,
+    /// Not assigned.
+    None,
+}
+
+/// A problem with a plate contact (serialised in snake_case, as before).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ContactFlag {
+    BothFeetOnPlate,
+    FootPartlyOffPlate,
+    FileAssignmentDisagrees,
+}
+
+impl ContactFlag {
+    /// The stable key (as serialised).
+    pub fn key(self) -> &'static str {
+        match self {
+            ContactFlag::BothFeetOnPlate => "both_feet_on_plate",
+            ContactFlag::FootPartlyOffPlate => "foot_partly_off_plate",
+            ContactFlag::FileAssignmentDisagrees => "file_assignment_disagrees",
+        }
+    }
+    /// The key as words, for messages.
+    pub fn text(self) -> String {
+        self.key().replace('_', " ")
+    }
 }
 
 fn norm(s: &str) -> String {
@@ -162,9 +205,9 @@ pub fn detect_contacts(
                 ends_loaded: b == n,
                 cop_to_foot_m: None,
                 assigned_by: if plate.foot.is_some() {
-                    "file".into()
+                    AssignedBy::File
                 } else {
-                    "none".into()
+                    AssignedBy::None
                 },
                 flags: vec![],
             };
@@ -225,11 +268,11 @@ fn assign_foot(
         if let Some(file) = plate.foot
             && file != side
         {
-            c.flags.push("file_assignment_disagrees".into());
+            c.flags.push(ContactFlag::FileAssignmentDisagrees);
         }
         c.foot = Some(side);
         c.cop_to_foot_m = Some(d);
-        c.assigned_by = "cop".into();
+        c.assigned_by = AssignedBy::Cop;
     }
     // Geometry flags need the plate outline.
     let (Some(corners), Some(side)) = (plate.corners, c.foot) else {
@@ -269,10 +312,10 @@ fn assign_foot(
         }
     }
     if checked > 0 && off * 4 > checked {
-        c.flags.push("foot_partly_off_plate".into());
+        c.flags.push(ContactFlag::FootPartlyOffPlate);
     }
     if checked > 0 && other_on * 4 > checked {
-        c.flags.push("both_feet_on_plate".into());
+        c.flags.push(ContactFlag::BothFeetOnPlate);
     }
 }
 
@@ -369,6 +412,10 @@ pub struct Cycle {
 }
 
 impl Cycle {
+    /// Only a stance (heel strike to toe off) is analysed, not a stride.
+    pub fn is_stance(&self) -> bool {
+        self.kind == CycleKind::Stance
+    }
     /// % of the cycle at time `t`.
     pub fn pct(&self, t: f64) -> f64 {
         100.0 * (t - self.start_s) / (self.end_s - self.start_s)
@@ -383,7 +430,7 @@ pub fn choose_cycle(
     requested: &crate::trial::CycleRequest,
     duration_s: f64,
     marker_coverage: &dyn Fn(f64, f64) -> f64,
-    warnings: &mut Vec<String>,
+    warnings: &mut Vec<crate::warning::Warning>,
 ) -> Option<Cycle> {
     let toe_off = |foot: Side, a: f64, b: f64| {
         events
@@ -411,9 +458,9 @@ pub fn choose_cycle(
                 source: "manifest [cycle]".into(),
             }));
         }
-        warnings.push(format!(
+        warnings.push(cycle_warning(format!(
             "manifest cycle {start_s}–{end_s} s lies outside the trial; choosing one from the events"
-        ));
+        )));
     }
     let plate_overlap = |a: f64, b: f64| -> f64 {
         contacts
@@ -457,7 +504,9 @@ pub fn choose_cycle(
         }
         if let Some((_, c)) = best {
             if foot == Side::Left {
-                warnings.push("no complete right stride: a left stride is analysed".into());
+                warnings.push(cycle_warning(
+                    "no complete right stride: a left stride is analysed".into(),
+                ));
             }
             return Some(finish(c));
         }
@@ -467,10 +516,10 @@ pub fn choose_cycle(
             .iter()
             .find(|c| c.foot == Some(foot) && !c.starts_loaded && !c.ends_loaded)
         {
-            warnings.push(format!(
+            warnings.push(cycle_warning(format!(
                 "no complete stride recorded: the {} stance on a plate is analysed",
                 foot.name()
-            ));
+            )));
             return Some(finish(Cycle {
                 start_s: c.start_s,
                 end_s: c.end_s,
@@ -491,4 +540,12 @@ fn source_name(s: &EventSource) -> &'static str {
         EventSource::File => "file event",
         EventSource::Kinematic => "kinematic",
     }
+}
+
+fn cycle_warning(message: String) -> crate::warning::Warning {
+    crate::warning::Warning::new(
+        crate::context::Stage::Signal,
+        crate::warning::Code::CycleSubstituted,
+        message,
+    )
 }

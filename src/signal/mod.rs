@@ -7,9 +7,12 @@ pub mod gaps;
 pub mod resample;
 pub mod spline;
 
+use crate::context::Context;
+use crate::context::Stage;
 use crate::error::{Error, Result};
 use crate::math::{Vec3, is_finite3, nan3};
-use crate::trial::{Event, MarkerData, MarkerTrack, Side, Trial};
+use crate::trial::{CycleRequest, Event, MarkerData, MarkerTrack, Side, Trial};
+use crate::warning::{Code, Warning};
 use butterworth::{CutoffConvention, LowPass};
 use events::{Contact, Cycle};
 use gaps::GapReport;
@@ -20,10 +23,10 @@ use serde::{Deserialize, Serialize};
 #[serde(default)]
 pub struct SignalSettings {
     /// Marker low-pass cut-off (Hz); None = no filtering. Default 4.
-    #[serde(with = "cutoff_serde")]
+    #[serde(with = "crate::cutoff")]
     pub marker_cutoff_hz: Option<f64>,
     /// Force low-pass cut-off (Hz); None = no filtering. Default 10.
-    #[serde(with = "cutoff_serde")]
+    #[serde(with = "crate::cutoff")]
     pub force_cutoff_hz: Option<f64>,
     /// Cut-off convention of the two-pass filter. Default MATLAB (as the thesis).
     pub cutoff_convention: CutoffConvention,
@@ -45,47 +48,6 @@ impl Default for SignalSettings {
             max_gap_s: 0.1,
             contact_threshold_n: 20.0,
         }
-    }
-}
-
-/// (De)serialise an optional cut-off as a number or "none".
-pub mod cutoff_serde {
-    use serde::{Deserialize, Deserializer, Serializer};
-
-    /// Write a number, or "none".
-    pub fn serialize<S: Serializer>(v: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
-        match v {
-            Some(x) => s.serialize_f64(*x),
-            None => s.serialize_str("none"),
-        }
-    }
-
-    #[derive(Deserialize)]
-    #[serde(untagged)]
-    enum Raw {
-        Num(f64),
-        Text(String),
-    }
-
-    /// Read a number, or "none" / "off".
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
-        match Raw::deserialize(d)? {
-            Raw::Num(x) => Ok(Some(x)),
-            Raw::Text(t) if t.eq_ignore_ascii_case("none") || t.eq_ignore_ascii_case("off") => Ok(None),
-            Raw::Text(t) => Err(serde::de::Error::custom(format!(
-                "expected a cut-off in Hz or \"none\", found '{t}'"
-            ))),
-        }
-    }
-
-    /// Parse a command-line value: a number or "none".
-    pub fn parse(s: &str) -> Result<Option<f64>, String> {
-        if s.eq_ignore_ascii_case("none") || s.eq_ignore_ascii_case("off") {
-            return Ok(None);
-        }
-        s.parse::<f64>()
-            .map(Some)
-            .map_err(|_| format!("'{s}' is not a cut-off in Hz or \"none\""))
     }
 }
 
@@ -175,7 +137,7 @@ pub struct Prepared {
     /// Ground reaction per foot at the marker rate: [right, left].
     pub feet: [FootLoad; 2],
     pub cycle: Option<Cycle>,
-    pub warnings: Vec<String>,
+    pub warnings: Vec<Warning>,
 }
 
 impl Prepared {
@@ -187,6 +149,16 @@ impl Prepared {
     pub fn foot(&self, side: Side) -> &FootLoad {
         &self.feet[if side == Side::Right { 0 } else { 1 }]
     }
+    /// Frames of the analysed cycle and its (start, end) in s.
+    pub fn cycle_frames(&self) -> Result<(Vec<usize>, (f64, f64))> {
+        let c = self
+            .cycle
+            .as_ref()
+            .ok_or_else(|| Error::Trial("no cycle to analyse (see `gaitlab check`)".into()))?;
+        let a = (c.start_s * self.rate_hz).round() as usize;
+        let b = ((c.end_s * self.rate_hz).round() as usize).min(self.frames.saturating_sub(1));
+        Ok(((a..=b).collect(), (c.start_s, c.end_s)))
+    }
     /// Frame index nearest to time `t`.
     pub fn frame_at(&self, t: f64) -> usize {
         ((t * self.rate_hz).round().max(0.0) as usize).min(self.frames.saturating_sub(1))
@@ -197,7 +169,7 @@ impl Prepared {
 pub fn prepare_markers(
     data: &MarkerData,
     s: &SignalSettings,
-    warnings: &mut Vec<String>,
+    warnings: &mut Vec<Warning>,
 ) -> Result<Vec<PreparedMarker>> {
     let lp = match s.marker_cutoff_hz {
         Some(cutoff_hz) => {
@@ -225,7 +197,7 @@ fn prepare_track(
     lp: &Option<LowPass>,
     rate: f64,
     max_gap: usize,
-    warnings: &mut Vec<String>,
+    warnings: &mut Vec<Warning>,
 ) -> Result<PreparedMarker> {
     let mut filled = m.positions.clone();
     let gaps = gaps::fill_short_gaps(&mut filled, max_gap, rate);
@@ -246,11 +218,15 @@ fn prepare_track(
             continue;
         };
         if k - a < butterworth::MIN_SAMPLES {
-            warnings.push(format!(
-                "{}: {} frames from frame {} are too few to filter; left out",
-                m.name,
-                k - a,
-                a + 1
+            warnings.push(Warning::new(
+                Stage::Signal,
+                Code::MarkerRunTooShort,
+                format!(
+                    "{}: {} frames from frame {} are too few to filter; left out",
+                    m.name,
+                    k - a,
+                    a + 1
+                ),
             ));
             continue;
         }
@@ -270,8 +246,32 @@ fn prepare_track(
     })
 }
 
-/// The signal stage: markers, forces, contacts, events, cycle.
+/// The signal stage: markers, forces, contacts, events, and the cycle `cycle` asks for
+/// (or the best one found).
+pub fn stage(
+    ctx: &Context,
+    trial: &Trial,
+    s: &SignalSettings,
+    cycle: &CycleRequest,
+    foot_markers: Option<[Vec<usize>; 2]>,
+) -> Result<Prepared> {
+    ctx.report(Stage::Signal, 0, 1, "filtering markers and forces");
+    let p = prepare_with_cycle(trial, s, cycle, foot_markers)?;
+    ctx.report(Stage::Signal, 1, 1, "filtered");
+    Ok(p)
+}
+
+/// The signal stage with the cycle the trial's manifest asks for (see [`stage`]).
 pub fn prepare(trial: &Trial, s: &SignalSettings, foot_markers: Option<[Vec<usize>; 2]>) -> Result<Prepared> {
+    prepare_with_cycle(trial, s, &trial.cycle, foot_markers)
+}
+
+fn prepare_with_cycle(
+    trial: &Trial,
+    s: &SignalSettings,
+    cycle_request: &CycleRequest,
+    foot_markers: Option<[Vec<usize>; 2]>,
+) -> Result<Prepared> {
     s.validate()?;
     let mut warnings = Vec::new();
     let markers = prepare_markers(&trial.markers, s, &mut warnings)?;
@@ -336,9 +336,17 @@ pub fn prepare(trial: &Trial, s: &SignalSettings, foot_markers: Option<[Vec<usiz
         .collect();
     let feet_idx = foot_markers.unwrap_or_else(|| events::foot_markers_by_name(&tracks));
     if trial.plates.is_empty() {
-        warnings.push("no force data: kinetics cannot be computed".into());
+        warnings.push(Warning::new(
+            Stage::Signal,
+            Code::NoForceData,
+            "no force data: kinetics cannot be computed",
+        ));
     } else if feet_idx[0].is_empty() && feet_idx[1].is_empty() {
-        warnings.push("no foot markers recognised: plates cannot be assigned to feet by COP".into());
+        warnings.push(Warning::new(
+            Stage::Signal,
+            Code::NoFootMarkers,
+            "no foot markers recognised: plates cannot be assigned to feet by COP",
+        ));
     }
     let contacts = events::detect_contacts(
         &trial.plates,
@@ -351,17 +359,17 @@ pub fn prepare(trial: &Trial, s: &SignalSettings, foot_markers: Option<[Vec<usiz
     for c in &contacts {
         let p = &trial.plates[c.plate].name;
         if c.foot.is_none() {
-            warnings.push(format!(
-                "{p}: contact {:.3}–{:.3} s not assigned to a foot",
-                c.start_s, c.end_s
+            warnings.push(Warning::new(
+                Stage::Signal,
+                Code::ContactUnassigned,
+                format!("{p}: contact {:.3}–{:.3} s not assigned to a foot", c.start_s, c.end_s),
             ));
         }
         for f in &c.flags {
-            warnings.push(format!(
-                "{p}: contact {:.3}–{:.3} s: {}",
-                c.start_s,
-                c.end_s,
-                f.replace('_', " ")
+            warnings.push(Warning::new(
+                Stage::Signal,
+                Code::ContactFlagged,
+                format!("{p}: contact {:.3}–{:.3} s: {}", c.start_s, c.end_s, f.text()),
             ));
         }
     }
@@ -422,13 +430,17 @@ pub fn prepare(trial: &Trial, s: &SignalSettings, foot_markers: Option<[Vec<usiz
     let cycle = events::choose_cycle(
         &events,
         &contacts,
-        &trial.cycle,
+        cycle_request,
         trial.markers.duration_s(),
         &coverage,
         &mut warnings,
     );
     if cycle.is_none() {
-        warnings.push("no cycle found: no two heel strikes of one foot and no complete stance on a plate; give [cycle] start_s/end_s in the manifest".into());
+        warnings.push(Warning::new(
+            Stage::Signal,
+            Code::NoCycle,
+            "no cycle found: no two heel strikes of one foot and no complete stance on a plate; give [cycle] start_s/end_s in the manifest",
+        ));
     }
     Ok(Prepared {
         settings: *s,

@@ -37,7 +37,7 @@ pub struct ManifestSettings {
 }
 
 fn some_cutoff<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Option<f64>>, D::Error> {
-    crate::signal::cutoff_serde::deserialize(d).map(Some)
+    crate::cutoff::deserialize(d).map(Some)
 }
 
 /// `[subject]`.
@@ -83,6 +83,15 @@ pub enum TrialSource {
 }
 
 impl TrialSource {
+    /// Resolve a trial argument: "demo" (the embedded demo trial, unless a file of that
+    /// name exists), a manifest, a folder holding trial.toml, or a .c3d.
+    pub fn from_arg(arg: &str) -> Result<TrialSource> {
+        let p = Path::new(arg);
+        if arg == "demo" && !p.exists() {
+            return TrialSource::resolve(&crate::data::demo_dir()?);
+        }
+        TrialSource::resolve(p)
+    }
     /// Resolve a path given on the command line: a manifest, a folder with trial.toml, or a .c3d.
     pub fn resolve(path: &Path) -> Result<TrialSource> {
         if path.is_dir() {

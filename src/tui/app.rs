@@ -289,7 +289,7 @@ pub fn trial_settings(t: &Trial) -> Settings {
 }
 
 fn load(arg: &str) -> Result<Trial> {
-    let src = crate::cli::resolve_trial(arg)?;
+    let src = crate::trial::TrialSource::from_arg(arg)?;
     crate::trial::load_trial(&src, &Default::default())
 }
 

@@ -1,0 +1,96 @@
+//! What every stage receives besides its inputs and settings: where to report progress and
+//! whether the user has cancelled. One value, passed down the chain (no closures, no globals).
+
+use serde::Serialize;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::Sender;
+
+/// Pipeline stages, in order (also the `stage` of a warning).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stage {
+    Signal,
+    Protocol,
+    Kinematics,
+    Dynamics,
+    Muscles,
+    Optimization,
+}
+
+impl Stage {
+    /// Human name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::Signal => "filtering",
+            Stage::Protocol => "marker protocol",
+            Stage::Kinematics => "kinematics",
+            Stage::Dynamics => "inverse dynamics",
+            Stage::Muscles => "muscle geometry",
+            Stage::Optimization => "static optimization",
+        }
+    }
+}
+
+/// A progress report.
+#[derive(Debug, Clone)]
+pub struct Progress {
+    pub stage: Stage,
+    pub done: usize,
+    pub total: usize,
+    pub message: String,
+}
+
+/// Progress channel and cancel flag of one run.
+#[derive(Debug, Clone, Copy)]
+pub struct Context<'a> {
+    progress: Option<&'a Sender<Progress>>,
+    cancel: &'a AtomicBool,
+    /// Worker threads a stage may use for independent per-frame work (≥ 1).
+    pub threads: usize,
+}
+
+static NEVER: AtomicBool = AtomicBool::new(false);
+
+impl<'a> Context<'a> {
+    /// A context reporting to `progress` (if any) and watching `cancel`; as many worker
+    /// threads as the machine has cores.
+    pub fn new(progress: Option<&'a Sender<Progress>>, cancel: &'a AtomicBool) -> Context<'a> {
+        Context {
+            progress,
+            cancel,
+            threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+        }
+    }
+    /// No progress, never cancelled (tests, benchmarks, batch code that does not report).
+    pub fn silent() -> Context<'static> {
+        Context::new(None, &NEVER)
+    }
+    /// The same context limited to `threads` worker threads.
+    pub fn with_threads(mut self, threads: usize) -> Context<'a> {
+        self.threads = threads.max(1);
+        self
+    }
+    /// Whether the user asked to stop.
+    pub fn cancelled(&self) -> bool {
+        self.cancel.load(Ordering::Relaxed)
+    }
+    /// Report progress (dropped when nobody listens).
+    pub fn report(&self, stage: Stage, done: usize, total: usize, message: impl Into<String>) {
+        if let Some(tx) = self.progress {
+            let _ = tx.send(Progress {
+                stage,
+                done,
+                total,
+                message: message.into(),
+            });
+        }
+    }
+    /// Per-frame hook of a loop: report every `every` frames, and answer false once
+    /// cancelled.
+    pub fn tick(&self, stage: Stage, done: usize, total: usize, every: usize, message: &str) -> bool {
+        if done.is_multiple_of(every.max(1)) {
+            self.report(stage, done, total, message);
+        }
+        !self.cancelled()
+    }
+}

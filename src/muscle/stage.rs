@@ -1,0 +1,47 @@
+//! The muscle stage: Table 5.1 scaled to the subject, then the per-frame geometry over the
+//! motion (computed once per motion and muscle paths, see [`super::geometry::analyse_reusing`]).
+
+use super::geometry::{MuscleGeometry, analyse_reusing};
+use super::hill::MuscleSettings;
+use super::{MuscleTables, scaling};
+use crate::context::{Context, Stage};
+use crate::error::Result;
+use crate::kinematics::Motion;
+use crate::warning::{Code, Warning};
+
+/// Scale the muscles and compute (or reuse) their geometry over `motion`.
+pub fn stage(
+    ctx: &Context,
+    motion: &Motion,
+    s: &MuscleSettings,
+    previous: Option<&MuscleGeometry>,
+) -> Result<(MuscleGeometry, Vec<Warning>)> {
+    ctx.report(Stage::Muscles, 0, motion.frames.len(), "scaling muscles");
+    let model = &motion.calibrated.model;
+    let tables = MuscleTables::load(&model.tables)?;
+    let set = scaling::scale(&tables, model, s.standing_fibre_range)?;
+    let mut warnings = Vec::new();
+    let adjusted: Vec<&str> = set
+        .muscles
+        .iter()
+        .filter(|m| m.tendon_adjusted)
+        .map(|m| m.key.as_str())
+        .collect();
+    if !adjusted.is_empty() {
+        warnings.push(Warning::new(
+            Stage::Muscles,
+            Code::TendonAdjusted,
+            format!(
+                "muscles: {} tendon length(s) adjusted so the standing fibre length lies in {:.2}–{:.2} L0 ({}); see report.json muscles.scaling",
+                adjusted.len(),
+                s.standing_fibre_range.0,
+                s.standing_fibre_range.1,
+                adjusted.join(", ")
+            ),
+        ));
+    }
+    let mut prog =
+        |done: usize, total: usize| ctx.tick(Stage::Muscles, done, total, 20, "muscle paths and moment arms");
+    let geo = analyse_reusing(motion, set, previous, &mut prog)?;
+    Ok((geo, warnings))
+}

@@ -1,0 +1,186 @@
+//! The protocol stage: the marker protocol applied to a trial — clusters calibrated and
+//! segment lengths measured on the static trial when there is one, then the dynamic trial
+//! measured (joint centres, segment frames, landmarks).
+
+use super::{Calibration, Measured, Protocol, Tracks, calibrate_clusters, measure};
+use crate::context::{Context, Stage};
+use crate::error::Result;
+use crate::model::ModelTables;
+use crate::signal::{self, Prepared, SignalSettings};
+use crate::trial::Trial;
+use crate::warning::{Code, Warning};
+
+/// The protocol applied to a trial: the dynamic measurement, the static one (if any),
+/// the cluster calibration and the segment lengths used for scaling.
+#[derive(Debug, Clone)]
+pub struct MeasureOutput {
+    pub measured: Measured,
+    pub static_measured: Option<Measured>,
+    pub calibration: Calibration,
+    /// Per segment: (measured length, reference length).
+    pub lengths: Vec<Option<(f64, f64)>>,
+    pub length_source: String,
+    pub warnings: Vec<Warning>,
+}
+
+/// Marker tracks by name for protocol evaluation.
+pub fn tracks(prepared: &Prepared) -> Tracks<'_> {
+    prepared
+        .markers
+        .iter()
+        .map(|m| (m.name.as_str(), m.filtered.as_slice()))
+        .collect()
+}
+
+/// Indices of the protocol's foot markers in the trial: [right, left].
+pub fn foot_markers(trial: &Trial, protocol: Option<&Protocol>) -> Option<[Vec<usize>; 2]> {
+    let p = protocol?;
+    let f = p.file.feet.as_ref()?;
+    let idx = |names: &Vec<String>| -> Vec<usize> {
+        names
+            .iter()
+            .filter_map(|n| {
+                std::iter::once(n.clone())
+                    .chain(p.file.aliases.get(n).cloned().unwrap_or_default())
+                    .find_map(|c| trial.markers.index(&c))
+            })
+            .collect()
+    };
+    Some([idx(&f.right), idx(&f.left)])
+}
+
+/// Segment lengths (mean over `frames`) from a measurement, per segment with a `length` entry.
+pub fn measured_lengths(
+    m: &Measured,
+    protocol: &Protocol,
+    tables: &ModelTables,
+    frames: &[usize],
+) -> Vec<Option<(f64, f64)>> {
+    tables
+        .segments
+        .iter()
+        .map(|s| {
+            let spec = protocol.file.segments.get(&s.key)?;
+            let [a, b] = spec.length.as_ref()?;
+            let (pa, pb) = (m.point(a)?, m.point(b)?);
+            let d: Vec<f64> = frames
+                .iter()
+                .map(|&k| (pa[k] - pb[k]).norm())
+                .filter(|d| d.is_finite())
+                .collect();
+            if d.is_empty() {
+                return None;
+            }
+            let mean = d.iter().sum::<f64>() / d.len() as f64;
+            Some((mean, spec.reference_length_m.unwrap_or(s.length_m)))
+        })
+        .collect()
+}
+
+/// Apply the protocol: calibrate clusters and measure segment lengths on the static trial
+/// when there is one, then measure the dynamic trial (lengths over `frames` without one).
+pub fn stage(
+    ctx: &Context,
+    trial: &Trial,
+    prepared: &Prepared,
+    proto: &Protocol,
+    tables: &ModelTables,
+    signal: &SignalSettings,
+    frames: &[usize],
+) -> Result<MeasureOutput> {
+    ctx.report(Stage::Protocol, 0, 1, "applying the marker protocol");
+    let warn = |code: Code, message: String| Warning::new(Stage::Protocol, code, message);
+    let mut warnings = Vec::new();
+    let mut static_measured = None;
+    let mut calibration = Calibration::new();
+    if let Some(st) = &trial.static_markers {
+        let mut w = Vec::new();
+        let sp = signal::prepare_markers(st, signal, &mut w)?;
+        warnings.extend(w.into_iter().map(|x| Warning {
+            message: format!("static: {}", x.message),
+            ..x
+        }));
+        let tr: Tracks = sp.iter().map(|m| (m.name.as_str(), m.filtered.as_slice())).collect();
+        let sm = measure(proto, tables, &tr, st.frames, None)?;
+        if !sm.missing_markers.is_empty() {
+            warnings.push(warn(
+                Code::MissingMarkers,
+                format!(
+                    "static trial lacks markers the protocol needs: {}",
+                    sm.missing_markers.join(", ")
+                ),
+            ));
+        }
+        let (cal, w2) = calibrate_clusters(proto, &sm);
+        warnings.extend(w2);
+        calibration = cal;
+        static_measured = Some(sm);
+    } else if proto.uses_clusters() {
+        warnings.push(warn(
+            Code::StaticTrialMissing,
+            format!(
+                "protocol {} rebuilds landmarks from clusters calibrated on a static trial, but the manifest names none ([markers] static)",
+                proto.file.name
+            ),
+        ));
+    }
+    let tr = tracks(prepared);
+    let measured = measure(proto, tables, &tr, prepared.frames, Some(&calibration))?;
+    warnings.extend(measured.warnings.iter().cloned());
+    if !measured.missing_markers.is_empty() {
+        warnings.push(warn(
+            Code::MissingMarkers,
+            format!(
+                "markers the protocol needs but the trial lacks: {}",
+                measured.missing_markers.join(", ")
+            ),
+        ));
+    }
+    // CAST check: a landmark rebuilt from its cluster against the same marker when the
+    // walking trial has it too (a cluster or marker moved between the trials?).
+    for (name, l) in &proto.file.landmarks {
+        let (Some(_), Some(sdef)) = (&l.cluster, &l.static_def) else {
+            continue;
+        };
+        let (Some(rebuilt), Some(direct)) = (measured.point(name), tr.get(sdef.as_str())) else {
+            continue;
+        };
+        let d: Vec<f64> = rebuilt
+            .iter()
+            .zip(direct.iter())
+            .map(|(a, b)| (a - b).norm())
+            .filter(|x| x.is_finite())
+            .collect();
+        if !d.is_empty() {
+            let mean = d.iter().sum::<f64>() / d.len() as f64;
+            if mean > 0.01 {
+                warnings.push(warn(
+                    Code::ClusterMoved,
+                    format!(
+                        "{name}: rebuilt from its cluster it lies {:.0} mm from {sdef} measured in the walking trial (cluster or marker moved between the trials?)",
+                        mean * 1e3
+                    ),
+                ));
+            }
+        }
+    }
+    let (lengths, length_source) = match &static_measured {
+        Some(sm) => {
+            let all: Vec<usize> = (0..sm.frames).collect();
+            (measured_lengths(sm, proto, tables, &all), "static trial".to_string())
+        }
+        None => (
+            measured_lengths(&measured, proto, tables, frames),
+            "dynamic trial (mean over the cycle)".to_string(),
+        ),
+    };
+    ctx.report(Stage::Protocol, 1, 1, "protocol applied");
+    Ok(MeasureOutput {
+        measured,
+        static_measured,
+        calibration,
+        lengths,
+        length_source,
+        warnings,
+    })
+}

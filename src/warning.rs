@@ -1,0 +1,82 @@
+//! Warnings as values: the stage that found it, a stable code a script can match, and the
+//! message a researcher reads. report.json keeps `warnings` as the list of messages and adds
+//! `warnings_detail` ({stage, code, message}) beside it.
+
+use crate::context::Stage;
+use serde::Serialize;
+
+/// What a warning is about (serialised in snake_case; codes are never renamed).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Code {
+    /// A run of marker frames too short to filter was left out.
+    MarkerRunTooShort,
+    /// The trial has no force data.
+    NoForceData,
+    /// No foot markers: plates cannot be assigned by the centre of pressure.
+    NoFootMarkers,
+    /// A plate contact could not be given to a foot.
+    ContactUnassigned,
+    /// A plate contact carries a flag (foot partly off the plate, both feet, ...).
+    ContactFlagged,
+    /// The requested cycle could not be used, or a substitute was chosen.
+    CycleSubstituted,
+    /// No cycle could be found.
+    NoCycle,
+    /// No marker protocol: only the signal stage ran.
+    NoProtocol,
+    /// Markers the protocol needs are missing (dynamic or static trial).
+    MissingMarkers,
+    /// The protocol needs a static trial that the manifest does not name.
+    StaticTrialMissing,
+    /// A cluster landmark could not be calibrated or rebuilt.
+    ClusterLandmark,
+    /// A landmark rebuilt from its cluster lies far from the same marker measured directly.
+    ClusterMoved,
+    /// A segment without markers was locked to its parent.
+    SegmentLocked,
+    /// The knee-axis correction had to turn a thigh frame far.
+    KneeAxisRotation,
+    /// Inverse dynamics skipped: no force data.
+    DynamicsSkipped,
+    /// Large residual force on the base: a foot on the ground off the plates?
+    LargeBaseResidual,
+    /// Tendon slack lengths adjusted so the standing fibre length is physiological.
+    TendonAdjusted,
+    /// Static optimization: infeasible or failed frames.
+    OptimizationFailedFrames,
+    /// Static optimization: frames that needed reserve torques.
+    ReservesNeeded,
+    /// Static optimization skipped: no inverse dynamics.
+    OptimizationSkipped,
+}
+
+/// One warning of a run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Warning {
+    pub stage: Stage,
+    pub code: Code,
+    pub message: String,
+}
+
+impl Warning {
+    /// A warning of `stage`.
+    pub fn new(stage: Stage, code: Code, message: impl Into<String>) -> Warning {
+        Warning {
+            stage,
+            code,
+            message: message.into(),
+        }
+    }
+}
+
+impl std::fmt::Display for Warning {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.message)
+    }
+}
+
+/// The messages of a list of warnings (report.json `warnings`, `check`).
+pub fn messages(w: &[Warning]) -> Vec<String> {
+    w.iter().map(|w| w.message.clone()).collect()
+}
