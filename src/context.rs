@@ -40,10 +40,28 @@ pub struct Progress {
     pub message: String,
 }
 
+/// Where progress goes.
+#[derive(Clone, Copy)]
+enum Sink<'a> {
+    None,
+    Channel(&'a Sender<Progress>),
+    Callback(&'a (dyn Fn(Progress) + Sync)),
+}
+
+impl std::fmt::Debug for Sink<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Sink::None => "none",
+            Sink::Channel(_) => "channel",
+            Sink::Callback(_) => "callback",
+        })
+    }
+}
+
 /// Progress channel and cancel flag of one run.
 #[derive(Debug, Clone, Copy)]
 pub struct Context<'a> {
-    progress: Option<&'a Sender<Progress>>,
+    progress: Sink<'a>,
     cancel: &'a AtomicBool,
     /// Worker threads a stage may use for independent per-frame work (≥ 1).
     pub threads: usize,
@@ -56,9 +74,16 @@ impl<'a> Context<'a> {
     /// threads as the machine has cores.
     pub fn new(progress: Option<&'a Sender<Progress>>, cancel: &'a AtomicBool) -> Context<'a> {
         Context {
-            progress,
+            progress: progress.map_or(Sink::None, Sink::Channel),
             cancel,
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+        }
+    }
+    /// A context that hands every progress report to `report` (e.g. onto an event channel).
+    pub fn with_callback(report: &'a (dyn Fn(Progress) + Sync), cancel: &'a AtomicBool) -> Context<'a> {
+        Context {
+            progress: Sink::Callback(report),
+            ..Context::new(None, cancel)
         }
     }
     /// No progress, never cancelled (tests, benchmarks, batch code that does not report).
@@ -76,13 +101,18 @@ impl<'a> Context<'a> {
     }
     /// Report progress (dropped when nobody listens).
     pub fn report(&self, stage: Stage, done: usize, total: usize, message: impl Into<String>) {
-        if let Some(tx) = self.progress {
-            let _ = tx.send(Progress {
-                stage,
-                done,
-                total,
-                message: message.into(),
-            });
+        let p = || Progress {
+            stage,
+            done,
+            total,
+            message: message.into(),
+        };
+        match self.progress {
+            Sink::None => {}
+            Sink::Channel(tx) => {
+                let _ = tx.send(p());
+            }
+            Sink::Callback(f) => f(p()),
         }
     }
     /// Per-frame hook of a loop: report every `every` frames, and answer false once

@@ -5,7 +5,8 @@
 #![allow(clippy::needless_range_loop)]
 
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
-use gaitlab::tui::app::{App, FIELDS, Field, Focus, Level, VIEWS};
+use gaitlab::tui::app::{App, FIELDS, Field, Focus, Level, View};
+use gaitlab::tui::jobs::JobKind;
 use gaitlab::tui::theme::Theme;
 use gaitlab::tui::ui;
 use ratatui::Terminal;
@@ -23,7 +24,7 @@ fn app_with_demo() -> App {
 
 fn wait(app: &mut App) {
     let t = Instant::now();
-    while app.job.is_some() && t.elapsed() < Duration::from_secs(60) {
+    while (app.job.is_some() || app.export_job.is_some()) && t.elapsed() < Duration::from_secs(60) {
         app.poll();
         std::thread::sleep(Duration::from_millis(10));
     }
@@ -52,34 +53,42 @@ fn screen(app: &App, w: u16, h: u16) -> String {
 fn every_view_renders_title_axes_and_legend_at_both_sizes() {
     let mut app = app_with_demo();
     for (w, h) in [(80u16, 24u16), (160, 48)] {
-        for v in 0..VIEWS.len() {
-            app.view = v;
+        for view in View::ALL {
+            app.view = view;
             app.page = 0;
             let s = screen(&app, w, h);
             // Render once to learn the page size, then check what the page shows.
             let fig = ui::current_figure(&app).expect("a figure for every view");
-            assert!(!fig.panels.is_empty(), "{}: no panels", VIEWS[v]);
+            assert!(!fig.panels.is_empty(), "{}: no panels", view.title());
             let p = &fig.panels[0];
             let cut = |t: &str, n: usize| t.chars().take(n).collect::<String>();
-            assert!(s.contains(VIEWS[v]) || w < 110, "{w}×{h} {}: view title", VIEWS[v]);
+            assert!(
+                s.contains(view.title()) || w < 110,
+                "{w}×{h} {}: view title",
+                view.title()
+            );
             assert!(
                 s.contains(&cut(&p.title, 16)),
                 "{w}×{h} {}: panel title {:?}\n{s}",
-                VIEWS[v],
+                view.title(),
                 p.title
             );
-            assert!(s.contains(&cut(&p.x_label, 10)), "{w}×{h} {}: x label\n{s}", VIEWS[v]);
+            assert!(
+                s.contains(&cut(&p.x_label, 10)),
+                "{w}×{h} {}: x label\n{s}",
+                view.title()
+            );
             assert!(
                 s.contains(&cut(&p.y_label, 10)),
                 "{w}×{h} {}: y label {:?}\n{s}",
-                VIEWS[v],
+                view.title(),
                 p.y_label
             );
             let first = &p.series[0].label;
             assert!(
                 s.contains(&cut(first, 8)),
                 "{w}×{h} {}: legend entry {first:?}\n{s}",
-                VIEWS[v]
+                view.title()
             );
             assert!(s.contains("demo"), "status bar names the trial");
         }
@@ -103,13 +112,13 @@ fn navigation_keys_move_focus_views_and_selections() {
     key(&mut app, KeyCode::BackTab);
     assert_eq!(app.focus, Focus::Settings);
     key(&mut app, KeyCode::Char('7'));
-    assert_eq!(VIEWS[app.view], "Activations");
+    assert_eq!(app.view.title(), "Activations");
     key(&mut app, KeyCode::Char(']'));
-    assert_eq!(VIEWS[app.view], "Forces");
+    assert_eq!(app.view.title(), "Forces");
     key(&mut app, KeyCode::Char('0'));
-    assert_eq!(VIEWS[app.view], "SO status");
+    assert_eq!(app.view.title(), "SO status");
     key(&mut app, KeyCode::Char('['));
-    assert_eq!(VIEWS[app.view], "Moment arms");
+    assert_eq!(app.view.title(), "Moment arms");
     // In a muscle view the plot pane's ↓ walks the muscle list.
     app.focus = Focus::Plot;
     key(&mut app, KeyCode::Down);
@@ -158,7 +167,7 @@ fn settings_edits_are_validated_and_rerun_what_they_affect() {
     key(&mut app, KeyCode::Enter);
     assert_eq!(app.entry().settings.muscles.f0_scale, 2.0);
     assert!(
-        app.job.as_ref().is_some_and(|j| j.optimize_only),
+        app.job.as_ref().is_some_and(|j| j.kind == JobKind::Optimize),
         "optimization-only re-run"
     );
     wait(&mut app);
@@ -167,7 +176,7 @@ fn settings_edits_are_validated_and_rerun_what_they_affect() {
     app.field = field_index(Field::Cost);
     key(&mut app, KeyCode::Right);
     assert_eq!(format!("{:?}", app.entry().settings.optimization.cost), "Ciams");
-    assert!(app.job.as_ref().is_some_and(|j| j.optimize_only));
+    assert!(app.job.as_ref().is_some_and(|j| j.kind == JobKind::Optimize));
     wait(&mut app);
     assert_eq!(app.results().unwrap().optimization[0].cost.key(), "ciams");
     // A marker cut-off of 0 Hz is refused; 6 Hz re-runs from filtering.
@@ -188,7 +197,7 @@ fn settings_edits_are_validated_and_rerun_what_they_affect() {
     key(&mut app, KeyCode::Enter);
     assert_eq!(app.entry().settings.signal.marker_cutoff_hz, Some(6.0));
     assert!(
-        app.job.as_ref().is_some_and(|j| !j.optimize_only),
+        app.job.as_ref().is_some_and(|j| j.kind == JobKind::Analyse),
         "full re-run from filtering"
     );
     wait(&mut app);
@@ -216,8 +225,9 @@ fn settings_edits_are_validated_and_rerun_what_they_affect() {
     key(&mut app, KeyCode::Enter);
     assert!(app.job.is_none(), "cached results re-used");
     // Export of the current view names where it went.
-    app.view = 3;
+    app.view = View::Moments;
     key(&mut app, KeyCode::Char('e'));
+    wait(&mut app);
     assert_eq!(app.message.1, Level::Ok, "{}", app.message.0);
     assert!(app.message.0.contains("joint_moments.svg"), "{}", app.message.0);
     let _ = std::fs::remove_dir_all(&app.out_dir);
@@ -230,4 +240,67 @@ fn a_theme_with_true_colour_is_refused() {
         .replace("accent = \"cyan\"", "accent = \"#00ffff\"");
     let e = Theme::parse("bad", &text).unwrap_err().to_string();
     assert!(e.contains("true colour"), "{e}");
+}
+
+#[test]
+fn a_panic_inside_a_job_is_reported_and_the_ui_stays_usable() {
+    let mut app = app_with_demo();
+    // Test hook: the next analysis job panics.
+    app.panic_in_next_job = true;
+    app.trials[0].settings.muscles.f0_scale = 1.5;
+    app.run_selected();
+    wait(&mut app);
+    assert!(app.job.is_none(), "the job is not shown as running forever");
+    assert_eq!(app.message.1, Level::Error, "{}", app.message.0);
+    assert!(app.message.0.contains("internal error"), "{}", app.message.0);
+    assert!(
+        matches!(&app.trials[0].qa, gaitlab::tui::app::Qa::Error(e) if e.contains("test hook")),
+        "the trial list shows the error: {:?}",
+        app.trials[0].qa
+    );
+    // Still usable: keys work, the screen draws, and the next run succeeds.
+    key(&mut app, KeyCode::Char('5'));
+    assert_eq!(app.view, View::Reactions);
+    let s = screen(&app, 100, 30);
+    assert!(s.contains("internal error"), "status line shows it\n{s}");
+    app.run_selected();
+    wait(&mut app);
+    assert!(
+        app.results().is_some_and(|r| r.settings.muscles.f0_scale == 1.5),
+        "{}",
+        app.message.0
+    );
+}
+
+#[test]
+fn load_check_analysis_and_export_run_as_jobs_off_the_ui_thread() {
+    let out = std::env::temp_dir().join(format!("gaitlab-tui-jobs-{}", std::process::id()));
+    let mut app = App::new(vec!["demo".into()], Theme::load("dark").unwrap(), out.clone());
+    let ui_thread = std::thread::current().id();
+    app.start_checks();
+    // Nothing is loaded on the UI thread: the key returns at once with a job started.
+    key(&mut app, KeyCode::Enter);
+    assert!(app.trials[0].trial.is_none() || app.job.is_some() || app.results().is_some());
+    assert!(app.job.is_some(), "analysis started as a job");
+    wait(&mut app);
+    let t = Instant::now();
+    while app.check_job.is_some() && t.elapsed() < Duration::from_secs(60) {
+        app.poll();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert!(app.results().is_some(), "{}", app.message.0);
+    key(&mut app, KeyCode::Char('E'));
+    assert!(app.export_job.is_some(), "export started as a job");
+    assert_eq!(app.message.0, "exporting…");
+    wait(&mut app);
+    assert!(app.message.0.starts_with("exported"), "{}", app.message.0);
+    let kinds: Vec<JobKind> = app.finished_jobs.iter().map(|(k, _)| *k).collect();
+    for k in [JobKind::Check, JobKind::Analyse, JobKind::Export] {
+        assert!(kinds.contains(&k), "{k:?} ran as a job: {kinds:?}");
+    }
+    assert!(
+        app.finished_jobs.iter().all(|(_, th)| *th != ui_thread),
+        "no job ran on the UI thread"
+    );
+    let _ = std::fs::remove_dir_all(&out);
 }

@@ -1,39 +1,24 @@
 //! TUI state and behaviour, separate from drawing: the trial list with QA, per-trial
-//! settings edited and validated, the view and selections, and the background worker that
-//! runs the pipeline (progress through a channel, cancellable, results cached per trial and
-//! settings; a change of muscle or optimization settings re-runs only the optimization).
+//! settings edited and validated, the view and selections, and the jobs (load, check,
+//! analyse, export) that run in the background — progress and results arrive as events on
+//! the one channel, results are cached per trial and settings, and a change of muscle or
+//! optimization settings re-runs only the optimization on the cached upstream results.
 
+pub use super::jobs::Qa;
+use super::jobs::{Event, Job, JobKind, Jobs, Outcome};
 use super::keys::{self, Action};
 use super::theme::Theme;
+pub use super::view::View;
 use crate::error::Result;
 use crate::optim::CostChoice;
-use crate::pipeline::{Progress, Results, Settings};
+use crate::pipeline::{Results, Settings};
 use crate::trial::{CycleRequest, Trial};
 use crossterm::event::{KeyCode, KeyEvent};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::mpsc::{Receiver, Sender, channel};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
 use std::sync::{Arc, Mutex};
-use std::time::Instant;
-
-/// The plot views, in tab order.
-pub const VIEWS: [&str; 10] = [
-    "Markers",
-    "GRF",
-    "Angles",
-    "Moments",
-    "Reactions",
-    "Residuals",
-    "Activations",
-    "Forces",
-    "Moment arms",
-    "SO status",
-];
-
-/// Views that list the muscles.
-pub fn is_muscle_view(v: usize) -> bool {
-    (6..=8).contains(&v)
-}
+use std::thread::ThreadId;
+use std::time::{Duration, Instant};
 
 /// Which pane takes the arrow keys.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -41,15 +26,6 @@ pub enum Focus {
     Trials,
     Settings,
     Plot,
-}
-
-/// Quality status of a trial from `check`.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Qa {
-    Pending,
-    Ok(String),
-    Warn(String),
-    Error(String),
 }
 
 /// A trial in the list.
@@ -60,9 +36,19 @@ pub struct TrialEntry {
     pub label: String,
     pub qa: Qa,
     pub trial: Option<Arc<Trial>>,
-    /// The trial's settings (from its manifest, then edited).
+    /// The trial's settings (from its manifest, then edited; the cycle is one of them).
     pub settings: Settings,
-    pub cycle: CycleRequest,
+}
+
+impl TrialEntry {
+    /// The cycle request in force (the manifest's until the user sets one).
+    pub fn cycle(&self) -> CycleRequest {
+        match (&self.settings.cycle, &self.trial) {
+            (Some(c), _) => *c,
+            (None, Some(t)) => t.cycle,
+            (None, None) => CycleRequest::default(),
+        }
+    }
 }
 
 /// A settings field of the settings pane.
@@ -125,7 +111,7 @@ pub fn field_value(e: &TrialEntry, f: Field) -> String {
         Field::F0Scale => format!("{}", s.muscles.f0_scale),
         Field::Reserves => if s.optimization.reserves { "on" } else { "off" }.into(),
         Field::Passive => if s.muscles.passive { "on" } else { "off" }.into(),
-        Field::Cycle => match (e.cycle.start_s, e.cycle.end_s) {
+        Field::Cycle => match (e.cycle().start_s, e.cycle().end_s) {
             (Some(a), Some(b)) => format!("{a}-{b} s"),
             _ => "auto".into(),
         },
@@ -136,7 +122,7 @@ pub fn field_value(e: &TrialEntry, f: Field) -> String {
 pub fn apply_text(e: &mut TrialEntry, f: Field, text: &str) -> std::result::Result<(), String> {
     let t = text.trim().trim_end_matches("Hz").trim_end_matches('s').trim();
     let mut s = e.settings.clone();
-    let mut cycle = e.cycle;
+    let mut cycle = e.cycle();
     let number = |what: &str| -> std::result::Result<f64, String> {
         t.parse::<f64>()
             .map_err(|_| format!("{what}: '{}' is not a number", text.trim()))
@@ -179,9 +165,11 @@ pub fn apply_text(e: &mut TrialEntry, f: Field, text: &str) -> std::result::Resu
         }
         _ => return Err(format!("{} is a choice: use ← →", f.label())),
     }
+    if f == Field::Cycle {
+        s.cycle = Some(cycle);
+    }
     s.validate().map_err(|e| e.to_string())?;
     e.settings = s;
-    e.cycle = cycle;
     Ok(())
 }
 
@@ -210,30 +198,42 @@ pub enum Level {
     Error,
 }
 
-/// Messages from background threads.
-pub enum Msg {
-    Checked {
-        index: usize,
-        qa: Qa,
-        trial: Option<Arc<Trial>>,
-    },
-    Done {
-        job: u64,
-        result: std::result::Result<Box<Results>, String>,
-    },
+/// A cached analysis: the trial, the settings it ran with, the results.
+struct Cached {
+    trial: usize,
+    settings: Settings,
+    results: Arc<Results>,
 }
 
-/// A running analysis.
-pub struct Job {
-    pub id: u64,
-    pub trial: usize,
-    pub key: String,
-    pub started: Instant,
-    pub cancel: Arc<AtomicBool>,
-    pub progress: Receiver<Progress>,
-    pub last: Option<Progress>,
-    /// Only the optimization is re-run.
-    pub optimize_only: bool,
+/// Default settings of a trial: the defaults overridden by its manifest's [settings].
+pub fn trial_settings(t: &Trial) -> Settings {
+    Settings::for_trial(t)
+}
+
+fn load(arg: &str) -> Result<Trial> {
+    let src = crate::trial::TrialSource::from_arg(arg)?;
+    crate::trial::load_trial(&src, &Default::default())
+}
+
+/// The one-line QA of a trial (the trial list's mark and text).
+fn qa_of(t: &Trial, s: &Settings) -> Qa {
+    match crate::check::check_in(&crate::context::Context::silent(), t, s) {
+        Ok(r) if !r.ok => Qa::Error(r.errors.join("; ")),
+        Ok(r) if !r.warnings.is_empty() => Qa::Warn(format!(
+            "{} frames at {} Hz; {} warning(s): {}",
+            r.frames,
+            r.marker_rate_hz,
+            r.warnings.len(),
+            r.warnings[0]
+        )),
+        Ok(r) => Qa::Ok(format!(
+            "{} frames at {} Hz, {} plate(s)",
+            r.frames,
+            r.marker_rate_hz,
+            r.plates.len()
+        )),
+        Err(e) => Qa::Error(e.to_string()),
+    }
 }
 
 /// Everything the TUI shows.
@@ -241,20 +241,27 @@ pub struct App {
     pub trials: Vec<TrialEntry>,
     pub selected: usize,
     pub focus: Focus,
-    pub view: usize,
+    pub view: View,
     pub page: usize,
     pub field: usize,
     /// Text being typed into a settings field.
     pub edit: Option<String>,
     pub marker: usize,
     pub muscle: usize,
-    /// Results on screen: (trial index, settings key, results).
-    pub shown: Option<(usize, String, Arc<Results>)>,
-    cache: Vec<(usize, String, Arc<Results>)>,
+    /// Results on screen: (trial index, results).
+    pub shown: Option<(usize, Arc<Results>)>,
+    cache: Vec<Cached>,
+    /// The running analysis (latest request wins: a new one cancels it).
     pub job: Option<Job>,
-    next_job: u64,
-    tx: Sender<Msg>,
-    rx: Receiver<Msg>,
+    /// The running check of the trial list.
+    pub check_job: Option<Job>,
+    /// The running export.
+    pub export_job: Option<Job>,
+    jobs: Jobs,
+    tx: Sender<Event>,
+    rx: Receiver<Event>,
+    /// Jobs that have ended: kind and the thread they ran on (the UI thread never runs one).
+    pub finished_jobs: Vec<(JobKind, ThreadId)>,
     pub message: (String, Level),
     pub help: bool,
     pub theme: Theme,
@@ -265,32 +272,9 @@ pub struct App {
     pub first_frame_ms: Option<f64>,
     /// Set by the drawing code: chart panels that fit on one page.
     pub panels_per_page: Arc<Mutex<usize>>,
-}
-
-fn settings_key(s: &Settings, c: &CycleRequest) -> String {
-    serde_json::to_string(&(s, c)).unwrap_or_default()
-}
-
-/// The part of the key that the optimization does not touch.
-fn upstream_key(s: &Settings, c: &CycleRequest) -> String {
-    serde_json::to_string(&(&s.signal, &s.kinematics, &s.dynamics, c)).unwrap_or_default()
-}
-
-/// Default settings of a trial: the defaults overridden by its manifest's [settings].
-pub fn trial_settings(t: &Trial) -> Settings {
-    let mut s = Settings::default();
-    if let Some(c) = t.settings.marker_cutoff_hz {
-        s.signal.marker_cutoff_hz = c;
-    }
-    if let Some(c) = t.settings.force_cutoff_hz {
-        s.signal.force_cutoff_hz = c;
-    }
-    s
-}
-
-fn load(arg: &str) -> Result<Trial> {
-    let src = crate::trial::TrialSource::from_arg(arg)?;
-    crate::trial::load_trial(&src, &Default::default())
+    /// Test hook: the next analysis job panics (shows how a job's panic is reported).
+    #[doc(hidden)]
+    pub panic_in_next_job: bool,
 }
 
 /// Trials to list: "demo" first, then manifests (.toml with a [markers] table) and .c3d
@@ -362,14 +346,13 @@ impl App {
                 qa: Qa::Pending,
                 trial: None,
                 settings: Settings::default(),
-                cycle: CycleRequest::default(),
             })
             .collect();
         App {
             trials: entries,
             selected: 0,
             focus: Focus::Trials,
-            view: 3,
+            view: View::Moments,
             page: 0,
             field: 0,
             edit: None,
@@ -378,9 +361,12 @@ impl App {
             shown: None,
             cache: Vec::new(),
             job: None,
-            next_job: 1,
+            check_job: None,
+            export_job: None,
+            jobs: Jobs::new(tx.clone()),
             tx,
             rx,
+            finished_jobs: Vec::new(),
             message: (
                 "Enter analyses the selected trial · ? lists every key".into(),
                 Level::Info,
@@ -392,44 +378,37 @@ impl App {
             started: Instant::now(),
             first_frame_ms: None,
             panels_per_page: Arc::new(Mutex::new(1)),
+            panic_in_next_job: false,
         }
     }
 
-    /// Check every trial on a background thread (loads them too).
-    pub fn start_checks(&self) {
+    /// Where the input thread sends key events.
+    pub fn sender(&self) -> Sender<Event> {
+        self.tx.clone()
+    }
+
+    /// Whether any job runs (the UI then redraws on ticks).
+    pub fn busy(&self) -> bool {
+        self.job.is_some() || self.check_job.is_some() || self.export_job.is_some()
+    }
+
+    /// Load and check every trial in a background job.
+    pub fn start_checks(&mut self) {
         let args: Vec<String> = self.trials.iter().map(|t| t.arg.clone()).collect();
-        let tx = self.tx.clone();
-        std::thread::spawn(move || {
+        let job = self.jobs.spawn(JobKind::Check, None, move |scope| {
             for (index, arg) in args.iter().enumerate() {
+                if scope.ctx.cancelled() {
+                    break;
+                }
                 let (qa, trial) = match load(arg) {
-                    Ok(t) => {
-                        let s = trial_settings(&t);
-                        let qa = match crate::check::check(&t, &s.signal) {
-                            Ok(r) if !r.ok => Qa::Error(r.errors.join("; ")),
-                            Ok(r) if !r.warnings.is_empty() => Qa::Warn(format!(
-                                "{} frames at {} Hz; {} warning(s): {}",
-                                r.frames,
-                                r.marker_rate_hz,
-                                r.warnings.len(),
-                                r.warnings[0]
-                            )),
-                            Ok(r) => Qa::Ok(format!(
-                                "{} frames at {} Hz, {} plate(s)",
-                                r.frames,
-                                r.marker_rate_hz,
-                                r.plates.len()
-                            )),
-                            Err(e) => Qa::Error(e.to_string()),
-                        };
-                        (qa, Some(Arc::new(t)))
-                    }
+                    Ok(t) => (qa_of(&t, &trial_settings(&t)), Some(Arc::new(t))),
                     Err(e) => (Qa::Error(e.to_string()), None),
                 };
-                if tx.send(Msg::Checked { index, qa, trial }).is_err() {
-                    return;
-                }
+                scope.partial(Outcome::Checked { index, qa, trial });
             }
+            Outcome::Finished
         });
+        self.check_job = Some(job);
     }
 
     /// The selected trial's entry.
@@ -439,167 +418,225 @@ impl App {
 
     /// Results of the selected trial on screen, if any.
     pub fn results(&self) -> Option<&Arc<Results>> {
-        self.shown.as_ref().filter(|s| s.0 == self.selected).map(|s| &s.2)
+        self.shown.as_ref().filter(|s| s.0 == self.selected).map(|s| &s.1)
     }
 
-    /// Drain messages from the workers (non-blocking).
+    /// Handle every event that has arrived (non-blocking).
     pub fn poll(&mut self) {
-        while let Ok(m) = self.rx.try_recv() {
-            match m {
-                Msg::Checked { index, qa, trial } => {
-                    if let Some(e) = self.trials.get_mut(index) {
-                        if e.trial.is_none() {
-                            if let Some(t) = &trial {
-                                e.settings = trial_settings(t);
-                                e.cycle = t.cycle;
-                            }
-                            e.trial = trial;
-                        }
-                        e.qa = qa;
-                    }
-                }
-                Msg::Done { job, result } => {
-                    let Some(j) = self.job.take_if(|j| j.id == job) else {
-                        continue;
-                    };
-                    let secs = j.started.elapsed().as_secs_f64();
-                    match result {
-                        Ok(r) => {
-                            let r = Arc::new(*r);
-                            let warn = r.warnings.len();
-                            self.cache.retain(|c| !(c.0 == j.trial && c.1 == j.key));
-                            self.cache.push((j.trial, j.key.clone(), r.clone()));
-                            if self.cache.len() > 12 {
-                                self.cache.remove(0);
-                            }
-                            self.shown = Some((j.trial, j.key, r));
-                            let what = if j.optimize_only {
-                                "optimization re-run"
-                            } else {
-                                "analysed"
-                            };
-                            self.message = (
-                                format!(
-                                    "{what} in {secs:.1} s{}",
-                                    if warn > 0 {
-                                        format!(" · {warn} warning(s) in report")
-                                    } else {
-                                        String::new()
-                                    }
-                                ),
-                                if warn > 0 { Level::Warn } else { Level::Ok },
-                            );
-                        }
-                        Err(e) => self.message = (e, Level::Error),
-                    }
+        while let Ok(ev) = self.rx.try_recv() {
+            self.handle(ev);
+        }
+    }
+
+    /// The next event: waits for one, or at most `tick` while a job runs (then a tick, so
+    /// the progress bar moves).
+    pub fn wait_event(&self, tick: Duration) -> Option<Event> {
+        if self.busy() {
+            match self.rx.recv_timeout(tick) {
+                Ok(ev) => Some(ev),
+                Err(RecvTimeoutError::Timeout) => Some(Event::Tick),
+                Err(RecvTimeoutError::Disconnected) => None,
+            }
+        } else {
+            self.rx.recv().ok()
+        }
+    }
+
+    fn job_mut(&mut self, id: u64) -> Option<&mut Job> {
+        [&mut self.job, &mut self.check_job, &mut self.export_job]
+            .into_iter()
+            .flatten()
+            .find(|j| j.id == id)
+    }
+
+    /// React to one event.
+    pub fn handle(&mut self, ev: Event) {
+        match ev {
+            Event::Key(k) => self.key(k),
+            Event::Tick => {}
+            Event::Progress { id, progress } => {
+                if let Some(j) = self.job_mut(id) {
+                    j.last = Some(progress);
                 }
             }
-        }
-        if let Some(j) = &mut self.job {
-            while let Ok(p) = j.progress.try_recv() {
-                j.last = Some(p);
+            Event::Partial { id, outcome } => {
+                if self.check_job.as_ref().is_some_and(|j| j.id == id) {
+                    self.apply(outcome, None);
+                }
+            }
+            Event::Done {
+                id,
+                kind,
+                thread,
+                outcome,
+            } => {
+                self.finished_jobs.push((kind, thread));
+                let job = [&mut self.job, &mut self.check_job, &mut self.export_job]
+                    .into_iter()
+                    .find_map(|slot| slot.take_if(|j| j.id == id));
+                // A cancelled or superseded job's outcome is dropped.
+                if let Some(j) = job {
+                    self.apply(outcome, Some(j));
+                }
             }
         }
     }
 
-    /// Load trial `index` now if the background check has not yet (its manifest sets the
-    /// default settings, so a run must not start before).
-    pub fn ensure_loaded(&mut self, index: usize) -> bool {
-        let e = &mut self.trials[index];
-        if e.trial.is_some() {
-            return true;
-        }
-        match load(&e.arg) {
-            Ok(t) => {
-                e.settings = trial_settings(&t);
-                e.cycle = t.cycle;
-                e.trial = Some(Arc::new(t));
-                true
+    fn apply(&mut self, outcome: Outcome, job: Option<Job>) {
+        let secs = job.as_ref().map_or(0.0, |j| j.started.elapsed().as_secs_f64());
+        match outcome {
+            Outcome::Checked { index, qa, trial } => {
+                if let Some(e) = self.trials.get_mut(index) {
+                    if e.trial.is_none()
+                        && let Some(t) = &trial
+                    {
+                        e.settings = trial_settings(t);
+                        e.trial = trial;
+                    }
+                    e.qa = qa;
+                }
             }
-            Err(err) => {
-                e.qa = Qa::Error(err.to_string());
-                self.message = (err.to_string(), Level::Error);
-                false
+            Outcome::Analysed {
+                index,
+                trial,
+                settings,
+                results,
+            } => {
+                if let Some(e) = self.trials.get_mut(index)
+                    && e.trial.is_none()
+                {
+                    e.trial = Some(trial);
+                    e.settings = (*settings).clone();
+                }
+                match results {
+                    Ok(r) => {
+                        let r = Arc::new(*r);
+                        let warn = r.warnings.len();
+                        self.cache.retain(|c| !(c.trial == index && c.settings == *settings));
+                        self.cache.push(Cached {
+                            trial: index,
+                            settings: *settings,
+                            results: r.clone(),
+                        });
+                        if self.cache.len() > 12 {
+                            self.cache.remove(0);
+                        }
+                        self.shown = Some((index, r));
+                        let what = if job.as_ref().is_some_and(|j| j.kind == JobKind::Optimize) {
+                            "optimization re-run"
+                        } else {
+                            "analysed"
+                        };
+                        let tail = if warn > 0 {
+                            format!(" · {warn} warning(s) in report")
+                        } else {
+                            String::new()
+                        };
+                        self.message = (
+                            format!("{what} in {secs:.1} s{tail}"),
+                            if warn > 0 { Level::Warn } else { Level::Ok },
+                        );
+                    }
+                    Err(e) => self.message = (e, Level::Error),
+                }
+            }
+            Outcome::Exported(r) => {
+                self.message = match r {
+                    Ok(m) => (m, Level::Ok),
+                    Err(e) => (format!("export failed: {e}"), Level::Error),
+                }
+            }
+            Outcome::Finished => {}
+            Outcome::Panicked(p) => {
+                let what = job.as_ref().map_or("a background job", |j| j.kind.name());
+                let text = format!("internal error while {what}: {p} (the workstation goes on; please report it)");
+                if let Some(i) = job.as_ref().and_then(|j| j.trial)
+                    && let Some(e) = self.trials.get_mut(i)
+                {
+                    e.qa = Qa::Error(text.clone());
+                }
+                self.message = (text, Level::Error);
             }
         }
     }
 
-    /// Start (or re-use) the analysis of the selected trial with its settings.
+    /// Start (or re-use) the analysis of the selected trial with its settings: cached
+    /// results are shown at once; results with the same upstream settings are re-optimized;
+    /// otherwise the whole chain runs (loading the trial first if needed).
     pub fn run_selected(&mut self) {
         let index = self.selected;
-        if !self.ensure_loaded(index) {
-            return;
-        }
         let e = &self.trials[index];
-        let key = settings_key(&e.settings, &e.cycle);
-        if let Some(c) = self.cache.iter().find(|c| c.0 == index && c.1 == key) {
-            self.shown = Some((index, key, c.2.clone()));
+        if let Some(c) = self.cache.iter().find(|c| c.trial == index && c.settings == e.settings) {
+            self.shown = Some((index, c.results.clone()));
             self.message = (format!("{}: cached results for these settings", e.label), Level::Info);
             return;
         }
-        let up = upstream_key(&e.settings, &e.cycle);
+        let up = e.settings.upstream();
         let base = self
             .cache
             .iter()
             .rev()
-            .find(|c| c.0 == index && upstream_key(&c.2.settings, &cycle_of(&c.1)) == up)
-            .map(|c| c.2.clone());
+            .find(|c| c.trial == index && c.settings.upstream() == up)
+            .map(|c| c.results.clone());
         let settings = e.settings.clone();
-        let cycle = e.cycle;
-        let loaded = e.trial.clone().expect("loaded above");
+        let loaded = e.trial.clone();
+        let arg = e.arg.clone();
         let label = e.label.clone();
+        let panic = std::mem::take(&mut self.panic_in_next_job);
         self.cancel();
-        let cancel = Arc::new(AtomicBool::new(false));
-        let (ptx, prx) = channel();
-        let id = self.next_job;
-        self.next_job += 1;
-        let tx = self.tx.clone();
-        let optimize_only = base.is_some();
-        let c2 = cancel.clone();
-        std::thread::spawn(move || {
-            let result = (|| -> Result<Results> {
-                if let Some(base) = base {
+        let kind = if base.is_some() && loaded.is_some() {
+            JobKind::Optimize
+        } else {
+            JobKind::Analyse
+        };
+        let job = self.jobs.spawn(kind, Some(index), move |scope| {
+            if panic {
+                panic!("test hook: a panic inside the analysis job");
+            }
+            let (trial, settings) = match loaded {
+                Some(t) => (t, settings),
+                None => match load(&arg) {
+                    Ok(t) => {
+                        let s = trial_settings(&t);
+                        (Arc::new(t), s)
+                    }
+                    Err(e) => {
+                        return Outcome::Panicked(format!("{arg}: {e}"));
+                    }
+                },
+            };
+            let results = match base {
+                Some(base) => {
                     let mut r = (*base).clone();
-                    crate::pipeline::optimize(&mut r, &settings, Some(&ptx), &c2)?;
-                    return Ok(r);
+                    crate::pipeline::optimize_in(&scope.ctx, &mut r, &settings).map(|()| r)
                 }
-                let mut t = (*loaded).clone();
-                t.cycle = cycle;
-                crate::pipeline::run(&t, &settings, Some(&ptx), &c2)
-            })();
-            let _ = tx.send(Msg::Done {
-                job: id,
-                result: result.map(Box::new).map_err(|e| e.to_string()),
-            });
+                None => crate::pipeline::run_in(&scope.ctx, &trial, &settings),
+            };
+            Outcome::Analysed {
+                index,
+                trial,
+                settings: Box::new(settings),
+                results: results.map(Box::new).map_err(|e| e.to_string()),
+            }
         });
         self.message = (
-            if optimize_only {
+            if kind == JobKind::Optimize {
                 "optimization only…".to_string()
             } else {
                 format!("analysing {label}…")
             },
             Level::Info,
         );
-        self.job = Some(Job {
-            id,
-            trial: index,
-            key,
-            started: Instant::now(),
-            cancel,
-            progress: prx,
-            last: None,
-            optimize_only,
-        });
+        self.job = Some(job);
     }
 
     /// Cancel the running analysis.
     pub fn cancel(&mut self) {
         if let Some(j) = self.job.take() {
-            j.cancel.store(true, Ordering::Relaxed);
+            j.cancel();
             self.message = ("analysis cancelled".into(), Level::Warn);
         }
     }
-
     /// Handle one key press.
     pub fn key(&mut self, k: KeyEvent) {
         if let Some(buf) = &mut self.edit {
@@ -664,7 +701,7 @@ impl App {
                         self.after_change(FIELDS[self.field]);
                     }
                     Focus::Plot => self.move_selection(if fwd { 1 } else { -1 }),
-                    _ => self.view = step(self.view, if fwd { 1 } else { -1 }, VIEWS.len()),
+                    _ => self.view = self.view.step(if fwd { 1 } else { -1 }),
                 }
             }
             Action::Enter => match self.focus {
@@ -681,9 +718,9 @@ impl App {
                 }
                 Focus::Plot => {}
             },
-            Action::NextTab => self.set_view((self.view + 1) % VIEWS.len()),
-            Action::PrevTab => self.set_view((self.view + VIEWS.len() - 1) % VIEWS.len()),
-            Action::Tab(i) => self.set_view(i.min(VIEWS.len() - 1)),
+            Action::NextTab => self.set_view(self.view.step(1)),
+            Action::PrevTab => self.set_view(self.view.step(-1)),
+            Action::Tab(i) => self.set_view(View::ALL[i.min(View::ALL.len() - 1)]),
             Action::NextPage => self.page += 1,
             Action::PrevPage => self.page = self.page.saturating_sub(1),
             Action::Run => self.run_selected(),
@@ -701,16 +738,16 @@ impl App {
         }
     }
 
-    fn set_view(&mut self, v: usize) {
+    fn set_view(&mut self, v: View) {
         self.view = v;
         self.page = 0;
     }
 
     fn move_selection(&mut self, d: isize) {
-        if self.view == 0 {
+        if self.view.lists_markers() {
             let n = self.results().map(|r| r.prepared.markers.len()).unwrap_or(1).max(1);
             self.marker = step(self.marker, d, n);
-        } else if is_muscle_view(self.view) {
+        } else if self.view.lists_muscles() {
             let n = self
                 .results()
                 .map(|r| crate::plot::muscle_keys(r).len())
@@ -737,7 +774,7 @@ impl App {
         self.message = (format!("{} = {v}", f.label()), Level::Info);
         // Re-run what the change affects, if this trial has been analysed.
         let analysed = self.shown.as_ref().is_some_and(|s| s.0 == self.selected)
-            || self.job.as_ref().is_some_and(|j| j.trial == self.selected);
+            || self.job.as_ref().is_some_and(|j| j.trial == Some(self.selected));
         if analysed {
             // run_selected re-uses the cached upstream results when only muscle or
             // optimization settings changed (`Field::from_filtering` is false).
@@ -751,20 +788,10 @@ impl App {
         let n = crate::plot::muscle_keys(r).len();
         let end = self.muscle.saturating_add(per_page.max(1)).min(n);
         let sel: Vec<usize> = (self.muscle.min(end)..end).collect();
-        Some(match self.view {
-            0 => crate::plot::marker(r, self.marker),
-            1 => crate::plot::ground_reactions(r),
-            2 => crate::plot::joint_angles(r),
-            3 => crate::plot::joint_moments(r),
-            4 => crate::plot::joint_reactions(r),
-            5 => crate::plot::residuals(r),
-            6 => crate::plot::activations(r, &sel),
-            7 => crate::plot::muscle_forces(r, &sel),
-            8 => crate::plot::moment_arms(r, &sel),
-            _ => crate::plot::so_status(r),
-        })
+        Some(self.view.figure(r, self.marker, &sel))
     }
 
+    /// Export the current view (SVG) or everything, in a background job.
     fn export(&mut self, all: bool) {
         let Some(r) = self.results().cloned() else {
             self.message = (
@@ -773,51 +800,53 @@ impl App {
             );
             return;
         };
-        let e = self.entry();
-        let Some(trial) = e.trial.clone() else {
+        let Some(trial) = self.entry().trial.clone() else {
             self.message = ("the trial is not loaded".into(), Level::Error);
             return;
         };
         let dir = self.out_dir.join(crate::export::safe_stem(&trial.name));
-        let result = if all {
-            crate::export::write_run(
-                &dir,
-                &trial,
-                &r,
-                crate::export::ExportOptions {
-                    svg: true,
-                    saga: true,
-                    sto: true,
-                },
-            )
-            .map(|f| format!("exported {} files to {}", f.len(), dir.display()))
+        // The figure is built here (it is what the screen shows); the files are written by the job.
+        let figure = if all {
+            None
         } else {
-            let per = *self.panels_per_page.lock().expect("lock");
-            match self.figure(if is_muscle_view(self.view) { per } else { usize::MAX }) {
-                Some(mut fig) => {
-                    if self.view == 0 || is_muscle_view(self.view) {
+            let per = self.panels_per_page.lock().map(|p| *p).unwrap_or(1);
+            match self.figure(if self.view.lists_muscles() { per } else { usize::MAX }) {
+                Some(mut fig) if !fig.panels.is_empty() => {
+                    if self.view.lists_markers() || self.view.lists_muscles() {
                         // Name the selection in the file.
                         if let Some(p) = fig.panels.first() {
                             fig.key = format!("{}_{}", fig.key, crate::export::safe_stem(&p.title));
                         }
                     }
-                    crate::export::svg::write_figures(&dir.join("figures"), &[fig])
-                        .map(|f| format!("wrote {}", f[0].display()))
+                    Some(fig)
                 }
-                None => Ok("no figure for this view".into()),
+                _ => {
+                    self.message = ("no figure for this view".into(), Level::Warn);
+                    return;
+                }
             }
         };
-        self.message = match result {
-            Ok(m) => (m, Level::Ok),
-            Err(e) => (format!("export failed: {e}"), Level::Error),
-        };
+        let job = self.jobs.spawn(JobKind::Export, Some(self.selected), move |_| {
+            let written = match figure {
+                None => crate::export::write_run(
+                    &dir,
+                    &trial,
+                    &r,
+                    crate::export::ExportOptions {
+                        svg: true,
+                        saga: true,
+                        sto: true,
+                    },
+                )
+                .map(|f| format!("exported {} files to {}", f.len(), dir.display())),
+                Some(fig) => crate::export::svg::write_figures(&dir.join("figures"), &[fig])
+                    .map(|f| f.first().map(|p| format!("wrote {}", p.display())).unwrap_or_default()),
+            };
+            Outcome::Exported(written.map_err(|e| e.to_string()))
+        });
+        self.message = ("exporting…".into(), Level::Info);
+        self.export_job = Some(job);
     }
-}
-
-fn cycle_of(key: &str) -> CycleRequest {
-    serde_json::from_str::<(serde_json::Value, CycleRequest)>(key)
-        .map(|v| v.1)
-        .unwrap_or_default()
 }
 
 fn step(i: usize, d: isize, n: usize) -> usize {

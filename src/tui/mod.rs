@@ -1,16 +1,23 @@
 //! The terminal workstation (ratatui + crossterm): a thin shell over [`crate::pipeline`].
-//! [`app`] holds state and behaviour, [`ui`] draws it, [`keys`] binds keys, [`theme`] loads
-//! colours. The terminal is restored on quit, on error and on panic (ratatui's hook).
+//! [`app`] holds state and behaviour, [`jobs`] runs the slow work in the background and
+//! carries every event on one channel, [`view`] names the chart views, [`ui`] draws,
+//! [`keys`] binds keys, [`theme`] loads colours. The terminal is restored on quit, on error
+//! and on a panic of the UI thread; a panic inside a job is caught and shown as an error.
 
 pub mod app;
+pub mod jobs;
 pub mod keys;
 pub mod theme;
 pub mod ui;
+pub mod view;
 
-use crossterm::event::{self, Event, KeyEventKind};
+use crossterm::event::{self, KeyEventKind};
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
+
+/// How often the screen is redrawn while a job runs.
+const TICK: Duration = Duration::from_millis(100);
 
 /// Open the TUI on trials found under `paths` (plus the embedded demo). Returns the exit code.
 pub fn run(paths: Vec<PathBuf>, theme: &str, out_dir: PathBuf) -> i32 {
@@ -32,6 +39,15 @@ pub fn run(paths: Vec<PathBuf>, theme: &str, out_dir: PathBuf) -> i32 {
     app.started = t0;
     app.start_checks();
     let mut terminal = ratatui::init();
+    // ratatui's hook restores the terminal on any panic; a job's panic is caught and shown,
+    // so only the UI thread's panics may restore it (and print the message).
+    let restore_and_report = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        if !jobs::on_job_thread() {
+            restore_and_report(info);
+        }
+    }));
+    spawn_input(app.sender());
     let result = event_loop(&mut terminal, &mut app);
     ratatui::restore();
     if let (Some(ms), Some(_)) = (app.first_frame_ms, std::env::var_os("GAITLAB_TIMING")) {
@@ -46,21 +62,43 @@ pub fn run(paths: Vec<PathBuf>, theme: &str, out_dir: PathBuf) -> i32 {
     }
 }
 
+/// Keys from the terminal onto the event channel (a thread of its own: reading blocks).
+fn spawn_input(tx: std::sync::mpsc::Sender<jobs::Event>) {
+    std::thread::spawn(move || {
+        loop {
+            match event::read() {
+                Ok(event::Event::Key(k)) if k.kind == KeyEventKind::Press => {
+                    if tx.send(jobs::Event::Key(k)).is_err() {
+                        return;
+                    }
+                }
+                // A resize (or anything else) only needs a redraw.
+                Ok(_) => {
+                    if tx.send(jobs::Event::Tick).is_err() {
+                        return;
+                    }
+                }
+                Err(_) => return,
+            }
+        }
+    });
+}
+
+/// Draw, then wait for the next event (keys, job progress and results, ticks while busy).
 fn event_loop(terminal: &mut ratatui::DefaultTerminal, app: &mut app::App) -> std::io::Result<()> {
     // Analyse the demo straight away: the first screen shows results.
     app.run_selected();
     loop {
-        app.poll();
         terminal.draw(|f| ui::draw(f, app))?;
         if app.first_frame_ms.is_none() {
             app.first_frame_ms = Some(app.started.elapsed().as_secs_f64() * 1e3);
         }
-        if event::poll(Duration::from_millis(50))?
-            && let Event::Key(k) = event::read()?
-            && k.kind == KeyEventKind::Press
-        {
-            app.key(k);
-        }
+        let Some(ev) = app.wait_event(TICK) else {
+            return Ok(());
+        };
+        app.handle(ev);
+        // Handle what else has arrived before drawing again.
+        app.poll();
         if app.quit {
             return Ok(());
         }

@@ -1,7 +1,7 @@
 //! Drawing: view tabs, the trial list and settings pane, charts of the current view, the
 //! status bar and the help overlay. Reads the [`App`]; never changes its logic state.
 
-use super::app::{App, FIELDS, Focus, Level, Qa, VIEWS, field_value, is_muscle_view};
+use super::app::{App, FIELDS, Focus, Level, Qa, View, field_value};
 use super::keys::BINDINGS;
 use super::theme::Theme;
 use crate::plot::{Figure, Panel};
@@ -11,8 +11,7 @@ use ratatui::style::{Modifier, Style};
 use ratatui::symbols::Marker;
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{
-    Axis, Block, Borders, Chart, Clear, Dataset, GraphType, LegendPosition, List, ListItem, ListState, Paragraph, Tabs,
-    Wrap,
+    Axis, Block, Borders, Chart, Clear, Dataset, GraphType, List, ListItem, ListState, Paragraph, Tabs, Wrap,
 };
 
 /// Draw the whole screen.
@@ -57,17 +56,17 @@ fn border(th: &Theme, title: &str, focused: bool) -> Block<'static> {
 
 fn draw_tabs(f: &mut Frame, app: &App, area: Rect) {
     let th = &app.theme;
-    const SHORT: [&str; 10] = [
-        "Mark", "GRF", "Angle", "Mom", "React", "Resid", "Activ", "Force", "Arms", "SO",
-    ];
-    let names: &[&str] = if area.width >= 110 { &VIEWS } else { &SHORT };
-    let titles: Vec<Line> = names
+    let wide = area.width >= 110;
+    let titles: Vec<Line> = View::ALL
         .iter()
         .enumerate()
-        .map(|(i, v)| Line::from(format!("{} {v}", (i + 1) % 10)))
+        .map(|(i, v)| {
+            let name = if wide { v.title() } else { v.short_title() };
+            Line::from(format!("{} {name}", (i + 1) % 10))
+        })
         .collect();
     let tabs = Tabs::new(titles)
-        .select(app.view)
+        .select(app.view.index())
         .style(Style::default().fg(th.muted))
         .highlight_style(th.selected())
         .divider("│")
@@ -135,10 +134,10 @@ fn draw_settings(f: &mut Frame, app: &App, area: Rect) {
 fn draw_plot(f: &mut Frame, app: &App, area: Rect) {
     let th = &app.theme;
     let focused = app.focus == Focus::Plot;
-    let title = VIEWS[app.view];
+    let title = app.view.title();
     let Some(r) = app.results() else {
         let text = match (&app.job, &app.entry().qa) {
-            (Some(j), _) if j.trial == app.selected => {
+            (Some(j), _) if j.trial == Some(app.selected) => {
                 "analysing… the results appear here when the run finishes".to_string()
             }
             (_, Qa::Error(e)) => format!("This trial cannot be analysed: {e}"),
@@ -158,7 +157,7 @@ fn draw_plot(f: &mut Frame, app: &App, area: Rect) {
     let inner = block.inner(area);
     f.render_widget(block, area);
     let mut chart_area = inner;
-    if is_muscle_view(app.view) {
+    if app.view.lists_muscles() {
         let keys = crate::plot::muscle_keys(r);
         let split = Layout::default()
             .direction(Direction::Horizontal)
@@ -191,11 +190,22 @@ fn draw_plot(f: &mut Frame, app: &App, area: Rect) {
     }
     let Some(fig) = app.figure(per_page) else { return };
     if fig.panels.is_empty() {
-        f.render_widget(Paragraph::new(fig.title.clone()).style(th.base()), chart_area);
+        let mut text = vec![Line::from(Span::styled(
+            fig.title.clone(),
+            Style::default().fg(th.foreground).add_modifier(Modifier::BOLD),
+        ))];
+        if let Some(n) = &fig.note {
+            text.push(Line::from(""));
+            text.push(Line::from(Span::styled(n.clone(), Style::default().fg(th.warning))));
+        }
+        f.render_widget(
+            Paragraph::new(text).wrap(Wrap { trim: true }).style(th.base()),
+            chart_area,
+        );
         return;
     }
     let pages = fig.panels.len().div_ceil(per_page);
-    let page = if is_muscle_view(app.view) {
+    let page = if app.view.lists_muscles() {
         0
     } else {
         app.page.min(pages - 1)
@@ -205,7 +215,7 @@ fn draw_plot(f: &mut Frame, app: &App, area: Rect) {
         .direction(Direction::Vertical)
         .constraints([Constraint::Length(1), Constraint::Min(4)])
         .split(chart_area);
-    let pg = if pages > 1 && !is_muscle_view(app.view) {
+    let pg = if pages > 1 && !app.view.lists_muscles() {
         format!("  [page {}/{pages}, PgDn/PgUp]", page + 1)
     } else {
         String::new()
@@ -248,8 +258,23 @@ fn tick(v: f64) -> String {
     }
 }
 
-/// One chart: title, axes with units, series (lines break at NaN), events, legend.
+/// One chart: title, axes with units, series (lines break at NaN), events, and the legend
+/// on a line of its own below the plot, so that it never covers data (left out when the
+/// chart is too small to have a line to spare).
 pub fn draw_chart(f: &mut Frame, th: &Theme, p: &Panel, area: Rect) {
+    let (plot_area, legend_area) = if area.height >= 8 && !p.series.is_empty() {
+        let parts = Layout::default()
+            .direction(Direction::Vertical)
+            .constraints([Constraint::Min(6), Constraint::Length(1)])
+            .split(area);
+        (parts[0], Some(parts[1]))
+    } else {
+        (area, None)
+    };
+    if let Some(la) = legend_area {
+        f.render_widget(legend(th, p), la);
+    }
+    let area = plot_area;
     let ((x0, x1), (y0, y1)) = p.bounds();
     type Runs = Vec<(usize, Vec<Vec<(f64, f64)>>)>;
     let runs: Runs = p.series.iter().enumerate().map(|(i, s)| (i, Panel::runs(s))).collect();
@@ -260,29 +285,23 @@ pub fn draw_chart(f: &mut Frame, th: &Theme, p: &Panel, area: Rect) {
         .map(|(l, x)| (l.clone(), vec![(*x, y0), (*x, y1)]))
         .collect();
     let mut datasets = Vec::new();
-    let mut named_events = std::collections::BTreeSet::new();
-    for (label, pts) in &events {
-        let mut d = Dataset::default()
-            .marker(Marker::Braille)
-            .graph_type(GraphType::Line)
-            .style(Style::default().fg(th.event))
-            .data(pts);
-        if named_events.insert(label.clone()) {
-            d = d.name(label.clone());
-        }
-        datasets.push(d);
+    for (_, pts) in &events {
+        datasets.push(
+            Dataset::default()
+                .marker(Marker::Braille)
+                .graph_type(GraphType::Line)
+                .style(Style::default().fg(th.event))
+                .data(pts),
+        );
     }
     for (i, rs) in &runs {
         let s = &p.series[*i];
-        for (k, run) in rs.iter().enumerate() {
-            let mut d = Dataset::default()
+        for run in rs {
+            let d = Dataset::default()
                 .marker(Marker::Braille)
                 .graph_type(GraphType::Line)
                 .style(Style::default().fg(th.series(s.color)))
                 .data(run);
-            if k == 0 {
-                d = d.name(s.label.clone());
-            }
             datasets.push(d);
         }
     }
@@ -318,9 +337,30 @@ pub fn draw_chart(f: &mut Frame, th: &Theme, p: &Panel, area: Rect) {
                 .labels(yl)
                 .style(Style::default().fg(th.muted)),
         )
-        .legend_position(Some(LegendPosition::TopRight))
-        .hidden_legend_constraints((Constraint::Percentage(70), Constraint::Percentage(70)));
+        .legend_position(None);
     f.render_widget(chart, area);
+}
+
+/// The legend of a panel as one line: a coloured mark and the label of each series (dashed
+/// series with a dashed mark), then the event lines.
+fn legend(th: &Theme, p: &Panel) -> Paragraph<'static> {
+    let mut spans = Vec::new();
+    for s in &p.series {
+        let mark = if s.dashed { "╌╌ " } else { "── " };
+        spans.push(Span::styled(mark, Style::default().fg(th.series(s.color))));
+        spans.push(Span::styled(
+            format!("{}  ", s.label),
+            Style::default().fg(th.foreground),
+        ));
+    }
+    let mut seen = std::collections::BTreeSet::new();
+    for (label, _) in &p.events {
+        if seen.insert(label.clone()) {
+            spans.push(Span::styled("│ ", Style::default().fg(th.event)));
+            spans.push(Span::styled(format!("{label}  "), Style::default().fg(th.muted)));
+        }
+    }
+    Paragraph::new(Line::from(spans)).style(th.base())
 }
 
 fn draw_status(f: &mut Frame, app: &App, area: Rect) {
@@ -329,12 +369,12 @@ fn draw_status(f: &mut Frame, app: &App, area: Rect) {
         format!(" {} ", app.entry().label),
         Style::default().fg(th.selection_fg).bg(th.accent),
     )];
-    if let Some(j) = &app.job {
+    if let Some(j) = app.job.as_ref().or(app.export_job.as_ref()).or(app.check_job.as_ref()) {
         let (stage, done, total) = j
             .last
             .as_ref()
             .map(|p| (p.stage.name(), p.done, p.total.max(1)))
-            .unwrap_or(("starting", 0, 1));
+            .unwrap_or((j.kind.name(), 0, 1));
         let w = 10usize;
         let filled = (w * done / total).min(w);
         spans.push(Span::raw(format!(" {stage} ")));

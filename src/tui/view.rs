@@ -1,0 +1,105 @@
+//! The chart views of the TUI, in tab order: each knows its title, its short title for
+//! narrow terminals and which figure of [`crate::plot`] it shows.
+
+use crate::pipeline::Results;
+use crate::plot::{self, Figure};
+
+/// A chart view.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum View {
+    Markers,
+    Grf,
+    Angles,
+    Moments,
+    Reactions,
+    Residuals,
+    Activations,
+    Forces,
+    MomentArms,
+    SoStatus,
+}
+
+impl View {
+    /// Every view in tab order (keys 1…9, 0).
+    pub const ALL: [View; 10] = [
+        View::Markers,
+        View::Grf,
+        View::Angles,
+        View::Moments,
+        View::Reactions,
+        View::Residuals,
+        View::Activations,
+        View::Forces,
+        View::MomentArms,
+        View::SoStatus,
+    ];
+
+    /// Tab title.
+    pub fn title(self) -> &'static str {
+        match self {
+            View::Markers => "Markers",
+            View::Grf => "GRF",
+            View::Angles => "Angles",
+            View::Moments => "Moments",
+            View::Reactions => "Reactions",
+            View::Residuals => "Residuals",
+            View::Activations => "Activations",
+            View::Forces => "Forces",
+            View::MomentArms => "Moment arms",
+            View::SoStatus => "SO status",
+        }
+    }
+
+    /// Tab title on a narrow terminal.
+    pub fn short_title(self) -> &'static str {
+        match self {
+            View::Markers => "Mark",
+            View::Grf => "GRF",
+            View::Angles => "Angle",
+            View::Moments => "Mom",
+            View::Reactions => "React",
+            View::Residuals => "Resid",
+            View::Activations => "Activ",
+            View::Forces => "Force",
+            View::MomentArms => "Arms",
+            View::SoStatus => "SO",
+        }
+    }
+
+    /// Position in the tab order.
+    pub fn index(self) -> usize {
+        View::ALL.iter().position(|v| *v == self).unwrap_or(0)
+    }
+
+    /// The view `steps` tabs away (wrapping).
+    pub fn step(self, steps: isize) -> View {
+        let n = View::ALL.len() as isize;
+        View::ALL[(self.index() as isize + steps).rem_euclid(n) as usize]
+    }
+
+    /// Views with a muscle list beside the charts.
+    pub fn lists_muscles(self) -> bool {
+        matches!(self, View::Activations | View::Forces | View::MomentArms)
+    }
+
+    /// Views with a marker selection.
+    pub fn lists_markers(self) -> bool {
+        self == View::Markers
+    }
+
+    /// The figure of this view: `marker` selects the marker, `muscles` the muscles shown.
+    pub fn figure(self, r: &Results, marker: usize, muscles: &[usize]) -> Figure {
+        match self {
+            View::Markers => plot::marker(r, marker),
+            View::Grf => plot::ground_reactions(r),
+            View::Angles => plot::joint_angles(r),
+            View::Moments => plot::joint_moments(r),
+            View::Reactions => plot::joint_reactions(r),
+            View::Residuals => plot::residuals(r),
+            View::Activations => plot::activations(r, muscles),
+            View::Forces => plot::muscle_forces(r, muscles),
+            View::MomentArms => plot::moment_arms(r, muscles),
+            View::SoStatus => plot::so_status(r),
+        }
+    }
+}
