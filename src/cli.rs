@@ -163,7 +163,10 @@ pub fn main() -> i32 {
             match result {
                 Ok(rep) => {
                     if json {
-                        println!("{}", serde_json::to_string_pretty(&rep).expect("report serialises"));
+                        match serde_json::to_string_pretty(&rep) {
+                            Ok(text) => println!("{text}"),
+                            Err(e) => eprintln!("gaitlab: the report cannot be written as JSON: {e}"),
+                        }
                     } else {
                         print!("{}", rep.to_text());
                     }

@@ -4,6 +4,11 @@
 //! dynamics (single support: the whole-body wrench; double support: a smooth split), so
 //! that the base residuals of the analysis are near zero. Deterministic for a given seed.
 
+// The demo is generated from the embedded reference model: its joint names are those of
+// data/model/joints.csv (checked when the tables load) and the gait phases it looks up are
+// defined for every time, so these look-ups cannot fail.
+#![allow(clippy::expect_used)]
+
 use crate::error::{Error, Result};
 use crate::kinematics::{REFERENCE_HEIGHT_M, clinical_coordinates};
 use crate::math::{Mat3, Vec3};
@@ -217,7 +222,7 @@ pub fn motion() -> Result<DemoMotion> {
 /// a periodic series plus the walking progression.
 fn pelvis_trajectory(model: &ScaledModel, targets: &DriverTargets) -> Result<Anchored> {
     let t = &model.tables;
-    let (rf, lf) = (t.segment("r_foot").expect("model"), t.segment("l_foot").expect("model"));
+    let (rf, lf) = (t.named.r_foot, t.named.l_foot);
     let per = 1110usize;
     let dt = STRIDE_S / per as f64;
     let cycles = 4;
@@ -318,7 +323,7 @@ fn design_gait(model: &ScaledModel, targets: &mut DriverTargets, anchored: &Anch
     let dt = anchored.dt;
     let stride = anchored.samples[per] - anchored.samples[0];
     let speed = stride / STRIDE_S;
-    let feet = [t.segment("r_foot").expect("model"), t.segment("l_foot").expect("model")];
+    let feet = [t.named.r_foot, t.named.l_foot];
     let dofs = [leg_dofs(t, "r"), leg_dofs(t, "l")];
     let time_of = |i: usize| FIRST_HEEL_STRIKE_S + i as f64 * dt;
     let normative: Vec<Vec<Arc<dyn TimeFunction>>> = targets.joints.clone();
@@ -763,7 +768,7 @@ pub fn generate(opts: &DemoOptions) -> Result<DemoFiles> {
         .map_err(|e| Error::io(Path::new("demo.trc"), e))?;
     // Ground reactions at 1 kHz.
     let samples = (DURATION_S * FORCE_RATE_HZ).round() as usize + 1;
-    let (rf, lf) = (t.segment("r_foot").expect("model"), t.segment("l_foot").expect("model"));
+    let (rf, lf) = (t.named.r_foot, t.named.l_foot);
     let mut cols = vec!["time".to_string()];
     for s in ["r", "l"] {
         for q in ["vx", "vy", "vz", "px", "py", "pz"] {
@@ -825,8 +830,8 @@ pub fn generate(opts: &DemoOptions) -> Result<DemoFiles> {
     Ok(DemoFiles {
         files: vec![
             ("trial.toml".into(), manifest),
-            ("demo.trc".into(), String::from_utf8(trc).expect("utf8")),
-            ("demo_grf.mot".into(), String::from_utf8(mot).expect("utf8")),
+            ("demo.trc".into(), String::from_utf8_lossy(&trc).into_owned()),
+            ("demo_grf.mot".into(), String::from_utf8_lossy(&mot).into_owned()),
             ("truth.csv".into(), truth),
         ],
     })

@@ -1,5 +1,6 @@
 //! Low-level file output shared by every writer: atomic writes (a temporary file in the
-//! same folder, then a rename), so a crash never leaves a half-written output.
+//! same folder, then a rename), so a crash never leaves a half-written output, and the
+//! numeric CSV tables.
 
 use crate::error::{Error, Result};
 use std::io::Write;
@@ -27,4 +28,25 @@ pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<()> {
         return Err(Error::io(path, e));
     }
     Ok(())
+}
+
+fn csv_bytes(header: &[String], rows: impl Iterator<Item = Vec<f64>>) -> Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.write_record(header).map_err(|e| Error::Trial(e.to_string()))?;
+    for r in rows {
+        w.write_record(r.iter().map(|v| {
+            if v.is_finite() {
+                format!("{v:.9}")
+            } else {
+                String::new()
+            }
+        }))
+        .map_err(|e| Error::Trial(e.to_string()))?;
+    }
+    w.into_inner().map_err(|e| Error::Trial(e.to_string()))
+}
+
+/// Write one CSV of numbers atomically (9 decimals; non-finite values as empty cells).
+pub fn write_csv(path: &Path, header: &[String], rows: impl Iterator<Item = Vec<f64>>) -> Result<()> {
+    atomic_write(path, &csv_bytes(header, rows)?)
 }

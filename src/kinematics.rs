@@ -274,7 +274,9 @@ pub fn calibrate(
     // Markers in body frames.
     let mut markers = Vec::new();
     for (name, body) in &protocol.file.markers {
-        let b = tables.segment(body).expect("checked at load");
+        let b = tables
+            .segment(body)
+            .ok_or_else(|| Error::Trial(format!("protocol marker {name}: no model segment '{body}'")))?;
         let (Some(track), Some(r)) = (m.point(name), &com[b]) else {
             continue;
         };
@@ -365,6 +367,8 @@ pub fn histories(c: &Calibrated, rate_hz: f64) -> Histories {
     let t = &c.model.tables;
     let frames = c.frames[0].len();
     let base = t.base;
+    // `calibrate` refuses a model whose pelvis CoM cannot be located, so this is set.
+    #[allow(clippy::expect_used)]
     let r = c.com[base].as_ref().expect("checked in calibrate");
     let mut bp = [vec![0.0; frames], vec![0.0; frames], vec![0.0; frames]];
     let mut br = [vec![0.0; frames], vec![0.0; frames], vec![0.0; frames]];

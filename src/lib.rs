@@ -9,6 +9,9 @@
 // `!(x > 0.0)` is used on purpose to reject NaN along with non-positive values, and
 // index loops read better than iterator chains in the matrix code.
 #![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop)]
+// No panics on user input: unwrap/expect/panic outside tests are flagged (clippy runs with
+// no warnings allowed); each remaining one is allowed where it stands, with its reason.
+#![cfg_attr(not(test), warn(clippy::unwrap_used, clippy::expect_used, clippy::panic))]
 
 pub mod check;
 pub mod cli;

@@ -1,8 +1,8 @@
 //! Muscle outputs: moment_arms.csv, activations_<cost>.csv, muscle_forces_<cost>.csv,
 //! so_status_<cost>.csv and the `so` / `muscles` sections of report.json.
 
-use super::tables::write_csv;
 use crate::error::{Error, Result};
+use crate::io::write_csv;
 use crate::pipeline::Results;
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};

@@ -1,31 +1,11 @@
 //! CSV tables and the JSON report of a run.
 
-use crate::error::{Error, Result};
+use crate::error::Result;
+use crate::io::write_csv;
 use crate::pipeline::Results;
 use crate::trial::Trial;
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
-
-fn csv_bytes(header: &[String], rows: impl Iterator<Item = Vec<f64>>) -> Result<Vec<u8>> {
-    let mut w = csv::Writer::from_writer(Vec::new());
-    w.write_record(header).map_err(|e| Error::Trial(e.to_string()))?;
-    for r in rows {
-        w.write_record(r.iter().map(|v| {
-            if v.is_finite() {
-                format!("{v:.9}")
-            } else {
-                String::new()
-            }
-        }))
-        .map_err(|e| Error::Trial(e.to_string()))?;
-    }
-    w.into_inner().map_err(|e| Error::Trial(e.to_string()))
-}
-
-/// Write one CSV atomically.
-pub fn write_csv(path: &Path, header: &[String], rows: impl Iterator<Item = Vec<f64>>) -> Result<()> {
-    crate::io::atomic_write(path, &csv_bytes(header, rows)?)
-}
 
 /// kinematics.csv and joint_angles.csv.
 pub fn write_kinematics(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
@@ -136,7 +116,8 @@ pub fn report(trial: &Trial, r: &Results) -> Value {
 /// Write report.json atomically.
 pub fn write_report(dir: &Path, trial: &Trial, r: &Results) -> Result<PathBuf> {
     let p = dir.join("report.json");
-    let text = serde_json::to_string_pretty(&report(trial, r)).expect("report serialises");
+    let text = serde_json::to_string_pretty(&report(trial, r))
+        .map_err(|e| crate::error::Error::Trial(format!("report.json cannot be written: {e}")))?;
     crate::io::atomic_write(&p, text.as_bytes())?;
     Ok(p)
 }

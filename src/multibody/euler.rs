@@ -151,6 +151,8 @@ impl EulerParams {
 /// Orthonormalise a nearly orthogonal matrix (polar decomposition via SVD), keeping det +1.
 pub fn orthonormalize(m: &Mat3) -> Mat3 {
     let svd = m.svd(true, true);
+    // Both factors were asked for (svd(true, true)), so both are present.
+    #[allow(clippy::expect_used)]
     let (u, vt) = (svd.u.expect("u"), svd.v_t.expect("v_t"));
     let mut r = u * vt;
     if r.determinant() < 0.0 {

@@ -156,6 +156,7 @@ impl MuscleTables {
                     corrections: Vec::new(),
                 });
             }
+            #[allow(clippy::expect_used)] // a muscle was pushed just above
             let m = muscles.last_mut().expect("pushed above");
             if r.point != m.points.len() + 1 {
                 return Err(Error::format(

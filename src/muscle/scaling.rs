@@ -116,6 +116,8 @@ fn joints_between(model: &ScaledModel, a: usize, b: usize) -> Vec<usize> {
 }
 
 /// Scale the muscle tables to a subject model.
+// The frames' joints and bodies were checked when the muscle tables loaded.
+#[allow(clippy::expect_used)]
 pub fn scale(tables: &MuscleTables, model: &ScaledModel, standing_fibre_range: (f64, f64)) -> Result<MuscleSet> {
     let t = &model.tables;
     let subject_joint_in = |ji: usize, body: usize| -> Option<Vec3> {

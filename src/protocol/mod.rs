@@ -408,6 +408,8 @@ pub fn calibrate_clusters(p: &Protocol, static_measured: &Measured) -> (Calibrat
 }
 
 /// Apply a protocol to marker tracks (already filtered, m, ISB frame).
+// Segment keys and frame recipes were checked when the protocol loaded (Protocol::load).
+#[allow(clippy::expect_used)]
 pub fn measure(
     p: &Protocol,
     tables: &ModelTables,

@@ -183,6 +183,8 @@ pub fn hip_centre(method: &str, right: bool, rasis: &Vec3, lasis: &Vec3, back: &
 
 /// Evaluate one landmark over all frames.
 #[allow(clippy::too_many_arguments)]
+// The fields each recipe needs were checked when the protocol loaded (check_landmark).
+#[allow(clippy::expect_used)]
 pub fn eval_landmark(
     name: &str,
     l: &LandmarkSpec,

@@ -80,7 +80,11 @@ pub fn fill_short_gaps(track: &mut [Vec3], max_gap_frames: usize, rate_hz: f64) 
             let splines: Vec<CubicSpline> = (0..3)
                 .map(|c| {
                     let y: Vec<f64> = valid.iter().map(|&k| track[k][c]).collect();
-                    CubicSpline::new(&x, &y).expect("valid samples are finite and increasing")
+                    {
+                        // The samples are the finite ones, at increasing frame times.
+                        #[allow(clippy::expect_used)]
+                        CubicSpline::new(&x, &y).expect("valid samples are finite and increasing")
+                    }
                 })
                 .collect();
             for &i in &fillable {

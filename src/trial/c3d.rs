@@ -105,7 +105,7 @@ impl Reader<'_> {
     fn bytes<const N: usize>(&self, pos: usize, what: &str) -> Result<[u8; N]> {
         self.buf
             .get(pos..pos + N)
-            .map(|s| s.try_into().expect("slice length"))
+            .and_then(|s| s.try_into().ok())
             .ok_or_else(|| {
                 Error::format(
                     self.path,
@@ -1283,7 +1283,8 @@ pub fn write_minimal(spec: &C3dWriteSpec) -> Vec<u8> {
         ps.push(0);
     }
     for (g, n, p) in &params {
-        let gid = (groups.iter().position(|x| x == g).unwrap() + 1) as i8;
+        // Every parameter's group was collected into `groups` above.
+        let gid = (groups.iter().position(|x| x == g).unwrap_or(0) + 1) as i8;
         ps.push(n.len() as u8);
         ps.push(gid as u8);
         ps.extend(n.as_bytes());

@@ -172,8 +172,10 @@ pub fn read_markers(path: &Path) -> Result<CsvMarkers> {
     }
     let mut labels = Vec::new();
     for c in f.header[1..].chunks(3) {
-        let stem = c[0].strip_suffix("_x");
-        if stem.is_none() || c[1] != format!("{}_y", stem.unwrap()) || c[2] != format!("{}_z", stem.unwrap()) {
+        let stem = c[0]
+            .strip_suffix("_x")
+            .filter(|s| c[1] == format!("{s}_y") && c[2] == format!("{s}_z"));
+        let Some(stem) = stem else {
             return Err(Error::format(
                 path,
                 format!("line {}", f.header_line),
@@ -182,8 +184,8 @@ pub fn read_markers(path: &Path) -> Result<CsvMarkers> {
                     c[0], c[1], c[2]
                 ),
             ));
-        }
-        labels.push(stem.unwrap().to_string());
+        };
+        labels.push(stem.to_string());
     }
     let k = units.to_m();
     let data = (0..labels.len())

@@ -212,6 +212,8 @@ pub fn detect(
             };
             if travel.norm() > 0.5 {
                 how.push(format!("forward from the pelvis' travel ({:.2} m)", travel.norm()));
+                // travel.norm() > 0.5 was checked just above.
+                #[allow(clippy::expect_used)]
                 Axis::from_vector(&travel, Some(up.index)).expect("non-zero travel")
             } else {
                 let mut ant = Vec3::zeros();
@@ -222,6 +224,7 @@ pub fn detect(
                 }
                 if ant.norm() > 0.0 {
                     how.push("forward from the pelvis' anterior direction (subject does not travel)".into());
+                    #[allow(clippy::expect_used)] // ant.norm() > 0 was checked just above
                     Axis::from_vector(&ant, Some(up.index)).expect("non-zero")
                 } else {
                     let x = Axis {

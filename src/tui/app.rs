@@ -590,6 +590,7 @@ impl App {
             JobKind::Analyse
         };
         let job = self.jobs.spawn(kind, Some(index), move |scope| {
+            #[allow(clippy::panic)] // the test hook exists to show how a job's panic is reported
             if panic {
                 panic!("test hook: a panic inside the analysis job");
             }
