@@ -8,7 +8,7 @@ use crate::error::{Error, Result};
 use crate::math::{Mat3, Vec3, is_finite3};
 use crate::model::{DriverTargets, ModelTables, ScaledModel, Workspace};
 use crate::multibody::drivers::cardan_zxy;
-use crate::multibody::solve::{FrameSolution, SolveSettings, analyze_all, solve_frame_with};
+use crate::multibody::solve::{Analyzer, FrameSolution, SolveSettings, solve_frame_with};
 use crate::multibody::{Constant, TimeFunction};
 use crate::protocol::measurement::MeasureOutput;
 use crate::protocol::{Measured, Protocol};
@@ -562,64 +562,72 @@ pub fn consistent(
     let workspace = Arc::new(model.workspace(targets));
     let (sys, pattern) = (&workspace.system, workspace.pattern.as_ref());
     let t = &model.tables;
-    // Rank and condition (SVD) are independent per frame: done after the loop, in parallel.
+    // Rank and condition are independent per frame: worker threads take them while this
+    // thread solves the next frames.
     let newton = SolveSettings {
         analyze: false,
         ..*settings
     };
     let mut solutions: Vec<FrameSolution> = Vec::with_capacity(frames.len());
     let mut quality = Vec::with_capacity(frames.len());
-    for (n, &k) in frames.iter().enumerate() {
-        if !progress(n, frames.len()) {
-            return Err(Error::Cancelled);
-        }
-        let time = k as f64 / rate_hz;
-        let q0 = match solutions.last() {
-            Some(prev) => prev.q.clone(),
-            None => {
-                let r = Vec3::new(
-                    targets.base_position[0].eval3(time).0,
-                    targets.base_position[1].eval3(time).0,
-                    targets.base_position[2].eval3(time).0,
-                );
-                let a = crate::multibody::drivers::rotation_zxy(&Vec3::new(
-                    targets.base_rotation[0].eval3(time).0,
-                    targets.base_rotation[1].eval3(time).0,
-                    targets.base_rotation[2].eval3(time).0,
-                ));
-                model.forward_kinematics(&r, &a, &targets.joint_angles(t, time))
+    std::thread::scope(|scope| -> Result<()> {
+        let analyzer = settings.analyze.then(|| Analyzer::start(scope, threads));
+        for (n, &k) in frames.iter().enumerate() {
+            if !progress(n, frames.len()) {
+                return Err(Error::Cancelled);
             }
-        };
-        let sol = solve_frame_with(sys, pattern, &q0, time, &newton)
-            .map_err(|e| Error::Numerical(format!("frame {} ({time:.3} s): {e}", k + 1)))?;
-        let mut sq = 0.0;
-        let mut cnt = 0usize;
-        for mk in &c.markers {
-            if let Some(meas) = measured_markers(&mk.name, k) {
-                sq += (sol.q.poses[mk.body].point(&mk.local) - meas).norm_squared();
-                cnt += 1;
+            let time = k as f64 / rate_hz;
+            let q0 = match solutions.last() {
+                Some(prev) => prev.q.clone(),
+                None => {
+                    let r = Vec3::new(
+                        targets.base_position[0].eval3(time).0,
+                        targets.base_position[1].eval3(time).0,
+                        targets.base_position[2].eval3(time).0,
+                    );
+                    let a = crate::multibody::drivers::rotation_zxy(&Vec3::new(
+                        targets.base_rotation[0].eval3(time).0,
+                        targets.base_rotation[1].eval3(time).0,
+                        targets.base_rotation[2].eval3(time).0,
+                    ));
+                    model.forward_kinematics(&r, &a, &targets.joint_angles(t, time))
+                }
+            };
+            let sol = solve_frame_with(sys, pattern, &q0, time, &newton)
+                .map_err(|e| Error::Numerical(format!("frame {} ({time:.3} s): {e}", k + 1)))?;
+            let mut sq = 0.0;
+            let mut cnt = 0usize;
+            for mk in &c.markers {
+                if let Some(meas) = measured_markers(&mk.name, k) {
+                    sq += (sol.q.poses[mk.body].point(&mk.local) - meas).norm_squared();
+                    cnt += 1;
+                }
+            }
+            quality.push(FrameQuality {
+                frame: k,
+                time_s: time,
+                iterations: sol.iterations,
+                phi_max: sol.phi_max,
+                velocity_residual: sol.velocity_residual,
+                acceleration_residual: sol.acceleration_residual,
+                rank: None,
+                condition: None,
+                marker_rms_m: (cnt > 0).then(|| (sq / cnt as f64).sqrt()),
+            });
+            if let Some(a) = &analyzer {
+                a.push(n, &sol.jacobian);
+            }
+            solutions.push(sol);
+        }
+        if let Some(a) = analyzer {
+            let analysed = a.finish(frames.len());
+            for ((q, s), r) in quality.iter_mut().zip(solutions.iter_mut()).zip(analysed) {
+                (q.rank, q.condition) = (r.map(|r| r.0), r.map(|r| r.1));
+                (s.rank, s.condition) = (q.rank, q.condition);
             }
         }
-        quality.push(FrameQuality {
-            frame: k,
-            time_s: time,
-            iterations: sol.iterations,
-            phi_max: sol.phi_max,
-            velocity_residual: sol.velocity_residual,
-            acceleration_residual: sol.acceleration_residual,
-            rank: None,
-            condition: None,
-            marker_rms_m: (cnt > 0).then(|| (sq / cnt as f64).sqrt()),
-        });
-        solutions.push(sol);
-    }
-    if settings.analyze {
-        analyze_all(&mut solutions, threads);
-        for (q, s) in quality.iter_mut().zip(&solutions) {
-            q.rank = s.rank;
-            q.condition = s.condition;
-        }
-    }
+        Ok(())
+    })?;
     let times: Vec<f64> = frames.iter().map(|&k| k as f64 / rate_hz).collect();
     let cycle_pct = times
         .iter()

@@ -120,3 +120,35 @@ fn tree_factorisation_solves_what_dense_lu_solves() {
         );
     }
 }
+
+#[test]
+fn condition_from_the_gram_matrix_equals_the_svd() {
+    use gaitlab::multibody::solve::{rank_and_condition, rank_and_condition_svd};
+    let r = run(
+        &demo_trial(),
+        &demo_settings(CostChoice::None),
+        None,
+        &AtomicBool::new(false),
+    )
+    .unwrap();
+    let m = r.motion.as_ref().unwrap();
+    for (n, sol) in m.solutions.iter().enumerate() {
+        let (rank, cond) = rank_and_condition(&sol.jacobian);
+        let (rank_svd, cond_svd) = rank_and_condition_svd(&sol.jacobian);
+        assert_eq!(rank, rank_svd, "frame {n}");
+        assert!(
+            ((cond - cond_svd) / cond_svd).abs() < 1e-12,
+            "frame {n}: {cond} vs {cond_svd}"
+        );
+        assert_eq!(m.quality[n].condition, Some(cond), "frame {n}: the report's value");
+    }
+    // Badly conditioned and singular matrices go to the SVD (the Gram would square κ).
+    let mut a = nalgebra::DMatrix::<f64>::identity(6, 6);
+    a[(5, 5)] = 1e-7;
+    let (rank, cond) = rank_and_condition(&a);
+    assert_eq!(rank, 6);
+    assert!((cond / 1e7 - 1.0).abs() < 1e-9, "{cond}");
+    a[(5, 5)] = 0.0;
+    let (rank, cond) = rank_and_condition(&a);
+    assert_eq!((rank, cond), (5, f64::INFINITY));
+}

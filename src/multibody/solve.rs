@@ -61,32 +61,6 @@ impl FrameSolution {
     }
 }
 
-/// Numerical rank (tolerance 1e-10 σ_max) and condition number σ_max/σ_min of Φ_q (SVD).
-pub fn rank_and_condition(jac: &DMatrix<f64>) -> (usize, f64) {
-    let sv = jac.clone().singular_values();
-    let smax = sv.max();
-    let smin = sv.min();
-    let rank = sv.iter().filter(|&&x| x > 1e-10 * smax).count();
-    (rank, if smin > 0.0 { smax / smin } else { f64::INFINITY })
-}
-
-/// Fill rank and condition of every solution, on up to `threads` threads (the SVDs are
-/// independent and are most of the cost of the kinematic analysis).
-pub fn analyze_all(solutions: &mut [FrameSolution], threads: usize) {
-    let chunk = solutions.len().div_ceil(threads.max(1)).max(1);
-    std::thread::scope(|scope| {
-        for part in solutions.chunks_mut(chunk) {
-            scope.spawn(move || {
-                for s in part {
-                    let (rank, condition) = rank_and_condition(&s.jacobian);
-                    s.rank = Some(rank);
-                    s.condition = Some(condition);
-                }
-            });
-        }
-    });
-}
-
 /// Solve J x = b: LU for a regular square J, minimum-norm least squares (SVD) otherwise.
 pub fn linear_solve(j: &DMatrix<f64>, b: &DVector<f64>) -> Option<DVector<f64>> {
     if j.is_square()
@@ -98,6 +72,184 @@ pub fn linear_solve(j: &DMatrix<f64>, b: &DVector<f64>) -> Option<DVector<f64>> 
     let svd = j.clone().svd(true, true);
     let smax = svd.singular_values.max();
     svd.solve(b, 1e-10 * smax.max(1e-300)).ok()
+}
+
+/// Numerical rank (tolerance 1e-10 σ_max) and condition number σ_max/σ_min of Φ_q.
+///
+/// The extreme singular values are taken from the eigenvalues of the Gram matrix Φ_qᵀΦ_q
+/// (a symmetric eigenproblem costs about two thirds of an SVD), whose absolute error
+/// ε·σ_max² bounds the relative error of σ_min by about ε·κ²/2: below κ = 1e3 that is
+/// under 1e-10 (measured 4e-14 at κ ≈ 14), and Φ_q has full rank. A worse-conditioned
+/// Φ_q, or a square one that is not regular, goes to the SVD.
+pub fn rank_and_condition(jac: &DMatrix<f64>) -> (usize, f64) {
+    if jac.is_square()
+        && let Some((lmin, lmax)) = extreme_eigenvalues(gram(jac))
+        && lmin > 0.0
+        && lmax.is_finite()
+    {
+        let condition = (lmax / lmin).sqrt();
+        if condition < GRAM_CONDITION_LIMIT {
+            return (jac.ncols(), condition);
+        }
+    }
+    rank_and_condition_svd(jac)
+}
+
+/// JᵀJ from the non-zeros of each row (Φ_q has at most 12 per row).
+fn gram(jac: &DMatrix<f64>) -> DMatrix<f64> {
+    let n = jac.ncols();
+    let mut g = DMatrix::zeros(n, n);
+    let mut nz: Vec<(usize, f64)> = Vec::with_capacity(n);
+    for r in 0..jac.nrows() {
+        nz.clear();
+        nz.extend((0..n).map(|c| (c, jac[(r, c)])).filter(|(_, v)| *v != 0.0));
+        for &(a, va) in &nz {
+            for &(b, vb) in &nz {
+                g[(a, b)] += va * vb;
+            }
+        }
+    }
+    g
+}
+
+/// Smallest and largest eigenvalue of a symmetric matrix: Householder tridiagonalisation,
+/// then bisection on Sturm counts (only the two ends of the spectrum are needed).
+fn extreme_eigenvalues(g: DMatrix<f64>) -> Option<(f64, f64)> {
+    let n = g.nrows();
+    if n == 0 {
+        return None;
+    }
+    let (d, e) = nalgebra::linalg::SymmetricTridiagonal::new(g).unpack_tridiagonal();
+    let (d, e) = (d.as_slice(), e.as_slice());
+    // Gershgorin bounds of the tridiagonal.
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for i in 0..n {
+        let r = if i > 0 { e[i - 1].abs() } else { 0.0 } + if i + 1 < n { e[i].abs() } else { 0.0 };
+        lo = lo.min(d[i] - r);
+        hi = hi.max(d[i] + r);
+    }
+    if !(lo.is_finite() && hi.is_finite()) {
+        return None;
+    }
+    // Number of eigenvalues below x.
+    let below = |x: f64| -> usize {
+        let mut count = 0;
+        let mut q = 1.0;
+        for i in 0..n {
+            let e2 = if i > 0 { e[i - 1] * e[i - 1] } else { 0.0 };
+            q = d[i] - x - if i > 0 { e2 / q } else { 0.0 };
+            if q == 0.0 {
+                q = -f64::EPSILON * (hi.abs() + lo.abs()).max(f64::MIN_POSITIVE);
+            }
+            if q < 0.0 {
+                count += 1;
+            }
+        }
+        count
+    };
+    // The k-th smallest eigenvalue (k = 1 … n) by bisection to the last bit.
+    let kth = |k: usize| -> f64 {
+        let (mut a, mut b) = (lo, hi);
+        for _ in 0..200 {
+            let m = 0.5 * (a + b);
+            if m <= a || m >= b {
+                break;
+            }
+            if below(m) >= k {
+                b = m;
+            } else {
+                a = m;
+            }
+        }
+        0.5 * (a + b)
+    };
+    Some((kth(1), kth(n)))
+}
+
+/// Largest condition number [`rank_and_condition`] takes from the Gram matrix.
+pub const GRAM_CONDITION_LIMIT: f64 = 1e3;
+
+/// Rank and condition by the SVD (any shape, any conditioning).
+pub fn rank_and_condition_svd(jac: &DMatrix<f64>) -> (usize, f64) {
+    let sv = jac.clone().singular_values();
+    let smax = sv.max();
+    let smin = sv.min();
+    let rank = sv.iter().filter(|&&x| x > 1e-10 * smax).count();
+    (rank, if smin > 0.0 { smax / smin } else { f64::INFINITY })
+}
+
+/// Rank and condition of Φ_q for frames as they are solved: `threads − 1` workers take the
+/// Jacobians sent to [`Analyzer::push`] while the caller goes on with the next frames, and
+/// [`Analyzer::finish`] shares out what is left and returns one result per frame.
+pub struct Analyzer<'scope> {
+    tx: Option<std::sync::mpsc::Sender<(usize, DMatrix<f64>)>>,
+    queue: std::sync::Arc<Queue>,
+    done: std::sync::Arc<Done>,
+    workers: Vec<std::thread::ScopedJoinHandle<'scope, ()>>,
+}
+
+impl<'scope> Analyzer<'scope> {
+    /// Start `threads − 1` workers in `scope`.
+    pub fn start<'env>(scope: &'scope std::thread::Scope<'scope, 'env>, threads: usize) -> Analyzer<'scope> {
+        let (tx, rx) = std::sync::mpsc::channel::<(usize, DMatrix<f64>)>();
+        let queue = std::sync::Arc::new(std::sync::Mutex::new(rx));
+        let done = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let workers = (1..threads.max(1))
+            .map(|_| {
+                let (queue, done) = (queue.clone(), done.clone());
+                scope.spawn(move || work(&queue, &done))
+            })
+            .collect();
+        Analyzer {
+            tx: Some(tx),
+            queue,
+            done,
+            workers,
+        }
+    }
+    /// Queue frame `index`'s Jacobian.
+    pub fn push(&self, index: usize, jac: &DMatrix<f64>) {
+        if let Some(tx) = &self.tx {
+            let _ = tx.send((index, jac.clone()));
+        }
+    }
+    /// Analyse what is still queued (on this thread too), wait for the workers, and return
+    /// (rank, condition) per frame index, for `n` frames.
+    pub fn finish(mut self, n: usize) -> Vec<Option<(usize, f64)>> {
+        self.tx = None;
+        work(&self.queue, &self.done);
+        for w in self.workers.drain(..) {
+            let _ = w.join();
+        }
+        let mut out = vec![None; n];
+        if let Ok(done) = self.done.lock() {
+            for &(i, r) in done.iter() {
+                if let Some(slot) = out.get_mut(i) {
+                    *slot = Some(r);
+                }
+            }
+        }
+        out
+    }
+}
+
+/// Jacobians waiting for their analysis, by frame index.
+type Queue = std::sync::Mutex<std::sync::mpsc::Receiver<(usize, DMatrix<f64>)>>;
+/// (frame index, (rank, condition)) of the analysed frames.
+type Done = std::sync::Mutex<Vec<(usize, (usize, f64))>>;
+
+fn work(queue: &Queue, done: &Done) {
+    loop {
+        let next = match queue.lock() {
+            Ok(rx) => rx.recv(),
+            Err(_) => return,
+        };
+        let Ok((i, jac)) = next else { return };
+        let r = rank_and_condition(&jac);
+        if let Ok(mut d) = done.lock() {
+            d.push((i, r));
+        }
+    }
 }
 
 /// Newton–Raphson from `q0` at time `t`, then velocities and accelerations (the system's
