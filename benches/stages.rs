@@ -70,9 +70,9 @@ fn consistency(c: &mut Criterion) {
     let mut group = c.benchmark_group("demo kinematic consistency (112 frames)");
     for analyze in [true, false] {
         let name = if analyze {
-            "with SVD rank/condition"
+            "with rank/condition"
         } else {
-            "without SVD"
+            "without rank/condition"
         };
         let mut s = s.clone();
         s.kinematics.analyze = analyze;

@@ -4,6 +4,8 @@
 
 #![allow(clippy::needless_range_loop)]
 
+mod common;
+
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use gaitlab::tui::app::{App, FIELDS, Field, Focus, Level, View};
 use gaitlab::tui::jobs::JobKind;
@@ -303,4 +305,70 @@ fn load_check_analysis_and_export_run_as_jobs_off_the_ui_thread() {
         "no job ran on the UI thread"
     );
     let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn the_legend_sits_below_the_chart_at_70x20() {
+    let mut app = app_with_demo();
+    app.view = View::Moments;
+    let s = screen(&app, 70, 20);
+    let rows: Vec<&str> = s.lines().collect();
+    let legend = rows.iter().position(|r| r.contains("── right")).expect("legend shown");
+    let axis = rows
+        .iter()
+        .position(|r| r.contains("50.0"))
+        .expect("x-axis labels shown");
+    assert!(legend > axis, "legend on its own line below the x axis\n{s}");
+    // No legend text inside the plotting rows (between the title and the axis).
+    let title = rows
+        .iter()
+        .position(|r| r.contains("hip, sagittal"))
+        .expect("panel title");
+    for r in &rows[title + 1..axis] {
+        assert!(
+            !r.contains("right") && !r.contains("left ") && !r.contains("Newton"),
+            "legend over the data\n{s}"
+        );
+    }
+}
+
+#[test]
+fn empty_views_say_why_and_the_axis_says_stance_when_only_a_stance_is_analysed() {
+    let mut t = common::demo_trial();
+    t.protocol = None;
+    let r = gaitlab::pipeline::run(
+        &t,
+        &common::demo_settings(gaitlab::optim::CostChoice::Sinmf),
+        None,
+        &Default::default(),
+    )
+    .unwrap();
+    let f = gaitlab::plot::joint_moments(&r);
+    assert!(f.panels.is_empty());
+    assert!(
+        f.note
+            .as_deref()
+            .is_some_and(|n| n.contains("no marker protocol") && n.contains("--protocol")),
+        "{:?}",
+        f.note
+    );
+    let full = gaitlab::pipeline::run(
+        &common::demo_trial(),
+        &common::demo_settings(gaitlab::optim::CostChoice::None),
+        None,
+        &Default::default(),
+    )
+    .unwrap();
+    let f = gaitlab::plot::activations(&full, &[0]);
+    assert!(
+        f.note.as_deref().is_some_and(|n| n.contains("choose a cost")),
+        "{:?}",
+        f.note
+    );
+    assert_eq!(gaitlab::plot::joint_angles(&full).panels[0].x_label, "% of stride");
+    let mut stance = full.clone();
+    if let Some(c) = stance.prepared.cycle.as_mut() {
+        c.kind = gaitlab::signal::events::CycleKind::Stance;
+    }
+    assert_eq!(gaitlab::plot::joint_angles(&stance).panels[0].x_label, "% of stance");
 }
