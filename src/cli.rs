@@ -1,6 +1,5 @@
 //! Command-line interface: `check`, `run`, `demo`, `bench`, `tui` (no command = TUI).
 
-use crate::signal::SignalSettings;
 use crate::trial::manifest::LoadOptions;
 use crate::trial::{TrialSource, load_trial};
 use clap::{Parser, Subcommand};
@@ -122,22 +121,6 @@ pub struct DemoArgs {
     pub seed: u64,
 }
 
-/// Signal settings: command line, else the manifest's [settings], else the defaults.
-pub fn signal_settings(a: &TrialArgs, trial: &crate::trial::Trial) -> SignalSettings {
-    let d = SignalSettings::default();
-    SignalSettings {
-        marker_cutoff_hz: a
-            .marker_cutoff_hz
-            .or(trial.settings.marker_cutoff_hz)
-            .unwrap_or(d.marker_cutoff_hz),
-        force_cutoff_hz: a
-            .force_cutoff_hz
-            .or(trial.settings.force_cutoff_hz)
-            .unwrap_or(d.force_cutoff_hz),
-        ..d
-    }
-}
-
 fn load(a: &TrialArgs) -> crate::error::Result<crate::trial::Trial> {
     let src = TrialSource::from_arg(&a.trial)?;
     let mut t = load_trial(
@@ -159,7 +142,8 @@ pub fn main() -> i32 {
     let cli = Cli::parse();
     match cli.command {
         Some(Command::Check { trial, json }) => {
-            let result = load(&trial).and_then(|t| crate::check::check(&t, &signal_settings(&trial, &t)));
+            let result = load(&trial)
+                .and_then(|t| crate::check::check_in(&crate::context::Context::silent(), &t, &settings(&trial, &t)));
             match result {
                 Ok(rep) => {
                     if json {
@@ -231,12 +215,16 @@ pub fn main() -> i32 {
     }
 }
 
-/// Pipeline settings from the command line and the trial's manifest.
+/// Pipeline settings: the command line, else the trial manifest's [settings], else the defaults.
 pub fn settings(a: &TrialArgs, trial: &crate::trial::Trial) -> crate::pipeline::Settings {
-    crate::pipeline::Settings {
-        signal: signal_settings(a, trial),
-        ..Default::default()
+    let mut s = crate::pipeline::Settings::for_trial(trial);
+    if let Some(c) = a.marker_cutoff_hz {
+        s.signal.marker_cutoff_hz = c;
     }
+    if let Some(c) = a.force_cutoff_hz {
+        s.signal.force_cutoff_hz = c;
+    }
+    s
 }
 
 fn run_command(

@@ -205,11 +205,6 @@ struct Cached {
     results: Arc<Results>,
 }
 
-/// Default settings of a trial: the defaults overridden by its manifest's [settings].
-pub fn trial_settings(t: &Trial) -> Settings {
-    Settings::for_trial(t)
-}
-
 fn load(arg: &str) -> Result<Trial> {
     let src = crate::trial::TrialSource::from_arg(arg)?;
     crate::trial::load_trial(&src, &Default::default())
@@ -401,7 +396,7 @@ impl App {
                     break;
                 }
                 let (qa, trial) = match load(arg) {
-                    Ok(t) => (qa_of(&t, &trial_settings(&t)), Some(Arc::new(t))),
+                    Ok(t) => (qa_of(&t, &Settings::for_trial(&t)), Some(Arc::new(t))),
                     Err(e) => (Qa::Error(e.to_string()), None),
                 };
                 scope.partial(Outcome::Checked { index, qa, trial });
@@ -490,7 +485,7 @@ impl App {
                     if e.trial.is_none()
                         && let Some(t) = &trial
                     {
-                        e.settings = trial_settings(t);
+                        e.settings = Settings::for_trial(t);
                         e.trial = trial;
                     }
                     e.qa = qa;
@@ -598,7 +593,7 @@ impl App {
                 Some(t) => (t, settings),
                 None => match load(&arg) {
                     Ok(t) => {
-                        let s = trial_settings(&t);
+                        let s = Settings::for_trial(&t);
                         (Arc::new(t), s)
                     }
                     Err(e) => {
