@@ -535,6 +535,12 @@ impl App {
                     Err(e) => self.message = (e, Level::Error),
                 }
             }
+            Outcome::LoadFailed { index, error } => {
+                if let Some(e) = self.trials.get_mut(index) {
+                    e.qa = Qa::Error(error.clone());
+                }
+                self.message = (error, Level::Error);
+            }
             Outcome::Exported(r) => {
                 self.message = match r {
                     Ok(m) => (m, Level::Ok),
@@ -597,7 +603,10 @@ impl App {
                         (Arc::new(t), s)
                     }
                     Err(e) => {
-                        return Outcome::Panicked(format!("{arg}: {e}"));
+                        return Outcome::LoadFailed {
+                            index,
+                            error: e.to_string(),
+                        };
                     }
                 },
             };

@@ -64,6 +64,8 @@ pub enum Outcome {
         settings: Box<Settings>,
         results: Result<Box<Results>, String>,
     },
+    /// Trial `index` could not be loaded.
+    LoadFailed { index: usize, error: String },
     /// An export: what was written, or why not.
     Exported(Result<String, String>),
     /// The job ended without a result of its own (a check job that has sent them all).
