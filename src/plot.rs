@@ -251,6 +251,35 @@ pub fn joint_moments(r: &Results) -> Figure {
     }
 }
 
+/// Joint powers of hip, knee and ankle, both sides (W/kg; + generation, − absorption).
+pub fn joint_powers(r: &Results) -> Figure {
+    let (Some(m), Some(d)) = (&r.motion, &r.dynamics) else {
+        return empty(r, Needs::Dynamics, "joint_powers", "Joint powers");
+    };
+    let t = &m.calibrated.model.tables;
+    let (x, kg) = (&m.cycle_pct, d.body_mass_kg);
+    let mut panels = Vec::new();
+    for (name, ri, li) in leg(t) {
+        let mut p = stride_panel(r, format!("{name} power"), "power (W/kg)");
+        for (ji, label, color, dashed) in [(ri, "right", 0, false), (li, "left", 1, true)] {
+            p.push(
+                label,
+                zip(x, d.frames.iter().map(|f| f.joints[ji].power_w / kg)),
+                color,
+                dashed,
+            );
+        }
+        panels.push(p);
+    }
+    Figure {
+        key: "joint_powers".into(),
+        title: "Joint powers (+ generation, − absorption)".into(),
+        panels,
+        columns: 3,
+        note: None,
+    }
+}
+
 /// Joint reaction forces of the right leg per body mass, global X, Y, Z.
 pub fn joint_reactions(r: &Results) -> Figure {
     let (Some(m), Some(d)) = (&r.motion, &r.dynamics) else {
@@ -551,7 +580,7 @@ pub fn all_figures(r: &Results) -> Vec<Figure> {
     let all: Vec<usize> = (0..muscle_keys(r).len()).collect();
     let mut v = vec![ground_reactions(r), joint_angles(r)];
     if r.dynamics.is_some() {
-        v.extend([joint_moments(r), joint_reactions(r), residuals(r)]);
+        v.extend([joint_moments(r), joint_powers(r), joint_reactions(r), residuals(r)]);
     }
     if r.muscles.is_some() {
         v.push(moment_arms(r, &all));

@@ -7,6 +7,7 @@ use crate::error::{Error, Result};
 use crate::kinematics::Motion;
 use crate::math::{Mat3, Vec3};
 use crate::multibody::drivers::{b_matrix, cardan_zxy};
+use crate::multibody::omega;
 use crate::warning::{Code, Warning};
 use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
@@ -39,6 +40,10 @@ pub struct JointLoad {
     /// Clinical components of the moment (N·m): sagittal (+ extensor / plantarflexor),
     /// frontal (+ abductor / evertor), transverse (+ internal rotator); see [`clinical_moment`].
     pub clinical: Vec3,
+    /// Joint power M · (ω_distal − ω_proximal) (W): + generation (the moment turns the
+    /// joint the way it rotates), − absorption. The joint centres coincide, so the reaction
+    /// force does no work.
+    pub power_w: f64,
 }
 
 /// A global moment at joint `ji` resolved on its JCS and given clinical signs (N·m).
@@ -114,12 +119,14 @@ pub fn frame(motion: &Motion, n: usize, reactions: &[FootReaction], s: &Dynamics
         let centre = pose.point(&model.joint_centres[ji].1);
         let moment = pose.a * nb - (centre - pose.r).cross(&f);
         let (jcs, clinical) = clinical_of(j, &sol.q.poses[j.proximal].a, &pose.a, &moment);
+        let omega_rel = pose.a * omega(&sol.v, j.distal) - sol.q.poses[j.proximal].a * omega(&sol.v, j.proximal);
         joints.push(JointLoad {
             force: f,
             moment,
             centre,
             jcs,
             clinical,
+            power_w: moment.dot(&omega_rel),
         });
     }
     let base = t.base;

@@ -130,7 +130,7 @@ pub fn joint_stem(key: &str) -> String {
     }
 }
 
-/// joint_moments.csv, joint_reactions.csv, residuals.csv, newton_euler.csv.
+/// joint_moments.csv, joint_powers.csv, joint_reactions.csv, residuals.csv, newton_euler.csv.
 pub fn write_dynamics(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
     let (Some(m), Some(d)) = (&r.motion, &r.dynamics) else {
         return Ok(vec![]);
@@ -155,6 +155,22 @@ pub fn write_dynamics(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
         row
     });
     let p = dir.join("joint_moments.csv");
+    write_csv(&p, &header, rows)?;
+    out.push(p);
+    // Powers of hip, knee and ankle, both sides (W/kg).
+    let n = &t.named;
+    let legs = [n.r_ankle, n.r_knee, n.r_hip, n.l_ankle, n.l_knee, n.l_hip];
+    let mut header = vec!["time_s".to_string(), "cycle_pct".to_string()];
+    header.extend(
+        legs.iter()
+            .map(|&ji| format!("{}_power", joint_stem(&t.joints[ji].key))),
+    );
+    let rows = d.frames.iter().enumerate().map(|(i, f)| {
+        let mut row = lead(i);
+        row.extend(legs.iter().map(|&ji| f.joints[ji].power_w / kg));
+        row
+    });
+    let p = dir.join("joint_powers.csv");
     write_csv(&p, &header, rows)?;
     out.push(p);
     // Reactions.

@@ -62,7 +62,12 @@ fn draw_tabs(f: &mut Frame, app: &App, area: Rect) {
         .enumerate()
         .map(|(i, v)| {
             let name = if wide { v.title() } else { v.short_title() };
-            Line::from(format!("{} {name}", (i + 1) % 10))
+            // Keys 1…9, 0 reach the first ten views; the others only [ ].
+            if i < 10 {
+                Line::from(format!("{} {name}", (i + 1) % 10))
+            } else {
+                Line::from(name.to_string())
+            }
         })
         .collect();
     let tabs = Tabs::new(titles)

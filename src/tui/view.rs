@@ -17,11 +17,12 @@ pub enum View {
     Forces,
     MomentArms,
     SoStatus,
+    Powers,
 }
 
 impl View {
-    /// Every view in tab order (keys 1…9, 0).
-    pub const ALL: [View; 10] = [
+    /// Every view in tab order (keys 1…9, 0 for the first ten; [ ] reach them all).
+    pub const ALL: [View; 11] = [
         View::Markers,
         View::Grf,
         View::Angles,
@@ -32,6 +33,7 @@ impl View {
         View::Forces,
         View::MomentArms,
         View::SoStatus,
+        View::Powers,
     ];
 
     /// Tab title.
@@ -47,6 +49,7 @@ impl View {
             View::Forces => "Forces",
             View::MomentArms => "Moment arms",
             View::SoStatus => "SO status",
+            View::Powers => "Powers",
         }
     }
 
@@ -63,6 +66,7 @@ impl View {
             View::Forces => "Force",
             View::MomentArms => "Arms",
             View::SoStatus => "SO",
+            View::Powers => "Pow",
         }
     }
 
@@ -100,6 +104,7 @@ impl View {
             View::Forces => plot::muscle_forces(r, muscles),
             View::MomentArms => plot::moment_arms(r, muscles),
             View::SoStatus => plot::so_status(r),
+            View::Powers => plot::joint_powers(r),
         }
     }
 }
