@@ -20,6 +20,7 @@ const EMBEDDED: &[(&str, &str)] = embed![
     "protocols/lbl44.toml",
     "protocols/opensim-gait2354.toml",
     "protocols/rajagopal2016.toml",
+    "protocols/pig-lower.toml",
     "demo/pattern.csv",
     "demo/trial.toml",
     "demo/demo.trc",

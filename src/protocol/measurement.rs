@@ -101,7 +101,7 @@ pub fn stage(
             ..x
         }));
         let tr: Tracks = sp.iter().map(|m| (m.name.as_str(), m.filtered.as_slice())).collect();
-        let sm = measure(proto, tables, &tr, st.frames, None)?;
+        let sm = measure(proto, tables, &tr, st.frames, None, &trial.subject.anthropometry)?;
         if !sm.missing_markers.is_empty() {
             warnings.push(warn(
                 Code::MissingMarkers,
@@ -125,7 +125,14 @@ pub fn stage(
         ));
     }
     let tr = tracks(prepared);
-    let measured = measure(proto, tables, &tr, prepared.frames, Some(&calibration))?;
+    let measured = measure(
+        proto,
+        tables,
+        &tr,
+        prepared.frames,
+        Some(&calibration),
+        &trial.subject.anthropometry,
+    )?;
     warnings.extend(measured.warnings.iter().cloned());
     if !measured.missing_markers.is_empty() {
         warnings.push(warn(

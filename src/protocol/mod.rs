@@ -54,8 +54,19 @@ pub struct LandmarkSpec {
     pub midpoint: Option<Vec<String>>,
     /// Another name for one marker.
     pub marker: Option<String>,
-    /// Predictive hip joint centre: "harrington" or "bell".
+    /// Predictive hip joint centre: "harrington", "bell" or "davis" (Plug-in Gait: from the
+    /// subject's leg length, inter-ASIS distance and marker diameter).
     pub hip: Option<String>,
+    /// Plug-in Gait chord function: the joint centre lies `joint_width`/2 + the marker radius
+    /// from this (lateral) marker, in the plane of `proximal`, the marker and `plane` (the
+    /// wand), with the segment axis from `proximal` perpendicular to the marker offset.
+    pub chord: Option<String>,
+    /// The proximal joint centre of the chord function.
+    pub proximal: Option<String>,
+    /// The wand marker that, with the proximal centre and the marker, spans the plane.
+    pub plane: Option<String>,
+    /// Which subject width the chord function uses: "knee" or "ankle".
+    pub joint_width: Option<String>,
     pub side: Option<String>,
     /// [right ASIS, left ASIS].
     pub asis: Option<[String; 2]>,
@@ -416,6 +427,7 @@ pub fn measure(
     tracks: &Tracks,
     frames: usize,
     calibration: Option<&Calibration>,
+    subject: &crate::trial::Anthropometry,
 ) -> Result<Measured> {
     let file = &p.file;
     let mut resolved = BTreeMap::new();
@@ -466,8 +478,10 @@ pub fn measure(
                     tables,
                     frames,
                     calibration,
+                    subject,
                     &mut warnings,
-                )?;
+                )
+                .map_err(|e| Error::Trial(format!("protocol {}: {e}", file.name)))?;
                 points.insert(name.clone(), v);
             }
             Node::Frame(seg) => {
@@ -552,7 +566,7 @@ mod tests {
             .map(|m| (m.name.clone(), vec![m.standing; 2]))
             .collect();
         let tracks: Tracks = owned.iter().map(|(n, v)| (n.as_str(), v.as_slice())).collect();
-        let m = measure(&p, &tables, &tracks, 2, None).unwrap();
+        let m = measure(&p, &tables, &tracks, 2, None, &Default::default()).unwrap();
         assert!(
             m.missing_markers.is_empty() && m.locked.is_empty(),
             "{:?} {:?}",

@@ -22,9 +22,21 @@ pub fn check_landmark(_name: &str, l: &LandmarkSpec) -> std::result::Result<(), 
         l.glenohumeral.is_some(),
         l.offset.is_some(),
         l.cluster.is_some(),
+        l.chord.is_some(),
     ];
     if kinds.iter().filter(|k| **k).count() != 1 {
-        return Err("give exactly one of midpoint, marker, hip, glenohumeral, offset, cluster".into());
+        return Err("give exactly one of midpoint, marker, hip, glenohumeral, offset, cluster, chord".into());
+    }
+    if l.chord.is_some() {
+        if l.proximal.is_none() || l.plane.is_none() {
+            return Err("chord needs proximal = \"<joint centre>\" and plane = \"<wand marker>\"".into());
+        }
+        if !matches!(l.joint_width.as_deref(), Some("knee") | Some("ankle")) {
+            return Err("chord needs joint_width = \"knee\" or \"ankle\"".into());
+        }
+        if !matches!(l.side.as_deref(), Some("right") | Some("left")) {
+            return Err("chord needs side = \"right\" or \"left\"".into());
+        }
     }
     if let Some(m) = &l.midpoint
         && m.len() < 2
@@ -32,8 +44,8 @@ pub fn check_landmark(_name: &str, l: &LandmarkSpec) -> std::result::Result<(), 
         return Err("midpoint needs at least two points".into());
     }
     if let Some(h) = &l.hip {
-        if h != "harrington" && h != "bell" {
-            return Err(format!("hip = '{h}': expected \"harrington\" or \"bell\""));
+        if h != "harrington" && h != "bell" && h != "davis" {
+            return Err(format!("hip = '{h}': expected \"harrington\", \"bell\" or \"davis\""));
         }
         if l.asis.is_none() || l.psis.as_ref().is_none_or(|p| p.is_empty() || p.len() > 2) {
             return Err("hip needs asis = [right, left] and psis = [right, left] or [sacrum]".into());
@@ -100,6 +112,9 @@ pub fn landmark_deps(l: &LandmarkSpec) -> Deps {
     }
     if let Some(c) = &l.cluster {
         c.iter().for_each(&mut p);
+    }
+    for s in [&l.chord, &l.proximal, &l.plane].into_iter().flatten() {
+        p(s);
     }
     if let Some(s) = &l.segment {
         d.segments.push(s.clone());
@@ -181,6 +196,53 @@ pub fn hip_centre(method: &str, right: bool, rasis: &Vec3, lasis: &Vec3, back: &
     Some(mid + a * local_mm * 1e-3)
 }
 
+/// Davis et al. (1991) hip joint centre as Plug-in Gait computes it, in the ISB pelvis
+/// frame (ξ anterior, η up, ζ right) from the mid-ASIS, metres. `leg` and `asis_troc` are
+/// this side's leg length and ASIS–trochanter distance (None: 0.1288 leg − 48.56 mm),
+/// `mean_leg` both sides' mean.
+pub fn davis_offset(
+    right: bool,
+    mean_leg: f64,
+    leg: f64,
+    asis_troc: Option<f64>,
+    inter_asis: f64,
+    marker_radius: f64,
+) -> Vec3 {
+    let (theta, beta) = (0.5f64, 0.314f64);
+    let c = mean_leg * 0.115 - 0.0153;
+    let at = asis_troc.unwrap_or(0.1288 * leg - 0.04856);
+    let x = (-at - marker_radius) * beta.cos() + c * theta.cos() * beta.sin();
+    let y = (-at - marker_radius) * beta.sin() - c * theta.cos() * beta.cos();
+    let lateral = inter_asis / 2.0 - c * theta.sin();
+    Vec3::new(x, y, if right { lateral } else { -lateral })
+}
+
+/// Plug-in Gait's chord function: the point J with |J − marker| = `delta`, (J − marker) ⟂
+/// (J − proximal), in the plane of proximal, marker and wand, on the other side of the line
+/// proximal–marker from the wand (the joint centre lies medial to the lateral marker).
+pub fn chord(proximal: &Vec3, marker: &Vec3, wand: &Vec3, delta: f64) -> Option<Vec3> {
+    let hk = proximal - marker;
+    let d = hk.norm();
+    if !(delta > 0.0 && delta < d) {
+        return None;
+    }
+    let u = hk / d;
+    let tk = wand - marker;
+    let n = -unit(&(tk - u * tk.dot(&u)))?;
+    let cos_phi = delta / d;
+    let sin_phi = (1.0 - cos_phi * cos_phi).sqrt();
+    Some(marker + (u * cos_phi + n * sin_phi) * delta)
+}
+
+/// A subject measurement a recipe needs, or an error naming it and where to give it.
+fn need(v: Option<f64>, what: &str, key: &str, c3d: &str) -> Result<f64> {
+    v.ok_or_else(|| {
+        crate::error::Error::Trial(format!(
+            "{what} is needed: give [subject] {key} in the manifest (or {c3d} in the C3D PROCESSING group)"
+        ))
+    })
+}
+
 /// Evaluate one landmark over all frames.
 #[allow(clippy::too_many_arguments)]
 // The fields each recipe needs were checked when the protocol loaded (check_landmark).
@@ -193,6 +255,7 @@ pub fn eval_landmark(
     tables: &ModelTables,
     n: usize,
     calibration: Option<&Calibration>,
+    subject: &crate::trial::Anthropometry,
     warnings: &mut Vec<crate::warning::Warning>,
 ) -> Result<Vec<Vec3>> {
     let mut out = vec![nan3(); n];
@@ -205,6 +268,79 @@ pub fn eval_landmark(
         let t = get(points, m);
         for (k, o) in out.iter_mut().enumerate() {
             *o = at(t, k);
+        }
+    } else if let Some(method) = l.hip.as_deref().filter(|m| *m == "davis") {
+        let _ = method;
+        let asis = l.asis.as_ref().expect("checked");
+        let psis = l.psis.as_ref().expect("checked");
+        let (ra, la) = (get(points, &asis[0]), get(points, &asis[1]));
+        let ps: Vec<&[Vec3]> = psis.iter().map(|s| get(points, s)).collect();
+        let right = l.side.as_deref() == Some("right");
+        let (si, side) = if right { (0, "right") } else { (1, "left") };
+        let legs = subject.leg_length_m;
+        let leg = need(
+            legs[si],
+            &format!("the {side} leg length"),
+            "leg_length_m",
+            "RLegLength/LLegLength",
+        )?;
+        let mean_leg = match legs {
+            [Some(r), Some(l)] => 0.5 * (r + l),
+            _ => leg,
+        };
+        let radius = need(
+            subject.marker_diameter_m,
+            "the marker diameter",
+            "marker_diameter_m",
+            "MarkerDiameter",
+        )? / 2.0;
+        for (k, o) in out.iter_mut().enumerate() {
+            let back = ps.iter().map(|t| at(t, k)).sum::<Vec3>() / ps.len() as f64;
+            let (r_asis, l_asis) = (at(ra, k), at(la, k));
+            let inter_asis = subject.inter_asis_m.unwrap_or_else(|| (r_asis - l_asis).norm());
+            if let Some(a) = pelvis_axes(&r_asis, &l_asis, &back) {
+                let local = davis_offset(right, mean_leg, leg, subject.asis_trochanter_m[si], inter_asis, radius);
+                let h = (r_asis + l_asis) * 0.5 + a * local;
+                if is_finite3(&h) {
+                    *o = h;
+                }
+            }
+        }
+    } else if let Some(m) = &l.chord {
+        let (prox, wand) = (
+            get(points, l.proximal.as_deref().expect("checked")),
+            get(points, l.plane.as_deref().expect("checked")),
+        );
+        let mk = get(points, m);
+        let (si, side) = if l.side.as_deref() == Some("right") {
+            (0, "right")
+        } else {
+            (1, "left")
+        };
+        let width = match l.joint_width.as_deref() {
+            Some("knee") => need(
+                subject.knee_width_m[si],
+                &format!("the {side} knee width"),
+                "knee_width_m",
+                "RKneeWidth/LKneeWidth",
+            )?,
+            _ => need(
+                subject.ankle_width_m[si],
+                &format!("the {side} ankle width"),
+                "ankle_width_m",
+                "RAnkleWidth/LAnkleWidth",
+            )?,
+        };
+        let radius = need(
+            subject.marker_diameter_m,
+            "the marker diameter",
+            "marker_diameter_m",
+            "MarkerDiameter",
+        )? / 2.0;
+        for (k, o) in out.iter_mut().enumerate() {
+            if let Some(j) = chord(&at(prox, k), &at(mk, k), &at(wand, k), width / 2.0 + radius) {
+                *o = j;
+            }
         }
     } else if let Some(method) = &l.hip {
         let asis = l.asis.as_ref().expect("checked");

@@ -648,6 +648,8 @@ pub struct C3dTrial {
     pub events: Vec<Event>,
     pub mass_kg: Option<f64>,
     pub height_m: Option<f64>,
+    /// PROCESSING anthropometry (Vicon's names), in metres.
+    pub anthropometry: super::Anthropometry,
     pub warnings: Vec<String>,
 }
 
@@ -693,7 +695,28 @@ pub fn interpret(f: &C3dFile) -> Result<C3dTrial> {
         .and_then(Param::scalar)
         .filter(|h| *h > 0.0)
         .map(|h| if h > 3.0 { h * 1e-3 } else { h });
+    // Vicon stores lengths in mm, and 0 for "not set".
+    let mm = |name: &str| -> Option<f64> {
+        f.param("PROCESSING", name)
+            .and_then(Param::scalar)
+            .filter(|v| *v > 0.0 && v.is_finite())
+            .map(|v| v * 1e-3)
+    };
+    let sides = |name: &str| [mm(&format!("R{name}")), mm(&format!("L{name}"))];
+    let mut leg = sides("LegLength");
+    if leg == [None, None] {
+        leg = [mm("LegLength"); 2];
+    }
+    let anthropometry = super::Anthropometry {
+        leg_length_m: leg,
+        knee_width_m: sides("KneeWidth"),
+        ankle_width_m: sides("AnkleWidth"),
+        asis_trochanter_m: sides("AsisTrocanterDistance"),
+        inter_asis_m: mm("InterAsisDistance"),
+        marker_diameter_m: mm("MarkerDiameter"),
+    };
     Ok(C3dTrial {
+        anthropometry,
         rate_hz: f.frame_rate,
         first_frame: f.first_frame,
         frames: f.frames,

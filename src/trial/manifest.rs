@@ -46,6 +46,50 @@ fn some_cutoff<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Option<f
 pub struct SubjectSpec {
     pub mass_kg: Option<f64>,
     pub height_m: Option<f64>,
+    /// ASIS to medial malleolus (m): one value, or [right, left].
+    pub leg_length_m: Option<PerSide>,
+    /// Knee width (m): one value, or [right, left].
+    pub knee_width_m: Option<PerSide>,
+    /// Ankle width (m): one value, or [right, left].
+    pub ankle_width_m: Option<PerSide>,
+    /// ASIS–trochanter distance (m): one value, or [right, left].
+    pub asis_trochanter_m: Option<PerSide>,
+    /// Inter-ASIS distance (m).
+    pub inter_asis_m: Option<f64>,
+    /// Marker diameter (m).
+    pub marker_diameter_m: Option<f64>,
+}
+
+/// One value for both sides, or [right, left].
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(untagged)]
+pub enum PerSide {
+    Both(f64),
+    Each([f64; 2]),
+}
+
+impl PerSide {
+    fn sides(o: Option<PerSide>) -> super::Sides {
+        match o {
+            None => [None, None],
+            Some(PerSide::Both(v)) => [Some(v), Some(v)],
+            Some(PerSide::Each([r, l])) => [Some(r), Some(l)],
+        }
+    }
+}
+
+impl SubjectSpec {
+    /// The manifest's anthropometry.
+    pub fn anthropometry(&self) -> super::Anthropometry {
+        super::Anthropometry {
+            leg_length_m: PerSide::sides(self.leg_length_m),
+            knee_width_m: PerSide::sides(self.knee_width_m),
+            ankle_width_m: PerSide::sides(self.ankle_width_m),
+            asis_trochanter_m: PerSide::sides(self.asis_trochanter_m),
+            inter_asis_m: self.inter_asis_m,
+            marker_diameter_m: self.marker_diameter_m,
+        }
+    }
 }
 
 /// `[markers]`.
@@ -221,6 +265,7 @@ struct FileContent {
     events: Vec<Event>,
     mass_kg: Option<f64>,
     height_m: Option<f64>,
+    anthropometry: super::Anthropometry,
     default_up: Axis,
 }
 
@@ -245,6 +290,7 @@ fn read_marker_file(path: &Path) -> Result<FileContent> {
                 events: vec![],
                 mass_kg: None,
                 height_m: None,
+                anthropometry: Default::default(),
                 default_up: Axis { index: 1, sign: 1.0 },
             })
         }
@@ -272,6 +318,7 @@ fn read_marker_file(path: &Path) -> Result<FileContent> {
                 plates: c.plates,
                 events: c.events,
                 mass_kg: c.mass_kg,
+                anthropometry: c.anthropometry,
                 height_m: c.height_m,
                 default_up: Axis { index: 2, sign: 1.0 },
             })
@@ -285,6 +332,7 @@ fn read_marker_file(path: &Path) -> Result<FileContent> {
                 events: vec![],
                 mass_kg: None,
                 height_m: None,
+                anthropometry: Default::default(),
                 default_up: Axis { index: 1, sign: 1.0 },
             })
         }
@@ -463,6 +511,7 @@ pub fn load_trial(source: &TrialSource, opts: &LoadOptions) -> Result<Trial> {
             mass_kg,
             height_m,
             source: mass_src.into(),
+            anthropometry: content.anthropometry.overridden_by(&spec.anthropometry()),
         },
         markers,
         static_markers,

@@ -242,6 +242,45 @@ pub struct Subject {
     pub height_m: Option<f64>,
     /// Where the values came from.
     pub source: String,
+    /// Measurements some marker protocols need (Plug-in Gait: leg length, knee and ankle
+    /// widths, inter-ASIS distance, marker diameter).
+    pub anthropometry: Anthropometry,
+}
+
+/// A value per side: [right, left].
+pub type Sides = [Option<f64>; 2];
+
+/// Subject measurements in metres (None = not given), from the manifest's `[subject]` or
+/// the C3D PROCESSING group.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Anthropometry {
+    /// ASIS to medial malleolus (m), [right, left].
+    pub leg_length_m: Sides,
+    /// Distance between the femoral epicondyles (m), [right, left].
+    pub knee_width_m: Sides,
+    /// Distance between the malleoli (m), [right, left].
+    pub ankle_width_m: Sides,
+    /// ASIS to greater trochanter along the pelvis (m), [right, left]; None = from the leg length.
+    pub asis_trochanter_m: Sides,
+    /// Distance between the ASIS (m); None = from the markers.
+    pub inter_asis_m: Option<f64>,
+    /// Marker diameter (m).
+    pub marker_diameter_m: Option<f64>,
+}
+
+impl Anthropometry {
+    /// Manifest values where given, else these.
+    pub fn overridden_by(self, o: &Anthropometry) -> Anthropometry {
+        let side = |a: Sides, b: Sides| [b[0].or(a[0]), b[1].or(a[1])];
+        Anthropometry {
+            leg_length_m: side(self.leg_length_m, o.leg_length_m),
+            knee_width_m: side(self.knee_width_m, o.knee_width_m),
+            ankle_width_m: side(self.ankle_width_m, o.ankle_width_m),
+            asis_trochanter_m: side(self.asis_trochanter_m, o.asis_trochanter_m),
+            inter_asis_m: o.inter_asis_m.or(self.inter_asis_m),
+            marker_diameter_m: o.marker_diameter_m.or(self.marker_diameter_m),
+        }
+    }
 }
 
 /// The analysed cycle as requested in the manifest.

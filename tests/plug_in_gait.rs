@@ -1,0 +1,129 @@
+//! Plug-in Gait lower body (data/protocols/pig-lower.toml) on the Vicon full-body capture:
+//! the Davis hip centres and the chord-function knee and ankle centres against the joint
+//! centres Vicon's own Plug-in Gait stored in the same C3D (RFEP/LFEP = hip, RFEO/LFEO = knee,
+//! RTIO/LTIO = ankle), the run reaching inverse dynamics and static optimization, and a
+//! missing subject measurement named in the error.
+
+mod common;
+
+use common::{fixture, shared_trials};
+use gaitlab::context::Context;
+use gaitlab::pipeline::Settings;
+use gaitlab::trial::{Trial, TrialSource, load_trial};
+
+fn pig_trial() -> Option<Trial> {
+    shared_trials()?;
+    let m = fixture("c3d-vicon-pig-fullbody-lower.toml");
+    Some(load_trial(&TrialSource::resolve(&m).unwrap(), &Default::default()).unwrap())
+}
+
+#[test]
+fn davis_and_chord_function_reproduce_vicons_joint_centres() {
+    let Some(t) = pig_trial() else { return };
+    let a = t.subject.anthropometry;
+    assert_eq!(
+        a.leg_length_m,
+        [Some(0.8), Some(0.8)],
+        "PROCESSING leg lengths (mm → m)"
+    );
+    assert_eq!(a.knee_width_m, [Some(0.105), Some(0.105)]);
+    assert_eq!(a.ankle_width_m, [Some(0.055), Some(0.055)]);
+    // Unfiltered markers, as Vicon's model outputs are computed from the markers as stored.
+    let mut s = Settings::for_trial(&t);
+    s.signal.marker_cutoff_hz = None;
+    let tables = gaitlab::model::ModelTables::load().unwrap();
+    let proto = gaitlab::protocol::Protocol::load("pig-lower", &tables).unwrap();
+    let ctx = Context::silent();
+    let feet = gaitlab::protocol::measurement::foot_markers(&t, Some(&proto));
+    let prepared = gaitlab::signal::stage(&ctx, &t, &s.signal, &s.cycle_for(&t), feet).unwrap();
+    let all: Vec<usize> = (0..prepared.frames).collect();
+    let mo = gaitlab::protocol::measurement::stage(&ctx, &t, &prepared, &proto, &tables, &s.signal, &all).unwrap();
+    for (ours, vicon) in [
+        ("R_HJC", "RFEP"),
+        ("L_HJC", "LFEP"),
+        ("R_KJC", "RFEO"),
+        ("L_KJC", "LFEO"),
+        ("R_AJC", "RTIO"),
+        ("L_AJC", "LTIO"),
+    ] {
+        let mine = mo.measured.point(ours).unwrap();
+        let theirs = &t
+            .markers
+            .virtual_points
+            .iter()
+            .find(|p| p.name == vicon)
+            .unwrap()
+            .positions;
+        let d: Vec<f64> = mine
+            .iter()
+            .zip(theirs)
+            .map(|(a, b)| (a - b).norm())
+            .filter(|d| d.is_finite())
+            .collect();
+        assert!(d.len() > 300, "{ours}: frames compared");
+        let worst = d.iter().cloned().fold(0.0, f64::max);
+        assert!(worst < 1e-4, "{ours} vs Vicon's {vicon}: {:.3} mm", worst * 1e3);
+    }
+}
+
+#[test]
+fn a_plug_in_gait_capture_runs_to_the_static_optimization() {
+    let Some(t) = pig_trial() else { return };
+    let r = gaitlab::pipeline::run_in(&Context::silent(), &t, &Settings::for_trial(&t)).unwrap();
+    let m = r.motion.as_ref().expect("kinematics ran");
+    assert!(m.max_constraint_violation() < 1e-9);
+    let d = r.dynamics.as_ref().expect("inverse dynamics ran");
+    let (ne, _) = d.newton_euler_max_diff(m);
+    assert!(ne < 1e-9, "Newton–Euler agrees: {ne}");
+    assert!(!r.optimization.is_empty() && r.optimization[0].frames.len() == m.frames.len());
+    let locked = &r.measured.as_ref().unwrap().locked;
+    assert!(
+        locked.iter().any(|s| s == "thorax"),
+        "the trunk moves with the pelvis: {locked:?}"
+    );
+}
+
+#[test]
+fn a_missing_marker_diameter_is_named() {
+    let Some(mut t) = pig_trial() else { return };
+    t.subject.anthropometry.marker_diameter_m = None;
+    let e = gaitlab::pipeline::run_in(&Context::silent(), &t, &Settings::for_trial(&t))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("marker diameter") && e.contains("marker_diameter_m"), "{e}");
+}
+
+#[test]
+fn the_chord_function_meets_its_three_conditions() {
+    use gaitlab::math::Vec3;
+    use gaitlab::protocol::recipes::chord;
+    let hip = Vec3::new(0.02, 0.90, 0.08);
+    let knee_marker = Vec3::new(0.0, 0.50, 0.16);
+    let wand = Vec3::new(0.05, 0.70, 0.19);
+    let delta = 0.0605;
+    let j = chord(&hip, &knee_marker, &wand, delta).unwrap();
+    assert!(
+        ((j - knee_marker).norm() - delta).abs() < 1e-12,
+        "at width/2 + radius from the marker"
+    );
+    assert!(
+        (j - knee_marker).dot(&(j - hip)).abs() < 1e-12,
+        "offset ⟂ the line to the proximal centre"
+    );
+    let normal = (wand - knee_marker).cross(&(hip - knee_marker));
+    assert!(
+        (j - knee_marker).dot(&normal).abs() < 1e-12,
+        "in the plane of hip, marker and wand"
+    );
+    // Medial of the marker: on the other side of the hip–marker line from the lateral wand.
+    let u = (hip - knee_marker).normalize();
+    let side = |p: Vec3| {
+        let v = p - knee_marker;
+        v - u * v.dot(&u)
+    };
+    assert!(side(j).dot(&side(wand)) < 0.0);
+    assert!(
+        chord(&hip, &knee_marker, &wand, 0.5).is_none(),
+        "a width longer than the thigh is refused"
+    );
+}
