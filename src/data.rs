@@ -21,6 +21,7 @@ const EMBEDDED: &[(&str, &str)] = embed![
     "protocols/opensim-gait2354.toml",
     "protocols/rajagopal2016.toml",
     "protocols/pig-lower.toml",
+    "vendor/plug-in-gait.csv",
     "demo/pattern.csv",
     "demo/trial.toml",
     "demo/demo.trc",

@@ -663,13 +663,14 @@ pub fn stage(
     let mass_kg = body
         .mass_kg
         .ok_or_else(|| Error::Trial("subject mass unknown: give [subject] mass_kg or --mass".into()))?;
+    let allowed = protocol.file.kinematics;
     let opts = CalibrateOptions {
-        neutral: if s.static_alignment {
+        neutral: if s.static_alignment && allowed.static_alignment {
             measure.static_measured.as_ref()
         } else {
             None
         },
-        knee_axis_correction: s.knee_axis_correction,
+        knee_axis_correction: s.knee_axis_correction && allowed.knee_axis_correction,
         lengths: &measure.lengths,
         length_source: &measure.length_source,
         mass_kg,

@@ -35,4 +35,5 @@ pub mod protocol;
 pub mod signal;
 pub mod trial;
 pub mod tui;
+pub mod vendor;
 pub mod warning;

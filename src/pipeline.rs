@@ -101,6 +101,11 @@ pub struct Results {
     pub optimization: Vec<crate::optim::SoResult>,
     pub timings_ms: BTreeMap<String, f64>,
     pub warnings: Vec<Warning>,
+    /// The vendor's own angles, moments and powers stored in the trial (C3D model outputs),
+    /// in gaitlab's conventions at the analysed frames.
+    pub vendor: Vec<crate::vendor::VendorSeries>,
+    /// How gaitlab agrees with them.
+    pub vendor_agreement: Vec<crate::vendor::Agreement>,
 }
 
 impl Results {
@@ -164,6 +169,8 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
         optimization: Vec::new(),
         timings_ms: timings,
         warnings,
+        vendor: Vec::new(),
+        vendor_agreement: Vec::new(),
     };
     let Some(proto) = results.protocol.as_ref() else {
         results.warnings.push(Warning::new(
@@ -213,6 +220,17 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
         results.timings_ms.insert("dynamics".into(), ms_since(t2));
     }
     results.warnings.extend(w);
+    match crate::vendor::series(trial, &motion) {
+        Ok(v) => {
+            results.vendor_agreement = crate::vendor::compare(&v, &motion, dynamics.as_ref(), &results.prepared);
+            results.vendor = v;
+        }
+        Err(e) => results.warnings.push(Warning::new(
+            Stage::Dynamics,
+            Code::VendorMapping,
+            format!("vendor outputs: {e}"),
+        )),
+    }
     results.dynamics = dynamics;
     results.motion = Some(motion);
     optimize_in(ctx, &mut results, settings)?;

@@ -175,6 +175,22 @@ pub fn ground_reactions(r: &Results) -> Figure {
     }
 }
 
+/// The vendor's own series (C3D model outputs) of a quantity, joint and plane, as lines
+/// labelled "right, vendor" / "left, vendor".
+fn push_vendor(p: &mut Panel, r: &Results, q: crate::vendor::Quantity, joints: [usize; 2], plane: usize) {
+    let Some(m) = &r.motion else { return };
+    for (side, ji) in joints.into_iter().enumerate() {
+        if let Some(s) = r
+            .vendor
+            .iter()
+            .find(|s| s.quantity == q && s.joint == ji && s.plane == plane)
+        {
+            let label = if side == 0 { "right, vendor" } else { "left, vendor" };
+            p.push(label, zip(&m.cycle_pct, s.values.iter().copied()), 4 + side, true);
+        }
+    }
+}
+
 /// Hip, knee, ankle: (name, right joint, left joint).
 fn leg(t: &crate::model::ModelTables) -> [(&'static str, usize, usize); 3] {
     let n = &t.named;
@@ -196,13 +212,14 @@ pub fn joint_angles(r: &Results) -> Figure {
     for (name, ri, li) in leg(t) {
         let j = &t.joints[ri];
         let (rk, lk) = (j.key.as_str(), t.joints[li].key.as_str());
-        for dof in &j.dof_names {
+        for (plane, dof) in j.dof_names.iter().enumerate() {
             let mut p = stride_panel(r, format!("{name} {}", dof.replace('_', " ")), "angle (deg)");
             for (key, label, color, dashed) in [(rk, "right", 0, false), (lk, "left", 1, true)] {
                 if let Some(c) = m.dof_names.iter().position(|d| *d == format!("{key}_{dof}")) {
                     p.push(label, zip(x, m.coordinates.iter().map(|row| row[c])), color, dashed);
                 }
             }
+            push_vendor(&mut p, r, crate::vendor::Quantity::Angle, [ri, li], plane);
             panels.push(p);
         }
     }
@@ -239,6 +256,7 @@ pub fn joint_moments(r: &Results) -> Figure {
             let ne = 2 - li;
             let pts = zip(x, d.newton_euler_clinical.iter().map(|w| w[ne][c] / kg));
             p.push("right, Newton–Euler", pts, 2, true);
+            push_vendor(&mut p, r, crate::vendor::Quantity::Moment, [ri, lj], c);
             panels.push(p);
         }
     }
@@ -269,6 +287,7 @@ pub fn joint_powers(r: &Results) -> Figure {
                 dashed,
             );
         }
+        push_vendor(&mut p, r, crate::vendor::Quantity::Power, [ri, li], 0);
         panels.push(p);
     }
     Figure {

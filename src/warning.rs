@@ -49,6 +49,8 @@ pub enum Code {
     ReservesNeeded,
     /// Static optimization skipped: no inverse dynamics.
     OptimizationSkipped,
+    /// The vendor's model outputs could not be mapped (data/vendor tables).
+    VendorMapping,
 }
 
 /// One warning of a run.

@@ -127,3 +127,57 @@ fn the_chord_function_meets_its_three_conditions() {
         "a width longer than the thigh is refused"
     );
 }
+
+/// gaitlab against the Plug-in Gait outputs Vicon stored in the capture: the rows that meet
+/// issue 12's bar today are asserted here; the whole table (and what does not meet it yet)
+/// is written to vendor_comparison.csv.
+#[test]
+fn kinematics_and_distal_kinetics_agree_with_the_vendors_plug_in_gait() {
+    let Some(t) = pig_trial() else { return };
+    let r = gaitlab::pipeline::run_in(&Context::silent(), &t, &Settings::for_trial(&t)).unwrap();
+    let find = |q: &str, joint: &str, side: &str, plane: &str| {
+        r.vendor_agreement
+            .iter()
+            .find(|a| {
+                serde_json::to_value(a.quantity).unwrap() == q && a.joint == joint && a.side == side && a.plane == plane
+            })
+            .unwrap_or_else(|| panic!("{q} {joint} {side} {plane} compared"))
+    };
+    for side in ["right", "left"] {
+        for joint in ["hip", "knee", "ankle"] {
+            let a = find("angle", joint, side, "sagittal");
+            assert!(
+                a.r >= 0.96 && a.rms <= 3.0,
+                "sagittal {joint} angle, {side}: r {} rms {}°",
+                a.r,
+                a.rms
+            );
+        }
+        for plane in ["frontal", "transverse"] {
+            let a = find("angle", "hip", side, plane);
+            assert!(
+                a.r >= 0.9 && a.rms <= 3.0,
+                "{plane} hip angle, {side}: r {} rms {}°",
+                a.r,
+                a.rms
+            );
+        }
+        for joint in ["knee", "ankle"] {
+            let a = find("moment", joint, side, "sagittal");
+            assert!(
+                a.r >= 0.95 && a.rms <= 0.10,
+                "sagittal {joint} moment, {side}: r {} rms {}",
+                a.r,
+                a.rms
+            );
+            assert!(a.frames > 40, "compared over the stance on the plate");
+        }
+        let a = find("power", "ankle", side, "total");
+        assert!(a.r >= 0.9, "ankle power, {side}: r {}", a.r);
+    }
+    assert!(
+        r.vendor
+            .iter()
+            .all(|s| s.values.len() == r.motion.as_ref().unwrap().frames.len())
+    );
+}

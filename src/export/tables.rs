@@ -105,6 +105,9 @@ pub fn report(trial: &Trial, r: &Results) -> Value {
         v["equation_residual_max"] = json!(d.frames.iter().map(|f| f.equation_residual).fold(0.0, f64::max));
         v["free_moment"] = json!(d.settings.free_moment);
     }
+    if !r.vendor_agreement.is_empty() {
+        v["vendor"] = json!(r.vendor_agreement);
+    }
     super::muscles::report_sections(r, &mut v);
     if let Some(me) = &r.measured {
         v["missing_markers"] = json!(me.missing_markers);
@@ -243,8 +246,47 @@ pub fn write_dynamics(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
         row.push(diff);
         row
     });
+    if !r.vendor_agreement.is_empty() {
+        out.push(write_vendor_comparison(dir, r)?);
+    }
     let p = dir.join("newton_euler.csv");
     write_csv(&p, &header, rows)?;
     out.push(p);
     Ok(out)
+}
+
+/// vendor_comparison.csv: gaitlab against the vendor's own outputs, per quantity, joint,
+/// side and plane.
+pub fn write_vendor_comparison(dir: &Path, r: &Results) -> Result<PathBuf> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let err = |e: csv::Error| crate::error::Error::Trial(format!("vendor_comparison.csv: {e}"));
+    w.write_record([
+        "quantity", "joint", "side", "plane", "source", "unit", "r", "rms", "frames", "window",
+    ])
+    .map_err(err)?;
+    for a in &r.vendor_agreement {
+        let q = serde_json::to_value(a.quantity)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_string))
+            .unwrap_or_default();
+        w.write_record([
+            q,
+            a.joint.clone(),
+            a.side.clone(),
+            a.plane.clone(),
+            a.source.clone(),
+            a.unit.clone(),
+            format!("{:.4}", a.r),
+            format!("{:.4}", a.rms),
+            a.frames.to_string(),
+            a.window.clone(),
+        ])
+        .map_err(err)?;
+    }
+    let bytes = w
+        .into_inner()
+        .map_err(|e| crate::error::Error::Trial(format!("vendor_comparison.csv: {e}")))?;
+    let p = dir.join("vendor_comparison.csv");
+    crate::io::atomic_write(&p, &bytes)?;
+    Ok(p)
 }

@@ -36,6 +36,30 @@ pub struct ProtocolFile {
     pub markers: BTreeMap<String, String>,
     /// Foot markers used to assign plates to feet.
     pub feet: Option<FeetSpec>,
+    /// Kinematic corrections this marker set is not meant for.
+    #[serde(default)]
+    pub kinematics: ProtocolKinematics,
+}
+
+/// `[kinematics]` of a protocol: a marker set that defines its joint axes by its own method
+/// (Plug-in Gait's wands and widths) turns gaitlab's corrections off, so that its angles
+/// mean what that method's users expect. Both default to allowed.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ProtocolKinematics {
+    /// Allow the DynaKAD knee-axis correction.
+    pub knee_axis_correction: bool,
+    /// Allow the static trial's pose as the neutral posture of knees and ankles.
+    pub static_alignment: bool,
+}
+
+impl Default for ProtocolKinematics {
+    fn default() -> Self {
+        ProtocolKinematics {
+            knee_axis_correction: true,
+            static_alignment: true,
+        }
+    }
 }
 
 /// `[feet]`.

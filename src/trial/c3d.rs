@@ -650,6 +650,8 @@ pub struct C3dTrial {
     pub height_m: Option<f64>,
     /// PROCESSING anthropometry (Vicon's names), in metres.
     pub anthropometry: super::Anthropometry,
+    /// Vendor model outputs with their stored values.
+    pub outputs: Vec<super::ModelOutput>,
     pub warnings: Vec<String>,
 }
 
@@ -681,6 +683,38 @@ pub fn interpret(f: &C3dFile) -> Result<C3dTrial> {
                 .collect()
         })
         .collect();
+    // Model outputs keep their stored values (degrees, N·mm/kg, W/kg, ...).
+    let mut outputs = Vec::new();
+    for (group, kind, units) in [
+        ("ANGLES", super::OutputKind::Angle, "ANGLE_UNITS"),
+        ("FORCES", super::OutputKind::Force, "FORCE_UNITS"),
+        ("MOMENTS", super::OutputKind::Moment, "MOMENT_UNITS"),
+        ("POWERS", super::OutputKind::Power, "POWER_UNITS"),
+    ] {
+        let unit = f
+            .param("POINT", units)
+            .and_then(|p| p.strings().into_iter().next())
+            .unwrap_or_default();
+        let names = f.param("POINT", group).map(Param::strings).unwrap_or_default();
+        for name in names.into_iter().filter(|n| !n.is_empty()) {
+            let Some(i) = labels.iter().position(|l| l.trim() == name) else {
+                continue;
+            };
+            let values = f.points[i]
+                .iter()
+                .map(|p| {
+                    let v = Vec3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+                    if p[3] < 0.0 { nan3() } else { v }
+                })
+                .collect();
+            outputs.push(super::ModelOutput {
+                name,
+                kind,
+                unit: unit.trim().to_string(),
+                values,
+            });
+        }
+    }
     let mut points = sort_points(&labels, data, &f.model_output_labels());
     let mut warnings = std::mem::take(&mut points.warnings);
     let plates = read_plates(f, units, &mut warnings)?;
@@ -717,6 +751,7 @@ pub fn interpret(f: &C3dFile) -> Result<C3dTrial> {
     };
     Ok(C3dTrial {
         anthropometry,
+        outputs,
         rate_hz: f.frame_rate,
         first_frame: f.first_frame,
         frames: f.frames,

@@ -252,6 +252,7 @@ fn marker_data(
             markers: sorted.markers,
             virtual_points: sorted.virtual_points,
             model_outputs: sorted.model_outputs,
+            outputs: Vec::new(),
         },
         warnings: sorted.warnings,
     }
@@ -309,6 +310,7 @@ fn read_marker_file(path: &Path) -> Result<FileContent> {
                     markers: c.points.markers,
                     virtual_points: c.points.virtual_points,
                     model_outputs: c.points.model_outputs,
+                    outputs: c.outputs,
                 },
                 warnings,
             };

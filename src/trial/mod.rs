@@ -127,6 +127,30 @@ pub struct MarkerData {
     pub virtual_points: Vec<MarkerTrack>,
     /// Labels of vendor model outputs (angles, forces, moments, powers): recognised and left out.
     pub model_outputs: Vec<String>,
+    /// Their values as stored (not markers: no unit conversion, no lab-axis mapping).
+    pub outputs: Vec<ModelOutput>,
+}
+
+/// What a vendor model output holds (its C3D POINT group).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OutputKind {
+    Angle,
+    Force,
+    Moment,
+    Power,
+    Other,
+}
+
+/// A vendor model output (e.g. Plug-in Gait's `RKneeAngles`), three components per frame
+/// as stored in the file (NaN where invalid), with the unit the file declares.
+#[derive(Debug, Clone)]
+pub struct ModelOutput {
+    pub name: String,
+    pub kind: OutputKind,
+    /// e.g. "deg", "Nmm", "W" (the file's POINT:*_UNITS; Plug-in Gait normalises by mass).
+    pub unit: String,
+    pub values: Vec<Vec3>,
 }
 
 impl MarkerData {

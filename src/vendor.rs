@@ -1,0 +1,247 @@
+//! The vendor's own results as a check: a C3D written by Vicon Nexus (Plug-in Gait, CGM2)
+//! carries the joint angles, moments and powers its model computed. They are mapped onto
+//! gaitlab's conventions by data/vendor/plug-in-gait.csv (output, component, sign, scale to
+//! degrees, N·m/kg, W/kg) and compared over the analysed cycle: angles over every frame,
+//! moments and powers only while that side's foot is on a plate (outside the contacts the
+//! vendor kinetics are often meaningless).
+
+use crate::dynamics::inverse::Dynamics;
+use crate::error::{Error, Result};
+use crate::kinematics::Motion;
+use crate::signal::Prepared;
+use crate::trial::{ModelOutput, Side, Trial};
+use serde::{Deserialize, Serialize};
+
+/// A quantity compared.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Quantity {
+    Angle,
+    Moment,
+    Power,
+}
+
+impl Quantity {
+    /// Unit of the compared values.
+    pub fn unit(self) -> &'static str {
+        match self {
+            Quantity::Angle => "deg",
+            Quantity::Moment => "N·m/kg",
+            Quantity::Power => "W/kg",
+        }
+    }
+}
+
+/// Clinical planes, in the order of gaitlab's components.
+pub const PLANES: [&str; 3] = ["sagittal", "frontal", "transverse"];
+
+#[derive(Debug, Clone, Deserialize)]
+struct MapRow {
+    kind: Quantity,
+    joint: String,
+    plane: usize,
+    output: String,
+    component: String,
+    sign: f64,
+    scale: f64,
+    frame: Axes,
+}
+
+/// The axes gaitlab resolves its moment on for a comparison.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Axes {
+    /// gaitlab's joint coordinate system (its own outputs).
+    Jcs,
+    /// The distal segment's frame: ζ (flexion), ξ, η (as Plug-in Gait outputs moments).
+    Distal,
+}
+
+/// One vendor series mapped to gaitlab's conventions, at the analysed frames.
+#[derive(Debug, Clone)]
+pub struct VendorSeries {
+    pub quantity: Quantity,
+    /// Model joint index.
+    pub joint: usize,
+    /// 0 sagittal, 1 frontal, 2 transverse (0 for powers).
+    pub plane: usize,
+    /// The vendor output it comes from, e.g. "RKneeAngles.x".
+    pub source: String,
+    /// Axes of the vendor's moments.
+    pub axes: Axes,
+    /// Per analysed frame (NaN where the vendor has no value).
+    pub values: Vec<f64>,
+}
+
+/// The agreement of one series.
+#[derive(Debug, Clone, Serialize)]
+pub struct Agreement {
+    pub quantity: Quantity,
+    pub joint: String,
+    pub side: String,
+    pub plane: String,
+    pub source: String,
+    pub unit: String,
+    /// Pearson correlation over the frames compared.
+    pub r: f64,
+    /// RMS difference (gaitlab − vendor).
+    pub rms: f64,
+    pub frames: usize,
+    /// "cycle" for angles, "stance on a plate" for kinetics.
+    pub window: String,
+}
+
+/// Vendor series of a trial's model outputs over the analysed frames (empty when the file
+/// has none or the mapping does not apply).
+pub fn series(trial: &Trial, motion: &Motion) -> Result<Vec<VendorSeries>> {
+    let outputs = &trial.markers.outputs;
+    if outputs.is_empty() {
+        return Ok(Vec::new());
+    }
+    let rows: Vec<MapRow> = crate::model::read_csv("vendor/plug-in-gait.csv")?;
+    let t = &motion.calibrated.model.tables;
+    let mut out = Vec::new();
+    for (i, row) in rows.iter().enumerate() {
+        let at = || format!("data/vendor/plug-in-gait.csv line {}", i + 2);
+        let joint = t
+            .joint(&row.joint)
+            .ok_or_else(|| Error::Trial(format!("{}: no model joint '{}'", at(), row.joint)))?;
+        let c = match row.component.as_str() {
+            "x" => 0,
+            "y" => 1,
+            "z" => 2,
+            o => return Err(Error::Trial(format!("{}: component '{o}' (expected x, y or z)", at()))),
+        };
+        let Some(o): Option<&ModelOutput> = outputs.iter().find(|o| o.name == row.output) else {
+            continue;
+        };
+        let values = motion
+            .frames
+            .iter()
+            .map(|&k| o.values.get(k).map_or(f64::NAN, |v| row.sign * row.scale * v[c]))
+            .collect();
+        out.push(VendorSeries {
+            quantity: row.kind,
+            joint,
+            plane: row.plane.min(2),
+            source: format!("{}.{}", row.output, row.component),
+            axes: row.frame,
+            values,
+        });
+    }
+    Ok(out)
+}
+
+/// gaitlab's value of a vendor series' quantity at every analysed frame.
+pub fn ours(s: &VendorSeries, motion: &Motion, dynamics: Option<&Dynamics>) -> Option<Vec<f64>> {
+    let t = &motion.calibrated.model.tables;
+    let j = &t.joints[s.joint];
+    match s.quantity {
+        Quantity::Angle => {
+            // The driven axis of this plane (a revolute knee has only flexion).
+            let a = j.dof_names.get(s.plane)?;
+            let col = motion.dof_names.iter().position(|d| *d == format!("{}_{a}", j.key))?;
+            (s.plane < j.driven_axes.len()).then(|| motion.coordinates.iter().map(|c| c[col]).collect())
+        }
+        Quantity::Moment => {
+            let d = dynamics?;
+            Some(
+                d.frames
+                    .iter()
+                    .zip(&motion.solutions)
+                    .map(|(f, sol)| {
+                        let l = &f.joints[s.joint];
+                        let clinical = match s.axes {
+                            Axes::Jcs => l.clinical,
+                            Axes::Distal => {
+                                // ζ, ξ, η of the distal frame in the places of the JCS axes.
+                                let a = &sol.q.poses[j.distal].a;
+                                let proj = crate::math::Vec3::new(
+                                    a.column(2).dot(&l.moment),
+                                    a.column(0).dot(&l.moment),
+                                    a.column(1).dot(&l.moment),
+                                );
+                                crate::dynamics::inverse::clinical_moment(j, &proj)
+                            }
+                        };
+                        clinical[s.plane] / d.body_mass_kg
+                    })
+                    .collect(),
+            )
+        }
+        Quantity::Power => {
+            let d = dynamics?;
+            Some(
+                d.frames
+                    .iter()
+                    .map(|f| f.joints[s.joint].power_w / d.body_mass_kg)
+                    .collect(),
+            )
+        }
+    }
+}
+
+fn pearson_rms(a: &[f64], b: &[f64]) -> (f64, f64) {
+    let n = a.len() as f64;
+    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
+    let (mut sab, mut saa, mut sbb, mut sq) = (0.0, 0.0, 0.0, 0.0);
+    for (x, y) in a.iter().zip(b) {
+        sab += (x - ma) * (y - mb);
+        saa += (x - ma).powi(2);
+        sbb += (y - mb).powi(2);
+        sq += (x - y).powi(2);
+    }
+    (sab / (saa * sbb).sqrt(), (sq / n).sqrt())
+}
+
+/// Agreement of every vendor series with gaitlab's values.
+pub fn compare(
+    vendor: &[VendorSeries],
+    motion: &Motion,
+    dynamics: Option<&Dynamics>,
+    prepared: &Prepared,
+) -> Vec<Agreement> {
+    let t = &motion.calibrated.model.tables;
+    let mut out = Vec::new();
+    for s in vendor {
+        let Some(mine) = ours(s, motion, dynamics) else {
+            continue;
+        };
+        let j = &t.joints[s.joint];
+        let side = if j.key.starts_with("l_") {
+            Side::Left
+        } else {
+            Side::Right
+        };
+        let kinetic = s.quantity != Quantity::Angle;
+        let loaded = prepared.foot(side);
+        let (a, b): (Vec<f64>, Vec<f64>) = mine
+            .iter()
+            .zip(&s.values)
+            .zip(&motion.frames)
+            .filter(|((x, y), k)| x.is_finite() && y.is_finite() && (!kinetic || loaded.loaded[**k]))
+            .map(|((x, y), _)| (*x, *y))
+            .unzip();
+        if a.len() < 3 {
+            continue;
+        }
+        let (r, rms) = pearson_rms(&a, &b);
+        out.push(Agreement {
+            quantity: s.quantity,
+            joint: j.key.trim_start_matches("r_").trim_start_matches("l_").to_string(),
+            side: side.name().to_string(),
+            plane: if s.quantity == Quantity::Power {
+                "total".into()
+            } else {
+                PLANES[s.plane].into()
+            },
+            source: s.source.clone(),
+            unit: s.quantity.unit().into(),
+            r,
+            rms,
+            frames: a.len(),
+            window: if kinetic { "stance on a plate" } else { "cycle" }.into(),
+        });
+    }
+    out
+}
