@@ -170,7 +170,21 @@ pub fn check_in(ctx: &Context, trial: &Trial, settings: &crate::pipeline::Settin
             Ok((f, _)) => f,
             Err(_) => (0..prepared.frames).collect(),
         };
-        let mo = crate::protocol::measurement::stage(ctx, trial, &prepared, p, &tables, &settings.signal, &frames)?;
+        // A protocol that cannot be applied (a missing subject measurement, say) is a
+        // finding of the report, not a failure of `check`.
+        let mo = match crate::protocol::measurement::stage(ctx, trial, &prepared, p, &tables, &settings.signal, &frames)
+        {
+            Ok(mo) => mo,
+            Err(e) => {
+                rep.errors.push(e.to_string());
+                rep.ok = false;
+                rep.protocol = Some(ProtocolReport {
+                    name: p.file.name.clone(),
+                    ..Default::default()
+                });
+                return Ok(rep);
+            }
+        };
         rep.warnings.extend(mo.warnings.iter().map(|w| w.message.clone()));
         rep.warnings_detail.extend(mo.warnings.iter().cloned());
         let mut missing = mo.measured.missing_markers.clone();

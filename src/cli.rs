@@ -27,9 +27,29 @@ pub struct TrialArgs {
     /// Height (m), overriding the manifest or file.
     #[arg(long = "height")]
     pub height_m: Option<f64>,
-    /// Marker protocol (data/protocols/*.toml), overriding the manifest's [markers] protocol.
+    /// Marker protocol (data/protocols/*.toml, or a path), overriding the manifest's
+    /// [markers] protocol. A bare .c3d without one gets the protocol its markers match.
     #[arg(long)]
     pub protocol: Option<String>,
+    /// Static (calibration) trial; for a bare .c3d, one named …static… or …cal… beside it
+    /// is used when this is not given.
+    #[arg(long = "static")]
+    pub static_trial: Option<PathBuf>,
+    /// Leg length, ASIS to medial malleolus (m), both sides.
+    #[arg(long = "leg-length")]
+    pub leg_length_m: Option<f64>,
+    /// Knee width (m), both sides.
+    #[arg(long = "knee-width")]
+    pub knee_width_m: Option<f64>,
+    /// Ankle width (m), both sides.
+    #[arg(long = "ankle-width")]
+    pub ankle_width_m: Option<f64>,
+    /// Marker diameter (m).
+    #[arg(long = "marker-diameter")]
+    pub marker_diameter_m: Option<f64>,
+    /// Inter-ASIS distance (m).
+    #[arg(long = "inter-asis")]
+    pub inter_asis_m: Option<f64>,
     /// Marker low-pass cut-off in Hz, or "none" (default 4, or the manifest's [settings]).
     #[arg(long = "marker-cutoff", value_parser = crate::cutoff::parse)]
     pub marker_cutoff_hz: Option<Option<f64>>,
@@ -121,18 +141,44 @@ pub struct DemoArgs {
     pub seed: u64,
 }
 
-fn load(a: &TrialArgs) -> crate::error::Result<crate::trial::Trial> {
+/// Load the trial with the command line's overrides. A bare .c3d without `--protocol`
+/// gets the shipped protocol whose markers it has; when none matches, `run` stops with the
+/// best candidates and what each lacks, `check` reports the same as a warning.
+fn load(a: &TrialArgs, need_protocol: bool) -> crate::error::Result<crate::trial::Trial> {
     let src = TrialSource::from_arg(&a.trial)?;
+    let both = |v: Option<f64>| [v, v];
     let mut t = load_trial(
         &src,
         &LoadOptions {
             mass_kg: a.mass_kg,
             height_m: a.height_m,
+            static_path: a.static_trial.clone(),
+            anthropometry: crate::trial::Anthropometry {
+                leg_length_m: both(a.leg_length_m),
+                knee_width_m: both(a.knee_width_m),
+                ankle_width_m: both(a.ankle_width_m),
+                asis_trochanter_m: [None, None],
+                inter_asis_m: a.inter_asis_m,
+                marker_diameter_m: a.marker_diameter_m,
+            },
             ..Default::default()
         },
     )?;
     if let Some(p) = &a.protocol {
         t.protocol = Some(p.clone());
+    } else if t.protocol.is_none() && matches!(src, TrialSource::C3d(_)) {
+        let tables = crate::model::ModelTables::load()?;
+        match crate::protocol::measurement::detect_protocol(&t, &tables) {
+            Ok(m) => {
+                t.warnings.push(format!(
+                    "marker protocol {} chosen by the markers ({} of {} present); --protocol overrides",
+                    m.protocol, m.present, m.total
+                ));
+                t.protocol = Some(m.protocol);
+            }
+            Err(e) if need_protocol => return Err(e),
+            Err(e) => t.warnings.push(e.to_string()),
+        }
     }
     Ok(t)
 }
@@ -142,7 +188,7 @@ pub fn main() -> i32 {
     let cli = Cli::parse();
     match cli.command {
         Some(Command::Check { trial, json }) => {
-            let result = load(&trial)
+            let result = load(&trial, false)
                 .and_then(|t| crate::check::check_in(&crate::context::Context::silent(), &t, &settings(&trial, &t)));
             match result {
                 Ok(rep) => {
@@ -233,7 +279,7 @@ fn run_command(
     m: &MuscleArgs,
     export: crate::export::ExportOptions,
 ) -> crate::error::Result<()> {
-    let trial = load(a)?;
+    let trial = load(a, true)?;
     let mut s = settings(a, &trial);
     s.optimization.cost = m.cost;
     s.optimization.reserves = m.reserves;

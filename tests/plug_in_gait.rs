@@ -181,3 +181,49 @@ fn kinematics_and_distal_kinetics_agree_with_the_vendors_plug_in_gait() {
             .all(|s| s.values.len() == r.motion.as_ref().unwrap().frames.len())
     );
 }
+
+fn gaitlab(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_gaitlab"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn a_bare_c3d_runs_without_a_manifest_and_a_foreign_marker_set_is_told_why_not() {
+    let Some(shared) = shared_trials() else { return };
+    let out = std::env::temp_dir().join(format!("gaitlab-pig-nomanifest-{}", std::process::id()));
+    let capture = shared.join("c3d-vicon-pig-fullbody/PiG_Motion-FlatFoot-Full.c3d");
+    let cap = capture.to_str().unwrap();
+    // Protocol chosen by the markers, static trial found beside the capture; the marker
+    // diameter (not stored in this file) given on the command line.
+    let o = gaitlab(&["run", cap, "--marker-diameter", "0.016", "--out", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["protocol"], "pig-lower");
+    let warnings = report["import_notes"].to_string();
+    assert!(
+        warnings.contains("chosen by the markers") && warnings.contains("static trial found"),
+        "{warnings}"
+    );
+    assert!(out.join("vendor_comparison.csv").is_file() && out.join("joint_powers.csv").is_file());
+    let _ = std::fs::remove_dir_all(&out);
+    // Without the marker diameter: the parameter is named, with where to give it.
+    let o = gaitlab(&["run", cap, "--out", out.to_str().unwrap()]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && e.contains("marker diameter") && e.contains("--marker-diameter"),
+        "{e}"
+    );
+    // Helen Hayes markers match no shipped protocol: the best candidates and what they lack.
+    let walk = shared.join("c3d-mac-walk1/Walk1.c3d");
+    let o = gaitlab(&["run", walk.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "refused");
+    assert!(
+        e.contains("no marker protocol matches") && e.contains("pig-lower (") && e.contains("missing"),
+        "{e}"
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -50,6 +50,7 @@ pub fn report(trial: &Trial, r: &Results) -> Value {
         "protocol": r.protocol.as_ref().map(|p| p.file.name.clone()),
         "cycle": r.prepared.cycle,
         "timings_ms": r.timings_ms,
+        "import_notes": trial.warnings,
         "warnings": r.warning_messages(),
         "warnings_detail": r.warnings,
     });

@@ -191,3 +191,69 @@ pub fn stage(
         warnings,
     })
 }
+
+/// How well one protocol's markers match a trial's.
+#[derive(Debug, Clone)]
+pub struct Match {
+    pub protocol: String,
+    /// Markers of the protocol ([markers] table) found, under their name or an alias.
+    pub present: usize,
+    pub total: usize,
+    pub missing: Vec<String>,
+}
+
+/// Rank the shipped protocols by the fraction of their markers the trial has (best first).
+pub fn rank_protocols(trial: &Trial, tables: &ModelTables) -> Result<Vec<Match>> {
+    let mut out = Vec::new();
+    for name in crate::data::protocol_names() {
+        let p = Protocol::load(&name, tables)?;
+        let static_only = p.static_markers();
+        let needed: Vec<&String> = p.file.markers.keys().filter(|m| !static_only.contains(m)).collect();
+        let has = |m: &String| {
+            std::iter::once(m.clone())
+                .chain(p.file.aliases.get(m).cloned().unwrap_or_default())
+                .any(|c| trial.markers.index(&c).is_some())
+        };
+        let missing: Vec<String> = needed.iter().filter(|m| !has(m)).map(|m| (*m).clone()).collect();
+        out.push(Match {
+            protocol: name,
+            present: needed.len() - missing.len(),
+            total: needed.len(),
+            missing,
+        });
+    }
+    out.sort_by(|a, b| {
+        let fa = a.present as f64 / a.total.max(1) as f64;
+        let fb = b.present as f64 / b.total.max(1) as f64;
+        fb.total_cmp(&fa).then(b.total.cmp(&a.total))
+    });
+    Ok(out)
+}
+
+/// The protocol whose markers the trial has, all of them; otherwise an error listing the
+/// best candidates with the markers each lacks.
+pub fn detect_protocol(trial: &Trial, tables: &ModelTables) -> Result<Match> {
+    let ranked = rank_protocols(trial, tables)?;
+    if let Some(best) = ranked.first().filter(|m| m.missing.is_empty() && m.total > 0) {
+        return Ok(best.clone());
+    }
+    let list: Vec<String> = ranked
+        .iter()
+        .take(3)
+        .map(|m| {
+            let mut missing = m.missing.iter().take(12).cloned().collect::<Vec<_>>().join(" ");
+            if m.missing.len() > 12 {
+                missing.push_str(&format!(" and {} more", m.missing.len() - 12));
+            }
+            format!(
+                "{} ({} of {} markers; missing {missing})",
+                m.protocol, m.present, m.total
+            )
+        })
+        .collect();
+    Err(crate::error::Error::Trial(format!(
+        "{}: no marker protocol matches its markers; best candidates: {}. Name one with --protocol (or [markers] protocol in a manifest), or write one (docs/formats.md)",
+        trial.source.display(),
+        list.join("; ")
+    )))
+}

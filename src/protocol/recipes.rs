@@ -238,7 +238,8 @@ pub fn chord(proximal: &Vec3, marker: &Vec3, wand: &Vec3, delta: f64) -> Option<
 fn need(v: Option<f64>, what: &str, key: &str, c3d: &str) -> Result<f64> {
     v.ok_or_else(|| {
         crate::error::Error::Trial(format!(
-            "{what} is needed: give [subject] {key} in the manifest (or {c3d} in the C3D PROCESSING group)"
+            "{what} is needed: give [subject] {key} in the manifest, --{} on the command line, or {c3d} in the C3D PROCESSING group",
+            key.trim_end_matches("_m").replace('_', "-")
         ))
     })
 }

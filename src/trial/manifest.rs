@@ -174,6 +174,11 @@ pub struct LoadOptions {
     pub height_m: Option<f64>,
     /// Vertical force below which a foot is unloaded (N).
     pub contact_threshold_n: f64,
+    /// Static (calibration) trial, overriding the manifest's; for a bare C3D without one, a
+    /// static trial beside it is looked for (a .c3d named …static… or …cal…).
+    pub static_path: Option<PathBuf>,
+    /// Subject measurements overriding the manifest's and the file's.
+    pub anthropometry: super::Anthropometry,
 }
 
 impl Default for LoadOptions {
@@ -182,6 +187,8 @@ impl Default for LoadOptions {
             mass_kg: None,
             height_m: None,
             contact_threshold_n: 20.0,
+            static_path: None,
+            anthropometry: Default::default(),
         }
     }
 }
@@ -384,6 +391,18 @@ pub fn load_trial(source: &TrialSource, opts: &LoadOptions) -> Result<Trial> {
         _ => (source.path().to_path_buf(), None, None),
     };
     let mut warnings = Vec::new();
+    let static_path = match (&opts.static_path, static_path, source) {
+        (Some(p), _, _) => Some(p.clone()),
+        (None, Some(p), _) => Some(p),
+        (None, None, TrialSource::C3d(p)) => {
+            let found = static_beside(p);
+            if let Some(s) = &found {
+                warnings.push(format!("static trial found beside the capture: {}", s.display()));
+            }
+            found
+        }
+        (None, None, TrialSource::Manifest(_)) => None,
+    };
     let mut content = read_marker_file(&marker_path)?;
     warnings.append(&mut content.markers.warnings);
     let given_up = match manifest
@@ -513,7 +532,10 @@ pub fn load_trial(source: &TrialSource, opts: &LoadOptions) -> Result<Trial> {
             mass_kg,
             height_m,
             source: mass_src.into(),
-            anthropometry: content.anthropometry.overridden_by(&spec.anthropometry()),
+            anthropometry: content
+                .anthropometry
+                .overridden_by(&spec.anthropometry())
+                .overridden_by(&opts.anthropometry),
         },
         markers,
         static_markers,
@@ -526,4 +548,27 @@ pub fn load_trial(source: &TrialSource, opts: &LoadOptions) -> Result<Trial> {
         settings,
         warnings,
     })
+}
+
+/// A static (calibration) trial beside a capture: another .c3d in the same folder whose
+/// name says so ("static", "cal"), the first in name order.
+pub fn static_beside(capture: &Path) -> Option<PathBuf> {
+    let dir = capture
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let mut found: Vec<PathBuf> = std::fs::read_dir(dir)
+        .ok()?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p != capture && ext(p) == "c3d")
+        .filter(|p| {
+            let stem = p
+                .file_stem()
+                .map(|s| s.to_string_lossy().to_ascii_lowercase())
+                .unwrap_or_default();
+            stem.contains("static") || stem.contains("cal")
+        })
+        .collect();
+    found.sort();
+    found.into_iter().next()
 }
