@@ -229,3 +229,35 @@ fn gaitlab_run_writes_figures_saga_and_tables_for_a_real_trial() {
     assert_eq!(s.muscles.len(), 43);
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn svg_legends_sit_outside_the_plots() {
+    // The shared legend is a strip under the title: every legend label lies above the
+    // first panel's caption, none inside a plot.
+    let r = gaitlab::pipeline::run(
+        &common::demo_trial(),
+        &common::demo_settings(gaitlab::optim::CostChoice::None),
+        None,
+        &Default::default(),
+    )
+    .unwrap();
+    let fig = gaitlab::plot::joint_moments(&r);
+    let svg = gaitlab::export::svg::render(&fig).unwrap();
+    let y_of = |text: &str| -> f64 {
+        let i = svg
+            .find(&format!(">\n{text}\n<"))
+            .or_else(|| svg.find(&format!(">{text}<")))
+            .unwrap_or_else(|| panic!("{text} drawn"));
+        let tag = &svg[svg[..i].rfind("<text").unwrap()..i];
+        let y = tag.split("y=\"").nth(1).unwrap().split('"').next().unwrap();
+        y.parse().unwrap()
+    };
+    let caption = y_of(&fig.panels[0].title);
+    for s in &fig.panels[0].series {
+        assert!(
+            y_of(&s.label) < caption,
+            "legend entry {:?} above the first panel",
+            s.label
+        );
+    }
+}

@@ -27,35 +27,82 @@ fn err(e: impl std::fmt::Display) -> Error {
     Error::Trial(format!("SVG drawing failed: {e}"))
 }
 
-/// Render a figure to SVG text.
+/// Height of a legend strip (px).
+const LEGEND_H: u32 = 14;
+
+/// Render a figure to SVG text. Legends never cover data: a legend shared by every panel is
+/// one strip under the title, a panel's own legend a strip under that panel.
 pub fn render(fig: &Figure) -> Result<String> {
     let cols = fig.columns.max(1).min(fig.panels.len().max(1));
     let rows = fig.panels.len().div_ceil(cols).max(1);
-    let (w, h) = (PANEL_W * cols as u32, PANEL_H * rows as u32 + 28);
+    // Small multiples with the same series share one legend.
+    let labels = |p: &Panel| p.series.iter().map(|s| s.label.clone()).collect::<Vec<_>>();
+    let shared = fig.panels.len() > 1 && fig.panels.windows(2).all(|w| labels(&w[0]) == labels(&w[1]));
+    let has_legend = |p: &Panel| p.series.iter().any(|s| !s.label.is_empty());
+    let head_h = 28
+        + if shared && fig.panels.first().is_some_and(has_legend) {
+            LEGEND_H
+        } else {
+            0
+        };
+    let panel_h = PANEL_H + if shared { 0 } else { LEGEND_H };
+    let (w, h) = (PANEL_W * cols as u32, panel_h * rows as u32 + head_h);
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
-        let (head, body) = root.split_vertically(28);
+        let (head, body) = root.split_vertically(head_h);
         head.draw_text(
             &fig.title,
             &TextStyle::from((FONT, 13).into_font()).color(&BLACK),
             (8, 8),
         )
         .map_err(err)?;
+        if shared && let Some(p) = fig.panels.first() {
+            draw_legend(&head, p, 28)?;
+        }
         let areas = body.split_evenly((rows, cols));
-        // Small multiples with the same series share one legend (first panel).
-        let labels = |p: &Panel| p.series.iter().map(|s| s.label.clone()).collect::<Vec<_>>();
-        let shared = fig.panels.windows(2).all(|w| labels(&w[0]) == labels(&w[1]));
-        for (i, (area, panel)) in areas.iter().zip(&fig.panels).enumerate() {
-            draw_panel(area, panel, !shared || i == 0)?;
+        for (area, panel) in areas.iter().zip(&fig.panels) {
+            if shared || !has_legend(panel) {
+                draw_panel(area, panel)?;
+            } else {
+                let (chart, strip) = area.split_vertically(area.dim_in_pixel().1.saturating_sub(LEGEND_H));
+                draw_panel(&chart, panel)?;
+                draw_legend(&strip, panel, 0)?;
+            }
         }
         root.present().map_err(err)?;
     }
     Ok(svg)
 }
 
-fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>, p: &Panel, legend: bool) -> Result<()>
+/// One row of legend entries (a line in the series' style, then its label) at height `y`.
+fn draw_legend<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>, p: &Panel, y: i32) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let font = TextStyle::from((FONT, 8).into_font()).color(&RGBColor(40, 40, 40));
+    let mut x = 44i32;
+    let mid = y + LEGEND_H as i32 / 2;
+    for s in p.series.iter().filter(|s| !s.label.is_empty()) {
+        let color = PALETTE[s.color % PALETTE.len()];
+        let style = color.stroke_width(if s.dashed { 1 } else { 2 });
+        if s.dashed {
+            for k in 0..3 {
+                area.draw(&PathElement::new(vec![(x + 6 * k, mid), (x + 6 * k + 4, mid)], style))
+                    .map_err(err)?;
+            }
+        } else {
+            area.draw(&PathElement::new(vec![(x, mid), (x + 16, mid)], style))
+                .map_err(err)?;
+        }
+        area.draw_text(&s.label, &font, (x + 20, mid - 5)).map_err(err)?;
+        x += 28 + 5 * s.label.chars().count() as i32;
+    }
+    Ok(())
+}
+
+fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>, p: &Panel) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
@@ -110,31 +157,15 @@ where
     for s in &p.series {
         let color = PALETTE[s.color % PALETTE.len()];
         let style = color.stroke_width(if s.dashed { 1 } else { 2 });
-        for (i, run) in Panel::runs(s).into_iter().enumerate() {
-            let drawn = if s.dashed {
+        for run in Panel::runs(s) {
+            if s.dashed {
                 chart
                     .draw_series(DashedLineSeries::new(run, 4, 3, style))
-                    .map_err(err)?
+                    .map_err(err)?;
             } else {
-                chart.draw_series(LineSeries::new(run, style)).map_err(err)?
-            };
-            if i == 0 {
-                drawn
-                    .label(s.label.as_str())
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 14, y)], style));
+                chart.draw_series(LineSeries::new(run, style)).map_err(err)?;
             }
         }
-    }
-    if legend && p.series.iter().any(|s| !s.label.is_empty()) {
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(200, 200, 200))
-            .label_font((FONT, 8))
-            .margin(3)
-            .draw()
-            .map_err(err)?;
     }
     Ok(())
 }
