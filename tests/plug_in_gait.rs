@@ -227,3 +227,48 @@ fn a_bare_c3d_runs_without_a_manifest_and_a_foreign_marker_set_is_told_why_not()
     );
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn the_cgm24_capture_agrees_with_its_cgm1_outputs() {
+    if shared_trials().is_none() {
+        return;
+    }
+    let m = fixture("c3d-vicon-cgm24-walking.toml");
+    let t = load_trial(&TrialSource::resolve(&m).unwrap(), &Default::default()).unwrap();
+    let r = gaitlab::pipeline::run_in(&Context::silent(), &t, &Settings::for_trial(&t)).unwrap();
+    let get = |q: &str, joint: &str, side: &str, plane: &str| {
+        r.vendor_agreement
+            .iter()
+            .find(|a| {
+                serde_json::to_value(a.quantity).unwrap() == q && a.joint == joint && a.side == side && a.plane == plane
+            })
+            .cloned()
+    };
+    for side in ["right", "left"] {
+        for joint in ["hip", "knee", "ankle"] {
+            let a = get("angle", joint, side, "sagittal").unwrap();
+            assert!(
+                a.r >= 0.97 && a.rms <= 3.5,
+                "sagittal {joint} angle, {side}: r {} rms {}°",
+                a.r,
+                a.rms
+            );
+        }
+        for plane in ["frontal", "transverse"] {
+            let a = get("angle", "hip", side, plane).unwrap();
+            assert!(a.r >= 0.95, "{plane} hip angle, {side}: r {}", a.r);
+        }
+    }
+    // Only the left foot is on a plate within the analysed stride.
+    for joint in ["hip", "knee", "ankle"] {
+        let a = get("moment", joint, "left", "sagittal").unwrap();
+        assert!(
+            a.r >= 0.95 && a.rms <= 0.12,
+            "sagittal {joint} moment, left: r {} rms {}",
+            a.r,
+            a.rms
+        );
+        let p = get("power", joint, "left", "total").unwrap();
+        assert!(p.r >= 0.9, "{joint} power, left: r {}", p.r);
+    }
+}
