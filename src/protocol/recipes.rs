@@ -244,6 +244,25 @@ fn need(v: Option<f64>, what: &str, key: &str, c3d: &str) -> Result<f64> {
     })
 }
 
+/// The marker radius (m) from the subject's marker diameter.
+fn marker_radius(subject: &crate::trial::Anthropometry) -> Result<f64> {
+    Ok(need(
+        subject.marker_diameter_m,
+        "the marker diameter",
+        "marker_diameter_m",
+        "MarkerDiameter",
+    )? / 2.0)
+}
+
+/// Index ([right, left]) and name of a recipe's side.
+fn side_of(l: &LandmarkSpec) -> (usize, &'static str) {
+    if l.side.as_deref() == Some("right") {
+        (0, "right")
+    } else {
+        (1, "left")
+    }
+}
+
 /// Evaluate one landmark over all frames.
 #[allow(clippy::too_many_arguments)]
 // The fields each recipe needs were checked when the protocol loaded (check_landmark).
@@ -270,14 +289,13 @@ pub fn eval_landmark(
         for (k, o) in out.iter_mut().enumerate() {
             *o = at(t, k);
         }
-    } else if let Some(method) = l.hip.as_deref().filter(|m| *m == "davis") {
-        let _ = method;
+    } else if l.hip.as_deref() == Some("davis") {
         let asis = l.asis.as_ref().expect("checked");
         let psis = l.psis.as_ref().expect("checked");
         let (ra, la) = (get(points, &asis[0]), get(points, &asis[1]));
         let ps: Vec<&[Vec3]> = psis.iter().map(|s| get(points, s)).collect();
-        let right = l.side.as_deref() == Some("right");
-        let (si, side) = if right { (0, "right") } else { (1, "left") };
+        let (si, side) = side_of(l);
+        let right = si == 0;
         let legs = subject.leg_length_m;
         let leg = need(
             legs[si],
@@ -289,12 +307,7 @@ pub fn eval_landmark(
             [Some(r), Some(l)] => 0.5 * (r + l),
             _ => leg,
         };
-        let radius = need(
-            subject.marker_diameter_m,
-            "the marker diameter",
-            "marker_diameter_m",
-            "MarkerDiameter",
-        )? / 2.0;
+        let radius = marker_radius(subject)?;
         for (k, o) in out.iter_mut().enumerate() {
             let back = ps.iter().map(|t| at(t, k)).sum::<Vec3>() / ps.len() as f64;
             let (r_asis, l_asis) = (at(ra, k), at(la, k));
@@ -313,11 +326,7 @@ pub fn eval_landmark(
             get(points, l.plane.as_deref().expect("checked")),
         );
         let mk = get(points, m);
-        let (si, side) = if l.side.as_deref() == Some("right") {
-            (0, "right")
-        } else {
-            (1, "left")
-        };
+        let (si, side) = side_of(l);
         let width = match l.joint_width.as_deref() {
             Some("knee") => need(
                 subject.knee_width_m[si],
@@ -332,12 +341,7 @@ pub fn eval_landmark(
                 "RAnkleWidth/LAnkleWidth",
             )?,
         };
-        let radius = need(
-            subject.marker_diameter_m,
-            "the marker diameter",
-            "marker_diameter_m",
-            "MarkerDiameter",
-        )? / 2.0;
+        let radius = marker_radius(subject)?;
         for (k, o) in out.iter_mut().enumerate() {
             if let Some(j) = chord(&at(prox, k), &at(mk, k), &at(wand, k), width / 2.0 + radius) {
                 *o = j;
