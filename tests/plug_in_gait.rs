@@ -272,3 +272,51 @@ fn the_cgm24_capture_agrees_with_its_cgm1_outputs() {
         assert!(p.r >= 0.9, "{joint} power, left: r {}", p.r);
     }
 }
+
+/// A lab whose capture software names the Plug-in Gait markers differently writes its own
+/// protocol from docs/formats.md: the shipped pig-lower with an [aliases] table. It gives
+/// the same joint centres as pig-lower on the original names.
+#[test]
+fn a_protocol_written_from_the_docs_with_aliases_reproduces_pig_lower() {
+    let Some(t) = pig_trial() else { return };
+    let shipped = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/data/protocols/pig-lower.toml")).unwrap();
+    let markers = [
+        "RASI", "LASI", "RPSI", "LPSI", "RTHI", "LTHI", "RKNE", "LKNE", "RTIB", "LTIB", "RANK", "LANK", "RHEE", "LHEE",
+        "RTOE", "LTOE",
+    ];
+    // The lab's names: "R_ASIS"-style with a prefix, e.g. RASI → lab.RASI.
+    let mut renamed = t.clone();
+    for m in renamed.markers.markers.iter_mut() {
+        if markers.contains(&m.name.as_str()) {
+            m.name = format!("lab.{}", m.name);
+        }
+    }
+    let aliases: String = markers.iter().map(|m| format!("{m} = [\"lab.{m}\"]\n")).collect();
+    let own = shipped.replace("name = \"pig-lower\"", "name = \"my-lab-pig\"").replace(
+        "[landmarks]",
+        &format!("[aliases]\n{aliases}\n[landmarks]"),
+    );
+    let dir = std::env::temp_dir().join(format!("gaitlab-own-protocol-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("my-lab-pig.toml");
+    std::fs::write(&path, own).unwrap();
+    let tables = gaitlab::model::ModelTables::load().unwrap();
+    let ctx = Context::silent();
+    let centres = |trial: &Trial, protocol: &gaitlab::protocol::Protocol| {
+        let s = Settings::for_trial(trial);
+        let feet = gaitlab::protocol::measurement::foot_markers(trial, Some(protocol));
+        let prepared = gaitlab::signal::stage(&ctx, trial, &s.signal, &s.cycle_for(trial), feet).unwrap();
+        let all: Vec<usize> = (0..prepared.frames).collect();
+        let mo = gaitlab::protocol::measurement::stage(&ctx, trial, &prepared, protocol, &tables, &s.signal, &all).unwrap();
+        assert!(mo.measured.missing_markers.is_empty(), "{:?}", mo.measured.missing_markers);
+        ["R_HJC", "L_HJC", "R_KJC", "L_KJC", "R_AJC", "L_AJC"].map(|n| mo.measured.point(n).unwrap().clone())
+    };
+    let reference = centres(&t, &gaitlab::protocol::Protocol::load("pig-lower", &tables).unwrap());
+    let mine = centres(&renamed, &gaitlab::protocol::Protocol::load(path.to_str().unwrap(), &tables).unwrap());
+    for (a, b) in reference.iter().zip(&mine) {
+        for (p, q) in a.iter().zip(b) {
+            assert!((p - q).norm() < 1e-12 || (p.x.is_nan() && q.x.is_nan()));
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
