@@ -170,14 +170,13 @@ pub fn check_in(ctx: &Context, trial: &Trial, settings: &crate::pipeline::Settin
             Ok((f, _)) => f,
             Err(_) => (0..prepared.frames).collect(),
         };
-        // A protocol that cannot be applied (a missing subject measurement, say) is a
-        // finding of the report, not a failure of `check`.
+        // A protocol that cannot be applied yet (a subject measurement to give, like the
+        // mass) is a finding of the report: the capture itself is sound.
         let mo = match crate::protocol::measurement::stage(ctx, trial, &prepared, p, &tables, &settings.signal, &frames)
         {
             Ok(mo) => mo,
             Err(e) => {
-                rep.errors.push(e.to_string());
-                rep.ok = false;
+                rep.warnings.push(e.to_string());
                 rep.protocol = Some(ProtocolReport {
                     name: p.file.name.clone(),
                     ..Default::default()

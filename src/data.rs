@@ -21,6 +21,7 @@ const EMBEDDED: &[(&str, &str)] = embed![
     "protocols/opensim-gait2354.toml",
     "protocols/rajagopal2016.toml",
     "protocols/pig-lower.toml",
+    "protocols/pig-lower-sacr.toml",
     "vendor/plug-in-gait.csv",
     "demo/pattern.csv",
     "demo/trial.toml",

@@ -106,11 +106,19 @@ pub fn series(trial: &Trial, motion: &Motion) -> Result<Vec<VendorSeries>> {
         let joint = t
             .joint(&row.joint)
             .ok_or_else(|| Error::Trial(format!("{}: no model joint '{}'", at(), row.joint)))?;
+        // "sum": x + y + z — Plug-in Gait writes the total power in z (Nexus), older
+        // versions its three components.
         let c = match row.component.as_str() {
-            "x" => 0,
-            "y" => 1,
-            "z" => 2,
-            o => return Err(Error::Trial(format!("{}: component '{o}' (expected x, y or z)", at()))),
+            "x" => Some(0),
+            "y" => Some(1),
+            "z" => Some(2),
+            "sum" => None,
+            o => {
+                return Err(Error::Trial(format!(
+                    "{}: component '{o}' (expected x, y, z or sum)",
+                    at()
+                )));
+            }
         };
         let Some(o): Option<&ModelOutput> = outputs.iter().find(|o| o.name == row.output) else {
             continue;
@@ -118,7 +126,11 @@ pub fn series(trial: &Trial, motion: &Motion) -> Result<Vec<VendorSeries>> {
         let values = motion
             .frames
             .iter()
-            .map(|&k| o.values.get(k).map_or(f64::NAN, |v| row.sign * row.scale * v[c]))
+            .map(|&k| {
+                o.values
+                    .get(k)
+                    .map_or(f64::NAN, |v| row.sign * row.scale * c.map_or(v.x + v.y + v.z, |c| v[c]))
+            })
             .collect();
         out.push(VendorSeries {
             quantity: row.kind,

@@ -279,7 +279,8 @@ fn the_cgm24_capture_agrees_with_its_cgm1_outputs() {
 #[test]
 fn a_protocol_written_from_the_docs_with_aliases_reproduces_pig_lower() {
     let Some(t) = pig_trial() else { return };
-    let shipped = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/data/protocols/pig-lower.toml")).unwrap();
+    let shipped =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/data/protocols/pig-lower.toml")).unwrap();
     let markers = [
         "RASI", "LASI", "RPSI", "LPSI", "RTHI", "LTHI", "RKNE", "LKNE", "RTIB", "LTIB", "RANK", "LANK", "RHEE", "LHEE",
         "RTOE", "LTOE",
@@ -292,10 +293,9 @@ fn a_protocol_written_from_the_docs_with_aliases_reproduces_pig_lower() {
         }
     }
     let aliases: String = markers.iter().map(|m| format!("{m} = [\"lab.{m}\"]\n")).collect();
-    let own = shipped.replace("name = \"pig-lower\"", "name = \"my-lab-pig\"").replace(
-        "[landmarks]",
-        &format!("[aliases]\n{aliases}\n[landmarks]"),
-    );
+    let own = shipped
+        .replace("name = \"pig-lower\"", "name = \"my-lab-pig\"")
+        .replace("[landmarks]", &format!("[aliases]\n{aliases}\n[landmarks]"));
     let dir = std::env::temp_dir().join(format!("gaitlab-own-protocol-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("my-lab-pig.toml");
@@ -307,16 +307,64 @@ fn a_protocol_written_from_the_docs_with_aliases_reproduces_pig_lower() {
         let feet = gaitlab::protocol::measurement::foot_markers(trial, Some(protocol));
         let prepared = gaitlab::signal::stage(&ctx, trial, &s.signal, &s.cycle_for(trial), feet).unwrap();
         let all: Vec<usize> = (0..prepared.frames).collect();
-        let mo = gaitlab::protocol::measurement::stage(&ctx, trial, &prepared, protocol, &tables, &s.signal, &all).unwrap();
-        assert!(mo.measured.missing_markers.is_empty(), "{:?}", mo.measured.missing_markers);
+        let mo =
+            gaitlab::protocol::measurement::stage(&ctx, trial, &prepared, protocol, &tables, &s.signal, &all).unwrap();
+        assert!(
+            mo.measured.missing_markers.is_empty(),
+            "{:?}",
+            mo.measured.missing_markers
+        );
         ["R_HJC", "L_HJC", "R_KJC", "L_KJC", "R_AJC", "L_AJC"].map(|n| mo.measured.point(n).unwrap().clone())
     };
     let reference = centres(&t, &gaitlab::protocol::Protocol::load("pig-lower", &tables).unwrap());
-    let mine = centres(&renamed, &gaitlab::protocol::Protocol::load(path.to_str().unwrap(), &tables).unwrap());
+    let mine = centres(
+        &renamed,
+        &gaitlab::protocol::Protocol::load(path.to_str().unwrap(), &tables).unwrap(),
+    );
     for (a, b) in reference.iter().zip(&mine) {
         for (p, q) in a.iter().zip(b) {
             assert!((p - q).norm() < 1e-12 || (p.x.is_nan() && q.x.is_nan()));
         }
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_older_plug_in_gait_capture_with_a_sacrum_marker_runs_given_the_subject() {
+    let Some(shared) = shared_trials() else { return };
+    let capture = shared.join("c3d-vicon-pig-3fp/Vicon_analysis.c3d");
+    let cap = capture.to_str().unwrap();
+    let out = std::env::temp_dir().join(format!("gaitlab-pig-3fp-{}", std::process::id()));
+    let o = out.to_str().unwrap();
+    // The file stores neither the mass nor the Plug-in Gait measurements: each is asked for.
+    let e = String::from_utf8_lossy(&gaitlab(&["run", cap, "--out", o]).stderr).to_string();
+    assert!(e.contains("mass unknown") && e.contains("--mass"), "{e}");
+    let e = String::from_utf8_lossy(&gaitlab(&["run", cap, "--out", o, "--mass", "65.5"]).stderr).to_string();
+    assert!(e.contains("leg length") && e.contains("--leg-length"), "{e}");
+    let args = [
+        "run",
+        cap,
+        "--out",
+        o,
+        "--mass",
+        "65.5",
+        "--leg-length",
+        "0.85",
+        "--knee-width",
+        "0.10",
+        "--ankle-width",
+        "0.07",
+        "--marker-diameter",
+        "0.014",
+    ];
+    let run = gaitlab(&args);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(
+        report["protocol"], "pig-lower-sacr",
+        "chosen by its markers (SACR, no heels)"
+    );
+    assert!(report["so"]["sinmf"]["frames_solved"].as_u64().unwrap() > 0);
+    let _ = std::fs::remove_dir_all(&out);
 }
