@@ -22,6 +22,7 @@ const EMBEDDED: &[(&str, &str)] = embed![
     "protocols/rajagopal2016.toml",
     "protocols/pig-lower.toml",
     "protocols/pig-lower-sacr.toml",
+    "protocols/helen-hayes.toml",
     "vendor/plug-in-gait.csv",
     "demo/pattern.csv",
     "demo/trial.toml",

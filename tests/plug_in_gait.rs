@@ -216,8 +216,9 @@ fn a_bare_c3d_runs_without_a_manifest_and_a_foreign_marker_set_is_told_why_not()
         !o.status.success() && e.contains("marker diameter") && e.contains("--marker-diameter"),
         "{e}"
     );
-    // Helen Hayes markers match no shipped protocol: the best candidates and what they lack.
-    let walk = shared.join("c3d-mac-walk1/Walk1.c3d");
+    // The walking2 cluster set matches no shipped protocol yet: the best candidates and what
+    // each lacks.
+    let walk = shared.join("c3d-opensim-walking2/walking2.c3d");
     let o = gaitlab(&["run", walk.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success(), "refused");
@@ -366,5 +367,43 @@ fn the_older_plug_in_gait_capture_with_a_sacrum_marker_runs_given_the_subject() 
         "chosen by its markers (SACR, no heels)"
     );
     assert!(report["so"]["sinmf"]["frames_solved"].as_u64().unwrap() > 0);
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn a_helen_hayes_capture_runs_given_the_subject() {
+    let Some(shared) = shared_trials() else { return };
+    let capture = shared.join("c3d-mac-walk1/Walk1.c3d");
+    let out = std::env::temp_dir().join(format!("gaitlab-hh-{}", std::process::id()));
+    let args = [
+        "run",
+        capture.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--mass",
+        "70",
+        "--leg-length",
+        "0.9",
+        "--knee-width",
+        "0.1",
+        "--ankle-width",
+        "0.07",
+        "--marker-diameter",
+        "0.025",
+    ];
+    let run = gaitlab(&args);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(
+        report["protocol"], "helen-hayes",
+        "VSAC, the shank wand and R.TO through the aliases"
+    );
+    // Every frame of the static optimization has a solution (here all with reserves: the
+    // sharing of the right leg's muscles is issue 15's).
+    let so = &report["so"]["sinmf"];
+    let n = so["frames"].as_u64().unwrap();
+    let solved = so["frames_solved"].as_u64().unwrap() + so["frames_with_reserves"].as_u64().unwrap();
+    assert!(n > 0 && solved == n, "{so}");
     let _ = std::fs::remove_dir_all(&out);
 }
