@@ -23,6 +23,7 @@ const EMBEDDED: &[(&str, &str)] = embed![
     "protocols/pig-lower.toml",
     "protocols/pig-lower-sacr.toml",
     "protocols/helen-hayes.toml",
+    "protocols/walking2-clusters.toml",
     "vendor/plug-in-gait.csv",
     "demo/pattern.csv",
     "demo/trial.toml",

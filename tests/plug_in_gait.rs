@@ -216,16 +216,24 @@ fn a_bare_c3d_runs_without_a_manifest_and_a_foreign_marker_set_is_told_why_not()
         !o.status.success() && e.contains("marker diameter") && e.contains("--marker-diameter"),
         "{e}"
     );
-    // The walking2 cluster set matches no shipped protocol yet: the best candidates and what
-    // each lacks.
-    let walk = shared.join("c3d-opensim-walking2/walking2.c3d");
-    let o = gaitlab(&["run", walk.to_str().unwrap(), "--out", out.to_str().unwrap()]);
-    let e = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success(), "refused");
+    // A marker set no shipped protocol fits (here the Helen Hayes capture with its knee,
+    // ankle and wand markers renamed): the best candidates, and what each lacks.
+    let walk = shared.join("c3d-mac-walk1/Walk1.c3d");
+    let mut t = load_trial(&TrialSource::resolve(&walk).unwrap(), &Default::default()).unwrap();
+    for m in t.markers.markers.iter_mut() {
+        if ["RKNE", "LKNE", "RANK", "LANK", "RTHI", "LTHI"].contains(&m.name.as_str()) {
+            m.name = format!("X{}", m.name);
+        }
+    }
+    let tables = gaitlab::model::ModelTables::load().unwrap();
+    let e = gaitlab::protocol::measurement::detect_protocol(&t, &tables)
+        .unwrap_err()
+        .to_string();
     assert!(
-        e.contains("no marker protocol matches") && e.contains("pig-lower (") && e.contains("missing"),
+        e.contains("no marker protocol matches") && e.contains("helen-hayes (") && e.contains("missing"),
         "{e}"
     );
+    assert!(e.contains("RKNE") && e.contains("--protocol"), "{e}");
     let _ = std::fs::remove_dir_all(&out);
 }
 
@@ -401,6 +409,30 @@ fn a_helen_hayes_capture_runs_given_the_subject() {
     );
     // Every frame of the static optimization has a solution (here all with reserves: the
     // sharing of the right leg's muscles is issue 15's).
+    let so = &report["so"]["sinmf"];
+    let n = so["frames"].as_u64().unwrap();
+    let solved = so["frames_solved"].as_u64().unwrap() + so["frames_with_reserves"].as_u64().unwrap();
+    assert!(n > 0 && solved == n, "{so}");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn the_walking2_cluster_capture_runs_given_the_mass() {
+    let Some(shared) = shared_trials() else { return };
+    let capture = shared.join("c3d-opensim-walking2/walking2.c3d");
+    let out = std::env::temp_dir().join(format!("gaitlab-w2-{}", std::process::id()));
+    let run = gaitlab(&[
+        "run",
+        capture.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--mass",
+        "72",
+    ]);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["protocol"], "walking2-clusters");
     let so = &report["so"]["sinmf"];
     let n = so["frames"].as_u64().unwrap();
     let solved = so["frames_solved"].as_u64().unwrap() + so["frames_with_reserves"].as_u64().unwrap();
