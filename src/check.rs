@@ -53,8 +53,13 @@ pub struct ProtocolReport {
 /// Everything `check` reports.
 #[derive(Debug, Clone, Serialize)]
 pub struct CheckReport {
-    /// The trial can be analysed.
+    /// The trial can be analysed (or, for a static trial, used as a calibration).
     pub ok: bool,
+    /// A static (calibration) trial: the subject stands still. Its protocol section says
+    /// what it measures (segment lengths, the markers found).
+    pub static_capture: bool,
+    /// How far the markers' centroid moves over the recording (m).
+    pub travel_m: f64,
     /// Why not, when `ok` is false.
     pub errors: Vec<String>,
     pub trial: String,
@@ -82,6 +87,24 @@ pub struct CheckReport {
     pub warnings_detail: Vec<Warning>,
 }
 
+/// Below this travel of the markers' centroid a trial without a cycle is a static one (m).
+const STATIC_TRAVEL_M: f64 = 0.15;
+
+/// Distance between the first and the last position of the centroid of the markers
+/// present in every frame of the recording (m; 0 when there are none).
+fn centroid_travel_m(prepared: &Prepared) -> f64 {
+    let always: Vec<&crate::signal::PreparedMarker> = prepared
+        .markers
+        .iter()
+        .filter(|m| m.filtered.iter().all(crate::math::is_finite3))
+        .collect();
+    if always.is_empty() || prepared.frames < 2 {
+        return 0.0;
+    }
+    let centroid = |k: usize| always.iter().map(|m| m.filtered[k]).sum::<crate::math::Vec3>() / always.len() as f64;
+    (centroid(prepared.frames - 1) - centroid(0)).norm()
+}
+
 /// Build the report from a loaded trial and its signal stage.
 pub fn report(trial: &Trial, prepared: &Prepared) -> CheckReport {
     let mut errors = Vec::new();
@@ -91,7 +114,10 @@ pub fn report(trial: &Trial, prepared: &Prepared) -> CheckReport {
     if trial.markers.markers.is_empty() {
         errors.push("no markers".into());
     }
-    if prepared.cycle.is_none() {
+    // A subject who stands still is a static (calibration) trial, not a walk without a cycle.
+    let travel_m = centroid_travel_m(prepared);
+    let static_capture = travel_m < STATIC_TRAVEL_M && prepared.cycle.is_none();
+    if prepared.cycle.is_none() && !static_capture {
         errors.push("no cycle to analyse (see warnings)".into());
     }
     let plates = trial
@@ -112,6 +138,8 @@ pub fn report(trial: &Trial, prepared: &Prepared) -> CheckReport {
     warnings.extend(prepared.warnings.iter().map(|w| w.message.clone()));
     CheckReport {
         ok: errors.is_empty(),
+        static_capture,
+        travel_m,
         errors,
         trial: trial.name.clone(),
         source: trial.source.display().to_string(),
@@ -238,10 +266,23 @@ impl CheckReport {
     pub fn to_text(&self) -> String {
         let mut s = String::new();
         let _ = writeln!(s, "trial      {}  ({})", self.trial, self.source);
+        if self.static_capture {
+            let _ = writeln!(
+                s,
+                "kind       static (calibration) trial: the subject stands still (markers travel {:.0} mm){}",
+                self.travel_m * 1e3,
+                self.protocol
+                    .as_ref()
+                    .map(|p| format!("; calibrates protocol {} (segment lengths below)", p.name))
+                    .unwrap_or_default()
+            );
+        }
         let _ = writeln!(
             s,
             "status     {}",
-            if self.ok {
+            if self.ok && self.static_capture {
+                "OK — usable as the static trial of a walk".to_string()
+            } else if self.ok {
                 "OK — can be analysed".to_string()
             } else {
                 format!("NOT ANALYSABLE: {}", self.errors.join("; "))

@@ -439,3 +439,28 @@ fn the_walking2_cluster_capture_runs_given_the_mass() {
     assert!(n > 0 && solved == n, "{so}");
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn a_static_trial_of_another_marker_set_is_refused() {
+    let Some(shared) = shared_trials() else { return };
+    let capture = shared.join("c3d-vicon-pig-fullbody/PiG_Motion-FlatFoot-Full.c3d");
+    let foreign = shared.join("c3d-opensim-walking2/walking2.c3d");
+    let out = std::env::temp_dir().join(format!("gaitlab-foreign-static-{}", std::process::id()));
+    let o = gaitlab(&[
+        "run",
+        capture.to_str().unwrap(),
+        "--marker-diameter",
+        "0.016",
+        "--static",
+        foreign.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "refused");
+    assert!(
+        e.contains("static trial") && e.contains("another marker set") && e.contains("RKNE"),
+        "{e}"
+    );
+    assert!(!out.join("report.json").exists(), "nothing written");
+}

@@ -341,13 +341,40 @@ fn check_cli_json_has_the_contract_keys() {
     let e = &v["events"][0];
     assert!(e["foot"].is_string() && e["kind"].is_string() && e["time_s"].is_number());
     assert!(v["cycle"]["start_s"].is_number() && v["cycle"]["end_s"].is_number());
-    // A non-analysable input exits non-zero with the reason.
+    // A static (calibration) trial is recognised as one (issue 12; it used to be reported as
+    // a walk without a cycle and exit non-zero).
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_gaitlab"))
         .args(["check", "--json"])
         .arg(dir.join("c3d-vicon-pig-fullbody/PiG_Calibration-FlatFoot-Full.c3d"))
         .output()
         .unwrap();
-    assert!(!out.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["static_capture"], true);
+    assert!(v["travel_m"].as_f64().unwrap() < 0.05);
+    // A non-analysable input exits non-zero with the reason: a recording of 5 frames.
+    let demo = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/data/demo/demo.trc")).unwrap();
+    let lines: Vec<&str> = demo.lines().collect();
+    let tmp = std::env::temp_dir().join(format!("gaitlab-short-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).unwrap();
+    let head = lines[2].replacen("136\t44", "5\t44", 1).replacen("1\t136", "1\t5", 1);
+    let trc: Vec<&str> = [lines[0], lines[1], head.as_str(), lines[3], lines[4], lines[5]]
+        .into_iter()
+        .chain(lines[6..11].iter().copied())
+        .collect();
+    std::fs::write(tmp.join("short.trc"), trc.join("\n") + "\n").unwrap();
+    std::fs::write(
+        tmp.join("trial.toml"),
+        "name = \"short\"\n[markers]\nfile = \"short.trc\"\n",
+    )
+    .unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_gaitlab"))
+        .args(["check", "--json"])
+        .arg(tmp.join("trial.toml"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success(), "{}", String::from_utf8_lossy(&out.stdout));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["ok"], false);
+    assert!(v["errors"].to_string().contains("too few"), "{}", v["errors"]);
+    let _ = std::fs::remove_dir_all(&tmp);
 }

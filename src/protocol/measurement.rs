@@ -94,6 +94,24 @@ pub fn stage(
     let mut static_measured = None;
     let mut calibration = Calibration::new();
     if let Some(st) = &trial.static_markers {
+        // A static trial of another marker set calibrates nothing: refuse it.
+        let needed: Vec<&String> = proto.file.markers.keys().collect();
+        let has = |m: &String| {
+            std::iter::once(m.clone())
+                .chain(proto.file.aliases.get(m).cloned().unwrap_or_default())
+                .any(|c| st.markers.iter().any(|t| t.name == c))
+        };
+        let present = needed.iter().filter(|m| has(m)).count();
+        if 2 * present < needed.len() {
+            let missing: Vec<&str> = needed.iter().filter(|m| !has(m)).map(|m| m.as_str()).take(12).collect();
+            return Err(crate::error::Error::Trial(format!(
+                "static trial {}: it has {present} of the {} markers protocol {} needs (missing {}…): a static trial of another marker set",
+                st.path.display(),
+                needed.len(),
+                proto.file.name,
+                missing.join(" ")
+            )));
+        }
         let mut w = Vec::new();
         let sp = signal::prepare_markers(st, signal, &mut w)?;
         warnings.extend(w.into_iter().map(|x| Warning {
