@@ -90,6 +90,16 @@ pub enum Command {
     },
     /// Generate the synthetic demo trial (deterministic).
     Demo(DemoArgs),
+    /// Write a manifest (<capture>.toml) for every dynamic .c3d of a session folder: the
+    /// static trial paired, the subject's values from the file, the protocol chosen by the
+    /// markers. Existing manifests are kept unless --force.
+    Init {
+        /// The session folder.
+        dir: PathBuf,
+        /// Replace existing manifests.
+        #[arg(long)]
+        force: bool,
+    },
     /// Open the terminal workstation on the trials under PATHs (default: the current
     /// folder) plus the embedded demo.
     Tui {
@@ -249,6 +259,21 @@ pub fn main() -> i32 {
                 }
             }
         }
+        Some(Command::Init { dir, force }) => match crate::session::init(&dir, force) {
+            Ok(entries) => {
+                for e in entries {
+                    match e.manifest {
+                        Some(m) => println!("wrote {}: {}", m.display(), e.note),
+                        None => println!("{}: {}", e.capture.display(), e.note),
+                    }
+                }
+                0
+            }
+            Err(e) => {
+                eprintln!("gaitlab: {e}");
+                2
+            }
+        },
         Some(Command::Tui { paths, out }) => {
             let paths = if paths.is_empty() {
                 vec![PathBuf::from(".")]

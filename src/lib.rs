@@ -32,6 +32,7 @@ pub mod optim;
 pub mod pipeline;
 pub mod plot;
 pub mod protocol;
+pub mod session;
 pub mod signal;
 pub mod trial;
 pub mod tui;

@@ -464,3 +464,26 @@ fn a_static_trial_of_another_marker_set_is_refused() {
     );
     assert!(!out.join("report.json").exists(), "nothing written");
 }
+
+#[test]
+fn init_writes_a_manifest_per_dynamic_trial_with_the_static_paired() {
+    let Some(shared) = shared_trials() else { return };
+    let dir = std::env::temp_dir().join(format!("gaitlab-init-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for f in ["PiG_Motion-FlatFoot-Full.c3d", "PiG_Calibration-FlatFoot-Full.c3d"] {
+        std::fs::copy(shared.join("c3d-vicon-pig-fullbody").join(f), dir.join(f)).unwrap();
+    }
+    let entries = gaitlab::session::init(&dir, false).unwrap();
+    assert_eq!(entries.len(), 1, "the static trial is paired, not listed: {entries:?}");
+    let manifest = entries[0].manifest.clone().expect("written");
+    let t = load_trial(&TrialSource::resolve(&manifest).unwrap(), &Default::default()).unwrap();
+    assert_eq!(t.protocol.as_deref(), Some("pig-lower"));
+    assert!(t.static_markers.is_some(), "static paired");
+    assert_eq!(t.subject.mass_kg, Some(47.5));
+    assert!(!t.plates.is_empty());
+    // Kept on a second run; replaced with force.
+    let again = gaitlab::session::init(&dir, false).unwrap();
+    assert!(again[0].manifest.is_none() && again[0].note.contains("exists"));
+    assert!(gaitlab::session::init(&dir, true).unwrap()[0].manifest.is_some());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1,0 +1,149 @@
+//! A capture session folder: `gaitlab init DIR` writes one manifest per dynamic trial (the
+//! static trial paired, the subject's values from the file, the marker protocol chosen by the
+//! markers), so that a session can be reviewed and edited by hand before it is analysed.
+
+use crate::error::{Error, Result};
+use crate::model::ModelTables;
+use crate::protocol::measurement::rank_protocols;
+use crate::trial::manifest::static_beside;
+use crate::trial::{Trial, TrialSource, load_trial};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// What `init` did with one capture.
+#[derive(Debug, Clone)]
+pub struct InitEntry {
+    pub capture: PathBuf,
+    /// The manifest written (None: skipped).
+    pub manifest: Option<PathBuf>,
+    /// One line: the protocol and static chosen, or why the capture was skipped.
+    pub note: String,
+}
+
+fn is_static_name(p: &Path) -> bool {
+    let stem = p
+        .file_stem()
+        .map(|s| s.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
+    stem.contains("static") || stem.contains("cal")
+}
+
+fn toml_str(s: &str) -> String {
+    format!("\"{}\"", s.replace('\\', "\\\\").replace('"', "\\\""))
+}
+
+/// The manifest text for one capture.
+fn manifest_text(t: &Trial, capture: &Path, stat: Option<&Path>, tables: &ModelTables) -> Result<(String, String)> {
+    let file = |p: &Path| {
+        toml_str(
+            &p.file_name()
+                .map(|n| n.to_string_lossy().to_string())
+                .unwrap_or_default(),
+        )
+    };
+    let mut s = String::new();
+    let _ = writeln!(s, "# Written by `gaitlab init` from {}; edit freely.", file(capture));
+    let _ = writeln!(s, "name = {}", toml_str(&t.name));
+    let _ = writeln!(s, "\n[subject]");
+    let num = |s: &mut String, key: &str, v: Option<f64>, what: &str| {
+        let _ = match v {
+            Some(v) => writeln!(s, "{key} = {v}"),
+            None => writeln!(s, "# {key} =            # {what}: not in the file"),
+        };
+    };
+    num(&mut s, "mass_kg", t.subject.mass_kg, "body mass (kg)");
+    num(&mut s, "height_m", t.subject.height_m, "height (m)");
+    let a = &t.subject.anthropometry;
+    let pair = |s: &mut String, key: &str, v: [Option<f64>; 2], what: &str| {
+        let _ = match v {
+            [Some(r), Some(l)] => writeln!(s, "{key} = [{r}, {l}]"),
+            _ => writeln!(s, "# {key} = [right, left]   # {what} (m)"),
+        };
+    };
+    pair(&mut s, "leg_length_m", a.leg_length_m, "ASIS to medial malleolus");
+    pair(&mut s, "knee_width_m", a.knee_width_m, "knee width");
+    pair(&mut s, "ankle_width_m", a.ankle_width_m, "ankle width");
+    num(&mut s, "marker_diameter_m", a.marker_diameter_m, "marker diameter (m)");
+    let _ = writeln!(s, "\n[markers]\nfile = {}", file(capture));
+    let ranked = rank_protocols(t, tables)?;
+    let note = match ranked.first() {
+        Some(m) if m.missing.is_empty() => {
+            let _ = writeln!(s, "protocol = {}", toml_str(&m.protocol));
+            format!("protocol {}", m.protocol)
+        }
+        Some(m) => {
+            let _ = writeln!(
+                s,
+                "# protocol = {}   # closest: {} of {} markers; missing {}",
+                toml_str(&m.protocol),
+                m.present,
+                m.total,
+                m.missing.join(" ")
+            );
+            format!(
+                "no protocol fits (closest {}, missing {})",
+                m.protocol,
+                m.missing.join(" ")
+            )
+        }
+        None => "no protocol".into(),
+    };
+    match stat {
+        Some(p) => {
+            let _ = writeln!(s, "static = {}", file(p));
+        }
+        None => {
+            let _ = writeln!(s, "# static = \"…\"      # the calibration trial, if any");
+        }
+    }
+    if !t.plates.is_empty() {
+        let _ = writeln!(s, "\n[forces]\nfile = {}", file(capture));
+    }
+    let with_static = stat.map(|p| format!(", static {}", file(p))).unwrap_or_default();
+    Ok((s, format!("{note}{with_static}")))
+}
+
+/// Write `<capture>.toml` beside every dynamic .c3d of `dir` (not overwriting one that
+/// exists unless `force`); static trials (named …static…/…cal…) are paired, not listed.
+pub fn init(dir: &Path, force: bool) -> Result<Vec<InitEntry>> {
+    let mut captures: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| Error::io(dir, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("c3d")) && !is_static_name(p))
+        .collect();
+    captures.sort();
+    let tables = ModelTables::load()?;
+    let mut out = Vec::new();
+    for capture in captures {
+        let manifest = capture.with_extension("toml");
+        if manifest.exists() && !force {
+            out.push(InitEntry {
+                capture,
+                manifest: None,
+                note: format!("{} exists (--force replaces it)", manifest.display()),
+            });
+            continue;
+        }
+        // One capture that cannot be read is reported and the others go on.
+        let trial = match load_trial(&TrialSource::C3d(capture.clone()), &Default::default()) {
+            Ok(t) => t,
+            Err(e) => {
+                out.push(InitEntry {
+                    capture,
+                    manifest: None,
+                    note: format!("skipped: {e}"),
+                });
+                continue;
+            }
+        };
+        let stat = static_beside(&capture);
+        let (text, note) = manifest_text(&trial, &capture, stat.as_deref(), &tables)?;
+        crate::io::atomic_write(&manifest, text.as_bytes())?;
+        out.push(InitEntry {
+            capture,
+            manifest: Some(manifest),
+            note,
+        });
+    }
+    Ok(out)
+}
