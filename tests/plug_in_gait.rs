@@ -189,6 +189,32 @@ fn gaitlab(args: &[&str]) -> std::process::Output {
         .unwrap()
 }
 
+/// `gaitlab run CAPTURE --out <temp> ARGS…`: asserts success, returns report.json (the
+/// output folder is removed).
+fn run_capture(capture: &std::path::Path, args: &[&str]) -> serde_json::Value {
+    let out = std::env::temp_dir().join(format!(
+        "gaitlab-run-{}-{}",
+        capture.file_stem().unwrap().to_string_lossy(),
+        std::process::id()
+    ));
+    let mut all = vec!["run", capture.to_str().unwrap(), "--out", out.to_str().unwrap()];
+    all.extend_from_slice(args);
+    let run = gaitlab(&all);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let report = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let _ = std::fs::remove_dir_all(&out);
+    report
+}
+
+/// Every frame of the static optimization has a solution (with or without reserves: the
+/// sharing of the right leg's muscles is issue 15's).
+fn every_frame_solved(report: &serde_json::Value) {
+    let so = &report["so"]["sinmf"];
+    let n = so["frames"].as_u64().unwrap();
+    let solved = so["frames_solved"].as_u64().unwrap() + so["frames_with_reserves"].as_u64().unwrap();
+    assert!(n > 0 && solved == n, "{so}");
+}
+
 #[test]
 fn a_bare_c3d_runs_without_a_manifest_and_a_foreign_marker_set_is_told_why_not() {
     let Some(shared) = shared_trials() else { return };
@@ -381,63 +407,34 @@ fn the_older_plug_in_gait_capture_with_a_sacrum_marker_runs_given_the_subject() 
 #[test]
 fn a_helen_hayes_capture_runs_given_the_subject() {
     let Some(shared) = shared_trials() else { return };
-    let capture = shared.join("c3d-mac-walk1/Walk1.c3d");
-    let out = std::env::temp_dir().join(format!("gaitlab-hh-{}", std::process::id()));
-    let args = [
-        "run",
-        capture.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--mass",
-        "70",
-        "--leg-length",
-        "0.9",
-        "--knee-width",
-        "0.1",
-        "--ankle-width",
-        "0.07",
-        "--marker-diameter",
-        "0.025",
-    ];
-    let run = gaitlab(&args);
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let report = run_capture(
+        &shared.join("c3d-mac-walk1/Walk1.c3d"),
+        &[
+            "--mass",
+            "70",
+            "--leg-length",
+            "0.9",
+            "--knee-width",
+            "0.1",
+            "--ankle-width",
+            "0.07",
+            "--marker-diameter",
+            "0.025",
+        ],
+    );
     assert_eq!(
         report["protocol"], "helen-hayes",
         "VSAC, the shank wand and R.TO through the aliases"
     );
-    // Every frame of the static optimization has a solution (here all with reserves: the
-    // sharing of the right leg's muscles is issue 15's).
-    let so = &report["so"]["sinmf"];
-    let n = so["frames"].as_u64().unwrap();
-    let solved = so["frames_solved"].as_u64().unwrap() + so["frames_with_reserves"].as_u64().unwrap();
-    assert!(n > 0 && solved == n, "{so}");
-    let _ = std::fs::remove_dir_all(&out);
+    every_frame_solved(&report);
 }
 
 #[test]
 fn the_walking2_cluster_capture_runs_given_the_mass() {
     let Some(shared) = shared_trials() else { return };
-    let capture = shared.join("c3d-opensim-walking2/walking2.c3d");
-    let out = std::env::temp_dir().join(format!("gaitlab-w2-{}", std::process::id()));
-    let run = gaitlab(&[
-        "run",
-        capture.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--mass",
-        "72",
-    ]);
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let report = run_capture(&shared.join("c3d-opensim-walking2/walking2.c3d"), &["--mass", "72"]);
     assert_eq!(report["protocol"], "walking2-clusters");
-    let so = &report["so"]["sinmf"];
-    let n = so["frames"].as_u64().unwrap();
-    let solved = so["frames_solved"].as_u64().unwrap() + so["frames_with_reserves"].as_u64().unwrap();
-    assert!(n > 0 && solved == n, "{so}");
-    let _ = std::fs::remove_dir_all(&out);
+    every_frame_solved(&report);
 }
 
 #[test]
