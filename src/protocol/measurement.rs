@@ -39,11 +39,7 @@ pub fn foot_markers(trial: &Trial, protocol: Option<&Protocol>) -> Option<[Vec<u
     let idx = |names: &Vec<String>| -> Vec<usize> {
         names
             .iter()
-            .filter_map(|n| {
-                std::iter::once(n.clone())
-                    .chain(p.file.aliases.get(n).cloned().unwrap_or_default())
-                    .find_map(|c| trial.markers.index(&c))
-            })
+            .filter_map(|n| p.names_for(n).find_map(|c| trial.markers.index(c)))
             .collect()
     };
     Some([idx(&f.right), idx(&f.left)])
@@ -96,11 +92,7 @@ pub fn stage(
     if let Some(st) = &trial.static_markers {
         // A static trial of another marker set calibrates nothing: refuse it.
         let needed: Vec<&String> = proto.file.markers.keys().collect();
-        let has = |m: &String| {
-            std::iter::once(m.clone())
-                .chain(proto.file.aliases.get(m).cloned().unwrap_or_default())
-                .any(|c| st.markers.iter().any(|t| t.name == c))
-        };
+        let has = |m: &String| proto.names_for(m).any(|c| st.markers.iter().any(|t| t.name == c));
         let present = needed.iter().filter(|m| has(m)).count();
         if 2 * present < needed.len() {
             let missing: Vec<&str> = needed.iter().filter(|m| !has(m)).map(|m| m.as_str()).take(12).collect();
@@ -227,11 +219,7 @@ pub fn rank_protocols(trial: &Trial, tables: &ModelTables) -> Result<Vec<Match>>
         let p = Protocol::load(&name, tables)?;
         let static_only = p.static_markers();
         let needed: Vec<&String> = p.file.markers.keys().filter(|m| !static_only.contains(m)).collect();
-        let has = |m: &String| {
-            std::iter::once(m.clone())
-                .chain(p.file.aliases.get(m).cloned().unwrap_or_default())
-                .any(|c| trial.markers.index(&c).is_some())
-        };
+        let has = |m: &String| p.names_for(m).any(|c| trial.markers.index(c).is_some());
         let missing: Vec<String> = needed.iter().filter(|m| !has(m)).map(|m| (*m).clone()).collect();
         out.push(Match {
             protocol: name,

@@ -252,6 +252,11 @@ impl Protocol {
         })
     }
 
+    /// The names a protocol marker may have in a file: its own, then its aliases.
+    pub fn names_for<'a>(&'a self, marker: &'a str) -> impl Iterator<Item = &'a str> {
+        std::iter::once(marker).chain(self.file.aliases.get(marker).into_iter().flatten().map(String::as_str))
+    }
+
     /// Markers recorded only in the static trial (the `static` definitions of cluster landmarks).
     pub fn static_markers(&self) -> Vec<String> {
         let mut out: Vec<String> = self
@@ -464,22 +469,20 @@ pub fn measure(
         if !static_mode && required_dynamic.contains(&m) {
             continue; // read below with the dynamic markers
         }
-        let candidates = std::iter::once(m.clone()).chain(file.aliases.get(&m).cloned().unwrap_or_default());
-        match candidates.into_iter().find(|c| tracks.contains_key(c.as_str())) {
+        match p.names_for(&m).find(|c| tracks.contains_key(c)) {
             Some(found) => {
-                points.insert(m.clone(), tracks[found.as_str()].to_vec());
-                resolved.insert(m.clone(), found);
+                points.insert(m.clone(), tracks[found].to_vec());
+                resolved.insert(m.clone(), found.to_string());
             }
             None if static_mode && p.uses_clusters() => missing.push(m.clone()),
             None => {}
         }
     }
     for m in p.required_markers() {
-        let candidates = std::iter::once(m.clone()).chain(file.aliases.get(&m).cloned().unwrap_or_default());
-        match candidates.into_iter().find(|c| tracks.contains_key(c.as_str())) {
+        match p.names_for(&m).find(|c| tracks.contains_key(c)) {
             Some(found) => {
-                points.insert(m.clone(), tracks[found.as_str()].to_vec());
-                resolved.insert(m.clone(), found);
+                points.insert(m.clone(), tracks[found].to_vec());
+                resolved.insert(m.clone(), found.to_string());
             }
             None => {
                 missing.push(m.clone());
