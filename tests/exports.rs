@@ -234,13 +234,7 @@ fn gaitlab_run_writes_figures_saga_and_tables_for_a_real_trial() {
 fn svg_legends_sit_outside_the_plots() {
     // The shared legend is a strip under the title: every legend label lies above the
     // first panel's caption, none inside a plot.
-    let r = gaitlab::pipeline::run(
-        &common::demo_trial(),
-        &common::demo_settings(gaitlab::optim::CostChoice::None),
-        None,
-        &Default::default(),
-    )
-    .unwrap();
+    let r = common::demo_without_optimization();
     let fig = gaitlab::plot::joint_moments(&r);
     let svg = gaitlab::export::svg::render(&fig).unwrap();
     let y_of = |text: &str| -> f64 {

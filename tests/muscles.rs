@@ -7,7 +7,7 @@
 #![allow(clippy::needless_range_loop)]
 
 mod common;
-use common::{demo_settings, demo_trial, fixture, shared_trials};
+use common::{fixture, shared_trials};
 use gaitlab::multibody::drivers::cardan_zxy;
 use gaitlab::muscle::{MuscleGeometry, MuscleSettings, MuscleTables, path};
 use gaitlab::optim::static_opt::{self, Cost, CostChoice, CubicCone, SoResult, SoSettings, SoStatus};
@@ -18,15 +18,7 @@ use std::sync::atomic::AtomicBool;
 
 fn demo() -> &'static Results {
     static R: OnceLock<Results> = OnceLock::new();
-    R.get_or_init(|| {
-        run(
-            &demo_trial(),
-            &demo_settings(CostChoice::None),
-            None,
-            &AtomicBool::new(false),
-        )
-        .unwrap()
-    })
+    R.get_or_init(common::demo_without_optimization)
 }
 
 fn geo(r: &Results) -> &MuscleGeometry {

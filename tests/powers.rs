@@ -8,18 +8,10 @@ mod common;
 
 use gaitlab::math::Vec3;
 use gaitlab::multibody::{omega, rdot};
-use gaitlab::optim::CostChoice;
-use std::sync::atomic::AtomicBool;
 
 #[test]
 fn joint_powers_close_the_work_energy_balance_of_the_demo() {
-    let r = gaitlab::pipeline::run(
-        &common::demo_trial(),
-        &common::demo_settings(CostChoice::None),
-        None,
-        &AtomicBool::new(false),
-    )
-    .unwrap();
+    let r = common::demo_without_optimization();
     let (m, d) = (r.motion.as_ref().unwrap(), r.dynamics.as_ref().unwrap());
     let model = &m.calibrated.model;
     let base = model.tables.base;

@@ -91,20 +91,9 @@ fn optimization_only_rerun_equals_a_full_run_on_subject01() {
     check_reoptimization(&t, s, "subject01");
 }
 
-/// The demo's kinematics and dynamics (no optimization).
-fn demo_kinematics() -> Results {
-    run(
-        &demo_trial(),
-        &demo_settings(CostChoice::None),
-        None,
-        &AtomicBool::new(false),
-    )
-    .unwrap()
-}
-
 #[test]
 fn tree_factorisation_solves_what_dense_lu_solves() {
-    let r = demo_kinematics();
+    let r = common::demo_without_optimization();
     let m = r.motion.as_ref().unwrap();
     assert!(m.workspace.pattern.is_some(), "the model's constraints form a tree");
     for (n, sol) in m.solutions.iter().enumerate().step_by(7) {
@@ -129,7 +118,7 @@ fn tree_factorisation_solves_what_dense_lu_solves() {
 #[test]
 fn condition_from_the_gram_matrix_equals_the_svd() {
     use gaitlab::multibody::solve::{rank_and_condition, rank_and_condition_svd};
-    let r = demo_kinematics();
+    let r = common::demo_without_optimization();
     let m = r.motion.as_ref().unwrap();
     for (n, sol) in m.solutions.iter().enumerate() {
         let (rank, cond) = rank_and_condition(&sol.jacobian);

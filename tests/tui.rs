@@ -352,13 +352,7 @@ fn empty_views_say_why_and_the_axis_says_stance_when_only_a_stance_is_analysed()
         "{:?}",
         f.note
     );
-    let full = gaitlab::pipeline::run(
-        &common::demo_trial(),
-        &common::demo_settings(gaitlab::optim::CostChoice::None),
-        None,
-        &Default::default(),
-    )
-    .unwrap();
+    let full = common::demo_without_optimization();
     let f = gaitlab::plot::activations(&full, &[0]);
     assert!(
         f.note.as_deref().is_some_and(|n| n.contains("choose a cost")),

@@ -47,3 +47,14 @@ pub fn demo_settings(cost: gaitlab::optim::CostChoice) -> gaitlab::pipeline::Set
     s.optimization.cost = cost;
     s
 }
+
+/// The demo analysed through its kinematics and dynamics (no static optimization).
+pub fn demo_without_optimization() -> gaitlab::pipeline::Results {
+    gaitlab::pipeline::run(
+        &demo_trial(),
+        &demo_settings(gaitlab::optim::CostChoice::None),
+        None,
+        &Default::default(),
+    )
+    .unwrap()
+}
