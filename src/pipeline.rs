@@ -208,14 +208,7 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
     results.timings_ms.insert("kinematics".into(), ms_since(t1));
     results.measured = Some(measure.measured);
     let t2 = Instant::now();
-    let (dynamics, w) = crate::dynamics::inverse::stage(
-        ctx,
-        &motion,
-        &results.prepared,
-        !trial.plates.is_empty(),
-        mass,
-        &settings.dynamics,
-    )?;
+    let (dynamics, w) = crate::dynamics::inverse::stage(ctx, &motion, &results.prepared, mass, &settings.dynamics)?;
     if dynamics.is_some() {
         results.timings_ms.insert("dynamics".into(), ms_since(t2));
     }

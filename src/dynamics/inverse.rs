@@ -270,12 +270,11 @@ pub fn stage(
     ctx: &crate::context::Context,
     motion: &Motion,
     prepared: &crate::signal::Prepared,
-    has_forces: bool,
     body_mass_kg: f64,
     s: &DynamicsSettings,
 ) -> Result<(Option<Dynamics>, Vec<Warning>)> {
     use crate::context::Stage;
-    if !has_forces {
+    if prepared.plates.is_empty() {
         return Ok((
             None,
             vec![Warning::new(
