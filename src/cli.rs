@@ -51,11 +51,21 @@ pub struct TrialArgs {
     #[arg(long = "inter-asis")]
     pub inter_asis_m: Option<f64>,
     /// Marker low-pass cut-off in Hz, or "none" (default 4, or the manifest's [settings]).
-    #[arg(long = "marker-cutoff", value_parser = crate::cutoff::parse)]
-    pub marker_cutoff_hz: Option<Option<f64>>,
+    #[arg(long = "marker-cutoff", value_parser = parse_cutoff)]
+    pub marker_cutoff_hz: Option<Cutoff>,
     /// Force low-pass cut-off in Hz, or "none" (default 10, or the manifest's [settings]).
-    #[arg(long = "force-cutoff", value_parser = crate::cutoff::parse)]
-    pub force_cutoff_hz: Option<Option<f64>>,
+    #[arg(long = "force-cutoff", value_parser = parse_cutoff)]
+    pub force_cutoff_hz: Option<Cutoff>,
+}
+
+/// A cut-off given on the command line: Hz, or `None` for "none". A named type because clap
+/// reads a bare `Option<Option<f64>>` field as "flag with an optional value" and then
+/// cannot hand the parsed value back (it panicked on `--marker-cutoff 6`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Cutoff(pub Option<f64>);
+
+fn parse_cutoff(s: &str) -> Result<Cutoff, String> {
+    crate::cutoff::parse(s).map(Cutoff)
 }
 
 /// Subcommands.
@@ -289,10 +299,10 @@ pub fn main() -> i32 {
 /// Pipeline settings: the command line, else the trial manifest's [settings], else the defaults.
 pub fn settings(a: &TrialArgs, trial: &crate::trial::Trial) -> crate::pipeline::Settings {
     let mut s = crate::pipeline::Settings::for_trial(trial);
-    if let Some(c) = a.marker_cutoff_hz {
+    if let Some(Cutoff(c)) = a.marker_cutoff_hz {
         s.signal.marker_cutoff_hz = c;
     }
-    if let Some(c) = a.force_cutoff_hz {
+    if let Some(Cutoff(c)) = a.force_cutoff_hz {
         s.signal.force_cutoff_hz = c;
     }
     s
