@@ -213,7 +213,12 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
         results.timings_ms.insert("dynamics".into(), ms_since(t2));
     }
     results.warnings.extend(w);
-    match crate::vendor::series(trial, &motion) {
+    let suffixes = results
+        .protocol
+        .as_ref()
+        .map(|p| p.file.vendor_output_suffixes.clone())
+        .unwrap_or_default();
+    match crate::vendor::series(trial, &motion, &suffixes) {
         Ok(v) => {
             results.vendor_agreement = crate::vendor::compare(&v, &motion, dynamics.as_ref(), &results.prepared);
             results.vendor = v;

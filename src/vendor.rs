@@ -93,7 +93,9 @@ pub struct Agreement {
 
 /// Vendor series of a trial's model outputs over the analysed frames (empty when the file
 /// has none or the mapping does not apply).
-pub fn series(trial: &Trial, motion: &Motion) -> Result<Vec<VendorSeries>> {
+/// `suffixes`: output-name suffixes preferred, in order, to the plain name (the protocol's
+/// `vendor_output_suffixes`).
+pub fn series(trial: &Trial, motion: &Motion, suffixes: &[String]) -> Result<Vec<VendorSeries>> {
     let outputs = &trial.markers.outputs;
     if outputs.is_empty() {
         return Ok(Vec::new());
@@ -120,7 +122,16 @@ pub fn series(trial: &Trial, motion: &Motion) -> Result<Vec<VendorSeries>> {
                 )));
             }
         };
-        let Some(o): Option<&ModelOutput> = outputs.iter().find(|o| o.name == row.output) else {
+        let usable = |name: &str| {
+            outputs
+                .iter()
+                .find(|o| o.name == name && o.values.iter().any(|v| v.iter().all(|x| x.is_finite())))
+        };
+        let Some(o): Option<&ModelOutput> = suffixes
+            .iter()
+            .find_map(|sfx| usable(&format!("{}{sfx}", row.output)))
+            .or_else(|| usable(&row.output))
+        else {
             continue;
         };
         let values = motion
@@ -136,7 +147,7 @@ pub fn series(trial: &Trial, motion: &Motion) -> Result<Vec<VendorSeries>> {
             quantity: row.kind,
             joint,
             plane: row.plane.min(2),
-            source: format!("{}.{}", row.output, row.component),
+            source: format!("{}.{}", o.name, row.component),
             axes: row.frame,
             values,
         });

@@ -250,10 +250,41 @@ pub fn write_dynamics(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
     if !r.vendor_agreement.is_empty() {
         out.push(write_vendor_comparison(dir, r)?);
     }
+    if !r.vendor.is_empty() {
+        out.push(write_vendor_series(dir, r)?);
+    }
     let p = dir.join("newton_euler.csv");
     write_csv(&p, &header, rows)?;
     out.push(p);
     Ok(out)
+}
+
+/// vendor_series.csv: frame by frame, each vendor output (mapped to gaitlab's axes, signs and
+/// units: degrees, N·m/kg, W/kg) beside gaitlab's value of the same quantity, so a
+/// disagreement in vendor_comparison.csv can be looked at where it happens.
+pub fn write_vendor_series(dir: &Path, r: &Results) -> Result<PathBuf> {
+    let p = dir.join("vendor_series.csv");
+    let Some(m) = r.motion.as_ref() else {
+        return Ok(p);
+    };
+    let mut header = vec!["time_s".to_string(), "cycle_pct".to_string()];
+    let mut columns: Vec<(&[f64], Vec<f64>)> = Vec::new();
+    for s in &r.vendor {
+        let mine = crate::vendor::ours(s, m, r.dynamics.as_ref()).unwrap_or_else(|| vec![f64::NAN; s.values.len()]);
+        header.push(format!("vendor_{}", s.source));
+        header.push(format!("gaitlab_{}", s.source));
+        columns.push((&s.values, mine));
+    }
+    let rows = (0..m.times.len()).map(|i| {
+        let mut row = vec![m.times[i], m.cycle_pct[i]];
+        for (v, g) in &columns {
+            row.push(v.get(i).copied().unwrap_or(f64::NAN));
+            row.push(g.get(i).copied().unwrap_or(f64::NAN));
+        }
+        row
+    });
+    write_csv(&p, &header, rows)?;
+    Ok(p)
 }
 
 /// vendor_comparison.csv: gaitlab against the vendor's own outputs, per quantity, joint,

@@ -2,7 +2,7 @@
 //! segment lengths measured on the static trial when there is one, then the dynamic trial
 //! measured (joint centres, segment frames, landmarks).
 
-use super::{Calibration, Measured, Protocol, Tracks, calibrate_clusters, measure};
+use super::{Calibration, Measured, Protocol, Tracks, calibrate_clusters, calibrate_clusters_on_motion, measure};
 use crate::context::{Context, Stage};
 use crate::error::Result;
 use crate::model::ModelTables;
@@ -126,13 +126,28 @@ pub fn stage(
         calibration = cal;
         static_measured = Some(sm);
     } else if proto.uses_clusters() {
+        // No static trial: calibrate the clusters on the walking trial itself, where their
+        // landmarks' definitions are recorded in it (a wand-and-cluster set such as CGM2).
+        let tr = tracks(prepared);
+        let sm = measure(proto, tables, &tr, prepared.frames, None, &trial.subject.anthropometry)?;
+        let (cal, w2, used) = calibrate_clusters_on_motion(proto, &sm);
         warnings.push(warn(
             Code::StaticTrialMissing,
-            format!(
-                "protocol {} rebuilds landmarks from clusters calibrated on a static trial, but the manifest names none ([markers] static)",
-                proto.file.name
-            ),
+            if cal.is_empty() {
+                format!(
+                    "protocol {} rebuilds landmarks from clusters calibrated on a static trial, but the manifest names none ([markers] static)",
+                    proto.file.name
+                )
+            } else {
+                format!(
+                    "protocol {}: no static trial; its {} cluster landmark(s) were calibrated on {used} frames of the walking trial itself (a static trial is better: give [markers] static or --static)",
+                    proto.file.name,
+                    cal.len()
+                )
+            },
         ));
+        warnings.extend(w2);
+        calibration = cal;
     }
     let tr = tracks(prepared);
     let measured = measure(

@@ -39,6 +39,11 @@ pub struct ProtocolFile {
     /// Kinematic corrections this marker set is not meant for.
     #[serde(default)]
     pub kinematics: ProtocolKinematics,
+    /// Suffixes of the vendor model outputs computed by this protocol's method, preferred
+    /// in order to the plain Plug-in Gait names (e.g. `["_CGM_2.4"]`: `RHipAngles_CGM_2.4`
+    /// before `RHipAngles`); an output that is absent or all NaN falls back to the next.
+    #[serde(default)]
+    pub vendor_output_suffixes: Vec<String>,
 }
 
 /// `[kinematics]` of a protocol: a marker set that defines its joint axes by its own method
@@ -315,6 +320,13 @@ fn topological_order(file: &ProtocolFile) -> std::result::Result<Vec<Node>, Stri
             .map(|p| Node::Landmark(p.clone()))
             .collect();
         v.extend(d.segments.iter().map(|s| Node::Frame(s.clone())));
+        // A cluster landmark whose static definition is another landmark (evaluated on the
+        // static trial) comes after it.
+        if let (Some(_), Some(sd)) = (&l.cluster, &l.static_def)
+            && file.landmarks.contains_key(sd)
+        {
+            v.push(Node::Landmark(sd.clone()));
+        }
         deps.insert(Node::Landmark(name.clone()), v);
     }
     for (seg, s) in &file.segments {
@@ -445,6 +457,85 @@ pub fn calibrate_clusters(p: &Protocol, static_measured: &Measured) -> (Calibrat
         cal.insert(name.clone(), cluster::ClusterLandmark { reference, landmark });
     }
     (cal, warnings)
+}
+
+/// Calibrate the cluster landmarks on a walking trial when there is no static trial
+/// (`measured` is that trial measured in static mode, each cluster landmark at its static
+/// definition frame by frame): per landmark, the frames where it and all its cluster
+/// markers exist are brought onto one reference pose by least-squares rigid fits and
+/// averaged (two Procrustes passes), so the wand wobble of single frames averages out.
+/// Landmarks whose definition is not in the walking trial (static-only markers) stay
+/// uncalibrated, with a warning.
+pub fn calibrate_clusters_on_motion(p: &Protocol, measured: &Measured) -> (Calibration, Vec<Warning>, usize) {
+    const MIN_FRAMES: usize = 10;
+    let mut cal = Calibration::new();
+    let mut warnings = Vec::new();
+    let mut used_frames = 0;
+    for (name, l) in &p.file.landmarks {
+        let Some(cluster) = &l.cluster else { continue };
+        let landmark = measured.point(name);
+        let markers: Vec<Option<&Vec<Vec3>>> = cluster.iter().map(|c| measured.point(c)).collect();
+        let (Some(landmark), true) = (landmark, markers.iter().all(Option::is_some)) else {
+            warnings.push(Warning::new(
+                Stage::Protocol,
+                Code::ClusterLandmark,
+                format!(
+                    "{name}: its definition or cluster markers are not in the walking trial; landmark not calibrated"
+                ),
+            ));
+            continue;
+        };
+        let markers: Vec<&Vec<Vec3>> = markers.into_iter().flatten().collect();
+        let complete: Vec<usize> = (0..measured.frames)
+            .filter(|&k| {
+                landmark.get(k).is_some_and(crate::math::is_finite3)
+                    && markers.iter().all(|m| m.get(k).is_some_and(crate::math::is_finite3))
+            })
+            .collect();
+        if complete.len() < MIN_FRAMES {
+            warnings.push(Warning::new(
+                Stage::Protocol,
+                Code::ClusterLandmark,
+                format!(
+                    "{name}: only {} frame(s) of the walking trial have it and all its cluster markers (need {MIN_FRAMES}); landmark not calibrated",
+                    complete.len()
+                ),
+            ));
+            continue;
+        }
+        used_frames = used_frames.max(complete.len());
+        let mut reference: Vec<Vec3> = markers.iter().map(|m| m[complete[0]]).collect();
+        let mut point = landmark[complete[0]];
+        for _pass in 0..2 {
+            let mut sum = vec![Vec3::zeros(); markers.len()];
+            let mut sum_point = Vec3::zeros();
+            let mut n = 0usize;
+            for &k in &complete {
+                let here: Vec<Vec3> = markers.iter().map(|m| m[k]).collect();
+                let Some((rot, t)) = cluster::kabsch(&here, &reference) else {
+                    continue;
+                };
+                for (s, h) in sum.iter_mut().zip(&here) {
+                    *s += rot * h + t;
+                }
+                sum_point += rot * landmark[k] + t;
+                n += 1;
+            }
+            if n == 0 {
+                break;
+            }
+            reference = sum.iter().map(|s| s / n as f64).collect();
+            point = sum_point / n as f64;
+        }
+        cal.insert(
+            name.clone(),
+            cluster::ClusterLandmark {
+                reference,
+                landmark: point,
+            },
+        );
+    }
+    (cal, warnings, used_frames)
 }
 
 /// Apply a protocol to marker tracks (already filtered, m, ISB frame).
@@ -663,5 +754,83 @@ mod cluster_protocol_tests {
         let req = p.required_markers();
         assert!(!req.iter().any(|m| m.contains("Knee")), "{req:?}");
         assert_eq!(p.static_markers().len(), 8);
+    }
+
+    /// A thigh cluster that moves rigidly while its landmark's frame-by-frame definition is
+    /// noisy (a wobbling wand): calibrated on the motion itself, the landmark is carried by
+    /// the cluster at the mean of its definitions in the cluster's frame, and a frame that
+    /// lost one of the four markers still rebuilds it.
+    #[test]
+    fn clusters_calibrated_on_the_walking_trial_carry_the_mean_landmark() {
+        let tables = ModelTables::load().unwrap();
+        let p = Protocol::load("cgm2", &tables).unwrap();
+        let local = [
+            Vec3::new(0.03, 0.0, 0.06),
+            Vec3::new(0.06, 0.12, 0.04),
+            Vec3::new(0.06, -0.08, 0.045),
+            Vec3::new(0.0, -0.2, 0.05),
+        ];
+        let landmark_local = Vec3::new(0.0, -0.2, 0.0);
+        let n = 120;
+        let mut m = Measured {
+            frames: n,
+            landmarks: BTreeMap::new(),
+            segment_frames: Vec::new(),
+            joint_centres: Vec::new(),
+            resolved_markers: BTreeMap::new(),
+            missing_markers: Vec::new(),
+            locked: Vec::new(),
+            warnings: Vec::new(),
+        };
+        let pose = |k: usize| {
+            let a = 0.6 * (k as f64 * 0.05).sin();
+            let r = nalgebra::Rotation3::from_euler_angles(0.1 * a, 0.2, a).into_inner();
+            (r, Vec3::new(0.012 * k as f64, 0.9, 0.1))
+        };
+        let names = ["RTHI", "RTHAP", "RTHAD", "RKNE"];
+        for (i, name) in names.iter().enumerate() {
+            let track = (0..n)
+                .map(|k| {
+                    let (r, t) = pose(k);
+                    r * local[i] + t
+                })
+                .collect();
+            m.landmarks.insert(name.to_string(), track);
+        }
+        // The definition wobbles ±4 mm about its true place, frame by frame (zero mean).
+        let def: Vec<Vec3> = (0..n)
+            .map(|k| {
+                let (r, t) = pose(k);
+                let wobble = Vec3::new(0.004 * ((k % 2) as f64 * 2.0 - 1.0), 0.0, 0.0);
+                r * (landmark_local + wobble) + t
+            })
+            .collect();
+        m.landmarks.insert("R_KJC".into(), def);
+        let (cal, _w, used) = calibrate_clusters_on_motion(&p, &m);
+        assert_eq!(used, n);
+        let c = &cal["R_KJC"];
+        let (r9, t9) = pose(9);
+        let mut dynamic: Vec<Vec3> = local.iter().map(|l| r9 * l + t9).collect();
+        let want = r9 * landmark_local + t9;
+        assert!((c.reconstruct(&dynamic).unwrap() - want).norm() < 1e-9);
+        dynamic[0] = Vec3::from_element(f64::NAN);
+        assert!(
+            (c.reconstruct(&dynamic).unwrap() - want).norm() < 1e-9,
+            "three of four suffice"
+        );
+        // Too few complete frames: not calibrated, said.
+        m.frames = 5;
+        let (cal, w, _) = calibrate_clusters_on_motion(&p, &m);
+        assert!(!cal.contains_key("R_KJC") && w.iter().any(|w| w.message.contains("R_KJC: only 5 frame(s)")));
+    }
+
+    /// Hara et al. (2016)'s equations: posterior, inferior and lateral of the mid-ASIS, the
+    /// lateral offset mirrored for the left side.
+    #[test]
+    fn the_hara_hip_centre_follows_the_published_regression() {
+        let r = recipes::hara_offset(true, 0.8);
+        let l = recipes::hara_offset(false, 0.8);
+        assert!((r - Vec3::new(-0.0394, -0.0714, 0.0768)).norm() < 1e-12, "{r}");
+        assert!((l - Vec3::new(r.x, r.y, -r.z)).norm() < 1e-15);
     }
 }

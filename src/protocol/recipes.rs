@@ -44,8 +44,10 @@ pub fn check_landmark(_name: &str, l: &LandmarkSpec) -> std::result::Result<(), 
         return Err("midpoint needs at least two points".into());
     }
     if let Some(h) = &l.hip {
-        if h != "harrington" && h != "bell" && h != "davis" {
-            return Err(format!("hip = '{h}': expected \"harrington\", \"bell\" or \"davis\""));
+        if !["harrington", "bell", "davis", "hara"].contains(&h.as_str()) {
+            return Err(format!(
+                "hip = '{h}': expected \"harrington\", \"bell\", \"davis\" or \"hara\""
+            ));
         }
         if l.asis.is_none() || l.psis.as_ref().is_none_or(|p| p.is_empty() || p.len() > 2) {
             return Err("hip needs asis = [right, left] and psis = [right, left] or [sacrum]".into());
@@ -217,6 +219,19 @@ pub fn davis_offset(
     Vec3::new(x, y, if right { lateral } else { -lateral })
 }
 
+/// Hara et al. (2016, Sci Rep 6:37707) hip joint centre, the CGM2 default, in the ISB pelvis
+/// frame (ξ anterior, η up, ζ right) from the mid-ASIS, metres, from this side's leg
+/// length alone (m): x = 11 − 0.063 LL, y = −9 − 0.078 LL, z = ±(8 + 0.086 LL), in mm.
+pub fn hara_offset(right: bool, leg: f64) -> Vec3 {
+    let ll = leg * 1e3;
+    let lateral = 8.0 + 0.086 * ll;
+    Vec3::new(
+        11.0 - 0.063 * ll,
+        -9.0 - 0.078 * ll,
+        if right { lateral } else { -lateral },
+    ) * 1e-3
+}
+
 /// Plug-in Gait's chord function: the point J with |J − marker| = `delta`, (J − marker) ⟂
 /// (J − proximal), in the plane of proximal, marker and wand, on the other side of the line
 /// proximal–marker from the wand (the joint centre lies medial to the lateral marker).
@@ -314,6 +329,29 @@ pub fn eval_landmark(
             let inter_asis = subject.inter_asis_m.unwrap_or_else(|| (r_asis - l_asis).norm());
             if let Some(a) = pelvis_axes(&r_asis, &l_asis, &back) {
                 let local = davis_offset(right, mean_leg, leg, subject.asis_trochanter_m[si], inter_asis, radius);
+                let h = (r_asis + l_asis) * 0.5 + a * local;
+                if is_finite3(&h) {
+                    *o = h;
+                }
+            }
+        }
+    } else if l.hip.as_deref() == Some("hara") {
+        let asis = l.asis.as_ref().expect("checked");
+        let psis = l.psis.as_ref().expect("checked");
+        let (ra, la) = (get(points, &asis[0]), get(points, &asis[1]));
+        let ps: Vec<&[Vec3]> = psis.iter().map(|s| get(points, s)).collect();
+        let (si, side) = side_of(l);
+        let leg = need(
+            subject.leg_length_m[si],
+            &format!("the {side} leg length"),
+            "leg_length_m",
+            "RLegLength/LLegLength",
+        )?;
+        let local = hara_offset(si == 0, leg);
+        for (k, o) in out.iter_mut().enumerate() {
+            let back = ps.iter().map(|t| at(t, k)).sum::<Vec3>() / ps.len() as f64;
+            let (r_asis, l_asis) = (at(ra, k), at(la, k));
+            if let Some(a) = pelvis_axes(&r_asis, &l_asis, &back) {
                 let h = (r_asis + l_asis) * 0.5 + a * local;
                 if is_finite3(&h) {
                     *o = h;
