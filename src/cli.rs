@@ -50,7 +50,11 @@ pub struct TrialArgs {
     /// Inter-ASIS distance (m).
     #[arg(long = "inter-asis")]
     pub inter_asis_m: Option<f64>,
-    /// Marker low-pass cut-off in Hz, or "none" (default 4, or the manifest's [settings]).
+    /// The static trial was taken with the feet flat on the floor (Plug-in Gait's "foot
+    /// flat": the static foot axis is made level).
+    #[arg(long = "flat-foot")]
+    pub flat_foot: bool,
+    /// Marker low-pass cut-off in Hz, or "none" (default 6; the thesis used 4; or the manifest's [settings]).
     #[arg(long = "marker-cutoff", value_parser = parse_cutoff)]
     pub marker_cutoff_hz: Option<Cutoff>,
     /// Force low-pass cut-off in Hz, or "none" (default 10, or the manifest's [settings]).
@@ -180,6 +184,7 @@ fn load(a: &TrialArgs, need_protocol: bool) -> crate::error::Result<crate::trial
                 asis_trochanter_m: [None, None],
                 inter_asis_m: a.inter_asis_m,
                 marker_diameter_m: a.marker_diameter_m,
+                flat_foot: a.flat_foot.then_some(true),
             },
             ..Default::default()
         },

@@ -64,6 +64,10 @@ fn manifest_text(t: &Trial, capture: &Path, stat: Option<&Path>, tables: &ModelT
     pair(&mut s, "knee_width_m", a.knee_width_m, "knee width");
     pair(&mut s, "ankle_width_m", a.ankle_width_m, "ankle width");
     num(&mut s, "marker_diameter_m", a.marker_diameter_m, "marker diameter (m)");
+    let _ = writeln!(
+        s,
+        "# flat_foot = true            # static taken with the feet flat (Plug-in Gait foot offsets)"
+    );
     let _ = writeln!(s, "\n[markers]\nfile = {}", file(capture));
     let ranked = rank_protocols(t, tables)?;
     let note = match ranked.first() {

@@ -147,7 +147,7 @@ fn kinematics_and_distal_kinetics_agree_with_the_vendors_plug_in_gait() {
         for joint in ["hip", "knee", "ankle"] {
             let a = find("angle", joint, side, "sagittal");
             assert!(
-                a.r >= 0.96 && a.rms <= 3.0,
+                a.r >= 0.98 && a.rms <= 3.0,
                 "sagittal {joint} angle, {side}: r {} rms {}°",
                 a.r,
                 a.rms
@@ -158,6 +158,14 @@ fn kinematics_and_distal_kinetics_agree_with_the_vendors_plug_in_gait() {
             assert!(
                 a.r >= 0.9 && a.rms <= 3.0,
                 "{plane} hip angle, {side}: r {} rms {}°",
+                a.r,
+                a.rms
+            );
+            // The foot tracked as Plug-in Gait tracks it (ankle centre to toe, static offsets).
+            let a = find("angle", "ankle", side, plane);
+            assert!(
+                a.r >= 0.9 && a.rms <= 3.0,
+                "{plane} ankle angle, {side}: r {} rms {}°",
                 a.r,
                 a.rms
             );
@@ -173,7 +181,7 @@ fn kinematics_and_distal_kinetics_agree_with_the_vendors_plug_in_gait() {
             assert!(a.frames > 40, "compared over the stance on the plate");
         }
         let a = find("power", "ankle", side, "total");
-        assert!(a.r >= 0.9, "ankle power, {side}: r {}", a.r);
+        assert!(a.r >= 0.95, "ankle power, {side}: r {}", a.r);
     }
     assert!(
         r.vendor
@@ -283,7 +291,7 @@ fn the_cgm24_capture_agrees_with_its_cgm1_outputs() {
         for joint in ["hip", "knee", "ankle"] {
             let a = get("angle", joint, side, "sagittal").unwrap();
             assert!(
-                a.r >= 0.97 && a.rms <= 3.5,
+                a.r >= 0.98 && a.rms <= 3.0,
                 "sagittal {joint} angle, {side}: r {} rms {}°",
                 a.r,
                 a.rms
@@ -292,6 +300,9 @@ fn the_cgm24_capture_agrees_with_its_cgm1_outputs() {
         for plane in ["frontal", "transverse"] {
             let a = get("angle", "hip", side, plane).unwrap();
             assert!(a.r >= 0.95, "{plane} hip angle, {side}: r {}", a.r);
+            // No static here: the foot offsets are the walk's mean (warned), the pattern holds.
+            let a = get("angle", "ankle", side, plane).unwrap();
+            assert!(a.r >= 0.9, "{plane} ankle angle, {side}: r {}", a.r);
         }
     }
     // Only the left foot is on a plate within the analysed stride.
@@ -524,4 +535,63 @@ fn the_cgm24_capture_runs_bare_through_cgm2_against_its_cgm24_outputs() {
     }
     let p = get("power", "ankle", "left", "total");
     assert_eq!(p["source"], "LAnklePower.sum", "falls back to CGM1 where CGM2.4 is NaN");
+}
+
+/// Plug-in Gait's foot: tracked from the ankle centre to the toe marker, turned by the
+/// static trial's offsets onto the heel–toe foot, made level when the static is "foot flat".
+#[test]
+fn the_foot_is_tracked_ankle_to_toe_with_the_static_offsets() {
+    let Some(t) = pig_trial() else { return };
+    assert_eq!(
+        t.subject.anthropometry.flat_foot,
+        Some(true),
+        "the fixture says FlatFoot"
+    );
+    let s = Settings::for_trial(&t);
+    let tables = gaitlab::model::ModelTables::load().unwrap();
+    let proto = gaitlab::protocol::Protocol::load("pig-lower", &tables).unwrap();
+    let ctx = Context::silent();
+    let feet = gaitlab::protocol::measurement::foot_markers(&t, Some(&proto));
+    let prepared = gaitlab::signal::stage(&ctx, &t, &s.signal, &s.cycle_for(&t), feet).unwrap();
+    let all: Vec<usize> = (0..prepared.frames).collect();
+    let mo = gaitlab::protocol::measurement::stage(&ctx, &t, &prepared, &proto, &tables, &s.signal, &all).unwrap();
+    let foot = tables.segment("r_foot").unwrap();
+    let shank = tables.segment("r_shank").unwrap();
+    // Static: the anatomical (heel–toe) frame, level.
+    let st = mo.static_measured.as_ref().unwrap();
+    let st_foot = st.segment_frames[foot].as_ref().unwrap();
+    let level = st_foot
+        .iter()
+        .filter(|m| m[(0, 0)].is_finite())
+        .map(|m| m[(1, 0)].abs())
+        .fold(0.0, f64::max);
+    assert!(level < 1e-12, "flat foot: ξ has no vertical component ({level})");
+    // The offset: a plantarflexion of the ankle–toe line against the heel–toe line.
+    let r = mo.calibration.frame_offsets["r_foot"];
+    let pitch = r[(1, 0)].atan2(r[(0, 0)]).to_degrees();
+    assert!(pitch.abs() > 5.0 && pitch.abs() < 45.0, "offset {pitch}°");
+    // Walking: tracking frame (ankle centre → toe, shank's ζ) times the offset.
+    let m = &mo.measured;
+    let (ajc, toe) = (m.point("R_AJC").unwrap(), m.point("RTOE").unwrap());
+    let shank_frames = m.segment_frames[shank].as_ref().unwrap();
+    let foot_frames = m.segment_frames[foot].as_ref().unwrap();
+    let mut checked = 0;
+    for k in 0..m.frames {
+        let x = (toe[k] - ajc[k]).normalize();
+        let y = shank_frames[k].column(2).cross(&x).normalize();
+        let tracking = gaitlab::math::Mat3::from_columns(&[x, y, x.cross(&y)]);
+        if tracking[(0, 0)].is_finite() && foot_frames[k][(0, 0)].is_finite() {
+            assert!((tracking * r - foot_frames[k]).norm() < 1e-9, "frame {k}");
+            checked += 1;
+        }
+    }
+    assert!(checked > 200);
+    // Not flat: the static heel–toe line keeps its slope.
+    let mut t2 = t.clone();
+    t2.subject.anthropometry.flat_foot = Some(false);
+    let mo2 = gaitlab::protocol::measurement::stage(&ctx, &t2, &prepared, &proto, &tables, &s.signal, &all).unwrap();
+    let f2 = mo2.static_measured.as_ref().unwrap().segment_frames[foot]
+        .as_ref()
+        .unwrap();
+    assert!(f2.iter().any(|m| m[(1, 0)].abs() > 1e-3));
 }

@@ -15,8 +15,40 @@ pub struct ClusterLandmark {
     pub landmark: Vec3,
 }
 
-/// Calibrated cluster landmarks by name.
-pub type StaticCalibration = BTreeMap<String, ClusterLandmark>;
+/// What a static trial calibrates: cluster landmarks by name, and per segment with a
+/// `static_frame` the rotation from its tracking frame to its anatomical frame.
+#[derive(Debug, Clone, Default)]
+pub struct StaticCalibration {
+    pub landmarks: BTreeMap<String, ClusterLandmark>,
+    /// Segment → R with anatomical = tracking · R (Plug-in Gait's foot offsets).
+    pub frame_offsets: BTreeMap<String, Mat3>,
+}
+
+impl StaticCalibration {
+    pub fn new() -> Self {
+        Self::default()
+    }
+    /// A calibrated cluster landmark.
+    pub fn get(&self, name: &str) -> Option<&ClusterLandmark> {
+        self.landmarks.get(name)
+    }
+    pub fn insert(&mut self, name: String, landmark: ClusterLandmark) {
+        self.landmarks.insert(name, landmark);
+    }
+    /// Nothing calibrated.
+    pub fn is_empty(&self) -> bool {
+        self.landmarks.is_empty() && self.frame_offsets.is_empty()
+    }
+}
+
+/// The rotation nearest to `m` (polar decomposition by SVD): the mean of rotations made
+/// a rotation again.
+pub fn nearest_rotation(m: &Mat3) -> Option<Mat3> {
+    let svd = m.svd(true, true);
+    let (u, vt) = (svd.u?, svd.v_t?);
+    let d = (u * vt).determinant().signum();
+    Some(u * Mat3::from_diagonal(&Vec3::new(1.0, 1.0, d)) * vt)
+}
 
 /// Least-squares rigid transform (R, t) with R a_i + t ≈ b_i (Kabsch; proper rotation).
 pub fn kabsch(a: &[Vec3], b: &[Vec3]) -> Option<(Mat3, Vec3)> {

@@ -125,15 +125,33 @@ pub fn stage(
         warnings.extend(w2);
         calibration = cal;
         static_measured = Some(sm);
-    } else if proto.uses_clusters() {
-        // No static trial: calibrate the clusters on the walking trial itself, where their
-        // landmarks' definitions are recorded in it (a wand-and-cluster set such as CGM2).
+    } else if proto.uses_clusters() || proto.uses_static_frames() {
+        // No static trial: calibrate the clusters and the frame offsets on the walking trial
+        // itself where their definitions are recorded in it (a wand-and-cluster set such as
+        // CGM2; Plug-in Gait's heel–toe foot). Not "foot flat": the subject is walking.
         let tr = tracks(prepared);
-        let sm = measure(proto, tables, &tr, prepared.frames, None, &trial.subject.anthropometry)?;
-        let (cal, w2, used) = calibrate_clusters_on_motion(proto, &sm);
-        warnings.push(warn(
+        let walking_subject = crate::trial::Anthropometry {
+            flat_foot: Some(false),
+            ..trial.subject.anthropometry
+        };
+        let sm = measure(proto, tables, &tr, prepared.frames, None, &walking_subject)?;
+        let (mut cal, w2, used) = calibrate_clusters_on_motion(proto, &sm);
+        cal.frame_offsets = sm.frame_offsets.clone();
+        if !cal.frame_offsets.is_empty() {
+            let segs: Vec<&str> = cal.frame_offsets.keys().map(String::as_str).collect();
+            warnings.push(warn(
+                Code::StaticTrialMissing,
+                format!(
+                    "protocol {}: no static trial; the static offsets of {} were estimated as their mean over the walking trial (a static trial is better: give [markers] static or --static)",
+                    proto.file.name,
+                    segs.join(", ")
+                ),
+            ));
+        }
+        if proto.uses_clusters() {
+            warnings.push(warn(
             Code::StaticTrialMissing,
-            if cal.is_empty() {
+            if cal.landmarks.is_empty() {
                 format!(
                     "protocol {} rebuilds landmarks from clusters calibrated on a static trial, but the manifest names none ([markers] static)",
                     proto.file.name
@@ -142,10 +160,11 @@ pub fn stage(
                 format!(
                     "protocol {}: no static trial; its {} cluster landmark(s) were calibrated on {used} frames of the walking trial itself (a static trial is better: give [markers] static or --static)",
                     proto.file.name,
-                    cal.len()
+                    cal.landmarks.len()
                 )
             },
         ));
+        }
         warnings.extend(w2);
         calibration = cal;
     }

@@ -131,6 +131,12 @@ pub struct SegmentSpec {
     pub length: Option<[String; 2]>,
     /// That distance on the reference (50th-percentile) model; default Table 3.1's length.
     pub reference_length_m: Option<f64>,
+    /// Anatomical frame built on the static trial (Plug-in Gait's heel–toe foot); `frame`
+    /// is then the tracking frame, and in the walking trial the segment is `frame` turned
+    /// by the static offset between the two (the foot's plantarflexion and rotation
+    /// offsets). Without a static trial, this recipe on the walking trial when its markers
+    /// are there, else `frame` uncorrected (both warned).
+    pub static_frame: Option<FrameSpec>,
 }
 
 /// A frame recipe (exactly one construction).
@@ -145,6 +151,10 @@ pub struct FrameSpec {
     pub right: Option<[String; 2]>,
     /// Use ζ of another segment as the hint.
     pub right_axis_of: Option<String>,
+    /// long_x / long_y: the long axis made level (its vertical component removed) —
+    /// Plug-in Gait's "foot flat" for a static foot frame; `[subject] flat_foot` overrides.
+    #[serde(default)]
+    pub level: bool,
     pub pelvis: Option<PelvisFrameSpec>,
     pub thorax: Option<ThoraxFrameSpec>,
 }
@@ -240,6 +250,15 @@ impl Protocol {
             recipes::check_landmark(name, l).map_err(|m| err(format!("landmarks.{name}"), m))?;
         }
         for (seg, s) in &file.segments {
+            if let Some(f) = &s.static_frame {
+                recipes::check_frame(f).map_err(|m| err(format!("segments.{seg}.static_frame"), m))?;
+                if s.frame.is_none() {
+                    return Err(err(
+                        format!("segments.{seg}.static_frame"),
+                        "needs the tracking frame (frame = …) it offsets".into(),
+                    ));
+                }
+            }
             if let Some(f) = &s.frame {
                 recipes::check_frame(f).map_err(|m| err(format!("segments.{seg}.frame"), m))?;
             } else if !s.locked {
@@ -279,6 +298,11 @@ impl Protocol {
     /// True when some landmark needs a static calibration.
     pub fn uses_clusters(&self) -> bool {
         self.file.landmarks.values().any(|l| l.cluster.is_some())
+    }
+
+    /// True when some segment is offset to an anatomical frame built on the static trial.
+    pub fn uses_static_frames(&self) -> bool {
+        self.file.segments.values().any(|s| s.static_frame.is_some())
     }
 
     /// Marker names the protocol reads in the dynamic trial (canonical names), in a stable order.
@@ -331,7 +355,7 @@ fn topological_order(file: &ProtocolFile) -> std::result::Result<Vec<Node>, Stri
     }
     for (seg, s) in &file.segments {
         let mut v = Vec::new();
-        if let Some(f) = &s.frame {
+        for f in [&s.frame, &s.static_frame].into_iter().flatten() {
             let d = recipes::frame_deps(f);
             v.extend(
                 d.points
@@ -395,6 +419,9 @@ pub struct Measured {
     /// Segments locked to their parent (by the protocol, or because their markers are missing).
     pub locked: Vec<String>,
     pub warnings: Vec<Warning>,
+    /// Static mode, segments with a `static_frame`: R with anatomical = tracking · R (mean
+    /// over the frames, made a rotation).
+    pub frame_offsets: BTreeMap<String, Mat3>,
 }
 
 /// Look-up of marker tracks by the names of a recording.
@@ -456,6 +483,7 @@ pub fn calibrate_clusters(p: &Protocol, static_measured: &Measured) -> (Calibrat
         }
         cal.insert(name.clone(), cluster::ClusterLandmark { reference, landmark });
     }
+    cal.frame_offsets = static_measured.frame_offsets.clone();
     (cal, warnings)
 }
 
@@ -585,6 +613,7 @@ pub fn measure(
     let mut seg_frames: Vec<Option<Vec<Mat3>>> = vec![None; nseg];
     let mut locked = Vec::new();
     let mut warnings = Vec::new();
+    let mut frame_offsets = BTreeMap::new();
     for node in &p.order {
         match node {
             Node::Landmark(name) => {
@@ -609,13 +638,53 @@ pub fn measure(
                     locked.push(seg.clone());
                     continue;
                 }
-                let f = recipes::eval_frame(
-                    spec.frame.as_ref().expect("checked"),
-                    &points,
-                    &seg_frames,
-                    tables,
-                    frames,
-                );
+                let tracking = spec.frame.as_ref().expect("checked");
+                let frame_of = |f: &FrameSpec, level: bool| {
+                    let f = FrameSpec { level, ..f.clone() };
+                    recipes::eval_frame(&f, &points, &seg_frames, tables, frames)
+                };
+                let f = match (&spec.static_frame, calibration) {
+                    (None, _) => frame_of(tracking, tracking.level),
+                    // Static trial: the anatomical frame, and its offset from the tracking one.
+                    (Some(anat), None) => {
+                        let level = subject.flat_foot.unwrap_or(anat.level);
+                        let a = frame_of(anat, level);
+                        let t = frame_of(tracking, tracking.level);
+                        let (sum, n) = t
+                            .iter()
+                            .zip(&a)
+                            .filter(|(t, a)| t[(0, 0)].is_finite() && a[(0, 0)].is_finite())
+                            .fold((Mat3::zeros(), 0usize), |(s, n), (t, a)| (s + t.transpose() * a, n + 1));
+                        if let Some(r) = (n > 0).then(|| cluster::nearest_rotation(&(sum / n as f64))).flatten() {
+                            frame_offsets.insert(seg.clone(), r);
+                        }
+                        a
+                    }
+                    (Some(anat), Some(cal)) => match cal.frame_offsets.get(seg) {
+                        Some(r) => frame_of(tracking, tracking.level)
+                            .into_iter()
+                            .map(|t| if t[(0, 0)].is_finite() { t * r } else { t })
+                            .collect(),
+                        None => {
+                            let a = frame_of(anat, anat.level);
+                            if a.iter().any(|m| m[(0, 0)].is_finite()) {
+                                warnings.push(Warning::new(
+                                    Stage::Protocol,
+                                    Code::StaticTrialMissing,
+                                    format!("segment {seg}: no static offsets (no static trial): its static frame is built on the walking trial"),
+                                ));
+                                a
+                            } else {
+                                warnings.push(Warning::new(
+                                    Stage::Protocol,
+                                    Code::StaticTrialMissing,
+                                    format!("segment {seg}: no static offsets (no static trial) and its static-frame markers are absent: its tracking frame is used uncorrected"),
+                                ));
+                                frame_of(tracking, tracking.level)
+                            }
+                        }
+                    },
+                };
                 let any = f.iter().any(|m| m[(0, 0)].is_finite());
                 if any {
                     seg_frames[si] = Some(f);
@@ -665,6 +734,7 @@ pub fn measure(
         missing_markers: missing,
         locked,
         warnings,
+        frame_offsets,
     })
 }
 
@@ -781,6 +851,7 @@ mod cluster_protocol_tests {
             missing_markers: Vec::new(),
             locked: Vec::new(),
             warnings: Vec::new(),
+            frame_offsets: BTreeMap::new(),
         };
         let pose = |k: usize| {
             let a = 0.6 * (k as f64 * 0.05).sin();
@@ -808,7 +879,7 @@ mod cluster_protocol_tests {
         m.landmarks.insert("R_KJC".into(), def);
         let (cal, _w, used) = calibrate_clusters_on_motion(&p, &m);
         assert_eq!(used, n);
-        let c = &cal["R_KJC"];
+        let c = &cal.landmarks["R_KJC"];
         let (r9, t9) = pose(9);
         let mut dynamic: Vec<Vec3> = local.iter().map(|l| r9 * l + t9).collect();
         let want = r9 * landmark_local + t9;
@@ -821,7 +892,7 @@ mod cluster_protocol_tests {
         // Too few complete frames: not calibrated, said.
         m.frames = 5;
         let (cal, w, _) = calibrate_clusters_on_motion(&p, &m);
-        assert!(!cal.contains_key("R_KJC") && w.iter().any(|w| w.message.contains("R_KJC: only 5 frame(s)")));
+        assert!(cal.get("R_KJC").is_none() && w.iter().any(|w| w.message.contains("R_KJC: only 5 frame(s)")));
     }
 
     /// Hara et al. (2016)'s equations: posterior, inferior and lateral of the mid-ASIS, the

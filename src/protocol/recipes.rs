@@ -484,10 +484,17 @@ pub fn eval_frame(
     };
     (0..n)
         .map(|k| {
+            // "Level": the vertical (ISB η of the lab) component removed.
+            let level = |mut v: Vec3| {
+                if f.level {
+                    v.y = 0.0;
+                }
+                v
+            };
             let m = if let Some([p, d]) = &f.long_y {
-                long_y(&(at(get(points, p), k) - at(get(points, d), k)), &hint_of(k))
+                long_y(&level(at(get(points, p), k) - at(get(points, d), k)), &hint_of(k))
             } else if let Some([b, fr]) = &f.long_x {
-                long_x(&(at(get(points, fr), k) - at(get(points, b), k)), &hint_of(k))
+                long_x(&level(at(get(points, fr), k) - at(get(points, b), k)), &hint_of(k))
             } else if let Some(pl) = &f.pelvis {
                 let back = pl.psis.iter().map(|s| at(get(points, s), k)).sum::<Vec3>() / pl.psis.len() as f64;
                 pelvis_axes(

@@ -18,11 +18,14 @@ use events::{Contact, Cycle};
 use gaps::GapReport;
 use serde::{Deserialize, Serialize};
 
-/// Signal-processing settings (defaults: thesis values).
+/// Signal-processing settings (defaults: the thesis' values except the marker cut-off).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct SignalSettings {
-    /// Marker low-pass cut-off (Hz); None = no filtering. Default 4.
+    /// Marker low-pass cut-off (Hz); None = no filtering. Default 6 (Winter's for walking).
+    /// The thesis' 4 Hz (`marker_cutoff_hz = 4`) flattens the push-off: on the CGM2.4 walk
+    /// the left ankle's peak plantarflexion is −16.6° at 4 Hz, −22° in the vendor's
+    /// Plug-in Gait, and the sagittal ankle angle's r against it rises from 0.967 to 0.988.
     #[serde(with = "crate::cutoff")]
     pub marker_cutoff_hz: Option<f64>,
     /// Force low-pass cut-off (Hz); None = no filtering. Default 10.
@@ -41,7 +44,7 @@ pub struct SignalSettings {
 impl Default for SignalSettings {
     fn default() -> Self {
         SignalSettings {
-            marker_cutoff_hz: Some(4.0),
+            marker_cutoff_hz: Some(6.0),
             force_cutoff_hz: Some(10.0),
             cutoff_convention: CutoffConvention::Matlab,
             pad_s: 1.0,

@@ -748,6 +748,7 @@ pub fn interpret(f: &C3dFile) -> Result<C3dTrial> {
         asis_trochanter_m: sides("AsisTrocanterDistance"),
         inter_asis_m: mm("InterAsisDistance"),
         marker_diameter_m: mm("MarkerDiameter"),
+        flat_foot: None,
     };
     Ok(C3dTrial {
         anthropometry,

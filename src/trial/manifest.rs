@@ -58,6 +58,8 @@ pub struct SubjectSpec {
     pub inter_asis_m: Option<f64>,
     /// Marker diameter (m).
     pub marker_diameter_m: Option<f64>,
+    /// Plug-in Gait "foot flat" static calibration (the subject stood with the feet flat).
+    pub flat_foot: Option<bool>,
 }
 
 /// One value for both sides, or [right, left].
@@ -88,6 +90,7 @@ impl SubjectSpec {
             asis_trochanter_m: PerSide::sides(self.asis_trochanter_m),
             inter_asis_m: self.inter_asis_m,
             marker_diameter_m: self.marker_diameter_m,
+            flat_foot: self.flat_foot,
         }
     }
 }

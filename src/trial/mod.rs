@@ -290,6 +290,9 @@ pub struct Anthropometry {
     pub inter_asis_m: Option<f64>,
     /// Marker diameter (m).
     pub marker_diameter_m: Option<f64>,
+    /// Plug-in Gait's "foot flat" static option: the foot's long axis in the static trial is
+    /// taken level (heel at the toe marker's height). None = the protocol's choice.
+    pub flat_foot: Option<bool>,
 }
 
 impl Anthropometry {
@@ -303,6 +306,7 @@ impl Anthropometry {
             asis_trochanter_m: side(self.asis_trochanter_m, o.asis_trochanter_m),
             inter_asis_m: o.inter_asis_m.or(self.inter_asis_m),
             marker_diameter_m: o.marker_diameter_m.or(self.marker_diameter_m),
+            flat_foot: o.flat_foot.or(self.flat_foot),
         }
     }
 }
