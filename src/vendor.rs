@@ -217,6 +217,9 @@ fn pearson_rms(a: &[f64], b: &[f64]) -> (f64, f64) {
     (sab / (saa * sbb).sqrt(), (sq / n).sqrt())
 }
 
+/// Frames either side of a gap in a vendor kinetic output left out of the comparison.
+pub const GAP_MARGIN_FRAMES: usize = 2;
+
 /// Agreement of every vendor series with gaitlab's values.
 pub fn compare(
     vendor: &[VendorSeries],
@@ -238,12 +241,22 @@ pub fn compare(
         };
         let kinetic = s.quantity != Quantity::Angle;
         let loaded = prepared.foot(side);
+        // The vendor's kinetics beside a gap in its own output are differentiated across
+        // it (spikes of 1 N·m/kg in Plug-in Gait's): those frames are not compared.
+        let near_gap = |i: usize| {
+            kinetic
+                && (i.saturating_sub(GAP_MARGIN_FRAMES)..=(i + GAP_MARGIN_FRAMES).min(s.values.len() - 1))
+                    .any(|j| !s.values[j].is_finite())
+        };
         let (a, b): (Vec<f64>, Vec<f64>) = mine
             .iter()
             .zip(&s.values)
             .zip(&motion.frames)
-            .filter(|((x, y), k)| x.is_finite() && y.is_finite() && (!kinetic || loaded.loaded[**k]))
-            .map(|((x, y), _)| (*x, *y))
+            .enumerate()
+            .filter(|(i, ((x, y), k))| {
+                x.is_finite() && y.is_finite() && (!kinetic || loaded.loaded[**k]) && !near_gap(*i)
+            })
+            .map(|(_, ((x, y), _))| (*x, *y))
             .unzip();
         if a.len() < 3 {
             continue;
