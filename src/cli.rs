@@ -44,6 +44,9 @@ pub struct TrialArgs {
     /// Ankle width (m), both sides.
     #[arg(long = "ankle-width")]
     pub ankle_width_m: Option<f64>,
+    /// Elbow width (m), both sides (Plug-in Gait full body).
+    #[arg(long = "elbow-width")]
+    pub elbow_width_m: Option<f64>,
     /// Marker diameter (m).
     #[arg(long = "marker-diameter")]
     pub marker_diameter_m: Option<f64>,
@@ -181,10 +184,12 @@ fn load(a: &TrialArgs, need_protocol: bool) -> crate::error::Result<crate::trial
                 leg_length_m: both(a.leg_length_m),
                 knee_width_m: both(a.knee_width_m),
                 ankle_width_m: both(a.ankle_width_m),
+                elbow_width_m: both(a.elbow_width_m),
                 asis_trochanter_m: [None, None],
                 inter_asis_m: a.inter_asis_m,
                 marker_diameter_m: a.marker_diameter_m,
                 flat_foot: a.flat_foot.then_some(true),
+                vendor_foot_offsets_rad: [None, None],
             },
             ..Default::default()
         },

@@ -22,6 +22,7 @@ const EMBEDDED: &[(&str, &str)] = embed![
     "protocols/rajagopal2016.toml",
     "protocols/pig-lower.toml",
     "protocols/pig-lower-sacr.toml",
+    "protocols/pig-fullbody.toml",
     "protocols/cgm2.toml",
     "protocols/helen-hayes.toml",
     "protocols/walking2-clusters.toml",

@@ -63,6 +63,9 @@ fn manifest_text(t: &Trial, capture: &Path, stat: Option<&Path>, tables: &ModelT
     pair(&mut s, "leg_length_m", a.leg_length_m, "ASIS to medial malleolus");
     pair(&mut s, "knee_width_m", a.knee_width_m, "knee width");
     pair(&mut s, "ankle_width_m", a.ankle_width_m, "ankle width");
+    if a.elbow_width_m.iter().any(Option::is_some) {
+        pair(&mut s, "elbow_width_m", a.elbow_width_m, "elbow width");
+    }
     num(&mut s, "marker_diameter_m", a.marker_diameter_m, "marker diameter (m)");
     let _ = writeln!(
         s,

@@ -235,7 +235,7 @@ fn a_bare_c3d_runs_without_a_manifest_and_a_foreign_marker_set_is_told_why_not()
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
-    assert_eq!(report["protocol"], "pig-lower");
+    assert_eq!(report["protocol"], "pig-fullbody");
     let warnings = report["import_notes"].to_string();
     assert!(
         warnings.contains("chosen by the markers") && warnings.contains("static trial found"),
@@ -412,6 +412,12 @@ fn the_older_plug_in_gait_capture_with_a_sacrum_marker_runs_given_the_subject() 
         "chosen by its markers (SACR, no heels)"
     );
     assert!(report["so"]["sinmf"]["frames_solved"].as_u64().unwrap() > 0);
+    // Trunk markers but no arms or head: the thorax is tracked, the rest rides on it.
+    let locked = report["locked_segments"].to_string();
+    assert!(
+        !locked.contains("thorax") && locked.contains("r_upper_arm") && locked.contains("head"),
+        "{locked}"
+    );
     let _ = std::fs::remove_dir_all(&out);
 }
 
@@ -485,8 +491,13 @@ fn init_writes_a_manifest_per_dynamic_trial_with_the_static_paired() {
     assert_eq!(entries.len(), 1, "the static trial is paired, not listed: {entries:?}");
     let manifest = entries[0].manifest.clone().expect("written");
     let t = load_trial(&TrialSource::resolve(&manifest).unwrap(), &Default::default()).unwrap();
-    assert_eq!(t.protocol.as_deref(), Some("pig-lower"));
+    assert_eq!(
+        t.protocol.as_deref(),
+        Some("pig-fullbody"),
+        "the full-body set has arms and trunk"
+    );
     assert!(t.static_markers.is_some(), "static paired");
+    assert_eq!(t.subject.anthropometry.elbow_width_m, [Some(0.08), Some(0.08)]);
     assert_eq!(t.subject.mass_kg, Some(47.5));
     assert!(!t.plates.is_empty());
     // Kept on a second run; replaced with force.
@@ -566,10 +577,21 @@ fn the_foot_is_tracked_ankle_to_toe_with_the_static_offsets() {
         .map(|m| m[(1, 0)].abs())
         .fold(0.0, f64::max);
     assert!(level < 1e-12, "flat foot: ξ has no vertical component ({level})");
-    // The offset: a plantarflexion of the ankle–toe line against the heel–toe line.
+    // The offsets against those Vicon's Plug-in Gait computed from the same static trial and
+    // stored in the walking trial (PROCESSING RStaticPlantFlex, RStaticRotOff, … radians).
+    for (si, seg) in ["r_foot", "l_foot"].into_iter().enumerate() {
+        let ours = gaitlab::protocol::foot_offset_angles(&mo.calibration.frame_offsets[seg], si == 0);
+        let vicon = t.subject.anthropometry.vendor_foot_offsets_rad[si].expect("stored");
+        for (what, a, b) in [("plantarflexion", ours[0], vicon[0]), ("rotation", ours[1], vicon[1])] {
+            assert!(
+                (a - b).to_degrees().abs() < 0.03,
+                "{seg} {what} offset: {:.3}° (Vicon {:.3}°)",
+                a.to_degrees(),
+                b.to_degrees()
+            );
+        }
+    }
     let r = mo.calibration.frame_offsets["r_foot"];
-    let pitch = r[(1, 0)].atan2(r[(0, 0)]).to_degrees();
-    assert!(pitch.abs() > 5.0 && pitch.abs() < 45.0, "offset {pitch}°");
     // Walking: tracking frame (ankle centre → toe, shank's ζ) times the offset.
     let m = &mo.measured;
     let (ajc, toe) = (m.point("R_AJC").unwrap(), m.point("RTOE").unwrap());
@@ -594,4 +616,64 @@ fn the_foot_is_tracked_ankle_to_toe_with_the_static_offsets() {
         .as_ref()
         .unwrap();
     assert!(f2.iter().any(|m| m[(1, 0)].abs() > 1e-3));
+}
+
+/// The full-body set: the thorax tracked from CLAV/STRN/C7/T10 and the arms from the shoulder,
+/// elbow (chord with the elbow width across the arm's plane) and wrist-bar markers; the
+/// head and neck ride on the thorax.
+#[test]
+fn the_full_body_set_tracks_the_thorax_and_the_arms() {
+    let Some(shared) = shared_trials() else { return };
+    let capture = shared.join("c3d-vicon-pig-fullbody/PiG_Motion-FlatFoot-Full.c3d");
+    let report = run_capture(
+        &capture,
+        &["--marker-diameter", "0.016", "--flat-foot", "--cost", "none"],
+    );
+    assert_eq!(report["protocol"], "pig-fullbody");
+    let mut locked: Vec<&str> = report["locked_segments"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
+    locked.sort();
+    assert_eq!(locked, ["head", "neck"]);
+    // Arm markers follow the fitted arms within 2 cm (the wrist-bar markers sit on the
+    // wrist's back, not on its centre, and the elbow and wrist are universal joints).
+    let rms = &report["marker_rms_m"];
+    for m in [
+        "RELB", "LELB", "RWRA", "LWRB", "RFIN", "LFIN", "CLAV", "C7", "STRN", "T10",
+    ] {
+        let e = rms[m].as_f64().unwrap_or_else(|| panic!("{m} on the model"));
+        assert!(e < 0.02, "{m}: {e} m");
+    }
+    // The elbow centre: medial of the elbow marker by half the elbow width plus the marker
+    // radius (PROCESSING ElbowWidth 80 mm), and elbows flexed as in walking.
+    let t = load_trial(&TrialSource::resolve(&capture).unwrap(), &Default::default()).unwrap();
+    assert_eq!(t.subject.anthropometry.elbow_width_m[0], Some(0.08));
+    let mut t = t;
+    t.subject.anthropometry.marker_diameter_m = Some(0.016);
+    let s = Settings::for_trial(&t);
+    let tables = gaitlab::model::ModelTables::load().unwrap();
+    let proto = gaitlab::protocol::Protocol::load("pig-fullbody", &tables).unwrap();
+    let ctx = Context::silent();
+    let feet = gaitlab::protocol::measurement::foot_markers(&t, Some(&proto));
+    let prepared = gaitlab::signal::stage(&ctx, &t, &s.signal, &s.cycle_for(&t), feet).unwrap();
+    let all: Vec<usize> = (0..prepared.frames).collect();
+    let mo = gaitlab::protocol::measurement::stage(&ctx, &t, &prepared, &proto, &tables, &s.signal, &all).unwrap();
+    let m = &mo.measured;
+    let thorax = m.segment_frames[tables.segment("thorax").unwrap()].as_ref().unwrap();
+    let mut n = 0;
+    for (ejc, elb, sign) in [("R_EJC", "RELB", 1.0), ("L_EJC", "LELB", -1.0)] {
+        let (j, e) = (m.point(ejc).unwrap(), m.point(elb).unwrap());
+        for k in 0..m.frames {
+            let d = e[k] - j[k];
+            if d.x.is_finite() && thorax[k][(0, 0)].is_finite() {
+                assert!((d.norm() - 0.048).abs() < 1e-9, "{ejc}: {}", d.norm());
+                assert!(sign * (thorax[k].transpose() * d).z > 0.0, "{elb} lateral of {ejc}");
+                n += 1;
+            }
+        }
+    }
+    assert!(n > 300);
 }

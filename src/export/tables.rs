@@ -113,6 +113,38 @@ pub fn report(trial: &Trial, r: &Results) -> Value {
     if let Some(me) = &r.measured {
         v["missing_markers"] = json!(me.missing_markers);
         v["locked_segments"] = json!(me.locked);
+        // Static offsets applied (Plug-in Gait's foot offsets), and the vendor's own when
+        // the capture stores them: a check of the static calibration.
+        let source = if trial.static_markers.is_some() {
+            "static trial"
+        } else {
+            "walking trial (mean)"
+        };
+        let offsets: serde_json::Map<String, Value> = me
+            .frame_offsets
+            .iter()
+            .map(|(seg, rot)| {
+                let right = !seg.starts_with("l_");
+                let [pf, ro] = crate::protocol::foot_offset_angles(rot, right);
+                let mut o = json!({
+                    "plantarflexion_deg": pf.to_degrees(),
+                    "rotation_deg": ro.to_degrees(),
+                    "source": source,
+                });
+                let side = usize::from(!right);
+                if let (Some([vp, vr]), true) = (
+                    trial.subject.anthropometry.vendor_foot_offsets_rad[side],
+                    seg.ends_with("foot"),
+                ) {
+                    o["vendor_plantarflexion_deg"] = json!(vp.to_degrees());
+                    o["vendor_rotation_deg"] = json!(vr.to_degrees());
+                }
+                (seg.clone(), o)
+            })
+            .collect();
+        if !offsets.is_empty() {
+            v["static_offsets"] = Value::Object(offsets);
+        }
     }
     v
 }

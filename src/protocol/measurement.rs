@@ -91,7 +91,12 @@ pub fn stage(
     let mut calibration = Calibration::new();
     if let Some(st) = &trial.static_markers {
         // A static trial of another marker set calibrates nothing: refuse it.
-        let needed: Vec<&String> = proto.file.markers.keys().collect();
+        let needed: Vec<&String> = proto
+            .file
+            .markers
+            .keys()
+            .filter(|m| !proto.file.optional_markers.contains(m))
+            .collect();
         let has = |m: &String| proto.names_for(m).any(|c| st.markers.iter().any(|t| t.name == c));
         let present = needed.iter().filter(|m| has(m)).count();
         if 2 * present < needed.len() {
@@ -137,6 +142,10 @@ pub fn stage(
         let sm = measure(proto, tables, &tr, prepared.frames, None, &walking_subject)?;
         let (mut cal, w2, used) = calibrate_clusters_on_motion(proto, &sm);
         cal.frame_offsets = sm.frame_offsets.clone();
+        // (Not the vendor's stored foot offsets: they turn the vendor's own ankle–toe line,
+        // and an ankle centre placed differently from the vendor's makes them wrong here —
+        // on the CGM2.4 walk the right ankle angle's RMS against the vendor rises from 1.6°
+        // with the walk's mean to 3.3° with them. They are reported beside ours.)
         if !cal.frame_offsets.is_empty() {
             let segs: Vec<&str> = cal.frame_offsets.keys().map(String::as_str).collect();
             warnings.push(warn(
@@ -252,7 +261,12 @@ pub fn rank_protocols(trial: &Trial, tables: &ModelTables) -> Result<Vec<Match>>
     for name in crate::data::protocol_names() {
         let p = Protocol::load(&name, tables)?;
         let static_only = p.static_markers();
-        let needed: Vec<&String> = p.file.markers.keys().filter(|m| !static_only.contains(m)).collect();
+        let needed: Vec<&String> = p
+            .file
+            .markers
+            .keys()
+            .filter(|m| !static_only.contains(m) && !p.file.optional_markers.contains(m))
+            .collect();
         let has = |m: &String| p.names_for(m).any(|c| trial.markers.index(c).is_some());
         let missing: Vec<String> = needed.iter().filter(|m| !has(m)).map(|m| (*m).clone()).collect();
         out.push(Match {

@@ -39,6 +39,10 @@ pub struct ProtocolFile {
     /// Kinematic corrections this marker set is not meant for.
     #[serde(default)]
     pub kinematics: ProtocolKinematics,
+    /// Markers the set may lack (arms, head, trunk of a full-body set): not needed to match
+    /// the protocol, and when absent their segments move with their parents (reported).
+    #[serde(default)]
+    pub optional_markers: Vec<String>,
     /// Suffixes of the vendor model outputs computed by this protocol's method, preferred
     /// in order to the plain Plug-in Gait names (e.g. `["_CGM_2.4"]`: `RHipAngles_CGM_2.4`
     /// before `RHipAngles`); an output that is absent or all NaN falls back to the next.
@@ -94,7 +98,12 @@ pub struct LandmarkSpec {
     pub proximal: Option<String>,
     /// The wand marker that, with the proximal centre and the marker, spans the plane.
     pub plane: Option<String>,
-    /// Which subject width the chord function uses: "knee" or "ankle".
+    /// Chord: the centre on the plane point's side of the line proximal–marker (the elbow,
+    /// whose plane point is the wrist centre, medial of it) instead of the opposite side
+    /// (a lateral wand). Default false.
+    #[serde(default)]
+    pub toward_plane: bool,
+    /// Which subject width the chord function uses: "knee", "ankle" or "elbow".
     pub joint_width: Option<String>,
     pub side: Option<String>,
     /// [right ASIS, left ASIS].
@@ -117,6 +126,11 @@ pub struct LandmarkSpec {
     /// The landmark's definition in the static trial (a marker or landmark name there).
     #[serde(rename = "static")]
     pub static_def: Option<String>,
+    /// [a, b, c]: the point `distance` from a along the normal (b − a) × (c − a) of the
+    /// plane of three points (Plug-in Gait's virtual elbow wand).
+    pub normal: Option<[String; 3]>,
+    /// Distance (m) of a `normal` point from its first point.
+    pub distance: Option<f64>,
 }
 
 /// One segment's entry.
@@ -149,6 +163,9 @@ pub struct FrameSpec {
     pub long_x: Option<[String; 2]>,
     /// [a, b]: ζ hint = b − a, pointing to the subject's right.
     pub right: Option<[String; 2]>,
+    /// [a, b]: ξ hint = b − a, pointing forward (ζ = ξ × η; Plug-in Gait's humerus, whose
+    /// front is the forearm).
+    pub front: Option<[String; 2]>,
     /// Use ζ of another segment as the hint.
     pub right_axis_of: Option<String>,
     /// long_x / long_y: the long axis made level (its vertical component removed) —
@@ -248,6 +265,14 @@ impl Protocol {
         }
         for (name, l) in &file.landmarks {
             recipes::check_landmark(name, l).map_err(|m| err(format!("landmarks.{name}"), m))?;
+        }
+        for m in &file.optional_markers {
+            if !file.markers.contains_key(m) {
+                return Err(err(
+                    "optional_markers".into(),
+                    format!("'{m}' is not in [markers] (an optional marker is one of the set's markers)"),
+                ));
+            }
         }
         for (seg, s) in &file.segments {
             if let Some(f) = &s.static_frame {
@@ -419,8 +444,8 @@ pub struct Measured {
     /// Segments locked to their parent (by the protocol, or because their markers are missing).
     pub locked: Vec<String>,
     pub warnings: Vec<Warning>,
-    /// Static mode, segments with a `static_frame`: R with anatomical = tracking · R (mean
-    /// over the frames, made a rotation).
+    /// Segments with a `static_frame`: R with anatomical = tracking · R — measured (static
+    /// mode: mean over the frames, made a rotation) or applied (walking trial).
     pub frame_offsets: BTreeMap<String, Mat3>,
 }
 
@@ -485,6 +510,25 @@ pub fn calibrate_clusters(p: &Protocol, static_measured: &Measured) -> (Calibrat
     }
     cal.frame_offsets = static_measured.frame_offsets.clone();
     (cal, warnings)
+}
+
+/// A foot's static offset (tracking → anatomical frame) as Plug-in Gait states it:
+/// [plantarflexion, rotation] in radians — the anatomical long axis' elevation above the
+/// ankle–toe line and its turn about the tracking frame's η (positive turning the long
+/// axis toward −ζ on the right foot, +ζ on the left: the sides mirrored, as Vicon stores
+/// R/LStaticRotOff — checked against its values for the full-body sample).
+pub fn foot_offset_angles(r: &Mat3, right: bool) -> [f64; 2] {
+    let x = r.column(0);
+    let yaw = (-x[2]).atan2(x[0]);
+    [x[1].clamp(-1.0, 1.0).asin(), if right { yaw } else { -yaw }]
+}
+
+/// The rotation of [`foot_offset_angles`] (its inverse).
+pub fn foot_offset_rotation(angles: [f64; 2], right: bool) -> Mat3 {
+    let (pitch, yaw) = (angles[0], if right { angles[1] } else { -angles[1] });
+    let rz = nalgebra::Rotation3::from_axis_angle(&Vec3::z_axis(), pitch);
+    let ry = nalgebra::Rotation3::from_axis_angle(&Vec3::y_axis(), yaw);
+    (ry * rz).into_inner()
 }
 
 /// Calibrate the cluster landmarks on a walking trial when there is no static trial
@@ -604,7 +648,9 @@ pub fn measure(
                 resolved.insert(m.clone(), found.to_string());
             }
             None => {
-                missing.push(m.clone());
+                if !file.optional_markers.contains(&m) {
+                    missing.push(m.clone());
+                }
                 points.insert(m.clone(), vec![nan3(); frames]);
             }
         }
@@ -661,10 +707,13 @@ pub fn measure(
                         a
                     }
                     (Some(anat), Some(cal)) => match cal.frame_offsets.get(seg) {
-                        Some(r) => frame_of(tracking, tracking.level)
-                            .into_iter()
-                            .map(|t| if t[(0, 0)].is_finite() { t * r } else { t })
-                            .collect(),
+                        Some(r) => {
+                            frame_offsets.insert(seg.clone(), *r);
+                            frame_of(tracking, tracking.level)
+                                .into_iter()
+                                .map(|t| if t[(0, 0)].is_finite() { t * r } else { t })
+                                .collect()
+                        }
                         None => {
                             let a = frame_of(anat, anat.level);
                             if a.iter().any(|m| m[(0, 0)].is_finite()) {
@@ -893,6 +942,27 @@ mod cluster_protocol_tests {
         m.frames = 5;
         let (cal, w, _) = calibrate_clusters_on_motion(&p, &m);
         assert!(cal.get("R_KJC").is_none() && w.iter().any(|w| w.message.contains("R_KJC: only 5 frame(s)")));
+    }
+
+    /// Plug-in Gait's two foot-offset angles and their rotation are inverses of each other,
+    /// the left side's rotation mirrored.
+    #[test]
+    fn foot_offset_angles_round_trip() {
+        for right in [true, false] {
+            for a in [[0.16, -0.016], [0.3, 0.05], [-0.1, 0.2]] {
+                let r = foot_offset_rotation(a, right);
+                assert!((r.transpose() * r - Mat3::identity()).norm() < 1e-14 && r.determinant() > 0.0);
+                let b = foot_offset_angles(&r, right);
+                assert!(
+                    (a[0] - b[0]).abs() < 1e-12 && (a[1] - b[1]).abs() < 1e-12,
+                    "{a:?} {b:?}"
+                );
+            }
+        }
+        // The same rotation offset turns the two feet mirror-wise.
+        let r = foot_offset_rotation([0.0, 0.1], true);
+        let l = foot_offset_rotation([0.0, 0.1], false);
+        assert!(r.column(0)[2] < 0.0 && l.column(0)[2] > 0.0);
     }
 
     /// Hara et al. (2016)'s equations: posterior, inferior and lateral of the mid-ASIS, the

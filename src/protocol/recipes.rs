@@ -23,16 +23,20 @@ pub fn check_landmark(_name: &str, l: &LandmarkSpec) -> std::result::Result<(), 
         l.offset.is_some(),
         l.cluster.is_some(),
         l.chord.is_some(),
+        l.normal.is_some(),
     ];
     if kinds.iter().filter(|k| **k).count() != 1 {
-        return Err("give exactly one of midpoint, marker, hip, glenohumeral, offset, cluster, chord".into());
+        return Err("give exactly one of midpoint, marker, hip, glenohumeral, offset, cluster, chord, normal".into());
+    }
+    if l.normal.is_some() && !l.distance.is_some_and(|d| d.is_finite() && d != 0.0) {
+        return Err("normal needs distance = <metres, non-zero>".into());
     }
     if l.chord.is_some() {
         if l.proximal.is_none() || l.plane.is_none() {
             return Err("chord needs proximal = \"<joint centre>\" and plane = \"<wand marker>\"".into());
         }
-        if !matches!(l.joint_width.as_deref(), Some("knee") | Some("ankle")) {
-            return Err("chord needs joint_width = \"knee\" or \"ankle\"".into());
+        if !matches!(l.joint_width.as_deref(), Some("knee") | Some("ankle") | Some("elbow")) {
+            return Err("chord needs joint_width = \"knee\", \"ankle\" or \"elbow\"".into());
         }
         if !matches!(l.side.as_deref(), Some("right") | Some("left")) {
             return Err("chord needs side = \"right\" or \"left\"".into());
@@ -85,8 +89,12 @@ pub fn check_frame(f: &FrameSpec) -> std::result::Result<(), String> {
     if kinds.iter().filter(|k| **k).count() != 1 {
         return Err("give exactly one of long_y, long_x, pelvis, thorax".into());
     }
-    if (f.long_y.is_some() || f.long_x.is_some()) && f.right.is_none() && f.right_axis_of.is_none() {
-        return Err("long_y / long_x need right = [a, b] or right_axis_of = \"segment\"".into());
+    let hints = [f.right.is_some(), f.right_axis_of.is_some(), f.front.is_some()];
+    if (f.long_y.is_some() || f.long_x.is_some()) && hints.iter().filter(|h| **h).count() != 1 {
+        return Err("long_y / long_x need one of right = [a, b], right_axis_of = \"segment\", front = [a, b]".into());
+    }
+    if f.front.is_some() && f.long_y.is_none() {
+        return Err("front = [a, b] goes with long_y".into());
     }
     Ok(())
 }
@@ -115,6 +123,9 @@ pub fn landmark_deps(l: &LandmarkSpec) -> Deps {
     if let Some(c) = &l.cluster {
         c.iter().for_each(&mut p);
     }
+    if let Some(n) = &l.normal {
+        n.iter().for_each(&mut p);
+    }
     for s in [&l.chord, &l.proximal, &l.plane].into_iter().flatten() {
         p(s);
     }
@@ -127,7 +138,7 @@ pub fn landmark_deps(l: &LandmarkSpec) -> Deps {
 /// What a frame reads.
 pub fn frame_deps(f: &FrameSpec) -> Deps {
     let mut d = Deps::default();
-    for a in [&f.long_y, &f.long_x, &f.right].into_iter().flatten() {
+    for a in [&f.long_y, &f.long_x, &f.right, &f.front].into_iter().flatten() {
         d.points.extend(a.iter().cloned());
     }
     if let Some(pl) = &f.pelvis {
@@ -236,6 +247,12 @@ pub fn hara_offset(right: bool, leg: f64) -> Vec3 {
 /// (J − proximal), in the plane of proximal, marker and wand, on the other side of the line
 /// proximal–marker from the wand (the joint centre lies medial to the lateral marker).
 pub fn chord(proximal: &Vec3, marker: &Vec3, wand: &Vec3, delta: f64) -> Option<Vec3> {
+    chord_on(proximal, marker, wand, delta, false)
+}
+
+/// The chord function with the centre on the wand's side of the line proximal–marker
+/// (`toward` = true) or on the other side (Plug-in Gait's knee and ankle).
+pub fn chord_on(proximal: &Vec3, marker: &Vec3, wand: &Vec3, delta: f64, toward: bool) -> Option<Vec3> {
     let hk = proximal - marker;
     let d = hk.norm();
     if !(delta > 0.0 && delta < d) {
@@ -243,7 +260,7 @@ pub fn chord(proximal: &Vec3, marker: &Vec3, wand: &Vec3, delta: f64) -> Option<
     }
     let u = hk / d;
     let tk = wand - marker;
-    let n = -unit(&(tk - u * tk.dot(&u)))?;
+    let n = unit(&(tk - u * tk.dot(&u)))? * if toward { 1.0 } else { -1.0 };
     let cos_phi = delta / d;
     let sin_phi = (1.0 - cos_phi * cos_phi).sqrt();
     Some(marker + (u * cos_phi + n * sin_phi) * delta)
@@ -372,6 +389,12 @@ pub fn eval_landmark(
                 "knee_width_m",
                 "RKneeWidth/LKneeWidth",
             )?,
+            Some("elbow") => need(
+                subject.elbow_width_m[si],
+                &format!("the {side} elbow width"),
+                "elbow_width_m",
+                "RElbowWidth/LElbowWidth",
+            )?,
             _ => need(
                 subject.ankle_width_m[si],
                 &format!("the {side} ankle width"),
@@ -381,7 +404,13 @@ pub fn eval_landmark(
         };
         let radius = marker_radius(subject)?;
         for (k, o) in out.iter_mut().enumerate() {
-            if let Some(j) = chord(&at(prox, k), &at(mk, k), &at(wand, k), width / 2.0 + radius) {
+            if let Some(j) = chord_on(
+                &at(prox, k),
+                &at(mk, k),
+                &at(wand, k),
+                width / 2.0 + radius,
+                l.toward_plane,
+            ) {
                 *o = j;
             }
         }
@@ -421,6 +450,15 @@ pub fn eval_landmark(
         if let Some(f) = &frames_of[seg] {
             for (k, o) in out.iter_mut().enumerate() {
                 *o = at(from, k) + f[k] * v;
+            }
+        }
+    } else if let Some([a, b, c]) = &l.normal {
+        let d = l.distance.expect("checked");
+        let (pa, pb, pc) = (get(points, a), get(points, b), get(points, c));
+        for (k, o) in out.iter_mut().enumerate() {
+            let (xa, xb, xc) = (at(pa, k), at(pb, k), at(pc, k));
+            if let Some(n) = unit(&(xb - xa).cross(&(xc - xa))) {
+                *o = xa + n * d;
             }
         }
     } else if let Some(cl) = &l.cluster {
@@ -478,6 +516,10 @@ pub fn eval_frame(
                 Some(fr) => fr[k].column(2).into_owned(),
                 None => nan3(),
             }
+        } else if let (Some(fr), Some([p, d])) = (&f.front, &f.long_y) {
+            // ζ = ξ × η with ξ the front hint and η the long axis.
+            let front = at(get(points, &fr[1]), k) - at(get(points, &fr[0]), k);
+            front.cross(&(at(get(points, p), k) - at(get(points, d), k)))
         } else {
             nan3()
         }

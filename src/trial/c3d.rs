@@ -745,10 +745,23 @@ pub fn interpret(f: &C3dFile) -> Result<C3dTrial> {
         leg_length_m: leg,
         knee_width_m: sides("KneeWidth"),
         ankle_width_m: sides("AnkleWidth"),
+        elbow_width_m: sides("ElbowWidth"),
         asis_trochanter_m: sides("AsisTrocanterDistance"),
         inter_asis_m: mm("InterAsisDistance"),
         marker_diameter_m: mm("MarkerDiameter"),
         flat_foot: None,
+        vendor_foot_offsets_rad: ["R", "L"].map(|s| {
+            let rad = |n: &str| {
+                f.param("PROCESSING", &format!("{s}{n}"))
+                    .and_then(Param::scalar)
+                    .filter(|v| v.is_finite())
+            };
+            // Both zero: the calibration has not been run (a static file stores zeros).
+            match (rad("StaticPlantFlex"), rad("StaticRotOff")) {
+                (Some(p), Some(r)) if p != 0.0 || r != 0.0 => Some([p, r]),
+                _ => None,
+            }
+        }),
     };
     Ok(C3dTrial {
         anthropometry,

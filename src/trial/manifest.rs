@@ -52,6 +52,8 @@ pub struct SubjectSpec {
     pub knee_width_m: Option<PerSide>,
     /// Ankle width (m): one value, or [right, left].
     pub ankle_width_m: Option<PerSide>,
+    /// Elbow width (m): one value, or [right, left].
+    pub elbow_width_m: Option<PerSide>,
     /// ASIS–trochanter distance (m): one value, or [right, left].
     pub asis_trochanter_m: Option<PerSide>,
     /// Inter-ASIS distance (m).
@@ -87,10 +89,12 @@ impl SubjectSpec {
             leg_length_m: PerSide::sides(self.leg_length_m),
             knee_width_m: PerSide::sides(self.knee_width_m),
             ankle_width_m: PerSide::sides(self.ankle_width_m),
+            elbow_width_m: PerSide::sides(self.elbow_width_m),
             asis_trochanter_m: PerSide::sides(self.asis_trochanter_m),
             inter_asis_m: self.inter_asis_m,
             marker_diameter_m: self.marker_diameter_m,
             flat_foot: self.flat_foot,
+            vendor_foot_offsets_rad: [None, None],
         }
     }
 }

@@ -284,12 +284,19 @@ pub struct Anthropometry {
     pub knee_width_m: Sides,
     /// Distance between the malleoli (m), [right, left].
     pub ankle_width_m: Sides,
+    /// Distance between the humeral epicondyles (m), [right, left] (Plug-in Gait's elbow).
+    pub elbow_width_m: Sides,
     /// ASIS to greater trochanter along the pelvis (m), [right, left]; None = from the leg length.
     pub asis_trochanter_m: Sides,
     /// Distance between the ASIS (m); None = from the markers.
     pub inter_asis_m: Option<f64>,
     /// Marker diameter (m).
     pub marker_diameter_m: Option<f64>,
+    /// The vendor's own static foot offsets stored with a capture (Plug-in Gait's PROCESSING
+    /// `R/LStaticPlantFlex`, `R/LStaticRotOff`, radians), per side [plantarflexion,
+    /// rotation]: reported beside gaitlab's (report.json `static_offsets`), a check of the
+    /// static calibration.
+    pub vendor_foot_offsets_rad: [Option<[f64; 2]>; 2],
     /// Plug-in Gait's "foot flat" static option: the foot's long axis in the static trial is
     /// taken level (heel at the toe marker's height). None = the protocol's choice.
     pub flat_foot: Option<bool>,
@@ -303,10 +310,15 @@ impl Anthropometry {
             leg_length_m: side(self.leg_length_m, o.leg_length_m),
             knee_width_m: side(self.knee_width_m, o.knee_width_m),
             ankle_width_m: side(self.ankle_width_m, o.ankle_width_m),
+            elbow_width_m: side(self.elbow_width_m, o.elbow_width_m),
             asis_trochanter_m: side(self.asis_trochanter_m, o.asis_trochanter_m),
             inter_asis_m: o.inter_asis_m.or(self.inter_asis_m),
             marker_diameter_m: o.marker_diameter_m.or(self.marker_diameter_m),
             flat_foot: o.flat_foot.or(self.flat_foot),
+            vendor_foot_offsets_rad: [
+                o.vendor_foot_offsets_rad[0].or(self.vendor_foot_offsets_rad[0]),
+                o.vendor_foot_offsets_rad[1].or(self.vendor_foot_offsets_rad[1]),
+            ],
         }
     }
 }
