@@ -48,6 +48,11 @@ pub struct ProtocolReport {
     pub segments: Vec<SegmentScale>,
     /// Markers present in the trial but not used by the protocol.
     pub unused_markers: Vec<String>,
+    /// Static offsets calibrated (a static trial, or one named beside a walk): segment,
+    /// Plug-in Gait's [plantarflexion, rotation] in degrees.
+    pub static_offsets: Vec<(String, [f64; 2])>,
+    /// Subject measurements not given, measured on the static trial.
+    pub subject_measured: Vec<crate::protocol::measurement::SubjectMeasurement>,
 }
 
 /// Everything `check` reports.
@@ -193,6 +198,17 @@ pub fn check_in(ctx: &Context, trial: &Trial, settings: &crate::pipeline::Settin
     let feet = crate::protocol::measurement::foot_markers(trial, protocol.as_ref());
     let prepared = crate::signal::stage(ctx, trial, &settings.signal, &settings.cycle_for(trial), feet)?;
     let mut rep = report(trial, &prepared);
+    // A static trial calibrates itself: measured as the static of its own protocol.
+    let as_static;
+    let trial = if rep.static_capture && trial.static_markers.is_none() {
+        as_static = Trial {
+            static_markers: Some(trial.markers.clone()),
+            ..trial.clone()
+        };
+        &as_static
+    } else {
+        trial
+    };
     if let Some(p) = &protocol {
         let frames: Vec<usize> = match prepared.cycle_frames() {
             Ok((f, _)) => f,
@@ -256,6 +272,20 @@ pub fn check_in(ctx: &Context, trial: &Trial, settings: &crate::pipeline::Settin
             locked_segments: mo.measured.locked.clone(),
             segments: scales,
             unused_markers: unused,
+            static_offsets: mo
+                .static_measured
+                .as_ref()
+                .map(|sm| {
+                    sm.frame_offsets
+                        .iter()
+                        .map(|(seg, r)| {
+                            let a = crate::protocol::foot_offset_angles(r, !seg.starts_with("l_"));
+                            (seg.clone(), a.map(f64::to_degrees))
+                        })
+                        .collect()
+                })
+                .unwrap_or_default(),
+            subject_measured: mo.subject_measured.clone(),
         });
     }
     Ok(rep)
@@ -289,7 +319,7 @@ impl CheckReport {
             }
         );
         let mass = self.subject.mass_kg.map_or("unknown".into(), |m| format!("{m} kg"));
-        let height = self.subject.height_m.map_or("unknown".into(), |h| format!("{h} m"));
+        let height = self.subject.height_m.map_or("unknown".into(), |h| format!("{h:.3} m"));
         let _ = writeln!(s, "subject    mass {mass}, height {height} ({})", self.subject.source);
         let _ = writeln!(
             s,
@@ -449,6 +479,22 @@ impl CheckReport {
                     s,
                     "           locked to their parent (no markers): {}",
                     p.locked_segments.join(" ")
+                );
+            }
+            for (seg, [pf, rot]) in &p.static_offsets {
+                let _ = writeln!(
+                    s,
+                    "           static offset {seg}: plantarflexion {pf:.2}°, rotation {rot:.2}° (Plug-in Gait's StaticPlantFlex, StaticRotOff)"
+                );
+            }
+            for m in &p.subject_measured {
+                let _ = writeln!(
+                    s,
+                    "           measured {}{}: {:.1} mm ({})",
+                    m.key,
+                    m.side.as_deref().map(|s| format!(" {s}")).unwrap_or_default(),
+                    m.value_m * 1e3,
+                    m.how
                 );
             }
             if !p.segments.is_empty() {

@@ -106,6 +106,8 @@ pub struct Results {
     pub vendor: Vec<crate::vendor::VendorSeries>,
     /// How gaitlab agrees with them.
     pub vendor_agreement: Vec<crate::vendor::Agreement>,
+    /// Subject measurements not given and measured on the static trial.
+    pub subject_measured: Vec<crate::protocol::measurement::SubjectMeasurement>,
 }
 
 impl Results {
@@ -171,6 +173,7 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
         warnings,
         vendor: Vec::new(),
         vendor_agreement: Vec::new(),
+        subject_measured: Vec::new(),
     };
     let Some(proto) = results.protocol.as_ref() else {
         results.warnings.push(Warning::new(
@@ -207,6 +210,7 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
     results.warnings.extend(w);
     results.timings_ms.insert("kinematics".into(), ms_since(t1));
     results.measured = Some(measure.measured);
+    results.subject_measured = measure.subject_measured;
     let t2 = Instant::now();
     let (dynamics, w) = crate::dynamics::inverse::stage(ctx, &motion, &results.prepared, mass, &settings.dynamics)?;
     if dynamics.is_some() {

@@ -51,6 +51,8 @@ pub enum Code {
     OptimizationSkipped,
     /// The vendor's model outputs could not be mapped (data/vendor tables).
     VendorMapping,
+    /// A subject measurement not given was measured on the static trial.
+    SubjectMeasured,
 }
 
 /// One warning of a run.

@@ -677,3 +677,79 @@ fn the_full_body_set_tracks_the_thorax_and_the_arms() {
     }
     assert!(n > 300);
 }
+
+/// A static trial with medial knee and ankle markers measures the widths (and the leg
+/// length) the subject record lacks: here the medial markers are placed where the chord
+/// function's centres mirror the lateral ones (so the true widths are the PROCESSING ones),
+/// the widths are removed, and the run measures them back and rebuilds the same centres.
+#[test]
+fn missing_widths_are_measured_on_a_static_trial_with_medial_markers() {
+    let Some(t) = pig_trial() else { return };
+    let s = Settings::for_trial(&t);
+    let tables = gaitlab::model::ModelTables::load().unwrap();
+    let proto = gaitlab::protocol::Protocol::load("pig-lower", &tables).unwrap();
+    let ctx = Context::silent();
+    let feet = gaitlab::protocol::measurement::foot_markers(&t, Some(&proto));
+    let prepared = gaitlab::signal::stage(&ctx, &t, &s.signal, &s.cycle_for(&t), feet).unwrap();
+    let all: Vec<usize> = (0..prepared.frames).collect();
+    let reference =
+        gaitlab::protocol::measurement::stage(&ctx, &t, &prepared, &proto, &tables, &s.signal, &all).unwrap();
+    let st_ref = reference.static_measured.as_ref().unwrap();
+    let mut t2 = t.clone();
+    let st = t2.static_markers.as_mut().unwrap();
+    for (lateral, centre, medial) in [
+        ("RKNE", "R_KJC", "RKNM"),
+        ("LKNE", "L_KJC", "LKNM"),
+        ("RANK", "R_AJC", "RMED"),
+        ("LANK", "L_AJC", "LMED"),
+    ] {
+        let lat = st.markers.iter().find(|m| m.name == lateral).unwrap().clone();
+        let c = st_ref.point(centre).unwrap();
+        let mut m = lat.clone();
+        m.name = medial.into();
+        m.positions = lat.positions.iter().zip(c).map(|(l, c)| c * 2.0 - l).collect();
+        st.markers.push(m);
+    }
+    let a = &mut t2.subject.anthropometry;
+    a.knee_width_m = [None, None];
+    a.ankle_width_m = [None, None];
+    let mo = gaitlab::protocol::measurement::stage(&ctx, &t2, &prepared, &proto, &tables, &s.signal, &all).unwrap();
+    let got = |key: &str, side: &str| {
+        mo.subject_measured
+            .iter()
+            .find(|m| m.key == key && m.side.as_deref() == Some(side))
+            .unwrap_or_else(|| panic!("{key} {side} measured: {:?}", mo.subject_measured))
+            .value_m
+    };
+    for side in ["right", "left"] {
+        assert!(
+            (got("knee_width_m", side) - 0.105).abs() < 5e-4,
+            "{side} knee {}",
+            got("knee_width_m", side)
+        );
+        assert!(
+            (got("ankle_width_m", side) - 0.055).abs() < 5e-4,
+            "{side} ankle {}",
+            got("ankle_width_m", side)
+        );
+    }
+    // The leg length is a tape measure, not taken from markers: still asked for.
+    assert!(mo.subject_measured.iter().all(|m| m.key != "leg_length_m"));
+    assert!(mo.warnings.iter().any(|w| {
+        w.message
+            .contains("knee_width_m (right) not given: measured on the static trial")
+    }));
+    for centre in ["R_KJC", "L_KJC", "R_AJC", "L_AJC"] {
+        let (a, b) = (
+            mo.measured.point(centre).unwrap(),
+            reference.measured.point(centre).unwrap(),
+        );
+        let worst = a
+            .iter()
+            .zip(b)
+            .map(|(p, q)| (p - q).norm())
+            .filter(|d| d.is_finite())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-3, "{centre}: {worst} m");
+    }
+}

@@ -351,6 +351,20 @@ fn check_cli_json_has_the_contract_keys() {
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["static_capture"], true);
     assert!(v["travel_m"].as_f64().unwrap() < 0.05);
+    // … and says what it calibrates: the foot offsets (Vicon's own, stored in the walk:
+    // 9.33° and 6.64° of plantarflexion) and the measurements it takes.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_gaitlab"))
+        .args(["check", "--marker-diameter", "0.016", "--flat-foot"])
+        .arg(dir.join("c3d-vicon-pig-fullbody/PiG_Calibration-FlatFoot-Full.c3d"))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    assert!(
+        text.contains("static offset r_foot: plantarflexion 9.32°") && text.contains("static offset l_foot: plantarflexion 6.64°"),
+        "{text}"
+    );
+    assert!(text.contains("measured inter_asis_m: 199.9 mm"), "{text}");
     // A non-analysable input exits non-zero with the reason: a recording of 5 frames.
     let demo = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/data/demo/demo.trc")).unwrap();
     let lines: Vec<&str> = demo.lines().collect();

@@ -145,6 +145,9 @@ pub fn report(trial: &Trial, r: &Results) -> Value {
         if !offsets.is_empty() {
             v["static_offsets"] = Value::Object(offsets);
         }
+        if !r.subject_measured.is_empty() {
+            v["subject_measured"] = json!(r.subject_measured);
+        }
     }
     v
 }

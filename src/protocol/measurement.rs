@@ -5,6 +5,7 @@
 use super::{Calibration, Measured, Protocol, Tracks, calibrate_clusters, calibrate_clusters_on_motion, measure};
 use crate::context::{Context, Stage};
 use crate::error::Result;
+use crate::math::Vec3;
 use crate::model::ModelTables;
 use crate::signal::{self, Prepared, SignalSettings};
 use crate::trial::Trial;
@@ -21,6 +22,10 @@ pub struct MeasureOutput {
     pub lengths: Vec<Option<(f64, f64)>>,
     pub length_source: String,
     pub warnings: Vec<Warning>,
+    /// Subject measurements taken on the static trial (the values used are in `subject`).
+    pub subject_measured: Vec<SubjectMeasurement>,
+    /// The subject measurements the protocol used.
+    pub subject: crate::trial::Anthropometry,
 }
 
 /// Marker tracks by name for protocol evaluation.
@@ -73,6 +78,87 @@ pub fn measured_lengths(
         .collect()
 }
 
+/// Medial markers a static trial may carry, by the joint whose width they give (the name
+/// follows the side letter: `RKNM`, `LMED`, …).
+const MEDIAL_KNEE: [&str; 5] = ["KNM", "MKNE", "KNEM", "MKN", "MFC"];
+const MEDIAL_ANKLE: [&str; 5] = ["MED", "ANM", "MMAL", "MANK", "ANKM"];
+
+/// One subject measurement taken on the static trial.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct SubjectMeasurement {
+    /// The `[subject]` key it fills (e.g. `knee_width_m`), with the side.
+    pub key: String,
+    pub side: Option<String>,
+    pub value_m: f64,
+    /// How: the markers and the formula.
+    pub how: String,
+}
+
+/// Subject measurements the manifest, the C3D and the command line left out, measured on
+/// the static trial where its markers allow: knee and ankle widths from medial markers
+/// (distance between the marker centres less one marker diameter) and the inter-ASIS
+/// distance. Not the leg length: the hip regressions were fitted to a tape measure, and the
+/// straight ASIS–medial-malleolus distance between marker centres is not one (on the Vicon
+/// full-body sample it comes out 869 mm against the 800 mm recorded).
+pub fn measure_subject(
+    subject: &crate::trial::Anthropometry,
+    st: &crate::trial::MarkerData,
+) -> (crate::trial::Anthropometry, Vec<SubjectMeasurement>) {
+    let mean = |name: &str| -> Option<Vec3> {
+        let m = st.markers.iter().find(|m| m.name == name)?;
+        let (s, n) = m
+            .positions
+            .iter()
+            .filter(|p| crate::math::is_finite3(p))
+            .fold((Vec3::zeros(), 0usize), |(s, n), p| (s + p, n + 1));
+        (n > 0).then(|| s / n as f64)
+    };
+    let first = |side: &str, names: &[&str]| {
+        names
+            .iter()
+            .find_map(|n| mean(&format!("{side}{n}")).map(|p| (format!("{side}{n}"), p)))
+    };
+    let mut out = *subject;
+    let mut notes = Vec::new();
+    let diameter = subject.marker_diameter_m;
+    for (si, (s, side)) in [("R", "right"), ("L", "left")].into_iter().enumerate() {
+        let mut width = |slot: &mut Option<f64>, key: &str, lateral: &str, medial: &[&str]| {
+            if slot.is_some() {
+                return;
+            }
+            let (Some(d), Some(lat), Some((mname, med))) = (diameter, mean(&format!("{s}{lateral}")), first(s, medial))
+            else {
+                return;
+            };
+            let w = (lat - med).norm() - d;
+            if w > 0.0 {
+                *slot = Some(w);
+                notes.push(SubjectMeasurement {
+                    key: key.into(),
+                    side: Some(side.into()),
+                    value_m: w,
+                    how: format!("|{s}{lateral} − {mname}| − marker diameter, static trial"),
+                });
+            }
+        };
+        width(&mut out.knee_width_m[si], "knee_width_m", "KNE", &MEDIAL_KNEE);
+        width(&mut out.ankle_width_m[si], "ankle_width_m", "ANK", &MEDIAL_ANKLE);
+    }
+    if out.inter_asis_m.is_none()
+        && let (Some(r), Some(l)) = (mean("RASI"), mean("LASI"))
+    {
+        let d = (r - l).norm();
+        out.inter_asis_m = Some(d);
+        notes.push(SubjectMeasurement {
+            key: "inter_asis_m".into(),
+            side: None,
+            value_m: d,
+            how: "|RASI − LASI|, static trial".into(),
+        });
+    }
+    (out, notes)
+}
+
 /// Apply the protocol: calibrate clusters and measure segment lengths on the static trial
 /// when there is one, then measure the dynamic trial (lengths over `frames` without one).
 pub fn stage(
@@ -89,6 +175,22 @@ pub fn stage(
     let mut warnings = Vec::new();
     let mut static_measured = None;
     let mut calibration = Calibration::new();
+    let (subject, subject_measured) = match &trial.static_markers {
+        Some(st) => measure_subject(&trial.subject.anthropometry, st),
+        None => (trial.subject.anthropometry, Vec::new()),
+    };
+    for m in &subject_measured {
+        warnings.push(warn(
+            Code::SubjectMeasured,
+            format!(
+                "{}{} not given: measured on the static trial, {:.1} mm ({})",
+                m.key,
+                m.side.as_deref().map(|s| format!(" ({s})")).unwrap_or_default(),
+                m.value_m * 1e3,
+                m.how
+            ),
+        ));
+    }
     if let Some(st) = &trial.static_markers {
         // A static trial of another marker set calibrates nothing: refuse it.
         let needed: Vec<&String> = proto
@@ -116,7 +218,7 @@ pub fn stage(
             ..x
         }));
         let tr: Tracks = sp.iter().map(|m| (m.name.as_str(), m.filtered.as_slice())).collect();
-        let sm = measure(proto, tables, &tr, st.frames, None, &trial.subject.anthropometry)?;
+        let sm = measure(proto, tables, &tr, st.frames, None, &subject)?;
         if !sm.missing_markers.is_empty() {
             warnings.push(warn(
                 Code::MissingMarkers,
@@ -137,7 +239,7 @@ pub fn stage(
         let tr = tracks(prepared);
         let walking_subject = crate::trial::Anthropometry {
             flat_foot: Some(false),
-            ..trial.subject.anthropometry
+            ..subject
         };
         let sm = measure(proto, tables, &tr, prepared.frames, None, &walking_subject)?;
         let (mut cal, w2, used) = calibrate_clusters_on_motion(proto, &sm);
@@ -178,14 +280,7 @@ pub fn stage(
         calibration = cal;
     }
     let tr = tracks(prepared);
-    let measured = measure(
-        proto,
-        tables,
-        &tr,
-        prepared.frames,
-        Some(&calibration),
-        &trial.subject.anthropometry,
-    )?;
+    let measured = measure(proto, tables, &tr, prepared.frames, Some(&calibration), &subject)?;
     warnings.extend(measured.warnings.iter().cloned());
     if !measured.missing_markers.is_empty() {
         warnings.push(warn(
@@ -241,6 +336,8 @@ pub fn stage(
         calibration,
         lengths,
         length_source,
+        subject_measured,
+        subject,
         warnings,
     })
 }
