@@ -722,5 +722,73 @@ pub fn stage(
         window.frames.len(),
         "kinematics consistent",
     );
+    warnings.extend(plausibility(&motion, &measured_point)?);
     Ok((motion, warnings))
+}
+
+/// One row of data/qa/angle_ranges.csv.
+#[derive(Debug, serde::Deserialize)]
+struct AngleRange {
+    coordinate: String,
+    min_deg: f64,
+    max_deg: f64,
+    why: String,
+}
+
+/// A marker this far from its fitted segment (RMS over the cycle) is reported (m). Not 5 cm:
+/// the hinge knee leaves Plug-in Gait heel markers 4–5 cm off on sound captures.
+pub const MARKER_OFF_MODEL_M: f64 = 0.06;
+
+/// Quick QA of a fitted motion: joint angles whose median over the cycle lies outside what
+/// gait allows, and markers far from the fitted model — the signs of a misplaced or
+/// mislabelled marker or a wrong subject measurement, which a result would otherwise hide.
+pub fn plausibility(motion: &Motion, measured: &dyn Fn(&str, usize) -> Option<Vec3>) -> Result<Vec<Warning>> {
+    let mut out = Vec::new();
+    let ranges: Vec<AngleRange> = crate::model::read_csv("qa/angle_ranges.csv")?;
+    for r in &ranges {
+        let Some(col) = motion.dof_names.iter().position(|d| *d == r.coordinate) else {
+            continue;
+        };
+        let mut v: Vec<f64> = motion
+            .coordinates
+            .iter()
+            .map(|c| c[col])
+            .filter(|x| x.is_finite())
+            .collect();
+        if v.is_empty() {
+            continue;
+        }
+        v.sort_by(f64::total_cmp);
+        let median = v[v.len() / 2];
+        if median < r.min_deg || median > r.max_deg {
+            out.push(Warning::new(
+                Stage::Kinematics,
+                Code::ImplausibleAngle,
+                format!(
+                    "{} is {median:.0}° (median over the cycle; gait stays within {}…{}°): {}",
+                    r.coordinate, r.min_deg, r.max_deg, r.why
+                ),
+            ));
+        }
+    }
+    let mut far: Vec<(String, f64)> = motion
+        .marker_errors_m(measured)
+        .into_iter()
+        .filter(|(_, e)| *e > MARKER_OFF_MODEL_M)
+        .collect();
+    if !far.is_empty() {
+        far.sort_by(|a, b| b.1.total_cmp(&a.1));
+        let list: Vec<String> = far.iter().map(|(n, e)| format!("{n} {:.0} mm", e * 1e3)).collect();
+        out.push(Warning::new(
+            Stage::Kinematics,
+            Code::MarkerOffModel,
+            format!(
+                "{} marker(s) lie more than {:.0} mm (RMS) from the fitted model: {} — misplaced or mislabelled markers, a wrong subject measurement, or a joint the model cannot follow (its knee is a hinge)",
+                far.len(),
+                MARKER_OFF_MODEL_M * 1e3,
+                list.join(", ")
+            ),
+        ));
+    }
+    Ok(out)
 }

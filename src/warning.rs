@@ -53,6 +53,12 @@ pub enum Code {
     VendorMapping,
     /// A subject measurement not given was measured on the static trial.
     SubjectMeasured,
+    /// A joint angle's median over the analysed cycle lies outside what gait allows
+    /// (data/qa/angle_ranges.csv): a segment frame is wrong.
+    ImplausibleAngle,
+    /// A marker lies far from the fitted model: misplaced, mislabelled, or its segment's
+    /// frame is wrong.
+    MarkerOffModel,
 }
 
 /// One warning of a run.

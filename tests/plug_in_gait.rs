@@ -188,6 +188,15 @@ fn kinematics_and_distal_kinetics_agree_with_the_vendors_plug_in_gait() {
             .iter()
             .all(|s| s.values.len() == r.motion.as_ref().unwrap().frames.len())
     );
+    // A sound capture raises no kinematic QA finding.
+    use gaitlab::warning::Code;
+    assert!(
+        !r.warnings
+            .iter()
+            .any(|w| matches!(w.code, Code::ImplausibleAngle | Code::MarkerOffModel)),
+        "{:?}",
+        r.warning_messages()
+    );
 }
 
 fn gaitlab(args: &[&str]) -> std::process::Output {
@@ -440,10 +449,23 @@ fn a_helen_hayes_capture_runs_given_the_subject() {
         ],
     );
     assert_eq!(
-        report["protocol"], "helen-hayes",
-        "VSAC, the shank wand and R.TO through the aliases"
+        report["protocol"], "helen-hayes-fullbody",
+        "VSAC, the shank wand and R.TO through the aliases; shoulder, elbow and wrist markers"
     );
     every_frame_solved(&report);
+    // The trunk and arms are tracked; hands, head and neck ride on their parents.
+    let mut locked: Vec<String> = serde_json::from_value(report["locked_segments"].clone()).unwrap();
+    locked.sort();
+    assert_eq!(locked, ["head", "l_hand", "neck", "r_hand"]);
+    // With the subject values guessed and no static trial, this capture's thighs come out
+    // turned 90° (the knee and thigh markers do not span a frontal plane for the chord
+    // function): the QA says so instead of handing over the angles silently.
+    let w = report["warnings"].to_string();
+    assert!(
+        w.contains("r_hip_internal_rotation is") && w.contains("median over the cycle"),
+        "{w}"
+    );
+    assert!(w.contains("from the fitted model"), "{w}");
 }
 
 #[test]

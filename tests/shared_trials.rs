@@ -361,7 +361,8 @@ fn check_cli_json_has_the_contract_keys() {
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{text}");
     assert!(
-        text.contains("static offset r_foot: plantarflexion 9.32°") && text.contains("static offset l_foot: plantarflexion 6.64°"),
+        text.contains("static offset r_foot: plantarflexion 9.32°")
+            && text.contains("static offset l_foot: plantarflexion 6.64°"),
         "{text}"
     );
     assert!(text.contains("measured inter_asis_m: 199.9 mm"), "{text}");
