@@ -90,6 +90,10 @@ pub struct CheckReport {
     pub warnings: Vec<String>,
     /// The stages' warnings with their stage and code.
     pub warnings_detail: Vec<Warning>,
+    /// Capture QA findings (kind, channel, start_s, end_s, severity, action, detail).
+    pub qa: Vec<crate::signal::qa::Finding>,
+    /// One word from the QA: good, check (warnings) or bad (errors).
+    pub qa_status: crate::signal::qa::TrialStatus,
 }
 
 /// Below this travel of the markers' centroid a trial without a cycle is a static one (m).
@@ -141,7 +145,16 @@ pub fn report(trial: &Trial, prepared: &Prepared) -> CheckReport {
         .collect();
     let mut warnings = trial.warnings.clone();
     warnings.extend(prepared.warnings.iter().map(|w| w.message.clone()));
+    let mut qa = prepared.qa.clone();
+    if let Some(m) = trial.subject.mass_kg
+        && let Some(f) = crate::signal::qa::mass_check(prepared, m, &prepared.settings.qa)
+    {
+        qa.push(f);
+    }
+    let qa_status = crate::signal::qa::TrialStatus::of(&qa);
     CheckReport {
+        qa,
+        qa_status,
         ok: errors.is_empty(),
         static_capture,
         travel_m,
@@ -196,7 +209,9 @@ pub fn check_in(ctx: &Context, trial: &Trial, settings: &crate::pipeline::Settin
         None => None,
     };
     let feet = crate::protocol::measurement::foot_markers(trial, protocol.as_ref());
-    let prepared = crate::signal::stage(ctx, trial, &settings.signal, &settings.cycle_for(trial), feet)?;
+    let groups = crate::protocol::measurement::segment_groups(trial, protocol.as_ref());
+    let prepared =
+        crate::signal::stage_with_groups(ctx, trial, &settings.signal, &settings.cycle_for(trial), feet, &groups)?;
     let mut rep = report(trial, &prepared);
     // A static trial calibrates itself: measured as the static of its own protocol.
     let as_static;
@@ -318,6 +333,34 @@ impl CheckReport {
                 format!("NOT ANALYSABLE: {}", self.errors.join("; "))
             }
         );
+        {
+            use crate::signal::qa::Severity;
+            let serious: Vec<&crate::signal::qa::Finding> =
+                self.qa.iter().filter(|f| f.severity > Severity::Info).collect();
+            let info = self.qa.len() - serious.len();
+            let _ = writeln!(
+                s,
+                "qa         {} — {} finding(s) to look at, {info} for information (gaps filled and the like; --json lists all)",
+                self.qa_status.name(),
+                serious.len()
+            );
+            for f in serious {
+                let sev = if f.severity == Severity::Error {
+                    "ERROR"
+                } else {
+                    "warn "
+                };
+                let kind = serde_json::to_value(f.kind)
+                    .ok()
+                    .and_then(|v| v.as_str().map(str::to_string))
+                    .unwrap_or_default();
+                let _ = writeln!(
+                    s,
+                    "           {sev} {kind:<14} {:<12} {:>7.3}–{:<7.3} s  {}; {}",
+                    f.channel, f.start_s, f.end_s, f.detail, f.action
+                );
+            }
+        }
         let mass = self.subject.mass_kg.map_or("unknown".into(), |m| format!("{m} kg"));
         let height = self.subject.height_m.map_or("unknown".into(), |h| format!("{h:.3} m"));
         let _ = writeln!(s, "subject    mass {mass}, height {height} ({})", self.subject.source);

@@ -487,6 +487,8 @@ pub struct Motion {
     pub dof_names: Vec<String>,
     /// Clinical coordinates per frame: base translations (m), angles (deg).
     pub coordinates: Vec<Vec<f64>>,
+    /// Frames whose solve failed first (report.json `frames_excluded`).
+    pub excluded: Vec<ExcludedFrame>,
 }
 
 impl Motion {
@@ -570,6 +572,7 @@ pub fn consistent(
     };
     let mut solutions: Vec<FrameSolution> = Vec::with_capacity(frames.len());
     let mut quality = Vec::with_capacity(frames.len());
+    let mut excluded: Vec<ExcludedFrame> = Vec::new();
     std::thread::scope(|scope| -> Result<()> {
         let analyzer = settings.analyze.then(|| Analyzer::start(scope, threads));
         for (n, &k) in frames.iter().enumerate() {
@@ -577,24 +580,61 @@ pub fn consistent(
                 return Err(Error::Cancelled);
             }
             let time = k as f64 / rate_hz;
+            // The drivers' own pose at this time (forward kinematics of the targets).
+            let drivers_pose = || {
+                let r = Vec3::new(
+                    targets.base_position[0].eval3(time).0,
+                    targets.base_position[1].eval3(time).0,
+                    targets.base_position[2].eval3(time).0,
+                );
+                let a = crate::multibody::drivers::rotation_zxy(&Vec3::new(
+                    targets.base_rotation[0].eval3(time).0,
+                    targets.base_rotation[1].eval3(time).0,
+                    targets.base_rotation[2].eval3(time).0,
+                ));
+                model.forward_kinematics(&r, &a, &targets.joint_angles(t, time))
+            };
             let q0 = match solutions.last() {
                 Some(prev) => prev.q.clone(),
-                None => {
-                    let r = Vec3::new(
-                        targets.base_position[0].eval3(time).0,
-                        targets.base_position[1].eval3(time).0,
-                        targets.base_position[2].eval3(time).0,
-                    );
-                    let a = crate::multibody::drivers::rotation_zxy(&Vec3::new(
-                        targets.base_rotation[0].eval3(time).0,
-                        targets.base_rotation[1].eval3(time).0,
-                        targets.base_rotation[2].eval3(time).0,
-                    ));
-                    model.forward_kinematics(&r, &a, &targets.joint_angles(t, time))
+                None => drivers_pose(),
+            };
+            // A frame that does not converge from the previous one is solved again from the
+            // drivers' pose with more iterations; failing that it is excluded (the previous
+            // frame's solution stands in, so the run goes on) and reported.
+            let sol = match solve_frame_with(sys, pattern, &q0, time, &newton) {
+                Ok(sol) => sol,
+                Err(first) => {
+                    let retry = SolveSettings {
+                        max_iterations: newton.max_iterations * 4,
+                        ..newton
+                    };
+                    match solve_frame_with(sys, pattern, &drivers_pose(), time, &retry) {
+                        Ok(sol) => {
+                            excluded.push(ExcludedFrame {
+                                frame: k,
+                                time_s: time,
+                                reason: format!("{first}; solved again from the drivers' pose"),
+                                excluded: false,
+                            });
+                            sol
+                        }
+                        Err(second) => match solutions.last() {
+                            Some(prev) => {
+                                excluded.push(ExcludedFrame {
+                                    frame: k,
+                                    time_s: time,
+                                    reason: format!("{first}; again from the drivers' pose: {second}"),
+                                    excluded: true,
+                                });
+                                prev.clone()
+                            }
+                            None => {
+                                return Err(Error::Numerical(format!("frame {} ({time:.3} s): {second}", k + 1)));
+                            }
+                        },
+                    }
                 }
             };
-            let sol = solve_frame_with(sys, pattern, &q0, time, &newton)
-                .map_err(|e| Error::Numerical(format!("frame {} ({time:.3} s): {e}", k + 1)))?;
             let mut sq = 0.0;
             let mut cnt = 0usize;
             for mk in &c.markers {
@@ -645,7 +685,19 @@ pub fn consistent(
         solutions,
         quality,
         coordinates,
+        excluded,
     })
+}
+
+/// A frame whose constraint solve failed: solved again (`excluded` false) or left out, the
+/// previous frame's solution standing in (`excluded` true).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ExcludedFrame {
+    /// Trial frame index.
+    pub frame: usize,
+    pub time_s: f64,
+    pub reason: String,
+    pub excluded: bool,
 }
 
 /// The kinematics stage: calibrate the model on the protocol's measurement, build the

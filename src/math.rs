@@ -47,3 +47,28 @@ pub fn median(values: impl IntoIterator<Item = f64>) -> Option<f64> {
         0.5 * (v[n / 2 - 1] + v[n / 2])
     })
 }
+
+/// Least-squares rigid transform (R, t) with R a_i + t ≈ b_i (Kabsch; proper rotation).
+pub fn kabsch(a: &[Vec3], b: &[Vec3]) -> Option<(Mat3, Vec3)> {
+    let n = a.len();
+    if n < 3 || b.len() != n {
+        return None;
+    }
+    let ca = a.iter().sum::<Vec3>() / n as f64;
+    let cb = b.iter().sum::<Vec3>() / n as f64;
+    let mut h = Mat3::zeros();
+    for (p, q) in a.iter().zip(b) {
+        h += (p - ca) * (q - cb).transpose();
+    }
+    let svd = h.svd(true, true);
+    let (u, vt) = (svd.u?, svd.v_t?);
+    // Degenerate (collinear) clusters have a tiny second singular value.
+    let s = svd.singular_values;
+    if s[1] < 1e-12 * s[0].max(1e-300) {
+        return None;
+    }
+    let v = vt.transpose();
+    let d = (v * u.transpose()).determinant().signum();
+    let r = v * Mat3::from_diagonal(&Vec3::new(1.0, 1.0, d)) * u.transpose();
+    Some((r, cb - r * ca))
+}

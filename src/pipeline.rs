@@ -108,6 +108,8 @@ pub struct Results {
     pub vendor_agreement: Vec<crate::vendor::Agreement>,
     /// Subject measurements not given and measured on the static trial.
     pub subject_measured: Vec<crate::protocol::measurement::SubjectMeasurement>,
+    /// Capture QA findings: the signal stage's, and the body mass against the plates.
+    pub qa: Vec<crate::signal::qa::Finding>,
 }
 
 impl Results {
@@ -154,9 +156,16 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
         None => None,
     };
     let feet = protocol::measurement::foot_markers(trial, protocol.as_ref());
-    let prepared = signal::stage(ctx, trial, &settings.signal, &settings.cycle_for(trial), feet)?;
+    let groups = crate::protocol::measurement::segment_groups(trial, protocol.as_ref());
+    let prepared = signal::stage_with_groups(ctx, trial, &settings.signal, &settings.cycle_for(trial), feet, &groups)?;
     warnings.extend(prepared.warnings.iter().cloned());
     timings.insert("signal".to_string(), ms_since(t0));
+    let mut qa = prepared.qa.clone();
+    if let Some(m) = trial.subject.mass_kg
+        && let Some(f) = signal::qa::mass_check(&prepared, m, &settings.signal.qa)
+    {
+        qa.push(f);
+    }
     if ctx.cancelled() {
         return Err(Error::Cancelled);
     }
@@ -174,6 +183,7 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
         vendor: Vec::new(),
         vendor_agreement: Vec::new(),
         subject_measured: Vec::new(),
+        qa,
     };
     let Some(proto) = results.protocol.as_ref() else {
         results.warnings.push(Warning::new(

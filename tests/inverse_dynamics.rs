@@ -135,6 +135,7 @@ fn static_posture_matches_hand_computed_loads() {
         quality: vec![],
         dof_names: tables.dof_names(),
         coordinates: vec![],
+        excluded: vec![],
     };
     let d = gaitlab::dynamics::inverse::frame(&motion, 0, &[reaction], &Default::default()).unwrap();
     assert!(

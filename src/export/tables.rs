@@ -82,6 +82,7 @@ pub fn report(trial: &Trial, r: &Results) -> Value {
         );
         v["segments"] = json!(m.calibrated.scales);
         v["markers_on_model"] = json!(m.calibrated.markers.len());
+        v["frames_excluded"] = json!(m.excluded);
         v["knee_axis_rotation_deg"] = json!(m.calibrated.knee_axis_rotation_deg);
         if let Some(me) = &r.measured {
             let f = |name: &str, k: usize| me.point(name).map(|v| v[k]).filter(crate::math::is_finite3);
@@ -109,6 +110,8 @@ pub fn report(trial: &Trial, r: &Results) -> Value {
     if !r.vendor_agreement.is_empty() {
         v["vendor"] = json!(r.vendor_agreement);
     }
+    v["qa"] = json!(r.qa);
+    v["qa_status"] = json!(crate::signal::qa::TrialStatus::of(&r.qa));
     super::muscles::report_sections(r, &mut v);
     if let Some(me) = &r.measured {
         v["missing_markers"] = json!(me.missing_markers);

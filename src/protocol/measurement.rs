@@ -50,6 +50,29 @@ pub fn foot_markers(trial: &Trial, protocol: Option<&Protocol>) -> Option<[Vec<u
     Some([idx(&f.right), idx(&f.left)])
 }
 
+/// The trial's markers grouped by the segment the protocol fixes them to (for the QA's
+/// swap and rigidity checks and the rigid gap fill). Locked segments' markers included:
+/// they still move together.
+pub fn segment_groups(trial: &Trial, protocol: Option<&Protocol>) -> Vec<crate::signal::qa::Group> {
+    let Some(p) = protocol else {
+        return Vec::new();
+    };
+    let mut by_seg: std::collections::BTreeMap<&str, Vec<usize>> = std::collections::BTreeMap::new();
+    for (m, seg) in &p.file.markers {
+        if let Some(i) = p.names_for(m).find_map(|c| trial.markers.index(c)) {
+            by_seg.entry(seg.as_str()).or_default().push(i);
+        }
+    }
+    by_seg
+        .into_iter()
+        .filter(|(_, v)| v.len() >= 3)
+        .map(|(s, markers)| crate::signal::qa::Group {
+            segment: s.to_string(),
+            markers,
+        })
+        .collect()
+}
+
 /// Segment lengths (mean over `frames`) from a measurement, per segment with a `length` entry.
 pub fn measured_lengths(
     m: &Measured,

@@ -4,6 +4,7 @@
 pub mod butterworth;
 pub mod events;
 pub mod gaps;
+pub mod qa;
 pub mod resample;
 pub mod spline;
 
@@ -39,6 +40,8 @@ pub struct SignalSettings {
     pub max_gap_s: f64,
     /// Vertical force below which a foot is unloaded (N). Default 20.
     pub contact_threshold_n: f64,
+    /// Capture QA thresholds (spikes, swaps, rigidity, force offsets, mass).
+    pub qa: qa::QaSettings,
 }
 
 impl Default for SignalSettings {
@@ -50,6 +53,7 @@ impl Default for SignalSettings {
             pad_s: 1.0,
             max_gap_s: 0.1,
             contact_threshold_n: 20.0,
+            qa: qa::QaSettings::default(),
         }
     }
 }
@@ -141,6 +145,9 @@ pub struct Prepared {
     pub feet: [FootLoad; 2],
     pub cycle: Option<Cycle>,
     pub warnings: Vec<Warning>,
+    /// Capture QA findings (marker spikes, swaps, rigidity, gaps filled; force NaN,
+    /// offsets, clipping, contacts), with what was done about each.
+    pub qa: Vec<qa::Finding>,
 }
 
 impl Prepared {
@@ -258,15 +265,28 @@ pub fn stage(
     cycle: &CycleRequest,
     foot_markers: Option<[Vec<usize>; 2]>,
 ) -> Result<Prepared> {
+    stage_with_groups(ctx, trial, s, cycle, foot_markers, &[])
+}
+
+/// [`stage`] with the protocol's marker groups (markers per segment), which the QA uses to
+/// find label swaps and segments that stop being rigid and to refill long gaps rigidly.
+pub fn stage_with_groups(
+    ctx: &Context,
+    trial: &Trial,
+    s: &SignalSettings,
+    cycle: &CycleRequest,
+    foot_markers: Option<[Vec<usize>; 2]>,
+    groups: &[qa::Group],
+) -> Result<Prepared> {
     ctx.report(Stage::Signal, 0, 1, "filtering markers and forces");
-    let p = prepare_with_cycle(trial, s, cycle, foot_markers)?;
+    let p = prepare_with_cycle(trial, s, cycle, foot_markers, groups)?;
     ctx.report(Stage::Signal, 1, 1, "filtered");
     Ok(p)
 }
 
 /// The signal stage with the cycle the trial's manifest asks for (see [`stage`]).
 pub fn prepare(trial: &Trial, s: &SignalSettings, foot_markers: Option<[Vec<usize>; 2]>) -> Result<Prepared> {
-    prepare_with_cycle(trial, s, &trial.cycle, foot_markers)
+    prepare_with_cycle(trial, s, &trial.cycle, foot_markers, &[])
 }
 
 fn prepare_with_cycle(
@@ -274,12 +294,18 @@ fn prepare_with_cycle(
     s: &SignalSettings,
     cycle_request: &CycleRequest,
     foot_markers: Option<[Vec<usize>; 2]>,
+    groups: &[qa::Group],
 ) -> Result<Prepared> {
     s.validate()?;
     let mut warnings = Vec::new();
-    let markers = prepare_markers(&trial.markers, s, &mut warnings)?;
     let rate = trial.markers.rate_hz;
     let frames = trial.markers.frames;
+    let max_gap = (s.max_gap_s * rate).round() as usize;
+    let (repaired, mut findings) = qa::repair_markers(&trial.markers, groups, max_gap, &s.qa);
+    let markers = prepare_markers(&repaired, s, &mut warnings)?;
+    let (trial_plates, plate_findings) = qa::repair_plates(&trial.plates, &s.qa);
+    findings.extend(plate_findings);
+    let trial_plates = &trial_plates;
     // Forces: filter F and M (about the surface point) at the plate rate.
     let lpf = s.force_cutoff_hz.map(|cutoff_hz| LowPass {
         cutoff_hz,
@@ -288,7 +314,7 @@ fn prepare_with_cycle(
     });
     let mut plates = Vec::new();
     let mut filtered = Vec::new();
-    for p in &trial.plates {
+    for p in trial_plates {
         let Some(lpf) = &lpf else {
             filtered.push((p.force.clone(), p.moment.clone()));
             plates.push(PreparedPlate {
@@ -338,7 +364,7 @@ fn prepare_with_cycle(
         })
         .collect();
     let feet_idx = foot_markers.unwrap_or_else(|| events::foot_markers_by_name(&tracks));
-    if trial.plates.is_empty() {
+    if trial_plates.is_empty() {
         warnings.push(Warning::new(
             Stage::Signal,
             Code::NoForceData,
@@ -351,16 +377,9 @@ fn prepare_with_cycle(
             "no foot markers recognised: plates cannot be assigned to feet by COP",
         ));
     }
-    let contacts = events::detect_contacts(
-        &trial.plates,
-        &filtered,
-        &tracks,
-        rate,
-        &feet_idx,
-        s.contact_threshold_n,
-    );
+    let contacts = events::detect_contacts(trial_plates, &filtered, &tracks, rate, &feet_idx, s.contact_threshold_n);
     for c in &contacts {
-        let p = &trial.plates[c.plate].name;
+        let p = &trial_plates[c.plate].name;
         if c.foot.is_none() {
             warnings.push(Warning::new(
                 Stage::Signal,
@@ -374,6 +393,30 @@ fn prepare_with_cycle(
                 Code::ContactFlagged,
                 format!("{p}: contact {:.3}–{:.3} s: {}", c.start_s, c.end_s, f.text()),
             ));
+            findings.push(qa::Finding {
+                kind: match f {
+                    events::ContactFlag::FootPartlyOffPlate => qa::FindingKind::FootOffPlate,
+                    events::ContactFlag::BothFeetOnPlate => qa::FindingKind::DoubleContact,
+                    events::ContactFlag::FileAssignmentDisagrees => qa::FindingKind::AssignmentDisagrees,
+                },
+                channel: p.clone(),
+                start_s: c.start_s,
+                end_s: c.end_s,
+                severity: qa::Severity::Warn,
+                action: "kinetics of this contact are unreliable; the stance is used as recorded".into(),
+                detail: f.text().to_string(),
+            });
+        }
+        if c.starts_loaded || c.ends_loaded {
+            findings.push(qa::Finding {
+                kind: qa::FindingKind::LoadedAtEdge,
+                channel: p.clone(),
+                start_s: c.start_s,
+                end_s: c.end_s,
+                severity: qa::Severity::Info,
+                action: "no heel strike or toe off taken from this contact".into(),
+                detail: format!("the contact {} loaded", if c.starts_loaded { "starts" } else { "ends" }),
+            });
         }
     }
     let force_events = events::contact_events(&contacts);
@@ -456,5 +499,6 @@ fn prepare_with_cycle(
         feet,
         cycle,
         warnings,
+        qa: findings,
     })
 }

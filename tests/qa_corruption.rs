@@ -1,0 +1,245 @@
+//! Capture QA against a corruption corpus built from the shared trials (issue 13): each fault
+//! is put into a clean capture in memory, and the finding must have the right kind, channel
+//! and frame range (± 2 frames), and the run must complete with the fault repaired or the
+//! frames excluded. Skips when ../shared is absent.
+
+mod common;
+
+use common::{fixture, shared_trials};
+use gaitlab::context::Context;
+use gaitlab::math::Vec3;
+use gaitlab::pipeline::{Results, Settings};
+use gaitlab::signal::qa::{Finding, FindingKind, Severity};
+use gaitlab::trial::{Trial, TrialSource, load_trial};
+
+fn trial(name: &str) -> Option<Trial> {
+    shared_trials()?;
+    Some(load_trial(&TrialSource::resolve(&fixture(name)).unwrap(), &Default::default()).unwrap())
+}
+
+/// The CGM2.4 walk through the cluster protocol (thigh and tibia clusters of four).
+fn cgm2_trial() -> Option<Trial> {
+    let mut t = trial("c3d-vicon-cgm24-walking.toml")?;
+    t.protocol = Some("cgm2".into());
+    Some(t)
+}
+
+fn run(t: &Trial) -> Results {
+    let mut s = Settings::for_trial(t);
+    s.optimization.cost = gaitlab::optim::CostChoice::None;
+    gaitlab::pipeline::run_in(&Context::silent(), t, &s).expect("the run completes")
+}
+
+fn marker<'a>(t: &'a mut Trial, name: &str) -> &'a mut Vec<Vec3> {
+    &mut t.markers.markers.iter_mut().find(|m| m.name == name).unwrap().positions
+}
+
+/// The finding of `kind` on `channel` (substring), checked to cover frames a..=b ± 2.
+fn expect(r: &Results, kind: FindingKind, channel: &str, a: usize, b: usize) -> Finding {
+    let rate = r.prepared.rate_hz;
+    let f =
+        r.qa.iter()
+            .find(|f| f.kind == kind && f.channel.contains(channel))
+            .unwrap_or_else(|| panic!("no {kind:?} on {channel}: {:#?}", r.qa))
+            .clone();
+    let (fa, fb) = ((f.start_s * rate).round() as i64, (f.end_s * rate).round() as i64);
+    assert!(
+        (fa - a as i64).abs() <= 2 && (fb - b as i64).abs() <= 2,
+        "{kind:?} {channel}: frames {fa}–{fb}, expected {a}–{b}"
+    );
+    f
+}
+
+fn cycle_mid(t: &Trial) -> usize {
+    let r = run(t);
+    let f = &r.motion.as_ref().unwrap().frames;
+    f[f.len() / 2]
+}
+
+#[test]
+fn a_one_kilometre_spike_is_removed_and_the_run_completes() {
+    let Some(mut t) = trial("opensim-subject01.toml") else {
+        return;
+    };
+    let k = cycle_mid(&t);
+    marker(&mut t, "R.Shank.Front")[k].x += 1000.0;
+    let r = run(&t);
+    let f = expect(&r, FindingKind::Spike, "R.Shank.Front", k, k);
+    assert_eq!(f.severity, Severity::Warn);
+    assert!(f.action.contains("refilled"), "{}", f.action);
+    // A realistic one too: 30 mm for two frames.
+    let Some(mut t) = trial("opensim-subject01.toml") else {
+        return;
+    };
+    for d in 0..2 {
+        marker(&mut t, "L.Thigh.Front")[k + d].y += 0.03;
+    }
+    let r = run(&t);
+    expect(&r, FindingKind::Spike, "L.Thigh.Front", k, k + 1);
+}
+
+#[test]
+fn a_swap_of_two_cluster_markers_is_undone() {
+    let Some(mut t) = cgm2_trial() else { return };
+    let k = cycle_mid(&t);
+    let (a, b) = (k - 10, k + 9);
+    let (p, q) = (marker(&mut t, "RTHAP").clone(), marker(&mut t, "RTHAD").clone());
+    marker(&mut t, "RTHAP")[a..=b].copy_from_slice(&q[a..=b]);
+    marker(&mut t, "RTHAD")[a..=b].copy_from_slice(&p[a..=b]);
+    let r = run(&t);
+    let f = expect(&r, FindingKind::Swap, "RTHA", a, b);
+    assert!(
+        f.channel.contains("RTHAP") && f.channel.contains("RTHAD"),
+        "{}",
+        f.channel
+    );
+    // Undone: the filtered marker is back on its own path.
+    let m = r.prepared.marker("RTHAP").unwrap();
+    assert!((m.filtered[k] - p[k]).norm() < 0.01);
+}
+
+#[test]
+fn a_left_right_swap_is_undone() {
+    let Some(mut t) = cgm2_trial() else { return };
+    let k = cycle_mid(&t);
+    let (a, b) = (k - 10, k + 9);
+    let (p, q) = (marker(&mut t, "RKNE").clone(), marker(&mut t, "LKNE").clone());
+    marker(&mut t, "RKNE")[a..=b].copy_from_slice(&q[a..=b]);
+    marker(&mut t, "LKNE")[a..=b].copy_from_slice(&p[a..=b]);
+    let r = run(&t);
+    let f = expect(&r, FindingKind::Swap, "KNE", a, b);
+    assert!(
+        f.channel.contains("RKNE") && f.channel.contains("LKNE"),
+        "{}",
+        f.channel
+    );
+}
+
+/// A 15-frame dropout of a thigh-cluster marker (longer than the spline fills): refilled
+/// rigidly from the cluster, so the knee centre it carries has no jump larger than its
+/// frame-to-frame motion around the gap.
+#[test]
+fn a_cluster_dropout_is_refilled_without_a_jump_in_the_landmark() {
+    let Some(clean) = cgm2_trial() else { return };
+    let k = cycle_mid(&clean);
+    let mut t = clean.clone();
+    let (a, b) = (k - 7, k + 7);
+    for i in a..=b {
+        marker(&mut t, "RTHAP")[i] = Vec3::from_element(f64::NAN);
+    }
+    let r = run(&t);
+    let f = expect(&r, FindingKind::GapFilled, "RTHAP", a, b);
+    assert!(f.action.contains("rigidly"), "{}", f.action);
+    let kjc = r.measured.as_ref().unwrap().point("R_KJC").unwrap();
+    let step = |i: usize| (kjc[i + 1] - kjc[i]).norm();
+    let around = (a - 10..a - 1).chain(b + 1..b + 10).map(step).fold(0.0, f64::max);
+    let inside = (a - 1..=b).map(step).fold(0.0, f64::max);
+    assert!(
+        inside <= 1.5 * around,
+        "largest step in the gap {inside} m, around it {around} m"
+    );
+}
+
+#[test]
+fn force_faults_are_found_and_repaired() {
+    let Some(clean) = trial("opensim-subject01.toml") else {
+        return;
+    };
+    // Offset: 40 N on one plate's vertical force, throughout.
+    let mut t = clean.clone();
+    for f in t.plates[0].force.iter_mut() {
+        f.y += 40.0;
+    }
+    let r = run(&t);
+    let f =
+        r.qa.iter()
+            .find(|f| f.kind == FindingKind::ForceOffset)
+            .expect("offset found");
+    assert!(f.detail.contains("40.0 N"), "{}", f.detail);
+    let clean_run = run(&clean);
+    let (fo, fc) = (&r.prepared.feet, &clean_run.prepared.feet);
+    let worst = (0..fo[0].force.len())
+        .map(|k| (fo[0].force[k] - fc[0].force[k]).norm())
+        .fold(0.0, f64::max);
+    assert!(
+        worst < 1.0,
+        "after the baseline is removed the foot load is the clean one ({worst} N)"
+    );
+    // NaN samples in a stance: interpolated, the run completes with finite forces.
+    let mut t = clean.clone();
+    let p = &mut t.plates[0];
+    let peak = (0..p.samples())
+        .max_by(|&a, &b| p.force[a].y.total_cmp(&p.force[b].y))
+        .unwrap();
+    for k in peak..peak + 5 {
+        p.force[k] = Vec3::from_element(f64::NAN);
+    }
+    let r = run(&t);
+    let f = r.qa.iter().find(|f| f.kind == FindingKind::Nan).expect("NaN found");
+    assert!(f.detail.contains("5 NaN/inf sample(s)"), "{}", f.detail);
+    assert!(
+        r.prepared
+            .feet
+            .iter()
+            .all(|l| l.force.iter().all(|v| v.iter().all(|x| x.is_finite())))
+    );
+    // Clipping: the vertical force flat at 85 % of its peak.
+    let mut t = clean.clone();
+    let p = &mut t.plates[1];
+    let top = p.force.iter().map(|f| f.y).fold(0.0, f64::max) * 0.85;
+    let clipped: Vec<usize> = (0..p.samples()).filter(|&k| p.force[k].y > top).collect();
+    for &k in &clipped {
+        p.force[k].y = top;
+    }
+    let r = run(&t);
+    let f =
+        r.qa.iter()
+            .find(|f| f.kind == FindingKind::Clipping)
+            .expect("clipping found");
+    assert_eq!(f.severity, Severity::Error);
+    assert!(
+        f.channel.contains(&t.plates[1].name) && f.channel.contains("Fy"),
+        "{}",
+        f.channel
+    );
+}
+
+#[test]
+fn a_body_mass_twenty_percent_off_is_flagged() {
+    let Some(mut t) = trial("opensim-subject01.toml") else {
+        return;
+    };
+    let m = t.subject.mass_kg.unwrap();
+    assert!(
+        !run(&t).qa.iter().any(|f| f.kind == FindingKind::MassMismatch),
+        "the true mass passes"
+    );
+    t.subject.mass_kg = Some(m * 1.2);
+    let r = run(&t);
+    let f =
+        r.qa.iter()
+            .find(|f| f.kind == FindingKind::MassMismatch)
+            .expect("mass flagged");
+    assert_eq!(f.severity, Severity::Error);
+    assert!(f.detail.contains(&format!("{:.1} kg", m * 1.2)), "{}", f.detail);
+}
+
+/// False alarms are a defect too: the clean shared trials raise no error.
+#[test]
+fn clean_trials_raise_no_error() {
+    for name in [
+        "opensim-subject01.toml",
+        "opensim-rajagopal-walk.toml",
+        "c3d-vicon-pig-fullbody-lower.toml",
+        "c3d-vicon-cgm24-walking.toml",
+    ] {
+        let Some(t) = trial(name) else { return };
+        let r = run(&t);
+        let errors: Vec<&Finding> = r.qa.iter().filter(|f| f.severity == Severity::Error).collect();
+        assert!(errors.is_empty(), "{name}: {errors:#?}");
+        assert!(
+            r.motion.as_ref().unwrap().excluded.is_empty(),
+            "{name}: no frame excluded"
+        );
+    }
+}
