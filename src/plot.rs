@@ -389,6 +389,58 @@ pub fn marker(r: &Results, index: usize) -> Figure {
     }
 }
 
+/// The QA view: finding `index` with its marker's raw and filtered positions zoomed to the
+/// finding (± 0.3 s), the finding's edges marked; a plate finding shows the ground reactions.
+pub fn qa_finding(r: &Results, index: usize) -> Figure {
+    let Some(q) = r.qa.get(index) else {
+        return Figure {
+            key: "qa".into(),
+            title: "QA: no findings — the capture looks sound".into(),
+            panels: Vec::new(),
+            columns: 1,
+            note: None,
+        };
+    };
+    let title = format!("{}: {}; {}", q.channel, q.detail, q.action);
+    let name = q.channel.split('/').next().unwrap_or("");
+    let Some(mk) = r.prepared.markers.iter().find(|m| m.name == name) else {
+        let mut f = ground_reactions(r);
+        f.title = title;
+        f.key = "qa".into();
+        for p in f.panels.iter_mut() {
+            p.events = vec![("finding".into(), q.start_s), ("end".into(), q.end_s)];
+        }
+        return f;
+    };
+    let rate = r.prepared.rate_hz;
+    let (t0, t1) = (q.start_s - 0.3, q.end_s + 0.3);
+    let keep = |k: usize| {
+        let t = k as f64 / rate;
+        (t >= t0 && t <= t1).then_some(t)
+    };
+    let mut panels = Vec::new();
+    for (c, axis) in ["X", "Y", "Z"].iter().enumerate() {
+        let mut p = Panel::new(format!("{} {axis}", mk.name), "time (s)", "position (mm)");
+        let raw: Vec<(f64, f64)> = (0..mk.raw.len())
+            .filter_map(|k| keep(k).map(|t| (t, 1000.0 * mk.raw[k][c])))
+            .collect();
+        let fil: Vec<(f64, f64)> = (0..mk.filtered.len())
+            .filter_map(|k| keep(k).map(|t| (t, 1000.0 * mk.filtered[k][c])))
+            .collect();
+        p.push("as recorded", raw, 0, false);
+        p.push("repaired, filtered", fil, 1, true);
+        p.events = vec![("finding".into(), q.start_s), ("end".into(), q.end_s)];
+        panels.push(p);
+    }
+    Figure {
+        key: format!("qa_{}", mk.name),
+        title,
+        panels,
+        columns: 3,
+        note: None,
+    }
+}
+
 /// Muscle keys of a run.
 pub fn muscle_keys(r: &Results) -> Vec<String> {
     r.muscles

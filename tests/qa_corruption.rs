@@ -243,3 +243,30 @@ fn clean_trials_raise_no_error() {
         );
     }
 }
+
+/// The TUI's QA view: the finding's marker, as recorded and repaired, zoomed to it.
+#[test]
+fn the_qa_view_zooms_to_the_finding() {
+    let Some(mut t) = trial("opensim-subject01.toml") else {
+        return;
+    };
+    let k = cycle_mid(&t);
+    marker(&mut t, "R.Shank.Front")[k].x += 1000.0;
+    let r = run(&t);
+    let i = r.qa.iter().position(|f| f.kind == FindingKind::Spike).unwrap();
+    let fig = gaitlab::plot::qa_finding(&r, i);
+    assert!(
+        fig.title.contains("R.Shank.Front") && fig.panels.len() == 3,
+        "{}",
+        fig.title
+    );
+    let ts = k as f64 / r.prepared.rate_hz;
+    for p in &fig.panels {
+        for s in &p.series {
+            assert!(s.points.iter().all(|(x, _)| (x - ts).abs() <= 0.31), "zoomed to ±0.3 s");
+        }
+    }
+    // The recorded spike is in the plot (1 km off), the repaired track is not.
+    let x = &fig.panels[0].series;
+    assert!(x[0].points.iter().any(|(_, y)| y.abs() > 1e5) && x[1].points.iter().all(|(_, y)| y.abs() < 1e5));
+}

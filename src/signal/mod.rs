@@ -302,7 +302,11 @@ fn prepare_with_cycle(
     let frames = trial.markers.frames;
     let max_gap = (s.max_gap_s * rate).round() as usize;
     let (repaired, mut findings) = qa::repair_markers(&trial.markers, groups, max_gap, &s.qa);
-    let markers = prepare_markers(&repaired, s, &mut warnings)?;
+    let mut markers = prepare_markers(&repaired, s, &mut warnings)?;
+    // `raw` stays as recorded (the QA view shows what was repaired against it).
+    for (m, orig) in markers.iter_mut().zip(&trial.markers.markers) {
+        m.raw = orig.positions.clone();
+    }
     let (trial_plates, plate_findings) = qa::repair_plates(&trial.plates, &s.qa);
     findings.extend(plate_findings);
     let trial_plates = &trial_plates;

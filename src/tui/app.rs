@@ -210,23 +210,43 @@ fn load(arg: &str) -> Result<Trial> {
     crate::trial::load_trial(&src, &Default::default())
 }
 
+/// A finding kind's stable name (as in `check --json`).
+pub fn kind_name(k: crate::signal::qa::FindingKind) -> String {
+    serde_json::to_value(k)
+        .ok()
+        .and_then(|v| v.as_str().map(str::to_string))
+        .unwrap_or_default()
+}
+
 /// The one-line QA of a trial (the trial list's mark and text).
 fn qa_of(t: &Trial, s: &Settings) -> Qa {
     match crate::check::check_in(&crate::context::Context::silent(), t, s) {
         Ok(r) if !r.ok => Qa::Error(r.errors.join("; ")),
-        Ok(r) if !r.warnings.is_empty() => Qa::Warn(format!(
-            "{} frames at {} Hz; {} warning(s): {}",
-            r.frames,
-            r.marker_rate_hz,
-            r.warnings.len(),
-            r.warnings[0]
-        )),
-        Ok(r) => Qa::Ok(format!(
-            "{} frames at {} Hz, {} plate(s)",
-            r.frames,
-            r.marker_rate_hz,
-            r.plates.len()
-        )),
+        Ok(r) => {
+            use crate::signal::qa::{Severity, TrialStatus};
+            // The word, then the worst finding as the reason.
+            let worst =
+                r.qa.iter()
+                    .max_by_key(|f| f.severity)
+                    .filter(|f| f.severity > Severity::Info);
+            let reason = worst.map_or(String::new(), |f| {
+                format!(": {} on {} — {}", kind_name(f.kind), f.channel, f.detail)
+            });
+            let text = format!(
+                "{}{reason}\n{} frames at {} Hz, {} plate(s); {} QA finding(s), {} warning(s){}",
+                r.qa_status.name(),
+                r.frames,
+                r.marker_rate_hz,
+                r.plates.len(),
+                r.qa.len(),
+                r.warnings.len(),
+                r.warnings.first().map(|w| format!(": {w}")).unwrap_or_default()
+            );
+            match r.qa_status {
+                TrialStatus::Good => Qa::Ok(text),
+                TrialStatus::Check | TrialStatus::Bad => Qa::Warn(text),
+            }
+        }
         Err(e) => Qa::Error(e.to_string()),
     }
 }
@@ -243,6 +263,8 @@ pub struct App {
     pub edit: Option<String>,
     pub marker: usize,
     pub muscle: usize,
+    /// Selected QA finding (QA view).
+    pub finding: usize,
     /// Results on screen: (trial index, results).
     pub shown: Option<(usize, Arc<Results>)>,
     cache: Vec<Cached>,
@@ -353,6 +375,7 @@ impl App {
             edit: None,
             marker: 0,
             muscle: 0,
+            finding: 0,
             shown: None,
             cache: Vec::new(),
             job: None,
@@ -752,6 +775,9 @@ impl App {
         if self.view.lists_markers() {
             let n = self.results().map(|r| r.prepared.markers.len()).unwrap_or(1).max(1);
             self.marker = step(self.marker, d, n);
+        } else if self.view.lists_findings() {
+            let n = self.results().map(|r| r.qa.len()).unwrap_or(1).max(1);
+            self.finding = step(self.finding, d, n);
         } else if self.view.lists_muscles() {
             let n = self
                 .results()
@@ -793,7 +819,12 @@ impl App {
         let n = crate::plot::muscle_keys(r).len();
         let end = self.muscle.saturating_add(per_page.max(1)).min(n);
         let sel: Vec<usize> = (self.muscle.min(end)..end).collect();
-        Some(self.view.figure(r, self.marker, &sel))
+        let selected = if self.view.lists_findings() {
+            self.finding
+        } else {
+            self.marker
+        };
+        Some(self.view.figure(r, selected, &sel))
     }
 
     /// Export the current view (SVG) or everything, in a background job.

@@ -85,14 +85,16 @@ fn draw_trials(f: &mut Frame, app: &App, area: Rect) {
         .trials
         .iter()
         .map(|t| {
-            let (mark, color) = match &t.qa {
-                Qa::Pending => ("…", th.muted),
-                Qa::Ok(_) => ("✓", th.ok),
-                Qa::Warn(_) => ("!", th.warning),
-                Qa::Error(_) => ("✗", th.error),
+            // The mark and the QA word (good, check, bad); "bad" is red, not analysable too.
+            let (mark, word, color) = match &t.qa {
+                Qa::Pending => ("…", "", th.muted),
+                Qa::Ok(_) => ("✓", "good ", th.ok),
+                Qa::Warn(s) if s.starts_with("bad") => ("✗", "bad  ", th.error),
+                Qa::Warn(_) => ("!", "check", th.warning),
+                Qa::Error(_) => ("✗", "error", th.error),
             };
             ListItem::new(Line::from(vec![
-                Span::styled(format!("{mark} "), Style::default().fg(color)),
+                Span::styled(format!("{mark} {word} "), Style::default().fg(color)),
                 Span::raw(t.label.clone()),
             ]))
         })
@@ -173,6 +175,45 @@ fn draw_plot(f: &mut Frame, app: &App, area: Rect) {
             .split(inner);
         let items: Vec<ListItem> = keys.iter().map(|k| ListItem::new(k.clone())).collect();
         let mut state = ListState::default().with_selected(Some(app.muscle));
+        f.render_stateful_widget(
+            List::new(items)
+                .block(
+                    Block::default()
+                        .borders(Borders::RIGHT)
+                        .border_style(Style::default().fg(th.muted)),
+                )
+                .highlight_style(th.selected()),
+            split[0],
+            &mut state,
+        );
+        chart_area = split[1];
+    }
+    if app.view.lists_findings() {
+        let split = Layout::default()
+            .direction(Direction::Horizontal)
+            .constraints([Constraint::Percentage(45), Constraint::Min(20)])
+            .split(inner);
+        let items: Vec<ListItem> = if r.qa.is_empty() {
+            vec![ListItem::new("no findings: the capture looks sound")]
+        } else {
+            r.qa.iter()
+                .map(|q| {
+                    let color = match q.severity {
+                        crate::signal::qa::Severity::Error => th.error,
+                        crate::signal::qa::Severity::Warn => th.warning,
+                        crate::signal::qa::Severity::Info => th.muted,
+                    };
+                    ListItem::new(Line::from(vec![
+                        Span::styled(
+                            format!("{:<14} ", crate::tui::app::kind_name(q.kind)),
+                            Style::default().fg(color),
+                        ),
+                        Span::raw(format!("{} {:.2}–{:.2} s", q.channel, q.start_s, q.end_s)),
+                    ]))
+                })
+                .collect()
+        };
+        let mut state = ListState::default().with_selected(Some(app.finding.min(r.qa.len().saturating_sub(1))));
         f.render_stateful_widget(
             List::new(items)
                 .block(

@@ -18,11 +18,13 @@ pub enum View {
     MomentArms,
     SoStatus,
     Powers,
+    /// The capture QA findings, each with its marker zoomed to the finding.
+    Qa,
 }
 
 impl View {
     /// Every view in tab order (keys 1…9, 0 for the first ten; [ ] reach them all).
-    pub const ALL: [View; 11] = [
+    pub const ALL: [View; 12] = [
         View::Markers,
         View::Grf,
         View::Angles,
@@ -34,6 +36,7 @@ impl View {
         View::MomentArms,
         View::SoStatus,
         View::Powers,
+        View::Qa,
     ];
 
     /// Tab title.
@@ -50,6 +53,7 @@ impl View {
             View::MomentArms => "Moment arms",
             View::SoStatus => "SO status",
             View::Powers => "Powers",
+            View::Qa => "QA",
         }
     }
 
@@ -67,6 +71,7 @@ impl View {
             View::MomentArms => "Arms",
             View::SoStatus => "SO",
             View::Powers => "Pow",
+            View::Qa => "QA",
         }
     }
 
@@ -84,6 +89,11 @@ impl View {
     /// Views with a muscle list beside the charts.
     pub fn lists_muscles(self) -> bool {
         matches!(self, View::Activations | View::Forces | View::MomentArms)
+    }
+
+    /// Views with a list of QA findings beside the charts.
+    pub fn lists_findings(self) -> bool {
+        self == View::Qa
     }
 
     /// Views with a marker selection.
@@ -105,6 +115,8 @@ impl View {
             View::MomentArms => plot::moment_arms(r, muscles),
             View::SoStatus => plot::so_status(r),
             View::Powers => plot::joint_powers(r),
+            // The finding selected is the `marker` index of this view.
+            View::Qa => plot::qa_finding(r, marker),
         }
     }
 }
