@@ -270,3 +270,37 @@ fn the_qa_view_zooms_to_the_finding() {
     let x = &fig.panels[0].series;
     assert!(x[0].points.iter().any(|(_, y)| y.abs() > 1e5) && x[1].points.iter().all(|(_, y)| y.abs() < 1e5));
 }
+
+/// The plates shifted 0.15 s late against the cameras, and a plate outline in the wrong
+/// place: the lag and the centre of pressure outside the plate are reported.
+#[test]
+fn a_synchronisation_lag_and_a_misplaced_plate_are_found() {
+    let Some(clean) = trial("c3d-vicon-pig-fullbody-lower.toml") else {
+        return;
+    };
+    let mut t = clean.clone();
+    for p in t.plates.iter_mut() {
+        p.start_time_s += 0.15;
+    }
+    let r = run(&t);
+    let f =
+        r.qa.iter()
+            .find(|f| f.kind == FindingKind::EventLag)
+            .expect("lag found");
+    assert!(f.detail.contains("lag"), "{}", f.detail);
+    assert!(
+        !run(&clean).qa.iter().any(|f| f.kind == FindingKind::EventLag),
+        "no lag on the clean capture"
+    );
+    let mut t = clean.clone();
+    let c = t.plates[0].corners.as_mut().expect("C3D plates have corners");
+    for v in c.iter_mut() {
+        v.x += 0.45;
+    }
+    let r = run(&t);
+    let f =
+        r.qa.iter()
+            .find(|f| f.kind == FindingKind::CopOutside)
+            .expect("COP outside found");
+    assert_eq!(f.channel, t.plates[0].name);
+}

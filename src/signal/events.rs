@@ -130,7 +130,7 @@ pub fn free_moment(f: &Vec3, m: &Vec3) -> f64 {
     m.y - (dz * f.x - dx * f.z)
 }
 
-fn inside_outline(c: &[Vec3; 4], p: &Vec3, margin: f64) -> bool {
+pub fn inside_outline(c: &[Vec3; 4], p: &Vec3, margin: f64) -> bool {
     // Convex quadrilateral in the horizontal (x, z) plane; `margin` > 0 tolerates points
     // that far outside, < 0 requires them that far inside.
     let cen = (c[0] + c[1] + c[2] + c[3]) / 4.0;

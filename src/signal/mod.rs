@@ -423,6 +423,64 @@ fn prepare_with_cycle(
             });
         }
     }
+    // COP outside the plate: a foot partly off it, or a plate's geometry wrong.
+    for c in &contacts {
+        let p = &trial_plates[c.plate];
+        let Some(corners) = &p.corners else { continue };
+        let (f, m) = &filtered[c.plate];
+        let (a, b) = (
+            ((c.start_s - p.start_time_s) * p.rate_hz).max(0.0) as usize,
+            (((c.end_s - p.start_time_s) * p.rate_hz) as usize).min(f.len()),
+        );
+        // Where the load is large enough for the COP to mean something.
+        let at: Vec<usize> = (a..b).filter(|&k| f[k].y > 100.0).collect();
+        let outside: Vec<usize> = at
+            .iter()
+            .copied()
+            .filter(|&k| !events::inside_outline(corners, &events::cop(&p.origin, &f[k], &m[k]), 0.01))
+            .collect();
+        if !at.is_empty() && outside.len() * 10 > at.len() {
+            let t = |k: usize| p.start_time_s + k as f64 / p.rate_hz;
+            findings.push(qa::Finding {
+                kind: qa::FindingKind::CopOutside,
+                channel: p.name.clone(),
+                start_s: t(outside[0]),
+                end_s: t(outside[outside.len() - 1]),
+                severity: qa::Severity::Warn,
+                action: "none: the moments of this contact are wrong where it is outside".into(),
+                detail: format!(
+                    "the centre of pressure lies outside the plate for {:.0} % of the loaded contact",
+                    100.0 * outside.len() as f64 / at.len() as f64
+                ),
+            });
+        }
+    }
+    // Plate strikes against the markers' (Zeni): on the seven shared captures the median
+    // lag is −0.012…+0.058 s; a shared lag beyond 0.1 s is a synchronisation fault.
+    let lags = qa::event_lags(&tracks, &feet_idx, &contacts, rate);
+    if lags.len() >= 2 {
+        let mut l: Vec<f64> = lags.iter().map(|(_, x)| *x).collect();
+        l.sort_by(f64::total_cmp);
+        let median = l[l.len() / 2];
+        if median.abs() > s.qa.event_lag_s && l.iter().all(|x| x.signum() == median.signum()) {
+            findings.push(qa::Finding {
+                kind: qa::FindingKind::EventLag,
+                channel: "plates/markers".into(),
+                start_s: 0.0,
+                end_s: frames as f64 / rate,
+                severity: qa::Severity::Warn,
+                action: "none: check the synchronisation of the force plates with the cameras".into(),
+                detail: format!(
+                    "plate heel strikes {} the markers' by {:.0} ms (median of {}; {:.0}…{:.0} ms)",
+                    if median > 0.0 { "lag" } else { "lead" },
+                    median.abs() * 1e3,
+                    l.len(),
+                    l[0] * 1e3,
+                    l[l.len() - 1] * 1e3
+                ),
+            });
+        }
+    }
     let force_events = events::contact_events(&contacts);
     let events = events::merge_events(&force_events, &trial.file_events, 0.06);
     // Foot loads at the marker rate.

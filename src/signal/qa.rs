@@ -43,6 +43,8 @@ pub enum FindingKind {
     Nan,
     /// The body mass disagrees with the weight the plates measure.
     MassMismatch,
+    /// The plates' heel strikes lag the markers' (a synchronisation fault).
+    EventLag,
 }
 
 /// How serious a finding is: `error` makes a trial `bad`, `warn` makes it `check`.
@@ -116,6 +118,9 @@ pub struct QaSettings {
     pub force_offset_n: f64,
     /// Body-mass disagreement with the plates' weight that is reported (fraction). Default 0.05.
     pub mass_tolerance: f64,
+    /// Median lag of the plates' heel strikes behind the markers' (Zeni) that is reported
+    /// (s). Default 0.1.
+    pub event_lag_s: f64,
 }
 
 impl Default for QaSettings {
@@ -127,6 +132,7 @@ impl Default for QaSettings {
             rigidity_tolerance_m: 0.025,
             force_offset_n: 10.0,
             mass_tolerance: 0.05,
+            event_lag_s: 0.1,
         }
     }
 }
@@ -881,4 +887,72 @@ pub fn mass_check(prepared: &super::Prepared, mass_kg: f64, s: &QaSettings) -> O
             100.0 * off
         ),
     })
+}
+
+/// Force-plate heel strikes against the markers' own (Zeni et al. 2008: the heel — the foot
+/// marker furthest back — at its most anterior relative to the body's marker centroid): per
+/// clean plate strike, (foot, plate time − marker time) in s. A lag that all strikes share
+/// is a synchronisation fault between the two systems.
+pub fn event_lags(
+    tracks: &[MarkerTrack],
+    feet: &[Vec<usize>; 2],
+    contacts: &[super::events::Contact],
+    rate_hz: f64,
+) -> Vec<(crate::trial::Side, f64)> {
+    use crate::trial::Side;
+    let n = tracks.first().map_or(0, |m| m.positions.len());
+    if n < 10 {
+        return Vec::new();
+    }
+    let body: Vec<f64> = (0..n)
+        .map(|k| {
+            let (s, c) = tracks
+                .iter()
+                .map(|m| m.positions[k])
+                .filter(is_finite3)
+                .fold((0.0, 0usize), |(s, c), p| (s + p.x, c + 1));
+            if c == 0 { f64::NAN } else { s / c as f64 }
+        })
+        .collect();
+    let mut out = Vec::new();
+    for (si, side) in [Side::Right, Side::Left].into_iter().enumerate() {
+        let idx = &feet[si];
+        if idx.is_empty() {
+            continue;
+        }
+        // The heel: the foot marker furthest back on average relative to the foot's centroid.
+        let mean_rel = |i: usize| {
+            let v: Vec<f64> = (0..n)
+                .filter_map(|k| {
+                    let c: Vec<f64> = idx.iter().map(|&j| tracks[j].positions[k].x).collect();
+                    (c.iter().all(|x| x.is_finite()) && tracks[i].positions[k].x.is_finite())
+                        .then(|| tracks[i].positions[k].x - c.iter().sum::<f64>() / c.len() as f64)
+                })
+                .collect();
+            if v.is_empty() {
+                f64::INFINITY
+            } else {
+                v.iter().sum::<f64>() / v.len() as f64
+            }
+        };
+        let Some(&heel) = idx.iter().min_by(|&&a, &&b| mean_rel(a).total_cmp(&mean_rel(b))) else {
+            continue;
+        };
+        let d: Vec<f64> = (0..n).map(|k| tracks[heel].positions[k].x - body[k]).collect();
+        let strikes: Vec<f64> = (3..n.saturating_sub(3))
+            .filter(|&k| d[k].is_finite() && (1..=3).all(|j| d[k] >= d[k - j] && d[k] > d[k + j]))
+            .map(|k| k as f64 / rate_hz)
+            .collect();
+        for c in contacts.iter().filter(|c| c.foot == Some(side) && !c.starts_loaded) {
+            if let Some(t) = strikes
+                .iter()
+                .copied()
+                .filter(|t| (t - c.start_s).abs() < 0.25)
+                .min_by(|a, b| (a - c.start_s).abs().total_cmp(&(b - c.start_s).abs()))
+            {
+                out.push((side, c.start_s - t));
+            }
+        }
+    }
+    out
 }
