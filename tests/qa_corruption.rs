@@ -165,6 +165,23 @@ fn force_faults_are_found_and_repaired() {
         worst < 1.0,
         "after the baseline is removed the foot load is the clean one ({worst} N)"
     );
+    // Drift: 0 N at the start rising to 30 N at the end.
+    let mut t = clean.clone();
+    let n = t.plates[1].samples() as f64;
+    for (k, f) in t.plates[1].force.iter_mut().enumerate() {
+        f.y += 30.0 * k as f64 / n;
+    }
+    let r = run(&t);
+    let f = r.qa.iter().find(|f| f.detail.contains("drift")).unwrap_or_else(|| {
+        panic!(
+            "drift found: {:#?}",
+            r.qa.iter().filter(|f| f.severity != Severity::Info).collect::<Vec<_>>()
+        )
+    });
+    assert_eq!(
+        (f.kind, f.channel.as_str()),
+        (FindingKind::ForceOffset, t.plates[1].name.as_str())
+    );
     // NaN samples in a stance: interpolated, the run completes with finite forces.
     let mut t = clean.clone();
     let p = &mut t.plates[0];
@@ -175,6 +192,10 @@ fn force_faults_are_found_and_repaired() {
         p.force[k] = Vec3::from_element(f64::NAN);
     }
     let r = run(&t);
+    assert!(
+        !r.qa.iter().any(|f| f.detail.contains("drift")),
+        "a stance of NaN is no drift"
+    );
     let f = r.qa.iter().find(|f| f.kind == FindingKind::Nan).expect("NaN found");
     assert!(f.detail.contains("5 NaN/inf sample(s)"), "{}", f.detail);
     assert!(

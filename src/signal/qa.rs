@@ -805,6 +805,33 @@ pub fn repair_plates(plates: &[ForcePlate], s: &QaSettings) -> (Vec<ForcePlate>,
                 ),
             });
         }
+        // Drift: the unloaded level in the earliest against the latest quarter of the
+        // unloaded samples.
+        let quiet: Vec<f64> = p
+            .force
+            .iter()
+            .map(|f| f.y)
+            .filter(|y| y.abs() < 2.0 * s.force_offset_n + 20.0)
+            .collect();
+        let q = quiet.len() / 4;
+        if q >= 25
+            && let (a, b) = (
+                median(&mut quiet[..q].to_vec()),
+                median(&mut quiet[quiet.len() - q..].to_vec()),
+            )
+            && (b - a).abs() > s.force_offset_n
+        {
+            findings.push(Finding {
+                kind: FindingKind::ForceOffset,
+                channel: p.name.clone(),
+                start_s: t(0),
+                end_s: t(p.samples().saturating_sub(1)),
+                severity: Severity::Warn,
+                action: "none: the vertical force drifts through the trial (zero the plates, check the amplifiers)"
+                    .into(),
+                detail: format!("unloaded vertical force {a:.1} N at the start, {b:.1} N at the end (drift)"),
+            });
+        }
         let min_len = ((0.005 * p.rate_hz).round() as usize).max(4);
         for (c, a, b, v) in clipped_runs(p, min_len) {
             findings.push(Finding {
