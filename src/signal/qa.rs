@@ -259,21 +259,6 @@ fn reference_distances(tracks: &[&[Vec3]]) -> Vec<Vec<f64>> {
     r
 }
 
-/// Marker `i` of a group is off at frame k when most of its distances to the others
-/// present differ from the reference by more than `tol`.
-fn off_at(pos: &dyn Fn(usize) -> Vec3, others: &[(Vec3, f64)], tol: f64) -> Option<bool> {
-    let p = pos(0);
-    if !is_finite3(&p) {
-        return None;
-    }
-    let usable: Vec<&(Vec3, f64)> = others.iter().filter(|(q, r)| is_finite3(q) && r.is_finite()).collect();
-    if usable.len() < 2 {
-        return None;
-    }
-    let bad = usable.iter().filter(|(q, r)| ((p - q).norm() - r).abs() > tol).count();
-    Some(2 * bad > usable.len())
-}
-
 /// Runs of true in a mask: (first, last) inclusive.
 fn runs(mask: &[bool]) -> Vec<(usize, usize)> {
     let mut out = Vec::new();
@@ -299,9 +284,9 @@ pub struct Group {
     pub markers: Vec<usize>,
 }
 
-/// Frames where a marker has any distance to its group out of tolerance (swap candidates:
-/// a swapped pair may keep its distance to a marker equidistant from both).
-fn any_mask(markers: &[MarkerTrack], g: &Group, refd: &[Vec<f64>], tol: f64) -> Vec<Vec<bool>> {
+/// Per marker of a group and frame: (distances to the other markers out of tolerance,
+/// distances that could be judged).
+fn violations(markers: &[MarkerTrack], g: &Group, refd: &[Vec<f64>], tol: f64) -> Vec<Vec<(usize, usize)>> {
     let n = markers.first().map_or(0, |m| m.positions.len());
     g.markers
         .iter()
@@ -310,13 +295,16 @@ fn any_mask(markers: &[MarkerTrack], g: &Group, refd: &[Vec<f64>], tol: f64) -> 
             (0..n)
                 .map(|k| {
                     let p = markers[ia].positions[k];
-                    is_finite3(&p)
-                        && g.markers.iter().enumerate().any(|(b, &ib)| {
-                            let q = markers[ib].positions[k];
-                            b != a
-                                && is_finite3(&q)
-                                && refd[a][b].is_finite()
-                                && ((p - q).norm() - refd[a][b]).abs() > tol
+                    if !is_finite3(&p) {
+                        return (0, 0);
+                    }
+                    g.markers
+                        .iter()
+                        .enumerate()
+                        .filter(|&(b, &ib)| b != a && is_finite3(&markers[ib].positions[k]) && refd[a][b].is_finite())
+                        .fold((0, 0), |(bad, all), (b, &ib)| {
+                            let off = ((p - markers[ib].positions[k]).norm() - refd[a][b]).abs() > tol;
+                            (bad + usize::from(off), all + 1)
                         })
                 })
                 .collect()
@@ -324,26 +312,20 @@ fn any_mask(markers: &[MarkerTrack], g: &Group, refd: &[Vec<f64>], tol: f64) -> 
         .collect()
 }
 
-/// Off-frames of every marker of a group (None where it cannot be judged).
+/// Frames where a marker has any distance to its group out of tolerance (swap candidates:
+/// a swapped pair may keep its distance to a marker equidistant from both).
+fn any_mask(markers: &[MarkerTrack], g: &Group, refd: &[Vec<f64>], tol: f64) -> Vec<Vec<bool>> {
+    violations(markers, g, refd, tol)
+        .into_iter()
+        .map(|v| v.into_iter().map(|(bad, _)| bad > 0).collect())
+        .collect()
+}
+
+/// Frames where a marker is off its group: most of its (at least two) distances out.
 fn off_mask(markers: &[MarkerTrack], g: &Group, refd: &[Vec<f64>], tol: f64) -> Vec<Vec<bool>> {
-    let n = markers.first().map_or(0, |m| m.positions.len());
-    g.markers
-        .iter()
-        .enumerate()
-        .map(|(a, &ia)| {
-            (0..n)
-                .map(|k| {
-                    let others: Vec<(Vec3, f64)> = g
-                        .markers
-                        .iter()
-                        .enumerate()
-                        .filter(|(b, _)| *b != a)
-                        .map(|(b, &ib)| (markers[ib].positions[k], refd[a][b]))
-                        .collect();
-                    off_at(&|_| markers[ia].positions[k], &others, tol).unwrap_or(false)
-                })
-                .collect()
-        })
+    violations(markers, g, refd, tol)
+        .into_iter()
+        .map(|v| v.into_iter().map(|(bad, all)| all >= 2 && 2 * bad > all).collect())
         .collect()
 }
 

@@ -174,18 +174,7 @@ fn draw_plot(f: &mut Frame, app: &App, area: Rect) {
             ])
             .split(inner);
         let items: Vec<ListItem> = keys.iter().map(|k| ListItem::new(k.clone())).collect();
-        let mut state = ListState::default().with_selected(Some(app.muscle));
-        f.render_stateful_widget(
-            List::new(items)
-                .block(
-                    Block::default()
-                        .borders(Borders::RIGHT)
-                        .border_style(Style::default().fg(th.muted)),
-                )
-                .highlight_style(th.selected()),
-            split[0],
-            &mut state,
-        );
+        side_list(f, th, items, app.muscle, split[0]);
         chart_area = split[1];
     }
     if app.view.lists_findings() {
@@ -213,18 +202,7 @@ fn draw_plot(f: &mut Frame, app: &App, area: Rect) {
                 })
                 .collect()
         };
-        let mut state = ListState::default().with_selected(Some(app.finding.min(r.qa.len().saturating_sub(1))));
-        f.render_stateful_widget(
-            List::new(items)
-                .block(
-                    Block::default()
-                        .borders(Borders::RIGHT)
-                        .border_style(Style::default().fg(th.muted)),
-                )
-                .highlight_style(th.selected()),
-            split[0],
-            &mut state,
-        );
+        side_list(f, th, items, app.finding.min(r.qa.len().saturating_sub(1)), split[0]);
         chart_area = split[1];
     }
     // Grid of charts that fits: at least 40 × 11 cells each.
@@ -476,4 +454,20 @@ fn draw_help(f: &mut Frame, th: &Theme, area: Rect) {
 pub fn current_figure(app: &App) -> Option<Figure> {
     let per = app.panels_per_page.lock().map(|p| *p).unwrap_or(1);
     app.figure(per)
+}
+
+/// The selection list beside a view's charts (muscles, QA findings).
+fn side_list(f: &mut Frame, th: &crate::tui::theme::Theme, items: Vec<ListItem>, selected: usize, area: Rect) {
+    let mut state = ListState::default().with_selected(Some(selected));
+    f.render_stateful_widget(
+        List::new(items)
+            .block(
+                Block::default()
+                    .borders(Borders::RIGHT)
+                    .border_style(Style::default().fg(th.muted)),
+            )
+            .highlight_style(th.selected()),
+        area,
+        &mut state,
+    );
 }
