@@ -775,6 +775,26 @@ pub fn stage(
         "kinematics consistent",
     );
     warnings.extend(plausibility(&motion, &measured_point)?);
+    if !motion.excluded.is_empty() {
+        let left_out = motion.excluded.iter().filter(|e| e.excluded).count();
+        let times: Vec<String> = motion
+            .excluded
+            .iter()
+            .take(8)
+            .map(|e| format!("{:.3} s", e.time_s))
+            .collect();
+        warnings.push(Warning::new(
+            Stage::Kinematics,
+            Code::FramesExcluded,
+            format!(
+                "{} frame(s) did not solve from the previous one ({}{}): {} solved again from the drivers' pose, {left_out} left out (the previous frame stands in); report.json frames_excluded says why",
+                motion.excluded.len(),
+                times.join(", "),
+                if motion.excluded.len() > 8 { ", …" } else { "" },
+                motion.excluded.len() - left_out
+            ),
+        ));
+    }
     Ok((motion, warnings))
 }
 

@@ -59,6 +59,8 @@ pub enum Code {
     /// A marker lies far from the fitted model: misplaced, mislabelled, or its segment's
     /// frame is wrong.
     MarkerOffModel,
+    /// Frames whose constraint solve failed were solved again or left out.
+    FramesExcluded,
 }
 
 /// One warning of a run.

@@ -325,3 +325,33 @@ fn a_synchronisation_lag_and_a_misplaced_plate_are_found() {
             .expect("COP outside found");
     assert_eq!(f.channel, t.plates[0].name);
 }
+
+/// A frame whose constraint solve fails does not stop the run: allowed a single Newton
+/// step, frames that need more are solved again from the drivers' pose (with four times the
+/// iterations) and reported; the run completes with every frame accounted for.
+#[test]
+fn a_frame_that_fails_to_solve_is_solved_again_and_reported() {
+    let Some(t) = trial("opensim-subject01.toml") else {
+        return;
+    };
+    let mut s = Settings::for_trial(&t);
+    s.optimization.cost = gaitlab::optim::CostChoice::None;
+    s.kinematics.max_iterations = 1;
+    let r = gaitlab::pipeline::run_in(&Context::silent(), &t, &s).expect("the run completes");
+    let m = r.motion.as_ref().unwrap();
+    assert!(!m.excluded.is_empty(), "some frames needed a second solve");
+    for e in &m.excluded {
+        assert!(
+            m.frames.contains(&e.frame) && e.reason.contains("drivers' pose"),
+            "{e:?}"
+        );
+    }
+    assert_eq!(m.solutions.len(), m.frames.len());
+    let out = std::env::temp_dir().join(format!("gaitlab-excluded-{}", std::process::id()));
+    std::fs::create_dir_all(&out).unwrap();
+    gaitlab::export::tables::write_report(&out, &t, &r).unwrap();
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["frames_excluded"].as_array().unwrap().len(), m.excluded.len());
+    let _ = std::fs::remove_dir_all(&out);
+}
