@@ -198,6 +198,13 @@ fn force_faults_are_found_and_repaired() {
     );
     let f = r.qa.iter().find(|f| f.kind == FindingKind::Nan).expect("NaN found");
     assert!(f.detail.contains("5 NaN/inf sample(s)"), "{}", f.detail);
+    let frame = 1.0 / r.prepared.rate_hz;
+    let (p0, pr) = (t.plates[0].start_time_s, t.plates[0].rate_hz);
+    assert!(
+        (f.start_s - (p0 + peak as f64 / pr)).abs() <= 2.0 * frame
+            && (f.end_s - (p0 + (peak + 4) as f64 / pr)).abs() <= 2.0 * frame,
+        "{f:?}"
+    );
     assert!(
         r.prepared
             .feet
@@ -218,6 +225,18 @@ fn force_faults_are_found_and_repaired() {
             .find(|f| f.kind == FindingKind::Clipping)
             .expect("clipping found");
     assert_eq!(f.severity, Severity::Error);
+    let (p0, pr) = (t.plates[1].start_time_s, t.plates[1].rate_hz);
+    let first_run_end = clipped
+        .windows(2)
+        .position(|w| w[1] != w[0] + 1)
+        .map_or(clipped[clipped.len() - 1], |i| clipped[i]);
+    let frame = 1.0 / r.prepared.rate_hz;
+    assert!(
+        (f.start_s - (p0 + clipped[0] as f64 / pr)).abs() <= 2.0 * frame
+            && (f.end_s - (p0 + first_run_end as f64 / pr)).abs() <= 2.0 * frame,
+        "{f:?} against samples {}…{first_run_end}",
+        clipped[0]
+    );
     assert!(
         f.channel.contains(&t.plates[1].name) && f.channel.contains("Fy"),
         "{}",
