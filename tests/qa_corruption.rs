@@ -374,3 +374,26 @@ fn a_frame_that_fails_to_solve_is_solved_again_and_reported() {
     assert_eq!(report["frames_excluded"].as_array().unwrap().len(), m.excluded.len());
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// A marker that steps 5 cm and stays (a relabel): reported as a jump, and the filter runs on
+/// each side of it instead of smearing the step over the cut-off's time scale.
+#[test]
+fn the_filter_does_not_run_across_a_jump() {
+    let Some(mut t) = trial("opensim-subject01.toml") else {
+        return;
+    };
+    let k = t.markers.frames / 2;
+    for p in marker(&mut t, "R.Toe.Tip")[k..].iter_mut() {
+        p.z += 0.05;
+    }
+    let s = Settings::for_trial(&t);
+    let p = gaitlab::signal::prepare(&t, &s.signal, None).unwrap();
+    let f = p.qa.iter().find(|f| f.kind == FindingKind::Jump).expect("jump found");
+    assert_eq!(f.channel, "R.Toe.Tip");
+    assert!(((f.start_s * p.rate_hz).round() as i64 - k as i64).abs() <= 2);
+    let m = p.marker("R.Toe.Tip").unwrap();
+    for i in [k - 2, k - 1, k, k + 1] {
+        let d = (m.filtered[i] - m.raw[i]).norm();
+        assert!(d < 0.01, "frame {i}: filtered {d} m from the recorded track");
+    }
+}

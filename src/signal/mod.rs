@@ -181,6 +181,17 @@ pub fn prepare_markers(
     s: &SignalSettings,
     warnings: &mut Vec<Warning>,
 ) -> Result<Vec<PreparedMarker>> {
+    prepare_markers_split(data, s, &[], warnings)
+}
+
+/// [`prepare_markers`] with frames the filter must not run across, per marker (a jump the
+/// QA found: the filter would smear it over the cut-off's time scale).
+pub fn prepare_markers_split(
+    data: &MarkerData,
+    s: &SignalSettings,
+    breaks: &[Vec<usize>],
+    warnings: &mut Vec<Warning>,
+) -> Result<Vec<PreparedMarker>> {
     let lp = match s.marker_cutoff_hz {
         Some(cutoff_hz) => {
             // Nyquist check up front, with the file named.
@@ -196,8 +207,9 @@ pub fn prepare_markers(
     };
     let max_gap = (s.max_gap_s * data.rate_hz).round() as usize;
     let mut out = Vec::with_capacity(data.markers.len());
-    for m in &data.markers {
-        out.push(prepare_track(m, &lp, data.rate_hz, max_gap, warnings)?);
+    for (i, m) in data.markers.iter().enumerate() {
+        let b = breaks.get(i).map_or(&[][..], |v| v.as_slice());
+        out.push(prepare_track(m, &lp, data.rate_hz, max_gap, b, warnings)?);
     }
     Ok(out)
 }
@@ -207,6 +219,7 @@ fn prepare_track(
     lp: &Option<LowPass>,
     rate: f64,
     max_gap: usize,
+    breaks: &[usize],
     warnings: &mut Vec<Warning>,
 ) -> Result<PreparedMarker> {
     let mut filled = m.positions.clone();
@@ -220,7 +233,7 @@ fn prepare_track(
             continue;
         }
         let a = k;
-        while k < n && is_finite3(&filled[k]) {
+        while k < n && is_finite3(&filled[k]) && !(k > a && breaks.contains(&k)) {
             k += 1;
         }
         let Some(lp) = lp else {
@@ -301,8 +314,8 @@ fn prepare_with_cycle(
     let rate = trial.markers.rate_hz;
     let frames = trial.markers.frames;
     let max_gap = (s.max_gap_s * rate).round() as usize;
-    let (repaired, mut findings) = qa::repair_markers(&trial.markers, groups, max_gap, &s.qa);
-    let mut markers = prepare_markers(&repaired, s, &mut warnings)?;
+    let (repaired, mut findings, breaks) = qa::repair_markers(&trial.markers, groups, max_gap, &s.qa);
+    let mut markers = prepare_markers_split(&repaired, s, &breaks, &mut warnings)?;
     // `raw` stays as recorded (the QA view shows what was repaired against it).
     for (m, orig) in markers.iter_mut().zip(&trial.markers.markers) {
         m.raw = orig.positions.clone();

@@ -217,7 +217,18 @@ pub fn remove_spikes(track: &mut [Vec3], rate_hz: f64, s: &QaSettings) -> (Vec<(
                 spikes.push((first, last));
             }
             Some(_) => {}
-            None => unpaired.push(ja + 1),
+            None => {
+                // A jump is a one-frame step in position of centimetres, far larger than the
+                // steps either side (fast real motion — a toe at toe-off — changes its
+                // velocity over several frames; the filter is split at a jump, so this errs
+                // on the side of not splitting).
+                let size = |k: usize| dev.get(k).copied().flatten().map_or(0.0, |d| d.norm());
+                let here = da.norm();
+                let beside = size(ja.wrapping_sub(1)).max(size(ja + 1));
+                if here > 3.0 * s.spike_min_m && here > 3.0 * beside {
+                    unpaired.push(ja + 1);
+                }
+            }
         }
     }
     (spikes, unpaired)
@@ -643,18 +654,20 @@ pub fn clipped_runs(p: &ForcePlate, min_len: usize) -> Vec<(usize, usize, usize,
 
 /// Marker QA and repair of a recording: swaps undone and segments' stray frames removed
 /// (with `groups`), spikes removed, long gaps of segment markers refilled rigidly. The
-/// returned recording goes on to the spline fill of short gaps and the filter.
+/// returned recording goes on to the spline fill of short gaps and the filter, with the
+/// frames of unexplained jumps (per marker) that the filter must not run across.
 pub fn repair_markers(
     data: &crate::trial::MarkerData,
     groups: &[Group],
     max_gap: usize,
     s: &QaSettings,
-) -> (crate::trial::MarkerData, Vec<Finding>) {
+) -> (crate::trial::MarkerData, Vec<Finding>, Vec<Vec<usize>>) {
     let rate = data.rate_hz;
     let t = |k: usize| k as f64 / rate;
     let mut out = data.clone();
     let mut findings = swaps_and_rigidity(&mut out.markers, groups, rate, s);
-    for m in out.markers.iter_mut() {
+    let mut breaks = vec![Vec::new(); out.markers.len()];
+    for (m, brk) in out.markers.iter_mut().zip(breaks.iter_mut()) {
         let before = m.positions.clone();
         let (spikes, jumps) = remove_spikes(&mut m.positions, rate, s);
         for (a, b) in spikes {
@@ -679,13 +692,14 @@ pub fn repair_markers(
             });
         }
         for k in jumps {
+            brk.push(k);
             findings.push(Finding {
                 kind: FindingKind::Jump,
                 channel: m.name.clone(),
                 start_s: t(k),
                 end_s: t(k),
                 severity: Severity::Info,
-                action: "none".into(),
+                action: "filtered on each side, not across it".into(),
                 detail: format!(
                     "{} steps to another place and stays (a relabelled or reconstructed-again marker?)",
                     m.name
@@ -733,7 +747,7 @@ pub fn repair_markers(
             });
         }
     }
-    (out, findings)
+    (out, findings, breaks)
 }
 
 /// Force QA and repair: NaN samples interpolated, an unloaded offset removed, clipping
