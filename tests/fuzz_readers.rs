@@ -242,19 +242,22 @@ fn mutated_inputs_end_in_a_clean_error_or_a_result() {
         "opensim-subject01/subject01_walk1_grf.mot",
         "opensim-rajagopal-walk/motion_capture_walk.trc",
         "opensim-rajagopal-walk/grf_walk.mot",
+        "opensim-rajagopal-walk/emg_walk_raw.anc",
     ]
     .iter()
     .map(|p| shared.join(p))
     .collect();
     for path in &texts {
         let orig = std::fs::read_to_string(path).unwrap();
-        let trc = path.extension().is_some_and(|e| e == "trc");
+        let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("").to_string();
         for _ in 0..cases(40) {
             let (what, text) = mutate_lines(&mut rng, &orig);
-            let p = path.clone();
+            let (p, ext) = (path.clone(), ext.clone());
             run_case(&mut tally, format!("{}: {what}", path.display()), move || {
-                if trc {
+                if ext == "trc" {
                     gaitlab::trial::trc::parse(&p, &text).is_ok()
+                } else if ext == "anc" {
+                    gaitlab::trial::anc::parse(&p, &text).is_ok()
                 } else {
                     match gaitlab::trial::mot::parse_table(&p, &text) {
                         Ok(t) => gaitlab::trial::mot::forces_from_table(&p, &t, 20.0, None).is_ok(),

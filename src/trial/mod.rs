@@ -2,6 +2,7 @@
 //! TRC, MOT/STO, C3D or gaitlab CSV files and mapped into the ISB laboratory frame
 //! (X anterior, Y up, Z right; metres, newtons).
 
+pub mod anc;
 pub mod c3d;
 pub mod csvfmt;
 pub mod lab;
