@@ -29,6 +29,7 @@ const EMBEDDED: &[(&str, &str)] = embed![
     "protocols/walking2-clusters.toml",
     "vendor/plug-in-gait.csv",
     "qa/angle_ranges.csv",
+    "emg/channel_names.csv",
     "demo/pattern.csv",
     "demo/trial.toml",
     "demo/demo.trc",

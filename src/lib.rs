@@ -20,6 +20,7 @@ pub mod cutoff;
 pub mod data;
 pub mod demo;
 pub mod dynamics;
+pub mod emg;
 pub mod error;
 pub mod export;
 pub mod io;

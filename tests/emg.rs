@@ -25,3 +25,33 @@ fn the_rajagopal_anc_reads_with_its_ten_emg_channels_in_volts() {
     // MH's range is 1000 mV: its first sample, 463 counts.
     assert!((d.channels[21].values_v[0] - 463.0 * 1.0 / 32768.0).abs() < 1e-15);
 }
+
+/// Every EMG channel of the Rajagopal trial maps to model muscles by its name, the force
+/// channels do not, and each envelope is finite, non-negative where it matters and peaks
+/// inside the record.
+#[test]
+fn the_rajagopal_channels_map_and_their_envelopes_are_sound() {
+    let Some(shared) = shared_trials() else { return };
+    let d = gaitlab::trial::anc::read(&shared.join("opensim-rajagopal-walk/emg_walk_raw.anc")).unwrap();
+    let s = gaitlab::emg::EmgSettings::default();
+    let mut mapped = 0;
+    for c in &d.channels {
+        let m = gaitlab::emg::default_muscles(&c.name).unwrap();
+        if c.name.starts_with('F') || c.name.starts_with('M') && c.name.len() == 3 && c.name != "MH" {
+            assert!(m.is_none(), "{} is a plate channel", c.name);
+            continue;
+        }
+        let (muscles, _) = m.unwrap_or_else(|| panic!("{} maps", c.name));
+        assert!(!muscles.is_empty());
+        mapped += 1;
+        let (band, env) = gaitlab::emg::envelope(&c.values_v, c.rate_hz, &s).unwrap();
+        assert!(band.iter().chain(&env).all(|v| v.is_finite()), "{}", c.name);
+        let peak = env.iter().copied().fold(f64::MIN, f64::max);
+        assert!(
+            peak > 0.0 && env.iter().all(|v| *v > -0.05 * peak),
+            "{}: the envelope of a rectified signal",
+            c.name
+        );
+    }
+    assert_eq!(mapped, 10);
+}
