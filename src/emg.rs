@@ -1,8 +1,9 @@
 //! Surface EMG: channel names mapped to the model's muscles, the linear envelope (offset
 //! removed, zero-lag band-pass, full-wave rectification, zero-lag low-pass) resampled at the
 //! marker frames, normalised, and on/off timing by a threshold with a minimum duration.
-//! (Issue 14, in progress: the reader and this processing are in; the manifest's `[emg]`, the
-//! agreement with the activations, the outputs and the views are to come.)
+//! Issue 14 in progress: ANC import, this processing, the manifest's `[emg]`, the agreement
+//! with the activations and its outputs are in; C3D/CSV EMG, MVC normalisation, the
+//! Hodges–Bui onset, the TUI/SVG overlays and the EMG view are to come.
 
 use crate::error::{Error, Result};
 use crate::signal::butterworth::{self, Biquad, CutoffConvention};
@@ -154,6 +155,222 @@ pub fn default_muscles(channel: &str) -> Result<Option<(Vec<String>, Option<Side
         }
     }
     Ok(None)
+}
+
+/// One EMG channel at the analysed frames.
+#[derive(Debug, Clone, Serialize)]
+pub struct ChannelEnvelope {
+    pub name: String,
+    /// Model muscles it stands for.
+    pub muscles: Vec<String>,
+    pub side: Option<Side>,
+    /// "manifest" or "name" (mapped by its name).
+    pub mapped_by: String,
+    /// Linear envelope normalised to its peak over the analysed frames.
+    #[serde(skip)]
+    pub envelope: Vec<f64>,
+}
+
+/// Agreement of one channel with the activations of its muscles.
+#[derive(Debug, Clone, Serialize)]
+pub struct MuscleAgreement {
+    pub channel: String,
+    pub muscles: Vec<String>,
+    /// Fraction of the analysed frames where EMG and activation are both on or both off.
+    pub on_off: f64,
+    /// Pearson r of the normalised envelope and the normalised activation.
+    pub r: f64,
+    /// First activation onset minus first EMG onset (s); None when either never turns on.
+    pub onset_lag_s: Option<f64>,
+    pub frames: usize,
+}
+
+/// All channels' agreement for one cost.
+#[derive(Debug, Clone, Serialize)]
+pub struct CostAgreement {
+    pub cost: String,
+    pub agreement: Vec<MuscleAgreement>,
+    pub mean_on_off: f64,
+    /// Channels with on/off agreement ≥ 0.8.
+    pub count_at_least_0_8: usize,
+}
+
+/// EMG of a run: envelopes at the analysed frames and, per cost, the agreement.
+#[derive(Debug, Clone, Serialize)]
+pub struct EmgResults {
+    pub source: String,
+    pub settings: EmgSettings,
+    pub channels: Vec<ChannelEnvelope>,
+    /// Channels that map to no model muscle (force channels, unnamed ones).
+    pub unmapped: Vec<String>,
+    /// Mapped channels of the left leg: the model's muscles are the right leg's.
+    pub other_side: Vec<String>,
+    pub agreement: Vec<CostAgreement>,
+}
+
+/// Envelopes of a recording's mapped channels at the analysed times (s from the first marker
+/// frame), `muscle_keys` being the model's muscles (a manifest mapping to another name is an
+/// error naming it). Refused when the recording does not cover the analysed frames.
+pub fn envelopes(
+    rec: &crate::trial::EmgRecording,
+    times: &[f64],
+    muscle_keys: &[String],
+    s: &EmgSettings,
+) -> Result<EmgResults> {
+    let (Some(&t_first), Some(&t_last)) = (times.first(), times.last()) else {
+        return Err(Error::Trial("EMG: no analysed frames".into()));
+    };
+    let mut channels = Vec::new();
+    let mut unmapped = Vec::new();
+    let mut other_side = Vec::new();
+    for (name, m) in &rec.mapping {
+        if !rec.channels.iter().any(|c| c.name == *name) {
+            return Err(Error::Trial(format!(
+                "EMG {}: [emg.channels] names '{name}', which is not a channel of the file",
+                rec.path.display()
+            )));
+        }
+        for muscle in m {
+            if !muscle_keys.contains(muscle) {
+                return Err(Error::Trial(format!(
+                    "EMG {}: channel '{name}' is mapped to '{muscle}', which is not a model muscle (data/model/muscles.csv keys, e.g. soleus, med_gas, tib_ant)",
+                    rec.path.display()
+                )));
+            }
+        }
+    }
+    for c in &rec.channels {
+        let (muscles, side, by) = match rec.mapping.get(&c.name) {
+            Some(m) => (m.clone(), None, "manifest"),
+            None => match default_muscles(&c.name)? {
+                Some((m, side)) => (m, side, "name"),
+                None => {
+                    unmapped.push(c.name.clone());
+                    continue;
+                }
+            },
+        };
+        if side == Some(Side::Left) {
+            other_side.push(c.name.clone());
+            continue;
+        }
+        let end = rec.start_time_s + (c.values_v.len().saturating_sub(1)) as f64 / c.rate_hz;
+        if rec.start_time_s > t_first + 1e-9 || end < t_last - 1e-9 {
+            return Err(Error::Trial(format!(
+                "EMG {} channel {}: it covers {:.3}–{:.3} s, the analysed cycle {t_first:.3}–{t_last:.3} s",
+                rec.path.display(),
+                c.name,
+                rec.start_time_s,
+                end
+            )));
+        }
+        let (_, env) = envelope(&c.values_v, c.rate_hz, s)?;
+        let at = resample(&env, rec.start_time_s, c.rate_hz, times);
+        channels.push(ChannelEnvelope {
+            name: c.name.clone(),
+            muscles,
+            side,
+            mapped_by: by.into(),
+            envelope: normalise(&at),
+        });
+    }
+    Ok(EmgResults {
+        source: rec.path.display().to_string(),
+        settings: *s,
+        channels,
+        unmapped,
+        other_side,
+        agreement: Vec::new(),
+    })
+}
+
+fn pearson(a: &[f64], b: &[f64]) -> f64 {
+    let pairs: Vec<(f64, f64)> = a
+        .iter()
+        .zip(b)
+        .filter(|(x, y)| x.is_finite() && y.is_finite())
+        .map(|(x, y)| (*x, *y))
+        .collect();
+    let n = pairs.len() as f64;
+    if n < 3.0 {
+        return f64::NAN;
+    }
+    let (ma, mb) = pairs.iter().fold((0.0, 0.0), |(p, q), (x, y)| (p + x / n, q + y / n));
+    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
+    for (x, y) in &pairs {
+        sab += (x - ma) * (y - mb);
+        saa += (x - ma).powi(2);
+        sbb += (y - mb).powi(2);
+    }
+    sab / (saa * sbb).sqrt()
+}
+
+/// The agreement of every channel with the activations of its muscles (`activations[k][m]`
+/// at analysed frame k for muscle `muscle_keys[m]`; a channel of several muscles compares
+/// with their mean), activations normalised to their own peak, both on/off by the same
+/// threshold and minimum duration.
+pub fn agree(
+    emg: &EmgResults,
+    cost: &str,
+    muscle_keys: &[String],
+    activations: &[Vec<f64>],
+    times: &[f64],
+    rate_hz: f64,
+) -> CostAgreement {
+    let s = &emg.settings;
+    let min_on = (s.min_on_s * rate_hz).round().max(1.0) as usize;
+    let mut rows = Vec::new();
+    for c in &emg.channels {
+        let idx: Vec<usize> = c
+            .muscles
+            .iter()
+            .filter_map(|m| muscle_keys.iter().position(|k| k == m))
+            .collect();
+        if idx.is_empty() {
+            continue;
+        }
+        let act: Vec<f64> = activations
+            .iter()
+            .map(|a| idx.iter().map(|&i| a.get(i).copied().unwrap_or(f64::NAN)).sum::<f64>() / idx.len() as f64)
+            .collect();
+        let act = normalise(&act);
+        let (on_e, on_a) = (
+            on_off(&c.envelope, s.threshold, min_on),
+            on_off(&act, s.threshold, min_on),
+        );
+        let valid: Vec<usize> = (0..act.len())
+            .filter(|&k| act[k].is_finite() && c.envelope[k].is_finite())
+            .collect();
+        let agree = valid.iter().filter(|&&k| on_e[k] == on_a[k]).count();
+        let onset = |on: &[bool]| {
+            (0..on.len())
+                .find(|&k| on[k] && (k == 0 || !on[k - 1]))
+                .map(|k| times[k])
+        };
+        rows.push(MuscleAgreement {
+            channel: c.name.clone(),
+            muscles: c.muscles.clone(),
+            on_off: if valid.is_empty() {
+                f64::NAN
+            } else {
+                agree as f64 / valid.len() as f64
+            },
+            r: pearson(&c.envelope, &act),
+            onset_lag_s: onset(&on_a).zip(onset(&on_e)).map(|(a, e)| a - e),
+            frames: valid.len(),
+        });
+    }
+    let finite: Vec<f64> = rows.iter().map(|r| r.on_off).filter(|v| v.is_finite()).collect();
+    CostAgreement {
+        cost: cost.into(),
+        mean_on_off: if finite.is_empty() {
+            f64::NAN
+        } else {
+            finite.iter().sum::<f64>() / finite.len() as f64
+        },
+        count_at_least_0_8: finite.iter().filter(|v| **v >= 0.8).count(),
+        agreement: rows,
+    }
 }
 
 #[cfg(test)]

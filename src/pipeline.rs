@@ -34,6 +34,8 @@ pub struct Settings {
     pub dynamics: crate::dynamics::inverse::DynamicsSettings,
     pub muscles: crate::muscle::MuscleSettings,
     pub optimization: crate::optim::SoSettings,
+    /// EMG processing (when the trial names an EMG recording).
+    pub emg: crate::emg::EmgSettings,
     /// The analysed cycle: None = as the trial's manifest says ([cycle], else the best
     /// stride found); Some(request) overrides it (an empty request = find the best stride).
     pub cycle: Option<CycleRequest>,
@@ -110,6 +112,8 @@ pub struct Results {
     pub subject_measured: Vec<crate::protocol::measurement::SubjectMeasurement>,
     /// Capture QA findings: the signal stage's, and the body mass against the plates.
     pub qa: Vec<crate::signal::qa::Finding>,
+    /// EMG envelopes at the analysed frames and their agreement with the activations.
+    pub emg: Option<crate::emg::EmgResults>,
 }
 
 impl Results {
@@ -184,6 +188,7 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
         vendor_agreement: Vec::new(),
         subject_measured: Vec::new(),
         qa,
+        emg: None,
     };
     let Some(proto) = results.protocol.as_ref() else {
         results.warnings.push(Warning::new(
@@ -246,6 +251,19 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
     results.dynamics = dynamics;
     results.motion = Some(motion);
     optimize_in(ctx, &mut results, settings)?;
+    // EMG: envelopes once per run; the agreement follows every optimization (emg_agreement).
+    if let (Some(rec), Some(m), Some(geo)) = (&trial.emg, results.motion.as_ref(), results.muscles.as_ref()) {
+        let keys: Vec<String> = geo.set.muscles.iter().map(|m| m.key.clone()).collect();
+        match crate::emg::envelopes(rec, &m.times, &keys, &settings.emg) {
+            Ok(e) => results.emg = Some(e),
+            Err(e) => results.warnings.push(Warning::new(
+                Stage::Optimization,
+                Code::EmgRefused,
+                format!("EMG refused: {e}"),
+            )),
+        }
+        emg_agreement(&mut results);
+    }
     Ok(results)
 }
 
@@ -292,5 +310,33 @@ pub fn optimize_in(ctx: &Context, results: &mut Results, settings: &Settings) ->
     }
     results.warnings.extend(w);
     results.muscles = Some(geo);
+    emg_agreement(results);
     Ok(())
+}
+
+/// The EMG's agreement with each cost's activations (nothing without EMG).
+fn emg_agreement(results: &mut Results) {
+    let (Some(emg), Some(m), Some(geo)) = (results.emg.as_mut(), results.motion.as_ref(), results.muscles.as_ref())
+    else {
+        return;
+    };
+    if m.times.len() < 2 {
+        return;
+    }
+    let keys: Vec<String> = geo.set.muscles.iter().map(|m| m.key.clone()).collect();
+    emg.agreement = results
+        .optimization
+        .iter()
+        .map(|so| {
+            let act: Vec<Vec<f64>> = so.frames.iter().map(|f| f.activations.clone()).collect();
+            crate::emg::agree(
+                emg,
+                so.cost.key(),
+                &keys,
+                &act,
+                &m.times,
+                1.0 / (m.times[1] - m.times[0]).max(1e-9),
+            )
+        })
+        .collect();
 }

@@ -61,6 +61,8 @@ pub enum Code {
     MarkerOffModel,
     /// Frames whose constraint solve failed were solved again or left out.
     FramesExcluded,
+    /// The EMG recording could not be used (too short, a mapping to an unknown muscle).
+    EmgRefused,
 }
 
 /// One warning of a run.

@@ -55,3 +55,89 @@ fn the_rajagopal_channels_map_and_their_envelopes_are_sound() {
     }
     assert_eq!(mapped, 10);
 }
+
+fn rajagopal() -> Option<gaitlab::trial::Trial> {
+    shared_trials()?;
+    let m = common::fixture("opensim-rajagopal-walk.toml");
+    Some(gaitlab::trial::load_trial(&gaitlab::trial::TrialSource::resolve(&m).unwrap(), &Default::default()).unwrap())
+}
+
+/// The manifest's `[emg]` through a run: every channel maps by its name, both costs get
+/// the agreement of all ten, and the envelope and agreement tables are written.
+#[test]
+fn a_run_with_emg_reports_the_agreement_for_both_costs() {
+    let Some(t) = rajagopal() else { return };
+    let mut s = gaitlab::pipeline::Settings::for_trial(&t);
+    s.optimization.cost = gaitlab::optim::CostChoice::Both;
+    let r = gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &s).unwrap();
+    let e = r.emg.as_ref().expect("EMG analysed");
+    assert_eq!(e.channels.len(), 10);
+    assert!(e.channels.iter().all(|c| c.mapped_by == "name"));
+    assert_eq!(e.agreement.len(), 2);
+    for a in &e.agreement {
+        assert_eq!(a.agreement.len(), 10, "{}", a.cost);
+        assert!(
+            a.agreement
+                .iter()
+                .all(|g| (0.0..=1.0).contains(&g.on_off) && g.r.abs() <= 1.0)
+        );
+        assert!(a.mean_on_off.is_finite());
+    }
+    let out = std::env::temp_dir().join(format!("gaitlab-emg-{}", std::process::id()));
+    std::fs::create_dir_all(&out).unwrap();
+    gaitlab::export::tables::write_dynamics(&out, &r).unwrap();
+    gaitlab::export::tables::write_report(&out, &t, &r).unwrap();
+    for f in [
+        "emg_envelopes.csv",
+        "emg_agreement_sinmf.csv",
+        "emg_agreement_ciams.csv",
+    ] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    for cost in ["sinmf", "ciams"] {
+        let a = &report["emg"][cost];
+        assert!(
+            a["mean_on_off"].is_number() && a["agreement"][0]["onset_lag_s"].is_number(),
+            "{a}"
+        );
+    }
+    assert!(
+        report["emg"]["channels"].as_array().unwrap().len() == 10 && report["emg"]["settings"]["threshold"] == 0.25
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// Bad EMG input is refused with what is wrong: a mapping to an unknown muscle names it; a
+/// recording shorter than the cycle gives both time ranges; the run goes on without EMG.
+#[test]
+fn bad_emg_input_is_named() {
+    let Some(t) = rajagopal() else { return };
+    let s = gaitlab::pipeline::Settings::for_trial(&t);
+    let run =
+        |t: &gaitlab::trial::Trial| gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), t, &s).unwrap();
+    let mut bad = t.clone();
+    bad.emg
+        .as_mut()
+        .unwrap()
+        .mapping
+        .insert("SOL".into(), vec!["soleus_typo".into()]);
+    let r = run(&bad);
+    let w = r.warning_messages().join("\n");
+    assert!(
+        r.emg.is_none() && w.contains("'soleus_typo', which is not a model muscle"),
+        "{w}"
+    );
+    let mut short = t.clone();
+    for c in short.emg.as_mut().unwrap().channels.iter_mut() {
+        c.values_v.truncate(1000); // 0.5 s of EMG
+    }
+    let r = run(&short);
+    let w = r.warning_messages().join("\n");
+    assert!(
+        w.contains("covers 0.000–0.499 s, the analysed cycle 0.270–1.410 s"),
+        "{w}"
+    );
+    assert!(r.dynamics.is_some(), "the run went on");
+}

@@ -111,6 +111,24 @@ pub fn report(trial: &Trial, r: &Results) -> Value {
         v["vendor"] = json!(r.vendor_agreement);
     }
     v["qa"] = json!(r.qa);
+    if let Some(e) = &r.emg {
+        // `agreement` keyed by cost, as report.json `emg.<cost>` readers expect.
+        let mut o = json!({
+            "source": e.source,
+            "settings": e.settings,
+            "channels": e.channels,
+            "unmapped": e.unmapped,
+            "other_side": e.other_side,
+        });
+        for a in &e.agreement {
+            o[a.cost.as_str()] = json!({
+                "agreement": a.agreement,
+                "mean_on_off": a.mean_on_off,
+                "count_at_least_0_8": a.count_at_least_0_8,
+            });
+        }
+        v["emg"] = o;
+    }
     v["qa_status"] = json!(crate::signal::qa::TrialStatus::of(&r.qa));
     super::muscles::report_sections(r, &mut v);
     if let Some(me) = &r.measured {
@@ -290,6 +308,41 @@ pub fn write_dynamics(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
     }
     if !r.vendor.is_empty() {
         out.push(write_vendor_series(dir, r)?);
+    }
+    if let (Some(e), Some(m)) = (&r.emg, &r.motion) {
+        let mut header = vec!["time_s".to_string(), "cycle_pct".to_string()];
+        header.extend(e.channels.iter().map(|c| c.name.clone()));
+        let rows = (0..m.times.len()).map(|k| {
+            let mut row = vec![m.times[k], m.cycle_pct[k]];
+            row.extend(e.channels.iter().map(|c| c.envelope[k]));
+            row
+        });
+        let p = dir.join("emg_envelopes.csv");
+        write_csv(&p, &header, rows)?;
+        out.push(p);
+        for a in &e.agreement {
+            let mut w = csv::Writer::from_writer(Vec::new());
+            let err = |e: csv::Error| crate::error::Error::Trial(format!("emg_agreement: {e}"));
+            w.write_record(["channel", "muscles", "on_off", "r", "onset_lag_s", "frames"])
+                .map_err(err)?;
+            for g in &a.agreement {
+                w.write_record([
+                    g.channel.clone(),
+                    g.muscles.join(" "),
+                    format!("{:.4}", g.on_off),
+                    format!("{:.4}", g.r),
+                    g.onset_lag_s.map_or(String::new(), |x| format!("{x:.4}")),
+                    g.frames.to_string(),
+                ])
+                .map_err(err)?;
+            }
+            let bytes = w
+                .into_inner()
+                .map_err(|e| crate::error::Error::Trial(format!("emg_agreement: {e}")))?;
+            let p = dir.join(format!("emg_agreement_{}.csv", a.cost));
+            crate::io::atomic_write(&p, &bytes)?;
+            out.push(p);
+        }
     }
     let p = dir.join("newton_euler.csv");
     write_csv(&p, &header, rows)?;

@@ -18,6 +18,8 @@ pub struct Manifest {
     pub subject: SubjectSpec,
     pub markers: MarkersSpec,
     pub forces: Option<ForcesSpec>,
+    /// `[emg]`: the EMG recording and its channels' muscles.
+    pub emg: Option<EmgSpec>,
     pub lab: Option<LabSpec>,
     #[serde(default)]
     pub cycle: CycleRequest,
@@ -107,6 +109,33 @@ pub struct MarkersSpec {
     pub protocol: Option<String>,
     #[serde(rename = "static")]
     pub static_file: Option<String>,
+}
+
+/// `[emg]`: `file` (.anc) and `[emg.channels]` channel = muscle or [muscles] (common names
+/// map by themselves; a name given here wins).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EmgSpec {
+    pub file: String,
+    #[serde(default)]
+    pub channels: std::collections::BTreeMap<String, OneOrMany>,
+}
+
+/// One muscle or several.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+pub enum OneOrMany {
+    One(String),
+    Many(Vec<String>),
+}
+
+impl OneOrMany {
+    pub fn to_vec(&self) -> Vec<String> {
+        match self {
+            OneOrMany::One(s) => vec![s.clone()],
+            OneOrMany::Many(v) => v.clone(),
+        }
+    }
 }
 
 /// `[forces]`.
@@ -548,6 +577,35 @@ pub fn load_trial(source: &TrialSource, opts: &LoadOptions) -> Result<Trial> {
         static_markers,
         plates,
         forces_path: force_path.filter(|p| *p != marker_path),
+        emg: match (&manifest, &manifest_path) {
+            (Some(m), Some(mp)) => m
+                .emg
+                .as_ref()
+                .map(|e| -> Result<super::EmgRecording> {
+                    let path = resolve_file(mp, "emg.file", &e.file)?;
+                    let ext = path
+                        .extension()
+                        .and_then(|x| x.to_str())
+                        .unwrap_or("")
+                        .to_ascii_lowercase();
+                    if ext != "anc" {
+                        return Err(crate::error::Error::format(
+                            &path,
+                            "emg.file",
+                            "only Motion Analysis .anc EMG is read so far",
+                        ));
+                    }
+                    let d = super::anc::read(&path)?;
+                    Ok(super::EmgRecording {
+                        path,
+                        start_time_s: d.start_time_s,
+                        channels: d.channels,
+                        mapping: e.channels.iter().map(|(k, v)| (k.clone(), v.to_vec())).collect(),
+                    })
+                })
+                .transpose()?,
+            _ => None,
+        },
         file_events: content.events,
         lab: lab_axes,
         protocol: manifest.as_ref().and_then(|m| m.markers.protocol.clone()),

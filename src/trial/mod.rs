@@ -324,6 +324,16 @@ impl Anthropometry {
     }
 }
 
+/// An EMG recording: channels in volts from `start_time_s` (s from the first marker
+/// frame), and the manifest's channel → muscles mapping (names not listed map by default).
+#[derive(Debug, Clone)]
+pub struct EmgRecording {
+    pub path: PathBuf,
+    pub start_time_s: f64,
+    pub channels: Vec<anc::AnalogChannel>,
+    pub mapping: std::collections::BTreeMap<String, Vec<String>>,
+}
+
 /// The analysed cycle as requested in the manifest.
 #[derive(Debug, Clone, Copy, Default, Serialize, serde::Deserialize, PartialEq)]
 pub struct CycleRequest {
@@ -344,6 +354,8 @@ pub struct Trial {
     pub static_markers: Option<MarkerData>,
     /// Ground-reaction sources; empty when the trial has no force data.
     pub plates: Vec<ForcePlate>,
+    /// EMG recording named by the manifest's `[emg]`.
+    pub emg: Option<EmgRecording>,
     /// Path of the force file, when separate from the marker file.
     pub forces_path: Option<PathBuf>,
     /// Events stored in the files.
