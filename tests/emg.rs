@@ -141,3 +141,30 @@ fn bad_emg_input_is_named() {
     );
     assert!(r.dynamics.is_some(), "the run went on");
 }
+
+/// The Vicon full-body capture's EMG is read from the C3D's analog channels (the manifest's
+/// `[emg]` without a file): the right-leg channels map by name and are compared, the left
+/// ones are set aside, the footswitch-like "Pin" channels stay unmapped.
+#[test]
+fn the_vicon_emg_comes_from_the_c3d_analog_channels() {
+    if shared_trials().is_none() {
+        return;
+    }
+    let m = common::fixture("c3d-vicon-pig-fullbody-lower.toml");
+    let t =
+        gaitlab::trial::load_trial(&gaitlab::trial::TrialSource::resolve(&m).unwrap(), &Default::default()).unwrap();
+    let rec = t.emg.as_ref().expect("EMG read");
+    assert!(rec.channels.iter().any(|c| c.name == "R_TA") && rec.channels.iter().all(|c| !c.name.starts_with('F')));
+    let r = gaitlab::pipeline::run_in(
+        &gaitlab::context::Context::silent(),
+        &t,
+        &gaitlab::pipeline::Settings::for_trial(&t),
+    )
+    .unwrap();
+    let e = r.emg.as_ref().expect("EMG analysed");
+    let names: Vec<&str> = e.channels.iter().map(|c| c.name.as_str()).collect();
+    assert_eq!(names, ["R_RF", "R_ST", "R_TA", "R_GL", "R_PE"]);
+    assert_eq!(e.other_side, ["L_RF", "L_ST", "L_TA", "L_GL", "L_PE"]);
+    assert!(e.unmapped.iter().any(|n| n == "Pin 1"));
+    assert_eq!(e.agreement[0].agreement.len(), 5);
+}

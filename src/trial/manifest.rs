@@ -116,7 +116,8 @@ pub struct MarkersSpec {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EmgSpec {
-    pub file: String,
+    /// .anc or .c3d; default: the markers' C3D.
+    pub file: Option<String>,
     #[serde(default)]
     pub channels: std::collections::BTreeMap<String, OneOrMany>,
 }
@@ -582,24 +583,33 @@ pub fn load_trial(source: &TrialSource, opts: &LoadOptions) -> Result<Trial> {
                 .emg
                 .as_ref()
                 .map(|e| -> Result<super::EmgRecording> {
-                    let path = resolve_file(mp, "emg.file", &e.file)?;
+                    let path = match &e.file {
+                        Some(f) => resolve_file(mp, "emg.file", f)?,
+                        None => marker_path.clone(),
+                    };
                     let ext = path
                         .extension()
                         .and_then(|x| x.to_str())
                         .unwrap_or("")
                         .to_ascii_lowercase();
-                    if ext != "anc" {
-                        return Err(crate::error::Error::format(
-                            &path,
-                            "emg.file",
-                            "only Motion Analysis .anc EMG is read so far",
-                        ));
-                    }
-                    let d = super::anc::read(&path)?;
+                    let (start_time_s, channels) = match ext.as_str() {
+                        "anc" => {
+                            let d = super::anc::read(&path)?;
+                            (d.start_time_s, d.channels)
+                        }
+                        "c3d" => (0.0, c3d_voltage_channels(&path)?),
+                        _ => {
+                            return Err(crate::error::Error::format(
+                                &path,
+                                "emg.file",
+                                "EMG is read from Motion Analysis .anc or from a C3D's analog channels",
+                            ));
+                        }
+                    };
                     Ok(super::EmgRecording {
                         path,
-                        start_time_s: d.start_time_s,
-                        channels: d.channels,
+                        start_time_s,
+                        channels,
                         mapping: e.channels.iter().map(|(k, v)| (k.clone(), v.to_vec())).collect(),
                     })
                 })
@@ -613,6 +623,33 @@ pub fn load_trial(source: &TrialSource, opts: &LoadOptions) -> Result<Trial> {
         settings,
         warnings,
     })
+}
+
+/// The analog channels of a C3D recorded in volts (EMG and other sensors; the plates' N and
+/// N·mm channels are left out), from the first marker frame.
+fn c3d_voltage_channels(path: &Path) -> Result<Vec<super::anc::AnalogChannel>> {
+    let f = super::c3d::read_file(path)?;
+    let (labels, units, values) = (f.analog_labels(), f.analog_units(), f.analog_scaled()?);
+    let rate = f.analog_rate();
+    Ok(labels
+        .into_iter()
+        .zip(units)
+        .zip(values)
+        .filter_map(|((name, unit), v)| {
+            let k = match unit.trim() {
+                "V" | "v" => 1.0,
+                "mV" | "mv" => 1e-3,
+                "uV" | "µV" => 1e-6,
+                _ => return None,
+            };
+            Some(super::anc::AnalogChannel {
+                name,
+                rate_hz: rate,
+                range_v: f64::NAN,
+                values_v: v.into_iter().map(|x| x * k).collect(),
+            })
+        })
+        .collect())
 }
 
 /// A static (calibration) trial beside a capture: another .c3d in the same folder whose
