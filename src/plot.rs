@@ -476,6 +476,18 @@ fn per_muscle(
         }
         if key == "activations" {
             p.y_range = Some((0.0, 1.05));
+            // The EMG envelope of a channel standing for this muscle, normalised to its
+            // peak over the cycle (same 0–1 axis, labelled as such), dashed.
+            if let Some(e) = &r.emg {
+                for c in e.channels.iter().filter(|c| c.muscles.contains(name)) {
+                    p.push(
+                        format!("EMG {} (÷ peak)", c.name),
+                        zip(&x, c.envelope.iter().copied()),
+                        3,
+                        true,
+                    );
+                }
+            }
         }
         panels.push(p);
     }

@@ -168,3 +168,22 @@ fn the_vicon_emg_comes_from_the_c3d_analog_channels() {
     assert!(e.unmapped.iter().any(|n| n == "Pin 1"));
     assert_eq!(e.agreement[0].agreement.len(), 5);
 }
+
+/// The activations figure (TUI and SVG alike) overlays the EMG envelope of a mapped muscle.
+#[test]
+fn the_activation_figure_overlays_the_emg_envelope() {
+    let Some(t) = rajagopal() else { return };
+    let r = gaitlab::pipeline::run_in(
+        &gaitlab::context::Context::silent(),
+        &t,
+        &gaitlab::pipeline::Settings::for_trial(&t),
+    )
+    .unwrap();
+    let keys = gaitlab::plot::muscle_keys(&r);
+    let soleus = keys.iter().position(|k| k == "soleus").unwrap();
+    let fig = gaitlab::plot::activations(&r, &[soleus]);
+    let labels: Vec<&str> = fig.panels[0].series.iter().map(|s| s.label.as_str()).collect();
+    assert!(labels.contains(&"EMG SOL (÷ peak)"), "{labels:?}");
+    let svg = gaitlab::export::svg::render(&fig).unwrap();
+    assert!(svg.contains("EMG SOL"), "the SVG legend names the EMG");
+}
