@@ -87,18 +87,9 @@ pub fn normalise(x: &[f64]) -> Vec<f64> {
 /// On where the normalised signal is at or above `threshold` for at least `min_on` samples.
 pub fn on_off(normalised: &[f64], threshold: f64, min_on: usize) -> Vec<bool> {
     let mut on: Vec<bool> = normalised.iter().map(|v| *v >= threshold).collect();
-    let mut k = 0;
-    while k < on.len() {
-        if on[k] {
-            let a = k;
-            while k < on.len() && on[k] {
-                k += 1;
-            }
-            if k - a < min_on {
-                on[a..k].fill(false);
-            }
-        } else {
-            k += 1;
+    for (a, b) in crate::signal::qa::runs(&on.clone()) {
+        if b + 1 - a < min_on {
+            on[a..=b].fill(false);
         }
     }
     on
@@ -130,28 +121,23 @@ pub fn default_muscles(channel: &str) -> Result<Option<(Vec<String>, Option<Side
     if let Some(m) = lookup(&name) {
         return Ok(Some((m, None)));
     }
-    for (prefix, side) in [
+    // The side before the name ("RTA", "Right…") or after it ("TA_R").
+    let sides = [
         ("RIGHT", Side::Right),
         ("LEFT", Side::Left),
         ("R", Side::Right),
         ("L", Side::Left),
-    ] {
-        if let Some(rest) = name.strip_prefix(prefix)
-            && let Some(m) = lookup(rest)
-        {
-            return Ok(Some((m, Some(side))));
-        }
-    }
-    for (suffix, side) in [
-        ("RIGHT", Side::Right),
-        ("LEFT", Side::Left),
-        ("R", Side::Right),
-        ("L", Side::Left),
-    ] {
-        if let Some(rest) = name.strip_suffix(suffix)
-            && let Some(m) = lookup(rest)
-        {
-            return Ok(Some((m, Some(side))));
+    ];
+    for before in [true, false] {
+        for (tag, side) in sides {
+            let rest = if before {
+                name.strip_prefix(tag)
+            } else {
+                name.strip_suffix(tag)
+            };
+            if let Some(m) = rest.and_then(lookup) {
+                return Ok(Some((m, Some(side))));
+            }
         }
     }
     Ok(None)

@@ -271,7 +271,7 @@ fn reference_distances(tracks: &[&[Vec3]]) -> Vec<Vec<f64>> {
 }
 
 /// Runs of true in a mask: (first, last) inclusive.
-fn runs(mask: &[bool]) -> Vec<(usize, usize)> {
+pub fn runs(mask: &[bool]) -> Vec<(usize, usize)> {
     let mut out = Vec::new();
     let mut k = 0;
     while k < mask.len() {
