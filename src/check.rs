@@ -145,12 +145,7 @@ pub fn report(trial: &Trial, prepared: &Prepared) -> CheckReport {
         .collect();
     let mut warnings = trial.warnings.clone();
     warnings.extend(prepared.warnings.iter().map(|w| w.message.clone()));
-    let mut qa = prepared.qa.clone();
-    if let Some(m) = trial.subject.mass_kg
-        && let Some(f) = crate::signal::qa::mass_check(prepared, m, &prepared.settings.qa)
-    {
-        qa.push(f);
-    }
+    let qa = crate::signal::qa::findings(prepared, trial.subject.mass_kg);
     let qa_status = crate::signal::qa::TrialStatus::of(&qa);
     CheckReport {
         qa,
@@ -350,10 +345,7 @@ impl CheckReport {
                 } else {
                     "warn "
                 };
-                let kind = serde_json::to_value(f.kind)
-                    .ok()
-                    .and_then(|v| v.as_str().map(str::to_string))
-                    .unwrap_or_default();
+                let kind = f.kind.name();
                 let _ = writeln!(
                     s,
                     "           {sev} {kind:<14} {:<12} {:>7.3}–{:<7.3} s  {}; {}",

@@ -164,12 +164,7 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
     let prepared = signal::stage_with_groups(ctx, trial, &settings.signal, &settings.cycle_for(trial), feet, &groups)?;
     warnings.extend(prepared.warnings.iter().cloned());
     timings.insert("signal".to_string(), ms_since(t0));
-    let mut qa = prepared.qa.clone();
-    if let Some(m) = trial.subject.mass_kg
-        && let Some(f) = signal::qa::mass_check(&prepared, m, &settings.signal.qa)
-    {
-        qa.push(f);
-    }
+    let qa = signal::qa::findings(&prepared, trial.subject.mass_kg);
     if ctx.cancelled() {
         return Err(Error::Cancelled);
     }

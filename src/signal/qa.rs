@@ -47,6 +47,16 @@ pub enum FindingKind {
     EventLag,
 }
 
+impl FindingKind {
+    /// The stable snake_case name (as serialised).
+    pub fn name(self) -> String {
+        serde_json::to_value(self)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_string))
+            .unwrap_or_default()
+    }
+}
+
 /// How serious a finding is: `error` makes a trial `bad`, `warn` makes it `check`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -150,9 +160,9 @@ fn median3(v: &[Vec3]) -> Vec3 {
     Vec3::new(c(0), c(1), c(2))
 }
 
-/// Remove spikes from one marker track in place; returns the spikes (frame ranges) and the
-/// unpaired jumps (frame of the step).
-pub fn remove_spikes(track: &mut [Vec3], rate_hz: f64, s: &QaSettings) -> (Vec<(usize, usize)>, Vec<usize>) {
+/// Remove spikes from one marker track in place; returns the spikes (first frame, last
+/// frame, departure in m) and the unpaired jumps (frame of the step).
+pub fn remove_spikes(track: &mut [Vec3], rate_hz: f64, s: &QaSettings) -> (Vec<(usize, usize, f64)>, Vec<usize>) {
     let n = track.len();
     if n < 8 {
         return (Vec::new(), Vec::new());
@@ -204,6 +214,7 @@ pub fn remove_spikes(track: &mut [Vec3], rate_hz: f64, s: &QaSettings) -> (Vec<(
             });
         match back {
             Some(b) if departure(track, ja + 1, jumps[b]) > s.spike_min_m => {
+                let off = departure(track, ja + 1, jumps[b]);
                 used[a] = true;
                 used[b] = true;
                 // Steps for the intervening jumps of the same excursion are absorbed.
@@ -214,7 +225,7 @@ pub fn remove_spikes(track: &mut [Vec3], rate_hz: f64, s: &QaSettings) -> (Vec<(
                 for p in track.iter_mut().take(last + 1).skip(first) {
                     *p = nan3();
                 }
-                spikes.push((first, last));
+                spikes.push((first, last, off));
             }
             Some(_) => {}
             None => {
@@ -668,11 +679,9 @@ pub fn repair_markers(
     let mut findings = swaps_and_rigidity(&mut out.markers, groups, rate, s);
     let mut breaks = vec![Vec::new(); out.markers.len()];
     for (m, brk) in out.markers.iter_mut().zip(breaks.iter_mut()) {
-        let before = m.positions.clone();
         let (spikes, jumps) = remove_spikes(&mut m.positions, rate, s);
-        for (a, b) in spikes {
+        for (a, b, off) in spikes {
             let len = b + 1 - a;
-            let off = departure(&before, a, b);
             findings.push(Finding {
                 kind: FindingKind::Spike,
                 channel: m.name.clone(),
@@ -758,6 +767,17 @@ pub fn repair_plates(plates: &[ForcePlate], s: &QaSettings) -> (Vec<ForcePlate>,
     for p in out.iter_mut() {
         let (t0, rate) = (p.start_time_s, p.rate_hz);
         let t = move |k: usize| t0 + k as f64 / rate;
+        let (name, end) = (p.name.clone(), t(p.samples().saturating_sub(1)));
+        // An offset or a drift concerns the whole record of the plate.
+        let whole_plate = |action: &str, detail: String| Finding {
+            kind: FindingKind::ForceOffset,
+            channel: name.clone(),
+            start_s: t(0),
+            end_s: end,
+            severity: Severity::Warn,
+            action: action.into(),
+            detail,
+        };
         let nan = repair_plate_nan(p);
         if !nan.is_empty() {
             let total: usize = nan.iter().map(|(a, b)| b + 1 - a).sum();
@@ -788,18 +808,13 @@ pub fn repair_plates(plates: &[ForcePlate], s: &QaSettings) -> (Vec<ForcePlate>,
                 *f -= f0;
                 *m -= m0;
             }
-            findings.push(Finding {
-                kind: FindingKind::ForceOffset,
-                channel: p.name.clone(),
-                start_s: t(0),
-                end_s: t(p.samples().saturating_sub(1)),
-                severity: Severity::Warn,
-                action: "baseline subtracted (zero the plates before the next trial)".into(),
-                detail: format!(
+            findings.push(whole_plate(
+                "baseline subtracted (zero the plates before the next trial)",
+                format!(
                     "unloaded baseline ({:.1}, {:.1}, {:.1}) N, vertical {:.1} N",
                     f0.x, f0.y, f0.z, f0.y
                 ),
-            });
+            ));
         }
         // Drift: the unloaded level in the earliest against the latest quarter of the
         // unloaded samples.
@@ -817,16 +832,10 @@ pub fn repair_plates(plates: &[ForcePlate], s: &QaSettings) -> (Vec<ForcePlate>,
             )
             && (b - a).abs() > s.force_offset_n
         {
-            findings.push(Finding {
-                kind: FindingKind::ForceOffset,
-                channel: p.name.clone(),
-                start_s: t(0),
-                end_s: t(p.samples().saturating_sub(1)),
-                severity: Severity::Warn,
-                action: "none: the vertical force drifts through the trial (zero the plates, check the amplifiers)"
-                    .into(),
-                detail: format!("unloaded vertical force {a:.1} N at the start, {b:.1} N at the end (drift)"),
-            });
+            findings.push(whole_plate(
+                "none: the vertical force drifts through the trial (zero the plates, check the amplifiers)",
+                format!("unloaded vertical force {a:.1} N at the start, {b:.1} N at the end (drift)"),
+            ));
         }
         let min_len = ((0.005 * p.rate_hz).round() as usize).max(4);
         for (c, a, b, v) in clipped_runs(p, min_len) {
@@ -888,6 +897,14 @@ pub fn mass_from_plates(prepared: &super::Prepared) -> Option<(f64, usize)> {
     }
     let n = estimates.len();
     Some((estimates.iter().sum::<f64>() / n as f64, n))
+}
+
+/// All QA findings of a prepared trial: the signal stage's, and the body mass (when known)
+/// against the plates' weight.
+pub fn findings(prepared: &super::Prepared, mass_kg: Option<f64>) -> Vec<Finding> {
+    let mut out = prepared.qa.clone();
+    out.extend(mass_kg.and_then(|m| mass_check(prepared, m, &prepared.settings.qa)));
+    out
 }
 
 /// A finding when the subject's mass disagrees with the plates' weight.

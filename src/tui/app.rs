@@ -210,14 +210,6 @@ fn load(arg: &str) -> Result<Trial> {
     crate::trial::load_trial(&src, &Default::default())
 }
 
-/// A finding kind's stable name (as in `check --json`).
-pub fn kind_name(k: crate::signal::qa::FindingKind) -> String {
-    serde_json::to_value(k)
-        .ok()
-        .and_then(|v| v.as_str().map(str::to_string))
-        .unwrap_or_default()
-}
-
 /// The one-line QA of a trial (the trial list's mark and text).
 fn qa_of(t: &Trial, s: &Settings) -> Qa {
     match crate::check::check_in(&crate::context::Context::silent(), t, s) {
@@ -230,7 +222,7 @@ fn qa_of(t: &Trial, s: &Settings) -> Qa {
                     .max_by_key(|f| f.severity)
                     .filter(|f| f.severity > Severity::Info);
             let reason = worst.map_or(String::new(), |f| {
-                format!(": {} on {} — {}", kind_name(f.kind), f.channel, f.detail)
+                format!(": {} on {} — {}", f.kind.name(), f.channel, f.detail)
             });
             let text = format!(
                 "{}{reason}\n{} frames at {} Hz, {} plate(s); {} QA finding(s), {} warning(s){}",

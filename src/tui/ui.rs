@@ -193,10 +193,7 @@ fn draw_plot(f: &mut Frame, app: &App, area: Rect) {
                         crate::signal::qa::Severity::Info => th.muted,
                     };
                     ListItem::new(Line::from(vec![
-                        Span::styled(
-                            format!("{:<14} ", crate::tui::app::kind_name(q.kind)),
-                            Style::default().fg(color),
-                        ),
+                        Span::styled(format!("{:<14} ", q.kind.name()), Style::default().fg(color)),
                         Span::raw(format!("{} {:.2}–{:.2} s", q.channel, q.start_s, q.end_s)),
                     ]))
                 })
