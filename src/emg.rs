@@ -6,12 +6,13 @@
 //! Hodges–Bui onset, the TUI/SVG overlays and the EMG view are to come.
 
 use crate::error::{Error, Result};
-use crate::signal::butterworth::{self, Biquad, CutoffConvention};
+use crate::signal::butterworth::{self, CutoffConvention};
+use crate::signal::iir::{self, Iir};
 use crate::trial::Side;
 use serde::{Deserialize, Serialize};
 
-/// EMG processing settings (defaults as the issue asks; the band-pass is a 2nd-order
-/// high-pass and a 2nd-order low-pass, each run forward and back).
+/// EMG processing settings (defaults as the issue asks; the band-pass is scipy's order-2
+/// Butterworth band-pass, run forward and back).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct EmgSettings {
@@ -39,26 +40,30 @@ impl Default for EmgSettings {
     }
 }
 
-/// scipy `filtfilt`'s default padding for a biquad: 3 · max(len(a), len(b)).
-const PADLEN: usize = 9;
-
-fn zero_lag(f: &Biquad, x: &[f64]) -> Result<Vec<f64>> {
-    butterworth::filtfilt(f, x, PADLEN)
-}
-
-/// Band-passed signal and linear envelope of one raw EMG channel (V) sampled at `rate_hz`.
+/// Band-passed signal and linear envelope of one raw EMG channel (V) sampled at `rate_hz`:
+/// the mean removed, scipy's `butter(2, [hp, lp], 'bandpass')` (a 4th-order transfer
+/// function) and `butter(2, env)` low-pass, each run by `filtfilt` with scipy's default
+/// padding, so that the result equals scipy's sample by sample (tests/emg.rs).
 pub fn envelope(raw_v: &[f64], rate_hz: f64, s: &EmgSettings) -> Result<(Vec<f64>, Vec<f64>)> {
     let named = |what: &str, e: Error| Error::setting(what, format!("{e} (EMG at {rate_hz} Hz)"));
-    let hp = butterworth::design_highpass(s.highpass_hz, rate_hz).map_err(|e| named("emg highpass_hz", e))?;
-    let lp =
-        butterworth::design(s.lowpass_hz, rate_hz, CutoffConvention::Matlab).map_err(|e| named("emg lowpass_hz", e))?;
-    let env = butterworth::design(s.envelope_hz, rate_hz, CutoffConvention::Matlab)
-        .map_err(|e| named("emg envelope_hz", e))?;
+    if s.highpass_hz >= s.lowpass_hz {
+        return Err(Error::setting(
+            "emg highpass_hz",
+            format!("{} Hz must be below emg lowpass_hz {} Hz", s.highpass_hz, s.lowpass_hz),
+        ));
+    }
+    let band_pass = iir::butter_bandpass(2, s.highpass_hz, s.lowpass_hz, rate_hz).map_err(|e| {
+        let which = if s.lowpass_hz >= rate_hz / 2.0 { "emg lowpass_hz" } else { "emg highpass_hz" };
+        named(which, e)
+    })?;
+    let env: Iir = butterworth::design(s.envelope_hz, rate_hz, CutoffConvention::Matlab)
+        .map_err(|e| named("emg envelope_hz", e))?
+        .into();
     let mean = raw_v.iter().sum::<f64>() / raw_v.len().max(1) as f64;
     let centred: Vec<f64> = raw_v.iter().map(|v| v - mean).collect();
-    let band = zero_lag(&lp, &zero_lag(&hp, &centred)?)?;
+    let band = band_pass.filtfilt(&centred, band_pass.default_padlen())?;
     let rectified: Vec<f64> = band.iter().map(|v| v.abs()).collect();
-    let envelope = zero_lag(&env, &rectified)?;
+    let envelope = env.filtfilt(&rectified, env.default_padlen())?;
     Ok((band, envelope))
 }
 

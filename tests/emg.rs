@@ -1,8 +1,34 @@
-//! EMG import (issue 14, in progress): the Motion Analysis ANC of the Rajagopal trial.
+//! EMG (issue 14): import (ANC, C3D, CSV), the envelope against scipy, mapping, agreement
+//! with the activations, outputs and display.
 
 mod common;
 
 use common::shared_trials;
+
+/// The envelope pipeline equals scipy's (band-pass `butter(2, [20, 450])` + `filtfilt`,
+/// rectification, low-pass `butter(2, 6)` + `filtfilt`) to 1e-9 of the signal's peak on the
+/// fixture tools/emg_scipy_fixture.py wrote with scipy 1.17.
+#[test]
+fn the_envelope_equals_scipy() {
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/emg/scipy_envelope.csv"))
+        .unwrap();
+    let rows: Vec<[f64; 3]> = text
+        .lines()
+        .filter(|l| !l.starts_with('#') && !l.starts_with("raw"))
+        .map(|l| {
+            let v: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+            [v[0], v[1], v[2]]
+        })
+        .collect();
+    assert_eq!(rows.len(), 3000);
+    let raw: Vec<f64> = rows.iter().map(|r| r[0]).collect();
+    let (band, env) = gaitlab::emg::envelope(&raw, 2000.0, &gaitlab::emg::EmgSettings::default()).unwrap();
+    for (k, (ours, col)) in [(&band, 1), (&env, 2)].into_iter().enumerate() {
+        let peak = rows.iter().map(|r| r[col].abs()).fold(0.0, f64::max);
+        let err = ours.iter().zip(&rows).map(|(a, r)| (a - r[col]).abs()).fold(0.0, f64::max);
+        assert!(err <= 1e-9 * peak, "{}: max error {err:e} of peak {peak:e}", ["band", "envelope"][k]);
+    }
+}
 
 #[test]
 fn the_rajagopal_anc_reads_with_its_ten_emg_channels_in_volts() {

@@ -54,18 +54,6 @@ pub fn design(cutoff_hz: f64, rate_hz: f64, convention: CutoffConvention) -> Res
     })
 }
 
-/// Design a 2nd-order Butterworth high-pass (bilinear transform, pre-warped; scipy
-/// `butter(2, fc, 'highpass', fs=rate)`): the low-pass' denominator, numerator (1, −2, 1)/d.
-pub fn design_highpass(cutoff_hz: f64, rate_hz: f64) -> Result<Biquad> {
-    let lp = design(cutoff_hz, rate_hz, CutoffConvention::Matlab)?;
-    let k = (std::f64::consts::PI * cutoff_hz / rate_hz).tan();
-    let d = 1.0 + std::f64::consts::SQRT_2 * k + k * k;
-    Ok(Biquad {
-        b: [1.0 / d, -2.0 / d, 1.0 / d],
-        a: lp.a,
-    })
-}
-
 impl Biquad {
     /// Steady-state initial conditions for a unit step (scipy `lfilter_zi`).
     pub fn zi(&self) -> [f64; 2] {
@@ -216,68 +204,5 @@ mod tests {
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max);
         assert!(err < 1e-4, "{err}");
-    }
-}
-
-#[cfg(test)]
-mod highpass_tests {
-    use super::*;
-
-    /// The high-pass passes the Nyquist frequency and blocks DC exactly, and its gain at the
-    /// cut-off is 1/√2 (one pass), from the transfer function.
-    #[test]
-    fn the_high_pass_has_butterworth_gains() {
-        let f = design_highpass(20.0, 2000.0).unwrap();
-        let gain = |w: f64| {
-            let z = num_complex_like(w);
-            let num = f.b[0] + f.b[1] * z.0 + f.b[2] * z.1;
-            let den = f.a[0] + f.a[1] * z.0 + f.a[2] * z.1;
-            num / den
-        };
-        assert!(gain(0.0).0.abs() < 1e-15, "no DC");
-        assert!(
-            (gain(std::f64::consts::PI).0.abs() - 1.0).abs() < 1e-12,
-            "unity at Nyquist"
-        );
-        let wc = 2.0 * std::f64::consts::PI * 20.0 / 2000.0;
-        assert!((gain(wc).0.hypot(gain(wc).1) - std::f64::consts::FRAC_1_SQRT_2).abs() < 1e-12);
-        // A constant offset is removed by the zero-lag pair.
-        let x: Vec<f64> = (0..4000).map(|k| 0.3 + (k as f64 * 0.7).sin()).collect();
-        let y = filtfilt(&f, &x, 200).unwrap();
-        let mean = y[1000..3000].iter().sum::<f64>() / 2000.0;
-        assert!(mean.abs() < 1e-3, "{mean}");
-    }
-
-    /// (z⁻¹, z⁻²) at angular frequency w, as (re, im) pairs folded into a tiny complex helper.
-    fn num_complex_like(w: f64) -> (C, C) {
-        (C(w.cos(), -w.sin()), C((2.0 * w).cos(), -(2.0 * w).sin()))
-    }
-
-    #[derive(Clone, Copy)]
-    struct C(f64, f64);
-    impl std::ops::Mul<C> for f64 {
-        type Output = C;
-        fn mul(self, c: C) -> C {
-            C(self * c.0, self * c.1)
-        }
-    }
-    impl std::ops::Add<C> for f64 {
-        type Output = C;
-        fn add(self, c: C) -> C {
-            C(self + c.0, c.1)
-        }
-    }
-    impl std::ops::Add<C> for C {
-        type Output = C;
-        fn add(self, c: C) -> C {
-            C(self.0 + c.0, self.1 + c.1)
-        }
-    }
-    impl std::ops::Div for C {
-        type Output = C;
-        fn div(self, c: C) -> C {
-            let d = c.0 * c.0 + c.1 * c.1;
-            C((self.0 * c.0 + self.1 * c.1) / d, (self.1 * c.0 - self.0 * c.1) / d)
-        }
     }
 }

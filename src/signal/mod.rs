@@ -4,6 +4,7 @@
 pub mod butterworth;
 pub mod events;
 pub mod gaps;
+pub mod iir;
 pub mod qa;
 pub mod resample;
 pub mod spline;
