@@ -1,14 +1,14 @@
 //! Surface EMG: channel names mapped to the model's muscles, the linear envelope (offset
 //! removed, zero-lag band-pass, full-wave rectification, zero-lag low-pass) resampled at the
 //! marker frames, normalised, and on/off timing by a threshold with a minimum duration.
-//! Issue 14 in progress: ANC import, this processing, the manifest's `[emg]`, the agreement
-//! with the activations and its outputs are in; C3D/CSV EMG, MVC normalisation, the
-//! Hodges–Bui onset, the TUI/SVG overlays and the EMG view are to come.
+//! C3D channels map by label or description (side from EMG:SIDE); MVC or peak normalisation;
+//! on/off by threshold or Hodges–Bui; the agreement with the activations.
 
 use crate::error::{Error, Result};
 use crate::signal::butterworth::{self, CutoffConvention};
 use crate::signal::iir::{self, Iir};
-use crate::trial::Side;
+pub use crate::trial::OnsetMethod;
+use crate::trial::{EmgProcessing, Side};
 use serde::{Deserialize, Serialize};
 
 /// EMG processing settings (defaults as the issue asks; the band-pass is scipy's order-2
@@ -26,6 +26,14 @@ pub struct EmgSettings {
     pub threshold: f64,
     /// Shortest burst that counts as "on" (s). Default 0.03.
     pub min_on_s: f64,
+    /// On/off method: `threshold` (default) or `hodges_bui`.
+    pub onset: OnsetMethod,
+    /// Hodges–Bui: SDs above the quietest window's mean. Default 3.
+    pub hodges_bui_sd: f64,
+    /// Hodges–Bui: moving-mean window (s). Default 0.025.
+    pub hodges_bui_window_s: f64,
+    /// Hodges–Bui: low-pass of the rectified signal (Hz). Default 50.
+    pub hodges_bui_lowpass_hz: f64,
 }
 
 impl Default for EmgSettings {
@@ -36,8 +44,69 @@ impl Default for EmgSettings {
             envelope_hz: 6.0,
             threshold: 0.25,
             min_on_s: 0.03,
+            onset: OnsetMethod::Threshold,
+            hodges_bui_sd: 3.0,
+            hodges_bui_window_s: 0.025,
+            hodges_bui_lowpass_hz: 50.0,
         }
     }
+}
+
+impl EmgSettings {
+    /// These settings with a manifest's `[emg]` processing keys applied.
+    pub fn with(mut self, p: &EmgProcessing) -> Self {
+        let set = |v: &mut f64, o: Option<f64>| {
+            if let Some(x) = o {
+                *v = x;
+            }
+        };
+        set(&mut self.highpass_hz, p.highpass_hz);
+        set(&mut self.lowpass_hz, p.lowpass_hz);
+        set(&mut self.envelope_hz, p.envelope_hz);
+        set(&mut self.threshold, p.threshold);
+        set(&mut self.min_on_s, p.min_on_s);
+        if let Some(o) = p.onset {
+            self.onset = o;
+        }
+        self
+    }
+}
+
+/// Hodges & Bui (1996) on/off at the EMG rate: the band-passed signal rectified and
+/// low-passed (default 50 Hz), its moving mean over a window (default 25 ms) against the
+/// mean + h·SD (default 3) of the quietest 100 ms of the record.
+pub fn hodges_bui(band: &[f64], rate_hz: f64, s: &EmgSettings) -> Result<Vec<bool>> {
+    let lp: Iir = butterworth::design(s.hodges_bui_lowpass_hz, rate_hz, CutoffConvention::Matlab)
+        .map_err(|e| Error::setting("emg hodges_bui_lowpass_hz", format!("{e} (EMG at {rate_hz} Hz)")))?
+        .into();
+    let rect: Vec<f64> = band.iter().map(|v| v.abs()).collect();
+    let x = lp.filtfilt(&rect, lp.default_padlen())?;
+    let n = x.len();
+    let mut prefix = vec![0.0; n + 1];
+    let mut prefix2 = vec![0.0; n + 1];
+    for k in 0..n {
+        prefix[k + 1] = prefix[k] + x[k];
+        prefix2[k + 1] = prefix2[k] + x[k] * x[k];
+    }
+    let mean = |a: usize, b: usize| (prefix[b] - prefix[a]) / (b - a) as f64;
+    let base = ((0.1 * rate_hz).round() as usize).clamp(2, n);
+    let (mut mu, mut sd) = (f64::INFINITY, 0.0);
+    for a in 0..=n - base {
+        let m = mean(a, a + base);
+        if m < mu {
+            mu = m;
+            let var = (prefix2[a + base] - prefix2[a]) / base as f64 - m * m;
+            sd = var.max(0.0).sqrt();
+        }
+    }
+    let level = mu + s.hodges_bui_sd * sd;
+    let half = ((s.hodges_bui_window_s * rate_hz / 2.0).round() as usize).max(1);
+    Ok((0..n)
+        .map(|k| {
+            let (a, b) = (k.saturating_sub(half), (k + half + 1).min(n));
+            mean(a, b) > level
+        })
+        .collect())
 }
 
 /// Band-passed signal and linear envelope of one raw EMG channel (V) sampled at `rate_hz`:
@@ -53,7 +122,11 @@ pub fn envelope(raw_v: &[f64], rate_hz: f64, s: &EmgSettings) -> Result<(Vec<f64
         ));
     }
     let band_pass = iir::butter_bandpass(2, s.highpass_hz, s.lowpass_hz, rate_hz).map_err(|e| {
-        let which = if s.lowpass_hz >= rate_hz / 2.0 { "emg lowpass_hz" } else { "emg highpass_hz" };
+        let which = if s.lowpass_hz >= rate_hz / 2.0 {
+            "emg lowpass_hz"
+        } else {
+            "emg highpass_hz"
+        };
         named(which, e)
     })?;
     let env: Iir = butterworth::design(s.envelope_hz, rate_hz, CutoffConvention::Matlab)
@@ -155,11 +228,19 @@ pub struct ChannelEnvelope {
     /// Model muscles it stands for.
     pub muscles: Vec<String>,
     pub side: Option<Side>,
-    /// "manifest" or "name" (mapped by its name).
+    /// "manifest", "name" (mapped by its name) or "description" (by the file's description
+    /// of the channel, e.g. a C3D's "Gastrocnemius" for EMG1).
     pub mapped_by: String,
-    /// Linear envelope normalised to its peak over the analysed frames.
+    /// What the envelope is divided by: "peak" (its peak over the analysed frames) or "mvc"
+    /// (its peak in the MVC trial, `mvc_peak_v`).
+    pub normalised_to: String,
+    pub mvc_peak_v: Option<f64>,
+    /// Linear envelope at the analysed frames, normalised as `normalised_to` says.
     #[serde(skip)]
     pub envelope: Vec<f64>,
+    /// EMG on at the analysed frames (the settings' onset method).
+    #[serde(skip)]
+    pub on: Vec<bool>,
 }
 
 /// Agreement of one channel with the activations of its muscles.
@@ -173,6 +254,8 @@ pub struct MuscleAgreement {
     pub r: f64,
     /// First activation onset minus first EMG onset (s); None when either never turns on.
     pub onset_lag_s: Option<f64>,
+    /// End of the first activation burst minus end of the first EMG burst (s).
+    pub offset_lag_s: Option<f64>,
     pub frames: usize,
 }
 
@@ -196,6 +279,8 @@ pub struct EmgResults {
     pub unmapped: Vec<String>,
     /// Mapped channels of the left leg: the model's muscles are the right leg's.
     pub other_side: Vec<String>,
+    /// Channels that have no same-named channel in the MVC trial(s): normalised to peak.
+    pub no_mvc: Vec<String>,
     pub agreement: Vec<CostAgreement>,
 }
 
@@ -230,16 +315,28 @@ pub fn envelopes(
             }
         }
     }
+    let rate_hz = if times.len() > 1 {
+        (times.len() - 1) as f64 / (t_last - t_first)
+    } else {
+        1.0
+    };
+    let min_on = (s.min_on_s * rate_hz).round().max(1.0) as usize;
+    let mut no_mvc = Vec::new();
     for c in &rec.channels {
-        let (muscles, side, by) = match rec.mapping.get(&c.name) {
-            Some(m) => (m.clone(), None, "manifest"),
-            None => match default_muscles(&c.name)? {
-                Some((m, side)) => (m, side, "name"),
-                None => {
-                    unmapped.push(c.name.clone());
-                    continue;
-                }
-            },
+        let by_name = default_muscles(&c.name)?;
+        let by_description = if c.description.is_empty() {
+            None
+        } else {
+            default_muscles(&c.description)?
+        };
+        let (muscles, side, by) = match (rec.mapping.get(&c.name), by_name, by_description) {
+            (Some(m), _, _) => (m.clone(), c.side, "manifest"),
+            (None, Some((m, side)), _) => (m, side.or(c.side), "name"),
+            (None, None, Some((m, side))) => (m, side.or(c.side), "description"),
+            (None, None, None) => {
+                unmapped.push(c.name.clone());
+                continue;
+            }
         };
         if side == Some(Side::Left) {
             other_side.push(c.name.clone());
@@ -255,14 +352,43 @@ pub fn envelopes(
                 end
             )));
         }
-        let (_, env) = envelope(&c.values_v, c.rate_hz, s)?;
+        let (band, env) = envelope(&c.values_v, c.rate_hz, s)?;
         let at = resample(&env, rec.start_time_s, c.rate_hz, times);
+        let by_peak = normalise(&at);
+        let on = match s.onset {
+            OnsetMethod::Threshold => on_off(&by_peak, s.threshold, min_on),
+            OnsetMethod::HodgesBui => {
+                let on_emg = hodges_bui(&band, c.rate_hz, s)?;
+                let at: Vec<f64> = on_emg.iter().map(|&b| if b { 1.0 } else { 0.0 }).collect();
+                let on_frames: Vec<f64> = resample(&at, rec.start_time_s, c.rate_hz, times);
+                on_off(&on_frames, 0.5, min_on)
+            }
+        };
+        let mut mvc_peak: Option<f64> = None;
+        for (path, chans) in &rec.mvc {
+            if let Some(m) = chans.iter().find(|m| m.name == c.name) {
+                let (_, e) = envelope(&m.values_v, m.rate_hz, s)
+                    .map_err(|e| Error::Trial(format!("EMG MVC {} channel {}: {e}", path.display(), m.name)))?;
+                let p = e.iter().copied().fold(0.0, f64::max);
+                mvc_peak = Some(mvc_peak.map_or(p, |q| q.max(p)));
+            }
+        }
+        if !rec.mvc.is_empty() && mvc_peak.is_none() {
+            no_mvc.push(c.name.clone());
+        }
+        let (envelope, normalised_to) = match mvc_peak.filter(|p| *p > 0.0) {
+            Some(p) => (at.iter().map(|v| v / p).collect(), "mvc"),
+            None => (by_peak, "peak"),
+        };
         channels.push(ChannelEnvelope {
             name: c.name.clone(),
             muscles,
             side,
             mapped_by: by.into(),
-            envelope: normalise(&at),
+            normalised_to: normalised_to.into(),
+            mvc_peak_v: mvc_peak,
+            envelope,
+            on,
         });
     }
     Ok(EmgResults {
@@ -271,6 +397,7 @@ pub fn envelopes(
         channels,
         unmapped,
         other_side,
+        no_mvc,
         agreement: Vec::new(),
     })
 }
@@ -325,10 +452,7 @@ pub fn agree(
             .map(|a| idx.iter().map(|&i| a.get(i).copied().unwrap_or(f64::NAN)).sum::<f64>() / idx.len() as f64)
             .collect();
         let act = normalise(&act);
-        let (on_e, on_a) = (
-            on_off(&c.envelope, s.threshold, min_on),
-            on_off(&act, s.threshold, min_on),
-        );
+        let (on_e, on_a) = (&c.on, on_off(&act, s.threshold, min_on));
         let valid: Vec<usize> = (0..act.len())
             .filter(|&k| act[k].is_finite() && c.envelope[k].is_finite())
             .collect();
@@ -336,6 +460,12 @@ pub fn agree(
         let onset = |on: &[bool]| {
             (0..on.len())
                 .find(|&k| on[k] && (k == 0 || !on[k - 1]))
+                .map(|k| times[k])
+        };
+        let offset = |on: &[bool]| {
+            let start = (0..on.len()).find(|&k| on[k])?;
+            (start..on.len())
+                .find(|&k| k + 1 == on.len() || !on[k + 1])
                 .map(|k| times[k])
         };
         rows.push(MuscleAgreement {
@@ -347,7 +477,8 @@ pub fn agree(
                 agree as f64 / valid.len() as f64
             },
             r: pearson(&c.envelope, &act),
-            onset_lag_s: onset(&on_a).zip(onset(&on_e)).map(|(a, e)| a - e),
+            onset_lag_s: onset(&on_a).zip(onset(on_e)).map(|(a, e)| a - e),
+            offset_lag_s: offset(&on_a).zip(offset(on_e)).map(|(a, e)| a - e),
             frames: valid.len(),
         });
     }

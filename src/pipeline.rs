@@ -61,6 +61,9 @@ impl Settings {
         if let Some(c) = t.settings.force_cutoff_hz {
             s.signal.force_cutoff_hz = c;
         }
+        if let Some(e) = &t.emg {
+            s.emg = s.emg.with(&e.processing);
+        }
         s
     }
     /// The cycle request in force for `trial`.
@@ -250,7 +253,22 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
     if let (Some(rec), Some(m), Some(geo)) = (&trial.emg, results.motion.as_ref(), results.muscles.as_ref()) {
         let keys: Vec<String> = geo.set.muscles.iter().map(|m| m.key.clone()).collect();
         match crate::emg::envelopes(rec, &m.times, &keys, &settings.emg) {
-            Ok(e) => results.emg = Some(e),
+            Ok(e) => {
+                if !e.no_mvc.is_empty() {
+                    results.warnings.push(Warning::new(
+                        Stage::Optimization,
+                        Code::EmgNoMvc,
+                        format!(
+                            "EMG channels {} are not in the MVC trial(s): normalised to their peak over the cycle",
+                            e.no_mvc.join(", ")
+                        ),
+                    ));
+                }
+                // A bare C3D's voltage channels count as EMG only when some map to muscles.
+                if rec.declared || !e.channels.is_empty() || !e.other_side.is_empty() {
+                    results.emg = Some(e)
+                }
+            }
             Err(e) => results.warnings.push(Warning::new(
                 Stage::Optimization,
                 Code::EmgRefused,

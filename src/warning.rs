@@ -63,6 +63,8 @@ pub enum Code {
     FramesExcluded,
     /// The EMG recording could not be used (too short, a mapping to an unknown muscle).
     EmgRefused,
+    /// An EMG channel has no same-named channel in the MVC trial(s): normalised to its peak.
+    EmgNoMvc,
 }
 
 /// One warning of a run.

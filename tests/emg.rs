@@ -10,8 +10,11 @@ use common::shared_trials;
 /// fixture tools/emg_scipy_fixture.py wrote with scipy 1.17.
 #[test]
 fn the_envelope_equals_scipy() {
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/emg/scipy_envelope.csv"))
-        .unwrap();
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/fixtures/emg/scipy_envelope.csv"
+    ))
+    .unwrap();
     let rows: Vec<[f64; 3]> = text
         .lines()
         .filter(|l| !l.starts_with('#') && !l.starts_with("raw"))
@@ -25,8 +28,16 @@ fn the_envelope_equals_scipy() {
     let (band, env) = gaitlab::emg::envelope(&raw, 2000.0, &gaitlab::emg::EmgSettings::default()).unwrap();
     for (k, (ours, col)) in [(&band, 1), (&env, 2)].into_iter().enumerate() {
         let peak = rows.iter().map(|r| r[col].abs()).fold(0.0, f64::max);
-        let err = ours.iter().zip(&rows).map(|(a, r)| (a - r[col]).abs()).fold(0.0, f64::max);
-        assert!(err <= 1e-9 * peak, "{}: max error {err:e} of peak {peak:e}", ["band", "envelope"][k]);
+        let err = ours
+            .iter()
+            .zip(&rows)
+            .map(|(a, r)| (a - r[col]).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            err <= 1e-9 * peak,
+            "{}: max error {err:e} of peak {peak:e}",
+            ["band", "envelope"][k]
+        );
     }
 }
 
@@ -212,4 +223,137 @@ fn the_activation_figure_overlays_the_emg_envelope() {
     assert!(labels.contains(&"EMG SOL (÷ peak)"), "{labels:?}");
     let svg = gaitlab::export::svg::render(&fig).unwrap();
     assert!(svg.contains("EMG SOL"), "the SVG legend names the EMG");
+}
+
+/// The older Vicon capture's EMG1–EMG16 carry no muscle in their labels: they map by the
+/// C3D's ANALOG:DESCRIPTIONS ("Gastrocnemius", "Lateral Hamstrings" …) and take their side
+/// from Motion Lab Systems' EMG:SIDE (L R L R …), read from a bare C3D without a manifest.
+#[test]
+fn the_older_vicon_emg_maps_by_description_and_declared_side() {
+    let Some(shared) = shared_trials() else { return };
+    let src = gaitlab::trial::TrialSource::resolve(&shared.join("c3d-vicon-pig-3fp/Vicon_analysis.c3d")).unwrap();
+    let t = gaitlab::trial::load_trial(&src, &Default::default()).unwrap();
+    let rec = t.emg.as_ref().expect("the C3D's voltage channels");
+    assert!(!rec.declared);
+    assert_eq!(rec.channels.len(), 16, "EMG1–EMG16; plate channels are not volts");
+    assert_eq!(rec.channels[0].description, "Gastrocnemius");
+    let keys: Vec<String> = [
+        "med_gas", "lat_gas", "bifem_lh", "vas_lat", "vas_int", "iliacus", "psoas",
+    ]
+    .map(String::from)
+    .to_vec();
+    let times: Vec<f64> = (0..120).map(|k| 0.5 + k as f64 / 120.0).collect();
+    let e = gaitlab::emg::envelopes(rec, &times, &keys, &Default::default()).unwrap();
+    let names: Vec<&str> = e.channels.iter().map(|c| c.name.as_str()).collect();
+    assert_eq!(names, ["EMG2", "EMG4", "EMG6", "EMG8", "EMG10", "EMG12"]);
+    assert!(e.channels.iter().all(|c| c.mapped_by == "description"));
+    assert_eq!(e.channels[5].muscles, ["iliacus", "psoas"]);
+    assert_eq!(e.other_side, ["EMG1", "EMG3", "EMG5", "EMG7", "EMG9", "EMG11"]);
+    assert_eq!(e.unmapped, ["EMG13", "EMG14", "EMG15", "EMG16"]);
+}
+
+/// Deterministic noise in [−1, 1].
+fn noise(k: usize) -> f64 {
+    let x = (k as u64)
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
+    ((x >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+}
+
+/// A CSV recording (mV), an MVC trial twice as strong (so the envelope is ≈ 0.5 MVC at its
+/// peak), and the Hodges–Bui onset on a noisy burst: found within 40 ms of the true onset,
+/// where the 0.25-of-peak threshold on a burst with a slow ramp is late.
+#[test]
+fn csv_emg_mvc_normalisation_and_hodges_bui_onsets() {
+    let dir = std::env::temp_dir().join(format!("gaitlab-emg-csv-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let rate = 1000.0;
+    // Quiet 0–0.6 s, a burst that ramps from 0.6 s to full at 0.9 s, off at 1.4 s.
+    let amp = |t: f64| {
+        if (0.6..1.4).contains(&t) {
+            0.05 + ((t - 0.6) / 0.3).min(1.0)
+        } else {
+            0.05
+        }
+    };
+    let write = |name: &str, gain: f64| {
+        let mut s = String::from("# synthetic EMG\ntime_s,SOL [mV]\n");
+        for k in 0..2000 {
+            let t = k as f64 / rate;
+            s += &format!("{t:.4},{}\n", gain * amp(t) * noise(k));
+        }
+        let p = dir.join(name);
+        std::fs::write(&p, s).unwrap();
+        p
+    };
+    let (trial_csv, mvc_csv) = (write("walk.csv", 1.0), write("mvc.csv", 2.0));
+    let (t0, channels) = gaitlab::trial::emg_csv::read(&trial_csv).unwrap();
+    assert!((channels[0].rate_hz - 1000.0).abs() < 1e-6 && channels[0].values_v.iter().all(|v| v.abs() <= 1.06e-3));
+    let (_, mvc) = gaitlab::trial::emg_csv::read(&mvc_csv).unwrap();
+    let rec = gaitlab::trial::EmgRecording {
+        path: trial_csv.clone(),
+        start_time_s: t0,
+        channels,
+        mapping: Default::default(),
+        mvc: vec![(mvc_csv, mvc)],
+        processing: Default::default(),
+        declared: true,
+    };
+    let times: Vec<f64> = (0..160).map(|k| 0.2 + k as f64 / 100.0).collect();
+    let keys = vec!["soleus".to_string()];
+    let mut s = gaitlab::emg::EmgSettings::default();
+    let e = gaitlab::emg::envelopes(&rec, &times, &keys, &s).unwrap();
+    let c = &e.channels[0];
+    assert_eq!(c.normalised_to, "mvc");
+    let peak = c.envelope.iter().copied().fold(0.0, f64::max);
+    assert!((peak - 0.5).abs() < 0.05, "peak {peak} of MVC");
+    let onset = |on: &[bool]| times[on.iter().position(|v| *v).unwrap()];
+    let by_threshold = onset(&c.on);
+    s.onset = gaitlab::emg::OnsetMethod::HodgesBui;
+    let e = gaitlab::emg::envelopes(&rec, &times, &keys, &s).unwrap();
+    let by_hb = onset(&e.channels[0].on);
+    assert!((by_hb - 0.6).abs() < 0.04, "Hodges–Bui onset {by_hb} s (true 0.6)");
+    assert!(
+        by_threshold > by_hb + 0.03,
+        "threshold {by_threshold} s, Hodges–Bui {by_hb} s"
+    );
+    let off = times[e.channels[0].on.iter().rposition(|v| *v).unwrap()];
+    assert!((off - 1.4).abs() < 0.04, "offset {off}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The manifest's `[emg]` processing keys and MVC file reach the settings; an unknown key is
+/// named with its line.
+#[test]
+fn the_manifest_sets_emg_processing_and_mvc() {
+    let Some(shared) = shared_trials() else { return };
+    let dir = std::env::temp_dir().join(format!("gaitlab-emg-manifest-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let w = shared.join("opensim-rajagopal-walk");
+    let body = |extra: &str| {
+        format!(
+            "name = \"w\"\n[subject]\nmass_kg = 85.0\n[markers]\nfile = \"{}\"\n[forces]\nfile = \"{}\"\n[emg]\nfile = \"{}\"\nmvc = [\"{}\"]\n{extra}",
+            w.join("motion_capture_walk.trc").display(),
+            w.join("grf_walk.mot").display(),
+            w.join("emg_walk_raw.anc").display(),
+            w.join("emg_walk_raw.anc").display(),
+        )
+    };
+    let m = dir.join("w.toml");
+    std::fs::write(&m, body("onset = \"hodges_bui\"\nthreshold = 0.3\n")).unwrap();
+    let t =
+        gaitlab::trial::load_trial(&gaitlab::trial::TrialSource::resolve(&m).unwrap(), &Default::default()).unwrap();
+    let rec = t.emg.as_ref().unwrap();
+    assert_eq!((rec.mvc.len(), rec.mvc[0].1.len()), (1, 28));
+    let s = gaitlab::pipeline::Settings::for_trial(&t);
+    assert_eq!(
+        (s.emg.threshold, s.emg.onset),
+        (0.3, gaitlab::emg::OnsetMethod::HodgesBui)
+    );
+    std::fs::write(&m, body("onsett = \"x\"\n")).unwrap();
+    let e = gaitlab::trial::load_trial(&gaitlab::trial::TrialSource::resolve(&m).unwrap(), &Default::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("line 11") && e.contains("onsett"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
 }

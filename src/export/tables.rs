@@ -323,8 +323,16 @@ pub fn write_dynamics(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
         for a in &e.agreement {
             let mut w = csv::Writer::from_writer(Vec::new());
             let err = |e: csv::Error| crate::error::Error::Trial(format!("emg_agreement: {e}"));
-            w.write_record(["channel", "muscles", "on_off", "r", "onset_lag_s", "frames"])
-                .map_err(err)?;
+            w.write_record([
+                "channel",
+                "muscles",
+                "on_off",
+                "r",
+                "onset_lag_s",
+                "offset_lag_s",
+                "frames",
+            ])
+            .map_err(err)?;
             for g in &a.agreement {
                 w.write_record([
                     g.channel.clone(),
@@ -332,6 +340,7 @@ pub fn write_dynamics(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
                     format!("{:.4}", g.on_off),
                     format!("{:.4}", g.r),
                     g.onset_lag_s.map_or(String::new(), |x| format!("{x:.4}")),
+                    g.offset_lag_s.map_or(String::new(), |x| format!("{x:.4}")),
                     g.frames.to_string(),
                 ])
                 .map_err(err)?;

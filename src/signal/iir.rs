@@ -209,18 +209,29 @@ mod tests {
     fn band_pass_coefficients_equal_scipy() {
         let f = butter_bandpass(2, 20.0, 450.0, 2000.0).unwrap();
         let b = [0.23130797944426512, 0.0, -0.46261595888853024, 0.0, 0.23130797944426512];
-        let a = [1.0, -2.14009459826319, 1.552889335821075, -0.5922328575740206, 0.1833777832012321];
+        let a = [
+            1.0,
+            -2.14009459826319,
+            1.552889335821075,
+            -0.5922328575740206,
+            0.1833777832012321,
+        ];
         for (x, y) in f.b.iter().zip(b).chain(f.a.iter().zip(a)) {
             assert!((x - y).abs() < 1e-13, "{:?} {:?}", f.b, f.a);
         }
-        assert!(butter_bandpass(2, 20.0, 1000.0, 2000.0).unwrap_err().to_string().contains("Nyquist"));
+        assert!(
+            butter_bandpass(2, 20.0, 1000.0, 2000.0)
+                .unwrap_err()
+                .to_string()
+                .contains("Nyquist")
+        );
     }
 
     /// A biquad run through the general filter equals the biquad code.
     #[test]
     fn the_general_filter_equals_the_biquad() {
-        let q = super::super::butterworth::design(6.0, 100.0, super::super::butterworth::CutoffConvention::Matlab)
-            .unwrap();
+        let q =
+            super::super::butterworth::design(6.0, 100.0, super::super::butterworth::CutoffConvention::Matlab).unwrap();
         let x: Vec<f64> = (0..300).map(|k| (k as f64 * 0.37).sin() + 0.01 * k as f64).collect();
         let y1 = super::super::butterworth::filtfilt(&q, &x, 9).unwrap();
         let y2 = Iir::from(q).filtfilt(&x, 9).unwrap();

@@ -10,6 +10,11 @@ use std::path::Path;
 #[derive(Debug, Clone, PartialEq)]
 pub struct AnalogChannel {
     pub name: String,
+    /// What the file says the channel is (a C3D's ANALOG:DESCRIPTIONS, e.g. "Gastrocnemius");
+    /// empty when it says nothing.
+    pub description: String,
+    /// Side the file declares (a C3D's EMG:SIDE, Motion Lab Systems), if any.
+    pub side: Option<super::Side>,
     pub rate_hz: f64,
     /// Input range (V): ± this for a bipolar board.
     pub range_v: f64,
@@ -177,6 +182,8 @@ pub fn parse(path: &Path, text: &str) -> Result<AncData> {
             let range_v = ranges[c] * 1e-3;
             AnalogChannel {
                 name: name.clone(),
+                description: String::new(),
+                side: None,
                 rate_hz: rates[c],
                 range_v,
                 values_v: rows.iter().map(|(_, r)| r[c + 1] * range_v / full_scale).collect(),

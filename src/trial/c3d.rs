@@ -536,6 +536,17 @@ impl C3dFile {
         l
     }
 
+    /// Analog channel descriptions (ANALOG:DESCRIPTIONS), trimmed; empty where absent.
+    pub fn analog_descriptions(&self) -> Vec<String> {
+        let mut d: Vec<String> = self
+            .strings_with_continuations("ANALOG", "DESCRIPTIONS")
+            .into_iter()
+            .map(|s| s.trim().to_string())
+            .collect();
+        d.resize(self.analog_raw.len(), String::new());
+        d
+    }
+
     /// Analog channel units.
     pub fn analog_units(&self) -> Vec<String> {
         let mut u = self.strings_with_continuations("ANALOG", "UNITS");

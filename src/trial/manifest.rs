@@ -116,10 +116,20 @@ pub struct MarkersSpec {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EmgSpec {
-    /// .anc or .c3d; default: the markers' C3D.
+    /// .anc, .c3d or .csv; default: the markers' C3D.
     pub file: Option<String>,
+    /// Maximal voluntary contraction trial(s) (.anc, .c3d or .csv): each channel is normalised
+    /// to its envelope's peak in the same-named channel of these files.
+    pub mvc: Option<OneOrMany>,
     #[serde(default)]
     pub channels: std::collections::BTreeMap<String, OneOrMany>,
+    // Processing settings (the pipeline's defaults where absent); see EmgProcessing.
+    pub highpass_hz: Option<f64>,
+    pub lowpass_hz: Option<f64>,
+    pub envelope_hz: Option<f64>,
+    pub threshold: Option<f64>,
+    pub min_on_s: Option<f64>,
+    pub onset: Option<super::OnsetMethod>,
 }
 
 /// One muscle or several.
@@ -587,33 +597,51 @@ pub fn load_trial(source: &TrialSource, opts: &LoadOptions) -> Result<Trial> {
                         Some(f) => resolve_file(mp, "emg.file", f)?,
                         None => marker_path.clone(),
                     };
-                    let ext = path
-                        .extension()
-                        .and_then(|x| x.to_str())
-                        .unwrap_or("")
-                        .to_ascii_lowercase();
-                    let (start_time_s, channels) = match ext.as_str() {
-                        "anc" => {
-                            let d = super::anc::read(&path)?;
-                            (d.start_time_s, d.channels)
-                        }
-                        "c3d" => (0.0, c3d_voltage_channels(&path)?),
-                        _ => {
-                            return Err(crate::error::Error::format(
-                                &path,
-                                "emg.file",
-                                "EMG is read from Motion Analysis .anc or from a C3D's analog channels",
-                            ));
-                        }
+                    let (start_time_s, channels) = read_emg_file(&path)?;
+                    let mvc = match &e.mvc {
+                        Some(files) => files
+                            .to_vec()
+                            .iter()
+                            .map(|f| -> Result<(PathBuf, Vec<super::anc::AnalogChannel>)> {
+                                let p = resolve_file(mp, "emg.mvc", f)?;
+                                let (_, c) = read_emg_file(&p)?;
+                                Ok((p, c))
+                            })
+                            .collect::<Result<Vec<_>>>()?,
+                        None => Vec::new(),
                     };
                     Ok(super::EmgRecording {
                         path,
                         start_time_s,
                         channels,
                         mapping: e.channels.iter().map(|(k, v)| (k.clone(), v.to_vec())).collect(),
+                        mvc,
+                        processing: super::EmgProcessing {
+                            highpass_hz: e.highpass_hz,
+                            lowpass_hz: e.lowpass_hz,
+                            envelope_hz: e.envelope_hz,
+                            threshold: e.threshold,
+                            min_on_s: e.min_on_s,
+                            onset: e.onset,
+                        },
+                        declared: true,
                     })
                 })
                 .transpose()?,
+            // A bare C3D: its voltage channels, kept by the EMG stage when any maps to a
+            // muscle by its name or description (declared = false).
+            _ if ext(&marker_path) == "c3d" => {
+                let channels = c3d_voltage_channels(&marker_path)?;
+                (!channels.is_empty()).then(|| super::EmgRecording {
+                    path: marker_path.clone(),
+                    start_time_s: 0.0,
+                    channels,
+                    mapping: Default::default(),
+                    mvc: Vec::new(),
+                    processing: Default::default(),
+                    declared: false,
+                })
+            }
             _ => None,
         },
         file_events: content.events,
@@ -625,17 +653,46 @@ pub fn load_trial(source: &TrialSource, opts: &LoadOptions) -> Result<Trial> {
     })
 }
 
+/// An EMG file's first sample time (s from the first marker frame for a C3D) and channels.
+fn read_emg_file(path: &Path) -> Result<(f64, Vec<super::anc::AnalogChannel>)> {
+    let ext = path
+        .extension()
+        .and_then(|x| x.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase();
+    match ext.as_str() {
+        "anc" => {
+            let d = super::anc::read(path)?;
+            Ok((d.start_time_s, d.channels))
+        }
+        "c3d" => Ok((0.0, c3d_voltage_channels(path)?)),
+        "csv" => super::emg_csv::read(path),
+        _ => Err(crate::error::Error::format(
+            path,
+            "emg.file",
+            "EMG is read from Motion Analysis .anc, a C3D's analog channels or a CSV (docs/formats.md)",
+        )),
+    }
+}
+
 /// The analog channels of a C3D recorded in volts (EMG and other sensors; the plates' N and
 /// N·mm channels are left out), from the first marker frame.
 fn c3d_voltage_channels(path: &Path) -> Result<Vec<super::anc::AnalogChannel>> {
     let f = super::c3d::read_file(path)?;
     let (labels, units, values) = (f.analog_labels(), f.analog_units(), f.analog_scaled()?);
+    let descriptions = f.analog_descriptions();
+    // Motion Lab Systems' EMG group: one character per analog channel, L, R or N.
+    let sides: Vec<char> = f
+        .param("EMG", "SIDE")
+        .map(|p| p.strings().concat().chars().collect())
+        .unwrap_or_default();
     let rate = f.analog_rate();
     Ok(labels
         .into_iter()
         .zip(units)
         .zip(values)
-        .filter_map(|((name, unit), v)| {
+        .enumerate()
+        .filter_map(|(c, ((name, unit), v))| {
             let k = match unit.trim() {
                 "V" | "v" => 1.0,
                 "mV" | "mv" => 1e-3,
@@ -644,6 +701,12 @@ fn c3d_voltage_channels(path: &Path) -> Result<Vec<super::anc::AnalogChannel>> {
             };
             Some(super::anc::AnalogChannel {
                 name,
+                description: descriptions.get(c).cloned().unwrap_or_default(),
+                side: match sides.get(c) {
+                    Some('L') | Some('l') => Some(super::Side::Left),
+                    Some('R') | Some('r') => Some(super::Side::Right),
+                    _ => None,
+                },
                 rate_hz: rate,
                 range_v: f64::NAN,
                 values_v: v.into_iter().map(|x| x * k).collect(),
