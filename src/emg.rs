@@ -243,6 +243,64 @@ pub struct ChannelEnvelope {
     pub on: Vec<bool>,
 }
 
+/// A channel's raw, band-passed and envelope signals over the whole record, decimated for
+/// display: per bin the minimum and maximum of the raw and band-passed signals (so spikes and
+/// bursts stay visible), the envelope at the same two instants. Volts, seconds from the first
+/// marker frame.
+#[derive(Debug, Clone)]
+pub struct EmgTrace {
+    pub name: String,
+    /// What it stands for: its muscles, or the file's description.
+    pub label: String,
+    pub side: Option<Side>,
+    pub time_s: Vec<f64>,
+    pub raw_v: Vec<f64>,
+    pub band_v: Vec<f64>,
+    pub envelope_v: Vec<f64>,
+}
+
+/// Bins of a display trace: at most this many (two points each).
+const TRACE_BINS: usize = 1500;
+
+fn trace(
+    c: &crate::trial::anc::AnalogChannel,
+    label: String,
+    side: Option<Side>,
+    t0: f64,
+    band: &[f64],
+    env: &[f64],
+) -> EmgTrace {
+    let (name, rate, raw) = (&c.name, c.rate_hz, &c.values_v);
+    let n = raw.len();
+    let per = n.div_ceil(TRACE_BINS).max(1);
+    let mut t = EmgTrace {
+        name: name.clone(),
+        label,
+        side,
+        time_s: Vec::new(),
+        raw_v: Vec::new(),
+        band_v: Vec::new(),
+        envelope_v: Vec::new(),
+    };
+    for a in (0..n).step_by(per) {
+        let b = (a + per).min(n);
+        let (lo, hi) = raw[a..b]
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| (l.min(*v), h.max(*v)));
+        let (blo, bhi) = band[a..b]
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| (l.min(*v), h.max(*v)));
+        let mid = (a + b - 1) / 2;
+        for (k, (r, bv)) in [(a, (lo, blo)), (mid.max(a), (hi, bhi))] {
+            t.time_s.push(t0 + k as f64 / rate);
+            t.raw_v.push(r);
+            t.band_v.push(bv);
+            t.envelope_v.push(env[k]);
+        }
+    }
+    t
+}
+
 /// Agreement of one channel with the activations of its muscles.
 #[derive(Debug, Clone, Serialize)]
 pub struct MuscleAgreement {
@@ -281,6 +339,9 @@ pub struct EmgResults {
     pub other_side: Vec<String>,
     /// Channels that have no same-named channel in the MVC trial(s): normalised to peak.
     pub no_mvc: Vec<String>,
+    /// Display traces of every mapped channel, this side's and the other's (EMG view).
+    #[serde(skip)]
+    pub traces: Vec<EmgTrace>,
     pub agreement: Vec<CostAgreement>,
 }
 
@@ -322,6 +383,7 @@ pub fn envelopes(
     };
     let min_on = (s.min_on_s * rate_hz).round().max(1.0) as usize;
     let mut no_mvc = Vec::new();
+    let mut traces = Vec::new();
     for c in &rec.channels {
         let by_name = default_muscles(&c.name)?;
         let by_description = if c.description.is_empty() {
@@ -338,8 +400,16 @@ pub fn envelopes(
                 continue;
             }
         };
+        let label = if muscles.is_empty() {
+            c.description.clone()
+        } else {
+            muscles.join(" ")
+        };
         if side == Some(Side::Left) {
             other_side.push(c.name.clone());
+            if let Ok((band, env)) = envelope(&c.values_v, c.rate_hz, s) {
+                traces.push(trace(c, label, side, rec.start_time_s, &band, &env));
+            }
             continue;
         }
         let end = rec.start_time_s + (c.values_v.len().saturating_sub(1)) as f64 / c.rate_hz;
@@ -353,6 +423,7 @@ pub fn envelopes(
             )));
         }
         let (band, env) = envelope(&c.values_v, c.rate_hz, s)?;
+        traces.push(trace(c, label, side, rec.start_time_s, &band, &env));
         let at = resample(&env, rec.start_time_s, c.rate_hz, times);
         let by_peak = normalise(&at);
         let on = match s.onset {
@@ -398,6 +469,7 @@ pub fn envelopes(
         unmapped,
         other_side,
         no_mvc,
+        traces,
         agreement: Vec::new(),
     })
 }

@@ -249,35 +249,47 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
     results.dynamics = dynamics;
     results.motion = Some(motion);
     optimize_in(ctx, &mut results, settings)?;
-    // EMG: envelopes once per run; the agreement follows every optimization (emg_agreement).
-    if let (Some(rec), Some(m), Some(geo)) = (&trial.emg, results.motion.as_ref(), results.muscles.as_ref()) {
-        let keys: Vec<String> = geo.set.muscles.iter().map(|m| m.key.clone()).collect();
-        match crate::emg::envelopes(rec, &m.times, &keys, &settings.emg) {
-            Ok(e) => {
-                if !e.no_mvc.is_empty() {
-                    results.warnings.push(Warning::new(
-                        Stage::Optimization,
-                        Code::EmgNoMvc,
-                        format!(
-                            "EMG channels {} are not in the MVC trial(s): normalised to their peak over the cycle",
-                            e.no_mvc.join(", ")
-                        ),
-                    ));
-                }
-                // A bare C3D's voltage channels count as EMG only when some map to muscles.
-                if rec.declared || !e.channels.is_empty() || !e.other_side.is_empty() {
-                    results.emg = Some(e)
-                }
-            }
-            Err(e) => results.warnings.push(Warning::new(
-                Stage::Optimization,
-                Code::EmgRefused,
-                format!("EMG refused: {e}"),
-            )),
-        }
-        emg_agreement(&mut results);
-    }
+    emg_stage(trial, &mut results, settings);
     Ok(results)
+}
+
+/// EMG: envelopes at the analysed frames and their agreement with every cost's activations
+/// (nothing without EMG). Run by [`run_in`], and again after [`optimize_in`] when only the EMG
+/// settings changed; the agreement alone follows every optimization.
+pub fn emg_stage(trial: &Trial, results: &mut Results, settings: &Settings) {
+    results.settings.emg = settings.emg;
+    results.emg = None;
+    results
+        .warnings
+        .retain(|w| !matches!(w.code, Code::EmgRefused | Code::EmgNoMvc));
+    let (Some(rec), Some(m), Some(geo)) = (&trial.emg, results.motion.as_ref(), results.muscles.as_ref()) else {
+        return;
+    };
+    let keys: Vec<String> = geo.set.muscles.iter().map(|m| m.key.clone()).collect();
+    match crate::emg::envelopes(rec, &m.times, &keys, &settings.emg) {
+        Ok(e) => {
+            if !e.no_mvc.is_empty() {
+                results.warnings.push(Warning::new(
+                    Stage::Optimization,
+                    Code::EmgNoMvc,
+                    format!(
+                        "EMG channels {} are not in the MVC trial(s): normalised to their peak over the cycle",
+                        e.no_mvc.join(", ")
+                    ),
+                ));
+            }
+            // A bare C3D's voltage channels count as EMG only when some map to muscles.
+            if rec.declared || !e.channels.is_empty() || !e.other_side.is_empty() {
+                results.emg = Some(e)
+            }
+        }
+        Err(e) => results.warnings.push(Warning::new(
+            Stage::Optimization,
+            Code::EmgRefused,
+            format!("EMG refused: {e}"),
+        )),
+    }
+    emg_agreement(results);
 }
 
 /// Re-run the muscle and optimization stages (see [`optimize_in`]).

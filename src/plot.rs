@@ -477,15 +477,46 @@ fn per_muscle(
         if key == "activations" {
             p.y_range = Some((0.0, 1.05));
             // The EMG envelope of a channel standing for this muscle, normalised to its
-            // peak over the cycle (same 0–1 axis, labelled as such), dashed.
+            // peak over the cycle or to MVC (same 0–1 axis, labelled as such), dashed; below
+            // the axis, on/off bars of the EMG and of each cost's activation.
             if let Some(e) = &r.emg {
-                for c in e.channels.iter().filter(|c| c.muscles.contains(name)) {
+                let channels: Vec<_> = e.channels.iter().filter(|c| c.muscles.contains(name)).collect();
+                for c in &channels {
+                    let by = if c.normalised_to == "mvc" { "MVC" } else { "peak" };
                     p.push(
-                        format!("EMG {} (÷ peak)", c.name),
+                        format!("EMG {} (÷ {by})", c.name),
                         zip(&x, c.envelope.iter().copied()),
                         3,
                         true,
                     );
+                }
+                if let Some(c) = channels.first() {
+                    p.y_range = Some((-0.04 - 0.06 * r.optimization.len() as f64, 1.05));
+                    let bar = |on: &[bool], y: f64| -> Vec<(f64, f64)> {
+                        x.iter()
+                            .zip(on)
+                            .map(|(&xi, &o)| (xi, if o { y } else { f64::NAN }))
+                            .collect()
+                    };
+                    p.push(format!("EMG {} on", c.name), bar(&c.on, -0.03), 3, false);
+                    let rate = r
+                        .motion
+                        .as_ref()
+                        .filter(|m| m.times.len() > 1)
+                        .map(|m| (m.times.len() - 1) as f64 / (m.times[m.times.len() - 1] - m.times[0]))
+                        .unwrap_or(100.0);
+                    let min_on = (e.settings.min_on_s * rate).round().max(1.0) as usize;
+                    for (i, so) in r.optimization.iter().enumerate() {
+                        let act =
+                            crate::emg::normalise(&so.frames.iter().map(|f| f.activations[mi]).collect::<Vec<_>>());
+                        let on = crate::emg::on_off(&act, e.settings.threshold, min_on);
+                        p.push(
+                            format!("{} on", so.cost.key().to_uppercase()),
+                            bar(&on, -0.09 - 0.06 * i as f64),
+                            i,
+                            false,
+                        );
+                    }
                 }
             }
         }
@@ -658,6 +689,78 @@ fn empty(r: &Results, needs: Needs, key: &str, title: &str) -> Figure {
     }
 }
 
+/// The EMG of one channel (index into `emg.traces`): raw, band-passed and envelope over
+/// the record (decimated: min/max per bin), the analysed cycle marked, the on bars below
+/// the envelope.
+pub fn emg(r: &Results, channel: usize) -> Figure {
+    let Some(e) = r.emg.as_ref().filter(|e| !e.traces.is_empty()) else {
+        let mut f = empty(r, Needs::Motion, "emg", "EMG");
+        if r.motion.is_some() {
+            f.note =
+                Some("no EMG: name it in the manifest ([emg] file = …, docs/formats.md), or see the warnings".into());
+        }
+        return f;
+    };
+    let t = &e.traces[channel.min(e.traces.len() - 1)];
+    let side = match t.side {
+        Some(crate::trial::Side::Left) => " (left)",
+        Some(crate::trial::Side::Right) => " (right)",
+        None => "",
+    };
+    let mut events = Vec::new();
+    if let Some(m) = &r.motion
+        && let (Some(a), Some(b)) = (m.times.first(), m.times.last())
+    {
+        events = vec![("cycle".to_string(), *a), ("cycle end".to_string(), *b)];
+    }
+    let s = &e.settings;
+    let mv = |v: &[f64]| zip(&t.time_s, v.iter().map(|x| 1000.0 * x));
+    let mut panels = Vec::new();
+    for (title, v, color) in [
+        (format!("{} {}{side}: raw", t.name, t.label), &t.raw_v, 0),
+        (
+            format!("band-passed {}–{} Hz", s.highpass_hz, s.lowpass_hz),
+            &t.band_v,
+            1,
+        ),
+        (
+            format!("envelope (rectified, {} Hz low-pass)", s.envelope_hz),
+            &t.envelope_v,
+            3,
+        ),
+    ] {
+        let mut p = Panel::new(title, "time (s)", "mV");
+        p.push(t.name.clone(), mv(v), color, false);
+        p.events = events.clone();
+        panels.push(p);
+    }
+    // On bars under the envelope, at the analysed frames.
+    if let (Some(c), Some(m), Some(p)) = (
+        e.channels.iter().find(|c| c.name == t.name),
+        &r.motion,
+        panels.last_mut(),
+    ) {
+        let peak = t.envelope_v.iter().copied().fold(0.0, f64::max) * 1000.0;
+        p.push(
+            "on",
+            m.times
+                .iter()
+                .zip(&c.on)
+                .map(|(&x, &o)| (x, if o { -0.05 * peak } else { f64::NAN }))
+                .collect(),
+            2,
+            false,
+        );
+    }
+    Figure {
+        key: format!("emg_{}", t.name),
+        title: format!("EMG {} of {} channel(s) (↑↓ selects)", t.name, e.traces.len()),
+        panels,
+        columns: 1,
+        note: None,
+    }
+}
+
 /// Every publication figure of a run (the SVG export set).
 pub fn all_figures(r: &Results) -> Vec<Figure> {
     let all: Vec<usize> = (0..muscle_keys(r).len()).collect();
@@ -670,6 +773,9 @@ pub fn all_figures(r: &Results) -> Vec<Figure> {
     }
     if !r.optimization.is_empty() {
         v.extend([activations(r, &all), muscle_forces(r, &all), so_status(r)]);
+    }
+    if let Some(e) = &r.emg {
+        v.extend((0..e.traces.len()).map(|k| emg(r, k)));
     }
     v.retain(|f| !f.panels.is_empty());
     v

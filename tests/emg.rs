@@ -204,6 +204,14 @@ fn the_vicon_emg_comes_from_the_c3d_analog_channels() {
     assert_eq!(e.other_side, ["L_RF", "L_ST", "L_TA", "L_GL", "L_PE"]);
     assert!(e.unmapped.iter().any(|n| n == "Pin 1"));
     assert_eq!(e.agreement[0].agreement.len(), 5);
+    // Shown: both sides' channels in the EMG view.
+    assert_eq!(e.traces.len(), 10);
+    let fig = gaitlab::plot::emg(&r, 5);
+    assert!(
+        fig.panels[0].title.starts_with("L_RF") && fig.panels[0].title.contains("(left)"),
+        "{}",
+        fig.panels[0].title
+    );
 }
 
 /// The activations figure (TUI and SVG alike) overlays the EMG envelope of a mapped muscle.
@@ -221,8 +229,21 @@ fn the_activation_figure_overlays_the_emg_envelope() {
     let fig = gaitlab::plot::activations(&r, &[soleus]);
     let labels: Vec<&str> = fig.panels[0].series.iter().map(|s| s.label.as_str()).collect();
     assert!(labels.contains(&"EMG SOL (÷ peak)"), "{labels:?}");
+    assert!(
+        labels.contains(&"EMG SOL on") && labels.contains(&"SINMF on"),
+        "{labels:?}"
+    );
     let svg = gaitlab::export::svg::render(&fig).unwrap();
-    assert!(svg.contains("EMG SOL"), "the SVG legend names the EMG");
+    assert!(
+        svg.contains("EMG SOL") && svg.contains("SINMF on"),
+        "the SVG legend names the EMG and the bars"
+    );
+    // The EMG figures are in the export set: one per channel, raw / band-passed / envelope.
+    let all = gaitlab::plot::all_figures(&r);
+    let emg: Vec<_> = all.iter().filter(|f| f.key.starts_with("emg_")).collect();
+    assert_eq!(emg.len(), 10);
+    assert_eq!(emg[0].panels.len(), 3);
+    assert!(gaitlab::export::svg::render(emg[0]).unwrap().contains("band-passed"));
 }
 
 /// The older Vicon capture's EMG1–EMG16 carry no muscle in their labels: they map by the

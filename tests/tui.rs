@@ -61,6 +61,12 @@ fn every_view_renders_title_axes_and_legend_at_both_sizes() {
             let s = screen(&app, w, h);
             // Render once to learn the page size, then check what the page shows.
             let fig = ui::current_figure(&app).expect("a figure for every view");
+            if view == View::Emg {
+                // The demo has no EMG: the view says how to give it (the Rajagopal test below
+                // shows a real one).
+                assert!(fig.panels.is_empty() && s.contains("no EMG"), "{s}");
+                continue;
+            }
             assert!(!fig.panels.is_empty(), "{}: no panels", view.title());
             let p = &fig.panels[0];
             let cut = |t: &str, n: usize| t.chars().take(n).collect::<String>();
@@ -365,4 +371,76 @@ fn empty_views_say_why_and_the_axis_says_stance_when_only_a_stance_is_analysed()
         c.kind = gaitlab::signal::events::CycleKind::Stance;
     }
     assert_eq!(gaitlab::plot::joint_angles(&stance).panels[0].x_label, "% of stance");
+}
+
+/// With EMG (the Rajagopal trial's ANC): the activations view overlays the envelope of the
+/// muscle's channel and draws the on/off bars of the EMG and of the activation; the EMG view
+/// lists the channels and shows raw, band-passed and envelope of the selected one; the EMG
+/// settings are in the settings pane and an edit re-computes the agreement.
+#[test]
+fn the_emg_overlay_bars_and_view_render() {
+    if common::shared_trials().is_none() {
+        return;
+    }
+    let out = std::env::temp_dir().join(format!("gaitlab-tui-emg-{}", std::process::id()));
+    let m = common::fixture("opensim-rajagopal-walk.toml");
+    let mut app = App::new(vec![m.to_string_lossy().into()], Theme::load("dark").unwrap(), out);
+    app.run_selected();
+    wait(&mut app);
+    let r = app.results().expect("analysed");
+    let soleus = gaitlab::plot::muscle_keys(r)
+        .iter()
+        .position(|k| k == "soleus")
+        .unwrap();
+    app.view = View::Activations;
+    app.muscle = soleus;
+    let s = screen(&app, 160, 48);
+    assert!(s.contains("EMG SOL (÷ peak)"), "{s}");
+    assert!(
+        s.contains("EMG SOL on") && s.contains("SINMF on"),
+        "on/off bars in the legend\n{s}"
+    );
+    let fig = ui::current_figure(&app).unwrap();
+    let bar = fig.panels[0].series.iter().find(|x| x.label == "EMG SOL on").unwrap();
+    assert!(bar.points.iter().any(|p| p.1.is_finite()) && bar.points.iter().any(|p| p.1.is_nan()));
+    app.view = View::Emg;
+    let s = screen(&app, 160, 48);
+    for text in [
+        "SOL",
+        "GMED",
+        "raw",
+        "band-passed 20–450 Hz",
+        "envelope",
+        "time (s)",
+        "mV",
+    ] {
+        assert!(s.contains(text), "EMG view shows {text}\n{s}");
+    }
+    app.focus = Focus::Plot;
+    key(&mut app, KeyCode::Down);
+    let fig = ui::current_figure(&app).unwrap();
+    assert!(fig.panels[0].title.starts_with("GAS"), "{}", fig.panels[0].title);
+    assert!(
+        fig.panels[0].series[0].points.len() <= 3000,
+        "raw decimated for the terminal: {} points",
+        fig.panels[0].series[0].points.len()
+    );
+    // The EMG threshold is a setting; changing it re-computes the agreement.
+    let before = app.results().unwrap().emg.as_ref().unwrap().agreement[0].mean_on_off;
+    app.focus = Focus::Settings;
+    app.field = FIELDS.iter().position(|f| *f == Field::EmgThreshold).unwrap();
+    key(&mut app, KeyCode::Enter);
+    for _ in 0..12 {
+        key(&mut app, KeyCode::Backspace);
+    }
+    for c in "0.5".chars() {
+        key(&mut app, KeyCode::Char(c));
+    }
+    key(&mut app, KeyCode::Enter);
+    wait(&mut app);
+    let e = app.results().unwrap().emg.as_ref().unwrap();
+    assert_eq!(e.settings.threshold, 0.5, "{}", app.message.0);
+    assert_ne!(e.agreement[0].mean_on_off, before);
+    let s = screen(&app, 160, 48);
+    assert!(s.contains("EMG threshold") && s.contains("0.5"), "{s}");
 }

@@ -61,10 +61,14 @@ pub enum Field {
     Reserves,
     Passive,
     Cycle,
+    EmgBand,
+    EmgEnvelope,
+    EmgThreshold,
+    EmgOnset,
 }
 
 /// Fields in display order.
-pub const FIELDS: [Field; 7] = [
+pub const FIELDS: [Field; 11] = [
     Field::MarkerCutoff,
     Field::ForceCutoff,
     Field::Cost,
@@ -72,6 +76,10 @@ pub const FIELDS: [Field; 7] = [
     Field::Reserves,
     Field::Passive,
     Field::Cycle,
+    Field::EmgBand,
+    Field::EmgEnvelope,
+    Field::EmgThreshold,
+    Field::EmgOnset,
 ];
 
 impl Field {
@@ -85,11 +93,15 @@ impl Field {
             Field::Reserves => "reserves",
             Field::Passive => "passive",
             Field::Cycle => "cycle",
+            Field::EmgBand => "EMG band",
+            Field::EmgEnvelope => "EMG envelope",
+            Field::EmgThreshold => "EMG threshold",
+            Field::EmgOnset => "EMG onset",
         }
     }
     /// Choices cycle with ← → / Enter; the others are typed.
     pub fn is_choice(self) -> bool {
-        matches!(self, Field::Cost | Field::Reserves | Field::Passive)
+        matches!(self, Field::Cost | Field::Reserves | Field::Passive | Field::EmgOnset)
     }
     /// Whether a change needs everything re-run (else only the optimization).
     pub fn from_filtering(self) -> bool {
@@ -114,6 +126,13 @@ pub fn field_value(e: &TrialEntry, f: Field) -> String {
         Field::Cycle => match (e.cycle().start_s, e.cycle().end_s) {
             (Some(a), Some(b)) => format!("{a}-{b} s"),
             _ => "auto".into(),
+        },
+        Field::EmgBand => format!("{}-{} Hz", s.emg.highpass_hz, s.emg.lowpass_hz),
+        Field::EmgEnvelope => format!("{} Hz", s.emg.envelope_hz),
+        Field::EmgThreshold => format!("{}", s.emg.threshold),
+        Field::EmgOnset => match s.emg.onset {
+            crate::emg::OnsetMethod::Threshold => "threshold".into(),
+            crate::emg::OnsetMethod::HodgesBui => "hodges-bui".into(),
         },
     }
 }
@@ -163,6 +182,30 @@ pub fn apply_text(e: &mut TrialEntry, f: Field, text: &str) -> std::result::Resu
                 };
             }
         }
+        Field::EmgBand => {
+            let v: Vec<f64> = t.split(['-', ' ', ',']).filter_map(|p| p.trim().parse().ok()).collect();
+            if v.len() != 2 || !(v[0] > 0.0 && v[1] > v[0]) {
+                return Err(format!(
+                    "EMG band: '{}' — expected low-high in Hz, e.g. 20-450",
+                    text.trim()
+                ));
+            }
+            (s.emg.highpass_hz, s.emg.lowpass_hz) = (v[0], v[1]);
+        }
+        Field::EmgEnvelope => {
+            let v = number("EMG envelope")?;
+            if !(v > 0.0) {
+                return Err("EMG envelope: must be > 0 Hz".into());
+            }
+            s.emg.envelope_hz = v;
+        }
+        Field::EmgThreshold => {
+            let v = number("EMG threshold")?;
+            if !(v > 0.0 && v < 1.0) {
+                return Err("EMG threshold: a fraction of the peak, between 0 and 1".into());
+            }
+            s.emg.threshold = v;
+        }
         _ => return Err(format!("{} is a choice: use ← →", f.label())),
     }
     if f == Field::Cycle {
@@ -185,6 +228,12 @@ pub fn step_choice(e: &mut TrialEntry, f: Field, forward: bool) {
         }
         Field::Reserves => s.optimization.reserves = !s.optimization.reserves,
         Field::Passive => s.muscles.passive = !s.muscles.passive,
+        Field::EmgOnset => {
+            s.emg.onset = match s.emg.onset {
+                crate::emg::OnsetMethod::Threshold => crate::emg::OnsetMethod::HodgesBui,
+                crate::emg::OnsetMethod::HodgesBui => crate::emg::OnsetMethod::Threshold,
+            }
+        }
         _ => {}
     }
 }
@@ -257,6 +306,8 @@ pub struct App {
     pub muscle: usize,
     /// Selected QA finding (QA view).
     pub finding: usize,
+    /// Selected EMG channel (EMG view).
+    pub emg_channel: usize,
     /// Results on screen: (trial index, results).
     pub shown: Option<(usize, Arc<Results>)>,
     cache: Vec<Cached>,
@@ -368,6 +419,7 @@ impl App {
             marker: 0,
             muscle: 0,
             finding: 0,
+            emg_channel: 0,
             shown: None,
             cache: Vec::new(),
             job: None,
@@ -628,7 +680,13 @@ impl App {
             let results = match base {
                 Some(base) => {
                     let mut r = (*base).clone();
-                    crate::pipeline::optimize_in(&scope.ctx, &mut r, &settings).map(|()| r)
+                    let emg_changed = r.settings.emg != settings.emg;
+                    crate::pipeline::optimize_in(&scope.ctx, &mut r, &settings).map(|()| {
+                        if emg_changed {
+                            crate::pipeline::emg_stage(&trial, &mut r, &settings);
+                        }
+                        r
+                    })
                 }
                 None => crate::pipeline::run_in(&scope.ctx, &trial, &settings),
             };
@@ -770,6 +828,14 @@ impl App {
         } else if self.view.lists_findings() {
             let n = self.results().map(|r| r.qa.len()).unwrap_or(1).max(1);
             self.finding = step(self.finding, d, n);
+        } else if self.view.lists_emg() {
+            let n = self
+                .results()
+                .and_then(|r| r.emg.as_ref())
+                .map(|e| e.traces.len())
+                .unwrap_or(1)
+                .max(1);
+            self.emg_channel = step(self.emg_channel, d, n);
         } else if self.view.lists_muscles() {
             let n = self
                 .results()
@@ -813,6 +879,8 @@ impl App {
         let sel: Vec<usize> = (self.muscle.min(end)..end).collect();
         let selected = if self.view.lists_findings() {
             self.finding
+        } else if self.view.lists_emg() {
+            self.emg_channel
         } else {
             self.marker
         };
@@ -840,7 +908,7 @@ impl App {
             let per = self.panels_per_page.lock().map(|p| *p).unwrap_or(1);
             match self.figure(if self.view.lists_muscles() { per } else { usize::MAX }) {
                 Some(mut fig) if !fig.panels.is_empty() => {
-                    if self.view.lists_markers() || self.view.lists_muscles() {
+                    if self.view.lists_markers() || self.view.lists_muscles() || self.view.lists_emg() {
                         // Name the selection in the file.
                         if let Some(p) = fig.panels.first() {
                             fig.key = format!("{}_{}", fig.key, crate::export::safe_stem(&p.title));

@@ -202,6 +202,34 @@ fn draw_plot(f: &mut Frame, app: &App, area: Rect) {
         side_list(f, th, items, app.finding.min(r.qa.len().saturating_sub(1)), split[0]);
         chart_area = split[1];
     }
+    if app.view.lists_emg()
+        && let Some(e) = r.emg.as_ref().filter(|e| !e.traces.is_empty())
+    {
+        let split = Layout::default()
+            .direction(Direction::Horizontal)
+            .constraints([
+                Constraint::Length(if inner.width >= 100 { 26 } else { 14 }),
+                Constraint::Min(20),
+            ])
+            .split(inner);
+        let items: Vec<ListItem> = e
+            .traces
+            .iter()
+            .map(|t| {
+                let side = match t.side {
+                    Some(crate::trial::Side::Left) => "L ",
+                    Some(crate::trial::Side::Right) => "R ",
+                    None => "  ",
+                };
+                ListItem::new(Line::from(vec![
+                    Span::raw(format!("{:<6}", t.name)),
+                    Span::styled(format!("{side}{}", t.label), Style::default().fg(th.muted)),
+                ]))
+            })
+            .collect();
+        side_list(f, th, items, app.emg_channel.min(e.traces.len() - 1), split[0]);
+        chart_area = split[1];
+    }
     // Grid of charts that fits: at least 40 × 11 cells each.
     let cols = (chart_area.width / 48).max(1) as usize;
     let rows = (chart_area.height / 12).max(1) as usize;

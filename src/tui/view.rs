@@ -20,11 +20,13 @@ pub enum View {
     Powers,
     /// The capture QA findings, each with its marker zoomed to the finding.
     Qa,
+    /// One EMG channel: raw, band-passed, envelope, on bars.
+    Emg,
 }
 
 impl View {
     /// Every view in tab order (keys 1…9, 0 for the first ten; [ ] reach them all).
-    pub const ALL: [View; 12] = [
+    pub const ALL: [View; 13] = [
         View::Markers,
         View::Grf,
         View::Angles,
@@ -37,6 +39,7 @@ impl View {
         View::SoStatus,
         View::Powers,
         View::Qa,
+        View::Emg,
     ];
 
     /// Tab title.
@@ -54,6 +57,7 @@ impl View {
             View::SoStatus => "SO status",
             View::Powers => "Powers",
             View::Qa => "QA",
+            View::Emg => "EMG",
         }
     }
 
@@ -72,6 +76,7 @@ impl View {
             View::SoStatus => "SO",
             View::Powers => "Pow",
             View::Qa => "QA",
+            View::Emg => "EMG",
         }
     }
 
@@ -96,6 +101,11 @@ impl View {
         self == View::Qa
     }
 
+    /// Views with a list of EMG channels beside the charts.
+    pub fn lists_emg(self) -> bool {
+        self == View::Emg
+    }
+
     /// Views with a marker selection.
     pub fn lists_markers(self) -> bool {
         self == View::Markers
@@ -117,6 +127,8 @@ impl View {
             View::Powers => plot::joint_powers(r),
             // The finding selected is the `marker` index of this view.
             View::Qa => plot::qa_finding(r, marker),
+            // And the EMG channel selected.
+            View::Emg => plot::emg(r, marker),
         }
     }
 }
