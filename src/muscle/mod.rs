@@ -13,6 +13,7 @@ pub mod geometry;
 pub mod hill;
 pub mod path;
 pub mod scaling;
+pub mod spline;
 pub mod stage;
 
 use crate::error::{Error, Result};
@@ -25,11 +26,92 @@ pub use geometry::MuscleGeometry;
 pub use hill::MuscleSettings;
 pub use scaling::{Muscle, MuscleSet};
 
-/// A path point fixed in a body: body index (into the model segments) and coordinates.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// A path point in a body: body index (into the model segments) and coordinates; a
+/// conditional point is on the path only over a range of a joint angle, a moving point's
+/// coordinates are functions of a joint angle (gait2392's quadriceps insertions).
+#[derive(Debug, Clone, PartialEq)]
 pub struct PathPoint {
     pub body: usize,
+    /// Coordinates (for a moving point: at the angle 0).
     pub local: Vec3,
+    pub depends: Option<std::sync::Arc<Dependency>>,
+}
+
+/// A joint angle a path point depends on: the first Cardan angle (about the proximal body's
+/// z axis: flexion at the hip, −flexion at the knee; gait2392's hip_flexion_r and
+/// knee_angle_r) of `distal` relative to `proximal`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Coordinate {
+    pub proximal: usize,
+    pub distal: usize,
+}
+
+/// How a path point depends on a joint angle.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Dependency {
+    /// On the path while min ≤ angle ≤ max (rad).
+    Conditional {
+        coordinate: Coordinate,
+        min_rad: f64,
+        max_rad: f64,
+    },
+    /// Coordinates x, y, z as SimmSplines of the angle (rad → m).
+    Moving {
+        coordinate: Coordinate,
+        splines: Box<[spline::SimmSpline; 3]>,
+    },
+}
+
+impl PathPoint {
+    /// A point fixed in its body.
+    pub fn fixed(body: usize, local: Vec3) -> PathPoint {
+        PathPoint {
+            body,
+            local,
+            depends: None,
+        }
+    }
+
+    /// The point mapped by local ↦ a + s (local − r) (scaling about an anchor), splines too.
+    pub fn mapped(&self, r: Vec3, a: Vec3, s: f64) -> PathPoint {
+        let depends = self.depends.as_ref().map(|d| {
+            std::sync::Arc::new(match d.as_ref() {
+                Dependency::Moving { coordinate, splines } => Dependency::Moving {
+                    coordinate: *coordinate,
+                    splines: Box::new(std::array::from_fn(|c| splines[c].affine(s, a[c] - s * r[c]))),
+                }
+                .clone(),
+                other => other.clone(),
+            })
+        });
+        PathPoint {
+            body: self.body,
+            local: a + (self.local - r) * s,
+            depends,
+        }
+    }
+
+    /// The coordinate the point depends on, if any.
+    pub fn coordinate(&self) -> Option<Coordinate> {
+        self.depends.as_ref().map(|d| match d.as_ref() {
+            Dependency::Conditional { coordinate, .. } | Dependency::Moving { coordinate, .. } => *coordinate,
+        })
+    }
+
+    /// Coordinates and their derivative with respect to the angle at `angle` (rad); None
+    /// when a conditional point is off the path.
+    pub fn local_at(&self, angle: f64) -> Option<(Vec3, Vec3)> {
+        match self.depends.as_deref() {
+            None => Some((self.local, Vec3::zeros())),
+            Some(Dependency::Conditional { min_rad, max_rad, .. }) => {
+                (*min_rad <= angle && angle <= *max_rad).then_some((self.local, Vec3::zeros()))
+            }
+            Some(Dependency::Moving { splines, .. }) => {
+                let e: [(f64, f64); 3] = std::array::from_fn(|c| splines[c].eval(angle));
+                Some((Vec3::new(e[0].0, e[1].0, e[2].0), Vec3::new(e[0].1, e[1].1, e[2].1)))
+            }
+        }
+    }
 }
 
 /// One muscle as tabulated (Table 5.1 frames, reference model).
@@ -165,10 +247,7 @@ impl MuscleTables {
                     format!("'{}': point {} follows point {}", r.key, r.point, m.points.len()),
                 ));
             }
-            m.points.push(PathPoint {
-                body,
-                local: Vec3::new(r.x_m, r.y_m, r.z_m),
-            });
+            m.points.push(PathPoint::fixed(body, Vec3::new(r.x_m, r.y_m, r.z_m)));
             if !r.correction.trim().is_empty() {
                 m.corrections
                     .push(format!("point {}: {}", r.point, r.correction.trim()));

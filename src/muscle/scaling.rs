@@ -80,14 +80,16 @@ fn standing_origins(model: &ScaledModel, joint_in: &dyn Fn(usize, usize) -> Opti
     origin
 }
 
+/// Path length standing (every joint angle 0: conditional points on the path where their
+/// range holds 0, moving points at their angle-0 position).
 fn standing_length(points: &[PathPoint], origin: &[Option<Vec3>]) -> Option<f64> {
-    let mut l = 0.0;
-    for w in points.windows(2) {
-        let a = origin[w[0].body]? + w[0].local;
-        let b = origin[w[1].body]? + w[1].local;
-        l += (b - a).norm();
+    let mut at = Vec::new();
+    for p in points {
+        if let Some((local, _)) = p.local_at(0.0) {
+            at.push(origin[p.body]? + local);
+        }
     }
-    Some(l)
+    Some(at.windows(2).map(|w| (w[1] - w[0]).norm()).sum())
 }
 
 /// Joints between two bodies of the tree (walking up to the common ancestor).
@@ -183,10 +185,7 @@ pub fn scale(tables: &MuscleTables, model: &ScaledModel, standing_fibre_range: (
             .iter()
             .map(|p| {
                 let (a_ref, a_sub, s) = body_map[p.body].expect("checked at load");
-                PathPoint {
-                    body: p.body,
-                    local: a_sub + (p.local - a_ref) * s,
-                }
+                p.mapped(a_ref, a_sub, s)
             })
             .collect();
         let missing = || {
