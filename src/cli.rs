@@ -144,6 +144,58 @@ pub struct MuscleArgs {
     /// Passive muscle forces (on/off).
     #[arg(long, default_value = "on", value_parser = parse_on_off, action = clap::ArgAction::Set)]
     pub passive: bool,
+    /// Muscle paths and parameters: gait2392 (Delp 1990, knee-dependent quadriceps
+    /// insertions and conditional via points; default) or thesis (Table 5.1 as printed and
+    /// corrected, to reproduce the thesis).
+    #[arg(long, default_value = "gait2392", value_parser = parse_paths)]
+    pub paths: crate::muscle::PathModel,
+    /// Hill curves: thelen2003 (default), degroote2016 or kaplan (the thesis').
+    #[arg(long, default_value = "thelen2003", value_parser = parse_curves)]
+    pub curves: crate::muscle::hill::Curves,
+    /// Optimal fibre and tendon lengths: modenese (keep gait2392's fibre lengths over a
+    /// range of motion; default) or standing (the thesis' Eq. 5.16 in the standing posture).
+    #[arg(long, default_value = "modenese", value_parser = parse_calibration)]
+    pub calibration: crate::muscle::hill::Calibration,
+    /// Ankle DOFs the muscles balance: sagittal (default; the joint carries inversion and
+    /// axial rotation, as in gait2392) or all (the thesis).
+    #[arg(long = "ankle-dofs", default_value = "sagittal", value_parser = parse_ankle)]
+    pub ankle_dofs: crate::optim::static_opt::AnkleDofs,
+}
+
+fn parse_calibration(s: &str) -> Result<crate::muscle::hill::Calibration, String> {
+    use crate::muscle::hill::Calibration;
+    match s {
+        "modenese" => Ok(Calibration::Modenese),
+        "standing" => Ok(Calibration::Standing),
+        o => Err(format!("'{o}': expected modenese or standing")),
+    }
+}
+
+fn parse_ankle(s: &str) -> Result<crate::optim::static_opt::AnkleDofs, String> {
+    use crate::optim::static_opt::AnkleDofs;
+    match s {
+        "sagittal" => Ok(AnkleDofs::Sagittal),
+        "all" => Ok(AnkleDofs::All),
+        o => Err(format!("'{o}': expected sagittal or all")),
+    }
+}
+
+fn parse_curves(s: &str) -> Result<crate::muscle::hill::Curves, String> {
+    use crate::muscle::hill::Curves;
+    match s {
+        "kaplan" => Ok(Curves::Kaplan),
+        "thelen2003" => Ok(Curves::Thelen2003),
+        "degroote2016" => Ok(Curves::Degroote2016),
+        o => Err(format!("'{o}': expected kaplan, thelen2003 or degroote2016")),
+    }
+}
+
+fn parse_paths(s: &str) -> Result<crate::muscle::PathModel, String> {
+    match s {
+        "gait2392" => Ok(crate::muscle::PathModel::Gait2392),
+        "thesis" => Ok(crate::muscle::PathModel::Thesis),
+        o => Err(format!("'{o}': expected gait2392 or thesis")),
+    }
 }
 
 fn parse_on_off(s: &str) -> Result<bool, String> {
@@ -330,6 +382,10 @@ fn run_command(
     s.optimization.reserves = m.reserves;
     s.muscles.f0_scale = m.f0_scale;
     s.muscles.passive = m.passive;
+    s.muscles.paths = m.paths;
+    s.muscles.curves = m.curves;
+    s.muscles.calibration = m.calibration;
+    s.optimization.ankle = m.ankle_dofs;
     s.validate()?;
     std::fs::create_dir_all(out).map_err(|e| crate::error::Error::io(out, e))?;
     let cancel = std::sync::atomic::AtomicBool::new(false);

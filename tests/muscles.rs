@@ -201,9 +201,12 @@ fn sinmf_satisfies_the_kkt_conditions_checked_without_clarabel() {
     let (m, d) = (r.motion.as_ref().unwrap(), r.dynamics.as_ref().unwrap());
     let ms = MuscleSettings::default();
     for reserves in [true, false] {
+        // Every DOF a muscle equation (the joint-carried ankle rows are checked by the
+        // reserves-alone test below).
         let s = SoSettings {
             reserves,
             tolerance: 1e-10,
+            ankle: static_opt::AnkleDofs::All,
             ..Default::default()
         };
         let res = so(r, Cost::Sinmf, &s, &ms);
@@ -286,9 +289,12 @@ fn reserves_alone_reproduce_the_driver_torques_and_strong_muscles_need_none() {
     };
     let res = so(r, Cost::Sinmf, &s, &weak);
     for f in &res.frames {
-        for (r, t) in f.reserve_nm.iter().zip(&f.driver_torque_nm) {
-            assert!((r - t).abs() < 1e-5 + 1e-7 * t.abs(), "reserve {r} vs driver {t}");
+        // Reserve plus joint-carried moment (the ankle's inversion and axial rotation by
+        // default) is the driver torque on every DOF.
+        for ((r, j), t) in f.reserve_nm.iter().zip(&f.joint_carried_nm).zip(&f.driver_torque_nm) {
+            assert!((r + j - t).abs() < 1e-5 + 1e-7 * t.abs(), "reserve {r} + joint {j} vs driver {t}");
         }
+        assert!(f.reserve_nm[5] == 0.0 && f.reserve_nm[6] == 0.0);
     }
     // Muscles 100 × stronger (no passive forces): the reserves vanish.
     let strong = MuscleSettings {

@@ -82,6 +82,12 @@ pub fn write_muscles(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
             head.push(format!("reserve_{}_nm", d.name));
         }
         head.push("reserve_max_pct_of_driver_torque".into());
+        let carried: Vec<usize> = (0..geo.dofs.len())
+            .filter(|&k| so.settings.ankle.carried_by_joint(&geo.dofs[k].name))
+            .collect();
+        for &k in &carried {
+            head.push(format!("joint_{}_nm", geo.dofs[k].name));
+        }
         head.push("unmet_equations".into());
         w.write_record(&head).map_err(|e| Error::Trial(e.to_string()))?;
         for (n, f) in so.frames.iter().enumerate() {
@@ -108,6 +114,7 @@ pub fn write_muscles(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
             ];
             rec.extend(f.reserve_nm.iter().map(|&v| num(v)));
             rec.push(num(f.reserve_max_pct()));
+            rec.extend(carried.iter().map(|&k| num(f.joint_carried_nm[k])));
             rec.push(
                 f.unmet
                     .iter()
@@ -154,7 +161,32 @@ pub fn report_sections(r: &Results, v: &mut Value) {
         .iter()
         .map(|(b, s)| (t.segments[*b].key.clone(), json!(s)))
         .collect();
+    // Normalised fibre length L_m/L0 over the analysed frames (rigid tendon); null for a
+    // muscle slack at every frame.
+    let fibre_length_range: serde_json::Map<String, Value> = geo
+        .set
+        .muscles
+        .iter()
+        .enumerate()
+        .map(|(i, mu)| {
+            let (lo, hi) = geo
+                .frames
+                .iter()
+                .filter_map(|f| {
+                    crate::muscle::hill::fibre(f.lmt_m[i], 0.0, mu.l0_m, mu.lt_m, mu.pennation0_rad)
+                        .map(|x| x.length_m / mu.l0_m)
+                })
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), l| (a.min(l), b.max(l)));
+            (
+                mu.key.clone(),
+                if lo.is_finite() { json!([lo, hi]) } else { Value::Null },
+            )
+        })
+        .collect();
     v["muscles"] = json!({
+        "paths": r.settings.muscles.paths,
+        "curves": r.settings.muscles.curves,
+        "fibre_length_range": fibre_length_range,
         "count": geo.set.muscles.len(),
         "dofs": geo.dofs.iter().map(|d| d.name.clone()).collect::<Vec<_>>(),
         "body_scale": body_scale,
@@ -200,6 +232,12 @@ pub fn report_sections(r: &Results, v: &mut Value) {
                 "reserves": res.settings.reserves,
                 "reserve_weight": res.settings.reserve_weight,
                 "reserve_threshold_nm": res.settings.reserve_threshold_nm,
+                "ankle_dofs": res.settings.ankle,
+                "joint_carried_max_nm": res
+                    .frames
+                    .iter()
+                    .flat_map(|f| f.joint_carried_nm.iter().map(|r| r.abs()))
+                    .fold(0.0, f64::max),
                 "f0_scale": res.muscle_settings.f0_scale,
                 "solver": format!("clarabel {CLARABEL_VERSION}"),
             }),

@@ -23,6 +23,106 @@ pub struct MuscleSettings {
     /// (no passive tension standing: the passive element starts at L0);
     /// (0, 100) reproduces the thesis' Eq. 5.16 literally.
     pub standing_fibre_range: (f64, f64),
+    /// Muscle paths and parameters (see [`crate::muscle::PathModel`]). Default gait2392.
+    pub paths: crate::muscle::PathModel,
+    /// Force–length, force–velocity and passive curves (see [`Curves`]).
+    pub curves: Curves,
+    /// How L0 and L_T are fitted to the subject (see [`Calibration`]).
+    pub calibration: Calibration,
+}
+
+/// Optimal fibre and tendon slack lengths of the subject.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Calibration {
+    /// Keep gait2392's normalised fibre lengths over a range of motion (Modenese et al.
+    /// 2016; [`crate::muscle::calibration`]); gait2392 paths only (the thesis paths have no
+    /// reference range and fall back to `standing`). Default.
+    #[default]
+    Modenese,
+    /// The thesis' Eq. 5.16 in the standing posture, the tendon adjusted when the standing
+    /// fibre lies outside `standing_fibre_range`.
+    Standing,
+}
+
+/// The Hill curves.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Curves {
+    /// Kaplan (2000), the thesis' Eqs. 5.9–5.11: a quartic-exponential force–length peaking
+    /// at 0.95 L0, an arctan force–velocity up to `max_velocity_l0_per_s`, a cubic passive
+    /// element reaching 2 F0 at 1.63 L0.
+    Kaplan,
+    /// Thelen (2003) with gait2392's constants: Gaussian force–length (KshapeActive 0.5),
+    /// exponential passive (KshapePassive 4, 0.6 strain at F0), Hill force–velocity
+    /// (Af 0.3, Flen 1.8) at 10 L0/s. Default: gait2392's own curves, and on the shared
+    /// trials the fewest reserves and saturated muscles and the best EMG timing of the three.
+    #[default]
+    Thelen2003,
+    /// De Groote et al. (2016): three-Gaussian force–length, the same exponential passive
+    /// curve (kPE 4, e0 0.6), the log-sinh force–velocity fit at 10 L0/s.
+    Degroote2016,
+}
+
+impl Curves {
+    /// Active force–length f_L(L_m/L0).
+    pub fn force_length(self, l: f64) -> f64 {
+        match self {
+            Curves::Kaplan => force_length(l),
+            Curves::Thelen2003 => (-(l - 1.0).powi(2) / 0.5).exp(),
+            Curves::Degroote2016 => {
+                const B: [[f64; 4]; 3] = [
+                    [0.815, 1.055, 0.162, 0.063],
+                    [0.433, 0.717, -0.030, 0.200],
+                    [0.100, 1.000, 0.354, 0.000],
+                ];
+                B.iter()
+                    .map(|b| b[0] * (-0.5 * (l - b[1]).powi(2) / (b[2] + b[3] * l).powi(2)).exp())
+                    .sum()
+            }
+        }
+    }
+
+    /// Force–velocity f_V at the fibre velocity `v_l0_per_s` (L0/s, lengthening positive),
+    /// `kaplan_max` being the Kaplan curves' maximum velocity.
+    pub fn force_velocity(self, v_l0_per_s: f64, kaplan_max: f64) -> f64 {
+        match self {
+            Curves::Kaplan => force_velocity(v_l0_per_s / kaplan_max),
+            Curves::Thelen2003 => {
+                let (af, flen) = (0.3, 1.8);
+                let v = v_l0_per_s / 10.0;
+                if v <= -1.0 {
+                    0.0
+                } else if v <= 0.0 {
+                    (1.0 + v) / (1.0 - v / af)
+                } else {
+                    let k = (flen - 1.0) / (2.0 + 2.0 / af);
+                    (v * flen + k) / (v + k)
+                }
+            }
+            Curves::Degroote2016 => {
+                // De Groote et al. 2016's fitted constants (d1 = −0.318 is not 1/π).
+                #[allow(clippy::approx_constant)]
+                let (d1, d2, d3, d4) = (-0.318, -8.149, -0.374, 0.886);
+                let v = v_l0_per_s / 10.0;
+                (d1 * (d2 * v + d3).asinh() + d4).max(0.0)
+            }
+        }
+    }
+
+    /// Passive force F_PE/F0 at L_m/L0.
+    pub fn passive(self, l: f64) -> f64 {
+        match self {
+            Curves::Kaplan => passive(l),
+            Curves::Thelen2003 | Curves::Degroote2016 => {
+                if l <= 1.0 {
+                    0.0
+                } else {
+                    ((4.0 * (l - 1.0) / 0.6).exp() - 1.0) / (4f64.exp() - 1.0)
+                }
+            }
+        }
+    }
 }
 
 impl Default for MuscleSettings {
@@ -33,6 +133,9 @@ impl Default for MuscleSettings {
             pennation_in_row: true,
             passive: true,
             standing_fibre_range: (0.7, 1.0),
+            paths: crate::muscle::PathModel::Gait2392,
+            curves: Curves::Thelen2003,
+            calibration: Calibration::Modenese,
         }
     }
 }
@@ -137,6 +240,25 @@ mod tests {
         assert!((force_velocity(1.0) - 1.5719).abs() < 1e-4);
         assert!((passive(1.63) - 2.0).abs() < 4.1e-4);
         assert_eq!(passive(0.99), 0.0);
+    }
+
+    /// The published shapes: Thelen's and De Groote's force–length peak at L0, their
+    /// passive curves give F0 at 1.6 L0 (0.6 strain), the force–velocity curves are 0 at
+    /// −Vmax, 1 isometric and reach their eccentric plateau (Thelen: Flen 1.8).
+    #[test]
+    fn thelen_and_de_groote_curves_have_their_published_values() {
+        for c in [Curves::Thelen2003, Curves::Degroote2016] {
+            assert!((c.force_length(1.0) - 1.0).abs() < 0.01, "{c:?}");
+            assert!(c.force_length(0.5) < 0.65 && c.force_length(1.5) < 0.65, "{c:?}");
+            assert!((c.passive(1.6) - 1.0).abs() < 1e-12 && c.passive(0.9) == 0.0);
+            assert!(c.force_velocity(-10.0, 15.0) < 0.02);
+            assert!((c.force_velocity(0.0, 15.0) - 1.0).abs() < 0.01);
+            assert!(c.force_velocity(10.0, 15.0) > 1.4);
+        }
+        assert!((Curves::Thelen2003.force_length(1.5) - (-0.5f64).exp()).abs() < 1e-12);
+        assert!((Curves::Thelen2003.force_velocity(1e6, 15.0) - 1.8).abs() < 1e-3);
+        assert!((Curves::Thelen2003.force_velocity(-5.0, 15.0) - 0.5 / (1.0 + 0.5 / 0.3)).abs() < 1e-12);
+        assert_eq!(Curves::Kaplan.force_velocity(-7.5, 15.0), force_velocity(-0.5));
     }
 
     #[test]

@@ -9,6 +9,7 @@
 //! - [`hill`]: force–length, force–velocity, passive element, pennation.
 //! - [`geometry`]: per-frame lengths, velocities, Jacobians and moment arms over a motion.
 
+pub mod calibration;
 pub mod geometry;
 pub mod hill;
 pub mod path;
@@ -197,8 +198,62 @@ struct ActionRow {
     source: String,
 }
 
+#[derive(Deserialize)]
+struct Gait2392Row {
+    key: String,
+    name: String,
+    f0_n: f64,
+    pennation_deg: f64,
+    l0_m: f64,
+    lt_m: f64,
+    point: usize,
+    body: String,
+    kind: String,
+    x_m: Option<f64>,
+    y_m: Option<f64>,
+    z_m: Option<f64>,
+    coordinate: String,
+    min_rad: Option<f64>,
+    max_rad: Option<f64>,
+}
+
+#[derive(Deserialize)]
+struct KnotRow {
+    key: String,
+    point: usize,
+    axis: String,
+    knot: usize,
+    knee_angle_rad: f64,
+    value_m: f64,
+}
+
+/// Which muscle paths (and their parameters) a run uses.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PathModel {
+    /// The thesis' Table 5.1 (fixed points, its patellar-ligament points on the tibia), as
+    /// corrected in data/model/CORRECTIONS.md: kept to reproduce the thesis.
+    Thesis,
+    /// Delp (1990) / gait2392: knee-dependent quadriceps insertions, conditional via points,
+    /// and gait2392's muscle parameters, in the thesis' segment frames
+    /// (data/model/muscles_gait2392.csv, tools/make_gait2392_paths.py). Default.
+    #[default]
+    Gait2392,
+}
+
 impl MuscleTables {
-    /// Read and check data/model/muscles.csv, muscle_frames.csv and muscle_actions.csv.
+    /// Read and check the paths of `paths` and data/model/muscle_frames.csv and
+    /// muscle_actions.csv.
+    pub fn load_paths(model: &ModelTables, paths: PathModel) -> Result<MuscleTables> {
+        let mut t = Self::load(model)?;
+        if paths == PathModel::Gait2392 {
+            t.muscles = load_gait2392(model, &t.muscles)?;
+        }
+        Ok(t)
+    }
+
+    /// Read and check data/model/muscles.csv (the thesis' paths), muscle_frames.csv and
+    /// muscle_actions.csv.
     pub fn load(model: &ModelTables) -> Result<MuscleTables> {
         let path = Path::new("data/model/muscles.csv");
         let rows: Vec<PointRow> = crate::model::read_csv("model/muscles.csv")?;
@@ -335,4 +390,148 @@ impl MuscleTables {
     pub fn index(&self, key: &str) -> Option<usize> {
         self.muscles.iter().position(|m| m.key == key)
     }
+}
+
+/// The gait2392 muscles (same keys and order as the thesis' table `thesis`).
+fn load_gait2392(model: &ModelTables, thesis: &[MuscleDef]) -> Result<Vec<MuscleDef>> {
+    let path = Path::new("data/model/muscles_gait2392.csv");
+    let kpath = Path::new("data/model/moving_points_gait2392.csv");
+    let rows: Vec<Gait2392Row> = crate::model::read_csv("model/muscles_gait2392.csv")?;
+    let knots: Vec<KnotRow> = crate::model::read_csv("model/moving_points_gait2392.csv")?;
+    let joint_of = |name: &str| -> Option<Coordinate> {
+        let j = match name {
+            "knee" => model.named.r_knee,
+            "hip" => model.named.r_hip,
+            _ => return None,
+        };
+        Some(Coordinate {
+            proximal: model.joints[j].proximal,
+            distal: model.joints[j].distal,
+        })
+    };
+    let mut out: Vec<MuscleDef> = Vec::new();
+    for (i, r) in rows.iter().enumerate() {
+        let at = format!("line {}", i + 2);
+        let body = model
+            .segment(&r.body)
+            .ok_or_else(|| Error::format(path, &at, format!("unknown body '{}'", r.body)))?;
+        if out.last().is_none_or(|m| m.key != r.key) {
+            if out.iter().any(|m| m.key == r.key) {
+                return Err(Error::format(
+                    path,
+                    &at,
+                    format!("muscle '{}' is not contiguous", r.key),
+                ));
+            }
+            if !(r.f0_n > 0.0 && r.l0_m > 0.0 && r.lt_m >= 0.0 && (0.0..60.0).contains(&r.pennation_deg)) {
+                return Err(Error::format(path, &at, format!("'{}': implausible parameters", r.key)));
+            }
+            out.push(MuscleDef {
+                key: r.key.clone(),
+                name: r.name.clone(),
+                f0_n: r.f0_n,
+                pennation_deg: r.pennation_deg,
+                l0_m: r.l0_m,
+                lt_m: r.lt_m,
+                points: Vec::new(),
+                corrections: Vec::new(),
+            });
+        }
+        #[allow(clippy::expect_used)] // a muscle was pushed just above
+        let m = out.last_mut().expect("pushed above");
+        if r.point != m.points.len() + 1 {
+            return Err(Error::format(
+                path,
+                &at,
+                format!("'{}': point {} follows point {}", r.key, r.point, m.points.len()),
+            ));
+        }
+        let coordinate = || {
+            joint_of(&r.coordinate).ok_or_else(|| {
+                Error::format(
+                    path,
+                    &at,
+                    format!("coordinate '{}': expected knee or hip", r.coordinate),
+                )
+            })
+        };
+        let fixed = || match (r.x_m, r.y_m, r.z_m) {
+            (Some(x), Some(y), Some(z)) => Ok(Vec3::new(x, y, z)),
+            _ => Err(Error::format(
+                path,
+                &at,
+                "a fixed or conditional point needs x_m, y_m and z_m",
+            )),
+        };
+        let point = match r.kind.as_str() {
+            "fixed" => PathPoint::fixed(body, fixed()?),
+            "conditional" => {
+                let (Some(min_rad), Some(max_rad)) = (r.min_rad, r.max_rad) else {
+                    return Err(Error::format(
+                        path,
+                        &at,
+                        "a conditional point needs min_rad and max_rad",
+                    ));
+                };
+                PathPoint {
+                    body,
+                    local: fixed()?,
+                    depends: Some(std::sync::Arc::new(Dependency::Conditional {
+                        coordinate: coordinate()?,
+                        min_rad,
+                        max_rad,
+                    })),
+                }
+            }
+            "moving" => {
+                let mut axes = Vec::new();
+                for axis in ["x", "y", "z"] {
+                    let mut k: Vec<&KnotRow> = knots
+                        .iter()
+                        .filter(|k| k.key == r.key && k.point == r.point && k.axis == axis)
+                        .collect();
+                    k.sort_by_key(|k| k.knot);
+                    let x: Vec<f64> = k.iter().map(|k| k.knee_angle_rad).collect();
+                    let y: Vec<f64> = k.iter().map(|k| k.value_m).collect();
+                    axes.push(spline::SimmSpline::new(&x, &y).ok_or_else(|| {
+                        Error::format(
+                            kpath,
+                            format!("{} point {} axis {axis}", r.key, r.point),
+                            format!("{} knots: expected at least 2 with increasing angles", x.len()),
+                        )
+                    })?);
+                }
+                let [sx, sy, sz]: [spline::SimmSpline; 3] = axes
+                    .try_into()
+                    .map_err(|_| Error::format(kpath, &r.key, "three axes"))?;
+                let at0 = Vec3::new(sx.eval(0.0).0, sy.eval(0.0).0, sz.eval(0.0).0);
+                PathPoint {
+                    body,
+                    local: at0,
+                    depends: Some(std::sync::Arc::new(Dependency::Moving {
+                        coordinate: coordinate()?,
+                        splines: Box::new([sx, sy, sz]),
+                    })),
+                }
+            }
+            o => {
+                return Err(Error::format(
+                    path,
+                    &at,
+                    format!("kind '{o}': expected fixed, conditional or moving"),
+                ));
+            }
+        };
+        m.points.push(point);
+    }
+    let keys: Vec<&str> = thesis.iter().map(|m| m.key.as_str()).collect();
+    let got: Vec<&str> = out.iter().map(|m| m.key.as_str()).collect();
+    if keys != got {
+        return Err(Error::format(
+            path,
+            "muscles",
+            "the gait2392 table must list the thesis table's muscles in its order",
+        ));
+    }
+    Ok(out)
 }

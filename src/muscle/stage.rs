@@ -18,9 +18,55 @@ pub fn stage(
 ) -> Result<(MuscleGeometry, Vec<Warning>)> {
     ctx.report(Stage::Muscles, 0, motion.frames.len(), "scaling muscles");
     let model = &motion.calibrated.model;
-    let tables = MuscleTables::load(&model.tables)?;
-    let set = scaling::scale(&tables, model, s.standing_fibre_range)?;
+    let tables = MuscleTables::load_paths(&model.tables, s.paths)?;
+    let modenese = s.calibration == super::hill::Calibration::Modenese && s.paths == super::PathModel::Gait2392;
     let mut warnings = Vec::new();
+    let set = if modenese {
+        // Size scaling (Eq. 5.16 without adjustment), then the range-of-motion fit.
+        let mut set = scaling::scale(&tables, model, (0.0, f64::INFINITY))?;
+        let fits = super::calibration::calibrate(&mut set, model)?;
+        let unfitted: Vec<&str> = set
+            .muscles
+            .iter()
+            .zip(&fits)
+            .filter(|(_, f)| !f.fitted)
+            .map(|(m, _)| m.key.as_str())
+            .collect();
+        set.warnings = set
+            .muscles
+            .iter()
+            .zip(&fits)
+            .map(|(m, f)| {
+                format!(
+                    "{}: L0 {:.4} m, LT {:.4} m fitted to gait2392's fibre lengths at {} postures (RMS {:.3} L0){}",
+                    m.key,
+                    m.l0_m,
+                    m.lt_m,
+                    f.postures,
+                    f.rms_l0,
+                    if f.fitted {
+                        ""
+                    } else {
+                        "; not determined, size-scaled values kept"
+                    }
+                )
+            })
+            .collect();
+        if !unfitted.is_empty() {
+            warnings.push(Warning::new(
+                Stage::Muscles,
+                Code::TendonAdjusted,
+                format!(
+                    "muscles: {} muscle(s) could not be calibrated on gait2392's range of motion and keep their size-scaled L0 and LT ({})",
+                    unfitted.len(),
+                    unfitted.join(", ")
+                ),
+            ));
+        }
+        set
+    } else {
+        scaling::scale(&tables, model, s.standing_fibre_range)?
+    };
     let adjusted: Vec<&str> = set
         .muscles
         .iter()

@@ -126,6 +126,22 @@ pub struct SoSettings {
     pub tolerance: f64,
     /// Interior-point iteration limit. Default 200.
     pub max_iterations: u32,
+    /// Which ankle DOFs the muscles must balance (see [`AnkleDofs`]). Default sagittal.
+    pub ankle: AnkleDofs,
+}
+
+/// The ankle DOFs of the muscle problem.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AnkleDofs {
+    /// Dorsiflexion only: the inversion and axial-rotation moments of the thesis' spherical
+    /// ankle are carried by the joint (reported as `joint_*_nm`), as in gait2392 where the
+    /// foot turns about the ankle and subtalar axes only and OpenSim's static optimization
+    /// on subject01 runs with the subtalar joint locked. Default.
+    #[default]
+    Sagittal,
+    /// All three (the thesis): the muscles, or the reserves, must make every ankle moment.
+    All,
 }
 
 impl Default for SoSettings {
@@ -139,7 +155,15 @@ impl Default for SoSettings {
             cubic_cone: CubicCone::Power,
             tolerance: 1e-9,
             max_iterations: 200,
+            ankle: AnkleDofs::Sagittal,
         }
+    }
+}
+
+impl AnkleDofs {
+    /// Whether the joint, not the muscles, carries the moment about this DOF.
+    pub fn carried_by_joint(self, dof: &str) -> bool {
+        self == AnkleDofs::Sagittal && (dof.ends_with("ankle_inversion") || dof.ends_with("ankle_internal_rotation"))
     }
 }
 
@@ -246,6 +270,9 @@ pub struct SoFrame {
     pub reserve_nm: Vec<f64>,
     /// The determinate driver torque per DOF, same sign convention (N·m).
     pub driver_torque_nm: Vec<f64>,
+    /// Moment carried by the joint per DOF (non-zero only on DOFs the muscles do not
+    /// balance, [`AnkleDofs`]), same sign convention (N·m).
+    pub joint_carried_nm: Vec<f64>,
     /// ‖full equations of motion residual‖∞ / ‖g − M v̇‖∞ at the solution.
     pub equation_residual_rel: f64,
     /// Muscles at a ≥ 0.999.
@@ -327,8 +354,8 @@ pub fn hill_frame(geo: &MuscleGeometry, g: &GeometryFrame, s: &MuscleSettings) -
             continue;
         };
         let ln = fib.length_m / mu.l0_m;
-        let vn = fib.velocity_m_per_s / (s.max_velocity_l0_per_s * mu.l0_m);
-        let flv = hill::force_length(ln) * hill::force_velocity(vn);
+        let v_l0 = fib.velocity_m_per_s / mu.l0_m;
+        let flv = s.curves.force_length(ln) * s.curves.force_velocity(v_l0, s.max_velocity_l0_per_s);
         let cos = fib.pennation_rad.cos();
         let path_factor = if s.pennation_in_row { cos } else { 1.0 };
         h.flv[m] = flv;
@@ -336,7 +363,7 @@ pub fn hill_frame(geo: &MuscleGeometry, g: &GeometryFrame, s: &MuscleSettings) -
         h.fibre_length_norm[m] = ln;
         h.row_scale_n[m] = f0 * flv * path_factor;
         if s.passive {
-            h.passive_n[m] = f0 * hill::passive(ln);
+            h.passive_n[m] = f0 * s.curves.passive(ln);
             h.passive_path_n[m] = h.passive_n[m] * path_factor;
         }
     }
@@ -668,7 +695,18 @@ impl<'a> StaticOptimizer<'a> {
         let geo = self.geo;
         let (nm, nd) = (geo.set.muscles.len(), geo.dofs.len());
         let h = hill_frame(geo, input.geometry, &self.muscle_settings);
-        let red = reduced(geo, input.geometry, &h, input.lambda);
+        let full = reduced(geo, input.geometry, &h, input.lambda);
+        // DOFs the joint carries: their rows are 0 = 0 (the pattern stays fixed).
+        let carried: Vec<bool> = geo
+            .dofs
+            .iter()
+            .map(|d| self.settings.ankle.carried_by_joint(&d.name))
+            .collect();
+        let mut red = full.clone();
+        for (k, _) in carried.iter().enumerate().filter(|(_, c)| **c) {
+            red.tau[k] = 0.0;
+            red.e.row_mut(k).fill(0.0);
+        }
         let ans = self.main.solve(&red, &h)?;
         let driver_torque_nm: Vec<f64> = geo.dofs.iter().map(|d| -d.sign * input.lambda[d.row]).collect();
         let solved = matches!(ans.status, SolverStatus::Solved | SolverStatus::AlmostSolved);
@@ -690,6 +728,7 @@ impl<'a> StaticOptimizer<'a> {
             tendon_force_n: vec![f64::NAN; nm],
             reserve_nm: vec![0.0; nd],
             driver_torque_nm,
+            joint_carried_nm: vec![0.0; nd],
             equation_residual_rel: f64::NAN,
             saturated: Vec::new(),
             unmet: Vec::new(),
@@ -737,8 +776,11 @@ impl<'a> StaticOptimizer<'a> {
             let tension: DVector<f64> =
                 DVector::from_iterator(nm, (0..nm).map(|m| h.row_scale_n[m] * a[m] + h.passive_path_n[m]));
             let mut lambda = input.lambda - &g.partials * &tension;
+            let ea = &full.e * DVector::from_column_slice(&a);
             for (k, d) in geo.dofs.iter().enumerate() {
-                lambda[d.row] = r[k];
+                let joint = if carried[k] { full.tau[k] - ea[k] } else { 0.0 };
+                out.joint_carried_nm[k] = -d.sign * joint;
+                lambda[d.row] = r[k] + joint;
             }
             let residual = input.jacobian.tr_mul(&lambda) + g.jacobian.tr_mul(&tension) - input.rhs;
             out.equation_residual_rel = residual.amax() / input.rhs.amax().max(1e-12);
