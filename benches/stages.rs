@@ -129,6 +129,14 @@ fn static_optimization(c: &mut Criterion) {
     c.bench_function("demo muscle geometry + moment arms (112 frames)", |b| {
         b.iter(|| black_box(gaitlab::muscle::geometry::analyse(m, g.set.clone(), &mut |_, _| true).unwrap()))
     });
+    // The thesis' fixed-point paths, for comparison with the default gait2392 paths
+    // (conditional and moving points).
+    let model = &m.calibrated.model;
+    let thesis = gaitlab::muscle::MuscleTables::load_paths(&model.tables, gaitlab::muscle::PathModel::Thesis).unwrap();
+    let thesis_set = gaitlab::muscle::scaling::scale(&thesis, model, (0.7, 1.0)).unwrap();
+    c.bench_function("demo muscle geometry + moment arms, thesis paths (112 frames)", |b| {
+        b.iter(|| black_box(gaitlab::muscle::geometry::analyse(m, thesis_set.clone(), &mut |_, _| true).unwrap()))
+    });
     for cost in [Cost::Sinmf, Cost::Ciams] {
         // One frame of loading response (muscles alone suffice there), solver reused.
         let mut opt = StaticOptimizer::new(g, cost, &so, &ms);

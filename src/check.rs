@@ -258,6 +258,7 @@ pub fn check_in(ctx: &Context, trial: &Trial, settings: &crate::pipeline::Settin
             length_source: &mo.length_source,
             mass_kg: mass,
             height_m: trial.subject.height_m,
+            sliding_knees: false,
         };
         let scales = match crate::kinematics::calibrate(tables.clone(), &mo.measured, p, &opts) {
             Ok(c) => c.scales,

@@ -160,6 +160,18 @@ pub struct MuscleArgs {
     /// axial rotation, as in gait2392) or all (the thesis).
     #[arg(long = "ankle-dofs", default_value = "sagittal", value_parser = parse_ankle)]
     pub ankle_dofs: crate::optim::static_opt::AnkleDofs,
+    /// Knee centre: sliding (gait2392's, default) or hinge (the thesis'); default the
+    /// manifest's `[settings] knee`.
+    #[arg(long, value_parser = parse_knee)]
+    pub knee: Option<crate::kinematics::KneeModel>,
+}
+
+fn parse_knee(s: &str) -> Result<crate::kinematics::KneeModel, String> {
+    match s {
+        "sliding" => Ok(crate::kinematics::KneeModel::Sliding),
+        "hinge" => Ok(crate::kinematics::KneeModel::Hinge),
+        o => Err(format!("'{o}': expected sliding or hinge")),
+    }
 }
 
 fn parse_calibration(s: &str) -> Result<crate::muscle::hill::Calibration, String> {
@@ -386,6 +398,9 @@ fn run_command(
     s.muscles.curves = m.curves;
     s.muscles.calibration = m.calibration;
     s.optimization.ankle = m.ankle_dofs;
+    if let Some(k) = m.knee {
+        s.kinematics.knee = k;
+    }
     s.validate()?;
     std::fs::create_dir_all(out).map_err(|e| crate::error::Error::io(out, e))?;
     let cancel = std::sync::atomic::AtomicBool::new(false);

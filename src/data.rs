@@ -18,6 +18,7 @@ const EMBEDDED: &[(&str, &str)] = embed![
     "model/muscles_gait2392.csv",
     "model/moving_points_gait2392.csv",
     "model/calibration_gait2392.csv",
+    "model/knee_slide_gait2392.csv",
     "model/muscle_frames.csv",
     "model/muscle_actions.csv",
     "protocols/lbl44.toml",

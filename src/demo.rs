@@ -824,7 +824,9 @@ pub fn generate(opts: &DemoOptions) -> Result<DemoFiles> {
          [forces]\nfile = \"demo_grf.mot\"\n\n\
          # Noise-free synthetic markers and exact ground reactions need no filtering;\n\
          # `--marker-cutoff` / `--force-cutoff` (or the TUI settings) override this.\n\
-         [settings]\nmarker_cutoff_hz = {cutoff}\nforce_cutoff_hz = \"none\"\n",
+         [settings]\nmarker_cutoff_hz = {cutoff}\nforce_cutoff_hz = \"none\"\n\
+         # The markers were made with the thesis' model, whose knees are hinges.\n\
+         knee = \"hinge\"\n",
         opts.noise_mm, opts.seed
     );
     Ok(DemoFiles {

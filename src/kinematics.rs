@@ -31,6 +31,21 @@ pub struct KinematicsSettings {
     pub static_alignment: bool,
     /// Correct each knee's flexion axis for varus–valgus cross-talk (DynaKAD). Default on.
     pub knee_axis_correction: bool,
+    /// The knees' centre: `sliding` (gait2392's: the centre moves ≈ 1.4 cm/rad in the thigh
+    /// with flexion, which gives the knee muscles gait2392's moment arms; default) or `hinge`
+    /// (the thesis' fixed centre).
+    pub knee: KneeModel,
+}
+
+/// The knee joint's centre.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum KneeModel {
+    /// gait2392's sliding centre (data/model/knee_slide_gait2392.csv). Default.
+    #[default]
+    Sliding,
+    /// A fixed centre (the thesis).
+    Hinge,
 }
 
 impl Default for KinematicsSettings {
@@ -41,6 +56,7 @@ impl Default for KinematicsSettings {
             analyze: true,
             static_alignment: true,
             knee_axis_correction: true,
+            knee: KneeModel::Sliding,
         }
     }
 }
@@ -141,6 +157,8 @@ pub struct CalibrateOptions<'a> {
     pub length_source: &'a str,
     pub mass_kg: f64,
     pub height_m: Option<f64>,
+    /// Give the knees gait2392's sliding centre.
+    pub sliding_knees: bool,
 }
 
 /// Scale the model and place joint centres and markers from the measurement.
@@ -268,6 +286,26 @@ pub fn calibrate(
                 } else {
                     model.joint_centres[ji].1 = local;
                 }
+            }
+        }
+    }
+    // Sliding knees: the measured knee centre is fixed in the thigh, so in the shank it is
+    // where the thigh point s'_i + d(θ) lies at each frame's flexion θ.
+    if o.sliding_knees {
+        model.set_sliding_knees()?;
+        let n = tables.named;
+        for ji in [n.r_knee, n.l_knee] {
+            let j = &tables.joints[ji];
+            let (Some(slide), Some(p), Some(r)) = (model.slide_of(ji), &m.joint_centres[ji], &com[j.distal]) else {
+                continue;
+            };
+            let local = mean_finite((0..frames).map(|t| {
+                let (ai, aj) = (eff[j.proximal][t], eff[j.distal][t]);
+                let th = crate::multibody::drivers::cardan_zxy(&(ai.transpose() * aj)).x;
+                aj.transpose() * (p[t] + ai * slide.at(th).0 - r[t])
+            }));
+            if let Some(local) = local {
+                model.joint_centres[ji].1 = local;
             }
         }
     }
@@ -727,6 +765,7 @@ pub fn stage(
         length_source: &measure.length_source,
         mass_kg,
         height_m: body.height_m,
+        sliding_knees: s.knee == KneeModel::Sliding,
     };
     let calibrated = calibrate(tables.clone(), &measure.measured, protocol, &opts)?;
     for (knee, deg) in &calibrated.knee_axis_rotation_deg {

@@ -64,6 +64,12 @@ impl Settings {
         if let Some(e) = &t.emg {
             s.emg = s.emg.with(&e.processing);
         }
+        if let Some(k) = t.settings.knee {
+            s.kinematics.knee = match k {
+                crate::trial::manifest::KneeChoice::Sliding => crate::kinematics::KneeModel::Sliding,
+                crate::trial::manifest::KneeChoice::Hinge => crate::kinematics::KneeModel::Hinge,
+            };
+        }
         s
     }
     /// The cycle request in force for `trial`.

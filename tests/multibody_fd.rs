@@ -6,7 +6,8 @@ use gaitlab::math::Vec3;
 use gaitlab::multibody::constraint::Constraint;
 use gaitlab::multibody::drivers::{CardanDriver, PositionDriver};
 use gaitlab::multibody::euler::EulerParams;
-use gaitlab::multibody::joints::{Joint, JointKind};
+use gaitlab::multibody::joints::{Joint, JointKind, Slide};
+use gaitlab::multibody::spline::SimmSpline;
 use gaitlab::multibody::{Config, Fourier, Pose};
 use nalgebra::{DMatrix, DVector, Vector4};
 use std::sync::Arc;
@@ -44,6 +45,7 @@ fn constraints(rng: &mut Rng) -> Vec<Box<dyn Constraint>> {
             si: rng.v3() * 0.2,
             sj: rng.v3() * 0.2,
             kind: JointKind::Spherical,
+            slide: None,
         }),
         Box::new(Joint {
             name: "sph-ground".into(),
@@ -52,6 +54,7 @@ fn constraints(rng: &mut Rng) -> Vec<Box<dyn Constraint>> {
             si: rng.v3(),
             sj: rng.v3() * 0.2,
             kind: JointKind::Spherical,
+            slide: None,
         }),
         Box::new(Joint {
             name: "uni".into(),
@@ -63,6 +66,7 @@ fn constraints(rng: &mut Rng) -> Vec<Box<dyn Constraint>> {
                 h_i: Vec3::z(),
                 h_j: Vec3::y(),
             },
+            slide: None,
         }),
         Box::new(Joint {
             name: "rev".into(),
@@ -75,6 +79,31 @@ fn constraints(rng: &mut Rng) -> Vec<Box<dyn Constraint>> {
                 k1_i: Vec3::x(),
                 k2_i: Vec3::y(),
             },
+            slide: None,
+        }),
+        // gait2392's knee: the centre slides in the proximal body with the flexion angle
+        // (splines with larger swings than the knee's, so every term shows).
+        Box::new(Joint {
+            name: "rev-sliding".into(),
+            i: Some(1),
+            j: 0,
+            si: rng.v3() * 0.2,
+            sj: rng.v3() * 0.2,
+            kind: JointKind::Revolute {
+                w_j: Vec3::z(),
+                k1_i: Vec3::x(),
+                k2_i: Vec3::y(),
+            },
+            slide: Some(Arc::new({
+                let knots: Vec<f64> = (0..9).map(|k| -3.2 + 0.8 * k as f64).collect();
+                let sx: Vec<f64> = knots.iter().map(|x| 0.03 * (1.3 * x).sin()).collect();
+                let sy: Vec<f64> = knots.iter().map(|x| -0.02 * x * x + 0.01 * x).collect();
+                Slide {
+                    x: SimmSpline::new(&knots, &sx).unwrap(),
+                    y: SimmSpline::new(&knots, &sy).unwrap(),
+                    scale: 1.1,
+                }
+            })),
         }),
     ];
     c.push(Box::new(CardanDriver {

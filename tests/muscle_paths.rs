@@ -62,9 +62,25 @@ fn length(t: &ModelTables, mt: &MuscleTables, key: &str, q: [f64; 5]) -> f64 {
             .map(|f| f.position)
     };
     let joint_in = |j: usize| Some((at(j, t.joints[j].proximal)?, at(j, t.joints[j].distal)?));
+    // The knee slides as in gait2392 (the table is for this reference thigh: scale 1).
+    let slide = {
+        let mut m =
+            gaitlab::model::ScaledModel::scaled(std::sync::Arc::new(t.clone()), &vec![1.0; t.segments.len()], 75.0);
+        m.set_sliding_knees().unwrap();
+        let mut s = (*m.knee_slide.unwrap()).clone();
+        s.scale = 1.0;
+        s
+    };
     let frames = posed(
         t,
         &joint_in,
+        &|j, th| {
+            if j == t.named.r_knee {
+                slide.at(th).0
+            } else {
+                Vec3::zeros()
+            }
+        },
         &[
             (t.named.r_hip, Vec3::new(q[0], q[1], q[2])),
             (t.named.r_knee, Vec3::new(q[3], 0.0, 0.0)),
@@ -75,18 +91,14 @@ fn length(t: &ModelTables, mt: &MuscleTables, key: &str, q: [f64; 5]) -> f64 {
     path_length(&m.points, &frames, q[0], q[3], t).unwrap()
 }
 
-/// Same paths, same arms: the plantarflexors and the hip flexors and extensors of the thesis
-/// model with the gait2392 paths have gait2392's moment arms (−∂L/∂q) within 15 % over the
-/// gait range (hip flexion −20…40°, knee 0–60° flexion, ankle −15…15°), although the thesis
-/// ankle axis is the shank's z axis, not gait2392's oblique one.
-///
-/// At the knee they do not yet: gait2392's tibia slides on the femur (two translation
-/// splines of the knee angle, ≈ 1.4 cm/rad), which moves the instantaneous centre and adds
-/// that rate to every knee moment arm, while the thesis knee is a fixed hinge. The knee
-/// flexors' arms come out up to 55 % larger, the extensors' up to 40 % smaller at 60° of
-/// flexion; the test pins that the gait2392 paths are closer to gait2392 at the knee (summed
-/// quadriceps error 0.23 m against 0.34 m for the thesis paths) and how far they are,
-/// until the knee joint slides.
+/// Same paths, same arms: the knee extensors and flexors, the plantarflexors and the hip
+/// flexors and extensors of the thesis model with the gait2392 paths and the sliding knee
+/// have gait2392's moment arms (−∂L/∂q) within 15 % over the gait range (hip flexion
+/// −20…40°, knee 0–60° flexion, ankle −15…15°), although the thesis ankle axis is the
+/// shank's z axis, not gait2392's oblique one — except the gastrocnemii at the knee beyond
+/// 30° of flexion, within 25 % (4 mm: Table 3.1's reference thigh is 3.5 mm longer than
+/// gait2392's, which moves their femoral origin against the knee). With a hinge knee, or
+/// the thesis' own paths, the quadriceps' arms are far off.
 #[test]
 fn moment_arms_are_gait2392s_within_15_percent_over_the_gait_range() {
     let t = ModelTables::load().unwrap();
@@ -160,13 +172,15 @@ fn moment_arms_are_gait2392s_within_15_percent_over_the_gait_range() {
         let tol = (0.15 * r.arm_m.abs()).max(0.003);
         let err = (ours - r.arm_m).abs();
         if r.dof == "knee_angle" {
-            knee_worst = knee_worst.max(err / r.arm_m.abs().max(0.003));
             if r.key.starts_with("vas") || r.key == "rect_fem" {
                 knee_err += err;
                 knee_thesis_err += (arm(&thesis, &r.key, r.q, d) - r.arm_m).abs();
             }
-            n += 1;
-            continue;
+            if r.key.ends_with("_gas") {
+                knee_worst = knee_worst.max(err / r.arm_m.abs().max(0.003));
+                n += 1;
+                continue;
+            }
         }
         if err / tol > worst.0 {
             worst = (
@@ -222,6 +236,7 @@ fn the_thesis_variant_reproduces_the_earlier_results() {
     s.muscles.curves = gaitlab::muscle::hill::Curves::Kaplan;
     s.muscles.calibration = gaitlab::muscle::hill::Calibration::Standing;
     s.optimization.ankle = gaitlab::optim::static_opt::AnkleDofs::All;
+    s.kinematics.knee = gaitlab::kinematics::KneeModel::Hinge;
     let r = gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &s).unwrap();
     let (head, rows) = read_csv("activations_sinmf.csv");
     let sinmf = &r.optimization[0];
@@ -258,8 +273,8 @@ fn the_thesis_variant_reproduces_the_earlier_results() {
     }
 }
 
-/// The corrected default on the demo: gait2392 paths, Thelen curves, the Modenese
-/// calibration, the sagittal ankle. Every frame solves; the reserves stay below 12 N·m (the
+/// The corrected default on the demo (whose manifest keeps the hinge knees its markers were
+/// made with): gait2392 paths, Thelen curves, the Modenese calibration, the sagittal ankle. Every frame solves; the reserves stay below 12 N·m (the
 /// thesis model needs 378 N·m here): 2 push-off frames need 11 N·m of plantarflexion with
 /// the gastrocnemii at 0.45 L0 — above the 10 N·m, left open. The joint carries the
 /// ankle's inversion and axial moments with the equations of motion intact.

@@ -292,7 +292,10 @@ fn reserves_alone_reproduce_the_driver_torques_and_strong_muscles_need_none() {
         // Reserve plus joint-carried moment (the ankle's inversion and axial rotation by
         // default) is the driver torque on every DOF.
         for ((r, j), t) in f.reserve_nm.iter().zip(&f.joint_carried_nm).zip(&f.driver_torque_nm) {
-            assert!((r + j - t).abs() < 1e-5 + 1e-7 * t.abs(), "reserve {r} + joint {j} vs driver {t}");
+            assert!(
+                (r + j - t).abs() < 1e-5 + 1e-7 * t.abs(),
+                "reserve {r} + joint {j} vs driver {t}"
+            );
         }
         assert!(f.reserve_nm[5] == 0.0 && f.reserve_nm[6] == 0.0);
     }

@@ -1,8 +1,9 @@
 //! Joint powers checked by the work–energy balance of the whole body: at every frame,
 //! d(T + V)/dt = Σ joint powers + the power of the ground reactions + the power of the
 //! residual wrench on the base (the joint reaction forces do no work: the joint centres
-//! coincide). T, V and their rates come from the consistent v and v̇, not from finite
-//! differences, so the balance holds to the solver's precision.
+//! coincide; with gaitlab's default sliding knees the knee force also works on the slide,
+//! which the knee's power includes). T, V and their rates come from the consistent v and v̇,
+//! not from finite differences, so the balance holds to the solver's precision.
 
 mod common;
 
@@ -11,7 +12,18 @@ use gaitlab::multibody::{omega, rdot};
 
 #[test]
 fn joint_powers_close_the_work_energy_balance_of_the_demo() {
-    let r = common::demo_without_optimization();
+    for knee in [
+        gaitlab::kinematics::KneeModel::Hinge,
+        gaitlab::kinematics::KneeModel::Sliding,
+    ] {
+        let mut s = common::demo_settings(gaitlab::optim::CostChoice::None);
+        s.kinematics.knee = knee;
+        let r = gaitlab::pipeline::run(&common::demo_trial(), &s, None, &Default::default()).unwrap();
+        balance(&r, knee);
+    }
+}
+
+fn balance(r: &gaitlab::pipeline::Results, knee: gaitlab::kinematics::KneeModel) {
     let (m, d) = (r.motion.as_ref().unwrap(), r.dynamics.as_ref().unwrap());
     let model = &m.calibrated.model;
     let base = model.tables.base;
@@ -52,6 +64,6 @@ fn joint_powers_close_the_work_energy_balance_of_the_demo() {
     );
     assert!(
         worst < 1e-6 * scale,
-        "work–energy balance off by {worst} W (scale {scale} W)"
+        "{knee:?} knees: work–energy balance off by {worst} W (scale {scale} W)"
     );
 }

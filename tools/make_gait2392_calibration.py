@@ -217,4 +217,5 @@ def main():
     print(len(out), "postures,", len(arms), "moment arms")
 
 
-main()
+if __name__ == "__main__":
+    main()

@@ -35,7 +35,22 @@ MTP_IN_CALCN = (0.1788, -0.002, 0.00108)
 COORD = {"knee_angle_r": "knee", "hip_flexion_r": "hip"}
 
 
+# The thesis (and every marker protocol) takes the thigh's long axis through the hip and knee
+# centres; gait2392's femur y axis misses its knee (the tibia origin at knee_angle 0) by
+# tx(0) = -4.5 mm. Femur points are turned about the hip (the femur origin) by that angle so
+# that they sit where gait2392 has them relative to the hip-knee line.
+TX0, TY0 = -0.004499856517536013, -0.39582069644835033  # gait2392 knee translations at 0
+PHI = math.atan2(-TX0, -TY0)  # rotation about z taking (TX0, TY0) onto the -y axis
+
+
+def femur_turn(p):
+    c, s = math.cos(PHI), math.sin(PHI)
+    return [c * p[0] - s * p[1], s * p[0] + c * p[1], p[2]]
+
+
 def to_thesis(body, p):
+    if body == "femur_r":
+        p = femur_turn(p)
     if body == "toes_r":
         p = [a + b for a, b in zip(p, MTP_IN_CALCN)]
         body = "calcn_r"
@@ -108,7 +123,32 @@ def main():
         w = csv.DictWriter(f, ["key", "point", "axis", "knot", "knee_angle_rad", "value_m"])
         w.writeheader()
         w.writerows(moving)
+    # The knee's slide: gait2392's tibia origin moves in the femur frame by (tx, ty)(q); in
+    # the thesis thigh frame that is s_femur * (t(q) - t(0)) from the standing knee centre,
+    # for the Table 5.1 reference thigh (hip to knee 0.4312 m, data/model/muscle_frames.csv).
+    knee = list(csv.DictReader(open(os.path.join(G, "knee_translation_splines.csv"))))
+    _, s_f, _ = FRAMES["femur_r"]
+    with open(os.path.join(OUT, "knee_slide_gait2392.csv"), "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["axis", "knot", "knee_angle_rad", "value_m"])
+        for axis, name in (("x", "translation1"), ("y", "translation2")):
+            r = sorted([k for k in knee if k["transform_axis"] == name], key=lambda k: int(k["knot_index"]))
+            xs = [float(k["knot_coordinate_rad"]) for k in r]
+            ys = [float(k["value_m"]) for k in r]
+            at0 = simm_value(xs, ys, 0.0)
+            for k, (x, y) in enumerate(zip(xs, ys)):
+                w.writerow([axis, k + 1, r[k]["knot_coordinate_rad"], f"{s_f * (y - at0):.6f}"])
+    # (The 0.65° turn of the femur frame changes these displacements by < 0.2 mm: left out.)
     print(len(rows), "points,", len(moving), "knots")
 
 
-main()
+def simm_value(x, y, u):
+    """SimmSpline value at u (the spline of tools/make_gait2392_calibration.py)."""
+    import sys
+    sys.path.insert(0, HERE)
+    from make_gait2392_calibration import simm_spline
+    return simm_spline(x, y)(u)
+
+
+if __name__ == "__main__":
+    main()

@@ -120,13 +120,23 @@ pub fn frame(motion: &Motion, n: usize, reactions: &[FootReaction], s: &Dynamics
         let moment = pose.a * nb - (centre - pose.r).cross(&f);
         let (jcs, clinical) = clinical_of(j, &sol.q.poses[j.proximal].a, &pose.a, &moment);
         let omega_rel = pose.a * omega(&sol.v, j.distal) - sol.q.poses[j.proximal].a * omega(&sol.v, j.proximal);
+        // A sliding centre (the knee): the joint force works on the slide too.
+        let slide_power = model.slide_of(ji).map_or(0.0, |s| {
+            f.dot(&crate::multibody::joints::slide_velocity(
+                &s,
+                &sol.q,
+                &sol.v,
+                Some(j.proximal),
+                j.distal,
+            ))
+        });
         joints.push(JointLoad {
             force: f,
             moment,
             centre,
             jcs,
             clinical,
-            power_w: moment.dot(&omega_rel),
+            power_w: moment.dot(&omega_rel) + slide_power,
         });
     }
     let base = t.base;

@@ -435,7 +435,21 @@ pub struct ScaledModel {
     pub joint_centres: Vec<(Vec3, Vec3)>,
     /// ϑ_m.
     pub mass_factor: f64,
+    /// The knees' centre slide in the thigh (gait2392's), None for hinge knees (the thesis').
+    pub knee_slide: Option<std::sync::Arc<crate::multibody::joints::Slide>>,
 }
+
+#[derive(serde::Deserialize)]
+struct SlideRow {
+    axis: String,
+    knot: usize,
+    knee_angle_rad: f64,
+    value_m: f64,
+}
+
+/// Hip-to-knee distance of the thigh the slide table is given for (Table 5.1's reference
+/// thigh, data/model/muscle_frames.csv).
+const SLIDE_REFERENCE_THIGH_M: f64 = 0.4312;
 
 impl ScaledModel {
     /// Scale the reference model: per-segment length factors, one mass factor; inertia
@@ -467,6 +481,7 @@ impl ScaledModel {
             bodies,
             joint_centres,
             mass_factor,
+            knee_slide: None,
         }
     }
 
@@ -499,6 +514,39 @@ impl ScaledModel {
         }
     }
 
+    /// Give both knees gait2392's sliding centre (data/model/knee_slide_gait2392.csv), scaled
+    /// by the subject's thigh length (hip to knee centre) over the table's reference thigh.
+    pub fn set_sliding_knees(&mut self) -> Result<()> {
+        let path = std::path::Path::new("data/model/knee_slide_gait2392.csv");
+        let rows: Vec<SlideRow> = read_csv("model/knee_slide_gait2392.csv")?;
+        let spline = |axis: &str| {
+            let mut r: Vec<&SlideRow> = rows.iter().filter(|r| r.axis == axis).collect();
+            r.sort_by_key(|r| r.knot);
+            let x: Vec<f64> = r.iter().map(|r| r.knee_angle_rad).collect();
+            let y: Vec<f64> = r.iter().map(|r| r.value_m).collect();
+            crate::multibody::spline::SimmSpline::new(&x, &y)
+                .ok_or_else(|| Error::format(path, format!("axis {axis}"), "at least 2 knots with increasing angles"))
+        };
+        let n = self.tables.named;
+        let thigh = (self.joint_centres[n.r_hip].1 - self.joint_centres[n.r_knee].0).norm();
+        self.knee_slide = Some(std::sync::Arc::new(crate::multibody::joints::Slide {
+            x: spline("x")?,
+            y: spline("y")?,
+            scale: thigh / SLIDE_REFERENCE_THIGH_M,
+        }));
+        Ok(())
+    }
+
+    /// The slide of joint `ji`'s centre, if it has one (the knees with sliding knees).
+    pub fn slide_of(&self, ji: usize) -> Option<std::sync::Arc<crate::multibody::joints::Slide>> {
+        let n = self.tables.named;
+        if ji == n.r_knee || ji == n.l_knee {
+            self.knee_slide.clone()
+        } else {
+            None
+        }
+    }
+
     /// Forward kinematics: base pose and the full Cardan angles of every joint
     /// (undriven angles are ignored, i.e. held at 0).
     pub fn forward_kinematics(&self, base_r: &Vec3, base_a: &Mat3, angles: &[Vec3]) -> Config {
@@ -513,7 +561,10 @@ impl ScaledModel {
             for &ax in &j.driven_axes {
                 th[ax] = angles[ji][ax];
             }
-            let (si, sj) = self.joint_centres[ji];
+            let (mut si, sj) = self.joint_centres[ji];
+            if let Some(s) = self.slide_of(ji) {
+                si += s.at(th.x).0;
+            }
             rot[j.distal] = rot[j.proximal] * rotation_zxy(&th);
             pos[j.distal] = pos[j.proximal] + rot[j.proximal] * si - rot[j.distal] * sj;
         }
@@ -535,6 +586,7 @@ impl ScaledModel {
                 si,
                 sj,
                 kind: self.joint_kind(ji),
+                slide: self.slide_of(ji),
             }));
         }
         for (ji, j) in t.joints.iter().enumerate() {

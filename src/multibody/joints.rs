@@ -36,14 +36,79 @@ pub struct Joint {
     pub si: Vec3,
     pub sj: Vec3,
     pub kind: JointKind,
+    /// A centre that slides in the proximal body with the joint angle (gait2392's knee).
+    pub slide: Option<std::sync::Arc<Slide>>,
+}
+
+/// The displacement d(θ) of a joint's centre in the proximal body as a function of the first
+/// Cardan angle θ of A_iᵀ A_j (the flexion angle of a revolute joint about z): x and y
+/// SimmSplines (m, rad), d(0) = 0, times `scale`. Φ's point rows become
+/// r_i + A_i (s'_i + d(θ)) − r_j − A_j s'_j; the Jacobian gains A_i d'(θ) ∂θ/∂q (θ's driver
+/// row), γ gains −A_i (2 ω̃'_i d' θ̇ + d'' θ̇²) + A_i d' g_θ (g_θ = −J̇_θ v, the driver's γ) and
+/// uses s'_i + d in its ω̃ω̃ term.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Slide {
+    pub x: super::spline::SimmSpline,
+    pub y: super::spline::SimmSpline,
+    pub scale: f64,
+}
+
+impl Slide {
+    /// d, d′, d″ at θ.
+    pub fn at(&self, th: f64) -> (Vec3, Vec3, Vec3) {
+        let (x, y) = (self.x.eval2(th), self.y.eval2(th));
+        let k = self.scale;
+        (
+            Vec3::new(x.0, y.0, 0.0) * k,
+            Vec3::new(x.1, y.1, 0.0) * k,
+            Vec3::new(x.2, y.2, 0.0) * k,
+        )
+    }
+}
+
+/// Velocity of the distal body's joint point relative to the proximal body's material point
+/// under it, A_i d′(θ) θ̇ (zero without a slide): the joint force's power is f · this.
+pub fn slide_velocity(slide: &Slide, q: &Config, v: &DVector<f64>, i: Option<usize>, j: usize) -> Vec3 {
+    let (th, _, _, thd, _) = angle_terms(q, i, j, Some(v));
+    let (_, ai) = super::constraint::frame(q, i);
+    ai * slide.at(th).1 * thd
+}
+
+/// θ (first Cardan angle of A_iᵀA_j), its Jacobian rows on ω'_i and ω'_j, θ̇ and g_θ.
+fn angle_terms(q: &Config, i: Option<usize>, j: usize, v: Option<&DVector<f64>>) -> (f64, Vec3, Vec3, f64, f64) {
+    use super::constraint::{frame, omega_of};
+    use super::drivers::{b_dot_thetadot, b_inverse, cardan_zxy};
+    let (_, ai) = frame(q, i);
+    let (_, aj) = frame(q, Some(j));
+    let rr = ai.transpose() * aj;
+    let th = cardan_zxy(&rr);
+    let binv = b_inverse(&th);
+    let on_i = -binv.row(0).transpose();
+    let on_j = (binv * rr).row(0).transpose();
+    let (mut thd, mut g0) = (0.0, 0.0);
+    if let Some(v) = v {
+        let (wi, wj) = (omega_of(v, i), omega_of(v, Some(j)));
+        let rates = binv * (rr * wj - wi);
+        let g = binv * (wi.cross(&(rr * wj)) + b_dot_thetadot(&th, &rates));
+        thd = rates[0];
+        g0 = g[0];
+    }
+    (th.x, on_i, on_j, thd, g0)
 }
 
 impl Joint {
-    fn point(&self) -> PointBlock {
+    /// The centre in the proximal body at configuration q (s'_i, plus the slide).
+    pub fn centre_in_proximal(&self, q: &Config) -> Vec3 {
+        match &self.slide {
+            None => self.si,
+            Some(s) => self.si + s.at(angle_terms(q, self.i, self.j, None).0).0,
+        }
+    }
+    fn point_at(&self, q: &Config) -> PointBlock {
         PointBlock {
             i: self.i,
             j: self.j,
-            si: self.si,
+            si: self.centre_in_proximal(q),
             sj: self.sj,
         }
     }
@@ -88,14 +153,23 @@ impl Constraint for Joint {
         (self.i, self.j)
     }
     fn phi(&self, q: &Config, _t: f64, out: &mut [f64]) {
-        let p = self.point().phi(q);
+        let p = self.point_at(q).phi(q);
         out[..3].copy_from_slice(p.as_slice());
         for (k, d) in self.dots().iter().enumerate() {
             out[3 + k] = d.value(q);
         }
     }
     fn jacobian(&self, q: &Config, jac: &mut DMatrixViewMut<f64>) {
-        self.point().jacobian(q, jac, 0);
+        self.point_at(q).jacobian(q, jac, 0);
+        if let Some(s) = &self.slide {
+            let (th, on_i, on_j, _, _) = angle_terms(q, self.i, self.j, None);
+            let (_, ai) = super::constraint::frame(q, self.i);
+            let dd = ai * s.at(th).1;
+            for r in 0..3 {
+                super::constraint::put_row(jac, r, self.i, 3, &(on_i * dd[r]));
+                super::constraint::put_row(jac, r, Some(self.j), 3, &(on_j * dd[r]));
+            }
+        }
         for (k, d) in self.dots().iter().enumerate() {
             d.jacobian(q, jac, 3 + k);
         }
@@ -104,7 +178,14 @@ impl Constraint for Joint {
         out.fill(0.0);
     }
     fn gamma(&self, q: &Config, v: &DVector<f64>, _t: f64, out: &mut [f64]) {
-        let g = self.point().gamma(q, v);
+        let mut g = self.point_at(q).gamma(q, v);
+        if let Some(s) = &self.slide {
+            let (th, _, _, thd, g0) = angle_terms(q, self.i, self.j, Some(v));
+            let (_, ai) = super::constraint::frame(q, self.i);
+            let wi = super::constraint::omega_of(v, self.i);
+            let (_, d1, d2) = s.at(th);
+            g += ai * (-2.0 * wi.cross(&d1) * thd - d2 * thd * thd + d1 * g0);
+        }
         out[..3].copy_from_slice(g.as_slice());
         for (k, d) in self.dots().iter().enumerate() {
             out[3 + k] = d.gamma(q, v);

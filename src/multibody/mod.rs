@@ -9,6 +9,7 @@ pub mod euler;
 pub mod factor;
 pub mod joints;
 pub mod solve;
+pub mod spline;
 pub mod system;
 
 use crate::math::{Mat3, Vec3};

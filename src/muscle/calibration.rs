@@ -42,10 +42,12 @@ pub struct Calibrated {
 
 /// Body rotations and origins (pelvis frame) at joint angles `angles[joint]` (Z-X-Y
 /// Cardan, rad; joints not listed stay at zero), each joint at `joint_in(j)` = (its position
-/// in the proximal body, in the distal body); bodies below a joint without it are None.
+/// in the proximal body, in the distal body) with the proximal one moved by `slide(j, θ1)`
+/// (a sliding knee); bodies below a joint without it are None.
 pub fn posed(
     t: &ModelTables,
     joint_in: &dyn Fn(usize) -> Option<(Vec3, Vec3)>,
+    slide: &dyn Fn(usize, f64) -> Vec3,
     angles: &[(usize, Vec3)],
 ) -> Vec<Option<(Mat3, Vec3)>> {
     let mut out: Vec<Option<(Mat3, Vec3)>> = vec![None; t.segments.len()];
@@ -57,7 +59,7 @@ pub fn posed(
         };
         let th = angles.iter().find(|(k, _)| *k == ji).map_or(Vec3::zeros(), |(_, a)| *a);
         let rd = rp * rotation_zxy(&th);
-        out[j.distal] = Some((rd, op + rp * a - rd * b));
+        out[j.distal] = Some((rd, op + rp * (a + slide(ji, th.x)) - rd * b));
     }
     out
 }
@@ -103,6 +105,7 @@ pub fn calibrate(set: &mut MuscleSet, model: &ScaledModel) -> Result<Vec<Calibra
             let frames = posed(
                 t,
                 &|j| Some(model.joint_centres[j]),
+                &|j, th| model.slide_of(j).map_or(Vec3::zeros(), |s| s.at(th).0),
                 &[
                     (hip, Vec3::new(r.hip_flexion, r.hip_adduction, r.hip_rotation)),
                     (knee, Vec3::new(r.knee_angle, 0.0, 0.0)),

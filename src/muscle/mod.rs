@@ -14,8 +14,10 @@ pub mod geometry;
 pub mod hill;
 pub mod path;
 pub mod scaling;
-pub mod spline;
+
 pub mod stage;
+
+pub use crate::multibody::spline;
 
 use crate::error::{Error, Result};
 use crate::math::Vec3;

@@ -36,6 +36,27 @@ pub struct ManifestSettings {
     pub marker_cutoff_hz: Option<Option<f64>>,
     #[serde(default, deserialize_with = "some_cutoff")]
     pub force_cutoff_hz: Option<Option<f64>>,
+    /// The knees' centre: "sliding" (gait2392's; the default) or "hinge" (the thesis').
+    #[serde(default, deserialize_with = "knee_model")]
+    pub knee: Option<KneeChoice>,
+}
+
+/// `[settings] knee`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum KneeChoice {
+    Sliding,
+    Hinge,
+}
+
+fn knee_model<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<KneeChoice>, D::Error> {
+    let s = String::deserialize(d)?;
+    match s.as_str() {
+        "sliding" => Ok(Some(KneeChoice::Sliding)),
+        "hinge" => Ok(Some(KneeChoice::Hinge)),
+        o => Err(serde::de::Error::custom(format!(
+            "knee = '{o}': expected \"sliding\" or \"hinge\""
+        ))),
+    }
 }
 
 fn some_cutoff<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Option<f64>>, D::Error> {

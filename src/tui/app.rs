@@ -65,13 +65,17 @@ pub enum Field {
     EmgEnvelope,
     EmgThreshold,
     EmgOnset,
+    MuscleModel,
+    Curves,
 }
 
 /// Fields in display order.
-pub const FIELDS: [Field; 11] = [
+pub const FIELDS: [Field; 13] = [
     Field::MarkerCutoff,
     Field::ForceCutoff,
     Field::Cost,
+    Field::MuscleModel,
+    Field::Curves,
     Field::F0Scale,
     Field::Reserves,
     Field::Passive,
@@ -97,11 +101,16 @@ impl Field {
             Field::EmgEnvelope => "EMG envelope",
             Field::EmgThreshold => "EMG threshold",
             Field::EmgOnset => "EMG onset",
+            Field::MuscleModel => "muscles",
+            Field::Curves => "curves",
         }
     }
     /// Choices cycle with ← → / Enter; the others are typed.
     pub fn is_choice(self) -> bool {
-        matches!(self, Field::Cost | Field::Reserves | Field::Passive | Field::EmgOnset)
+        matches!(
+            self,
+            Field::Cost | Field::Reserves | Field::Passive | Field::EmgOnset | Field::MuscleModel | Field::Curves
+        )
     }
     /// Whether a change needs everything re-run (else only the optimization).
     pub fn from_filtering(self) -> bool {
@@ -134,6 +143,26 @@ pub fn field_value(e: &TrialEntry, f: Field) -> String {
             crate::emg::OnsetMethod::Threshold => "threshold".into(),
             crate::emg::OnsetMethod::HodgesBui => "hodges-bui".into(),
         },
+        Field::MuscleModel => muscle_model(s).into(),
+        Field::Curves => match s.muscles.curves {
+            Curves::Thelen2003 => "thelen2003".into(),
+            Curves::Degroote2016 => "degroote2016".into(),
+            Curves::Kaplan => "kaplan".into(),
+        },
+    }
+}
+
+use crate::muscle::PathModel;
+use crate::muscle::hill::{Calibration, Curves};
+use crate::optim::static_opt::AnkleDofs;
+
+/// The muscle model in force: "gait2392" (the defaults), "thesis" (Table 5.1 paths, its
+/// standing calibration, all ankle DOFs) or "custom" (set from the command line).
+fn muscle_model(s: &Settings) -> &'static str {
+    match (s.muscles.paths, s.muscles.calibration, s.optimization.ankle) {
+        (PathModel::Gait2392, Calibration::Modenese, AnkleDofs::Sagittal) => "gait2392",
+        (PathModel::Thesis, Calibration::Standing, AnkleDofs::All) => "thesis",
+        _ => "custom",
     }
 }
 
@@ -228,6 +257,25 @@ pub fn step_choice(e: &mut TrialEntry, f: Field, forward: bool) {
         }
         Field::Reserves => s.optimization.reserves = !s.optimization.reserves,
         Field::Passive => s.muscles.passive = !s.muscles.passive,
+        Field::MuscleModel => {
+            // gait2392 ↔ thesis (the thesis' curves come with it; back to Thelen's).
+            if muscle_model(s) == "gait2392" {
+                s.muscles.paths = PathModel::Thesis;
+                s.muscles.calibration = Calibration::Standing;
+                s.optimization.ankle = AnkleDofs::All;
+                s.muscles.curves = Curves::Kaplan;
+            } else {
+                s.muscles.paths = PathModel::Gait2392;
+                s.muscles.calibration = Calibration::Modenese;
+                s.optimization.ankle = AnkleDofs::Sagittal;
+                s.muscles.curves = Curves::Thelen2003;
+            }
+        }
+        Field::Curves => {
+            let all = [Curves::Thelen2003, Curves::Degroote2016, Curves::Kaplan];
+            let i = all.iter().position(|c| *c == s.muscles.curves).unwrap_or(0);
+            s.muscles.curves = all[if forward { (i + 1) % 3 } else { (i + 2) % 3 }];
+        }
         Field::EmgOnset => {
             s.emg.onset = match s.emg.onset {
                 crate::emg::OnsetMethod::Threshold => crate::emg::OnsetMethod::HodgesBui,

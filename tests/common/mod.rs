@@ -45,6 +45,8 @@ pub fn demo_settings(cost: gaitlab::optim::CostChoice) -> gaitlab::pipeline::Set
     s.signal.marker_cutoff_hz = None;
     s.signal.force_cutoff_hz = None;
     s.optimization.cost = cost;
+    // The demo's markers were made with the thesis' hinge knees (its manifest says so too).
+    s.kinematics.knee = gaitlab::kinematics::KneeModel::Hinge;
     s
 }
 

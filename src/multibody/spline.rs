@@ -90,6 +90,19 @@ impl SimmSpline {
         }
     }
 
+    /// Value, first and second derivative at `u`.
+    pub fn eval2(&self, u: f64) -> (f64, f64, f64) {
+        let n = self.x.len();
+        if u < self.x[0] || u > self.x[n - 1] {
+            let (v, d) = self.eval(u);
+            return (v, d, 0.0);
+        }
+        let i = self.x.partition_point(|&k| k <= u).saturating_sub(1).min(n - 2);
+        let dx = u - self.x[i];
+        let (v, d) = self.eval(u);
+        (v, d, 2.0 * self.c[i] + 6.0 * dx * self.d[i])
+    }
+
     /// Value and first derivative at `u`.
     pub fn eval(&self, u: f64) -> (f64, f64) {
         let n = self.x.len();
@@ -133,5 +146,9 @@ mod tests {
             assert!((a.eval(u).0 - b.eval(u).0).abs() < 1e-12 && (a.eval(u).1 - b.eval(u).1).abs() < 1e-12);
         }
         assert!(SimmSpline::new(&[0.0, 0.0], &[1.0, 2.0]).is_none());
+        for u in [-1.9, -0.7, 0.1] {
+            let fd = (s.eval(u + 1e-5).1 - s.eval(u - 1e-5).1) / 2e-5;
+            assert!((fd - s.eval2(u).2).abs() < 1e-6, "{u}");
+        }
     }
 }
