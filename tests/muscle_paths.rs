@@ -310,3 +310,49 @@ fn the_default_muscle_model_needs_no_large_reserves_on_the_demo() {
     let notes = g.set.warnings.join("\n");
     assert!(notes.contains("fitted to gait2392's fibre lengths"), "{notes}");
 }
+
+fn run_shared(manifest: &str, reserves: bool) -> Option<gaitlab::pipeline::Results> {
+    common::shared_trials()?;
+    let t = gaitlab::trial::load_trial(
+        &gaitlab::trial::TrialSource::resolve(&common::fixture(manifest)).unwrap(),
+        &Default::default(),
+    )
+    .unwrap();
+    let mut s = gaitlab::pipeline::Settings::for_trial(&t);
+    s.optimization.cost = gaitlab::optim::CostChoice::Both;
+    s.optimization.reserves = reserves;
+    Some(gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &s).unwrap())
+}
+
+/// With the default muscle model on subject01 and the Rajagopal trial: every frame solves
+/// with every reserve ≤ 10 N·m (the thesis model: up to 410 and 376 N·m), and with the
+/// reserves off every frame is feasible; CIAMS keeps every muscle below 0.95 activation for
+/// at least 90 % of the cycle (SINMF, whose squared forces favour saturating weak muscles,
+/// does not: sartorius and tensor fasciae latae reach 1 for 15–37 % — open); on the
+/// Rajagopal trial the EMG on/off agreement rises from the thesis model's 0.58 (CIAMS) to at
+/// least 0.65.
+#[test]
+fn the_default_muscles_need_no_reserves_on_the_opensim_trials() {
+    for manifest in ["opensim-subject01.toml", "opensim-rajagopal-walk.toml"] {
+        let Some(r) = run_shared(manifest, true) else { return };
+        for so in &r.optimization {
+            let max = so.frames.iter().flat_map(|f| f.reserve_nm.iter().map(|x| x.abs())).fold(0.0, f64::max);
+            assert!(max <= 10.0, "{manifest} {:?}: reserve {max} N·m", so.cost);
+            if so.cost == gaitlab::optim::Cost::Ciams {
+                let n = so.frames.len() as f64;
+                for m in 0..so.frames[0].activations.len() {
+                    let sat = so.frames.iter().filter(|f| f.activations[m] >= 0.95).count() as f64 / n;
+                    assert!(sat <= 0.10, "{manifest}: muscle {m} at ≥ 0.95 for {:.0} % of the cycle", 100.0 * sat);
+                }
+            }
+        }
+        if let Some(e) = &r.emg {
+            let ciams = e.agreement.iter().find(|a| a.cost == "ciams").unwrap();
+            assert!(ciams.mean_on_off >= 0.65, "{manifest}: CIAMS EMG agreement {}", ciams.mean_on_off);
+        }
+        let r = run_shared(manifest, false).unwrap();
+        for so in &r.optimization {
+            assert_eq!(so.count(gaitlab::optim::SoStatus::Infeasible), 0, "{manifest} {:?} without reserves", so.cost);
+        }
+    }
+}
