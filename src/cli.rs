@@ -164,6 +164,18 @@ pub struct MuscleArgs {
     /// manifest's `[settings] knee`.
     #[arg(long, value_parser = parse_knee)]
     pub knee: Option<crate::kinematics::KneeModel>,
+    /// Legs with muscles: right (43 muscles) or both (86; left columns suffixed _l); default
+    /// the manifest's `[settings] muscles`, else right.
+    #[arg(long = "muscles", value_parser = parse_legs)]
+    pub legs: Option<crate::muscle::hill::Legs>,
+}
+
+fn parse_legs(s: &str) -> Result<crate::muscle::hill::Legs, String> {
+    match s {
+        "right" => Ok(crate::muscle::hill::Legs::Right),
+        "both" => Ok(crate::muscle::hill::Legs::Both),
+        o => Err(format!("'{o}': expected right or both")),
+    }
 }
 
 fn parse_knee(s: &str) -> Result<crate::kinematics::KneeModel, String> {
@@ -400,6 +412,9 @@ fn run_command(
     s.optimization.ankle = m.ankle_dofs;
     if let Some(k) = m.knee {
         s.kinematics.knee = k;
+    }
+    if let Some(l) = m.legs {
+        s.muscles.legs = l;
     }
     s.validate()?;
     std::fs::create_dir_all(out).map_err(|e| crate::error::Error::io(out, e))?;

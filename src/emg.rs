@@ -405,7 +405,14 @@ pub fn envelopes(
         } else {
             muscles.join(" ")
         };
-        if side == Some(Side::Left) {
+        // With both legs modelled a left channel stands for the `_l` muscles.
+        let left_modelled = side == Some(Side::Left) && muscles.iter().all(|m| muscle_keys.contains(&format!("{m}_l")));
+        let muscles: Vec<String> = if left_modelled {
+            muscles.iter().map(|m| format!("{m}_l")).collect()
+        } else {
+            muscles
+        };
+        if side == Some(Side::Left) && !left_modelled {
             other_side.push(c.name.clone());
             if let Ok((band, env)) = envelope(&c.values_v, c.rate_hz, s) {
                 traces.push(trace(c, label, side, rec.start_time_s, &band, &env));

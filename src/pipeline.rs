@@ -64,6 +64,12 @@ impl Settings {
         if let Some(e) = &t.emg {
             s.emg = s.emg.with(&e.processing);
         }
+        if let Some(l) = t.settings.muscles {
+            s.muscles.legs = match l {
+                crate::trial::manifest::LegsChoice::Right => crate::muscle::hill::Legs::Right,
+                crate::trial::manifest::LegsChoice::Both => crate::muscle::hill::Legs::Both,
+            };
+        }
         if let Some(k) = t.settings.knee {
             s.kinematics.knee = match k {
                 crate::trial::manifest::KneeChoice::Sliding => crate::kinematics::KneeModel::Sliding,

@@ -4,6 +4,8 @@
 //! the Modenese calibration reproducing gait2392's fibre lengths, and the thesis variant
 //! kept.
 
+#![allow(clippy::needless_range_loop)]
+
 mod common;
 
 use gaitlab::math::Vec3;
@@ -336,23 +338,102 @@ fn the_default_muscles_need_no_reserves_on_the_opensim_trials() {
     for manifest in ["opensim-subject01.toml", "opensim-rajagopal-walk.toml"] {
         let Some(r) = run_shared(manifest, true) else { return };
         for so in &r.optimization {
-            let max = so.frames.iter().flat_map(|f| f.reserve_nm.iter().map(|x| x.abs())).fold(0.0, f64::max);
+            let max = so
+                .frames
+                .iter()
+                .flat_map(|f| f.reserve_nm.iter().map(|x| x.abs()))
+                .fold(0.0, f64::max);
             assert!(max <= 10.0, "{manifest} {:?}: reserve {max} N·m", so.cost);
             if so.cost == gaitlab::optim::Cost::Ciams {
                 let n = so.frames.len() as f64;
                 for m in 0..so.frames[0].activations.len() {
                     let sat = so.frames.iter().filter(|f| f.activations[m] >= 0.95).count() as f64 / n;
-                    assert!(sat <= 0.10, "{manifest}: muscle {m} at ≥ 0.95 for {:.0} % of the cycle", 100.0 * sat);
+                    assert!(
+                        sat <= 0.10,
+                        "{manifest}: muscle {m} at ≥ 0.95 for {:.0} % of the cycle",
+                        100.0 * sat
+                    );
                 }
             }
         }
         if let Some(e) = &r.emg {
             let ciams = e.agreement.iter().find(|a| a.cost == "ciams").unwrap();
-            assert!(ciams.mean_on_off >= 0.65, "{manifest}: CIAMS EMG agreement {}", ciams.mean_on_off);
+            assert!(
+                ciams.mean_on_off >= 0.65,
+                "{manifest}: CIAMS EMG agreement {}",
+                ciams.mean_on_off
+            );
         }
         let r = run_shared(manifest, false).unwrap();
         for so in &r.optimization {
-            assert_eq!(so.count(gaitlab::optim::SoStatus::Infeasible), 0, "{manifest} {:?} without reserves", so.cost);
+            assert_eq!(
+                so.count(gaitlab::optim::SoStatus::Infeasible),
+                0,
+                "{manifest} {:?} without reserves",
+                so.cost
+            );
         }
     }
+}
+
+/// `muscles = both`: 86 muscles in one problem per frame, the left leg's columns suffixed
+/// `_l` in the tables, the right leg's solution that of the right leg alone (the legs do not
+/// share DOFs and the costs add up), the left leg without reserves on subject01, and left
+/// EMG channels compared with the left muscles.
+#[test]
+fn both_legs_solve_together_with_left_columns_suffixed() {
+    let Some(right) = run_shared("opensim-subject01.toml", true) else {
+        return;
+    };
+    let t = gaitlab::trial::load_trial(
+        &gaitlab::trial::TrialSource::resolve(&common::fixture("opensim-subject01.toml")).unwrap(),
+        &Default::default(),
+    )
+    .unwrap();
+    let mut s = gaitlab::pipeline::Settings::for_trial(&t);
+    s.optimization.cost = gaitlab::optim::CostChoice::Both;
+    s.muscles.legs = gaitlab::muscle::hill::Legs::Both;
+    let both = gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &s).unwrap();
+    let keys = gaitlab::plot::muscle_keys(&both);
+    assert_eq!(keys.len(), 86);
+    assert!(keys[43..].iter().zip(&keys[..43]).all(|(l, r)| *l == format!("{r}_l")));
+    for (a, b) in right.optimization.iter().zip(&both.optimization) {
+        for (fa, fb) in a.frames.iter().zip(&b.frames) {
+            for m in 0..43 {
+                assert!(
+                    (fa.activations[m] - fb.activations[m]).abs() < 1e-4,
+                    "{:?} {}",
+                    a.cost,
+                    keys[m]
+                );
+            }
+            assert!(
+                fb.reserve_nm.iter().all(|r| r.abs() <= 10.0),
+                "{:?}: {:?}",
+                b.cost,
+                fb.reserve_nm
+            );
+        }
+    }
+    let out = std::env::temp_dir().join(format!("gaitlab-both-legs-{}", std::process::id()));
+    std::fs::create_dir_all(&out).unwrap();
+    gaitlab::export::muscles::write_muscles(&out, &both).unwrap();
+    let head = std::fs::read_to_string(out.join("activations_sinmf.csv")).unwrap();
+    let head = head.lines().next().unwrap();
+    assert!(head.contains(",soleus,") && head.contains(",soleus_l,"), "{head}");
+    let status = std::fs::read_to_string(out.join("so_status_ciams.csv")).unwrap();
+    assert!(status.lines().next().unwrap().contains("reserve_l_knee_flexion_nm"));
+    let _ = std::fs::remove_dir_all(&out);
+    // The Vicon capture's left EMG channels meet the left muscles.
+    let m = common::fixture("c3d-vicon-pig-fullbody-lower.toml");
+    let t =
+        gaitlab::trial::load_trial(&gaitlab::trial::TrialSource::resolve(&m).unwrap(), &Default::default()).unwrap();
+    let mut s = gaitlab::pipeline::Settings::for_trial(&t);
+    s.muscles.legs = gaitlab::muscle::hill::Legs::Both;
+    let r = gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &s).unwrap();
+    let e = r.emg.as_ref().unwrap();
+    assert!(e.other_side.is_empty(), "{:?}", e.other_side);
+    let ta = e.channels.iter().find(|c| c.name == "L_TA").unwrap();
+    assert_eq!(ta.muscles, ["tib_ant_l"]);
+    assert_eq!(e.agreement[0].agreement.len(), 10);
 }

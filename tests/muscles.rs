@@ -21,6 +21,17 @@ fn demo() -> &'static Results {
     R.get_or_init(common::demo_without_optimization)
 }
 
+/// The demo with gaitlab's sliding knees and both legs' muscles (86).
+fn demo_both_sliding() -> &'static Results {
+    static R: OnceLock<Results> = OnceLock::new();
+    R.get_or_init(|| {
+        let mut s = common::demo_settings(CostChoice::None);
+        s.kinematics.knee = gaitlab::kinematics::KneeModel::Sliding;
+        s.muscles.legs = gaitlab::muscle::hill::Legs::Both;
+        run(&common::demo_trial(), &s, None, &AtomicBool::new(false)).unwrap()
+    })
+}
+
 fn geo(r: &Results) -> &MuscleGeometry {
     r.muscles.as_ref().expect("muscle geometry")
 }
@@ -40,8 +51,14 @@ fn so(r: &Results, cost: Cost, s: &SoSettings, ms: &MuscleSettings) -> SoResult 
 
 #[test]
 fn moment_arms_equal_minus_dl_dtheta_through_forward_kinematics() {
-    let r = demo();
+    moment_arms_by_finite_differences(demo(), 43);
+    // Sliding knees (the centre moves with flexion) and the left leg's mirrored muscles.
+    moment_arms_by_finite_differences(demo_both_sliding(), 86);
+}
+
+fn moment_arms_by_finite_differences(r: &Results, muscles: usize) {
     let (m, g) = (r.motion.as_ref().unwrap(), geo(r));
+    assert_eq!(g.set.muscles.len(), muscles);
     let model = &m.calibrated.model;
     let t = &model.tables;
     let mut checked = 0;
@@ -97,14 +114,23 @@ fn moment_arms_equal_minus_dl_dtheta_through_forward_kinematics() {
             assert!((fd - lv).abs() < 1e-7, "{}: L̇_mt {lv} vs {fd}", mu.key);
         }
     }
-    assert!(checked > 43 * 7 * 5);
+    assert!(checked > muscles * 7 * 5);
 }
 
 #[test]
 fn moment_arm_signs_agree_with_every_muscles_action_over_the_demo() {
-    let r = demo();
+    action_signs(demo(), false);
+    // The left leg's mirrored muscles act the same way about the left DOFs (the left
+    // clinical angles are mirrored too), with sliding knees.
+    action_signs(demo_both_sliding(), true);
+}
+
+fn action_signs(r: &Results, left: bool) {
     let (m, g) = (r.motion.as_ref().unwrap(), geo(r));
-    let tables = MuscleTables::load(&m.calibrated.model.tables).unwrap();
+    let mut tables = MuscleTables::load(&m.calibrated.model.tables).unwrap();
+    if left {
+        tables = tables.with_left_leg(&m.calibrated.model.tables).unwrap();
+    }
     let mut covered = std::collections::BTreeSet::new();
     let mut failures = Vec::new();
     for a in &tables.actions {
@@ -132,7 +158,11 @@ fn moment_arm_signs_agree_with_every_muscles_action_over_the_demo() {
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
-    assert_eq!(covered.len(), 43, "every muscle has at least one tested action");
+    assert_eq!(
+        covered.len(),
+        if left { 86 } else { 43 },
+        "every muscle has at least one tested action"
+    );
 }
 
 fn check_solved_frames(res: &SoResult, what: &str) {

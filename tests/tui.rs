@@ -331,6 +331,8 @@ fn the_legend_sits_below_the_chart_at_70x20() {
         .position(|r| r.contains("hip, sagittal"))
         .expect("panel title");
     for r in &rows[title + 1..axis] {
+        // The chart pane only (the settings pane beside it may say "right").
+        let r = r.split_once("││").map_or(*r, |(_, chart)| chart);
         assert!(
             !r.contains("right") && !r.contains("left ") && !r.contains("Newton"),
             "legend over the data\n{s}"
@@ -443,4 +445,23 @@ fn the_emg_overlay_bars_and_view_render() {
     assert_ne!(e.agreement[0].mean_on_off, before);
     let s = screen(&app, 160, 48);
     assert!(s.contains("EMG threshold") && s.contains("0.5"), "{s}");
+    // Both legs: the legs setting re-runs the muscles, `s` switches the activation view to
+    // the same muscle of the other leg.
+    app.field = FIELDS.iter().position(|f| *f == Field::Legs).unwrap();
+    key(&mut app, KeyCode::Right);
+    wait(&mut app);
+    assert_eq!(
+        gaitlab::plot::muscle_keys(app.results().unwrap()).len(),
+        86,
+        "{}",
+        app.message.0
+    );
+    app.focus = Focus::Plot;
+    app.view = View::Activations;
+    app.muscle = soleus;
+    key(&mut app, KeyCode::Char('s'));
+    let fig = ui::current_figure(&app).unwrap();
+    assert_eq!(fig.panels[0].title, "soleus_l");
+    key(&mut app, KeyCode::Char('s'));
+    assert_eq!(ui::current_figure(&app).unwrap().panels[0].title, "soleus");
 }

@@ -77,7 +77,9 @@ pub fn path_length(
     for p in points {
         let th = match p.coordinate() {
             None => 0.0,
-            Some(c) if c.distal == t.joints[t.named.r_knee].distal => knee,
+            Some(c) if c.distal == t.joints[t.named.r_knee].distal || c.distal == t.joints[t.named.l_knee].distal => {
+                knee
+            }
             Some(_) => hip,
         };
         if let Some((local, _)) = p.local_at(th) {
@@ -92,10 +94,20 @@ pub fn path_length(
 pub fn calibrate(set: &mut MuscleSet, model: &ScaledModel) -> Result<Vec<Calibrated>> {
     let rows: Vec<Row> = crate::model::read_csv("model/calibration_gait2392.csv")?;
     let t = &model.tables;
-    let (hip, knee, ankle) = (t.named.r_hip, t.named.r_knee, t.named.r_ankle);
     let mut out = Vec::with_capacity(set.muscles.len());
     for mu in &mut set.muscles {
-        let mine: Vec<&Row> = rows.iter().filter(|r| r.key == mu.key).collect();
+        // A left muscle takes its right twin's reference in the mirrored posture (the left
+        // hip's adduction and rotation Cardan angles change sign).
+        let (key, left) = match mu.key.strip_suffix("_l") {
+            Some(k) => (k, true),
+            None => (mu.key.as_str(), false),
+        };
+        let (hip, knee, ankle, side) = if left {
+            (t.named.l_hip, t.named.l_knee, t.named.l_ankle, -1.0)
+        } else {
+            (t.named.r_hip, t.named.r_knee, t.named.r_ankle, 1.0)
+        };
+        let mine: Vec<&Row> = rows.iter().filter(|r| r.key == key).collect();
         let s2 = mu.pennation0_rad.sin().powi(2);
         let mut samples = Vec::new();
         for r in &mine {
@@ -107,7 +119,10 @@ pub fn calibrate(set: &mut MuscleSet, model: &ScaledModel) -> Result<Vec<Calibra
                 &|j| Some(model.joint_centres[j]),
                 &|j, th| model.slide_of(j).map_or(Vec3::zeros(), |s| s.at(th).0),
                 &[
-                    (hip, Vec3::new(r.hip_flexion, r.hip_adduction, r.hip_rotation)),
+                    (
+                        hip,
+                        Vec3::new(r.hip_flexion, side * r.hip_adduction, side * r.hip_rotation),
+                    ),
                     (knee, Vec3::new(r.knee_angle, 0.0, 0.0)),
                     (ankle, Vec3::new(r.ankle_angle, 0.0, 0.0)),
                 ],

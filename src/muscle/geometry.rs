@@ -61,11 +61,16 @@ impl MuscleGeometry {
     }
 }
 
-/// The seven right-leg DOFs of a model, in joint order hip, knee, ankle.
-pub fn leg_dofs(motion: &Motion) -> Vec<LegDof> {
+/// The seven right-leg DOFs of a model, in joint order hip, knee, ankle, then with `left`
+/// the left leg's seven.
+pub fn leg_dofs(motion: &Motion, left: bool) -> Vec<LegDof> {
     let t = &motion.calibrated.model.tables;
     let mut out = Vec::new();
-    for ji in right_leg_joints(t) {
+    let mut joints = right_leg_joints(t).to_vec();
+    if left {
+        joints.extend([t.named.l_hip, t.named.l_knee, t.named.l_ankle]);
+    }
+    for ji in joints {
         let j = &t.joints[ji];
         let rows = motion.workspace.layout.driver(ji);
         for (row, (name, sign)) in rows.zip(j.dof_names.iter().zip(&j.dof_signs)) {
@@ -153,7 +158,8 @@ pub fn analyse(
     set: MuscleSet,
     progress: &mut dyn FnMut(usize, usize) -> bool,
 ) -> Result<MuscleGeometry> {
-    let dofs = leg_dofs(motion);
+    let left = set.muscles.iter().any(|m| m.key.ends_with("_l"));
+    let dofs = leg_dofs(motion, left);
     let mut frames = Vec::with_capacity(motion.frames.len());
     for n in 0..motion.frames.len() {
         if !progress(n, motion.frames.len()) {

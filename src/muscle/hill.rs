@@ -29,6 +29,18 @@ pub struct MuscleSettings {
     pub curves: Curves,
     /// How L0 and L_T are fitted to the subject (see [`Calibration`]).
     pub calibration: Calibration,
+    /// The legs with muscles: `right` (the thesis' 43; default) or `both` (86, the left leg
+    /// mirrored, keys suffixed `_l`, solved in the same problem per frame).
+    pub legs: Legs,
+}
+
+/// The legs whose muscles are modelled.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Legs {
+    #[default]
+    Right,
+    Both,
 }
 
 /// Optimal fibre and tendon slack lengths of the subject.
@@ -136,6 +148,7 @@ impl Default for MuscleSettings {
             paths: crate::muscle::PathModel::Gait2392,
             curves: Curves::Thelen2003,
             calibration: Calibration::Modenese,
+            legs: Legs::Right,
         }
     }
 }

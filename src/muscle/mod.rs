@@ -388,6 +388,100 @@ impl MuscleTables {
         })
     }
 
+    /// These right-leg tables with the left leg's appended: every muscle mirrored in the
+    /// sagittal plane (z → −z, r_ bodies → l_, conditional and moving points following the
+    /// left joints' angles), keys suffixed `_l`; the frames' and actions' left counterparts.
+    pub fn with_left_leg(&self, model: &ModelTables) -> Result<MuscleTables> {
+        let path = Path::new("data/model/muscle_frames.csv");
+        let left_body = |b: usize| -> Result<usize> {
+            let key = &model.segments[b].key;
+            match key.strip_prefix("r_") {
+                None => Ok(b),
+                Some(rest) => model
+                    .segment(&format!("l_{rest}"))
+                    .ok_or_else(|| Error::format(path, key, "no left counterpart of this body")),
+            }
+        };
+        let left_joint = |j: usize| -> Result<usize> {
+            let key = &model.joints[j].key;
+            match key.strip_prefix("r_") {
+                None => Ok(j),
+                Some(rest) => model
+                    .joint(&format!("l_{rest}"))
+                    .ok_or_else(|| Error::format(path, key, "no left counterpart of this joint")),
+            }
+        };
+        let flip = |v: Vec3| Vec3::new(v.x, v.y, -v.z);
+        let mut out = self.clone();
+        for m in &self.muscles {
+            let mut points = Vec::with_capacity(m.points.len());
+            for p in &m.points {
+                let depends = match p.depends.as_deref() {
+                    None => None,
+                    Some(d) => {
+                        let mirror = |c: &Coordinate| -> Result<Coordinate> {
+                            Ok(Coordinate {
+                                proximal: left_body(c.proximal)?,
+                                distal: left_body(c.distal)?,
+                            })
+                        };
+                        Some(std::sync::Arc::new(match d {
+                            Dependency::Conditional {
+                                coordinate,
+                                min_rad,
+                                max_rad,
+                            } => Dependency::Conditional {
+                                coordinate: mirror(coordinate)?,
+                                min_rad: *min_rad,
+                                max_rad: *max_rad,
+                            },
+                            Dependency::Moving { coordinate, splines } => Dependency::Moving {
+                                coordinate: mirror(coordinate)?,
+                                splines: Box::new([
+                                    splines[0].clone(),
+                                    splines[1].clone(),
+                                    splines[2].affine(-1.0, 0.0),
+                                ]),
+                            },
+                        }))
+                    }
+                };
+                points.push(PathPoint {
+                    body: left_body(p.body)?,
+                    local: flip(p.local),
+                    depends,
+                });
+            }
+            out.muscles.push(MuscleDef {
+                key: format!("{}_l", m.key),
+                name: format!("{} (left)", m.name),
+                points,
+                ..m.clone()
+            });
+        }
+        for f in &self.frames {
+            let (body, joint) = (left_body(f.body)?, left_joint(f.joint)?);
+            if body == f.body && joint == f.joint {
+                continue; // the pelvis lists both hips already
+            }
+            out.frames.push(FrameJoint {
+                body,
+                joint,
+                anchor: f.anchor,
+                position: flip(f.position),
+            });
+        }
+        for a in &self.actions {
+            out.actions.push(Action {
+                muscle: format!("{}_l", a.muscle),
+                dof: a.dof.replacen("r_", "l_", 1),
+                sign: a.sign,
+                source: a.source.clone(),
+            });
+        }
+        Ok(out)
+    }
+
     /// Index of a muscle by key.
     pub fn index(&self, key: &str) -> Option<usize> {
         self.muscles.iter().position(|m| m.key == key)

@@ -18,7 +18,10 @@ pub fn stage(
 ) -> Result<(MuscleGeometry, Vec<Warning>)> {
     ctx.report(Stage::Muscles, 0, motion.frames.len(), "scaling muscles");
     let model = &motion.calibrated.model;
-    let tables = MuscleTables::load_paths(&model.tables, s.paths)?;
+    let mut tables = MuscleTables::load_paths(&model.tables, s.paths)?;
+    if s.legs == super::hill::Legs::Both {
+        tables = tables.with_left_leg(&model.tables)?;
+    }
     let modenese = s.calibration == super::hill::Calibration::Modenese && s.paths == super::PathModel::Gait2392;
     let mut warnings = Vec::new();
     let set = if modenese {

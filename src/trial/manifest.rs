@@ -39,6 +39,27 @@ pub struct ManifestSettings {
     /// The knees' centre: "sliding" (gait2392's; the default) or "hinge" (the thesis').
     #[serde(default, deserialize_with = "knee_model")]
     pub knee: Option<KneeChoice>,
+    /// The legs with muscles: "right" (default) or "both".
+    #[serde(default, deserialize_with = "legs_choice")]
+    pub muscles: Option<LegsChoice>,
+}
+
+/// `[settings] muscles`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LegsChoice {
+    Right,
+    Both,
+}
+
+fn legs_choice<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<LegsChoice>, D::Error> {
+    let s = String::deserialize(d)?;
+    match s.as_str() {
+        "right" => Ok(Some(LegsChoice::Right)),
+        "both" => Ok(Some(LegsChoice::Both)),
+        o => Err(serde::de::Error::custom(format!(
+            "muscles = '{o}': expected \"right\" or \"both\""
+        ))),
+    }
 }
 
 /// `[settings] knee`.

@@ -67,15 +67,17 @@ pub enum Field {
     EmgOnset,
     MuscleModel,
     Curves,
+    Legs,
 }
 
 /// Fields in display order.
-pub const FIELDS: [Field; 13] = [
+pub const FIELDS: [Field; 14] = [
     Field::MarkerCutoff,
     Field::ForceCutoff,
     Field::Cost,
     Field::MuscleModel,
     Field::Curves,
+    Field::Legs,
     Field::F0Scale,
     Field::Reserves,
     Field::Passive,
@@ -103,13 +105,20 @@ impl Field {
             Field::EmgOnset => "EMG onset",
             Field::MuscleModel => "muscles",
             Field::Curves => "curves",
+            Field::Legs => "legs",
         }
     }
     /// Choices cycle with ← → / Enter; the others are typed.
     pub fn is_choice(self) -> bool {
         matches!(
             self,
-            Field::Cost | Field::Reserves | Field::Passive | Field::EmgOnset | Field::MuscleModel | Field::Curves
+            Field::Cost
+                | Field::Reserves
+                | Field::Passive
+                | Field::EmgOnset
+                | Field::MuscleModel
+                | Field::Curves
+                | Field::Legs
         )
     }
     /// Whether a change needs everything re-run (else only the optimization).
@@ -144,6 +153,10 @@ pub fn field_value(e: &TrialEntry, f: Field) -> String {
             crate::emg::OnsetMethod::HodgesBui => "hodges-bui".into(),
         },
         Field::MuscleModel => muscle_model(s).into(),
+        Field::Legs => match s.muscles.legs {
+            crate::muscle::hill::Legs::Right => "right".into(),
+            crate::muscle::hill::Legs::Both => "both".into(),
+        },
         Field::Curves => match s.muscles.curves {
             Curves::Thelen2003 => "thelen2003".into(),
             Curves::Degroote2016 => "degroote2016".into(),
@@ -269,6 +282,12 @@ pub fn step_choice(e: &mut TrialEntry, f: Field, forward: bool) {
                 s.muscles.calibration = Calibration::Modenese;
                 s.optimization.ankle = AnkleDofs::Sagittal;
                 s.muscles.curves = Curves::Thelen2003;
+            }
+        }
+        Field::Legs => {
+            s.muscles.legs = match s.muscles.legs {
+                crate::muscle::hill::Legs::Right => crate::muscle::hill::Legs::Both,
+                crate::muscle::hill::Legs::Both => crate::muscle::hill::Legs::Right,
             }
         }
         Field::Curves => {
@@ -853,6 +872,28 @@ impl App {
             Action::Cancel => self.cancel(),
             Action::ExportView => self.export(false),
             Action::ExportAll => self.export(true),
+            Action::Side => {
+                // Right muscle k ↔ its left twin k_l (muscle lists with both legs).
+                let keys = self.results().map(|r| crate::plot::muscle_keys(r)).unwrap_or_default();
+                if let Some(key) = keys.get(self.muscle) {
+                    let twin = match key.strip_suffix("_l") {
+                        Some(right) => right.to_string(),
+                        None => format!("{key}_l"),
+                    };
+                    match keys.iter().position(|k| *k == twin) {
+                        Some(i) => {
+                            self.muscle = i;
+                            self.message = (twin, Level::Info);
+                        }
+                        None => {
+                            self.message = (
+                                "one leg's muscles only: set --muscles both (or [settings] muscles = \"both\")".into(),
+                                Level::Info,
+                            )
+                        }
+                    }
+                }
+            }
             Action::Theme => {
                 let names = Theme::names();
                 let i = names.iter().position(|n| *n == self.theme.name).unwrap_or(0);

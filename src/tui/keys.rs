@@ -26,6 +26,7 @@ pub enum Action {
     ExportView,
     ExportAll,
     Theme,
+    Side,
 }
 
 /// (keys shown in the help, description, action).
@@ -65,6 +66,11 @@ pub const BINDINGS: &[(&str, &str, Action)] = &[
         Action::ExportAll,
     ),
     ("t", "next colour theme", Action::Theme),
+    (
+        "s",
+        "muscle views: the same muscle of the other leg (both legs)",
+        Action::Side,
+    ),
 ];
 
 /// Map a key press to an action (None: not bound; text edits take keys before this).
@@ -93,6 +99,7 @@ pub fn action(k: &KeyEvent) -> Option<Action> {
         KeyCode::Char('e') => Action::ExportView,
         KeyCode::Char('E') => Action::ExportAll,
         KeyCode::Char('t') => Action::Theme,
+        KeyCode::Char('s') => Action::Side,
         _ => return None,
     })
 }
