@@ -20,6 +20,8 @@ fn demo_settings() -> Settings {
     let mut s = Settings::default();
     s.signal.marker_cutoff_hz = None;
     s.signal.force_cutoff_hz = None;
+    // The demo's markers were made with hinge knees (its manifest says so).
+    s.kinematics.knee = gaitlab::kinematics::KneeModel::Hinge;
     s
 }
 
@@ -153,9 +155,40 @@ fn static_optimization(c: &mut Criterion) {
     }
 }
 
+/// Static optimization of both legs (86 muscles, 14 DOFs) with the sliding knees.
+fn static_optimization_both_legs(c: &mut Criterion) {
+    use gaitlab::optim::static_opt::{self, Cost, SoSettings, StaticOptimizer};
+    let trial = demo_trial();
+    let mut s = demo_settings();
+    s.kinematics.knee = gaitlab::kinematics::KneeModel::Sliding;
+    s.muscles.legs = gaitlab::muscle::hill::Legs::Both;
+    let r = pipeline::run(&trial, &s, None, &AtomicBool::new(false)).unwrap();
+    let (m, d, g) = (
+        r.motion.as_ref().unwrap(),
+        r.dynamics.as_ref().unwrap(),
+        r.muscles.as_ref().unwrap(),
+    );
+    let so = SoSettings::default();
+    c.bench_function("demo muscle geometry, both legs, sliding knees (112 frames)", |b| {
+        b.iter(|| black_box(gaitlab::muscle::geometry::analyse(m, g.set.clone(), &mut |_, _| true).unwrap()))
+    });
+    for cost in [Cost::Sinmf, Cost::Ciams] {
+        let mut opt = StaticOptimizer::new(g, cost, &so, &s.muscles);
+        let n = 20;
+        opt.frame(&static_opt::input(g, m, d, n)).unwrap();
+        c.bench_function(
+            &format!(
+                "static optimization {} one frame, both legs (reused solver)",
+                cost.key()
+            ),
+            |b| b.iter(|| black_box(opt.frame(&static_opt::input(g, m, d, n)).unwrap())),
+        );
+    }
+}
+
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(20);
-    targets = read_and_filter, consistency, inverse_dynamics, static_optimization
+    targets = read_and_filter, consistency, inverse_dynamics, static_optimization, static_optimization_both_legs
 }
 criterion_main!(benches);
