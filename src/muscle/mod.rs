@@ -265,45 +265,17 @@ impl MuscleTables {
             let body = model
                 .segment(&r.body)
                 .ok_or_else(|| Error::format(path, &at, format!("unknown body '{}'", r.body)))?;
-            let fresh = muscles.last().is_none_or(|m| m.key != r.key);
-            if fresh {
-                if muscles.iter().any(|m| m.key == r.key) {
-                    return Err(Error::format(
-                        path,
-                        &at,
-                        format!("muscle '{}' is not contiguous", r.key),
-                    ));
-                }
-                if !(r.f0_n > 0.0 && r.l0_m > 0.0 && r.lt_m >= 0.0 && (0.0..60.0).contains(&r.pennation_deg)) {
-                    return Err(Error::format(
-                        path,
-                        &at,
-                        format!(
-                            "'{}': expected F0 > 0, L0 > 0, LT ≥ 0 and 0 ≤ α0 < 60°, got {}, {}, {}, {}",
-                            r.key, r.f0_n, r.l0_m, r.lt_m, r.pennation_deg
-                        ),
-                    ));
-                }
-                muscles.push(MuscleDef {
-                    key: r.key.clone(),
-                    name: r.name.clone(),
-                    f0_n: r.f0_n,
-                    pennation_deg: r.pennation_deg,
-                    l0_m: r.l0_m,
-                    lt_m: r.lt_m,
-                    points: Vec::new(),
-                    corrections: Vec::new(),
-                });
-            }
-            #[allow(clippy::expect_used)] // a muscle was pushed just above
-            let m = muscles.last_mut().expect("pushed above");
-            if r.point != m.points.len() + 1 {
-                return Err(Error::format(
-                    path,
-                    &at,
-                    format!("'{}': point {} follows point {}", r.key, r.point, m.points.len()),
-                ));
-            }
+            let header = MuscleDef {
+                key: r.key.clone(),
+                name: r.name.clone(),
+                f0_n: r.f0_n,
+                pennation_deg: r.pennation_deg,
+                l0_m: r.l0_m,
+                lt_m: r.lt_m,
+                points: Vec::new(),
+                corrections: Vec::new(),
+            };
+            let m = muscle_of_row(&mut muscles, path, &at, header, r.point)?;
             m.points.push(PathPoint::fixed(body, Vec3::new(r.x_m, r.y_m, r.z_m)));
             if !r.correction.trim().is_empty() {
                 m.corrections
@@ -488,6 +460,50 @@ impl MuscleTables {
     }
 }
 
+/// The muscle a table row's point belongs to: a new muscle (its parameters checked) when the
+/// key changes, the current one otherwise; the rows of a muscle must be contiguous and its
+/// points numbered 1, 2, … in order.
+fn muscle_of_row<'m>(
+    muscles: &'m mut Vec<MuscleDef>,
+    path: &Path,
+    at: &str,
+    header: MuscleDef,
+    point: usize,
+) -> Result<&'m mut MuscleDef> {
+    if muscles.last().is_none_or(|m| m.key != header.key) {
+        if muscles.iter().any(|m| m.key == header.key) {
+            return Err(Error::format(
+                path,
+                at,
+                format!("muscle '{}' is not contiguous", header.key),
+            ));
+        }
+        let h = &header;
+        if !(h.f0_n > 0.0 && h.l0_m > 0.0 && h.lt_m >= 0.0 && (0.0..60.0).contains(&h.pennation_deg)) {
+            return Err(Error::format(
+                path,
+                at,
+                format!(
+                    "'{}': expected F0 > 0, L0 > 0, LT ≥ 0 and 0 ≤ α0 < 60°, got {}, {}, {}, {}",
+                    h.key, h.f0_n, h.l0_m, h.lt_m, h.pennation_deg
+                ),
+            ));
+        }
+        muscles.push(header);
+    }
+    let Some(m) = muscles.last_mut() else {
+        return Err(Error::format(path, at, "no muscle"));
+    };
+    if point != m.points.len() + 1 {
+        return Err(Error::format(
+            path,
+            at,
+            format!("'{}': point {point} follows point {}", m.key, m.points.len()),
+        ));
+    }
+    Ok(m)
+}
+
 /// The gait2392 muscles (same keys and order as the thesis' table `thesis`).
 fn load_gait2392(model: &ModelTables, thesis: &[MuscleDef]) -> Result<Vec<MuscleDef>> {
     let path = Path::new("data/model/muscles_gait2392.csv");
@@ -511,37 +527,17 @@ fn load_gait2392(model: &ModelTables, thesis: &[MuscleDef]) -> Result<Vec<Muscle
         let body = model
             .segment(&r.body)
             .ok_or_else(|| Error::format(path, &at, format!("unknown body '{}'", r.body)))?;
-        if out.last().is_none_or(|m| m.key != r.key) {
-            if out.iter().any(|m| m.key == r.key) {
-                return Err(Error::format(
-                    path,
-                    &at,
-                    format!("muscle '{}' is not contiguous", r.key),
-                ));
-            }
-            if !(r.f0_n > 0.0 && r.l0_m > 0.0 && r.lt_m >= 0.0 && (0.0..60.0).contains(&r.pennation_deg)) {
-                return Err(Error::format(path, &at, format!("'{}': implausible parameters", r.key)));
-            }
-            out.push(MuscleDef {
-                key: r.key.clone(),
-                name: r.name.clone(),
-                f0_n: r.f0_n,
-                pennation_deg: r.pennation_deg,
-                l0_m: r.l0_m,
-                lt_m: r.lt_m,
-                points: Vec::new(),
-                corrections: Vec::new(),
-            });
-        }
-        #[allow(clippy::expect_used)] // a muscle was pushed just above
-        let m = out.last_mut().expect("pushed above");
-        if r.point != m.points.len() + 1 {
-            return Err(Error::format(
-                path,
-                &at,
-                format!("'{}': point {} follows point {}", r.key, r.point, m.points.len()),
-            ));
-        }
+        let header = MuscleDef {
+            key: r.key.clone(),
+            name: r.name.clone(),
+            f0_n: r.f0_n,
+            pennation_deg: r.pennation_deg,
+            l0_m: r.l0_m,
+            lt_m: r.lt_m,
+            points: Vec::new(),
+            corrections: Vec::new(),
+        };
+        let m = muscle_of_row(&mut out, path, &at, header, r.point)?;
         let coordinate = || {
             joint_of(&r.coordinate).ok_or_else(|| {
                 Error::format(

@@ -96,23 +96,8 @@ pub fn filtfilt(f: &Biquad, x: &[f64], padlen: usize) -> Result<Vec<f64>> {
     if x.iter().any(|v| !v.is_finite()) {
         return Err(Error::Signal("signal holds NaN or infinite values".into()));
     }
-    let p = padlen.min(n - 1);
-    let mut ext = Vec::with_capacity(n + 2 * p);
-    for i in (1..=p).rev() {
-        ext.push(2.0 * x[0] - x[i]);
-    }
-    ext.extend_from_slice(x);
-    for i in 1..=p {
-        ext.push(2.0 * x[n - 1] - x[n - 1 - i]);
-    }
-    let zi = f.zi();
-    let x0 = ext[0];
-    let mut y = f.lfilter(&ext, [zi[0] * x0, zi[1] * x0]);
-    y.reverse();
-    let y0 = y[0];
-    let mut y = f.lfilter(&y, [zi[0] * y0, zi[1] * y0]);
-    y.reverse();
-    Ok(y[p..p + n].to_vec())
+    // The general transfer-function filter does the passes (scipy's algorithm).
+    super::iir::Iir::from(*f).filtfilt(x, padlen.min(n - 1))
 }
 
 /// Filter settings for one kind of signal.
