@@ -23,8 +23,8 @@ pub struct MuscleSettings {
     /// (no passive tension standing: the passive element starts at L0);
     /// (0, 100) reproduces the thesis' Eq. 5.16 literally.
     pub standing_fibre_range: (f64, f64),
-    /// Muscle paths and parameters (see [`crate::muscle::PathModel`]). Default gait2392.
-    pub paths: crate::muscle::PathModel,
+    /// Muscle paths and parameters (see [`PathModel`]). Default gait2392.
+    pub paths: PathModel,
     /// Force–length, force–velocity and passive curves (see [`Curves`]).
     pub curves: Curves,
     /// How L0 and L_T are fitted to the subject (see [`Calibration`]).
@@ -55,6 +55,20 @@ pub enum Calibration {
     /// The thesis' Eq. 5.16 in the standing posture, the tendon adjusted when the standing
     /// fibre lies outside `standing_fibre_range`.
     Standing,
+}
+
+/// Which muscle paths (and their parameters) a run uses.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PathModel {
+    /// The thesis' Table 5.1 (fixed points, its patellar-ligament points on the tibia), as
+    /// corrected in data/model/CORRECTIONS.md: kept to reproduce the thesis.
+    Thesis,
+    /// Delp (1990) / gait2392: knee-dependent quadriceps insertions, conditional via points,
+    /// and gait2392's muscle parameters, in the thesis' segment frames
+    /// (data/model/muscles_gait2392.csv, tools/make_gait2392_paths.py). Default.
+    #[default]
+    Gait2392,
 }
 
 /// The Hill curves.
@@ -145,7 +159,7 @@ impl Default for MuscleSettings {
             pennation_in_row: true,
             passive: true,
             standing_fibre_range: (0.7, 1.0),
-            paths: crate::muscle::PathModel::Gait2392,
+            paths: PathModel::Gait2392,
             curves: Curves::Thelen2003,
             calibration: Calibration::Modenese,
             legs: Legs::Right,

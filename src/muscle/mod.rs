@@ -26,7 +26,7 @@ use serde::Deserialize;
 use std::path::Path;
 
 pub use geometry::MuscleGeometry;
-pub use hill::MuscleSettings;
+pub use hill::{MuscleSettings, PathModel};
 pub use scaling::{Muscle, MuscleSet};
 
 /// A path point in a body: body index (into the model segments) and coordinates; a
@@ -227,20 +227,6 @@ struct KnotRow {
     knot: usize,
     knee_angle_rad: f64,
     value_m: f64,
-}
-
-/// Which muscle paths (and their parameters) a run uses.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum PathModel {
-    /// The thesis' Table 5.1 (fixed points, its patellar-ligament points on the tibia), as
-    /// corrected in data/model/CORRECTIONS.md: kept to reproduce the thesis.
-    Thesis,
-    /// Delp (1990) / gait2392: knee-dependent quadriceps insertions, conditional via points,
-    /// and gait2392's muscle parameters, in the thesis' segment frames
-    /// (data/model/muscles_gait2392.csv, tools/make_gait2392_paths.py). Default.
-    #[default]
-    Gait2392,
 }
 
 impl MuscleTables {

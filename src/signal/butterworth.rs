@@ -54,6 +54,15 @@ pub fn design(cutoff_hz: f64, rate_hz: f64, convention: CutoffConvention) -> Res
     })
 }
 
+impl From<Biquad> for super::iir::Iir {
+    fn from(q: Biquad) -> Self {
+        super::iir::Iir {
+            b: q.b.to_vec(),
+            a: q.a.to_vec(),
+        }
+    }
+}
+
 impl Biquad {
     /// Steady-state initial conditions for a unit step (scipy `lfilter_zi`).
     pub fn zi(&self) -> [f64; 2] {
@@ -189,5 +198,20 @@ mod tests {
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max);
         assert!(err < 1e-4, "{err}");
+    }
+
+    /// A biquad through the general filter equals the closed-form biquad code: steady state
+    /// and one pass.
+    #[test]
+    fn the_general_filter_equals_the_biquad() {
+        let q = design(6.0, 100.0, CutoffConvention::Matlab).unwrap();
+        let x: Vec<f64> = (0..300).map(|k| (k as f64 * 0.37).sin() + 0.01 * k as f64).collect();
+        let g = super::super::iir::Iir::from(q);
+        let (zq, zg) = (q.zi(), g.zi());
+        assert!((zq[0] - zg[0]).abs() < 1e-14 && (zq[1] - zg[1]).abs() < 1e-14);
+        let y1 = q.lfilter(&x, [0.3, -0.1]);
+        let y2 = g.lfilter(&x, vec![0.3, -0.1]);
+        let err = y1.iter().zip(&y2).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        assert!(err < 1e-12, "{err}");
     }
 }

@@ -190,15 +190,6 @@ impl Iir {
     }
 }
 
-impl From<super::butterworth::Biquad> for Iir {
-    fn from(q: super::butterworth::Biquad) -> Self {
-        Iir {
-            b: q.b.to_vec(),
-            a: q.a.to_vec(),
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -225,21 +216,5 @@ mod tests {
                 .to_string()
                 .contains("Nyquist")
         );
-    }
-
-    /// A biquad through the general filter equals the closed-form biquad code: steady state
-    /// and one pass.
-    #[test]
-    fn the_general_filter_equals_the_biquad() {
-        let q =
-            super::super::butterworth::design(6.0, 100.0, super::super::butterworth::CutoffConvention::Matlab).unwrap();
-        let x: Vec<f64> = (0..300).map(|k| (k as f64 * 0.37).sin() + 0.01 * k as f64).collect();
-        let g = Iir::from(q);
-        let (zq, zg) = (q.zi(), g.zi());
-        assert!((zq[0] - zg[0]).abs() < 1e-14 && (zq[1] - zg[1]).abs() < 1e-14);
-        let y1 = q.lfilter(&x, [0.3, -0.1]);
-        let y2 = g.lfilter(&x, vec![0.3, -0.1]);
-        let err = y1.iter().zip(&y2).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-        assert!(err < 1e-12, "{err}");
     }
 }
