@@ -173,3 +173,30 @@ pub fn calibrate(set: &mut MuscleSet, model: &ScaledModel) -> Result<Vec<Calibra
     }
     Ok(out)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::muscle::{MuscleTables, PathModel, scaling};
+    use std::sync::Arc;
+
+    /// On the 50th-percentile model with sliding knees every muscle is fitted and keeps
+    /// gait2392's normalised fibre lengths over its postures to a few percent of L0 (the
+    /// rest is the two models' different joints: a spherical ankle about the shank axes).
+    #[test]
+    fn the_calibration_keeps_gait2392s_fibre_lengths() {
+        let tables = Arc::new(ModelTables::load().unwrap());
+        let n = tables.segments.len();
+        let mut model = ScaledModel::scaled(tables.clone(), &vec![1.0; n], 75.0);
+        model.set_sliding_knees().unwrap();
+        let mt = MuscleTables::load_paths(&tables, PathModel::Gait2392).unwrap();
+        let mut set = scaling::scale(&mt, &model, (0.0, f64::INFINITY)).unwrap();
+        let fits = calibrate(&mut set, &model).unwrap();
+        for (m, f) in set.muscles.iter().zip(&fits) {
+            assert!(f.fitted && f.postures >= 5, "{}: {f:?}", m.key);
+            assert!(f.rms_l0 < 0.07, "{}: RMS {} L0", m.key, f.rms_l0);
+        }
+        let mean = fits.iter().map(|f| f.rms_l0).sum::<f64>() / fits.len() as f64;
+        assert!(mean < 0.02, "mean RMS {mean} L0");
+    }
+}

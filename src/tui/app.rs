@@ -123,7 +123,11 @@ impl Field {
     }
     /// Whether a change needs everything re-run (else only the optimization).
     pub fn from_filtering(self) -> bool {
-        matches!(self, Field::MarkerCutoff | Field::ForceCutoff | Field::Cycle)
+        // The muscle model includes the knee (sliding or hinge), a kinematics setting.
+        matches!(
+            self,
+            Field::MarkerCutoff | Field::ForceCutoff | Field::Cycle | Field::MuscleModel
+        )
     }
 }
 
@@ -170,11 +174,18 @@ use crate::muscle::hill::{Calibration, Curves};
 use crate::optim::static_opt::AnkleDofs;
 
 /// The muscle model in force: "gait2392" (the defaults), "thesis" (Table 5.1 paths, its
-/// standing calibration, all ankle DOFs) or "custom" (set from the command line).
+/// standing calibration, all ankle DOFs, hinge knees) or "custom" (set otherwise, e.g. a
+/// manifest's hinge knees with the gait2392 muscles).
 fn muscle_model(s: &Settings) -> &'static str {
-    match (s.muscles.paths, s.muscles.calibration, s.optimization.ankle) {
-        (PathModel::Gait2392, Calibration::Modenese, AnkleDofs::Sagittal) => "gait2392",
-        (PathModel::Thesis, Calibration::Standing, AnkleDofs::All) => "thesis",
+    use crate::kinematics::KneeModel;
+    match (
+        s.muscles.paths,
+        s.muscles.calibration,
+        s.optimization.ankle,
+        s.kinematics.knee,
+    ) {
+        (PathModel::Gait2392, Calibration::Modenese, AnkleDofs::Sagittal, KneeModel::Sliding) => "gait2392",
+        (PathModel::Thesis, Calibration::Standing, AnkleDofs::All, KneeModel::Hinge) => "thesis",
         _ => "custom",
     }
 }
@@ -277,11 +288,13 @@ pub fn step_choice(e: &mut TrialEntry, f: Field, forward: bool) {
                 s.muscles.calibration = Calibration::Standing;
                 s.optimization.ankle = AnkleDofs::All;
                 s.muscles.curves = Curves::Kaplan;
+                s.kinematics.knee = crate::kinematics::KneeModel::Hinge;
             } else {
                 s.muscles.paths = PathModel::Gait2392;
                 s.muscles.calibration = Calibration::Modenese;
                 s.optimization.ankle = AnkleDofs::Sagittal;
                 s.muscles.curves = Curves::Thelen2003;
+                s.kinematics.knee = crate::kinematics::KneeModel::Sliding;
             }
         }
         Field::Legs => {
