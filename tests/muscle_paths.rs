@@ -14,6 +14,15 @@ use gaitlab::muscle::calibration::{path_length, posed};
 use gaitlab::muscle::{MuscleTables, PathModel};
 use std::collections::HashMap;
 
+/// gait2392's coordinates in the fixture's column order.
+const COORDINATES: [&str; 5] = [
+    "hip_flexion",
+    "hip_adduction",
+    "hip_rotation",
+    "knee_angle",
+    "ankle_angle",
+];
+
 struct Arm {
     key: String,
     q: [f64; 5],
@@ -30,16 +39,7 @@ fn fixture() -> Vec<Arm> {
     let mut lines = text.lines().filter(|l| !l.starts_with('#'));
     let head: Vec<&str> = lines.next().unwrap().split(',').collect();
     let col = |n: &str| head.iter().position(|h| *h == n).unwrap();
-    let q: Vec<usize> = [
-        "hip_flexion",
-        "hip_adduction",
-        "hip_rotation",
-        "knee_angle",
-        "ankle_angle",
-    ]
-    .iter()
-    .map(|n| col(n))
-    .collect();
+    let q: Vec<usize> = COORDINATES.iter().map(|n| col(n)).collect();
     let (k, d, a) = (col("key"), col("dof"), col("moment_arm_m"));
     lines
         .map(|l| {
@@ -140,18 +140,7 @@ fn moment_arms_are_gait2392s_within_15_percent_over_the_gait_range() {
             && (-61.0..1.0).contains(&deg[3])
             && (-16.0..16.0).contains(&deg[4])
     };
-    let idx = |d: &str| {
-        [
-            "hip_flexion",
-            "hip_adduction",
-            "hip_rotation",
-            "knee_angle",
-            "ankle_angle",
-        ]
-        .iter()
-        .position(|x| *x == d)
-        .unwrap()
-    };
+    let idx = |d: &str| COORDINATES.iter().position(|x| *x == d).unwrap();
     let arm = |mt: &MuscleTables, key: &str, q: [f64; 5], d: usize| {
         let h = 1e-5;
         let (mut a, mut b) = (q, q);
@@ -313,7 +302,9 @@ fn the_default_muscle_model_needs_no_large_reserves_on_the_demo() {
     assert!(notes.contains("fitted to gait2392's fibre lengths"), "{notes}");
 }
 
-fn run_shared(manifest: &str, reserves: bool) -> Option<gaitlab::pipeline::Results> {
+/// A shared trial run with both costs and the manifest's settings as `edit` changes them
+/// (None without ../shared).
+fn run_shared(manifest: &str, edit: impl Fn(&mut gaitlab::pipeline::Settings)) -> Option<gaitlab::pipeline::Results> {
     common::shared_trials()?;
     let t = gaitlab::trial::load_trial(
         &gaitlab::trial::TrialSource::resolve(&common::fixture(manifest)).unwrap(),
@@ -322,8 +313,12 @@ fn run_shared(manifest: &str, reserves: bool) -> Option<gaitlab::pipeline::Resul
     .unwrap();
     let mut s = gaitlab::pipeline::Settings::for_trial(&t);
     s.optimization.cost = gaitlab::optim::CostChoice::Both;
-    s.optimization.reserves = reserves;
+    edit(&mut s);
     Some(gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &s).unwrap())
+}
+
+fn both_legs(s: &mut gaitlab::pipeline::Settings) {
+    s.muscles.legs = gaitlab::muscle::hill::Legs::Both;
 }
 
 /// With the default muscle model on subject01 and the Rajagopal trial: every frame solves
@@ -336,7 +331,7 @@ fn run_shared(manifest: &str, reserves: bool) -> Option<gaitlab::pipeline::Resul
 #[test]
 fn the_default_muscles_need_no_reserves_on_the_opensim_trials() {
     for manifest in ["opensim-subject01.toml", "opensim-rajagopal-walk.toml"] {
-        let Some(r) = run_shared(manifest, true) else { return };
+        let Some(r) = run_shared(manifest, |_| {}) else { return };
         for so in &r.optimization {
             let max = so
                 .frames
@@ -364,7 +359,7 @@ fn the_default_muscles_need_no_reserves_on_the_opensim_trials() {
                 ciams.mean_on_off
             );
         }
-        let r = run_shared(manifest, false).unwrap();
+        let r = run_shared(manifest, |s| s.optimization.reserves = false).unwrap();
         for so in &r.optimization {
             assert_eq!(
                 so.count(gaitlab::optim::SoStatus::Infeasible),
@@ -382,18 +377,10 @@ fn the_default_muscles_need_no_reserves_on_the_opensim_trials() {
 /// EMG channels compared with the left muscles.
 #[test]
 fn both_legs_solve_together_with_left_columns_suffixed() {
-    let Some(right) = run_shared("opensim-subject01.toml", true) else {
+    let Some(right) = run_shared("opensim-subject01.toml", |_| {}) else {
         return;
     };
-    let t = gaitlab::trial::load_trial(
-        &gaitlab::trial::TrialSource::resolve(&common::fixture("opensim-subject01.toml")).unwrap(),
-        &Default::default(),
-    )
-    .unwrap();
-    let mut s = gaitlab::pipeline::Settings::for_trial(&t);
-    s.optimization.cost = gaitlab::optim::CostChoice::Both;
-    s.muscles.legs = gaitlab::muscle::hill::Legs::Both;
-    let both = gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &s).unwrap();
+    let both = run_shared("opensim-subject01.toml", both_legs).unwrap();
     let keys = gaitlab::plot::muscle_keys(&both);
     assert_eq!(keys.len(), 86);
     assert!(keys[43..].iter().zip(&keys[..43]).all(|(l, r)| *l == format!("{r}_l")));
@@ -425,12 +412,7 @@ fn both_legs_solve_together_with_left_columns_suffixed() {
     assert!(status.lines().next().unwrap().contains("reserve_l_knee_flexion_nm"));
     let _ = std::fs::remove_dir_all(&out);
     // The Vicon capture's left EMG channels meet the left muscles.
-    let m = common::fixture("c3d-vicon-pig-fullbody-lower.toml");
-    let t =
-        gaitlab::trial::load_trial(&gaitlab::trial::TrialSource::resolve(&m).unwrap(), &Default::default()).unwrap();
-    let mut s = gaitlab::pipeline::Settings::for_trial(&t);
-    s.muscles.legs = gaitlab::muscle::hill::Legs::Both;
-    let r = gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &s).unwrap();
+    let r = run_shared("c3d-vicon-pig-fullbody-lower.toml", both_legs).unwrap();
     let e = r.emg.as_ref().unwrap();
     assert!(e.other_side.is_empty(), "{:?}", e.other_side);
     let ta = e.channels.iter().find(|c| c.name == "L_TA").unwrap();

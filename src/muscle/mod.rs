@@ -137,6 +137,22 @@ pub struct MuscleDef {
     pub corrections: Vec<String>,
 }
 
+impl MuscleDef {
+    /// A muscle's parameters, its path still empty (a table's first row of it).
+    fn header(key: &str, name: &str, f0_n: f64, pennation_deg: f64, l0_m: f64, lt_m: f64) -> MuscleDef {
+        MuscleDef {
+            key: key.into(),
+            name: name.into(),
+            f0_n,
+            pennation_deg,
+            l0_m,
+            lt_m,
+            points: Vec::new(),
+            corrections: Vec::new(),
+        }
+    }
+}
+
 /// Where a joint centre lies in a Table 5.1 body frame; `anchor` joints are the points the
 /// body's attachment coordinates are scaled about.
 #[derive(Debug, Clone)]
@@ -251,16 +267,7 @@ impl MuscleTables {
             let body = model
                 .segment(&r.body)
                 .ok_or_else(|| Error::format(path, &at, format!("unknown body '{}'", r.body)))?;
-            let header = MuscleDef {
-                key: r.key.clone(),
-                name: r.name.clone(),
-                f0_n: r.f0_n,
-                pennation_deg: r.pennation_deg,
-                l0_m: r.l0_m,
-                lt_m: r.lt_m,
-                points: Vec::new(),
-                corrections: Vec::new(),
-            };
+            let header = MuscleDef::header(&r.key, &r.name, r.f0_n, r.pennation_deg, r.l0_m, r.lt_m);
             let m = muscle_of_row(&mut muscles, path, &at, header, r.point)?;
             m.points.push(PathPoint::fixed(body, Vec3::new(r.x_m, r.y_m, r.z_m)));
             if !r.correction.trim().is_empty() {
@@ -513,16 +520,7 @@ fn load_gait2392(model: &ModelTables, thesis: &[MuscleDef]) -> Result<Vec<Muscle
         let body = model
             .segment(&r.body)
             .ok_or_else(|| Error::format(path, &at, format!("unknown body '{}'", r.body)))?;
-        let header = MuscleDef {
-            key: r.key.clone(),
-            name: r.name.clone(),
-            f0_n: r.f0_n,
-            pennation_deg: r.pennation_deg,
-            l0_m: r.l0_m,
-            lt_m: r.lt_m,
-            points: Vec::new(),
-            corrections: Vec::new(),
-        };
+        let header = MuscleDef::header(&r.key, &r.name, r.f0_n, r.pennation_deg, r.l0_m, r.lt_m);
         let m = muscle_of_row(&mut out, path, &at, header, r.point)?;
         let coordinate = || {
             joint_of(&r.coordinate).ok_or_else(|| {

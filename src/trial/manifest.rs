@@ -37,47 +37,27 @@ pub struct ManifestSettings {
     #[serde(default, deserialize_with = "some_cutoff")]
     pub force_cutoff_hz: Option<Option<f64>>,
     /// The knees' centre: "sliding" (gait2392's; the default) or "hinge" (the thesis').
-    #[serde(default, deserialize_with = "knee_model")]
+    #[serde(default)]
     pub knee: Option<KneeChoice>,
     /// The legs with muscles: "right" (default) or "both".
-    #[serde(default, deserialize_with = "legs_choice")]
+    #[serde(default)]
     pub muscles: Option<LegsChoice>,
 }
 
-/// `[settings] muscles`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// `[settings] muscles`: "right" or "both".
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum LegsChoice {
     Right,
     Both,
 }
 
-fn legs_choice<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<LegsChoice>, D::Error> {
-    let s = String::deserialize(d)?;
-    match s.as_str() {
-        "right" => Ok(Some(LegsChoice::Right)),
-        "both" => Ok(Some(LegsChoice::Both)),
-        o => Err(serde::de::Error::custom(format!(
-            "muscles = '{o}': expected \"right\" or \"both\""
-        ))),
-    }
-}
-
-/// `[settings] knee`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// `[settings] knee`: "sliding" or "hinge".
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum KneeChoice {
     Sliding,
     Hinge,
-}
-
-fn knee_model<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<KneeChoice>, D::Error> {
-    let s = String::deserialize(d)?;
-    match s.as_str() {
-        "sliding" => Ok(Some(KneeChoice::Sliding)),
-        "hinge" => Ok(Some(KneeChoice::Hinge)),
-        o => Err(serde::de::Error::custom(format!(
-            "knee = '{o}': expected \"sliding\" or \"hinge\""
-        ))),
-    }
 }
 
 fn some_cutoff<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Option<f64>>, D::Error> {
