@@ -95,6 +95,15 @@ impl<'a> Context<'a> {
         self.threads = threads.max(1);
         self
     }
+    /// The same cancel flag, no progress, one thread: for work run side by side (cycles,
+    /// trials of a batch) whose own progress would interleave.
+    pub fn quiet(&self) -> Context<'a> {
+        Context {
+            progress: Sink::None,
+            cancel: self.cancel,
+            threads: 1,
+        }
+    }
     /// Whether the user asked to stop.
     pub fn cancelled(&self) -> bool {
         self.cancel.load(Ordering::Relaxed)

@@ -50,3 +50,15 @@ fn csv_bytes(header: &[String], rows: impl Iterator<Item = Vec<f64>>) -> Result<
 pub fn write_csv(path: &Path, header: &[String], rows: impl Iterator<Item = Vec<f64>>) -> Result<()> {
     atomic_write(path, &csv_bytes(header, rows)?)
 }
+
+/// FNV-1a (64 bit) of a file's bytes, as 16 hex digits: enough to tell that an input
+/// changed (not a cryptographic hash).
+pub fn file_checksum(path: &Path) -> Result<(u64, String)> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in &bytes {
+        h ^= u64::from(*b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    Ok((bytes.len() as u64, format!("{h:016x}")))
+}

@@ -17,6 +17,7 @@ pub mod check;
 pub mod cli;
 pub mod context;
 pub mod cutoff;
+pub mod cycles;
 pub mod data;
 pub mod demo;
 pub mod dynamics;

@@ -129,6 +129,9 @@ pub struct Results {
     pub qa: Vec<crate::signal::qa::Finding>,
     /// EMG envelopes at the analysed frames and their agreement with the activations.
     pub emg: Option<crate::emg::EmgResults>,
+    /// Every complete cycle of each foot on its own, time-normalised (kinematics always,
+    /// kinetics where the foot is on a plate). The analysed cycle above is one of them.
+    pub cycles: Vec<crate::cycles::CycleRun>,
 }
 
 impl Results {
@@ -199,8 +202,15 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
         subject_measured: Vec::new(),
         qa,
         emg: None,
+        cycles: Vec::new(),
     };
     let Some(proto) = results.protocol.as_ref() else {
+        results.cycles = results
+            .prepared
+            .cycles
+            .iter()
+            .map(|c| crate::cycles::CycleRun::not_run(c, "no marker protocol: no kinematics"))
+            .collect();
         results.warnings.push(Warning::new(
             Stage::Protocol,
             Code::NoProtocol,
@@ -225,7 +235,7 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
     };
     let (motion, w) = kinematics::stage(
         ctx,
-        tables,
+        tables.clone(),
         proto,
         &measure,
         &trial.subject,
@@ -260,6 +270,26 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
     }
     results.dynamics = dynamics;
     results.motion = Some(motion);
+    let t3 = Instant::now();
+    if let Some(proto) = results.protocol.as_ref() {
+        results.cycles = crate::cycles::analyse(
+            ctx,
+            &crate::cycles::CycleInputs {
+                trial,
+                prepared: &results.prepared,
+                protocol: proto,
+                tables: tables.clone(),
+                signal: &settings.signal,
+                kinematics: &settings.kinematics,
+                dynamics: &settings.dynamics,
+                mass_kg: mass,
+            },
+        );
+        results.timings_ms.insert("cycles".into(), ms_since(t3));
+    }
+    if ctx.cancelled() {
+        return Err(Error::Cancelled);
+    }
     optimize_in(ctx, &mut results, settings)?;
     emg_stage(trial, &mut results, settings);
     Ok(results)

@@ -142,7 +142,8 @@ fn c3d_opensim_walking2() {
     assert!(r.plates.iter().all(|p| p.plate_type == 2));
     contacts(&r, &[(0, Side::Right, 2.675, 3.244), (1, Side::Left, 2.251, 2.751)]);
     assert!(r.plates[0].notes.iter().any(|n| n.contains("ORIGIN")));
-    assert!(r.events.is_empty() || r.events.iter().all(|e| e.source == gaitlab::trial::EventSource::Force));
+    // No events in the file: the plates' and the markers' (Zeni) only.
+    assert!(r.events.iter().all(|e| e.source != gaitlab::trial::EventSource::File));
 }
 
 #[test]

@@ -1,6 +1,7 @@
 //! Exports: CSV tables, OpenSim STO/MOT and TRC, SVG figures, SAGA animation files —
 //! every file written atomically (a temporary file in the same folder, then a rename).
 
+pub mod cycles;
 pub mod muscles;
 pub mod opensim;
 pub mod saga;
@@ -32,6 +33,7 @@ pub fn write_run(
     let mut files = tables::write_kinematics(dir, r)?;
     files.extend(tables::write_dynamics(dir, r)?);
     files.extend(muscles::write_muscles(dir, r)?);
+    files.extend(cycles::write_cycles(dir, &trial.name, r)?);
     if o.svg {
         files.extend(svg::write_figures(&dir.join("figures"), &crate::plot::all_figures(r))?);
     }

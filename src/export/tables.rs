@@ -111,6 +111,46 @@ pub fn report(trial: &Trial, r: &Results) -> Value {
         v["vendor"] = json!(r.vendor_agreement);
     }
     v["qa"] = json!(r.qa);
+    let count = |side: crate::trial::Side, kinetics: bool| {
+        r.cycles
+            .iter()
+            .filter(|c| c.cycle.foot == side && c.error.is_none() && (!kinetics || c.cycle.kinetics))
+            .count()
+    };
+    use crate::trial::Side::{Left, Right};
+    v["cycle_counts"] = json!({
+        "right": count(Right, false),
+        "left": count(Left, false),
+        "right_kinetics": count(Right, true),
+        "left_kinetics": count(Left, true),
+    });
+    v["cycles"] = json!(
+        r.cycles
+            .iter()
+            .map(|c| {
+                let mut o = json!(c.cycle);
+                o["label"] = json!(c.cycle.label());
+                o["toe_off_pct"] = json!(c.cycle.toe_off_pct());
+                o["marker_rms_m"] = json!(c.marker_rms_m);
+                o["residual_force_max_n"] = json!(c.residual_force_max_n);
+                o["error"] = json!(c.error);
+                o
+            })
+            .collect::<Vec<_>>()
+    );
+    v["spatiotemporal"] = json!(r.prepared.spatiotemporal);
+    v["walk"] = json!(r.prepared.walk);
+    v["events"] = json!(r.prepared.events);
+    v["inputs"] = json!(
+        trial
+            .input_files()
+            .iter()
+            .map(|p| match crate::io::file_checksum(p) {
+                Ok((bytes, h)) => json!({"path": p.display().to_string(), "bytes": bytes, "fnv1a64": h}),
+                Err(_) => json!({"path": p.display().to_string(), "missing": true}),
+            })
+            .collect::<Vec<_>>()
+    );
     if let Some(e) = &r.emg {
         // `agreement` keyed by cost, as report.json `emg.<cost>` readers expect.
         let mut o = json!({
@@ -183,12 +223,7 @@ pub fn write_report(dir: &Path, trial: &Trial, r: &Results) -> Result<PathBuf> {
 }
 
 /// Column stem of a joint: "hip_r", "knee_l", "back".
-pub fn joint_stem(key: &str) -> String {
-    match key.split_once('_') {
-        Some((s @ ("r" | "l"), rest)) => format!("{rest}_{s}"),
-        _ => key.to_string(),
-    }
-}
+pub use crate::cycles::joint_stem;
 
 /// joint_moments.csv, joint_powers.csv, joint_reactions.csv, residuals.csv, newton_euler.csv.
 pub fn write_dynamics(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {

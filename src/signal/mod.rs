@@ -2,11 +2,13 @@
 //! resampling, contacts, events and the analysed cycle. [`prepare`] is the pipeline stage.
 
 pub mod butterworth;
+pub mod cycles;
 pub mod events;
 pub mod gaps;
 pub mod iir;
 pub mod qa;
 pub mod resample;
+pub mod spatiotemporal;
 pub mod spline;
 
 use crate::context::Context;
@@ -140,8 +142,15 @@ pub struct Prepared {
     pub markers: Vec<PreparedMarker>,
     pub plates: Vec<PreparedPlate>,
     pub contacts: Vec<Contact>,
-    /// Force-plate and file events, merged.
+    /// Force-plate and file events, merged, and the markers' where those leave a foot
+    /// without (see [`cycles::with_kinematic`]).
     pub events: Vec<Event>,
+    /// Every complete cycle of each foot.
+    pub cycles: Vec<cycles::GaitCycle>,
+    /// Their spatiotemporal parameters, in the same order.
+    pub spatiotemporal: Vec<spatiotemporal::Spatiotemporal>,
+    /// Over ground or on a treadmill, and the direction of progression.
+    pub walk: spatiotemporal::Walk,
     /// Ground reaction per foot at the marker rate: [right, left].
     pub feet: [FootLoad; 2],
     pub cycle: Option<Cycle>,
@@ -496,7 +505,8 @@ fn prepare_with_cycle(
         }
     }
     let force_events = events::contact_events(&contacts);
-    let events = events::merge_events(&force_events, &trial.file_events, 0.06);
+    let plate_and_file = events::merge_events(&force_events, &trial.file_events, 0.06);
+    let events = cycles::with_kinematic(&plate_and_file, &cycles::kinematic_events(&tracks, &feet_idx, rate));
     // Foot loads at the marker rate.
     let mut feet = [FootLoad::zeros(frames), FootLoad::zeros(frames)];
     let floor = if plates.is_empty() {
@@ -557,6 +567,19 @@ fn prepare_with_cycle(
         &coverage,
         &mut warnings,
     );
+    let all_cycles = cycles::all_cycles(&events, &contacts, &coverage);
+    let heel_markers = cycles::heel_and_toe(&tracks, &feet_idx);
+    let heels = [0, 1].map(|i| heel_markers[i].map(|(h, _)| &tracks[h]));
+    let body = cycles::body_x(&tracks);
+    let travel = {
+        let f: Vec<f64> = body.iter().copied().filter(|x| x.is_finite()).collect();
+        f.last().zip(f.first()).map_or(0.0, |(b, a)| (b - a).abs())
+    };
+    let walk = spatiotemporal::Walk {
+        treadmill: travel < 1.0,
+        direction: cycles::progression_sign(&tracks, &feet_idx, &body),
+    };
+    let spatiotemporal = spatiotemporal::compute(&all_cycles, &events, heels, rate, walk);
     if cycle.is_none() {
         warnings.push(Warning::new(
             Stage::Signal,
@@ -572,6 +595,9 @@ fn prepare_with_cycle(
         plates,
         contacts,
         events,
+        cycles: all_cycles,
+        spatiotemporal,
+        walk,
         feet,
         cycle,
         warnings,

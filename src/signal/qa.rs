@@ -944,41 +944,15 @@ pub fn event_lags(
     if n < 10 {
         return Vec::new();
     }
-    let body: Vec<f64> = (0..n)
-        .map(|k| {
-            let (s, c) = tracks
-                .iter()
-                .map(|m| m.positions[k])
-                .filter(is_finite3)
-                .fold((0.0, 0usize), |(s, c), p| (s + p.x, c + 1));
-            if c == 0 { f64::NAN } else { s / c as f64 }
-        })
-        .collect();
+    let body = super::cycles::body_x(tracks);
+    let heel_toe = super::cycles::heel_and_toe(tracks, feet);
     let mut out = Vec::new();
     for (si, side) in [Side::Right, Side::Left].into_iter().enumerate() {
-        let idx = &feet[si];
-        if idx.is_empty() {
-            continue;
-        }
-        // The heel: the foot marker furthest back on average relative to the foot's centroid.
-        let mean_rel = |i: usize| {
-            let v: Vec<f64> = (0..n)
-                .filter_map(|k| {
-                    let c: Vec<f64> = idx.iter().map(|&j| tracks[j].positions[k].x).collect();
-                    (c.iter().all(|x| x.is_finite()) && tracks[i].positions[k].x.is_finite())
-                        .then(|| tracks[i].positions[k].x - c.iter().sum::<f64>() / c.len() as f64)
-                })
-                .collect();
-            if v.is_empty() {
-                f64::INFINITY
-            } else {
-                v.iter().sum::<f64>() / v.len() as f64
-            }
-        };
-        let Some(&heel) = idx.iter().min_by(|&&a, &&b| mean_rel(a).total_cmp(&mean_rel(b))) else {
+        let Some((heel, _)) = heel_toe[si] else {
             continue;
         };
-        let d: Vec<f64> = (0..n).map(|k| tracks[heel].positions[k].x - body[k]).collect();
+        let dir = super::cycles::progression_sign(tracks, feet, &body);
+        let d: Vec<f64> = (0..n).map(|k| dir * (tracks[heel].positions[k].x - body[k])).collect();
         let strikes: Vec<f64> = (3..n.saturating_sub(3))
             .filter(|&k| d[k].is_finite() && (1..=3).all(|j| d[k] >= d[k - j] && d[k] > d[k + j]))
             .map(|k| k as f64 / rate_hz)

@@ -235,7 +235,7 @@ impl EventKind {
 }
 
 /// Where an event came from.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum EventSource {
     /// Threshold crossing of the vertical force on a plate.
@@ -401,4 +401,21 @@ pub struct Trial {
     pub settings: manifest::ManifestSettings,
     /// Things noticed while reading.
     pub warnings: Vec<String>,
+}
+
+impl Trial {
+    /// Every file the trial was read from (manifest, markers, static, forces, EMG, MVC),
+    /// each once: what a result depends on besides the settings.
+    pub fn input_files(&self) -> Vec<PathBuf> {
+        let mut out = vec![self.source.clone(), self.markers.path.clone()];
+        out.extend(self.static_markers.as_ref().map(|m| m.path.clone()));
+        out.extend(self.forces_path.clone());
+        if let Some(e) = &self.emg {
+            out.push(e.path.clone());
+            out.extend(e.mvc.iter().map(|(p, _)| p.clone()));
+        }
+        let mut seen = std::collections::BTreeSet::new();
+        out.retain(|p| !p.as_os_str().is_empty() && seen.insert(p.clone()));
+        out
+    }
 }

@@ -1,0 +1,374 @@
+//! Every gait cycle of a trial analysed on its own and time-normalised to 0–100 % (101
+//! points): the kinematics of every cycle, the kinetics of the cycles whose foot is on a
+//! plate. Each cycle is a window of the signal stage's output run through the measurement,
+//! kinematics and inverse-dynamics stages, so a cycle's curves are those a run over that
+//! cycle alone gives. A cycle that fails is kept with its reason and the others go on.
+
+use crate::context::Context;
+use crate::dynamics::inverse::{Dynamics, DynamicsSettings};
+use crate::kinematics::{KinematicsSettings, Motion};
+use crate::model::ModelTables;
+use crate::protocol::Protocol;
+use crate::signal::cycles::GaitCycle;
+use crate::signal::{Prepared, SignalSettings};
+use crate::trial::{Side, Trial};
+use serde::Serialize;
+use std::sync::Arc;
+
+/// Points of a normalised cycle (0, 1, …, 100 %).
+pub const POINTS: usize = 101;
+
+/// The joint tables that have per-cycle curves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TableKind {
+    /// joint_angles (deg).
+    JointAngles,
+    /// joint_moments (N·m/kg).
+    JointMoments,
+    /// joint_powers (W/kg).
+    JointPowers,
+}
+
+impl TableKind {
+    pub const ALL: [TableKind; 3] = [TableKind::JointAngles, TableKind::JointMoments, TableKind::JointPowers];
+    /// The table's file stem ("joint_angles").
+    pub fn key(self) -> &'static str {
+        match self {
+            TableKind::JointAngles => "joint_angles",
+            TableKind::JointMoments => "joint_moments",
+            TableKind::JointPowers => "joint_powers",
+        }
+    }
+    /// Unit of every column.
+    pub fn unit(self) -> &'static str {
+        match self {
+            TableKind::JointAngles => "deg",
+            TableKind::JointMoments => "N·m/kg",
+            TableKind::JointPowers => "W/kg",
+        }
+    }
+    /// Kinetics (needs the foot on a plate).
+    pub fn is_kinetic(self) -> bool {
+        self != TableKind::JointAngles
+    }
+}
+
+/// "r_knee" → "knee_r" (joint keys as the moment and power columns spell them).
+pub fn joint_stem(key: &str) -> String {
+    match key.split_once('_') {
+        Some((s @ ("r" | "l"), rest)) => format!("{rest}_{s}"),
+        _ => key.to_string(),
+    }
+}
+
+/// The side a column belongs to: a `r`/`l` token in its name (`r_knee_flexion`,
+/// `knee_l_sagittal`, `hip_r_power`); None for the pelvis, trunk and translations.
+pub fn column_side(name: &str) -> Option<Side> {
+    name.split('_').find_map(|t| match t {
+        "r" => Some(Side::Right),
+        "l" => Some(Side::Left),
+        _ => None,
+    })
+}
+
+/// The column without its side token: `r_knee_flexion` → `knee_flexion`.
+pub fn column_variable(name: &str) -> String {
+    name.split('_')
+        .filter(|t| *t != "r" && *t != "l")
+        .collect::<Vec<_>>()
+        .join("_")
+}
+
+/// Per-frame joint series of a motion: (table, column names, values[column][frame]).
+/// Moments and powers only with dynamics. Column names as in joint_angles.csv,
+/// joint_moments.csv and joint_powers.csv.
+pub fn joint_series(m: &Motion, d: Option<&Dynamics>) -> Vec<(TableKind, Vec<String>, Vec<Vec<f64>>)> {
+    let mut out = Vec::new();
+    // Angles: skip the pelvis translations (m, not deg).
+    let (mut names, mut cols) = (Vec::new(), Vec::new());
+    for (c, n) in m.dof_names.iter().enumerate() {
+        if n.ends_with("_m") {
+            continue;
+        }
+        names.push(n.clone());
+        cols.push(m.coordinates.iter().map(|row| row[c]).collect());
+    }
+    out.push((TableKind::JointAngles, names, cols));
+    let Some(d) = d else { return out };
+    let t = &m.calibrated.model.tables;
+    let kg = d.body_mass_kg;
+    let (mut names, mut cols) = (Vec::new(), Vec::new());
+    for (ji, j) in t.joints.iter().enumerate() {
+        for (c, plane) in ["sagittal", "frontal", "transverse"].iter().enumerate() {
+            names.push(format!("{}_{plane}", joint_stem(&j.key)));
+            cols.push(d.frames.iter().map(|f| f.joints[ji].clinical[c] / kg).collect());
+        }
+    }
+    out.push((TableKind::JointMoments, names, cols));
+    let n = &t.named;
+    let legs = [n.r_ankle, n.r_knee, n.r_hip, n.l_ankle, n.l_knee, n.l_hip];
+    let names = legs
+        .iter()
+        .map(|&ji| format!("{}_power", joint_stem(&t.joints[ji].key)))
+        .collect();
+    let cols = legs
+        .iter()
+        .map(|&ji| d.frames.iter().map(|f| f.joints[ji].power_w / kg).collect())
+        .collect();
+    out.push((TableKind::JointPowers, names, cols));
+    out
+}
+
+/// Linear interpolation of `(times, values)` at the 101 points of `start..end`; NaN outside
+/// the samples or next to a NaN sample.
+pub fn normalise(times: &[f64], values: &[f64], start: f64, end: f64) -> Vec<f64> {
+    (0..POINTS)
+        .map(|k| {
+            let t = start + (end - start) * k as f64 / (POINTS - 1) as f64;
+            let i = times.partition_point(|&x| x < t);
+            if i < times.len() && (times[i] - t).abs() < 1e-9 {
+                return values[i];
+            }
+            // Up to half a sample beyond the first or last: that sample.
+            let half = if times.len() > 1 {
+                0.5 * (times[1] - times[0]).abs()
+            } else {
+                0.0
+            };
+            if i == 0 {
+                return if times[0] - t <= half { values[0] } else { f64::NAN };
+            }
+            if i >= times.len() {
+                return if t - times[times.len() - 1] <= half {
+                    values[times.len() - 1]
+                } else {
+                    f64::NAN
+                };
+            }
+            let (t0, t1) = (times[i - 1], times[i]);
+            let w = (t - t0) / (t1 - t0);
+            values[i - 1] * (1.0 - w) + values[i] * w
+        })
+        .collect()
+}
+
+/// One table of one cycle, normalised: `values[column]` has 101 points.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NormTable {
+    pub kind: TableKind,
+    pub columns: Vec<String>,
+    pub values: Vec<Vec<f64>>,
+}
+
+impl NormTable {
+    /// A column's curve.
+    pub fn column(&self, name: &str) -> Option<&[f64]> {
+        self.columns
+            .iter()
+            .position(|c| c == name)
+            .map(|i| self.values[i].as_slice())
+    }
+}
+
+/// The outcome of one cycle.
+#[derive(Debug, Clone)]
+pub struct CycleRun {
+    pub cycle: GaitCycle,
+    /// Its curves: the cycle's side and the unsided columns; kinetic tables only when the
+    /// foot was on a plate.
+    pub tables: Vec<NormTable>,
+    /// RMS marker error over the cycle (m).
+    pub marker_rms_m: Option<f64>,
+    /// Largest residual force at the base over the cycle (N), with dynamics.
+    pub residual_force_max_n: Option<f64>,
+    /// Why the cycle gave no curves.
+    pub error: Option<String>,
+}
+
+impl CycleRun {
+    /// A cycle found but not analysed, and why.
+    pub fn not_run(cycle: &GaitCycle, reason: impl Into<String>) -> CycleRun {
+        CycleRun {
+            cycle: cycle.clone(),
+            tables: Vec::new(),
+            marker_rms_m: None,
+            residual_force_max_n: None,
+            error: Some(reason.into()),
+        }
+    }
+    /// The table of one kind.
+    pub fn table(&self, kind: TableKind) -> Option<&NormTable> {
+        self.tables.iter().find(|t| t.kind == kind)
+    }
+}
+
+/// What every cycle needs besides its frames.
+pub struct CycleInputs<'a> {
+    pub trial: &'a Trial,
+    pub prepared: &'a Prepared,
+    pub protocol: &'a Protocol,
+    pub tables: Arc<ModelTables>,
+    pub signal: &'a SignalSettings,
+    pub kinematics: &'a KinematicsSettings,
+    pub dynamics: &'a DynamicsSettings,
+    pub mass_kg: f64,
+}
+
+/// Analyse every cycle of `inputs.prepared.cycles`, on up to `ctx.threads` threads.
+pub fn analyse(ctx: &Context, inputs: &CycleInputs) -> Vec<CycleRun> {
+    let cycles = &inputs.prepared.cycles;
+    let mut out: Vec<Option<CycleRun>> = vec![None; cycles.len()];
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let threads = ctx.threads.clamp(1, cycles.len().max(1));
+    let quiet = ctx.quiet();
+    std::thread::scope(|s| {
+        let handles: Vec<_> = (0..threads)
+            .map(|_| {
+                s.spawn(|| {
+                    let mut mine = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        if i >= cycles.len() || ctx.cancelled() {
+                            break;
+                        }
+                        mine.push((i, one(&quiet, inputs, &cycles[i])));
+                    }
+                    mine
+                })
+            })
+            .collect();
+        for h in handles {
+            if let Ok(mine) = h.join() {
+                for (i, r) in mine {
+                    out[i] = Some(r);
+                }
+            }
+        }
+    });
+    out.into_iter()
+        .zip(cycles)
+        .map(|(r, c)| r.unwrap_or_else(|| CycleRun::not_run(c, "not analysed (cancelled or the analysis panicked)")))
+        .collect()
+}
+
+fn one(ctx: &Context, inp: &CycleInputs, cycle: &GaitCycle) -> CycleRun {
+    let failed = |e: String| CycleRun::not_run(cycle, e);
+    let p = inp.prepared;
+    // The frames that bracket the cycle, so its 0 and 100 % interpolate between samples.
+    let last = p.frames.saturating_sub(1);
+    let a = ((cycle.start_s * p.rate_hz + 1e-6).floor().max(0.0) as usize).min(last);
+    let b = ((cycle.end_s * p.rate_hz - 1e-6).ceil().max(0.0) as usize).min(last);
+    let frames: Vec<usize> = (a..=b).collect();
+    let measure =
+        match crate::protocol::measurement::stage(ctx, inp.trial, p, inp.protocol, &inp.tables, inp.signal, &frames) {
+            Ok(m) => m,
+            Err(e) => return failed(format!("measurement: {e}")),
+        };
+    let window = crate::kinematics::Window {
+        frames,
+        rate_hz: p.rate_hz,
+        cycle: (cycle.start_s, cycle.end_s),
+    };
+    let motion = match crate::kinematics::stage(
+        ctx,
+        inp.tables.clone(),
+        inp.protocol,
+        &measure,
+        &inp.trial.subject,
+        &window,
+        inp.kinematics,
+    ) {
+        Ok((m, _)) => m,
+        Err(e) => return failed(format!("kinematics: {e}")),
+    };
+    let dynamics = if cycle.kinetics {
+        match crate::dynamics::inverse::stage(ctx, &motion, p, inp.mass_kg, inp.dynamics) {
+            Ok((d, _)) => d,
+            Err(e) => return failed(format!("dynamics: {e}")),
+        }
+    } else {
+        None
+    };
+    let keep = |name: &str| column_side(name).is_none_or(|s| s == cycle.foot);
+    let tables = joint_series(&motion, dynamics.as_ref())
+        .into_iter()
+        .map(|(kind, names, cols)| {
+            let (columns, values): (Vec<String>, Vec<Vec<f64>>) = names
+                .into_iter()
+                .zip(cols)
+                .filter(|(n, _)| keep(n))
+                .map(|(n, v)| {
+                    let curve = normalise(&motion.times, &v, cycle.start_s, cycle.end_s);
+                    (n, curve)
+                })
+                .unzip();
+            NormTable { kind, columns, values }
+        })
+        .collect();
+    CycleRun {
+        cycle: cycle.clone(),
+        tables,
+        marker_rms_m: motion.rms_marker_error_m(),
+        residual_force_max_n: dynamics.as_ref().map(|d| d.residual_max().0),
+        error: None,
+    }
+}
+
+/// Mean and sample SD per point of the given curves (NaN-aware; `n` counts the finite).
+pub fn mean_sd(curves: &[&[f64]]) -> (Vec<f64>, Vec<f64>, Vec<usize>) {
+    let mut mean = vec![f64::NAN; POINTS];
+    let mut sd = vec![f64::NAN; POINTS];
+    let mut count = vec![0; POINTS];
+    for k in 0..POINTS {
+        let v: Vec<f64> = curves
+            .iter()
+            .filter_map(|c| c.get(k).copied())
+            .filter(|x| x.is_finite())
+            .collect();
+        count[k] = v.len();
+        if v.is_empty() {
+            continue;
+        }
+        let m = v.iter().sum::<f64>() / v.len() as f64;
+        mean[k] = m;
+        sd[k] = if v.len() > 1 {
+            (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt()
+        } else {
+            0.0
+        };
+    }
+    (mean, sd, count)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn columns_know_their_side() {
+        assert_eq!(column_side("r_knee_flexion"), Some(Side::Right));
+        assert_eq!(column_side("knee_l_sagittal"), Some(Side::Left));
+        assert_eq!(column_side("hip_r_power"), Some(Side::Right));
+        assert_eq!(column_side("pelvis_tilt"), None);
+        assert_eq!(column_variable("l_knee_flexion"), "knee_flexion");
+        assert_eq!(column_variable("knee_l_sagittal"), "knee_sagittal");
+        assert_eq!(joint_stem("r_knee"), "knee_r");
+    }
+
+    #[test]
+    fn normalising_a_line_gives_the_line() {
+        let times: Vec<f64> = (0..50).map(|k| 0.3 + k as f64 / 40.0).collect();
+        let values: Vec<f64> = times.iter().map(|t| 2.0 * t - 1.0).collect();
+        let c = normalise(&times, &values, 0.5, 1.3);
+        assert_eq!(c.len(), POINTS);
+        for (k, v) in c.iter().enumerate() {
+            let t = 0.5 + 0.8 * k as f64 / 100.0;
+            assert!((v - (2.0 * t - 1.0)).abs() < 1e-12);
+        }
+        assert!(normalise(&times, &values, 0.0, 1.0)[0].is_nan());
+        let (m, sd, n) = mean_sd(&[&[1.0; POINTS], &[3.0; POINTS]]);
+        assert_eq!((m[50], n[50]), (2.0, 2));
+        assert!((sd[50] - 2f64.sqrt()).abs() < 1e-12);
+    }
+}
