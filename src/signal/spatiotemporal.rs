@@ -280,7 +280,7 @@ mod tests {
             direction: 1.0,
         };
         let s = &compute(
-            &[cycle.clone()],
+            std::slice::from_ref(&cycle),
             &events,
             [Some(&right), Some(&left)],
             rate,
