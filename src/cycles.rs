@@ -255,11 +255,7 @@ pub fn analyse(ctx: &Context, inputs: &CycleInputs) -> Vec<CycleRun> {
 fn one(ctx: &Context, inp: &CycleInputs, cycle: &GaitCycle) -> CycleRun {
     let failed = |e: String| CycleRun::not_run(cycle, e);
     let p = inp.prepared;
-    // The frames that bracket the cycle, so its 0 and 100 % interpolate between samples.
-    let last = p.frames.saturating_sub(1);
-    let a = ((cycle.start_s * p.rate_hz + 1e-6).floor().max(0.0) as usize).min(last);
-    let b = ((cycle.end_s * p.rate_hz - 1e-6).ceil().max(0.0) as usize).min(last);
-    let frames: Vec<usize> = (a..=b).collect();
+    let frames = p.frames_bracketing(cycle.start_s, cycle.end_s);
     let measure =
         match crate::protocol::measurement::stage(ctx, inp.trial, p, inp.protocol, &inp.tables, inp.signal, &frames) {
             Ok(m) => m,

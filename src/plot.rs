@@ -131,6 +131,91 @@ fn stride_panel(r: &Results, title: impl Into<String>, y_label: &str) -> Panel {
     p
 }
 
+/// The other side's own cycle to plot beside the analysed one: the complete cycle of the
+/// other foot (with kinetics when `kinetic`) starting nearest the analysed cycle.
+fn own_cycle(r: &Results, kinetic: bool) -> Option<&crate::cycles::CycleRun> {
+    let primary = r.prepared.cycle.as_ref().filter(|c| !c.is_stance())?;
+    let other = primary.foot.other();
+    r.cycles
+        .iter()
+        .filter(|c| c.cycle.foot == other && c.error.is_none() && (!kinetic || c.cycle.kinetics))
+        .min_by(|a, b| {
+            (a.cycle.start_s - primary.start_s)
+                .abs()
+                .total_cmp(&(b.cycle.start_s - primary.start_s).abs())
+        })
+}
+
+/// A panel of a two-sided figure: the analysed side per frame; the other side on its own
+/// cycle when it has one (its toe off marked too), else on the analysed stride, labelled so.
+struct Sides<'a> {
+    own: Option<&'a crate::cycles::CycleRun>,
+    analysed: crate::trial::Side,
+}
+
+impl<'a> Sides<'a> {
+    fn of(r: &'a Results, kinetic: bool) -> Sides<'a> {
+        Sides {
+            own: own_cycle(r, kinetic),
+            analysed: r.prepared.cycle.as_ref().map_or(crate::trial::Side::Right, |c| c.foot),
+        }
+    }
+    /// Push `side`'s series: `per_frame` on the analysed stride, or the own cycle's column.
+    fn push(
+        &self,
+        p: &mut Panel,
+        kind: crate::cycles::TableKind,
+        side: crate::trial::Side,
+        column: &str,
+        x: &[f64],
+        per_frame: impl Iterator<Item = f64>,
+    ) {
+        let (color, dashed) = if side == crate::trial::Side::Right {
+            (0, false)
+        } else {
+            (1, true)
+        };
+        let name = side.name();
+        if side == self.analysed {
+            p.push(name, zip(x, per_frame), color, dashed);
+            return;
+        }
+        match self.own.and_then(|c| c.table(kind)).and_then(|t| t.column(column)) {
+            Some(curve) => {
+                let pts = curve.iter().enumerate().map(|(k, &v)| (k as f64, v)).collect();
+                p.push(format!("{name} (own cycle)"), pts, color, dashed);
+            }
+            None => p.push(
+                format!("{name} (on the {} stride)", self.analysed.name()),
+                zip(x, per_frame),
+                color,
+                dashed,
+            ),
+        }
+    }
+    /// Toe-off lines of both sides (the other's only with its own cycle).
+    fn events(&self, p: &mut Panel) {
+        let Some(c) = self.own else { return };
+        for e in p.events.iter_mut() {
+            if e.0 == "toe off" {
+                e.0 = format!("toe off, {}", self.analysed.name());
+            }
+        }
+        if let Some(pct) = c.cycle.toe_off_pct() {
+            p.events.push((format!("toe off, {}", c.cycle.foot.name()), pct));
+        }
+    }
+    /// Vendor series only for the analysed side, or both without an own cycle.
+    fn vendor_joints(&self, joints: [usize; 2]) -> Vec<(usize, usize)> {
+        let sides = [crate::trial::Side::Right, crate::trial::Side::Left];
+        joints
+            .into_iter()
+            .enumerate()
+            .filter(|(i, _)| self.own.is_none() || sides[*i] == self.analysed)
+            .collect()
+    }
+}
+
 fn zip(x: &[f64], y: impl Iterator<Item = f64>) -> Vec<(f64, f64)> {
     x.iter().copied().zip(y).collect()
 }
@@ -177,9 +262,9 @@ pub fn ground_reactions(r: &Results) -> Figure {
 
 /// The vendor's own series (C3D model outputs) of a quantity, joint and plane, as lines
 /// labelled "right, vendor" / "left, vendor".
-fn push_vendor(p: &mut Panel, r: &Results, q: crate::vendor::Quantity, joints: [usize; 2], plane: usize) {
+fn push_vendor(p: &mut Panel, r: &Results, q: crate::vendor::Quantity, joints: &[(usize, usize)], plane: usize) {
     let Some(m) = &r.motion else { return };
-    for (side, ji) in joints.into_iter().enumerate() {
+    for &(side, ji) in joints {
         if let Some(s) = r
             .vendor
             .iter()
@@ -208,18 +293,35 @@ pub fn joint_angles(r: &Results) -> Figure {
     };
     let t = &m.calibrated.model.tables;
     let x = &m.cycle_pct;
+    let sides = Sides::of(r, false);
     let mut panels = Vec::new();
     for (name, ri, li) in leg(t) {
         let j = &t.joints[ri];
         let (rk, lk) = (j.key.as_str(), t.joints[li].key.as_str());
         for (plane, dof) in j.dof_names.iter().enumerate() {
             let mut p = stride_panel(r, format!("{name} {}", dof.replace('_', " ")), "angle (deg)");
-            for (key, label, color, dashed) in [(rk, "right", 0, false), (lk, "left", 1, true)] {
-                if let Some(c) = m.dof_names.iter().position(|d| *d == format!("{key}_{dof}")) {
-                    p.push(label, zip(x, m.coordinates.iter().map(|row| row[c])), color, dashed);
+            for (key, side) in [(rk, crate::trial::Side::Right), (lk, crate::trial::Side::Left)] {
+                let column = format!("{key}_{dof}");
+                if let Some(c) = m.dof_names.iter().position(|d| *d == column) {
+                    let per_frame = m.coordinates.iter().map(|row| row[c]);
+                    sides.push(
+                        &mut p,
+                        crate::cycles::TableKind::JointAngles,
+                        side,
+                        &column,
+                        x,
+                        per_frame,
+                    );
                 }
             }
-            push_vendor(&mut p, r, crate::vendor::Quantity::Angle, [ri, li], plane);
+            sides.events(&mut p);
+            push_vendor(
+                &mut p,
+                r,
+                crate::vendor::Quantity::Angle,
+                &sides.vendor_joints([ri, li]),
+                plane,
+            );
             panels.push(p);
         }
     }
@@ -245,18 +347,36 @@ pub fn joint_moments(r: &Results) -> Figure {
         "frontal (+ abductor / evertor)",
         "transverse (+ internal rotator)",
     ];
+    let sides = Sides::of(r, true);
+    let plane_keys = ["sagittal", "frontal", "transverse"];
     let mut panels = Vec::new();
     for (li, (name, ri, lj)) in leg(t).into_iter().enumerate() {
         for (c, plane) in planes.iter().enumerate() {
             let mut p = stride_panel(r, format!("{name}, {plane}"), "moment (N·m/kg)");
-            let series = |ji: usize| zip(x, d.frames.iter().map(move |f| f.joints[ji].clinical[c] / kg));
-            p.push("right", series(ri), 0, false);
-            p.push("left", series(lj), 1, true);
+            for (ji, side) in [(ri, crate::trial::Side::Right), (lj, crate::trial::Side::Left)] {
+                let column = format!("{}_{}", crate::cycles::joint_stem(&t.joints[ji].key), plane_keys[c]);
+                let per_frame = d.frames.iter().map(|f| f.joints[ji].clinical[c] / kg);
+                sides.push(
+                    &mut p,
+                    crate::cycles::TableKind::JointMoments,
+                    side,
+                    &column,
+                    x,
+                    per_frame,
+                );
+            }
+            sides.events(&mut p);
             // Newton–Euler right leg (index: ankle 0, knee 1, hip 2).
             let ne = 2 - li;
             let pts = zip(x, d.newton_euler_clinical.iter().map(|w| w[ne][c] / kg));
             p.push("right, Newton–Euler", pts, 2, true);
-            push_vendor(&mut p, r, crate::vendor::Quantity::Moment, [ri, lj], c);
+            push_vendor(
+                &mut p,
+                r,
+                crate::vendor::Quantity::Moment,
+                &sides.vendor_joints([ri, lj]),
+                c,
+            );
             panels.push(p);
         }
     }
@@ -276,18 +396,30 @@ pub fn joint_powers(r: &Results) -> Figure {
     };
     let t = &m.calibrated.model.tables;
     let (x, kg) = (&m.cycle_pct, d.body_mass_kg);
+    let sides = Sides::of(r, true);
     let mut panels = Vec::new();
     for (name, ri, li) in leg(t) {
         let mut p = stride_panel(r, format!("{name} power"), "power (W/kg)");
-        for (ji, label, color, dashed) in [(ri, "right", 0, false), (li, "left", 1, true)] {
-            p.push(
-                label,
-                zip(x, d.frames.iter().map(|f| f.joints[ji].power_w / kg)),
-                color,
-                dashed,
+        for (ji, side) in [(ri, crate::trial::Side::Right), (li, crate::trial::Side::Left)] {
+            let column = format!("{}_power", crate::cycles::joint_stem(&t.joints[ji].key));
+            let per_frame = d.frames.iter().map(|f| f.joints[ji].power_w / kg);
+            sides.push(
+                &mut p,
+                crate::cycles::TableKind::JointPowers,
+                side,
+                &column,
+                x,
+                per_frame,
             );
         }
-        push_vendor(&mut p, r, crate::vendor::Quantity::Power, [ri, li], 0);
+        sides.events(&mut p);
+        push_vendor(
+            &mut p,
+            r,
+            crate::vendor::Quantity::Power,
+            &sides.vendor_joints([ri, li]),
+            0,
+        );
         panels.push(p);
     }
     Figure {

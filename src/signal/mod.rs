@@ -175,9 +175,18 @@ impl Prepared {
             .cycle
             .as_ref()
             .ok_or_else(|| Error::Trial("no cycle to analyse (see `gaitlab check`)".into()))?;
+        // The nearest frames (the per-frame tables start and end at the events' frames).
         let a = (c.start_s * self.rate_hz).round() as usize;
         let b = ((c.end_s * self.rate_hz).round() as usize).min(self.frames.saturating_sub(1));
         Ok(((a..=b).collect(), (c.start_s, c.end_s)))
+    }
+    /// The frames from the last at or before `start_s` to the first at or after `end_s`
+    /// (within the recording), so 0 and 100 % of a cycle lie between samples.
+    pub fn frames_bracketing(&self, start_s: f64, end_s: f64) -> Vec<usize> {
+        let last = self.frames.saturating_sub(1);
+        let a = ((start_s * self.rate_hz + 1e-6).floor().max(0.0) as usize).min(last);
+        let b = ((end_s * self.rate_hz - 1e-6).ceil().max(0.0) as usize).min(last);
+        (a..=b).collect()
     }
     /// Frame index nearest to time `t`.
     pub fn frame_at(&self, t: f64) -> usize {
