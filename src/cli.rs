@@ -1,7 +1,7 @@
 //! Command-line interface: `check`, `run`, `demo`, `bench`, `tui` (no command = TUI).
 
+use crate::trial::TrialSource;
 use crate::trial::manifest::LoadOptions;
-use crate::trial::{TrialSource, load_trial};
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
@@ -117,6 +117,11 @@ pub enum Command {
         #[arg(long)]
         force: bool,
     },
+    /// Analyse many trials: every manifest and capture under PATHs, in parallel (or as a
+    /// Slurm job array with --slurm), one result folder per trial in --out, and at its top
+    /// summary.csv, cycles.csv, spatiotemporal_summary.csv, normalized/ and session.svg.
+    /// `--merge DIR` rebuilds those from finished results (e.g. after the Slurm array).
+    Batch(BatchArgs),
     /// Open the terminal workstation on the trials under PATHs (default: the current
     /// folder) plus the embedded demo.
     Tui {
@@ -126,6 +131,89 @@ pub enum Command {
         #[arg(long, default_value = "gaitlab-out")]
         out: PathBuf,
     },
+}
+
+/// `gaitlab batch` arguments.
+#[derive(Debug, Clone, clap::Args)]
+pub struct BatchArgs {
+    /// Folders (searched three levels deep) or trial files (manifests, .c3d).
+    #[arg(id = "trials", value_name = "PATH")]
+    pub trials: Vec<PathBuf>,
+    /// Output folder: one sub-folder per trial and the batch tables.
+    #[arg(long, required_unless_present_any = ["merge", "slurm"])]
+    pub out: Option<PathBuf>,
+    /// Trials run at a time (default: all cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Re-run trials whose results are complete and up to date.
+    #[arg(long)]
+    pub force: bool,
+    /// Only build the batch tables and session.svg from the finished results in DIR.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["out", "slurm"])]
+    pub merge: Option<PathBuf>,
+    /// Write a Slurm job array into DIR (script, task list, logs/) instead of running.
+    #[arg(long, value_name = "DIR")]
+    pub slurm: Option<PathBuf>,
+    /// Slurm partition (default: the cluster's default).
+    #[arg(long = "slurm-partition")]
+    pub slurm_partition: Option<String>,
+    /// Slurm time limit per trial.
+    #[arg(long = "slurm-time", default_value = "00:30:00")]
+    pub slurm_time: String,
+    /// Slurm memory per trial.
+    #[arg(long = "slurm-mem", default_value = "2G")]
+    pub slurm_mem: String,
+    /// Slurm CPUs per trial.
+    #[arg(long = "slurm-cpus", default_value_t = 1)]
+    pub slurm_cpus: usize,
+    /// Normative bands for session.svg (CSV: variable, cycle fraction, mean, SD or
+    /// mean−SD/mean+SD; docs/formats.md).
+    #[arg(long)]
+    pub normative: Option<PathBuf>,
+    /// The normative file's group (e.g. a speed class "Free" or a centre).
+    #[arg(long = "normative-group")]
+    pub normative_group: Option<String>,
+    /// Marker low-pass cut-off in Hz, or "none" (default: each trial's own).
+    #[arg(long = "marker-cutoff", value_parser = parse_cutoff)]
+    pub marker_cutoff_hz: Option<Cutoff>,
+    /// Force low-pass cut-off in Hz, or "none" (default: each trial's own).
+    #[arg(long = "force-cutoff", value_parser = parse_cutoff)]
+    pub force_cutoff_hz: Option<Cutoff>,
+    #[command(flatten)]
+    pub muscles: MuscleArgs,
+    /// Also write each trial's figures (figures/*.svg).
+    #[arg(long)]
+    pub svg: bool,
+    /// Also write each trial's SAGA file.
+    #[arg(long)]
+    pub saga: bool,
+    /// Also write each trial's OpenSim tables.
+    #[arg(long)]
+    pub sto: bool,
+}
+
+/// The settings a `run` or `batch` command line gives, over each trial's own.
+fn overrides(
+    marker: Option<Cutoff>,
+    force: Option<Cutoff>,
+    m: &MuscleArgs,
+    export: crate::export::ExportOptions,
+) -> crate::batch::Overrides {
+    crate::batch::Overrides {
+        marker_cutoff_hz: marker.map(|c| c.0),
+        force_cutoff_hz: force.map(|c| c.0),
+        cost: m.cost,
+        reserves: m.reserves,
+        f0_scale: m.f0_scale,
+        passive: m.passive,
+        paths: m.paths,
+        curves: m.curves,
+        calibration: m.calibration,
+        ankle: m.ankle_dofs,
+        knee: m.knee,
+        legs: m.legs,
+        export,
+    }
 }
 
 /// Muscle and static-optimization options of `gaitlab run`.
@@ -250,7 +338,7 @@ pub struct DemoArgs {
 fn load(a: &TrialArgs, need_protocol: bool) -> crate::error::Result<crate::trial::Trial> {
     let src = TrialSource::from_arg(&a.trial)?;
     let both = |v: Option<f64>| [v, v];
-    let mut t = load_trial(
+    crate::session::open(
         &src,
         &LoadOptions {
             mass_kg: a.mass_kg,
@@ -269,24 +357,9 @@ fn load(a: &TrialArgs, need_protocol: bool) -> crate::error::Result<crate::trial
             },
             ..Default::default()
         },
-    )?;
-    if let Some(p) = &a.protocol {
-        t.protocol = Some(p.clone());
-    } else if t.protocol.is_none() && matches!(src, TrialSource::C3d(_)) {
-        let tables = crate::model::ModelTables::load()?;
-        match crate::protocol::measurement::detect_protocol(&t, &tables) {
-            Ok(m) => {
-                t.warnings.push(format!(
-                    "marker protocol {} chosen by the markers ({} of {} present); --protocol overrides",
-                    m.protocol, m.present, m.total
-                ));
-                t.protocol = Some(m.protocol);
-            }
-            Err(e) if need_protocol => return Err(e),
-            Err(e) => t.warnings.push(e.to_string()),
-        }
-    }
-    Ok(t)
+        a.protocol.as_deref(),
+        need_protocol,
+    )
 }
 
 /// Run the CLI; returns the process exit code.
@@ -370,6 +443,13 @@ pub fn main() -> i32 {
                 2
             }
         },
+        Some(Command::Batch(a)) => match batch_command(&a) {
+            Ok(code) => code,
+            Err(e) => {
+                eprintln!("gaitlab: {e}");
+                2
+            }
+        },
         Some(Command::Tui { paths, out }) => {
             let paths = if paths.is_empty() {
                 vec![PathBuf::from(".")]
@@ -400,22 +480,26 @@ fn run_command(
     m: &MuscleArgs,
     export: crate::export::ExportOptions,
 ) -> crate::error::Result<()> {
+    let result = run_into(a, out, m, export);
+    // A failed run leaves its reason beside the results it would have written (a batch
+    // merge, e.g. of a Slurm array, reads it), when the folder can be written at all.
+    if let Err(e) = &result
+        && !matches!(e, crate::error::Error::Io { .. })
+    {
+        let _ = crate::batch::record_failure(out, std::path::Path::new(&a.trial), &e.to_string().replace('\n', " "));
+    }
+    result
+}
+
+fn run_into(
+    a: &TrialArgs,
+    out: &std::path::Path,
+    m: &MuscleArgs,
+    export: crate::export::ExportOptions,
+) -> crate::error::Result<()> {
     let trial = load(a, true)?;
     let mut s = settings(a, &trial);
-    s.optimization.cost = m.cost;
-    s.optimization.reserves = m.reserves;
-    s.muscles.f0_scale = m.f0_scale;
-    s.muscles.passive = m.passive;
-    s.muscles.paths = m.paths;
-    s.muscles.curves = m.curves;
-    s.muscles.calibration = m.calibration;
-    s.optimization.ankle = m.ankle_dofs;
-    if let Some(k) = m.knee {
-        s.kinematics.knee = k;
-    }
-    if let Some(l) = m.legs {
-        s.muscles.legs = l;
-    }
+    overrides(None, None, m, export).apply(&mut s);
     s.validate()?;
     std::fs::create_dir_all(out).map_err(|e| crate::error::Error::io(out, e))?;
     let cancel = std::sync::atomic::AtomicBool::new(false);
@@ -435,6 +519,7 @@ fn run_command(
     let _ = printer.join();
     let r = result?;
     let files = crate::export::write_run(out, &trial, &r, export)?;
+    let _ = std::fs::remove_file(out.join("failed.json"));
     for f in files {
         println!("wrote {}", f.display());
     }
@@ -442,4 +527,141 @@ fn run_command(
         eprintln!("warning: {w}");
     }
     Ok(())
+}
+
+fn batch_command(a: &BatchArgs) -> crate::error::Result<i32> {
+    use crate::batch;
+    use std::io::IsTerminal;
+    let normative = match &a.normative {
+        Some(p) => {
+            let n = crate::normative::load(p, a.normative_group.as_deref())?;
+            for note in &n.notes {
+                eprintln!("gaitlab: {note}");
+            }
+            Some(n)
+        }
+        None => None,
+    };
+    let report = |rep: &batch::MergeReport, out: &std::path::Path| {
+        println!(
+            "{}: {} trials analysed, {} failed, {} missing; {} right and {} left cycles",
+            out.display(),
+            rep.ok.len(),
+            rep.failed.len(),
+            rep.missing.len(),
+            rep.cycles[0],
+            rep.cycles[1]
+        );
+        for (id, why) in &rep.failed {
+            println!("  failed  {id}: {why}");
+        }
+        for id in &rep.missing {
+            println!("  missing {id}: no result and no recorded failure (see logs/)");
+        }
+        for f in &rep.files {
+            println!("wrote {}", f.display());
+        }
+        if rep.failed.is_empty() && rep.missing.is_empty() {
+            0
+        } else {
+            1
+        }
+    };
+    if let Some(dir) = &a.merge {
+        let rep = batch::merge(dir, normative.as_ref(), &Default::default())?;
+        return Ok(report(&rep, dir));
+    }
+    if a.trials.is_empty() {
+        return Err(crate::error::Error::Trial(
+            "give the folders or trial files to analyse (or --merge DIR)".into(),
+        ));
+    }
+    let export = crate::export::ExportOptions {
+        svg: a.svg,
+        saga: a.saga,
+        sto: a.sto,
+    };
+    let o = overrides(a.marker_cutoff_hz, a.force_cutoff_hz, &a.muscles, export);
+    let tasks = batch::tasks(&a.trials);
+    if tasks.is_empty() {
+        return Err(crate::error::Error::Trial(format!(
+            "no trials (manifests or .c3d) under {}",
+            a.trials
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        )));
+    }
+    if let Some(dir) = &a.slurm {
+        let s = batch::SlurmOptions {
+            partition: a.slurm_partition.clone(),
+            time: a.slurm_time.clone(),
+            mem: a.slurm_mem.clone(),
+            cpus: a.slurm_cpus.max(1),
+            max_running: None,
+        };
+        let script = batch::write_slurm(dir, &tasks, &o, &s)?;
+        println!(
+            "wrote {} ({} array tasks) and its tasks.tsv",
+            script.display(),
+            tasks.len()
+        );
+        println!("submit:  sbatch {}", script.display());
+        println!("then:    gaitlab batch --merge {}", dir.display());
+        return Ok(0);
+    }
+    let Some(out) = &a.out else {
+        return Err(crate::error::Error::Trial("--out DIR is needed".into()));
+    };
+    std::fs::create_dir_all(out).map_err(|e| crate::error::Error::io(out, e))?;
+    batch::write_tasks(out, &tasks)?;
+    let jobs = a
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+    let tty = std::io::stderr().is_terminal();
+    let progress = move |p: &batch::BatchProgress| {
+        let eta = p.eta_s();
+        let eta = if eta.is_finite() {
+            format!("{}:{:02}", (eta / 60.0) as u64, (eta % 60.0) as u64)
+        } else {
+            "–".into()
+        };
+        let what = match &p.outcome {
+            batch::TrialOutcome::Failed(r) => format!("failed: {r}"),
+            o => o.word().to_string(),
+        };
+        if tty {
+            let width = 30;
+            let filled = width * p.done / p.total.max(1);
+            eprint!(
+                "\r\x1b[2K[{}{}] {}/{} trials, {} failed, ETA {eta}  {} {}",
+                "#".repeat(filled),
+                "-".repeat(width - filled),
+                p.done,
+                p.total,
+                p.failed,
+                p.id,
+                what.chars().take(60).collect::<String>()
+            );
+            if p.done == p.total {
+                eprintln!();
+            }
+        } else {
+            eprintln!(
+                "gaitlab: [{}/{}] {} {what} ({:.1} s; ETA {eta})",
+                p.done, p.total, p.id, p.seconds
+            );
+        }
+    };
+    let ctx = crate::context::Context::silent();
+    let outcomes = batch::run_all(&ctx, &tasks, out, &o, jobs, a.force, &progress);
+    let runs = tasks
+        .iter()
+        .zip(&outcomes)
+        .map(|(t, (o, _))| (t.id.clone(), o.word().to_string()))
+        .collect();
+    let rep = batch::merge(out, normative.as_ref(), &runs)?;
+    Ok(report(&rep, out))
 }

@@ -34,6 +34,8 @@ const EMBEDDED: &[(&str, &str)] = embed![
     "vendor/plug-in-gait.csv",
     "qa/angle_ranges.csv",
     "emg/channel_names.csv",
+    "session/clinical_panel.csv",
+    "session/normative_names.csv",
     "demo/pattern.csv",
     "demo/trial.toml",
     "demo/demo.trc",

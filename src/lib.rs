@@ -13,6 +13,7 @@
 // no warnings allowed); each remaining one is allowed where it stands, with its reason.
 #![cfg_attr(not(test), warn(clippy::unwrap_used, clippy::expect_used, clippy::panic))]
 
+pub mod batch;
 pub mod check;
 pub mod cli;
 pub mod context;
@@ -30,6 +31,7 @@ pub mod math;
 pub mod model;
 pub mod multibody;
 pub mod muscle;
+pub mod normative;
 pub mod optim;
 pub mod pipeline;
 pub mod plot;

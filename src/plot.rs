@@ -16,6 +16,16 @@ pub struct Series {
     pub dashed: bool,
 }
 
+/// A shaded band between two curves (mean ± SD, a normative range).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Area {
+    pub label: String,
+    /// (x, lower, upper); NaN breaks the band.
+    pub points: Vec<(f64, f64, f64)>,
+    /// Palette index; `None` = the neutral grey of normative bands.
+    pub color: Option<usize>,
+}
+
 /// One chart.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Panel {
@@ -29,6 +39,8 @@ pub struct Panel {
     pub x_range: Option<(f64, f64)>,
     /// Fixed y range (else from the data).
     pub y_range: Option<(f64, f64)>,
+    /// Bands drawn under the series.
+    pub areas: Vec<Area>,
 }
 
 impl Panel {
@@ -41,7 +53,32 @@ impl Panel {
             events: Vec::new(),
             x_range: None,
             y_range: None,
+            areas: Vec::new(),
         }
+    }
+    /// A panel with nothing to show (a gap in a grid).
+    pub fn blank() -> Panel {
+        Panel::new("", "", "")
+    }
+    /// Nothing to draw.
+    pub fn is_blank(&self) -> bool {
+        self.series.is_empty() && self.areas.is_empty() && self.title.is_empty()
+    }
+    /// Runs of finite points of a band.
+    pub fn area_runs(a: &Area) -> Vec<Vec<(f64, f64, f64)>> {
+        let mut out = Vec::new();
+        let mut cur = Vec::new();
+        for &(x, lo, hi) in &a.points {
+            if x.is_finite() && lo.is_finite() && hi.is_finite() {
+                cur.push((x, lo, hi));
+            } else if !cur.is_empty() {
+                out.push(std::mem::take(&mut cur));
+            }
+        }
+        if !cur.is_empty() {
+            out.push(cur);
+        }
+        out
     }
     fn push(&mut self, label: impl Into<String>, points: Vec<(f64, f64)>, color: usize, dashed: bool) {
         self.series.push(Series {
@@ -54,14 +91,23 @@ impl Panel {
     /// x and y bounds over the series (and events), padded a little in y.
     pub fn bounds(&self) -> ((f64, f64), (f64, f64)) {
         let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+        let mut take = |x: f64, y: f64| {
+            if x.is_finite() && y.is_finite() {
+                x0 = x0.min(x);
+                x1 = x1.max(x);
+                y0 = y0.min(y);
+                y1 = y1.max(y);
+            }
+        };
         for s in &self.series {
             for &(x, y) in &s.points {
-                if x.is_finite() && y.is_finite() {
-                    x0 = x0.min(x);
-                    x1 = x1.max(x);
-                    y0 = y0.min(y);
-                    y1 = y1.max(y);
-                }
+                take(x, y);
+            }
+        }
+        for a in &self.areas {
+            for &(x, lo, hi) in &a.points {
+                take(x, lo);
+                take(x, hi);
             }
         }
         if !x0.is_finite() {
@@ -218,6 +264,142 @@ impl<'a> Sides<'a> {
 
 fn zip(x: &[f64], y: impl Iterator<Item = f64>) -> Vec<(f64, f64)> {
     x.iter().copied().zip(y).collect()
+}
+
+/// Colours of the sides in the session panel: right green, left red (the clinical habit),
+/// from the colour-blind-safe palette.
+pub const RIGHT_COLOR: usize = 3;
+pub const LEFT_COLOR: usize = 4;
+
+/// Curves of a set of cycles for the session panel.
+#[derive(Debug, Clone, Default)]
+pub struct SessionCurves {
+    /// Per table and side.
+    pub curves: std::collections::BTreeMap<(crate::cycles::TableKind, crate::trial::Side), crate::cycles::SideCurves>,
+    /// Mean toe off per side (% cycle) [right, left].
+    pub toe_off_pct: [Option<f64>; 2],
+    /// Trials and cycles that went into it (for the title).
+    pub trials: usize,
+}
+
+/// The clinical panel: rows pelvis, hip, knee, ankle; columns the angles' three planes, the
+/// moments' three planes and the power; per side the mean ± SD band over all cycles in its
+/// colour with its toe-off line, and the normative band in grey when given. Values in the
+/// clinical convention of data/session/clinical_panel.csv.
+pub fn session(c: &SessionCurves, normative: Option<&crate::normative::Normative>, title: &str) -> Figure {
+    use crate::cycles::TableKind;
+    use crate::trial::Side;
+    let vars = crate::normative::panel_variables().unwrap_or_default();
+    let rows = ["pelvis", "hip", "knee", "ankle"];
+    let cols: [(TableKind, &str); 7] = [
+        (TableKind::JointAngles, "sagittal"),
+        (TableKind::JointAngles, "frontal"),
+        (TableKind::JointAngles, "transverse"),
+        (TableKind::JointMoments, "sagittal"),
+        (TableKind::JointMoments, "frontal"),
+        (TableKind::JointMoments, "transverse"),
+        (TableKind::JointPowers, "total"),
+    ];
+    let mut panels = Vec::new();
+    let mut counts = [0usize; 2];
+    for row in rows {
+        for (table, plane) in cols {
+            let Some(v) = vars
+                .iter()
+                .find(|v| v.table == table && v.row == row && v.plane == plane)
+            else {
+                panels.push(Panel::blank());
+                continue;
+            };
+            let mut p = Panel::new(
+                v.title.clone(),
+                STRIDE,
+                &format!("{} ({})", short_unit(table), table.unit()),
+            );
+            p.x_range = Some((0.0, 100.0));
+            if let Some(b) = normative.and_then(|n| n.band(table, &v.variable)) {
+                p.areas.push(Area {
+                    label: "normative".into(),
+                    points: b
+                        .pct
+                        .iter()
+                        .zip(b.lower.iter().zip(&b.upper))
+                        .map(|(&x, (&l, &u))| (x, l, u))
+                        .collect(),
+                    color: None,
+                });
+            }
+            for (si, side) in [Side::Right, Side::Left].into_iter().enumerate() {
+                let Some(sc) = c.curves.get(&(table, side)) else {
+                    continue;
+                };
+                let Some(ci) = sc
+                    .columns
+                    .iter()
+                    .position(|n| crate::cycles::column_variable(n) == v.variable)
+                else {
+                    continue;
+                };
+                let curves: Vec<&[f64]> = sc.cycles.iter().map(|(_, _, vals)| vals[ci].as_slice()).collect();
+                let (mean, sd, n) = crate::cycles::mean_sd(&curves);
+                let sign = v.sign[si];
+                counts[si] = counts[si].max(n.iter().copied().max().unwrap_or(0));
+                let color = if side == Side::Right { RIGHT_COLOR } else { LEFT_COLOR };
+                p.areas.push(Area {
+                    label: format!("{} ± SD", side.name()),
+                    points: (0..mean.len())
+                        .map(|k| {
+                            let (a, b) = (sign * (mean[k] - sd[k]), sign * (mean[k] + sd[k]));
+                            (k as f64, a.min(b), a.max(b))
+                        })
+                        .collect(),
+                    color: Some(color),
+                });
+                p.push(
+                    side.name(),
+                    mean.iter().enumerate().map(|(k, m)| (k as f64, sign * m)).collect(),
+                    color,
+                    side == Side::Left,
+                );
+            }
+            for (si, side) in ["R", "L"].iter().enumerate() {
+                if let Some(t) = c.toe_off_pct[si] {
+                    p.events.push((format!("toe off {side}"), t));
+                }
+            }
+            panels.push(p);
+        }
+    }
+    let norm = normative.map_or(String::new(), |n| {
+        format!(
+            "; grey: normative {}{}",
+            n.source
+                .file_name()
+                .map_or(String::new(), |f| f.to_string_lossy().to_string()),
+            n.group.as_ref().map_or(String::new(), |g| format!(" ({g})"))
+        )
+    });
+    Figure {
+        key: "session".into(),
+        title: format!(
+            "{title}: mean ± SD of {} right and {} left cycles ({} trial{}){norm}",
+            counts[0],
+            counts[1],
+            c.trials,
+            if c.trials == 1 { "" } else { "s" }
+        ),
+        panels,
+        columns: 7,
+        note: None,
+    }
+}
+
+fn short_unit(t: crate::cycles::TableKind) -> &'static str {
+    match t {
+        crate::cycles::TableKind::JointAngles => "angle",
+        crate::cycles::TableKind::JointMoments => "moment",
+        crate::cycles::TableKind::JointPowers => "power",
+    }
 }
 
 /// Body mass used for normalisation (kg).

@@ -154,3 +154,108 @@ pub fn init(dir: &Path, force: bool) -> Result<Vec<InitEntry>> {
     }
     Ok(out)
 }
+
+/// Trials under `paths`: manifests (.toml with a `[markers] file`) and .c3d captures, in
+/// folders searched three levels deep (hidden folders and `target` skipped). A .c3d named
+/// as a static (…static…, …cal…) is left out, and so is one a manifest found beside it
+/// reads (its `<capture>.toml` from `gaitlab init`, or a manifest naming its file): the
+/// manifest stands for it. Files given directly are always kept.
+pub fn discover_trials(paths: &[PathBuf]) -> Vec<PathBuf> {
+    fn walk(dir: &Path, depth: usize, out: &mut Vec<PathBuf>) {
+        let Ok(rd) = std::fs::read_dir(dir) else { return };
+        let mut entries: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).collect();
+        entries.sort();
+        let mut here = Vec::new();
+        for p in entries {
+            let name = p
+                .file_name()
+                .map(|n| n.to_string_lossy().to_string())
+                .unwrap_or_default();
+            if p.is_dir() {
+                if depth > 0 && !name.starts_with('.') && name != "target" && name != "node_modules" {
+                    walk(&p, depth - 1, out);
+                }
+            } else if is_trial_file(&p) {
+                here.push(p);
+            }
+        }
+        // Files the folder's manifests read.
+        let read_by_manifests: Vec<String> = here
+            .iter()
+            .filter(|p| has_ext(p, "toml"))
+            .filter_map(|p| std::fs::read_to_string(p).ok())
+            .collect();
+        for p in &here {
+            if has_ext(p, "c3d") {
+                let name = p
+                    .file_name()
+                    .map(|n| n.to_string_lossy().to_string())
+                    .unwrap_or_default();
+                if is_static_name(p)
+                    || p.with_extension("toml").is_file()
+                    || read_by_manifests.iter().any(|m| m.contains(&name))
+                {
+                    continue;
+                }
+            }
+            out.push(p.clone());
+        }
+    }
+    let mut found = Vec::new();
+    for p in paths {
+        if p.is_dir() {
+            walk(p, 3, &mut found);
+        } else {
+            found.push(p.clone());
+        }
+    }
+    let mut seen = std::collections::BTreeSet::new();
+    found.retain(|p| seen.insert(p.clone()));
+    found
+}
+
+fn has_ext(p: &Path, e: &str) -> bool {
+    p.extension().is_some_and(|x| x.eq_ignore_ascii_case(e))
+}
+
+/// A manifest names its marker file: `[markers] file = "…"` (protocols have no file).
+pub fn is_trial_file(p: &Path) -> bool {
+    if has_ext(p, "c3d") {
+        return true;
+    }
+    has_ext(p, "toml")
+        && std::fs::read_to_string(p)
+            .ok()
+            .and_then(|t| toml::from_str::<toml::Table>(&t).ok())
+            .and_then(|t| t.get("markers").and_then(|m| m.get("file")).map(|_| ()))
+            .is_some()
+}
+
+/// Open a trial for analysis: `protocol` overrides the manifest's; a bare .c3d without one
+/// gets the shipped protocol whose markers it has (noted in the trial's warnings). When no
+/// protocol matches: an error if `need_protocol`, else a warning.
+pub fn open(
+    src: &TrialSource,
+    opts: &crate::trial::manifest::LoadOptions,
+    protocol: Option<&str>,
+    need_protocol: bool,
+) -> Result<Trial> {
+    let mut t = load_trial(src, opts)?;
+    if let Some(p) = protocol {
+        t.protocol = Some(p.to_string());
+    } else if t.protocol.is_none() && matches!(src, TrialSource::C3d(_)) {
+        let tables = ModelTables::load()?;
+        match crate::protocol::measurement::detect_protocol(&t, &tables) {
+            Ok(m) => {
+                t.warnings.push(format!(
+                    "marker protocol {} chosen by the markers ({} of {} present); --protocol overrides",
+                    m.protocol, m.present, m.total
+                ));
+                t.protocol = Some(m.protocol);
+            }
+            Err(e) if need_protocol => return Err(e),
+            Err(e) => t.warnings.push(e.to_string()),
+        }
+    }
+    Ok(t)
+}

@@ -3,7 +3,7 @@
 //! `normalized/<table>_<side>.csv` (mean and SD across the trial's cycles). A batch merges
 //! the same files of many trials (`crate::batch`), so what it reads is exactly this.
 
-use crate::cycles::{CycleRun, POINTS, TableKind, mean_sd};
+use crate::cycles::{CycleRun, POINTS, SideCurves, TableKind, side_curves};
 use crate::error::{Error, Result};
 use crate::pipeline::Results;
 use crate::signal::spatiotemporal::Spatiotemporal;
@@ -80,61 +80,6 @@ fn write_records(path: &Path, header: &[String], rows: impl Iterator<Item = Vec<
 pub fn write_string_csv(path: &Path, header: &[&str], rows: impl Iterator<Item = Vec<String>>) -> Result<()> {
     let h: Vec<String> = header.iter().map(|s| s.to_string()).collect();
     write_records(path, &h, rows)
-}
-
-/// The curves of one table and side over a set of cycles: columns and, per cycle, its
-/// curves (`values[column][point]`).
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct SideCurves {
-    pub columns: Vec<String>,
-    /// (trial, cycle label, values[column][point]).
-    pub cycles: Vec<(String, String, Vec<Vec<f64>>)>,
-}
-
-impl SideCurves {
-    /// Mean, SD and count per column and point.
-    pub fn mean_sd(&self) -> Vec<(Vec<f64>, Vec<f64>, Vec<usize>)> {
-        (0..self.columns.len())
-            .map(|c| {
-                let curves: Vec<&[f64]> = self.cycles.iter().map(|(_, _, v)| v[c].as_slice()).collect();
-                mean_sd(&curves)
-            })
-            .collect()
-    }
-    /// Add another set with the same columns (a column missing there is NaN).
-    pub fn extend(&mut self, other: SideCurves) {
-        if self.columns.is_empty() {
-            self.columns = other.columns.clone();
-        }
-        for (trial, label, vals) in other.cycles {
-            let v = self
-                .columns
-                .iter()
-                .map(|c| {
-                    other
-                        .columns
-                        .iter()
-                        .position(|o| o == c)
-                        .map_or_else(|| vec![f64::NAN; POINTS], |i| vals[i].clone())
-                })
-                .collect();
-            self.cycles.push((trial, label, v));
-        }
-    }
-}
-
-/// A trial's curves of one table and side, from its cycle runs.
-pub fn side_curves(trial: &str, runs: &[CycleRun], kind: TableKind, side: Side) -> SideCurves {
-    let mut out = SideCurves::default();
-    for c in runs.iter().filter(|c| c.cycle.foot == side) {
-        if let Some(t) = c.table(kind) {
-            out.extend(SideCurves {
-                columns: t.columns.clone(),
-                cycles: vec![(trial.to_string(), c.cycle.label(), t.values.clone())],
-            });
-        }
-    }
-    out
 }
 
 /// `cycles/<table>_<side>.csv`: `cycle` (R1, L2…), `cycle_pct`, the columns; 101 rows per

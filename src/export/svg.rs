@@ -37,10 +37,12 @@ pub fn render(fig: &Figure) -> Result<String> {
     let rows = fig.panels.len().div_ceil(cols).max(1);
     // Small multiples with the same series share one legend.
     let labels = |p: &Panel| p.series.iter().map(|s| s.label.clone()).collect::<Vec<_>>();
-    let shared = fig.panels.len() > 1 && fig.panels.windows(2).all(|w| labels(&w[0]) == labels(&w[1]));
+    // Gaps in a grid (blank panels) do not count.
+    let drawn: Vec<&Panel> = fig.panels.iter().filter(|p| !p.is_blank()).collect();
+    let shared = drawn.len() > 1 && drawn.windows(2).all(|w| labels(w[0]) == labels(w[1]));
     let has_legend = |p: &Panel| p.series.iter().any(|s| !s.label.is_empty());
     let head_h = 28
-        + if shared && fig.panels.first().is_some_and(has_legend) {
+        + if shared && drawn.first().is_some_and(|p| has_legend(p)) {
             LEGEND_H
         } else {
             0
@@ -58,7 +60,7 @@ pub fn render(fig: &Figure) -> Result<String> {
             (8, 8),
         )
         .map_err(err)?;
-        if shared && let Some(p) = fig.panels.first() {
+        if shared && let Some(p) = drawn.first() {
             draw_legend(&head, p, 28)?;
         }
         let areas = body.split_evenly((rows, cols));
@@ -99,6 +101,21 @@ where
         area.draw_text(&s.label, &font, (x + 20, mid - 5)).map_err(err)?;
         x += 28 + 5 * s.label.chars().count() as i32;
     }
+    // Grey bands: the normative range.
+    if p.areas.iter().any(|a| a.color.is_none()) {
+        area.draw(&Rectangle::new(
+            [(x, mid - 4), (x + 16, mid + 4)],
+            RGBColor(200, 200, 200).filled(),
+        ))
+        .map_err(err)?;
+        let label = "normative mean ± 1 SD";
+        area.draw_text(label, &font, (x + 20, mid - 5)).map_err(err)?;
+        x += 28 + 5 * label.chars().count() as i32;
+    }
+    if p.areas.iter().any(|a| a.color.is_some()) {
+        area.draw_text("shaded: ± 1 SD of the cycles", &font, (x, mid - 5))
+            .map_err(err)?;
+    }
     Ok(())
 }
 
@@ -106,6 +123,9 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>
 where
     DB::ErrorType: 'static,
 {
+    if p.is_blank() {
+        return Ok(());
+    }
     let ((x0, x1), (y0, y1)) = p.bounds();
     let mut chart = ChartBuilder::on(area)
         .caption(&p.title, (FONT, 10))
@@ -128,6 +148,18 @@ where
         .bold_line_style(RGBColor(225, 225, 225))
         .draw()
         .map_err(err)?;
+    // Bands under everything: normative grey first, then the sides' own.
+    for a in &p.areas {
+        let fill = match a.color {
+            None => RGBColor(200, 200, 200).mix(0.6),
+            Some(c) => PALETTE[c % PALETTE.len()].mix(0.18),
+        };
+        for run in Panel::area_runs(a) {
+            let mut poly: Vec<(f64, f64)> = run.iter().map(|&(x, lo, _)| (x, lo)).collect();
+            poly.extend(run.iter().rev().map(|&(x, _, hi)| (x, hi)));
+            chart.draw_series([Polygon::new(poly, fill.filled())]).map_err(err)?;
+        }
+    }
     // Zero line and events first, series over them.
     if y0 < 0.0 && y1 > 0.0 {
         chart
@@ -137,7 +169,9 @@ where
             ))
             .map_err(err)?;
     }
-    for (label, x) in &p.events {
+    for (i, (label, x)) in p.events.iter().enumerate() {
+        // Labels of nearby lines one under the other.
+        let drop = 0.02 + 0.07 * (i % 3) as f64;
         chart
             .draw_series(DashedLineSeries::new(
                 [(*x, y0), (*x, y1)],
@@ -149,7 +183,7 @@ where
         chart
             .draw_series([Text::new(
                 label.clone(),
-                (*x, y1 - 0.02 * (y1 - y0)),
+                (*x, y1 - drop * (y1 - y0)),
                 (FONT, 8).into_font().color(&RGBColor(90, 90, 90)),
             )])
             .map_err(err)?;

@@ -141,16 +141,7 @@ pub fn report(trial: &Trial, r: &Results) -> Value {
     v["spatiotemporal"] = json!(r.prepared.spatiotemporal);
     v["walk"] = json!(r.prepared.walk);
     v["events"] = json!(r.prepared.events);
-    v["inputs"] = json!(
-        trial
-            .input_files()
-            .iter()
-            .map(|p| match crate::io::file_checksum(p) {
-                Ok((bytes, h)) => json!({"path": p.display().to_string(), "bytes": bytes, "fnv1a64": h}),
-                Err(_) => json!({"path": p.display().to_string(), "missing": true}),
-            })
-            .collect::<Vec<_>>()
-    );
+    v["inputs"] = inputs_json(trial);
     if let Some(e) = &r.emg {
         // `agreement` keyed by cost, as report.json `emg.<cost>` readers expect.
         let mut o = json!({
@@ -211,6 +202,20 @@ pub fn report(trial: &Trial, r: &Results) -> Value {
         }
     }
     v
+}
+
+/// The files a trial was read from with their sizes and checksums (report.json `inputs`):
+/// what `gaitlab batch` compares to tell that a result is up to date.
+pub fn inputs_json(t: &Trial) -> Value {
+    json!(
+        t.input_files()
+            .iter()
+            .map(|p| match crate::io::file_checksum(p) {
+                Ok((bytes, h)) => json!({"path": p.display().to_string(), "bytes": bytes, "fnv1a64": h}),
+                Err(_) => json!({"path": p.display().to_string(), "missing": true}),
+            })
+            .collect::<Vec<_>>()
+    )
 }
 
 /// Write report.json atomically.

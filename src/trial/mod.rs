@@ -20,7 +20,7 @@ pub use lab::{Axis, LabAxes};
 pub use manifest::{TrialSource, load_trial};
 
 /// Left or right side of the body.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Side {
     Right,

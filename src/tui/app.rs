@@ -417,57 +417,17 @@ pub struct App {
     pub panic_in_next_job: bool,
 }
 
-/// Trials to list: "demo" first, then manifests (.toml with a [markers] table) and .c3d
-/// files found under each path (folders searched three levels deep, hidden folders and
-/// `target` skipped).
+/// Trials to list: "demo" first, then the trials under each path
+/// ([`crate::session::discover_trials`]).
 pub fn discover(paths: &[PathBuf]) -> Vec<String> {
-    fn walk(dir: &Path, depth: usize, out: &mut Vec<PathBuf>) {
-        let Ok(rd) = std::fs::read_dir(dir) else { return };
-        let mut entries: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).collect();
-        entries.sort();
-        for p in entries {
-            let name = p
-                .file_name()
-                .map(|n| n.to_string_lossy().to_string())
-                .unwrap_or_default();
-            if p.is_dir() {
-                if depth > 0 && !name.starts_with('.') && name != "target" && name != "node_modules" {
-                    walk(&p, depth - 1, out);
-                }
-            } else if is_trial_file(&p) {
-                out.push(p);
-            }
-        }
-    }
-    let mut found = Vec::new();
-    for p in paths {
-        if p.is_dir() {
-            walk(p, 3, &mut found);
-        } else {
-            found.push(p.clone());
-        }
-    }
     let mut out = vec!["demo".to_string()];
-    for p in found {
+    for p in crate::session::discover_trials(paths) {
         let s = p.display().to_string();
         if !out.contains(&s) && out.len() < 200 {
             out.push(s);
         }
     }
     out
-}
-
-fn is_trial_file(p: &Path) -> bool {
-    match p.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()) {
-        Some(e) if e == "c3d" => true,
-        // A manifest names its marker file: [markers] file = "…" (protocols have no file).
-        Some(e) if e == "toml" => std::fs::read_to_string(p)
-            .ok()
-            .and_then(|t| toml::from_str::<toml::Table>(&t).ok())
-            .and_then(|t| t.get("markers").and_then(|m| m.get("file")).map(|_| ()))
-            .is_some(),
-        _ => false,
-    }
 }
 
 impl App {

@@ -333,7 +333,30 @@ pub fn draw_chart(f: &mut Frame, th: &Theme, p: &Panel, area: Rect) {
         .filter(|(_, x)| *x >= x0 && *x <= x1)
         .map(|(l, x)| (l.clone(), vec![(*x, y0), (*x, y1)]))
         .collect();
+    // Bands as their dotted edges (a terminal cannot shade): normative in the muted colour.
+    let edges: Vec<(ratatui::style::Color, Vec<(f64, f64)>)> = p
+        .areas
+        .iter()
+        .flat_map(|a| {
+            let c = a.color.map_or(th.muted, |c| th.series(c));
+            Panel::area_runs(a).into_iter().flat_map(move |run| {
+                [
+                    (c, run.iter().map(|&(x, lo, _)| (x, lo)).collect::<Vec<_>>()),
+                    (c, run.iter().map(|&(x, _, hi)| (x, hi)).collect::<Vec<_>>()),
+                ]
+            })
+        })
+        .collect();
     let mut datasets = Vec::new();
+    for (c, pts) in &edges {
+        datasets.push(
+            Dataset::default()
+                .marker(Marker::Dot)
+                .graph_type(GraphType::Scatter)
+                .style(Style::default().fg(*c))
+                .data(pts),
+        );
+    }
     for (_, pts) in &events {
         datasets.push(
             Dataset::default()

@@ -1,0 +1,780 @@
+//! `gaitlab batch`: a folder of trials (or a study) run side by side on all cores, or as a
+//! Slurm job array, and merged into one summary.
+//!
+//! Every trial's results go to `<out>/<id>/` exactly as `gaitlab run` writes them; its
+//! failure to `<out>/<id>/failed.json`. [`merge`] then reads only those folders (and
+//! `<out>/tasks.tsv`, the list of trials), so a local batch and a merged Slurm array give
+//! the same `summary.csv`, `cycles.csv`, `normalized/<table>_<side>.csv` and
+//! `session.svg`.
+
+use crate::context::Context;
+use crate::cycles::{SideCurves, TableKind};
+use crate::error::{Error, Result};
+use crate::export::ExportOptions;
+use crate::pipeline::Settings;
+use crate::trial::Side;
+use serde_json::{Value, json};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+
+/// One trial of a batch.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Task {
+    /// Result folder name (unique in the batch).
+    pub id: String,
+    /// Manifest or .c3d.
+    pub path: PathBuf,
+}
+
+/// The list of trials: one per manifest or capture found under `paths`
+/// ([`crate::session::discover_trials`]), ids unique (the file stem, else parent_stem, else
+/// with a number).
+pub fn tasks(paths: &[PathBuf]) -> Vec<Task> {
+    let found = crate::session::discover_trials(paths);
+    let mut out: Vec<Task> = Vec::new();
+    for p in found {
+        let stem = crate::export::safe_stem(
+            &p.file_stem()
+                .map(|s| s.to_string_lossy().to_string())
+                .unwrap_or_default(),
+        );
+        let parent = p
+            .parent()
+            .and_then(|d| d.file_name())
+            .map(|s| crate::export::safe_stem(&s.to_string_lossy()))
+            .unwrap_or_default();
+        let mut id = stem.clone();
+        if out.iter().any(|t| t.id == id) {
+            id = format!("{parent}_{stem}");
+        }
+        let mut n = 2;
+        while out.iter().any(|t| t.id == id) {
+            id = format!("{parent}_{stem}_{n}");
+            n += 1;
+        }
+        out.push(Task {
+            id,
+            path: std::fs::canonicalize(&p).unwrap_or(p),
+        });
+    }
+    out
+}
+
+/// `<out>/tasks.tsv`: `id<TAB>path` per line, in array order.
+pub fn write_tasks(out: &Path, tasks: &[Task]) -> Result<PathBuf> {
+    let mut text = String::new();
+    for t in tasks {
+        text.push_str(&format!("{}\t{}\n", t.id, t.path.display()));
+    }
+    let p = out.join("tasks.tsv");
+    crate::io::atomic_write(&p, text.as_bytes())?;
+    Ok(p)
+}
+
+/// Read `<out>/tasks.tsv` back.
+pub fn read_tasks(out: &Path) -> Result<Vec<Task>> {
+    let p = out.join("tasks.tsv");
+    let text = std::fs::read_to_string(&p).map_err(|e| {
+        Error::Trial(format!(
+            "{}: {e} (a batch folder holds the task list `gaitlab batch` writes)",
+            p.display()
+        ))
+    })?;
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| {
+            let (id, path) = l
+                .split_once('\t')
+                .ok_or_else(|| Error::Trial(format!("{} line {}: expected id<TAB>path", p.display(), i + 1)))?;
+            Ok(Task {
+                id: id.to_string(),
+                path: PathBuf::from(path),
+            })
+        })
+        .collect()
+}
+
+/// Settings given on the command line, applied over each trial's own (`[settings]` of its
+/// manifest, else the defaults) exactly as `gaitlab run` applies them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Overrides {
+    /// Some(None) = "none" (no filtering).
+    pub marker_cutoff_hz: Option<Option<f64>>,
+    pub force_cutoff_hz: Option<Option<f64>>,
+    pub cost: crate::optim::CostChoice,
+    pub reserves: bool,
+    pub f0_scale: f64,
+    pub passive: bool,
+    pub paths: crate::muscle::PathModel,
+    pub curves: crate::muscle::hill::Curves,
+    pub calibration: crate::muscle::hill::Calibration,
+    pub ankle: crate::optim::static_opt::AnkleDofs,
+    pub knee: Option<crate::kinematics::KneeModel>,
+    pub legs: Option<crate::muscle::hill::Legs>,
+    pub export: ExportOptions,
+}
+
+impl Default for Overrides {
+    /// What `gaitlab run` does without options.
+    fn default() -> Overrides {
+        let m = crate::muscle::MuscleSettings::default();
+        let o = crate::optim::SoSettings::default();
+        Overrides {
+            marker_cutoff_hz: None,
+            force_cutoff_hz: None,
+            cost: o.cost,
+            reserves: o.reserves,
+            f0_scale: m.f0_scale,
+            passive: m.passive,
+            paths: m.paths,
+            curves: m.curves,
+            calibration: m.calibration,
+            ankle: o.ankle,
+            knee: None,
+            legs: None,
+            export: ExportOptions::default(),
+        }
+    }
+}
+
+fn key<T: serde::Serialize>(v: &T) -> String {
+    match serde_json::to_value(v) {
+        Ok(Value::String(s)) => s,
+        other => format!("{other:?}"),
+    }
+}
+
+impl Overrides {
+    /// The trial's settings with these applied.
+    pub fn apply(&self, s: &mut Settings) {
+        if let Some(c) = self.marker_cutoff_hz {
+            s.signal.marker_cutoff_hz = c;
+        }
+        if let Some(c) = self.force_cutoff_hz {
+            s.signal.force_cutoff_hz = c;
+        }
+        s.optimization.cost = self.cost;
+        s.optimization.reserves = self.reserves;
+        s.muscles.f0_scale = self.f0_scale;
+        s.muscles.passive = self.passive;
+        s.muscles.paths = self.paths;
+        s.muscles.curves = self.curves;
+        s.muscles.calibration = self.calibration;
+        s.optimization.ankle = self.ankle;
+        if let Some(k) = self.knee {
+            s.kinematics.knee = k;
+        }
+        if let Some(l) = self.legs {
+            s.muscles.legs = l;
+        }
+    }
+    /// The `gaitlab run` options that give the same settings (for the Slurm job script).
+    pub fn to_args(&self) -> Vec<String> {
+        let cut = |c: Option<f64>| c.map_or("none".to_string(), |v| format!("{v}"));
+        let mut a = Vec::new();
+        if let Some(c) = self.marker_cutoff_hz {
+            a.extend(["--marker-cutoff".into(), cut(c)]);
+        }
+        if let Some(c) = self.force_cutoff_hz {
+            a.extend(["--force-cutoff".into(), cut(c)]);
+        }
+        let on = |b: bool| if b { "on" } else { "off" }.to_string();
+        a.extend([
+            "--cost".into(),
+            key(&self.cost),
+            "--reserves".into(),
+            on(self.reserves),
+            "--f0-scale".into(),
+            format!("{}", self.f0_scale),
+            "--passive".into(),
+            on(self.passive),
+            "--paths".into(),
+            key(&self.paths),
+            "--curves".into(),
+            key(&self.curves),
+            "--calibration".into(),
+            key(&self.calibration),
+            "--ankle-dofs".into(),
+            key(&self.ankle),
+        ]);
+        if let Some(k) = self.knee {
+            a.extend(["--knee".into(), key(&k)]);
+        }
+        if let Some(l) = self.legs {
+            a.extend(["--muscles".into(), key(&l)]);
+        }
+        for (on, flag) in [
+            (self.export.svg, "--svg"),
+            (self.export.saga, "--saga"),
+            (self.export.sto, "--sto"),
+        ] {
+            if on {
+                a.push(flag.into());
+            }
+        }
+        a
+    }
+}
+
+/// What happened to one trial in this run.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TrialOutcome {
+    /// Analysed and written.
+    Ran,
+    /// Its results were complete and up to date (same settings, inputs and version).
+    UpToDate,
+    /// Failed, with the one-line reason (also in failed.json).
+    Failed(String),
+}
+
+impl TrialOutcome {
+    /// "ran", "up to date", "failed".
+    pub fn word(&self) -> &'static str {
+        match self {
+            TrialOutcome::Ran => "ran",
+            TrialOutcome::UpToDate => "up to date",
+            TrialOutcome::Failed(_) => "failed",
+        }
+    }
+}
+
+/// Whether `dir/report.json` holds results of this trial with these settings, inputs and
+/// gaitlab version.
+pub fn up_to_date(dir: &Path, trial: &crate::trial::Trial, settings: &Settings) -> bool {
+    let Ok(text) = std::fs::read_to_string(dir.join("report.json")) else {
+        return false;
+    };
+    let Ok(r) = serde_json::from_str::<Value>(&text) else {
+        return false;
+    };
+    let Ok(s) = serde_json::to_value(settings) else {
+        return false;
+    };
+    r["gaitlab_version"] == json!(env!("CARGO_PKG_VERSION"))
+        && r["settings"] == s
+        && r["inputs"] == crate::export::tables::inputs_json(trial)
+}
+
+/// Record a failed run in `dir`: failed.json with the reason, and no report.json left from
+/// an earlier run (the merge must not take old results for new ones).
+pub fn record_failure(dir: &Path, trial: &Path, reason: &str) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let _ = std::fs::remove_file(dir.join("report.json"));
+    let v = json!({
+        "trial": trial.display().to_string(),
+        "error": reason,
+        "gaitlab_version": env!("CARGO_PKG_VERSION"),
+    });
+    crate::io::atomic_write(&dir.join("failed.json"), v.to_string().as_bytes())
+}
+
+/// Run one trial into `dir` (as `gaitlab run` does), unless up to date and not `force`.
+pub fn run_trial(ctx: &Context, path: &Path, dir: &Path, o: &Overrides, force: bool) -> TrialOutcome {
+    let result = (|| -> Result<TrialOutcome> {
+        let src = crate::trial::TrialSource::resolve(path)?;
+        let trial = crate::session::open(&src, &Default::default(), None, true)?;
+        let mut s = Settings::for_trial(&trial);
+        o.apply(&mut s);
+        s.validate()?;
+        if !force && up_to_date(dir, &trial, &s) {
+            return Ok(TrialOutcome::UpToDate);
+        }
+        let r = crate::pipeline::run_in(ctx, &trial, &s)?;
+        crate::export::write_run(dir, &trial, &r, o.export)?;
+        let _ = std::fs::remove_file(dir.join("failed.json"));
+        Ok(TrialOutcome::Ran)
+    })();
+    match result {
+        Ok(o) => o,
+        Err(e) => {
+            let reason = e.to_string().replace('\n', " ");
+            let _ = record_failure(dir, path, &reason);
+            TrialOutcome::Failed(reason)
+        }
+    }
+}
+
+/// Progress of a batch, reported after each trial.
+#[derive(Debug, Clone)]
+pub struct BatchProgress {
+    pub done: usize,
+    pub total: usize,
+    pub failed: usize,
+    pub id: String,
+    pub outcome: TrialOutcome,
+    pub seconds: f64,
+    pub elapsed_s: f64,
+}
+
+impl BatchProgress {
+    /// Estimated seconds left (from the mean time per trial so far).
+    pub fn eta_s(&self) -> f64 {
+        if self.done == 0 {
+            return f64::NAN;
+        }
+        self.elapsed_s / self.done as f64 * (self.total - self.done) as f64
+    }
+}
+
+/// Run every task with `jobs` trials at a time (each single-threaded when `jobs` > 1),
+/// calling `progress` after each; one trial's failure never stops the others.
+pub fn run_all(
+    ctx: &Context,
+    tasks: &[Task],
+    out: &Path,
+    o: &Overrides,
+    jobs: usize,
+    force: bool,
+    progress: &(dyn Fn(&BatchProgress) + Sync),
+) -> Vec<(TrialOutcome, f64)> {
+    let jobs = jobs.clamp(1, tasks.len().max(1));
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let per_trial = ctx.quiet().with_threads((cores / jobs).max(1));
+    let results: Mutex<Vec<Option<(TrialOutcome, f64)>>> = Mutex::new(vec![None; tasks.len()]);
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let failed = AtomicUsize::new(0);
+    let start = Instant::now();
+    std::thread::scope(|s| {
+        for _ in 0..jobs {
+            s.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    if i >= tasks.len() || ctx.cancelled() {
+                        break;
+                    }
+                    let t0 = Instant::now();
+                    let t = &tasks[i];
+                    // A panic in one trial is that trial's failure.
+                    let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                        run_trial(&per_trial, &t.path, &out.join(&t.id), o, force)
+                    }))
+                    .unwrap_or_else(|_| {
+                        let reason = "the analysis panicked (a bug: please report it with this trial)".to_string();
+                        let _ = record_failure(&out.join(&t.id), &t.path, &reason);
+                        TrialOutcome::Failed(reason)
+                    });
+                    let secs = t0.elapsed().as_secs_f64();
+                    if matches!(outcome, TrialOutcome::Failed(_)) {
+                        failed.fetch_add(1, Ordering::Relaxed);
+                    }
+                    let d = done.fetch_add(1, Ordering::Relaxed) + 1;
+                    progress(&BatchProgress {
+                        done: d,
+                        total: tasks.len(),
+                        failed: failed.load(Ordering::Relaxed),
+                        id: t.id.clone(),
+                        outcome: outcome.clone(),
+                        seconds: secs,
+                        elapsed_s: start.elapsed().as_secs_f64(),
+                    });
+                    if let Ok(mut r) = results.lock() {
+                        r[i] = Some((outcome, secs));
+                    }
+                }
+            });
+        }
+    });
+    results
+        .into_inner()
+        .unwrap_or_default()
+        .into_iter()
+        .map(|r| r.unwrap_or((TrialOutcome::Failed("not run (cancelled)".into()), 0.0)))
+        .collect()
+}
+
+/// Columns of summary.csv.
+pub const SUMMARY_COLUMNS: [&str; 18] = [
+    "trial",
+    "status",
+    "reason",
+    "run",
+    "qa_status",
+    "cycles_right",
+    "cycles_left",
+    "kinetic_cycles_right",
+    "kinetic_cycles_left",
+    "frames",
+    "marker_rms_mm",
+    "residual_force_max_n",
+    "residual_moment_max_nm",
+    "so_frames_with_reserves",
+    "so_reserve_max_nm",
+    "warnings",
+    "seconds",
+    "source",
+];
+
+/// What a merge found.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct MergeReport {
+    pub ok: Vec<String>,
+    /// (id, reason).
+    pub failed: Vec<(String, String)>,
+    /// Tasks with neither results nor a recorded failure.
+    pub missing: Vec<String>,
+    pub files: Vec<PathBuf>,
+    /// Cycles merged per side [right, left].
+    pub cycles: [usize; 2],
+}
+
+fn num(v: &Value, digits: usize) -> String {
+    v.as_f64().map_or(String::new(), |x| format!("{x:.digits$}"))
+}
+
+/// One summary.csv row of a finished trial.
+fn summary_row(id: &str, r: &Value, run: &str) -> Vec<String> {
+    let counts = &r["cycle_counts"];
+    let so = r["so"].as_object();
+    let (mut reserves, mut reserve_max) = (0u64, None::<f64>);
+    if let Some(so) = so {
+        for v in so.values() {
+            reserves += v["frames_with_reserves"].as_u64().unwrap_or(0);
+            if let Some(m) = v["reserve_max_nm"].as_f64() {
+                reserve_max = Some(reserve_max.map_or(m, |x: f64| x.max(m)));
+            }
+        }
+    }
+    let seconds: f64 = r["timings_ms"]
+        .as_object()
+        .map_or(0.0, |t| t.values().filter_map(Value::as_f64).sum::<f64>() / 1e3);
+    vec![
+        id.to_string(),
+        "ok".into(),
+        String::new(),
+        run.to_string(),
+        r["qa_status"].as_str().unwrap_or("").to_string(),
+        counts["right"].to_string(),
+        counts["left"].to_string(),
+        counts["right_kinetics"].to_string(),
+        counts["left_kinetics"].to_string(),
+        r["frames"].as_u64().map_or(String::new(), |f| f.to_string()),
+        r["rms_marker_error_m"]
+            .as_f64()
+            .map_or(String::new(), |x| format!("{:.2}", x * 1e3)),
+        num(&r["residual_force_max_n"], 2),
+        num(&r["residual_moment_max_nm"], 2),
+        if so.is_some_and(|s| !s.is_empty()) {
+            reserves.to_string()
+        } else {
+            String::new()
+        },
+        reserve_max.map_or(String::new(), |x| format!("{x:.3}")),
+        r["warnings"].as_array().map_or(0, |w| w.len()).to_string(),
+        format!("{seconds:.2}"),
+        r["source"].as_str().unwrap_or("").to_string(),
+    ]
+}
+
+fn read_csv_rows(path: &Path) -> Result<(Vec<String>, Vec<Vec<String>>)> {
+    let mut r = csv::Reader::from_path(path).map_err(|e| Error::Trial(format!("{}: {e}", path.display())))?;
+    let h = r
+        .headers()
+        .map_err(|e| Error::Trial(format!("{}: {e}", path.display())))?
+        .iter()
+        .map(str::to_string)
+        .collect();
+    let rows = r
+        .records()
+        .map(|x| {
+            x.map(|x| x.iter().map(str::to_string).collect())
+                .map_err(|e| Error::Trial(format!("{}: {e}", path.display())))
+        })
+        .collect::<Result<Vec<Vec<String>>>>()?;
+    Ok((h, rows))
+}
+
+/// Build the batch tables and figure from the finished result folders of `out`:
+/// `summary.csv` (one row per task: ok / failed with its reason / missing), `cycles.csv`
+/// (one row per cycle with its spatiotemporal parameters), `normalized/<table>_<side>.csv`
+/// (mean and SD over every cycle of every trial), `spatiotemporal_summary.csv` and
+/// `session.svg` (with the normative band when given). `runs` adds this run's outcome per
+/// task to summary.csv's `run` column.
+pub fn merge(
+    out: &Path,
+    normative: Option<&crate::normative::Normative>,
+    runs: &BTreeMap<String, String>,
+) -> Result<MergeReport> {
+    let tasks = read_tasks(out)?;
+    let mut rep = MergeReport::default();
+    let mut summary = Vec::new();
+    let mut cycle_rows = Vec::new();
+    let mut cycle_header: Option<Vec<String>> = None;
+    let mut curves: BTreeMap<(TableKind, Side), SideCurves> = BTreeMap::new();
+    let mut toe_offs: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
+    let mut trials_with_cycles = 0;
+    for t in &tasks {
+        let dir = out.join(&t.id);
+        let run = runs.get(&t.id).cloned().unwrap_or_default();
+        let report = std::fs::read_to_string(dir.join("report.json"))
+            .ok()
+            .and_then(|s| serde_json::from_str::<Value>(&s).ok());
+        let Some(r) = report else {
+            let (status, reason) = match std::fs::read_to_string(dir.join("failed.json"))
+                .ok()
+                .and_then(|s| serde_json::from_str::<Value>(&s).ok())
+            {
+                Some(f) => {
+                    let reason = f["error"].as_str().unwrap_or("failed").to_string();
+                    rep.failed.push((t.id.clone(), reason.clone()));
+                    ("failed", reason)
+                }
+                None => {
+                    rep.missing.push(t.id.clone());
+                    (
+                        "missing",
+                        "no result: the task did not finish (see its log)".to_string(),
+                    )
+                }
+            };
+            let mut row = vec![String::new(); SUMMARY_COLUMNS.len()];
+            row[0] = t.id.clone();
+            row[1] = status.into();
+            row[2] = reason;
+            row[3] = run;
+            row[SUMMARY_COLUMNS.len() - 1] = t.path.display().to_string();
+            summary.push(row);
+            continue;
+        };
+        rep.ok.push(t.id.clone());
+        summary.push(summary_row(&t.id, &r, &run));
+        // cycles.csv ⋈ spatiotemporal.csv on (foot, cycle).
+        if let (Ok((ch, crows)), Ok((sh, srows))) = (
+            read_csv_rows(&dir.join("cycles.csv")),
+            read_csv_rows(&dir.join("spatiotemporal.csv")),
+        ) {
+            let extra: Vec<String> = sh.iter().skip(2).filter(|c| !ch.contains(c)).cloned().collect();
+            let mut header = vec!["trial".to_string()];
+            header.extend(ch.iter().cloned());
+            header.extend(extra.iter().cloned());
+            if cycle_header.is_none() {
+                cycle_header = Some(header);
+            }
+            let toe = ch.iter().position(|c| c == "toe_off_pct");
+            let ok = ch.iter().position(|c| c == "error");
+            for row in crows {
+                let st = srows
+                    .iter()
+                    .find(|s| s.first() == row.first() && s.get(1) == row.get(1));
+                let side = if row.first().map(String::as_str) == Some("left") {
+                    1
+                } else {
+                    0
+                };
+                if let (Some(i), Some(e)) = (toe, ok)
+                    && row[e].is_empty()
+                    && let Ok(v) = row[i].parse::<f64>()
+                {
+                    toe_offs[side].push(v);
+                }
+                let mut full = vec![t.id.clone()];
+                full.extend(row.iter().cloned());
+                for c in &extra {
+                    let k = sh.iter().position(|h| h == c).unwrap_or(0);
+                    full.push(st.and_then(|s| s.get(k)).cloned().unwrap_or_default());
+                }
+                cycle_rows.push(full);
+            }
+        }
+        let mut any = false;
+        for kind in TableKind::ALL {
+            for side in [Side::Right, Side::Left] {
+                let p = dir.join("cycles").join(format!("{}_{}.csv", kind.key(), side.name()));
+                if !p.is_file() {
+                    continue;
+                }
+                let s = crate::export::cycles::read_side_curves(&p)?;
+                any |= !s.cycles.is_empty();
+                curves.entry((kind, side)).or_default().extend(s);
+            }
+        }
+        trials_with_cycles += usize::from(any);
+    }
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    let p = out.join("summary.csv");
+    crate::export::cycles::write_string_csv(&p, &SUMMARY_COLUMNS, summary.into_iter())?;
+    rep.files.push(p);
+    let p = out.join("cycles.csv");
+    let header = cycle_header.unwrap_or_else(|| {
+        let mut h = vec!["trial".to_string(), "foot".into(), "cycle".into()];
+        h.extend(crate::export::cycles::CYCLE_COLUMNS.iter().map(|s| s.to_string()));
+        h
+    });
+    let hr: Vec<&str> = header.iter().map(String::as_str).collect();
+    crate::export::cycles::write_string_csv(&p, &hr, cycle_rows.iter().cloned())?;
+    rep.files.push(p);
+    // Spatiotemporal mean ± SD per side.
+    let p = out.join("spatiotemporal_summary.csv");
+    let params = crate::signal::spatiotemporal::Spatiotemporal::COLUMNS;
+    let mut rows = Vec::new();
+    for side in ["right", "left"] {
+        for name in params.iter().skip(2) {
+            let Some(k) = header.iter().position(|h| h == name) else {
+                continue;
+            };
+            let v: Vec<f64> = cycle_rows
+                .iter()
+                .filter(|r| r.get(1).map(String::as_str) == Some(side) && r.get(k).is_some())
+                .filter(|r| header.iter().position(|h| h == "error").is_none_or(|e| r[e].is_empty()))
+                .filter_map(|r| r[k].parse::<f64>().ok())
+                .filter(|x| x.is_finite())
+                .collect();
+            let n = v.len();
+            let mean = if n > 0 {
+                v.iter().sum::<f64>() / n as f64
+            } else {
+                f64::NAN
+            };
+            let sd = if n > 1 {
+                (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt()
+            } else {
+                f64::NAN
+            };
+            let f = |x: f64| {
+                if x.is_finite() {
+                    format!("{x:.4}")
+                } else {
+                    String::new()
+                }
+            };
+            rows.push(vec![name.to_string(), side.into(), f(mean), f(sd), n.to_string()]);
+        }
+    }
+    crate::export::cycles::write_string_csv(&p, &["parameter", "foot", "mean", "sd", "n"], rows.into_iter())?;
+    rep.files.push(p);
+    let ndir = out.join("normalized");
+    std::fs::create_dir_all(&ndir).map_err(|e| Error::io(&ndir, e))?;
+    for ((kind, side), s) in &curves {
+        if s.cycles.is_empty() {
+            continue;
+        }
+        let p = ndir.join(format!("{}_{}.csv", kind.key(), side.name()));
+        crate::export::cycles::write_normalized(&p, s)?;
+        rep.files.push(p);
+    }
+    rep.cycles = [Side::Right, Side::Left].map(|side| {
+        curves
+            .get(&(TableKind::JointAngles, side))
+            .map_or(0, |s| s.cycles.len())
+    });
+    let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+    let session = crate::plot::SessionCurves {
+        curves,
+        toe_off_pct: [mean(&toe_offs[0]), mean(&toe_offs[1])],
+        trials: trials_with_cycles,
+    };
+    let title = out
+        .file_name()
+        .map_or("batch".to_string(), |n| n.to_string_lossy().to_string());
+    let fig = crate::plot::session(&session, normative, &title);
+    let p = out.join("session.svg");
+    crate::io::atomic_write(&p, crate::export::svg::render(&fig)?.as_bytes())?;
+    rep.files.push(p);
+    Ok(rep)
+}
+
+/// Resources of the Slurm job array (each task one trial).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SlurmOptions {
+    /// `--partition`; None = the cluster's default.
+    pub partition: Option<String>,
+    /// `--time` per task. Default 00:30:00.
+    pub time: String,
+    /// `--mem` per task. Default 2G.
+    pub mem: String,
+    /// `--cpus-per-task`. Default 1.
+    pub cpus: usize,
+    /// At most this many tasks at once (`--array=…%N`); None = no limit.
+    pub max_running: Option<usize>,
+}
+
+impl Default for SlurmOptions {
+    fn default() -> SlurmOptions {
+        SlurmOptions {
+            partition: None,
+            time: "00:30:00".into(),
+            mem: "2G".into(),
+            cpus: 1,
+            max_running: None,
+        }
+    }
+}
+
+fn shell_quote(s: &str) -> String {
+    format!("'{}'", s.replace('\'', r"'\''"))
+}
+
+/// Write `<dir>/tasks.tsv` and `<dir>/gaitlab-array.sh`: one array task per trial, each
+/// running `gaitlab run` (this executable) with the same settings into `<dir>/<id>`, logs
+/// in `<dir>/logs/%A_%a.{out,err}`. Returns the script's path; submit it with `sbatch`.
+pub fn write_slurm(dir: &Path, tasks: &[Task], o: &Overrides, s: &SlurmOptions) -> Result<PathBuf> {
+    if tasks.is_empty() {
+        return Err(Error::Trial("no trials found: nothing to submit".into()));
+    }
+    std::fs::create_dir_all(dir.join("logs")).map_err(|e| Error::io(dir, e))?;
+    let dir = std::fs::canonicalize(dir).map_err(|e| Error::io(dir, e))?;
+    write_tasks(&dir, tasks)?;
+    let exe = std::env::current_exe().map_err(|e| Error::Trial(format!("cannot find the gaitlab executable: {e}")))?;
+    let d = dir.display().to_string();
+    let mut sh = String::new();
+    sh.push_str("#!/bin/bash\n");
+    sh.push_str("# gaitlab batch as a Slurm job array: one task per line of tasks.tsv.\n");
+    sh.push_str("#SBATCH --job-name=gaitlab\n");
+    let limit = s.max_running.map_or(String::new(), |n| format!("%{n}"));
+    sh.push_str(&format!("#SBATCH --array=0-{}{limit}\n", tasks.len() - 1));
+    sh.push_str(&format!("#SBATCH --output={d}/logs/%A_%a.out\n"));
+    sh.push_str(&format!("#SBATCH --error={d}/logs/%A_%a.err\n"));
+    sh.push_str(&format!("#SBATCH --time={}\n", s.time));
+    sh.push_str(&format!("#SBATCH --mem={}\n", s.mem));
+    sh.push_str(&format!("#SBATCH --cpus-per-task={}\n", s.cpus));
+    if let Some(p) = &s.partition {
+        sh.push_str(&format!("#SBATCH --partition={p}\n"));
+    }
+    sh.push_str("set -u\n");
+    sh.push_str(&format!("DIR={}\n", shell_quote(&d)));
+    sh.push_str("line=$(sed -n \"$((SLURM_ARRAY_TASK_ID + 1))p\" \"$DIR/tasks.tsv\")\n");
+    sh.push_str("id=${line%%$'\\t'*}\ntrial=${line#*$'\\t'}\n");
+    sh.push_str("[ -n \"$id\" ] || { echo \"no task $SLURM_ARRAY_TASK_ID in $DIR/tasks.tsv\" >&2; exit 2; }\n");
+    let args: Vec<String> = o.to_args().iter().map(|a| shell_quote(a)).collect();
+    sh.push_str(&format!(
+        "exec {} run \"$trial\" --out \"$DIR/$id\" {}\n",
+        shell_quote(&exe.display().to_string()),
+        args.join(" ")
+    ));
+    let p = dir.join("gaitlab-array.sh");
+    crate::io::atomic_write(&p, sh.as_bytes())?;
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let _ = std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o755));
+    }
+    Ok(p)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn task_lists_round_trip_and_ids_are_unique() {
+        let dir = std::env::temp_dir().join(format!("gaitlab-batch-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let tasks = vec![
+            Task {
+                id: "walk1".into(),
+                path: PathBuf::from("/data/a/walk1.c3d"),
+            },
+            Task {
+                id: "b_walk1".into(),
+                path: PathBuf::from("/data/b/walk1.c3d"),
+            },
+        ];
+        write_tasks(&dir, &tasks).unwrap();
+        assert_eq!(read_tasks(&dir).unwrap(), tasks);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}

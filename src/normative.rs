@@ -1,0 +1,379 @@
+//! Normative bands (`--normative FILE`): mean ± SD curves over the gait cycle from a
+//! published reference population, in the clinical convention of the session panel
+//! (data/session/clinical_panel.csv).
+//!
+//! The file is a CSV with a header (docs/formats.md, "Normative bands"):
+//! - `variable`: a panel variable (`knee_flexion`, `hip_sagittal`, `ankle_power`, …) or a
+//!   name data/session/normative_names.csv maps (Schwartz 2008, Pinzone 2014, Plug-in Gait);
+//! - the cycle: `cycle_fraction` or `gait_cycle_fraction` (0–1), or `cycle_pct` (0–100);
+//! - `mean` and either `sd` or `mean_minus_1sd` and `mean_plus_1sd`;
+//! - optional `sheet` or `table` (joint_angles, joint_moments, joint_powers, or the sheet
+//!   names "Joint Rotations", "Joint Moments", "Joint Power") where a name is ambiguous;
+//! - optional group columns (`group`, `speed`, `centre`): with several groups, `group`
+//!   chooses one (default "Free" when there is one, else the first).
+//!
+//! Variables it cannot place (EMG, ground reactions, trunk) are skipped and listed.
+
+use crate::cycles::TableKind;
+use crate::error::{Error, Result};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+/// One variable of the clinical panel.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PanelVariable {
+    pub table: TableKind,
+    /// The column without its side token (`knee_flexion`).
+    pub variable: String,
+    /// pelvis, hip, knee, ankle.
+    pub row: String,
+    /// sagittal, frontal, transverse, total.
+    pub plane: String,
+    pub title: String,
+    /// gaitlab value × sign = clinical value, per side [right, left].
+    pub sign: [f64; 2],
+}
+
+/// The clinical panel's variables (data/session/clinical_panel.csv).
+pub fn panel_variables() -> Result<Vec<PanelVariable>> {
+    let (path, text) = crate::data::read("session/clinical_panel.csv")?;
+    let mut r = csv::Reader::from_reader(text.as_bytes());
+    let mut out = Vec::new();
+    for (i, rec) in r.records().enumerate() {
+        let rec = rec.map_err(|e| Error::Trial(format!("{}: {e}", path.display())))?;
+        let bad = |what: &str| Error::Trial(format!("{} line {}: {what}", path.display(), i + 2));
+        let table = table_kind(rec.get(0).unwrap_or("")).ok_or_else(|| bad("unknown table"))?;
+        let num = |k: usize| -> Result<f64> {
+            rec.get(k)
+                .and_then(|s| s.parse().ok())
+                .ok_or_else(|| bad("sign must be 1 or -1"))
+        };
+        out.push(PanelVariable {
+            table,
+            variable: rec.get(1).unwrap_or("").to_string(),
+            row: rec.get(2).unwrap_or("").to_string(),
+            plane: rec.get(3).unwrap_or("").to_string(),
+            title: rec.get(4).unwrap_or("").to_string(),
+            sign: [num(5)?, num(6)?],
+        });
+    }
+    Ok(out)
+}
+
+/// "joint_angles" or a normative sheet name → the table.
+pub fn table_kind(s: &str) -> Option<TableKind> {
+    match s.trim().to_ascii_lowercase().as_str() {
+        "joint_angles" | "angles" | "joint rotations" => Some(TableKind::JointAngles),
+        "joint_moments" | "moments" | "joint moments" => Some(TableKind::JointMoments),
+        "joint_powers" | "powers" | "joint power" | "joint powers" => Some(TableKind::JointPowers),
+        _ => None,
+    }
+}
+
+/// One normative band: per cycle point (%), the lower, mean and upper value.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Band {
+    pub table: TableKind,
+    pub variable: String,
+    pub pct: Vec<f64>,
+    pub lower: Vec<f64>,
+    pub mean: Vec<f64>,
+    pub upper: Vec<f64>,
+}
+
+/// A normative file as read.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Normative {
+    pub source: PathBuf,
+    /// The group used, when the file has several.
+    pub group: Option<String>,
+    pub bands: Vec<Band>,
+    /// What was skipped or chosen, for the user.
+    pub notes: Vec<String>,
+}
+
+impl Normative {
+    /// The band of a panel variable.
+    pub fn band(&self, table: TableKind, variable: &str) -> Option<&Band> {
+        self.bands.iter().find(|b| b.table == table && b.variable == variable)
+    }
+}
+
+const GROUP_COLUMNS: [&str; 3] = ["group", "speed", "centre"];
+
+/// Read a normative file; `group` chooses among the file's groups.
+pub fn load(path: &Path, group: Option<&str>) -> Result<Normative> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    parse(path, &text, group)
+}
+
+/// Parse normative CSV text (see the module documentation).
+pub fn parse(path: &Path, text: &str, group: Option<&str>) -> Result<Normative> {
+    let name = path.display().to_string();
+    let mut r = csv::Reader::from_reader(text.as_bytes());
+    let header: Vec<String> = r
+        .headers()
+        .map_err(|e| Error::Trial(format!("{name}: {e}")))?
+        .iter()
+        .map(|s| s.trim().to_ascii_lowercase())
+        .collect();
+    let col = |n: &str| header.iter().position(|h| h == n);
+    let need =
+        |n: &str| col(n).ok_or_else(|| Error::Trial(format!("{name}: no `{n}` column (header: {})", header.join(","))));
+    let variable = need("variable")?;
+    let (cycle, scale) = match (col("cycle_fraction").or(col("gait_cycle_fraction")), col("cycle_pct")) {
+        (Some(c), _) => (c, 100.0),
+        (None, Some(c)) => (c, 1.0),
+        _ => {
+            return Err(Error::Trial(format!(
+                "{name}: no cycle column: expected cycle_fraction, gait_cycle_fraction (0–1) or cycle_pct (0–100)"
+            )));
+        }
+    };
+    let mean = need("mean")?;
+    let spread = match (col("sd"), col("mean_minus_1sd"), col("mean_plus_1sd")) {
+        (Some(sd), _, _) => Spread::Sd(sd),
+        (None, Some(lo), Some(hi)) => Spread::Bounds(lo, hi),
+        _ => {
+            return Err(Error::Trial(format!(
+                "{name}: no spread: expected an `sd` column, or `mean_minus_1sd` and `mean_plus_1sd`"
+            )));
+        }
+    };
+    let sheet = col("table").or(col("sheet"));
+    let groups: Vec<usize> = GROUP_COLUMNS.iter().filter_map(|g| col(g)).collect();
+    let names = name_table()?;
+    let panel = panel_variables()?;
+    // Rows: (table?, variable, group, pct, mean, lower, upper).
+    let mut rows = Vec::new();
+    for (i, rec) in r.records().enumerate() {
+        let line = i + 2;
+        let rec = rec.map_err(|e| Error::Trial(format!("{name} line {line}: {e}")))?;
+        let num = |c: usize, what: &str| -> Result<f64> {
+            let cell = rec.get(c).unwrap_or("").trim();
+            cell.parse::<f64>().map_err(|_| {
+                Error::Trial(format!(
+                    "{name} line {line}, column {}: '{cell}' is not a number ({what})",
+                    header[c]
+                ))
+            })
+        };
+        let pct = num(cycle, "cycle")? * scale;
+        if !(-1e-6..=100.0 + 1e-6).contains(&pct) {
+            return Err(Error::Trial(format!(
+                "{name} line {line}: cycle {pct} % lies outside 0–100 % (a fraction column must hold 0–1)"
+            )));
+        }
+        let m = num(mean, "mean")?;
+        let (lo, hi) = match spread {
+            Spread::Sd(c) => {
+                let sd = num(c, "sd")?.abs();
+                (m - sd, m + sd)
+            }
+            Spread::Bounds(a, b) => (num(a, "mean − 1 SD")?, num(b, "mean + 1 SD")?),
+        };
+        let g: Vec<String> = groups
+            .iter()
+            .map(|&c| rec.get(c).unwrap_or("").trim().to_string())
+            .collect();
+        rows.push((
+            sheet.map(|c| rec.get(c).unwrap_or("").trim().to_string()),
+            rec.get(variable).unwrap_or("").trim().to_string(),
+            g.join("/"),
+            pct,
+            m,
+            lo,
+            hi,
+        ));
+    }
+    let mut notes = Vec::new();
+    let mut seen_groups: Vec<String> = Vec::new();
+    for r in &rows {
+        if !seen_groups.contains(&r.2) {
+            seen_groups.push(r.2.clone());
+        }
+    }
+    let chosen = if seen_groups.len() <= 1 {
+        None
+    } else {
+        let pick = match group {
+            Some(g) => seen_groups
+                .iter()
+                .find(|s| s.split('/').any(|p| p.eq_ignore_ascii_case(g)) || s.eq_ignore_ascii_case(g))
+                .cloned()
+                .ok_or_else(|| {
+                    Error::Trial(format!(
+                        "{name}: no group '{g}'; the file has {}",
+                        seen_groups.join(", ")
+                    ))
+                })?,
+            None => {
+                let p = seen_groups
+                    .iter()
+                    .find(|s| s.split('/').any(|p| p.eq_ignore_ascii_case("free")))
+                    .unwrap_or(&seen_groups[0])
+                    .clone();
+                notes.push(format!(
+                    "{name}: groups {}; '{p}' used (--normative-group chooses)",
+                    seen_groups.join(", ")
+                ));
+                p
+            }
+        };
+        Some(pick)
+    };
+    let mut bands: Vec<Band> = Vec::new();
+    let mut skipped: Vec<String> = Vec::new();
+    for (sheet, var, g, pct, m, lo, hi) in rows {
+        if chosen.as_ref().is_some_and(|c| *c != g) {
+            continue;
+        }
+        let Some((table, v)) = resolve(sheet.as_deref(), &var, &names, &panel) else {
+            let what = match &sheet {
+                Some(s) => format!("{s}/{var}"),
+                None => var.clone(),
+            };
+            if !skipped.contains(&what) {
+                skipped.push(what);
+            }
+            continue;
+        };
+        let b = match bands.iter_mut().position(|b| b.table == table && b.variable == v) {
+            Some(i) => &mut bands[i],
+            None => {
+                bands.push(Band {
+                    table,
+                    variable: v,
+                    pct: Vec::new(),
+                    lower: Vec::new(),
+                    mean: Vec::new(),
+                    upper: Vec::new(),
+                });
+                bands.last_mut().expect("just pushed")
+            }
+        };
+        b.pct.push(pct);
+        b.mean.push(m);
+        b.lower.push(lo.min(hi));
+        b.upper.push(hi.max(lo));
+    }
+    for b in &mut bands {
+        let mut idx: Vec<usize> = (0..b.pct.len()).collect();
+        idx.sort_by(|&i, &j| b.pct[i].total_cmp(&b.pct[j]));
+        let pick = |v: &[f64]| idx.iter().map(|&i| v[i]).collect::<Vec<f64>>();
+        (b.pct, b.mean, b.lower, b.upper) = (pick(&b.pct), pick(&b.mean), pick(&b.lower), pick(&b.upper));
+    }
+    if !skipped.is_empty() {
+        notes.push(format!(
+            "{name}: {} variable(s) not on the clinical panel, skipped: {}",
+            skipped.len(),
+            skipped.join(", ")
+        ));
+    }
+    if bands.is_empty() {
+        return Err(Error::Trial(format!(
+            "{name}: no variable of the clinical panel found (see data/session/clinical_panel.csv and normative_names.csv)"
+        )));
+    }
+    Ok(Normative {
+        source: path.to_path_buf(),
+        group: chosen,
+        bands,
+        notes,
+    })
+}
+
+enum Spread {
+    Sd(usize),
+    Bounds(usize, usize),
+}
+
+/// (sheet, name) → (table, variable) of data/session/normative_names.csv.
+fn name_table() -> Result<Vec<(String, String, TableKind, String)>> {
+    let (path, text) = crate::data::read("session/normative_names.csv")?;
+    let mut r = csv::Reader::from_reader(text.as_bytes());
+    let mut out = Vec::new();
+    for (i, rec) in r.records().enumerate() {
+        let rec = rec.map_err(|e| Error::Trial(format!("{}: {e}", path.display())))?;
+        let t = table_kind(rec.get(2).unwrap_or(""))
+            .ok_or_else(|| Error::Trial(format!("{} line {}: unknown table", path.display(), i + 2)))?;
+        out.push((
+            rec.get(0).unwrap_or("").to_string(),
+            rec.get(1).unwrap_or("").to_string(),
+            t,
+            rec.get(3).unwrap_or("").to_string(),
+        ));
+    }
+    Ok(out)
+}
+
+fn resolve(
+    sheet: Option<&str>,
+    var: &str,
+    names: &[(String, String, TableKind, String)],
+    panel: &[PanelVariable],
+) -> Option<(TableKind, String)> {
+    let table = sheet.and_then(table_kind);
+    // A panel variable named directly.
+    let direct: Vec<&PanelVariable> = panel
+        .iter()
+        .filter(|p| p.variable == var && table.is_none_or(|t| t == p.table))
+        .collect();
+    if direct.len() == 1 {
+        return Some((direct[0].table, direct[0].variable.clone()));
+    }
+    names
+        .iter()
+        .find(|(s, n, t, _)| {
+            n.eq_ignore_ascii_case(var) && sheet.is_none_or(|sh| s.eq_ignore_ascii_case(sh) || table == Some(*t))
+        })
+        .map(|(_, _, t, v)| (*t, v.clone()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn both_layouts_and_groups_are_read() {
+        let text = "sheet,variable,gait_cycle_fraction,speed,mean_minus_1sd,mean,mean_plus_1sd\n\
+                    Joint Rotations,Knee Flex/Extension,0.0,Slow,0,5,10\n\
+                    Joint Rotations,Knee Flex/Extension,0.5,Slow,1,6,11\n\
+                    Joint Rotations,Knee Flex/Extension,0.0,Free,2,7,12\n\
+                    Joint Rotations,Knee Flex/Extension,0.5,Free,3,8,13\n\
+                    EMG,Rectus Femoris,0.0,Free,0,1,2\n\
+                    Joint Moments,Ankle Dorsi/Plantarflexion,0.0,Free,-0.1,0,0.1\n";
+        let n = parse(Path::new("s.csv"), text, None).unwrap();
+        assert_eq!(n.group.as_deref(), Some("Free"));
+        let k = n.band(TableKind::JointAngles, "knee_flexion").unwrap();
+        assert_eq!((k.pct.clone(), k.mean.clone()), (vec![0.0, 50.0], vec![7.0, 8.0]));
+        // The same name in another sheet is another variable.
+        assert!(n.band(TableKind::JointMoments, "ankle_sagittal").is_some());
+        assert!(n.notes.iter().any(|s| s.contains("EMG/Rectus Femoris")));
+        let slow = parse(Path::new("s.csv"), text, Some("slow")).unwrap();
+        assert_eq!(
+            slow.band(TableKind::JointAngles, "knee_flexion").unwrap().lower,
+            vec![0.0, 1.0]
+        );
+        let e = parse(Path::new("s.csv"), text, Some("fastest"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("no group 'fastest'"), "{e}");
+        // gaitlab's own layout: panel names, % and SD.
+        let own = "variable,cycle_pct,mean,sd\nknee_flexion,0,5,2\nknee_flexion,100,6,2\nhip_power,0,0.1,0.05\n";
+        let n = parse(Path::new("o.csv"), own, None).unwrap();
+        assert_eq!(
+            n.band(TableKind::JointAngles, "knee_flexion").unwrap().upper,
+            vec![7.0, 8.0]
+        );
+        assert!(n.band(TableKind::JointPowers, "hip_power").is_some());
+        // Bad input names the line and column.
+        let bad = "variable,cycle_pct,mean,sd\nknee_flexion,0,five,2\n";
+        let e = parse(Path::new("b.csv"), bad, None).unwrap_err().to_string();
+        assert!(e.contains("line 2, column mean: 'five'"), "{e}");
+        let e = parse(Path::new("b.csv"), "variable,mean\n", None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("no cycle column"), "{e}");
+    }
+}
