@@ -1,0 +1,228 @@
+//! `gaitlab batch` on the shared trials: one summary row per trial (failures with their
+//! reason), merged cycles and mean ± SD tables, session.svg, up-to-date skipping, and the
+//! same results from a Slurm job array on a real single-node Slurm (skipped, saying so,
+//! when ../shared is absent or Slurm cannot run here).
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn gaitlab(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_gaitlab")).args(args).output().unwrap()
+}
+
+fn temp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("gaitlab-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn csv_rows(p: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let mut r = csv::Reader::from_path(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    let h = r.headers().unwrap().iter().map(str::to_string).collect();
+    let rows = r
+        .records()
+        .map(|x| x.unwrap().iter().map(str::to_string).collect())
+        .collect();
+    (h, rows)
+}
+
+/// The six trials: the five fixture manifests and a bare C3D that cannot be analysed (no
+/// body mass in the file).
+fn six_trials(shared: &Path) -> Vec<String> {
+    vec![
+        common::fixture("").display().to_string(),
+        shared.join("c3d-opensim-walking2/walking2.c3d").display().to_string(),
+    ]
+}
+
+fn column(h: &[String], name: &str) -> usize {
+    h.iter().position(|c| c == name).unwrap_or_else(|| panic!("no column {name} in {h:?}"))
+}
+
+#[test]
+fn a_batch_summarises_every_trial_and_skips_what_is_up_to_date() {
+    let Some(shared) = common::shared_trials() else { return };
+    let out = temp("batch");
+    let o = out.to_str().unwrap().to_string();
+    let norm = shared.join("../reference/normative/schwartz2008_curves.csv");
+    let mut args: Vec<String> = vec!["batch".into()];
+    args.extend(six_trials(&shared));
+    args.extend(["--out".into(), o.clone(), "--jobs".into(), "2".into(), "--cost".into(), "none".into()]);
+    args.extend(["--normative".into(), norm.display().to_string()]);
+    let argv: Vec<&str> = args.iter().map(String::as_str).collect();
+    let r = gaitlab(&argv);
+    let stdout = String::from_utf8_lossy(&r.stdout).to_string();
+    let stderr = String::from_utf8_lossy(&r.stderr).to_string();
+    // A failed trial makes the exit code 1, and is named with its reason.
+    assert_eq!(r.status.code(), Some(1), "{stdout}\n{stderr}");
+    assert!(stdout.contains("failed  walking2: subject mass unknown"), "{stdout}");
+    let (h, rows) = csv_rows(&out.join("summary.csv"));
+    assert_eq!(rows.len(), 6, "{rows:?}");
+    let (status, reason, cr, cl) = (
+        column(&h, "status"),
+        column(&h, "reason"),
+        column(&h, "cycles_right"),
+        column(&h, "cycles_left"),
+    );
+    let row = |id: &str| rows.iter().find(|r| r[0] == id).unwrap_or_else(|| panic!("no row {id}"));
+    assert_eq!(row("walking2")[status], "failed");
+    assert!(row("walking2")[reason].contains("mass"));
+    for (id, right, left) in [
+        ("opensim-subject01", "1", "1"),
+        ("opensim-rajagopal-walk", "1", "1"),
+        ("c3d-vicon-cgm24-walking", "4", "3"),
+        ("c3d-vicon-pig-fullbody-lower", "3", "2"),
+    ] {
+        let r = row(id);
+        assert_eq!((r[status].as_str(), r[cr].as_str(), r[cl].as_str()), ("ok", right, left), "{id}: {r:?}");
+    }
+    // cycles.csv: one row per cycle of every analysed trial, with its spatiotemporal values.
+    let (ch, cycles) = csv_rows(&out.join("cycles.csv"));
+    assert_eq!(cycles.len(), 9 + 7 + 5, "{} cycles", cycles.len());
+    let cad = column(&ch, "cadence_steps_per_min");
+    assert!(cycles.iter().all(|c| c[cad].parse::<f64>().is_ok_and(|v| (80.0..140.0).contains(&v))));
+    // normalized/: mean and SD over every right cycle of every trial.
+    let (nh, n) = csv_rows(&out.join("normalized/joint_angles_right.csv"));
+    assert_eq!(n.len(), 101);
+    assert_eq!(n[0][column(&nh, "n")], "9", "right cycles with kinematics: 1 + 1 + 4 + 3");
+    let (_, mom) = csv_rows(&out.join("normalized/joint_moments_left.csv"));
+    // Left kinetics: subject01, Rajagopal, CGM2.4 and Plug-in Gait one each.
+    assert_eq!(mom[50][1], "4");
+    // The mean is the mean of the trials' own cycle curves.
+    let (kh, k) = csv_rows(&out.join("opensim-subject01/cycles/joint_angles_right.csv"));
+    assert_eq!(k.len(), 101);
+    let kc = column(&kh, "r_knee_flexion");
+    let subject01: f64 = k[70][kc].parse().unwrap();
+    assert!((50.0..75.0).contains(&subject01), "{subject01}");
+    // session.svg: an SVG with the 24 panels of the clinical panel and grey normative bands.
+    let svg = std::fs::read_to_string(out.join("session.svg")).unwrap();
+    let doc = roxmltree::Document::parse(&svg).expect("session.svg is XML");
+    let texts: Vec<&str> = doc.descendants().filter_map(|n| n.text()).collect();
+    for t in ["knee flexion", "hip moment (+ extensor)", "ankle power (+ generation)", "pelvic obliquity (+ up)"] {
+        assert!(texts.iter().any(|x| x.contains(t)), "session.svg lacks {t}");
+    }
+    assert!(texts.iter().any(|x| x.contains("normative schwartz2008_curves.csv (Free)")));
+    let grey = doc
+        .descendants()
+        .filter(|n| n.tag_name().name() == "polygon" && n.attribute("fill") == Some("#C8C8C8"))
+        .count();
+    assert_eq!(grey, 16, "normative bands: 8 angles, 5 moments, 3 powers");
+    // Again: everything up to date, nothing re-run; --force re-runs.
+    let r = gaitlab(&argv);
+    assert_eq!(r.status.code(), Some(1));
+    let (h, rows) = csv_rows(&out.join("summary.csv"));
+    let run = column(&h, "run");
+    let ok: Vec<&Vec<String>> = rows.iter().filter(|r| r[1] == "ok").collect();
+    assert!(ok.iter().all(|r| r[run] == "up to date"), "{rows:?}");
+    // Other settings are not up to date.
+    let mut changed = args.clone();
+    changed.extend(["--marker-cutoff".into(), "5".into()]);
+    let argv2: Vec<&str> = changed.iter().map(String::as_str).collect();
+    gaitlab(&argv2);
+    let (h, rows) = csv_rows(&out.join("summary.csv"));
+    let run = column(&h, "run");
+    assert!(rows.iter().filter(|r| r[1] == "ok").all(|r| r[run] == "ran"), "{rows:?}");
+    std::fs::remove_dir_all(&out).ok();
+}
+
+/// Start a single-node Slurm with ../shared/tools/slurm-local.sh; None (saying why) when
+/// it cannot run here.
+fn slurm(shared: &Path, state: &Path) -> Option<String> {
+    let tool = shared.join("../tools/slurm-local.sh");
+    if !tool.is_file() {
+        eprintln!("skipped: {} is absent", tool.display());
+        return None;
+    }
+    let r = Command::new("bash").arg(&tool).arg("start").arg(state).output().ok()?;
+    let text = String::from_utf8_lossy(&r.stdout).to_string();
+    match text.lines().find_map(|l| l.strip_prefix("export SLURM_CONF=")) {
+        Some(conf) if r.status.success() => Some(conf.trim().to_string()),
+        _ => {
+            eprintln!(
+                "skipped: Slurm could not be started here (slurm-wlm and munge are needed; .ci/run installs them): {}",
+                String::from_utf8_lossy(&r.stderr)
+            );
+            None
+        }
+    }
+}
+
+struct StopSlurm(PathBuf, PathBuf);
+impl Drop for StopSlurm {
+    fn drop(&mut self) {
+        let _ = Command::new("bash").arg(&self.0).arg("stop").arg(&self.1).output();
+    }
+}
+
+#[test]
+fn a_slurm_job_array_gives_what_a_local_batch_gives() {
+    let Some(shared) = common::shared_trials() else { return };
+    let state = temp("slurm-state");
+    let Some(conf) = slurm(&shared, &state) else { return };
+    let _stop = StopSlurm(shared.join("../tools/slurm-local.sh"), state.clone());
+    let (local, array) = (temp("batch-local"), temp("batch-slurm"));
+    let trials = six_trials(&shared);
+    let settings = ["--cost", "sinmf"];
+    // The array: a script and a task list, submitted and waited for.
+    let mut args: Vec<String> = vec!["batch".into()];
+    args.extend(trials.iter().cloned());
+    args.extend(["--slurm".into(), array.display().to_string()]);
+    args.extend(settings.iter().map(|s| s.to_string()));
+    let argv: Vec<&str> = args.iter().map(String::as_str).collect();
+    let r = gaitlab(&argv);
+    let stdout = String::from_utf8_lossy(&r.stdout).to_string();
+    assert!(r.status.success(), "{stdout}{}", String::from_utf8_lossy(&r.stderr));
+    let script = array.join("gaitlab-array.sh");
+    assert!(stdout.contains(&format!("sbatch {}", std::fs::canonicalize(&script).unwrap().display())), "{stdout}");
+    let text = std::fs::read_to_string(&script).unwrap();
+    assert!(text.contains("#SBATCH --array=0-5") && text.contains("%A_%a.out") && text.contains("'--cost' 'sinmf'"));
+    let sub = Command::new("sbatch")
+        .env("SLURM_CONF", &conf)
+        .arg("--wait")
+        .arg(&script)
+        .output()
+        .expect("sbatch");
+    // The array fails as a whole when one task fails (walking2 has no body mass).
+    let said = String::from_utf8_lossy(&sub.stdout).to_string();
+    assert!(said.contains("Submitted batch job"), "{said}{}", String::from_utf8_lossy(&sub.stderr));
+    let merged = gaitlab(&["batch", "--merge", array.to_str().unwrap()]);
+    let m = String::from_utf8_lossy(&merged.stdout).to_string();
+    assert!(m.contains("5 trials analysed, 1 failed, 0 missing"), "{m}");
+    assert!(m.contains("failed  walking2: subject mass unknown"), "{m}");
+    // The same trials locally.
+    let mut args: Vec<String> = vec!["batch".into()];
+    args.extend(trials.iter().cloned());
+    args.extend(["--out".into(), local.display().to_string()]);
+    args.extend(settings.iter().map(|s| s.to_string()));
+    let argv: Vec<&str> = args.iter().map(String::as_str).collect();
+    gaitlab(&argv);
+    // Equal: summary (but for this run's outcome and the seconds), cycles and means.
+    let strip = |p: &Path| {
+        let (h, rows) = csv_rows(p);
+        let skip = [column(&h, "run"), column(&h, "seconds")];
+        rows.into_iter()
+            .map(|r| r.into_iter().enumerate().filter(|(i, _)| !skip.contains(i)).map(|(_, c)| c).collect::<Vec<_>>())
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(strip(&array.join("summary.csv")), strip(&local.join("summary.csv")));
+    for f in [
+        "cycles.csv",
+        "spatiotemporal_summary.csv",
+        "normalized/joint_angles_right.csv",
+        "normalized/joint_angles_left.csv",
+        "normalized/joint_moments_left.csv",
+        "normalized/joint_powers_right.csv",
+    ] {
+        let a = std::fs::read_to_string(array.join(f)).unwrap();
+        let b = std::fs::read_to_string(local.join(f)).unwrap();
+        assert_eq!(a, b, "{f} differs between the Slurm array and the local batch");
+    }
+    // The array's logs are where the script says.
+    let logs = std::fs::read_dir(array.join("logs")).unwrap().count();
+    assert!(logs >= 6, "{logs} log files");
+    for d in [&local, &array] {
+        std::fs::remove_dir_all(d).ok();
+    }
+}
