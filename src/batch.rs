@@ -320,8 +320,9 @@ impl BatchProgress {
     }
 }
 
-/// Run every task with `jobs` trials at a time (each single-threaded when `jobs` > 1),
-/// calling `progress` after each; one trial's failure never stops the others.
+/// Run every task with `jobs` trials at a time, each with `ctx.threads / jobs` threads for
+/// its per-frame work (so one trial at a time still uses every core), calling `progress`
+/// after each; one trial's failure never stops the others.
 pub fn run_all(
     ctx: &Context,
     tasks: &[Task],
@@ -332,8 +333,8 @@ pub fn run_all(
     progress: &(dyn Fn(&BatchProgress) + Sync),
 ) -> Vec<(TrialOutcome, f64)> {
     let jobs = jobs.clamp(1, tasks.len().max(1));
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let per_trial = ctx.quiet().with_threads((cores / jobs).max(1));
+    // The context's thread budget shared among the trials running at once.
+    let per_trial = ctx.quiet().with_threads((ctx.threads / jobs).max(1));
     let results: Mutex<Vec<Option<(TrialOutcome, f64)>>> = Mutex::new(vec![None; tasks.len()]);
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);

@@ -38,7 +38,9 @@ fn six_trials(shared: &Path) -> Vec<String> {
 }
 
 fn column(h: &[String], name: &str) -> usize {
-    h.iter().position(|c| c == name).unwrap_or_else(|| panic!("no column {name} in {h:?}"))
+    h.iter()
+        .position(|c| c == name)
+        .unwrap_or_else(|| panic!("no column {name} in {h:?}"))
 }
 
 #[test]
@@ -49,7 +51,14 @@ fn a_batch_summarises_every_trial_and_skips_what_is_up_to_date() {
     let norm = shared.join("../reference/normative/schwartz2008_curves.csv");
     let mut args: Vec<String> = vec!["batch".into()];
     args.extend(six_trials(&shared));
-    args.extend(["--out".into(), o.clone(), "--jobs".into(), "2".into(), "--cost".into(), "none".into()]);
+    args.extend([
+        "--out".into(),
+        o.clone(),
+        "--jobs".into(),
+        "2".into(),
+        "--cost".into(),
+        "none".into(),
+    ]);
     args.extend(["--normative".into(), norm.display().to_string()]);
     let argv: Vec<&str> = args.iter().map(String::as_str).collect();
     let r = gaitlab(&argv);
@@ -66,7 +75,11 @@ fn a_batch_summarises_every_trial_and_skips_what_is_up_to_date() {
         column(&h, "cycles_right"),
         column(&h, "cycles_left"),
     );
-    let row = |id: &str| rows.iter().find(|r| r[0] == id).unwrap_or_else(|| panic!("no row {id}"));
+    let row = |id: &str| {
+        rows.iter()
+            .find(|r| r[0] == id)
+            .unwrap_or_else(|| panic!("no row {id}"))
+    };
     assert_eq!(row("walking2")[status], "failed");
     assert!(row("walking2")[reason].contains("mass"));
     for (id, right, left) in [
@@ -76,17 +89,29 @@ fn a_batch_summarises_every_trial_and_skips_what_is_up_to_date() {
         ("c3d-vicon-pig-fullbody-lower", "3", "2"),
     ] {
         let r = row(id);
-        assert_eq!((r[status].as_str(), r[cr].as_str(), r[cl].as_str()), ("ok", right, left), "{id}: {r:?}");
+        assert_eq!(
+            (r[status].as_str(), r[cr].as_str(), r[cl].as_str()),
+            ("ok", right, left),
+            "{id}: {r:?}"
+        );
     }
     // cycles.csv: one row per cycle of every analysed trial, with its spatiotemporal values.
     let (ch, cycles) = csv_rows(&out.join("cycles.csv"));
     assert_eq!(cycles.len(), 9 + 7 + 5, "{} cycles", cycles.len());
     let cad = column(&ch, "cadence_steps_per_min");
-    assert!(cycles.iter().all(|c| c[cad].parse::<f64>().is_ok_and(|v| (80.0..140.0).contains(&v))));
+    assert!(
+        cycles
+            .iter()
+            .all(|c| c[cad].parse::<f64>().is_ok_and(|v| (80.0..140.0).contains(&v)))
+    );
     // normalized/: mean and SD over every right cycle of every trial.
     let (nh, n) = csv_rows(&out.join("normalized/joint_angles_right.csv"));
     assert_eq!(n.len(), 101);
-    assert_eq!(n[0][column(&nh, "n")], "9", "right cycles with kinematics: 1 + 1 + 4 + 3");
+    assert_eq!(
+        n[0][column(&nh, "n")],
+        "9",
+        "right cycles with kinematics: 1 + 1 + 4 + 3"
+    );
     let (_, mom) = csv_rows(&out.join("normalized/joint_moments_left.csv"));
     // Left kinetics: subject01, Rajagopal, CGM2.4 and Plug-in Gait one each.
     assert_eq!(mom[50][1], "4");
@@ -100,10 +125,19 @@ fn a_batch_summarises_every_trial_and_skips_what_is_up_to_date() {
     let svg = std::fs::read_to_string(out.join("session.svg")).unwrap();
     let doc = roxmltree::Document::parse(&svg).expect("session.svg is XML");
     let texts: Vec<&str> = doc.descendants().filter_map(|n| n.text()).collect();
-    for t in ["knee flexion", "hip moment (+ extensor)", "ankle power (+ generation)", "pelvic obliquity (+ up)"] {
+    for t in [
+        "knee flexion",
+        "hip moment (+ extensor)",
+        "ankle power (+ generation)",
+        "pelvic obliquity (+ up)",
+    ] {
         assert!(texts.iter().any(|x| x.contains(t)), "session.svg lacks {t}");
     }
-    assert!(texts.iter().any(|x| x.contains("normative schwartz2008_curves.csv (Free)")));
+    assert!(
+        texts
+            .iter()
+            .any(|x| x.contains("normative schwartz2008_curves.csv (Free)"))
+    );
     let grey = doc
         .descendants()
         .filter(|n| n.tag_name().name() == "polygon" && n.attribute("fill") == Some("#C8C8C8"))
@@ -123,7 +157,10 @@ fn a_batch_summarises_every_trial_and_skips_what_is_up_to_date() {
     gaitlab(&argv2);
     let (h, rows) = csv_rows(&out.join("summary.csv"));
     let run = column(&h, "run");
-    assert!(rows.iter().filter(|r| r[1] == "ok").all(|r| r[run] == "ran"), "{rows:?}");
+    assert!(
+        rows.iter().filter(|r| r[1] == "ok").all(|r| r[run] == "ran"),
+        "{rows:?}"
+    );
     std::fs::remove_dir_all(&out).ok();
 }
 
@@ -175,7 +212,10 @@ fn a_slurm_job_array_gives_what_a_local_batch_gives() {
     let stdout = String::from_utf8_lossy(&r.stdout).to_string();
     assert!(r.status.success(), "{stdout}{}", String::from_utf8_lossy(&r.stderr));
     let script = array.join("gaitlab-array.sh");
-    assert!(stdout.contains(&format!("sbatch {}", std::fs::canonicalize(&script).unwrap().display())), "{stdout}");
+    assert!(
+        stdout.contains(&format!("sbatch {}", std::fs::canonicalize(&script).unwrap().display())),
+        "{stdout}"
+    );
     let text = std::fs::read_to_string(&script).unwrap();
     assert!(text.contains("#SBATCH --array=0-5") && text.contains("%A_%a.out") && text.contains("'--cost' 'sinmf'"));
     let sub = Command::new("sbatch")
@@ -186,7 +226,11 @@ fn a_slurm_job_array_gives_what_a_local_batch_gives() {
         .expect("sbatch");
     // The array fails as a whole when one task fails (walking2 has no body mass).
     let said = String::from_utf8_lossy(&sub.stdout).to_string();
-    assert!(said.contains("Submitted batch job"), "{said}{}", String::from_utf8_lossy(&sub.stderr));
+    assert!(
+        said.contains("Submitted batch job"),
+        "{said}{}",
+        String::from_utf8_lossy(&sub.stderr)
+    );
     let merged = gaitlab(&["batch", "--merge", array.to_str().unwrap()]);
     let m = String::from_utf8_lossy(&merged.stdout).to_string();
     assert!(m.contains("5 trials analysed, 1 failed, 0 missing"), "{m}");
@@ -203,7 +247,13 @@ fn a_slurm_job_array_gives_what_a_local_batch_gives() {
         let (h, rows) = csv_rows(p);
         let skip = [column(&h, "run"), column(&h, "seconds")];
         rows.into_iter()
-            .map(|r| r.into_iter().enumerate().filter(|(i, _)| !skip.contains(i)).map(|(_, c)| c).collect::<Vec<_>>())
+            .map(|r| {
+                r.into_iter()
+                    .enumerate()
+                    .filter(|(i, _)| !skip.contains(i))
+                    .map(|(_, c)| c)
+                    .collect::<Vec<_>>()
+            })
             .collect::<Vec<_>>()
     };
     assert_eq!(strip(&array.join("summary.csv")), strip(&local.join("summary.csv")));
