@@ -130,6 +130,12 @@ pub enum Command {
         /// Where the export keys write (one sub-folder per trial).
         #[arg(long, default_value = "gaitlab-out")]
         out: PathBuf,
+        /// Normative bands for the session view (see `gaitlab batch --normative`).
+        #[arg(long)]
+        normative: Option<PathBuf>,
+        /// The normative file's group.
+        #[arg(long = "normative-group")]
+        normative_group: Option<String>,
     },
 }
 
@@ -450,15 +456,28 @@ pub fn main() -> i32 {
                 2
             }
         },
-        Some(Command::Tui { paths, out }) => {
+        Some(Command::Tui {
+            paths,
+            out,
+            normative,
+            normative_group,
+        }) => {
             let paths = if paths.is_empty() {
                 vec![PathBuf::from(".")]
             } else {
                 paths
             };
-            crate::tui::run(paths, &cli.theme, out)
+            let normative = match normative.map(|p| crate::normative::load(&p, normative_group.as_deref())) {
+                Some(Ok(n)) => Some(n),
+                Some(Err(e)) => {
+                    eprintln!("gaitlab: {e}");
+                    return 2;
+                }
+                None => None,
+            };
+            crate::tui::run(paths, &cli.theme, out, normative)
         }
-        None => crate::tui::run(vec![PathBuf::from(".")], &cli.theme, PathBuf::from("gaitlab-out")),
+        None => crate::tui::run(vec![PathBuf::from(".")], &cli.theme, PathBuf::from("gaitlab-out"), None),
     }
 }
 

@@ -288,7 +288,6 @@ pub struct SessionCurves {
 /// clinical convention of data/session/clinical_panel.csv.
 pub fn session(c: &SessionCurves, normative: Option<&crate::normative::Normative>, title: &str) -> Figure {
     use crate::cycles::TableKind;
-    use crate::trial::Side;
     let vars = crate::normative::panel_variables().unwrap_or_default();
     let rows = ["pelvis", "hip", "knee", "ankle"];
     let cols: [(TableKind, &str); 7] = [
@@ -311,62 +310,8 @@ pub fn session(c: &SessionCurves, normative: Option<&crate::normative::Normative
                 panels.push(Panel::blank());
                 continue;
             };
-            let mut p = Panel::new(
-                v.title.clone(),
-                STRIDE,
-                &format!("{} ({})", short_unit(table), table.unit()),
-            );
-            p.x_range = Some((0.0, 100.0));
-            if let Some(b) = normative.and_then(|n| n.band(table, &v.variable)) {
-                p.areas.push(Area {
-                    label: "normative".into(),
-                    points: b
-                        .pct
-                        .iter()
-                        .zip(b.lower.iter().zip(&b.upper))
-                        .map(|(&x, (&l, &u))| (x, l, u))
-                        .collect(),
-                    color: None,
-                });
-            }
-            for (si, side) in [Side::Right, Side::Left].into_iter().enumerate() {
-                let Some(sc) = c.curves.get(&(table, side)) else {
-                    continue;
-                };
-                let Some(ci) = sc
-                    .columns
-                    .iter()
-                    .position(|n| crate::cycles::column_variable(n) == v.variable)
-                else {
-                    continue;
-                };
-                let curves: Vec<&[f64]> = sc.cycles.iter().map(|(_, _, vals)| vals[ci].as_slice()).collect();
-                let (mean, sd, n) = crate::cycles::mean_sd(&curves);
-                let sign = v.sign[si];
-                counts[si] = counts[si].max(n.iter().copied().max().unwrap_or(0));
-                let color = if side == Side::Right { RIGHT_COLOR } else { LEFT_COLOR };
-                p.areas.push(Area {
-                    label: format!("{} ± SD", side.name()),
-                    points: (0..mean.len())
-                        .map(|k| {
-                            let (a, b) = (sign * (mean[k] - sd[k]), sign * (mean[k] + sd[k]));
-                            (k as f64, a.min(b), a.max(b))
-                        })
-                        .collect(),
-                    color: Some(color),
-                });
-                p.push(
-                    side.name(),
-                    mean.iter().enumerate().map(|(k, m)| (k as f64, sign * m)).collect(),
-                    color,
-                    side == Side::Left,
-                );
-            }
-            for (si, side) in ["R", "L"].iter().enumerate() {
-                if let Some(t) = c.toe_off_pct[si] {
-                    p.events.push((format!("toe off {side}"), t));
-                }
-            }
+            let (p, n) = session_panel(c, normative, v);
+            counts = [counts[0].max(n[0]), counts[1].max(n[1])];
             panels.push(p);
         }
     }
@@ -392,6 +337,137 @@ pub fn session(c: &SessionCurves, normative: Option<&crate::normative::Normative
         columns: 7,
         note: None,
     }
+}
+
+/// One variable of the clinical panel over a set of cycles: per side the mean ± SD band in
+/// its colour and the mean line, the toe-off lines, the normative band in grey; and the
+/// number of cycles per side [right, left].
+pub fn session_panel(
+    c: &SessionCurves,
+    normative: Option<&crate::normative::Normative>,
+    v: &crate::normative::PanelVariable,
+) -> (Panel, [usize; 2]) {
+    use crate::trial::Side;
+    let table = v.table;
+    let mut counts = [0usize; 2];
+    let mut p = Panel::new(
+        v.title.clone(),
+        STRIDE,
+        &format!("{} ({})", short_unit(table), table.unit()),
+    );
+    p.x_range = Some((0.0, 100.0));
+    if let Some(b) = normative.and_then(|n| n.band(table, &v.variable)) {
+        p.areas.push(Area {
+            label: "normative".into(),
+            points: b
+                .pct
+                .iter()
+                .zip(b.lower.iter().zip(&b.upper))
+                .map(|(&x, (&l, &u))| (x, l, u))
+                .collect(),
+            color: None,
+        });
+    }
+    for (si, side) in [Side::Right, Side::Left].into_iter().enumerate() {
+        let Some(sc) = c.curves.get(&(table, side)) else {
+            continue;
+        };
+        let Some(ci) = sc
+            .columns
+            .iter()
+            .position(|n| crate::cycles::column_variable(n) == v.variable)
+        else {
+            continue;
+        };
+        let curves: Vec<&[f64]> = sc.cycles.iter().map(|(_, _, vals)| vals[ci].as_slice()).collect();
+        let (mean, sd, n) = crate::cycles::mean_sd(&curves);
+        let sign = v.sign[si];
+        counts[si] = n.iter().copied().max().unwrap_or(0);
+        let color = if side == Side::Right { RIGHT_COLOR } else { LEFT_COLOR };
+        p.areas.push(Area {
+            label: format!("{} ± SD", side.name()),
+            points: (0..mean.len())
+                .map(|k| {
+                    let (a, b) = (sign * (mean[k] - sd[k]), sign * (mean[k] + sd[k]));
+                    (k as f64, a.min(b), a.max(b))
+                })
+                .collect(),
+            color: Some(color),
+        });
+        p.push(
+            side.name(),
+            mean.iter().enumerate().map(|(k, m)| (k as f64, sign * m)).collect(),
+            color,
+            side == Side::Left,
+        );
+    }
+    for (si, side) in ["R", "L"].iter().enumerate() {
+        if let Some(t) = c.toe_off_pct[si] {
+            p.events.push((format!("toe off {side}"), t));
+        }
+    }
+    (p, counts)
+}
+
+/// One variable of the clinical panel (index into data/session/clinical_panel.csv, wrapped)
+/// as a one-panel figure: the TUI's session chart.
+pub fn session_variable(
+    c: &SessionCurves,
+    normative: Option<&crate::normative::Normative>,
+    index: usize,
+    title: &str,
+) -> Figure {
+    let vars = crate::normative::panel_variables().unwrap_or_default();
+    let Some(v) = vars.get(index % vars.len().max(1)) else {
+        return Figure {
+            key: "session".into(),
+            title: title.into(),
+            panels: vec![],
+            columns: 1,
+            note: Some("the clinical panel table (data/session/clinical_panel.csv) is missing".into()),
+        };
+    };
+    let (p, n) = session_panel(c, normative, v);
+    let note = (n == [0, 0]).then(|| {
+        format!(
+            "{}: no analysed cycles among the included trials (r analyses them)",
+            v.title
+        )
+    });
+    Figure {
+        key: format!("session_{}", v.variable),
+        title: format!("{title} · {} right, {} left cycles", n[0], n[1]),
+        panels: if note.is_some() { vec![] } else { vec![p] },
+        columns: 1,
+        note,
+    }
+}
+
+/// Curves of the cycles of analysed trials, (label, cycle runs) each, for the session panel.
+pub fn session_curves(trials: &[(&str, &[crate::cycles::CycleRun])]) -> SessionCurves {
+    use crate::cycles::{TableKind, side_curves};
+    use crate::trial::Side;
+    let mut out = SessionCurves::default();
+    let mut toe: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
+    for (label, runs) in trials {
+        let mut any = false;
+        for kind in TableKind::ALL {
+            for side in [Side::Right, Side::Left] {
+                let s = side_curves(label, runs, kind, side);
+                any |= !s.cycles.is_empty();
+                out.curves.entry((kind, side)).or_default().extend(s);
+            }
+        }
+        for c in runs.iter().filter(|c| c.error.is_none()) {
+            if let Some(t) = c.cycle.toe_off_pct() {
+                toe[usize::from(c.cycle.foot == Side::Left)].push(t);
+            }
+        }
+        out.trials += usize::from(any);
+    }
+    let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+    out.toe_off_pct = [mean(&toe[0]), mean(&toe[1])];
+    out
 }
 
 fn short_unit(t: crate::cycles::TableKind) -> &'static str {

@@ -465,3 +465,88 @@ fn the_emg_overlay_bars_and_view_render() {
     key(&mut app, KeyCode::Char('s'));
     assert_eq!(ui::current_figure(&app).unwrap().panels[0].title, "soleus");
 }
+
+/// The session view: the trial list with inclusion marks, QA and cycles; r analyses every
+/// included trial in one background job; the mean ± SD follows the included trials; ← →
+/// chooses the variable; a normative file adds its grey band.
+#[test]
+fn the_session_view_pools_the_included_trials() {
+    let mut trials = vec!["demo".to_string()];
+    let shared = common::shared_trials();
+    if shared.is_some() {
+        for m in ["opensim-subject01.toml", "opensim-rajagopal-walk.toml"] {
+            trials.push(common::fixture(m).display().to_string());
+        }
+    }
+    let n = trials.len();
+    let out = std::env::temp_dir().join(format!("gaitlab-tui-session-{}", std::process::id()));
+    let mut app = App::new(trials, Theme::load("dark").unwrap(), out);
+    app.view = View::Session;
+    key(&mut app, KeyCode::Char('r'));
+    assert!(app.session_job.is_some(), "{}", app.message.0);
+    let t = Instant::now();
+    while app.session_job.is_some() && t.elapsed() < Duration::from_secs(120) {
+        app.poll();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert!(app.session_cycles.iter().all(|c| c.is_some()), "{}", app.message.0);
+    let right = |app: &App| {
+        app.session_cycles
+            .iter()
+            .zip(&app.session_in)
+            .filter(|(_, i)| **i)
+            .map(|(c, _)| {
+                c.as_ref()
+                    .unwrap()
+                    .iter()
+                    .filter(|c| c.cycle.foot == gaitlab::trial::Side::Right)
+                    .count()
+            })
+            .sum::<usize>()
+    };
+    let all = right(&app);
+    let fig = app.session_figure();
+    assert!(
+        fig.title.contains(&format!("{n} of {n} included trials analysed")),
+        "{}",
+        fig.title
+    );
+    assert!(fig.title.contains(&format!("{all} right")), "{} vs {all}", fig.title);
+    let s = screen(&app, 160, 48);
+    assert!(
+        s.contains("[x]") && s.contains("Session") && s.contains("pelvic tilt"),
+        "{s}"
+    );
+    // Leave the selected trial (the demo) out: fewer cycles in the mean.
+    key(&mut app, KeyCode::Char(' '));
+    assert!(!app.session_in[0]);
+    let fig = app.session_figure();
+    let fewer = right(&app);
+    assert!(fig.title.contains(&format!("{fewer} right")), "{}", fig.title);
+    assert!(screen(&app, 160, 48).contains("[ ]"));
+    key(&mut app, KeyCode::Char(' '));
+    // The next variable, from the plot pane.
+    app.focus = Focus::Plot;
+    let before = app.session_figure().panels.first().map(|p| p.title.clone());
+    key(&mut app, KeyCode::Right);
+    let after = app.session_figure().panels.first().map(|p| p.title.clone());
+    assert_ne!(before, after);
+    // With normative bands: the grey band of the knee flexion.
+    let Some(shared) = shared else { return };
+    let norm = gaitlab::normative::load(&shared.join("../reference/normative/schwartz2008_curves.csv"), None).unwrap();
+    app.normative = Some(std::sync::Arc::new(norm));
+    let vars = gaitlab::normative::panel_variables().unwrap();
+    app.session_var = vars.iter().position(|v| v.variable == "knee_flexion").unwrap();
+    let fig = app.session_figure();
+    let p = &fig.panels[0];
+    assert_eq!(p.title, "knee flexion");
+    assert!(p.areas.iter().any(|a| a.color.is_none()), "a normative band");
+    // Left knee flexion peaks in swing on the left's own cycles.
+    let left = p.series.iter().find(|s| s.label == "left").unwrap();
+    let (x, _) = left
+        .points
+        .iter()
+        .copied()
+        .fold((0.0, f64::MIN), |b, (x, y)| if y > b.1 { (x, y) } else { b });
+    assert!((60.0..=80.0).contains(&x), "left knee peak at {x} %");
+}

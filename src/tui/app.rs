@@ -397,6 +397,16 @@ pub struct App {
     pub check_job: Option<Job>,
     /// The running export.
     pub export_job: Option<Job>,
+    /// The running analysis of every included trial (session view).
+    pub session_job: Option<Job>,
+    /// Session view: which trials are included (parallel to `trials`).
+    pub session_in: Vec<bool>,
+    /// Session view: the cycles of each analysed trial (its latest analysis).
+    pub session_cycles: Vec<Option<Arc<Vec<crate::cycles::CycleRun>>>>,
+    /// Session view: the variable shown (index into the clinical panel's variables).
+    pub session_var: usize,
+    /// Normative bands for the session view (`--normative`).
+    pub normative: Option<Arc<crate::normative::Normative>>,
     jobs: Jobs,
     tx: Sender<Event>,
     rx: Receiver<Event>,
@@ -434,6 +444,7 @@ impl App {
     /// A new app over a list of trial arguments (see [`discover`]).
     pub fn new(trials: Vec<String>, theme: Theme, out_dir: PathBuf) -> App {
         let (tx, rx) = channel();
+        let n_trials = trials.len();
         let entries = trials
             .into_iter()
             .map(|arg| TrialEntry {
@@ -465,6 +476,11 @@ impl App {
             job: None,
             check_job: None,
             export_job: None,
+            session_job: None,
+            session_in: vec![true; n_trials],
+            session_cycles: vec![None; n_trials],
+            session_var: 0,
+            normative: None,
             jobs: Jobs::new(tx.clone()),
             tx,
             rx,
@@ -491,7 +507,7 @@ impl App {
 
     /// Whether any job runs (the UI then redraws on ticks).
     pub fn busy(&self) -> bool {
-        self.job.is_some() || self.check_job.is_some() || self.export_job.is_some()
+        self.job.is_some() || self.check_job.is_some() || self.export_job.is_some() || self.session_job.is_some()
     }
 
     /// Load and check every trial in a background job.
@@ -545,10 +561,15 @@ impl App {
     }
 
     fn job_mut(&mut self, id: u64) -> Option<&mut Job> {
-        [&mut self.job, &mut self.check_job, &mut self.export_job]
-            .into_iter()
-            .flatten()
-            .find(|j| j.id == id)
+        [
+            &mut self.job,
+            &mut self.check_job,
+            &mut self.export_job,
+            &mut self.session_job,
+        ]
+        .into_iter()
+        .flatten()
+        .find(|j| j.id == id)
     }
 
     /// React to one event.
@@ -564,6 +585,8 @@ impl App {
             Event::Partial { id, outcome } => {
                 if self.check_job.as_ref().is_some_and(|j| j.id == id) {
                     self.apply(outcome, None);
+                } else if self.session_job.as_ref().is_some_and(|j| j.id == id) {
+                    self.apply_session(outcome);
                 }
             }
             Event::Done {
@@ -573,6 +596,17 @@ impl App {
                 outcome,
             } => {
                 self.finished_jobs.push((kind, thread));
+                if self.session_job.as_ref().is_some_and(|j| j.id == id) {
+                    let j = self.session_job.take();
+                    let secs = j.map_or(0.0, |j| j.started.elapsed().as_secs_f64());
+                    if let Outcome::Panicked(p) = outcome {
+                        self.message = (format!("internal error in the session analysis: {p}"), Level::Error);
+                    } else {
+                        let n = self.session_cycles.iter().filter(|c| c.is_some()).count();
+                        self.message = (format!("session: {n} trials analysed ({secs:.1} s)"), Level::Ok);
+                    }
+                    return;
+                }
                 let job = [&mut self.job, &mut self.check_job, &mut self.export_job]
                     .into_iter()
                     .find_map(|slot| slot.take_if(|j| j.id == id));
@@ -613,6 +647,9 @@ impl App {
                 match results {
                     Ok(r) => {
                         let r = Arc::new(*r);
+                        if let Some(c) = self.session_cycles.get_mut(index) {
+                            *c = Some(Arc::new(r.cycles.clone()));
+                        }
                         let warn = r.warnings.len();
                         self.cache.retain(|c| !(c.trial == index && c.settings == *settings));
                         self.cache.push(Cached {
@@ -748,6 +785,125 @@ impl App {
         self.job = Some(job);
     }
 
+    /// A trial of the session job analysed: keep its cycles (and its results in the cache)
+    /// without changing what the trial views show.
+    fn apply_session(&mut self, outcome: Outcome) {
+        match outcome {
+            Outcome::Analysed {
+                index,
+                trial,
+                settings,
+                results,
+            } => {
+                if let Some(e) = self.trials.get_mut(index)
+                    && e.trial.is_none()
+                {
+                    e.trial = Some(trial);
+                    e.settings = (*settings).clone();
+                }
+                match results {
+                    Ok(r) => {
+                        if let Some(c) = self.session_cycles.get_mut(index) {
+                            *c = Some(Arc::new(r.cycles.clone()));
+                        }
+                    }
+                    Err(e) => {
+                        if let Some(t) = self.trials.get_mut(index) {
+                            t.qa = Qa::Error(e);
+                        }
+                    }
+                }
+            }
+            Outcome::LoadFailed { index, error } => {
+                if let Some(e) = self.trials.get_mut(index) {
+                    e.qa = Qa::Error(error);
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// Session view: analyse every included trial not analysed yet, one after the other in
+    /// one background job (each trial with its own settings).
+    pub fn run_session(&mut self) {
+        let todo: Vec<(usize, String, Option<Arc<Trial>>, Settings)> = self
+            .trials
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| self.session_in[*i] && self.session_cycles[*i].is_none())
+            .filter(|(_, e)| !matches!(e.qa, Qa::Error(_)))
+            .map(|(i, e)| (i, e.arg.clone(), e.trial.clone(), e.settings.clone()))
+            .collect();
+        if todo.is_empty() {
+            self.message = ("session: every included trial is analysed".into(), Level::Info);
+            return;
+        }
+        if let Some(j) = self.session_job.take() {
+            j.cancel();
+        }
+        let n = todo.len();
+        let job = self.jobs.spawn(JobKind::Session, None, move |scope| {
+            for (k, (index, arg, loaded, settings)) in todo.into_iter().enumerate() {
+                if scope.ctx.cancelled() {
+                    break;
+                }
+                scope.ctx.report(
+                    crate::context::Stage::Signal,
+                    k,
+                    n,
+                    format!("session: trial {} of {n}", k + 1),
+                );
+                let (trial, settings) = match loaded {
+                    Some(t) => (t, settings),
+                    None => match load(&arg) {
+                        Ok(t) => {
+                            let s = Settings::for_trial(&t);
+                            (Arc::new(t), s)
+                        }
+                        Err(e) => {
+                            scope.partial(Outcome::LoadFailed {
+                                index,
+                                error: e.to_string(),
+                            });
+                            continue;
+                        }
+                    },
+                };
+                let results =
+                    crate::pipeline::run_in(&scope.ctx.quiet().with_threads(scope.ctx.threads), &trial, &settings);
+                scope.partial(Outcome::Analysed {
+                    index,
+                    trial,
+                    settings: Box::new(settings),
+                    results: results.map(Box::new).map_err(|e| e.to_string()),
+                });
+            }
+            Outcome::Finished
+        });
+        self.message = (format!("session: analysing {n} trials…"), Level::Info);
+        self.session_job = Some(job);
+    }
+
+    /// The session view's figure: the chosen variable over every cycle of the included,
+    /// analysed trials.
+    pub fn session_figure(&self) -> crate::plot::Figure {
+        let included = self.session_in.iter().filter(|b| **b).count();
+        let trials: Vec<(&str, &[crate::cycles::CycleRun])> = self
+            .trials
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| self.session_in[*i])
+            .filter_map(|(i, e)| {
+                self.session_cycles[i]
+                    .as_ref()
+                    .map(|c| (e.label.as_str(), c.as_slice()))
+            })
+            .collect();
+        let curves = crate::plot::session_curves(&trials);
+        let title = format!("{} of {included} included trials analysed", curves.trials);
+        crate::plot::session_variable(&curves, self.normative.as_deref(), self.session_var, &title)
+    }
+
     /// Cancel the running analysis.
     pub fn cancel(&mut self) {
         if let Some(j) = self.job.take() {
@@ -841,7 +997,31 @@ impl App {
             Action::Tab(i) => self.set_view(View::ALL[i.min(View::ALL.len() - 1)]),
             Action::NextPage => self.page += 1,
             Action::PrevPage => self.page = self.page.saturating_sub(1),
+            Action::Run if self.view.is_session() => self.run_session(),
             Action::Run => self.run_selected(),
+            Action::Toggle => {
+                if self.view.is_session() {
+                    let i = self.selected;
+                    self.session_in[i] = !self.session_in[i];
+                    let label = &self.trials[i].label;
+                    self.message = (
+                        format!(
+                            "{label} {} the session mean",
+                            if self.session_in[i] {
+                                "included in"
+                            } else {
+                                "left out of"
+                            }
+                        ),
+                        Level::Info,
+                    );
+                } else {
+                    self.message = (
+                        "Space includes / leaves out a trial in the Session view".into(),
+                        Level::Info,
+                    );
+                }
+            }
             Action::Cancel => self.cancel(),
             Action::ExportView => self.export(false),
             Action::ExportAll => self.export(true),
@@ -884,7 +1064,10 @@ impl App {
     }
 
     fn move_selection(&mut self, d: isize) {
-        if self.view.lists_markers() {
+        if self.view.is_session() {
+            let n = crate::normative::panel_variables().map(|v| v.len()).unwrap_or(1).max(1);
+            self.session_var = step(self.session_var, d, n);
+        } else if self.view.lists_markers() {
             let n = self.results().map(|r| r.prepared.markers.len()).unwrap_or(1).max(1);
             self.marker = step(self.marker, d, n);
         } else if self.view.lists_findings() {
@@ -935,6 +1118,9 @@ impl App {
 
     /// The figure of the current view.
     pub fn figure(&self, per_page: usize) -> Option<crate::plot::Figure> {
+        if self.view.is_session() {
+            return Some(self.session_figure());
+        }
         let r = self.results()?;
         let n = crate::plot::muscle_keys(r).len();
         let end = self.muscle.saturating_add(per_page.max(1)).min(n);

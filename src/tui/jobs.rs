@@ -25,6 +25,8 @@ pub enum JobKind {
     Optimize,
     /// Write files.
     Export,
+    /// Analyse every included trial of the session view.
+    Session,
 }
 
 impl JobKind {
@@ -35,6 +37,7 @@ impl JobKind {
             JobKind::Analyse => "analysing",
             JobKind::Optimize => "optimization only",
             JobKind::Export => "exporting",
+            JobKind::Session => "analysing the session",
         }
     }
 }

@@ -27,6 +27,8 @@ pub enum Action {
     ExportAll,
     Theme,
     Side,
+    /// Session view: include / leave out the selected trial.
+    Toggle,
 }
 
 /// (keys shown in the help, description, action).
@@ -71,6 +73,11 @@ pub const BINDINGS: &[(&str, &str, Action)] = &[
         "muscle views: the same muscle of the other leg (both legs)",
         Action::Side,
     ),
+    (
+        "Space",
+        "session view: include / leave out the selected trial; r analyses every included trial; ← → in the plot: the variable",
+        Action::Toggle,
+    ),
 ];
 
 /// Map a key press to an action (None: not bound; text edits take keys before this).
@@ -100,6 +107,7 @@ pub fn action(k: &KeyEvent) -> Option<Action> {
         KeyCode::Char('E') => Action::ExportAll,
         KeyCode::Char('t') => Action::Theme,
         KeyCode::Char('s') => Action::Side,
+        KeyCode::Char(' ') => Action::Toggle,
         _ => return None,
     })
 }

@@ -20,7 +20,7 @@ use std::time::{Duration, Instant};
 const TICK: Duration = Duration::from_millis(100);
 
 /// Open the TUI on trials found under `paths` (plus the embedded demo). Returns the exit code.
-pub fn run(paths: Vec<PathBuf>, theme: &str, out_dir: PathBuf) -> i32 {
+pub fn run(paths: Vec<PathBuf>, theme: &str, out_dir: PathBuf, normative: Option<crate::normative::Normative>) -> i32 {
     if !std::io::stdout().is_terminal() || !std::io::stdin().is_terminal() {
         eprintln!(
             "gaitlab: the TUI needs a terminal (stdin and stdout are not a TTY). For a batch run use e.g. `gaitlab run demo --out results`; `gaitlab --help` lists the commands."
@@ -36,6 +36,7 @@ pub fn run(paths: Vec<PathBuf>, theme: &str, out_dir: PathBuf) -> i32 {
     };
     let t0 = Instant::now();
     let mut app = app::App::new(app::discover(&paths), theme, out_dir);
+    app.normative = normative.map(std::sync::Arc::new);
     app.started = t0;
     app.start_checks();
     let mut terminal = ratatui::init();

@@ -138,8 +138,92 @@ fn draw_settings(f: &mut Frame, app: &App, area: Rect) {
     );
 }
 
+/// The session view: every trial of the list with its inclusion, QA status and cycles, and
+/// the chosen variable's mean ± SD over the included trials' cycles.
+fn draw_session(f: &mut Frame, app: &App, area: Rect) {
+    let th = &app.theme;
+    let block = border(th, app.view.title(), app.focus == Focus::Plot);
+    let inner = block.inner(area);
+    f.render_widget(block, area);
+    let split = Layout::default()
+        .direction(Direction::Horizontal)
+        .constraints([
+            Constraint::Length(if inner.width >= 110 { 38 } else { 26 }),
+            Constraint::Min(20),
+        ])
+        .split(inner);
+    let items: Vec<ListItem> = app
+        .trials
+        .iter()
+        .enumerate()
+        .map(|(i, e)| {
+            let mark = if app.session_in[i] { "[x] " } else { "[ ] " };
+            let (qa, color) = match &e.qa {
+                Qa::Ok(_) => ("ok  ", th.ok),
+                Qa::Warn(_) => ("warn", th.warning),
+                Qa::Error(_) => ("err ", th.error),
+                Qa::Pending => ("…   ", th.muted),
+            };
+            let cycles = match &app.session_cycles[i] {
+                Some(runs) => {
+                    let n =
+                        |s: crate::trial::Side| runs.iter().filter(|c| c.cycle.foot == s && c.error.is_none()).count();
+                    format!("R{} L{}", n(crate::trial::Side::Right), n(crate::trial::Side::Left))
+                }
+                None => "–".into(),
+            };
+            ListItem::new(Line::from(vec![
+                Span::raw(mark),
+                Span::styled(format!("{qa} "), Style::default().fg(color)),
+                Span::styled(format!("{cycles:<6} "), Style::default().fg(th.muted)),
+                Span::raw(e.label.clone()),
+            ]))
+        })
+        .collect();
+    side_list(f, th, items, app.selected, split[0]);
+    let fig = app.session_figure();
+    let parts = Layout::default()
+        .direction(Direction::Vertical)
+        .constraints([Constraint::Length(1), Constraint::Min(4), Constraint::Length(1)])
+        .split(split[1]);
+    f.render_widget(
+        Paragraph::new(Span::styled(
+            fig.title.clone(),
+            Style::default().fg(th.foreground).add_modifier(Modifier::BOLD),
+        )),
+        parts[0],
+    );
+    match fig.panels.first() {
+        Some(p) => draw_chart(f, th, p, parts[1]),
+        None => f.render_widget(
+            Paragraph::new(fig.note.clone().unwrap_or_default())
+                .wrap(Wrap { trim: true })
+                .style(Style::default().fg(th.warning)),
+            parts[1],
+        ),
+    }
+    let hint = match &app.normative {
+        Some(n) => format!(
+            "Space: include/leave out · r: analyse the included · ← →: variable · grey: {}",
+            n.source
+                .file_name()
+                .map_or(String::new(), |f| f.to_string_lossy().to_string())
+        ),
+        None => {
+            "Space: include/leave out · r: analyse the included · ← →: variable · --normative FILE adds a band".into()
+        }
+    };
+    f.render_widget(
+        Paragraph::new(Span::styled(hint, Style::default().fg(th.muted))),
+        parts[2],
+    );
+}
+
 fn draw_plot(f: &mut Frame, app: &App, area: Rect) {
     let th = &app.theme;
+    if app.view.is_session() {
+        return draw_session(f, app, area);
+    }
     let focused = app.focus == Focus::Plot;
     let title = app.view.title();
     let Some(r) = app.results() else {

@@ -22,11 +22,14 @@ pub enum View {
     Qa,
     /// One EMG channel: raw, band-passed, envelope, on bars.
     Emg,
+    /// The trials of the list together: mean ± SD of one variable over every cycle of the
+    /// included trials, both sides on their own cycles, with the normative band.
+    Session,
 }
 
 impl View {
     /// Every view in tab order (keys 1…9, 0 for the first ten; [ ] reach them all).
-    pub const ALL: [View; 13] = [
+    pub const ALL: [View; 14] = [
         View::Markers,
         View::Grf,
         View::Angles,
@@ -40,6 +43,7 @@ impl View {
         View::Powers,
         View::Qa,
         View::Emg,
+        View::Session,
     ];
 
     /// Tab title.
@@ -58,6 +62,7 @@ impl View {
             View::Powers => "Powers",
             View::Qa => "QA",
             View::Emg => "EMG",
+            View::Session => "Session",
         }
     }
 
@@ -77,6 +82,7 @@ impl View {
             View::Powers => "Pow",
             View::Qa => "QA",
             View::Emg => "EMG",
+            View::Session => "Sess",
         }
     }
 
@@ -106,6 +112,11 @@ impl View {
         self == View::Emg
     }
 
+    /// The view over every trial of the list.
+    pub fn is_session(self) -> bool {
+        self == View::Session
+    }
+
     /// Views with a marker selection.
     pub fn lists_markers(self) -> bool {
         self == View::Markers
@@ -129,6 +140,14 @@ impl View {
             View::Qa => plot::qa_finding(r, marker),
             // And the EMG channel selected.
             View::Emg => plot::emg(r, marker),
+            // The app builds it from every included trial (App::session_figure); here the
+            // one trial, `marker` selecting the variable.
+            View::Session => plot::session_variable(
+                &plot::session_curves(&[("trial", &r.cycles)]),
+                None,
+                marker,
+                "this trial",
+            ),
         }
     }
 }
