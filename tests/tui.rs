@@ -507,7 +507,7 @@ fn the_session_view_pools_the_included_trials() {
     let all = right(&app);
     let fig = app.session_figure();
     assert!(
-        fig.title.contains(&format!("{n} of {n} included trials analysed")),
+        fig.title.contains(&format!("{n} of {n} included trials with cycles")),
         "{}",
         fig.title
     );

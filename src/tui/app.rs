@@ -900,7 +900,7 @@ impl App {
             })
             .collect();
         let curves = crate::plot::session_curves(&trials);
-        let title = format!("{} of {included} included trials analysed", curves.trials);
+        let title = format!("{} of {included} included trials with cycles", curves.trials);
         crate::plot::session_variable(&curves, self.normative.as_deref(), self.session_var, &title)
     }
 
