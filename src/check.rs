@@ -83,6 +83,10 @@ pub struct CheckReport {
     pub plates: Vec<PlateReport>,
     pub events: Vec<Event>,
     pub cycle: Option<Cycle>,
+    /// Every complete cycle of each foot (the analysed one among them).
+    pub cycles: Vec<crate::signal::cycles::GaitCycle>,
+    /// Their spatiotemporal parameters.
+    pub spatiotemporal: Vec<crate::signal::spatiotemporal::Spatiotemporal>,
     #[serde(rename = "static")]
     pub static_trial: Option<StaticReport>,
     pub protocol: Option<ProtocolReport>,
@@ -174,6 +178,8 @@ pub fn report(trial: &Trial, prepared: &Prepared) -> CheckReport {
         plates,
         events: prepared.events.clone(),
         cycle: prepared.cycle.clone(),
+        cycles: prepared.cycles.clone(),
+        spatiotemporal: prepared.spatiotemporal.clone(),
         static_trial: trial.static_markers.as_ref().map(|s| StaticReport {
             path: s.path.display().to_string(),
             frames: s.frames,
@@ -491,6 +497,37 @@ impl CheckReport {
             }
             None => {
                 let _ = writeln!(s, "cycle      none");
+            }
+        }
+        for side in [crate::trial::Side::Right, crate::trial::Side::Left] {
+            let mine: Vec<&crate::signal::cycles::GaitCycle> = self.cycles.iter().filter(|c| c.foot == side).collect();
+            if mine.is_empty() {
+                continue;
+            }
+            let kinetic = mine.iter().filter(|c| c.kinetics).count();
+            let _ = writeln!(
+                s,
+                "cycles     {}: {} complete ({kinetic} with the stance on a plate)",
+                side.name(),
+                mine.len()
+            );
+            for c in mine {
+                let st = self
+                    .spatiotemporal
+                    .iter()
+                    .find(|x| x.foot == c.foot && x.index == c.index);
+                let speed = st
+                    .and_then(|x| x.walking_speed_m_per_s)
+                    .map_or(String::new(), |v| format!(", {v:.2} m/s"));
+                let stance = c.toe_off_pct().map_or(String::new(), |p| format!(", stance {p:.0} %"));
+                let _ = writeln!(
+                    s,
+                    "           {:<3} {:.3}–{:.3} s{stance}{speed}{}",
+                    c.label(),
+                    c.start_s,
+                    c.end_s,
+                    if c.kinetics { ", kinetics" } else { "" }
+                );
             }
         }
         if let Some(st) = &self.static_trial {

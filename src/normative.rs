@@ -238,8 +238,8 @@ pub fn parse(path: &Path, text: &str, group: Option<&str>) -> Result<Normative> 
             }
             continue;
         };
-        let b = match bands.iter_mut().position(|b| b.table == table && b.variable == v) {
-            Some(i) => &mut bands[i],
+        let i = match bands.iter().position(|b| b.table == table && b.variable == v) {
+            Some(i) => i,
             None => {
                 bands.push(Band {
                     table,
@@ -249,9 +249,10 @@ pub fn parse(path: &Path, text: &str, group: Option<&str>) -> Result<Normative> 
                     mean: Vec::new(),
                     upper: Vec::new(),
                 });
-                bands.last_mut().expect("just pushed")
+                bands.len() - 1
             }
         };
+        let b = &mut bands[i];
         b.pct.push(pct);
         b.mean.push(m);
         b.lower.push(lo.min(hi));

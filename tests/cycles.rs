@@ -83,6 +83,16 @@ fn every_cycle_of_each_foot_is_found() {
                 assert!((40.0..80.0).contains(&v), "{m}: {col} peak {v:.1}°");
             }
         }
+        // The analysed stride has its own stance on a plate when any has (CGM2.4: no right
+        // stance is on a plate, so its left stride L2 is analysed).
+        let primary = r.prepared.cycle.clone().unwrap();
+        if m.contains("cgm24") {
+            assert_eq!(
+                (primary.foot, primary.start_s > 2.1 && primary.start_s < 2.12),
+                (Side::Left, true),
+                "{primary:?}"
+            );
+        }
         // The analysed (primary) cycle is one of them and gives the same curve: the per-frame
         // right knee angle at the cycle's frames against the normalised one (inside the
         // cycle: the per-frame run ends at the frame nearest each event, the cycle's at the

@@ -568,7 +568,7 @@ fn prepare_with_cycle(
         }
         present as f64 / (markers.len() * (kb - ka + 1)) as f64
     };
-    let cycle = events::choose_cycle(
+    let mut cycle = events::choose_cycle(
         &events,
         &contacts,
         cycle_request,
@@ -577,6 +577,42 @@ fn prepare_with_cycle(
         &mut warnings,
     );
     let all_cycles = cycles::all_cycles(&events, &contacts, &coverage);
+    // The analysed stride is the one the per-frame kinetics and the muscles use: when the
+    // stride chosen has its stance on no plate at all and another has its own on one (the
+    // right first), that one is analysed. (A stance on a plate but flagged — the foot partly
+    // off it — stays: its kinetics are still worth reading against the QA finding.)
+    if let Some(c) = &cycle
+        && c.kind == events::CycleKind::Stride
+        && !contacts
+            .iter()
+            .any(|k| k.foot == Some(c.foot) && (k.start_s - c.start_s).abs() < 0.06)
+        && let Some(g) = [Side::Right, Side::Left]
+            .iter()
+            .find_map(|&f| all_cycles.iter().find(|g| g.foot == f && g.kinetics))
+    {
+        warnings.push(Warning::new(
+            Stage::Signal,
+            Code::CycleSubstituted,
+            format!(
+                "the {} stride {:.3}–{:.3} s has its stance off the plates: {} {:.3}–{:.3} s, whose stance is on one, is analysed (every cycle is in cycles.csv)",
+                c.foot.name(),
+                c.start_s,
+                c.end_s,
+                g.label(),
+                g.start_s,
+                g.end_s
+            ),
+        ));
+        cycle = Some(Cycle {
+            start_s: g.start_s,
+            end_s: g.end_s,
+            foot: g.foot,
+            kind: events::CycleKind::Stride,
+            toe_off_s: g.toe_off_s,
+            toe_off_pct: g.toe_off_pct(),
+            source: g.source_text(),
+        });
+    }
     let heel_markers = cycles::heel_and_toe(&tracks, &feet_idx);
     let heels = [0, 1].map(|i| heel_markers[i].map(|(h, _)| &tracks[h]));
     let body = cycles::body_x(&tracks);
