@@ -105,6 +105,9 @@ pub enum Command {
         #[arg(long)]
         sto: bool,
     },
+    /// Write files for other tools: `opensim` (markers.trc, grf.mot, external_loads.xml).
+    #[command(subcommand)]
+    Export(ExportCommand),
     /// Generate the synthetic demo trial (deterministic).
     Demo(DemoArgs),
     /// Write a manifest (<capture>.toml) for every dynamic .c3d of a session folder: the
@@ -136,6 +139,27 @@ pub enum Command {
         /// The normative file's group.
         #[arg(long = "normative-group")]
         normative_group: Option<String>,
+    },
+}
+
+/// What `gaitlab export` writes.
+#[derive(Debug, Subcommand)]
+pub enum ExportCommand {
+    /// OpenSim's inputs: markers.trc (Y up, mm, every marker, gaps empty), grf.mot (per foot:
+    /// ground_force_v*/p*, ground_torque_*, the left prefixed 1_), external_loads.xml
+    /// (calcn_r, calcn_l, in ground) and README.txt saying what was filtered.
+    Opensim {
+        #[command(flatten)]
+        trial: TrialArgs,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Markers and forces filtered at the cut-offs in force (default).
+        #[arg(long, conflicts_with = "raw")]
+        filtered: bool,
+        /// Markers and forces as recorded: no filtering, no gap filling.
+        #[arg(long)]
+        raw: bool,
     },
 }
 
@@ -449,6 +473,18 @@ pub fn main() -> i32 {
                 2
             }
         },
+        Some(Command::Export(ExportCommand::Opensim {
+            trial,
+            out,
+            filtered: _,
+            raw,
+        })) => match export_opensim(&trial, &out, raw) {
+            Ok(()) => 0,
+            Err(e) => {
+                eprintln!("gaitlab: {e}");
+                2
+            }
+        },
         Some(Command::Batch(a)) => match batch_command(&a) {
             Ok(code) => code,
             Err(e) => {
@@ -544,6 +580,26 @@ fn run_into(
     }
     for w in &r.warnings {
         eprintln!("warning: {w}");
+    }
+    Ok(())
+}
+
+fn export_opensim(a: &TrialArgs, out: &std::path::Path, raw: bool) -> crate::error::Result<()> {
+    // Nothing is read or written before the folder is known to be writable.
+    crate::export::opensim::check_writable(out)?;
+    let trial = load(a, false)?;
+    let mut s = settings(a, &trial);
+    if raw {
+        s.signal.marker_cutoff_hz = None;
+        s.signal.force_cutoff_hz = None;
+    }
+    let prepared = crate::pipeline::prepare_in(&crate::context::Context::silent(), &trial, &s)?;
+    let w = crate::export::opensim::write_interchange(out, &trial, &prepared, raw)?;
+    for f in &w.files {
+        println!("wrote {}", f.display());
+    }
+    for n in &w.notes {
+        eprintln!("gaitlab: {n}");
     }
     Ok(())
 }

@@ -177,9 +177,7 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
         Some(name) => Some(Protocol::load(name, &tables)?),
         None => None,
     };
-    let feet = protocol::measurement::foot_markers(trial, protocol.as_ref());
-    let groups = crate::protocol::measurement::segment_groups(trial, protocol.as_ref());
-    let prepared = signal::stage_with_groups(ctx, trial, &settings.signal, &settings.cycle_for(trial), feet, &groups)?;
+    let prepared = prepare_with(ctx, trial, settings, protocol.as_ref())?;
     warnings.extend(prepared.warnings.iter().cloned());
     timings.insert("signal".to_string(), ms_since(t0));
     let qa = signal::qa::findings(&prepared, trial.subject.mass_kg);
@@ -293,6 +291,26 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
     optimize_in(ctx, &mut results, settings)?;
     emg_stage(trial, &mut results, settings);
     Ok(results)
+}
+
+/// The signal stage alone (filtered markers, plates, contacts, events, cycles, foot loads)
+/// with the trial's protocol assigning the plates to the feet: what the OpenSim export
+/// reads.
+pub fn prepare_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Prepared> {
+    settings.validate()?;
+    let tables = ModelTables::load()?;
+    let protocol = match &trial.protocol {
+        Some(name) => Some(Protocol::load(name, &tables)?),
+        None => None,
+    };
+    prepare_with(ctx, trial, settings, protocol.as_ref())
+}
+
+fn prepare_with(ctx: &Context, trial: &Trial, settings: &Settings, protocol: Option<&Protocol>) -> Result<Prepared> {
+    // The protocol's foot markers assign the plates.
+    let feet = protocol::measurement::foot_markers(trial, protocol);
+    let groups = crate::protocol::measurement::segment_groups(trial, protocol);
+    signal::stage_with_groups(ctx, trial, &settings.signal, &settings.cycle_for(trial), feet, &groups)
 }
 
 /// EMG: envelopes at the analysed frames and their agreement with every cost's activations

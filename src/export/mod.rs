@@ -44,6 +44,7 @@ pub fn write_run(
     }
     if o.sto {
         files.extend(opensim::write_all(dir, r)?);
+        files.extend(opensim::write_interchange(dir, trial, &r.prepared, false)?.files);
     }
     files.push(tables::write_report(dir, trial, r)?);
     Ok(files)

@@ -194,6 +194,51 @@ impl Prepared {
     }
 }
 
+/// The ground reaction on each foot at `times` (s from the first marker frame): every
+/// plate's load inside a contact assigned to that foot (50 ms either side: the filtered load
+/// spreads a little beyond the raw contact), summed about the floor (the plates' mean
+/// height), with the COP on the floor and the free moment about the vertical; zero (COP
+/// NaN) at or below `threshold_n` vertical.
+pub fn foot_loads(plates: &[PreparedPlate], contacts: &[Contact], times: &[f64], threshold_n: f64) -> [FootLoad; 2] {
+    let n = times.len();
+    let mut feet = [FootLoad::zeros(n), FootLoad::zeros(n)];
+    let floor = if plates.is_empty() {
+        0.0
+    } else {
+        plates.iter().map(|p| p.origin.y).sum::<f64>() / plates.len() as f64
+    };
+    let o = Vec3::new(0.0, floor, 0.0);
+    for (k, &t) in times.iter().enumerate() {
+        let mut sum = [(Vec3::zeros(), Vec3::zeros()); 2];
+        for (pi, p) in plates.iter().enumerate() {
+            let Some(c) = contacts
+                .iter()
+                .find(|c| c.plate == pi && c.foot.is_some() && t >= c.start_s - 0.05 && t <= c.end_s + 0.05)
+            else {
+                continue;
+            };
+            let side = if c.foot == Some(Side::Right) { 0 } else { 1 };
+            let f = resample::linear_vec3(p.start_time_s, p.rate_hz, &p.force, t);
+            let m = resample::linear_vec3(p.start_time_s, p.rate_hz, &p.moment, t);
+            if !is_finite3(&f) {
+                continue;
+            }
+            sum[side].0 += f;
+            sum[side].1 += m + (p.origin - o).cross(&f);
+        }
+        for side in 0..2 {
+            let (f, m) = sum[side];
+            if f.y > threshold_n {
+                feet[side].force[k] = f;
+                feet[side].cop[k] = events::cop(&o, &f, &m);
+                feet[side].free_moment[k] = events::free_moment(&f, &m);
+                feet[side].loaded[k] = true;
+            }
+        }
+    }
+    feet
+}
+
 /// Fill gaps and filter every marker of a recording.
 pub fn prepare_markers(
     data: &MarkerData,
@@ -517,43 +562,8 @@ fn prepare_with_cycle(
     let plate_and_file = events::merge_events(&force_events, &trial.file_events, 0.06);
     let events = cycles::with_kinematic(&plate_and_file, &cycles::kinematic_events(&tracks, &feet_idx, rate));
     // Foot loads at the marker rate.
-    let mut feet = [FootLoad::zeros(frames), FootLoad::zeros(frames)];
-    let floor = if plates.is_empty() {
-        0.0
-    } else {
-        plates.iter().map(|p| p.origin.y).sum::<f64>() / plates.len() as f64
-    };
-    let o = Vec3::new(0.0, floor, 0.0);
-    for k in 0..frames {
-        let t = k as f64 / rate;
-        let mut sum = [(Vec3::zeros(), Vec3::zeros()); 2];
-        for (pi, p) in plates.iter().enumerate() {
-            // The filtered load spreads a little beyond the raw contact: allow 50 ms.
-            let Some(c) = contacts
-                .iter()
-                .find(|c| c.plate == pi && c.foot.is_some() && t >= c.start_s - 0.05 && t <= c.end_s + 0.05)
-            else {
-                continue;
-            };
-            let side = if c.foot == Some(Side::Right) { 0 } else { 1 };
-            let f = resample::linear_vec3(p.start_time_s, p.rate_hz, &p.force, t);
-            let m = resample::linear_vec3(p.start_time_s, p.rate_hz, &p.moment, t);
-            if !is_finite3(&f) {
-                continue;
-            }
-            sum[side].0 += f;
-            sum[side].1 += m + (p.origin - o).cross(&f);
-        }
-        for side in 0..2 {
-            let (f, m) = sum[side];
-            if f.y > s.contact_threshold_n {
-                feet[side].force[k] = f;
-                feet[side].cop[k] = events::cop(&o, &f, &m);
-                feet[side].free_moment[k] = events::free_moment(&f, &m);
-                feet[side].loaded[k] = true;
-            }
-        }
-    }
+    let times: Vec<f64> = (0..frames).map(|k| k as f64 / rate).collect();
+    let feet = foot_loads(&plates, &contacts, &times, s.contact_threshold_n);
     let coverage = |a: f64, b: f64| -> f64 {
         let (ka, kb) = (
             (a * rate).round() as usize,

@@ -668,12 +668,23 @@ pub struct C3dTrial {
 
 /// Read and interpret a C3D file.
 pub fn read(path: &Path) -> Result<C3dTrial> {
+    read_with(path, true)
+}
+
+/// Read a C3D file; `zero_baseline`: remove each plate's FORCE_PLATFORM:ZERO baseline (the
+/// C3D standard's; OpenSim's reader, ezc3d, does not).
+pub fn read_with(path: &Path, zero_baseline: bool) -> Result<C3dTrial> {
     let f = read_file(path)?;
-    interpret(&f)
+    interpret_with(&f, zero_baseline)
 }
 
 /// Interpret a parsed C3D file.
 pub fn interpret(f: &C3dFile) -> Result<C3dTrial> {
+    interpret_with(f, true)
+}
+
+/// Interpret a parsed C3D file (see [`read_with`]).
+pub fn interpret_with(f: &C3dFile, zero_baseline: bool) -> Result<C3dTrial> {
     let units = f.point_units()?;
     let k = units.to_m();
     let labels = f.point_labels();
@@ -728,7 +739,7 @@ pub fn interpret(f: &C3dFile) -> Result<C3dTrial> {
     }
     let mut points = sort_points(&labels, data, &f.model_output_labels());
     let mut warnings = std::mem::take(&mut points.warnings);
-    let plates = read_plates(f, units, &mut warnings)?;
+    let plates = read_plates(f, units, zero_baseline, &mut warnings)?;
     let events = read_events(f, &mut warnings);
     let mass_kg = f
         .param("PROCESSING", "BODYMASS")
@@ -804,7 +815,12 @@ fn moment_unit_factor(unit: &str) -> Option<f64> {
     }
 }
 
-fn read_plates(f: &C3dFile, units: LengthUnit, warnings: &mut Vec<String>) -> Result<Vec<ForcePlate>> {
+fn read_plates(
+    f: &C3dFile,
+    units: LengthUnit,
+    zero_baseline: bool,
+    warnings: &mut Vec<String>,
+) -> Result<Vec<ForcePlate>> {
     let used = match f.param("FORCE_PLATFORM", "USED").and_then(Param::scalar) {
         Some(u) if u >= 1.0 => u as usize,
         _ => return Ok(vec![]),
@@ -1016,7 +1032,7 @@ fn read_plates(f: &C3dFile, units: LengthUnit, warnings: &mut Vec<String>) -> Re
             }
         }
         // Baseline (FORCE_PLATFORM:ZERO), only when the plate is unloaded in that window.
-        if zero.len() >= 2 && zero[0] >= 1.0 && zero[1] >= zero[0] {
+        if zero_baseline && zero.len() >= 2 && zero[0] >= 1.0 && zero[1] >= zero[0] {
             let a = (zero[0] as usize - 1) * f.analog_per_frame;
             let b = ((zero[1] as usize) * f.analog_per_frame).min(n_samples);
             if b > a {

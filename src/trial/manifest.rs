@@ -248,6 +248,9 @@ pub struct LoadOptions {
     pub static_path: Option<PathBuf>,
     /// Subject measurements overriding the manifest's and the file's.
     pub anthropometry: super::Anthropometry,
+    /// Remove each C3D plate's FORCE_PLATFORM:ZERO baseline (the C3D standard). Default
+    /// true; false reads the plates as OpenSim's C3D reader (ezc3d) does.
+    pub c3d_zero_baseline: bool,
 }
 
 impl Default for LoadOptions {
@@ -258,6 +261,7 @@ impl Default for LoadOptions {
             contact_threshold_n: 20.0,
             static_path: None,
             anthropometry: Default::default(),
+            c3d_zero_baseline: true,
         }
     }
 }
@@ -346,7 +350,7 @@ struct FileContent {
     default_up: Axis,
 }
 
-fn read_marker_file(path: &Path) -> Result<FileContent> {
+fn read_marker_file(path: &Path, zero_baseline: bool) -> Result<FileContent> {
     match ext(path).as_str() {
         "trc" => {
             let t = super::trc::read(path)?;
@@ -372,7 +376,7 @@ fn read_marker_file(path: &Path) -> Result<FileContent> {
             })
         }
         "c3d" => {
-            let c = super::c3d::read(path)?;
+            let c = super::c3d::read_with(path, zero_baseline)?;
             let frames = c.frames;
             let mut warnings = c.warnings;
             warnings.extend(c.points.warnings.iter().cloned());
@@ -422,10 +426,10 @@ fn read_marker_file(path: &Path) -> Result<FileContent> {
     }
 }
 
-fn read_force_file(path: &Path, threshold_n: f64, up: Option<Axis>) -> Result<Vec<ForcePlate>> {
+fn read_force_file(path: &Path, threshold_n: f64, up: Option<Axis>, zero_baseline: bool) -> Result<Vec<ForcePlate>> {
     match ext(path).as_str() {
         "mot" | "sto" => super::mot::read_forces(path, threshold_n, up.map(|a| a.index)),
-        "c3d" => Ok(super::c3d::read(path)?.plates),
+        "c3d" => Ok(super::c3d::read_with(path, zero_baseline)?.plates),
         "csv" => super::csvfmt::read_forces(path, threshold_n),
         e => Err(Error::format(
             path,
@@ -472,7 +476,7 @@ pub fn load_trial(source: &TrialSource, opts: &LoadOptions) -> Result<Trial> {
         }
         (None, None, TrialSource::Manifest(_)) => None,
     };
-    let mut content = read_marker_file(&marker_path)?;
+    let mut content = read_marker_file(&marker_path, opts.c3d_zero_baseline)?;
     warnings.append(&mut content.markers.warnings);
     let given_up = match manifest
         .as_ref()
@@ -505,7 +509,7 @@ pub fn load_trial(source: &TrialSource, opts: &LoadOptions) -> Result<Trial> {
     let mut plates = match &force_path {
         Some(fp) if *fp == marker_path => std::mem::take(&mut content.plates),
         Some(fp) => {
-            let mut p = read_force_file(fp, opts.contact_threshold_n, given_up)?;
+            let mut p = read_force_file(fp, opts.contact_threshold_n, given_up, opts.c3d_zero_baseline)?;
             for pl in p.iter_mut() {
                 pl.start_time_s -= content.start_time_s;
             }
@@ -518,7 +522,7 @@ pub fn load_trial(source: &TrialSource, opts: &LoadOptions) -> Result<Trial> {
     }
     let mut static_markers = match &static_path {
         Some(sp) => {
-            let mut s = read_marker_file(sp)?;
+            let mut s = read_marker_file(sp, opts.c3d_zero_baseline)?;
             warnings.extend(s.markers.warnings.drain(..).map(|w| format!("static: {w}")));
             Some(s.markers.data)
         }
