@@ -217,6 +217,16 @@ fn gaitlab_run_writes_figures_saga_and_tables_for_a_real_trial() {
         "figures/activations.svg",
         "joint_moments.sto",
         "report.json",
+        // --sto also writes OpenSim's inputs.
+        "markers.trc",
+        "grf.mot",
+        "external_loads.xml",
+        "README.txt",
+        // Every cycle.
+        "cycles.csv",
+        "spatiotemporal.csv",
+        "cycles/joint_angles_left.csv",
+        "normalized/joint_moments_right.csv",
     ] {
         assert!(out.join(f).is_file(), "{f}");
     }
