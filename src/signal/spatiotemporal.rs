@@ -107,21 +107,13 @@ pub fn compute(
             let t = t1 - t0;
             let pct = |x: f64| 100.0 * (x - t0) / t;
             let other = c.foot.other();
-            let find = |kind: EventKind, a: f64, b: f64| {
-                events
-                    .iter()
-                    .filter(|e| e.foot == other && e.kind == kind && e.time_s > a && e.time_s < b)
-                    .map(|e| e.time_s)
-                    .next()
-            };
-            let opposite_contact = find(EventKind::HeelStrike, t0, t1);
-            let opposite_off = find(EventKind::ToeOff, t0, c.toe_off_s.unwrap_or(t1));
+            let (opposite_off, opposite_contact) = opposite_off_contact(events, c);
             let (stride_length_m, dir) = if walk.treadmill {
                 let belt = belt_speed(
                     heels[if c.foot == Side::Right { 0 } else { 1 }],
                     rate_hz,
                     c,
-                    opposite_off_contact(events, c),
+                    (opposite_off, opposite_contact),
                 );
                 (belt.map(|v| v * t), Some(Vec3::new(walk.direction, 0.0, 0.0)))
             } else {

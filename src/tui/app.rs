@@ -638,12 +638,7 @@ impl App {
                 settings,
                 results,
             } => {
-                if let Some(e) = self.trials.get_mut(index)
-                    && e.trial.is_none()
-                {
-                    e.trial = Some(trial);
-                    e.settings = (*settings).clone();
-                }
+                self.adopt(index, trial, &settings);
                 match results {
                     Ok(r) => {
                         let r = Arc::new(*r);
@@ -785,6 +780,16 @@ impl App {
         self.job = Some(job);
     }
 
+    /// A trial loaded by a job becomes the entry's, with the settings it was run with.
+    fn adopt(&mut self, index: usize, trial: Arc<Trial>, settings: &Settings) {
+        if let Some(e) = self.trials.get_mut(index)
+            && e.trial.is_none()
+        {
+            e.trial = Some(trial);
+            e.settings = settings.clone();
+        }
+    }
+
     /// A trial of the session job analysed: keep its cycles (and its results in the cache)
     /// without changing what the trial views show.
     fn apply_session(&mut self, outcome: Outcome) {
@@ -795,12 +800,7 @@ impl App {
                 settings,
                 results,
             } => {
-                if let Some(e) = self.trials.get_mut(index)
-                    && e.trial.is_none()
-                {
-                    e.trial = Some(trial);
-                    e.settings = (*settings).clone();
-                }
+                self.adopt(index, trial, &settings);
                 match results {
                     Ok(r) => {
                         if let Some(c) = self.session_cycles.get_mut(index) {
