@@ -161,6 +161,16 @@ pub enum ExportCommand {
         #[arg(long)]
         raw: bool,
     },
+    /// The capture as a C3D (Intel float) with gaitlab's results as Plug-in Gait outputs:
+    /// the original points, analogs, plates and events, plus …Angles (deg), …Moment
+    /// (N·mm/kg), …Power (W/kg), …Force (N/kg) and the joint centres.
+    C3d {
+        #[command(flatten)]
+        trial: TrialArgs,
+        /// The .c3d to write.
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 /// `gaitlab batch` arguments.
@@ -427,7 +437,17 @@ pub fn main() -> i32 {
             svg,
             saga,
             sto,
-        }) => match run_command(&trial, &out, &muscles, crate::export::ExportOptions { svg, saga, sto }) {
+        }) => match run_command(
+            &trial,
+            &out,
+            &muscles,
+            crate::export::ExportOptions {
+                svg,
+                saga,
+                sto,
+                c3d: false,
+            },
+        ) {
             Ok(()) => 0,
             Err(e) => {
                 eprintln!("gaitlab: {e}");
@@ -479,6 +499,13 @@ pub fn main() -> i32 {
             filtered: _,
             raw,
         })) => match export_opensim(&trial, &out, raw) {
+            Ok(()) => 0,
+            Err(e) => {
+                eprintln!("gaitlab: {e}");
+                2
+            }
+        },
+        Some(Command::Export(ExportCommand::C3d { trial, out })) => match export_c3d(&trial, &out) {
             Ok(()) => 0,
             Err(e) => {
                 eprintln!("gaitlab: {e}");
@@ -604,6 +631,25 @@ fn export_opensim(a: &TrialArgs, out: &std::path::Path, raw: bool) -> crate::err
     Ok(())
 }
 
+fn export_c3d(a: &TrialArgs, out: &std::path::Path) -> crate::error::Result<()> {
+    let dir = out
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(std::path::Path::new("."));
+    crate::export::opensim::check_writable(dir)?;
+    let trial = load(a, true)?;
+    let mut s = settings(a, &trial);
+    // The model outputs need the kinematics and dynamics, not the muscles.
+    s.optimization.cost = crate::optim::CostChoice::None;
+    let r = crate::pipeline::run_in(&crate::context::Context::silent(), &trial, &s)?;
+    let w = crate::export::c3d::write(out, &trial, &r)?;
+    println!("wrote {} ({} gaitlab outputs)", w.path.display(), w.outputs.len());
+    for n in &w.notes {
+        eprintln!("gaitlab: {n}");
+    }
+    Ok(())
+}
+
 fn batch_command(a: &BatchArgs) -> crate::error::Result<i32> {
     use crate::batch;
     use std::io::IsTerminal;
@@ -655,6 +701,7 @@ fn batch_command(a: &BatchArgs) -> crate::error::Result<i32> {
         svg: a.svg,
         saga: a.saga,
         sto: a.sto,
+        c3d: false,
     };
     let o = overrides(a.marker_cutoff_hz, a.force_cutoff_hz, &a.muscles, export);
     let tasks = batch::tasks(&a.trials);

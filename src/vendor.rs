@@ -204,6 +204,69 @@ pub fn ours(s: &VendorSeries, motion: &Motion, dynamics: Option<&Dynamics>) -> O
     }
 }
 
+/// One Plug-in Gait output computed by gaitlab.
+#[derive(Debug, Clone)]
+pub struct PigOutput {
+    /// `RHipAngles`, `LKneeMoment`, …
+    pub name: String,
+    pub quantity: Quantity,
+    /// [x, y, z] per analysed frame, in the vendor's units.
+    pub values: Vec<[f64; 3]>,
+}
+
+/// gaitlab's angles, moments and powers as Plug-in Gait outputs: per output name
+/// (`RHipAngles`, `LKneeMoment`, `RAnklePower`, …) its [x, y, z] per analysed frame in the
+/// vendor's units (deg, N·mm/kg, W/kg) and signs — the inverse of the mapping
+/// data/vendor/plug-in-gait.csv applies to read them. A component the mapping does not give
+/// (the knee's ab/adduction and rotation: gaitlab's knee flexes only) is 0; a summed
+/// power is written in z, as Nexus does.
+pub fn as_plug_in_gait(motion: &Motion, dynamics: Option<&Dynamics>) -> Result<Vec<PigOutput>> {
+    let rows: Vec<MapRow> = crate::model::read_csv("vendor/plug-in-gait.csv")?;
+    let t = &motion.calibrated.model.tables;
+    let n = motion.frames.len();
+    let mut out: Vec<PigOutput> = Vec::new();
+    for (i, row) in rows.iter().enumerate() {
+        let joint = t.joint(&row.joint).ok_or_else(|| {
+            Error::Trial(format!(
+                "data/vendor/plug-in-gait.csv line {}: no model joint '{}'",
+                i + 2,
+                row.joint
+            ))
+        })?;
+        let s = VendorSeries {
+            quantity: row.kind,
+            joint,
+            plane: row.plane.min(2),
+            source: row.output.clone(),
+            axes: row.frame,
+            values: Vec::new(),
+        };
+        let Some(values) = ours(&s, motion, dynamics) else {
+            continue;
+        };
+        let c = match row.component.as_str() {
+            "x" => 0,
+            "y" => 1,
+            _ => 2,
+        };
+        let k = match out.iter().position(|o| o.name == row.output) {
+            Some(k) => k,
+            None => {
+                out.push(PigOutput {
+                    name: row.output.clone(),
+                    quantity: row.kind,
+                    values: vec![[0.0; 3]; n],
+                });
+                out.len() - 1
+            }
+        };
+        for (f, v) in values.iter().enumerate() {
+            out[k].values[f][c] = v / (row.sign * row.scale);
+        }
+    }
+    Ok(out)
+}
+
 fn pearson_rms(a: &[f64], b: &[f64]) -> (f64, f64) {
     let n = a.len() as f64;
     let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);

@@ -302,6 +302,11 @@ fn load_check_analysis_and_export_run_as_jobs_off_the_ui_thread() {
     assert_eq!(app.message.0, "exporting…");
     wait(&mut app);
     assert!(app.message.0.starts_with("exported"), "{}", app.message.0);
+    // E writes the OpenSim inputs and the C3D with the results too.
+    let dir = out.join("demo");
+    for f in ["grf.mot", "external_loads.xml", "markers.trc", "demo.c3d"] {
+        assert!(dir.join(f).is_file(), "{f} exported");
+    }
     let kinds: Vec<JobKind> = app.finished_jobs.iter().map(|(k, _)| *k).collect();
     for k in [JobKind::Check, JobKind::Analyse, JobKind::Export] {
         assert!(kinds.contains(&k), "{k:?} ran as a job: {kinds:?}");

@@ -1,6 +1,7 @@
 //! Exports: CSV tables, OpenSim STO/MOT and TRC, SVG figures, SAGA animation files —
 //! every file written atomically (a temporary file in the same folder, then a rename).
 
+pub mod c3d;
 pub mod cycles;
 pub mod muscles;
 pub mod opensim;
@@ -20,6 +21,8 @@ pub struct ExportOptions {
     pub saga: bool,
     /// .sto/.mot tables and model_points.trc
     pub sto: bool,
+    /// <trial>.c3d: the capture with gaitlab's results as Plug-in Gait outputs
+    pub c3d: bool,
 }
 
 /// Write every output of a run into `dir`: the one export path of the CLI and the TUI.
@@ -45,6 +48,10 @@ pub fn write_run(
     if o.sto {
         files.extend(opensim::write_all(dir, r)?);
         files.extend(opensim::write_interchange(dir, trial, &r.prepared, false)?.files);
+    }
+    if o.c3d {
+        let p = dir.join(format!("{}.c3d", safe_stem(&trial.name)));
+        files.push(c3d::write(&p, trial, r)?.path);
     }
     files.push(tables::write_report(dir, trial, r)?);
     Ok(files)

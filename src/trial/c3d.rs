@@ -1245,6 +1245,50 @@ pub struct C3dWriteSpec {
     pub extra: Vec<(String, String, Param)>,
 }
 
+/// The parameter section (Intel), padded to whole 512-byte blocks.
+fn param_section(params: &[(String, String, Param)]) -> Vec<u8> {
+    let mut groups: Vec<String> = Vec::new();
+    for (g, _, _) in params {
+        if !groups.contains(g) {
+            groups.push(g.clone());
+        }
+    }
+    let mut ps: Vec<u8> = vec![1, 0x50, 0, 84];
+    for (gi, g) in groups.iter().enumerate() {
+        let id = -((gi + 1) as i8);
+        ps.push(g.len() as u8);
+        ps.push(id as u8);
+        ps.extend(g.as_bytes());
+        ps.extend(3i16.to_le_bytes());
+        ps.push(0);
+    }
+    for (g, n, p) in params {
+        // Every parameter's group was collected into `groups` above.
+        let gid = (groups.iter().position(|x| x == g).unwrap_or(0) + 1) as i8;
+        ps.push(n.len() as u8);
+        ps.push(gid as u8);
+        ps.extend(n.as_bytes());
+        let (t, bytes): (i8, Vec<u8>) = match &p.data {
+            ParamData::Char(c) => (-1, c.clone()),
+            ParamData::Byte(b) => (1, b.clone()),
+            ParamData::Int(v) => (2, v.iter().flat_map(|x| x.to_le_bytes()).collect()),
+            ParamData::Float(v) => (4, v.iter().flat_map(|x| x.to_le_bytes()).collect()),
+        };
+        let body_len = 2 + 1 + 1 + p.dims.len() + bytes.len() + 1;
+        ps.extend((body_len as i16).to_le_bytes());
+        ps.push(t as u8);
+        ps.push(p.dims.len() as u8);
+        ps.extend(p.dims.iter().map(|&d| d as u8));
+        ps.extend(bytes);
+        ps.push(0);
+    }
+    ps.extend([0, 0]);
+    let p_blocks = ps.len().div_ceil(512);
+    ps.resize(p_blocks * 512, 0);
+    ps[2] = p_blocks as u8;
+    ps
+}
+
 /// Write a floating-point Intel C3D file with the given content.
 pub fn write_minimal(spec: &C3dWriteSpec) -> Vec<u8> {
     let n_points = spec.points.len();
@@ -1365,46 +1409,22 @@ pub fn write_minimal(spec: &C3dWriteSpec) -> Vec<u8> {
         );
     }
     params.extend(spec.extra.iter().cloned());
-    // Parameter section.
-    let mut groups: Vec<String> = Vec::new();
-    for (g, _, _) in &params {
-        if !groups.contains(g) {
-            groups.push(g.clone());
-        }
+    // POINT:DATA_START: the data block, known once the parameter section is laid out (its
+    // own value does not change the section's size).
+    params.push((
+        "POINT".into(),
+        "DATA_START".into(),
+        Param {
+            dims: vec![],
+            data: ParamData::Int(vec![0]),
+        },
+    ));
+    let mut ps = param_section(&params);
+    let p_blocks = ps.len() / 512;
+    if let Some((_, _, p)) = params.last_mut() {
+        p.data = ParamData::Int(vec![(2 + p_blocks) as i16]);
     }
-    let mut ps: Vec<u8> = vec![1, 0x50, 0, 84];
-    for (gi, g) in groups.iter().enumerate() {
-        let id = -((gi + 1) as i8);
-        ps.push(g.len() as u8);
-        ps.push(id as u8);
-        ps.extend(g.as_bytes());
-        ps.extend(3i16.to_le_bytes());
-        ps.push(0);
-    }
-    for (g, n, p) in &params {
-        // Every parameter's group was collected into `groups` above.
-        let gid = (groups.iter().position(|x| x == g).unwrap_or(0) + 1) as i8;
-        ps.push(n.len() as u8);
-        ps.push(gid as u8);
-        ps.extend(n.as_bytes());
-        let (t, bytes): (i8, Vec<u8>) = match &p.data {
-            ParamData::Char(c) => (-1, c.clone()),
-            ParamData::Byte(b) => (1, b.clone()),
-            ParamData::Int(v) => (2, v.iter().flat_map(|x| x.to_le_bytes()).collect()),
-            ParamData::Float(v) => (4, v.iter().flat_map(|x| x.to_le_bytes()).collect()),
-        };
-        let body_len = 2 + 1 + 1 + p.dims.len() + bytes.len() + 1;
-        ps.extend((body_len as i16).to_le_bytes());
-        ps.push(t as u8);
-        ps.push(p.dims.len() as u8);
-        ps.extend(p.dims.iter().map(|&d| d as u8));
-        ps.extend(bytes);
-        ps.push(0);
-    }
-    ps.extend([0, 0]);
-    let p_blocks = ps.len().div_ceil(512);
-    ps.resize(p_blocks * 512, 0);
-    ps[2] = p_blocks as u8;
+    ps = param_section(&params);
     let data_block = 2 + p_blocks;
     let mut h = vec![0u8; 512];
     h[0] = 2;

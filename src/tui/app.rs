@@ -1180,6 +1180,7 @@ impl App {
                         svg: true,
                         saga: true,
                         sto: true,
+                        c3d: true,
                     },
                 )
                 .map(|f| format!("exported {} files to {}", f.len(), dir.display())),

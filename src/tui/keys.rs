@@ -64,7 +64,7 @@ pub const BINDINGS: &[(&str, &str, Action)] = &[
     ("e", "export the current view as SVG", Action::ExportView),
     (
         "E",
-        "export everything: CSV, SVG figures, SAGA, OpenSim tables",
+        "export everything: CSV, SVG figures, SAGA, OpenSim tables and inputs, C3D with the results",
         Action::ExportAll,
     ),
     ("t", "next colour theme", Action::Theme),
