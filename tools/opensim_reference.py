@@ -6,9 +6,10 @@ Run once by a developer (not in CI): `pip install opensim ezc3d numpy`, then
 
 1. Reference GRF (tests/fixtures/opensim/<capture>_plates.csv). OpenSim's C3DFileAdapter
    reads force plates with ezc3d's ForcePlatform (OpenSim 4.2+ links ezc3d; its
-   CenterOfPressure location is ezc3d's `center_of_pressure` and `Tz`). The PyPI `opensim`
-   4.6 wheel is built without the C3D adapter (no `opensim.C3DFileAdapter`), so this script
-   calls ezc3d's ForcePlatform directly, exactly as the adapter does: per plate, force (N),
+   CenterOfPressure location is ezc3d's `center_of_pressure` and `Tz`). With an OpenSim that
+   has `opensim.C3DFileAdapter` (conda builds) the adapter itself is read; the PyPI `opensim`
+   4.6 wheel is built without it, and then this script calls ezc3d's ForcePlatform directly,
+   as the adapter does (the committed files were made so): per plate, force (N),
    COP (m) and free moment Tz (N·m), in the C3D's own lab frame, at the analog rate, time 0
    at the first video frame. Samples where no plate carries 10 N are left out; every 2nd
    sample is kept (the files stay small).
@@ -39,7 +40,36 @@ def scale(unit):
     return {"mm": 1e-3, "m": 1.0, "Nmm": 1e-3, "Nm": 1.0, "N.mm": 1e-3, "N.m": 1.0}.get(unit.strip(), None)
 
 
+def reference_opensim(path):
+    """OpenSim's C3DFileAdapter itself, when this OpenSim has it (conda builds do)."""
+    import opensim as osim
+    a = osim.C3DFileAdapter()
+    a.setLocationForForceExpression(osim.C3DFileAdapter.ForceLocation_CenterOfPressure)
+    forces = a.read(path)["forces"]
+    labels = list(forces.getColumnLabels())
+    units = {k: forces.getTableMetaDataAsString(k) for k in forces.getTableMetaDataKeys() if "Units" in k}
+    times = np.array(forces.getIndependentColumn())
+    cols, data = ["time_s"], [times - times[0]]
+    n_plates = sum(1 for l in labels if l.startswith("f"))
+    for i in range(1, n_plates + 1):
+        for name, lab, key in [("f", f"f{i}", "ForceUnits"), ("cop", f"p{i}", "PositionUnits"), ("tz", f"m{i}", "MomentUnits")]:
+            s_ = scale(units.get(key, "N")) or 1.0
+            col = forces.getDependentColumn(lab)
+            v = np.array([[col[k][j] for k in range(col.size())] for j in range(3)]) * s_
+            for k, ax in enumerate("xyz"):
+                cols.append(f"p{i}_{name}{ax}")
+                data.append(v[k])
+    return cols, np.array(data), 1.0 / (times[1] - times[0])
+
+
 def reference(path):
+    try:
+        import opensim as osim
+        if hasattr(osim, "C3DFileAdapter"):
+            cols, data, rate = reference_opensim(path)
+            return thin(cols, data, rate)
+    except ImportError:
+        pass
     import ezc3d
     c = ezc3d.c3d(path, extract_forceplat_data=True)
     rate = c["header"]["analogs"]["frame_rate"]
@@ -56,11 +86,18 @@ def reference(path):
             for k, a in enumerate("xyz"):
                 cols.append(f"p{i + 1}_{name}{a}")
                 data.append(v[k] * s)
-    data = np.array(data)
+    return thin(cols, np.array(data), rate)
+
+
+def thin(cols, data, rate):
+    """Samples where a plate carries more than 10 N, every 4th."""
+    n = data.shape[1]
     loaded = np.zeros(n, bool)
-    for i in range(len(plates)):
-        fz = data[cols.index(f"p{i + 1}_fx") : cols.index(f"p{i + 1}_fx") + 3]
-        loaded |= np.linalg.norm(fz, axis=0) > 10.0
+    i = 1
+    while f"p{i}_fx" in cols:
+        f = data[cols.index(f"p{i}_fx") : cols.index(f"p{i}_fx") + 3]
+        loaded |= np.linalg.norm(f, axis=0) > 10.0
+        i += 1
     keep = np.where(loaded)[0]
     keep = keep[keep % 4 == 0]
     return cols, data[:, keep].T, rate
