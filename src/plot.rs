@@ -492,20 +492,45 @@ pub fn ground_reactions(r: &Results) -> Figure {
     let x = stride_x(r);
     let frames = r.motion.as_ref().map(|m| m.frames.clone()).unwrap_or_default();
     let bw = mass(r) * crate::dynamics::GRAVITY.norm();
+    // The other foot on its own cycle (the one with its stance on a plate first).
+    let sides = Sides::of(r, true);
+    let own = sides.own.or_else(|| own_cycle(r, false));
+    let all_times: Vec<f64> = (0..r.prepared.frames).map(|k| k as f64 / r.prepared.rate_hz).collect();
     let mut panels = Vec::new();
     for (axis, name) in ["anterior (X)", "vertical (Y)", "lateral, right + (Z)"]
         .iter()
         .enumerate()
     {
         let mut p = stride_panel(r, format!("ground reaction, {name}"), "force (% BW)");
-        for (side, (label, color)) in [("right", 0), ("left", 1)].iter().enumerate() {
-            let f = &r.prepared.feet[side];
-            p.push(
-                *label,
-                zip(&x, frames.iter().map(|&k| 100.0 * f.force[k][axis] / bw)),
-                *color,
-                side == 1,
-            );
+        for (si, side) in [crate::trial::Side::Right, crate::trial::Side::Left]
+            .into_iter()
+            .enumerate()
+        {
+            let f = &r.prepared.feet[si];
+            let (color, dashed) = (si, si == 1);
+            match own.filter(|c| c.cycle.foot == side && side != sides.analysed) {
+                Some(c) => {
+                    let v: Vec<f64> = f.force.iter().map(|w| 100.0 * w[axis] / bw).collect();
+                    let curve = crate::cycles::normalise(&all_times, &v, c.cycle.start_s, c.cycle.end_s);
+                    let pts = curve.iter().enumerate().map(|(k, &y)| (k as f64, y)).collect();
+                    p.push(format!("{} (own cycle)", side.name()), pts, color, dashed);
+                }
+                None => p.push(
+                    side.name(),
+                    zip(&x, frames.iter().map(|&k| 100.0 * f.force[k][axis] / bw)),
+                    color,
+                    dashed,
+                ),
+            }
+        }
+        if let Some(c) = own
+            && c.cycle.foot != sides.analysed
+        {
+            Sides {
+                own: Some(c),
+                analysed: sides.analysed,
+            }
+            .events(&mut p);
         }
         panels.push(p);
     }

@@ -199,4 +199,21 @@ fn figures_plot_each_side_on_its_own_cycle() {
     );
     let f = gaitlab::plot::joint_moments(&r);
     assert!(f.panels[0].series.iter().any(|s| s.label == "left (own cycle)"));
+    // The left foot's vertical reaction on its own cycle: loaded from its strike, unloaded in
+    // its swing.
+    let f = gaitlab::plot::ground_reactions(&r);
+    let left = f.panels[1]
+        .series
+        .iter()
+        .find(|s| s.label == "left (own cycle)")
+        .expect("left GRF on its own cycle");
+    let at = |pct: f64| {
+        left.points
+            .iter()
+            .find(|(x, _)| (*x - pct).abs() < 0.5)
+            .map(|p| p.1)
+            .unwrap()
+    };
+    assert!(at(20.0) > 60.0, "left vertical GRF at 20 %: {} % BW", at(20.0));
+    assert!(at(85.0).abs() < 2.0, "left vertical GRF in swing: {} % BW", at(85.0));
 }
