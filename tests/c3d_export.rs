@@ -9,16 +9,9 @@ use gaitlab::trial::c3d::read_file;
 use std::path::Path;
 
 fn analysed() -> Option<(gaitlab::trial::Trial, gaitlab::pipeline::Results)> {
-    common::shared_trials()?;
-    let t = gaitlab::trial::load_trial(
-        &gaitlab::trial::TrialSource::resolve(&common::fixture("c3d-vicon-cgm24-walking.toml")).unwrap(),
-        &Default::default(),
-    )
-    .unwrap();
-    let mut s = gaitlab::pipeline::Settings::for_trial(&t);
-    s.optimization.cost = gaitlab::optim::CostChoice::None;
-    let r = gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &s).unwrap();
-    Some((t, r))
+    common::run_fixture("c3d-vicon-cgm24-walking.toml", |s| {
+        s.optimization.cost = gaitlab::optim::CostChoice::None
+    })
 }
 
 fn points_of(f: &gaitlab::trial::c3d::C3dFile, label: &str) -> Vec<[f32; 4]> {

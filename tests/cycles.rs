@@ -8,15 +8,7 @@ use gaitlab::pipeline::Results;
 use gaitlab::trial::Side;
 
 fn run(manifest: &str) -> Option<Results> {
-    common::shared_trials()?;
-    let t = gaitlab::trial::load_trial(
-        &gaitlab::trial::TrialSource::resolve(&common::fixture(manifest)).unwrap(),
-        &Default::default(),
-    )
-    .unwrap();
-    let mut s = gaitlab::pipeline::Settings::for_trial(&t);
-    s.optimization.cost = gaitlab::optim::CostChoice::None;
-    Some(gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &s).unwrap())
+    common::run_fixture(manifest, |s| s.optimization.cost = gaitlab::optim::CostChoice::None).map(|(_, r)| r)
 }
 
 fn count(r: &Results, side: Side) -> (usize, usize) {

@@ -305,16 +305,11 @@ fn the_default_muscle_model_needs_no_large_reserves_on_the_demo() {
 /// A shared trial run with both costs and the manifest's settings as `edit` changes them
 /// (None without ../shared).
 fn run_shared(manifest: &str, edit: impl Fn(&mut gaitlab::pipeline::Settings)) -> Option<gaitlab::pipeline::Results> {
-    common::shared_trials()?;
-    let t = gaitlab::trial::load_trial(
-        &gaitlab::trial::TrialSource::resolve(&common::fixture(manifest)).unwrap(),
-        &Default::default(),
-    )
-    .unwrap();
-    let mut s = gaitlab::pipeline::Settings::for_trial(&t);
-    s.optimization.cost = gaitlab::optim::CostChoice::Both;
-    edit(&mut s);
-    Some(gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &s).unwrap())
+    common::run_fixture(manifest, |s| {
+        s.optimization.cost = gaitlab::optim::CostChoice::Both;
+        edit(s);
+    })
+    .map(|(_, r)| r)
 }
 
 fn both_legs(s: &mut gaitlab::pipeline::Settings) {

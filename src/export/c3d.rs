@@ -58,17 +58,7 @@ fn own(group: &str, name: &str) -> bool {
 }
 
 fn chars(v: &[String]) -> Param {
-    let len = v.iter().map(|s| s.len()).max().unwrap_or(1).max(1);
-    let mut d = Vec::new();
-    for s in v {
-        let mut b = s.as_bytes().to_vec();
-        b.resize(len, b' ');
-        d.extend(b);
-    }
-    Param {
-        dims: vec![len, v.len()],
-        data: ParamData::Char(d),
-    }
+    Param::strings_of(v)
 }
 
 fn text(s: &str) -> Param {

@@ -39,6 +39,20 @@ pub struct Param {
 }
 
 impl Param {
+    /// A character array of `v`, each padded with spaces to the longest.
+    pub fn strings_of(v: &[String]) -> Param {
+        let len = v.iter().map(|s| s.len()).max().unwrap_or(1).max(1);
+        let mut d = Vec::new();
+        for s in v {
+            let mut b = s.as_bytes().to_vec();
+            b.resize(len, b' ');
+            d.extend(b);
+        }
+        Param {
+            dims: vec![len, v.len()],
+            data: ParamData::Char(d),
+        }
+    }
     /// Numeric values as f64 (chars give an empty list).
     pub fn numbers(&self) -> Vec<f64> {
         match &self.data {
@@ -1299,19 +1313,7 @@ pub fn write_minimal(spec: &C3dWriteSpec) -> Vec<u8> {
     });
     let n_analog = spec.analog.len();
     let mut params: Vec<(String, String, Param)> = Vec::new();
-    let chars = |v: &[String]| {
-        let len = v.iter().map(|s| s.len()).max().unwrap_or(1).max(1);
-        let mut d = Vec::new();
-        for s in v {
-            let mut b = s.as_bytes().to_vec();
-            b.resize(len, b' ');
-            d.extend(b);
-        }
-        Param {
-            dims: vec![len, v.len()],
-            data: ParamData::Char(d),
-        }
-    };
+    let chars = Param::strings_of;
     let push = |p: &mut Vec<(String, String, Param)>, g: &str, n: &str, v: Param| p.push((g.into(), n.into(), v));
     push(
         &mut params,

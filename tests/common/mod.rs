@@ -60,3 +60,21 @@ pub fn demo_without_optimization() -> gaitlab::pipeline::Results {
     )
     .unwrap()
 }
+
+/// A fixture manifest over the shared trials, run with its own settings as `edit` changes
+/// them: the trial and its results (None, saying so, without ../shared).
+pub fn run_fixture(
+    manifest: &str,
+    edit: impl Fn(&mut gaitlab::pipeline::Settings),
+) -> Option<(gaitlab::trial::Trial, gaitlab::pipeline::Results)> {
+    shared_trials()?;
+    let t = gaitlab::trial::load_trial(
+        &gaitlab::trial::TrialSource::resolve(&fixture(manifest)).unwrap(),
+        &Default::default(),
+    )
+    .unwrap();
+    let mut s = gaitlab::pipeline::Settings::for_trial(&t);
+    edit(&mut s);
+    let r = gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &s).unwrap();
+    Some((t, r))
+}
