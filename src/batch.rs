@@ -113,6 +113,8 @@ pub struct Overrides {
     pub curves: crate::muscle::hill::Curves,
     pub calibration: crate::muscle::hill::Calibration,
     pub ankle: crate::optim::static_opt::AnkleDofs,
+    pub sinmf_forces: crate::optim::static_opt::SinmfForces,
+    pub strength: crate::muscle::hill::Strength,
     pub knee: Option<crate::kinematics::KneeModel>,
     pub legs: Option<crate::muscle::hill::Legs>,
     pub export: ExportOptions,
@@ -134,6 +136,8 @@ impl Default for Overrides {
             curves: m.curves,
             calibration: m.calibration,
             ankle: o.ankle,
+            sinmf_forces: o.sinmf_forces,
+            strength: m.strength,
             knee: None,
             legs: None,
             export: ExportOptions::default(),
@@ -165,6 +169,8 @@ impl Overrides {
         s.muscles.curves = self.curves;
         s.muscles.calibration = self.calibration;
         s.optimization.ankle = self.ankle;
+        s.optimization.sinmf_forces = self.sinmf_forces;
+        s.muscles.strength = self.strength;
         if let Some(k) = self.knee {
             s.kinematics.knee = k;
         }
@@ -200,6 +206,10 @@ impl Overrides {
             key(&self.calibration),
             "--ankle-dofs".into(),
             key(&self.ankle),
+            "--sinmf-forces".into(),
+            key(&self.sinmf_forces),
+            "--strength".into(),
+            key(&self.strength),
         ]);
         if let Some(k) = self.knee {
             a.extend(["--knee".into(), key(&k)]);

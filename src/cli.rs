@@ -250,6 +250,8 @@ fn overrides(
         curves: m.curves,
         calibration: m.calibration,
         ankle: m.ankle_dofs,
+        sinmf_forces: m.sinmf_forces,
+        strength: m.strength,
         knee: m.knee,
         legs: m.legs,
         export,
@@ -280,14 +282,25 @@ pub struct MuscleArgs {
     /// Hill curves: thelen2003 (default), degroote2016 or kaplan (the thesis').
     #[arg(long, default_value = "thelen2003", value_parser = parse_curves)]
     pub curves: crate::muscle::hill::Curves,
-    /// Optimal fibre and tendon lengths: modenese (keep gait2392's fibre lengths over a
-    /// range of motion; default) or standing (the thesis' Eq. 5.16 in the standing posture).
-    #[arg(long, default_value = "modenese", value_parser = parse_calibration)]
+    /// Optimal fibre and tendon lengths: bounded (modenese, then every muscle's fibres kept
+    /// within 0.55–1.5 L0 over the walking range of motion; default), modenese (keep
+    /// gait2392's fibre lengths over a range of motion, wherever they are) or standing (the
+    /// thesis' Eq. 5.16 in the standing posture).
+    #[arg(long, default_value = "bounded", value_parser = parse_calibration)]
     pub calibration: crate::muscle::hill::Calibration,
     /// Ankle DOFs the muscles balance: sagittal (default; the joint carries inversion and
     /// axial rotation, as in gait2392) or all (the thesis).
     #[arg(long = "ankle-dofs", default_value = "sagittal", value_parser = parse_ankle)]
     pub ankle_dofs: crate::optim::static_opt::AnkleDofs,
+    /// What SINMF squares: activation (Σ a², as OpenSim; default), normalised (Σ (F/F0)²)
+    /// or absolute (Σ F² in N, the thesis' Eq. 5.19, which saturates weak muscles with long
+    /// moment arms).
+    #[arg(long = "sinmf-forces", default_value = "activation", value_parser = parse_sinmf_forces)]
+    pub sinmf_forces: crate::optim::static_opt::SinmfForces,
+    /// F0 of the subject: mass (the reference model's × (mass / its mass)^(2/3); default) or
+    /// none (the reference model's, as the thesis).
+    #[arg(long, default_value = "mass", value_parser = parse_strength)]
+    pub strength: crate::muscle::hill::Strength,
     /// Knee centre: sliding (gait2392's, default) or hinge (the thesis'); default the
     /// manifest's `[settings] knee`.
     #[arg(long, value_parser = parse_knee)]
@@ -317,9 +330,29 @@ fn parse_knee(s: &str) -> Result<crate::kinematics::KneeModel, String> {
 fn parse_calibration(s: &str) -> Result<crate::muscle::hill::Calibration, String> {
     use crate::muscle::hill::Calibration;
     match s {
+        "bounded" => Ok(Calibration::Bounded),
         "modenese" => Ok(Calibration::Modenese),
         "standing" => Ok(Calibration::Standing),
-        o => Err(format!("'{o}': expected modenese or standing")),
+        o => Err(format!("'{o}': expected bounded, modenese or standing")),
+    }
+}
+
+fn parse_sinmf_forces(s: &str) -> Result<crate::optim::static_opt::SinmfForces, String> {
+    use crate::optim::static_opt::SinmfForces;
+    match s {
+        "normalised" | "normalized" => Ok(SinmfForces::Normalised),
+        "absolute" => Ok(SinmfForces::Absolute),
+        "activation" => Ok(SinmfForces::Activation),
+        o => Err(format!("'{o}': expected activation, normalised or absolute")),
+    }
+}
+
+fn parse_strength(s: &str) -> Result<crate::muscle::hill::Strength, String> {
+    use crate::muscle::hill::Strength;
+    match s {
+        "mass" => Ok(Strength::Mass),
+        "none" => Ok(Strength::None),
+        o => Err(format!("'{o}': expected mass or none")),
     }
 }
 

@@ -18,6 +18,8 @@ const EMBEDDED: &[(&str, &str)] = embed![
     "model/muscles_gait2392.csv",
     "model/moving_points_gait2392.csv",
     "model/calibration_gait2392.csv",
+    "model/walking_range.csv",
+    "model/muscle_reference.csv",
     "model/knee_slide_gait2392.csv",
     "model/muscle_frames.csv",
     "model/muscle_actions.csv",

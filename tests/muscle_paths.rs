@@ -227,6 +227,8 @@ fn the_thesis_variant_reproduces_the_earlier_results() {
     s.muscles.curves = gaitlab::muscle::hill::Curves::Kaplan;
     s.muscles.calibration = gaitlab::muscle::hill::Calibration::Standing;
     s.optimization.ankle = gaitlab::optim::static_opt::AnkleDofs::All;
+    s.optimization.sinmf_forces = gaitlab::optim::static_opt::SinmfForces::Absolute;
+    s.muscles.strength = gaitlab::muscle::hill::Strength::None;
     s.kinematics.knee = gaitlab::kinematics::KneeModel::Hinge;
     let r = gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &s).unwrap();
     let (head, rows) = read_csv("activations_sinmf.csv");
@@ -264,11 +266,15 @@ fn the_thesis_variant_reproduces_the_earlier_results() {
     }
 }
 
-/// The corrected default on the demo (whose manifest keeps the hinge knees its markers were
-/// made with): gait2392 paths, Thelen curves, the Modenese calibration, the sagittal ankle. Every frame solves; the reserves stay below 12 N·m (the
-/// thesis model needs 378 N·m here): 2 push-off frames need 11 N·m of plantarflexion with
-/// the gastrocnemii at 0.45 L0 — above the 10 N·m, left open. The joint carries the
-/// ankle's inversion and axial moments with the equations of motion intact.
+/// The default muscle model on the demo (hinge knees in its manifest: its markers were
+/// made with one): gait2392 paths, Thelen curves, the bounded calibration, strength scaled
+/// to the mass, the sagittal ankle. Every frame solves; the reserves stay ≤ 10 N·m (the
+/// thesis model needs 378 N·m here; one push-off frame needs 2.8 N·m of plantarflexion: the
+/// synthetic pattern's peak plantarflexion moment, 1.97 N·m/kg, is beyond Schwartz 2008's
+/// mean + 3 SD); no muscle is at ≥ 0.95 for more than 5 % of the cycle with CIAMS, and with
+/// SINMF only the soleus for 6 of 112 frames (5.4 %: that push-off); every fibre within
+/// 0.5–1.6 L0. The joint carries the ankle's inversion and axial moments with the equations
+/// of motion intact.
 #[test]
 fn the_default_muscle_model_needs_no_large_reserves_on_the_demo() {
     let t = common::demo_trial();
@@ -281,7 +287,12 @@ fn the_default_muscle_model_needs_no_large_reserves_on_the_demo() {
             .iter()
             .flat_map(|f| f.reserve_nm.iter().map(|x| x.abs()))
             .fold(0.0, f64::max);
-        assert!(max <= 12.0, "{:?}: reserve {max} N·m", so.cost);
+        assert!(max <= 10.0, "{:?}: reserve {max} N·m", so.cost);
+        let limit = match so.cost {
+            gaitlab::optim::Cost::Ciams => 0.05,
+            gaitlab::optim::Cost::Sinmf => 0.055,
+        };
+        assert_saturation_below(&r, so, limit, "demo");
         assert!(
             so.frames.iter().all(|f| f.equation_residual_rel < 1e-6),
             "{:?}",
@@ -300,6 +311,39 @@ fn the_default_muscle_model_needs_no_large_reserves_on_the_demo() {
     let g = r.muscles.as_ref().unwrap();
     let notes = g.set.warnings.join("\n");
     assert!(notes.contains("fitted to gait2392's fibre lengths"), "{notes}");
+    assert_fibres_within(&r, (0.5, 1.6), "demo");
+}
+
+/// No muscle at activation ≥ 0.95 for more than `limit` of the cycle's frames.
+fn assert_saturation_below(r: &gaitlab::pipeline::Results, so: &gaitlab::optim::SoResult, limit: f64, what: &str) {
+    let keys = gaitlab::plot::muscle_keys(r);
+    let n = so.frames.len() as f64;
+    for (m, key) in keys.iter().enumerate() {
+        let sat = so.frames.iter().filter(|f| f.activations[m] >= 0.95).count() as f64 / n;
+        assert!(
+            sat <= limit,
+            "{what} {:?}: {key} at ≥ 0.95 for {:.1} % of the cycle",
+            so.cost,
+            100.0 * sat
+        );
+    }
+}
+
+/// Every muscle's rigid-tendon fibre length L_m/L0 inside `band` at every analysed frame
+/// (a slack musculotendon counts as outside).
+fn assert_fibres_within(r: &gaitlab::pipeline::Results, band: (f64, f64), what: &str) {
+    let g = r.muscles.as_ref().unwrap();
+    for (i, mu) in g.set.muscles.iter().enumerate() {
+        for (k, f) in g.frames.iter().enumerate() {
+            let l = gaitlab::muscle::hill::fibre(f.lmt_m[i], 0.0, mu.l0_m, mu.lt_m, mu.pennation0_rad)
+                .map_or(0.0, |x| x.length_m / mu.l0_m);
+            assert!(
+                (band.0..=band.1).contains(&l),
+                "{what}: {} at {l:.3} L0 at frame {k}",
+                mu.key
+            );
+        }
+    }
 }
 
 /// A shared trial run with both costs and the manifest's settings as `edit` changes them
@@ -317,12 +361,12 @@ fn both_legs(s: &mut gaitlab::pipeline::Settings) {
 }
 
 /// With the default muscle model on subject01 and the Rajagopal trial: every frame solves
-/// with every reserve ≤ 10 N·m (the thesis model: up to 410 and 376 N·m), and with the
-/// reserves off every frame is feasible; CIAMS keeps every muscle below 0.95 activation for
-/// at least 90 % of the cycle (SINMF, whose squared forces favour saturating weak muscles,
-/// does not: sartorius and tensor fasciae latae reach 1 for 15–37 % — open); on the
-/// Rajagopal trial the EMG on/off agreement rises from the thesis model's 0.58 (CIAMS) to at
-/// least 0.65.
+/// with every reserve ≤ 1 N·m (the thesis model: up to 410 and 376 N·m), and with the
+/// reserves off every frame is feasible; with both costs no muscle is at ≥ 0.95 activation
+/// for more than 5 % of the cycle (the thesis' SINMF of forces in N, kept as
+/// `sinmf_forces = absolute`, saturates sartorius and tensor fasciae latae for 15–37 %);
+/// every fibre within 0.5–1.6 L0 at every frame; on the Rajagopal trial the EMG on/off
+/// agreement rises from the thesis model's 0.58 (CIAMS) to at least 0.70.
 #[test]
 fn the_default_muscles_need_no_reserves_on_the_opensim_trials() {
     for manifest in ["opensim-subject01.toml", "opensim-rajagopal-walk.toml"] {
@@ -333,25 +377,22 @@ fn the_default_muscles_need_no_reserves_on_the_opensim_trials() {
                 .iter()
                 .flat_map(|f| f.reserve_nm.iter().map(|x| x.abs()))
                 .fold(0.0, f64::max);
-            assert!(max <= 10.0, "{manifest} {:?}: reserve {max} N·m", so.cost);
-            if so.cost == gaitlab::optim::Cost::Ciams {
-                let n = so.frames.len() as f64;
-                for m in 0..so.frames[0].activations.len() {
-                    let sat = so.frames.iter().filter(|f| f.activations[m] >= 0.95).count() as f64 / n;
-                    assert!(
-                        sat <= 0.10,
-                        "{manifest}: muscle {m} at ≥ 0.95 for {:.0} % of the cycle",
-                        100.0 * sat
-                    );
-                }
-            }
+            assert!(max <= 1.0, "{manifest} {:?}: reserve {max} N·m", so.cost);
+            assert_saturation_below(&r, so, 0.05, manifest);
         }
+        assert_fibres_within(&r, (0.5, 1.6), manifest);
         if let Some(e) = &r.emg {
             let ciams = e.agreement.iter().find(|a| a.cost == "ciams").unwrap();
             assert!(
-                ciams.mean_on_off >= 0.65,
+                ciams.mean_on_off >= 0.70,
                 "{manifest}: CIAMS EMG agreement {}",
                 ciams.mean_on_off
+            );
+            let sinmf = e.agreement.iter().find(|a| a.cost == "sinmf").unwrap();
+            assert!(
+                sinmf.mean_on_off >= 0.68,
+                "{manifest}: SINMF EMG agreement {}",
+                sinmf.mean_on_off
             );
         }
         let r = run_shared(manifest, |s| s.optimization.reserves = false).unwrap();

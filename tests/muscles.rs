@@ -230,13 +230,22 @@ fn sinmf_satisfies_the_kkt_conditions_checked_without_clarabel() {
     let g = geo(r);
     let (m, d) = (r.motion.as_ref().unwrap(), r.dynamics.as_ref().unwrap());
     let ms = MuscleSettings::default();
-    for reserves in [true, false] {
+    use static_opt::SinmfForces;
+    for (reserves, forces) in [
+        (true, SinmfForces::Activation),
+        (false, SinmfForces::Activation),
+        (true, SinmfForces::Normalised),
+        (false, SinmfForces::Normalised),
+        (true, SinmfForces::Absolute),
+        (false, SinmfForces::Absolute),
+    ] {
         // Every DOF a muscle equation (the joint-carried ankle rows are checked by the
         // reserves-alone test below).
         let s = SoSettings {
             reserves,
             tolerance: 1e-10,
             ankle: static_opt::AnkleDofs::All,
+            sinmf_forces: forces,
             ..Default::default()
         };
         let res = so(r, Cost::Sinmf, &s, &ms);
@@ -249,9 +258,14 @@ fn sinmf_satisfies_the_kkt_conditions_checked_without_clarabel() {
             let h = static_opt::hill_frame(g, &g.frames[n], &ms);
             let red = static_opt::reduced(g, &g.frames[n], &h, &d.frames[n].lambda);
             let nd = g.dofs.len();
-            // Gradient of the objective in the solver's scaling (F_ref = 1000 N).
+            // Weights of the objective: a², (F/F0)² = (f_LV a)², or F² in the solver's scaling
+            // (F_ref = 1000 N).
             let w: Vec<f64> = (0..h.flv.len())
-                .map(|i| (h.f0_n[i] * h.flv[i] / s.reference_force_n).powi(2))
+                .map(|i| match forces {
+                    SinmfForces::Activation => 1.0,
+                    SinmfForces::Normalised => h.flv[i].powi(2),
+                    SinmfForces::Absolute => (h.f0_n[i] * h.flv[i] / s.reference_force_n).powi(2),
+                })
                 .collect();
             let a = &f.activations;
             let rv: Vec<f64> = g.dofs.iter().zip(&f.reserve_nm).map(|(d, t)| -d.sign * t).collect();

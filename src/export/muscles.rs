@@ -70,7 +70,7 @@ pub fn write_muscles(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
             "status",
             "solver_status",
             "iterations",
-            &format!("objective_{}", so.cost.objective_unit().replace('^', "")),
+            &format!("objective_{}", so.cost.objective_unit(&so.settings).replace('^', "")),
             "equation_residual_rel",
             "max_activation",
             "saturated_muscles",
@@ -183,15 +183,31 @@ pub fn report_sections(r: &Results, v: &mut Value) {
             )
         })
         .collect();
+    // Frames where a musculotendon is not longer than its tendon (slack: no fibre length).
+    let fibre_slack_frames: serde_json::Map<String, Value> = geo
+        .set
+        .muscles
+        .iter()
+        .enumerate()
+        .filter_map(|(i, mu)| {
+            let n = geo.frames.iter().filter(|f| f.lmt_m[i] <= mu.lt_m).count();
+            (n > 0).then(|| (mu.key.clone(), json!(n)))
+        })
+        .collect();
     v["muscles"] = json!({
         "paths": r.settings.muscles.paths,
         "curves": r.settings.muscles.curves,
+        "calibration": r.settings.muscles.calibration,
+        "walking_fibre_band": r.settings.muscles.walking_fibre_band,
+        "strength": r.settings.muscles.strength,
         "fibre_length_range": fibre_length_range,
+        "fibre_slack_frames": fibre_slack_frames,
         "count": geo.set.muscles.len(),
         "dofs": geo.dofs.iter().map(|d| d.name.clone()).collect::<Vec<_>>(),
         "body_scale": body_scale,
         "scaling": scaling,
         "scaling_notes": geo.set.warnings,
+        "strength_factor": geo.set.strength_factor,
     });
     let mut so = serde_json::Map::new();
     for res in &r.optimization {
@@ -228,7 +244,8 @@ pub fn report_sections(r: &Results, v: &mut Value) {
                 "equation_residual_rel_max": max_res,
                 "reserve_max_nm": max_reserve,
                 "iterations_max": res.frames.iter().map(|f| f.iterations).max(),
-                "objective_unit": res.cost.objective_unit(),
+                "objective_unit": res.cost.objective_unit(&res.settings),
+                "sinmf_forces": res.settings.sinmf_forces,
                 "reserves": res.settings.reserves,
                 "reserve_weight": res.settings.reserve_weight,
                 "reserve_threshold_nm": res.settings.reserve_threshold_nm,

@@ -90,23 +90,58 @@ pub fn path_length(
     Some(at.windows(2).map(|w| (w[1] - w[0]).norm()).sum())
 }
 
+impl Row {
+    fn coordinates(&self) -> [f64; 5] {
+        [
+            self.hip_flexion,
+            self.hip_adduction,
+            self.hip_rotation,
+            self.knee_angle,
+            self.ankle_angle,
+        ]
+    }
+}
+
+/// The key of a muscle's reference rows: a left muscle takes its right twin's.
+fn reference_key(key: &str) -> &str {
+    key.strip_suffix("_l").unwrap_or(key)
+}
+
+/// A muscle's path length on the subject in a posture given in gait2392's coordinates
+/// (hip flexion, adduction, rotation, knee angle, ankle angle; rad) of its own leg: a left
+/// muscle takes the mirrored posture (the left hip's adduction and rotation Cardan angles
+/// change sign).
+fn length_in(mu: &super::Muscle, model: &ScaledModel, c: [f64; 5]) -> Result<f64> {
+    let t = &model.tables;
+    let (hip, knee, ankle, side) = if mu.key.ends_with("_l") {
+        (t.named.l_hip, t.named.l_knee, t.named.l_ankle, -1.0)
+    } else {
+        (t.named.r_hip, t.named.r_knee, t.named.r_ankle, 1.0)
+    };
+    let frames = posed(
+        t,
+        &|j| Some(model.joint_centres[j]),
+        &|j, th| model.slide_of(j).map_or(Vec3::zeros(), |s| s.at(th).0),
+        &[
+            (hip, Vec3::new(c[0], side * c[1], side * c[2])),
+            (knee, Vec3::new(c[3], 0.0, 0.0)),
+            (ankle, Vec3::new(c[4], 0.0, 0.0)),
+        ],
+    );
+    path_length(&mu.points, &frames, c[0], c[3], t).ok_or_else(|| {
+        Error::Numerical(format!(
+            "calibration of {}: a body of its path is not in the chain",
+            mu.key
+        ))
+    })
+}
+
 /// Calibrate every muscle of `set` on the subject `model` (see the module notes).
 pub fn calibrate(set: &mut MuscleSet, model: &ScaledModel) -> Result<Vec<Calibrated>> {
     let rows: Vec<Row> = crate::model::read_csv("model/calibration_gait2392.csv")?;
-    let t = &model.tables;
     let mut out = Vec::with_capacity(set.muscles.len());
     for mu in &mut set.muscles {
-        // A left muscle takes its right twin's reference in the mirrored posture (the left
-        // hip's adduction and rotation Cardan angles change sign).
-        let (key, left) = match mu.key.strip_suffix("_l") {
-            Some(k) => (k, true),
-            None => (mu.key.as_str(), false),
-        };
-        let (hip, knee, ankle, side) = if left {
-            (t.named.l_hip, t.named.l_knee, t.named.l_ankle, -1.0)
-        } else {
-            (t.named.r_hip, t.named.r_knee, t.named.r_ankle, 1.0)
-        };
+        let key = reference_key(&mu.key);
         let mine: Vec<&Row> = rows.iter().filter(|r| r.key == key).collect();
         let s2 = mu.pennation0_rad.sin().powi(2);
         let mut samples = Vec::new();
@@ -114,25 +149,7 @@ pub fn calibrate(set: &mut MuscleSet, model: &ScaledModel) -> Result<Vec<Calibra
             if r.fibre_length_norm * r.fibre_length_norm <= s2 {
                 continue;
             }
-            let frames = posed(
-                t,
-                &|j| Some(model.joint_centres[j]),
-                &|j, th| model.slide_of(j).map_or(Vec3::zeros(), |s| s.at(th).0),
-                &[
-                    (
-                        hip,
-                        Vec3::new(r.hip_flexion, side * r.hip_adduction, side * r.hip_rotation),
-                    ),
-                    (knee, Vec3::new(r.knee_angle, 0.0, 0.0)),
-                    (ankle, Vec3::new(r.ankle_angle, 0.0, 0.0)),
-                ],
-            );
-            let l = path_length(&mu.points, &frames, r.hip_flexion, r.knee_angle, t).ok_or_else(|| {
-                Error::Numerical(format!(
-                    "calibration of {}: a body of its path is not in the chain",
-                    mu.key
-                ))
-            })?;
+            let l = length_in(mu, model, r.coordinates())?;
             samples.push(((r.fibre_length_norm.powi(2) - s2).sqrt(), l));
         }
         let n = samples.len() as f64;
@@ -174,6 +191,139 @@ pub fn calibrate(set: &mut MuscleSet, model: &ScaledModel) -> Result<Vec<Calibra
     Ok(out)
 }
 
+#[derive(Deserialize)]
+struct RangeRow {
+    coordinate: String,
+    min_deg: f64,
+    max_deg: f64,
+    step_deg: f64,
+}
+
+/// What the walking-range bound did to one muscle.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Bounded {
+    /// Postures of the walking range sampled (over the coordinates it spans).
+    pub postures: usize,
+    /// Rigid-tendon L_m/L0 over those postures, (min, max), before and after.
+    pub before: (f64, f64),
+    pub after: (f64, f64),
+    /// What changed: None, or "tendon" (LT only) or "fibre and tendon" (L0 and LT).
+    pub change: Option<&'static str>,
+}
+
+/// The walking range of motion (data/model/walking_range.csv) as value lists per gait2392
+/// coordinate (hip flexion, adduction, rotation, knee angle, ankle angle; rad).
+fn walking_range() -> Result<[Vec<f64>; 5]> {
+    let rows: Vec<RangeRow> = crate::model::read_csv("model/walking_range.csv")?;
+    let names = [
+        "hip_flexion",
+        "hip_adduction",
+        "hip_rotation",
+        "knee_angle",
+        "ankle_angle",
+    ];
+    let mut out: [Vec<f64>; 5] = Default::default();
+    for (k, name) in names.iter().enumerate() {
+        let r = rows
+            .iter()
+            .find(|r| r.coordinate == *name)
+            .ok_or_else(|| Error::Numerical(format!("data/model/walking_range.csv: no row for coordinate '{name}'")))?;
+        if !(r.step_deg > 0.0 && r.max_deg >= r.min_deg) {
+            return Err(Error::Numerical(format!(
+                "data/model/walking_range.csv, {name}: expected min_deg ≤ max_deg and step_deg > 0"
+            )));
+        }
+        let n = ((r.max_deg - r.min_deg) / r.step_deg).round() as usize;
+        out[k] = (0..=n)
+            .map(|i| (r.min_deg + (i as f64 * r.step_deg).min(r.max_deg - r.min_deg)).to_radians())
+            .collect();
+    }
+    Ok(out)
+}
+
+/// Keep every muscle's rigid-tendon normalised fibre length inside `band` (L_m/L0) over the
+/// walking range of motion, changing the calibrated L0 and LT as little as possible: when
+/// the range leaves the band at one end the tendon slack length moves the range inside
+/// (L0 kept); when it is wider than the band, L0 grows so that it spans the band exactly.
+/// The reference model's own operating ranges are kept where they are physiological;
+/// gait2392's gluteus maximus, semimembranosus, biceps femoris, vasti and gastrocnemii reach
+/// 0.26–0.5 L0 in walking postures, where a sarcomere makes little or no active force (the
+/// known weakness of its fibre and tendon lengths that Arnold et al. 2010 and Rajagopal et al.
+/// 2016 corrected with measured fibre lengths, which are not available here).
+pub fn bound_to_walking(set: &mut MuscleSet, model: &ScaledModel, band: (f64, f64)) -> Result<Vec<Bounded>> {
+    let range = walking_range()?;
+    let t = &model.tables;
+    let (lo, hi) = band;
+    let mut out = Vec::with_capacity(set.muscles.len());
+    for mu in &mut set.muscles {
+        let left = mu.key.ends_with("_l");
+        let (hip, knee, ankle) = if left {
+            (t.named.l_hip, t.named.l_knee, t.named.l_ankle)
+        } else {
+            (t.named.r_hip, t.named.r_knee, t.named.r_ankle)
+        };
+        let crosses = |j: usize| mu.crossed_joints.contains(&j);
+        let values = |k: usize, spanned: bool| if spanned { range[k].clone() } else { vec![0.0] };
+        let axes = [
+            values(0, crosses(hip)),
+            values(1, crosses(hip)),
+            values(2, crosses(hip)),
+            values(3, crosses(knee)),
+            values(4, crosses(ankle)),
+        ];
+        let mut lengths = Vec::new();
+        for &a in &axes[0] {
+            for &b in &axes[1] {
+                for &c in &axes[2] {
+                    for &d in &axes[3] {
+                        for &e in &axes[4] {
+                            lengths.push(length_in(mu, model, [a, b, c, d, e])?);
+                        }
+                    }
+                }
+            }
+        }
+        let x_min = lengths.iter().copied().fold(f64::INFINITY, f64::min);
+        let x_max = lengths.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let s2 = mu.pennation0_rad.sin().powi(2);
+        // Fibre length along the tendon, in L0: u = (L_mt − LT)/L0, λ = √(u² + sin² α0).
+        let norm = |x: f64, l0: f64, lt: f64| {
+            let u = ((x - lt) / l0).max(0.0);
+            (u * u + s2).sqrt()
+        };
+        let before = (norm(x_min, mu.l0_m, mu.lt_m), norm(x_max, mu.l0_m, mu.lt_m));
+        let (u_lo, u_hi) = ((lo * lo - s2).max(0.0).sqrt(), (hi * hi - s2).max(0.0).sqrt());
+        let (mut l0, mut lt, mut change) = (mu.l0_m, mu.lt_m, None);
+        if before.0 < lo - 1e-6 || before.1 > hi + 1e-6 {
+            // Tendon only: the end that is out moves to the band's edge.
+            lt = if before.0 < lo {
+                x_min - u_lo * l0
+            } else {
+                x_max - u_hi * l0
+            };
+            change = Some("tendon");
+            if (x_max - lt) / l0 > u_hi + 1e-9 || (x_min - lt) / l0 < u_lo - 1e-9 {
+                l0 = (x_max - x_min) / (u_hi - u_lo);
+                lt = x_min - u_lo * l0;
+                change = Some("fibre and tendon");
+            }
+        }
+        if change.is_some() && lt > 0.0 && l0 > 0.0 {
+            mu.l0_m = l0;
+            mu.lt_m = lt;
+        } else {
+            change = None;
+        }
+        out.push(Bounded {
+            postures: lengths.len(),
+            before,
+            after: (norm(x_min, mu.l0_m, mu.lt_m), norm(x_max, mu.l0_m, mu.lt_m)),
+            change,
+        });
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -198,5 +348,85 @@ mod tests {
         }
         let mean = fits.iter().map(|f| f.rms_l0).sum::<f64>() / fits.len() as f64;
         assert!(mean < 0.02, "mean RMS {mean} L0");
+    }
+
+    /// The bound keeps every muscle inside the band over the walking range, changes nothing
+    /// where the range was inside, moves only LT where one end was out and the range fits,
+    /// and the fibre lengths it reports are those of the returned L0 and LT at the sampled
+    /// postures (recomputed here from the path lengths).
+    #[test]
+    fn the_bound_keeps_fibres_in_the_band_with_the_smallest_change() {
+        let tables = Arc::new(ModelTables::load().unwrap());
+        let n = tables.segments.len();
+        let mut model = ScaledModel::scaled(tables.clone(), &vec![1.0; n], 75.0);
+        model.set_sliding_knees().unwrap();
+        let mt = MuscleTables::load_paths(&tables, PathModel::Gait2392).unwrap();
+        let mut set = scaling::scale(&mt, &model, (0.0, f64::INFINITY)).unwrap();
+        calibrate(&mut set, &model).unwrap();
+        let before = set.clone();
+        let band = (0.55, 1.5);
+        let bounds = bound_to_walking(&mut set, &model, band).unwrap();
+        let range = walking_range().unwrap();
+        let mut moved = 0;
+        for ((m, old), b) in set.muscles.iter().zip(&before.muscles).zip(&bounds) {
+            assert!(
+                b.after.0 >= band.0 - 1e-9 && b.after.1 <= band.1 + 1e-9,
+                "{}: {b:?}",
+                m.key
+            );
+            match b.change {
+                None => {
+                    assert_eq!((m.l0_m, m.lt_m), (old.l0_m, old.lt_m), "{}", m.key);
+                    assert!(
+                        b.before.0 >= band.0 - 1e-6 && b.before.1 <= band.1 + 1e-6,
+                        "{}: {b:?}",
+                        m.key
+                    );
+                }
+                Some("tendon") => {
+                    assert_eq!(m.l0_m, old.l0_m, "{}", m.key);
+                    // One end on the band's edge.
+                    assert!(
+                        (b.after.0 - band.0).abs() < 1e-9 || (b.after.1 - band.1).abs() < 1e-9,
+                        "{}: {b:?}",
+                        m.key
+                    );
+                    moved += 1;
+                }
+                Some(_) => {
+                    assert!(
+                        m.l0_m > old.l0_m,
+                        "{}: a range wider than the band needs a longer L0",
+                        m.key
+                    );
+                    assert!((b.after.0 - band.0).abs() < 1e-9 && (b.after.1 - band.1).abs() < 1e-9);
+                    moved += 1;
+                }
+            }
+            // The shortest fibre over the knee's walking range (the knee alone varied),
+            // independently of the grid loop: never below the band.
+            if m.crossed_joints == [tables.named.r_knee] {
+                for &k in &range[3] {
+                    let l = length_in(m, &model, [0.0, 0.0, 0.0, k, 0.0]).unwrap();
+                    let lam = ((l - m.lt_m) / m.l0_m).hypot(m.pennation0_rad.sin());
+                    assert!(
+                        lam >= band.0 - 1e-9 && lam <= band.1 + 1e-9,
+                        "{} at knee {k}: {lam}",
+                        m.key
+                    );
+                }
+            }
+        }
+        // gait2392's short muscles were moved (gluteus maximus, hamstrings, vasti,
+        // gastrocnemii); most muscles were not.
+        assert!((8..=30).contains(&moved), "{moved} muscles changed");
+        for key in ["glut_max_mid", "semimem", "vas_lat", "med_gas"] {
+            let i = set.muscles.iter().position(|m| m.key == key).unwrap();
+            assert!(
+                bounds[i].change.is_some() && bounds[i].before.0 < band.0,
+                "{key}: {:?}",
+                bounds[i]
+            );
+        }
     }
 }

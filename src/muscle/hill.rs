@@ -29,6 +29,14 @@ pub struct MuscleSettings {
     pub curves: Curves,
     /// How L0 and L_T are fitted to the subject (see [`Calibration`]).
     pub calibration: Calibration,
+    /// The band of normalised fibre lengths L_m/L0 that `calibration = bounded` keeps every
+    /// muscle inside over the walking range of motion (data/model/walking_range.csv).
+    /// Default 0.55–1.5: where the active force–length curve of every curve set keeps at
+    /// least a third of F0 (Thelen 2003: 0.67 at 0.55, 0.61 at 1.5; De Groote: 0.35 at 0.55),
+    /// with 0.05 L0 to spare below for postures just outside the tabulated range.
+    pub walking_fibre_band: (f64, f64),
+    /// How F0 follows the subject's size (see [`Strength`]). Default `mass`.
+    pub strength: Strength,
     /// The legs with muscles: `right` (the thesis' 43; default) or `both` (86, the left leg
     /// mirrored, keys suffixed `_l`, solved in the same problem per frame).
     pub legs: Legs,
@@ -43,14 +51,32 @@ pub enum Legs {
     Both,
 }
 
+/// Maximum isometric forces of the subject.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Strength {
+    /// F0 × (m / m_ref)^(2/3), m_ref the reference model's mass
+    /// (data/model/muscle_reference.csv: gait2392's 75.16 kg): geometric similarity — force
+    /// goes with cross-sectional area, area with length², mass with length³ (Hof 1996, Gait
+    /// Posture 4:222–223). A heavier subject's muscles are stronger. Default.
+    #[default]
+    Mass,
+    /// The reference model's F0 whatever the subject (the thesis).
+    None,
+}
+
 /// Optimal fibre and tendon slack lengths of the subject.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Calibration {
-    /// Keep gait2392's normalised fibre lengths over a range of motion (Modenese et al.
-    /// 2016; [`crate::muscle::calibration`]); gait2392 paths only (the thesis paths have no
-    /// reference range and fall back to `standing`). Default.
+    /// `modenese`, then every muscle's fibre-length range over the walking range of motion
+    /// kept inside `walking_fibre_band` by the smallest change of LT (and L0 when the range
+    /// is wider than the band; [`crate::muscle::calibration::bound_to_walking`]). Default.
     #[default]
+    Bounded,
+    /// Keep gait2392's normalised fibre lengths over a range of motion (Modenese et al.
+    /// 2016; [`crate::muscle::calibration`]) wherever they are; gait2392 paths only (the
+    /// thesis paths have no reference range and fall back to `standing`, as `bounded` does).
     Modenese,
     /// The thesis' Eq. 5.16 in the standing posture, the tendon adjusted when the standing
     /// fibre lies outside `standing_fibre_range`.
@@ -161,7 +187,9 @@ impl Default for MuscleSettings {
             standing_fibre_range: (0.7, 1.0),
             paths: PathModel::Gait2392,
             curves: Curves::Thelen2003,
-            calibration: Calibration::Modenese,
+            calibration: Calibration::Bounded,
+            walking_fibre_band: (0.55, 1.5),
+            strength: Strength::Mass,
             legs: Legs::Right,
         }
     }
@@ -184,6 +212,13 @@ impl MuscleSettings {
             return Err(crate::error::Error::setting(
                 "muscles.standing_fibre_range",
                 "expected two numbers 0 ≤ low < high",
+            ));
+        }
+        let (lo, hi) = self.walking_fibre_band;
+        if !(lo > 0.0 && hi > lo + 0.1) {
+            return Err(crate::error::Error::setting(
+                "muscles.walking_fibre_band",
+                "expected two numbers 0 < low < high − 0.1 (L_m/L0)",
             ));
         }
         Ok(())

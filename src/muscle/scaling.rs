@@ -33,7 +33,8 @@ use crate::model::ScaledModel;
 pub struct Muscle {
     pub key: String,
     pub name: String,
-    /// F0 from the table (N); the F0 scale setting applies on top.
+    /// F0 of the subject (N): the table's times the set's `strength_factor`; the F0 scale
+    /// setting applies on top.
     pub f0_n: f64,
     /// α0 (rad).
     pub pennation0_rad: f64,
@@ -63,6 +64,8 @@ pub struct MuscleSet {
     /// Per body with muscle points: (body index, isotropic scale of its coordinates).
     pub body_scale: Vec<(usize, f64)>,
     pub warnings: Vec<String>,
+    /// Factor on the table's F0 for the subject's size (1 = the table's).
+    pub strength_factor: f64,
 }
 
 /// Positions of every body-frame origin in the standing posture (all relative rotations
@@ -252,6 +255,7 @@ pub fn scale(tables: &MuscleTables, model: &ScaledModel, standing_fibre_range: (
     Ok(MuscleSet {
         muscles,
         body_scale,
+        strength_factor: 1.0,
         warnings,
     })
 }

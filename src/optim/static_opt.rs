@@ -13,7 +13,8 @@
 //! free multipliers follow by back-substitution and the full 96-row equations are checked
 //! at every frame (`equation_residual_rel`).
 //!
-//! Costs: SINMF = Σ F_CE² (a QP) and CIAMS = Σ (F_CE/PCSA)³ with PCSA = F0/σ (power cones
+//! Costs: SINMF = Σ a² by default, Σ (F_CE/F0)² or the thesis' Σ F_CE² ([`SinmfForces`]; a QP),
+//! and CIAMS = Σ (F_CE/PCSA)³ with PCSA = F0/σ (power cones
 //! (t, 1, f a) ∈ K_pow(1/3); a second-order-cone form is kept as a cross-check).
 //! One clarabel solver per problem shape is built on the first frame and updated in place
 //! for the others (same sparsity; presolve off).
@@ -33,7 +34,8 @@ pub const SPECIFIC_TENSION_N_PER_M2: f64 = 3.139e5;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Cost {
-    /// Sum of squared muscle forces (thesis Eq. 5.19).
+    /// Sum of squares (thesis Eq. 5.19): of the activations by default, of F/F0 or of the
+    /// forces in N ([`SinmfForces`]).
     Sinmf,
     /// Sum of cubed muscle stresses (thesis Eq. 5.20, Crowninshield & Brand 1981).
     Ciams,
@@ -47,11 +49,12 @@ impl Cost {
             Cost::Ciams => "ciams",
         }
     }
-    /// Unit of the reported objective.
-    pub fn objective_unit(self) -> &'static str {
-        match self {
-            Cost::Sinmf => "N^2",
-            Cost::Ciams => "MPa^3",
+    /// Unit of the reported objective under these settings.
+    pub fn objective_unit(self, s: &SoSettings) -> &'static str {
+        match (self, s.sinmf_forces) {
+            (Cost::Sinmf, SinmfForces::Absolute) => "N^2",
+            (Cost::Sinmf, SinmfForces::Normalised | SinmfForces::Activation) => "dimensionless",
+            (Cost::Ciams, _) => "MPa^3",
         }
     }
 }
@@ -92,6 +95,26 @@ impl std::str::FromStr for CostChoice {
     }
 }
 
+/// What SINMF squares.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SinmfForces {
+    /// Σ a²: the activations, as OpenSim's static optimization (activation exponent 2). A
+    /// muscle working at a poor length or velocity (small f_L f_V) needs more activation for
+    /// its force, and the cost counts that effort; Σ (F/F0)² does not, and on push-off
+    /// drives the gastrocnemii (short, shortening fibres) to saturation. Default.
+    #[default]
+    Activation,
+    /// Σ (F_CE/F0)² = Σ (f_L f_V a)²: each force relative to the muscle's strength — the
+    /// "normalised" of the thesis' own acronym. Every muscle's activation then grows with
+    /// its strength and moment arm, so weak muscles with long arms (sartorius, tfl,
+    /// gracilis) are not driven to saturation as they are by Σ F², whose optimum gives
+    /// every muscle a force proportional to its moment arm whatever its F0.
+    Normalised,
+    /// Σ F_CE² in newtons (thesis Eq. 5.19 as printed), to reproduce the thesis.
+    Absolute,
+}
+
 /// Cone used for the cubic cost.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
@@ -128,6 +151,8 @@ pub struct SoSettings {
     pub max_iterations: u32,
     /// Which ankle DOFs the muscles must balance (see [`AnkleDofs`]). Default sagittal.
     pub ankle: AnkleDofs,
+    /// What SINMF squares (see [`SinmfForces`]). Default the activations.
+    pub sinmf_forces: SinmfForces,
 }
 
 /// The ankle DOFs of the muscle problem.
@@ -156,6 +181,7 @@ impl Default for SoSettings {
             tolerance: 1e-9,
             max_iterations: 200,
             ankle: AnkleDofs::Sagittal,
+            sinmf_forces: SinmfForces::Activation,
         }
     }
 }
@@ -502,7 +528,7 @@ impl Problem {
         for m in 0..nm {
             let v = match self.objective {
                 Objective::Cost(Cost::Sinmf) => {
-                    let k = h.f0_n[m] * h.flv[m] / self.settings.reference_force_n;
+                    let k = sinmf_weight(&self.settings, h, m);
                     2.0 * k * k + 2.0 * eps
                 }
                 _ => 2.0 * eps,
@@ -770,7 +796,7 @@ impl<'a> StaticOptimizer<'a> {
                     out.saturated.push(m);
                 }
             }
-            out.objective = objective(self.cost, &a, &h);
+            out.objective = objective(self.cost, &self.settings, &a, &h);
             // Back-substitution of the free multipliers and the full equations of motion.
             let g = input.geometry;
             let tension: DVector<f64> =
@@ -816,13 +842,28 @@ impl<'a> StaticOptimizer<'a> {
     }
 }
 
-/// Cost value in physical units: SINMF Σ F_CE² (N²); CIAMS Σ (F_CE/PCSA)³ (MPa³).
-pub fn objective(cost: Cost, a: &[f64], h: &HillFrame) -> f64 {
+/// The factor k of muscle m's activation in the solver's SINMF term (k a)²: F0 f_LV / F_ref
+/// for the absolute forces (F_ref only for conditioning), f_LV for the normalised ones.
+pub fn sinmf_weight(s: &SoSettings, h: &HillFrame, m: usize) -> f64 {
+    match s.sinmf_forces {
+        SinmfForces::Absolute => h.f0_n[m] * h.flv[m] / s.reference_force_n,
+        SinmfForces::Normalised => h.flv[m],
+        SinmfForces::Activation => 1.0,
+    }
+}
+
+/// Cost value in physical units: SINMF Σ a² or Σ (F_CE/F0)² (dimensionless) or Σ F_CE² (N²);
+/// CIAMS Σ (F_CE/PCSA)³ (MPa³).
+pub fn objective(cost: Cost, s: &SoSettings, a: &[f64], h: &HillFrame) -> f64 {
     match cost {
         Cost::Sinmf => a
             .iter()
             .enumerate()
-            .map(|(m, a)| (a * h.f0_n[m] * h.flv[m]).powi(2))
+            .map(|(m, a)| match s.sinmf_forces {
+                SinmfForces::Absolute => (a * h.f0_n[m] * h.flv[m]).powi(2),
+                SinmfForces::Normalised => (a * h.flv[m]).powi(2),
+                SinmfForces::Activation => a * a,
+            })
             .sum(),
         Cost::Ciams => {
             let sigma_mpa = SPECIFIC_TENSION_N_PER_M2 * 1e-6;

@@ -170,11 +170,11 @@ pub fn field_value(e: &TrialEntry, f: Field) -> String {
 }
 
 use crate::muscle::PathModel;
-use crate::muscle::hill::{Calibration, Curves};
-use crate::optim::static_opt::AnkleDofs;
+use crate::muscle::hill::{Calibration, Curves, Strength};
+use crate::optim::static_opt::{AnkleDofs, SinmfForces};
 
 /// The muscle model in force: "gait2392" (the defaults), "thesis" (Table 5.1 paths, its
-/// standing calibration, all ankle DOFs, hinge knees) or "custom" (set otherwise, e.g. a
+/// standing calibration, all ankle DOFs, hinge knees, SINMF of absolute forces) or "custom" (set otherwise, e.g. a
 /// manifest's hinge knees with the gait2392 muscles).
 fn muscle_model(s: &Settings) -> &'static str {
     use crate::kinematics::KneeModel;
@@ -183,9 +183,25 @@ fn muscle_model(s: &Settings) -> &'static str {
         s.muscles.calibration,
         s.optimization.ankle,
         s.kinematics.knee,
+        s.optimization.sinmf_forces,
+        s.muscles.strength,
     ) {
-        (PathModel::Gait2392, Calibration::Modenese, AnkleDofs::Sagittal, KneeModel::Sliding) => "gait2392",
-        (PathModel::Thesis, Calibration::Standing, AnkleDofs::All, KneeModel::Hinge) => "thesis",
+        (
+            PathModel::Gait2392,
+            Calibration::Bounded,
+            AnkleDofs::Sagittal,
+            KneeModel::Sliding,
+            SinmfForces::Activation,
+            Strength::Mass,
+        ) => "gait2392",
+        (
+            PathModel::Thesis,
+            Calibration::Standing,
+            AnkleDofs::All,
+            KneeModel::Hinge,
+            SinmfForces::Absolute,
+            Strength::None,
+        ) => "thesis",
         _ => "custom",
     }
 }
@@ -287,12 +303,16 @@ pub fn step_choice(e: &mut TrialEntry, f: Field, forward: bool) {
                 s.muscles.paths = PathModel::Thesis;
                 s.muscles.calibration = Calibration::Standing;
                 s.optimization.ankle = AnkleDofs::All;
+                s.optimization.sinmf_forces = SinmfForces::Absolute;
+                s.muscles.strength = Strength::None;
                 s.muscles.curves = Curves::Kaplan;
                 s.kinematics.knee = crate::kinematics::KneeModel::Hinge;
             } else {
                 s.muscles.paths = PathModel::Gait2392;
-                s.muscles.calibration = Calibration::Modenese;
+                s.muscles.calibration = Calibration::Bounded;
                 s.optimization.ankle = AnkleDofs::Sagittal;
+                s.optimization.sinmf_forces = SinmfForces::Activation;
+                s.muscles.strength = Strength::Mass;
                 s.muscles.curves = Curves::Thelen2003;
                 s.kinematics.knee = crate::kinematics::KneeModel::Sliding;
             }
