@@ -282,11 +282,7 @@ fn the_default_muscle_model_needs_no_large_reserves_on_the_demo() {
     s.optimization.cost = gaitlab::optim::CostChoice::Both;
     let r = gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &s).unwrap();
     for so in &r.optimization {
-        let max = so
-            .frames
-            .iter()
-            .flat_map(|f| f.reserve_nm.iter().map(|x| x.abs()))
-            .fold(0.0, f64::max);
+        let max = largest_reserve_nm(so);
         assert!(max <= 10.0, "{:?}: reserve {max} N·m", so.cost);
         let limit = match so.cost {
             gaitlab::optim::Cost::Ciams => 0.05,
@@ -312,6 +308,14 @@ fn the_default_muscle_model_needs_no_large_reserves_on_the_demo() {
     let notes = g.set.warnings.join("\n");
     assert!(notes.contains("fitted to gait2392's fibre lengths"), "{notes}");
     assert_fibres_within(&r, (0.5, 1.6), "demo");
+}
+
+/// The largest |reserve torque| over every frame and DOF (N·m).
+fn largest_reserve_nm(so: &gaitlab::optim::SoResult) -> f64 {
+    so.frames
+        .iter()
+        .flat_map(|f| f.reserve_nm.iter().map(|x| x.abs()))
+        .fold(0.0, f64::max)
 }
 
 /// No muscle at activation ≥ 0.95 for more than `limit` of the cycle's frames.
@@ -372,11 +376,7 @@ fn the_default_muscles_need_no_reserves_on_the_opensim_trials() {
     for manifest in ["opensim-subject01.toml", "opensim-rajagopal-walk.toml"] {
         let Some(r) = run_shared(manifest, |_| {}) else { return };
         for so in &r.optimization {
-            let max = so
-                .frames
-                .iter()
-                .flat_map(|f| f.reserve_nm.iter().map(|x| x.abs()))
-                .fold(0.0, f64::max);
+            let max = largest_reserve_nm(so);
             assert!(max <= 1.0, "{manifest} {:?}: reserve {max} N·m", so.cost);
             assert_saturation_below(&r, so, 0.05, manifest);
         }

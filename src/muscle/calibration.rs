@@ -330,17 +330,23 @@ mod tests {
     use crate::muscle::{MuscleTables, PathModel, scaling};
     use std::sync::Arc;
 
-    /// On the 50th-percentile model with sliding knees every muscle is fitted and keeps
-    /// gait2392's normalised fibre lengths over its postures to a few percent of L0 (the
-    /// rest is the two models' different joints: a spherical ankle about the shank axes).
-    #[test]
-    fn the_calibration_keeps_gait2392s_fibre_lengths() {
+    /// The 50th-percentile model (75 kg, sliding knees) and its size-scaled gait2392 muscles.
+    fn size_scaled_50th() -> (Arc<ModelTables>, ScaledModel, MuscleSet) {
         let tables = Arc::new(ModelTables::load().unwrap());
         let n = tables.segments.len();
         let mut model = ScaledModel::scaled(tables.clone(), &vec![1.0; n], 75.0);
         model.set_sliding_knees().unwrap();
         let mt = MuscleTables::load_paths(&tables, PathModel::Gait2392).unwrap();
-        let mut set = scaling::scale(&mt, &model, (0.0, f64::INFINITY)).unwrap();
+        let set = scaling::scale(&mt, &model, (0.0, f64::INFINITY)).unwrap();
+        (tables, model, set)
+    }
+
+    /// On the 50th-percentile model with sliding knees every muscle is fitted and keeps
+    /// gait2392's normalised fibre lengths over its postures to a few percent of L0 (the
+    /// rest is the two models' different joints: a spherical ankle about the shank axes).
+    #[test]
+    fn the_calibration_keeps_gait2392s_fibre_lengths() {
+        let (_, model, mut set) = size_scaled_50th();
         let fits = calibrate(&mut set, &model).unwrap();
         for (m, f) in set.muscles.iter().zip(&fits) {
             assert!(f.fitted && f.postures >= 5, "{}: {f:?}", m.key);
@@ -356,12 +362,7 @@ mod tests {
     /// postures (recomputed here from the path lengths).
     #[test]
     fn the_bound_keeps_fibres_in_the_band_with_the_smallest_change() {
-        let tables = Arc::new(ModelTables::load().unwrap());
-        let n = tables.segments.len();
-        let mut model = ScaledModel::scaled(tables.clone(), &vec![1.0; n], 75.0);
-        model.set_sliding_knees().unwrap();
-        let mt = MuscleTables::load_paths(&tables, PathModel::Gait2392).unwrap();
-        let mut set = scaling::scale(&mt, &model, (0.0, f64::INFINITY)).unwrap();
+        let (tables, model, mut set) = size_scaled_50th();
         calibrate(&mut set, &model).unwrap();
         let before = set.clone();
         let band = (0.55, 1.5);

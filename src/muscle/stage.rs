@@ -51,7 +51,7 @@ pub fn stage(
     let modenese =
         matches!(s.calibration, Calibration::Modenese | Calibration::Bounded) && s.paths == super::PathModel::Gait2392;
     let mut warnings = Vec::new();
-    let set = if modenese {
+    let mut set = if modenese {
         // Size scaling (Eq. 5.16 without adjustment), then the range-of-motion fit.
         let mut set = scaling::scale(&tables, model, (0.0, f64::INFINITY))?;
         let fits = super::calibration::calibrate(&mut set, model)?;
@@ -114,7 +114,6 @@ pub fn stage(
     } else {
         scaling::scale(&tables, model, s.standing_fibre_range)?
     };
-    let mut set = set;
     if s.strength == super::hill::Strength::Mass {
         let factor = strength_factor(model.mass(), s.paths)?;
         for m in &mut set.muscles {
