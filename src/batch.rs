@@ -115,6 +115,7 @@ pub struct Overrides {
     pub ankle: crate::optim::static_opt::AnkleDofs,
     pub sinmf_forces: crate::optim::static_opt::SinmfForces,
     pub strength: crate::muscle::hill::Strength,
+    pub tendon: crate::muscle::hill::Tendon,
     pub knee: Option<crate::kinematics::KneeModel>,
     pub legs: Option<crate::muscle::hill::Legs>,
     pub export: ExportOptions,
@@ -138,6 +139,7 @@ impl Default for Overrides {
             ankle: o.ankle,
             sinmf_forces: o.sinmf_forces,
             strength: m.strength,
+            tendon: m.tendon,
             knee: None,
             legs: None,
             export: ExportOptions::default(),
@@ -171,6 +173,7 @@ impl Overrides {
         s.optimization.ankle = self.ankle;
         s.optimization.sinmf_forces = self.sinmf_forces;
         s.muscles.strength = self.strength;
+        s.muscles.tendon = self.tendon;
         if let Some(k) = self.knee {
             s.kinematics.knee = k;
         }
@@ -210,6 +213,8 @@ impl Overrides {
             key(&self.sinmf_forces),
             "--strength".into(),
             key(&self.strength),
+            "--tendon".into(),
+            key(&self.tendon),
         ]);
         if let Some(k) = self.knee {
             a.extend(["--knee".into(), key(&k)]);

@@ -252,6 +252,7 @@ fn overrides(
         ankle: m.ankle_dofs,
         sinmf_forces: m.sinmf_forces,
         strength: m.strength,
+        tendon: m.tendon,
         knee: m.knee,
         legs: m.legs,
         export,
@@ -301,6 +302,10 @@ pub struct MuscleArgs {
     /// none (the reference model's, as the thesis).
     #[arg(long, default_value = "mass", value_parser = parse_strength)]
     pub strength: crate::muscle::hill::Strength,
+    /// Tendons in static optimization: rigid (the thesis, OpenSim's static optimization) or
+    /// compliant (Thelen 2003 tendons, a fixed point over the cycle).
+    #[arg(long, default_value = "rigid", value_parser = parse_tendon)]
+    pub tendon: crate::muscle::hill::Tendon,
     /// Knee centre: sliding (gait2392's, default) or hinge (the thesis'); default the
     /// manifest's `[settings] knee`.
     #[arg(long, value_parser = parse_knee)]
@@ -353,6 +358,15 @@ fn parse_strength(s: &str) -> Result<crate::muscle::hill::Strength, String> {
         "mass" => Ok(Strength::Mass),
         "none" => Ok(Strength::None),
         o => Err(format!("'{o}': expected mass or none")),
+    }
+}
+
+fn parse_tendon(s: &str) -> Result<crate::muscle::hill::Tendon, String> {
+    use crate::muscle::hill::Tendon;
+    match s {
+        "rigid" => Ok(Tendon::Rigid),
+        "compliant" => Ok(Tendon::Compliant),
+        o => Err(format!("'{o}': expected rigid or compliant")),
     }
 }
 

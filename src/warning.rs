@@ -49,6 +49,8 @@ pub enum Code {
     ReservesNeeded,
     /// Static optimization skipped: no inverse dynamics.
     OptimizationSkipped,
+    /// Compliant tendons: the fixed point over the cycle did not settle.
+    TendonNotConverged,
     /// The vendor's model outputs could not be mapped (data/vendor tables).
     VendorMapping,
     /// A subject measurement not given was measured on the static trial.

@@ -310,6 +310,27 @@ fn the_default_muscle_model_needs_no_large_reserves_on_the_demo() {
     assert_fibres_within(&r, (0.5, 1.6), "demo");
 }
 
+/// Compliant tendons (`tendon = compliant`) on the demo: CIAMS settles, the equations of
+/// motion hold at every frame, and the push-off that needs a 2.75 N·m reserve with rigid
+/// tendons needs none above 0.5 N·m (the soleus and gastrocnemius tendons take the fast
+/// shortening, so the fibres shorten more slowly and keep more force).
+#[test]
+fn compliant_tendons_settle_and_relieve_push_off() {
+    let t = common::demo_trial();
+    let mut s = gaitlab::pipeline::Settings::for_trial(&t);
+    s.optimization.cost = gaitlab::optim::CostChoice::Ciams;
+    let rigid = gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &s).unwrap();
+    s.muscles.tendon = gaitlab::muscle::hill::Tendon::Compliant;
+    let compliant = gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &s).unwrap();
+    let (r, c) = (&rigid.optimization[0], &compliant.optimization[0]);
+    assert!(r.tendon.is_none());
+    let it = c.tendon.unwrap();
+    assert!(it.converged && it.passes >= 2, "{it:?}");
+    assert!(c.frames.iter().all(|f| f.equation_residual_rel < 1e-6));
+    assert!(largest_reserve_nm(r) > 2.0, "rigid: {}", largest_reserve_nm(r));
+    assert!(largest_reserve_nm(c) < 0.5, "compliant: {}", largest_reserve_nm(c));
+}
+
 /// The largest |reserve torque| over every frame and DOF (N·m).
 fn largest_reserve_nm(so: &gaitlab::optim::SoResult) -> f64 {
     so.frames

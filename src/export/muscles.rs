@@ -246,6 +246,8 @@ pub fn report_sections(r: &Results, v: &mut Value) {
                 "iterations_max": res.frames.iter().map(|f| f.iterations).max(),
                 "objective_unit": res.cost.objective_unit(&res.settings),
                 "sinmf_forces": res.settings.sinmf_forces,
+                "tendon": res.muscle_settings.tendon,
+                "tendon_iterations": res.tendon,
                 "reserves": res.settings.reserves,
                 "reserve_weight": res.settings.reserve_weight,
                 "reserve_threshold_nm": res.settings.reserve_threshold_nm,

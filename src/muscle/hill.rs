@@ -37,6 +37,10 @@ pub struct MuscleSettings {
     pub walking_fibre_band: (f64, f64),
     /// How F0 follows the subject's size (see [`Strength`]). Default `mass`.
     pub strength: Strength,
+    /// Rigid or compliant tendons in static optimization (see [`Tendon`]).
+    pub tendon: Tendon,
+    /// Tendon strain at F0 (Thelen 2003, gait2392's FmaxTendonStrain). Default 0.033.
+    pub tendon_strain_at_f0: f64,
     /// The legs with muscles: `right` (the thesis' 43; default) or `both` (86, the left leg
     /// mirrored, keys suffixed `_l`, solved in the same problem per frame).
     pub legs: Legs,
@@ -49,6 +53,36 @@ pub enum Legs {
     #[default]
     Right,
     Both,
+}
+
+/// The tendon in static optimization.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Tendon {
+    /// Inextensible: the fibre takes every change of the musculotendon length (the thesis;
+    /// OpenSim's static optimization).
+    #[default]
+    Rigid,
+    /// Thelen (2003) tendon, solved as a fixed point over the cycle: the previous pass's
+    /// tendon forces stretch the tendons, the stretch and its rate (central differences in
+    /// time) shorten and slow the fibres, the frames are solved again; until the tendon
+    /// forces change by < 1 % of each F0 (at most 8 passes, reported). A long tendon then
+    /// takes the fast shortening of push-off, as in vivo.
+    Compliant,
+}
+
+/// Tendon strain ε at a tendon force F_T/F0 (Thelen 2003: exponential toe to 0.33 F0 at
+/// 0.609 ε0, then linear, 1 F0 at ε0), the inverse of the force–strain curve.
+pub fn tendon_strain(force_norm: f64, strain_at_f0: f64) -> f64 {
+    let (f_toe, k_toe) = (0.33, 3.0);
+    let e_toe = 0.609 * strain_at_f0;
+    let k_lin = 1.712 / strain_at_f0;
+    let f = force_norm.max(0.0);
+    if f <= f_toe {
+        e_toe / k_toe * (1.0 + f * (k_toe.exp() - 1.0) / f_toe).ln()
+    } else {
+        e_toe + (f - f_toe) / k_lin
+    }
 }
 
 /// Maximum isometric forces of the subject.
@@ -190,6 +224,8 @@ impl Default for MuscleSettings {
             calibration: Calibration::Bounded,
             walking_fibre_band: (0.55, 1.5),
             strength: Strength::Mass,
+            tendon: Tendon::Rigid,
+            tendon_strain_at_f0: 0.033,
             legs: Legs::Right,
         }
     }
@@ -212,6 +248,12 @@ impl MuscleSettings {
             return Err(crate::error::Error::setting(
                 "muscles.standing_fibre_range",
                 "expected two numbers 0 ≤ low < high",
+            ));
+        }
+        if !(self.tendon_strain_at_f0 > 0.0 && self.tendon_strain_at_f0 < 0.2) {
+            return Err(crate::error::Error::setting(
+                "muscles.tendon_strain_at_f0",
+                "must be in (0, 0.2)",
             ));
         }
         let (lo, hi) = self.walking_fibre_band;
@@ -307,6 +349,32 @@ mod tests {
     /// The published shapes: Thelen's and De Groote's force–length peak at L0, their
     /// passive curves give F0 at 1.6 L0 (0.6 strain), the force–velocity curves are 0 at
     /// −Vmax, 1 isometric and reach their eccentric plateau (Thelen: Flen 1.8).
+    /// Thelen 2003's tendon force–strain, written here from the paper, and its inverse.
+    #[test]
+    fn tendon_strain_inverts_thelens_tendon_curve() {
+        let e0 = 0.033;
+        let force = |e: f64| {
+            let e_toe = 0.609 * e0;
+            if e <= e_toe {
+                0.33 / (3f64.exp() - 1.0) * ((3.0 * e / e_toe).exp() - 1.0)
+            } else {
+                1.712 / e0 * (e - e_toe) + 0.33
+            }
+        };
+        // 1.712 and 0.609 are rounded in the paper: F0 is reached at ε0 to 4e-4.
+        assert!(
+            (tendon_strain(1.0, e0) - e0).abs() < 1e-3 * e0,
+            "{}",
+            tendon_strain(1.0, e0)
+        );
+        assert!((tendon_strain(0.33, e0) - 0.609 * e0).abs() < 1e-12);
+        assert_eq!(tendon_strain(0.0, e0), 0.0);
+        for i in 0..=40 {
+            let e = 1.5 * e0 * i as f64 / 40.0;
+            assert!((tendon_strain(force(e), e0) - e).abs() < 1e-12, "at strain {e}");
+        }
+    }
+
     #[test]
     fn thelen_and_de_groote_curves_have_their_published_values() {
         for c in [Curves::Thelen2003, Curves::Degroote2016] {

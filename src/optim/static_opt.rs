@@ -329,6 +329,8 @@ pub struct SoResult {
     pub settings: SoSettings,
     pub muscle_settings: MuscleSettings,
     pub frames: Vec<SoFrame>,
+    /// The compliant-tendon iterations (None with rigid tendons).
+    pub tendon: Option<TendonIterations>,
 }
 
 impl SoResult {
@@ -359,8 +361,19 @@ pub struct HillFrame {
     pub slack: Vec<usize>,
 }
 
-/// Evaluate the Hill model at a frame.
+/// Evaluate the Hill model at a frame (rigid tendons).
 pub fn hill_frame(geo: &MuscleGeometry, g: &GeometryFrame, s: &MuscleSettings) -> HillFrame {
+    hill_frame_stretched(geo, g, s, None)
+}
+
+/// Evaluate the Hill model at a frame, each tendon stretched by `stretch[m]` = (ΔL_T m,
+/// its rate m/s) when given.
+pub fn hill_frame_stretched(
+    geo: &MuscleGeometry,
+    g: &GeometryFrame,
+    s: &MuscleSettings,
+    stretch: Option<&[(f64, f64)]>,
+) -> HillFrame {
     let n = geo.set.muscles.len();
     let mut h = HillFrame {
         row_scale_n: vec![0.0; n],
@@ -375,7 +388,14 @@ pub fn hill_frame(geo: &MuscleGeometry, g: &GeometryFrame, s: &MuscleSettings) -
     for (m, mu) in geo.set.muscles.iter().enumerate() {
         let f0 = mu.f0_n * s.f0_scale;
         h.f0_n[m] = f0;
-        let Some(fib) = hill::fibre(g.lmt_m[m], g.lmt_dot_m_per_s[m], mu.l0_m, mu.lt_m, mu.pennation0_rad) else {
+        let (dl, dl_dot) = stretch.map_or((0.0, 0.0), |st| st[m]);
+        let Some(fib) = hill::fibre(
+            g.lmt_m[m] - dl,
+            g.lmt_dot_m_per_s[m] - dl_dot,
+            mu.l0_m,
+            mu.lt_m,
+            mu.pennation0_rad,
+        ) else {
             h.slack.push(m);
             continue;
         };
@@ -699,6 +719,8 @@ pub struct FrameInput<'a> {
     pub rhs: &'a DVector<f64>,
     /// Φ_q.
     pub jacobian: &'a DMatrix<f64>,
+    /// Tendon stretch and its rate per muscle (compliant tendons), None for rigid ones.
+    pub tendon_stretch: Option<&'a [(f64, f64)]>,
 }
 
 impl<'a> StaticOptimizer<'a> {
@@ -720,7 +742,7 @@ impl<'a> StaticOptimizer<'a> {
     pub fn frame(&mut self, input: &FrameInput) -> Result<SoFrame> {
         let geo = self.geo;
         let (nm, nd) = (geo.set.muscles.len(), geo.dofs.len());
-        let h = hill_frame(geo, input.geometry, &self.muscle_settings);
+        let h = hill_frame_stretched(geo, input.geometry, &self.muscle_settings, input.tendon_stretch);
         let full = reduced(geo, input.geometry, &h, input.lambda);
         // DOFs the joint carries: their rows are 0 = 0 (the pattern stays fixed).
         let carried: Vec<bool> = geo
@@ -887,6 +909,7 @@ pub fn input<'a>(
         lambda: &dynamics.frames[n].lambda,
         rhs: &dynamics.frames[n].rhs,
         jacobian: &motion.solutions[n].jacobian,
+        tendon_stretch: None,
     }
 }
 
@@ -903,19 +926,145 @@ pub fn solve(
     s.validate()?;
     ms.validate()?;
     let mut opt = StaticOptimizer::new(geo, cost, s, ms);
-    let mut frames = Vec::with_capacity(geo.frames.len());
-    for n in 0..geo.frames.len() {
-        if !progress(n, geo.frames.len()) {
-            return Err(Error::Cancelled);
+    let n_frames = geo.frames.len();
+    let passes_max = if ms.tendon == hill::Tendon::Compliant { 20 } else { 1 };
+    let mut stretch: Option<Vec<Vec<(f64, f64)>>> = None;
+    let mut frames: Vec<SoFrame> = Vec::new();
+    let mut tendon = TendonIterations::default();
+    for pass in 0..passes_max {
+        let mut solved = Vec::with_capacity(n_frames);
+        for n in 0..n_frames {
+            if !progress(pass * n_frames + n, passes_max * n_frames) {
+                return Err(Error::Cancelled);
+            }
+            let mut inp = input(geo, motion, dynamics, n);
+            inp.tendon_stretch = stretch.as_ref().map(|st| st[n].as_slice());
+            solved.push(opt.frame(&inp)?);
         }
-        frames.push(opt.frame(&input(geo, motion, dynamics, n))?);
+        let change = if frames.is_empty() {
+            f64::INFINITY
+        } else {
+            largest_force_change_f0(geo, ms, &frames, &solved)
+        };
+        frames = solved;
+        tendon.passes = pass + 1;
+        tendon.largest_change_f0 = change;
+        if passes_max == 1 {
+            break;
+        }
+        if change < 0.01 {
+            tendon.converged = true;
+            break;
+        }
+        // Next stretches from these forces, half-way from the previous ones (damping).
+        let target = tendon_stretches(geo, ms, &motion.times, &frames);
+        stretch = Some(match stretch {
+            None => target,
+            Some(old) => old
+                .iter()
+                .zip(&target)
+                .map(|(o, t)| {
+                    o.iter()
+                        .zip(t)
+                        .map(|(a, b)| (0.7 * a.0 + 0.3 * b.0, 0.7 * a.1 + 0.3 * b.1))
+                        .collect()
+                })
+                .collect(),
+        });
     }
     Ok(SoResult {
         cost,
         settings: *s,
         muscle_settings: *ms,
         frames,
+        tendon: (ms.tendon == hill::Tendon::Compliant).then_some(tendon),
     })
+}
+
+/// How the compliant-tendon fixed point went.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct TendonIterations {
+    /// Passes over the cycle (the first with rigid tendons).
+    pub passes: usize,
+    /// The last pass changed no tendon force by 1 % of its F0 or more (at most 20 passes;
+    /// each pass moves the stretches 30 % of the way to the new forces' — the fixed point is
+    /// only marginally contractive for SINMF).
+    pub converged: bool,
+    /// The last pass's largest tendon-force change, in F0 of that muscle.
+    pub largest_change_f0: f64,
+}
+
+/// Largest |ΔF_T| / F0 over frames and muscles between two passes.
+fn largest_force_change_f0(geo: &MuscleGeometry, ms: &MuscleSettings, a: &[SoFrame], b: &[SoFrame]) -> f64 {
+    let mut worst: f64 = 0.0;
+    for (fa, fb) in a.iter().zip(b) {
+        for (m, mu) in geo.set.muscles.iter().enumerate() {
+            let f0 = mu.f0_n * ms.f0_scale;
+            worst = worst.max((fa.tendon_force_n[m] - fb.tendon_force_n[m]).abs() / f0);
+        }
+    }
+    worst
+}
+
+/// Tendon stretch L_T ε(F_T/F0) per frame and muscle from a pass's tendon forces, smoothed
+/// over 5 frames (triangular weights: a frame-to-frame zig-zag of the forces is invisible to
+/// a central difference and would not be damped), and its rate by central differences in
+/// time (one-sided at the ends).
+fn tendon_stretches(
+    geo: &MuscleGeometry,
+    ms: &MuscleSettings,
+    times: &[f64],
+    frames: &[SoFrame],
+) -> Vec<Vec<(f64, f64)>> {
+    let n = frames.len();
+    let dl: Vec<Vec<f64>> = frames
+        .iter()
+        .map(|f| {
+            geo.set
+                .muscles
+                .iter()
+                .enumerate()
+                .map(|(m, mu)| {
+                    let f0 = mu.f0_n * ms.f0_scale;
+                    mu.lt_m * hill::tendon_strain(f.tendon_force_n[m] / f0, ms.tendon_strain_at_f0)
+                })
+                .collect()
+        })
+        .collect();
+    let weights = [1.0, 2.0, 3.0, 2.0, 1.0];
+    let dl: Vec<Vec<f64>> = (0..n)
+        .map(|k| {
+            (0..geo.set.muscles.len())
+                .map(|m| {
+                    let (mut sum, mut w) = (0.0, 0.0);
+                    for (j, wj) in weights.iter().enumerate() {
+                        let i = k as isize + j as isize - 2;
+                        if i >= 0 && (i as usize) < n {
+                            sum += wj * dl[i as usize][m];
+                            w += wj;
+                        }
+                    }
+                    sum / w
+                })
+                .collect()
+        })
+        .collect();
+    (0..n)
+        .map(|k| {
+            let (a, b) = (k.saturating_sub(1), (k + 1).min(n - 1));
+            let dt = times[b] - times[a];
+            (0..geo.set.muscles.len())
+                .map(|m| {
+                    let rate = if b > a && dt > 0.0 {
+                        (dl[b][m] - dl[a][m]) / dt
+                    } else {
+                        0.0
+                    };
+                    (dl[k][m], rate)
+                })
+                .collect()
+        })
+        .collect()
 }
 
 /// One cost's result with its run time.
@@ -977,6 +1126,18 @@ pub fn stage(
                     "static optimization ({}): {res} frame(s) needed reserve torques above {} N·m",
                     cost.key(),
                     s.reserve_threshold_nm
+                ),
+            ));
+        }
+        if let Some(t) = so.tendon.filter(|t| !t.converged) {
+            warnings.push(Warning::new(
+                Stage::Optimization,
+                Code::TendonNotConverged,
+                format!(
+                    "static optimization ({}): compliant tendons did not settle in {} passes (last change {:.3} F0); the last pass is reported",
+                    cost.key(),
+                    t.passes,
+                    t.largest_change_f0
                 ),
             ));
         }

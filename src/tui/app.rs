@@ -305,6 +305,7 @@ pub fn step_choice(e: &mut TrialEntry, f: Field, forward: bool) {
                 s.optimization.ankle = AnkleDofs::All;
                 s.optimization.sinmf_forces = SinmfForces::Absolute;
                 s.muscles.strength = Strength::None;
+                s.muscles.tendon = crate::muscle::hill::Tendon::Rigid;
                 s.muscles.curves = Curves::Kaplan;
                 s.kinematics.knee = crate::kinematics::KneeModel::Hinge;
             } else {
