@@ -136,8 +136,9 @@ pub struct SoSettings {
     /// feasible. Default on.
     pub reserves: bool,
     /// Weight W of the reserve penalty W (r / 1 N·m)². Default 10: 1 N·m of reserve costs
-    /// far more than the muscle forces that make it (≈ 4e-4 for SINMF scaled by the
-    /// reference force, ≤ 1e-3 for CIAMS), yet the problem stays well conditioned.
+    /// far more than the muscle forces that make it (≈ 1e-2 for SINMF of activations,
+    /// ≈ 4e-4 for SINMF of forces scaled by the reference force, ≤ 1e-3 for CIAMS), yet the
+    /// problem stays well conditioned.
     pub reserve_weight: f64,
     /// A frame "needs reserves" when some |reserve| exceeds this (N·m). Default 1.
     pub reserve_threshold_nm: f64,
