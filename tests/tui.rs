@@ -450,6 +450,31 @@ fn the_emg_overlay_bars_and_view_render() {
     assert_ne!(e.agreement[0].mean_on_off, before);
     let s = screen(&app, 160, 48);
     assert!(s.contains("EMG threshold") && s.contains("0.5"), "{s}");
+    // What SINMF squares and the tendons re-run the optimization with the new choice.
+    app.field = FIELDS.iter().position(|f| *f == Field::SinmfForces).unwrap();
+    key(&mut app, KeyCode::Right);
+    wait(&mut app);
+    let so = &app.results().unwrap().optimization[0];
+    assert_eq!(
+        so.settings.sinmf_forces,
+        gaitlab::optim::static_opt::SinmfForces::Normalised
+    );
+    key(&mut app, KeyCode::Left);
+    wait(&mut app);
+    app.field = FIELDS.iter().position(|f| *f == Field::Tendon).unwrap();
+    key(&mut app, KeyCode::Right);
+    wait(&mut app);
+    let so = &app.results().unwrap().optimization[0];
+    assert_eq!(
+        so.settings.sinmf_forces,
+        gaitlab::optim::static_opt::SinmfForces::Activation
+    );
+    assert!(so.tendon.is_some_and(|t| t.passes >= 2), "{}", app.message.0);
+    let s = screen(&app, 160, 48);
+    assert!(s.contains("tendons") && s.contains("compliant"), "{s}");
+    key(&mut app, KeyCode::Right);
+    wait(&mut app);
+    assert!(app.results().unwrap().optimization[0].tendon.is_none());
     // Both legs: the legs setting re-runs the muscles, `s` switches the activation view to
     // the same muscle of the other leg.
     app.field = FIELDS.iter().position(|f| *f == Field::Legs).unwrap();

@@ -68,16 +68,20 @@ pub enum Field {
     MuscleModel,
     Curves,
     Legs,
+    SinmfForces,
+    Tendon,
 }
 
 /// Fields in display order.
-pub const FIELDS: [Field; 14] = [
+pub const FIELDS: [Field; 16] = [
     Field::MarkerCutoff,
     Field::ForceCutoff,
     Field::Cost,
     Field::MuscleModel,
     Field::Curves,
     Field::Legs,
+    Field::SinmfForces,
+    Field::Tendon,
     Field::F0Scale,
     Field::Reserves,
     Field::Passive,
@@ -106,6 +110,8 @@ impl Field {
             Field::MuscleModel => "muscles",
             Field::Curves => "curves",
             Field::Legs => "legs",
+            Field::SinmfForces => "SINMF squares",
+            Field::Tendon => "tendons",
         }
     }
     /// Choices cycle with ← → / Enter; the others are typed.
@@ -119,6 +125,8 @@ impl Field {
                 | Field::MuscleModel
                 | Field::Curves
                 | Field::Legs
+                | Field::SinmfForces
+                | Field::Tendon
         )
     }
     /// Whether a change needs everything re-run (else only the optimization).
@@ -160,6 +168,15 @@ pub fn field_value(e: &TrialEntry, f: Field) -> String {
         Field::Legs => match s.muscles.legs {
             crate::muscle::hill::Legs::Right => "right".into(),
             crate::muscle::hill::Legs::Both => "both".into(),
+        },
+        Field::SinmfForces => match s.optimization.sinmf_forces {
+            SinmfForces::Activation => "activations".into(),
+            SinmfForces::Normalised => "F/F0".into(),
+            SinmfForces::Absolute => "forces (N)".into(),
+        },
+        Field::Tendon => match s.muscles.tendon {
+            crate::muscle::hill::Tendon::Rigid => "rigid".into(),
+            crate::muscle::hill::Tendon::Compliant => "compliant".into(),
         },
         Field::Curves => match s.muscles.curves {
             Curves::Thelen2003 => "thelen2003".into(),
@@ -322,6 +339,18 @@ pub fn step_choice(e: &mut TrialEntry, f: Field, forward: bool) {
             s.muscles.legs = match s.muscles.legs {
                 crate::muscle::hill::Legs::Right => crate::muscle::hill::Legs::Both,
                 crate::muscle::hill::Legs::Both => crate::muscle::hill::Legs::Right,
+            }
+        }
+        Field::SinmfForces => {
+            let all = [SinmfForces::Activation, SinmfForces::Normalised, SinmfForces::Absolute];
+            let i = all.iter().position(|c| *c == s.optimization.sinmf_forces).unwrap_or(0);
+            s.optimization.sinmf_forces = all[if forward { (i + 1) % 3 } else { (i + 2) % 3 }];
+        }
+        Field::Tendon => {
+            use crate::muscle::hill::Tendon;
+            s.muscles.tendon = match s.muscles.tendon {
+                Tendon::Rigid => Tendon::Compliant,
+                Tendon::Compliant => Tendon::Rigid,
             }
         }
         Field::Curves => {
