@@ -932,6 +932,10 @@ pub fn solve(
     let mut stretch: Option<Vec<Vec<(f64, f64)>>> = None;
     let mut frames: Vec<SoFrame> = Vec::new();
     let mut tendon = TendonIterations::default();
+    // Under-relaxation: each pass moves the stretches this far to the new forces' and is
+    // halved whenever the change grows (the stretch rate can feed back into f_V).
+    let mut relax: f64 = 0.5;
+    let mut previous_change = f64::INFINITY;
     for pass in 0..passes_max {
         let mut solved = Vec::with_capacity(n_frames);
         for n in 0..n_frames {
@@ -948,6 +952,10 @@ pub fn solve(
             largest_force_change_f0(geo, ms, &frames, &solved)
         };
         frames = solved;
+        if change > previous_change {
+            relax = (0.5 * relax).max(0.05);
+        }
+        previous_change = change;
         tendon.passes = pass + 1;
         tendon.largest_change_f0 = change;
         if passes_max == 1 {
@@ -957,7 +965,7 @@ pub fn solve(
             tendon.converged = true;
             break;
         }
-        // Next stretches from these forces, half-way from the previous ones (damping).
+        // Next stretches from these forces, `relax` of the way from the previous ones.
         let target = tendon_stretches(geo, ms, &motion.times, &frames);
         stretch = Some(match stretch {
             None => target,
@@ -967,7 +975,7 @@ pub fn solve(
                 .map(|(o, t)| {
                     o.iter()
                         .zip(t)
-                        .map(|(a, b)| (0.7 * a.0 + 0.3 * b.0, 0.7 * a.1 + 0.3 * b.1))
+                        .map(|(a, b)| (a.0 + relax * (b.0 - a.0), a.1 + relax * (b.1 - a.1)))
                         .collect()
                 })
                 .collect(),
@@ -988,8 +996,9 @@ pub struct TendonIterations {
     /// Passes over the cycle (the first with rigid tendons).
     pub passes: usize,
     /// The last pass changed no tendon force by 1 % of its F0 or more (at most 20 passes;
-    /// each pass moves the stretches 30 % of the way to the new forces' — the fixed point is
-    /// only marginally contractive for SINMF).
+    /// each pass moves the stretches half-way to the new forces', less after a pass that
+    /// changed more than the one before — the fixed point is only marginally contractive for
+    /// SINMF).
     pub converged: bool,
     /// The last pass's largest tendon-force change, in F0 of that muscle.
     pub largest_change_f0: f64,
