@@ -394,9 +394,62 @@ pub fn optimize_in(ctx: &Context, results: &mut Results, settings: &Settings) ->
         results.optimization.push(run.result);
     }
     results.warnings.extend(w);
+    if !results.optimization.is_empty() {
+        results.warnings.extend(unmeasured_stance_warnings(
+            &results.prepared,
+            motion,
+            settings.muscles.legs,
+        ));
+    }
     results.muscles = Some(geo);
     emg_agreement(results);
     Ok(())
+}
+
+/// A warning per leg with muscles that is in stance off the plates during the analysed
+/// frames: the solved muscle forces there balance joint moments without that foot's load.
+fn unmeasured_stance_warnings(prepared: &Prepared, motion: &Motion, legs: crate::muscle::hill::Legs) -> Vec<Warning> {
+    use crate::trial::Side;
+    let sides: &[Side] = match legs {
+        crate::muscle::hill::Legs::Right => &[Side::Right],
+        crate::muscle::hill::Legs::Both => &[Side::Right, Side::Left],
+    };
+    let tolerance_s = 1.0 / prepared.rate_hz.max(1.0);
+    let mut out = Vec::new();
+    for &side in sides {
+        let k =
+            signal::cycles::unmeasured_stance(&prepared.events, &prepared.contacts, side, &motion.times, tolerance_s);
+        // Runs of consecutive frames; a run of one or two frames is a foot just striking off
+        // the plates at the cycle's edge, with next to no load yet.
+        let mut runs: Vec<(usize, usize)> = Vec::new();
+        for &i in &k {
+            match runs.last_mut() {
+                Some(r) if r.1 + 1 == i => r.1 = i,
+                _ => runs.push((i, i)),
+            }
+        }
+        runs.retain(|(a, b)| b - a >= 2);
+        if runs.is_empty() {
+            continue;
+        }
+        let n: usize = runs.iter().map(|(a, b)| b - a + 1).sum();
+        let pct = |i: usize| motion.cycle_pct[i].max(0.0);
+        let spans: Vec<String> = runs
+            .iter()
+            .map(|&(a, b)| format!("{:.0}–{:.0} %", pct(a), pct(b)))
+            .collect();
+        out.push(Warning::new(
+            Stage::Optimization,
+            Code::UnmeasuredStance,
+            format!(
+                "{} leg in stance off the force plates at {n} of {} analysed frames ({} of the cycle): its joint moments and muscle forces there lack that foot's ground reaction",
+                side.name(),
+                motion.times.len(),
+                spans.join(", ")
+            ),
+        ));
+    }
+    out
 }
 
 /// The EMG's agreement with each cost's activations (nothing without EMG).

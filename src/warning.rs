@@ -51,6 +51,8 @@ pub enum Code {
     OptimizationSkipped,
     /// Compliant tendons: the fixed point over the cycle did not settle.
     TendonNotConverged,
+    /// A leg with muscles in stance off the force plates: its ground reaction is missing.
+    UnmeasuredStance,
     /// The vendor's model outputs could not be mapped (data/vendor tables).
     VendorMapping,
     /// A subject measurement not given was measured on the static trial.

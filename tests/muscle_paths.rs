@@ -428,6 +428,28 @@ fn the_default_muscles_need_no_reserves_on_the_opensim_trials() {
     }
 }
 
+/// A leg with muscles in stance off the plates is named with the part of the cycle: on the
+/// Rajagopal trial the left foot's late stance at the start of the right stride (0–14 %) has
+/// no plate under it (there tib_ant_l balances passive plantarflexor tension alone); the
+/// right leg, on its plate, has none.
+#[test]
+fn a_leg_in_stance_off_the_plates_is_named() {
+    let Some(r) = run_shared("opensim-rajagopal-walk.toml", both_legs) else {
+        return;
+    };
+    let w: Vec<&gaitlab::warning::Warning> = r
+        .warnings
+        .iter()
+        .filter(|w| w.code == gaitlab::warning::Code::UnmeasuredStance)
+        .collect();
+    assert_eq!(w.len(), 1, "{w:?}");
+    assert!(
+        w[0].message.starts_with("left leg") && w[0].message.contains("(0–14 % of the cycle)"),
+        "{}",
+        w[0].message
+    );
+}
+
 /// `muscles = both`: 86 muscles in one problem per frame, the left leg's columns suffixed
 /// `_l` in the tables, the right leg's solution that of the right leg alone (the legs do not
 /// share DOFs and the costs add up), the left leg without reserves on subject01, and left

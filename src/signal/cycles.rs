@@ -299,6 +299,37 @@ fn stance_on_plate(foot: Side, hs: f64, to: Option<f64>, contacts: &[Contact]) -
     (true, None)
 }
 
+/// The indices of `times` at which `side`'s foot is in stance (after its heel strike, before
+/// its toe off, by `events`) but on no plate contact of that foot (`contacts`, ± `tolerance_s`):
+/// there the foot's ground reaction is not measured, and that leg's joint moments and muscle
+/// forces lack it. A contact of undecided foot counts as measuring either. Without events of
+/// that foot nothing is reported.
+pub fn unmeasured_stance(
+    events: &[Event],
+    contacts: &[Contact],
+    side: Side,
+    times: &[f64],
+    tolerance_s: f64,
+) -> Vec<usize> {
+    let mut mine: Vec<&Event> = events.iter().filter(|e| e.foot == side).collect();
+    mine.sort_by(|a, b| a.time_s.total_cmp(&b.time_s));
+    if mine.is_empty() {
+        return Vec::new();
+    }
+    let in_stance = |t: f64| match mine.iter().rev().find(|e| e.time_s <= t) {
+        Some(e) => e.kind == EventKind::HeelStrike,
+        None => mine[0].kind == EventKind::ToeOff,
+    };
+    let measured = |t: f64| {
+        contacts
+            .iter()
+            .any(|c| c.foot.is_none_or(|f| f == side) && c.start_s - tolerance_s <= t && t <= c.end_s + tolerance_s)
+    };
+    (0..times.len())
+        .filter(|&k| in_stance(times[k]) && !measured(times[k]))
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -406,6 +437,46 @@ mod tests {
         assert_eq!((c[1].foot, c[1].kinetics), (Left, false));
         assert_eq!(c[1].start_source, Kinematic);
         assert_eq!(c[0].label(), "R1");
+    }
+
+    /// Stance between a foot's strike and toe off, minus its plate contacts: the right foot
+    /// strikes on a plate (0.1–0.8 s) and again off it at 1.2 s; the left is in stance from
+    /// the start (its first event a toe off) with no plate, and an undecided contact covers
+    /// it from 0.15 s.
+    #[test]
+    fn unmeasured_stance_is_stance_off_the_feet_own_contacts() {
+        use crate::trial::Side::*;
+        use EventKind::*;
+        use EventSource::*;
+        let events = vec![
+            ev(Right, HeelStrike, 0.1, Force),
+            ev(Left, ToeOff, 0.2, Kinematic),
+            ev(Right, ToeOff, 0.8, Force),
+            ev(Right, HeelStrike, 1.2, Kinematic),
+        ];
+        let contact = |foot: Option<Side>, start_s: f64, end_s: f64| Contact {
+            plate: 0,
+            foot,
+            start_s,
+            end_s,
+            peak_n: 800.0,
+            starts_loaded: false,
+            ends_loaded: false,
+            cop_to_foot_m: Some(0.01),
+            assigned_by: super::super::events::AssignedBy::Cop,
+            flags: vec![],
+        };
+        let times: Vec<f64> = (0..15).map(|k| k as f64 * 0.1).collect();
+        let right = [contact(Some(Right), 0.1, 0.8)];
+        let at = |k: Vec<usize>| k.iter().map(|&i| times[i]).collect::<Vec<f64>>();
+        // Right: before 0.1 s it is in swing (its first event a strike); 1.2 s on, off plate.
+        assert_eq!(unmeasured_stance(&events, &right, Right, &times, 1e-9), [12, 13, 14]);
+        // Left: 0.0–0.1 s (0.2 s is its toe off, stance up to it) off every plate.
+        assert_eq!(at(unmeasured_stance(&events, &right, Left, &times, 1e-9)), [0.0, 0.1]);
+        let undecided = [contact(Some(Right), 0.1, 0.8), contact(None, 0.05, 0.3)];
+        assert_eq!(at(unmeasured_stance(&events, &undecided, Left, &times, 1e-9)), [0.0]);
+        // A foot without events: nothing to say.
+        assert!(unmeasured_stance(&[], &right, Left, &times, 1e-9).is_empty());
     }
 
     #[test]
