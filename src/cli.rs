@@ -310,8 +310,9 @@ pub struct MuscleArgs {
     /// manifest's `[settings] knee`.
     #[arg(long, value_parser = parse_knee)]
     pub knee: Option<crate::kinematics::KneeModel>,
-    /// Legs with muscles: right (43 muscles) or both (86; left columns suffixed _l); default
-    /// the manifest's `[settings] muscles`, else right.
+    /// Legs with muscles: right (43 muscles), both (86; left columns suffixed _l) or left
+    /// (the left 43, for a trial whose plate stance is the left foot's); default the
+    /// manifest's `[settings] muscles`, else right.
     #[arg(long = "muscles", value_parser = parse_legs)]
     pub legs: Option<crate::muscle::hill::Legs>,
 }
@@ -320,7 +321,8 @@ fn parse_legs(s: &str) -> Result<crate::muscle::hill::Legs, String> {
     match s {
         "right" => Ok(crate::muscle::hill::Legs::Right),
         "both" => Ok(crate::muscle::hill::Legs::Both),
-        o => Err(format!("'{o}': expected right or both")),
+        "left" => Ok(crate::muscle::hill::Legs::Left),
+        o => Err(format!("'{o}': expected right, both or left")),
     }
 }
 

@@ -68,6 +68,7 @@ impl Settings {
             s.muscles.legs = match l {
                 crate::trial::manifest::LegsChoice::Right => crate::muscle::hill::Legs::Right,
                 crate::trial::manifest::LegsChoice::Both => crate::muscle::hill::Legs::Both,
+                crate::trial::manifest::LegsChoice::Left => crate::muscle::hill::Legs::Left,
             };
         }
         if let Some(k) = t.settings.knee {
@@ -413,6 +414,7 @@ fn unmeasured_stance_warnings(prepared: &Prepared, motion: &Motion, legs: crate:
     let sides: &[Side] = match legs {
         crate::muscle::hill::Legs::Right => &[Side::Right],
         crate::muscle::hill::Legs::Both => &[Side::Right, Side::Left],
+        crate::muscle::hill::Legs::Left => &[Side::Left],
     };
     let tolerance_s = 1.0 / prepared.rate_hz.max(1.0);
     let mut out = Vec::new();

@@ -450,7 +450,7 @@ fn a_leg_in_stance_off_the_plates_is_named() {
     );
 }
 
-/// `muscles = both`: 86 muscles in one problem per frame, the left leg's columns suffixed
+/// `muscles = both` (and `left`): 86 muscles in one problem per frame, the left leg's columns suffixed
 /// `_l` in the tables, the right leg's solution that of the right leg alone (the legs do not
 /// share DOFs and the costs add up), the left leg without reserves on subject01, and left
 /// EMG channels compared with the left muscles.
@@ -497,4 +497,36 @@ fn both_legs_solve_together_with_left_columns_suffixed() {
     let ta = e.channels.iter().find(|c| c.name == "L_TA").unwrap();
     assert_eq!(ta.muscles, ["tib_ant_l"]);
     assert_eq!(e.agreement[0].agreement.len(), 10);
+    // The left leg alone: its 43 muscles, its seven DOFs, the solution of both legs' left
+    // half (the legs share no DOF), and the left EMG channels.
+    let left = run_shared("c3d-vicon-pig-fullbody-lower.toml", |s| {
+        s.muscles.legs = gaitlab::muscle::hill::Legs::Left
+    })
+    .unwrap();
+    let keys = gaitlab::plot::muscle_keys(&left);
+    assert_eq!(keys.len(), 43);
+    assert!(keys.iter().all(|k| k.ends_with("_l")), "{keys:?}");
+    let g = left.muscles.as_ref().unwrap();
+    assert!(
+        g.dofs.len() == 7 && g.dofs.iter().all(|d| d.name.starts_with("l_")),
+        "{:?}",
+        g.dofs
+    );
+    for (a, b) in left.optimization.iter().zip(&r.optimization) {
+        for (fa, fb) in a.frames.iter().zip(&b.frames) {
+            for m in 0..43 {
+                assert!(
+                    (fa.activations[m] - fb.activations[43 + m]).abs() < 1e-4,
+                    "{:?} {}",
+                    a.cost,
+                    keys[m]
+                );
+            }
+        }
+    }
+    let e = left.emg.as_ref().unwrap();
+    assert_eq!(
+        e.channels.iter().find(|c| c.name == "L_TA").unwrap().muscles,
+        ["tib_ant_l"]
+    );
 }

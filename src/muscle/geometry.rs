@@ -61,12 +61,15 @@ impl MuscleGeometry {
     }
 }
 
-/// The seven right-leg DOFs of a model, in joint order hip, knee, ankle, then with `left`
-/// the left leg's seven.
-pub fn leg_dofs(motion: &Motion, left: bool) -> Vec<LegDof> {
+/// The seven DOFs of each leg with muscles, in joint order hip, knee, ankle: the right
+/// leg's with `right`, then the left leg's with `left`.
+pub fn leg_dofs(motion: &Motion, right: bool, left: bool) -> Vec<LegDof> {
     let t = &motion.calibrated.model.tables;
     let mut out = Vec::new();
-    let mut joints = right_leg_joints(t).to_vec();
+    let mut joints = Vec::new();
+    if right {
+        joints.extend(right_leg_joints(t));
+    }
     if left {
         joints.extend([t.named.l_hip, t.named.l_knee, t.named.l_ankle]);
     }
@@ -159,7 +162,8 @@ pub fn analyse(
     progress: &mut dyn FnMut(usize, usize) -> bool,
 ) -> Result<MuscleGeometry> {
     let left = set.muscles.iter().any(|m| m.key.ends_with("_l"));
-    let dofs = leg_dofs(motion, left);
+    let right = set.muscles.iter().any(|m| !m.key.ends_with("_l"));
+    let dofs = leg_dofs(motion, right, left);
     let mut frames = Vec::with_capacity(motion.frames.len());
     for n in 0..motion.frames.len() {
         if !progress(n, motion.frames.len()) {

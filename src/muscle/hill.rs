@@ -53,6 +53,9 @@ pub enum Legs {
     #[default]
     Right,
     Both,
+    /// The left leg's 43 alone (mirrored, keys suffixed `_l`): for a trial whose plate
+    /// stance is the left foot's.
+    Left,
 }
 
 /// The tendon in static optimization.

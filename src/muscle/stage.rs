@@ -44,8 +44,13 @@ pub fn stage(
     ctx.report(Stage::Muscles, 0, motion.frames.len(), "scaling muscles");
     let model = &motion.calibrated.model;
     let mut tables = MuscleTables::load_paths(&model.tables, s.paths)?;
-    if s.legs == super::hill::Legs::Both {
-        tables = tables.with_left_leg(&model.tables)?;
+    match s.legs {
+        super::hill::Legs::Right => {}
+        super::hill::Legs::Both => tables = tables.with_left_leg(&model.tables)?,
+        super::hill::Legs::Left => {
+            tables = tables.with_left_leg(&model.tables)?;
+            tables.muscles.retain(|m| m.key.ends_with("_l"));
+        }
     }
     use super::hill::Calibration;
     let modenese =

@@ -44,12 +44,13 @@ pub struct ManifestSettings {
     pub muscles: Option<LegsChoice>,
 }
 
-/// `[settings] muscles`: "right" or "both".
+/// `[settings] muscles`: "right", "both" or "left".
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum LegsChoice {
     Right,
     Both,
+    Left,
 }
 
 /// `[settings] knee`: "sliding" or "hinge".

@@ -168,6 +168,7 @@ pub fn field_value(e: &TrialEntry, f: Field) -> String {
         Field::Legs => match s.muscles.legs {
             crate::muscle::hill::Legs::Right => "right".into(),
             crate::muscle::hill::Legs::Both => "both".into(),
+            crate::muscle::hill::Legs::Left => "left".into(),
         },
         Field::SinmfForces => match s.optimization.sinmf_forces {
             SinmfForces::Activation => "activations".into(),
@@ -336,10 +337,10 @@ pub fn step_choice(e: &mut TrialEntry, f: Field, forward: bool) {
             }
         }
         Field::Legs => {
-            s.muscles.legs = match s.muscles.legs {
-                crate::muscle::hill::Legs::Right => crate::muscle::hill::Legs::Both,
-                crate::muscle::hill::Legs::Both => crate::muscle::hill::Legs::Right,
-            }
+            use crate::muscle::hill::Legs;
+            let all = [Legs::Right, Legs::Both, Legs::Left];
+            let i = all.iter().position(|l| *l == s.muscles.legs).unwrap_or(0);
+            s.muscles.legs = all[if forward { (i + 1) % 3 } else { (i + 2) % 3 }];
         }
         Field::SinmfForces => {
             let all = [SinmfForces::Activation, SinmfForces::Normalised, SinmfForces::Absolute];
