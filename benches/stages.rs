@@ -153,6 +153,16 @@ fn static_optimization(c: &mut Criterion) {
             |b| b.iter(|| black_box(static_opt::solve(g, m, d, cost, &so, &ms, &mut |_, _| true).unwrap())),
         );
     }
+    // Compliant tendons: passes over the cycle until the tendon forces settle (CIAMS settles;
+    // SINMF may run its 20 passes).
+    let compliant = gaitlab::muscle::MuscleSettings {
+        tendon: gaitlab::muscle::hill::Tendon::Compliant,
+        ..ms
+    };
+    c.bench_function(
+        "static optimization ciams whole cycle, compliant tendons (112 frames)",
+        |b| b.iter(|| black_box(static_opt::solve(g, m, d, Cost::Ciams, &so, &compliant, &mut |_, _| true).unwrap())),
+    );
 }
 
 /// Static optimization of both legs (86 muscles, 14 DOFs) with the sliding knees.
