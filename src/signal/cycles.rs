@@ -345,6 +345,22 @@ mod tests {
         }
     }
 
+    /// A clean 800 N plate contact of `foot` from `start_s` to `end_s`.
+    fn contact(foot: Option<Side>, start_s: f64, end_s: f64) -> Contact {
+        Contact {
+            plate: 0,
+            foot,
+            start_s,
+            end_s,
+            peak_n: 800.0,
+            starts_loaded: false,
+            ends_loaded: false,
+            cop_to_foot_m: Some(0.01),
+            assigned_by: super::super::events::AssignedBy::Cop,
+            flags: vec![],
+        }
+    }
+
     /// A synthetic walk at 1 m/s, stride 1.1 s: heel ahead of the body by a sine.
     fn walk(rate: f64, n: usize) -> (Vec<MarkerTrack>, [Vec<usize>; 2]) {
         let mut tracks = Vec::new();
@@ -417,19 +433,7 @@ mod tests {
             ev(Left, HeelStrike, 1.75, Kinematic),
             ev(Right, HeelStrike, 4.0, Kinematic),
         ];
-        let contact = Contact {
-            plate: 0,
-            foot: Some(Right),
-            start_s: 0.1,
-            end_s: 0.8,
-            peak_n: 800.0,
-            starts_loaded: false,
-            ends_loaded: false,
-            cop_to_foot_m: Some(0.01),
-            assigned_by: super::super::events::AssignedBy::Cop,
-            flags: vec![],
-        };
-        let c = all_cycles(&events, &[contact], &|_, _| 1.0);
+        let c = all_cycles(&events, &[contact(Some(Right), 0.1, 0.8)], &|_, _| 1.0);
         // 1.2 → 4.0 is no stride.
         assert_eq!(c.len(), 2, "{c:?}");
         assert_eq!((c[0].foot, c[0].kinetics, c[0].toe_off_s), (Right, true, Some(0.8)));
@@ -454,18 +458,6 @@ mod tests {
             ev(Right, ToeOff, 0.8, Force),
             ev(Right, HeelStrike, 1.2, Kinematic),
         ];
-        let contact = |foot: Option<Side>, start_s: f64, end_s: f64| Contact {
-            plate: 0,
-            foot,
-            start_s,
-            end_s,
-            peak_n: 800.0,
-            starts_loaded: false,
-            ends_loaded: false,
-            cop_to_foot_m: Some(0.01),
-            assigned_by: super::super::events::AssignedBy::Cop,
-            flags: vec![],
-        };
         let times: Vec<f64> = (0..15).map(|k| k as f64 * 0.1).collect();
         let right = [contact(Some(Right), 0.1, 0.8)];
         let at = |k: Vec<usize>| k.iter().map(|&i| times[i]).collect::<Vec<f64>>();
