@@ -224,6 +224,17 @@ fn muscle_model(s: &Settings) -> &'static str {
     }
 }
 
+/// The choice after (or before) `current` in `all`, wrapping around; the first when
+/// `current` is not listed.
+fn next_choice<T: Copy + PartialEq>(all: &[T], current: T, forward: bool) -> T {
+    let n = all.len();
+    match all.iter().position(|c| *c == current) {
+        Some(i) if forward => all[(i + 1) % n],
+        Some(i) => all[(i + n - 1) % n],
+        None => all[0],
+    }
+}
+
 /// Apply a typed value to a field, validating it (the entry is unchanged on error).
 pub fn apply_text(e: &mut TrialEntry, f: Field, text: &str) -> std::result::Result<(), String> {
     let t = text.trim().trim_end_matches("Hz").trim_end_matches('s').trim();
@@ -309,9 +320,7 @@ pub fn step_choice(e: &mut TrialEntry, f: Field, forward: bool) {
     match f {
         Field::Cost => {
             let all = [CostChoice::None, CostChoice::Sinmf, CostChoice::Ciams, CostChoice::Both];
-            let i = all.iter().position(|c| *c == s.optimization.cost).unwrap_or(1);
-            let j = if forward { (i + 1) % 4 } else { (i + 3) % 4 };
-            s.optimization.cost = all[j];
+            s.optimization.cost = next_choice(&all, s.optimization.cost, forward);
         }
         Field::Reserves => s.optimization.reserves = !s.optimization.reserves,
         Field::Passive => s.muscles.passive = !s.muscles.passive,
@@ -338,14 +347,11 @@ pub fn step_choice(e: &mut TrialEntry, f: Field, forward: bool) {
         }
         Field::Legs => {
             use crate::muscle::hill::Legs;
-            let all = [Legs::Right, Legs::Both, Legs::Left];
-            let i = all.iter().position(|l| *l == s.muscles.legs).unwrap_or(0);
-            s.muscles.legs = all[if forward { (i + 1) % 3 } else { (i + 2) % 3 }];
+            s.muscles.legs = next_choice(&[Legs::Right, Legs::Both, Legs::Left], s.muscles.legs, forward);
         }
         Field::SinmfForces => {
             let all = [SinmfForces::Activation, SinmfForces::Normalised, SinmfForces::Absolute];
-            let i = all.iter().position(|c| *c == s.optimization.sinmf_forces).unwrap_or(0);
-            s.optimization.sinmf_forces = all[if forward { (i + 1) % 3 } else { (i + 2) % 3 }];
+            s.optimization.sinmf_forces = next_choice(&all, s.optimization.sinmf_forces, forward);
         }
         Field::Tendon => {
             use crate::muscle::hill::Tendon;
@@ -356,8 +362,7 @@ pub fn step_choice(e: &mut TrialEntry, f: Field, forward: bool) {
         }
         Field::Curves => {
             let all = [Curves::Thelen2003, Curves::Degroote2016, Curves::Kaplan];
-            let i = all.iter().position(|c| *c == s.muscles.curves).unwrap_or(0);
-            s.muscles.curves = all[if forward { (i + 1) % 3 } else { (i + 2) % 3 }];
+            s.muscles.curves = next_choice(&all, s.muscles.curves, forward);
         }
         Field::EmgOnset => {
             s.emg.onset = match s.emg.onset {
