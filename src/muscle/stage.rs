@@ -31,7 +31,11 @@ fn reference_mass_kg(paths: super::PathModel) -> Result<f64> {
 
 /// F0 factor for a subject of `mass_kg`: geometric similarity, (m / m_ref)^(2/3).
 pub fn strength_factor(mass_kg: f64, paths: super::PathModel) -> Result<f64> {
-    Ok((mass_kg / reference_mass_kg(paths)?).powf(2.0 / 3.0))
+    Ok(geometric_similarity(mass_kg, reference_mass_kg(paths)?))
+}
+
+fn geometric_similarity(mass_kg: f64, reference_kg: f64) -> f64 {
+    (mass_kg / reference_kg).powf(2.0 / 3.0)
 }
 
 /// Scale the muscles and compute (or reuse) their geometry over `motion`.
@@ -120,15 +124,15 @@ pub fn stage(
         scaling::scale(&tables, model, s.standing_fibre_range)?
     };
     if s.strength == super::hill::Strength::Mass {
-        let factor = strength_factor(model.mass(), s.paths)?;
+        let reference_kg = reference_mass_kg(s.paths)?;
+        let factor = geometric_similarity(model.mass(), reference_kg);
         for m in &mut set.muscles {
             m.f0_n *= factor;
         }
         set.strength_factor = factor;
         set.warnings.push(format!(
-            "strength: every F0 × {factor:.3} = ({:.1} kg / the reference model's {:.2} kg)^(2/3)",
-            model.mass(),
-            reference_mass_kg(s.paths)?
+            "strength: every F0 × {factor:.3} = ({:.1} kg / the reference model's {reference_kg:.2} kg)^(2/3)",
+            model.mass()
         ));
     }
     let adjusted: Vec<&str> = set
