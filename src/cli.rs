@@ -298,9 +298,10 @@ pub struct MuscleArgs {
     /// moment arms).
     #[arg(long = "sinmf-forces", default_value = "activation", value_parser = parse_sinmf_forces)]
     pub sinmf_forces: crate::optim::static_opt::SinmfForces,
-    /// F0 of the subject: mass (the reference model's × (mass / its mass)^(2/3); default) or
-    /// none (the reference model's, as the thesis).
-    #[arg(long, default_value = "mass", value_parser = parse_strength)]
+    /// F0 of the subject: volume (σ × muscle volume / L0, the volumes from mass and height by
+    /// Handsfield 2014's MRI regressions; default), mass (the reference model's × (mass / its
+    /// mass)^(2/3)) or none (the reference model's, as the thesis).
+    #[arg(long, default_value = "volume", value_parser = parse_strength)]
     pub strength: crate::muscle::hill::Strength,
     /// Tendons in static optimization: rigid (the thesis, OpenSim's static optimization) or
     /// compliant (Thelen 2003 tendons, a fixed point over the cycle).
@@ -359,7 +360,8 @@ fn parse_strength(s: &str) -> Result<crate::muscle::hill::Strength, String> {
     match s {
         "mass" => Ok(Strength::Mass),
         "none" => Ok(Strength::None),
-        o => Err(format!("'{o}': expected mass or none")),
+        "volume" => Ok(Strength::Volume),
+        o => Err(format!("'{o}': expected volume, mass or none")),
     }
 }
 

@@ -20,6 +20,8 @@ const EMBEDDED: &[(&str, &str)] = embed![
     "model/calibration_gait2392.csv",
     "model/walking_range.csv",
     "model/muscle_reference.csv",
+    "model/muscle_volumes.csv",
+    "model/muscle_volume_total.csv",
     "model/knee_slide_gait2392.csv",
     "model/muscle_frames.csv",
     "model/muscle_actions.csv",

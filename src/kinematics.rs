@@ -208,6 +208,7 @@ pub fn calibrate(
         }
     }
     let mut model = ScaledModel::scaled(tables.clone(), &factors, mass_kg);
+    model.height_m = height_m;
     // Effective frames: locked segments follow their parent.
     let mut eff: Vec<Vec<Mat3>> = vec![vec![nan_mat(); frames]; n];
     let mut locked = vec![false; n];

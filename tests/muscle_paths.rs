@@ -267,14 +267,15 @@ fn the_thesis_variant_reproduces_the_earlier_results() {
 }
 
 /// The default muscle model on the demo (hinge knees in its manifest: its markers were
-/// made with one): gait2392 paths, Thelen curves, the bounded calibration, strength scaled
-/// to the mass, the sagittal ankle. Every frame solves; the reserves stay ≤ 10 N·m (the
-/// thesis model needs 378 N·m here; one push-off frame needs 2.8 N·m of plantarflexion: the
-/// synthetic pattern's peak plantarflexion moment, 1.97 N·m/kg, is beyond Schwartz 2008's
-/// mean + 3 SD); no muscle is at ≥ 0.95 for more than 5 % of the cycle with CIAMS, and with
-/// SINMF only the soleus for 6 of 112 frames (5.4 %: that push-off); every fibre within
-/// 0.5–1.6 L0. The joint carries the ankle's inversion and axial moments with the equations
-/// of motion intact.
+/// made with one): gait2392 paths, Thelen curves, the bounded calibration, F0 from the
+/// subject's muscle volumes, the sagittal ankle. Every frame solves; every reserve ≤ 1 N·m
+/// (the thesis model needs 378 N·m here; with gait2392's strengths scaled by mass one
+/// push-off frame needs 2.8 N·m: the synthetic pattern's peak plantarflexion moment,
+/// 1.97 N·m/kg, is beyond Schwartz 2008's mean + 3 SD); no muscle is at ≥ 0.95 for more
+/// than 5 % of the cycle with either cost; every fibre within 0.5–1.6 L0. The soleus's F0
+/// is Handsfield's volume for the demo subject (75 kg, 1.81 m) × 60 N/cm² / its L0, by hand;
+/// its passive curve keeps gait2392's 3549 N × (75 / 75.1646)^(2/3). The joint carries the
+/// ankle's inversion and axial moments with the equations of motion intact.
 #[test]
 fn the_default_muscle_model_needs_no_large_reserves_on_the_demo() {
     let t = common::demo_trial();
@@ -283,12 +284,8 @@ fn the_default_muscle_model_needs_no_large_reserves_on_the_demo() {
     let r = gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &s).unwrap();
     for so in &r.optimization {
         let max = largest_reserve_nm(so);
-        assert!(max <= 10.0, "{:?}: reserve {max} N·m", so.cost);
-        let limit = match so.cost {
-            gaitlab::optim::Cost::Ciams => 0.05,
-            gaitlab::optim::Cost::Sinmf => 0.055,
-        };
-        assert_saturation_below(&r, so, limit, "demo");
+        assert!(max <= 1.0, "{:?}: reserve {max} N·m", so.cost);
+        assert_saturation_below(&r, so, 0.05, "demo");
         assert!(
             so.frames.iter().all(|f| f.equation_residual_rel < 1e-6),
             "{:?}",
@@ -307,6 +304,16 @@ fn the_default_muscle_model_needs_no_large_reserves_on_the_demo() {
     let g = r.muscles.as_ref().unwrap();
     let notes = g.set.warnings.join("\n");
     assert!(notes.contains("fitted to gait2392's fibre lengths"), "{notes}");
+    let soleus = g.set.muscles.iter().find(|m| m.key == "soleus").unwrap();
+    let volume_cm3 = 0.0507 * (47.0 * 75.0 * 1.81 + 1285.0) + 78.2;
+    let f0 = 60.0 * volume_cm3 / (soleus.l0_m * 100.0);
+    assert!((soleus.f0_n - f0).abs() < 1e-6 * f0, "{} against {f0}", soleus.f0_n);
+    let passive = 3549.0 * (75.0f64 / 75.1646).powf(2.0 / 3.0);
+    assert!((soleus.passive_f0_n - passive).abs() < 1e-6 * passive);
+    assert!(
+        f0 > 1.3 * passive,
+        "MRI volumes make the soleus stronger than gait2392's"
+    );
     assert_fibres_within(&r, (0.5, 1.6), "demo");
 }
 
@@ -319,6 +326,8 @@ fn compliant_tendons_settle_and_relieve_push_off() {
     let t = common::demo_trial();
     let mut s = gaitlab::pipeline::Settings::for_trial(&t);
     s.optimization.cost = gaitlab::optim::CostChoice::Ciams;
+    // gait2392's strengths (scaled by mass), with which rigid tendons fall short at push-off.
+    s.muscles.strength = gaitlab::muscle::hill::Strength::Mass;
     let rigid = gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &s).unwrap();
     s.muscles.tendon = gaitlab::muscle::hill::Tendon::Compliant;
     let compliant = gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &s).unwrap();
@@ -391,7 +400,8 @@ fn both_legs(s: &mut gaitlab::pipeline::Settings) {
 /// for more than 5 % of the cycle (the thesis' SINMF of forces in N, kept as
 /// `sinmf_forces = absolute`, saturates sartorius and tensor fasciae latae for 15–37 %);
 /// every fibre within 0.5–1.6 L0 at every frame; on the Rajagopal trial the EMG on/off
-/// agreement rises from the thesis model's 0.58 (CIAMS) to at least 0.70.
+/// agreement rises from the thesis model's 0.58 (CIAMS) to at least 0.69 (0.700 CIAMS, 0.701
+/// SINMF with F0 from muscle volumes; 0.710 and 0.697 with gait2392's strengths × mass^(2/3)).
 #[test]
 fn the_default_muscles_need_no_reserves_on_the_opensim_trials() {
     for manifest in ["opensim-subject01.toml", "opensim-rajagopal-walk.toml"] {
@@ -405,13 +415,13 @@ fn the_default_muscles_need_no_reserves_on_the_opensim_trials() {
         if let Some(e) = &r.emg {
             let ciams = e.agreement.iter().find(|a| a.cost == "ciams").unwrap();
             assert!(
-                ciams.mean_on_off >= 0.70,
+                ciams.mean_on_off >= 0.69,
                 "{manifest}: CIAMS EMG agreement {}",
                 ciams.mean_on_off
             );
             let sinmf = e.agreement.iter().find(|a| a.cost == "sinmf").unwrap();
             assert!(
-                sinmf.mean_on_off >= 0.68,
+                sinmf.mean_on_off >= 0.69,
                 "{manifest}: SINMF EMG agreement {}",
                 sinmf.mean_on_off
             );

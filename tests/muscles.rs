@@ -189,7 +189,12 @@ fn demo_without_reserves_reports_infeasible_frames_and_with_reserves_solves_all(
         reserves: false,
         ..Default::default()
     };
-    let res = so(r, Cost::Sinmf, &none, &ms);
+    // Half-strength muscles (the MRI-volume strengths solve every demo frame on their own).
+    let weak = MuscleSettings {
+        f0_scale: 0.5,
+        ..MuscleSettings::default()
+    };
+    let res = so(r, Cost::Sinmf, &none, &weak);
     assert_eq!(
         res.frames.len(),
         r.motion.as_ref().unwrap().frames.len(),
@@ -198,7 +203,7 @@ fn demo_without_reserves_reports_infeasible_frames_and_with_reserves_solves_all(
     let infeasible: Vec<_> = res.frames.iter().filter(|f| f.status == SoStatus::Infeasible).collect();
     assert!(
         !infeasible.is_empty(),
-        "F0 × 1 without reserves should leave unsolvable frames"
+        "F0 × 0.5 without reserves should leave unsolvable frames"
     );
     for f in &infeasible {
         assert!(

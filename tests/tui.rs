@@ -475,6 +475,21 @@ fn the_emg_overlay_bars_and_view_render() {
     key(&mut app, KeyCode::Right);
     wait(&mut app);
     assert!(app.results().unwrap().optimization[0].tendon.is_none());
+    // Strength: volumes → mass^(2/3) re-scales F0 (the set's factor changes) and back.
+    app.field = FIELDS.iter().position(|f| *f == Field::Strength).unwrap();
+    let volume_factor = app.results().unwrap().muscles.as_ref().unwrap().set.strength_factor;
+    key(&mut app, KeyCode::Right);
+    wait(&mut app);
+    let r = app.results().unwrap();
+    assert_eq!(r.settings.muscles.strength, gaitlab::muscle::hill::Strength::Mass);
+    assert_ne!(r.muscles.as_ref().unwrap().set.strength_factor, volume_factor);
+    assert!(screen(&app, 160, 48).contains("mass^(2/3)"));
+    key(&mut app, KeyCode::Left);
+    wait(&mut app);
+    assert_eq!(
+        app.results().unwrap().settings.muscles.strength,
+        gaitlab::muscle::hill::Strength::Volume
+    );
     // Both legs: the legs setting re-runs the muscles, `s` switches the activation view to
     // the same muscle of the other leg.
     app.field = FIELDS.iter().position(|f| *f == Field::Legs).unwrap();

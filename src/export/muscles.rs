@@ -144,6 +144,8 @@ pub fn report_sections(r: &Results, v: &mut Value) {
         .map(|x| {
             json!({
                 "muscle": x.key,
+                "f0_n": x.f0_n,
+                "passive_f0_n": x.passive_f0_n,
                 "l0_m": x.l0_m,
                 "lt_m": x.lt_m,
                 "standing_lmt_reference_m": x.standing_lmt_m.0,
@@ -208,6 +210,10 @@ pub fn report_sections(r: &Results, v: &mut Value) {
         "scaling": scaling,
         "scaling_notes": geo.set.warnings,
         "strength_factor": geo.set.strength_factor,
+        "specific_tension_n_per_cm2": (r.settings.muscles.strength == crate::muscle::hill::Strength::Volume)
+            .then_some(r.settings.muscles.specific_tension_n_per_cm2),
+        "stature_m": geo.set.stature.map(|s| s.0),
+        "stature_estimated": geo.set.stature.map(|s| s.1),
     });
     let mut so = serde_json::Map::new();
     for res in &r.optimization {

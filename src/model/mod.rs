@@ -437,6 +437,8 @@ pub struct ScaledModel {
     pub mass_factor: f64,
     /// The knees' centre slide in the thigh (gait2392's), None for hinge knees (the thesis').
     pub knee_slide: Option<std::sync::Arc<crate::multibody::joints::Slide>>,
+    /// The subject's declared height (m), when the trial gives one.
+    pub height_m: Option<f64>,
 }
 
 #[derive(serde::Deserialize)]
@@ -482,6 +484,7 @@ impl ScaledModel {
             joint_centres,
             mass_factor,
             knee_slide: None,
+            height_m: None,
         }
     }
 

@@ -35,8 +35,12 @@ pub struct MuscleSettings {
     /// least a third of F0 (Thelen 2003: 0.67 at 0.55, 0.61 at 1.5; De Groote: 0.35 at 0.55),
     /// with 0.05 L0 to spare below for postures just outside the tabulated range.
     pub walking_fibre_band: (f64, f64),
-    /// How F0 follows the subject's size (see [`Strength`]). Default `mass`.
+    /// How F0 follows the subject's size (see [`Strength`]). Default `volume`.
     pub strength: Strength,
+    /// Specific tension σ (N/cm²) of `strength = volume`: F0 = σ · volume / L0. Default 60
+    /// (Rajagopal et al. 2016, between Arnold et al. 2010's 61 and the 22.5–35 of in-vitro
+    /// fibres, which is low for whole muscles in vivo).
+    pub specific_tension_n_per_cm2: f64,
     /// Rigid or compliant tendons in static optimization (see [`Tendon`]).
     pub tendon: Tendon,
     /// Tendon strain at F0 (Thelen 2003, gait2392's FmaxTendonStrain). Default 0.033.
@@ -95,11 +99,23 @@ pub enum Strength {
     /// F0 × (m / m_ref)^(2/3), m_ref the reference model's mass
     /// (data/model/muscle_reference.csv: gait2392's 75.16 kg): geometric similarity — force
     /// goes with cross-sectional area, area with length², mass with length³ (Hof 1996, Gait
-    /// Posture 4:222–223). A heavier subject's muscles are stronger. Default.
-    #[default]
+    /// Posture 4:222–223). A heavier subject's muscles are stronger.
     Mass,
     /// The reference model's F0 whatever the subject (the thesis).
     None,
+    /// F0 = σ V / L0 from the subject's muscle volumes: Handsfield et al. (2014)'s MRI
+    /// regressions of each muscle's volume on the total lower-limb volume, itself
+    /// 47 · mass · height + 1285 cm³ (data/model/muscle_volumes.csv,
+    /// muscle_volume_total.csv), a group's volume shared among the model's muscles of the
+    /// group in proportion to their reference volumes F0·L0; σ = `specific_tension_n_per_cm2`
+    /// and L0 the subject's calibrated optimal fibre length. As Rajagopal et al. (2016)
+    /// built their model's strengths: gait2392's come from cadavers (Friederich & Brand 1990)
+    /// and are weak, its plantarflexors about half of the young adults' MRI volumes. The
+    /// passive curve keeps the reference model's F0 scaled as `mass`: a stronger passive
+    /// quadriceps alone would hold the swinging knee (vastus lateralis 330 N at 70 % of the
+    /// Rajagopal stride, ≈ 15 N·m), which the hamstrings then had to cancel. Default.
+    #[default]
+    Volume,
 }
 
 /// Optimal fibre and tendon slack lengths of the subject.
@@ -226,7 +242,8 @@ impl Default for MuscleSettings {
             curves: Curves::Thelen2003,
             calibration: Calibration::Bounded,
             walking_fibre_band: (0.55, 1.5),
-            strength: Strength::Mass,
+            strength: Strength::Volume,
+            specific_tension_n_per_cm2: 60.0,
             tendon: Tendon::Rigid,
             tendon_strain_at_f0: 0.033,
             legs: Legs::Right,
@@ -251,6 +268,12 @@ impl MuscleSettings {
             return Err(crate::error::Error::setting(
                 "muscles.standing_fibre_range",
                 "expected two numbers 0 ≤ low < high",
+            ));
+        }
+        if !(self.specific_tension_n_per_cm2 > 0.0 && self.specific_tension_n_per_cm2 <= 200.0) {
+            return Err(crate::error::Error::setting(
+                "muscles.specific_tension_n_per_cm2",
+                "must be in (0, 200] N/cm²",
             ));
         }
         if !(self.tendon_strain_at_f0 > 0.0 && self.tendon_strain_at_f0 < 0.2) {

@@ -36,6 +36,9 @@ pub struct Muscle {
     /// F0 of the subject (N): the table's times the set's `strength_factor`; the F0 scale
     /// setting applies on top.
     pub f0_n: f64,
+    /// The force that scales the passive curve (N): F0 but for `strength = volume`, where it
+    /// stays the reference model's, mass-scaled (see [`crate::muscle::hill::Strength`]).
+    pub passive_f0_n: f64,
     /// α0 (rad).
     pub pennation0_rad: f64,
     /// Subject optimal fibre length (m).
@@ -64,8 +67,11 @@ pub struct MuscleSet {
     /// Per body with muscle points: (body index, isotropic scale of its coordinates).
     pub body_scale: Vec<(usize, f64)>,
     pub warnings: Vec<String>,
-    /// Factor on the table's F0 for the subject's size (1 = the table's).
+    /// Factor on the table's F0 for the subject's size (1 = the table's); with
+    /// `strength = volume` the mean of the per-muscle factors.
     pub strength_factor: f64,
+    /// With `strength = volume`: the stature used (m) and whether it was estimated.
+    pub stature: Option<(f64, bool)>,
 }
 
 /// Positions of every body-frame origin in the standing posture (all relative rotations
@@ -241,6 +247,7 @@ pub fn scale(tables: &MuscleTables, model: &ScaledModel, standing_fibre_range: (
             key: m.key.clone(),
             name: m.name.clone(),
             f0_n: m.f0_n,
+            passive_f0_n: m.f0_n,
             pennation0_rad: alpha0,
             l0_m: l0,
             lt_m: lt,
@@ -256,6 +263,7 @@ pub fn scale(tables: &MuscleTables, model: &ScaledModel, standing_fibre_range: (
         muscles,
         body_scale,
         strength_factor: 1.0,
+        stature: None,
         warnings,
     })
 }

@@ -38,6 +38,84 @@ fn geometric_similarity(mass_kg: f64, reference_kg: f64) -> f64 {
     (mass_kg / reference_kg).powf(2.0 / 3.0)
 }
 
+#[derive(serde::Deserialize)]
+struct VolumeGroupRow {
+    group: String,
+    volume_slope: f64,
+    volume_intercept_cm3: f64,
+    /// Space-separated muscle keys of the model in the group.
+    muscles: String,
+}
+
+#[derive(serde::Deserialize)]
+struct VolumeTotalRow {
+    slope_cm3_per_kg_m: f64,
+    intercept_cm3: f64,
+}
+
+/// The subject's stature (m): the declared height, else the reference stature times the
+/// legs' mean length factor (thighs and shanks, which the muscles span), and whether it was
+/// estimated.
+pub fn stature_m(model: &crate::model::ScaledModel) -> (f64, bool) {
+    if let Some(h) = model.height_m {
+        return (h, false);
+    }
+    let legs: Vec<f64> = model
+        .bodies
+        .iter()
+        .filter(|b| matches!(b.key.as_str(), "r_thigh" | "l_thigh" | "r_shank" | "l_shank"))
+        .map(|b| b.length_factor)
+        .collect();
+    let factor = if legs.is_empty() {
+        1.0
+    } else {
+        legs.iter().sum::<f64>() / legs.len() as f64
+    };
+    (crate::kinematics::REFERENCE_HEIGHT_M * factor, true)
+}
+
+/// Muscle volumes (cm³) of a subject of `mass_kg` and `height_m` for the muscles
+/// `(key, reference F0 N, reference L0 m)` (keys of the left leg end in `_l`): Handsfield
+/// et al. (2014)'s regression per muscle group, the group's volume shared in proportion to
+/// the reference volumes F0·L0. None for a muscle in no group.
+pub fn muscle_volumes_cm3(mass_kg: f64, height_m: f64, muscles: &[(&str, f64, f64)]) -> Result<Vec<Option<f64>>> {
+    let total_rows: Vec<VolumeTotalRow> = crate::model::read_csv("model/muscle_volume_total.csv")?;
+    let total = total_rows
+        .first()
+        .ok_or_else(|| crate::error::Error::Numerical("data/model/muscle_volume_total.csv: no row".into()))?;
+    let total_cm3 = total.slope_cm3_per_kg_m * mass_kg * height_m + total.intercept_cm3;
+    let groups: Vec<VolumeGroupRow> = crate::model::read_csv("model/muscle_volumes.csv")?;
+    let base = |k: &str| k.strip_suffix("_l").unwrap_or(k).to_string();
+    let group_of = |k: &str| {
+        let b = base(k);
+        groups.iter().position(|g| g.muscles.split_whitespace().any(|m| m == b))
+    };
+    // Reference volume of each group, per side.
+    let side = |k: &str| k.ends_with("_l");
+    let mut out = Vec::with_capacity(muscles.len());
+    for &(key, f0, l0) in muscles {
+        let Some(gi) = group_of(key) else {
+            out.push(None);
+            continue;
+        };
+        let g = &groups[gi];
+        let group_reference: f64 = muscles
+            .iter()
+            .filter(|(k, _, _)| side(k) == side(key) && group_of(k) == Some(gi))
+            .map(|(_, f, l)| f * l)
+            .sum();
+        let volume = g.volume_slope * total_cm3 + g.volume_intercept_cm3;
+        if !(volume > 0.0 && group_reference > 0.0) {
+            return Err(crate::error::Error::Numerical(format!(
+                "muscle volume of group {} is {volume:.1} cm³ for {mass_kg:.1} kg and {height_m:.3} m (data/model/muscle_volumes.csv)",
+                g.group
+            )));
+        }
+        out.push(Some(volume * f0 * l0 / group_reference));
+    }
+    Ok(out)
+}
+
 /// Scale the muscles and compute (or reuse) their geometry over `motion`.
 pub fn stage(
     ctx: &Context,
@@ -123,11 +201,71 @@ pub fn stage(
     } else {
         scaling::scale(&tables, model, s.standing_fibre_range)?
     };
+    if s.strength == super::hill::Strength::Volume {
+        let (height_m, estimated) = stature_m(model);
+        let reference: Vec<(&str, f64, f64)> = set
+            .muscles
+            .iter()
+            .map(|m| {
+                let r = tables.muscles.iter().find(|t| t.key == m.key);
+                r.map_or((m.key.as_str(), m.f0_n, m.l0_m), |r| (m.key.as_str(), r.f0_n, r.l0_m))
+            })
+            .collect();
+        let volumes = muscle_volumes_cm3(model.mass(), height_m, &reference)?;
+        let reference_kg = reference_mass_kg(s.paths)?;
+        let fallback = geometric_similarity(model.mass(), reference_kg);
+        let mut ratio = Vec::new();
+        let mut ungrouped = Vec::new();
+        for (m, v) in set.muscles.iter_mut().zip(&volumes) {
+            let before = m.f0_n;
+            m.passive_f0_n = before * fallback;
+            match v {
+                Some(v) => m.f0_n = s.specific_tension_n_per_cm2 * v / (m.l0_m * 100.0),
+                None => {
+                    m.f0_n *= fallback;
+                    ungrouped.push(m.key.clone());
+                }
+            }
+            ratio.push(m.f0_n / before);
+            set.warnings.push(format!(
+                "{}: F0 {:.0} N = {:.0} N/cm² × {:.1} cm³ / {:.2} cm (reference F0 {before:.0} N)",
+                m.key,
+                m.f0_n,
+                s.specific_tension_n_per_cm2,
+                v.unwrap_or(f64::NAN),
+                m.l0_m * 100.0
+            ));
+        }
+        set.strength_factor = ratio.iter().sum::<f64>() / ratio.len().max(1) as f64;
+        set.stature = Some((height_m, estimated));
+        set.warnings.push(format!(
+            "strength: F0 from muscle volumes (Handsfield 2014) for {:.1} kg and {height_m:.3} m{}, σ = {} N/cm²: F0 × {:.2}–{:.2} of the reference table (mean {:.2}){}",
+            model.mass(),
+            if estimated {
+                " (height estimated from the legs' length factors: give [subject] height_m)"
+            } else {
+                ""
+            },
+            s.specific_tension_n_per_cm2,
+            ratio.iter().cloned().fold(f64::INFINITY, f64::min),
+            ratio.iter().cloned().fold(0.0, f64::max),
+            set.strength_factor,
+            if ungrouped.is_empty() {
+                String::new()
+            } else {
+                format!(
+                    "; in no volume group, scaled by mass^(2/3) instead: {}",
+                    ungrouped.join(", ")
+                )
+            }
+        ));
+    }
     if s.strength == super::hill::Strength::Mass {
         let reference_kg = reference_mass_kg(s.paths)?;
         let factor = geometric_similarity(model.mass(), reference_kg);
         for m in &mut set.muscles {
             m.f0_n *= factor;
+            m.passive_f0_n *= factor;
         }
         set.strength_factor = factor;
         set.warnings.push(format!(
@@ -170,5 +308,32 @@ mod tests {
         let p = crate::muscle::PathModel::Gait2392;
         assert!((strength_factor(75.1646, p).unwrap() - 1.0).abs() < 1e-12);
         assert!((strength_factor(2.0 * 75.1646, p).unwrap() - 2f64.powf(2.0 / 3.0)).abs() < 1e-12);
+    }
+
+    /// Handsfield 2014 by hand for 75 kg, 1.70 m: total 47·75·1.7 + 1285 = 7277.5 cm³;
+    /// soleus 0.0507·7277.5 + 78.2 = 447.17 cm³; gluteus maximus 0.123·7277.5 − 25.4 =
+    /// 869.73 cm³ shared by F0·L0; each leg on its own; an unknown muscle gets none.
+    #[test]
+    fn muscle_volumes_follow_handsfield_per_group_and_side() {
+        let muscles = [
+            ("soleus", 3549.0, 0.05),
+            ("glut_max_ant", 573.0, 0.142),
+            ("glut_max_mid", 819.0, 0.147),
+            ("glut_max_post", 552.0, 0.144),
+            ("soleus_l", 1000.0, 0.02),
+            ("glut_max_mid_l", 819.0, 0.147),
+            ("not_a_muscle", 100.0, 0.1),
+        ];
+        let v = muscle_volumes_cm3(75.0, 1.7, &muscles).unwrap();
+        assert!((v[0].unwrap() - 447.1693).abs() < 1e-3, "{v:?}");
+        let glut: f64 = v[1..4].iter().map(|x| x.unwrap()).sum();
+        assert!((glut - 869.7325).abs() < 1e-3, "{v:?}");
+        let share = 819.0 * 0.147 / (573.0 * 0.142 + 819.0 * 0.147 + 552.0 * 0.144);
+        assert!((v[2].unwrap() - 869.7325 * share).abs() < 1e-3);
+        // The left soleus has the same volume whatever its table F0; the left gluteus
+        // maximus's one part takes the whole group.
+        assert!((v[4].unwrap() - 447.1693).abs() < 1e-3);
+        assert!((v[5].unwrap() - 869.7325).abs() < 1e-3);
+        assert!(v[6].is_none());
     }
 }

@@ -410,7 +410,7 @@ pub fn hill_frame_stretched(
         h.fibre_length_norm[m] = ln;
         h.row_scale_n[m] = f0 * flv * path_factor;
         if s.passive {
-            h.passive_n[m] = f0 * s.curves.passive(ln);
+            h.passive_n[m] = mu.passive_f0_n * s.f0_scale * s.curves.passive(ln);
             h.passive_path_n[m] = h.passive_n[m] * path_factor;
         }
     }

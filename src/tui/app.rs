@@ -69,11 +69,12 @@ pub enum Field {
     Curves,
     Legs,
     SinmfForces,
+    Strength,
     Tendon,
 }
 
 /// Fields in display order.
-pub const FIELDS: [Field; 16] = [
+pub const FIELDS: [Field; 17] = [
     Field::MarkerCutoff,
     Field::ForceCutoff,
     Field::Cost,
@@ -81,6 +82,7 @@ pub const FIELDS: [Field; 16] = [
     Field::Curves,
     Field::Legs,
     Field::SinmfForces,
+    Field::Strength,
     Field::Tendon,
     Field::F0Scale,
     Field::Reserves,
@@ -111,6 +113,7 @@ impl Field {
             Field::Curves => "curves",
             Field::Legs => "legs",
             Field::SinmfForces => "SINMF squares",
+            Field::Strength => "strength",
             Field::Tendon => "tendons",
         }
     }
@@ -126,6 +129,7 @@ impl Field {
                 | Field::Curves
                 | Field::Legs
                 | Field::SinmfForces
+                | Field::Strength
                 | Field::Tendon
         )
     }
@@ -175,6 +179,11 @@ pub fn field_value(e: &TrialEntry, f: Field) -> String {
             SinmfForces::Normalised => "F/F0".into(),
             SinmfForces::Absolute => "forces (N)".into(),
         },
+        Field::Strength => match s.muscles.strength {
+            Strength::Volume => "volumes (MRI)".into(),
+            Strength::Mass => "mass^(2/3)".into(),
+            Strength::None => "gait2392's".into(),
+        },
         Field::Tendon => match s.muscles.tendon {
             crate::muscle::hill::Tendon::Rigid => "rigid".into(),
             crate::muscle::hill::Tendon::Compliant => "compliant".into(),
@@ -210,7 +219,7 @@ fn muscle_model(s: &Settings) -> &'static str {
             AnkleDofs::Sagittal,
             KneeModel::Sliding,
             SinmfForces::Activation,
-            Strength::Mass,
+            Strength::Volume,
         ) => "gait2392",
         (
             PathModel::Thesis,
@@ -340,7 +349,7 @@ pub fn step_choice(e: &mut TrialEntry, f: Field, forward: bool) {
                 s.muscles.calibration = Calibration::Bounded;
                 s.optimization.ankle = AnkleDofs::Sagittal;
                 s.optimization.sinmf_forces = SinmfForces::Activation;
-                s.muscles.strength = Strength::Mass;
+                s.muscles.strength = Strength::Volume;
                 s.muscles.curves = Curves::Thelen2003;
                 s.kinematics.knee = crate::kinematics::KneeModel::Sliding;
             }
@@ -352,6 +361,10 @@ pub fn step_choice(e: &mut TrialEntry, f: Field, forward: bool) {
         Field::SinmfForces => {
             let all = [SinmfForces::Activation, SinmfForces::Normalised, SinmfForces::Absolute];
             s.optimization.sinmf_forces = next_choice(&all, s.optimization.sinmf_forces, forward);
+        }
+        Field::Strength => {
+            let all = [Strength::Volume, Strength::Mass, Strength::None];
+            s.muscles.strength = next_choice(&all, s.muscles.strength, forward);
         }
         Field::Tendon => {
             use crate::muscle::hill::Tendon;
