@@ -53,6 +53,8 @@ pub enum Code {
     TendonNotConverged,
     /// A leg with muscles in stance off the force plates: its ground reaction is missing.
     UnmeasuredStance,
+    /// Muscle volumes (and so F0) from a stature estimated from the legs: no height given.
+    StatureEstimated,
     /// The vendor's model outputs could not be mapped (data/vendor tables).
     VendorMapping,
     /// A subject measurement not given was measured on the static trial.

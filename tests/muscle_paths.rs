@@ -340,6 +340,48 @@ fn compliant_tendons_settle_and_relieve_push_off() {
     assert!(largest_reserve_nm(c) < 0.5, "compliant: {}", largest_reserve_nm(c));
 }
 
+/// Compliant tendons with the default strengths (MRI volumes) on the demo: both costs settle
+/// (SINMF did not within 20 passes with gait2392's weaker muscles), the fibres as solved stay
+/// within 0.5–1.6 L0, and where the soleus pulls hardest its loaded tendon has stretched, so
+/// its fibre is shorter than the rigid-tendon geometry's.
+#[test]
+fn compliant_tendons_settle_for_both_costs_and_shorten_loaded_fibres() {
+    let t = common::demo_trial();
+    let mut s = gaitlab::pipeline::Settings::for_trial(&t);
+    s.optimization.cost = gaitlab::optim::CostChoice::Both;
+    s.muscles.tendon = gaitlab::muscle::hill::Tendon::Compliant;
+    let r = gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &s).unwrap();
+    let g = r.muscles.as_ref().unwrap();
+    let soleus = g.set.muscles.iter().position(|m| m.key == "soleus").unwrap();
+    for so in &r.optimization {
+        let it = so.tendon.unwrap();
+        assert!(it.converged, "{:?}: {it:?}", so.cost);
+        for f in &so.frames {
+            for l in f.fibre_length_norm.iter().filter(|l| l.is_finite()) {
+                assert!((0.5..=1.6).contains(l), "{:?}: fibre at {l} L0", so.cost);
+            }
+        }
+        let (k, f) = so
+            .frames
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.tendon_force_n[soleus].total_cmp(&b.1.tendon_force_n[soleus]))
+            .unwrap();
+        let mu = &g.set.muscles[soleus];
+        let rigid = gaitlab::muscle::hill::fibre(g.frames[k].lmt_m[soleus], 0.0, mu.l0_m, mu.lt_m, mu.pennation0_rad)
+            .unwrap()
+            .length_m
+            / mu.l0_m;
+        assert!(
+            f.fibre_length_norm[soleus] < rigid - 0.01,
+            "{:?}: soleus {} L0 compliant against {rigid} rigid at {} N",
+            so.cost,
+            f.fibre_length_norm[soleus],
+            f.tendon_force_n[soleus]
+        );
+    }
+}
+
 /// The largest |reserve torque| over every frame and DOF (N·m).
 fn largest_reserve_nm(so: &gaitlab::optim::SoResult) -> f64 {
     so.frames

@@ -264,11 +264,34 @@ pub fn report_sections(r: &Results, v: &mut Value) {
                     .flat_map(|f| f.joint_carried_nm.iter().map(|r| r.abs()))
                     .fold(0.0, f64::max),
                 "f0_scale": res.muscle_settings.f0_scale,
+                "fibre_length_range": fibre_range_solved(&geo.set, res),
                 "solver": format!("clarabel {CLARABEL_VERSION}"),
             }),
         );
     }
     v["so"] = Value::Object(so);
+}
+
+/// Per muscle [min, max] of L_m/L0 over the frames a cost solved, as solved (with compliant
+/// tendons the stretched tendons' fibres); null for a muscle slack at every such frame.
+fn fibre_range_solved(set: &crate::muscle::MuscleSet, res: &crate::optim::SoResult) -> serde_json::Map<String, Value> {
+    set.muscles
+        .iter()
+        .enumerate()
+        .map(|(i, mu)| {
+            let (lo, hi) = res
+                .frames
+                .iter()
+                .filter(|f| f.activations.first().is_some_and(|a| a.is_finite()))
+                .map(|f| f.fibre_length_norm[i])
+                .filter(|l| l.is_finite())
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), l| (a.min(l), b.max(l)));
+            (
+                mu.key.clone(),
+                if lo.is_finite() { json!([lo, hi]) } else { Value::Null },
+            )
+        })
+        .collect()
 }
 
 /// clarabel's version line as pinned in Cargo.toml (keep in step when upgrading).

@@ -238,6 +238,15 @@ pub fn stage(
         }
         set.strength_factor = ratio.iter().sum::<f64>() / ratio.len().max(1) as f64;
         set.stature = Some((height_m, estimated));
+        if estimated {
+            warnings.push(Warning::new(
+                Stage::Muscles,
+                Code::StatureEstimated,
+                format!(
+                    "muscles: no subject height; muscle volumes (F0) use {height_m:.3} m, estimated from the legs' length factors — give [subject] height_m or --height"
+                ),
+            ));
+        }
         set.warnings.push(format!(
             "strength: F0 from muscle volumes (Handsfield 2014) for {:.1} kg and {height_m:.3} m{}, σ = {} N/cm²: F0 × {:.2}–{:.2} of the reference table (mean {:.2}){}",
             model.mass(),
@@ -308,6 +317,29 @@ mod tests {
         let p = crate::muscle::PathModel::Gait2392;
         assert!((strength_factor(75.1646, p).unwrap() - 1.0).abs() < 1e-12);
         assert!((strength_factor(2.0 * 75.1646, p).unwrap() - 2f64.powf(2.0 / 3.0)).abs() < 1e-12);
+    }
+
+    /// The declared height wins; without one, 1.75 m × the legs' mean length factor (the
+    /// arms' factors do not count).
+    #[test]
+    fn stature_is_the_declared_height_or_the_legs_estimate() {
+        let tables = std::sync::Arc::new(crate::model::ModelTables::load().unwrap());
+        let factors: Vec<f64> = tables
+            .segments
+            .iter()
+            .map(|s| {
+                if s.key.ends_with("_thigh") || s.key.ends_with("_shank") {
+                    1.1
+                } else {
+                    0.5
+                }
+            })
+            .collect();
+        let mut model = crate::model::ScaledModel::scaled(tables, &factors, 70.0);
+        let (h, estimated) = stature_m(&model);
+        assert!(estimated && (h - 1.75 * 1.1).abs() < 1e-12, "{h}");
+        model.height_m = Some(1.62);
+        assert_eq!(stature_m(&model), (1.62, false));
     }
 
     /// Handsfield 2014 by hand for 75 kg, 1.70 m: total 47·75·1.7 + 1285 = 7277.5 cm³;

@@ -293,6 +293,9 @@ pub struct SoFrame {
     pub fibre_force_n: Vec<f64>,
     /// Musculotendon (tendon) force (F_CE + F_PE) cos α (N).
     pub tendon_force_n: Vec<f64>,
+    /// Normalised fibre length L_m/L0 the frame was solved with (with compliant tendons
+    /// the stretched tendon's; NaN for a slack musculotendon).
+    pub fibre_length_norm: Vec<f64>,
     /// Reserve torque per right-leg DOF, positive in the clinical direction (N·m).
     pub reserve_nm: Vec<f64>,
     /// The determinate driver torque per DOF, same sign convention (N·m).
@@ -775,6 +778,7 @@ impl<'a> StaticOptimizer<'a> {
             activations: vec![f64::NAN; nm],
             fibre_force_n: vec![f64::NAN; nm],
             tendon_force_n: vec![f64::NAN; nm],
+            fibre_length_norm: h.fibre_length_norm.clone(),
             reserve_nm: vec![0.0; nd],
             driver_torque_nm,
             joint_carried_nm: vec![0.0; nd],
