@@ -51,6 +51,7 @@ struct VolumeGroupRow {
 struct VolumeTotalRow {
     slope_cm3_per_kg_m: f64,
     intercept_cm3: f64,
+    regression_from_cm3: f64,
 }
 
 /// The subject's stature (m): the declared height, else the reference stature times the
@@ -74,16 +75,26 @@ pub fn stature_m(model: &crate::model::ScaledModel) -> (f64, bool) {
     (crate::kinematics::REFERENCE_HEIGHT_M * factor, true)
 }
 
-/// Muscle volumes (cm³) of a subject of `mass_kg` and `height_m` for the muscles
-/// `(key, reference F0 N, reference L0 m)` (keys of the left leg end in `_l`): Handsfield
-/// et al. (2014)'s regression per muscle group, the group's volume shared in proportion to
-/// the reference volumes F0·L0. None for a muscle in no group.
-pub fn muscle_volumes_cm3(mass_kg: f64, height_m: f64, muscles: &[(&str, f64, f64)]) -> Result<Vec<Option<f64>>> {
+/// The total muscle volume of one leg (cm³) for `mass_kg` and `height_m` (Handsfield 2014)
+/// and the volume from which the per-muscle regressions apply.
+pub fn total_muscle_volume_cm3(mass_kg: f64, height_m: f64) -> Result<(f64, f64)> {
     let total_rows: Vec<VolumeTotalRow> = crate::model::read_csv("model/muscle_volume_total.csv")?;
     let total = total_rows
         .first()
         .ok_or_else(|| crate::error::Error::Numerical("data/model/muscle_volume_total.csv: no row".into()))?;
-    let total_cm3 = total.slope_cm3_per_kg_m * mass_kg * height_m + total.intercept_cm3;
+    Ok((
+        total.slope_cm3_per_kg_m * mass_kg * height_m + total.intercept_cm3,
+        total.regression_from_cm3,
+    ))
+}
+
+/// Muscle volumes (cm³) of a subject of `mass_kg` and `height_m` for the muscles
+/// `(key, reference F0 N, reference L0 m)` (keys of the left leg end in `_l`): Handsfield
+/// et al. (2014)'s regression per muscle group, the group's volume shared in proportion to
+/// the reference volumes F0·L0. Below the regressions' range (a child) every muscle keeps
+/// its share of the total at the range's lower end. None for a muscle in no group.
+pub fn muscle_volumes_cm3(mass_kg: f64, height_m: f64, muscles: &[(&str, f64, f64)]) -> Result<Vec<Option<f64>>> {
+    let (total_cm3, regression_from_cm3) = total_muscle_volume_cm3(mass_kg, height_m)?;
     let groups: Vec<VolumeGroupRow> = crate::model::read_csv("model/muscle_volumes.csv")?;
     let base = |k: &str| k.strip_suffix("_l").unwrap_or(k).to_string();
     let group_of = |k: &str| {
@@ -104,7 +115,8 @@ pub fn muscle_volumes_cm3(mass_kg: f64, height_m: f64, muscles: &[(&str, f64, f6
             .filter(|(k, _, _)| side(k) == side(key) && group_of(k) == Some(gi))
             .map(|(_, f, l)| f * l)
             .sum();
-        let volume = g.volume_slope * total_cm3 + g.volume_intercept_cm3;
+        let within = total_cm3.max(regression_from_cm3);
+        let volume = (g.volume_slope * within + g.volume_intercept_cm3) * total_cm3 / within;
         if !(volume > 0.0 && group_reference > 0.0) {
             return Err(crate::error::Error::Numerical(format!(
                 "muscle volume of group {} is {volume:.1} cm³ for {mass_kg:.1} kg and {height_m:.3} m (data/model/muscle_volumes.csv)",
@@ -212,6 +224,7 @@ pub fn stage(
             })
             .collect();
         let volumes = muscle_volumes_cm3(model.mass(), height_m, &reference)?;
+        let (total_cm3, regression_from_cm3) = total_muscle_volume_cm3(model.mass(), height_m)?;
         let reference_kg = reference_mass_kg(s.paths)?;
         let fallback = geometric_similarity(model.mass(), reference_kg);
         let mut ratio = Vec::new();
@@ -248,12 +261,17 @@ pub fn stage(
             ));
         }
         set.warnings.push(format!(
-            "strength: F0 from muscle volumes (Handsfield 2014) for {:.1} kg and {height_m:.3} m{}, σ = {} N/cm²: F0 × {:.2}–{:.2} of the reference table (mean {:.2}){}",
+            "strength: F0 from muscle volumes (Handsfield 2014) for {:.1} kg and {height_m:.3} m{} (one leg's muscles {total_cm3:.0} cm³{}), σ = {} N/cm²: F0 × {:.2}–{:.2} of the reference table (mean {:.2}){}",
             model.mass(),
             if estimated {
                 " (height estimated from the legs' length factors: give [subject] height_m)"
             } else {
                 ""
+            },
+            if total_cm3 < regression_from_cm3 {
+                format!("; below the {regression_from_cm3:.0} cm³ the regressions were fitted from, each muscle keeps its share there")
+            } else {
+                String::new()
             },
             s.specific_tension_n_per_cm2,
             ratio.iter().cloned().fold(f64::INFINITY, f64::min),
@@ -367,5 +385,12 @@ mod tests {
         assert!((v[4].unwrap() - 447.1693).abs() < 1e-3);
         assert!((v[5].unwrap() - 869.7325).abs() < 1e-3);
         assert!(v[6].is_none());
+        // A 20 kg, 1.10 m child: below the regressions' range, shares of the total kept.
+        let child = muscle_volumes_cm3(20.0, 1.1, &muscles).unwrap();
+        let total = 47.0 * 20.0 * 1.1 + 1285.0;
+        let soleus_share = (0.0507 * 4000.0 + 78.2) / 4000.0;
+        assert!((child[0].unwrap() - soleus_share * total).abs() < 1e-9, "{child:?}");
+        let tfl = muscle_volumes_cm3(20.0, 1.1, &[("tfl", 233.0, 0.095)]).unwrap()[0].unwrap();
+        assert!(tfl > 0.005 * total, "tensor fasciae latae keeps its share: {tfl} cm³");
     }
 }
