@@ -660,6 +660,24 @@ pub fn measure(
     let mut locked = Vec::new();
     let mut warnings = Vec::new();
     let mut frame_offsets = BTreeMap::new();
+    // Every measurement the recipes lack, named at once (not one per run).
+    let mut lacking: Vec<recipes::MissingMeasurement> = Vec::new();
+    for node in &p.order {
+        if let Node::Landmark(name) = node {
+            for m in recipes::missing_measurements(&file.landmarks[name], subject) {
+                if !lacking.contains(&m) {
+                    lacking.push(m);
+                }
+            }
+        }
+    }
+    if !lacking.is_empty() {
+        return Err(Error::Trial(format!(
+            "protocol {}: {}",
+            file.name,
+            recipes::missing_measurements_error(&lacking)
+        )));
+    }
     for node in &p.order {
         match node {
             Node::Landmark(name) => {

@@ -266,6 +266,91 @@ pub fn chord_on(proximal: &Vec3, marker: &Vec3, wand: &Vec3, delta: f64, toward:
     Some(marker + (u * cos_phi + n * sin_phi) * delta)
 }
 
+/// A subject measurement a recipe needs and lacks: what it is, its manifest key, its C3D
+/// PROCESSING parameter(s).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct MissingMeasurement {
+    pub what: String,
+    pub key: &'static str,
+    pub c3d: &'static str,
+}
+
+/// The subject measurements landmark `l` needs and `subject` lacks (none for a recipe that
+/// needs none), so that every one missing is named at once.
+pub fn missing_measurements(l: &LandmarkSpec, subject: &crate::trial::Anthropometry) -> Vec<MissingMeasurement> {
+    let (si, side) = side_of(l);
+    let mut out = Vec::new();
+    let mut want = |v: Option<f64>, what: String, key: &'static str, c3d: &'static str| {
+        if v.is_none() {
+            out.push(MissingMeasurement { what, key, c3d });
+        }
+    };
+    let marker = |want: &mut dyn FnMut(Option<f64>, String, &'static str, &'static str)| {
+        want(
+            subject.marker_diameter_m,
+            "the marker diameter".into(),
+            "marker_diameter_m",
+            "MarkerDiameter",
+        )
+    };
+    if l.midpoint.is_some() || l.marker.is_some() {
+    } else if matches!(l.hip.as_deref(), Some("davis") | Some("hara")) {
+        want(
+            subject.leg_length_m[si],
+            format!("the {side} leg length"),
+            "leg_length_m",
+            "RLegLength/LLegLength",
+        );
+        if l.hip.as_deref() == Some("davis") {
+            marker(&mut want);
+        }
+    } else if l.chord.is_some() {
+        match l.joint_width.as_deref() {
+            Some("knee") => want(
+                subject.knee_width_m[si],
+                format!("the {side} knee width"),
+                "knee_width_m",
+                "RKneeWidth/LKneeWidth",
+            ),
+            Some("elbow") => want(
+                subject.elbow_width_m[si],
+                format!("the {side} elbow width"),
+                "elbow_width_m",
+                "RElbowWidth/LElbowWidth",
+            ),
+            _ => want(
+                subject.ankle_width_m[si],
+                format!("the {side} ankle width"),
+                "ankle_width_m",
+                "RAnkleWidth/LAnkleWidth",
+            ),
+        }
+        marker(&mut want);
+    }
+    out
+}
+
+/// One error naming every missing measurement and where each can be given.
+pub fn missing_measurements_error(missing: &[MissingMeasurement]) -> String {
+    let mut keys: Vec<&MissingMeasurement> = Vec::new();
+    for m in missing {
+        if !keys.iter().any(|k| k.key == m.key) {
+            keys.push(m);
+        }
+    }
+    let whats: Vec<&str> = missing.iter().map(|m| m.what.as_str()).collect();
+    format!(
+        "subject measurement(s) needed: {}; give [subject] {} in the manifest, {} on the command line, or {} in the C3D PROCESSING group",
+        whats.join(", "),
+        keys.iter().map(|k| k.key).collect::<Vec<_>>().join(", "),
+        keys.iter()
+            .map(|k| format!("--{}", k.key.trim_end_matches("_m").replace('_', "-")))
+            .collect::<Vec<_>>()
+            .join(", "),
+        keys.iter().map(|k| k.c3d).collect::<Vec<_>>().join(", ")
+    )
+}
+
 /// A subject measurement a recipe needs, or an error naming it and where to give it.
 fn need(v: Option<f64>, what: &str, key: &str, c3d: &str) -> Result<f64> {
     v.ok_or_else(|| {
@@ -558,4 +643,68 @@ pub fn eval_frame(
             m.filter(|m| m.iter().all(|v| v.is_finite())).unwrap_or_else(nan_mat)
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every measurement the recipes lack is named in one error, each key once, with where
+    /// to give it; a measurement given is not asked for.
+    #[test]
+    fn every_missing_measurement_is_named_at_once() {
+        let knee = LandmarkSpec {
+            chord: Some("RKNE".into()),
+            joint_width: Some("knee".into()),
+            side: Some("right".into()),
+            ..Default::default()
+        };
+        let hip = LandmarkSpec {
+            hip: Some("davis".into()),
+            side: Some("left".into()),
+            ..Default::default()
+        };
+        let ankle = LandmarkSpec {
+            chord: Some("LANK".into()),
+            side: Some("left".into()),
+            ..Default::default()
+        };
+        let subject = crate::trial::Anthropometry {
+            knee_width_m: [None, Some(0.1)],
+            ..Default::default()
+        };
+        let mut all: Vec<MissingMeasurement> = Vec::new();
+        for l in [&knee, &hip, &ankle] {
+            for m in missing_measurements(l, &subject) {
+                if !all.contains(&m) {
+                    all.push(m);
+                }
+            }
+        }
+        let whats: Vec<&str> = all.iter().map(|m| m.what.as_str()).collect();
+        assert_eq!(
+            whats,
+            [
+                "the right knee width",
+                "the marker diameter",
+                "the left leg length",
+                "the left ankle width"
+            ]
+        );
+        let e = missing_measurements_error(&all);
+        for needle in [
+            "knee_width_m, marker_diameter_m, leg_length_m, ankle_width_m",
+            "--knee-width, --marker-diameter, --leg-length, --ankle-width",
+            "RAnkleWidth/LAnkleWidth",
+        ] {
+            assert!(e.contains(needle), "{e}");
+        }
+        let given = crate::trial::Anthropometry {
+            leg_length_m: [Some(0.9), Some(0.9)],
+            marker_diameter_m: Some(0.014),
+            ..Default::default()
+        };
+        assert!(missing_measurements(&hip, &given).is_empty());
+        assert!(missing_measurements(&LandmarkSpec::default(), &subject).is_empty());
+    }
 }
