@@ -582,3 +582,74 @@ fn both_legs_solve_together_with_left_columns_suffixed() {
         ["tib_ant_l"]
     );
 }
+
+/// The muscles' passive joint moments (Σ passive force × moment arm) against Riener & Edrich
+/// (1999, J Biomech 32:539–544: passive moments of relaxed subjects over hip, knee and ankle
+/// angles, every passive structure included; their fits typed here from the paper's
+/// equations, the knee's hyperextension term left out and its frames too) over the Rajagopal
+/// walk. The ankle, where muscles are the passive structure that matters, agrees: within
+/// 6 N·m at every frame (5.5 at push-off), correlation 0.99. The knee follows (r 0.9, RMS
+/// 5 N·m; the model's quadriceps hold 11.5 N·m against 4.9 in mid-swing). The hip does not
+/// and is not asserted: Riener & Edrich's +24 N·m flexion at 19° extension comes from the
+/// capsule and iliofemoral ligament, which the model lacks (its muscles give +5 N·m).
+#[test]
+fn passive_moments_compare_with_riener_edrich() {
+    let Some(r) = run_shared("opensim-rajagopal-walk.toml", |s| {
+        s.optimization.cost = gaitlab::optim::CostChoice::Sinmf;
+    }) else {
+        return;
+    };
+    let g = r.muscles.as_ref().unwrap();
+    let m = r.motion.as_ref().unwrap();
+    let angle = |n: usize, name: &str| m.coordinates[n][m.dof_names.iter().position(|d| d == name).unwrap()];
+    let dof = |name: &str| g.dofs.iter().position(|d| d.name == name).unwrap();
+    let (mut ankle_pairs, mut knee_pairs) = (Vec::new(), Vec::new());
+    for (n, f) in g.frames.iter().enumerate() {
+        let h = gaitlab::optim::static_opt::hill_frame(g, f, &r.settings.muscles);
+        let passive = |k: usize| -> f64 {
+            (0..g.set.muscles.len())
+                .map(|j| f.moment_arms_m[(k, j)] * h.passive_path_n[j])
+                .sum()
+        };
+        let (hip, knee, ankle) = (
+            angle(n, "r_hip_flexion"),
+            angle(n, "r_knee_flexion"),
+            angle(n, "r_ankle_dorsiflexion"),
+        );
+        let re_ankle =
+            (-7.9763 - 0.1949 * ankle + 0.0008 * knee).exp() - (2.1016 + 0.0843 * ankle - 0.0176 * knee).exp() + 1.792;
+        let re_knee = (1.800 + 0.0460 * ankle - 0.0352 * knee + 0.0217 * hip).exp()
+            - (-3.971 + 0.0004 * ankle + 0.0495 * knee - 0.0128 * hip).exp()
+            - 4.820;
+        ankle_pairs.push((passive(dof("r_ankle_dorsiflexion")), re_ankle));
+        if knee >= 0.0 {
+            knee_pairs.push((passive(dof("r_knee_flexion")), re_knee));
+        }
+    }
+    let worst = ankle_pairs.iter().map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    assert!(worst <= 6.0, "ankle: largest difference {worst} N·m");
+    assert!(
+        correlation(&ankle_pairs) >= 0.95,
+        "ankle r {}",
+        correlation(&ankle_pairs)
+    );
+    let rms = (knee_pairs.iter().map(|(a, b)| (a - b).powi(2)).sum::<f64>() / knee_pairs.len() as f64).sqrt();
+    assert!(
+        knee_pairs.len() > 50 && rms <= 6.0,
+        "knee: RMS {rms} N·m over {}",
+        knee_pairs.len()
+    );
+    assert!(correlation(&knee_pairs) >= 0.85, "knee r {}", correlation(&knee_pairs));
+}
+
+fn correlation(pairs: &[(f64, f64)]) -> f64 {
+    let n = pairs.len() as f64;
+    let (ma, mb) = (
+        pairs.iter().map(|p| p.0).sum::<f64>() / n,
+        pairs.iter().map(|p| p.1).sum::<f64>() / n,
+    );
+    let cov: f64 = pairs.iter().map(|(a, b)| (a - ma) * (b - mb)).sum();
+    let va: f64 = pairs.iter().map(|(a, _)| (a - ma).powi(2)).sum();
+    let vb: f64 = pairs.iter().map(|(_, b)| (b - mb).powi(2)).sum();
+    cov / (va * vb).sqrt()
+}
