@@ -212,7 +212,8 @@ pub struct CycleInputs<'a> {
     pub signal: &'a SignalSettings,
     pub kinematics: &'a KinematicsSettings,
     pub dynamics: &'a DynamicsSettings,
-    pub mass_kg: f64,
+    /// None: no kinetics (the subject's mass is unknown).
+    pub mass_kg: Option<f64>,
 }
 
 /// Analyse every cycle of `inputs.prepared.cycles`, on up to `ctx.threads` threads.
@@ -278,8 +279,8 @@ fn one(ctx: &Context, inp: &CycleInputs, cycle: &GaitCycle) -> CycleRun {
         Ok((m, _)) => m,
         Err(e) => return failed(format!("kinematics: {e}")),
     };
-    let dynamics = if cycle.kinetics {
-        match crate::dynamics::inverse::stage(ctx, &motion, p, inp.mass_kg, inp.dynamics) {
+    let dynamics = if let (true, Some(mass)) = (cycle.kinetics, inp.mass_kg) {
+        match crate::dynamics::inverse::stage(ctx, &motion, p, mass, inp.dynamics) {
             Ok((d, _)) => d,
             Err(e) => return failed(format!("dynamics: {e}")),
         }

@@ -751,9 +751,9 @@ pub fn stage(
     s: &KinematicsSettings,
 ) -> Result<(Motion, Vec<Warning>)> {
     let mut warnings = Vec::new();
-    let mass_kg = body
-        .mass_kg
-        .ok_or_else(|| Error::Trial("subject mass unknown: give [subject] mass_kg or --mass".into()))?;
+    // Kinematics do not depend on the mass: without one the reference model's stands in, and
+    // the pipeline runs no kinetics on it.
+    let mass_kg = body.mass_kg.unwrap_or_else(|| tables.total_mass());
     let allowed = protocol.file.kinematics;
     let opts = CalibrateOptions {
         neutral: if s.static_alignment && allowed.static_alignment {

@@ -218,11 +218,7 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
         return Ok(results);
     };
     let t1 = Instant::now();
-    let Some(mass) = trial.subject.mass_kg else {
-        return Err(Error::Trial(
-            "subject mass unknown: give [subject] mass_kg or --mass".into(),
-        ));
-    };
+    let mass = trial.subject.mass_kg;
     let (frames, cycle) = results.prepared.cycle_frames()?;
     let measure =
         protocol::measurement::stage(ctx, trial, &results.prepared, proto, &tables, &settings.signal, &frames)?;
@@ -246,7 +242,18 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
     results.measured = Some(measure.measured);
     results.subject_measured = measure.subject_measured;
     let t2 = Instant::now();
-    let (dynamics, w) = crate::dynamics::inverse::stage(ctx, &motion, &results.prepared, mass, &settings.dynamics)?;
+    let (dynamics, w) = match mass {
+        Some(mass) => crate::dynamics::inverse::stage(ctx, &motion, &results.prepared, mass, &settings.dynamics)?,
+        // The capture is still checked and its kinematics shown; kinetics need the mass.
+        None => (
+            None,
+            vec![Warning::new(
+                Stage::Dynamics,
+                Code::DynamicsSkipped,
+                "subject mass unknown: kinematics and QA only — joint moments, powers and muscle forces need it (give [subject] mass_kg or --mass)",
+            )],
+        ),
+    };
     if dynamics.is_some() {
         results.timings_ms.insert("dynamics".into(), ms_since(t2));
     }

@@ -28,12 +28,16 @@ fn csv_rows(p: &Path) -> (Vec<String>, Vec<Vec<String>>) {
     (h, rows)
 }
 
-/// The six trials: the five fixture manifests and a bare C3D that cannot be analysed (no
-/// body mass in the file).
-fn six_trials(shared: &Path) -> Vec<String> {
+/// The six trials: the five fixture manifests and a C3D that cannot be read (walking2.c3d
+/// cut short, written to `dir`).
+fn six_trials(shared: &Path, dir: &Path) -> Vec<String> {
+    let bytes = std::fs::read(shared.join("c3d-opensim-walking2/walking2.c3d")).unwrap();
+    std::fs::create_dir_all(dir).unwrap();
+    let truncated = dir.join("truncated.c3d");
+    std::fs::write(&truncated, &bytes[..3000]).unwrap();
     vec![
         common::fixture("").display().to_string(),
-        shared.join("c3d-opensim-walking2/walking2.c3d").display().to_string(),
+        truncated.display().to_string(),
     ]
 }
 
@@ -50,7 +54,8 @@ fn a_batch_summarises_every_trial_and_skips_what_is_up_to_date() {
     let o = out.to_str().unwrap().to_string();
     let norm = shared.join("../reference/normative/schwartz2008_curves.csv");
     let mut args: Vec<String> = vec!["batch".into()];
-    args.extend(six_trials(&shared));
+    let broken = temp("batch-broken");
+    args.extend(six_trials(&shared, &broken));
     args.extend([
         "--out".into(),
         o.clone(),
@@ -66,7 +71,10 @@ fn a_batch_summarises_every_trial_and_skips_what_is_up_to_date() {
     let stderr = String::from_utf8_lossy(&r.stderr).to_string();
     // A failed trial makes the exit code 1, and is named with its reason.
     assert_eq!(r.status.code(), Some(1), "{stdout}\n{stderr}");
-    assert!(stdout.contains("failed  walking2: subject mass unknown"), "{stdout}");
+    assert!(
+        stdout.contains("failed  truncated: ") && stdout.contains("past the end of the file"),
+        "{stdout}"
+    );
     let (h, rows) = csv_rows(&out.join("summary.csv"));
     assert_eq!(rows.len(), 6, "{rows:?}");
     let (status, reason, cr, cl) = (
@@ -80,8 +88,8 @@ fn a_batch_summarises_every_trial_and_skips_what_is_up_to_date() {
             .find(|r| r[0] == id)
             .unwrap_or_else(|| panic!("no row {id}"))
     };
-    assert_eq!(row("walking2")[status], "failed");
-    assert!(row("walking2")[reason].contains("mass"));
+    assert_eq!(row("truncated")[status], "failed");
+    assert!(row("truncated")[reason].contains("truncated.c3d"));
     for (id, right, left) in [
         ("opensim-subject01", "1", "1"),
         ("opensim-rajagopal-walk", "1", "1"),
@@ -162,6 +170,7 @@ fn a_batch_summarises_every_trial_and_skips_what_is_up_to_date() {
         "{rows:?}"
     );
     std::fs::remove_dir_all(&out).ok();
+    std::fs::remove_dir_all(&broken).ok();
 }
 
 /// Start a single-node Slurm with ../shared/tools/slurm-local.sh; None (saying why) when
@@ -200,7 +209,8 @@ fn a_slurm_job_array_gives_what_a_local_batch_gives() {
     let Some(conf) = slurm(&shared, &state) else { return };
     let _stop = StopSlurm(shared.join("../tools/slurm-local.sh"), state.clone());
     let (local, array) = (temp("batch-local"), temp("batch-slurm"));
-    let trials = six_trials(&shared);
+    let broken = temp("slurm-broken");
+    let trials = six_trials(&shared, &broken);
     let settings = ["--cost", "sinmf"];
     // The array: a script and a task list, submitted and waited for.
     let mut args: Vec<String> = vec!["batch".into()];
@@ -224,7 +234,7 @@ fn a_slurm_job_array_gives_what_a_local_batch_gives() {
         .arg(&script)
         .output()
         .expect("sbatch");
-    // The array fails as a whole when one task fails (walking2 has no body mass).
+    // The array fails as a whole when one task fails (the truncated C3D).
     let said = String::from_utf8_lossy(&sub.stdout).to_string();
     assert!(
         said.contains("Submitted batch job"),
@@ -234,7 +244,7 @@ fn a_slurm_job_array_gives_what_a_local_batch_gives() {
     let merged = gaitlab(&["batch", "--merge", array.to_str().unwrap()]);
     let m = String::from_utf8_lossy(&merged.stdout).to_string();
     assert!(m.contains("5 trials analysed, 1 failed, 0 missing"), "{m}");
-    assert!(m.contains("failed  walking2: subject mass unknown"), "{m}");
+    assert!(m.contains("failed  truncated: "), "{m}");
     // The same trials locally.
     let mut args: Vec<String> = vec!["batch".into()];
     args.extend(trials.iter().cloned());
@@ -272,7 +282,7 @@ fn a_slurm_job_array_gives_what_a_local_batch_gives() {
     // The array's logs are where the script says.
     let logs = std::fs::read_dir(array.join("logs")).unwrap().count();
     assert!(logs >= 6, "{logs} log files");
-    for d in [&local, &array] {
+    for d in [&local, &array, &broken] {
         std::fs::remove_dir_all(d).ok();
     }
 }

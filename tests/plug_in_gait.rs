@@ -391,11 +391,49 @@ fn the_older_plug_in_gait_capture_with_a_sacrum_marker_runs_given_the_subject() 
     let cap = capture.to_str().unwrap();
     let out = std::env::temp_dir().join(format!("gaitlab-pig-3fp-{}", std::process::id()));
     let o = out.to_str().unwrap();
-    // The file stores neither the mass nor the Plug-in Gait measurements: each is asked for.
-    let e = String::from_utf8_lossy(&gaitlab(&["run", cap, "--out", o]).stderr).to_string();
-    assert!(e.contains("mass unknown") && e.contains("--mass"), "{e}");
+    // The file stores neither the mass nor the Plug-in Gait measurements: the measurements
+    // the joint centres need are asked for, all in one error.
     let e = String::from_utf8_lossy(&gaitlab(&["run", cap, "--out", o, "--mass", "65.5"]).stderr).to_string();
-    assert!(e.contains("leg length") && e.contains("--leg-length"), "{e}");
+    for needle in [
+        "leg length",
+        "knee width",
+        "ankle width",
+        "marker diameter",
+        "--leg-length",
+        "--knee-width",
+    ] {
+        assert!(e.contains(needle), "{needle}: {e}");
+    }
+    let measurements = [
+        "--leg-length",
+        "0.85",
+        "--knee-width",
+        "0.10",
+        "--ankle-width",
+        "0.07",
+        "--marker-diameter",
+        "0.014",
+    ];
+    // Without the mass the capture is still checked and its kinematics written, with no
+    // kinetics and a warning saying why.
+    let mut args = vec!["run", cap, "--out", o];
+    args.extend(measurements);
+    let run = gaitlab(&args);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let e = String::from_utf8_lossy(&run.stderr).to_string();
+    assert!(
+        e.contains("subject mass unknown: kinematics and QA only") && e.contains("--mass"),
+        "{e}"
+    );
+    assert!(out.join("joint_angles.csv").exists() && !out.join("joint_moments.csv").exists());
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert!(
+        report["so"].as_object().is_none_or(|m| m.is_empty()),
+        "{}",
+        report["so"]
+    );
+    let _ = std::fs::remove_dir_all(&out);
     let args = [
         "run",
         cap,

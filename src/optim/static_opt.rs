@@ -1106,7 +1106,7 @@ pub fn stage(
             warnings.push(Warning::new(
                 Stage::Optimization,
                 Code::OptimizationSkipped,
-                "static optimization skipped: no inverse dynamics (no force data)",
+                "static optimization skipped: no inverse dynamics (no force data, or no subject mass)",
             ));
         }
         return Ok((Vec::new(), warnings));
