@@ -278,10 +278,7 @@ fn the_thesis_variant_reproduces_the_earlier_results() {
 /// ankle's inversion and axial moments with the equations of motion intact.
 #[test]
 fn the_default_muscle_model_needs_no_large_reserves_on_the_demo() {
-    let t = common::demo_trial();
-    let mut s = gaitlab::pipeline::Settings::for_trial(&t);
-    s.optimization.cost = gaitlab::optim::CostChoice::Both;
-    let r = gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &s).unwrap();
+    let r = run_demo(|s| s.optimization.cost = gaitlab::optim::CostChoice::Both);
     for so in &r.optimization {
         let max = largest_reserve_nm(so);
         assert!(max <= 1.0, "{:?}: reserve {max} N·m", so.cost);
@@ -323,14 +320,16 @@ fn the_default_muscle_model_needs_no_large_reserves_on_the_demo() {
 /// shortening, so the fibres shorten more slowly and keep more force).
 #[test]
 fn compliant_tendons_settle_and_relieve_push_off() {
-    let t = common::demo_trial();
-    let mut s = gaitlab::pipeline::Settings::for_trial(&t);
-    s.optimization.cost = gaitlab::optim::CostChoice::Ciams;
     // gait2392's strengths (scaled by mass), with which rigid tendons fall short at push-off.
-    s.muscles.strength = gaitlab::muscle::hill::Strength::Mass;
-    let rigid = gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &s).unwrap();
-    s.muscles.tendon = gaitlab::muscle::hill::Tendon::Compliant;
-    let compliant = gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &s).unwrap();
+    let mass_scaled = |s: &mut gaitlab::pipeline::Settings| {
+        s.optimization.cost = gaitlab::optim::CostChoice::Ciams;
+        s.muscles.strength = gaitlab::muscle::hill::Strength::Mass;
+    };
+    let rigid = run_demo(mass_scaled);
+    let compliant = run_demo(|s| {
+        mass_scaled(s);
+        s.muscles.tendon = gaitlab::muscle::hill::Tendon::Compliant;
+    });
     let (r, c) = (&rigid.optimization[0], &compliant.optimization[0]);
     assert!(r.tendon.is_none());
     let it = c.tendon.unwrap();
@@ -346,11 +345,10 @@ fn compliant_tendons_settle_and_relieve_push_off() {
 /// its fibre is shorter than the rigid-tendon geometry's.
 #[test]
 fn compliant_tendons_settle_for_both_costs_and_shorten_loaded_fibres() {
-    let t = common::demo_trial();
-    let mut s = gaitlab::pipeline::Settings::for_trial(&t);
-    s.optimization.cost = gaitlab::optim::CostChoice::Both;
-    s.muscles.tendon = gaitlab::muscle::hill::Tendon::Compliant;
-    let r = gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &s).unwrap();
+    let r = run_demo(|s| {
+        s.optimization.cost = gaitlab::optim::CostChoice::Both;
+        s.muscles.tendon = gaitlab::muscle::hill::Tendon::Compliant;
+    });
     let g = r.muscles.as_ref().unwrap();
     let soleus = g.set.muscles.iter().position(|m| m.key == "soleus").unwrap();
     for so in &r.optimization {
@@ -380,6 +378,14 @@ fn compliant_tendons_settle_for_both_costs_and_shorten_loaded_fibres() {
             f.tendon_force_n[soleus]
         );
     }
+}
+
+/// The pipeline on the embedded demo with its manifest's settings, edited.
+fn run_demo(edit: impl Fn(&mut gaitlab::pipeline::Settings)) -> gaitlab::pipeline::Results {
+    let t = common::demo_trial();
+    let mut s = gaitlab::pipeline::Settings::for_trial(&t);
+    edit(&mut s);
+    gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &s).unwrap()
 }
 
 /// The largest |reserve torque| over every frame and DOF (N·m).

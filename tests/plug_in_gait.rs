@@ -434,22 +434,8 @@ fn the_older_plug_in_gait_capture_with_a_sacrum_marker_runs_given_the_subject() 
         report["so"]
     );
     let _ = std::fs::remove_dir_all(&out);
-    let args = [
-        "run",
-        cap,
-        "--out",
-        o,
-        "--mass",
-        "65.5",
-        "--leg-length",
-        "0.85",
-        "--knee-width",
-        "0.10",
-        "--ankle-width",
-        "0.07",
-        "--marker-diameter",
-        "0.014",
-    ];
+    let mut args = vec!["run", cap, "--out", o, "--mass", "65.5"];
+    args.extend(measurements);
     let run = gaitlab(&args);
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
     let report: serde_json::Value =

@@ -171,18 +171,11 @@ pub fn report_sections(r: &Results, v: &mut Value) {
         .iter()
         .enumerate()
         .map(|(i, mu)| {
-            let (lo, hi) = geo
-                .frames
-                .iter()
-                .filter_map(|f| {
-                    crate::muscle::hill::fibre(f.lmt_m[i], 0.0, mu.l0_m, mu.lt_m, mu.pennation0_rad)
-                        .map(|x| x.length_m / mu.l0_m)
-                })
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), l| (a.min(l), b.max(l)));
-            (
-                mu.key.clone(),
-                if lo.is_finite() { json!([lo, hi]) } else { Value::Null },
-            )
+            let lengths = geo.frames.iter().filter_map(|f| {
+                crate::muscle::hill::fibre(f.lmt_m[i], 0.0, mu.l0_m, mu.lt_m, mu.pennation0_rad)
+                    .map(|x| x.length_m / mu.l0_m)
+            });
+            (mu.key.clone(), range_json(lengths))
         })
         .collect();
     // Frames where a musculotendon is not longer than its tendon (slack: no fibre length).
@@ -279,19 +272,21 @@ fn fibre_range_solved(set: &crate::muscle::MuscleSet, res: &crate::optim::SoResu
         .iter()
         .enumerate()
         .map(|(i, mu)| {
-            let (lo, hi) = res
+            let lengths = res
                 .frames
                 .iter()
                 .filter(|f| f.activations.first().is_some_and(|a| a.is_finite()))
                 .map(|f| f.fibre_length_norm[i])
-                .filter(|l| l.is_finite())
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), l| (a.min(l), b.max(l)));
-            (
-                mu.key.clone(),
-                if lo.is_finite() { json!([lo, hi]) } else { Value::Null },
-            )
+                .filter(|l| l.is_finite());
+            (mu.key.clone(), range_json(lengths))
         })
         .collect()
+}
+
+/// [min, max] of some values, null when there are none.
+fn range_json(values: impl Iterator<Item = f64>) -> Value {
+    let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), l| (a.min(l), b.max(l)));
+    if lo.is_finite() { json!([lo, hi]) } else { Value::Null }
 }
 
 /// clarabel's version line as pinned in Cargo.toml (keep in step when upgrading).
