@@ -88,13 +88,14 @@ pub fn total_muscle_volume_cm3(mass_kg: f64, height_m: f64) -> Result<(f64, f64)
     ))
 }
 
-/// Muscle volumes (cm³) of a subject of `mass_kg` and `height_m` for the muscles
+/// Muscle volumes (cm³) of a subject whose leg has `total` = (muscle volume, the volume the
+/// regressions apply from) ([`total_muscle_volume_cm3`]) for the muscles
 /// `(key, reference F0 N, reference L0 m)` (keys of the left leg end in `_l`): Handsfield
 /// et al. (2014)'s regression per muscle group, the group's volume shared in proportion to
 /// the reference volumes F0·L0. Below the regressions' range (a child) every muscle keeps
 /// its share of the total at the range's lower end. None for a muscle in no group.
-pub fn muscle_volumes_cm3(mass_kg: f64, height_m: f64, muscles: &[(&str, f64, f64)]) -> Result<Vec<Option<f64>>> {
-    let (total_cm3, regression_from_cm3) = total_muscle_volume_cm3(mass_kg, height_m)?;
+pub fn muscle_volumes_cm3(total: (f64, f64), muscles: &[(&str, f64, f64)]) -> Result<Vec<Option<f64>>> {
+    let (total_cm3, regression_from_cm3) = total;
     let groups: Vec<VolumeGroupRow> = crate::model::read_csv("model/muscle_volumes.csv")?;
     let base = |k: &str| k.strip_suffix("_l").unwrap_or(k).to_string();
     let group_of = |k: &str| {
@@ -119,7 +120,7 @@ pub fn muscle_volumes_cm3(mass_kg: f64, height_m: f64, muscles: &[(&str, f64, f6
         let volume = (g.volume_slope * within + g.volume_intercept_cm3) * total_cm3 / within;
         if !(volume > 0.0 && group_reference > 0.0) {
             return Err(crate::error::Error::Numerical(format!(
-                "muscle volume of group {} is {volume:.1} cm³ for {mass_kg:.1} kg and {height_m:.3} m (data/model/muscle_volumes.csv)",
+                "muscle volume of group {} is {volume:.1} cm³ for a leg of {total_cm3:.0} cm³ (data/model/muscle_volumes.csv)",
                 g.group
             )));
         }
@@ -223,8 +224,8 @@ pub fn stage(
                 r.map_or((m.key.as_str(), m.f0_n, m.l0_m), |r| (m.key.as_str(), r.f0_n, r.l0_m))
             })
             .collect();
-        let volumes = muscle_volumes_cm3(model.mass(), height_m, &reference)?;
         let (total_cm3, regression_from_cm3) = total_muscle_volume_cm3(model.mass(), height_m)?;
+        let volumes = muscle_volumes_cm3((total_cm3, regression_from_cm3), &reference)?;
         let reference_kg = reference_mass_kg(s.paths)?;
         let fallback = geometric_similarity(model.mass(), reference_kg);
         let mut ratio = Vec::new();
@@ -374,7 +375,9 @@ mod tests {
             ("glut_max_mid_l", 819.0, 0.147),
             ("not_a_muscle", 100.0, 0.1),
         ];
-        let v = muscle_volumes_cm3(75.0, 1.7, &muscles).unwrap();
+        let adult = total_muscle_volume_cm3(75.0, 1.7).unwrap();
+        assert!((adult.0 - 7277.5).abs() < 1e-9);
+        let v = muscle_volumes_cm3(adult, &muscles).unwrap();
         assert!((v[0].unwrap() - 447.1693).abs() < 1e-3, "{v:?}");
         let glut: f64 = v[1..4].iter().map(|x| x.unwrap()).sum();
         assert!((glut - 869.7325).abs() < 1e-3, "{v:?}");
@@ -386,11 +389,12 @@ mod tests {
         assert!((v[5].unwrap() - 869.7325).abs() < 1e-3);
         assert!(v[6].is_none());
         // A 20 kg, 1.10 m child: below the regressions' range, shares of the total kept.
-        let child = muscle_volumes_cm3(20.0, 1.1, &muscles).unwrap();
+        let small = total_muscle_volume_cm3(20.0, 1.1).unwrap();
+        let child = muscle_volumes_cm3(small, &muscles).unwrap();
         let total = 47.0 * 20.0 * 1.1 + 1285.0;
         let soleus_share = (0.0507 * 4000.0 + 78.2) / 4000.0;
         assert!((child[0].unwrap() - soleus_share * total).abs() < 1e-9, "{child:?}");
-        let tfl = muscle_volumes_cm3(20.0, 1.1, &[("tfl", 233.0, 0.095)]).unwrap()[0].unwrap();
+        let tfl = muscle_volumes_cm3(small, &[("tfl", 233.0, 0.095)]).unwrap()[0].unwrap();
         assert!(tfl > 0.005 * total, "tensor fasciae latae keeps its share: {tfl} cm³");
     }
 }
