@@ -311,19 +311,20 @@ pub struct MuscleArgs {
     /// manifest's `[settings] knee`.
     #[arg(long, value_parser = parse_knee)]
     pub knee: Option<crate::kinematics::KneeModel>,
-    /// Legs with muscles: right (43 muscles), both (86; left columns suffixed _l) or left
-    /// (the left 43, for a trial whose plate stance is the left foot's); default the
-    /// manifest's `[settings] muscles`, else right.
+    /// Legs with muscles: auto (the analysed stride's 43: the left leg's when a left stride
+    /// is analysed), right (43 muscles), both (86; left columns suffixed _l) or left (the
+    /// left 43); default the manifest's `[settings] muscles`, else auto.
     #[arg(long = "muscles", value_parser = parse_legs)]
     pub legs: Option<crate::muscle::hill::Legs>,
 }
 
 fn parse_legs(s: &str) -> Result<crate::muscle::hill::Legs, String> {
     match s {
+        "auto" => Ok(crate::muscle::hill::Legs::Auto),
         "right" => Ok(crate::muscle::hill::Legs::Right),
         "both" => Ok(crate::muscle::hill::Legs::Both),
         "left" => Ok(crate::muscle::hill::Legs::Left),
-        o => Err(format!("'{o}': expected right, both or left")),
+        o => Err(format!("'{o}': expected auto, right, both or left")),
     }
 }
 

@@ -66,6 +66,7 @@ impl Settings {
         }
         if let Some(l) = t.settings.muscles {
             s.muscles.legs = match l {
+                crate::trial::manifest::LegsChoice::Auto => crate::muscle::hill::Legs::Auto,
                 crate::trial::manifest::LegsChoice::Right => crate::muscle::hill::Legs::Right,
                 crate::trial::manifest::LegsChoice::Both => crate::muscle::hill::Legs::Both,
                 crate::trial::manifest::LegsChoice::Left => crate::muscle::hill::Legs::Left,
@@ -383,7 +384,10 @@ pub fn optimize_in(ctx: &Context, results: &mut Results, settings: &Settings) ->
         return Ok(());
     };
     let t0 = Instant::now();
-    let (geo, w) = crate::muscle::stage::stage(ctx, motion, &settings.muscles, results.muscles.as_ref())?;
+    // `legs = auto`: the muscles of the analysed stride's leg.
+    let mut muscles = settings.muscles;
+    muscles.legs = muscles.legs.resolve(results.prepared.cycle.as_ref().map(|c| c.foot));
+    let (geo, w) = crate::muscle::stage::stage(ctx, motion, &muscles, results.muscles.as_ref())?;
     results.warnings.extend(w);
     results.timings_ms.insert("muscles".into(), ms_since(t0));
     let (runs, w) = crate::optim::static_opt::stage(
@@ -392,7 +396,7 @@ pub fn optimize_in(ctx: &Context, results: &mut Results, settings: &Settings) ->
         motion,
         results.dynamics.as_ref(),
         &settings.optimization,
-        &settings.muscles,
+        &muscles,
     )?;
     results.timings_ms.retain(|k, _| !k.starts_with("optimization_"));
     for run in runs {
@@ -403,11 +407,9 @@ pub fn optimize_in(ctx: &Context, results: &mut Results, settings: &Settings) ->
     }
     results.warnings.extend(w);
     if !results.optimization.is_empty() {
-        results.warnings.extend(unmeasured_stance_warnings(
-            &results.prepared,
-            motion,
-            settings.muscles.legs,
-        ));
+        results
+            .warnings
+            .extend(unmeasured_stance_warnings(&results.prepared, motion, muscles.legs));
     }
     results.muscles = Some(geo);
     emg_agreement(results);
@@ -419,7 +421,7 @@ pub fn optimize_in(ctx: &Context, results: &mut Results, settings: &Settings) ->
 fn unmeasured_stance_warnings(prepared: &Prepared, motion: &Motion, legs: crate::muscle::hill::Legs) -> Vec<Warning> {
     use crate::trial::Side;
     let sides: &[Side] = match legs {
-        crate::muscle::hill::Legs::Right => &[Side::Right],
+        crate::muscle::hill::Legs::Right | crate::muscle::hill::Legs::Auto => &[Side::Right],
         crate::muscle::hill::Legs::Both => &[Side::Right, Side::Left],
         crate::muscle::hill::Legs::Left => &[Side::Left],
     };

@@ -497,7 +497,40 @@ fn the_walking2_cluster_capture_runs_given_the_mass() {
     let Some(shared) = shared_trials() else { return };
     let report = run_capture(&shared.join("c3d-opensim-walking2/walking2.c3d"), &["--mass", "72"]);
     assert_eq!(report["protocol"], "walking2-clusters");
-    every_frame_solved(&report);
+    // The analysed stride is the left's (no complete right one), so are the muscles
+    // (`muscles = auto`). The left thigh cluster and knee markers jump at 2.464 s (QA
+    // `jump`, filtered on each side): the step in the thigh's kinematics makes its
+    // accelerations, and the hip moment there, meaningless, and the frames at it are
+    // infeasible — every other frame solves.
+    assert_eq!(report["muscles"]["legs"], "left");
+    let so = &report["so"]["sinmf"];
+    let (start, end) = (
+        report["cycle"]["start_s"].as_f64().unwrap(),
+        report["cycle"]["end_s"].as_f64().unwrap(),
+    );
+    let jumps: Vec<f64> = report["qa"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|q| q["kind"] == "jump" && q["channel"].as_str().is_some_and(|c| c.starts_with('L')))
+        .map(|q| q["start_s"].as_f64().unwrap())
+        .collect();
+    for pct in so["infeasible_cycle_pct"].as_array().unwrap() {
+        let t = start + pct.as_f64().unwrap() / 100.0 * (end - start);
+        assert!(
+            jumps.iter().any(|j| (t - j).abs() <= 0.02),
+            "infeasible at {t:.3} s, no marker jump within 20 ms: {jumps:?}"
+        );
+    }
+    let n = so["frames"].as_u64().unwrap();
+    let solved = so["frames_solved"].as_u64().unwrap() + so["frames_with_reserves"].as_u64().unwrap();
+    assert!(n > 200 && solved + 3 >= n, "{so}");
+    // The right leg's muscles, asked for, solve every frame.
+    let right = run_capture(
+        &shared.join("c3d-opensim-walking2/walking2.c3d"),
+        &["--mass", "72", "--muscles", "right"],
+    );
+    every_frame_solved(&right);
 }
 
 #[test]

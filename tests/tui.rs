@@ -492,7 +492,13 @@ fn the_emg_overlay_bars_and_view_render() {
     );
     // Both legs: the legs setting re-runs the muscles, `s` switches the activation view to
     // the same muscle of the other leg.
+    // auto (the analysed stride's leg, the right here) → right → both.
     app.field = FIELDS.iter().position(|f| *f == Field::Legs).unwrap();
+    let s = screen(&app, 160, 48);
+    assert!(s.contains("legs") && s.contains("auto (stride)"), "{s}");
+    key(&mut app, KeyCode::Right);
+    wait(&mut app);
+    assert_eq!(gaitlab::plot::muscle_keys(app.results().unwrap()).len(), 43);
     key(&mut app, KeyCode::Right);
     wait(&mut app);
     assert_eq!(

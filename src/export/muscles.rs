@@ -198,6 +198,12 @@ pub fn report_sections(r: &Results, v: &mut Value) {
         "fibre_length_range": fibre_length_range,
         "fibre_slack_frames": fibre_slack_frames,
         "count": geo.set.muscles.len(),
+        // The legs solved (`settings.muscles.legs = auto` made concrete).
+        "legs": match (geo.set.muscles.iter().any(|m| !m.key.ends_with("_l")), geo.set.muscles.iter().any(|m| m.key.ends_with("_l"))) {
+            (true, true) => "both",
+            (false, true) => "left",
+            _ => "right",
+        },
         "dofs": geo.dofs.iter().map(|d| d.name.clone()).collect::<Vec<_>>(),
         "body_scale": body_scale,
         "scaling": scaling,

@@ -45,8 +45,9 @@ pub struct MuscleSettings {
     pub tendon: Tendon,
     /// Tendon strain at F0 (Thelen 2003, gait2392's FmaxTendonStrain). Default 0.033.
     pub tendon_strain_at_f0: f64,
-    /// The legs with muscles: `right` (the thesis' 43; default) or `both` (86, the left leg
-    /// mirrored, keys suffixed `_l`, solved in the same problem per frame).
+    /// The legs with muscles: `auto` (the analysed stride's 43; default), `right` (the
+    /// thesis' 43), `both` (86, the left leg mirrored, keys suffixed `_l`, solved in the same
+    /// problem per frame) or `left`.
     pub legs: Legs,
 }
 
@@ -54,12 +55,26 @@ pub struct MuscleSettings {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Legs {
+    /// The leg of the analysed stride: the right, or the left when the pipeline analyses a
+    /// left stride (no complete right one), whose plate stance it then measures. Default.
     #[default]
+    Auto,
     Right,
     Both,
     /// The left leg's 43 alone (mirrored, keys suffixed `_l`): for a trial whose plate
     /// stance is the left foot's.
     Left,
+}
+
+impl Legs {
+    /// `Auto` made concrete for a stride of `foot` (the right leg without one).
+    pub fn resolve(self, foot: Option<crate::trial::Side>) -> Legs {
+        match (self, foot) {
+            (Legs::Auto, Some(crate::trial::Side::Left)) => Legs::Left,
+            (Legs::Auto, _) => Legs::Right,
+            (other, _) => other,
+        }
+    }
 }
 
 /// The tendon in static optimization.
@@ -246,7 +261,7 @@ impl Default for MuscleSettings {
             specific_tension_n_per_cm2: 60.0,
             tendon: Tendon::Rigid,
             tendon_strain_at_f0: 0.033,
-            legs: Legs::Right,
+            legs: Legs::Auto,
         }
     }
 }
@@ -355,6 +370,17 @@ pub fn fibre(lmt_m: f64, lmt_dot: f64, l0_m: f64, lt_m: f64, alpha0_rad: f64) ->
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `auto` takes the analysed stride's leg (the right without one); a leg asked for stays.
+    #[test]
+    fn auto_legs_follow_the_analysed_stride() {
+        use crate::trial::Side;
+        assert_eq!(Legs::Auto.resolve(Some(Side::Left)), Legs::Left);
+        assert_eq!(Legs::Auto.resolve(Some(Side::Right)), Legs::Right);
+        assert_eq!(Legs::Auto.resolve(None), Legs::Right);
+        assert_eq!(Legs::Right.resolve(Some(Side::Left)), Legs::Right);
+        assert_eq!(Legs::Both.resolve(Some(Side::Left)), Legs::Both);
+    }
 
     #[test]
     fn curves_match_the_listed_values_and_are_continuous() {

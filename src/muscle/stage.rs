@@ -140,7 +140,8 @@ pub fn stage(
     let model = &motion.calibrated.model;
     let mut tables = MuscleTables::load_paths(&model.tables, s.paths)?;
     match s.legs {
-        super::hill::Legs::Right => {}
+        // Auto is resolved by the pipeline from the analysed stride; alone, the right leg.
+        super::hill::Legs::Right | super::hill::Legs::Auto => {}
         super::hill::Legs::Both => tables = tables.with_left_leg(&model.tables)?,
         super::hill::Legs::Left => {
             tables = tables.with_left_leg(&model.tables)?;

@@ -39,15 +39,16 @@ pub struct ManifestSettings {
     /// The knees' centre: "sliding" (gait2392's; the default) or "hinge" (the thesis').
     #[serde(default)]
     pub knee: Option<KneeChoice>,
-    /// The legs with muscles: "right" (default) or "both".
+    /// The legs with muscles: "auto" (the analysed stride's; default), "right", "both" or "left".
     #[serde(default)]
     pub muscles: Option<LegsChoice>,
 }
 
-/// `[settings] muscles`: "right", "both" or "left".
+/// `[settings] muscles`: "auto", "right", "both" or "left".
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum LegsChoice {
+    Auto,
     Right,
     Both,
     Left,

@@ -170,6 +170,7 @@ pub fn field_value(e: &TrialEntry, f: Field) -> String {
         },
         Field::MuscleModel => muscle_model(s).into(),
         Field::Legs => match s.muscles.legs {
+            crate::muscle::hill::Legs::Auto => "auto (stride)".into(),
             crate::muscle::hill::Legs::Right => "right".into(),
             crate::muscle::hill::Legs::Both => "both".into(),
             crate::muscle::hill::Legs::Left => "left".into(),
@@ -356,7 +357,8 @@ pub fn step_choice(e: &mut TrialEntry, f: Field, forward: bool) {
         }
         Field::Legs => {
             use crate::muscle::hill::Legs;
-            s.muscles.legs = next_choice(&[Legs::Right, Legs::Both, Legs::Left], s.muscles.legs, forward);
+            let all = [Legs::Auto, Legs::Right, Legs::Both, Legs::Left];
+            s.muscles.legs = next_choice(&all, s.muscles.legs, forward);
         }
         Field::SinmfForces => {
             let all = [SinmfForces::Activation, SinmfForces::Normalised, SinmfForces::Absolute];
