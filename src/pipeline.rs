@@ -259,6 +259,11 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
         results.timings_ms.insert("dynamics".into(), ms_since(t2));
     }
     results.warnings.extend(w);
+    if dynamics.is_some() {
+        results
+            .warnings
+            .extend(kinetics_at_jumps(&results.qa, &motion, results.prepared.rate_hz));
+    }
     let suffixes = results
         .protocol
         .as_ref()
@@ -414,6 +419,45 @@ pub fn optimize_in(ctx: &Context, results: &mut Results, settings: &Settings) ->
     results.muscles = Some(geo);
     emg_agreement(results);
     Ok(())
+}
+
+/// A warning per marker jump (QA `jump`, filtered on each side) inside the analysed frames:
+/// the kinematics step there, so their accelerations, and the joint moments and muscle
+/// forces of the frames around it (± 20 ms, at least 3 frames), are not physical.
+fn kinetics_at_jumps(qa: &[crate::signal::qa::Finding], motion: &Motion, rate_hz: f64) -> Vec<Warning> {
+    let (Some(&first), Some(&last)) = (motion.times.first(), motion.times.last()) else {
+        return Vec::new();
+    };
+    let half = (3.0 / rate_hz.max(1.0)).max(0.02);
+    // Jumps at one instant (a cluster relabelled together) make one warning.
+    let mut groups: Vec<(f64, Vec<&str>)> = Vec::new();
+    for f in qa.iter().filter(|f| f.kind == crate::signal::qa::FindingKind::Jump) {
+        if f.start_s < first || f.start_s > last {
+            continue;
+        }
+        match groups
+            .iter_mut()
+            .find(|(t, _)| (t - f.start_s).abs() <= 0.5 / rate_hz.max(1.0))
+        {
+            Some(g) => g.1.push(&f.channel),
+            None => groups.push((f.start_s, vec![&f.channel])),
+        }
+    }
+    groups
+        .into_iter()
+        .map(|(t, markers)| {
+            Warning::new(
+                Stage::Dynamics,
+                Code::KineticsAtJump,
+                format!(
+                    "kinetics not physical at {:.3}–{:.3} s: marker(s) {} jump at {t:.3} s (filtered on each side), the kinematics step there — joint moments, powers and muscle forces of those frames are meaningless",
+                    (t - half).max(first),
+                    (t + half).min(last),
+                    markers.join(", ")
+                ),
+            )
+        })
+        .collect()
 }
 
 /// A warning per leg with muscles that is in stance off the plates during the analysed

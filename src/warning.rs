@@ -55,6 +55,9 @@ pub enum Code {
     UnmeasuredStance,
     /// Muscle volumes (and so F0) from a stature estimated from the legs: no height given.
     StatureEstimated,
+    /// A marker jump inside the analysed frames: the kinematics step there, and the
+    /// kinetics of the frames around it are not physical.
+    KineticsAtJump,
     /// The vendor's model outputs could not be mapped (data/vendor tables).
     VendorMapping,
     /// A subject measurement not given was measured on the static trial.

@@ -525,6 +525,18 @@ fn the_walking2_cluster_capture_runs_given_the_mass() {
     let n = so["frames"].as_u64().unwrap();
     let solved = so["frames_solved"].as_u64().unwrap() + so["frames_with_reserves"].as_u64().unwrap();
     assert!(n > 200 && solved + 3 >= n, "{so}");
+    // The jump is said where the kinetics are read: a warning with the markers and times.
+    let said: Vec<String> = report["warnings_detail"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|w| w["code"] == "kinetics_at_jump")
+        .map(|w| w["message"].as_str().unwrap().to_string())
+        .collect();
+    assert!(
+        said.len() == 1 && said[0].contains("LTH1") && said[0].contains("2.464 s"),
+        "{said:?}"
+    );
     // The right leg's muscles, asked for, solve every frame.
     let right = run_capture(
         &shared.join("c3d-opensim-walking2/walking2.c3d"),
