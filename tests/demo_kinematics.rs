@@ -146,3 +146,25 @@ fn position_analysis_converges_from_a_perturbed_start() {
         assert!((a.r - b.r).norm() < 1e-8 && (a.a - b.a).norm() < 1e-8);
     }
 }
+
+/// Without the subject's mass the demo still gets its kinematics — the same to the last bit
+/// (the mass enters only the kinetics) — and no kinetics, with a warning saying why.
+#[test]
+fn without_a_mass_the_kinematics_are_the_same_and_the_kinetics_skipped() {
+    let s = demo_settings(&data_demo());
+    let (mut t, with) = analyse(&data_demo(), &s);
+    t.subject.mass_kg = None;
+    let without = run(&t, &s, None, &AtomicBool::new(false)).unwrap();
+    let (a, b) = (with.motion.as_ref().unwrap(), without.motion.as_ref().unwrap());
+    assert_eq!(a.coordinates, b.coordinates);
+    assert!(with.dynamics.is_some() && without.dynamics.is_none());
+    assert!(without.optimization.is_empty());
+    assert!(
+        without
+            .warnings
+            .iter()
+            .any(|w| w.code == gaitlab::warning::Code::DynamicsSkipped && w.message.contains("mass unknown")),
+        "{:?}",
+        without.warnings
+    );
+}
