@@ -125,6 +125,8 @@ pub struct Results {
     pub vendor: Vec<crate::vendor::VendorSeries>,
     /// How gaitlab agrees with them.
     pub vendor_agreement: Vec<crate::vendor::Agreement>,
+    /// gaitlab's hip, knee and ankle centres against the ones the capture software stored.
+    pub vendor_joint_centres: Vec<crate::vendor::JointCentreAgreement>,
     /// Subject measurements not given and measured on the static trial.
     pub subject_measured: Vec<crate::protocol::measurement::SubjectMeasurement>,
     /// Capture QA findings: the signal stage's, and the body mass against the plates.
@@ -199,6 +201,7 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
         warnings,
         vendor: Vec::new(),
         vendor_agreement: Vec::new(),
+        vendor_joint_centres: Vec::new(),
         subject_measured: Vec::new(),
         qa,
         emg: None,
@@ -279,6 +282,21 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
             Code::VendorMapping,
             format!("vendor outputs: {e}"),
         )),
+    }
+    results.vendor_joint_centres = crate::vendor::joint_centres(trial, &motion);
+    for a in results
+        .vendor_joint_centres
+        .iter()
+        .filter(|a| a.mean_mm > VENDOR_CENTRE_MM)
+    {
+        results.warnings.push(Warning::new(
+            Stage::Kinematics,
+            Code::VendorJointCentre,
+            format!(
+                "{}: gaitlab's centre lies {:.0} mm (mean; max {:.0}) from the capture software's {} over {} frames — a subject measurement, the marker placement (a wand off the plane the protocol assumes) or the protocol differs",
+                a.joint, a.mean_mm, a.max_mm, a.vendor_point, a.frames
+            ),
+        ));
     }
     results.dynamics = dynamics;
     results.motion = Some(motion);
@@ -420,6 +438,13 @@ pub fn optimize_in(ctx: &Context, results: &mut Results, settings: &Settings) ->
     emg_agreement(results);
     Ok(())
 }
+
+/// A joint centre farther than this from the vendor's own is worth a warning (mm, mean over
+/// the analysed frames): beyond what the model's constraints alone make of one method —
+/// against pyCGM2's CGM2.4 centres the fitted hips differ by 18–21 mm, the knees by 8–10 and
+/// the ankles by 25 (up to 75 mm at push-off, where the one-DOF knee cannot follow the
+/// shank's markers) — so that a wrong measurement or protocol stands out.
+const VENDOR_CENTRE_MM: f64 = 40.0;
 
 /// A warning per marker jump (QA `jump`, filtered on each side) inside the analysed frames:
 /// the kinematics step there, so their accelerations, and the joint moments and muscle

@@ -344,3 +344,83 @@ pub fn compare(
     }
     out
 }
+
+/// gaitlab's joint centre against the one the capture software stored (a C3D's derived
+/// points: Vicon/pyCGM2 `RHJC`, `RKJC_CGM_2.4`, …; Motion Analysis Cortex `VRHI`, `VRKN`,
+/// `VRAN`), over the analysed frames where both exist.
+#[derive(Debug, Clone, Serialize)]
+pub struct JointCentreAgreement {
+    /// Model joint key (`r_knee`).
+    pub joint: String,
+    /// The vendor's point label.
+    pub vendor_point: String,
+    pub frames: usize,
+    pub mean_mm: f64,
+    pub max_mm: f64,
+}
+
+/// The vendor's label for a hip, knee or ankle centre of a side, among the derived points.
+fn vendor_centre<'a>(trial: &'a Trial, side: char, joint: &str) -> Option<&'a crate::trial::MarkerTrack> {
+    let (code, cortex) = match joint {
+        "hip" => ("HJC", "HI"),
+        "knee" => ("KJC", "KN"),
+        "ankle" => ("AJC", "AN"),
+        _ => return None,
+    };
+    let norm = |s: &str| -> String {
+        s.chars()
+            .filter(|c| c.is_ascii_alphanumeric())
+            .collect::<String>()
+            .to_ascii_uppercase()
+    };
+    let points = &trial.markers.virtual_points;
+    let exact = format!("{side}{code}");
+    points
+        .iter()
+        .find(|p| norm(&p.name) == exact)
+        .or_else(|| points.iter().find(|p| norm(&p.name).starts_with(&exact)))
+        .or_else(|| points.iter().find(|p| norm(&p.name) == format!("V{side}{cortex}")))
+}
+
+/// Every hip, knee and ankle centre the capture software stored, against gaitlab's.
+pub fn joint_centres(trial: &Trial, motion: &Motion) -> Vec<JointCentreAgreement> {
+    let model = &motion.calibrated.model;
+    let mut out = Vec::new();
+    for (ji, j) in model.tables.joints.iter().enumerate() {
+        let Some((prefix, joint)) = j.key.split_once('_') else {
+            continue;
+        };
+        let side = match prefix {
+            "r" => 'R',
+            "l" => 'L',
+            _ => continue,
+        };
+        let Some(track) = vendor_centre(trial, side, joint) else {
+            continue;
+        };
+        let sj = model.joint_centres[ji].1;
+        let distances: Vec<f64> = motion
+            .frames
+            .iter()
+            .zip(&motion.solutions)
+            .filter_map(|(&f, sol)| {
+                let v = track.positions.get(f)?;
+                let pose = &sol.q.poses[j.distal];
+                let ours = pose.r + pose.a * sj;
+                let d = (ours - v).norm();
+                d.is_finite().then_some(d * 1e3)
+            })
+            .collect();
+        if distances.is_empty() {
+            continue;
+        }
+        out.push(JointCentreAgreement {
+            joint: j.key.clone(),
+            vendor_point: track.name.clone(),
+            frames: distances.len(),
+            mean_mm: distances.iter().sum::<f64>() / distances.len() as f64,
+            max_mm: distances.iter().cloned().fold(0.0, f64::max),
+        });
+    }
+    out
+}

@@ -60,6 +60,8 @@ pub enum Code {
     KineticsAtJump,
     /// The vendor's model outputs could not be mapped (data/vendor tables).
     VendorMapping,
+    /// A joint centre far from the one the capture software stored in the file.
+    VendorJointCentre,
     /// A subject measurement not given was measured on the static trial.
     SubjectMeasured,
     /// A joint angle's median over the analysed cycle lies outside what gait allows

@@ -107,6 +107,9 @@ pub fn report(trial: &Trial, r: &Results) -> Value {
         v["equation_residual_max"] = json!(d.frames.iter().map(|f| f.equation_residual).fold(0.0, f64::max));
         v["free_moment"] = json!(d.settings.free_moment);
     }
+    if !r.vendor_joint_centres.is_empty() {
+        v["vendor_joint_centres"] = json!(r.vendor_joint_centres);
+    }
     if !r.vendor_agreement.is_empty() {
         v["vendor"] = json!(r.vendor_agreement);
     }

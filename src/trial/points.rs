@@ -91,6 +91,14 @@ pub fn sort_points(labels: &[String], data: Vec<Vec<Vec3>>, model_output_labels:
     for (i, (label, positions)) in labels.iter().zip(data).enumerate() {
         let label = label.trim().to_string();
         if model_output_labels.contains(&label) {
+            // A modelled joint centre (pyCGM2's RKJC_CGM_2.4, …) is kept as a derived point:
+            // the vendor's own centre to compare gaitlab's with.
+            if classify(&label, &all) == PointKind::Virtual && valid(&positions) {
+                out.virtual_points.push(MarkerTrack {
+                    name: label.clone(),
+                    positions,
+                });
+            }
             out.model_outputs.push(label);
             continue;
         }
