@@ -412,7 +412,13 @@ pub fn envelopes(
         } else {
             muscles
         };
-        if side == Some(Side::Left) && !left_modelled {
+        // A channel of a leg without muscles in this run (the left one by default, the right
+        // one with `muscles = left`) is shown but not compared.
+        let modelled = match side {
+            Some(Side::Left) => left_modelled,
+            _ => muscles.iter().all(|m| muscle_keys.contains(m)),
+        };
+        if side.is_some() && !modelled {
             other_side.push(c.name.clone());
             if let Ok((band, env)) = envelope(&c.values_v, c.rate_hz, s) {
                 traces.push(trace(c, label, side, rec.start_time_s, &band, &env));

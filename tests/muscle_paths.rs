@@ -587,6 +587,13 @@ fn both_legs_solve_together_with_left_columns_suffixed() {
         e.channels.iter().find(|c| c.name == "L_TA").unwrap().muscles,
         ["tib_ant_l"]
     );
+    // The right leg has no muscles in this run: its channels are shown, not compared.
+    assert!(
+        e.other_side.iter().all(|c| c.starts_with("R_")) && e.other_side.len() >= 5,
+        "{:?}",
+        e.other_side
+    );
+    assert!(e.channels.iter().all(|c| c.side != Some(gaitlab::trial::Side::Right)));
 }
 
 /// The muscles' passive joint moments (Σ passive force × moment arm) against Riener & Edrich
