@@ -258,11 +258,9 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
             )],
         ),
     };
-    if dynamics.is_some() {
-        results.timings_ms.insert("dynamics".into(), ms_since(t2));
-    }
     results.warnings.extend(w);
     if dynamics.is_some() {
+        results.timings_ms.insert("dynamics".into(), ms_since(t2));
         results
             .warnings
             .extend(kinetics_at_jumps(&results.qa, &motion, results.prepared.rate_hz));

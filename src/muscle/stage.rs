@@ -242,14 +242,19 @@ pub fn stage(
                 }
             }
             ratio.push(m.f0_n / before);
-            set.warnings.push(format!(
-                "{}: F0 {:.0} N = {:.0} N/cm² × {:.1} cm³ / {:.2} cm (reference F0 {before:.0} N)",
-                m.key,
-                m.f0_n,
-                s.specific_tension_n_per_cm2,
-                v.unwrap_or(f64::NAN),
-                m.l0_m * 100.0
-            ));
+            set.warnings.push(match v {
+                Some(v) => format!(
+                    "{}: F0 {:.0} N = {:.0} N/cm² × {v:.1} cm³ / {:.2} cm (reference F0 {before:.0} N)",
+                    m.key,
+                    m.f0_n,
+                    s.specific_tension_n_per_cm2,
+                    m.l0_m * 100.0
+                ),
+                None => format!(
+                    "{}: F0 {:.0} N = reference {before:.0} N × {fallback:.3} (no volume group)",
+                    m.key, m.f0_n
+                ),
+            });
         }
         set.strength_factor = ratio.iter().sum::<f64>() / ratio.len().max(1) as f64;
         set.stature = Some((height_m, estimated));
