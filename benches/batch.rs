@@ -5,7 +5,7 @@
 //!
 //! `cargo bench --bench batch` (needs ../shared; says so and stops without it).
 
-use gaitlab::batch::{Overrides, Task, run_all};
+use gaitlab::batch::{Task, run_all};
 use gaitlab::context::Context;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -35,7 +35,7 @@ fn main() {
             path: manifests[i % manifests.len()].clone(),
         })
         .collect();
-    let o = Overrides::default();
+    let o = gaitlab::settings::Layer::new(gaitlab::settings::Origin::Flag, "");
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let mut secs = Vec::new();
     // (trials at a time, thread budget): one trial at a time on one core, one at a time

@@ -53,7 +53,7 @@ fn kinematics_stages(ctx: &Context, trial: &gaitlab::trial::Trial, s: &Settings)
     let tables = Arc::new(ModelTables::load().unwrap());
     let proto = Protocol::load(trial.protocol.as_ref().unwrap(), &tables).unwrap();
     let feet = measurement::foot_markers(trial, Some(&proto));
-    let prepared = signal::stage(ctx, trial, &s.signal, &s.cycle_for(trial), feet).unwrap();
+    let prepared = signal::stage(ctx, trial, &s.signal, &s.cycle, feet).unwrap();
     let (frames, cycle) = prepared.cycle_frames().unwrap();
     let mo = measurement::stage(ctx, trial, &prepared, &proto, &tables, &s.signal, &frames).unwrap();
     let window = kinematics::Window {
@@ -90,7 +90,7 @@ fn consistency(c: &mut Criterion) {
         return;
     }
     let trial = load_trial(&TrialSource::resolve(&manifest).unwrap(), &Default::default()).unwrap();
-    let s = Settings::for_trial(&trial);
+    let s = Settings::for_trial(&trial).unwrap();
     let mut group = c.benchmark_group("subject01 (75 frames)");
     for threads in [1, 2] {
         let ctx = Context::silent().with_threads(threads);

@@ -10,8 +10,8 @@
 use crate::context::Context;
 use crate::cycles::{SideCurves, TableKind};
 use crate::error::{Error, Result};
-use crate::export::ExportOptions;
 use crate::pipeline::Settings;
+use crate::settings::Layer;
 use crate::trial::Side;
 use serde_json::{Value, json};
 use std::collections::BTreeMap;
@@ -98,141 +98,16 @@ pub fn read_tasks(out: &Path) -> Result<Vec<Task>> {
         .collect()
 }
 
-/// Settings given on the command line, applied over each trial's own (`[settings]` of its
-/// manifest, else the defaults) exactly as `gaitlab run` applies them.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Overrides {
-    /// Some(None) = "none" (no filtering).
-    pub marker_cutoff_hz: Option<Option<f64>>,
-    pub force_cutoff_hz: Option<Option<f64>>,
-    pub cost: crate::optim::CostChoice,
-    pub reserves: bool,
-    pub f0_scale: f64,
-    pub passive: bool,
-    pub paths: crate::muscle::PathModel,
-    pub curves: crate::muscle::hill::Curves,
-    pub calibration: crate::muscle::hill::Calibration,
-    pub ankle: crate::optim::static_opt::AnkleDofs,
-    pub sinmf_forces: crate::optim::static_opt::SinmfForces,
-    pub strength: crate::muscle::hill::Strength,
-    pub tendon: crate::muscle::hill::Tendon,
-    pub knee: Option<crate::kinematics::KneeModel>,
-    pub legs: Option<crate::muscle::hill::Legs>,
-    pub export: ExportOptions,
-}
-
-impl Default for Overrides {
-    /// What `gaitlab run` does without options.
-    fn default() -> Overrides {
-        let m = crate::muscle::MuscleSettings::default();
-        let o = crate::optim::SoSettings::default();
-        Overrides {
-            marker_cutoff_hz: None,
-            force_cutoff_hz: None,
-            cost: o.cost,
-            reserves: o.reserves,
-            f0_scale: m.f0_scale,
-            passive: m.passive,
-            paths: m.paths,
-            curves: m.curves,
-            calibration: m.calibration,
-            ankle: o.ankle,
-            sinmf_forces: o.sinmf_forces,
-            strength: m.strength,
-            tendon: m.tendon,
-            knee: None,
-            legs: None,
-            export: ExportOptions::default(),
-        }
-    }
-}
-
-fn key<T: serde::Serialize>(v: &T) -> String {
-    match serde_json::to_value(v) {
-        Ok(Value::String(s)) => s,
-        other => format!("{other:?}"),
-    }
-}
-
-impl Overrides {
-    /// The trial's settings with these applied.
-    pub fn apply(&self, s: &mut Settings) {
-        if let Some(c) = self.marker_cutoff_hz {
-            s.signal.marker_cutoff_hz = c;
-        }
-        if let Some(c) = self.force_cutoff_hz {
-            s.signal.force_cutoff_hz = c;
-        }
-        s.optimization.cost = self.cost;
-        s.optimization.reserves = self.reserves;
-        s.muscles.f0_scale = self.f0_scale;
-        s.muscles.passive = self.passive;
-        s.muscles.paths = self.paths;
-        s.muscles.curves = self.curves;
-        s.muscles.calibration = self.calibration;
-        s.optimization.ankle = self.ankle;
-        s.optimization.sinmf_forces = self.sinmf_forces;
-        s.muscles.strength = self.strength;
-        s.muscles.tendon = self.tendon;
-        if let Some(k) = self.knee {
-            s.kinematics.knee = k;
-        }
-        if let Some(l) = self.legs {
-            s.muscles.legs = l;
-        }
-    }
-    /// The `gaitlab run` options that give the same settings (for the Slurm job script).
-    pub fn to_args(&self) -> Vec<String> {
-        let cut = |c: Option<f64>| c.map_or("none".to_string(), |v| format!("{v}"));
-        let mut a = Vec::new();
-        if let Some(c) = self.marker_cutoff_hz {
-            a.extend(["--marker-cutoff".into(), cut(c)]);
-        }
-        if let Some(c) = self.force_cutoff_hz {
-            a.extend(["--force-cutoff".into(), cut(c)]);
-        }
-        let on = |b: bool| if b { "on" } else { "off" }.to_string();
-        a.extend([
-            "--cost".into(),
-            key(&self.cost),
-            "--reserves".into(),
-            on(self.reserves),
-            "--f0-scale".into(),
-            format!("{}", self.f0_scale),
-            "--passive".into(),
-            on(self.passive),
-            "--paths".into(),
-            key(&self.paths),
-            "--curves".into(),
-            key(&self.curves),
-            "--calibration".into(),
-            key(&self.calibration),
-            "--ankle-dofs".into(),
-            key(&self.ankle),
-            "--sinmf-forces".into(),
-            key(&self.sinmf_forces),
-            "--strength".into(),
-            key(&self.strength),
-            "--tendon".into(),
-            key(&self.tendon),
-        ]);
-        if let Some(k) = self.knee {
-            a.extend(["--knee".into(), key(&k)]);
-        }
-        if let Some(l) = self.legs {
-            a.extend(["--muscles".into(), key(&l)]);
-        }
-        for (on, flag) in [
-            (self.export.svg, "--svg"),
-            (self.export.saga, "--saga"),
-            (self.export.sto, "--sto"),
-        ] {
-            if on {
-                a.push(flag.into());
-            }
-        }
-        a
-    }
+/// `<dir>/settings.toml`: the settings a batch gives over each trial's own (its flags and
+/// settings file), which every array task and a re-run read back.
+pub fn write_settings(dir: &Path, layer: &Layer) -> Result<PathBuf> {
+    let p = dir.join("settings.toml");
+    let text = format!(
+        "# gaitlab batch: settings over each trial's own manifest (gaitlab settings TRIAL --settings this-file shows the result)\n{}",
+        layer.to_toml()
+    );
+    crate::io::atomic_write(&p, text.as_bytes())?;
+    Ok(p)
 }
 
 /// What happened to one trial in this run.
@@ -288,18 +163,17 @@ pub fn record_failure(dir: &Path, trial: &Path, reason: &str) -> Result<()> {
 }
 
 /// Run one trial into `dir` (as `gaitlab run` does), unless up to date and not `force`.
-pub fn run_trial(ctx: &Context, path: &Path, dir: &Path, o: &Overrides, force: bool) -> TrialOutcome {
+pub fn run_trial(ctx: &Context, path: &Path, dir: &Path, layer: &Layer, force: bool) -> TrialOutcome {
     let result = (|| -> Result<TrialOutcome> {
         let src = crate::trial::TrialSource::resolve(path)?;
         let trial = crate::session::open(&src, &Default::default(), None, true)?;
-        let mut s = Settings::for_trial(&trial);
-        o.apply(&mut s);
-        s.validate()?;
-        if !force && up_to_date(dir, &trial, &s) {
+        let effective = crate::pipeline::settings_for(&trial, std::slice::from_ref(layer))?;
+        let s = &effective.settings;
+        if !force && up_to_date(dir, &trial, s) {
             return Ok(TrialOutcome::UpToDate);
         }
-        let r = crate::pipeline::run_in(ctx, &trial, &s)?;
-        crate::export::write_run(dir, &trial, &r, o.export)?;
+        let r = crate::pipeline::run_in(ctx, &trial, s)?;
+        crate::export::write_run(dir, &trial, &r, &effective)?;
         let _ = std::fs::remove_file(dir.join("failed.json"));
         Ok(TrialOutcome::Ran)
     })();
@@ -342,7 +216,7 @@ pub fn run_all(
     ctx: &Context,
     tasks: &[Task],
     out: &Path,
-    o: &Overrides,
+    layer: &Layer,
     jobs: usize,
     force: bool,
     progress: &(dyn Fn(&BatchProgress) + Sync),
@@ -367,7 +241,7 @@ pub fn run_all(
                     let t = &tasks[i];
                     // A panic in one trial is that trial's failure.
                     let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                        run_trial(&per_trial, &t.path, &out.join(&t.id), o, force)
+                        run_trial(&per_trial, &t.path, &out.join(&t.id), layer, force)
                     }))
                     .unwrap_or_else(|_| {
                         let reason = "the analysis panicked (a bug: please report it with this trial)".to_string();
@@ -727,13 +601,14 @@ fn shell_quote(s: &str) -> String {
 /// Write `<dir>/tasks.tsv` and `<dir>/gaitlab-array.sh`: one array task per trial, each
 /// running `gaitlab run` (this executable) with the same settings into `<dir>/<id>`, logs
 /// in `<dir>/logs/%A_%a.{out,err}`. Returns the script's path; submit it with `sbatch`.
-pub fn write_slurm(dir: &Path, tasks: &[Task], o: &Overrides, s: &SlurmOptions) -> Result<PathBuf> {
+pub fn write_slurm(dir: &Path, tasks: &[Task], layer: &Layer, s: &SlurmOptions) -> Result<PathBuf> {
     if tasks.is_empty() {
         return Err(Error::Trial("no trials found: nothing to submit".into()));
     }
     std::fs::create_dir_all(dir.join("logs")).map_err(|e| Error::io(dir, e))?;
     let dir = std::fs::canonicalize(dir).map_err(|e| Error::io(dir, e))?;
     write_tasks(&dir, tasks)?;
+    let settings = write_settings(&dir, layer)?;
     let exe = std::env::current_exe().map_err(|e| Error::Trial(format!("cannot find the gaitlab executable: {e}")))?;
     let d = dir.display().to_string();
     let mut sh = String::new();
@@ -755,11 +630,10 @@ pub fn write_slurm(dir: &Path, tasks: &[Task], o: &Overrides, s: &SlurmOptions) 
     sh.push_str("line=$(sed -n \"$((SLURM_ARRAY_TASK_ID + 1))p\" \"$DIR/tasks.tsv\")\n");
     sh.push_str("id=${line%%$'\\t'*}\ntrial=${line#*$'\\t'}\n");
     sh.push_str("[ -n \"$id\" ] || { echo \"no task $SLURM_ARRAY_TASK_ID in $DIR/tasks.tsv\" >&2; exit 2; }\n");
-    let args: Vec<String> = o.to_args().iter().map(|a| shell_quote(a)).collect();
     sh.push_str(&format!(
-        "exec {} run \"$trial\" --out \"$DIR/$id\" {}\n",
+        "exec {} run \"$trial\" --out \"$DIR/$id\" --settings {}\n",
         shell_quote(&exe.display().to_string()),
-        args.join(" ")
+        shell_quote(&settings.display().to_string())
     ));
     let p = dir.join("gaitlab-array.sh");
     crate::io::atomic_write(&p, sh.as_bytes())?;

@@ -98,6 +98,9 @@ pub struct CheckReport {
     pub qa: Vec<crate::signal::qa::Finding>,
     /// One word from the QA: good, check (warnings) or bad (errors).
     pub qa_status: crate::signal::qa::TrialStatus,
+    /// Old setting names met in the manifest or on the command line, and their new names.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub settings_notes: Vec<String>,
 }
 
 /// Below this travel of the markers' centroid a trial without a cycle is a static one (m).
@@ -154,6 +157,7 @@ pub fn report(trial: &Trial, prepared: &Prepared) -> CheckReport {
     CheckReport {
         qa,
         qa_status,
+        settings_notes: trial.settings.notes.clone(),
         ok: errors.is_empty(),
         static_capture,
         travel_m,
@@ -211,8 +215,7 @@ pub fn check_in(ctx: &Context, trial: &Trial, settings: &crate::pipeline::Settin
     };
     let feet = crate::protocol::measurement::foot_markers(trial, protocol.as_ref());
     let groups = crate::protocol::measurement::segment_groups(trial, protocol.as_ref());
-    let prepared =
-        crate::signal::stage_with_groups(ctx, trial, &settings.signal, &settings.cycle_for(trial), feet, &groups)?;
+    let prepared = crate::signal::stage_with_groups(ctx, trial, &settings.signal, &settings.cycle, feet, &groups)?;
     let mut rep = report(trial, &prepared);
     // A static trial calibrates itself: measured as the static of its own protocol.
     let as_static;
@@ -335,6 +338,9 @@ impl CheckReport {
                 format!("NOT ANALYSABLE: {}", self.errors.join("; "))
             }
         );
+        for n in &self.settings_notes {
+            let _ = writeln!(s, "note       {n}");
+        }
         {
             use crate::signal::qa::Severity;
             let serious: Vec<&crate::signal::qa::Finding> =

@@ -1,8 +1,12 @@
-//! Command-line interface: `check`, `run`, `demo`, `bench`, `tui` (no command = TUI).
+//! Command-line interface: `check`, `run`, `settings`, `export`, `demo`, `init`, `batch`,
+//! `tui` (no command = TUI). A thin shell over the library: every analysis setting is a
+//! row of `gaitlab::settings::catalog` turned into an optional flag here, with no default
+//! restated — what a flag does not give, the trial's manifest or the default does.
 
-use crate::trial::TrialSource;
-use crate::trial::manifest::LoadOptions;
-use clap::{Parser, Subcommand};
+use clap::{Arg, ArgAction, ArgMatches, Parser, Subcommand};
+use gaitlab::settings::{Layer, Origin, catalog, layers};
+use gaitlab::trial::TrialSource;
+use gaitlab::trial::manifest::LoadOptions;
 use std::path::PathBuf;
 
 /// gaitlab — inverse dynamic analysis of human gait.
@@ -11,8 +15,8 @@ use std::path::PathBuf;
 pub struct Cli {
     #[command(subcommand)]
     pub command: Option<Command>,
-    /// TUI colour theme: dark, light or high-contrast.
-    #[arg(long, global = true, default_value = "dark")]
+    /// TUI colour theme (with no command: the TUI): dark, light or high-contrast.
+    #[arg(long, default_value = "dark")]
     pub theme: String,
 }
 
@@ -57,22 +61,160 @@ pub struct TrialArgs {
     /// flat": the static foot axis is made level).
     #[arg(long = "flat-foot")]
     pub flat_foot: bool,
-    /// Marker low-pass cut-off in Hz, or "none" (default 6; the thesis used 4; or the manifest's [settings]).
-    #[arg(long = "marker-cutoff", value_parser = parse_cutoff)]
-    pub marker_cutoff_hz: Option<Cutoff>,
-    /// Force low-pass cut-off in Hz, or "none" (default 10, or the manifest's [settings]).
-    #[arg(long = "force-cutoff", value_parser = parse_cutoff)]
-    pub force_cutoff_hz: Option<Cutoff>,
 }
 
-/// A cut-off given on the command line: Hz, or `None` for "none". A named type because clap
-/// reads a bare `Option<Option<f64>>` field as "flag with an optional value" and then
-/// cannot hand the parsed value back (it panicked on `--marker-cutoff 6`).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Cutoff(pub Option<f64>);
+/// The analysis settings of a command line: every catalogue flag (each optional), a
+/// preset, `--set PATH=VALUE` for any other setting, `--settings FILE` and `--cycle`.
+/// Applied over each trial's own manifest settings.
+#[derive(Debug, Clone, Default)]
+pub struct SettingsArgs {
+    /// (catalogue row, value as typed, the flag as typed).
+    pub values: Vec<(&'static catalog::Item, String, String)>,
+    pub preset: Option<String>,
+    pub set: Vec<String>,
+    pub file: Option<PathBuf>,
+    pub cycle: Option<String>,
+}
 
-fn parse_cutoff(s: &str) -> Result<Cutoff, String> {
-    crate::cutoff::parse(s).map(Cutoff)
+/// Old flag spellings that still work, with the flag that replaces them.
+const DEPRECATED_FLAGS: &[(&str, &str)] = &[("muscles", "legs")];
+
+impl clap::FromArgMatches for SettingsArgs {
+    fn from_arg_matches(m: &ArgMatches) -> Result<Self, clap::Error> {
+        let mut s = SettingsArgs::default();
+        s.update_from_arg_matches(m)?;
+        Ok(s)
+    }
+    fn update_from_arg_matches(&mut self, m: &ArgMatches) -> Result<(), clap::Error> {
+        for it in catalog::ITEMS {
+            if it.switch {
+                if m.get_flag(it.flag) {
+                    self.values.push((it, "on".into(), format!("--{}", it.flag)));
+                }
+            } else if let Some(v) = m.get_one::<String>(it.flag) {
+                self.values.push((it, v.clone(), format!("--{}", it.flag)));
+            }
+        }
+        for (old, new) in DEPRECATED_FLAGS {
+            if let (Some(v), Some(it)) = (m.get_one::<String>(old), catalog::ITEMS.iter().find(|i| i.flag == *new)) {
+                self.values.push((it, v.clone(), format!("--{old}")));
+            }
+        }
+        self.preset = m.get_one::<String>("preset").cloned();
+        self.set = m
+            .get_many::<String>("set")
+            .map(|v| v.cloned().collect())
+            .unwrap_or_default();
+        self.file = m.get_one::<PathBuf>("settings").cloned();
+        self.cycle = m.get_one::<String>("cycle").cloned();
+        Ok(())
+    }
+}
+
+impl clap::Args for SettingsArgs {
+    fn augment_args(mut cmd: clap::Command) -> clap::Command {
+        for it in catalog::ITEMS {
+            let mut a = Arg::new(it.flag).long(it.flag).help_heading("Settings");
+            let default = layers::default_text(it.path).unwrap_or_default();
+            if it.switch {
+                a = a.action(ArgAction::SetTrue).help(it.help);
+            } else {
+                a = a
+                    .action(ArgAction::Set)
+                    .value_name(if it.choices.is_empty() { "VALUE" } else { "CHOICE" })
+                    .help(format!("{} [default: {default}; {}]", it.help, it.path));
+                if !it.choices.is_empty() {
+                    a = a.value_parser(clap::builder::PossibleValuesParser::new(it.choices.iter().copied()));
+                }
+                for alias in it.aliases {
+                    if !DEPRECATED_FLAGS.iter().any(|(old, _)| old == alias) {
+                        a = a.visible_alias(*alias);
+                    }
+                }
+            }
+            cmd = cmd.arg(a);
+        }
+        for (old, new) in DEPRECATED_FLAGS {
+            cmd = cmd.arg(
+                Arg::new(*old)
+                    .long(*old)
+                    .hide(true)
+                    .action(ArgAction::Set)
+                    .conflicts_with(*new),
+            );
+        }
+        cmd.arg(
+            Arg::new("preset")
+                .long("preset")
+                .value_name("PRESET")
+                .value_parser(["gait2392", "thesis"])
+                .help_heading("Settings")
+                .help("The muscle model's values at once: gait2392 (the defaults) or thesis (the thesis' model); flags given beside it win"),
+        )
+        .arg(
+            Arg::new("set")
+                .long("set")
+                .value_name("PATH=VALUE")
+                .action(ArgAction::Append)
+                .help_heading("Settings")
+                .help("Any setting by its path, e.g. --set signal.qa.spike_min_m=0.02 (`gaitlab settings TRIAL` lists them)"),
+        )
+        .arg(
+            Arg::new("settings")
+                .long("settings")
+                .value_name("FILE")
+                .value_parser(clap::value_parser!(PathBuf))
+                .help_heading("Settings")
+                .help("A settings file (TOML, as `gaitlab settings` prints), applied before the flags"),
+        )
+        .arg(
+            Arg::new("cycle")
+                .long("cycle")
+                .value_name("START-END|auto")
+                .help_heading("Settings")
+                .help("The analysed window in seconds (e.g. 1.1-2.2), or auto (the best stride)"),
+        )
+    }
+    fn augment_args_for_update(cmd: clap::Command) -> clap::Command {
+        Self::augment_args(cmd)
+    }
+}
+
+impl SettingsArgs {
+    /// The layers these arguments make: the settings file's, then the flags'.
+    pub fn layers(&self) -> gaitlab::error::Result<Vec<Layer>> {
+        let mut out = Vec::new();
+        if let Some(p) = &self.file {
+            let text = gaitlab::io::read_text_limited(p, gaitlab::io::MAX_TEXT_BYTES)?;
+            let table: toml::Table = text
+                .parse()
+                .map_err(|e: toml::de::Error| gaitlab::error::Error::format(p, "", e.message().to_string()))?;
+            out.push(Layer::from_table(Origin::File, p.display().to_string(), "", &table)?);
+        }
+        let mut flags = Layer::new(Origin::Flag, "");
+        if let Some(p) = &self.preset {
+            flags.set_preset(gaitlab::settings::Preset::parse(p)?, format!("--preset {p}"));
+        }
+        for (it, v, flag) in &self.values {
+            flags.set_text(it.path, v, flag.clone())?;
+            if let Some((old, new)) = DEPRECATED_FLAGS.iter().find(|(old, _)| flag == &format!("--{old}")) {
+                flags.notes.push(format!(
+                    "flag --{old} is now --{new}: it still works, but write --{new}"
+                ));
+            }
+        }
+        if let Some(c) = &self.cycle {
+            flags.set_cycle(c, "--cycle")?;
+        }
+        for kv in &self.set {
+            let (path, value) = kv.split_once('=').ok_or_else(|| {
+                gaitlab::error::Error::setting("--set", format!("'{kv}': expected PATH=VALUE, e.g. signal.pad_s=0.5"))
+            })?;
+            flags.set_text(path.trim(), value, format!("--set {}", path.trim()))?;
+        }
+        out.push(flags);
+        Ok(out)
+    }
 }
 
 /// Subcommands.
@@ -82,6 +224,8 @@ pub enum Command {
     Check {
         #[command(flatten)]
         trial: TrialArgs,
+        #[command(flatten)]
+        settings: SettingsArgs,
         /// Machine-readable JSON instead of text.
         #[arg(long)]
         json: bool,
@@ -94,16 +238,18 @@ pub enum Command {
         #[arg(long)]
         out: PathBuf,
         #[command(flatten)]
-        muscles: MuscleArgs,
-        /// Also write publication figures (figures/*.svg).
+        settings: SettingsArgs,
+    },
+    /// Print the effective settings of a trial as TOML, each value with a comment saying
+    /// where it came from (default, manifest, settings file, flag): what `run` would use.
+    Settings {
+        #[command(flatten)]
+        trial: TrialArgs,
+        #[command(flatten)]
+        settings: SettingsArgs,
+        /// JSON instead of TOML: each value {"value", "source"}.
         #[arg(long)]
-        svg: bool,
-        /// Also write a SAGA animation file (<trial>.saga, docs/saga-format.md).
-        #[arg(long)]
-        saga: bool,
-        /// Also write OpenSim tables (.mot/.sto) and model_points.trc.
-        #[arg(long)]
-        sto: bool,
+        json: bool,
     },
     /// Write files for other tools: `opensim` (markers.trc, grf.mot, external_loads.xml).
     #[command(subcommand)]
@@ -130,6 +276,9 @@ pub enum Command {
     Tui {
         /// Folders to search for trials (manifests, .c3d) or trial files.
         paths: Vec<PathBuf>,
+        /// Colour theme: dark, light or high-contrast.
+        #[arg(long)]
+        theme: Option<String>,
         /// Where the export keys write (one sub-folder per trial).
         #[arg(long, default_value = "gaitlab-out")]
         out: PathBuf,
@@ -151,6 +300,8 @@ pub enum ExportCommand {
     Opensim {
         #[command(flatten)]
         trial: TrialArgs,
+        #[command(flatten)]
+        settings: SettingsArgs,
         /// Output folder.
         #[arg(long)]
         out: PathBuf,
@@ -167,6 +318,8 @@ pub enum ExportCommand {
     C3d {
         #[command(flatten)]
         trial: TrialArgs,
+        #[command(flatten)]
+        settings: SettingsArgs,
         /// The .c3d to write.
         #[arg(long)]
         out: PathBuf,
@@ -213,201 +366,8 @@ pub struct BatchArgs {
     /// The normative file's group (e.g. a speed class "Free" or a centre).
     #[arg(long = "normative-group")]
     pub normative_group: Option<String>,
-    /// Marker low-pass cut-off in Hz, or "none" (default: each trial's own).
-    #[arg(long = "marker-cutoff", value_parser = parse_cutoff)]
-    pub marker_cutoff_hz: Option<Cutoff>,
-    /// Force low-pass cut-off in Hz, or "none" (default: each trial's own).
-    #[arg(long = "force-cutoff", value_parser = parse_cutoff)]
-    pub force_cutoff_hz: Option<Cutoff>,
     #[command(flatten)]
-    pub muscles: MuscleArgs,
-    /// Also write each trial's figures (figures/*.svg).
-    #[arg(long)]
-    pub svg: bool,
-    /// Also write each trial's SAGA file.
-    #[arg(long)]
-    pub saga: bool,
-    /// Also write each trial's OpenSim tables.
-    #[arg(long)]
-    pub sto: bool,
-}
-
-/// The settings a `run` or `batch` command line gives, over each trial's own.
-fn overrides(
-    marker: Option<Cutoff>,
-    force: Option<Cutoff>,
-    m: &MuscleArgs,
-    export: crate::export::ExportOptions,
-) -> crate::batch::Overrides {
-    crate::batch::Overrides {
-        marker_cutoff_hz: marker.map(|c| c.0),
-        force_cutoff_hz: force.map(|c| c.0),
-        cost: m.cost,
-        reserves: m.reserves,
-        f0_scale: m.f0_scale,
-        passive: m.passive,
-        paths: m.paths,
-        curves: m.curves,
-        calibration: m.calibration,
-        ankle: m.ankle_dofs,
-        sinmf_forces: m.sinmf_forces,
-        strength: m.strength,
-        tendon: m.tendon,
-        knee: m.knee,
-        legs: m.legs,
-        export,
-    }
-}
-
-/// Muscle and static-optimization options of `gaitlab run`.
-#[derive(Debug, Clone, clap::Args)]
-pub struct MuscleArgs {
-    /// Static-optimization cost: none, sinmf (sum of squared forces), ciams (sum of cubed
-    /// stresses) or both.
-    #[arg(long, default_value = "sinmf")]
-    pub cost: crate::optim::CostChoice,
-    /// Reserve actuators at the right hip, knee and ankle (on/off).
-    #[arg(long, default_value = "on", value_parser = parse_on_off, action = clap::ArgAction::Set)]
-    pub reserves: bool,
-    /// Factor on every maximum isometric force F0.
-    #[arg(long = "f0-scale", default_value_t = 1.0)]
-    pub f0_scale: f64,
-    /// Passive muscle forces (on/off).
-    #[arg(long, default_value = "on", value_parser = parse_on_off, action = clap::ArgAction::Set)]
-    pub passive: bool,
-    /// Muscle paths and parameters: gait2392 (Delp 1990, knee-dependent quadriceps
-    /// insertions and conditional via points; default) or thesis (Table 5.1 as printed and
-    /// corrected, to reproduce the thesis).
-    #[arg(long, default_value = "gait2392", value_parser = parse_paths)]
-    pub paths: crate::muscle::PathModel,
-    /// Hill curves: thelen2003 (default), degroote2016 or kaplan (the thesis').
-    #[arg(long, default_value = "thelen2003", value_parser = parse_curves)]
-    pub curves: crate::muscle::hill::Curves,
-    /// Optimal fibre and tendon lengths: bounded (modenese, then every muscle's fibres kept
-    /// within 0.55–1.5 L0 over the walking range of motion; default), modenese (keep
-    /// gait2392's fibre lengths over a range of motion, wherever they are) or standing (the
-    /// thesis' Eq. 5.16 in the standing posture).
-    #[arg(long, default_value = "bounded", value_parser = parse_calibration)]
-    pub calibration: crate::muscle::hill::Calibration,
-    /// Ankle DOFs the muscles balance: sagittal (default; the joint carries inversion and
-    /// axial rotation, as in gait2392) or all (the thesis).
-    #[arg(long = "ankle-dofs", default_value = "sagittal", value_parser = parse_ankle)]
-    pub ankle_dofs: crate::optim::static_opt::AnkleDofs,
-    /// What SINMF squares: activation (Σ a², as OpenSim; default), normalised (Σ (F/F0)²)
-    /// or absolute (Σ F² in N, the thesis' Eq. 5.19, which saturates weak muscles with long
-    /// moment arms).
-    #[arg(long = "sinmf-forces", default_value = "activation", value_parser = parse_sinmf_forces)]
-    pub sinmf_forces: crate::optim::static_opt::SinmfForces,
-    /// F0 of the subject: volume (σ × muscle volume / L0, the volumes from mass and height by
-    /// Handsfield 2014's MRI regressions; default), mass (the reference model's × (mass / its
-    /// mass)^(2/3)) or none (the reference model's, as the thesis).
-    #[arg(long, default_value = "volume", value_parser = parse_strength)]
-    pub strength: crate::muscle::hill::Strength,
-    /// Tendons in static optimization: rigid (the thesis, OpenSim's static optimization) or
-    /// compliant (Thelen 2003 tendons, a fixed point over the cycle).
-    #[arg(long, default_value = "rigid", value_parser = parse_tendon)]
-    pub tendon: crate::muscle::hill::Tendon,
-    /// Knee centre: sliding (gait2392's, default) or hinge (the thesis'); default the
-    /// manifest's `[settings] knee`.
-    #[arg(long, value_parser = parse_knee)]
-    pub knee: Option<crate::kinematics::KneeModel>,
-    /// Legs with muscles: auto (the analysed stride's 43: the left leg's when a left stride
-    /// is analysed), right (43 muscles), both (86; left columns suffixed _l) or left (the
-    /// left 43); default the manifest's `[settings] muscles`, else auto.
-    #[arg(long = "muscles", value_parser = parse_legs)]
-    pub legs: Option<crate::muscle::hill::Legs>,
-}
-
-fn parse_legs(s: &str) -> Result<crate::muscle::hill::Legs, String> {
-    match s {
-        "auto" => Ok(crate::muscle::hill::Legs::Auto),
-        "right" => Ok(crate::muscle::hill::Legs::Right),
-        "both" => Ok(crate::muscle::hill::Legs::Both),
-        "left" => Ok(crate::muscle::hill::Legs::Left),
-        o => Err(format!("'{o}': expected auto, right, both or left")),
-    }
-}
-
-fn parse_knee(s: &str) -> Result<crate::kinematics::KneeModel, String> {
-    match s {
-        "sliding" => Ok(crate::kinematics::KneeModel::Sliding),
-        "hinge" => Ok(crate::kinematics::KneeModel::Hinge),
-        o => Err(format!("'{o}': expected sliding or hinge")),
-    }
-}
-
-fn parse_calibration(s: &str) -> Result<crate::muscle::hill::Calibration, String> {
-    use crate::muscle::hill::Calibration;
-    match s {
-        "bounded" => Ok(Calibration::Bounded),
-        "modenese" => Ok(Calibration::Modenese),
-        "standing" => Ok(Calibration::Standing),
-        o => Err(format!("'{o}': expected bounded, modenese or standing")),
-    }
-}
-
-fn parse_sinmf_forces(s: &str) -> Result<crate::optim::static_opt::SinmfForces, String> {
-    use crate::optim::static_opt::SinmfForces;
-    match s {
-        "normalised" | "normalized" => Ok(SinmfForces::Normalised),
-        "absolute" => Ok(SinmfForces::Absolute),
-        "activation" => Ok(SinmfForces::Activation),
-        o => Err(format!("'{o}': expected activation, normalised or absolute")),
-    }
-}
-
-fn parse_strength(s: &str) -> Result<crate::muscle::hill::Strength, String> {
-    use crate::muscle::hill::Strength;
-    match s {
-        "mass" => Ok(Strength::Mass),
-        "none" => Ok(Strength::None),
-        "volume" => Ok(Strength::Volume),
-        o => Err(format!("'{o}': expected volume, mass or none")),
-    }
-}
-
-fn parse_tendon(s: &str) -> Result<crate::muscle::hill::Tendon, String> {
-    use crate::muscle::hill::Tendon;
-    match s {
-        "rigid" => Ok(Tendon::Rigid),
-        "compliant" => Ok(Tendon::Compliant),
-        o => Err(format!("'{o}': expected rigid or compliant")),
-    }
-}
-
-fn parse_ankle(s: &str) -> Result<crate::optim::static_opt::AnkleDofs, String> {
-    use crate::optim::static_opt::AnkleDofs;
-    match s {
-        "sagittal" => Ok(AnkleDofs::Sagittal),
-        "all" => Ok(AnkleDofs::All),
-        o => Err(format!("'{o}': expected sagittal or all")),
-    }
-}
-
-fn parse_curves(s: &str) -> Result<crate::muscle::hill::Curves, String> {
-    use crate::muscle::hill::Curves;
-    match s {
-        "kaplan" => Ok(Curves::Kaplan),
-        "thelen2003" => Ok(Curves::Thelen2003),
-        "degroote2016" => Ok(Curves::Degroote2016),
-        o => Err(format!("'{o}': expected kaplan, thelen2003 or degroote2016")),
-    }
-}
-
-fn parse_paths(s: &str) -> Result<crate::muscle::PathModel, String> {
-    match s {
-        "gait2392" => Ok(crate::muscle::PathModel::Gait2392),
-        "thesis" => Ok(crate::muscle::PathModel::Thesis),
-        o => Err(format!("'{o}': expected gait2392 or thesis")),
-    }
-}
-
-fn parse_on_off(s: &str) -> Result<bool, String> {
-    match s {
-        "on" | "true" | "yes" => Ok(true),
-        "off" | "false" | "no" => Ok(false),
-        o => Err(format!("'{o}': expected on or off")),
-    }
+    pub settings: SettingsArgs,
 }
 
 /// `gaitlab demo` arguments.
@@ -427,16 +387,16 @@ pub struct DemoArgs {
 /// Load the trial with the command line's overrides. A bare .c3d without `--protocol`
 /// gets the shipped protocol whose markers it has; when none matches, `run` stops with the
 /// best candidates and what each lacks, `check` reports the same as a warning.
-fn load(a: &TrialArgs, need_protocol: bool) -> crate::error::Result<crate::trial::Trial> {
+fn load(a: &TrialArgs, need_protocol: bool) -> gaitlab::error::Result<gaitlab::trial::Trial> {
     let src = TrialSource::from_arg(&a.trial)?;
     let both = |v: Option<f64>| [v, v];
-    crate::session::open(
+    gaitlab::session::open(
         &src,
         &LoadOptions {
             mass_kg: a.mass_kg,
             height_m: a.height_m,
             static_path: a.static_trial.clone(),
-            anthropometry: crate::trial::Anthropometry {
+            anthropometry: gaitlab::trial::Anthropometry {
                 leg_length_m: both(a.leg_length_m),
                 knee_width_m: both(a.knee_width_m),
                 ankle_width_m: both(a.ankle_width_m),
@@ -454,66 +414,45 @@ fn load(a: &TrialArgs, need_protocol: bool) -> crate::error::Result<crate::trial
     )
 }
 
+/// Print an error the way every command does; the exit status of a failure.
+fn fail(e: &gaitlab::error::Error) -> i32 {
+    eprintln!("gaitlab: {e}");
+    2
+}
+
 /// Run the CLI; returns the process exit code.
 pub fn main() -> i32 {
     let cli = Cli::parse();
     match cli.command {
-        Some(Command::Check { trial, json }) => {
-            let result = load(&trial, false)
-                .and_then(|t| crate::check::check_in(&crate::context::Context::silent(), &t, &settings(&trial, &t)));
-            match result {
-                Ok(rep) => {
-                    if json {
-                        match serde_json::to_string_pretty(&rep) {
-                            Ok(text) => println!("{text}"),
-                            Err(e) => eprintln!("gaitlab: the report cannot be written as JSON: {e}"),
-                        }
-                    } else {
-                        print!("{}", rep.to_text());
+        Some(Command::Check { trial, settings, json }) => check_command(&trial, &settings, json),
+        Some(Command::Run { trial, out, settings }) => match run_command(&trial, &out, &settings) {
+            Ok(()) => 0,
+            Err(e) => fail(&e),
+        },
+        Some(Command::Settings { trial, settings, json }) => {
+            match load(&trial, false).and_then(|t| effective(&settings, &t)) {
+                Ok(e) if json => match serde_json::to_string_pretty(&e.to_json()) {
+                    Ok(text) => {
+                        println!("{text}");
+                        0
                     }
-                    if rep.ok { 0 } else { 1 }
+                    Err(err) => fail(&gaitlab::error::Error::Trial(format!("settings as JSON: {err}"))),
+                },
+                Ok(e) => {
+                    print!("{}", e.to_commented_toml());
+                    0
                 }
-                Err(e) => {
-                    if json {
-                        println!("{}", serde_json::json!({"ok": false, "errors": [e.to_string()]}));
-                    }
-                    eprintln!("gaitlab: {e}");
-                    2
-                }
+                Err(e) => fail(&e),
             }
         }
-        Some(Command::Run {
-            trial,
-            out,
-            muscles,
-            svg,
-            saga,
-            sto,
-        }) => match run_command(
-            &trial,
-            &out,
-            &muscles,
-            crate::export::ExportOptions {
-                svg,
-                saga,
-                sto,
-                c3d: false,
-            },
-        ) {
-            Ok(()) => 0,
-            Err(e) => {
-                eprintln!("gaitlab: {e}");
-                2
-            }
-        },
         Some(Command::Demo(a)) => {
             if !(a.noise >= 0.0) {
                 eprintln!("gaitlab: --noise must be ≥ 0 mm");
                 return 2;
             }
-            match crate::demo::write(
+            match gaitlab::demo::write(
                 &a.out,
-                &crate::demo::DemoOptions {
+                &gaitlab::demo::DemoOptions {
                     noise_mm: a.noise,
                     seed: a.seed,
                 },
@@ -524,13 +463,10 @@ pub fn main() -> i32 {
                     }
                     0
                 }
-                Err(e) => {
-                    eprintln!("gaitlab: {e}");
-                    2
-                }
+                Err(e) => fail(&e),
             }
         }
-        Some(Command::Init { dir, force }) => match crate::session::init(&dir, force) {
+        Some(Command::Init { dir, force }) => match gaitlab::session::init(&dir, force) {
             Ok(entries) => {
                 for e in entries {
                     match e.manifest {
@@ -540,39 +476,31 @@ pub fn main() -> i32 {
                 }
                 0
             }
-            Err(e) => {
-                eprintln!("gaitlab: {e}");
-                2
-            }
+            Err(e) => fail(&e),
         },
         Some(Command::Export(ExportCommand::Opensim {
             trial,
+            settings,
             out,
             filtered: _,
             raw,
-        })) => match export_opensim(&trial, &out, raw) {
+        })) => match export_opensim(&trial, &settings, &out, raw) {
             Ok(()) => 0,
-            Err(e) => {
-                eprintln!("gaitlab: {e}");
-                2
-            }
+            Err(e) => fail(&e),
         },
-        Some(Command::Export(ExportCommand::C3d { trial, out })) => match export_c3d(&trial, &out) {
-            Ok(()) => 0,
-            Err(e) => {
-                eprintln!("gaitlab: {e}");
-                2
+        Some(Command::Export(ExportCommand::C3d { trial, settings, out })) => {
+            match export_c3d(&trial, &settings, &out) {
+                Ok(()) => 0,
+                Err(e) => fail(&e),
             }
-        },
+        }
         Some(Command::Batch(a)) => match batch_command(&a) {
             Ok(code) => code,
-            Err(e) => {
-                eprintln!("gaitlab: {e}");
-                2
-            }
+            Err(e) => fail(&e),
         },
         Some(Command::Tui {
             paths,
+            theme,
             out,
             normative,
             normative_group,
@@ -582,77 +510,91 @@ pub fn main() -> i32 {
             } else {
                 paths
             };
-            let normative = match normative.map(|p| crate::normative::load(&p, normative_group.as_deref())) {
+            let normative = match normative.map(|p| gaitlab::normative::load(&p, normative_group.as_deref())) {
                 Some(Ok(n)) => Some(n),
-                Some(Err(e)) => {
-                    eprintln!("gaitlab: {e}");
-                    return 2;
-                }
+                Some(Err(e)) => return fail(&e),
                 None => None,
             };
-            crate::tui::run(paths, &cli.theme, out, normative)
+            crate::tui::run(paths, theme.as_deref().unwrap_or(&cli.theme), out, normative)
         }
         None => crate::tui::run(vec![PathBuf::from(".")], &cli.theme, PathBuf::from("gaitlab-out"), None),
     }
 }
 
-/// Pipeline settings: the command line, else the trial manifest's [settings], else the defaults.
-pub fn settings(a: &TrialArgs, trial: &crate::trial::Trial) -> crate::pipeline::Settings {
-    let mut s = crate::pipeline::Settings::for_trial(trial);
-    if let Some(Cutoff(c)) = a.marker_cutoff_hz {
-        s.signal.marker_cutoff_hz = c;
+fn check_command(trial: &TrialArgs, settings: &SettingsArgs, json: bool) -> i32 {
+    let result = load(trial, false).and_then(|t| {
+        let e = effective(settings, &t)?;
+        let mut rep = gaitlab::check::check_in(&gaitlab::context::Context::silent(), &t, &e.settings)?;
+        rep.settings_notes = e.notes.clone();
+        rep.settings_notes.dedup();
+        Ok(rep)
+    });
+    match result {
+        Ok(rep) => {
+            if json {
+                match serde_json::to_string_pretty(&rep) {
+                    Ok(text) => println!("{text}"),
+                    Err(e) => eprintln!("gaitlab: the report cannot be written as JSON: {e}"),
+                }
+            } else {
+                print!("{}", rep.to_text());
+            }
+            if rep.ok { 0 } else { 1 }
+        }
+        Err(e) => {
+            if json {
+                println!("{}", serde_json::json!({"ok": false, "errors": [e.to_string()]}));
+            }
+            fail(&e)
+        }
     }
-    if let Some(Cutoff(c)) = a.force_cutoff_hz {
-        s.signal.force_cutoff_hz = c;
-    }
-    s
 }
 
-fn run_command(
-    a: &TrialArgs,
-    out: &std::path::Path,
-    m: &MuscleArgs,
-    export: crate::export::ExportOptions,
-) -> crate::error::Result<()> {
-    let result = run_into(a, out, m, export);
+/// The effective settings of `trial` under these arguments: its manifest's, then the
+/// settings file's, then the flags'.
+pub fn effective(
+    a: &SettingsArgs,
+    trial: &gaitlab::trial::Trial,
+) -> gaitlab::error::Result<gaitlab::settings::Effective> {
+    gaitlab::pipeline::settings_for(trial, &a.layers()?)
+}
+
+fn run_command(a: &TrialArgs, out: &std::path::Path, s: &SettingsArgs) -> gaitlab::error::Result<()> {
+    let result = run_into(a, out, s);
     // A failed run leaves its reason beside the results it would have written (a batch
     // merge, e.g. of a Slurm array, reads it), when the folder can be written at all.
     if let Err(e) = &result
-        && !matches!(e, crate::error::Error::Io { .. })
+        && !matches!(e, gaitlab::error::Error::Io { .. })
     {
-        let _ = crate::batch::record_failure(out, std::path::Path::new(&a.trial), &e.to_string().replace('\n', " "));
+        let _ = gaitlab::batch::record_failure(out, std::path::Path::new(&a.trial), &e.to_string().replace('\n', " "));
     }
     result
 }
 
-fn run_into(
-    a: &TrialArgs,
-    out: &std::path::Path,
-    m: &MuscleArgs,
-    export: crate::export::ExportOptions,
-) -> crate::error::Result<()> {
+fn run_into(a: &TrialArgs, out: &std::path::Path, sa: &SettingsArgs) -> gaitlab::error::Result<()> {
     let trial = load(a, true)?;
-    let mut s = settings(a, &trial);
-    overrides(None, None, m, export).apply(&mut s);
-    s.validate()?;
-    std::fs::create_dir_all(out).map_err(|e| crate::error::Error::io(out, e))?;
+    let e = effective(sa, &trial)?;
+    for n in &e.notes {
+        eprintln!("gaitlab: note: {n}");
+    }
+    std::fs::create_dir_all(out).map_err(|err| gaitlab::error::Error::io(out, err))?;
     let cancel = std::sync::atomic::AtomicBool::new(false);
     let (tx, rx) = std::sync::mpsc::channel();
     let printer = std::thread::spawn(move || {
         let mut last = None;
         for p in rx {
-            let p: crate::pipeline::Progress = p;
+            let p: gaitlab::pipeline::Progress = p;
             if last != Some(p.stage) {
                 eprintln!("gaitlab: {} …", p.stage.name());
                 last = Some(p.stage);
             }
         }
     });
-    let result = crate::pipeline::run(&trial, &s, Some(&tx), &cancel);
+    let result = gaitlab::pipeline::run(&trial, &e.settings, Some(&tx), &cancel);
     drop(tx);
     let _ = printer.join();
     let r = result?;
-    let files = crate::export::write_run(out, &trial, &r, export)?;
+    let files = gaitlab::export::write_run(out, &trial, &r, &e)?;
     let _ = std::fs::remove_file(out.join("failed.json"));
     for f in files {
         println!("wrote {}", f.display());
@@ -663,17 +605,17 @@ fn run_into(
     Ok(())
 }
 
-fn export_opensim(a: &TrialArgs, out: &std::path::Path, raw: bool) -> crate::error::Result<()> {
+fn export_opensim(a: &TrialArgs, sa: &SettingsArgs, out: &std::path::Path, raw: bool) -> gaitlab::error::Result<()> {
     // Nothing is read or written before the folder is known to be writable.
-    crate::export::opensim::check_writable(out)?;
+    gaitlab::export::opensim::check_writable(out)?;
     let trial = load(a, false)?;
-    let mut s = settings(a, &trial);
+    let mut s = effective(sa, &trial)?.settings;
     if raw {
         s.signal.marker_cutoff_hz = None;
         s.signal.force_cutoff_hz = None;
     }
-    let prepared = crate::pipeline::prepare_in(&crate::context::Context::silent(), &trial, &s)?;
-    let w = crate::export::opensim::write_interchange(out, &trial, &prepared, raw)?;
+    let prepared = gaitlab::pipeline::prepare_in(&gaitlab::context::Context::silent(), &trial, &s)?;
+    let w = gaitlab::export::opensim::write_interchange(out, &trial, &prepared, raw)?;
     for f in &w.files {
         println!("wrote {}", f.display());
     }
@@ -683,18 +625,18 @@ fn export_opensim(a: &TrialArgs, out: &std::path::Path, raw: bool) -> crate::err
     Ok(())
 }
 
-fn export_c3d(a: &TrialArgs, out: &std::path::Path) -> crate::error::Result<()> {
+fn export_c3d(a: &TrialArgs, sa: &SettingsArgs, out: &std::path::Path) -> gaitlab::error::Result<()> {
     let dir = out
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(std::path::Path::new("."));
-    crate::export::opensim::check_writable(dir)?;
+    gaitlab::export::opensim::check_writable(dir)?;
     let trial = load(a, true)?;
-    let mut s = settings(a, &trial);
+    let mut s = effective(sa, &trial)?.settings;
     // The model outputs need the kinematics and dynamics, not the muscles.
-    s.optimization.cost = crate::optim::CostChoice::None;
-    let r = crate::pipeline::run_in(&crate::context::Context::silent(), &trial, &s)?;
-    let w = crate::export::c3d::write(out, &trial, &r)?;
+    s.optimization.cost = gaitlab::settings::CostChoice::None;
+    let r = gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &trial, &s)?;
+    let w = gaitlab::export::c3d::write(out, &trial, &r)?;
     println!("wrote {} ({} gaitlab outputs)", w.path.display(), w.outputs.len());
     for n in &w.notes {
         eprintln!("gaitlab: {n}");
@@ -702,12 +644,12 @@ fn export_c3d(a: &TrialArgs, out: &std::path::Path) -> crate::error::Result<()> 
     Ok(())
 }
 
-fn batch_command(a: &BatchArgs) -> crate::error::Result<i32> {
-    use crate::batch;
+fn batch_command(a: &BatchArgs) -> gaitlab::error::Result<i32> {
+    use gaitlab::batch;
     use std::io::IsTerminal;
     let normative = match &a.normative {
         Some(p) => {
-            let n = crate::normative::load(p, a.normative_group.as_deref())?;
+            let n = gaitlab::normative::load(p, a.normative_group.as_deref())?;
             for note in &n.notes {
                 eprintln!("gaitlab: {note}");
             }
@@ -745,20 +687,24 @@ fn batch_command(a: &BatchArgs) -> crate::error::Result<i32> {
         return Ok(report(&rep, dir));
     }
     if a.trials.is_empty() {
-        return Err(crate::error::Error::Trial(
+        return Err(gaitlab::error::Error::Trial(
             "give the folders or trial files to analyse (or --merge DIR)".into(),
         ));
     }
-    let export = crate::export::ExportOptions {
-        svg: a.svg,
-        saga: a.saga,
-        sto: a.sto,
-        c3d: false,
-    };
-    let o = overrides(a.marker_cutoff_hz, a.force_cutoff_hz, &a.muscles, export);
+    // One layer over every trial's own settings: the settings file's, then the flags'.
+    let mut layer = Layer::new(Origin::Flag, "");
+    for l in a.settings.layers()? {
+        if let Some((p, detail)) = l.preset {
+            layer.set_preset(p, detail);
+        }
+        layer.notes.extend(l.notes);
+        for e in l.entries {
+            layer.set(&e.path, e.value, e.detail);
+        }
+    }
     let tasks = batch::tasks(&a.trials);
     if tasks.is_empty() {
-        return Err(crate::error::Error::Trial(format!(
+        return Err(gaitlab::error::Error::Trial(format!(
             "no trials (manifests or .c3d) under {}",
             a.trials
                 .iter()
@@ -775,7 +721,7 @@ fn batch_command(a: &BatchArgs) -> crate::error::Result<i32> {
             cpus: a.slurm_cpus.max(1),
             max_running: None,
         };
-        let script = batch::write_slurm(dir, &tasks, &o, &s)?;
+        let script = batch::write_slurm(dir, &tasks, &layer, &s)?;
         println!(
             "wrote {} ({} array tasks) and its tasks.tsv",
             script.display(),
@@ -786,10 +732,14 @@ fn batch_command(a: &BatchArgs) -> crate::error::Result<i32> {
         return Ok(0);
     }
     let Some(out) = &a.out else {
-        return Err(crate::error::Error::Trial("--out DIR is needed".into()));
+        return Err(gaitlab::error::Error::Trial("--out DIR is needed".into()));
     };
-    std::fs::create_dir_all(out).map_err(|e| crate::error::Error::io(out, e))?;
+    std::fs::create_dir_all(out).map_err(|e| gaitlab::error::Error::io(out, e))?;
     batch::write_tasks(out, &tasks)?;
+    batch::write_settings(out, &layer)?;
+    for n in &layer.notes {
+        eprintln!("gaitlab: note: {n}");
+    }
     let jobs = a
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
@@ -829,8 +779,8 @@ fn batch_command(a: &BatchArgs) -> crate::error::Result<i32> {
             );
         }
     };
-    let ctx = crate::context::Context::silent();
-    let outcomes = batch::run_all(&ctx, &tasks, out, &o, jobs, a.force, &progress);
+    let ctx = gaitlab::context::Context::silent();
+    let outcomes = batch::run_all(&ctx, &tasks, out, &layer, jobs, a.force, &progress);
     let runs = tasks
         .iter()
         .zip(&outcomes)

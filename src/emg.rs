@@ -8,69 +8,10 @@ use crate::error::{Error, Result};
 use crate::signal::butterworth::{self, CutoffConvention};
 use crate::signal::iir::{self, Iir};
 pub use crate::trial::OnsetMethod;
-use crate::trial::{EmgProcessing, Side};
+use crate::trial::Side;
 use serde::{Deserialize, Serialize};
 
-/// EMG processing settings (defaults as the issue asks; the band-pass is scipy's order-2
-/// Butterworth band-pass, run forward and back).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
-pub struct EmgSettings {
-    /// Band-pass low edge (Hz). Default 20.
-    pub highpass_hz: f64,
-    /// Band-pass high edge (Hz), refused at or above Nyquist. Default 450.
-    pub lowpass_hz: f64,
-    /// Envelope low-pass (Hz). Default 6.
-    pub envelope_hz: f64,
-    /// On/off threshold on the envelope normalised to its peak. Default 0.25.
-    pub threshold: f64,
-    /// Shortest burst that counts as "on" (s). Default 0.03.
-    pub min_on_s: f64,
-    /// On/off method: `threshold` (default) or `hodges_bui`.
-    pub onset: OnsetMethod,
-    /// Hodges–Bui: SDs above the quietest window's mean. Default 3.
-    pub hodges_bui_sd: f64,
-    /// Hodges–Bui: moving-mean window (s). Default 0.025.
-    pub hodges_bui_window_s: f64,
-    /// Hodges–Bui: low-pass of the rectified signal (Hz). Default 50.
-    pub hodges_bui_lowpass_hz: f64,
-}
-
-impl Default for EmgSettings {
-    fn default() -> Self {
-        EmgSettings {
-            highpass_hz: 20.0,
-            lowpass_hz: 450.0,
-            envelope_hz: 6.0,
-            threshold: 0.25,
-            min_on_s: 0.03,
-            onset: OnsetMethod::Threshold,
-            hodges_bui_sd: 3.0,
-            hodges_bui_window_s: 0.025,
-            hodges_bui_lowpass_hz: 50.0,
-        }
-    }
-}
-
-impl EmgSettings {
-    /// These settings with a manifest's `[emg]` processing keys applied.
-    pub fn with(mut self, p: &EmgProcessing) -> Self {
-        let set = |v: &mut f64, o: Option<f64>| {
-            if let Some(x) = o {
-                *v = x;
-            }
-        };
-        set(&mut self.highpass_hz, p.highpass_hz);
-        set(&mut self.lowpass_hz, p.lowpass_hz);
-        set(&mut self.envelope_hz, p.envelope_hz);
-        set(&mut self.threshold, p.threshold);
-        set(&mut self.min_on_s, p.min_on_s);
-        if let Some(o) = p.onset {
-            self.onset = o;
-        }
-        self
-    }
-}
+pub use crate::settings::EmgSettings;
 
 /// Hodges & Bui (1996) on/off at the EMG rate: the band-passed signal rectified and
 /// low-passed (default 50 Hz), its moving mean over a window (default 25 ms) against the

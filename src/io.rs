@@ -62,3 +62,48 @@ pub fn file_checksum(path: &Path) -> Result<(u64, String)> {
     }
     Ok((bytes.len() as u64, format!("{h:016x}")))
 }
+
+/// Largest manifest, settings file or text table read whole (bytes): far above any real one,
+/// small enough that a wrong path (a device, a huge file) cannot exhaust memory.
+pub const MAX_TEXT_BYTES: u64 = 64 << 20;
+
+/// Read a regular file as UTF-8 text, refusing special files (FIFOs, devices: reading them
+/// can block or never end) and files larger than `limit` bytes, naming the file.
+pub fn read_text_limited(path: &Path, limit: u64) -> Result<String> {
+    let bytes = read_limited(path, limit)?;
+    String::from_utf8(bytes)
+        .map_err(|e| Error::format(path, format!("byte {}", e.utf8_error().valid_up_to()), "not UTF-8 text"))
+}
+
+/// Read a regular file's bytes, refusing special files and files larger than `limit`.
+pub fn read_limited(path: &Path, limit: u64) -> Result<Vec<u8>> {
+    use std::io::Read;
+    let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+    if !meta.is_file() {
+        return Err(Error::format(
+            path,
+            "",
+            "not a regular file (a folder, FIFO or device): not read",
+        ));
+    }
+    if meta.len() > limit {
+        return Err(Error::format(
+            path,
+            "",
+            format!(
+                "{} bytes: larger than the {limit}-byte limit for this kind of file",
+                meta.len()
+            ),
+        ));
+    }
+    let f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut bytes = Vec::with_capacity(meta.len() as usize);
+    // The limit holds even if the file grows while it is read.
+    f.take(limit + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| Error::io(path, e))?;
+    if bytes.len() as u64 > limit {
+        return Err(Error::format(path, "", format!("larger than the {limit}-byte limit")));
+    }
+    Ok(bytes)
+}

@@ -14,52 +14,10 @@ use crate::protocol::measurement::MeasureOutput;
 use crate::protocol::{Measured, Protocol};
 use crate::signal::spline::CubicSpline;
 use crate::warning::{Code, Warning};
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 use std::sync::Arc;
 
-/// Kinematic-analysis settings.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
-pub struct KinematicsSettings {
-    /// Newton–Raphson tolerance on ‖Φ‖∞ (m, rad). Default 1e-10.
-    pub tolerance: f64,
-    /// Newton–Raphson iteration limit. Default 25.
-    pub max_iterations: usize,
-    /// Rank and condition number of Φ_q at every frame (SVD). Default on.
-    pub analyze: bool,
-    /// Take the static trial's pose as the neutral posture of knees and ankles. Default on.
-    pub static_alignment: bool,
-    /// Correct each knee's flexion axis for varus–valgus cross-talk (DynaKAD). Default on.
-    pub knee_axis_correction: bool,
-    /// The knees' centre: `sliding` (gait2392's: the centre moves ≈ 1.4 cm/rad in the thigh
-    /// with flexion, which gives the knee muscles gait2392's moment arms; default) or `hinge`
-    /// (the thesis' fixed centre).
-    pub knee: KneeModel,
-}
-
-/// The knee joint's centre.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum KneeModel {
-    /// gait2392's sliding centre (data/model/knee_slide_gait2392.csv). Default.
-    #[default]
-    Sliding,
-    /// A fixed centre (the thesis).
-    Hinge,
-}
-
-impl Default for KinematicsSettings {
-    fn default() -> Self {
-        KinematicsSettings {
-            tolerance: 1e-10,
-            max_iterations: 25,
-            analyze: true,
-            static_alignment: true,
-            knee_axis_correction: true,
-            knee: KneeModel::Sliding,
-        }
-    }
-}
+pub use crate::settings::{KinematicsSettings, KneeModel};
 
 /// Scaled length of one segment.
 #[derive(Debug, Clone, Serialize)]

@@ -15,7 +15,6 @@
 
 pub mod batch;
 pub mod check;
-pub mod cli;
 pub mod context;
 pub mod cutoff;
 pub mod cycles;
@@ -37,8 +36,8 @@ pub mod pipeline;
 pub mod plot;
 pub mod protocol;
 pub mod session;
+pub mod settings;
 pub mod signal;
 pub mod trial;
-pub mod tui;
 pub mod vendor;
 pub mod warning;

@@ -12,10 +12,9 @@ use crate::error::{Error, Result};
 use crate::kinematics::{self, Motion};
 use crate::model::ModelTables;
 use crate::protocol::{self, Measured, Protocol};
-use crate::signal::{self, Prepared, SignalSettings};
-use crate::trial::{CycleRequest, Trial};
+use crate::signal::{self, Prepared};
+use crate::trial::Trial;
 use crate::warning::{Code, Warning};
-use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -25,84 +24,45 @@ use std::time::Instant;
 pub use crate::context::{Context, Progress, Stage};
 pub use crate::kinematics::KinematicsSettings;
 
-/// Everything that controls a run (saved beside every result).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
-#[serde(default)]
-pub struct Settings {
-    pub signal: SignalSettings,
-    pub kinematics: KinematicsSettings,
-    pub dynamics: crate::dynamics::inverse::DynamicsSettings,
-    pub muscles: crate::muscle::MuscleSettings,
-    pub optimization: crate::optim::SoSettings,
-    /// EMG processing (when the trial names an EMG recording).
-    pub emg: crate::emg::EmgSettings,
-    /// The analysed cycle: None = as the trial's manifest says ([cycle], else the best
-    /// stride found); Some(request) overrides it (an empty request = find the best stride).
-    pub cycle: Option<CycleRequest>,
+pub use crate::settings::{Settings, Upstream};
+
+/// The effective settings of `trial`: the defaults, its manifest's layer, then `layers`
+/// (a settings file, flags, TUI edits) in order — with where each value came from.
+pub fn settings_for(trial: &Trial, layers: &[crate::settings::Layer]) -> Result<crate::settings::Effective> {
+    let mut all = vec![trial.settings.clone()];
+    all.extend(layers.iter().cloned());
+    crate::settings::Layers::new(all).resolve()
+}
+
+/// `settings` against what `trial` holds: the cut-offs below the Nyquist frequencies of its
+/// markers and plates, the EMG band below its EMG's.
+pub fn validate_for(trial: &Trial, settings: &Settings) -> Result<()> {
+    let plates = trial.plates.iter().map(|p| p.rate_hz).fold(f64::INFINITY, f64::min);
+    settings
+        .signal
+        .validate_rates(Some(trial.markers.rate_hz), plates.is_finite().then_some(plates))?;
+    if let Some(e) = &trial.emg {
+        let rate = e.channels.iter().map(|c| c.rate_hz).fold(f64::INFINITY, f64::min);
+        if rate.is_finite() && !(settings.emg.lowpass_hz < rate / 2.0) {
+            return Err(Error::setting(
+                "emg.lowpass_hz",
+                format!(
+                    "{} Hz: expected a band edge below the Nyquist frequency {} Hz of the EMG at {rate} Hz ({})",
+                    settings.emg.lowpass_hz,
+                    rate / 2.0,
+                    e.path.display()
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 impl Settings {
-    /// Check ranges.
-    pub fn validate(&self) -> Result<()> {
-        self.signal.validate()?;
-        self.muscles.validate()?;
-        self.optimization.validate()?;
-        if !(self.kinematics.tolerance > 0.0) {
-            return Err(Error::setting("kinematics.tolerance", "must be > 0"));
-        }
-        Ok(())
+    /// The defaults with a trial's manifest settings applied (see [`settings_for`]).
+    pub fn for_trial(t: &Trial) -> Result<Settings> {
+        Ok(settings_for(t, &[])?.settings)
     }
-    /// The defaults with a trial's manifest [settings] applied.
-    pub fn for_trial(t: &Trial) -> Settings {
-        let mut s = Settings::default();
-        if let Some(c) = t.settings.marker_cutoff_hz {
-            s.signal.marker_cutoff_hz = c;
-        }
-        if let Some(c) = t.settings.force_cutoff_hz {
-            s.signal.force_cutoff_hz = c;
-        }
-        if let Some(e) = &t.emg {
-            s.emg = s.emg.with(&e.processing);
-        }
-        if let Some(l) = t.settings.muscles {
-            s.muscles.legs = match l {
-                crate::trial::manifest::LegsChoice::Auto => crate::muscle::hill::Legs::Auto,
-                crate::trial::manifest::LegsChoice::Right => crate::muscle::hill::Legs::Right,
-                crate::trial::manifest::LegsChoice::Both => crate::muscle::hill::Legs::Both,
-                crate::trial::manifest::LegsChoice::Left => crate::muscle::hill::Legs::Left,
-            };
-        }
-        if let Some(k) = t.settings.knee {
-            s.kinematics.knee = match k {
-                crate::trial::manifest::KneeChoice::Sliding => crate::kinematics::KneeModel::Sliding,
-                crate::trial::manifest::KneeChoice::Hinge => crate::kinematics::KneeModel::Hinge,
-            };
-        }
-        s
-    }
-    /// The cycle request in force for `trial`.
-    pub fn cycle_for(&self, trial: &Trial) -> CycleRequest {
-        self.cycle.unwrap_or(trial.cycle)
-    }
-    /// The settings every stage before the muscles depends on: results computed with the
-    /// same upstream settings share their signal, kinematics and dynamics.
-    pub fn upstream(&self) -> Upstream {
-        Upstream {
-            signal: self.signal,
-            kinematics: self.kinematics,
-            dynamics: self.dynamics,
-            cycle: self.cycle,
-        }
-    }
-}
-
-/// The part of [`Settings`] that the muscle and optimization stages do not read.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Upstream {
-    pub signal: SignalSettings,
-    pub kinematics: KinematicsSettings,
-    pub dynamics: crate::dynamics::inverse::DynamicsSettings,
-    pub cycle: Option<CycleRequest>,
 }
 
 /// What a run produced.
@@ -340,7 +300,7 @@ fn prepare_with(ctx: &Context, trial: &Trial, settings: &Settings, protocol: Opt
     // The protocol's foot markers assign the plates.
     let feet = protocol::measurement::foot_markers(trial, protocol);
     let groups = crate::protocol::measurement::segment_groups(trial, protocol);
-    signal::stage_with_groups(ctx, trial, &settings.signal, &settings.cycle_for(trial), feet, &groups)
+    signal::stage_with_groups(ctx, trial, &settings.signal, &settings.cycle, feet, &groups)
 }
 
 /// EMG: envelopes at the analysed frames and their agreement with every cost's activations

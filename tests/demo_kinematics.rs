@@ -47,9 +47,7 @@ fn analyse(dir: &Path, settings: &Settings) -> (gaitlab::trial::Trial, Results) 
 fn demo_settings(trial_dir: &Path) -> Settings {
     let t = load_trial(&TrialSource::resolve(trial_dir).unwrap(), &LoadOptions::default()).unwrap();
     // The manifest's settings (the cut-offs, and the hinge knees the markers were made with).
-    let mut s = Settings::for_trial(&t);
-    s.signal.marker_cutoff_hz = t.settings.marker_cutoff_hz.unwrap_or(Some(4.0));
-    s.signal.force_cutoff_hz = t.settings.force_cutoff_hz.unwrap_or(Some(10.0));
+    let s = Settings::for_trial(&t).unwrap();
     assert_eq!(
         s.kinematics.knee,
         gaitlab::kinematics::KneeModel::Hinge,

@@ -104,7 +104,7 @@ fn rajagopal() -> Option<gaitlab::trial::Trial> {
 #[test]
 fn a_run_with_emg_reports_the_agreement_for_both_costs() {
     let Some(t) = rajagopal() else { return };
-    let mut s = gaitlab::pipeline::Settings::for_trial(&t);
+    let mut s = gaitlab::pipeline::Settings::for_trial(&t).unwrap();
     s.optimization.cost = gaitlab::optim::CostChoice::Both;
     let r = gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &s).unwrap();
     let e = r.emg.as_ref().expect("EMG analysed");
@@ -123,7 +123,7 @@ fn a_run_with_emg_reports_the_agreement_for_both_costs() {
     let out = std::env::temp_dir().join(format!("gaitlab-emg-{}", std::process::id()));
     std::fs::create_dir_all(&out).unwrap();
     gaitlab::export::tables::write_dynamics(&out, &r).unwrap();
-    gaitlab::export::tables::write_report(&out, &t, &r).unwrap();
+    gaitlab::export::tables::write_report(&out, &t, &r, &gaitlab::settings::Effective::defaults()).unwrap();
     for f in [
         "emg_envelopes.csv",
         "emg_agreement_sinmf.csv",
@@ -151,7 +151,7 @@ fn a_run_with_emg_reports_the_agreement_for_both_costs() {
 #[test]
 fn bad_emg_input_is_named() {
     let Some(t) = rajagopal() else { return };
-    let s = gaitlab::pipeline::Settings::for_trial(&t);
+    let s = gaitlab::pipeline::Settings::for_trial(&t).unwrap();
     let run =
         |t: &gaitlab::trial::Trial| gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), t, &s).unwrap();
     let mut bad = t.clone();
@@ -195,7 +195,7 @@ fn the_vicon_emg_comes_from_the_c3d_analog_channels() {
     let r = gaitlab::pipeline::run_in(
         &gaitlab::context::Context::silent(),
         &t,
-        &gaitlab::pipeline::Settings::for_trial(&t),
+        &gaitlab::pipeline::Settings::for_trial(&t).unwrap(),
     )
     .unwrap();
     let e = r.emg.as_ref().expect("EMG analysed");
@@ -221,7 +221,7 @@ fn the_activation_figure_overlays_the_emg_envelope() {
     let r = gaitlab::pipeline::run_in(
         &gaitlab::context::Context::silent(),
         &t,
-        &gaitlab::pipeline::Settings::for_trial(&t),
+        &gaitlab::pipeline::Settings::for_trial(&t).unwrap(),
     )
     .unwrap();
     let keys = gaitlab::plot::muscle_keys(&r);
@@ -317,7 +317,6 @@ fn csv_emg_mvc_normalisation_and_hodges_bui_onsets() {
         channels,
         mapping: Default::default(),
         mvc: vec![(mvc_csv, mvc)],
-        processing: Default::default(),
         declared: true,
     };
     let times: Vec<f64> = (0..160).map(|k| 0.2 + k as f64 / 100.0).collect();
@@ -366,7 +365,7 @@ fn the_manifest_sets_emg_processing_and_mvc() {
         gaitlab::trial::load_trial(&gaitlab::trial::TrialSource::resolve(&m).unwrap(), &Default::default()).unwrap();
     let rec = t.emg.as_ref().unwrap();
     assert_eq!((rec.mvc.len(), rec.mvc[0].1.len()), (1, 28));
-    let s = gaitlab::pipeline::Settings::for_trial(&t);
+    let s = gaitlab::pipeline::Settings::for_trial(&t).unwrap();
     assert_eq!(
         (s.emg.threshold, s.emg.onset),
         (0.3, gaitlab::emg::OnsetMethod::HodgesBui)

@@ -122,6 +122,13 @@ fn saga_round_trips_exactly_and_names_bad_lines() {
     assert!(e.contains("bad.saga") && e.contains("line"), "{e}");
 }
 
+/// The default settings asking for these optional outputs.
+fn with_export(export: ExportOptions) -> gaitlab::settings::Effective {
+    let mut e = gaitlab::settings::Effective::defaults();
+    e.settings.export = export;
+    e
+}
+
 #[test]
 fn sto_tables_follow_opensim_and_round_trip() {
     let (t, r) = demo();
@@ -131,10 +138,10 @@ fn sto_tables_follow_opensim_and_round_trip() {
         &dir,
         t,
         r,
-        ExportOptions {
+        &with_export(ExportOptions {
             sto: true,
             ..Default::default()
-        },
+        }),
     )
     .unwrap();
     for name in [
@@ -186,10 +193,10 @@ fn a_failed_export_says_why_and_leaves_no_partial_file() {
         &dir,
         t,
         r,
-        ExportOptions {
+        &with_export(ExportOptions {
             svg: true,
             ..Default::default()
-        },
+        }),
     )
     .unwrap_err();
     assert!(e.to_string().contains("figures"), "{e}");

@@ -221,12 +221,12 @@ fn read_csv(name: &str) -> (Vec<String>, Vec<Vec<f64>>) {
 #[test]
 fn the_thesis_variant_reproduces_the_earlier_results() {
     let t = common::demo_trial();
-    let mut s = gaitlab::pipeline::Settings::for_trial(&t);
+    let mut s = gaitlab::pipeline::Settings::for_trial(&t).unwrap();
     s.optimization.cost = gaitlab::optim::CostChoice::Both;
     s.muscles.paths = PathModel::Thesis;
     s.muscles.curves = gaitlab::muscle::hill::Curves::Kaplan;
     s.muscles.calibration = gaitlab::muscle::hill::Calibration::Standing;
-    s.optimization.ankle = gaitlab::optim::static_opt::AnkleDofs::All;
+    s.optimization.ankle_dofs = gaitlab::optim::static_opt::AnkleDofs::All;
     s.optimization.sinmf_forces = gaitlab::optim::static_opt::SinmfForces::Absolute;
     s.muscles.strength = gaitlab::muscle::hill::Strength::None;
     s.kinematics.knee = gaitlab::kinematics::KneeModel::Hinge;
@@ -383,7 +383,7 @@ fn compliant_tendons_settle_for_both_costs_and_shorten_loaded_fibres() {
 /// The pipeline on the embedded demo with its manifest's settings, edited.
 fn run_demo(edit: impl Fn(&mut gaitlab::pipeline::Settings)) -> gaitlab::pipeline::Results {
     let t = common::demo_trial();
-    let mut s = gaitlab::pipeline::Settings::for_trial(&t);
+    let mut s = gaitlab::pipeline::Settings::for_trial(&t).unwrap();
     edit(&mut s);
     gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &s).unwrap()
 }

@@ -249,7 +249,7 @@ fn sinmf_satisfies_the_kkt_conditions_checked_without_clarabel() {
         let s = SoSettings {
             reserves,
             tolerance: 1e-10,
-            ankle: static_opt::AnkleDofs::All,
+            ankle_dofs: static_opt::AnkleDofs::All,
             sinmf_forces: forces,
             ..Default::default()
         };

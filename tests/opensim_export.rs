@@ -46,7 +46,7 @@ fn compare(capture: &str, reference: &str) -> Option<Worst> {
         ..Default::default()
     };
     let trial = gaitlab::session::open(&src, &opts, None, false).unwrap();
-    let mut s = gaitlab::pipeline::Settings::for_trial(&trial);
+    let mut s = gaitlab::pipeline::Settings::for_trial(&trial).unwrap();
     s.signal.marker_cutoff_hz = None;
     s.signal.force_cutoff_hz = None;
     // OpenSim reads the plates as recorded: no baseline removed (gaitlab removes an unloaded

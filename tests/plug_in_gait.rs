@@ -29,13 +29,13 @@ fn davis_and_chord_function_reproduce_vicons_joint_centres() {
     assert_eq!(a.knee_width_m, [Some(0.105), Some(0.105)]);
     assert_eq!(a.ankle_width_m, [Some(0.055), Some(0.055)]);
     // Unfiltered markers, as Vicon's model outputs are computed from the markers as stored.
-    let mut s = Settings::for_trial(&t);
+    let mut s = Settings::for_trial(&t).unwrap();
     s.signal.marker_cutoff_hz = None;
     let tables = gaitlab::model::ModelTables::load().unwrap();
     let proto = gaitlab::protocol::Protocol::load("pig-lower", &tables).unwrap();
     let ctx = Context::silent();
     let feet = gaitlab::protocol::measurement::foot_markers(&t, Some(&proto));
-    let prepared = gaitlab::signal::stage(&ctx, &t, &s.signal, &s.cycle_for(&t), feet).unwrap();
+    let prepared = gaitlab::signal::stage(&ctx, &t, &s.signal, &s.cycle, feet).unwrap();
     let all: Vec<usize> = (0..prepared.frames).collect();
     let mo = gaitlab::protocol::measurement::stage(&ctx, &t, &prepared, &proto, &tables, &s.signal, &all).unwrap();
     for (ours, vicon) in [
@@ -69,7 +69,7 @@ fn davis_and_chord_function_reproduce_vicons_joint_centres() {
 #[test]
 fn a_plug_in_gait_capture_runs_to_the_static_optimization() {
     let Some(t) = pig_trial() else { return };
-    let r = gaitlab::pipeline::run_in(&Context::silent(), &t, &Settings::for_trial(&t)).unwrap();
+    let r = gaitlab::pipeline::run_in(&Context::silent(), &t, &Settings::for_trial(&t).unwrap()).unwrap();
     let m = r.motion.as_ref().expect("kinematics ran");
     assert!(m.max_constraint_violation() < 1e-9);
     let d = r.dynamics.as_ref().expect("inverse dynamics ran");
@@ -87,7 +87,7 @@ fn a_plug_in_gait_capture_runs_to_the_static_optimization() {
 fn a_missing_marker_diameter_is_named() {
     let Some(mut t) = pig_trial() else { return };
     t.subject.anthropometry.marker_diameter_m = None;
-    let e = gaitlab::pipeline::run_in(&Context::silent(), &t, &Settings::for_trial(&t))
+    let e = gaitlab::pipeline::run_in(&Context::silent(), &t, &Settings::for_trial(&t).unwrap())
         .unwrap_err()
         .to_string();
     assert!(e.contains("marker diameter") && e.contains("marker_diameter_m"), "{e}");
@@ -134,7 +134,7 @@ fn the_chord_function_meets_its_three_conditions() {
 #[test]
 fn kinematics_and_distal_kinetics_agree_with_the_vendors_plug_in_gait() {
     let Some(t) = pig_trial() else { return };
-    let r = gaitlab::pipeline::run_in(&Context::silent(), &t, &Settings::for_trial(&t)).unwrap();
+    let r = gaitlab::pipeline::run_in(&Context::silent(), &t, &Settings::for_trial(&t).unwrap()).unwrap();
     let find = |q: &str, joint: &str, side: &str, plane: &str| {
         r.vendor_agreement
             .iter()
@@ -287,7 +287,7 @@ fn the_cgm24_capture_agrees_with_its_cgm1_outputs() {
     }
     let m = fixture("c3d-vicon-cgm24-walking.toml");
     let t = load_trial(&TrialSource::resolve(&m).unwrap(), &Default::default()).unwrap();
-    let r = gaitlab::pipeline::run_in(&Context::silent(), &t, &Settings::for_trial(&t)).unwrap();
+    let r = gaitlab::pipeline::run_in(&Context::silent(), &t, &Settings::for_trial(&t).unwrap()).unwrap();
     let get = |q: &str, joint: &str, side: &str, plane: &str| {
         r.vendor_agreement
             .iter()
@@ -358,9 +358,9 @@ fn a_protocol_written_from_the_docs_with_aliases_reproduces_pig_lower() {
     let tables = gaitlab::model::ModelTables::load().unwrap();
     let ctx = Context::silent();
     let centres = |trial: &Trial, protocol: &gaitlab::protocol::Protocol| {
-        let s = Settings::for_trial(trial);
+        let s = Settings::for_trial(trial).unwrap();
         let feet = gaitlab::protocol::measurement::foot_markers(trial, Some(protocol));
-        let prepared = gaitlab::signal::stage(&ctx, trial, &s.signal, &s.cycle_for(trial), feet).unwrap();
+        let prepared = gaitlab::signal::stage(&ctx, trial, &s.signal, &s.cycle, feet).unwrap();
         let all: Vec<usize> = (0..prepared.frames).collect();
         let mo =
             gaitlab::protocol::measurement::stage(&ctx, trial, &prepared, protocol, &tables, &s.signal, &all).unwrap();
@@ -695,12 +695,12 @@ fn the_foot_is_tracked_ankle_to_toe_with_the_static_offsets() {
         Some(true),
         "the fixture says FlatFoot"
     );
-    let s = Settings::for_trial(&t);
+    let s = Settings::for_trial(&t).unwrap();
     let tables = gaitlab::model::ModelTables::load().unwrap();
     let proto = gaitlab::protocol::Protocol::load("pig-lower", &tables).unwrap();
     let ctx = Context::silent();
     let feet = gaitlab::protocol::measurement::foot_markers(&t, Some(&proto));
-    let prepared = gaitlab::signal::stage(&ctx, &t, &s.signal, &s.cycle_for(&t), feet).unwrap();
+    let prepared = gaitlab::signal::stage(&ctx, &t, &s.signal, &s.cycle, feet).unwrap();
     let all: Vec<usize> = (0..prepared.frames).collect();
     let mo = gaitlab::protocol::measurement::stage(&ctx, &t, &prepared, &proto, &tables, &s.signal, &all).unwrap();
     let foot = tables.segment("r_foot").unwrap();
@@ -790,12 +790,12 @@ fn the_full_body_set_tracks_the_thorax_and_the_arms() {
     assert_eq!(t.subject.anthropometry.elbow_width_m[0], Some(0.08));
     let mut t = t;
     t.subject.anthropometry.marker_diameter_m = Some(0.016);
-    let s = Settings::for_trial(&t);
+    let s = Settings::for_trial(&t).unwrap();
     let tables = gaitlab::model::ModelTables::load().unwrap();
     let proto = gaitlab::protocol::Protocol::load("pig-fullbody", &tables).unwrap();
     let ctx = Context::silent();
     let feet = gaitlab::protocol::measurement::foot_markers(&t, Some(&proto));
-    let prepared = gaitlab::signal::stage(&ctx, &t, &s.signal, &s.cycle_for(&t), feet).unwrap();
+    let prepared = gaitlab::signal::stage(&ctx, &t, &s.signal, &s.cycle, feet).unwrap();
     let all: Vec<usize> = (0..prepared.frames).collect();
     let mo = gaitlab::protocol::measurement::stage(&ctx, &t, &prepared, &proto, &tables, &s.signal, &all).unwrap();
     let m = &mo.measured;
@@ -822,12 +822,12 @@ fn the_full_body_set_tracks_the_thorax_and_the_arms() {
 #[test]
 fn missing_widths_are_measured_on_a_static_trial_with_medial_markers() {
     let Some(t) = pig_trial() else { return };
-    let s = Settings::for_trial(&t);
+    let s = Settings::for_trial(&t).unwrap();
     let tables = gaitlab::model::ModelTables::load().unwrap();
     let proto = gaitlab::protocol::Protocol::load("pig-lower", &tables).unwrap();
     let ctx = Context::silent();
     let feet = gaitlab::protocol::measurement::foot_markers(&t, Some(&proto));
-    let prepared = gaitlab::signal::stage(&ctx, &t, &s.signal, &s.cycle_for(&t), feet).unwrap();
+    let prepared = gaitlab::signal::stage(&ctx, &t, &s.signal, &s.cycle, feet).unwrap();
     let all: Vec<usize> = (0..prepared.frames).collect();
     let reference =
         gaitlab::protocol::measurement::stage(&ctx, &t, &prepared, &proto, &tables, &s.signal, &all).unwrap();

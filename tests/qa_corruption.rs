@@ -25,7 +25,7 @@ fn cgm2_trial() -> Option<Trial> {
 }
 
 fn run(t: &Trial) -> Results {
-    let mut s = Settings::for_trial(t);
+    let mut s = Settings::for_trial(t).unwrap();
     s.optimization.cost = gaitlab::optim::CostChoice::None;
     gaitlab::pipeline::run_in(&Context::silent(), t, &s).expect("the run completes")
 }
@@ -353,7 +353,7 @@ fn a_frame_that_fails_to_solve_is_solved_again_and_reported() {
     let Some(t) = trial("opensim-subject01.toml") else {
         return;
     };
-    let mut s = Settings::for_trial(&t);
+    let mut s = Settings::for_trial(&t).unwrap();
     s.optimization.cost = gaitlab::optim::CostChoice::None;
     s.kinematics.max_iterations = 1;
     let r = gaitlab::pipeline::run_in(&Context::silent(), &t, &s).expect("the run completes");
@@ -368,7 +368,7 @@ fn a_frame_that_fails_to_solve_is_solved_again_and_reported() {
     assert_eq!(m.solutions.len(), m.frames.len());
     let out = std::env::temp_dir().join(format!("gaitlab-excluded-{}", std::process::id()));
     std::fs::create_dir_all(&out).unwrap();
-    gaitlab::export::tables::write_report(&out, &t, &r).unwrap();
+    gaitlab::export::tables::write_report(&out, &t, &r, &gaitlab::settings::Effective::defaults()).unwrap();
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     assert_eq!(report["frames_excluded"].as_array().unwrap().len(), m.excluded.len());
@@ -386,7 +386,7 @@ fn the_filter_does_not_run_across_a_jump() {
     for p in marker(&mut t, "R.Toe.Tip")[k..].iter_mut() {
         p.z += 0.05;
     }
-    let s = Settings::for_trial(&t);
+    let s = Settings::for_trial(&t).unwrap();
     let p = gaitlab::signal::prepare(&t, &s.signal, None).unwrap();
     let f = p.qa.iter().find(|f| f.kind == FindingKind::Jump).expect("jump found");
     assert_eq!(f.channel, "R.Toe.Tip");

@@ -87,7 +87,7 @@ fn optimization_only_rerun_equals_a_full_run_on_subject01() {
     let m = fixture("opensim-subject01.toml");
     let t =
         gaitlab::trial::load_trial(&gaitlab::trial::TrialSource::resolve(&m).unwrap(), &Default::default()).unwrap();
-    let s = Settings::for_trial(&t);
+    let s = Settings::for_trial(&t).unwrap();
     check_reoptimization(&t, s, "subject01");
 }
 

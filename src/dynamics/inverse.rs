@@ -10,21 +10,8 @@ use crate::multibody::drivers::{b_matrix, cardan_zxy};
 use crate::multibody::omega;
 use crate::warning::{Code, Warning};
 use nalgebra::DVector;
-use serde::{Deserialize, Serialize};
 
-/// Inverse-dynamics settings.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
-pub struct DynamicsSettings {
-    /// Apply the free moment of the ground reaction (the thesis omits it). Default on.
-    pub free_moment: bool,
-}
-
-impl Default for DynamicsSettings {
-    fn default() -> Self {
-        DynamicsSettings { free_moment: true }
-    }
-}
+pub use crate::settings::DynamicsSettings;
 
 /// The intersegmental wrench at one joint: exerted by the proximal on the distal body.
 #[derive(Debug, Clone, Copy)]

@@ -12,26 +12,18 @@ pub mod tables;
 use crate::error::{Error, Result};
 use std::path::{Path, PathBuf};
 
-/// Which optional outputs a run writes besides the CSV tables and report.json.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct ExportOptions {
-    /// figures/*.svg
-    pub svg: bool,
-    /// <trial>.saga
-    pub saga: bool,
-    /// .sto/.mot tables and model_points.trc
-    pub sto: bool,
-    /// <trial>.c3d: the capture with gaitlab's results as Plug-in Gait outputs
-    pub c3d: bool,
-}
+pub use crate::settings::ExportOptions;
 
-/// Write every output of a run into `dir`: the one export path of the CLI and the TUI.
+/// Write every output of a run into `dir` (the optional ones `effective.settings.export`
+/// asks for; report.json with where each setting came from): the one export path of the CLI,
+/// the TUI and batch.
 pub fn write_run(
     dir: &Path,
     trial: &crate::trial::Trial,
     r: &crate::pipeline::Results,
-    o: ExportOptions,
+    effective: &crate::settings::Effective,
 ) -> Result<Vec<PathBuf>> {
+    let o = effective.settings.export;
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let mut files = tables::write_kinematics(dir, r)?;
     files.extend(tables::write_dynamics(dir, r)?);
@@ -53,7 +45,7 @@ pub fn write_run(
         let p = dir.join(format!("{}.c3d", safe_stem(&trial.name)));
         files.push(c3d::write(&p, trial, r)?.path);
     }
-    files.push(tables::write_report(dir, trial, r)?);
+    files.push(tables::write_report(dir, trial, r, effective)?);
     Ok(files)
 }
 

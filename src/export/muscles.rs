@@ -83,7 +83,7 @@ pub fn write_muscles(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
         }
         head.push("reserve_max_pct_of_driver_torque".into());
         let carried: Vec<usize> = (0..geo.dofs.len())
-            .filter(|&k| so.settings.ankle.carried_by_joint(&geo.dofs[k].name))
+            .filter(|&k| so.settings.ankle_dofs.carried_by_joint(&geo.dofs[k].name))
             .collect();
         for &k in &carried {
             head.push(format!("joint_{}_nm", geo.dofs[k].name));
@@ -256,7 +256,7 @@ pub fn report_sections(r: &Results, v: &mut Value) {
                 "reserves": res.settings.reserves,
                 "reserve_weight": res.settings.reserve_weight,
                 "reserve_threshold_nm": res.settings.reserve_threshold_nm,
-                "ankle_dofs": res.settings.ankle,
+                "ankle_dofs": res.settings.ankle_dofs,
                 "joint_carried_max_nm": res
                     .frames
                     .iter()

@@ -222,9 +222,14 @@ pub fn inputs_json(t: &Trial) -> Value {
 }
 
 /// Write report.json atomically.
-pub fn write_report(dir: &Path, trial: &Trial, r: &Results) -> Result<PathBuf> {
+pub fn write_report(dir: &Path, trial: &Trial, r: &Results, effective: &crate::settings::Effective) -> Result<PathBuf> {
     let p = dir.join("report.json");
-    let text = serde_json::to_string_pretty(&report(trial, r))
+    let mut rep = report(trial, r);
+    rep["settings_sources"] = effective.sources_json();
+    if !effective.notes.is_empty() {
+        rep["settings_notes"] = serde_json::json!(effective.notes);
+    }
+    let text = serde_json::to_string_pretty(&rep)
         .map_err(|e| crate::error::Error::Trial(format!("report.json cannot be written: {e}")))?;
     crate::io::atomic_write(&p, text.as_bytes())?;
     Ok(p)

@@ -4,17 +4,7 @@
 use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 
-/// How the cut-off of the two-pass filter is defined.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum CutoffConvention {
-    /// MATLAB/scipy `butter` + `filtfilt` (the thesis): each pass is designed at f_c, so the
-    /// double pass is −6 dB at f_c (−3 dB at 0.802 f_c).
-    #[default]
-    Matlab,
-    /// Winter's correction: each pass is designed so that the double pass is −3 dB at f_c.
-    Winter,
-}
+pub use crate::settings::CutoffConvention;
 
 /// A digital biquad (a0 = 1).
 #[derive(Debug, Clone, Copy, PartialEq)]

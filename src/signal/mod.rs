@@ -17,75 +17,11 @@ use crate::error::{Error, Result};
 use crate::math::{Vec3, is_finite3, nan3};
 use crate::trial::{CycleRequest, Event, MarkerData, MarkerTrack, Side, Trial};
 use crate::warning::{Code, Warning};
-use butterworth::{CutoffConvention, LowPass};
+use butterworth::LowPass;
 use events::{Contact, Cycle};
 use gaps::GapReport;
-use serde::{Deserialize, Serialize};
 
-/// Signal-processing settings (defaults: the thesis' values except the marker cut-off).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
-pub struct SignalSettings {
-    /// Marker low-pass cut-off (Hz); None = no filtering. Default 6 (Winter's for walking).
-    /// The thesis' 4 Hz (`marker_cutoff_hz = 4`) flattens the push-off: on the CGM2.4 walk
-    /// the left ankle's peak plantarflexion is −16.6° at 4 Hz, −22° in the vendor's
-    /// Plug-in Gait, and the sagittal ankle angle's r against it rises from 0.967 to 0.988.
-    #[serde(with = "crate::cutoff")]
-    pub marker_cutoff_hz: Option<f64>,
-    /// Force low-pass cut-off (Hz); None = no filtering. Default 10.
-    #[serde(with = "crate::cutoff")]
-    pub force_cutoff_hz: Option<f64>,
-    /// Cut-off convention of the two-pass filter. Default MATLAB (as the thesis).
-    pub cutoff_convention: CutoffConvention,
-    /// Odd-reflection padding at each end (s). Default 1.
-    pub pad_s: f64,
-    /// Longest marker gap filled by spline (s). Default 0.1.
-    pub max_gap_s: f64,
-    /// Vertical force below which a foot is unloaded (N). Default 20.
-    pub contact_threshold_n: f64,
-    /// Capture QA thresholds (spikes, swaps, rigidity, force offsets, mass).
-    pub qa: qa::QaSettings,
-}
-
-impl Default for SignalSettings {
-    fn default() -> Self {
-        SignalSettings {
-            marker_cutoff_hz: Some(6.0),
-            force_cutoff_hz: Some(10.0),
-            cutoff_convention: CutoffConvention::Matlab,
-            pad_s: 1.0,
-            max_gap_s: 0.1,
-            contact_threshold_n: 20.0,
-            qa: qa::QaSettings::default(),
-        }
-    }
-}
-
-impl SignalSettings {
-    /// Check ranges (the Nyquist limit is checked against each file's rate when filtering).
-    pub fn validate(&self) -> Result<()> {
-        if let Some(c) = self.marker_cutoff_hz
-            && !(c > 0.0)
-        {
-            return Err(Error::setting("marker_cutoff_hz", format!("{c} Hz must be > 0")));
-        }
-        if let Some(c) = self.force_cutoff_hz
-            && !(c > 0.0)
-        {
-            return Err(Error::setting("force_cutoff_hz", format!("{c} Hz must be > 0")));
-        }
-        if !(self.pad_s >= 0.0) {
-            return Err(Error::setting("pad_s", "must be ≥ 0"));
-        }
-        if !(self.max_gap_s >= 0.0) {
-            return Err(Error::setting("max_gap_s", "must be ≥ 0"));
-        }
-        if !(self.contact_threshold_n > 0.0) {
-            return Err(Error::setting("contact_threshold_n", "must be > 0"));
-        }
-        Ok(())
-    }
-}
+pub use crate::settings::SignalSettings;
 
 /// A marker after gap filling and filtering.
 #[derive(Debug, Clone)]
@@ -361,9 +297,9 @@ pub fn stage_with_groups(
     Ok(p)
 }
 
-/// The signal stage with the cycle the trial's manifest asks for (see [`stage`]).
+/// The signal stage with the best stride as the analysed cycle (see [`stage`]).
 pub fn prepare(trial: &Trial, s: &SignalSettings, foot_markers: Option<[Vec<usize>; 2]>) -> Result<Prepared> {
-    prepare_with_cycle(trial, s, &trial.cycle, foot_markers, &[])
+    prepare_with_cycle(trial, s, &CycleRequest::default(), foot_markers, &[])
 }
 
 fn prepare_with_cycle(

@@ -107,45 +107,7 @@ impl TrialStatus {
     }
 }
 
-/// QA thresholds (part of the signal settings).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
-#[serde(default)]
-pub struct QaSettings {
-    /// Acceleration a marker does not reach in gait (m/s²): a frame-to-frame change of
-    /// velocity above it (scaled by the rate, and never below 10 × the trial's robust noise
-    /// level) starts or ends a spike. Default 80.
-    pub spike_acceleration_m_s2: f64,
-    /// Longest excursion treated as a spike (s): reconstruction ghosts last a few frames;
-    /// longer departures are swaps or rigidity breaks (found by segment). Default 0.05.
-    pub max_spike_s: f64,
-    /// Smallest departure from the straight path between the frames either side that is a
-    /// spike (m). Default 0.01.
-    pub spike_min_m: f64,
-    /// Change of an inter-marker distance within a segment beyond which the markers are not
-    /// moving together (m). Default 0.025.
-    pub rigidity_tolerance_m: f64,
-    /// Unloaded plate baseline beyond which an offset is reported and removed (N). Default 10.
-    pub force_offset_n: f64,
-    /// Body-mass disagreement with the plates' weight that is reported (fraction). Default 0.05.
-    pub mass_tolerance: f64,
-    /// Median lag of the plates' heel strikes behind the markers' (Zeni) that is reported
-    /// (s). Default 0.1.
-    pub event_lag_s: f64,
-}
-
-impl Default for QaSettings {
-    fn default() -> Self {
-        QaSettings {
-            spike_acceleration_m_s2: 80.0,
-            max_spike_s: 0.05,
-            spike_min_m: 0.01,
-            rigidity_tolerance_m: 0.025,
-            force_offset_n: 10.0,
-            mass_tolerance: 0.05,
-            event_lag_s: 0.1,
-        }
-    }
-}
+pub use crate::settings::QaSettings;
 
 fn median(v: &mut [f64]) -> f64 {
     if v.is_empty() {

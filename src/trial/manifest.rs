@@ -5,6 +5,7 @@ use super::points::sort_points;
 use super::{CycleRequest, Event, ForcePlate, LengthUnit, MarkerData, Subject, Trial};
 use crate::error::{Error, Result};
 use crate::math::Vec3;
+use crate::settings::{Layer, Layers, Origin};
 use serde::Deserialize;
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
@@ -23,47 +24,10 @@ pub struct Manifest {
     pub lab: Option<LabSpec>,
     #[serde(default)]
     pub cycle: CycleRequest,
-    /// Default analysis settings for this trial (command line and TUI override them).
+    /// Analysis settings for this trial, as a settings file writes them (sections, a
+    /// preset, or a unique leaf name alone); flags and the TUI override them.
     #[serde(default)]
-    pub settings: ManifestSettings,
-}
-
-/// `[settings]`: per-trial defaults for the filter cut-offs (a number in Hz or "none").
-#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct ManifestSettings {
-    #[serde(default, deserialize_with = "some_cutoff")]
-    pub marker_cutoff_hz: Option<Option<f64>>,
-    #[serde(default, deserialize_with = "some_cutoff")]
-    pub force_cutoff_hz: Option<Option<f64>>,
-    /// The knees' centre: "sliding" (gait2392's; the default) or "hinge" (the thesis').
-    #[serde(default)]
-    pub knee: Option<KneeChoice>,
-    /// The legs with muscles: "auto" (the analysed stride's; default), "right", "both" or "left".
-    #[serde(default)]
-    pub muscles: Option<LegsChoice>,
-}
-
-/// `[settings] muscles`: "auto", "right", "both" or "left".
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum LegsChoice {
-    Auto,
-    Right,
-    Both,
-    Left,
-}
-
-/// `[settings] knee`: "sliding" or "hinge".
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum KneeChoice {
-    Sliding,
-    Hinge,
-}
-
-fn some_cutoff<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Option<f64>>, D::Error> {
-    crate::cutoff::deserialize(d).map(Some)
+    pub settings: toml::Table,
 }
 
 /// `[subject]`.
@@ -589,17 +553,10 @@ pub fn load_trial(source: &TrialSource, opts: &LoadOptions) -> Result<Trial> {
             .map(|s| s.to_string_lossy().to_string())
             .unwrap_or_default()
     });
-    let cycle = manifest.as_ref().map(|m| m.cycle).unwrap_or_default();
-    let settings = manifest.as_ref().map(|m| m.settings).unwrap_or_default();
-    if let (Some(a), Some(b)) = (cycle.start_s, cycle.end_s)
-        && b <= a
-    {
-        return Err(Error::format(
-            &mpath,
-            "key cycle.end_s",
-            format!("end {b} s is not after start {a} s"),
-        ));
-    }
+    let settings = match &manifest {
+        Some(m) => settings_layer(m, &mpath)?,
+        None => Layer::new(Origin::Manifest, ""),
+    };
     Ok(Trial {
         name,
         source: source.path().to_path_buf(),
@@ -644,14 +601,6 @@ pub fn load_trial(source: &TrialSource, opts: &LoadOptions) -> Result<Trial> {
                         channels,
                         mapping: e.channels.iter().map(|(k, v)| (k.clone(), v.to_vec())).collect(),
                         mvc,
-                        processing: super::EmgProcessing {
-                            highpass_hz: e.highpass_hz,
-                            lowpass_hz: e.lowpass_hz,
-                            envelope_hz: e.envelope_hz,
-                            threshold: e.threshold,
-                            min_on_s: e.min_on_s,
-                            onset: e.onset,
-                        },
                         declared: true,
                     })
                 })
@@ -666,7 +615,6 @@ pub fn load_trial(source: &TrialSource, opts: &LoadOptions) -> Result<Trial> {
                     channels,
                     mapping: Default::default(),
                     mvc: Vec::new(),
-                    processing: Default::default(),
                     declared: false,
                 })
             }
@@ -675,10 +623,42 @@ pub fn load_trial(source: &TrialSource, opts: &LoadOptions) -> Result<Trial> {
         file_events: content.events,
         lab: lab_axes,
         protocol: manifest.as_ref().and_then(|m| m.markers.protocol.clone()),
-        cycle,
         settings,
         warnings,
     })
+}
+
+/// The manifest's settings layer: `[settings]`, `[cycle]` and the processing keys of
+/// `[emg]`, checked here so that a wrong key or value is refused when the trial opens.
+fn settings_layer(m: &Manifest, path: &Path) -> Result<Layer> {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().to_string())
+        .unwrap_or_default();
+    let mut layer = Layer::from_table(Origin::Manifest, name, "[settings] ", &m.settings)?;
+    let mut set = |key: &str, v: Option<f64>, detail: &str| {
+        if let Some(x) = v {
+            layer.set(key, toml::Value::Float(x), detail);
+        }
+    };
+    set("cycle.start_s", m.cycle.start_s, "[cycle] start_s");
+    set("cycle.end_s", m.cycle.end_s, "[cycle] end_s");
+    if let Some(e) = &m.emg {
+        set("emg.highpass_hz", e.highpass_hz, "[emg] highpass_hz");
+        set("emg.lowpass_hz", e.lowpass_hz, "[emg] lowpass_hz");
+        set("emg.envelope_hz", e.envelope_hz, "[emg] envelope_hz");
+        set("emg.threshold", e.threshold, "[emg] threshold");
+        set("emg.min_on_s", e.min_on_s, "[emg] min_on_s");
+        if let Some(o) = e.onset {
+            let word = match o {
+                super::OnsetMethod::Threshold => "threshold",
+                super::OnsetMethod::HodgesBui => "hodges_bui",
+            };
+            layer.set("emg.onset", toml::Value::String(word.into()), "[emg] onset");
+        }
+    }
+    Layers::new(vec![layer.clone()]).resolve()?;
+    Ok(layer)
 }
 
 /// An EMG file's first sample time (s from the first marker frame for a C3D) and channels.

@@ -335,42 +335,11 @@ pub struct EmgRecording {
     pub mapping: std::collections::BTreeMap<String, Vec<String>>,
     /// MVC recordings (path, channels) to normalise to; empty: the trial's own peak.
     pub mvc: Vec<(PathBuf, Vec<anc::AnalogChannel>)>,
-    /// The manifest's EMG processing settings.
-    pub processing: EmgProcessing,
     /// Named by a manifest's `[emg]` (false: a bare C3D's voltage channels, used when any maps).
     pub declared: bool,
 }
 
-/// EMG processing keys of a manifest's `[emg]` (each overrides the pipeline default).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct EmgProcessing {
-    pub highpass_hz: Option<f64>,
-    pub lowpass_hz: Option<f64>,
-    pub envelope_hz: Option<f64>,
-    pub threshold: Option<f64>,
-    pub min_on_s: Option<f64>,
-    /// "threshold" or "hodges_bui".
-    pub onset: Option<OnsetMethod>,
-}
-
-/// How EMG on/off is detected.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, serde::Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum OnsetMethod {
-    /// The normalised envelope at or above the threshold for at least the minimum duration.
-    #[default]
-    Threshold,
-    /// Hodges & Bui (1996): the mean of a 25 ms window of the 50 Hz low-passed rectified
-    /// signal above the quietest 100 ms' mean + 3 SD, for at least the minimum duration.
-    HodgesBui,
-}
-
-/// The analysed cycle as requested in the manifest.
-#[derive(Debug, Clone, Copy, Default, Serialize, serde::Deserialize, PartialEq)]
-pub struct CycleRequest {
-    pub start_s: Option<f64>,
-    pub end_s: Option<f64>,
-}
+pub use crate::settings::{CycleRequest, OnsetMethod};
 
 /// A loaded trial: everything `check` and `run` need, in SI units and the ISB lab frame.
 #[derive(Debug, Clone)]
@@ -395,10 +364,9 @@ pub struct Trial {
     pub lab: LabAxes,
     /// Marker protocol named by the manifest.
     pub protocol: Option<String>,
-    /// Cycle requested by the manifest.
-    pub cycle: CycleRequest,
-    /// Filter defaults from the manifest's `[settings]`.
-    pub settings: manifest::ManifestSettings,
+    /// The manifest's settings (`[settings]`, `[cycle]`, `[emg]` processing keys): the
+    /// layer above the defaults.
+    pub settings: crate::settings::Layer,
     /// Things noticed while reading.
     pub warnings: Vec<String>,
 }

@@ -9,11 +9,12 @@ use super::jobs::{Event, Job, JobKind, Jobs, Outcome};
 use super::keys::{self, Action};
 use super::theme::Theme;
 pub use super::view::View;
-use crate::error::Result;
-use crate::optim::CostChoice;
-use crate::pipeline::{Results, Settings};
-use crate::trial::{CycleRequest, Trial};
 use crossterm::event::{KeyCode, KeyEvent};
+use gaitlab::error::Result;
+use gaitlab::pipeline::{Results, Settings};
+use gaitlab::settings::catalog::{self, Rerun};
+use gaitlab::settings::{Effective, Layer, Origin, Preset, layers};
+use gaitlab::trial::Trial;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
 use std::sync::{Arc, Mutex};
@@ -36,358 +37,230 @@ pub struct TrialEntry {
     pub label: String,
     pub qa: Qa,
     pub trial: Option<Arc<Trial>>,
-    /// The trial's settings (from its manifest, then edited; the cycle is one of them).
-    pub settings: Settings,
+    /// Checksums of the files the loaded trial was read from: `r` re-reads a trial whose
+    /// manifest (or static, EMG, protocol file) changed since.
+    pub inputs: Vec<(PathBuf, Option<(u64, String)>)>,
+    /// The TUI's edits: the top settings layer, over the manifest's.
+    pub edits: Layer,
+    /// The edits of the results last analysed, restored when a new analysis fails.
+    pub applied: Option<Layer>,
+    /// The settings in force (manifest, then edits) and where each value came from.
+    pub effective: Effective,
 }
 
 impl TrialEntry {
-    /// The cycle request in force (the manifest's until the user sets one).
-    pub fn cycle(&self) -> CycleRequest {
-        match (&self.settings.cycle, &self.trial) {
-            (Some(c), _) => *c,
-            (None, Some(t)) => t.cycle,
-            (None, None) => CycleRequest::default(),
+    fn new(arg: String) -> TrialEntry {
+        TrialEntry {
+            label: if arg == "demo" {
+                "demo (embedded)".to_string()
+            } else {
+                short_label(&arg)
+            },
+            arg,
+            qa: Qa::Pending,
+            trial: None,
+            inputs: Vec::new(),
+            edits: Layer::new(Origin::Tui, ""),
+            applied: None,
+            effective: Effective::defaults(),
         }
     }
+    /// The settings in force.
+    pub fn settings(&self) -> &Settings {
+        &self.effective.settings
+    }
+    /// The settings with `edits` on top, checked against the trial's rates when it is
+    /// loaded; the entry is changed only when they are valid.
+    pub fn try_edits(&mut self, edits: Layer) -> std::result::Result<(), String> {
+        let effective = effective_of(self.trial.as_deref(), &edits).map_err(|e| e.to_string())?;
+        self.edits = edits;
+        self.effective = effective;
+        Ok(())
+    }
+    /// Take a (re)loaded trial: its manifest's settings under the edits (the edits are
+    /// dropped, with the reason, when they no longer fit the trial).
+    fn take_trial(&mut self, trial: Arc<Trial>) -> Option<String> {
+        self.inputs = checksums(&trial);
+        self.trial = Some(trial);
+        match effective_of(self.trial.as_deref(), &self.edits) {
+            Ok(e) => {
+                self.effective = e;
+                None
+            }
+            Err(err) => {
+                self.edits = Layer::new(Origin::Tui, "");
+                self.effective =
+                    effective_of(self.trial.as_deref(), &self.edits).unwrap_or_else(|_| Effective::defaults());
+                Some(format!("edits dropped: {err}"))
+            }
+        }
+    }
+    /// Whether a file the loaded trial was read from changed since.
+    pub fn inputs_changed(&self) -> bool {
+        self.trial.is_some()
+            && self
+                .inputs
+                .iter()
+                .any(|(p, sum)| gaitlab::io::file_checksum(p).ok() != *sum)
+    }
+}
+
+/// The effective settings of a trial (or of the defaults before it is loaded) with `edits`
+/// on top, checked against the trial's marker, plate and EMG rates.
+fn effective_of(trial: Option<&Trial>, edits: &Layer) -> Result<Effective> {
+    match trial {
+        Some(t) => {
+            let e = gaitlab::pipeline::settings_for(t, std::slice::from_ref(edits))?;
+            gaitlab::pipeline::validate_for(t, &e.settings)?;
+            Ok(e)
+        }
+        None => gaitlab::settings::Layers::new(vec![edits.clone()]).resolve(),
+    }
+}
+
+fn checksums(t: &Trial) -> Vec<(PathBuf, Option<(u64, String)>)> {
+    t.input_files()
+        .into_iter()
+        .filter(|p| p.is_file())
+        .map(|p| {
+            let sum = gaitlab::io::file_checksum(&p).ok();
+            (p, sum)
+        })
+        .collect()
 }
 
 /// A settings field of the settings pane.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Field {
-    MarkerCutoff,
-    ForceCutoff,
-    Cost,
-    F0Scale,
-    Reserves,
-    Passive,
+    /// The muscle-model preset (gait2392, thesis; "custom" when neither).
+    Preset,
+    /// The analysed window (`cycle.start_s`, `cycle.end_s`).
     Cycle,
-    EmgBand,
-    EmgEnvelope,
-    EmgThreshold,
-    EmgOnset,
-    MuscleModel,
-    Curves,
-    Legs,
-    SinmfForces,
-    Strength,
-    Tendon,
+    /// A catalogue setting, by its path.
+    Setting(&'static str),
 }
 
-/// Fields in display order.
-pub const FIELDS: [Field; 17] = [
-    Field::MarkerCutoff,
-    Field::ForceCutoff,
-    Field::Cost,
-    Field::MuscleModel,
-    Field::Curves,
-    Field::Legs,
-    Field::SinmfForces,
-    Field::Strength,
-    Field::Tendon,
-    Field::F0Scale,
-    Field::Reserves,
-    Field::Passive,
-    Field::Cycle,
-    Field::EmgBand,
-    Field::EmgEnvelope,
-    Field::EmgThreshold,
-    Field::EmgOnset,
-];
+/// Fields in display order: the catalogue's TUI settings, the preset after the cost and the
+/// cycle after the muscle settings.
+pub fn fields() -> Vec<Field> {
+    let mut out = Vec::new();
+    for it in catalog::ITEMS.iter().filter(|i| i.tui) {
+        out.push(Field::Setting(it.path));
+        match it.path {
+            "muscles.passive" => out.push(Field::Cycle),
+            "optimization.cost" => out.push(Field::Preset),
+            _ => {}
+        }
+    }
+    out
+}
+
+/// The position of a field in the pane.
+#[cfg(test)]
+pub fn field_index(f: Field) -> Option<usize> {
+    fields().iter().position(|x| *x == f)
+}
 
 impl Field {
-    /// Label in the settings pane.
+    /// Label in the settings pane: the setting's flag word.
     pub fn label(self) -> &'static str {
         match self {
-            Field::MarkerCutoff => "marker cut-off",
-            Field::ForceCutoff => "force cut-off",
-            Field::Cost => "cost",
-            Field::F0Scale => "F0 scale",
-            Field::Reserves => "reserves",
-            Field::Passive => "passive",
+            Field::Preset => "preset",
             Field::Cycle => "cycle",
-            Field::EmgBand => "EMG band",
-            Field::EmgEnvelope => "EMG envelope",
-            Field::EmgThreshold => "EMG threshold",
-            Field::EmgOnset => "EMG onset",
-            Field::MuscleModel => "muscles",
-            Field::Curves => "curves",
-            Field::Legs => "legs",
-            Field::SinmfForces => "SINMF squares",
-            Field::Strength => "strength",
-            Field::Tendon => "tendons",
+            Field::Setting(p) => catalog::by_path(p).map_or(p, |i| i.flag),
         }
     }
     /// Choices cycle with ← → / Enter; the others are typed.
     pub fn is_choice(self) -> bool {
-        matches!(
-            self,
-            Field::Cost
-                | Field::Reserves
-                | Field::Passive
-                | Field::EmgOnset
-                | Field::MuscleModel
-                | Field::Curves
-                | Field::Legs
-                | Field::SinmfForces
-                | Field::Strength
-                | Field::Tendon
-        )
+        match self {
+            Field::Preset => true,
+            Field::Cycle => false,
+            Field::Setting(p) => catalog::by_path(p).is_some_and(|i| {
+                !i.choices.is_empty() || matches!(layers::default_text(p).as_deref(), Some("on" | "off"))
+            }),
+        }
     }
-    /// Whether a change needs everything re-run (else only the optimization).
-    pub fn from_filtering(self) -> bool {
-        // The muscle model includes the knee (sliding or hinge), a kinematics setting.
-        matches!(
-            self,
-            Field::MarkerCutoff | Field::ForceCutoff | Field::Cycle | Field::MuscleModel
-        )
+    /// What a change re-runs (a preset includes the knee, a kinematics setting).
+    pub fn rerun(self) -> Rerun {
+        match self {
+            Field::Preset | Field::Cycle => Rerun::Everything,
+            Field::Setting(p) => catalog::rerun(p),
+        }
     }
-}
-
-fn cutoff_text(c: Option<f64>) -> String {
-    c.map(|v| format!("{v} Hz")).unwrap_or_else(|| "none".into())
 }
 
 /// Current value of a field as shown.
 pub fn field_value(e: &TrialEntry, f: Field) -> String {
-    let s = &e.settings;
+    let s = e.settings();
     match f {
-        Field::MarkerCutoff => cutoff_text(s.signal.marker_cutoff_hz),
-        Field::ForceCutoff => cutoff_text(s.signal.force_cutoff_hz),
-        Field::Cost => format!("{:?}", s.optimization.cost).to_lowercase(),
-        Field::F0Scale => format!("{}", s.muscles.f0_scale),
-        Field::Reserves => if s.optimization.reserves { "on" } else { "off" }.into(),
-        Field::Passive => if s.muscles.passive { "on" } else { "off" }.into(),
-        Field::Cycle => match (e.cycle().start_s, e.cycle().end_s) {
+        Field::Preset => Preset::of(s).map_or("custom", |p| p.key()).to_string(),
+        Field::Cycle => match (s.cycle.start_s, s.cycle.end_s) {
             (Some(a), Some(b)) => format!("{a}-{b} s"),
             _ => "auto".into(),
         },
-        Field::EmgBand => format!("{}-{} Hz", s.emg.highpass_hz, s.emg.lowpass_hz),
-        Field::EmgEnvelope => format!("{} Hz", s.emg.envelope_hz),
-        Field::EmgThreshold => format!("{}", s.emg.threshold),
-        Field::EmgOnset => match s.emg.onset {
-            crate::emg::OnsetMethod::Threshold => "threshold".into(),
-            crate::emg::OnsetMethod::HodgesBui => "hodges-bui".into(),
-        },
-        Field::MuscleModel => muscle_model(s).into(),
-        Field::Legs => match s.muscles.legs {
-            crate::muscle::hill::Legs::Auto => "auto (stride)".into(),
-            crate::muscle::hill::Legs::Right => "right".into(),
-            crate::muscle::hill::Legs::Both => "both".into(),
-            crate::muscle::hill::Legs::Left => "left".into(),
-        },
-        Field::SinmfForces => match s.optimization.sinmf_forces {
-            SinmfForces::Activation => "activations".into(),
-            SinmfForces::Normalised => "F/F0".into(),
-            SinmfForces::Absolute => "forces (N)".into(),
-        },
-        Field::Strength => match s.muscles.strength {
-            Strength::Volume => "volumes (MRI)".into(),
-            Strength::Mass => "mass^(2/3)".into(),
-            Strength::None => "gait2392's".into(),
-        },
-        Field::Tendon => match s.muscles.tendon {
-            crate::muscle::hill::Tendon::Rigid => "rigid".into(),
-            crate::muscle::hill::Tendon::Compliant => "compliant".into(),
-        },
-        Field::Curves => match s.muscles.curves {
-            Curves::Thelen2003 => "thelen2003".into(),
-            Curves::Degroote2016 => "degroote2016".into(),
-            Curves::Kaplan => "kaplan".into(),
-        },
+        Field::Setting(p) => {
+            let v = layers::current_text(s, p).unwrap_or_default();
+            if p.ends_with("_hz") && v.parse::<f64>().is_ok() {
+                format!("{v} Hz")
+            } else {
+                v
+            }
+        }
     }
 }
 
-use crate::muscle::PathModel;
-use crate::muscle::hill::{Calibration, Curves, Strength};
-use crate::optim::static_opt::{AnkleDofs, SinmfForces};
-
-/// The muscle model in force: "gait2392" (the defaults), "thesis" (Table 5.1 paths, its
-/// standing calibration, all ankle DOFs, hinge knees, SINMF of absolute forces) or "custom" (set otherwise, e.g. a
-/// manifest's hinge knees with the gait2392 muscles).
-fn muscle_model(s: &Settings) -> &'static str {
-    use crate::kinematics::KneeModel;
-    match (
-        s.muscles.paths,
-        s.muscles.calibration,
-        s.optimization.ankle,
-        s.kinematics.knee,
-        s.optimization.sinmf_forces,
-        s.muscles.strength,
-    ) {
-        (
-            PathModel::Gait2392,
-            Calibration::Bounded,
-            AnkleDofs::Sagittal,
-            KneeModel::Sliding,
-            SinmfForces::Activation,
-            Strength::Volume,
-        ) => "gait2392",
-        (
-            PathModel::Thesis,
-            Calibration::Standing,
-            AnkleDofs::All,
-            KneeModel::Hinge,
-            SinmfForces::Absolute,
-            Strength::None,
-        ) => "thesis",
-        _ => "custom",
-    }
-}
-
-/// The choice after (or before) `current` in `all`, wrapping around; the first when
-/// `current` is not listed.
-fn next_choice<T: Copy + PartialEq>(all: &[T], current: T, forward: bool) -> T {
-    let n = all.len();
-    match all.iter().position(|c| *c == current) {
-        Some(i) if forward => all[(i + 1) % n],
-        Some(i) => all[(i + n - 1) % n],
-        None => all[0],
-    }
-}
-
-/// Apply a typed value to a field, validating it (the entry is unchanged on error).
+/// Apply a typed value to a field, validated as every layer is (the entry is unchanged on
+/// error, and the error names the setting and what it takes).
 pub fn apply_text(e: &mut TrialEntry, f: Field, text: &str) -> std::result::Result<(), String> {
-    let t = text.trim().trim_end_matches("Hz").trim_end_matches('s').trim();
-    let mut s = e.settings.clone();
-    let mut cycle = e.cycle();
-    let number = |what: &str| -> std::result::Result<f64, String> {
-        t.parse::<f64>()
-            .map_err(|_| format!("{what}: '{}' is not a number", text.trim()))
-    };
+    let mut edits = e.edits.clone();
     match f {
-        Field::MarkerCutoff | Field::ForceCutoff => {
-            let v = if t.eq_ignore_ascii_case("none") {
-                None
+        Field::Cycle => edits.set_cycle(text, "").map_err(|e| e.to_string())?,
+        Field::Preset => {
+            let p = Preset::parse(text).map_err(|e| e.to_string())?;
+            edits.set_preset(p, "");
+        }
+        Field::Setting(p) => {
+            let t = text.trim();
+            let t = if p.ends_with("_hz") {
+                t.trim_end_matches("Hz").trim()
             } else {
-                let v = number(f.label())?;
-                if !(v > 0.0) {
-                    return Err(format!("{}: must be > 0 Hz or none", f.label()));
-                }
-                Some(v)
+                t
             };
-            if f == Field::MarkerCutoff {
-                s.signal.marker_cutoff_hz = v;
-            } else {
-                s.signal.force_cutoff_hz = v;
-            }
+            edits.set_text(p, t, "").map_err(|e| e.to_string())?;
         }
-        Field::F0Scale => s.muscles.f0_scale = number("F0 scale")?,
-        Field::Cycle => {
-            if t.eq_ignore_ascii_case("auto") || t.is_empty() {
-                cycle = CycleRequest::default();
-            } else {
-                let parts: Vec<&str> = t.split(['-', ' ', ',']).filter(|p| !p.is_empty()).collect();
-                let v: Vec<f64> = parts.iter().filter_map(|p| p.parse().ok()).collect();
-                if parts.len() != 2 || v.len() != 2 || !(v[0] >= 0.0 && v[1] > v[0]) {
-                    return Err(format!(
-                        "cycle: '{}' — expected auto or start-end in seconds, e.g. 1.1-2.2",
-                        text.trim()
-                    ));
-                }
-                cycle = CycleRequest {
-                    start_s: Some(v[0]),
-                    end_s: Some(v[1]),
-                };
-            }
-        }
-        Field::EmgBand => {
-            let v: Vec<f64> = t.split(['-', ' ', ',']).filter_map(|p| p.trim().parse().ok()).collect();
-            if v.len() != 2 || !(v[0] > 0.0 && v[1] > v[0]) {
-                return Err(format!(
-                    "EMG band: '{}' — expected low-high in Hz, e.g. 20-450",
-                    text.trim()
-                ));
-            }
-            (s.emg.highpass_hz, s.emg.lowpass_hz) = (v[0], v[1]);
-        }
-        Field::EmgEnvelope => {
-            let v = number("EMG envelope")?;
-            if !(v > 0.0) {
-                return Err("EMG envelope: must be > 0 Hz".into());
-            }
-            s.emg.envelope_hz = v;
-        }
-        Field::EmgThreshold => {
-            let v = number("EMG threshold")?;
-            if !(v > 0.0 && v < 1.0) {
-                return Err("EMG threshold: a fraction of the peak, between 0 and 1".into());
-            }
-            s.emg.threshold = v;
-        }
-        _ => return Err(format!("{} is a choice: use ← →", f.label())),
     }
-    if f == Field::Cycle {
-        s.cycle = Some(cycle);
-    }
-    s.validate().map_err(|e| e.to_string())?;
-    e.settings = s;
-    Ok(())
+    e.try_edits(edits)
 }
 
-/// Step a choice field.
-pub fn step_choice(e: &mut TrialEntry, f: Field, forward: bool) {
-    let s = &mut e.settings;
-    match f {
-        Field::Cost => {
-            let all = [CostChoice::None, CostChoice::Sinmf, CostChoice::Ciams, CostChoice::Both];
-            s.optimization.cost = next_choice(&all, s.optimization.cost, forward);
+/// Step a choice field to its next (or previous) choice.
+pub fn step_choice(e: &mut TrialEntry, f: Field, forward: bool) -> std::result::Result<(), String> {
+    let next = |all: &[&str], current: &str| -> String {
+        let n = all.len().max(1);
+        match all.iter().position(|c| *c == current) {
+            Some(i) if forward => all[(i + 1) % n].to_string(),
+            Some(i) => all[(i + n - 1) % n].to_string(),
+            None => all.first().map_or(String::new(), |c| c.to_string()),
         }
-        Field::Reserves => s.optimization.reserves = !s.optimization.reserves,
-        Field::Passive => s.muscles.passive = !s.muscles.passive,
-        Field::MuscleModel => {
-            // gait2392 ↔ thesis (the thesis' curves come with it; back to Thelen's).
-            if muscle_model(s) == "gait2392" {
-                s.muscles.paths = PathModel::Thesis;
-                s.muscles.calibration = Calibration::Standing;
-                s.optimization.ankle = AnkleDofs::All;
-                s.optimization.sinmf_forces = SinmfForces::Absolute;
-                s.muscles.strength = Strength::None;
-                s.muscles.tendon = crate::muscle::hill::Tendon::Rigid;
-                s.muscles.curves = Curves::Kaplan;
-                s.kinematics.knee = crate::kinematics::KneeModel::Hinge;
-            } else {
-                s.muscles.paths = PathModel::Gait2392;
-                s.muscles.calibration = Calibration::Bounded;
-                s.optimization.ankle = AnkleDofs::Sagittal;
-                s.optimization.sinmf_forces = SinmfForces::Activation;
-                s.muscles.strength = Strength::Volume;
-                s.muscles.curves = Curves::Thelen2003;
-                s.kinematics.knee = crate::kinematics::KneeModel::Sliding;
+    };
+    let text = match f {
+        Field::Preset => {
+            let all: Vec<&str> = Preset::ALL.iter().map(|p| p.key()).collect();
+            next(&all, &field_value(e, f))
+        }
+        Field::Cycle => return Err("cycle is typed: Enter, then start-end in seconds or auto".into()),
+        Field::Setting(p) => {
+            let current = layers::current_text(e.settings(), p).unwrap_or_default();
+            match catalog::by_path(p) {
+                Some(i) if !i.choices.is_empty() => next(i.choices, &current),
+                _ => next(&["on", "off"], &current),
             }
         }
-        Field::Legs => {
-            use crate::muscle::hill::Legs;
-            let all = [Legs::Auto, Legs::Right, Legs::Both, Legs::Left];
-            s.muscles.legs = next_choice(&all, s.muscles.legs, forward);
-        }
-        Field::SinmfForces => {
-            let all = [SinmfForces::Activation, SinmfForces::Normalised, SinmfForces::Absolute];
-            s.optimization.sinmf_forces = next_choice(&all, s.optimization.sinmf_forces, forward);
-        }
-        Field::Strength => {
-            let all = [Strength::Volume, Strength::Mass, Strength::None];
-            s.muscles.strength = next_choice(&all, s.muscles.strength, forward);
-        }
-        Field::Tendon => {
-            use crate::muscle::hill::Tendon;
-            s.muscles.tendon = match s.muscles.tendon {
-                Tendon::Rigid => Tendon::Compliant,
-                Tendon::Compliant => Tendon::Rigid,
-            }
-        }
-        Field::Curves => {
-            let all = [Curves::Thelen2003, Curves::Degroote2016, Curves::Kaplan];
-            s.muscles.curves = next_choice(&all, s.muscles.curves, forward);
-        }
-        Field::EmgOnset => {
-            s.emg.onset = match s.emg.onset {
-                crate::emg::OnsetMethod::Threshold => crate::emg::OnsetMethod::HodgesBui,
-                crate::emg::OnsetMethod::HodgesBui => crate::emg::OnsetMethod::Threshold,
-            }
-        }
-        _ => {}
-    }
+    };
+    apply_text(e, f, &text)
 }
+
+/// A trial of a session run: index, what to open, the trial if loaded, its settings and edits.
+type SessionTask = (usize, String, Option<Arc<Trial>>, Settings, Layer);
 
 /// Message severity of the status line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -406,16 +279,23 @@ struct Cached {
 }
 
 fn load(arg: &str) -> Result<Trial> {
-    let src = crate::trial::TrialSource::from_arg(arg)?;
-    crate::trial::load_trial(&src, &Default::default())
+    let src = gaitlab::trial::TrialSource::from_arg(arg)?;
+    gaitlab::trial::load_trial(&src, &Default::default())
+}
+
+/// Load a trial and resolve its settings under the TUI's edits.
+fn load_with(arg: &str, edits: &Layer) -> Result<(Arc<Trial>, Settings)> {
+    let t = load(arg)?;
+    let s = effective_of(Some(&t), edits)?.settings;
+    Ok((Arc::new(t), s))
 }
 
 /// The one-line QA of a trial (the trial list's mark and text).
 fn qa_of(t: &Trial, s: &Settings) -> Qa {
-    match crate::check::check_in(&crate::context::Context::silent(), t, s) {
+    match gaitlab::check::check_in(&gaitlab::context::Context::silent(), t, s) {
         Ok(r) if !r.ok => Qa::Error(r.errors.join("; ")),
         Ok(r) => {
-            use crate::signal::qa::{Severity, TrialStatus};
+            use gaitlab::signal::qa::{Severity, TrialStatus};
             // The word, then the worst finding as the reason.
             let worst =
                 r.qa.iter()
@@ -473,11 +353,11 @@ pub struct App {
     /// Session view: which trials are included (parallel to `trials`).
     pub session_in: Vec<bool>,
     /// Session view: the cycles of each analysed trial (its latest analysis).
-    pub session_cycles: Vec<Option<Arc<Vec<crate::cycles::CycleRun>>>>,
+    pub session_cycles: Vec<Option<Arc<Vec<gaitlab::cycles::CycleRun>>>>,
     /// Session view: the variable shown (index into the clinical panel's variables).
     pub session_var: usize,
     /// Normative bands for the session view (`--normative`).
-    pub normative: Option<Arc<crate::normative::Normative>>,
+    pub normative: Option<Arc<gaitlab::normative::Normative>>,
     jobs: Jobs,
     tx: Sender<Event>,
     rx: Receiver<Event>,
@@ -499,10 +379,10 @@ pub struct App {
 }
 
 /// Trials to list: "demo" first, then the trials under each path
-/// ([`crate::session::discover_trials`]).
+/// ([`gaitlab::session::discover_trials`]).
 pub fn discover(paths: &[PathBuf]) -> Vec<String> {
     let mut out = vec!["demo".to_string()];
-    for p in crate::session::discover_trials(paths) {
+    for p in gaitlab::session::discover_trials(paths) {
         let s = p.display().to_string();
         if !out.contains(&s) && out.len() < 200 {
             out.push(s);
@@ -516,20 +396,7 @@ impl App {
     pub fn new(trials: Vec<String>, theme: Theme, out_dir: PathBuf) -> App {
         let (tx, rx) = channel();
         let n_trials = trials.len();
-        let entries = trials
-            .into_iter()
-            .map(|arg| TrialEntry {
-                label: if arg == "demo" {
-                    "demo (embedded)".to_string()
-                } else {
-                    short_label(&arg)
-                },
-                arg,
-                qa: Qa::Pending,
-                trial: None,
-                settings: Settings::default(),
-            })
-            .collect();
+        let entries = trials.into_iter().map(TrialEntry::new).collect();
         App {
             trials: entries,
             selected: 0,
@@ -590,7 +457,10 @@ impl App {
                     break;
                 }
                 let (qa, trial) = match load(arg) {
-                    Ok(t) => (qa_of(&t, &Settings::for_trial(&t)), Some(Arc::new(t))),
+                    Ok(t) => match Settings::for_trial(&t) {
+                        Ok(s) => (qa_of(&t, &s), Some(Arc::new(t))),
+                        Err(e) => (Qa::Error(e.to_string()), None),
+                    },
                     Err(e) => (Qa::Error(e.to_string()), None),
                 };
                 scope.partial(Outcome::Checked { index, qa, trial });
@@ -694,13 +564,13 @@ impl App {
         match outcome {
             Outcome::Checked { index, qa, trial } => {
                 if let Some(e) = self.trials.get_mut(index) {
-                    if e.trial.is_none()
-                        && let Some(t) = &trial
-                    {
-                        e.settings = Settings::for_trial(t);
-                        e.trial = trial;
-                    }
                     e.qa = qa;
+                    if e.trial.is_none()
+                        && let Some(t) = trial
+                        && let Some(why) = e.take_trial(t)
+                    {
+                        self.message = (format!("{}: {why}", e.label), Level::Warn);
+                    }
                 }
             }
             Outcome::Analysed {
@@ -709,10 +579,13 @@ impl App {
                 settings,
                 results,
             } => {
-                self.adopt(index, trial, &settings);
+                self.adopt(index, trial);
                 match results {
                     Ok(r) => {
                         let r = Arc::new(*r);
+                        if let Some(e) = self.trials.get_mut(index) {
+                            e.applied = Some(e.edits.clone());
+                        }
                         if let Some(c) = self.session_cycles.get_mut(index) {
                             *c = Some(Arc::new(r.cycles.clone()));
                         }
@@ -742,7 +615,18 @@ impl App {
                             if warn > 0 { Level::Warn } else { Level::Ok },
                         );
                     }
-                    Err(e) => self.message = (e, Level::Error),
+                    Err(err) => {
+                        // The pane keeps showing the settings of the results in force.
+                        let mut text = err;
+                        if let Some(e) = self.trials.get_mut(index)
+                            && let Some(applied) = e.applied.clone()
+                            && applied != e.edits
+                            && e.try_edits(applied).is_ok()
+                        {
+                            text = format!("refused: {text} — the settings of the results shown are kept");
+                        }
+                        self.message = (text, Level::Error);
+                    }
                 }
             }
             Outcome::LoadFailed { index, error } => {
@@ -777,19 +661,24 @@ impl App {
     pub fn run_selected(&mut self) {
         let index = self.selected;
         let e = &self.trials[index];
-        if let Some(c) = self.cache.iter().find(|c| c.trial == index && c.settings == e.settings) {
+        if let Some(c) = self
+            .cache
+            .iter()
+            .find(|c| c.trial == index && c.settings == *e.settings())
+        {
             self.shown = Some((index, c.results.clone()));
             self.message = (format!("{}: cached results for these settings", e.label), Level::Info);
             return;
         }
-        let up = e.settings.upstream();
+        let up = e.settings().upstream();
         let base = self
             .cache
             .iter()
             .rev()
             .find(|c| c.trial == index && c.settings.upstream() == up)
             .map(|c| c.results.clone());
-        let settings = e.settings.clone();
+        let settings = e.settings().clone();
+        let edits = e.edits.clone();
         let loaded = e.trial.clone();
         let arg = e.arg.clone();
         let label = e.label.clone();
@@ -807,11 +696,8 @@ impl App {
             }
             let (trial, settings) = match loaded {
                 Some(t) => (t, settings),
-                None => match load(&arg) {
-                    Ok(t) => {
-                        let s = Settings::for_trial(&t);
-                        (Arc::new(t), s)
-                    }
+                None => match load_with(&arg, &edits) {
+                    Ok(loaded) => loaded,
                     Err(e) => {
                         return Outcome::LoadFailed {
                             index,
@@ -824,14 +710,14 @@ impl App {
                 Some(base) => {
                     let mut r = (*base).clone();
                     let emg_changed = r.settings.emg != settings.emg;
-                    crate::pipeline::optimize_in(&scope.ctx, &mut r, &settings).map(|()| {
+                    gaitlab::pipeline::optimize_in(&scope.ctx, &mut r, &settings).map(|()| {
                         if emg_changed {
-                            crate::pipeline::emg_stage(&trial, &mut r, &settings);
+                            gaitlab::pipeline::emg_stage(&trial, &mut r, &settings);
                         }
                         r
                     })
                 }
-                None => crate::pipeline::run_in(&scope.ctx, &trial, &settings),
+                None => gaitlab::pipeline::run_in(&scope.ctx, &trial, &settings),
             };
             Outcome::Analysed {
                 index,
@@ -851,13 +737,41 @@ impl App {
         self.job = Some(job);
     }
 
-    /// A trial loaded by a job becomes the entry's, with the settings it was run with.
-    fn adopt(&mut self, index: usize, trial: Arc<Trial>, settings: &Settings) {
+    /// `r`: the selected trial again — re-read first when its manifest (or a file it names)
+    /// changed since it was loaded.
+    pub fn rerun_selected(&mut self) {
+        let index = self.selected;
+        if self.trials[index].inputs_changed() {
+            let e = &mut self.trials[index];
+            e.trial = None;
+            e.inputs.clear();
+            e.applied = None;
+            self.cache.retain(|c| c.trial != index);
+            if let Some(c) = self.session_cycles.get_mut(index) {
+                *c = None;
+            }
+            if self.shown.as_ref().is_some_and(|s| s.0 == index) {
+                self.shown = None;
+            }
+            self.run_selected();
+            self.message = (
+                format!(
+                    "{}: its files changed since it was loaded — re-read and analysing…",
+                    self.trials[index].label
+                ),
+                Level::Info,
+            );
+            return;
+        }
+        self.run_selected();
+    }
+
+    /// A trial loaded by a job becomes the entry's.
+    fn adopt(&mut self, index: usize, trial: Arc<Trial>) {
         if let Some(e) = self.trials.get_mut(index)
             && e.trial.is_none()
         {
-            e.trial = Some(trial);
-            e.settings = settings.clone();
+            e.take_trial(trial);
         }
     }
 
@@ -868,10 +782,10 @@ impl App {
             Outcome::Analysed {
                 index,
                 trial,
-                settings,
+                settings: _,
                 results,
             } => {
-                self.adopt(index, trial, &settings);
+                self.adopt(index, trial);
                 match results {
                     Ok(r) => {
                         if let Some(c) = self.session_cycles.get_mut(index) {
@@ -897,13 +811,13 @@ impl App {
     /// Session view: analyse every included trial not analysed yet, one after the other in
     /// one background job (each trial with its own settings).
     pub fn run_session(&mut self) {
-        let todo: Vec<(usize, String, Option<Arc<Trial>>, Settings)> = self
+        let todo: Vec<SessionTask> = self
             .trials
             .iter()
             .enumerate()
             .filter(|(i, _)| self.session_in[*i] && self.session_cycles[*i].is_none())
             .filter(|(_, e)| !matches!(e.qa, Qa::Error(_)))
-            .map(|(i, e)| (i, e.arg.clone(), e.trial.clone(), e.settings.clone()))
+            .map(|(i, e)| (i, e.arg.clone(), e.trial.clone(), e.settings().clone(), e.edits.clone()))
             .collect();
         if todo.is_empty() {
             self.message = ("session: every included trial is analysed".into(), Level::Info);
@@ -914,23 +828,20 @@ impl App {
         }
         let n = todo.len();
         let job = self.jobs.spawn(JobKind::Session, None, move |scope| {
-            for (k, (index, arg, loaded, settings)) in todo.into_iter().enumerate() {
+            for (k, (index, arg, loaded, settings, edits)) in todo.into_iter().enumerate() {
                 if scope.ctx.cancelled() {
                     break;
                 }
                 scope.ctx.report(
-                    crate::context::Stage::Signal,
+                    gaitlab::context::Stage::Signal,
                     k,
                     n,
                     format!("session: trial {} of {n}", k + 1),
                 );
                 let (trial, settings) = match loaded {
                     Some(t) => (t, settings),
-                    None => match load(&arg) {
-                        Ok(t) => {
-                            let s = Settings::for_trial(&t);
-                            (Arc::new(t), s)
-                        }
+                    None => match load_with(&arg, &edits) {
+                        Ok(loaded) => loaded,
                         Err(e) => {
                             scope.partial(Outcome::LoadFailed {
                                 index,
@@ -941,7 +852,7 @@ impl App {
                     },
                 };
                 let results =
-                    crate::pipeline::run_in(&scope.ctx.quiet().with_threads(scope.ctx.threads), &trial, &settings);
+                    gaitlab::pipeline::run_in(&scope.ctx.quiet().with_threads(scope.ctx.threads), &trial, &settings);
                 scope.partial(Outcome::Analysed {
                     index,
                     trial,
@@ -957,9 +868,9 @@ impl App {
 
     /// The session view's figure: the chosen variable over every cycle of the included,
     /// analysed trials.
-    pub fn session_figure(&self) -> crate::plot::Figure {
+    pub fn session_figure(&self) -> gaitlab::plot::Figure {
         let included = self.session_in.iter().filter(|b| **b).count();
-        let trials: Vec<(&str, &[crate::cycles::CycleRun])> = self
+        let trials: Vec<(&str, &[gaitlab::cycles::CycleRun])> = self
             .trials
             .iter()
             .enumerate()
@@ -970,9 +881,9 @@ impl App {
                     .map(|c| (e.label.as_str(), c.as_slice()))
             })
             .collect();
-        let curves = crate::plot::session_curves(&trials);
+        let curves = gaitlab::plot::session_curves(&trials);
         let title = format!("{} of {included} included trials with cycles", curves.trials);
-        crate::plot::session_variable(&curves, self.normative.as_deref(), self.session_var, &title)
+        gaitlab::plot::session_variable(&curves, self.normative.as_deref(), self.session_var, &title)
     }
 
     /// Cancel the running analysis.
@@ -1013,7 +924,8 @@ impl App {
             }
             return;
         }
-        let n_fields = FIELDS.len();
+        let fields = fields();
+        let n_fields = fields.len();
         match a {
             Action::Quit => {
                 self.cancel();
@@ -1041,9 +953,10 @@ impl App {
             Action::Left | Action::Right => {
                 let fwd = a == Action::Right;
                 match self.focus {
-                    Focus::Settings if FIELDS[self.field].is_choice() => {
-                        step_choice(&mut self.trials[self.selected], FIELDS[self.field], fwd);
-                        self.after_change(FIELDS[self.field]);
+                    Focus::Settings if fields[self.field].is_choice() => {
+                        let f = fields[self.field];
+                        let r = step_choice(&mut self.trials[self.selected], f, fwd);
+                        self.after_change(f, r);
                     }
                     Focus::Plot => self.move_selection(if fwd { 1 } else { -1 }),
                     _ => self.view = self.view.step(if fwd { 1 } else { -1 }),
@@ -1052,10 +965,10 @@ impl App {
             Action::Enter => match self.focus {
                 Focus::Trials => self.run_selected(),
                 Focus::Settings => {
-                    let f = FIELDS[self.field];
+                    let f = fields[self.field];
                     if f.is_choice() {
-                        step_choice(&mut self.trials[self.selected], f, true);
-                        self.after_change(f);
+                        let r = step_choice(&mut self.trials[self.selected], f, true);
+                        self.after_change(f, r);
                     } else {
                         let v = field_value(self.entry(), f);
                         self.edit = Some(v.trim_end_matches(" Hz").trim_end_matches(" s").to_string());
@@ -1069,7 +982,7 @@ impl App {
             Action::NextPage => self.page += 1,
             Action::PrevPage => self.page = self.page.saturating_sub(1),
             Action::Run if self.view.is_session() => self.run_session(),
-            Action::Run => self.run_selected(),
+            Action::Run => self.rerun_selected(),
             Action::Toggle => {
                 if self.view.is_session() {
                     let i = self.selected;
@@ -1098,7 +1011,10 @@ impl App {
             Action::ExportAll => self.export(true),
             Action::Side => {
                 // Right muscle k ↔ its left twin k_l (muscle lists with both legs).
-                let keys = self.results().map(|r| crate::plot::muscle_keys(r)).unwrap_or_default();
+                let keys = self
+                    .results()
+                    .map(|r| gaitlab::plot::muscle_keys(r))
+                    .unwrap_or_default();
                 if let Some(key) = keys.get(self.muscle) {
                     let twin = match key.strip_suffix("_l") {
                         Some(right) => right.to_string(),
@@ -1136,7 +1052,10 @@ impl App {
 
     fn move_selection(&mut self, d: isize) {
         if self.view.is_session() {
-            let n = crate::normative::panel_variables().map(|v| v.len()).unwrap_or(1).max(1);
+            let n = gaitlab::normative::panel_variables()
+                .map(|v| v.len())
+                .unwrap_or(1)
+                .max(1);
             self.session_var = step(self.session_var, d, n);
         } else if self.view.lists_markers() {
             let n = self.results().map(|r| r.prepared.markers.len()).unwrap_or(1).max(1);
@@ -1155,7 +1074,7 @@ impl App {
         } else if self.view.lists_muscles() {
             let n = self
                 .results()
-                .map(|r| crate::plot::muscle_keys(r).len())
+                .map(|r| gaitlab::plot::muscle_keys(r).len())
                 .unwrap_or(1)
                 .max(1);
             self.muscle = step(self.muscle, d, n);
@@ -1167,33 +1086,37 @@ impl App {
     }
 
     fn commit_text(&mut self, text: &str) {
-        let f = FIELDS[self.field];
-        match apply_text(&mut self.trials[self.selected], f, text) {
-            Ok(()) => self.after_change(f),
-            Err(e) => self.message = (format!("refused: {e}"), Level::Error),
-        }
+        let Some(&f) = fields().get(self.field) else { return };
+        let r = apply_text(&mut self.trials[self.selected], f, text);
+        self.after_change(f, r);
     }
 
-    fn after_change(&mut self, f: Field) {
+    /// After an edit: say what is now in force (or why the edit was refused, the value in
+    /// force kept), then re-run what the change affects if the trial has been analysed.
+    fn after_change(&mut self, f: Field, result: std::result::Result<(), String>) {
+        if let Err(e) = result {
+            let kept = field_value(self.entry(), f);
+            self.message = (format!("refused: {e} — {} stays {kept}", f.label()), Level::Error);
+            return;
+        }
         let v = field_value(self.entry(), f);
         self.message = (format!("{} = {v}", f.label()), Level::Info);
-        // Re-run what the change affects, if this trial has been analysed.
         let analysed = self.shown.as_ref().is_some_and(|s| s.0 == self.selected)
             || self.job.as_ref().is_some_and(|j| j.trial == Some(self.selected));
-        if analysed {
-            // run_selected re-uses the cached upstream results when only muscle or
-            // optimization settings changed (`Field::from_filtering` is false).
+        if analysed && f.rerun() != Rerun::Export {
+            // run_selected re-uses the cached upstream results when only muscle,
+            // optimization or EMG settings changed.
             self.run_selected();
         }
     }
 
     /// The figure of the current view.
-    pub fn figure(&self, per_page: usize) -> Option<crate::plot::Figure> {
+    pub fn figure(&self, per_page: usize) -> Option<gaitlab::plot::Figure> {
         if self.view.is_session() {
             return Some(self.session_figure());
         }
         let r = self.results()?;
-        let n = crate::plot::muscle_keys(r).len();
+        let n = gaitlab::plot::muscle_keys(r).len();
         let end = self.muscle.saturating_add(per_page.max(1)).min(n);
         let sel: Vec<usize> = (self.muscle.min(end)..end).collect();
         let selected = if self.view.lists_findings() {
@@ -1219,7 +1142,14 @@ impl App {
             self.message = ("the trial is not loaded".into(), Level::Error);
             return;
         };
-        let dir = self.out_dir.join(crate::export::safe_stem(&trial.name));
+        let mut effective = self.entry().effective.clone();
+        effective.settings.export = gaitlab::settings::ExportOptions {
+            svg: true,
+            saga: true,
+            sto: true,
+            c3d: true,
+        };
+        let dir = self.out_dir.join(gaitlab::export::safe_stem(&trial.name));
         // The figure is built here (it is what the screen shows); the files are written by the job.
         let figure = if all {
             None
@@ -1230,7 +1160,7 @@ impl App {
                     if self.view.lists_markers() || self.view.lists_muscles() || self.view.lists_emg() {
                         // Name the selection in the file.
                         if let Some(p) = fig.panels.first() {
-                            fig.key = format!("{}_{}", fig.key, crate::export::safe_stem(&p.title));
+                            fig.key = format!("{}_{}", fig.key, gaitlab::export::safe_stem(&p.title));
                         }
                     }
                     Some(fig)
@@ -1243,19 +1173,9 @@ impl App {
         };
         let job = self.jobs.spawn(JobKind::Export, Some(self.selected), move |_| {
             let written = match figure {
-                None => crate::export::write_run(
-                    &dir,
-                    &trial,
-                    &r,
-                    crate::export::ExportOptions {
-                        svg: true,
-                        saga: true,
-                        sto: true,
-                        c3d: true,
-                    },
-                )
-                .map(|f| format!("exported {} files to {}", f.len(), dir.display())),
-                Some(fig) => crate::export::svg::write_figures(&dir.join("figures"), &[fig])
+                None => gaitlab::export::write_run(&dir, &trial, &r, &effective)
+                    .map(|f| format!("exported {} files to {}", f.len(), dir.display())),
+                Some(fig) => gaitlab::export::svg::write_figures(&dir.join("figures"), &[fig])
                     .map(|f| f.first().map(|p| format!("wrote {}", p.display())).unwrap_or_default()),
             };
             Outcome::Exported(written.map_err(|e| e.to_string()))

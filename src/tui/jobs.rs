@@ -5,10 +5,10 @@
 //! progress and its outcome as events on the same channel as the keys and ticks. A panic
 //! inside a job is caught and arrives as [`Outcome::Panicked`], so the UI stays usable.
 
-use crate::context::{Context, Progress};
-use crate::pipeline::{Results, Settings};
-use crate::trial::Trial;
 use crossterm::event::KeyEvent;
+use gaitlab::context::{Context, Progress};
+use gaitlab::pipeline::{Results, Settings};
+use gaitlab::trial::Trial;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::Sender;

@@ -1,4 +1,4 @@
-//! The terminal workstation (ratatui + crossterm): a thin shell over [`crate::pipeline`].
+//! The terminal workstation (ratatui + crossterm): a thin shell over [`gaitlab::pipeline`].
 //! [`app`] holds state and behaviour, [`jobs`] runs the slow work in the background and
 //! carries every event on one channel, [`view`] names the chart views, [`ui`] draws,
 //! [`keys`] binds keys, [`theme`] loads colours. The terminal is restored on quit, on error
@@ -7,6 +7,8 @@
 pub mod app;
 pub mod jobs;
 pub mod keys;
+#[cfg(test)]
+mod tests;
 pub mod theme;
 pub mod ui;
 pub mod view;
@@ -20,7 +22,12 @@ use std::time::{Duration, Instant};
 const TICK: Duration = Duration::from_millis(100);
 
 /// Open the TUI on trials found under `paths` (plus the embedded demo). Returns the exit code.
-pub fn run(paths: Vec<PathBuf>, theme: &str, out_dir: PathBuf, normative: Option<crate::normative::Normative>) -> i32 {
+pub fn run(
+    paths: Vec<PathBuf>,
+    theme: &str,
+    out_dir: PathBuf,
+    normative: Option<gaitlab::normative::Normative>,
+) -> i32 {
     if !std::io::stdout().is_terminal() || !std::io::stdin().is_terminal() {
         eprintln!(
             "gaitlab: the TUI needs a terminal (stdin and stdout are not a TTY). For a batch run use e.g. `gaitlab run demo --out results`; `gaitlab --help` lists the commands."

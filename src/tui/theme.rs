@@ -1,7 +1,7 @@
 //! Colour themes from themes/*.toml (embedded; `GAITLAB_THEMES=<dir>` reads a folder
 //! instead). Only the 16 ANSI colours, "reset" and 256-colour indexes: no true colour.
 
-use crate::error::{Error, Result};
+use gaitlab::error::{Error, Result};
 use ratatui::style::{Color, Modifier, Style};
 use serde::Deserialize;
 

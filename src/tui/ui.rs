@@ -1,10 +1,10 @@
 //! Drawing: view tabs, the trial list and settings pane, charts of the current view, the
 //! status bar and the help overlay. Reads the [`App`]; never changes its logic state.
 
-use super::app::{App, FIELDS, Focus, Level, Qa, View, field_value};
+use super::app::{App, Focus, Level, Qa, View, field_value, fields};
 use super::keys::BINDINGS;
 use super::theme::Theme;
-use crate::plot::{Figure, Panel};
+use gaitlab::plot::Panel;
 use ratatui::Frame;
 use ratatui::layout::{Constraint, Direction, Layout, Rect};
 use ratatui::style::{Modifier, Style};
@@ -31,7 +31,7 @@ pub fn draw(f: &mut Frame, app: &App) {
         .split(rows[1]);
     let left = Layout::default()
         .direction(Direction::Vertical)
-        .constraints([Constraint::Min(4), Constraint::Length(FIELDS.len() as u16 + 2)])
+        .constraints([Constraint::Min(4), Constraint::Length(fields().len() as u16 + 2)])
         .split(cols[0]);
     draw_trials(f, app, left[0]);
     draw_settings(f, app, left[1]);
@@ -110,7 +110,8 @@ fn draw_settings(f: &mut Frame, app: &App, area: Rect) {
     let th = &app.theme;
     let e = app.entry();
     let focused = app.focus == Focus::Settings;
-    let lines: Vec<Line> = FIELDS
+    let width = fields().iter().map(|f| f.label().chars().count()).max().unwrap_or(0) + 1;
+    let lines: Vec<Line> = fields()
         .iter()
         .enumerate()
         .map(|(i, fl)| {
@@ -122,7 +123,7 @@ fn draw_settings(f: &mut Frame, app: &App, area: Rect) {
             let style = if sel { th.selected() } else { th.base() };
             let arrows = if sel && fl.is_choice() { "◂▸" } else { "" };
             Line::from(vec![
-                Span::styled(format!("{:<15}", fl.label()), style),
+                Span::styled(format!("{:<width$}", fl.label()), style),
                 Span::styled(
                     format!("{value}{arrows}"),
                     if sel { style } else { Style::default().fg(th.accent) },
@@ -166,9 +167,10 @@ fn draw_session(f: &mut Frame, app: &App, area: Rect) {
             };
             let cycles = match &app.session_cycles[i] {
                 Some(runs) => {
-                    let n =
-                        |s: crate::trial::Side| runs.iter().filter(|c| c.cycle.foot == s && c.error.is_none()).count();
-                    format!("R{} L{}", n(crate::trial::Side::Right), n(crate::trial::Side::Left))
+                    let n = |s: gaitlab::trial::Side| {
+                        runs.iter().filter(|c| c.cycle.foot == s && c.error.is_none()).count()
+                    };
+                    format!("R{} L{}", n(gaitlab::trial::Side::Right), n(gaitlab::trial::Side::Left))
                 }
                 None => "–".into(),
             };
@@ -249,7 +251,7 @@ fn draw_plot(f: &mut Frame, app: &App, area: Rect) {
     f.render_widget(block, area);
     let mut chart_area = inner;
     if app.view.lists_muscles() {
-        let keys = crate::plot::muscle_keys(r);
+        let keys = gaitlab::plot::muscle_keys(r);
         let split = Layout::default()
             .direction(Direction::Horizontal)
             .constraints([
@@ -272,9 +274,9 @@ fn draw_plot(f: &mut Frame, app: &App, area: Rect) {
             r.qa.iter()
                 .map(|q| {
                     let color = match q.severity {
-                        crate::signal::qa::Severity::Error => th.error,
-                        crate::signal::qa::Severity::Warn => th.warning,
-                        crate::signal::qa::Severity::Info => th.muted,
+                        gaitlab::signal::qa::Severity::Error => th.error,
+                        gaitlab::signal::qa::Severity::Warn => th.warning,
+                        gaitlab::signal::qa::Severity::Info => th.muted,
                     };
                     ListItem::new(Line::from(vec![
                         Span::styled(format!("{:<14} ", q.kind.name()), Style::default().fg(color)),
@@ -301,8 +303,8 @@ fn draw_plot(f: &mut Frame, app: &App, area: Rect) {
             .iter()
             .map(|t| {
                 let side = match t.side {
-                    Some(crate::trial::Side::Left) => "L ",
-                    Some(crate::trial::Side::Right) => "R ",
+                    Some(gaitlab::trial::Side::Left) => "L ",
+                    Some(gaitlab::trial::Side::Right) => "R ",
                     None => "  ",
                 };
                 ListItem::new(Line::from(vec![
@@ -583,7 +585,8 @@ fn draw_help(f: &mut Frame, th: &Theme, area: Rect) {
 }
 
 /// The figure a view would export (for tests and the export key).
-pub fn current_figure(app: &App) -> Option<Figure> {
+#[cfg(test)]
+pub fn current_figure(app: &App) -> Option<gaitlab::plot::Figure> {
     let per = app.panels_per_page.lock().map(|p| *p).unwrap_or(1);
     app.figure(per)
 }

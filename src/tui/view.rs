@@ -1,8 +1,8 @@
 //! The chart views of the TUI, in tab order: each knows its title, its short title for
-//! narrow terminals and which figure of [`crate::plot`] it shows.
+//! narrow terminals and which figure of [`gaitlab::plot`] it shows.
 
-use crate::pipeline::Results;
-use crate::plot::{self, Figure};
+use gaitlab::pipeline::Results;
+use gaitlab::plot::{self, Figure};
 
 /// A chart view.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

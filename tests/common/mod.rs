@@ -73,7 +73,7 @@ pub fn run_fixture(
         &Default::default(),
     )
     .unwrap();
-    let mut s = gaitlab::pipeline::Settings::for_trial(&t);
+    let mut s = gaitlab::pipeline::Settings::for_trial(&t).unwrap();
     edit(&mut s);
     let r = gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &s).unwrap();
     Some((t, r))

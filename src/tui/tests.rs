@@ -2,15 +2,14 @@
 //! 160×48 with its title, axis labels and legend; key handling for navigation and for
 //! settings edits (valid values re-run what they affect, invalid ones are refused).
 
-#![allow(clippy::needless_range_loop)]
-
+#[path = "../../tests/common/mod.rs"]
 mod common;
 
+use crate::tui::app::{App, Field, Focus, Level, View, field_index};
+use crate::tui::jobs::JobKind;
+use crate::tui::theme::Theme;
+use crate::tui::ui;
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
-use gaitlab::tui::app::{App, FIELDS, Field, Focus, Level, View};
-use gaitlab::tui::jobs::JobKind;
-use gaitlab::tui::theme::Theme;
-use gaitlab::tui::ui;
 use ratatui::Terminal;
 use ratatui::backend::TestBackend;
 use std::time::{Duration, Instant};
@@ -104,7 +103,7 @@ fn every_view_renders_title_axes_and_legend_at_both_sizes() {
     // Help overlay lists every key.
     app.help = true;
     let s = screen(&app, 160, 48);
-    for (k, _, _) in gaitlab::tui::keys::BINDINGS {
+    for (k, _, _) in crate::tui::keys::BINDINGS {
         assert!(s.contains(k), "help lists {k}");
     }
 }
@@ -147,8 +146,9 @@ fn navigation_keys_move_focus_views_and_selections() {
     assert!(app.quit);
 }
 
-fn field_index(f: Field) -> usize {
-    FIELDS.iter().position(|x| *x == f).unwrap()
+/// The settings pane's row of the setting at `path`.
+fn fi(path: &'static str) -> usize {
+    field_index(Field::Setting(path)).unwrap()
 }
 
 #[test]
@@ -156,7 +156,7 @@ fn settings_edits_are_validated_and_rerun_what_they_affect() {
     let mut app = app_with_demo();
     app.focus = Focus::Settings;
     // Invalid F0 scale: refused, value unchanged, nothing re-run.
-    app.field = field_index(Field::F0Scale);
+    app.field = fi("muscles.f0_scale");
     key(&mut app, KeyCode::Enter);
     assert!(app.edit.is_some());
     key(&mut app, KeyCode::Backspace);
@@ -165,15 +165,19 @@ fn settings_edits_are_validated_and_rerun_what_they_affect() {
     }
     key(&mut app, KeyCode::Enter);
     assert_eq!(app.message.1, Level::Error, "{}", app.message.0);
-    assert!(app.message.0.contains("not a number"), "{}", app.message.0);
-    assert_eq!(app.entry().settings.muscles.f0_scale, 1.0);
+    assert!(
+        app.message.0.contains("muscles.f0_scale") && app.message.0.contains("expected a number"),
+        "{}",
+        app.message.0
+    );
+    assert_eq!(app.entry().settings().muscles.f0_scale, 1.0);
     assert!(app.job.is_none());
     // Valid F0 scale: only the optimization re-runs.
     key(&mut app, KeyCode::Enter);
     key(&mut app, KeyCode::Backspace);
     key(&mut app, KeyCode::Char('2'));
     key(&mut app, KeyCode::Enter);
-    assert_eq!(app.entry().settings.muscles.f0_scale, 2.0);
+    assert_eq!(app.entry().settings().muscles.f0_scale, 2.0);
     assert!(
         app.job.as_ref().is_some_and(|j| j.kind == JobKind::Optimize),
         "optimization-only re-run"
@@ -181,14 +185,14 @@ fn settings_edits_are_validated_and_rerun_what_they_affect() {
     wait(&mut app);
     assert_eq!(app.results().unwrap().settings.muscles.f0_scale, 2.0);
     // The cost is a choice: → steps sinmf → ciams and re-runs only the optimization.
-    app.field = field_index(Field::Cost);
+    app.field = fi("optimization.cost");
     key(&mut app, KeyCode::Right);
-    assert_eq!(format!("{:?}", app.entry().settings.optimization.cost), "Ciams");
+    assert_eq!(format!("{:?}", app.entry().settings().optimization.cost), "Ciams");
     assert!(app.job.as_ref().is_some_and(|j| j.kind == JobKind::Optimize));
     wait(&mut app);
     assert_eq!(app.results().unwrap().optimization[0].cost.key(), "ciams");
     // A marker cut-off of 0 Hz is refused; 6 Hz re-runs from filtering.
-    app.field = field_index(Field::MarkerCutoff);
+    app.field = fi("signal.marker_cutoff_hz");
     key(&mut app, KeyCode::Enter);
     for _ in 0..8 {
         key(&mut app, KeyCode::Backspace);
@@ -196,14 +200,14 @@ fn settings_edits_are_validated_and_rerun_what_they_affect() {
     key(&mut app, KeyCode::Char('0'));
     key(&mut app, KeyCode::Enter);
     assert_eq!(app.message.1, Level::Error);
-    assert_eq!(app.entry().settings.signal.marker_cutoff_hz, None);
+    assert_eq!(app.entry().settings().signal.marker_cutoff_hz, None);
     key(&mut app, KeyCode::Enter);
     for _ in 0..8 {
         key(&mut app, KeyCode::Backspace);
     }
     key(&mut app, KeyCode::Char('6'));
     key(&mut app, KeyCode::Enter);
-    assert_eq!(app.entry().settings.signal.marker_cutoff_hz, Some(6.0));
+    assert_eq!(app.entry().settings().signal.marker_cutoff_hz, Some(6.0));
     assert!(
         app.job.as_ref().is_some_and(|j| j.kind == JobKind::Analyse),
         "full re-run from filtering"
@@ -211,7 +215,7 @@ fn settings_edits_are_validated_and_rerun_what_they_affect() {
     wait(&mut app);
     assert_eq!(app.results().unwrap().settings.signal.marker_cutoff_hz, Some(6.0));
     // A malformed cycle is refused with the expected form in the message.
-    app.field = field_index(Field::Cycle);
+    app.field = field_index(Field::Cycle).unwrap();
     key(&mut app, KeyCode::Enter);
     for _ in 0..8 {
         key(&mut app, KeyCode::Backspace);
@@ -220,9 +224,13 @@ fn settings_edits_are_validated_and_rerun_what_they_affect() {
         key(&mut app, KeyCode::Char(c));
     }
     key(&mut app, KeyCode::Enter);
-    assert!(app.message.0.contains("start-end"), "{}", app.message.0);
+    assert!(
+        app.message.0.contains("cycle.end_s") && app.message.0.contains("after"),
+        "{}",
+        app.message.0
+    );
     // Going back to the first settings hits the cache: no job.
-    app.field = field_index(Field::MarkerCutoff);
+    app.field = fi("signal.marker_cutoff_hz");
     key(&mut app, KeyCode::Enter);
     for _ in 0..8 {
         key(&mut app, KeyCode::Backspace);
@@ -255,14 +263,14 @@ fn a_panic_inside_a_job_is_reported_and_the_ui_stays_usable() {
     let mut app = app_with_demo();
     // Test hook: the next analysis job panics.
     app.panic_in_next_job = true;
-    app.trials[0].settings.muscles.f0_scale = 1.5;
+    crate::tui::app::apply_text(&mut app.trials[0], Field::Setting("muscles.f0_scale"), "1.5").unwrap();
     app.run_selected();
     wait(&mut app);
     assert!(app.job.is_none(), "the job is not shown as running forever");
     assert_eq!(app.message.1, Level::Error, "{}", app.message.0);
     assert!(app.message.0.contains("internal error"), "{}", app.message.0);
     assert!(
-        matches!(&app.trials[0].qa, gaitlab::tui::app::Qa::Error(e) if e.contains("test hook")),
+        matches!(&app.trials[0].qa, crate::tui::app::Qa::Error(e) if e.contains("test hook")),
         "the trial list shows the error: {:?}",
         app.trials[0].qa
     );
@@ -435,7 +443,7 @@ fn the_emg_overlay_bars_and_view_render() {
     // The EMG threshold is a setting; changing it re-computes the agreement.
     let before = app.results().unwrap().emg.as_ref().unwrap().agreement[0].mean_on_off;
     app.focus = Focus::Settings;
-    app.field = FIELDS.iter().position(|f| *f == Field::EmgThreshold).unwrap();
+    app.field = fi("emg.threshold");
     key(&mut app, KeyCode::Enter);
     for _ in 0..12 {
         key(&mut app, KeyCode::Backspace);
@@ -449,9 +457,9 @@ fn the_emg_overlay_bars_and_view_render() {
     assert_eq!(e.settings.threshold, 0.5, "{}", app.message.0);
     assert_ne!(e.agreement[0].mean_on_off, before);
     let s = screen(&app, 160, 48);
-    assert!(s.contains("EMG threshold") && s.contains("0.5"), "{s}");
+    assert!(s.contains("emg-threshold") && s.contains("0.5"), "{s}");
     // What SINMF squares and the tendons re-run the optimization with the new choice.
-    app.field = FIELDS.iter().position(|f| *f == Field::SinmfForces).unwrap();
+    app.field = fi("optimization.sinmf_forces");
     key(&mut app, KeyCode::Right);
     wait(&mut app);
     let so = &app.results().unwrap().optimization[0];
@@ -461,7 +469,7 @@ fn the_emg_overlay_bars_and_view_render() {
     );
     key(&mut app, KeyCode::Left);
     wait(&mut app);
-    app.field = FIELDS.iter().position(|f| *f == Field::Tendon).unwrap();
+    app.field = fi("muscles.tendon");
     key(&mut app, KeyCode::Right);
     wait(&mut app);
     let so = &app.results().unwrap().optimization[0];
@@ -471,19 +479,19 @@ fn the_emg_overlay_bars_and_view_render() {
     );
     assert!(so.tendon.is_some_and(|t| t.passes >= 2), "{}", app.message.0);
     let s = screen(&app, 160, 48);
-    assert!(s.contains("tendons") && s.contains("compliant"), "{s}");
+    assert!(s.contains("tendon") && s.contains("compliant"), "{s}");
     key(&mut app, KeyCode::Right);
     wait(&mut app);
     assert!(app.results().unwrap().optimization[0].tendon.is_none());
     // Strength: volumes → mass^(2/3) re-scales F0 (the set's factor changes) and back.
-    app.field = FIELDS.iter().position(|f| *f == Field::Strength).unwrap();
+    app.field = fi("muscles.strength");
     let volume_factor = app.results().unwrap().muscles.as_ref().unwrap().set.strength_factor;
     key(&mut app, KeyCode::Right);
     wait(&mut app);
     let r = app.results().unwrap();
     assert_eq!(r.settings.muscles.strength, gaitlab::muscle::hill::Strength::Mass);
     assert_ne!(r.muscles.as_ref().unwrap().set.strength_factor, volume_factor);
-    assert!(screen(&app, 160, 48).contains("mass^(2/3)"));
+    assert!(screen(&app, 160, 48).contains(&format!("{:<16}mass", "strength")));
     key(&mut app, KeyCode::Left);
     wait(&mut app);
     assert_eq!(
@@ -493,9 +501,9 @@ fn the_emg_overlay_bars_and_view_render() {
     // Both legs: the legs setting re-runs the muscles, `s` switches the activation view to
     // the same muscle of the other leg.
     // auto (the analysed stride's leg, the right here) → right → both.
-    app.field = FIELDS.iter().position(|f| *f == Field::Legs).unwrap();
+    app.field = fi("muscles.legs");
     let s = screen(&app, 160, 48);
-    assert!(s.contains("legs") && s.contains("auto (stride)"), "{s}");
+    assert!(s.contains(&format!("{:<16}auto", "legs")), "{s}");
     key(&mut app, KeyCode::Right);
     wait(&mut app);
     assert_eq!(gaitlab::plot::muscle_keys(app.results().unwrap()).len(), 43);

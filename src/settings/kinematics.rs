@@ -1,0 +1,79 @@
+//! `[kinematics]` and `[dynamics]`.
+
+use super::check;
+use crate::error::Result;
+use serde::{Deserialize, Serialize};
+
+/// Kinematic-analysis settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct KinematicsSettings {
+    /// Newton–Raphson tolerance on ‖Φ‖∞ (m, rad). Default 1e-10.
+    pub tolerance: f64,
+    /// Newton–Raphson iteration limit. Default 25.
+    pub max_iterations: usize,
+    /// Rank and condition number of Φ_q at every frame (SVD). Default on.
+    pub analyze: bool,
+    /// Take the static trial's pose as the neutral posture of knees and ankles. Default on.
+    pub static_alignment: bool,
+    /// Correct each knee's flexion axis for varus–valgus cross-talk (DynaKAD). Default on.
+    pub knee_axis_correction: bool,
+    /// The knees' centre: `sliding` (gait2392's: the centre moves ≈ 1.4 cm/rad in the thigh
+    /// with flexion, which gives the knee muscles gait2392's moment arms; default) or `hinge`
+    /// (the thesis' fixed centre).
+    pub knee: KneeModel,
+}
+
+impl Default for KinematicsSettings {
+    fn default() -> Self {
+        KinematicsSettings {
+            tolerance: 1e-10,
+            max_iterations: 25,
+            analyze: true,
+            static_alignment: true,
+            knee_axis_correction: true,
+            knee: KneeModel::Sliding,
+        }
+    }
+}
+
+impl KinematicsSettings {
+    /// Check ranges.
+    pub fn validate(&self) -> Result<()> {
+        check(
+            "kinematics.tolerance",
+            self.tolerance > 0.0 && self.tolerance <= 1e-3,
+            "expected a tolerance in (0, 1e-3] (m, rad)",
+        )?;
+        check(
+            "kinematics.max_iterations",
+            (1..=1000).contains(&self.max_iterations),
+            "expected 1–1000 iterations",
+        )
+    }
+}
+
+/// The knee joint's centre.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum KneeModel {
+    /// gait2392's sliding centre (data/model/knee_slide_gait2392.csv). Default.
+    #[default]
+    Sliding,
+    /// A fixed centre (the thesis).
+    Hinge,
+}
+
+/// Inverse-dynamics settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DynamicsSettings {
+    /// Apply the free moment of the ground reaction (the thesis omits it). Default on.
+    pub free_moment: bool,
+}
+
+impl Default for DynamicsSettings {
+    fn default() -> Self {
+        DynamicsSettings { free_moment: true }
+    }
+}

@@ -1,0 +1,224 @@
+//! Every setting of a run in one place: each section's struct with its documented defaults
+//! and its `validate()` (errors name the setting by its TOML path, e.g.
+//! `signal.marker_cutoff_hz`), the presets as a type, and the layered merge that makes the
+//! effective settings — defaults → manifest `[settings]` → a settings file → command-line
+//! flags → TUI edits — recording where each value came from ([`layers`]). The catalogue of
+//! settings offered as flags and in the TUI is [`catalog`].
+//!
+//! Bottom layer: imports only `error` and `cutoff`.
+
+pub mod catalog;
+mod emg;
+mod export;
+mod kinematics;
+pub mod layers;
+mod muscles;
+mod optimization;
+mod signal;
+
+pub use emg::{EmgSettings, OnsetMethod};
+pub use export::ExportOptions;
+pub use kinematics::{DynamicsSettings, KinematicsSettings, KneeModel};
+pub use layers::{Effective, Layer, Layers, Origin, Source};
+pub use muscles::{Calibration, Curves, Legs, MuscleSettings, PathModel, Strength, Tendon};
+pub use optimization::{AnkleDofs, CostChoice, CubicCone, SinmfForces, SoSettings};
+pub use signal::{CutoffConvention, QaSettings, SignalSettings};
+
+use crate::error::{Error, Result};
+use serde::{Deserialize, Serialize};
+
+/// Everything that controls a run (saved beside every result as report.json `settings`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct Settings {
+    pub signal: SignalSettings,
+    pub kinematics: KinematicsSettings,
+    pub dynamics: DynamicsSettings,
+    pub muscles: MuscleSettings,
+    pub optimization: SoSettings,
+    /// EMG processing (when the trial has EMG).
+    pub emg: EmgSettings,
+    /// The analysed cycle: empty = the best stride found (the manifest's `[cycle]` is a
+    /// layer like any other).
+    pub cycle: CycleRequest,
+    /// Optional outputs of a run besides the CSV tables and report.json.
+    pub export: ExportOptions,
+}
+
+impl Settings {
+    /// Check every section's ranges.
+    pub fn validate(&self) -> Result<()> {
+        self.signal.validate()?;
+        self.kinematics.validate()?;
+        self.muscles.validate()?;
+        self.optimization.validate()?;
+        self.emg.validate()?;
+        self.cycle.validate()
+    }
+    /// The settings every stage before the muscles depends on: results computed with the
+    /// same upstream settings share their signal, kinematics and dynamics.
+    pub fn upstream(&self) -> Upstream {
+        Upstream {
+            signal: self.signal,
+            kinematics: self.kinematics,
+            dynamics: self.dynamics,
+            cycle: self.cycle,
+        }
+    }
+}
+
+/// The part of [`Settings`] that the muscle and optimization stages do not read.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Upstream {
+    pub signal: SignalSettings,
+    pub kinematics: KinematicsSettings,
+    pub dynamics: DynamicsSettings,
+    pub cycle: CycleRequest,
+}
+
+/// The analysed cycle as requested (`[cycle]`): both bounds, or neither (the best stride).
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct CycleRequest {
+    /// Start of the analysed window (s, on the recording's clock).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub start_s: Option<f64>,
+    /// End of the analysed window (s).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub end_s: Option<f64>,
+}
+
+impl CycleRequest {
+    /// Both bounds finite, start ≥ 0 and before the end; or neither.
+    pub fn validate(&self) -> Result<()> {
+        match (self.start_s, self.end_s) {
+            (None, None) => Ok(()),
+            (Some(a), Some(b)) => {
+                check("cycle.start_s", a.is_finite() && a >= 0.0, "expected a time ≥ 0 s")?;
+                check(
+                    "cycle.end_s",
+                    b.is_finite() && b > a,
+                    &format!("expected a time after cycle.start_s ({a} s)"),
+                )
+            }
+            (Some(_), None) => Err(Error::setting(
+                "cycle.end_s",
+                "missing: give both start_s and end_s, or neither",
+            )),
+            (None, Some(_)) => Err(Error::setting(
+                "cycle.start_s",
+                "missing: give both start_s and end_s, or neither",
+            )),
+        }
+    }
+    /// No bounds: the best stride is found.
+    pub fn is_auto(&self) -> bool {
+        self.start_s.is_none() && self.end_s.is_none()
+    }
+}
+
+/// A named set of muscle-model values switched together.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Preset {
+    /// gait2392 paths and parameters, Thelen curves, bounded calibration, MRI strengths,
+    /// sagittal ankle, sliding knees, SINMF of activations, rigid tendons: the defaults.
+    Gait2392,
+    /// The thesis' model: Table 5.1 paths, Kaplan curves, standing calibration, the
+    /// reference F0, every ankle DOF, hinge knees, SINMF of absolute forces.
+    Thesis,
+}
+
+impl Preset {
+    /// Every preset, in the order the TUI cycles them.
+    pub const ALL: [Preset; 2] = [Preset::Gait2392, Preset::Thesis];
+    /// The name written in files and on the command line.
+    pub fn key(self) -> &'static str {
+        match self {
+            Preset::Gait2392 => "gait2392",
+            Preset::Thesis => "thesis",
+        }
+    }
+    /// The preset named `s`.
+    pub fn parse(s: &str) -> Result<Preset> {
+        Preset::ALL
+            .into_iter()
+            .find(|p| p.key() == s.trim())
+            .ok_or_else(|| Error::setting("preset", format!("'{s}': expected gait2392 or thesis")))
+    }
+    /// Set this preset's values in `s`.
+    pub fn apply(self, s: &mut Settings) {
+        let d = Settings::default();
+        let (m, o, k) = (&mut s.muscles, &mut s.optimization, &mut s.kinematics);
+        match self {
+            Preset::Gait2392 => {
+                m.paths = d.muscles.paths;
+                m.curves = d.muscles.curves;
+                m.calibration = d.muscles.calibration;
+                m.strength = d.muscles.strength;
+                m.tendon = d.muscles.tendon;
+                o.ankle_dofs = d.optimization.ankle_dofs;
+                o.sinmf_forces = d.optimization.sinmf_forces;
+                k.knee = d.kinematics.knee;
+            }
+            Preset::Thesis => {
+                m.paths = PathModel::Thesis;
+                m.curves = Curves::Kaplan;
+                m.calibration = Calibration::Standing;
+                m.strength = Strength::None;
+                m.tendon = Tendon::Rigid;
+                o.ankle_dofs = AnkleDofs::All;
+                o.sinmf_forces = SinmfForces::Absolute;
+                k.knee = KneeModel::Hinge;
+            }
+        }
+    }
+    /// The settings paths a preset sets (what [`Preset::apply`] writes).
+    pub const PATHS: [&'static str; 8] = [
+        "muscles.paths",
+        "muscles.curves",
+        "muscles.calibration",
+        "muscles.strength",
+        "muscles.tendon",
+        "optimization.ankle_dofs",
+        "optimization.sinmf_forces",
+        "kinematics.knee",
+    ];
+    /// The preset whose values `s` has, if any (otherwise the model is "custom").
+    pub fn of(s: &Settings) -> Option<Preset> {
+        Preset::ALL.into_iter().find(|p| {
+            let mut t = s.clone();
+            p.apply(&mut t);
+            t == *s
+        })
+    }
+}
+
+/// `Err(Error::setting(name, expected))` unless `ok`.
+pub(crate) fn check(name: &str, ok: bool, expected: &str) -> Result<()> {
+    if ok {
+        Ok(())
+    } else {
+        Err(Error::setting(name, expected))
+    }
+}
+
+/// A cut-off above 0 and finite, below the Nyquist frequency of `rate_hz` when given.
+pub(crate) fn check_cutoff(name: &str, cutoff_hz: Option<f64>, rate_hz: Option<f64>) -> Result<()> {
+    let Some(c) = cutoff_hz else { return Ok(()) };
+    match rate_hz {
+        Some(rate) if rate > 0.0 => check(
+            name,
+            c > 0.0 && c < rate / 2.0,
+            &format!(
+                "{c} Hz: expected 0–{} Hz (below the Nyquist frequency of the {rate} Hz recording), or none",
+                rate / 2.0
+            ),
+        ),
+        _ => check(
+            name,
+            c > 0.0 && c.is_finite(),
+            &format!("{c} Hz: expected a cut-off above 0 Hz, or none"),
+        ),
+    }
+}
