@@ -789,3 +789,67 @@ fn batch_command(a: &BatchArgs) -> gaitlab::error::Result<i32> {
     let rep = batch::merge(out, normative.as_ref(), &runs)?;
     Ok(report(&rep, out))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use gaitlab::settings::layers::{current_text, default_text};
+
+    /// A value for `it` other than its default, as a user types it.
+    fn other_value(it: &catalog::Item) -> String {
+        let d = default_text(it.path).unwrap_or_default();
+        if let Some(c) = it.choices.iter().find(|c| **c != d) {
+            return c.to_string();
+        }
+        match d.as_str() {
+            "on" => "off".into(),
+            "off" => "on".into(),
+            _ => {
+                let x: f64 = d.parse().unwrap_or(1.0);
+                // Inside every range the settings check: a small change.
+                format!("{}", x * 0.9 + 0.01)
+            }
+        }
+    }
+
+    fn settings_of(args: &[String]) -> gaitlab::settings::Effective {
+        let mut all = vec!["gaitlab".to_string(), "settings".into(), "demo".into()];
+        all.extend(args.iter().cloned());
+        let cli = Cli::try_parse_from(&all).unwrap_or_else(|e| panic!("{all:?}: {e}"));
+        let Some(Command::Settings { settings, .. }) = cli.command else {
+            panic!("not the settings command")
+        };
+        gaitlab::settings::Layers::new(settings.layers().unwrap()).resolve().unwrap()
+    }
+
+    #[test]
+    fn every_flag_reaches_its_setting() {
+        for it in catalog::ITEMS {
+            let v = other_value(it);
+            let args: Vec<String> = if it.switch {
+                vec![format!("--{}", it.flag)]
+            } else {
+                vec![format!("--{}", it.flag), v.clone()]
+            };
+            let e = settings_of(&args);
+            let got = current_text(&e.settings, it.path).unwrap();
+            let want = if it.switch { "on".to_string() } else { v.clone() };
+            assert_eq!(got, want, "--{} {v} sets {}", it.flag, it.path);
+            assert_eq!(e.source(it.path).to_string(), format!("flag --{}", it.flag));
+            assert_ne!(got, default_text(it.path).unwrap_or_default(), "{} changed", it.path);
+            for alias in it.aliases {
+                let mut a = args.clone();
+                a[0] = format!("--{alias}");
+                assert_eq!(current_text(&settings_of(&a).settings, it.path).unwrap(), want, "--{alias}");
+            }
+        }
+        // --preset, --set, --cycle.
+        let e = settings_of(&["--preset".into(), "thesis".into(), "--curves".into(), "degroote2016".into()]);
+        assert_eq!(e.settings.kinematics.knee, gaitlab::settings::KneeModel::Hinge);
+        assert_eq!(e.settings.muscles.curves, gaitlab::settings::Curves::Degroote2016);
+        let e = settings_of(&["--set".into(), "signal.qa.spike_min_m=0.02".into()]);
+        assert_eq!(e.settings.signal.qa.spike_min_m, 0.02);
+        let e = settings_of(&["--cycle".into(), "1.1-2.2".into()]);
+        assert_eq!((e.settings.cycle.start_s, e.settings.cycle.end_s), (Some(1.1), Some(2.2)));
+    }
+}

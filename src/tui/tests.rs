@@ -491,7 +491,7 @@ fn the_emg_overlay_bars_and_view_render() {
     let r = app.results().unwrap();
     assert_eq!(r.settings.muscles.strength, gaitlab::muscle::hill::Strength::Mass);
     assert_ne!(r.muscles.as_ref().unwrap().set.strength_factor, volume_factor);
-    assert!(screen(&app, 160, 48).contains(&format!("{:<16}mass", "strength")));
+    assert!(pane_row(&screen(&app, 160, 48), "strength").contains("mass"));
     key(&mut app, KeyCode::Left);
     wait(&mut app);
     assert_eq!(
@@ -503,7 +503,7 @@ fn the_emg_overlay_bars_and_view_render() {
     // auto (the analysed stride's leg, the right here) → right → both.
     app.field = fi("muscles.legs");
     let s = screen(&app, 160, 48);
-    assert!(s.contains(&format!("{:<16}auto", "legs")), "{s}");
+    assert!(pane_row(&s, "legs").contains("auto"), "{s}");
     key(&mut app, KeyCode::Right);
     wait(&mut app);
     assert_eq!(gaitlab::plot::muscle_keys(app.results().unwrap()).len(), 43);
@@ -608,4 +608,77 @@ fn the_session_view_pools_the_included_trials() {
         .copied()
         .fold((0.0, f64::MIN), |b, (x, y)| if y > b.1 { (x, y) } else { b });
     assert!((60.0..=80.0).contains(&x), "left knee peak at {x} %");
+}
+
+/// Type `text` into the selected settings field (replacing what is there) and commit it.
+fn type_into(app: &mut App, text: &str) {
+    key(app, KeyCode::Enter);
+    for _ in 0..24 {
+        key(app, KeyCode::Backspace);
+    }
+    for c in text.chars() {
+        key(app, KeyCode::Char(c));
+    }
+    key(app, KeyCode::Enter);
+}
+
+/// The settings pane's row of `label` on screen.
+fn pane_row(s: &str, label: &str) -> String {
+    s.lines()
+        .find_map(|l| l.split('│').find(|cell| cell.starts_with(label)).map(str::to_string))
+        .unwrap_or_else(|| panic!("no row {label} on screen\n{s}"))
+}
+
+#[test]
+fn a_cut_off_above_nyquist_is_rejected_and_the_pane_keeps_the_value_in_force() {
+    let mut app = app_with_demo();
+    app.focus = Focus::Settings;
+    app.field = fi("signal.marker_cutoff_hz");
+    // The demo's markers are at 100 Hz (its TRC header): 80 Hz is above their Nyquist.
+    type_into(&mut app, "80");
+    assert_eq!(app.message.1, Level::Error, "{}", app.message.0);
+    let m = &app.message.0;
+    assert!(m.contains("signal.marker_cutoff_hz") && m.contains("0–50 Hz") && m.contains("100 Hz"), "{m}");
+    assert!(app.job.is_none(), "nothing re-run for a refused value");
+    let s = screen(&app, 160, 48);
+    // The demo manifest says "none": still in force, and what the results were made with.
+    assert!(pane_row(&s, "marker-cutoff-hz").contains("none"), "{s}");
+    assert_eq!(app.entry().settings().signal.marker_cutoff_hz, None);
+    assert_eq!(app.results().unwrap().settings.signal.marker_cutoff_hz, None);
+    // A valid one is taken and shown.
+    type_into(&mut app, "12");
+    wait(&mut app);
+    assert!(pane_row(&screen(&app, 160, 48), "marker-cutoff-hz").contains("12 Hz"));
+    assert_eq!(app.results().unwrap().settings.signal.marker_cutoff_hz, Some(12.0));
+}
+
+#[test]
+fn r_rereads_a_manifest_edited_while_the_tui_is_open() {
+    let dir = std::env::temp_dir().join(format!("gaitlab-tui-reread-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    gaitlab::demo::write(&dir, &Default::default()).unwrap();
+    let manifest = dir.join("trial.toml");
+    let out = dir.join("out");
+    let mut app = App::new(vec![manifest.display().to_string()], Theme::load("dark").unwrap(), out);
+    app.run_selected();
+    wait(&mut app);
+    assert_eq!(app.results().unwrap().settings.signal.marker_cutoff_hz, None, "{}", app.message.0);
+    // Without a change, r re-uses what is there.
+    key(&mut app, KeyCode::Char('r'));
+    assert!(app.job.is_none(), "cached: {}", app.message.0);
+    // The manifest is edited beside the running TUI: a cut-off of 8 Hz.
+    let text = std::fs::read_to_string(&manifest).unwrap();
+    let edited = text.replace("marker_cutoff_hz = \"none\"", "marker_cutoff_hz = 8");
+    assert_ne!(text, edited, "the demo manifest sets the marker cut-off");
+    std::fs::write(&manifest, edited).unwrap();
+    key(&mut app, KeyCode::Char('r'));
+    assert!(app.message.0.contains("changed"), "{}", app.message.0);
+    wait(&mut app);
+    let r = app.results().unwrap();
+    assert_eq!(r.settings.signal.marker_cutoff_hz, Some(8.0), "{}", app.message.0);
+    assert_eq!(
+        app.entry().effective.source("signal.marker_cutoff_hz").to_string(),
+        "manifest trial.toml [settings] marker_cutoff_hz"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }
