@@ -50,7 +50,7 @@ fn read_and_filter(c: &mut Criterion) {
 
 /// Protocol + kinematics stages of a trial, exactly as `pipeline::run_in` calls them.
 fn kinematics_stages(ctx: &Context, trial: &gaitlab::trial::Trial, s: &Settings) -> gaitlab::kinematics::Motion {
-    let tables = Arc::new(ModelTables::load().unwrap());
+    let tables = ModelTables::process().unwrap();
     let proto = Protocol::load(trial.protocol.as_ref().unwrap(), &tables).unwrap();
     let feet = measurement::foot_markers(trial, Some(&proto));
     let prepared = signal::stage(ctx, trial, &s.signal, &s.cycle, feet).unwrap();

@@ -208,7 +208,7 @@ pub fn check(trial: &Trial, settings: &SignalSettings) -> Result<CheckReport> {
 /// The report through the pipeline's own stages (signal, protocol, calibration) with the
 /// cycle and cut-offs of `settings`.
 pub fn check_in(ctx: &Context, trial: &Trial, settings: &crate::pipeline::Settings) -> Result<CheckReport> {
-    let tables = std::sync::Arc::new(crate::model::ModelTables::load()?);
+    let tables = crate::model::ModelTables::of(ctx.data)?;
     let protocol = match &trial.protocol {
         Some(name) => Some(crate::protocol::Protocol::load(name, &tables)?),
         None => None,

@@ -58,11 +58,13 @@ impl std::fmt::Debug for Sink<'_> {
     }
 }
 
-/// Progress channel and cancel flag of one run.
+/// Progress channel and cancel flag of one run, and the data it reads.
 #[derive(Debug, Clone, Copy)]
 pub struct Context<'a> {
     progress: Sink<'a>,
     cancel: &'a AtomicBool,
+    /// The data tables (model, protocols, muscles), each parsed once per source.
+    pub data: &'a crate::data::Data,
     /// Worker threads a stage may use for independent per-frame work (≥ 1).
     pub threads: usize,
 }
@@ -76,6 +78,7 @@ impl<'a> Context<'a> {
         Context {
             progress: progress.map_or(Sink::None, Sink::Channel),
             cancel,
+            data: crate::data::Data::process(),
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
         }
     }
@@ -90,6 +93,11 @@ impl<'a> Context<'a> {
     pub fn silent() -> Context<'static> {
         Context::new(None, &NEVER)
     }
+    /// The same context reading `data` (e.g. a user's tables) instead of the process's.
+    pub fn with_data(mut self, data: &'a crate::data::Data) -> Context<'a> {
+        self.data = data;
+        self
+    }
     /// The same context limited to `threads` worker threads.
     pub fn with_threads(mut self, threads: usize) -> Context<'a> {
         self.threads = threads.max(1);
@@ -101,6 +109,7 @@ impl<'a> Context<'a> {
         Context {
             progress: Sink::None,
             cancel: self.cancel,
+            data: self.data,
             threads: 1,
         }
     }

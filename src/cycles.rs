@@ -214,6 +214,9 @@ pub struct CycleInputs<'a> {
     pub dynamics: &'a DynamicsSettings,
     /// None: no kinetics (the subject's mass is unknown).
     pub mass_kg: Option<f64>,
+    /// The analysed cycle's motion and dynamics (its window is the cycle's, bracketed by
+    /// frames): that cycle's curves come from them instead of a second run.
+    pub primary: Option<(&'a Motion, Option<&'a Dynamics>)>,
 }
 
 /// Analyse every cycle of `inputs.prepared.cycles`, on up to `ctx.threads` threads.
@@ -233,7 +236,12 @@ pub fn analyse(ctx: &Context, inputs: &CycleInputs) -> Vec<CycleRun> {
                         if i >= cycles.len() || ctx.cancelled() {
                             break;
                         }
-                        mine.push((i, one(&quiet, inputs, &cycles[i])));
+                        let c = &cycles[i];
+                        let run = match primary_of(inputs, c) {
+                            Some((m, d)) => curves(c, m, d.filter(|_| c.kinetics)),
+                            None => one(&quiet, inputs, c),
+                        };
+                        mine.push((i, run));
                     }
                     mine
                 })
@@ -251,6 +259,13 @@ pub fn analyse(ctx: &Context, inputs: &CycleInputs) -> Vec<CycleRun> {
         .zip(cycles)
         .map(|(r, c)| r.unwrap_or_else(|| CycleRun::not_run(c, "not analysed (cancelled or the analysis panicked)")))
         .collect()
+}
+
+/// The analysed cycle's motion when `cycle` is that cycle.
+fn primary_of<'a>(inp: &CycleInputs<'a>, cycle: &GaitCycle) -> Option<(&'a Motion, Option<&'a Dynamics>)> {
+    let c = inp.prepared.cycle.as_ref()?;
+    let same = c.foot == cycle.foot && (c.start_s - cycle.start_s).abs() < 1e-9 && (c.end_s - cycle.end_s).abs() < 1e-9;
+    inp.primary.filter(|_| same)
 }
 
 fn one(ctx: &Context, inp: &CycleInputs, cycle: &GaitCycle) -> CycleRun {
@@ -274,7 +289,11 @@ fn one(ctx: &Context, inp: &CycleInputs, cycle: &GaitCycle) -> CycleRun {
         &measure,
         &inp.trial.subject,
         &window,
-        inp.kinematics,
+        // The rank and condition of Φ_q are reported for the analysed cycle only.
+        &KinematicsSettings {
+            analyze: false,
+            ..*inp.kinematics
+        },
     ) {
         Ok((m, _)) => m,
         Err(e) => return failed(format!("kinematics: {e}")),
@@ -287,8 +306,13 @@ fn one(ctx: &Context, inp: &CycleInputs, cycle: &GaitCycle) -> CycleRun {
     } else {
         None
     };
+    curves(cycle, &motion, dynamics.as_ref())
+}
+
+/// A cycle's normalised curves from a motion over its window.
+fn curves(cycle: &GaitCycle, motion: &Motion, dynamics: Option<&Dynamics>) -> CycleRun {
     let keep = |name: &str| column_side(name).is_none_or(|s| s == cycle.foot);
-    let tables = joint_series(&motion, dynamics.as_ref())
+    let tables = joint_series(motion, dynamics)
         .into_iter()
         .map(|(kind, names, cols)| {
             let (columns, values): (Vec<String>, Vec<Vec<f64>>) = names
@@ -307,7 +331,7 @@ fn one(ctx: &Context, inp: &CycleInputs, cycle: &GaitCycle) -> CycleRun {
         cycle: cycle.clone(),
         tables,
         marker_rms_m: motion.rms_marker_error_m(),
-        residual_force_max_n: dynamics.as_ref().map(|d| d.residual_max().0),
+        residual_force_max_n: dynamics.map(|d| d.residual_max().0),
         error: None,
     }
 }

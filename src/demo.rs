@@ -95,7 +95,7 @@ fn fourier_fit(samples: &[f64], period: f64, k: usize, t0: f64, slope: f64) -> F
 }
 
 fn load_pattern() -> Result<BTreeMap<String, Vec<f64>>> {
-    let (path, text) = crate::data::read("demo/pattern.csv")?;
+    let (path, text) = crate::data::Data::process().files.read("demo/pattern.csv")?;
     let mut out = BTreeMap::new();
     for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.starts_with('#')).skip(1) {
         let mut f = line.split(',');
@@ -179,7 +179,7 @@ fn horizontal(v: Vec3) -> Vec3 {
 
 /// Build the demo model and motion.
 pub fn motion() -> Result<DemoMotion> {
-    let tables = Arc::new(ModelTables::load()?);
+    let tables = ModelTables::process()?;
     let factor = HEIGHT_M / REFERENCE_HEIGHT_M;
     let model = ScaledModel::scaled(tables.clone(), &vec![factor; tables.segments.len()], MASS_KG);
     let pattern = load_pattern()?;

@@ -123,8 +123,16 @@ struct NameRow {
 /// The model muscles and the side a channel name stands for: "SOL", "RTA", "L_GAS",
 /// "Right Vastus Lateralis", "LGASTROCNEMIUS" … (data/emg/channel_names.csv); None when the
 /// name is not known.
-pub fn default_muscles(channel: &str) -> Result<Option<(Vec<String>, Option<Side>)>> {
-    let rows: Vec<NameRow> = crate::model::read_csv("emg/channel_names.csv")?;
+pub fn default_muscles(
+    files: &crate::data::Files,
+    channel: &str,
+) -> Result<Option<(Vec<String>, Option<Side>)>> {
+    let rows: Vec<NameRow> = crate::model::read_csv(files, "emg/channel_names.csv")?;
+    Ok(muscles_of_name(&rows, channel))
+}
+
+/// [`default_muscles`] over the rows of channel_names.csv.
+fn muscles_of_name(rows: &[NameRow], channel: &str) -> Option<(Vec<String>, Option<Side>)> {
     let squash = |s: &str| -> String {
         s.chars()
             .filter(|c| c.is_ascii_alphanumeric())
@@ -138,7 +146,7 @@ pub fn default_muscles(channel: &str) -> Result<Option<(Vec<String>, Option<Side
             .map(|r| r.muscles.split_whitespace().map(str::to_string).collect())
     };
     if let Some(m) = lookup(&name) {
-        return Ok(Some((m, None)));
+        return Some((m, None));
     }
     // The side before the name ("RTA", "Right…") or after it ("TA_R").
     let sides = [
@@ -155,11 +163,11 @@ pub fn default_muscles(channel: &str) -> Result<Option<(Vec<String>, Option<Side
                 name.strip_suffix(tag)
             };
             if let Some(m) = rest.and_then(lookup) {
-                return Ok(Some((m, Some(side))));
+                return Some((m, Some(side)));
             }
         }
     }
-    Ok(None)
+    None
 }
 
 /// One EMG channel at the analysed frames.
@@ -290,6 +298,7 @@ pub struct EmgResults {
 /// frame), `muscle_keys` being the model's muscles (a manifest mapping to another name is an
 /// error naming it). Refused when the recording does not cover the analysed frames.
 pub fn envelopes(
+    files: &crate::data::Files,
     rec: &crate::trial::EmgRecording,
     times: &[f64],
     muscle_keys: &[String],
@@ -325,12 +334,13 @@ pub fn envelopes(
     let min_on = (s.min_on_s * rate_hz).round().max(1.0) as usize;
     let mut no_mvc = Vec::new();
     let mut traces = Vec::new();
+    let names: Vec<NameRow> = crate::model::read_csv(files, "emg/channel_names.csv")?;
     for c in &rec.channels {
-        let by_name = default_muscles(&c.name)?;
+        let by_name = muscles_of_name(&names, &c.name);
         let by_description = if c.description.is_empty() {
             None
         } else {
-            default_muscles(&c.description)?
+            muscles_of_name(&names, &c.description)
         };
         let (muscles, side, by) = match (rec.mapping.get(&c.name), by_name, by_description) {
             (Some(m), _, _) => (m.clone(), c.side, "manifest"),
@@ -527,7 +537,7 @@ mod tests {
 
     #[test]
     fn channel_names_map_to_muscles_with_their_side() {
-        let m = |n: &str| default_muscles(n).unwrap();
+        let m = |n: &str| default_muscles(&crate::data::Files::embedded(), n).unwrap();
         assert_eq!(m("SOL"), Some((vec!["soleus".to_string()], None)));
         assert_eq!(m("GAS").unwrap().0, ["med_gas", "lat_gas"]);
         assert_eq!(m("RTA"), Some((vec!["tib_ant".to_string()], Some(Side::Right))));

@@ -814,7 +814,7 @@ pub const MARKER_OFF_MODEL_M: f64 = 0.06;
 /// mislabelled marker or a wrong subject measurement, which a result would otherwise hide.
 pub fn plausibility(motion: &Motion, measured: &dyn Fn(&str, usize) -> Option<Vec3>) -> Result<Vec<Warning>> {
     let mut out = Vec::new();
-    let ranges: Vec<AngleRange> = crate::model::read_csv("qa/angle_ranges.csv")?;
+    let ranges: Vec<AngleRange> = crate::model::read_csv(&motion.calibrated.model.tables.files, "qa/angle_ranges.csv")?;
     for r in &ranges {
         let Some(col) = motion.dof_names.iter().position(|d| *d == r.coordinate) else {
             continue;

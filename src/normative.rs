@@ -36,7 +36,7 @@ pub struct PanelVariable {
 
 /// The clinical panel's variables (data/session/clinical_panel.csv).
 pub fn panel_variables() -> Result<Vec<PanelVariable>> {
-    let (path, text) = crate::data::read("session/clinical_panel.csv")?;
+    let (path, text) = crate::data::Data::process().files.read("session/clinical_panel.csv")?;
     let mut r = csv::Reader::from_reader(text.as_bytes());
     let mut out = Vec::new();
     for (i, rec) in r.records().enumerate() {
@@ -291,7 +291,7 @@ enum Spread {
 
 /// (sheet, name) → (table, variable) of data/session/normative_names.csv.
 fn name_table() -> Result<Vec<(String, String, TableKind, String)>> {
-    let (path, text) = crate::data::read("session/normative_names.csv")?;
+    let (path, text) = crate::data::Data::process().files.read("session/normative_names.csv")?;
     let mut r = csv::Reader::from_reader(text.as_bytes());
     let mut out = Vec::new();
     for (i, rec) in r.records().enumerate() {

@@ -16,7 +16,7 @@ use crate::signal::{self, Prepared};
 use crate::trial::Trial;
 use crate::warning::{Code, Warning};
 use std::collections::BTreeMap;
-use std::sync::Arc;
+
 use std::sync::atomic::AtomicBool;
 use std::sync::mpsc::Sender;
 use std::time::Instant;
@@ -134,7 +134,7 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
     settings.validate()?;
     let mut timings = BTreeMap::new();
     let mut warnings = Vec::new();
-    let tables = Arc::new(ModelTables::load()?);
+    let tables = ModelTables::of(ctx.data)?;
     let t0 = Instant::now();
     // The protocol's foot markers assign the plates.
     let protocol = match &trial.protocol {
@@ -271,6 +271,7 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
                 kinematics: &settings.kinematics,
                 dynamics: &settings.dynamics,
                 mass_kg: mass,
+                primary: results.motion.as_ref().map(|m| (m, results.dynamics.as_ref())),
             },
         );
         results.timings_ms.insert("cycles".into(), ms_since(t3));
@@ -288,7 +289,7 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
 /// reads.
 pub fn prepare_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Prepared> {
     settings.validate()?;
-    let tables = ModelTables::load()?;
+    let tables = ModelTables::of(ctx.data)?;
     let protocol = match &trial.protocol {
         Some(name) => Some(Protocol::load(name, &tables)?),
         None => None,
@@ -316,7 +317,7 @@ pub fn emg_stage(trial: &Trial, results: &mut Results, settings: &Settings) {
         return;
     };
     let keys: Vec<String> = geo.set.muscles.iter().map(|m| m.key.clone()).collect();
-    match crate::emg::envelopes(rec, &m.times, &keys, &settings.emg) {
+    match crate::emg::envelopes(&m.calibrated.model.tables.files, rec, &m.times, &keys, &settings.emg) {
         Ok(e) => {
             if !e.no_mvc.is_empty() {
                 results.warnings.push(Warning::new(

@@ -119,7 +119,7 @@ pub fn init(dir: &Path, force: bool) -> Result<Vec<InitEntry>> {
         .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("c3d")) && !is_static_name(p))
         .collect();
     captures.sort();
-    let tables = ModelTables::load()?;
+    let tables = ModelTables::process()?;
     let mut out = Vec::new();
     for capture in captures {
         let manifest = capture.with_extension("toml");
@@ -244,7 +244,7 @@ pub fn open(
     if let Some(p) = protocol {
         t.protocol = Some(p.to_string());
     } else if t.protocol.is_none() && matches!(src, TrialSource::C3d(_)) {
-        let tables = ModelTables::load()?;
+        let tables = ModelTables::process()?;
         match crate::protocol::measurement::detect_protocol(&t, &tables) {
             Ok(m) => {
                 t.warnings.push(format!(

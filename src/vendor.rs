@@ -100,8 +100,8 @@ pub fn series(trial: &Trial, motion: &Motion, suffixes: &[String]) -> Result<Vec
     if outputs.is_empty() {
         return Ok(Vec::new());
     }
-    let rows: Vec<MapRow> = crate::model::read_csv("vendor/plug-in-gait.csv")?;
     let t = &motion.calibrated.model.tables;
+    let rows: Vec<MapRow> = crate::model::read_csv(&t.files, "vendor/plug-in-gait.csv")?;
     let mut out = Vec::new();
     for (i, row) in rows.iter().enumerate() {
         let at = || format!("data/vendor/plug-in-gait.csv line {}", i + 2);
@@ -221,8 +221,8 @@ pub struct PigOutput {
 /// (the knee's ab/adduction and rotation: gaitlab's knee flexes only) is 0; a summed
 /// power is written in z, as Nexus does.
 pub fn as_plug_in_gait(motion: &Motion, dynamics: Option<&Dynamics>) -> Result<Vec<PigOutput>> {
-    let rows: Vec<MapRow> = crate::model::read_csv("vendor/plug-in-gait.csv")?;
     let t = &motion.calibrated.model.tables;
+    let rows: Vec<MapRow> = crate::model::read_csv(&t.files, "vendor/plug-in-gait.csv")?;
     let n = motion.frames.len();
     let mut out: Vec<PigOutput> = Vec::new();
     for (i, row) in rows.iter().enumerate() {

@@ -61,7 +61,11 @@ fn noise_free_demo_round_trip() {
     let dir = data_demo();
     let (_, r) = analyse(&dir, &demo_settings(&dir));
     let m = r.motion.as_ref().unwrap();
-    assert_eq!(m.frames.len(), 112, "right heel strike to right heel strike at 100 Hz");
+    // Right heel strike to right heel strike at 100 Hz: the frames bracketing the two events.
+    let c = r.prepared.cycle.as_ref().unwrap();
+    let (a, b) = ((c.start_s * 100.0).floor() as usize, (c.end_s * 100.0).ceil() as usize);
+    assert!((1.10..1.14).contains(&(c.end_s - c.start_s)), "{c:?}");
+    assert_eq!(m.frames, (a..=b).collect::<Vec<_>>(), "{c:?}");
     for q in &m.quality {
         assert!(q.phi_max < 1e-9, "frame {}: |Φ| = {:e}", q.frame, q.phi_max);
         assert!(
@@ -116,7 +120,7 @@ fn noisy_demo_still_converges_at_every_frame() {
     s.signal.force_cutoff_hz = None;
     let (_, r) = analyse(&dir, &s);
     let m = r.motion.as_ref().unwrap();
-    assert_eq!(m.frames.len(), 112);
+    assert!((113..=115).contains(&m.frames.len()), "{} frames", m.frames.len());
     assert!(m.max_constraint_violation() < 1e-9);
     let rms = m.rms_marker_error_m().unwrap();
     assert!(rms < 0.01, "marker RMS {rms} m with 2 mm noise");

@@ -73,7 +73,7 @@ fn the_rajagopal_channels_map_and_their_envelopes_are_sound() {
     let s = gaitlab::emg::EmgSettings::default();
     let mut mapped = 0;
     for c in &d.channels {
-        let m = gaitlab::emg::default_muscles(&c.name).unwrap();
+        let m = gaitlab::emg::default_muscles(&gaitlab::data::Files::embedded(), &c.name).unwrap();
         if c.name.starts_with('F') || c.name.starts_with('M') && c.name.len() == 3 && c.name != "MH" {
             assert!(m.is_none(), "{} is a plate channel", c.name);
             continue;
@@ -173,7 +173,7 @@ fn bad_emg_input_is_named() {
     let r = run(&short);
     let w = r.warning_messages().join("\n");
     assert!(
-        w.contains("covers 0.000–0.499 s, the analysed cycle 0.270–1.410 s"),
+        w.contains("covers 0.000–0.499 s, the analysed cycle 0.260–1.420 s"),
         "{w}"
     );
     assert!(r.dynamics.is_some(), "the run went on");
@@ -264,7 +264,7 @@ fn the_older_vicon_emg_maps_by_description_and_declared_side() {
     .map(String::from)
     .to_vec();
     let times: Vec<f64> = (0..120).map(|k| 0.5 + k as f64 / 120.0).collect();
-    let e = gaitlab::emg::envelopes(rec, &times, &keys, &Default::default()).unwrap();
+    let e = gaitlab::emg::envelopes(&gaitlab::data::Files::embedded(), rec, &times, &keys, &Default::default()).unwrap();
     let names: Vec<&str> = e.channels.iter().map(|c| c.name.as_str()).collect();
     assert_eq!(names, ["EMG2", "EMG4", "EMG6", "EMG8", "EMG10", "EMG12"]);
     assert!(e.channels.iter().all(|c| c.mapped_by == "description"));
@@ -322,7 +322,7 @@ fn csv_emg_mvc_normalisation_and_hodges_bui_onsets() {
     let times: Vec<f64> = (0..160).map(|k| 0.2 + k as f64 / 100.0).collect();
     let keys = vec!["soleus".to_string()];
     let mut s = gaitlab::emg::EmgSettings::default();
-    let e = gaitlab::emg::envelopes(&rec, &times, &keys, &s).unwrap();
+    let e = gaitlab::emg::envelopes(&gaitlab::data::Files::embedded(), &rec, &times, &keys, &s).unwrap();
     let c = &e.channels[0];
     assert_eq!(c.normalised_to, "mvc");
     let peak = c.envelope.iter().copied().fold(0.0, f64::max);
@@ -330,7 +330,7 @@ fn csv_emg_mvc_normalisation_and_hodges_bui_onsets() {
     let onset = |on: &[bool]| times[on.iter().position(|v| *v).unwrap()];
     let by_threshold = onset(&c.on);
     s.onset = gaitlab::emg::OnsetMethod::HodgesBui;
-    let e = gaitlab::emg::envelopes(&rec, &times, &keys, &s).unwrap();
+    let e = gaitlab::emg::envelopes(&gaitlab::data::Files::embedded(), &rec, &times, &keys, &s).unwrap();
     let by_hb = onset(&e.channels[0].on);
     assert!((by_hb - 0.6).abs() < 0.04, "Hodges–Bui onset {by_hb} s (true 0.6)");
     assert!(

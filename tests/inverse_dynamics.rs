@@ -84,7 +84,7 @@ fn static_posture_matches_hand_computed_loads() {
     use gaitlab::model::{DriverTargets, ModelTables, ScaledModel};
     use gaitlab::multibody::{Constant, TimeFunction};
     use std::sync::Arc;
-    let tables = Arc::new(ModelTables::load().unwrap());
+    let tables = ModelTables::process().unwrap();
     let model = ScaledModel::scaled(tables.clone(), &[1.0; 16], 80.0);
     let c = |v: f64| -> Arc<dyn TimeFunction> { Arc::new(Constant(v)) };
     let targets = DriverTargets {

@@ -1,6 +1,6 @@
 //! A user's model tables (GAITLAB_DATA) without a joint or segment the code refers to by
 //! role fail when the tables load, naming the key — not later, with a panic, in a stage.
-//! (Its own test binary: it sets GAITLAB_DATA for the process.)
+//! The tables come from the context's data source: no environment variable is set.
 
 use std::path::PathBuf;
 
@@ -29,10 +29,17 @@ fn a_model_table_without_the_right_knee_fails_at_load_naming_it() {
         let text = std::fs::read_to_string(&p).unwrap();
         std::fs::write(&p, text.replace("r_knee", "right_knee")).unwrap();
     }
-    // SAFETY of the test: this binary has this one test, so no other thread reads the env.
-    unsafe { std::env::set_var("GAITLAB_DATA", &dir) };
-    let e = gaitlab::model::ModelTables::load().unwrap_err().to_string();
-    unsafe { std::env::remove_var("GAITLAB_DATA") };
-    let _ = std::fs::remove_dir_all(&dir);
+    let data = gaitlab::data::Data::new(gaitlab::data::Files::from_dir(&dir));
+    let e = gaitlab::model::ModelTables::of(&data).unwrap_err().to_string();
     assert!(e.contains("joints.csv") && e.contains("'r_knee'"), "{e}");
+    // Through the pipeline: a run with this context reads these tables and stops there.
+    let trial = gaitlab::trial::load_trial(&gaitlab::trial::TrialSource::from_arg("demo").unwrap(), &Default::default())
+        .unwrap();
+    let ctx = gaitlab::context::Context::silent().with_data(&data);
+    let s = gaitlab::pipeline::Settings::for_trial(&trial).unwrap();
+    let e = gaitlab::pipeline::run_in(&ctx, &trial, &s).unwrap_err().to_string();
+    assert!(e.contains("'r_knee'"), "{e}");
+    // The process's own data (embedded) is untouched.
+    assert!(gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &trial, &s).is_ok());
+    let _ = std::fs::remove_dir_all(&dir);
 }

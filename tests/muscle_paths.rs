@@ -103,7 +103,7 @@ fn length(t: &ModelTables, mt: &MuscleTables, key: &str, q: [f64; 5]) -> f64 {
 /// the thesis' own paths, the quadriceps' arms are far off.
 #[test]
 fn moment_arms_are_gait2392s_within_15_percent_over_the_gait_range() {
-    let t = ModelTables::load().unwrap();
+    let t = ModelTables::process().unwrap();
     let g = MuscleTables::load_paths(&t, PathModel::Gait2392).unwrap();
     let thesis = MuscleTables::load_paths(&t, PathModel::Thesis).unwrap();
     let checked: HashMap<&str, &[&str]> = [
@@ -233,13 +233,21 @@ fn the_thesis_variant_reproduces_the_earlier_results() {
     let r = gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &s).unwrap();
     let (head, rows) = read_csv("activations_sinmf.csv");
     let sinmf = &r.optimization[0];
-    assert_eq!(rows.len(), sinmf.frames.len());
+    // The fixture's frames (nearest to the events) lie inside today's window (bracketing
+    // them): each row against the frame of its time.
+    let m = r.motion.as_ref().unwrap();
+    let at = |t: f64| m.times.iter().position(|x| (x - t).abs() < 1e-6).unwrap_or_else(|| panic!("no frame at {t} s"));
+    assert!(rows.len() + 2 >= sinmf.frames.len() && rows.len() <= sinmf.frames.len());
     let keys = gaitlab::plot::muscle_keys(&r);
-    for (row, f) in rows.iter().zip(&sinmf.frames) {
+    for (row, f) in rows.iter().map(|row| (row, &sinmf.frames[at(row[0])])) {
         for (m, k) in keys.iter().enumerate() {
             let c = head.iter().position(|h| h == k).unwrap();
+            // 5e-5 (was 1e-6): the window now brackets the events (a frame more at each end),
+            // which moves the splined kinematics by ~1e-10 inside; where the optimum is flat
+            // in a weak muscle (peroneus tertius at 0.86 s: 0.05563 vs 0.05561) the solver's
+            // 1e-9 tolerance turns that into 2e-5 of activation. Objectives agree to 1e-3.
             assert!(
-                (row[c] - f.activations[m]).abs() < 1e-6,
+                (row[c] - f.activations[m]).abs() < 5e-5,
                 "{k}: {} vs {}",
                 row[c],
                 f.activations[m]
@@ -253,7 +261,7 @@ fn the_thesis_variant_reproduces_the_earlier_results() {
         let (head, rows) = read_csv(file);
         let obj = head.iter().position(|h| h.starts_with("objective")).unwrap();
         let res: Vec<usize> = (0..head.len()).filter(|&c| head[c].starts_with("reserve_r_")).collect();
-        for (row, f) in rows.iter().zip(&so.frames) {
+        for (row, f) in rows.iter().map(|row| (row, &so.frames[at(row[0])])) {
             assert!((row[obj] - f.objective).abs() <= 1e-3 * row[obj].abs() + 1e-9, "{file}");
             for (k, &c) in res.iter().enumerate() {
                 assert!(

@@ -31,7 +31,7 @@ fn davis_and_chord_function_reproduce_vicons_joint_centres() {
     // Unfiltered markers, as Vicon's model outputs are computed from the markers as stored.
     let mut s = Settings::for_trial(&t).unwrap();
     s.signal.marker_cutoff_hz = None;
-    let tables = gaitlab::model::ModelTables::load().unwrap();
+    let tables = gaitlab::model::ModelTables::process().unwrap();
     let proto = gaitlab::protocol::Protocol::load("pig-lower", &tables).unwrap();
     let ctx = Context::silent();
     let feet = gaitlab::protocol::measurement::foot_markers(&t, Some(&proto));
@@ -268,7 +268,7 @@ fn a_bare_c3d_runs_without_a_manifest_and_a_foreign_marker_set_is_told_why_not()
             m.name = format!("X{}", m.name);
         }
     }
-    let tables = gaitlab::model::ModelTables::load().unwrap();
+    let tables = gaitlab::model::ModelTables::process().unwrap();
     let e = gaitlab::protocol::measurement::detect_protocol(&t, &tables)
         .unwrap_err()
         .to_string();
@@ -355,7 +355,7 @@ fn a_protocol_written_from_the_docs_with_aliases_reproduces_pig_lower() {
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("my-lab-pig.toml");
     std::fs::write(&path, own).unwrap();
-    let tables = gaitlab::model::ModelTables::load().unwrap();
+    let tables = gaitlab::model::ModelTables::process().unwrap();
     let ctx = Context::silent();
     let centres = |trial: &Trial, protocol: &gaitlab::protocol::Protocol| {
         let s = Settings::for_trial(trial).unwrap();
@@ -696,7 +696,7 @@ fn the_foot_is_tracked_ankle_to_toe_with_the_static_offsets() {
         "the fixture says FlatFoot"
     );
     let s = Settings::for_trial(&t).unwrap();
-    let tables = gaitlab::model::ModelTables::load().unwrap();
+    let tables = gaitlab::model::ModelTables::process().unwrap();
     let proto = gaitlab::protocol::Protocol::load("pig-lower", &tables).unwrap();
     let ctx = Context::silent();
     let feet = gaitlab::protocol::measurement::foot_markers(&t, Some(&proto));
@@ -791,7 +791,7 @@ fn the_full_body_set_tracks_the_thorax_and_the_arms() {
     let mut t = t;
     t.subject.anthropometry.marker_diameter_m = Some(0.016);
     let s = Settings::for_trial(&t).unwrap();
-    let tables = gaitlab::model::ModelTables::load().unwrap();
+    let tables = gaitlab::model::ModelTables::process().unwrap();
     let proto = gaitlab::protocol::Protocol::load("pig-fullbody", &tables).unwrap();
     let ctx = Context::silent();
     let feet = gaitlab::protocol::measurement::foot_markers(&t, Some(&proto));
@@ -823,7 +823,7 @@ fn the_full_body_set_tracks_the_thorax_and_the_arms() {
 fn missing_widths_are_measured_on_a_static_trial_with_medial_markers() {
     let Some(t) = pig_trial() else { return };
     let s = Settings::for_trial(&t).unwrap();
-    let tables = gaitlab::model::ModelTables::load().unwrap();
+    let tables = gaitlab::model::ModelTables::process().unwrap();
     let proto = gaitlab::protocol::Protocol::load("pig-lower", &tables).unwrap();
     let ctx = Context::silent();
     let feet = gaitlab::protocol::measurement::foot_markers(&t, Some(&proto));

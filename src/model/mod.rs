@@ -78,6 +78,8 @@ pub struct ModelTables {
     pub tree_order: Vec<usize>,
     /// Joints and segments the code refers to by role, resolved at load.
     pub named: Named,
+    /// The files these tables were read from (the other tables come from there too).
+    pub files: Arc<crate::data::Files>,
 }
 
 /// Joints and segments referred to by role (the right leg's muscles, the feet that take the
@@ -169,8 +171,9 @@ struct MarkerRow {
     standing_z_m: f64,
 }
 
-pub(crate) fn read_csv<T: for<'de> Deserialize<'de>>(rel: &str) -> Result<Vec<T>> {
-    let (path, text) = crate::data::read(rel)?;
+/// The rows of a data table (e.g. "model/joints.csv").
+pub(crate) fn read_csv<T: for<'de> Deserialize<'de>>(files: &crate::data::Files, rel: &str) -> Result<Vec<T>> {
+    let (path, text) = files.read(rel)?;
     let mut rdr = csv::Reader::from_reader(text.as_bytes());
     let mut out = Vec::new();
     for (i, rec) in rdr.deserialize().enumerate() {
@@ -189,11 +192,20 @@ fn axis_vec(s: &str) -> Option<Vec3> {
 }
 
 impl ModelTables {
-    /// Read data/model/*.csv and check the topology (16 bodies, 15 joints, 41 DOF, a tree).
-    pub fn load() -> Result<ModelTables> {
-        let seg_rows: Vec<SegmentRow> = read_csv("model/segments.csv")?;
-        let joint_rows: Vec<JointRow> = read_csv("model/joints.csv")?;
-        let marker_rows: Vec<MarkerRow> = read_csv("model/markers.csv")?;
+    /// The tables of `data`, read once per source (see [`ModelTables::load`]).
+    pub fn of(data: &crate::data::Data) -> Result<Arc<ModelTables>> {
+        data.cached(ModelTables::load)
+    }
+    /// The process's tables (embedded, or `GAITLAB_DATA`), read once.
+    pub fn process() -> Result<Arc<ModelTables>> {
+        ModelTables::of(crate::data::Data::process())
+    }
+    /// Read model/*.csv of `files` and check the topology (16 bodies, 15 joints, 41 DOF, a
+    /// tree).
+    pub fn load(files: &Arc<crate::data::Files>) -> Result<ModelTables> {
+        let seg_rows: Vec<SegmentRow> = read_csv(files, "model/segments.csv")?;
+        let joint_rows: Vec<JointRow> = read_csv(files, "model/joints.csv")?;
+        let marker_rows: Vec<MarkerRow> = read_csv(files, "model/markers.csv")?;
         let seg_index = |k: &str, what: &str| -> Result<usize> {
             seg_rows.iter().position(|s| s.key == k).ok_or_else(|| {
                 Error::format(
@@ -369,6 +381,7 @@ impl ModelTables {
             base,
             tree_order,
             named,
+            files: files.clone(),
         })
     }
 
@@ -521,7 +534,7 @@ impl ScaledModel {
     /// by the subject's thigh length (hip to knee centre) over the table's reference thigh.
     pub fn set_sliding_knees(&mut self) -> Result<()> {
         let path = std::path::Path::new("data/model/knee_slide_gait2392.csv");
-        let rows: Vec<SlideRow> = read_csv("model/knee_slide_gait2392.csv")?;
+        let rows: Vec<SlideRow> = read_csv(&self.tables.files, "model/knee_slide_gait2392.csv")?;
         let spline = |axis: &str| {
             let mut r: Vec<&SlideRow> = rows.iter().filter(|r| r.axis == axis).collect();
             r.sort_by_key(|r| r.knot);
@@ -712,7 +725,7 @@ mod tests {
 
     #[test]
     fn tables_load_and_are_self_consistent() {
-        let t = ModelTables::load().unwrap();
+        let t = ModelTables::process().unwrap();
         assert!((t.total_mass() - 81.516).abs() < 1e-9);
         // Joint centres chain with the segment lengths of Table 3.1.
         let y = |k: &str| t.joints[t.joint(k).unwrap()].standing.y;
@@ -726,7 +739,7 @@ mod tests {
         assert!((y("neck_head") - y("torso_neck") - len("neck")).abs() < 1e-12);
         assert!((y("r_ankle") - len("r_foot")).abs() < 1e-12, "ankle height = foot L1");
         // The (corrected) CoM distances agree with the standing positions.
-        let (path, text) = crate::data::read("model/segments.csv").unwrap();
+        let (path, text) = crate::data::Files::embedded().read("model/segments.csv").unwrap();
         let mut rdr = csv::Reader::from_reader(text.as_bytes());
         for (k, row) in rdr.deserialize::<SegmentRow>().enumerate() {
             let row = row.unwrap();
@@ -748,7 +761,7 @@ mod tests {
 
     #[test]
     fn forward_kinematics_satisfies_every_joint() {
-        let t = Arc::new(ModelTables::load().unwrap());
+        let t = ModelTables::process().unwrap();
         let m = ScaledModel::scaled(t.clone(), &[1.03; 16], 75.0);
         let angles: Vec<Vec3> = (0..15).map(|k| Vec3::new(0.1 * k as f64, -0.05, 0.2)).collect();
         let q = m.forward_kinematics(

@@ -138,7 +138,7 @@ fn length_in(mu: &super::Muscle, model: &ScaledModel, c: [f64; 5]) -> Result<f64
 
 /// Calibrate every muscle of `set` on the subject `model` (see the module notes).
 pub fn calibrate(set: &mut MuscleSet, model: &ScaledModel) -> Result<Vec<Calibrated>> {
-    let rows: Vec<Row> = crate::model::read_csv("model/calibration_gait2392.csv")?;
+    let rows: Vec<Row> = crate::model::read_csv(&model.tables.files, "model/calibration_gait2392.csv")?;
     let mut out = Vec::with_capacity(set.muscles.len());
     for mu in &mut set.muscles {
         let key = reference_key(&mu.key);
@@ -213,8 +213,8 @@ pub struct Bounded {
 
 /// The walking range of motion (data/model/walking_range.csv) as value lists per gait2392
 /// coordinate (hip flexion, adduction, rotation, knee angle, ankle angle; rad).
-fn walking_range() -> Result<[Vec<f64>; 5]> {
-    let rows: Vec<RangeRow> = crate::model::read_csv("model/walking_range.csv")?;
+fn walking_range(files: &crate::data::Files) -> Result<[Vec<f64>; 5]> {
+    let rows: Vec<RangeRow> = crate::model::read_csv(files, "model/walking_range.csv")?;
     let names = [
         "hip_flexion",
         "hip_adduction",
@@ -251,7 +251,7 @@ fn walking_range() -> Result<[Vec<f64>; 5]> {
 /// known weakness of its fibre and tendon lengths that Arnold et al. 2010 and Rajagopal et al.
 /// 2016 corrected with measured fibre lengths, which are not available here).
 pub fn bound_to_walking(set: &mut MuscleSet, model: &ScaledModel, band: (f64, f64)) -> Result<Vec<Bounded>> {
-    let range = walking_range()?;
+    let range = walking_range(&model.tables.files)?;
     let t = &model.tables;
     let (lo, hi) = band;
     let mut out = Vec::with_capacity(set.muscles.len());
@@ -332,7 +332,7 @@ mod tests {
 
     /// The 50th-percentile model (75 kg, sliding knees) and its size-scaled gait2392 muscles.
     fn size_scaled_50th() -> (Arc<ModelTables>, ScaledModel, MuscleSet) {
-        let tables = Arc::new(ModelTables::load().unwrap());
+        let tables = ModelTables::process().unwrap();
         let n = tables.segments.len();
         let mut model = ScaledModel::scaled(tables.clone(), &vec![1.0; n], 75.0);
         model.set_sliding_knees().unwrap();
@@ -367,7 +367,7 @@ mod tests {
         let before = set.clone();
         let band = (0.55, 1.5);
         let bounds = bound_to_walking(&mut set, &model, band).unwrap();
-        let range = walking_range().unwrap();
+        let range = walking_range(&crate::data::Files::embedded()).unwrap();
         let mut moved = 0;
         for ((m, old), b) in set.muscles.iter().zip(&before.muscles).zip(&bounds) {
             assert!(

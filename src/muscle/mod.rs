@@ -260,7 +260,7 @@ impl MuscleTables {
     /// muscle_actions.csv.
     pub fn load(model: &ModelTables) -> Result<MuscleTables> {
         let path = Path::new("data/model/muscles.csv");
-        let rows: Vec<PointRow> = crate::model::read_csv("model/muscles.csv")?;
+        let rows: Vec<PointRow> = crate::model::read_csv(&model.files, "model/muscles.csv")?;
         let mut muscles: Vec<MuscleDef> = Vec::new();
         for (i, r) in rows.iter().enumerate() {
             let at = format!("line {}", i + 2);
@@ -281,7 +281,7 @@ impl MuscleTables {
             }
         }
         let fpath = Path::new("data/model/muscle_frames.csv");
-        let frows: Vec<FrameRow> = crate::model::read_csv("model/muscle_frames.csv")?;
+        let frows: Vec<FrameRow> = crate::model::read_csv(&model.files, "model/muscle_frames.csv")?;
         let mut frames = Vec::new();
         for (i, r) in frows.iter().enumerate() {
             let at = format!("line {}", i + 2);
@@ -328,7 +328,7 @@ impl MuscleTables {
             }
         }
         let apath = Path::new("data/model/muscle_actions.csv");
-        let arows: Vec<ActionRow> = crate::model::read_csv("model/muscle_actions.csv")?;
+        let arows: Vec<ActionRow> = crate::model::read_csv(&model.files, "model/muscle_actions.csv")?;
         let dofs = model.dof_names();
         let mut actions = Vec::new();
         for (i, r) in arows.into_iter().enumerate() {
@@ -501,8 +501,8 @@ fn muscle_of_row<'m>(
 fn load_gait2392(model: &ModelTables, thesis: &[MuscleDef]) -> Result<Vec<MuscleDef>> {
     let path = Path::new("data/model/muscles_gait2392.csv");
     let kpath = Path::new("data/model/moving_points_gait2392.csv");
-    let rows: Vec<Gait2392Row> = crate::model::read_csv("model/muscles_gait2392.csv")?;
-    let knots: Vec<KnotRow> = crate::model::read_csv("model/moving_points_gait2392.csv")?;
+    let rows: Vec<Gait2392Row> = crate::model::read_csv(&model.files, "model/muscles_gait2392.csv")?;
+    let knots: Vec<KnotRow> = crate::model::read_csv(&model.files, "model/moving_points_gait2392.csv")?;
     let joint_of = |name: &str| -> Option<Coordinate> {
         let j = match name {
             "knee" => model.named.r_knee,

@@ -272,11 +272,10 @@ pub fn scale(tables: &MuscleTables, model: &ScaledModel, standing_fibre_range: (
 mod tests {
     use super::*;
     use crate::model::ModelTables;
-    use std::sync::Arc;
 
     #[test]
     fn eq_5_16_equals_the_length_ratio_and_reference_scales_to_itself() {
-        let tables = Arc::new(ModelTables::load().unwrap());
+        let tables = ModelTables::process().unwrap();
         let mt = MuscleTables::load(&tables).unwrap();
         let n = tables.segments.len();
         let model = ScaledModel::scaled(tables.clone(), &vec![1.0; n], 81.516);

@@ -16,8 +16,8 @@ struct ReferenceRow {
 }
 
 /// The mass of the subject the muscle table describes (data/model/muscle_reference.csv).
-fn reference_mass_kg(paths: super::PathModel) -> Result<f64> {
-    let rows: Vec<ReferenceRow> = crate::model::read_csv("model/muscle_reference.csv")?;
+fn reference_mass_kg(files: &crate::data::Files, paths: super::PathModel) -> Result<f64> {
+    let rows: Vec<ReferenceRow> = crate::model::read_csv(files, "model/muscle_reference.csv")?;
     rows.iter()
         .find(|r| r.paths == paths)
         .map(|r| r.reference_mass_kg)
@@ -30,8 +30,8 @@ fn reference_mass_kg(paths: super::PathModel) -> Result<f64> {
 }
 
 /// F0 factor for a subject of `mass_kg`: geometric similarity, (m / m_ref)^(2/3).
-pub fn strength_factor(mass_kg: f64, paths: super::PathModel) -> Result<f64> {
-    Ok(geometric_similarity(mass_kg, reference_mass_kg(paths)?))
+pub fn strength_factor(files: &crate::data::Files, mass_kg: f64, paths: super::PathModel) -> Result<f64> {
+    Ok(geometric_similarity(mass_kg, reference_mass_kg(files, paths)?))
 }
 
 fn geometric_similarity(mass_kg: f64, reference_kg: f64) -> f64 {
@@ -77,8 +77,8 @@ pub fn stature_m(model: &crate::model::ScaledModel) -> (f64, bool) {
 
 /// The total muscle volume of one leg (cm³) for `mass_kg` and `height_m` (Handsfield 2014)
 /// and the volume from which the per-muscle regressions apply.
-pub fn total_muscle_volume_cm3(mass_kg: f64, height_m: f64) -> Result<(f64, f64)> {
-    let total_rows: Vec<VolumeTotalRow> = crate::model::read_csv("model/muscle_volume_total.csv")?;
+pub fn total_muscle_volume_cm3(files: &crate::data::Files, mass_kg: f64, height_m: f64) -> Result<(f64, f64)> {
+    let total_rows: Vec<VolumeTotalRow> = crate::model::read_csv(files, "model/muscle_volume_total.csv")?;
     let total = total_rows
         .first()
         .ok_or_else(|| crate::error::Error::Numerical("data/model/muscle_volume_total.csv: no row".into()))?;
@@ -94,9 +94,13 @@ pub fn total_muscle_volume_cm3(mass_kg: f64, height_m: f64) -> Result<(f64, f64)
 /// et al. (2014)'s regression per muscle group, the group's volume shared in proportion to
 /// the reference volumes F0·L0. Below the regressions' range (a child) every muscle keeps
 /// its share of the total at the range's lower end. None for a muscle in no group.
-pub fn muscle_volumes_cm3(total: (f64, f64), muscles: &[(&str, f64, f64)]) -> Result<Vec<Option<f64>>> {
+pub fn muscle_volumes_cm3(
+    files: &crate::data::Files,
+    total: (f64, f64),
+    muscles: &[(&str, f64, f64)],
+) -> Result<Vec<Option<f64>>> {
     let (total_cm3, regression_from_cm3) = total;
-    let groups: Vec<VolumeGroupRow> = crate::model::read_csv("model/muscle_volumes.csv")?;
+    let groups: Vec<VolumeGroupRow> = crate::model::read_csv(files, "model/muscle_volumes.csv")?;
     let base = |k: &str| k.strip_suffix("_l").unwrap_or(k).to_string();
     let group_of = |k: &str| {
         let b = base(k);
@@ -225,9 +229,9 @@ pub fn stage(
                 r.map_or((m.key.as_str(), m.f0_n, m.l0_m), |r| (m.key.as_str(), r.f0_n, r.l0_m))
             })
             .collect();
-        let (total_cm3, regression_from_cm3) = total_muscle_volume_cm3(model.mass(), height_m)?;
-        let volumes = muscle_volumes_cm3((total_cm3, regression_from_cm3), &reference)?;
-        let reference_kg = reference_mass_kg(s.paths)?;
+        let (total_cm3, regression_from_cm3) = total_muscle_volume_cm3(&model.tables.files, model.mass(), height_m)?;
+        let volumes = muscle_volumes_cm3(&model.tables.files, (total_cm3, regression_from_cm3), &reference)?;
+        let reference_kg = reference_mass_kg(&model.tables.files, s.paths)?;
         let fallback = geometric_similarity(model.mass(), reference_kg);
         let mut ratio = Vec::new();
         let mut ungrouped = Vec::new();
@@ -295,7 +299,7 @@ pub fn stage(
         ));
     }
     if s.strength == super::hill::Strength::Mass {
-        let reference_kg = reference_mass_kg(s.paths)?;
+        let reference_kg = reference_mass_kg(&model.tables.files, s.paths)?;
         let factor = geometric_similarity(model.mass(), reference_kg);
         for m in &mut set.muscles {
             m.f0_n *= factor;
@@ -340,15 +344,15 @@ mod tests {
     #[test]
     fn strength_follows_mass_to_the_two_thirds() {
         let p = crate::muscle::PathModel::Gait2392;
-        assert!((strength_factor(75.1646, p).unwrap() - 1.0).abs() < 1e-12);
-        assert!((strength_factor(2.0 * 75.1646, p).unwrap() - 2f64.powf(2.0 / 3.0)).abs() < 1e-12);
+        assert!((strength_factor(&crate::data::Files::embedded(), 75.1646, p).unwrap() - 1.0).abs() < 1e-12);
+        assert!((strength_factor(&crate::data::Files::embedded(), 2.0 * 75.1646, p).unwrap() - 2f64.powf(2.0 / 3.0)).abs() < 1e-12);
     }
 
     /// The declared height wins; without one, 1.75 m × the legs' mean length factor (the
     /// arms' factors do not count).
     #[test]
     fn stature_is_the_declared_height_or_the_legs_estimate() {
-        let tables = std::sync::Arc::new(crate::model::ModelTables::load().unwrap());
+        let tables = crate::model::ModelTables::process().unwrap();
         let factors: Vec<f64> = tables
             .segments
             .iter()
@@ -381,9 +385,9 @@ mod tests {
             ("glut_max_mid_l", 819.0, 0.147),
             ("not_a_muscle", 100.0, 0.1),
         ];
-        let adult = total_muscle_volume_cm3(75.0, 1.7).unwrap();
+        let adult = total_muscle_volume_cm3(&crate::data::Files::embedded(), 75.0, 1.7).unwrap();
         assert!((adult.0 - 7277.5).abs() < 1e-9);
-        let v = muscle_volumes_cm3(adult, &muscles).unwrap();
+        let v = muscle_volumes_cm3(&crate::data::Files::embedded(), adult, &muscles).unwrap();
         assert!((v[0].unwrap() - 447.1693).abs() < 1e-3, "{v:?}");
         let glut: f64 = v[1..4].iter().map(|x| x.unwrap()).sum();
         assert!((glut - 869.7325).abs() < 1e-3, "{v:?}");
@@ -395,12 +399,12 @@ mod tests {
         assert!((v[5].unwrap() - 869.7325).abs() < 1e-3);
         assert!(v[6].is_none());
         // A 20 kg, 1.10 m child: below the regressions' range, shares of the total kept.
-        let small = total_muscle_volume_cm3(20.0, 1.1).unwrap();
-        let child = muscle_volumes_cm3(small, &muscles).unwrap();
+        let small = total_muscle_volume_cm3(&crate::data::Files::embedded(), 20.0, 1.1).unwrap();
+        let child = muscle_volumes_cm3(&crate::data::Files::embedded(), small, &muscles).unwrap();
         let total = 47.0 * 20.0 * 1.1 + 1285.0;
         let soleus_share = (0.0507 * 4000.0 + 78.2) / 4000.0;
         assert!((child[0].unwrap() - soleus_share * total).abs() < 1e-9, "{child:?}");
-        let tfl = muscle_volumes_cm3(small, &[("tfl", 233.0, 0.095)]).unwrap()[0].unwrap();
+        let tfl = muscle_volumes_cm3(&crate::data::Files::embedded(), small, &[("tfl", 233.0, 0.095)]).unwrap()[0].unwrap();
         assert!(tfl > 0.005 * total, "tensor fasciae latae keeps its share: {tfl} cm³");
     }
 }

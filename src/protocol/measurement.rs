@@ -378,7 +378,7 @@ pub struct Match {
 /// Rank the shipped protocols by the fraction of their markers the trial has (best first).
 pub fn rank_protocols(trial: &Trial, tables: &ModelTables) -> Result<Vec<Match>> {
     let mut out = Vec::new();
-    for name in crate::data::protocol_names() {
+    for name in tables.files.protocol_names() {
         let p = Protocol::load(&name, tables)?;
         let static_only = p.static_markers();
         let needed: Vec<&String> = p

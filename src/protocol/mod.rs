@@ -214,13 +214,13 @@ impl Protocol {
     pub fn load(name_or_path: &str, tables: &ModelTables) -> Result<Protocol> {
         let (path, text) = if name_or_path.ends_with(".toml") || name_or_path.contains('/') {
             let p = PathBuf::from(name_or_path);
-            let t = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
+            let t = crate::io::read_text_limited(&p, crate::io::MAX_TEXT_BYTES)?;
             (p, t)
         } else {
-            crate::data::read(&format!("protocols/{name_or_path}.toml")).map_err(|_| {
+            tables.files.read(&format!("protocols/{name_or_path}.toml")).map_err(|_| {
                 Error::Trial(format!(
                     "unknown marker protocol '{name_or_path}' (shipped: {}; or give a path to a .toml)",
-                    crate::data::protocol_names().join(", ")
+                    tables.files.protocol_names().join(", ")
                 ))
             })?
         };
@@ -811,7 +811,7 @@ mod tests {
 
     #[test]
     fn lbl44_loads_and_rebuilds_the_standing_frames() {
-        let tables = ModelTables::load().unwrap();
+        let tables = ModelTables::process().unwrap();
         let p = Protocol::load("lbl44", &tables).unwrap();
         assert_eq!(p.required_markers().len(), 44);
         // Standing reference markers: every frame is the identity, every joint centre exact.
@@ -854,7 +854,7 @@ mod tests {
 
     #[test]
     fn bad_protocols_are_refused_with_the_key() {
-        let tables = ModelTables::load().unwrap();
+        let tables = ModelTables::process().unwrap();
         let e = Protocol::parse(
             Path::new("p.toml"),
             "name = \"x\"\n[segments.r_tigh]\nlocked = true\n",
@@ -886,7 +886,7 @@ mod cluster_protocol_tests {
     use super::*;
     #[test]
     fn static_markers_are_not_required_in_the_dynamic_trial() {
-        let tables = ModelTables::load().unwrap();
+        let tables = ModelTables::process().unwrap();
         let p = Protocol::load("opensim-gait2354", &tables).unwrap();
         let req = p.required_markers();
         assert!(!req.iter().any(|m| m.contains("Knee")), "{req:?}");
@@ -899,7 +899,7 @@ mod cluster_protocol_tests {
     /// lost one of the four markers still rebuilds it.
     #[test]
     fn clusters_calibrated_on_the_walking_trial_carry_the_mean_landmark() {
-        let tables = ModelTables::load().unwrap();
+        let tables = ModelTables::process().unwrap();
         let p = Protocol::load("cgm2", &tables).unwrap();
         let local = [
             Vec3::new(0.03, 0.0, 0.06),

@@ -111,10 +111,9 @@ impl Prepared {
             .cycle
             .as_ref()
             .ok_or_else(|| Error::Trial("no cycle to analyse (see `gaitlab check`)".into()))?;
-        // The nearest frames (the per-frame tables start and end at the events' frames).
-        let a = (c.start_s * self.rate_hz).round() as usize;
-        let b = ((c.end_s * self.rate_hz).round() as usize).min(self.frames.saturating_sub(1));
-        Ok(((a..=b).collect(), (c.start_s, c.end_s)))
+        // The frames bracketing the events, as every cycle's own window (so the analysed
+        // cycle's per-frame results are also its normalised curves).
+        Ok((self.frames_bracketing(c.start_s, c.end_s), (c.start_s, c.end_s)))
     }
     /// The frames from the last at or before `start_s` to the first at or after `end_s`
     /// (within the recording), so 0 and 100 % of a cycle lie between samples.

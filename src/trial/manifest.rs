@@ -167,7 +167,7 @@ impl TrialSource {
     pub fn from_arg(arg: &str) -> Result<TrialSource> {
         let p = Path::new(arg);
         if arg == "demo" && !p.exists() {
-            return TrialSource::resolve(&crate::data::demo_dir()?);
+            return TrialSource::resolve(&crate::data::Data::process().files.demo_dir()?);
         }
         TrialSource::resolve(p)
     }
