@@ -61,9 +61,7 @@ fn kinematics_stages(ctx: &Context, trial: &gaitlab::trial::Trial, s: &Settings)
         rate_hz: prepared.rate_hz,
         cycle,
     };
-    kinematics::stage(ctx, tables, &proto, &mo, &trial.subject, &window, &s.kinematics)
-        .unwrap()
-        .0
+    kinematics::stage(ctx, tables, &proto, &mo, &trial.subject, &window, &s.kinematics).unwrap()
 }
 
 fn consistency(c: &mut Criterion) {

@@ -121,8 +121,8 @@ fn centroid_travel_m(prepared: &Prepared) -> f64 {
     (centroid(prepared.frames - 1) - centroid(0)).norm()
 }
 
-/// Build the report from a loaded trial and its signal stage.
-pub fn report(trial: &Trial, prepared: &Prepared) -> CheckReport {
+/// Build the report from a loaded trial, its signal stage and the stage's warnings.
+pub fn report(trial: &Trial, prepared: &Prepared, signal_warnings: &[Warning]) -> CheckReport {
     let mut errors = Vec::new();
     if trial.markers.frames < crate::signal::butterworth::MIN_SAMPLES {
         errors.push(format!("{} marker frames: too few to analyse", trial.markers.frames));
@@ -151,7 +151,7 @@ pub fn report(trial: &Trial, prepared: &Prepared) -> CheckReport {
         })
         .collect();
     let mut warnings = trial.warnings.clone();
-    warnings.extend(prepared.warnings.iter().map(|w| w.message.clone()));
+    warnings.extend(signal_warnings.iter().map(|w| w.message.clone()));
     let qa = crate::signal::qa::findings(prepared, trial.subject.mass_kg);
     let qa_status = crate::signal::qa::TrialStatus::of(&qa);
     CheckReport {
@@ -192,7 +192,7 @@ pub fn report(trial: &Trial, prepared: &Prepared) -> CheckReport {
         }),
         protocol: None,
         warnings,
-        warnings_detail: prepared.warnings.clone(),
+        warnings_detail: signal_warnings.to_vec(),
     }
 }
 
@@ -208,6 +208,8 @@ pub fn check(trial: &Trial, settings: &SignalSettings) -> Result<CheckReport> {
 /// The report through the pipeline's own stages (signal, protocol, calibration) with the
 /// cycle and cut-offs of `settings`.
 pub fn check_in(ctx: &Context, trial: &Trial, settings: &crate::pipeline::Settings) -> Result<CheckReport> {
+    let sink = crate::context::Warnings::new();
+    let ctx = &ctx.with_warnings(&sink);
     let tables = crate::model::ModelTables::of(ctx.data)?;
     let protocol = match &trial.protocol {
         Some(name) => Some(crate::protocol::Protocol::load(name, &tables)?),
@@ -216,7 +218,7 @@ pub fn check_in(ctx: &Context, trial: &Trial, settings: &crate::pipeline::Settin
     let feet = crate::protocol::measurement::foot_markers(trial, protocol.as_ref());
     let groups = crate::protocol::measurement::segment_groups(trial, protocol.as_ref());
     let prepared = crate::signal::stage_with_groups(ctx, trial, &settings.signal, &settings.cycle, feet, &groups)?;
-    let mut rep = report(trial, &prepared);
+    let mut rep = report(trial, &prepared, &sink.take());
     // A static trial calibrates itself: measured as the static of its own protocol.
     let as_static;
     let trial = if rep.static_capture && trial.static_markers.is_none() {
@@ -247,8 +249,9 @@ pub fn check_in(ctx: &Context, trial: &Trial, settings: &crate::pipeline::Settin
                 return Ok(rep);
             }
         };
-        rep.warnings.extend(mo.warnings.iter().map(|w| w.message.clone()));
-        rep.warnings_detail.extend(mo.warnings.iter().cloned());
+        let mo_warnings = sink.take();
+        rep.warnings.extend(mo_warnings.iter().map(|w| w.message.clone()));
+        rep.warnings_detail.extend(mo_warnings);
         let mut missing = mo.measured.missing_markers.clone();
         if let Some(sm) = &mo.static_measured {
             missing.extend(sm.missing_markers.iter().map(|m| format!("{m} (static)")));

@@ -819,7 +819,9 @@ mod tests {
         let Some(Command::Settings { settings, .. }) = cli.command else {
             panic!("not the settings command")
         };
-        gaitlab::settings::Layers::new(settings.layers().unwrap()).resolve().unwrap()
+        gaitlab::settings::Layers::new(settings.layers().unwrap())
+            .resolve()
+            .unwrap()
     }
 
     #[test]
@@ -840,16 +842,28 @@ mod tests {
             for alias in it.aliases {
                 let mut a = args.clone();
                 a[0] = format!("--{alias}");
-                assert_eq!(current_text(&settings_of(&a).settings, it.path).unwrap(), want, "--{alias}");
+                assert_eq!(
+                    current_text(&settings_of(&a).settings, it.path).unwrap(),
+                    want,
+                    "--{alias}"
+                );
             }
         }
         // --preset, --set, --cycle.
-        let e = settings_of(&["--preset".into(), "thesis".into(), "--curves".into(), "degroote2016".into()]);
+        let e = settings_of(&[
+            "--preset".into(),
+            "thesis".into(),
+            "--curves".into(),
+            "degroote2016".into(),
+        ]);
         assert_eq!(e.settings.kinematics.knee, gaitlab::settings::KneeModel::Hinge);
         assert_eq!(e.settings.muscles.curves, gaitlab::settings::Curves::Degroote2016);
         let e = settings_of(&["--set".into(), "signal.qa.spike_min_m=0.02".into()]);
         assert_eq!(e.settings.signal.qa.spike_min_m, 0.02);
         let e = settings_of(&["--cycle".into(), "1.1-2.2".into()]);
-        assert_eq!((e.settings.cycle.start_s, e.settings.cycle.end_s), (Some(1.1), Some(2.2)));
+        assert_eq!(
+            (e.settings.cycle.start_s, e.settings.cycle.end_s),
+            (Some(1.1), Some(2.2))
+        );
     }
 }

@@ -1,35 +1,12 @@
 //! What every stage receives besides its inputs and settings: where to report progress and
 //! whether the user has cancelled. One value, passed down the chain (no closures, no globals).
 
-use serde::Serialize;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::Sender;
 
-/// Pipeline stages, in order (also the `stage` of a warning).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Stage {
-    Signal,
-    Protocol,
-    Kinematics,
-    Dynamics,
-    Muscles,
-    Optimization,
-}
-
-impl Stage {
-    /// Human name.
-    pub fn name(self) -> &'static str {
-        match self {
-            Stage::Signal => "filtering",
-            Stage::Protocol => "marker protocol",
-            Stage::Kinematics => "kinematics",
-            Stage::Dynamics => "inverse dynamics",
-            Stage::Muscles => "muscle geometry",
-            Stage::Optimization => "static optimization",
-        }
-    }
-}
+pub use crate::warning::Stage;
+use crate::warning::Warning;
+use std::sync::Mutex;
 
 /// A progress report.
 #[derive(Debug, Clone)]
@@ -65,6 +42,8 @@ pub struct Context<'a> {
     cancel: &'a AtomicBool,
     /// The data tables (model, protocols, muscles), each parsed once per source.
     pub data: &'a crate::data::Data,
+    /// Where the stages' warnings go (none: dropped, e.g. the runs of each cycle).
+    warnings: Option<&'a Warnings>,
     /// Worker threads a stage may use for independent per-frame work (≥ 1).
     pub threads: usize,
 }
@@ -79,6 +58,7 @@ impl<'a> Context<'a> {
             progress: progress.map_or(Sink::None, Sink::Channel),
             cancel,
             data: crate::data::Data::process(),
+            warnings: None,
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
         }
     }
@@ -98,18 +78,36 @@ impl<'a> Context<'a> {
         self.data = data;
         self
     }
+    /// The same context collecting the stages' warnings into `sink`.
+    pub fn with_warnings(mut self, sink: &'a Warnings) -> Context<'a> {
+        self.warnings = Some(sink);
+        self
+    }
+    /// Report a warning (dropped when nobody collects them).
+    pub fn warn(&self, w: Warning) {
+        if let Some(sink) = self.warnings {
+            sink.push(w);
+        }
+    }
+    /// Report several warnings, in order.
+    pub fn warn_all(&self, ws: impl IntoIterator<Item = Warning>) {
+        for w in ws {
+            self.warn(w);
+        }
+    }
     /// The same context limited to `threads` worker threads.
     pub fn with_threads(mut self, threads: usize) -> Context<'a> {
         self.threads = threads.max(1);
         self
     }
-    /// The same cancel flag, no progress, one thread: for work run side by side (cycles,
-    /// trials of a batch) whose own progress would interleave.
+    /// The same cancel flag and data, no progress, no warnings, one thread: for work run
+    /// side by side (cycles, trials of a batch) whose own reports would interleave.
     pub fn quiet(&self) -> Context<'a> {
         Context {
             progress: Sink::None,
             cancel: self.cancel,
             data: self.data,
+            warnings: None,
             threads: 1,
         }
     }
@@ -140,5 +138,23 @@ impl<'a> Context<'a> {
             self.report(stage, done, total, message);
         }
         !self.cancelled()
+    }
+}
+
+/// The warnings a run's stages report, in the order they were reported.
+#[derive(Debug, Default)]
+pub struct Warnings(Mutex<Vec<Warning>>);
+
+impl Warnings {
+    /// An empty collector.
+    pub fn new() -> Warnings {
+        Warnings::default()
+    }
+    fn push(&self, w: Warning) {
+        self.0.lock().unwrap_or_else(|e| e.into_inner()).push(w);
+    }
+    /// Everything collected so far (the collector is left empty).
+    pub fn take(&self) -> Vec<Warning> {
+        std::mem::take(&mut *self.0.lock().unwrap_or_else(|e| e.into_inner()))
     }
 }

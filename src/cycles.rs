@@ -295,12 +295,12 @@ fn one(ctx: &Context, inp: &CycleInputs, cycle: &GaitCycle) -> CycleRun {
             ..*inp.kinematics
         },
     ) {
-        Ok((m, _)) => m,
+        Ok(m) => m,
         Err(e) => return failed(format!("kinematics: {e}")),
     };
     let dynamics = if let (true, Some(mass)) = (cycle.kinetics, inp.mass_kg) {
         match crate::dynamics::inverse::stage(ctx, &motion, p, mass, inp.dynamics) {
-            Ok((d, _)) => d,
+            Ok(d) => d,
             Err(e) => return failed(format!("dynamics: {e}")),
         }
     } else {

@@ -124,7 +124,9 @@ pub struct Data {
 
 impl std::fmt::Debug for Data {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Data").field("files", &self.files).finish_non_exhaustive()
+        f.debug_struct("Data")
+            .field("files", &self.files)
+            .finish_non_exhaustive()
     }
 }
 

@@ -123,10 +123,7 @@ struct NameRow {
 /// The model muscles and the side a channel name stands for: "SOL", "RTA", "L_GAS",
 /// "Right Vastus Lateralis", "LGASTROCNEMIUS" … (data/emg/channel_names.csv); None when the
 /// name is not known.
-pub fn default_muscles(
-    files: &crate::data::Files,
-    channel: &str,
-) -> Result<Option<(Vec<String>, Option<Side>)>> {
+pub fn default_muscles(files: &crate::data::Files, channel: &str) -> Result<Option<(Vec<String>, Option<Side>)>> {
     let rows: Vec<NameRow> = crate::model::read_csv(files, "emg/channel_names.csv")?;
     Ok(muscles_of_name(&rows, channel))
 }

@@ -707,7 +707,7 @@ pub fn stage(
     body: &crate::trial::Subject,
     window: &Window,
     s: &KinematicsSettings,
-) -> Result<(Motion, Vec<Warning>)> {
+) -> Result<Motion> {
     let mut warnings = Vec::new();
     // Kinematics do not depend on the mass: without one the reference model's stands in, and
     // the pipeline runs no kinetics on it.
@@ -793,7 +793,8 @@ pub fn stage(
             ),
         ));
     }
-    Ok((motion, warnings))
+    ctx.warn_all(warnings);
+    Ok(motion)
 }
 
 /// One row of data/qa/angle_ranges.csv.

@@ -21,7 +21,7 @@ use std::sync::atomic::AtomicBool;
 use std::sync::mpsc::Sender;
 use std::time::Instant;
 
-pub use crate::context::{Context, Progress, Stage};
+pub use crate::context::{Context, Progress, Stage, Warnings};
 pub use crate::kinematics::KinematicsSettings;
 
 pub use crate::settings::{Settings, Upstream};
@@ -129,26 +129,75 @@ pub fn run(
 }
 
 /// The stage chain, as far as the trial allows: without a protocol only the signal stage,
-/// without force data no dynamics and no optimization.
+/// without force data (or the subject's mass) no dynamics and no optimization. Every stage
+/// reports its warnings through the context; they are the results' `warnings`, in order.
 pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Results> {
     settings.validate()?;
-    let mut timings = BTreeMap::new();
-    let mut warnings = Vec::new();
+    let sink = Warnings::new();
+    let ctx = ctx.with_warnings(&sink);
     let tables = ModelTables::of(ctx.data)?;
-    let t0 = Instant::now();
-    // The protocol's foot markers assign the plates.
-    let protocol = match &trial.protocol {
-        Some(name) => Some(Protocol::load(name, &tables)?),
-        None => None,
-    };
-    let prepared = prepare_with(ctx, trial, settings, protocol.as_ref())?;
-    warnings.extend(prepared.warnings.iter().cloned());
-    timings.insert("signal".to_string(), ms_since(t0));
-    let qa = signal::qa::findings(&prepared, trial.subject.mass_kg);
+    let mut results = signal_part(&ctx, trial, settings, &tables)?;
     if ctx.cancelled() {
         return Err(Error::Cancelled);
     }
-    let mut results = Results {
+    if results.protocol.is_some() {
+        motion_part(&ctx, trial, settings, &tables, &mut results)?;
+        let t = Instant::now();
+        results.cycles = match (results.protocol.as_ref(), results.motion.as_ref()) {
+            (Some(proto), Some(m)) => crate::cycles::analyse(
+                &ctx,
+                &crate::cycles::CycleInputs {
+                    trial,
+                    prepared: &results.prepared,
+                    protocol: proto,
+                    tables: tables.clone(),
+                    signal: &settings.signal,
+                    kinematics: &settings.kinematics,
+                    dynamics: &settings.dynamics,
+                    mass_kg: trial.subject.mass_kg,
+                    primary: Some((m, results.dynamics.as_ref())),
+                },
+            ),
+            _ => Vec::new(),
+        };
+        results.timings_ms.insert("cycles".into(), ms_since(t));
+    } else {
+        results.cycles = results
+            .prepared
+            .cycles
+            .iter()
+            .map(|c| crate::cycles::CycleRun::not_run(c, "no marker protocol: no kinematics"))
+            .collect();
+        ctx.warn(Warning::new(
+            Stage::Protocol,
+            Code::NoProtocol,
+            "no marker protocol named in the manifest: only the signal stage was run",
+        ));
+        results.warnings = sink.take();
+        return Ok(results);
+    }
+    results.warnings = sink.take();
+    if ctx.cancelled() {
+        return Err(Error::Cancelled);
+    }
+    optimize_in(&ctx, &mut results, settings)?;
+    emg_stage(trial, &mut results, settings);
+    Ok(results)
+}
+
+/// The signal stage and the capture QA: the results as far as they go without a protocol.
+fn signal_part(ctx: &Context, trial: &Trial, settings: &Settings, tables: &ModelTables) -> Result<Results> {
+    let t0 = Instant::now();
+    // The protocol's foot markers assign the plates.
+    let protocol = match &trial.protocol {
+        Some(name) => Some(Protocol::load(name, tables)?),
+        None => None,
+    };
+    let prepared = prepare_with(ctx, trial, settings, protocol.as_ref())?;
+    let mut timings = BTreeMap::new();
+    timings.insert("signal".to_string(), ms_since(t0));
+    let qa = signal::qa::findings(&prepared, trial.subject.mass_kg);
+    Ok(Results {
         settings: settings.clone(),
         prepared,
         protocol,
@@ -158,7 +207,7 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
         muscles: None,
         optimization: Vec::new(),
         timings_ms: timings,
-        warnings,
+        warnings: Vec::new(),
         vendor: Vec::new(),
         vendor_agreement: Vec::new(),
         vendor_joint_centres: Vec::new(),
@@ -166,33 +215,31 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
         qa,
         emg: None,
         cycles: Vec::new(),
-    };
+    })
+}
+
+/// Measurement, kinematics and inverse dynamics of the analysed cycle, and the comparison
+/// with the vendor's own outputs and joint centres.
+fn motion_part(
+    ctx: &Context,
+    trial: &Trial,
+    settings: &Settings,
+    tables: &std::sync::Arc<ModelTables>,
+    results: &mut Results,
+) -> Result<()> {
     let Some(proto) = results.protocol.as_ref() else {
-        results.cycles = results
-            .prepared
-            .cycles
-            .iter()
-            .map(|c| crate::cycles::CycleRun::not_run(c, "no marker protocol: no kinematics"))
-            .collect();
-        results.warnings.push(Warning::new(
-            Stage::Protocol,
-            Code::NoProtocol,
-            "no marker protocol named in the manifest: only the signal stage was run",
-        ));
-        return Ok(results);
+        return Ok(());
     };
     let t1 = Instant::now();
-    let mass = trial.subject.mass_kg;
     let (frames, cycle) = results.prepared.cycle_frames()?;
     let measure =
-        protocol::measurement::stage(ctx, trial, &results.prepared, proto, &tables, &settings.signal, &frames)?;
-    results.warnings.extend(measure.warnings.iter().cloned());
+        protocol::measurement::stage(ctx, trial, &results.prepared, proto, tables, &settings.signal, &frames)?;
     let window = kinematics::Window {
         frames,
         rate_hz: results.prepared.rate_hz,
         cycle,
     };
-    let (motion, w) = kinematics::stage(
+    let motion = kinematics::stage(
         ctx,
         tables.clone(),
         proto,
@@ -201,53 +248,63 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
         &window,
         &settings.kinematics,
     )?;
-    results.warnings.extend(w);
     results.timings_ms.insert("kinematics".into(), ms_since(t1));
     results.measured = Some(measure.measured);
     results.subject_measured = measure.subject_measured;
     let t2 = Instant::now();
-    let (dynamics, w) = match mass {
+    let dynamics = match trial.subject.mass_kg {
         Some(mass) => crate::dynamics::inverse::stage(ctx, &motion, &results.prepared, mass, &settings.dynamics)?,
         // The capture is still checked and its kinematics shown; kinetics need the mass.
-        None => (
-            None,
-            vec![Warning::new(
+        None => {
+            ctx.warn(Warning::new(
                 Stage::Dynamics,
                 Code::DynamicsSkipped,
                 "subject mass unknown: kinematics and QA only — joint moments, powers and muscle forces need it (give [subject] mass_kg or --mass)",
-            )],
-        ),
+            ));
+            None
+        }
     };
-    results.warnings.extend(w);
     if dynamics.is_some() {
         results.timings_ms.insert("dynamics".into(), ms_since(t2));
-        results
-            .warnings
-            .extend(kinetics_at_jumps(&results.qa, &motion, results.prepared.rate_hz));
+        ctx.warn_all(kinetics_at_jumps(&results.qa, &motion, results.prepared.rate_hz));
     }
+    vendor_part(ctx, trial, &motion, dynamics.as_ref(), results);
+    results.dynamics = dynamics;
+    results.motion = Some(motion);
+    Ok(())
+}
+
+/// The vendor's own outputs and joint centres stored in the capture, against gaitlab's.
+fn vendor_part(
+    ctx: &Context,
+    trial: &Trial,
+    motion: &Motion,
+    dynamics: Option<&crate::dynamics::inverse::Dynamics>,
+    results: &mut Results,
+) {
     let suffixes = results
         .protocol
         .as_ref()
         .map(|p| p.file.vendor_output_suffixes.clone())
         .unwrap_or_default();
-    match crate::vendor::series(trial, &motion, &suffixes) {
+    match crate::vendor::series(trial, motion, &suffixes) {
         Ok(v) => {
-            results.vendor_agreement = crate::vendor::compare(&v, &motion, dynamics.as_ref(), &results.prepared);
+            results.vendor_agreement = crate::vendor::compare(&v, motion, dynamics, &results.prepared);
             results.vendor = v;
         }
-        Err(e) => results.warnings.push(Warning::new(
+        Err(e) => ctx.warn(Warning::new(
             Stage::Dynamics,
             Code::VendorMapping,
             format!("vendor outputs: {e}"),
         )),
     }
-    results.vendor_joint_centres = crate::vendor::joint_centres(trial, &motion);
+    results.vendor_joint_centres = crate::vendor::joint_centres(trial, motion);
     for a in results
         .vendor_joint_centres
         .iter()
         .filter(|a| a.mean_mm > VENDOR_CENTRE_MM)
     {
-        results.warnings.push(Warning::new(
+        ctx.warn(Warning::new(
             Stage::Kinematics,
             Code::VendorJointCentre,
             format!(
@@ -256,32 +313,6 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
             ),
         ));
     }
-    results.dynamics = dynamics;
-    results.motion = Some(motion);
-    let t3 = Instant::now();
-    if let Some(proto) = results.protocol.as_ref() {
-        results.cycles = crate::cycles::analyse(
-            ctx,
-            &crate::cycles::CycleInputs {
-                trial,
-                prepared: &results.prepared,
-                protocol: proto,
-                tables: tables.clone(),
-                signal: &settings.signal,
-                kinematics: &settings.kinematics,
-                dynamics: &settings.dynamics,
-                mass_kg: mass,
-                primary: results.motion.as_ref().map(|m| (m, results.dynamics.as_ref())),
-            },
-        );
-        results.timings_ms.insert("cycles".into(), ms_since(t3));
-    }
-    if ctx.cancelled() {
-        return Err(Error::Cancelled);
-    }
-    optimize_in(ctx, &mut results, settings)?;
-    emg_stage(trial, &mut results, settings);
-    Ok(results)
 }
 
 /// The signal stage alone (filtered markers, plates, contacts, events, cycles, foot loads)
@@ -369,11 +400,12 @@ pub fn optimize_in(ctx: &Context, results: &mut Results, settings: &Settings) ->
     // `legs = auto`: the muscles of the analysed stride's leg.
     let mut muscles = settings.muscles;
     muscles.legs = muscles.legs.resolve(results.prepared.cycle.as_ref().map(|c| c.foot));
-    let (geo, w) = crate::muscle::stage::stage(ctx, motion, &muscles, results.muscles.as_ref())?;
-    results.warnings.extend(w);
+    let sink = Warnings::new();
+    let ctx = ctx.with_warnings(&sink);
+    let geo = crate::muscle::stage::stage(&ctx, motion, &muscles, results.muscles.as_ref())?;
     results.timings_ms.insert("muscles".into(), ms_since(t0));
-    let (runs, w) = crate::optim::static_opt::stage(
-        ctx,
+    let runs = crate::optim::static_opt::stage(
+        &ctx,
         &geo,
         motion,
         results.dynamics.as_ref(),
@@ -387,7 +419,7 @@ pub fn optimize_in(ctx: &Context, results: &mut Results, settings: &Settings) ->
             .insert(format!("optimization_{}", run.result.cost.key()), run.elapsed_ms);
         results.optimization.push(run.result);
     }
-    results.warnings.extend(w);
+    results.warnings.extend(sink.take());
     if !results.optimization.is_empty() {
         results
             .warnings

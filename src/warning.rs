@@ -2,8 +2,33 @@
 //! message a researcher reads. report.json keeps `warnings` as the list of messages and adds
 //! `warnings_detail` ({stage, code, message}) beside it.
 
-use crate::context::Stage;
 use serde::Serialize;
+
+/// Pipeline stages, in order (also the `stage` of a warning).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stage {
+    Signal,
+    Protocol,
+    Kinematics,
+    Dynamics,
+    Muscles,
+    Optimization,
+}
+
+impl Stage {
+    /// Human name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::Signal => "filtering",
+            Stage::Protocol => "marker protocol",
+            Stage::Kinematics => "kinematics",
+            Stage::Dynamics => "inverse dynamics",
+            Stage::Muscles => "muscle geometry",
+            Stage::Optimization => "static optimization",
+        }
+    }
+}
 
 /// What a warning is about (serialised in snake_case; codes are never renamed).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]

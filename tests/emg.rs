@@ -264,7 +264,14 @@ fn the_older_vicon_emg_maps_by_description_and_declared_side() {
     .map(String::from)
     .to_vec();
     let times: Vec<f64> = (0..120).map(|k| 0.5 + k as f64 / 120.0).collect();
-    let e = gaitlab::emg::envelopes(&gaitlab::data::Files::embedded(), rec, &times, &keys, &Default::default()).unwrap();
+    let e = gaitlab::emg::envelopes(
+        &gaitlab::data::Files::embedded(),
+        rec,
+        &times,
+        &keys,
+        &Default::default(),
+    )
+    .unwrap();
     let names: Vec<&str> = e.channels.iter().map(|c| c.name.as_str()).collect();
     assert_eq!(names, ["EMG2", "EMG4", "EMG6", "EMG8", "EMG10", "EMG12"]);
     assert!(e.channels.iter().all(|c| c.mapped_by == "description"));

@@ -33,8 +33,11 @@ fn a_model_table_without_the_right_knee_fails_at_load_naming_it() {
     let e = gaitlab::model::ModelTables::of(&data).unwrap_err().to_string();
     assert!(e.contains("joints.csv") && e.contains("'r_knee'"), "{e}");
     // Through the pipeline: a run with this context reads these tables and stops there.
-    let trial = gaitlab::trial::load_trial(&gaitlab::trial::TrialSource::from_arg("demo").unwrap(), &Default::default())
-        .unwrap();
+    let trial = gaitlab::trial::load_trial(
+        &gaitlab::trial::TrialSource::from_arg("demo").unwrap(),
+        &Default::default(),
+    )
+    .unwrap();
     let ctx = gaitlab::context::Context::silent().with_data(&data);
     let s = gaitlab::pipeline::Settings::for_trial(&trial).unwrap();
     let e = gaitlab::pipeline::run_in(&ctx, &trial, &s).unwrap_err().to_string();

@@ -236,7 +236,12 @@ fn the_thesis_variant_reproduces_the_earlier_results() {
     // The fixture's frames (nearest to the events) lie inside today's window (bracketing
     // them): each row against the frame of its time.
     let m = r.motion.as_ref().unwrap();
-    let at = |t: f64| m.times.iter().position(|x| (x - t).abs() < 1e-6).unwrap_or_else(|| panic!("no frame at {t} s"));
+    let at = |t: f64| {
+        m.times
+            .iter()
+            .position(|x| (x - t).abs() < 1e-6)
+            .unwrap_or_else(|| panic!("no frame at {t} s"))
+    };
     assert!(rows.len() + 2 >= sinmf.frames.len() && rows.len() <= sinmf.frames.len());
     let keys = gaitlab::plot::muscle_keys(&r);
     for (row, f) in rows.iter().map(|row| (row, &sinmf.frames[at(row[0])])) {

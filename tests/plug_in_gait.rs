@@ -850,7 +850,19 @@ fn missing_widths_are_measured_on_a_static_trial_with_medial_markers() {
     let a = &mut t2.subject.anthropometry;
     a.knee_width_m = [None, None];
     a.ankle_width_m = [None, None];
-    let mo = gaitlab::protocol::measurement::stage(&ctx, &t2, &prepared, &proto, &tables, &s.signal, &all).unwrap();
+    // The stage's warnings, through the context.
+    let sink = gaitlab::context::Warnings::new();
+    let mo = gaitlab::protocol::measurement::stage(
+        &ctx.with_warnings(&sink),
+        &t2,
+        &prepared,
+        &proto,
+        &tables,
+        &s.signal,
+        &all,
+    )
+    .unwrap();
+    let warnings = sink.take();
     let got = |key: &str, side: &str| {
         mo.subject_measured
             .iter()
@@ -872,7 +884,7 @@ fn missing_widths_are_measured_on_a_static_trial_with_medial_markers() {
     }
     // The leg length is a tape measure, not taken from markers: still asked for.
     assert!(mo.subject_measured.iter().all(|m| m.key != "leg_length_m"));
-    assert!(mo.warnings.iter().any(|w| {
+    assert!(warnings.iter().any(|w| {
         w.message
             .contains("knee_width_m (right) not given: measured on the static trial")
     }));

@@ -269,22 +269,19 @@ pub fn stage(
     prepared: &crate::signal::Prepared,
     body_mass_kg: f64,
     s: &DynamicsSettings,
-) -> Result<(Option<Dynamics>, Vec<Warning>)> {
+) -> Result<Option<Dynamics>> {
     use crate::context::Stage;
     if prepared.plates.is_empty() {
-        return Ok((
-            None,
-            vec![Warning::new(
-                Stage::Dynamics,
-                Code::DynamicsSkipped,
-                "no force data: inverse dynamics skipped",
-            )],
+        ctx.warn(Warning::new(
+            Stage::Dynamics,
+            Code::DynamicsSkipped,
+            "no force data: inverse dynamics skipped",
         ));
+        return Ok(None);
     }
     let mut prog =
         |done: usize, total: usize| ctx.tick(Stage::Dynamics, done, total, 10, "solving the equations of motion");
     let d = solve(motion, prepared, body_mass_kg, s, &mut prog)?;
-    let mut warnings = Vec::new();
     // Frames where the base must be held by ~body weight: a foot on the ground off the plates.
     let bw = body_mass_kg * 9.81;
     let big: Vec<f64> = d
@@ -295,7 +292,7 @@ pub fn stage(
         .map(|(_, &t)| t)
         .collect();
     if let (Some(a), Some(b)) = (big.first(), big.last()) {
-        warnings.push(Warning::new(
+        ctx.warn(Warning::new(
             Stage::Dynamics,
             Code::LargeBaseResidual,
             format!(
@@ -306,5 +303,5 @@ pub fn stage(
     }
     let n = motion.frames.len();
     ctx.report(Stage::Dynamics, n, n, "inverse dynamics done");
-    Ok((Some(d), warnings))
+    Ok(Some(d))
 }

@@ -139,7 +139,7 @@ pub fn stage(
     motion: &Motion,
     s: &MuscleSettings,
     previous: Option<&MuscleGeometry>,
-) -> Result<(MuscleGeometry, Vec<Warning>)> {
+) -> Result<MuscleGeometry> {
     ctx.report(Stage::Muscles, 0, motion.frames.len(), "scaling muscles");
     let model = &motion.calibrated.model;
     let mut tables = MuscleTables::load_paths(&model.tables, s.paths)?;
@@ -333,7 +333,8 @@ pub fn stage(
     let mut prog =
         |done: usize, total: usize| ctx.tick(Stage::Muscles, done, total, 20, "muscle paths and moment arms");
     let geo = analyse_reusing(motion, set, previous, &mut prog)?;
-    Ok((geo, warnings))
+    ctx.warn_all(warnings);
+    Ok(geo)
 }
 
 #[cfg(test)]
@@ -345,7 +346,10 @@ mod tests {
     fn strength_follows_mass_to_the_two_thirds() {
         let p = crate::muscle::PathModel::Gait2392;
         assert!((strength_factor(&crate::data::Files::embedded(), 75.1646, p).unwrap() - 1.0).abs() < 1e-12);
-        assert!((strength_factor(&crate::data::Files::embedded(), 2.0 * 75.1646, p).unwrap() - 2f64.powf(2.0 / 3.0)).abs() < 1e-12);
+        assert!(
+            (strength_factor(&crate::data::Files::embedded(), 2.0 * 75.1646, p).unwrap() - 2f64.powf(2.0 / 3.0)).abs()
+                < 1e-12
+        );
     }
 
     /// The declared height wins; without one, 1.75 m × the legs' mean length factor (the
@@ -404,7 +408,8 @@ mod tests {
         let total = 47.0 * 20.0 * 1.1 + 1285.0;
         let soleus_share = (0.0507 * 4000.0 + 78.2) / 4000.0;
         assert!((child[0].unwrap() - soleus_share * total).abs() < 1e-9, "{child:?}");
-        let tfl = muscle_volumes_cm3(&crate::data::Files::embedded(), small, &[("tfl", 233.0, 0.095)]).unwrap()[0].unwrap();
+        let tfl =
+            muscle_volumes_cm3(&crate::data::Files::embedded(), small, &[("tfl", 233.0, 0.095)]).unwrap()[0].unwrap();
         assert!(tfl > 0.005 * total, "tensor fasciae latae keeps its share: {tfl} cm³");
     }
 }

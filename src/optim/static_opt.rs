@@ -964,7 +964,7 @@ pub fn stage(
     dynamics: Option<&crate::dynamics::inverse::Dynamics>,
     s: &SoSettings,
     ms: &MuscleSettings,
-) -> Result<(Vec<CostRun>, Vec<crate::warning::Warning>)> {
+) -> Result<Vec<CostRun>> {
     use crate::context::Stage;
     use crate::warning::{Code, Warning};
     let mut warnings = Vec::new();
@@ -976,7 +976,8 @@ pub fn stage(
                 "static optimization skipped: no inverse dynamics (no force data, or no subject mass)",
             ));
         }
-        return Ok((Vec::new(), warnings));
+        ctx.warn_all(warnings);
+        return Ok(Vec::new());
     };
     let mut runs = Vec::new();
     for cost in s.cost.costs() {
@@ -1025,5 +1026,6 @@ pub fn stage(
         ctx.report(Stage::Optimization, so.frames.len(), so.frames.len(), "done");
         runs.push(CostRun { result: so, elapsed_ms });
     }
-    Ok((runs, warnings))
+    ctx.warn_all(warnings);
+    Ok(runs)
 }

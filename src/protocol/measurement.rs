@@ -21,7 +21,6 @@ pub struct MeasureOutput {
     /// Per segment: (measured length, reference length).
     pub lengths: Vec<Option<(f64, f64)>>,
     pub length_source: String,
-    pub warnings: Vec<Warning>,
     /// Subject measurements taken on the static trial (the values used are in `subject`).
     pub subject_measured: Vec<SubjectMeasurement>,
     /// The subject measurements the protocol used.
@@ -353,6 +352,7 @@ pub fn stage(
         ),
     };
     ctx.report(Stage::Protocol, 1, 1, "protocol applied");
+    ctx.warn_all(warnings);
     Ok(MeasureOutput {
         measured,
         static_measured,
@@ -361,7 +361,6 @@ pub fn stage(
         length_source,
         subject_measured,
         subject,
-        warnings,
     })
 }
 

@@ -217,12 +217,15 @@ impl Protocol {
             let t = crate::io::read_text_limited(&p, crate::io::MAX_TEXT_BYTES)?;
             (p, t)
         } else {
-            tables.files.read(&format!("protocols/{name_or_path}.toml")).map_err(|_| {
-                Error::Trial(format!(
-                    "unknown marker protocol '{name_or_path}' (shipped: {}; or give a path to a .toml)",
-                    tables.files.protocol_names().join(", ")
-                ))
-            })?
+            tables
+                .files
+                .read(&format!("protocols/{name_or_path}.toml"))
+                .map_err(|_| {
+                    Error::Trial(format!(
+                        "unknown marker protocol '{name_or_path}' (shipped: {}; or give a path to a .toml)",
+                        tables.files.protocol_names().join(", ")
+                    ))
+                })?
         };
         Protocol::parse(&path, &text, tables)
     }

@@ -90,7 +90,6 @@ pub struct Prepared {
     /// Ground reaction per foot at the marker rate: [right, left].
     pub feet: [FootLoad; 2],
     pub cycle: Option<Cycle>,
-    pub warnings: Vec<Warning>,
     /// Capture QA findings (marker spikes, swaps, rigidity, gaps filled; force NaN,
     /// offsets, clipping, contacts), with what was done about each.
     pub qa: Vec<qa::Finding>,
@@ -291,14 +290,16 @@ pub fn stage_with_groups(
     groups: &[qa::Group],
 ) -> Result<Prepared> {
     ctx.report(Stage::Signal, 0, 1, "filtering markers and forces");
-    let p = prepare_with_cycle(trial, s, cycle, foot_markers, groups)?;
+    let (p, warnings) = prepare_with_cycle(trial, s, cycle, foot_markers, groups)?;
+    ctx.warn_all(warnings);
     ctx.report(Stage::Signal, 1, 1, "filtered");
     Ok(p)
 }
 
-/// The signal stage with the best stride as the analysed cycle (see [`stage`]).
+/// The signal stage with the best stride as the analysed cycle, its warnings dropped (see
+/// [`stage`], which reports them through its context).
 pub fn prepare(trial: &Trial, s: &SignalSettings, foot_markers: Option<[Vec<usize>; 2]>) -> Result<Prepared> {
-    prepare_with_cycle(trial, s, &CycleRequest::default(), foot_markers, &[])
+    stage(&Context::silent(), trial, s, &CycleRequest::default(), foot_markers)
 }
 
 fn prepare_with_cycle(
@@ -307,7 +308,7 @@ fn prepare_with_cycle(
     cycle_request: &CycleRequest,
     foot_markers: Option<[Vec<usize>; 2]>,
     groups: &[qa::Group],
-) -> Result<Prepared> {
+) -> Result<(Prepared, Vec<Warning>)> {
     s.validate()?;
     let mut warnings = Vec::new();
     let rate = trial.markers.rate_hz;
@@ -577,20 +578,22 @@ fn prepare_with_cycle(
             "no cycle found: no two heel strikes of one foot and no complete stance on a plate; give [cycle] start_s/end_s in the manifest",
         ));
     }
-    Ok(Prepared {
-        settings: *s,
-        rate_hz: rate,
-        frames,
-        markers,
-        plates,
-        contacts,
-        events,
-        cycles: all_cycles,
-        spatiotemporal,
-        walk,
-        feet,
-        cycle,
+    Ok((
+        Prepared {
+            settings: *s,
+            rate_hz: rate,
+            frames,
+            markers,
+            plates,
+            contacts,
+            events,
+            cycles: all_cycles,
+            spatiotemporal,
+            walk,
+            feet,
+            cycle,
+            qa: findings,
+        },
         warnings,
-        qa: findings,
-    })
+    ))
 }

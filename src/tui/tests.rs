@@ -638,7 +638,10 @@ fn a_cut_off_above_nyquist_is_rejected_and_the_pane_keeps_the_value_in_force() {
     type_into(&mut app, "80");
     assert_eq!(app.message.1, Level::Error, "{}", app.message.0);
     let m = &app.message.0;
-    assert!(m.contains("signal.marker_cutoff_hz") && m.contains("0–50 Hz") && m.contains("100 Hz"), "{m}");
+    assert!(
+        m.contains("signal.marker_cutoff_hz") && m.contains("0–50 Hz") && m.contains("100 Hz"),
+        "{m}"
+    );
     assert!(app.job.is_none(), "nothing re-run for a refused value");
     let s = screen(&app, 160, 48);
     // The demo manifest says "none": still in force, and what the results were made with.
@@ -662,7 +665,12 @@ fn r_rereads_a_manifest_edited_while_the_tui_is_open() {
     let mut app = App::new(vec![manifest.display().to_string()], Theme::load("dark").unwrap(), out);
     app.run_selected();
     wait(&mut app);
-    assert_eq!(app.results().unwrap().settings.signal.marker_cutoff_hz, None, "{}", app.message.0);
+    assert_eq!(
+        app.results().unwrap().settings.signal.marker_cutoff_hz,
+        None,
+        "{}",
+        app.message.0
+    );
     // Without a change, r re-uses what is there.
     key(&mut app, KeyCode::Char('r'));
     assert!(app.job.is_none(), "cached: {}", app.message.0);
