@@ -13,7 +13,7 @@ use gaitlab::signal;
 use gaitlab::trial::{TrialSource, load_trial};
 use std::hint::black_box;
 use std::path::PathBuf;
-use std::sync::Arc;
+
 use std::sync::atomic::AtomicBool;
 
 fn demo_settings() -> Settings {

@@ -75,7 +75,7 @@ pub fn write_tasks(out: &Path, tasks: &[Task]) -> Result<PathBuf> {
 }
 
 /// Read `<out>/tasks.tsv` back.
-pub fn read_tasks(out: &Path) -> Result<Vec<Task>> {
+pub(crate) fn read_tasks(out: &Path) -> Result<Vec<Task>> {
     let p = out.join("tasks.tsv");
     let text = std::fs::read_to_string(&p).map_err(|e| {
         Error::Trial(format!(
@@ -134,7 +134,7 @@ impl TrialOutcome {
 
 /// Whether `dir/report.json` holds results of this trial with these settings, inputs and
 /// gaitlab version.
-pub fn up_to_date(dir: &Path, trial: &crate::trial::Trial, settings: &Settings) -> bool {
+pub(crate) fn up_to_date(dir: &Path, trial: &crate::trial::Trial, settings: &Settings) -> bool {
     let Ok(text) = std::fs::read_to_string(dir.join("report.json")) else {
         return false;
     };
@@ -163,7 +163,7 @@ pub fn record_failure(dir: &Path, trial: &Path, reason: &str) -> Result<()> {
 }
 
 /// Run one trial into `dir` (as `gaitlab run` does), unless up to date and not `force`.
-pub fn run_trial(ctx: &Context, path: &Path, dir: &Path, layer: &Layer, force: bool) -> TrialOutcome {
+pub(crate) fn run_trial(ctx: &Context, path: &Path, dir: &Path, layer: &Layer, force: bool) -> TrialOutcome {
     let result = (|| -> Result<TrialOutcome> {
         let src = crate::trial::TrialSource::resolve(path)?;
         let trial = crate::session::open(&src, &Default::default(), None, true)?;
@@ -278,7 +278,7 @@ pub fn run_all(
 }
 
 /// Columns of summary.csv.
-pub const SUMMARY_COLUMNS: [&str; 18] = [
+pub(crate) const SUMMARY_COLUMNS: [&str; 18] = [
     "trial",
     "status",
     "reason",

@@ -4,7 +4,7 @@
 use serde::{Deserialize, Deserializer, Serializer};
 
 /// Write a number, or "none".
-pub fn serialize<S: Serializer>(v: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
+pub(crate) fn serialize<S: Serializer>(v: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
     match v {
         Some(x) => s.serialize_f64(*x),
         None => s.serialize_str("none"),
@@ -19,7 +19,7 @@ enum Raw {
 }
 
 /// Read a number, or "none" / "off".
-pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+pub(crate) fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
     match Raw::deserialize(d)? {
         Raw::Num(x) => Ok(Some(x)),
         Raw::Text(t) if t.eq_ignore_ascii_case("none") || t.eq_ignore_ascii_case("off") => Ok(None),
@@ -27,14 +27,4 @@ pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Er
             "expected a cut-off in Hz or \"none\", found '{t}'"
         ))),
     }
-}
-
-/// Parse a command-line value: a number or "none".
-pub fn parse(s: &str) -> Result<Option<f64>, String> {
-    if s.eq_ignore_ascii_case("none") || s.eq_ignore_ascii_case("off") {
-        return Ok(None);
-    }
-    s.parse::<f64>()
-        .map(Some)
-        .map_err(|_| format!("'{s}' is not a cut-off in Hz or \"none\""))
 }

@@ -16,7 +16,7 @@ use serde::Serialize;
 use std::sync::Arc;
 
 /// Points of a normalised cycle (0, 1, …, 100 %).
-pub const POINTS: usize = 101;
+pub(crate) const POINTS: usize = 101;
 
 /// The joint tables that have per-cycle curves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
@@ -73,7 +73,7 @@ pub fn column_side(name: &str) -> Option<Side> {
 }
 
 /// The column without its side token: `r_knee_flexion` → `knee_flexion`.
-pub fn column_variable(name: &str) -> String {
+pub(crate) fn column_variable(name: &str) -> String {
     name.split('_')
         .filter(|t| *t != "r" && *t != "l")
         .collect::<Vec<_>>()
@@ -83,7 +83,7 @@ pub fn column_variable(name: &str) -> String {
 /// Per-frame joint series of a motion: (table, column names, values[column][frame]).
 /// Moments and powers only with dynamics. Column names as in joint_angles.csv,
 /// joint_moments.csv and joint_powers.csv.
-pub fn joint_series(m: &Motion, d: Option<&Dynamics>) -> Vec<(TableKind, Vec<String>, Vec<Vec<f64>>)> {
+pub(crate) fn joint_series(m: &Motion, d: Option<&Dynamics>) -> Vec<(TableKind, Vec<String>, Vec<Vec<f64>>)> {
     let mut out = Vec::new();
     // Angles: skip the pelvis translations (m, not deg).
     let (mut names, mut cols) = (Vec::new(), Vec::new());
@@ -337,7 +337,7 @@ fn curves(cycle: &GaitCycle, motion: &Motion, dynamics: Option<&Dynamics>) -> Cy
 }
 
 /// Mean and sample SD per point of the given curves (NaN-aware; `n` counts the finite).
-pub fn mean_sd(curves: &[&[f64]]) -> (Vec<f64>, Vec<f64>, Vec<usize>) {
+pub(crate) fn mean_sd(curves: &[&[f64]]) -> (Vec<f64>, Vec<f64>, Vec<usize>) {
     let mut mean = vec![f64::NAN; POINTS];
     let mut sd = vec![f64::NAN; POINTS];
     let mut count = vec![0; POINTS];
@@ -404,7 +404,7 @@ impl SideCurves {
 }
 
 /// A trial's curves of one table and side, from its cycle runs.
-pub fn side_curves(trial: &str, runs: &[CycleRun], kind: TableKind, side: Side) -> SideCurves {
+pub(crate) fn side_curves(trial: &str, runs: &[CycleRun], kind: TableKind, side: Side) -> SideCurves {
     let mut out = SideCurves::default();
     for c in runs.iter().filter(|c| c.cycle.foot == side) {
         if let Some(t) = c.table(kind) {

@@ -13,7 +13,7 @@ use crate::error::{Error, Result};
 use crate::kinematics::{REFERENCE_HEIGHT_M, clinical_coordinates};
 use crate::math::{Mat3, Vec3};
 use crate::model::{DriverTargets, ModelTables, ScaledModel};
-use crate::multibody::drivers::{cardan_zxy, rotation_zxy};
+use crate::multibody::drivers::rotation_zxy;
 use crate::multibody::solve::{SolveSettings, solve_frame};
 use crate::multibody::{Config, Constant, Fourier, TimeFunction};
 use std::collections::BTreeMap;
@@ -22,23 +22,23 @@ use std::path::Path;
 use std::sync::Arc;
 
 /// Subject height (m).
-pub const HEIGHT_M: f64 = 1.81;
+pub(crate) const HEIGHT_M: f64 = 1.81;
 /// Subject mass (kg).
-pub const MASS_KG: f64 = 75.0;
+pub(crate) const MASS_KG: f64 = 75.0;
 /// Stride time (s), as in the thesis.
-pub const STRIDE_S: f64 = 1.11;
+pub(crate) const STRIDE_S: f64 = 1.11;
 /// Marker rate (Hz).
-pub const MARKER_RATE_HZ: f64 = 100.0;
+pub(crate) const MARKER_RATE_HZ: f64 = 100.0;
 /// Ground-reaction rate (Hz).
-pub const FORCE_RATE_HZ: f64 = 1000.0;
+pub(crate) const FORCE_RATE_HZ: f64 = 1000.0;
 /// Time of the first right heel strike (s).
-pub const FIRST_HEEL_STRIKE_S: f64 = 0.10;
+pub(crate) const FIRST_HEEL_STRIKE_S: f64 = 0.10;
 /// Trial duration (s).
-pub const DURATION_S: f64 = 1.35;
+pub(crate) const DURATION_S: f64 = 1.35;
 /// Event phases of the right foot (fraction of the stride from right heel strike).
-pub const LEFT_TOE_OFF: f64 = 0.10;
-pub const LEFT_HEEL_STRIKE: f64 = 0.50;
-pub const RIGHT_TOE_OFF: f64 = 0.60;
+pub(crate) const LEFT_TOE_OFF: f64 = 0.10;
+pub(crate) const LEFT_HEEL_STRIKE: f64 = 0.50;
+pub(crate) const RIGHT_TOE_OFF: f64 = 0.60;
 /// Share of the total vertical load a foot takes at the instant of its heel strike (and
 /// keeps until toe off): a small step, like the heel-strike transient, so that the load
 /// never crosses the 20 N contact threshold gradually.
@@ -150,7 +150,7 @@ fn anchor_share(stance_phase: f64) -> f64 {
 }
 
 /// Right foot's share of the total ground reaction at stride phase φ (0 = right HS).
-pub fn right_share(phi: f64) -> f64 {
+pub(crate) fn right_share(phi: f64) -> f64 {
     let p = phi.rem_euclid(1.0);
     if p < LEFT_TOE_OFF {
         MIN_SHARE + (1.0 - 2.0 * MIN_SHARE) * quintic(p / LEFT_TOE_OFF)
@@ -637,7 +637,7 @@ fn blend(a: &Fourier, b: &Fourier, alpha: f64) -> Fourier {
 /// Marker positions in body frames: the reference placement scaled, with the pelvis,
 /// acromioclavicular and occipital markers placed so that the protocol's predictive
 /// landmarks (Harrington HJC, GH offset, occipital offset) land on the model's joint centres.
-pub fn marker_locals(model: &ScaledModel) -> Vec<(String, usize, Vec3)> {
+pub(crate) fn marker_locals(model: &ScaledModel) -> Vec<(String, usize, Vec3)> {
     let t = &model.tables;
     let jc = |key: &str, distal: bool| {
         let j = t.joint(key).expect("model joint");
@@ -703,7 +703,7 @@ impl Rng {
 }
 
 /// Consistent configuration, velocities and accelerations of the demo motion at time t.
-pub fn state_at(
+pub(crate) fn state_at(
     dm: &DemoMotion,
     sys: &crate::multibody::system::System,
     time: f64,
@@ -850,9 +850,4 @@ pub fn write(dir: &Path, opts: &DemoOptions) -> Result<Vec<std::path::PathBuf>> 
         out.push(p);
     }
     Ok(out)
-}
-
-/// Cardan angles (for tests): relative rotation of two matrices.
-pub fn relative_angles(a: &Mat3, b: &Mat3) -> Vec3 {
-    cardan_zxy(&(a.transpose() * b))
 }

@@ -83,7 +83,7 @@ pub fn envelope(raw_v: &[f64], rate_hz: f64, s: &EmgSettings) -> Result<(Vec<f64
 
 /// Linear interpolation of a signal sampled from `t0` at `rate_hz` at the times `at` (NaN
 /// outside the record).
-pub fn resample(x: &[f64], t0: f64, rate_hz: f64, at: &[f64]) -> Vec<f64> {
+pub(crate) fn resample(x: &[f64], t0: f64, rate_hz: f64, at: &[f64]) -> Vec<f64> {
     at.iter()
         .map(|&t| {
             let u = (t - t0) * rate_hz;

@@ -7,7 +7,7 @@ use std::io::Write;
 use std::path::Path;
 
 /// Write `bytes` to `path` atomically: an existing file is replaced only by a complete one.
-pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<()> {
+pub(crate) fn atomic_write(path: &Path, bytes: &[u8]) -> Result<()> {
     let dir = path
         .parent()
         .filter(|d| !d.as_os_str().is_empty())
@@ -47,7 +47,7 @@ fn csv_bytes(header: &[String], rows: impl Iterator<Item = Vec<f64>>) -> Result<
 }
 
 /// Write one CSV of numbers atomically (9 decimals; non-finite values as empty cells).
-pub fn write_csv(path: &Path, header: &[String], rows: impl Iterator<Item = Vec<f64>>) -> Result<()> {
+pub(crate) fn write_csv(path: &Path, header: &[String], rows: impl Iterator<Item = Vec<f64>>) -> Result<()> {
     atomic_write(path, &csv_bytes(header, rows)?)
 }
 
@@ -76,7 +76,7 @@ pub fn read_text_limited(path: &Path, limit: u64) -> Result<String> {
 }
 
 /// Read a regular file's bytes, refusing special files and files larger than `limit`.
-pub fn read_limited(path: &Path, limit: u64) -> Result<Vec<u8>> {
+pub(crate) fn read_limited(path: &Path, limit: u64) -> Result<Vec<u8>> {
     use std::io::Read;
     let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
     if !meta.is_file() {

@@ -30,7 +30,7 @@ pub struct SegmentScale {
 }
 
 /// Reference stature of the 50th-percentile model (m), used when nothing else scales a segment.
-pub const REFERENCE_HEIGHT_M: f64 = 1.75;
+pub(crate) const REFERENCE_HEIGHT_M: f64 = 1.75;
 
 /// A marker placed on a body of the model.
 #[derive(Debug, Clone)]
@@ -58,7 +58,7 @@ pub struct Calibrated {
 
 /// The rotation ψ of the thigh about its η axis that minimises Σ θ2² (knee ab/adduction)
 /// over the frames (golden-section search in ±45°).
-pub fn knee_axis_offset(thigh: &[Mat3], shank: &[Mat3]) -> f64 {
+pub(crate) fn knee_axis_offset(thigh: &[Mat3], shank: &[Mat3]) -> f64 {
     let cost = |psi: f64| -> f64 {
         let r = crate::multibody::drivers::rotation_zxy(&Vec3::new(0.0, 0.0, psi));
         thigh
@@ -103,7 +103,7 @@ fn mean_finite(v: impl Iterator<Item = Vec3>) -> Option<Vec3> {
 
 /// What scales and aligns the model besides the dynamic measurement.
 #[derive(Debug, Clone, Copy)]
-pub struct CalibrateOptions<'a> {
+pub(crate) struct CalibrateOptions<'a> {
     /// Static trial measurement whose pose is the neutral posture (knees, ankles).
     pub neutral: Option<&'a Measured>,
     /// Correct the knee flexion axes for varus–valgus cross-talk.
@@ -120,7 +120,7 @@ pub struct CalibrateOptions<'a> {
 }
 
 /// Scale the model and place joint centres and markers from the measurement.
-pub fn calibrate(
+pub(crate) fn calibrate(
     tables: Arc<ModelTables>,
     m: &Measured,
     protocol: &crate::protocol::Protocol,
@@ -301,7 +301,7 @@ pub fn calibrate(
 
 /// Constant rotations R0_j (per segment) with Â_j = A_j R0_jᵀ giving Â_iᵀ Â_j = I in the
 /// static pose (mean over its frames), computed down the tree.
-pub fn neutral_offsets(tables: &ModelTables, st: &Measured) -> Vec<Mat3> {
+pub(crate) fn neutral_offsets(tables: &ModelTables, st: &Measured) -> Vec<Mat3> {
     let n = tables.segments.len();
     let mut offsets = vec![Mat3::identity(); n];
     let mean_frame = |f: &Vec<Mat3>| -> Option<Mat3> {
@@ -520,7 +520,7 @@ impl Motion {
 
 /// Clinical coordinates of a consistent configuration: pelvis CoM (m), pelvis angles and
 /// joint angles (deg) with the signs of data/model/joints.csv.
-pub fn clinical_coordinates(model: &ScaledModel, q: &crate::multibody::Config) -> Vec<f64> {
+pub(crate) fn clinical_coordinates(model: &ScaledModel, q: &crate::multibody::Config) -> Vec<f64> {
     let t = &model.tables;
     let mut out = Vec::with_capacity(41);
     let pb = &q.poses[t.base];
@@ -808,12 +808,12 @@ struct AngleRange {
 
 /// A marker this far from its fitted segment (RMS over the cycle) is reported (m). Not 5 cm:
 /// the hinge knee leaves Plug-in Gait heel markers 4–5 cm off on sound captures.
-pub const MARKER_OFF_MODEL_M: f64 = 0.06;
+pub(crate) const MARKER_OFF_MODEL_M: f64 = 0.06;
 
 /// Quick QA of a fitted motion: joint angles whose median over the cycle lies outside what
 /// gait allows, and markers far from the fitted model — the signs of a misplaced or
 /// mislabelled marker or a wrong subject measurement, which a result would otherwise hide.
-pub fn plausibility(motion: &Motion, measured: &dyn Fn(&str, usize) -> Option<Vec3>) -> Result<Vec<Warning>> {
+pub(crate) fn plausibility(motion: &Motion, measured: &dyn Fn(&str, usize) -> Option<Vec3>) -> Result<Vec<Warning>> {
     let mut out = Vec::new();
     let ranges: Vec<AngleRange> = crate::model::read_csv(&motion.calibrated.model.tables.files, "qa/angle_ranges.csv")?;
     for r in &ranges {

@@ -13,12 +13,12 @@ pub fn nan3() -> Vec3 {
 }
 
 /// True when every component is finite.
-pub fn is_finite3(v: &Vec3) -> bool {
+pub(crate) fn is_finite3(v: &Vec3) -> bool {
     v.x.is_finite() && v.y.is_finite() && v.z.is_finite()
 }
 
 /// Skew-symmetric matrix ã with ã b = a × b.
-pub fn skew(a: &Vec3) -> Mat3 {
+pub(crate) fn skew(a: &Vec3) -> Mat3 {
     Mat3::new(0.0, -a.z, a.y, a.z, 0.0, -a.x, -a.y, a.x, 0.0)
 }
 

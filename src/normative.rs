@@ -61,7 +61,7 @@ pub fn panel_variables() -> Result<Vec<PanelVariable>> {
 }
 
 /// "joint_angles" or a normative sheet name → the table.
-pub fn table_kind(s: &str) -> Option<TableKind> {
+pub(crate) fn table_kind(s: &str) -> Option<TableKind> {
     match s.trim().to_ascii_lowercase().as_str() {
         "joint_angles" | "angles" | "joint rotations" => Some(TableKind::JointAngles),
         "joint_moments" | "moments" | "joint moments" => Some(TableKind::JointMoments),

@@ -268,8 +268,8 @@ fn zip(x: &[f64], y: impl Iterator<Item = f64>) -> Vec<(f64, f64)> {
 
 /// Colours of the sides in the session panel: right green, left red (the clinical habit),
 /// from the colour-blind-safe palette.
-pub const RIGHT_COLOR: usize = 3;
-pub const LEFT_COLOR: usize = 4;
+pub(crate) const RIGHT_COLOR: usize = 3;
+pub(crate) const LEFT_COLOR: usize = 4;
 
 /// Curves of a set of cycles for the session panel.
 #[derive(Debug, Clone, Default)]
@@ -342,7 +342,7 @@ pub fn session(c: &SessionCurves, normative: Option<&crate::normative::Normative
 /// One variable of the clinical panel over a set of cycles: per side the mean ± SD band in
 /// its colour and the mean line, the toe-off lines, the normative band in grey; and the
 /// number of cycles per side [right, left].
-pub fn session_panel(
+pub(crate) fn session_panel(
     c: &SessionCurves,
     normative: Option<&crate::normative::Normative>,
     v: &crate::normative::PanelVariable,
@@ -1058,17 +1058,6 @@ pub fn so_status(r: &Results) -> Figure {
         columns: 1,
         note: None,
     }
-}
-
-/// Compact DOF label for legends: "hip flex", "ankle dorsi", …
-pub fn short_dof(name: &str) -> String {
-    name.trim_start_matches("r_")
-        .trim_start_matches("l_")
-        .replace("_internal_rotation", " rot")
-        .replace("_flexion", " flex")
-        .replace("_adduction", " add")
-        .replace("_dorsiflexion", " dorsi")
-        .replace("_inversion", " inv")
 }
 
 /// What a view needs that this run lacks, and what to do about it.

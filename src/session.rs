@@ -219,7 +219,7 @@ fn has_ext(p: &Path, e: &str) -> bool {
 }
 
 /// A manifest names its marker file: `[markers] file = "…"` (protocols have no file).
-pub fn is_trial_file(p: &Path) -> bool {
+pub(crate) fn is_trial_file(p: &Path) -> bool {
     if has_ext(p, "c3d") {
         return true;
     }

@@ -33,7 +33,7 @@ impl Quantity {
 }
 
 /// Clinical planes, in the order of gaitlab's components.
-pub const PLANES: [&str; 3] = ["sagittal", "frontal", "transverse"];
+pub(crate) const PLANES: [&str; 3] = ["sagittal", "frontal", "transverse"];
 
 #[derive(Debug, Clone, Deserialize)]
 struct MapRow {
@@ -206,7 +206,7 @@ pub fn ours(s: &VendorSeries, motion: &Motion, dynamics: Option<&Dynamics>) -> O
 
 /// One Plug-in Gait output computed by gaitlab.
 #[derive(Debug, Clone)]
-pub struct PigOutput {
+pub(crate) struct PigOutput {
     /// `RHipAngles`, `LKneeMoment`, …
     pub name: String,
     pub quantity: Quantity,
@@ -220,7 +220,7 @@ pub struct PigOutput {
 /// data/vendor/plug-in-gait.csv applies to read them. A component the mapping does not give
 /// (the knee's ab/adduction and rotation: gaitlab's knee flexes only) is 0; a summed
 /// power is written in z, as Nexus does.
-pub fn as_plug_in_gait(motion: &Motion, dynamics: Option<&Dynamics>) -> Result<Vec<PigOutput>> {
+pub(crate) fn as_plug_in_gait(motion: &Motion, dynamics: Option<&Dynamics>) -> Result<Vec<PigOutput>> {
     let t = &motion.calibrated.model.tables;
     let rows: Vec<MapRow> = crate::model::read_csv(&t.files, "vendor/plug-in-gait.csv")?;
     let n = motion.frames.len();
@@ -281,7 +281,7 @@ fn pearson_rms(a: &[f64], b: &[f64]) -> (f64, f64) {
 }
 
 /// Frames either side of a gap in a vendor kinetic output left out of the comparison.
-pub const GAP_MARGIN_FRAMES: usize = 2;
+pub(crate) const GAP_MARGIN_FRAMES: usize = 2;
 
 /// Agreement of every vendor series with gaitlab's values.
 pub fn compare(
@@ -383,7 +383,7 @@ fn vendor_centre<'a>(trial: &'a Trial, side: char, joint: &str) -> Option<&'a cr
 }
 
 /// Every hip, knee and ankle centre the capture software stored, against gaitlab's.
-pub fn joint_centres(trial: &Trial, motion: &Motion) -> Vec<JointCentreAgreement> {
+pub(crate) fn joint_centres(trial: &Trial, motion: &Motion) -> Vec<JointCentreAgreement> {
     let model = &motion.calibrated.model;
     let mut out = Vec::new();
     for (ji, j) in model.tables.joints.iter().enumerate() {

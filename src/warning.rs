@@ -129,6 +129,6 @@ impl std::fmt::Display for Warning {
 }
 
 /// The messages of a list of warnings (report.json `warnings`, `check`).
-pub fn messages(w: &[Warning]) -> Vec<String> {
+pub(crate) fn messages(w: &[Warning]) -> Vec<String> {
     w.iter().map(|w| w.message.clone()).collect()
 }

@@ -34,7 +34,7 @@ pub struct JointLoad {
 }
 
 /// A global moment at joint `ji` resolved on its JCS and given clinical signs (N·m).
-pub fn clinical_of(joint: &crate::model::JointDef, ai: &Mat3, aj: &Mat3, moment: &Vec3) -> (Vec3, Vec3) {
+pub(crate) fn clinical_of(joint: &crate::model::JointDef, ai: &Mat3, aj: &Mat3, moment: &Vec3) -> (Vec3, Vec3) {
     let axes = jcs_axes(ai, aj);
     let jcs = Vec3::new(
         axes.column(0).dot(moment),
@@ -201,7 +201,7 @@ impl Dynamics {
 }
 
 /// The foot reactions of trial frame `k`.
-pub fn reactions_at(
+pub(crate) fn reactions_at(
     prepared: &crate::signal::Prepared,
     tables: &crate::model::ModelTables,
     k: usize,

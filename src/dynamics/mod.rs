@@ -32,7 +32,7 @@ impl FootReaction {
 
 /// The net external force (global) and moment about the CoM (global) body k needs for
 /// its motion: m (a − g) and ḣ = A (J ω̇' + ω' × J ω').
-pub fn required_wrench(
+pub(crate) fn required_wrench(
     model: &ScaledModel,
     q: &Config,
     v: &DVector<f64>,
@@ -68,7 +68,7 @@ pub fn whole_body_wrench(
 
 /// Generalized force vector g (96): gravity, ground reactions and −ω̃'J'ω' per body,
 /// [f (global); n' (body)], and the mass-matrix product M v̇.
-pub fn force_vector(
+pub(crate) fn force_vector(
     model: &ScaledModel,
     q: &Config,
     v: &DVector<f64>,
@@ -101,7 +101,7 @@ pub fn force_vector(
 }
 
 /// M v̇ with M = diag(m I, J') per body.
-pub fn mass_times(model: &ScaledModel, vdot: &DVector<f64>) -> DVector<f64> {
+pub(crate) fn mass_times(model: &ScaledModel, vdot: &DVector<f64>) -> DVector<f64> {
     let mut out = DVector::zeros(vdot.len());
     for (k, b) in model.bodies.iter().enumerate() {
         for c in 0..3 {

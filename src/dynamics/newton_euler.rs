@@ -17,7 +17,7 @@ pub struct Wrench {
 }
 
 /// Right ankle, knee and hip wrenches by Newton–Euler.
-pub fn right_leg(
+pub(crate) fn right_leg(
     model: &ScaledModel,
     q: &Config,
     v: &DVector<f64>,

@@ -11,7 +11,7 @@ use crate::trial::Side;
 use std::path::{Path, PathBuf};
 
 /// Column names of cycles.csv after `foot,cycle`.
-pub const CYCLE_COLUMNS: [&str; 13] = [
+pub(crate) const CYCLE_COLUMNS: [&str; 13] = [
     "start_s",
     "end_s",
     "toe_off_s",
@@ -28,7 +28,7 @@ pub const CYCLE_COLUMNS: [&str; 13] = [
 ];
 
 /// "right" / "left" as the file names spell it.
-pub fn side_word(s: Side) -> &'static str {
+pub(crate) fn side_word(s: Side) -> &'static str {
     s.name()
 }
 
@@ -38,7 +38,7 @@ fn f(v: Option<f64>, digits: usize) -> String {
 }
 
 /// One cycles.csv row (after `foot,cycle`).
-pub fn cycle_row(c: &CycleRun) -> Vec<String> {
+pub(crate) fn cycle_row(c: &CycleRun) -> Vec<String> {
     let g = &c.cycle;
     let src = |s: crate::trial::EventSource| crate::signal::cycles::source_name(s).to_string();
     vec![
@@ -59,7 +59,7 @@ pub fn cycle_row(c: &CycleRun) -> Vec<String> {
 }
 
 /// One spatiotemporal.csv row (after `foot,cycle`).
-pub fn spatiotemporal_row(s: &Spatiotemporal) -> Vec<String> {
+pub(crate) fn spatiotemporal_row(s: &Spatiotemporal) -> Vec<String> {
     s.values().iter().map(|&v| f(Some(v), 4)).collect()
 }
 
@@ -77,14 +77,14 @@ fn write_records(path: &Path, header: &[String], rows: impl Iterator<Item = Vec<
 }
 
 /// Write a CSV of string cells atomically (the batch tables too).
-pub fn write_string_csv(path: &Path, header: &[&str], rows: impl Iterator<Item = Vec<String>>) -> Result<()> {
+pub(crate) fn write_string_csv(path: &Path, header: &[&str], rows: impl Iterator<Item = Vec<String>>) -> Result<()> {
     let h: Vec<String> = header.iter().map(|s| s.to_string()).collect();
     write_records(path, &h, rows)
 }
 
 /// `cycles/<table>_<side>.csv`: `cycle` (R1, L2…), `cycle_pct`, the columns; 101 rows per
 /// cycle.
-pub fn write_side_curves(path: &Path, s: &SideCurves) -> Result<()> {
+pub(crate) fn write_side_curves(path: &Path, s: &SideCurves) -> Result<()> {
     let mut header = vec!["trial".to_string(), "cycle".to_string(), "cycle_pct".to_string()];
     header.extend(s.columns.iter().cloned());
     let rows = s.cycles.iter().flat_map(|(trial, label, v)| {
@@ -98,7 +98,7 @@ pub fn write_side_curves(path: &Path, s: &SideCurves) -> Result<()> {
 }
 
 /// Read a `cycles/<table>_<side>.csv` back.
-pub fn read_side_curves(path: &Path) -> Result<SideCurves> {
+pub(crate) fn read_side_curves(path: &Path) -> Result<SideCurves> {
     let mut r = csv::Reader::from_path(path).map_err(|e| Error::Trial(format!("{}: {e}", path.display())))?;
     let header: Vec<String> = r
         .headers()
@@ -159,7 +159,7 @@ pub fn read_side_curves(path: &Path) -> Result<SideCurves> {
 
 /// `normalized/<table>_<side>.csv`: `cycle_pct`, `n` (cycles), then `<column>_mean`,
 /// `<column>_sd` per column.
-pub fn write_normalized(path: &Path, s: &SideCurves) -> Result<()> {
+pub(crate) fn write_normalized(path: &Path, s: &SideCurves) -> Result<()> {
     let stats = s.mean_sd();
     let mut header = vec!["cycle_pct".to_string(), "n".to_string()];
     for c in &s.columns {
@@ -179,7 +179,7 @@ pub fn write_normalized(path: &Path, s: &SideCurves) -> Result<()> {
 }
 
 /// Everything of one trial's cycles into `dir`.
-pub fn write_cycles(dir: &Path, trial: &str, r: &Results) -> Result<Vec<PathBuf>> {
+pub(crate) fn write_cycles(dir: &Path, trial: &str, r: &Results) -> Result<Vec<PathBuf>> {
     let mut files = Vec::new();
     let p = dir.join("cycles.csv");
     let mut header = vec!["foot", "cycle"];

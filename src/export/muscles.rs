@@ -133,7 +133,7 @@ pub fn write_muscles(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
 }
 
 /// The `muscles` and `so` sections of report.json.
-pub fn report_sections(r: &Results, v: &mut Value) {
+pub(crate) fn report_sections(r: &Results, v: &mut Value) {
     let (Some(m), Some(geo)) = (&r.motion, &r.muscles) else {
         return;
     };

@@ -15,7 +15,7 @@ fn write_table(path: &Path, name: &str, in_degrees: bool, columns: &[String], ro
 
 /// Write joint_angles.mot, joint_moments.sto, activations_<cost>.sto,
 /// muscle_forces_<cost>.sto and model_points.trc.
-pub fn write_all(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
+pub(crate) fn write_all(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
     let Some(m) = &r.motion else { return Ok(vec![]) };
     let mut out = Vec::new();
     // Joint angles: pelvis translations in m, angles in degrees (OpenSim's convention).
@@ -127,7 +127,7 @@ pub struct Interchange {
 }
 
 /// The grf.mot columns of one foot: OpenSim's ExternalLoads naming, `1_` before the left's.
-pub fn grf_columns(prefix: &str) -> Vec<String> {
+pub(crate) fn grf_columns(prefix: &str) -> Vec<String> {
     let mut c = Vec::new();
     for (what, axes) in [
         ("ground_force_v", "xyz"),
@@ -143,7 +143,7 @@ pub fn grf_columns(prefix: &str) -> Vec<String> {
 
 /// The ExternalLoads file that applies grf.mot to `calcn_r` and `calcn_l`, forces and
 /// points expressed in ground.
-pub fn external_loads_xml(mot_name: &str) -> String {
+pub(crate) fn external_loads_xml(mot_name: &str) -> String {
     let force = |name: &str, body: &str, prefix: &str| {
         format!(
             "\t\t\t<ExternalForce name=\"{name}\">\n\

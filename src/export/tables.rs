@@ -8,7 +8,7 @@ use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 
 /// kinematics.csv and joint_angles.csv.
-pub fn write_kinematics(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
+pub(crate) fn write_kinematics(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
     let Some(m) = &r.motion else { return Ok(vec![]) };
     let t = &m.calibrated.model.tables;
     let mut header = vec!["time_s".to_string(), "cycle_pct".to_string()];
@@ -209,7 +209,7 @@ pub fn report(trial: &Trial, r: &Results) -> Value {
 
 /// The files a trial was read from with their sizes and checksums (report.json `inputs`):
 /// what `gaitlab batch` compares to tell that a result is up to date.
-pub fn inputs_json(t: &Trial) -> Value {
+pub(crate) fn inputs_json(t: &Trial) -> Value {
     json!(
         t.input_files()
             .iter()
@@ -410,7 +410,7 @@ pub fn write_dynamics(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
 /// vendor_series.csv: frame by frame, each vendor output (mapped to gaitlab's axes, signs and
 /// units: degrees, N·m/kg, W/kg) beside gaitlab's value of the same quantity, so a
 /// disagreement in vendor_comparison.csv can be looked at where it happens.
-pub fn write_vendor_series(dir: &Path, r: &Results) -> Result<PathBuf> {
+pub(crate) fn write_vendor_series(dir: &Path, r: &Results) -> Result<PathBuf> {
     let p = dir.join("vendor_series.csv");
     let Some(m) = r.motion.as_ref() else {
         return Ok(p);
@@ -437,7 +437,7 @@ pub fn write_vendor_series(dir: &Path, r: &Results) -> Result<PathBuf> {
 
 /// vendor_comparison.csv: gaitlab against the vendor's own outputs, per quantity, joint,
 /// side and plane.
-pub fn write_vendor_comparison(dir: &Path, r: &Results) -> Result<PathBuf> {
+pub(crate) fn write_vendor_comparison(dir: &Path, r: &Results) -> Result<PathBuf> {
     let mut w = csv::Writer::from_writer(Vec::new());
     let err = |e: csv::Error| crate::error::Error::Trial(format!("vendor_comparison.csv: {e}"));
     w.write_record([

@@ -46,7 +46,7 @@ pub fn frame(q: &Config, i: Option<usize>) -> (Vec3, Mat3) {
 }
 
 /// ω' of a body or of the ground.
-pub fn omega_of(v: &DVector<f64>, i: Option<usize>) -> Vec3 {
+pub(crate) fn omega_of(v: &DVector<f64>, i: Option<usize>) -> Vec3 {
     i.map_or(Vec3::zeros(), |k| omega(v, k))
 }
 
@@ -62,7 +62,7 @@ pub fn put(jac: &mut DMatrixViewMut<f64>, row: usize, body: Option<usize>, off: 
 }
 
 /// Write one row vector at (row, 6k + off).
-pub fn put_row(jac: &mut DMatrixViewMut<f64>, row: usize, body: Option<usize>, off: usize, v: &Vec3) {
+pub(crate) fn put_row(jac: &mut DMatrixViewMut<f64>, row: usize, body: Option<usize>, off: usize, v: &Vec3) {
     if let Some(k) = body {
         for c in 0..3 {
             jac[(row, 6 * k + off + c)] += v[c];
@@ -72,7 +72,7 @@ pub fn put_row(jac: &mut DMatrixViewMut<f64>, row: usize, body: Option<usize>, o
 
 /// Block P: the point s'_i of body i coincides with s'_j of body j (3 rows).
 #[derive(Debug, Clone, Copy)]
-pub struct PointBlock {
+pub(crate) struct PointBlock {
     pub i: Option<usize>,
     pub j: usize,
     pub si: Vec3,
@@ -106,7 +106,7 @@ impl PointBlock {
 
 /// Block D: (A_i a')ᵀ (A_j b') = c (one row; c = 0 for joints).
 #[derive(Debug, Clone, Copy)]
-pub struct DotBlock {
+pub(crate) struct DotBlock {
     pub i: Option<usize>,
     pub j: usize,
     pub a: Vec3,

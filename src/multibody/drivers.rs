@@ -2,7 +2,7 @@
 //! between two bodies or a body and the ground, and the prescribed position of a body.
 
 use super::constraint::{Constraint, RowKind, frame, omega_of, put, put_row};
-use super::{Config, TimeFunction, rdot};
+use super::{Config, TimeFunction};
 use crate::math::{Mat3, Vec3};
 use nalgebra::{DMatrixViewMut, DVector};
 use std::f64::consts::PI;
@@ -28,21 +28,21 @@ pub fn rotation_zxy(t: &Vec3) -> Mat3 {
 }
 
 /// B(θ): columns are the joint-coordinate-system axes in frame i, ω_r = B θ̇.
-pub fn b_matrix(t: &Vec3) -> Mat3 {
+pub(crate) fn b_matrix(t: &Vec3) -> Mat3 {
     let (s1, c1) = t.x.sin_cos();
     let (s2, c2) = t.y.sin_cos();
     Mat3::new(0.0, c1, -s1 * c2, 0.0, s1, c1 * c2, 1.0, 0.0, s2)
 }
 
 /// B(θ)⁻¹ in closed form (singular at θ2 = ±90°).
-pub fn b_inverse(t: &Vec3) -> Mat3 {
+pub(crate) fn b_inverse(t: &Vec3) -> Mat3 {
     let (s1, c1) = t.x.sin_cos();
     let (s2, c2) = t.y.sin_cos();
     Mat3::new(s1 * s2 / c2, -c1 * s2 / c2, 1.0, c1, s1, 0.0, -s1 / c2, c1 / c2, 0.0)
 }
 
 /// Ḃ θ̇.
-pub fn b_dot_thetadot(t: &Vec3, td: &Vec3) -> Vec3 {
+pub(crate) fn b_dot_thetadot(t: &Vec3, td: &Vec3) -> Vec3 {
     let (s1, c1) = t.x.sin_cos();
     let (s2, c2) = t.y.sin_cos();
     let col2 = Vec3::new(-s1, c1, 0.0) * td.x;
@@ -181,11 +181,6 @@ impl Constraint for PositionDriver {
             out[c] = self.targets[c].eval3(t).2;
         }
     }
-}
-
-/// Velocity of body j's CoM (used by tests).
-pub fn com_velocity(v: &DVector<f64>, j: usize) -> Vec3 {
-    rdot(v, j)
 }
 
 #[cfg(test)]

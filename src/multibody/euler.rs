@@ -149,7 +149,7 @@ impl EulerParams {
 }
 
 /// Orthonormalise a nearly orthogonal matrix (polar decomposition via SVD), keeping det +1.
-pub fn orthonormalize(m: &Mat3) -> Mat3 {
+pub(crate) fn orthonormalize(m: &Mat3) -> Mat3 {
     let svd = m.svd(true, true);
     // Both factors were asked for (svd(true, true)), so both are present.
     #[allow(clippy::expect_used)]

@@ -68,7 +68,7 @@ impl Slide {
 
 /// Velocity of the distal body's joint point relative to the proximal body's material point
 /// under it, A_i d′(θ) θ̇ (zero without a slide): the joint force's power is f · this.
-pub fn slide_velocity(slide: &Slide, q: &Config, v: &DVector<f64>, i: Option<usize>, j: usize) -> Vec3 {
+pub(crate) fn slide_velocity(slide: &Slide, q: &Config, v: &DVector<f64>, i: Option<usize>, j: usize) -> Vec3 {
     let (th, _, _, thd, _) = angle_terms(q, i, j, Some(v));
     let (_, ai) = super::constraint::frame(q, i);
     ai * slide.at(th).1 * thd

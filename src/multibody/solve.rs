@@ -62,7 +62,7 @@ impl FrameSolution {
 }
 
 /// Solve J x = b: LU for a regular square J, minimum-norm least squares (SVD) otherwise.
-pub fn linear_solve(j: &DMatrix<f64>, b: &DVector<f64>) -> Option<DVector<f64>> {
+pub(crate) fn linear_solve(j: &DMatrix<f64>, b: &DVector<f64>) -> Option<DVector<f64>> {
     if j.is_square()
         && let Some(x) = j.clone().lu().solve(b)
         && x.iter().all(|v| v.is_finite())
@@ -167,7 +167,7 @@ fn extreme_eigenvalues(g: DMatrix<f64>) -> Option<(f64, f64)> {
 }
 
 /// Largest condition number [`rank_and_condition`] takes from the Gram matrix.
-pub const GRAM_CONDITION_LIMIT: f64 = 1e3;
+pub(crate) const GRAM_CONDITION_LIMIT: f64 = 1e3;
 
 /// Rank and condition by the SVD (any shape, any conditioning).
 pub fn rank_and_condition_svd(jac: &DMatrix<f64>) -> (usize, f64) {
@@ -181,7 +181,7 @@ pub fn rank_and_condition_svd(jac: &DMatrix<f64>) -> (usize, f64) {
 /// Rank and condition of Φ_q for frames as they are solved: `threads − 1` workers take the
 /// Jacobians sent to [`Analyzer::push`] while the caller goes on with the next frames, and
 /// [`Analyzer::finish`] shares out what is left and returns one result per frame.
-pub struct Analyzer<'scope> {
+pub(crate) struct Analyzer<'scope> {
     tx: Option<std::sync::mpsc::Sender<(usize, DMatrix<f64>)>>,
     queue: std::sync::Arc<Queue>,
     done: std::sync::Arc<Done>,
@@ -261,7 +261,7 @@ pub fn solve_frame(sys: &System, q0: &Config, t: f64, s: &SolveSettings) -> Resu
 
 /// Newton–Raphson from `q0` at time `t`, then velocities and accelerations, with one
 /// factorisation of Φ_q per iteration (block-triangular when `pattern` is given).
-pub fn solve_frame_with(
+pub(crate) fn solve_frame_with(
     sys: &System,
     pattern: Option<&std::sync::Arc<TreePattern>>,
     q0: &Config,

@@ -137,7 +137,7 @@ fn length_in(mu: &super::Muscle, model: &ScaledModel, c: [f64; 5]) -> Result<f64
 }
 
 /// Calibrate every muscle of `set` on the subject `model` (see the module notes).
-pub fn calibrate(set: &mut MuscleSet, model: &ScaledModel) -> Result<Vec<Calibrated>> {
+pub(crate) fn calibrate(set: &mut MuscleSet, model: &ScaledModel) -> Result<Vec<Calibrated>> {
     let rows: Vec<Row> = crate::model::read_csv(&model.tables.files, "model/calibration_gait2392.csv")?;
     let mut out = Vec::with_capacity(set.muscles.len());
     for mu in &mut set.muscles {
@@ -201,7 +201,7 @@ struct RangeRow {
 
 /// What the walking-range bound did to one muscle.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Bounded {
+pub(crate) struct Bounded {
     /// Postures of the walking range sampled (over the coordinates it spans).
     pub postures: usize,
     /// Rigid-tendon L_m/L0 over those postures, (min, max), before and after.
@@ -250,7 +250,7 @@ fn walking_range(files: &crate::data::Files) -> Result<[Vec<f64>; 5]> {
 /// 0.26–0.5 L0 in walking postures, where a sarcomere makes little or no active force (the
 /// known weakness of its fibre and tendon lengths that Arnold et al. 2010 and Rajagopal et al.
 /// 2016 corrected with measured fibre lengths, which are not available here).
-pub fn bound_to_walking(set: &mut MuscleSet, model: &ScaledModel, band: (f64, f64)) -> Result<Vec<Bounded>> {
+pub(crate) fn bound_to_walking(set: &mut MuscleSet, model: &ScaledModel, band: (f64, f64)) -> Result<Vec<Bounded>> {
     let range = walking_range(&model.tables.files)?;
     let t = &model.tables;
     let (lo, hi) = band;

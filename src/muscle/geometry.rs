@@ -14,7 +14,7 @@ use crate::kinematics::Motion;
 use nalgebra::DMatrix;
 
 /// The joints whose drivers the muscles replace (hip, knee, ankle).
-pub fn right_leg_joints(t: &crate::model::ModelTables) -> [usize; 3] {
+pub(crate) fn right_leg_joints(t: &crate::model::ModelTables) -> [usize; 3] {
     [t.named.r_hip, t.named.r_knee, t.named.r_ankle]
 }
 
@@ -63,7 +63,7 @@ impl MuscleGeometry {
 
 /// The seven DOFs of each leg with muscles, in joint order hip, knee, ankle: the right
 /// leg's with `right`, then the left leg's with `left`.
-pub fn leg_dofs(motion: &Motion, right: bool, left: bool) -> Vec<LegDof> {
+pub(crate) fn leg_dofs(motion: &Motion, right: bool, left: bool) -> Vec<LegDof> {
     let t = &motion.calibrated.model.tables;
     let mut out = Vec::new();
     let mut joints = Vec::new();
@@ -131,7 +131,7 @@ pub fn frame(motion: &Motion, set: &MuscleSet, dofs: &[LegDof], n: usize) -> Res
 /// Geometry over every analysed frame, reusing the per-frame geometry of `previous` when it
 /// was computed for the same motion and the same muscle paths (the paths do not depend on
 /// the cost, F0, reserves or passive settings, so the optimization alone re-runs fast).
-pub fn analyse_reusing(
+pub(crate) fn analyse_reusing(
     motion: &Motion,
     set: MuscleSet,
     previous: Option<&MuscleGeometry>,

@@ -18,7 +18,7 @@ impl Legs {
 
 /// Tendon strain ε at a tendon force F_T/F0 (Thelen 2003: exponential toe to 0.33 F0 at
 /// 0.609 ε0, then linear, 1 F0 at ε0), the inverse of the force–strain curve.
-pub fn tendon_strain(force_norm: f64, strain_at_f0: f64) -> f64 {
+pub(crate) fn tendon_strain(force_norm: f64, strain_at_f0: f64) -> f64 {
     let (f_toe, k_toe) = (0.33, 3.0);
     let e_toe = 0.609 * strain_at_f0;
     let k_lin = 1.712 / strain_at_f0;
@@ -93,14 +93,14 @@ impl Curves {
 
 /// Active force–length f_L = F_L/F0 at normalised fibre length L_m/L0 (Eq. 5.9): peak 1 at
 /// 0.95, symmetric, never exactly zero.
-pub fn force_length(l_norm: f64) -> f64 {
+pub(crate) fn force_length(l_norm: f64) -> f64 {
     let x = l_norm - 0.95;
     (-(2.25 * x).powi(4) - (0.25 * x).powi(2)).exp()
 }
 
 /// Force–velocity f_V = F_V/F0 at normalised fibre velocity L̇_m/L̇0, lengthening positive
 /// (Eq. 5.10): 0 below −1, arctan law up to 0.2, plateau 1 + (π/4)/atan 5 above.
-pub fn force_velocity(v_norm: f64) -> f64 {
+pub(crate) fn force_velocity(v_norm: f64) -> f64 {
     let a5 = 5f64.atan();
     if v_norm < -1.0 {
         0.0

@@ -50,7 +50,7 @@ pub fn length(points: &[PathPoint], q: &Config) -> f64 {
 }
 
 /// Length and Jacobian row (written into `row`, length 6 × bodies, zeroed first).
-pub fn length_and_jacobian(points: &[PathPoint], q: &Config, row: &mut DVectorViewMut<f64>) -> f64 {
+pub(crate) fn length_and_jacobian(points: &[PathPoint], q: &Config, row: &mut DVectorViewMut<f64>) -> f64 {
     row.fill(0.0);
     let mut total = 0.0;
     let pts = active(points, q);

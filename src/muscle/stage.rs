@@ -57,7 +57,7 @@ struct VolumeTotalRow {
 /// The subject's stature (m): the declared height, else the reference stature times the
 /// legs' mean length factor (thighs and shanks, which the muscles span), and whether it was
 /// estimated.
-pub fn stature_m(model: &crate::model::ScaledModel) -> (f64, bool) {
+pub(crate) fn stature_m(model: &crate::model::ScaledModel) -> (f64, bool) {
     if let Some(h) = model.height_m {
         return (h, false);
     }
@@ -77,7 +77,7 @@ pub fn stature_m(model: &crate::model::ScaledModel) -> (f64, bool) {
 
 /// The total muscle volume of one leg (cm³) for `mass_kg` and `height_m` (Handsfield 2014)
 /// and the volume from which the per-muscle regressions apply.
-pub fn total_muscle_volume_cm3(files: &crate::data::Files, mass_kg: f64, height_m: f64) -> Result<(f64, f64)> {
+pub(crate) fn total_muscle_volume_cm3(files: &crate::data::Files, mass_kg: f64, height_m: f64) -> Result<(f64, f64)> {
     let total_rows: Vec<VolumeTotalRow> = crate::model::read_csv(files, "model/muscle_volume_total.csv")?;
     let total = total_rows
         .first()
@@ -94,7 +94,7 @@ pub fn total_muscle_volume_cm3(files: &crate::data::Files, mass_kg: f64, height_
 /// et al. (2014)'s regression per muscle group, the group's volume shared in proportion to
 /// the reference volumes F0·L0. Below the regressions' range (a child) every muscle keeps
 /// its share of the total at the range's lower end. None for a muscle in no group.
-pub fn muscle_volumes_cm3(
+pub(crate) fn muscle_volumes_cm3(
     files: &crate::data::Files,
     total: (f64, f64),
     muscles: &[(&str, f64, f64)],

@@ -28,7 +28,7 @@ use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
 /// Specific muscle tension σ (N/m², Yamaguchi 2001): PCSA = F0/σ.
-pub const SPECIFIC_TENSION_N_PER_M2: f64 = 3.139e5;
+pub(crate) const SPECIFIC_TENSION_N_PER_M2: f64 = 3.139e5;
 
 /// A cost function.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -239,7 +239,7 @@ pub fn hill_frame(geo: &MuscleGeometry, g: &GeometryFrame, s: &MuscleSettings) -
 
 /// Evaluate the Hill model at a frame, each tendon stretched by `stretch[m]` = (ΔL_T m,
 /// its rate m/s) when given.
-pub fn hill_frame_stretched(
+pub(crate) fn hill_frame_stretched(
     geo: &MuscleGeometry,
     g: &GeometryFrame,
     s: &MuscleSettings,
@@ -738,7 +738,7 @@ impl<'a> StaticOptimizer<'a> {
 
 /// The factor k of muscle m's activation in the solver's SINMF term (k a)²: F0 f_LV / F_ref
 /// for the absolute forces (F_ref only for conditioning), f_LV for the normalised ones.
-pub fn sinmf_weight(s: &SoSettings, h: &HillFrame, m: usize) -> f64 {
+pub(crate) fn sinmf_weight(s: &SoSettings, h: &HillFrame, m: usize) -> f64 {
     match s.sinmf_forces {
         SinmfForces::Absolute => h.f0_n[m] * h.flv[m] / s.reference_force_n,
         SinmfForces::Normalised => h.flv[m],

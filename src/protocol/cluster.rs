@@ -43,7 +43,7 @@ impl StaticCalibration {
 
 /// The rotation nearest to `m` (polar decomposition by SVD): the mean of rotations made
 /// a rotation again.
-pub fn nearest_rotation(m: &Mat3) -> Option<Mat3> {
+pub(crate) fn nearest_rotation(m: &Mat3) -> Option<Mat3> {
     let svd = m.svd(true, true);
     let (u, vt) = (svd.u?, svd.v_t?);
     let d = (u * vt).determinant().signum();

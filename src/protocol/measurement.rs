@@ -52,7 +52,7 @@ pub fn foot_markers(trial: &Trial, protocol: Option<&Protocol>) -> Option<[Vec<u
 /// The trial's markers grouped by the segment the protocol fixes them to (for the QA's
 /// swap and rigidity checks and the rigid gap fill). Locked segments' markers included:
 /// they still move together.
-pub fn segment_groups(trial: &Trial, protocol: Option<&Protocol>) -> Vec<crate::signal::qa::Group> {
+pub(crate) fn segment_groups(trial: &Trial, protocol: Option<&Protocol>) -> Vec<crate::signal::qa::Group> {
     let Some(p) = protocol else {
         return Vec::new();
     };
@@ -73,7 +73,7 @@ pub fn segment_groups(trial: &Trial, protocol: Option<&Protocol>) -> Vec<crate::
 }
 
 /// Segment lengths (mean over `frames`) from a measurement, per segment with a `length` entry.
-pub fn measured_lengths(
+pub(crate) fn measured_lengths(
     m: &Measured,
     protocol: &Protocol,
     tables: &ModelTables,
@@ -122,7 +122,7 @@ pub struct SubjectMeasurement {
 /// distance. Not the leg length: the hip regressions were fitted to a tape measure, and the
 /// straight ASIS–medial-malleolus distance between marker centres is not one (on the Vicon
 /// full-body sample it comes out 869 mm against the 800 mm recorded).
-pub fn measure_subject(
+pub(crate) fn measure_subject(
     subject: &crate::trial::Anthropometry,
     st: &crate::trial::MarkerData,
 ) -> (crate::trial::Anthropometry, Vec<SubjectMeasurement>) {
@@ -375,7 +375,7 @@ pub struct Match {
 }
 
 /// Rank the shipped protocols by the fraction of their markers the trial has (best first).
-pub fn rank_protocols(trial: &Trial, tables: &ModelTables) -> Result<Vec<Match>> {
+pub(crate) fn rank_protocols(trial: &Trial, tables: &ModelTables) -> Result<Vec<Match>> {
     let mut out = Vec::new();
     for name in tables.files.protocol_names() {
         let p = Protocol::load(&name, tables)?;

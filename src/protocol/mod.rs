@@ -453,7 +453,7 @@ pub struct Measured {
 }
 
 /// Look-up of marker tracks by the names of a recording.
-pub type Tracks<'a> = HashMap<&'a str, &'a [Vec3]>;
+pub(crate) type Tracks<'a> = HashMap<&'a str, &'a [Vec3]>;
 
 impl Measured {
     /// A landmark or marker track by name.
@@ -467,7 +467,7 @@ pub type Calibration = cluster::StaticCalibration;
 
 /// Calibrate the cluster landmarks on a static trial measured in static mode
 /// (`measure(.., None)`): mean cluster-marker positions and mean landmark position.
-pub fn calibrate_clusters(p: &Protocol, static_measured: &Measured) -> (Calibration, Vec<Warning>) {
+pub(crate) fn calibrate_clusters(p: &Protocol, static_measured: &Measured) -> (Calibration, Vec<Warning>) {
     let mut cal = Calibration::new();
     let mut warnings = Vec::new();
     let mean = |v: &Vec<Vec3>| -> Vec3 {
@@ -527,7 +527,8 @@ pub fn foot_offset_angles(r: &Mat3, right: bool) -> [f64; 2] {
 }
 
 /// The rotation of [`foot_offset_angles`] (its inverse).
-pub fn foot_offset_rotation(angles: [f64; 2], right: bool) -> Mat3 {
+#[cfg(test)]
+pub(crate) fn foot_offset_rotation(angles: [f64; 2], right: bool) -> Mat3 {
     let (pitch, yaw) = (angles[0], if right { angles[1] } else { -angles[1] });
     let rz = nalgebra::Rotation3::from_axis_angle(&Vec3::z_axis(), pitch);
     let ry = nalgebra::Rotation3::from_axis_angle(&Vec3::y_axis(), yaw);
@@ -541,7 +542,7 @@ pub fn foot_offset_rotation(angles: [f64; 2], right: bool) -> Mat3 {
 /// averaged (two Procrustes passes), so the wand wobble of single frames averages out.
 /// Landmarks whose definition is not in the walking trial (static-only markers) stay
 /// uncalibrated, with a warning.
-pub fn calibrate_clusters_on_motion(p: &Protocol, measured: &Measured) -> (Calibration, Vec<Warning>, usize) {
+pub(crate) fn calibrate_clusters_on_motion(p: &Protocol, measured: &Measured) -> (Calibration, Vec<Warning>, usize) {
     const MIN_FRAMES: usize = 10;
     let mut cal = Calibration::new();
     let mut warnings = Vec::new();

@@ -8,13 +8,13 @@ use std::collections::HashMap;
 
 /// Names a recipe reads: points (markers or landmarks) and segment frames.
 #[derive(Debug, Default)]
-pub struct Deps {
+pub(crate) struct Deps {
     pub points: Vec<String>,
     pub segments: Vec<String>,
 }
 
 /// Check that exactly one landmark kind is given, with its fields.
-pub fn check_landmark(_name: &str, l: &LandmarkSpec) -> std::result::Result<(), String> {
+pub(crate) fn check_landmark(_name: &str, l: &LandmarkSpec) -> std::result::Result<(), String> {
     let kinds = [
         l.midpoint.is_some(),
         l.marker.is_some(),
@@ -79,7 +79,7 @@ pub fn check_landmark(_name: &str, l: &LandmarkSpec) -> std::result::Result<(), 
 }
 
 /// Check that exactly one frame construction is given, with a ζ hint where needed.
-pub fn check_frame(f: &FrameSpec) -> std::result::Result<(), String> {
+pub(crate) fn check_frame(f: &FrameSpec) -> std::result::Result<(), String> {
     let kinds = [
         f.long_y.is_some(),
         f.long_x.is_some(),
@@ -100,7 +100,7 @@ pub fn check_frame(f: &FrameSpec) -> std::result::Result<(), String> {
 }
 
 /// What a landmark reads.
-pub fn landmark_deps(l: &LandmarkSpec) -> Deps {
+pub(crate) fn landmark_deps(l: &LandmarkSpec) -> Deps {
     let mut d = Deps::default();
     let mut p = |s: &String| d.points.push(s.clone());
     if let Some(m) = &l.midpoint {
@@ -136,7 +136,7 @@ pub fn landmark_deps(l: &LandmarkSpec) -> Deps {
 }
 
 /// What a frame reads.
-pub fn frame_deps(f: &FrameSpec) -> Deps {
+pub(crate) fn frame_deps(f: &FrameSpec) -> Deps {
     let mut d = Deps::default();
     for a in [&f.long_y, &f.long_x, &f.right, &f.front].into_iter().flatten() {
         d.points.extend(a.iter().cloned());
@@ -168,7 +168,7 @@ fn at(track: &[Vec3], k: usize) -> Vec3 {
 }
 
 /// Pelvis axes from ASIS (right, left) and PSIS/sacrum: ζ right, ξ anterior, η up.
-pub fn pelvis_axes(rasis: &Vec3, lasis: &Vec3, back: &Vec3) -> Option<Mat3> {
+pub(crate) fn pelvis_axes(rasis: &Vec3, lasis: &Vec3, back: &Vec3) -> Option<Mat3> {
     let z = unit(&(rasis - lasis))?;
     let front = (rasis + lasis) * 0.5;
     let d = front - back;
@@ -178,7 +178,7 @@ pub fn pelvis_axes(rasis: &Vec3, lasis: &Vec3, back: &Vec3) -> Option<Mat3> {
 }
 
 /// Frame with η along `eta_dir` and ζ near `z_hint` (ISB long-axis construction).
-pub fn long_y(eta_dir: &Vec3, z_hint: &Vec3) -> Option<Mat3> {
+pub(crate) fn long_y(eta_dir: &Vec3, z_hint: &Vec3) -> Option<Mat3> {
     let y = unit(eta_dir)?;
     let x = unit(&y.cross(z_hint))?;
     let z = x.cross(&y);
@@ -186,7 +186,7 @@ pub fn long_y(eta_dir: &Vec3, z_hint: &Vec3) -> Option<Mat3> {
 }
 
 /// Frame with ξ along `xi_dir` and ζ near `z_hint`.
-pub fn long_x(xi_dir: &Vec3, z_hint: &Vec3) -> Option<Mat3> {
+pub(crate) fn long_x(xi_dir: &Vec3, z_hint: &Vec3) -> Option<Mat3> {
     let x = unit(xi_dir)?;
     let y = unit(&z_hint.cross(&x))?;
     let z = x.cross(&y);
@@ -194,7 +194,7 @@ pub fn long_x(xi_dir: &Vec3, z_hint: &Vec3) -> Option<Mat3> {
 }
 
 /// Hip joint centre (m) from the pelvis markers by a predictive regression.
-pub fn hip_centre(method: &str, right: bool, rasis: &Vec3, lasis: &Vec3, back: &Vec3) -> Option<Vec3> {
+pub(crate) fn hip_centre(method: &str, right: bool, rasis: &Vec3, lasis: &Vec3, back: &Vec3) -> Option<Vec3> {
     let a = pelvis_axes(rasis, lasis, back)?;
     let mid = (rasis + lasis) * 0.5;
     let pw = (rasis - lasis).norm() * 1e3;
@@ -213,7 +213,7 @@ pub fn hip_centre(method: &str, right: bool, rasis: &Vec3, lasis: &Vec3, back: &
 /// frame (ξ anterior, η up, ζ right) from the mid-ASIS, metres. `leg` and `asis_troc` are
 /// this side's leg length and ASIS–trochanter distance (None: 0.1288 leg − 48.56 mm),
 /// `mean_leg` both sides' mean.
-pub fn davis_offset(
+pub(crate) fn davis_offset(
     right: bool,
     mean_leg: f64,
     leg: f64,
@@ -233,7 +233,7 @@ pub fn davis_offset(
 /// Hara et al. (2016, Sci Rep 6:37707) hip joint centre, the CGM2 default, in the ISB pelvis
 /// frame (ξ anterior, η up, ζ right) from the mid-ASIS, metres, from this side's leg
 /// length alone (m): x = 11 − 0.063 LL, y = −9 − 0.078 LL, z = ±(8 + 0.086 LL), in mm.
-pub fn hara_offset(right: bool, leg: f64) -> Vec3 {
+pub(crate) fn hara_offset(right: bool, leg: f64) -> Vec3 {
     let ll = leg * 1e3;
     let lateral = 8.0 + 0.086 * ll;
     Vec3::new(
@@ -252,7 +252,7 @@ pub fn chord(proximal: &Vec3, marker: &Vec3, wand: &Vec3, delta: f64) -> Option<
 
 /// The chord function with the centre on the wand's side of the line proximal–marker
 /// (`toward` = true) or on the other side (Plug-in Gait's knee and ankle).
-pub fn chord_on(proximal: &Vec3, marker: &Vec3, wand: &Vec3, delta: f64, toward: bool) -> Option<Vec3> {
+pub(crate) fn chord_on(proximal: &Vec3, marker: &Vec3, wand: &Vec3, delta: f64, toward: bool) -> Option<Vec3> {
     let hk = proximal - marker;
     let d = hk.norm();
     if !(delta > 0.0 && delta < d) {
@@ -269,7 +269,7 @@ pub fn chord_on(proximal: &Vec3, marker: &Vec3, wand: &Vec3, delta: f64, toward:
 /// A subject measurement a recipe needs and lacks: what it is, its manifest key, its C3D
 /// PROCESSING parameter(s).
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub struct MissingMeasurement {
+pub(crate) struct MissingMeasurement {
     pub what: String,
     pub key: &'static str,
     pub c3d: &'static str,
@@ -277,7 +277,7 @@ pub struct MissingMeasurement {
 
 /// The subject measurements landmark `l` needs and `subject` lacks (none for a recipe that
 /// needs none), so that every one missing is named at once.
-pub fn missing_measurements(l: &LandmarkSpec, subject: &crate::trial::Anthropometry) -> Vec<MissingMeasurement> {
+pub(crate) fn missing_measurements(l: &LandmarkSpec, subject: &crate::trial::Anthropometry) -> Vec<MissingMeasurement> {
     let (si, side) = side_of(l);
     let mut out = Vec::new();
     let mut want = |v: Option<f64>, what: String, key: &'static str, c3d: &'static str| {
@@ -331,7 +331,7 @@ pub fn missing_measurements(l: &LandmarkSpec, subject: &crate::trial::Anthropome
 }
 
 /// One error naming every missing measurement and where each can be given.
-pub fn missing_measurements_error(missing: &[MissingMeasurement]) -> String {
+pub(crate) fn missing_measurements_error(missing: &[MissingMeasurement]) -> String {
     let mut keys: Vec<&MissingMeasurement> = Vec::new();
     for m in missing {
         if !keys.iter().any(|k| k.key == m.key) {
@@ -384,7 +384,7 @@ fn side_of(l: &LandmarkSpec) -> (usize, &'static str) {
 #[allow(clippy::too_many_arguments)]
 // The fields each recipe needs were checked when the protocol loaded (check_landmark).
 #[allow(clippy::expect_used)]
-pub fn eval_landmark(
+pub(crate) fn eval_landmark(
     name: &str,
     l: &LandmarkSpec,
     points: &HashMap<String, Vec<Vec3>>,
@@ -586,7 +586,7 @@ pub fn eval_landmark(
 }
 
 /// Evaluate one segment frame over all frames (NaN where inputs are missing).
-pub fn eval_frame(
+pub(crate) fn eval_frame(
     f: &FrameSpec,
     points: &HashMap<String, Vec<Vec3>>,
     frames_of: &[Option<Vec<Mat3>>],

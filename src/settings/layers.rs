@@ -348,7 +348,7 @@ fn edit_distance(a: &str, b: &str) -> usize {
 }
 
 /// A value typed by a user for `path`, read as the default's type there.
-pub fn parse_text(path: &str, text: &str) -> Result<Value> {
+pub(crate) fn parse_text(path: &str, text: &str) -> Result<Value> {
     let s = schema();
     if !s.leaves.iter().any(|l| l == path) {
         return Err(Error::setting(path, format!("unknown setting{}", suggestion(&s, path))));
@@ -400,7 +400,7 @@ pub fn default_text(path: &str) -> Option<String> {
 }
 
 /// A value as a user writes it: words without quotes, switches as on/off.
-pub fn value_text(v: &Value) -> String {
+pub(crate) fn value_text(v: &Value) -> String {
     match v {
         Value::String(s) => s.clone(),
         Value::Boolean(b) => if *b { "on" } else { "off" }.to_string(),

@@ -14,7 +14,7 @@ pub struct Biquad {
 }
 
 /// Winter's two-pass correction factor C = (√2 − 1)^(1/4) ≈ 0.80224.
-pub fn winter_c() -> f64 {
+pub(crate) fn winter_c() -> f64 {
     (std::f64::consts::SQRT_2 - 1.0).powf(0.25)
 }
 
@@ -81,7 +81,7 @@ impl Biquad {
 }
 
 /// Minimum number of samples `filtfilt` accepts.
-pub const MIN_SAMPLES: usize = 10;
+pub(crate) const MIN_SAMPLES: usize = 10;
 
 /// Zero-lag filtering with odd-reflection padding of `padlen` samples at each end
 /// (clamped to n − 1), as scipy `filtfilt(b, a, x, padtype='odd', padlen=padlen)`.
@@ -101,7 +101,7 @@ pub fn filtfilt(f: &Biquad, x: &[f64], padlen: usize) -> Result<Vec<f64>> {
 
 /// Filter settings for one kind of signal.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct LowPass {
+pub(crate) struct LowPass {
     pub cutoff_hz: f64,
     pub convention: CutoffConvention,
     /// Padding at each end, in seconds of signal (odd reflection).

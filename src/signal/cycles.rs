@@ -9,7 +9,7 @@ use crate::trial::{Event, EventKind, EventSource, MarkerTrack, Side};
 use serde::Serialize;
 
 /// Shortest and longest stride accepted (s): slower than 2.5 s is standing, not walking.
-pub const STRIDE_RANGE_S: (f64, f64) = (0.4, 2.5);
+pub(crate) const STRIDE_RANGE_S: (f64, f64) = (0.4, 2.5);
 
 /// One complete gait cycle of one foot.
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -57,7 +57,7 @@ impl GaitCycle {
 }
 
 /// "force plate", "file event", "kinematic".
-pub fn source_name(s: EventSource) -> &'static str {
+pub(crate) fn source_name(s: EventSource) -> &'static str {
     match s {
         EventSource::Force => "force plate",
         EventSource::File => "file event",
@@ -68,7 +68,7 @@ pub fn source_name(s: EventSource) -> &'static str {
 /// Heel and toe marker of each foot: the foot markers furthest back and furthest forward on
 /// average relative to the foot's centroid, in the direction of progression (indices into
 /// `tracks`).
-pub fn heel_and_toe(tracks: &[MarkerTrack], feet: &[Vec<usize>; 2]) -> [Option<(usize, usize)>; 2] {
+pub(crate) fn heel_and_toe(tracks: &[MarkerTrack], feet: &[Vec<usize>; 2]) -> [Option<(usize, usize)>; 2] {
     let dir = progression_sign(tracks, feet, &body_x(tracks));
     let mut out = [None, None];
     for (si, idx) in feet.iter().enumerate() {
@@ -107,7 +107,7 @@ pub fn heel_and_toe(tracks: &[MarkerTrack], feet: &[Vec<usize>; 2]) -> [Option<(
 /// than 1 m of travel) the feet do: relative to the body a foot swings forward fast and
 /// goes back slowly in the longer stance, so its relative velocity is skewed towards the
 /// direction of progression.
-pub fn progression_sign(tracks: &[MarkerTrack], feet: &[Vec<usize>; 2], body: &[f64]) -> f64 {
+pub(crate) fn progression_sign(tracks: &[MarkerTrack], feet: &[Vec<usize>; 2], body: &[f64]) -> f64 {
     let finite: Vec<f64> = body.iter().copied().filter(|x| x.is_finite()).collect();
     if let (Some(a), Some(b)) = (finite.first(), finite.last())
         && (b - a).abs() > 1.0
@@ -128,7 +128,7 @@ pub fn progression_sign(tracks: &[MarkerTrack], feet: &[Vec<usize>; 2], body: &[
 }
 
 /// The body's forward position per frame: mean x of the markers present.
-pub fn body_x(tracks: &[MarkerTrack]) -> Vec<f64> {
+pub(crate) fn body_x(tracks: &[MarkerTrack]) -> Vec<f64> {
     let n = tracks.first().map_or(0, |m| m.positions.len());
     (0..n)
         .map(|k| {
@@ -146,7 +146,7 @@ pub fn body_x(tracks: &[MarkerTrack]) -> Vec<f64> {
 /// forward distance from the body, taken in the direction of progression. An extremum counts
 /// when it is the largest within ±0.15 s and lies on the right side of the body (heel ahead
 /// at strike, toe behind at toe off).
-pub fn kinematic_events(tracks: &[MarkerTrack], feet: &[Vec<usize>; 2], rate_hz: f64) -> Vec<Event> {
+pub(crate) fn kinematic_events(tracks: &[MarkerTrack], feet: &[Vec<usize>; 2], rate_hz: f64) -> Vec<Event> {
     let body = body_x(tracks);
     let n = body.len();
     let mut out = Vec::new();
@@ -196,7 +196,7 @@ pub fn kinematic_events(tracks: &[MarkerTrack], feet: &[Vec<usize>; 2], rate_hz:
 /// The events cycles are made of: the plates' and the file's, and for a foot whose file
 /// events hold fewer than two heel strikes the markers' where neither has an event of the
 /// same kind within 0.15 s.
-pub fn with_kinematic(events: &[Event], kinematic: &[Event]) -> Vec<Event> {
+pub(crate) fn with_kinematic(events: &[Event], kinematic: &[Event]) -> Vec<Event> {
     let mut out: Vec<Event> = events.to_vec();
     for foot in [Side::Right, Side::Left] {
         let file_strikes = events
@@ -224,7 +224,7 @@ pub fn with_kinematic(events: &[Event], kinematic: &[Event]) -> Vec<Event> {
 /// (`coverage(a, b)` is that fraction). Kinetics are valid when the foot's stance is one
 /// plate contact of that foot, starting within 60 ms of the heel strike, not loaded at an
 /// edge and with the foot wholly on the plate.
-pub fn all_cycles(events: &[Event], contacts: &[Contact], coverage: &dyn Fn(f64, f64) -> f64) -> Vec<GaitCycle> {
+pub(crate) fn all_cycles(events: &[Event], contacts: &[Contact], coverage: &dyn Fn(f64, f64) -> f64) -> Vec<GaitCycle> {
     let mut out = Vec::new();
     for foot in [Side::Right, Side::Left] {
         let strikes: Vec<&Event> = events
@@ -304,7 +304,7 @@ fn stance_on_plate(foot: Side, hs: f64, to: Option<f64>, contacts: &[Contact]) -
 /// there the foot's ground reaction is not measured, and that leg's joint moments and muscle
 /// forces lack it. A contact of undecided foot counts as measuring either. Without events of
 /// that foot nothing is reported.
-pub fn unmeasured_stance(
+pub(crate) fn unmeasured_stance(
     events: &[Event],
     contacts: &[Contact],
     side: Side,

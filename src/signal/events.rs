@@ -99,7 +99,7 @@ fn side_and_rest(name: &str) -> Option<(Side, String)> {
 
 /// Indices of each foot's markers, recognised by name (heel, toe, ankle, metatarsals,
 /// calcaneus, malleoli, midfoot): [right, left].
-pub fn foot_markers_by_name(markers: &[MarkerTrack]) -> [Vec<usize>; 2] {
+pub(crate) fn foot_markers_by_name(markers: &[MarkerTrack]) -> [Vec<usize>; 2] {
     const KEYS: [&str; 11] = [
         "HEE", "TOE", "ANK", "MT", "META", "CAL", "MAL", "MIDFOOT", "FMH", "VMH", "FOOT",
     ];
@@ -130,7 +130,7 @@ pub fn free_moment(f: &Vec3, m: &Vec3) -> f64 {
     m.y - (dz * f.x - dx * f.z)
 }
 
-pub fn inside_outline(c: &[Vec3; 4], p: &Vec3, margin: f64) -> bool {
+pub(crate) fn inside_outline(c: &[Vec3; 4], p: &Vec3, margin: f64) -> bool {
     // Convex quadrilateral in the horizontal (x, z) plane; `margin` > 0 tolerates points
     // that far outside, < 0 requires them that far inside.
     let cen = (c[0] + c[1] + c[2] + c[3]) / 4.0;
@@ -144,7 +144,7 @@ pub fn inside_outline(c: &[Vec3; 4], p: &Vec3, margin: f64) -> bool {
 }
 
 /// Detect contacts on every plate from its (filtered) force, and assign feet.
-pub fn detect_contacts(
+pub(crate) fn detect_contacts(
     plates: &[ForcePlate],
     forces: &[(Vec<Vec3>, Vec<Vec3>)],
     markers: &[MarkerTrack],
@@ -320,7 +320,7 @@ fn assign_foot(
 }
 
 /// Heel-strike and toe-off events from contacts (per foot, overlapping contacts merged).
-pub fn contact_events(contacts: &[Contact]) -> Vec<Event> {
+pub(crate) fn contact_events(contacts: &[Contact]) -> Vec<Event> {
     let mut out = Vec::new();
     for side in [Side::Right, Side::Left] {
         let mut iv: Vec<(f64, f64, bool, bool)> = contacts
@@ -368,7 +368,7 @@ pub fn contact_events(contacts: &[Contact]) -> Vec<Event> {
 
 /// Merge force and file events: a file event within `tol_s` of a force event of the
 /// same foot and kind is the same event.
-pub fn merge_events(force: &[Event], file: &[Event], tol_s: f64) -> Vec<Event> {
+pub(crate) fn merge_events(force: &[Event], file: &[Event], tol_s: f64) -> Vec<Event> {
     let mut out: Vec<Event> = force.to_vec();
     for e in file {
         let dup = force
@@ -424,7 +424,7 @@ impl Cycle {
 
 /// Choose the analysed cycle: the manifest's, else the right stride best covered by
 /// force data, else a left stride, else a right (then left) stance on a plate.
-pub fn choose_cycle(
+pub(crate) fn choose_cycle(
     events: &[Event],
     contacts: &[Contact],
     requested: &crate::trial::CycleRequest,

@@ -34,7 +34,7 @@ pub struct GapReport {
 }
 
 /// Runs of missing frames.
-pub fn find_gaps(track: &[Vec3]) -> Vec<Gap> {
+pub(crate) fn find_gaps(track: &[Vec3]) -> Vec<Gap> {
     let mut gaps = Vec::new();
     let mut k = 0;
     while k < track.len() {
@@ -57,7 +57,7 @@ pub fn find_gaps(track: &[Vec3]) -> Vec<Gap> {
 
 /// Fill interior gaps of at most `max_gap_frames` frames by a not-a-knot spline through
 /// the valid samples; return the report (computed on the raw data).
-pub fn fill_short_gaps(track: &mut [Vec3], max_gap_frames: usize, rate_hz: f64) -> GapReport {
+pub(crate) fn fill_short_gaps(track: &mut [Vec3], max_gap_frames: usize, rate_hz: f64) -> GapReport {
     let n = track.len();
     let mut gaps = find_gaps(track);
     let mut rep = GapReport {

@@ -9,7 +9,7 @@ use nalgebra::{Complex, DMatrix, DVector};
 
 /// A transfer function b(z⁻¹)/a(z⁻¹), a[0] = 1.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Iir {
+pub(crate) struct Iir {
     pub b: Vec<f64>,
     pub a: Vec<f64>,
 }
@@ -46,7 +46,7 @@ fn poly(roots: &[Complex<f64>]) -> Vec<f64> {
 
 /// Butterworth band-pass of prototype order `order` (a transfer function of order
 /// 2·order), pass band `low_hz`–`high_hz`: scipy `butter(order, [low, high], 'bandpass', fs=rate)`.
-pub fn butter_bandpass(order: usize, low_hz: f64, high_hz: f64, rate_hz: f64) -> Result<Iir> {
+pub(crate) fn butter_bandpass(order: usize, low_hz: f64, high_hz: f64, rate_hz: f64) -> Result<Iir> {
     check_edge("band-pass low edge", low_hz, rate_hz)?;
     check_edge("band-pass high edge", high_hz, rate_hz)?;
     if low_hz >= high_hz {

@@ -133,7 +133,12 @@ impl Prepared {
 /// spreads a little beyond the raw contact), summed about the floor (the plates' mean
 /// height), with the COP on the floor and the free moment about the vertical; zero (COP
 /// NaN) at or below `threshold_n` vertical.
-pub fn foot_loads(plates: &[PreparedPlate], contacts: &[Contact], times: &[f64], threshold_n: f64) -> [FootLoad; 2] {
+pub(crate) fn foot_loads(
+    plates: &[PreparedPlate],
+    contacts: &[Contact],
+    times: &[f64],
+    threshold_n: f64,
+) -> [FootLoad; 2] {
     let n = times.len();
     let mut feet = [FootLoad::zeros(n), FootLoad::zeros(n)];
     let floor = if plates.is_empty() {
@@ -174,7 +179,7 @@ pub fn foot_loads(plates: &[PreparedPlate], contacts: &[Contact], times: &[f64],
 }
 
 /// Fill gaps and filter every marker of a recording.
-pub fn prepare_markers(
+pub(crate) fn prepare_markers(
     data: &MarkerData,
     s: &SignalSettings,
     warnings: &mut Vec<Warning>,
@@ -184,7 +189,7 @@ pub fn prepare_markers(
 
 /// [`prepare_markers`] with frames the filter must not run across, per marker (a jump the
 /// QA found: the filter would smear it over the cut-off's time scale).
-pub fn prepare_markers_split(
+pub(crate) fn prepare_markers_split(
     data: &MarkerData,
     s: &SignalSettings,
     breaks: &[Vec<usize>],
@@ -281,7 +286,7 @@ pub fn stage(
 
 /// [`stage`] with the protocol's marker groups (markers per segment), which the QA uses to
 /// find label swaps and segments that stop being rigid and to refill long gaps rigidly.
-pub fn stage_with_groups(
+pub(crate) fn stage_with_groups(
     ctx: &Context,
     trial: &Trial,
     s: &SignalSettings,

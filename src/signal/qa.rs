@@ -124,7 +124,11 @@ fn median3(v: &[Vec3]) -> Vec3 {
 
 /// Remove spikes from one marker track in place; returns the spikes (first frame, last
 /// frame, departure in m) and the unpaired jumps (frame of the step).
-pub fn remove_spikes(track: &mut [Vec3], rate_hz: f64, s: &QaSettings) -> (Vec<(usize, usize, f64)>, Vec<usize>) {
+pub(crate) fn remove_spikes(
+    track: &mut [Vec3],
+    rate_hz: f64,
+    s: &QaSettings,
+) -> (Vec<(usize, usize, f64)>, Vec<usize>) {
     let n = track.len();
     if n < 8 {
         return (Vec::new(), Vec::new());
@@ -208,7 +212,7 @@ pub fn remove_spikes(track: &mut [Vec3], rate_hz: f64, s: &QaSettings) -> (Vec<(
 }
 
 /// Largest distance of frames a..=b from the straight path between frames a−1 and b+1 (m).
-pub fn departure(track: &[Vec3], a: usize, b: usize) -> f64 {
+pub(crate) fn departure(track: &[Vec3], a: usize, b: usize) -> f64 {
     if a == 0 || b + 1 >= track.len() {
         return 0.0;
     }
@@ -263,7 +267,7 @@ pub fn runs(mask: &[bool]) -> Vec<(usize, usize)> {
 
 /// A group of markers on one segment (indices into the recording's markers).
 #[derive(Debug, Clone)]
-pub struct Group {
+pub(crate) struct Group {
     pub segment: String,
     pub markers: Vec<usize>,
 }
@@ -356,7 +360,12 @@ fn mirror(name: &str) -> Option<String> {
 /// Find and undo label swaps, and report segments whose markers stop moving together.
 /// `markers` are the raw tracks; swaps are undone in place, and a marker that moves against
 /// its segment is removed over those frames.
-pub fn swaps_and_rigidity(markers: &mut [MarkerTrack], groups: &[Group], rate_hz: f64, s: &QaSettings) -> Vec<Finding> {
+pub(crate) fn swaps_and_rigidity(
+    markers: &mut [MarkerTrack],
+    groups: &[Group],
+    rate_hz: f64,
+    s: &QaSettings,
+) -> Vec<Finding> {
     let mut out = Vec::new();
     let t = |k: usize| k as f64 / rate_hz;
     let refs: Vec<Vec<Vec<f64>>> = groups
@@ -469,7 +478,7 @@ pub fn swaps_and_rigidity(markers: &mut [MarkerTrack], groups: &[Group], rate_hz
 /// segment: their mean shape (frames where all are present, Procrustes-averaged) placed by a
 /// least-squares rigid fit, the fill blended onto the marker's own positions at both gap
 /// edges so the filled track does not jump. Returns (marker, first, last) of every fill.
-pub fn rigid_fill(markers: &mut [MarkerTrack], groups: &[Group], max_gap: usize) -> Vec<(usize, usize, usize)> {
+pub(crate) fn rigid_fill(markers: &mut [MarkerTrack], groups: &[Group], max_gap: usize) -> Vec<(usize, usize, usize)> {
     let mut filled = Vec::new();
     for g in groups {
         if g.markers.len() < 4 {
@@ -548,7 +557,7 @@ pub fn rigid_fill(markers: &mut [MarkerTrack], groups: &[Group], max_gap: usize)
 
 /// Replace NaN/inf samples of a plate by linear interpolation between finite neighbours
 /// (zero at the record's ends); returns the runs replaced (first, last sample).
-pub fn repair_plate_nan(p: &mut ForcePlate) -> Vec<(usize, usize)> {
+pub(crate) fn repair_plate_nan(p: &mut ForcePlate) -> Vec<(usize, usize)> {
     let n = p.samples();
     let bad: Vec<bool> = (0..n)
         .map(|k| !(is_finite3(&p.force[k]) && is_finite3(&p.moment[k])))
@@ -577,7 +586,7 @@ pub fn repair_plate_nan(p: &mut ForcePlate) -> Vec<(usize, usize)> {
 /// The unloaded baseline of a plate: (force, moment) medians over the quietest fifth of the
 /// record, when that fifth is quiet (vertical spread under 5 N) — None for a plate loaded
 /// most of the time (a static trial).
-pub fn unloaded_baseline(p: &ForcePlate, up: usize) -> Option<(Vec3, Vec3)> {
+pub(crate) fn unloaded_baseline(p: &ForcePlate, up: usize) -> Option<(Vec3, Vec3)> {
     let n = p.samples();
     if n < 50 {
         return None;
@@ -596,7 +605,7 @@ pub fn unloaded_baseline(p: &ForcePlate, up: usize) -> Option<(Vec3, Vec3)> {
 }
 
 /// Runs of at least `min_len` samples flat at a force channel's extreme (clipping).
-pub fn clipped_runs(p: &ForcePlate, min_len: usize) -> Vec<(usize, usize, usize, f64)> {
+pub(crate) fn clipped_runs(p: &ForcePlate, min_len: usize) -> Vec<(usize, usize, usize, f64)> {
     let mut out = Vec::new();
     for c in 0..3 {
         let v: Vec<f64> = p.force.iter().map(|f| f[c]).collect();
@@ -629,7 +638,7 @@ pub fn clipped_runs(p: &ForcePlate, min_len: usize) -> Vec<(usize, usize, usize,
 /// (with `groups`), spikes removed, long gaps of segment markers refilled rigidly. The
 /// returned recording goes on to the spline fill of short gaps and the filter, with the
 /// frames of unexplained jumps (per marker) that the filter must not run across.
-pub fn repair_markers(
+pub(crate) fn repair_markers(
     data: &crate::trial::MarkerData,
     groups: &[Group],
     max_gap: usize,
@@ -723,7 +732,7 @@ pub fn repair_markers(
 
 /// Force QA and repair: NaN samples interpolated, an unloaded offset removed, clipping
 /// reported.
-pub fn repair_plates(plates: &[ForcePlate], s: &QaSettings) -> (Vec<ForcePlate>, Vec<Finding>) {
+pub(crate) fn repair_plates(plates: &[ForcePlate], s: &QaSettings) -> (Vec<ForcePlate>, Vec<Finding>) {
     let mut out = plates.to_vec();
     let mut findings = Vec::new();
     for p in out.iter_mut() {
@@ -819,7 +828,7 @@ pub fn repair_plates(plates: &[ForcePlate], s: &QaSettings) -> (Vec<ForcePlate>,
 /// plate (foot assigned, not cut by the record, no flag) carries half a stride's vertical
 /// impulse in steady walking, so m ≈ 2 ∫Fz dt / (g · stride time), the stride time from that
 /// foot's heel strikes.
-pub fn mass_from_plates(prepared: &super::Prepared) -> Option<(f64, usize)> {
+pub(crate) fn mass_from_plates(prepared: &super::Prepared) -> Option<(f64, usize)> {
     const G: f64 = 9.81;
     let mut estimates = Vec::new();
     for c in &prepared.contacts {
@@ -870,7 +879,7 @@ pub fn findings(prepared: &super::Prepared, mass_kg: Option<f64>) -> Vec<Finding
 }
 
 /// A finding when the subject's mass disagrees with the plates' weight.
-pub fn mass_check(prepared: &super::Prepared, mass_kg: f64, s: &QaSettings) -> Option<Finding> {
+pub(crate) fn mass_check(prepared: &super::Prepared, mass_kg: f64, s: &QaSettings) -> Option<Finding> {
     let (est, n) = mass_from_plates(prepared)?;
     let off = (mass_kg - est) / est;
     (off.abs() > s.mass_tolerance).then(|| Finding {
@@ -895,7 +904,7 @@ pub fn mass_check(prepared: &super::Prepared, mass_kg: f64, s: &QaSettings) -> O
 /// marker furthest back — at its most anterior relative to the body's marker centroid): per
 /// clean plate strike, (foot, plate time − marker time) in s. A lag that all strikes share
 /// is a synchronisation fault between the two systems.
-pub fn event_lags(
+pub(crate) fn event_lags(
     tracks: &[MarkerTrack],
     feet: &[Vec<usize>; 2],
     contacts: &[super::events::Contact],

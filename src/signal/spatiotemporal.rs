@@ -84,7 +84,7 @@ pub struct Walk {
 /// the belt's, read from the stance heel's backward velocity in single support (median),
 /// and the stride length is that speed × the stride time; step lengths and widths are the
 /// distances between the heels as over ground.
-pub fn compute(
+pub(crate) fn compute(
     cycles: &[GaitCycle],
     events: &[Event],
     heels: [Option<&MarkerTrack>; 2],

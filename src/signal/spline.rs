@@ -5,7 +5,7 @@ use crate::error::{Error, Result};
 
 /// A cubic spline through (x_i, y_i).
 #[derive(Debug, Clone)]
-pub struct CubicSpline {
+pub(crate) struct CubicSpline {
     x: Vec<f64>,
     y: Vec<f64>,
     /// Second derivatives at the knots.
@@ -44,12 +44,6 @@ impl CubicSpline {
             y: y.to_vec(),
             m,
         })
-    }
-
-    /// Spline through equally spaced samples y_k at x = x0 + k·dx.
-    pub fn uniform(x0: f64, dx: f64, y: &[f64]) -> Result<CubicSpline> {
-        let x: Vec<f64> = (0..y.len()).map(|k| x0 + k as f64 * dx).collect();
-        CubicSpline::new(&x, y)
     }
 
     fn segment(&self, t: f64) -> usize {

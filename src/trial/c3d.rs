@@ -687,7 +687,7 @@ pub fn read(path: &Path) -> Result<C3dTrial> {
 
 /// Read a C3D file; `zero_baseline`: remove each plate's FORCE_PLATFORM:ZERO baseline (the
 /// C3D standard's; OpenSim's reader, ezc3d, does not).
-pub fn read_with(path: &Path, zero_baseline: bool) -> Result<C3dTrial> {
+pub(crate) fn read_with(path: &Path, zero_baseline: bool) -> Result<C3dTrial> {
     let f = read_file(path)?;
     interpret_with(&f, zero_baseline)
 }
@@ -698,7 +698,7 @@ pub fn interpret(f: &C3dFile) -> Result<C3dTrial> {
 }
 
 /// Interpret a parsed C3D file (see [`read_with`]).
-pub fn interpret_with(f: &C3dFile, zero_baseline: bool) -> Result<C3dTrial> {
+pub(crate) fn interpret_with(f: &C3dFile, zero_baseline: bool) -> Result<C3dTrial> {
     let units = f.point_units()?;
     let k = units.to_m();
     let labels = f.point_labels();
@@ -1155,7 +1155,7 @@ fn plate_wrenches(
 }
 
 /// Map an event's context and label to (foot, kind).
-pub fn classify_event(context: &str, label: &str) -> Option<(Side, EventKind)> {
+pub(crate) fn classify_event(context: &str, label: &str) -> Option<(Side, EventKind)> {
     let text = format!("{context} {label}").to_ascii_lowercase();
     let code: String = text.chars().filter(|c| c.is_ascii_alphabetic()).collect();
     let foot = if text.contains("right") {

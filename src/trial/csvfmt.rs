@@ -214,7 +214,7 @@ pub fn read_markers(path: &Path) -> Result<CsvMarkers> {
 }
 
 /// Forces from a gaitlab CSV (lab frame of the file).
-pub fn read_forces(path: &Path, threshold_n: f64) -> Result<Vec<ForcePlate>> {
+pub(crate) fn read_forces(path: &Path, threshold_n: f64) -> Result<Vec<ForcePlate>> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     let f = parse(path, &text)?;
     if f.kind != CsvKind::Forces {

@@ -121,7 +121,7 @@ fn mean_track(ts: &[&MarkerTrack], k: usize) -> Option<Vec3> {
 }
 
 /// Detect the lab axes (any of `up` / `forward` may be given).
-pub fn detect(
+pub(crate) fn detect(
     markers: &[MarkerTrack],
     plates: &[ForcePlate],
     given_up: Option<Axis>,
@@ -245,7 +245,7 @@ pub fn detect(
 }
 
 /// Rotate marker tracks into the ISB frame.
-pub fn map_tracks(r: &Mat3, tracks: &mut [MarkerTrack]) {
+pub(crate) fn map_tracks(r: &Mat3, tracks: &mut [MarkerTrack]) {
     for t in tracks {
         for p in t.positions.iter_mut() {
             *p = r * *p;
@@ -255,7 +255,7 @@ pub fn map_tracks(r: &Mat3, tracks: &mut [MarkerTrack]) {
 
 /// Rotate plates into the ISB frame and make the force the reaction on the subject
 /// (vertical component positive while loaded).
-pub fn map_plates(r: &Mat3, plates: &mut [ForcePlate], threshold_n: f64) {
+pub(crate) fn map_plates(r: &Mat3, plates: &mut [ForcePlate], threshold_n: f64) {
     for p in plates {
         p.origin = r * p.origin;
         if let Some(c) = p.corners.as_mut() {

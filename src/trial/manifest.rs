@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 /// A hand-written trial manifest.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct Manifest {
+pub(crate) struct Manifest {
     pub name: Option<String>,
     #[serde(default)]
     pub subject: SubjectSpec,
@@ -33,7 +33,7 @@ pub struct Manifest {
 /// `[subject]`.
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct SubjectSpec {
+pub(crate) struct SubjectSpec {
     pub mass_kg: Option<f64>,
     pub height_m: Option<f64>,
     /// ASIS to medial malleolus (m): one value, or [right, left].
@@ -57,7 +57,7 @@ pub struct SubjectSpec {
 /// One value for both sides, or [right, left].
 #[derive(Debug, Clone, Copy, Deserialize)]
 #[serde(untagged)]
-pub enum PerSide {
+pub(crate) enum PerSide {
     Both(f64),
     Each([f64; 2]),
 }
@@ -92,7 +92,7 @@ impl SubjectSpec {
 /// `[markers]`.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct MarkersSpec {
+pub(crate) struct MarkersSpec {
     pub file: String,
     pub protocol: Option<String>,
     #[serde(rename = "static")]
@@ -103,7 +103,7 @@ pub struct MarkersSpec {
 /// map by themselves; a name given here wins).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct EmgSpec {
+pub(crate) struct EmgSpec {
     /// .anc, .c3d or .csv; default: the markers' C3D.
     pub file: Option<String>,
     /// Maximal voluntary contraction trial(s) (.anc, .c3d or .csv): each channel is normalised
@@ -123,7 +123,7 @@ pub struct EmgSpec {
 /// One muscle or several.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(untagged)]
-pub enum OneOrMany {
+pub(crate) enum OneOrMany {
     One(String),
     Many(Vec<String>),
 }
@@ -140,14 +140,14 @@ impl OneOrMany {
 /// `[forces]`.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct ForcesSpec {
+pub(crate) struct ForcesSpec {
     pub file: String,
 }
 
 /// `[lab]`.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct LabSpec {
+pub(crate) struct LabSpec {
     pub up: Option<String>,
     pub forward: Option<String>,
 }
@@ -239,7 +239,7 @@ fn ext(p: &Path) -> String {
 }
 
 /// Read and check a manifest.
-pub fn read_manifest(path: &Path) -> Result<Manifest> {
+pub(crate) fn read_manifest(path: &Path) -> Result<Manifest> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     toml::from_str::<Manifest>(&text).map_err(|e| {
         let at = match e.span() {
@@ -725,7 +725,7 @@ fn c3d_voltage_channels(path: &Path) -> Result<Vec<super::anc::AnalogChannel>> {
 
 /// A static (calibration) trial beside a capture: another .c3d in the same folder whose
 /// name says so ("static", "cal"), the first in name order.
-pub fn static_beside(capture: &Path) -> Option<PathBuf> {
+pub(crate) fn static_beside(capture: &Path) -> Option<PathBuf> {
     let dir = capture
         .parent()
         .filter(|d| !d.as_os_str().is_empty())

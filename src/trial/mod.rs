@@ -274,7 +274,7 @@ pub struct Subject {
 }
 
 /// A value per side: [right, left].
-pub type Sides = [Option<f64>; 2];
+pub(crate) type Sides = [Option<f64>; 2];
 
 /// Subject measurements in metres (None = not given), from the manifest's `[subject]` or
 /// the C3D PROCESSING group.

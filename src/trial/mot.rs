@@ -174,7 +174,7 @@ fn display_name(key: &str) -> String {
 /// Ground reactions from a .mot/.sto file, in the file's lab frame (N, m, N·m).
 /// While a foot is unloaded (vertical force below `threshold_n`) the file's COP is junk:
 /// force and moment are set to zero there, so the COP is never used.
-pub fn read_forces(path: &Path, threshold_n: f64, up_axis: Option<usize>) -> Result<Vec<ForcePlate>> {
+pub(crate) fn read_forces(path: &Path, threshold_n: f64, up_axis: Option<usize>) -> Result<Vec<ForcePlate>> {
     let table = read_table(path)?;
     forces_from_table(path, &table, threshold_n, up_axis)
 }
@@ -317,7 +317,7 @@ pub fn forces_from_table(
 }
 
 /// Write an OpenSim storage table (version 1 header with nRows/nColumns/inDegrees).
-pub fn write_table(
+pub(crate) fn write_table(
     out: &mut impl std::io::Write,
     name: &str,
     in_degrees: bool,

@@ -7,7 +7,7 @@ use std::collections::{HashMap, HashSet};
 
 /// How a stored point is used.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum PointKind {
+pub(crate) enum PointKind {
     /// A physical marker.
     Marker,
     /// A point computed by the capture software (joint centre, segment axis, CoM, ...).
@@ -24,7 +24,7 @@ pub struct SortedPoints {
 }
 
 /// Classify one label (without looking at the data), given all labels of the file.
-pub fn classify(label: &str, all_labels: &HashSet<String>) -> PointKind {
+pub(crate) fn classify(label: &str, all_labels: &HashSet<String>) -> PointKind {
     let up: String = label
         .chars()
         .filter(|c| c.is_ascii_alphanumeric())
@@ -71,7 +71,11 @@ pub fn classify(label: &str, all_labels: &HashSet<String>) -> PointKind {
 
 /// Sort points: drop model outputs, keep the first non-empty copy of duplicated labels,
 /// rename further non-empty copies `NAME#2`, ...
-pub fn sort_points(labels: &[String], data: Vec<Vec<Vec3>>, model_output_labels: &HashSet<String>) -> SortedPoints {
+pub(crate) fn sort_points(
+    labels: &[String],
+    data: Vec<Vec<Vec3>>,
+    model_output_labels: &HashSet<String>,
+) -> SortedPoints {
     let mut out = SortedPoints::default();
     let all: HashSet<String> = labels.iter().cloned().collect();
     let mut seen: HashMap<String, usize> = HashMap::new();
