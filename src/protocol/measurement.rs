@@ -315,11 +315,11 @@ pub fn stage(
     }
     // CAST check: a landmark rebuilt from its cluster against the same marker when the
     // walking trial has it too (a cluster or marker moved between the trials?).
-    for (name, l) in &proto.file.landmarks {
-        let (Some(_), Some(sdef)) = (&l.cluster, &l.static_def) else {
+    for (name, l) in &proto.landmarks {
+        let Some(sdef) = l.static_def() else {
             continue;
         };
-        let (Some(rebuilt), Some(direct)) = (measured.point(name), tr.get(sdef.as_str())) else {
+        let (Some(rebuilt), Some(direct)) = (measured.point(name), tr.get(sdef)) else {
             continue;
         };
         let d: Vec<f64> = rebuilt

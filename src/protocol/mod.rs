@@ -4,6 +4,7 @@
 //! [`measure`] applies a protocol to filtered marker data.
 
 pub mod cluster;
+pub mod landmark;
 pub mod measurement;
 pub mod recipes;
 
@@ -12,6 +13,7 @@ use crate::error::{Error, Result};
 use crate::math::{Mat3, Vec3, nan3};
 use crate::model::ModelTables;
 use crate::warning::{Code, Warning};
+pub use landmark::Landmark;
 use serde::Deserialize;
 use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::{Path, PathBuf};
@@ -199,6 +201,8 @@ pub struct ThoraxFrameSpec {
 pub struct Protocol {
     pub file: ProtocolFile,
     pub path: PathBuf,
+    /// The file's landmark recipes, checked.
+    pub landmarks: BTreeMap<String, Landmark>,
     /// Evaluation order of landmarks and frames.
     order: Vec<Node>,
 }
@@ -266,8 +270,10 @@ impl Protocol {
                 return Err(err(format!("markers.{m}"), format!("'{b}' is not a model segment")));
             }
         }
+        let mut landmarks = BTreeMap::new();
         for (name, l) in &file.landmarks {
-            recipes::check_landmark(name, l).map_err(|m| err(format!("landmarks.{name}"), m))?;
+            let typed = Landmark::from_spec(l, tables).map_err(|m| err(format!("landmarks.{name}"), m))?;
+            landmarks.insert(name.clone(), typed);
         }
         for m in &file.optional_markers {
             if !file.markers.contains_key(m) {
@@ -296,10 +302,11 @@ impl Protocol {
                 ));
             }
         }
-        let order = topological_order(&file).map_err(|m| err("landmarks".into(), m))?;
+        let order = topological_order(&file, &landmarks).map_err(|m| err("landmarks".into(), m))?;
         Ok(Protocol {
             file,
             path: path.to_path_buf(),
+            landmarks,
             order,
         })
     }
@@ -312,11 +319,10 @@ impl Protocol {
     /// Markers recorded only in the static trial (the `static` definitions of cluster landmarks).
     pub fn static_markers(&self) -> Vec<String> {
         let mut out: Vec<String> = self
-            .file
             .landmarks
             .values()
-            .filter_map(|l| l.static_def.clone())
-            .filter(|n| !self.file.landmarks.contains_key(n))
+            .filter_map(|l| l.static_def().map(str::to_string))
+            .filter(|n| !self.landmarks.contains_key(n))
             .collect();
         out.sort();
         out.dedup();
@@ -325,7 +331,7 @@ impl Protocol {
 
     /// True when some landmark needs a static calibration.
     pub fn uses_clusters(&self) -> bool {
-        self.file.landmarks.values().any(|l| l.cluster.is_some())
+        self.landmarks.values().any(|l| matches!(l, Landmark::Cluster { .. }))
     }
 
     /// True when some segment is offset to an anatomical frame built on the static trial.
@@ -339,7 +345,7 @@ impl Protocol {
         let mut seen = HashSet::new();
         for n in &self.order {
             let deps = match n {
-                Node::Landmark(l) => recipes::landmark_deps(&self.file.landmarks[l]),
+                Node::Landmark(l) => self.landmarks.get(l).map(Landmark::deps).unwrap_or_default(),
                 Node::Frame(s) => self.file.segments[s]
                     .frame
                     .as_ref()
@@ -347,7 +353,7 @@ impl Protocol {
                     .unwrap_or_default(),
             };
             for d in deps.points {
-                if !self.file.landmarks.contains_key(&d) && seen.insert(d.clone()) {
+                if !self.landmarks.contains_key(&d) && seen.insert(d.clone()) {
                     out.push(d);
                 }
             }
@@ -361,23 +367,26 @@ impl Protocol {
     }
 }
 
-fn topological_order(file: &ProtocolFile) -> std::result::Result<Vec<Node>, String> {
+fn topological_order(
+    file: &ProtocolFile,
+    landmarks: &BTreeMap<String, Landmark>,
+) -> std::result::Result<Vec<Node>, String> {
     let mut deps: HashMap<Node, Vec<Node>> = HashMap::new();
-    for (name, l) in &file.landmarks {
-        let d = recipes::landmark_deps(l);
+    for (name, l) in landmarks {
+        let d = l.deps();
         let mut v: Vec<Node> = d
             .points
             .iter()
-            .filter(|p| file.landmarks.contains_key(*p))
+            .filter(|p| landmarks.contains_key(*p))
             .map(|p| Node::Landmark(p.clone()))
             .collect();
         v.extend(d.segments.iter().map(|s| Node::Frame(s.clone())));
         // A cluster landmark whose static definition is another landmark (evaluated on the
         // static trial) comes after it.
-        if let (Some(_), Some(sd)) = (&l.cluster, &l.static_def)
-            && file.landmarks.contains_key(sd)
+        if let Some(sd) = l.static_def()
+            && landmarks.contains_key(sd)
         {
-            v.push(Node::Landmark(sd.clone()));
+            v.push(Node::Landmark(sd.to_string()));
         }
         deps.insert(Node::Landmark(name.clone()), v);
     }
@@ -388,7 +397,7 @@ fn topological_order(file: &ProtocolFile) -> std::result::Result<Vec<Node>, Stri
             v.extend(
                 d.points
                     .iter()
-                    .filter(|p| file.landmarks.contains_key(*p))
+                    .filter(|p| landmarks.contains_key(*p))
                     .map(|p| Node::Landmark(p.clone())),
             );
             v.extend(d.segments.iter().map(|s| Node::Frame(s.clone())));
@@ -668,7 +677,12 @@ pub fn measure(
     let mut lacking: Vec<recipes::MissingMeasurement> = Vec::new();
     for node in &p.order {
         if let Node::Landmark(name) = node {
-            for m in recipes::missing_measurements(&file.landmarks[name], subject) {
+            for m in p
+                .landmarks
+                .get(name)
+                .map(|l| l.missing_measurements(subject))
+                .unwrap_or_default()
+            {
                 if !lacking.contains(&m) {
                     lacking.push(m);
                 }
@@ -685,18 +699,10 @@ pub fn measure(
     for node in &p.order {
         match node {
             Node::Landmark(name) => {
-                let v = recipes::eval_landmark(
-                    name,
-                    &file.landmarks[name],
-                    &points,
-                    &seg_frames,
-                    tables,
-                    frames,
-                    calibration,
-                    subject,
-                    &mut warnings,
-                )
-                .map_err(|e| Error::Trial(format!("protocol {}: {e}", file.name)))?;
+                let Some(l) = p.landmarks.get(name) else { continue };
+                let v = l
+                    .eval(name, &points, &seg_frames, frames, calibration, subject, &mut warnings)
+                    .map_err(|e| Error::Trial(format!("protocol {}: {e}", file.name)))?;
                 points.insert(name.clone(), v);
             }
             Node::Frame(seg) => {

@@ -1,8 +1,7 @@
 //! Landmark and frame recipes: checking, dependencies, and evaluation over all frames.
 
-use super::{Calibration, FrameSpec, LandmarkSpec};
-use crate::error::Result;
-use crate::math::{Mat3, Vec3, is_finite3, nan3, unit};
+use super::FrameSpec;
+use crate::math::{Mat3, Vec3, nan3, unit};
 use crate::model::ModelTables;
 use std::collections::HashMap;
 
@@ -11,71 +10,6 @@ use std::collections::HashMap;
 pub(crate) struct Deps {
     pub points: Vec<String>,
     pub segments: Vec<String>,
-}
-
-/// Check that exactly one landmark kind is given, with its fields.
-pub(crate) fn check_landmark(_name: &str, l: &LandmarkSpec) -> std::result::Result<(), String> {
-    let kinds = [
-        l.midpoint.is_some(),
-        l.marker.is_some(),
-        l.hip.is_some(),
-        l.glenohumeral.is_some(),
-        l.offset.is_some(),
-        l.cluster.is_some(),
-        l.chord.is_some(),
-        l.normal.is_some(),
-    ];
-    if kinds.iter().filter(|k| **k).count() != 1 {
-        return Err("give exactly one of midpoint, marker, hip, glenohumeral, offset, cluster, chord, normal".into());
-    }
-    if l.normal.is_some() && !l.distance.is_some_and(|d| d.is_finite() && d != 0.0) {
-        return Err("normal needs distance = <metres, non-zero>".into());
-    }
-    if l.chord.is_some() {
-        if l.proximal.is_none() || l.plane.is_none() {
-            return Err("chord needs proximal = \"<joint centre>\" and plane = \"<wand marker>\"".into());
-        }
-        if !matches!(l.joint_width.as_deref(), Some("knee") | Some("ankle") | Some("elbow")) {
-            return Err("chord needs joint_width = \"knee\", \"ankle\" or \"elbow\"".into());
-        }
-        if !matches!(l.side.as_deref(), Some("right") | Some("left")) {
-            return Err("chord needs side = \"right\" or \"left\"".into());
-        }
-    }
-    if let Some(m) = &l.midpoint
-        && m.len() < 2
-    {
-        return Err("midpoint needs at least two points".into());
-    }
-    if let Some(h) = &l.hip {
-        if !["harrington", "bell", "davis", "hara"].contains(&h.as_str()) {
-            return Err(format!(
-                "hip = '{h}': expected \"harrington\", \"bell\", \"davis\" or \"hara\""
-            ));
-        }
-        if l.asis.is_none() || l.psis.as_ref().is_none_or(|p| p.is_empty() || p.len() > 2) {
-            return Err("hip needs asis = [right, left] and psis = [right, left] or [sacrum]".into());
-        }
-        match l.side.as_deref() {
-            Some("right") | Some("left") => {}
-            _ => return Err("hip needs side = \"right\" or \"left\"".into()),
-        }
-    }
-    if l.glenohumeral.is_some() && (l.width.is_none() || l.segment.is_none()) {
-        return Err("glenohumeral needs width = [a, b] and segment".into());
-    }
-    if l.offset.is_some() && (l.from.is_none() || l.segment.is_none()) {
-        return Err("offset needs from and segment".into());
-    }
-    if let Some(c) = &l.cluster {
-        if c.len() < 3 {
-            return Err("a cluster needs at least three markers".into());
-        }
-        if l.static_def.is_none() {
-            return Err("a cluster landmark needs static = \"<marker or landmark in the static trial>\"".into());
-        }
-    }
-    Ok(())
 }
 
 /// Check that exactly one frame construction is given, with a ζ hint where needed.
@@ -97,42 +31,6 @@ pub(crate) fn check_frame(f: &FrameSpec) -> std::result::Result<(), String> {
         return Err("front = [a, b] goes with long_y".into());
     }
     Ok(())
-}
-
-/// What a landmark reads.
-pub(crate) fn landmark_deps(l: &LandmarkSpec) -> Deps {
-    let mut d = Deps::default();
-    let mut p = |s: &String| d.points.push(s.clone());
-    if let Some(m) = &l.midpoint {
-        m.iter().for_each(&mut p);
-    }
-    if let Some(m) = &l.marker {
-        p(m);
-    }
-    if l.hip.is_some() {
-        l.asis.iter().flatten().for_each(&mut p);
-        l.psis.iter().flatten().for_each(&mut p);
-    }
-    if let Some(g) = &l.glenohumeral {
-        p(g);
-        l.width.iter().flatten().for_each(&mut p);
-    }
-    if let Some(f) = &l.from {
-        p(f);
-    }
-    if let Some(c) = &l.cluster {
-        c.iter().for_each(&mut p);
-    }
-    if let Some(n) = &l.normal {
-        n.iter().for_each(&mut p);
-    }
-    for s in [&l.chord, &l.proximal, &l.plane].into_iter().flatten() {
-        p(s);
-    }
-    if let Some(s) = &l.segment {
-        d.segments.push(s.clone());
-    }
-    d
 }
 
 /// What a frame reads.
@@ -275,61 +173,6 @@ pub(crate) struct MissingMeasurement {
     pub c3d: &'static str,
 }
 
-/// The subject measurements landmark `l` needs and `subject` lacks (none for a recipe that
-/// needs none), so that every one missing is named at once.
-pub(crate) fn missing_measurements(l: &LandmarkSpec, subject: &crate::trial::Anthropometry) -> Vec<MissingMeasurement> {
-    let (si, side) = side_of(l);
-    let mut out = Vec::new();
-    let mut want = |v: Option<f64>, what: String, key: &'static str, c3d: &'static str| {
-        if v.is_none() {
-            out.push(MissingMeasurement { what, key, c3d });
-        }
-    };
-    let marker = |want: &mut dyn FnMut(Option<f64>, String, &'static str, &'static str)| {
-        want(
-            subject.marker_diameter_m,
-            "the marker diameter".into(),
-            "marker_diameter_m",
-            "MarkerDiameter",
-        )
-    };
-    if l.midpoint.is_some() || l.marker.is_some() {
-    } else if matches!(l.hip.as_deref(), Some("davis") | Some("hara")) {
-        want(
-            subject.leg_length_m[si],
-            format!("the {side} leg length"),
-            "leg_length_m",
-            "RLegLength/LLegLength",
-        );
-        if l.hip.as_deref() == Some("davis") {
-            marker(&mut want);
-        }
-    } else if l.chord.is_some() {
-        match l.joint_width.as_deref() {
-            Some("knee") => want(
-                subject.knee_width_m[si],
-                format!("the {side} knee width"),
-                "knee_width_m",
-                "RKneeWidth/LKneeWidth",
-            ),
-            Some("elbow") => want(
-                subject.elbow_width_m[si],
-                format!("the {side} elbow width"),
-                "elbow_width_m",
-                "RElbowWidth/LElbowWidth",
-            ),
-            _ => want(
-                subject.ankle_width_m[si],
-                format!("the {side} ankle width"),
-                "ankle_width_m",
-                "RAnkleWidth/LAnkleWidth",
-            ),
-        }
-        marker(&mut want);
-    }
-    out
-}
-
 /// One error naming every missing measurement and where each can be given.
 pub(crate) fn missing_measurements_error(missing: &[MissingMeasurement]) -> String {
     let mut keys: Vec<&MissingMeasurement> = Vec::new();
@@ -349,240 +192,6 @@ pub(crate) fn missing_measurements_error(missing: &[MissingMeasurement]) -> Stri
             .join(", "),
         keys.iter().map(|k| k.c3d).collect::<Vec<_>>().join(", ")
     )
-}
-
-/// A subject measurement a recipe needs, or an error naming it and where to give it.
-fn need(v: Option<f64>, what: &str, key: &str, c3d: &str) -> Result<f64> {
-    v.ok_or_else(|| {
-        crate::error::Error::Trial(format!(
-            "{what} is needed: give [subject] {key} in the manifest, --{} on the command line, or {c3d} in the C3D PROCESSING group",
-            key.trim_end_matches("_m").replace('_', "-")
-        ))
-    })
-}
-
-/// The marker radius (m) from the subject's marker diameter.
-fn marker_radius(subject: &crate::trial::Anthropometry) -> Result<f64> {
-    Ok(need(
-        subject.marker_diameter_m,
-        "the marker diameter",
-        "marker_diameter_m",
-        "MarkerDiameter",
-    )? / 2.0)
-}
-
-/// Index ([right, left]) and name of a recipe's side.
-fn side_of(l: &LandmarkSpec) -> (usize, &'static str) {
-    if l.side.as_deref() == Some("right") {
-        (0, "right")
-    } else {
-        (1, "left")
-    }
-}
-
-/// Evaluate one landmark over all frames.
-#[allow(clippy::too_many_arguments)]
-// The fields each recipe needs were checked when the protocol loaded (check_landmark).
-#[allow(clippy::expect_used)]
-pub(crate) fn eval_landmark(
-    name: &str,
-    l: &LandmarkSpec,
-    points: &HashMap<String, Vec<Vec3>>,
-    frames_of: &[Option<Vec<Mat3>>],
-    tables: &ModelTables,
-    n: usize,
-    calibration: Option<&Calibration>,
-    subject: &crate::trial::Anthropometry,
-    warnings: &mut Vec<crate::warning::Warning>,
-) -> Result<Vec<Vec3>> {
-    let mut out = vec![nan3(); n];
-    if let Some(m) = &l.midpoint {
-        let tracks: Vec<&[Vec3]> = m.iter().map(|s| get(points, s)).collect();
-        for (k, o) in out.iter_mut().enumerate() {
-            *o = tracks.iter().map(|t| at(t, k)).sum::<Vec3>() / tracks.len() as f64;
-        }
-    } else if let Some(m) = &l.marker {
-        let t = get(points, m);
-        for (k, o) in out.iter_mut().enumerate() {
-            *o = at(t, k);
-        }
-    } else if l.hip.as_deref() == Some("davis") {
-        let asis = l.asis.as_ref().expect("checked");
-        let psis = l.psis.as_ref().expect("checked");
-        let (ra, la) = (get(points, &asis[0]), get(points, &asis[1]));
-        let ps: Vec<&[Vec3]> = psis.iter().map(|s| get(points, s)).collect();
-        let (si, side) = side_of(l);
-        let right = si == 0;
-        let legs = subject.leg_length_m;
-        let leg = need(
-            legs[si],
-            &format!("the {side} leg length"),
-            "leg_length_m",
-            "RLegLength/LLegLength",
-        )?;
-        let mean_leg = match legs {
-            [Some(r), Some(l)] => 0.5 * (r + l),
-            _ => leg,
-        };
-        let radius = marker_radius(subject)?;
-        for (k, o) in out.iter_mut().enumerate() {
-            let back = ps.iter().map(|t| at(t, k)).sum::<Vec3>() / ps.len() as f64;
-            let (r_asis, l_asis) = (at(ra, k), at(la, k));
-            let inter_asis = subject.inter_asis_m.unwrap_or_else(|| (r_asis - l_asis).norm());
-            if let Some(a) = pelvis_axes(&r_asis, &l_asis, &back) {
-                let local = davis_offset(right, mean_leg, leg, subject.asis_trochanter_m[si], inter_asis, radius);
-                let h = (r_asis + l_asis) * 0.5 + a * local;
-                if is_finite3(&h) {
-                    *o = h;
-                }
-            }
-        }
-    } else if l.hip.as_deref() == Some("hara") {
-        let asis = l.asis.as_ref().expect("checked");
-        let psis = l.psis.as_ref().expect("checked");
-        let (ra, la) = (get(points, &asis[0]), get(points, &asis[1]));
-        let ps: Vec<&[Vec3]> = psis.iter().map(|s| get(points, s)).collect();
-        let (si, side) = side_of(l);
-        let leg = need(
-            subject.leg_length_m[si],
-            &format!("the {side} leg length"),
-            "leg_length_m",
-            "RLegLength/LLegLength",
-        )?;
-        let local = hara_offset(si == 0, leg);
-        for (k, o) in out.iter_mut().enumerate() {
-            let back = ps.iter().map(|t| at(t, k)).sum::<Vec3>() / ps.len() as f64;
-            let (r_asis, l_asis) = (at(ra, k), at(la, k));
-            if let Some(a) = pelvis_axes(&r_asis, &l_asis, &back) {
-                let h = (r_asis + l_asis) * 0.5 + a * local;
-                if is_finite3(&h) {
-                    *o = h;
-                }
-            }
-        }
-    } else if let Some(m) = &l.chord {
-        let (prox, wand) = (
-            get(points, l.proximal.as_deref().expect("checked")),
-            get(points, l.plane.as_deref().expect("checked")),
-        );
-        let mk = get(points, m);
-        let (si, side) = side_of(l);
-        let width = match l.joint_width.as_deref() {
-            Some("knee") => need(
-                subject.knee_width_m[si],
-                &format!("the {side} knee width"),
-                "knee_width_m",
-                "RKneeWidth/LKneeWidth",
-            )?,
-            Some("elbow") => need(
-                subject.elbow_width_m[si],
-                &format!("the {side} elbow width"),
-                "elbow_width_m",
-                "RElbowWidth/LElbowWidth",
-            )?,
-            _ => need(
-                subject.ankle_width_m[si],
-                &format!("the {side} ankle width"),
-                "ankle_width_m",
-                "RAnkleWidth/LAnkleWidth",
-            )?,
-        };
-        let radius = marker_radius(subject)?;
-        for (k, o) in out.iter_mut().enumerate() {
-            if let Some(j) = chord_on(
-                &at(prox, k),
-                &at(mk, k),
-                &at(wand, k),
-                width / 2.0 + radius,
-                l.toward_plane,
-            ) {
-                *o = j;
-            }
-        }
-    } else if let Some(method) = &l.hip {
-        let asis = l.asis.as_ref().expect("checked");
-        let psis = l.psis.as_ref().expect("checked");
-        let (ra, la) = (get(points, &asis[0]), get(points, &asis[1]));
-        let ps: Vec<&[Vec3]> = psis.iter().map(|s| get(points, s)).collect();
-        let right = l.side.as_deref() == Some("right");
-        for (k, o) in out.iter_mut().enumerate() {
-            let back = ps.iter().map(|t| at(t, k)).sum::<Vec3>() / ps.len() as f64;
-            if let Some(h) = hip_centre(method, right, &at(ra, k), &at(la, k), &back)
-                && is_finite3(&h)
-            {
-                *o = h;
-            }
-        }
-    } else if let Some(ac) = &l.glenohumeral {
-        let w = l.width.as_ref().expect("checked");
-        let seg = tables
-            .segment(l.segment.as_deref().expect("checked"))
-            .expect("checked at load");
-        let (act, w0, w1) = (get(points, ac), get(points, &w[0]), get(points, &w[1]));
-        let k_ratio = l.ratio.unwrap_or(0.17);
-        if let Some(f) = &frames_of[seg] {
-            for (k, o) in out.iter_mut().enumerate() {
-                let eta = f[k].column(1).into_owned();
-                *o = at(act, k) - eta * (k_ratio * (at(w0, k) - at(w1, k)).norm());
-            }
-        }
-    } else if let Some(off) = &l.offset {
-        let seg = tables
-            .segment(l.segment.as_deref().expect("checked"))
-            .expect("checked at load");
-        let from = get(points, l.from.as_deref().expect("checked"));
-        let v = Vec3::new(off[0], off[1], off[2]);
-        if let Some(f) = &frames_of[seg] {
-            for (k, o) in out.iter_mut().enumerate() {
-                *o = at(from, k) + f[k] * v;
-            }
-        }
-    } else if let Some([a, b, c]) = &l.normal {
-        let d = l.distance.expect("checked");
-        let (pa, pb, pc) = (get(points, a), get(points, b), get(points, c));
-        for (k, o) in out.iter_mut().enumerate() {
-            let (xa, xb, xc) = (at(pa, k), at(pb, k), at(pc, k));
-            if let Some(n) = unit(&(xb - xa).cross(&(xc - xa))) {
-                *o = xa + n * d;
-            }
-        }
-    } else if let Some(cl) = &l.cluster {
-        let tracks: Vec<&[Vec3]> = cl.iter().map(|s| get(points, s)).collect();
-        match calibration {
-            // Static trial itself: the landmark is its static definition.
-            None => {
-                let s = get(points, l.static_def.as_deref().expect("checked"));
-                for (k, o) in out.iter_mut().enumerate() {
-                    *o = at(s, k);
-                }
-            }
-            Some(cal) => match cal.get(name) {
-                Some(c) => {
-                    let mut dropped = 0;
-                    for (k, o) in out.iter_mut().enumerate() {
-                        let dyn_pts: Vec<Vec3> = tracks.iter().map(|t| at(t, k)).collect();
-                        match c.reconstruct(&dyn_pts) {
-                            Some(p) => *o = p,
-                            None => dropped += 1,
-                        }
-                    }
-                    if dropped > 0 {
-                        warnings.push(crate::warning::Warning::new(
-                            crate::context::Stage::Protocol,
-                            crate::warning::Code::ClusterLandmark,
-                            format!("{name}: cluster too incomplete in {dropped} frame(s)"),
-                        ));
-                    }
-                }
-                None => warnings.push(crate::warning::Warning::new(
-                    crate::context::Stage::Protocol,
-                    crate::warning::Code::ClusterLandmark,
-                    format!("{name}: not calibrated (no static trial, or the static trial lacks it)"),
-                )),
-            },
-        }
-    }
-    Ok(out)
 }
 
 /// Evaluate one segment frame over all frames (NaN where inputs are missing).
@@ -648,6 +257,7 @@ pub(crate) fn eval_frame(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::protocol::{Landmark, LandmarkSpec};
 
     /// Every measurement the recipes lack is named in one error, each key once, with where
     /// to give it; a measurement given is not asked for.
@@ -655,17 +265,24 @@ mod tests {
     fn every_missing_measurement_is_named_at_once() {
         let knee = LandmarkSpec {
             chord: Some("RKNE".into()),
+            proximal: Some("R_HJC".into()),
+            plane: Some("RTHI".into()),
             joint_width: Some("knee".into()),
             side: Some("right".into()),
             ..Default::default()
         };
         let hip = LandmarkSpec {
             hip: Some("davis".into()),
+            asis: Some(["RASI".into(), "LASI".into()]),
+            psis: Some(vec!["SACR".into()]),
             side: Some("left".into()),
             ..Default::default()
         };
         let ankle = LandmarkSpec {
             chord: Some("LANK".into()),
+            proximal: Some("L_KJC".into()),
+            plane: Some("LTIB".into()),
+            joint_width: Some("ankle".into()),
             side: Some("left".into()),
             ..Default::default()
         };
@@ -673,9 +290,12 @@ mod tests {
             knee_width_m: [None, Some(0.1)],
             ..Default::default()
         };
+        let tables = crate::model::ModelTables::process().unwrap();
+        let typed = |l: &LandmarkSpec| Landmark::from_spec(l, &tables).unwrap();
+        let (knee, hip, ankle) = (typed(&knee), typed(&hip), typed(&ankle));
         let mut all: Vec<MissingMeasurement> = Vec::new();
         for l in [&knee, &hip, &ankle] {
-            for m in missing_measurements(l, &subject) {
+            for m in l.missing_measurements(&subject) {
                 if !all.contains(&m) {
                     all.push(m);
                 }
@@ -704,7 +324,21 @@ mod tests {
             marker_diameter_m: Some(0.014),
             ..Default::default()
         };
-        assert!(missing_measurements(&hip, &given).is_empty());
-        assert!(missing_measurements(&LandmarkSpec::default(), &subject).is_empty());
+        assert!(hip.missing_measurements(&given).is_empty());
+        assert!(
+            Landmark::Marker("RKNE".into())
+                .missing_measurements(&subject)
+                .is_empty()
+        );
+        // A recipe without the fields its kind needs is refused when the protocol loads.
+        let e = Landmark::from_spec(
+            &LandmarkSpec {
+                chord: Some("RKNE".into()),
+                ..Default::default()
+            },
+            &tables,
+        )
+        .unwrap_err();
+        assert!(e.contains("proximal"), "{e}");
     }
 }
