@@ -318,6 +318,19 @@ impl CheckReport {
     /// The human-readable report.
     pub fn to_text(&self) -> String {
         let mut s = String::new();
+        self.text_head(&mut s);
+        self.text_qa(&mut s);
+        self.text_recording(&mut s);
+        self.text_plates(&mut s);
+        self.text_events(&mut s);
+        self.text_cycles(&mut s);
+        self.text_protocol(&mut s);
+        self.text_warnings(&mut s);
+        s
+    }
+
+    /// The trial, its kind and the one-line verdict.
+    fn text_head(&self, s: &mut String) {
         let _ = writeln!(s, "trial      {}  ({})", self.trial, self.source);
         if self.static_capture {
             let _ = writeln!(
@@ -344,6 +357,10 @@ impl CheckReport {
         for n in &self.settings_notes {
             let _ = writeln!(s, "note       {n}");
         }
+    }
+
+    /// The QA verdict and the findings worth a look.
+    fn text_qa(&self, s: &mut String) {
         {
             use crate::signal::qa::Severity;
             let serious: Vec<&crate::signal::qa::Finding> =
@@ -369,6 +386,10 @@ impl CheckReport {
                 );
             }
         }
+    }
+
+    /// Subject, markers, lab axes and gaps.
+    fn text_recording(&self, s: &mut String) {
         let mass = self.subject.mass_kg.map_or("unknown".into(), |m| format!("{m} kg"));
         let height = self.subject.height_m.map_or("unknown".into(), |h| format!("{h:.3} m"));
         let _ = writeln!(s, "subject    mass {mass}, height {height} ({})", self.subject.source);
@@ -421,6 +442,10 @@ impl CheckReport {
                 );
             }
         }
+    }
+
+    /// Each plate and its contacts.
+    fn text_plates(&self, s: &mut String) {
         if self.plates.is_empty() {
             let _ = writeln!(s, "plates     none");
         }
@@ -470,6 +495,10 @@ impl CheckReport {
                 let _ = writeln!(s, "             note: {n}");
             }
         }
+    }
+
+    /// The events found.
+    fn text_events(&self, s: &mut String) {
         if self.events.is_empty() {
             let _ = writeln!(s, "events     none");
         } else {
@@ -489,6 +518,10 @@ impl CheckReport {
                 );
             }
         }
+    }
+
+    /// The analysed cycle and every complete cycle per foot.
+    fn text_cycles(&self, s: &mut String) {
         match &self.cycle {
             Some(c) => {
                 let to = c
@@ -539,6 +572,10 @@ impl CheckReport {
                 );
             }
         }
+    }
+
+    /// The static trial and what the protocol made of the capture.
+    fn text_protocol(&self, s: &mut String) {
         if let Some(st) = &self.static_trial {
             let _ = writeln!(
                 s,
@@ -590,12 +627,15 @@ impl CheckReport {
                 }
             }
         }
+    }
+
+    /// The warnings.
+    fn text_warnings(&self, s: &mut String) {
         if !self.warnings.is_empty() {
             let _ = writeln!(s, "warnings");
             for w in &self.warnings {
                 let _ = writeln!(s, "  - {w}");
             }
         }
-        s
     }
 }

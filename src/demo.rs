@@ -318,22 +318,16 @@ fn rot_y(a: f64) -> Mat3 {
 /// legs' angles are corrected (least change from the normative ones) so that each stance
 /// foot stays planted, rolling heel → forefoot; swing legs blend the corrections in and out.
 fn design_gait(model: &ScaledModel, targets: &mut DriverTargets, anchored: &Anchored) -> Result<()> {
-    let t = &model.tables;
-    let per = anchored.samples.len() - 1;
-    let dt = anchored.dt;
-    let stride = anchored.samples[per] - anchored.samples[0];
-    let speed = stride / STRIDE_S;
-    let feet = [t.named.r_foot, t.named.l_foot];
-    let dofs = [leg_dofs(t, "r"), leg_dofs(t, "l")];
-    let time_of = |i: usize| FIRST_HEEL_STRIKE_S + i as f64 * dt;
-    let normative: Vec<Vec<Arc<dyn TimeFunction>>> = targets.joints.clone();
+    let g = Gait::new(model, anchored);
+    let normative = targets.joints.clone();
     // The normative leg angles as series, to add corrections to.
-    let normative_series: Vec<Vec<Fourier>> = dofs
+    let normative_series: Vec<Vec<Fourier>> = g
+        .dofs
         .iter()
         .map(|d| {
             d.iter()
                 .map(|&(ji, a)| {
-                    let y: Vec<f64> = (0..per).map(|i| normative[ji][a].eval3(time_of(i)).0).collect();
+                    let y: Vec<f64> = (0..g.per).map(|i| normative[ji][a].eval3(g.time_of(i)).0).collect();
                     fourier_fit(&y, STRIDE_S, 6, FIRST_HEEL_STRIKE_S, 0.0)
                 })
                 .collect()
@@ -342,190 +336,27 @@ fn design_gait(model: &ScaledModel, targets: &mut DriverTargets, anchored: &Anch
     // Nominal pelvis: the planted-feet path, smoothed (a start for the iteration).
     let mut current: Vec<Fourier> = (0..3)
         .map(|d| {
-            let y: Vec<f64> = (0..per)
-                .map(|i| anchored.samples[i][d] - speed[d] * i as f64 * dt)
+            let y: Vec<f64> = (0..g.per)
+                .map(|i| anchored.samples[i][d] - g.speed[d] * i as f64 * g.dt)
                 .collect();
-            fourier_fit(&y, STRIDE_S, 4, FIRST_HEEL_STRIKE_S, speed[d])
+            fourier_fit(&y, STRIDE_S, 4, FIRST_HEEL_STRIKE_S, g.speed[d])
         })
         .collect();
-    let sample = |c: &[Fourier]| -> Vec<Vec3> {
-        (0..=per)
-            .map(|i| {
-                Vec3::new(
-                    c[0].eval3(time_of(i)).0,
-                    c[1].eval3(time_of(i)).0,
-                    c[2].eval3(time_of(i)).0,
-                )
-            })
-            .collect()
-    };
-    let mut pelvis: Vec<Vec3> = sample(&current);
-    // Nominal footprints from the normative motion at each heel strike: heel (x, z), yaw.
-    let fk = |targets: &DriverTargets, p: &Vec3, time: f64| {
-        model.forward_kinematics(
-            p,
-            &rotation_zxy(&eval_vec(&targets.base_rotation, time)),
-            &targets.joint_angles(t, time),
-        )
-    };
-    let hs_index = [0usize, (LEFT_HEEL_STRIKE * per as f64).round() as usize];
-    let mut prints = [(Vec3::zeros(), 0.0f64); 2];
-    for s in 0..2 {
-        let time = time_of(hs_index[s]);
-        let q = fk(targets, &pelvis[hs_index[s]], time);
-        let (heel, _) = sole_points(model, feet[s]);
-        let hp = q.poses[feet[s]].point(&heel);
-        let mid = fk(targets, &pelvis[hs_index[s]], time + 0.3 * STRIDE_S);
-        let (_, yaw) = pitch_yaw(&mid.poses[feet[s]].a);
-        prints[s] = (Vec3::new(hp.x, 0.0, hp.z), yaw);
-    }
-    // Symmetric steps: the left print half a stride after the right one.
-    let width = prints[0].0.z - prints[1].0.z;
-    let mid_z = 0.5 * (prints[0].0.z + prints[1].0.z);
-    prints[0].0.z = mid_z + 0.5 * width;
-    prints[1].0 = Vec3::new(prints[0].0.x + 0.5 * stride.x, 0.0, mid_z - 0.5 * width);
-    let yaw_mean = 0.5 * (prints[0].1 - prints[1].1);
-    prints[0].1 = yaw_mean;
-    prints[1].1 = -yaw_mean;
-    // Footprint of side s active at sample i (left stance at the start belongs to the previous stride).
-    let footprint = |s: usize, i: usize| -> Vec3 {
-        let phi = i as f64 / per as f64;
-        if s == 1 && phi < LEFT_HEEL_STRIKE {
-            prints[1].0 - Vec3::new(stride.x, 0.0, 0.0)
-        } else if s == 0 && phi >= 1.0 {
-            prints[0].0 + Vec3::new(stride.x, 0.0, 0.0)
-        } else {
-            prints[s].0
-        }
-    };
-    let contact = |s: usize, i: usize, share: f64| -> Vec3 {
-        let (_, yaw) = prints[s];
-        footprint(s, i) + rot_y(yaw) * Vec3::new(0.20 * model.bodies[feet[s]].length_factor * share, 0.0, 0.0)
-    };
+    let mut pelvis: Vec<Vec3> = g.sample(&current);
+    let g = g.with_prints(targets, &pelvis);
     let rounds = 8;
     for round in 0..rounds {
         // 1. Stance inverse kinematics against the current pelvis path.
-        let mut delta = [
-            vec![vec![0.0; dofs[0].len()]; per + 1],
-            vec![vec![0.0; dofs[1].len()]; per + 1],
+        let delta = [
+            g.leg_correction(targets, &pelvis, 0),
+            g.leg_correction(targets, &pelvis, 1),
         ];
-        for s in 0..2 {
-            let right = s == 0;
-            let mut d = vec![0.0; dofs[s].len()];
-            // Walk the stance from its heel strike.
-            let start = hs_index[s];
-            let n_stance = (RIGHT_TOE_OFF * per as f64).round() as usize;
-            let mut stance_samples = Vec::new();
-            for m in 0..=n_stance {
-                let i = (start + m) % per;
-                let time = time_of(start + m);
-                let phi = (start + m) as f64 / per as f64;
-                let sp = stance_phase(phi, right).unwrap_or(1.0);
-                let share = anchor_share(sp);
-                // Samples past the end of the stride belong to the next one: one stride further.
-                let p_here = pelvis[i] + Vec3::new(stride.x, 0.0, stride.z) * ((start + m) / per) as f64;
-                let qn = fk(&*targets, &p_here, time);
-                // Target orientation: the normative one, with the footprint's heading.
-                let an = qn.poses[feet[s]].a;
-                let (_, yaw_n) = pitch_yaw(&an);
-                let r_target = rot_y(prints[s].1 - yaw_n) * an;
-                let (heel, toe) = sole_points(model, feet[s]);
-                let anchor_local = heel + (toe - heel) * share;
-                let a_target = contact(s, start + m, share);
-                let residual = |d: &[f64]| -> nalgebra::SVector<f64, 6> {
-                    let mut angles = targets.joint_angles(t, time);
-                    for (k, &(ji, a)) in dofs[s].iter().enumerate() {
-                        angles[ji][t.joints[ji].driven_axes[a]] += d[k];
-                    }
-                    let q = model.forward_kinematics(
-                        &p_here,
-                        &rotation_zxy(&eval_vec(&targets.base_rotation, time)),
-                        &angles,
-                    );
-                    let pose = &q.poses[feet[s]];
-                    let pe = pose.point(&anchor_local) - a_target;
-                    let re = crate::multibody::euler::EulerParams::from_matrix(&(r_target.transpose() * pose.a))
-                        .rotation_vector();
-                    nalgebra::SVector::<f64, 6>::new(pe.x, pe.y, pe.z, re.x, re.y, re.z)
-                };
-                // Start from the normative angles (on the flexed-knee branch), not from the
-                // previous sample: near full extension the other branch is close.
-                d.iter_mut().for_each(|x| *x = 0.0);
-                for _ in 0..60 {
-                    let r0 = residual(&d);
-                    if r0.amax() < 1e-10 {
-                        break;
-                    }
-                    let n = d.len();
-                    let mut jac = nalgebra::DMatrix::zeros(6, n);
-                    for k in 0..n {
-                        let mut dp = d.clone();
-                        dp[k] += 1e-7;
-                        let r1 = residual(&dp);
-                        jac.set_column(k, &((r1 - r0) / 1e-7));
-                    }
-                    // Damped, weighted minimum-norm step (Levenberg–Marquardt; the knee is the
-                    // dearest DOF to change, axial rotations the cheapest), ≤ 0.05 rad per DOF.
-                    let w: Vec<f64> = dofs[s]
-                        .iter()
-                        .map(|&(ji, a)| {
-                            let name = &t.joints[ji].dof_names[a];
-                            if t.joints[ji].key.ends_with("knee") {
-                                0.3
-                            } else if name.contains("rotation") {
-                                2.0
-                            } else {
-                                1.0
-                            }
-                        })
-                        .collect();
-                    let mut jw = jac.clone();
-                    for k in 0..n {
-                        jw.column_mut(k).scale_mut(w[k].sqrt());
-                    }
-                    let jjt = &jw * jw.transpose() + nalgebra::DMatrix::identity(6, 6) * 1e-6;
-                    let Some(inv) = jjt.try_inverse() else { break };
-                    let mut step = -(jw.transpose() * inv * nalgebra::DVector::from_column_slice(r0.as_slice()));
-                    for k in 0..n {
-                        step[k] *= w[k].sqrt();
-                    }
-                    let scale = (0.05 / step.amax().max(1e-300)).min(1.0);
-                    for k in 0..n {
-                        d[k] += step[k] * scale;
-                    }
-                }
-                stance_samples.push((i, d.clone()));
-            }
-            let d_hs = stance_samples[0].1.clone();
-            let d_to = stance_samples.last().expect("stance").1.clone();
-            for (i, d) in &stance_samples {
-                delta[s][*i] = d.clone();
-            }
-            // Swing: blend the correction from toe off to the next heel strike.
-            let n_swing = per - n_stance;
-            for m in 1..n_swing {
-                let i = (start + n_stance + m) % per;
-                let u = quintic(m as f64 / n_swing as f64);
-                delta[s][i] = d_to.iter().zip(&d_hs).map(|(a, b)| a * (1.0 - u) + b * u).collect();
-            }
-            delta[s][per] = delta[s][0].clone();
-        }
         // 2. New leg targets: normative + correction, as periodic series.
         for s in 0..2 {
-            for (k, &(ji, a)) in dofs[s].iter().enumerate() {
-                // The correction has kinks at heel strike and toe off: a short series with
-                // Lanczos σ-factors keeps the accelerations free of truncation ripple.
-                let y: Vec<f64> = (0..per).map(|i| delta[s][i][k]).collect();
-                let mut corr = fourier_fit(&y, STRIDE_S, 5, FIRST_HEEL_STRIKE_S, 0.0);
-                let kmax = corr.cos.len() as f64 + 1.0;
-                for (h, (c, sn)) in corr.cos.iter_mut().zip(corr.sin.iter_mut()).enumerate() {
-                    let x = PI * (h + 1) as f64 / kmax;
-                    let sigma = x.sin() / x;
-                    *c *= sigma;
-                    *sn *= sigma;
-                }
-                let base = normative_series[s][k].clone();
-                targets.joints[ji][a] = Arc::new(blend(&base, &corr, 0.5).scaled(2.0));
+            for (k, &(ji, a)) in g.dofs[s].iter().enumerate() {
+                let y: Vec<f64> = (0..g.per).map(|i| delta[s][i][k]).collect();
+                targets.joints[ji][a] =
+                    Arc::new(blend(&normative_series[s][k], &smooth_correction(&y), 0.5).scaled(2.0));
             }
         }
         // 3. Pelvis from the inverted pendulum over the planted-feet centre of pressure,
@@ -534,13 +365,241 @@ fn design_gait(model: &ScaledModel, targets: &mut DriverTargets, anchored: &Anch
         if round + 1 == rounds {
             break;
         }
+        let series = g.pendulum_pelvis(targets, &pelvis);
+        for (c, n) in current.iter_mut().zip(&series) {
+            *c = blend(c, n, 0.5);
+        }
+        pelvis = g.sample(&current);
+    }
+    targets.base_position = [
+        Arc::new(current[0].clone()),
+        Arc::new(current[1].clone()),
+        Arc::new(current[2].clone()),
+    ];
+    Ok(())
+}
+
+/// A leg correction's periodic series: it has kinks at heel strike and toe off, so a short
+/// series with Lanczos σ-factors keeps the accelerations free of truncation ripple.
+fn smooth_correction(y: &[f64]) -> Fourier {
+    let mut corr = fourier_fit(y, STRIDE_S, 5, FIRST_HEEL_STRIKE_S, 0.0);
+    let kmax = corr.cos.len() as f64 + 1.0;
+    for (h, (c, sn)) in corr.cos.iter_mut().zip(corr.sin.iter_mut()).enumerate() {
+        let x = PI * (h + 1) as f64 / kmax;
+        let sigma = x.sin() / x;
+        *c *= sigma;
+        *sn *= sigma;
+    }
+    corr
+}
+
+/// What every step of [`design_gait`] shares: the model, the stride, the corrected leg
+/// DOFs and the footprints.
+struct Gait<'a> {
+    model: &'a ScaledModel,
+    per: usize,
+    dt: f64,
+    stride: Vec3,
+    speed: Vec3,
+    feet: [usize; 2],
+    dofs: [Vec<(usize, usize)>; 2],
+    anchored: &'a Anchored,
+    hs_index: [usize; 2],
+    /// Heel (x, 0, z) and heading of each foot's print.
+    prints: [(Vec3, f64); 2],
+}
+
+impl<'a> Gait<'a> {
+    fn new(model: &'a ScaledModel, anchored: &'a Anchored) -> Gait<'a> {
+        let t = &model.tables;
+        let per = anchored.samples.len() - 1;
+        let stride = anchored.samples[per] - anchored.samples[0];
+        Gait {
+            model,
+            per,
+            dt: anchored.dt,
+            stride,
+            speed: stride / STRIDE_S,
+            feet: [t.named.r_foot, t.named.l_foot],
+            dofs: [leg_dofs(t, "r"), leg_dofs(t, "l")],
+            anchored,
+            hs_index: [0usize, (LEFT_HEEL_STRIKE * per as f64).round() as usize],
+            prints: [(Vec3::zeros(), 0.0); 2],
+        }
+    }
+    fn time_of(&self, i: usize) -> f64 {
+        FIRST_HEEL_STRIKE_S + i as f64 * self.dt
+    }
+    fn sample(&self, c: &[Fourier]) -> Vec<Vec3> {
+        (0..=self.per)
+            .map(|i| {
+                let t = self.time_of(i);
+                Vec3::new(c[0].eval3(t).0, c[1].eval3(t).0, c[2].eval3(t).0)
+            })
+            .collect()
+    }
+    fn fk(&self, targets: &DriverTargets, p: &Vec3, time: f64) -> crate::multibody::Config {
+        self.model.forward_kinematics(
+            p,
+            &rotation_zxy(&eval_vec(&targets.base_rotation, time)),
+            &targets.joint_angles(&self.model.tables, time),
+        )
+    }
+    /// Nominal footprints from the normative motion at each heel strike, made symmetric:
+    /// the left print half a stride after the right one.
+    fn with_prints(mut self, targets: &DriverTargets, pelvis: &[Vec3]) -> Gait<'a> {
+        let mut prints = [(Vec3::zeros(), 0.0f64); 2];
+        for s in 0..2 {
+            let time = self.time_of(self.hs_index[s]);
+            let q = self.fk(targets, &pelvis[self.hs_index[s]], time);
+            let (heel, _) = sole_points(self.model, self.feet[s]);
+            let hp = q.poses[self.feet[s]].point(&heel);
+            let mid = self.fk(targets, &pelvis[self.hs_index[s]], time + 0.3 * STRIDE_S);
+            let (_, yaw) = pitch_yaw(&mid.poses[self.feet[s]].a);
+            prints[s] = (Vec3::new(hp.x, 0.0, hp.z), yaw);
+        }
+        let width = prints[0].0.z - prints[1].0.z;
+        let mid_z = 0.5 * (prints[0].0.z + prints[1].0.z);
+        prints[0].0.z = mid_z + 0.5 * width;
+        prints[1].0 = Vec3::new(prints[0].0.x + 0.5 * self.stride.x, 0.0, mid_z - 0.5 * width);
+        let yaw_mean = 0.5 * (prints[0].1 - prints[1].1);
+        prints[0].1 = yaw_mean;
+        prints[1].1 = -yaw_mean;
+        self.prints = prints;
+        self
+    }
+    /// Footprint of side s active at sample i (left stance at the start belongs to the
+    /// previous stride).
+    fn footprint(&self, s: usize, i: usize) -> Vec3 {
+        let phi = i as f64 / self.per as f64;
+        if s == 1 && phi < LEFT_HEEL_STRIKE {
+            self.prints[1].0 - Vec3::new(self.stride.x, 0.0, 0.0)
+        } else if s == 0 && phi >= 1.0 {
+            self.prints[0].0 + Vec3::new(self.stride.x, 0.0, 0.0)
+        } else {
+            self.prints[s].0
+        }
+    }
+    /// The point of contact under foot `s` at sample `i`, `share` of the way heel → toe.
+    fn contact(&self, s: usize, i: usize, share: f64) -> Vec3 {
+        let (_, yaw) = self.prints[s];
+        self.footprint(s, i)
+            + rot_y(yaw) * Vec3::new(0.20 * self.model.bodies[self.feet[s]].length_factor * share, 0.0, 0.0)
+    }
+    /// Leg `s`'s angle corrections per sample: the stance ones that plant the foot, the
+    /// swing ones blended from toe off to the next heel strike.
+    fn leg_correction(&self, targets: &DriverTargets, pelvis: &[Vec3], s: usize) -> Vec<Vec<f64>> {
+        let per = self.per;
+        let mut delta = vec![vec![0.0; self.dofs[s].len()]; per + 1];
+        // Walk the stance from its heel strike.
+        let start = self.hs_index[s];
+        let n_stance = (RIGHT_TOE_OFF * per as f64).round() as usize;
+        let mut stance_samples = Vec::new();
+        for m in 0..=n_stance {
+            let i = (start + m) % per;
+            stance_samples.push((i, self.planted(targets, pelvis, s, start + m)));
+        }
+        let d_hs = stance_samples[0].1.clone();
+        let d_to = stance_samples[stance_samples.len() - 1].1.clone();
+        for (i, d) in &stance_samples {
+            delta[*i] = d.clone();
+        }
+        let n_swing = per - n_stance;
+        for m in 1..n_swing {
+            let i = (start + n_stance + m) % per;
+            let u = quintic(m as f64 / n_swing as f64);
+            delta[i] = d_to.iter().zip(&d_hs).map(|(a, b)| a * (1.0 - u) + b * u).collect();
+        }
+        delta[per] = delta[0].clone();
+        delta
+    }
+    /// The correction of leg `s`'s angles at stance sample `j` (from the stride's start)
+    /// that puts its contact point on the print with the print's heading.
+    fn planted(&self, targets: &DriverTargets, pelvis: &[Vec3], s: usize, j: usize) -> Vec<f64> {
+        let (model, t, per) = (self.model, &self.model.tables, self.per);
+        let i = j % per;
+        let time = self.time_of(j);
+        let phi = j as f64 / per as f64;
+        let share = anchor_share(stance_phase(phi, s == 0).unwrap_or(1.0));
+        // Samples past the end of the stride belong to the next one: one stride further.
+        let p_here = pelvis[i] + Vec3::new(self.stride.x, 0.0, self.stride.z) * (j / per) as f64;
+        let qn = self.fk(targets, &p_here, time);
+        // Target orientation: the normative one, with the footprint's heading.
+        let an = qn.poses[self.feet[s]].a;
+        let (_, yaw_n) = pitch_yaw(&an);
+        let r_target = rot_y(self.prints[s].1 - yaw_n) * an;
+        let (heel, toe) = sole_points(model, self.feet[s]);
+        let anchor_local = heel + (toe - heel) * share;
+        let a_target = self.contact(s, j, share);
+        let dofs = &self.dofs[s];
+        let residual = |d: &[f64]| -> nalgebra::SVector<f64, 6> {
+            let mut angles = targets.joint_angles(t, time);
+            for (k, &(ji, a)) in dofs.iter().enumerate() {
+                angles[ji][t.joints[ji].driven_axes[a]] += d[k];
+            }
+            let q = model.forward_kinematics(&p_here, &rotation_zxy(&eval_vec(&targets.base_rotation, time)), &angles);
+            let pose = &q.poses[self.feet[s]];
+            let pe = pose.point(&anchor_local) - a_target;
+            let re =
+                crate::multibody::euler::EulerParams::from_matrix(&(r_target.transpose() * pose.a)).rotation_vector();
+            nalgebra::SVector::<f64, 6>::new(pe.x, pe.y, pe.z, re.x, re.y, re.z)
+        };
+        // Damped, weighted minimum-norm steps (Levenberg–Marquardt; the knee is the dearest
+        // DOF to change, axial rotations the cheapest), ≤ 0.05 rad per DOF.
+        let w: Vec<f64> = dofs
+            .iter()
+            .map(|&(ji, a)| {
+                if t.joints[ji].key.ends_with("knee") {
+                    0.3
+                } else if t.joints[ji].dof_names[a].contains("rotation") {
+                    2.0
+                } else {
+                    1.0
+                }
+            })
+            .collect();
+        // Start from the normative angles (on the flexed-knee branch), not from the previous
+        // sample: near full extension the other branch is close.
+        let mut d = vec![0.0; dofs.len()];
+        for _ in 0..60 {
+            let r0 = residual(&d);
+            if r0.amax() < 1e-10 {
+                break;
+            }
+            let n = d.len();
+            let mut jac = nalgebra::DMatrix::zeros(6, n);
+            for k in 0..n {
+                let mut dp = d.clone();
+                dp[k] += 1e-7;
+                jac.set_column(k, &((residual(&dp) - r0) / 1e-7));
+            }
+            let mut jw = jac.clone();
+            for k in 0..n {
+                jw.column_mut(k).scale_mut(w[k].sqrt());
+            }
+            let jjt = &jw * jw.transpose() + nalgebra::DMatrix::identity(6, 6) * 1e-6;
+            let Some(inv) = jjt.try_inverse() else { break };
+            let mut step = -(jw.transpose() * inv * nalgebra::DVector::from_column_slice(r0.as_slice()));
+            for k in 0..n {
+                step[k] *= w[k].sqrt();
+            }
+            let scale = (0.05 / step.amax().max(1e-300)).min(1.0);
+            for k in 0..n {
+                d[k] += step[k] * scale;
+            }
+        }
+        d
+    }
+    /// The pelvis path whose CoM follows a linear inverted pendulum over the planted feet's
+    /// centre of pressure (the vertical: the planted-feet height, a little lower).
+    fn pendulum_pelvis(&self, targets: &DriverTargets, pelvis: &[Vec3]) -> Vec<Fourier> {
+        let (model, per) = (self.model, self.per);
         let mut cop = Vec::with_capacity(per);
         let mut off = Vec::with_capacity(per);
         let mut com_y = 0.0;
         for i in 0..per {
-            let time = time_of(i);
             let phi = i as f64 / per as f64;
-            let q = fk(&*targets, &pelvis[i], time);
+            let q = self.fk(targets, &pelvis[i], self.time_of(i));
             let com = (0..model.bodies.len())
                 .map(|b| q.poses[b].r * model.bodies[b].mass_kg)
                 .sum::<Vec3>()
@@ -552,27 +611,29 @@ fn design_gait(model: &ScaledModel, targets: &mut DriverTargets, anchored: &Anch
             for (s, share_w) in [(0usize, w), (1usize, 1.0 - w)] {
                 if share_w > 0.0 {
                     let sp = stance_phase(phi, s == 0).unwrap_or(1.0);
-                    c += contact(s, i, anchor_share(sp)) * share_w;
+                    c += self.contact(s, i, anchor_share(sp)) * share_w;
                 }
             }
             cop.push(c);
         }
         let w0sq = 9.81 / com_y;
-        let mut series: Vec<Fourier> = Vec::new();
-        for d in 0..3 {
-            let mut f = if d == 1 {
-                // The planted-feet height, a little lower so that the stance knee stays flexed.
-                let drop = 0.015;
-                let y: Vec<f64> = (0..per).map(|i| anchored.samples[i].y - drop).collect();
-                fourier_fit(&y, STRIDE_S, 4, FIRST_HEEL_STRIKE_S, 0.0)
-            } else {
-                let y: Vec<f64> = (0..per).map(|i| cop[i][d] - speed[d] * i as f64 * dt).collect();
-                let mut f = fourier_fit(&y, STRIDE_S, 20, FIRST_HEEL_STRIKE_S, speed[d]);
+        (0..3)
+            .map(|d| {
+                if d == 1 {
+                    // The planted-feet height, a little lower so that the stance knee stays flexed.
+                    let drop = 0.015;
+                    let y: Vec<f64> = (0..per).map(|i| self.anchored.samples[i].y - drop).collect();
+                    return fourier_fit(&y, STRIDE_S, 4, FIRST_HEEL_STRIKE_S, 0.0);
+                }
+                let y: Vec<f64> = (0..per)
+                    .map(|i| cop[i][d] - self.speed[d] * i as f64 * self.dt)
+                    .collect();
+                let mut f = fourier_fit(&y, STRIDE_S, 20, FIRST_HEEL_STRIKE_S, self.speed[d]);
                 for (n, (c, sn)) in f.cos.iter_mut().zip(f.sin.iter_mut()).enumerate() {
                     let wn = 2.0 * PI * (n + 1) as f64 / STRIDE_S;
-                    let g = w0sq / (w0sq + wn * wn);
-                    *c *= g;
-                    *sn *= g;
+                    let gain = w0sq / (w0sq + wn * wn);
+                    *c *= gain;
+                    *sn *= gain;
                 }
                 let o: Vec<f64> = off.iter().map(|v| v[d]).collect();
                 let fo = fourier_fit(&o, STRIDE_S, 20, FIRST_HEEL_STRIKE_S, 0.0);
@@ -582,24 +643,9 @@ fn design_gait(model: &ScaledModel, targets: &mut DriverTargets, anchored: &Anch
                     f.sin[n] -= fo.sin[n];
                 }
                 f
-            };
-            if d == 0 {
-                // Keep the footprints: the pelvis x series is anchored on sample 0.
-                f.a0 += 0.0;
-            }
-            series.push(f);
-        }
-        for (c, n) in current.iter_mut().zip(&series) {
-            *c = blend(c, n, 0.5);
-        }
-        pelvis = sample(&current);
+            })
+            .collect()
     }
-    targets.base_position = [
-        Arc::new(current[0].clone()),
-        Arc::new(current[1].clone()),
-        Arc::new(current[2].clone()),
-    ];
-    Ok(())
 }
 
 impl Fourier {

@@ -170,6 +170,63 @@ pub fn read_file(path: &Path) -> Result<C3dFile> {
 
 /// Parse C3D bytes (`path` for messages only).
 pub fn parse(path: &Path, buf: &[u8]) -> Result<C3dFile> {
+    let (processor, pstart) = processor_of(path, buf)?;
+    let r = Reader {
+        buf,
+        proc_: processor,
+        path,
+    };
+    let h = Header::read(&r)?;
+    let params = parse_params(&r, pstart)?;
+    let header_events = parse_header_events(&r)?;
+    let get = |g: &str, n: &str| params.get(g).and_then(|m| m.get(n));
+    let frames = frame_count(
+        &h,
+        get("POINT", "FRAMES"),
+        get("TRIAL", "ACTUAL_START_FIELD"),
+        get("TRIAL", "ACTUAL_END_FIELD"),
+    );
+    if frames == 0 {
+        return Err(Error::format(
+            path,
+            "header words 4-5",
+            format!("first frame {}, last frame {}: no frames", h.first, h.last),
+        ));
+    }
+    let layout = Layout::check(
+        path,
+        &h,
+        get("ANALOG", "USED").and_then(Param::scalar),
+        frames,
+        buf.len(),
+    )?;
+    let unsigned_analog = get("ANALOG", "FORMAT")
+        .map(|p| {
+            p.strings()
+                .first()
+                .map(|s| s.eq_ignore_ascii_case("UNSIGNED"))
+                .unwrap_or(false)
+        })
+        .unwrap_or(false);
+    let (points, analog_raw) = read_data(buf, processor, &h, &layout, frames, unsigned_analog);
+    Ok(C3dFile {
+        path: path.to_path_buf(),
+        processor,
+        n_points: h.n_points,
+        first_frame: h.first.max(1),
+        frames,
+        point_scale: h.scale,
+        frame_rate: h.frame_rate,
+        analog_per_frame: h.analog_per_frame,
+        params,
+        points,
+        analog_raw,
+        header_events,
+    })
+}
+
+/// The processor type (parameter section byte 4) and where the parameter section starts.
+fn processor_of(path: &Path, buf: &[u8]) -> Result<(Processor, usize)> {
     if buf.len() < 512 {
         return Err(Error::format(
             path,
@@ -212,40 +269,59 @@ pub fn parse(path: &Path, buf: &[u8]) -> Result<C3dFile> {
             ));
         }
     };
-    let r = Reader {
-        buf,
-        proc_: processor,
-        path,
-    };
-    let n_points = r.u16(2, "header word 2")? as usize;
-    let analog_total = r.u16(4, "header word 3")? as usize;
-    let first = r.u16(6, "header word 4")? as u32;
-    let last = r.u16(8, "header word 5")? as u32;
-    let scale = r.f32(12, "header words 7-8")?;
-    let data_block = r.u16(16, "header word 9")? as usize;
-    let analog_per_frame = r.u16(18, "header word 10")? as usize;
-    let frame_rate = r.f32(20, "header words 11-12")? as f64;
-    if !(frame_rate > 0.0 && frame_rate.is_finite()) {
-        return Err(Error::format(
-            path,
-            "header words 11-12",
-            format!("frame rate {frame_rate} (must be > 0)"),
-        ));
-    }
-    if !scale.is_finite() || scale == 0.0 {
-        return Err(Error::format(
-            path,
-            "header words 7-8",
-            format!("point scale factor {scale} (must be non-zero)"),
-        ));
-    }
-    let params = parse_params(&r, pstart)?;
-    let header_events = parse_header_events(&r)?;
+    Ok((processor, pstart))
+}
 
-    let get = |g: &str, n: &str| params.get(g).and_then(|m| m.get(n));
-    // Frame count: header, or POINT:FRAMES / TRIAL:ACTUAL_*_FIELD for long files.
-    let mut frames = if last >= first { (last - first + 1) as usize } else { 0 };
-    if let Some(p) = get("POINT", "FRAMES") {
+/// The 512-byte header's words.
+struct Header {
+    n_points: usize,
+    analog_total: usize,
+    first: u32,
+    last: u32,
+    scale: f32,
+    data_block: usize,
+    analog_per_frame: usize,
+    frame_rate: f64,
+}
+
+impl Header {
+    fn read(r: &Reader) -> Result<Header> {
+        let h = Header {
+            n_points: r.u16(2, "header word 2")? as usize,
+            analog_total: r.u16(4, "header word 3")? as usize,
+            first: r.u16(6, "header word 4")? as u32,
+            last: r.u16(8, "header word 5")? as u32,
+            scale: r.f32(12, "header words 7-8")?,
+            data_block: r.u16(16, "header word 9")? as usize,
+            analog_per_frame: r.u16(18, "header word 10")? as usize,
+            frame_rate: r.f32(20, "header words 11-12")? as f64,
+        };
+        if !(h.frame_rate > 0.0 && h.frame_rate.is_finite()) {
+            return Err(Error::format(
+                r.path,
+                "header words 11-12",
+                format!("frame rate {} (must be > 0)", h.frame_rate),
+            ));
+        }
+        if !h.scale.is_finite() || h.scale == 0.0 {
+            return Err(Error::format(
+                r.path,
+                "header words 7-8",
+                format!("point scale factor {} (must be non-zero)", h.scale),
+            ));
+        }
+        Ok(h)
+    }
+}
+
+/// Frame count: the header's, or POINT:FRAMES / TRIAL:ACTUAL_*_FIELD for long files.
+fn frame_count(h: &Header, point_frames: Option<&Param>, start: Option<&Param>, end: Option<&Param>) -> usize {
+    let mut frames = if h.last >= h.first {
+        (h.last - h.first + 1) as usize
+    } else {
+        0
+    };
+    if let Some(p) = point_frames {
         let v = match &p.data {
             ParamData::Int(v) => v.first().map(|&x| x as u16 as usize),
             _ => p.scalar().map(|x| x as usize),
@@ -256,7 +332,7 @@ pub fn parse(path: &Path, buf: &[u8]) -> Result<C3dFile> {
             frames = v;
         }
     }
-    if let (Some(s), Some(e)) = (get("TRIAL", "ACTUAL_START_FIELD"), get("TRIAL", "ACTUAL_END_FIELD")) {
+    if let (Some(s), Some(e)) = (start, end) {
         let field = |p: &Param| -> Option<usize> {
             let v = p.numbers();
             (v.len() == 2).then(|| (v[0] as i16 as u16) as usize + 65536 * ((v[1] as i16 as u16) as usize))
@@ -268,68 +344,99 @@ pub fn parse(path: &Path, buf: &[u8]) -> Result<C3dFile> {
             frames = e - s + 1;
         }
     }
-    if frames == 0 {
-        return Err(Error::format(
-            path,
-            "header words 4-5",
-            format!("first frame {first}, last frame {last}: no frames"),
-        ));
-    }
-    let analog_channels = analog_total.checked_div(analog_per_frame).unwrap_or(0);
-    if analog_per_frame > 0 && !analog_total.is_multiple_of(analog_per_frame) {
-        return Err(Error::format(
-            path,
-            "header words 3 and 10",
-            format!(
-                "{analog_total} analog samples per frame is not a multiple of {analog_per_frame} samples per channel"
-            ),
-        ));
-    }
-    if let Some(used) = get("ANALOG", "USED").and_then(Param::scalar)
-        && analog_per_frame > 0
-        && used as usize != analog_channels
-    {
-        return Err(Error::format(
-            path,
-            "parameter ANALOG:USED",
-            format!(
-                "{used} channels, but the header gives {analog_total} samples per frame at {analog_per_frame} per channel"
-            ),
-        ));
-    }
-    let is_float = scale < 0.0;
-    let word = if is_float { 4 } else { 2 };
-    let bytes_per_frame = word * (4 * n_points + analog_total);
-    if data_block < 2 {
-        return Err(Error::format(
-            path,
-            "header word 9",
-            format!("data section pointer {data_block} (must be ≥ 2)"),
-        ));
-    }
-    let dstart = (data_block - 1) * 512;
-    let available = buf.len().saturating_sub(dstart);
-    if available < frames * bytes_per_frame {
-        return Err(Error::format(
-            path,
-            "data section",
-            format!(
-                "truncated: {frames} frames need {} bytes from block {data_block}, the file holds {available}",
-                frames * bytes_per_frame
-            ),
-        ));
-    }
-    let unsigned_analog = get("ANALOG", "FORMAT")
-        .map(|p| {
-            p.strings()
-                .first()
-                .map(|s| s.eq_ignore_ascii_case("UNSIGNED"))
-                .unwrap_or(false)
+    frames
+}
+
+/// Where the data section is and how a frame is laid out, checked against the file's size.
+struct Layout {
+    is_float: bool,
+    word: usize,
+    analog_channels: usize,
+    bytes_per_frame: usize,
+    dstart: usize,
+}
+
+impl Layout {
+    fn check(path: &Path, h: &Header, analog_used: Option<f64>, frames: usize, file_len: usize) -> Result<Layout> {
+        let analog_channels = h.analog_total.checked_div(h.analog_per_frame).unwrap_or(0);
+        if h.analog_per_frame > 0 && !h.analog_total.is_multiple_of(h.analog_per_frame) {
+            return Err(Error::format(
+                path,
+                "header words 3 and 10",
+                format!(
+                    "{} analog samples per frame is not a multiple of {} samples per channel",
+                    h.analog_total, h.analog_per_frame
+                ),
+            ));
+        }
+        if let Some(used) = analog_used
+            && h.analog_per_frame > 0
+            && used as usize != analog_channels
+        {
+            return Err(Error::format(
+                path,
+                "parameter ANALOG:USED",
+                format!(
+                    "{used} channels, but the header gives {} samples per frame at {} per channel",
+                    h.analog_total, h.analog_per_frame
+                ),
+            ));
+        }
+        let is_float = h.scale < 0.0;
+        let word = if is_float { 4 } else { 2 };
+        let bytes_per_frame = word * (4 * h.n_points + h.analog_total);
+        if h.data_block < 2 {
+            return Err(Error::format(
+                path,
+                "header word 9",
+                format!("data section pointer {} (must be ≥ 2)", h.data_block),
+            ));
+        }
+        // A frame of no bytes would let any frame count pass the size check below (and
+        // every per-frame table be sized from a number alone).
+        if bytes_per_frame == 0 {
+            return Err(Error::format(
+                path,
+                "header words 2-3",
+                format!("no points and no analog channels: the {frames} frame(s) it declares hold no data"),
+            ));
+        }
+        let dstart = (h.data_block - 1) * 512;
+        let available = file_len.saturating_sub(dstart);
+        if available / bytes_per_frame < frames {
+            return Err(Error::format(
+                path,
+                "data section",
+                format!(
+                    "truncated: {frames} frames need {} bytes from block {}, the file holds {available}",
+                    frames.saturating_mul(bytes_per_frame),
+                    h.data_block
+                ),
+            ));
+        }
+        Ok(Layout {
+            is_float,
+            word,
+            analog_channels,
+            bytes_per_frame,
+            dstart,
         })
-        .unwrap_or(false);
-    let scale_abs = scale.abs();
-    let mut points = vec![Vec::with_capacity(frames); n_points];
-    let mut analog_raw = vec![Vec::with_capacity(frames * analog_per_frame); analog_channels];
+    }
+}
+
+/// The points ([x, y, z, residual] per frame) and raw analog samples of the data section.
+fn read_data(
+    buf: &[u8],
+    processor: Processor,
+    h: &Header,
+    l: &Layout,
+    frames: usize,
+    unsigned_analog: bool,
+) -> (Vec<Vec<[f32; 4]>>, Vec<Vec<f32>>) {
+    let (word, is_float) = (l.word, l.is_float);
+    let scale_abs = h.scale.abs();
+    let mut points = vec![Vec::with_capacity(frames); h.n_points];
+    let mut analog_raw = vec![Vec::with_capacity(frames * h.analog_per_frame); l.analog_channels];
     let read_word = |pos: usize| -> f32 {
         let b = &buf[pos..pos + word];
         if is_float {
@@ -343,7 +450,7 @@ pub fn parse(path: &Path, buf: &[u8]) -> Result<C3dFile> {
         }
     };
     for f in 0..frames {
-        let base = dstart + f * bytes_per_frame;
+        let base = l.dstart + f * l.bytes_per_frame;
         for (p, track) in points.iter_mut().enumerate() {
             let o = base + p * 4 * word;
             let (x, y, z, w) = (
@@ -357,10 +464,10 @@ pub fn parse(path: &Path, buf: &[u8]) -> Result<C3dFile> {
             let s = if is_float { 1.0 } else { scale_abs };
             track.push([x * s, y * s, z * s, residual]);
         }
-        let abase = base + 4 * n_points * word;
-        for s in 0..analog_per_frame {
+        let abase = base + 4 * h.n_points * word;
+        for s in 0..h.analog_per_frame {
             for (c, ch) in analog_raw.iter_mut().enumerate() {
-                let o = abase + (s * analog_channels + c) * word;
+                let o = abase + (s * l.analog_channels + c) * word;
                 let mut v = read_word(o);
                 if unsigned_analog && !is_float {
                     v = (v as i16 as u16) as f32;
@@ -369,20 +476,7 @@ pub fn parse(path: &Path, buf: &[u8]) -> Result<C3dFile> {
             }
         }
     }
-    Ok(C3dFile {
-        path: path.to_path_buf(),
-        processor,
-        n_points,
-        first_frame: first.max(1),
-        frames,
-        point_scale: scale,
-        frame_rate,
-        analog_per_frame,
-        params,
-        points,
-        analog_raw,
-        header_events,
-    })
+    (points, analog_raw)
 }
 
 fn parse_params(r: &Reader, pstart: usize) -> Result<BTreeMap<String, BTreeMap<String, Param>>> {
@@ -829,104 +923,147 @@ fn moment_unit_factor(unit: &str) -> Option<f64> {
     }
 }
 
-fn read_plates(
-    f: &C3dFile,
-    units: LengthUnit,
-    zero_baseline: bool,
-    warnings: &mut Vec<String>,
-) -> Result<Vec<ForcePlate>> {
-    let used = match f.param("FORCE_PLATFORM", "USED").and_then(Param::scalar) {
-        Some(u) if u >= 1.0 => u as usize,
-        _ => return Ok(vec![]),
-    };
-    let path = &f.path;
-    let need = |name: &str| {
-        f.param("FORCE_PLATFORM", name).ok_or_else(|| {
-            Error::format(
-                path,
-                format!("parameter FORCE_PLATFORM:{name}"),
-                format!("missing (FORCE_PLATFORM:USED = {used})"),
-            )
-        })
-    };
-    let types = need("TYPE")?.numbers();
-    let channel_p = need("CHANNEL")?;
-    let corners = need("CORNERS")?.numbers();
-    let origins = need("ORIGIN")?.numbers();
-    let per_plate = channel_p.dims.first().copied().unwrap_or(6).max(1);
-    let channels = channel_p.numbers();
-    if types.len() < used {
-        return Err(Error::format(
-            path,
-            "parameter FORCE_PLATFORM:TYPE",
-            format!("{} values for {used} plates", types.len()),
-        ));
-    }
-    if corners.len() < 12 * used {
-        return Err(Error::format(
-            path,
-            "parameter FORCE_PLATFORM:CORNERS",
-            format!("{} values for {used} plates (need 12 each)", corners.len()),
-        ));
-    }
-    if origins.len() < 3 * used {
-        return Err(Error::format(
-            path,
-            "parameter FORCE_PLATFORM:ORIGIN",
-            format!("{} values for {used} plates (need 3 each)", origins.len()),
-        ));
-    }
-    if channels.len() < per_plate * used {
-        return Err(Error::format(
-            path,
-            "parameter FORCE_PLATFORM:CHANNEL",
-            format!("{} values for {used} plates", channels.len()),
-        ));
-    }
-    let cal = f.param("FORCE_PLATFORM", "CAL_MATRIX");
-    let zero = f
-        .param("FORCE_PLATFORM", "ZERO")
-        .map(Param::numbers)
-        .unwrap_or_default();
-    let analog = f.analog_scaled()?;
-    let analog_units = f.analog_units();
-    let rate = f.analog_rate();
-    let n_samples = analog.first().map_or(0, Vec::len);
-    let k = units.to_m();
-    let mut plates = Vec::new();
-    for i in 0..used {
-        let ty = types[i] as i64;
-        let name = format!("FP{}", i + 1);
-        if !(1..=4).contains(&ty) {
-            warnings.push(format!(
-                "{name}: force platform TYPE {ty} is not supported (1–4); plate ignored"
-            ));
-            continue;
+/// FORCE_PLATFORM parameters of a file with `used` plates, checked for their sizes.
+struct PlateParams<'a> {
+    used: usize,
+    types: Vec<f64>,
+    channels: Vec<f64>,
+    per_plate: usize,
+    corners: Vec<f64>,
+    origins: Vec<f64>,
+    cal: Option<&'a Param>,
+    zero: Vec<f64>,
+}
+
+impl<'a> PlateParams<'a> {
+    /// None when the file says it has no plates.
+    fn read(f: &'a C3dFile) -> Result<Option<PlateParams<'a>>> {
+        let used = match f.param("FORCE_PLATFORM", "USED").and_then(Param::scalar) {
+            Some(u) if u >= 1.0 => u as usize,
+            _ => return Ok(None),
+        };
+        let path = &f.path;
+        let need = |name: &str| {
+            f.param("FORCE_PLATFORM", name).ok_or_else(|| {
+                Error::format(
+                    path,
+                    format!("parameter FORCE_PLATFORM:{name}"),
+                    format!("missing (FORCE_PLATFORM:USED = {used})"),
+                )
+            })
+        };
+        let types = need("TYPE")?.numbers();
+        let channel_p = need("CHANNEL")?;
+        let p = PlateParams {
+            used,
+            types,
+            per_plate: channel_p.dims.first().copied().unwrap_or(6).max(1),
+            channels: channel_p.numbers(),
+            corners: need("CORNERS")?.numbers(),
+            origins: need("ORIGIN")?.numbers(),
+            cal: f.param("FORCE_PLATFORM", "CAL_MATRIX"),
+            zero: f
+                .param("FORCE_PLATFORM", "ZERO")
+                .map(Param::numbers)
+                .unwrap_or_default(),
+        };
+        let short = |what: &str, have: usize, need: usize, each: &str| {
+            (have < need).then(|| {
+                Error::format(
+                    path,
+                    format!("parameter FORCE_PLATFORM:{what}"),
+                    format!("{have} values for {used} plates{each}"),
+                )
+            })
+        };
+        let checks = [
+            short("TYPE", p.types.len(), used, ""),
+            short("CORNERS", p.corners.len(), 12 * used, " (need 12 each)"),
+            short("ORIGIN", p.origins.len(), 3 * used, " (need 3 each)"),
+            short("CHANNEL", p.channels.len(), p.per_plate * used, ""),
+        ];
+        match checks.into_iter().flatten().next() {
+            Some(e) => Err(e),
+            None => Ok(Some(p)),
         }
+    }
+
+    /// Plate `i`'s analog channels (0-based), `nch` of them.
+    fn channels_of(&self, path: &Path, i: usize, name: &str, ty: i64, analog_channels: usize) -> Result<Vec<usize>> {
         let nch = if ty == 3 { 8 } else { 6 };
-        if per_plate < nch {
+        if self.per_plate < nch {
             return Err(Error::format(
                 path,
                 "parameter FORCE_PLATFORM:CHANNEL",
-                format!("{name} (TYPE {ty}) needs {nch} channels, the parameter has {per_plate}"),
+                format!(
+                    "{name} (TYPE {ty}) needs {nch} channels, the parameter has {}",
+                    self.per_plate
+                ),
             ));
         }
-        let mut ch = Vec::with_capacity(nch);
-        for j in 0..nch {
-            let c = channels[i * per_plate + j] as i64;
-            if c < 1 || c as usize > analog.len() {
-                return Err(Error::format(
-                    path,
-                    "parameter FORCE_PLATFORM:CHANNEL",
-                    format!(
-                        "{name} channel {} = {c}, but the file has {} analog channels",
-                        j + 1,
-                        analog.len()
-                    ),
-                ));
-            }
-            ch.push(c as usize - 1);
+        (0..nch)
+            .map(|j| {
+                let c = self.channels[i * self.per_plate + j] as i64;
+                if c < 1 || c as usize > analog_channels {
+                    return Err(Error::format(
+                        path,
+                        "parameter FORCE_PLATFORM:CHANNEL",
+                        format!(
+                            "{name} channel {} = {c}, but the file has {analog_channels} analog channels",
+                            j + 1
+                        ),
+                    ));
+                }
+                Ok(c as usize - 1)
+            })
+            .collect()
+    }
+
+    /// Plate `i`'s TYPE-4 calibration matrix (stored column-major: (r, c) at c·6 + r).
+    fn cal_matrix(&self, path: &Path, i: usize, name: &str) -> Result<[[f64; 6]; 6]> {
+        let p = self.cal.ok_or_else(|| {
+            Error::format(
+                path,
+                "parameter FORCE_PLATFORM:CAL_MATRIX",
+                format!("missing, but {name} is TYPE 4"),
+            )
+        })?;
+        let v = p.numbers();
+        // One 6×6 block per plate, in plate order.
+        if v.len() < 36 * (i + 1) {
+            return Err(Error::format(
+                path,
+                "parameter FORCE_PLATFORM:CAL_MATRIX",
+                format!("{} values; {name} needs block {}", v.len(), i + 1),
+            ));
         }
+        Ok(std::array::from_fn(|r| {
+            std::array::from_fn(|cc| v[36 * i + cc * 6 + r])
+        }))
+    }
+}
+
+/// Where a plate lies in the lab (m): its corners, the origin of its sensors below the
+/// surface (plate axes), its axes as columns, the surface centre and half sizes.
+struct PlateGeometry {
+    corners: [Vec3; 4],
+    origin: Vec3,
+    rot: Mat3,
+    centre: Vec3,
+    half: (f64, f64),
+}
+
+impl PlateGeometry {
+    fn of(
+        p: &PlateParams,
+        path: &Path,
+        i: usize,
+        name: &str,
+        ty: i64,
+        k: f64,
+        notes: &mut Vec<String>,
+    ) -> Result<PlateGeometry> {
+        let (corners, origins) = (&p.corners, &p.origins);
         let c: [Vec3; 4] = std::array::from_fn(|j| {
             Vec3::new(
                 corners[12 * i + 3 * j],
@@ -934,7 +1071,6 @@ fn read_plates(
                 corners[12 * i + 3 * j + 2],
             ) * k
         });
-        let mut notes = Vec::new();
         let mut origin = Vec3::new(origins[3 * i], origins[3 * i + 1], origins[3 * i + 2]) * k;
         if ty == 1 {
             origin.x = 0.0;
@@ -958,41 +1094,52 @@ fn read_plates(
         let ay0 = c[0] - c[3];
         let az = ax.cross(&ay0);
         let ay = az.cross(&ax);
-        let (ax, ay, az) = match (crate::math::unit(&ax), crate::math::unit(&ay), crate::math::unit(&az)) {
-            (Some(a), Some(b), Some(cc)) => (a, b, cc),
-            _ => {
-                return Err(Error::format(
-                    path,
-                    "parameter FORCE_PLATFORM:CORNERS",
-                    format!("{name}: corners do not span a plate"),
-                ));
-            }
+        let (Some(ax), Some(ay), Some(az)) = (crate::math::unit(&ax), crate::math::unit(&ay), crate::math::unit(&az))
+        else {
+            return Err(Error::format(
+                path,
+                "parameter FORCE_PLATFORM:CORNERS",
+                format!("{name}: corners do not span a plate"),
+            ));
         };
-        let rot = Mat3::from_columns(&[ax, ay, az]);
-        let centre = (c[0] + c[1] + c[2] + c[3]) / 4.0;
-        let half_x = 0.5 * (c[0] - c[1]).norm();
-        let half_y = 0.5 * (c[0] - c[3]).norm();
-        // Calibration matrix for TYPE 4 (stored column-major: element (r, c) at c*6 + r).
-        let cal_m: Option<[[f64; 6]; 6]> = if ty == 4 {
-            let p = cal.ok_or_else(|| {
-                Error::format(
-                    path,
-                    "parameter FORCE_PLATFORM:CAL_MATRIX",
-                    format!("missing, but {name} is TYPE 4"),
-                )
-            })?;
-            let v = p.numbers();
-            let idx4 = i; // one 6×6 block per plate, in plate order
-            if v.len() < 36 * (idx4 + 1) {
-                return Err(Error::format(
-                    path,
-                    "parameter FORCE_PLATFORM:CAL_MATRIX",
-                    format!("{} values; {name} needs block {}", v.len(), idx4 + 1),
-                ));
-            }
-            Some(std::array::from_fn(|r| {
-                std::array::from_fn(|cc| v[36 * idx4 + cc * 6 + r])
-            }))
+        Ok(PlateGeometry {
+            corners: c,
+            origin,
+            rot: Mat3::from_columns(&[ax, ay, az]),
+            centre: (c[0] + c[1] + c[2] + c[3]) / 4.0,
+            half: (0.5 * (c[0] - c[1]).norm(), 0.5 * (c[0] - c[3]).norm()),
+        })
+    }
+}
+
+fn read_plates(
+    f: &C3dFile,
+    units: LengthUnit,
+    zero_baseline: bool,
+    warnings: &mut Vec<String>,
+) -> Result<Vec<ForcePlate>> {
+    let Some(params) = PlateParams::read(f)? else {
+        return Ok(vec![]);
+    };
+    let analog = f.analog_scaled()?;
+    let analog_units = f.analog_units();
+    let n_samples = analog.first().map_or(0, Vec::len);
+    let k = units.to_m();
+    let mut plates = Vec::new();
+    for i in 0..params.used {
+        let ty = params.types[i] as i64;
+        let name = format!("FP{}", i + 1);
+        if !(1..=4).contains(&ty) {
+            warnings.push(format!(
+                "{name}: force platform TYPE {ty} is not supported (1–4); plate ignored"
+            ));
+            continue;
+        }
+        let ch = params.channels_of(&f.path, i, &name, ty, analog.len())?;
+        let mut notes = Vec::new();
+        let g = PlateGeometry::of(&params, &f.path, i, &name, ty, k, &mut notes)?;
+        let cal_m = if ty == 4 {
+            Some(params.cal_matrix(&f.path, i, &name)?)
         } else {
             None
         };
@@ -1009,88 +1156,36 @@ fn read_plates(
                 )),
             }
         }
-        let mut fm = plate_wrenches(ty, &ch, &analog, cal_m.as_ref(), &origin, k, m_factor, n_samples);
+        let wrenches = |factor: f64| plate_wrenches(ty, &ch, &analog, cal_m.as_ref(), &g.origin, k, factor, n_samples);
+        let mut fm = wrenches(m_factor);
         // Moment-unit check: the COP must lie on the plate.
-        if ty != 1 {
-            let inside = |fm: &[([f64; 3], [f64; 3])], s: f64| -> (usize, usize) {
-                let mut n = 0;
-                let mut ok = 0;
-                for (fv, mv) in fm {
-                    if fv[2].abs() > 50.0 {
-                        n += 1;
-                        let x = -mv[1] * s / fv[2];
-                        let y = mv[0] * s / fv[2];
-                        if x.abs() <= 1.25 * half_x && y.abs() <= 1.25 * half_y {
-                            ok += 1;
-                        }
-                    }
-                }
-                (ok, n)
-            };
-            let (ok1, n) = inside(&fm, 1.0);
-            if n > 20 && (ok1 as f64) < 0.5 * n as f64 {
-                for alt in [1e-3, 1e3] {
-                    let (ok2, _) = inside(&fm, alt);
-                    if ok2 as f64 > 0.9 * n as f64 {
-                        notes.push(format!(
-                            "moment channels labelled '{}' put the COP off the plate in {}% of loaded samples; read as {}",
-                            analog_units[ch[3]],
-                            100 - 100 * ok1 / n,
-                            if alt < 1.0 { "N·mm" } else { "N·m" }
-                        ));
-                        // Rescale moments; the origin transport term is recomputed.
-                        fm = plate_wrenches(ty, &ch, &analog, cal_m.as_ref(), &origin, k, m_factor * alt, n_samples);
-                        break;
-                    }
-                }
-            }
+        if ty != 1
+            && let Some(alt) = moment_rescale(&fm, g.half)
+        {
+            let ok1 = cop_on_plate(&fm, 1.0, g.half);
+            notes.push(format!(
+                "moment channels labelled '{}' put the COP off the plate in {}% of loaded samples; read as {}",
+                analog_units[ch[3]],
+                100 - 100 * ok1.0 / ok1.1,
+                if alt < 1.0 { "N·mm" } else { "N·m" }
+            ));
+            // Rescale moments; the origin transport term is recomputed.
+            fm = wrenches(m_factor * alt);
         }
-        // Baseline (FORCE_PLATFORM:ZERO), only when the plate is unloaded in that window.
-        if zero_baseline && zero.len() >= 2 && zero[0] >= 1.0 && zero[1] >= zero[0] {
-            let a = (zero[0] as usize - 1) * f.analog_per_frame;
-            let b = ((zero[1] as usize) * f.analog_per_frame).min(n_samples);
-            if b > a {
-                let nwin = (b - a) as f64;
-                let mut mean = ([0.0; 3], [0.0; 3]);
-                for (fv, mv) in &fm[a..b] {
-                    for j in 0..3 {
-                        mean.0[j] += fv[j] / nwin;
-                        mean.1[j] += mv[j] / nwin;
-                    }
-                }
-                let fz = mean.0[2].abs();
-                if fz < 20.0 {
-                    for (fv, mv) in fm.iter_mut() {
-                        for j in 0..3 {
-                            fv[j] -= mean.0[j];
-                            mv[j] -= mean.1[j];
-                        }
-                    }
-                    let fmag = (mean.0[0].powi(2) + mean.0[1].powi(2) + mean.0[2].powi(2)).sqrt();
-                    if fmag > 1.0 {
-                        notes.push(format!(
-                            "baseline over FORCE_PLATFORM:ZERO frames {}–{} removed ({fmag:.1} N)",
-                            zero[0], zero[1]
-                        ));
-                    }
-                } else {
-                    notes.push(format!(
-                        "FORCE_PLATFORM:ZERO window is loaded ({fz:.0} N); baseline not removed"
-                    ));
-                }
-            }
+        if zero_baseline {
+            remove_zero_baseline(&mut fm, &params.zero, f.analog_per_frame, &mut notes);
         }
         let (force, moment): (Vec<Vec3>, Vec<Vec3>) = fm
             .iter()
-            .map(|(fv, mv)| (rot * Vec3::from(*fv), rot * Vec3::from(*mv)))
+            .map(|(fv, mv)| (g.rot * Vec3::from(*fv), g.rot * Vec3::from(*mv)))
             .unzip();
         plates.push(ForcePlate {
             name,
-            rate_hz: rate,
+            rate_hz: f.analog_rate(),
             start_time_s: 0.0,
             foot: None,
-            corners: Some(c),
-            origin: centre,
+            corners: Some(g.corners),
+            origin: g.centre,
             force,
             moment,
             plate_type: ty as u8,
@@ -1098,6 +1193,77 @@ fn read_plates(
         });
     }
     Ok(plates)
+}
+
+/// (samples with the COP on the plate, loaded samples) with the moments scaled by `s`.
+fn cop_on_plate(fm: &[([f64; 3], [f64; 3])], s: f64, (half_x, half_y): (f64, f64)) -> (usize, usize) {
+    let mut n = 0;
+    let mut ok = 0;
+    for (fv, mv) in fm {
+        if fv[2].abs() > 50.0 {
+            n += 1;
+            let x = -mv[1] * s / fv[2];
+            let y = mv[0] * s / fv[2];
+            if x.abs() <= 1.25 * half_x && y.abs() <= 1.25 * half_y {
+                ok += 1;
+            }
+        }
+    }
+    (ok, n)
+}
+
+/// A factor (1e-3 or 1e3) on the moments that puts the COP on the plate when their labelled
+/// unit puts it off in most loaded samples; None when the labels are right.
+fn moment_rescale(fm: &[([f64; 3], [f64; 3])], half: (f64, f64)) -> Option<f64> {
+    let (ok1, n) = cop_on_plate(fm, 1.0, half);
+    if n > 20 && (ok1 as f64) < 0.5 * n as f64 {
+        [1e-3, 1e3]
+            .into_iter()
+            .find(|&alt| cop_on_plate(fm, alt, half).0 as f64 > 0.9 * n as f64)
+    } else {
+        None
+    }
+}
+
+/// Remove the baseline over FORCE_PLATFORM:ZERO's frames, only when the plate is unloaded
+/// in that window.
+fn remove_zero_baseline(fm: &mut [([f64; 3], [f64; 3])], zero: &[f64], per_frame: usize, notes: &mut Vec<String>) {
+    if !(zero.len() >= 2 && zero[0] >= 1.0 && zero[1] >= zero[0]) {
+        return;
+    }
+    let a = (zero[0] as usize - 1) * per_frame;
+    let b = ((zero[1] as usize) * per_frame).min(fm.len());
+    if b <= a {
+        return;
+    }
+    let nwin = (b - a) as f64;
+    let mut mean = ([0.0; 3], [0.0; 3]);
+    for (fv, mv) in &fm[a..b] {
+        for j in 0..3 {
+            mean.0[j] += fv[j] / nwin;
+            mean.1[j] += mv[j] / nwin;
+        }
+    }
+    let fz = mean.0[2].abs();
+    if fz >= 20.0 {
+        notes.push(format!(
+            "FORCE_PLATFORM:ZERO window is loaded ({fz:.0} N); baseline not removed"
+        ));
+        return;
+    }
+    for (fv, mv) in fm.iter_mut() {
+        for j in 0..3 {
+            fv[j] -= mean.0[j];
+            mv[j] -= mean.1[j];
+        }
+    }
+    let fmag = (mean.0[0].powi(2) + mean.0[1].powi(2) + mean.0[2].powi(2)).sqrt();
+    if fmag > 1.0 {
+        notes.push(format!(
+            "baseline over FORCE_PLATFORM:ZERO frames {}–{} removed ({fmag:.1} N)",
+            zero[0], zero[1]
+        ));
+    }
 }
 
 /// Force (N) and moment about the surface centre (N·m), plate axes, per analog sample.

@@ -411,24 +411,7 @@ pub fn load_trial(source: &TrialSource, opts: &LoadOptions) -> Result<Trial> {
         TrialSource::Manifest(p) => (Some(read_manifest(p)?), Some(p.clone())),
         TrialSource::C3d(_) => (None, None),
     };
-    let (marker_path, force_path, static_path) = match (&manifest, &manifest_path) {
-        (Some(m), Some(mp)) => {
-            let markers = resolve_file(mp, "markers.file", &m.markers.file)?;
-            let forces = m
-                .forces
-                .as_ref()
-                .map(|f| resolve_file(mp, "forces.file", &f.file))
-                .transpose()?;
-            let stat = m
-                .markers
-                .static_file
-                .as_ref()
-                .map(|s| resolve_file(mp, "markers.static", s))
-                .transpose()?;
-            (markers, forces, stat)
-        }
-        _ => (source.path().to_path_buf(), None, None),
-    };
+    let (marker_path, force_path, static_path) = input_paths(source, manifest.as_ref(), manifest_path.as_deref())?;
     let mut warnings = Vec::new();
     let static_path = match (&opts.static_path, static_path, source) {
         (Some(p), _, _) => Some(p.clone()),
@@ -444,34 +427,10 @@ pub fn load_trial(source: &TrialSource, opts: &LoadOptions) -> Result<Trial> {
     };
     let mut content = read_marker_file(&marker_path, opts.c3d_zero_baseline)?;
     warnings.append(&mut content.markers.warnings);
-    let given_up = match manifest
-        .as_ref()
-        .and_then(|m| m.lab.as_ref())
-        .and_then(|l| l.up.as_deref())
-    {
-        Some(s) => Some(Axis::parse(s).ok_or_else(|| {
-            Error::format(
-                manifest_path.as_deref().unwrap_or(Path::new("")),
-                "key lab.up",
-                format!("'{s}' is not an axis (+X, -Y, +Z, ...)"),
-            )
-        })?),
-        None => None,
-    };
-    let given_forward = match manifest
-        .as_ref()
-        .and_then(|m| m.lab.as_ref())
-        .and_then(|l| l.forward.as_deref())
-    {
-        Some(s) => Some(Axis::parse(s).ok_or_else(|| {
-            Error::format(
-                manifest_path.as_deref().unwrap_or(Path::new("")),
-                "key lab.forward",
-                format!("'{s}' is not an axis (+X, -Y, +Z, ...)"),
-            )
-        })?),
-        None => None,
-    };
+    let lab = manifest.as_ref().and_then(|m| m.lab.as_ref());
+    let mp = manifest_path.as_deref().unwrap_or(Path::new(""));
+    let given_up = given_axis(mp, "lab.up", lab.and_then(|l| l.up.as_deref()))?;
+    let given_forward = given_axis(mp, "lab.forward", lab.and_then(|l| l.forward.as_deref()))?;
     let mut plates = match &force_path {
         Some(fp) if *fp == marker_path => std::mem::take(&mut content.plates),
         Some(fp) => {
@@ -508,41 +467,7 @@ pub fn load_trial(source: &TrialSource, opts: &LoadOptions) -> Result<Trial> {
     // Subject.
     let mpath = manifest_path.clone().unwrap_or_else(|| marker_path.clone());
     let spec = manifest.as_ref().map(|m| m.subject.clone()).unwrap_or_default();
-    let (mass_kg, mass_src) = match (opts.mass_kg, spec.mass_kg, content.mass_kg) {
-        (Some(m), _, _) => (Some(m), "command line"),
-        (None, Some(m), _) => (Some(m), "manifest"),
-        (None, None, Some(m)) => (Some(m), "C3D PROCESSING:Bodymass"),
-        _ => (None, "unknown"),
-    };
-    if let Some(m) = mass_kg
-        && !(m > 0.0 && m.is_finite() && m < 500.0)
-    {
-        let at = if opts.mass_kg.is_some() {
-            "option --mass"
-        } else {
-            "key subject.mass_kg"
-        };
-        return Err(Error::format(
-            &mpath,
-            at,
-            format!("body mass must be > 0 kg (and plausible), got {m}"),
-        ));
-    }
-    let height_m = opts.height_m.or(spec.height_m).or(content.height_m);
-    if let Some(h) = height_m
-        && !(h > 0.5 && h < 2.6)
-    {
-        let at = if opts.height_m.is_some() {
-            "option --height"
-        } else {
-            "key subject.height_m"
-        };
-        return Err(Error::format(
-            &mpath,
-            at,
-            format!("height must be in metres (0.5–2.6), got {h}"),
-        ));
-    }
+    let (mass_kg, mass_src, height_m) = mass_and_height(opts, &spec, (content.mass_kg, content.height_m), &mpath)?;
     if mass_kg.is_none() {
         warnings
             .push("subject mass unknown: give [subject] mass_kg in the manifest or --mass; kinetics need it".into());
@@ -573,58 +498,151 @@ pub fn load_trial(source: &TrialSource, opts: &LoadOptions) -> Result<Trial> {
         static_markers,
         plates,
         forces_path: force_path.filter(|p| *p != marker_path),
-        emg: match (&manifest, &manifest_path) {
-            (Some(m), Some(mp)) => m
-                .emg
-                .as_ref()
-                .map(|e| -> Result<super::EmgRecording> {
-                    let path = match &e.file {
-                        Some(f) => resolve_file(mp, "emg.file", f)?,
-                        None => marker_path.clone(),
-                    };
-                    let (start_time_s, channels) = read_emg_file(&path)?;
-                    let mvc = match &e.mvc {
-                        Some(files) => files
-                            .to_vec()
-                            .iter()
-                            .map(|f| -> Result<(PathBuf, Vec<super::anc::AnalogChannel>)> {
-                                let p = resolve_file(mp, "emg.mvc", f)?;
-                                let (_, c) = read_emg_file(&p)?;
-                                Ok((p, c))
-                            })
-                            .collect::<Result<Vec<_>>>()?,
-                        None => Vec::new(),
-                    };
-                    Ok(super::EmgRecording {
-                        path,
-                        start_time_s,
-                        channels,
-                        mapping: e.channels.iter().map(|(k, v)| (k.clone(), v.to_vec())).collect(),
-                        mvc,
-                        declared: true,
-                    })
-                })
-                .transpose()?,
-            // A bare C3D: its voltage channels, kept by the EMG stage when any maps to a
-            // muscle by its name or description (declared = false).
-            _ if ext(&marker_path) == "c3d" => {
-                let channels = c3d_voltage_channels(&marker_path)?;
-                (!channels.is_empty()).then(|| super::EmgRecording {
-                    path: marker_path.clone(),
-                    start_time_s: 0.0,
-                    channels,
-                    mapping: Default::default(),
-                    mvc: Vec::new(),
-                    declared: false,
-                })
-            }
-            _ => None,
-        },
+        emg: emg_of(manifest.as_ref(), manifest_path.as_deref(), &marker_path)?,
         file_events: content.events,
         lab: lab_axes,
         protocol: manifest.as_ref().and_then(|m| m.markers.protocol.clone()),
         settings,
         warnings,
+    })
+}
+
+/// The marker, force and static files a manifest names (resolved beside it), or the capture.
+fn input_paths(
+    source: &TrialSource,
+    manifest: Option<&Manifest>,
+    manifest_path: Option<&Path>,
+) -> Result<(PathBuf, Option<PathBuf>, Option<PathBuf>)> {
+    let (Some(m), Some(mp)) = (manifest, manifest_path) else {
+        return Ok((source.path().to_path_buf(), None, None));
+    };
+    let markers = resolve_file(mp, "markers.file", &m.markers.file)?;
+    let forces = m
+        .forces
+        .as_ref()
+        .map(|f| resolve_file(mp, "forces.file", &f.file))
+        .transpose()?;
+    let stat = m
+        .markers
+        .static_file
+        .as_ref()
+        .map(|s| resolve_file(mp, "markers.static", s))
+        .transpose()?;
+    Ok((markers, forces, stat))
+}
+
+/// A lab axis the manifest gives (`key` "lab.up" or "lab.forward").
+fn given_axis(manifest: &Path, key: &str, text: Option<&str>) -> Result<Option<Axis>> {
+    text.map(|s| {
+        Axis::parse(s).ok_or_else(|| {
+            Error::format(
+                manifest,
+                format!("key {key}"),
+                format!("'{s}' is not an axis (+X, -Y, +Z, ...)"),
+            )
+        })
+    })
+    .transpose()
+}
+
+/// The subject's mass (with where it came from) and height: the command line, else the
+/// manifest, else the capture; refused when implausible.
+fn mass_and_height(
+    opts: &LoadOptions,
+    spec: &SubjectSpec,
+    (file_mass, file_height): (Option<f64>, Option<f64>),
+    mpath: &Path,
+) -> Result<(Option<f64>, &'static str, Option<f64>)> {
+    let (mass_kg, mass_src) = match (opts.mass_kg, spec.mass_kg, file_mass) {
+        (Some(m), _, _) => (Some(m), "command line"),
+        (None, Some(m), _) => (Some(m), "manifest"),
+        (None, None, Some(m)) => (Some(m), "C3D PROCESSING:Bodymass"),
+        _ => (None, "unknown"),
+    };
+    if let Some(m) = mass_kg
+        && !(m > 0.0 && m.is_finite() && m < 500.0)
+    {
+        let at = if opts.mass_kg.is_some() {
+            "option --mass"
+        } else {
+            "key subject.mass_kg"
+        };
+        return Err(Error::format(
+            mpath,
+            at,
+            format!("body mass must be > 0 kg (and plausible), got {m}"),
+        ));
+    }
+    let height_m = opts.height_m.or(spec.height_m).or(file_height);
+    if let Some(h) = height_m
+        && !(h > 0.5 && h < 2.6)
+    {
+        let at = if opts.height_m.is_some() {
+            "option --height"
+        } else {
+            "key subject.height_m"
+        };
+        return Err(Error::format(
+            mpath,
+            at,
+            format!("height must be in metres (0.5–2.6), got {h}"),
+        ));
+    }
+    Ok((mass_kg, mass_src, height_m))
+}
+
+/// The EMG recording a manifest's `[emg]` names, or a bare C3D's voltage channels.
+fn emg_of(
+    manifest: Option<&Manifest>,
+    manifest_path: Option<&Path>,
+    marker_path: &Path,
+) -> Result<Option<super::EmgRecording>> {
+    Ok(match (manifest, manifest_path) {
+        (Some(m), Some(mp)) => m
+            .emg
+            .as_ref()
+            .map(|e| -> Result<super::EmgRecording> {
+                let path = match &e.file {
+                    Some(f) => resolve_file(mp, "emg.file", f)?,
+                    None => marker_path.to_path_buf(),
+                };
+                let (start_time_s, channels) = read_emg_file(&path)?;
+                let mvc = match &e.mvc {
+                    Some(files) => files
+                        .to_vec()
+                        .iter()
+                        .map(|f| -> Result<(PathBuf, Vec<super::anc::AnalogChannel>)> {
+                            let p = resolve_file(mp, "emg.mvc", f)?;
+                            let (_, c) = read_emg_file(&p)?;
+                            Ok((p, c))
+                        })
+                        .collect::<Result<Vec<_>>>()?,
+                    None => Vec::new(),
+                };
+                Ok(super::EmgRecording {
+                    path,
+                    start_time_s,
+                    channels,
+                    mapping: e.channels.iter().map(|(k, v)| (k.clone(), v.to_vec())).collect(),
+                    mvc,
+                    declared: true,
+                })
+            })
+            .transpose()?,
+        // A bare C3D: its voltage channels, kept by the EMG stage when any maps to a
+        // muscle by its name or description (declared = false).
+        _ if ext(marker_path) == "c3d" => {
+            let channels = c3d_voltage_channels(marker_path)?;
+            (!channels.is_empty()).then(|| super::EmgRecording {
+                path: marker_path.to_path_buf(),
+                start_time_s: 0.0,
+                channels,
+                mapping: Default::default(),
+                mvc: Vec::new(),
+                declared: false,
+            })
+        }
+        _ => None,
     })
 }
 
