@@ -83,15 +83,79 @@ pub fn write(path: &Path, trial: &Trial, r: &Results) -> Result<C3dExport> {
         .unwrap_or(Path::new("."));
     super::opensim::check_writable(dir)?;
     let mut notes = Vec::new();
+    let Capture {
+        mut spec,
+        mut descriptions,
+        mut original_lists,
+        to_file,
+    } = capture(trial, &mut notes)?;
+    let frames = spec.points.first().map_or(trial.markers.frames, |p| p.len());
+    let (added, mut groups) = match &r.motion {
+        Some(m) => gaitlab_outputs(m, r.dynamics.as_ref(), frames, &to_file)?,
+        None => {
+            notes.push("no kinematics (no protocol or no cycle): only the capture is written".into());
+            (Vec::new(), Default::default())
+        }
+    };
+    // The file's own outputs of the same names stay, renamed.
+    for l in spec.point_labels.iter_mut() {
+        if added.iter().any(|(n, _)| n == l) {
+            notes.push(format!("the file's own {l} is kept as {l}_vendor"));
+            for list in original_lists.iter_mut() {
+                for x in list.iter_mut().filter(|x| **x == *l) {
+                    *x = format!("{l}_vendor");
+                }
+            }
+            *l = format!("{l}_vendor");
+        }
+    }
+    for (g, mut own_list) in groups.iter_mut().zip(original_lists) {
+        own_list.retain(|x| !x.is_empty());
+        own_list.append(g);
+        *g = own_list;
+    }
+    let outputs: Vec<String> = added.iter().map(|(n, _)| n.clone()).collect();
+    descriptions.resize(spec.point_labels.len(), String::new());
+    descriptions.extend(outputs.iter().map(|_| format!("gaitlab {}", env!("CARGO_PKG_VERSION"))));
+    spec.extra
+        .push(("POINT".into(), "DESCRIPTIONS".into(), chars(&descriptions)));
+    for (n, track) in added {
+        spec.point_labels.push(n);
+        spec.points.push(track);
+    }
+    if spec.point_labels.len() > 255 {
+        return Err(Error::Trial(format!(
+            "{} points: more than 255 would need POINT:LABELS2, which the writer does not write yet",
+            spec.point_labels.len()
+        )));
+    }
+    output_parameters(&mut spec, trial, &groups);
+    let bytes = crate::trial::c3d::write_minimal(&spec);
+    crate::io::atomic_write(path, &bytes)?;
+    Ok(C3dExport {
+        path: path.to_path_buf(),
+        outputs,
+        notes,
+    })
+}
+
+/// The capture as it will be written back: its points (mm, its own axes), analogs and
+/// parameters, the descriptions and model-output lists it had.
+struct Capture {
+    spec: C3dWriteSpec,
+    descriptions: Vec<String>,
+    /// The file's own model-output lists (POINT:ANGLES, MOMENTS, POWERS, FORCES).
+    original_lists: [Vec<String>; 4],
+    /// Lab (ISB, m) → the file's own axes.
+    to_file: Mat3,
+}
+
+fn capture(trial: &Trial, notes: &mut Vec<String>) -> Result<Capture> {
     let src = &trial.markers.path;
-    let is_c3d = src.extension().is_some_and(|e| e.eq_ignore_ascii_case("c3d"));
     let mut spec = C3dWriteSpec::default();
     let mut descriptions: Vec<String> = Vec::new();
-    // The file's own model-output lists (POINT:ANGLES, …), kept with gaitlab's.
     let mut original_lists: [Vec<String>; 4] = Default::default();
-    // Lab (ISB, m) → the file's own axes and mm.
-    let to_file: Mat3;
-    if is_c3d {
+    let to_file = if src.extension().is_some_and(|e| e.eq_ignore_ascii_case("c3d")) {
         let f = crate::trial::c3d::read_file(src)?;
         let mm = f.point_units()?.to_m() * 1e3;
         spec.frame_rate = f.frame_rate as f32;
@@ -135,7 +199,7 @@ pub fn write(path: &Path, trial: &Trial, r: &Results) -> Result<C3dExport> {
                 }
             }
         }
-        to_file = trial.lab.rotation().transpose();
+        trial.lab.rotation().transpose()
     } else {
         spec.frame_rate = trial.markers.rate_hz as f32;
         spec.first_frame = 1;
@@ -155,105 +219,88 @@ pub fn write(path: &Path, trial: &Trial, r: &Results) -> Result<C3dExport> {
             "{} is not a C3D: the markers are written in gaitlab's lab frame (X forward, Y up, Z right, mm), without analog channels or plates",
             src.display()
         ));
-        to_file = Mat3::identity();
-    }
-    let frames = spec.points.first().map_or(trial.markers.frames, |p| p.len());
+        Mat3::identity()
+    };
+    Ok(Capture {
+        spec,
+        descriptions,
+        original_lists,
+        to_file,
+    })
+}
+
+/// gaitlab's outputs as Plug-in Gait point tracks over the capture's `frames`: angles,
+/// moments, powers, joint forces and joint centres, with the model-output lists they join.
+#[allow(clippy::type_complexity)]
+fn gaitlab_outputs(
+    m: &crate::kinematics::Motion,
+    dynamics: Option<&crate::dynamics::inverse::Dynamics>,
+    frames: usize,
+    to_file: &Mat3,
+) -> Result<(Vec<(String, Vec<[f32; 3]>)>, [Vec<String>; 4])> {
     let mut added: Vec<(String, Vec<[f32; 3]>)> = Vec::new();
     let mut groups: [Vec<String>; 4] = Default::default();
-    if let Some(m) = &r.motion {
-        let at = |values: &[[f64; 3]]| {
-            let mut track = vec![[f32::NAN; 3]; frames];
-            for (k, &fr) in m.frames.iter().enumerate() {
-                if fr < frames && values[k].iter().all(|x| x.is_finite()) {
-                    track[fr] = values[k].map(|x| x as f32);
-                }
+    let at = |values: &[[f64; 3]]| {
+        let mut track = vec![[f32::NAN; 3]; frames];
+        for (k, &fr) in m.frames.iter().enumerate() {
+            if fr < frames && values[k].iter().all(|x| x.is_finite()) {
+                track[fr] = values[k].map(|x| x as f32);
             }
-            track
+        }
+        track
+    };
+    for crate::vendor::PigOutput { name, quantity, values } in crate::vendor::as_plug_in_gait(m, dynamics)? {
+        let g = match quantity {
+            crate::vendor::Quantity::Angle => 0,
+            crate::vendor::Quantity::Moment => 1,
+            crate::vendor::Quantity::Power => 2,
         };
-        for crate::vendor::PigOutput { name, quantity, values } in
-            crate::vendor::as_plug_in_gait(m, r.dynamics.as_ref())?
-        {
-            let g = match quantity {
-                crate::vendor::Quantity::Angle => 0,
-                crate::vendor::Quantity::Moment => 1,
-                crate::vendor::Quantity::Power => 2,
-            };
-            groups[g].push(name.clone());
-            added.push((name, at(&values)));
-        }
-        let t = &m.calibrated.model.tables;
-        let n = &t.named;
-        let joints = [
-            (n.r_hip, "RHip", "RHJC"),
-            (n.l_hip, "LHip", "LHJC"),
-            (n.r_knee, "RKnee", "RKJC"),
-            (n.l_knee, "LKnee", "LKJC"),
-            (n.r_ankle, "RAnkle", "RAJC"),
-            (n.l_ankle, "LAnkle", "LAJC"),
-        ];
-        if let Some(d) = &r.dynamics {
-            for (ji, stem, _) in joints {
-                let v: Vec<[f64; 3]> = d
-                    .frames
-                    .iter()
-                    .map(|f| {
-                        let w = to_file * (f.joints[ji].force / d.body_mass_kg);
-                        [w.x, w.y, w.z]
-                    })
-                    .collect();
-                groups[3].push(format!("{stem}Force"));
-                added.push((format!("{stem}Force"), at(&v)));
-            }
-        }
-        let model = &m.calibrated.model;
-        for (ji, _, label) in joints {
-            let j = &t.joints[ji];
-            let v: Vec<[f64; 3]> = m
-                .solutions
+        groups[g].push(name.clone());
+        added.push((name, at(&values)));
+    }
+    let t = &m.calibrated.model.tables;
+    let n = &t.named;
+    let joints = [
+        (n.r_hip, "RHip", "RHJC"),
+        (n.l_hip, "LHip", "LHJC"),
+        (n.r_knee, "RKnee", "RKJC"),
+        (n.l_knee, "LKnee", "LKJC"),
+        (n.r_ankle, "RAnkle", "RAJC"),
+        (n.l_ankle, "LAnkle", "LAJC"),
+    ];
+    if let Some(d) = dynamics {
+        for (ji, stem, _) in joints {
+            let v: Vec<[f64; 3]> = d
+                .frames
                 .iter()
-                .map(|s| {
-                    let p: Vec3 = to_file * s.q.poses[j.distal].point(&model.joint_centres[ji].1) * 1e3;
-                    [p.x, p.y, p.z]
+                .map(|f| {
+                    let w = to_file * (f.joints[ji].force / d.body_mass_kg);
+                    [w.x, w.y, w.z]
                 })
                 .collect();
-            added.push((label.to_string(), at(&v)));
-        }
-    } else {
-        notes.push("no kinematics (no protocol or no cycle): only the capture is written".into());
-    }
-    // The file's own outputs of the same names stay, renamed.
-    for l in spec.point_labels.iter_mut() {
-        if added.iter().any(|(n, _)| n == l) {
-            notes.push(format!("the file's own {l} is kept as {l}_vendor"));
-            for list in original_lists.iter_mut() {
-                for x in list.iter_mut().filter(|x| **x == *l) {
-                    *x = format!("{l}_vendor");
-                }
-            }
-            *l = format!("{l}_vendor");
+            groups[3].push(format!("{stem}Force"));
+            added.push((format!("{stem}Force"), at(&v)));
         }
     }
-    for (g, mut own_list) in groups.iter_mut().zip(original_lists) {
-        own_list.retain(|x| !x.is_empty());
-        own_list.append(g);
-        *g = own_list;
+    let model = &m.calibrated.model;
+    for (ji, _, label) in joints {
+        let j = &t.joints[ji];
+        let v: Vec<[f64; 3]> = m
+            .solutions
+            .iter()
+            .map(|s| {
+                let p: Vec3 = to_file * s.q.poses[j.distal].point(&model.joint_centres[ji].1) * 1e3;
+                [p.x, p.y, p.z]
+            })
+            .collect();
+        added.push((label.to_string(), at(&v)));
     }
-    let outputs: Vec<String> = added.iter().map(|(n, _)| n.clone()).collect();
-    descriptions.resize(spec.point_labels.len(), String::new());
-    descriptions.extend(outputs.iter().map(|_| format!("gaitlab {}", env!("CARGO_PKG_VERSION"))));
-    spec.extra
-        .push(("POINT".into(), "DESCRIPTIONS".into(), chars(&descriptions)));
-    for (n, track) in added {
-        spec.point_labels.push(n);
-        spec.points.push(track);
-    }
-    if spec.point_labels.len() > 255 {
-        return Err(Error::Trial(format!(
-            "{} points: more than 255 would need POINT:LABELS2, which the writer does not write yet",
-            spec.point_labels.len()
-        )));
-    }
-    for (name, list) in ["ANGLES", "MOMENTS", "POWERS", "FORCES"].iter().zip(&groups) {
+    Ok((added, groups))
+}
+
+/// The output lists, their units, and the subject and version in PROCESSING.
+fn output_parameters(spec: &mut C3dWriteSpec, trial: &Trial, groups: &[Vec<String>; 4]) {
+    for (name, list) in ["ANGLES", "MOMENTS", "POWERS", "FORCES"].iter().zip(groups) {
         if !list.is_empty() {
             spec.extra.push(("POINT".into(), name.to_string(), chars(list)));
         }
@@ -278,11 +325,4 @@ pub fn write(path: &Path, trial: &Trial, r: &Results) -> Result<C3dExport> {
         "GAITLAB_VERSION".into(),
         text(env!("CARGO_PKG_VERSION")),
     ));
-    let bytes = crate::trial::c3d::write_minimal(&spec);
-    crate::io::atomic_write(path, &bytes)?;
-    Ok(C3dExport {
-        path: path.to_path_buf(),
-        outputs,
-        notes,
-    })
 }

@@ -191,6 +191,92 @@ fn axis_vec(s: &str) -> Option<Vec3> {
     }
 }
 
+/// The base segment (the pelvis) and an order of the joints in which every proximal body
+/// comes before its distal one; the topology checked: a tree of 16 segments, 15 joints,
+/// 41 DOF.
+fn tree_of(segments: &[Segment], joints: &[JointDef]) -> Result<(usize, Vec<usize>)> {
+    let base = segments
+        .iter()
+        .position(|s| s.key == "pelvis")
+        .ok_or_else(|| Error::Trial("model has no 'pelvis' segment".into()))?;
+    // Tree check: every segment but the base is the distal body of exactly one joint.
+    let path = std::path::Path::new("data/model/joints.csv");
+    for (k, s) in segments.iter().enumerate() {
+        let n = joints.iter().filter(|j| j.distal == k).count();
+        if (k == base && n != 0) || (k != base && n != 1) {
+            return Err(Error::format(
+                path,
+                "topology",
+                format!("segment {} is the distal body of {n} joints", s.key),
+            ));
+        }
+    }
+    let mut tree_order = Vec::new();
+    let mut placed = vec![false; segments.len()];
+    placed[base] = true;
+    while tree_order.len() < joints.len() {
+        let before = tree_order.len();
+        for (ji, j) in joints.iter().enumerate() {
+            if !tree_order.contains(&ji) && placed[j.proximal] {
+                placed[j.distal] = true;
+                tree_order.push(ji);
+            }
+        }
+        if tree_order.len() == before {
+            return Err(Error::format(
+                path,
+                "topology",
+                "joints do not form a tree rooted at the pelvis",
+            ));
+        }
+    }
+    let dof: usize = 6 + joints.iter().map(|j| j.driven_axes.len()).sum::<usize>();
+    if segments.len() != 16 || joints.len() != 15 || dof != 41 {
+        return Err(Error::format(
+            path,
+            "topology",
+            format!(
+                "{} segments, {} joints, {dof} DOF (expected 16, 15, 41)",
+                segments.len(),
+                joints.len()
+            ),
+        ));
+    }
+    Ok((base, tree_order))
+}
+
+impl Named {
+    /// The joints and segments referred to by role, each named when missing.
+    fn resolve(segments: &[Segment], joints: &[JointDef]) -> Result<Named> {
+        let path = std::path::Path::new("data/model/joints.csv");
+        let joint = |key: &str| {
+            joints
+                .iter()
+                .position(|j| j.key == key)
+                .ok_or_else(|| Error::format(path, "key", format!("the model needs a joint '{key}'")))
+        };
+        let seg_path = std::path::Path::new("data/model/segments.csv");
+        let segment = |key: &str| {
+            segments
+                .iter()
+                .position(|s| s.key == key)
+                .ok_or_else(|| Error::format(seg_path, "key", format!("the model needs a segment '{key}'")))
+        };
+        Ok(Named {
+            r_hip: joint("r_hip")?,
+            r_knee: joint("r_knee")?,
+            r_ankle: joint("r_ankle")?,
+            l_hip: joint("l_hip")?,
+            l_knee: joint("l_knee")?,
+            l_ankle: joint("l_ankle")?,
+            r_foot: segment("r_foot")?,
+            l_foot: segment("l_foot")?,
+            r_shank: segment("r_shank")?,
+            r_thigh: segment("r_thigh")?,
+        })
+    }
+}
+
 impl ModelTables {
     /// The tables of `data`, read once per source (see [`ModelTables::load`]).
     pub fn of(data: &crate::data::Data) -> Result<Arc<ModelTables>> {
@@ -302,78 +388,8 @@ impl ModelTables {
                 })
             })
             .collect::<Result<Vec<_>>>()?;
-        let base = segments
-            .iter()
-            .position(|s| s.key == "pelvis")
-            .ok_or_else(|| Error::Trial("model has no 'pelvis' segment".into()))?;
-        // Tree check: every segment but the base is the distal body of exactly one joint.
-        let path = std::path::Path::new("data/model/joints.csv");
-        for (k, s) in segments.iter().enumerate() {
-            let n = joints.iter().filter(|j| j.distal == k).count();
-            if (k == base && n != 0) || (k != base && n != 1) {
-                return Err(Error::format(
-                    path,
-                    "topology",
-                    format!("segment {} is the distal body of {n} joints", s.key),
-                ));
-            }
-        }
-        let mut tree_order = Vec::new();
-        let mut placed = vec![false; segments.len()];
-        placed[base] = true;
-        while tree_order.len() < joints.len() {
-            let before = tree_order.len();
-            for (ji, j) in joints.iter().enumerate() {
-                if !tree_order.contains(&ji) && placed[j.proximal] {
-                    placed[j.distal] = true;
-                    tree_order.push(ji);
-                }
-            }
-            if tree_order.len() == before {
-                return Err(Error::format(
-                    path,
-                    "topology",
-                    "joints do not form a tree rooted at the pelvis",
-                ));
-            }
-        }
-        let dof: usize = 6 + joints.iter().map(|j| j.driven_axes.len()).sum::<usize>();
-        if segments.len() != 16 || joints.len() != 15 || dof != 41 {
-            return Err(Error::format(
-                path,
-                "topology",
-                format!(
-                    "{} segments, {} joints, {dof} DOF (expected 16, 15, 41)",
-                    segments.len(),
-                    joints.len()
-                ),
-            ));
-        }
-        let joint = |key: &str| {
-            joints
-                .iter()
-                .position(|j| j.key == key)
-                .ok_or_else(|| Error::format(path, "key", format!("the model needs a joint '{key}'")))
-        };
-        let seg_path = std::path::Path::new("data/model/segments.csv");
-        let segment = |key: &str| {
-            segments
-                .iter()
-                .position(|s| s.key == key)
-                .ok_or_else(|| Error::format(seg_path, "key", format!("the model needs a segment '{key}'")))
-        };
-        let named = Named {
-            r_hip: joint("r_hip")?,
-            r_knee: joint("r_knee")?,
-            r_ankle: joint("r_ankle")?,
-            l_hip: joint("l_hip")?,
-            l_knee: joint("l_knee")?,
-            l_ankle: joint("l_ankle")?,
-            r_foot: segment("r_foot")?,
-            l_foot: segment("l_foot")?,
-            r_shank: segment("r_shank")?,
-            r_thigh: segment("r_thigh")?,
-        };
+        let (base, tree_order) = tree_of(&segments, &joints)?;
+        let named = Named::resolve(&segments, &joints)?;
         Ok(ModelTables {
             segments,
             joints,

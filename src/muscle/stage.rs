@@ -7,6 +7,7 @@ use super::{MuscleTables, scaling};
 use crate::context::{Context, Stage};
 use crate::error::Result;
 use crate::kinematics::Motion;
+use crate::muscle::MuscleSet;
 use crate::warning::{Code, Warning};
 
 #[derive(serde::Deserialize)]
@@ -155,161 +156,27 @@ pub fn stage(
     use super::hill::Calibration;
     let modenese =
         matches!(s.calibration, Calibration::Modenese | Calibration::Bounded) && s.paths == super::PathModel::Gait2392;
-    let mut warnings = Vec::new();
     let mut set = if modenese {
-        // Size scaling (Eq. 5.16 without adjustment), then the range-of-motion fit.
-        let mut set = scaling::scale(&tables, model, (0.0, f64::INFINITY))?;
-        let fits = super::calibration::calibrate(&mut set, model)?;
-        let bounds = if s.calibration == Calibration::Bounded {
-            super::calibration::bound_to_walking(&mut set, model, s.walking_fibre_band)?
-        } else {
-            Vec::new()
-        };
-        let unfitted: Vec<&str> = set
-            .muscles
-            .iter()
-            .zip(&fits)
-            .filter(|(_, f)| !f.fitted)
-            .map(|(m, _)| m.key.as_str())
-            .collect();
-        let (lo, hi) = s.walking_fibre_band;
-        set.warnings = set
-            .muscles
-            .iter()
-            .zip(&fits)
-            .enumerate()
-            .map(|(i, (m, f))| {
-                let bound = match bounds.get(i) {
-                    Some(b) => match b.change {
-                        Some(what) => format!(
-                            "; over the walking range ({} postures) its fibres spanned {:.2}–{:.2} L0, outside {lo}–{hi}: {what} changed, now {:.2}–{:.2} L0",
-                            b.postures, b.before.0, b.before.1, b.after.0, b.after.1
-                        ),
-                        None => format!("; {:.2}–{:.2} L0 over the walking range", b.before.0, b.before.1),
-                    },
-                    None => String::new(),
-                };
-                format!(
-                    "{}: L0 {:.4} m, LT {:.4} m fitted to gait2392's fibre lengths at {} postures (RMS {:.3} L0){}{bound}",
-                    m.key,
-                    m.l0_m,
-                    m.lt_m,
-                    f.postures,
-                    f.rms_l0,
-                    if f.fitted {
-                        ""
-                    } else {
-                        "; not determined, size-scaled values kept"
-                    }
-                )
-            })
-            .collect();
-        if !unfitted.is_empty() {
-            warnings.push(Warning::new(
-                Stage::Muscles,
-                Code::TendonAdjusted,
-                format!(
-                    "muscles: {} muscle(s) could not be calibrated on gait2392's range of motion and keep their size-scaled L0 and LT ({})",
-                    unfitted.len(),
-                    unfitted.join(", ")
-                ),
-            ));
-        }
-        set
+        calibrated(ctx, &tables, model, s)?
     } else {
         scaling::scale(&tables, model, s.standing_fibre_range)?
     };
-    if s.strength == super::hill::Strength::Volume {
-        let (height_m, estimated) = stature_m(model);
-        let reference: Vec<(&str, f64, f64)> = set
-            .muscles
-            .iter()
-            .map(|m| {
-                let r = tables.muscles.iter().find(|t| t.key == m.key);
-                r.map_or((m.key.as_str(), m.f0_n, m.l0_m), |r| (m.key.as_str(), r.f0_n, r.l0_m))
-            })
-            .collect();
-        let (total_cm3, regression_from_cm3) = total_muscle_volume_cm3(&model.tables.files, model.mass(), height_m)?;
-        let volumes = muscle_volumes_cm3(&model.tables.files, (total_cm3, regression_from_cm3), &reference)?;
-        let reference_kg = reference_mass_kg(&model.tables.files, s.paths)?;
-        let fallback = geometric_similarity(model.mass(), reference_kg);
-        let mut ratio = Vec::new();
-        let mut ungrouped = Vec::new();
-        for (m, v) in set.muscles.iter_mut().zip(&volumes) {
-            let before = m.f0_n;
-            m.passive_f0_n = before * fallback;
-            match v {
-                Some(v) => m.f0_n = s.specific_tension_n_per_cm2 * v / (m.l0_m * 100.0),
-                None => {
-                    m.f0_n *= fallback;
-                    ungrouped.push(m.key.clone());
-                }
+    match s.strength {
+        super::hill::Strength::Volume => volume_strength(ctx, &mut set, &tables, model, s)?,
+        super::hill::Strength::Mass => {
+            let reference_kg = reference_mass_kg(&model.tables.files, s.paths)?;
+            let factor = geometric_similarity(model.mass(), reference_kg);
+            for m in &mut set.muscles {
+                m.f0_n *= factor;
+                m.passive_f0_n *= factor;
             }
-            ratio.push(m.f0_n / before);
-            set.warnings.push(match v {
-                Some(v) => format!(
-                    "{}: F0 {:.0} N = {:.0} N/cm² × {v:.1} cm³ / {:.2} cm (reference F0 {before:.0} N)",
-                    m.key,
-                    m.f0_n,
-                    s.specific_tension_n_per_cm2,
-                    m.l0_m * 100.0
-                ),
-                None => format!(
-                    "{}: F0 {:.0} N = reference {before:.0} N × {fallback:.3} (no volume group)",
-                    m.key, m.f0_n
-                ),
-            });
-        }
-        set.strength_factor = ratio.iter().sum::<f64>() / ratio.len().max(1) as f64;
-        set.stature = Some((height_m, estimated));
-        if estimated {
-            warnings.push(Warning::new(
-                Stage::Muscles,
-                Code::StatureEstimated,
-                format!(
-                    "muscles: no subject height; muscle volumes (F0) use {height_m:.3} m, estimated from the legs' length factors — give [subject] height_m or --height"
-                ),
+            set.strength_factor = factor;
+            set.warnings.push(format!(
+                "strength: every F0 × {factor:.3} = ({:.1} kg / the reference model's {reference_kg:.2} kg)^(2/3)",
+                model.mass()
             ));
         }
-        set.warnings.push(format!(
-            "strength: F0 from muscle volumes (Handsfield 2014) for {:.1} kg and {height_m:.3} m{} (one leg's muscles {total_cm3:.0} cm³{}), σ = {} N/cm²: F0 × {:.2}–{:.2} of the reference table (mean {:.2}){}",
-            model.mass(),
-            if estimated {
-                " (height estimated from the legs' length factors: give [subject] height_m)"
-            } else {
-                ""
-            },
-            if total_cm3 < regression_from_cm3 {
-                format!("; below the {regression_from_cm3:.0} cm³ the regressions were fitted from, each muscle keeps its share there")
-            } else {
-                String::new()
-            },
-            s.specific_tension_n_per_cm2,
-            ratio.iter().cloned().fold(f64::INFINITY, f64::min),
-            ratio.iter().cloned().fold(0.0, f64::max),
-            set.strength_factor,
-            if ungrouped.is_empty() {
-                String::new()
-            } else {
-                format!(
-                    "; in no volume group, scaled by mass^(2/3) instead: {}",
-                    ungrouped.join(", ")
-                )
-            }
-        ));
-    }
-    if s.strength == super::hill::Strength::Mass {
-        let reference_kg = reference_mass_kg(&model.tables.files, s.paths)?;
-        let factor = geometric_similarity(model.mass(), reference_kg);
-        for m in &mut set.muscles {
-            m.f0_n *= factor;
-            m.passive_f0_n *= factor;
-        }
-        set.strength_factor = factor;
-        set.warnings.push(format!(
-            "strength: every F0 × {factor:.3} = ({:.1} kg / the reference model's {reference_kg:.2} kg)^(2/3)",
-            model.mass()
-        ));
+        super::hill::Strength::None => {}
     }
     let adjusted: Vec<&str> = set
         .muscles
@@ -318,7 +185,7 @@ pub fn stage(
         .map(|m| m.key.as_str())
         .collect();
     if !adjusted.is_empty() {
-        warnings.push(Warning::new(
+        ctx.warn(Warning::new(
             Stage::Muscles,
             Code::TendonAdjusted,
             format!(
@@ -332,9 +199,166 @@ pub fn stage(
     }
     let mut prog =
         |done: usize, total: usize| ctx.tick(Stage::Muscles, done, total, 20, "muscle paths and moment arms");
-    let geo = analyse_reusing(motion, set, previous, &mut prog)?;
-    ctx.warn_all(warnings);
-    Ok(geo)
+    analyse_reusing(motion, set, previous, &mut prog)
+}
+
+/// The muscles size-scaled, then L0 and LT fitted on gait2392's range of motion (Modenese)
+/// and, for `bounded`, kept inside the walking fibre band; each muscle's note says how.
+fn calibrated(
+    ctx: &Context,
+    tables: &MuscleTables,
+    model: &crate::model::ScaledModel,
+    s: &MuscleSettings,
+) -> Result<MuscleSet> {
+    use super::hill::Calibration;
+    // Size scaling (Eq. 5.16 without adjustment), then the range-of-motion fit.
+    let mut set = scaling::scale(&tables, model, (0.0, f64::INFINITY))?;
+    let fits = super::calibration::calibrate(&mut set, model)?;
+    let bounds = if s.calibration == Calibration::Bounded {
+        super::calibration::bound_to_walking(&mut set, model, s.walking_fibre_band)?
+    } else {
+        Vec::new()
+    };
+    let unfitted: Vec<&str> = set
+        .muscles
+        .iter()
+        .zip(&fits)
+        .filter(|(_, f)| !f.fitted)
+        .map(|(m, _)| m.key.as_str())
+        .collect();
+    let (lo, hi) = s.walking_fibre_band;
+    set.warnings = set
+        .muscles
+        .iter()
+        .zip(&fits)
+        .enumerate()
+        .map(|(i, (m, f))| {
+            let bound = match bounds.get(i) {
+                Some(b) => match b.change {
+                    Some(what) => format!(
+                        "; over the walking range ({} postures) its fibres spanned {:.2}–{:.2} L0, outside {lo}–{hi}: {what} changed, now {:.2}–{:.2} L0",
+                        b.postures, b.before.0, b.before.1, b.after.0, b.after.1
+                    ),
+                    None => format!("; {:.2}–{:.2} L0 over the walking range", b.before.0, b.before.1),
+                },
+                None => String::new(),
+            };
+            format!(
+                "{}: L0 {:.4} m, LT {:.4} m fitted to gait2392's fibre lengths at {} postures (RMS {:.3} L0){}{bound}",
+                m.key,
+                m.l0_m,
+                m.lt_m,
+                f.postures,
+                f.rms_l0,
+                if f.fitted {
+                    ""
+                } else {
+                    "; not determined, size-scaled values kept"
+                }
+            )
+        })
+        .collect();
+    if !unfitted.is_empty() {
+        ctx.warn(Warning::new(
+            Stage::Muscles,
+            Code::TendonAdjusted,
+            format!(
+                "muscles: {} muscle(s) could not be calibrated on gait2392's range of motion and keep their size-scaled L0 and LT ({})",
+                unfitted.len(),
+                unfitted.join(", ")
+            ),
+        ));
+    }
+    Ok(set)
+}
+
+/// F0 = σ × volume / L0 from the subject's muscle volumes (Handsfield 2014), the passive
+/// curve keeping the reference F0 scaled by mass^(2/3).
+fn volume_strength(
+    ctx: &Context,
+    set: &mut MuscleSet,
+    tables: &MuscleTables,
+    model: &crate::model::ScaledModel,
+    s: &MuscleSettings,
+) -> Result<()> {
+    let (height_m, estimated) = stature_m(model);
+    let reference: Vec<(&str, f64, f64)> = set
+        .muscles
+        .iter()
+        .map(|m| {
+            let r = tables.muscles.iter().find(|t| t.key == m.key);
+            r.map_or((m.key.as_str(), m.f0_n, m.l0_m), |r| (m.key.as_str(), r.f0_n, r.l0_m))
+        })
+        .collect();
+    let (total_cm3, regression_from_cm3) = total_muscle_volume_cm3(&model.tables.files, model.mass(), height_m)?;
+    let volumes = muscle_volumes_cm3(&model.tables.files, (total_cm3, regression_from_cm3), &reference)?;
+    let reference_kg = reference_mass_kg(&model.tables.files, s.paths)?;
+    let fallback = geometric_similarity(model.mass(), reference_kg);
+    let mut ratio = Vec::new();
+    let mut ungrouped = Vec::new();
+    for (m, v) in set.muscles.iter_mut().zip(&volumes) {
+        let before = m.f0_n;
+        m.passive_f0_n = before * fallback;
+        match v {
+            Some(v) => m.f0_n = s.specific_tension_n_per_cm2 * v / (m.l0_m * 100.0),
+            None => {
+                m.f0_n *= fallback;
+                ungrouped.push(m.key.clone());
+            }
+        }
+        ratio.push(m.f0_n / before);
+        set.warnings.push(match v {
+            Some(v) => format!(
+                "{}: F0 {:.0} N = {:.0} N/cm² × {v:.1} cm³ / {:.2} cm (reference F0 {before:.0} N)",
+                m.key,
+                m.f0_n,
+                s.specific_tension_n_per_cm2,
+                m.l0_m * 100.0
+            ),
+            None => format!(
+                "{}: F0 {:.0} N = reference {before:.0} N × {fallback:.3} (no volume group)",
+                m.key, m.f0_n
+            ),
+        });
+    }
+    set.strength_factor = ratio.iter().sum::<f64>() / ratio.len().max(1) as f64;
+    set.stature = Some((height_m, estimated));
+    if estimated {
+        ctx.warn(Warning::new(
+            Stage::Muscles,
+            Code::StatureEstimated,
+            format!(
+                "muscles: no subject height; muscle volumes (F0) use {height_m:.3} m, estimated from the legs' length factors — give [subject] height_m or --height"
+            ),
+        ));
+    }
+    set.warnings.push(format!(
+        "strength: F0 from muscle volumes (Handsfield 2014) for {:.1} kg and {height_m:.3} m{} (one leg's muscles {total_cm3:.0} cm³{}), σ = {} N/cm²: F0 × {:.2}–{:.2} of the reference table (mean {:.2}){}",
+        model.mass(),
+        if estimated {
+            " (height estimated from the legs' length factors: give [subject] height_m)"
+        } else {
+            ""
+        },
+        if total_cm3 < regression_from_cm3 {
+            format!("; below the {regression_from_cm3:.0} cm³ the regressions were fitted from, each muscle keeps its share there")
+        } else {
+            String::new()
+        },
+        s.specific_tension_n_per_cm2,
+        ratio.iter().cloned().fold(f64::INFINITY, f64::min),
+        ratio.iter().cloned().fold(0.0, f64::max),
+        set.strength_factor,
+        if ungrouped.is_empty() {
+            String::new()
+        } else {
+            format!(
+                "; in no volume group, scaled by mass^(2/3) instead: {}",
+                ungrouped.join(", ")
+            )
+        }
+    ));
+    Ok(())
 }
 
 #[cfg(test)]

@@ -635,67 +635,14 @@ pub fn measure(
     subject: &crate::trial::Anthropometry,
 ) -> Result<Measured> {
     let file = &p.file;
-    let mut resolved = BTreeMap::new();
-    let mut missing = Vec::new();
-    let mut points: HashMap<String, Vec<Vec3>> = HashMap::new();
     // Static-only markers: needed (and reported missing) in the static trial only.
     let static_mode = calibration.is_none();
-    let required_dynamic = p.required_markers();
-    for m in p.static_markers() {
-        if !static_mode && required_dynamic.contains(&m) {
-            continue; // read below with the dynamic markers
-        }
-        match p.names_for(&m).find(|c| tracks.contains_key(c)) {
-            Some(found) => {
-                points.insert(m.clone(), tracks[found].to_vec());
-                resolved.insert(m.clone(), found.to_string());
-            }
-            None if static_mode && p.uses_clusters() => missing.push(m.clone()),
-            None => {}
-        }
-    }
-    for m in p.required_markers() {
-        match p.names_for(&m).find(|c| tracks.contains_key(c)) {
-            Some(found) => {
-                points.insert(m.clone(), tracks[found].to_vec());
-                resolved.insert(m.clone(), found.to_string());
-            }
-            None => {
-                if !file.optional_markers.contains(&m) {
-                    missing.push(m.clone());
-                }
-                points.insert(m.clone(), vec![nan3(); frames]);
-            }
-        }
-    }
-    let nseg = tables.segments.len();
-    let mut seg_frames: Vec<Option<Vec<Mat3>>> = vec![None; nseg];
+    let (mut points, resolved, missing) = read_markers(p, tracks, frames, static_mode);
+    check_measurements(p, subject)?;
+    let mut seg_frames: Vec<Option<Vec<Mat3>>> = vec![None; tables.segments.len()];
     let mut locked = Vec::new();
     let mut warnings = Vec::new();
     let mut frame_offsets = BTreeMap::new();
-    // Every measurement the recipes lack, named at once (not one per run).
-    let mut lacking: Vec<recipes::MissingMeasurement> = Vec::new();
-    for node in &p.order {
-        if let Node::Landmark(name) = node {
-            for m in p
-                .landmarks
-                .get(name)
-                .map(|l| l.missing_measurements(subject))
-                .unwrap_or_default()
-            {
-                if !lacking.contains(&m) {
-                    lacking.push(m);
-                }
-            }
-        }
-    }
-    if !lacking.is_empty() {
-        return Err(Error::Trial(format!(
-            "protocol {}: {}",
-            file.name,
-            recipes::missing_measurements_error(&lacking)
-        )));
-    }
     for node in &p.order {
         match node {
             Node::Landmark(name) => {
@@ -706,64 +653,30 @@ pub fn measure(
                 points.insert(name.clone(), v);
             }
             Node::Frame(seg) => {
-                let si = tables.segment(seg).expect("checked at load");
-                let spec = &file.segments[seg];
-                if spec.locked {
+                // Segments and their frame recipes were checked when the protocol loaded.
+                let (Some(si), Some(spec)) = (tables.segment(seg), file.segments.get(seg)) else {
+                    continue;
+                };
+                let Some(tracking) = spec.frame.as_ref().filter(|_| !spec.locked) else {
                     locked.push(seg.clone());
                     continue;
-                }
-                let tracking = spec.frame.as_ref().expect("checked");
-                let frame_of = |f: &FrameSpec, level: bool| {
-                    let f = FrameSpec { level, ..f.clone() };
-                    recipes::eval_frame(&f, &points, &seg_frames, tables, frames)
                 };
-                let f = match (&spec.static_frame, calibration) {
-                    (None, _) => frame_of(tracking, tracking.level),
-                    // Static trial: the anatomical frame, and its offset from the tracking one.
-                    (Some(anat), None) => {
-                        let level = subject.flat_foot.unwrap_or(anat.level);
-                        let a = frame_of(anat, level);
-                        let t = frame_of(tracking, tracking.level);
-                        let (sum, n) = t
-                            .iter()
-                            .zip(&a)
-                            .filter(|(t, a)| t[(0, 0)].is_finite() && a[(0, 0)].is_finite())
-                            .fold((Mat3::zeros(), 0usize), |(s, n), (t, a)| (s + t.transpose() * a, n + 1));
-                        if let Some(r) = (n > 0).then(|| cluster::nearest_rotation(&(sum / n as f64))).flatten() {
-                            frame_offsets.insert(seg.clone(), r);
-                        }
-                        a
-                    }
-                    (Some(anat), Some(cal)) => match cal.frame_offsets.get(seg) {
-                        Some(r) => {
-                            frame_offsets.insert(seg.clone(), *r);
-                            frame_of(tracking, tracking.level)
-                                .into_iter()
-                                .map(|t| if t[(0, 0)].is_finite() { t * r } else { t })
-                                .collect()
-                        }
-                        None => {
-                            let a = frame_of(anat, anat.level);
-                            if a.iter().any(|m| m[(0, 0)].is_finite()) {
-                                warnings.push(Warning::new(
-                                    Stage::Protocol,
-                                    Code::StaticTrialMissing,
-                                    format!("segment {seg}: no static offsets (no static trial): its static frame is built on the walking trial"),
-                                ));
-                                a
-                            } else {
-                                warnings.push(Warning::new(
-                                    Stage::Protocol,
-                                    Code::StaticTrialMissing,
-                                    format!("segment {seg}: no static offsets (no static trial) and its static-frame markers are absent: its tracking frame is used uncorrected"),
-                                ));
-                                frame_of(tracking, tracking.level)
-                            }
-                        }
-                    },
+                let inputs = FrameInputs {
+                    points: &points,
+                    seg_frames: &seg_frames,
+                    tables,
+                    frames,
                 };
-                let any = f.iter().any(|m| m[(0, 0)].is_finite());
-                if any {
+                let f = inputs.segment_frame(
+                    seg,
+                    tracking,
+                    spec.static_frame.as_ref(),
+                    calibration,
+                    subject,
+                    &mut frame_offsets,
+                    &mut warnings,
+                );
+                if f.iter().any(|m| m[(0, 0)].is_finite()) {
                     seg_frames[si] = Some(f);
                 } else {
                     locked.push(seg.clone());
@@ -813,6 +726,151 @@ pub fn measure(
         warnings,
         frame_offsets,
     })
+}
+
+/// The protocol's markers found in `tracks` (under their names or aliases): the points, the
+/// name each was found under, and the required ones missing (NaN tracks).
+#[allow(clippy::type_complexity)]
+fn read_markers(
+    p: &Protocol,
+    tracks: &Tracks,
+    frames: usize,
+    static_mode: bool,
+) -> (HashMap<String, Vec<Vec3>>, BTreeMap<String, String>, Vec<String>) {
+    let mut resolved = BTreeMap::new();
+    let mut missing = Vec::new();
+    let mut points: HashMap<String, Vec<Vec3>> = HashMap::new();
+    let required_dynamic = p.required_markers();
+    for m in p.static_markers() {
+        if !static_mode && required_dynamic.contains(&m) {
+            continue; // read below with the dynamic markers
+        }
+        match p.names_for(&m).find(|c| tracks.contains_key(c)) {
+            Some(found) => {
+                points.insert(m.clone(), tracks[found].to_vec());
+                resolved.insert(m.clone(), found.to_string());
+            }
+            None if static_mode && p.uses_clusters() => missing.push(m.clone()),
+            None => {}
+        }
+    }
+    for m in required_dynamic {
+        match p.names_for(&m).find(|c| tracks.contains_key(c)) {
+            Some(found) => {
+                points.insert(m.clone(), tracks[found].to_vec());
+                resolved.insert(m.clone(), found.to_string());
+            }
+            None => {
+                if !p.file.optional_markers.contains(&m) {
+                    missing.push(m.clone());
+                }
+                points.insert(m.clone(), vec![nan3(); frames]);
+            }
+        }
+    }
+    (points, resolved, missing)
+}
+
+/// Every subject measurement the recipes lack, named at once (not one per run).
+fn check_measurements(p: &Protocol, subject: &crate::trial::Anthropometry) -> Result<()> {
+    let mut lacking: Vec<recipes::MissingMeasurement> = Vec::new();
+    for node in &p.order {
+        if let Node::Landmark(name) = node {
+            for m in p
+                .landmarks
+                .get(name)
+                .map(|l| l.missing_measurements(subject))
+                .unwrap_or_default()
+            {
+                if !lacking.contains(&m) {
+                    lacking.push(m);
+                }
+            }
+        }
+    }
+    if lacking.is_empty() {
+        return Ok(());
+    }
+    Err(Error::Trial(format!(
+        "protocol {}: {}",
+        p.file.name,
+        recipes::missing_measurements_error(&lacking)
+    )))
+}
+
+/// What a segment frame recipe reads: the points and frames evaluated so far.
+struct FrameInputs<'a> {
+    points: &'a HashMap<String, Vec<Vec3>>,
+    seg_frames: &'a [Option<Vec<Mat3>>],
+    tables: &'a ModelTables,
+    frames: usize,
+}
+
+impl FrameInputs<'_> {
+    fn frame_of(&self, f: &FrameSpec, level: bool) -> Vec<Mat3> {
+        let f = FrameSpec { level, ..f.clone() };
+        recipes::eval_frame(&f, self.points, self.seg_frames, self.tables, self.frames)
+    }
+    /// Segment `seg`'s frame over the frames: its tracking frame, or with a static frame the
+    /// anatomical frame (on the static trial, whose offset from the tracking frame is
+    /// recorded in `offsets`) or the tracking frame turned by the static offset.
+    #[allow(clippy::too_many_arguments)]
+    fn segment_frame(
+        &self,
+        seg: &str,
+        tracking: &FrameSpec,
+        anatomical: Option<&FrameSpec>,
+        calibration: Option<&Calibration>,
+        subject: &crate::trial::Anthropometry,
+        offsets: &mut BTreeMap<String, Mat3>,
+        warnings: &mut Vec<Warning>,
+    ) -> Vec<Mat3> {
+        match (anatomical, calibration) {
+            (None, _) => self.frame_of(tracking, tracking.level),
+            // Static trial: the anatomical frame, and its offset from the tracking one.
+            (Some(anat), None) => {
+                let level = subject.flat_foot.unwrap_or(anat.level);
+                let a = self.frame_of(anat, level);
+                let t = self.frame_of(tracking, tracking.level);
+                let (sum, n) = t
+                    .iter()
+                    .zip(&a)
+                    .filter(|(t, a)| t[(0, 0)].is_finite() && a[(0, 0)].is_finite())
+                    .fold((Mat3::zeros(), 0usize), |(s, n), (t, a)| (s + t.transpose() * a, n + 1));
+                if let Some(r) = (n > 0).then(|| cluster::nearest_rotation(&(sum / n as f64))).flatten() {
+                    offsets.insert(seg.to_string(), r);
+                }
+                a
+            }
+            (Some(anat), Some(cal)) => match cal.frame_offsets.get(seg) {
+                Some(r) => {
+                    offsets.insert(seg.to_string(), *r);
+                    self.frame_of(tracking, tracking.level)
+                        .into_iter()
+                        .map(|t| if t[(0, 0)].is_finite() { t * r } else { t })
+                        .collect()
+                }
+                None => {
+                    let a = self.frame_of(anat, anat.level);
+                    if a.iter().any(|m| m[(0, 0)].is_finite()) {
+                        warnings.push(Warning::new(
+                            Stage::Protocol,
+                            Code::StaticTrialMissing,
+                            format!("segment {seg}: no static offsets (no static trial): its static frame is built on the walking trial"),
+                        ));
+                        a
+                    } else {
+                        warnings.push(Warning::new(
+                            Stage::Protocol,
+                            Code::StaticTrialMissing,
+                            format!("segment {seg}: no static offsets (no static trial) and its static-frame markers are absent: its tracking frame is used uncorrected"),
+                        ));
+                        self.frame_of(tracking, tracking.level)
+                    }
+                }
+            },
+        }
+    }
 }
 
 #[cfg(test)]
