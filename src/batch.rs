@@ -391,12 +391,7 @@ pub fn merge(
 ) -> Result<MergeReport> {
     let tasks = read_tasks(out)?;
     let mut rep = MergeReport::default();
-    let mut summary = Vec::new();
-    let mut cycle_rows = Vec::new();
-    let mut cycle_header: Option<Vec<String>> = None;
-    let mut curves: BTreeMap<(TableKind, Side), SideCurves> = BTreeMap::new();
-    let mut toe_offs: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
-    let mut trials_with_cycles = 0;
+    let mut g = Gathered::default();
     for t in &tasks {
         let dir = out.join(&t.id);
         let run = runs.get(&t.id).cloned().unwrap_or_default();
@@ -404,35 +399,75 @@ pub fn merge(
             .ok()
             .and_then(|s| serde_json::from_str::<Value>(&s).ok());
         let Some(r) = report else {
-            let (status, reason) = match std::fs::read_to_string(dir.join("failed.json"))
-                .ok()
-                .and_then(|s| serde_json::from_str::<Value>(&s).ok())
-            {
-                Some(f) => {
-                    let reason = f["error"].as_str().unwrap_or("failed").to_string();
-                    rep.failed.push((t.id.clone(), reason.clone()));
-                    ("failed", reason)
-                }
-                None => {
-                    rep.missing.push(t.id.clone());
-                    (
-                        "missing",
-                        "no result: the task did not finish (see its log)".to_string(),
-                    )
-                }
-            };
-            let mut row = vec![String::new(); SUMMARY_COLUMNS.len()];
-            row[0] = t.id.clone();
-            row[1] = status.into();
-            row[2] = reason;
-            row[3] = run;
-            row[SUMMARY_COLUMNS.len() - 1] = t.path.display().to_string();
-            summary.push(row);
+            g.summary.push(absent_row(t, &dir, run, &mut rep));
             continue;
         };
         rep.ok.push(t.id.clone());
-        summary.push(summary_row(&t.id, &r, &run));
-        // cycles.csv ⋈ spatiotemporal.csv on (foot, cycle).
+        g.summary.push(summary_row(&t.id, &r, &run));
+        g.add_cycle_rows(&t.id, &dir);
+        g.add_curves(&dir)?;
+    }
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    let p = out.join("summary.csv");
+    crate::export::cycles::write_string_csv(&p, &SUMMARY_COLUMNS, g.summary.iter().cloned())?;
+    rep.files.push(p);
+    let p = out.join("cycles.csv");
+    let header = g.cycle_header.clone().unwrap_or_else(|| {
+        let mut h = vec!["trial".to_string(), "foot".into(), "cycle".into()];
+        h.extend(crate::export::cycles::CYCLE_COLUMNS.iter().map(|s| s.to_string()));
+        h
+    });
+    let hr: Vec<&str> = header.iter().map(String::as_str).collect();
+    crate::export::cycles::write_string_csv(&p, &hr, g.cycle_rows.iter().cloned())?;
+    rep.files.push(p);
+    rep.files
+        .push(write_spatiotemporal_summary(out, &header, &g.cycle_rows)?);
+    write_curves(out, normative, g, &mut rep)?;
+    Ok(rep)
+}
+
+/// What [`merge`] gathers from the trials' folders.
+#[derive(Default)]
+struct Gathered {
+    summary: Vec<Vec<String>>,
+    cycle_rows: Vec<Vec<String>>,
+    cycle_header: Option<Vec<String>>,
+    curves: BTreeMap<(TableKind, Side), SideCurves>,
+    toe_offs: [Vec<f64>; 2],
+    trials_with_cycles: usize,
+}
+
+/// The summary row of a trial without results: failed (with its reason) or missing.
+fn absent_row(t: &Task, dir: &Path, run: String, rep: &mut MergeReport) -> Vec<String> {
+    let (status, reason) = match std::fs::read_to_string(dir.join("failed.json"))
+        .ok()
+        .and_then(|s| serde_json::from_str::<Value>(&s).ok())
+    {
+        Some(f) => {
+            let reason = f["error"].as_str().unwrap_or("failed").to_string();
+            rep.failed.push((t.id.clone(), reason.clone()));
+            ("failed", reason)
+        }
+        None => {
+            rep.missing.push(t.id.clone());
+            (
+                "missing",
+                "no result: the task did not finish (see its log)".to_string(),
+            )
+        }
+    };
+    let mut row = vec![String::new(); SUMMARY_COLUMNS.len()];
+    row[0] = t.id.clone();
+    row[1] = status.into();
+    row[2] = reason;
+    row[3] = run;
+    row[SUMMARY_COLUMNS.len() - 1] = t.path.display().to_string();
+    row
+}
+
+impl Gathered {
+    /// A trial's cycles.csv ⋈ spatiotemporal.csv on (foot, cycle).
+    fn add_cycle_rows(&mut self, id: &str, dir: &Path) {
         if let (Ok((ch, crows)), Ok((sh, srows))) = (
             read_csv_rows(&dir.join("cycles.csv")),
             read_csv_rows(&dir.join("spatiotemporal.csv")),
@@ -441,8 +476,8 @@ pub fn merge(
             let mut header = vec!["trial".to_string()];
             header.extend(ch.iter().cloned());
             header.extend(extra.iter().cloned());
-            if cycle_header.is_none() {
-                cycle_header = Some(header);
+            if self.cycle_header.is_none() {
+                self.cycle_header = Some(header);
             }
             let toe = ch.iter().position(|c| c == "toe_off_pct");
             let ok = ch.iter().position(|c| c == "error");
@@ -459,17 +494,20 @@ pub fn merge(
                     && row[e].is_empty()
                     && let Ok(v) = row[i].parse::<f64>()
                 {
-                    toe_offs[side].push(v);
+                    self.toe_offs[side].push(v);
                 }
-                let mut full = vec![t.id.clone()];
+                let mut full = vec![id.to_string()];
                 full.extend(row.iter().cloned());
                 for c in &extra {
                     let k = sh.iter().position(|h| h == c).unwrap_or(0);
                     full.push(st.and_then(|s| s.get(k)).cloned().unwrap_or_default());
                 }
-                cycle_rows.push(full);
+                self.cycle_rows.push(full);
             }
         }
+    }
+    /// A trial's per-cycle curves of every table and side.
+    fn add_curves(&mut self, dir: &Path) -> Result<()> {
         let mut any = false;
         for kind in TableKind::ALL {
             for side in [Side::Right, Side::Left] {
@@ -479,25 +517,16 @@ pub fn merge(
                 }
                 let s = crate::export::cycles::read_side_curves(&p)?;
                 any |= !s.cycles.is_empty();
-                curves.entry((kind, side)).or_default().extend(s);
+                self.curves.entry((kind, side)).or_default().extend(s);
             }
         }
-        trials_with_cycles += usize::from(any);
+        self.trials_with_cycles += usize::from(any);
+        Ok(())
     }
-    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
-    let p = out.join("summary.csv");
-    crate::export::cycles::write_string_csv(&p, &SUMMARY_COLUMNS, summary.into_iter())?;
-    rep.files.push(p);
-    let p = out.join("cycles.csv");
-    let header = cycle_header.unwrap_or_else(|| {
-        let mut h = vec!["trial".to_string(), "foot".into(), "cycle".into()];
-        h.extend(crate::export::cycles::CYCLE_COLUMNS.iter().map(|s| s.to_string()));
-        h
-    });
-    let hr: Vec<&str> = header.iter().map(String::as_str).collect();
-    crate::export::cycles::write_string_csv(&p, &hr, cycle_rows.iter().cloned())?;
-    rep.files.push(p);
-    // Spatiotemporal mean ± SD per side.
+}
+
+/// spatiotemporal_summary.csv: each parameter's mean ± SD per side over the cycles.
+fn write_spatiotemporal_summary(out: &Path, header: &[String], cycle_rows: &[Vec<String>]) -> Result<PathBuf> {
     let p = out.join("spatiotemporal_summary.csv");
     let params = crate::signal::spatiotemporal::Spatiotemporal::COLUMNS;
     let mut rows = Vec::new();
@@ -535,7 +564,18 @@ pub fn merge(
         }
     }
     crate::export::cycles::write_string_csv(&p, &["parameter", "foot", "mean", "sd", "n"], rows.into_iter())?;
-    rep.files.push(p);
+
+    Ok(p)
+}
+
+/// normalized/<table>_<side>.csv over every cycle of every trial, and session.svg.
+fn write_curves(
+    out: &Path,
+    normative: Option<&crate::normative::Normative>,
+    g: Gathered,
+    rep: &mut MergeReport,
+) -> Result<()> {
+    let (curves, toe_offs, trials_with_cycles) = (g.curves, g.toe_offs, g.trials_with_cycles);
     let ndir = out.join("normalized");
     std::fs::create_dir_all(&ndir).map_err(|e| Error::io(&ndir, e))?;
     for ((kind, side), s) in &curves {
@@ -564,7 +604,7 @@ pub fn merge(
     let p = out.join("session.svg");
     crate::io::atomic_write(&p, crate::export::svg::render(&fig)?.as_bytes())?;
     rep.files.push(p);
-    Ok(rep)
+    Ok(())
 }
 
 /// Resources of the Slurm job array (each task one trial).

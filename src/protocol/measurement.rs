@@ -193,10 +193,7 @@ pub fn stage(
     frames: &[usize],
 ) -> Result<MeasureOutput> {
     ctx.report(Stage::Protocol, 0, 1, "applying the marker protocol");
-    let warn = |code: Code, message: String| Warning::new(Stage::Protocol, code, message);
     let mut warnings = Vec::new();
-    let mut static_measured = None;
-    let mut calibration = Calibration::new();
     let (subject, subject_measured) = match &trial.static_markers {
         Some(st) => measure_subject(&trial.subject.anthropometry, st),
         None => (trial.subject.anthropometry, Vec::new()),
@@ -213,94 +210,17 @@ pub fn stage(
             ),
         ));
     }
-    if let Some(st) = &trial.static_markers {
-        // A static trial of another marker set calibrates nothing: refuse it.
-        let needed: Vec<&String> = proto
-            .file
-            .markers
-            .keys()
-            .filter(|m| !proto.file.optional_markers.contains(m))
-            .collect();
-        let has = |m: &String| proto.names_for(m).any(|c| st.markers.iter().any(|t| t.name == c));
-        let present = needed.iter().filter(|m| has(m)).count();
-        if 2 * present < needed.len() {
-            let missing: Vec<&str> = needed.iter().filter(|m| !has(m)).map(|m| m.as_str()).take(12).collect();
-            return Err(crate::error::Error::Trial(format!(
-                "static trial {}: it has {present} of the {} markers protocol {} needs (missing {}…): a static trial of another marker set",
-                st.path.display(),
-                needed.len(),
-                proto.file.name,
-                missing.join(" ")
-            )));
+    let (calibration, static_measured) = match &trial.static_markers {
+        Some(st) => {
+            let (cal, sm) = calibrate_on_static(st, proto, tables, signal, &subject, &mut warnings)?;
+            (cal, Some(sm))
         }
-        let mut w = Vec::new();
-        let sp = signal::prepare_markers(st, signal, &mut w)?;
-        warnings.extend(w.into_iter().map(|x| Warning {
-            message: format!("static: {}", x.message),
-            ..x
-        }));
-        let tr: Tracks = sp.iter().map(|m| (m.name.as_str(), m.filtered.as_slice())).collect();
-        let sm = measure(proto, tables, &tr, st.frames, None, &subject)?;
-        if !sm.missing_markers.is_empty() {
-            warnings.push(warn(
-                Code::MissingMarkers,
-                format!(
-                    "static trial lacks markers the protocol needs: {}",
-                    sm.missing_markers.join(", ")
-                ),
-            ));
-        }
-        let (cal, w2) = calibrate_clusters(proto, &sm);
-        warnings.extend(w2);
-        calibration = cal;
-        static_measured = Some(sm);
-    } else if proto.uses_clusters() || proto.uses_static_frames() {
-        // No static trial: calibrate the clusters and the frame offsets on the walking trial
-        // itself where their definitions are recorded in it (a wand-and-cluster set such as
-        // CGM2; Plug-in Gait's heel–toe foot). Not "foot flat": the subject is walking.
-        let tr = tracks(prepared);
-        let walking_subject = crate::trial::Anthropometry {
-            flat_foot: Some(false),
-            ..subject
-        };
-        let sm = measure(proto, tables, &tr, prepared.frames, None, &walking_subject)?;
-        let (mut cal, w2, used) = calibrate_clusters_on_motion(proto, &sm);
-        cal.frame_offsets = sm.frame_offsets.clone();
-        // (Not the vendor's stored foot offsets: they turn the vendor's own ankle–toe line,
-        // and an ankle centre placed differently from the vendor's makes them wrong here —
-        // on the CGM2.4 walk the right ankle angle's RMS against the vendor rises from 1.6°
-        // with the walk's mean to 3.3° with them. They are reported beside ours.)
-        if !cal.frame_offsets.is_empty() {
-            let segs: Vec<&str> = cal.frame_offsets.keys().map(String::as_str).collect();
-            warnings.push(warn(
-                Code::StaticTrialMissing,
-                format!(
-                    "protocol {}: no static trial; the static offsets of {} were estimated as their mean over the walking trial (a static trial is better: give [markers] static or --static)",
-                    proto.file.name,
-                    segs.join(", ")
-                ),
-            ));
-        }
-        if proto.uses_clusters() {
-            warnings.push(warn(
-            Code::StaticTrialMissing,
-            if cal.landmarks.is_empty() {
-                format!(
-                    "protocol {} rebuilds landmarks from clusters calibrated on a static trial, but the manifest names none ([markers] static)",
-                    proto.file.name
-                )
-            } else {
-                format!(
-                    "protocol {}: no static trial; its {} cluster landmark(s) were calibrated on {used} frames of the walking trial itself (a static trial is better: give [markers] static or --static)",
-                    proto.file.name,
-                    cal.landmarks.len()
-                )
-            },
-        ));
-        }
-        warnings.extend(w2);
-        calibration = cal;
-    }
+        None if proto.uses_clusters() || proto.uses_static_frames() => (
+            calibrate_on_walk(prepared, proto, tables, &subject, &mut warnings)?,
+            None,
+        ),
+        None => (Calibration::new(), None),
+    };
     let tr = tracks(prepared);
     let measured = measure(proto, tables, &tr, prepared.frames, Some(&calibration), &subject)?;
     warnings.extend(measured.warnings.iter().cloned());
@@ -313,8 +233,145 @@ pub fn stage(
             ),
         ));
     }
-    // CAST check: a landmark rebuilt from its cluster against the same marker when the
-    // walking trial has it too (a cluster or marker moved between the trials?).
+    warnings.extend(cluster_moved(proto, &measured, &tr));
+    let (lengths, length_source) = match &static_measured {
+        Some(sm) => {
+            let all: Vec<usize> = (0..sm.frames).collect();
+            (measured_lengths(sm, proto, tables, &all), "static trial".to_string())
+        }
+        None => (
+            measured_lengths(&measured, proto, tables, frames),
+            "dynamic trial (mean over the cycle)".to_string(),
+        ),
+    };
+    ctx.report(Stage::Protocol, 1, 1, "protocol applied");
+    ctx.warn_all(warnings);
+    Ok(MeasureOutput {
+        measured,
+        static_measured,
+        calibration,
+        lengths,
+        length_source,
+        subject_measured,
+        subject,
+    })
+}
+
+fn warn(code: Code, message: String) -> Warning {
+    Warning::new(Stage::Protocol, code, message)
+}
+
+/// The clusters and static frame offsets calibrated on the static trial `st` (refused when
+/// it is of another marker set), and what the protocol measured on it.
+fn calibrate_on_static(
+    st: &crate::trial::MarkerData,
+    proto: &Protocol,
+    tables: &ModelTables,
+    signal: &SignalSettings,
+    subject: &crate::trial::Anthropometry,
+    warnings: &mut Vec<Warning>,
+) -> Result<(Calibration, Measured)> {
+    // A static trial of another marker set calibrates nothing: refuse it.
+    let needed: Vec<&String> = proto
+        .file
+        .markers
+        .keys()
+        .filter(|m| !proto.file.optional_markers.contains(m))
+        .collect();
+    let has = |m: &String| proto.names_for(m).any(|c| st.markers.iter().any(|t| t.name == c));
+    let present = needed.iter().filter(|m| has(m)).count();
+    if 2 * present < needed.len() {
+        let missing: Vec<&str> = needed.iter().filter(|m| !has(m)).map(|m| m.as_str()).take(12).collect();
+        return Err(crate::error::Error::Trial(format!(
+            "static trial {}: it has {present} of the {} markers protocol {} needs (missing {}…): a static trial of another marker set",
+            st.path.display(),
+            needed.len(),
+            proto.file.name,
+            missing.join(" ")
+        )));
+    }
+    let mut w = Vec::new();
+    let sp = signal::prepare_markers(st, signal, &mut w)?;
+    warnings.extend(w.into_iter().map(|x| Warning {
+        message: format!("static: {}", x.message),
+        ..x
+    }));
+    let tr: Tracks = sp.iter().map(|m| (m.name.as_str(), m.filtered.as_slice())).collect();
+    let sm = measure(proto, tables, &tr, st.frames, None, subject)?;
+    if !sm.missing_markers.is_empty() {
+        warnings.push(warn(
+            Code::MissingMarkers,
+            format!(
+                "static trial lacks markers the protocol needs: {}",
+                sm.missing_markers.join(", ")
+            ),
+        ));
+    }
+    let (cal, w2) = calibrate_clusters(proto, &sm);
+    warnings.extend(w2);
+    Ok((cal, sm))
+}
+
+/// Without a static trial: the clusters and the frame offsets calibrated on the walking
+/// trial itself where their definitions are recorded in it.
+fn calibrate_on_walk(
+    prepared: &Prepared,
+    proto: &Protocol,
+    tables: &ModelTables,
+    subject: &crate::trial::Anthropometry,
+    warnings: &mut Vec<Warning>,
+) -> Result<Calibration> {
+    // No static trial: calibrate the clusters and the frame offsets on the walking trial
+    // itself where their definitions are recorded in it (a wand-and-cluster set such as
+    // CGM2; Plug-in Gait's heel–toe foot). Not "foot flat": the subject is walking.
+    let tr = tracks(prepared);
+    let walking_subject = crate::trial::Anthropometry {
+        flat_foot: Some(false),
+        ..*subject
+    };
+    let sm = measure(proto, tables, &tr, prepared.frames, None, &walking_subject)?;
+    let (mut cal, w2, used) = calibrate_clusters_on_motion(proto, &sm);
+    cal.frame_offsets = sm.frame_offsets.clone();
+    // (Not the vendor's stored foot offsets: they turn the vendor's own ankle–toe line,
+    // and an ankle centre placed differently from the vendor's makes them wrong here —
+    // on the CGM2.4 walk the right ankle angle's RMS against the vendor rises from 1.6°
+    // with the walk's mean to 3.3° with them. They are reported beside ours.)
+    if !cal.frame_offsets.is_empty() {
+        let segs: Vec<&str> = cal.frame_offsets.keys().map(String::as_str).collect();
+        warnings.push(warn(
+            Code::StaticTrialMissing,
+            format!(
+                "protocol {}: no static trial; the static offsets of {} were estimated as their mean over the walking trial (a static trial is better: give [markers] static or --static)",
+                proto.file.name,
+                segs.join(", ")
+            ),
+        ));
+    }
+    if proto.uses_clusters() {
+        warnings.push(warn(
+        Code::StaticTrialMissing,
+        if cal.landmarks.is_empty() {
+            format!(
+                "protocol {} rebuilds landmarks from clusters calibrated on a static trial, but the manifest names none ([markers] static)",
+                proto.file.name
+            )
+        } else {
+            format!(
+                "protocol {}: no static trial; its {} cluster landmark(s) were calibrated on {used} frames of the walking trial itself (a static trial is better: give [markers] static or --static)",
+                proto.file.name,
+                cal.landmarks.len()
+            )
+        },
+    ));
+    }
+    warnings.extend(w2);
+    Ok(cal)
+}
+
+/// CAST check: a landmark rebuilt from its cluster against the same marker when the walking
+/// trial has it too (a cluster or marker moved between the trials?).
+fn cluster_moved(proto: &Protocol, measured: &Measured, tr: &Tracks) -> Vec<Warning> {
+    let mut warnings = Vec::new();
     for (name, l) in &proto.landmarks {
         let Some(sdef) = l.static_def() else {
             continue;
@@ -341,27 +398,7 @@ pub fn stage(
             }
         }
     }
-    let (lengths, length_source) = match &static_measured {
-        Some(sm) => {
-            let all: Vec<usize> = (0..sm.frames).collect();
-            (measured_lengths(sm, proto, tables, &all), "static trial".to_string())
-        }
-        None => (
-            measured_lengths(&measured, proto, tables, frames),
-            "dynamic trial (mean over the cycle)".to_string(),
-        ),
-    };
-    ctx.report(Stage::Protocol, 1, 1, "protocol applied");
-    ctx.warn_all(warnings);
-    Ok(MeasureOutput {
-        measured,
-        static_measured,
-        calibration,
-        lengths,
-        length_source,
-        subject_measured,
-        subject,
-    })
+    warnings
 }
 
 /// How well one protocol's markers match a trial's.
