@@ -54,7 +54,7 @@ pub(crate) fn write_csv(path: &Path, header: &[String], rows: impl Iterator<Item
 /// FNV-1a (64 bit) of a file's bytes, as 16 hex digits: enough to tell that an input
 /// changed (not a cryptographic hash).
 pub fn file_checksum(path: &Path) -> Result<(u64, String)> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let bytes = read_limited(path, MAX_DATA_BYTES)?;
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
     for b in &bytes {
         h ^= u64::from(*b);
@@ -63,9 +63,13 @@ pub fn file_checksum(path: &Path) -> Result<(u64, String)> {
     Ok((bytes.len() as u64, format!("{h:016x}")))
 }
 
-/// Largest manifest, settings file or text table read whole (bytes): far above any real one,
-/// small enough that a wrong path (a device, a huge file) cannot exhaust memory.
-pub const MAX_TEXT_BYTES: u64 = 64 << 20;
+/// Largest manifest, settings file, protocol or small table read whole (bytes): far above
+/// any real one, small enough that a wrong path cannot exhaust memory.
+pub const MAX_TEXT_BYTES: u64 = 4 << 20;
+
+/// Largest data file (C3D, TRC, MOT, ANC, CSV) read whole (bytes): an hour of 100 Hz
+/// full-body markers with 16 EMG channels at 2 kHz fits well below it.
+pub const MAX_DATA_BYTES: u64 = 4 << 30;
 
 /// Read a regular file as UTF-8 text, refusing special files (FIFOs, devices: reading them
 /// can block or never end) and files larger than `limit` bytes, naming the file.

@@ -126,16 +126,82 @@ pub(crate) fn calibrate(
     protocol: &crate::protocol::Protocol,
     o: &CalibrateOptions,
 ) -> Result<Calibrated> {
-    let (neutral, knee_axis_correction, lengths, length_source, mass_kg, height_m) = (
-        o.neutral,
-        o.knee_axis_correction,
-        o.lengths,
-        o.length_source,
-        o.mass_kg,
-        o.height_m,
-    );
     let n = tables.segments.len();
     let frames = m.frames;
+    let (factors, scales) = segment_factors(&tables, o.lengths, o.length_source, o.height_m);
+    let mut model = ScaledModel::scaled(tables.clone(), &factors, o.mass_kg);
+    model.height_m = o.height_m;
+    // Effective frames: locked segments follow their parent.
+    let mut eff: Vec<Vec<Mat3>> = vec![vec![nan_mat(); frames]; n];
+    let mut locked = vec![false; n];
+    let base = tables.base;
+    eff[base] = m.segment_frames[base].clone().ok_or_else(|| {
+        Error::Trial("the pelvis frame cannot be built from the markers (protocol segment 'pelvis')".into())
+    })?;
+    // Neutral alignment on the static trial: each distal frame is re-referenced so that the
+    // standing pose has zero relative rotation (e.g. tibial torsion between the epicondyle
+    // and malleolus axes, which a revolute knee cannot follow).
+    let offsets = o
+        .neutral
+        .map(|st| neutral_offsets(&tables, st))
+        .unwrap_or_else(|| vec![Mat3::identity(); n]);
+    for &ji in &tables.tree_order {
+        let j = &tables.joints[ji];
+        match &m.segment_frames[j.distal] {
+            Some(f) => eff[j.distal] = f.iter().map(|a| a * offsets[j.distal].transpose()).collect(),
+            None => {
+                locked[j.distal] = true;
+                eff[j.distal] = eff[j.proximal].clone();
+            }
+        }
+    }
+    // Knee flexion axis: rotate each thigh frame about its long axis so that the knee's
+    // ab/adduction varies least over the trial (Baker et al. 1999, "DynaKAD"): a misplaced
+    // epicondyle axis turns knee flexion into apparent varus–valgus.
+    let mut knee_axis_rotation_deg = Vec::new();
+    if o.knee_axis_correction {
+        for ji in [tables.named.r_knee, tables.named.l_knee] {
+            let j = &tables.joints[ji];
+            let key = &j.key;
+            if locked[j.proximal] || locked[j.distal] {
+                continue;
+            }
+            let psi = knee_axis_offset(&eff[j.proximal], &eff[j.distal]);
+            let r = crate::multibody::drivers::rotation_zxy(&Vec3::new(0.0, 0.0, psi));
+            for a in eff[j.proximal].iter_mut() {
+                *a *= r;
+            }
+            knee_axis_rotation_deg.push((key.to_string(), psi.to_degrees()));
+        }
+    }
+    let com = com_tracks(&tables, m, &eff, &locked, &factors);
+    if com[base].is_none() {
+        return Err(Error::Trial(
+            "the pelvis CoM cannot be located: both hip joint centres are needed".into(),
+        ));
+    }
+    place_joint_centres(&mut model, m, &eff, &com, o.sliding_knees)?;
+    let markers = place_markers(&tables, m, protocol, &eff, &com, &locked)?;
+    Ok(Calibrated {
+        model,
+        scales,
+        frames: eff,
+        com,
+        markers,
+        locked,
+        knee_axis_rotation_deg,
+    })
+}
+
+/// Each segment's scale factor (its measured length over the reference; the measured
+/// segments' mean factor, else the height's, for the others) and how it was obtained.
+fn segment_factors(
+    tables: &ModelTables,
+    lengths: &[Option<(f64, f64)>],
+    length_source: &str,
+    height_m: Option<f64>,
+) -> (Vec<f64>, Vec<SegmentScale>) {
+    let n = tables.segments.len();
     let measured_factors: Vec<f64> = lengths.iter().flatten().map(|(l, r)| l / r).collect();
     let fallback = if !measured_factors.is_empty() {
         measured_factors.iter().sum::<f64>() / measured_factors.len() as f64
@@ -165,50 +231,18 @@ pub(crate) fn calibrate(
             }),
         }
     }
-    let mut model = ScaledModel::scaled(tables.clone(), &factors, mass_kg);
-    model.height_m = height_m;
-    // Effective frames: locked segments follow their parent.
-    let mut eff: Vec<Vec<Mat3>> = vec![vec![nan_mat(); frames]; n];
-    let mut locked = vec![false; n];
-    let base = tables.base;
-    eff[base] = m.segment_frames[base].clone().ok_or_else(|| {
-        Error::Trial("the pelvis frame cannot be built from the markers (protocol segment 'pelvis')".into())
-    })?;
-    // Neutral alignment on the static trial: each distal frame is re-referenced so that the
-    // standing pose has zero relative rotation (e.g. tibial torsion between the epicondyle
-    // and malleolus axes, which a revolute knee cannot follow).
-    let offsets = neutral
-        .map(|st| neutral_offsets(&tables, st))
-        .unwrap_or_else(|| vec![Mat3::identity(); n]);
-    for &ji in &tables.tree_order {
-        let j = &tables.joints[ji];
-        match &m.segment_frames[j.distal] {
-            Some(f) => eff[j.distal] = f.iter().map(|a| a * offsets[j.distal].transpose()).collect(),
-            None => {
-                locked[j.distal] = true;
-                eff[j.distal] = eff[j.proximal].clone();
-            }
-        }
-    }
-    // Knee flexion axis: rotate each thigh frame about its long axis so that the knee's
-    // ab/adduction varies least over the trial (Baker et al. 1999, "DynaKAD"): a misplaced
-    // epicondyle axis turns knee flexion into apparent varus–valgus.
-    let mut knee_axis_rotation_deg = Vec::new();
-    if knee_axis_correction {
-        for ji in [tables.named.r_knee, tables.named.l_knee] {
-            let j = &tables.joints[ji];
-            let key = &j.key;
-            if locked[j.proximal] || locked[j.distal] {
-                continue;
-            }
-            let psi = knee_axis_offset(&eff[j.proximal], &eff[j.distal]);
-            let r = crate::multibody::drivers::rotation_zxy(&Vec3::new(0.0, 0.0, psi));
-            for a in eff[j.proximal].iter_mut() {
-                *a *= r;
-            }
-            knee_axis_rotation_deg.push((key.to_string(), psi.to_degrees()));
-        }
-    }
+    (factors, scales)
+}
+
+/// Each unlocked segment's CoM track from its CoM-origin joint centres.
+fn com_tracks(
+    tables: &ModelTables,
+    m: &Measured,
+    eff: &[Vec<Mat3>],
+    locked: &[bool],
+    factors: &[f64],
+) -> Vec<Option<Vec<Vec3>>> {
+    let (n, frames) = (tables.segments.len(), m.frames);
     // CoM tracks from the CoM-origin joint centres.
     let mut com: Vec<Option<Vec<Vec3>>> = vec![None; n];
     for (k, s) in tables.segments.iter().enumerate() {
@@ -227,11 +261,20 @@ pub(crate) fn calibrate(
                 .collect(),
         );
     }
-    if com[base].is_none() {
-        return Err(Error::Trial(
-            "the pelvis CoM cannot be located: both hip joint centres are needed".into(),
-        ));
-    }
+    com
+}
+
+/// Joint centres in body frames: measured means where possible; sliding knees' centre in
+/// the shank where the thigh point lies at each frame's flexion.
+fn place_joint_centres(
+    model: &mut ScaledModel,
+    m: &Measured,
+    eff: &[Vec<Mat3>],
+    com: &[Option<Vec<Vec3>>],
+    sliding_knees: bool,
+) -> Result<()> {
+    let tables = model.tables.clone();
+    let frames = m.frames;
     // Joint centres in body frames: measured means where possible.
     for (ji, j) in tables.joints.iter().enumerate() {
         let Some(p) = &m.joint_centres[ji] else {
@@ -250,7 +293,7 @@ pub(crate) fn calibrate(
     }
     // Sliding knees: the measured knee centre is fixed in the thigh, so in the shank it is
     // where the thigh point s'_i + d(θ) lies at each frame's flexion θ.
-    if o.sliding_knees {
+    if sliding_knees {
         model.set_sliding_knees()?;
         let n = tables.named;
         for ji in [n.r_knee, n.l_knee] {
@@ -268,6 +311,19 @@ pub(crate) fn calibrate(
             }
         }
     }
+    Ok(())
+}
+
+/// The protocol's markers in their segments' frames (mean over the frames).
+fn place_markers(
+    tables: &ModelTables,
+    m: &Measured,
+    protocol: &crate::protocol::Protocol,
+    eff: &[Vec<Mat3>],
+    com: &[Option<Vec<Vec3>>],
+    locked: &[bool],
+) -> Result<Vec<ModelMarker>> {
+    let frames = m.frames;
     // Markers in body frames.
     let mut markers = Vec::new();
     for (name, body) in &protocol.file.markers {
@@ -288,15 +344,7 @@ pub(crate) fn calibrate(
             });
         }
     }
-    Ok(Calibrated {
-        model,
-        scales,
-        frames: eff,
-        com,
-        markers,
-        locked,
-        knee_axis_rotation_deg,
-    })
+    Ok(markers)
 }
 
 /// Constant rotations R0_j (per segment) with Â_j = A_j R0_jᵀ giving Â_iᵀ Â_j = I in the

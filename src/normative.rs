@@ -103,13 +103,94 @@ const GROUP_COLUMNS: [&str; 3] = ["group", "speed", "centre"];
 
 /// Read a normative file; `group` chooses among the file's groups.
 pub fn load(path: &Path, group: Option<&str>) -> Result<Normative> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let text = crate::io::read_text_limited(path, crate::io::MAX_DATA_BYTES)?;
     parse(path, &text, group)
 }
 
 /// Parse normative CSV text (see the module documentation).
 pub fn parse(path: &Path, text: &str, group: Option<&str>) -> Result<Normative> {
     let name = path.display().to_string();
+    let rows = read_rows(&name, text)?;
+    let mut notes = Vec::new();
+    let chosen = choose_group(&name, &rows, group, &mut notes)?;
+    let names = name_table()?;
+    let panel = panel_variables()?;
+    let mut bands: Vec<Band> = Vec::new();
+    let mut skipped: Vec<String> = Vec::new();
+    for r in rows {
+        if chosen.as_ref().is_some_and(|c| *c != r.group) {
+            continue;
+        }
+        let Some((table, v)) = resolve(r.sheet.as_deref(), &r.variable, &names, &panel) else {
+            let what = match &r.sheet {
+                Some(s) => format!("{s}/{}", r.variable),
+                None => r.variable.clone(),
+            };
+            if !skipped.contains(&what) {
+                skipped.push(what);
+            }
+            continue;
+        };
+        let i = match bands.iter().position(|b| b.table == table && b.variable == v) {
+            Some(i) => i,
+            None => {
+                bands.push(Band {
+                    table,
+                    variable: v,
+                    pct: Vec::new(),
+                    lower: Vec::new(),
+                    mean: Vec::new(),
+                    upper: Vec::new(),
+                });
+                bands.len() - 1
+            }
+        };
+        let b = &mut bands[i];
+        b.pct.push(r.pct);
+        b.mean.push(r.mean);
+        b.lower.push(r.lower.min(r.upper));
+        b.upper.push(r.upper.max(r.lower));
+    }
+    for b in &mut bands {
+        let mut idx: Vec<usize> = (0..b.pct.len()).collect();
+        idx.sort_by(|&i, &j| b.pct[i].total_cmp(&b.pct[j]));
+        let pick = |v: &[f64]| idx.iter().map(|&i| v[i]).collect::<Vec<f64>>();
+        (b.pct, b.mean, b.lower, b.upper) = (pick(&b.pct), pick(&b.mean), pick(&b.lower), pick(&b.upper));
+    }
+    if !skipped.is_empty() {
+        notes.push(format!(
+            "{name}: {} variable(s) not on the clinical panel, skipped: {}",
+            skipped.len(),
+            skipped.join(", ")
+        ));
+    }
+    if bands.is_empty() {
+        return Err(Error::Trial(format!(
+            "{name}: no variable of the clinical panel found (see data/session/clinical_panel.csv and normative_names.csv)"
+        )));
+    }
+    Ok(Normative {
+        source: path.to_path_buf(),
+        group: chosen,
+        bands,
+        notes,
+    })
+}
+
+/// One row of a normative table: a variable's mean and ±1 SD bounds at a point of the cycle.
+struct Row {
+    sheet: Option<String>,
+    variable: String,
+    group: String,
+    pct: f64,
+    mean: f64,
+    lower: f64,
+    upper: f64,
+}
+
+/// The rows of a long-layout normative CSV (a `variable`, a cycle column, the mean and a
+/// spread, optional table and group columns).
+fn read_rows(name: &str, text: &str) -> Result<Vec<Row>> {
     let mut r = csv::Reader::from_reader(text.as_bytes());
     let header: Vec<String> = r
         .headers()
@@ -142,9 +223,6 @@ pub fn parse(path: &Path, text: &str, group: Option<&str>) -> Result<Normative> 
     };
     let sheet = col("table").or(col("sheet"));
     let groups: Vec<usize> = GROUP_COLUMNS.iter().filter_map(|g| col(g)).collect();
-    let names = name_table()?;
-    let panel = panel_variables()?;
-    // Rows: (table?, variable, group, pct, mean, lower, upper).
     let mut rows = Vec::new();
     for (i, rec) in r.records().enumerate() {
         let line = i + 2;
@@ -165,7 +243,7 @@ pub fn parse(path: &Path, text: &str, group: Option<&str>) -> Result<Normative> 
             )));
         }
         let m = num(mean, "mean")?;
-        let (lo, hi) = match spread {
+        let (lower, upper) = match spread {
             Spread::Sd(c) => {
                 let sd = num(c, "sd")?.abs();
                 (m - sd, m + sd)
@@ -176,112 +254,56 @@ pub fn parse(path: &Path, text: &str, group: Option<&str>) -> Result<Normative> 
             .iter()
             .map(|&c| rec.get(c).unwrap_or("").trim().to_string())
             .collect();
-        rows.push((
-            sheet.map(|c| rec.get(c).unwrap_or("").trim().to_string()),
-            rec.get(variable).unwrap_or("").trim().to_string(),
-            g.join("/"),
+        rows.push(Row {
+            sheet: sheet.map(|c| rec.get(c).unwrap_or("").trim().to_string()),
+            variable: rec.get(variable).unwrap_or("").trim().to_string(),
+            group: g.join("/"),
             pct,
-            m,
-            lo,
-            hi,
-        ));
+            mean: m,
+            lower,
+            upper,
+        });
     }
-    let mut notes = Vec::new();
+    Ok(rows)
+}
+
+/// The group used when the file holds several: the one asked for, else "free" speed (or the
+/// first), said in a note.
+fn choose_group(name: &str, rows: &[Row], group: Option<&str>, notes: &mut Vec<String>) -> Result<Option<String>> {
     let mut seen_groups: Vec<String> = Vec::new();
-    for r in &rows {
-        if !seen_groups.contains(&r.2) {
-            seen_groups.push(r.2.clone());
+    for r in rows {
+        if !seen_groups.contains(&r.group) {
+            seen_groups.push(r.group.clone());
         }
     }
-    let chosen = if seen_groups.len() <= 1 {
-        None
-    } else {
-        let pick = match group {
-            Some(g) => seen_groups
-                .iter()
-                .find(|s| s.split('/').any(|p| p.eq_ignore_ascii_case(g)) || s.eq_ignore_ascii_case(g))
-                .cloned()
-                .ok_or_else(|| {
-                    Error::Trial(format!(
-                        "{name}: no group '{g}'; the file has {}",
-                        seen_groups.join(", ")
-                    ))
-                })?,
-            None => {
-                let p = seen_groups
-                    .iter()
-                    .find(|s| s.split('/').any(|p| p.eq_ignore_ascii_case("free")))
-                    .unwrap_or(&seen_groups[0])
-                    .clone();
-                notes.push(format!(
-                    "{name}: groups {}; '{p}' used (--normative-group chooses)",
+    if seen_groups.len() <= 1 {
+        return Ok(None);
+    }
+    let pick = match group {
+        Some(g) => seen_groups
+            .iter()
+            .find(|s| s.split('/').any(|p| p.eq_ignore_ascii_case(g)) || s.eq_ignore_ascii_case(g))
+            .cloned()
+            .ok_or_else(|| {
+                Error::Trial(format!(
+                    "{name}: no group '{g}'; the file has {}",
                     seen_groups.join(", ")
-                ));
-                p
-            }
-        };
-        Some(pick)
-    };
-    let mut bands: Vec<Band> = Vec::new();
-    let mut skipped: Vec<String> = Vec::new();
-    for (sheet, var, g, pct, m, lo, hi) in rows {
-        if chosen.as_ref().is_some_and(|c| *c != g) {
-            continue;
+                ))
+            })?,
+        None => {
+            let p = seen_groups
+                .iter()
+                .find(|s| s.split('/').any(|p| p.eq_ignore_ascii_case("free")))
+                .unwrap_or(&seen_groups[0])
+                .clone();
+            notes.push(format!(
+                "{name}: groups {}; '{p}' used (--normative-group chooses)",
+                seen_groups.join(", ")
+            ));
+            p
         }
-        let Some((table, v)) = resolve(sheet.as_deref(), &var, &names, &panel) else {
-            let what = match &sheet {
-                Some(s) => format!("{s}/{var}"),
-                None => var.clone(),
-            };
-            if !skipped.contains(&what) {
-                skipped.push(what);
-            }
-            continue;
-        };
-        let i = match bands.iter().position(|b| b.table == table && b.variable == v) {
-            Some(i) => i,
-            None => {
-                bands.push(Band {
-                    table,
-                    variable: v,
-                    pct: Vec::new(),
-                    lower: Vec::new(),
-                    mean: Vec::new(),
-                    upper: Vec::new(),
-                });
-                bands.len() - 1
-            }
-        };
-        let b = &mut bands[i];
-        b.pct.push(pct);
-        b.mean.push(m);
-        b.lower.push(lo.min(hi));
-        b.upper.push(hi.max(lo));
-    }
-    for b in &mut bands {
-        let mut idx: Vec<usize> = (0..b.pct.len()).collect();
-        idx.sort_by(|&i, &j| b.pct[i].total_cmp(&b.pct[j]));
-        let pick = |v: &[f64]| idx.iter().map(|&i| v[i]).collect::<Vec<f64>>();
-        (b.pct, b.mean, b.lower, b.upper) = (pick(&b.pct), pick(&b.mean), pick(&b.lower), pick(&b.upper));
-    }
-    if !skipped.is_empty() {
-        notes.push(format!(
-            "{name}: {} variable(s) not on the clinical panel, skipped: {}",
-            skipped.len(),
-            skipped.join(", ")
-        ));
-    }
-    if bands.is_empty() {
-        return Err(Error::Trial(format!(
-            "{name}: no variable of the clinical panel found (see data/session/clinical_panel.csv and normative_names.csv)"
-        )));
-    }
-    Ok(Normative {
-        source: path.to_path_buf(),
-        group: chosen,
-        bands,
-        notes,
-    })
+    };
+    Ok(Some(pick))
 }
 
 enum Spread {

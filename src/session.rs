@@ -183,7 +183,7 @@ pub fn discover_trials(paths: &[PathBuf]) -> Vec<PathBuf> {
         let read_by_manifests: Vec<String> = here
             .iter()
             .filter(|p| has_ext(p, "toml"))
-            .filter_map(|p| std::fs::read_to_string(p).ok())
+            .filter_map(|p| crate::io::read_text_limited(p, crate::io::MAX_TEXT_BYTES).ok())
             .collect();
         for p in &here {
             if has_ext(p, "c3d") {
@@ -224,7 +224,7 @@ pub(crate) fn is_trial_file(p: &Path) -> bool {
         return true;
     }
     has_ext(p, "toml")
-        && std::fs::read_to_string(p)
+        && crate::io::read_text_limited(p, crate::io::MAX_TEXT_BYTES)
             .ok()
             .and_then(|t| toml::from_str::<toml::Table>(&t).ok())
             .and_then(|t| t.get("markers").and_then(|m| m.get("file")).map(|_| ()))

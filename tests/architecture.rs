@@ -116,3 +116,99 @@ fn top_level_modules_import_without_cycles() {
         }
     }
 }
+
+/// The settings module is the bottom layer: it imports only the error type and the cut-off
+/// parser, so every stage can take its settings from it.
+#[test]
+fn settings_import_nothing_above_them() {
+    let g = graph();
+    let allowed: BTreeSet<String> = ["error", "cutoff"].iter().map(|s| s.to_string()).collect();
+    let extra: Vec<&String> = g["settings"].difference(&allowed).collect();
+    assert!(extra.is_empty(), "settings imports {extra:?}");
+}
+
+/// Lines of every function of `src/` (from its `fn` line to its closing brace; braces inside
+/// strings, characters and comments not counted).
+fn function_lengths() -> Vec<(usize, String)> {
+    let src = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("src");
+    let mut files = Vec::new();
+    rust_files(&src, &mut files);
+    let mut out = Vec::new();
+    for f in files {
+        let text = std::fs::read_to_string(&f).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        for (i, line) in lines.iter().enumerate() {
+            let t = line.trim_start();
+            let t = t
+                .strip_prefix("pub(crate) ")
+                .or_else(|| t.strip_prefix("pub "))
+                .unwrap_or(t);
+            let Some(rest) = t.strip_prefix("fn ") else { continue };
+            let name: String = rest.chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect();
+            let (mut depth, mut started) = (0i64, false);
+            for (j, l) in lines.iter().enumerate().skip(i) {
+                let code = strip_literals(l);
+                if !started && code.contains(';') && !code.contains('{') {
+                    break;
+                }
+                for c in code.chars() {
+                    match c {
+                        '{' => {
+                            depth += 1;
+                            started = true;
+                        }
+                        '}' => depth -= 1,
+                        _ => {}
+                    }
+                }
+                if started && depth == 0 {
+                    out.push((j - i + 1, format!("{}:{} {name}", f.display(), i + 1)));
+                    break;
+                }
+            }
+        }
+    }
+    out
+}
+
+/// A line without its string and character literals and its comment.
+fn strip_literals(line: &str) -> String {
+    let mut out = String::new();
+    let mut chars = line.chars().peekable();
+    while let Some(c) = chars.next() {
+        match c {
+            '"' => {
+                while let Some(d) = chars.next() {
+                    if d == '\\' {
+                        chars.next();
+                    } else if d == '"' {
+                        break;
+                    }
+                }
+            }
+            '\'' => {
+                // A char literal ('x', '\n'), not a lifetime.
+                let rest: String = chars.clone().take(3).collect();
+                if rest.starts_with('\\') || rest.chars().nth(1) == Some('\'') {
+                    for d in chars.by_ref() {
+                        if d == '\'' {
+                            break;
+                        }
+                    }
+                }
+            }
+            '/' if chars.peek() == Some(&'/') => break,
+            _ => out.push(c),
+        }
+    }
+    out
+}
+
+/// One function per report section, plate type, landmark kind…: none grows past 150 lines.
+#[test]
+fn no_function_is_longer_than_150_lines() {
+    let long: Vec<(usize, String)> = function_lengths().into_iter().filter(|(n, _)| *n > 150).collect();
+    assert!(long.is_empty(), "functions over 150 lines: {long:#?}");
+    // The counter sees functions at all.
+    assert!(function_lengths().len() > 500);
+}

@@ -28,7 +28,7 @@ pub struct C3dExport {
 }
 
 /// Parameters the writer sets itself (never copied from the original).
-const OWN: [(&str, &str); 20] = [
+const OWN: [(&str, &str); 22] = [
     ("POINT", "USED"),
     ("POINT", "SCALE"),
     ("POINT", "RATE"),
@@ -49,6 +49,9 @@ const OWN: [(&str, &str); 20] = [
     ("ANALOG", "GEN_SCALE"),
     ("ANALOG", "RATE"),
     ("ANALOG", "FORMAT"),
+    // The frame range: written anew from the frames written.
+    ("TRIAL", "ACTUAL_START_FIELD"),
+    ("TRIAL", "ACTUAL_END_FIELD"),
 ];
 
 fn own(group: &str, name: &str) -> bool {

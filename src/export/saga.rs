@@ -410,6 +410,6 @@ pub fn parse(path: &Path, text: &str) -> Result<SagaFile> {
 
 /// Read a SAGA file.
 pub fn read(path: &Path) -> Result<SagaFile> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let text = crate::io::read_text_limited(path, crate::io::MAX_DATA_BYTES)?;
     parse(path, &text)
 }

@@ -54,6 +54,29 @@ pub fn report(trial: &Trial, r: &Results) -> Value {
         "warnings": r.warning_messages(),
         "warnings_detail": r.warnings,
     });
+    motion_report(&mut v, r);
+    dynamics_report(&mut v, r);
+    if !r.vendor_joint_centres.is_empty() {
+        v["vendor_joint_centres"] = json!(r.vendor_joint_centres);
+    }
+    if !r.vendor_agreement.is_empty() {
+        v["vendor"] = json!(r.vendor_agreement);
+    }
+    v["qa"] = json!(r.qa);
+    cycles_report(&mut v, r);
+    v["spatiotemporal"] = json!(r.prepared.spatiotemporal);
+    v["walk"] = json!(r.prepared.walk);
+    v["events"] = json!(r.prepared.events);
+    v["inputs"] = inputs_json(trial);
+    emg_report(&mut v, r);
+    v["qa_status"] = json!(crate::signal::qa::TrialStatus::of(&r.qa));
+    super::muscles::report_sections(r, &mut v);
+    measured_report(&mut v, trial, r);
+    v
+}
+
+/// Kinematic consistency: residuals, conditioning, marker errors, segments.
+fn motion_report(v: &mut Value, r: &Results) {
     if let Some(m) = &r.motion {
         let q = &m.quality;
         let max = |f: &dyn Fn(&crate::kinematics::FrameQuality) -> f64| q.iter().map(f).fold(0.0, f64::max);
@@ -91,6 +114,10 @@ pub fn report(trial: &Trial, r: &Results) -> Value {
             v["marker_rms_m"] = Value::Object(errs);
         }
     }
+}
+
+/// Inverse dynamics: base residuals, the Newton–Euler check.
+fn dynamics_report(v: &mut Value, r: &Results) {
     if let (Some(m), Some(d)) = (&r.motion, &r.dynamics) {
         let (fmax, mmax) = d.residual_max();
         let (frms, mrms) = d.residual_rms();
@@ -107,13 +134,10 @@ pub fn report(trial: &Trial, r: &Results) -> Value {
         v["equation_residual_max"] = json!(d.frames.iter().map(|f| f.equation_residual).fold(0.0, f64::max));
         v["free_moment"] = json!(d.settings.free_moment);
     }
-    if !r.vendor_joint_centres.is_empty() {
-        v["vendor_joint_centres"] = json!(r.vendor_joint_centres);
-    }
-    if !r.vendor_agreement.is_empty() {
-        v["vendor"] = json!(r.vendor_agreement);
-    }
-    v["qa"] = json!(r.qa);
+}
+
+/// Every cycle and the counts per side.
+fn cycles_report(v: &mut Value, r: &Results) {
     let count = |side: crate::trial::Side, kinetics: bool| {
         r.cycles
             .iter()
@@ -141,10 +165,10 @@ pub fn report(trial: &Trial, r: &Results) -> Value {
             })
             .collect::<Vec<_>>()
     );
-    v["spatiotemporal"] = json!(r.prepared.spatiotemporal);
-    v["walk"] = json!(r.prepared.walk);
-    v["events"] = json!(r.prepared.events);
-    v["inputs"] = inputs_json(trial);
+}
+
+/// EMG: channels and, per cost, their agreement with the activations.
+fn emg_report(v: &mut Value, r: &Results) {
     if let Some(e) = &r.emg {
         // `agreement` keyed by cost, as report.json `emg.<cost>` readers expect.
         let mut o = json!({
@@ -163,8 +187,10 @@ pub fn report(trial: &Trial, r: &Results) -> Value {
         }
         v["emg"] = o;
     }
-    v["qa_status"] = json!(crate::signal::qa::TrialStatus::of(&r.qa));
-    super::muscles::report_sections(r, &mut v);
+}
+
+/// What the protocol measured: missing markers, locked segments, static offsets, subject values.
+fn measured_report(v: &mut Value, trial: &Trial, r: &Results) {
     if let Some(me) = &r.measured {
         v["missing_markers"] = json!(me.missing_markers);
         v["locked_segments"] = json!(me.locked);
@@ -204,7 +230,6 @@ pub fn report(trial: &Trial, r: &Results) -> Value {
             v["subject_measured"] = json!(r.subject_measured);
         }
     }
-    v
 }
 
 /// The files a trial was read from with their sizes and checksums (report.json `inputs`):
@@ -357,6 +382,16 @@ pub fn write_dynamics(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
     if !r.vendor.is_empty() {
         out.push(write_vendor_series(dir, r)?);
     }
+    out.extend(write_emg(dir, r)?);
+    let p = dir.join("newton_euler.csv");
+    write_csv(&p, &header, rows)?;
+    out.push(p);
+    Ok(out)
+}
+
+/// emg_envelopes.csv and emg_agreement_<cost>.csv (nothing without EMG).
+fn write_emg(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
     if let (Some(e), Some(m)) = (&r.emg, &r.motion) {
         let mut header = vec!["time_s".to_string(), "cycle_pct".to_string()];
         header.extend(e.channels.iter().map(|c| c.name.clone()));
@@ -401,9 +436,6 @@ pub fn write_dynamics(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
             out.push(p);
         }
     }
-    let p = dir.join("newton_euler.csv");
-    write_csv(&p, &header, rows)?;
-    out.push(p);
     Ok(out)
 }
 

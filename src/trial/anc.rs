@@ -36,112 +36,35 @@ const MAX_SAMPLES: usize = 60_000_000;
 
 /// Read an ANC file.
 pub fn read(path: &Path) -> Result<AncData> {
-    let text =
-        std::fs::read_to_string(path).map_err(|e| Error::format(path, "file", format!("cannot be read: {e}")))?;
+    let text = crate::io::read_text_limited(path, crate::io::MAX_DATA_BYTES)?;
     parse(path, &text)
 }
 
 /// Parse ANC text (`path` names the file in errors).
 pub fn parse(path: &Path, text: &str) -> Result<AncData> {
-    let mut bit_depth = None;
-    let mut bipolar = true;
-    let mut declared_channels = None;
-    let mut names: Option<Vec<String>> = None;
-    let mut rates: Option<Vec<f64>> = None;
-    let mut ranges: Option<Vec<f64>> = None;
+    let mut h = AncHeader::default();
     let mut rows: Vec<(usize, Vec<f64>)> = Vec::new();
-    // Header fields come as "Key:<tab>value" pairs, several per line.
-    let field = |line: &str, key: &str| -> Option<String> {
-        let mut it = line.split('\t').map(str::trim);
-        while let Some(t) = it.next() {
-            if t.trim_end_matches(':') == key && t.ends_with(':') {
-                return it.next().map(str::to_string);
-            }
-        }
-        None
-    };
     for (i, raw) in text.lines().enumerate() {
         let line_no = i + 1;
-        let at = || format!("line {line_no}");
         let line = raw.trim_end_matches('\r');
         if line.trim().is_empty() {
             continue;
         }
-        let first = line.split('\t').next().unwrap_or("").trim();
-        if names.is_none() || ranges.is_none() {
-            if let Some(b) = field(line, "BitDepth") {
-                let v: u32 = b
-                    .parse()
-                    .map_err(|_| Error::format(path, at(), format!("BitDepth '{b}' is not a whole number")))?;
-                if !(2..=32).contains(&v) {
-                    return Err(Error::format(path, at(), format!("BitDepth {v} (expected 2–32)")));
-                }
-                bit_depth = Some(v);
-            }
-            if let Some(p) = field(line, "Polarity") {
-                bipolar = !p.eq_ignore_ascii_case("unipolar");
-            }
-            if let Some(c) = field(line, "#Channels") {
-                declared_channels = Some(
-                    c.parse::<usize>()
-                        .map_err(|_| Error::format(path, at(), format!("#Channels '{c}' is not a whole number")))?,
-                );
-            }
-            let cells: Vec<&str> = line
-                .split('\t')
-                .skip(1)
-                .map(str::trim)
-                .filter(|c| !c.is_empty())
-                .collect();
-            match first {
-                "Name" => names = Some(cells.iter().map(|s| s.to_string()).collect()),
-                "Rate" | "Range" => {
-                    let v: Vec<f64> = cells
-                        .iter()
-                        .map(|c| {
-                            c.parse::<f64>()
-                                .ok()
-                                .filter(|x| x.is_finite() && *x > 0.0)
-                                .ok_or_else(|| {
-                                    Error::format(path, at(), format!("{first} '{c}' is not a positive number"))
-                                })
-                        })
-                        .collect::<Result<_>>()?;
-                    if first == "Rate" {
-                        rates = Some(v);
-                    } else {
-                        ranges = Some(v);
-                    }
-                }
-                _ => {}
-            }
+        if h.names.is_none() || h.ranges.is_none() {
+            h.read_line(path, line_no, line)?;
             continue;
         }
-        // A data row: time, then one count per channel.
-        let n = names.as_ref().map_or(0, Vec::len);
-        let cells: Vec<&str> = line.split('\t').map(str::trim).filter(|c| !c.is_empty()).collect();
-        if cells.len() != n + 1 {
+        if rows.len() >= MAX_SAMPLES {
             return Err(Error::format(
                 path,
-                at(),
-                format!("{} value(s), expected the time and {n} channel(s)", cells.len()),
+                format!("line {line_no}"),
+                format!("more than {MAX_SAMPLES} samples"),
             ));
         }
-        let v: Vec<f64> = cells
-            .iter()
-            .map(|c| {
-                c.parse::<f64>()
-                    .ok()
-                    .filter(|x| x.is_finite())
-                    .ok_or_else(|| Error::format(path, at(), format!("'{c}' is not a number")))
-            })
-            .collect::<Result<_>>()?;
-        if rows.len() >= MAX_SAMPLES {
-            return Err(Error::format(path, at(), format!("more than {MAX_SAMPLES} samples")));
-        }
-        rows.push((line_no, v));
+        let n = h.names.as_ref().map_or(0, Vec::len);
+        rows.push((line_no, data_row(path, line_no, line, n)?));
     }
-    let (Some(names), Some(rates), Some(ranges)) = (names, rates, ranges) else {
+    let (Some(names), Some(rates), Some(ranges)) = (h.names, h.rates, h.ranges) else {
         return Err(Error::format(path, "header", "no Name, Rate and Range rows"));
     };
     if rates.len() != names.len() || ranges.len() != names.len() {
@@ -156,7 +79,7 @@ pub fn parse(path: &Path, text: &str) -> Result<AncData> {
             ),
         ));
     }
-    if let Some(c) = declared_channels
+    if let Some(c) = h.declared_channels
         && c != names.len()
     {
         return Err(Error::format(
@@ -165,11 +88,13 @@ pub fn parse(path: &Path, text: &str) -> Result<AncData> {
             format!("#Channels says {c} but the Name row has {}", names.len()),
         ));
     }
-    let bits = bit_depth.ok_or_else(|| Error::format(path, "header", "no BitDepth"))?;
+    let bits = h
+        .bit_depth
+        .ok_or_else(|| Error::format(path, "header", "no BitDepth"))?;
     if rows.len() < 2 {
         return Err(Error::format(path, "data", "fewer than two samples"));
     }
-    let full_scale = if bipolar {
+    let full_scale = if h.bipolar {
         2f64.powi(bits as i32 - 1)
     } else {
         2f64.powi(bits as i32)
@@ -192,10 +117,117 @@ pub fn parse(path: &Path, text: &str) -> Result<AncData> {
         .collect();
     Ok(AncData {
         bit_depth: bits,
-        bipolar,
+        bipolar: h.bipolar,
         start_time_s,
         channels,
     })
+}
+
+/// What an ANC header says, read line by line until the data.
+struct AncHeader {
+    bit_depth: Option<u32>,
+    bipolar: bool,
+    declared_channels: Option<usize>,
+    names: Option<Vec<String>>,
+    rates: Option<Vec<f64>>,
+    ranges: Option<Vec<f64>>,
+}
+
+impl Default for AncHeader {
+    fn default() -> Self {
+        AncHeader {
+            bit_depth: None,
+            bipolar: true,
+            declared_channels: None,
+            names: None,
+            rates: None,
+            ranges: None,
+        }
+    }
+}
+
+impl AncHeader {
+    /// One header line: "Key:<tab>value" pairs, several per line, or a Name/Rate/Range row.
+    fn read_line(&mut self, path: &Path, line_no: usize, line: &str) -> Result<()> {
+        let at = || format!("line {line_no}");
+        let field = |key: &str| -> Option<String> {
+            let mut it = line.split('\t').map(str::trim);
+            while let Some(t) = it.next() {
+                if t.trim_end_matches(':') == key && t.ends_with(':') {
+                    return it.next().map(str::to_string);
+                }
+            }
+            None
+        };
+        if let Some(b) = field("BitDepth") {
+            let v: u32 = b
+                .parse()
+                .map_err(|_| Error::format(path, at(), format!("BitDepth '{b}' is not a whole number")))?;
+            if !(2..=32).contains(&v) {
+                return Err(Error::format(path, at(), format!("BitDepth {v} (expected 2–32)")));
+            }
+            self.bit_depth = Some(v);
+        }
+        if let Some(p) = field("Polarity") {
+            self.bipolar = !p.eq_ignore_ascii_case("unipolar");
+        }
+        if let Some(c) = field("#Channels") {
+            self.declared_channels = Some(
+                c.parse::<usize>()
+                    .map_err(|_| Error::format(path, at(), format!("#Channels '{c}' is not a whole number")))?,
+            );
+        }
+        let first = line.split('\t').next().unwrap_or("").trim();
+        let cells: Vec<&str> = line
+            .split('\t')
+            .skip(1)
+            .map(str::trim)
+            .filter(|c| !c.is_empty())
+            .collect();
+        match first {
+            "Name" => self.names = Some(cells.iter().map(|s| s.to_string()).collect()),
+            "Rate" | "Range" => {
+                let v: Vec<f64> = cells
+                    .iter()
+                    .map(|c| {
+                        c.parse::<f64>()
+                            .ok()
+                            .filter(|x| x.is_finite() && *x > 0.0)
+                            .ok_or_else(|| Error::format(path, at(), format!("{first} '{c}' is not a positive number")))
+                    })
+                    .collect::<Result<_>>()?;
+                if first == "Rate" {
+                    self.rates = Some(v);
+                } else {
+                    self.ranges = Some(v);
+                }
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+}
+
+/// A data row: the time, then one count per channel (`n`).
+fn data_row(path: &Path, line_no: usize, line: &str, n: usize) -> Result<Vec<f64>> {
+    let at = || format!("line {line_no}");
+    let cells: Vec<&str> = line.split('\t').map(str::trim).filter(|c| !c.is_empty()).collect();
+    if cells.len() != n + 1 {
+        return Err(Error::format(
+            path,
+            at(),
+            format!("{} value(s), expected the time and {n} channel(s)", cells.len()),
+        ));
+    }
+    cells
+        .iter()
+        .map(|c| {
+            c.parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite())
+                .ok_or_else(|| Error::format(path, at(), format!("'{c}' is not a number")))
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -164,7 +164,7 @@ fn decode_f32(p: Processor, b: [u8; 4]) -> f32 {
 
 /// Parse a C3D file from disk.
 pub fn read_file(path: &Path) -> Result<C3dFile> {
-    let buf = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let buf = crate::io::read_limited(path, crate::io::MAX_DATA_BYTES)?;
     parse(path, &buf)
 }
 
@@ -1478,147 +1478,44 @@ pub fn write_minimal(spec: &C3dWriteSpec) -> Vec<u8> {
             .map_or(0, |a| a.len() / spec.analog_per_frame.max(1))
     });
     let n_analog = spec.analog.len();
-    let mut params: Vec<(String, String, Param)> = Vec::new();
-    let chars = Param::strings_of;
-    let push = |p: &mut Vec<(String, String, Param)>, g: &str, n: &str, v: Param| p.push((g.into(), n.into(), v));
-    push(
-        &mut params,
-        "POINT",
-        "USED",
-        Param {
-            dims: vec![],
-            data: ParamData::Int(vec![n_points as i16]),
-        },
-    );
-    push(
-        &mut params,
-        "POINT",
-        "SCALE",
-        Param {
-            dims: vec![],
-            data: ParamData::Float(vec![-1.0]),
-        },
-    );
-    push(
-        &mut params,
-        "POINT",
-        "RATE",
-        Param {
-            dims: vec![],
-            data: ParamData::Float(vec![spec.frame_rate]),
-        },
-    );
-    push(
-        &mut params,
-        "POINT",
-        "FRAMES",
-        Param {
-            dims: vec![],
-            data: ParamData::Int(vec![frames as i16]),
-        },
-    );
-    push(
-        &mut params,
-        "POINT",
-        "UNITS",
-        Param {
-            dims: vec![2],
-            data: ParamData::Char(b"mm".to_vec()),
-        },
-    );
-    push(&mut params, "POINT", "LABELS", chars(&spec.point_labels));
-    push(
-        &mut params,
-        "ANALOG",
-        "USED",
-        Param {
-            dims: vec![],
-            data: ParamData::Int(vec![n_analog as i16]),
-        },
-    );
-    if n_analog > 0 {
-        push(&mut params, "ANALOG", "LABELS", chars(&spec.analog_labels));
-        push(&mut params, "ANALOG", "UNITS", chars(&spec.analog_units));
-        push(
-            &mut params,
-            "ANALOG",
-            "SCALE",
-            Param {
-                dims: vec![n_analog],
-                data: ParamData::Float(vec![1.0; n_analog]),
-            },
-        );
-        push(
-            &mut params,
-            "ANALOG",
-            "OFFSET",
-            Param {
-                dims: vec![n_analog],
-                data: ParamData::Int(vec![0; n_analog]),
-            },
-        );
-        push(
-            &mut params,
-            "ANALOG",
-            "GEN_SCALE",
-            Param {
-                dims: vec![],
-                data: ParamData::Float(vec![1.0]),
-            },
-        );
-        push(
-            &mut params,
-            "ANALOG",
-            "RATE",
-            Param {
-                dims: vec![],
-                data: ParamData::Float(vec![spec.frame_rate * spec.analog_per_frame as f32]),
-            },
-        );
-    }
-    params.extend(spec.extra.iter().cloned());
+    let first = spec.first_frame.max(1);
+    let mut params = minimal_params(spec, frames, first);
     // POINT:DATA_START: the data block, known once the parameter section is laid out (its
     // own value does not change the section's size).
-    params.push((
-        "POINT".into(),
-        "DATA_START".into(),
-        Param {
-            dims: vec![],
-            data: ParamData::Int(vec![0]),
-        },
-    ));
-    let mut ps = param_section(&params);
-    let p_blocks = ps.len() / 512;
+    params.push(("POINT".into(), "DATA_START".into(), int(0)));
+    let p_blocks = param_section(&params).len() / 512;
     if let Some((_, _, p)) = params.last_mut() {
         p.data = ParamData::Int(vec![(2 + p_blocks) as i16]);
     }
-    ps = param_section(&params);
+    let ps = param_section(&params);
     let data_block = 2 + p_blocks;
     let mut h = vec![0u8; 512];
     h[0] = 2;
     h[1] = 0x50;
     h[2..4].copy_from_slice(&(n_points as u16).to_le_bytes());
     h[4..6].copy_from_slice(&((n_analog * spec.analog_per_frame) as u16).to_le_bytes());
-    let first = spec.first_frame.max(1);
     h[6..8].copy_from_slice(&first.to_le_bytes());
-    h[8..10].copy_from_slice(&(first + frames as u16 - 1).to_le_bytes());
+    // A last frame beyond the header's 16 bits is in TRIAL:ACTUAL_END_FIELD (C3D manual):
+    // the header holds the largest it can.
+    let last = (first as usize + frames).saturating_sub(1);
+    h[8..10].copy_from_slice(&(last.min(u16::MAX as usize) as u16).to_le_bytes());
     h[12..16].copy_from_slice(&(-1.0f32).to_le_bytes());
     h[16..18].copy_from_slice(&(data_block as u16).to_le_bytes());
     h[18..20].copy_from_slice(&(spec.analog_per_frame as u16).to_le_bytes());
     h[20..24].copy_from_slice(&spec.frame_rate.to_le_bytes());
     let mut out = h;
     out.extend(ps);
+    out.reserve(frames * 4 * (4 * n_points + n_analog * spec.analog_per_frame));
     for fr in 0..frames {
         for p in &spec.points {
             let v = p[fr];
-            if v.iter().any(|x| !x.is_finite()) {
-                for x in [0.0f32, 0.0, 0.0, -1.0] {
-                    out.extend(x.to_le_bytes());
-                }
+            let word = if v.iter().any(|x| !x.is_finite()) {
+                [0.0f32, 0.0, 0.0, -1.0]
             } else {
-                for x in [v[0], v[1], v[2], 0.0] {
-                    out.extend(x.to_le_bytes());
-                }
+                [v[0], v[1], v[2], 0.0]
+            };
+            for x in word {
+                out.extend(x.to_le_bytes());
             }
         }
         for s in 0..spec.analog_per_frame {
@@ -1630,6 +1527,76 @@ pub fn write_minimal(spec: &C3dWriteSpec) -> Vec<u8> {
     let blocks = out.len().div_ceil(512);
     out.resize(blocks * 512, 0);
     out
+}
+
+fn int(v: i16) -> Param {
+    Param {
+        dims: vec![],
+        data: ParamData::Int(vec![v]),
+    }
+}
+
+fn float(v: f32) -> Param {
+    Param {
+        dims: vec![],
+        data: ParamData::Float(vec![v]),
+    }
+}
+
+/// The POINT, ANALOG (and, for long trials, TRIAL) parameters of a minimal file, then the
+/// spec's own.
+fn minimal_params(spec: &C3dWriteSpec, frames: usize, first: u16) -> Vec<(String, String, Param)> {
+    let (n_points, n_analog) = (spec.points.len(), spec.analog.len());
+    let chars = Param::strings_of;
+    let mut params: Vec<(String, String, Param)> = Vec::new();
+    let mut push = |g: &str, n: &str, v: Param| params.push((g.into(), n.into(), v));
+    push("POINT", "USED", int(n_points as i16));
+    push("POINT", "SCALE", float(-1.0));
+    push("POINT", "RATE", float(spec.frame_rate));
+    // POINT:FRAMES is read unsigned (0–65535); beyond, TRIAL:ACTUAL_*_FIELD hold the frames.
+    push("POINT", "FRAMES", int(frames.min(u16::MAX as usize) as u16 as i16));
+    if frames > i16::MAX as usize {
+        let field = |v: usize| Param {
+            dims: vec![2],
+            data: ParamData::Int(vec![(v & 0xffff) as u16 as i16, (v >> 16) as u16 as i16]),
+        };
+        push("TRIAL", "ACTUAL_START_FIELD", field(first as usize));
+        push("TRIAL", "ACTUAL_END_FIELD", field(first as usize + frames - 1));
+    }
+    push(
+        "POINT",
+        "UNITS",
+        Param {
+            dims: vec![2],
+            data: ParamData::Char(b"mm".to_vec()),
+        },
+    );
+    push("POINT", "LABELS", chars(&spec.point_labels));
+    push("ANALOG", "USED", int(n_analog as i16));
+    if n_analog > 0 {
+        push("ANALOG", "LABELS", chars(&spec.analog_labels));
+        push("ANALOG", "UNITS", chars(&spec.analog_units));
+        push(
+            "ANALOG",
+            "SCALE",
+            Param {
+                dims: vec![n_analog],
+                data: ParamData::Float(vec![1.0; n_analog]),
+            },
+        );
+        push(
+            "ANALOG",
+            "OFFSET",
+            Param {
+                dims: vec![n_analog],
+                data: ParamData::Int(vec![0; n_analog]),
+            },
+        );
+        push("ANALOG", "GEN_SCALE", float(1.0));
+        push("ANALOG", "RATE", float(spec.frame_rate * spec.analog_per_frame as f32));
+    }
+    params.extend(spec.extra.iter().cloned());
+    params
 }
 
 #[cfg(test)]

@@ -105,7 +105,7 @@ fn parse(path: &Path, text: &str) -> Result<CsvFile> {
 
 /// Which layout a CSV file holds (reads the first line only).
 pub fn kind(path: &Path) -> Result<CsvKind> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let text = crate::io::read_text_limited(path, crate::io::MAX_DATA_BYTES)?;
     Ok(parse(path, &text)?.kind)
 }
 
@@ -145,7 +145,7 @@ pub struct CsvMarkers {
 
 /// Markers from a gaitlab CSV.
 pub fn read_markers(path: &Path) -> Result<CsvMarkers> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let text = crate::io::read_text_limited(path, crate::io::MAX_DATA_BYTES)?;
     let f = parse(path, &text)?;
     if f.kind != CsvKind::Markers {
         return Err(Error::format(
@@ -215,7 +215,7 @@ pub fn read_markers(path: &Path) -> Result<CsvMarkers> {
 
 /// Forces from a gaitlab CSV (lab frame of the file).
 pub(crate) fn read_forces(path: &Path, threshold_n: f64) -> Result<Vec<ForcePlate>> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let text = crate::io::read_text_limited(path, crate::io::MAX_DATA_BYTES)?;
     let f = parse(path, &text)?;
     if f.kind != CsvKind::Forces {
         return Err(Error::format(

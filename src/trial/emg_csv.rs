@@ -8,8 +8,7 @@ use std::path::Path;
 
 /// Channels of an EMG CSV file and the time of its first sample (s).
 pub fn read(path: &Path) -> Result<(f64, Vec<AnalogChannel>)> {
-    let text =
-        std::fs::read_to_string(path).map_err(|e| Error::format(path, "file", format!("cannot be read: {e}")))?;
+    let text = crate::io::read_text_limited(path, crate::io::MAX_DATA_BYTES)?;
     parse(path, &text)
 }
 

@@ -240,7 +240,7 @@ fn ext(p: &Path) -> String {
 
 /// Read and check a manifest.
 pub(crate) fn read_manifest(path: &Path) -> Result<Manifest> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let text = crate::io::read_text_limited(path, crate::io::MAX_TEXT_BYTES)?;
     toml::from_str::<Manifest>(&text).map_err(|e| {
         let at = match e.span() {
             Some(span) => {

@@ -37,7 +37,7 @@ impl StoTable {
 
 /// Read a .mot/.sto table.
 pub fn read_table(path: &Path) -> Result<StoTable> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let text = crate::io::read_text_limited(path, crate::io::MAX_DATA_BYTES)?;
     parse_table(path, &text)
 }
 

@@ -30,7 +30,7 @@ fn split_fields(line: &str) -> Vec<&str> {
 
 /// Read a TRC file.
 pub fn read(path: &Path) -> Result<TrcData> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let text = crate::io::read_text_limited(path, crate::io::MAX_DATA_BYTES)?;
     parse(path, &text)
 }
 
@@ -38,51 +38,7 @@ pub fn read(path: &Path) -> Result<TrcData> {
 pub fn parse(path: &Path, text: &str) -> Result<TrcData> {
     let lines: Vec<&str> = text.lines().collect();
     let err = |line: usize, msg: String| Error::format(path, format!("line {line}"), msg);
-    if lines.len() < 5 {
-        return Err(err(
-            lines.len().max(1),
-            "truncated header: a TRC file has 5 header lines".into(),
-        ));
-    }
-    if !lines[0].trim_start().starts_with("PathFileType") {
-        return Err(err(1, "expected 'PathFileType' on the first line".into()));
-    }
-    let keys: Vec<&str> = lines[1].split_whitespace().collect();
-    let values: Vec<&str> = lines[2].split_whitespace().collect();
-    if keys.len() != values.len() {
-        return Err(err(
-            3,
-            format!(
-                "{} header values for {} header keys on line 2",
-                values.len(),
-                keys.len()
-            ),
-        ));
-    }
-    let get = |k: &str| keys.iter().position(|x| x.eq_ignore_ascii_case(k)).map(|i| values[i]);
-    let num = |k: &str| -> Result<f64> {
-        let v = get(k).ok_or_else(|| err(2, format!("header key '{k}' missing")))?;
-        v.parse::<f64>()
-            .map_err(|_| err(3, format!("{k}: expected a number, found '{v}'")))
-    };
-    let rate_hz = num("DataRate")?;
-    if !(rate_hz > 0.0 && rate_hz.is_finite()) {
-        return Err(err(3, format!("DataRate must be > 0, found {rate_hz}")));
-    }
-    let num_frames = num("NumFrames")? as usize;
-    let num_markers = num("NumMarkers")? as usize;
-    let units_str = get("Units").ok_or_else(|| err(2, "header key 'Units' missing".into()))?;
-    let units = LengthUnit::parse(units_str).ok_or_else(|| {
-        err(
-            3,
-            format!("Units: unknown length unit '{units_str}' (expected mm, cm or m)"),
-        )
-    })?;
-    let first_frame = get("OrigDataStartFrame")
-        .and_then(|v| v.parse::<f64>().ok())
-        .map(|v| v.max(1.0) as u32)
-        .unwrap_or(1);
-
+    let h = TrcHeader::read(path, &lines)?;
     let name_fields = split_fields(lines[3]);
     if name_fields.len() < 2 || !name_fields[0].to_ascii_lowercase().starts_with("frame") {
         return Err(err(4, "expected 'Frame#  Time  <marker names>'".into()));
@@ -93,99 +49,190 @@ pub fn parse(path: &Path, text: &str) -> Result<TrcData> {
         .map(|s| s.to_string())
         .collect();
     let mut warnings = Vec::new();
-    if labels.len() != num_markers {
+    if labels.len() != h.num_markers {
         warnings.push(format!(
-            "{}: header says NumMarkers {num_markers}, line 4 names {}; using the names",
+            "{}: header says NumMarkers {}, line 4 names {}; using the names",
             path.display(),
+            h.num_markers,
             labels.len()
         ));
     }
     let n = labels.len();
-    let scale = units.to_m();
-    let mut data = vec![Vec::with_capacity(num_frames); n];
+    let scale = h.units.to_m();
+    // The header's frame count is a claim: the file's lines bound the allocation.
+    let mut data = vec![Vec::with_capacity(h.num_frames.min(lines.len())); n];
     let mut start_time_s = 0.0;
     let mut rows = 0usize;
     for (li, line) in lines.iter().enumerate().skip(5) {
-        let line_no = li + 1;
         if line.trim().is_empty() {
             continue;
         }
-        let fields = split_fields(line);
-        // Trailing empty fields (a tab at the end of the line) are not columns.
-        let mut fields: Vec<&str> = fields;
-        while fields.len() > 2 + 3 * n && fields.last() == Some(&"") {
-            fields.pop();
-        }
-        if fields.len() != 2 + 3 * n {
-            return Err(err(
-                line_no,
-                format!(
-                    "expected {} columns (Frame#, Time and 3 × {n} markers), found {}",
-                    2 + 3 * n,
-                    fields.len()
-                ),
-            ));
-        }
-        let time: f64 = fields[1].parse().map_err(|_| {
-            Error::format(
-                path,
-                format!("line {line_no}, column 2 (Time)"),
-                format!("expected a number, found '{}'", fields[1]),
-            )
-        })?;
+        let (time, points) = data_row(path, li + 1, line, &labels, scale)?;
         if rows == 0 {
             start_time_s = time;
         }
-        for (m, track) in data.iter_mut().enumerate() {
-            let mut p = [0.0; 3];
-            let mut empty = false;
-            for (c, pc) in p.iter_mut().enumerate() {
-                let col = 2 + 3 * m + c;
-                let s = fields[col];
-                if s.is_empty() || s.eq_ignore_ascii_case("nan") {
-                    empty = true;
-                    continue;
-                }
-                *pc = s.parse::<f64>().map_err(|_| {
-                    Error::format(
-                        path,
-                        format!(
-                            "line {line_no}, column {} ({} {})",
-                            col + 1,
-                            labels[m],
-                            ["X", "Y", "Z"][c]
-                        ),
-                        format!("expected a number, found '{s}'"),
-                    )
-                })?;
-            }
-            let v = Vec3::new(p[0], p[1], p[2]) * scale;
-            track.push(if empty || v == Vec3::zeros() { nan3() } else { v });
+        for (track, p) in data.iter_mut().zip(points) {
+            track.push(p);
         }
         rows += 1;
     }
-    if rows < num_frames {
+    if rows < h.num_frames {
         return Err(Error::format(
             path,
             format!("line {}", lines.len()),
-            format!("truncated: header says NumFrames {num_frames}, the file holds {rows} frames"),
+            format!(
+                "truncated: header says NumFrames {}, the file holds {rows} frames",
+                h.num_frames
+            ),
         ));
     }
-    if rows > num_frames {
+    if rows > h.num_frames {
         warnings.push(format!(
-            "{}: header says NumFrames {num_frames}, the file holds {rows}; using all rows",
-            path.display()
+            "{}: header says NumFrames {}, the file holds {rows}; using all rows",
+            path.display(),
+            h.num_frames
         ));
     }
     Ok(TrcData {
-        rate_hz,
-        units,
-        first_frame,
+        rate_hz: h.rate_hz,
+        units: h.units,
+        first_frame: h.first_frame,
         labels,
         data,
         start_time_s,
         warnings,
     })
+}
+
+/// The TRC header's values (lines 1–3).
+struct TrcHeader {
+    rate_hz: f64,
+    num_frames: usize,
+    num_markers: usize,
+    units: LengthUnit,
+    first_frame: u32,
+}
+
+impl TrcHeader {
+    fn read(path: &Path, lines: &[&str]) -> Result<TrcHeader> {
+        let err = |line: usize, msg: String| Error::format(path, format!("line {line}"), msg);
+        if lines.len() < 5 {
+            return Err(err(
+                lines.len().max(1),
+                "truncated header: a TRC file has 5 header lines".into(),
+            ));
+        }
+        if !lines[0].trim_start().starts_with("PathFileType") {
+            return Err(err(1, "expected 'PathFileType' on the first line".into()));
+        }
+        let keys: Vec<&str> = lines[1].split_whitespace().collect();
+        let values: Vec<&str> = lines[2].split_whitespace().collect();
+        if keys.len() != values.len() {
+            return Err(err(
+                3,
+                format!(
+                    "{} header values for {} header keys on line 2",
+                    values.len(),
+                    keys.len()
+                ),
+            ));
+        }
+        let get = |k: &str| keys.iter().position(|x| x.eq_ignore_ascii_case(k)).map(|i| values[i]);
+        let num = |k: &str| -> Result<f64> {
+            let v = get(k).ok_or_else(|| err(2, format!("header key '{k}' missing")))?;
+            v.parse::<f64>()
+                .map_err(|_| err(3, format!("{k}: expected a number, found '{v}'")))
+        };
+        let rate_hz = num("DataRate")?;
+        if !(rate_hz > 0.0 && rate_hz.is_finite()) {
+            return Err(err(3, format!("DataRate must be > 0, found {rate_hz}")));
+        }
+        let count = |k: &str| -> Result<usize> {
+            let v = num(k)?;
+            if v >= 0.0 && v.is_finite() {
+                Ok(v as usize)
+            } else {
+                Err(err(3, format!("{k} must be a count ≥ 0, found {v}")))
+            }
+        };
+        let num_frames = count("NumFrames")?;
+        let num_markers = count("NumMarkers")?;
+        let units_str = get("Units").ok_or_else(|| err(2, "header key 'Units' missing".into()))?;
+        let units = LengthUnit::parse(units_str).ok_or_else(|| {
+            err(
+                3,
+                format!("Units: unknown length unit '{units_str}' (expected mm, cm or m)"),
+            )
+        })?;
+        let first_frame = get("OrigDataStartFrame")
+            .and_then(|v| v.parse::<f64>().ok())
+            .filter(|v| v.is_finite())
+            .map(|v| v.clamp(1.0, u32::MAX as f64) as u32)
+            .unwrap_or(1);
+        Ok(TrcHeader {
+            rate_hz,
+            num_frames,
+            num_markers,
+            units,
+            first_frame,
+        })
+    }
+}
+
+/// One data row: its time and each marker's position (m; NaN where empty or all zeros).
+fn data_row(path: &Path, line_no: usize, line: &str, labels: &[String], scale: f64) -> Result<(f64, Vec<Vec3>)> {
+    let n = labels.len();
+    let mut fields = split_fields(line);
+    // Trailing empty fields (a tab at the end of the line) are not columns.
+    while fields.len() > 2 + 3 * n && fields.last() == Some(&"") {
+        fields.pop();
+    }
+    if fields.len() != 2 + 3 * n {
+        return Err(Error::format(
+            path,
+            format!("line {line_no}"),
+            format!(
+                "expected {} columns (Frame#, Time and 3 × {n} markers), found {}",
+                2 + 3 * n,
+                fields.len()
+            ),
+        ));
+    }
+    let time: f64 = fields[1].parse().map_err(|_| {
+        Error::format(
+            path,
+            format!("line {line_no}, column 2 (Time)"),
+            format!("expected a number, found '{}'", fields[1]),
+        )
+    })?;
+    let mut out = Vec::with_capacity(n);
+    for m in 0..n {
+        let mut p = [0.0; 3];
+        let mut empty = false;
+        for (c, pc) in p.iter_mut().enumerate() {
+            let col = 2 + 3 * m + c;
+            let s = fields[col];
+            if s.is_empty() || s.eq_ignore_ascii_case("nan") {
+                empty = true;
+                continue;
+            }
+            *pc = s.parse::<f64>().map_err(|_| {
+                Error::format(
+                    path,
+                    format!(
+                        "line {line_no}, column {} ({} {})",
+                        col + 1,
+                        labels[m],
+                        ["X", "Y", "Z"][c]
+                    ),
+                    format!("expected a number, found '{s}'"),
+                )
+            })?;
+        }
+        let v = Vec3::new(p[0], p[1], p[2]) * scale;
+        out.push(if empty || v == Vec3::zeros() { nan3() } else { v });
+    }
+    Ok((time, out))
 }
 
 /// Write marker trajectories (m) as a TRC file in mm (OpenSim layout).

@@ -229,26 +229,62 @@ fn draw_plot(f: &mut Frame, app: &App, area: Rect) {
     let focused = app.focus == Focus::Plot;
     let title = app.view.title();
     let Some(r) = app.results() else {
-        let text = match (&app.job, &app.entry().qa) {
-            (Some(j), _) if j.trial == Some(app.selected) => {
-                "analysing… the results appear here when the run finishes".to_string()
-            }
-            (_, Qa::Error(e)) => format!("This trial cannot be analysed: {e}"),
-            (_, Qa::Warn(s)) | (_, Qa::Ok(s)) => format!("{s}\n\nEnter (in Trials) or r analyses the trial."),
-            _ => "Checking the trial…".to_string(),
-        };
-        f.render_widget(
-            Paragraph::new(text)
-                .wrap(Wrap { trim: true })
-                .block(border(th, title, focused))
-                .style(th.base()),
-            area,
-        );
-        return;
+        return draw_no_results(f, app, area, title, focused);
     };
     let block = border(th, title, focused);
     let inner = block.inner(area);
     f.render_widget(block, area);
+    let chart_area = draw_side_lists(f, app, r, inner);
+    // Grid of charts that fits: at least 40 × 11 cells each.
+    let cols = (chart_area.width / 48).max(1) as usize;
+    let rows = (chart_area.height / 12).max(1) as usize;
+    let per_page = cols * rows;
+    if let Ok(mut p) = app.panels_per_page.lock() {
+        *p = per_page;
+    }
+    let Some(fig) = app.figure(per_page) else { return };
+    if fig.panels.is_empty() {
+        let mut text = vec![Line::from(Span::styled(
+            fig.title.clone(),
+            Style::default().fg(th.foreground).add_modifier(Modifier::BOLD),
+        ))];
+        if let Some(n) = &fig.note {
+            text.push(Line::from(""));
+            text.push(Line::from(Span::styled(n.clone(), Style::default().fg(th.warning))));
+        }
+        f.render_widget(
+            Paragraph::new(text).wrap(Wrap { trim: true }).style(th.base()),
+            chart_area,
+        );
+        return;
+    }
+    draw_chart_grid(f, app, &fig, chart_area, cols, per_page);
+}
+
+/// The plot pane of a trial without results: why, and what to do.
+fn draw_no_results(f: &mut Frame, app: &App, area: Rect, title: &str, focused: bool) {
+    let th = &app.theme;
+    let text = match (&app.job, &app.entry().qa) {
+        (Some(j), _) if j.trial == Some(app.selected) => {
+            "analysing… the results appear here when the run finishes".to_string()
+        }
+        (_, Qa::Error(e)) => format!("This trial cannot be analysed: {e}"),
+        (_, Qa::Warn(s)) | (_, Qa::Ok(s)) => format!("{s}\n\nEnter (in Trials) or r analyses the trial."),
+        _ => "Checking the trial…".to_string(),
+    };
+    f.render_widget(
+        Paragraph::new(text)
+            .wrap(Wrap { trim: true })
+            .block(border(th, title, focused))
+            .style(th.base()),
+        area,
+    );
+}
+
+/// The view's list beside the charts (muscles, QA findings, EMG channels); the area left
+/// for the charts.
+fn draw_side_lists(f: &mut Frame, app: &App, r: &gaitlab::pipeline::Results, inner: Rect) -> Rect {
+    let th = &app.theme;
     let mut chart_area = inner;
     if app.view.lists_muscles() {
         let keys = gaitlab::plot::muscle_keys(r);
@@ -316,29 +352,19 @@ fn draw_plot(f: &mut Frame, app: &App, area: Rect) {
         side_list(f, th, items, app.emg_channel.min(e.traces.len() - 1), split[0]);
         chart_area = split[1];
     }
-    // Grid of charts that fits: at least 40 × 11 cells each.
-    let cols = (chart_area.width / 48).max(1) as usize;
-    let rows = (chart_area.height / 12).max(1) as usize;
-    let per_page = cols * rows;
-    if let Ok(mut p) = app.panels_per_page.lock() {
-        *p = per_page;
-    }
-    let Some(fig) = app.figure(per_page) else { return };
-    if fig.panels.is_empty() {
-        let mut text = vec![Line::from(Span::styled(
-            fig.title.clone(),
-            Style::default().fg(th.foreground).add_modifier(Modifier::BOLD),
-        ))];
-        if let Some(n) = &fig.note {
-            text.push(Line::from(""));
-            text.push(Line::from(Span::styled(n.clone(), Style::default().fg(th.warning))));
-        }
-        f.render_widget(
-            Paragraph::new(text).wrap(Wrap { trim: true }).style(th.base()),
-            chart_area,
-        );
-        return;
-    }
+    chart_area
+}
+
+/// A page of the figure's panels in a grid of `cols` columns, under its title.
+fn draw_chart_grid(
+    f: &mut Frame,
+    app: &App,
+    fig: &gaitlab::plot::Figure,
+    chart_area: Rect,
+    cols: usize,
+    per_page: usize,
+) {
+    let th = &app.theme;
     let pages = fig.panels.len().div_ceil(per_page);
     let page = if app.view.lists_muscles() {
         0
