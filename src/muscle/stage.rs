@@ -212,7 +212,7 @@ fn calibrated(
 ) -> Result<MuscleSet> {
     use super::hill::Calibration;
     // Size scaling (Eq. 5.16 without adjustment), then the range-of-motion fit.
-    let mut set = scaling::scale(&tables, model, (0.0, f64::INFINITY))?;
+    let mut set = scaling::scale(tables, model, (0.0, f64::INFINITY))?;
     let fits = super::calibration::calibrate(&mut set, model)?;
     let bounds = if s.calibration == Calibration::Bounded {
         super::calibration::bound_to_walking(&mut set, model, s.walking_fibre_band)?
