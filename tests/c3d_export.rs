@@ -4,6 +4,8 @@
 //! ../shared.
 
 mod common;
+#[allow(unused_imports)]
+use common::ZipEq;
 
 use gaitlab::trial::c3d::read_file;
 use std::path::Path;
@@ -48,7 +50,7 @@ fn the_written_c3d_reads_back_with_the_capture_and_the_results() {
         let b = &f1.points[i];
         // Valid: a residual ≥ 0 and finite coordinates (some files store NaN as valid).
         let valid = |p: &[f32; 4]| p[3] >= 0.0 && p[..3].iter().all(|x| x.is_finite());
-        for (p, q) in f0.points[i].iter().zip(b) {
+        for (p, q) in f0.points[i].iter().zip_eq(b) {
             assert_eq!(valid(p), valid(q), "{l}: validity");
             if valid(p) {
                 for c in 0..3 {
@@ -63,9 +65,9 @@ fn the_written_c3d_reads_back_with_the_capture_and_the_results() {
     assert_eq!(a0.len(), a1.len());
     let scales = f0.param("ANALOG", "SCALE").map(|p| p.numbers()).unwrap_or_default();
     let gen_scale = f0.param("ANALOG", "GEN_SCALE").and_then(|p| p.scalar()).unwrap_or(1.0);
-    for (c, (x, y)) in a0.iter().zip(&a1).enumerate() {
+    for (c, (x, y)) in a0.iter().zip_eq(&a1).enumerate() {
         let resolution = (scales.get(c).copied().unwrap_or(1.0) * gen_scale).abs();
-        for (u, v) in x.iter().zip(y) {
+        for (u, v) in x.iter().zip_eq(y) {
             assert!(
                 (u - v).abs() <= 0.5 * resolution + 1e-6 * u.abs(),
                 "analog {c}: {u} vs {v}"
@@ -80,16 +82,16 @@ fn the_written_c3d_reads_back_with_the_capture_and_the_results() {
     )
     .unwrap();
     assert_eq!(t0.file_events.len(), t1.file_events.len());
-    for (a, b) in t0.file_events.iter().zip(&t1.file_events) {
+    for (a, b) in t0.file_events.iter().zip_eq(&t1.file_events) {
         assert_eq!((a.foot, a.kind), (b.foot, b.kind));
         assert!((a.time_s - b.time_s).abs() < 1e-6);
     }
     assert_eq!(t0.plates.len(), t1.plates.len());
-    for (p, q) in t0.plates.iter().zip(&t1.plates) {
+    for (p, q) in t0.plates.iter().zip_eq(&t1.plates) {
         let d = p
             .force
             .iter()
-            .zip(&q.force)
+            .zip_eq(&q.force)
             .map(|(a, b)| (a - b).amax())
             .fold(0.0, f64::max);
         assert!(d < 1e-3, "{}: plate forces differ by {d} N", p.name);

@@ -2,6 +2,9 @@
 //! kinematic analysis recovers the generator's motion exactly (no noise) and converges
 //! with 2 mm marker noise.
 
+mod common;
+#[allow(unused_imports)]
+use common::ZipEq;
 use gaitlab::demo::{DemoOptions, generate};
 use gaitlab::pipeline::{Results, Settings, run};
 use gaitlab::trial::manifest::LoadOptions;
@@ -28,7 +31,7 @@ fn regenerating_the_demo_reproduces_the_committed_files() {
         assert_eq!(a.len(), b.len(), "{name}: number count differs");
         let worst = a
             .iter()
-            .zip(&b)
+            .zip_eq(&b)
             .map(|(x, y)| (x - y).abs() / (1.0 + y.abs()))
             .fold(0.0, f64::max);
         assert!(
@@ -144,7 +147,7 @@ fn position_analysis_converges_from_a_perturbed_start() {
     let t = m.times[40];
     let s = gaitlab::multibody::solve::solve_frame(&sys, &q, t, &Default::default()).unwrap();
     assert!(s.iterations >= 2 && s.phi_max < 1e-10);
-    for (a, b) in s.q.poses.iter().zip(&sol.q.poses) {
+    for (a, b) in s.q.poses.iter().zip_eq(&sol.q.poses) {
         assert!((a.r - b.r).norm() < 1e-8 && (a.a - b.a).norm() < 1e-8);
     }
 }

@@ -2,6 +2,8 @@
 //! with the activations, outputs and display.
 
 mod common;
+#[allow(unused_imports)]
+use common::ZipEq;
 
 use common::shared_trials;
 
@@ -30,7 +32,7 @@ fn the_envelope_equals_scipy() {
         let peak = rows.iter().map(|r| r[col].abs()).fold(0.0, f64::max);
         let err = ours
             .iter()
-            .zip(&rows)
+            .zip_eq(&rows)
             .map(|(a, r)| (a - r[col]).abs())
             .fold(0.0, f64::max);
         assert!(

@@ -3,6 +3,8 @@
 //! export says why and leaves no partial file; `gaitlab run --svg --saga --sto` writes them.
 
 mod common;
+#[allow(unused_imports)]
+use common::ZipEq;
 use common::{demo_settings, demo_trial, fixture, shared_trials};
 use gaitlab::export::{ExportOptions, saga, svg, write_run};
 use gaitlab::optim::CostChoice;
@@ -94,21 +96,21 @@ fn saga_round_trips_exactly_and_names_bad_lines() {
     assert_eq!(g.joints, f.joints);
     assert_eq!(g.muscles, f.muscles);
     assert_eq!(g.activation_source, "sinmf");
-    for (a, b) in f.frames.iter().zip(&g.frames) {
+    for (a, b) in f.frames.iter().zip_eq(&g.frames) {
         assert!(same(a.time_s, b.time_s) && same(a.cycle_pct, b.cycle_pct));
-        for ((r1, p1), (r2, p2)) in a.poses.iter().zip(&b.poses) {
-            assert!(r1.iter().zip(r2).all(|(x, y)| same(*x, *y)));
-            assert!(p1.iter().zip(p2).all(|(x, y)| same(*x, *y)));
+        for ((r1, p1), (r2, p2)) in a.poses.iter().zip_eq(&b.poses) {
+            assert!(r1.iter().zip_eq(r2).all(|(x, y)| same(*x, *y)));
+            assert!(p1.iter().zip_eq(p2).all(|(x, y)| same(*x, *y)));
         }
-        assert!(a.activations.iter().zip(&b.activations).all(|(x, y)| same(*x, *y)));
-        for (m1, m2) in a.muscle_points.iter().zip(&b.muscle_points) {
+        assert!(a.activations.iter().zip_eq(&b.activations).all(|(x, y)| same(*x, *y)));
+        for (m1, m2) in a.muscle_points.iter().zip_eq(&b.muscle_points) {
             assert!(m1.iter().flatten().zip(m2.iter().flatten()).all(|(x, y)| same(*x, *y)));
         }
     }
     // The path points of the file equal the body poses applied to the model's points.
     let fr = &g.frames[10];
     let m0 = &g.muscles[0];
-    for ((b, local), global) in m0.points.iter().zip(&fr.muscle_points[0]) {
+    for ((b, local), global) in m0.points.iter().zip_eq(&fr.muscle_points[0]) {
         let (r, p) = fr.poses[*b];
         let ep = gaitlab::multibody::euler::EulerParams(nalgebra::Vector4::new(p[0], p[1], p[2], p[3]));
         let x = nalgebra::Vector3::from(r) + ep.a() * nalgebra::Vector3::from(*local);
@@ -166,9 +168,9 @@ fn sto_tables_follow_opensim_and_round_trip() {
         tab.header_value("nColumns").unwrap(),
         (m.dof_names.len() + 1).to_string()
     );
-    for (row, (c, time)) in tab.rows.iter().zip(m.coordinates.iter().zip(&m.times)) {
+    for (row, (c, time)) in tab.rows.iter().zip_eq(m.coordinates.iter().zip_eq(&m.times)) {
         assert!((row[0] - time).abs() < 1e-9);
-        for (a, b) in row[1..].iter().zip(c) {
+        for (a, b) in row[1..].iter().zip_eq(c) {
             assert!((a - b).abs() <= 1e-9 * b.abs().max(1.0));
         }
     }

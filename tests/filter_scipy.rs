@@ -1,6 +1,9 @@
 //! The Butterworth filter agrees with scipy.signal (butter + filtfilt, same odd padding)
 //! on fixtures made by tests/fixtures/filter/make_fixture.py.
 
+mod common;
+#[allow(unused_imports)]
+use common::ZipEq;
 use gaitlab::signal::butterworth::{CutoffConvention, design, filtfilt};
 use std::path::Path;
 
@@ -49,7 +52,11 @@ fn filtfilt_matches_scipy_to_1e9() {
         };
         let f = design(fc, fs, conv).unwrap();
         let y = filtfilt(&f, &x, pad).unwrap();
-        let err = y.iter().zip(&expected).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        let err = y
+            .iter()
+            .zip_eq(&expected)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
         assert!(err < 1e-9, "{case}: max |gaitlab − scipy| = {err:e}");
     }
 }

@@ -3,6 +3,8 @@
 //! on the OpenSim shared trials.
 
 mod common;
+#[allow(unused_imports)]
+use common::ZipEq;
 use common::{fixture, shared_trials};
 use gaitlab::dynamics::inverse::{clinical_moment, jcs_axes};
 use gaitlab::dynamics::{FootReaction, GRAVITY};
@@ -32,7 +34,7 @@ fn demo_multibody_equals_newton_euler_and_residuals_vanish() {
     let (m, d) = (r.motion.as_ref().unwrap(), r.dynamics.as_ref().unwrap());
     let kg = t.subject.mass_kg.unwrap();
     let tables = &m.calibrated.model.tables;
-    for (n, (f, ne)) in d.frames.iter().zip(&d.newton_euler).enumerate() {
+    for (n, (f, ne)) in d.frames.iter().zip_eq(&d.newton_euler).enumerate() {
         assert!(f.equation_residual < 1e-8 * f.rhs.amax().max(1.0));
         for (k, key) in ["r_ankle", "r_knee", "r_hip"].iter().enumerate() {
             let ji = tables.joint(key).unwrap();

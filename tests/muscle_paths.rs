@@ -7,6 +7,8 @@
 #![allow(clippy::needless_range_loop)]
 
 mod common;
+#[allow(unused_imports)]
+use common::ZipEq;
 
 use gaitlab::math::Vec3;
 use gaitlab::model::ModelTables;
@@ -533,9 +535,14 @@ fn both_legs_solve_together_with_left_columns_suffixed() {
     let both = run_shared("opensim-subject01.toml", both_legs).unwrap();
     let keys = gaitlab::plot::muscle_keys(&both);
     assert_eq!(keys.len(), 86);
-    assert!(keys[43..].iter().zip(&keys[..43]).all(|(l, r)| *l == format!("{r}_l")));
-    for (a, b) in right.optimization.iter().zip(&both.optimization) {
-        for (fa, fb) in a.frames.iter().zip(&b.frames) {
+    assert!(
+        keys[43..]
+            .iter()
+            .zip_eq(&keys[..43])
+            .all(|(l, r)| *l == format!("{r}_l"))
+    );
+    for (a, b) in right.optimization.iter().zip_eq(&both.optimization) {
+        for (fa, fb) in a.frames.iter().zip_eq(&b.frames) {
             for m in 0..43 {
                 assert!(
                     (fa.activations[m] - fb.activations[m]).abs() < 1e-4,
@@ -583,8 +590,8 @@ fn both_legs_solve_together_with_left_columns_suffixed() {
         "{:?}",
         g.dofs
     );
-    for (a, b) in left.optimization.iter().zip(&r.optimization) {
-        for (fa, fb) in a.frames.iter().zip(&b.frames) {
+    for (a, b) in left.optimization.iter().zip_eq(&r.optimization) {
+        for (fa, fb) in a.frames.iter().zip_eq(&b.frames) {
             for m in 0..43 {
                 assert!(
                     (fa.activations[m] - fb.activations[43 + m]).abs() < 1e-4,

@@ -7,6 +7,8 @@
 #![allow(clippy::needless_range_loop)]
 
 mod common;
+#[allow(unused_imports)]
+use common::ZipEq;
 use common::{fixture, shared_trials};
 use gaitlab::multibody::drivers::cardan_zxy;
 use gaitlab::muscle::{MuscleGeometry, MuscleSettings, MuscleTables, path};
@@ -72,7 +74,7 @@ fn moment_arms_by_finite_differences(r: &Results, muscles: usize) {
         let base = &q.poses[t.base];
         let fk = |angles: &[gaitlab::math::Vec3]| model.forward_kinematics(&base.r, &base.a, angles);
         // Forward kinematics reproduces the consistent configuration.
-        for (a, b) in fk(&angles).poses.iter().zip(&q.poses) {
+        for (a, b) in fk(&angles).poses.iter().zip_eq(&q.poses) {
             assert!((a.r - b.r).amax() < 1e-9);
         }
         for (k, d) in g.dofs.iter().enumerate() {
@@ -140,7 +142,7 @@ fn action_signs(r: &Results, left: bool) {
         let wrong: Vec<f64> = g
             .frames
             .iter()
-            .zip(&m.cycle_pct)
+            .zip_eq(&m.cycle_pct)
             .filter(|(f, _)| f.moment_arms_m[(k, mi)] * a.sign <= 0.0)
             .map(|(_, p)| *p)
             .collect();
@@ -273,7 +275,7 @@ fn sinmf_satisfies_the_kkt_conditions_checked_without_clarabel() {
                 })
                 .collect();
             let a = &f.activations;
-            let rv: Vec<f64> = g.dofs.iter().zip(&f.reserve_nm).map(|(d, t)| -d.sign * t).collect();
+            let rv: Vec<f64> = g.dofs.iter().zip_eq(&f.reserve_nm).map(|(d, t)| -d.sign * t).collect();
             // Primal feasibility.
             for k in 0..nd {
                 let lhs: f64 = (0..a.len()).map(|i| red.e[(k, i)] * a[i]).sum::<f64>() + rv[k];
@@ -340,7 +342,12 @@ fn reserves_alone_reproduce_the_driver_torques_and_strong_muscles_need_none() {
     for f in &res.frames {
         // Reserve plus joint-carried moment (the ankle's inversion and axial rotation by
         // default) is the driver torque on every DOF.
-        for ((r, j), t) in f.reserve_nm.iter().zip(&f.joint_carried_nm).zip(&f.driver_torque_nm) {
+        for ((r, j), t) in f
+            .reserve_nm
+            .iter()
+            .zip_eq(&f.joint_carried_nm)
+            .zip_eq(&f.driver_torque_nm)
+        {
             assert!(
                 (r + j - t).abs() < 1e-5 + 1e-7 * t.abs(),
                 "reserve {r} + joint {j} vs driver {t}"
@@ -382,7 +389,7 @@ fn ciams_power_cones_and_second_order_cones_agree() {
     );
     let g = geo(r);
     let mut compared = 0;
-    for (n, (a, b)) in p.frames.iter().zip(&q.frames).enumerate() {
+    for (n, (a, b)) in p.frames.iter().zip_eq(&q.frames).enumerate() {
         assert_eq!(a.status, b.status, "frame {n}");
         // Within the reduced accuracy of an AlmostSolved frame only the objective is compared.
         assert!(
@@ -394,7 +401,7 @@ fn ciams_power_cones_and_second_order_cones_agree() {
         }
         // Compare forces: a muscle with no force capacity (f_L f_V ≈ 0) has an activation
         // that only the 1e-8 regularisation fixes.
-        for (i, (x, y)) in a.fibre_force_n.iter().zip(&b.fibre_force_n).enumerate() {
+        for (i, (x, y)) in a.fibre_force_n.iter().zip_eq(&b.fibre_force_n).enumerate() {
             let f0 = g.set.muscles[i].f0_n;
             assert!(
                 (x - y).abs() < 1e-3 * f0,

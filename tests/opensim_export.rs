@@ -3,6 +3,8 @@
 //! calls; the files in tests/fixtures/opensim). Skipped, saying so, without ../shared.
 
 mod common;
+#[allow(unused_imports)]
+use common::ZipEq;
 
 use gaitlab::math::Vec3;
 use std::path::Path;
@@ -192,8 +194,8 @@ fn a_trial_without_plates_gets_markers_and_the_reason() {
     let b = gaitlab::trial::trc::read(&out.join("markers.trc")).unwrap();
     assert_eq!(a.labels, b.labels);
     let mut worst: f64 = 0.0;
-    for (x, y) in a.data.iter().zip(&b.data) {
-        for (p, q) in x.iter().zip(y) {
+    for (x, y) in a.data.iter().zip_eq(&b.data) {
+        for (p, q) in x.iter().zip_eq(y) {
             worst = worst.max((p - q).amax());
         }
     }

@@ -5,6 +5,8 @@
 //! missing subject measurement named in the error.
 
 mod common;
+#[allow(unused_imports)]
+use common::ZipEq;
 
 use common::{fixture, shared_trials};
 use gaitlab::context::Context;
@@ -56,7 +58,7 @@ fn davis_and_chord_function_reproduce_vicons_joint_centres() {
             .positions;
         let d: Vec<f64> = mine
             .iter()
-            .zip(theirs)
+            .zip_eq(theirs)
             .map(|(a, b)| (a - b).norm())
             .filter(|d| d.is_finite())
             .collect();
@@ -376,8 +378,8 @@ fn a_protocol_written_from_the_docs_with_aliases_reproduces_pig_lower() {
         &renamed,
         &gaitlab::protocol::Protocol::load(path.to_str().unwrap(), &tables).unwrap(),
     );
-    for (a, b) in reference.iter().zip(&mine) {
-        for (p, q) in a.iter().zip(b) {
+    for (a, b) in reference.iter().zip_eq(&mine) {
+        for (p, q) in a.iter().zip_eq(b) {
             assert!((p - q).norm() < 1e-12 || (p.x.is_nan() && q.x.is_nan()));
         }
     }
@@ -844,7 +846,7 @@ fn missing_widths_are_measured_on_a_static_trial_with_medial_markers() {
         let c = st_ref.point(centre).unwrap();
         let mut m = lat.clone();
         m.name = medial.into();
-        m.positions = lat.positions.iter().zip(c).map(|(l, c)| c * 2.0 - l).collect();
+        m.positions = lat.positions.iter().zip_eq(c).map(|(l, c)| c * 2.0 - l).collect();
         st.markers.push(m);
     }
     let a = &mut t2.subject.anthropometry;
@@ -895,7 +897,7 @@ fn missing_widths_are_measured_on_a_static_trial_with_medial_markers() {
         );
         let worst = a
             .iter()
-            .zip(b)
+            .zip_eq(b)
             .map(|(p, q)| (p - q).norm())
             .filter(|d| d.is_finite())
             .fold(0.0, f64::max);

@@ -6,6 +6,8 @@
 //! not from finite differences, so the balance holds to the solver's precision.
 
 mod common;
+#[allow(unused_imports)]
+use common::ZipEq;
 
 use gaitlab::math::Vec3;
 use gaitlab::multibody::{omega, rdot};
@@ -30,7 +32,7 @@ fn balance(r: &gaitlab::pipeline::Results, knee: gaitlab::kinematics::KneeModel)
     let g = Vec3::new(0.0, -9.81, 0.0);
     let mut worst: f64 = 0.0;
     let mut scale: f64 = 0.0;
-    for (sol, f) in m.solutions.iter().zip(&d.frames) {
+    for (sol, f) in m.solutions.iter().zip_eq(&d.frames) {
         let (v, vd) = (&sol.v, &sol.vdot);
         // d(T + V)/dt = Σ m v·(a − g) + ω'·J ω̇'.
         let energy_rate: f64 = model

@@ -3,6 +3,8 @@
 //! why, when ../shared/trials is absent.
 
 mod common;
+#[allow(unused_imports)]
+use common::ZipEq;
 use common::{close, fixture, shared_trials};
 use gaitlab::check::{CheckReport, check};
 use gaitlab::signal::SignalSettings;
@@ -29,7 +31,7 @@ fn report_and_trial(path: &Path, mass: Option<f64>) -> (CheckReport, gaitlab::tr
 /// Events stored in the file, on the README's time base (s from the first frame).
 fn file_events(t: &gaitlab::trial::Trial, expected: &[(Side, EventKind, f64)]) {
     assert_eq!(t.file_events.len(), expected.len(), "{}: {:?}", t.name, t.file_events);
-    for (e, &(foot, kind, time)) in t.file_events.iter().zip(expected) {
+    for (e, &(foot, kind, time)) in t.file_events.iter().zip_eq(expected) {
         assert_eq!((e.foot, e.kind), (foot, kind), "{} event at {time}", t.name);
         close(e.time_s, time, 0.001, "file event time");
     }

@@ -4,6 +4,8 @@
 //! LU solves.
 
 mod common;
+#[allow(unused_imports)]
+use common::ZipEq;
 
 use common::{demo_settings, demo_trial, fixture, shared_trials};
 use gaitlab::optim::CostChoice;
@@ -16,9 +18,9 @@ fn same_bits(a: f64, b: f64) -> bool {
 
 fn assert_same_optimization(full: &Results, reopt: &Results, what: &str) {
     assert_eq!(full.optimization.len(), reopt.optimization.len(), "{what}: costs");
-    for (a, b) in full.optimization.iter().zip(&reopt.optimization) {
+    for (a, b) in full.optimization.iter().zip_eq(&reopt.optimization) {
         assert_eq!(a.cost, b.cost);
-        for (n, (fa, fb)) in a.frames.iter().zip(&b.frames).enumerate() {
+        for (n, (fa, fb)) in a.frames.iter().zip_eq(&b.frames).enumerate() {
             assert_eq!(fa.status, fb.status, "{what}: frame {n} status");
             assert_eq!(fa.solver_status, fb.solver_status, "{what}: frame {n} solver status");
             assert_eq!(fa.iterations, fb.iterations, "{what}: frame {n} iterations");
@@ -35,11 +37,11 @@ fn assert_same_optimization(full: &Results, reopt: &Results, what: &str) {
         }
     }
     let (ga, gb) = (full.muscles.as_ref().unwrap(), reopt.muscles.as_ref().unwrap());
-    for (fa, fb) in ga.frames.iter().zip(&gb.frames) {
+    for (fa, fb) in ga.frames.iter().zip_eq(&gb.frames) {
         assert!(
             fa.moment_arms_m
                 .iter()
-                .zip(fb.moment_arms_m.iter())
+                .zip_eq(fb.moment_arms_m.iter())
                 .all(|(x, y)| same_bits(*x, *y))
         );
     }

@@ -4,6 +4,8 @@
 
 #[path = "../../tests/common/mod.rs"]
 mod common;
+#[allow(unused_imports)]
+use common::ZipEq;
 
 use crate::tui::app::{App, Field, Focus, Level, View, field_index};
 use crate::tui::jobs::JobKind;
@@ -552,7 +554,7 @@ fn the_session_view_pools_the_included_trials() {
     let right = |app: &App| {
         app.session_cycles
             .iter()
-            .zip(&app.session_in)
+            .zip_eq(&app.session_in)
             .filter(|(_, i)| **i)
             .map(|(c, _)| {
                 c.as_ref()

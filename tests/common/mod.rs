@@ -78,3 +78,19 @@ pub fn run_fixture(
     let r = gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &s).unwrap();
     Some((t, r))
 }
+
+/// `a.zip_eq(b)`: `zip` that first asserts both sides have the same length, so that a
+/// comparison of two sequences cannot pass by checking only the shorter one's items.
+pub trait ZipEq: ExactSizeIterator + Sized {
+    fn zip_eq<J>(self, other: J) -> std::iter::Zip<Self, J::IntoIter>
+    where
+        J: IntoIterator,
+        J::IntoIter: ExactSizeIterator,
+    {
+        let other = other.into_iter();
+        assert_eq!(self.len(), other.len(), "paired sequences of different lengths");
+        self.zip(other)
+    }
+}
+
+impl<I: ExactSizeIterator> ZipEq for I {}
