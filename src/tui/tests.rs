@@ -692,3 +692,29 @@ fn r_rereads_a_manifest_edited_while_the_tui_is_open() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+/// What a researcher reads on each view of the demo at 160×48, written out here (not taken
+/// from the figure the code builds): the view's name, a panel, its axes.
+#[test]
+fn each_view_shows_what_it_is_about() {
+    let mut app = app_with_demo();
+    let expected: [(View, &[&str]); 11] = [
+        (View::Markers, &["Markers", "RF_Meta1", "time (s)", "position (mm)"]),
+        (View::Grf, &["GRF", "ground reaction, anterior", "% of stride", "force (% BW)"]),
+        (View::Angles, &["Angles", "hip flexion", "angle (deg)"]),
+        (View::Moments, &["Moments", "hip, sagittal", "moment (N·m/kg)"]),
+        (View::Reactions, &["Reactions", "right hip", "force (N/kg)"]),
+        (View::Residuals, &["Residuals", "residual force on the pelvis", "force (N)"]),
+        (View::Activations, &["Activations", "glut_med_ant", "activation", "SINMF"]),
+        (View::Forces, &["Forces", "glut_med_ant", "force (N)"]),
+        (View::MomentArms, &["Moment arms", "moment arm (mm)"]),
+        (View::SoStatus, &["SO status", "reserve torque"]),
+        (View::Powers, &["Powers", "hip power", "power (W/kg)"]),
+    ];
+    for (view, words) in expected {
+        app.view = view;
+        let s = screen(&app, 160, 48);
+        for w in words {
+            assert!(s.contains(w), "{view:?} shows {w:?}\n{s}");
+        }
+    }
+}
