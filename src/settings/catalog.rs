@@ -73,7 +73,7 @@ pub const ITEMS: &[Item] = &[
         "optimization.cost",
         "cost",
         &["none", "sinmf", "ciams", "both"],
-        "Static-optimization cost: none, sinmf (sum of squares, of activations by default: see --sinmf-forces), ciams (minimax activation, the thesis' CIAMS) or both",
+        "Static-optimization cost: none, sinmf (sum of squares, of activations by default: see --sinmf-forces), ciams (sum of cubed muscle stresses, Crowninshield & Brand 1981: the thesis' Eq. 5.20) or both",
     ),
     choice(
         "muscles.paths",
