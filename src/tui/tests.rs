@@ -699,12 +699,21 @@ fn each_view_shows_what_it_is_about() {
     let mut app = app_with_demo();
     let expected: [(View, &[&str]); 11] = [
         (View::Markers, &["Markers", "RF_Meta1", "time (s)", "position (mm)"]),
-        (View::Grf, &["GRF", "ground reaction, anterior", "% of stride", "force (% BW)"]),
+        (
+            View::Grf,
+            &["GRF", "ground reaction, anterior", "% of stride", "force (% BW)"],
+        ),
         (View::Angles, &["Angles", "hip flexion", "angle (deg)"]),
         (View::Moments, &["Moments", "hip, sagittal", "moment (N·m/kg)"]),
         (View::Reactions, &["Reactions", "right hip", "force (N/kg)"]),
-        (View::Residuals, &["Residuals", "residual force on the pelvis", "force (N)"]),
-        (View::Activations, &["Activations", "glut_med_ant", "activation", "SINMF"]),
+        (
+            View::Residuals,
+            &["Residuals", "residual force on the pelvis", "force (N)"],
+        ),
+        (
+            View::Activations,
+            &["Activations", "glut_med_ant", "activation", "SINMF"],
+        ),
         (View::Forces, &["Forces", "glut_med_ant", "force (N)"]),
         (View::MomentArms, &["Moment arms", "moment arm (mm)"]),
         (View::SoStatus, &["SO status", "reserve torque"]),
