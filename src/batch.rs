@@ -278,12 +278,13 @@ pub fn run_all(
 }
 
 /// Columns of summary.csv.
-pub(crate) const SUMMARY_COLUMNS: [&str; 18] = [
+pub(crate) const SUMMARY_COLUMNS: [&str; 19] = [
     "trial",
     "status",
     "reason",
     "run",
     "qa_status",
+    "assumed",
     "cycles_right",
     "cycles_left",
     "kinetic_cycles_right",
@@ -338,6 +339,7 @@ fn summary_row(id: &str, r: &Value, run: &str) -> Vec<String> {
         String::new(),
         run.to_string(),
         r["qa_status"].as_str().unwrap_or("").to_string(),
+        assumed(r),
         counts["right"].to_string(),
         counts["left"].to_string(),
         counts["right_kinetics"].to_string(),
@@ -358,6 +360,42 @@ fn summary_row(id: &str, r: &Value, run: &str) -> Vec<String> {
         format!("{seconds:.2}"),
         r["source"].as_str().unwrap_or("").to_string(),
     ]
+}
+
+/// The subject values a result rests on that no source gave: `key=value (source)`, `; `
+/// between them (report.json `subject_sources` and `subject`).
+fn assumed(r: &Value) -> String {
+    // The preflight's own list, as `check` prints it.
+    if let Some(list) = r["preflight"]["assumptions"].as_array() {
+        return list.iter().filter_map(Value::as_str).collect::<Vec<_>>().join("; ");
+    }
+    let Some(sources) = r["subject_sources"].as_object() else {
+        return String::new();
+    };
+    let subject = &r["subject"];
+    let value = |key: &str| -> Option<f64> {
+        let (base, side) = key.split_once('.').map_or((key, None), |(b, s)| (b, Some(s)));
+        let v = match base {
+            "mass_kg" | "height_m" => &subject[base],
+            _ => &subject["anthropometry"][base],
+        };
+        match side {
+            Some("right") => v[0].as_f64(),
+            Some("left") => v[1].as_f64(),
+            _ => v.as_f64(),
+        }
+    };
+    sources
+        .iter()
+        .filter_map(|(k, src)| {
+            let src = src.as_str()?;
+            (src.starts_with("estimated:") || src == "default").then(|| match value(k) {
+                Some(v) => format!("{k}={v:.4} ({src})"),
+                None => format!("{k} ({src})"),
+            })
+        })
+        .collect::<Vec<_>>()
+        .join("; ")
 }
 
 fn read_csv_rows(path: &Path) -> Result<(Vec<String>, Vec<Vec<String>>)> {

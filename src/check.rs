@@ -101,24 +101,8 @@ pub struct CheckReport {
     /// Old setting names met in the manifest or on the command line, and their new names.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub settings_notes: Vec<String>,
-}
-
-/// Below this travel of the markers' centroid a trial without a cycle is a static one (m).
-const STATIC_TRAVEL_M: f64 = 0.15;
-
-/// Distance between the first and the last position of the centroid of the markers
-/// present in every frame of the recording (m; 0 when there are none).
-fn centroid_travel_m(prepared: &Prepared) -> f64 {
-    let always: Vec<&crate::signal::PreparedMarker> = prepared
-        .markers
-        .iter()
-        .filter(|m| m.filtered.iter().all(crate::math::is_finite3))
-        .collect();
-    if always.is_empty() || prepared.frames < 2 {
-        return 0.0;
-    }
-    let centroid = |k: usize| always.iter().map(|m| m.filtered[k]).sum::<crate::math::Vec3>() / always.len() as f64;
-    (centroid(prepared.frames - 1) - centroid(0)).norm()
+    /// What `run` gives with the same settings (the one preflight both follow).
+    pub preflight: Option<crate::pipeline::Preflight>,
 }
 
 /// Build the report from a loaded trial, its signal stage and the stage's warnings.
@@ -131,8 +115,9 @@ pub fn report(trial: &Trial, prepared: &Prepared, signal_warnings: &[Warning]) -
         errors.push("no markers".into());
     }
     // A subject who stands still is a static (calibration) trial, not a walk without a cycle.
-    let travel_m = centroid_travel_m(prepared);
-    let static_capture = travel_m < STATIC_TRAVEL_M && prepared.cycle.is_none();
+    let still = crate::trial::probe::Stillness::of(&trial.markers);
+    let travel_m = still.travel_m;
+    let static_capture = still.is_static() && prepared.cycle.is_none();
     if prepared.cycle.is_none() && !static_capture {
         errors.push("no cycle to analyse (see warnings)".into());
     }
@@ -191,6 +176,7 @@ pub fn report(trial: &Trial, prepared: &Prepared, signal_warnings: &[Warning]) -
             markers: s.markers.iter().map(|m| m.name.clone()).collect(),
         }),
         protocol: None,
+        preflight: None,
         warnings,
         warnings_detail: signal_warnings.to_vec(),
     }
@@ -211,14 +197,14 @@ pub fn check_in(ctx: &Context, trial: &Trial, settings: &crate::pipeline::Settin
     let sink = crate::context::Warnings::new();
     let ctx = &ctx.with_warnings(&sink);
     let tables = crate::model::ModelTables::of(ctx.data)?;
-    let protocol = match &trial.protocol {
-        Some(name) => Some(crate::protocol::Protocol::load(name, &tables)?),
-        None => None,
+    settings.validate()?;
+    let ready = crate::pipeline::ready_in(ctx, trial, settings, &tables)?;
+    let prepared = &ready.prepared;
+    let mut rep = report(trial, prepared, &sink.take());
+    rep.take_preflight(&ready.preflight, &ready.subject);
+    let Some(p) = &ready.protocol else {
+        return Ok(rep);
     };
-    let feet = crate::protocol::measurement::foot_markers(trial, protocol.as_ref());
-    let groups = crate::protocol::measurement::segment_groups(trial, protocol.as_ref());
-    let prepared = crate::signal::stage_with_groups(ctx, trial, &settings.signal, &settings.cycle, feet, &groups)?;
-    let mut rep = report(trial, &prepared, &sink.take());
     // A static trial calibrates itself: measured as the static of its own protocol.
     let as_static;
     let trial = if rep.static_capture && trial.static_markers.is_none() {
@@ -230,15 +216,19 @@ pub fn check_in(ctx: &Context, trial: &Trial, settings: &crate::pipeline::Settin
     } else {
         trial
     };
-    if let Some(p) = &protocol {
-        let frames: Vec<usize> = match prepared.cycle_frames() {
-            Ok((f, _)) => f,
-            Err(_) => (0..prepared.frames).collect(),
-        };
-        // A protocol that cannot be applied yet (a subject measurement to give, like the
-        // mass) is a finding of the report: the capture itself is sound.
-        let mo = match crate::protocol::measurement::stage(ctx, trial, &prepared, p, &tables, &settings.signal, &frames)
-        {
+    let measured = match ready.measure {
+        Some(mo) => Ok(mo),
+        None => {
+            let frames: Vec<usize> = match prepared.cycle_frames() {
+                Ok((f, _)) => f,
+                Err(_) => (0..prepared.frames).collect(),
+            };
+            crate::protocol::measurement::stage(ctx, trial, prepared, p, &tables, &settings.signal, &frames)
+        }
+    };
+    {
+        // A protocol that cannot be applied is said by the preflight; the capture itself is described.
+        let mo = match measured {
             Ok(mo) => mo,
             Err(e) => {
                 rep.warnings.push(e.to_string());
@@ -262,14 +252,14 @@ pub fn check_in(ctx: &Context, trial: &Trial, settings: &crate::pipeline::Settin
                     .map(|m| format!("{m} (static trial needed)")),
             );
         }
-        let mass = trial.subject.mass_kg.unwrap_or(75.0);
+        let mass = ready.subject.mass_kg.unwrap_or(75.0);
         let opts = crate::kinematics::CalibrateOptions {
             neutral: None,
             knee_axis_correction: false,
             lengths: &mo.lengths,
             length_source: &mo.length_source,
             mass_kg: mass,
-            height_m: trial.subject.height_m,
+            height_m: ready.subject.height_m,
             sliding_knees: false,
         };
         let scales = match crate::kinematics::calibrate(tables.clone(), &mo.measured, p, &opts) {
@@ -315,6 +305,22 @@ pub fn check_in(ctx: &Context, trial: &Trial, settings: &crate::pipeline::Settin
 }
 
 impl CheckReport {
+    /// The preflight's verdict into the report: `ok` is what `run` does (a static trial is
+    /// ok as a calibration), its reason among the errors, the subject as the run uses it.
+    fn take_preflight(&mut self, pre: &crate::pipeline::Preflight, subject: &Subject) {
+        self.static_capture = pre.static_capture;
+        if let Some(why) = &pre.kinematics.why_not
+            && !pre.static_capture
+            && !self.errors.iter().any(|e| why.starts_with(e.as_str()))
+        {
+            self.errors.retain(|e| !e.starts_with("no cycle to analyse"));
+            self.errors.push(why.clone());
+        }
+        self.ok = self.errors.is_empty() && (pre.kinematics.can || pre.static_capture);
+        self.subject = subject.clone();
+        self.preflight = Some(pre.clone());
+    }
+
     /// The human-readable report.
     pub fn to_text(&self) -> String {
         let mut s = String::new();
@@ -346,14 +352,17 @@ impl CheckReport {
         let _ = writeln!(
             s,
             "status     {}",
-            if self.ok && self.static_capture {
-                "OK — usable as the static trial of a walk".to_string()
-            } else if self.ok {
-                "OK — can be analysed".to_string()
-            } else {
-                format!("NOT ANALYSABLE: {}", self.errors.join("; "))
+            match &self.preflight {
+                _ if self.static_capture && self.ok =>
+                    "cannot be analysed: a static (calibration) trial — usable as the static of a walk of its subject"
+                        .to_string(),
+                Some(pre) if self.errors.is_empty() || !pre.kinematics.can => pre.headline(),
+                _ => format!("cannot be analysed: {}", self.errors.join("; ")),
             }
         );
+        if let Some(pre) = self.preflight.as_ref().filter(|p| p.kinematics.can) {
+            let _ = writeln!(s, "gives      {}", pre.gives());
+        }
         for n in &self.settings_notes {
             let _ = writeln!(s, "note       {n}");
         }

@@ -57,6 +57,10 @@ pub struct TrialArgs {
     /// Inter-ASIS distance (m).
     #[arg(long = "inter-asis")]
     pub inter_asis_m: Option<f64>,
+    /// The subject to analyse in a capture of several (its name in SUBJECTS:NAMES; the
+    /// markers' `NAME:` prefix).
+    #[arg(long)]
+    pub subject: Option<String>,
     /// The static trial was taken with the feet flat on the floor (Plug-in Gait's "foot
     /// flat": the static foot axis is made level).
     #[arg(long = "flat-foot")]
@@ -405,8 +409,9 @@ fn load(a: &TrialArgs, need_protocol: bool) -> gaitlab::error::Result<gaitlab::t
                 inter_asis_m: a.inter_asis_m,
                 marker_diameter_m: a.marker_diameter_m,
                 flat_foot: a.flat_foot.then_some(true),
-                vendor_foot_offsets_rad: [None, None],
+                ..Default::default()
             },
+            subject_name: a.subject.clone(),
             ..Default::default()
         },
         a.protocol.as_deref(),
@@ -594,6 +599,8 @@ fn run_into(a: &TrialArgs, out: &std::path::Path, sa: &SettingsArgs) -> gaitlab:
     drop(tx);
     let _ = printer.join();
     let r = result?;
+    eprintln!("gaitlab: {}: {}", trial.name, r.preflight.headline());
+    eprintln!("gaitlab: gives {}", r.preflight.gives());
     let files = gaitlab::export::write_run(out, &trial, &r, &e)?;
     let _ = std::fs::remove_file(out.join("failed.json"));
     for f in files {

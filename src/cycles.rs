@@ -212,8 +212,8 @@ pub struct CycleInputs<'a> {
     pub signal: &'a SignalSettings,
     pub kinematics: &'a KinematicsSettings,
     pub dynamics: &'a DynamicsSettings,
-    /// None: no kinetics (the subject's mass is unknown).
-    pub mass_kg: Option<f64>,
+    /// The subject as the run uses it (no kinetics when its mass is unknown).
+    pub subject: &'a crate::trial::Subject,
     /// The analysed cycle's motion and dynamics (its window is the cycle's, bracketed by
     /// frames): that cycle's curves come from them instead of a second run.
     pub primary: Option<(&'a Motion, Option<&'a Dynamics>)>,
@@ -287,7 +287,7 @@ fn one(ctx: &Context, inp: &CycleInputs, cycle: &GaitCycle) -> CycleRun {
         inp.tables.clone(),
         inp.protocol,
         &measure,
-        &inp.trial.subject,
+        inp.subject,
         &window,
         // The rank and condition of Φ_q are reported for the analysed cycle only.
         &KinematicsSettings {
@@ -298,7 +298,7 @@ fn one(ctx: &Context, inp: &CycleInputs, cycle: &GaitCycle) -> CycleRun {
         Ok(m) => m,
         Err(e) => return failed(format!("kinematics: {e}")),
     };
-    let dynamics = if let (true, Some(mass)) = (cycle.kinetics, inp.mass_kg) {
+    let dynamics = if let (true, Some(mass)) = (cycle.kinetics, inp.subject.mass_kg) {
         match crate::dynamics::inverse::stage(ctx, &motion, p, mass, inp.dynamics) {
             Ok(d) => d,
             Err(e) => return failed(format!("dynamics: {e}")),

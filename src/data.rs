@@ -43,6 +43,8 @@ const EMBEDDED: &[(&str, &str)] = embed![
     "qa/angle_ranges.csv",
     "emg/channel_names.csv",
     "session/clinical_panel.csv",
+    "subject/parameters.csv",
+    "subject/estimates.csv",
     "session/normative_names.csv",
     "demo/pattern.csv",
     "demo/trial.toml",

@@ -1077,7 +1077,13 @@ fn empty(r: &Results, needs: Needs, key: &str, title: &str) -> Figure {
     } else if r.motion.is_none() {
         "the kinematics did not run: see the warnings (`gaitlab check`)".to_string()
     } else if needs >= Needs::Dynamics && r.dynamics.is_none() {
-        "no force data: inverse dynamics needs ground reactions ([forces] file = … in the manifest)".to_string()
+        match &r.preflight.kinetics.why_not {
+            Some(why) if why.starts_with("no force data") => {
+                "no force data: inverse dynamics needs ground reactions ([forces] file = … in the manifest)".to_string()
+            }
+            Some(why) => format!("no kinetics: {why}"),
+            None => "the inverse dynamics did not run: see the warnings".to_string(),
+        }
     } else if needs == Needs::Optimization && r.optimization.is_empty() {
         "static optimization not run: choose a cost (sinmf, ciams, both) in the settings pane or with --cost"
             .to_string()

@@ -1,11 +1,13 @@
-//! A capture session folder: `gaitlab init DIR` writes one manifest per dynamic trial (the
-//! static trial paired, the subject's values from the file, the marker protocol chosen by the
-//! markers), so that a session can be reviewed and edited by hand before it is analysed.
+//! A capture session: opening a trial as every command and the TUI do (the protocol chosen
+//! by the markers, the static trial paired by what it holds), the trials of a folder, and
+//! `gaitlab init DIR`, which writes one manifest per dynamic trial so that a session can be
+//! reviewed and edited by hand before it is analysed.
 
 use crate::error::{Error, Result};
 use crate::model::ModelTables;
+use crate::protocol::Protocol;
 use crate::protocol::measurement::rank_protocols;
-use crate::trial::manifest::static_beside;
+use crate::trial::probe::{self, Stillness};
 use crate::trial::{Trial, TrialSource, load_trial};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -20,12 +22,145 @@ pub struct InitEntry {
     pub note: String,
 }
 
-fn is_static_name(p: &Path) -> bool {
+/// A name that says "static" (or "cal"): only an order of preference among candidates
+/// that are statics by what they hold.
+fn has_static_name(p: &Path) -> bool {
     let stem = p
         .file_stem()
         .map(|s| s.to_string_lossy().to_ascii_lowercase())
         .unwrap_or_default();
     stem.contains("static") || stem.contains("cal")
+}
+
+/// A capture in which the subject stands still: a static (calibration) trial, whatever its
+/// name (unreadable files are not).
+pub fn is_static_capture(path: &Path) -> bool {
+    probe::markers(path, None)
+        .map(|m| m.frames >= 2 && !m.markers.is_empty() && Stillness::of(&m).is_static())
+        .unwrap_or(false)
+}
+
+/// A capture considered as a walk's static trial, and why it was refused (None: accepted).
+#[derive(Debug, Clone)]
+pub struct StaticCandidate {
+    pub path: PathBuf,
+    pub refused: Option<String>,
+}
+
+/// Whether the capture at `path` is the static trial of `walk`: a recording without travel,
+/// holding the markers `protocol` needs in a walk (or, without one, nine tenths of the
+/// walk's), of the same subject where both files name one.
+pub fn static_verdict(walk: &Trial, protocol: Option<&Protocol>, path: &Path) -> std::result::Result<(), String> {
+    let who = walk.subject_names.first().map(String::as_str);
+    let summary = probe::summary(path, who)
+        .or_else(|_| probe::summary(path, None))
+        .map_err(|e| format!("not read: {e}"))?;
+    if let Some(w) = who
+        && !summary.subjects.is_empty()
+        && !summary.subjects.iter().any(|s| s.eq_ignore_ascii_case(w))
+    {
+        return Err(format!(
+            "another subject ({}; the walk's is {w})",
+            summary.subjects.join(", ")
+        ));
+    }
+    let has = |c: &str| summary.labels.iter().any(|l| l == c);
+    match protocol {
+        Some(p) => {
+            let (_, missing) = p.missing_from(has);
+            if !missing.is_empty() {
+                return Err(format!(
+                    "another marker set: it lacks {} of protocol {}",
+                    missing.join(" "),
+                    p.file.name
+                ));
+            }
+        }
+        None => {
+            let lacking = walk.markers.markers.iter().filter(|m| !has(&m.name)).count();
+            if lacking * 10 > walk.markers.markers.len() {
+                return Err(format!(
+                    "another marker set: it lacks {lacking} of the walk's {} markers",
+                    walk.markers.markers.len()
+                ));
+            }
+        }
+    }
+    let markers =
+        probe::markers(path, who.filter(|_| !summary.subjects.is_empty())).map_err(|e| format!("not read: {e}"))?;
+    let st = Stillness::of(&markers);
+    if !st.is_static() {
+        return Err(format!(
+            "the subject moves in it (travel {:.2} m, markers stray {:.0} mm): not a static",
+            st.travel_m,
+            st.stray_m * 1e3
+        ));
+    }
+    Ok(())
+}
+
+/// The static trial of a bare capture among the other captures of its folder (see
+/// [`static_verdict`]): those named as statics are looked at first, then the others in name
+/// order, up to the first accepted; the candidates refused on the way are returned too.
+pub fn find_static(walk: &Trial, protocol: Option<&Protocol>) -> Vec<StaticCandidate> {
+    let own = std::fs::canonicalize(&walk.markers.path).unwrap_or_else(|_| walk.markers.path.clone());
+    let dir = walk
+        .markers
+        .path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return Vec::new();
+    };
+    let mut found: Vec<PathBuf> = rd
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| has_ext(p, "c3d") && std::fs::canonicalize(p).map_or(true, |c| c != own))
+        .collect();
+    found.sort_by_key(|p| (!has_static_name(p), p.clone()));
+    let mut out = Vec::new();
+    for path in found {
+        let refused = static_verdict(walk, protocol, &path).err();
+        let accepted = refused.is_none();
+        out.push(StaticCandidate { path, refused });
+        if accepted {
+            break;
+        }
+    }
+    out
+}
+
+/// Pair a bare capture with its static trial (see [`find_static`]), saying which and why,
+/// and why a capture named as a static was refused.
+fn pair_static(t: &mut Trial, protocol: Option<&Protocol>, opts: &crate::trial::manifest::LoadOptions) -> Result<()> {
+    for c in find_static(t, protocol) {
+        match &c.refused {
+            None => {
+                t.warnings.push(format!(
+                    "static trial found beside the capture: {} (still, holding the {} markers{})",
+                    c.path.display(),
+                    protocol.map_or("walk's".to_string(), |p| format!("protocol {}", p.file.name)),
+                    t.subject_names
+                        .first()
+                        .map(|s| format!(", subject {s}"))
+                        .unwrap_or_default()
+                ));
+                crate::trial::manifest::attach_static(t, &c.path, opts)?;
+            }
+            // Said for a capture that is a static (or is named one) but not this walk's.
+            Some(why)
+                if has_static_name(&c.path)
+                    || (!why.starts_with("the subject moves") && is_static_capture(&c.path)) =>
+            {
+                t.warnings.push(format!(
+                    "{} is not this capture's static trial: {why}",
+                    c.path.display()
+                ));
+            }
+            Some(_) => {}
+        }
+    }
+    Ok(())
 }
 
 fn toml_str(s: &str) -> String {
@@ -110,19 +245,50 @@ fn manifest_text(t: &Trial, capture: &Path, stat: Option<&Path>, tables: &ModelT
     Ok((s, format!("{note}{with_static}")))
 }
 
-/// Write `<capture>.toml` beside every dynamic .c3d of `dir` (not overwriting one that
-/// exists unless `force`); static trials (named …static…/…cal…) are paired, not listed.
-pub fn init(dir: &Path, force: bool) -> Result<Vec<InitEntry>> {
-    let mut captures: Vec<PathBuf> = std::fs::read_dir(dir)
+/// The .c3d files under `dir`, three folder levels deep (hidden folders and `target`
+/// skipped), in name order.
+fn captures_under(dir: &Path, depth: usize, out: &mut Vec<PathBuf>) -> Result<()> {
+    let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
         .map_err(|e| Error::io(dir, e))?
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x.eq_ignore_ascii_case("c3d")) && !is_static_name(p))
         .collect();
-    captures.sort();
+    entries.sort();
+    for p in entries {
+        let name = p
+            .file_name()
+            .map(|n| n.to_string_lossy().to_string())
+            .unwrap_or_default();
+        if p.is_dir() {
+            if depth > 0 && !name.starts_with('.') && name != "target" {
+                // A folder that cannot be read is passed over, as in discovery.
+                let _ = captures_under(&p, depth - 1, out);
+            }
+        } else if has_ext(&p, "c3d") {
+            out.push(p);
+        }
+    }
+    Ok(())
+}
+
+/// Write `<capture>.toml` beside every dynamic .c3d under `dir` (its subfolders too; not
+/// overwriting one that exists unless `force`). Static trials — told by what they hold, not
+/// by their names — get no manifest: each walk's names the static paired with it.
+pub fn init(dir: &Path, force: bool) -> Result<Vec<InitEntry>> {
+    let mut captures = Vec::new();
+    captures_under(dir, 3, &mut captures)?;
     let tables = ModelTables::process()?;
     let mut out = Vec::new();
     for capture in captures {
         let manifest = capture.with_extension("toml");
+        if is_static_capture(&capture) {
+            out.push(InitEntry {
+                capture,
+                manifest: None,
+                note: "static (calibration) trial: the subject stands still — no manifest; paired with its walks"
+                    .into(),
+            });
+            continue;
+        }
         if manifest.exists() && !force {
             out.push(InitEntry {
                 capture,
@@ -132,7 +298,7 @@ pub fn init(dir: &Path, force: bool) -> Result<Vec<InitEntry>> {
             continue;
         }
         // One capture that cannot be read is reported and the others go on.
-        let trial = match load_trial(&TrialSource::C3d(capture.clone()), &Default::default()) {
+        let trial = match open(&TrialSource::C3d(capture.clone()), &Default::default(), None, false) {
             Ok(t) => t,
             Err(e) => {
                 out.push(InitEntry {
@@ -143,7 +309,7 @@ pub fn init(dir: &Path, force: bool) -> Result<Vec<InitEntry>> {
                 continue;
             }
         };
-        let stat = static_beside(&capture);
+        let stat = trial.static_markers.as_ref().map(|m| m.path.clone());
         let (text, note) = manifest_text(&trial, &capture, stat.as_deref(), &tables)?;
         crate::io::atomic_write(&manifest, text.as_bytes())?;
         out.push(InitEntry {
@@ -156,10 +322,11 @@ pub fn init(dir: &Path, force: bool) -> Result<Vec<InitEntry>> {
 }
 
 /// Trials under `paths`: manifests (.toml with a `[markers] file`) and .c3d captures, in
-/// folders searched three levels deep (hidden folders and `target` skipped). A .c3d named
-/// as a static (…static…, …cal…) is left out, and so is one a manifest found beside it
-/// reads (its `<capture>.toml` from `gaitlab init`, or a manifest naming its file): the
-/// manifest stands for it. Files given directly are always kept.
+/// folders searched three levels deep (hidden folders and `target` skipped). A .c3d a
+/// manifest found beside it reads (its `<capture>.toml` from `gaitlab init`, or a manifest
+/// naming its file) is left out: the manifest stands for it. Files given directly are always
+/// kept. Static trials are listed (telling them needs their data: see
+/// [`is_static_capture`]).
 pub fn discover_trials(paths: &[PathBuf]) -> Vec<PathBuf> {
     fn walk(dir: &Path, depth: usize, out: &mut Vec<PathBuf>) {
         let Ok(rd) = std::fs::read_dir(dir) else { return };
@@ -191,10 +358,7 @@ pub fn discover_trials(paths: &[PathBuf]) -> Vec<PathBuf> {
                     .file_name()
                     .map(|n| n.to_string_lossy().to_string())
                     .unwrap_or_default();
-                if is_static_name(p)
-                    || p.with_extension("toml").is_file()
-                    || read_by_manifests.iter().any(|m| m.contains(&name))
-                {
+                if p.with_extension("toml").is_file() || read_by_manifests.iter().any(|m| m.contains(&name)) {
                     continue;
                 }
             }
@@ -231,9 +395,11 @@ pub(crate) fn is_trial_file(p: &Path) -> bool {
             .is_some()
 }
 
-/// Open a trial for analysis: `protocol` overrides the manifest's; a bare .c3d without one
-/// gets the shipped protocol whose markers it has (noted in the trial's warnings). When no
-/// protocol matches: an error if `need_protocol`, else a warning.
+/// Open a trial for analysis, as every command and the TUI do: `protocol` overrides the
+/// manifest's; a trial without one (a bare .c3d, or a manifest naming none) gets the shipped
+/// protocol whose markers it has (noted in the trial's warnings) — when none matches, an
+/// error if `need_protocol`, else a warning. A bare capture without a static named gets the
+/// static trial beside it that holds its markers ([`find_static`]).
 pub fn open(
     src: &TrialSource,
     opts: &crate::trial::manifest::LoadOptions,
@@ -241,14 +407,18 @@ pub fn open(
     need_protocol: bool,
 ) -> Result<Trial> {
     let mut t = load_trial(src, opts)?;
+    let tables = ModelTables::process()?;
     if let Some(p) = protocol {
         t.protocol = Some(p.to_string());
-    } else if t.protocol.is_none() && matches!(src, TrialSource::C3d(_)) {
-        let tables = ModelTables::process()?;
+    } else if t.protocol.is_none() {
         match crate::protocol::measurement::detect_protocol(&t, &tables) {
             Ok(m) => {
+                let overrides = match src {
+                    TrialSource::C3d(_) => "--protocol overrides",
+                    TrialSource::Manifest(_) => "[markers] protocol or --protocol overrides",
+                };
                 t.warnings.push(format!(
-                    "marker protocol {} chosen by the markers ({} of {} present); --protocol overrides",
+                    "marker protocol {} chosen by the markers ({} of {} present); {overrides}",
                     m.protocol, m.present, m.total
                 ));
                 t.protocol = Some(m.protocol);
@@ -256,6 +426,11 @@ pub fn open(
             Err(e) if need_protocol => return Err(e),
             Err(e) => t.warnings.push(e.to_string()),
         }
+    }
+    let bare = matches!(src, TrialSource::C3d(_));
+    if bare && t.static_markers.is_none() && !Stillness::of(&t.markers).is_static() {
+        let proto = t.protocol.as_deref().map(|p| Protocol::load(p, &tables)).transpose()?;
+        pair_static(&mut t, proto.as_ref(), opts)?;
     }
     Ok(t)
 }

@@ -359,29 +359,6 @@ pub struct JointCentreAgreement {
     pub max_mm: f64,
 }
 
-/// The vendor's label for a hip, knee or ankle centre of a side, among the derived points.
-fn vendor_centre<'a>(trial: &'a Trial, side: char, joint: &str) -> Option<&'a crate::trial::MarkerTrack> {
-    let (code, cortex) = match joint {
-        "hip" => ("HJC", "HI"),
-        "knee" => ("KJC", "KN"),
-        "ankle" => ("AJC", "AN"),
-        _ => return None,
-    };
-    let norm = |s: &str| -> String {
-        s.chars()
-            .filter(|c| c.is_ascii_alphanumeric())
-            .collect::<String>()
-            .to_ascii_uppercase()
-    };
-    let points = &trial.markers.virtual_points;
-    let exact = format!("{side}{code}");
-    points
-        .iter()
-        .find(|p| norm(&p.name) == exact)
-        .or_else(|| points.iter().find(|p| norm(&p.name).starts_with(&exact)))
-        .or_else(|| points.iter().find(|p| norm(&p.name) == format!("V{side}{cortex}")))
-}
-
 /// Every hip, knee and ankle centre the capture software stored, against gaitlab's.
 pub(crate) fn joint_centres(trial: &Trial, motion: &Motion) -> Vec<JointCentreAgreement> {
     let model = &motion.calibrated.model;
@@ -395,7 +372,7 @@ pub(crate) fn joint_centres(trial: &Trial, motion: &Motion) -> Vec<JointCentreAg
             "l" => 'L',
             _ => continue,
         };
-        let Some(track) = vendor_centre(trial, side, joint) else {
+        let Some(track) = crate::trial::points::vendor_centre(trial, side, joint) else {
             continue;
         };
         let sj = model.joint_centres[ji].1;

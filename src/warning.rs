@@ -89,6 +89,8 @@ pub enum Code {
     VendorJointCentre,
     /// A subject measurement not given was measured on the static trial.
     SubjectMeasured,
+    /// A subject value no source gave was estimated, or a default assumed.
+    SubjectAssumed,
     /// A joint angle's median over the analysed cycle lies outside what gait allows
     /// (data/qa/angle_ranges.csv): a segment frame is wrong.
     ImplausibleAngle,

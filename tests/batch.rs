@@ -95,6 +95,8 @@ fn a_batch_summarises_every_trial_and_skips_what_is_up_to_date() {
         ("opensim-rajagopal-walk", "1", "1"),
         ("c3d-vicon-cgm24-walking", "4", "3"),
         ("c3d-vicon-pig-fullbody-lower", "3", "2"),
+        // Its manifest gives no marker diameter: fitted to the stored joint centres.
+        ("c3d-vicon-pig-fullbody", "3", "2"),
     ] {
         let r = row(id);
         assert_eq!(
@@ -117,12 +119,12 @@ fn a_batch_summarises_every_trial_and_skips_what_is_up_to_date() {
     assert_eq!(n.len(), 101);
     assert_eq!(
         n[0][column(&nh, "n")],
-        "9",
-        "right cycles with kinematics: 1 + 1 + 4 + 3"
+        "12",
+        "right cycles with kinematics: 1 + 1 + 4 + 3 + 3"
     );
     let (_, mom) = csv_rows(&out.join("normalized/joint_moments_left.csv"));
-    // Left kinetics: subject01, Rajagopal, CGM2.4 and Plug-in Gait one each.
-    assert_eq!(mom[50][1], "4");
+    // Left kinetics: subject01, Rajagopal, CGM2.4 and the two Plug-in Gait manifests one each.
+    assert_eq!(mom[50][1], "5");
     // The mean is the mean of the trials' own cycle curves.
     let (kh, k) = csv_rows(&out.join("opensim-subject01/cycles/joint_angles_right.csv"));
     assert_eq!(k.len(), 101);
@@ -227,7 +229,15 @@ fn a_slurm_job_array_gives_what_a_local_batch_gives() {
         "{stdout}"
     );
     let text = std::fs::read_to_string(&script).unwrap();
-    assert!(text.contains("#SBATCH --array=0-5") && text.contains("%A_%a.out") && text.contains("'--cost' 'sinmf'"));
+    assert!(
+        text.contains("#SBATCH --array=0-5") && text.contains("%A_%a.out"),
+        "{text}"
+    );
+    // The flags travel as a settings file the tasks read (`--settings`), not as arguments.
+    assert!(text.contains("--settings '"), "{text}");
+    let layer = std::fs::read_to_string(array.join("settings.toml")).unwrap();
+    let parsed: toml::Value = toml::from_str(&layer).expect("settings.toml parses");
+    assert_eq!(parsed["optimization"]["cost"].as_str(), Some("sinmf"), "{layer}");
     let sub = Command::new("sbatch")
         .env("SLURM_CONF", &conf)
         .arg("--wait")

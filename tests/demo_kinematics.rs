@@ -152,24 +152,38 @@ fn position_analysis_converges_from_a_perturbed_start() {
     }
 }
 
-/// Without the subject's mass the demo still gets its kinematics — the same to the last bit
-/// (the mass enters only the kinetics) — and no kinetics, with a warning saying why.
+/// Without the subject's mass the demo gets the same kinematics — to the last bit (the mass
+/// enters only the kinetics) — and a mass estimated from the plates' impulse over the
+/// strides, said in a warning; never a fixed guess.
 #[test]
-fn without_a_mass_the_kinematics_are_the_same_and_the_kinetics_skipped() {
+fn without_a_mass_the_kinematics_are_the_same_and_the_mass_comes_from_the_plates() {
     let s = demo_settings(&data_demo());
     let (mut t, with) = analyse(&data_demo(), &s);
+    let true_mass = t.subject.mass_kg.unwrap();
     t.subject.mass_kg = None;
     let without = run(&t, &s, None, &AtomicBool::new(false)).unwrap();
     let (a, b) = (with.motion.as_ref().unwrap(), without.motion.as_ref().unwrap());
     assert_eq!(a.coordinates, b.coordinates);
-    assert!(with.dynamics.is_some() && without.dynamics.is_none());
-    assert!(without.optimization.is_empty());
+    assert!(with.dynamics.is_some() && without.dynamics.is_some());
+    let estimated = without.subject.mass_kg.unwrap();
+    assert!(
+        (estimated - true_mass).abs() / true_mass < 0.03,
+        "{estimated} kg against {true_mass} kg"
+    );
+    assert!(without.subject.sources["mass_kg"].to_string().starts_with("estimated:"));
     assert!(
         without
             .warnings
             .iter()
-            .any(|w| w.code == gaitlab::warning::Code::DynamicsSkipped && w.message.contains("mass unknown")),
+            .any(|w| w.code == gaitlab::warning::Code::SubjectAssumed && w.message.contains("mass_kg")),
         "{:?}",
         without.warnings
     );
+    // With no plates either (the events kept, as a file would store them), nothing can
+    // give the mass: kinematics only.
+    t.file_events = with.prepared.events.clone();
+    t.plates.clear();
+    let bare = run(&t, &s, None, &AtomicBool::new(false)).unwrap();
+    assert_eq!(bare.motion.as_ref().unwrap().coordinates, a.coordinates);
+    assert!(bare.dynamics.is_none() && bare.optimization.is_empty());
 }

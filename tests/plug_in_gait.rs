@@ -86,13 +86,30 @@ fn a_plug_in_gait_capture_runs_to_the_static_optimization() {
 }
 
 #[test]
-fn a_missing_marker_diameter_is_named() {
+fn a_missing_marker_diameter_is_estimated_from_the_vendor_hip_centres() {
     let Some(mut t) = pig_trial() else { return };
     t.subject.anthropometry.marker_diameter_m = None;
-    let e = gaitlab::pipeline::run_in(&Context::silent(), &t, &Settings::for_trial(&t).unwrap())
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("marker diameter") && e.contains("marker_diameter_m"), "{e}");
+    let r = gaitlab::pipeline::run_in(&Context::silent(), &t, &Settings::for_trial(&t).unwrap()).unwrap();
+    // The capture was processed with 16 mm markers (its PROCESSING group of the full-body
+    // file says so); Davis's hip centre moves with the marker radius, so the stored RFEP/LFEP
+    // give it back.
+    let d = r.subject.anthropometry.marker_diameter_m.unwrap();
+    assert!((d - 0.016).abs() < 2e-4, "{d}");
+    assert!(
+        r.subject.sources["marker_diameter_m"]
+            .to_string()
+            .starts_with("estimated:")
+    );
+    let w = r
+        .warnings
+        .iter()
+        .find(|w| w.code == gaitlab::warning::Code::SubjectAssumed)
+        .expect("the assumption is said");
+    assert!(
+        w.message.contains("marker_diameter_m") && w.message.contains("--marker-diameter"),
+        "{w:?}"
+    );
+    assert!(r.dynamics.is_some());
 }
 
 #[test]
@@ -254,13 +271,28 @@ fn a_bare_c3d_runs_without_a_manifest_and_a_foreign_marker_set_is_told_why_not()
     );
     assert!(out.join("vendor_comparison.csv").is_file() && out.join("joint_powers.csv").is_file());
     let _ = std::fs::remove_dir_all(&out);
-    // Without the marker diameter: the parameter is named, with where to give it.
+    // Without the marker diameter: estimated from the vendor's hip centres stored in the
+    // file (the capture was processed with 16 mm markers), said in a warning naming where to
+    // give it, and the trial rests on it (status check).
     let o = gaitlab(&["run", cap, "--out", out.to_str().unwrap()]);
     let e = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{e}");
     assert!(
-        !o.status.success() && e.contains("marker diameter") && e.contains("--marker-diameter"),
+        e.contains("marker_diameter_m = 16.0 mm assumed") && e.contains("--marker-diameter"),
         "{e}"
     );
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(
+        report["subject_sources"]["marker_diameter_m"],
+        "estimated:vendor_joint_centres"
+    );
+    assert_eq!(report["subject_sources"]["mass_kg"], "c3d");
+    let d = report["subject"]["anthropometry"]["marker_diameter_m"]
+        .as_f64()
+        .unwrap();
+    assert!((d - 0.016).abs() < 2e-4, "{d}");
+    assert_eq!(report["qa_status"], "check");
     // A marker set no shipped protocol fits (here the Helen Hayes capture with its knee,
     // ankle and wand markers renamed): the best candidates, and what each lacks.
     let walk = shared.join("c3d-mac-walk1/Walk1.c3d");
@@ -393,19 +425,47 @@ fn the_older_plug_in_gait_capture_with_a_sacrum_marker_runs_given_the_subject() 
     let cap = capture.to_str().unwrap();
     let out = std::env::temp_dir().join(format!("gaitlab-pig-3fp-{}", std::process::id()));
     let o = out.to_str().unwrap();
-    // The file stores neither the mass nor the Plug-in Gait measurements: the measurements
-    // the joint centres need are asked for, all in one error.
-    let e = String::from_utf8_lossy(&gaitlab(&["run", cap, "--out", o, "--mass", "65.5"]).stderr).to_string();
+    // The file stores neither the mass nor the Plug-in Gait measurements. Bare, it still
+    // reaches its kinetics: the mass from the plates' impulse, the leg lengths and marker
+    // diameter from the vendor's hip centres, the widths from its knee and ankle centres —
+    // each said, each source in report.json, the trial at status check.
+    let run = gaitlab(&["run", cap, "--out", o]);
+    let e = String::from_utf8_lossy(&run.stderr).to_string();
+    assert!(run.status.success(), "{e}");
     for needle in [
-        "leg length",
-        "knee width",
-        "ankle width",
-        "marker diameter",
+        "mass_kg = ",
+        "leg_length_m.right = ",
+        "knee_width_m.right = ",
+        "ankle_width_m.left = ",
+        "marker_diameter_m = ",
         "--leg-length",
         "--knee-width",
     ] {
         assert!(e.contains(needle), "{needle}: {e}");
     }
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert!(out.join("joint_moments.csv").exists());
+    assert_eq!(report["qa_status"], "check");
+    let sources = &report["subject_sources"];
+    for key in [
+        "mass_kg",
+        "leg_length_m.right",
+        "knee_width_m.left",
+        "ankle_width_m.right",
+        "marker_diameter_m",
+    ] {
+        assert!(
+            sources[key].as_str().unwrap().starts_with("estimated:"),
+            "{key}: {sources}"
+        );
+    }
+    let mass = report["subject"]["mass_kg"].as_f64().unwrap();
+    assert!(
+        (mass - 65.5).abs() / 65.5 < 0.03,
+        "the impulse mass {mass} kg against 65.5 kg"
+    );
+    let _ = std::fs::remove_dir_all(&out);
     let measurements = [
         "--leg-length",
         "0.85",
@@ -416,26 +476,6 @@ fn the_older_plug_in_gait_capture_with_a_sacrum_marker_runs_given_the_subject() 
         "--marker-diameter",
         "0.014",
     ];
-    // Without the mass the capture is still checked and its kinematics written, with no
-    // kinetics and a warning saying why.
-    let mut args = vec!["run", cap, "--out", o];
-    args.extend(measurements);
-    let run = gaitlab(&args);
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
-    let e = String::from_utf8_lossy(&run.stderr).to_string();
-    assert!(
-        e.contains("subject mass unknown: kinematics and QA only") && e.contains("--mass"),
-        "{e}"
-    );
-    assert!(out.join("joint_angles.csv").exists() && !out.join("joint_moments.csv").exists());
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
-    assert!(
-        report["so"].as_object().is_none_or(|m| m.is_empty()),
-        "{}",
-        report["so"]
-    );
-    let _ = std::fs::remove_dir_all(&out);
     let mut args = vec!["run", cap, "--out", o, "--mass", "65.5"];
     args.extend(measurements);
     let run = gaitlab(&args);
@@ -627,8 +667,18 @@ fn init_writes_a_manifest_per_dynamic_trial_with_the_static_paired() {
         std::fs::copy(shared.join("c3d-vicon-pig-fullbody").join(f), dir.join(f)).unwrap();
     }
     let entries = gaitlab::session::init(&dir, false).unwrap();
-    assert_eq!(entries.len(), 1, "the static trial is paired, not listed: {entries:?}");
-    let manifest = entries[0].manifest.clone().expect("written");
+    assert_eq!(entries.len(), 2, "{entries:?}");
+    // The static is recognised by what it holds (still, the walk's markers): no manifest of its own.
+    let cal = entries
+        .iter()
+        .find(|e| e.capture.ends_with("PiG_Calibration-FlatFoot-Full.c3d"))
+        .unwrap();
+    assert!(cal.manifest.is_none() && cal.note.contains("static"), "{cal:?}");
+    let walk = entries
+        .iter()
+        .find(|e| e.capture.ends_with("PiG_Motion-FlatFoot-Full.c3d"))
+        .unwrap();
+    let manifest = walk.manifest.clone().expect("written");
     let t = load_trial(&TrialSource::resolve(&manifest).unwrap(), &Default::default()).unwrap();
     assert_eq!(
         t.protocol.as_deref(),
@@ -640,9 +690,15 @@ fn init_writes_a_manifest_per_dynamic_trial_with_the_static_paired() {
     assert_eq!(t.subject.mass_kg, Some(47.5));
     assert!(!t.plates.is_empty());
     // Kept on a second run; replaced with force.
-    let again = gaitlab::session::init(&dir, false).unwrap();
-    assert!(again[0].manifest.is_none() && again[0].note.contains("exists"));
-    assert!(gaitlab::session::init(&dir, true).unwrap()[0].manifest.is_some());
+    let walk_of = |entries: Vec<gaitlab::session::InitEntry>| {
+        entries
+            .into_iter()
+            .find(|e| e.capture.ends_with("PiG_Motion-FlatFoot-Full.c3d"))
+            .unwrap()
+    };
+    let again = walk_of(gaitlab::session::init(&dir, false).unwrap());
+    assert!(again.manifest.is_none() && again.note.contains("exists"), "{again:?}");
+    assert!(walk_of(gaitlab::session::init(&dir, true).unwrap()).manifest.is_some());
     let _ = std::fs::remove_dir_all(&dir);
 }
 

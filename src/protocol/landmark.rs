@@ -281,6 +281,25 @@ impl Landmark {
         out
     }
 
+    /// The subject values it reads (whether given or not).
+    pub(crate) fn needed_keys(&self) -> Vec<crate::trial::subject::Key> {
+        use crate::trial::subject::Key;
+        let side = |s: RecipeSide| match s {
+            RecipeSide::Right => crate::trial::Side::Right,
+            RecipeSide::Left => crate::trial::Side::Left,
+        };
+        self.needs()
+            .into_iter()
+            .map(|n| match n {
+                Need::LegLength(s) => Key::LegLength(side(s)),
+                Need::Width(JointWidth::Knee, s) => Key::KneeWidth(side(s)),
+                Need::Width(JointWidth::Ankle, s) => Key::AnkleWidth(side(s)),
+                Need::Width(JointWidth::Elbow, s) => Key::ElbowWidth(side(s)),
+                Need::MarkerDiameter => Key::MarkerDiameter,
+            })
+            .collect()
+    }
+
     fn needs(&self) -> Vec<Need> {
         match self {
             Landmark::Hip {

@@ -114,6 +114,8 @@ pub struct SubjectMeasurement {
     pub value_m: f64,
     /// How: the markers and the formula.
     pub how: String,
+    /// report.json `subject_sources`: `estimated:<method>` or `default`.
+    pub source: String,
 }
 
 /// Subject measurements the manifest, the C3D and the command line left out, measured on
@@ -160,6 +162,7 @@ pub(crate) fn measure_subject(
                     side: Some(side.into()),
                     value_m: w,
                     how: format!("|{s}{lateral} − {mname}| − marker diameter, static trial"),
+                    source: "estimated:static_medial_markers".into(),
                 });
             }
         };
@@ -176,6 +179,7 @@ pub(crate) fn measure_subject(
             side: None,
             value_m: d,
             how: "|RASI − LASI|, static trial".into(),
+            source: "estimated:static_markers".into(),
         });
     }
     (out, notes)
@@ -194,7 +198,7 @@ pub fn stage(
 ) -> Result<MeasureOutput> {
     ctx.report(Stage::Protocol, 0, 1, "applying the marker protocol");
     let mut warnings = Vec::new();
-    let (subject, subject_measured) = match &trial.static_markers {
+    let (mut subject, mut subject_measured) = match &trial.static_markers {
         Some(st) => measure_subject(&trial.subject.anthropometry, st),
         None => (trial.subject.anthropometry, Vec::new()),
     };
@@ -209,6 +213,34 @@ pub fn stage(
                 m.how
             ),
         ));
+    }
+    // What no source gives and the protocol needs: estimated, each said.
+    for e in super::estimate::estimate(trial, proto, &subject) {
+        let mut s = crate::trial::Subject {
+            mass_kg: None,
+            height_m: None,
+            source: String::new(),
+            anthropometry: subject,
+            sources: Default::default(),
+        };
+        e.key.set(&mut s, e.value);
+        subject = s.anthropometry;
+        warnings.push(warn(
+            Code::SubjectAssumed,
+            crate::trial::subject::assumed_message(e.key, e.value, &e.source, &e.how),
+        ));
+        let name = e.key.name();
+        let (key, side) = match name.split_once('.') {
+            Some((k, s)) => (k.to_string(), Some(s.to_string())),
+            None => (name, None),
+        };
+        subject_measured.push(SubjectMeasurement {
+            key,
+            side,
+            value_m: e.value,
+            how: e.how,
+            source: e.source.to_string(),
+        });
     }
     let (calibration, static_measured) = match &trial.static_markers {
         Some(st) => {
@@ -416,19 +448,11 @@ pub(crate) fn rank_protocols(trial: &Trial, tables: &ModelTables) -> Result<Vec<
     let mut out = Vec::new();
     for name in tables.files.protocol_names() {
         let p = Protocol::load(&name, tables)?;
-        let static_only = p.static_markers();
-        let needed: Vec<&String> = p
-            .file
-            .markers
-            .keys()
-            .filter(|m| !static_only.contains(m) && !p.file.optional_markers.contains(m))
-            .collect();
-        let has = |m: &String| p.names_for(m).any(|c| trial.markers.index(c).is_some());
-        let missing: Vec<String> = needed.iter().filter(|m| !has(m)).map(|m| (*m).clone()).collect();
+        let (total, missing) = p.missing_from(|c| trial.markers.index(c).is_some());
         out.push(Match {
             protocol: name,
-            present: needed.len() - missing.len(),
-            total: needed.len(),
+            present: total - missing.len(),
+            total,
             missing,
         });
     }

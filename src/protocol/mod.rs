@@ -4,6 +4,7 @@
 //! [`measure`] applies a protocol to filtered marker data.
 
 pub mod cluster;
+pub mod estimate;
 pub mod landmark;
 pub mod measurement;
 pub mod recipes;
@@ -327,6 +328,24 @@ impl Protocol {
         out.sort();
         out.dedup();
         out
+    }
+
+    /// The markers of the protocol's `[markers]` table a walk must hold (not the static-only
+    /// nor the optional ones) that `has` does not find under their name or an alias.
+    pub fn missing_from(&self, has: impl Fn(&str) -> bool) -> (usize, Vec<String>) {
+        let static_only = self.static_markers();
+        let needed: Vec<&String> = self
+            .file
+            .markers
+            .keys()
+            .filter(|m| !static_only.contains(m) && !self.file.optional_markers.contains(m))
+            .collect();
+        let missing = needed
+            .iter()
+            .filter(|m| !self.names_for(m).any(&has))
+            .map(|m| (*m).clone())
+            .collect();
+        (needed.len(), missing)
     }
 
     /// True when some landmark needs a static calibration.

@@ -98,7 +98,7 @@ const DEPRECATED: &[(&str, &str)] = &[
 ];
 
 /// Paths that are valid though absent from the defaults (optional values).
-const OPTIONAL: &[&str] = &["cycle.start_s", "cycle.end_s"];
+const OPTIONAL: &[&str] = &["cycle.start_s", "cycle.end_s", "cycle.side", "cycle.label"];
 
 impl Layer {
     /// An empty layer.
@@ -137,19 +137,31 @@ impl Layer {
         self.set(path, value, detail);
         Ok(())
     }
-    /// The analysed window from text: `START-END` in seconds, or `auto` (the best stride).
+    /// The analysed cycle from text: `START-END` in seconds, a stride's label (`L2`), a side
+    /// (`left`), or `auto` (the best stride).
     pub fn set_cycle(&mut self, text: &str, detail: &str) -> Result<()> {
-        let t = text.trim().trim_end_matches('s').trim();
         let expected = || {
             Error::setting(
                 "cycle",
-                format!("'{text}': expected auto or START-END in seconds, e.g. 1.1-2.2"),
+                format!(
+                    "'{text}': expected auto, START-END in seconds (1.1-2.2), a stride as check lists it (R1, L2) or a side (left, right)"
+                ),
             )
         };
         self.set("cycle", Value::Table(Table::new()), detail);
-        if t.eq_ignore_ascii_case("auto") || t.is_empty() {
+        let word = text.trim();
+        if word.eq_ignore_ascii_case("auto") || word.is_empty() {
             return Ok(());
         }
+        if word.eq_ignore_ascii_case("left") || word.eq_ignore_ascii_case("right") {
+            self.set("cycle.side", Value::String(word.to_ascii_lowercase()), detail);
+            return Ok(());
+        }
+        if let Ok(label) = super::CycleLabel::try_from(word.to_string()) {
+            self.set("cycle.label", Value::String(label.to_string()), detail);
+            return Ok(());
+        }
+        let t = word.trim_end_matches('s').trim();
         let v: Vec<f64> = t
             .split(['-', ' ', ','])
             .filter(|p| !p.is_empty())

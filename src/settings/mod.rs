@@ -76,7 +76,9 @@ pub struct Upstream {
     pub cycle: CycleRequest,
 }
 
-/// The analysed cycle as requested (`[cycle]`): both bounds, or neither (the best stride).
+/// The analysed cycle as requested (`[cycle]`): both bounds; or a stride by its label as
+/// `check` lists it (`label = "L2"`); or a side (`side = "left"`: that foot's best stride);
+/// or nothing (the best stride, the right first).
 #[derive(Debug, Clone, Copy, Default, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct CycleRequest {
@@ -86,11 +88,89 @@ pub struct CycleRequest {
     /// End of the analysed window (s).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub end_s: Option<f64>,
+    /// The foot whose best stride is analysed (`muscles.legs = auto` then models its leg).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub side: Option<CycleSide>,
+    /// One stride by its label (`R1`, `L2`, … per foot in time order, as `check` lists them).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub label: Option<CycleLabel>,
+}
+
+/// A foot, as `[cycle] side` names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CycleSide {
+    Right,
+    Left,
+}
+
+/// A stride's label: its foot's letter and its number (`L2`: the left foot's second).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub struct CycleLabel {
+    pub side: CycleSide,
+    /// 1, 2, … per foot in time order.
+    pub index: u32,
+}
+
+impl std::fmt::Display for CycleLabel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let letter = match self.side {
+            CycleSide::Right => 'R',
+            CycleSide::Left => 'L',
+        };
+        write!(f, "{letter}{}", self.index)
+    }
+}
+
+impl TryFrom<String> for CycleLabel {
+    type Error = String;
+    fn try_from(s: String) -> std::result::Result<CycleLabel, String> {
+        let t = s.trim();
+        let bad = || format!("'{s}': expected a stride's label, R or L and its number (R1, L2, …)");
+        let mut chars = t.chars();
+        let side = match chars.next().map(|c| c.to_ascii_uppercase()) {
+            Some('R') => CycleSide::Right,
+            Some('L') => CycleSide::Left,
+            _ => return Err(bad()),
+        };
+        let index: u32 = chars.as_str().parse().map_err(|_| bad())?;
+        if index == 0 {
+            return Err(bad());
+        }
+        Ok(CycleLabel { side, index })
+    }
+}
+
+impl From<CycleLabel> for String {
+    fn from(l: CycleLabel) -> String {
+        l.to_string()
+    }
 }
 
 impl CycleRequest {
-    /// Both bounds finite, start ≥ 0 and before the end; or neither.
+    /// Both bounds finite, start ≥ 0 and before the end; or neither. A window, a label and
+    /// a side do not mix (a label's side must be the side given).
     pub fn validate(&self) -> Result<()> {
+        if let Some(l) = self.label {
+            check(
+                "cycle.label",
+                self.start_s.is_none() && self.end_s.is_none(),
+                "a stride's label and a window (start_s, end_s) do not mix: give one",
+            )?;
+            check(
+                "cycle.label",
+                self.side.is_none_or(|s| s == l.side),
+                &format!("{l} is not a stride of cycle.side"),
+            )?;
+        }
+        if self.side.is_some() {
+            check(
+                "cycle.side",
+                self.start_s.is_none() && self.end_s.is_none(),
+                "a side and a window (start_s, end_s) do not mix: give one",
+            )?;
+        }
         match (self.start_s, self.end_s) {
             (None, None) => Ok(()),
             (Some(a), Some(b)) => {
@@ -111,9 +191,9 @@ impl CycleRequest {
             )),
         }
     }
-    /// No bounds: the best stride is found.
+    /// Nothing asked: the best stride is found.
     pub fn is_auto(&self) -> bool {
-        self.start_s.is_none() && self.end_s.is_none()
+        self.start_s.is_none() && self.end_s.is_none() && self.side.is_none() && self.label.is_none()
     }
 }
 

@@ -428,6 +428,7 @@ pub(crate) fn choose_cycle(
     events: &[Event],
     contacts: &[Contact],
     requested: &crate::trial::CycleRequest,
+    strides: &[super::cycles::GaitCycle],
     duration_s: f64,
     marker_coverage: &dyn Fn(f64, f64) -> f64,
     warnings: &mut Vec<crate::warning::Warning>,
@@ -462,13 +463,48 @@ pub(crate) fn choose_cycle(
             "manifest cycle {start_s}–{end_s} s lies outside the trial; choosing one from the events"
         )));
     }
+    if let Some(label) = requested.label {
+        let side = Side::from(label.side);
+        match strides
+            .iter()
+            .find(|g| g.foot == side && g.index == label.index as usize)
+        {
+            Some(g) => {
+                return Some(finish(Cycle {
+                    start_s: g.start_s,
+                    end_s: g.end_s,
+                    foot: side,
+                    kind: CycleKind::Stride,
+                    toe_off_s: None,
+                    toe_off_pct: None,
+                    source: format!("stride {label} as asked ([cycle] label)"),
+                }));
+            }
+            None => {
+                let listed: Vec<String> = strides.iter().map(|g| g.label()).collect();
+                warnings.push(cycle_warning(format!(
+                    "no stride {label} in the trial (it has {}): choosing one from the events",
+                    if listed.is_empty() {
+                        "none".to_string()
+                    } else {
+                        listed.join(", ")
+                    }
+                )));
+            }
+        }
+    }
+    // `[cycle] side`: that foot's strides (and stances) alone.
+    let feet: Vec<Side> = match requested.side.or(requested.label.map(|l| l.side)) {
+        Some(s) => vec![Side::from(s)],
+        None => vec![Side::Right, Side::Left],
+    };
     let plate_overlap = |a: f64, b: f64| -> f64 {
         contacts
             .iter()
             .map(|c| (c.end_s.min(b) - c.start_s.max(a)).max(0.0))
             .sum()
     };
-    for foot in [Side::Right, Side::Left] {
+    for &foot in &feet {
         let hs: Vec<&Event> = events
             .iter()
             .filter(|e| e.foot == foot && e.kind == EventKind::HeelStrike)
@@ -503,7 +539,7 @@ pub(crate) fn choose_cycle(
             }
         }
         if let Some((_, c)) = best {
-            if foot == Side::Left {
+            if foot == Side::Left && feet.len() > 1 {
                 warnings.push(cycle_warning(
                     "no complete right stride: a left stride is analysed".into(),
                 ));
@@ -511,7 +547,7 @@ pub(crate) fn choose_cycle(
             return Some(finish(c));
         }
     }
-    for foot in [Side::Right, Side::Left] {
+    for &foot in &feet {
         if let Some(c) = contacts
             .iter()
             .find(|c| c.foot == Some(foot) && !c.starts_loaded && !c.ends_loaded)

@@ -519,20 +519,24 @@ fn prepare_with_cycle(
         }
         present as f64 / (markers.len() * (kb - ka + 1)) as f64
     };
+    let all_cycles = cycles::all_cycles(&events, &contacts, &coverage);
     let mut cycle = events::choose_cycle(
         &events,
         &contacts,
         cycle_request,
+        &all_cycles,
         trial.markers.duration_s(),
         &coverage,
         &mut warnings,
     );
-    let all_cycles = cycles::all_cycles(&events, &contacts, &coverage);
     // The analysed stride is the one the per-frame kinetics and the muscles use: when the
     // stride chosen has its stance on no plate at all and another has its own on one (the
     // right first), that one is analysed. (A stance on a plate but flagged — the foot partly
     // off it — stays: its kinetics are still worth reading against the QA finding.)
+    // (Not when a stride or a side was asked for.)
+    let chosen_freely = cycle_request.label.is_none() && cycle_request.side.is_none();
     if let Some(c) = &cycle
+        && chosen_freely
         && c.kind == events::CycleKind::Stride
         && !contacts
             .iter()

@@ -45,6 +45,9 @@ pub enum FindingKind {
     MassMismatch,
     /// The plates' heel strikes lag the markers' (a synchronisation fault).
     EventLag,
+    /// A subject value no source gave was estimated or a default assumed: the results rest
+    /// on it.
+    Assumed,
 }
 
 impl FindingKind {
@@ -845,12 +848,17 @@ pub(crate) fn mass_from_plates(prepared: &super::Prepared) -> Option<(f64, usize
         let Some(i) = strikes.iter().position(|t| (t - c.start_s).abs() < 0.06) else {
             continue;
         };
+        // The stride of this heel strike, else the trial's median stride (a foot with one
+        // plate strike and no second one: the other foot's strides).
         let stride = if i + 1 < strikes.len() {
             strikes[i + 1] - strikes[i]
         } else if i > 0 {
             strikes[i] - strikes[i - 1]
         } else {
-            continue;
+            match median_stride_s(prepared) {
+                Some(s) => s,
+                None => continue,
+            }
         };
         if !(0.6..2.5).contains(&stride) {
             continue;
@@ -868,6 +876,33 @@ pub(crate) fn mass_from_plates(prepared: &super::Prepared) -> Option<(f64, usize
     }
     let n = estimates.len();
     Some((estimates.iter().sum::<f64>() / n as f64, n))
+}
+
+/// A finding per subject value the results rest on that no source gave.
+pub fn assumed_findings(subject: &crate::trial::Subject, duration_s: f64) -> Vec<Finding> {
+    subject
+        .assumed()
+        .into_iter()
+        .map(|(k, v, src)| Finding {
+            kind: FindingKind::Assumed,
+            channel: k.name(),
+            start_s: 0.0,
+            end_s: duration_s,
+            severity: Severity::Warn,
+            action: format!("{src} value used; give the measured one"),
+            detail: format!("{} = {v:.4} ({src})", k.name()),
+        })
+        .collect()
+}
+
+/// The median duration of the trial's complete strides (either foot), if any.
+fn median_stride_s(prepared: &super::Prepared) -> Option<f64> {
+    let mut d: Vec<f64> = prepared.cycles.iter().map(|c| c.end_s - c.start_s).collect();
+    if d.is_empty() {
+        return None;
+    }
+    d.sort_by(f64::total_cmp);
+    Some(d[d.len() / 2])
 }
 
 /// All QA findings of a prepared trial: the signal stage's, and the body mass (when known)

@@ -168,6 +168,97 @@ pub fn read_file(path: &Path) -> Result<C3dFile> {
     parse(path, &buf)
 }
 
+/// What a capture names, from its header and parameter section alone (its data not read):
+/// cheap enough to look at every capture of a folder.
+#[derive(Debug, Clone)]
+pub struct C3dSummary {
+    /// Point labels, the analysed subject's prefix stripped (other subjects' left out).
+    pub labels: Vec<String>,
+    /// The subjects the file names (the chosen one alone when one was chosen).
+    pub subjects: Vec<String>,
+    pub frames: usize,
+    pub rate_hz: f64,
+}
+
+/// Read the header and parameter section of a C3D (see [`C3dSummary`]); `subject` as for
+/// [`read_with`].
+pub fn read_summary(path: &Path, subject: Option<&str>) -> Result<C3dSummary> {
+    use std::io::Read as _;
+    let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+    let mut file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let len = meta.len().min(crate::io::MAX_TEXT_BYTES) as usize;
+    let mut buf = Vec::new();
+    let mut read_to = |buf: &mut Vec<u8>, n: usize| -> Result<()> {
+        let n = n.min(len);
+        if n > buf.len() {
+            let mut rest = vec![0u8; n - buf.len()];
+            file.read_exact(&mut rest).map_err(|e| Error::io(path, e))?;
+            buf.extend(rest);
+        }
+        Ok(())
+    };
+    read_to(&mut buf, 512)?;
+    let param_block = buf.first().copied().unwrap_or(0).max(2) as usize;
+    read_to(&mut buf, param_block * 512)?;
+    // The parameters lie between the parameter block (header byte 1) and the first data
+    // block (header word 9, in the processor's byte order): read that far.
+    let (processor, _) = processor_of(path, &buf)?;
+    let data_block = Reader {
+        buf: &buf,
+        proc_: processor,
+        path,
+    }
+    .u16(16, "header word 9")? as usize;
+    let end_block = if data_block > param_block {
+        data_block
+    } else {
+        param_block + 256
+    };
+    read_to(&mut buf, (end_block - 1) * 512)?;
+    let (processor, pstart) = processor_of(path, &buf)?;
+    let r = Reader {
+        buf: &buf,
+        proc_: processor,
+        path,
+    };
+    let h = Header::read(&r)?;
+    let params = parse_params(&r, pstart)?;
+    let get = |g: &str, n: &str| params.get(g).and_then(|m| m.get(n));
+    let frames = frame_count(
+        &h,
+        get("POINT", "FRAMES"),
+        get("TRIAL", "ACTUAL_START_FIELD"),
+        get("TRIAL", "ACTUAL_END_FIELD"),
+    );
+    let f = C3dFile {
+        path: path.to_path_buf(),
+        processor,
+        n_points: h.n_points,
+        first_frame: h.first.max(1),
+        frames,
+        point_scale: h.scale,
+        frame_rate: h.frame_rate,
+        analog_per_frame: h.analog_per_frame,
+        params,
+        points: Vec::new(),
+        analog_raw: Vec::new(),
+        header_events: Vec::new(),
+    };
+    let raw = f.point_labels();
+    let (labels, keep, subjects) = unprefixed(&f, &raw, subject)?;
+    Ok(C3dSummary {
+        labels: labels
+            .into_iter()
+            .zip(keep)
+            .filter(|(_, k)| *k)
+            .map(|(l, _)| l)
+            .collect(),
+        subjects,
+        frames,
+        rate_hz: h.frame_rate,
+    })
+}
+
 /// Parse C3D bytes (`path` for messages only).
 pub fn parse(path: &Path, buf: &[u8]) -> Result<C3dFile> {
     let (processor, pstart) = processor_of(path, buf)?;
@@ -765,10 +856,11 @@ pub struct C3dTrial {
     pub points: SortedPoints,
     pub plates: Vec<ForcePlate>,
     pub events: Vec<Event>,
-    pub mass_kg: Option<f64>,
-    pub height_m: Option<f64>,
-    /// PROCESSING anthropometry (Vicon's names), in metres.
-    pub anthropometry: super::Anthropometry,
+    /// The numeric PROCESSING (and SUBJECTS) parameters by name, as stored: the subject's
+    /// values under whatever names the capture software used (see `trial::subject`).
+    pub subject_params: Vec<(String, f64)>,
+    /// The subjects the file names (SUBJECTS:NAMES), and the one whose markers were read.
+    pub subjects: Vec<String>,
     /// Vendor model outputs with their stored values.
     pub outputs: Vec<super::ModelOutput>,
     pub warnings: Vec<String>,
@@ -776,26 +868,141 @@ pub struct C3dTrial {
 
 /// Read and interpret a C3D file.
 pub fn read(path: &Path) -> Result<C3dTrial> {
-    read_with(path, true)
+    read_with(path, true, None)
 }
 
 /// Read a C3D file; `zero_baseline`: remove each plate's FORCE_PLATFORM:ZERO baseline (the
 /// C3D standard's; OpenSim's reader, ezc3d, does not).
-pub(crate) fn read_with(path: &Path, zero_baseline: bool) -> Result<C3dTrial> {
+/// `subject`: the subject whose markers to read when the file holds several (their labels
+/// prefixed `NAME:`); a single subject's prefix is stripped whatever it is.
+pub(crate) fn read_with(path: &Path, zero_baseline: bool, subject: Option<&str>) -> Result<C3dTrial> {
     let f = read_file(path)?;
-    interpret_with(&f, zero_baseline)
+    interpret_with(&f, zero_baseline, subject)
 }
 
 /// Interpret a parsed C3D file.
 pub fn interpret(f: &C3dFile) -> Result<C3dTrial> {
-    interpret_with(f, true)
+    interpret_with(f, true, None)
+}
+
+/// The subjects a file names and their label prefixes (SUBJECTS:NAMES, LABEL_PREFIXES; else
+/// the `NAME:` prefixes its point labels carry).
+fn subjects_of(f: &C3dFile, labels: &[String]) -> Vec<(String, String)> {
+    let names = f.param("SUBJECTS", "NAMES").map(Param::strings).unwrap_or_default();
+    let prefixes = f
+        .param("SUBJECTS", "LABEL_PREFIXES")
+        .map(Param::strings)
+        .unwrap_or_default();
+    let mut out: Vec<(String, String)> = names
+        .iter()
+        .enumerate()
+        .filter(|(_, n)| !n.trim().is_empty())
+        .map(|(i, n)| {
+            (
+                n.trim().to_string(),
+                prefixes.get(i).map(|p| p.trim().to_string()).unwrap_or_default(),
+            )
+        })
+        .collect();
+    if out.iter().all(|(_, p)| p.is_empty()) {
+        // Prefixes without SUBJECTS:LABEL_PREFIXES (older Vicon files): the labels' own.
+        let mut seen: Vec<String> = Vec::new();
+        for l in labels {
+            if let Some((p, rest)) = l.split_once(':')
+                && !p.is_empty()
+                && !rest.is_empty()
+                && !seen.contains(&p.to_string())
+            {
+                seen.push(p.to_string());
+            }
+        }
+        let prefixed = labels.iter().filter(|l| l.contains(':')).count();
+        if !seen.is_empty() && 2 * prefixed > labels.len() {
+            if out.len() == 1 && seen.len() == 1 {
+                out[0].1 = format!("{}:", seen[0]);
+            } else {
+                out = seen.into_iter().map(|p| (p.clone(), format!("{p}:"))).collect();
+            }
+        }
+    }
+    out
+}
+
+/// The labels with the chosen subject's prefix stripped, and which points to keep (a
+/// capture of several subjects keeps the chosen one's).
+fn unprefixed(f: &C3dFile, labels: &[String], subject: Option<&str>) -> Result<(Vec<String>, Vec<bool>, Vec<String>)> {
+    let subjects = subjects_of(f, labels);
+    let names: Vec<String> = subjects.iter().map(|(n, _)| n.clone()).collect();
+    let with_prefix: Vec<&(String, String)> = subjects.iter().filter(|(_, p)| !p.is_empty()).collect();
+    let chosen: Option<&(String, String)> = match (with_prefix.len(), subject) {
+        (0, _) => None,
+        (_, Some(want)) => Some(
+            with_prefix
+                .iter()
+                .find(|(n, _)| n.eq_ignore_ascii_case(want))
+                .copied()
+                .ok_or_else(|| {
+                    Error::format(
+                        &f.path,
+                        "parameter SUBJECTS:NAMES",
+                        format!("no subject '{want}': the capture holds {}", names.join(", ")),
+                    )
+                })?,
+        ),
+        (1, None) => Some(with_prefix[0]),
+        (_, None) => {
+            return Err(Error::format(
+                &f.path,
+                "parameter SUBJECTS:NAMES",
+                format!(
+                    "the capture holds several subjects ({}): choose one with --subject NAME or [subject] name in a manifest",
+                    names.join(", ")
+                ),
+            ));
+        }
+    };
+    let Some((name, prefix)) = chosen else {
+        return Ok((labels.to_vec(), vec![true; labels.len()], names));
+    };
+    let others: Vec<&String> = with_prefix.iter().filter(|(n, _)| n != name).map(|(_, p)| p).collect();
+    let keep: Vec<bool> = labels
+        .iter()
+        .map(|l| !others.iter().any(|p| l.starts_with(p.as_str())))
+        .collect();
+    let stripped = labels
+        .iter()
+        .map(|l| l.strip_prefix(prefix.as_str()).unwrap_or(l).to_string())
+        .collect();
+    Ok((stripped, keep, vec![name.clone()]))
+}
+
+/// The numeric parameters of the PROCESSING and SUBJECTS groups, by name.
+fn subject_params(f: &C3dFile) -> Vec<(String, f64)> {
+    let mut out = Vec::new();
+    for g in ["SUBJECTS", "PROCESSING"] {
+        if let Some(params) = f.params.get(g) {
+            for (name, p) in params {
+                if let (ParamData::Int(_) | ParamData::Float(_) | ParamData::Byte(_), Some(v)) = (&p.data, p.scalar()) {
+                    out.push((name.clone(), v));
+                }
+            }
+        }
+    }
+    out
 }
 
 /// Interpret a parsed C3D file (see [`read_with`]).
-pub(crate) fn interpret_with(f: &C3dFile, zero_baseline: bool) -> Result<C3dTrial> {
+pub(crate) fn interpret_with(f: &C3dFile, zero_baseline: bool, subject: Option<&str>) -> Result<C3dTrial> {
     let units = f.point_units()?;
     let k = units.to_m();
-    let labels = f.point_labels();
+    let raw_labels = f.point_labels();
+    let (labels, keep, subjects) = unprefixed(f, &raw_labels, subject)?;
+    let own_name = |l: &str| -> String {
+        match &subjects[..] {
+            [one] => l.strip_prefix(&format!("{one}:")).unwrap_or(l).to_string(),
+            _ => l.to_string(),
+        }
+    };
     let data: Vec<Vec<Vec3>> = f
         .points
         .iter()
@@ -827,9 +1034,10 @@ pub(crate) fn interpret_with(f: &C3dFile, zero_baseline: bool) -> Result<C3dTria
             .unwrap_or_default();
         let names = f.param("POINT", group).map(Param::strings).unwrap_or_default();
         for name in names.into_iter().filter(|n| !n.is_empty()) {
-            let Some(i) = labels.iter().position(|l| l.trim() == name) else {
+            let Some(i) = raw_labels.iter().position(|l| l.trim() == name) else {
                 continue;
             };
+            let name = own_name(&name);
             let values = f.points[i]
                 .iter()
                 .map(|p| {
@@ -845,56 +1053,23 @@ pub(crate) fn interpret_with(f: &C3dFile, zero_baseline: bool) -> Result<C3dTria
             });
         }
     }
-    let mut points = sort_points(&labels, data, &f.model_output_labels());
+    // Another subject's points are not this trial's.
+    let (labels, data): (Vec<String>, Vec<Vec<Vec3>>) = labels
+        .into_iter()
+        .zip(data)
+        .zip(&keep)
+        .filter(|(_, k)| **k)
+        .map(|(ld, _)| ld)
+        .unzip();
+    let model_outputs: std::collections::HashSet<String> =
+        f.model_output_labels().into_iter().map(|l| own_name(&l)).collect();
+    let mut points = sort_points(&labels, data, &model_outputs);
     let mut warnings = std::mem::take(&mut points.warnings);
     let plates = read_plates(f, units, zero_baseline, &mut warnings)?;
     let events = read_events(f, &mut warnings);
-    let mass_kg = f
-        .param("PROCESSING", "BODYMASS")
-        .or_else(|| f.param("SUBJECTS", "WEIGHT"))
-        .and_then(Param::scalar)
-        .filter(|m| *m > 0.0);
-    let height_m = f
-        .param("PROCESSING", "HEIGHT")
-        .and_then(Param::scalar)
-        .filter(|h| *h > 0.0)
-        .map(|h| if h > 3.0 { h * 1e-3 } else { h });
-    // Vicon stores lengths in mm, and 0 for "not set".
-    let mm = |name: &str| -> Option<f64> {
-        f.param("PROCESSING", name)
-            .and_then(Param::scalar)
-            .filter(|v| *v > 0.0 && v.is_finite())
-            .map(|v| v * 1e-3)
-    };
-    let sides = |name: &str| [mm(&format!("R{name}")), mm(&format!("L{name}"))];
-    let mut leg = sides("LegLength");
-    if leg == [None, None] {
-        leg = [mm("LegLength"); 2];
-    }
-    let anthropometry = super::Anthropometry {
-        leg_length_m: leg,
-        knee_width_m: sides("KneeWidth"),
-        ankle_width_m: sides("AnkleWidth"),
-        elbow_width_m: sides("ElbowWidth"),
-        asis_trochanter_m: sides("AsisTrocanterDistance"),
-        inter_asis_m: mm("InterAsisDistance"),
-        marker_diameter_m: mm("MarkerDiameter"),
-        flat_foot: None,
-        vendor_foot_offsets_rad: ["R", "L"].map(|s| {
-            let rad = |n: &str| {
-                f.param("PROCESSING", &format!("{s}{n}"))
-                    .and_then(Param::scalar)
-                    .filter(|v| v.is_finite())
-            };
-            // Both zero: the calibration has not been run (a static file stores zeros).
-            match (rad("StaticPlantFlex"), rad("StaticRotOff")) {
-                (Some(p), Some(r)) if p != 0.0 || r != 0.0 => Some([p, r]),
-                _ => None,
-            }
-        }),
-    };
     Ok(C3dTrial {
-        anthropometry,
+        subject_params: subject_params(f),
+        subjects,
         outputs,
         rate_hz: f.frame_rate,
         first_frame: f.first_frame,
@@ -903,8 +1078,6 @@ pub(crate) fn interpret_with(f: &C3dFile, zero_baseline: bool) -> Result<C3dTria
         points,
         plates,
         events,
-        mass_kg,
-        height_m,
         warnings,
     })
 }

@@ -34,6 +34,9 @@ pub(crate) struct Manifest {
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct SubjectSpec {
+    /// The subject whose markers a capture of several holds (its SUBJECTS:NAMES, label
+    /// prefix `NAME:`).
+    pub name: Option<String>,
     pub mass_kg: Option<f64>,
     pub height_m: Option<f64>,
     /// ASIS to medial malleolus (m): one value, or [right, left].
@@ -84,7 +87,7 @@ impl SubjectSpec {
             inter_asis_m: self.inter_asis_m,
             marker_diameter_m: self.marker_diameter_m,
             flat_foot: self.flat_foot,
-            vendor_foot_offsets_rad: [None, None],
+            ..Default::default()
         }
     }
 }
@@ -217,6 +220,10 @@ pub struct LoadOptions {
     /// Remove each C3D plate's FORCE_PLATFORM:ZERO baseline (the C3D standard). Default
     /// true; false reads the plates as OpenSim's C3D reader (ezc3d) does.
     pub c3d_zero_baseline: bool,
+    /// Who gives the values above: the command line (default) or the TUI.
+    pub given_by: super::subject::SubjectSource,
+    /// The subject to read from a capture of several (overriding the manifest's name).
+    pub subject_name: Option<String>,
 }
 
 impl Default for LoadOptions {
@@ -228,6 +235,8 @@ impl Default for LoadOptions {
             static_path: None,
             anthropometry: Default::default(),
             c3d_zero_baseline: true,
+            given_by: super::subject::SubjectSource::Cli,
+            subject_name: None,
         }
     }
 }
@@ -310,13 +319,19 @@ struct FileContent {
     start_time_s: f64,
     plates: Vec<ForcePlate>,
     events: Vec<Event>,
-    mass_kg: Option<f64>,
-    height_m: Option<f64>,
-    anthropometry: super::Anthropometry,
+    /// The file's own subject parameters (a C3D's PROCESSING/SUBJECTS), by name as stored.
+    subject_params: Vec<(String, f64)>,
+    /// The subjects the file names.
+    subjects: Vec<String>,
     default_up: Axis,
 }
 
-fn read_marker_file(path: &Path, zero_baseline: bool) -> Result<FileContent> {
+/// The markers of a marker file alone (see [`super::probe::markers`]).
+pub(super) fn read_markers_only(path: &Path, subject: Option<&str>) -> Result<MarkerData> {
+    Ok(read_marker_file(path, true, subject)?.markers.data)
+}
+
+fn read_marker_file(path: &Path, zero_baseline: bool, subject: Option<&str>) -> Result<FileContent> {
     match ext(path).as_str() {
         "trc" => {
             let t = super::trc::read(path)?;
@@ -335,14 +350,13 @@ fn read_marker_file(path: &Path, zero_baseline: bool) -> Result<FileContent> {
                 start_time_s: t.start_time_s,
                 plates: vec![],
                 events: vec![],
-                mass_kg: None,
-                height_m: None,
-                anthropometry: Default::default(),
+                subject_params: Vec::new(),
+                subjects: Vec::new(),
                 default_up: Axis { index: 1, sign: 1.0 },
             })
         }
         "c3d" => {
-            let c = super::c3d::read_with(path, zero_baseline)?;
+            let c = super::c3d::read_with(path, zero_baseline, subject)?;
             let frames = c.frames;
             let mut warnings = c.warnings;
             warnings.extend(c.points.warnings.iter().cloned());
@@ -365,9 +379,8 @@ fn read_marker_file(path: &Path, zero_baseline: bool) -> Result<FileContent> {
                 start_time_s: 0.0,
                 plates: c.plates,
                 events: c.events,
-                mass_kg: c.mass_kg,
-                anthropometry: c.anthropometry,
-                height_m: c.height_m,
+                subject_params: c.subject_params,
+                subjects: c.subjects,
                 default_up: Axis { index: 2, sign: 1.0 },
             })
         }
@@ -378,9 +391,8 @@ fn read_marker_file(path: &Path, zero_baseline: bool) -> Result<FileContent> {
                 start_time_s: c.start_time_s,
                 plates: vec![],
                 events: vec![],
-                mass_kg: None,
-                height_m: None,
-                anthropometry: Default::default(),
+                subject_params: Vec::new(),
+                subjects: Vec::new(),
                 default_up: Axis { index: 1, sign: 1.0 },
             })
         }
@@ -395,7 +407,7 @@ fn read_marker_file(path: &Path, zero_baseline: bool) -> Result<FileContent> {
 fn read_force_file(path: &Path, threshold_n: f64, up: Option<Axis>, zero_baseline: bool) -> Result<Vec<ForcePlate>> {
     match ext(path).as_str() {
         "mot" | "sto" => super::mot::read_forces(path, threshold_n, up.map(|a| a.index)),
-        "c3d" => Ok(super::c3d::read_with(path, zero_baseline)?.plates),
+        "c3d" => Ok(super::c3d::read_with(path, zero_baseline, None)?.plates),
         "csv" => super::csvfmt::read_forces(path, threshold_n),
         e => Err(Error::format(
             path,
@@ -413,19 +425,12 @@ pub fn load_trial(source: &TrialSource, opts: &LoadOptions) -> Result<Trial> {
     };
     let (marker_path, force_path, static_path) = input_paths(source, manifest.as_ref(), manifest_path.as_deref())?;
     let mut warnings = Vec::new();
-    let static_path = match (&opts.static_path, static_path, source) {
-        (Some(p), _, _) => Some(p.clone()),
-        (None, Some(p), _) => Some(p),
-        (None, None, TrialSource::C3d(p)) => {
-            let found = static_beside(p);
-            if let Some(s) = &found {
-                warnings.push(format!("static trial found beside the capture: {}", s.display()));
-            }
-            found
-        }
-        (None, None, TrialSource::Manifest(_)) => None,
-    };
-    let mut content = read_marker_file(&marker_path, opts.c3d_zero_baseline)?;
+    // A static named by the command line or the manifest; a bare capture's is found by
+    // what it holds (`session::open`), not here.
+    let static_path = opts.static_path.clone().or(static_path);
+    let spec = manifest.as_ref().map(|m| m.subject.clone()).unwrap_or_default();
+    let chosen = opts.subject_name.clone().or_else(|| spec.name.clone());
+    let mut content = read_marker_file(&marker_path, opts.c3d_zero_baseline, chosen.as_deref())?;
     warnings.append(&mut content.markers.warnings);
     let lab = manifest.as_ref().and_then(|m| m.lab.as_ref());
     let mp = manifest_path.as_deref().unwrap_or(Path::new(""));
@@ -445,33 +450,16 @@ pub fn load_trial(source: &TrialSource, opts: &LoadOptions) -> Result<Trial> {
     if manifest.is_some() && force_path.is_none() && !plates.is_empty() {
         warnings.push("the manifest names no [forces] file; using the plates stored in the marker file".into());
     }
-    let mut static_markers = match &static_path {
-        Some(sp) => {
-            let mut s = read_marker_file(sp, opts.c3d_zero_baseline)?;
-            warnings.extend(s.markers.warnings.drain(..).map(|w| format!("static: {w}")));
-            Some(s.markers.data)
-        }
-        None => None,
-    };
+    // Subject.
+    let mpath = manifest_path.clone().unwrap_or_else(|| marker_path.clone());
+    let subject = gather_subject(opts, &spec, &content, &marker_path, &mpath, &mut warnings)?;
     let mut markers = content.markers.data;
     // Lab axes: detected from the dynamic trial.
     let lab_axes = lab::detect(&markers.markers, &plates, given_up, given_forward, content.default_up)?;
     let r = lab_axes.rotation();
     lab::map_tracks(&r, &mut markers.markers);
     lab::map_tracks(&r, &mut markers.virtual_points);
-    if let Some(s) = static_markers.as_mut() {
-        lab::map_tracks(&r, &mut s.markers);
-        lab::map_tracks(&r, &mut s.virtual_points);
-    }
     lab::map_plates(&r, &mut plates, opts.contact_threshold_n);
-    // Subject.
-    let mpath = manifest_path.clone().unwrap_or_else(|| marker_path.clone());
-    let spec = manifest.as_ref().map(|m| m.subject.clone()).unwrap_or_default();
-    let (mass_kg, mass_src, height_m) = mass_and_height(opts, &spec, (content.mass_kg, content.height_m), &mpath)?;
-    if mass_kg.is_none() {
-        warnings
-            .push("subject mass unknown: give [subject] mass_kg in the manifest or --mass; kinetics need it".into());
-    }
     let name = manifest.as_ref().and_then(|m| m.name.clone()).unwrap_or_else(|| {
         marker_path
             .file_stem()
@@ -482,29 +470,82 @@ pub fn load_trial(source: &TrialSource, opts: &LoadOptions) -> Result<Trial> {
         Some(m) => settings_layer(m, &mpath)?,
         None => Layer::new(Origin::Manifest, ""),
     };
-    Ok(Trial {
+    let mut trial = Trial {
         name,
         source: source.path().to_path_buf(),
-        subject: Subject {
-            mass_kg,
-            height_m,
-            source: mass_src.into(),
-            anthropometry: content
-                .anthropometry
-                .overridden_by(&spec.anthropometry())
-                .overridden_by(&opts.anthropometry),
-        },
+        subject,
         markers,
-        static_markers,
+        static_markers: None,
         plates,
         forces_path: force_path.filter(|p| *p != marker_path),
         emg: emg_of(manifest.as_ref(), manifest_path.as_deref(), &marker_path)?,
         file_events: content.events,
         lab: lab_axes,
-        protocol: manifest.as_ref().and_then(|m| m.markers.protocol.clone()),
+        protocol: manifest
+            .as_ref()
+            .and_then(|m| m.markers.protocol.as_deref())
+            .map(|p| protocol_beside(&mpath, p)),
+        subject_names: content.subjects,
         settings,
         warnings,
-    })
+    };
+    if let Some(sp) = static_path {
+        attach_static(&mut trial, &sp, opts)?;
+    }
+    Ok(trial)
+}
+
+/// A manifest's protocol: a shipped name as it is, a path resolved beside the manifest (as
+/// every path inside a manifest is) when the file is there.
+fn protocol_beside(manifest: &Path, protocol: &str) -> String {
+    let p = Path::new(protocol);
+    if !(protocol.ends_with(".toml") || protocol.contains('/')) || p.is_absolute() {
+        return protocol.to_string();
+    }
+    let beside = manifest.parent().unwrap_or(Path::new(".")).join(p);
+    if beside.is_file() {
+        beside.display().to_string()
+    } else {
+        protocol.to_string()
+    }
+}
+
+/// Read the static (calibration) trial at `path` into `trial`: the walk's subject in a
+/// capture of several, mapped to the walk's lab axes; when no source gave the body mass,
+/// the subject standing on its plates gives it.
+pub fn attach_static(trial: &mut Trial, path: &Path, opts: &LoadOptions) -> Result<()> {
+    let who = opts
+        .subject_name
+        .clone()
+        .or_else(|| trial.subject_names.first().cloned());
+    let mut s = match read_marker_file(path, opts.c3d_zero_baseline, who.as_deref()) {
+        Err(_) if who.is_some() => read_marker_file(path, opts.c3d_zero_baseline, None)?,
+        other => other?,
+    };
+    trial
+        .warnings
+        .extend(s.markers.warnings.drain(..).map(|w| format!("static: {w}")));
+    let mut data = s.markers.data;
+    let r = trial.lab.rotation();
+    lab::map_tracks(&r, &mut data.markers);
+    lab::map_tracks(&r, &mut data.virtual_points);
+    if trial.subject.mass_kg.is_none() {
+        let mut plates = std::mem::take(&mut s.plates);
+        lab::map_plates(&r, &mut plates, opts.contact_threshold_n);
+        if let Some((kg, how)) = mass_standing(&plates) {
+            use super::subject::{Key, SubjectSource};
+            let source = SubjectSource::Estimated("static_on_plate".into());
+            trial
+                .warnings
+                .push(crate::trial::subject::assumed_message(Key::MassKg, kg, &source, &how));
+            let subject = &mut trial.subject;
+            subject.mass_kg = Some(kg);
+            subject.source = source.to_string();
+            subject.sources.insert(Key::MassKg.name(), source);
+        }
+    }
+    trial.static_markers = Some(data);
+    Ok(())
 }
 
 /// The marker, force and static files a manifest names (resolved beside it), or the capture.
@@ -545,50 +586,94 @@ fn given_axis(manifest: &Path, key: &str, text: Option<&str>) -> Result<Option<A
     .transpose()
 }
 
-/// The subject's mass (with where it came from) and height: the command line, else the
-/// manifest, else the capture; refused when implausible.
-fn mass_and_height(
+/// The subject's values, each with its source: the capture's own (C3D PROCESSING and
+/// SUBJECTS), a Vicon subject file beside it (.vsk, .mp: the subject's by name, or the only
+/// one), the manifest's `[subject]`, then the command line or TUI — each later one winning;
+/// a value out of range is refused, naming it and where it came from.
+fn gather_subject(
     opts: &LoadOptions,
     spec: &SubjectSpec,
-    (file_mass, file_height): (Option<f64>, Option<f64>),
+    content: &FileContent,
+    marker_path: &Path,
     mpath: &Path,
-) -> Result<(Option<f64>, &'static str, Option<f64>)> {
-    let (mass_kg, mass_src) = match (opts.mass_kg, spec.mass_kg, file_mass) {
-        (Some(m), _, _) => (Some(m), "command line"),
-        (None, Some(m), _) => (Some(m), "manifest"),
-        (None, None, Some(m)) => (Some(m), "C3D PROCESSING:Bodymass"),
-        _ => (None, "unknown"),
+    warnings: &mut Vec<String>,
+) -> Result<Subject> {
+    use super::subject::{self as sj, AngleUnit, SubjectSource};
+    let files = &crate::data::Data::process().files;
+    let mut s = Subject {
+        mass_kg: None,
+        height_m: None,
+        source: "unknown".into(),
+        anthropometry: Default::default(),
+        sources: Default::default(),
     };
-    if let Some(m) = mass_kg
-        && !(m > 0.0 && m.is_finite() && m < 500.0)
+    let from_c3d = sj::values_of(files, &content.subject_params, AngleUnit::Radians)?;
+    sj::apply(&mut s, &from_c3d, SubjectSource::C3d, marker_path)?;
+    if ext(marker_path) == "c3d"
+        && let Some((file, kind)) = sj::subject_file_beside(marker_path, content.subjects.first().map(String::as_str))
     {
-        let at = if opts.mass_kg.is_some() {
-            "option --mass"
-        } else {
-            "key subject.mass_kg"
+        let params = match kind {
+            SubjectSource::Vsk => sj::read_vsk(&file),
+            _ => sj::read_mp(&file),
         };
-        return Err(Error::format(
-            mpath,
-            at,
-            format!("body mass must be > 0 kg (and plausible), got {m}"),
-        ));
+        match params {
+            Ok(p) => {
+                let v = sj::values_of(files, &p, AngleUnit::Degrees)?;
+                if !v.is_empty() {
+                    warnings.push(format!(
+                        "subject values read from {} ({} values)",
+                        file.display(),
+                        v.len()
+                    ));
+                }
+                sj::apply(&mut s, &v, kind, &file)?;
+            }
+            Err(e) => warnings.push(format!("subject file {} not read: {e}", file.display())),
+        }
     }
-    let height_m = opts.height_m.or(spec.height_m).or(file_height);
-    if let Some(h) = height_m
-        && !(h > 0.5 && h < 2.6)
-    {
-        let at = if opts.height_m.is_some() {
-            "option --height"
-        } else {
-            "key subject.height_m"
-        };
-        return Err(Error::format(
-            mpath,
-            at,
-            format!("height must be in metres (0.5–2.6), got {h}"),
-        ));
+    let mut manifest_values = sj::values_in(&spec.anthropometry());
+    manifest_values.extend(spec.mass_kg.map(|m| (sj::Key::MassKg, m)));
+    manifest_values.extend(spec.height_m.map(|h| (sj::Key::HeightM, h)));
+    sj::apply(&mut s, &manifest_values, SubjectSource::Manifest, mpath)?;
+    let mut given = sj::values_in(&opts.anthropometry);
+    given.extend(opts.mass_kg.map(|m| (sj::Key::MassKg, m)));
+    given.extend(opts.height_m.map(|h| (sj::Key::HeightM, h)));
+    sj::apply(&mut s, &given, opts.given_by.clone(), mpath)?;
+    s.source = match s.sources.get("mass_kg") {
+        Some(SubjectSource::C3d) => "C3D PROCESSING:Bodymass".into(),
+        Some(SubjectSource::Cli) => "command line".into(),
+        Some(src) => src.to_string(),
+        None => "unknown".into(),
+    };
+    Ok(s)
+}
+
+/// The body mass of a subject standing still on the static trial's plates: the median total
+/// vertical force over the samples / g, when the standing is steady (interquartile range
+/// under 5 % of it) and plausible (20–250 kg).
+fn mass_standing(plates: &[ForcePlate]) -> Option<(f64, String)> {
+    let n = plates.iter().map(|p| p.force.len()).min()?;
+    if n < 10 {
+        return None;
     }
-    Ok((mass_kg, mass_src, height_m))
+    let mut total: Vec<f64> = (0..n)
+        .map(|k| plates.iter().map(|p| p.force[k].y).sum::<f64>())
+        .collect();
+    total.retain(|f| f.is_finite());
+    total.sort_by(f64::total_cmp);
+    let q = |f: f64| total[((total.len() - 1) as f64 * f) as usize];
+    let (lo, med, hi) = (q(0.25), q(0.5), q(0.75));
+    let kg = med / 9.81;
+    ((20.0..250.0).contains(&kg) && hi - lo < 0.05 * med).then(|| {
+        (
+            kg,
+            format!(
+                "the static trial's plates: median vertical force {med:.0} N over {} samples of {} plate(s) / g",
+                total.len(),
+                plates.len()
+            ),
+        )
+    })
 }
 
 /// The EMG recording a manifest's `[emg]` names, or a bare C3D's voltage channels.
@@ -675,6 +760,16 @@ fn settings_layer(m: &Manifest, path: &Path) -> Result<Layer> {
             layer.set("emg.onset", toml::Value::String(word.into()), "[emg] onset");
         }
     }
+    if let Some(side) = m.cycle.side {
+        let word = match side {
+            super::CycleSide::Right => "right",
+            super::CycleSide::Left => "left",
+        };
+        layer.set("cycle.side", toml::Value::String(word.into()), "[cycle] side");
+    }
+    if let Some(label) = m.cycle.label {
+        layer.set("cycle.label", toml::Value::String(label.to_string()), "[cycle] label");
+    }
     Layers::new(vec![layer.clone()]).resolve()?;
     Ok(layer)
 }
@@ -739,27 +834,4 @@ fn c3d_voltage_channels(path: &Path) -> Result<Vec<super::anc::AnalogChannel>> {
             })
         })
         .collect())
-}
-
-/// A static (calibration) trial beside a capture: another .c3d in the same folder whose
-/// name says so ("static", "cal"), the first in name order.
-pub(crate) fn static_beside(capture: &Path) -> Option<PathBuf> {
-    let dir = capture
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let mut found: Vec<PathBuf> = std::fs::read_dir(dir)
-        .ok()?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p != capture && ext(p) == "c3d")
-        .filter(|p| {
-            let stem = p
-                .file_stem()
-                .map(|s| s.to_string_lossy().to_ascii_lowercase())
-                .unwrap_or_default();
-            stem.contains("static") || stem.contains("cal")
-        })
-        .collect();
-    found.sort();
-    found.into_iter().next()
 }

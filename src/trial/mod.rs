@@ -10,6 +10,8 @@ pub mod lab;
 pub mod manifest;
 pub mod mot;
 pub mod points;
+pub mod probe;
+pub mod subject;
 pub mod trc;
 
 use crate::math::Vec3;
@@ -28,6 +30,13 @@ pub enum Side {
 }
 
 impl Side {
+    /// Index into [right, left] values.
+    pub fn index(self) -> usize {
+        match self {
+            Side::Right => 0,
+            Side::Left => 1,
+        }
+    }
     /// "right" / "left".
     pub fn name(self) -> &'static str {
         match self {
@@ -266,11 +275,27 @@ pub struct Subject {
     pub mass_kg: Option<f64>,
     /// Standing height (m).
     pub height_m: Option<f64>,
-    /// Where the values came from.
+    /// Where the mass came from (a word for the check report).
     pub source: String,
     /// Measurements some marker protocols need (Plug-in Gait: leg length, knee and ankle
     /// widths, inter-ASIS distance, marker diameter).
     pub anthropometry: Anthropometry,
+    /// Where every value came from, by key (`mass_kg`, `leg_length_m.right`, …): report.json
+    /// `subject_sources`.
+    pub sources: subject::Sources,
+}
+
+impl Subject {
+    /// The values assumed rather than given: (key, value, how).
+    pub fn assumed(&self) -> Vec<(subject::Key, f64, subject::SubjectSource)> {
+        subject::Key::all()
+            .into_iter()
+            .filter_map(|k| {
+                let src = self.sources.get(&k.name()).filter(|s| s.is_assumed())?;
+                Some((k, k.get(self)?, src.clone()))
+            })
+            .collect()
+    }
 }
 
 /// A value per side: [right, left].
@@ -302,6 +327,11 @@ pub struct Anthropometry {
     /// Plug-in Gait's "foot flat" static option: the foot's long axis in the static trial is
     /// taken level (heel at the toe marker's height). None = the protocol's choice.
     pub flat_foot: Option<bool>,
+    /// Plug-in Gait's tibial torsion (rad), [right, left], as the subject file or C3D stores it.
+    pub tibial_torsion_rad: Sides,
+    /// Plug-in Gait's thigh and shank rotation offsets (rad), [right, left] (KAD-less wands).
+    pub thigh_rotation_rad: Sides,
+    pub shank_rotation_rad: Sides,
 }
 
 impl Anthropometry {
@@ -317,6 +347,9 @@ impl Anthropometry {
             inter_asis_m: o.inter_asis_m.or(self.inter_asis_m),
             marker_diameter_m: o.marker_diameter_m.or(self.marker_diameter_m),
             flat_foot: o.flat_foot.or(self.flat_foot),
+            tibial_torsion_rad: side(self.tibial_torsion_rad, o.tibial_torsion_rad),
+            thigh_rotation_rad: side(self.thigh_rotation_rad, o.thigh_rotation_rad),
+            shank_rotation_rad: side(self.shank_rotation_rad, o.shank_rotation_rad),
             vendor_foot_offsets_rad: [
                 o.vendor_foot_offsets_rad[0].or(self.vendor_foot_offsets_rad[0]),
                 o.vendor_foot_offsets_rad[1].or(self.vendor_foot_offsets_rad[1]),
@@ -339,7 +372,16 @@ pub struct EmgRecording {
     pub declared: bool,
 }
 
-pub use crate::settings::{CycleRequest, OnsetMethod};
+pub use crate::settings::{CycleLabel, CycleRequest, CycleSide, OnsetMethod};
+
+impl From<CycleSide> for Side {
+    fn from(s: CycleSide) -> Side {
+        match s {
+            CycleSide::Right => Side::Right,
+            CycleSide::Left => Side::Left,
+        }
+    }
+}
 
 /// A loaded trial: everything `check` and `run` need, in SI units and the ISB lab frame.
 #[derive(Debug, Clone)]
@@ -362,8 +404,12 @@ pub struct Trial {
     pub file_events: Vec<Event>,
     /// The lab axes and how they were found.
     pub lab: LabAxes,
-    /// Marker protocol named by the manifest.
+    /// Marker protocol: named by the manifest (a path resolved beside it), or chosen by
+    /// the markers when the trial is opened (`session::open`).
     pub protocol: Option<String>,
+    /// Subjects the capture names (C3D SUBJECTS:NAMES or label prefixes), the analysed one
+    /// first.
+    pub subject_names: Vec<String>,
     /// The manifest's settings (`[settings]`, `[cycle]`, `[emg]` processing keys): the
     /// layer above the defaults.
     pub settings: crate::settings::Layer,
@@ -378,6 +424,13 @@ impl Trial {
         let mut out = vec![self.source.clone(), self.markers.path.clone()];
         out.extend(self.static_markers.as_ref().map(|m| m.path.clone()));
         out.extend(self.forces_path.clone());
+        // A protocol file (not a shipped name) is an input too.
+        out.extend(
+            self.protocol
+                .as_ref()
+                .filter(|p| p.ends_with(".toml") || p.contains('/'))
+                .map(PathBuf::from),
+        );
         if let Some(e) = &self.emg {
             out.push(e.path.clone());
             out.extend(e.mvc.iter().map(|(p, _)| p.clone()));

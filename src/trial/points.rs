@@ -147,6 +147,33 @@ pub(crate) fn sort_points(
     out
 }
 
+/// The vendor's label for a hip, knee or ankle centre of a side, among the derived points.
+pub fn vendor_centre<'a>(trial: &'a super::Trial, side: char, joint: &str) -> Option<&'a MarkerTrack> {
+    // Joint centres (RHJC, R_HJC, RHJC_CGM_2.4), Cortex's virtual points (VRHI), and
+    // Plug-in Gait's segment origins: the femur's proximal point is the hip centre, its
+    // origin the knee centre, the tibia's origin the ankle centre.
+    let (code, cortex, pig) = match joint {
+        "hip" => ("HJC", "HI", "FEP"),
+        "knee" => ("KJC", "KN", "FEO"),
+        "ankle" => ("AJC", "AN", "TIO"),
+        _ => return None,
+    };
+    let norm = |s: &str| -> String {
+        s.chars()
+            .filter(|c| c.is_ascii_alphanumeric())
+            .collect::<String>()
+            .to_ascii_uppercase()
+    };
+    let points = &trial.markers.virtual_points;
+    let exact = format!("{side}{code}");
+    points
+        .iter()
+        .find(|p| norm(&p.name) == exact)
+        .or_else(|| points.iter().find(|p| norm(&p.name).starts_with(&exact)))
+        .or_else(|| points.iter().find(|p| norm(&p.name) == format!("V{side}{cortex}")))
+        .or_else(|| points.iter().find(|p| norm(&p.name) == format!("{side}{pig}")))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

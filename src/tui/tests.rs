@@ -359,19 +359,29 @@ fn the_legend_sits_below_the_chart_at_70x20() {
 fn empty_views_say_why_and_the_axis_says_stance_when_only_a_stance_is_analysed() {
     let mut t = common::demo_trial();
     t.protocol = None;
-    let r = gaitlab::pipeline::run(
-        &t,
-        &common::demo_settings(gaitlab::optim::CostChoice::Sinmf),
-        None,
-        &Default::default(),
-    )
-    .unwrap();
+    let settings = common::demo_settings(gaitlab::optim::CostChoice::Sinmf);
+    // No protocol: refused with the preflight's reason, which names the protocol that fits.
+    let e = match gaitlab::pipeline::run(&t, &settings, None, &Default::default()) {
+        Err(e) => e.to_string(),
+        Ok(_) => panic!("a trial without protocol is refused"),
+    };
+    assert!(
+        e.contains("cannot be analysed") && e.contains("--protocol lbl44"),
+        "{e}"
+    );
+    // Kinematics without kinetics: the moments view says why it is empty.
+    let mut r = common::demo_without_optimization();
+    r.dynamics = None;
+    r.preflight.kinetics = gaitlab::pipeline::Reach {
+        can: false,
+        why_not: Some("subject mass unknown and no plate gives it".into()),
+    };
     let f = gaitlab::plot::joint_moments(&r);
     assert!(f.panels.is_empty());
     assert!(
         f.note
             .as_deref()
-            .is_some_and(|n| n.contains("no marker protocol") && n.contains("--protocol")),
+            .is_some_and(|n| n.contains("no kinetics: subject mass unknown")),
         "{:?}",
         f.note
     );

@@ -25,6 +25,9 @@ pub use crate::context::{Context, Progress, Stage, Warnings};
 pub use crate::kinematics::KinematicsSettings;
 
 pub use crate::settings::{Settings, Upstream};
+pub use preflight::{Preflight, Reach};
+
+mod preflight;
 
 /// The effective settings of `trial`: the defaults, its manifest's layer, then `layers`
 /// (a settings file, flags, TUI edits) in order — with where each value came from.
@@ -96,6 +99,11 @@ pub struct Results {
     /// Every complete cycle of each foot on its own, time-normalised (kinematics always,
     /// kinetics where the foot is on a plate). The analysed cycle above is one of them.
     pub cycles: Vec<crate::cycles::CycleRun>,
+    /// The subject as the run used it: the trial's values with what was estimated, each
+    /// value's source in `sources`.
+    pub subject: crate::trial::Subject,
+    /// What the trial could give, decided before the stages that cost.
+    pub preflight: Preflight,
 }
 
 impl Results {
@@ -128,55 +136,50 @@ pub fn run(
     run_in(&Context::new(progress, cancel), trial, settings)
 }
 
-/// The stage chain, as far as the trial allows: without a protocol only the signal stage,
-/// without force data (or the subject's mass) no dynamics and no optimization. Every stage
-/// reports its warnings through the context; they are the results' `warnings`, in order.
+/// The stage chain, as far as the trial allows (see [`preflight`]): a trial that cannot give
+/// kinematics (no protocol fits, no cycle, a static) is refused with the preflight's reason,
+/// without force data (or a mass) it stops after the kinematics. Every stage reports its
+/// warnings through the context; they are the results' `warnings`, in order.
 pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Results> {
     settings.validate()?;
     let sink = Warnings::new();
     let ctx = ctx.with_warnings(&sink);
     let tables = ModelTables::of(ctx.data)?;
-    let mut results = signal_part(&ctx, trial, settings, &tables)?;
+    let ready = preflight::run(&ctx, trial, settings, &tables)?;
+    if let Some(why) = &ready.preflight.kinematics.why_not {
+        return Err(Error::Trial(format!("{}: cannot be analysed: {why}", trial.name)));
+    }
     if ctx.cancelled() {
         return Err(Error::Cancelled);
     }
-    if results.protocol.is_some() {
-        motion_part(&ctx, trial, settings, &tables, &mut results)?;
-        let t = Instant::now();
-        results.cycles = match (results.protocol.as_ref(), results.motion.as_ref()) {
-            (Some(proto), Some(m)) => crate::cycles::analyse(
-                &ctx,
-                &crate::cycles::CycleInputs {
-                    trial,
-                    prepared: &results.prepared,
-                    protocol: proto,
-                    tables: tables.clone(),
-                    signal: &settings.signal,
-                    kinematics: &settings.kinematics,
-                    dynamics: &settings.dynamics,
-                    mass_kg: trial.subject.mass_kg,
-                    primary: Some((m, results.dynamics.as_ref())),
-                },
-            ),
-            _ => Vec::new(),
-        };
-        results.timings_ms.insert("cycles".into(), ms_since(t));
-    } else {
-        results.cycles = results
-            .prepared
-            .cycles
-            .iter()
-            .map(|c| crate::cycles::CycleRun::not_run(c, "no marker protocol: no kinematics"))
-            .collect();
-        ctx.warn(Warning::new(
-            Stage::Protocol,
-            Code::NoProtocol,
-            "no marker protocol named in the manifest: only the signal stage was run",
-        ));
-        results.warnings = sink.take();
-        return Ok(results);
+    let (mut results, measure) = results_of(trial, settings, ready);
+    if let Some(measure) = measure {
+        motion_part(&ctx, trial, settings, &tables, &mut results, measure)?;
     }
+    let t = Instant::now();
+    results.cycles = match (results.protocol.as_ref(), results.motion.as_ref()) {
+        (Some(proto), Some(m)) => crate::cycles::analyse(
+            &ctx,
+            &crate::cycles::CycleInputs {
+                trial,
+                prepared: &results.prepared,
+                protocol: proto,
+                tables: tables.clone(),
+                signal: &settings.signal,
+                kinematics: &settings.kinematics,
+                dynamics: &settings.dynamics,
+                subject: &results.subject,
+                primary: Some((m, results.dynamics.as_ref())),
+            },
+        ),
+        _ => Vec::new(),
+    };
+    results.timings_ms.insert("cycles".into(), ms_since(t));
     results.warnings = sink.take();
+    let duration = results.prepared.frames as f64 / results.prepared.rate_hz.max(1.0);
+    results
+        .qa
+        .extend(signal::qa::assumed_findings(&results.subject, duration));
     if ctx.cancelled() {
         return Err(Error::Cancelled);
     }
@@ -185,22 +188,39 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
     Ok(results)
 }
 
-/// The signal stage and the capture QA: the results as far as they go without a protocol.
-fn signal_part(ctx: &Context, trial: &Trial, settings: &Settings, tables: &ModelTables) -> Result<Results> {
-    let t0 = Instant::now();
-    // The protocol's foot markers assign the plates.
-    let protocol = match &trial.protocol {
-        Some(name) => Some(Protocol::load(name, tables)?),
-        None => None,
-    };
-    let prepared = prepare_with(ctx, trial, settings, protocol.as_ref())?;
+/// What `trial` can give with `settings` (see [`Preflight`]): the signal stage and the
+/// protocol's measurement, nothing that costs more. `check` prints it; [`run_in`] follows it.
+pub fn preflight_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Preflight> {
+    settings.validate()?;
+    let tables = ModelTables::of(ctx.data)?;
+    Ok(preflight::run(ctx, trial, settings, &tables)?.preflight)
+}
+
+/// The preflight with what it computed (the signal stage, the protocol's measurement), for
+/// `check`, which reports on them without running further.
+pub(crate) fn ready_in(
+    ctx: &Context,
+    trial: &Trial,
+    settings: &Settings,
+    tables: &std::sync::Arc<ModelTables>,
+) -> Result<preflight::Ready> {
+    preflight::run(ctx, trial, settings, tables)
+}
+
+/// The results as far as the preflight took them, and the measurement the kinematics start from.
+fn results_of(
+    trial: &Trial,
+    settings: &Settings,
+    ready: preflight::Ready,
+) -> (Results, Option<protocol::measurement::MeasureOutput>) {
     let mut timings = BTreeMap::new();
-    timings.insert("signal".to_string(), ms_since(t0));
-    let qa = signal::qa::findings(&prepared, trial.subject.mass_kg);
-    Ok(Results {
+    timings.insert("signal".to_string(), ready.signal_ms);
+    // QA compares the mass given against the plates (an estimate from them would agree by construction).
+    let qa = signal::qa::findings(&ready.prepared, trial.subject.mass_kg);
+    let results = Results {
         settings: settings.clone(),
-        prepared,
-        protocol,
+        prepared: ready.prepared,
+        protocol: ready.protocol,
         measured: None,
         motion: None,
         dynamics: None,
@@ -215,25 +235,53 @@ fn signal_part(ctx: &Context, trial: &Trial, settings: &Settings, tables: &Model
         qa,
         emg: None,
         cycles: Vec::new(),
-    })
+        subject: ready.subject,
+        preflight: ready.preflight,
+    };
+    let mut results = results;
+    results.timings_ms.insert("measurement".into(), ready.measure_ms);
+    (results, ready.measure)
 }
 
-/// Measurement, kinematics and inverse dynamics of the analysed cycle, and the comparison
-/// with the vendor's own outputs and joint centres.
+/// The subject as the run uses it: the trial's values, the mass estimated from the plates
+/// when no source gives it (the walk's stance impulse over its strides; a static trial on a
+/// plate was read when the trial opened), each assumption said.
+pub fn subject_for(ctx: &Context, trial: &Trial, prepared: &Prepared) -> crate::trial::Subject {
+    use crate::trial::subject::{Key, SubjectSource};
+    let mut s = trial.subject.clone();
+    if s.mass_kg.is_none()
+        && let Some((kg, n)) = signal::qa::mass_from_plates(prepared)
+        && Key::MassKg.valid(kg).is_ok()
+    {
+        let source = SubjectSource::Estimated("plates_walking_impulse".into());
+        let how = format!("the plates' vertical impulse over {n} stance(s): 2·∫Fy dt / (g · stride time)");
+        ctx.warn(Warning::new(
+            Stage::Signal,
+            Code::SubjectAssumed,
+            crate::trial::subject::assumed_message(Key::MassKg, kg, &source, &how),
+        ));
+        s.mass_kg = Some(kg);
+        s.source = source.to_string();
+        s.sources.insert(Key::MassKg.name(), source);
+    }
+    s
+}
+
+/// Kinematics and inverse dynamics of the analysed cycle from the preflight's measurement,
+/// and the comparison with the vendor's own outputs and joint centres.
 fn motion_part(
     ctx: &Context,
     trial: &Trial,
     settings: &Settings,
     tables: &std::sync::Arc<ModelTables>,
     results: &mut Results,
+    measure: protocol::measurement::MeasureOutput,
 ) -> Result<()> {
     let Some(proto) = results.protocol.as_ref() else {
         return Ok(());
     };
     let t1 = Instant::now();
     let (frames, cycle) = results.prepared.cycle_frames()?;
-    let measure =
-        protocol::measurement::stage(ctx, trial, &results.prepared, proto, tables, &settings.signal, &frames)?;
     let window = kinematics::Window {
         frames,
         rate_hz: results.prepared.rate_hz,
@@ -244,7 +292,7 @@ fn motion_part(
         tables.clone(),
         proto,
         &measure,
-        &trial.subject,
+        &results.subject,
         &window,
         &settings.kinematics,
     )?;
@@ -252,15 +300,19 @@ fn motion_part(
     results.measured = Some(measure.measured);
     results.subject_measured = measure.subject_measured;
     let t2 = Instant::now();
-    let dynamics = match trial.subject.mass_kg {
-        Some(mass) => crate::dynamics::inverse::stage(ctx, &motion, &results.prepared, mass, &settings.dynamics)?,
-        // The capture is still checked and its kinematics shown; kinetics need the mass.
-        None => {
-            ctx.warn(Warning::new(
-                Stage::Dynamics,
-                Code::DynamicsSkipped,
-                "subject mass unknown: kinematics and QA only — joint moments, powers and muscle forces need it (give [subject] mass_kg or --mass)",
-            ));
+    let dynamics = match (results.preflight.kinetics.can, results.subject.mass_kg) {
+        (true, Some(mass)) => {
+            crate::dynamics::inverse::stage(ctx, &motion, &results.prepared, mass, &settings.dynamics)?
+        }
+        // The capture is still checked and its kinematics shown; kinetics need the mass and plates.
+        _ => {
+            if let Some(why) = &results.preflight.kinetics.why_not {
+                ctx.warn(Warning::new(
+                    Stage::Dynamics,
+                    Code::DynamicsSkipped,
+                    format!("no kinetics: {why} — kinematics and QA only"),
+                ));
+            }
             None
         }
     };
