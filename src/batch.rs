@@ -33,7 +33,30 @@ pub struct Task {
 /// ([`crate::session::discover_trials`]), ids unique (the file stem, else parent_stem, else
 /// with a number).
 pub fn tasks(paths: &[PathBuf]) -> Vec<Task> {
-    let found = crate::session::discover_trials(paths);
+    plan(paths).0
+}
+
+/// The trials under `paths` as [`tasks`], and the static (calibration) captures found in
+/// folders, left out: they calibrate the walks beside them and have no cycle of their own
+/// (a file named directly is always a task).
+pub fn plan(paths: &[PathBuf]) -> (Vec<Task>, Vec<PathBuf>) {
+    let mut found = crate::session::discover_trials(paths);
+    let mut statics = Vec::new();
+    found.retain(|p| {
+        let given = paths.iter().any(|g| g == p);
+        let is_static = !given
+            && p.extension().is_some_and(|e| e.eq_ignore_ascii_case("c3d"))
+            && crate::session::is_static_capture(p);
+        if is_static {
+            statics.push(p.clone());
+        }
+        !is_static
+    });
+    (name_tasks(found), statics)
+}
+
+/// Tasks with unique ids for `found`.
+fn name_tasks(found: Vec<PathBuf>) -> Vec<Task> {
     let mut out: Vec<Task> = Vec::new();
     for p in found {
         let stem = crate::export::safe_stem(

@@ -709,7 +709,13 @@ fn batch_command(a: &BatchArgs) -> gaitlab::error::Result<i32> {
             layer.set(&e.path, e.value, e.detail);
         }
     }
-    let tasks = batch::tasks(&a.trials);
+    let (tasks, statics) = batch::plan(&a.trials);
+    for p in &statics {
+        println!(
+            "  static  {}: a static (calibration) trial — not analysed on its own, paired with the walks beside it",
+            p.display()
+        );
+    }
     if tasks.is_empty() {
         return Err(gaitlab::error::Error::Trial(format!(
             "no trials (manifests or .c3d) under {}",

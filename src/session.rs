@@ -8,6 +8,7 @@ use crate::model::ModelTables;
 use crate::protocol::Protocol;
 use crate::protocol::measurement::rank_protocols;
 use crate::trial::probe::{self, Stillness};
+use crate::trial::subject::Key;
 use crate::trial::{Trial, TrialSource, load_trial};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -180,18 +181,35 @@ fn manifest_text(t: &Trial, capture: &Path, stat: Option<&Path>, tables: &ModelT
     let _ = writeln!(s, "# Written by `gaitlab init` from {}; edit freely.", file(capture));
     let _ = writeln!(s, "name = {}", toml_str(&t.name));
     let _ = writeln!(s, "\n[subject]");
+    // An estimate (a mass from a static on a plate) is written commented, to be confirmed:
+    // the manifest holds what was measured.
+    let estimated = |key: &str| {
+        t.subject
+            .sources
+            .iter()
+            .find(|(k, _)| k.split('.').next() == Some(key))
+            .filter(|(_, src)| src.is_assumed())
+            .map(|(_, src)| src.to_string())
+    };
     let num = |s: &mut String, key: &str, v: Option<f64>, what: &str| {
-        let _ = match v {
-            Some(v) => writeln!(s, "{key} = {v}"),
-            None => writeln!(s, "# {key} =            # {what}: not in the file"),
+        let _ = match (v, estimated(key)) {
+            (Some(v), Some(how)) => writeln!(s, "# {key} = {v}   # {what}: {how} — confirm, then uncomment"),
+            (Some(v), None) => writeln!(s, "{key} = {v}"),
+            (None, _) => writeln!(s, "# {key} =            # {what}: not in the file"),
         };
     };
     num(&mut s, "mass_kg", t.subject.mass_kg, "body mass (kg)");
     num(&mut s, "height_m", t.subject.height_m, "height (m)");
     let a = &t.subject.anthropometry;
     let pair = |s: &mut String, key: &str, v: [Option<f64>; 2], what: &str| {
-        let _ = match v {
-            [Some(r), Some(l)] => writeln!(s, "{key} = [{r}, {l}]"),
+        let _ = match (v, estimated(key)) {
+            ([Some(r), Some(l)], Some(how)) => {
+                writeln!(
+                    s,
+                    "# {key} = [{r}, {l}]   # {what} (m): {how} — confirm, then uncomment"
+                )
+            }
+            ([Some(r), Some(l)], None) => writeln!(s, "{key} = [{r}, {l}]"),
             _ => writeln!(s, "# {key} = [right, left]   # {what} (m)"),
         };
     };
@@ -321,6 +339,149 @@ pub fn init(dir: &Path, force: bool) -> Result<Vec<InitEntry>> {
     Ok(out)
 }
 
+/// Write subject values into the manifest of `trial_path`, keeping everything else in it:
+/// a manifest is edited in place (its `[subject]` lines replaced or added, commented ones
+/// uncommented); a bare capture gets its `<capture>.toml` first, as `gaitlab init` writes
+/// it. Sided values are written `[right, left]`. The text is parsed back and checked before
+/// it replaces the file (temporary file, then rename). Returns the manifest's path.
+pub fn write_subject(trial_path: &Path, values: &[(Key, f64)]) -> Result<PathBuf> {
+    for (k, v) in values {
+        k.valid(*v)
+            .map_err(|e| Error::Trial(format!("{}: {e}", trial_path.display())))?;
+    }
+    let manifest = if has_ext(trial_path, "toml") {
+        trial_path.to_path_buf()
+    } else if trial_path.with_extension("toml").is_file() {
+        trial_path.with_extension("toml")
+    } else {
+        let tables = ModelTables::process()?;
+        let trial = open(
+            &TrialSource::C3d(trial_path.to_path_buf()),
+            &Default::default(),
+            None,
+            false,
+        )?;
+        let stat = trial.static_markers.as_ref().map(|m| m.path.clone());
+        let (text, _) = manifest_text(&trial, trial_path, stat.as_deref(), &tables)?;
+        let m = trial_path.with_extension("toml");
+        crate::io::atomic_write(&m, text.as_bytes())?;
+        m
+    };
+    let text = crate::io::read_text_limited(&manifest, crate::io::MAX_TEXT_BYTES)?;
+    let lines = subject_lines(&text, values)?;
+    let edited = set_table_lines(&text, "subject", &lines);
+    // Parsed back: every value reads as written.
+    let table: toml::Table = toml::from_str(&edited).map_err(|e| {
+        Error::Trial(format!(
+            "{}: the edited manifest does not parse ({e}); not written",
+            manifest.display()
+        ))
+    })?;
+    for (key, value) in &lines {
+        let back = table.get("subject").and_then(|t| t.get(key)).map(|v| v.to_string());
+        if back.as_deref().map(|b| b.replace(' ', "")) != Some(value.replace(' ', "")) {
+            return Err(Error::Trial(format!(
+                "{}: [subject] {key} does not read back as {value}; not written",
+                manifest.display()
+            )));
+        }
+    }
+    crate::io::atomic_write(&manifest, edited.as_bytes())?;
+    Ok(manifest)
+}
+
+/// `key = value` texts of `values` for a `[subject]` table, sided keys as `[right, left]`
+/// (the other side from the manifest when only one is given, else the same value).
+fn subject_lines(manifest: &str, values: &[(Key, f64)]) -> Result<Vec<(String, String)>> {
+    let table: toml::Table = toml::from_str(manifest).map_err(|e| Error::Trial(format!("manifest: {e}")))?;
+    let existing = |base: &str, i: usize| -> Option<f64> {
+        match table.get("subject")?.get(base)? {
+            toml::Value::Array(a) => a.get(i)?.as_float(),
+            v => v.as_float(),
+        }
+    };
+    let mut out: Vec<(String, String)> = Vec::new();
+    for (k, v) in values {
+        let name = k.name();
+        let (base, side) = match name.split_once('.') {
+            Some((b, s)) => (b.to_string(), Some(if s == "left" { 1 } else { 0 })),
+            None => (name.clone(), None),
+        };
+        let text = match side {
+            None => format!("{v:?}"),
+            Some(i) => {
+                let mut pair = [None, None];
+                pair[i] = Some(*v);
+                for (k2, v2) in values {
+                    if k2.name() == format!("{base}.{}", if i == 0 { "left" } else { "right" }) {
+                        pair[1 - i] = Some(*v2);
+                    }
+                }
+                let other = pair[1 - i].or_else(|| existing(&base, 1 - i)).unwrap_or(*v);
+                pair[1 - i] = Some(other);
+                format!("[{:?}, {:?}]", pair[0].unwrap_or(*v), pair[1].unwrap_or(*v))
+            }
+        };
+        match out.iter_mut().find(|(b, _)| *b == base) {
+            Some(e) => e.1 = text,
+            None => out.push((base, text)),
+        }
+    }
+    Ok(out)
+}
+
+/// `text` with `key = value` lines set in table `[name]`: a line of the key (or a commented
+/// one, `# key = …`) is replaced, others added at the table's end; the table is added at
+/// the end of the file when there is none. Every other line is kept as it was.
+fn set_table_lines(text: &str, name: &str, entries: &[(String, String)]) -> String {
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    let header = |l: &str| l.trim_start().starts_with('[');
+    let is_this = |l: &str| {
+        let t = l.trim();
+        t.strip_prefix('[')
+            .and_then(|r| r.split(']').next())
+            .is_some_and(|h| h.trim() == name)
+            && !t.starts_with("[[")
+    };
+    let start = match lines.iter().position(|l| is_this(l)) {
+        Some(i) => i,
+        None => {
+            if lines.last().is_some_and(|l| !l.trim().is_empty()) {
+                lines.push(String::new());
+            }
+            lines.push(format!("[{name}]"));
+            lines.len() - 1
+        }
+    };
+    for (key, value) in entries {
+        let end = (start + 1..lines.len())
+            .find(|&i| header(&lines[i]))
+            .unwrap_or(lines.len());
+        let names_key = |l: &str| {
+            let t = l.trim_start().trim_start_matches('#').trim_start();
+            t.strip_prefix(key.as_str())
+                .is_some_and(|r| r.trim_start().starts_with('='))
+        };
+        let line = format!("{key} = {value}");
+        // The key's own line first, else a commented one.
+        let own = (start + 1..end).find(|&i| names_key(&lines[i]) && !lines[i].trim_start().starts_with('#'));
+        let commented = (start + 1..end).find(|&i| names_key(&lines[i]));
+        match own.or(commented) {
+            Some(i) => lines[i] = line,
+            None => {
+                let mut at = end;
+                while at > start + 1 && lines[at - 1].trim().is_empty() {
+                    at -= 1;
+                }
+                lines.insert(at, line);
+            }
+        }
+    }
+    let mut out = lines.join("\n");
+    out.push('\n');
+    out
+}
+
 /// Trials under `paths`: manifests (.toml with a `[markers] file`) and .c3d captures, in
 /// folders searched three levels deep (hidden folders and `target` skipped). A .c3d a
 /// manifest found beside it reads (its `<capture>.toml` from `gaitlab init`, or a manifest
@@ -433,4 +594,52 @@ pub fn open(
         pair_static(&mut t, proto.as_ref(), opts)?;
     }
     Ok(t)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::trial::Side;
+
+    #[test]
+    fn subject_values_are_written_into_a_manifest_keeping_everything_else() {
+        let dir = std::env::temp_dir().join(format!("gaitlab-write-subject-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let m = dir.join("walk.toml");
+        let before = "# my notes\nname = \"walk\"\n\n[subject]\nheight_m = 1.8 # measured\n# marker_diameter_m =   # not in the file\nknee_width_m = [0.1, 0.11]\n\n[markers]\nfile = \"walk.c3d\"\nprotocol = \"pig-lower\"\n";
+        std::fs::write(&m, before).unwrap();
+        let values = [
+            (Key::MassKg, 72.0),
+            (Key::MarkerDiameter, 0.014),
+            (Key::KneeWidth(Side::Left), 0.12),
+        ];
+        assert_eq!(write_subject(&m, &values).unwrap(), m);
+        let after = std::fs::read_to_string(&m).unwrap();
+        // Kept: the comment, the other keys and tables, the right knee.
+        assert!(after.starts_with("# my notes\nname = \"walk\"\n"), "{after}");
+        assert!(after.contains("height_m = 1.8 # measured"), "{after}");
+        assert!(
+            after.contains("[markers]\nfile = \"walk.c3d\"\nprotocol = \"pig-lower\""),
+            "{after}"
+        );
+        // Set: the commented key uncommented in place, the pair keeps its other side, the new key added.
+        assert!(after.contains("\nmarker_diameter_m = 0.014\n"), "{after}");
+        assert!(after.contains("knee_width_m = [0.1, 0.12]"), "{after}");
+        let t: toml::Table = toml::from_str(&after).unwrap();
+        assert_eq!(t["subject"]["mass_kg"].as_float(), Some(72.0));
+        assert!(
+            after.find("mass_kg").unwrap() < after.find("[markers]").unwrap(),
+            "inside [subject]"
+        );
+        // A value out of range is refused and the file left alone.
+        assert!(write_subject(&m, &[(Key::MassKg, 5000.0)]).is_err());
+        assert_eq!(std::fs::read_to_string(&m).unwrap(), after);
+        // No [subject] table: one is added.
+        std::fs::write(&m, "name = \"w\"\n[markers]\nfile = \"walk.c3d\"\n").unwrap();
+        write_subject(&m, &[(Key::HeightM, 1.7)]).unwrap();
+        let t: toml::Table = toml::from_str(&std::fs::read_to_string(&m).unwrap()).unwrap();
+        assert_eq!(t["subject"]["height_m"].as_float(), Some(1.7));
+        assert_eq!(t["markers"]["file"].as_str(), Some("walk.c3d"));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

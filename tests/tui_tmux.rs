@@ -7,11 +7,17 @@ fn scripted_tmux_session() {
         return;
     }
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/tui_tmux.sh");
-    let out = std::process::Command::new("sh")
-        .arg(script)
-        .arg(env!("CARGO_BIN_EXE_gaitlab"))
-        .output()
-        .unwrap();
+    let shared = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/trials");
+    let capture = std::env::temp_dir().join(format!("gaitlab-tmux-capture-{}", std::process::id()));
+    std::fs::create_dir_all(&capture).unwrap();
+    let mut cmd = std::process::Command::new("sh");
+    cmd.arg(script).arg(env!("CARGO_BIN_EXE_gaitlab")).arg(&capture);
+    if shared.is_dir() {
+        cmd.arg(&shared);
+    } else {
+        eprintln!("the bare-C3D part is skipped: {} is absent", shared.display());
+    }
+    let out = cmd.output().unwrap();
     let text = format!(
         "{}{}",
         String::from_utf8_lossy(&out.stdout),

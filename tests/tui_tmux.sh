@@ -2,13 +2,16 @@
 # Scripted terminal session: start the gaitlab TUI under tmux (100×30), let it analyse the
 # demo, switch views, change the cost (the UI must keep answering keys while the
 # optimization re-runs), export an SVG, quit, and check that the terminal was restored.
-# Usage: tests/tui_tmux.sh path/to/gaitlab [capture-dir]
+# With the shared trials, a second session opens a folder of bare C3Ds (a Plug-in Gait walk
+# and its static, as the capture system wrote them) and shows the walk's moments after Enter.
+# Usage: tests/tui_tmux.sh path/to/gaitlab [capture-dir] [shared-trials-dir]
 set -eu
 BIN=$1
 WORK=$(mktemp -d)
 CAP=${2:-$WORK}
+SHARED=${3:-}
 S="gaitlab-tui-test-$$"
-trap 'tmux kill-session -t "$S" 2>/dev/null || true; rm -rf "$WORK"' EXIT
+trap 'tmux kill-session -t "$S" 2>/dev/null || true; tmux kill-session -t "$S-bare" 2>/dev/null || true; rm -rf "$WORK"' EXIT
 fail() { echo "FAIL: $*"; echo "--- screen ---"; tmux capture-pane -p -t "$S" || true; exit 1; }
 screen() { tmux capture-pane -p -t "$S"; }
 wait_for() { # pattern, seconds
@@ -58,3 +61,27 @@ grep -q -- "-echo " "$WORK/stty" && fail "terminal left without echo"
 screen | grep -q "Trials" && fail "alternate screen not left"
 cat "$WORK/stderr"
 echo "OK: tmux session passed"
+if [ -z "$SHARED" ] || [ ! -d "$SHARED/c3d-vicon-pig-fullbody" ]; then
+  echo "skipped the bare-C3D session: no shared trials"
+  exit 0
+fi
+# A folder of bare C3Ds: the walk is listed as "check" (its marker diameter fitted), the
+# calibration as static; Enter on the walk analyses it to its moments.
+mkdir -p "$WORK/bare"
+cp "$SHARED/c3d-vicon-pig-fullbody/PiG_Motion-FlatFoot-Full.c3d" "$SHARED/c3d-vicon-pig-fullbody/PiG_Calibration-FlatFoot-Full.c3d" "$WORK/bare/"
+S="$S-bare"
+tmux new-session -d -s "$S" -x 120 -y 36 \
+  "'$BIN' tui '$WORK/bare' --out '$WORK/exports-bare' 2>'$WORK/stderr-bare'; echo \"exit=\$?\" > '$WORK/exit-bare'; sleep 60"
+wait_for "static PiG_Calibration" 60
+wait_for "check  PiG_Motion" 60
+# The list: demo, the calibration, the walk.
+tmux send-keys -t "$S" Down Down Enter
+wait_for "analysed in" 60
+tmux send-keys -t "$S" 4
+wait_for "Joint moments" 5
+screen | grep -q "hip, sagittal" || fail "the walk's moments"
+screen > "$CAP/bare_c3d_moments_120x36.txt"
+tmux send-keys -t "$S" q
+i=0; while [ ! -f "$WORK/exit-bare" ] && [ $i -lt 100 ]; do sleep 0.1; i=$((i + 1)); done
+grep -q "exit=0" "$WORK/exit-bare" || fail "exit status of the bare-C3D session"
+echo "OK: bare-C3D session passed"

@@ -286,6 +286,16 @@ pub struct Subject {
 }
 
 impl Subject {
+    /// A subject of whom nothing is known yet.
+    pub fn unknown() -> Subject {
+        Subject {
+            mass_kg: None,
+            height_m: None,
+            source: "unknown".into(),
+            anthropometry: Anthropometry::default(),
+            sources: Default::default(),
+        }
+    }
     /// The values assumed rather than given: (key, value, how).
     pub fn assumed(&self) -> Vec<(subject::Key, f64, subject::SubjectSource)> {
         subject::Key::all()

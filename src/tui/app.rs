@@ -7,6 +7,7 @@
 pub use super::jobs::Qa;
 use super::jobs::{Event, Job, JobKind, Jobs, Outcome};
 use super::keys::{self, Action};
+pub use super::subject::SubjectField;
 use super::theme::Theme;
 pub use super::view::View;
 use crossterm::event::{KeyCode, KeyEvent};
@@ -15,6 +16,7 @@ use gaitlab::pipeline::{Results, Settings};
 use gaitlab::settings::catalog::{self, Rerun};
 use gaitlab::settings::{Effective, Layer, Origin, Preset, layers};
 use gaitlab::trial::Trial;
+use gaitlab::trial::subject::Key;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
 use std::sync::{Arc, Mutex};
@@ -46,6 +48,12 @@ pub struct TrialEntry {
     pub applied: Option<Layer>,
     /// The settings in force (manifest, then edits) and where each value came from.
     pub effective: Effective,
+    /// Subject values typed in the TUI (over the file's and the manifest's; source `tui`).
+    pub given: Vec<(Key, f64)>,
+    /// The subject as the last analysis used it (estimates included, each with its source).
+    pub subject: Option<gaitlab::trial::Subject>,
+    /// Why the last analysis failed (None: it did not, or none ran).
+    pub failed: Option<String>,
 }
 
 impl TrialEntry {
@@ -63,7 +71,16 @@ impl TrialEntry {
             edits: Layer::new(Origin::Tui, ""),
             applied: None,
             effective: Effective::defaults(),
+            given: Vec::new(),
+            subject: None,
+            failed: None,
         }
+    }
+    /// Forget the loaded trial (it is read again, with the subject values, when next analysed).
+    fn unload(&mut self) {
+        self.trial = None;
+        self.inputs.clear();
+        self.applied = None;
     }
     /// The settings in force.
     pub fn settings(&self) -> &Settings {
@@ -138,6 +155,8 @@ pub enum Field {
     Cycle,
     /// A catalogue setting, by its path.
     Setting(&'static str),
+    /// A subject value (mass, height, marker diameter, leg lengths, widths).
+    Subject(SubjectField),
 }
 
 /// Fields in display order: the catalogue's TUI settings, the preset after the cost and the
@@ -152,6 +171,7 @@ pub fn fields() -> Vec<Field> {
             _ => {}
         }
     }
+    out.extend(SubjectField::ALL.iter().map(|f| Field::Subject(*f)));
     out
 }
 
@@ -168,13 +188,14 @@ impl Field {
             Field::Preset => "preset",
             Field::Cycle => "cycle",
             Field::Setting(p) => catalog::by_path(p).map_or(p, |i| i.flag),
+            Field::Subject(f) => f.label(),
         }
     }
     /// Choices cycle with ← → / Enter; the others are typed.
     pub fn is_choice(self) -> bool {
         match self {
             Field::Preset => true,
-            Field::Cycle => false,
+            Field::Cycle | Field::Subject(_) => false,
             Field::Setting(p) => catalog::by_path(p).is_some_and(|i| {
                 !i.choices.is_empty() || matches!(layers::default_text(p).as_deref(), Some("on" | "off"))
             }),
@@ -183,7 +204,7 @@ impl Field {
     /// What a change re-runs (a preset includes the knee, a kinematics setting).
     pub fn rerun(self) -> Rerun {
         match self {
-            Field::Preset | Field::Cycle => Rerun::Everything,
+            Field::Preset | Field::Cycle | Field::Subject(_) => Rerun::Everything,
             Field::Setting(p) => catalog::rerun(p),
         }
     }
@@ -198,6 +219,7 @@ pub fn field_value(e: &TrialEntry, f: Field) -> String {
             (Some(a), Some(b)) => format!("{a}-{b} s"),
             _ => "auto".into(),
         },
+        Field::Subject(f) => f.shown(&e.given, e.subject.as_ref().or(e.trial.as_deref().map(|t| &t.subject))),
         Field::Setting(p) => {
             let v = layers::current_text(s, p).unwrap_or_default();
             if p.ends_with("_hz") && v.parse::<f64>().is_ok() {
@@ -214,6 +236,13 @@ pub fn field_value(e: &TrialEntry, f: Field) -> String {
 pub fn apply_text(e: &mut TrialEntry, f: Field, text: &str) -> std::result::Result<(), String> {
     let mut edits = e.edits.clone();
     match f {
+        Field::Subject(sf) => {
+            // Read with the trial: the loader takes them (source `tui`) and the run follows.
+            let values = sf.parse(text)?;
+            super::subject::set_given(&mut e.given, sf, values);
+            e.unload();
+            return Ok(());
+        }
         Field::Cycle => edits.set_cycle(text, "").map_err(|e| e.to_string())?,
         Field::Preset => {
             let p = Preset::parse(text).map_err(|e| e.to_string())?;
@@ -248,6 +277,7 @@ pub fn step_choice(e: &mut TrialEntry, f: Field, forward: bool) -> std::result::
             next(&all, &field_value(e, f))
         }
         Field::Cycle => return Err("cycle is typed: Enter, then start-end in seconds or auto".into()),
+        Field::Subject(sf) => return Err(format!("{} is typed: Enter, then the value", sf.label())),
         Field::Setting(p) => {
             let current = layers::current_text(e.settings(), p).unwrap_or_default();
             match catalog::by_path(p) {
@@ -260,7 +290,7 @@ pub fn step_choice(e: &mut TrialEntry, f: Field, forward: bool) -> std::result::
 }
 
 /// A trial of a session run: index, what to open, the trial if loaded, its settings and edits.
-type SessionTask = (usize, String, Option<Arc<Trial>>, Settings, Layer);
+type SessionTask = (usize, String, Option<Arc<Trial>>, Settings, Layer, Vec<(Key, f64)>);
 
 /// Message severity of the status line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -278,14 +308,27 @@ struct Cached {
     results: Arc<Results>,
 }
 
-fn load(arg: &str) -> Result<Trial> {
+/// Open a trial as the CLI does ([`gaitlab::session::open`]: protocol detection, static
+/// pairing, subject files), with the subject values typed in the TUI.
+fn load(arg: &str, given: &[(Key, f64)]) -> Result<Trial> {
     let src = gaitlab::trial::TrialSource::from_arg(arg)?;
-    gaitlab::trial::load_trial(&src, &Default::default())
+    let mut typed = gaitlab::trial::Subject::unknown();
+    for (k, v) in given {
+        k.set(&mut typed, *v);
+    }
+    let opts = gaitlab::trial::manifest::LoadOptions {
+        mass_kg: typed.mass_kg,
+        height_m: typed.height_m,
+        anthropometry: typed.anthropometry,
+        given_by: gaitlab::trial::subject::SubjectSource::Tui,
+        ..Default::default()
+    };
+    gaitlab::session::open(&src, &opts, None, false)
 }
 
 /// Load a trial and resolve its settings under the TUI's edits.
-fn load_with(arg: &str, edits: &Layer) -> Result<(Arc<Trial>, Settings)> {
-    let t = load(arg)?;
+fn load_with(arg: &str, edits: &Layer, given: &[(Key, f64)]) -> Result<(Arc<Trial>, Settings)> {
+    let t = load(arg, given)?;
     let s = effective_of(Some(&t), edits)?.settings;
     Ok((Arc::new(t), s))
 }
@@ -293,7 +336,16 @@ fn load_with(arg: &str, edits: &Layer) -> Result<(Arc<Trial>, Settings)> {
 /// The one-line QA of a trial (the trial list's mark and text).
 fn qa_of(t: &Trial, s: &Settings) -> Qa {
     match gaitlab::check::check_in(&gaitlab::context::Context::silent(), t, s) {
-        Ok(r) if !r.ok => Qa::Error(r.errors.join("; ")),
+        Ok(r) if r.static_capture => Qa::Static(format!(
+            "a static (calibration) trial: the subject stands still (markers travel {:.0} mm) — it calibrates the walks paired with it; {} frames at {} Hz",
+            r.travel_m * 1e3,
+            r.frames,
+            r.marker_rate_hz
+        )),
+        Ok(r) if !r.ok => Qa::Error(match &r.preflight {
+            Some(p) if !p.kinematics.can => p.headline(),
+            _ => format!("cannot be analysed: {}", r.errors.join("; ")),
+        }),
         Ok(r) => {
             use gaitlab::signal::qa::{Severity, TrialStatus};
             // The word, then the worst finding as the reason.
@@ -304,8 +356,16 @@ fn qa_of(t: &Trial, s: &Settings) -> Qa {
             let reason = worst.map_or(String::new(), |f| {
                 format!(": {} on {} — {}", f.kind.name(), f.channel, f.detail)
             });
+            let gives = r.preflight.as_ref().map_or(String::new(), |p| {
+                let assumed = if p.assumptions.is_empty() {
+                    String::new()
+                } else {
+                    format!("\nassumed: {}", p.assumptions.join("; "))
+                };
+                format!("\ngives {}{assumed}", p.gives())
+            });
             let text = format!(
-                "{}{reason}\n{} frames at {} Hz, {} plate(s); {} QA finding(s), {} warning(s){}",
+                "{}{reason}{gives}\n{} frames at {} Hz, {} plate(s); {} QA finding(s), {} warning(s){}",
                 r.qa_status.name(),
                 r.frames,
                 r.marker_rate_hz,
@@ -450,18 +510,19 @@ impl App {
 
     /// Load and check every trial in a background job.
     pub fn start_checks(&mut self) {
-        let args: Vec<String> = self.trials.iter().map(|t| t.arg.clone()).collect();
+        let args: Vec<(String, Vec<(Key, f64)>)> =
+            self.trials.iter().map(|t| (t.arg.clone(), t.given.clone())).collect();
         let job = self.jobs.spawn(JobKind::Check, None, move |scope| {
-            for (index, arg) in args.iter().enumerate() {
+            for (index, (arg, given)) in args.iter().enumerate() {
                 if scope.ctx.cancelled() {
                     break;
                 }
-                let (qa, trial) = match load(arg) {
+                let (qa, trial) = match load(arg, given) {
                     Ok(t) => match Settings::for_trial(&t) {
                         Ok(s) => (qa_of(&t, &s), Some(Arc::new(t))),
-                        Err(e) => (Qa::Error(e.to_string()), None),
+                        Err(e) => (Qa::Error(format!("cannot be analysed: {e}")), None),
                     },
-                    Err(e) => (Qa::Error(e.to_string()), None),
+                    Err(e) => (Qa::Error(format!("cannot be read: {e}")), None),
                 };
                 scope.partial(Outcome::Checked { index, qa, trial });
             }
@@ -585,6 +646,8 @@ impl App {
                         let r = Arc::new(*r);
                         if let Some(e) = self.trials.get_mut(index) {
                             e.applied = Some(e.edits.clone());
+                            e.failed = None;
+                            e.subject = Some(r.subject.clone());
                         }
                         if let Some(c) = self.session_cycles.get_mut(index) {
                             *c = Some(Arc::new(r.cycles.clone()));
@@ -616,8 +679,11 @@ impl App {
                         );
                     }
                     Err(err) => {
+                        if let Some(e) = self.trials.get_mut(index) {
+                            e.failed = Some(err.clone());
+                        }
                         // The pane keeps showing the settings of the results in force.
-                        let mut text = err;
+                        let mut text = format!("analysis failed: {err}");
                         if let Some(e) = self.trials.get_mut(index)
                             && let Some(applied) = e.applied.clone()
                             && applied != e.edits
@@ -631,10 +697,30 @@ impl App {
             }
             Outcome::LoadFailed { index, error } => {
                 if let Some(e) = self.trials.get_mut(index) {
-                    e.qa = Qa::Error(error.clone());
+                    e.qa = Qa::Error(format!("cannot be read: {error}"));
+                    e.failed = Some(error.clone());
                 }
-                self.message = (error, Level::Error);
+                self.message = (format!("cannot be read: {error}"), Level::Error);
             }
+            Outcome::SubjectWritten { index, result } => match result {
+                Ok(manifest) => {
+                    if let Some(e) = self.trials.get_mut(index) {
+                        // The manifest holds them now: read from it from here on.
+                        e.arg = manifest.display().to_string();
+                        e.given.clear();
+                        e.unload();
+                    }
+                    self.cache.retain(|c| c.trial != index);
+                    self.message = (
+                        format!(
+                            "subject values written into {} (r re-reads and analyses)",
+                            manifest.display()
+                        ),
+                        Level::Ok,
+                    );
+                }
+                Err(e) => self.message = (format!("subject values not written: {e}"), Level::Error),
+            },
             Outcome::Exported(r) => {
                 self.message = match r {
                     Ok(m) => (m, Level::Ok),
@@ -681,6 +767,7 @@ impl App {
         let edits = e.edits.clone();
         let loaded = e.trial.clone();
         let arg = e.arg.clone();
+        let given = e.given.clone();
         let label = e.label.clone();
         let panic = std::mem::take(&mut self.panic_in_next_job);
         self.cancel();
@@ -696,7 +783,7 @@ impl App {
             }
             let (trial, settings) = match loaded {
                 Some(t) => (t, settings),
-                None => match load_with(&arg, &edits) {
+                None => match load_with(&arg, &edits, &given) {
                     Ok(loaded) => loaded,
                     Err(e) => {
                         return Outcome::LoadFailed {
@@ -816,8 +903,17 @@ impl App {
             .iter()
             .enumerate()
             .filter(|(i, _)| self.session_in[*i] && self.session_cycles[*i].is_none())
-            .filter(|(_, e)| !matches!(e.qa, Qa::Error(_)))
-            .map(|(i, e)| (i, e.arg.clone(), e.trial.clone(), e.settings().clone(), e.edits.clone()))
+            .filter(|(_, e)| !matches!(e.qa, Qa::Error(_) | Qa::Static(_)))
+            .map(|(i, e)| {
+                (
+                    i,
+                    e.arg.clone(),
+                    e.trial.clone(),
+                    e.settings().clone(),
+                    e.edits.clone(),
+                    e.given.clone(),
+                )
+            })
             .collect();
         if todo.is_empty() {
             self.message = ("session: every included trial is analysed".into(), Level::Info);
@@ -828,7 +924,7 @@ impl App {
         }
         let n = todo.len();
         let job = self.jobs.spawn(JobKind::Session, None, move |scope| {
-            for (k, (index, arg, loaded, settings, edits)) in todo.into_iter().enumerate() {
+            for (k, (index, arg, loaded, settings, edits, given)) in todo.into_iter().enumerate() {
                 if scope.ctx.cancelled() {
                     break;
                 }
@@ -840,7 +936,7 @@ impl App {
                 );
                 let (trial, settings) = match loaded {
                     Some(t) => (t, settings),
-                    None => match load_with(&arg, &edits) {
+                    None => match load_with(&arg, &edits, &given) {
                         Ok(loaded) => loaded,
                         Err(e) => {
                             scope.partial(Outcome::LoadFailed {
@@ -969,6 +1065,20 @@ impl App {
                     if f.is_choice() {
                         let r = step_choice(&mut self.trials[self.selected], f, true);
                         self.after_change(f, r);
+                    } else if let Field::Subject(sf) = f {
+                        self.edit = Some(sf.edit_text(&self.entry().given));
+                        self.message = (
+                            format!(
+                                "{}: type the value{} — empty clears it; Enter applies, w writes the typed values into the manifest",
+                                sf.label(),
+                                if sf.keys().len() == 2 {
+                                    " (both legs, or right then left)"
+                                } else {
+                                    ""
+                                }
+                            ),
+                            Level::Info,
+                        );
                     } else {
                         let v = field_value(self.entry(), f);
                         self.edit = Some(v.trim_end_matches(" Hz").trim_end_matches(" s").to_string());
@@ -1007,6 +1117,7 @@ impl App {
                 }
             }
             Action::Cancel => self.cancel(),
+            Action::WriteSubject => self.write_subject(),
             Action::ExportView => self.export(false),
             Action::ExportAll => self.export(true),
             Action::Side => {
@@ -1103,6 +1214,14 @@ impl App {
         self.message = (format!("{} = {v}", f.label()), Level::Info);
         let analysed = self.shown.as_ref().is_some_and(|s| s.0 == self.selected)
             || self.job.as_ref().is_some_and(|j| j.trial == Some(self.selected));
+        if matches!(f, Field::Subject(_)) {
+            // The trial is read again with the value: nothing cached for it holds.
+            let i = self.selected;
+            self.cache.retain(|c| c.trial != i);
+            if let Some(c) = self.session_cycles.get_mut(i) {
+                *c = None;
+            }
+        }
         if analysed && f.rerun() != Rerun::Export {
             // run_selected re-uses the cached upstream results when only muscle,
             // optimization or EMG settings changed.
@@ -1130,6 +1249,32 @@ impl App {
     }
 
     /// Export the current view (SVG) or everything, in a background job.
+    /// `w`: the subject values typed for the selected trial into its manifest (a bare
+    /// capture gets `<capture>.toml`, as `gaitlab init` writes it), in the background.
+    fn write_subject(&mut self) {
+        let e = self.entry();
+        if e.given.is_empty() {
+            self.message = (
+                "no subject values typed for this trial: nothing to write (Tab to the settings pane, then mass, height, …)".into(),
+                Level::Info,
+            );
+            return;
+        }
+        if e.arg == "demo" {
+            self.message = ("the embedded demo has no manifest to write into".into(), Level::Warn);
+            return;
+        }
+        let (path, given, index) = (PathBuf::from(&e.arg), e.given.clone(), self.selected);
+        let job = self
+            .jobs
+            .spawn(JobKind::Export, Some(index), move |_| Outcome::SubjectWritten {
+                index,
+                result: gaitlab::session::write_subject(&path, &given).map_err(|e| e.to_string()),
+            });
+        self.message = ("writing the subject values…".into(), Level::Info);
+        self.export_job = Some(job);
+    }
+
     fn export(&mut self, all: bool) {
         let Some(r) = self.results().cloned() else {
             self.message = (

@@ -49,6 +49,8 @@ pub enum Qa {
     Ok(String),
     Warn(String),
     Error(String),
+    /// A static (calibration) trial: paired with its walks, not analysed on its own.
+    Static(String),
 }
 
 /// What a job hands back.
@@ -69,6 +71,11 @@ pub enum Outcome {
     },
     /// Trial `index` could not be loaded.
     LoadFailed { index: usize, error: String },
+    /// Subject values written into trial `index`'s manifest (its path), or why not.
+    SubjectWritten {
+        index: usize,
+        result: Result<std::path::PathBuf, String>,
+    },
     /// An export: what was written, or why not.
     Exported(Result<String, String>),
     /// The job ended without a result of its own (a check job that has sent them all).

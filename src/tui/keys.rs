@@ -29,6 +29,8 @@ pub enum Action {
     Side,
     /// Session view: include / leave out the selected trial.
     Toggle,
+    /// Write the subject values typed in the TUI into the trial's manifest.
+    WriteSubject,
 }
 
 /// (keys shown in the help, description, action).
@@ -66,6 +68,11 @@ pub const BINDINGS: &[(&str, &str, Action)] = &[
         "E",
         "export everything: CSV, SVG figures, SAGA, OpenSim tables and inputs, C3D with the results",
         Action::ExportAll,
+    ),
+    (
+        "w",
+        "write the subject values typed in the settings pane into the trial's manifest (a bare capture gets <capture>.toml)",
+        Action::WriteSubject,
     ),
     ("t", "next colour theme", Action::Theme),
     (
@@ -106,6 +113,7 @@ pub fn action(k: &KeyEvent) -> Option<Action> {
         KeyCode::Char('e') => Action::ExportView,
         KeyCode::Char('E') => Action::ExportAll,
         KeyCode::Char('t') => Action::Theme,
+        KeyCode::Char('w') => Action::WriteSubject,
         KeyCode::Char('s') => Action::Side,
         KeyCode::Char(' ') => Action::Toggle,
         _ => return None,

@@ -7,6 +7,7 @@
 pub mod app;
 pub mod jobs;
 pub mod keys;
+pub mod subject;
 #[cfg(test)]
 mod tests;
 pub mod theme;

@@ -737,3 +737,130 @@ fn each_view_shows_what_it_is_about() {
         }
     }
 }
+
+fn wait_checks(app: &mut App) {
+    let t = Instant::now();
+    while app.check_job.is_some() && t.elapsed() < Duration::from_secs(120) {
+        app.poll();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    app.poll();
+}
+
+/// A folder of bare C3Ds as they come off the capture system (a Plug-in Gait walk and its
+/// static, nothing else), plus one cut short: the TUI detects the protocol, pairs the
+/// static by what it holds, lists the static as static and the broken file as unreadable,
+/// analyses the walk to its moments on Enter with the marker diameter it fitted, takes a
+/// mass typed in the subject fields (source `tui`) and writes it into a new manifest on `w`.
+#[test]
+fn a_folder_of_bare_c3ds_reaches_its_moments_and_takes_subject_values() {
+    let Some(shared) = common::shared_trials() else {
+        eprintln!("skipped: ../shared/trials is absent");
+        return;
+    };
+    let dir = std::env::temp_dir().join(format!("gaitlab-tui-bare-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    for f in ["PiG_Motion-FlatFoot-Full.c3d", "PiG_Calibration-FlatFoot-Full.c3d"] {
+        std::fs::copy(shared.join("c3d-vicon-pig-fullbody").join(f), dir.join(f)).unwrap();
+    }
+    let bytes = std::fs::read(shared.join("c3d-opensim-walking2/walking2.c3d")).unwrap();
+    std::fs::write(dir.join("broken.c3d"), &bytes[..3000]).unwrap();
+    let trials = crate::tui::app::discover(std::slice::from_ref(&dir));
+    assert_eq!(trials.len(), 4, "demo and the three files: {trials:?}");
+    let mut app = App::new(trials, Theme::load("dark").unwrap(), dir.join("out"));
+    app.start_checks();
+    wait_checks(&mut app);
+    let find = |app: &App, name: &str| app.trials.iter().position(|t| t.arg.ends_with(name)).unwrap();
+    let (walk, cal, broken) = (
+        find(&app, "PiG_Motion-FlatFoot-Full.c3d"),
+        find(&app, "PiG_Calibration-FlatFoot-Full.c3d"),
+        find(&app, "broken.c3d"),
+    );
+    use crate::tui::app::Qa;
+    assert!(matches!(&app.trials[cal].qa, Qa::Static(_)), "{:?}", app.trials[cal].qa);
+    assert!(
+        matches!(&app.trials[broken].qa, Qa::Error(e) if e.starts_with("cannot be read")),
+        "{:?}",
+        app.trials[broken].qa
+    );
+    // The walk: its protocol detected, the static paired, the fitted diameter said.
+    match &app.trials[walk].qa {
+        Qa::Warn(s) => assert!(
+            s.starts_with("check") && s.contains("marker_diameter_m") && s.contains("kinetics"),
+            "{s}"
+        ),
+        other => panic!("walk: {other:?}"),
+    }
+    let t = app.trials[walk].trial.clone().expect("loaded by the check");
+    assert_eq!(t.protocol.as_deref(), Some("pig-fullbody"));
+    assert!(t.static_markers.is_some(), "static paired");
+    app.selected = cal;
+    assert!(screen(&app, 100, 30).contains("◦ static"));
+    app.selected = broken;
+    let s = screen(&app, 100, 30);
+    assert!(s.contains("✗ cannot") && s.contains("cannot be read"), "{s}");
+    // Enter on the walk: moments.
+    app.selected = walk;
+    key(&mut app, KeyCode::Enter);
+    wait(&mut app);
+    let r = app
+        .results()
+        .cloned()
+        .unwrap_or_else(|| panic!("analysed: {}", app.message.0));
+    assert!(r.dynamics.is_some(), "kinetics");
+    assert_eq!(
+        r.subject
+            .sources
+            .get("marker_diameter_m")
+            .map(|s| s.to_string())
+            .as_deref(),
+        Some("estimated:vendor_joint_centres")
+    );
+    app.view = View::Moments;
+    let s = screen(&app, 160, 48);
+    assert!(
+        s.contains("Joint moments") && s.contains("hip, sagittal") && s.contains("N·m/kg"),
+        "{s}"
+    );
+    // The subject fields: the diameter shown with its source, a mass typed in.
+    let diameter = crate::tui::app::fields()
+        .iter()
+        .position(|f| *f == Field::Subject(crate::tui::app::SubjectField::MarkerDiameter))
+        .unwrap();
+    app.focus = Focus::Settings;
+    app.field = diameter;
+    let s = screen(&app, 160, 48);
+    assert!(pane_row(&s, "marker-diameter").contains("16.0 mm (est.)"), "{s}");
+    app.field = diameter - 2;
+    type_into(&mut app, "700");
+    assert_eq!(app.message.1, Level::Error, "700 kg is refused: {}", app.message.0);
+    assert!(app.message.0.contains("mass_kg"), "{}", app.message.0);
+    type_into(&mut app, "50.5");
+    wait(&mut app);
+    let r = app.results().cloned().unwrap();
+    assert_eq!(r.subject.mass_kg, Some(50.5), "{}", app.message.0);
+    assert_eq!(
+        r.subject.sources.get("mass_kg").map(|s| s.to_string()).as_deref(),
+        Some("tui")
+    );
+    assert!(pane_row(&screen(&app, 160, 48), "mass").contains("50.5 kg (tui)"));
+    // w: into <capture>.toml, which the trial is read from from now on.
+    key(&mut app, KeyCode::Char('w'));
+    wait(&mut app);
+    let manifest = dir.join("PiG_Motion-FlatFoot-Full.toml");
+    assert_eq!(app.message.1, Level::Ok, "{}", app.message.0);
+    let text = std::fs::read_to_string(&manifest).unwrap();
+    let table: toml::Table = toml::from_str(&text).unwrap();
+    assert_eq!(table["subject"]["mass_kg"].as_float(), Some(50.5), "{text}");
+    assert_eq!(app.trials[walk].arg, manifest.display().to_string());
+    // The broken file: Enter says it failed, in the list, the detail and the status bar.
+    app.selected = broken;
+    app.focus = Focus::Trials;
+    key(&mut app, KeyCode::Enter);
+    wait(&mut app);
+    assert_eq!(app.message.1, Level::Error);
+    let s = screen(&app, 160, 48);
+    assert!(s.contains("✗ failed") && s.contains("The analysis failed"), "{s}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -31,7 +31,12 @@ pub fn draw(f: &mut Frame, app: &App) {
         .split(rows[1]);
     let left = Layout::default()
         .direction(Direction::Vertical)
-        .constraints([Constraint::Min(4), Constraint::Length(fields().len() as u16 + 2)])
+        // The trial list as long as it needs up to two fifths of the height (at least 4
+        // rows); the settings pane takes the rest and scrolls.
+        .constraints([
+            Constraint::Length((app.trials.len() as u16 + 2).clamp(4, (cols[0].height * 2 / 5).max(4))),
+            Constraint::Min(4),
+        ])
         .split(cols[0]);
     draw_trials(f, app, left[0]);
     draw_settings(f, app, left[1]);
@@ -87,11 +92,14 @@ fn draw_trials(f: &mut Frame, app: &App, area: Rect) {
         .map(|t| {
             // The mark and the QA word (good, check, bad); "bad" is red, not analysable too.
             let (mark, word, color) = match &t.qa {
+                // An analysis that failed shows so, whatever the check said.
+                _ if t.failed.is_some() => ("✗", "failed", th.error),
+                Qa::Static(_) => ("◦", "static", th.muted),
                 Qa::Pending => ("…", "", th.muted),
-                Qa::Ok(_) => ("✓", "good ", th.ok),
-                Qa::Warn(s) if s.starts_with("bad") => ("✗", "bad  ", th.error),
-                Qa::Warn(_) => ("!", "check", th.warning),
-                Qa::Error(_) => ("✗", "error", th.error),
+                Qa::Ok(_) => ("✓", "good  ", th.ok),
+                Qa::Warn(s) if s.starts_with("bad") => ("✗", "bad   ", th.error),
+                Qa::Warn(_) => ("!", "check ", th.warning),
+                Qa::Error(_) => ("✗", "cannot", th.error),
             };
             ListItem::new(Line::from(vec![
                 Span::styled(format!("{mark} {word} "), Style::default().fg(color)),
@@ -111,9 +119,13 @@ fn draw_settings(f: &mut Frame, app: &App, area: Rect) {
     let e = app.entry();
     let focused = app.focus == Focus::Settings;
     let width = fields().iter().map(|f| f.label().chars().count()).max().unwrap_or(0) + 1;
+    // The pane scrolls to keep the selected field in sight (the subject fields come last).
+    let visible = area.height.saturating_sub(2).max(1) as usize;
+    let skip = app.field.saturating_sub(visible - 1);
     let lines: Vec<Line> = fields()
         .iter()
         .enumerate()
+        .skip(skip)
         .map(|(i, fl)| {
             let sel = focused && i == app.field;
             let value = match (&app.edit, sel) {
@@ -163,6 +175,7 @@ fn draw_session(f: &mut Frame, app: &App, area: Rect) {
                 Qa::Ok(_) => ("ok  ", th.ok),
                 Qa::Warn(_) => ("warn", th.warning),
                 Qa::Error(_) => ("err ", th.error),
+                Qa::Static(_) => ("stat", th.muted),
                 Qa::Pending => ("…   ", th.muted),
             };
             let cycles = match &app.session_cycles[i] {
@@ -268,7 +281,12 @@ fn draw_no_results(f: &mut Frame, app: &App, area: Rect, title: &str, focused: b
         (Some(j), _) if j.trial == Some(app.selected) => {
             "analysing… the results appear here when the run finishes".to_string()
         }
-        (_, Qa::Error(e)) => format!("This trial cannot be analysed: {e}"),
+        _ if app.entry().failed.is_some() => format!(
+            "The analysis failed: {}\n\nChange what it names (settings or subject values in the settings pane) and press r.",
+            app.entry().failed.as_deref().unwrap_or_default()
+        ),
+        (_, Qa::Static(s)) => format!("This is {s}. Open a walk of the same subject."),
+        (_, Qa::Error(e)) => format!("This trial {e}"),
         (_, Qa::Warn(s)) | (_, Qa::Ok(s)) => format!("{s}\n\nEnter (in Trials) or r analyses the trial."),
         _ => "Checking the trial…".to_string(),
     };
