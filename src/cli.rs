@@ -709,23 +709,7 @@ fn batch_command(a: &BatchArgs) -> gaitlab::error::Result<i32> {
             layer.set(&e.path, e.value, e.detail);
         }
     }
-    let (tasks, statics) = batch::plan(&a.trials);
-    for p in &statics {
-        println!(
-            "  static  {}: a static (calibration) trial — not analysed on its own, paired with the walks beside it",
-            p.display()
-        );
-    }
-    if tasks.is_empty() {
-        return Err(gaitlab::error::Error::Trial(format!(
-            "no trials (manifests or .c3d) under {}",
-            a.trials
-                .iter()
-                .map(|p| p.display().to_string())
-                .collect::<Vec<_>>()
-                .join(", ")
-        )));
-    }
+    let tasks = batch_tasks(&a.trials)?;
     if let Some(dir) = &a.slurm {
         let s = batch::SlurmOptions {
             partition: a.slurm_partition.clone(),
@@ -801,6 +785,28 @@ fn batch_command(a: &BatchArgs) -> gaitlab::error::Result<i32> {
         .collect();
     let rep = batch::merge(out, normative.as_ref(), &runs)?;
     Ok(report(&rep, out))
+}
+
+/// The batch's trials under `paths`, the statics found in folders named and left out.
+fn batch_tasks(paths: &[std::path::PathBuf]) -> gaitlab::error::Result<Vec<gaitlab::batch::Task>> {
+    let (tasks, statics) = gaitlab::batch::plan(paths);
+    for p in &statics {
+        println!(
+            "  static  {}: a static (calibration) trial — not analysed on its own, paired with the walks beside it",
+            p.display()
+        );
+    }
+    if tasks.is_empty() {
+        return Err(gaitlab::error::Error::Trial(format!(
+            "no trials (manifests or .c3d) under {}",
+            paths
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        )));
+    }
+    Ok(tasks)
 }
 
 #[cfg(test)]

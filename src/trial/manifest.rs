@@ -213,7 +213,7 @@ pub struct LoadOptions {
     /// Vertical force below which a foot is unloaded (N).
     pub contact_threshold_n: f64,
     /// Static (calibration) trial, overriding the manifest's; for a bare C3D without one, a
-    /// static trial beside it is looked for (a .c3d named …static… or …cal…).
+    /// static trial beside it is looked for by what it holds (`session::open`).
     pub static_path: Option<PathBuf>,
     /// Subject measurements overriding the manifest's and the file's.
     pub anthropometry: super::Anthropometry,

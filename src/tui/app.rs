@@ -1058,34 +1058,7 @@ impl App {
                     _ => self.view = self.view.step(if fwd { 1 } else { -1 }),
                 }
             }
-            Action::Enter => match self.focus {
-                Focus::Trials => self.run_selected(),
-                Focus::Settings => {
-                    let f = fields[self.field];
-                    if f.is_choice() {
-                        let r = step_choice(&mut self.trials[self.selected], f, true);
-                        self.after_change(f, r);
-                    } else if let Field::Subject(sf) = f {
-                        self.edit = Some(sf.edit_text(&self.entry().given));
-                        self.message = (
-                            format!(
-                                "{}: type the value{} — empty clears it; Enter applies, w writes the typed values into the manifest",
-                                sf.label(),
-                                if sf.keys().len() == 2 {
-                                    " (both legs, or right then left)"
-                                } else {
-                                    ""
-                                }
-                            ),
-                            Level::Info,
-                        );
-                    } else {
-                        let v = field_value(self.entry(), f);
-                        self.edit = Some(v.trim_end_matches(" Hz").trim_end_matches(" s").to_string());
-                    }
-                }
-                Focus::Plot => {}
-            },
+            Action::Enter => self.enter(),
             Action::NextTab => self.set_view(self.view.step(1)),
             Action::PrevTab => self.set_view(self.view.step(-1)),
             Action::Tab(i) => self.set_view(View::ALL[i.min(View::ALL.len() - 1)]),
@@ -1093,64 +1066,103 @@ impl App {
             Action::PrevPage => self.page = self.page.saturating_sub(1),
             Action::Run if self.view.is_session() => self.run_session(),
             Action::Run => self.rerun_selected(),
-            Action::Toggle => {
-                if self.view.is_session() {
-                    let i = self.selected;
-                    self.session_in[i] = !self.session_in[i];
-                    let label = &self.trials[i].label;
-                    self.message = (
-                        format!(
-                            "{label} {} the session mean",
-                            if self.session_in[i] {
-                                "included in"
-                            } else {
-                                "left out of"
-                            }
-                        ),
-                        Level::Info,
-                    );
-                } else {
-                    self.message = (
-                        "Space includes / leaves out a trial in the Session view".into(),
-                        Level::Info,
-                    );
-                }
-            }
+            Action::Toggle => self.toggle(),
             Action::Cancel => self.cancel(),
             Action::WriteSubject => self.write_subject(),
             Action::ExportView => self.export(false),
             Action::ExportAll => self.export(true),
-            Action::Side => {
-                // Right muscle k ↔ its left twin k_l (muscle lists with both legs).
-                let keys = self
-                    .results()
-                    .map(|r| gaitlab::plot::muscle_keys(r))
-                    .unwrap_or_default();
-                if let Some(key) = keys.get(self.muscle) {
-                    let twin = match key.strip_suffix("_l") {
-                        Some(right) => right.to_string(),
-                        None => format!("{key}_l"),
-                    };
-                    match keys.iter().position(|k| *k == twin) {
-                        Some(i) => {
-                            self.muscle = i;
-                            self.message = (twin, Level::Info);
-                        }
-                        None => {
-                            self.message = (
-                                "one leg's muscles only: set --muscles both (or [settings] muscles = \"both\")".into(),
-                                Level::Info,
-                            )
-                        }
-                    }
-                }
-            }
+            Action::Side => self.other_side(),
             Action::Theme => {
                 let names = Theme::names();
                 let i = names.iter().position(|n| *n == self.theme.name).unwrap_or(0);
                 if let Ok(t) = Theme::load(names[(i + 1) % names.len()]) {
                     self.message = (format!("theme {}", t.name), Level::Info);
                     self.theme = t;
+                }
+            }
+        }
+    }
+
+    /// Enter: analyse (trials), edit or step a field (settings).
+    fn enter(&mut self) {
+        let fields = fields();
+        match self.focus {
+            Focus::Trials => self.run_selected(),
+            Focus::Settings => {
+                let f = fields[self.field];
+                if f.is_choice() {
+                    let r = step_choice(&mut self.trials[self.selected], f, true);
+                    self.after_change(f, r);
+                } else if let Field::Subject(sf) = f {
+                    self.edit = Some(sf.edit_text(&self.entry().given));
+                    self.message = (
+                        format!(
+                            "{}: type the value{} — empty clears it; Enter applies, w writes the typed values into the manifest",
+                            sf.label(),
+                            if sf.keys().len() == 2 {
+                                " (both legs, or right then left)"
+                            } else {
+                                ""
+                            }
+                        ),
+                        Level::Info,
+                    );
+                } else {
+                    let v = field_value(self.entry(), f);
+                    self.edit = Some(v.trim_end_matches(" Hz").trim_end_matches(" s").to_string());
+                }
+            }
+            Focus::Plot => {}
+        }
+    }
+
+    /// Space: include / leave out the selected trial in the session view.
+    fn toggle(&mut self) {
+        if self.view.is_session() {
+            let i = self.selected;
+            self.session_in[i] = !self.session_in[i];
+            let label = &self.trials[i].label;
+            self.message = (
+                format!(
+                    "{label} {} the session mean",
+                    if self.session_in[i] {
+                        "included in"
+                    } else {
+                        "left out of"
+                    }
+                ),
+                Level::Info,
+            );
+        } else {
+            self.message = (
+                "Space includes / leaves out a trial in the Session view".into(),
+                Level::Info,
+            );
+        }
+    }
+
+    /// `s`: the same muscle of the other leg.
+    fn other_side(&mut self) {
+        // Right muscle k ↔ its left twin k_l (muscle lists with both legs).
+        let keys = self
+            .results()
+            .map(|r| gaitlab::plot::muscle_keys(r))
+            .unwrap_or_default();
+        if let Some(key) = keys.get(self.muscle) {
+            let twin = match key.strip_suffix("_l") {
+                Some(right) => right.to_string(),
+                None => format!("{key}_l"),
+            };
+            match keys.iter().position(|k| *k == twin) {
+                Some(i) => {
+                    self.muscle = i;
+                    self.message = (twin, Level::Info);
+                }
+                None => {
+                    self.message = (
+                        "one leg's muscles only: set --muscles both (or [settings] muscles = \"both\")".into(),
+                        Level::Info,
+                    )
                 }
             }
         }
