@@ -45,7 +45,8 @@ pub fn plan(paths: &[PathBuf]) -> (Vec<Task>, Vec<PathBuf>) {
     found.retain(|p| {
         let given = paths.iter().any(|g| g == p);
         let is_static = !given
-            && p.extension().is_some_and(|e| e.eq_ignore_ascii_case("c3d"))
+            && p.extension()
+                .is_some_and(|e| e.eq_ignore_ascii_case("c3d") || e.eq_ignore_ascii_case("trc"))
             && crate::session::is_static_capture(p);
         if is_static {
             statics.push(p.clone());

@@ -117,7 +117,7 @@ pub fn report(trial: &Trial, prepared: &Prepared, signal_warnings: &[Warning]) -
     // A subject who stands still is a static (calibration) trial, not a walk without a cycle.
     let still = crate::trial::probe::Stillness::of(&trial.markers);
     let travel_m = still.travel_m;
-    let static_capture = still.is_static() && prepared.cycle.is_none();
+    let static_capture = still.is_static();
     if prepared.cycle.is_none() && !static_capture {
         errors.push("no cycle to analyse (see warnings)".into());
     }

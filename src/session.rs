@@ -116,7 +116,17 @@ pub fn find_static(walk: &Trial, protocol: Option<&Protocol>) -> Vec<StaticCandi
     };
     let mut found: Vec<PathBuf> = rd
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| has_ext(p, "c3d") && std::fs::canonicalize(p).map_or(true, |c| c != own))
+        .filter(|p| {
+            has_ext(
+                p,
+                if has_ext(&walk.markers.path, "trc") {
+                    "trc"
+                } else {
+                    "c3d"
+                },
+            )
+        })
+        .filter(|p| std::fs::canonicalize(p).map_or(true, |c| c != own))
         .collect();
     found.sort_by_key(|p| (!has_static_name(p), p.clone()));
     let mut out = Vec::new();
@@ -257,7 +267,11 @@ fn manifest_text(t: &Trial, capture: &Path, stat: Option<&Path>, tables: &ModelT
         }
     }
     if !t.plates.is_empty() {
-        let _ = writeln!(s, "\n[forces]\nfile = {}", file(capture));
+        let _ = writeln!(
+            s,
+            "\n[forces]\nfile = {}",
+            file(t.forces_path.as_deref().unwrap_or(capture))
+        );
     }
     let with_static = stat.map(|p| format!(", static {}", file(p))).unwrap_or_default();
     Ok((s, format!("{note}{with_static}")))
@@ -514,7 +528,7 @@ pub fn discover_trials(paths: &[PathBuf]) -> Vec<PathBuf> {
             .filter_map(|p| crate::io::read_text_limited(p, crate::io::MAX_TEXT_BYTES).ok())
             .collect();
         for p in &here {
-            if has_ext(p, "c3d") {
+            if has_ext(p, "c3d") || has_ext(p, "trc") {
                 let name = p
                     .file_name()
                     .map(|n| n.to_string_lossy().to_string())
@@ -547,6 +561,10 @@ fn has_ext(p: &Path, e: &str) -> bool {
 pub(crate) fn is_trial_file(p: &Path) -> bool {
     if has_ext(p, "c3d") {
         return true;
+    }
+    // A TRC is a trial with its ground reactions beside it (a static one too: told later).
+    if has_ext(p, "trc") {
+        return crate::trial::manifest::grf_beside(p).is_some();
     }
     has_ext(p, "toml")
         && crate::io::read_text_limited(p, crate::io::MAX_TEXT_BYTES)

@@ -100,7 +100,9 @@ pub(crate) fn run(
     let prepared = super::prepare_with(ctx, trial, settings, protocol.as_ref())?;
     let signal_ms = t0.elapsed().as_secs_f64() * 1e3;
     let mut subject = super::subject_for(ctx, trial, &prepared);
-    let static_capture = prepared.cycle.is_none() && crate::trial::probe::Stillness::of(&trial.markers).is_static();
+    // Markers that do not travel are a static, whatever events or plates suggest (the walk's
+    // ground reactions beside a static TRC, say).
+    let static_capture = crate::trial::probe::Stillness::of(&trial.markers).is_static();
     let t1 = std::time::Instant::now();
     let (kinematics, measure) = match (&protocol, &prepared.cycle) {
         _ if static_capture => (

@@ -160,7 +160,8 @@ pub(crate) struct LabSpec {
 pub enum TrialSource {
     /// A trial.toml manifest.
     Manifest(PathBuf),
-    /// A bare C3D file (markers and plates in one file).
+    /// A bare capture: a C3D file (markers and plates in one file), or a TRC with its ground
+    /// reactions (.mot/.sto) found beside it ([`grf_beside`]).
     C3d(PathBuf),
 }
 
@@ -188,9 +189,9 @@ impl TrialSource {
         }
         match ext(path).as_str() {
             "toml" => Ok(TrialSource::Manifest(path.to_path_buf())),
-            "c3d" => Ok(TrialSource::C3d(path.to_path_buf())),
+            "c3d" | "trc" => Ok(TrialSource::C3d(path.to_path_buf())),
             e => Err(Error::Trial(format!(
-                "{}: '.{e}' is not a trial; give a manifest (.toml), a folder holding trial.toml, or a .c3d",
+                "{}: '.{e}' is not a trial; give a manifest (.toml), a folder holding trial.toml, a .c3d or a .trc",
                 path.display()
             ))),
         }
@@ -555,7 +556,9 @@ fn input_paths(
     manifest_path: Option<&Path>,
 ) -> Result<(PathBuf, Option<PathBuf>, Option<PathBuf>)> {
     let (Some(m), Some(mp)) = (manifest, manifest_path) else {
-        return Ok((source.path().to_path_buf(), None, None));
+        let capture = source.path().to_path_buf();
+        let forces = (ext(&capture) == "trc").then(|| grf_beside(&capture)).flatten();
+        return Ok((capture, forces, None));
     };
     let markers = resolve_file(mp, "markers.file", &m.markers.file)?;
     let forces = m
@@ -570,6 +573,39 @@ fn input_paths(
         .map(|s| resolve_file(mp, "markers.static", s))
         .transpose()?;
     Ok((markers, forces, stat))
+}
+
+/// The ground reactions of a bare TRC: the .mot/.sto beside it whose name says "grf" or
+/// "force", the one starting with the TRC's own name first, else the only one (OpenSim's
+/// `subject01_walk1.trc` + `subject01_walk1_grf.mot`, `walk.trc` + `grf_walk.mot`).
+pub fn grf_beside(trc: &Path) -> Option<PathBuf> {
+    let dir = trc
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let stem = trc.file_stem()?.to_string_lossy().to_ascii_lowercase();
+    let mut found: Vec<PathBuf> = std::fs::read_dir(dir)
+        .ok()?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| matches!(ext(p).as_str(), "mot" | "sto"))
+        .filter(|p| {
+            let n = p
+                .file_stem()
+                .map(|s| s.to_string_lossy().to_ascii_lowercase())
+                .unwrap_or_default();
+            n.contains("grf") || n.contains("force")
+        })
+        .collect();
+    found.sort();
+    let own = found.iter().find(|p| {
+        p.file_stem()
+            .is_some_and(|n| n.to_string_lossy().to_ascii_lowercase().starts_with(&stem))
+    });
+    match (own, found.len()) {
+        (Some(p), _) => Some(p.clone()),
+        (None, 1) => found.pop(),
+        _ => None,
+    }
 }
 
 /// A lab axis the manifest gives (`key` "lab.up" or "lab.forward").

@@ -2,7 +2,7 @@
 //! stands still in it — what pairing a walk with its static trial needs.
 
 use super::MarkerData;
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::math::Vec3;
 use std::path::Path;
 
@@ -11,7 +11,14 @@ pub use super::c3d::C3dSummary;
 /// The labels, subjects and frame count of a C3D from its header and parameters alone.
 pub fn summary(path: &Path, subject: Option<&str>) -> Result<C3dSummary> {
     if !path.extension().is_some_and(|e| e.eq_ignore_ascii_case("c3d")) {
-        return Err(Error::format(path, "", "not a .c3d"));
+        // A TRC names no subject: its labels from the markers.
+        let m = markers(path, None)?;
+        return Ok(C3dSummary {
+            labels: m.markers.iter().map(|t| t.name.clone()).collect(),
+            subjects: Vec::new(),
+            frames: m.frames,
+            rate_hz: m.rate_hz,
+        });
     }
     super::c3d::read_summary(path, subject)
 }
