@@ -33,14 +33,31 @@ pub struct Task {
 /// ([`crate::session::discover_trials`]), ids unique (the file stem, else parent_stem, else
 /// with a number).
 pub fn tasks(paths: &[PathBuf]) -> Vec<Task> {
-    plan(paths).0
+    plan(paths).tasks
 }
 
-/// The trials under `paths` as [`tasks`], and the static (calibration) captures found in
-/// folders, left out: they calibrate the walks beside them and have no cycle of their own
-/// (a file named directly is always a task).
-pub fn plan(paths: &[PathBuf]) -> (Vec<Task>, Vec<PathBuf>) {
-    let mut found = crate::session::discover_trials(paths);
+/// What a batch over `paths` runs and what it leaves out.
+#[derive(Debug, Clone, Default)]
+pub struct Plan {
+    pub tasks: Vec<Task>,
+    /// Static (calibration) captures found in folders: they calibrate the walks beside them
+    /// and have no cycle of their own (a file named directly is always a task).
+    pub statics: Vec<PathBuf>,
+    /// Files passed over, with why: special files, names a task list cannot carry (a
+    /// newline, tab or carriage return; not UTF-8) — rename them.
+    pub skipped: Vec<(PathBuf, String)>,
+}
+
+/// The batch's trials under `paths` (see [`Plan`]).
+pub fn plan(paths: &[PathBuf]) -> Plan {
+    let (mut found, mut skipped) = crate::session::discover(paths);
+    found.retain(|p| match task_name_problem(p) {
+        Some(why) => {
+            skipped.push((p.clone(), why));
+            false
+        }
+        None => true,
+    });
     let mut statics = Vec::new();
     found.retain(|p| {
         let given = paths.iter().any(|g| g == p);
@@ -53,7 +70,22 @@ pub fn plan(paths: &[PathBuf]) -> (Vec<Task>, Vec<PathBuf>) {
         }
         !is_static
     });
-    (name_tasks(found), statics)
+    Plan {
+        tasks: name_tasks(found),
+        statics,
+        skipped,
+    }
+}
+
+/// Why a path cannot be a task (tasks.tsv is one `id<TAB>path` line per task, read back by
+/// the array's shell script and by `--merge`): None when it can.
+fn task_name_problem(p: &Path) -> Option<String> {
+    let Some(text) = p.to_str() else {
+        return Some("its name is not UTF-8: the task list cannot carry it — rename it".into());
+    };
+    text.chars()
+        .any(|c| c == '\n' || c == '\r' || c == '\t' || c == '\0')
+        .then(|| "its name holds a newline, tab or carriage return: the task list cannot carry it — rename it".into())
 }
 
 /// Tasks with unique ids for `found`.
@@ -700,6 +732,35 @@ fn shell_quote(s: &str) -> String {
     format!("'{}'", s.replace('\'', r"'\''"))
 }
 
+/// Every value written into the array script, checked: `#SBATCH` lines are not shell-quoted
+/// (sbatch reads them itself), so a value may hold only what its option takes, and no value
+/// may hold a line break (which would start a shell line of its own).
+fn check_slurm_values(dir: &Path, s: &SlurmOptions) -> Result<()> {
+    let refuse = |what: &str, v: &str, takes: &str| {
+        Err(Error::setting(
+            what,
+            format!("{:?}: expected {takes}; not written into the Slurm script", v),
+        ))
+    };
+    let only = |v: &str, extra: &str| !v.is_empty() && v.chars().all(|c| c.is_ascii_alphanumeric() || extra.contains(c));
+    if let Some(p) = &s.partition
+        && !only(p, "_-.,")
+    {
+        return refuse("--slurm-partition", p, "partition names (letters, digits, _ - . ,)");
+    }
+    if !only(&s.time, ":-") {
+        return refuse("--slurm-time", &s.time, "a time limit such as 00:30:00 or 1-12:00:00");
+    }
+    if !only(&s.mem, "") {
+        return refuse("--slurm-mem", &s.mem, "a memory size such as 2G or 500M");
+    }
+    let d = dir.to_string_lossy();
+    if dir.to_str().is_none() || d.chars().any(|c| c.is_control()) {
+        return refuse("--slurm", &d, "a folder name without line breaks or control characters, in UTF-8");
+    }
+    Ok(())
+}
+
 /// Write `<dir>/tasks.tsv` and `<dir>/gaitlab-array.sh`: one array task per trial, each
 /// running `gaitlab run` (this executable) with the same settings into `<dir>/<id>`, logs
 /// in `<dir>/logs/%A_%a.{out,err}`. Returns the script's path; submit it with `sbatch`.
@@ -707,6 +768,7 @@ pub fn write_slurm(dir: &Path, tasks: &[Task], layer: &Layer, s: &SlurmOptions) 
     if tasks.is_empty() {
         return Err(Error::Trial("no trials found: nothing to submit".into()));
     }
+    check_slurm_values(dir, s)?;
     std::fs::create_dir_all(dir.join("logs")).map_err(|e| Error::io(dir, e))?;
     let dir = std::fs::canonicalize(dir).map_err(|e| Error::io(dir, e))?;
     write_tasks(&dir, tasks)?;

@@ -789,16 +789,19 @@ fn batch_command(a: &BatchArgs) -> gaitlab::error::Result<i32> {
 
 /// The batch's trials under `paths`, the statics found in folders named and left out.
 fn batch_tasks(paths: &[std::path::PathBuf]) -> gaitlab::error::Result<Vec<gaitlab::batch::Task>> {
-    let (tasks, statics) = gaitlab::batch::plan(paths);
-    for p in &statics {
+    let plan = gaitlab::batch::plan(paths);
+    for p in &plan.statics {
         println!(
             "  static  {}: a static (calibration) trial — not analysed on its own, paired with the walks beside it",
             p.display()
         );
     }
-    if tasks.is_empty() {
+    for (p, why) in &plan.skipped {
+        println!("  skipped {}: {why}", p.display().to_string().escape_debug());
+    }
+    if plan.tasks.is_empty() {
         return Err(gaitlab::error::Error::Trial(format!(
-            "no trials (manifests or .c3d) under {}",
+            "no trials (manifests, .c3d or .trc) under {}",
             paths
                 .iter()
                 .map(|p| p.display().to_string())
@@ -806,7 +809,7 @@ fn batch_tasks(paths: &[std::path::PathBuf]) -> gaitlab::error::Result<Vec<gaitl
                 .join(", ")
         )));
     }
-    Ok(tasks)
+    Ok(plan.tasks)
 }
 
 #[cfg(test)]

@@ -503,7 +503,23 @@ fn set_table_lines(text: &str, name: &str, entries: &[(String, String)]) -> Stri
 /// kept. Static trials are listed (telling them needs their data: see
 /// [`is_static_capture`]).
 pub fn discover_trials(paths: &[PathBuf]) -> Vec<PathBuf> {
-    fn walk(dir: &Path, depth: usize, out: &mut Vec<PathBuf>) {
+    discover(paths).0
+}
+
+/// [`discover_trials`], and the files passed over with why: special files (FIFOs, devices:
+/// reading one blocks) and names a batch cannot carry. Folders are walked once each by their
+/// canonical path (a symlink loop is not followed twice), files kept once each.
+pub fn discover(paths: &[PathBuf]) -> (Vec<PathBuf>, Vec<(PathBuf, String)>) {
+    struct Walk {
+        seen_dirs: std::collections::HashSet<PathBuf>,
+        found: Vec<PathBuf>,
+        skipped: Vec<(PathBuf, String)>,
+    }
+    fn walk(dir: &Path, depth: usize, w: &mut Walk) {
+        let Ok(canonical) = std::fs::canonicalize(dir) else { return };
+        if !w.seen_dirs.insert(canonical) {
+            return;
+        }
         let Ok(rd) = std::fs::read_dir(dir) else { return };
         let mut entries: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).collect();
         entries.sort();
@@ -515,10 +531,14 @@ pub fn discover_trials(paths: &[PathBuf]) -> Vec<PathBuf> {
                 .unwrap_or_default();
             if p.is_dir() {
                 if depth > 0 && !name.starts_with('.') && name != "target" && name != "node_modules" {
-                    walk(&p, depth - 1, out);
+                    walk(&p, depth - 1, w);
                 }
-            } else if is_trial_file(&p) {
-                here.push(p);
+            } else if has_ext(&p, "c3d") || has_ext(&p, "toml") || has_ext(&p, "trc") {
+                if !p.is_file() {
+                    w.skipped.push((p, "not a regular file (a FIFO or device): not read".into()));
+                } else if is_trial_file(&p) {
+                    here.push(p);
+                }
             }
         }
         // Files the folder's manifests read.
@@ -537,20 +557,26 @@ pub fn discover_trials(paths: &[PathBuf]) -> Vec<PathBuf> {
                     continue;
                 }
             }
-            out.push(p.clone());
+            w.found.push(p.clone());
         }
     }
-    let mut found = Vec::new();
+    let mut w = Walk {
+        seen_dirs: Default::default(),
+        found: Vec::new(),
+        skipped: Vec::new(),
+    };
     for p in paths {
         if p.is_dir() {
-            walk(p, 3, &mut found);
+            walk(p, 3, &mut w);
         } else {
-            found.push(p.clone());
+            w.found.push(p.clone());
         }
     }
+    // Once each, by canonical path (two names of one file are one trial).
     let mut seen = std::collections::BTreeSet::new();
-    found.retain(|p| seen.insert(p.clone()));
-    found
+    w.found
+        .retain(|p| seen.insert(std::fs::canonicalize(p).unwrap_or_else(|_| p.clone())));
+    (w.found, w.skipped)
 }
 
 fn has_ext(p: &Path, e: &str) -> bool {

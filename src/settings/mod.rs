@@ -97,6 +97,9 @@ pub struct CycleRequest {
 }
 
 /// A foot, as `[cycle] side` names it.
+/// The shortest analysed window a `[cycle]` may give (s).
+pub const MIN_CYCLE_S: f64 = 0.1;
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum CycleSide {
@@ -179,6 +182,12 @@ impl CycleRequest {
                     "cycle.end_s",
                     b.is_finite() && b > a,
                     &format!("expected a time after cycle.start_s ({a} s)"),
+                )?;
+                // Shorter than any stance: a typing slip, not a cycle.
+                check(
+                    "cycle.end_s",
+                    b - a >= MIN_CYCLE_S,
+                    &format!("{b} s: the window from {a} s is shorter than {MIN_CYCLE_S} s — a stance or stride lasts longer"),
                 )
             }
             (Some(_), None) => Err(Error::setting(

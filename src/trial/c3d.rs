@@ -185,6 +185,10 @@ pub struct C3dSummary {
 pub fn read_summary(path: &Path, subject: Option<&str>) -> Result<C3dSummary> {
     use std::io::Read as _;
     let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+    // Opening a FIFO blocks: special files are refused before.
+    if !meta.is_file() {
+        return Err(Error::format(path, "", "not a regular file (a folder, FIFO or device): not read"));
+    }
     let mut file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
     let len = meta.len().min(crate::io::MAX_TEXT_BYTES) as usize;
     let mut buf = Vec::new();

@@ -263,6 +263,34 @@ pub(crate) fn read_manifest(path: &Path) -> Result<Manifest> {
         };
         Error::format(path, at, e.message().trim().replace('\n', " "))
     })
+    .and_then(|m| {
+        if let Some(name) = &m.name {
+            check_name(path, "name", name)?;
+        }
+        if let Some(name) = &m.subject.name {
+            check_name(path, "subject.name", name)?;
+        }
+        Ok(m)
+    })
+}
+
+/// The longest trial or subject name a manifest may give (characters): names go into every
+/// output row and file name.
+pub const MAX_NAME_CHARS: usize = 120;
+
+fn check_name(path: &Path, key: &str, name: &str) -> Result<()> {
+    let n = name.chars().count();
+    if n == 0 || n > MAX_NAME_CHARS || name.chars().any(char::is_control) {
+        return Err(Error::format(
+            path,
+            format!("key {key}"),
+            format!(
+                "{n} characters{}: expected 1–{MAX_NAME_CHARS} characters without line breaks or control characters",
+                if name.chars().any(char::is_control) { " with control characters" } else { "" }
+            ),
+        ));
+    }
+    Ok(())
 }
 
 fn resolve_file(manifest: &Path, key: &str, file: &str) -> Result<PathBuf> {

@@ -194,7 +194,13 @@ impl Key {
         if v.is_finite() && v >= lo && v <= hi {
             Ok(())
         } else {
-            Err(format!("{} = {v}: expected {lo}–{hi} {what}", self.name()))
+            // 1e-300 as such, not as 300 digits.
+            let shown = if v != 0.0 && v.is_finite() && !(1e-4..1e6).contains(&v.abs()) {
+                format!("{v:e}")
+            } else {
+                format!("{v}")
+            };
+            Err(format!("{} = {shown}: expected {lo}–{hi} {what}", self.name()))
         }
     }
     /// Every key, in report order.
