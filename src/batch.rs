@@ -742,7 +742,8 @@ fn check_slurm_values(dir: &Path, s: &SlurmOptions) -> Result<()> {
             format!("{:?}: expected {takes}; not written into the Slurm script", v),
         ))
     };
-    let only = |v: &str, extra: &str| !v.is_empty() && v.chars().all(|c| c.is_ascii_alphanumeric() || extra.contains(c));
+    let only =
+        |v: &str, extra: &str| !v.is_empty() && v.chars().all(|c| c.is_ascii_alphanumeric() || extra.contains(c));
     if let Some(p) = &s.partition
         && !only(p, "_-.,")
     {
@@ -756,7 +757,11 @@ fn check_slurm_values(dir: &Path, s: &SlurmOptions) -> Result<()> {
     }
     let d = dir.to_string_lossy();
     if dir.to_str().is_none() || d.chars().any(|c| c.is_control()) {
-        return refuse("--slurm", &d, "a folder name without line breaks or control characters, in UTF-8");
+        return refuse(
+            "--slurm",
+            &d,
+            "a folder name without line breaks or control characters, in UTF-8",
+        );
     }
     Ok(())
 }

@@ -386,6 +386,10 @@ pub struct DemoArgs {
     /// Random seed for the noise.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Recording length in seconds (default 1.35: one stride and a bit); longer ones walk
+    /// on with the same gait (600 = a 10-minute, 60 000-frame recording).
+    #[arg(long)]
+    pub duration: Option<f64>,
 }
 
 /// Load the trial with the command line's overrides. A bare .c3d without `--protocol`
@@ -460,6 +464,7 @@ pub fn main() -> i32 {
                 &gaitlab::demo::DemoOptions {
                     noise_mm: a.noise,
                     seed: a.seed,
+                    duration_s: a.duration,
                 },
             ) {
                 Ok(files) => {
@@ -567,10 +572,9 @@ pub fn effective(
 fn run_command(a: &TrialArgs, out: &std::path::Path, s: &SettingsArgs) -> gaitlab::error::Result<()> {
     let result = run_into(a, out, s);
     // A failed run leaves its reason beside the results it would have written (a batch
-    // merge, e.g. of a Slurm array, reads it), when the folder can be written at all.
-    if let Err(e) = &result
-        && !matches!(e, gaitlab::error::Error::Io { .. })
-    {
+    // merge, e.g. of a Slurm array, reads it), when the folder can be written at all: an
+    // I/O failure (a full disk, a name too long) is a failure like any other.
+    if let Err(e) = &result {
         let _ = gaitlab::batch::record_failure(out, std::path::Path::new(&a.trial), &e.to_string().replace('\n', " "));
     }
     result
@@ -639,6 +643,9 @@ fn export_c3d(a: &TrialArgs, sa: &SettingsArgs, out: &std::path::Path) -> gaitla
         .unwrap_or(std::path::Path::new("."));
     gaitlab::export::opensim::check_writable(dir)?;
     let trial = load(a, true)?;
+    if let Some(name) = out.file_name() {
+        gaitlab::export::refuse_inputs(dir, &[std::path::PathBuf::from(name)], &trial)?;
+    }
     let mut s = effective(sa, &trial)?.settings;
     // The model outputs need the kinematics and dynamics, not the muscles.
     s.optimization.cost = gaitlab::settings::CostChoice::None;

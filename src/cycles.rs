@@ -3,6 +3,12 @@
 //! plate. Each cycle is a window of the signal stage's output run through the measurement,
 //! kinematics and inverse-dynamics stages, so a cycle's curves are those a run over that
 //! cycle alone gives. A cycle that fails is kept with its reason and the others go on.
+//!
+//! One subject, one model: the cycles share the analysed cycle's calibration (segment
+//! lengths, joint centres, marker offsets, knee-axis correction) and its driver histories,
+//! and each solves only its own frames — so a trial of N frames and S strides costs
+//! O(N + S·stride), not a calibration of the whole recording per stride (a 10-minute
+//! treadmill recording has ~500). Without an analysed cycle each cycle is calibrated alone.
 
 use crate::context::Context;
 use crate::dynamics::inverse::{Dynamics, DynamicsSettings};
@@ -217,6 +223,8 @@ pub struct CycleInputs<'a> {
     /// The analysed cycle's motion and dynamics (its window is the cycle's, bracketed by
     /// frames): that cycle's curves come from them instead of a second run.
     pub primary: Option<(&'a Motion, Option<&'a Dynamics>)>,
+    /// The trial's measurement (the markers the fit follows), with `primary`.
+    pub measured: Option<&'a crate::protocol::Measured>,
 }
 
 /// Analyse every cycle of `inputs.prepared.cycles`, on up to `ctx.threads` threads.
@@ -272,17 +280,60 @@ fn one(ctx: &Context, inp: &CycleInputs, cycle: &GaitCycle) -> CycleRun {
     let failed = |e: String| CycleRun::not_run(cycle, e);
     let p = inp.prepared;
     let frames = p.frames_bracketing(cycle.start_s, cycle.end_s);
+    let motion = match (inp.primary, inp.measured) {
+        (Some((primary, _)), Some(measured)) => {
+            let window = crate::kinematics::Window {
+                frames,
+                rate_hz: p.rate_hz,
+                cycle: (cycle.start_s, cycle.end_s),
+            };
+            let point = |name: &str, k: usize| -> Option<crate::math::Vec3> {
+                measured.point(name).map(|v| v[k]).filter(crate::math::is_finite3)
+            };
+            let solve = crate::multibody::solve::SolveSettings {
+                tol: inp.kinematics.tolerance,
+                max_iterations: inp.kinematics.max_iterations,
+                analyze: false,
+            };
+            crate::kinematics::solve_window(
+                &crate::kinematics::Shared::of(primary),
+                &window,
+                &point,
+                &solve,
+                1,
+                &mut |_, _| !ctx.cancelled(),
+            )
+            .map_err(|e| format!("kinematics: {e}"))
+        }
+        _ => calibrated_alone(ctx, inp, cycle, frames),
+    };
+    let motion = match motion {
+        Ok(m) => m,
+        Err(e) => return failed(e),
+    };
+    let dynamics = if let (true, Some(mass)) = (cycle.kinetics, inp.subject.mass_kg) {
+        match crate::dynamics::inverse::stage(ctx, &motion, p, mass, inp.dynamics) {
+            Ok(d) => d,
+            Err(e) => return failed(format!("dynamics: {e}")),
+        }
+    } else {
+        None
+    };
+    curves(cycle, &motion, dynamics.as_ref())
+}
+
+/// A cycle's motion from a measurement and calibration of its own.
+fn calibrated_alone(ctx: &Context, inp: &CycleInputs, cycle: &GaitCycle, frames: Vec<usize>) -> Result<Motion, String> {
+    let p = inp.prepared;
     let measure =
-        match crate::protocol::measurement::stage(ctx, inp.trial, p, inp.protocol, &inp.tables, inp.signal, &frames) {
-            Ok(m) => m,
-            Err(e) => return failed(format!("measurement: {e}")),
-        };
+        crate::protocol::measurement::stage(ctx, inp.trial, p, inp.protocol, &inp.tables, inp.signal, &frames)
+            .map_err(|e| format!("measurement: {e}"))?;
     let window = crate::kinematics::Window {
         frames,
         rate_hz: p.rate_hz,
         cycle: (cycle.start_s, cycle.end_s),
     };
-    let motion = match crate::kinematics::stage(
+    crate::kinematics::stage(
         ctx,
         inp.tables.clone(),
         inp.protocol,
@@ -294,19 +345,8 @@ fn one(ctx: &Context, inp: &CycleInputs, cycle: &GaitCycle) -> CycleRun {
             analyze: false,
             ..*inp.kinematics
         },
-    ) {
-        Ok(m) => m,
-        Err(e) => return failed(format!("kinematics: {e}")),
-    };
-    let dynamics = if let (true, Some(mass)) = (cycle.kinetics, inp.subject.mass_kg) {
-        match crate::dynamics::inverse::stage(ctx, &motion, p, mass, inp.dynamics) {
-            Ok(d) => d,
-            Err(e) => return failed(format!("dynamics: {e}")),
-        }
-    } else {
-        None
-    };
-    curves(cycle, &motion, dynamics.as_ref())
+    )
+    .map_err(|e| format!("kinematics: {e}"))
 }
 
 /// A cycle's normalised curves from a motion over its window.

@@ -50,11 +50,22 @@ pub struct DemoOptions {
     /// Gaussian marker noise (mm, per coordinate).
     pub noise_mm: f64,
     pub seed: u64,
+    /// Recording length (s); `None` is the standard demo's [`DURATION_S`] (one stride and a
+    /// bit). Longer recordings repeat the same periodic gait, walking on: a long-recording
+    /// test and benchmark input (e.g. 600 s = 60 000 frames, ~540 strides).
+    pub duration_s: Option<f64>,
 }
+
+/// Longest recording `gaitlab demo --duration` makes (s): one hour.
+pub const MAX_DURATION_S: f64 = 3600.0;
 
 impl Default for DemoOptions {
     fn default() -> Self {
-        DemoOptions { noise_mm: 0.0, seed: 1 }
+        DemoOptions {
+            noise_mm: 0.0,
+            seed: 1,
+            duration_s: None,
+        }
     }
 }
 
@@ -780,7 +791,14 @@ pub fn generate(opts: &DemoOptions) -> Result<DemoFiles> {
     let t = &model.tables;
     let sys = model.system(&dm.targets);
     let locals = marker_locals(model);
-    let frames = (DURATION_S * MARKER_RATE_HZ).round() as usize + 1;
+    let duration_s = opts.duration_s.unwrap_or(DURATION_S);
+    if !(DURATION_S..=MAX_DURATION_S).contains(&duration_s) {
+        return Err(Error::setting(
+            "duration",
+            format!("{duration_s} s: expected {DURATION_S}–{MAX_DURATION_S} s"),
+        ));
+    }
+    let frames = (duration_s * MARKER_RATE_HZ).round() as usize + 1;
     let mut rng = Rng(opts.seed.wrapping_mul(0x9E3779B97F4A7C15) | 1);
     let mut marker_data: Vec<Vec<Vec3>> = vec![Vec::with_capacity(frames); locals.len()];
     let mut truth = String::new();
@@ -813,7 +831,7 @@ pub fn generate(opts: &DemoOptions) -> Result<DemoFiles> {
     crate::trial::trc::write(&mut trc, "demo.trc", MARKER_RATE_HZ, &labels, &marker_data)
         .map_err(|e| Error::io(Path::new("demo.trc"), e))?;
     // Ground reactions at 1 kHz.
-    let samples = (DURATION_S * FORCE_RATE_HZ).round() as usize + 1;
+    let samples = (duration_s * FORCE_RATE_HZ).round() as usize + 1;
     let (rf, lf) = (t.named.r_foot, t.named.l_foot);
     let mut cols = vec!["time".to_string()];
     for s in ["r", "l"] {
@@ -824,9 +842,26 @@ pub fn generate(opts: &DemoOptions) -> Result<DemoFiles> {
             cols.push(format!("ground_torque_{s}_{q}"));
         }
     }
-    let mut rows = Vec::with_capacity(samples);
+    let mut rows: Vec<Vec<f64>> = Vec::with_capacity(samples);
+    // The gait is periodic walking on: a stride later the reactions are the same, their
+    // points moved by the stride's displacement. Long recordings reuse the first strides'
+    // rows (a 10-minute demo in seconds, not minutes); `periodic_rows_match_direct` checks it.
+    let period = (STRIDE_S * FORCE_RATE_HZ).round() as usize;
+    let stride_shift = stride_displacement(&dm, &sys)?;
     for k in 0..samples {
         let time = k as f64 / FORCE_RATE_HZ;
+        if k >= 2 * period {
+            let mut row = rows[k - period].clone();
+            row[0] = time;
+            for s in 0..2 {
+                if row[1 + 9 * s + 1] != 0.0 {
+                    row[1 + 9 * s + 3] += stride_shift.x;
+                    row[1 + 9 * s + 5] += stride_shift.z;
+                }
+            }
+            rows.push(row);
+            continue;
+        }
         let phi = (time - FIRST_HEEL_STRIKE_S) / STRIDE_S;
         let (q, v, vd) = state_at(&dm, &sys, time)?;
         let (f, m) = crate::dynamics::whole_body_wrench(model, &q, &v, &vd, &Vec3::zeros());
@@ -883,6 +918,14 @@ pub fn generate(opts: &DemoOptions) -> Result<DemoFiles> {
             ("truth.csv".into(), truth),
         ],
     })
+}
+
+/// How far the body travels in one stride (m, lab axes).
+fn stride_displacement(dm: &DemoMotion, sys: &crate::multibody::system::System) -> Result<Vec3> {
+    let (q0, _, _) = state_at(dm, sys, FIRST_HEEL_STRIKE_S)?;
+    let (q1, _, _) = state_at(dm, sys, FIRST_HEEL_STRIKE_S + STRIDE_S)?;
+    // Any body travels the same: the first (the pelvis).
+    Ok(q1.poses[0].r - q0.poses[0].r)
 }
 
 /// Write the demo trial into `dir` (each file atomically).

@@ -517,7 +517,8 @@ pub struct FrameQuality {
 /// The consistent motion over the analysed frames.
 #[derive(Debug, Clone)]
 pub struct Motion {
-    pub calibrated: Calibrated,
+    /// The trial's calibration (shared by every cycle of the trial: one model per subject).
+    pub calibrated: Arc<Calibrated>,
     /// The driver histories the frames were solved for.
     pub targets: DriverTargets,
     /// The constraint system of these targets, its layout and tree pattern (built once).
@@ -604,9 +605,48 @@ pub fn consistent(
     threads: usize,
     progress: &mut dyn FnMut(usize, usize) -> bool,
 ) -> Result<Motion> {
+    let workspace = Arc::new(c.model.workspace(targets));
+    let shared = Shared {
+        calibrated: Arc::new(c),
+        targets: targets.clone(),
+        workspace,
+    };
+    solve_window(&shared, window, measured_markers, settings, threads, progress)
+}
+
+/// What every window of a trial shares: the calibrated model, its driver histories over
+/// the whole trial, the constraint system. Built once per trial, so that analysing every
+/// cycle costs what its own frames cost (not a calibration of the whole recording each).
+#[derive(Clone)]
+pub struct Shared {
+    pub calibrated: Arc<Calibrated>,
+    pub targets: DriverTargets,
+    pub workspace: Arc<Workspace>,
+}
+
+impl Shared {
+    /// A motion's shared part.
+    pub fn of(m: &Motion) -> Shared {
+        Shared {
+            calibrated: m.calibrated.clone(),
+            targets: m.targets.clone(),
+            workspace: m.workspace.clone(),
+        }
+    }
+}
+
+/// Solve the consistent motion over `window` with a trial's shared calibration.
+pub fn solve_window(
+    shared: &Shared,
+    window: &Window,
+    measured_markers: &dyn Fn(&str, usize) -> Option<Vec3>,
+    settings: &SolveSettings,
+    threads: usize,
+    progress: &mut dyn FnMut(usize, usize) -> bool,
+) -> Result<Motion> {
     let (frames, rate_hz, cycle) = (window.frames.as_slice(), window.rate_hz, window.cycle);
+    let (c, targets, workspace) = (shared.calibrated.clone(), &shared.targets, shared.workspace.clone());
     let model = &c.model;
-    let workspace = Arc::new(model.workspace(targets));
     let (sys, pattern) = (&workspace.system, workspace.pattern.as_ref());
     let t = &model.tables;
     // Rank and condition are independent per frame: worker threads take them while this

@@ -516,7 +516,9 @@ pub fn discover(paths: &[PathBuf]) -> (Vec<PathBuf>, Vec<(PathBuf, String)>) {
         skipped: Vec<(PathBuf, String)>,
     }
     fn walk(dir: &Path, depth: usize, w: &mut Walk) {
-        let Ok(canonical) = std::fs::canonicalize(dir) else { return };
+        let Ok(canonical) = std::fs::canonicalize(dir) else {
+            return;
+        };
         if !w.seen_dirs.insert(canonical) {
             return;
         }
@@ -535,7 +537,8 @@ pub fn discover(paths: &[PathBuf]) -> (Vec<PathBuf>, Vec<(PathBuf, String)>) {
                 }
             } else if has_ext(&p, "c3d") || has_ext(&p, "toml") || has_ext(&p, "trc") {
                 if !p.is_file() {
-                    w.skipped.push((p, "not a regular file (a FIFO or device): not read".into()));
+                    w.skipped
+                        .push((p, "not a regular file (a FIFO or device): not read".into()));
                 } else if is_trial_file(&p) {
                     here.push(p);
                 }

@@ -117,7 +117,15 @@ fn noise_free_demo_round_trip() {
 #[test]
 fn noisy_demo_still_converges_at_every_frame() {
     let dir = std::env::temp_dir().join(format!("gaitlab-demo-noise-{}", std::process::id()));
-    gaitlab::demo::write(&dir, &DemoOptions { noise_mm: 2.0, seed: 7 }).unwrap();
+    gaitlab::demo::write(
+        &dir,
+        &DemoOptions {
+            noise_mm: 2.0,
+            seed: 7,
+            duration_s: None,
+        },
+    )
+    .unwrap();
     let mut s = Settings::default();
     s.signal.marker_cutoff_hz = Some(6.0);
     s.signal.force_cutoff_hz = None;

@@ -119,7 +119,7 @@ fn static_posture_matches_hand_computed_loads() {
         free_moment: 0.0,
     };
     let motion = gaitlab::kinematics::Motion {
-        calibrated: gaitlab::kinematics::Calibrated {
+        calibrated: std::sync::Arc::new(gaitlab::kinematics::Calibrated {
             model: model.clone(),
             scales: vec![],
             frames: vec![],
@@ -127,7 +127,7 @@ fn static_posture_matches_hand_computed_loads() {
             markers: vec![],
             locked: vec![false; 16],
             knee_axis_rotation_deg: vec![],
-        },
+        }),
         workspace: std::sync::Arc::new(model.workspace(&targets)),
         targets,
         frames: vec![0],

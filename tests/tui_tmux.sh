@@ -61,6 +61,27 @@ grep -q -- "-echo " "$WORK/stty" && fail "terminal left without echo"
 screen | grep -q "Trials" && fail "alternate screen not left"
 cat "$WORK/stderr"
 echo "OK: tmux session passed"
+# Signals: SIGTERM and SIGHUP while the TUI shows results end it with 128 + n and the
+# terminal restored (canonical mode, echo, alternate screen left).
+for SIG in TERM HUP; do
+  S="gaitlab-tui-sig-$SIG-$$"
+  rm -f "$WORK/pid" "$WORK/exit" "$WORK/stty"
+  tmux new-session -d -s "$S" -x 100 -y 30 \
+    "cd '$WORK/trials' && sh -c 'echo \$\$ > \"$WORK/pid\"; exec \"$BIN\" tui --out \"$WORK/exports\"' 2>'$WORK/stderr-sig'; echo \"exit=\$?\" > '$WORK/exit'; stty -a > '$WORK/stty'; sleep 60"
+  wait_for "analysed in" 60
+  kill -$SIG "$(cat "$WORK/pid")"
+  i=0; while [ ! -f "$WORK/stty" ] && [ $i -lt 100 ]; do sleep 0.1; i=$((i + 1)); done
+  [ -f "$WORK/exit" ] || fail "gaitlab did not exit on SIG$SIG"
+  case $SIG in TERM) WANT=143 ;; HUP) WANT=129 ;; esac
+  grep -q "exit=$WANT" "$WORK/exit" || fail "SIG$SIG: exit status $(cat "$WORK/exit"), expected $WANT"
+  grep -q -- "-icanon" "$WORK/stty" && fail "SIG$SIG: terminal left in raw mode"
+  grep -q -- "-echo " "$WORK/stty" && fail "SIG$SIG: terminal left without echo"
+  screen | grep -q "Trials" && fail "SIG$SIG: alternate screen not left"
+  grep -q "SIG$SIG received" "$WORK/stderr-sig" || fail "SIG$SIG: no message ($(cat "$WORK/stderr-sig"))"
+  tmux kill-session -t "$S" 2>/dev/null || true
+  echo "OK: SIG$SIG restores the terminal (exit $WANT)"
+done
+S="gaitlab-tui-test-$$"
 if [ -z "$SHARED" ] || [ ! -d "$SHARED/c3d-vicon-pig-fullbody" ]; then
   echo "skipped the bare-C3D session: no shared trials"
   exit 0

@@ -174,6 +174,14 @@ pub(crate) fn external_loads_xml(mot_name: &str) -> String {
     )
 }
 
+/// Fail before writing anything when `dir` cannot be written or the files would replace an
+/// input of the trial.
+fn check_destinations(dir: &Path, trial: &crate::trial::Trial) -> Result<()> {
+    check_writable(dir)?;
+    let names = ["markers.trc", "grf.mot", "external_loads.xml", "README.txt"].map(std::path::PathBuf::from);
+    super::refuse_inputs(dir, &names, trial)
+}
+
 /// Fail before writing anything when `dir` cannot be created or written.
 pub fn check_writable(dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|e| crate::error::Error::io(dir, e))?;
@@ -194,7 +202,7 @@ pub fn write_interchange(
     prepared: &crate::signal::Prepared,
     raw: bool,
 ) -> Result<Interchange> {
-    check_writable(dir)?;
+    check_destinations(dir, trial)?;
     let mut out = Interchange::default();
     let s = &prepared.settings;
     // Markers.

@@ -53,6 +53,7 @@ pub fn report(trial: &Trial, r: &Results) -> Value {
         "protocol": r.protocol.as_ref().map(|p| p.file.name.clone()),
         "cycle": r.prepared.cycle,
         "timings_ms": r.timings_ms,
+        "memory_peak_mb": r.memory_peak_mb,
         "import_notes": trial.warnings,
         "warnings": r.warning_messages(),
         "warnings_detail": r.warnings,

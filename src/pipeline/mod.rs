@@ -82,6 +82,9 @@ pub struct Results {
     /// Static optimization, one result per cost run.
     pub optimization: Vec<crate::optim::SoResult>,
     pub timings_ms: BTreeMap<String, f64>,
+    /// The process' peak resident memory after each stage (MB; Linux, else empty): what a
+    /// long recording costs (report.json `memory_peak_mb`).
+    pub memory_peak_mb: BTreeMap<String, f64>,
     pub warnings: Vec<Warning>,
     /// The vendor's own angles, moments and powers stored in the trial (C3D model outputs),
     /// in gaitlab's conventions at the analysed frames.
@@ -107,6 +110,10 @@ pub struct Results {
 }
 
 impl Results {
+    /// Record a stage's time and the peak memory so far.
+    fn timed(&mut self, stage: &str, ms: f64) {
+        timed(&mut self.timings_ms, &mut self.memory_peak_mb, stage, ms);
+    }
     /// The warnings' messages (report.json `warnings`).
     pub fn warning_messages(&self) -> Vec<String> {
         crate::warning::messages(&self.warnings)
@@ -120,6 +127,13 @@ impl Results {
 /// Frames of the analysed cycle (see [`Prepared::cycle_frames`]).
 pub fn cycle_frames(prepared: &Prepared) -> Result<(Vec<usize>, (f64, f64))> {
     prepared.cycle_frames()
+}
+
+fn timed(timings: &mut BTreeMap<String, f64>, memory: &mut BTreeMap<String, f64>, stage: &str, ms: f64) {
+    timings.insert(stage.to_string(), ms);
+    if let Some(mb) = crate::io::peak_memory_mb() {
+        memory.insert(stage.to_string(), mb);
+    }
 }
 
 fn ms_since(t: Instant) -> f64 {
@@ -170,11 +184,12 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
                 dynamics: &settings.dynamics,
                 subject: &results.subject,
                 primary: Some((m, results.dynamics.as_ref())),
+                measured: results.measured.as_ref(),
             },
         ),
         _ => Vec::new(),
     };
-    results.timings_ms.insert("cycles".into(), ms_since(t));
+    results.timed("cycles", ms_since(t));
     results.warnings = sink.take();
     let duration = results.prepared.frames as f64 / results.prepared.rate_hz.max(1.0);
     results
@@ -227,6 +242,7 @@ fn results_of(
         muscles: None,
         optimization: Vec::new(),
         timings_ms: timings,
+        memory_peak_mb: BTreeMap::new(),
         warnings: Vec::new(),
         vendor: Vec::new(),
         vendor_agreement: Vec::new(),
@@ -239,7 +255,8 @@ fn results_of(
         preflight: ready.preflight,
     };
     let mut results = results;
-    results.timings_ms.insert("measurement".into(), ready.measure_ms);
+    results.timed("signal", ready.signal_ms);
+    results.timed("measurement", ready.measure_ms);
     (results, ready.measure)
 }
 
@@ -296,7 +313,7 @@ fn motion_part(
         &window,
         &settings.kinematics,
     )?;
-    results.timings_ms.insert("kinematics".into(), ms_since(t1));
+    results.timed("kinematics", ms_since(t1));
     results.measured = Some(measure.measured);
     results.subject_measured = measure.subject_measured;
     let t2 = Instant::now();
@@ -317,7 +334,7 @@ fn motion_part(
         }
     };
     if dynamics.is_some() {
-        results.timings_ms.insert("dynamics".into(), ms_since(t2));
+        results.timed("dynamics", ms_since(t2));
         ctx.warn_all(kinetics_at_jumps(&results.qa, &motion, results.prepared.rate_hz));
     }
     vendor_part(ctx, trial, &motion, dynamics.as_ref(), results);
@@ -455,7 +472,12 @@ pub fn optimize_in(ctx: &Context, results: &mut Results, settings: &Settings) ->
     let sink = Warnings::new();
     let ctx = ctx.with_warnings(&sink);
     let geo = crate::muscle::stage::stage(&ctx, motion, &muscles, results.muscles.as_ref())?;
-    results.timings_ms.insert("muscles".into(), ms_since(t0));
+    timed(
+        &mut results.timings_ms,
+        &mut results.memory_peak_mb,
+        "muscles",
+        ms_since(t0),
+    );
     let runs = crate::optim::static_opt::stage(
         &ctx,
         &geo,
@@ -466,9 +488,13 @@ pub fn optimize_in(ctx: &Context, results: &mut Results, settings: &Settings) ->
     )?;
     results.timings_ms.retain(|k, _| !k.starts_with("optimization_"));
     for run in runs {
-        results
-            .timings_ms
-            .insert(format!("optimization_{}", run.result.cost.key()), run.elapsed_ms);
+        let key = format!("optimization_{}", run.result.cost.key());
+        timed(
+            &mut results.timings_ms,
+            &mut results.memory_peak_mb,
+            &key,
+            run.elapsed_ms,
+        );
         results.optimization.push(run.result);
     }
     results.warnings.extend(sink.take());

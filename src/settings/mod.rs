@@ -187,7 +187,9 @@ impl CycleRequest {
                 check(
                     "cycle.end_s",
                     b - a >= MIN_CYCLE_S,
-                    &format!("{b} s: the window from {a} s is shorter than {MIN_CYCLE_S} s — a stance or stride lasts longer"),
+                    &format!(
+                        "{b} s: the window from {a} s is shorter than {MIN_CYCLE_S} s — a stance or stride lasts longer"
+                    ),
                 )
             }
             (Some(_), None) => Err(Error::setting(

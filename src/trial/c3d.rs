@@ -187,7 +187,11 @@ pub fn read_summary(path: &Path, subject: Option<&str>) -> Result<C3dSummary> {
     let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
     // Opening a FIFO blocks: special files are refused before.
     if !meta.is_file() {
-        return Err(Error::format(path, "", "not a regular file (a folder, FIFO or device): not read"));
+        return Err(Error::format(
+            path,
+            "",
+            "not a regular file (a folder, FIFO or device): not read",
+        ));
     }
     let mut file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
     let len = meta.len().min(crate::io::MAX_TEXT_BYTES) as usize;

@@ -251,27 +251,28 @@ fn ext(p: &Path) -> String {
 /// Read and check a manifest.
 pub(crate) fn read_manifest(path: &Path) -> Result<Manifest> {
     let text = crate::io::read_text_limited(path, crate::io::MAX_TEXT_BYTES)?;
-    toml::from_str::<Manifest>(&text).map_err(|e| {
-        let at = match e.span() {
-            Some(span) => {
-                let before = &text[..span.start.min(text.len())];
-                let line = before.matches('\n').count() + 1;
-                let col = before.rfind('\n').map_or(before.len(), |i| before.len() - i - 1) + 1;
-                format!("line {line}, column {col}")
+    toml::from_str::<Manifest>(&text)
+        .map_err(|e| {
+            let at = match e.span() {
+                Some(span) => {
+                    let before = &text[..span.start.min(text.len())];
+                    let line = before.matches('\n').count() + 1;
+                    let col = before.rfind('\n').map_or(before.len(), |i| before.len() - i - 1) + 1;
+                    format!("line {line}, column {col}")
+                }
+                None => String::new(),
+            };
+            Error::format(path, at, e.message().trim().replace('\n', " "))
+        })
+        .and_then(|m| {
+            if let Some(name) = &m.name {
+                check_name(path, "name", name)?;
             }
-            None => String::new(),
-        };
-        Error::format(path, at, e.message().trim().replace('\n', " "))
-    })
-    .and_then(|m| {
-        if let Some(name) = &m.name {
-            check_name(path, "name", name)?;
-        }
-        if let Some(name) = &m.subject.name {
-            check_name(path, "subject.name", name)?;
-        }
-        Ok(m)
-    })
+            if let Some(name) = &m.subject.name {
+                check_name(path, "subject.name", name)?;
+            }
+            Ok(m)
+        })
 }
 
 /// The longest trial or subject name a manifest may give (characters): names go into every
@@ -286,7 +287,11 @@ fn check_name(path: &Path, key: &str, name: &str) -> Result<()> {
             format!("key {key}"),
             format!(
                 "{n} characters{}: expected 1–{MAX_NAME_CHARS} characters without line breaks or control characters",
-                if name.chars().any(char::is_control) { " with control characters" } else { "" }
+                if name.chars().any(char::is_control) {
+                    " with control characters"
+                } else {
+                    ""
+                }
             ),
         ));
     }

@@ -428,6 +428,8 @@ pub struct App {
     pub theme: Theme,
     pub out_dir: PathBuf,
     pub quit: bool,
+    /// The signal that ended the TUI (it exits 128 + n).
+    pub signal: Option<i32>,
     pub started: Instant,
     /// Time of the first drawn frame since start (ms).
     pub first_frame_ms: Option<f64>,
@@ -439,19 +441,37 @@ pub struct App {
 }
 
 /// Trials to list: "demo" first, then the trials under each path
-/// ([`gaitlab::session::discover_trials`]).
-pub fn discover(paths: &[PathBuf]) -> Vec<String> {
+/// ([`gaitlab::session::discover`]), and what was passed over with why (FIFOs, devices,
+/// names a batch cannot carry): the TUI says so on its status line instead of blocking.
+pub fn discover_with_skipped(paths: &[PathBuf]) -> (Vec<String>, Vec<String>) {
+    let (found, skipped) = gaitlab::session::discover(paths);
+    let skipped = skipped
+        .into_iter()
+        .map(|(p, why)| format!("{} ({why})", p.display()))
+        .collect();
     let mut out = vec!["demo".to_string()];
-    for p in gaitlab::session::discover_trials(paths) {
+    for p in found {
         let s = p.display().to_string();
         if !out.contains(&s) && out.len() < 200 {
             out.push(s);
         }
     }
-    out
+    (out, skipped)
 }
 
 impl App {
+    /// Say on the status line which files discovery passed over.
+    pub fn note_skipped(&mut self, skipped: &[String]) {
+        if let Some(first) = skipped.first() {
+            let more = if skipped.len() > 1 {
+                format!(" and {} more", skipped.len() - 1)
+            } else {
+                String::new()
+            };
+            self.message = (format!("skipped {first}{more}"), Level::Warn);
+        }
+    }
+
     /// A new app over a list of trial arguments (see [`discover`]).
     pub fn new(trials: Vec<String>, theme: Theme, out_dir: PathBuf) -> App {
         let (tx, rx) = channel();
@@ -491,6 +511,7 @@ impl App {
             theme,
             out_dir,
             quit: false,
+            signal: None,
             started: Instant::now(),
             first_frame_ms: None,
             panels_per_page: Arc::new(Mutex::new(1)),
@@ -578,6 +599,10 @@ impl App {
     pub fn handle(&mut self, ev: Event) {
         match ev {
             Event::Key(k) => self.key(k),
+            Event::Signal(n) => {
+                self.signal = Some(n);
+                self.quit = true;
+            }
             Event::Tick => {}
             Event::Progress { id, progress } => {
                 if let Some(j) = self.job_mut(id) {

@@ -88,6 +88,8 @@ pub enum Outcome {
 #[derive(Debug)]
 pub enum Event {
     Key(KeyEvent),
+    /// A termination signal (SIGTERM, SIGHUP, SIGINT, SIGQUIT): quit, restoring the terminal.
+    Signal(i32),
     /// Redraw while a job runs (elapsed time, progress bar).
     Tick,
     /// Progress of job `id`.

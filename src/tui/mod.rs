@@ -43,7 +43,9 @@ pub fn run(
         }
     };
     let t0 = Instant::now();
-    let mut app = app::App::new(app::discover(&paths), theme, out_dir);
+    let (trials, skipped) = app::discover_with_skipped(&paths);
+    let mut app = app::App::new(trials, theme, out_dir);
+    app.note_skipped(&skipped);
     app.normative = normative.map(std::sync::Arc::new);
     app.started = t0;
     app.start_checks();
@@ -57,10 +59,16 @@ pub fn run(
         }
     }));
     spawn_input(app.sender());
+    spawn_signals(app.sender());
     let result = event_loop(&mut terminal, &mut app);
     ratatui::restore();
     if let (Some(ms), Some(_)) = (app.first_frame_ms, std::env::var_os("GAITLAB_TIMING")) {
         eprintln!("gaitlab: first frame drawn {ms:.0} ms after start");
+    }
+    if let Some(n) = app.signal {
+        eprintln!("gaitlab: {} received: the terminal was restored", signal_name(n));
+        // The shell's convention for a process ended by a signal.
+        return 128 + n;
     }
     match result {
         Ok(()) => 0,
@@ -91,6 +99,38 @@ fn spawn_input(tx: std::sync::mpsc::Sender<jobs::Event>) {
             }
         }
     });
+}
+
+/// Signals that end the TUI: each becomes an event, so the loop quits and the terminal is
+/// restored. Should the loop not answer (a draw blocked on a dead terminal), the terminal is
+/// restored from here and the process ends after [`SIGNAL_GRACE`].
+fn spawn_signals(tx: std::sync::mpsc::Sender<jobs::Event>) {
+    use signal_hook::consts::{SIGHUP, SIGINT, SIGQUIT, SIGTERM};
+    let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGTERM, SIGHUP, SIGINT, SIGQUIT]) else {
+        return;
+    };
+    std::thread::spawn(move || {
+        if let Some(n) = signals.forever().next() {
+            let _ = tx.send(jobs::Event::Signal(n));
+            std::thread::sleep(SIGNAL_GRACE);
+            ratatui::restore();
+            std::process::exit(128 + n);
+        }
+    });
+}
+
+/// How long the event loop has to quit on a signal before the signal thread ends the process.
+const SIGNAL_GRACE: Duration = Duration::from_secs(3);
+
+fn signal_name(n: i32) -> &'static str {
+    use signal_hook::consts::{SIGHUP, SIGINT, SIGQUIT, SIGTERM};
+    match n {
+        SIGTERM => "SIGTERM",
+        SIGHUP => "SIGHUP",
+        SIGINT => "SIGINT",
+        SIGQUIT => "SIGQUIT",
+        _ => "a signal",
+    }
 }
 
 /// Draw, then wait for the next event (keys, job progress and results, ticks while busy).

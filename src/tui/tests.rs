@@ -766,7 +766,7 @@ fn a_folder_of_bare_c3ds_reaches_its_moments_and_takes_subject_values() {
     }
     let bytes = std::fs::read(shared.join("c3d-opensim-walking2/walking2.c3d")).unwrap();
     std::fs::write(dir.join("broken.c3d"), &bytes[..3000]).unwrap();
-    let trials = crate::tui::app::discover(std::slice::from_ref(&dir));
+    let trials = crate::tui::app::discover_with_skipped(std::slice::from_ref(&dir)).0;
     assert_eq!(trials.len(), 4, "demo and the three files: {trials:?}");
     let mut app = App::new(trials, Theme::load("dark").unwrap(), dir.join("out"));
     app.start_checks();
@@ -862,5 +862,39 @@ fn a_folder_of_bare_c3ds_reaches_its_moments_and_takes_subject_values() {
     assert_eq!(app.message.1, Level::Error);
     let s = screen(&app, 160, 48);
     assert!(s.contains("✗ failed") && s.contains("The analysis failed"), "{s}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A FIFO and a symlink loop in the folder the TUI opens: listed once, the FIFO passed over
+/// and said on the status line (opening it would block the discovery and blank the screen).
+#[cfg(unix)]
+#[test]
+fn a_fifo_and_a_loop_in_the_folder_are_said_not_opened() {
+    let dir = std::env::temp_dir().join(format!("gaitlab-tui-fifo-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    gaitlab::demo::write(&dir.join("walk"), &Default::default()).unwrap();
+    assert!(
+        std::process::Command::new("mkfifo")
+            .arg(dir.join("pipe.toml"))
+            .status()
+            .unwrap()
+            .success()
+    );
+    std::os::unix::fs::symlink(".", dir.join("loop")).unwrap();
+    let t = std::time::Instant::now();
+    let (trials, skipped) = crate::tui::app::discover_with_skipped(std::slice::from_ref(&dir));
+    assert!(t.elapsed() < std::time::Duration::from_secs(20));
+    assert_eq!(trials.len(), 2, "the demo and the walk, once: {trials:?}");
+    assert!(
+        skipped.iter().any(|s| s.contains("pipe.toml") && s.contains("regular")),
+        "{skipped:?}"
+    );
+    let mut app = App::new(trials, Theme::load("dark").unwrap(), dir.join("out"));
+    app.note_skipped(&skipped);
+    assert!(
+        app.message.0.contains("skipped") && app.message.0.contains("pipe.toml"),
+        "{:?}",
+        app.message
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
