@@ -1,7 +1,9 @@
 //! Robustness of the readers (issue 13): deterministic byte- and line-level mutations of
 //! every shared trial file (C3D, TRC, MOT) and of generated gaitlab CSV and manifests. Every
 //! case must end in a clean error or a result — never a panic or a hang. Counts are printed
-//! (`cargo test --release --test fuzz_readers -- --nocapture`).
+//! (`cargo test --release --test fuzz_readers -- --nocapture`). Crafted C3D headers (frame
+//! counts, point and channel counts, pointers beyond the file) are in tests/hostile.rs: each
+//! runs `gaitlab check` in a child under an address-space limit, so memory is bounded too.
 
 mod common;
 

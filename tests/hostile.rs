@@ -109,6 +109,7 @@ fn crafted_cases(orig: &[u8]) -> Vec<(&'static str, Vec<u8>)> {
     let mut b = orig.to_vec();
     set_u16(&mut b, 2, 0);
     set_u16(&mut b, 4, 0);
+    set_u16(&mut b, 18, 0);
     set_u16(&mut b, end_data, 0xffff);
     set_u16(&mut b, end_data + 2, 0xffff);
     out.push(("no bytes per frame, ACTUAL_END_FIELD 0xFFFF,0xFFFF", b));
@@ -131,6 +132,7 @@ fn crafted_cases(orig: &[u8]) -> Vec<(&'static str, Vec<u8>)> {
     let mut b = orig.to_vec();
     set_u16(&mut b, 2, 0);
     set_u16(&mut b, 4, 0);
+    set_u16(&mut b, 18, 0);
     set_u16(&mut b, 6, 1);
     set_u16(&mut b, 8, 0xffff);
     out.push(("no bytes per frame, 65535 frames", b));
@@ -172,6 +174,9 @@ fn crafted_c3d_headers_end_in_a_clean_error_within_bounded_memory() {
             matches!(code, Some(0..=2)),
             "{what}: exit {code:?} (an abort or a kill is a failure)\n{out}"
         );
+        if what.starts_with("no bytes per frame") {
+            assert!(out.contains("no points and no analog channels"), "{what}: {out}");
+        }
         if code != Some(0) {
             assert!(
                 out.contains(&format!("crafted{i}.c3d")) && !out.contains("panicked"),
