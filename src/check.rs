@@ -27,6 +27,16 @@ pub struct PlateReport {
     pub notes: Vec<String>,
 }
 
+/// One analog channel of the capture (C3D), with the muscles its name maps to.
+#[derive(Debug, Clone, Serialize)]
+pub struct AnalogReport {
+    pub name: String,
+    pub unit: String,
+    pub rate_hz: f64,
+    /// The model muscles the channel's name stands for (data/emg/channel_names.csv).
+    pub muscles: Vec<String>,
+}
+
 /// The static (calibration) trial in the report.
 #[derive(Debug, Clone, Serialize)]
 pub struct StaticReport {
@@ -65,6 +75,10 @@ pub struct CheckReport {
     pub static_capture: bool,
     /// How far the markers' centroid moves over the recording (m).
     pub travel_m: f64,
+    /// No markers at all: an EMG or other analog recording, described, not analysed.
+    pub analog_only: bool,
+    /// The analog channels of a C3D (empty for other formats).
+    pub analog: Vec<AnalogReport>,
     /// Why not, when `ok` is false.
     pub errors: Vec<String>,
     pub trial: String,
@@ -111,14 +125,15 @@ pub fn report(trial: &Trial, prepared: &Prepared, signal_warnings: &[Warning]) -
     if trial.markers.frames < crate::signal::butterworth::MIN_SAMPLES {
         errors.push(format!("{} marker frames: too few to analyse", trial.markers.frames));
     }
-    if trial.markers.markers.is_empty() {
-        errors.push("no markers".into());
+    let analog_only = trial.markers.markers.is_empty();
+    if analog_only {
+        errors.push(crate::trial::no_markers_message(trial));
     }
     // A subject who stands still is a static (calibration) trial, not a walk without a cycle.
     let still = crate::trial::probe::Stillness::of(&trial.markers);
     let travel_m = still.travel_m;
-    let static_capture = still.is_static();
-    if prepared.cycle.is_none() && !static_capture {
+    let static_capture = !analog_only && still.is_static();
+    if prepared.cycle.is_none() && !static_capture && !analog_only {
         errors.push("no cycle to analyse (see warnings)".into());
     }
     let plates = trial
@@ -146,6 +161,8 @@ pub fn report(trial: &Trial, prepared: &Prepared, signal_warnings: &[Warning]) -
         ok: errors.is_empty(),
         static_capture,
         travel_m,
+        analog_only,
+        analog: Vec::new(),
         errors,
         trial: trial.name.clone(),
         source: trial.source.display().to_string(),
@@ -182,6 +199,33 @@ pub fn report(trial: &Trial, prepared: &Prepared, signal_warnings: &[Warning]) -
     }
 }
 
+/// The analog channels of a C3D capture with the muscles their names stand for (none for
+/// other formats, or when the file cannot be re-read: its trial opened, so it is said there).
+fn analog_report(files: &crate::data::Files, trial: &Trial) -> Vec<AnalogReport> {
+    let path = &trial.markers.path;
+    if !path.extension().is_some_and(|e| e.eq_ignore_ascii_case("c3d")) {
+        return Vec::new();
+    }
+    let Ok(f) = crate::trial::c3d::read_file(path) else {
+        return Vec::new();
+    };
+    let rate_hz = f.analog_rate();
+    f.analog_labels()
+        .into_iter()
+        .zip(f.analog_units())
+        .map(|(name, unit)| AnalogReport {
+            muscles: crate::emg::default_muscles(files, &name)
+                .ok()
+                .flatten()
+                .map(|(m, _)| m)
+                .unwrap_or_default(),
+            name,
+            unit,
+            rate_hz,
+        })
+        .collect()
+}
+
 /// Load, prepare and report in one call (with the protocol part when the manifest names one).
 pub fn check(trial: &Trial, settings: &SignalSettings) -> Result<CheckReport> {
     let s = crate::pipeline::Settings {
@@ -201,6 +245,7 @@ pub fn check_in(ctx: &Context, trial: &Trial, settings: &crate::pipeline::Settin
     let ready = crate::pipeline::ready_in(ctx, trial, settings, &tables)?;
     let prepared = &ready.prepared;
     let mut rep = report(trial, prepared, &sink.take());
+    rep.analog = analog_report(&ctx.data.files, trial);
     rep.take_preflight(&ready.preflight, &ready.subject);
     let Some(p) = &ready.protocol else {
         return Ok(rep);
@@ -328,6 +373,9 @@ impl CheckReport {
         self.text_qa(&mut s);
         self.text_recording(&mut s);
         self.text_plates(&mut s);
+        if self.analog_only {
+            self.text_analog(&mut s);
+        }
         self.text_events(&mut s);
         self.text_cycles(&mut s);
         self.text_protocol(&mut s);
@@ -338,6 +386,18 @@ impl CheckReport {
     /// The trial, its kind and the one-line verdict.
     fn text_head(&self, s: &mut String) {
         let _ = writeln!(s, "trial      {}  ({})", self.trial, self.source);
+        if self.analog_only {
+            let emg = self.analog.iter().filter(|a| !a.muscles.is_empty()).count();
+            let _ = writeln!(
+                s,
+                "kind       analog recording (no markers): {} analog channel(s){}, {emg} of them EMG mapped to muscles",
+                self.analog.len(),
+                self.analog
+                    .first()
+                    .map(|a| format!(" at {} Hz", a.rate_hz))
+                    .unwrap_or_default()
+            );
+        }
         if self.static_capture {
             let _ = writeln!(
                 s,
@@ -398,6 +458,27 @@ impl CheckReport {
     }
 
     /// Subject, markers, lab axes and gaps.
+    fn text_analog(&self, s: &mut String) {
+        if self.analog.is_empty() {
+            return;
+        }
+        let _ = writeln!(
+            s,
+            "analog     {} channel(s) at {} Hz",
+            self.analog.len(),
+            self.analog[0].rate_hz
+        );
+        for a in &self.analog {
+            let unit = if a.unit.is_empty() { "no unit" } else { a.unit.as_str() };
+            let muscles = if a.muscles.is_empty() {
+                String::new()
+            } else {
+                format!(" → EMG of {}", a.muscles.join(" "))
+            };
+            let _ = writeln!(s, "           {} ({unit}){muscles}", a.name);
+        }
+    }
+
     fn text_recording(&self, s: &mut String) {
         let mass = self.subject.mass_kg.map_or("unknown".into(), |m| format!("{m} kg"));
         let height = self.subject.height_m.map_or("unknown".into(), |h| format!("{h:.3} m"));

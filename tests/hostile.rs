@@ -164,7 +164,7 @@ fn crafted_c3d_headers_end_in_a_clean_error_within_bounded_memory() {
     };
     let orig = std::fs::read(shared.join("c3d-opensim-walking2/walking2.c3d")).unwrap();
     let d = tmp("crafted");
-    let mut clean = 0;
+    let (mut clean, mut tolerated) = (0, 0);
     for (i, (what, bytes)) in crafted_cases(&orig).into_iter().enumerate() {
         let f = d.join(format!("crafted{i}.c3d"));
         std::fs::write(&f, &bytes).unwrap();
@@ -183,14 +183,24 @@ fn crafted_c3d_headers_end_in_a_clean_error_within_bounded_memory() {
                 "{what}: the error names the file, no panic\n{out}"
             );
             clean += 1;
+        } else {
+            // Read: the parameters or the header the data contradicts were set aside for
+            // the count the data section holds (the C3D manual's fallbacks), and said.
+            assert!(
+                out.contains("the data section holds"),
+                "{what}: read without saying what it set aside\n{out}"
+            );
+            tolerated += 1;
         }
         println!(
             "{what}: exit {code:?}: {}",
             out.lines().find(|l| l.contains("crafted")).unwrap_or("")
         );
     }
-    // Every case asks for more frames or channels than the file holds.
-    assert!(clean >= 7, "{clean} of the crafted cases refused");
+    // Every case asks for more frames or channels than the file holds: refused, or (a header
+    // word or parameter contradicted by the data's own layout) read as the data lies.
+    assert_eq!(clean + tolerated, 9);
+    assert!(clean >= 5, "{clean} of the crafted cases refused");
 }
 
 // ---------------------------------------------------------------------------------------

@@ -41,9 +41,11 @@ pub fn settings_for(trial: &Trial, layers: &[crate::settings::Layer]) -> Result<
 /// markers and plates, the EMG band below its EMG's.
 pub fn validate_for(trial: &Trial, settings: &Settings) -> Result<()> {
     let plates = trial.plates.iter().map(|p| p.rate_hz).fold(f64::INFINITY, f64::min);
+    // No markers (an analog-only recording): no marker cut-off to check against its rate.
+    let marker_rate = (!trial.markers.markers.is_empty()).then_some(trial.markers.rate_hz);
     settings
         .signal
-        .validate_rates(Some(trial.markers.rate_hz), plates.is_finite().then_some(plates))?;
+        .validate_rates(marker_rate, plates.is_finite().then_some(plates))?;
     if let Some(e) = &trial.emg {
         let rate = e.channels.iter().map(|c| c.rate_hz).fold(f64::INFINITY, f64::min);
         if rate.is_finite() && !(settings.emg.lowpass_hz < rate / 2.0) {
@@ -200,6 +202,46 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
     }
     optimize_in(&ctx, &mut results, settings)?;
     emg_stage(trial, &mut results, settings);
+    Ok(results)
+}
+
+/// An analog-only recording (no markers): nothing to analyse, but its EMG over the whole
+/// record for the EMG view (the TUI shows it; `run` refuses the trial, saying why). The
+/// envelopes are sampled at 100 Hz; the channels map to the right leg's muscles by name.
+pub fn analog_only_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Results> {
+    settings.validate()?;
+    let sink = Warnings::new();
+    let ctx = &ctx.with_warnings(&sink);
+    let tables = ModelTables::of(ctx.data)?;
+    let ready = preflight::run(ctx, trial, settings, &tables)?;
+    let (mut results, _) = results_of(trial, settings, ready);
+    let Some(rec) = &trial.emg else {
+        return Err(Error::Trial(format!(
+            "{}, and no analog channel in volts to show",
+            crate::trial::no_markers_message(trial)
+        )));
+    };
+    let covered_s = rec
+        .channels
+        .iter()
+        .map(|c| c.values_v.len().saturating_sub(1) as f64 / c.rate_hz)
+        .fold(f64::INFINITY, f64::min);
+    const DISPLAY_HZ: f64 = 100.0;
+    let n = if covered_s.is_finite() {
+        (covered_s * DISPLAY_HZ).floor() as usize + 1
+    } else {
+        0
+    };
+    let times: Vec<f64> = (0..n).map(|k| rec.start_time_s + k as f64 / DISPLAY_HZ).collect();
+    let keys: Vec<String> = crate::muscle::MuscleTables::load(&tables)?
+        .muscles
+        .iter()
+        .map(|m| m.key.clone())
+        .collect();
+    let e = crate::emg::envelopes(&tables.files, rec, &times, &keys, &settings.emg)?;
+    results.settings.emg = settings.emg;
+    results.emg = Some(e);
+    results.warnings = sink.take();
     Ok(results)
 }
 

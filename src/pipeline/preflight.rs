@@ -102,7 +102,8 @@ pub(crate) fn run(
     let mut subject = super::subject_for(ctx, trial, &prepared);
     // Markers that do not travel are a static, whatever events or plates suggest (the walk's
     // ground reactions beside a static TRC, say).
-    let static_capture = crate::trial::probe::Stillness::of(&trial.markers).is_static();
+    let static_capture =
+        !trial.markers.markers.is_empty() && crate::trial::probe::Stillness::of(&trial.markers).is_static();
     let t1 = std::time::Instant::now();
     let (kinematics, measure) = match (&protocol, &prepared.cycle) {
         _ if static_capture => (

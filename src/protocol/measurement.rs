@@ -467,6 +467,9 @@ pub(crate) fn rank_protocols(trial: &Trial, tables: &ModelTables) -> Result<Vec<
 /// The protocol whose markers the trial has, all of them; otherwise an error listing the
 /// best candidates with the markers each lacks.
 pub fn detect_protocol(trial: &Trial, tables: &ModelTables) -> Result<Match> {
+    if trial.markers.markers.is_empty() {
+        return Err(crate::error::Error::Trial(crate::trial::no_markers_message(trial)));
+    }
     let ranked = rank_protocols(trial, tables)?;
     if let Some(best) = ranked.first().filter(|m| m.missing.is_empty() && m.total > 0) {
         return Ok(best.clone());

@@ -196,6 +196,8 @@ pub(crate) fn prepare_markers_split(
     warnings: &mut Vec<Warning>,
 ) -> Result<Vec<PreparedMarker>> {
     let lp = match s.marker_cutoff_hz {
+        // No markers, nothing to filter (an EMG-only recording at a low frame rate).
+        Some(_) if data.markers.is_empty() => None,
         Some(cutoff_hz) => {
             // Nyquist check up front, with the file named.
             butterworth::design(cutoff_hz, data.rate_hz, s.cutoff_convention)

@@ -67,12 +67,12 @@ impl Param {
         match &self.data {
             ParamData::Char(c) => {
                 if self.dims.is_empty() {
-                    return vec![String::from_utf8_lossy(c).trim().to_string()];
+                    return vec![text_of(c).trim().to_string()];
                 }
                 let len = self.dims[0].max(1);
                 c.chunks(len)
                     .map(|ch| {
-                        String::from_utf8_lossy(ch)
+                        text_of(ch)
                             .trim_matches(|x: char| x == '\0' || x.is_whitespace())
                             .to_string()
                     })
@@ -85,6 +85,18 @@ impl Param {
     pub fn scalar(&self) -> Option<f64> {
         self.numbers().first().copied()
     }
+}
+
+/// Characters of a C3D string: UTF-8 when they are, else Latin-1 (older writers store 'µV'
+/// and '°' as single bytes), control characters other than NUL as spaces.
+fn text_of(bytes: &[u8]) -> String {
+    let s = match std::str::from_utf8(bytes) {
+        Ok(s) => s.to_string(),
+        Err(_) => bytes.iter().map(|&b| b as char).collect(),
+    };
+    s.chars()
+        .map(|c| if c.is_control() && c != '\0' { ' ' } else { c })
+        .collect()
 }
 
 /// A parsed C3D file (raw content; see [`read`] for the interpreted trial).
@@ -107,6 +119,9 @@ pub struct C3dFile {
     pub analog_raw: Vec<Vec<f32>>,
     /// Header events (time, label) when the file has no EVENT group.
     pub header_events: Vec<(f32, String)>,
+    /// What the reader tolerated (a short ANALOG:SCALE, a cut last frame, a header the
+    /// parameters contradict …): each becomes a warning of the trial.
+    pub notes: Vec<String>,
 }
 
 struct Reader<'a> {
@@ -230,7 +245,7 @@ pub fn read_summary(path: &Path, subject: Option<&str>) -> Result<C3dSummary> {
         path,
     };
     let h = Header::read(&r)?;
-    let params = parse_params(&r, pstart)?;
+    let (params, notes) = parse_params(&r, pstart, h.data_block)?;
     let get = |g: &str, n: &str| params.get(g).and_then(|m| m.get(n));
     let frames = frame_count(
         &h,
@@ -251,6 +266,7 @@ pub fn read_summary(path: &Path, subject: Option<&str>) -> Result<C3dSummary> {
         points: Vec::new(),
         analog_raw: Vec::new(),
         header_events: Vec::new(),
+        notes,
     };
     let raw = f.point_labels();
     let (labels, keep, subjects) = unprefixed(&f, &raw, subject)?;
@@ -276,7 +292,7 @@ pub fn parse(path: &Path, buf: &[u8]) -> Result<C3dFile> {
         path,
     };
     let h = Header::read(&r)?;
-    let params = parse_params(&r, pstart)?;
+    let (params, mut notes) = parse_params(&r, pstart, h.data_block)?;
     let header_events = parse_header_events(&r)?;
     let get = |g: &str, n: &str| params.get(g).and_then(|m| m.get(n));
     let frames = frame_count(
@@ -292,13 +308,47 @@ pub fn parse(path: &Path, buf: &[u8]) -> Result<C3dFile> {
             format!("first frame {}, last frame {}: no frames", h.first, h.last),
         ));
     }
-    let layout = Layout::check(
-        path,
-        &h,
-        get("ANALOG", "USED").and_then(Param::scalar),
+    let rate_of = |g: &str| {
+        get(g, "RATE")
+            .and_then(Param::scalar)
+            .filter(|r| *r > 0.0 && r.is_finite())
+    };
+    let analog_ratio = match (rate_of("ANALOG"), rate_of("POINT").or(Some(h.frame_rate))) {
+        (Some(a), Some(p)) if (a / p - (a / p).round()).abs() < 1e-3 && a / p < 65536.0 => {
+            Some((a / p).round() as usize)
+        }
+        _ => None,
+    };
+    let used = |g: &str| {
+        get(g, "USED")
+            .and_then(Param::scalar)
+            .filter(|u| *u >= 0.0 && *u < 65536.0)
+            .map(|u| u as usize)
+    };
+    let declared = Declared {
+        points_used: get("POINT", "USED").and_then(|p| match &p.data {
+            ParamData::Int(v) => v.first().map(|&x| x as u16 as usize),
+            _ => used("POINT"),
+        }),
+        point_frames: get("POINT", "FRAMES").and_then(|p| match &p.data {
+            ParamData::Int(v) => v.first().map(|&x| x as u16 as usize),
+            _ => p.scalar().filter(|x| *x >= 0.0 && x.is_finite()).map(|x| x as usize),
+        }),
+        analog_used: get("ANALOG", "USED")
+            .and_then(Param::scalar)
+            .filter(|u| *u >= 0.0 && *u < 65536.0)
+            .map(|u| u as usize),
+        analog_ratio,
+        header_frames: if h.last >= h.first {
+            (h.last - h.first + 1) as usize
+        } else {
+            0
+        },
         frames,
-        buf.len(),
-    )?;
+    };
+    let layout = Layout::check(path, &h, &declared, buf.len(), &mut notes)?;
+    let frames = layout.frames;
+    let n_points = layout.n_points;
     let unsigned_analog = get("ANALOG", "FORMAT")
         .map(|p| {
             p.strings()
@@ -308,20 +358,27 @@ pub fn parse(path: &Path, buf: &[u8]) -> Result<C3dFile> {
         })
         .unwrap_or(false);
     let (points, analog_raw) = read_data(buf, processor, &h, &layout, frames, unsigned_analog);
-    Ok(C3dFile {
+    let mut f = C3dFile {
         path: path.to_path_buf(),
         processor,
-        n_points: h.n_points,
+        n_points,
         first_frame: h.first.max(1),
         frames,
         point_scale: h.scale,
         frame_rate: h.frame_rate,
-        analog_per_frame: h.analog_per_frame,
+        analog_per_frame: layout.analog_per_frame,
         params,
         points,
         analog_raw,
         header_events,
-    })
+        notes: Vec::new(),
+    };
+    notes.extend(f.analog_parameter_notes());
+    if let Some(n) = f.point_units_note() {
+        notes.push(n);
+    }
+    f.notes = notes;
+    Ok(f)
 }
 
 /// The processor type (parameter section byte 4) and where the parameter section starts.
@@ -450,40 +507,47 @@ fn frame_count(h: &Header, point_frames: Option<&Param>, start: Option<&Param>, 
 struct Layout {
     is_float: bool,
     word: usize,
+    n_points: usize,
     analog_channels: usize,
+    /// Analog samples per channel per point frame.
+    analog_per_frame: usize,
     bytes_per_frame: usize,
     dstart: usize,
+    /// Frames read: the declared count, or fewer when the file holds fewer (see `check`).
+    frames: usize,
+}
+
+/// What the parameters say of the layout, for the header's fallbacks.
+struct Declared {
+    /// POINT:USED.
+    points_used: Option<usize>,
+    /// ANALOG:USED.
+    analog_used: Option<usize>,
+    /// ANALOG:RATE / POINT:RATE when it is a whole number.
+    analog_ratio: Option<usize>,
+    /// The header's frame count (words 4–5).
+    header_frames: usize,
+    /// POINT:FRAMES (unsigned), when present.
+    point_frames: Option<usize>,
+    /// The largest count the header, POINT:FRAMES and TRIAL give.
+    frames: usize,
 }
 
 impl Layout {
-    fn check(path: &Path, h: &Header, analog_used: Option<f64>, frames: usize, file_len: usize) -> Result<Layout> {
-        let analog_channels = h.analog_total.checked_div(h.analog_per_frame).unwrap_or(0);
-        if h.analog_per_frame > 0 && !h.analog_total.is_multiple_of(h.analog_per_frame) {
-            return Err(Error::format(
-                path,
-                "header words 3 and 10",
-                format!(
-                    "{} analog samples per frame is not a multiple of {} samples per channel",
-                    h.analog_total, h.analog_per_frame
-                ),
-            ));
-        }
-        if let Some(used) = analog_used
-            && h.analog_per_frame > 0
-            && used as usize != analog_channels
-        {
-            return Err(Error::format(
-                path,
-                "parameter ANALOG:USED",
-                format!(
-                    "{used} channels, but the header gives {} samples per frame at {} per channel",
-                    h.analog_total, h.analog_per_frame
-                ),
-            ));
-        }
+    /// The layout the header gives, or — where the header and the parameters disagree, or
+    /// the file is cut — the one of the C3D manual's fallbacks that the file's size holds,
+    /// each said in `notes`:
+    /// - points: POINT:USED (the manual's authority), else the header's word 2;
+    /// - analog channels: the header's samples per frame over samples per channel; else
+    ///   ANALOG:USED channels at the header's samples per channel; else ANALOG:USED at
+    ///   ANALOG:RATE / POINT:RATE samples per channel (some writers store the channel count
+    ///   in header word 3);
+    /// - frames: the largest of the counts declared (header, POINT:FRAMES, TRIAL) that the
+    ///   data section holds; else, when only the last frames are cut short (at most 1 % of
+    ///   them, or one), the complete ones. A file cut more than that is refused.
+    fn check(path: &Path, h: &Header, d: &Declared, file_len: usize, notes: &mut Vec<String>) -> Result<Layout> {
         let is_float = h.scale < 0.0;
         let word = if is_float { 4 } else { 2 };
-        let bytes_per_frame = word * (4 * h.n_points + h.analog_total);
         if h.data_block < 2 {
             return Err(Error::format(
                 path,
@@ -491,36 +555,194 @@ impl Layout {
                 format!("data section pointer {} (must be ≥ 2)", h.data_block),
             ));
         }
+        let dstart = (h.data_block - 1) * 512;
+        let available = file_len.saturating_sub(dstart);
+        let mut frame_counts: Vec<usize> = [Some(d.header_frames), d.point_frames, Some(d.frames)]
+            .into_iter()
+            .flatten()
+            .filter(|&n| n > 0)
+            .collect();
+        frame_counts.sort_unstable();
+        frame_counts.dedup();
+        // Samples with no samples-per-channel still take their room in a frame.
+        let stray = if h.analog_per_frame == 0 {
+            h.analog_total * word
+        } else {
+            0
+        };
+        let bytes_of = |points: usize, channels: usize, per: usize| word * (4 * points + channels * per) + stray;
+        let header = (h.analog_per_frame > 0 && h.analog_total.is_multiple_of(h.analog_per_frame))
+            .then(|| (h.analog_total / h.analog_per_frame, h.analog_per_frame));
+        let mut analog: Vec<(usize, usize, &str)> = Vec::new();
+        if h.analog_total == 0 || h.analog_per_frame == 0 {
+            analog.push((0, h.analog_per_frame, ""));
+        } else {
+            if let Some((c, p)) = header
+                && d.analog_used.is_none_or(|u| u == c)
+            {
+                analog.push((c, p, ""));
+            }
+            if let Some(u) = d.analog_used.filter(|&u| u > 0) {
+                analog.push((
+                    u,
+                    h.analog_per_frame,
+                    "ANALOG:USED channels at the header's samples per channel",
+                ));
+                if let Some(r) = d.analog_ratio.filter(|&r| r > 0) {
+                    analog.push((
+                        u,
+                        r,
+                        "ANALOG:USED channels at ANALOG:RATE / POINT:RATE samples per channel",
+                    ));
+                }
+            }
+            if let Some((c, p)) = header {
+                analog.push((c, p, "the header's channels (ANALOG:USED disagrees)"));
+            }
+        }
+        let mut points = vec![h.n_points];
+        if let Some(u) = d.points_used.filter(|&u| u != h.n_points) {
+            points.insert(0, u);
+        }
+        // Every reading the candidates allow, in order of preference; the first whose frames
+        // fill the data section to its last block wins, else the header's own (a file that
+        // is cut, or padded, is then judged on the header's layout alone).
+        let combos: Vec<(usize, usize, usize, &str)> = points
+            .iter()
+            .flat_map(|&n| analog.iter().map(move |&(c, p, how)| (n, c, p, how)))
+            .collect();
+        let exact = |&&(n, c, p, _): &&(usize, usize, usize, &str)| {
+            let bpf = bytes_of(n, c, p);
+            bpf > 0
+                && frame_counts
+                    .iter()
+                    .any(|&f| available >= bpf * f && available - bpf * f < 512 + bpf)
+        };
+        let chosen = combos.iter().find(exact).copied();
+        let (n_points, analog_channels, analog_per_frame) = match chosen {
+            Some((n, c, p, how)) => {
+                if n != h.n_points {
+                    notes.push(format!(
+                        "header word 2 gives {} points, POINT:USED {n}: {n} read (the data section holds them)",
+                        h.n_points
+                    ));
+                }
+                if !how.is_empty() {
+                    notes.push(format!(
+                        "header words 3 and 10 give {} analog samples per frame at {} per channel, ANALOG:USED {}: read as {c} channels × {p} samples ({how}), which the data section holds",
+                        h.analog_total,
+                        h.analog_per_frame,
+                        d.analog_used.map_or("absent".to_string(), |u| u.to_string()),
+                    ));
+                }
+                (n, c, p)
+            }
+            None if header.is_none() && h.analog_total > 0 && h.analog_per_frame > 0 => {
+                return Err(Error::format(
+                    path,
+                    "header words 3 and 10",
+                    format!(
+                        "{} analog samples per frame is not a multiple of {} samples per channel, and no channel count the parameters give fits the data section",
+                        h.analog_total, h.analog_per_frame
+                    ),
+                ));
+            }
+            None => {
+                let (c, p) = header.unwrap_or((0, h.analog_per_frame));
+                if let Some(used) = d.analog_used
+                    && h.analog_total > 0
+                    && h.analog_per_frame > 0
+                    && used != c
+                {
+                    return Err(Error::format(
+                        path,
+                        "parameter ANALOG:USED",
+                        format!(
+                            "{used} channels, but the header gives {} samples per frame at {} per channel",
+                            h.analog_total, h.analog_per_frame
+                        ),
+                    ));
+                }
+                (h.n_points, c, p)
+            }
+        };
+        let bytes_per_frame = bytes_of(n_points, analog_channels, analog_per_frame);
         // A frame of no bytes would let any frame count pass the size check below (and
         // every per-frame table be sized from a number alone).
         if bytes_per_frame == 0 {
             return Err(Error::format(
                 path,
                 "header words 2-3",
-                format!("no points and no analog channels: the {frames} frame(s) it declares hold no data"),
+                format!(
+                    "no points and no analog channels: the {} frame(s) it declares hold no data",
+                    d.frames
+                ),
             ));
         }
-        let dstart = (h.data_block - 1) * 512;
-        let available = file_len.saturating_sub(dstart);
-        if available / bytes_per_frame < frames {
+        let frames = frames_held(path, h, d, &frame_counts, available, bytes_per_frame, notes)?;
+        Ok(Layout {
+            is_float,
+            word,
+            n_points,
+            analog_channels,
+            analog_per_frame,
+            bytes_per_frame,
+            dstart,
+            frames,
+        })
+    }
+}
+
+/// The frames a data section of `available` bytes holds at `bytes_per_frame`: the largest of
+/// the declared counts it holds, or — the last frames cut short, at most 1 % of them or one —
+/// the complete ones (see [`Layout::check`]).
+fn frames_held(
+    path: &Path,
+    h: &Header,
+    d: &Declared,
+    frame_counts: &[usize],
+    available: usize,
+    bytes_per_frame: usize,
+    notes: &mut Vec<String>,
+) -> Result<usize> {
+    let fewest = frame_counts.first().copied().unwrap_or(1);
+    let tolerance = (d.frames / 100).max(1);
+    let held = available / bytes_per_frame;
+    let most = frame_counts.last().copied().unwrap_or(d.frames);
+    let frames = match frame_counts.iter().rev().find(|&&n| n <= held) {
+        Some(&n) => {
+            if n < most {
+                notes.push(format!(
+                        "the header gives {} frames, POINT:FRAMES {}, TRIAL:ACTUAL_*_FIELD up to {}; the data section holds {held}: {n} read",
+                        d.header_frames,
+                        d.point_frames.map_or("absent".to_string(), |p| p.to_string()),
+                        d.frames
+                    ));
+            }
+            n
+        }
+        None if held > 0 && fewest - held <= tolerance => {
+            notes.push(format!(
+                    "data section: the last {} of {fewest} frames are cut short (the file ends {} bytes into them): {held} complete frames read",
+                    fewest - held,
+                    available - held * bytes_per_frame
+                ));
+            held
+        }
+        None => {
             return Err(Error::format(
                 path,
                 "data section",
                 format!(
-                    "truncated: {frames} frames need {} bytes from block {}, the file holds {available}",
-                    frames.saturating_mul(bytes_per_frame),
+                    "truncated: {} frames need {} bytes from block {}, the file holds {available}",
+                    fewest,
+                    fewest.saturating_mul(bytes_per_frame),
                     h.data_block
                 ),
             ));
         }
-        Ok(Layout {
-            is_float,
-            word,
-            analog_channels,
-            bytes_per_frame,
-            dstart,
-        })
-    }
+    };
+    Ok(frames)
 }
 
 /// The points ([x, y, z, residual] per frame) and raw analog samples of the data section.
@@ -534,8 +756,8 @@ fn read_data(
 ) -> (Vec<Vec<[f32; 4]>>, Vec<Vec<f32>>) {
     let (word, is_float) = (l.word, l.is_float);
     let scale_abs = h.scale.abs();
-    let mut points = vec![Vec::with_capacity(frames); h.n_points];
-    let mut analog_raw = vec![Vec::with_capacity(frames * h.analog_per_frame); l.analog_channels];
+    let mut points = vec![Vec::with_capacity(frames); l.n_points];
+    let mut analog_raw = vec![Vec::with_capacity(frames * l.analog_per_frame); l.analog_channels];
     let read_word = |pos: usize| -> f32 {
         let b = &buf[pos..pos + word];
         if is_float {
@@ -563,8 +785,8 @@ fn read_data(
             let s = if is_float { 1.0 } else { scale_abs };
             track.push([x * s, y * s, z * s, residual]);
         }
-        let abase = base + 4 * h.n_points * word;
-        for s in 0..h.analog_per_frame {
+        let abase = base + 4 * l.n_points * word;
+        for s in 0..l.analog_per_frame {
             for (c, ch) in analog_raw.iter_mut().enumerate() {
                 let o = abase + (s * l.analog_channels + c) * word;
                 let mut v = read_word(o);
@@ -578,11 +800,54 @@ fn read_data(
     (points, analog_raw)
 }
 
-fn parse_params(r: &Reader, pstart: usize) -> Result<BTreeMap<String, BTreeMap<String, Param>>> {
+/// A name as read from a file, fit for a message: bytes outside printable ASCII escaped
+/// (`\xNN`), so that no error or warning ever carries raw binary.
+pub(crate) fn printable(bytes: &[u8]) -> String {
+    let mut s = String::with_capacity(bytes.len());
+    for &b in bytes {
+        if b.is_ascii_graphic() || b == b' ' {
+            s.push(b as char);
+        } else {
+            s.push_str(&format!("\\x{b:02x}"));
+        }
+    }
+    s
+}
+
+/// Whether a group or parameter name is one a writer could have meant: the C3D manual's
+/// names are upper-case letters, digits and underscores; spaces and lower case occur.
+fn plausible_name(bytes: &[u8]) -> bool {
+    !bytes.is_empty()
+        && bytes
+            .iter()
+            .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'_' | b' ' | b'-' | b'.'))
+}
+
+type Params = BTreeMap<String, BTreeMap<String, Param>>;
+
+/// The parameter section: groups and parameters, with the notes of what was tolerated.
+///
+/// The section ends at the record whose offset is 0 (or whose name length is 0), as the
+/// manual says; careful readers also stop, keeping what came before, at a record whose next
+/// offset points past the section (its size is parameter-section byte 3, in 512-byte
+/// blocks, or up to the data section), at a negative offset, or at a record whose name is
+/// not a name (binary): the files of the c3d.org suite that end so are otherwise sound.
+fn parse_params(r: &Reader, pstart: usize, data_block: usize) -> Result<(Params, Vec<String>)> {
     let mut groups: BTreeMap<i8, String> = BTreeMap::new();
     let mut raw: Vec<(i8, String, Param)> = Vec::new();
+    let mut notes = Vec::new();
     let mut pos = pstart + 4;
-    let end = r.buf.len();
+    let declared_blocks = r.buf.get(pstart + 2).copied().unwrap_or(0) as usize;
+    let by_blocks = pstart + declared_blocks.max(1) * 512;
+    let by_data = if data_block >= 2 && (data_block - 1) * 512 > pstart {
+        (data_block - 1) * 512
+    } else {
+        0
+    };
+    let end = r.buf.len().min(by_blocks.max(by_data));
+    let stop = |why: String, notes: &mut Vec<String>| {
+        notes.push(format!("parameter section: {why}; the parameters before it are kept"));
+    };
     for _ in 0..100_000 {
         if pos >= end {
             break;
@@ -593,13 +858,37 @@ fn parse_params(r: &Reader, pstart: usize) -> Result<BTreeMap<String, BTreeMap<S
         }
         let id = r.i8(pos + 1, "parameter section")?;
         let n = name_len.unsigned_abs() as usize;
-        let name_bytes = r.buf.get(pos + 2..pos + 2 + n).ok_or_else(|| {
-            Error::format(
-                r.path,
-                "parameter section",
-                format!("name at byte {} runs past the end of the file", pos + 2),
-            )
-        })?;
+        let Some(name_bytes) = r.buf.get(pos + 2..pos + 2 + n) else {
+            if raw.is_empty() {
+                return Err(Error::format(
+                    r.path,
+                    "parameter section",
+                    format!("name at byte {} runs past the end of the file", pos + 2),
+                ));
+            }
+            stop(
+                format!("the record at byte {pos} runs past the end of the file"),
+                &mut notes,
+            );
+            break;
+        };
+        if !plausible_name(name_bytes) {
+            if raw.is_empty() && groups.is_empty() {
+                return Err(Error::format(
+                    r.path,
+                    "parameter section",
+                    format!(
+                        "the first record's name '{}' is not a name (corrupt parameter block)",
+                        printable(name_bytes)
+                    ),
+                ));
+            }
+            stop(
+                format!("a record at byte {pos} has no name ('{}')", printable(name_bytes)),
+                &mut notes,
+            );
+            break;
+        }
         let name = String::from_utf8_lossy(name_bytes).trim().to_ascii_uppercase();
         let off_pos = pos + 2 + n;
         let at_s = if id < 0 {
@@ -633,7 +922,7 @@ fn parse_params(r: &Reader, pstart: usize) -> Result<BTreeMap<String, BTreeMap<S
                     ));
                 }
             };
-            if dpos + count * elem > end {
+            if dpos + count * elem > r.buf.len() {
                 return Err(Error::format(
                     r.path,
                     at(),
@@ -652,27 +941,44 @@ fn parse_params(r: &Reader, pstart: usize) -> Result<BTreeMap<String, BTreeMap<S
             break;
         }
         if offset < 0 {
-            return Err(Error::format(
-                r.path,
-                at(),
-                format!("negative offset {offset} to the next parameter"),
-            ));
+            if raw.is_empty() {
+                return Err(Error::format(
+                    r.path,
+                    at(),
+                    format!("negative offset {offset} to the next parameter"),
+                ));
+            }
+            stop(
+                format!("{} gives a negative offset {offset} to the next record", at()),
+                &mut notes,
+            );
+            break;
         }
-        pos = off_pos + offset as usize;
+        let next = off_pos + offset as usize;
+        if next >= end {
+            if next > end + 512 {
+                notes.push(format!(
+                    "parameter section: {} points {} bytes past the section's end; taken as the last parameter",
+                    at(),
+                    next - end
+                ));
+            }
+            break;
+        }
+        pos = next;
     }
-    let mut out: BTreeMap<String, BTreeMap<String, Param>> = BTreeMap::new();
+    let mut out: Params = BTreeMap::new();
     for (id, name, p) in raw {
         let g = groups.get(&(-id)).cloned().unwrap_or_else(|| format!("GROUP{id}"));
         out.entry(g).or_default().insert(name, p);
     }
     if out.is_empty() {
-        return Err(Error::format(
-            r.path,
-            "parameter section",
-            "no parameters found (corrupt parameter block)",
-        ));
+        notes.push(
+            "parameter section: no parameters (the section is empty): points and analog channels as the header gives them, labels numbered"
+                .to_string(),
+        );
     }
-    Ok(out)
+    Ok((out, notes))
 }
 
 fn parse_header_events(r: &Reader) -> Result<Vec<(f32, String)>> {
@@ -769,26 +1075,17 @@ impl C3dFile {
             .unwrap_or(self.frame_rate * self.analog_per_frame as f64)
     }
 
-    /// Analog values in physical units: (raw − OFFSET) × SCALE × GEN_SCALE.
+    /// Analog values in physical units: (raw − OFFSET) × SCALE × GEN_SCALE. A channel past
+    /// the end of a short ANALOG:SCALE or ANALOG:OFFSET takes the manual's defaults, scale 1
+    /// and offset 0 (said by [`C3dFile::analog_parameter_notes`]).
     pub fn analog_scaled(&self) -> Result<Vec<Vec<f64>>> {
-        let n = self.analog_raw.len();
-        let gen_scale = self.param("ANALOG", "GEN_SCALE").and_then(Param::scalar).unwrap_or(1.0);
+        let gen_scale = self
+            .param("ANALOG", "GEN_SCALE")
+            .and_then(Param::scalar)
+            .filter(|g| g.is_finite())
+            .unwrap_or(1.0);
         let scales = self.numbers_with_continuations("ANALOG", "SCALE");
         let offsets = self.numbers_with_continuations("ANALOG", "OFFSET");
-        if n > 0 && scales.len() < n {
-            return Err(Error::format(
-                &self.path,
-                "parameter ANALOG:SCALE",
-                format!("{} values for {n} analog channels", scales.len()),
-            ));
-        }
-        if n > 0 && offsets.len() < n {
-            return Err(Error::format(
-                &self.path,
-                "parameter ANALOG:OFFSET",
-                format!("{} values for {n} analog channels", offsets.len()),
-            ));
-        }
         let unsigned = self
             .param("ANALOG", "FORMAT")
             .map(|p| {
@@ -803,35 +1100,88 @@ impl C3dFile {
             .iter()
             .enumerate()
             .map(|(c, raw)| {
-                let off = if unsigned {
-                    offsets[c] as i16 as u16 as f64
-                } else {
-                    offsets[c]
-                };
-                let k = scales[c] * gen_scale;
+                let offset = offsets.get(c).copied().unwrap_or(0.0);
+                let off = if unsigned { offset as i16 as u16 as f64 } else { offset };
+                let k = scales.get(c).copied().unwrap_or(1.0) * gen_scale;
                 raw.iter().map(|&v| (v as f64 - off) * k).collect()
             })
             .collect())
     }
 
-    /// Length unit of POINT data (and of FORCE_PLATFORM geometry).
-    pub fn point_units(&self) -> Result<LengthUnit> {
-        match self.param("POINT", "UNITS").map(Param::strings) {
-            None => Ok(LengthUnit::Mm),
-            Some(s) => {
-                let u = s.first().cloned().unwrap_or_default();
-                if u.is_empty() {
-                    return Ok(LengthUnit::Mm);
-                }
-                LengthUnit::parse(&u).ok_or_else(|| {
-                    Error::format(
-                        &self.path,
-                        "parameter POINT:UNITS",
-                        format!("unknown length unit '{u}' (expected mm, cm or m)"),
-                    )
-                })
+    /// What a short ANALOG:SCALE / ANALOG:OFFSET list left to the defaults.
+    pub fn analog_parameter_notes(&self) -> Vec<String> {
+        let n = self.analog_raw.len();
+        let mut notes = Vec::new();
+        for (name, default) in [("SCALE", "1"), ("OFFSET", "0")] {
+            let have = self.numbers_with_continuations("ANALOG", name).len();
+            if n > 0 && have < n {
+                notes.push(format!(
+                    "parameter ANALOG:{name}: {have} values for {n} analog channels; channels {}–{n} take the default {name} {default}",
+                    have + 1
+                ));
             }
         }
+        notes
+    }
+
+    /// POINT:UNITS as stored (trimmed), when present and not empty.
+    fn point_units_text(&self) -> Option<String> {
+        let u = self.param("POINT", "UNITS").map(Param::strings)?.into_iter().next()?;
+        (!u.is_empty()).then_some(u)
+    }
+
+    /// A unit name cut short by its parameter's dimension ('mete', 'millim'): the unit it
+    /// begins (at least three letters, or 'mi'/'ce'), with the note that says so.
+    fn unit_by_prefix(u: &str) -> Option<LengthUnit> {
+        let l = u.trim().to_ascii_lowercase();
+        if l.len() < 2 || !l.chars().all(|c| c.is_ascii_alphabetic()) {
+            return None;
+        }
+        [
+            ("millimeters", LengthUnit::Mm),
+            ("millimetres", LengthUnit::Mm),
+            ("centimeters", LengthUnit::Cm),
+            ("centimetres", LengthUnit::Cm),
+            ("meters", LengthUnit::M),
+            ("metres", LengthUnit::M),
+        ]
+        .into_iter()
+        .find(|(full, _)| full.starts_with(&l) && (l.len() >= 3 || l == "mi" || l == "ce"))
+        .map(|(_, unit)| unit)
+    }
+
+    /// The note for a POINT:UNITS read by prefix.
+    fn point_units_note(&self) -> Option<String> {
+        let u = self.point_units_text()?;
+        if LengthUnit::parse(&u).is_some() {
+            return None;
+        }
+        Self::unit_by_prefix(&u).map(|unit| {
+            format!(
+                "parameter POINT:UNITS '{}' read as {} (a unit name cut short by its dimension)",
+                printable(u.as_bytes()),
+                unit.name()
+            )
+        })
+    }
+
+    /// Length unit of POINT data (and of FORCE_PLATFORM geometry).
+    pub fn point_units(&self) -> Result<LengthUnit> {
+        let Some(u) = self.point_units_text() else {
+            return Ok(LengthUnit::Mm);
+        };
+        LengthUnit::parse(&u)
+            .or_else(|| Self::unit_by_prefix(&u))
+            .ok_or_else(|| {
+                Error::format(
+                    &self.path,
+                    "parameter POINT:UNITS",
+                    format!(
+                        "unknown length unit '{}' (expected mm, cm or m)",
+                        printable(u.as_bytes())
+                    ),
+                )
+            })
     }
 
     /// Labels of vendor model outputs (POINT:ANGLES, FORCES, MOMENTS, POWERS, ...).
@@ -1072,7 +1422,8 @@ pub(crate) fn interpret_with(f: &C3dFile, zero_baseline: bool, subject: Option<&
     let model_outputs: std::collections::HashSet<String> =
         f.model_output_labels().into_iter().map(|l| own_name(&l)).collect();
     let mut points = sort_points(&labels, data, &model_outputs);
-    let mut warnings = std::mem::take(&mut points.warnings);
+    let mut warnings = f.notes.clone();
+    warnings.append(&mut points.warnings);
     let plates = read_plates(f, units, zero_baseline, &mut warnings)?;
     let events = read_events(f, &mut warnings);
     Ok(C3dTrial {
@@ -1316,13 +1667,28 @@ fn read_plates(
             ));
             continue;
         }
-        let ch = params.channels_of(&f.path, i, &name, ty, analog.len())?;
+        // A plate whose parameters are incomplete is left out, said; the others are read.
         let mut notes = Vec::new();
-        let g = PlateGeometry::of(&params, &f.path, i, &name, ty, k, &mut notes)?;
-        let cal_m = if ty == 4 {
-            Some(params.cal_matrix(&f.path, i, &name)?)
-        } else {
-            None
+        let layout = (|| -> Result<_> {
+            let ch = params.channels_of(&f.path, i, &name, ty, analog.len())?;
+            let g = PlateGeometry::of(&params, &f.path, i, &name, ty, k, &mut notes)?;
+            let cal_m = if ty == 4 {
+                Some(params.cal_matrix(&f.path, i, &name)?)
+            } else {
+                None
+            };
+            Ok((ch, g, cal_m))
+        })();
+        let (ch, g, cal_m) = match layout {
+            Ok(l) => l,
+            Err(e) => {
+                let why = match &e {
+                    Error::Format { at, message, .. } => format!("{at}: {message}"),
+                    other => other.to_string(),
+                };
+                warnings.push(format!("{name}: {why}; plate ignored (the other plates are read)"));
+                continue;
+            }
         };
         // Moment units from the moment channels (after calibration for TYPE 4).
         let mut m_factor = 1e-3;

@@ -883,10 +883,11 @@ fn c3d_voltage_channels(path: &Path) -> Result<Vec<super::anc::AnalogChannel>> {
         .zip(values)
         .enumerate()
         .filter_map(|(c, ((name, unit), v))| {
-            let k = match unit.trim() {
-                "V" | "v" => 1.0,
-                "mV" | "mv" => 1e-3,
-                "uV" | "µV" => 1e-6,
+            let k = match unit.trim().to_ascii_lowercase().as_str() {
+                "v" | "volt" | "volts" => 1.0,
+                "mv" | "millivolt" | "millivolts" => 1e-3,
+                // The micro sign and the Greek mu both occur.
+                "uv" | "µv" | "\u{3bc}v" | "microvolt" | "microvolts" => 1e-6,
                 _ => return None,
             };
             Some(super::anc::AnalogChannel {

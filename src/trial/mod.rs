@@ -393,6 +393,23 @@ impl From<CycleSide> for Side {
     }
 }
 
+/// Why a trial without markers cannot be analysed: an analog-only recording, named with
+/// what it holds.
+pub fn no_markers_message(trial: &Trial) -> String {
+    let emg = trial.emg.as_ref().map_or(0, |e| e.channels.len());
+    format!(
+        "{}: no markers to analyse — an analog-only recording ({} frames at {} Hz{}); `gaitlab check` describes its channels and the TUI's EMG view shows them",
+        trial.markers.path.display(),
+        trial.markers.frames,
+        trial.markers.rate_hz,
+        if emg > 0 {
+            format!(", {emg} channel(s) in volts")
+        } else {
+            String::new()
+        }
+    )
+}
+
 /// A loaded trial: everything `check` and `run` need, in SI units and the ISB lab frame.
 #[derive(Debug, Clone)]
 pub struct Trial {

@@ -53,8 +53,23 @@ impl Stillness {
             .iter()
             .filter(|t| !t.positions.is_empty() && t.positions.iter().all(crate::math::is_finite3))
             .collect();
-        let travel_m = if always.is_empty() || m.frames < 2 {
+        let travel_m = if m.frames < 2 {
             0.0
+        } else if always.is_empty() {
+            // No marker seen throughout (gaps everywhere): the median over markers of the way
+            // from where each is first seen to where it is last seen — not 0, which would call
+            // any gappy walk a static.
+            let mut d: Vec<f64> = m
+                .markers
+                .iter()
+                .filter_map(|t| {
+                    let first = t.positions.iter().find(|p| finite(p))?;
+                    let last = t.positions.iter().rev().find(|p| finite(p))?;
+                    Some((last - first).norm())
+                })
+                .collect();
+            d.sort_by(f64::total_cmp);
+            d.get(d.len() / 2).copied().unwrap_or(0.0)
         } else {
             let centroid = |k: usize| always.iter().map(|t| t.positions[k]).sum::<Vec3>() / always.len() as f64;
             (centroid(m.frames - 1) - centroid(0)).norm()
@@ -127,5 +142,15 @@ mod tests {
         let treadmill = data(|i, k| Vec3::new(0.3 * (k as f64 * 0.06 + i as f64).sin(), 0.1 * i as f64, 0.0));
         let s = Stillness::of(&treadmill);
         assert!(s.travel_m < 0.15 && !s.is_static(), "{s:?}");
+        // A walk where every marker has a gap somewhere still travels.
+        let gappy = data(|i, k| {
+            if k == 10 + 15 * i {
+                crate::math::nan3()
+            } else {
+                Vec3::new(1.2 * k as f64 / 100.0, 0.1 * i as f64, 0.0)
+            }
+        });
+        let s = Stillness::of(&gappy);
+        assert!(s.travel_m > 2.0 && !s.is_static(), "{s:?}");
     }
 }

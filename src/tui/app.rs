@@ -698,10 +698,20 @@ impl App {
                         } else {
                             String::new()
                         };
-                        self.message = (
-                            format!("{what} in {secs:.1} s{tail}"),
-                            if warn > 0 { Level::Warn } else { Level::Ok },
-                        );
+                        let analog_only = self.shown.as_ref().is_some_and(|(_, r)| r.motion.is_none());
+                        self.message = match self.shown.as_ref().and_then(|(_, r)| r.emg.as_ref()) {
+                            Some(e) if analog_only => (
+                                format!(
+                                    "analog-only recording (no markers to analyse): its {} EMG channel(s) are in the EMG view",
+                                    e.traces.len()
+                                ),
+                                Level::Info,
+                            ),
+                            _ => (
+                                format!("{what} in {secs:.1} s{tail}"),
+                                if warn > 0 { Level::Warn } else { Level::Ok },
+                            ),
+                        };
                     }
                     Err(err) => {
                         if let Some(e) = self.trials.get_mut(index) {
@@ -828,6 +838,10 @@ impl App {
                         }
                         r
                     })
+                }
+                // An analog-only recording: its EMG for the EMG view, no analysis.
+                None if trial.markers.markers.is_empty() => {
+                    gaitlab::pipeline::analog_only_in(&scope.ctx, &trial, &settings)
                 }
                 None => gaitlab::pipeline::run_in(&scope.ctx, &trial, &settings),
             };

@@ -898,3 +898,36 @@ fn a_fifo_and_a_loop_in_the_folder_are_said_not_opened() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn an_analog_only_recording_shows_its_emg_and_says_there_is_nothing_to_analyse() {
+    let Some(shared) = common::shared_trials() else {
+        eprintln!("skipped: ../shared/trials is absent");
+        return;
+    };
+    let file = shared.join("c3d-sample-suite/sample_00/Cometa Systems/EMG Data Cometa.c3d");
+    if !file.exists() {
+        eprintln!("skipped: {} is absent", file.display());
+        return;
+    }
+    let out = std::env::temp_dir().join(format!("gaitlab-tui-analog-{}", std::process::id()));
+    let mut app = App::new(vec![file.display().to_string()], Theme::load("dark").unwrap(), out);
+    app.run_selected();
+    wait(&mut app);
+    let r = app
+        .results()
+        .unwrap_or_else(|| panic!("an EMG-only view of the recording: {}", app.message.0));
+    assert!(r.motion.is_none(), "nothing analysed");
+    let emg = r.emg.as_ref().expect("EMG");
+    // Six EMG channels (µV) of the 24; the accelerometers (g) are not EMG.
+    assert_eq!(
+        emg.traces.len(),
+        6,
+        "{:?}",
+        emg.traces.iter().map(|t| &t.name).collect::<Vec<_>>()
+    );
+    assert!(app.message.0.contains("no markers to analyse"), "{}", app.message.0);
+    app.view = View::Emg;
+    let s = screen(&app, 120, 40);
+    assert!(s.contains("R.ADDUCTORS"), "{s}");
+}
