@@ -3,7 +3,7 @@
 //! from the markers (Zeni et al. 2008, Gait Posture 27:710–714: heel strike at the heel's
 //! most anterior position relative to the body, toe off at the toe's most posterior).
 
-use super::events::{Contact, ContactFlag};
+use super::events::{Contact, ContactFlag, Cycle, CycleKind};
 use crate::math::is_finite3;
 use crate::trial::{Event, EventKind, EventSource, MarkerTrack, Side};
 use serde::Serialize;
@@ -328,6 +328,162 @@ pub(crate) fn unmeasured_stance(
     (0..times.len())
         .filter(|&k| in_stance(times[k]) && !measured(times[k]))
         .collect()
+}
+
+/// Choose the analysed cycle: the manifest's, else the right stride best covered by
+/// force data, else a left stride, else a right (then left) stance on a plate.
+pub(crate) fn choose_cycle(
+    events: &[Event],
+    contacts: &[Contact],
+    requested: &crate::trial::CycleRequest,
+    strides: &[GaitCycle],
+    duration_s: f64,
+    marker_coverage: &dyn Fn(f64, f64) -> f64,
+    warnings: &mut Vec<crate::warning::Warning>,
+) -> Option<Cycle> {
+    let toe_off = |foot: Side, a: f64, b: f64| {
+        events
+            .iter()
+            .filter(|e| e.foot == foot && e.kind == EventKind::ToeOff && e.time_s > a && e.time_s < b)
+            .map(|e| e.time_s)
+            .next()
+    };
+    let finish = |mut c: Cycle| {
+        c.toe_off_s = toe_off(c.foot, c.start_s, c.end_s);
+        c.toe_off_pct = c.toe_off_s.map(|t| c.pct(t));
+        c
+    };
+    if requested.start_s.is_some() || requested.end_s.is_some() {
+        let start_s = requested.start_s.unwrap_or(0.0).max(0.0);
+        let end_s = requested.end_s.unwrap_or(duration_s).min(duration_s);
+        if end_s > start_s {
+            return Some(finish(Cycle {
+                start_s,
+                end_s,
+                foot: Side::Right,
+                kind: CycleKind::Manual,
+                toe_off_s: None,
+                toe_off_pct: None,
+                source: "manifest [cycle]".into(),
+            }));
+        }
+        warnings.push(cycle_warning(format!(
+            "manifest cycle {start_s}–{end_s} s lies outside the trial; choosing one from the events"
+        )));
+    }
+    if let Some(label) = requested.label {
+        let side = Side::from(label.side);
+        match strides
+            .iter()
+            .find(|g| g.foot == side && g.index == label.index as usize)
+        {
+            Some(g) => {
+                return Some(finish(Cycle {
+                    start_s: g.start_s,
+                    end_s: g.end_s,
+                    foot: side,
+                    kind: CycleKind::Stride,
+                    toe_off_s: None,
+                    toe_off_pct: None,
+                    source: format!("stride {label} as asked ([cycle] label)"),
+                }));
+            }
+            None => {
+                let listed: Vec<String> = strides.iter().map(|g| g.label()).collect();
+                warnings.push(cycle_warning(format!(
+                    "no stride {label} in the trial (it has {}): choosing one from the events",
+                    if listed.is_empty() {
+                        "none".to_string()
+                    } else {
+                        listed.join(", ")
+                    }
+                )));
+            }
+        }
+    }
+    // `[cycle] side`: that foot's strides (and stances) alone.
+    let feet: Vec<Side> = match requested.side.or(requested.label.map(|l| l.side)) {
+        Some(s) => vec![Side::from(s)],
+        None => vec![Side::Right, Side::Left],
+    };
+    let plate_overlap = |a: f64, b: f64| -> f64 {
+        contacts
+            .iter()
+            .map(|c| (c.end_s.min(b) - c.start_s.max(a)).max(0.0))
+            .sum()
+    };
+    for &foot in &feet {
+        let hs: Vec<&Event> = events
+            .iter()
+            .filter(|e| e.foot == foot && e.kind == EventKind::HeelStrike)
+            .collect();
+        let mut best: Option<(f64, Cycle)> = None;
+        for w in hs.windows(2) {
+            let (a, b) = (w[0].time_s, w[1].time_s);
+            let d = b - a;
+            if !(0.4..=2.5).contains(&d) || marker_coverage(a, b) < 0.5 {
+                continue;
+            }
+            let score = plate_overlap(a, b)
+                + if w[0].source == EventSource::Force { 10.0 } else { 0.0 }
+                + marker_coverage(a, b);
+            let src = format!(
+                "{} heel strike ({}) to the next ({})",
+                foot.name(),
+                source_name(w[0].source),
+                source_name(w[1].source)
+            );
+            let c = Cycle {
+                start_s: a,
+                end_s: b,
+                foot,
+                kind: CycleKind::Stride,
+                toe_off_s: None,
+                toe_off_pct: None,
+                source: src,
+            };
+            if best.as_ref().is_none_or(|(s, _)| score > *s + 1e-9) {
+                best = Some((score, c));
+            }
+        }
+        if let Some((_, c)) = best {
+            if foot == Side::Left && feet.len() > 1 {
+                warnings.push(cycle_warning(
+                    "no complete right stride: a left stride is analysed".into(),
+                ));
+            }
+            return Some(finish(c));
+        }
+    }
+    for &foot in &feet {
+        if let Some(c) = contacts
+            .iter()
+            .find(|c| c.foot == Some(foot) && !c.starts_loaded && !c.ends_loaded)
+        {
+            warnings.push(cycle_warning(format!(
+                "no complete stride recorded: the {} stance on a plate is analysed",
+                foot.name()
+            )));
+            return Some(finish(Cycle {
+                start_s: c.start_s,
+                end_s: c.end_s,
+                foot,
+                kind: CycleKind::Stance,
+                toe_off_s: None,
+                toe_off_pct: None,
+                source: format!("{} stance on a plate", foot.name()),
+            }));
+        }
+    }
+    None
+}
+
+fn cycle_warning(message: String) -> crate::warning::Warning {
+    crate::warning::Warning::new(
+        crate::context::Stage::Signal,
+        crate::warning::Code::CycleSubstituted,
+        message,
+    )
 }
 
 #[cfg(test)]

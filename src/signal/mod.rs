@@ -522,7 +522,7 @@ fn prepare_with_cycle(
         present as f64 / (markers.len() * (kb - ka + 1)) as f64
     };
     let all_cycles = cycles::all_cycles(&events, &contacts, &coverage);
-    let mut cycle = events::choose_cycle(
+    let mut cycle = cycles::choose_cycle(
         &events,
         &contacts,
         cycle_request,
