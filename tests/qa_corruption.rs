@@ -397,3 +397,108 @@ fn the_filter_does_not_run_across_a_jump() {
         assert!(d < 0.01, "frame {i}: filtered {d} m from the recorded track");
     }
 }
+
+/// NaN samples in a force file that is not a C3D (an OpenSim .mot): repaired, and said — a
+/// finding over the frames, severity by length — not set to zero as if the plate were unloaded.
+#[test]
+fn nan_samples_in_a_mot_are_findings_not_silent_zeros() {
+    let Some(shared) = shared_trials() else { return };
+    let Some(t) = trial("opensim-subject01.toml") else {
+        return;
+    };
+    let clean = run(&t);
+    let m = clean.motion.as_ref().unwrap();
+    let t_mid = m.times[m.times.len() / 2];
+    let src = shared.join("opensim-subject01");
+    let text = std::fs::read_to_string(src.join("subject01_walk1_grf.mot")).unwrap();
+    // 12 rows (20 ms at 600 Hz) from the middle of the analysed cycle: every column NaN.
+    let mut hit = Vec::new();
+    let lines: Vec<String> = text
+        .lines()
+        .map(|l| {
+            let mut cells: Vec<&str> = l.split('\t').collect();
+            match cells[0].trim().parse::<f64>() {
+                Ok(time) if time >= t_mid && hit.len() < 12 && cells.len() > 10 => {
+                    hit.push(time);
+                    for c in cells.iter_mut().skip(1) {
+                        *c = "nan";
+                    }
+                    cells.join("\t")
+                }
+                _ => l.to_string(),
+            }
+        })
+        .collect();
+    assert_eq!(hit.len(), 12);
+    let dir = std::env::temp_dir().join(format!("gaitlab-qa-nan-mot-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("grf.mot"), lines.join("\n") + "\n").unwrap();
+    let manifest = format!(
+        "name = \"subject01_nan\"\n[subject]\nmass_kg = 72.6\nheight_m = 1.8034\n[markers]\nfile = {:?}\nprotocol = \"opensim-gait2354\"\nstatic = {:?}\n[forces]\nfile = \"grf.mot\"\n",
+        src.join("subject01_walk1.trc").display().to_string(),
+        src.join("subject01_static.trc").display().to_string()
+    );
+    std::fs::write(dir.join("trial.toml"), manifest).unwrap();
+    let t = load_trial(
+        &TrialSource::resolve(&dir.join("trial.toml")).unwrap(),
+        &Default::default(),
+    )
+    .unwrap();
+    let r = run(&t);
+    let nan: Vec<&Finding> = r.qa.iter().filter(|f| f.kind == FindingKind::Nan).collect();
+    let loaded = nan
+        .iter()
+        .find(|f| f.severity != Severity::Info)
+        .unwrap_or_else(|| panic!("a finding for the NaN run in the stance: {nan:#?}"));
+    assert!(loaded.action.contains("interpolated"), "{}", loaded.action);
+    assert!(
+        (loaded.start_s - hit[0]).abs() < 0.01 && (loaded.end_s - hit[11]).abs() < 0.01,
+        "{loaded:?} vs {}–{}",
+        hit[0],
+        hit[11]
+    );
+    assert!(loaded.detail.contains("12 NaN"), "{}", loaded.detail);
+}
+
+/// A subject who stands still at the end of the record: the markers' (Zeni) events need the
+/// feet to travel, so none fall in the standing part; the walk's own strikes stay.
+#[test]
+fn standing_still_at_the_end_makes_no_kinematic_heel_strikes() {
+    let Some(mut t) = trial("opensim-subject01.toml") else {
+        return;
+    };
+    let walk = run(&t);
+    let walk_strikes = walk
+        .prepared
+        .events
+        .iter()
+        .filter(|e| e.kind == gaitlab::trial::EventKind::HeelStrike)
+        .count();
+    let (n, rate) = (t.markers.frames, t.markers.rate_hz);
+    let extra = (3.0 * rate) as usize;
+    for m in t.markers.markers.iter_mut() {
+        let last = *m.positions.last().unwrap();
+        for k in 0..extra {
+            // 2 mm of postural sway at 0.7 Hz.
+            let sway = 0.002 * (2.0 * std::f64::consts::PI * 0.7 * k as f64 / rate).sin();
+            m.positions.push(last + Vec3::new(sway, 0.0, 0.5 * sway));
+        }
+    }
+    t.markers.frames = n + extra;
+    let r = run(&t);
+    let end_s = (n - 1) as f64 / rate;
+    let late: Vec<_> = r
+        .prepared
+        .events
+        .iter()
+        .filter(|e| e.source == gaitlab::trial::EventSource::Kinematic && e.time_s > end_s + 0.2)
+        .collect();
+    assert!(late.is_empty(), "events while standing: {late:#?}");
+    let strikes = r
+        .prepared
+        .events
+        .iter()
+        .filter(|e| e.kind == gaitlab::trial::EventKind::HeelStrike)
+        .count();
+    assert_eq!(strikes, walk_strikes, "the walk's strikes are kept");
+}

@@ -142,10 +142,15 @@ pub(crate) fn body_x(tracks: &[MarkerTrack]) -> Vec<f64> {
         .collect()
 }
 
+/// Least excursion of a heel (toe) relative to the pelvis within ±0.6 s of a kinematic event
+/// (m): a subject standing still sways by millimetres and makes no steps.
+const MIN_STEP_EXCURSION_M: f64 = 0.10;
+
 /// Heel strikes and toe offs from the markers (Zeni): extrema of the heel's and the toe's
 /// forward distance from the body, taken in the direction of progression. An extremum counts
 /// when it is the largest within ±0.15 s and lies on the right side of the body (heel ahead
-/// at strike, toe behind at toe off).
+/// at strike, toe behind at toe off), and when the foot travels to it (see
+/// [`MIN_STEP_EXCURSION_M`]).
 pub(crate) fn kinematic_events(tracks: &[MarkerTrack], feet: &[Vec<usize>; 2], rate_hz: f64) -> Vec<Event> {
     let body = body_x(tracks);
     let n = body.len();
@@ -155,6 +160,7 @@ pub(crate) fn kinematic_events(tracks: &[MarkerTrack], feet: &[Vec<usize>; 2], r
     }
     let dir = progression_sign(tracks, feet, &body);
     let half = ((0.15 * rate_hz).round() as usize).max(2);
+    let swing = ((0.6 * rate_hz).round() as usize).max(half);
     let ht = heel_and_toe(tracks, feet);
     for (si, side) in [Side::Right, Side::Left].into_iter().enumerate() {
         let Some((heel, toe)) = ht[si] else { continue };
@@ -170,6 +176,17 @@ pub(crate) fn kinematic_events(tracks: &[MarkerTrack], feet: &[Vec<usize>; 2], r
                 }
                 let window = &d[k - half..=k + half];
                 if window.iter().any(|v| !v.is_finite()) {
+                    continue;
+                }
+                // A step needs the foot to have travelled: the heel (toe) swings through
+                // ~0.5 m relative to the pelvis in walking, a few millimetres in standing.
+                let reach = &d[k.saturating_sub(swing)..(k + swing + 1).min(n)];
+                let lowest = reach
+                    .iter()
+                    .copied()
+                    .filter(|v| v.is_finite())
+                    .fold(f64::INFINITY, f64::min);
+                if !(d[k] - lowest >= MIN_STEP_EXCURSION_M) {
                     continue;
                 }
                 // The largest in the window; the first of equal values.

@@ -752,7 +752,36 @@ pub(crate) fn repair_plates(plates: &[ForcePlate], s: &QaSettings) -> (Vec<Force
             action: action.into(),
             detail,
         };
-        let nan = repair_plate_nan(p);
+        // Which NaN runs lie where the plate is loaded (a neighbour above 20 N): those are
+        // missing force; the others are an unloaded plate the file leaves empty.
+        let loaded_at = |p: &ForcePlate, k: usize| p.force.get(k).is_some_and(|f| is_finite3(f) && f.norm() > 20.0);
+        let nan_all = {
+            let before = p.clone();
+            let r = repair_plate_nan(p);
+            r.into_iter()
+                .map(|(a, b)| {
+                    let loaded = (a > 0 && loaded_at(&before, a - 1)) || loaded_at(&before, b + 1);
+                    (a, b, loaded)
+                })
+                .collect::<Vec<_>>()
+        };
+        let unloaded: Vec<(usize, usize)> = nan_all.iter().filter(|r| !r.2).map(|r| (r.0, r.1)).collect();
+        if !unloaded.is_empty() {
+            let total: usize = unloaded.iter().map(|(a, b)| b + 1 - a).sum();
+            findings.push(Finding {
+                kind: FindingKind::Nan,
+                channel: p.name.clone(),
+                start_s: t(unloaded[0].0),
+                end_s: t(unloaded[unloaded.len() - 1].1),
+                severity: Severity::Info,
+                action: "bridged between the unloaded samples either side".into(),
+                detail: format!(
+                    "{total} NaN/inf sample(s) in {} run(s) while the plate is unloaded",
+                    unloaded.len()
+                ),
+            });
+        }
+        let nan: Vec<(usize, usize)> = nan_all.iter().filter(|r| r.2).map(|r| (r.0, r.1)).collect();
         if !nan.is_empty() {
             let total: usize = nan.iter().map(|(a, b)| b + 1 - a).sum();
             let longest = nan.iter().map(|(a, b)| b + 1 - a).max().unwrap_or(0) as f64 / p.rate_hz;

@@ -268,9 +268,16 @@ pub(crate) fn read_forces(path: &Path, threshold_n: f64) -> Result<Vec<ForcePlat
             let fv = Vec3::new(r[base], r[base + 1], r[base + 2]);
             let c = Vec3::new(r[base + 3], r[base + 4], r[base + 5]);
             let t = Vec3::new(r[base + 6], r[base + 7], r[base + 8]);
-            if fv.y.abs() > threshold_n && crate::math::is_finite3(&c) && crate::math::is_finite3(&fv) {
+            let finite = crate::math::is_finite3;
+            let loaded = fv.y.abs() > threshold_n;
+            if !finite(&fv) || (loaded && !finite(&c)) {
+                // Not given: NaN, repaired and reported by the force QA (not a silent zero).
+                force.push(nan3());
+                moment.push(nan3());
+            } else if loaded {
                 force.push(fv);
-                moment.push((c - origin).cross(&fv) + if crate::math::is_finite3(&t) { t } else { Vec3::zeros() });
+                // Free moment columns left empty are none.
+                moment.push((c - origin).cross(&fv) + if finite(&t) { t } else { Vec3::zeros() });
             } else {
                 force.push(Vec3::zeros());
                 moment.push(Vec3::zeros());

@@ -283,7 +283,14 @@ pub fn forces_from_table(
         let mut m_out = Vec::with_capacity(n);
         let mut masked = 0usize;
         for k in 0..n {
-            if force[k][up_axis].abs() > threshold_n && crate::math::is_finite3(&point[k]) {
+            let finite = crate::math::is_finite3;
+            let loaded = force[k][up_axis].abs() > threshold_n;
+            if !finite(&force[k]) || (loaded && !(finite(&point[k]) && finite(&torque[k]))) {
+                // A sample the file does not give: NaN, for the force QA to repair and report
+                // (set to zero it would pass for an unloaded plate inside a stance).
+                f_out.push(crate::math::nan3());
+                m_out.push(crate::math::nan3());
+            } else if loaded {
                 f_out.push(force[k]);
                 m_out.push((point[k] - origin).cross(&force[k]) + torque[k]);
             } else {
