@@ -5,6 +5,8 @@
 
 mod common;
 
+use common::param_offset;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
@@ -57,39 +59,6 @@ fn check_bounded(file: &Path) -> (Option<i32>, String) {
 
 // ---------------------------------------------------------------------------------------
 // 1. Crafted C3D headers: every size read from a file is bounded by what the file holds.
-
-/// Byte offset of a parameter's "offset to next" field (Intel parameter section), by a
-/// walker of this test's own (independent of gaitlab's reader).
-fn param_offset(b: &[u8], group: &str, name: &str) -> Option<usize> {
-    let start = (b[0] as usize - 1) * 512;
-    let mut pos = start + 4;
-    let mut groups = std::collections::HashMap::new();
-    let mut found = Vec::new();
-    while pos + 2 < b.len() {
-        let nl = b[pos] as i8;
-        let id = b[pos + 1] as i8;
-        let n = nl.unsigned_abs() as usize;
-        if n == 0 {
-            break;
-        }
-        let nm = String::from_utf8_lossy(&b[pos + 2..pos + 2 + n]).to_ascii_uppercase();
-        let op = pos + 2 + n;
-        let off = i16::from_le_bytes([b[op], b[op + 1]]);
-        if id < 0 {
-            groups.insert(-id, nm);
-        } else {
-            found.push((id, nm, op));
-        }
-        if off <= 0 {
-            break;
-        }
-        pos = op + off as usize;
-    }
-    found
-        .into_iter()
-        .find(|(id, n, _)| groups.get(id).is_some_and(|g| g == group) && n == name)
-        .map(|(_, _, op)| op)
-}
 
 fn set_u16(b: &mut [u8], at: usize, v: u16) {
     b[at..at + 2].copy_from_slice(&v.to_le_bytes());

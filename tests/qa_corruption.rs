@@ -277,6 +277,11 @@ fn clean_trials_raise_no_error() {
         let r = run(&t);
         let errors: Vec<&Finding> = r.qa.iter().filter(|f| f.severity == Severity::Error).collect();
         assert!(errors.is_empty(), "{name}: {errors:#?}");
+        let swaps: Vec<&Finding> = r.qa.iter().filter(|f| f.kind == FindingKind::Swap).collect();
+        assert!(
+            swaps.is_empty(),
+            "{name}: no marker swapped in a clean capture: {swaps:#?}"
+        );
         assert!(
             r.motion.as_ref().unwrap().excluded.is_empty(),
             "{name}: no frame excluded"
@@ -501,4 +506,103 @@ fn standing_still_at_the_end_makes_no_kinematic_heel_strikes() {
         .filter(|e| e.kind == gaitlab::trial::EventKind::HeelStrike)
         .count();
     assert_eq!(strikes, walk_strikes, "the walk's strikes are kept");
+}
+
+/// Two markers of subject01's three-marker thigh cluster exchanged for 20 frames: the
+/// cluster's distances barely change (a reflection), so the swap is found by the exchange in
+/// time and undone, not left as two jumps.
+#[test]
+fn a_swap_inside_a_three_marker_cluster_is_undone() {
+    let Some(mut t) = trial("opensim-subject01.toml") else {
+        return;
+    };
+    let k = cycle_mid(&t);
+    let (a, b) = (k - 10, k + 9);
+    let (p, q) = (
+        marker(&mut t, "R.Thigh.Front").clone(),
+        marker(&mut t, "R.Thigh.Rear").clone(),
+    );
+    marker(&mut t, "R.Thigh.Front")[a..=b].copy_from_slice(&q[a..=b]);
+    marker(&mut t, "R.Thigh.Rear")[a..=b].copy_from_slice(&p[a..=b]);
+    let r = run(&t);
+    let f = expect(&r, FindingKind::Swap, "R.Thigh", a, b);
+    assert!(
+        f.channel.contains("R.Thigh.Front") && f.channel.contains("R.Thigh.Rear"),
+        "{}",
+        f.channel
+    );
+    assert!(
+        !r.qa
+            .iter()
+            .any(|f| f.kind == FindingKind::Jump && f.channel.starts_with("R.Thigh")),
+        "{:#?}",
+        r.qa
+    );
+    let m = r.prepared.marker("R.Thigh.Front").unwrap();
+    assert!((m.filtered[k] - p[k]).norm() < 0.01);
+}
+
+/// The Vicon full-body walk with FORCE_PLATFORM:ZERO set to frames 1–10 (plate 1 unloaded
+/// there) and ANALOG:OFFSET of plate 1's vertical channel raised by 150: a constant offset
+/// over the whole record, the ZERO window's mean equal to the plate's level between steps.
+/// It is removed as an offset (not kept as a "load"): the forces come out as in the clean
+/// file and QA raises no clipping at the offset level.
+#[test]
+fn a_constant_offset_in_the_zero_window_is_removed_not_taken_for_a_load() {
+    let Some(clean) = trial("c3d-vicon-pig-fullbody-lower.toml") else {
+        return;
+    };
+    let src = shared_trials()
+        .unwrap()
+        .join("c3d-vicon-pig-fullbody/PiG_Motion-FlatFoot-Full.c3d");
+    let orig = std::fs::read(&src).unwrap();
+    let data_at = |b: &[u8], g: &str, n: &str| {
+        let op = common::param_offset(b, g, n).unwrap_or_else(|| panic!("{g}:{n}"));
+        op + 4 + b[op + 3] as usize
+    };
+    let set_i16 = |b: &mut Vec<u8>, at: usize, v: i16| b[at..at + 2].copy_from_slice(&v.to_le_bytes());
+    let dir = std::env::temp_dir().join(format!("gaitlab-zero-offset-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let read_plates = |b: &[u8], name: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, b).unwrap();
+        load_trial(&TrialSource::resolve(&p).unwrap(), &Default::default())
+            .unwrap()
+            .plates
+    };
+    let mut zeroed = orig.clone();
+    let z = data_at(&zeroed, "FORCE_PLATFORM", "ZERO");
+    set_i16(&mut zeroed, z, 1);
+    set_i16(&mut zeroed, z + 2, 10);
+    let mut offset = zeroed.clone();
+    // FORCE_PLATFORM:CHANNEL of plate 1 is 1–6 (Fx Fy Fz Mx My Mz): Fz is analog channel 3.
+    let o = data_at(&offset, "ANALOG", "OFFSET");
+    set_i16(&mut offset, o + 2 * 2, 150);
+    let with_window = read_plates(&zeroed, "window.c3d");
+    let with_offset = read_plates(&offset, "offset.c3d");
+    let _ = std::fs::remove_dir_all(&dir);
+    let peak = |p: &gaitlab::trial::ForcePlate| p.force.iter().map(|f| f.y).fold(f64::NEG_INFINITY, f64::max);
+    // The window alone changes nothing (plate 1 is unloaded there), and the offset is undone.
+    let p0 = peak(&clean.plates[0]);
+    assert!(
+        (peak(&with_window[0]) - p0).abs() < 2.0,
+        "{} vs {p0}",
+        peak(&with_window[0])
+    );
+    assert!(
+        (peak(&with_offset[0]) - p0).abs() < 2.0,
+        "peak {:.1} N with the offset, {p0:.1} N clean; notes {:?}",
+        peak(&with_offset[0]),
+        with_offset[0].notes
+    );
+    assert!(
+        with_offset[0].notes.iter().any(|n| n.contains("constant offset")),
+        "{:?}",
+        with_offset[0].notes
+    );
+    let mut t = clean.clone();
+    t.plates = with_offset;
+    let r = run(&t);
+    let clipping: Vec<&Finding> = r.qa.iter().filter(|f| f.kind == FindingKind::Clipping).collect();
+    assert!(clipping.is_empty(), "{clipping:#?}");
 }

@@ -369,8 +369,12 @@ pub(crate) fn swaps_and_rigidity(
     rate_hz: f64,
     s: &QaSettings,
 ) -> Vec<Finding> {
-    let mut out = Vec::new();
     let t = |k: usize| k as f64 / rate_hz;
+    // 0. Exchanges the distances cannot see (two markers of a three-marker cluster about
+    //    equidistant from the third: a swap is a reflection that keeps every distance) are
+    //    found by the exchange itself: in one frame each marker lands where the other was
+    //    heading.
+    let (mut out, mut swapped) = label_exchanges(markers, groups, rate_hz);
     let refs: Vec<Vec<Vec<f64>>> = groups
         .iter()
         .map(|g| {
@@ -401,7 +405,6 @@ pub(crate) fn swaps_and_rigidity(
             }
         }
     }
-    let mut swapped = vec![vec![false; markers.first().map_or(0, |m| m.positions.len())]; markers.len()];
     for ((gi, a), (gj, b)) in candidates {
         let (ia, ib) = (groups[gi].markers[a], groups[gj].markers[b]);
         let both: Vec<bool> = masks[gi][a]
@@ -475,6 +478,99 @@ pub(crate) fn swaps_and_rigidity(
         }
     }
     out
+}
+
+/// Label exchanges within a segment's markers seen in time: at frame k marker a lands where
+/// b was heading (its position extrapolated from k−2, k−1) and b where a was heading, while
+/// each is far from its own extrapolation (more than three quarters of their distance
+/// apart, which must exceed 30 mm). The frames between two exchanges are swapped; an odd
+/// exchange runs to the record's end, and the labels held most of the time are taken as
+/// right. Each swap found is undone in place. Returns the findings and, per marker, the
+/// frames exchanged.
+fn label_exchanges(markers: &mut [MarkerTrack], groups: &[Group], rate_hz: f64) -> (Vec<Finding>, Vec<Vec<bool>>) {
+    const MIN_SEPARATION_M: f64 = 0.03;
+    let n = markers.first().map_or(0, |m| m.positions.len());
+    let mut swapped = vec![vec![false; n]; markers.len()];
+    let mut out = Vec::new();
+    let t = |k: usize| k as f64 / rate_hz;
+    let heading = |p: &[Vec3], k: usize| -> Option<Vec3> {
+        let a = p[k - 1];
+        if !is_finite3(&a) {
+            return None;
+        }
+        Some(match k.checked_sub(2).map(|j| p[j]).filter(is_finite3) {
+            Some(b) => 2.0 * a - b,
+            None => a,
+        })
+    };
+    for g in groups {
+        for (x, &ia) in g.markers.iter().enumerate() {
+            for &ib in &g.markers[x + 1..] {
+                let (pa, pb) = (&markers[ia].positions, &markers[ib].positions);
+                let events: Vec<usize> = (1..n)
+                    .filter(|&k| {
+                        let (Some(ha), Some(hb)) = (heading(pa, k), heading(pb, k)) else {
+                            return false;
+                        };
+                        let (a, b) = (pa[k], pb[k]);
+                        if !is_finite3(&a) || !is_finite3(&b) {
+                            return false;
+                        }
+                        let d = (pa[k - 1] - pb[k - 1]).norm();
+                        d > MIN_SEPARATION_M
+                            && (a - hb).norm() < 0.25 * d
+                            && (b - ha).norm() < 0.25 * d
+                            && (a - ha).norm() > 0.75 * d
+                            && (b - hb).norm() > 0.75 * d
+                    })
+                    .collect();
+                if events.is_empty() {
+                    continue;
+                }
+                let mut mask = vec![false; n];
+                for (e, &k0) in events.iter().enumerate().step_by(2) {
+                    let k1 = events.get(e + 1).copied().unwrap_or(n);
+                    mask[k0..k1].iter_mut().for_each(|m| *m = true);
+                }
+                if 2 * mask.iter().filter(|&&m| m).count() > n {
+                    mask.iter_mut().for_each(|m| *m = !*m);
+                }
+                for (k0, k1) in runs(&mask) {
+                    if (k0..=k1).any(|k| swapped[ia][k] || swapped[ib][k]) {
+                        continue;
+                    }
+                    for k in k0..=k1 {
+                        swap_at(markers, ia, ib, k);
+                        swapped[ia][k] = true;
+                        swapped[ib][k] = true;
+                    }
+                    out.push(Finding {
+                        kind: FindingKind::Swap,
+                        channel: format!("{}/{}", markers[ia].name, markers[ib].name),
+                        start_s: t(k0),
+                        end_s: t(k1),
+                        severity: Severity::Warn,
+                        action: "swap undone".into(),
+                        detail: format!(
+                            "{} and {} of {} exchanged places for {} frame(s) (each jumped onto the other's path)",
+                            markers[ia].name,
+                            markers[ib].name,
+                            g.segment,
+                            k1 - k0 + 1
+                        ),
+                    });
+                }
+            }
+        }
+    }
+    (out, swapped)
+}
+
+/// Exchange two markers' positions at one frame.
+fn swap_at(markers: &mut [MarkerTrack], a: usize, b: usize, k: usize) {
+    let pa = markers[a].positions[k];
+    markers[a].positions[k] = markers[b].positions[k];
+    markers[b].positions[k] = pa;
 }
 
 /// Fill the gaps of each group marker longer than `max_gap` from the other markers of its
@@ -586,20 +682,16 @@ pub(crate) fn repair_plate_nan(p: &mut ForcePlate) -> Vec<(usize, usize)> {
     r
 }
 
-/// The unloaded baseline of a plate: (force, moment) medians over the quietest fifth of the
-/// record, when that fifth is quiet (vertical spread under 5 N) — None for a plate loaded
-/// most of the time (a static trial).
+/// The unloaded baseline of a plate: (force, moment) medians over the samples at its
+/// unloaded level (`trial::unloaded_level`, within 5 N), or None for a plate that has no
+/// such level (loaded all along: a static trial).
 pub(crate) fn unloaded_baseline(p: &ForcePlate, up: usize) -> Option<(Vec3, Vec3)> {
-    let n = p.samples();
-    if n < 50 {
-        return None;
-    }
-    let mut idx: Vec<usize> = (0..n).filter(|&k| is_finite3(&p.force[k])).collect();
-    idx.sort_by(|&a, &b| p.force[a][up].abs().total_cmp(&p.force[b][up].abs()));
-    let quiet = &idx[..idx.len() / 5];
-    let mut fz: Vec<f64> = quiet.iter().map(|&k| p.force[k][up]).collect();
-    fz.sort_by(f64::total_cmp);
-    if fz.is_empty() || fz[fz.len() * 9 / 10] - fz[fz.len() / 10] > 5.0 {
+    let vertical: Vec<f64> = p.force.iter().map(|f| f[up]).collect();
+    let level = crate::trial::unloaded_level(&vertical)?;
+    let quiet: Vec<usize> = (0..p.samples())
+        .filter(|&k| is_finite3(&p.force[k]) && is_finite3(&p.moment[k]) && (p.force[k][up] - level).abs() <= 5.0)
+        .collect();
+    if quiet.is_empty() {
         return None;
     }
     let f: Vec<Vec3> = quiet.iter().map(|&k| p.force[k]).collect();

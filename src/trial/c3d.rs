@@ -1792,7 +1792,11 @@ fn remove_zero_baseline(fm: &mut [([f64; 3], [f64; 3])], zero: &[f64], per_frame
         }
     }
     let fz = mean.0[2].abs();
-    if fz >= 20.0 {
+    // A window whose level is where the plate rests between steps carries an offset, not a
+    // load, however large.
+    let vertical: Vec<f64> = fm.iter().map(|(fv, _)| fv[2]).collect();
+    let offset = super::unloaded_level(&vertical).is_some_and(|level| (level - mean.0[2]).abs() <= 5.0);
+    if fz >= 20.0 && !offset {
         notes.push(format!(
             "FORCE_PLATFORM:ZERO window is loaded ({fz:.0} N); baseline not removed"
         ));
@@ -1807,8 +1811,14 @@ fn remove_zero_baseline(fm: &mut [([f64; 3], [f64; 3])], zero: &[f64], per_frame
     let fmag = (mean.0[0].powi(2) + mean.0[1].powi(2) + mean.0[2].powi(2)).sqrt();
     if fmag > 1.0 {
         notes.push(format!(
-            "baseline over FORCE_PLATFORM:ZERO frames {}–{} removed ({fmag:.1} N)",
-            zero[0], zero[1]
+            "baseline over FORCE_PLATFORM:ZERO frames {}–{} removed ({fmag:.1} N{})",
+            zero[0],
+            zero[1],
+            if fz >= 20.0 {
+                ": a constant offset, the plate's level between steps"
+            } else {
+                ""
+            }
         ));
     }
 }

@@ -225,6 +225,46 @@ impl ForcePlate {
     }
 }
 
+/// The level a plate's vertical force rests at when nobody is on it (N), from its record:
+/// the densest 5 N band of the samples, holding at least a fifth of them, taken as unloaded
+/// when the record also holds loads — at least five samples beyond the band by more than
+/// max(200 N, 2 × |level|), which a person standing still on the plate does not give — or
+/// when the whole record stays within 10 N of a level under 50 N (a plate nobody stepped
+/// on). None otherwise (a plate loaded all along, a static trial). A constant offset is
+/// told from a load this way: the offset is where the plate sits between steps.
+pub fn unloaded_level(vertical_n: &[f64]) -> Option<f64> {
+    const BAND_N: f64 = 5.0;
+    let mut v: Vec<f64> = vertical_n.iter().copied().filter(|x| x.is_finite()).collect();
+    if v.len() < 50 {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    // Every 5 N band holding a fifth of the samples, as (count, its median).
+    let mut bands = Vec::new();
+    let mut j = 0usize;
+    for i in 0..n {
+        while j < n && v[j] <= v[i] + BAND_N {
+            j += 1;
+        }
+        if (j - i) * 5 >= n {
+            bands.push((j - i, v[i + (j - i) / 2]));
+        }
+    }
+    // Of several resting levels (standing, then stepping off) the empty plate is the one
+    // nearest zero; within it, the densest band.
+    let near = bands.iter().map(|b| b.1).min_by(|a, b| a.abs().total_cmp(&b.abs()))?;
+    let level = bands
+        .iter()
+        .filter(|b| (b.1 - near).abs() <= BAND_N)
+        .max_by_key(|b| b.0)
+        .map_or(near, |b| b.1);
+    let beyond = (200.0f64).max(2.0 * level.abs());
+    let loads = v.iter().filter(|x| (*x - level).abs() > beyond).count();
+    let flat = v[n * 99 / 100] - v[n / 100] < 10.0 && level.abs() < 50.0;
+    (loads >= 5 || flat).then_some(level)
+}
+
 /// Kind of gait event.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -465,5 +505,45 @@ impl Trial {
         let mut seen = std::collections::BTreeSet::new();
         out.retain(|p| !p.as_os_str().is_empty() && seen.insert(p.clone()));
         out
+    }
+}
+
+#[cfg(test)]
+mod unloaded_level_tests {
+    use super::unloaded_level;
+
+    /// Steps of 700 N on a plate that rests at `offset` between them.
+    fn walk(offset: f64) -> Vec<f64> {
+        (0..3000)
+            .map(|k| {
+                let ph = (k % 1000) as f64 / 1000.0;
+                let load = if ph < 0.6 {
+                    700.0 * (std::f64::consts::PI * ph / 0.6).sin()
+                } else {
+                    0.0
+                };
+                offset - load + 0.5 * ((k * 7919) % 13) as f64 / 13.0
+            })
+            .collect()
+    }
+
+    #[test]
+    fn an_offset_is_the_level_between_steps_of_either_sign() {
+        for off in [0.0, 150.0, -150.0, 8.0] {
+            let l = unloaded_level(&walk(off)).unwrap();
+            assert!((l - off).abs() < 3.0, "offset {off}: level {l}");
+        }
+    }
+
+    #[test]
+    fn a_subject_standing_throughout_is_not_an_offset() {
+        let standing: Vec<f64> = (0..2000).map(|k| -700.0 + 3.0 * (k as f64 * 0.01).sin()).collect();
+        assert_eq!(unloaded_level(&standing), None);
+        // A plate nobody stepped on rests at its (small) offset.
+        let idle: Vec<f64> = (0..2000).map(|k| 12.0 + 0.5 * (k as f64 * 0.3).sin()).collect();
+        assert!((unloaded_level(&idle).unwrap() - 12.0).abs() < 1.0);
+        // Standing, then stepping off: the level is the empty plate's, not the standing load.
+        let off: Vec<f64> = (0..2000).map(|k| if k < 1200 { -700.0 } else { 0.3 }).collect();
+        assert!(unloaded_level(&off).unwrap().abs() < 1.0);
     }
 }
