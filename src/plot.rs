@@ -638,7 +638,12 @@ pub fn joint_moments(r: &Results) -> Figure {
             let mut p = stride_panel(r, format!("{name}, {plane}"), "moment (N·m/kg)");
             for (ji, side) in [(ri, crate::trial::Side::Right), (lj, crate::trial::Side::Left)] {
                 let column = format!("{}_{}", crate::cycles::joint_stem(&t.joints[ji].key), plane_keys[c]);
-                let per_frame = d.frames.iter().map(|f| f.joints[ji].clinical[c] / kg);
+                let mask = &r.kinetics_mask;
+                let per_frame = d
+                    .frames
+                    .iter()
+                    .enumerate()
+                    .map(|(n, f)| mask.value(n, ji, f.joints[ji].clinical[c] / kg));
                 sides.push(
                     &mut p,
                     crate::cycles::TableKind::JointMoments,
@@ -651,7 +656,14 @@ pub fn joint_moments(r: &Results) -> Figure {
             sides.events(&mut p);
             // Newton–Euler right leg (index: ankle 0, knee 1, hip 2).
             let ne = 2 - li;
-            let pts = zip(x, d.newton_euler_clinical.iter().map(|w| w[ne][c] / kg));
+            let rj = t.named.right_leg_distal_first()[ne];
+            let pts = zip(
+                x,
+                d.newton_euler_clinical
+                    .iter()
+                    .enumerate()
+                    .map(|(n, w)| r.kinetics_mask.value(n, rj, w[ne][c] / kg)),
+            );
             p.push("right, Newton–Euler", pts, 2, true);
             push_vendor(
                 &mut p,
@@ -685,7 +697,11 @@ pub fn joint_powers(r: &Results) -> Figure {
         let mut p = stride_panel(r, format!("{name} power"), "power (W/kg)");
         for (ji, side) in [(ri, crate::trial::Side::Right), (li, crate::trial::Side::Left)] {
             let column = format!("{}_power", crate::cycles::joint_stem(&t.joints[ji].key));
-            let per_frame = d.frames.iter().map(|f| f.joints[ji].power_w / kg);
+            let per_frame = d
+                .frames
+                .iter()
+                .enumerate()
+                .map(|(n, f)| r.kinetics_mask.value(n, ji, f.joints[ji].power_w / kg));
             sides.push(
                 &mut p,
                 crate::cycles::TableKind::JointPowers,
@@ -878,13 +894,27 @@ fn per_muscle(
     let keys = muscle_keys(r);
     let x = stride_x(r);
     let mut panels = Vec::new();
+    // Gaps where the muscle crosses a joint whose kinetics QA masks.
+    let crossed = |mi: usize| -> &[usize] {
+        r.muscles
+            .as_ref()
+            .and_then(|g| g.set.muscles.get(mi))
+            .map_or(&[], |m| m.crossed_joints.as_slice())
+    };
     for &mi in selection {
         let Some(name) = keys.get(mi) else { continue };
         let mut p = stride_panel(r, name.clone(), y_label);
         for (i, so) in r.optimization.iter().enumerate() {
+            let masked = |n: usize, v: f64| {
+                if r.kinetics_mask.any(n, crossed(mi)) {
+                    f64::NAN
+                } else {
+                    v
+                }
+            };
             p.push(
                 so.cost.key().to_uppercase(),
-                zip(&x, so.frames.iter().map(|f| value(f, mi))),
+                zip(&x, so.frames.iter().enumerate().map(|(n, f)| masked(n, value(f, mi)))),
                 i,
                 i == 1,
             );

@@ -262,6 +262,12 @@ fn a_body_mass_twenty_percent_off_is_flagged() {
             .expect("mass flagged");
     assert_eq!(f.severity, Severity::Error);
     assert!(f.detail.contains(&format!("{:.1} kg", m * 1.2)), "{}", f.detail);
+    // The base residual beyond OpenSim's thresholds names the mass as its likely cause.
+    let res =
+        r.qa.iter()
+            .find(|f| f.kind == FindingKind::ResidualForce && f.action.contains("body-mass"))
+            .unwrap_or_else(|| panic!("no residual finding blaming the mass: {:#?}", r.qa));
+    assert_eq!(res.severity, Severity::Warn);
 }
 
 /// False alarms are a defect too: the clean shared trials raise no error.
@@ -348,6 +354,78 @@ fn a_synchronisation_lag_and_a_misplaced_plate_are_found() {
             .find(|f| f.kind == FindingKind::CopOutside)
             .expect("COP outside found");
     assert_eq!(f.channel, t.plates[0].name);
+}
+
+/// Rajagopal's walk: the left foot is on the ground without force data at 0.26–0.43 s and
+/// the base residual reaches about 1.2 body weights. QA flags it against OpenSim's
+/// thresholds with that cause, and the left leg's moments, powers and the muscle forces
+/// crossing it are masked there — empty cells in the tables, gaps in the figures — while
+/// the right leg keeps its values.
+#[test]
+fn residuals_beyond_the_guidelines_are_flagged_and_unphysical_kinetics_masked() {
+    let Some(t) = trial("opensim-rajagopal-walk.toml") else {
+        return;
+    };
+    let r = run(&t);
+    let f =
+        r.qa.iter()
+            .find(|f| f.kind == FindingKind::ResidualForce && f.action.contains("off the plates"))
+            .unwrap_or_else(|| panic!("{:#?}", r.qa));
+    assert_eq!(f.severity, Severity::Warn);
+    assert!(f.start_s < 0.3 && f.end_s > 0.4, "{f:?}");
+    let m = r.motion.as_ref().unwrap();
+    let tables = &m.calibrated.model.tables;
+    let (lk, rk) = (tables.named.l_knee, tables.named.r_knee);
+    let inside: Vec<usize> = (0..m.times.len())
+        .filter(|&n| (0.3..=0.4).contains(&m.times[n]))
+        .collect();
+    assert!(!inside.is_empty());
+    for &n in &inside {
+        assert!(
+            r.kinetics_mask.joint(n, lk) && !r.kinetics_mask.joint(n, rk),
+            "frame {n}"
+        );
+    }
+    let outside = (0..m.times.len()).find(|&n| m.times[n] > 0.8).unwrap();
+    assert!(!r.kinetics_mask.joint(outside, lk));
+    // The tables: empty left-knee cells there, numbers on the right.
+    let dir = std::env::temp_dir().join(format!("gaitlab-mask-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    gaitlab::export::tables::write_dynamics(&dir, &r).unwrap();
+    let text = std::fs::read_to_string(dir.join("joint_moments.csv")).unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| *h == name)
+            .unwrap_or_else(|| panic!("{name}: {header:?}"))
+    };
+    let (l, rr) = (col("knee_l_sagittal"), col("knee_r_sagittal"));
+    let rows: Vec<Vec<String>> = lines.map(|l| l.split(',').map(str::to_string).collect()).collect();
+    for &n in &inside {
+        assert!(
+            rows[n][l].is_empty() && !rows[n][rr].is_empty(),
+            "row {n}: {:?}",
+            rows[n]
+        );
+    }
+    assert!(!rows[outside][l].is_empty());
+    // The figure: a gap in the left knee's line.
+    let fig = gaitlab::plot::joint_moments(&r);
+    let knee = fig
+        .panels
+        .iter()
+        .find(|p| p.title.to_lowercase().contains("knee") && p.title.contains("sagittal"))
+        .unwrap_or_else(|| panic!("{:?}", fig.panels.iter().map(|p| &p.title).collect::<Vec<_>>()));
+    let left = knee
+        .series
+        .iter()
+        .find(|s| s.label.to_lowercase().starts_with("left"))
+        .unwrap_or_else(|| panic!("{:?}", knee.series.iter().map(|s| &s.label).collect::<Vec<_>>()));
+    let at = |x: f64| left.points.iter().find(|p| (p.0 - x).abs() < 1e-9).map(|p| p.1);
+    assert!(at(m.cycle_pct[inside[0]]).is_none_or(f64::is_nan));
 }
 
 /// A frame whose constraint solve fails does not stop the run: allowed a single Newton
@@ -605,4 +683,23 @@ fn a_constant_offset_in_the_zero_window_is_removed_not_taken_for_a_load() {
     let r = run(&t);
     let clipping: Vec<&Finding> = r.qa.iter().filter(|f| f.kind == FindingKind::Clipping).collect();
     assert!(clipping.is_empty(), "{clipping:#?}");
+}
+
+/// A marker jump inside the analysed cycle: every joint's kinetics masked over ± 20 ms
+/// around it (the accelerations step there), the frames away from it kept.
+#[test]
+fn kinetics_at_a_marker_jump_are_masked() {
+    let Some(mut t) = trial("opensim-subject01.toml") else {
+        return;
+    };
+    let k = cycle_mid(&t);
+    for p in marker(&mut t, "R.Toe.Tip")[k..].iter_mut() {
+        p.z += 0.05;
+    }
+    let r = run(&t);
+    let m = r.motion.as_ref().unwrap();
+    let n = m.frames.iter().position(|&f| f == k).unwrap();
+    let hip = m.calibrated.model.tables.named.l_hip;
+    assert!(r.kinetics_mask.joint(n, hip), "{:?}", r.kinetics_mask.runs);
+    assert!(!r.kinetics_mask.joint(n - 10, hip) && !r.kinetics_mask.joint(n + 10, hip));
 }

@@ -2,6 +2,7 @@
 //! (gravity, ground reactions, gyroscopic terms), determinate inverse dynamics with Lagrange
 //! multipliers, and an independent Newton–Euler solution of the right leg.
 
+pub mod consistency;
 pub mod inverse;
 pub mod newton_euler;
 

@@ -54,9 +54,16 @@ pub fn write_muscles(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
         ];
         for (stem, values) in tables {
             let p = dir.join(format!("{stem}_{c}.csv"));
+            // A muscle crossing a joint QA masks at a frame is an empty cell there.
             let rows = so.frames.iter().enumerate().map(|(n, f)| {
                 let mut row = vec![m.times[n], m.cycle_pct[n]];
-                row.extend(values(f).iter().copied());
+                row.extend(values(f).iter().zip(&geo.set.muscles).map(|(&v, mu)| {
+                    if r.kinetics_mask.any(n, &mu.crossed_joints) {
+                        f64::NAN
+                    } else {
+                        v
+                    }
+                }));
                 row
             });
             write_csv(&p, &header, rows)?;

@@ -137,6 +137,8 @@ fn dynamics_report(v: &mut Value, r: &Results) {
         v["newton_euler_max_force_diff_n_per_kg"] = json!(ne_f);
         v["equation_residual_max"] = json!(d.frames.iter().map(|f| f.equation_residual).fold(0.0, f64::max));
         v["free_moment"] = json!(d.settings.free_moment);
+        // Runs whose kinetics are not physical, left empty in the tables and figures.
+        v["kinetics_masked"] = json!(r.kinetics_mask.runs);
     }
 }
 
@@ -284,10 +286,12 @@ pub fn write_dynamics(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
             header.push(format!("{}_{c}", joint_stem(&j.key)));
         }
     }
+    // Frames QA calls not physical for a joint are empty cells (report.json `kinetics_masked`).
+    let mask = &r.kinetics_mask;
     let rows = d.frames.iter().enumerate().map(|(i, f)| {
         let mut row = lead(i);
-        for l in &f.joints {
-            row.extend(l.clinical.iter().map(|v| v / kg));
+        for (ji, l) in f.joints.iter().enumerate() {
+            row.extend(l.clinical.iter().map(|v| mask.value(i, ji, v / kg)));
         }
         row
     });
@@ -304,7 +308,7 @@ pub fn write_dynamics(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
     );
     let rows = d.frames.iter().enumerate().map(|(i, f)| {
         let mut row = lead(i);
-        row.extend(legs.iter().map(|&ji| f.joints[ji].power_w / kg));
+        row.extend(legs.iter().map(|&ji| mask.value(i, ji, f.joints[ji].power_w / kg)));
         row
     });
     let p = dir.join("joint_powers.csv");
@@ -319,8 +323,8 @@ pub fn write_dynamics(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
     }
     let rows = d.frames.iter().enumerate().map(|(i, f)| {
         let mut row = lead(i);
-        for l in &f.joints {
-            row.extend(l.force.iter().map(|v| v / kg));
+        for (ji, l) in f.joints.iter().enumerate() {
+            row.extend(l.force.iter().map(|v| mask.value(i, ji, v / kg)));
         }
         row
     });

@@ -97,8 +97,12 @@ pub struct Results {
     pub vendor_joint_centres: Vec<crate::vendor::JointCentreAgreement>,
     /// Subject measurements not given and measured on the static trial.
     pub subject_measured: Vec<crate::protocol::measurement::SubjectMeasurement>,
-    /// Capture QA findings: the signal stage's, and the body mass against the plates.
+    /// Capture QA findings: the signal stage's, the body mass against the plates, and the
+    /// base residuals against OpenSim's dynamic-consistency thresholds.
     pub qa: Vec<crate::signal::qa::Finding>,
+    /// Frames and joints whose kinetics QA calls not physical (a marker jump, a leg in
+    /// stance off the plates): written as empty cells and drawn as gaps.
+    pub kinetics_mask: crate::dynamics::consistency::KineticsMask,
     /// EMG envelopes at the analysed frames and their agreement with the activations.
     pub emg: Option<crate::emg::EmgResults>,
     /// Every complete cycle of each foot on its own, time-normalised (kinematics always,
@@ -291,6 +295,7 @@ fn results_of(
         vendor_joint_centres: Vec::new(),
         subject_measured: Vec::new(),
         qa,
+        kinetics_mask: Default::default(),
         emg: None,
         cycles: Vec::new(),
         subject: ready.subject,
@@ -375,9 +380,19 @@ fn motion_part(
             None
         }
     };
-    if dynamics.is_some() {
+    results.kinetics_mask = Default::default();
+    results.qa.retain(|f| {
+        !matches!(
+            f.kind,
+            signal::qa::FindingKind::ResidualForce | signal::qa::FindingKind::ResidualMoment
+        )
+    });
+    if let Some(d) = &dynamics {
         results.timed("dynamics", ms_since(t2));
         ctx.warn_all(kinetics_at_jumps(&results.qa, &motion, results.prepared.rate_hz));
+        let (mask, findings) = crate::dynamics::consistency::assess(d, &motion, &results.prepared, &results.qa);
+        results.kinetics_mask = mask;
+        results.qa.extend(findings);
     }
     vendor_part(ctx, trial, &motion, dynamics.as_ref(), results);
     results.dynamics = dynamics;

@@ -48,6 +48,10 @@ pub enum FindingKind {
     /// A subject value no source gave was estimated or a default assumed: the results rest
     /// on it.
     Assumed,
+    /// The base residual force beyond OpenSim's dynamic-consistency guideline.
+    ResidualForce,
+    /// The base residual moment beyond OpenSim's dynamic-consistency guideline.
+    ResidualMoment,
 }
 
 impl FindingKind {
