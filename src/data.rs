@@ -39,6 +39,8 @@ const EMBEDDED: &[(&str, &str)] = embed![
     "protocols/helen-hayes.toml",
     "protocols/helen-hayes-fullbody.toml",
     "protocols/walking2-clusters.toml",
+    "protocols/codamotion-gait.toml",
+    "protocols/ist-motion-monitor.toml",
     "vendor/plug-in-gait.csv",
     "qa/angle_ranges.csv",
     "emg/channel_names.csv",

@@ -420,6 +420,29 @@ fn factors() -> Factors {
 }
 
 /// Estimates from the markers: the static trial, else the walk (see the module notes).
+/// The ASIS (`asis`) or lateral ankle marker of a side, as the protocol names them: its
+/// hip recipe's ASIS and its ankle chord's marker, then Plug-in Gait's names.
+fn leg_marker_names(p: &Protocol, side: Side, asis: bool, letter: &str) -> Vec<String> {
+    let mut names = Vec::new();
+    for l in p.landmarks.values() {
+        match l {
+            Landmark::Hip { asis: a, .. } if asis => {
+                names.push(a[if side == Side::Right { 0 } else { 1 }].clone());
+            }
+            Landmark::Chord {
+                marker,
+                width: JointWidth::Ankle,
+                side: s,
+                ..
+            } if !asis && side_of(*s) == side => names.push(marker.clone()),
+            _ => {}
+        }
+    }
+    names.push(format!("{letter}{}", if asis { "ASI" } else { "ANK" }));
+    names.dedup();
+    names
+}
+
 fn from_markers(trial: &Trial, p: &Protocol, have: &mut Anthropometry, want: &[Key]) -> Vec<Estimate> {
     let f = factors();
     let (data, which) = match &trial.static_markers {
@@ -427,7 +450,7 @@ fn from_markers(trial: &Trial, p: &Protocol, have: &mut Anthropometry, want: &[K
         None => (&trial.markers, "walking trial (median over its frames)"),
     };
     let mut out = Vec::new();
-    let pick = |names: &[&str]| names.iter().find_map(|n| p.names_for(n).find_map(|a| track(data, a)));
+    let pick = |names: &[String]| names.iter().find_map(|n| p.names_for(n).find_map(|a| track(data, a)));
     for side in [Side::Right, Side::Left] {
         let (s, other) = if side == Side::Right {
             ("R", "right")
@@ -441,7 +464,10 @@ fn from_markers(trial: &Trial, p: &Protocol, have: &mut Anthropometry, want: &[K
                 || want
                     .iter()
                     .any(|k| matches!(k, Key::KneeWidth(x) | Key::AnkleWidth(x) | Key::ElbowWidth(x) if *x == side)))
-            && let (Some(asis), Some(ank)) = (pick(&[&format!("{s}ASI")]), pick(&[&format!("{s}ANK")]))
+            && let (Some(asis), Some(ank)) = (
+                pick(&leg_marker_names(p, side, true, s)),
+                pick(&leg_marker_names(p, side, false, s)),
+            )
             && let Some(dist) = median(asis.iter().zip(ank).map(|(a, b)| (a - b).norm()).collect())
         {
             let v = f.leg * dist;
@@ -453,7 +479,7 @@ fn from_markers(trial: &Trial, p: &Protocol, have: &mut Anthropometry, want: &[K
                     value: v,
                     source: SubjectSource::Estimated("markers".into()),
                     how: format!(
-                        "{:.3} × |{s}ASI − {s}ANK| ({:.0} mm) on the {which} (data/subject/estimates.csv)",
+                        "{:.3} × |ASIS − lateral ankle marker| ({:.0} mm) on the {which} (data/subject/estimates.csv)",
                         f.leg,
                         dist * 1e3
                     ),
