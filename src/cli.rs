@@ -7,7 +7,7 @@ use clap::{Arg, ArgAction, ArgMatches, Parser, Subcommand};
 use gaitlab::settings::{Layer, Origin, catalog, layers};
 use gaitlab::trial::TrialSource;
 use gaitlab::trial::manifest::LoadOptions;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// gaitlab — inverse dynamic analysis of human gait.
 #[derive(Debug, Parser)]
@@ -260,6 +260,9 @@ pub enum Command {
     Export(ExportCommand),
     /// Generate the synthetic demo trial (deterministic).
     Demo(DemoArgs),
+    /// Marker protocols: `new` writes one from a static trial's marker names.
+    #[command(subcommand)]
+    Protocol(ProtocolCommand),
     /// Write a manifest (<capture>.toml) for every dynamic .c3d of a session folder: the
     /// static trial paired, the subject's values from the file, the protocol chosen by the
     /// markers. Existing manifests are kept unless --force.
@@ -292,6 +295,26 @@ pub enum Command {
         /// The normative file's group.
         #[arg(long = "normative-group")]
         normative_group: Option<String>,
+    },
+}
+
+/// `gaitlab protocol …`.
+#[derive(Debug, Subcommand)]
+pub enum ProtocolCommand {
+    /// Write a commented protocol from a static trial: anatomical landmarks recognised by
+    /// name (RASI, R_ASIS, R.ASIS, asis_r, R.Knee.Lat …), cluster markers by name or by
+    /// moving rigidly with a segment in the walk, recipes chosen from what is there (Harrington
+    /// or Davis hips, epicondyle/malleolus midpoints carried by clusters, chord function), and
+    /// what could not be placed said.
+    New {
+        /// The static (calibration) trial.
+        static_trial: PathBuf,
+        /// A walking trial of the session: which markers it keeps, which move together.
+        #[arg(long)]
+        walk: Option<PathBuf>,
+        /// The protocol file to write (NAME.toml; its stem is the protocol's name).
+        #[arg(long)]
+        out: PathBuf,
     },
 }
 
@@ -476,6 +499,11 @@ pub fn main() -> i32 {
                 Err(e) => fail(&e),
             }
         }
+        Some(Command::Protocol(ProtocolCommand::New {
+            static_trial,
+            walk,
+            out,
+        })) => protocol_new(&static_trial, walk.as_deref(), &out),
         Some(Command::Init { dir, force }) => match gaitlab::session::init(&dir, force) {
             Ok(entries) => {
                 for e in entries {
@@ -894,5 +922,33 @@ mod tests {
             (e.settings.cycle.start_s, e.settings.cycle.end_s),
             (Some(1.1), Some(2.2))
         );
+    }
+}
+
+/// `gaitlab protocol new`.
+fn protocol_new(static_trial: &Path, walk: Option<&Path>, out: &Path) -> i32 {
+    let name = out
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .filter(|s| !s.is_empty())
+        .unwrap_or_else(|| "generated".into());
+    let tables = match gaitlab::model::ModelTables::process() {
+        Ok(t) => t,
+        Err(e) => return fail(&e),
+    };
+    match gaitlab::protocol::generate::from_files(static_trial, walk, &name, &tables)
+        .and_then(|g| gaitlab::protocol::generate::write(out, &g).map(|()| g))
+    {
+        Ok(g) => {
+            for p in &g.placed {
+                println!("placed {p}");
+            }
+            for p in &g.not_placed {
+                println!("not placed: {p}");
+            }
+            println!("wrote {}", out.display());
+            0
+        }
+        Err(e) => fail(&e),
     }
 }

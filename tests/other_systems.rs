@@ -97,3 +97,77 @@ fn a_motion_monitor_capture_with_its_static_gets_anatomical_joint_centres() {
         ["RLFC", "LLFC"],
     );
 }
+
+/// `protocol new` on every shared static with a shipped protocol: the generated protocol's
+/// hip, knee and ankle centres lie within 5 mm (mean over the analysed frames) of the
+/// shipped one's on the same walk.
+#[test]
+fn a_generated_protocol_places_the_joint_centres_of_the_shipped_one() {
+    let Some(shared) = common::shared_trials() else { return };
+    let ist = shared.join("c3d-sample-suite/sample_00/Innovative Sports Training");
+    let cases: [(&str, PathBuf, PathBuf); 4] = [
+        (
+            "opensim-subject01.toml",
+            shared.join("opensim-subject01/subject01_static.trc"),
+            shared.join("opensim-subject01/subject01_walk1.trc"),
+        ),
+        (
+            "opensim-rajagopal-walk.toml",
+            shared.join("opensim-rajagopal-walk/static_walk_1.trc"),
+            shared.join("opensim-rajagopal-walk/motion_capture_walk.trc"),
+        ),
+        (
+            "c3d-vicon-pig-fullbody-lower.toml",
+            shared.join("c3d-vicon-pig-fullbody/PiG_Calibration-FlatFoot-Full.c3d"),
+            shared.join("c3d-vicon-pig-fullbody/PiG_Motion-FlatFoot-Full.c3d"),
+        ),
+        ("", ist.join("Static Pose.c3d"), ist.join("Gait with EMG.c3d")),
+    ];
+    let tables = gaitlab::model::ModelTables::process().unwrap();
+    let dir = std::env::temp_dir().join(format!("gaitlab-protocol-new-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for (manifest, stat, walk) in cases {
+        let t = if manifest.is_empty() {
+            gaitlab::session::open(&TrialSource::resolve(&walk).unwrap(), &Default::default(), None, false).unwrap()
+        } else {
+            gaitlab::trial::load_trial(
+                &TrialSource::resolve(&common::fixture(manifest)).unwrap(),
+                &Default::default(),
+            )
+            .unwrap()
+        };
+        let shipped = t.protocol.clone().unwrap();
+        let out = dir.join(format!("generated-{}.toml", shipped));
+        let g = gaitlab::protocol::generate::from_files(&stat, Some(&walk), "generated", &tables)
+            .unwrap_or_else(|e| panic!("{}: {e}", stat.display()));
+        gaitlab::protocol::generate::write(&out, &g).unwrap();
+        let mut s = Settings::for_trial(&t).unwrap();
+        s.optimization.cost = gaitlab::optim::CostChoice::None;
+        let a = gaitlab::pipeline::run_in(&Context::silent(), &t, &s).unwrap();
+        let mut tg = t.clone();
+        tg.protocol = Some(out.to_string_lossy().into_owned());
+        let b = gaitlab::pipeline::run_in(&Context::silent(), &tg, &s)
+            .unwrap_or_else(|e| panic!("{shipped} generated: {e}\n{}", g.toml));
+        let frames = &a.motion.as_ref().unwrap().frames;
+        for c in ["R_HJC", "L_HJC", "R_KJC", "L_KJC", "R_AJC", "L_AJC"] {
+            let (pa, pb) = (
+                a.measured.as_ref().unwrap().point(c).unwrap(),
+                b.measured.as_ref().unwrap().point(c).unwrap(),
+            );
+            let d: Vec<f64> = frames
+                .iter()
+                .map(|&k| (pa[k] - pb[k]).norm())
+                .filter(|x| x.is_finite())
+                .collect();
+            let mean = d.iter().sum::<f64>() / d.len().max(1) as f64;
+            eprintln!("{shipped} {c}: generated {:.2} mm from shipped", mean * 1e3);
+            assert!(
+                !d.is_empty() && mean < 0.005,
+                "{shipped} {c}: {:.1} mm\n{}",
+                mean * 1e3,
+                g.toml
+            );
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -5,6 +5,7 @@
 
 pub mod cluster;
 pub mod estimate;
+pub mod generate;
 pub mod landmark;
 pub mod measurement;
 pub mod recipes;
