@@ -847,6 +847,34 @@ fn batch_tasks(paths: &[std::path::PathBuf]) -> gaitlab::error::Result<Vec<gaitl
     Ok(plan.tasks)
 }
 
+/// `gaitlab protocol new`.
+fn protocol_new(static_trial: &Path, walk: Option<&Path>, out: &Path) -> i32 {
+    let name = out
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .filter(|s| !s.is_empty())
+        .unwrap_or_else(|| "generated".into());
+    let tables = match gaitlab::model::ModelTables::process() {
+        Ok(t) => t,
+        Err(e) => return fail(&e),
+    };
+    match gaitlab::protocol::generate::from_files(static_trial, walk, &name, &tables)
+        .and_then(|g| gaitlab::protocol::generate::write(out, &g).map(|()| g))
+    {
+        Ok(g) => {
+            for p in &g.placed {
+                println!("placed {p}");
+            }
+            for p in &g.not_placed {
+                println!("not placed: {p}");
+            }
+            println!("wrote {}", out.display());
+            0
+        }
+        Err(e) => fail(&e),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -922,33 +950,5 @@ mod tests {
             (e.settings.cycle.start_s, e.settings.cycle.end_s),
             (Some(1.1), Some(2.2))
         );
-    }
-}
-
-/// `gaitlab protocol new`.
-fn protocol_new(static_trial: &Path, walk: Option<&Path>, out: &Path) -> i32 {
-    let name = out
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .filter(|s| !s.is_empty())
-        .unwrap_or_else(|| "generated".into());
-    let tables = match gaitlab::model::ModelTables::process() {
-        Ok(t) => t,
-        Err(e) => return fail(&e),
-    };
-    match gaitlab::protocol::generate::from_files(static_trial, walk, &name, &tables)
-        .and_then(|g| gaitlab::protocol::generate::write(out, &g).map(|()| g))
-    {
-        Ok(g) => {
-            for p in &g.placed {
-                println!("placed {p}");
-            }
-            for p in &g.not_placed {
-                println!("not placed: {p}");
-            }
-            println!("wrote {}", out.display());
-            0
-        }
-        Err(e) => fail(&e),
     }
 }

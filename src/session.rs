@@ -631,8 +631,13 @@ pub fn open(
                 ));
                 t.protocol = Some(m.protocol);
             }
-            Err(e) if need_protocol => return Err(e),
-            Err(e) => t.warnings.push(e.to_string()),
+            // No shipped protocol fits: one generated from the marker names (the static's
+            // beside the capture, else the walk's own), said with where it was written.
+            Err(e) => match generated_protocol(&mut t, opts, &tables) {
+                Some(path) => t.protocol = Some(path),
+                None if need_protocol => return Err(e),
+                None => t.warnings.push(e.to_string()),
+            },
         }
     }
     let bare = matches!(src, TrialSource::C3d(_));
@@ -641,6 +646,75 @@ pub fn open(
         pair_static(&mut t, proto.as_ref(), opts)?;
     }
     Ok(t)
+}
+
+/// A protocol generated for a capture no shipped protocol fits (`protocol::generate`): from
+/// the static trial beside it (paired by its markers, attached to the trial) and the walk,
+/// else from the walk alone; written under the system's temporary folder
+/// (gaitlab-protocols/, named by the trial and a hash of the text) and said in the trial's
+/// warnings. None when the lower limbs cannot be placed.
+fn generated_protocol(
+    t: &mut Trial,
+    opts: &crate::trial::manifest::LoadOptions,
+    tables: &ModelTables,
+) -> Option<String> {
+    if t.markers.markers.is_empty() || Stillness::of(&t.markers).is_static() {
+        return None;
+    }
+    let had_static = t.static_markers.is_some();
+    if !had_static {
+        let warnings = t.warnings.len();
+        if pair_static(t, None, opts).is_err() {
+            t.warnings.truncate(warnings);
+        }
+    }
+    let stat = t.static_markers.clone().unwrap_or_else(|| t.markers.clone());
+    let g = match crate::protocol::generate::generate("generated", &stat, Some(&t.markers)) {
+        Ok(g) => g,
+        Err(e) => {
+            t.warnings
+                .push(format!("no protocol could be generated from the marker names: {e}"));
+            return None;
+        }
+    };
+    // The protocol must load and find every marker it names in the walk.
+    let probe = Protocol::parse(Path::new("generated.toml"), &g.toml, tables).ok()?;
+    if !probe.missing_from(|c| t.markers.index(c).is_some()).1.is_empty() {
+        return None;
+    }
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in g.toml.bytes() {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    let stem: String = t
+        .name
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .take(60)
+        .collect();
+    let dir = std::env::temp_dir().join("gaitlab-protocols");
+    let path = dir.join(format!("{stem}-{h:016x}.toml"));
+    if std::fs::create_dir_all(&dir).is_err() || crate::protocol::generate::write(&path, &g).is_err() {
+        return None;
+    }
+    let from = if t.static_markers.is_some() {
+        "the static trial's"
+    } else {
+        "the walk's"
+    };
+    t.warnings.push(format!(
+        "no shipped marker protocol fits its markers: one generated from {from} marker names is used ({}; {}) — check it, and keep it with `gaitlab protocol new STATIC --walk WALK --out NAME.toml`",
+        path.display(),
+        g.placed.join("; ")
+    ));
+    Some(path.to_string_lossy().into_owned())
 }
 
 #[cfg(test)]

@@ -171,3 +171,43 @@ fn a_generated_protocol_places_the_joint_centres_of_the_shipped_one() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A bare capture no shipped protocol fits (subject01 with its markers renamed `Right_…`,
+/// `Left_…`): the protocol is generated from the static beside it, said in a warning, and
+/// the run reaches its kinetics with the joint centres of the shipped protocol on the
+/// original names.
+#[test]
+fn a_capture_no_shipped_protocol_fits_runs_on_a_generated_one() {
+    let dir = std::env::temp_dir().join(format!("gaitlab-renamed-{}", std::process::id()));
+    let Some(walk) = common::renamed_subject01(&dir) else {
+        return;
+    };
+    let t = gaitlab::session::open(&TrialSource::resolve(&walk).unwrap(), &Default::default(), None, true)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let note = t
+        .warnings
+        .iter()
+        .find(|w| w.contains("generated from the static trial's marker names"))
+        .unwrap_or_else(|| panic!("{:#?}", t.warnings));
+    assert!(note.contains("protocol new"), "{note}");
+    let mut s = Settings::for_trial(&t).unwrap();
+    s.optimization.cost = gaitlab::optim::CostChoice::None;
+    let r = gaitlab::pipeline::run_in(&Context::silent(), &t, &s).unwrap();
+    assert!(r.dynamics.is_some());
+    let orig = gaitlab::trial::load_trial(
+        &TrialSource::resolve(&common::fixture("opensim-subject01.toml")).unwrap(),
+        &Default::default(),
+    )
+    .unwrap();
+    let o = gaitlab::pipeline::run_in(&Context::silent(), &orig, &Settings::for_trial(&orig).unwrap()).unwrap();
+    let frames = &o.motion.as_ref().unwrap().frames;
+    for c in ["R_HJC", "R_KJC", "R_AJC", "L_KJC"] {
+        let (a, b) = (
+            o.measured.as_ref().unwrap().point(c).unwrap(),
+            r.measured.as_ref().unwrap().point(c).unwrap(),
+        );
+        let k = frames[frames.len() / 2];
+        assert!((a[k] - b[k]).norm() < 0.005, "{c}: {} mm", (a[k] - b[k]).norm() * 1e3);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -728,38 +728,6 @@ pub fn generate(name: &str, stat: &MarkerData, walk: Option<&MarkerData>) -> Res
     })
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn names_of_every_convention_split_into_side_and_body() {
-        for (name, side, body) in [
-            ("RASI", Some(Side::Right), "ASI"),
-            ("R_ASIS", Some(Side::Right), "ASIS"),
-            ("R.ASIS", Some(Side::Right), "ASIS"),
-            ("RIGHT_ASIS", Some(Side::Right), "ASIS"),
-            ("RASIS", Some(Side::Right), "ASIS"),
-            ("asis_r", Some(Side::Right), "ASIS"),
-            ("L_IAS", Some(Side::Left), "IAS"),
-            ("R.Knee.Lat", Some(Side::Right), "KNEELAT"),
-            ("A22:LKNE", Some(Side::Left), "KNE"),
-            ("LeftHeel", Some(Side::Left), "HEEL"),
-            ("V.Sacral", None, "VSACRAL"),
-            ("SACR", None, "SACR"),
-            ("RTH1", Some(Side::Right), "TH1"),
-        ] {
-            let p = split_name(name);
-            assert_eq!((p.side, p.body.as_str()), (side, body), "{name}");
-        }
-        assert_eq!(role_of(&split_name("R.Knee.Med").body), Some(Role::MedialKnee));
-        assert_eq!(role_of(&split_name("RMFC").body), Some(Role::MedialKnee));
-        assert_eq!(role_of(&split_name("L.Ankle").body), Some(Role::LateralAnkle));
-        assert_eq!(segment_hint(&split_name("R.Thigh.Front").body), Some("thigh"));
-        assert_eq!(segment_hint(&split_name("RTIAP").body), Some("shank"));
-    }
-}
-
 /// `protocol new` on files: the static's (and walk's) markers read, the protocol generated,
 /// parsed back and checked against the walk (every marker it needs is there).
 pub fn from_files(
@@ -798,4 +766,36 @@ pub fn from_files(
 /// Write a generated protocol (temporary file, then rename).
 pub fn write(path: &std::path::Path, g: &Generated) -> Result<()> {
     crate::io::atomic_write(path, g.toml.as_bytes())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_of_every_convention_split_into_side_and_body() {
+        for (name, side, body) in [
+            ("RASI", Some(Side::Right), "ASI"),
+            ("R_ASIS", Some(Side::Right), "ASIS"),
+            ("R.ASIS", Some(Side::Right), "ASIS"),
+            ("RIGHT_ASIS", Some(Side::Right), "ASIS"),
+            ("RASIS", Some(Side::Right), "ASIS"),
+            ("asis_r", Some(Side::Right), "ASIS"),
+            ("L_IAS", Some(Side::Left), "IAS"),
+            ("R.Knee.Lat", Some(Side::Right), "KNEELAT"),
+            ("A22:LKNE", Some(Side::Left), "KNE"),
+            ("LeftHeel", Some(Side::Left), "HEEL"),
+            ("V.Sacral", None, "VSACRAL"),
+            ("SACR", None, "SACR"),
+            ("RTH1", Some(Side::Right), "TH1"),
+        ] {
+            let p = split_name(name);
+            assert_eq!((p.side, p.body.as_str()), (side, body), "{name}");
+        }
+        assert_eq!(role_of(&split_name("R.Knee.Med").body), Some(Role::MedialKnee));
+        assert_eq!(role_of(&split_name("RMFC").body), Some(Role::MedialKnee));
+        assert_eq!(role_of(&split_name("L.Ankle").body), Some(Role::LateralAnkle));
+        assert_eq!(segment_hint(&split_name("R.Thigh.Front").body), Some("thigh"));
+        assert_eq!(segment_hint(&split_name("RTIAP").body), Some("shank"));
+    }
 }

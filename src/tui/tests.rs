@@ -931,3 +931,30 @@ fn an_analog_only_recording_shows_its_emg_and_says_there_is_nothing_to_analyse()
     let s = screen(&app, 120, 40);
     assert!(s.contains("R.ADDUCTORS"), "{s}");
 }
+
+/// A capture no shipped protocol fits (subject01 renamed `Right_…`/`Left_…`): the TUI, like
+/// the CLI, analyses it on a protocol generated from the static beside it, and says so.
+#[test]
+fn the_tui_analyses_a_capture_on_a_generated_protocol() {
+    let dir = std::env::temp_dir().join(format!("gaitlab-tui-renamed-{}", std::process::id()));
+    let Some(walk) = common::renamed_subject01(&dir) else {
+        eprintln!("skipped: ../shared/trials is absent");
+        return;
+    };
+    let out = dir.join("out");
+    let mut app = App::new(vec![walk.display().to_string()], Theme::load("dark").unwrap(), out);
+    app.run_selected();
+    wait(&mut app);
+    let r = app.results().unwrap_or_else(|| panic!("analysed: {}", app.message.0));
+    assert_eq!(r.protocol.as_ref().map(|p| p.file.name.as_str()), Some("generated"));
+    assert!(r.dynamics.is_some(), "kinetics");
+    let t = app.entry().trial.clone().expect("the trial");
+    assert!(
+        t.warnings
+            .iter()
+            .any(|w| w.contains("generated from the static trial's marker names")),
+        "{:#?}",
+        t.warnings
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

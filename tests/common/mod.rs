@@ -127,3 +127,38 @@ pub fn param_offset(b: &[u8], group: &str, name: &str) -> Option<usize> {
         .find(|(id, n, _)| groups.get(id).is_some_and(|g| g == group) && n == name)
         .map(|(_, _, op)| op)
 }
+
+/// subject01's walk, static and ground reactions copied into `dir` with every `R.`/`L.`
+/// marker renamed `Right_`/`Left_` (a naming no shipped protocol has): the walk's path.
+pub fn renamed_subject01(dir: &std::path::Path) -> Option<PathBuf> {
+    let src = shared_trials()?.join("opensim-subject01");
+    std::fs::create_dir_all(dir).unwrap();
+    for f in ["subject01_walk1.trc", "subject01_static.trc"] {
+        let text = std::fs::read_to_string(src.join(f)).unwrap();
+        let out: Vec<String> = text
+            .lines()
+            .enumerate()
+            .map(|(i, l)| {
+                if i == 3 {
+                    l.split('\t')
+                        .map(|c| {
+                            if let Some(rest) = c.strip_prefix("R.") {
+                                format!("Right_{rest}")
+                            } else if let Some(rest) = c.strip_prefix("L.") {
+                                format!("Left_{rest}")
+                            } else {
+                                c.to_string()
+                            }
+                        })
+                        .collect::<Vec<_>>()
+                        .join("\t")
+                } else {
+                    l.to_string()
+                }
+            })
+            .collect();
+        std::fs::write(dir.join(f), out.join("\n") + "\n").unwrap();
+    }
+    std::fs::copy(src.join("subject01_walk1_grf.mot"), dir.join("subject01_walk1_grf.mot")).unwrap();
+    Some(dir.join("subject01_walk1.trc"))
+}
