@@ -105,7 +105,21 @@ fn a_motion_monitor_capture_with_its_static_gets_anatomical_joint_centres() {
 fn a_generated_protocol_places_the_joint_centres_of_the_shipped_one() {
     let Some(shared) = common::shared_trials() else { return };
     let ist = shared.join("c3d-sample-suite/sample_00/Innovative Sports Training");
-    let cases: [(&str, PathBuf, PathBuf); 4] = [
+    let own = |p: &str| (shared.join(p), shared.join(p));
+    let (walking2, cgm24, mac, pig3, coda) = (
+        own("c3d-opensim-walking2/walking2.c3d"),
+        own("c3d-vicon-cgm24-walking/pyCGM2_lower_limb_CGM24_Walking01.c3d"),
+        own("c3d-mac-walk1/Walk1.c3d"),
+        own("c3d-vicon-pig-3fp/Vicon_analysis.c3d"),
+        own("c3d-sample-suite/sample_00/Codamotion/codamotion_gaitwands_19970212.c3d"),
+    );
+    // Captures without a static: the walk's own names (its landmarks are worn in the walk).
+    let cases: [(&str, PathBuf, PathBuf); 9] = [
+        ("", walking2.0, walking2.1),
+        ("", cgm24.0, cgm24.1),
+        ("", mac.0, mac.1),
+        ("", pig3.0, pig3.1),
+        ("", coda.0, coda.1),
         (
             "opensim-subject01.toml",
             shared.join("opensim-subject01/subject01_static.trc"),

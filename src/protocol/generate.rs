@@ -8,6 +8,8 @@
 //!
 //! - hips: Harrington (ASIS and PSIS or sacrum); Davis for a Plug-in Gait set (lateral knee
 //!   and ankle markers with thigh and tibia wands, no medial markers), as Plug-in Gait does;
+//!   Hara for a CGM2 set (the same with thigh and tibia clusters), whose chord centres are
+//!   calibrated on the static and carried by the clusters;
 //! - knees and ankles: the epicondyle / malleolus midpoint when both are in the static: both
 //!   carried by the segment's technical cluster when it has three markers besides the
 //!   landmarks (CAST), else the lateral marker as worn and the medial one carried by the
@@ -39,6 +41,12 @@ pub enum Role {
     FifthMetatarsal,
     ThighWand,
     TibiaWand,
+    /// The anterior and posterior markers of a wand mounted in the thigh's (shank's) lateral
+    /// plane (Codamotion's gait wands).
+    ThighWandFront,
+    ThighWandBack,
+    TibiaWandFront,
+    TibiaWandBack,
 }
 
 /// Names (upper case, separators removed, side removed) of each role in the conventions of
@@ -117,10 +125,10 @@ const ROLE_NAMES: &[(Role, &[&str])] = &[
         ],
     ),
     (Role::Heel, &["HEE", "HEEL", "CAL", "FCC", "CALC", "CALCANEUS"]),
-    (Role::Toe, &["TOE", "TOETIP", "TOE2", "MT2", "FM2", "MH2", "TTOE"]),
+    (Role::Toe, &["TOE", "TO", "TOETIP", "TOE2", "MT2", "FM2", "MH2", "TTOE"]),
     (
         Role::FirstMetatarsal,
-        &["MT1", "FM1", "MH1", "MET1", "TOEMED", "PM1", "MT1H"],
+        &["MT1", "FM1", "FMH", "MH1", "MET1", "TOEMED", "PM1", "MT1H"],
     ),
     (
         Role::FifthMetatarsal,
@@ -128,6 +136,10 @@ const ROLE_NAMES: &[(Role, &[&str])] = &[
     ),
     (Role::ThighWand, &["THI", "THIGH", "THIGHWAND"]),
     (Role::TibiaWand, &["TIB", "SHA", "SHANK", "TIBWAND", "SHANKWAND"]),
+    (Role::ThighWandFront, &["ANTFEM", "FEMANT", "THIGHANT", "ANTTHIGH"]),
+    (Role::ThighWandBack, &["POSTFEM", "FEMPOST", "THIGHPOST", "POSTTHIGH"]),
+    (Role::TibiaWandFront, &["ANTTIB", "TIBANT", "SHANKANT", "ANTSHANK"]),
+    (Role::TibiaWandBack, &["POSTTIB", "TIBPOST", "SHANKPOST", "POSTSHANK"]),
 ];
 
 /// A marker name split into its side and its body (upper case, separators removed).
@@ -358,8 +370,12 @@ fn segment_members(f: &Found) -> BTreeMap<(&'static str, Option<SideKey>), Vec<S
     for ((role, side), name) in &f.roles {
         let seg = match role {
             Role::Asis | Role::Psis | Role::Sacrum => "pelvis",
-            Role::LateralKnee | Role::MedialKnee | Role::ThighWand => "thigh",
-            Role::LateralAnkle | Role::MedialAnkle | Role::TibiaWand => "shank",
+            Role::LateralKnee | Role::MedialKnee | Role::ThighWand | Role::ThighWandFront | Role::ThighWandBack => {
+                "thigh"
+            }
+            Role::LateralAnkle | Role::MedialAnkle | Role::TibiaWand | Role::TibiaWandFront | Role::TibiaWandBack => {
+                "shank"
+            }
             Role::Heel | Role::Toe | Role::FirstMetatarsal | Role::FifthMetatarsal => "foot",
         };
         let side = if seg == "pelvis" { None } else { *side };
@@ -444,8 +460,24 @@ pub fn generate(name: &str, stat: &MarkerData, walk: Option<&MarkerData>) -> Res
     let wands = [right, left]
         .iter()
         .all(|&s| role(Role::ThighWand, s).is_some() && role(Role::TibiaWand, s).is_some());
+    let wand_pairs = [right, left]
+        .iter()
+        .all(|&s| role(Role::ThighWandFront, s).is_some() && role(Role::TibiaWandFront, s).is_some());
     let pig = wands && !medial;
-    let hip = if pig { "davis" } else { "harrington" };
+    // CGM2.x: the Plug-in Gait set with thigh and tibia clusters (THAP/THAD, TIAP/TIAD):
+    // Hara hips, the chord centres calibrated on the static and carried by the clusters.
+    let cgm2 = pig
+        && [right, left].iter().all(|&s| {
+            f.clusters.get(&("thigh", s)).is_some_and(|c| c.len() >= 2)
+                && f.clusters.get(&("shank", s)).is_some_and(|c| c.len() >= 2)
+        });
+    let hip = if cgm2 {
+        "hara"
+    } else if pig {
+        "davis"
+    } else {
+        "harrington"
+    };
     landmarks.push(("MID_ASIS".into(), format!("{{ midpoint = {} }}", list(&asis))));
     for (s, word) in [(SideKey::Right, "right"), (SideKey::Left, "left")] {
         landmarks.push((
@@ -461,7 +493,13 @@ pub fn generate(name: &str, stat: &MarkerData, walk: Option<&MarkerData>) -> Res
     }
     placed.push(format!(
         "hip centres: {} from {}",
-        if pig { "Davis (Plug-in Gait set)" } else { "Harrington" },
+        if cgm2 {
+            "Hara (CGM2 set: Plug-in Gait markers with thigh and tibia clusters)"
+        } else if pig {
+            "Davis (Plug-in Gait set)"
+        } else {
+            "Harrington"
+        },
         asis.iter().chain(&psis).cloned().collect::<Vec<_>>().join(", ")
     ));
     landmarks.push((
@@ -481,12 +519,13 @@ pub fn generate(name: &str, stat: &MarkerData, walk: Option<&MarkerData>) -> Res
         let side = Some(s);
         let (l, word) = (s.letter(), if s == SideKey::Right { "right" } else { "left" });
         // A joint centre (knee: proximal HJC; ankle: proximal KJC) and the thigh/shank frame.
-        for (joint, lat_role, med_role, wand_role, seg, proximal, width) in [
+        for (joint, lat_role, med_role, wand_role, pair_roles, seg, proximal, width) in [
             (
                 "KJC",
                 Role::LateralKnee,
                 Role::MedialKnee,
                 Role::ThighWand,
+                [Role::ThighWandFront, Role::ThighWandBack],
                 "thigh",
                 "HJC",
                 "knee",
@@ -496,20 +535,46 @@ pub fn generate(name: &str, stat: &MarkerData, walk: Option<&MarkerData>) -> Res
                 Role::LateralAnkle,
                 Role::MedialAnkle,
                 Role::TibiaWand,
+                [Role::TibiaWandFront, Role::TibiaWandBack],
                 "shank",
                 "KJC",
                 "ankle",
             ),
         ] {
             let centre = format!("{l}_{joint}");
-            let cluster: Vec<String> = f.clusters.get(&(seg, side)).cloned().unwrap_or_default();
+            let mut cluster: Vec<String> = f.clusters.get(&(seg, side)).cloned().unwrap_or_default();
             let lat = role(lat_role, side);
             let med = role(med_role, side);
-            let wand = role(wand_role, side);
+            let mut wand = role(wand_role, side);
+            // A wand pair in the segment's lateral plane with the lateral marker: a point
+            // 100 mm lateral along that plane's normal stands for Plug-in Gait's wand (the
+            // marker order makes the normal lateral on each side).
+            if let (None, Some(a), Some(front), Some(back)) =
+                (&wand, &lat, role(pair_roles[0], side), role(pair_roles[1], side))
+            {
+                let n = format!("{l}_{}_WAND", seg.to_ascii_uppercase());
+                let order = if s == SideKey::Right {
+                    [a, &front, &back]
+                } else {
+                    [a, &back, &front]
+                };
+                landmarks.push((
+                    n.clone(),
+                    format!(
+                        "{{ normal = [{}, {}, {}], distance = 0.1 }}",
+                        q(order[0]),
+                        q(order[1]),
+                        q(order[2])
+                    ),
+                ));
+                cluster.extend([front, back]);
+                wand = Some(n);
+            }
             // The segment's markers that the walk keeps (its technical cluster).
             let mut carriers: Vec<String> = cluster.iter().filter(|m| in_walk(m)).cloned().collect();
             if let Some(w) = &wand
                 && in_walk(w)
+                && stat.index(w).is_some()
             {
                 carriers.push(w.clone());
             }
@@ -558,20 +623,39 @@ pub fn generate(name: &str, stat: &MarkerData, walk: Option<&MarkerData>) -> Res
                 }
                 (Some(a), None) if wand.is_some() => {
                     let w = wand.clone().unwrap_or_default();
-                    landmarks.push((
-                        centre.clone(),
-                        format!(
-                            "{{ chord = {}, proximal = \"{l}_{proximal}\", plane = {}, joint_width = {}, side = {} }}",
-                            q(a),
-                            q(&w),
-                            q(width),
-                            q(word)
-                        ),
-                    ));
-                    let axis = if s == SideKey::Right {
-                        [centre.clone(), a.clone()]
+                    let chord = format!(
+                        "{{ chord = {}, proximal = \"{l}_{proximal}\", plane = {}, joint_width = {}, side = {} }}",
+                        q(a),
+                        q(&w),
+                        q(width),
+                        q(word)
+                    );
+                    // CGM2: the chord on the static, the centre and the lateral marker carried
+                    // by the wand, the cluster and the lateral marker.
+                    let lateral = if cgm2 {
+                        let mut c = vec![w.clone()];
+                        c.extend(cluster.iter().filter(|m| in_walk(m)).cloned());
+                        c.push(a.clone());
+                        landmarks.push((format!("{centre}_CHORD"), chord));
+                        landmarks.push((
+                            centre.clone(),
+                            format!(
+                                "{{ cluster = {}, static = {} }}",
+                                list(&c),
+                                q(&format!("{centre}_CHORD"))
+                            ),
+                        ));
+                        let t = format!("{l}_{joint}_LAT_T");
+                        landmarks.push((t.clone(), format!("{{ cluster = {}, static = {} }}", list(&c), q(a))));
+                        t
                     } else {
-                        [a.clone(), centre.clone()]
+                        landmarks.push((centre.clone(), chord));
+                        a.clone()
+                    };
+                    let axis = if s == SideKey::Right {
+                        [centre.clone(), lateral]
+                    } else {
+                        [lateral, centre.clone()]
                     };
                     (
                         axis,
@@ -599,7 +683,7 @@ pub fn generate(name: &str, stat: &MarkerData, walk: Option<&MarkerData>) -> Res
                 ),
             ));
             for m in cluster.iter().chain(lat.iter()).chain(wand.iter()) {
-                if in_walk(m) {
+                if in_walk(m) && stat.index(m).is_some() {
                     markers.insert(m.clone(), seg_key.clone());
                 }
             }
@@ -632,8 +716,22 @@ pub fn generate(name: &str, stat: &MarkerData, walk: Option<&MarkerData>) -> Res
                 ));
                 placed.push(format!("{word} foot: {h} to {t}"));
             }
+            // No heel marker (Plug-in Gait's reduced set): the foot from the ankle centre to
+            // the toe, its flexion axis from the shank.
+            (None, Some(t)) => {
+                segments.push((
+                    s.seg("foot"),
+                    format!(
+                        "frame = {{ long_x = [\"{l}_AJC\", {}], right_axis_of = {} }}\nlength = [\"{l}_AJC\", {}]",
+                        q(t),
+                        q(&s.seg("shank")),
+                        q(t)
+                    ),
+                ));
+                placed.push(format!("{word} foot: ankle centre to {t} (no heel marker)"));
+            }
             _ => {
-                not_placed.push(format!("{word} foot: no heel and toe (or metatarsal) markers"));
+                not_placed.push(format!("{word} foot: no toe or metatarsal marker"));
                 missing_joint = true;
             }
         }
@@ -689,10 +787,16 @@ pub fn generate(name: &str, stat: &MarkerData, walk: Option<&MarkerData>) -> Res
         q(&format!(
             "generated: {} hips, {} knees and ankles; trunk locked to the pelvis",
             hip,
-            if pig { "chord-function" } else { "landmark-midpoint" }
+            if cgm2 {
+                "cluster-carried chord-function"
+            } else if pig {
+                "chord-function"
+            } else {
+                "landmark-midpoint"
+            }
         ))
     );
-    if pig {
+    if pig || wand_pairs {
         t.push_str("\n# A Plug-in Gait set defines its joint axes by its wands: gaitlab's corrections off.\n[kinematics]\nknee_axis_correction = false\nstatic_alignment = false\n");
     }
     t.push_str("\n[landmarks]\n");
