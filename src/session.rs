@@ -634,9 +634,9 @@ pub fn open(
             // No shipped protocol fits: one generated from the marker names (the static's
             // beside the capture, else the walk's own), said with where it was written.
             Err(e) => match generated_protocol(&mut t, opts, &tables) {
-                Some(path) => t.protocol = Some(path),
-                None if need_protocol => return Err(e),
-                None => t.warnings.push(e.to_string()),
+                Ok(path) => t.protocol = Some(path),
+                Err(why) if need_protocol => return Err(Error::Trial(format!("{e}; {why}"))),
+                Err(why) => t.warnings.push(format!("{e}; {why}")),
             },
         }
     }
@@ -652,35 +652,33 @@ pub fn open(
 /// the static trial beside it (paired by its markers, attached to the trial) and the walk,
 /// else from the walk alone; written under the system's temporary folder
 /// (gaitlab-protocols/, named by the trial and a hash of the text) and said in the trial's
-/// warnings. None when the lower limbs cannot be placed.
+/// warnings. The reason when none can be (the lower limbs cannot be placed).
 fn generated_protocol(
     t: &mut Trial,
     opts: &crate::trial::manifest::LoadOptions,
     tables: &ModelTables,
-) -> Option<String> {
+) -> std::result::Result<String, String> {
     if t.markers.markers.is_empty() || Stillness::of(&t.markers).is_static() {
-        return None;
+        return Err("a static trial or a recording without markers: no protocol is generated for it".into());
     }
-    let had_static = t.static_markers.is_some();
-    if !had_static {
+    if t.static_markers.is_none() {
         let warnings = t.warnings.len();
         if pair_static(t, None, opts).is_err() {
             t.warnings.truncate(warnings);
         }
     }
     let stat = t.static_markers.clone().unwrap_or_else(|| t.markers.clone());
-    let g = match crate::protocol::generate::generate("generated", &stat, Some(&t.markers)) {
-        Ok(g) => g,
-        Err(e) => {
-            t.warnings
-                .push(format!("no protocol could be generated from the marker names: {e}"));
-            return None;
-        }
-    };
+    let g = crate::protocol::generate::generate("generated", &stat, Some(&t.markers))
+        .map_err(|e| format!("none could be generated from its marker names either ({e})"))?;
     // The protocol must load and find every marker it names in the walk.
-    let probe = Protocol::parse(Path::new("generated.toml"), &g.toml, tables).ok()?;
-    if !probe.missing_from(|c| t.markers.index(c).is_some()).1.is_empty() {
-        return None;
+    let probe = Protocol::parse(Path::new("generated.toml"), &g.toml, tables)
+        .map_err(|e| format!("the protocol generated from its marker names does not load ({e})"))?;
+    let missing = probe.missing_from(|c| t.markers.index(c).is_some()).1;
+    if !missing.is_empty() {
+        return Err(format!(
+            "the protocol generated from the static's marker names needs {} the walk lacks",
+            missing.join(" ")
+        ));
     }
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
     for b in g.toml.bytes() {
@@ -701,9 +699,9 @@ fn generated_protocol(
         .collect();
     let dir = std::env::temp_dir().join("gaitlab-protocols");
     let path = dir.join(format!("{stem}-{h:016x}.toml"));
-    if std::fs::create_dir_all(&dir).is_err() || crate::protocol::generate::write(&path, &g).is_err() {
-        return None;
-    }
+    std::fs::create_dir_all(&dir)
+        .map_err(|e| format!("{}: {e}", dir.display()))
+        .and_then(|()| crate::protocol::generate::write(&path, &g).map_err(|e| e.to_string()))?;
     let from = if t.static_markers.is_some() {
         "the static trial's"
     } else {
@@ -714,7 +712,7 @@ fn generated_protocol(
         path.display(),
         g.placed.join("; ")
     ));
-    Some(path.to_string_lossy().into_owned())
+    Ok(path.to_string_lossy().into_owned())
 }
 
 #[cfg(test)]
