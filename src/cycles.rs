@@ -87,9 +87,14 @@ pub(crate) fn column_variable(name: &str) -> String {
 }
 
 /// Per-frame joint series of a motion: (table, column names, values[column][frame]).
-/// Moments and powers only with dynamics. Column names as in joint_angles.csv,
-/// joint_moments.csv and joint_powers.csv.
-pub(crate) fn joint_series(m: &Motion, d: Option<&Dynamics>) -> Vec<(TableKind, Vec<String>, Vec<Vec<f64>>)> {
+/// Moments and powers only with dynamics, NaN where `mask` calls them not physical. Column
+/// names as in joint_angles.csv, joint_moments.csv and joint_powers.csv.
+pub(crate) fn joint_series(
+    m: &Motion,
+    d: Option<&Dynamics>,
+    mask: Option<&crate::dynamics::consistency::KineticsMask>,
+) -> Vec<(TableKind, Vec<String>, Vec<Vec<f64>>)> {
+    let masked = |n: usize, ji: usize, v: f64| mask.map_or(v, |k| k.value(n, ji, v));
     let mut out = Vec::new();
     // Angles: skip the pelvis translations (m, not deg).
     let (mut names, mut cols) = (Vec::new(), Vec::new());
@@ -108,7 +113,13 @@ pub(crate) fn joint_series(m: &Motion, d: Option<&Dynamics>) -> Vec<(TableKind, 
     for (ji, j) in t.joints.iter().enumerate() {
         for (c, plane) in ["sagittal", "frontal", "transverse"].iter().enumerate() {
             names.push(format!("{}_{plane}", joint_stem(&j.key)));
-            cols.push(d.frames.iter().map(|f| f.joints[ji].clinical[c] / kg).collect());
+            cols.push(
+                d.frames
+                    .iter()
+                    .enumerate()
+                    .map(|(n, f)| masked(n, ji, f.joints[ji].clinical[c] / kg))
+                    .collect(),
+            );
         }
     }
     out.push((TableKind::JointMoments, names, cols));
@@ -120,7 +131,13 @@ pub(crate) fn joint_series(m: &Motion, d: Option<&Dynamics>) -> Vec<(TableKind, 
         .collect();
     let cols = legs
         .iter()
-        .map(|&ji| d.frames.iter().map(|f| f.joints[ji].power_w / kg).collect())
+        .map(|&ji| {
+            d.frames
+                .iter()
+                .enumerate()
+                .map(|(n, f)| masked(n, ji, f.joints[ji].power_w / kg))
+                .collect()
+        })
         .collect();
     out.push((TableKind::JointPowers, names, cols));
     out
@@ -246,7 +263,7 @@ pub fn analyse(ctx: &Context, inputs: &CycleInputs) -> Vec<CycleRun> {
                         }
                         let c = &cycles[i];
                         let run = match primary_of(inputs, c) {
-                            Some((m, d)) => curves(c, m, d.filter(|_| c.kinetics)),
+                            Some((m, d)) => curves(c, m, d.filter(|_| c.kinetics), inputs.prepared),
                             None => one(&quiet, inputs, c),
                         };
                         mine.push((i, run));
@@ -319,7 +336,7 @@ fn one(ctx: &Context, inp: &CycleInputs, cycle: &GaitCycle) -> CycleRun {
     } else {
         None
     };
-    curves(cycle, &motion, dynamics.as_ref())
+    curves(cycle, &motion, dynamics.as_ref(), p)
 }
 
 /// A cycle's motion from a measurement and calibration of its own.
@@ -350,9 +367,11 @@ fn calibrated_alone(ctx: &Context, inp: &CycleInputs, cycle: &GaitCycle, frames:
 }
 
 /// A cycle's normalised curves from a motion over its window.
-fn curves(cycle: &GaitCycle, motion: &Motion, dynamics: Option<&Dynamics>) -> CycleRun {
+fn curves(cycle: &GaitCycle, motion: &Motion, dynamics: Option<&Dynamics>, prepared: &Prepared) -> CycleRun {
     let keep = |name: &str| column_side(name).is_none_or(|s| s == cycle.foot);
-    let tables = joint_series(motion, dynamics)
+    // The frames QA calls not physical (a marker jump, a leg off the plates) are gaps.
+    let mask = dynamics.map(|d| crate::dynamics::consistency::assess(d, motion, prepared, &prepared.qa).0);
+    let tables = joint_series(motion, dynamics, mask.as_ref())
         .into_iter()
         .map(|(kind, names, cols)| {
             let (columns, values): (Vec<String>, Vec<Vec<f64>>) = names

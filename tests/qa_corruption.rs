@@ -702,4 +702,26 @@ fn kinetics_at_a_marker_jump_are_masked() {
     let hip = m.calibrated.model.tables.named.l_hip;
     assert!(r.kinetics_mask.joint(n, hip), "{:?}", r.kinetics_mask.runs);
     assert!(!r.kinetics_mask.joint(n - 10, hip) && !r.kinetics_mask.joint(n + 10, hip));
+    // Every cycle with kinetics over the jump has a gap there in its normalised moments.
+    let tk = k as f64 / r.prepared.rate_hz;
+    let mut seen = 0;
+    for c in r
+        .cycles
+        .iter()
+        .filter(|c| c.cycle.start_s < tk - 0.05 && tk + 0.05 < c.cycle.end_s)
+    {
+        let Some(table) = c
+            .tables
+            .iter()
+            .find(|t| t.kind == gaitlab::cycles::TableKind::JointMoments)
+        else {
+            continue;
+        };
+        let pct = ((tk - c.cycle.start_s) / (c.cycle.end_s - c.cycle.start_s) * 100.0).round() as usize;
+        let col = table.columns.iter().position(|n| n.starts_with("hip_")).unwrap();
+        assert!(table.values[col][pct].is_nan(), "{} at {pct} %", table.columns[col]);
+        assert!(table.values[col][(pct + 30) % 101].is_finite());
+        seen += 1;
+    }
+    assert!(seen > 0, "a cycle with kinetics spans the jump");
 }

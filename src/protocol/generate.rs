@@ -413,20 +413,83 @@ pub struct Generated {
     pub not_placed: Vec<String>,
 }
 
-/// Write a protocol named `name` for the markers of `stat` (and `walk`).
-pub fn generate(name: &str, stat: &MarkerData, walk: Option<&MarkerData>) -> Result<Generated> {
-    let f = recognise(stat, walk);
-    let role = |r: Role, s: Option<SideKey>| f.roles.get(&(r, s)).cloned();
-    let in_walk = |m: &str| walk.is_none_or(|w| w.markers.iter().any(|t| t.name == m));
-    let mut placed = Vec::new();
-    let mut not_placed = Vec::new();
-    let mut landmarks: Vec<(String, String)> = Vec::new();
-    let mut segments: Vec<(String, String)> = Vec::new();
-    let mut markers: BTreeMap<String, String> = BTreeMap::new();
-    let mut feet: [Vec<String>; 2] = [Vec::new(), Vec::new()];
+/// The protocol being written.
+#[derive(Debug, Default)]
+struct Draft {
+    landmarks: Vec<(String, String)>,
+    segments: Vec<(String, String)>,
+    markers: BTreeMap<String, String>,
+    feet: [Vec<String>; 2],
+    placed: Vec<String>,
+    not_placed: Vec<String>,
+    /// A hip, knee, ankle or foot could not be placed.
+    missing: bool,
+}
+
+/// What the generator reads from: the recognised markers, the static, the walk.
+struct Cx<'a> {
+    f: &'a Found,
+    stat: &'a MarkerData,
+    walk: Option<&'a MarkerData>,
+}
+
+impl Cx<'_> {
+    fn role(&self, r: Role, s: Option<SideKey>) -> Option<String> {
+        self.f.roles.get(&(r, s)).cloned()
+    }
+    /// The walk keeps this marker (every marker without a walk).
+    fn in_walk(&self, m: &str) -> bool {
+        self.walk.is_none_or(|w| w.markers.iter().any(|t| t.name == m))
+    }
+}
+
+/// The kind of marker set, which picks the hip and knee recipes.
+#[derive(Debug, Clone, Copy)]
+struct SetKind {
+    /// Plug-in Gait: wands and lateral markers only.
+    pig: bool,
+    /// CGM2.x: the Plug-in Gait set with thigh and tibia clusters (THAP/THAD, TIAP/TIAD):
+    /// Hara hips, the chord centres calibrated on the static and carried by the clusters.
+    cgm2: bool,
+    /// Codamotion's wand pairs.
+    wand_pairs: bool,
+}
+
+impl SetKind {
+    fn of(cx: &Cx) -> SetKind {
+        let (right, left) = (Some(SideKey::Right), Some(SideKey::Left));
+        let medial = [right, left]
+            .iter()
+            .any(|&s| cx.role(Role::MedialKnee, s).is_some() || cx.role(Role::MedialAnkle, s).is_some());
+        let wands = [right, left]
+            .iter()
+            .all(|&s| cx.role(Role::ThighWand, s).is_some() && cx.role(Role::TibiaWand, s).is_some());
+        let wand_pairs = [right, left]
+            .iter()
+            .all(|&s| cx.role(Role::ThighWandFront, s).is_some() && cx.role(Role::TibiaWandFront, s).is_some());
+        let pig = wands && !medial;
+        let cgm2 = pig
+            && [right, left].iter().all(|&s| {
+                cx.f.clusters.get(&("thigh", s)).is_some_and(|c| c.len() >= 2)
+                    && cx.f.clusters.get(&("shank", s)).is_some_and(|c| c.len() >= 2)
+            });
+        SetKind { pig, cgm2, wand_pairs }
+    }
+    fn hip(self) -> &'static str {
+        if self.cgm2 {
+            "hara"
+        } else if self.pig {
+            "davis"
+        } else {
+            "harrington"
+        }
+    }
+}
+
+/// The pelvis' ASIS pair and PSIS pair (or sacrum).
+fn pelvis_markers(cx: &Cx) -> Result<([String; 2], Vec<String>)> {
     let (right, left) = (Some(SideKey::Right), Some(SideKey::Left));
-    // Pelvis.
-    let asis = match (role(Role::Asis, right), role(Role::Asis, left)) {
+    let asis = match (cx.role(Role::Asis, right), cx.role(Role::Asis, left)) {
         (Some(a), Some(b)) => [a, b],
         _ => {
             return Err(Error::Trial(
@@ -434,10 +497,10 @@ pub fn generate(name: &str, stat: &MarkerData, walk: Option<&MarkerData>) -> Res
             ));
         }
     };
-    let psis: Vec<String> = match (
-        role(Role::Psis, right),
-        role(Role::Psis, left),
-        role(Role::Sacrum, None),
+    let psis = match (
+        cx.role(Role::Psis, right),
+        cx.role(Role::Psis, left),
+        cx.role(Role::Sacrum, None),
     ) {
         (Some(a), Some(b), _) => vec![a, b],
         (_, _, Some(s)) => vec![s],
@@ -447,337 +510,352 @@ pub fn generate(name: &str, stat: &MarkerData, walk: Option<&MarkerData>) -> Res
             ));
         }
     };
-    for m in asis.iter().chain(&psis) {
-        markers.insert(m.clone(), "pelvis".into());
+    Ok((asis, psis))
+}
+
+/// The pelvis segment and the hip centres.
+fn hips(cx: &Cx, d: &mut Draft, asis: &[String; 2], psis: &[String], kind: SetKind) {
+    for m in asis.iter().chain(psis) {
+        d.markers.insert(m.clone(), "pelvis".into());
     }
-    for m in f.clusters.get(&("pelvis", None)).into_iter().flatten() {
-        markers.insert(m.clone(), "pelvis".into());
+    for m in cx.f.clusters.get(&("pelvis", None)).into_iter().flatten() {
+        d.markers.insert(m.clone(), "pelvis".into());
     }
-    // Plug-in Gait: wands and lateral markers only.
-    let medial = [right, left]
-        .iter()
-        .any(|&s| role(Role::MedialKnee, s).is_some() || role(Role::MedialAnkle, s).is_some());
-    let wands = [right, left]
-        .iter()
-        .all(|&s| role(Role::ThighWand, s).is_some() && role(Role::TibiaWand, s).is_some());
-    let wand_pairs = [right, left]
-        .iter()
-        .all(|&s| role(Role::ThighWandFront, s).is_some() && role(Role::TibiaWandFront, s).is_some());
-    let pig = wands && !medial;
-    // CGM2.x: the Plug-in Gait set with thigh and tibia clusters (THAP/THAD, TIAP/TIAD):
-    // Hara hips, the chord centres calibrated on the static and carried by the clusters.
-    let cgm2 = pig
-        && [right, left].iter().all(|&s| {
-            f.clusters.get(&("thigh", s)).is_some_and(|c| c.len() >= 2)
-                && f.clusters.get(&("shank", s)).is_some_and(|c| c.len() >= 2)
-        });
-    let hip = if cgm2 {
-        "hara"
-    } else if pig {
-        "davis"
-    } else {
-        "harrington"
-    };
-    landmarks.push(("MID_ASIS".into(), format!("{{ midpoint = {} }}", list(&asis))));
+    d.landmarks
+        .push(("MID_ASIS".into(), format!("{{ midpoint = {} }}", list(asis))));
     for (s, word) in [(SideKey::Right, "right"), (SideKey::Left, "left")] {
-        landmarks.push((
+        d.landmarks.push((
             format!("{}_HJC", s.letter()),
             format!(
                 "{{ hip = {}, side = {}, asis = {}, psis = {} }}",
-                q(hip),
+                q(kind.hip()),
                 q(word),
-                list(&asis),
-                list(&psis)
+                list(asis),
+                list(psis)
             ),
         ));
     }
-    placed.push(format!(
+    d.placed.push(format!(
         "hip centres: {} from {}",
-        if cgm2 {
+        if kind.cgm2 {
             "Hara (CGM2 set: Plug-in Gait markers with thigh and tibia clusters)"
-        } else if pig {
+        } else if kind.pig {
             "Davis (Plug-in Gait set)"
         } else {
             "Harrington"
         },
-        asis.iter().chain(&psis).cloned().collect::<Vec<_>>().join(", ")
+        asis.iter().chain(psis).cloned().collect::<Vec<_>>().join(", ")
     ));
-    landmarks.push((
+    d.landmarks.push((
         "BACK".into(),
         "{ offset = [-0.05, 0.185, 0.0], from = \"MID_ASIS\", segment = \"pelvis\" }".into(),
     ));
-    segments.push((
+    d.segments.push((
         "pelvis".into(),
         format!(
             "frame = {{ pelvis = {{ asis = {}, psis = {} }} }}\nlength = [\"R_HJC\", \"L_HJC\"]\nreference_length_m = 0.188",
-            list(&asis),
-            list(&psis)
+            list(asis),
+            list(psis)
         ),
     ));
-    let mut missing_joint = false;
-    for s in [SideKey::Right, SideKey::Left] {
-        let side = Some(s);
-        let (l, word) = (s.letter(), if s == SideKey::Right { "right" } else { "left" });
-        // A joint centre (knee: proximal HJC; ankle: proximal KJC) and the thigh/shank frame.
-        for (joint, lat_role, med_role, wand_role, pair_roles, seg, proximal, width) in [
-            (
-                "KJC",
-                Role::LateralKnee,
-                Role::MedialKnee,
-                Role::ThighWand,
-                [Role::ThighWandFront, Role::ThighWandBack],
-                "thigh",
-                "HJC",
-                "knee",
-            ),
-            (
-                "AJC",
-                Role::LateralAnkle,
-                Role::MedialAnkle,
-                Role::TibiaWand,
-                [Role::TibiaWandFront, Role::TibiaWandBack],
-                "shank",
-                "KJC",
-                "ankle",
-            ),
-        ] {
-            let centre = format!("{l}_{joint}");
-            let mut cluster: Vec<String> = f.clusters.get(&(seg, side)).cloned().unwrap_or_default();
-            let lat = role(lat_role, side);
-            let med = role(med_role, side);
-            let mut wand = role(wand_role, side);
-            // A wand pair in the segment's lateral plane with the lateral marker: a point
-            // 100 mm lateral along that plane's normal stands for Plug-in Gait's wand (the
-            // marker order makes the normal lateral on each side).
-            if let (None, Some(a), Some(front), Some(back)) =
-                (&wand, &lat, role(pair_roles[0], side), role(pair_roles[1], side))
-            {
-                let n = format!("{l}_{}_WAND", seg.to_ascii_uppercase());
-                let order = if s == SideKey::Right {
-                    [a, &front, &back]
-                } else {
-                    [a, &back, &front]
-                };
-                landmarks.push((
-                    n.clone(),
+}
+
+/// One lower-limb joint of the knee/ankle table below.
+struct JointSpec {
+    joint: &'static str,
+    lat_role: Role,
+    med_role: Role,
+    wand_role: Role,
+    pair_roles: [Role; 2],
+    seg: &'static str,
+    proximal: &'static str,
+    width: &'static str,
+}
+
+const LEG_JOINTS: [JointSpec; 2] = [
+    JointSpec {
+        joint: "KJC",
+        lat_role: Role::LateralKnee,
+        med_role: Role::MedialKnee,
+        wand_role: Role::ThighWand,
+        pair_roles: [Role::ThighWandFront, Role::ThighWandBack],
+        seg: "thigh",
+        proximal: "HJC",
+        width: "knee",
+    },
+    JointSpec {
+        joint: "AJC",
+        lat_role: Role::LateralAnkle,
+        med_role: Role::MedialAnkle,
+        wand_role: Role::TibiaWand,
+        pair_roles: [Role::TibiaWandFront, Role::TibiaWandBack],
+        seg: "shank",
+        proximal: "KJC",
+        width: "ankle",
+    },
+];
+
+/// A wand pair in the segment's lateral plane with the lateral marker `a` (Codamotion): a
+/// point 100 mm lateral along that plane's normal stands for Plug-in Gait's wand (the marker
+/// order makes the normal lateral on each side). Its landmark name and the pair.
+fn wand_pair(cx: &Cx, d: &mut Draft, s: SideKey, spec: &JointSpec, a: &str) -> Option<(String, [String; 2])> {
+    let side = Some(s);
+    let (front, back) = (cx.role(spec.pair_roles[0], side)?, cx.role(spec.pair_roles[1], side)?);
+    let n = format!("{}_{}_WAND", s.letter(), spec.seg.to_ascii_uppercase());
+    let order = if s == SideKey::Right {
+        [a, front.as_str(), back.as_str()]
+    } else {
+        [a, back.as_str(), front.as_str()]
+    };
+    d.landmarks.push((
+        n.clone(),
+        format!(
+            "{{ normal = [{}, {}, {}], distance = 0.1 }}",
+            q(order[0]),
+            q(order[1]),
+            q(order[2])
+        ),
+    ));
+    Some((n, [front, back]))
+}
+
+/// A knee or ankle centre and the thigh or shank frame of one side.
+fn leg_joint(cx: &Cx, d: &mut Draft, s: SideKey, spec: &JointSpec, kind: SetKind) {
+    let side = Some(s);
+    let (l, word) = (s.letter(), if s == SideKey::Right { "right" } else { "left" });
+    let JointSpec {
+        joint,
+        lat_role,
+        med_role,
+        wand_role,
+        pair_roles: _,
+        seg,
+        proximal,
+        width,
+    } = *spec;
+    let centre = format!("{l}_{joint}");
+    let mut cluster: Vec<String> = cx.f.clusters.get(&(seg, side)).cloned().unwrap_or_default();
+    let lat = cx.role(lat_role, side);
+    let med = cx.role(med_role, side);
+    let mut wand = cx.role(wand_role, side);
+    if wand.is_none()
+        && let Some(a) = &lat
+        && let Some((n, pair)) = wand_pair(cx, d, s, spec, a)
+    {
+        cluster.extend(pair);
+        wand = Some(n);
+    }
+    // The segment's markers that the walk keeps (its technical cluster).
+    let mut carriers: Vec<String> = cluster.iter().filter(|m| cx.in_walk(m)).cloned().collect();
+    if let Some(w) = &wand
+        && cx.in_walk(w)
+        && cx.stat.index(w).is_some()
+    {
+        carriers.push(w.clone());
+    }
+    // A technical cluster (three markers besides the landmarks) carries both
+    // landmarks, calibrated on the static (CAST: a lateral marker also worn in the
+    // walk sits differently on the skin there); otherwise the lateral marker is
+    // used as it is and carries the medial one with the segment's others.
+    let cast = carriers.len() >= 3;
+    let carried = |m: &String, landmarks: &mut Vec<(String, String)>, tag: &str| -> Option<String> {
+        if cx.in_walk(m) && !cast && (tag == "LAT" || cx.walk.is_some()) {
+            return Some(m.clone());
+        }
+        let mut c = carriers.clone();
+        if let Some(x) = &lat
+            && cx.in_walk(x)
+            && x != m
+            && !cast
+            && !c.contains(x)
+        {
+            c.push(x.clone());
+        }
+        if c.len() < 3 {
+            return None;
+        }
+        let n = format!("{l}_{joint}_{tag}");
+        landmarks.push((n.clone(), format!("{{ cluster = {}, static = {} }}", list(&c), q(m))));
+        Some(n)
+    };
+    let (right_axis, how) = match (&lat, &med) {
+        (Some(a), Some(b)) => {
+            let (Some(pa), Some(pb)) = (carried(a, &mut d.landmarks, "LAT"), carried(b, &mut d.landmarks, "MED"))
+            else {
+                d.not_placed.push(format!(
+                    "{word} {width} centre: {b} (or {a}) is not in the walk and the {seg} has fewer than three markers to carry it"
+                ));
+                d.missing = true;
+                return;
+            };
+            d.landmarks
+                .push((centre.clone(), format!("{{ midpoint = [{}, {}] }}", q(&pa), q(&pb))));
+            let axis = if s == SideKey::Right {
+                [pb.clone(), pa.clone()]
+            } else {
+                [pa.clone(), pb.clone()]
+            };
+            (axis, format!("midpoint of {a} and {b}"))
+        }
+        (Some(a), None) if wand.is_some() => {
+            let w = wand.clone().unwrap_or_default();
+            let chord = format!(
+                "{{ chord = {}, proximal = \"{l}_{proximal}\", plane = {}, joint_width = {}, side = {} }}",
+                q(a),
+                q(&w),
+                q(width),
+                q(word)
+            );
+            // CGM2: the chord on the static, the centre and the lateral marker carried
+            // by the wand, the cluster and the lateral marker.
+            let lateral = if kind.cgm2 {
+                let mut c = vec![w.clone()];
+                c.extend(cluster.iter().filter(|m| cx.in_walk(m)).cloned());
+                c.push(a.clone());
+                d.landmarks.push((format!("{centre}_CHORD"), chord));
+                d.landmarks.push((
+                    centre.clone(),
                     format!(
-                        "{{ normal = [{}, {}, {}], distance = 0.1 }}",
-                        q(order[0]),
-                        q(order[1]),
-                        q(order[2])
+                        "{{ cluster = {}, static = {} }}",
+                        list(&c),
+                        q(&format!("{centre}_CHORD"))
                     ),
                 ));
-                cluster.extend([front, back]);
-                wand = Some(n);
-            }
-            // The segment's markers that the walk keeps (its technical cluster).
-            let mut carriers: Vec<String> = cluster.iter().filter(|m| in_walk(m)).cloned().collect();
-            if let Some(w) = &wand
-                && in_walk(w)
-                && stat.index(w).is_some()
-            {
-                carriers.push(w.clone());
-            }
-            // A technical cluster (three markers besides the landmarks) carries both
-            // landmarks, calibrated on the static (CAST: a lateral marker also worn in the
-            // walk sits differently on the skin there); otherwise the lateral marker is
-            // used as it is and carries the medial one with the segment's others.
-            let cast = carriers.len() >= 3;
-            let carried = |m: &String, landmarks: &mut Vec<(String, String)>, tag: &str| -> Option<String> {
-                if in_walk(m) && !cast && (tag == "LAT" || walk.is_some()) {
-                    return Some(m.clone());
-                }
-                let mut c = carriers.clone();
-                if let Some(x) = &lat
-                    && in_walk(x)
-                    && x != m
-                    && !cast
-                    && !c.contains(x)
-                {
-                    c.push(x.clone());
-                }
-                if c.len() < 3 {
-                    return None;
-                }
-                let n = format!("{l}_{joint}_{tag}");
-                landmarks.push((n.clone(), format!("{{ cluster = {}, static = {} }}", list(&c), q(m))));
-                Some(n)
+                let t = format!("{l}_{joint}_LAT_T");
+                d.landmarks
+                    .push((t.clone(), format!("{{ cluster = {}, static = {} }}", list(&c), q(a))));
+                t
+            } else {
+                d.landmarks.push((centre.clone(), chord));
+                a.clone()
             };
-            let (right_axis, how) = match (&lat, &med) {
-                (Some(a), Some(b)) => {
-                    let (Some(pa), Some(pb)) = (carried(a, &mut landmarks, "LAT"), carried(b, &mut landmarks, "MED"))
-                    else {
-                        not_placed.push(format!(
-                            "{word} {width} centre: {b} (or {a}) is not in the walk and the {seg} has fewer than three markers to carry it"
-                        ));
-                        missing_joint = true;
-                        continue;
-                    };
-                    landmarks.push((centre.clone(), format!("{{ midpoint = [{}, {}] }}", q(&pa), q(&pb))));
-                    let axis = if s == SideKey::Right {
-                        [pb.clone(), pa.clone()]
-                    } else {
-                        [pa.clone(), pb.clone()]
-                    };
-                    (axis, format!("midpoint of {a} and {b}"))
-                }
-                (Some(a), None) if wand.is_some() => {
-                    let w = wand.clone().unwrap_or_default();
-                    let chord = format!(
-                        "{{ chord = {}, proximal = \"{l}_{proximal}\", plane = {}, joint_width = {}, side = {} }}",
-                        q(a),
-                        q(&w),
-                        q(width),
-                        q(word)
-                    );
-                    // CGM2: the chord on the static, the centre and the lateral marker carried
-                    // by the wand, the cluster and the lateral marker.
-                    let lateral = if cgm2 {
-                        let mut c = vec![w.clone()];
-                        c.extend(cluster.iter().filter(|m| in_walk(m)).cloned());
-                        c.push(a.clone());
-                        landmarks.push((format!("{centre}_CHORD"), chord));
-                        landmarks.push((
-                            centre.clone(),
-                            format!(
-                                "{{ cluster = {}, static = {} }}",
-                                list(&c),
-                                q(&format!("{centre}_CHORD"))
-                            ),
-                        ));
-                        let t = format!("{l}_{joint}_LAT_T");
-                        landmarks.push((t.clone(), format!("{{ cluster = {}, static = {} }}", list(&c), q(a))));
-                        t
-                    } else {
-                        landmarks.push((centre.clone(), chord));
-                        a.clone()
-                    };
-                    let axis = if s == SideKey::Right {
-                        [centre.clone(), lateral]
-                    } else {
-                        [lateral, centre.clone()]
-                    };
-                    (
-                        axis,
-                        format!("chord function from {a} and the wand {w} ({width} width)"),
-                    )
-                }
-                _ => {
-                    not_placed.push(format!(
-                        "{word} {width} centre: no lateral and medial {} markers, nor a lateral one with a wand",
-                        if width == "knee" { "epicondyle" } else { "malleolus" }
-                    ));
-                    missing_joint = true;
-                    continue;
-                }
+            let axis = if s == SideKey::Right {
+                [centre.clone(), lateral]
+            } else {
+                [lateral, centre.clone()]
             };
-            placed.push(format!("{word} {width} centre: {how}"));
-            let seg_key = s.seg(seg);
-            segments.push((
-                seg_key.clone(),
+            (
+                axis,
+                format!("chord function from {a} and the wand {w} ({width} width)"),
+            )
+        }
+        _ => {
+            d.not_placed.push(format!(
+                "{word} {width} centre: no lateral and medial {} markers, nor a lateral one with a wand",
+                if width == "knee" { "epicondyle" } else { "malleolus" }
+            ));
+            d.missing = true;
+            return;
+        }
+    };
+    d.placed.push(format!("{word} {width} centre: {how}"));
+    let seg_key = s.seg(seg);
+    d.segments.push((
+        seg_key.clone(),
+        format!(
+            "frame = {{ long_y = [\"{l}_{proximal}\", {}], right = {} }}\nlength = [\"{l}_{proximal}\", {}]",
+            q(&centre),
+            list(&right_axis),
+            q(&centre)
+        ),
+    ));
+    for m in cluster.iter().chain(lat.iter()).chain(wand.iter()) {
+        if cx.in_walk(m) && cx.stat.index(m).is_some() {
+            d.markers.insert(m.clone(), seg_key.clone());
+        }
+    }
+}
+
+/// The foot segment and the plate-assignment markers of one side.
+fn foot(cx: &Cx, d: &mut Draft, s: SideKey) {
+    let side = Some(s);
+    let (l, word) = (s.letter(), if s == SideKey::Right { "right" } else { "left" });
+    // Foot.
+    let heel = cx.role(Role::Heel, side);
+    let toe = cx.role(Role::Toe, side);
+    let (m1, m5) = (
+        cx.role(Role::FirstMetatarsal, side),
+        cx.role(Role::FifthMetatarsal, side),
+    );
+    let toe_point = match (&toe, &m1, &m5) {
+        (Some(t), _, _) => Some(t.clone()),
+        (None, Some(a), Some(b)) => {
+            d.landmarks
+                .push((format!("{l}_TOE"), format!("{{ midpoint = [{}, {}] }}", q(a), q(b))));
+            Some(format!("{l}_TOE"))
+        }
+        (None, Some(a), None) => Some(a.clone()),
+        _ => None,
+    };
+    match (&heel, &toe_point) {
+        (Some(h), Some(t)) => {
+            d.segments.push((
+                s.seg("foot"),
                 format!(
-                    "frame = {{ long_y = [\"{l}_{proximal}\", {}], right = {} }}\nlength = [\"{l}_{proximal}\", {}]",
-                    q(&centre),
-                    list(&right_axis),
-                    q(&centre)
+                    "frame = {{ long_x = [{}, {}], right_axis_of = {} }}\nlength = [{}, {}]\nreference_length_m = 0.200",
+                    q(h),
+                    q(t),
+                    q(&s.seg("shank")),
+                    q(h),
+                    q(t)
                 ),
             ));
-            for m in cluster.iter().chain(lat.iter()).chain(wand.iter()) {
-                if in_walk(m) && stat.index(m).is_some() {
-                    markers.insert(m.clone(), seg_key.clone());
-                }
-            }
+            d.placed.push(format!("{word} foot: {h} to {t}"));
         }
-        // Foot.
-        let heel = role(Role::Heel, side);
-        let toe = role(Role::Toe, side);
-        let (m1, m5) = (role(Role::FirstMetatarsal, side), role(Role::FifthMetatarsal, side));
-        let toe_point = match (&toe, &m1, &m5) {
-            (Some(t), _, _) => Some(t.clone()),
-            (None, Some(a), Some(b)) => {
-                landmarks.push((format!("{l}_TOE"), format!("{{ midpoint = [{}, {}] }}", q(a), q(b))));
-                Some(format!("{l}_TOE"))
-            }
-            (None, Some(a), None) => Some(a.clone()),
-            _ => None,
-        };
-        match (&heel, &toe_point) {
-            (Some(h), Some(t)) => {
-                segments.push((
-                    s.seg("foot"),
-                    format!(
-                        "frame = {{ long_x = [{}, {}], right_axis_of = {} }}\nlength = [{}, {}]\nreference_length_m = 0.200",
-                        q(h),
-                        q(t),
-                        q(&s.seg("shank")),
-                        q(h),
-                        q(t)
-                    ),
-                ));
-                placed.push(format!("{word} foot: {h} to {t}"));
-            }
-            // No heel marker (Plug-in Gait's reduced set): the foot from the ankle centre to
-            // the toe, its flexion axis from the shank.
-            (None, Some(t)) => {
-                segments.push((
-                    s.seg("foot"),
-                    format!(
-                        "frame = {{ long_x = [\"{l}_AJC\", {}], right_axis_of = {} }}\nlength = [\"{l}_AJC\", {}]",
-                        q(t),
-                        q(&s.seg("shank")),
-                        q(t)
-                    ),
-                ));
-                placed.push(format!("{word} foot: ankle centre to {t} (no heel marker)"));
-            }
-            _ => {
-                not_placed.push(format!("{word} foot: no toe or metatarsal marker"));
-                missing_joint = true;
-            }
+        // No heel marker (Plug-in Gait's reduced set): the foot from the ankle centre to
+        // the toe, its flexion axis from the shank.
+        (None, Some(t)) => {
+            d.segments.push((
+                s.seg("foot"),
+                format!(
+                    "frame = {{ long_x = [\"{l}_AJC\", {}], right_axis_of = {} }}\nlength = [\"{l}_AJC\", {}]",
+                    q(t),
+                    q(&s.seg("shank")),
+                    q(t)
+                ),
+            ));
+            d.placed
+                .push(format!("{word} foot: ankle centre to {t} (no heel marker)"));
         }
-        let foot_markers: Vec<String> = heel
-            .iter()
-            .chain(toe.iter())
-            .chain(m1.iter())
-            .chain(m5.iter())
-            .chain(f.clusters.get(&("foot", side)).into_iter().flatten())
-            .filter(|m| in_walk(m))
-            .cloned()
-            .collect();
-        for m in &foot_markers {
-            markers.insert(m.clone(), s.seg("foot"));
+        _ => {
+            d.not_placed.push(format!("{word} foot: no toe or metatarsal marker"));
+            d.missing = true;
         }
-        let mut fm = foot_markers.clone();
-        if let Some(a) = role(Role::LateralAnkle, side).filter(|a| in_walk(a)) {
-            fm.push(a);
-        }
-        feet[if s == SideKey::Right { 0 } else { 1 }] = fm;
     }
-    if !f.unplaced.is_empty() {
-        not_placed.push(format!(
-            "markers on no segment (upper body, or names and motion that place them nowhere; the trunk, head and arms are locked to the pelvis): {}",
-            f.unplaced.join(" ")
-        ));
+    let foot_markers: Vec<String> = heel
+        .iter()
+        .chain(toe.iter())
+        .chain(m1.iter())
+        .chain(m5.iter())
+        .chain(cx.f.clusters.get(&("foot", side)).into_iter().flatten())
+        .filter(|m| cx.in_walk(m))
+        .cloned()
+        .collect();
+    for m in &foot_markers {
+        d.markers.insert(m.clone(), s.seg("foot"));
     }
-    if missing_joint {
-        return Err(Error::Trial(format!(
-            "protocol new: the lower limbs cannot be placed — {}",
-            not_placed.join("; ")
-        )));
+    let mut fm = foot_markers.clone();
+    if let Some(a) = cx.role(Role::LateralAnkle, side).filter(|a| cx.in_walk(a)) {
+        fm.push(a);
     }
+    d.feet[if s == SideKey::Right { 0 } else { 1 }] = fm;
+}
+
+/// The protocol's text.
+fn render(name: &str, d: &Draft, kind: SetKind, with_walk: bool) -> String {
     // The text.
     let mut t = String::new();
     let _ = writeln!(
         t,
         "# Written by `gaitlab protocol new` (gaitlab {}) from the static trial's marker names{}.",
         env!("CARGO_PKG_VERSION"),
-        if walk.is_some() { " and the walk's" } else { "" }
+        if with_walk { " and the walk's" } else { "" }
     );
     t.push_str("# Read it, and correct what the names misled: every landmark below says how it is obtained.\n");
-    for p in &placed {
+    for p in &d.placed {
         let _ = writeln!(t, "#   {p}");
     }
-    for p in &not_placed {
+    for p in &d.not_placed {
         let _ = writeln!(t, "#   not placed: {p}");
     }
     let _ = writeln!(t, "name = {}", q(name));
@@ -786,24 +864,24 @@ pub fn generate(name: &str, stat: &MarkerData, walk: Option<&MarkerData>) -> Res
         "description = {}",
         q(&format!(
             "generated: {} hips, {} knees and ankles; trunk locked to the pelvis",
-            hip,
-            if cgm2 {
+            kind.hip(),
+            if kind.cgm2 {
                 "cluster-carried chord-function"
-            } else if pig {
+            } else if kind.pig {
                 "chord-function"
             } else {
                 "landmark-midpoint"
             }
         ))
     );
-    if pig || wand_pairs {
+    if kind.pig || kind.wand_pairs {
         t.push_str("\n# A Plug-in Gait set defines its joint axes by its wands: gaitlab's corrections off.\n[kinematics]\nknee_axis_correction = false\nstatic_alignment = false\n");
     }
     t.push_str("\n[landmarks]\n");
-    for (n, v) in &landmarks {
+    for (n, v) in &d.landmarks {
         let _ = writeln!(t, "{n} = {v}");
     }
-    for (k, v) in &segments {
+    for (k, v) in &d.segments {
         let _ = writeln!(t, "\n[segments.{k}]\n{v}");
     }
     for s in [
@@ -820,15 +898,45 @@ pub fn generate(name: &str, stat: &MarkerData, walk: Option<&MarkerData>) -> Res
         let _ = writeln!(t, "\n[segments.{s}]\nlocked = true");
     }
     t.push_str("\n[joints]\nr_ankle = \"R_AJC\"\nl_ankle = \"L_AJC\"\nr_knee = \"R_KJC\"\nl_knee = \"L_KJC\"\nr_hip = \"R_HJC\"\nl_hip = \"L_HJC\"\nback = \"BACK\"\n");
-    let _ = writeln!(t, "\n[feet]\nright = {}\nleft = {}", list(&feet[0]), list(&feet[1]));
+    let _ = writeln!(t, "\n[feet]\nright = {}\nleft = {}", list(&d.feet[0]), list(&d.feet[1]));
     t.push_str("\n[markers]\n");
-    for (m, s) in &markers {
+    for (m, s) in &d.markers {
         let _ = writeln!(t, "{} = {}", q(m), q(s));
     }
+    t
+}
+
+/// Write a protocol named `name` for the markers of `stat` (and `walk`).
+pub fn generate(name: &str, stat: &MarkerData, walk: Option<&MarkerData>) -> Result<Generated> {
+    let f = recognise(stat, walk);
+    let cx = Cx { f: &f, stat, walk };
+    let mut d = Draft::default();
+    let (asis, psis) = pelvis_markers(&cx)?;
+    let kind = SetKind::of(&cx);
+    hips(&cx, &mut d, &asis, &psis, kind);
+    for s in [SideKey::Right, SideKey::Left] {
+        for spec in &LEG_JOINTS {
+            leg_joint(&cx, &mut d, s, spec, kind);
+        }
+        foot(&cx, &mut d, s);
+    }
+    if !f.unplaced.is_empty() {
+        d.not_placed.push(format!(
+            "markers on no segment (upper body, or names and motion that place them nowhere; the trunk, head and arms are locked to the pelvis): {}",
+            f.unplaced.join(" ")
+        ));
+    }
+    if d.missing {
+        return Err(Error::Trial(format!(
+            "protocol new: the lower limbs cannot be placed — {}",
+            d.not_placed.join("; ")
+        )));
+    }
+    let toml = render(name, &d, kind, walk.is_some());
     Ok(Generated {
-        toml: t,
-        placed,
-        not_placed,
+        toml,
+        placed: d.placed,
+        not_placed: d.not_placed,
     })
 }
 
