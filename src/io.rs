@@ -127,16 +127,21 @@ pub(crate) fn write_csv(path: &Path, header: &[String], rows: impl Iterator<Item
     atomic_write(path, &csv_bytes(header, rows)?)
 }
 
-/// FNV-1a (64 bit) of a file's bytes, as 16 hex digits: enough to tell that an input
-/// changed (not a cryptographic hash).
-pub fn file_checksum(path: &Path) -> Result<(u64, String)> {
-    let bytes = read_limited(path, MAX_DATA_BYTES)?;
+/// FNV-1a (64 bit) of some bytes, as 16 hex digits: enough to tell that content changed
+/// (not a cryptographic hash).
+pub fn fnv1a_hex(bytes: &[u8]) -> String {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in &bytes {
+    for b in bytes {
         h ^= u64::from(*b);
         h = h.wrapping_mul(0x0000_0100_0000_01b3);
     }
-    Ok((bytes.len() as u64, format!("{h:016x}")))
+    format!("{h:016x}")
+}
+
+/// A file's size and [`fnv1a_hex`] checksum: enough to tell that an input changed.
+pub fn file_checksum(path: &Path) -> Result<(u64, String)> {
+    let bytes = read_limited(path, MAX_DATA_BYTES)?;
+    Ok((bytes.len() as u64, fnv1a_hex(&bytes)))
 }
 
 /// Largest manifest, settings file, protocol or small table read whole (bytes): far above

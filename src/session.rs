@@ -680,11 +680,6 @@ fn generated_protocol(
             missing.join(" ")
         ));
     }
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in g.toml.bytes() {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
     let stem: String = t
         .name
         .chars()
@@ -698,7 +693,7 @@ fn generated_protocol(
         .take(60)
         .collect();
     let dir = std::env::temp_dir().join("gaitlab-protocols");
-    let path = dir.join(format!("{stem}-{h:016x}.toml"));
+    let path = dir.join(format!("{stem}-{}.toml", crate::io::fnv1a_hex(g.toml.as_bytes())));
     std::fs::create_dir_all(&dir)
         .map_err(|e| format!("{}: {e}", dir.display()))
         .and_then(|()| crate::protocol::generate::write(&path, &g).map_err(|e| e.to_string()))?;
