@@ -251,14 +251,15 @@ fn residual_findings(d: &Dynamics, motion: &Motion, prepared: &Prepared, off_pla
     let mean_vertical = vertical.iter().sum::<f64>() / n as f64;
     let same_sign = vertical.iter().filter(|v| v.signum() == mean_vertical.signum()).count();
     let mass_error = mean_vertical.abs() > 0.05 * bw && same_sign * 10 >= n * 9;
-    // The likely cause per frame: 0 a foot off the plates, 1 a plate assigned to no foot,
-    // 2 none found (the body-mass error, when there is one, concerns every frame).
+    // The likely cause per frame: 1 a plate assigned to no foot, else 0 a foot off the
+    // plates, else 2 none found (the body-mass error, when there is one, concerns every frame).
     let class: Vec<u8> = (0..n)
         .map(|i| {
-            if off_plates[i] {
-                0
-            } else if unassigned[i] {
+            // A loaded plate no foot is given explains a foot "off the plates" too.
+            if unassigned[i] {
                 1
+            } else if off_plates[i] {
+                0
             } else {
                 2
             }
