@@ -725,3 +725,51 @@ fn kinetics_at_a_marker_jump_are_masked() {
     }
     assert!(seen > 0, "a cycle with kinetics spans the jump");
 }
+
+/// A loaded plate with no foot over it (the full-body walk's analysed plate moved 1 m
+/// sideways): given to no foot and said (`plate_unassigned`), and the base residual beyond
+/// the thresholds is put down to it, the leg without its load masked.
+#[test]
+fn a_plate_with_no_foot_over_it_is_given_to_none_and_blamed_for_the_residual() {
+    let Some(mut t) = trial("c3d-vicon-pig-fullbody-lower.toml") else {
+        return;
+    };
+    // The plate the analysed stance is on.
+    let m = run(&t);
+    let times = &m.motion.as_ref().unwrap().times;
+    let (t0, t1) = (times[0], times[times.len() - 1]);
+    let load = |p: &gaitlab::trial::ForcePlate| -> f64 {
+        (0..p.samples())
+            .filter(|&k| (t0..=t1).contains(&p.time(k)))
+            .map(|k| p.force[k].y.abs())
+            .fold(0.0, f64::max)
+    };
+    let i = (0..t.plates.len())
+        .max_by(|&a, &b| load(&t.plates[a]).total_cmp(&load(&t.plates[b])))
+        .unwrap();
+    let p = &mut t.plates[i];
+    for v in p.corners.as_mut().expect("C3D plates have corners").iter_mut() {
+        v.z += 1.0;
+    }
+    p.origin.z += 1.0;
+    let name = p.name.clone();
+    let r = run(&t);
+    let u =
+        r.qa.iter()
+            .find(|f| f.kind == FindingKind::PlateUnassigned)
+            .unwrap_or_else(|| panic!("{:#?}", r.qa));
+    assert_eq!(u.channel, name);
+    let f =
+        r.qa.iter()
+            .find(|f| f.kind == FindingKind::ResidualForce && f.action.contains("assigned to no foot"))
+            .unwrap_or_else(|| {
+                panic!(
+                    "{:#?}",
+                    r.qa.iter()
+                        .filter(|f| f.kind == FindingKind::ResidualForce)
+                        .collect::<Vec<_>>()
+                )
+            });
+    assert_eq!(f.severity, Severity::Warn);
+    assert!(!r.kinetics_mask.runs.is_empty(), "the leg without its load is masked");
+}

@@ -153,12 +153,7 @@ pub fn assess(d: &Dynamics, motion: &Motion, prepared: &Prepared, qa: &[Finding]
     }
     for (i, f) in d.frames.iter().enumerate() {
         let k = motion.frames[i];
-        // A loaded plate assigned to no foot explains the residual otherwise.
-        if by_side[0][i]
-            || by_side[1][i]
-            || f.residual_force.y <= 0.25 * bw
-            || unassigned_load(prepared, k) > UNASSIGNED_N
-        {
+        if by_side[0][i] || by_side[1][i] || f.residual_force.y <= 0.25 * bw {
             continue;
         }
         let height = |side: Side| motion.solutions[i].q.poses[t.named.foot(side)].r.y;

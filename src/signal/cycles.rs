@@ -338,9 +338,13 @@ pub(crate) fn unmeasured_stance(
         None => mine[0].kind == EventKind::ToeOff,
     };
     let measured = |t: f64| {
-        contacts
-            .iter()
-            .any(|c| c.foot.is_none_or(|f| f == side) && c.start_s - tolerance_s <= t && t <= c.end_s + tolerance_s)
+        contacts.iter().any(|c| {
+            // A contact of unknown foot may be this one's; one with no foot over it is not.
+            c.foot.is_none_or(|f| f == side)
+                && !c.flags.contains(&ContactFlag::NoFootOver)
+                && c.start_s - tolerance_s <= t
+                && t <= c.end_s + tolerance_s
+        })
     };
     (0..times.len())
         .filter(|&k| in_stance(times[k]) && !measured(times[k]))

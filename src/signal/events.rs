@@ -56,7 +56,15 @@ pub enum ContactFlag {
     BothFeetOnPlate,
     FootPartlyOffPlate,
     FileAssignmentDisagrees,
+    /// Loaded with no foot over it (the COP farther than [`MAX_COP_TO_FOOT_M`] from every
+    /// foot marker): another person, an object, or the plate's geometry wrong.
+    NoFootOver,
 }
+
+/// A contact whose COP stays farther than this from every foot marker (m, horizontal, mean
+/// over its middle three fifths) is given to no foot: the COP lies under the foot, within
+/// about 0.15 m of its nearest marker.
+pub const MAX_COP_TO_FOOT_M: f64 = 0.25;
 
 impl ContactFlag {
     /// The stable key (as serialised).
@@ -65,6 +73,7 @@ impl ContactFlag {
             ContactFlag::BothFeetOnPlate => "both_feet_on_plate",
             ContactFlag::FootPartlyOffPlate => "foot_partly_off_plate",
             ContactFlag::FileAssignmentDisagrees => "file_assignment_disagrees",
+            ContactFlag::NoFootOver => "no_foot_over_plate",
         }
     }
     /// The key as words, for messages.
@@ -264,6 +273,14 @@ fn assign_foot(
         (None, Some(l)) => Some((Side::Left, l)),
         _ => None,
     };
+    if let Some((_, d)) = by_cop
+        && d > MAX_COP_TO_FOOT_M
+        && plate.foot.is_none()
+    {
+        c.cop_to_foot_m = Some(d);
+        c.flags.push(ContactFlag::NoFootOver);
+        return;
+    }
     if let Some((side, d)) = by_cop {
         if let Some(file) = plate.foot
             && file != side

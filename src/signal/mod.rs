@@ -422,13 +422,24 @@ fn prepare_with_cycle(
                     events::ContactFlag::FootPartlyOffPlate => qa::FindingKind::FootOffPlate,
                     events::ContactFlag::BothFeetOnPlate => qa::FindingKind::DoubleContact,
                     events::ContactFlag::FileAssignmentDisagrees => qa::FindingKind::AssignmentDisagrees,
+                    events::ContactFlag::NoFootOver => qa::FindingKind::PlateUnassigned,
                 },
                 channel: p.clone(),
                 start_s: c.start_s,
                 end_s: c.end_s,
                 severity: qa::Severity::Warn,
-                action: "kinetics of this contact are unreliable; the stance is used as recorded".into(),
-                detail: f.text().to_string(),
+                action: if *f == events::ContactFlag::NoFootOver {
+                    "its load is given to no foot".into()
+                } else {
+                    "kinetics of this contact are unreliable; the stance is used as recorded".into()
+                },
+                detail: match (f, c.cop_to_foot_m) {
+                    (events::ContactFlag::NoFootOver, Some(d)) => format!(
+                        "loaded with no foot over it: its centre of pressure lies {:.0} mm from the nearest foot marker (another person, an object, or the plate's position wrong?)",
+                        d * 1e3
+                    ),
+                    _ => f.text().to_string(),
+                },
             });
         }
         if c.starts_loaded || c.ends_loaded {

@@ -48,6 +48,8 @@ pub enum FindingKind {
     /// A subject value no source gave was estimated or a default assumed: the results rest
     /// on it.
     Assumed,
+    /// A plate loaded with no foot over it: its load is given to no foot.
+    PlateUnassigned,
     /// The base residual force beyond OpenSim's dynamic-consistency guideline.
     ResidualForce,
     /// The base residual moment beyond OpenSim's dynamic-consistency guideline.
