@@ -431,27 +431,7 @@ pub(crate) fn swaps_and_rigidity(
             if !fits {
                 continue;
             }
-            for k in k0..=k1 {
-                let pa = markers[ia].positions[k];
-                markers[ia].positions[k] = markers[ib].positions[k];
-                markers[ib].positions[k] = pa;
-                swapped[ia][k] = true;
-                swapped[ib][k] = true;
-            }
-            out.push(Finding {
-                kind: FindingKind::Swap,
-                channel: format!("{}/{}", markers[ia].name, markers[ib].name),
-                start_s: t(k0),
-                end_s: t(k1),
-                severity: Severity::Warn,
-                action: "swap undone".into(),
-                detail: format!(
-                    "{} and {} exchanged trajectories for {} frame(s)",
-                    markers[ia].name,
-                    markers[ib].name,
-                    k1 - k0 + 1
-                ),
-            });
+            out.push(undo_swap(markers, &mut swapped, (ia, ib), (k0, k1), rate_hz, ""));
         }
     }
     // 2. Rigidity: after the swaps, a marker still off against most of its segment.
@@ -498,7 +478,6 @@ fn label_exchanges(markers: &mut [MarkerTrack], groups: &[Group], rate_hz: f64) 
     let n = markers.first().map_or(0, |m| m.positions.len());
     let mut swapped = vec![vec![false; n]; markers.len()];
     let mut out = Vec::new();
-    let t = |k: usize| k as f64 / rate_hz;
     let heading = |p: &[Vec3], k: usize| -> Option<Vec3> {
         let a = p[k - 1];
         if !is_finite3(&a) {
@@ -545,26 +524,8 @@ fn label_exchanges(markers: &mut [MarkerTrack], groups: &[Group], rate_hz: f64) 
                     if (k0..=k1).any(|k| swapped[ia][k] || swapped[ib][k]) {
                         continue;
                     }
-                    for k in k0..=k1 {
-                        swap_at(markers, ia, ib, k);
-                        swapped[ia][k] = true;
-                        swapped[ib][k] = true;
-                    }
-                    out.push(Finding {
-                        kind: FindingKind::Swap,
-                        channel: format!("{}/{}", markers[ia].name, markers[ib].name),
-                        start_s: t(k0),
-                        end_s: t(k1),
-                        severity: Severity::Warn,
-                        action: "swap undone".into(),
-                        detail: format!(
-                            "{} and {} of {} exchanged places for {} frame(s) (each jumped onto the other's path)",
-                            markers[ia].name,
-                            markers[ib].name,
-                            g.segment,
-                            k1 - k0 + 1
-                        ),
-                    });
+                    let how = format!(" of {} (each jumped onto the other's path)", g.segment);
+                    out.push(undo_swap(markers, &mut swapped, (ia, ib), (k0, k1), rate_hz, &how));
                 }
             }
         }
@@ -572,11 +533,37 @@ fn label_exchanges(markers: &mut [MarkerTrack], groups: &[Group], rate_hz: f64) 
     (out, swapped)
 }
 
-/// Exchange two markers' positions at one frame.
-fn swap_at(markers: &mut [MarkerTrack], a: usize, b: usize, k: usize) {
-    let pa = markers[a].positions[k];
-    markers[a].positions[k] = markers[b].positions[k];
-    markers[b].positions[k] = pa;
+/// Exchange two markers' trajectories over frames k0..=k1, mark those frames swapped, and
+/// say so (`how`: what found it, appended to the detail).
+fn undo_swap(
+    markers: &mut [MarkerTrack],
+    swapped: &mut [Vec<bool>],
+    (ia, ib): (usize, usize),
+    (k0, k1): (usize, usize),
+    rate_hz: f64,
+    how: &str,
+) -> Finding {
+    for k in k0..=k1 {
+        let pa = markers[ia].positions[k];
+        markers[ia].positions[k] = markers[ib].positions[k];
+        markers[ib].positions[k] = pa;
+        swapped[ia][k] = true;
+        swapped[ib][k] = true;
+    }
+    Finding {
+        kind: FindingKind::Swap,
+        channel: format!("{}/{}", markers[ia].name, markers[ib].name),
+        start_s: k0 as f64 / rate_hz,
+        end_s: k1 as f64 / rate_hz,
+        severity: Severity::Warn,
+        action: "swap undone".into(),
+        detail: format!(
+            "{} and {} exchanged trajectories for {} frame(s){how}",
+            markers[ia].name,
+            markers[ib].name,
+            k1 - k0 + 1
+        ),
+    }
 }
 
 /// Fill the gaps of each group marker longer than `max_gap` from the other markers of its
