@@ -370,7 +370,7 @@ fn calibrated_alone(ctx: &Context, inp: &CycleInputs, cycle: &GaitCycle, frames:
 fn curves(cycle: &GaitCycle, motion: &Motion, dynamics: Option<&Dynamics>, prepared: &Prepared) -> CycleRun {
     let keep = |name: &str| column_side(name).is_none_or(|s| s == cycle.foot);
     // The frames QA calls not physical (a marker jump, a leg off the plates) are gaps.
-    let mask = dynamics.map(|d| crate::dynamics::consistency::assess(d, motion, prepared, &prepared.qa).0);
+    let mask = dynamics.map(|d| crate::dynamics::consistency::mask_of(d, motion, prepared, &prepared.qa).0);
     let tables = joint_series(motion, dynamics, mask.as_ref())
         .into_iter()
         .map(|(kind, names, cols)| {

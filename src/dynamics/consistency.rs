@@ -102,6 +102,13 @@ fn joined_runs(mask: &[bool], join: usize) -> Vec<(usize, usize)> {
 
 /// The mask and the residual findings of a run with dynamics.
 pub fn assess(d: &Dynamics, motion: &Motion, prepared: &Prepared, qa: &[Finding]) -> (KineticsMask, Vec<Finding>) {
+    let (mask, off_plates) = mask_of(d, motion, prepared, qa);
+    let findings = residual_findings(d, motion, prepared, &off_plates);
+    (mask, findings)
+}
+
+/// The mask alone (a cycle's curves), with the frames where a leg is off the plates.
+pub fn mask_of(d: &Dynamics, motion: &Motion, prepared: &Prepared, qa: &[Finding]) -> (KineticsMask, Vec<bool>) {
     let t = &motion.calibrated.model.tables;
     let n = d.frames.len();
     let nj = t.joints.len();
@@ -186,7 +193,7 @@ pub fn assess(d: &Dynamics, motion: &Motion, prepared: &Prepared, qa: &[Finding]
             });
         }
     }
-    (mask, residual_findings(d, motion, prepared, &off_plates))
+    (mask, off_plates)
 }
 
 /// Plate vertical load the feet do not account for at trial frame `k` (N).
