@@ -41,6 +41,7 @@ const EMBEDDED: &[(&str, &str)] = embed![
     "protocols/walking2-clusters.toml",
     "protocols/codamotion-gait.toml",
     "protocols/ist-motion-monitor.toml",
+    "protocols/cluster-functional.toml",
     "vendor/plug-in-gait.csv",
     "qa/angle_ranges.csv",
     "emg/channel_names.csv",

@@ -56,6 +56,8 @@ pub enum Code {
     StaticTrialMissing,
     /// A cluster landmark could not be calibrated or rebuilt.
     ClusterLandmark,
+    /// A joint centre or axis found from the clusters' motion over the walk (how, or why not).
+    FunctionalJoint,
     /// A landmark rebuilt from its cluster lies far from the same marker measured directly.
     ClusterMoved,
     /// A segment without markers was locked to its parent.

@@ -8,6 +8,7 @@
 mod common;
 
 use gaitlab::context::Context;
+use gaitlab::math::Vec3;
 use gaitlab::pipeline::{Results, Settings};
 use gaitlab::trial::TrialSource;
 use gaitlab::warning::Code;
@@ -224,4 +225,170 @@ fn a_capture_no_shipped_protocol_fits_runs_on_a_generated_one() {
         assert!((a[k] - b[k]).norm() < 0.005, "{c}: {} mm", (a[k] - b[k]).norm() * 1e3);
     }
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The shipped cluster-functional protocol with the marker names of another cluster capture.
+fn functional_protocol_for(names: &[(&str, &str)], feet: [&str; 2], out: &std::path::Path) -> PathBuf {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let mut s = std::fs::read_to_string(format!("{root}/data/protocols/cluster-functional.toml")).unwrap();
+    for (a, b) in names {
+        s = s.replace(a, b);
+    }
+    // The set's own marker table and feet.
+    let cut = s.find("[feet]").unwrap();
+    s.truncate(cut);
+    s = s.replace("[aliases]\nPV4 = [\"pv4\", \"PV4\"]\n", "");
+    s.push_str(&format!("[feet]\nright = [{}]\nleft = [{}]\n", feet[0], feet[1]));
+    let path = out.join("functional.toml");
+    std::fs::write(&path, s).unwrap();
+    path
+}
+
+/// Functional joint centres (SCoRE hips, helical-axis knees and ankles) found from the
+/// clusters of the OpenSim walking2 capture alone, against the same capture's anatomical
+/// centres (Harrington hips, condyle and malleolus midpoints) on the same frames.
+#[test]
+fn functional_joint_centres_agree_with_the_anatomical_ones_of_a_cluster_capture() {
+    let Some(shared) = common::shared_trials() else { return };
+    let walk = shared.join("c3d-opensim-walking2/walking2.c3d");
+    let dir = std::env::temp_dir().join(format!("gaitlab-functional-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut names = vec![(
+        "\"PV1\", \"PV2\", \"PV3\", \"PV4\"",
+        "\"RASI\", \"LASI\", \"RPSI\", \"LPSI\"",
+    )];
+    let owned: Vec<(String, String)> = ["R", "L"]
+        .iter()
+        .flat_map(|s| {
+            [
+                (
+                    format!("\"{s}TH1\", \"{s}TH2\", \"{s}TH3\", \"{s}TH4\""),
+                    format!("\"{s}TH1\", \"{s}TH2\", \"{s}TH3\""),
+                ),
+                (
+                    format!("\"{s}SK1\", \"{s}SK2\", \"{s}SK3\", \"{s}SK4\""),
+                    format!("\"{s}TB1\", \"{s}TB2\", \"{s}TB3\""),
+                ),
+                (
+                    format!("\"{s}FT1\", \"{s}FT2\", \"{s}FT3\""),
+                    format!("\"{s}CAL\", \"{s}MT1\", \"{s}MT2\""),
+                ),
+            ]
+        })
+        .collect();
+    names.extend(owned.iter().map(|(a, b)| (a.as_str(), b.as_str())));
+    let proto = functional_protocol_for(
+        &names,
+        ["\"RCAL\", \"RMT1\", \"RMT2\"", "\"LCAL\", \"LMT1\", \"LMT2\""],
+        &dir,
+    );
+    let open = |protocol: Option<&str>| {
+        let source = TrialSource::resolve(&walk).unwrap();
+        let t = gaitlab::session::open(&source, &Default::default(), protocol, false).unwrap();
+        let mut s = Settings::for_trial(&t).unwrap();
+        s.optimization.cost = gaitlab::optim::CostChoice::None;
+        gaitlab::pipeline::run_in(&Context::silent(), &t, &s).unwrap()
+    };
+    let anatomical = open(None);
+    let functional = open(Some(proto.to_str().unwrap()));
+    let (a, f) = (
+        anatomical.measured.as_ref().unwrap(),
+        functional.measured.as_ref().unwrap(),
+    );
+    let frames = &anatomical.motion.as_ref().unwrap().frames;
+    let mut total = 0.0;
+    for c in ["R_HJC", "L_HJC", "R_KJC", "L_KJC", "R_AJC", "L_AJC"] {
+        let (pa, pf) = (a.point(c).unwrap(), f.point(c).unwrap());
+        let d: Vec<Vec3> = frames
+            .iter()
+            .map(|&k| pf[k] - pa[k])
+            .filter(|v| v.iter().all(|x| x.is_finite()))
+            .collect();
+        assert!(
+            d.len() * 10 >= frames.len() * 9,
+            "{c}: {} of {} frames",
+            d.len(),
+            frames.len()
+        );
+        let mean = d.iter().sum::<Vec3>() / d.len() as f64;
+        eprintln!(
+            "{c}: functional − anatomical (x anterior, y up, z right) {:.0} {:.0} {:.0} mm (|{:.0}|)",
+            mean.x * 1e3,
+            mean.y * 1e3,
+            mean.z * 1e3,
+            mean.norm() * 1e3
+        );
+        // Gait-only functional centres: 20–40 mm is what the literature finds (Piazza et al.
+        // 2004: reduced hip range; soft tissue on thigh clusters).
+        assert!(
+            mean.norm() < 0.06,
+            "{c}: {:.0} mm from the anatomical centre",
+            mean.norm() * 1e3
+        );
+        total += mean.norm();
+    }
+    assert!(total / 6.0 < 0.045, "mean distance {:.0} mm", total / 6.0 * 1e3);
+    for seg in ["r_thigh", "l_thigh", "r_shank", "l_shank"] {
+        let length = |r: &Results| {
+            let scales = &r.motion.as_ref().unwrap().calibrated.scales;
+            scales.iter().find(|s| s.segment == seg).unwrap().length_m
+        };
+        let (la, lf) = (length(&anatomical), length(&functional));
+        eprintln!("{seg}: anatomical {:.0} mm, functional {:.0} mm", la * 1e3, lf * 1e3);
+        // Walking2: the SCoRE hips lie 25–30 mm below Harrington's, the thighs ~10 % shorter.
+        assert!((lf / la - 1.0).abs() < 0.12, "{seg}: {la} vs {lf}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The Eb015 four-marker cluster capture of the sample suite, in every storage format it
+/// comes in (DEC/Intel/MIPS, integer/real): the cluster-functional protocol detected, the
+/// kinetics reached, plausible steady segments, and the same joint centres from every file.
+#[test]
+fn a_cluster_capture_without_anatomical_markers_reaches_its_kinetics_in_every_format() {
+    let files = [
+        "sample_01/Eb015pi.c3d",
+        "sample_01/Eb015pr.c3d",
+        "sample_01/Eb015vi.c3d",
+        "sample_01/Eb015vr.c3d",
+        "sample_01/Eb015si.c3d",
+        "sample_01/Eb015sr.c3d",
+        "sample_08/EB015PI.c3d",
+    ];
+    let mut first: Option<(Vec<Vec3>, usize)> = None;
+    for rel in files {
+        let Some((t, r)) = run(rel) else { return };
+        assert_eq!(t.protocol.as_deref(), Some("cluster-functional"), "{rel}");
+        assert!(r.dynamics.is_some(), "{rel}: kinetics");
+        for side in ["R", "L"] {
+            let (thigh, thigh_sd) = distance(&r, &format!("{side}_HJC"), &format!("{side}_KJC"));
+            let (shank, shank_sd) = distance(&r, &format!("{side}_KJC"), &format!("{side}_AJC"));
+            assert!(
+                (0.30..0.52).contains(&thigh) && thigh_sd < 0.015,
+                "{rel} {side} thigh {thigh} ± {thigh_sd}"
+            );
+            assert!(
+                (0.28..0.50).contains(&shank) && shank_sd < 0.015,
+                "{rel} {side} shank {shank} ± {shank_sd}"
+            );
+        }
+        let m = r.measured.as_ref().unwrap();
+        let centres: Vec<Vec3> = ["R_HJC", "L_HJC", "R_KJC", "L_KJC", "R_AJC", "L_AJC"]
+            .iter()
+            .map(|c| m.point(c).unwrap()[200])
+            .collect();
+        match &first {
+            None => first = Some((centres, r.motion.as_ref().unwrap().frames.len())),
+            Some((c0, n0)) => {
+                for (a, b) in c0.iter().zip(&centres) {
+                    assert!(
+                        (a - b).norm() < 0.002,
+                        "{rel}: {} mm from Eb015pi's",
+                        (a - b).norm() * 1e3
+                    );
+                }
+                assert_eq!(*n0, r.motion.as_ref().unwrap().frames.len(), "{rel}: analysed frames");
+            }
+        }
+    }
 }

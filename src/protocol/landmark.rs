@@ -110,6 +110,8 @@ pub enum Landmark {
     /// Carried by a technical cluster, calibrated on the static trial where it is
     /// `static_def`.
     Cluster { markers: Vec<String>, static_def: String },
+    /// Found from the motion of clusters over the walk, carried by the first cluster.
+    Functional(super::functional::Functional),
 }
 
 impl Landmark {
@@ -124,11 +126,16 @@ impl Landmark {
             l.cluster.is_some(),
             l.chord.is_some(),
             l.normal.is_some(),
+            l.functional.is_some(),
         ];
         if kinds.iter().filter(|k| **k).count() != 1 {
             return Err(
-                "give exactly one of midpoint, marker, hip, glenohumeral, offset, cluster, chord, normal".into(),
+                "give exactly one of midpoint, marker, hip, glenohumeral, offset, cluster, chord, normal, functional"
+                    .into(),
             );
+        }
+        if let Some(kind) = &l.functional {
+            return functional_from_spec(kind, l).map(Landmark::Functional);
         }
         let segment = |what: &str| -> std::result::Result<Segment, String> {
             let s = l.segment.as_deref().ok_or_else(|| format!("{what} needs segment"))?;
@@ -255,6 +262,7 @@ impl Landmark {
             Landmark::Offset { from, segment, .. } => (vec![from.clone()], Some(segment)),
             Landmark::Normal { points, .. } => (own(points), None),
             Landmark::Cluster { markers, .. } => (own(markers), None),
+            Landmark::Functional(f) => (own(&f.carrier), None),
         };
         Deps {
             points,
@@ -412,9 +420,87 @@ impl Landmark {
             Landmark::Cluster { markers, static_def } => {
                 out = eval_cluster(name, markers, static_def, points, n, calibration, warnings);
             }
+            // Not there before its calibration on the walk (functional::calibrate).
+            Landmark::Functional(f) => {
+                if let Some(cal) = calibration.filter(|c| c.get(name).is_some()) {
+                    out = eval_cluster(name, &f.carrier, "", points, n, Some(cal), warnings);
+                }
+            }
         }
         Ok(out)
     }
+}
+
+/// A `functional = …` recipe, checked.
+fn functional_from_spec(kind: &str, l: &LandmarkSpec) -> std::result::Result<super::functional::Functional, String> {
+    use super::functional::{Functional, FunctionalKind};
+    let clusters = l.clusters.clone().unwrap_or_default();
+    let three = |c: &Vec<String>| c.len() >= 3;
+    let joint = |clusters: &[Vec<String>]| -> std::result::Result<(Vec<String>, Vec<String>), String> {
+        match clusters {
+            [p, d] if three(p) && three(d) => Ok((p.clone(), d.clone())),
+            _ => Err(format!(
+                "functional = \"{kind}\" needs clusters = [[proximal markers…], [distal markers…]], three or more each"
+            )),
+        }
+    };
+    let hinge = |distance: f64| -> std::result::Result<FunctionalKind, String> {
+        let (Some(toward), Some(right_from)) = (&l.toward, &l.right_from) else {
+            return Err(format!(
+                "functional = \"{kind}\" needs toward = \"<proximal joint centre>\" and right_from = [a, b] (b − a pointing right)"
+            ));
+        };
+        Ok(FunctionalKind::Hinge {
+            toward: toward.clone(),
+            right_from: right_from.clone(),
+            distance,
+        })
+    };
+    let (kind, carrier, distal) = match kind {
+        "ball" => {
+            let (p, d) = joint(&clusters)?;
+            (FunctionalKind::Ball { pair: l.pair.clone() }, p, d)
+        }
+        "hinge" => {
+            let (p, d) = joint(&clusters)?;
+            (hinge(0.0)?, p, d)
+        }
+        "axis" => {
+            let (p, d) = joint(&clusters)?;
+            let distance = l
+                .distance
+                .filter(|d| d.is_finite() && *d != 0.0)
+                .ok_or("functional = \"axis\" needs distance = <metres along the axis, non-zero>")?;
+            (hinge(distance)?, p, d)
+        }
+        "ahead" => {
+            let carrier = match clusters.as_slice() {
+                [c] if three(c) => c.clone(),
+                _ => return Err("functional = \"ahead\" needs clusters = [[carrier markers…]], three or more".into()),
+            };
+            let (Some(from), Some(distance)) = (&l.from, l.distance.filter(|d| d.is_finite() && *d > 0.0)) else {
+                return Err(
+                    "functional = \"ahead\" needs from = \"<landmark>\" and distance = <metres, positive>".into(),
+                );
+            };
+            (
+                FunctionalKind::Ahead {
+                    from: from.clone(),
+                    distance,
+                    stance: l.stance,
+                    square_to: l.square_to.clone(),
+                },
+                carrier,
+                Vec::new(),
+            )
+        }
+        other => {
+            return Err(format!(
+                "functional = \"{other}\": expected \"ball\", \"hinge\", \"axis\" or \"ahead\""
+            ));
+        }
+    };
+    Ok(Functional { kind, carrier, distal })
 }
 
 /// A predictive hip centre per frame.

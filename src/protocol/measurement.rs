@@ -254,6 +254,20 @@ pub fn stage(
         None => (Calibration::new(), None),
     };
     let tr = tracks(prepared);
+    let mut calibration = calibration;
+    if proto.uses_functional() {
+        // Joint centres found from the clusters' motion: always on the walk (a static
+        // trial does not move).
+        super::functional::calibrate(
+            proto,
+            tables,
+            &tr,
+            prepared.frames,
+            &subject,
+            &mut calibration,
+            &mut warnings,
+        )?;
+    }
     let measured = measure(proto, tables, &tr, prepared.frames, Some(&calibration), &subject)?;
     warnings.extend(measured.warnings.iter().cloned());
     if !measured.missing_markers.is_empty() {
@@ -267,10 +281,15 @@ pub fn stage(
     }
     warnings.extend(cluster_moved(proto, &measured, &tr));
     let (lengths, length_source) = match &static_measured {
-        Some(sm) => {
+        Some(sm) if !proto.uses_functional() => {
             let all: Vec<usize> = (0..sm.frames).collect();
             (measured_lengths(sm, proto, tables, &all), "static trial".to_string())
         }
+        // Functional centres exist only in the walk: lengths from the walk.
+        Some(_) => (
+            measured_lengths(&measured, proto, tables, frames),
+            "dynamic trial (mean over the cycle; functional joint centres)".to_string(),
+        ),
         None => (
             measured_lengths(&measured, proto, tables, frames),
             "dynamic trial (mean over the cycle)".to_string(),

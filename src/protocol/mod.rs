@@ -5,6 +5,7 @@
 
 pub mod cluster;
 pub mod estimate;
+pub mod functional;
 pub mod generate;
 pub mod landmark;
 pub mod measurement;
@@ -133,8 +134,28 @@ pub struct LandmarkSpec {
     /// [a, b, c]: the point `distance` from a along the normal (b − a) × (c − a) of the
     /// plane of three points (Plug-in Gait's virtual elbow wand).
     pub normal: Option<[String; 3]>,
-    /// Distance (m) of a `normal` point from its first point.
+    /// Distance (m) of a `normal` point from its first point; of an `axis` point from its
+    /// hinge centre; of an `ahead` point from `from`.
     pub distance: Option<f64>,
+    /// A landmark found from the motion of clusters over the walk (see [`functional`]):
+    /// "ball" (centre of rotation), "hinge" (knee/ankle centre on the functional axis),
+    /// "axis" (a point on that axis), "ahead" (a forward point for a frame).
+    pub functional: Option<String>,
+    /// The clusters of a functional landmark: [proximal, distal] for a joint, [carrier] for
+    /// `ahead`.
+    pub clusters: Option<Vec<Vec<String>>>,
+    /// Hinge/axis: the proximal joint centre whose nearest point on the axis is the centre.
+    pub toward: Option<String>,
+    /// Hinge/axis: [a, b] whose difference b − a points to the subject's right (orients the axis).
+    pub right_from: Option<[String; 2]>,
+    /// Ahead: calibrate on the carrier's slowest quarter of frames (a foot flat on the ground).
+    #[serde(default)]
+    pub stance: bool,
+    /// Ahead: forward square to this line [a, b] (a joint axis), level, instead of along the walk.
+    pub square_to: Option<[String; 2]>,
+    /// Ball: the other hip centre on the same carrier; the two are set apart by the reference
+    /// model's hip width for their height (gait does not place them mediolaterally).
+    pub pair: Option<String>,
 }
 
 /// One segment's entry.
@@ -352,6 +373,11 @@ impl Protocol {
     /// True when some landmark needs a static calibration.
     pub fn uses_clusters(&self) -> bool {
         self.landmarks.values().any(|l| matches!(l, Landmark::Cluster { .. }))
+    }
+
+    /// True when some landmark is found from the motion of clusters (calibrated on the walk).
+    pub fn uses_functional(&self) -> bool {
+        self.landmarks.values().any(|l| matches!(l, Landmark::Functional(_)))
     }
 
     /// True when some segment is offset to an anatomical frame built on the static trial.

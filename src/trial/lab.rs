@@ -226,6 +226,14 @@ pub(crate) fn detect(
                     how.push("forward from the pelvis' anterior direction (subject does not travel)".into());
                     #[allow(clippy::expect_used)] // ant.norm() > 0 was checked just above
                     Axis::from_vector(&ant, Some(up.index)).expect("non-zero")
+                } else if let Some(t) = markers_travel(markers, &horizontal) {
+                    // No pelvis markers (a cluster set): every marker travels with the subject.
+                    how.push(format!(
+                        "forward from the markers' travel ({:.2} m; no pelvis markers)",
+                        t.norm()
+                    ));
+                    #[allow(clippy::expect_used)] // markers_travel returns only a travel > 0.5 m
+                    Axis::from_vector(&t, Some(up.index)).expect("non-zero travel")
                 } else {
                     let x = Axis {
                         index: if up.index == 0 { 1 } else { 0 },
@@ -242,6 +250,27 @@ pub(crate) fn detect(
         forward,
         how: how.join("; "),
     })
+}
+
+/// The subject's horizontal travel from the markers alone: the component-wise median of
+/// each marker's displacement from its first to its last recorded frame (robust to a few
+/// markers that drop out or are static, such as a lab reference marker); None below 0.5 m.
+fn markers_travel(markers: &[MarkerTrack], horizontal: &dyn Fn(Vec3) -> Vec3) -> Option<Vec3> {
+    let moves: Vec<Vec3> = markers
+        .iter()
+        .filter_map(|m| {
+            let mut valid = m.positions.iter().filter(|p| crate::math::is_finite3(p));
+            let first = *valid.next()?;
+            let last = valid.next_back()?;
+            Some(horizontal(last - first))
+        })
+        .collect();
+    let t = Vec3::new(
+        median(moves.iter().map(|v| v[0]))?,
+        median(moves.iter().map(|v| v[1]))?,
+        median(moves.iter().map(|v| v[2]))?,
+    );
+    (t.norm() > 0.5).then_some(t)
 }
 
 /// Rotate marker tracks into the ISB frame.

@@ -958,3 +958,37 @@ fn the_tui_analyses_a_capture_on_a_generated_protocol() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The four-marker cluster capture of the sample suite (no anatomical markers, no static):
+/// the TUI, like the CLI, detects the cluster-functional protocol, finds the joint centres
+/// from the walk and reaches the kinetics; its warnings say how each centre was found.
+#[test]
+fn the_tui_analyses_a_cluster_capture_on_functional_joint_centres() {
+    let Some(shared) = common::shared_trials() else {
+        eprintln!("skipped: ../shared/trials is absent");
+        return;
+    };
+    let walk = shared.join("c3d-sample-suite/sample_01/Eb015pi.c3d");
+    let out = std::env::temp_dir().join(format!("gaitlab-tui-eb015-{}", std::process::id()));
+    let mut app = App::new(
+        vec![walk.display().to_string()],
+        Theme::load("dark").unwrap(),
+        out.clone(),
+    );
+    app.run_selected();
+    wait(&mut app);
+    let r = app.results().unwrap_or_else(|| panic!("analysed: {}", app.message.0));
+    assert_eq!(
+        r.protocol.as_ref().map(|p| p.file.name.as_str()),
+        Some("cluster-functional")
+    );
+    assert!(r.dynamics.is_some(), "kinetics");
+    assert!(
+        r.warnings
+            .iter()
+            .any(|w| w.message.contains("R_HJC: centre of rotation (SCoRE)")),
+        "{:#?}",
+        r.warnings
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
