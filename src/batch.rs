@@ -229,6 +229,12 @@ pub(crate) fn run_trial(ctx: &Context, path: &Path, dir: &Path, layer: &Layer, f
             return Ok(TrialOutcome::UpToDate);
         }
         let r = crate::pipeline::run_in(ctx, &trial, s)?;
+        if r.motion.is_none() {
+            // Nothing analysed (an analog-only recording; only the signal stage ran): a
+            // failure with its reason, not a run.
+            let why = r.warnings.first().map_or("no kinematics", |w| w.message.as_str());
+            return Err(Error::Trial(format!("produced no analysis: {why}")));
+        }
         crate::export::write_run(dir, &trial, &r, &effective)?;
         let _ = std::fs::remove_file(dir.join("failed.json"));
         Ok(TrialOutcome::Ran)

@@ -157,6 +157,63 @@ pub struct Figure {
 const STRIDE: &str = "% of stride";
 const STANCE: &str = "% of stance";
 
+/// Series colours (indices into the SVG palette and the theme's `series`): the clinical
+/// convention, right green and left red; the vendor's curves in colours of their own.
+pub const RIGHT_COLOR: usize = 3;
+pub const LEFT_COLOR: usize = 4;
+pub const VENDOR_RIGHT_COLOR: usize = 5;
+pub const VENDOR_LEFT_COLOR: usize = 6;
+
+/// A round tick step dividing `span` into about `intervals`: 1, 2 or 5 × 10^k.
+pub fn nice_step(span: f64, intervals: usize) -> f64 {
+    let raw = (span / intervals.max(1) as f64).abs();
+    if !raw.is_finite() || raw == 0.0 {
+        return 1.0;
+    }
+    let mag = 10f64.powf(raw.log10().floor());
+    [1.0, 2.0, 5.0, 10.0]
+        .iter()
+        .map(|m| m * mag)
+        .find(|s| *s >= raw * 0.999)
+        .unwrap_or(10.0 * mag)
+}
+
+/// Decimals a tick label needs for its step (0.25 → 2, 20 → 0), so that neighbouring
+/// ticks never read alike.
+pub fn tick_decimals(step: f64) -> usize {
+    let mut d = 0;
+    while d < 6 && ((step * 10f64.powi(d as i32)).round() - step * 10f64.powi(d as i32)).abs() > 1e-6 {
+        d += 1;
+    }
+    d
+}
+
+/// A tick label with the decimals its step needs (no "-0").
+pub fn tick_label(v: f64, step: f64) -> String {
+    let s = format!("{v:.*}", tick_decimals(step));
+    if s.trim_start_matches('-').chars().all(|c| c == '0' || c == '.') {
+        s.trim_start_matches('-').to_string()
+    } else {
+        s
+    }
+}
+
+/// Axis bounds widened outward to round ticks: (lo, hi, step) with lo and hi multiples of a
+/// round step and (hi − lo) an even number of steps, so that the ends and the middle (the
+/// three labels of a terminal chart) are all round.
+pub fn round_axis(lo: f64, hi: f64) -> (f64, f64, f64) {
+    if !(lo.is_finite() && hi.is_finite()) || hi <= lo {
+        return (lo, hi, nice_step(hi - lo, 2));
+    }
+    let step = nice_step(hi - lo, 4);
+    let lo2 = (lo / step).floor() * step;
+    let mut n = ((hi - lo2) / step - 1e-9).ceil().max(1.0);
+    if n as i64 % 2 == 1 {
+        n += 1.0;
+    }
+    (lo2, lo2 + n * step, step)
+}
+
 fn stride_x(r: &Results) -> Vec<f64> {
     r.motion.as_ref().map(|m| m.cycle_pct.clone()).unwrap_or_default()
 }
@@ -217,9 +274,9 @@ impl<'a> Sides<'a> {
         per_frame: impl Iterator<Item = f64>,
     ) {
         let (color, dashed) = if side == crate::trial::Side::Right {
-            (0, false)
+            (RIGHT_COLOR, false)
         } else {
-            (1, true)
+            (LEFT_COLOR, true)
         };
         let name = side.name();
         if side == self.analysed {
@@ -265,11 +322,6 @@ impl<'a> Sides<'a> {
 fn zip(x: &[f64], y: impl Iterator<Item = f64>) -> Vec<(f64, f64)> {
     x.iter().copied().zip(y).collect()
 }
-
-/// Colours of the sides in the session panel: right green, left red (the clinical habit),
-/// from the colour-blind-safe palette.
-pub(crate) const RIGHT_COLOR: usize = 3;
-pub(crate) const LEFT_COLOR: usize = 4;
 
 /// Curves of a set of cycles for the session panel.
 #[derive(Debug, Clone, Default)]
@@ -554,7 +606,12 @@ fn push_vendor(p: &mut Panel, r: &Results, q: crate::vendor::Quantity, joints: &
             .find(|s| s.quantity == q && s.joint == ji && s.plane == plane)
         {
             let label = if side == 0 { "right, vendor" } else { "left, vendor" };
-            p.push(label, zip(&m.cycle_pct, s.values.iter().copied()), 4 + side, true);
+            let color = if side == 0 {
+                VENDOR_RIGHT_COLOR
+            } else {
+                VENDOR_LEFT_COLOR
+            };
+            p.push(label, zip(&m.cycle_pct, s.values.iter().copied()), color, true);
         }
     }
 }
@@ -578,6 +635,19 @@ pub fn joint_angles(r: &Results) -> Figure {
     let x = &m.cycle_pct;
     let sides = Sides::of(r, false);
     let mut panels = Vec::new();
+    // The pelvis row first (its angles in the lab, on each side's own cycle).
+    for dof in ["pelvis_tilt", "pelvis_list", "pelvis_rotation"] {
+        let Some(c) = m.dof_names.iter().position(|d| d == dof) else {
+            continue;
+        };
+        let mut p = stride_panel(r, dof.replace('_', " "), "angle (deg)");
+        for side in [crate::trial::Side::Right, crate::trial::Side::Left] {
+            let per_frame = m.coordinates.iter().map(|row| row[c]);
+            sides.push(&mut p, crate::cycles::TableKind::JointAngles, side, dof, x, per_frame);
+        }
+        sides.events(&mut p);
+        panels.push(p);
+    }
     for (name, ri, li) in leg(t) {
         let j = &t.joints[ri];
         let (rk, lk) = (j.key.as_str(), t.joints[li].key.as_str());
@@ -610,7 +680,7 @@ pub fn joint_angles(r: &Results) -> Figure {
     }
     Figure {
         key: "joint_angles".into(),
-        title: "Joint angles (+ flexion, adduction, internal rotation, dorsiflexion, inversion)".into(),
+        title: "Pelvis and joint angles (+ flexion, adduction, internal rotation, dorsiflexion, inversion)".into(),
         panels,
         columns: 3,
         note: None,
@@ -625,17 +695,24 @@ pub fn joint_moments(r: &Results) -> Figure {
     let t = &m.calibrated.model.tables;
     let kg = d.body_mass_kg;
     let x = &m.cycle_pct;
-    let planes = [
-        "sagittal (+ extensor / plantarflexor)",
-        "frontal (+ abductor / evertor)",
-        "transverse (+ internal rotator)",
-    ];
+    // One sign convention per joint and plane (as the session figure labels them).
+    let positive = |joint: &str, c: usize| match (joint, c) {
+        ("ankle", 0) => "plantarflexor",
+        (_, 0) => "extensor",
+        ("ankle", 1) => "evertor",
+        (_, 1) => "abductor",
+        _ => "internal rotator",
+    };
     let sides = Sides::of(r, true);
     let plane_keys = ["sagittal", "frontal", "transverse"];
     let mut panels = Vec::new();
     for (li, (name, ri, lj)) in leg(t).into_iter().enumerate() {
-        for (c, plane) in planes.iter().enumerate() {
-            let mut p = stride_panel(r, format!("{name}, {plane}"), "moment (N·m/kg)");
+        for (c, plane) in ["sagittal", "frontal", "transverse"].iter().enumerate() {
+            let mut p = stride_panel(
+                r,
+                format!("{name}, {plane} (+ {})", positive(name, c)),
+                "moment (N·m/kg)",
+            );
             for (ji, side) in [(ri, crate::trial::Side::Right), (lj, crate::trial::Side::Left)] {
                 let column = format!("{}_{}", crate::cycles::joint_stem(&t.joints[ji].key), plane_keys[c]);
                 let mask = &r.kinetics_mask;
@@ -664,7 +741,7 @@ pub fn joint_moments(r: &Results) -> Figure {
                     .enumerate()
                     .map(|(n, w)| r.kinetics_mask.value(n, rj, w[ne][c] / kg)),
             );
-            p.push("right, Newton–Euler", pts, 2, true);
+            p.push("right, Newton–Euler", pts, 0, true);
             push_vendor(
                 &mut p,
                 r,
@@ -1070,6 +1147,23 @@ pub fn so_status(r: &Results) -> Figure {
                 false,
             );
         }
+        // A clean run: say so, on a fixed axis, instead of magnifying rounding noise.
+        let largest = p
+            .series
+            .iter()
+            .flat_map(|s| s.points.iter().map(|(_, y)| y.abs()))
+            .filter(|y| y.is_finite())
+            .fold(0.0, f64::max);
+        // (The solver leaves reserves of a few hundredths of a N·m where none is needed:
+        // the status says none was used.)
+        if n_res == 0 && n_inf == 0 && largest < 0.5 {
+            p.title = format!(
+                "{}: {} frames solved, no reserves used",
+                so.cost.key().to_uppercase(),
+                so.count(crate::optim::SoStatus::Solved) + n_res
+            );
+            p.y_range = Some((-1.0, 1.0));
+        }
         // Infeasible frames as events.
         let mut inf: Vec<(String, f64)> = so
             .frames
@@ -1194,7 +1288,7 @@ pub fn emg(r: &Results, channel: usize) -> Figure {
     }
     Figure {
         key: format!("emg_{}", t.name),
-        title: format!("EMG {} of {} channel(s) (↑↓ selects)", t.name, e.traces.len()),
+        title: format!("EMG {} (one of {} channels)", t.name, e.traces.len()),
         panels,
         columns: 1,
         note: None,

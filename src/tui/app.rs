@@ -425,6 +425,12 @@ pub struct App {
     pub finished_jobs: Vec<(JobKind, ThreadId)>,
     pub message: (String, Level),
     pub help: bool,
+    /// Help overlay: first line shown (↑ ↓ scroll it).
+    pub help_scroll: usize,
+    /// Zoom (z): the chart takes the whole width, the trial and settings panes hidden.
+    pub zoom: bool,
+    /// The running session analysis: (analysed, failed, to do).
+    pub session_tally: (usize, usize, usize),
     pub theme: Theme,
     pub out_dir: PathBuf,
     pub quit: bool,
@@ -508,6 +514,9 @@ impl App {
                 Level::Info,
             ),
             help: false,
+            help_scroll: 0,
+            zoom: false,
+            session_tally: (0, 0, 0),
             theme,
             out_dir,
             quit: false,
@@ -629,8 +638,17 @@ impl App {
                     if let Outcome::Panicked(p) = outcome {
                         self.message = (format!("internal error in the session analysis: {p}"), Level::Error);
                     } else {
-                        let n = self.session_cycles.iter().filter(|c| c.is_some()).count();
-                        self.message = (format!("session: {n} trials analysed ({secs:.1} s)"), Level::Ok);
+                        let (ok, failed, todo) = self.session_tally;
+                        let level = if failed > 0 { Level::Warn } else { Level::Ok };
+                        let failed = if failed > 0 {
+                            format!(", {failed} failed")
+                        } else {
+                            String::new()
+                        };
+                        self.message = (
+                            format!("session: {ok} of {todo} trials analysed{failed} ({secs:.1} s)"),
+                            level,
+                        );
                     }
                     return;
                 }
@@ -914,11 +932,13 @@ impl App {
                 self.adopt(index, trial);
                 match results {
                     Ok(r) => {
+                        self.session_tally.0 += 1;
                         if let Some(c) = self.session_cycles.get_mut(index) {
                             *c = Some(Arc::new(r.cycles.clone()));
                         }
                     }
                     Err(e) => {
+                        self.session_tally.1 += 1;
                         if let Some(t) = self.trials.get_mut(index) {
                             t.qa = Qa::Error(e);
                         }
@@ -926,6 +946,7 @@ impl App {
                 }
             }
             Outcome::LoadFailed { index, error } => {
+                self.session_tally.1 += 1;
                 if let Some(e) = self.trials.get_mut(index) {
                     e.qa = Qa::Error(error);
                 }
@@ -998,6 +1019,7 @@ impl App {
             Outcome::Finished
         });
         self.message = (format!("session: analysing {n} trials…"), Level::Info);
+        self.session_tally = (0, 0, n);
         self.session_job = Some(job);
     }
 
@@ -1027,6 +1049,38 @@ impl App {
             j.cancel();
             self.message = ("analysis cancelled".into(), Level::Warn);
         }
+        if let Some(j) = self.session_job.take() {
+            j.cancel();
+            let (ok, _, todo) = self.session_tally;
+            self.message = (
+                format!("session analysis cancelled ({ok} of {todo} trials analysed)"),
+                Level::Warn,
+            );
+        }
+    }
+
+    /// What the status line says of the selected trial when the selection moves (never an
+    /// earlier trial's message).
+    pub fn selection_message(&self) -> (String, Level) {
+        let e = self.entry();
+        if let Some(err) = &e.failed {
+            return (format!("{}: analysis failed: {err}", e.label), Level::Error);
+        }
+        if let Some(r) = self.cache.iter().rev().find(|c| c.trial == self.selected) {
+            let n = r.results.warnings.len();
+            return if n > 0 {
+                (format!("{}: analysed · {n} warning(s) in report", e.label), Level::Warn)
+            } else {
+                (format!("{}: analysed", e.label), Level::Ok)
+            };
+        }
+        match &e.qa {
+            Qa::Pending => (format!("{}: checking…", e.label), Level::Info),
+            Qa::Ok(s) => (format!("{}: {s} · Enter analyses", e.label), Level::Info),
+            Qa::Warn(s) => (format!("{}: {s} · Enter analyses", e.label), Level::Warn),
+            Qa::Static(s) => (format!("{}: {s}", e.label), Level::Info),
+            Qa::Error(s) => (format!("{}: {s}", e.label), Level::Error),
+        }
     }
     /// Handle one key press.
     pub fn key(&mut self, k: KeyEvent) {
@@ -1051,11 +1105,20 @@ impl App {
         }
         let Some(a) = keys::action(&k) else { return };
         if self.help {
-            if matches!(a, Action::Help | Action::Escape | Action::Quit) {
-                self.help = false;
-                if a == Action::Quit {
-                    self.quit = true;
+            match a {
+                Action::Help | Action::Escape | Action::Quit => {
+                    self.help = false;
+                    if a == Action::Quit {
+                        self.quit = true;
+                    }
                 }
+                Action::Down => self.help_scroll = (self.help_scroll + 1).min(keys::BINDINGS.len().saturating_sub(1)),
+                Action::Up => self.help_scroll = self.help_scroll.saturating_sub(1),
+                Action::NextPage => {
+                    self.help_scroll = (self.help_scroll + 10).min(keys::BINDINGS.len().saturating_sub(1))
+                }
+                Action::PrevPage => self.help_scroll = self.help_scroll.saturating_sub(10),
+                _ => {}
             }
             return;
         }
@@ -1066,7 +1129,11 @@ impl App {
                 self.cancel();
                 self.quit = true;
             }
-            Action::Help => self.help = true,
+            Action::Help => {
+                self.help = true;
+                self.help_scroll = 0;
+            }
+            Action::Zoom => self.zoom = !self.zoom,
             Action::Escape => {}
             Action::FocusNext | Action::FocusPrev => {
                 let order = [Focus::Trials, Focus::Settings, Focus::Plot];
@@ -1080,7 +1147,13 @@ impl App {
             Action::Up | Action::Down => {
                 let d = if a == Action::Down { 1isize } else { -1 };
                 match self.focus {
-                    Focus::Trials => self.selected = step(self.selected, d, self.trials.len()),
+                    Focus::Trials => {
+                        let before = self.selected;
+                        self.selected = step(self.selected, d, self.trials.len());
+                        if self.selected != before {
+                            self.message = self.selection_message();
+                        }
+                    }
                     Focus::Settings => self.field = step(self.field, d, n_fields),
                     Focus::Plot => self.move_selection(d),
                 }

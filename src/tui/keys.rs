@@ -31,12 +31,15 @@ pub enum Action {
     Toggle,
     /// Write the subject values typed in the TUI into the trial's manifest.
     WriteSubject,
+    /// Hide / show the trial and settings panes (the chart takes the whole width).
+    Zoom,
 }
 
 /// (keys shown in the help, description, action).
 pub const BINDINGS: &[(&str, &str, Action)] = &[
     ("q, Ctrl-C", "quit (cancels a running analysis)", Action::Quit),
-    ("?", "show / hide this help", Action::Help),
+    ("?", "show / hide this help (↑ ↓ PgUp PgDn scroll it)", Action::Help),
+    ("z", "zoom: hide / show the trial and settings panes", Action::Zoom),
     (
         "Tab, Shift-Tab",
         "focus the next / previous pane (trials, settings, plot)",
@@ -116,6 +119,7 @@ pub fn action(k: &KeyEvent) -> Option<Action> {
         KeyCode::Char('w') => Action::WriteSubject,
         KeyCode::Char('s') => Action::Side,
         KeyCode::Char(' ') => Action::Toggle,
+        KeyCode::Char('z') => Action::Zoom,
         _ => return None,
     })
 }

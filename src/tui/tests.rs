@@ -337,8 +337,8 @@ fn the_legend_sits_below_the_chart_at_70x20() {
     let legend = rows.iter().position(|r| r.contains("── right")).expect("legend shown");
     let axis = rows
         .iter()
-        .position(|r| r.contains("50.0"))
-        .expect("x-axis labels shown");
+        .position(|r| r.contains(" 50 ") && r.contains("100"))
+        .expect("x-axis labels shown (round: 0, 50, 100)");
     assert!(legend > axis, "legend on its own line below the x axis\n{s}");
     // No legend text inside the plotting rows (between the title and the axis).
     let title = rows
@@ -991,4 +991,85 @@ fn the_tui_analyses_a_cluster_capture_on_functional_joint_centres() {
         r.warnings
     );
     let _ = std::fs::remove_dir_all(&out);
+}
+
+/// Issue 29: at 80×24 and 70×20 every view's tab is reachable and named (the bar scrolls with
+/// the selection), the status line says where the help is, and z gives the chart the width.
+#[test]
+fn every_tab_is_reachable_and_named_on_a_small_terminal() {
+    let mut app = app_with_demo();
+    for (w, h) in [(80u16, 24u16), (70, 20)] {
+        for v in View::ALL {
+            app.view = v;
+            let s = screen(&app, w, h);
+            let bar = s.lines().next().unwrap();
+            assert!(
+                bar.contains(v.title()) || bar.contains(v.short_title()),
+                "{w}×{h}: tab of {v:?} not on the bar: '{bar}'"
+            );
+            let status = s.lines().last().unwrap();
+            assert!(status.contains("? help"), "{w}×{h}: status line '{status}'");
+        }
+        // The first and last views: the bar says more lie beyond.
+        app.view = View::ALL[0];
+        let first = screen(&app, w, h);
+        app.view = *View::ALL.last().unwrap();
+        let last = screen(&app, w, h);
+        assert!(
+            first.lines().next().unwrap().contains('›') || !last.lines().next().unwrap().contains('‹'),
+            "{w}×{h}: scroll marks\n{first}\n{last}"
+        );
+    }
+    app.view = View::Angles;
+    assert!(screen(&app, 80, 24).contains("Trials"));
+    key(&mut app, KeyCode::Char('z'));
+    let zoomed = screen(&app, 80, 24);
+    assert!(
+        !zoomed.contains("Trials") && !zoomed.contains("Settings"),
+        "zoom hides the panes\n{zoomed}"
+    );
+    key(&mut app, KeyCode::Char('z'));
+    assert!(screen(&app, 80, 24).contains("Trials"));
+}
+
+/// The help overlay scrolls: at 70×20 its last key is reachable, and no line is cut.
+#[test]
+fn the_help_scrolls_to_its_last_key_at_70x20() {
+    let mut app = app_with_demo();
+    key(&mut app, KeyCode::Char('?'));
+    assert!(app.help);
+    let last = super::keys::BINDINGS.last().unwrap().0;
+    let mut seen = false;
+    for _ in 0..super::keys::BINDINGS.len() {
+        let s = screen(&app, 70, 20);
+        if s.lines().any(|l| l.contains(&format!("│{last} "))) {
+            seen = true;
+            break;
+        }
+        key(&mut app, KeyCode::Down);
+    }
+    assert!(seen, "the last key '{last}' was never shown");
+    key(&mut app, KeyCode::Esc);
+    assert!(!app.help);
+}
+
+/// Names that share a prefix stay apart when cut; the status line never keeps another
+/// trial's message after the selection moves.
+#[test]
+fn trial_names_are_cut_in_the_middle_and_the_status_follows_the_selection() {
+    use super::ui::middle_ellipsis;
+    let (a, b) = ("c3d-vicon-pig-fullbody", "c3d-vicon-pig-fullbody-lower");
+    assert_ne!(middle_ellipsis(a, 14), middle_ellipsis(b, 14));
+    assert_eq!(middle_ellipsis(a, 14).chars().count(), 14);
+    assert_eq!(middle_ellipsis("short", 14), "short");
+    let out = std::env::temp_dir().join(format!("gaitlab-tui-status-{}", std::process::id()));
+    let mut app = App::new(vec!["demo".into(), "demo".into()], Theme::load("dark").unwrap(), out);
+    app.run_selected();
+    wait(&mut app);
+    assert!(app.message.0.contains("analysed in"), "{}", app.message.0);
+    app.focus = super::app::Focus::Trials;
+    key(&mut app, KeyCode::Down);
+    assert_eq!(app.selected, 1);
+    assert!(!app.message.0.contains("analysed in"), "{}", app.message.0);
+    assert!(app.message.0.starts_with(&app.entry().label), "{}", app.message.0);
 }

@@ -11,7 +11,7 @@ use ratatui::style::{Modifier, Style};
 use ratatui::symbols::Marker;
 use ratatui::text::{Line, Span};
 use ratatui::widgets::{
-    Axis, Block, Borders, Chart, Clear, Dataset, GraphType, List, ListItem, ListState, Paragraph, Tabs, Wrap,
+    Axis, Block, Borders, Chart, Clear, Dataset, GraphType, List, ListItem, ListState, Paragraph, Wrap,
 };
 
 /// Draw the whole screen.
@@ -24,6 +24,14 @@ pub fn draw(f: &mut Frame, app: &App) {
         .constraints([Constraint::Length(1), Constraint::Min(5), Constraint::Length(1)])
         .split(area);
     draw_tabs(f, app, rows[0]);
+    if app.zoom {
+        draw_plot(f, app, rows[1]);
+        draw_status(f, app, rows[2]);
+        if app.help {
+            draw_help(f, app, area);
+        }
+        return;
+    }
     let left_w = if area.width >= 120 { 34 } else { 26 };
     let cols = Layout::default()
         .direction(Direction::Horizontal)
@@ -43,7 +51,7 @@ pub fn draw(f: &mut Frame, app: &App) {
     draw_plot(f, app, cols[1]);
     draw_status(f, app, rows[2]);
     if app.help {
-        draw_help(f, th, area);
+        draw_help(f, app, area);
     }
 }
 
@@ -59,29 +67,84 @@ fn border(th: &Theme, title: &str, focused: bool) -> Block<'static> {
         ))
 }
 
+/// The view tabs: full names when they all fit, else short ones; when even those do not fit,
+/// a window of tabs that keeps the selected one in sight, with ‹ › saying more lie beyond.
 fn draw_tabs(f: &mut Frame, app: &App, area: Rect) {
     let th = &app.theme;
-    let wide = area.width >= 110;
-    let titles: Vec<Line> = View::ALL
-        .iter()
-        .enumerate()
-        .map(|(i, v)| {
-            let name = if wide { v.title() } else { v.short_title() };
-            // Keys 1…9, 0 reach the first ten views; the others only [ ].
-            if i < 10 {
-                Line::from(format!("{} {name}", (i + 1) % 10))
-            } else {
-                Line::from(name.to_string())
-            }
-        })
-        .collect();
-    let tabs = Tabs::new(titles)
-        .select(app.view.index())
-        .style(Style::default().fg(th.muted))
-        .highlight_style(th.selected())
-        .divider("│")
-        .padding("", "");
-    f.render_widget(tabs, area);
+    let name = |i: usize, short: bool| {
+        let v = View::ALL[i];
+        let n = if short { v.short_title() } else { v.title() };
+        // Keys 1…9, 0 reach the first ten views; the others only [ ].
+        if i < 10 {
+            format!("{} {n}", (i + 1) % 10)
+        } else {
+            n.to_string()
+        }
+    };
+    let width = area.width as usize;
+    let total = |short: bool| {
+        (0..View::ALL.len())
+            .map(|i| name(i, short).chars().count() + 1)
+            .sum::<usize>()
+    };
+    let short = total(false) > width;
+    let names: Vec<String> = (0..View::ALL.len()).map(|i| name(i, short)).collect();
+    let selected = app.view.index();
+    // The widest window [start, end) round the selection that fits with its arrows.
+    let fits = |a: usize, b: usize| {
+        let arrows = usize::from(a > 0) * 2 + usize::from(b < names.len()) * 2;
+        names[a..b].iter().map(|n| n.chars().count() + 1).sum::<usize>() + arrows <= width
+    };
+    let (mut start, mut end) = (selected, selected + 1);
+    loop {
+        let grew_right = end < names.len() && fits(start, end + 1);
+        if grew_right {
+            end += 1;
+        }
+        let grew_left = start > 0 && fits(start - 1, end);
+        if grew_left {
+            start -= 1;
+        }
+        if !grew_right && !grew_left {
+            break;
+        }
+    }
+    let mut spans = Vec::new();
+    if start > 0 {
+        spans.push(Span::styled("‹ ", Style::default().fg(th.accent)));
+    }
+    for (i, n) in names.iter().enumerate().take(end).skip(start) {
+        let style = if i == selected {
+            th.selected()
+        } else {
+            Style::default().fg(th.muted)
+        };
+        spans.push(Span::styled(n.clone(), style));
+        if i + 1 < end {
+            spans.push(Span::styled("│", Style::default().fg(th.muted)));
+        }
+    }
+    if end < names.len() {
+        spans.push(Span::styled(" ›", Style::default().fg(th.accent)));
+    }
+    f.render_widget(Paragraph::new(Line::from(spans)).style(th.base()), area);
+}
+
+/// `text` cut to `width` characters in the middle (`c3d-vic…fullbody`), so that names that
+/// share a prefix stay apart.
+pub fn middle_ellipsis(text: &str, width: usize) -> String {
+    let n = text.chars().count();
+    if n <= width || width < 5 {
+        return text.to_string();
+    }
+    let keep = width - 1;
+    let head = keep.div_ceil(2);
+    let tail = keep - head;
+    let chars: Vec<char> = text.chars().collect();
+    let mut s: String = chars[..head].iter().collect();
+    s.push('…');
+    s.extend(&chars[n - tail..]);
+    s
 }
 
 fn draw_trials(f: &mut Frame, app: &App, area: Rect) {
@@ -101,15 +164,23 @@ fn draw_trials(f: &mut Frame, app: &App, area: Rect) {
                 Qa::Warn(_) => ("!", "check ", th.warning),
                 Qa::Error(_) => ("✗", "cannot", th.error),
             };
+            let room = (area.width as usize).saturating_sub(4 + mark.chars().count() + word.chars().count());
             ListItem::new(Line::from(vec![
                 Span::styled(format!("{mark} {word} "), Style::default().fg(color)),
-                Span::raw(t.label.clone()),
+                Span::raw(middle_ellipsis(&t.label, room)),
             ]))
         })
         .collect();
     let mut state = ListState::default().with_selected(Some(app.selected));
+    // Where the selection is, and that more lie above or below when the list scrolls.
+    let visible = area.height.saturating_sub(2) as usize;
+    let title = if app.trials.len() > visible {
+        format!("Trials {}/{} ↕", app.selected + 1, app.trials.len())
+    } else {
+        format!("Trials {}/{}", app.selected + 1, app.trials.len())
+    };
     let list = List::new(items)
-        .block(border(th, "Trials", app.focus == Focus::Trials))
+        .block(border(th, &title, app.focus == Focus::Trials))
         .highlight_style(th.selected());
     f.render_stateful_widget(list, area, &mut state);
 }
@@ -426,17 +497,6 @@ fn draw_chart_grid(
     }
 }
 
-fn tick(v: f64) -> String {
-    let a = v.abs();
-    if a >= 100.0 || v == 0.0 {
-        format!("{v:.0}")
-    } else if a >= 10.0 {
-        format!("{v:.1}")
-    } else {
-        format!("{v:.2}")
-    }
-}
-
 /// One chart: title, axes with units, series (lines break at NaN), events, and the legend
 /// on a line of its own below the plot, so that it never covers data (left out when the
 /// chart is too small to have a line to spare).
@@ -455,6 +515,13 @@ pub fn draw_chart(f: &mut Frame, th: &Theme, p: &Panel, area: Rect) {
     }
     let area = plot_area;
     let ((x0, x1), (y0, y1)) = p.bounds();
+    // Round ends and middle on both axes (a fixed range, such as 0–100 % of the stride, kept).
+    let (y0, y1, y_step) = gaitlab::plot::round_axis(y0, y1);
+    let (x0, x1, x_step) = match p.x_range {
+        Some(_) => (x0, x1, gaitlab::plot::nice_step(x1 - x0, 2)),
+        None => gaitlab::plot::round_axis(x0, x1),
+    };
+    let tick = |v: f64, step: f64| Span::raw(gaitlab::plot::tick_label(v, step));
     type Runs = Vec<(usize, Vec<Vec<(f64, f64)>>)>;
     let runs: Runs = p.series.iter().enumerate().map(|(i, s)| (i, Panel::runs(s))).collect();
     let events: Vec<(String, Vec<(f64, f64)>)> = p
@@ -507,16 +574,8 @@ pub fn draw_chart(f: &mut Frame, th: &Theme, p: &Panel, area: Rect) {
             datasets.push(d);
         }
     }
-    let xl = vec![
-        Span::raw(tick(x0)),
-        Span::raw(tick((x0 + x1) / 2.0)),
-        Span::raw(tick(x1)),
-    ];
-    let yl = vec![
-        Span::raw(tick(y0)),
-        Span::raw(tick((y0 + y1) / 2.0)),
-        Span::raw(tick(y1)),
-    ];
+    let xl = vec![tick(x0, x_step), tick((x0 + x1) / 2.0, x_step), tick(x1, x_step)];
+    let yl = vec![tick(y0, y_step), tick((y0 + y1) / 2.0, y_step), tick(y1, y_step)];
     let chart = Chart::new(datasets)
         .block(
             Block::default()
@@ -593,39 +652,77 @@ fn draw_status(f: &mut Frame, app: &App, area: Rect) {
         Level::Warn => th.warning,
         Level::Error => th.error,
     };
-    spans.push(Span::styled(format!(" {}", app.message.0), Style::default().fg(color)));
+    // The help hint always shows, at the right; the message takes what is left.
+    let hint = " ? help  z zoom ";
+    let used: usize = spans.iter().map(|s| s.content.chars().count()).sum();
+    let room = (area.width as usize).saturating_sub(used + hint.chars().count() + 1);
+    let message = middle_ellipsis(&app.message.0, room);
+    let pad = room.saturating_sub(message.chars().count());
+    spans.push(Span::styled(
+        format!(" {message}{}", " ".repeat(pad)),
+        Style::default().fg(color),
+    ));
+    spans.push(Span::styled(hint, Style::default().fg(th.muted)));
     f.render_widget(Paragraph::new(Line::from(spans)).style(th.base()), area);
 }
 
-fn draw_help(f: &mut Frame, th: &Theme, area: Rect) {
-    let w = area.width.saturating_sub(4).min(96);
-    let h = (BINDINGS.len() as u16 + 4).min(area.height);
+/// The key list, scrolled by `app.help_scroll`; the title says how to scroll and close.
+fn draw_help(f: &mut Frame, app: &App, area: Rect) {
+    let th = &app.theme;
+    let w = area.width.saturating_sub(2).min(100);
+    let h = (BINDINGS.len() as u16 * 2 + 2)
+        .min(area.height.saturating_sub(2))
+        .max(3);
     let r = Rect {
         x: area.x + (area.width - w) / 2,
         y: area.y + (area.height - h) / 2,
         width: w,
         height: h,
     };
-    let lines: Vec<Line> = BINDINGS
-        .iter()
-        .map(|(k, d, _)| {
-            Line::from(vec![
-                Span::styled(
-                    format!("{k:<15}"),
-                    Style::default().fg(th.accent).add_modifier(Modifier::BOLD),
-                ),
-                Span::raw(d.to_string()),
-            ])
-        })
-        .collect();
+    let key_w = 15usize;
+    let text_w = (w as usize).saturating_sub(key_w + 2).max(10);
+    // Each binding's description wrapped under its own column, so that nothing is cut.
+    let mut lines: Vec<Line> = Vec::new();
+    for (k, d, _) in BINDINGS.iter().skip(app.help_scroll) {
+        let mut first = true;
+        for chunk in wrap_words(d, text_w) {
+            let key = if first {
+                format!("{k:<key_w$}")
+            } else {
+                " ".repeat(key_w)
+            };
+            first = false;
+            lines.push(Line::from(vec![
+                Span::styled(key, Style::default().fg(th.accent).add_modifier(Modifier::BOLD)),
+                Span::raw(chunk),
+            ]));
+        }
+    }
+    let shown = app.help_scroll + 1;
+    let title = format!(
+        "Keys {shown}/{} · ↑↓ PgUp PgDn scroll · Esc or ? closes",
+        BINDINGS.len()
+    );
     f.render_widget(Clear, r);
     f.render_widget(
-        Paragraph::new(lines)
-            .wrap(Wrap { trim: false })
-            .block(border(th, "Keys (Esc or ? closes)", true))
-            .style(th.base()),
+        Paragraph::new(lines).block(border(th, &title, true)).style(th.base()),
         r,
     );
+}
+
+/// Words in lines of at most `width` characters.
+fn wrap_words(text: &str, width: usize) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    for word in text.split_whitespace() {
+        match out.last_mut() {
+            Some(l) if l.chars().count() + 1 + word.chars().count() <= width => {
+                l.push(' ');
+                l.push_str(word);
+            }
+            _ => out.push(word.to_string()),
+        }
+    }
+    out
 }
 
 /// The figure a view would export (for tests and the export key).
