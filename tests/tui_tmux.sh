@@ -44,8 +44,35 @@ wait_for "CIAMS" 5
 screen > "$CAP/activations_100x30.txt"
 # The UI still answers: help opens and closes.
 tmux send-keys -t "$S" '?'
-wait_for "Keys (Esc or ? closes)" 5
+wait_for "Esc or ? closes" 5
 tmux send-keys -t "$S" Escape
+# Small terminals: at 80×24 and 70×20 every view's tab is on the bar when selected (] steps
+# through them all), the status line names the help key, and the help scrolls.
+for size in 80x24 70x20; do
+  tmux resize-window -t "$S" -x "${size%x*}" -y "${size#*x}"
+  sleep 0.3
+  tmux send-keys -t "$S" 1
+  n=1
+  for name in "Mark" "GRF" "Angle" "Mom" "React" "Resid" "Activ" "Force" "Arms" "SO" "Pow" "QA" "EMG" "Sess"; do
+    wait_for "$name" 5
+    screen | head -1 | grep -q -- "$name" || fail "$size: view $n ($name) not on the tab bar"
+    screen | tail -1 | grep -q -- "? help" || fail "$size: no help hint on the status line"
+    screen > "$CAP/view${n}_$size.txt"
+    tmux send-keys -t "$S" ']'
+    n=$((n + 1))
+    sleep 0.1
+  done
+  tmux send-keys -t "$S" '?'
+  wait_for "Esc or ? closes" 5
+  screen > "$CAP/help_$size.txt"
+  tmux send-keys -t "$S" PageDown PageDown
+  wait_for "Space " 5
+  tmux send-keys -t "$S" Escape
+done
+tmux resize-window -t "$S" -x 100 -y 30
+sleep 0.3
+tmux send-keys -t "$S" 7
+wait_for "Muscle activations" 5
 # Export the current view as SVG.
 tmux send-keys -t "$S" e
 wait_for "wrote .*activations_glut_med_ant.svg" 10
@@ -93,10 +120,11 @@ cp "$SHARED/c3d-vicon-pig-fullbody/PiG_Motion-FlatFoot-Full.c3d" "$SHARED/c3d-vi
 S="$S-bare"
 tmux new-session -d -s "$S" -x 120 -y 36 \
   "'$BIN' tui '$WORK/bare' --out '$WORK/exports-bare' 2>'$WORK/stderr-bare'; echo \"exit=\$?\" > '$WORK/exit-bare'; sleep 60"
-wait_for "static PiG_Calibration" 60
-wait_for "check  PiG_Motion" 60
-# The list: demo, the calibration, the walk.
-tmux send-keys -t "$S" Down Down Enter
+wait_for "static  *PiG_Calib" 60
+wait_for "check  *PiG_Motion" 60
+# The list: the calibration, the walk, the demo last; nothing analysed until asked.
+screen | grep -q "analysed in" && fail "a trial was analysed before the user asked"
+tmux send-keys -t "$S" Down Enter
 wait_for "analysed in" 60
 tmux send-keys -t "$S" 4
 wait_for "Joint moments" 5

@@ -446,7 +446,7 @@ pub struct App {
     pub panic_in_next_job: bool,
 }
 
-/// Trials to list: "demo" first, then the trials under each path
+/// Trials to list: the trials under each path, then "demo"
 /// ([`gaitlab::session::discover`]), and what was passed over with why (FIFOs, devices,
 /// names a batch cannot carry): the TUI says so on its status line instead of blocking.
 pub fn discover_with_skipped(paths: &[PathBuf]) -> (Vec<String>, Vec<String>) {
@@ -455,13 +455,15 @@ pub fn discover_with_skipped(paths: &[PathBuf]) -> (Vec<String>, Vec<String>) {
         .into_iter()
         .map(|(p, why)| format!("{} ({why})", p.display()))
         .collect();
-    let mut out = vec!["demo".to_string()];
+    let mut out: Vec<String> = Vec::new();
     for p in found {
         let s = p.display().to_string();
-        if !out.contains(&s) && out.len() < 200 {
+        if !out.contains(&s) && out.len() < 199 {
             out.push(s);
         }
     }
+    // The embedded demo last: a capture folder opens on its own captures.
+    out.push("demo".to_string());
     (out, skipped)
 }
 

@@ -22,7 +22,7 @@ use std::time::{Duration, Instant};
 /// How often the screen is redrawn while a job runs.
 const TICK: Duration = Duration::from_millis(100);
 
-/// Open the TUI on trials found under `paths` (plus the embedded demo). Returns the exit code.
+/// Open the TUI on trials found under `paths` (and the embedded demo, listed last). Returns the exit code.
 pub fn run(
     paths: Vec<PathBuf>,
     theme: &str,
@@ -135,8 +135,11 @@ fn signal_name(n: i32) -> &'static str {
 
 /// Draw, then wait for the next event (keys, job progress and results, ticks while busy).
 fn event_loop(terminal: &mut ratatui::DefaultTerminal, app: &mut app::App) -> std::io::Result<()> {
-    // Analyse the demo straight away: the first screen shows results.
-    app.run_selected();
+    // Alone, the demo is analysed straight away (the first screen shows results); among
+    // captures, nothing runs until the user picks one (the first may be a static trial).
+    if app.trials.len() == 1 {
+        app.run_selected();
+    }
     loop {
         terminal.draw(|f| ui::draw(f, app))?;
         if app.first_frame_ms.is_none() {

@@ -767,7 +767,12 @@ fn a_folder_of_bare_c3ds_reaches_its_moments_and_takes_subject_values() {
     let bytes = std::fs::read(shared.join("c3d-opensim-walking2/walking2.c3d")).unwrap();
     std::fs::write(dir.join("broken.c3d"), &bytes[..3000]).unwrap();
     let trials = crate::tui::app::discover_with_skipped(std::slice::from_ref(&dir)).0;
-    assert_eq!(trials.len(), 4, "demo and the three files: {trials:?}");
+    assert_eq!(trials.len(), 4, "the three files and the demo: {trials:?}");
+    assert_eq!(
+        trials.last().map(String::as_str),
+        Some("demo"),
+        "the demo listed last: {trials:?}"
+    );
     let mut app = App::new(trials, Theme::load("dark").unwrap(), dir.join("out"));
     app.start_checks();
     wait_checks(&mut app);
@@ -1021,7 +1026,12 @@ fn every_tab_is_reachable_and_named_on_a_small_terminal() {
         );
     }
     app.view = View::Angles;
-    assert!(screen(&app, 80, 24).contains("Trials"));
+    let s = screen(&app, 80, 24);
+    assert!(s.contains("Trials"));
+    // Setting values whole in the narrow pane (the labels give way).
+    for v in ["thelen2003", "gait2392", "activation"] {
+        assert!(s.contains(v), "80×24: setting value '{v}' cut\n{s}");
+    }
     key(&mut app, KeyCode::Char('z'));
     let zoomed = screen(&app, 80, 24);
     assert!(

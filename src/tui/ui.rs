@@ -205,8 +205,15 @@ fn draw_settings(f: &mut Frame, app: &App, area: Rect) {
             };
             let style = if sel { th.selected() } else { th.base() };
             let arrows = if sel && fl.is_choice() { "◂▸" } else { "" };
+            // The value whole when the pane is narrow: the label gives way (cut in the
+            // middle), down to 8 characters; the value is cut only below that.
+            let inner = area.width.saturating_sub(2) as usize;
+            let value_w = value.chars().count() + arrows.chars().count();
+            let label_w = width.min(inner.saturating_sub(value_w + 1)).max(8.min(width));
+            let label = middle_ellipsis(fl.label(), label_w.saturating_sub(1));
+            let value = middle_ellipsis(&value, inner.saturating_sub(label_w + arrows.chars().count()));
             Line::from(vec![
-                Span::styled(format!("{:<width$}", fl.label()), style),
+                Span::styled(format!("{label:<label_w$}"), style),
                 Span::styled(
                     format!("{value}{arrows}"),
                     if sel { style } else { Style::default().fg(th.accent) },
