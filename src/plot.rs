@@ -899,6 +899,26 @@ pub fn marker(r: &Results, index: usize) -> Figure {
 
 /// The QA view: finding `index` with its marker's raw and filtered positions zoomed to the
 /// finding (± 0.3 s), the finding's edges marked; a plate finding shows the ground reactions.
+/// Every warning of a run, one per line (no chart: the TUI's warnings view wraps and
+/// scrolls them).
+pub fn warnings(r: &Results) -> Figure {
+    let lines: Vec<String> = r
+        .warnings
+        .iter()
+        .map(|w| format!("• [{}] {}", w.stage.name(), w.message))
+        .collect();
+    Figure {
+        key: "warnings".into(),
+        title: match lines.len() {
+            0 => "No warnings".to_string(),
+            n => format!("{n} warning(s) of this analysis"),
+        },
+        panels: Vec::new(),
+        columns: 1,
+        note: (!lines.is_empty()).then(|| lines.join("\n")),
+    }
+}
+
 pub fn qa_finding(r: &Results, index: usize) -> Figure {
     let Some(q) = r.qa.get(index) else {
         return Figure {
@@ -926,17 +946,35 @@ pub fn qa_finding(r: &Results, index: usize) -> Figure {
         let t = k as f64 / rate;
         (t >= t0 && t <= t1).then_some(t)
     };
+    // Where the recording has samples in the finding (a spike, a jump, a swap): the recorded
+    // path's departure from the repaired one, so that the fault shows at its own size (a
+    // 13 mm spike on a 13 mm axis, not on the metre the marker walks). A gap: positions.
+    let in_finding = |k: usize| {
+        let t = k as f64 / rate;
+        t >= q.start_s - 0.5 / rate && t <= q.end_s + 0.5 / rate
+    };
+    let recorded_in_finding = (0..mk.raw.len()).any(|k| in_finding(k) && mk.raw[k].iter().all(|v| v.is_finite()));
     let mut panels = Vec::new();
     for (c, axis) in ["X", "Y", "Z"].iter().enumerate() {
-        let mut p = Panel::new(format!("{} {axis}", mk.name), "time (s)", "position (mm)");
-        let raw: Vec<(f64, f64)> = (0..mk.raw.len())
-            .filter_map(|k| keep(k).map(|t| (t, 1000.0 * mk.raw[k][c])))
-            .collect();
-        let fil: Vec<(f64, f64)> = (0..mk.filtered.len())
-            .filter_map(|k| keep(k).map(|t| (t, 1000.0 * mk.filtered[k][c])))
-            .collect();
-        p.push("as recorded", raw, 0, false);
-        p.push("repaired, filtered", fil, 1, true);
+        let mut p = if recorded_in_finding {
+            let mut p = Panel::new(format!("{} {axis}", mk.name), "time (s)", "recorded − repaired (mm)");
+            let dev: Vec<(f64, f64)> = (0..mk.raw.len().min(mk.filtered.len()))
+                .filter_map(|k| keep(k).map(|t| (t, 1000.0 * (mk.raw[k][c] - mk.filtered[k][c]))))
+                .collect();
+            p.push("recorded − repaired, filtered", dev, 0, false);
+            p
+        } else {
+            let mut p = Panel::new(format!("{} {axis}", mk.name), "time (s)", "position (mm)");
+            let raw: Vec<(f64, f64)> = (0..mk.raw.len())
+                .filter_map(|k| keep(k).map(|t| (t, 1000.0 * mk.raw[k][c])))
+                .collect();
+            let fil: Vec<(f64, f64)> = (0..mk.filtered.len())
+                .filter_map(|k| keep(k).map(|t| (t, 1000.0 * mk.filtered[k][c])))
+                .collect();
+            p.push("as recorded", raw, 0, false);
+            p.push("repaired, filtered", fil, 1, true);
+            p
+        };
         p.events = vec![("finding".into(), q.start_s), ("end".into(), q.end_s)];
         panels.push(p);
     }

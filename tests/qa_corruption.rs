@@ -317,9 +317,30 @@ fn the_qa_view_zooms_to_the_finding() {
             assert!(s.points.iter().all(|(x, _)| (x - ts).abs() <= 0.31), "zoomed to ±0.3 s");
         }
     }
-    // The recorded spike is in the plot (1 km off), the repaired track is not.
-    let x = &fig.panels[0].series;
-    assert!(x[0].points.iter().any(|(_, y)| y.abs() > 1e5) && x[1].points.iter().all(|(_, y)| y.abs() < 1e5));
+    // The recorded spike's departure from the repaired path is in the plot (1 km), and
+    // elsewhere the two agree.
+    let x = &fig.panels[0].series[0];
+    assert!(x.points.iter().any(|(_, y)| y.abs() > 1e5));
+    assert!(x.points.iter().filter(|(_, y)| y.abs() < 5.0).count() > x.points.len() / 2);
+    // A small spike (40 mm) is shown at its own size: the axis spans tens of millimetres,
+    // not the metre the marker walks in the window.
+    let Some(mut t) = trial("opensim-subject01.toml") else {
+        return;
+    };
+    marker(&mut t, "R.Shank.Front")[k].y += 0.04;
+    let r = run(&t);
+    let i =
+        r.qa.iter()
+            .position(|f| f.kind == FindingKind::Spike && f.channel.starts_with("R.Shank.Front"))
+            .unwrap_or_else(|| {
+                panic!(
+                    "the 40 mm spike found: {:?}",
+                    r.qa.iter().map(|f| (&f.kind, &f.channel)).collect::<Vec<_>>()
+                )
+            });
+    let fig = gaitlab::plot::qa_finding(&r, i);
+    let ((_, _), (y0, y1)) = fig.panels[1].bounds();
+    assert!(y1 - y0 < 60.0 && y1 > 15.0, "Y axis {y0}..{y1} mm");
 }
 
 /// The plates shifted 0.15 s late against the cameras, and a plate outline in the wrong

@@ -53,7 +53,7 @@ for size in 80x24 70x20; do
   sleep 0.3
   tmux send-keys -t "$S" 1
   n=1
-  for name in "Mark" "GRF" "Angle" "Mom" "React" "Resid" "Activ" "Force" "Arms" "SO" "Pow" "QA" "EMG" "Sess"; do
+  for name in "Mark" "GRF" "Angle" "Mom" "React" "Resid" "Activ" "Force" "Arms" "SO" "Pow" "QA" "EMG" "Sess" "Warn"; do
     wait_for "$name" 5
     screen | head -1 | grep -q -- "$name" || fail "$size: view $n ($name) not on the tab bar"
     screen | tail -1 | grep -q -- "? help" || fail "$size: no help hint on the status line"

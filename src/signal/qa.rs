@@ -75,6 +75,16 @@ pub enum Severity {
     Error,
 }
 
+impl Severity {
+    pub fn name(self) -> &'static str {
+        match self {
+            Severity::Info => "info",
+            Severity::Warn => "warn",
+            Severity::Error => "error",
+        }
+    }
+}
+
 /// One QA finding.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Finding {

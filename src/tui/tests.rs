@@ -68,6 +68,10 @@ fn every_view_renders_title_axes_and_legend_at_both_sizes() {
                 assert!(fig.panels.is_empty() && s.contains("no EMG"), "{s}");
                 continue;
             }
+            if view == View::Warnings {
+                assert!(fig.panels.is_empty() && s.contains("warning"), "{s}");
+                continue;
+            }
             assert!(!fig.panels.is_empty(), "{}: no panels", view.title());
             let p = &fig.panels[0];
             let cut = |t: &str, n: usize| t.chars().take(n).collect::<String>();
@@ -1082,4 +1086,35 @@ fn trial_names_are_cut_in_the_middle_and_the_status_follows_the_selection() {
     assert_eq!(app.selected, 1);
     assert!(!app.message.0.contains("analysed in"), "{}", app.message.0);
     assert!(app.message.0.starts_with(&app.entry().label), "{}", app.message.0);
+}
+
+/// The warnings view lists every warning of the analysis, whole (wrapped), and scrolls.
+#[test]
+fn the_warnings_view_shows_every_warning_wrapped() {
+    let out = std::env::temp_dir().join(format!("gaitlab-tui-warn-{}", std::process::id()));
+    let Some(shared) = common::shared_trials() else {
+        eprintln!("skipped: ../shared/trials is absent");
+        return;
+    };
+    let walk = shared.join("c3d-sample-suite/sample_01/Eb015pi.c3d");
+    let mut app = App::new(
+        vec![walk.display().to_string()],
+        Theme::load("dark").unwrap(),
+        out.clone(),
+    );
+    app.run_selected();
+    wait(&mut app);
+    let n = app.results().unwrap().warnings.len();
+    assert!(n > 5, "{n}");
+    app.view = View::Warnings;
+    let s = screen(&app, 100, 30);
+    assert!(s.contains(&format!("{n} warning(s) of this analysis")), "{s}");
+    assert!(s.contains("R_HJC: centre of rotation"), "{s}");
+    app.focus = super::app::Focus::Plot;
+    for _ in 0..5 {
+        key(&mut app, KeyCode::Down);
+    }
+    let scrolled = screen(&app, 100, 30);
+    assert_ne!(s, scrolled, "the view scrolls");
+    let _ = std::fs::remove_dir_all(&out);
 }

@@ -341,10 +341,20 @@ fn draw_plot(f: &mut Frame, app: &App, area: Rect) {
         ))];
         if let Some(n) = &fig.note {
             text.push(Line::from(""));
-            text.push(Line::from(Span::styled(n.clone(), Style::default().fg(th.warning))));
+            for line in n.lines() {
+                text.push(Line::from(Span::styled(
+                    line.to_string(),
+                    Style::default().fg(th.warning),
+                )));
+            }
         }
+        // The warnings view scrolls with ↑ ↓ (PgDn PgUp) in the plot pane.
+        let scroll = if app.view == View::Warnings { app.page as u16 } else { 0 };
         f.render_widget(
-            Paragraph::new(text).wrap(Wrap { trim: true }).style(th.base()),
+            Paragraph::new(text)
+                .wrap(Wrap { trim: true })
+                .scroll((scroll, 0))
+                .style(th.base()),
             chart_area,
         );
         return;
@@ -387,11 +397,13 @@ fn draw_side_lists(f: &mut Frame, app: &App, r: &gaitlab::pipeline::Results, inn
         let split = Layout::default()
             .direction(Direction::Horizontal)
             .constraints([
-                Constraint::Length(if inner.width >= 100 { 15 } else { 11 }),
+                Constraint::Length(if inner.width >= 100 { 15 } else { 13 }),
                 Constraint::Min(10),
             ])
             .split(inner);
-        let items: Vec<ListItem> = keys.iter().map(|k| ListItem::new(k.clone())).collect();
+        // Cut in the middle, so that the side (_r / _l) and the head (_ant, _post) stay.
+        let room = split[0].width.saturating_sub(2) as usize;
+        let items: Vec<ListItem> = keys.iter().map(|k| ListItem::new(middle_ellipsis(k, room))).collect();
         side_list(f, th, items, app.muscle, split[0]);
         chart_area = split[1];
     }
@@ -419,6 +431,21 @@ fn draw_side_lists(f: &mut Frame, app: &App, r: &gaitlab::pipeline::Results, inn
         };
         side_list(f, th, items, app.finding.min(r.qa.len().saturating_sub(1)), split[0]);
         chart_area = split[1];
+        // The selected finding's whole text, wrapped above its chart.
+        if let Some(q) = r.qa.get(app.finding.min(r.qa.len().saturating_sub(1))) {
+            let parts = Layout::default()
+                .direction(Direction::Vertical)
+                .constraints([Constraint::Length(4), Constraint::Min(6)])
+                .split(chart_area);
+            let text = format!("{} · {}: {}; {}", q.severity.name(), q.channel, q.detail, q.action);
+            f.render_widget(
+                Paragraph::new(text)
+                    .wrap(Wrap { trim: true })
+                    .style(Style::default().fg(th.foreground)),
+                parts[0],
+            );
+            chart_area = parts[1];
+        }
     }
     if app.view.lists_emg()
         && let Some(e) = r.emg.as_ref().filter(|e| !e.traces.is_empty())

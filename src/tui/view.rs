@@ -25,11 +25,13 @@ pub enum View {
     /// The trials of the list together: mean ± SD of one variable over every cycle of the
     /// included trials, both sides on their own cycles, with the normative band.
     Session,
+    /// Every warning of the trial's analysis, wrapped and scrollable.
+    Warnings,
 }
 
 impl View {
     /// Every view in tab order (keys 1…9, 0 for the first ten; [ ] reach them all).
-    pub const ALL: [View; 14] = [
+    pub const ALL: [View; 15] = [
         View::Markers,
         View::Grf,
         View::Angles,
@@ -44,6 +46,7 @@ impl View {
         View::Qa,
         View::Emg,
         View::Session,
+        View::Warnings,
     ];
 
     /// Tab title.
@@ -63,6 +66,7 @@ impl View {
             View::Qa => "QA",
             View::Emg => "EMG",
             View::Session => "Session",
+            View::Warnings => "Warnings",
         }
     }
 
@@ -83,6 +87,7 @@ impl View {
             View::Qa => "QA",
             View::Emg => "EMG",
             View::Session => "Sess",
+            View::Warnings => "Warn",
         }
     }
 
@@ -148,6 +153,7 @@ impl View {
                 marker,
                 "this trial",
             ),
+            View::Warnings => plot::warnings(r),
         }
     }
 }
