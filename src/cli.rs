@@ -889,6 +889,8 @@ mod tests {
         match d.as_str() {
             "on" => "off".into(),
             "off" => "on".into(),
+            // An optional width without a default: a journal's double column.
+            "" if it.path == "export.figure_width_mm" => "174".into(),
             _ => {
                 let x: f64 = d.parse().unwrap_or(1.0);
                 // Inside every range the settings check: a small change.

@@ -1334,6 +1334,34 @@ pub fn emg(r: &Results, channel: usize) -> Figure {
 }
 
 /// Every publication figure of a run (the SVG export set).
+/// The muscles by the most distal joint each crosses: ankle (the triceps surae, the
+/// dorsiflexors, the evertors), knee (the hamstrings, rectus femoris, the vasti), hip (the
+/// rest); indices into [`muscle_keys`]. Empty groups are left out.
+pub fn muscle_groups(r: &Results) -> Vec<(&'static str, Vec<usize>)> {
+    let (Some(g), Some(m)) = (&r.muscles, &r.motion) else {
+        return Vec::new();
+    };
+    let joints = &m.calibrated.model.tables.joints;
+    let mut groups: Vec<(&'static str, Vec<usize>)> = vec![("hip", vec![]), ("knee", vec![]), ("ankle", vec![])];
+    for (mi, mu) in g.set.muscles.iter().enumerate() {
+        let crosses = |what: &str| {
+            mu.crossed_joints
+                .iter()
+                .any(|&j| joints.get(j).is_some_and(|jt| jt.key.ends_with(what)))
+        };
+        let group = if crosses("_ankle") {
+            2
+        } else if crosses("_knee") {
+            1
+        } else {
+            0
+        };
+        groups[group].1.push(mi);
+    }
+    groups.retain(|(_, v)| !v.is_empty());
+    groups
+}
+
 pub fn all_figures(r: &Results) -> Vec<Figure> {
     let all: Vec<usize> = (0..muscle_keys(r).len()).collect();
     let mut v = vec![ground_reactions(r), joint_angles(r)];
@@ -1345,6 +1373,19 @@ pub fn all_figures(r: &Results) -> Vec<Figure> {
     }
     if !r.optimization.is_empty() {
         v.extend([activations(r, &all), muscle_forces(r, &all), so_status(r)]);
+        // The same by group, each a size a journal page holds.
+        for (group, selection) in muscle_groups(r) {
+            let mut a = activations(r, &selection);
+            a.key = format!("activations_{group}");
+            a.title = format!("Muscle activations: {group} muscles");
+            // Two columns: 163 mm at the natural size, a journal's double column.
+            a.columns = 2;
+            let mut f = muscle_forces(r, &selection);
+            f.columns = 2;
+            f.key = format!("muscle_forces_{group}");
+            f.title = format!("Muscle forces (fibre, active + passive): {group} muscles");
+            v.extend([a, f]);
+        }
     }
     if let Some(e) = &r.emg {
         v.extend((0..e.traces.len()).map(|k| emg(r, k)));

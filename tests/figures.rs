@@ -51,8 +51,9 @@ fn number(s: &str) -> Option<f64> {
 
 /// Tick labels of one axis: runs of numbers along a line (same x for y ticks, same y for x
 /// ticks); a new panel starts where the gap to the previous label is wider than 1.4 × the
-/// line's tick spacing (the panel gutter), as a reader sees it.
-fn axis_runs(labels: &mut [(f64, f64, String)]) -> Vec<Vec<String>> {
+/// line's tick spacing (the panel gutter) or the values start again, as a reader sees it.
+/// Within a run, neighbouring labels must differ ("0, 0, 1, 2, 2" is what this catches).
+fn axis_runs(labels: &mut [(f64, f64, String)], descending: bool) -> Vec<Vec<String>> {
     labels.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
     let mut runs: Vec<Vec<String>> = Vec::new();
     let mut i = 0;
@@ -70,7 +71,11 @@ fn axis_runs(labels: &mut [(f64, f64, String)]) -> Vec<Vec<String>> {
             .fold(f64::INFINITY, f64::min);
         let mut run = vec![row[0].2.clone()];
         for w in row.windows(2) {
-            if w[1].1 - w[0].1 > 1.4 * spacing {
+            // A new axis: past a gutter, or where the values start again (the next panel's
+            // top tick above this one's bottom, the next panel's 0 after this one's 100).
+            let (a, b) = (number(&w[0].2).unwrap_or(0.0), number(&w[1].2).unwrap_or(0.0));
+            let restarts = if descending { b > a } else { b < a };
+            if w[1].1 - w[0].1 > 1.4 * spacing || restarts {
                 runs.push(std::mem::take(&mut run));
             }
             run.push(w[1].2.clone());
@@ -95,9 +100,11 @@ fn check(path: &Path, problems: &mut Vec<String>) {
     if w < 400.0 {
         problems.push(format!("{name}: canvas {w} px wide"));
     }
-    if root.attribute("data-width-mm").is_none() {
+    let stated_mm = root.attribute("data-width-mm").and_then(|v| v.parse::<f64>().ok());
+    if stated_mm.is_none() {
         problems.push(format!("{name}: no printed size"));
     }
+    let scale = stated_mm.map_or(1.0, |mm| w / (mm * 96.0 / 25.4));
     let (mut y_ticks, mut x_ticks) = (Vec::new(), Vec::new());
     for t in texts(&doc) {
         let width = if t.rotated {
@@ -112,6 +119,10 @@ fn check(path: &Path, problems: &mut Vec<String>) {
         };
         if x0 < -0.5 || x0 + width > w + 0.5 || t.y < -0.5 || t.y + t.size > h + 0.5 {
             problems.push(format!("{name}: '{}' outside the {w}×{h} canvas", t.s));
+        }
+        // 7 pt at the stated size (96 px per inch: 9.33 px, times the canvas' px per stated px).
+        if t.size < 9.3 * scale {
+            problems.push(format!("{name}: '{}' in {:.1} px type (under 7 pt)", t.s, t.size));
         }
         if ["↑", "↓", "←", "→", "selects", "press ", "(Enter", "Esc"]
             .iter()
@@ -128,13 +139,13 @@ fn check(path: &Path, problems: &mut Vec<String>) {
         }
     }
     for (labels, axis) in [(&mut y_ticks, "y"), (&mut x_ticks, "x")] {
-        for run in axis_runs(labels) {
+        for run in axis_runs(labels, axis == "y") {
             let values: Vec<f64> = run.iter().filter_map(|s| number(s)).collect();
             let ordered = values
                 .windows(2)
                 .all(|v| if axis == "y" { v[0] > v[1] } else { v[0] < v[1] });
             if !ordered {
-                problems.push(format!("{name}: {axis} ticks not distinct and in order: {run:?}"));
+                problems.push(format!("{name}: {axis} ticks repeat: {run:?}"));
             }
         }
     }
@@ -192,6 +203,39 @@ fn every_figure_run_and_batch_write_passes_the_figure_checks() {
         assert!(o.status.success(), "batch: {}", String::from_utf8_lossy(&o.stderr));
         runs.push(("batch".into(), batch));
     }
+    // For a journal's double and single column: the panels reflow, the canvas is that wide.
+    for mm in ["174", "85"] {
+        let dir = out.join(format!("demo-{mm}mm"));
+        let o = gaitlab(&[
+            "run",
+            "demo",
+            "--svg",
+            "--figure-width-mm",
+            mm,
+            "--out",
+            dir.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        for p in svgs(&dir) {
+            let text = std::fs::read_to_string(&p).unwrap();
+            let doc = roxmltree::Document::parse(&text).unwrap();
+            let w: f64 = doc.root_element().attribute("data-width-mm").unwrap().parse().unwrap();
+            let want: f64 = mm.parse().unwrap();
+            assert!((w - want).abs() <= 1.0, "{}: {w} mm wide, asked {want}", p.display());
+        }
+        runs.push((format!("demo at {mm} mm"), dir));
+    }
+    let bad = out.join("x");
+    let o = gaitlab(&[
+        "run",
+        "demo",
+        "--svg",
+        "--figure-width-mm",
+        "20",
+        "--out",
+        bad.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("figure_width_mm"));
     let mut problems = Vec::new();
     let mut n = 0;
     for (_, dir) in &runs {

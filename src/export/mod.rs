@@ -62,7 +62,11 @@ fn write_all_into(
     files.extend(muscles::write_muscles(dir, r)?);
     files.extend(cycles::write_cycles(dir, &trial.name, r)?);
     if o.svg {
-        files.extend(svg::write_figures(&dir.join("figures"), &crate::plot::all_figures(r))?);
+        files.extend(svg::write_figures(
+            &dir.join("figures"),
+            &crate::plot::all_figures(r),
+            o.figure_width_mm,
+        )?);
     }
     if let Some(f) = o.saga.then(|| saga::from_results(&trial.name, r)).flatten() {
         let p = dir.join(format!("{}.saga", safe_stem(&trial.name)));

@@ -1,10 +1,13 @@
 //! SVG figures with plotters (SVG backend only: text is written as `<text>` elements, no
-//! font files needed). Panels are sized for a journal column: 260 × 190 px each (≈ 6.9 ×
-//! 5 cm at 96 dpi), colours from the Okabe–Ito colour-blind-safe palette.
+//! font files needed). A panel is 300 × 230 px at its natural size (79 × 61 mm at 96 dpi: a
+//! journal's single column), every text at least 7 pt at the size the SVG states
+//! (`data-width-mm`); `--figure-width-mm` reflows the panels for a printed width. Colours
+//! from the Okabe–Ito colour-blind-safe palette.
 
 use crate::error::{Error, Result};
 use crate::plot::{Figure, Panel};
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::path::{Path, PathBuf};
 
 /// Okabe–Ito palette (black first).
@@ -19,18 +22,28 @@ pub(crate) const PALETTE: [RGBColor; 8] = [
     RGBColor(240, 228, 66),
 ];
 
-const PANEL_W: u32 = 260;
-const PANEL_H: u32 = 190;
+/// A panel at its natural size: 300 px = 79 mm at 96 px per inch, a journal's single column.
+const PANEL_W: u32 = 300;
+const PANEL_H: u32 = 230;
+/// Narrowest panel a figure width may reflow to.
+const PANEL_MIN_W: u32 = 280;
 /// No figure narrower than this (a single panel with its legend and title).
 const MIN_W: u32 = 420;
 /// Blank border round the canvas, so that no tick or label touches its edge.
 const PAD: u32 = 8;
+/// plotters writes a font of n px as 0.806·n px; the sizes below are chosen so that every
+/// text is at least 7 pt (9.33 px) at the figure's stated size.
+const FONT_SCALE: f64 = 0.806;
 /// Title font size (px) and the width of one of its characters, generously estimated.
-const TITLE_PX: u32 = 13;
-const TITLE_CHAR_W: f64 = 0.6 * TITLE_PX as f64;
-/// Legend font size (px) and its character width.
-const LEGEND_PX: u32 = 8;
-const LEGEND_CHAR_W: i32 = 5;
+const TITLE_PX: u32 = 16;
+const TITLE_CHAR_W: f64 = 0.6 * TITLE_PX as f64 * FONT_SCALE;
+/// Panel caption, tick and axis label, legend sizes (px, as requested from plotters).
+const CAPTION_PX: u32 = 13;
+const LABEL_PX: u32 = 12;
+const LEGEND_PX: u32 = 12;
+const LEGEND_CHAR_W: i32 = 6;
+/// Pixels per millimetre at 96 px per inch.
+const PX_PER_MM: f64 = 96.0 / 25.4;
 const FONT: &str = "sans-serif";
 
 fn err(e: impl std::fmt::Display) -> Error {
@@ -38,12 +51,53 @@ fn err(e: impl std::fmt::Display) -> Error {
 }
 
 /// Height of a legend strip (px).
-const LEGEND_H: u32 = 14;
+const LEGEND_H: u32 = 18;
+
+/// Every length of a figure scaled by `k`: a figure printed narrower than its layout needs
+/// (a single column) is laid out at k > 1, so that its canvas stays 420 px or more and its
+/// text 7 pt at the width it states.
+#[derive(Debug, Clone, Copy)]
+struct Metrics {
+    k: f64,
+}
+
+impl Metrics {
+    fn px(self, n: u32) -> u32 {
+        (n as f64 * self.k).round() as u32
+    }
+    fn pi(self, n: i32) -> i32 {
+        (n as f64 * self.k).round() as i32
+    }
+}
 
 /// Render a figure to SVG text. Legends never cover data: a legend shared by every panel is
 /// one strip under the title, a panel's own legend a strip under that panel.
 pub fn render(fig: &Figure) -> Result<String> {
-    let cols = fig.columns.max(1).min(fig.panels.len().max(1));
+    render_sized(fig, None)
+}
+
+/// Render a figure for a printed width (mm): the panels reflow into as many columns of at
+/// least [`PANEL_MIN_W`] px as the width holds, so that the text stays 7 pt or larger when the
+/// figure is printed that wide. None: the figure's own columns at their natural size.
+pub fn render_sized(fig: &Figure, width_mm: Option<f64>) -> Result<String> {
+    let n_panels = fig.panels.len().max(1);
+    let (cols, panel_w, m) = match width_mm {
+        Some(mm) => {
+            let natural = mm * PX_PER_MM;
+            let m = Metrics {
+                k: (MIN_W as f64 / natural).max(1.0),
+            };
+            let avail = ((natural * m.k).round() as u32).saturating_sub(2 * m.px(PAD));
+            let cols = ((avail / m.px(PANEL_MIN_W)) as usize).clamp(1, n_panels);
+            (cols, avail / cols as u32, m)
+        }
+        None => {
+            let cols = fig.columns.max(1).min(n_panels);
+            (cols, PANEL_W.max(MIN_W.div_ceil(cols as u32)), Metrics { k: 1.0 })
+        }
+    };
+    let pad = m.px(PAD);
+    let legend_h = m.px(LEGEND_H);
     let rows = fig.panels.len().div_ceil(cols).max(1);
     // Small multiples with the same series share one legend.
     let labels = |p: &Panel| p.series.iter().map(|s| s.label.clone()).collect::<Vec<_>>();
@@ -51,55 +105,62 @@ pub fn render(fig: &Figure) -> Result<String> {
     let drawn: Vec<&Panel> = fig.panels.iter().filter(|p| !p.is_blank()).collect();
     let shared = drawn.len() > 1 && drawn.windows(2).all(|w| labels(w[0]) == labels(w[1]));
     let has_legend = |p: &Panel| p.series.iter().any(|s| !s.label.is_empty());
-    let panel_w = PANEL_W.max(MIN_W.div_ceil(cols as u32));
-    let w = panel_w * cols as u32 + 2 * PAD;
+    let w = panel_w * cols as u32 + 2 * pad;
     // The title wrapped to the canvas; the legends wrapped to their strip.
-    let title_lines = wrap(&fig.title, ((w - 2 * PAD) as f64 / TITLE_CHAR_W) as usize);
-    let title_h = 10 + (TITLE_PX + 4) * title_lines.len() as u32;
+    let title_lines = wrap(&fig.title, ((w - 2 * pad) as f64 / (TITLE_CHAR_W * m.k)) as usize);
+    let title_h = m.px(10) + m.px(TITLE_PX + 4) * title_lines.len() as u32;
     let shared_rows = match drawn.first() {
-        Some(p) if shared && has_legend(p) => legend_rows(p, w as i32 - 2 * PAD as i32),
+        Some(p) if shared && has_legend(p) => legend_rows(p, w as i32 - 2 * pad as i32, m),
         _ => 0,
     };
-    let head_h = title_h + LEGEND_H * shared_rows as u32;
+    let head_h = title_h + legend_h * shared_rows as u32;
     let own_rows = if shared {
         0
     } else {
-        drawn.iter().map(|p| legend_rows(p, panel_w as i32)).max().unwrap_or(0)
+        drawn
+            .iter()
+            .map(|p| legend_rows(p, panel_w as i32, m))
+            .max()
+            .unwrap_or(0)
     };
-    let panel_h = PANEL_H + LEGEND_H * own_rows as u32;
-    let h = panel_h * rows as u32 + head_h + 2 * PAD;
+    let panel_h = m.px(PANEL_H) + legend_h * own_rows as u32;
+    let h = panel_h * rows as u32 + head_h + 2 * pad;
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
-        let inner = root.margin(PAD, PAD, PAD, PAD);
+        let inner = root.margin(pad, pad, pad, pad);
         let (head, body) = inner.split_vertically(head_h);
-        let title_font = TextStyle::from((FONT, TITLE_PX).into_font()).color(&BLACK);
+        let title_font = TextStyle::from((FONT, m.px(TITLE_PX)).into_font()).color(&BLACK);
         for (i, line) in title_lines.iter().enumerate() {
-            head.draw_text(line, &title_font, (0, 4 + (TITLE_PX as i32 + 4) * i as i32))
+            head.draw_text(line, &title_font, (0, m.pi(4) + m.pi(TITLE_PX as i32 + 4) * i as i32))
                 .map_err(err)?;
         }
         if shared && let Some(p) = drawn.first() {
-            draw_legend(&head, p, title_h as i32)?;
+            draw_legend(&head, p, title_h as i32, m)?;
         }
         let areas = body.split_evenly((rows, cols));
         for (area, panel) in areas.iter().zip(&fig.panels) {
             if shared || !has_legend(panel) {
-                draw_panel(area, panel)?;
+                draw_panel(area, panel, m)?;
             } else {
-                let strip = LEGEND_H * own_rows as u32;
+                let strip = legend_h * own_rows as u32;
                 let (chart, legend) = area.split_vertically(area.dim_in_pixel().1.saturating_sub(strip));
-                draw_panel(&chart, panel)?;
-                draw_legend(&legend, panel, 0)?;
+                draw_panel(&chart, panel, m)?;
+                draw_legend(&legend, panel, 0, m)?;
             }
         }
         root.present().map_err(err)?;
     }
     // The size as printed, for a journal's column (96 px per inch).
-    let mm = |px: u32| px as f64 * 25.4 / 96.0;
+    let mm = |px: u32| px as f64 / PX_PER_MM;
     Ok(svg.replacen(
         "<svg ",
-        &format!("<svg data-width-mm=\"{:.0}\" data-height-mm=\"{:.0}\" ", mm(w), mm(h)),
+        &format!(
+            "<svg data-width-mm=\"{:.0}\" data-height-mm=\"{:.0}\" ",
+            mm(w) / m.k,
+            mm(h) / m.k
+        ),
         1,
     ))
 }
@@ -140,17 +201,17 @@ fn legend_entries(p: &Panel) -> Vec<(String, Option<&crate::plot::Series>, bool)
 }
 
 /// Width (px) of one legend entry: its sample, its label, a gap.
-fn entry_w(label: &str, sample: bool) -> i32 {
-    (if sample { 20 } else { 0 }) + LEGEND_CHAR_W * label.chars().count() as i32 + 10
+fn entry_w(label: &str, sample: bool, m: Metrics) -> i32 {
+    m.pi((if sample { 20 } else { 0 }) + LEGEND_CHAR_W * label.chars().count() as i32 + 10)
 }
 
 /// Legend entries laid out in rows of `width` px: (row, x) per entry.
-fn legend_layout(p: &Panel, width: i32) -> Vec<(usize, i32)> {
+fn legend_layout(p: &Panel, width: i32, m: Metrics) -> Vec<(usize, i32)> {
     let (mut row, mut x) = (0usize, 0i32);
     legend_entries(p)
         .iter()
         .map(|(label, series, band)| {
-            let w = entry_w(label, series.is_some() || *band);
+            let w = entry_w(label, series.is_some() || *band, m);
             if x > 0 && x + w > width {
                 row += 1;
                 x = 0;
@@ -163,49 +224,56 @@ fn legend_layout(p: &Panel, width: i32) -> Vec<(usize, i32)> {
 }
 
 /// Rows a panel's legend takes in `width` px (0 without one).
-fn legend_rows(p: &Panel, width: i32) -> usize {
-    legend_layout(p, width).last().map_or(0, |(r, _)| r + 1)
+fn legend_rows(p: &Panel, width: i32, m: Metrics) -> usize {
+    legend_layout(p, width, m).last().map_or(0, |(r, _)| r + 1)
 }
 
 /// The legend entries (a line in the series' style, then its label) in rows from height `y`,
 /// wrapped to the area's width so that none falls outside the canvas.
-fn draw_legend<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>, p: &Panel, y: i32) -> Result<()>
+fn draw_legend<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    p: &Panel,
+    y: i32,
+    m: Metrics,
+) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
-    let font = TextStyle::from((FONT, LEGEND_PX).into_font()).color(&RGBColor(40, 40, 40));
+    let font = TextStyle::from((FONT, m.px(LEGEND_PX)).into_font()).color(&RGBColor(40, 40, 40));
     let width = area.dim_in_pixel().0 as i32;
-    let layout = legend_layout(p, width);
+    let layout = legend_layout(p, width, m);
+    let legend_h = m.pi(LEGEND_H as i32);
     for ((label, series, band), (row, x)) in legend_entries(p).iter().zip(layout) {
-        let mid = y + LEGEND_H as i32 * row as i32 + LEGEND_H as i32 / 2;
+        let mid = y + legend_h * row as i32 + legend_h / 2;
         let mut text_x = x;
         if let Some(s) = series {
             let color = PALETTE[s.color % PALETTE.len()];
-            let style = color.stroke_width(if s.dashed { 1 } else { 2 });
+            let style = color.stroke_width(m.px(if s.dashed { 1 } else { 2 }));
             if s.dashed {
                 for k in 0..3 {
-                    area.draw(&PathElement::new(vec![(x + 6 * k, mid), (x + 6 * k + 4, mid)], style))
+                    let x0 = x + m.pi(6 * k);
+                    area.draw(&PathElement::new(vec![(x0, mid), (x0 + m.pi(4), mid)], style))
                         .map_err(err)?;
                 }
             } else {
-                area.draw(&PathElement::new(vec![(x, mid), (x + 16, mid)], style))
+                area.draw(&PathElement::new(vec![(x, mid), (x + m.pi(16), mid)], style))
                     .map_err(err)?;
             }
-            text_x += 20;
+            text_x += m.pi(20);
         } else if *band {
             area.draw(&Rectangle::new(
-                [(x, mid - 4), (x + 16, mid + 4)],
+                [(x, mid - m.pi(4)), (x + m.pi(16), mid + m.pi(4))],
                 RGBColor(200, 200, 200).filled(),
             ))
             .map_err(err)?;
-            text_x += 20;
+            text_x += m.pi(20);
         }
-        area.draw_text(label, &font, (text_x, mid - 5)).map_err(err)?;
+        area.draw_text(label, &font, (text_x, mid - m.pi(6))).map_err(err)?;
     }
     Ok(())
 }
 
-fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>, p: &Panel) -> Result<()>
+fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>, p: &Panel, m: Metrics) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
@@ -215,21 +283,24 @@ where
     let ((x0, x1), (y0, y1)) = p.bounds();
     // Tick labels with the decimals the finest tick step plotters may choose needs.
     let (x_dec, y_dec) = (crate::plot::nice_step(x1 - x0, 12), crate::plot::nice_step(y1 - y0, 10));
-    let caption = clip(&p.title, (area.dim_in_pixel().0 as f64 / (0.6 * 10.0)) as usize);
+    let caption = clip(
+        &p.title,
+        (area.dim_in_pixel().0 as f64 / (0.6 * m.px(CAPTION_PX) as f64 * FONT_SCALE)) as usize,
+    );
     let mut chart = ChartBuilder::on(area)
-        .caption(&caption, (FONT, 10))
-        .margin(4)
-        .margin_right(14)
-        .x_label_area_size(28)
-        .y_label_area_size(40)
+        .caption(&caption, (FONT, m.px(CAPTION_PX)))
+        .margin(m.px(4))
+        .margin_right(m.px(16))
+        .x_label_area_size(m.px(36))
+        .y_label_area_size(m.px(54))
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(err)?;
     chart
         .configure_mesh()
         .x_desc(p.x_label.as_str())
         .y_desc(p.y_label.as_str())
-        .label_style((FONT, 9))
-        .axis_desc_style((FONT, 9))
+        .label_style((FONT, m.px(LABEL_PX)))
+        .axis_desc_style((FONT, m.px(LABEL_PX)))
         .x_labels(6)
         .y_labels(5)
         .x_label_formatter(&|x| crate::plot::tick_label(*x, x_dec))
@@ -278,12 +349,20 @@ where
                 RGBColor(120, 120, 120).stroke_width(1),
             ))
             .map_err(err)?;
+        // Just beside its line, so that the line does not strike a letter: to its right, or
+        // to its left in the right third of the panel (where it would leave the canvas).
+        let left = *x > x0 + 0.66 * (x1 - x0);
+        let font = (FONT, m.px(LABEL_PX)).into_font().color(&RGBColor(90, 90, 90));
+        let (dx, font) = if left {
+            (-0.012, font.pos(Pos::new(HPos::Right, VPos::Top)))
+        } else {
+            (0.012, font)
+        };
         chart
             .draw_series([Text::new(
                 label.clone(),
-                // Just right of its line, so that the line does not strike the first letter.
-                (*x + 0.012 * (x1 - x0), y1 - drop * (y1 - y0)),
-                (FONT, 8).into_font().color(&RGBColor(90, 90, 90)),
+                (*x + dx * (x1 - x0), y1 - drop * (y1 - y0)),
+                font,
             )])
             .map_err(err)?;
     }
@@ -291,7 +370,7 @@ where
         let color = PALETTE[s.color % PALETTE.len()];
         // Dense signals (raw EMG) in a thin line, so that their shape shows.
         let thin = s.dashed || s.points.len() > 2000;
-        let style = color.stroke_width(if thin { 1 } else { 2 });
+        let style = color.stroke_width(m.px(if thin { 1 } else { 2 }));
         for run in Panel::runs(s) {
             if s.dashed {
                 chart
@@ -315,13 +394,14 @@ fn clip(title: &str, width: usize) -> String {
     s
 }
 
-/// Write every figure of a run into `dir` (created), atomically, as `<key>.svg`.
-pub fn write_figures(dir: &Path, figures: &[Figure]) -> Result<Vec<PathBuf>> {
+/// Write every figure of a run into `dir` (created), atomically, as `<key>.svg`, for a
+/// printed width when given (see [`render_sized`]).
+pub fn write_figures(dir: &Path, figures: &[Figure], width_mm: Option<f64>) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let mut out = Vec::new();
     for f in figures {
         let p = dir.join(format!("{}.svg", f.key));
-        crate::io::atomic_write(&p, render(f)?.as_bytes())?;
+        crate::io::atomic_write(&p, render_sized(f, width_mm)?.as_bytes())?;
         out.push(p);
     }
     Ok(out)

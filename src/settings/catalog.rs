@@ -172,6 +172,14 @@ pub const ITEMS: &[Item] = &[
     },
     Item {
         tui: false,
+        ..item(
+            "export.figure_width_mm",
+            "figure-width-mm",
+            "Width the figures are printed at, in mm (85: a journal's single column, 174: double): panels reflow to fit with text of at least 7 pt",
+        )
+    },
+    Item {
+        tui: false,
         switch: true,
         ..item(
             "export.saga",

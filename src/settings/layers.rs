@@ -98,7 +98,13 @@ const DEPRECATED: &[(&str, &str)] = &[
 ];
 
 /// Paths that are valid though absent from the defaults (optional values).
-const OPTIONAL: &[&str] = &["cycle.start_s", "cycle.end_s", "cycle.side", "cycle.label"];
+const OPTIONAL: &[&str] = &[
+    "cycle.start_s",
+    "cycle.end_s",
+    "cycle.side",
+    "cycle.label",
+    "export.figure_width_mm",
+];
 
 impl Layer {
     /// An empty layer.

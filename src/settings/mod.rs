@@ -53,6 +53,9 @@ impl Settings {
         self.muscles.validate()?;
         self.optimization.validate()?;
         self.emg.validate()?;
+        self.export
+            .validate()
+            .map_err(|m| crate::error::Error::setting("export.figure_width_mm", m))?;
         self.cycle.validate()
     }
     /// The settings every stage before the muscles depends on: results computed with the

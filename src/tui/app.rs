@@ -1419,6 +1419,7 @@ impl App {
             saga: true,
             sto: true,
             c3d: true,
+            ..effective.settings.export
         };
         let dir = self.out_dir.join(gaitlab::export::safe_stem(&trial.name));
         // The figure is built here (it is what the screen shows); the files are written by the job.
@@ -1446,8 +1447,12 @@ impl App {
             let written = match figure {
                 None => gaitlab::export::write_run(&dir, &trial, &r, &effective)
                     .map(|f| format!("exported {} files to {}", f.len(), dir.display())),
-                Some(fig) => gaitlab::export::svg::write_figures(&dir.join("figures"), &[fig])
-                    .map(|f| f.first().map(|p| format!("wrote {}", p.display())).unwrap_or_default()),
+                Some(fig) => gaitlab::export::svg::write_figures(
+                    &dir.join("figures"),
+                    &[fig],
+                    effective.settings.export.figure_width_mm,
+                )
+                .map(|f| f.first().map(|p| format!("wrote {}", p.display())).unwrap_or_default()),
             };
             Outcome::Exported(written.map_err(|e| e.to_string()))
         });
