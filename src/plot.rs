@@ -1287,6 +1287,23 @@ pub fn emg(r: &Results, channel: usize) -> Figure {
     }
     let s = &e.settings;
     let mv = |v: &[f64]| zip(&t.time_s, v.iter().map(|x| 1000.0 * x));
+    // Surface EMG is under ~5 mV at the skin: larger values are the amplifier's output as
+    // the recorder stored it (an ANC stores A/D counts: counts · range / 2^(bits − 1)); the
+    // gain is not in the file, so it is not applied, and the axis says so.
+    let peak_mv = t
+        .raw_v
+        .iter()
+        .map(|x| 1000.0 * x.abs())
+        .filter(|x| x.is_finite())
+        .fold(0.0, f64::max);
+    let (unit, scale_note) = if peak_mv > 20.0 {
+        (
+            "mV (amplifier output)",
+            " — in mV as the recorder stored them: the amplifier's output, its gain not in the file and not applied",
+        )
+    } else {
+        ("mV", "")
+    };
     let mut panels = Vec::new();
     for (title, v, color) in [
         (format!("{} {}{side}: raw", t.name, t.label), &t.raw_v, 0),
@@ -1301,7 +1318,7 @@ pub fn emg(r: &Results, channel: usize) -> Figure {
             3,
         ),
     ] {
-        let mut p = Panel::new(title, "time (s)", "mV");
+        let mut p = Panel::new(title, "time (s)", unit);
         p.push(t.name.clone(), mv(v), color, false);
         p.events = events.clone();
         panels.push(p);
@@ -1326,7 +1343,7 @@ pub fn emg(r: &Results, channel: usize) -> Figure {
     }
     Figure {
         key: format!("emg_{}", t.name),
-        title: format!("EMG {} (one of {} channels)", t.name, e.traces.len()),
+        title: format!("EMG {} (one of {} channels){scale_note}", t.name, e.traces.len()),
         panels,
         columns: 1,
         note: None,

@@ -427,6 +427,10 @@ pub struct App {
     pub help: bool,
     /// Help overlay: first line shown (↑ ↓ scroll it).
     pub help_scroll: usize,
+    /// Help overlay: the text searched for (`/` starts a search; Enter keeps it, Esc clears).
+    pub help_search: Option<String>,
+    /// Help overlay: typing into the search.
+    pub help_typing: bool,
     /// Zoom (z): the chart takes the whole width, the trial and settings panes hidden.
     pub zoom: bool,
     /// The running session analysis: (analysed, failed, to do).
@@ -517,6 +521,8 @@ impl App {
             ),
             help: false,
             help_scroll: 0,
+            help_search: None,
+            help_typing: false,
             zoom: false,
             session_tally: (0, 0, 0),
             theme,
@@ -1105,6 +1111,28 @@ impl App {
             }
             return;
         }
+        if self.help && self.help_typing {
+            let search = self.help_search.get_or_insert_with(String::new);
+            match k.code {
+                KeyCode::Enter => self.help_typing = false,
+                KeyCode::Esc => {
+                    self.help_typing = false;
+                    self.help_search = None;
+                }
+                KeyCode::Backspace => {
+                    search.pop();
+                }
+                KeyCode::Char(c) if search.len() < 24 => search.push(c),
+                _ => {}
+            }
+            self.help_scroll = 0;
+            return;
+        }
+        if self.help && k.code == KeyCode::Char('/') {
+            self.help_typing = true;
+            self.help_search = Some(String::new());
+            return;
+        }
         let Some(a) = keys::action(&k) else { return };
         if self.help {
             match a {
@@ -1134,6 +1162,7 @@ impl App {
             Action::Help => {
                 self.help = true;
                 self.help_scroll = 0;
+                self.help_search = None;
             }
             Action::Zoom => self.zoom = !self.zoom,
             Action::Escape => {}

@@ -38,7 +38,11 @@ pub enum Action {
 /// (keys shown in the help, description, action).
 pub const BINDINGS: &[(&str, &str, Action)] = &[
     ("q, Ctrl-C", "quit (cancels a running analysis)", Action::Quit),
-    ("?", "show / hide this help (↑ ↓ PgUp PgDn scroll it)", Action::Help),
+    (
+        "?",
+        "show / hide this help (↑ ↓ PgUp PgDn scroll it, / searches it)",
+        Action::Help,
+    ),
     ("z", "zoom: hide / show the trial and settings panes", Action::Zoom),
     (
         "Tab, Shift-Tab",
@@ -89,6 +93,36 @@ pub const BINDINGS: &[(&str, &str, Action)] = &[
         Action::Toggle,
     ),
 ];
+
+/// The help's headings, in order.
+pub const GROUPS: [&str; 5] = [
+    "Everywhere",
+    "Panes (trials, settings, plot)",
+    "Views and charts",
+    "Analysis and export",
+    "Session view",
+];
+
+/// The heading a binding is listed under in the help: what it acts on (one of [`GROUPS`]).
+pub fn group(a: Action) -> &'static str {
+    match a {
+        Action::Quit | Action::Help | Action::Zoom | Action::Theme | Action::Escape => "Everywhere",
+        Action::FocusNext
+        | Action::FocusPrev
+        | Action::Up
+        | Action::Down
+        | Action::Left
+        | Action::Right
+        | Action::Enter => "Panes (trials, settings, plot)",
+        Action::Tab(_) | Action::NextTab | Action::PrevTab | Action::NextPage | Action::PrevPage | Action::Side => {
+            "Views and charts"
+        }
+        Action::Run | Action::Cancel | Action::ExportView | Action::ExportAll | Action::WriteSubject => {
+            "Analysis and export"
+        }
+        Action::Toggle => "Session view",
+    }
+}
 
 /// Map a key press to an action (None: not bound; text edits take keys before this).
 pub fn action(k: &KeyEvent) -> Option<Action> {

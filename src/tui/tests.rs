@@ -1118,3 +1118,26 @@ fn the_warnings_view_shows_every_warning_wrapped() {
     assert_ne!(s, scrolled, "the view scrolls");
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// The help is grouped by what the keys act on and searchable: `/` then text lists the
+/// matching keys only.
+#[test]
+fn the_help_is_grouped_and_searchable() {
+    let mut app = app_with_demo();
+    key(&mut app, KeyCode::Char('?'));
+    let s = screen(&app, 100, 40);
+    for g in super::keys::GROUPS {
+        assert!(s.contains(g), "heading {g}\n{s}");
+    }
+    key(&mut app, KeyCode::Char('/'));
+    for c in "export".chars() {
+        key(&mut app, KeyCode::Char(c));
+    }
+    key(&mut app, KeyCode::Enter);
+    let s = screen(&app, 100, 40);
+    assert!(s.contains("export the current view as SVG"), "{s}");
+    assert!(!s.contains("next colour theme"), "only the matches\n{s}");
+    assert!(app.help, "Enter keeps the help open");
+    key(&mut app, KeyCode::Esc);
+    assert!(!app.help);
+}

@@ -715,9 +715,29 @@ fn draw_help(f: &mut Frame, app: &App, area: Rect) {
     };
     let key_w = 15usize;
     let text_w = (w as usize).saturating_sub(key_w + 2).max(10);
-    // Each binding's description wrapped under its own column, so that nothing is cut.
+    // The bindings that match the search, under their group's heading; each description
+    // wrapped under its own column, so that nothing is cut.
+    let needle = app.help_search.as_deref().unwrap_or("").to_lowercase();
+    let mut shown: Vec<&(&str, &str, super::keys::Action)> = BINDINGS
+        .iter()
+        .filter(|(k, d, _)| {
+            needle.is_empty() || k.to_lowercase().contains(&needle) || d.to_lowercase().contains(&needle)
+        })
+        .collect();
+    shown.sort_by_key(|(_, _, a)| super::keys::GROUPS.iter().position(|g| *g == super::keys::group(*a)));
     let mut lines: Vec<Line> = Vec::new();
-    for (k, d, _) in BINDINGS.iter().skip(app.help_scroll) {
+    let mut heading = "";
+    for (k, d, a) in shown.iter().skip(app.help_scroll) {
+        let g = super::keys::group(*a);
+        if g != heading {
+            heading = g;
+            lines.push(Line::from(Span::styled(
+                g.to_string(),
+                Style::default()
+                    .fg(th.foreground)
+                    .add_modifier(Modifier::BOLD | Modifier::UNDERLINED),
+            )));
+        }
         let mut first = true;
         for chunk in wrap_words(d, text_w) {
             let key = if first {
@@ -732,11 +752,18 @@ fn draw_help(f: &mut Frame, app: &App, area: Rect) {
             ]));
         }
     }
-    let shown = app.help_scroll + 1;
-    let title = format!(
-        "Keys {shown}/{} · ↑↓ PgUp PgDn scroll · Esc or ? closes",
-        BINDINGS.len()
-    );
+    let title = match (&app.help_search, app.help_typing) {
+        (Some(s), true) => format!("Keys matching /{s}▏ · Enter keeps · Esc clears"),
+        (Some(s), false) => format!("Keys matching /{s} ({}) · Esc or ? closes", shown.len()),
+        _ => format!(
+            "Keys {}/{} · ↑↓ scroll · / search · Esc or ? closes",
+            app.help_scroll + 1,
+            BINDINGS.len()
+        ),
+    };
+    if shown.is_empty() {
+        lines.push(Line::from(format!("no key matches '{needle}'")));
+    }
     f.render_widget(Clear, r);
     f.render_widget(
         Paragraph::new(lines).block(border(th, &title, true)).style(th.base()),
