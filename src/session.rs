@@ -203,8 +203,12 @@ fn manifest_text(t: &Trial, capture: &Path, stat: Option<&Path>, tables: &ModelT
     };
     let num = |s: &mut String, key: &str, v: Option<f64>, what: &str| {
         let _ = match (v, estimated(key)) {
-            (Some(v), Some(how)) => writeln!(s, "# {key} = {v}   # {what}: {how} — confirm, then uncomment"),
-            (Some(v), None) => writeln!(s, "{key} = {v}"),
+            (Some(v), Some(how)) => writeln!(
+                s,
+                "# {key} = {}   # {what}: {how} — confirm, then uncomment",
+                typed_number(v)
+            ),
+            (Some(v), None) => writeln!(s, "{key} = {}", typed_number(v)),
             (None, _) => writeln!(s, "# {key} =            # {what}: not in the file"),
         };
     };
@@ -216,10 +220,12 @@ fn manifest_text(t: &Trial, capture: &Path, stat: Option<&Path>, tables: &ModelT
             ([Some(r), Some(l)], Some(how)) => {
                 writeln!(
                     s,
-                    "# {key} = [{r}, {l}]   # {what} (m): {how} — confirm, then uncomment"
+                    "# {key} = [{}, {}]   # {what} (m): {how} — confirm, then uncomment",
+                    typed_number(r),
+                    typed_number(l)
                 )
             }
-            ([Some(r), Some(l)], None) => writeln!(s, "{key} = [{r}, {l}]"),
+            ([Some(r), Some(l)], None) => writeln!(s, "{key} = [{}, {}]", typed_number(r), typed_number(l)),
             _ => writeln!(s, "# {key} = [right, left]   # {what} (m)"),
         };
     };
@@ -300,6 +306,19 @@ fn captures_under(dir: &Path, depth: usize, out: &mut Vec<PathBuf>) -> Result<()
         }
     }
     Ok(())
+}
+
+/// A number as a person types it: rounded to a millionth (a micrometre, a milligram), so
+/// that a value stored in millimetres as a float reads 1.505, not 1.5050000000000001, and
+/// written as a float TOML reads back (`1.0`, not `1`).
+pub(crate) fn typed_number(v: f64) -> String {
+    let r = (v * 1e6).round() / 1e6;
+    let s = format!("{r}");
+    if s.contains(['.', 'e', 'i', 'N']) {
+        s
+    } else {
+        format!("{s}.0")
+    }
 }
 
 /// Write `<capture>.toml` beside every dynamic .c3d under `dir` (its subfolders too; not
@@ -422,7 +441,7 @@ fn subject_lines(manifest: &str, values: &[(Key, f64)]) -> Result<Vec<(String, S
             None => (name.clone(), None),
         };
         let text = match side {
-            None => format!("{v:?}"),
+            None => typed_number(*v),
             Some(i) => {
                 let mut pair = [None, None];
                 pair[i] = Some(*v);
@@ -433,7 +452,11 @@ fn subject_lines(manifest: &str, values: &[(Key, f64)]) -> Result<Vec<(String, S
                 }
                 let other = pair[1 - i].or_else(|| existing(&base, 1 - i)).unwrap_or(*v);
                 pair[1 - i] = Some(other);
-                format!("[{:?}, {:?}]", pair[0].unwrap_or(*v), pair[1].unwrap_or(*v))
+                format!(
+                    "[{}, {}]",
+                    typed_number(pair[0].unwrap_or(*v)),
+                    typed_number(pair[1].unwrap_or(*v))
+                )
             }
         };
         match out.iter_mut().find(|(b, _)| *b == base) {
@@ -713,6 +736,17 @@ fn generated_protocol(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn numbers_are_written_as_typed() {
+        assert_eq!(typed_number(1.505_f32 as f64), "1.505");
+        assert_eq!(typed_number(1.5050000000000001), "1.505");
+        assert_eq!(typed_number(0.82), "0.82");
+        assert_eq!(typed_number(72.0), "72.0");
+        assert_eq!(typed_number(0.014), "0.014");
+        let t: toml::Table = format!("x = {}", typed_number(72.0)).parse().unwrap();
+        assert_eq!(t["x"].as_float(), Some(72.0));
+    }
     use crate::trial::Side;
 
     #[test]

@@ -725,7 +725,19 @@ impl App {
                             String::new()
                         };
                         let analog_only = self.shown.as_ref().is_some_and(|(_, r)| r.motion.is_none());
+                        let first_warning = self
+                            .shown
+                            .as_ref()
+                            .and_then(|(_, r)| r.warnings.first().map(|w| w.message.clone()));
                         self.message = match self.shown.as_ref().and_then(|(_, r)| r.emg.as_ref()) {
+                            // Nothing analysed: say why, not "analysed in".
+                            None if analog_only => (
+                                format!(
+                                    "nothing analysed: {}",
+                                    first_warning.unwrap_or_else(|| "no kinematics".into())
+                                ),
+                                Level::Warn,
+                            ),
                             Some(e) if analog_only => (
                                 format!(
                                     "analog-only recording (no markers to analyse): its {} EMG channel(s) are in the EMG view",
@@ -934,7 +946,7 @@ impl App {
             Outcome::Analysed {
                 index,
                 trial,
-                settings: _,
+                settings,
                 results,
             } => {
                 self.adopt(index, trial);
@@ -943,6 +955,22 @@ impl App {
                         self.session_tally.0 += 1;
                         if let Some(c) = self.session_cycles.get_mut(index) {
                             *c = Some(Arc::new(r.cycles.clone()));
+                        }
+                        // Kept like a single analysis: selecting the trial shows these
+                        // results, it does not analyse it again.
+                        if let Some(e) = self.trials.get_mut(index) {
+                            e.applied = Some(e.edits.clone());
+                            e.failed = None;
+                            e.subject = Some(r.subject.clone());
+                        }
+                        self.cache.retain(|c| !(c.trial == index && c.settings == *settings));
+                        self.cache.push(Cached {
+                            trial: index,
+                            settings: *settings,
+                            results: Arc::new(*r),
+                        });
+                        if self.cache.len() > 12 {
+                            self.cache.remove(0);
                         }
                     }
                     Err(e) => {

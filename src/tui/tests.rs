@@ -565,6 +565,20 @@ fn the_session_view_pools_the_included_trials() {
         std::thread::sleep(Duration::from_millis(10));
     }
     assert!(app.session_cycles.iter().all(|c| c.is_some()), "{}", app.message.0);
+    assert!(
+        app.message.0.contains(&format!("{n} of {n} trials analysed")),
+        "the tally of this run: {}",
+        app.message.0
+    );
+    // A trial the session analysed is not analysed again when picked.
+    app.selected = n - 1;
+    app.run_selected();
+    assert!(
+        app.job.is_none() && app.message.0.contains("cached"),
+        "{}",
+        app.message.0
+    );
+    app.selected = 0;
     let right = |app: &App| {
         app.session_cycles
             .iter()
