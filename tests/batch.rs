@@ -296,3 +296,42 @@ fn a_slurm_job_array_gives_what_a_local_batch_gives() {
         std::fs::remove_dir_all(d).ok();
     }
 }
+
+/// A trial that produces no analysis (an EMG-only recording: no markers) is `failed` with
+/// its reason in a batch, not `ran`.
+#[test]
+fn a_trial_that_produces_no_analysis_is_a_failure() {
+    let Some(shared) = common::shared_trials() else {
+        eprintln!("skipped: ../shared/trials is absent");
+        return;
+    };
+    let dir = temp("batch-emg-only");
+    std::fs::create_dir_all(&dir).unwrap();
+    let emg = shared.join("c3d-sample-suite/sample_00/Cometa Systems/EMG Data Cometa.c3d");
+    std::fs::copy(&emg, dir.join("emg_only.c3d")).unwrap();
+    let out = dir.join("out");
+    let r = gaitlab(&[
+        "batch",
+        dir.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--cost",
+        "none",
+    ]);
+    let stdout = String::from_utf8_lossy(&r.stdout).to_string();
+    assert_eq!(
+        r.status.code(),
+        Some(1),
+        "{stdout}{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
+    let (h, rows) = csv_rows(&out.join("summary.csv"));
+    let (status, reason) = (column(&h, "status"), column(&h, "reason"));
+    assert_eq!(rows.len(), 1, "{rows:?}");
+    assert_eq!(rows[0][status], "failed", "{rows:?}");
+    assert!(
+        rows[0][reason].contains("no markers to analyse") || rows[0][reason].contains("no analysis"),
+        "{rows:?}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
