@@ -543,6 +543,8 @@ pub fn main() -> i32 {
             normative,
             normative_group,
         }) => {
+            // Pointed at captures: they come first. Bare `gaitlab tui`: the demo first.
+            let demo_first = paths.is_empty();
             let paths = if paths.is_empty() {
                 vec![PathBuf::from(".")]
             } else {
@@ -553,9 +555,22 @@ pub fn main() -> i32 {
                 Some(Err(e)) => return fail(&e),
                 None => None,
             };
-            crate::tui::run(paths, theme.as_deref().unwrap_or(&cli.theme), out, normative)
+            crate::tui::run(
+                paths,
+                theme.as_deref().unwrap_or(&cli.theme),
+                out,
+                normative,
+                demo_first,
+            )
         }
-        None => crate::tui::run(vec![PathBuf::from(".")], &cli.theme, PathBuf::from("gaitlab-out"), None),
+        // `gaitlab` alone (`cargo run --release`): the embedded demo first, analysed at once.
+        None => crate::tui::run(
+            vec![PathBuf::from(".")],
+            &cli.theme,
+            PathBuf::from("gaitlab-out"),
+            None,
+            true,
+        ),
     }
 }
 

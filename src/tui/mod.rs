@@ -22,12 +22,15 @@ use std::time::{Duration, Instant};
 /// How often the screen is redrawn while a job runs.
 const TICK: Duration = Duration::from_millis(100);
 
-/// Open the TUI on trials found under `paths` (and the embedded demo, listed last). Returns the exit code.
+/// Open the TUI on trials found under `paths` and the embedded demo: listed last, when the
+/// user pointed at captures; first and analysed at once with `demo_first` (`gaitlab` alone).
+/// Returns the exit code.
 pub fn run(
     paths: Vec<PathBuf>,
     theme: &str,
     out_dir: PathBuf,
     normative: Option<gaitlab::normative::Normative>,
+    demo_first: bool,
 ) -> i32 {
     if !std::io::stdout().is_terminal() || !std::io::stdin().is_terminal() {
         eprintln!(
@@ -43,7 +46,10 @@ pub fn run(
         }
     };
     let t0 = Instant::now();
-    let (trials, skipped) = app::discover_with_skipped(&paths);
+    let (mut trials, skipped) = app::discover_with_skipped(&paths);
+    if demo_first && let Some(demo) = trials.pop() {
+        trials.insert(0, demo);
+    }
     let mut app = app::App::new(trials, theme, out_dir);
     app.note_skipped(&skipped);
     app.normative = normative.map(std::sync::Arc::new);
@@ -135,9 +141,9 @@ fn signal_name(n: i32) -> &'static str {
 
 /// Draw, then wait for the next event (keys, job progress and results, ticks while busy).
 fn event_loop(terminal: &mut ratatui::DefaultTerminal, app: &mut app::App) -> std::io::Result<()> {
-    // Alone, the demo is analysed straight away (the first screen shows results); among
-    // captures, nothing runs until the user picks one (the first may be a static trial).
-    if app.trials.len() == 1 {
+    // The demo, selected first, is analysed straight away (the first screen shows results);
+    // a capture, nothing runs until the user picks one (the first may be a static trial).
+    if app.trials.len() == 1 || app.entry().arg == "demo" {
         app.run_selected();
     }
     loop {
