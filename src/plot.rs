@@ -164,6 +164,22 @@ pub const LEFT_COLOR: usize = 4;
 pub const VENDOR_RIGHT_COLOR: usize = 5;
 pub const VENDOR_LEFT_COLOR: usize = 6;
 
+/// Words of `text` in lines of at most `width` characters (a longer word on a line of its
+/// own); the figure titles and the TUI's help wrap with it.
+pub fn wrap_words(text: &str, width: usize) -> Vec<String> {
+    let mut lines: Vec<String> = Vec::new();
+    for word in text.split_whitespace() {
+        match lines.last_mut() {
+            Some(l) if l.chars().count() + 1 + word.chars().count() <= width => {
+                l.push(' ');
+                l.push_str(word);
+            }
+            _ => lines.push(word.to_string()),
+        }
+    }
+    lines
+}
+
 /// A round tick step dividing `span` into about `intervals`: 1, 2 or 5 × 10^k.
 pub fn nice_step(span: f64, intervals: usize) -> f64 {
     let raw = (span / intervals.max(1) as f64).abs();

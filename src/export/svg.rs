@@ -165,22 +165,10 @@ pub fn render_sized(fig: &Figure, width_mm: Option<f64>) -> Result<String> {
     ))
 }
 
-/// Words of `text` in lines of at most `width` characters.
+/// The title in lines of the canvas' width (one empty line for an empty title).
 fn wrap(text: &str, width: usize) -> Vec<String> {
-    let mut lines: Vec<String> = Vec::new();
-    for word in text.split_whitespace() {
-        match lines.last_mut() {
-            Some(l) if l.chars().count() + 1 + word.chars().count() <= width.max(8) => {
-                l.push(' ');
-                l.push_str(word);
-            }
-            _ => lines.push(word.to_string()),
-        }
-    }
-    if lines.is_empty() {
-        lines.push(String::new());
-    }
-    lines
+    let lines = crate::plot::wrap_words(text, width.max(8));
+    if lines.is_empty() { vec![String::new()] } else { lines }
 }
 
 /// A legend's entries: (label, style) with the normative band and the shading note.

@@ -433,11 +433,16 @@ fn draw_side_lists(f: &mut Frame, app: &App, r: &gaitlab::pipeline::Results, inn
         chart_area = split[1];
         // The selected finding's whole text, wrapped above its chart.
         if let Some(q) = r.qa.get(app.finding.min(r.qa.len().saturating_sub(1))) {
+            let text = format!("{} · {}: {}; {}", q.severity.name(), q.channel, q.detail, q.action);
+            // As many rows as the wrapped text needs, up to half the pane.
+            let rows = gaitlab::plot::wrap_words(&text, chart_area.width.max(1) as usize).len() as u16;
             let parts = Layout::default()
                 .direction(Direction::Vertical)
-                .constraints([Constraint::Length(4), Constraint::Min(6)])
+                .constraints([
+                    Constraint::Length(rows.clamp(1, (chart_area.height / 2).max(1))),
+                    Constraint::Min(6),
+                ])
                 .split(chart_area);
-            let text = format!("{} · {}: {}; {}", q.severity.name(), q.channel, q.detail, q.action);
             f.render_widget(
                 Paragraph::new(text)
                     .wrap(Wrap { trim: true })
@@ -739,7 +744,7 @@ fn draw_help(f: &mut Frame, app: &App, area: Rect) {
             )));
         }
         let mut first = true;
-        for chunk in wrap_words(d, text_w) {
+        for chunk in gaitlab::plot::wrap_words(d, text_w) {
             let key = if first {
                 format!("{k:<key_w$}")
             } else {
@@ -769,21 +774,6 @@ fn draw_help(f: &mut Frame, app: &App, area: Rect) {
         Paragraph::new(lines).block(border(th, &title, true)).style(th.base()),
         r,
     );
-}
-
-/// Words in lines of at most `width` characters.
-fn wrap_words(text: &str, width: usize) -> Vec<String> {
-    let mut out: Vec<String> = Vec::new();
-    for word in text.split_whitespace() {
-        match out.last_mut() {
-            Some(l) if l.chars().count() + 1 + word.chars().count() <= width => {
-                l.push(' ');
-                l.push_str(word);
-            }
-            _ => out.push(word.to_string()),
-        }
-    }
-    out
 }
 
 /// The figure a view would export (for tests and the export key).
