@@ -43,27 +43,33 @@ fn distance(r: &Results, a: &str, b: &str) -> (f64, f64) {
     (mean, var.sqrt())
 }
 
+/// Thigh and shank of plausible, steady length (mean and SD of the centres' distance).
+fn segments_are_plausible(rel: &str, side: &str, r: &Results) -> [(f64, f64); 2] {
+    let (thigh, thigh_sd) = distance(r, &format!("{side}_HJC"), &format!("{side}_KJC"));
+    let (shank, shank_sd) = distance(r, &format!("{side}_KJC"), &format!("{side}_AJC"));
+    assert!(
+        (0.30..0.52).contains(&thigh) && thigh_sd < 0.015,
+        "{rel} {side} thigh {thigh} ± {thigh_sd}"
+    );
+    assert!(
+        (0.28..0.50).contains(&shank) && shank_sd < 0.015,
+        "{rel} {side} shank {shank} ± {shank_sd}"
+    );
+    [(thigh, thigh_sd), (shank, shank_sd)]
+}
+
 fn joint_centres_are_anatomical(rel: &str, protocol: &str, knee_marker: [&str; 2]) {
     let Some((t, r)) = run(rel) else { return };
     assert_eq!(t.protocol.as_deref(), Some(protocol), "{rel}: detected protocol");
     assert!(r.dynamics.is_some(), "{rel}: kinetics");
     for (side, knee) in [("R", knee_marker[0]), ("L", knee_marker[1])] {
-        let (thigh, thigh_sd) = distance(&r, &format!("{side}_HJC"), &format!("{side}_KJC"));
-        let (shank, shank_sd) = distance(&r, &format!("{side}_KJC"), &format!("{side}_AJC"));
+        let [(thigh, thigh_sd), (shank, shank_sd)] = segments_are_plausible(rel, side, &r);
         eprintln!(
             "{rel} {side}: thigh {:.0} ± {:.1} mm, shank {:.0} ± {:.1} mm",
             thigh * 1e3,
             thigh_sd * 1e3,
             shank * 1e3,
             shank_sd * 1e3
-        );
-        assert!(
-            (0.30..0.52).contains(&thigh) && thigh_sd < 0.015,
-            "{rel} {side} thigh {thigh} ± {thigh_sd}"
-        );
-        assert!(
-            (0.28..0.50).contains(&shank) && shank_sd < 0.015,
-            "{rel} {side} shank {shank} ± {shank_sd}"
         );
         // The knee centre 30–80 mm from the lateral knee marker (half a knee width and more).
         let (off, _) = distance(&r, &format!("{side}_KJC"), knee);
@@ -361,16 +367,7 @@ fn a_cluster_capture_without_anatomical_markers_reaches_its_kinetics_in_every_fo
         assert_eq!(t.protocol.as_deref(), Some("cluster-functional"), "{rel}");
         assert!(r.dynamics.is_some(), "{rel}: kinetics");
         for side in ["R", "L"] {
-            let (thigh, thigh_sd) = distance(&r, &format!("{side}_HJC"), &format!("{side}_KJC"));
-            let (shank, shank_sd) = distance(&r, &format!("{side}_KJC"), &format!("{side}_AJC"));
-            assert!(
-                (0.30..0.52).contains(&thigh) && thigh_sd < 0.015,
-                "{rel} {side} thigh {thigh} ± {thigh_sd}"
-            );
-            assert!(
-                (0.28..0.50).contains(&shank) && shank_sd < 0.015,
-                "{rel} {side} shank {shank} ± {shank_sd}"
-            );
+            segments_are_plausible(rel, side, &r);
         }
         let m = r.measured.as_ref().unwrap();
         let centres: Vec<Vec3> = ["R_HJC", "L_HJC", "R_KJC", "L_KJC", "R_AJC", "L_AJC"]

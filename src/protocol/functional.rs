@@ -560,17 +560,7 @@ mod tests {
     use std::collections::BTreeMap;
 
     fn measured(tracks: BTreeMap<String, Vec<Vec3>>, frames: usize) -> Measured {
-        Measured {
-            frames,
-            landmarks: tracks,
-            segment_frames: Vec::new(),
-            joint_centres: Vec::new(),
-            resolved_markers: BTreeMap::new(),
-            missing_markers: Vec::new(),
-            locked: Vec::new(),
-            warnings: Vec::new(),
-            frame_offsets: BTreeMap::new(),
-        }
+        Measured::of_tracks(frames, tracks)
     }
 
     fn rot(axis: Vec3, deg: f64) -> Mat3 {

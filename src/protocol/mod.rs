@@ -515,6 +515,21 @@ impl Measured {
     pub fn point(&self, name: &str) -> Option<&Vec<Vec3>> {
         self.landmarks.get(name)
     }
+    /// Marker tracks alone, as a measurement (no frames or centres): for tests.
+    #[cfg(test)]
+    pub(crate) fn of_tracks(frames: usize, landmarks: BTreeMap<String, Vec<Vec3>>) -> Measured {
+        Measured {
+            frames,
+            landmarks,
+            segment_frames: Vec::new(),
+            joint_centres: Vec::new(),
+            resolved_markers: BTreeMap::new(),
+            missing_markers: Vec::new(),
+            locked: Vec::new(),
+            warnings: Vec::new(),
+            frame_offsets: BTreeMap::new(),
+        }
+    }
 }
 
 /// Calibration of cluster landmarks from a static trial (see [`cluster`]).
@@ -1023,17 +1038,7 @@ mod cluster_protocol_tests {
         ];
         let landmark_local = Vec3::new(0.0, -0.2, 0.0);
         let n = 120;
-        let mut m = Measured {
-            frames: n,
-            landmarks: BTreeMap::new(),
-            segment_frames: Vec::new(),
-            joint_centres: Vec::new(),
-            resolved_markers: BTreeMap::new(),
-            missing_markers: Vec::new(),
-            locked: Vec::new(),
-            warnings: Vec::new(),
-            frame_offsets: BTreeMap::new(),
-        };
+        let mut m = Measured::of_tracks(n, BTreeMap::new());
         let pose = |k: usize| {
             let a = 0.6 * (k as f64 * 0.05).sin();
             let r = nalgebra::Rotation3::from_euler_angles(0.1 * a, 0.2, a).into_inner();
