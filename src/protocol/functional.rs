@@ -95,14 +95,16 @@ struct Poses {
 
 fn poses(m: &Measured, markers: &[String], k0: usize) -> Option<Poses> {
     let tracks: Vec<&Vec<Vec3>> = markers.iter().map(|c| m.point(c)).collect::<Option<_>>()?;
-    let reference: Vec<Vec3> = tracks.iter().map(|t| t[k0]).collect();
+    // (Tracks are as long as the measurement; `get` keeps a short one from panicking.)
+    let at = |t: &Vec<Vec3>, k: usize| t.get(k).copied().unwrap_or_else(crate::math::nan3);
+    let reference: Vec<Vec3> = tracks.iter().map(|t| at(t, k0)).collect();
     let pose = (0..m.frames)
         .map(|k| {
             let (mut a, mut b) = (Vec::new(), Vec::new());
             for (r, t) in reference.iter().zip(&tracks) {
-                if is_finite3(r) && is_finite3(&t[k]) {
+                if is_finite3(r) && is_finite3(&at(t, k)) {
                     a.push(*r);
-                    b.push(t[k]);
+                    b.push(at(t, k));
                 }
             }
             kabsch(&a, &b)
@@ -114,14 +116,15 @@ fn poses(m: &Measured, markers: &[String], k0: usize) -> Option<Poses> {
 /// The first frame where every marker of every cluster is recorded.
 fn reference_frame(m: &Measured, clusters: &[&[String]]) -> Option<usize> {
     (0..m.frames).find(|&k| {
-        clusters
-            .iter()
-            .all(|c| c.iter().all(|n| m.point(n).is_some_and(|t| is_finite3(&t[k]))))
+        clusters.iter().all(|c| {
+            c.iter()
+                .all(|n| m.point(n).and_then(|t| t.get(k)).is_some_and(is_finite3))
+        })
     })
 }
 
 fn track_at(m: &Measured, name: &str, k: usize) -> Option<Vec3> {
-    m.point(name).map(|t| t[k]).filter(is_finite3)
+    m.point(name).and_then(|t| t.get(k)).copied().filter(is_finite3)
 }
 
 /// Rotation vector (axis × angle) of a rotation matrix, by atan2 so that a matrix a rounding
@@ -497,7 +500,10 @@ fn symmetrize(
         .ok_or("no carrier")?;
     let (mut sum_a, mut sum_b, mut n, mut width_sum, mut found_sum) = (Vec3::zeros(), Vec3::zeros(), 0usize, 0.0, 0.0);
     for k in 0..m.frames {
-        let now: Vec<Vec3> = tracks.iter().map(|t| t[k]).collect();
+        let now: Vec<Vec3> = tracks
+            .iter()
+            .map(|t| t.get(k).copied().unwrap_or_else(crate::math::nan3))
+            .collect();
         let (Some(ga), Some(gb)) = (ca.reconstruct(&now), cb.reconstruct(&now)) else {
             continue;
         };
