@@ -540,17 +540,24 @@ fn draw_chart_grid(
 /// on a line of its own below the plot, so that it never covers data (left out when the
 /// chart is too small to have a line to spare).
 pub fn draw_chart(f: &mut Frame, th: &Theme, p: &Panel, area: Rect) {
+    // The legend below the chart: two lines when one cannot hold it and the chart has room.
+    let legend_w = legend_width(p);
+    let legend_rows = if legend_w > area.width as usize && area.height >= 14 {
+        2
+    } else {
+        1
+    };
     let (plot_area, legend_area) = if area.height >= 8 && !p.series.is_empty() {
         let parts = Layout::default()
             .direction(Direction::Vertical)
-            .constraints([Constraint::Min(6), Constraint::Length(1)])
+            .constraints([Constraint::Min(6), Constraint::Length(legend_rows)])
             .split(area);
         (parts[0], Some(parts[1]))
     } else {
         (area, None)
     };
     if let Some(la) = legend_area {
-        f.render_widget(legend(th, p), la);
+        f.render_widget(legend(th, p).wrap(Wrap { trim: false }), la);
     }
     let area = plot_area;
     let ((x0, x1), (y0, y1)) = p.bounds();
@@ -643,6 +650,19 @@ pub fn draw_chart(f: &mut Frame, th: &Theme, p: &Panel, area: Rect) {
 
 /// The legend of a panel as one line: a coloured mark and the label of each series (dashed
 /// series with a dashed mark), then the event lines.
+/// Characters the legend line takes.
+fn legend_width(p: &Panel) -> usize {
+    let series: usize = p.series.iter().map(|s| 3 + s.label.chars().count() + 2).sum();
+    let mut seen = std::collections::BTreeSet::new();
+    let events: usize = p
+        .events
+        .iter()
+        .filter(|(l, _)| seen.insert(l.clone()))
+        .map(|(l, _)| 2 + l.chars().count() + 2)
+        .sum();
+    series + events
+}
+
 fn legend(th: &Theme, p: &Panel) -> Paragraph<'static> {
     let mut spans = Vec::new();
     for s in &p.series {
