@@ -671,6 +671,32 @@ pub fn open(
     Ok(t)
 }
 
+/// Keep the protocol generated for `capture` (written under the temporary folder when no
+/// shipped one fitted) beside it, as `<capture stem>.protocol.toml`: the path written. Refused
+/// when the trial's protocol was not generated, and when that file exists (it is not
+/// overwritten).
+pub fn keep_generated_protocol(capture: &Path, protocol: &str) -> Result<PathBuf> {
+    let generated = Path::new(protocol);
+    let temp = std::env::temp_dir().join("gaitlab-protocols");
+    if generated.parent() != Some(temp.as_path()) {
+        return Err(Error::Trial(format!(
+            "{}: its protocol ({protocol}) is not a generated one: nothing to keep",
+            capture.display()
+        )));
+    }
+    let stem = capture
+        .file_stem()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_default();
+    let out = capture.with_file_name(format!("{stem}.protocol.toml"));
+    if out.exists() {
+        return Err(Error::Trial(format!("{}: exists, not overwritten", out.display())));
+    }
+    let text = crate::io::read_text_limited(generated, crate::io::MAX_TEXT_BYTES)?;
+    crate::io::atomic_write(&out, text.as_bytes())?;
+    Ok(out)
+}
+
 /// A protocol generated for a capture no shipped protocol fits (`protocol::generate`): from
 /// the static trial beside it (paired by its markers, attached to the trial) and the walk,
 /// else from the walk alone; written under the system's temporary folder

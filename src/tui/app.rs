@@ -1240,6 +1240,7 @@ impl App {
             Action::Toggle => self.toggle(),
             Action::Cancel => self.cancel(),
             Action::WriteSubject => self.write_subject(),
+            Action::KeepProtocol => self.keep_protocol(),
             Action::ExportView => self.export(false),
             Action::ExportAll => self.export(true),
             Action::Side => self.other_side(),
@@ -1434,6 +1435,25 @@ impl App {
     /// Export the current view (SVG) or everything, in a background job.
     /// `w`: the subject values typed for the selected trial into its manifest (a bare
     /// capture gets `<capture>.toml`, as `gaitlab init` writes it), in the background.
+    /// Keep the generated protocol of the selected capture beside it (`P`).
+    fn keep_protocol(&mut self) {
+        let e = self.entry();
+        let Some(protocol) = e.trial.as_ref().and_then(|t| t.protocol.clone()) else {
+            self.message = ("the trial is not loaded, or has no protocol".into(), Level::Warn);
+            return;
+        };
+        self.message = match gaitlab::session::keep_generated_protocol(Path::new(&e.arg), &protocol) {
+            Ok(p) => (
+                format!(
+                    "wrote {}: edit it, then name it with --protocol or [markers] protocol",
+                    p.display()
+                ),
+                Level::Ok,
+            ),
+            Err(err) => (err.to_string(), Level::Warn),
+        };
+    }
+
     fn write_subject(&mut self) {
         let e = self.entry();
         if e.given.is_empty() {

@@ -33,6 +33,8 @@ pub enum Action {
     WriteSubject,
     /// Hide / show the trial and settings panes (the chart takes the whole width).
     Zoom,
+    /// Keep the protocol generated for the selected capture beside it.
+    KeepProtocol,
 }
 
 /// (keys shown in the help, description, action).
@@ -81,6 +83,11 @@ pub const BINDINGS: &[(&str, &str, Action)] = &[
         "write the subject values typed in the settings pane into the trial's manifest (a bare capture gets <capture>.toml)",
         Action::WriteSubject,
     ),
+    (
+        "P",
+        "keep the protocol generated for this capture (no shipped one fitted) beside it, as <capture>.protocol.toml",
+        Action::KeepProtocol,
+    ),
     ("t", "next colour theme", Action::Theme),
     (
         "s",
@@ -117,9 +124,12 @@ pub fn group(a: Action) -> &'static str {
         Action::Tab(_) | Action::NextTab | Action::PrevTab | Action::NextPage | Action::PrevPage | Action::Side => {
             "Views and charts"
         }
-        Action::Run | Action::Cancel | Action::ExportView | Action::ExportAll | Action::WriteSubject => {
-            "Analysis and export"
-        }
+        Action::Run
+        | Action::Cancel
+        | Action::ExportView
+        | Action::ExportAll
+        | Action::WriteSubject
+        | Action::KeepProtocol => "Analysis and export",
         Action::Toggle => "Session view",
     }
 }
@@ -154,6 +164,7 @@ pub fn action(k: &KeyEvent) -> Option<Action> {
         KeyCode::Char('s') => Action::Side,
         KeyCode::Char(' ') => Action::Toggle,
         KeyCode::Char('z') => Action::Zoom,
+        KeyCode::Char('P') => Action::KeepProtocol,
         _ => return None,
     })
 }

@@ -979,6 +979,15 @@ fn the_tui_analyses_a_capture_on_a_generated_protocol() {
         "{:#?}",
         t.warnings
     );
+    // P keeps it beside the capture, a protocol that loads; a second P does not overwrite.
+    key(&mut app, KeyCode::Char('P'));
+    let kept = walk.with_file_name(format!("{}.protocol.toml", walk.file_stem().unwrap().to_string_lossy()));
+    assert!(kept.is_file(), "{}: {}", kept.display(), app.message.0);
+    assert!(app.message.0.contains("wrote"), "{}", app.message.0);
+    let tables = gaitlab::model::ModelTables::process().unwrap();
+    gaitlab::protocol::Protocol::load(kept.to_str().unwrap(), &tables).unwrap();
+    key(&mut app, KeyCode::Char('P'));
+    assert!(app.message.0.contains("not overwritten"), "{}", app.message.0);
     let _ = std::fs::remove_dir_all(&dir);
 }
 
