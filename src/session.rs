@@ -671,14 +671,18 @@ pub fn open(
     Ok(t)
 }
 
+/// Where generated protocols are written (the system's temporary folder).
+fn generated_protocols_dir() -> PathBuf {
+    std::env::temp_dir().join("gaitlab-protocols")
+}
+
 /// Keep the protocol generated for `capture` (written under the temporary folder when no
 /// shipped one fitted) beside it, as `<capture stem>.protocol.toml`: the path written. Refused
 /// when the trial's protocol was not generated, and when that file exists (it is not
 /// overwritten).
 pub fn keep_generated_protocol(capture: &Path, protocol: &str) -> Result<PathBuf> {
     let generated = Path::new(protocol);
-    let temp = std::env::temp_dir().join("gaitlab-protocols");
-    if generated.parent() != Some(temp.as_path()) {
+    if generated.parent() != Some(generated_protocols_dir().as_path()) {
         return Err(Error::Trial(format!(
             "{}: its protocol ({protocol}) is not a generated one: nothing to keep",
             capture.display()
@@ -741,7 +745,7 @@ fn generated_protocol(
         })
         .take(60)
         .collect();
-    let dir = std::env::temp_dir().join("gaitlab-protocols");
+    let dir = generated_protocols_dir();
     let path = dir.join(format!("{stem}-{}.toml", crate::io::fnv1a_hex(g.toml.as_bytes())));
     std::fs::create_dir_all(&dir)
         .map_err(|e| format!("{}: {e}", dir.display()))

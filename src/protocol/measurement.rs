@@ -242,7 +242,7 @@ pub fn stage(
             source: e.source.to_string(),
         });
     }
-    let (calibration, static_measured) = match &trial.static_markers {
+    let (mut calibration, static_measured) = match &trial.static_markers {
         Some(st) => {
             let (cal, sm) = calibrate_on_static(st, proto, tables, signal, &subject, &mut warnings)?;
             (cal, Some(sm))
@@ -254,7 +254,6 @@ pub fn stage(
         None => (Calibration::new(), None),
     };
     let tr = tracks(prepared);
-    let mut calibration = calibration;
     if proto.uses_functional() {
         // Joint centres found from the clusters' motion: always on the walk (a static
         // trial does not move).

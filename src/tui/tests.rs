@@ -34,6 +34,28 @@ fn wait(app: &mut App) {
     app.poll();
 }
 
+/// The TUI on one trial, analysed (its output under a temporary folder named by `tag`).
+fn analysed(trial: &std::path::Path, tag: &str) -> (App, std::path::PathBuf) {
+    let out = std::env::temp_dir().join(format!("gaitlab-tui-{tag}-{}", std::process::id()));
+    let mut app = App::new(
+        vec![trial.display().to_string()],
+        Theme::load("dark").unwrap(),
+        out.clone(),
+    );
+    app.run_selected();
+    wait(&mut app);
+    (app, out)
+}
+
+/// The Eb015 four-marker cluster capture of the sample suite, when ../shared is there.
+fn eb015() -> Option<std::path::PathBuf> {
+    let Some(shared) = common::shared_trials() else {
+        eprintln!("skipped: ../shared/trials is absent");
+        return None;
+    };
+    Some(shared.join("c3d-sample-suite/sample_01/Eb015pi.c3d"))
+}
+
 fn key(app: &mut App, code: KeyCode) {
     app.key(KeyEvent::new(code, KeyModifiers::NONE));
 }
@@ -996,19 +1018,8 @@ fn the_tui_analyses_a_capture_on_a_generated_protocol() {
 /// from the walk and reaches the kinetics; its warnings say how each centre was found.
 #[test]
 fn the_tui_analyses_a_cluster_capture_on_functional_joint_centres() {
-    let Some(shared) = common::shared_trials() else {
-        eprintln!("skipped: ../shared/trials is absent");
-        return;
-    };
-    let walk = shared.join("c3d-sample-suite/sample_01/Eb015pi.c3d");
-    let out = std::env::temp_dir().join(format!("gaitlab-tui-eb015-{}", std::process::id()));
-    let mut app = App::new(
-        vec![walk.display().to_string()],
-        Theme::load("dark").unwrap(),
-        out.clone(),
-    );
-    app.run_selected();
-    wait(&mut app);
+    let Some(walk) = eb015() else { return };
+    let (app, out) = analysed(&walk, "eb015");
     let r = app.results().unwrap_or_else(|| panic!("analysed: {}", app.message.0));
     assert_eq!(
         r.protocol.as_ref().map(|p| p.file.name.as_str()),
@@ -1114,19 +1125,8 @@ fn trial_names_are_cut_in_the_middle_and_the_status_follows_the_selection() {
 /// The warnings view lists every warning of the analysis, whole (wrapped), and scrolls.
 #[test]
 fn the_warnings_view_shows_every_warning_wrapped() {
-    let out = std::env::temp_dir().join(format!("gaitlab-tui-warn-{}", std::process::id()));
-    let Some(shared) = common::shared_trials() else {
-        eprintln!("skipped: ../shared/trials is absent");
-        return;
-    };
-    let walk = shared.join("c3d-sample-suite/sample_01/Eb015pi.c3d");
-    let mut app = App::new(
-        vec![walk.display().to_string()],
-        Theme::load("dark").unwrap(),
-        out.clone(),
-    );
-    app.run_selected();
-    wait(&mut app);
+    let Some(walk) = eb015() else { return };
+    let (mut app, out) = analysed(&walk, "warn");
     let n = app.results().unwrap().warnings.len();
     assert!(n > 5, "{n}");
     app.view = View::Warnings;
