@@ -43,6 +43,7 @@ const EMBEDDED: &[(&str, &str)] = embed![
     "protocols/ist-motion-monitor.toml",
     "protocols/cluster-functional.toml",
     "vendor/plug-in-gait.csv",
+    "segments/dempster-plug-in-gait.csv",
     "qa/angle_ranges.csv",
     "emg/channel_names.csv",
     "session/clinical_panel.csv",

@@ -50,6 +50,7 @@ pub mod optim;
 pub mod pipeline;
 pub mod plot;
 pub mod protocol;
+pub mod segments;
 pub mod session;
 pub mod settings;
 pub mod signal;

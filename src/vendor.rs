@@ -33,18 +33,35 @@ impl Quantity {
 }
 
 /// Clinical planes, in the order of gaitlab's components.
-pub(crate) const PLANES: [&str; 3] = ["sagittal", "frontal", "transverse"];
+pub const PLANES: [&str; 3] = ["sagittal", "frontal", "transverse"];
 
+/// One row of data/vendor/plug-in-gait.csv.
 #[derive(Debug, Clone, Deserialize)]
-struct MapRow {
-    kind: Quantity,
-    joint: String,
-    plane: usize,
-    output: String,
-    component: String,
-    sign: f64,
-    scale: f64,
-    frame: Axes,
+pub(crate) struct MapRow {
+    pub kind: Quantity,
+    pub joint: String,
+    pub plane: usize,
+    pub output: String,
+    pub component: String,
+    pub sign: f64,
+    pub scale: f64,
+    pub frame: Axes,
+}
+
+impl MapRow {
+    /// The output's component written: x 0, y 1, z (and a summed power, written in z) 2.
+    pub fn component_index(&self) -> usize {
+        match self.component.as_str() {
+            "x" => 0,
+            "y" => 1,
+            _ => 2,
+        }
+    }
+}
+
+/// The vendor mapping (data/vendor/plug-in-gait.csv).
+pub(crate) fn mapping(tables: &crate::model::ModelTables) -> Result<Vec<MapRow>> {
+    crate::model::read_csv(&tables.files, "vendor/plug-in-gait.csv")
 }
 
 /// The axes gaitlab resolves its moment on for a comparison.
@@ -71,6 +88,11 @@ pub struct VendorSeries {
     pub axes: Axes,
     /// Per analysed frame (NaN where the vendor has no value).
     pub values: Vec<f64>,
+    /// The Plug-in Gait output (without a suffix) and component index it maps from, and
+    /// the factor into gaitlab's convention (gaitlab = factor × vendor).
+    pub output: String,
+    pub component: usize,
+    pub factor: f64,
 }
 
 /// The agreement of one series.
@@ -89,19 +111,25 @@ pub struct Agreement {
     pub frames: usize,
     /// "cycle" for angles, "stance on a plate" for kinetics.
     pub window: String,
+    /// The model compared: "multibody" (the thesis') or "segments" (Plug-in Gait's).
+    pub model: String,
 }
 
 /// Vendor series of a trial's model outputs over the analysed frames (empty when the file
 /// has none or the mapping does not apply).
 /// `suffixes`: output-name suffixes preferred, in order, to the plain name (the protocol's
 /// `vendor_output_suffixes`).
-pub fn series(trial: &Trial, motion: &Motion, suffixes: &[String]) -> Result<Vec<VendorSeries>> {
+pub fn series(
+    trial: &Trial,
+    t: &crate::model::ModelTables,
+    frames: &[usize],
+    suffixes: &[String],
+) -> Result<Vec<VendorSeries>> {
     let outputs = &trial.markers.outputs;
     if outputs.is_empty() {
         return Ok(Vec::new());
     }
-    let t = &motion.calibrated.model.tables;
-    let rows: Vec<MapRow> = crate::model::read_csv(&t.files, "vendor/plug-in-gait.csv")?;
+    let rows = mapping(t)?;
     let mut out = Vec::new();
     for (i, row) in rows.iter().enumerate() {
         let at = || format!("data/vendor/plug-in-gait.csv line {}", i + 2);
@@ -134,8 +162,7 @@ pub fn series(trial: &Trial, motion: &Motion, suffixes: &[String]) -> Result<Vec
         else {
             continue;
         };
-        let values = motion
-            .frames
+        let values = frames
             .iter()
             .map(|&k| {
                 o.values
@@ -150,6 +177,9 @@ pub fn series(trial: &Trial, motion: &Motion, suffixes: &[String]) -> Result<Vec
             source: format!("{}.{}", o.name, row.component),
             axes: row.frame,
             values,
+            output: row.output.clone(),
+            component: row.component_index(),
+            factor: row.sign * row.scale,
         });
     }
     Ok(out)
@@ -222,7 +252,7 @@ pub(crate) struct PigOutput {
 /// power is written in z, as Nexus does.
 pub(crate) fn as_plug_in_gait(motion: &Motion, dynamics: Option<&Dynamics>) -> Result<Vec<PigOutput>> {
     let t = &motion.calibrated.model.tables;
-    let rows: Vec<MapRow> = crate::model::read_csv(&t.files, "vendor/plug-in-gait.csv")?;
+    let rows = mapping(t)?;
     let n = motion.frames.len();
     let mut out: Vec<PigOutput> = Vec::new();
     for (i, row) in rows.iter().enumerate() {
@@ -240,6 +270,9 @@ pub(crate) fn as_plug_in_gait(motion: &Motion, dynamics: Option<&Dynamics>) -> R
             source: row.output.clone(),
             axes: row.frame,
             values: Vec::new(),
+            output: row.output.clone(),
+            component: row.component_index(),
+            factor: row.sign * row.scale,
         };
         let Some(values) = ours(&s, motion, dynamics) else {
             continue;
@@ -283,7 +316,7 @@ fn pearson_rms(a: &[f64], b: &[f64]) -> (f64, f64) {
 /// Frames either side of a gap in a vendor kinetic output left out of the comparison.
 pub(crate) const GAP_MARGIN_FRAMES: usize = 2;
 
-/// Agreement of every vendor series with gaitlab's values.
+/// Agreement of every vendor series with the multibody model's values.
 pub fn compare(
     vendor: &[VendorSeries],
     motion: &Motion,
@@ -291,58 +324,91 @@ pub fn compare(
     prepared: &Prepared,
 ) -> Vec<Agreement> {
     let t = &motion.calibrated.model.tables;
-    let mut out = Vec::new();
-    for s in vendor {
-        let Some(mine) = ours(s, motion, dynamics) else {
-            continue;
-        };
-        let j = &t.joints[s.joint];
-        let side = if j.key.starts_with("l_") {
-            Side::Left
-        } else {
-            Side::Right
-        };
-        let kinetic = s.quantity != Quantity::Angle;
-        let loaded = prepared.foot(side);
-        // The vendor's kinetics beside a gap in its own output are differentiated across
-        // it (spikes of 1 N·m/kg in Plug-in Gait's): those frames are not compared.
-        let near_gap = |i: usize| {
-            kinetic
-                && (i.saturating_sub(GAP_MARGIN_FRAMES)..=(i + GAP_MARGIN_FRAMES).min(s.values.len() - 1))
-                    .any(|j| !s.values[j].is_finite())
-        };
-        let (a, b): (Vec<f64>, Vec<f64>) = mine
-            .iter()
-            .zip(&s.values)
-            .zip(&motion.frames)
-            .enumerate()
-            .filter(|(i, ((x, y), k))| {
-                x.is_finite() && y.is_finite() && (!kinetic || loaded.loaded[**k]) && !near_gap(*i)
-            })
-            .map(|(_, ((x, y), _))| (*x, *y))
-            .unzip();
-        if a.len() < 3 {
-            continue;
-        }
-        let (r, rms) = pearson_rms(&a, &b);
-        out.push(Agreement {
-            quantity: s.quantity,
-            joint: j.key.trim_start_matches("r_").trim_start_matches("l_").to_string(),
-            side: side.name().to_string(),
-            plane: if s.quantity == Quantity::Power {
-                "total".into()
-            } else {
-                PLANES[s.plane].into()
-            },
-            source: s.source.clone(),
-            unit: s.quantity.unit().into(),
-            r,
-            rms,
-            frames: a.len(),
-            window: if kinetic { "stance on a plate" } else { "cycle" }.into(),
-        });
+    vendor
+        .iter()
+        .filter_map(|s| {
+            let mine = ours(s, motion, dynamics)?;
+            agreement(s, &mine, &motion.frames, t, prepared, "multibody")
+        })
+        .collect()
+}
+
+/// The independent-segment model's value of a vendor series (gaitlab's convention).
+pub fn ours_segments(s: &VendorSeries, seg: &crate::segments::SegmentResults) -> Option<Vec<f64>> {
+    let o = seg.output(&s.output)?;
+    Some(o.iter().map(|v| s.factor * v[s.component]).collect())
+}
+
+/// Agreement of every vendor series with the independent-segment model's values.
+pub fn compare_segments(
+    vendor: &[VendorSeries],
+    seg: &crate::segments::SegmentResults,
+    tables: &crate::model::ModelTables,
+    prepared: &Prepared,
+) -> Vec<Agreement> {
+    vendor
+        .iter()
+        .filter_map(|s| {
+            let mine = ours_segments(s, seg)?;
+            agreement(s, &mine, &seg.frames, tables, prepared, "segments")
+        })
+        .collect()
+}
+
+/// One series against a model's values over the analysed `frames`: angles over every
+/// frame, kinetics while that side's foot is on a plate and away from the vendor's gaps.
+fn agreement(
+    s: &VendorSeries,
+    mine: &[f64],
+    frames: &[usize],
+    t: &crate::model::ModelTables,
+    prepared: &Prepared,
+    model: &str,
+) -> Option<Agreement> {
+    let j = &t.joints[s.joint];
+    let side = if j.key.starts_with("l_") {
+        Side::Left
+    } else {
+        Side::Right
+    };
+    let kinetic = s.quantity != Quantity::Angle;
+    let loaded = prepared.foot(side);
+    // The vendor's kinetics beside a gap in its own output are differentiated across
+    // it (spikes of 1 N·m/kg in Plug-in Gait's): those frames are not compared.
+    let near_gap = |i: usize| {
+        kinetic
+            && (i.saturating_sub(GAP_MARGIN_FRAMES)..=(i + GAP_MARGIN_FRAMES).min(s.values.len() - 1))
+                .any(|j| !s.values[j].is_finite())
+    };
+    let (a, b): (Vec<f64>, Vec<f64>) = mine
+        .iter()
+        .zip(&s.values)
+        .zip(frames)
+        .enumerate()
+        .filter(|(i, ((x, y), k))| x.is_finite() && y.is_finite() && (!kinetic || loaded.loaded[**k]) && !near_gap(*i))
+        .map(|(_, ((x, y), _))| (*x, *y))
+        .unzip();
+    if a.len() < 3 {
+        return None;
     }
-    out
+    let (r, rms) = pearson_rms(&a, &b);
+    Some(Agreement {
+        quantity: s.quantity,
+        joint: j.key.trim_start_matches("r_").trim_start_matches("l_").to_string(),
+        side: side.name().to_string(),
+        plane: if s.quantity == Quantity::Power {
+            "total".into()
+        } else {
+            PLANES[s.plane].into()
+        },
+        source: s.source.clone(),
+        unit: s.quantity.unit().into(),
+        r,
+        rms,
+        frames: a.len(),
+        window: if kinetic { "stance on a plate" } else { "cycle" }.into(),
+        model: model.into(),
+    })
 }
 
 /// gaitlab's joint centre against the one the capture software stored (a C3D's derived

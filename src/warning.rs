@@ -66,6 +66,9 @@ pub enum Code {
     KneeAxisRotation,
     /// Inverse dynamics skipped: no force data.
     DynamicsSkipped,
+    /// The independent-segment (Plug-in Gait) model not computed: the protocol does not
+    /// define the leg segments from markers.
+    SegmentsSkipped,
     /// Large residual force on the base: a foot on the ground off the plates?
     LargeBaseResidual,
     /// Tendon slack lengths adjusted so the standing fibre length is physiological.

@@ -6,6 +6,7 @@ pub mod cycles;
 pub mod muscles;
 pub mod opensim;
 pub mod saga;
+pub mod segments;
 pub mod svg;
 pub mod tables;
 
@@ -59,6 +60,7 @@ fn write_all_into(
     let o = effective.settings.export;
     let mut files = tables::write_kinematics(dir, r)?;
     files.extend(tables::write_dynamics(dir, r)?);
+    files.extend(segments::write(dir, r)?);
     files.extend(muscles::write_muscles(dir, r)?);
     files.extend(cycles::write_cycles(dir, &trial.name, r)?);
     if o.svg {

@@ -60,6 +60,7 @@ pub fn report(trial: &Trial, r: &Results) -> Value {
     });
     motion_report(&mut v, r);
     dynamics_report(&mut v, r);
+    v["models"] = super::segments::models_report(r);
     if !r.vendor_joint_centres.is_empty() {
         v["vendor_joint_centres"] = json!(r.vendor_joint_centres);
     }
@@ -481,7 +482,7 @@ pub(crate) fn write_vendor_comparison(dir: &Path, r: &Results) -> Result<PathBuf
     let mut w = csv::Writer::from_writer(Vec::new());
     let err = |e: csv::Error| crate::error::Error::Trial(format!("vendor_comparison.csv: {e}"));
     w.write_record([
-        "quantity", "joint", "side", "plane", "source", "unit", "r", "rms", "frames", "window",
+        "quantity", "joint", "side", "plane", "source", "unit", "r", "rms", "frames", "window", "model",
     ])
     .map_err(err)?;
     for a in &r.vendor_agreement {
@@ -500,6 +501,7 @@ pub(crate) fn write_vendor_comparison(dir: &Path, r: &Results) -> Result<PathBuf
             format!("{:.4}", a.rms),
             a.frames.to_string(),
             a.window.clone(),
+            a.model.clone(),
         ])
         .map_err(err)?;
     }

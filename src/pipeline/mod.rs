@@ -88,6 +88,9 @@ pub struct Results {
     /// long recording costs (report.json `memory_peak_mb`).
     pub memory_peak_mb: BTreeMap<String, f64>,
     pub warnings: Vec<Warning>,
+    /// Plug-in Gait on independent segments (`kinematics.model` both or segments, where the
+    /// protocol defines the leg segments from markers).
+    pub segments: Option<crate::segments::SegmentResults>,
     /// The vendor's own angles, moments and powers stored in the trial (C3D model outputs),
     /// in gaitlab's conventions at the analysed frames.
     pub vendor: Vec<crate::vendor::VendorSeries>,
@@ -287,6 +290,7 @@ fn results_of(
         dynamics: None,
         muscles: None,
         optimization: Vec::new(),
+        segments: None,
         timings_ms: timings,
         memory_peak_mb: BTreeMap::new(),
         warnings: Vec::new(),
@@ -361,6 +365,7 @@ fn motion_part(
         &settings.kinematics,
     )?;
     results.timed("kinematics", ms_since(t1));
+    let segment_inputs = measure_raw_inputs(&measure);
     results.measured = Some(measure.measured);
     results.subject_measured = measure.subject_measured;
     let t2 = Instant::now();
@@ -394,10 +399,82 @@ fn motion_part(
         results.kinetics_mask = mask;
         results.qa.extend(findings);
     }
+    let t3 = Instant::now();
+    results.segments = segments_part(ctx, trial, settings, tables, results, &segment_inputs, &motion.frames)?;
+    results.timed("segments", ms_since(t3));
     vendor_part(ctx, trial, &motion, dynamics.as_ref(), results);
     results.dynamics = dynamics;
     results.motion = Some(motion);
     Ok(())
+}
+
+/// What the segments model needs of the protocol stage beyond the dynamic measurement.
+struct MeasureInputs {
+    calibration: protocol::Calibration,
+    subject: crate::trial::Anthropometry,
+}
+
+fn measure_raw_inputs(m: &protocol::measurement::MeasureOutput) -> MeasureInputs {
+    MeasureInputs {
+        calibration: m.calibration.clone(),
+        subject: m.subject,
+    }
+}
+
+/// Plug-in Gait on independent segments over the analysed `frames`, on the markers the
+/// settings choose (as recorded, re-measured, or the filtered measurement).
+fn segments_part(
+    ctx: &Context,
+    trial: &Trial,
+    settings: &Settings,
+    tables: &std::sync::Arc<ModelTables>,
+    results: &Results,
+    inputs: &MeasureInputs,
+    frames: &[usize],
+) -> Result<Option<crate::segments::SegmentResults>> {
+    let (Some(proto), Some(filtered)) = (results.protocol.as_ref(), results.measured.as_ref()) else {
+        return Ok(None);
+    };
+    if !settings.kinematics.model.segments() {
+        return Ok(None);
+    }
+    let markers = crate::segments::markers_for(settings.kinematics.segment_markers, !trial.markers.outputs.is_empty());
+    let raw;
+    let measured = match markers {
+        crate::settings::SegmentMarkers::Raw => {
+            let tracks: protocol::Tracks = results
+                .prepared
+                .markers
+                .iter()
+                .map(|m| (m.name.as_str(), m.raw.as_slice()))
+                .collect();
+            raw = protocol::measure(
+                proto,
+                tables,
+                &tracks,
+                results.prepared.frames,
+                Some(&inputs.calibration),
+                &inputs.subject,
+            )?;
+            &raw
+        }
+        _ => filtered,
+    };
+    crate::segments::stage(
+        ctx,
+        settings.kinematics.model,
+        &crate::segments::SegmentInputs {
+            protocol: proto,
+            tables,
+            measured,
+            markers,
+            subject: &inputs.subject,
+            frames,
+            prepared: &results.prepared,
+            mass_kg: results.subject.mass_kg,
+            kinetics: results.preflight.kinetics.can,
+        },
+    )
 }
 
 /// The vendor's own outputs and joint centres stored in the capture, against gaitlab's.
@@ -413,9 +490,17 @@ fn vendor_part(
         .as_ref()
         .map(|p| p.file.vendor_output_suffixes.clone())
         .unwrap_or_default();
-    match crate::vendor::series(trial, motion, &suffixes) {
+    match crate::vendor::series(trial, &motion.calibrated.model.tables, &motion.frames, &suffixes) {
         Ok(v) => {
             results.vendor_agreement = crate::vendor::compare(&v, motion, dynamics, &results.prepared);
+            if let Some(seg) = &results.segments {
+                results.vendor_agreement.extend(crate::vendor::compare_segments(
+                    &v,
+                    seg,
+                    &motion.calibrated.model.tables,
+                    &results.prepared,
+                ));
+            }
             results.vendor = v;
         }
         Err(e) => ctx.warn(Warning::new(

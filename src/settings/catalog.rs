@@ -106,6 +106,18 @@ pub const ITEMS: &[Item] = &[
         "Tendons in static optimization: rigid (the thesis, OpenSim's SO) or compliant (Thelen 2003, a fixed point over the cycle)",
     ),
     choice(
+        "kinematics.model",
+        "model",
+        &["both", "multibody", "segments"],
+        "Models: both (the thesis' multibody model and Plug-in Gait's independent segments), multibody or segments",
+    ),
+    choice(
+        "kinematics.segment_markers",
+        "segment-markers",
+        &["auto", "raw", "filtered"],
+        "Markers of the independent segments: auto (as recorded when the capture carries the vendor's outputs, else filtered), raw or filtered",
+    ),
+    choice(
         "kinematics.knee",
         "knee",
         &["sliding", "hinge"],

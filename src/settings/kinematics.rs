@@ -22,6 +22,14 @@ pub struct KinematicsSettings {
     /// with flexion, which gives the knee muscles gait2392's moment arms; default) or `hinge`
     /// (the thesis' fixed centre).
     pub knee: KneeModel,
+    /// Which kinematic–kinetic models run: `both` (default: the thesis' multibody model,
+    /// which the muscles use, and Plug-in Gait's independent segments where the protocol
+    /// defines its segments from markers), `multibody` or `segments`.
+    pub model: ModelChoice,
+    /// The markers the independent-segment model reads: `auto` (default: as recorded when
+    /// the capture carries the vendor's own outputs — Vicon computes them from the markers
+    /// as stored — and low-pass filtered otherwise), `raw` or `filtered`.
+    pub segment_markers: SegmentMarkers,
 }
 
 impl Default for KinematicsSettings {
@@ -33,6 +41,8 @@ impl Default for KinematicsSettings {
             static_alignment: true,
             knee_axis_correction: true,
             knee: KneeModel::Sliding,
+            model: ModelChoice::Both,
+            segment_markers: SegmentMarkers::Auto,
         }
     }
 }
@@ -62,6 +72,45 @@ pub enum KneeModel {
     Sliding,
     /// A fixed centre (the thesis).
     Hinge,
+}
+
+/// The kinematic–kinetic models a run computes.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ModelChoice {
+    /// The thesis' constrained multibody model and, where the protocol allows, the
+    /// independent segments beside it. Default.
+    #[default]
+    Both,
+    /// The thesis' multibody model alone.
+    Multibody,
+    /// Independent segments alone (Plug-in Gait / CGM1): no muscles, which need the
+    /// multibody model's consistent motion.
+    Segments,
+}
+
+impl ModelChoice {
+    /// The multibody model runs.
+    pub fn multibody(self) -> bool {
+        self != ModelChoice::Segments
+    }
+    /// The independent-segment model runs (where the protocol allows).
+    pub fn segments(self) -> bool {
+        self != ModelChoice::Multibody
+    }
+}
+
+/// The marker data of the independent-segment model.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SegmentMarkers {
+    /// `raw` when the capture carries the vendor's outputs, else `filtered`. Default.
+    #[default]
+    Auto,
+    /// The markers as recorded (gaps stay gaps).
+    Raw,
+    /// Gap-filled and low-pass filtered as for the multibody model.
+    Filtered,
 }
 
 /// Inverse-dynamics settings.

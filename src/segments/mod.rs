@@ -1,0 +1,558 @@
+//! Plug-in Gait on independent segments (`kinematics.model = "segments" | "both"`): each
+//! segment's pose from its own markers and the protocol's landmarks, six degrees of freedom
+//! and no joint constraint, exactly as Plug-in Gait / CGM1 defines it; joint angles as its
+//! Cardan sequences with its sign conventions for the left side; inverse dynamics by
+//! Newton–Euler from the feet up with Dempster's segment parameters as Plug-in Gait uses
+//! them ([`inverse`]). The thesis' multibody model stays what the muscles use; this model
+//! is the one clinicians' reference data and the vendor outputs share.
+//!
+//! Frames. The protocol's segment frames (ISB axes: x anterior, y proximal, z right) are
+//! Plug-in Gait's axes re-ordered — its X anterior, Y left, Z proximal; its foot Z along the
+//! foot towards the heel and X dorsal — so each Plug-in Gait frame is a fixed permutation of
+//! the measured one. The knee reads the proximal tibia: the ankle-based shank turned back
+//! about its long axis by the tibial torsion (`[subject] tibial_torsion_rad`, Plug-in Gait's
+//! `TibialTorsion`; 0 when not given, as Plug-in Gait).
+
+pub mod inverse;
+
+use crate::context::{Context, Stage};
+use crate::error::Result;
+use crate::math::{Mat3, Vec3};
+use crate::model::ModelTables;
+use crate::protocol::{Measured, Protocol};
+use crate::settings::{ModelChoice, SegmentMarkers};
+use crate::trial::{Anthropometry, Side};
+use crate::warning::{Code, Warning};
+use serde::Serialize;
+
+/// The model joints the segments give, in output order.
+pub const JOINTS: [&str; 6] = ["r_hip", "r_knee", "r_ankle", "l_hip", "l_knee", "l_ankle"];
+
+/// One side's segments by model index.
+#[derive(Debug, Clone, Copy)]
+struct Leg {
+    side: Side,
+    thigh: usize,
+    shank: usize,
+    foot: usize,
+    hip: usize,
+    knee: usize,
+    ankle: usize,
+}
+
+/// Plug-in Gait's pose of every segment at one frame: rotation (columns X, Y, Z of
+/// Plug-in Gait's axes, global) — NaN where a marker is missing.
+#[derive(Debug, Clone, Copy)]
+pub struct LegPoses {
+    pub thigh: Mat3,
+    /// The ankle-based tibia (Plug-in Gait's ankle angles).
+    pub shank: Mat3,
+    /// The proximal tibia (its knee angles): `shank` turned back by the tibial torsion.
+    pub shank_proximal: Mat3,
+    pub foot: Mat3,
+    pub hip: Vec3,
+    pub knee: Vec3,
+    pub ankle: Vec3,
+    /// The foot's distal point (the toe marker).
+    pub toe: Vec3,
+}
+
+/// The independent-segment model over the analysed frames.
+#[derive(Debug, Clone)]
+pub struct SegmentResults {
+    /// Trial frame indices (the multibody model's analysed frames).
+    pub frames: Vec<usize>,
+    /// Which markers it read: "raw" (as recorded) or "filtered".
+    pub markers: SegmentMarkers,
+    /// Tibial torsion used per side [right, left] (rad).
+    pub tibial_torsion_rad: [f64; 2],
+    /// Plug-in Gait outputs in its own conventions (deg): `RHipAngles`, …, `LPelvisAngles`,
+    /// `RFootProgressAngles`; per analysed frame [x, y, z].
+    pub angles: Vec<(String, Vec<[f64; 3]>)>,
+    /// Per analysed frame, the pelvis and each leg's poses [right, left].
+    pub poses: Vec<(Mat3, [LegPoses; 2])>,
+    /// Inverse dynamics (when the subject's mass and plates are there).
+    pub dynamics: Option<inverse::SegmentDynamics>,
+    /// Each segment's length over the analysed frames: mean and standard deviation (m) —
+    /// the independent segments' residual: a rigid segment's landmarks keep their distance.
+    pub lengths: Vec<SegmentLength>,
+    /// Frames where some leg segment has no pose (a marker missing).
+    pub frames_without_pose: usize,
+}
+
+/// One segment's length over the frames.
+#[derive(Debug, Clone, Serialize)]
+pub struct SegmentLength {
+    pub segment: String,
+    pub mean_m: f64,
+    pub sd_m: f64,
+}
+
+impl SegmentResults {
+    /// A Plug-in Gait output by name.
+    pub fn output(&self, name: &str) -> Option<&Vec<[f64; 3]>> {
+        self.angles
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, v)| v)
+            .or_else(|| self.dynamics.as_ref().and_then(|d| d.output(name)))
+    }
+}
+
+/// Plug-in Gait's axes of a measured ISB frame (x anterior, y proximal, z right): X = x,
+/// Y = −z (left), Z = y.
+pub fn pig_axes(a: &Mat3) -> Mat3 {
+    Mat3::from_columns(&[a.column(0).into(), (-a.column(2)).into(), a.column(1).into()])
+}
+
+/// Plug-in Gait's foot axes of a measured ISB foot frame (x along the foot, y up, z right):
+/// X = y (dorsal), Y = −z (left), Z = −x (towards the heel).
+pub fn pig_foot_axes(a: &Mat3) -> Mat3 {
+    Mat3::from_columns(&[a.column(1).into(), (-a.column(2)).into(), (-a.column(0)).into()])
+}
+
+/// Rotation about Z by `t` (rad).
+fn rot_z(t: f64) -> Mat3 {
+    let (s, c) = t.sin_cos();
+    Mat3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
+}
+
+/// Cardan angles of R = Ry(a) · Rx(b) · Rz(c): [a, b, c] (rad) — Plug-in Gait's "YXZ".
+pub fn cardan_yxz(r: &Mat3) -> [f64; 3] {
+    let b = (-r[(1, 2)]).clamp(-1.0, 1.0).asin();
+    [r[(0, 2)].atan2(r[(2, 2)]), b, r[(1, 0)].atan2(r[(1, 1)])]
+}
+
+/// An angle in degrees, wrapped to (−180°, 180°].
+fn wrap_deg(rad: f64) -> f64 {
+    let d = rad.to_degrees();
+    let w = (d + 180.0).rem_euclid(360.0) - 180.0;
+    if w == -180.0 { 180.0 } else { w }
+}
+
+/// Plug-in Gait's clinical angles (deg) of a joint from its proximal and distal frames
+/// (Plug-in Gait axes): the YXZ Cardan angles of Pᵀ·D with its signs — the left side's
+/// frontal and transverse angles negated so both sides read alike (adduction, internal
+/// rotation positive); the ankle's foot axes swapped (its Z runs along the foot) and its
+/// flexion counted from the foot square to the shank.
+pub fn joint_angles(kind: JointKind, side: Side, proximal: &Mat3, distal: &Mat3) -> [f64; 3] {
+    let [a, b, c] = cardan_yxz(&(proximal.transpose() * distal));
+    let s = if side == Side::Left { -1.0 } else { 1.0 };
+    match kind {
+        JointKind::Hip => [wrap_deg(-a), wrap_deg(s * b), wrap_deg(s * c)],
+        JointKind::Knee => [wrap_deg(a), wrap_deg(s * b), wrap_deg(s * c)],
+        JointKind::Ankle => [
+            wrap_deg(-(a + std::f64::consts::FRAC_PI_2)),
+            wrap_deg(s * c),
+            wrap_deg(s * b),
+        ],
+    }
+}
+
+/// Plug-in Gait's pelvis angles (deg) against the progression frame (the ISB lab frame:
+/// +x the direction of walking): tilt, obliquity, rotation; the right side's obliquity and
+/// rotation mirrored.
+pub fn pelvis_angles(side: Side, pelvis: &Mat3) -> [f64; 3] {
+    let [a, b, c] = cardan_yxz(&(progression_frame().transpose() * pelvis));
+    let s = if side == Side::Right { -1.0 } else { 1.0 };
+    [wrap_deg(a), wrap_deg(s * b), wrap_deg(-s * c)]
+}
+
+/// Plug-in Gait's foot progression angles (deg) against the progression frame.
+pub fn foot_progression_angles(side: Side, foot: &Mat3) -> [f64; 3] {
+    let [a, b, c] = cardan_yxz(&(progression_frame().transpose() * foot));
+    let s = if side == Side::Right { -1.0 } else { 1.0 };
+    [wrap_deg(a), wrap_deg(s * c), wrap_deg(-s * b)]
+}
+
+/// The lab's progression frame in Plug-in Gait's axes (X forward, Y left, Z up), global.
+fn progression_frame() -> Mat3 {
+    pig_axes(&Mat3::identity())
+}
+
+/// Which joint a pair of segments makes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JointKind {
+    Hip,
+    Knee,
+    Ankle,
+}
+
+/// Why the segments model cannot run on a protocol's measurement, if it cannot.
+fn legs_of(tables: &ModelTables, measured: &Measured) -> std::result::Result<[Leg; 2], String> {
+    let seg = |k: &str| tables.segment(k).ok_or_else(|| format!("no model segment {k}"));
+    let joint = |k: &str| tables.joint(k).ok_or_else(|| format!("no model joint {k}"));
+    let mut legs = Vec::new();
+    for (side, p) in [(Side::Right, "r"), (Side::Left, "l")] {
+        let leg = Leg {
+            side,
+            thigh: seg(&format!("{p}_thigh"))?,
+            shank: seg(&format!("{p}_shank"))?,
+            foot: seg(&format!("{p}_foot"))?,
+            hip: joint(&format!("{p}_hip"))?,
+            knee: joint(&format!("{p}_knee"))?,
+            ankle: joint(&format!("{p}_ankle"))?,
+        };
+        for s in [leg.thigh, leg.shank, leg.foot] {
+            if measured.segment_frames.get(s).is_none_or(|f| f.is_none()) {
+                return Err(format!(
+                    "the protocol gives no frame of its own to {} (locked to its parent)",
+                    tables.segments[s].key
+                ));
+            }
+        }
+        for j in [leg.hip, leg.knee, leg.ankle] {
+            if measured.joint_centres.get(j).is_none_or(|c| c.is_none()) {
+                return Err(format!(
+                    "the protocol defines no centre of the {}",
+                    tables.joints[j].key
+                ));
+            }
+        }
+        legs.push(leg);
+    }
+    let pelvis = tables.segment("pelvis").ok_or("no model segment pelvis")?;
+    if measured.segment_frames.get(pelvis).is_none_or(|f| f.is_none()) {
+        return Err("the protocol gives the pelvis no frame".into());
+    }
+    Ok([legs[0], legs[1]])
+}
+
+/// The foot's distal point: the second point of its frame's long axis, else of its length.
+fn toe_name(protocol: &Protocol, foot_key: &str) -> Option<String> {
+    let spec = protocol.file.segments.get(foot_key)?;
+    spec.frame
+        .as_ref()
+        .and_then(|f| f.long_x.as_ref())
+        .map(|l| l[1].clone())
+        .or_else(|| spec.length.as_ref().map(|l| l[1].clone()))
+}
+
+/// What the segments stage reads.
+pub struct SegmentInputs<'a> {
+    pub protocol: &'a Protocol,
+    pub tables: &'a ModelTables,
+    /// The protocol applied to the markers the model reads.
+    pub measured: &'a Measured,
+    pub markers: SegmentMarkers,
+    pub subject: &'a Anthropometry,
+    /// Analysed frames (trial indices).
+    pub frames: &'a [usize],
+    pub prepared: &'a crate::signal::Prepared,
+    pub mass_kg: Option<f64>,
+    /// Kinetics possible (plates assigned, the mass known).
+    pub kinetics: bool,
+}
+
+/// The segments' markers for a choice: `Auto` is raw when the capture carries vendor outputs.
+pub fn markers_for(choice: SegmentMarkers, has_vendor_outputs: bool) -> SegmentMarkers {
+    match choice {
+        SegmentMarkers::Auto if has_vendor_outputs => SegmentMarkers::Raw,
+        SegmentMarkers::Auto => SegmentMarkers::Filtered,
+        other => other,
+    }
+}
+
+/// Run the independent-segment model; `None` (with a warning saying why) when the protocol
+/// does not define its leg segments from markers or the model choice leaves it out.
+pub fn stage(ctx: &Context, model: ModelChoice, inp: &SegmentInputs) -> Result<Option<SegmentResults>> {
+    if !model.segments() {
+        return Ok(None);
+    }
+    let legs = match legs_of(inp.tables, inp.measured) {
+        Ok(l) => l,
+        Err(why) => {
+            ctx.warn(Warning::new(
+                Stage::Kinematics,
+                Code::SegmentsSkipped,
+                format!(
+                    "independent segments (Plug-in Gait) not computed: {why} (protocol {})",
+                    inp.protocol.file.name
+                ),
+            ));
+            return Ok(None);
+        }
+    };
+    ctx.report(Stage::Kinematics, 0, 1, "independent segments (Plug-in Gait)");
+    let torsion = [
+        inp.subject.tibial_torsion_rad[0].unwrap_or(0.0),
+        inp.subject.tibial_torsion_rad[1].unwrap_or(0.0),
+    ];
+    let toes = [
+        toe_name(inp.protocol, &inp.tables.segments[legs[0].foot].key),
+        toe_name(inp.protocol, &inp.tables.segments[legs[1].foot].key),
+    ];
+    let m = inp.measured;
+    let pelvis = inp.tables.segment("pelvis").unwrap_or(0);
+    let setups: Vec<LegSetup> = (0..2)
+        .map(|i| {
+            let key = &inp.tables.segments[legs[i].foot].key;
+            LegSetup {
+                torsion: torsion[i],
+                toe: toes[i].as_deref(),
+                stored_foot_offsets: inp.subject.vendor_foot_offsets_rad[i],
+                offset_foot: inp
+                    .protocol
+                    .file
+                    .segments
+                    .get(key)
+                    .is_some_and(|s| s.static_frame.is_some()),
+            }
+        })
+        .collect();
+    let all: Vec<(Mat3, [LegPoses; 2])> = (0..m.frames)
+        .map(|k| {
+            let pel = frame_at(m, pelvis, k).map_or_else(nan_mat, |a| pig_axes(&a));
+            let leg = |i: usize| leg_poses(m, inp.tables, &legs[i], k, &setups[i]);
+            (pel, [leg(0), leg(1)])
+        })
+        .collect();
+    let poses: Vec<(Mat3, [LegPoses; 2])> = inp.frames.iter().map(|&k| all[k]).collect();
+    let angles = angle_outputs(&poses);
+    let frames_without_pose = poses
+        .iter()
+        .filter(|(p, l)| !finite_mat(p) || l.iter().any(|x| !x.complete()))
+        .count();
+    let lengths = lengths_of(&poses);
+    let dynamics = match (inp.kinetics, inp.mass_kg) {
+        (true, Some(kg)) => Some(inverse::solve(
+            inp.tables,
+            &all,
+            inp.frames,
+            inp.prepared,
+            kg,
+            &inverse::BodySegments::load(inp.tables)?,
+        )?),
+        _ => None,
+    };
+    ctx.report(Stage::Kinematics, 1, 1, "independent segments done");
+    Ok(Some(SegmentResults {
+        frames: inp.frames.to_vec(),
+        markers: inp.markers,
+        tibial_torsion_rad: torsion,
+        angles,
+        poses,
+        dynamics,
+        lengths,
+        frames_without_pose,
+    }))
+}
+
+fn nan_mat() -> Mat3 {
+    Mat3::from_element(f64::NAN)
+}
+
+fn finite_mat(a: &Mat3) -> bool {
+    a.iter().all(|x| x.is_finite())
+}
+
+impl LegPoses {
+    fn complete(&self) -> bool {
+        [self.thigh, self.shank, self.foot].iter().all(finite_mat)
+            && [self.hip, self.knee, self.ankle].iter().all(crate::math::is_finite3)
+    }
+}
+
+fn frame_at(m: &Measured, seg: usize, k: usize) -> Option<Mat3> {
+    m.segment_frames.get(seg)?.as_ref()?.get(k).copied()
+}
+
+fn centre_at(m: &Measured, joint: usize, k: usize) -> Vec3 {
+    m.joint_centres
+        .get(joint)
+        .and_then(|c| c.as_ref())
+        .and_then(|c| c.get(k).copied())
+        .unwrap_or_else(crate::math::nan3)
+}
+
+/// The foot as Plug-in Gait turns it: its tracking frame (ankle centre to toe, square to
+/// the shank's flexion axis) turned by the static offset's two angles (plantarflexion,
+/// rotation) — the subject's stored ones (Plug-in Gait's `StaticPlantFlex`,
+/// `StaticRotOff`, the values its dynamic processing reads) before those gaitlab measured
+/// on the static trial; the roll about the foot's long axis left out, as Plug-in Gait does.
+fn pig_foot(
+    m: &Measured,
+    foot_key: &str,
+    side: Side,
+    measured: Mat3,
+    stored: Option<[f64; 2]>,
+    tracking: Mat3,
+) -> Mat3 {
+    let right = side == Side::Right;
+    let measured_offset = m.frame_offsets.get(foot_key);
+    let angles = match (stored, measured_offset) {
+        (Some(a), _) => a,
+        (None, Some(r)) => crate::protocol::foot_offset_angles(r, right),
+        (None, None) => return measured,
+    };
+    let (pitch, yaw) = (angles[0], if right { angles[1] } else { -angles[1] });
+    let rz = nalgebra::Rotation3::from_axis_angle(&Vec3::z_axis(), pitch);
+    let ry = nalgebra::Rotation3::from_axis_angle(&Vec3::y_axis(), yaw);
+    tracking * (rz * ry).into_inner()
+}
+
+/// Plug-in Gait's uncorrected foot (ISB axes): x from the ankle centre to the toe, y square
+/// to it and to the shank's right axis.
+fn foot_tracking(ankle: &Vec3, toe: &Vec3, shank: &Mat3) -> Mat3 {
+    let x = (toe - ankle).normalize();
+    let z_hint: Vec3 = shank.column(2).into();
+    let y = z_hint.cross(&x).normalize();
+    let z = x.cross(&y);
+    Mat3::from_columns(&[x, y, z])
+}
+
+struct LegSetup<'a> {
+    torsion: f64,
+    toe: Option<&'a str>,
+    /// The subject's stored foot offsets [plantarflexion, rotation] (rad).
+    stored_foot_offsets: Option<[f64; 2]>,
+    /// The protocol's foot is Plug-in Gait's (a tracking frame turned by static offsets).
+    offset_foot: bool,
+}
+
+fn leg_poses(m: &Measured, tables: &ModelTables, leg: &Leg, k: usize, setup: &LegSetup) -> LegPoses {
+    let f = |s: usize| frame_at(m, s, k).unwrap_or_else(nan_mat);
+    let foot_key = &tables.segments[leg.foot].key;
+    let toe = setup
+        .toe
+        .and_then(|n| m.point(n))
+        .and_then(|v| v.get(k).copied())
+        .unwrap_or_else(crate::math::nan3);
+    let ankle = centre_at(m, leg.ankle, k);
+    let foot = if setup.offset_foot {
+        let tracking = foot_tracking(&ankle, &toe, &f(leg.shank));
+        pig_foot(m, foot_key, leg.side, f(leg.foot), setup.stored_foot_offsets, tracking)
+    } else {
+        f(leg.foot)
+    };
+    let torsion = setup.torsion;
+    let shank = pig_axes(&f(leg.shank));
+    // Plug-in Gait's torsioned tibia is the proximal one turned by +T on the right and −T
+    // on the left about Z (fitted to Vicon's tibia axes and ankle angles).
+    let t = if leg.side == Side::Right { torsion } else { -torsion };
+    LegPoses {
+        thigh: pig_axes(&f(leg.thigh)),
+        shank,
+        shank_proximal: shank * rot_z(-t),
+        foot: pig_foot_axes(&foot),
+        hip: centre_at(m, leg.hip, k),
+        knee: centre_at(m, leg.knee, k),
+        ankle,
+        toe,
+    }
+}
+
+/// Plug-in Gait's angle outputs over the frames.
+fn angle_outputs(poses: &[(Mat3, [LegPoses; 2])]) -> Vec<(String, Vec<[f64; 3]>)> {
+    let mut out = Vec::new();
+    for (i, side) in [Side::Right, Side::Left].into_iter().enumerate() {
+        let p = if side == Side::Right { "R" } else { "L" };
+        let series = |f: &dyn Fn(&Mat3, &LegPoses) -> [f64; 3]| -> Vec<[f64; 3]> {
+            poses.iter().map(|(pel, legs)| f(pel, &legs[i])).collect()
+        };
+        out.push((
+            format!("{p}HipAngles"),
+            series(&|pel, l| joint_angles(JointKind::Hip, side, pel, &l.thigh)),
+        ));
+        out.push((
+            format!("{p}KneeAngles"),
+            series(&|_, l| joint_angles(JointKind::Knee, side, &l.thigh, &l.shank_proximal)),
+        ));
+        out.push((
+            format!("{p}AnkleAngles"),
+            series(&|_, l| joint_angles(JointKind::Ankle, side, &l.shank, &l.foot)),
+        ));
+        out.push((format!("{p}PelvisAngles"), series(&|pel, _| pelvis_angles(side, pel))));
+        out.push((
+            format!("{p}FootProgressAngles"),
+            series(&|_, l| foot_progression_angles(side, &l.foot)),
+        ));
+    }
+    out
+}
+
+fn lengths_of(poses: &[(Mat3, [LegPoses; 2])]) -> Vec<SegmentLength> {
+    let mut out = Vec::new();
+    for (i, p) in ["r", "l"].iter().enumerate() {
+        type Ends = fn(&LegPoses) -> (Vec3, Vec3);
+        let parts: [(&str, Ends); 3] = [
+            ("thigh", |l| (l.hip, l.knee)),
+            ("shank", |l| (l.knee, l.ankle)),
+            ("foot", |l| (l.ankle, l.toe)),
+        ];
+        for (name, ends) in parts {
+            let d: Vec<f64> = poses
+                .iter()
+                .map(|(_, l)| {
+                    let (a, b) = ends(&l[i]);
+                    (a - b).norm()
+                })
+                .filter(|x| x.is_finite())
+                .collect();
+            if d.is_empty() {
+                continue;
+            }
+            let n = d.len() as f64;
+            let mean = d.iter().sum::<f64>() / n;
+            let sd = (d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
+            out.push(SegmentLength {
+                segment: format!("{p}_{name}"),
+                mean_m: mean,
+                sd_m: sd,
+            });
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Rotation3;
+
+    fn rot(axis: Vec3, deg: f64) -> Mat3 {
+        Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), deg.to_radians()).into_inner()
+    }
+
+    #[test]
+    fn cardan_yxz_inverts_its_composition() {
+        let (a, b, c) = (0.3, -0.4, 1.1);
+        let r = rot(Vec3::y(), a.to_degrees()) * rot(Vec3::x(), b.to_degrees()) * rot(Vec3::z(), c.to_degrees());
+        let e = cardan_yxz(&r);
+        assert!((e[0] - a).abs() < 1e-12 && (e[1] - b).abs() < 1e-12 && (e[2] - c).abs() < 1e-12);
+    }
+
+    #[test]
+    fn pig_axes_are_rotations_and_a_flexed_hip_reads_as_flexion() {
+        let isb = rot(Vec3::new(0.2, 1.0, -0.3), 40.0);
+        for p in [pig_axes(&isb), pig_foot_axes(&isb)] {
+            assert!((p.determinant() - 1.0).abs() < 1e-12);
+            assert!((p.transpose() * p - Mat3::identity()).norm() < 1e-12);
+        }
+        // The thigh turned 30° about the right axis (ISB z): its distal end moves forward.
+        let pelvis = Mat3::identity();
+        let thigh = rot(Vec3::z(), 30.0);
+        for side in [Side::Right, Side::Left] {
+            let a = joint_angles(JointKind::Hip, side, &pig_axes(&pelvis), &pig_axes(&thigh));
+            assert!(
+                (a[0] - 30.0).abs() < 1e-9 && a[1].abs() < 1e-9 && a[2].abs() < 1e-9,
+                "{a:?}"
+            );
+        }
+        // A foot square to its shank reads 0° dorsiflexion; lifted 10° toes-up, +10°.
+        let shank = pig_axes(&Mat3::identity());
+        let a = joint_angles(
+            JointKind::Ankle,
+            Side::Right,
+            &shank,
+            &pig_foot_axes(&rot(Vec3::z(), 10.0)),
+        );
+        assert!((a[0] - 10.0).abs() < 1e-9, "{a:?}");
+        // The thigh turned inward (its front toward the midline): + internal rotation on both sides.
+        let inward = |side: Side| rot(Vec3::y(), if side == Side::Right { 15.0 } else { -15.0 });
+        for side in [Side::Right, Side::Left] {
+            let a = joint_angles(JointKind::Hip, side, &pig_axes(&pelvis), &pig_axes(&inward(side)));
+            assert!((a[2] - 15.0).abs() < 1e-9, "{side:?} {a:?}");
+        }
+    }
+}
