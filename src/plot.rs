@@ -163,6 +163,46 @@ pub const RIGHT_COLOR: usize = 3;
 pub const LEFT_COLOR: usize = 4;
 pub const VENDOR_RIGHT_COLOR: usize = 5;
 pub const VENDOR_LEFT_COLOR: usize = 6;
+/// The independent-segment (Plug-in Gait) model's curves.
+pub const SEGMENTS_RIGHT_COLOR: usize = 2;
+pub const SEGMENTS_LEFT_COLOR: usize = 1;
+
+/// Which models' curves the joint charts show (the TUI's m, g and v keys).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ModelsShown {
+    pub multibody: bool,
+    pub segments: bool,
+    pub vendor: bool,
+}
+
+impl Default for ModelsShown {
+    fn default() -> Self {
+        ModelsShown {
+            multibody: true,
+            segments: true,
+            vendor: true,
+        }
+    }
+}
+
+/// Keep only the shown models' curves (by their labels: ", vendor", ", segments", else the
+/// multibody model's).
+pub fn show_models(fig: &mut Figure, shown: ModelsShown) {
+    for p in &mut fig.panels {
+        p.series.retain(|s| {
+            if s.label.ends_with(", vendor") {
+                shown.vendor
+            } else if s.label.ends_with(", segments") {
+                shown.segments
+            } else {
+                shown.multibody
+            }
+        });
+        if !shown.multibody {
+            p.areas.clear();
+        }
+    }
+}
 
 /// Words of `text` in lines of at most `width` characters (a longer word on a line of its
 /// own); the figure titles and the TUI's help wrap with it.
@@ -632,6 +672,33 @@ fn push_vendor(p: &mut Panel, r: &Results, q: crate::vendor::Quantity, joints: &
     }
 }
 
+/// The independent-segment model's series of a quantity, joint and plane (gaitlab's
+/// convention), labelled "right, segments" / "left, segments"; `per_kg` divides moments.
+fn push_segments(p: &mut Panel, r: &Results, q: crate::vendor::Quantity, joints: [usize; 2], plane: usize) {
+    let (Some(m), Some(seg)) = (&r.motion, &r.segments) else {
+        return;
+    };
+    let t = &m.calibrated.model.tables;
+    let Ok(rows) = crate::vendor::mapping(t) else { return };
+    for (side, ji) in joints.into_iter().enumerate() {
+        let Some(row) = rows.iter().find(|row| {
+            row.kind == q
+                && t.joint(&row.joint) == Some(ji)
+                && (q == crate::vendor::Quantity::Power || row.plane == plane)
+        }) else {
+            continue;
+        };
+        let Some(o) = seg.output(&row.output) else { continue };
+        let (c, f) = (row.component_index(), row.sign * row.scale);
+        let (label, color) = if side == 0 {
+            ("right, segments", SEGMENTS_RIGHT_COLOR)
+        } else {
+            ("left, segments", SEGMENTS_LEFT_COLOR)
+        };
+        p.push(label, zip(&m.cycle_pct, o.iter().map(|v| f * v[c])), color, false);
+    }
+}
+
 /// Hip, knee, ankle: (name, right joint, left joint).
 fn leg(t: &crate::model::ModelTables) -> [(&'static str, usize, usize); 3] {
     let n = &t.named;
@@ -667,7 +734,14 @@ pub fn joint_angles(r: &Results) -> Figure {
     for (name, ri, li) in leg(t) {
         let j = &t.joints[ri];
         let (rk, lk) = (j.key.as_str(), t.joints[li].key.as_str());
-        for (plane, dof) in j.dof_names.iter().enumerate() {
+        let words = [
+            "",
+            if name == "ankle" { "inversion" } else { "adduction" },
+            "internal_rotation",
+        ];
+        let planes = if r.segments.is_some() { 3 } else { j.dof_names.len() };
+        for plane in 0..planes {
+            let dof = j.dof_names.get(plane).map_or(words[plane], String::as_str);
             let mut p = stride_panel(r, format!("{name} {}", dof.replace('_', " ")), "angle (deg)");
             for (key, side) in [(rk, crate::trial::Side::Right), (lk, crate::trial::Side::Left)] {
                 let column = format!("{key}_{dof}");
@@ -684,6 +758,7 @@ pub fn joint_angles(r: &Results) -> Figure {
                 }
             }
             sides.events(&mut p);
+            push_segments(&mut p, r, crate::vendor::Quantity::Angle, [ri, li], plane);
             push_vendor(
                 &mut p,
                 r,
@@ -758,6 +833,7 @@ pub fn joint_moments(r: &Results) -> Figure {
                     .map(|(n, w)| r.kinetics_mask.value(n, rj, w[ne][c] / kg)),
             );
             p.push("right, Newton–Euler", pts, 0, true);
+            push_segments(&mut p, r, crate::vendor::Quantity::Moment, [ri, lj], c);
             push_vendor(
                 &mut p,
                 r,
@@ -770,7 +846,12 @@ pub fn joint_moments(r: &Results) -> Figure {
     }
     Figure {
         key: "joint_moments".into(),
-        title: "Joint moments (multibody; right leg also by Newton–Euler)".into(),
+        title: if r.segments.is_some() {
+            "Joint moments (multibody, right leg also by Newton–Euler; independent segments)"
+        } else {
+            "Joint moments (multibody; right leg also by Newton–Euler)"
+        }
+        .into(),
         panels,
         columns: 3,
         note: None,
@@ -805,6 +886,7 @@ pub fn joint_powers(r: &Results) -> Figure {
             );
         }
         sides.events(&mut p);
+        push_segments(&mut p, r, crate::vendor::Quantity::Power, [ri, li], 0);
         push_vendor(
             &mut p,
             r,

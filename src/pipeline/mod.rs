@@ -439,7 +439,8 @@ fn segments_part(
         return Ok(None);
     }
     let markers = crate::segments::markers_for(settings.kinematics.segment_markers, !trial.markers.outputs.is_empty());
-    let raw;
+    let (raw, unfiltered);
+    let mut plates = &results.prepared;
     let measured = match markers {
         crate::settings::SegmentMarkers::Raw => {
             let tracks: protocol::Tracks = results
@@ -456,6 +457,12 @@ fn segments_part(
                 Some(&inputs.calibration),
                 &inputs.subject,
             )?;
+            // The plates unfiltered too: Vicon's kinetics are the recorded wrench's.
+            let mut vendor_like = settings.clone();
+            vendor_like.signal.force_cutoff_hz = None;
+            let quiet = Context::silent().with_data(ctx.data);
+            unfiltered = prepare_with(&quiet, trial, &vendor_like, Some(proto))?;
+            plates = &unfiltered;
             &raw
         }
         _ => filtered,
@@ -470,7 +477,7 @@ fn segments_part(
             markers,
             subject: &inputs.subject,
             frames,
-            prepared: &results.prepared,
+            prepared: plates,
             mass_kg: results.subject.mass_kg,
             kinetics: results.preflight.kinetics.can,
         },

@@ -516,7 +516,7 @@ mod tests {
 
     #[test]
     fn cardan_yxz_inverts_its_composition() {
-        let (a, b, c) = (0.3, -0.4, 1.1);
+        let (a, b, c): (f64, f64, f64) = (0.3, -0.4, 1.1);
         let r = rot(Vec3::y(), a.to_degrees()) * rot(Vec3::x(), b.to_degrees()) * rot(Vec3::z(), c.to_degrees());
         let e = cardan_yxz(&r);
         assert!((e[0] - a).abs() < 1e-12 && (e[1] - b).abs() < 1e-12 && (e[2] - c).abs() < 1e-12);

@@ -26,9 +26,10 @@ pub struct KinematicsSettings {
     /// which the muscles use, and Plug-in Gait's independent segments where the protocol
     /// defines its segments from markers), `multibody` or `segments`.
     pub model: ModelChoice,
-    /// The markers the independent-segment model reads: `auto` (default: as recorded when
-    /// the capture carries the vendor's own outputs — Vicon computes them from the markers
-    /// as stored — and low-pass filtered otherwise), `raw` or `filtered`.
+    /// The data the independent-segment model reads: `auto` (default: as recorded when the
+    /// capture carries the vendor's own outputs — Vicon computes them from the markers and
+    /// plates as stored — and low-pass filtered otherwise), `raw` (markers as recorded,
+    /// plates unfiltered) or `filtered` (as the multibody model).
     pub segment_markers: SegmentMarkers,
 }
 

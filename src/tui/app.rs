@@ -433,6 +433,8 @@ pub struct App {
     pub help_typing: bool,
     /// Zoom (z): the chart takes the whole width, the trial and settings panes hidden.
     pub zoom: bool,
+    /// Which models' curves the joint charts show (m, g, v).
+    pub models: gaitlab::plot::ModelsShown,
     /// The running session analysis: (analysed, failed, to do).
     pub session_tally: (usize, usize, usize),
     pub theme: Theme,
@@ -524,6 +526,7 @@ impl App {
             help_search: None,
             help_typing: false,
             zoom: false,
+            models: Default::default(),
             session_tally: (0, 0, 0),
             theme,
             out_dir,
@@ -1193,6 +1196,7 @@ impl App {
                 self.help_search = None;
             }
             Action::Zoom => self.zoom = !self.zoom,
+            Action::ShowModel(which) => self.toggle_model(which),
             Action::Escape => {}
             Action::FocusNext | Action::FocusPrev => {
                 let order = [Focus::Trials, Focus::Settings, Focus::Plot];
@@ -1413,6 +1417,26 @@ impl App {
         }
     }
 
+    /// Show or hide one model's curves in the angle, moment and power charts.
+    fn toggle_model(&mut self, which: crate::tui::keys::Model) {
+        use crate::tui::keys::Model;
+        let m = &mut self.models;
+        let (flag, name) = match which {
+            Model::Multibody => (&mut m.multibody, "multibody model (the thesis')"),
+            Model::Segments => (&mut m.segments, "independent segments (Plug-in Gait)"),
+            Model::Vendor => (&mut m.vendor, "vendor's own outputs"),
+        };
+        *flag = !*flag;
+        let shown = if *flag { "shown" } else { "hidden" };
+        let has = self.results().is_some_and(|r| match which {
+            Model::Multibody => r.motion.is_some(),
+            Model::Segments => r.segments.is_some(),
+            Model::Vendor => !r.vendor.is_empty(),
+        });
+        let note = if has { "" } else { " (this trial has none)" };
+        self.message = (format!("{name}: {shown}{note}"), Level::Info);
+    }
+
     /// The figure of the current view.
     pub fn figure(&self, per_page: usize) -> Option<gaitlab::plot::Figure> {
         if self.view.is_session() {
@@ -1429,7 +1453,9 @@ impl App {
         } else {
             self.marker
         };
-        Some(self.view.figure(r, selected, &sel))
+        let mut fig = self.view.figure(r, selected, &sel);
+        gaitlab::plot::show_models(&mut fig, self.models);
+        Some(fig)
     }
 
     /// Export the current view (SVG) or everything, in a background job.

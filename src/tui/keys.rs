@@ -35,6 +35,19 @@ pub enum Action {
     Zoom,
     /// Keep the protocol generated for the selected capture beside it.
     KeepProtocol,
+    /// Show / hide one model's curves in the joint charts.
+    ShowModel(Model),
+}
+
+/// The models a joint chart overlays.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Model {
+    /// The thesis' multibody model.
+    Multibody,
+    /// Plug-in Gait's independent segments.
+    Segments,
+    /// The vendor's own outputs stored in the capture.
+    Vendor,
 }
 
 /// (keys shown in the help, description, action).
@@ -88,6 +101,21 @@ pub const BINDINGS: &[(&str, &str, Action)] = &[
         "keep the protocol generated for this capture (no shipped one fitted) beside it, as <capture>.protocol.toml",
         Action::KeepProtocol,
     ),
+    (
+        "m",
+        "joint charts: show / hide the multibody model (the thesis')",
+        Action::ShowModel(Model::Multibody),
+    ),
+    (
+        "g",
+        "joint charts: show / hide the independent segments (Plug-in Gait)",
+        Action::ShowModel(Model::Segments),
+    ),
+    (
+        "v",
+        "joint charts: show / hide the vendor's own outputs",
+        Action::ShowModel(Model::Vendor),
+    ),
     ("t", "next colour theme", Action::Theme),
     (
         "s",
@@ -121,9 +149,13 @@ pub fn group(a: Action) -> &'static str {
         | Action::Left
         | Action::Right
         | Action::Enter => "Panes (trials, settings, plot)",
-        Action::Tab(_) | Action::NextTab | Action::PrevTab | Action::NextPage | Action::PrevPage | Action::Side => {
-            "Views and charts"
-        }
+        Action::Tab(_)
+        | Action::NextTab
+        | Action::PrevTab
+        | Action::NextPage
+        | Action::PrevPage
+        | Action::Side
+        | Action::ShowModel(_) => "Views and charts",
         Action::Run
         | Action::Cancel
         | Action::ExportView
@@ -165,6 +197,9 @@ pub fn action(k: &KeyEvent) -> Option<Action> {
         KeyCode::Char(' ') => Action::Toggle,
         KeyCode::Char('z') => Action::Zoom,
         KeyCode::Char('P') => Action::KeepProtocol,
+        KeyCode::Char('m') => Action::ShowModel(Model::Multibody),
+        KeyCode::Char('g') => Action::ShowModel(Model::Segments),
+        KeyCode::Char('v') => Action::ShowModel(Model::Vendor),
         _ => return None,
     })
 }

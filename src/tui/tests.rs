@@ -1164,3 +1164,47 @@ fn the_help_is_grouped_and_searchable() {
     key(&mut app, KeyCode::Esc);
     assert!(!app.help);
 }
+
+/// The joint charts overlay the two models and the vendor, and m / g / v hide each.
+#[test]
+fn the_joint_charts_overlay_both_models_and_the_vendor_and_keys_toggle_each() {
+    let Some(shared) = common::shared_trials() else {
+        eprintln!("skipped: ../shared/trials is absent");
+        return;
+    };
+    let (mut app, out) = analysed(
+        &shared.join("c3d-vicon-pig-fullbody/PiG_Motion-FlatFoot-Full.c3d"),
+        "models",
+    );
+    assert!(app.results().is_some_and(|r| r.segments.is_some()), "{:?}", app.message);
+    app.view = View::Angles;
+    let labels = |app: &App| -> Vec<String> {
+        let fig = app.figure(usize::MAX).unwrap();
+        fig.panels
+            .iter()
+            .flat_map(|p| p.series.iter().map(|s| s.label.clone()))
+            .collect()
+    };
+    let fig = app.figure(usize::MAX).unwrap();
+    assert!(
+        fig.panels.iter().any(|p| p.title.starts_with("knee adduction")),
+        "the knee's frontal angle, from the segments"
+    );
+    let all = labels(&app);
+    for want in ["right", "right, segments", "left, segments", "right, vendor"] {
+        assert!(all.iter().any(|l| l == want), "{want}: {all:?}");
+    }
+    key(&mut app, KeyCode::Char('g'));
+    assert!(!labels(&app).iter().any(|l| l.ends_with(", segments")));
+    assert!(app.message.0.contains("independent segments") && app.message.0.contains("hidden"));
+    key(&mut app, KeyCode::Char('v'));
+    key(&mut app, KeyCode::Char('m'));
+    assert!(labels(&app).is_empty(), "all three hidden");
+    key(&mut app, KeyCode::Char('g'));
+    app.view = View::Moments;
+    let l = labels(&app);
+    assert!(!l.is_empty() && l.iter().all(|x| x.ends_with(", segments")), "{l:?}");
+    // The chart draws the segments' legend.
+    assert!(screen(&app, 160, 48).contains("segments"));
+    let _ = std::fs::remove_dir_all(&out);
+}
