@@ -53,7 +53,18 @@ fn segments_against_multibody(c: &mut Criterion) {
                 rate_hz: prepared.rate_hz,
                 cycle,
             };
-            black_box(kinematics::stage(&ctx, tables.clone(), &proto, &mo, &trial.subject, &window, &s.kinematics).unwrap())
+            black_box(
+                kinematics::stage(
+                    &ctx,
+                    tables.clone(),
+                    &proto,
+                    &mo,
+                    &trial.subject,
+                    &window,
+                    &s.kinematics,
+                )
+                .unwrap(),
+            )
         })
     });
     group.finish();

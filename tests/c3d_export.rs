@@ -117,6 +117,26 @@ fn the_written_c3d_reads_back_with_the_capture_and_the_results() {
         perr = perr.max((power[fr][2] as f64 - p).abs());
     }
     assert!(err <= 1e-4 * range, "knee angle: {err} of {range}");
+    // The knee's ab/adduction and rotation are the independent segments' (not zeros), and
+    // each segments output is there whole.
+    let seg = r.segments.as_ref().expect("the segments model ran");
+    let seg_knee = seg.output("RKneeAngles").unwrap();
+    let (mut yz, mut yz_err) = (0.0f64, 0.0f64);
+    for (k, &fr) in m.frames.iter().enumerate() {
+        for c in [1, 2] {
+            if seg_knee[k][c].is_finite() {
+                yz = yz.max(seg_knee[k][c].abs());
+                yz_err = yz_err.max((knee[fr][c] as f64 - seg_knee[k][c]).abs());
+            }
+        }
+    }
+    assert!(
+        yz > 1.0 && yz_err <= 1e-4 * yz,
+        "knee frontal/transverse: {yz_err} of {yz}"
+    );
+    let seg_ankle = points_of(&f1, "LAnkleMoment_segments");
+    let mid = m.frames[m.frames.len() / 2];
+    assert!(seg_ankle[mid][3] >= 0.0, "LAnkleMoment_segments valid in the cycle");
     assert!(perr <= 1e-4 * prange, "hip power: {perr} of {prange}");
     // Outside the analysed frames the outputs are invalid.
     let first = m.frames[0];

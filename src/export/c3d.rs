@@ -94,7 +94,7 @@ pub fn write(path: &Path, trial: &Trial, r: &Results) -> Result<C3dExport> {
     } = capture(trial, &mut notes)?;
     let frames = spec.points.first().map_or(trial.markers.frames, |p| p.len());
     let (added, mut groups) = match &r.motion {
-        Some(m) => gaitlab_outputs(m, r.dynamics.as_ref(), frames, &to_file)?,
+        Some(m) => gaitlab_outputs(m, r.dynamics.as_ref(), r.segments.as_ref(), frames, &to_file)?,
         None => {
             notes.push("no kinematics (no protocol or no cycle): only the capture is written".into());
             (Vec::new(), Default::default())
@@ -234,10 +234,14 @@ fn capture(trial: &Trial, notes: &mut Vec<String>) -> Result<Capture> {
 
 /// gaitlab's outputs as Plug-in Gait point tracks over the capture's `frames`: angles,
 /// moments, powers, joint forces and joint centres, with the model-output lists they join.
+/// The plain names hold the multibody model's values, the knee's frontal and transverse
+/// angles (which its one-DOF knee lacks) the independent segments'; each segments output is
+/// also written whole as `<name>_segments`.
 #[allow(clippy::type_complexity)]
 fn gaitlab_outputs(
     m: &crate::kinematics::Motion,
     dynamics: Option<&crate::dynamics::inverse::Dynamics>,
+    segments: Option<&crate::segments::SegmentResults>,
     frames: usize,
     to_file: &Mat3,
 ) -> Result<(Vec<(String, Vec<[f32; 3]>)>, [Vec<String>; 4])> {
@@ -252,14 +256,49 @@ fn gaitlab_outputs(
         }
         track
     };
-    for crate::vendor::PigOutput { name, quantity, values } in crate::vendor::as_plug_in_gait(m, dynamics)? {
-        let g = match quantity {
-            crate::vendor::Quantity::Angle => 0,
-            crate::vendor::Quantity::Moment => 1,
-            crate::vendor::Quantity::Power => 2,
-        };
-        groups[g].push(name.clone());
+    let group_of = |q: crate::vendor::Quantity| match q {
+        crate::vendor::Quantity::Angle => 0,
+        crate::vendor::Quantity::Moment => 1,
+        crate::vendor::Quantity::Power => 2,
+    };
+    for crate::vendor::PigOutput {
+        name,
+        quantity,
+        mut values,
+    } in crate::vendor::as_plug_in_gait(m, dynamics)?
+    {
+        if name.ends_with("KneeAngles")
+            && let Some(seg) = segments.and_then(|s| s.output(&name))
+        {
+            for (v, sv) in values.iter_mut().zip(seg) {
+                v[1] = sv[1];
+                v[2] = sv[2];
+            }
+        }
+        groups[group_of(quantity)].push(name.clone());
         added.push((name, at(&values)));
+    }
+    if let Some(seg) = segments {
+        let mut outs: Vec<(crate::vendor::Quantity, &String, &Vec<[f64; 3]>)> = seg
+            .angles
+            .iter()
+            .map(|(n, v)| (crate::vendor::Quantity::Angle, n, v))
+            .collect();
+        if let Some(d) = &seg.dynamics {
+            outs.extend(d.outputs.iter().map(|(n, v)| {
+                let q = if n.ends_with("Power") {
+                    crate::vendor::Quantity::Power
+                } else {
+                    crate::vendor::Quantity::Moment
+                };
+                (q, n, v)
+            }));
+        }
+        for (q, n, v) in outs {
+            let name = format!("{n}_segments");
+            groups[group_of(q)].push(name.clone());
+            added.push((name, at(v)));
+        }
     }
     let t = &m.calibrated.model.tables;
     let n = &t.named;
