@@ -39,6 +39,7 @@ fn segments_against_multibody(c: &mut Criterion) {
                 markers: gaitlab::settings::SegmentMarkers::Filtered,
                 subject: &mo.subject,
                 frames: &frames,
+                cycle,
                 prepared: &prepared,
                 mass_kg: trial.subject.mass_kg,
                 kinetics: true,

@@ -654,7 +654,15 @@ pub fn ground_reactions(r: &Results) -> Figure {
 /// The vendor's own series (C3D model outputs) of a quantity, joint and plane, as lines
 /// labelled "right, vendor" / "left, vendor".
 fn push_vendor(p: &mut Panel, r: &Results, q: crate::vendor::Quantity, joints: &[(usize, usize)], plane: usize) {
-    let Some(m) = &r.motion else { return };
+    // The analysed frames' place in the cycle: either model's (the same frames).
+    let Some(x) = r
+        .motion
+        .as_ref()
+        .map(|m| &m.cycle_pct)
+        .or(r.segments.as_ref().map(|s| &s.cycle_pct))
+    else {
+        return;
+    };
     for &(side, ji) in joints {
         if let Some(s) = r
             .vendor
@@ -667,7 +675,7 @@ fn push_vendor(p: &mut Panel, r: &Results, q: crate::vendor::Quantity, joints: &
             } else {
                 VENDOR_LEFT_COLOR
             };
-            p.push(label, zip(&m.cycle_pct, s.values.iter().copied()), color, true);
+            p.push(label, zip(x, s.values.iter().copied()), color, true);
         }
     }
 }
@@ -695,7 +703,49 @@ fn push_segments(p: &mut Panel, r: &Results, q: crate::vendor::Quantity, joints:
         } else {
             ("left, segments", SEGMENTS_LEFT_COLOR)
         };
-        p.push(label, zip(&m.cycle_pct, o.iter().map(|v| f * v[c])), color, false);
+        p.push(label, zip(&seg.cycle_pct, o.iter().map(|v| f * v[c])), color, false);
+    }
+}
+
+/// A joint figure of the independent segments alone (`kinematics.model = "segments"`),
+/// with the vendor's curves.
+fn segments_only(r: &Results, q: crate::vendor::Quantity, key: &str, title: &str) -> Figure {
+    use crate::vendor::Quantity;
+    let Some(seg) = &r.segments else {
+        let needs = if q == Quantity::Angle {
+            Needs::Motion
+        } else {
+            Needs::Dynamics
+        };
+        return empty(r, needs, key, title);
+    };
+    if q != Quantity::Angle && seg.dynamics.is_none() {
+        return empty(r, Needs::Dynamics, key, title);
+    }
+    let (planes, unit) = match q {
+        Quantity::Angle => (3, "angle (deg)"),
+        Quantity::Moment => (3, "moment (N·m/kg)"),
+        Quantity::Power => (1, "power (W/kg)"),
+    };
+    let mut panels = Vec::new();
+    for (name, ri, li) in leg(&seg.tables) {
+        for plane in 0..planes {
+            let what = match q {
+                Quantity::Power => "power".to_string(),
+                _ => crate::vendor::PLANES[plane].to_string(),
+            };
+            let mut p = stride_panel(r, format!("{name} {what}"), unit);
+            push_segments(&mut p, r, q, [ri, li], plane);
+            push_vendor(&mut p, r, q, &[(0, ri), (1, li)], plane);
+            panels.push(p);
+        }
+    }
+    Figure {
+        key: key.into(),
+        title: format!("{title} (independent segments, Plug-in Gait)"),
+        panels,
+        columns: 3,
+        note: None,
     }
 }
 
@@ -712,7 +762,7 @@ fn leg(t: &crate::model::ModelTables) -> [(&'static str, usize, usize); 3] {
 /// Joint angles of hip, knee and ankle, both sides (deg).
 pub fn joint_angles(r: &Results) -> Figure {
     let Some(m) = &r.motion else {
-        return empty(r, Needs::Motion, "joint_angles", "Joint angles");
+        return segments_only(r, crate::vendor::Quantity::Angle, "joint_angles", "Joint angles");
     };
     let t = &m.calibrated.model.tables;
     let x = &m.cycle_pct;
@@ -780,6 +830,9 @@ pub fn joint_angles(r: &Results) -> Figure {
 
 /// Joint moments per body mass, three planes, both sides, with the Newton–Euler right leg.
 pub fn joint_moments(r: &Results) -> Figure {
+    if r.motion.is_none() {
+        return segments_only(r, crate::vendor::Quantity::Moment, "joint_moments", "Joint moments");
+    }
     let (Some(m), Some(d)) = (&r.motion, &r.dynamics) else {
         return empty(r, Needs::Dynamics, "joint_moments", "Joint moments");
     };
@@ -860,6 +913,9 @@ pub fn joint_moments(r: &Results) -> Figure {
 
 /// Joint powers of hip, knee and ankle, both sides (W/kg; + generation, − absorption).
 pub fn joint_powers(r: &Results) -> Figure {
+    if r.motion.is_none() {
+        return segments_only(r, crate::vendor::Quantity::Power, "joint_powers", "Joint powers");
+    }
     let (Some(m), Some(d)) = (&r.motion, &r.dynamics) else {
         return empty(r, Needs::Dynamics, "joint_powers", "Joint powers");
     };
@@ -1482,6 +1538,8 @@ pub fn all_figures(r: &Results) -> Vec<Figure> {
     let mut v = vec![ground_reactions(r), joint_angles(r)];
     if r.dynamics.is_some() {
         v.extend([joint_moments(r), joint_powers(r), joint_reactions(r), residuals(r)]);
+    } else if r.segments.as_ref().is_some_and(|s| s.dynamics.is_some()) {
+        v.extend([joint_moments(r), joint_powers(r)]);
     }
     if r.muscles.is_some() {
         v.push(moment_arms(r, &all));

@@ -27,9 +27,8 @@ fn plane_word(dof_names: &[String], key: &str, plane: usize) -> String {
 
 /// gaitlab-convention series of the segments (angles deg, moments N·m/kg, powers W/kg) per
 /// column, through data/vendor/plug-in-gait.csv.
-pub(crate) fn columns(r: &Results, seg: &SegmentResults, quantity: Quantity) -> Result<Vec<(String, Vec<f64>)>> {
-    let Some(m) = &r.motion else { return Ok(Vec::new()) };
-    let t = &m.calibrated.model.tables;
+pub(crate) fn columns(seg: &SegmentResults, quantity: Quantity) -> Result<Vec<(String, Vec<f64>)>> {
+    let t = &seg.tables;
     let mut out: Vec<(String, Vec<f64>)> = Vec::new();
     for row in crate::vendor::mapping(t)? {
         if row.kind != quantity {
@@ -52,7 +51,7 @@ pub(crate) fn columns(r: &Results, seg: &SegmentResults, quantity: Quantity) -> 
 
 /// Write the three tables (those the run has).
 pub(crate) fn write(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
-    let (Some(m), Some(seg)) = (&r.motion, &r.segments) else {
+    let Some(seg) = &r.segments else {
         return Ok(Vec::new());
     };
     let mut files = Vec::new();
@@ -61,14 +60,14 @@ pub(crate) fn write(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
         (Quantity::Moment, "joint_moments_segments.csv"),
         (Quantity::Power, "joint_powers_segments.csv"),
     ] {
-        let cols = columns(r, seg, q)?;
+        let cols = columns(seg, q)?;
         if cols.is_empty() {
             continue;
         }
         let mut header = vec!["time_s".to_string(), "cycle_pct".to_string()];
         header.extend(cols.iter().map(|(n, _)| n.clone()));
         let rows = (0..seg.frames.len()).map(|i| {
-            let mut row = vec![m.times[i], m.cycle_pct[i]];
+            let mut row = vec![seg.times[i], seg.cycle_pct[i]];
             row.extend(cols.iter().map(|(_, v)| v[i]));
             row
         });

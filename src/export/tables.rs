@@ -385,12 +385,6 @@ pub fn write_dynamics(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
         row.push(diff);
         row
     });
-    if !r.vendor_agreement.is_empty() {
-        out.push(write_vendor_comparison(dir, r)?);
-    }
-    if !r.vendor.is_empty() {
-        out.push(write_vendor_series(dir, r)?);
-    }
     out.extend(write_emg(dir, r)?);
     let p = dir.join("newton_euler.csv");
     write_csv(&p, &header, rows)?;
@@ -453,27 +447,49 @@ fn write_emg(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
 /// disagreement in vendor_comparison.csv can be looked at where it happens.
 pub(crate) fn write_vendor_series(dir: &Path, r: &Results) -> Result<PathBuf> {
     let p = dir.join("vendor_series.csv");
-    let Some(m) = r.motion.as_ref() else {
+    // The analysed frames' times: either model's (the same frames).
+    let Some((times, pct)) = r
+        .motion
+        .as_ref()
+        .map(|m| (&m.times, &m.cycle_pct))
+        .or(r.segments.as_ref().map(|s| (&s.times, &s.cycle_pct)))
+    else {
         return Ok(p);
     };
     let mut header = vec!["time_s".to_string(), "cycle_pct".to_string()];
-    let mut columns: Vec<(&[f64], Vec<f64>)> = Vec::new();
+    let mut columns: Vec<Vec<f64>> = Vec::new();
     for s in &r.vendor {
-        let mine = crate::vendor::ours(s, m, r.dynamics.as_ref()).unwrap_or_else(|| vec![f64::NAN; s.values.len()]);
         header.push(format!("vendor_{}", s.source));
-        header.push(format!("gaitlab_{}", s.source));
-        columns.push((&s.values, mine));
-    }
-    let rows = (0..m.times.len()).map(|i| {
-        let mut row = vec![m.times[i], m.cycle_pct[i]];
-        for (v, g) in &columns {
-            row.push(v.get(i).copied().unwrap_or(f64::NAN));
-            row.push(g.get(i).copied().unwrap_or(f64::NAN));
+        columns.push(s.values.clone());
+        if let Some(m) = &r.motion {
+            header.push(format!("gaitlab_{}", s.source));
+            columns
+                .push(crate::vendor::ours(s, m, r.dynamics.as_ref()).unwrap_or_else(|| vec![f64::NAN; s.values.len()]));
         }
+        if let Some(seg) = &r.segments {
+            header.push(format!("segments_{}", s.source));
+            columns.push(crate::vendor::ours_segments(s, seg).unwrap_or_else(|| vec![f64::NAN; s.values.len()]));
+        }
+    }
+    let rows = (0..times.len()).map(|i| {
+        let mut row = vec![times[i], pct[i]];
+        row.extend(columns.iter().map(|c| c.get(i).copied().unwrap_or(f64::NAN)));
         row
     });
     write_csv(&p, &header, rows)?;
     Ok(p)
+}
+
+/// vendor_comparison.csv and vendor_series.csv, when the capture carries vendor outputs.
+pub(crate) fn write_vendor(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    if !r.vendor_agreement.is_empty() {
+        out.push(write_vendor_comparison(dir, r)?);
+    }
+    if !r.vendor.is_empty() {
+        out.push(write_vendor_series(dir, r)?);
+    }
+    Ok(out)
 }
 
 /// vendor_comparison.csv: gaitlab against the vendor's own outputs, per quantity, joint,

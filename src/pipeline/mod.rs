@@ -335,7 +335,8 @@ pub fn subject_for(ctx: &Context, trial: &Trial, prepared: &Prepared) -> crate::
     s
 }
 
-/// Kinematics and inverse dynamics of the analysed cycle from the preflight's measurement,
+/// Kinematics and inverse dynamics of the analysed cycle from the preflight's measurement
+/// (the multibody model, the independent segments or both, as `kinematics.model` says),
 /// and the comparison with the vendor's own outputs and joint centres.
 fn motion_part(
     ctx: &Context,
@@ -350,28 +351,33 @@ fn motion_part(
     };
     let t1 = Instant::now();
     let (frames, cycle) = results.prepared.cycle_frames()?;
-    let window = kinematics::Window {
-        frames,
-        rate_hz: results.prepared.rate_hz,
-        cycle,
+    let motion = if settings.kinematics.model.multibody() {
+        let window = kinematics::Window {
+            frames: frames.clone(),
+            rate_hz: results.prepared.rate_hz,
+            cycle,
+        };
+        let m = kinematics::stage(
+            ctx,
+            tables.clone(),
+            proto,
+            &measure,
+            &results.subject,
+            &window,
+            &settings.kinematics,
+        )?;
+        results.timed("kinematics", ms_since(t1));
+        Some(m)
+    } else {
+        None
     };
-    let motion = kinematics::stage(
-        ctx,
-        tables.clone(),
-        proto,
-        &measure,
-        &results.subject,
-        &window,
-        &settings.kinematics,
-    )?;
-    results.timed("kinematics", ms_since(t1));
     let segment_inputs = measure_raw_inputs(&measure);
     results.measured = Some(measure.measured);
     results.subject_measured = measure.subject_measured;
     let t2 = Instant::now();
-    let dynamics = match (results.preflight.kinetics.can, results.subject.mass_kg) {
-        (true, Some(mass)) => {
-            crate::dynamics::inverse::stage(ctx, &motion, &results.prepared, mass, &settings.dynamics)?
+    let dynamics = match (&motion, results.preflight.kinetics.can, results.subject.mass_kg) {
+        (Some(motion), true, Some(mass)) => {
+            crate::dynamics::inverse::stage(ctx, motion, &results.prepared, mass, &settings.dynamics)?
         }
         // The capture is still checked and its kinematics shown; kinetics need the mass and plates.
         _ => {
@@ -392,19 +398,19 @@ fn motion_part(
             signal::qa::FindingKind::ResidualForce | signal::qa::FindingKind::ResidualMoment
         )
     });
-    if let Some(d) = &dynamics {
+    if let (Some(d), Some(motion)) = (&dynamics, &motion) {
         results.timed("dynamics", ms_since(t2));
-        ctx.warn_all(kinetics_at_jumps(&results.qa, &motion, results.prepared.rate_hz));
-        let (mask, findings) = crate::dynamics::consistency::assess(d, &motion, &results.prepared, &results.qa);
+        ctx.warn_all(kinetics_at_jumps(&results.qa, motion, results.prepared.rate_hz));
+        let (mask, findings) = crate::dynamics::consistency::assess(d, motion, &results.prepared, &results.qa);
         results.kinetics_mask = mask;
         results.qa.extend(findings);
     }
     let t3 = Instant::now();
-    results.segments = segments_part(ctx, trial, settings, tables, results, &segment_inputs, &motion.frames)?;
+    results.segments = segments_part(ctx, trial, settings, tables, results, &segment_inputs, (&frames, cycle))?;
     results.timed("segments", ms_since(t3));
-    vendor_part(ctx, trial, &motion, dynamics.as_ref(), results);
+    vendor_part(ctx, trial, motion.as_ref(), dynamics.as_ref(), tables, &frames, results);
     results.dynamics = dynamics;
-    results.motion = Some(motion);
+    results.motion = motion;
     Ok(())
 }
 
@@ -430,7 +436,7 @@ fn segments_part(
     tables: &std::sync::Arc<ModelTables>,
     results: &Results,
     inputs: &MeasureInputs,
-    frames: &[usize],
+    (frames, cycle): (&[usize], (f64, f64)),
 ) -> Result<Option<crate::segments::SegmentResults>> {
     let (Some(proto), Some(filtered)) = (results.protocol.as_ref(), results.measured.as_ref()) else {
         return Ok(None);
@@ -477,6 +483,7 @@ fn segments_part(
             markers,
             subject: &inputs.subject,
             frames,
+            cycle,
             prepared: plates,
             mass_kg: results.subject.mass_kg,
             kinetics: results.preflight.kinetics.can,
@@ -488,8 +495,10 @@ fn segments_part(
 fn vendor_part(
     ctx: &Context,
     trial: &Trial,
-    motion: &Motion,
+    motion: Option<&Motion>,
     dynamics: Option<&crate::dynamics::inverse::Dynamics>,
+    tables: &ModelTables,
+    frames: &[usize],
     results: &mut Results,
 ) {
     let suffixes = results
@@ -497,16 +506,14 @@ fn vendor_part(
         .as_ref()
         .map(|p| p.file.vendor_output_suffixes.clone())
         .unwrap_or_default();
-    match crate::vendor::series(trial, &motion.calibrated.model.tables, &motion.frames, &suffixes) {
+    match crate::vendor::series(trial, tables, frames, &suffixes) {
         Ok(v) => {
-            results.vendor_agreement = crate::vendor::compare(&v, motion, dynamics, &results.prepared);
+            results.vendor_agreement =
+                motion.map_or_else(Vec::new, |m| crate::vendor::compare(&v, m, dynamics, &results.prepared));
             if let Some(seg) = &results.segments {
-                results.vendor_agreement.extend(crate::vendor::compare_segments(
-                    &v,
-                    seg,
-                    &motion.calibrated.model.tables,
-                    &results.prepared,
-                ));
+                results
+                    .vendor_agreement
+                    .extend(crate::vendor::compare_segments(&v, seg, tables, &results.prepared));
             }
             results.vendor = v;
         }
@@ -516,6 +523,7 @@ fn vendor_part(
             format!("vendor outputs: {e}"),
         )),
     }
+    let Some(motion) = motion else { return };
     results.vendor_joint_centres = crate::vendor::joint_centres(trial, motion);
     for a in results
         .vendor_joint_centres

@@ -62,6 +62,11 @@ pub struct LegPoses {
 pub struct SegmentResults {
     /// Trial frame indices (the multibody model's analysed frames).
     pub frames: Vec<usize>,
+    /// Their times (s) and place in the analysed cycle (%).
+    pub times: Vec<f64>,
+    pub cycle_pct: Vec<f64>,
+    /// The model tables (joint keys and names of the outputs).
+    pub tables: std::sync::Arc<ModelTables>,
     /// Which markers it read: "raw" (as recorded) or "filtered".
     pub markers: SegmentMarkers,
     /// Tibial torsion used per side [right, left] (rad).
@@ -231,13 +236,14 @@ fn toe_name(protocol: &Protocol, foot_key: &str) -> Option<String> {
 /// What the segments stage reads.
 pub struct SegmentInputs<'a> {
     pub protocol: &'a Protocol,
-    pub tables: &'a ModelTables,
+    pub tables: &'a std::sync::Arc<ModelTables>,
     /// The protocol applied to the markers the model reads.
     pub measured: &'a Measured,
     pub markers: SegmentMarkers,
     pub subject: &'a Anthropometry,
-    /// Analysed frames (trial indices).
+    /// Analysed frames (trial indices) and the analysed cycle's (start, end) in s.
     pub frames: &'a [usize],
+    pub cycle: (f64, f64),
     pub prepared: &'a crate::signal::Prepared,
     pub mass_kg: Option<f64>,
     /// Kinetics possible (plates assigned, the mass known).
@@ -326,8 +332,14 @@ pub fn stage(ctx: &Context, model: ModelChoice, inp: &SegmentInputs) -> Result<O
         _ => None,
     };
     ctx.report(Stage::Kinematics, 1, 1, "independent segments done");
+    let rate = inp.prepared.rate_hz;
+    let times: Vec<f64> = inp.frames.iter().map(|&k| k as f64 / rate).collect();
+    let (c0, c1) = inp.cycle;
     Ok(Some(SegmentResults {
         frames: inp.frames.to_vec(),
+        cycle_pct: times.iter().map(|&x| 100.0 * (x - c0) / (c1 - c0)).collect(),
+        times,
+        tables: inp.tables.clone(),
         markers: inp.markers,
         tibial_torsion_rad: torsion,
         angles,
