@@ -333,31 +333,9 @@ pub fn compare(
         .collect()
 }
 
-/// The independent-segment model's value of a vendor series (gaitlab's convention).
-pub fn ours_segments(s: &VendorSeries, seg: &crate::segments::SegmentResults) -> Option<Vec<f64>> {
-    let o = seg.output(&s.output)?;
-    Some(o.iter().map(|v| s.factor * v[s.component]).collect())
-}
-
-/// Agreement of every vendor series with the independent-segment model's values.
-pub fn compare_segments(
-    vendor: &[VendorSeries],
-    seg: &crate::segments::SegmentResults,
-    tables: &crate::model::ModelTables,
-    prepared: &Prepared,
-) -> Vec<Agreement> {
-    vendor
-        .iter()
-        .filter_map(|s| {
-            let mine = ours_segments(s, seg)?;
-            agreement(s, &mine, &seg.frames, tables, prepared, "segments")
-        })
-        .collect()
-}
-
 /// One series against a model's values over the analysed `frames`: angles over every
 /// frame, kinetics while that side's foot is on a plate and away from the vendor's gaps.
-fn agreement(
+pub(crate) fn agreement(
     s: &VendorSeries,
     mine: &[f64],
     frames: &[usize],

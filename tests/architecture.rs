@@ -98,6 +98,7 @@ fn top_level_modules_import_without_cycles() {
         "protocol",
         "kinematics",
         "dynamics",
+        "segments",
         "muscle",
         "optim",
         "pipeline",

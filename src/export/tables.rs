@@ -468,7 +468,7 @@ pub(crate) fn write_vendor_series(dir: &Path, r: &Results) -> Result<PathBuf> {
         }
         if let Some(seg) = &r.segments {
             header.push(format!("segments_{}", s.source));
-            columns.push(crate::vendor::ours_segments(s, seg).unwrap_or_else(|| vec![f64::NAN; s.values.len()]));
+            columns.push(crate::segments::vendor::ours(s, seg).unwrap_or_else(|| vec![f64::NAN; s.values.len()]));
         }
     }
     let rows = (0..times.len()).map(|i| {

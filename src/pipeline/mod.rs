@@ -513,7 +513,7 @@ fn vendor_part(
             if let Some(seg) = &results.segments {
                 results
                     .vendor_agreement
-                    .extend(crate::vendor::compare_segments(&v, seg, tables, &results.prepared));
+                    .extend(crate::segments::vendor::compare(&v, seg, tables, &results.prepared));
             }
             results.vendor = v;
         }

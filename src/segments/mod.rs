@@ -14,6 +14,7 @@
 //! `TibialTorsion`; 0 when not given, as Plug-in Gait).
 
 pub mod inverse;
+pub mod vendor;
 
 use crate::context::{Context, Stage};
 use crate::error::Result;
