@@ -113,9 +113,11 @@ impl Panel {
         if !x0.is_finite() {
             (x0, x1, y0, y1) = (0.0, 1.0, -1.0, 1.0);
         }
-        if y1 - y0 < 1e-9 {
-            y0 -= 0.5;
-            y1 += 0.5;
+        // A flat curve (the demo's hinge knee in ab/adduction, 1e-7°) gets a unit span about
+        // its level: ticks finer than the labels can print would all read "0".
+        if y1 - y0 < 1e-3 {
+            let m = 0.5 * (y0 + y1);
+            (y0, y1) = (m - 0.5, m + 0.5);
         } else {
             let pad = 0.05 * (y1 - y0);
             y0 -= pad;

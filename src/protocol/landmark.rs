@@ -60,6 +60,20 @@ pub enum JointWidth {
     Elbow,
 }
 
+/// Plug-in Gait's wand rotation offset of a chord (rad): `ThighRotation` at the knee,
+/// `ShankRotation` at the ankle, 0 when not given; the left side's negated, as Plug-in Gait
+/// stores them (pyCGM2: `LeftThighRotationOffset = −LeftThighRotation`).
+fn rotation_offset(width: JointWidth, side: RecipeSide, subject: &crate::trial::Anthropometry) -> f64 {
+    let i = if side == RecipeSide::Left { 1 } else { 0 };
+    let v = match width {
+        JointWidth::Knee => subject.thigh_rotation_rad[i],
+        JointWidth::Ankle => subject.shank_rotation_rad[i],
+        JointWidth::Elbow => None,
+    };
+    let v = v.unwrap_or(0.0);
+    if side == RecipeSide::Left { -v } else { v }
+}
+
 /// A model segment a recipe reads the frame of: its key and index in the model tables.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Segment {
@@ -379,8 +393,9 @@ impl Landmark {
             } => {
                 let (prox, wand, mk) = (get(points, proximal), get(points, plane), get(points, marker));
                 let delta = Need::Width(*width, *side).need(subject)? / 2.0 + Need::MarkerDiameter.need(subject)? / 2.0;
+                let beta = rotation_offset(*width, *side, subject);
                 fill(&mut out, &|k| {
-                    recipes::chord_on(&at(prox, k), &at(mk, k), &at(wand, k), delta, *toward_plane)
+                    recipes::chord_offset(&at(prox, k), &at(mk, k), &at(wand, k), delta, *toward_plane, beta)
                 });
             }
             Landmark::Glenohumeral {

@@ -65,6 +65,10 @@ pub struct ProtocolKinematics {
     pub knee_axis_correction: bool,
     /// Allow the static trial's pose as the neutral posture of knees and ankles.
     pub static_alignment: bool,
+    /// Turn the chord function's knee and ankle centres by the subject's wand rotation
+    /// offsets (Plug-in Gait's `ThighRotation`, `ShankRotation`): Plug-in Gait / CGM1 sets
+    /// only. Default off (CGM2.x computes its offsets for its own cluster method).
+    pub wand_rotation_offsets: bool,
 }
 
 impl Default for ProtocolKinematics {
@@ -72,6 +76,7 @@ impl Default for ProtocolKinematics {
         ProtocolKinematics {
             knee_axis_correction: true,
             static_alignment: true,
+            wand_rotation_offsets: false,
         }
     }
 }
@@ -700,6 +705,12 @@ pub fn measure(
     let static_mode = calibration.is_none();
     let (mut points, resolved, missing) = read_markers(p, tracks, frames, static_mode);
     check_measurements(p, subject)?;
+    let mut own = *subject;
+    if !file.kinematics.wand_rotation_offsets {
+        own.thigh_rotation_rad = [None, None];
+        own.shank_rotation_rad = [None, None];
+    }
+    let subject = &own;
     let mut seg_frames: Vec<Option<Vec<Mat3>>> = vec![None; tables.segments.len()];
     let mut locked = Vec::new();
     let mut warnings = Vec::new();

@@ -164,6 +164,54 @@ pub(crate) fn chord_on(proximal: &Vec3, marker: &Vec3, wand: &Vec3, delta: f64, 
     Some(marker + (u * cos_phi + n * sin_phi) * delta)
 }
 
+/// The chord function with Plug-in Gait's rotation offset `beta` (rad; its `ThighRotation`
+/// at the knee, `ShankRotation` at the ankle, the left side's negated as Plug-in Gait
+/// stores them): the centre turned about the line proximal–marker until the wand, seen
+/// along the segment's axis from the centre, lies `beta` from the marker. 0 is
+/// [`chord_on`]. Solved by the secant method on the turn (pyCGM2 bisects the same angle).
+pub(crate) fn chord_offset(
+    proximal: &Vec3,
+    marker: &Vec3,
+    wand: &Vec3,
+    delta: f64,
+    toward: bool,
+    beta: f64,
+) -> Option<Vec3> {
+    let p0 = chord_on(proximal, marker, wand, delta, toward)?;
+    if beta == 0.0 {
+        return Some(p0);
+    }
+    let u = unit(&(proximal - marker))?;
+    let axial = (p0 - marker).dot(&u) * u;
+    let radial = p0 - marker - axial;
+    let at = |psi: f64| -> Vec3 {
+        let (s, c) = psi.sin_cos();
+        marker + axial + radial * c + u.cross(&radial) * s
+    };
+    // The wand's angle from the marker about the bone axis seen from the centre, signed.
+    let seen = |p: &Vec3| -> Option<f64> {
+        let bone = proximal - p;
+        let proj = |x: Vec3| bone.cross(&x.cross(&bone));
+        let (pc, pb) = (proj(wand - p), proj(marker - p));
+        let cos = (pc.dot(&pb) / (pc.norm() * pb.norm())).clamp(-1.0, 1.0);
+        let sign = pc.cross(&pb).dot(&bone).signum();
+        cos.is_finite().then(|| sign * cos.acos())
+    };
+    let f = |psi: f64| seen(&at(psi)).map(|a| a - beta);
+    let (mut x0, mut x1) = (0.0, beta);
+    let (mut f0, mut f1) = (f(x0)?, f(x1)?);
+    for _ in 0..30 {
+        if f1.abs() < 1e-12 || f1 == f0 {
+            break;
+        }
+        let x2 = x1 - f1 * (x1 - x0) / (f1 - f0);
+        (x0, f0) = (x1, f1);
+        x1 = x2;
+        f1 = f(x1)?;
+    }
+    (f1.abs() < 1e-9).then(|| at(x1))
+}
+
 /// A subject measurement a recipe needs and lacks: what it is, its manifest key, its C3D
 /// PROCESSING parameter(s).
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -258,6 +306,30 @@ pub(crate) fn eval_frame(
 mod tests {
     use super::*;
     use crate::protocol::{Landmark, LandmarkSpec};
+
+    /// With a rotation offset the chord's centre keeps its two conditions (the width from
+    /// the marker, square to the segment axis) and the wand is seen `beta` from the marker
+    /// about that axis — pyCGM2's definition — both signs; 0 is the plain chord.
+    #[test]
+    fn the_offset_chord_turns_the_centre_by_the_offset() {
+        let hip = Vec3::new(0.0, 0.9, 0.1);
+        let knee_marker = Vec3::new(0.02, 0.5, 0.15);
+        let wand = Vec3::new(0.03, 0.7, 0.19);
+        let delta = 0.058;
+        let plain = chord_on(&hip, &knee_marker, &wand, delta, false).unwrap();
+        assert_eq!(chord_offset(&hip, &knee_marker, &wand, delta, false, 0.0), Some(plain));
+        for beta in [0.1, -0.06] {
+            let p = chord_offset(&hip, &knee_marker, &wand, delta, false, beta).unwrap();
+            assert!(((p - knee_marker).norm() - delta).abs() < 1e-12);
+            assert!((p - knee_marker).dot(&(hip - p)).abs() < 1e-12);
+            let bone = hip - p;
+            let proj = |x: Vec3| bone.cross(&x.cross(&bone));
+            let (pc, pb) = (proj(wand - p), proj(knee_marker - p));
+            let seen = pc.cross(&pb).dot(&bone).signum() * (pc.dot(&pb) / (pc.norm() * pb.norm())).acos();
+            assert!((seen - beta).abs() < 1e-9, "{seen} vs {beta}");
+            assert!((p - plain).norm() > 1e-3, "the centre moved");
+        }
+    }
 
     /// Every measurement the recipes lack is named in one error, each key once, with where
     /// to give it; a measurement given is not asked for.
