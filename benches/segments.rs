@@ -43,6 +43,7 @@ fn segments_against_multibody(c: &mut Criterion) {
                 prepared: &prepared,
                 mass_kg: trial.subject.mass_kg,
                 kinetics: true,
+                cycles: &prepared.cycles,
             };
             black_box(gaitlab::segments::stage(&ctx, Default::default(), &inputs).unwrap())
         })

@@ -162,6 +162,14 @@ fn the_model_setting_chooses_the_models_and_the_segments_write_their_tables() {
     for c in cols(&moments) {
         assert!(cols(&multibody).contains(&c), "{c}: a column of joint_moments.csv");
     }
+    // Every cycle per model: the segments' cycles/ and normalized/ tables beside the
+    // multibody model's, the same cycles.
+    for d in ["cycles", "normalized"] {
+        let seg = std::fs::read_to_string(out.join(d).join("joint_angles_segments_right.csv")).unwrap();
+        let mb = std::fs::read_to_string(out.join(d).join("joint_angles_right.csv")).unwrap();
+        assert_eq!(seg.lines().count(), mb.lines().count(), "{d}: the same cycles");
+        assert!(seg.lines().next().unwrap().contains("r_knee_adduction"), "{d}");
+    }
     let cmp = std::fs::read_to_string(out.join("vendor_comparison.csv")).unwrap();
     assert!(cmp.lines().next().unwrap().ends_with(",model"));
     assert!(cmp.contains(",segments") && cmp.contains(",multibody"));

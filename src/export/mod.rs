@@ -60,7 +60,7 @@ fn write_all_into(
     let o = effective.settings.export;
     let mut files = tables::write_kinematics(dir, r)?;
     files.extend(tables::write_dynamics(dir, r)?);
-    files.extend(segments::write(dir, r)?);
+    files.extend(segments::write(dir, &trial.name, r)?);
     files.extend(tables::write_vendor(dir, r)?);
     files.extend(muscles::write_muscles(dir, r)?);
     files.extend(cycles::write_cycles(dir, &trial.name, r)?);

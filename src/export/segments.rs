@@ -3,7 +3,6 @@
 //! model's tables, for the joints the segments give — the knee with all three angles) and
 //! its part of report.json `models`.
 
-use crate::cycles::joint_stem;
 use crate::error::Result;
 use crate::io::write_csv;
 use crate::pipeline::Results;
@@ -12,45 +11,13 @@ use crate::vendor::Quantity;
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 
-/// The clinical word of a joint's plane (the multibody model's DOF names, the knee's frontal
-/// and transverse added).
-fn plane_word(dof_names: &[String], key: &str, plane: usize) -> String {
-    dof_names.get(plane).cloned().unwrap_or_else(|| {
-        let ankle = key.ends_with("ankle");
-        match (plane, ankle) {
-            (1, false) => "adduction".into(),
-            (1, true) => "inversion".into(),
-            _ => "internal_rotation".into(),
-        }
-    })
-}
-
-/// gaitlab-convention series of the segments (angles deg, moments N·m/kg, powers W/kg) per
-/// column, through data/vendor/plug-in-gait.csv.
+/// gaitlab-convention series of the segments over the analysed frames.
 pub(crate) fn columns(seg: &SegmentResults, quantity: Quantity) -> Result<Vec<(String, Vec<f64>)>> {
-    let t = &seg.tables;
-    let mut out: Vec<(String, Vec<f64>)> = Vec::new();
-    for row in crate::vendor::mapping(t)? {
-        if row.kind != quantity {
-            continue;
-        }
-        let Some(ji) = t.joint(&row.joint) else { continue };
-        let Some(o) = seg.output(&row.output) else { continue };
-        let j = &t.joints[ji];
-        let name = match quantity {
-            Quantity::Angle => format!("{}_{}", j.key, plane_word(&j.dof_names, &j.key, row.plane)),
-            Quantity::Moment => format!("{}_{}", joint_stem(&j.key), crate::vendor::PLANES[row.plane.min(2)]),
-            Quantity::Power => format!("{}_power", joint_stem(&j.key)),
-        };
-        let c = row.component_index();
-        let f = row.sign * row.scale;
-        out.push((name, o.iter().map(|v| f * v[c]).collect()));
-    }
-    Ok(out)
+    crate::segments::gaitlab_columns(&seg.tables, &|n| seg.output(n), quantity)
 }
 
 /// Write the three tables (those the run has).
-pub(crate) fn write(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
+pub(crate) fn write(dir: &Path, trial: &str, r: &Results) -> Result<Vec<PathBuf>> {
     let Some(seg) = &r.segments else {
         return Ok(Vec::new());
     };
@@ -74,6 +41,35 @@ pub(crate) fn write(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
         let p = dir.join(file);
         write_csv(&p, &header, rows)?;
         files.push(p);
+    }
+    // Every cycle of each foot, as the multibody model's cycles/ and normalized/ tables.
+    if seg.cycles.is_empty() {
+        return Ok(files);
+    }
+    let (cdir, ndir) = (dir.join("cycles"), dir.join("normalized"));
+    for d in [&cdir, &ndir] {
+        std::fs::create_dir_all(d).map_err(|e| crate::error::Error::io(d, e))?;
+    }
+    for kind in crate::cycles::TableKind::ALL {
+        for side in [crate::trial::Side::Right, crate::trial::Side::Left] {
+            let mut curves = crate::cycles::SideCurves::default();
+            for c in seg.cycles.iter().filter(|c| c.foot == side) {
+                if let Some(t) = c.tables.iter().find(|t| t.kind == kind) {
+                    curves.extend(crate::cycles::SideCurves {
+                        columns: t.columns.clone(),
+                        cycles: vec![(trial.to_string(), c.label.clone(), t.values.clone())],
+                    });
+                }
+            }
+            if curves.cycles.is_empty() {
+                continue;
+            }
+            let name = format!("{}_segments_{}.csv", kind.key(), side.name());
+            super::cycles::write_side_curves(&cdir.join(&name), &curves)?;
+            super::cycles::write_normalized(&ndir.join(&name), &curves)?;
+            files.push(cdir.join(&name));
+            files.push(ndir.join(name));
+        }
     }
     Ok(files)
 }

@@ -487,6 +487,7 @@ fn segments_part(
             prepared: plates,
             mass_kg: results.subject.mass_kg,
             kinetics: results.preflight.kinetics.can,
+            cycles: &results.prepared.cycles,
         },
     )
 }

@@ -875,7 +875,12 @@ fn render(name: &str, d: &Draft, kind: SetKind, with_walk: bool) -> String {
         ))
     );
     if kind.pig || kind.wand_pairs {
-        t.push_str("\n# A Plug-in Gait set defines its joint axes by its wands: gaitlab's corrections off.\n[kinematics]\nknee_axis_correction = false\nstatic_alignment = false\nwand_rotation_offsets = true\n");
+        t.push_str("\n# A Plug-in Gait set defines its joint axes by its wands: gaitlab's corrections off.\n[kinematics]\nknee_axis_correction = false\nstatic_alignment = false\n");
+        // Plug-in Gait (CGM1) turns its chord centres by the wand rotation offsets; CGM2.x
+        // computes its offsets for its cluster method.
+        if kind.pig && !kind.cgm2 {
+            t.push_str("wand_rotation_offsets = true\n");
+        }
     }
     t.push_str("\n[landmarks]\n");
     for (n, v) in &d.landmarks {

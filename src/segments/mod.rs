@@ -84,6 +84,119 @@ pub struct SegmentResults {
     pub lengths: Vec<SegmentLength>,
     /// Frames where some leg segment has no pose (a marker missing).
     pub frames_without_pose: usize,
+    /// Every complete cycle of each foot, time-normalised (kinetics where that foot's stance
+    /// is on a plate): the multibody model's `cycles` for this model.
+    pub cycles: Vec<SegmentCycle>,
+}
+
+/// One cycle's normalised curves on the independent segments.
+#[derive(Debug, Clone)]
+pub struct SegmentCycle {
+    pub foot: Side,
+    /// R1, L2, … as `check` lists the cycles.
+    pub label: String,
+    /// That side's columns of joint_angles (and joint_moments, joint_powers with kinetics).
+    pub tables: Vec<crate::cycles::NormTable>,
+}
+
+/// The clinical word of a joint's plane (the multibody model's DOF names, the knee's frontal
+/// and transverse added).
+fn plane_word(dof_names: &[String], key: &str, plane: usize) -> String {
+    dof_names.get(plane).cloned().unwrap_or_else(|| {
+        let ankle = key.ends_with("ankle");
+        match (plane, ankle) {
+            (1, false) => "adduction".into(),
+            (1, true) => "inversion".into(),
+            _ => "internal_rotation".into(),
+        }
+    })
+}
+
+/// gaitlab-convention columns (angles deg, moments N·m/kg, powers W/kg) of Plug-in Gait
+/// outputs, through data/vendor/plug-in-gait.csv: the multibody tables' column names.
+pub fn gaitlab_columns<'a>(
+    tables: &ModelTables,
+    output: &dyn Fn(&str) -> Option<&'a Vec<[f64; 3]>>,
+    quantity: crate::vendor::Quantity,
+) -> Result<Vec<(String, Vec<f64>)>> {
+    use crate::cycles::joint_stem;
+    use crate::vendor::Quantity;
+    let mut out: Vec<(String, Vec<f64>)> = Vec::new();
+    for row in crate::vendor::mapping(tables)? {
+        if row.kind != quantity {
+            continue;
+        }
+        let Some(ji) = tables.joint(&row.joint) else { continue };
+        let Some(o) = output(&row.output) else { continue };
+        let j = &tables.joints[ji];
+        let name = match quantity {
+            Quantity::Angle => format!("{}_{}", j.key, plane_word(&j.dof_names, &j.key, row.plane)),
+            Quantity::Moment => format!("{}_{}", joint_stem(&j.key), crate::vendor::PLANES[row.plane.min(2)]),
+            Quantity::Power => format!("{}_power", joint_stem(&j.key)),
+        };
+        let (c, f) = (row.component_index(), row.sign * row.scale);
+        out.push((name, o.iter().map(|v| f * v[c]).collect()));
+    }
+    Ok(out)
+}
+
+/// Each complete cycle's curves: angles at its bracketing frames, Newton–Euler there when
+/// the foot's stance is on a plate, every column time-normalised to the cycle.
+fn cycle_curves(
+    inp: &SegmentInputs,
+    all: &[(Mat3, [LegPoses; 2])],
+    bsp: Option<&inverse::BodySegments>,
+) -> Result<Vec<SegmentCycle>> {
+    use crate::cycles::{NormTable, TableKind, column_side, normalise};
+    use crate::vendor::Quantity;
+    let mut out = Vec::new();
+    let rate = inp.prepared.rate_hz;
+    for c in inp.cycles {
+        let frames = inp.prepared.frames_bracketing(c.start_s, c.end_s);
+        if frames.len() < 3 {
+            continue;
+        }
+        let times: Vec<f64> = frames.iter().map(|&k| k as f64 / rate).collect();
+        let poses: Vec<(Mat3, [LegPoses; 2])> = frames.iter().map(|&k| all[k]).collect();
+        let angles = angle_outputs(&poses);
+        let dynamics = match (c.kinetics, inp.mass_kg, bsp) {
+            (true, Some(kg), Some(b)) => Some(inverse::solve(inp.tables, all, &frames, inp.prepared, kg, b)?),
+            _ => None,
+        };
+        let mut named: Vec<(&str, &Vec<[f64; 3]>)> = angles.iter().map(|(n, v)| (n.as_str(), v)).collect();
+        if let Some(d) = &dynamics {
+            named.extend(d.outputs.iter().map(|(n, v)| (n.as_str(), v)));
+        }
+        let output = |n: &str| named.iter().find(|(name, _)| *name == n).map(|(_, v)| *v);
+        let mut tables = Vec::new();
+        for (kind, q) in [
+            (TableKind::JointAngles, Quantity::Angle),
+            (TableKind::JointMoments, Quantity::Moment),
+            (TableKind::JointPowers, Quantity::Power),
+        ] {
+            if q != Quantity::Angle && dynamics.is_none() {
+                continue;
+            }
+            let cols: Vec<(String, Vec<f64>)> = gaitlab_columns(inp.tables, &output, q)?
+                .into_iter()
+                .filter(|(n, _)| column_side(n) == Some(c.foot))
+                .collect();
+            tables.push(NormTable {
+                kind,
+                columns: cols.iter().map(|(n, _)| n.clone()).collect(),
+                values: cols
+                    .iter()
+                    .map(|(_, v)| normalise(&times, v, c.start_s, c.end_s))
+                    .collect(),
+            });
+        }
+        out.push(SegmentCycle {
+            foot: c.foot,
+            label: c.label(),
+            tables,
+        });
+    }
+    Ok(out)
 }
 
 /// One segment's length over the frames.
@@ -249,6 +362,8 @@ pub struct SegmentInputs<'a> {
     pub mass_kg: Option<f64>,
     /// Kinetics possible (plates assigned, the mass known).
     pub kinetics: bool,
+    /// Every complete cycle of each foot (the signal stage's).
+    pub cycles: &'a [crate::signal::cycles::GaitCycle],
 }
 
 /// The segments' markers for a choice: `Auto` is raw when the capture carries vendor outputs.
@@ -321,17 +436,16 @@ pub fn stage(ctx: &Context, model: ModelChoice, inp: &SegmentInputs) -> Result<O
         .filter(|(p, l)| !finite_mat(p) || l.iter().any(|x| !x.complete()))
         .count();
     let lengths = lengths_of(&poses);
-    let dynamics = match (inp.kinetics, inp.mass_kg) {
-        (true, Some(kg)) => Some(inverse::solve(
-            inp.tables,
-            &all,
-            inp.frames,
-            inp.prepared,
-            kg,
-            &inverse::BodySegments::load(inp.tables)?,
-        )?),
+    let bsp = if inp.kinetics {
+        Some(inverse::BodySegments::load(inp.tables)?)
+    } else {
+        None
+    };
+    let dynamics = match (bsp.as_ref(), inp.mass_kg) {
+        (Some(b), Some(kg)) => Some(inverse::solve(inp.tables, &all, inp.frames, inp.prepared, kg, b)?),
         _ => None,
     };
+    let cycles = cycle_curves(inp, &all, bsp.as_ref())?;
     ctx.report(Stage::Kinematics, 1, 1, "independent segments done");
     let rate = inp.prepared.rate_hz;
     let times: Vec<f64> = inp.frames.iter().map(|&k| k as f64 / rate).collect();
@@ -348,6 +462,7 @@ pub fn stage(ctx: &Context, model: ModelChoice, inp: &SegmentInputs) -> Result<O
         dynamics,
         lengths,
         frames_without_pose,
+        cycles,
     }))
 }
 
