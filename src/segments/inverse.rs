@@ -177,7 +177,7 @@ fn state(
 }
 
 /// The plates' reaction on one foot at frame k: force, CoP, free moment (about global y).
-fn reaction(prepared: &Prepared, side: Side, k: usize) -> Option<(Vec3, Vec3, f64)> {
+pub fn reaction(prepared: &Prepared, side: Side, k: usize) -> Option<(Vec3, Vec3, f64)> {
     let f = prepared.foot(side);
     (f.loaded.get(k).copied().unwrap_or(false)).then(|| (f.force[k], f.cop[k], f.free_moment[k]))
 }
@@ -192,7 +192,31 @@ pub fn solve(
     mass_kg: f64,
     bsp: &BodySegments,
 ) -> Result<SegmentDynamics> {
-    let h = 1.0 / prepared.rate_hz;
+    solve_with(
+        tables,
+        all,
+        frames,
+        prepared.rate_hz,
+        &|side, k| reaction(prepared, side, k),
+        mass_kg,
+        bsp,
+    )
+}
+
+/// The reaction on a foot at a frame, if loaded: force (N), CoP (m), free moment (N·m).
+pub type Reaction<'a> = &'a dyn Fn(Side, usize) -> Option<(Vec3, Vec3, f64)>;
+
+/// [`solve`] with the feet's reactions from `reaction` (a test's, or the plates').
+pub fn solve_with(
+    tables: &ModelTables,
+    all: &[(Mat3, [LegPoses; 2])],
+    frames: &[usize],
+    rate_hz: f64,
+    reaction: Reaction,
+    mass_kg: f64,
+    bsp: &BodySegments,
+) -> Result<SegmentDynamics> {
+    let h = 1.0 / rate_hz;
     let joints = super::JOINTS.map(|k| tables.joint(k).unwrap_or(usize::MAX));
     if joints.contains(&usize::MAX) {
         return Err(Error::Trial("the model lacks a hip, knee or ankle joint".into()));
@@ -211,7 +235,7 @@ pub fn solve(
             let states: Vec<State> = (0..3).map(|seg| state(all, s, seg, k, h, bsp, mass_kg)).collect();
             // Distal load carried up: force and moment (about the distal joint) the distal
             // segment exerts on this one — at the foot, the plates'.
-            let (mut f_dist, mut m_dist, mut at) = match reaction(prepared, side, k) {
+            let (mut f_dist, mut m_dist, mut at) = match reaction(side, k) {
                 Some((f, cop, free)) => (f, Vec3::new(0.0, free, 0.0), cop),
                 None => (Vec3::zeros(), Vec3::zeros(), leg.ankle),
             };
@@ -305,4 +329,65 @@ fn pig_outputs(
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Rotation3;
+
+    fn rot(axis: Vec3, rad: f64) -> Mat3 {
+        Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), rad).into_inner()
+    }
+
+    #[test]
+    fn the_central_difference_of_a_steady_turn_is_its_angular_velocity() {
+        let w = Vec3::new(0.3, -1.2, 2.0);
+        let r0 = rot(Vec3::new(1.0, 0.2, 0.0), 0.4);
+        let track = |k: usize| rot(w, w.norm() * k as f64 * 0.01 / w.norm() * w.norm()) * r0;
+        let got = omega(&track, 10, 5, 0.01);
+        assert!((got - w).norm() < 1e-9, "{got:?}");
+    }
+
+    /// A leg standing still on a plate: Newton's law for the whole leg — the hip force
+    /// holds the ground reaction and the three segments' weight — and for the foot, whose
+    /// ankle moment balances the reaction's and the foot's weight's.
+    #[test]
+    fn a_still_leg_on_a_plate_balances_the_reaction_and_its_weight() {
+        let tables = ModelTables::process().unwrap();
+        let bsp = BodySegments::load(&tables).unwrap();
+        let mass = 70.0;
+        let pig = |a: Mat3| super::super::pig_axes(&a);
+        let foot_isb = Mat3::identity();
+        let leg = LegPoses {
+            thigh: pig(rot(Vec3::z(), 0.2)),
+            shank: pig(rot(Vec3::z(), -0.1)),
+            shank_proximal: pig(rot(Vec3::z(), -0.1)),
+            foot: super::super::pig_foot_axes(&foot_isb),
+            hip: Vec3::new(0.0, 0.9, 0.1),
+            knee: Vec3::new(0.08, 0.5, 0.1),
+            ankle: Vec3::new(0.04, 0.08, 0.1),
+            toe: Vec3::new(0.19, 0.03, 0.12),
+        };
+        let all = vec![(pig(Mat3::identity()), [leg, leg]); 7];
+        let grf = Vec3::new(30.0, 650.0, -15.0);
+        let cop = Vec3::new(0.1, 0.0, 0.11);
+        let free = 1.5;
+        let reaction = |side: Side, _k: usize| (side == Side::Right).then_some((grf, cop, free));
+        let d = solve_with(&tables, &all, &[3], 100.0, &reaction, mass, &bsp).unwrap();
+        let weight: f64 = bsp.rows.iter().map(|r| r.0 * mass * 9.81).sum();
+        let hip = d.loads[0][0].force;
+        let expect = -grf + Vec3::new(0.0, weight, 0.0);
+        assert!((hip - expect).norm() < 1e-9, "hip force {hip:?} against {expect:?}");
+        // The ankle moment on the foot about the ankle centre.
+        let (m_foot, c_foot) = (bsp.rows[2].0 * mass, bsp.rows[2].1);
+        let com = leg.ankle + (leg.toe - leg.ankle) * c_foot;
+        let expect_m =
+            -(cop - leg.ankle).cross(&grf) - Vec3::new(0.0, free, 0.0) - (com - leg.ankle).cross(&(m_foot * GRAVITY));
+        let m = d.loads[0][2].moment;
+        assert!((m - expect_m).norm() < 1e-9, "ankle moment {m:?} against {expect_m:?}");
+        // A still joint does no work; the unloaded left leg carries only its own weight.
+        assert!(d.loads[0].iter().all(|l| l.power_w.abs() < 1e-9));
+        assert!((d.loads[0][3].force - Vec3::new(0.0, weight, 0.0)).norm() < 1e-9);
+    }
 }

@@ -221,13 +221,13 @@ impl SegmentResults {
 /// Plug-in Gait's axes of a measured ISB frame (x anterior, y proximal, z right): X = x,
 /// Y = −z (left), Z = y.
 pub fn pig_axes(a: &Mat3) -> Mat3 {
-    Mat3::from_columns(&[a.column(0).into(), (-a.column(2)).into(), a.column(1).into()])
+    Mat3::from_columns(&[a.column(0).into(), -a.column(2), a.column(1).into()])
 }
 
 /// Plug-in Gait's foot axes of a measured ISB foot frame (x along the foot, y up, z right):
 /// X = y (dorsal), Y = −z (left), Z = −x (towards the heel).
 pub fn pig_foot_axes(a: &Mat3) -> Mat3 {
-    Mat3::from_columns(&[a.column(1).into(), (-a.column(2)).into(), (-a.column(0)).into()])
+    Mat3::from_columns(&[a.column(1).into(), -a.column(2), -a.column(0)])
 }
 
 /// Rotation about Z by `t` (rad).
