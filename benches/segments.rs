@@ -44,6 +44,7 @@ fn segments_against_multibody(c: &mut Criterion) {
                 mass_kg: trial.subject.mass_kg,
                 kinetics: true,
                 cycles: &prepared.cycles,
+                vendor_points: &trial.markers.virtual_points,
             };
             black_box(gaitlab::segments::stage(&ctx, Default::default(), &inputs).unwrap())
         })

@@ -69,6 +69,9 @@ pub enum Code {
     /// The independent-segment (Plug-in Gait) model not computed: the protocol does not
     /// define the leg segments from markers.
     SegmentsSkipped,
+    /// A Plug-in Gait constant the capture gives is not the one its vendor outputs were
+    /// made with (read back from the vendor's segment axes).
+    VendorConstants,
     /// Large residual force on the base: a foot on the ground off the plates?
     LargeBaseResidual,
     /// Tendon slack lengths adjusted so the standing fibre length is physiological.

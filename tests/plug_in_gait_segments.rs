@@ -92,6 +92,20 @@ fn independent_segments_reproduce_vicons_plug_in_gait_on_the_full_body_capture()
             assert!(x.r >= bar, "{joint} power, {side}: r {:.3} < {bar:.3}", x.r);
         }
     }
+    // The vendor's own segment axes, read back, imply the constants the capture stores (its
+    // foot offsets, no torsion) to a hundredth of a degree: the conventions are Vicon's.
+    assert_eq!(seg.constants.len(), 6);
+    for c in &seg.constants {
+        let implied = c.vendor_implied.unwrap_or_else(|| panic!("{}: not read back", c.key));
+        assert_eq!(c.source, gaitlab::segments::ConstantSource::Subject, "{}", c.key);
+        assert!(
+            (implied - c.value).abs().to_degrees() < 0.01,
+            "{}: given {:.4}°, the vendor's axes imply {:.4}°",
+            c.key,
+            c.value.to_degrees(),
+            implied.to_degrees()
+        );
+    }
     // The multibody model is still compared, and the knee's frontal and transverse angles
     // exist only on the segments.
     assert!(a.iter().any(|x| x.model == "multibody"));
@@ -216,6 +230,19 @@ fn the_other_plug_in_gait_captures_reach_their_segment_kinetics() {
                 x.rms
             );
         }
+    }
+    // And the file says so: its tibial torsions are not those of its CGM1 outputs.
+    let said: Vec<&gaitlab::warning::Warning> = cgm
+        .warnings
+        .iter()
+        .filter(|w| w.code == gaitlab::warning::Code::VendorConstants)
+        .collect();
+    for side in ["right", "left"] {
+        assert!(
+            said.iter()
+                .any(|w| w.message.contains(&format!("tibial_torsion_rad.{side}"))),
+            "{said:?}"
+        );
     }
     for joint in ["hip", "knee", "ankle"] {
         for plane in ["sagittal", "frontal", "transverse"] {

@@ -99,6 +99,7 @@ pub(crate) fn models_report(r: &Results) -> Value {
             "markers": s.markers,
             "tibial_torsion_rad": s.tibial_torsion_rad,
             "segment_lengths": s.lengths,
+            "constants": s.constants,
         });
         v["kinetics"] = json!(s.dynamics.is_some());
         models.insert("segments".into(), v);

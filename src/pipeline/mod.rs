@@ -488,6 +488,7 @@ fn segments_part(
             mass_kg: results.subject.mass_kg,
             kinetics: results.preflight.kinetics.can,
             cycles: &results.prepared.cycles,
+            vendor_points: &trial.markers.virtual_points,
         },
     )
 }

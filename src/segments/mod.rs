@@ -13,6 +13,7 @@
 //! about its long axis by the tibial torsion (`[subject] tibial_torsion_rad`, Plug-in Gait's
 //! `TibialTorsion`; 0 when not given, as Plug-in Gait).
 
+pub mod calibrate;
 pub mod inverse;
 pub mod vendor;
 
@@ -87,6 +88,9 @@ pub struct SegmentResults {
     /// Every complete cycle of each foot, time-normalised (kinetics where that foot's stance
     /// is on a plate): the multibody model's `cycles` for this model.
     pub cycles: Vec<SegmentCycle>,
+    /// Plug-in Gait's constants used: tibial torsion and foot offsets per side, with where
+    /// each came from and what the vendor's axes imply.
+    pub constants: Vec<Constant>,
 }
 
 /// One cycle's normalised curves on the independent segments.
@@ -364,6 +368,8 @@ pub struct SegmentInputs<'a> {
     pub kinetics: bool,
     /// Every complete cycle of each foot (the signal stage's).
     pub cycles: &'a [crate::signal::cycles::GaitCycle],
+    /// The capture's derived points (m, ISB; the vendor's segment axes among them).
+    pub vendor_points: &'a [crate::trial::MarkerTrack],
 }
 
 /// The segments' markers for a choice: `Auto` is raw when the capture carries vendor outputs.
@@ -396,21 +402,15 @@ pub fn stage(ctx: &Context, model: ModelChoice, inp: &SegmentInputs) -> Result<O
         }
     };
     ctx.report(Stage::Kinematics, 0, 1, "independent segments (Plug-in Gait)");
-    let torsion = [
-        inp.subject.tibial_torsion_rad[0].unwrap_or(0.0),
-        inp.subject.tibial_torsion_rad[1].unwrap_or(0.0),
-    ];
     let toes = [
         toe_name(inp.protocol, &inp.tables.segments[legs[0].foot].key),
         toe_name(inp.protocol, &inp.tables.segments[legs[1].foot].key),
     ];
-    let m = inp.measured;
-    let pelvis = inp.tables.segment("pelvis").unwrap_or(0);
-    let setups: Vec<LegSetup> = (0..2)
+    let mut setups: Vec<LegSetup> = (0..2)
         .map(|i| {
             let key = &inp.tables.segments[legs[i].foot].key;
             LegSetup {
-                torsion: torsion[i],
+                torsion: inp.subject.tibial_torsion_rad[i].unwrap_or(0.0),
                 toe: toes[i].as_deref(),
                 stored_foot_offsets: inp.subject.vendor_foot_offsets_rad[i],
                 offset_foot: inp
@@ -422,13 +422,12 @@ pub fn stage(ctx: &Context, model: ModelChoice, inp: &SegmentInputs) -> Result<O
             }
         })
         .collect();
-    let all: Vec<(Mat3, [LegPoses; 2])> = (0..m.frames)
-        .map(|k| {
-            let pel = frame_at(m, pelvis, k).map_or_else(nan_mat, |a| pig_axes(&a));
-            let leg = |i: usize| leg_poses(m, inp.tables, &legs[i], k, &setups[i]);
-            (pel, [leg(0), leg(1)])
-        })
-        .collect();
+    let mut all = all_poses(inp, &legs, &setups);
+    let constants = vendor_constants(ctx, inp, &mut setups, &all);
+    if constants.iter().any(|c| c.source == ConstantSource::VendorAxes) {
+        all = all_poses(inp, &legs, &setups);
+    }
+    let torsion = [setups[0].torsion, setups[1].torsion];
     let poses: Vec<(Mat3, [LegPoses; 2])> = inp.frames.iter().map(|&k| all[k]).collect();
     let angles = angle_outputs(&poses);
     let frames_without_pose = poses
@@ -463,7 +462,144 @@ pub fn stage(ctx: &Context, model: ModelChoice, inp: &SegmentInputs) -> Result<O
         lengths,
         frames_without_pose,
         cycles,
+        constants,
     }))
+}
+
+/// Every trial frame's poses (the differences of the kinetics need neighbours).
+fn all_poses(inp: &SegmentInputs, legs: &[Leg; 2], setups: &[LegSetup]) -> Vec<(Mat3, [LegPoses; 2])> {
+    let m = inp.measured;
+    let pelvis = inp.tables.segment("pelvis").unwrap_or(0);
+    (0..m.frames)
+        .map(|k| {
+            let pel = frame_at(m, pelvis, k).map_or_else(nan_mat, |a| pig_axes(&a));
+            let leg = |i: usize| leg_poses(m, inp.tables, &legs[i], k, &setups[i]);
+            (pel, [leg(0), leg(1)])
+        })
+        .collect()
+}
+
+/// Where a Plug-in Gait constant came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ConstantSource {
+    /// The subject (manifest, C3D PROCESSING, subject file) or gaitlab's static trial.
+    Subject,
+    /// Read back from the vendor's own segment axes stored in the capture.
+    VendorAxes,
+    /// Neither: Plug-in Gait's default (no torsion, no foot offset).
+    Default,
+}
+
+/// One constant the segments used.
+#[derive(Debug, Clone, Serialize)]
+pub struct Constant {
+    /// `tibial_torsion_rad.right`, `static_plantarflexion_rad.left`, …
+    pub key: String,
+    pub value: f64,
+    pub source: ConstantSource,
+    /// What the vendor's axes imply, when the capture stores them.
+    pub vendor_implied: Option<f64>,
+}
+
+/// The tibial torsion and foot offsets: the subject's, else read back from the vendor's
+/// segment axes (said), else none; a subject value the vendor's outputs contradict by more
+/// than a degree is said too (they were made with other values).
+fn vendor_constants(
+    ctx: &Context,
+    inp: &SegmentInputs,
+    setups: &mut [LegSetup],
+    all: &[(Mat3, [LegPoses; 2])],
+) -> Vec<Constant> {
+    let mut out = Vec::new();
+    for (i, side) in [Side::Right, Side::Left].into_iter().enumerate() {
+        let leg = |k: usize| all[k].1[i];
+        let shank = |k: usize| leg(k).shank;
+        let tracking = |k: usize| {
+            let l = leg(k);
+            let s = l.shank;
+            let isb = Mat3::from_columns(&[s.column(0).into(), s.column(2).into(), -s.column(1)]);
+            foot_tracking(&l.ankle, &l.toe, &isb)
+        };
+        let implied = calibrate::implied(inp.vendor_points, side, inp.frames, &shank, &tracking);
+        let name = side.name();
+        let given_torsion = inp.subject.tibial_torsion_rad[i];
+        // The subject's stored offsets, else those gaitlab measured on the static trial.
+        let foot_key = &inp.tables.segments[if i == 0 {
+            inp.tables.named.r_foot
+        } else {
+            inp.tables.named.l_foot
+        }]
+        .key;
+        let given_offsets = inp.subject.vendor_foot_offsets_rad[i].or_else(|| {
+            inp.measured
+                .frame_offsets
+                .get(foot_key)
+                .map(|r| crate::protocol::foot_offset_angles(r, side == Side::Right))
+        });
+        let mut push = |key: String, given: Option<f64>, vendor: Option<f64>, used: f64| {
+            let source = match (given, vendor) {
+                (Some(_), _) => ConstantSource::Subject,
+                (None, Some(_)) => ConstantSource::VendorAxes,
+                (None, None) => ConstantSource::Default,
+            };
+            if let (Some(g), Some(v)) = (given, vendor)
+                && (g - v).abs() > 1f64.to_radians()
+            {
+                ctx.warn(Warning::new(
+                    Stage::Kinematics,
+                    Code::VendorConstants,
+                    format!(
+                        "{key}: the capture gives {:.2}°, but the vendor's own segment axes imply {:.2}° — its outputs were made with other subject values, so the segments' angles cannot match them there",
+                        g.to_degrees(),
+                        v.to_degrees()
+                    ),
+                ));
+            }
+            if source == ConstantSource::VendorAxes {
+                ctx.warn(Warning::new(
+                    Stage::Kinematics,
+                    Code::SubjectAssumed,
+                    format!(
+                        "{key} = {:.2}° not given: read back from the vendor's own segment axes in the capture (Plug-in Gait's); give it in the C3D PROCESSING group or a subject file",
+                        used.to_degrees()
+                    ),
+                ));
+            }
+            out.push(Constant {
+                key,
+                value: used,
+                source,
+                vendor_implied: vendor,
+            });
+        };
+        let torsion = given_torsion.or(implied.tibial_torsion_rad).unwrap_or(0.0);
+        push(
+            format!("tibial_torsion_rad.{name}"),
+            given_torsion,
+            implied.tibial_torsion_rad,
+            torsion,
+        );
+        setups[i].torsion = torsion;
+        // The vendor's foot read against gaitlab's only when their tibiae agree but for the
+        // turn (the torsion was read or given): the uncorrected foot hangs on the tibia.
+        let tibiae_agree = implied.tibial_torsion_rad.is_some();
+        let implied_feet = implied.foot_offsets_rad.filter(|_| tibiae_agree);
+        let offsets = given_offsets.or(implied_feet);
+        for (j, what) in ["static_plantarflexion_rad", "static_rotation_rad"].iter().enumerate() {
+            push(
+                format!("{what}.{name}"),
+                given_offsets.map(|o| o[j]),
+                implied_feet.map(|o| o[j]),
+                offsets.map_or(0.0, |o| o[j]),
+            );
+        }
+        if given_offsets.is_none() && implied_feet.is_some() && setups[i].toe.is_some() {
+            setups[i].stored_foot_offsets = implied_feet;
+            setups[i].offset_foot = true;
+        }
+    }
+    out
 }
 
 fn nan_mat() -> Mat3 {
