@@ -45,6 +45,7 @@ fn segments_against_multibody(c: &mut Criterion) {
                 kinetics: true,
                 cycles: &prepared.cycles,
                 vendor_points: &trial.markers.virtual_points,
+                constants: Default::default(),
             };
             black_box(gaitlab::segments::stage(&ctx, Default::default(), &inputs).unwrap())
         })

@@ -252,6 +252,36 @@ fn the_other_plug_in_gait_captures_reach_their_segment_kinetics() {
         let p = find(a, "segments", "power", joint, "left", "total");
         assert!(p.r >= 0.95, "CGM2.4 walk: {joint} power r {:.3}", p.r);
     }
+    // With the constants read back from its CGM1 axes (`segment_constants = "vendor"`),
+    // the knee's rotation matches too and the ankle comes within a degree (a foot roll
+    // Plug-in Gait's two offsets do not carry remains).
+    let t = gaitlab::session::open(
+        &TrialSource::resolve(&common::fixture("c3d-vicon-cgm24-walking.toml")).unwrap(),
+        &Default::default(),
+        None,
+        true,
+    )
+    .unwrap();
+    let mut s = Settings::for_trial(&t).unwrap();
+    s.kinematics.segment_constants = gaitlab::settings::SegmentConstants::Vendor;
+    let v = gaitlab::pipeline::run_in(&Context::silent(), &t, &s).unwrap();
+    for side in ["right", "left"] {
+        let x = find(&v.vendor_agreement, "segments", "angle", "knee", side, "transverse");
+        assert!(
+            x.rms <= 0.1,
+            "knee rotation with the vendor's constants, {side}: {:.3}°",
+            x.rms
+        );
+        for plane in ["sagittal", "frontal", "transverse"] {
+            let x = find(&v.vendor_agreement, "segments", "angle", "ankle", side, plane);
+            assert!(
+                x.rms <= 1.0 && x.r >= 0.99,
+                "ankle {plane}, {side}: r {:.3} RMS {:.3}°",
+                x.r,
+                x.rms
+            );
+        }
+    }
     let old = run(&shared.join("c3d-vicon-pig-3fp/Vicon_analysis.c3d"), None);
     assert!(old.segments.is_some());
     for side in ["right", "left"] {

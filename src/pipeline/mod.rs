@@ -489,6 +489,7 @@ fn segments_part(
             kinetics: results.preflight.kinetics.can,
             cycles: &results.prepared.cycles,
             vendor_points: &trial.markers.virtual_points,
+            constants: settings.kinematics.segment_constants,
         },
     )
 }

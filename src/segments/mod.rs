@@ -234,6 +234,11 @@ pub fn pig_foot_axes(a: &Mat3) -> Mat3 {
     Mat3::from_columns(&[a.column(1).into(), -a.column(2), -a.column(0)])
 }
 
+/// The ISB axes of a Plug-in Gait frame (the inverse of [`pig_axes`]).
+fn isb_of_pig(p: &Mat3) -> Mat3 {
+    Mat3::from_columns(&[p.column(0).into(), p.column(2).into(), -p.column(1)])
+}
+
 /// Rotation about Z by `t` (rad).
 fn rot_z(t: f64) -> Mat3 {
     let (s, c) = t.sin_cos();
@@ -370,6 +375,8 @@ pub struct SegmentInputs<'a> {
     pub cycles: &'a [crate::signal::cycles::GaitCycle],
     /// The capture's derived points (m, ISB; the vendor's segment axes among them).
     pub vendor_points: &'a [crate::trial::MarkerTrack],
+    /// Whose constants come first (see [`crate::settings::SegmentConstants`]).
+    pub constants: crate::settings::SegmentConstants,
 }
 
 /// The segments' markers for a choice: `Auto` is raw when the capture carries vendor outputs.
@@ -517,13 +524,13 @@ fn vendor_constants(
         let shank = |k: usize| leg(k).shank;
         let tracking = |k: usize| {
             let l = leg(k);
-            let s = l.shank;
-            let isb = Mat3::from_columns(&[s.column(0).into(), s.column(2).into(), -s.column(1)]);
-            foot_tracking(&l.ankle, &l.toe, &isb)
+            foot_tracking(&l.ankle, &l.toe, &isb_of_pig(&l.shank_proximal))
         };
         let implied = calibrate::implied(inp.vendor_points, side, inp.frames, &shank, &tracking);
         let name = side.name();
-        let given_torsion = inp.subject.tibial_torsion_rad[i];
+        let vendor_first = inp.constants == crate::settings::SegmentConstants::Vendor;
+        let given_torsion =
+            inp.subject.tibial_torsion_rad[i].filter(|_| !vendor_first || implied.tibial_torsion_rad.is_none());
         // The subject's stored offsets, else those gaitlab measured on the static trial.
         let foot_key = &inp.tables.segments[if i == 0 {
             inp.tables.named.r_foot
@@ -531,12 +538,14 @@ fn vendor_constants(
             inp.tables.named.l_foot
         }]
         .key;
-        let given_offsets = inp.subject.vendor_foot_offsets_rad[i].or_else(|| {
-            inp.measured
-                .frame_offsets
-                .get(foot_key)
-                .map(|r| crate::protocol::foot_offset_angles(r, side == Side::Right))
-        });
+        let given_offsets = inp.subject.vendor_foot_offsets_rad[i]
+            .or_else(|| {
+                inp.measured
+                    .frame_offsets
+                    .get(foot_key)
+                    .map(|r| crate::protocol::foot_offset_angles(r, side == Side::Right))
+            })
+            .filter(|_| !vendor_first || implied.tibial_torsion_rad.is_none() || implied.foot_offsets_rad.is_none());
         let mut push = |key: String, given: Option<f64>, vendor: Option<f64>, used: f64| {
             let source = match (given, vendor) {
                 (Some(_), _) => ConstantSource::Subject,
@@ -683,17 +692,18 @@ fn leg_poses(m: &Measured, tables: &ModelTables, leg: &Leg, k: usize, setup: &Le
         .and_then(|v| v.get(k).copied())
         .unwrap_or_else(crate::math::nan3);
     let ankle = centre_at(m, leg.ankle, k);
-    let foot = if setup.offset_foot {
-        let tracking = foot_tracking(&ankle, &toe, &f(leg.shank));
-        pig_foot(m, foot_key, leg.side, f(leg.foot), setup.stored_foot_offsets, tracking)
-    } else {
-        f(leg.foot)
-    };
     let torsion = setup.torsion;
     let shank = pig_axes(&f(leg.shank));
     // Plug-in Gait's torsioned tibia is the proximal one turned by +T on the right and −T
     // on the left about Z (fitted to Vicon's tibia axes and ankle angles).
     let t = if leg.side == Side::Right { torsion } else { -torsion };
+    let foot = if setup.offset_foot {
+        // The uncorrected foot hangs on the proximal tibia's flexion axis.
+        let tracking = foot_tracking(&ankle, &toe, &isb_of_pig(&(shank * rot_z(-t))));
+        pig_foot(m, foot_key, leg.side, f(leg.foot), setup.stored_foot_offsets, tracking)
+    } else {
+        f(leg.foot)
+    };
     LegPoses {
         thigh: pig_axes(&f(leg.thigh)),
         shank,

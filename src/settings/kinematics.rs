@@ -31,6 +31,11 @@ pub struct KinematicsSettings {
     /// plates as stored — and low-pass filtered otherwise), `raw` (markers as recorded,
     /// plates unfiltered) or `filtered` (as the multibody model).
     pub segment_markers: SegmentMarkers,
+    /// The tibial torsion and static foot offsets of the independent segments: `subject`
+    /// (default: the subject's values, else those read back from the vendor's segment
+    /// axes, else none) or `vendor` (those axes' first, where the capture stores them: to
+    /// reproduce a vendor's outputs made with subject values the file no longer holds).
+    pub segment_constants: SegmentConstants,
 }
 
 impl Default for KinematicsSettings {
@@ -44,6 +49,7 @@ impl Default for KinematicsSettings {
             knee: KneeModel::Sliding,
             model: ModelChoice::Both,
             segment_markers: SegmentMarkers::Auto,
+            segment_constants: SegmentConstants::Subject,
         }
     }
 }
@@ -112,6 +118,17 @@ pub enum SegmentMarkers {
     Raw,
     /// Gap-filled and low-pass filtered as for the multibody model.
     Filtered,
+}
+
+/// Where the independent segments take Plug-in Gait's subject constants from.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SegmentConstants {
+    /// The subject's, else the vendor's axes', else none. Default.
+    #[default]
+    Subject,
+    /// The vendor's axes' where the capture stores them, else the subject's.
+    Vendor,
 }
 
 /// Inverse-dynamics settings.

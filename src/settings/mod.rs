@@ -18,7 +18,7 @@ mod signal;
 
 pub use emg::{EmgSettings, OnsetMethod};
 pub use export::ExportOptions;
-pub use kinematics::{DynamicsSettings, KinematicsSettings, KneeModel, ModelChoice, SegmentMarkers};
+pub use kinematics::{DynamicsSettings, KinematicsSettings, KneeModel, ModelChoice, SegmentConstants, SegmentMarkers};
 pub use layers::{Effective, Layer, Layers, Origin, Source};
 pub use muscles::{Calibration, Curves, Legs, MuscleSettings, PathModel, Strength, Tendon};
 pub use optimization::{AnkleDofs, CostChoice, CubicCone, SinmfForces, SoSettings};
