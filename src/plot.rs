@@ -698,14 +698,51 @@ fn push_segments(p: &mut Panel, r: &Results, q: crate::vendor::Quantity, joints:
         }) else {
             continue;
         };
+        let (name, color) = if side == 0 {
+            ("right", SEGMENTS_RIGHT_COLOR)
+        } else {
+            ("left", SEGMENTS_LEFT_COLOR)
+        };
+        // The other side on its own cycle, as the multibody model's curve beside it.
+        let foot = if side == 0 {
+            crate::trial::Side::Right
+        } else {
+            crate::trial::Side::Left
+        };
+        let analysed = r.prepared.cycle.as_ref().map_or(crate::trial::Side::Right, |c| c.foot);
+        if foot != analysed {
+            let kind = match q {
+                crate::vendor::Quantity::Angle => crate::cycles::TableKind::JointAngles,
+                crate::vendor::Quantity::Moment => crate::cycles::TableKind::JointMoments,
+                crate::vendor::Quantity::Power => crate::cycles::TableKind::JointPowers,
+            };
+            let own = own_cycle(r, q != crate::vendor::Quantity::Angle).map(|c| c.cycle.label());
+            let column = crate::segments::column_name(t, row);
+            let curve = seg
+                .cycles
+                .iter()
+                .find(|c| Some(&c.label) == own.as_ref())
+                .and_then(|c| c.tables.iter().find(|tb| tb.kind == kind))
+                .and_then(|tb| column.as_deref().and_then(|n| tb.column(n)));
+            if let Some(v) = curve {
+                let pct: Vec<f64> = (0..v.len()).map(|k| k as f64).collect();
+                p.push(
+                    format!("{name} (own cycle), segments"),
+                    zip(&pct, v.iter().copied()),
+                    color,
+                    false,
+                );
+                continue;
+            }
+        }
         let Some(o) = seg.output(&row.output) else { continue };
         let (c, f) = (row.component_index(), row.sign * row.scale);
-        let (label, color) = if side == 0 {
-            ("right, segments", SEGMENTS_RIGHT_COLOR)
-        } else {
-            ("left, segments", SEGMENTS_LEFT_COLOR)
-        };
-        p.push(label, zip(&seg.cycle_pct, o.iter().map(|v| f * v[c])), color, false);
+        p.push(
+            format!("{name}, segments"),
+            zip(&seg.cycle_pct, o.iter().map(|v| f * v[c])),
+            color,
+            false,
+        );
     }
 }
 

@@ -116,6 +116,19 @@ fn plane_word(dof_names: &[String], key: &str, plane: usize) -> String {
     })
 }
 
+/// The gaitlab table column a vendor-mapping row fills (`r_knee_adduction`,
+/// `knee_r_frontal`, `hip_l_power`).
+pub(crate) fn column_name(tables: &ModelTables, row: &crate::vendor::MapRow) -> Option<String> {
+    use crate::cycles::joint_stem;
+    use crate::vendor::Quantity;
+    let j = &tables.joints[tables.joint(&row.joint)?];
+    Some(match row.kind {
+        Quantity::Angle => format!("{}_{}", j.key, plane_word(&j.dof_names, &j.key, row.plane)),
+        Quantity::Moment => format!("{}_{}", joint_stem(&j.key), crate::vendor::PLANES[row.plane.min(2)]),
+        Quantity::Power => format!("{}_power", joint_stem(&j.key)),
+    })
+}
+
 /// gaitlab-convention columns (angles deg, moments N·m/kg, powers W/kg) of Plug-in Gait
 /// outputs, through data/vendor/plug-in-gait.csv: the multibody tables' column names.
 pub fn gaitlab_columns<'a>(
@@ -123,21 +136,15 @@ pub fn gaitlab_columns<'a>(
     output: &dyn Fn(&str) -> Option<&'a Vec<[f64; 3]>>,
     quantity: crate::vendor::Quantity,
 ) -> Result<Vec<(String, Vec<f64>)>> {
-    use crate::cycles::joint_stem;
-    use crate::vendor::Quantity;
     let mut out: Vec<(String, Vec<f64>)> = Vec::new();
     for row in crate::vendor::mapping(tables)? {
         if row.kind != quantity {
             continue;
         }
-        let Some(ji) = tables.joint(&row.joint) else { continue };
-        let Some(o) = output(&row.output) else { continue };
-        let j = &tables.joints[ji];
-        let name = match quantity {
-            Quantity::Angle => format!("{}_{}", j.key, plane_word(&j.dof_names, &j.key, row.plane)),
-            Quantity::Moment => format!("{}_{}", joint_stem(&j.key), crate::vendor::PLANES[row.plane.min(2)]),
-            Quantity::Power => format!("{}_power", joint_stem(&j.key)),
+        let Some(name) = column_name(tables, &row) else {
+            continue;
         };
+        let Some(o) = output(&row.output) else { continue };
         let (c, f) = (row.component_index(), row.sign * row.scale);
         out.push((name, o.iter().map(|v| f * v[c]).collect()));
     }

@@ -1191,9 +1191,11 @@ fn the_joint_charts_overlay_both_models_and_the_vendor_and_keys_toggle_each() {
         "the knee's frontal angle, from the segments"
     );
     let all = labels(&app);
-    for want in ["right", "right, segments", "left, segments", "right, vendor"] {
+    for want in ["right", "right, segments", "right, vendor"] {
         assert!(all.iter().any(|l| l == want), "{want}: {all:?}");
     }
+    // The left leg on its own cycle, as the multibody model's beside it.
+    assert!(all.iter().any(|l| l == "left (own cycle), segments"), "{all:?}");
     key(&mut app, KeyCode::Char('g'));
     assert!(!labels(&app).iter().any(|l| l.ends_with(", segments")));
     assert!(app.message.0.contains("independent segments") && app.message.0.contains("hidden"));
