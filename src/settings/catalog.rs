@@ -117,15 +117,12 @@ pub const ITEMS: &[Item] = &[
         &["auto", "raw", "filtered"],
         "Markers of the independent segments: auto (as recorded when the capture carries the vendor's outputs, else filtered), raw or filtered",
     ),
-    Item {
-        tui: false,
-        ..choice(
-            "kinematics.segment_constants",
-            "segment-constants",
-            &["subject", "vendor"],
-            "Tibial torsion and foot offsets of the independent segments: subject (its values, else read back from the vendor's segment axes) or vendor (those axes' first)",
-        )
-    },
+    choice(
+        "kinematics.segment_constants",
+        "segment-constants",
+        &["subject", "vendor"],
+        "Tibial torsion and foot offsets of the independent segments: subject (its values, else read back from the vendor's segment axes) or vendor (those axes' first)",
+    ),
     choice(
         "kinematics.knee",
         "knee",
