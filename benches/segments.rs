@@ -41,6 +41,7 @@ fn segments_against_multibody(c: &mut Criterion) {
                 frames: &frames,
                 cycle,
                 prepared: &prepared,
+                feet: &prepared.feet,
                 mass_kg: trial.subject.mass_kg,
                 kinetics: true,
                 cycles: &prepared.cycles,

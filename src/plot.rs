@@ -689,7 +689,7 @@ fn push_segments(p: &mut Panel, r: &Results, q: crate::vendor::Quantity, joints:
         return;
     };
     let t = &m.calibrated.model.tables;
-    let Ok(rows) = crate::vendor::mapping(t) else { return };
+    let rows = &seg.mapping;
     for (side, ji) in joints.into_iter().enumerate() {
         let Some(row) = rows.iter().find(|row| {
             row.kind == q

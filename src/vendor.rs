@@ -37,7 +37,7 @@ pub const PLANES: [&str; 3] = ["sagittal", "frontal", "transverse"];
 
 /// One row of data/vendor/plug-in-gait.csv.
 #[derive(Debug, Clone, Deserialize)]
-pub(crate) struct MapRow {
+pub struct MapRow {
     pub kind: Quantity,
     pub joint: String,
     pub plane: usize,
@@ -60,7 +60,7 @@ impl MapRow {
 }
 
 /// The vendor mapping (data/vendor/plug-in-gait.csv).
-pub(crate) fn mapping(tables: &crate::model::ModelTables) -> Result<Vec<MapRow>> {
+pub fn mapping(tables: &crate::model::ModelTables) -> Result<Vec<MapRow>> {
     crate::model::read_csv(&tables.files, "vendor/plug-in-gait.csv")
 }
 

@@ -12,8 +12,8 @@ use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 
 /// gaitlab-convention series of the segments over the analysed frames.
-pub(crate) fn columns(seg: &SegmentResults, quantity: Quantity) -> Result<Vec<(String, Vec<f64>)>> {
-    crate::segments::gaitlab_columns(&seg.tables, &|n| seg.output(n), quantity)
+pub(crate) fn columns(seg: &SegmentResults, quantity: Quantity) -> Vec<(String, Vec<f64>)> {
+    crate::segments::gaitlab_columns(&seg.tables, &seg.mapping, &|n| seg.output(n), quantity)
 }
 
 /// Write the three tables (those the run has).
@@ -27,7 +27,7 @@ pub(crate) fn write(dir: &Path, trial: &str, r: &Results) -> Result<Vec<PathBuf>
         (Quantity::Moment, "joint_moments_segments.csv"),
         (Quantity::Power, "joint_powers_segments.csv"),
     ] {
-        let cols = columns(seg, q)?;
+        let cols = columns(seg, q);
         if cols.is_empty() {
             continue;
         }

@@ -446,7 +446,7 @@ fn segments_part(
     }
     let markers = crate::segments::markers_for(settings.kinematics.segment_markers, !trial.markers.outputs.is_empty());
     let (raw, unfiltered);
-    let mut plates = &results.prepared;
+    let mut feet = &results.prepared.feet;
     let measured = match markers {
         crate::settings::SegmentMarkers::Raw => {
             let tracks: protocol::Tracks = results
@@ -464,11 +464,8 @@ fn segments_part(
                 &inputs.subject,
             )?;
             // The plates unfiltered too: Vicon's kinetics are the recorded wrench's.
-            let mut vendor_like = settings.clone();
-            vendor_like.signal.force_cutoff_hz = None;
-            let quiet = Context::silent().with_data(ctx.data);
-            unfiltered = prepare_with(&quiet, trial, &vendor_like, Some(proto))?;
-            plates = &unfiltered;
+            unfiltered = signal::unfiltered_foot_loads(trial, &results.prepared);
+            feet = &unfiltered;
             &raw
         }
         _ => filtered,
@@ -484,7 +481,8 @@ fn segments_part(
             subject: &inputs.subject,
             frames,
             cycle,
-            prepared: plates,
+            prepared: &results.prepared,
+            feet,
             mass_kg: results.subject.mass_kg,
             kinetics: results.preflight.kinetics.can,
             cycles: &results.prepared.cycles,

@@ -15,7 +15,7 @@ use crate::dynamics::inverse::clinical_moment;
 use crate::error::{Error, Result};
 use crate::math::{Mat3, Vec3, is_finite3, nan3};
 use crate::model::ModelTables;
-use crate::signal::Prepared;
+use crate::signal::FootLoad;
 use crate::trial::Side;
 use serde::Deserialize;
 
@@ -177,30 +177,32 @@ fn state(
 }
 
 /// The plates' reaction on one foot at frame k: force, CoP, free moment (about global y).
-pub fn reaction(prepared: &Prepared, side: Side, k: usize) -> Option<(Vec3, Vec3, f64)> {
-    let f = prepared.foot(side);
+fn reaction(feet: &[FootLoad; 2], side: Side, k: usize) -> Option<(Vec3, Vec3, f64)> {
+    let f = &feet[side.index()];
     (f.loaded.get(k).copied().unwrap_or(false)).then(|| (f.force[k], f.cop[k], f.free_moment[k]))
 }
 
+/// What Newton–Euler reads beside the poses and the reactions.
+#[derive(Debug, Clone, Copy)]
+pub struct Body<'a> {
+    pub mass_kg: f64,
+    pub segments: &'a BodySegments,
+    /// The outputs' conversion to Plug-in Gait's conventions (data/vendor/plug-in-gait.csv).
+    pub mapping: &'a [crate::vendor::MapRow],
+}
+
 /// Newton–Euler from the feet up at every analysed frame; `all` holds every trial frame's
-/// poses (for the differences), `frames` the analysed ones.
+/// poses (for the differences), `frames` the analysed ones, `feet` the loads on each foot at
+/// the marker rate ([right, left]).
 pub fn solve(
     tables: &ModelTables,
     all: &[(Mat3, [LegPoses; 2])],
     frames: &[usize],
-    prepared: &Prepared,
-    mass_kg: f64,
-    bsp: &BodySegments,
+    rate_hz: f64,
+    feet: &[FootLoad; 2],
+    body: &Body,
 ) -> Result<SegmentDynamics> {
-    solve_with(
-        tables,
-        all,
-        frames,
-        prepared.rate_hz,
-        &|side, k| reaction(prepared, side, k),
-        mass_kg,
-        bsp,
-    )
+    solve_with(tables, all, frames, rate_hz, &|side, k| reaction(feet, side, k), body)
 }
 
 /// The reaction on a foot at a frame, if loaded: force (N), CoP (m), free moment (N·m).
@@ -213,9 +215,9 @@ pub fn solve_with(
     frames: &[usize],
     rate_hz: f64,
     reaction: Reaction,
-    mass_kg: f64,
-    bsp: &BodySegments,
+    body: &Body,
 ) -> Result<SegmentDynamics> {
+    let (mass_kg, bsp) = (body.mass_kg, body.segments);
     let h = 1.0 / rate_hz;
     let joints = super::JOINTS.map(|k| tables.joint(k).unwrap_or(usize::MAX));
     if joints.contains(&usize::MAX) {
@@ -230,6 +232,7 @@ pub fn solve_with(
     let mut loads = Vec::with_capacity(frames.len());
     for &k in frames {
         let mut frame = [blank; 6];
+        let pelvis_omega = omega(&|f: usize| all[f].0, all.len(), k, h);
         for (s, side) in [Side::Right, Side::Left].into_iter().enumerate() {
             let leg = &all[k].1[s];
             let states: Vec<State> = (0..3).map(|seg| state(all, s, seg, k, h, bsp, mass_kg)).collect();
@@ -242,7 +245,6 @@ pub fn solve_with(
             // Foot (2), shank (1), thigh (0): the joint at each one's proximal end.
             let prox_centre = [leg.hip, leg.knee, leg.ankle];
             let omegas: Vec<Vec3> = states.iter().map(|st| st.omega).collect();
-            let pelvis_omega = omega(&|f: usize| all[f].0, all.len(), k, h);
             for seg in (0..3).rev() {
                 let st = &states[seg];
                 let c = prox_centre[seg];
@@ -268,7 +270,7 @@ pub fn solve_with(
         }
         loads.push(frame);
     }
-    let outputs = pig_outputs(tables, &loads, &joints, mass_kg)?;
+    let outputs = pig_outputs(tables, body.mapping, &loads, &joints, mass_kg);
     Ok(SegmentDynamics {
         body_mass_kg: mass_kg,
         loads,
@@ -297,12 +299,13 @@ fn clinical_on(tables: &ModelTables, joint: usize, axes: &Mat3, foot: bool, m: &
 /// The loads as Plug-in Gait outputs (N·mm/kg; W/kg in z) through data/vendor/plug-in-gait.csv.
 fn pig_outputs(
     tables: &ModelTables,
+    mapping: &[crate::vendor::MapRow],
     loads: &[[SegmentJointLoad; 6]],
     joints: &[usize; 6],
     mass_kg: f64,
-) -> Result<Vec<(String, Vec<[f64; 3]>)>> {
+) -> Vec<(String, Vec<[f64; 3]>)> {
     let mut out: Vec<(String, Vec<[f64; 3]>)> = Vec::new();
-    for row in crate::vendor::mapping(tables)? {
+    for row in mapping {
         if row.kind == crate::vendor::Quantity::Angle {
             continue;
         }
@@ -328,7 +331,7 @@ fn pig_outputs(
             out[k].1[i][c] = ours / (row.sign * row.scale);
         }
     }
-    Ok(out)
+    out
 }
 
 #[cfg(test)]
@@ -374,7 +377,13 @@ mod tests {
         let cop = Vec3::new(0.1, 0.0, 0.11);
         let free = 1.5;
         let reaction = |side: Side, _k: usize| (side == Side::Right).then_some((grf, cop, free));
-        let d = solve_with(&tables, &all, &[3], 100.0, &reaction, mass, &bsp).unwrap();
+        let mapping = crate::vendor::mapping(&tables).unwrap();
+        let body = Body {
+            mass_kg: mass,
+            segments: &bsp,
+            mapping: &mapping,
+        };
+        let d = solve_with(&tables, &all, &[3], 100.0, &reaction, &body).unwrap();
         let weight: f64 = bsp.rows.iter().map(|r| r.0 * mass * 9.81).sum();
         let hip = d.loads[0][0].force;
         let expect = -grf + Vec3::new(0.0, weight, 0.0);

@@ -91,6 +91,8 @@ pub struct SegmentResults {
     /// Plug-in Gait's constants used: tibial torsion and foot offsets per side, with where
     /// each came from and what the vendor's axes imply.
     pub constants: Vec<Constant>,
+    /// The vendor mapping its outputs were converted with (read once).
+    pub mapping: Vec<crate::vendor::MapRow>,
 }
 
 /// One cycle's normalised curves on the independent segments.
@@ -133,22 +135,23 @@ pub(crate) fn column_name(tables: &ModelTables, row: &crate::vendor::MapRow) -> 
 /// outputs, through data/vendor/plug-in-gait.csv: the multibody tables' column names.
 pub fn gaitlab_columns<'a>(
     tables: &ModelTables,
+    mapping: &[crate::vendor::MapRow],
     output: &dyn Fn(&str) -> Option<&'a Vec<[f64; 3]>>,
     quantity: crate::vendor::Quantity,
-) -> Result<Vec<(String, Vec<f64>)>> {
+) -> Vec<(String, Vec<f64>)> {
     let mut out: Vec<(String, Vec<f64>)> = Vec::new();
-    for row in crate::vendor::mapping(tables)? {
+    for row in mapping {
         if row.kind != quantity {
             continue;
         }
-        let Some(name) = column_name(tables, &row) else {
+        let Some(name) = column_name(tables, row) else {
             continue;
         };
         let Some(o) = output(&row.output) else { continue };
         let (c, f) = (row.component_index(), row.sign * row.scale);
         out.push((name, o.iter().map(|v| f * v[c]).collect()));
     }
-    Ok(out)
+    out
 }
 
 /// Each complete cycle's curves: angles at its bracketing frames, Newton–Euler there when
@@ -157,6 +160,7 @@ fn cycle_curves(
     inp: &SegmentInputs,
     all: &[(Mat3, [LegPoses; 2])],
     bsp: Option<&inverse::BodySegments>,
+    mapping: &[crate::vendor::MapRow],
 ) -> Result<Vec<SegmentCycle>> {
     use crate::cycles::{NormTable, TableKind, column_side, normalise};
     use crate::vendor::Quantity;
@@ -171,7 +175,14 @@ fn cycle_curves(
         let poses: Vec<(Mat3, [LegPoses; 2])> = frames.iter().map(|&k| all[k]).collect();
         let angles = angle_outputs(&poses);
         let dynamics = match (c.kinetics, inp.mass_kg, bsp) {
-            (true, Some(kg), Some(b)) => Some(inverse::solve(inp.tables, all, &frames, inp.prepared, kg, b)?),
+            (true, Some(kg), Some(b)) => {
+                let body = inverse::Body {
+                    mass_kg: kg,
+                    segments: b,
+                    mapping,
+                };
+                Some(inverse::solve(inp.tables, all, &frames, rate, inp.feet, &body)?)
+            }
             _ => None,
         };
         let mut named: Vec<(&str, &Vec<[f64; 3]>)> = angles.iter().map(|(n, v)| (n.as_str(), v)).collect();
@@ -188,7 +199,7 @@ fn cycle_curves(
             if q != Quantity::Angle && dynamics.is_none() {
                 continue;
             }
-            let cols: Vec<(String, Vec<f64>)> = gaitlab_columns(inp.tables, &output, q)?
+            let cols: Vec<(String, Vec<f64>)> = gaitlab_columns(inp.tables, mapping, &output, q)
                 .into_iter()
                 .filter(|(n, _)| column_side(n) == Some(c.foot))
                 .collect();
@@ -375,6 +386,9 @@ pub struct SegmentInputs<'a> {
     pub frames: &'a [usize],
     pub cycle: (f64, f64),
     pub prepared: &'a crate::signal::Prepared,
+    /// The loads on each foot the kinetics read ([right, left], marker rate): the
+    /// prepared ones, or the unfiltered plates' beside raw markers.
+    pub feet: &'a [crate::signal::FootLoad; 2],
     pub mass_kg: Option<f64>,
     /// Kinetics possible (plates assigned, the mass known).
     pub kinetics: bool,
@@ -449,16 +463,31 @@ pub fn stage(ctx: &Context, model: ModelChoice, inp: &SegmentInputs) -> Result<O
         .filter(|(p, l)| !finite_mat(p) || l.iter().any(|x| !x.complete()))
         .count();
     let lengths = lengths_of(&poses);
+    let mapping = crate::vendor::mapping(inp.tables)?;
     let bsp = if inp.kinetics {
         Some(inverse::BodySegments::load(inp.tables)?)
     } else {
         None
     };
     let dynamics = match (bsp.as_ref(), inp.mass_kg) {
-        (Some(b), Some(kg)) => Some(inverse::solve(inp.tables, &all, inp.frames, inp.prepared, kg, b)?),
+        (Some(b), Some(kg)) => {
+            let body = inverse::Body {
+                mass_kg: kg,
+                segments: b,
+                mapping: &mapping,
+            };
+            Some(inverse::solve(
+                inp.tables,
+                &all,
+                inp.frames,
+                inp.prepared.rate_hz,
+                inp.feet,
+                &body,
+            )?)
+        }
         _ => None,
     };
-    let cycles = cycle_curves(inp, &all, bsp.as_ref())?;
+    let cycles = cycle_curves(inp, &all, bsp.as_ref(), &mapping)?;
     ctx.report(Stage::Kinematics, 1, 1, "independent segments done");
     let rate = inp.prepared.rate_hz;
     let times: Vec<f64> = inp.frames.iter().map(|&k| k as f64 / rate).collect();
@@ -477,6 +506,7 @@ pub fn stage(ctx: &Context, model: ModelChoice, inp: &SegmentInputs) -> Result<O
         frames_without_pose,
         cycles,
         constants,
+        mapping,
     }))
 }
 

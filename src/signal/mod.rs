@@ -178,6 +178,31 @@ pub(crate) fn foot_loads(
     feet
 }
 
+/// The feet's loads at the marker rate from the plates as recorded (QA-repaired, not
+/// low-pass filtered), on the contacts the signal stage found: what a vendor's kinetics
+/// read (the independent segments compare with them so).
+pub fn unfiltered_foot_loads(trial: &Trial, prepared: &Prepared) -> [FootLoad; 2] {
+    let (repaired, _) = qa::repair_plates(&trial.plates, &prepared.settings.qa);
+    let plates: Vec<PreparedPlate> = repaired
+        .iter()
+        .map(|p| PreparedPlate {
+            name: p.name.clone(),
+            rate_hz: p.rate_hz,
+            start_time_s: p.start_time_s,
+            force: p.force.clone(),
+            moment: p.moment.clone(),
+            origin: p.origin,
+        })
+        .collect();
+    let times: Vec<f64> = (0..prepared.frames).map(|k| k as f64 / prepared.rate_hz).collect();
+    foot_loads(
+        &plates,
+        &prepared.contacts,
+        &times,
+        prepared.settings.contact_threshold_n,
+    )
+}
+
 /// Fill gaps and filter every marker of a recording.
 pub(crate) fn prepare_markers(
     data: &MarkerData,
