@@ -10,15 +10,21 @@
 use crate::math::{Mat3, Vec3, is_finite3};
 use crate::trial::{MarkerTrack, Side};
 
-/// A vendor segment's Plug-in Gait axes at frame k, from its O/A/L/P points.
-fn vendor_axes(points: &[MarkerTrack], stem: &str, k: usize) -> Option<Mat3> {
-    let p = |s: &str| -> Option<Vec3> {
+/// A vendor segment's O/A/L/P tracks (its origin and three axes' ends), when all four exist.
+fn vendor_tracks<'a>(points: &'a [MarkerTrack], stem: &str) -> Option<[&'a [Vec3]; 4]> {
+    let get = |s: &str| {
         let name = format!("{stem}{s}");
-        let v = *points.iter().find(|t| t.name == name)?.positions.get(k)?;
-        is_finite3(&v).then_some(v)
+        points.iter().find(|t| t.name == name).map(|t| t.positions.as_slice())
     };
-    let o = p("O")?;
-    let cols = [p("A")? - o, p("L")? - o, p("P")? - o];
+    Some([get("O")?, get("A")?, get("L")?, get("P")?])
+}
+
+/// Those tracks' Plug-in Gait axes at frame k.
+fn vendor_axes(tracks: &Option<[&[Vec3]; 4]>, k: usize) -> Option<Mat3> {
+    let t = tracks.as_ref()?;
+    let p = |i: usize| -> Option<Vec3> { t[i].get(k).copied().filter(is_finite3) };
+    let o = p(0)?;
+    let cols = [p(1)? - o, p(2)? - o, p(3)? - o];
     let m = Mat3::from_columns(&[cols[0].normalize(), cols[1].normalize(), cols[2].normalize()]);
     // A rotation (the vendor writes unit axes 100 mm long; a gap or a stub is not one).
     ((m.transpose() * m - Mat3::identity()).norm() < 1e-3).then_some(m)
@@ -60,15 +66,19 @@ pub fn implied(
     let mut turns = Vec::new();
     let mut pitches = Vec::new();
     let mut yaws = Vec::new();
+    let (tibia, foot_tracks) = (
+        vendor_tracks(points, &format!("{p}TI")),
+        vendor_tracks(points, &format!("{p}FO")),
+    );
     for &k in frames {
-        if let Some(tib) = vendor_axes(points, &format!("{p}TI"), k) {
+        if let Some(tib) = vendor_axes(&tibia, k) {
             let rel = tib.transpose() * shank_pig(k);
             // About Z only: the long axes agree.
             if rel.iter().all(|x| x.is_finite()) && rel[(2, 2)].clamp(-1.0, 1.0).acos() < OFF_AXIS_RAD {
                 turns.push(rel[(1, 0)].atan2(rel[(0, 0)]));
             }
         }
-        if let Some(foot) = vendor_axes(points, &format!("{p}FO"), k) {
+        if let Some(foot) = vendor_axes(&foot_tracks, k) {
             // Plug-in Gait's foot axes back to ISB: x = −Z, y = X, z = −Y.
             let isb = Mat3::from_columns(&[-foot.column(2), foot.column(0).into(), -foot.column(1)]);
             let rel = tracking_isb(k).transpose() * isb;
