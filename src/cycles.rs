@@ -105,6 +105,10 @@ pub(crate) fn joint_series(
         names.push(n.clone());
         cols.push(m.coordinates.iter().map(|row| row[c]).collect());
     }
+    for side in [Side::Right, Side::Left] {
+        names.push(format!("{}_foot_progression", side.letter()));
+        cols.push(foot_progression_deg(m, side));
+    }
     out.push((TableKind::JointAngles, names, cols));
     let Some(d) = d else { return out };
     let t = &m.calibrated.model.tables;
@@ -141,6 +145,44 @@ pub(crate) fn joint_series(
         .collect();
     out.push((TableKind::JointPowers, names, cols));
     out
+}
+
+/// The foot progression angle per frame (deg, + internal, both sides): the angle about the
+/// vertical from the direction of progression to the foot's long axis (its body X). The
+/// direction of progression is the pelvis' horizontal travel over the motion's window, or
+/// its mean heading when it travels less than 0.2 m (a treadmill): a walkway laid at an
+/// angle to the lab's axes is measured along the walk, not along the nearest lab axis.
+pub(crate) fn foot_progression_deg(m: &Motion, side: Side) -> Vec<f64> {
+    let t = &m.calibrated.model.tables;
+    let (Some(pelvis), foot) = (t.segment("pelvis"), t.named.foot(side)) else {
+        return vec![f64::NAN; m.solutions.len()];
+    };
+    let flat = |v: crate::math::Vec3| crate::math::Vec3::new(v.x, 0.0, v.z);
+    let travel = match (m.solutions.first(), m.solutions.last()) {
+        (Some(a), Some(b)) => flat(b.q.poses[pelvis].r - a.q.poses[pelvis].r),
+        _ => return Vec::new(),
+    };
+    let heading = if travel.norm() > 0.2 {
+        travel
+    } else {
+        m.solutions
+            .iter()
+            .map(|s| flat(s.q.poses[pelvis].a.column(0).into_owned()))
+            .sum::<crate::math::Vec3>()
+    };
+    let Some(d) = heading.try_normalize(1e-9) else {
+        return vec![f64::NAN; m.solutions.len()];
+    };
+    // Right: internal = the toe turned toward the left (−Z) = a positive turn about +Y.
+    let sign = if side == Side::Right { 1.0 } else { -1.0 };
+    m.solutions
+        .iter()
+        .map(|s| {
+            let f = flat(s.q.poses[foot].a.column(0).into_owned());
+            let turn = d.cross(&f).y.atan2(d.dot(&f));
+            sign * turn.to_degrees()
+        })
+        .collect()
 }
 
 /// Linear interpolation of `(times, values)` at the 101 points of `start..end`; NaN outside

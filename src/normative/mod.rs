@@ -14,6 +14,8 @@
 //!
 //! Variables it cannot place (EMG, ground reactions, trunk) are skipped and listed.
 
+mod workbook;
+
 use crate::cycles::TableKind;
 use crate::error::{Error, Result};
 use serde::Serialize;
@@ -101,17 +103,67 @@ impl Normative {
 
 const GROUP_COLUMNS: [&str; 3] = ["group", "speed", "centre"];
 
-/// Read a normative file; `group` chooses among the file's groups.
+/// Read a normative file (CSV text in the long or the wide layout, or a .xlsx/.xls/.ods
+/// workbook); `group` chooses among the file's groups.
 pub fn load(path: &Path, group: Option<&str>) -> Result<Normative> {
-    let text = crate::io::read_text_limited(path, crate::io::MAX_DATA_BYTES)?;
-    parse(path, &text, group)
+    let bytes = crate::io::read_limited(path, crate::io::MAX_DATA_BYTES)?;
+    if !workbook::is_workbook(&bytes) {
+        let text = String::from_utf8(bytes).map_err(|e| {
+            Error::format(
+                path,
+                format!("byte {}", e.utf8_error().valid_up_to()),
+                "neither UTF-8 text (a CSV) nor a .xlsx/.xls/.ods workbook",
+            )
+        })?;
+        return parse(path, &text, group);
+    }
+    let name = path.display().to_string();
+    let mut notes = Vec::new();
+    let mut rows = Vec::new();
+    for sheet in workbook::read_workbook(&name, bytes)? {
+        let sheet_name = sheet.name.clone().unwrap_or_default();
+        if sheet.rows.iter().all(|r| r.iter().all(|c| *c == workbook::Cell::Empty)) {
+            continue;
+        }
+        let got = if workbook::is_long(&sheet) {
+            read_rows(&format!("{name}, sheet '{sheet_name}'"), &workbook::as_csv_text(&sheet))
+        } else {
+            workbook::wide_rows(&name, &sheet, &mut notes)
+        };
+        match got {
+            Ok(r) if r.iter().all(|r| r.sheet.is_none()) && !workbook::is_long(&sheet) => notes.push(format!(
+                "{name}, sheet '{sheet_name}': not a joint angle, moment or power sheet; skipped"
+            )),
+            Ok(r) => rows.extend(r),
+            Err(e) => notes.push(format!("sheet '{sheet_name}' skipped: {e}")),
+        }
+    }
+    if rows.is_empty() {
+        return Err(Error::Trial(format!(
+            "{name}: no sheet could be read ({}); {}",
+            notes.join("; "),
+            workbook::LAYOUTS
+        )));
+    }
+    build(path, rows, group, notes)
 }
 
-/// Parse normative CSV text (see the module documentation).
+/// Parse normative CSV text, in the long or the wide layout (see the module documentation).
 pub fn parse(path: &Path, text: &str, group: Option<&str>) -> Result<Normative> {
     let name = path.display().to_string();
-    let rows = read_rows(&name, text)?;
     let mut notes = Vec::new();
+    let sheet = workbook::csv_sheet(&name, text)?;
+    let rows = if workbook::is_long(&sheet) {
+        read_rows(&name, text)?
+    } else {
+        workbook::wide_rows(&name, &sheet, &mut notes)?
+    };
+    build(path, rows, group, notes)
+}
+
+/// The bands of the rows of the group chosen.
+fn build(path: &Path, rows: Vec<Row>, group: Option<&str>, mut notes: Vec<String>) -> Result<Normative> {
+    let name = path.display().to_string();
     let chosen = choose_group(&name, &rows, group, &mut notes)?;
     let names = name_table()?;
     let panel = panel_variables()?;
@@ -178,7 +230,7 @@ pub fn parse(path: &Path, text: &str, group: Option<&str>) -> Result<Normative> 
 }
 
 /// One row of a normative table: a variable's mean and ±1 SD bounds at a point of the cycle.
-struct Row {
+pub(crate) struct Row {
     sheet: Option<String>,
     variable: String,
     group: String,
@@ -282,7 +334,7 @@ fn choose_group(name: &str, rows: &[Row], group: Option<&str>, notes: &mut Vec<S
     let pick = match group {
         Some(g) => seen_groups
             .iter()
-            .find(|s| s.split('/').any(|p| p.eq_ignore_ascii_case(g)) || s.eq_ignore_ascii_case(g))
+            .find(|s| s.split('/').any(|p| same_group(p, g)) || same_group(s, g))
             .cloned()
             .ok_or_else(|| {
                 Error::Trial(format!(
@@ -304,6 +356,17 @@ fn choose_group(name: &str, rows: &[Row], group: Option<&str>, notes: &mut Vec<S
         }
     };
     Ok(Some(pick))
+}
+
+/// Group names compare without case and spaces ("Very Slow" is "VerySlow").
+fn same_group(a: &str, b: &str) -> bool {
+    let squash = |s: &str| {
+        s.chars()
+            .filter(|c| !c.is_whitespace())
+            .collect::<String>()
+            .to_ascii_lowercase()
+    };
+    squash(a) == squash(b)
 }
 
 enum Spread {
