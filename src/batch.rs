@@ -482,7 +482,8 @@ fn read_csv_rows(path: &Path) -> Result<(Vec<String>, Vec<Vec<String>>)> {
 /// `summary.csv` (one row per task: ok / failed with its reason / missing), `cycles.csv`
 /// (one row per cycle with its spatiotemporal parameters), `normalized/<table>_<side>.csv`
 /// (mean and SD over every cycle of every trial), `spatiotemporal_summary.csv` and
-/// `session.svg` (with the normative band when given). `runs` adds this run's outcome per
+/// `session.svg` (with the normative band when given), and `gps.csv` (the Gait Profile Score,
+/// with a normative set). `runs` adds this run's outcome per
 /// task to summary.csv's `run` column.
 pub fn merge(
     out: &Path,
@@ -524,6 +525,30 @@ pub fn merge(
         .push(write_spatiotemporal_summary(out, &header, &g.cycle_rows)?);
     write_curves(out, normative, g, &mut rep)?;
     Ok(rep)
+}
+
+/// The cycles of a batch output's finished trials (their `cycles/` tables) as session
+/// curves, with the mean toe off per side: what a report draws.
+pub fn load_curves(out: &Path) -> Result<crate::plot::SessionCurves> {
+    let mut g = Gathered::default();
+    for t in read_tasks(out)? {
+        let dir = out.join(&t.id);
+        if dir.join("report.json").is_file() {
+            g.add_cycle_rows(&t.id, &dir);
+            g.add_curves(&dir)?;
+        }
+    }
+    let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+    Ok(crate::plot::SessionCurves {
+        toe_off_pct: [mean(&g.toe_offs[0]), mean(&g.toe_offs[1])],
+        trials: g.trials_with_cycles,
+        curves: g.curves,
+    })
+}
+
+/// The tasks of a batch output (tasks.tsv).
+pub fn tasks_of(out: &Path) -> Result<Vec<Task>> {
+    read_tasks(out)
 }
 
 /// What [`merge`] gathers from the trials' folders.
@@ -691,6 +716,12 @@ fn write_curves(
             .get(&(TableKind::JointAngles, side))
             .map_or(0, |s| s.cycles.len())
     });
+    if let Some(n) = normative {
+        let g = crate::gps::compute(&curves, n)?;
+        let p = out.join("gps.csv");
+        crate::gps::write_csv(&p, &g)?;
+        rep.files.push(p);
+    }
     let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
     let session = crate::plot::SessionCurves {
         curves,

@@ -278,6 +278,27 @@ pub enum Command {
     /// summary.csv, cycles.csv, spatiotemporal_summary.csv, normalized/ and session.svg.
     /// `--merge DIR` rebuilds those from finished results (e.g. after the Slurm array).
     Batch(BatchArgs),
+    /// The session report: one self-contained HTML file (inline figures and styles, a print
+    /// stylesheet for A4/Letter) from a batch output — or a session folder, batched first
+    /// into OUT's stem + ".batch". Two folders give the comparison report, with statistical
+    /// parametric mapping over the cycle and spm.csv beside it.
+    Report {
+        /// A batch output or session folder; a second one compares the two (A then B).
+        #[arg(required = true, num_args = 1..=2)]
+        dirs: Vec<PathBuf>,
+        /// The HTML file to write.
+        #[arg(long)]
+        out: PathBuf,
+        /// Normative bands (CSV, or the .xlsx/.xls workbook as published; docs/formats.md).
+        #[arg(long)]
+        normative: Option<PathBuf>,
+        /// The normative file's group (a speed class "Free", a centre).
+        #[arg(long = "group", alias = "normative-group")]
+        group: Option<String>,
+        /// The report's title.
+        #[arg(long)]
+        title: Option<String>,
+    },
     /// Open the terminal workstation on the trials under PATHs (default: the current
     /// folder) plus the embedded demo.
     Tui {
@@ -533,6 +554,16 @@ pub fn main() -> i32 {
             }
         }
         Some(Command::Batch(a)) => match batch_command(&a) {
+            Ok(code) => code,
+            Err(e) => fail(&e),
+        },
+        Some(Command::Report {
+            dirs,
+            out,
+            normative,
+            group,
+            title,
+        }) => match report_command(&dirs, &out, normative.as_deref(), group.as_deref(), title) {
             Ok(code) => code,
             Err(e) => fail(&e),
         },
@@ -835,6 +866,104 @@ fn batch_command(a: &BatchArgs) -> gaitlab::error::Result<i32> {
         .collect();
     let rep = batch::merge(out, normative.as_ref(), &runs)?;
     Ok(report(&rep, out))
+}
+
+fn report_command(
+    dirs: &[PathBuf],
+    out: &Path,
+    normative: Option<&Path>,
+    group: Option<&str>,
+    title: Option<String>,
+) -> gaitlab::error::Result<i32> {
+    let normative = match normative {
+        Some(p) => {
+            let n = gaitlab::normative::load(p, group)?;
+            for note in &n.notes {
+                eprintln!("gaitlab: {note}");
+            }
+            Some(n)
+        }
+        None => None,
+    };
+    let mut batched = Vec::new();
+    for (i, d) in dirs.iter().enumerate() {
+        batched.push(batch_output_of(d, out, i, normative.as_ref())?);
+    }
+    let o = gaitlab::report::ReportOptions {
+        title,
+        normative: normative.as_ref(),
+    };
+    let start = std::time::Instant::now();
+    let written = match batched.as_slice() {
+        [a] => vec![gaitlab::report::write_session(a, out, &o)?],
+        [a, b] => gaitlab::report::write_comparison(a, b, out, &o)?,
+        _ => unreachable!("clap takes one or two folders"),
+    };
+    for w in &written {
+        println!("wrote {}", w.display());
+    }
+    eprintln!("gaitlab: report written in {:.2} s", start.elapsed().as_secs_f64());
+    Ok(0)
+}
+
+/// A batch output as it is, or a session folder batched into `<out stem>[.N].batch` beside
+/// the report (kept: the report's tables and every trial's results).
+fn batch_output_of(
+    dir: &Path,
+    out: &Path,
+    index: usize,
+    normative: Option<&gaitlab::normative::Normative>,
+) -> gaitlab::error::Result<PathBuf> {
+    use gaitlab::batch;
+    if dir.join("tasks.tsv").is_file() {
+        return Ok(dir.to_path_buf());
+    }
+    let stem = out
+        .file_stem()
+        .map_or("report".into(), |s| s.to_string_lossy().to_string());
+    let name = if index == 0 {
+        format!("{stem}.batch")
+    } else {
+        format!("{stem}.{}.batch", index + 1)
+    };
+    let target = out.parent().unwrap_or(Path::new(".")).join(name);
+    let tasks = batch_tasks(&[dir.to_path_buf()])?;
+    if tasks.is_empty() {
+        return Err(gaitlab::error::Error::Trial(format!(
+            "{}: neither a batch output (tasks.tsv) nor a folder with trials",
+            dir.display()
+        )));
+    }
+    eprintln!(
+        "gaitlab: {} is not a batch output: analysing its {} trial(s) into {}",
+        dir.display(),
+        tasks.len(),
+        target.display()
+    );
+    std::fs::create_dir_all(&target).map_err(|e| gaitlab::error::Error::io(&target, e))?;
+    let layer = Layer::new(Origin::Flag, "");
+    batch::write_tasks(&target, &tasks)?;
+    batch::write_settings(&target, &layer)?;
+    let jobs = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let ctx = gaitlab::context::Context::silent();
+    let outcomes = batch::run_all(
+        &ctx,
+        &tasks,
+        &target,
+        &layer,
+        jobs,
+        false,
+        &|p: &batch::BatchProgress| {
+            eprintln!("gaitlab: [{}/{}] {} {}", p.done, p.total, p.id, p.outcome.word());
+        },
+    );
+    let runs = tasks
+        .iter()
+        .zip(&outcomes)
+        .map(|(t, (o, _))| (t.id.clone(), o.word().to_string()))
+        .collect();
+    batch::merge(&target, normative, &runs)?;
+    Ok(target)
 }
 
 /// The batch's trials under `paths`, the statics found in folders named and left out.

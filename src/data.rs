@@ -50,6 +50,8 @@ const EMBEDDED: &[(&str, &str)] = embed![
     "subject/parameters.csv",
     "subject/estimates.csv",
     "session/normative_names.csv",
+    "session/gps_variables.csv",
+    "session/normative_parameters.csv",
     "demo/pattern.csv",
     "demo/trial.toml",
     "demo/demo.trc",

@@ -1605,3 +1605,94 @@ pub fn all_figures(r: &Results) -> Vec<Figure> {
     v.retain(|f| !f.panels.is_empty());
     v
 }
+
+/// The clinical panel's variables of one table as a figure of `columns` columns (mean ± SD
+/// per side on its own cycles, toe-off lines, the normative band): the report's kinematic,
+/// kinetic and power figures.
+pub fn session_table(
+    c: &SessionCurves,
+    normative: Option<&crate::normative::Normative>,
+    table: crate::cycles::TableKind,
+    columns: usize,
+    title: &str,
+) -> Figure {
+    let vars = crate::normative::panel_variables().unwrap_or_default();
+    let panels: Vec<Panel> = vars
+        .iter()
+        .filter(|v| v.table == table)
+        .map(|v| session_panel(c, normative, v).0)
+        .collect();
+    Figure {
+        key: format!("session_{}", table.key()),
+        title: title.into(),
+        panels,
+        columns,
+        note: None,
+    }
+}
+
+/// Two sets of cycles compared on one side: per variable of `table`, each set's mean ± SD
+/// band and mean line, and the spans where SPM found the sets to differ (`spans`, per
+/// variable: (start %, end %, p)) as event lines.
+pub fn compare_table(
+    sets: [(&str, &SessionCurves); 2],
+    side: crate::trial::Side,
+    table: crate::cycles::TableKind,
+    spans: &dyn Fn(&str) -> Vec<(f64, f64, f64)>,
+    title: &str,
+) -> Figure {
+    let vars = crate::normative::panel_variables().unwrap_or_default();
+    let mut panels = Vec::new();
+    for v in vars.iter().filter(|v| v.table == table) {
+        let mut p = Panel::new(
+            v.title.clone(),
+            STRIDE,
+            &format!("{} ({})", short_unit(table), table.unit()),
+        );
+        p.x_range = Some((0.0, 100.0));
+        for (i, (label, c)) in sets.iter().enumerate() {
+            let Some(sc) = c.curves.get(&(table, side)) else {
+                continue;
+            };
+            let Some(ci) = sc
+                .columns
+                .iter()
+                .position(|n| crate::cycles::column_variable(n) == v.variable)
+            else {
+                continue;
+            };
+            let curves: Vec<&[f64]> = sc.cycles.iter().map(|(_, _, vals)| vals[ci].as_slice()).collect();
+            let (mean, sd, _) = crate::cycles::mean_sd(&curves);
+            let sign = v.sign[side.index()];
+            let color = if i == 0 { RIGHT_COLOR } else { LEFT_COLOR };
+            p.areas.push(Area {
+                label: format!("{label} ± SD"),
+                points: (0..mean.len())
+                    .map(|k| {
+                        let (a, b) = (sign * (mean[k] - sd[k]), sign * (mean[k] + sd[k]));
+                        (k as f64, a.min(b), a.max(b))
+                    })
+                    .collect(),
+                color: Some(color),
+            });
+            p.push(
+                *label,
+                mean.iter().enumerate().map(|(k, m)| (k as f64, sign * m)).collect(),
+                color,
+                i == 1,
+            );
+        }
+        for (a, b, pv) in spans(&v.variable) {
+            p.events.push((format!("SPM p={pv:.3}"), a));
+            p.events.push((String::new(), b));
+        }
+        panels.push(p);
+    }
+    Figure {
+        key: format!("compare_{}_{}", table.key(), side.name()),
+        title: title.into(),
+        panels,
+        columns: 3,
+        note: None,
+    }
+}

@@ -83,7 +83,16 @@ fn the_schwartz_workbooks_give_the_bands_of_the_long_csv() {
             );
         }
         assert!(book.notes.iter().any(|s| s.contains("sheet 'EMG'")), "{:?}", book.notes);
+        // The cycle events of the same group, fractions read as %.
+        let stance = book
+            .parameter("stance_pct")
+            .unwrap_or_else(|| panic!("{file}: {:?}", book.parameters));
+        assert!(
+            (stance.mean - 59.0).abs() < 1e-9 && (stance.sd - 2.0).abs() < 1e-9,
+            "{stance:?}"
+        );
         let slow = load(&dir.join(file), Some("very slow")).unwrap();
+        assert!((slow.parameter("stance_pct").unwrap().mean - 68.0).abs() < 1e-9);
         assert!(slow.group.unwrap().replace(' ', "").eq_ignore_ascii_case("VerySlow"));
     }
 }

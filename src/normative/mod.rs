@@ -90,6 +90,9 @@ pub struct Normative {
     /// The group used, when the file has several.
     pub group: Option<String>,
     pub bands: Vec<Band>,
+    /// Spatiotemporal parameters of the group (from a workbook's cycle-events or
+    /// temporal-spatial sheet), in gaitlab's units (`stance_pct` in %).
+    pub parameters: Vec<ParameterNorm>,
     /// What was skipped or chosen, for the user.
     pub notes: Vec<String>,
 }
@@ -99,6 +102,62 @@ impl Normative {
     pub fn band(&self, table: TableKind, variable: &str) -> Option<&Band> {
         self.bands.iter().find(|b| b.table == table && b.variable == variable)
     }
+}
+
+/// A normative spatiotemporal parameter.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ParameterNorm {
+    /// gaitlab's name (spatiotemporal.csv's column).
+    pub parameter: String,
+    pub mean: f64,
+    pub sd: f64,
+    /// The sheet's name for it.
+    pub source_name: String,
+}
+
+impl Normative {
+    /// A spatiotemporal parameter's norm.
+    pub fn parameter(&self, name: &str) -> Option<&ParameterNorm> {
+        self.parameters.iter().find(|p| p.parameter == name)
+    }
+}
+
+/// Names of data/session/normative_parameters.csv → gaitlab's parameters; fractions of the
+/// cycle become %.
+fn parameter_norms(rows: &[(String, String, f64, f64)], group: Option<&str>) -> Result<Vec<ParameterNorm>> {
+    let (path, text) = crate::data::Data::process()
+        .files
+        .read("session/normative_parameters.csv")?;
+    let squash = |s: &str| s.split_whitespace().collect::<Vec<_>>().join(" ").to_ascii_lowercase();
+    let mut map = Vec::new();
+    for rec in csv::Reader::from_reader(text.as_bytes()).records() {
+        let rec = rec.map_err(|e| Error::Trial(format!("{}: {e}", path.display())))?;
+        map.push((squash(rec.get(0).unwrap_or("")), rec.get(1).unwrap_or("").to_string()));
+    }
+    let mut out: Vec<ParameterNorm> = Vec::new();
+    for (name, g, mean, sd) in rows {
+        if group.is_some_and(|want| !same_group(g, want)) {
+            continue;
+        }
+        let Some((_, param)) = map.iter().find(|(n, _)| *n == squash(name)) else {
+            continue;
+        };
+        if out.iter().any(|p| &p.parameter == param) {
+            continue;
+        }
+        let scale = if param.ends_with("_pct") && mean.abs() <= 1.0 {
+            100.0
+        } else {
+            1.0
+        };
+        out.push(ParameterNorm {
+            parameter: param.clone(),
+            mean: mean * scale,
+            sd: sd * scale,
+            source_name: name.clone(),
+        });
+    }
+    Ok(out)
 }
 
 const GROUP_COLUMNS: [&str; 3] = ["group", "speed", "centre"];
@@ -120,9 +179,19 @@ pub fn load(path: &Path, group: Option<&str>) -> Result<Normative> {
     let name = path.display().to_string();
     let mut notes = Vec::new();
     let mut rows = Vec::new();
+    let mut parameters = Vec::new();
     for sheet in workbook::read_workbook(&name, bytes)? {
         let sheet_name = sheet.name.clone().unwrap_or_default();
         if sheet.rows.iter().all(|r| r.iter().all(|c| *c == workbook::Cell::Empty)) {
+            continue;
+        }
+        let lower = sheet_name.to_ascii_lowercase();
+        if lower.contains("event") || lower.contains("temporal spatial") || lower.contains("spatiotemporal") {
+            let p = workbook::parameter_rows(&sheet);
+            if p.is_empty() {
+                notes.push(format!("{name}, sheet '{sheet_name}': no parameter rows read; skipped"));
+            }
+            parameters.extend(p);
             continue;
         }
         let got = if workbook::is_long(&sheet) {
@@ -145,7 +214,9 @@ pub fn load(path: &Path, group: Option<&str>) -> Result<Normative> {
             workbook::LAYOUTS
         )));
     }
-    build(path, rows, group, notes)
+    let mut n = build(path, rows, group, notes)?;
+    n.parameters = parameter_norms(&parameters, n.group.as_deref())?;
+    Ok(n)
 }
 
 /// Parse normative CSV text, in the long or the wide layout (see the module documentation).
@@ -225,6 +296,7 @@ fn build(path: &Path, rows: Vec<Row>, group: Option<&str>, mut notes: Vec<String
         source: path.to_path_buf(),
         group: chosen,
         bands,
+        parameters: Vec::new(),
         notes,
     })
 }

@@ -222,37 +222,7 @@ pub(crate) fn wide_rows(file: &str, sheet: &Sheet, notes: &mut Vec<String>) -> R
         )));
     }
     let width = sheet.rows.iter().map(Vec::len).max().unwrap_or(0);
-    let mut groups: Vec<GroupColumns> = Vec::new();
-    let mut carried = String::new();
-    for c in 2..width {
-        let own = |h: &Vec<Cell>| h.get(c).and_then(Cell::text).map(str::to_string);
-        // The group: the first header row's text, carried right over merged cells.
-        if let Some(t) = own(headers[0]) {
-            carried = stat_of(&t).map_or(t.clone(), |(_, g)| g);
-        }
-        // The statistic: the lowest header row that names one.
-        let Some(stat) = headers.iter().rev().filter_map(|h| own(h)).find_map(|t| stat_of(&t)) else {
-            continue;
-        };
-        let group = carried.trim().to_string();
-        let i = match groups.iter().position(|g| g.name == group) {
-            Some(i) => i,
-            None => {
-                groups.push(GroupColumns {
-                    name: group,
-                    ..Default::default()
-                });
-                groups.len() - 1
-            }
-        };
-        let slot = match stat.0 {
-            Stat::Mean => &mut groups[i].mean,
-            Stat::Sd => &mut groups[i].sd,
-            Stat::Minus => &mut groups[i].minus,
-            Stat::Plus => &mut groups[i].plus,
-        };
-        slot.get_or_insert(c);
-    }
+    let mut groups = group_columns(&headers, width, 2);
     groups.retain(|g| g.mean.is_some() && (g.sd.is_some() || g.minus.is_some() || g.plus.is_some()));
     if groups.is_empty() {
         return Err(Error::Trial(format!(
@@ -360,6 +330,76 @@ pub(crate) fn wide_rows(file: &str, sheet: &Sheet, notes: &mut Vec<String>) -> R
         }
     }
     Ok(rows)
+}
+
+/// The groups' statistic columns from column `first` on: the group from the first header
+/// row (carried right over merged cells), the statistic from the lowest row naming one.
+fn group_columns(headers: &[&Vec<Cell>], width: usize, first: usize) -> Vec<GroupColumns> {
+    let mut groups: Vec<GroupColumns> = Vec::new();
+    let mut carried = String::new();
+    for c in first..width {
+        let own = |h: &Vec<Cell>| h.get(c).and_then(Cell::text).map(str::to_string);
+        if let Some(t) = own(headers[0]) {
+            carried = stat_of(&t).map_or(t.clone(), |(_, g)| g);
+        }
+        let Some(stat) = headers.iter().rev().filter_map(|h| own(h)).find_map(|t| stat_of(&t)) else {
+            continue;
+        };
+        let group = carried.trim().to_string();
+        let i = match groups.iter().position(|g| g.name == group) {
+            Some(i) => i,
+            None => {
+                groups.push(GroupColumns {
+                    name: group,
+                    ..Default::default()
+                });
+                groups.len() - 1
+            }
+        };
+        let slot = match stat.0 {
+            Stat::Mean => &mut groups[i].mean,
+            Stat::Sd => &mut groups[i].sd,
+            Stat::Minus => &mut groups[i].minus,
+            Stat::Plus => &mut groups[i].plus,
+        };
+        slot.get_or_insert(c);
+    }
+    groups
+}
+
+/// A sheet of one value per parameter and group (the Schwartz "Cycle Events", a
+/// "Temporal Spatial Parameters" summary): (name, group, mean, SD).
+pub(crate) fn parameter_rows(sheet: &Sheet) -> Vec<(String, String, f64, f64)> {
+    let Some(first_data) = sheet
+        .rows
+        .iter()
+        .position(|r| r.first().and_then(Cell::text).is_some() && r.get(1).and_then(Cell::number).is_some())
+    else {
+        return Vec::new();
+    };
+    let headers: Vec<&Vec<Cell>> = sheet.rows[..first_data]
+        .iter()
+        .filter(|r| r.iter().any(|c| c.text().is_some()))
+        .collect();
+    if headers.is_empty() {
+        return Vec::new();
+    }
+    let width = sheet.rows.iter().map(Vec::len).max().unwrap_or(0);
+    let groups = group_columns(&headers, width, 1);
+    let mut out = Vec::new();
+    for r in &sheet.rows[first_data..] {
+        let Some(name) = r.first().and_then(Cell::text) else {
+            continue;
+        };
+        for g in &groups {
+            let num = |c: Option<usize>| c.and_then(|c| r.get(c)).and_then(Cell::number);
+            if let (Some(m), Some(sd)) = (num(g.mean), num(g.sd)) {
+                // The Schwartz sheet stores its SDs negative.
+                out.push((name.to_string(), g.name.clone(), m, sd.abs()));
+            }
+        }
+    }
+    out
 }
 
 #[cfg(test)]
