@@ -1062,10 +1062,13 @@ impl App {
         self.session_job = Some(job);
     }
 
-    /// The session view's figure: the chosen variable over every cycle of the included,
-    /// analysed trials.
-    pub fn session_figure(&self) -> gaitlab::plot::Figure {
-        let included = self.session_in.iter().filter(|b| **b).count();
+    /// The session view shows the Movement Analysis Profile (after the panel's variables).
+    pub fn session_shows_map(&self) -> bool {
+        gaitlab::normative::panel_variables().is_ok_and(|v| self.session_var == v.len())
+    }
+
+    /// The included, analysed trials' curves.
+    fn session_curves(&self) -> gaitlab::plot::SessionCurves {
         let trials: Vec<(&str, &[gaitlab::cycles::CycleRun])> = self
             .trials
             .iter()
@@ -1077,7 +1080,86 @@ impl App {
                     .map(|c| (e.label.as_str(), c.as_slice()))
             })
             .collect();
-        let curves = gaitlab::plot::session_curves(&trials);
+        gaitlab::plot::session_curves(&trials)
+    }
+
+    /// The Gait Profile Score of the included, analysed trials (with a normative set).
+    pub fn session_gps(&self) -> Option<Result<gaitlab::gps::Gps, String>> {
+        let n = self.normative.as_deref()?;
+        let curves = self.session_curves();
+        if curves.trials == 0 {
+            return None;
+        }
+        Some(gaitlab::gps::compute(&curves.curves, n).map_err(|e| e.to_string()))
+    }
+
+    /// Session view `w`: every included, analysed trial's results written as a batch output
+    /// (`<out>/session/<trial>/`, summary tables, gps.csv) and the session report
+    /// `<out>/session/report.html`, in the background.
+    fn write_report(&mut self) {
+        let mut items = Vec::new();
+        for (i, e) in self.trials.iter().enumerate() {
+            if !self.session_in[i] || self.session_cycles[i].is_none() {
+                continue;
+            }
+            let (Some(trial), Some(c)) = (e.trial.clone(), self.cache.iter().rev().find(|c| c.trial == i)) else {
+                continue;
+            };
+            items.push((e.arg.clone(), trial, c.results.clone(), e.effective.clone()));
+        }
+        if items.is_empty() {
+            self.message = (
+                "no analysed trial in the session: r analyses the included trials, then w writes the report".into(),
+                Level::Warn,
+            );
+            return;
+        }
+        let dir = self.out_dir.join("session");
+        let normative = self.normative.clone();
+        let job = self.jobs.spawn(JobKind::Export, None, move |_| {
+            let written = (|| -> gaitlab::error::Result<String> {
+                let mut tasks = Vec::new();
+                let mut runs = std::collections::BTreeMap::new();
+                for (arg, trial, r, effective) in &items {
+                    let mut id = gaitlab::export::safe_stem(&trial.name);
+                    while tasks.iter().any(|t: &gaitlab::batch::Task| t.id == id) {
+                        id.push('_');
+                    }
+                    gaitlab::export::write_run(&dir.join(&id), trial, r, effective)?;
+                    runs.insert(id.clone(), "ran".to_string());
+                    tasks.push(gaitlab::batch::Task {
+                        id,
+                        path: PathBuf::from(arg),
+                    });
+                }
+                gaitlab::batch::write_tasks(&dir, &tasks)?;
+                gaitlab::batch::merge(&dir, normative.as_deref(), &runs)?;
+                let out = dir.join("report.html");
+                gaitlab::report::write_session(
+                    &dir,
+                    &out,
+                    &gaitlab::report::ReportOptions {
+                        title: None,
+                        normative: normative.as_deref(),
+                    },
+                )?;
+                Ok(format!(
+                    "wrote the session report {} ({} trials)",
+                    out.display(),
+                    tasks.len()
+                ))
+            })();
+            Outcome::Exported(written.map_err(|e| e.to_string()))
+        });
+        self.message = ("writing the session report…".into(), Level::Info);
+        self.export_job = Some(job);
+    }
+
+    /// The session view's figure: the chosen variable over every cycle of the included,
+    /// analysed trials.
+    pub fn session_figure(&self) -> gaitlab::plot::Figure {
+        let included = self.session_in.iter().filter(|b| **b).count();
+        let curves = self.session_curves();
         let title = format!("{} of {included} included trials with cycles", curves.trials);
         gaitlab::plot::session_variable(&curves, self.normative.as_deref(), self.session_var, &title)
     }
@@ -1243,6 +1325,7 @@ impl App {
             Action::Run => self.rerun_selected(),
             Action::Toggle => self.toggle(),
             Action::Cancel => self.cancel(),
+            Action::WriteSubject if self.view.is_session() => self.write_report(),
             Action::WriteSubject => self.write_subject(),
             Action::KeepProtocol => self.keep_protocol(),
             Action::ExportView => self.export(false),
@@ -1351,8 +1434,9 @@ impl App {
 
     fn move_selection(&mut self, d: isize) {
         if self.view.is_session() {
+            // The clinical panel's variables, then the Movement Analysis Profile.
             let n = gaitlab::normative::panel_variables()
-                .map(|v| v.len())
+                .map(|v| v.len() + 1)
                 .unwrap_or(1)
                 .max(1);
             self.session_var = step(self.session_var, d, n);

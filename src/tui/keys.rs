@@ -93,7 +93,7 @@ pub const BINDINGS: &[(&str, &str, Action)] = &[
     ),
     (
         "w",
-        "write the subject values typed in the settings pane into the trial's manifest (a bare capture gets <capture>.toml)",
+        "write the subject values typed in the settings pane into the trial's manifest (a bare capture gets <capture>.toml); in the session view: write the session report (HTML, with GPS/MAP) into <out>/session/",
         Action::WriteSubject,
     ),
     (

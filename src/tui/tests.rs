@@ -660,6 +660,37 @@ fn the_session_view_pools_the_included_trials() {
         .copied()
         .fold((0.0, f64::MIN), |b, (x, y)| if y > b.1 { (x, y) } else { b });
     assert!((60.0..=80.0).contains(&x), "left knee peak at {x} %");
+    // The GPS line, and past the last variable the Movement Analysis Profile.
+    let s = screen(&app, 160, 48);
+    assert!(s.contains("GPS  right") && s.contains("overall"), "{s}");
+    app.session_var = vars.len() - 1;
+    key(&mut app, KeyCode::Right);
+    assert!(app.session_shows_map());
+    let s = screen(&app, 160, 48);
+    assert!(
+        s.contains("Movement Analysis Profile") && s.contains("Knee Flexion") && s.contains("█"),
+        "{s}"
+    );
+    let g = app.session_gps().unwrap().unwrap();
+    let gps_r = g
+        .side(gaitlab::trial::Side::Right)
+        .unwrap()
+        .cycles_mean
+        .gps_deg
+        .unwrap();
+    assert!(
+        s.contains(&format!("{gps_r:.1}")),
+        "the right GPS {gps_r:.1} on screen\n{s}"
+    );
+    // w writes the session report: the batch tables, gps.csv and report.html.
+    key(&mut app, KeyCode::Char('w'));
+    wait(&mut app);
+    assert!(app.message.0.contains("wrote the session report"), "{}", app.message.0);
+    let dir = app.out_dir.join("session");
+    let html = std::fs::read_to_string(dir.join("report.html")).unwrap();
+    assert!(html.contains("Movement Analysis Profile") && html.contains("<svg"));
+    assert!(dir.join("gps.csv").is_file() && dir.join("summary.csv").is_file());
+    let _ = std::fs::remove_dir_all(&app.out_dir);
 }
 
 /// Type `text` into the selected settings field (replacing what is there) and commit it.

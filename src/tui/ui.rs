@@ -274,11 +274,32 @@ fn draw_session(f: &mut Frame, app: &App, area: Rect) {
         })
         .collect();
     side_list(f, th, items, app.selected, split[0]);
-    let fig = app.session_figure();
+    let gps = app.session_gps();
     let parts = Layout::default()
         .direction(Direction::Vertical)
-        .constraints([Constraint::Length(1), Constraint::Min(4), Constraint::Length(1)])
+        .constraints([
+            Constraint::Length(1),
+            Constraint::Min(4),
+            Constraint::Length(1),
+            Constraint::Length(1),
+        ])
         .split(split[1]);
+    f.render_widget(
+        Paragraph::new(Span::styled(gps_line(gps.as_ref()), Style::default().fg(th.foreground))),
+        parts[2],
+    );
+    if app.session_shows_map() {
+        draw_map(f, app, gps.as_ref(), parts[0], parts[1]);
+        f.render_widget(
+            Paragraph::new(Span::styled(
+                "← →: variable · w: write the session report (HTML) · r: analyse the included",
+                Style::default().fg(th.muted),
+            )),
+            parts[3],
+        );
+        return;
+    }
+    let fig = app.session_figure();
     f.render_widget(
         Paragraph::new(Span::styled(
             fig.title.clone(),
@@ -297,19 +318,106 @@ fn draw_session(f: &mut Frame, app: &App, area: Rect) {
     }
     let hint = match &app.normative {
         Some(n) => format!(
-            "Space: include/leave out · r: analyse the included · ← →: variable · grey: {}",
+            "Space: include/leave out · r: analyse · ← →: variable, MAP · w: report · grey: {}",
             n.source
                 .file_name()
                 .map_or(String::new(), |f| f.to_string_lossy().to_string())
         ),
         None => {
-            "Space: include/leave out · r: analyse the included · ← →: variable · --normative FILE adds a band".into()
+            "Space: include/leave out · r: analyse · ← →: variable · w: report · --normative FILE adds a band and the GPS".into()
         }
     };
     f.render_widget(
         Paragraph::new(Span::styled(hint, Style::default().fg(th.muted))),
-        parts[2],
+        parts[3],
     );
+}
+
+/// The session's GPS in one line.
+fn gps_line(gps: Option<&Result<gaitlab::gps::Gps, String>>) -> String {
+    let f = |x: Option<f64>| x.map_or("–".to_string(), |x| format!("{x:.1}°"));
+    match gps {
+        None => "GPS: needs a normative set (--normative FILE) and analysed cycles".into(),
+        Some(Err(e)) => format!("GPS: {e}"),
+        Some(Ok(g)) => {
+            let side = |s: gaitlab::trial::Side| g.side(s).and_then(|x| x.cycles_mean.gps_deg);
+            format!(
+                "GPS  right {}  left {}  overall {}  (mean over cycles; ← → to the MAP)",
+                f(side(gaitlab::trial::Side::Right)),
+                f(side(gaitlab::trial::Side::Left)),
+                f(g.overall_deg)
+            )
+        }
+    }
+}
+
+/// The Movement Analysis Profile as text bars: per variable the right and left GVS.
+fn draw_map(f: &mut Frame, app: &App, gps: Option<&Result<gaitlab::gps::Gps, String>>, title: Rect, area: Rect) {
+    let th = &app.theme;
+    f.render_widget(
+        Paragraph::new(Span::styled(
+            "Movement Analysis Profile: GVS per variable (deg), mean over cycles",
+            Style::default().fg(th.foreground).add_modifier(Modifier::BOLD),
+        )),
+        title,
+    );
+    let Some(Ok(g)) = gps else {
+        f.render_widget(
+            Paragraph::new(gps_line(gps))
+                .wrap(Wrap { trim: true })
+                .style(Style::default().fg(th.warning)),
+            area,
+        );
+        return;
+    };
+    let mut rows: Vec<(String, [Option<f64>; 2])> = g
+        .variables
+        .iter()
+        .enumerate()
+        .map(|(i, v)| {
+            let x = |s: gaitlab::trial::Side| g.side(s).and_then(|x| x.cycles_mean.gvs_deg[i]);
+            (
+                v.label.clone(),
+                [x(gaitlab::trial::Side::Right), x(gaitlab::trial::Side::Left)],
+            )
+        })
+        .collect();
+    let gps_of = |s: gaitlab::trial::Side| g.side(s).and_then(|x| x.cycles_mean.gps_deg);
+    rows.push((
+        "GPS".into(),
+        [gps_of(gaitlab::trial::Side::Right), gps_of(gaitlab::trial::Side::Left)],
+    ));
+    let max = rows
+        .iter()
+        .flat_map(|(_, v)| v.iter().flatten())
+        .fold(1.0f64, |a, &b| a.max(b));
+    let label_w = 19usize;
+    let bar_w = (area.width as usize).saturating_sub(label_w + 12).max(4);
+    let mut lines = Vec::new();
+    for (label, vals) in &rows {
+        for (k, (side, color)) in [
+            ("R", th.series[gaitlab::plot::RIGHT_COLOR % th.series.len()]),
+            ("L", th.series[gaitlab::plot::LEFT_COLOR % th.series.len()]),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let name = if k == 0 { label.as_str() } else { "" };
+            let (bar, value) = match vals[k] {
+                Some(v) => (
+                    "█".repeat(((v / max) * bar_w as f64).round().max(1.0) as usize),
+                    format!(" {v:.1}"),
+                ),
+                None => (String::new(), " –".into()),
+            };
+            lines.push(Line::from(vec![
+                Span::raw(format!("{name:<label_w$}{side} ")),
+                Span::styled(bar, Style::default().fg(color)),
+                Span::raw(value),
+            ]));
+        }
+    }
+    f.render_widget(Paragraph::new(lines), area);
 }
 
 fn draw_plot(f: &mut Frame, app: &App, area: Rect) {
