@@ -1631,6 +1631,9 @@ pub fn session_table(
     }
 }
 
+/// Per variable, the spans where SPM found two sets to differ: (start %, end %, p).
+pub type SpmSpans<'a> = dyn Fn(&str) -> Vec<(f64, f64, f64)> + 'a;
+
 /// Two sets of cycles compared on one side: per variable of `table`, each set's mean ± SD
 /// band and mean line, and the spans where SPM found the sets to differ (`spans`, per
 /// variable: (start %, end %, p)) as event lines.
@@ -1638,7 +1641,7 @@ pub fn compare_table(
     sets: [(&str, &SessionCurves); 2],
     side: crate::trial::Side,
     table: crate::cycles::TableKind,
-    spans: &dyn Fn(&str) -> Vec<(f64, f64, f64)>,
+    spans: &SpmSpans,
     title: &str,
 ) -> Figure {
     let vars = crate::normative::panel_variables().unwrap_or_default();

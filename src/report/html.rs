@@ -100,9 +100,9 @@ pub fn map_chart(rows: &[(String, [Option<f64>; 2])], title: &str) -> String {
     );
     for (i, name) in ["right", "left"].iter().enumerate() {
         let lx = left + 140.0 * i as f64;
-        let _ = write!(
+        let _ = writeln!(
             s,
-            "<rect x=\"{lx}\" y=\"28\" width=\"12\" height=\"10\" fill=\"{}\"/><text x=\"{}\" y=\"28\" dy=\"0.76em\" font-size=\"11\">{name}</text>\n",
+            "<rect x=\"{lx}\" y=\"28\" width=\"12\" height=\"10\" fill=\"{}\"/><text x=\"{}\" y=\"28\" dy=\"0.76em\" font-size=\"11\">{name}</text>",
             colors[i],
             lx + 16.0
         );
@@ -119,17 +119,17 @@ pub fn map_chart(rows: &[(String, [Option<f64>; 2])], title: &str) -> String {
         );
         tick += step;
     }
-    let _ = write!(
+    let _ = writeln!(
         s,
-        "<text x=\"{}\" y=\"{}\" dy=\"0.76em\" font-size=\"11\" text-anchor=\"middle\">score (deg)</text>\n",
+        "<text x=\"{}\" y=\"{}\" dy=\"0.76em\" font-size=\"11\" text-anchor=\"middle\">score (deg)</text>",
         x(x_max / 2.0),
         h - 18.0
     );
     for (r, (label, vals)) in rows.iter().enumerate() {
         let y0 = top + row_h * r as f64;
-        let _ = write!(
+        let _ = writeln!(
             s,
-            "<text x=\"{}\" y=\"{}\" dy=\"0.35em\" font-size=\"12\" text-anchor=\"end\">{}</text>\n",
+            "<text x=\"{}\" y=\"{}\" dy=\"0.35em\" font-size=\"12\" text-anchor=\"end\">{}</text>",
             left - 8.0,
             y0 + row_h / 2.0,
             esc(label)
@@ -175,9 +175,9 @@ pub fn emg_chart(rows: &[(String, Vec<(f64, f64)>)], title: &str) -> String {
             bottom + 4.0
         );
     }
-    let _ = write!(
+    let _ = writeln!(
         s,
-        "<text x=\"{}\" y=\"{}\" dy=\"0.76em\" font-size=\"11\" text-anchor=\"middle\">% of stride</text>\n",
+        "<text x=\"{}\" y=\"{}\" dy=\"0.76em\" font-size=\"11\" text-anchor=\"middle\">% of stride</text>",
         x(50.0),
         h - 18.0
     );
@@ -194,9 +194,9 @@ pub fn emg_chart(rows: &[(String, Vec<(f64, f64)>)], title: &str) -> String {
             w - left - right_pad
         );
         for (a, b) in spans {
-            let _ = write!(
+            let _ = writeln!(
                 s,
-                "<rect x=\"{:.1}\" y=\"{}\" width=\"{:.1}\" height=\"12\" fill=\"#0072B2\"/>\n",
+                "<rect x=\"{:.1}\" y=\"{}\" width=\"{:.1}\" height=\"12\" fill=\"#0072B2\"/>",
                 x(*a),
                 y0 + 5.0,
                 (x(*b) - x(*a)).max(0.5)
