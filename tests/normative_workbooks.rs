@@ -134,3 +134,101 @@ fn pinzone_kinetic_names_and_a_wide_csv_are_read_and_a_bad_file_says_what_was_ex
     assert!(e.contains("nor a .xlsx/.xls/.ods workbook"), "{e}");
     let _ = std::fs::remove_dir_all(&tmp);
 }
+
+/// A minimal .xlsx with the given sheet XML (cells in `sheetData`).
+fn xlsx(path: &std::path::Path, sheet_data: &str) {
+    use std::io::Write;
+    let f = std::fs::File::create(path).unwrap();
+    let mut z = zip::ZipWriter::new(f);
+    let o = zip::write::SimpleFileOptions::default();
+    let files = [
+        (
+            "[Content_Types].xml",
+            r#"<?xml version="1.0" encoding="UTF-8"?><Types xmlns="http://schemas.openxmlformats.org/package/2006/content-types"><Default Extension="rels" ContentType="application/vnd.openxmlformats-package.relationships+xml"/><Default Extension="xml" ContentType="application/xml"/><Override PartName="/xl/workbook.xml" ContentType="application/vnd.openxmlformats-officedocument.spreadsheetml.sheet.main+xml"/><Override PartName="/xl/worksheets/sheet1.xml" ContentType="application/vnd.openxmlformats-officedocument.spreadsheetml.worksheet+xml"/></Types>"#.to_string(),
+        ),
+        (
+            "_rels/.rels",
+            r#"<?xml version="1.0" encoding="UTF-8"?><Relationships xmlns="http://schemas.openxmlformats.org/package/2006/relationships"><Relationship Id="rId1" Type="http://schemas.openxmlformats.org/officeDocument/2006/relationships/officeDocument" Target="xl/workbook.xml"/></Relationships>"#.to_string(),
+        ),
+        (
+            "xl/workbook.xml",
+            r#"<?xml version="1.0" encoding="UTF-8"?><workbook xmlns="http://schemas.openxmlformats.org/spreadsheetml/2006/main" xmlns:r="http://schemas.openxmlformats.org/officeDocument/2006/relationships"><sheets><sheet name="Joint Rotations" sheetId="1" r:id="rId1"/></sheets></workbook>"#.to_string(),
+        ),
+        (
+            "xl/_rels/workbook.xml.rels",
+            r#"<?xml version="1.0" encoding="UTF-8"?><Relationships xmlns="http://schemas.openxmlformats.org/package/2006/relationships"><Relationship Id="rId1" Type="http://schemas.openxmlformats.org/officeDocument/2006/relationships/worksheet" Target="worksheets/sheet1.xml"/></Relationships>"#.to_string(),
+        ),
+        (
+            "xl/worksheets/sheet1.xml",
+            format!(r#"<?xml version="1.0" encoding="UTF-8"?><worksheet xmlns="http://schemas.openxmlformats.org/spreadsheetml/2006/main"><sheetData>{sheet_data}</sheetData></worksheet>"#),
+        ),
+    ];
+    for (name, text) in files {
+        z.start_file(name, o).unwrap();
+        z.write_all(text.as_bytes()).unwrap();
+    }
+    z.finish().unwrap();
+}
+
+#[test]
+fn a_workbook_written_here_is_read_and_one_with_a_far_off_cell_is_refused() {
+    let tmp = std::env::temp_dir().join(format!("gaitlab-xlsx-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).unwrap();
+    let s = |r: usize, c: &str, v: &str| format!(r#"<c r="{c}{r}" t="inlineStr"><is><t>{v}</t></is></c>"#);
+    let n = |r: usize, c: &str, v: f64| format!(r#"<c r="{c}{r}"><v>{v}</v></c>"#);
+    let rows = [
+        format!(
+            "<row r=\"1\">{}{}{}</row>",
+            s(1, "A", "Angle"),
+            s(1, "B", "% Gait Cycle"),
+            s(1, "C", "Free")
+        ),
+        format!(
+            "<row r=\"2\">{}{}{}</row>",
+            s(2, "C", "-1sd"),
+            s(2, "D", "mean"),
+            s(2, "E", "+1sd")
+        ),
+        format!(
+            "<row r=\"3\">{}{}{}{}{}</row>",
+            s(3, "A", "Knee Flex/Extension"),
+            n(3, "B", 0.0),
+            n(3, "C", 1.0),
+            n(3, "D", 5.0),
+            n(3, "E", 9.0)
+        ),
+        format!(
+            "<row r=\"4\">{}{}{}{}{}</row>",
+            s(4, "A", "Knee Flex/Extension"),
+            n(4, "B", 1.0),
+            n(4, "C", 2.0),
+            n(4, "D", 6.0),
+            n(4, "E", 10.0)
+        ),
+    ];
+    let good = tmp.join("good.xlsx");
+    xlsx(&good, &rows.concat());
+    let w = load(&good, None).unwrap();
+    let k = w.band(TableKind::JointAngles, "knee_flexion").unwrap();
+    assert_eq!((k.pct.clone(), k.upper.clone()), (vec![0.0, 100.0], vec![9.0, 10.0]));
+    // One cell at the sheet's last row and column: a dense range would be 17 billion cells.
+    let bomb = tmp.join("bomb.xlsx");
+    xlsx(
+        &bomb,
+        &format!("{}<row r=\"1048576\">{}</row>", rows.concat(), n(1048576, "XFD", 1.0)),
+    );
+    let e = load(&bomb, None).unwrap_err().to_string();
+    assert!(e.contains("beyond the 100000 rows"), "{e}");
+    // A zip that is no workbook.
+    let junk = tmp.join("junk.xlsx");
+    {
+        use std::io::Write;
+        let mut z = zip::ZipWriter::new(std::fs::File::create(&junk).unwrap());
+        z.start_file("a.txt", zip::write::SimpleFileOptions::default()).unwrap();
+        z.write_all(b"hello").unwrap();
+        z.finish().unwrap();
+    }
+    let e = load(&junk, None).unwrap_err().to_string();
+    assert!(e.contains("not a readable .xlsx/.xls/.ods workbook"), "{e}");
+    let _ = std::fs::remove_dir_all(&tmp);
+}

@@ -160,12 +160,17 @@ fn parameter_norms(rows: &[(String, String, f64, f64)], group: Option<&str>) -> 
     Ok(out)
 }
 
+/// Largest normative file read (bytes).
+pub const MAX_NORMATIVE_BYTES: u64 = 64 << 20;
+
 const GROUP_COLUMNS: [&str; 3] = ["group", "speed", "centre"];
 
 /// Read a normative file (CSV text in the long or the wide layout, or a .xlsx/.xls/.ods
 /// workbook); `group` chooses among the file's groups.
 pub fn load(path: &Path, group: Option<&str>) -> Result<Normative> {
-    let bytes = crate::io::read_limited(path, crate::io::MAX_DATA_BYTES)?;
+    // The published sets are well under a megabyte; a bound keeps a wrong file (or a zip
+    // bomb posing as a workbook) from exhausting memory.
+    let bytes = crate::io::read_limited(path, MAX_NORMATIVE_BYTES)?;
     if !workbook::is_workbook(&bytes) {
         let text = String::from_utf8(bytes).map_err(|e| {
             Error::format(

@@ -58,9 +58,79 @@ pub(crate) fn is_workbook(bytes: &[u8]) -> bool {
     bytes.starts_with(b"PK\x03\x04") || bytes.starts_with(&[0xD0, 0xCF, 0x11, 0xE0, 0xA1, 0xB1, 0x1A, 0xE1])
 }
 
+/// Largest sheet a normative workbook may hold: far above any published set (Schwartz 2008:
+/// 2 730 rows × 17 columns), small enough that a far-off cell cannot exhaust memory.
+const MAX_ROWS: u32 = 100_000;
+const MAX_COLUMNS: u32 = 1_000;
+
+/// The sheets of an .xlsx workbook, read cell by cell (no dense range is allocated before the
+/// sheet's extent is known to be bounded).
+fn read_xlsx(name: &str, bytes: &[u8]) -> Option<Result<Vec<Sheet>>> {
+    use calamine::{DataRef, Reader};
+    let mut book = calamine::Xlsx::new(std::io::Cursor::new(bytes.to_vec())).ok()?;
+    let mut out = Vec::new();
+    for sheet in book.sheet_names() {
+        let mut reader = match book.worksheet_cells_reader(&sheet) {
+            Ok(r) => r,
+            Err(e) => return Some(Err(Error::Trial(format!("{name}, sheet '{sheet}': {e}")))),
+        };
+        let mut cells: Vec<((u32, u32), Cell)> = Vec::new();
+        loop {
+            let c = match reader.next_cell() {
+                Ok(Some(c)) => c,
+                Ok(None) => break,
+                Err(e) => return Some(Err(Error::Trial(format!("{name}, sheet '{sheet}': {e}")))),
+            };
+            let (r, col) = c.get_position();
+            if r >= MAX_ROWS || col >= MAX_COLUMNS {
+                return Some(Err(Error::Trial(format!(
+                    "{name}, sheet '{sheet}': a cell at row {} column {} lies beyond the {MAX_ROWS} rows × {MAX_COLUMNS} columns a normative sheet may hold",
+                    r + 1,
+                    col + 1
+                ))));
+            }
+            let v = match c.get_value() {
+                DataRef::Int(i) => Cell::Number(*i as f64),
+                DataRef::Float(x) => Cell::Number(*x),
+                DataRef::String(s) | DataRef::DateTimeIso(s) | DataRef::DurationIso(s) => Cell::Text(s.clone()),
+                DataRef::SharedString(s) => Cell::Text(s.to_string()),
+                DataRef::Bool(b) => Cell::Text(b.to_string()),
+                DataRef::DateTime(d) => Cell::Number(d.as_f64()),
+                DataRef::Error(_) | DataRef::Empty => continue,
+            };
+            cells.push(((r, col), v));
+        }
+        drop(reader);
+        let (r0, c0) = cells
+            .iter()
+            .fold((u32::MAX, u32::MAX), |(a, b), ((r, c), _)| (a.min(*r), b.min(*c)));
+        let mut rows: Vec<Vec<Cell>> = Vec::new();
+        for ((r, c), v) in cells {
+            let (r, c) = ((r - r0) as usize, (c - c0) as usize);
+            if rows.len() <= r {
+                rows.resize(r + 1, Vec::new());
+            }
+            if rows[r].len() <= c {
+                rows[r].resize(c + 1, Cell::Empty);
+            }
+            rows[r][c] = v;
+        }
+        out.push(Sheet {
+            name: Some(sheet),
+            rows,
+        });
+    }
+    Some(Ok(out))
+}
+
 /// The sheets of a workbook.
 pub(crate) fn read_workbook(name: &str, bytes: Vec<u8>) -> Result<Vec<Sheet>> {
     use calamine::{Data, Reader};
+    if bytes.starts_with(b"PK\x03\x04")
+        && let Some(sheets) = read_xlsx(name, &bytes)
+    {
+        return sheets;
+    }
     let mut book = calamine::open_workbook_auto_from_rs(std::io::Cursor::new(bytes))
         .map_err(|e| Error::Trial(format!("{name}: not a readable .xlsx/.xls/.ods workbook: {e}")))?;
     let mut out = Vec::new();
