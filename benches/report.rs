@@ -42,6 +42,7 @@ fn report(c: &mut Criterion) {
     let o = gaitlab::report::ReportOptions {
         title: None,
         normative: Some(&normative),
+        model: Default::default(),
     };
     let mut group = c.benchmark_group("session report");
     group.sample_size(20);

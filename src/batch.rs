@@ -506,7 +506,7 @@ pub fn merge(
         rep.ok.push(t.id.clone());
         g.summary.push(summary_row(&t.id, &r, &run));
         g.add_cycle_rows(&t.id, &dir);
-        g.add_curves(&dir)?;
+        g.add_curves(&dir, "")?;
     }
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     let p = out.join("summary.csv");
@@ -528,14 +528,15 @@ pub fn merge(
 }
 
 /// The cycles of a batch output's finished trials (their `cycles/` tables) as session
-/// curves, with the mean toe off per side: what a report draws.
-pub fn load_curves(out: &Path) -> Result<crate::plot::SessionCurves> {
+/// curves, with the mean toe off per side: what a report draws. `segments`: the independent
+/// segments' (Plug-in Gait) cycle tables instead of the multibody model's.
+pub fn load_curves(out: &Path, segments: bool) -> Result<crate::plot::SessionCurves> {
     let mut g = Gathered::default();
     for t in read_tasks(out)? {
         let dir = out.join(&t.id);
         if dir.join("report.json").is_file() {
             g.add_cycle_rows(&t.id, &dir);
-            g.add_curves(&dir)?;
+            g.add_curves(&dir, if segments { "_segments" } else { "" })?;
         }
     }
     let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
@@ -631,12 +632,15 @@ impl Gathered {
             }
         }
     }
-    /// A trial's per-cycle curves of every table and side.
-    fn add_curves(&mut self, dir: &Path) -> Result<()> {
+    /// A trial's per-cycle curves of every table and side (of the multibody model, or with
+    /// `model` = "_segments" of the independent segments).
+    fn add_curves(&mut self, dir: &Path, model: &str) -> Result<()> {
         let mut any = false;
         for kind in TableKind::ALL {
             for side in [Side::Right, Side::Left] {
-                let p = dir.join("cycles").join(format!("{}_{}.csv", kind.key(), side.name()));
+                let p = dir
+                    .join("cycles")
+                    .join(format!("{}{model}_{}.csv", kind.key(), side.name()));
                 if !p.is_file() {
                     continue;
                 }
@@ -717,9 +721,17 @@ fn write_curves(
             .map_or(0, |s| s.cycles.len())
     });
     if let Some(n) = normative {
-        let g = crate::gps::compute(&curves, n)?;
+        // The independent segments' curves when every trial has them (what normative sets
+        // and other labs score), as the report does.
+        let segments = load_curves(out, true)?;
+        let (c, model) = if segments.trials > 0 && segments.trials == trials_with_cycles {
+            (&segments.curves, "segments")
+        } else {
+            (&curves, "multibody")
+        };
+        let g = crate::gps::compute(c, n)?;
         let p = out.join("gps.csv");
-        crate::gps::write_csv(&p, &g)?;
+        crate::gps::write_csv(&p, &g, model)?;
         rep.files.push(p);
     }
     let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);

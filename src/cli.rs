@@ -298,6 +298,10 @@ pub enum Command {
         /// The report's title.
         #[arg(long)]
         title: Option<String>,
+        /// Whose curves: auto (the independent Plug-in Gait segments when every trial has
+        /// them, else the multibody model), multibody or segments.
+        #[arg(long, default_value = "auto")]
+        model: String,
     },
     /// Open the terminal workstation on the trials under PATHs (default: the current
     /// folder) plus the embedded demo.
@@ -563,7 +567,8 @@ pub fn main() -> i32 {
             normative,
             group,
             title,
-        }) => match report_command(&dirs, &out, normative.as_deref(), group.as_deref(), title) {
+            model,
+        }) => match report_command(&dirs, &out, normative.as_deref(), group.as_deref(), title, &model) {
             Ok(code) => code,
             Err(e) => fail(&e),
         },
@@ -874,7 +879,9 @@ fn report_command(
     normative: Option<&Path>,
     group: Option<&str>,
     title: Option<String>,
+    model: &str,
 ) -> gaitlab::error::Result<i32> {
+    let model = gaitlab::report::ReportModel::parse(model)?;
     let normative = match normative {
         Some(p) => {
             let n = gaitlab::normative::load(p, group)?;
@@ -892,6 +899,7 @@ fn report_command(
     let o = gaitlab::report::ReportOptions {
         title,
         normative: normative.as_ref(),
+        model,
     };
     let start = std::time::Instant::now();
     let written = match batched.as_slice() {

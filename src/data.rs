@@ -44,6 +44,7 @@ const EMBEDDED: &[(&str, &str)] = embed![
     "protocols/cluster-functional.toml",
     "vendor/plug-in-gait.csv",
     "segments/dempster-plug-in-gait.csv",
+    "segments/clinical_columns.csv",
     "qa/angle_ranges.csv",
     "emg/channel_names.csv",
     "session/clinical_panel.csv",

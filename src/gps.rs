@@ -270,16 +270,16 @@ fn overall(vars: &[GpsVariable], sides: &[SideScores]) -> Option<f64> {
 }
 
 /// gps.csv: one row per cycle, then per side the mean curve's and the mean over cycles'
-/// scores, then the overall GPS.
-pub fn write_csv(path: &std::path::Path, g: &Gps) -> Result<()> {
+/// scores, then the overall GPS; `model` says whose curves (segments, multibody).
+pub fn write_csv(path: &std::path::Path, g: &Gps, model: &str) -> Result<()> {
     let mut header = vec!["trial".to_string(), "side".into(), "cycle".into()];
     header.extend(g.variables.iter().map(|v| format!("{}_gvs_deg", v.variable)));
-    header.extend(["gps_deg".to_string(), "variables".into()]);
+    header.extend(["gps_deg".to_string(), "variables".into(), "model".into()]);
     let f = |x: Option<f64>| x.map_or(String::new(), |x| format!("{x:.4}"));
     let row = |trial: &str, side: &str, cycle: &str, s: &Scores| {
         let mut r = vec![trial.to_string(), side.to_string(), cycle.to_string()];
         r.extend(s.gvs_deg.iter().map(|x| f(*x)));
-        r.extend([f(s.gps_deg), s.count().to_string()]);
+        r.extend([f(s.gps_deg), s.count().to_string(), model.to_string()]);
         r
     };
     let mut rows = Vec::new();
@@ -293,7 +293,7 @@ pub fn write_csv(path: &std::path::Path, g: &Gps) -> Result<()> {
     }
     let mut last = vec!["all".to_string(), "overall".into(), "mean_of_cycles".into()];
     last.extend(g.variables.iter().map(|_| String::new()));
-    last.extend([f(g.overall_deg), String::new()]);
+    last.extend([f(g.overall_deg), String::new(), model.to_string()]);
     rows.push(last);
     let h: Vec<&str> = header.iter().map(String::as_str).collect();
     crate::export::cycles::write_string_csv(path, &h, rows.into_iter())

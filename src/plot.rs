@@ -580,6 +580,38 @@ pub fn session_curves(trials: &[(&str, &[crate::cycles::CycleRun])]) -> SessionC
     out
 }
 
+/// The independent segments' (Plug-in Gait) cycles of analysed trials, (label, cycles) each,
+/// as session curves; the toe-off lines are those of `toe_off_pct`.
+pub fn session_curves_segments(
+    trials: &[(&str, &[crate::segments::SegmentCycle])],
+    toe_off_pct: [Option<f64>; 2],
+) -> SessionCurves {
+    use crate::cycles::{SideCurves, TableKind};
+    use crate::trial::Side;
+    let mut out = SessionCurves {
+        toe_off_pct,
+        ..Default::default()
+    };
+    for (label, cycles) in trials {
+        let mut any = false;
+        for kind in TableKind::ALL {
+            for side in [Side::Right, Side::Left] {
+                for c in cycles.iter().filter(|c| c.foot == side) {
+                    if let Some(t) = c.tables.iter().find(|t| t.kind == kind) {
+                        any = true;
+                        out.curves.entry((kind, side)).or_default().extend(SideCurves {
+                            columns: t.columns.clone(),
+                            cycles: vec![(label.to_string(), c.label.clone(), t.values.clone())],
+                        });
+                    }
+                }
+            }
+        }
+        out.trials += usize::from(any);
+    }
+    out
+}
+
 fn short_unit(t: crate::cycles::TableKind) -> &'static str {
     match t {
         crate::cycles::TableKind::JointAngles => "angle",

@@ -87,7 +87,13 @@ fn check_gps(batch: &Path, normative_csv: &Path) -> usize {
         .filter(|e| e.path().join("cycles").is_dir())
     {
         for side in ["right", "left"] {
-            let p = trial.path().join("cycles").join(format!("joint_angles_{side}.csv"));
+            // The cycle tables of the model gps.csv says it scored.
+            let m = gh.iter().position(|c| c == "model").unwrap();
+            let suffix = if grows[0][m] == "segments" { "_segments" } else { "" };
+            let p = trial
+                .path()
+                .join("cycles")
+                .join(format!("joint_angles{suffix}_{side}.csv"));
             if !p.is_file() {
                 continue;
             }
@@ -242,6 +248,10 @@ fn the_session_report_and_the_comparison_with_spm() {
     // gps.csv against the definition, from the cycle tables.
     let n = check_gps(&a, &normative_dir.join("schwartz2008_curves.csv"));
     assert!(n >= 9 * 4, "{n} GVS checked");
+    // A Plug-in Gait capture is scored on its independent segments, as normative sets are.
+    let (gh, grows) = csv_rows(&a.join("gps.csv"));
+    let m = gh.iter().position(|c| c == "model").unwrap();
+    assert!(grows.iter().all(|r| r[m] == "segments"), "gps.csv model column");
     // The session report of A.
     let html_path = dir.join("report.html");
     gaitlab(&[
@@ -300,6 +310,10 @@ fn the_session_report_and_the_comparison_with_spm() {
         wb,
     ]);
     let chtml = std::fs::read_to_string(&cmp).unwrap();
+    assert!(
+        chtml.contains("independent segments (Plug-in Gait)"),
+        "the model is said"
+    );
     assert!(chtml.contains("GPS and GVS change") && chtml.contains("critical t"));
     let (h, rows) = csv_rows(&dir.join("compare").join("spm.csv"));
     let p = h.iter().position(|c| c == "p").unwrap();

@@ -22,6 +22,33 @@ use std::path::{Path, PathBuf};
 pub struct ReportOptions<'a> {
     pub title: Option<String>,
     pub normative: Option<&'a Normative>,
+    /// Whose curves: the independent segments (Plug-in Gait, what normative sets and labs
+    /// use) or the multibody model.
+    pub model: ReportModel,
+}
+
+/// The model a report draws and scores.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ReportModel {
+    /// The independent segments when every trial with cycles has them, else the multibody
+    /// model (said in the report).
+    #[default]
+    Auto,
+    Multibody,
+    Segments,
+}
+
+impl ReportModel {
+    pub fn parse(s: &str) -> Result<ReportModel> {
+        match s {
+            "auto" => Ok(ReportModel::Auto),
+            "multibody" => Ok(ReportModel::Multibody),
+            "segments" => Ok(ReportModel::Segments),
+            _ => Err(Error::Trial(format!(
+                "--model '{s}': expected auto, multibody or segments"
+            ))),
+        }
+    }
 }
 
 /// One batch output, read.
@@ -34,6 +61,8 @@ pub struct Session {
     pub summary: (Vec<String>, Vec<Vec<String>>),
     pub spatiotemporal: (Vec<String>, Vec<Vec<String>>),
     pub curves: SessionCurves,
+    /// Whose curves these are, and why (for the report's text).
+    pub model: (ReportModel, String),
 }
 
 fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
@@ -52,8 +81,41 @@ fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
     (h, rows)
 }
 
+/// The curves of the model asked for (Auto: the segments' when they cover every trial with
+/// cycles), and the sentence that says which.
+fn model_curves(dir: &Path, model: ReportModel) -> Result<(SessionCurves, (ReportModel, String))> {
+    let multibody = crate::batch::load_curves(dir, false)?;
+    let segments = crate::batch::load_curves(dir, true)?;
+    let seg = |why: String| -> Result<(SessionCurves, (ReportModel, String))> {
+        let mut s = segments.clone();
+        s.toe_off_pct = multibody.toe_off_pct;
+        Ok((s, (ReportModel::Segments, why)))
+    };
+    match model {
+        ReportModel::Segments => seg(format!(
+            "Curves of the independent segments (Plug-in Gait), as asked: {} of {} trials with cycles have them.",
+            segments.trials, multibody.trials
+        )),
+        ReportModel::Multibody => Ok((
+            multibody,
+            (ReportModel::Multibody, "Curves of the multibody model, as asked.".into()),
+        )),
+        ReportModel::Auto if segments.trials > 0 && segments.trials == multibody.trials => seg(
+            "Curves of the independent segments (Plug-in Gait): every trial has them, and they are what the normative sets and other labs use (--model multibody gives the multibody model's)."
+                .into(),
+        ),
+        ReportModel::Auto => {
+            let why = format!(
+                "Curves of the multibody model: {} of {} trials with cycles have Plug-in Gait segments (--model segments shows only those).",
+                segments.trials, multibody.trials
+            );
+            Ok((multibody, (ReportModel::Multibody, why)))
+        }
+    }
+}
+
 /// Read a batch output (tasks.tsv, summary.csv, each trial's report.json and cycles/).
-pub fn read_session(dir: &Path) -> Result<Session> {
+pub fn read_session(dir: &Path, model: ReportModel) -> Result<Session> {
     if !dir.join("tasks.tsv").is_file() {
         return Err(Error::Trial(format!(
             "{}: not a batch output (no tasks.tsv); run `gaitlab batch … --out {}` first, or give the session folder",
@@ -61,6 +123,7 @@ pub fn read_session(dir: &Path) -> Result<Session> {
             dir.display()
         )));
     }
+    let (curves, model) = model_curves(dir, model)?;
     let mut reports = Vec::new();
     for t in crate::batch::tasks_of(dir)? {
         let p = dir.join(&t.id).join("report.json");
@@ -76,7 +139,8 @@ pub fn read_session(dir: &Path) -> Result<Session> {
             .map_or("session".into(), |n| n.to_string_lossy().to_string()),
         summary: read_csv(&dir.join("summary.csv")),
         spatiotemporal: read_csv(&dir.join("spatiotemporal_summary.csv")),
-        curves: crate::batch::load_curves(dir)?,
+        curves,
+        model,
         reports,
         dir: dir.to_path_buf(),
     })
@@ -169,7 +233,12 @@ pub fn session_html(s: &Session, o: &ReportOptions) -> Result<String> {
                 table.unit()
             ),
         );
-        let _ = write!(b, "<section id=\"{}\">\n<h2>{name}</h2>\n", table.key());
+        let _ = write!(
+            b,
+            "<section id=\"{}\">\n<h2>{name}</h2>\n<p>{}</p>\n",
+            table.key(),
+            esc(&s.model.1)
+        );
         b.push_str(&figures(&fig)?);
         b.push_str("</section>\n");
     }
@@ -377,6 +446,7 @@ fn gps_section(s: &Session, normative: Option<&Normative>) -> Result<String> {
             .map_or(String::new(), |f| f.to_string_lossy().to_string())),
         esc(&n.group.as_ref().map_or(String::new(), |g| format!(" ({g})")))
     );
+    let _ = writeln!(out, "<p>{}</p>", esc(&s.model.1));
     let side = |sd: Side| g.side(sd);
     let mut rows: Vec<(String, [Option<f64>; 2])> = g
         .variables
@@ -548,6 +618,7 @@ fn methods_section(s: &Session, normative: Option<&Normative>) -> String {
         flatten("", &r["settings"], &mut rows);
         out.push_str(&table(&["setting", "value"], &rows));
     }
+    let _ = writeln!(out, "<p>{}</p>", esc(&s.model.1));
     match normative {
         Some(n) => {
             let _ = writeln!(
@@ -610,7 +681,7 @@ fn warnings_section(s: &Session) -> String {
 
 /// Write the report of one session atomically; returns the path written.
 pub fn write_session(dir: &Path, out: &Path, o: &ReportOptions) -> Result<PathBuf> {
-    let s = read_session(dir)?;
+    let s = read_session(dir, o.model)?;
     let html = session_html(&s, o)?;
     let dir = out
         .parent()
@@ -658,7 +729,11 @@ pub fn spm_of(a: &Session, b: &Session, alpha: f64) -> SpmRows {
 }
 
 /// spm.csv (one row per cluster, and a row per test without one) and spm_t.csv (the t curves).
-pub fn write_spm(dir: &Path, rows: &SpmRows) -> Result<Vec<PathBuf>> {
+pub fn write_spm(dir: &Path, rows: &SpmRows, model: ReportModel) -> Result<Vec<PathBuf>> {
+    let model = match model {
+        ReportModel::Segments => "segments",
+        _ => "multibody",
+    };
     let mut clusters = Vec::new();
     let mut curves = Vec::new();
     for (side, table, var, t) in rows {
@@ -679,6 +754,7 @@ pub fn write_spm(dir: &Path, rows: &SpmRows) -> Result<Vec<PathBuf>> {
                 g(c.map(|c| c.extent_resels)),
                 g(c.map(|c| c.height)),
                 g(c.map(|c| c.p)),
+                model.to_string(),
             ]
         };
         if t.clusters.is_empty() {
@@ -715,6 +791,7 @@ pub fn write_spm(dir: &Path, rows: &SpmRows) -> Result<Vec<PathBuf>> {
             "extent_resels",
             "height_t",
             "p",
+            "model",
         ],
         clusters.into_iter(),
     )?;
@@ -725,7 +802,16 @@ pub fn write_spm(dir: &Path, rows: &SpmRows) -> Result<Vec<PathBuf>> {
 
 /// The comparison report of two sessions, and its spm.csv and spm_t.csv beside it.
 pub fn write_comparison(a_dir: &Path, b_dir: &Path, out: &Path, o: &ReportOptions) -> Result<Vec<PathBuf>> {
-    let (a, b) = (read_session(a_dir)?, read_session(b_dir)?);
+    let (a, b) = (read_session(a_dir, o.model)?, read_session(b_dir, o.model)?);
+    if a.model.0 != b.model.0 {
+        return Err(Error::Trial(format!(
+            "{} has curves of {:?}, {} of {:?}: give --model multibody (or segments) to compare the same model",
+            a.dir.display(),
+            a.model.0,
+            b.dir.display(),
+            b.model.0
+        )));
+    }
     let alpha = 0.05;
     let spm = spm_of(&a, &b, alpha);
     let title = o
@@ -744,6 +830,7 @@ pub fn write_comparison(a_dir: &Path, b_dir: &Path, out: &Path, o: &ReportOption
         esc(&b.dir.display().to_string()),
         b.reports.len()
     );
+    let _ = writeln!(body, "<p>{}</p>", esc(&a.model.1));
     let _ = writeln!(
         body,
         "<p>Statistical parametric mapping (two-sample t over the cycle, equal variances, two-tailed α = {alpha}; random-field-theory threshold from the residuals' smoothness; clusters and their p values as spm1d computes them). Cycles with a gap in a variable are left out of its test.</p>"
@@ -860,7 +947,7 @@ pub fn write_comparison(a_dir: &Path, b_dir: &Path, out: &Path, o: &ReportOption
         .filter(|p| !p.as_os_str().is_empty())
         .unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-    let mut written = write_spm(dir, &spm)?;
+    let mut written = write_spm(dir, &spm, a.model.0)?;
     crate::io::atomic_write(out, html.as_bytes())?;
     written.insert(0, out.to_path_buf());
     Ok(written)

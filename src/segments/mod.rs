@@ -191,6 +191,7 @@ fn cycle_curves(
         }
         let output = |n: &str| named.iter().find(|(name, _)| *name == n).map(|(_, v)| *v);
         let mut tables = Vec::new();
+        let extra = side_columns(inp.tables, c.foot, &output)?;
         for (kind, q) in [
             (TableKind::JointAngles, Quantity::Angle),
             (TableKind::JointMoments, Quantity::Moment),
@@ -199,10 +200,13 @@ fn cycle_curves(
             if q != Quantity::Angle && dynamics.is_none() {
                 continue;
             }
-            let cols: Vec<(String, Vec<f64>)> = gaitlab_columns(inp.tables, mapping, &output, q)
+            let mut cols: Vec<(String, Vec<f64>)> = gaitlab_columns(inp.tables, mapping, &output, q)
                 .into_iter()
                 .filter(|(n, _)| column_side(n) == Some(c.foot))
                 .collect();
+            if kind == TableKind::JointAngles {
+                cols.extend(extra.iter().cloned());
+            }
             tables.push(NormTable {
                 kind,
                 columns: cols.iter().map(|(n, _)| n.clone()).collect(),
@@ -217,6 +221,47 @@ fn cycle_curves(
             label: c.label(),
             tables,
         });
+    }
+    Ok(out)
+}
+
+/// One row of data/segments/clinical_columns.csv.
+#[derive(serde::Deserialize)]
+struct ClinicalColumn {
+    output: String,
+    component: String,
+    column: String,
+    sign_right: f64,
+    sign_left: f64,
+}
+
+/// The pelvis and foot progression columns of a cycle's side (`pelvis_tilt`, …,
+/// `r_foot_progression`) from that side's Plug-in Gait outputs, in the multibody tables'
+/// convention (the clinical panel's sign undone): what the GPS and the session panel read.
+fn side_columns<'a>(
+    tables: &ModelTables,
+    side: Side,
+    output: &dyn Fn(&str) -> Option<&'a Vec<[f64; 3]>>,
+) -> Result<Vec<(String, Vec<f64>)>> {
+    let rows: Vec<ClinicalColumn> = crate::model::read_csv(&tables.files, "segments/clinical_columns.csv")?;
+    let p = if side == Side::Right { "R" } else { "L" };
+    let mut out = Vec::new();
+    for r in rows {
+        let Some(v) = output(&format!("{p}{}", r.output)) else {
+            continue;
+        };
+        let k = match r.component.as_str() {
+            "x" => 0,
+            "y" => 1,
+            _ => 2,
+        };
+        let sign = if side == Side::Right { r.sign_right } else { r.sign_left };
+        let name = if r.column.starts_with("pelvis") {
+            r.column.clone()
+        } else {
+            format!("{}_{}", side.letter(), r.column)
+        };
+        out.push((name, v.iter().map(|x| sign * x[k]).collect()));
     }
     Ok(out)
 }

@@ -1067,20 +1067,41 @@ impl App {
         gaitlab::normative::panel_variables().is_ok_and(|v| self.session_var == v.len())
     }
 
-    /// The included, analysed trials' curves.
-    fn session_curves(&self) -> gaitlab::plot::SessionCurves {
-        let trials: Vec<(&str, &[gaitlab::cycles::CycleRun])> = self
-            .trials
+    /// The included, analysed trials' curves: their independent segments' (Plug-in Gait,
+    /// what normative sets score) when every one has them, as the report does; else the
+    /// multibody model's. The second value names the model.
+    pub fn session_curves_of(&self) -> (gaitlab::plot::SessionCurves, &'static str) {
+        let included: Vec<usize> = (0..self.trials.len())
+            .filter(|&i| self.session_in[i] && self.session_cycles[i].is_some())
+            .collect();
+        let trials: Vec<(&str, &[gaitlab::cycles::CycleRun])> = included
             .iter()
-            .enumerate()
-            .filter(|(i, _)| self.session_in[*i])
-            .filter_map(|(i, e)| {
+            .filter_map(|&i| {
                 self.session_cycles[i]
                     .as_ref()
-                    .map(|c| (e.label.as_str(), c.as_slice()))
+                    .map(|c| (self.trials[i].label.as_str(), c.as_slice()))
             })
             .collect();
-        gaitlab::plot::session_curves(&trials)
+        let multibody = gaitlab::plot::session_curves(&trials);
+        let segments: Vec<(&str, &[gaitlab::segments::SegmentCycle])> = included
+            .iter()
+            .filter_map(|&i| {
+                let r = &self.cache.iter().rev().find(|c| c.trial == i)?.results;
+                let s = r.segments.as_ref().filter(|s| !s.cycles.is_empty())?;
+                Some((self.trials[i].label.as_str(), s.cycles.as_slice()))
+            })
+            .collect();
+        if !segments.is_empty() && segments.len() == included.len() {
+            let s = gaitlab::plot::session_curves_segments(&segments, multibody.toe_off_pct);
+            if s.trials == multibody.trials {
+                return (s, "Plug-in Gait segments");
+            }
+        }
+        (multibody, "multibody model")
+    }
+
+    fn session_curves(&self) -> gaitlab::plot::SessionCurves {
+        self.session_curves_of().0
     }
 
     /// The Gait Profile Score of the included, analysed trials (with a normative set).
@@ -1141,6 +1162,7 @@ impl App {
                     &gaitlab::report::ReportOptions {
                         title: None,
                         normative: normative.as_deref(),
+                        model: Default::default(),
                     },
                 )?;
                 Ok(format!(
@@ -1159,8 +1181,8 @@ impl App {
     /// analysed trials.
     pub fn session_figure(&self) -> gaitlab::plot::Figure {
         let included = self.session_in.iter().filter(|b| **b).count();
-        let curves = self.session_curves();
-        let title = format!("{} of {included} included trials with cycles", curves.trials);
+        let (curves, model) = self.session_curves_of();
+        let title = format!("{} of {included} included trials with cycles ({model})", curves.trials);
         gaitlab::plot::session_variable(&curves, self.normative.as_deref(), self.session_var, &title)
     }
 

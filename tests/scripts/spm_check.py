@@ -2,7 +2,8 @@
 """Independent check of gaitlab's spm.csv / spm_t.csv with the spm1d package.
 
 usage: spm_check.py BATCH_A BATCH_B SPM_DIR CLINICAL_PANEL_CSV
-Reads each session's per-trial cycles/<table>_<side>.csv (101-point curves), applies the
+Reads each session's per-trial cycles/<table>[_segments]_<side>.csv (101-point curves, of the
+model spm.csv names), applies the
 clinical panel's sign, leaves out cycles with a gap, runs
 spm1d.stats.ttest2(A, B, equal_var=True).inference(0.05, two_tailed=True)
 (gaitlab pools the variances, df = nA + nB − 2: spm1d's default equal_var=False corrects the
@@ -25,9 +26,10 @@ for r in csv.DictReader(open(panel_csv)):
     signs[(r["table"], r["variable"])] = (float(r["sign_right"]), float(r["sign_left"]))
 
 
-def curves(batch, table, side, variable):
+def curves(batch, table, side, variable, model):
     out = []
-    for path in sorted(glob.glob(os.path.join(batch, "*", "cycles", f"{table}_{side}.csv"))):
+    suffix = "_segments" if model == "segments" else ""
+    for path in sorted(glob.glob(os.path.join(batch, "*", "cycles", f"{table}{suffix}_{side}.csv"))):
         rows = list(csv.DictReader(open(path)))
         col = next((c for c in rows[0] if c not in ("trial", "cycle", "cycle_pct")
                     and "_".join(t for t in c.split("_") if t not in ("r", "l")) == variable), None) if rows else None
@@ -62,7 +64,8 @@ def check(ok, what):
 
 for key, rows in tests.items():
     table, variable, side = key
-    A, B = curves(a_dir, table, side, variable), curves(b_dir, table, side, variable)
+    model = rows[0]["model"]
+    A, B = curves(a_dir, table, side, variable, model), curves(b_dir, table, side, variable, model)
     check(len(A) == int(rows[0]["n_a"]) and len(B) == int(rows[0]["n_b"]), f"{key}: cycles {len(A)}/{len(B)}")
     t = spm1d.stats.ttest2(A, B, equal_var=True)
     ti = t.inference(0.05, two_tailed=True)
