@@ -247,6 +247,7 @@ pub fn session_html(s: &Session, o: &ReportOptions) -> Result<String> {
     b.push_str(&muscles_section(s));
     b.push_str(&methods_section(s, o.normative));
     b.push_str(&warnings_section(s));
+    b.push_str(&findings_section(s));
     Ok(page(&title, &b))
 }
 
@@ -330,7 +331,16 @@ fn trials_section(s: &Session) -> String {
                 "reason",
             ]
             .iter()
-            .map(|c| col(h, r, c).to_string())
+            .map(|c| {
+                let v = col(h, r, c);
+                // The reason's first clause: the whole one is in summary.csv.
+                if *c == "reason" && v.chars().count() > 140 {
+                    let cut: String = v.chars().take(140).collect();
+                    format!("{}…", cut.rsplit_once(' ').map_or(cut.as_str(), |(a, _)| a))
+                } else {
+                    v.to_string()
+                }
+            })
             .collect()
         })
         .collect();
@@ -349,6 +359,16 @@ fn trials_section(s: &Session) -> String {
         ],
         &t,
     ));
+    let _ = writeln!(
+        out,
+        "<p>QA findings beyond information, per trial: the appendix at the end. Failed trials' full reasons: summary.csv.</p>"
+    );
+    out
+}
+
+/// The QA findings of every trial (the appendix).
+fn findings_section(s: &Session) -> String {
+    let mut out = String::from("<section id=\"findings\">\n<h2>Appendix: QA findings</h2>\n");
     for (id, r) in &s.reports {
         let qa: Vec<&Value> = r["qa"].as_array().map(|a| a.iter().collect()).unwrap_or_default();
         let notable: Vec<&&Value> = qa.iter().filter(|q| q["severity"].as_str() != Some("info")).collect();
@@ -382,6 +402,7 @@ fn trials_section(s: &Session) -> String {
         }
         out.push_str("</ul>\n");
     }
+    out.push_str("</section>\n");
     out
 }
 
@@ -490,18 +511,36 @@ fn gps_section(s: &Session, normative: Option<&Normative>) -> Result<String> {
     out.push_str(&table(&["variable", "right (deg)", "left (deg)"], &t));
     let mut per = Vec::new();
     for sd in &g.sides {
+        // A cycle far from its side's others (beyond the median + 3 × 1.4826 MAD) is named:
+        // a mislabelled event, a jump, a turn.
+        let mut v: Vec<f64> = sd.cycles.iter().filter_map(|c| c.scores.gps_deg).collect();
+        v.sort_by(f64::total_cmp);
+        let median = |v: &[f64]| if v.is_empty() { f64::NAN } else { v[v.len() / 2] };
+        let m = median(&v);
+        let mut dev: Vec<f64> = v.iter().map(|x| (x - m).abs()).collect();
+        dev.sort_by(f64::total_cmp);
+        let limit = m + 3.0 * 1.4826 * median(&dev).max(0.5);
         for c in &sd.cycles {
+            let far = c.scores.gps_deg.is_some_and(|x| v.len() >= 4 && x > limit);
             per.push(vec![
                 c.trial.clone(),
                 sd.side.name().to_string(),
                 c.cycle.clone(),
                 f(c.scores.gps_deg, 2),
                 c.scores.count().to_string(),
+                if far {
+                    format!("far from the side's other cycles (> {limit:.1}°): check the trial")
+                } else {
+                    String::new()
+                },
             ]);
         }
     }
     out.push_str("<h3>GPS per cycle</h3>\n");
-    out.push_str(&table(&["trial", "side", "cycle", "GPS (deg)", "variables"], &per));
+    out.push_str(&table(
+        &["trial", "side", "cycle", "GPS (deg)", "variables", "note"],
+        &per,
+    ));
     for m in &g.missing {
         let _ = writeln!(out, "<p>Missing: {}</p>", esc(m));
     }
