@@ -1718,7 +1718,12 @@ pub fn compare_table(
             );
         }
         for (a, b, pv) in spans(&v.variable) {
-            p.events.push((format!("SPM p={pv:.3}"), a));
+            let label = if pv < 0.001 {
+                "SPM p<0.001".to_string()
+            } else {
+                format!("SPM p={pv:.3}")
+            };
+            p.events.push((label, a));
             p.events.push((String::new(), b));
         }
         panels.push(p);

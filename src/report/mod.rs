@@ -839,6 +839,58 @@ pub fn write_spm(dir: &Path, rows: &SpmRows, model: ReportModel) -> Result<Vec<P
     Ok(vec![p, q])
 }
 
+/// A p value as read: "p < 0.001" below that.
+pub fn p_text(p: f64) -> String {
+    if p < 0.001 {
+        "p < 0.001".into()
+    } else {
+        format!("p = {p:.3}")
+    }
+}
+
+/// The GVS and GPS of two sessions side by side, and their change (B − A).
+fn gps_change(a: &Session, b: &Session, n: &Normative) -> Result<String> {
+    let (ga, gb) = (
+        crate::gps::compute(&a.curves.curves, n)?,
+        crate::gps::compute(&b.curves.curves, n)?,
+    );
+    let mut t = Vec::new();
+    for (i, v) in ga.variables.iter().enumerate() {
+        for side in [Side::Right, Side::Left] {
+            let get = |g: &crate::gps::Gps| g.side(side).and_then(|s| s.cycles_mean.gvs_deg[i]);
+            let (x, y) = (get(&ga), get(&gb));
+            t.push(vec![
+                v.label.clone(),
+                side.name().into(),
+                f(x, 2),
+                f(y, 2),
+                f(x.zip(y).map(|(x, y)| y - x), 2),
+            ]);
+        }
+    }
+    for side in [Side::Right, Side::Left] {
+        let get = |g: &crate::gps::Gps| g.side(side).and_then(|s| s.cycles_mean.gps_deg);
+        let (x, y) = (get(&ga), get(&gb));
+        t.push(vec![
+            "GPS".into(),
+            side.name().into(),
+            f(x, 2),
+            f(y, 2),
+            f(x.zip(y).map(|(x, y)| y - x), 2),
+        ]);
+    }
+    t.push(vec![
+        "GPS overall".into(),
+        String::new(),
+        f(ga.overall_deg, 2),
+        f(gb.overall_deg, 2),
+        f(ga.overall_deg.zip(gb.overall_deg).map(|(x, y)| y - x), 2),
+    ]);
+    let mut out = String::from("<h2>GPS and GVS change</h2>\n");
+    out.push_str(&table(&["variable", "side", "A (deg)", "B (deg)", "B − A (deg)"], &t));
+    Ok(out)
+}
+
 /// The comparison report of two sessions, and its spm.csv and spm_t.csv beside it.
 pub fn write_comparison(a_dir: &Path, b_dir: &Path, out: &Path, o: &ReportOptions) -> Result<Vec<PathBuf>> {
     let (a, b) = (read_session(a_dir, o.model)?, read_session(b_dir, o.model)?);
@@ -883,12 +935,11 @@ pub fn write_comparison(a_dir: &Path, b_dir: &Path, out: &Path, o: &ReportOption
                 .iter()
                 .map(|c| {
                     format!(
-                        "{:.0}–{:.0} % ({} {}, p = {:.3})",
+                        "{:.0}–{:.0} % ({} B, {})",
                         c.start,
                         c.end,
                         if c.sign > 0 { "A >" } else { "A <" },
-                        "B",
-                        c.p
+                        p_text(c.p)
                     )
                 })
                 .collect::<Vec<_>>()
@@ -908,44 +959,7 @@ pub fn write_comparison(a_dir: &Path, b_dir: &Path, out: &Path, o: &ReportOption
         &rows,
     ));
     if let Some(n) = o.normative {
-        let (ga, gb) = (
-            crate::gps::compute(&a.curves.curves, n)?,
-            crate::gps::compute(&b.curves.curves, n)?,
-        );
-        let mut t = Vec::new();
-        for (i, v) in ga.variables.iter().enumerate() {
-            for side in [Side::Right, Side::Left] {
-                let get = |g: &crate::gps::Gps| g.side(side).and_then(|s| s.cycles_mean.gvs_deg[i]);
-                let (x, y) = (get(&ga), get(&gb));
-                t.push(vec![
-                    v.label.clone(),
-                    side.name().into(),
-                    f(x, 2),
-                    f(y, 2),
-                    f(x.zip(y).map(|(x, y)| y - x), 2),
-                ]);
-            }
-        }
-        for side in [Side::Right, Side::Left] {
-            let get = |g: &crate::gps::Gps| g.side(side).and_then(|s| s.cycles_mean.gps_deg);
-            let (x, y) = (get(&ga), get(&gb));
-            t.push(vec![
-                "GPS".into(),
-                side.name().into(),
-                f(x, 2),
-                f(y, 2),
-                f(x.zip(y).map(|(x, y)| y - x), 2),
-            ]);
-        }
-        t.push(vec![
-            "GPS overall".into(),
-            String::new(),
-            f(ga.overall_deg, 2),
-            f(gb.overall_deg, 2),
-            f(ga.overall_deg.zip(gb.overall_deg).map(|(x, y)| y - x), 2),
-        ]);
-        body.push_str("<h2>GPS and GVS change</h2>\n");
-        body.push_str(&table(&["variable", "side", "A (deg)", "B (deg)", "B − A (deg)"], &t));
+        body.push_str(&gps_change(&a, &b, n)?);
     }
     body.push_str("</section>\n");
     let sets = [(a.name.as_str(), &a.curves), (b.name.as_str(), &b.curves)];
