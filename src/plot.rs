@@ -392,6 +392,46 @@ pub struct SessionCurves {
     pub trials: usize,
 }
 
+impl SessionCurves {
+    /// Every cycle's curve of one variable on one side (`knee_flexion`; gaitlab's sign).
+    pub fn variable(&self, table: crate::cycles::TableKind, side: crate::trial::Side, variable: &str) -> Vec<&[f64]> {
+        let Some(sc) = self.curves.get(&(table, side)) else {
+            return Vec::new();
+        };
+        let Some(ci) = sc
+            .columns
+            .iter()
+            .position(|n| crate::cycles::column_variable(n) == variable)
+        else {
+            return Vec::new();
+        };
+        sc.cycles.iter().map(|(_, _, vals)| vals[ci].as_slice()).collect()
+    }
+}
+
+/// The mean ± SD band and the mean line of `curves` (× `sign`: the clinical convention) in a
+/// panel; the most cycles at any point.
+fn push_band(p: &mut Panel, curves: &[&[f64]], sign: f64, label: &str, color: usize, dashed: bool) -> usize {
+    let (mean, sd, n) = crate::cycles::mean_sd(curves);
+    p.areas.push(Area {
+        label: format!("{label} ± SD"),
+        points: (0..mean.len())
+            .map(|k| {
+                let (a, b) = (sign * (mean[k] - sd[k]), sign * (mean[k] + sd[k]));
+                (k as f64, a.min(b), a.max(b))
+            })
+            .collect(),
+        color: Some(color),
+    });
+    p.push(
+        label,
+        mean.iter().enumerate().map(|(k, m)| (k as f64, sign * m)).collect(),
+        color,
+        dashed,
+    );
+    n.iter().copied().max().unwrap_or(0)
+}
+
 /// The clinical panel: rows pelvis, hip, knee, ankle; columns the angles' three planes, the
 /// moments' three planes and the power; per side the mean ± SD band over all cycles in its
 /// colour with its toe-off line, and the normative band in grey when given. Values in the
@@ -479,37 +519,12 @@ pub(crate) fn session_panel(
         });
     }
     for (si, side) in [Side::Right, Side::Left].into_iter().enumerate() {
-        let Some(sc) = c.curves.get(&(table, side)) else {
+        let curves = c.variable(table, side, &v.variable);
+        if curves.is_empty() {
             continue;
-        };
-        let Some(ci) = sc
-            .columns
-            .iter()
-            .position(|n| crate::cycles::column_variable(n) == v.variable)
-        else {
-            continue;
-        };
-        let curves: Vec<&[f64]> = sc.cycles.iter().map(|(_, _, vals)| vals[ci].as_slice()).collect();
-        let (mean, sd, n) = crate::cycles::mean_sd(&curves);
-        let sign = v.sign[si];
-        counts[si] = n.iter().copied().max().unwrap_or(0);
+        }
         let color = if side == Side::Right { RIGHT_COLOR } else { LEFT_COLOR };
-        p.areas.push(Area {
-            label: format!("{} ± SD", side.name()),
-            points: (0..mean.len())
-                .map(|k| {
-                    let (a, b) = (sign * (mean[k] - sd[k]), sign * (mean[k] + sd[k]));
-                    (k as f64, a.min(b), a.max(b))
-                })
-                .collect(),
-            color: Some(color),
-        });
-        p.push(
-            side.name(),
-            mean.iter().enumerate().map(|(k, m)| (k as f64, sign * m)).collect(),
-            color,
-            side == Side::Left,
-        );
+        counts[si] = push_band(&mut p, &curves, v.sign[si], side.name(), color, side == Side::Left);
     }
     for (si, side) in ["R", "L"].iter().enumerate() {
         if let Some(t) = c.toe_off_pct[si] {
@@ -1686,36 +1701,12 @@ pub fn compare_table(
         );
         p.x_range = Some((0.0, 100.0));
         for (i, (label, c)) in sets.iter().enumerate() {
-            let Some(sc) = c.curves.get(&(table, side)) else {
+            let curves = c.variable(table, side, &v.variable);
+            if curves.is_empty() {
                 continue;
-            };
-            let Some(ci) = sc
-                .columns
-                .iter()
-                .position(|n| crate::cycles::column_variable(n) == v.variable)
-            else {
-                continue;
-            };
-            let curves: Vec<&[f64]> = sc.cycles.iter().map(|(_, _, vals)| vals[ci].as_slice()).collect();
-            let (mean, sd, _) = crate::cycles::mean_sd(&curves);
-            let sign = v.sign[side.index()];
+            }
             let color = if i == 0 { RIGHT_COLOR } else { LEFT_COLOR };
-            p.areas.push(Area {
-                label: format!("{label} ± SD"),
-                points: (0..mean.len())
-                    .map(|k| {
-                        let (a, b) = (sign * (mean[k] - sd[k]), sign * (mean[k] + sd[k]));
-                        (k as f64, a.min(b), a.max(b))
-                    })
-                    .collect(),
-                color: Some(color),
-            });
-            p.push(
-                *label,
-                mean.iter().enumerate().map(|(k, m)| (k as f64, sign * m)).collect(),
-                color,
-                i == 1,
-            );
+            push_band(&mut p, &curves, v.sign[side.index()], label, color, i == 1);
         }
         for (a, b, pv) in spans(&v.variable) {
             let label = if pv < 0.001 {

@@ -77,6 +77,16 @@ ul.findings { margin: 2px 0 10px 18px; padding: 0; font-size: 12px; }
 }
 "#;
 
+/// An SVG canvas of `w` × `h` px on white, its title at the top left.
+fn svg_open(w: f64, h: f64, title: &str) -> String {
+    format!(
+        "<svg width=\"{w}\" height=\"{h}\" viewBox=\"0 0 {w} {h}\" xmlns=\"http://www.w3.org/2000/svg\" font-family=\"sans-serif\">\n\
+         <rect x=\"0\" y=\"0\" width=\"{w}\" height=\"{h}\" fill=\"#FFFFFF\"/>\n\
+         <text x=\"8\" y=\"8\" dy=\"0.76em\" font-size=\"13\">{}</text>\n",
+        esc(title)
+    )
+}
+
 /// Horizontal bars with labels: the MAP (GVS per variable, one bar per side) and its GPS row.
 /// `rows` are (label, [right, left]) in degrees.
 pub fn map_chart(rows: &[(String, [Option<f64>; 2])], title: &str) -> String {
@@ -90,14 +100,7 @@ pub fn map_chart(rows: &[(String, [Option<f64>; 2])], title: &str) -> String {
     let x_max = (max / step).ceil() * step;
     let x = |v: f64| left + (w - left - right_pad) * v / x_max;
     let colors = ["#009E73", "#D55E00"];
-    let mut s = String::new();
-    let _ = write!(
-        s,
-        "<svg width=\"{w}\" height=\"{h}\" viewBox=\"0 0 {w} {h}\" xmlns=\"http://www.w3.org/2000/svg\" font-family=\"sans-serif\">\n\
-         <rect x=\"0\" y=\"0\" width=\"{w}\" height=\"{h}\" fill=\"#FFFFFF\"/>\n\
-         <text x=\"8\" y=\"8\" dy=\"0.76em\" font-size=\"13\">{}</text>\n",
-        esc(title)
-    );
+    let mut s = svg_open(w, h, title);
     for (i, name) in ["right", "left"].iter().enumerate() {
         let lx = left + 140.0 * i as f64;
         let _ = writeln!(
@@ -158,14 +161,7 @@ pub fn emg_chart(rows: &[(String, Vec<(f64, f64)>)], title: &str) -> String {
     let (w, left, right_pad, top, row_h) = (760.0, 120.0, 30.0, 34.0, 22.0);
     let h = top + row_h * rows.len() as f64 + 44.0;
     let x = |pct: f64| left + (w - left - right_pad) * pct / 100.0;
-    let mut s = String::new();
-    let _ = write!(
-        s,
-        "<svg width=\"{w}\" height=\"{h}\" viewBox=\"0 0 {w} {h}\" xmlns=\"http://www.w3.org/2000/svg\" font-family=\"sans-serif\">\n\
-         <rect x=\"0\" y=\"0\" width=\"{w}\" height=\"{h}\" fill=\"#FFFFFF\"/>\n\
-         <text x=\"8\" y=\"8\" dy=\"0.76em\" font-size=\"13\">{}</text>\n",
-        esc(title)
-    );
+    let mut s = svg_open(w, h, title);
     let bottom = top + row_h * rows.len() as f64;
     for pct in (0..=100).step_by(20) {
         let tx = x(pct as f64);

@@ -741,21 +741,12 @@ pub fn spm_of(a: &Session, b: &Session, alpha: f64) -> SpmRows {
     let mut out = Vec::new();
     for side in [Side::Right, Side::Left] {
         for v in &vars {
+            let sign = v.sign[side.index()];
             let curves = |s: &Session| -> Vec<Vec<f64>> {
-                let Some(sc) = s.curves.curves.get(&(v.table, side)) else {
-                    return Vec::new();
-                };
-                let Some(ci) = sc
-                    .columns
-                    .iter()
-                    .position(|n| crate::cycles::column_variable(n) == v.variable)
-                else {
-                    return Vec::new();
-                };
-                let sign = v.sign[side.index()];
-                sc.cycles
-                    .iter()
-                    .map(|(_, _, vals)| vals[ci].iter().map(|x| sign * x).collect::<Vec<f64>>())
+                s.curves
+                    .variable(v.table, side, &v.variable)
+                    .into_iter()
+                    .map(|c| c.iter().map(|x| sign * x).collect::<Vec<f64>>())
                     .filter(|c| c.iter().all(|x| x.is_finite()))
                     .collect()
             };
