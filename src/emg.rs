@@ -103,6 +103,17 @@ pub fn normalise(x: &[f64]) -> Vec<f64> {
     x.iter().map(|v| if peak > 0.0 { v / peak } else { f64::NAN }).collect()
 }
 
+/// Scaled to 0 at its minimum and 1 at its maximum (NaN kept): the literature's min–max
+/// normalisation, which lets an envelope that never falls to rest (a noisy or cross-talking
+/// channel) turn off at the same threshold.
+pub fn normalise_min_max(x: &[f64]) -> Vec<f64> {
+    let finite = x.iter().copied().filter(|v| v.is_finite());
+    let (lo, hi) = finite.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+    x.iter()
+        .map(|v| if hi > lo { (v - lo) / (hi - lo) } else { f64::NAN })
+        .collect()
+}
+
 /// On where the normalised signal is at or above `threshold` for at least `min_on` samples.
 pub fn on_off(normalised: &[f64], threshold: f64, min_on: usize) -> Vec<bool> {
     let mut on: Vec<bool> = normalised.iter().map(|v| *v >= threshold).collect();
@@ -256,6 +267,9 @@ pub struct MuscleAgreement {
     pub on_off: f64,
     /// Pearson r of the normalised envelope and the normalised activation.
     pub r: f64,
+    /// The on/off agreement with both signals min–max normalised (0 at their minimum, 1 at
+    /// their peak) and the same threshold and minimum duration: the literature's score.
+    pub on_off_min_max: f64,
     /// First activation onset minus first EMG onset (s); None when either never turns on.
     pub onset_lag_s: Option<f64>,
     /// End of the first activation burst minus end of the first EMG burst (s).
@@ -271,6 +285,11 @@ pub struct CostAgreement {
     pub mean_on_off: f64,
     /// Channels with on/off agreement ≥ 0.8.
     pub count_at_least_0_8: usize,
+    /// The same with both signals min–max normalised.
+    pub mean_on_off_min_max: f64,
+    pub count_min_max_at_least_0_8: usize,
+    /// Mean Pearson r over the channels.
+    pub mean_r: f64,
 }
 
 /// EMG of a run: envelopes at the analysed frames and, per cost, the agreement.
@@ -490,6 +509,11 @@ pub fn agree(
             .filter(|&k| act[k].is_finite() && c.envelope[k].is_finite())
             .collect();
         let agree = valid.iter().filter(|&&k| on_e[k] == on_a[k]).count();
+        let (mm_e, mm_a) = (
+            on_off(&normalise_min_max(&c.envelope), s.threshold, min_on),
+            on_off(&normalise_min_max(&act), s.threshold, min_on),
+        );
+        let agree_min_max = valid.iter().filter(|&&k| mm_e[k] == mm_a[k]).count();
         let onset = |on: &[bool]| {
             (0..on.len())
                 .find(|&k| on[k] && (k == 0 || !on[k - 1]))
@@ -510,20 +534,33 @@ pub fn agree(
                 agree as f64 / valid.len() as f64
             },
             r: pearson(&c.envelope, &act),
+            on_off_min_max: if valid.is_empty() {
+                f64::NAN
+            } else {
+                agree_min_max as f64 / valid.len() as f64
+            },
             onset_lag_s: onset(&on_a).zip(onset(on_e)).map(|(a, e)| a - e),
             offset_lag_s: offset(&on_a).zip(offset(on_e)).map(|(a, e)| a - e),
             frames: valid.len(),
         });
     }
-    let finite: Vec<f64> = rows.iter().map(|r| r.on_off).filter(|v| v.is_finite()).collect();
-    CostAgreement {
-        cost: cost.into(),
-        mean_on_off: if finite.is_empty() {
+    let finite =
+        |get: fn(&MuscleAgreement) -> f64| -> Vec<f64> { rows.iter().map(get).filter(|v| v.is_finite()).collect() };
+    let mean = |v: &[f64]| {
+        if v.is_empty() {
             f64::NAN
         } else {
-            finite.iter().sum::<f64>() / finite.len() as f64
-        },
-        count_at_least_0_8: finite.iter().filter(|v| **v >= 0.8).count(),
+            v.iter().sum::<f64>() / v.len() as f64
+        }
+    };
+    let (plain, min_max, r) = (finite(|a| a.on_off), finite(|a| a.on_off_min_max), finite(|a| a.r));
+    CostAgreement {
+        cost: cost.into(),
+        mean_on_off: mean(&plain),
+        count_at_least_0_8: plain.iter().filter(|v| **v >= 0.8).count(),
+        mean_on_off_min_max: mean(&min_max),
+        count_min_max_at_least_0_8: min_max.iter().filter(|v| **v >= 0.8).count(),
+        mean_r: mean(&r),
         agreement: rows,
     }
 }
@@ -531,6 +568,24 @@ pub fn agree(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn min_max_normalisation_lets_a_channel_that_never_rests_turn_off() {
+        // An envelope whose floor is 50 % of its peak, with one burst: by its peak it is on
+        // throughout at a 0.25 threshold; min–max normalised it is on in the burst only.
+        let env: Vec<f64> = (0..100)
+            .map(|k| if (40..60).contains(&k) { 1.0 } else { 0.5 })
+            .collect();
+        let by_peak = on_off(&normalise(&env), 0.25, 3);
+        assert!(by_peak.iter().all(|b| *b));
+        let mm = on_off(&normalise_min_max(&env), 0.25, 3);
+        assert_eq!(mm.iter().filter(|b| **b).count(), 20);
+        assert!(mm[50] && !mm[10]);
+        assert!(
+            normalise_min_max(&[2.0, 2.0]).iter().all(|v| v.is_nan()),
+            "a flat signal has no scale"
+        );
+    }
 
     #[test]
     fn channel_names_map_to_muscles_with_their_side() {

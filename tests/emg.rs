@@ -141,6 +141,22 @@ fn a_run_with_emg_reports_the_agreement_for_both_costs() {
             a["mean_on_off"].is_number() && a["agreement"][0]["onset_lag_s"].is_number(),
             "{a}"
         );
+        // The literature's min–max score beside ours, and the mean r of the channels.
+        let rows = a["agreement"].as_array().unwrap();
+        let r: Vec<f64> = rows.iter().filter_map(|g| g["r"].as_f64()).collect();
+        let mean_r = r.iter().sum::<f64>() / r.len() as f64;
+        assert!((a["mean_r"].as_f64().unwrap() - mean_r).abs() < 1e-12, "{a}");
+        let mm: Vec<f64> = rows.iter().filter_map(|g| g["on_off_min_max"].as_f64()).collect();
+        assert_eq!(mm.len(), rows.len());
+        assert!(mm.iter().all(|x| (0.0..=1.0).contains(x)));
+        let mean_mm = mm.iter().sum::<f64>() / mm.len() as f64;
+        assert!((a["mean_on_off_min_max"].as_f64().unwrap() - mean_mm).abs() < 1e-12);
+        eprintln!(
+            "{cost}: on/off {:.3} (peak-normalised), {:.3} (min–max), mean r {:.3}",
+            a["mean_on_off"].as_f64().unwrap(),
+            mean_mm,
+            mean_r
+        );
     }
     assert!(
         report["emg"]["channels"].as_array().unwrap().len() == 10 && report["emg"]["settings"]["threshold"] == 0.25

@@ -190,6 +190,9 @@ fn emg_report(v: &mut Value, r: &Results) {
                 "agreement": a.agreement,
                 "mean_on_off": a.mean_on_off,
                 "count_at_least_0_8": a.count_at_least_0_8,
+                "mean_on_off_min_max": a.mean_on_off_min_max,
+                "count_min_max_at_least_0_8": a.count_min_max_at_least_0_8,
+                "mean_r": a.mean_r,
             });
         }
         v["emg"] = o;
@@ -414,6 +417,7 @@ fn write_emg(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
                 "muscles",
                 "on_off",
                 "r",
+                "on_off_min_max",
                 "onset_lag_s",
                 "offset_lag_s",
                 "frames",
@@ -425,6 +429,7 @@ fn write_emg(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
                     g.muscles.join(" "),
                     format!("{:.4}", g.on_off),
                     format!("{:.4}", g.r),
+                    format!("{:.4}", g.on_off_min_max),
                     g.onset_lag_s.map_or(String::new(), |x| format!("{x:.4}")),
                     g.offset_lag_s.map_or(String::new(), |x| format!("{x:.4}")),
                     g.frames.to_string(),
