@@ -67,7 +67,7 @@ figcaption { font-weight: bold; margin-bottom: 4px; }
 div.svg svg { width: 100%; height: auto; }
 .status-ok { color: #1a7f37; } .status-check { color: #9a6700; } .status-fail { color: #cf222e; }
 ul.findings { margin: 2px 0 10px 18px; padding: 0; font-size: 12px; }
-@page { size: A4; margin: 12mm; }
+@page { margin: 12mm; }
 @media print {
   body { max-width: none; padding: 0; font-size: 10pt; }
   section { break-before: page; page-break-before: always; }
