@@ -460,7 +460,7 @@ fn assumed(r: &Value) -> String {
         .join("; ")
 }
 
-fn read_csv_rows(path: &Path) -> Result<(Vec<String>, Vec<Vec<String>>)> {
+pub(crate) fn read_csv_rows(path: &Path) -> Result<(Vec<String>, Vec<Vec<String>>)> {
     let mut r = csv::Reader::from_path(path).map_err(|e| Error::Trial(format!("{}: {e}", path.display())))?;
     let h = r
         .headers()
@@ -506,7 +506,7 @@ pub fn merge(
         rep.ok.push(t.id.clone());
         g.summary.push(summary_row(&t.id, &r, &run));
         g.add_cycle_rows(&t.id, &dir);
-        g.add_curves(&dir, "")?;
+        g.add_curves(&dir)?;
     }
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     let p = out.join("summary.csv");
@@ -527,24 +527,19 @@ pub fn merge(
     Ok(rep)
 }
 
-/// The cycles of a batch output's finished trials (their `cycles/` tables) as session
-/// curves, with the mean toe off per side: what a report draws. `segments`: the independent
-/// segments' (Plug-in Gait) cycle tables instead of the multibody model's.
-pub fn load_curves(out: &Path, segments: bool) -> Result<crate::plot::SessionCurves> {
+/// The cycles of a batch output's finished trials as session curves, with the mean toe off
+/// per side: the multibody model's (`cycles/<table>_<side>.csv`) and the independent
+/// segments' (`cycles/<table>_segments_<side>.csv`), read in one pass: what a report draws.
+pub fn load_curves(out: &Path) -> Result<[crate::plot::SessionCurves; 2]> {
     let mut g = Gathered::default();
     for t in read_tasks(out)? {
         let dir = out.join(&t.id);
         if dir.join("report.json").is_file() {
             g.add_cycle_rows(&t.id, &dir);
-            g.add_curves(&dir, if segments { "_segments" } else { "" })?;
+            g.add_curves(&dir)?;
         }
     }
-    let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
-    Ok(crate::plot::SessionCurves {
-        toe_off_pct: [mean(&g.toe_offs[0]), mean(&g.toe_offs[1])],
-        trials: g.trials_with_cycles,
-        curves: g.curves,
-    })
+    Ok(g.session_curves())
 }
 
 /// The tasks of a batch output (tasks.tsv).
@@ -559,8 +554,11 @@ struct Gathered {
     cycle_rows: Vec<Vec<String>>,
     cycle_header: Option<Vec<String>>,
     curves: BTreeMap<(TableKind, Side), SideCurves>,
+    /// The independent segments' cycles.
+    segment_curves: BTreeMap<(TableKind, Side), SideCurves>,
     toe_offs: [Vec<f64>; 2],
     trials_with_cycles: usize,
+    trials_with_segment_cycles: usize,
 }
 
 /// The summary row of a trial without results: failed (with its reason) or missing.
@@ -632,25 +630,51 @@ impl Gathered {
             }
         }
     }
-    /// A trial's per-cycle curves of every table and side (of the multibody model, or with
-    /// `model` = "_segments" of the independent segments).
-    fn add_curves(&mut self, dir: &Path, model: &str) -> Result<()> {
-        let mut any = false;
-        for kind in TableKind::ALL {
-            for side in [Side::Right, Side::Left] {
-                let p = dir
-                    .join("cycles")
-                    .join(format!("{}{model}_{}.csv", kind.key(), side.name()));
-                if !p.is_file() {
-                    continue;
+    /// A trial's per-cycle curves of every table and side, of the multibody model and of the
+    /// independent segments.
+    fn add_curves(&mut self, dir: &Path) -> Result<()> {
+        let mut any = [false; 2];
+        for (m, model) in ["", "_segments"].iter().enumerate() {
+            for kind in TableKind::ALL {
+                for side in [Side::Right, Side::Left] {
+                    let p = dir
+                        .join("cycles")
+                        .join(format!("{}{model}_{}.csv", kind.key(), side.name()));
+                    if !p.is_file() {
+                        continue;
+                    }
+                    let s = crate::export::cycles::read_side_curves(&p)?;
+                    any[m] |= !s.cycles.is_empty();
+                    let map = if m == 0 {
+                        &mut self.curves
+                    } else {
+                        &mut self.segment_curves
+                    };
+                    map.entry((kind, side)).or_default().extend(s);
                 }
-                let s = crate::export::cycles::read_side_curves(&p)?;
-                any |= !s.cycles.is_empty();
-                self.curves.entry((kind, side)).or_default().extend(s);
             }
         }
-        self.trials_with_cycles += usize::from(any);
+        self.trials_with_cycles += usize::from(any[0]);
+        self.trials_with_segment_cycles += usize::from(any[1]);
         Ok(())
+    }
+    /// The multibody model's and the independent segments' session curves, with the mean
+    /// toe off per side.
+    fn session_curves(self) -> [crate::plot::SessionCurves; 2] {
+        let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+        let toe_off_pct = [mean(&self.toe_offs[0]), mean(&self.toe_offs[1])];
+        [
+            crate::plot::SessionCurves {
+                curves: self.curves,
+                toe_off_pct,
+                trials: self.trials_with_cycles,
+            },
+            crate::plot::SessionCurves {
+                curves: self.segment_curves,
+                toe_off_pct,
+                trials: self.trials_with_segment_cycles,
+            },
+        ]
     }
 }
 
@@ -704,10 +728,11 @@ fn write_curves(
     g: Gathered,
     rep: &mut MergeReport,
 ) -> Result<()> {
-    let (curves, toe_offs, trials_with_cycles) = (g.curves, g.toe_offs, g.trials_with_cycles);
+    let [session, segments] = g.session_curves();
+    let curves = &session.curves;
     let ndir = out.join("normalized");
     std::fs::create_dir_all(&ndir).map_err(|e| Error::io(&ndir, e))?;
-    for ((kind, side), s) in &curves {
+    for ((kind, side), s) in curves {
         if s.cycles.is_empty() {
             continue;
         }
@@ -723,23 +748,16 @@ fn write_curves(
     if let Some(n) = normative {
         // The independent segments' curves when every trial has them (what normative sets
         // and other labs score), as the report does.
-        let segments = load_curves(out, true)?;
-        let (c, model) = if segments.trials > 0 && segments.trials == trials_with_cycles {
+        let (c, model) = if segments.covers(&session) {
             (&segments.curves, "segments")
         } else {
-            (&curves, "multibody")
+            (curves, "multibody")
         };
         let g = crate::gps::compute(c, n)?;
         let p = out.join("gps.csv");
         crate::gps::write_csv(&p, &g, model)?;
         rep.files.push(p);
     }
-    let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
-    let session = crate::plot::SessionCurves {
-        curves,
-        toe_off_pct: [mean(&toe_offs[0]), mean(&toe_offs[1])],
-        trials: trials_with_cycles,
-    };
     let title = out
         .file_name()
         .map_or("batch".to_string(), |n| n.to_string_lossy().to_string());

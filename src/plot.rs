@@ -393,6 +393,12 @@ pub struct SessionCurves {
 }
 
 impl SessionCurves {
+    /// These (the independent segments') curves cover every trial that `multibody` has
+    /// cycles of: then they are the ones scored and drawn (the one rule of the report,
+    /// gps.csv and the TUI's session view).
+    pub fn covers(&self, multibody: &SessionCurves) -> bool {
+        self.trials > 0 && self.trials == multibody.trials
+    }
     /// Every cycle's curve of one variable on one side (`knee_flexion`; gaitlab's sign).
     pub fn variable(&self, table: crate::cycles::TableKind, side: crate::trial::Side, variable: &str) -> Vec<&[f64]> {
         let Some(sc) = self.curves.get(&(table, side)) else {

@@ -18,15 +18,7 @@ fn temp(name: &str) -> PathBuf {
     d
 }
 
-fn csv_rows(p: &Path) -> (Vec<String>, Vec<Vec<String>>) {
-    let mut r = csv::Reader::from_path(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
-    let h = r.headers().unwrap().iter().map(str::to_string).collect();
-    let rows = r
-        .records()
-        .map(|x| x.unwrap().iter().map(str::to_string).collect())
-        .collect();
-    (h, rows)
-}
+use common::csv_rows;
 
 /// The six trials: the five fixture manifests and a C3D that cannot be read (walking2.c3d
 /// cut short, written to `dir`).

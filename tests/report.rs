@@ -30,15 +30,7 @@ fn temp(name: &str) -> PathBuf {
     p
 }
 
-fn csv_rows(p: &Path) -> (Vec<String>, Vec<Vec<String>>) {
-    let mut r = csv::Reader::from_path(p).unwrap();
-    let h = r.headers().unwrap().iter().map(str::to_string).collect();
-    let rows = r
-        .records()
-        .map(|x| x.unwrap().iter().map(str::to_string).collect())
-        .collect();
-    (h, rows)
-}
+use common::csv_rows;
 
 /// The normative mean of the Free group at 0, 2 … 100 % from the long CSV.
 fn normative_means(path: &Path) -> std::collections::HashMap<String, Vec<f64>> {

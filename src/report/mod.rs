@@ -65,31 +65,19 @@ pub struct Session {
     pub model: (ReportModel, String),
 }
 
+/// A CSV's header and rows; empty when the file is missing or unreadable (its section then
+/// says there is nothing).
 fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
-    let Ok(mut r) = csv::Reader::from_path(path) else {
-        return (Vec::new(), Vec::new());
-    };
-    let h = r
-        .headers()
-        .map(|h| h.iter().map(str::to_string).collect())
-        .unwrap_or_default();
-    let rows = r
-        .records()
-        .filter_map(|x| x.ok())
-        .map(|x| x.iter().map(str::to_string).collect())
-        .collect();
-    (h, rows)
+    crate::batch::read_csv_rows(path).unwrap_or_default()
 }
 
 /// The curves of the model asked for (Auto: the segments' when they cover every trial with
 /// cycles), and the sentence that says which.
 fn model_curves(dir: &Path, model: ReportModel) -> Result<(SessionCurves, (ReportModel, String))> {
-    let multibody = crate::batch::load_curves(dir, false)?;
-    let segments = crate::batch::load_curves(dir, true)?;
+    let [multibody, segments] = crate::batch::load_curves(dir)?;
+    let covers = segments.covers(&multibody);
     let seg = |why: String| -> Result<(SessionCurves, (ReportModel, String))> {
-        let mut s = segments.clone();
-        s.toe_off_pct = multibody.toe_off_pct;
-        Ok((s, (ReportModel::Segments, why)))
+        Ok((segments.clone(), (ReportModel::Segments, why)))
     };
     match model {
         ReportModel::Segments => seg(format!(
@@ -100,7 +88,7 @@ fn model_curves(dir: &Path, model: ReportModel) -> Result<(SessionCurves, (Repor
             multibody,
             (ReportModel::Multibody, "Curves of the multibody model, as asked.".into()),
         )),
-        ReportModel::Auto if segments.trials > 0 && segments.trials == multibody.trials => seg(
+        ReportModel::Auto if covers => seg(
             "Curves of the independent segments (Plug-in Gait): every trial has them, and they are what the normative sets and other labs use (--model multibody gives the multibody model's)."
                 .into(),
         ),

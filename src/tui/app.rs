@@ -1093,7 +1093,7 @@ impl App {
             .collect();
         if !segments.is_empty() && segments.len() == included.len() {
             let s = gaitlab::plot::session_curves_segments(&segments, multibody.toe_off_pct);
-            if s.trials == multibody.trials {
+            if s.covers(&multibody) {
                 return (s, "Plug-in Gait segments");
             }
         }

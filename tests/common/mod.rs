@@ -162,3 +162,14 @@ pub fn renamed_subject01(dir: &std::path::Path) -> Option<PathBuf> {
     std::fs::copy(src.join("subject01_walk1_grf.mot"), dir.join("subject01_walk1_grf.mot")).unwrap();
     Some(dir.join("subject01_walk1.trc"))
 }
+
+/// A CSV's header and rows as text (panics naming the file when it cannot be read).
+pub fn csv_rows(p: &std::path::Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let mut r = csv::Reader::from_path(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    let h = r.headers().unwrap().iter().map(str::to_string).collect();
+    let rows = r
+        .records()
+        .map(|x| x.unwrap().iter().map(str::to_string).collect())
+        .collect();
+    (h, rows)
+}
