@@ -290,6 +290,45 @@ pub struct CostAgreement {
     pub count_min_max_at_least_0_8: usize,
     /// Mean Pearson r over the channels.
     pub mean_r: f64,
+    /// What was compared with the EMG: "activation" (frame by frame) or "excitation"
+    /// (whole-cycle solve).
+    pub signal: &'static str,
+    /// Channels the solution tracked (EMG-informed mode): their scores above are not
+    /// independent of their EMG; `holdout` has the ones that are.
+    pub tracked: Vec<String>,
+    /// Leave-one-channel-out scores (`emg_holdout`).
+    pub holdout: Option<HoldoutAgreement>,
+}
+
+/// Each held-out channel scored from the EMG-informed run that did not track it.
+#[derive(Debug, Clone, Serialize)]
+pub struct HoldoutAgreement {
+    pub agreement: Vec<MuscleAgreement>,
+    pub mean_on_off: f64,
+    pub count_at_least_0_8: usize,
+    pub mean_on_off_min_max: f64,
+    pub mean_r: f64,
+}
+
+impl HoldoutAgreement {
+    /// Summary of held-out channels' rows.
+    pub fn of(agreement: Vec<MuscleAgreement>) -> HoldoutAgreement {
+        let mean = |get: fn(&MuscleAgreement) -> f64| {
+            let v: Vec<f64> = agreement.iter().map(get).filter(|v| v.is_finite()).collect();
+            if v.is_empty() {
+                f64::NAN
+            } else {
+                v.iter().sum::<f64>() / v.len() as f64
+            }
+        };
+        HoldoutAgreement {
+            mean_on_off: mean(|a| a.on_off),
+            count_at_least_0_8: agreement.iter().filter(|a| a.on_off >= 0.8).count(),
+            mean_on_off_min_max: mean(|a| a.on_off_min_max),
+            mean_r: mean(|a| a.r),
+            agreement,
+        }
+    }
 }
 
 /// EMG of a run: envelopes at the analysed frames and, per cost, the agreement.
@@ -562,6 +601,9 @@ pub fn agree(
         count_min_max_at_least_0_8: min_max.iter().filter(|v| **v >= 0.8).count(),
         mean_r: mean(&r),
         agreement: rows,
+        signal: "activation",
+        tracked: Vec::new(),
+        holdout: None,
     }
 }
 

@@ -84,6 +84,9 @@ pub enum Code {
     OptimizationSkipped,
     /// Compliant tendons: the fixed point over the cycle did not settle.
     TendonNotConverged,
+    /// The whole-cycle solve did less than asked: no solution (the frames solved one by
+    /// one), rigid tendons instead of compliant ones, or no EMG to track.
+    CycleSolveFallback,
     /// A leg with muscles in stance off the force plates: its ground reaction is missing.
     UnmeasuredStance,
     /// Muscle volumes (and so F0) from a stature estimated from the legs: no height given.

@@ -1,5 +1,5 @@
 //! Muscle outputs: moment_arms.csv, activations_<cost>.csv, muscle_forces_<cost>.csv,
-//! so_status_<cost>.csv and the `so` / `muscles` sections of report.json.
+//! excitations_<cost>.csv (whole-cycle solve), so_status_<cost>.csv and the `so` / `muscles` sections of report.json.
 
 use crate::error::{Error, Result};
 use crate::io::write_csv;
@@ -52,12 +52,17 @@ pub fn write_muscles(dir: &Path, r: &Results) -> Result<Vec<PathBuf>> {
             ("activations", |f| &f.activations),
             ("muscle_forces", |f| &f.fibre_force_n),
         ];
+        let excitations = so.excitations.as_ref();
+        let tables = tables
+            .iter()
+            .map(|(stem, values)| (*stem, so.frames.iter().map(|f| values(f).to_vec()).collect::<Vec<_>>()))
+            .chain(excitations.map(|e| ("excitations", e.clone())));
         for (stem, values) in tables {
             let p = dir.join(format!("{stem}_{c}.csv"));
             // A muscle crossing a joint QA masks at a frame is an empty cell there.
-            let rows = so.frames.iter().enumerate().map(|(n, f)| {
+            let rows = values.iter().enumerate().map(|(n, f)| {
                 let mut row = vec![m.times[n], m.cycle_pct[n]];
-                row.extend(values(f).iter().zip(&geo.set.muscles).map(|(&v, mu)| {
+                row.extend(f.iter().zip(&geo.set.muscles).map(|(&v, mu)| {
                     if r.kinetics_mask.any(n, &mu.crossed_joints) {
                         f64::NAN
                     } else {
@@ -272,6 +277,12 @@ pub(crate) fn report_sections(r: &Results, v: &mut Value) {
                 "f0_scale": res.muscle_settings.f0_scale,
                 "fibre_length_range": fibre_range_solved(&geo.set, res),
                 "solver": format!("clarabel {CLARABEL_VERSION}"),
+                // `frames` (each frame alone) or `cycle` (one problem, activation dynamics).
+                "solve": if res.cycle.is_some() { "cycle" } else { "frames" },
+                "cycle": res.cycle,
+                "emg_informed": res.cycle.as_ref().map(|_| res.settings.emg_tracking()),
+                "emg_holdout": res.cycle.as_ref().map(|_| res.settings.emg_holdout),
+                "holdout_runs": res.holdout.iter().map(|h| &h.report).collect::<Vec<_>>(),
             }),
         );
     }

@@ -193,6 +193,12 @@ fn emg_report(v: &mut Value, r: &Results) {
                 "mean_on_off_min_max": a.mean_on_off_min_max,
                 "count_min_max_at_least_0_8": a.count_min_max_at_least_0_8,
                 "mean_r": a.mean_r,
+                "signal": a.signal,
+                "tracked": a.tracked,
+                "holdout": a.holdout,
+                "holdout_mean_on_off": a.holdout.as_ref().map(|h| h.mean_on_off),
+                "holdout_mean_on_off_min_max": a.holdout.as_ref().map(|h| h.mean_on_off_min_max),
+                "holdout_mean_r": a.holdout.as_ref().map(|h| h.mean_r),
             });
         }
         v["emg"] = o;

@@ -1,5 +1,8 @@
-//! Optimization stages: the static optimization of the right-leg muscles.
+//! Optimization stages: the muscles of the leg(s) frame by frame (static optimization) or
+//! over the whole cycle with activation dynamics.
 
+pub mod cycle;
 pub mod static_opt;
 
-pub use static_opt::{Cost, CostChoice, CubicCone, SoFrame, SoResult, SoSettings, SoStatus};
+pub use cycle::{CycleReport, CycleSolver, TrackedChannel};
+pub use static_opt::{Cost, CostChoice, CubicCone, HoldoutRun, SoFrame, SoResult, SoSettings, SoStatus};

@@ -59,7 +59,7 @@ impl Cost {
     }
 }
 
-pub use crate::settings::{AnkleDofs, CostChoice, CubicCone, SinmfForces, SoSettings};
+pub use crate::settings::{AnkleDofs, CostChoice, CubicCone, EmgHoldout, SinmfForces, SoSettings, SolveMode};
 
 impl CostChoice {
     /// The costs to solve.
@@ -202,6 +202,30 @@ pub struct SoResult {
     pub frames: Vec<SoFrame>,
     /// The compliant-tendon iterations (None with rigid tendons).
     pub tendon: Option<TendonIterations>,
+    /// Whole-cycle solve (`solve = cycle`): how it went.
+    pub cycle: Option<super::cycle::CycleReport>,
+    /// Whole-cycle solve: excitation per frame and muscle (activations lag them).
+    pub excitations: Option<Vec<Vec<f64>>>,
+    /// `emg_holdout = all`: per EMG channel, the excitations of the run that did not track it.
+    pub holdout: Vec<HoldoutRun>,
+}
+
+/// One leave-one-channel-out run of the EMG-informed mode.
+#[derive(Debug, Clone)]
+pub struct HoldoutRun {
+    pub channel: String,
+    pub excitations: Vec<Vec<f64>>,
+    pub report: super::cycle::CycleReport,
+}
+
+impl SoResult {
+    /// What EMG is compared with: the excitations of a whole-cycle solve, else the activations.
+    pub fn emg_signal(&self) -> Vec<Vec<f64>> {
+        match &self.excitations {
+            Some(e) => e.clone(),
+            None => self.frames.iter().map(|f| f.activations.clone()).collect(),
+        }
+    }
 }
 
 impl SoResult {
@@ -321,22 +345,22 @@ enum Objective {
 }
 
 /// CSC builder that keeps every pushed entry (also zeros) so the pattern is fixed.
-struct Csc {
+pub(crate) struct Csc {
     m: usize,
     cols: Vec<Vec<(usize, f64)>>,
 }
 
 impl Csc {
-    fn new(m: usize, n: usize) -> Csc {
+    pub(crate) fn new(m: usize, n: usize) -> Csc {
         Csc {
             m,
             cols: vec![Vec::new(); n],
         }
     }
-    fn push(&mut self, row: usize, col: usize, v: f64) {
+    pub(crate) fn push(&mut self, row: usize, col: usize, v: f64) {
         self.cols[col].push((row, v));
     }
-    fn build(mut self) -> CscMatrix<f64> {
+    pub(crate) fn build(mut self) -> CscMatrix<f64> {
         let n = self.cols.len();
         let mut colptr = Vec::with_capacity(n + 1);
         let (mut rowval, mut nzval) = (Vec::new(), Vec::new());
@@ -613,46 +637,17 @@ impl<'a> StaticOptimizer<'a> {
     pub fn frame(&mut self, input: &FrameInput) -> Result<SoFrame> {
         let geo = self.geo;
         let (nm, nd) = (geo.set.muscles.len(), geo.dofs.len());
-        let h = hill_frame_stretched(geo, input.geometry, &self.muscle_settings, input.tendon_stretch);
-        let full = reduced(geo, input.geometry, &h, input.lambda);
-        // DOFs the joint carries: their rows are 0 = 0 (the pattern stays fixed).
-        let carried: Vec<bool> = geo
-            .dofs
-            .iter()
-            .map(|d| self.settings.ankle_dofs.carried_by_joint(&d.name))
-            .collect();
-        let mut red = full.clone();
-        for (k, _) in carried.iter().enumerate().filter(|(_, c)| **c) {
-            red.tau[k] = 0.0;
-            red.e.row_mut(k).fill(0.0);
-        }
-        let ans = self.main.solve(&red, &h)?;
-        let driver_torque_nm: Vec<f64> = geo.dofs.iter().map(|d| -d.sign * input.lambda[d.row]).collect();
+        let fp = frame_problem(geo, input, &self.settings, &self.muscle_settings);
+        let ans = self.main.solve(&fp.red, &fp.h)?;
         let solved = matches!(ans.status, SolverStatus::Solved | SolverStatus::AlmostSolved);
         let infeasible = matches!(
             ans.status,
             SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible
         );
-        let mut out = SoFrame {
-            status: SoStatus::SolverFailure,
-            solver_status: SolverReport {
-                status: ans.status,
-                retried: ans.retried,
-                polished: false,
-            },
-            iterations: ans.iterations,
-            objective: f64::NAN,
-            activations: vec![f64::NAN; nm],
-            fibre_force_n: vec![f64::NAN; nm],
-            tendon_force_n: vec![f64::NAN; nm],
-            fibre_length_norm: h.fibre_length_norm.clone(),
-            reserve_nm: vec![0.0; nd],
-            driver_torque_nm,
-            joint_carried_nm: vec![0.0; nd],
-            equation_residual_rel: f64::NAN,
-            saturated: Vec::new(),
-            unmet: Vec::new(),
-            lambda: None,
+        let mut report = SolverReport {
+            status: ans.status,
+            retried: ans.retried,
+            polished: false,
         };
         if solved {
             let mut a: Vec<f64> = ans.x[..nm].iter().map(|v| v.clamp(0.0, 1.0)).collect();
@@ -661,11 +656,12 @@ impl<'a> StaticOptimizer<'a> {
             } else {
                 vec![0.0; nd]
             };
+            let mut iterations = ans.iterations;
             // Large reserves dominate the objective and leave the muscle sharing below the
             // solver's resolution: re-solve the muscles alone for the load left once the
             // reserves are fixed (same optimum, resolved). Kept only if it solves.
             if r.iter().any(|x| x.abs() > self.settings.reserve_threshold_nm) {
-                let mut rest = red.clone();
+                let mut rest = fp.red.clone();
                 for k in 0..nd {
                     rest.tau[k] -= r[k];
                 }
@@ -674,54 +670,30 @@ impl<'a> StaticOptimizer<'a> {
                 let p = self
                     .polish
                     .get_or_insert_with(|| Problem::new(Objective::Cost(cost), false, nm, nd, &settings));
-                let pa = p.solve(&rest, &h)?;
+                let pa = p.solve(&rest, &fp.h)?;
                 if matches!(pa.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
                     a = pa.x[..nm].iter().map(|v| v.clamp(0.0, 1.0)).collect();
-                    out.iterations += pa.iterations;
-                    out.solver_status.polished = true;
+                    iterations += pa.iterations;
+                    report.polished = true;
                 }
             }
-            out.reserve_nm = geo.dofs.iter().zip(&r).map(|(d, r)| -d.sign * r).collect();
-            for m in 0..nm {
-                let active = a[m] * h.f0_n[m] * h.flv[m];
-                out.fibre_force_n[m] = active + h.passive_n[m];
-                out.tendon_force_n[m] = out.fibre_force_n[m] * h.cos_alpha[m];
-                if a[m] >= 0.999 {
-                    out.saturated.push(m);
-                }
-            }
-            out.objective = objective(self.cost, &self.settings, &a, &h);
-            // Back-substitution of the free multipliers and the full equations of motion.
-            let g = input.geometry;
-            let tension: DVector<f64> =
-                DVector::from_iterator(nm, (0..nm).map(|m| h.row_scale_n[m] * a[m] + h.passive_path_n[m]));
-            let mut lambda = input.lambda - &g.partials * &tension;
-            let ea = &full.e * DVector::from_column_slice(&a);
-            for (k, d) in geo.dofs.iter().enumerate() {
-                let joint = if carried[k] { full.tau[k] - ea[k] } else { 0.0 };
-                out.joint_carried_nm[k] = -d.sign * joint;
-                lambda[d.row] = r[k] + joint;
-            }
-            let residual = input.jacobian.tr_mul(&lambda) + g.jacobian.tr_mul(&tension) - input.rhs;
-            out.equation_residual_rel = residual.amax() / input.rhs.amax().max(1e-12);
-            out.lambda = Some(lambda);
-            out.activations = a;
-            let needs = out
-                .reserve_nm
-                .iter()
-                .any(|r| r.abs() > self.settings.reserve_threshold_nm);
-            out.status = if needs {
-                SoStatus::SolvedWithReserves
-            } else {
-                SoStatus::Solved
-            };
-        } else if infeasible {
+            return Ok(finished_frame(
+                geo,
+                input,
+                &fp,
+                (self.cost, &self.settings),
+                (a, r),
+                (report, iterations),
+            ));
+        }
+        let mut out = unsolved_frame(geo, &fp, report, ans.iterations);
+        if infeasible {
             out.status = SoStatus::Infeasible;
             // Which equations cannot be met: the smallest reserves that make it feasible.
             let rest = self
                 .restoration
                 .get_or_insert_with(|| Problem::new(Objective::Restoration, true, nm, nd, &self.settings));
-            let ra = rest.solve(&red, &h)?;
+            let ra = rest.solve(&fp.red, &fp.h)?;
             if matches!(ra.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
                 for (k, d) in geo.dofs.iter().enumerate() {
                     let torque = -d.sign * ra.x[nm + k];
@@ -734,6 +706,120 @@ impl<'a> StaticOptimizer<'a> {
         }
         Ok(out)
     }
+}
+
+/// A frame's muscle problem: its Hill quantities, its reduced equations (all DOFs, and with
+/// the rows of the DOFs the joint carries emptied: 0 = 0, so the pattern stays fixed).
+pub(crate) struct FrameProblem {
+    pub h: HillFrame,
+    pub full: Reduced,
+    pub red: Reduced,
+    pub carried: Vec<bool>,
+    /// The determinate driver torque per DOF, clinical sign (N·m).
+    pub driver_torque_nm: Vec<f64>,
+}
+
+/// Build a frame's muscle problem.
+pub(crate) fn frame_problem(
+    geo: &MuscleGeometry,
+    input: &FrameInput,
+    s: &SoSettings,
+    ms: &MuscleSettings,
+) -> FrameProblem {
+    let h = hill_frame_stretched(geo, input.geometry, ms, input.tendon_stretch);
+    let full = reduced(geo, input.geometry, &h, input.lambda);
+    let carried: Vec<bool> = geo
+        .dofs
+        .iter()
+        .map(|d| s.ankle_dofs.carried_by_joint(&d.name))
+        .collect();
+    let mut red = full.clone();
+    for (k, _) in carried.iter().enumerate().filter(|(_, c)| **c) {
+        red.tau[k] = 0.0;
+        red.e.row_mut(k).fill(0.0);
+    }
+    let driver_torque_nm = geo.dofs.iter().map(|d| -d.sign * input.lambda[d.row]).collect();
+    FrameProblem {
+        h,
+        full,
+        red,
+        carried,
+        driver_torque_nm,
+    }
+}
+
+/// A frame without a solution (status solver failure until the caller knows better).
+pub(crate) fn unsolved_frame(
+    geo: &MuscleGeometry,
+    fp: &FrameProblem,
+    report: SolverReport,
+    iterations: u32,
+) -> SoFrame {
+    let (nm, nd) = (geo.set.muscles.len(), geo.dofs.len());
+    SoFrame {
+        status: SoStatus::SolverFailure,
+        solver_status: report,
+        iterations,
+        objective: f64::NAN,
+        activations: vec![f64::NAN; nm],
+        fibre_force_n: vec![f64::NAN; nm],
+        tendon_force_n: vec![f64::NAN; nm],
+        fibre_length_norm: fp.h.fibre_length_norm.clone(),
+        reserve_nm: vec![0.0; nd],
+        driver_torque_nm: fp.driver_torque_nm.clone(),
+        joint_carried_nm: vec![0.0; nd],
+        equation_residual_rel: f64::NAN,
+        saturated: Vec::new(),
+        unmet: Vec::new(),
+        lambda: None,
+    }
+}
+
+/// A solved frame from its activations `a` and reserves `r` (driver sign): forces, the
+/// moments the joint carries, the free multipliers by back-substitution and the residual of
+/// the full equations of motion.
+pub(crate) fn finished_frame(
+    geo: &MuscleGeometry,
+    input: &FrameInput,
+    fp: &FrameProblem,
+    (cost, settings): (Cost, &SoSettings),
+    (a, r): (Vec<f64>, Vec<f64>),
+    (report, iterations): (SolverReport, u32),
+) -> SoFrame {
+    let nm = geo.set.muscles.len();
+    let h = &fp.h;
+    let mut out = unsolved_frame(geo, fp, report, iterations);
+    out.reserve_nm = geo.dofs.iter().zip(&r).map(|(d, r)| -d.sign * r).collect();
+    for m in 0..nm {
+        let active = a[m] * h.f0_n[m] * h.flv[m];
+        out.fibre_force_n[m] = active + h.passive_n[m];
+        out.tendon_force_n[m] = out.fibre_force_n[m] * h.cos_alpha[m];
+        if a[m] >= 0.999 {
+            out.saturated.push(m);
+        }
+    }
+    out.objective = objective(cost, settings, &a, h);
+    let g = input.geometry;
+    let tension: DVector<f64> =
+        DVector::from_iterator(nm, (0..nm).map(|m| h.row_scale_n[m] * a[m] + h.passive_path_n[m]));
+    let mut lambda = input.lambda - &g.partials * &tension;
+    let ea = &fp.full.e * DVector::from_column_slice(&a);
+    for (k, d) in geo.dofs.iter().enumerate() {
+        let joint = if fp.carried[k] { fp.full.tau[k] - ea[k] } else { 0.0 };
+        out.joint_carried_nm[k] = -d.sign * joint;
+        lambda[d.row] = r[k] + joint;
+    }
+    let residual = input.jacobian.tr_mul(&lambda) + g.jacobian.tr_mul(&tension) - input.rhs;
+    out.equation_residual_rel = residual.amax() / input.rhs.amax().max(1e-12);
+    out.lambda = Some(lambda);
+    out.activations = a;
+    let needs = out.reserve_nm.iter().any(|r| r.abs() > settings.reserve_threshold_nm);
+    out.status = if needs {
+        SoStatus::SolvedWithReserves
+    } else {
+        SoStatus::Solved
+    };
+    out
 }
 
 /// The factor k of muscle m's activation in the solver's SINMF term (k a)²: F0 f_LV / F_ref
@@ -858,6 +944,9 @@ pub fn solve(
         muscle_settings: *ms,
         frames,
         tendon: (ms.tendon == hill::Tendon::Compliant).then_some(tendon),
+        cycle: None,
+        excitations: None,
+        holdout: Vec::new(),
     })
 }
 
@@ -948,6 +1037,81 @@ fn tendon_stretches(
         .collect()
 }
 
+/// What a whole-cycle solve needs besides the frames.
+#[derive(Debug, Clone, Default)]
+pub struct WholeCycle {
+    /// The stride's period (s); None for a stance (free ends).
+    pub period_s: Option<f64>,
+    /// EMG the EMG-informed mode tracks (empty: none mapped, or the mode off).
+    pub tracked: Vec<super::cycle::TrackedChannel>,
+}
+
+/// The whole-cycle solve; when clarabel finds no solution of the whole cycle, the frames are
+/// solved one by one instead and a warning says so (one bad frame does not sink the others).
+#[allow(clippy::too_many_arguments)]
+fn cycle_or_frames(
+    ctx: &crate::context::Context,
+    geo: &MuscleGeometry,
+    motion: &crate::kinematics::Motion,
+    dynamics: &crate::dynamics::inverse::Dynamics,
+    cost: Cost,
+    (s, ms): (&SoSettings, &MuscleSettings),
+    whole: &WholeCycle,
+    warnings: &mut Vec<crate::warning::Warning>,
+) -> Result<SoResult> {
+    use crate::context::Stage;
+    use crate::warning::{Code, Warning};
+    if ms.tendon == hill::Tendon::Compliant {
+        warnings.push(Warning::new(
+            Stage::Optimization,
+            Code::CycleSolveFallback,
+            format!(
+                "whole-cycle solve ({}): tendons taken as rigid (the compliant-tendon iteration is frame by frame only)",
+                cost.key()
+            ),
+        ));
+    }
+    let tracked: &[super::cycle::TrackedChannel] = if s.emg_tracking() { &whole.tracked } else { &[] };
+    if s.emg_tracking() && tracked.is_empty() {
+        warnings.push(Warning::new(
+            Stage::Optimization,
+            Code::CycleSolveFallback,
+            format!(
+                "EMG-informed solve ({}): no EMG channel of this trial maps to the model's muscles; solved without EMG",
+                cost.key()
+            ),
+        ));
+    }
+    let rigid = MuscleSettings {
+        tendon: hill::Tendon::Rigid,
+        ..*ms
+    };
+    let so = super::cycle::solve(geo, motion, dynamics, cost, s, &rigid, whole.period_s, tracked)?;
+    let solved = so
+        .frames
+        .iter()
+        .all(|f| f.status != SoStatus::SolverFailure && f.status != SoStatus::Infeasible);
+    if solved {
+        return Ok(so);
+    }
+    let status = so
+        .cycle
+        .as_ref()
+        .map(|c| c.solver_status.to_string())
+        .unwrap_or_default();
+    warnings.push(Warning::new(
+        Stage::Optimization,
+        Code::CycleSolveFallback,
+        format!(
+            "whole-cycle solve ({}): clarabel found no solution of the whole cycle ({status}); the frames were solved one by one (static optimization) instead",
+            cost.key()
+        ),
+    ));
+    let message = format!("{} frame by frame", cost.key().to_uppercase());
+    let mut prog = |done: usize, total: usize| ctx.tick(Stage::Optimization, done, total, 10, &message);
+    solve(geo, motion, dynamics, cost, s, ms, &mut prog)
+}
+
 /// One cost's result with its run time.
 #[derive(Debug, Clone)]
 pub struct CostRun {
@@ -962,8 +1126,8 @@ pub fn stage(
     geo: &MuscleGeometry,
     motion: &crate::kinematics::Motion,
     dynamics: Option<&crate::dynamics::inverse::Dynamics>,
-    s: &SoSettings,
-    ms: &MuscleSettings,
+    (s, ms): (&SoSettings, &MuscleSettings),
+    whole: &WholeCycle,
 ) -> Result<Vec<CostRun>> {
     use crate::context::Stage;
     use crate::warning::{Code, Warning};
@@ -982,9 +1146,19 @@ pub fn stage(
     let mut runs = Vec::new();
     for cost in s.cost.costs() {
         let t0 = std::time::Instant::now();
-        let message = format!("{} frame by frame", cost.key().to_uppercase());
-        let mut prog = |done: usize, total: usize| ctx.tick(Stage::Optimization, done, total, 10, &message);
-        let so = solve(geo, motion, dynamics, cost, s, ms, &mut prog)?;
+        let so = if s.whole_cycle() {
+            ctx.report(
+                Stage::Optimization,
+                0,
+                1,
+                format!("{} over the whole cycle", cost.key().to_uppercase()),
+            );
+            cycle_or_frames(ctx, geo, motion, dynamics, cost, (s, ms), whole, &mut warnings)?
+        } else {
+            let message = format!("{} frame by frame", cost.key().to_uppercase());
+            let mut prog = |done: usize, total: usize| ctx.tick(Stage::Optimization, done, total, 10, &message);
+            solve(geo, motion, dynamics, cost, s, ms, &mut prog)?
+        };
         let elapsed_ms = t0.elapsed().as_secs_f64() * 1e3;
         let (inf, fail) = (so.count(SoStatus::Infeasible), so.count(SoStatus::SolverFailure));
         let res = so.count(SoStatus::SolvedWithReserves);

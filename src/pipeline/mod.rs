@@ -207,8 +207,18 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
     if ctx.cancelled() {
         return Err(Error::Cancelled);
     }
-    optimize_in(&ctx, &mut results, settings)?;
-    emg_stage(trial, &mut results, settings);
+    if settings.optimization.emg_tracking() && trial.emg.is_some() {
+        // The EMG-informed solve reads the envelopes, which need the muscles: the geometry
+        // first (no cost), the EMG, then the solve (reusing the geometry).
+        let mut geometry_only = settings.clone();
+        geometry_only.optimization.cost = crate::optim::CostChoice::None;
+        optimize_in(&ctx, &mut results, &geometry_only)?;
+        emg_stage(trial, &mut results, settings);
+        optimize_in(&ctx, &mut results, settings)?;
+    } else {
+        optimize_in(&ctx, &mut results, settings)?;
+        emg_stage(trial, &mut results, settings);
+    }
     Ok(results)
 }
 
@@ -619,7 +629,10 @@ pub fn optimize_in(ctx: &Context, results: &mut Results, settings: &Settings) ->
     results.settings.muscles = settings.muscles;
     results.settings.optimization = settings.optimization;
     results.optimization.clear();
-    results.warnings.retain(|w| w.stage < Stage::Muscles);
+    // The EMG's own warnings stay with the EMG, which this does not re-read.
+    results
+        .warnings
+        .retain(|w| w.stage < Stage::Muscles || matches!(w.code, Code::EmgRefused | Code::EmgNoMvc));
     let Some(motion) = results.motion.as_ref() else {
         return Ok(());
     };
@@ -636,13 +649,22 @@ pub fn optimize_in(ctx: &Context, results: &mut Results, settings: &Settings) ->
         "muscles",
         ms_since(t0),
     );
+    let whole = crate::optim::static_opt::WholeCycle {
+        period_s: results
+            .prepared
+            .cycle
+            .as_ref()
+            .filter(|c| !c.is_stance())
+            .map(|c| c.end_s - c.start_s),
+        tracked: tracked_emg(results.emg.as_ref(), &geo),
+    };
     let runs = crate::optim::static_opt::stage(
         &ctx,
         &geo,
         motion,
         results.dynamics.as_ref(),
-        &settings.optimization,
-        &muscles,
+        (&settings.optimization, &muscles),
+        &whole,
     )?;
     results.timings_ms.retain(|k, _| !k.starts_with("optimization_"));
     for run in runs {
@@ -760,6 +782,66 @@ fn unmeasured_stance_warnings(prepared: &Prepared, motion: &Motion, legs: crate:
 }
 
 /// The EMG's agreement with each cost's activations (nothing without EMG).
+/// The EMG channels of `emg` that map to muscles of `geo`, for the EMG-informed solve.
+fn tracked_emg(
+    emg: Option<&crate::emg::EmgResults>,
+    geo: &crate::muscle::MuscleGeometry,
+) -> Vec<crate::optim::TrackedChannel> {
+    let Some(emg) = emg else {
+        return Vec::new();
+    };
+    emg.channels
+        .iter()
+        .filter_map(|c| {
+            let muscles: Vec<usize> = c
+                .muscles
+                .iter()
+                .filter_map(|m| geo.set.muscles.iter().position(|k| k.key == *m))
+                .collect();
+            (!muscles.is_empty() && c.envelope.len() == geo.frames.len()).then(|| crate::optim::TrackedChannel {
+                name: c.name.clone(),
+                muscles,
+                envelope: c.envelope.clone(),
+            })
+        })
+        .collect()
+}
+
+/// Leave-one-channel-out scores of an EMG-informed result: a named held-out channel from the
+/// main run, `all` from each channel's own run.
+fn holdout_agreement(
+    emg: &crate::emg::EmgResults,
+    so: &crate::optim::SoResult,
+    keys: &[String],
+    times: &[f64],
+    rate_hz: f64,
+) -> Option<crate::emg::HoldoutAgreement> {
+    use crate::settings::EmgHoldout;
+    let cost = so.cost.key();
+    let rows: Vec<crate::emg::MuscleAgreement> = match so.settings.emg_holdout {
+        EmgHoldout::None => return None,
+        EmgHoldout::Channel { .. } => {
+            let held = so.cycle.as_ref()?.held_out.clone();
+            crate::emg::agree(emg, cost, keys, &so.emg_signal(), times, rate_hz)
+                .agreement
+                .into_iter()
+                .filter(|a| held.contains(&a.channel))
+                .collect()
+        }
+        EmgHoldout::All => so
+            .holdout
+            .iter()
+            .filter_map(|run| {
+                crate::emg::agree(emg, cost, keys, &run.excitations, times, rate_hz)
+                    .agreement
+                    .into_iter()
+                    .find(|a| a.channel == run.channel)
+            })
+            .collect(),
+    };
+    Some(crate::emg::HoldoutAgreement::of(rows))
+}
+
 fn emg_agreement(results: &mut Results) {
     let (Some(emg), Some(m), Some(geo)) = (results.emg.as_mut(), results.motion.as_ref(), results.muscles.as_ref())
     else {
@@ -773,15 +855,22 @@ fn emg_agreement(results: &mut Results) {
         .optimization
         .iter()
         .map(|so| {
-            let act: Vec<Vec<f64>> = so.frames.iter().map(|f| f.activations.clone()).collect();
-            crate::emg::agree(
-                emg,
-                so.cost.key(),
-                &keys,
-                &act,
-                &m.times,
-                1.0 / (m.times[1] - m.times[0]).max(1e-9),
-            )
+            let rate_hz = 1.0 / (m.times[1] - m.times[0]).max(1e-9);
+            let mut a = crate::emg::agree(emg, so.cost.key(), &keys, &so.emg_signal(), &m.times, rate_hz);
+            // Leave-one-channel-out: each channel scored from the run that did not track it.
+            a.holdout = holdout_agreement(emg, so, &keys, &m.times, rate_hz);
+            if so.excitations.is_some() {
+                a.signal = "excitation";
+            }
+            if so.settings.emg_tracking() {
+                let held = so.cycle.as_ref().map(|c| c.held_out.clone()).unwrap_or_default();
+                a.tracked = tracked_emg(Some(emg), geo)
+                    .into_iter()
+                    .map(|c| c.name)
+                    .filter(|c| !held.contains(c))
+                    .collect();
+            }
+            a
         })
         .collect();
 }

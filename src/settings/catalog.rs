@@ -150,6 +150,28 @@ pub const ITEMS: &[Item] = &[
         &["sagittal", "all"],
         "Ankle DOFs the muscles balance: sagittal (the joint carries inversion and axial rotation, as gait2392) or all (the thesis)",
     ),
+    choice(
+        "optimization.solve",
+        "solve",
+        &["frames", "cycle"],
+        "How the muscles are solved: frames (each frame alone, static optimization: the thesis) or cycle (the whole cycle in one problem with activation dynamics; writes excitations_<cost>.csv)",
+    ),
+    Item {
+        switch: true,
+        ..item(
+            "optimization.emg_informed",
+            "emg-informed",
+            "Whole-cycle solve pulled toward the EMG: each mapped muscle's excitation tracks its channel's envelope × a fitted per-channel scale",
+        )
+    },
+    Item {
+        tui: false,
+        ..item(
+            "optimization.emg_holdout",
+            "emg-holdout",
+            "EMG-informed validation: a channel name (not tracked, scored from a run that did not see it) or all (every channel held out in turn; report.json emg.<cost>.holdout_mean_on_off)",
+        )
+    },
     item(
         "muscles.f0_scale",
         "f0-scale",

@@ -21,7 +21,9 @@ pub use export::ExportOptions;
 pub use kinematics::{DynamicsSettings, KinematicsSettings, KneeModel, ModelChoice, SegmentConstants, SegmentMarkers};
 pub use layers::{Effective, Layer, Layers, Origin, Source};
 pub use muscles::{Calibration, Curves, Legs, MuscleSettings, PathModel, Strength, Tendon};
-pub use optimization::{AnkleDofs, CostChoice, CubicCone, SinmfForces, SoSettings};
+pub use optimization::{
+    AnkleDofs, CostChoice, CostVariable, CubicCone, EmgHoldout, HOLDOUT_NAME_MAX, SinmfForces, SoSettings, SolveMode,
+};
 pub use signal::{CutoffConvention, QaSettings, SignalSettings};
 
 use crate::error::{Error, Result};

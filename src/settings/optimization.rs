@@ -76,6 +76,130 @@ pub struct SoSettings {
     pub ankle_dofs: AnkleDofs,
     /// What SINMF squares (see [`SinmfForces`]). Default the activations.
     pub sinmf_forces: SinmfForces,
+    /// How the frames are solved (see [`SolveMode`]). Default `frames`, the thesis'.
+    pub solve: SolveMode,
+    /// What the SINMF cost squares in a whole-cycle solve (see [`CostVariable`]). Default
+    /// excitation.
+    pub cost_variable: CostVariable,
+    /// Activation time constant τ_act of first-order activation dynamics (s; `solve = cycle`).
+    /// Default 0.015 (De Groote et al. 2016; Thelen 2003 uses the same).
+    pub activation_time_constant_s: f64,
+    /// Deactivation time constant τ_deact (s; `solve = cycle`). Default 0.060 (De Groote et
+    /// al. 2016; Thelen 2003: 0.050).
+    pub deactivation_time_constant_s: f64,
+    /// `solve = cycle` on a stride: the activations at the end of the cycle lead into its start
+    /// (periodic end conditions). A stance, or `off`, leaves both ends free. Default on.
+    pub periodic: bool,
+    /// A term pulls each EMG-mapped muscle's excitation toward its channel's envelope × a
+    /// per-channel scale that is itself a variable; a whole-cycle solve whatever `solve` says.
+    /// Default off.
+    pub emg_informed: bool,
+    /// Weight of the EMG tracking term, per muscle and frame, against Σ a² (or the CIAMS
+    /// stresses). Default 1.
+    pub emg_weight: f64,
+    /// Leave-one-channel-out validation of the EMG-informed mode: `none`, a channel name
+    /// (its tracking dropped, it is scored from a run that did not see it) or `all` (every
+    /// channel held out in turn); anything but `none` turns the EMG-informed mode on. Default
+    /// none.
+    pub emg_holdout: EmgHoldout,
+}
+
+/// How the muscle problem of a motion is solved.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum SolveMode {
+    /// Each frame alone (static optimization, the thesis' §5.4). Default.
+    #[default]
+    Frames,
+    /// Every frame of the cycle in one convex problem, with first-order activation dynamics
+    /// between frames (its linear bounds form) and excitations (`excitations_<cost>.csv`).
+    Cycle,
+}
+
+/// What a whole-cycle solve's SINMF cost is of (CIAMS is always of the activations: a stress).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum CostVariable {
+    /// Σ a² (as frame by frame): the optimum activates each muscle as late as its rate bound
+    /// allows, so its excitation is bang-bang (0, then 1) — the activations are right, the
+    /// excitations are not what a nervous system sends.
+    Activation,
+    /// Σ e² over the intervals (OpenSim Moco's MocoInverse, De Groote et al. 2016's effort):
+    /// smooth excitations leading smooth activations. e is concave in the rate, so each pass
+    /// fixes τ by the last pass's sign of ȧ, a majorizer of the true cost (passes until the
+    /// signs settle). Default.
+    #[default]
+    Excitation,
+}
+
+/// Longest channel name `emg_holdout` takes (bytes).
+pub const HOLDOUT_NAME_MAX: usize = 48;
+
+/// Which EMG channels an EMG-informed run holds out (a `Copy` value: the name is stored inline).
+#[derive(Clone, Copy, PartialEq, Eq, Default)]
+pub enum EmgHoldout {
+    #[default]
+    None,
+    /// Every channel in turn.
+    All,
+    /// One channel, by name.
+    Channel { len: u8, name: [u8; HOLDOUT_NAME_MAX] },
+}
+
+impl EmgHoldout {
+    /// Parse `none`, `all` or a channel name (at most [`HOLDOUT_NAME_MAX`] bytes).
+    pub fn parse(text: &str) -> std::result::Result<EmgHoldout, String> {
+        let t = text.trim();
+        match t.to_ascii_lowercase().as_str() {
+            "" | "none" | "off" => Ok(EmgHoldout::None),
+            "all" => Ok(EmgHoldout::All),
+            _ if t.len() > HOLDOUT_NAME_MAX => Err(format!(
+                "'{t}': expected none, all or an EMG channel name of at most {HOLDOUT_NAME_MAX} bytes"
+            )),
+            _ => {
+                let mut name = [0u8; HOLDOUT_NAME_MAX];
+                name[..t.len()].copy_from_slice(t.as_bytes());
+                Ok(EmgHoldout::Channel {
+                    len: t.len() as u8,
+                    name,
+                })
+            }
+        }
+    }
+    /// The held-out channel's name, when one is named.
+    pub fn channel(&self) -> Option<&str> {
+        match self {
+            EmgHoldout::Channel { len, name } => std::str::from_utf8(&name[..*len as usize]).ok(),
+            _ => None,
+        }
+    }
+    /// As written in settings: `none`, `all` or the name.
+    pub fn text(&self) -> &str {
+        match self {
+            EmgHoldout::None => "none",
+            EmgHoldout::All => "all",
+            EmgHoldout::Channel { .. } => self.channel().unwrap_or(""),
+        }
+    }
+}
+
+impl std::fmt::Debug for EmgHoldout {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "EmgHoldout({})", self.text())
+    }
+}
+
+impl Serialize for EmgHoldout {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        s.serialize_str(self.text())
+    }
+}
+
+impl<'de> Deserialize<'de> for EmgHoldout {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        let text = String::deserialize(d)?;
+        EmgHoldout::parse(&text).map_err(serde::de::Error::custom)
+    }
 }
 
 /// The ankle DOFs of the muscle problem.
@@ -105,11 +229,27 @@ impl Default for SoSettings {
             max_iterations: 200,
             ankle_dofs: AnkleDofs::Sagittal,
             sinmf_forces: SinmfForces::Activation,
+            solve: SolveMode::Frames,
+            cost_variable: CostVariable::Excitation,
+            activation_time_constant_s: 0.015,
+            deactivation_time_constant_s: 0.060,
+            periodic: true,
+            emg_informed: false,
+            emg_weight: 1.0,
+            emg_holdout: EmgHoldout::None,
         }
     }
 }
 
 impl SoSettings {
+    /// The EMG-informed mode is on (`emg_informed`, or channels held out, which validates it).
+    pub fn emg_tracking(&self) -> bool {
+        self.emg_informed || self.emg_holdout != EmgHoldout::None
+    }
+    /// The whole cycle is one problem (`solve = cycle`, or the EMG-informed mode, which is one).
+    pub fn whole_cycle(&self) -> bool {
+        self.solve == SolveMode::Cycle || self.emg_tracking()
+    }
     /// Check ranges.
     pub fn validate(&self) -> Result<()> {
         check(
@@ -136,6 +276,22 @@ impl SoSettings {
             "optimization.max_iterations",
             (1..=10_000).contains(&self.max_iterations),
             "expected 1–10000 iterations",
+        )?;
+        check(
+            "optimization.activation_time_constant_s",
+            self.activation_time_constant_s > 0.0 && self.activation_time_constant_s <= 1.0,
+            "expected a time constant in (0, 1] s",
+        )?;
+        check(
+            "optimization.deactivation_time_constant_s",
+            self.deactivation_time_constant_s >= self.activation_time_constant_s
+                && self.deactivation_time_constant_s <= 1.0,
+            "expected a time constant in [optimization.activation_time_constant_s, 1] s (deactivation is not faster than activation)",
+        )?;
+        check(
+            "optimization.emg_weight",
+            self.emg_weight > 0.0 && self.emg_weight <= 1e6,
+            "expected a weight in (0, 1e6]",
         )
     }
 }

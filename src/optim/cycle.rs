@@ -1,0 +1,829 @@
+//! The muscles over a whole cycle in one convex problem (`optimization.solve = cycle`):
+//! the activations of every muscle at every frame, tied by first-order activation dynamics,
+//! with the same equations of motion, reserves and costs as the frame-by-frame static
+//! optimization ([`super::static_opt`]), solved by clarabel.
+//!
+//! Activation dynamics ȧ = (e − a)/τ, τ = τ_act while the excitation e exceeds a and τ_deact
+//! otherwise (De Groote et al. 2016, Thelen 2003, constant time constants), with 0 ≤ e ≤ 1,
+//! is convex in its *linear bounds* form: the rates a trajectory can have are exactly
+//! −a/τ_deact ≤ ȧ ≤ (1 − a)/τ_act. Between frames k and k+1 (trapezoidal/midpoint rule,
+//! ā the mean activation, ȧ = (a_{k+1} − a_k)/Δt) that is two linear inequalities per
+//! muscle; the excitation of the interval follows exactly as e = ā + τ ȧ with τ chosen by
+//! the sign of ȧ, and lies in [0, 1] by construction. On a stride (`periodic`) the last frame
+//! leads into the frame one period after the first, so the cycle closes on itself.
+//!
+//! The EMG-informed mode adds, per EMG-mapped muscle and interval, w (e − s_c ε_c)², ε_c the
+//! channel's normalised envelope and s_c ≥ 0 a per-channel scale that is a variable. For the
+//! excitation to be linear, τ of each interval is fixed from the sign of ȧ of the previous
+//! pass (the first from the envelope's own slope) and the problem re-solved, in place, until
+//! no sign changes (at most [`TRACKING_PASSES`]). Held-out channels keep their rows with a
+//! zero weight, so every leave-one-out run reuses the one solver.
+//!
+//! The objective is the per-frame one summed over frames, so with time constants far below
+//! the frame interval the solution is the static optimization's.
+
+use super::static_opt::{
+    self, Cost, Csc, FrameInput, FrameProblem, SoFrame, SoSettings, SolverReport, finished_frame, frame_problem,
+    sinmf_weight, unsolved_frame,
+};
+use crate::error::{Error, Result};
+use crate::muscle::{MuscleGeometry, MuscleSettings};
+use crate::settings::CostVariable;
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+use serde::Serialize;
+
+/// Re-solves of the EMG-informed problem while the rate signs settle.
+pub const TRACKING_PASSES: usize = 4;
+
+/// An EMG channel the cycle problem tracks.
+#[derive(Debug, Clone)]
+pub struct TrackedChannel {
+    pub name: String,
+    /// Indices of the model muscles it stands for.
+    pub muscles: Vec<usize>,
+    /// Normalised envelope at every analysed frame (NaN where unknown).
+    pub envelope: Vec<f64>,
+}
+
+/// The time axis of a cycle problem.
+#[derive(Debug, Clone, Copy)]
+pub struct CycleTimes<'a> {
+    /// Frame times (s).
+    pub times: &'a [f64],
+    /// The stride's period (s) when the ends are periodic; None leaves them free.
+    pub period_s: Option<f64>,
+}
+
+/// The KKT conditions at clarabel's answer, each relative to the size of its terms.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct KktResidual {
+    /// ‖P x + q + Aᵀ z‖∞ / (1 + max(‖P x‖∞, ‖q‖∞, ‖Aᵀ z‖∞)).
+    pub stationarity_rel: f64,
+    /// ‖A x + s − b‖∞ / (1 + max(‖A x‖∞, ‖b‖∞)).
+    pub primal_rel: f64,
+    /// |sᵀ z| / (1 + |xᵀ P x| + |qᵀ x|).
+    pub complementarity_rel: f64,
+}
+
+/// How a cycle solve went (report.json `so.<cost>.cycle`).
+#[derive(Debug, Clone, Serialize)]
+pub struct CycleReport {
+    pub frames: usize,
+    pub intervals: usize,
+    /// The ends are tied (a stride with `periodic` on).
+    pub periodic: bool,
+    pub activation_time_constant_s: f64,
+    pub deactivation_time_constant_s: f64,
+    pub variables: usize,
+    pub constraints: usize,
+    pub solver_status: SolverReport,
+    pub iterations: u32,
+    pub kkt: KktResidual,
+    /// Solves of the EMG-informed problem (1 without EMG).
+    pub passes: usize,
+    /// Rate signs that changed in the last EMG-informed pass (0: settled).
+    pub sign_changes_last_pass: usize,
+    /// Per tracked channel: its scale s_c (excitation per unit normalised envelope).
+    pub emg_scales: Vec<(String, f64)>,
+    /// Channels whose tracking this solution did not see.
+    pub held_out: Vec<String>,
+    pub solve_ms: f64,
+}
+
+/// A cycle solution: the frames as static optimization writes them, and the excitations.
+#[derive(Debug, Clone)]
+pub struct CycleSolution {
+    pub frames: Vec<SoFrame>,
+    /// Excitation per frame and muscle (mean of the intervals either side of the frame).
+    pub excitations: Vec<Vec<f64>>,
+    pub report: CycleReport,
+    /// The problem's data and clarabel's answer (x, z, s), for checks.
+    pub problem: ProblemSnapshot,
+}
+
+/// A clarabel problem with its answer.
+#[derive(Debug, Clone)]
+pub struct ProblemSnapshot {
+    pub p: CscMatrix<f64>,
+    pub q: Vec<f64>,
+    pub a: CscMatrix<f64>,
+    pub b: Vec<f64>,
+    /// Rows of the zero cone, of the nonnegative cone, then power cones of 3 rows each.
+    pub zero_rows: usize,
+    pub nonnegative_rows: usize,
+    pub power_cones: usize,
+    pub x: Vec<f64>,
+    pub z: Vec<f64>,
+    pub s: Vec<f64>,
+}
+
+/// One interval of the activation dynamics: frames `from` → `to`, `dt` seconds apart.
+#[derive(Debug, Clone, Copy)]
+struct Interval {
+    from: usize,
+    to: usize,
+    dt: f64,
+}
+
+/// The intervals between consecutive frames, the wrap interval of a periodic cycle (the last
+/// frame to the first frame more than a period after frame 0's phase), and the frames tied
+/// by equality when the wrap lands on a frame.
+fn intervals(t: &CycleTimes) -> (Vec<Interval>, Option<(usize, usize)>) {
+    let n = t.times.len();
+    let mut out: Vec<Interval> = (0..n.saturating_sub(1))
+        .map(|k| Interval {
+            from: k,
+            to: k + 1,
+            dt: t.times[k + 1] - t.times[k],
+        })
+        .collect();
+    let mut tie = None;
+    if let (Some(period), true) = (t.period_s, n >= 3) {
+        let last = t.times[n - 1];
+        // The first frame whose next-cycle instant is at or after the last frame.
+        if let Some(j) = (0..n - 1).find(|&j| t.times[j] + period >= last - 1e-9) {
+            let dt = t.times[j] + period - last;
+            if dt < 1e-6 {
+                tie = Some((n - 1, j));
+            } else {
+                out.push(Interval { from: n - 1, to: j, dt });
+            }
+        }
+    }
+    (out, tie)
+}
+
+/// Variable layout: per frame a block (a, r, t), then the tracking residuals u and the scales.
+#[derive(Debug, Clone, Copy)]
+struct Layout {
+    nm: usize,
+    nd: usize,
+    nr: usize,
+    nt: usize,
+    frames: usize,
+    /// Excitation variables per interval (nm when the cost or the EMG needs them, else 0).
+    ne: usize,
+    pairs: usize,
+    intervals: usize,
+    channels: usize,
+}
+
+impl Layout {
+    fn block(&self) -> usize {
+        self.nm + self.nr + self.nt
+    }
+    fn a(&self, n: usize, m: usize) -> usize {
+        n * self.block() + m
+    }
+    fn r(&self, n: usize, k: usize) -> usize {
+        n * self.block() + self.nm + k
+    }
+    fn t(&self, n: usize, m: usize) -> usize {
+        n * self.block() + self.nm + self.nr + m
+    }
+    fn e(&self, i: usize, m: usize) -> usize {
+        self.frames * self.block() + i * self.ne + m
+    }
+    fn u(&self, i: usize, p: usize) -> usize {
+        self.frames * self.block() + self.intervals * self.ne + i * self.pairs + p
+    }
+    fn scale(&self, c: usize) -> usize {
+        self.frames * self.block() + self.intervals * (self.ne + self.pairs) + c
+    }
+    fn n_var(&self) -> usize {
+        self.scale(self.channels)
+    }
+}
+
+/// Rows of one cone family: (column, value) entries and the right-hand side.
+#[derive(Default)]
+struct Rows {
+    rows: Vec<Vec<(usize, f64)>>,
+    b: Vec<f64>,
+}
+
+impl Rows {
+    fn push(&mut self, entries: Vec<(usize, f64)>, b: f64) {
+        self.rows.push(entries);
+        self.b.push(b);
+    }
+}
+
+/// P, q, A, b and the rows of the zero cone, the nonnegative cone and the power cones.
+type CycleData = (CscMatrix<f64>, Vec<f64>, CscMatrix<f64>, Vec<f64>, [usize; 3]);
+
+/// The whole-cycle problem of one cost with its reusable solver.
+pub struct CycleSolver<'a> {
+    geo: &'a MuscleGeometry,
+    cost: Cost,
+    settings: SoSettings,
+    frames: Vec<FrameProblem>,
+    intervals: Vec<Interval>,
+    tie: Option<(usize, usize)>,
+    layout: Layout,
+    tracked: Vec<TrackedChannel>,
+    /// (channel, muscle) of every tracking pair.
+    pairs: Vec<(usize, usize)>,
+    /// Rate sign per (interval, muscle): true while activating (τ_act).
+    rising: Vec<bool>,
+    solver: Option<DefaultSolver<f64>>,
+    snapshot: Option<ProblemSnapshot>,
+}
+
+impl<'a> CycleSolver<'a> {
+    /// The problem of `cost` over the frames of `inputs`.
+    pub fn new(
+        geo: &'a MuscleGeometry,
+        inputs: &[FrameInput],
+        times: &CycleTimes,
+        cost: Cost,
+        s: &SoSettings,
+        ms: &MuscleSettings,
+        tracked: &[TrackedChannel],
+    ) -> Result<CycleSolver<'a>> {
+        let n = inputs.len();
+        if n < 2 || times.times.len() != n {
+            return Err(Error::Numerical(format!(
+                "whole-cycle solve: {n} frame(s) and {} time(s); expected at least 2 of each, as many times as frames",
+                times.times.len()
+            )));
+        }
+        if times.times.windows(2).any(|w| !(w[1] > w[0])) {
+            return Err(Error::Numerical(
+                "whole-cycle solve: the frame times do not increase".into(),
+            ));
+        }
+        let frames: Vec<FrameProblem> = inputs.iter().map(|i| frame_problem(geo, i, s, ms)).collect();
+        let (intervals, tie) = intervals(times);
+        let pairs: Vec<(usize, usize)> = tracked
+            .iter()
+            .enumerate()
+            .flat_map(|(c, ch)| ch.muscles.iter().map(move |&m| (c, m)))
+            .collect();
+        let (nm, nd) = (geo.set.muscles.len(), geo.dofs.len());
+        let layout = Layout {
+            nm,
+            nd,
+            nr: if s.reserves { nd } else { 0 },
+            nt: if cost == Cost::Ciams { nm } else { 0 },
+            frames: n,
+            ne: if !pairs.is_empty() || (cost == Cost::Sinmf && s.cost_variable == CostVariable::Excitation) {
+                nm
+            } else {
+                0
+            },
+            pairs: pairs.len(),
+            intervals: intervals.len(),
+            channels: tracked.len(),
+        };
+        // First guess of the rate signs: a tracked muscle's envelope's slope, else rising.
+        let rising = intervals
+            .iter()
+            .flat_map(|iv| {
+                let pairs = &pairs;
+                (0..nm).map(move |m| match pairs.iter().find(|p| p.1 == m) {
+                    Some(&(c, _)) => {
+                        let e = &tracked[c].envelope;
+                        !(e[iv.to] < e[iv.from])
+                    }
+                    None => true,
+                })
+            })
+            .collect();
+        Ok(CycleSolver {
+            geo,
+            cost,
+            settings: *s,
+            frames,
+            intervals,
+            tie,
+            layout,
+            tracked: tracked.to_vec(),
+            pairs,
+            rising,
+            solver: None,
+            snapshot: None,
+        })
+    }
+
+    /// Excitation coefficients of interval `iv` for a muscle: e = c0 a_from + c1 a_to.
+    fn excitation_coefficients(&self, iv: &Interval, rising: bool) -> (f64, f64) {
+        let tau = if rising {
+            self.settings.activation_time_constant_s
+        } else {
+            self.settings.deactivation_time_constant_s
+        };
+        (0.5 - tau / iv.dt, 0.5 + tau / iv.dt)
+    }
+
+    /// The problem data with channels `held_out` untracked.
+    fn data(&self, held_out: &[usize]) -> CycleData {
+        let l = self.layout;
+        let s = &self.settings;
+        let nv = l.n_var();
+        let eps = 1e-8;
+        let mut p = Csc::new(nv, nv);
+        let mut q = vec![0.0; nv];
+        let on_excitation = l.ne > 0 && self.cost == Cost::Sinmf && s.cost_variable == CostVariable::Excitation;
+        for (n, fp) in self.frames.iter().enumerate() {
+            for m in 0..l.nm {
+                let v = match self.cost {
+                    Cost::Sinmf if !on_excitation => {
+                        let k = sinmf_weight(s, &fp.h, m);
+                        2.0 * k * k + 2.0 * eps
+                    }
+                    _ => 2.0 * eps,
+                };
+                p.push(l.a(n, m), l.a(n, m), v);
+            }
+            for k in 0..l.nr {
+                p.push(l.r(n, k), l.r(n, k), 2.0 * s.reserve_weight);
+            }
+            for m in 0..l.nt {
+                q[l.t(n, m)] = 1.0;
+            }
+        }
+        for (i, iv) in self.intervals.iter().enumerate() {
+            for m in 0..l.ne {
+                let v = if on_excitation {
+                    let k0 = sinmf_weight(s, &self.frames[iv.from].h, m);
+                    let k1 = sinmf_weight(s, &self.frames[iv.to].h, m);
+                    let k = 0.5 * (k0 + k1);
+                    2.0 * k * k + 2.0 * eps
+                } else {
+                    2.0 * eps
+                };
+                p.push(l.e(i, m), l.e(i, m), v);
+            }
+        }
+        for (i, iv) in self.intervals.iter().enumerate() {
+            for (pi, &(c, _)) in self.pairs.iter().enumerate() {
+                let env = &self.tracked[c].envelope;
+                let known = env[iv.from].is_finite() && env[iv.to].is_finite();
+                let w = if known && !held_out.contains(&c) {
+                    s.emg_weight
+                } else {
+                    eps
+                };
+                p.push(l.u(i, pi), l.u(i, pi), 2.0 * w);
+            }
+        }
+        for c in 0..l.channels {
+            p.push(l.scale(c), l.scale(c), 2.0 * eps);
+        }
+        let (zero, nonneg, power) = self.constraint_rows();
+        let counts = [zero.rows.len(), nonneg.rows.len(), power.rows.len() / 3];
+        let mut a = Csc::new(zero.rows.len() + nonneg.rows.len() + power.rows.len(), nv);
+        let mut b = Vec::new();
+        for (r, row) in zero.rows.iter().chain(&nonneg.rows).chain(&power.rows).enumerate() {
+            for &(c, v) in row {
+                a.push(r, c, v);
+            }
+        }
+        b.extend(zero.b);
+        b.extend(nonneg.b);
+        b.extend(power.b);
+        (p.build(), q, a.build(), b, counts)
+    }
+
+    /// The constraint rows: equalities (equations of motion, EMG residual definitions, a tied
+    /// periodic frame), inequalities (activation bounds and dynamics, scale bounds) and the
+    /// CIAMS power cones.
+    fn constraint_rows(&self) -> (Rows, Rows, Rows) {
+        let l = self.layout;
+        let s = &self.settings;
+        let (mut zero, mut nonneg, mut power) = (Rows::default(), Rows::default(), Rows::default());
+        for (n, fp) in self.frames.iter().enumerate() {
+            for k in 0..l.nd {
+                let mut row: Vec<(usize, f64)> = (0..l.nm).map(|m| (l.a(n, m), fp.red.e[(k, m)])).collect();
+                if l.nr > 0 {
+                    row.push((l.r(n, k), 1.0));
+                }
+                zero.push(row, fp.red.tau[k]);
+            }
+        }
+        for (i, iv) in self.intervals.iter().enumerate() {
+            // The interval's excitation e = ā + τ ȧ, τ by the last pass's sign of ȧ.
+            for m in 0..l.ne {
+                let (c0, c1) = self.excitation_coefficients(iv, self.rising[i * l.nm + m]);
+                zero.push(
+                    vec![(l.e(i, m), 1.0), (l.a(iv.from, m), -c0), (l.a(iv.to, m), -c1)],
+                    0.0,
+                );
+            }
+            // u = e − s ε: the EMG residual.
+            for (pi, &(c, m)) in self.pairs.iter().enumerate() {
+                let env = &self.tracked[c].envelope;
+                let mid = 0.5 * (env[iv.from] + env[iv.to]);
+                let mid = if mid.is_finite() { mid } else { 0.0 };
+                zero.push(vec![(l.u(i, pi), 1.0), (l.e(i, m), -1.0), (l.scale(c), mid)], 0.0);
+            }
+        }
+        if let Some((last, first)) = self.tie {
+            for m in 0..l.nm {
+                zero.push(vec![(l.a(last, m), 1.0), (l.a(first, m), -1.0)], 0.0);
+            }
+        }
+        for n in 0..l.frames {
+            for m in 0..l.nm {
+                nonneg.push(vec![(l.a(n, m), -1.0)], 0.0);
+                nonneg.push(vec![(l.a(n, m), 1.0)], 1.0);
+            }
+        }
+        let (ta, td) = (s.activation_time_constant_s, s.deactivation_time_constant_s);
+        for iv in &self.intervals {
+            for m in 0..l.nm {
+                // (a1 − a0) + Δt (a0 + a1)/(2 τ_act) ≤ Δt/τ_act: ȧ ≤ (1 − ā)/τ_act.
+                let (ka, kd) = (iv.dt / (2.0 * ta), iv.dt / (2.0 * td));
+                nonneg.push(vec![(l.a(iv.from, m), ka - 1.0), (l.a(iv.to, m), ka + 1.0)], iv.dt / ta);
+                // −(a1 − a0) − Δt (a0 + a1)/(2 τ_deact) ≤ 0: ȧ ≥ −ā/τ_deact.
+                nonneg.push(vec![(l.a(iv.from, m), 1.0 - kd), (l.a(iv.to, m), -1.0 - kd)], 0.0);
+            }
+        }
+        for (c, ch) in self.tracked.iter().enumerate() {
+            let peak = ch
+                .envelope
+                .iter()
+                .copied()
+                .filter(|v| v.is_finite())
+                .fold(0.0, f64::max);
+            nonneg.push(vec![(l.scale(c), -1.0)], 0.0);
+            // s ε ≤ 1: the scaled envelope is an excitation.
+            nonneg.push(vec![(l.scale(c), 1.0)], if peak > 0.0 { 1.0 / peak } else { 1.0 });
+        }
+        if self.cost == Cost::Ciams {
+            for (n, fp) in self.frames.iter().enumerate() {
+                for m in 0..l.nm {
+                    // (t, 1, f a) ∈ K_pow(1/3): t ≥ (f a)³.
+                    power.push(vec![(l.t(n, m), -1.0)], 0.0);
+                    power.push(vec![], 1.0);
+                    power.push(vec![(l.a(n, m), -fp.h.flv[m])], 0.0);
+                }
+            }
+        }
+        (zero, nonneg, power)
+    }
+
+    fn clarabel_settings(&self, tolerance: f64) -> DefaultSettings<f64> {
+        DefaultSettings {
+            verbose: false,
+            presolve_enable: false,
+            input_sparse_dropzeros: false,
+            max_iter: self.settings.max_iterations,
+            tol_gap_abs: tolerance,
+            tol_gap_rel: tolerance,
+            tol_feas: tolerance,
+            ..DefaultSettings::default()
+        }
+    }
+
+    /// One clarabel solve of the current data (built on the first call, updated after).
+    fn solve_once(&mut self, held_out: &[usize]) -> Result<(SolverReport, u32)> {
+        let (p, q, a, b, counts) = self.data(held_out);
+        let cones: Vec<SupportedConeT<f64>> = [
+            SupportedConeT::ZeroConeT(counts[0]),
+            SupportedConeT::NonnegativeConeT(counts[1]),
+        ]
+        .into_iter()
+        .chain((0..counts[2]).map(|_| SupportedConeT::PowerConeT(1.0 / 3.0)))
+        .collect();
+        let solver = match &mut self.solver {
+            Some(sv) => {
+                sv.update_P(&p.nzval)
+                    .and_then(|_| sv.update_q(&q))
+                    .and_then(|_| sv.update_A(&a.nzval))
+                    .and_then(|_| sv.update_b(&b))
+                    .map_err(|e| Error::Numerical(format!("whole-cycle solve: clarabel update failed: {e}")))?;
+                sv
+            }
+            None => {
+                let sv = DefaultSolver::new(&p, &q, &a, &b, &cones, self.clarabel_settings(self.settings.tolerance))
+                    .map_err(|e| Error::Numerical(format!("whole-cycle solve: clarabel setup failed: {e}")))?;
+                self.solver.insert(sv)
+            }
+        };
+        solver.solve();
+        let mut report = SolverReport {
+            status: solver.solution.status,
+            retried: false,
+            polished: false,
+        };
+        let mut iterations = solver.solution.iterations;
+        let mut answer = (
+            solver.solution.x.clone(),
+            solver.solution.z.clone(),
+            solver.solution.s.clone(),
+        );
+        if !matches!(report.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+            // As frame by frame: one retry from scratch with a 10 × looser tolerance.
+            let mut sv = DefaultSolver::new(
+                &p,
+                &q,
+                &a,
+                &b,
+                &cones,
+                self.clarabel_settings(self.settings.tolerance * 10.0),
+            )
+            .map_err(|e| Error::Numerical(format!("whole-cycle solve: clarabel setup failed: {e}")))?;
+            sv.solve();
+            report = SolverReport {
+                status: sv.solution.status,
+                retried: true,
+                polished: false,
+            };
+            iterations += sv.solution.iterations;
+            answer = (sv.solution.x.clone(), sv.solution.z.clone(), sv.solution.s.clone());
+        }
+        self.snapshot = Some(ProblemSnapshot {
+            p,
+            q,
+            a,
+            b,
+            zero_rows: counts[0],
+            nonnegative_rows: counts[1],
+            power_cones: counts[2],
+            x: answer.0,
+            z: answer.1,
+            s: answer.2,
+        });
+        Ok((report, iterations))
+    }
+
+    /// Solve with channels `held_out` (indices into the tracked channels) not tracked.
+    pub fn solve(&mut self, inputs: &[FrameInput], held_out: &[usize]) -> Result<CycleSolution> {
+        let t0 = std::time::Instant::now();
+        let passes_max = if self.layout.ne == 0 { 1 } else { TRACKING_PASSES };
+        let (mut report, mut iterations, mut passes, mut changes) = (None, 0, 0, 0);
+        for _ in 0..passes_max {
+            let (r, it) = self.solve_once(held_out)?;
+            iterations += it;
+            passes += 1;
+            report = Some(r);
+            if !matches!(r.status, SolverStatus::Solved | SolverStatus::AlmostSolved) || self.layout.ne == 0 {
+                break;
+            }
+            changes = self.update_signs();
+            if changes == 0 {
+                break;
+            }
+        }
+        let (Some(report), Some(snapshot)) = (report, self.snapshot.clone()) else {
+            return Err(Error::Numerical("whole-cycle solve: no pass ran".into()));
+        };
+        let solved = matches!(report.status, SolverStatus::Solved | SolverStatus::AlmostSolved);
+        let (frames, excitations) = if solved {
+            self.frames_of(inputs, &snapshot.x, report, iterations)
+        } else {
+            let nm = self.layout.nm;
+            let frames = self
+                .frames
+                .iter()
+                .map(|fp| unsolved_frame(self.geo, fp, report, iterations))
+                .collect();
+            (frames, vec![vec![f64::NAN; nm]; self.layout.frames])
+        };
+        let l = self.layout;
+        let cycle = CycleReport {
+            frames: l.frames,
+            intervals: self.intervals.len(),
+            periodic: self.tie.is_some() || self.intervals.len() >= l.frames,
+            activation_time_constant_s: self.settings.activation_time_constant_s,
+            deactivation_time_constant_s: self.settings.deactivation_time_constant_s,
+            variables: l.n_var(),
+            constraints: snapshot.b.len(),
+            solver_status: report,
+            iterations,
+            kkt: kkt_residual(&snapshot),
+            passes,
+            sign_changes_last_pass: changes,
+            emg_scales: self
+                .tracked
+                .iter()
+                .enumerate()
+                .filter(|(c, _)| !held_out.contains(c))
+                .map(|(c, ch)| (ch.name.clone(), snapshot.x[l.scale(c)]))
+                .collect(),
+            held_out: held_out.iter().map(|&c| self.tracked[c].name.clone()).collect(),
+            solve_ms: t0.elapsed().as_secs_f64() * 1e3,
+        };
+        Ok(CycleSolution {
+            frames,
+            excitations,
+            report: cycle,
+            problem: snapshot,
+        })
+    }
+
+    /// Re-read the rate signs of the tracked muscles from the last answer; how many changed.
+    fn update_signs(&mut self) -> usize {
+        let l = self.layout;
+        let Some(x) = self.snapshot.as_ref().map(|s| &s.x) else {
+            return 0;
+        };
+        let mut changed = 0;
+        for (i, iv) in self.intervals.iter().enumerate() {
+            for m in 0..l.ne {
+                let rate = x[l.a(iv.to, m)] - x[l.a(iv.from, m)];
+                // A flat interval keeps its sign (either τ gives nearly the same excitation).
+                if rate.abs() < 1e-4 {
+                    continue;
+                }
+                let rising = rate > 0.0;
+                let slot = &mut self.rising[i * l.nm + m];
+                if *slot != rising {
+                    *slot = rising;
+                    changed += 1;
+                }
+            }
+        }
+        changed
+    }
+
+    /// The solved frames and the excitations from the solution vector.
+    fn frames_of(
+        &self,
+        inputs: &[FrameInput],
+        x: &[f64],
+        report: SolverReport,
+        iterations: u32,
+    ) -> (Vec<SoFrame>, Vec<Vec<f64>>) {
+        let l = self.layout;
+        let frames = self
+            .frames
+            .iter()
+            .enumerate()
+            .map(|(n, fp)| {
+                let a: Vec<f64> = (0..l.nm).map(|m| x[l.a(n, m)].clamp(0.0, 1.0)).collect();
+                let r: Vec<f64> = if l.nr > 0 {
+                    (0..l.nd).map(|k| x[l.r(n, k)]).collect()
+                } else {
+                    vec![0.0; l.nd]
+                };
+                finished_frame(
+                    self.geo,
+                    &inputs[n],
+                    fp,
+                    (self.cost, &self.settings),
+                    (a, r),
+                    (report, iterations),
+                )
+            })
+            .collect();
+        let activation = |n: usize, m: usize| x[l.a(n, m)].clamp(0.0, 1.0);
+        let excitations = excitations(&self.intervals, l.frames, l.nm, &self.settings, activation);
+        (frames, excitations)
+    }
+}
+
+/// Excitation per frame and muscle: per interval e = ā + τ ȧ (τ by the sign of ȧ), averaged
+/// over the intervals that touch the frame, within [0, 1].
+fn excitations(
+    intervals: &[Interval],
+    frames: usize,
+    nm: usize,
+    s: &SoSettings,
+    activation: impl Fn(usize, usize) -> f64,
+) -> Vec<Vec<f64>> {
+    let mut sum = vec![vec![0.0; nm]; frames];
+    let mut count = vec![0usize; frames];
+    for iv in intervals {
+        for m in 0..nm {
+            let (a0, a1) = (activation(iv.from, m), activation(iv.to, m));
+            let rate = (a1 - a0) / iv.dt;
+            let tau = if rate > 0.0 {
+                s.activation_time_constant_s
+            } else {
+                s.deactivation_time_constant_s
+            };
+            let e = (0.5 * (a0 + a1) + tau * rate).clamp(0.0, 1.0);
+            sum[iv.from][m] += e;
+            sum[iv.to][m] += e;
+        }
+        count[iv.from] += 1;
+        count[iv.to] += 1;
+    }
+    sum.into_iter()
+        .zip(count)
+        .map(|(row, c)| {
+            row.into_iter()
+                .map(|v| if c > 0 { v / c as f64 } else { f64::NAN })
+                .collect()
+        })
+        .collect()
+}
+
+/// The KKT residuals of a conic problem min ½xᵀPx + qᵀx s.t. Ax + s = b, s ∈ K at (x, z, s),
+/// P stored as its upper triangle (clarabel's convention), computed from the data alone.
+pub fn kkt_residual(p: &ProblemSnapshot) -> KktResidual {
+    let n = p.x.len();
+    let mut px = vec![0.0; n];
+    for c in 0..p.p.n {
+        for idx in p.p.colptr[c]..p.p.colptr[c + 1] {
+            let (r, v) = (p.p.rowval[idx], p.p.nzval[idx]);
+            px[r] += v * p.x[c];
+            if r != c {
+                px[c] += v * p.x[r];
+            }
+        }
+    }
+    let mut ax = vec![0.0; p.b.len()];
+    let mut atz = vec![0.0; n];
+    for c in 0..p.a.n {
+        for idx in p.a.colptr[c]..p.a.colptr[c + 1] {
+            let (r, v) = (p.a.rowval[idx], p.a.nzval[idx]);
+            ax[r] += v * p.x[c];
+            atz[c] += v * p.z[r];
+        }
+    }
+    let amax = |v: &[f64]| v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let dual: Vec<f64> = (0..n).map(|i| px[i] + p.q[i] + atz[i]).collect();
+    let primal: Vec<f64> = (0..p.b.len()).map(|i| ax[i] + p.s[i] - p.b[i]).collect();
+    let gap: f64 = p.s.iter().zip(&p.z).map(|(s, z)| s * z).sum();
+    let xpx: f64 = px.iter().zip(&p.x).map(|(a, b)| a * b).sum();
+    let qx: f64 = p.q.iter().zip(&p.x).map(|(a, b)| a * b).sum();
+    KktResidual {
+        stationarity_rel: amax(&dual) / (1.0 + amax(&px).max(amax(&p.q)).max(amax(&atz))),
+        primal_rel: amax(&primal) / (1.0 + amax(&ax).max(amax(&p.b))),
+        complementarity_rel: gap.abs() / (1.0 + xpx.abs() + qx.abs()),
+    }
+}
+
+/// Frame inputs of every frame of a motion.
+pub fn inputs<'a>(
+    geo: &'a MuscleGeometry,
+    motion: &'a crate::kinematics::Motion,
+    dynamics: &'a crate::dynamics::inverse::Dynamics,
+) -> Vec<FrameInput<'a>> {
+    (0..geo.frames.len())
+        .map(|n| static_opt::input(geo, motion, dynamics, n))
+        .collect()
+}
+
+/// The whole-cycle solution of one cost over a motion (see the module notes): `period_s` the
+/// stride's period when its ends are periodic, `tracked` the EMG of the EMG-informed mode
+/// (empty without it). `emg_holdout = <channel>` leaves that channel untracked; `all` also
+/// solves once per channel without it (the solver reused) for [`SoResult::holdout`].
+#[allow(clippy::too_many_arguments)]
+pub fn solve(
+    geo: &MuscleGeometry,
+    motion: &crate::kinematics::Motion,
+    dynamics: &crate::dynamics::inverse::Dynamics,
+    cost: Cost,
+    s: &SoSettings,
+    ms: &MuscleSettings,
+    period_s: Option<f64>,
+    tracked: &[TrackedChannel],
+) -> Result<static_opt::SoResult> {
+    use crate::settings::EmgHoldout;
+    s.validate()?;
+    ms.validate()?;
+    let inputs = inputs(geo, motion, dynamics);
+    let times = CycleTimes {
+        times: &motion.times,
+        period_s: period_s.filter(|_| s.periodic),
+    };
+    let mut solver = CycleSolver::new(geo, &inputs, &times, cost, s, ms, tracked)?;
+    let held: Vec<usize> = match s.emg_holdout {
+        EmgHoldout::Channel { .. } => {
+            let name = s.emg_holdout.channel().unwrap_or_default();
+            let c = tracked.iter().position(|c| c.name.eq_ignore_ascii_case(name)).ok_or_else(|| {
+                Error::setting(
+                    "optimization.emg_holdout",
+                    format!(
+                        "'{name}': no EMG channel of this trial maps to the model's muscles by that name (channels: {})",
+                        if tracked.is_empty() {
+                            "none".to_string()
+                        } else {
+                            tracked.iter().map(|c| c.name.as_str()).collect::<Vec<_>>().join(", ")
+                        }
+                    ),
+                )
+            })?;
+            vec![c]
+        }
+        _ => Vec::new(),
+    };
+    let main = solver.solve(&inputs, &held)?;
+    let mut holdout = Vec::new();
+    if s.emg_holdout == EmgHoldout::All {
+        for (c, ch) in tracked.iter().enumerate() {
+            let run = solver.solve(&inputs, &[c])?;
+            holdout.push(static_opt::HoldoutRun {
+                channel: ch.name.clone(),
+                excitations: run.excitations,
+                report: run.report,
+            });
+        }
+    }
+    Ok(static_opt::SoResult {
+        cost,
+        settings: *s,
+        muscle_settings: *ms,
+        frames: main.frames,
+        tendon: None,
+        cycle: Some(main.report),
+        excitations: Some(main.excitations),
+        holdout,
+    })
+}

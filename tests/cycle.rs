@@ -1,0 +1,343 @@
+//! The whole-cycle muscle solve (`optimization.solve = cycle`): the KKT conditions of the
+//! assembled conic problem recomputed here from its data, the cones' membership of the slacks
+//! and duals, the equations of motion at every frame, the activation-dynamics bounds checked
+//! on the output activations from the frame times alone, the periodic wrap, the limit of
+//! instantaneous activation (= frame-by-frame static optimization), and on the Rajagopal
+//! trial the EMG-informed mode with every channel held out in turn.
+#![allow(clippy::needless_range_loop)]
+
+mod common;
+use gaitlab::optim::cycle::{self, CycleSolver, CycleTimes, ProblemSnapshot};
+use gaitlab::optim::static_opt::{self, Cost, SoSettings, SoStatus};
+use gaitlab::pipeline::Results;
+use gaitlab::settings::{CostVariable, EmgHoldout, SolveMode};
+use std::sync::OnceLock;
+
+fn demo() -> &'static Results {
+    static R: OnceLock<Results> = OnceLock::new();
+    R.get_or_init(common::demo_without_optimization)
+}
+
+fn period_s(r: &Results) -> Option<f64> {
+    r.prepared
+        .cycle
+        .as_ref()
+        .filter(|c| !c.is_stance())
+        .map(|c| c.end_s - c.start_s)
+}
+
+/// P x, A x and Aᵀ z of a snapshot, P stored as its upper triangle.
+fn products(p: &ProblemSnapshot) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let n = p.x.len();
+    let (mut px, mut ax, mut atz) = (vec![0.0; n], vec![0.0; p.b.len()], vec![0.0; n]);
+    for c in 0..n {
+        for k in p.p.colptr[c]..p.p.colptr[c + 1] {
+            let r = p.p.rowval[k];
+            assert!(r <= c, "P must be upper triangular");
+            px[r] += p.p.nzval[k] * p.x[c];
+            if r != c {
+                px[c] += p.p.nzval[k] * p.x[r];
+            }
+        }
+        for k in p.a.colptr[c]..p.a.colptr[c + 1] {
+            ax[p.a.rowval[k]] += p.a.nzval[k] * p.x[c];
+            atz[c] += p.a.nzval[k] * p.z[p.a.rowval[k]];
+        }
+    }
+    (px, ax, atz)
+}
+
+/// KKT of min ½xᵀPx + qᵀx, Ax + s = b, s ∈ K = {0}ᵐ¹ × ℝ₊ᵐ² × K_pow(1/3)ᵐ³ from the data:
+/// stationarity, primal feasibility, s ∈ K, z ∈ K*, complementarity.
+fn assert_kkt(p: &ProblemSnapshot, what: &str) {
+    let (px, ax, atz) = products(p);
+    let amax = |v: &[f64]| v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let scale = 1.0 + amax(&px).max(amax(&p.q)).max(amax(&atz));
+    let dual = (0..p.x.len())
+        .map(|i| (px[i] + p.q[i] + atz[i]).abs())
+        .fold(0.0, f64::max);
+    assert!(dual < 1e-6 * scale, "{what}: stationarity {dual} (scale {scale})");
+    let primal = (0..p.b.len())
+        .map(|i| (ax[i] + p.s[i] - p.b[i]).abs())
+        .fold(0.0, f64::max);
+    assert!(primal < 1e-7 * (1.0 + amax(&p.b)), "{what}: primal residual {primal}");
+    let (z0, n1) = (p.zero_rows, p.nonnegative_rows);
+    for i in 0..z0 {
+        assert!(p.s[i].abs() < 1e-9, "{what}: zero-cone slack {i} = {}", p.s[i]);
+    }
+    for i in z0..z0 + n1 {
+        assert!(
+            p.s[i] >= -1e-9 && p.z[i] >= -1e-9,
+            "{what}: row {i} s {} z {}",
+            p.s[i],
+            p.z[i]
+        );
+    }
+    let alpha: f64 = 1.0 / 3.0;
+    for c in 0..p.power_cones {
+        let i = z0 + n1 + 3 * c;
+        let (s, z) = (&p.s[i..i + 3], &p.z[i..i + 3]);
+        // K_pow(α) = {x^α y^(1−α) ≥ |w|, x, y ≥ 0}; its dual {(u/α)^α (v/(1−α))^(1−α) ≥ |w|}.
+        assert!(s[0] >= -1e-9 && s[1] >= -1e-9, "{what}: power cone {c} slack {s:?}");
+        let primal_cone = s[0].max(0.0).powf(alpha) * s[1].max(0.0).powf(1.0 - alpha) - s[2].abs();
+        assert!(primal_cone > -1e-7, "{what}: slack outside its power cone {c}: {s:?}");
+        let dual_cone =
+            (z[0].max(0.0) / alpha).powf(alpha) * (z[1].max(0.0) / (1.0 - alpha)).powf(1.0 - alpha) - z[2].abs();
+        assert!(dual_cone > -1e-7, "{what}: dual outside the dual power cone {c}: {z:?}");
+    }
+    let gap: f64 = p.s.iter().zip(&p.z).map(|(s, z)| s * z).sum();
+    let xpx: f64 = px.iter().zip(&p.x).map(|(a, b)| a * b).sum();
+    let qx: f64 = p.q.iter().zip(&p.x).map(|(a, b)| a * b).sum();
+    assert!(
+        gap.abs() < 1e-6 * (1.0 + xpx.abs() + qx.abs()),
+        "{what}: complementarity {gap}"
+    );
+    // The solver's own summary agrees with this one.
+    let k = cycle::kkt_residual(p);
+    assert!(k.stationarity_rel < 1e-6 && k.primal_rel < 1e-7, "{what}: {k:?}");
+}
+
+/// The activations obey −ā/τ_deact ≤ ȧ ≤ (1 − ā)/τ_act between consecutive frames (midpoint
+/// rule), from the frame times and time constants alone; the excitations lie in [0, 1].
+fn assert_activation_dynamics(times: &[f64], a: &[Vec<f64>], e: &[Vec<f64>], s: &SoSettings, what: &str) {
+    let (ta, td) = (s.activation_time_constant_s, s.deactivation_time_constant_s);
+    let mut rising_fastest: f64 = 0.0;
+    for k in 0..times.len() - 1 {
+        let dt = times[k + 1] - times[k];
+        for m in 0..a[k].len() {
+            let (a0, a1) = (a[k][m], a[k + 1][m]);
+            let (mean, rate) = (0.5 * (a0 + a1), (a1 - a0) / dt);
+            assert!(
+                rate <= (1.0 - mean) / ta + 1e-6 / dt,
+                "{what}: muscle {m} rises too fast at frame {k}"
+            );
+            assert!(
+                rate >= -mean / td - 1e-6 / dt,
+                "{what}: muscle {m} falls too fast at frame {k}"
+            );
+            rising_fastest = rising_fastest.max(rate * ta / (1.0 - mean).max(1e-9));
+        }
+    }
+    for row in e {
+        assert!(
+            row.iter().all(|x| (0.0..=1.0).contains(x)),
+            "{what}: excitation outside [0, 1]"
+        );
+    }
+    assert!(rising_fastest > 0.0, "{what}: no activation ever rises");
+}
+
+fn solve_demo(cost: Cost, s: &SoSettings) -> (static_opt::SoResult, ProblemSnapshot) {
+    let r = demo();
+    let (geo, m, d) = (
+        r.muscles.as_ref().unwrap(),
+        r.motion.as_ref().unwrap(),
+        r.dynamics.as_ref().unwrap(),
+    );
+    let ms = gaitlab::muscle::MuscleSettings::default();
+    let inputs = cycle::inputs(geo, m, d);
+    let times = CycleTimes {
+        times: &m.times,
+        period_s: period_s(r),
+    };
+    let mut solver = CycleSolver::new(geo, &inputs, &times, cost, s, &ms, &[]).unwrap();
+    let sol = solver.solve(&inputs, &[]).unwrap();
+    let so = cycle::solve(geo, m, d, cost, s, &ms, period_s(r), &[]).unwrap();
+    // The library entry point solves the same problem.
+    for (a, b) in so.frames.iter().zip(&sol.frames) {
+        for (x, y) in a.activations.iter().zip(&b.activations) {
+            assert!((x - y).abs() < 1e-9);
+        }
+    }
+    (so, sol.problem)
+}
+
+#[test]
+fn whole_cycle_solutions_satisfy_kkt_equations_of_motion_and_activation_dynamics() {
+    let r = demo();
+    let m = r.motion.as_ref().unwrap();
+    for (cost, variable) in [
+        (Cost::Sinmf, CostVariable::Activation),
+        (Cost::Sinmf, CostVariable::Excitation),
+        (Cost::Ciams, CostVariable::Activation),
+    ] {
+        let s = SoSettings {
+            solve: SolveMode::Cycle,
+            cost_variable: variable,
+            ..Default::default()
+        };
+        let what = format!("{cost:?} of the {variable:?}");
+        let (so, problem) = solve_demo(cost, &s);
+        assert_kkt(&problem, &what);
+        let report = so.cycle.as_ref().unwrap();
+        assert!(report.periodic, "{what}: the demo's stride closes on itself");
+        assert_eq!(report.intervals, m.frames.len(), "{what}: n − 1 intervals and the wrap");
+        for (n, f) in so.frames.iter().enumerate() {
+            assert!(
+                matches!(f.status, SoStatus::Solved | SoStatus::SolvedWithReserves),
+                "{what}: frame {n} {:?}",
+                f.status
+            );
+            assert!(
+                f.equation_residual_rel < 1e-6,
+                "{what}: frame {n} residual {}",
+                f.equation_residual_rel
+            );
+        }
+        let a: Vec<Vec<f64>> = so.frames.iter().map(|f| f.activations.clone()).collect();
+        assert_activation_dynamics(&m.times, &a, so.excitations.as_ref().unwrap(), &s, &what);
+        // The wrap: the last frame leads into the frame one period after the first.
+        let period = period_s(r).unwrap();
+        let last = m.times.len() - 1;
+        let j = (0..last)
+            .find(|&j| m.times[j] + period >= m.times[last] - 1e-9)
+            .unwrap();
+        let dt = m.times[j] + period - m.times[last];
+        for k in 0..a[0].len() {
+            let (a0, a1) = (a[last][k], a[j][k]);
+            if dt < 1e-6 {
+                assert!((a0 - a1).abs() < 1e-6, "{what}: muscle {k} not periodic");
+            } else {
+                let (mean, rate) = (0.5 * (a0 + a1), (a1 - a0) / dt);
+                assert!(rate <= (1.0 - mean) / s.activation_time_constant_s + 1e-6 / dt);
+                assert!(rate >= -mean / s.deactivation_time_constant_s - 1e-6 / dt);
+            }
+        }
+    }
+}
+
+/// With time constants far below the frame interval the rate bounds never bind: the cycle's
+/// optimum is every frame's own, the static optimization's.
+#[test]
+fn instantaneous_activation_gives_the_frame_by_frame_solution() {
+    let r = demo();
+    let (geo, m, d) = (
+        r.muscles.as_ref().unwrap(),
+        r.motion.as_ref().unwrap(),
+        r.dynamics.as_ref().unwrap(),
+    );
+    let ms = gaitlab::muscle::MuscleSettings::default();
+    for cost in [Cost::Sinmf, Cost::Ciams] {
+        let s = SoSettings {
+            solve: SolveMode::Cycle,
+            cost_variable: CostVariable::Activation,
+            activation_time_constant_s: 1e-6,
+            deactivation_time_constant_s: 1e-6,
+            ..Default::default()
+        };
+        let frames = static_opt::solve(geo, m, d, cost, &s, &ms, &mut |_, _| true).unwrap();
+        let (whole, _) = solve_demo(cost, &s);
+        let mut worst: f64 = 0.0;
+        for (a, b) in frames.frames.iter().zip(&whole.frames) {
+            for (x, y) in a.activations.iter().zip(&b.activations) {
+                worst = worst.max((x - y).abs());
+            }
+        }
+        assert!(worst < 2e-3, "{cost:?}: largest activation difference {worst}");
+        // Slower muscles change the answer (the bounds bind somewhere).
+        let slow = SoSettings {
+            activation_time_constant_s: 0.015,
+            deactivation_time_constant_s: 0.06,
+            ..s
+        };
+        let (lagged, _) = solve_demo(cost, &slow);
+        let moved = frames
+            .frames
+            .iter()
+            .zip(&lagged.frames)
+            .flat_map(|(a, b)| a.activations.iter().zip(&b.activations).map(|(x, y)| (x - y).abs()))
+            .fold(0.0, f64::max);
+        assert!(moved > 0.01, "{cost:?}: activation dynamics changed nothing ({moved})");
+    }
+}
+
+#[test]
+fn holdout_settings_read_and_refuse_what_they_cannot_hold() {
+    assert_eq!(EmgHoldout::parse("all").unwrap(), EmgHoldout::All);
+    assert_eq!(EmgHoldout::parse(" none ").unwrap(), EmgHoldout::None);
+    let ch = EmgHoldout::parse("GMED").unwrap();
+    assert_eq!(ch.channel(), Some("GMED"));
+    assert_eq!(ch.text(), "GMED");
+    let long = "x".repeat(gaitlab::settings::HOLDOUT_NAME_MAX + 1);
+    let err = EmgHoldout::parse(&long).unwrap_err();
+    assert!(err.contains("at most"), "{err}");
+    // Through the settings layers, as `--emg-holdout GMED` gives it.
+    let s: gaitlab::pipeline::Settings = toml::from_str("[optimization]\nemg_holdout = \"GMED\"").unwrap();
+    assert_eq!(s.optimization.emg_holdout.channel(), Some("GMED"));
+    assert!(s.optimization.emg_tracking() && s.optimization.whole_cycle());
+}
+
+/// Rajagopal with its 10 EMG channels: the EMG-informed solve holding each channel out in
+/// turn scores every channel from a run that did not track it; the tracked solution is
+/// closer to the EMG than the solve without EMG; an unknown channel is refused by name.
+#[test]
+fn emg_informed_holdout_scores_each_channel_from_a_run_that_did_not_see_it() {
+    let Some(_) = common::shared_trials() else {
+        return;
+    };
+    let trial = gaitlab::trial::load_trial(
+        &gaitlab::trial::TrialSource::resolve(&common::fixture("opensim-rajagopal-walk.toml")).unwrap(),
+        &Default::default(),
+    )
+    .unwrap();
+    let mut s = gaitlab::pipeline::Settings::default();
+    s.optimization.solve = SolveMode::Cycle;
+    let plain = gaitlab::pipeline::run(&trial, &s, None, &Default::default()).unwrap();
+    s.optimization.emg_informed = true;
+    s.optimization.emg_holdout = EmgHoldout::All;
+    let informed = gaitlab::pipeline::run(&trial, &s, None, &Default::default()).unwrap();
+    let (p, i) = (
+        &plain.emg.as_ref().unwrap().agreement[0],
+        &informed.emg.as_ref().unwrap().agreement[0],
+    );
+    assert_eq!(p.signal, "excitation");
+    assert_eq!(i.tracked.len(), 10, "{:?}", i.tracked);
+    assert!(
+        i.mean_r > p.mean_r + 0.02,
+        "tracking: r {} vs {} without EMG",
+        i.mean_r,
+        p.mean_r
+    );
+    let so = &informed.optimization[0];
+    assert_eq!(so.holdout.len(), 10);
+    for run in &so.holdout {
+        assert_eq!(run.report.held_out, vec![run.channel.clone()]);
+        assert!(
+            run.report.emg_scales.iter().all(|(c, _)| *c != run.channel),
+            "{}: its scale was fitted",
+            run.channel
+        );
+    }
+    let h = i.holdout.as_ref().unwrap();
+    assert_eq!(h.agreement.len(), 10);
+    assert!(h.mean_on_off.is_finite() && h.mean_r.is_finite());
+    // Every row is its channel's score in its own run, not the tracked run's.
+    let keys: Vec<String> = informed
+        .muscles
+        .as_ref()
+        .unwrap()
+        .set
+        .muscles
+        .iter()
+        .map(|m| m.key.clone())
+        .collect();
+    let m = informed.motion.as_ref().unwrap();
+    for (row, run) in h.agreement.iter().zip(&so.holdout) {
+        let own = gaitlab::emg::agree(
+            informed.emg.as_ref().unwrap(),
+            "sinmf",
+            &keys,
+            &run.excitations,
+            &m.times,
+            1.0 / (m.times[1] - m.times[0]),
+        );
+        let r = own.agreement.iter().find(|a| a.channel == row.channel).unwrap();
+        assert_eq!(row.channel, run.channel);
+        assert!((r.r - row.r).abs() < 1e-12 && (r.on_off - row.on_off).abs() < 1e-12);
+    }
+    s.optimization.emg_holdout = EmgHoldout::parse("NOPE").unwrap();
+    let err = gaitlab::pipeline::run(&trial, &s, None, &Default::default())
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("NOPE") && err.contains("GMED"), "{err}");
+}
