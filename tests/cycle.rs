@@ -7,7 +7,7 @@
 #![allow(clippy::needless_range_loop)]
 
 mod common;
-use gaitlab::optim::cycle::{self, CycleSolver, CycleTimes, ProblemSnapshot};
+use gaitlab::optim::cycle::{self, ProblemSnapshot};
 use gaitlab::optim::static_opt::{self, Cost, SoSettings, SoStatus};
 use gaitlab::pipeline::Results;
 use gaitlab::settings::{CostVariable, EmgHoldout, SolveMode};
@@ -127,7 +127,7 @@ fn assert_activation_dynamics(times: &[f64], a: &[Vec<f64>], e: &[Vec<f64>], s: 
     assert!(rising_fastest > 0.0, "{what}: no activation ever rises");
 }
 
-fn solve_demo(cost: Cost, s: &SoSettings) -> (static_opt::SoResult, ProblemSnapshot) {
+fn solve_demo(cost: Cost, s: &SoSettings) -> (static_opt::SoResult, Vec<ProblemSnapshot>) {
     let r = demo();
     let (geo, m, d) = (
         r.muscles.as_ref().unwrap(),
@@ -135,21 +135,15 @@ fn solve_demo(cost: Cost, s: &SoSettings) -> (static_opt::SoResult, ProblemSnaps
         r.dynamics.as_ref().unwrap(),
     );
     let ms = gaitlab::muscle::MuscleSettings::default();
-    let inputs = cycle::inputs(geo, m, d);
-    let times = CycleTimes {
-        times: &m.times,
-        period_s: period_s(r),
-    };
-    let mut solver = CycleSolver::new(geo, &inputs, &times, cost, s, &ms, &[]).unwrap();
-    let sol = solver.solve(&inputs, &[]).unwrap();
-    let so = cycle::solve(geo, m, d, cost, s, &ms, period_s(r), &[]).unwrap();
+    let (so, problems) = cycle::solve_detailed(geo, m, d, cost, (s, &ms), period_s(r), &[]).unwrap();
     // The library entry point solves the same problem.
-    for (a, b) in so.frames.iter().zip(&sol.frames) {
+    let plain = cycle::solve(geo, m, d, cost, s, &ms, period_s(r), &[]).unwrap();
+    for (a, b) in so.frames.iter().zip(&plain.frames) {
         for (x, y) in a.activations.iter().zip(&b.activations) {
             assert!((x - y).abs() < 1e-9);
         }
     }
-    (so, sol.problem)
+    (so, problems)
 }
 
 #[test]
@@ -167,8 +161,9 @@ fn whole_cycle_solutions_satisfy_kkt_equations_of_motion_and_activation_dynamics
             ..Default::default()
         };
         let what = format!("{cost:?} of the {variable:?}");
-        let (so, problem) = solve_demo(cost, &s);
-        assert_kkt(&problem, &what);
+        let (so, problems) = solve_demo(cost, &s);
+        assert_eq!(problems.len(), 1, "one leg: one problem");
+        assert_kkt(&problems[0], &what);
         let report = so.cycle.as_ref().unwrap();
         assert!(report.periodic, "{what}: the demo's stride closes on itself");
         assert_eq!(report.intervals, m.frames.len(), "{what}: n − 1 intervals and the wrap");
@@ -249,6 +244,64 @@ fn instantaneous_activation_gives_the_frame_by_frame_solution() {
             .fold(0.0, f64::max);
         assert!(moved > 0.01, "{cost:?}: activation dynamics changed nothing ({moved})");
     }
+}
+
+/// Both legs' 86 muscles: two independent problems (one per leg), each optimal, and the
+/// same answer for the right leg as the right leg alone.
+#[test]
+fn both_legs_split_into_one_problem_per_leg() {
+    let mut st = common::demo_settings(gaitlab::optim::CostChoice::None);
+    st.muscles.legs = gaitlab::muscle::hill::Legs::Both;
+    let r = gaitlab::pipeline::run(&common::demo_trial(), &st, None, &Default::default()).unwrap();
+    let (geo, m, d) = (
+        r.muscles.as_ref().unwrap(),
+        r.motion.as_ref().unwrap(),
+        r.dynamics.as_ref().unwrap(),
+    );
+    let parts = cycle::components(geo);
+    assert_eq!(parts.len(), 2);
+    for p in &parts {
+        assert_eq!(p.muscles.len(), 43);
+        assert_eq!(p.dofs.len(), 7);
+        let left = geo.set.muscles[p.muscles[0]].key.ends_with("_l");
+        assert!(
+            p.muscles
+                .iter()
+                .all(|&i| geo.set.muscles[i].key.ends_with("_l") == left)
+        );
+    }
+    let s = SoSettings {
+        solve: SolveMode::Cycle,
+        ..Default::default()
+    };
+    let ms = gaitlab::muscle::MuscleSettings::default();
+    let (both, problems) = cycle::solve_detailed(geo, m, d, Cost::Sinmf, (&s, &ms), period_s(&r), &[]).unwrap();
+    assert_eq!(problems.len(), 2);
+    for p in &problems {
+        assert_kkt(p, "both legs");
+    }
+    assert_eq!(both.cycle.as_ref().unwrap().components, 2);
+    for (n, f) in both.frames.iter().enumerate() {
+        assert!(f.equation_residual_rel < 1e-6, "frame {n}: {}", f.equation_residual_rel);
+    }
+    let (right, _) = solve_demo(Cost::Sinmf, &s);
+    let right_keys: Vec<&str> = demo()
+        .muscles
+        .as_ref()
+        .unwrap()
+        .set
+        .muscles
+        .iter()
+        .map(|m| m.key.as_str())
+        .collect();
+    let mut worst: f64 = 0.0;
+    for (fb, fr) in both.frames.iter().zip(&right.frames) {
+        for (i, k) in right_keys.iter().enumerate() {
+            let j = geo.set.muscles.iter().position(|m| m.key == *k).unwrap();
+            worst = worst.max((fb.activations[j] - fr.activations[i]).abs());
+        }
+    }
+    assert!(worst < 1e-4, "right leg alone vs within both: {worst}");
 }
 
 #[test]

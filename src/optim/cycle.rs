@@ -70,6 +70,8 @@ pub struct KktResidual {
 #[derive(Debug, Clone, Serialize)]
 pub struct CycleReport {
     pub frames: usize,
+    /// Independent problems solved side by side (one per leg).
+    pub components: usize,
     pub intervals: usize,
     /// The ends are tied (a stride with `periodic` on).
     pub periodic: bool,
@@ -98,8 +100,8 @@ pub struct CycleSolution {
     /// Excitation per frame and muscle (mean of the intervals either side of the frame).
     pub excitations: Vec<Vec<f64>>,
     pub report: CycleReport,
-    /// The problem's data and clarabel's answer (x, z, s), for checks.
-    pub problem: ProblemSnapshot,
+    /// Each component's problem data and clarabel's answer (x, z, s), for checks.
+    pub problems: Vec<ProblemSnapshot>,
 }
 
 /// A clarabel problem with its answer.
@@ -162,8 +164,9 @@ struct Layout {
     nr: usize,
     nt: usize,
     frames: usize,
-    /// Excitation variables per interval (nm when the cost or the EMG needs them, else 0).
-    ne: usize,
+    /// The excitations enter the problem (their cost, or EMG tracking): τ of each interval is
+    /// fixed by the rate's sign and re-read between passes.
+    signs: bool,
     pairs: usize,
     intervals: usize,
     channels: usize,
@@ -182,17 +185,41 @@ impl Layout {
     fn t(&self, n: usize, m: usize) -> usize {
         n * self.block() + self.nm + self.nr + m
     }
-    fn e(&self, i: usize, m: usize) -> usize {
-        self.frames * self.block() + i * self.ne + m
-    }
     fn u(&self, i: usize, p: usize) -> usize {
-        self.frames * self.block() + self.intervals * self.ne + i * self.pairs + p
+        self.frames * self.block() + i * self.pairs + p
     }
     fn scale(&self, c: usize) -> usize {
-        self.frames * self.block() + self.intervals * (self.ne + self.pairs) + c
+        self.frames * self.block() + self.intervals * self.pairs + c
     }
     fn n_var(&self) -> usize {
         self.scale(self.channels)
+    }
+}
+
+/// An upper-triangular matrix built by summing entries (fixed pattern: zeros are kept).
+struct UpperSum {
+    cols: Vec<std::collections::BTreeMap<usize, f64>>,
+}
+
+impl UpperSum {
+    fn new(n: usize) -> UpperSum {
+        UpperSum {
+            cols: vec![Default::default(); n],
+        }
+    }
+    fn push(&mut self, row: usize, col: usize, v: f64) {
+        let (r, c) = if row <= col { (row, col) } else { (col, row) };
+        *self.cols[c].entry(r).or_insert(0.0) += v;
+    }
+    fn build(self) -> CscMatrix<f64> {
+        let n = self.cols.len();
+        let mut m = Csc::new(n, n);
+        for (c, col) in self.cols.into_iter().enumerate() {
+            for (r, v) in col {
+                m.push(r, c, v);
+            }
+        }
+        m.build()
     }
 }
 
@@ -213,66 +240,120 @@ impl Rows {
 /// P, q, A, b and the rows of the zero cone, the nonnegative cone and the power cones.
 type CycleData = (CscMatrix<f64>, Vec<f64>, CscMatrix<f64>, Vec<f64>, [usize; 3]);
 
-/// The whole-cycle problem of one cost with its reusable solver.
-pub struct CycleSolver<'a> {
-    geo: &'a MuscleGeometry,
+/// Muscles and the DOFs only they cross: the whole-cycle problem splits into one independent
+/// problem per component (one per leg), solved side by side.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Component {
+    pub muscles: Vec<usize>,
+    pub dofs: Vec<usize>,
+}
+
+/// The components of a geometry's muscle–DOF graph (a muscle and a DOF are joined when the
+/// muscle crosses the DOF's joint), in order of their first muscle; DOFs no muscle crosses
+/// join the first component (their rows hold only reserves).
+pub fn components(geo: &MuscleGeometry) -> Vec<Component> {
+    let (nm, nd) = (geo.set.muscles.len(), geo.dofs.len());
+    // Union–find over muscles 0..nm and DOFs nm..nm+nd.
+    let mut parent: Vec<usize> = (0..nm + nd).collect();
+    fn root(p: &mut [usize], mut i: usize) -> usize {
+        while p[i] != i {
+            p[i] = p[p[i]];
+            i = p[i];
+        }
+        i
+    }
+    for m in 0..nm {
+        for k in 0..nd {
+            if geo.crosses(m, k) {
+                let (a, b) = (root(&mut parent, m), root(&mut parent, nm + k));
+                parent[a] = b;
+            }
+        }
+    }
+    let mut out: Vec<(usize, Component)> = Vec::new();
+    for m in 0..nm {
+        let r = root(&mut parent, m);
+        match out.iter_mut().find(|(root, _)| *root == r) {
+            Some((_, c)) => c.muscles.push(m),
+            None => out.push((
+                r,
+                Component {
+                    muscles: vec![m],
+                    dofs: Vec::new(),
+                },
+            )),
+        }
+    }
+    for k in 0..nd {
+        let r = root(&mut parent, nm + k);
+        match out.iter_mut().find(|(root, _)| *root == r) {
+            Some((_, c)) => c.dofs.push(k),
+            None => {
+                if let Some((_, c)) = out.first_mut() {
+                    c.dofs.push(k)
+                }
+            }
+        }
+    }
+    out.into_iter().map(|(_, c)| c).collect()
+}
+
+/// The whole-cycle problem of one cost over one component, with its reusable solver.
+pub(crate) struct CycleSolver<'a> {
     cost: Cost,
     settings: SoSettings,
-    frames: Vec<FrameProblem>,
+    frames: &'a [FrameProblem],
+    component: Component,
     intervals: Vec<Interval>,
     tie: Option<(usize, usize)>,
     layout: Layout,
-    tracked: Vec<TrackedChannel>,
-    /// (channel, muscle) of every tracking pair.
+    tracked: &'a [TrackedChannel],
+    /// (channel, local muscle) of every tracking pair.
     pairs: Vec<(usize, usize)>,
-    /// Rate sign per (interval, muscle): true while activating (τ_act).
+    /// Rate sign per (interval, local muscle): true while activating (τ_act).
     rising: Vec<bool>,
     solver: Option<DefaultSolver<f64>>,
     snapshot: Option<ProblemSnapshot>,
 }
 
+/// One component's answer, in its local muscle and DOF order.
+pub(crate) struct Part {
+    activations: Vec<Vec<f64>>,
+    reserves: Vec<Vec<f64>>,
+    excitations: Vec<Vec<f64>>,
+    report: CycleReport,
+    problem: ProblemSnapshot,
+}
+
 impl<'a> CycleSolver<'a> {
-    /// The problem of `cost` over the frames of `inputs`.
-    pub fn new(
-        geo: &'a MuscleGeometry,
-        inputs: &[FrameInput],
+    /// The problem of `cost` over `frames` for one component.
+    fn new(
+        frames: &'a [FrameProblem],
+        component: Component,
         times: &CycleTimes,
         cost: Cost,
         s: &SoSettings,
-        ms: &MuscleSettings,
-        tracked: &[TrackedChannel],
-    ) -> Result<CycleSolver<'a>> {
-        let n = inputs.len();
-        if n < 2 || times.times.len() != n {
-            return Err(Error::Numerical(format!(
-                "whole-cycle solve: {n} frame(s) and {} time(s); expected at least 2 of each, as many times as frames",
-                times.times.len()
-            )));
-        }
-        if times.times.windows(2).any(|w| !(w[1] > w[0])) {
-            return Err(Error::Numerical(
-                "whole-cycle solve: the frame times do not increase".into(),
-            ));
-        }
-        let frames: Vec<FrameProblem> = inputs.iter().map(|i| frame_problem(geo, i, s, ms)).collect();
+        tracked: &'a [TrackedChannel],
+    ) -> CycleSolver<'a> {
         let (intervals, tie) = intervals(times);
         let pairs: Vec<(usize, usize)> = tracked
             .iter()
             .enumerate()
-            .flat_map(|(c, ch)| ch.muscles.iter().map(move |&m| (c, m)))
+            .flat_map(|(c, ch)| {
+                let component = &component;
+                ch.muscles
+                    .iter()
+                    .filter_map(move |m| component.muscles.iter().position(|x| x == m).map(|local| (c, local)))
+            })
             .collect();
-        let (nm, nd) = (geo.set.muscles.len(), geo.dofs.len());
+        let (nm, nd) = (component.muscles.len(), component.dofs.len());
         let layout = Layout {
             nm,
             nd,
             nr: if s.reserves { nd } else { 0 },
             nt: if cost == Cost::Ciams { nm } else { 0 },
-            frames: n,
-            ne: if !pairs.is_empty() || (cost == Cost::Sinmf && s.cost_variable == CostVariable::Excitation) {
-                nm
-            } else {
-                0
-            },
+            frames: frames.len(),
+            signs: !pairs.is_empty() || (cost == Cost::Sinmf && s.cost_variable == CostVariable::Excitation),
             pairs: pairs.len(),
             intervals: intervals.len(),
             channels: tracked.len(),
@@ -291,20 +372,20 @@ impl<'a> CycleSolver<'a> {
                 })
             })
             .collect();
-        Ok(CycleSolver {
-            geo,
+        CycleSolver {
             cost,
             settings: *s,
             frames,
+            component,
             intervals,
             tie,
             layout,
-            tracked: tracked.to_vec(),
+            tracked,
             pairs,
             rising,
             solver: None,
             snapshot: None,
-        })
+        }
     }
 
     /// Excitation coefficients of interval `iv` for a muscle: e = c0 a_from + c1 a_to.
@@ -323,14 +404,15 @@ impl<'a> CycleSolver<'a> {
         let s = &self.settings;
         let nv = l.n_var();
         let eps = 1e-8;
-        let mut p = Csc::new(nv, nv);
+        // Upper triangle, entries summed (the excitation cost couples consecutive frames).
+        let mut p = UpperSum::new(nv);
         let mut q = vec![0.0; nv];
-        let on_excitation = l.ne > 0 && self.cost == Cost::Sinmf && s.cost_variable == CostVariable::Excitation;
+        let on_excitation = self.cost == Cost::Sinmf && s.cost_variable == CostVariable::Excitation;
         for (n, fp) in self.frames.iter().enumerate() {
             for m in 0..l.nm {
                 let v = match self.cost {
                     Cost::Sinmf if !on_excitation => {
-                        let k = sinmf_weight(s, &fp.h, m);
+                        let k = sinmf_weight(s, &fp.h, self.component.muscles[m]);
                         2.0 * k * k + 2.0 * eps
                     }
                     _ => 2.0 * eps,
@@ -344,17 +426,19 @@ impl<'a> CycleSolver<'a> {
                 q[l.t(n, m)] = 1.0;
             }
         }
-        for (i, iv) in self.intervals.iter().enumerate() {
-            for m in 0..l.ne {
-                let v = if on_excitation {
-                    let k0 = sinmf_weight(s, &self.frames[iv.from].h, m);
-                    let k1 = sinmf_weight(s, &self.frames[iv.to].h, m);
+        if on_excitation {
+            // Σ (k e)² with e = c0 a_from + c1 a_to: P += 2 k² c cᵀ on (a_from, a_to).
+            for (i, iv) in self.intervals.iter().enumerate() {
+                for m in 0..l.nm {
+                    let k0 = sinmf_weight(s, &self.frames[iv.from].h, self.component.muscles[m]);
+                    let k1 = sinmf_weight(s, &self.frames[iv.to].h, self.component.muscles[m]);
                     let k = 0.5 * (k0 + k1);
-                    2.0 * k * k + 2.0 * eps
-                } else {
-                    2.0 * eps
-                };
-                p.push(l.e(i, m), l.e(i, m), v);
+                    let (c0, c1) = self.excitation_coefficients(iv, self.rising[i * l.nm + m]);
+                    let (x0, x1) = (l.a(iv.from, m), l.a(iv.to, m));
+                    p.push(x0, x0, 2.0 * k * k * c0 * c0);
+                    p.push(x1, x1, 2.0 * k * k * c1 * c1);
+                    p.push(x0, x1, 2.0 * k * k * c0 * c1);
+                }
             }
         }
         for (i, iv) in self.intervals.iter().enumerate() {
@@ -396,28 +480,31 @@ impl<'a> CycleSolver<'a> {
         let (mut zero, mut nonneg, mut power) = (Rows::default(), Rows::default(), Rows::default());
         for (n, fp) in self.frames.iter().enumerate() {
             for k in 0..l.nd {
-                let mut row: Vec<(usize, f64)> = (0..l.nm).map(|m| (l.a(n, m), fp.red.e[(k, m)])).collect();
+                let (dof, muscles) = (self.component.dofs[k], &self.component.muscles);
+                let mut row: Vec<(usize, f64)> = (0..l.nm).map(|m| (l.a(n, m), fp.red.e[(dof, muscles[m])])).collect();
                 if l.nr > 0 {
                     row.push((l.r(n, k), 1.0));
                 }
-                zero.push(row, fp.red.tau[k]);
+                zero.push(row, fp.red.tau[dof]);
             }
         }
         for (i, iv) in self.intervals.iter().enumerate() {
-            // The interval's excitation e = ā + τ ȧ, τ by the last pass's sign of ȧ.
-            for m in 0..l.ne {
-                let (c0, c1) = self.excitation_coefficients(iv, self.rising[i * l.nm + m]);
-                zero.push(
-                    vec![(l.e(i, m), 1.0), (l.a(iv.from, m), -c0), (l.a(iv.to, m), -c1)],
-                    0.0,
-                );
-            }
-            // u = e − s ε: the EMG residual.
+            // u = e − s ε, the EMG residual, with the interval's excitation e = ā + τ ȧ
+            // (τ by the last pass's sign of ȧ).
             for (pi, &(c, m)) in self.pairs.iter().enumerate() {
+                let (c0, c1) = self.excitation_coefficients(iv, self.rising[i * l.nm + m]);
                 let env = &self.tracked[c].envelope;
                 let mid = 0.5 * (env[iv.from] + env[iv.to]);
                 let mid = if mid.is_finite() { mid } else { 0.0 };
-                zero.push(vec![(l.u(i, pi), 1.0), (l.e(i, m), -1.0), (l.scale(c), mid)], 0.0);
+                zero.push(
+                    vec![
+                        (l.u(i, pi), 1.0),
+                        (l.a(iv.from, m), -c0),
+                        (l.a(iv.to, m), -c1),
+                        (l.scale(c), mid),
+                    ],
+                    0.0,
+                );
             }
         }
         if let Some((last, first)) = self.tie {
@@ -425,13 +512,22 @@ impl<'a> CycleSolver<'a> {
                 zero.push(vec![(l.a(last, m), 1.0), (l.a(first, m), -1.0)], 0.0);
             }
         }
-        for n in 0..l.frames {
+        let (ta, td) = (s.activation_time_constant_s, s.deactivation_time_constant_s);
+        // 0 ≤ a ≤ 1 carries over an interval with Δt < 2 τ_act (both bounds of the rate):
+        // a_to ≥ a_from (1 − Δt/2τ_d)/(1 + Δt/2τ_d) ≥ 0 and a_to ≤ 1 when a_from ≤ 1. The
+        // bounds are stated only at frames no such interval leads into (the first).
+        let mut bounded_by_dynamics = vec![false; l.frames];
+        for iv in &self.intervals {
+            if iv.from != iv.to && iv.dt < 2.0 * ta && iv.to > iv.from {
+                bounded_by_dynamics[iv.to] = true;
+            }
+        }
+        for n in (0..l.frames).filter(|&n| !bounded_by_dynamics[n]) {
             for m in 0..l.nm {
                 nonneg.push(vec![(l.a(n, m), -1.0)], 0.0);
                 nonneg.push(vec![(l.a(n, m), 1.0)], 1.0);
             }
         }
-        let (ta, td) = (s.activation_time_constant_s, s.deactivation_time_constant_s);
         for iv in &self.intervals {
             for m in 0..l.nm {
                 // (a1 − a0) + Δt (a0 + a1)/(2 τ_act) ≤ Δt/τ_act: ȧ ≤ (1 − ā)/τ_act.
@@ -458,7 +554,7 @@ impl<'a> CycleSolver<'a> {
                     // (t, 1, f a) ∈ K_pow(1/3): t ≥ (f a)³.
                     power.push(vec![(l.t(n, m), -1.0)], 0.0);
                     power.push(vec![], 1.0);
-                    power.push(vec![(l.a(n, m), -fp.h.flv[m])], 0.0);
+                    power.push(vec![(l.a(n, m), -fp.h.flv[self.component.muscles[m]])], 0.0);
                 }
             }
         }
@@ -551,41 +647,44 @@ impl<'a> CycleSolver<'a> {
     }
 
     /// Solve with channels `held_out` (indices into the tracked channels) not tracked.
-    pub fn solve(&mut self, inputs: &[FrameInput], held_out: &[usize]) -> Result<CycleSolution> {
+    fn solve(&mut self, held_out: &[usize]) -> Result<Part> {
         let t0 = std::time::Instant::now();
-        let passes_max = if self.layout.ne == 0 { 1 } else { TRACKING_PASSES };
+        let passes_max = if self.layout.signs { TRACKING_PASSES } else { 1 };
         let (mut report, mut iterations, mut passes, mut changes) = (None, 0, 0, 0);
         for _ in 0..passes_max {
             let (r, it) = self.solve_once(held_out)?;
             iterations += it;
             passes += 1;
             report = Some(r);
-            if !matches!(r.status, SolverStatus::Solved | SolverStatus::AlmostSolved) || self.layout.ne == 0 {
+            if !matches!(r.status, SolverStatus::Solved | SolverStatus::AlmostSolved) || !self.layout.signs {
                 break;
             }
             changes = self.update_signs();
-            if changes == 0 {
+            // Settled: no sign that matters changed (flips of near-flat intervals barely move e).
+            if changes * 200 <= self.rising.len() {
                 break;
             }
         }
         let (Some(report), Some(snapshot)) = (report, self.snapshot.clone()) else {
             return Err(Error::Numerical("whole-cycle solve: no pass ran".into()));
         };
-        let solved = matches!(report.status, SolverStatus::Solved | SolverStatus::AlmostSolved);
-        let (frames, excitations) = if solved {
-            self.frames_of(inputs, &snapshot.x, report, iterations)
-        } else {
-            let nm = self.layout.nm;
-            let frames = self
-                .frames
-                .iter()
-                .map(|fp| unsolved_frame(self.geo, fp, report, iterations))
-                .collect();
-            (frames, vec![vec![f64::NAN; nm]; self.layout.frames])
-        };
         let l = self.layout;
-        let cycle = CycleReport {
+        let x = &snapshot.x;
+        let activations: Vec<Vec<f64>> = (0..l.frames)
+            .map(|n| (0..l.nm).map(|m| x[l.a(n, m)].clamp(0.0, 1.0)).collect())
+            .collect();
+        let reserves: Vec<Vec<f64>> = (0..l.frames)
+            .map(|n| (0..l.nd).map(|k| if l.nr > 0 { x[l.r(n, k)] } else { 0.0 }).collect())
+            .collect();
+        let excitations = excitations(&self.intervals, l.frames, l.nm, &self.settings, |n, m| {
+            activations[n][m]
+        });
+        let tracked_here: Vec<usize> = (0..self.tracked.len())
+            .filter(|c| !held_out.contains(c) && self.pairs.iter().any(|p| p.0 == *c))
+            .collect();
+        let report = CycleReport {
             frames: l.frames,
+            components: 1,
             intervals: self.intervals.len(),
             periodic: self.tie.is_some() || self.intervals.len() >= l.frames,
             activation_time_constant_s: self.settings.activation_time_constant_s,
@@ -597,20 +696,18 @@ impl<'a> CycleSolver<'a> {
             kkt: kkt_residual(&snapshot),
             passes,
             sign_changes_last_pass: changes,
-            emg_scales: self
-                .tracked
+            emg_scales: tracked_here
                 .iter()
-                .enumerate()
-                .filter(|(c, _)| !held_out.contains(c))
-                .map(|(c, ch)| (ch.name.clone(), snapshot.x[l.scale(c)]))
+                .map(|&c| (self.tracked[c].name.clone(), x[l.scale(c)]))
                 .collect(),
             held_out: held_out.iter().map(|&c| self.tracked[c].name.clone()).collect(),
             solve_ms: t0.elapsed().as_secs_f64() * 1e3,
         };
-        Ok(CycleSolution {
-            frames,
+        Ok(Part {
+            activations,
+            reserves,
             excitations,
-            report: cycle,
+            report,
             problem: snapshot,
         })
     }
@@ -623,7 +720,7 @@ impl<'a> CycleSolver<'a> {
         };
         let mut changed = 0;
         for (i, iv) in self.intervals.iter().enumerate() {
-            for m in 0..l.ne {
+            for m in 0..l.nm {
                 let rate = x[l.a(iv.to, m)] - x[l.a(iv.from, m)];
                 // A flat interval keeps its sign (either τ gives nearly the same excitation).
                 if rate.abs() < 1e-4 {
@@ -638,41 +735,6 @@ impl<'a> CycleSolver<'a> {
             }
         }
         changed
-    }
-
-    /// The solved frames and the excitations from the solution vector.
-    fn frames_of(
-        &self,
-        inputs: &[FrameInput],
-        x: &[f64],
-        report: SolverReport,
-        iterations: u32,
-    ) -> (Vec<SoFrame>, Vec<Vec<f64>>) {
-        let l = self.layout;
-        let frames = self
-            .frames
-            .iter()
-            .enumerate()
-            .map(|(n, fp)| {
-                let a: Vec<f64> = (0..l.nm).map(|m| x[l.a(n, m)].clamp(0.0, 1.0)).collect();
-                let r: Vec<f64> = if l.nr > 0 {
-                    (0..l.nd).map(|k| x[l.r(n, k)]).collect()
-                } else {
-                    vec![0.0; l.nd]
-                };
-                finished_frame(
-                    self.geo,
-                    &inputs[n],
-                    fp,
-                    (self.cost, &self.settings),
-                    (a, r),
-                    (report, iterations),
-                )
-            })
-            .collect();
-        let activation = |n: usize, m: usize| x[l.a(n, m)].clamp(0.0, 1.0);
-        let excitations = excitations(&self.intervals, l.frames, l.nm, &self.settings, activation);
-        (frames, excitations)
     }
 }
 
@@ -760,10 +822,113 @@ pub fn inputs<'a>(
         .collect()
 }
 
+/// Solve every component with the same held-out channels, side by side on their own threads.
+fn solve_parts(solvers: &mut [CycleSolver], held_out: &[usize]) -> Result<Vec<Part>> {
+    if solvers.len() == 1 {
+        return solvers.iter_mut().map(|s| s.solve(held_out)).collect();
+    }
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = solvers
+            .iter_mut()
+            .map(|s| scope.spawn(move || s.solve(held_out)))
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join().unwrap_or_else(|_| {
+                    Err(Error::Numerical(
+                        "whole-cycle solve: a component's solve panicked".into(),
+                    ))
+                })
+            })
+            .collect()
+    })
+}
+
+/// The components' answers as one: every frame with its full activations and reserves
+/// (forces, joint reactions and the equations-of-motion residual), the excitations and the
+/// reports combined (sums of sizes and iterations, the worst status and residuals).
+fn merged(
+    geo: &MuscleGeometry,
+    inputs: &[FrameInput],
+    frames: &[FrameProblem],
+    (components, parts): (&[Component], Vec<Part>),
+    (cost, s): (Cost, &SoSettings),
+    solve_ms: f64,
+) -> CycleSolution {
+    let (nm, nd, n) = (geo.set.muscles.len(), geo.dofs.len(), frames.len());
+    let mut a = vec![vec![f64::NAN; nm]; n];
+    let mut r = vec![vec![0.0; nd]; n];
+    let mut e = vec![vec![f64::NAN; nm]; n];
+    for (c, part) in components.iter().zip(&parts) {
+        for k in 0..n {
+            for (local, &m) in c.muscles.iter().enumerate() {
+                a[k][m] = part.activations[k][local];
+                e[k][m] = part.excitations[k][local];
+            }
+            for (local, &d) in c.dofs.iter().enumerate() {
+                r[k][d] = part.reserves[k][local];
+            }
+        }
+    }
+    let mut report = parts[0].report.clone();
+    for p in &parts[1..] {
+        let q = &p.report;
+        report.components += 1;
+        report.variables += q.variables;
+        report.constraints += q.constraints;
+        report.iterations += q.iterations;
+        report.passes = report.passes.max(q.passes);
+        report.sign_changes_last_pass += q.sign_changes_last_pass;
+        report.kkt.stationarity_rel = report.kkt.stationarity_rel.max(q.kkt.stationarity_rel);
+        report.kkt.primal_rel = report.kkt.primal_rel.max(q.kkt.primal_rel);
+        report.kkt.complementarity_rel = report.kkt.complementarity_rel.max(q.kkt.complementarity_rel);
+        report.emg_scales.extend(q.emg_scales.iter().cloned());
+        let ok = |st: SolverStatus| matches!(st, SolverStatus::Solved);
+        if ok(report.solver_status.status) && !ok(q.solver_status.status) {
+            report.solver_status = q.solver_status;
+        }
+    }
+    report.solve_ms = solve_ms;
+    let solved = parts.iter().all(|p| {
+        matches!(
+            p.report.solver_status.status,
+            SolverStatus::Solved | SolverStatus::AlmostSolved
+        )
+    });
+    let frames: Vec<SoFrame> = frames
+        .iter()
+        .enumerate()
+        .map(|(k, fp)| {
+            if solved {
+                finished_frame(
+                    geo,
+                    &inputs[k],
+                    fp,
+                    (cost, s),
+                    (a[k].clone(), r[k].clone()),
+                    (report.solver_status, report.iterations),
+                )
+            } else {
+                unsolved_frame(geo, fp, report.solver_status, report.iterations)
+            }
+        })
+        .collect();
+    if !solved {
+        e = vec![vec![f64::NAN; nm]; n];
+    }
+    CycleSolution {
+        frames,
+        excitations: e,
+        report,
+        problems: parts.into_iter().map(|p| p.problem).collect(),
+    }
+}
+
 /// The whole-cycle solution of one cost over a motion (see the module notes): `period_s` the
 /// stride's period when its ends are periodic, `tracked` the EMG of the EMG-informed mode
 /// (empty without it). `emg_holdout = <channel>` leaves that channel untracked; `all` also
-/// solves once per channel without it (the solver reused) for [`SoResult::holdout`].
+/// solves once per channel without it (the solvers reused) for [`SoResult::holdout`].
 #[allow(clippy::too_many_arguments)]
 pub fn solve(
     geo: &MuscleGeometry,
@@ -775,40 +940,76 @@ pub fn solve(
     period_s: Option<f64>,
     tracked: &[TrackedChannel],
 ) -> Result<static_opt::SoResult> {
-    use crate::settings::EmgHoldout;
+    solve_detailed(geo, motion, dynamics, cost, (s, ms), period_s, tracked).map(|(so, _)| so)
+}
+
+/// [`solve`], also returning the main run's problems (one per [`Component`]) with clarabel's
+/// answers, for checks of their optimality.
+pub fn solve_detailed(
+    geo: &MuscleGeometry,
+    motion: &crate::kinematics::Motion,
+    dynamics: &crate::dynamics::inverse::Dynamics,
+    cost: Cost,
+    (s, ms): (&SoSettings, &MuscleSettings),
+    period_s: Option<f64>,
+    tracked: &[TrackedChannel],
+) -> Result<(static_opt::SoResult, Vec<ProblemSnapshot>)> {
     s.validate()?;
     ms.validate()?;
     let inputs = inputs(geo, motion, dynamics);
+    let n = inputs.len();
+    if n < 2 || motion.times.len() != n {
+        return Err(Error::Numerical(format!(
+            "whole-cycle solve: {n} frame(s) and {} time(s); expected at least 2 of each, as many times as frames",
+            motion.times.len()
+        )));
+    }
+    if motion.times.windows(2).any(|w| !(w[1] > w[0])) {
+        return Err(Error::Numerical(
+            "whole-cycle solve: the frame times do not increase".into(),
+        ));
+    }
+    if let Some(bad) = tracked.iter().find(|c| c.envelope.len() != n) {
+        return Err(Error::Numerical(format!(
+            "whole-cycle solve: EMG channel {} has {} envelope samples for {n} frames",
+            bad.name,
+            bad.envelope.len()
+        )));
+    }
     let times = CycleTimes {
         times: &motion.times,
         period_s: period_s.filter(|_| s.periodic),
     };
-    let mut solver = CycleSolver::new(geo, &inputs, &times, cost, s, ms, tracked)?;
-    let held: Vec<usize> = match s.emg_holdout {
-        EmgHoldout::Channel { .. } => {
-            let name = s.emg_holdout.channel().unwrap_or_default();
-            let c = tracked.iter().position(|c| c.name.eq_ignore_ascii_case(name)).ok_or_else(|| {
-                Error::setting(
-                    "optimization.emg_holdout",
-                    format!(
-                        "'{name}': no EMG channel of this trial maps to the model's muscles by that name (channels: {})",
-                        if tracked.is_empty() {
-                            "none".to_string()
-                        } else {
-                            tracked.iter().map(|c| c.name.as_str()).collect::<Vec<_>>().join(", ")
-                        }
-                    ),
-                )
-            })?;
-            vec![c]
-        }
-        _ => Vec::new(),
-    };
-    let main = solver.solve(&inputs, &held)?;
+    let held = held_out_channels(s, tracked)?;
+    let frames: Vec<FrameProblem> = inputs.iter().map(|i| frame_problem(geo, i, s, ms)).collect();
+    let components = components(geo);
+    let mut solvers: Vec<CycleSolver> = components
+        .iter()
+        .map(|c| CycleSolver::new(&frames, c.clone(), &times, cost, s, tracked))
+        .collect();
+    let t0 = std::time::Instant::now();
+    let parts = solve_parts(&mut solvers, &held)?;
+    let main = merged(
+        geo,
+        &inputs,
+        &frames,
+        (&components, parts),
+        (cost, s),
+        t0.elapsed().as_secs_f64() * 1e3,
+    );
     let mut holdout = Vec::new();
-    if s.emg_holdout == EmgHoldout::All {
+    if s.emg_holdout == crate::settings::EmgHoldout::All {
         for (c, ch) in tracked.iter().enumerate() {
-            let run = solver.solve(&inputs, &[c])?;
+            let t1 = std::time::Instant::now();
+            let parts = solve_parts(&mut solvers, &[c])?;
+            let run = merged(
+                geo,
+                &inputs,
+                &frames,
+                (&components, parts),
+                (cost, s),
+                t1.elapsed().as_secs_f64() * 1e3,
+            );
             holdout.push(static_opt::HoldoutRun {
                 channel: ch.name.clone(),
                 excitations: run.excitations,
@@ -816,7 +1017,7 @@ pub fn solve(
             });
         }
     }
-    Ok(static_opt::SoResult {
+    let result = static_opt::SoResult {
         cost,
         settings: *s,
         muscle_settings: *ms,
@@ -825,5 +1026,31 @@ pub fn solve(
         cycle: Some(main.report),
         excitations: Some(main.excitations),
         holdout,
-    })
+    };
+    Ok((result, main.problems))
+}
+
+/// The tracked channel `emg_holdout` names (none for `none` and `all`), refused by name when
+/// the trial has no such mapped channel.
+fn held_out_channels(s: &SoSettings, tracked: &[TrackedChannel]) -> Result<Vec<usize>> {
+    let Some(name) = s.emg_holdout.channel() else {
+        return Ok(Vec::new());
+    };
+    let c = tracked
+        .iter()
+        .position(|c| c.name.eq_ignore_ascii_case(name))
+        .ok_or_else(|| {
+            Error::setting(
+                "optimization.emg_holdout",
+                format!(
+                    "'{name}': no EMG channel of this trial maps to the model's muscles by that name (channels: {})",
+                    if tracked.is_empty() {
+                        "none".to_string()
+                    } else {
+                        tracked.iter().map(|c| c.name.as_str()).collect::<Vec<_>>().join(", ")
+                    }
+                ),
+            )
+        })?;
+    Ok(vec![c])
 }

@@ -4,5 +4,5 @@
 pub mod cycle;
 pub mod static_opt;
 
-pub use cycle::{CycleReport, CycleSolver, TrackedChannel};
+pub use cycle::{CycleReport, TrackedChannel};
 pub use static_opt::{Cost, CostChoice, CubicCone, HoldoutRun, SoFrame, SoResult, SoSettings, SoStatus};
