@@ -34,16 +34,27 @@ pub enum TableKind {
     JointMoments,
     /// joint_powers (W/kg).
     JointPowers,
+    /// activations of the first cost's muscles (fraction of maximum, 0–1): every cycle with
+    /// kinetics, the leg of its foot.
+    Activations,
 }
 
 impl TableKind {
-    pub const ALL: [TableKind; 3] = [TableKind::JointAngles, TableKind::JointMoments, TableKind::JointPowers];
+    pub const ALL: [TableKind; 4] = [
+        TableKind::JointAngles,
+        TableKind::JointMoments,
+        TableKind::JointPowers,
+        TableKind::Activations,
+    ];
+    /// The joint tables (the segments model and the vendor's outputs have these only).
+    pub const JOINTS: [TableKind; 3] = [TableKind::JointAngles, TableKind::JointMoments, TableKind::JointPowers];
     /// The table's file stem ("joint_angles").
     pub fn key(self) -> &'static str {
         match self {
             TableKind::JointAngles => "joint_angles",
             TableKind::JointMoments => "joint_moments",
             TableKind::JointPowers => "joint_powers",
+            TableKind::Activations => "activations",
         }
     }
     /// Unit of every column.
@@ -52,6 +63,7 @@ impl TableKind {
             TableKind::JointAngles => "deg",
             TableKind::JointMoments => "N·m/kg",
             TableKind::JointPowers => "W/kg",
+            TableKind::Activations => "fraction of maximum",
         }
     }
     /// Kinetics (needs the foot on a plate).
@@ -249,6 +261,9 @@ pub struct CycleRun {
     pub residual_force_max_n: Option<f64>,
     /// Why the cycle gave no curves.
     pub error: Option<String>,
+    /// Why a cycle with kinetics has no muscle activations (None when it has them or has no
+    /// kinetics).
+    pub muscle_note: Option<String>,
 }
 
 impl CycleRun {
@@ -260,6 +275,7 @@ impl CycleRun {
             marker_rms_m: None,
             residual_force_max_n: None,
             error: Some(reason.into()),
+            muscle_note: None,
         }
     }
     /// The table of one kind.
@@ -284,7 +300,15 @@ pub struct CycleInputs<'a> {
     pub primary: Option<(&'a Motion, Option<&'a Dynamics>)>,
     /// The trial's measurement (the markers the fit follows), with `primary`.
     pub measured: Option<&'a crate::protocol::Measured>,
+    /// The muscles of a cycle with kinetics (the pipeline's muscle and optimization stages,
+    /// given from above so this module stays below them): column names and values per
+    /// column and frame, or why not.
+    pub muscles: Option<&'a MuscleCurves<'a>>,
 }
+
+/// What [`CycleInputs::muscles`] computes for a cycle from its motion and dynamics.
+pub type MuscleCurves<'a> =
+    dyn Fn(&GaitCycle, &Motion, &Dynamics) -> std::result::Result<(Vec<String>, Vec<Vec<f64>>), String> + Sync + 'a;
 
 /// Analyse every cycle of `inputs.prepared.cycles`, on up to `ctx.threads` threads.
 pub fn analyse(ctx: &Context, inputs: &CycleInputs) -> Vec<CycleRun> {
@@ -305,7 +329,7 @@ pub fn analyse(ctx: &Context, inputs: &CycleInputs) -> Vec<CycleRun> {
                         }
                         let c = &cycles[i];
                         let run = match primary_of(inputs, c) {
-                            Some((m, d)) => curves(c, m, d.filter(|_| c.kinetics), inputs.prepared),
+                            Some((m, d)) => curves(c, m, d.filter(|_| c.kinetics), inputs),
                             None => one(&quiet, inputs, c),
                         };
                         mine.push((i, run));
@@ -378,7 +402,7 @@ fn one(ctx: &Context, inp: &CycleInputs, cycle: &GaitCycle) -> CycleRun {
     } else {
         None
     };
-    curves(cycle, &motion, dynamics.as_ref(), p)
+    curves(cycle, &motion, dynamics.as_ref(), inp)
 }
 
 /// A cycle's motion from a measurement and calibration of its own.
@@ -409,11 +433,20 @@ fn calibrated_alone(ctx: &Context, inp: &CycleInputs, cycle: &GaitCycle, frames:
 }
 
 /// A cycle's normalised curves from a motion over its window.
-fn curves(cycle: &GaitCycle, motion: &Motion, dynamics: Option<&Dynamics>, prepared: &Prepared) -> CycleRun {
+fn curves(cycle: &GaitCycle, motion: &Motion, dynamics: Option<&Dynamics>, inp: &CycleInputs) -> CycleRun {
+    let prepared = inp.prepared;
     let keep = |name: &str| column_side(name).is_none_or(|s| s == cycle.foot);
     // The frames QA calls not physical (a marker jump, a leg off the plates) are gaps.
     let mask = dynamics.map(|d| crate::dynamics::consistency::mask_of(d, motion, prepared, &prepared.qa).0);
-    let tables = joint_series(motion, dynamics, mask.as_ref())
+    let mut series = joint_series(motion, dynamics, mask.as_ref());
+    let mut muscle_note = None;
+    if let (Some(d), Some(muscles)) = (dynamics, inp.muscles) {
+        match muscles(cycle, motion, d) {
+            Ok((names, cols)) => series.push((TableKind::Activations, names, cols)),
+            Err(why) => muscle_note = Some(why),
+        }
+    }
+    let tables = series
         .into_iter()
         .map(|(kind, names, cols)| {
             let (columns, values): (Vec<String>, Vec<Vec<f64>>) = names
@@ -434,6 +467,7 @@ fn curves(cycle: &GaitCycle, motion: &Motion, dynamics: Option<&Dynamics>, prepa
         marker_rms_m: motion.rms_marker_error_m(),
         residual_force_max_n: dynamics.map(|d| d.residual_max().0),
         error: None,
+        muscle_note,
     }
 }
 

@@ -446,6 +446,8 @@ pub fn session(c: &SessionCurves, normative: Option<&crate::normative::Normative
     use crate::cycles::TableKind;
     let vars = crate::normative::panel_variables().unwrap_or_default();
     let rows = ["pelvis", "hip", "knee", "ankle"];
+    let mut panels = Vec::new();
+    let mut counts = [0usize; 2];
     let cols: [(TableKind, &str); 7] = [
         (TableKind::JointAngles, "sagittal"),
         (TableKind::JointAngles, "frontal"),
@@ -455,8 +457,6 @@ pub fn session(c: &SessionCurves, normative: Option<&crate::normative::Normative
         (TableKind::JointMoments, "transverse"),
         (TableKind::JointPowers, "total"),
     ];
-    let mut panels = Vec::new();
-    let mut counts = [0usize; 2];
     for row in rows {
         for (table, plane) in cols {
             let Some(v) = vars
@@ -469,6 +469,21 @@ pub fn session(c: &SessionCurves, normative: Option<&crate::normative::Normative
             let (p, n) = session_panel(c, normative, v);
             counts = [counts[0].max(n[0]), counts[1].max(n[1])];
             panels.push(p);
+        }
+    }
+    // A fifth row of muscle activations, when some cycle has them (every stride with
+    // kinetics): the panel's muscles in their file order.
+    let muscles: Vec<&crate::normative::PanelVariable> = vars
+        .iter()
+        .filter(|v| v.table == TableKind::Activations)
+        .take(7)
+        .collect();
+    if !muscles.is_empty() && c.curves.keys().any(|(t, _)| *t == TableKind::Activations) {
+        for k in 0..7 {
+            match muscles.get(k) {
+                Some(v) => panels.push(session_panel(c, normative, v).0),
+                None => panels.push(Panel::blank()),
+            }
         }
     }
     let norm = normative.map_or(String::new(), |n| {
@@ -638,6 +653,7 @@ fn short_unit(t: crate::cycles::TableKind) -> &'static str {
         crate::cycles::TableKind::JointAngles => "angle",
         crate::cycles::TableKind::JointMoments => "moment",
         crate::cycles::TableKind::JointPowers => "power",
+        crate::cycles::TableKind::Activations => "activation",
     }
 }
 

@@ -168,6 +168,8 @@ fn cycles_report(v: &mut Value, r: &Results) {
                 o["marker_rms_m"] = json!(c.marker_rms_m);
                 o["residual_force_max_n"] = json!(c.residual_force_max_n);
                 o["error"] = json!(c.error);
+                o["muscles"] = json!(c.table(crate::cycles::TableKind::Activations).is_some());
+                o["muscle_note"] = json!(c.muscle_note);
                 o
             })
             .collect::<Vec<_>>()

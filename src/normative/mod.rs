@@ -68,6 +68,7 @@ pub(crate) fn table_kind(s: &str) -> Option<TableKind> {
         "joint_angles" | "angles" | "joint rotations" => Some(TableKind::JointAngles),
         "joint_moments" | "moments" | "joint moments" => Some(TableKind::JointMoments),
         "joint_powers" | "powers" | "joint power" | "joint powers" => Some(TableKind::JointPowers),
+        "activations" | "muscle activations" => Some(TableKind::Activations),
         _ => None,
     }
 }

@@ -33,8 +33,11 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 use serde::Serialize;
 
-/// Re-solves of the EMG-informed problem while the rate signs settle.
+/// Solves at most while the rate signs settle (excitation cost, EMG tracking).
 pub const TRACKING_PASSES: usize = 4;
+
+/// The passes stop once no activation moved more than this between two of them.
+pub const ACTIVATION_SETTLED: f64 = 0.01;
 
 /// An EMG channel the cycle problem tracks.
 #[derive(Debug, Clone)]
@@ -84,8 +87,10 @@ pub struct CycleReport {
     pub kkt: KktResidual,
     /// Solves of the EMG-informed problem (1 without EMG).
     pub passes: usize,
-    /// Rate signs that changed in the last EMG-informed pass (0: settled).
+    /// Rate signs that changed after the last pass (0: settled).
     pub sign_changes_last_pass: usize,
+    /// Largest activation change between the last two passes (0 with one pass).
+    pub activation_change_last_pass: f64,
     /// Per tracked channel: its scale s_c (excitation per unit normalised envelope).
     pub emg_scales: Vec<(String, f64)>,
     /// Channels whose tracking this solution did not see.
@@ -651,6 +656,8 @@ impl<'a> CycleSolver<'a> {
         let t0 = std::time::Instant::now();
         let passes_max = if self.layout.signs { TRACKING_PASSES } else { 1 };
         let (mut report, mut iterations, mut passes, mut changes) = (None, 0, 0, 0);
+        let mut previous: Option<Vec<f64>> = None;
+        let mut activation_change = 0.0;
         for _ in 0..passes_max {
             let (r, it) = self.solve_once(held_out)?;
             iterations += it;
@@ -660,10 +667,20 @@ impl<'a> CycleSolver<'a> {
                 break;
             }
             changes = self.update_signs();
-            // Settled: no sign that matters changed (flips of near-flat intervals barely move e).
-            if changes * 200 <= self.rising.len() {
+            // Settled: no sign changed, or the activations moved less than ACTIVATION_SETTLED
+            // since the last pass (flips of near-flat intervals barely move e).
+            let x = self.snapshot.as_ref().map(|s| s.x.clone()).unwrap_or_default();
+            let l = self.layout;
+            let moved = previous.as_ref().map_or(f64::INFINITY, |p: &Vec<f64>| {
+                (0..l.frames * l.block())
+                    .map(|i| (x[i] - p[i]).abs())
+                    .fold(0.0, f64::max)
+            });
+            activation_change = moved;
+            if changes == 0 || moved < ACTIVATION_SETTLED {
                 break;
             }
+            previous = Some(x);
         }
         let (Some(report), Some(snapshot)) = (report, self.snapshot.clone()) else {
             return Err(Error::Numerical("whole-cycle solve: no pass ran".into()));
@@ -696,6 +713,7 @@ impl<'a> CycleSolver<'a> {
             kkt: kkt_residual(&snapshot),
             passes,
             sign_changes_last_pass: changes,
+            activation_change_last_pass: if passes > 1 { activation_change } else { 0.0 },
             emg_scales: tracked_here
                 .iter()
                 .map(|&c| (self.tracked[c].name.clone(), x[l.scale(c)]))
@@ -880,6 +898,7 @@ fn merged(
         report.iterations += q.iterations;
         report.passes = report.passes.max(q.passes);
         report.sign_changes_last_pass += q.sign_changes_last_pass;
+        report.activation_change_last_pass = report.activation_change_last_pass.max(q.activation_change_last_pass);
         report.kkt.stationarity_rel = report.kkt.stationarity_rel.max(q.kkt.stationarity_rel);
         report.kkt.primal_rel = report.kkt.primal_rel.max(q.kkt.primal_rel);
         report.kkt.complementarity_rel = report.kkt.complementarity_rel.max(q.kkt.complementarity_rel);

@@ -180,24 +180,7 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
         motion_part(&ctx, trial, settings, &tables, &mut results, measure)?;
     }
     let t = Instant::now();
-    results.cycles = match (results.protocol.as_ref(), results.motion.as_ref()) {
-        (Some(proto), Some(m)) => crate::cycles::analyse(
-            &ctx,
-            &crate::cycles::CycleInputs {
-                trial,
-                prepared: &results.prepared,
-                protocol: proto,
-                tables: tables.clone(),
-                signal: &settings.signal,
-                kinematics: &settings.kinematics,
-                dynamics: &settings.dynamics,
-                subject: &results.subject,
-                primary: Some((m, results.dynamics.as_ref())),
-                measured: results.measured.as_ref(),
-            },
-        ),
-        _ => Vec::new(),
-    };
+    results.cycles = cycles_of(&ctx, trial, &tables, &results, settings);
     results.timed("cycles", ms_since(t));
     results.warnings = sink.take();
     let duration = results.prepared.frames as f64 / results.prepared.rate_hz.max(1.0);
@@ -220,6 +203,63 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
         emg_stage(trial, &mut results, settings);
     }
     Ok(results)
+}
+
+/// Every cycle of the trial (see [`crate::cycles::analyse`]), each with kinetics also with
+/// its leg's muscles ([`stride_activations`]).
+fn cycles_of(
+    ctx: &Context,
+    trial: &Trial,
+    tables: &std::sync::Arc<ModelTables>,
+    results: &Results,
+    settings: &Settings,
+) -> Vec<crate::cycles::CycleRun> {
+    let stride_muscles = |c: &crate::signal::cycles::GaitCycle, m: &Motion, d: &crate::dynamics::inverse::Dynamics| {
+        stride_activations(c, m, d, settings)
+    };
+    match (results.protocol.as_ref(), results.motion.as_ref()) {
+        (Some(proto), Some(m)) => crate::cycles::analyse(
+            ctx,
+            &crate::cycles::CycleInputs {
+                trial,
+                prepared: &results.prepared,
+                protocol: proto,
+                tables: tables.clone(),
+                signal: &settings.signal,
+                kinematics: &settings.kinematics,
+                dynamics: &settings.dynamics,
+                subject: &results.subject,
+                primary: Some((m, results.dynamics.as_ref())),
+                measured: results.measured.as_ref(),
+                muscles: Some(&stride_muscles),
+            },
+        ),
+        _ => Vec::new(),
+    }
+}
+
+/// Re-run on finished results what changed muscle, optimization or EMG settings make stale:
+/// the muscles and optimization (the geometry reused when its paths are unchanged), the EMG
+/// when its settings changed (and the EMG-informed solve after it), and every stride's
+/// muscles (the cycles again) when the muscle or optimization settings changed.
+pub fn reoptimize_in(ctx: &Context, trial: &Trial, results: &mut Results, settings: &Settings) -> Result<()> {
+    let emg_changed = results.settings.emg != settings.emg;
+    let strides_stale =
+        results.settings.muscles != settings.muscles || results.settings.optimization != settings.optimization;
+    optimize_in(ctx, results, settings)?;
+    if emg_changed {
+        emg_stage(trial, results, settings);
+        if settings.optimization.emg_tracking() {
+            optimize_in(ctx, results, settings)?;
+        }
+    }
+    if strides_stale && !results.cycles.is_empty() {
+        let t = Instant::now();
+        let tables = ModelTables::of(ctx.data)?;
+        results.cycles = cycles_of(&ctx.quiet(), trial, &tables, results, settings);
+        results.timed("cycles", ms_since(t));
+    }
+    Ok(())
 }
 
 /// An analog-only recording (no markers): nothing to analyse, but its EMG over the whole
@@ -782,6 +822,65 @@ fn unmeasured_stance_warnings(prepared: &Prepared, motion: &Motion, legs: crate:
 }
 
 /// The EMG's agreement with each cost's activations (nothing without EMG).
+/// The muscles of one stride with kinetics (every cycle's `activations` table): its foot's
+/// leg, scaled and solved with the run's settings and first cost, frame by frame or over the
+/// whole cycle as `optimization.solve` says (without EMG tracking: the EMG envelopes are the
+/// analysed cycle's). Columns are the muscle keys with their side (`soleus_r`, `soleus_l`).
+fn stride_activations(
+    cycle: &crate::signal::cycles::GaitCycle,
+    motion: &Motion,
+    dynamics: &crate::dynamics::inverse::Dynamics,
+    settings: &Settings,
+) -> std::result::Result<(Vec<String>, Vec<Vec<f64>>), String> {
+    use crate::muscle::hill::Legs;
+    let Some(cost) = settings.optimization.cost.costs().first().copied() else {
+        return Err("no muscles: optimization.cost = none".into());
+    };
+    let mut ms = settings.muscles;
+    ms.legs = match cycle.foot {
+        crate::trial::Side::Right => Legs::Right,
+        crate::trial::Side::Left => Legs::Left,
+    };
+    let geo =
+        crate::muscle::stage::stage(&Context::silent(), motion, &ms, None).map_err(|e| format!("muscles: {e}"))?;
+    let so = if settings.optimization.whole_cycle() {
+        let s = crate::optim::SoSettings {
+            emg_informed: false,
+            emg_holdout: crate::settings::EmgHoldout::None,
+            ..settings.optimization
+        };
+        let period = (cycle.end_s - cycle.start_s).max(0.0);
+        crate::optim::cycle::solve(&geo, motion, dynamics, cost, &s, &ms, Some(period), &[])
+    } else {
+        crate::optim::static_opt::solve(
+            &geo,
+            motion,
+            dynamics,
+            cost,
+            &settings.optimization,
+            &ms,
+            &mut |_, _| true,
+        )
+    }
+    .map_err(|e| format!("optimization: {e}"))?;
+    let names = geo
+        .set
+        .muscles
+        .iter()
+        .map(|m| {
+            if m.key.ends_with("_l") {
+                m.key.clone()
+            } else {
+                format!("{}_r", m.key)
+            }
+        })
+        .collect();
+    let cols = (0..geo.set.muscles.len())
+        .map(|i| so.frames.iter().map(|f| f.activations[i]).collect())
+        .collect();
+    Ok((names, cols))
+}
+
 /// The EMG channels of `emg` that map to muscles of `geo`, for the EMG-informed solve.
 fn tracked_emg(
     emg: Option<&crate::emg::EmgResults>,

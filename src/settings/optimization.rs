@@ -79,7 +79,7 @@ pub struct SoSettings {
     /// How the frames are solved (see [`SolveMode`]). Default `frames`, the thesis'.
     pub solve: SolveMode,
     /// What the SINMF cost squares in a whole-cycle solve (see [`CostVariable`]). Default
-    /// excitation.
+    /// activation.
     pub cost_variable: CostVariable,
     /// Activation time constant τ_act of first-order activation dynamics (s; `solve = cycle`).
     /// Default 0.015 (De Groote et al. 2016; Thelen 2003 uses the same).
@@ -120,15 +120,16 @@ pub enum SolveMode {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum CostVariable {
-    /// Σ a² (as frame by frame): the optimum activates each muscle as late as its rate bound
-    /// allows, so its excitation is bang-bang (0, then 1) — the activations are right, the
-    /// excitations are not what a nervous system sends.
-    Activation,
-    /// Σ e² over the intervals (OpenSim Moco's MocoInverse, De Groote et al. 2016's effort):
-    /// smooth excitations leading smooth activations. e is concave in the rate, so each pass
-    /// fixes τ by the last pass's sign of ȧ, a majorizer of the true cost (passes until the
-    /// signs settle). Default.
+    /// Σ a² (as frame by frame; De Groote et al. 2016's activation effort): one exact convex
+    /// solve. Nothing penalises the excitation itself, so where a muscle must activate fast
+    /// its excitation may jump to its bound. Default.
     #[default]
+    Activation,
+    /// Σ e² over the intervals (OpenSim Moco's MocoInverse effort): smoother excitations.
+    /// e is concave in the rate, so each pass fixes τ by the last pass's sign of ȧ — a
+    /// majorizer of the true cost, re-solved until the signs or activations settle (at most
+    /// 4 passes: ≈ 4 × the time; on the Rajagopal stride the activations still move by
+    /// ≈ 0.09 at the 4th).
     Excitation,
 }
 
@@ -230,7 +231,7 @@ impl Default for SoSettings {
             ankle_dofs: AnkleDofs::Sagittal,
             sinmf_forces: SinmfForces::Activation,
             solve: SolveMode::Frames,
-            cost_variable: CostVariable::Excitation,
+            cost_variable: CostVariable::Activation,
             activation_time_constant_s: 0.015,
             deactivation_time_constant_s: 0.060,
             periodic: true,

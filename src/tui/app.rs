@@ -872,13 +872,7 @@ impl App {
             let results = match base {
                 Some(base) => {
                     let mut r = (*base).clone();
-                    let emg_changed = r.settings.emg != settings.emg;
-                    gaitlab::pipeline::optimize_in(&scope.ctx, &mut r, &settings).map(|()| {
-                        if emg_changed {
-                            gaitlab::pipeline::emg_stage(&trial, &mut r, &settings);
-                        }
-                        r
-                    })
+                    gaitlab::pipeline::reoptimize_in(&scope.ctx, &trial, &mut r, &settings).map(|()| r)
                 }
                 // An analog-only recording: its EMG for the EMG view, no analysis.
                 None if trial.markers.markers.is_empty() => {

@@ -277,6 +277,48 @@ fn settings_edits_are_validated_and_rerun_what_they_affect() {
     let _ = std::fs::remove_dir_all(&app.out_dir);
 }
 
+/// `solve` is a field of the settings pane: frames → cycle re-runs the muscles over the whole
+/// cycle (excitations) and every stride's muscles with it; every stride with kinetics has
+/// its activations.
+#[test]
+fn the_whole_cycle_solve_is_a_setting_and_every_stride_gets_its_muscles() {
+    use gaitlab::cycles::TableKind;
+    let mut app = app_with_demo();
+    let strides = |app: &App| -> Vec<Vec<Vec<f64>>> {
+        app.results()
+            .unwrap()
+            .cycles
+            .iter()
+            .filter(|c| c.cycle.kinetics && c.error.is_none())
+            .map(|c| {
+                c.table(TableKind::Activations)
+                    .map(|t| t.values.clone())
+                    .unwrap_or_default()
+            })
+            .collect()
+    };
+    let before = strides(&app);
+    assert!(
+        !before.is_empty() && before.iter().all(|t| t.len() == 43),
+        "{}",
+        before.len()
+    );
+    app.focus = Focus::Settings;
+    app.field = fi("optimization.solve");
+    assert!(pane_row(&screen(&app, 160, 48), "solve").contains("frames"));
+    key(&mut app, KeyCode::Right);
+    wait(&mut app);
+    let so = &app.results().unwrap().optimization[0];
+    assert!(so.cycle.is_some() && so.excitations.is_some(), "{}", app.message.0);
+    assert!(pane_row(&screen(&app, 160, 48), "solve").contains("cycle"));
+    let after = strides(&app);
+    assert_eq!(after.len(), before.len());
+    assert_ne!(after, before, "the strides were solved again over their whole cycles");
+    key(&mut app, KeyCode::Left);
+    wait(&mut app);
+    assert!(app.results().unwrap().optimization[0].cycle.is_none());
+}
+
 #[test]
 fn a_theme_with_true_colour_is_refused() {
     let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/themes/dark.toml"))
