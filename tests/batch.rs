@@ -117,6 +117,8 @@ fn a_batch_summarises_every_trial_and_skips_what_is_up_to_date() {
     let (_, mom) = csv_rows(&out.join("normalized/joint_moments_left.csv"));
     // Left kinetics: subject01, Rajagopal, CGM2.4 and the two Plug-in Gait manifests one each.
     assert_eq!(mom[50][1], "5");
+    // No cost asked (`--cost none`): no muscles, no activation tables.
+    assert!(!out.join("normalized/activations_left.csv").exists());
     // The mean is the mean of the trials' own cycle curves.
     let (kh, k) = csv_rows(&out.join("opensim-subject01/cycles/joint_angles_right.csv"));
     assert_eq!(k.len(), 101);
@@ -194,6 +196,45 @@ impl Drop for StopSlurm {
     fn drop(&mut self) {
         let _ = Command::new("bash").arg(&self.0).arg("stop").arg(&self.1).output();
     }
+}
+
+/// With a cost, every cycle with kinetics of every trial has its leg's muscles, pooled at the
+/// top like the joint tables (as many cycles with muscles as with kinetics, per side).
+#[test]
+fn a_batch_pools_every_strides_muscles() {
+    let Some(_) = common::shared_trials() else { return };
+    let out = temp("batch-muscles");
+    let trials =
+        ["opensim-subject01.toml", "opensim-rajagopal-walk.toml"].map(|m| common::fixture(m).display().to_string());
+    let mut args: Vec<&str> = vec!["batch"];
+    args.extend(trials.iter().map(String::as_str));
+    let o = out.display().to_string();
+    args.extend(["--out", &o, "--cost", "sinmf", "--solve", "cycle"]);
+    let r = gaitlab(&args);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stdout));
+    for side in ["right", "left"] {
+        let (ah, act) = csv_rows(&out.join(format!("normalized/activations_{side}.csv")));
+        let (_, mom) = csv_rows(&out.join(format!("normalized/joint_moments_{side}.csv")));
+        assert_eq!(act.len(), 101);
+        assert_eq!(
+            act[50][1], mom[50][1],
+            "{side}: cycles with muscles = cycles with kinetics"
+        );
+        let suffix = if side == "right" { "_r_mean" } else { "_l_mean" };
+        let sol = column(&ah, &format!("soleus{suffix}"));
+        // The soleus works in stance (its push-off peak) and rests in swing.
+        let peak =
+            |range: std::ops::Range<usize>| range.map(|k| act[k][sol].parse::<f64>().unwrap()).fold(0.0, f64::max);
+        let (stance, swing) = (peak(30..60), peak(70..95));
+        assert!(
+            stance > 0.03 && swing < stance / 3.0,
+            "{side} soleus: peak {stance} in 30–60 %, {swing} in 70–95 %"
+        );
+    }
+    // Each trial's own cycles, and the analysed stride among them.
+    let (_, own) = csv_rows(&out.join("opensim-rajagopal-walk/cycles/activations_right.csv"));
+    assert_eq!(own.len() % 101, 0);
+    std::fs::remove_dir_all(&out).ok();
 }
 
 #[test]

@@ -36,8 +36,12 @@ use serde::Serialize;
 /// Solves at most while the rate signs settle (excitation cost, EMG tracking).
 pub const TRACKING_PASSES: usize = 4;
 
-/// The passes stop once no activation moved more than this between two of them.
+/// The passes stop once no activation moved more than this between two of them …
 pub const ACTIVATION_SETTLED: f64 = 0.01;
+
+/// … or the cost fell by less than this fraction (the majorizer's cost only falls; a flat
+/// optimum lets activations drift with no gain).
+pub const OBJECTIVE_SETTLED: f64 = 1e-3;
 
 /// An EMG channel the cycle problem tracks.
 #[derive(Debug, Clone)]
@@ -319,6 +323,9 @@ pub(crate) struct CycleSolver<'a> {
     rising: Vec<bool>,
     solver: Option<DefaultSolver<f64>>,
     snapshot: Option<ProblemSnapshot>,
+    /// The next pass minimises the activations (the excitation cost's first pass: its rate
+    /// signs are the first guess of the excitation passes).
+    warmup: bool,
 }
 
 /// One component's answer, in its local muscle and DOF order.
@@ -390,6 +397,7 @@ impl<'a> CycleSolver<'a> {
             rising,
             solver: None,
             snapshot: None,
+            warmup: cost == Cost::Sinmf && s.cost_variable == CostVariable::Excitation,
         }
     }
 
@@ -412,7 +420,9 @@ impl<'a> CycleSolver<'a> {
         // Upper triangle, entries summed (the excitation cost couples consecutive frames).
         let mut p = UpperSum::new(nv);
         let mut q = vec![0.0; nv];
-        let on_excitation = self.cost == Cost::Sinmf && s.cost_variable == CostVariable::Excitation;
+        let excitation_cost = self.cost == Cost::Sinmf && s.cost_variable == CostVariable::Excitation;
+        // The warm-up pass of the excitation cost is the activation cost's (same pattern).
+        let on_excitation = excitation_cost && !self.warmup;
         for (n, fp) in self.frames.iter().enumerate() {
             for m in 0..l.nm {
                 let v = match self.cost {
@@ -431,13 +441,13 @@ impl<'a> CycleSolver<'a> {
                 q[l.t(n, m)] = 1.0;
             }
         }
-        if on_excitation {
+        if excitation_cost {
             // Σ (k e)² with e = c0 a_from + c1 a_to: P += 2 k² c cᵀ on (a_from, a_to).
             for (i, iv) in self.intervals.iter().enumerate() {
                 for m in 0..l.nm {
                     let k0 = sinmf_weight(s, &self.frames[iv.from].h, self.component.muscles[m]);
                     let k1 = sinmf_weight(s, &self.frames[iv.to].h, self.component.muscles[m]);
-                    let k = 0.5 * (k0 + k1);
+                    let k = if on_excitation { 0.5 * (k0 + k1) } else { 0.0 };
                     let (c0, c1) = self.excitation_coefficients(iv, self.rising[i * l.nm + m]);
                     let (x0, x1) = (l.a(iv.from, m), l.a(iv.to, m));
                     p.push(x0, x0, 2.0 * k * k * c0 * c0);
@@ -654,9 +664,13 @@ impl<'a> CycleSolver<'a> {
     /// Solve with channels `held_out` (indices into the tracked channels) not tracked.
     fn solve(&mut self, held_out: &[usize]) -> Result<Part> {
         let t0 = std::time::Instant::now();
-        let passes_max = if self.layout.signs { TRACKING_PASSES } else { 1 };
+        let passes_max = if self.layout.signs {
+            TRACKING_PASSES + usize::from(self.warmup)
+        } else {
+            1
+        };
         let (mut report, mut iterations, mut passes, mut changes) = (None, 0, 0, 0);
-        let mut previous: Option<Vec<f64>> = None;
+        let mut previous: Option<(Vec<f64>, f64)> = None;
         let mut activation_change = 0.0;
         for _ in 0..passes_max {
             let (r, it) = self.solve_once(held_out)?;
@@ -667,20 +681,31 @@ impl<'a> CycleSolver<'a> {
                 break;
             }
             changes = self.update_signs();
-            // Settled: no sign changed, or the activations moved less than ACTIVATION_SETTLED
-            // since the last pass (flips of near-flat intervals barely move e).
-            let x = self.snapshot.as_ref().map(|s| s.x.clone()).unwrap_or_default();
+            if std::mem::take(&mut self.warmup) {
+                // The warm-up's signs are a guess, not a pass to compare with.
+                continue;
+            }
+            // Settled: no sign changed, the activations moved less than ACTIVATION_SETTLED, or
+            // the cost fell by less than OBJECTIVE_SETTLED (relative) since the last pass.
+            let (x, cost) = self
+                .snapshot
+                .as_ref()
+                .map(|s| (s.x.clone(), objective_value(s)))
+                .unwrap_or_default();
             let l = self.layout;
-            let moved = previous.as_ref().map_or(f64::INFINITY, |p: &Vec<f64>| {
+            let moved = previous.as_ref().map_or(f64::INFINITY, |(p, _): &(Vec<f64>, f64)| {
                 (0..l.frames * l.block())
                     .map(|i| (x[i] - p[i]).abs())
                     .fold(0.0, f64::max)
             });
+            let fell = previous
+                .as_ref()
+                .map_or(f64::INFINITY, |(_, c)| (c - cost) / cost.abs().max(1e-12));
             activation_change = moved;
-            if changes == 0 || moved < ACTIVATION_SETTLED {
+            if changes == 0 || moved < ACTIVATION_SETTLED || fell.abs() < OBJECTIVE_SETTLED {
                 break;
             }
-            previous = Some(x);
+            previous = Some((x, cost));
         }
         let (Some(report), Some(snapshot)) = (report, self.snapshot.clone()) else {
             return Err(Error::Numerical("whole-cycle solve: no pass ran".into()));
@@ -791,6 +816,19 @@ fn excitations(
                 .collect()
         })
         .collect()
+}
+
+/// ½xᵀPx + qᵀx at a snapshot's answer (P its upper triangle).
+fn objective_value(p: &ProblemSnapshot) -> f64 {
+    let mut v = 0.0;
+    for c in 0..p.p.n {
+        for idx in p.p.colptr[c]..p.p.colptr[c + 1] {
+            let (r, w) = (p.p.rowval[idx], p.p.nzval[idx]);
+            let term = w * p.x[r] * p.x[c];
+            v += if r == c { 0.5 * term } else { term };
+        }
+    }
+    v + p.q.iter().zip(&p.x).map(|(q, x)| q * x).sum::<f64>()
 }
 
 /// The KKT residuals of a conic problem min ½xᵀPx + qᵀx s.t. Ax + s = b, s ∈ K at (x, z, s),
