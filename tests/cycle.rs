@@ -394,3 +394,26 @@ fn emg_informed_holdout_scores_each_channel_from_a_run_that_did_not_see_it() {
         .to_string();
     assert!(err.contains("NOPE") && err.contains("GMED"), "{err}");
 }
+
+/// Half-strength muscles without reserves cannot make some demo frames' moments: the whole
+/// cycle has no solution, so the frames are solved one by one (each infeasible frame named
+/// with what it cannot meet) and a warning says so — one bad frame does not sink the others.
+#[test]
+fn an_infeasible_cycle_falls_back_to_frame_by_frame_and_says_so() {
+    let mut s = common::demo_settings(gaitlab::optim::CostChoice::Sinmf);
+    s.optimization.solve = SolveMode::Cycle;
+    s.optimization.reserves = false;
+    s.muscles.f0_scale = 0.5;
+    let r = gaitlab::pipeline::run(&common::demo_trial(), &s, None, &Default::default()).unwrap();
+    let w = r
+        .warnings
+        .iter()
+        .find(|w| w.code == gaitlab::warning::Code::CycleSolveFallback)
+        .expect("a fallback warning");
+    assert!(w.message.contains("one by one"), "{}", w.message);
+    let so = &r.optimization[0];
+    assert!(so.cycle.is_none() && so.excitations.is_none());
+    let infeasible: Vec<_> = so.frames.iter().filter(|f| f.status == SoStatus::Infeasible).collect();
+    assert!(!infeasible.is_empty() && infeasible.iter().all(|f| !f.unmet.is_empty()));
+    assert!(so.frames.iter().any(|f| f.status == SoStatus::Solved));
+}

@@ -31,7 +31,6 @@ use crate::muscle::{MuscleGeometry, MuscleSettings};
 use crate::settings::CostVariable;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
-use serde::Serialize;
 
 /// Solves at most while the rate signs settle (excitation cost, EMG tracking).
 pub const TRACKING_PASSES: usize = 4;
@@ -62,45 +61,7 @@ pub struct CycleTimes<'a> {
     pub period_s: Option<f64>,
 }
 
-/// The KKT conditions at clarabel's answer, each relative to the size of its terms.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
-pub struct KktResidual {
-    /// ‖P x + q + Aᵀ z‖∞ / (1 + max(‖P x‖∞, ‖q‖∞, ‖Aᵀ z‖∞)).
-    pub stationarity_rel: f64,
-    /// ‖A x + s − b‖∞ / (1 + max(‖A x‖∞, ‖b‖∞)).
-    pub primal_rel: f64,
-    /// |sᵀ z| / (1 + |xᵀ P x| + |qᵀ x|).
-    pub complementarity_rel: f64,
-}
-
-/// How a cycle solve went (report.json `so.<cost>.cycle`).
-#[derive(Debug, Clone, Serialize)]
-pub struct CycleReport {
-    pub frames: usize,
-    /// Independent problems solved side by side (one per leg).
-    pub components: usize,
-    pub intervals: usize,
-    /// The ends are tied (a stride with `periodic` on).
-    pub periodic: bool,
-    pub activation_time_constant_s: f64,
-    pub deactivation_time_constant_s: f64,
-    pub variables: usize,
-    pub constraints: usize,
-    pub solver_status: SolverReport,
-    pub iterations: u32,
-    pub kkt: KktResidual,
-    /// Solves of the EMG-informed problem (1 without EMG).
-    pub passes: usize,
-    /// Rate signs that changed after the last pass (0: settled).
-    pub sign_changes_last_pass: usize,
-    /// Largest activation change between the last two passes (0 with one pass).
-    pub activation_change_last_pass: f64,
-    /// Per tracked channel: its scale s_c (excitation per unit normalised envelope).
-    pub emg_scales: Vec<(String, f64)>,
-    /// Channels whose tracking this solution did not see.
-    pub held_out: Vec<String>,
-    pub solve_ms: f64,
-}
+pub use super::report::{CycleReport, KktResidual};
 
 /// A cycle solution: the frames as static optimization writes them, and the excitations.
 #[derive(Debug, Clone)]

@@ -106,44 +106,7 @@ impl SoStatus {
     }
 }
 
-/// What clarabel said about a frame: its status, whether the frame needed the retry with
-/// looser settings, and whether the muscle sharing was re-solved ("polished") once large
-/// reserves were fixed. Written as before: e.g. "Solved", "AlmostSolved (retry) + polished".
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct SolverReport {
-    pub status: SolverStatus,
-    pub retried: bool,
-    pub polished: bool,
-}
-
-impl SolverReport {
-    /// Solved only to clarabel's reduced accuracy.
-    pub fn is_almost(&self) -> bool {
-        matches!(
-            self.status,
-            SolverStatus::AlmostSolved | SolverStatus::AlmostPrimalInfeasible | SolverStatus::AlmostDualInfeasible
-        )
-    }
-}
-
-impl std::fmt::Display for SolverReport {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{:?}", self.status)?;
-        if self.retried {
-            f.write_str(" (retry)")?;
-        }
-        if self.polished {
-            f.write_str(" + polished")?;
-        }
-        Ok(())
-    }
-}
-
-impl Serialize for SolverReport {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
-        s.collect_str(self)
-    }
-}
+pub use super::report::SolverReport;
 
 /// Result of one frame.
 #[derive(Debug, Clone)]
@@ -203,7 +166,7 @@ pub struct SoResult {
     /// The compliant-tendon iterations (None with rigid tendons).
     pub tendon: Option<TendonIterations>,
     /// Whole-cycle solve (`solve = cycle`): how it went.
-    pub cycle: Option<super::cycle::CycleReport>,
+    pub cycle: Option<super::report::CycleReport>,
     /// Whole-cycle solve: excitation per frame and muscle (activations lag them).
     pub excitations: Option<Vec<Vec<f64>>>,
     /// `emg_holdout = all`: per EMG channel, the excitations of the run that did not track it.
@@ -215,7 +178,7 @@ pub struct SoResult {
 pub struct HoldoutRun {
     pub channel: String,
     pub excitations: Vec<Vec<f64>>,
-    pub report: super::cycle::CycleReport,
+    pub report: super::report::CycleReport,
 }
 
 impl SoResult {
@@ -1035,171 +998,4 @@ fn tendon_stretches(
                 .collect()
         })
         .collect()
-}
-
-/// What a whole-cycle solve needs besides the frames.
-#[derive(Debug, Clone, Default)]
-pub struct WholeCycle {
-    /// The stride's period (s); None for a stance (free ends).
-    pub period_s: Option<f64>,
-    /// EMG the EMG-informed mode tracks (empty: none mapped, or the mode off).
-    pub tracked: Vec<super::cycle::TrackedChannel>,
-}
-
-/// The whole-cycle solve; when clarabel finds no solution of the whole cycle, the frames are
-/// solved one by one instead and a warning says so (one bad frame does not sink the others).
-#[allow(clippy::too_many_arguments)]
-fn cycle_or_frames(
-    ctx: &crate::context::Context,
-    geo: &MuscleGeometry,
-    motion: &crate::kinematics::Motion,
-    dynamics: &crate::dynamics::inverse::Dynamics,
-    cost: Cost,
-    (s, ms): (&SoSettings, &MuscleSettings),
-    whole: &WholeCycle,
-    warnings: &mut Vec<crate::warning::Warning>,
-) -> Result<SoResult> {
-    use crate::context::Stage;
-    use crate::warning::{Code, Warning};
-    if ms.tendon == hill::Tendon::Compliant {
-        warnings.push(Warning::new(
-            Stage::Optimization,
-            Code::CycleSolveFallback,
-            format!(
-                "whole-cycle solve ({}): tendons taken as rigid (the compliant-tendon iteration is frame by frame only)",
-                cost.key()
-            ),
-        ));
-    }
-    let tracked: &[super::cycle::TrackedChannel] = if s.emg_tracking() { &whole.tracked } else { &[] };
-    if s.emg_tracking() && tracked.is_empty() {
-        warnings.push(Warning::new(
-            Stage::Optimization,
-            Code::CycleSolveFallback,
-            format!(
-                "EMG-informed solve ({}): no EMG channel of this trial maps to the model's muscles; solved without EMG",
-                cost.key()
-            ),
-        ));
-    }
-    let rigid = MuscleSettings {
-        tendon: hill::Tendon::Rigid,
-        ..*ms
-    };
-    let so = super::cycle::solve(geo, motion, dynamics, cost, s, &rigid, whole.period_s, tracked)?;
-    let solved = so
-        .frames
-        .iter()
-        .all(|f| f.status != SoStatus::SolverFailure && f.status != SoStatus::Infeasible);
-    if solved {
-        return Ok(so);
-    }
-    let status = so
-        .cycle
-        .as_ref()
-        .map(|c| c.solver_status.to_string())
-        .unwrap_or_default();
-    warnings.push(Warning::new(
-        Stage::Optimization,
-        Code::CycleSolveFallback,
-        format!(
-            "whole-cycle solve ({}): clarabel found no solution of the whole cycle ({status}); the frames were solved one by one (static optimization) instead",
-            cost.key()
-        ),
-    ));
-    let message = format!("{} frame by frame", cost.key().to_uppercase());
-    let mut prog = |done: usize, total: usize| ctx.tick(Stage::Optimization, done, total, 10, &message);
-    solve(geo, motion, dynamics, cost, s, ms, &mut prog)
-}
-
-/// One cost's result with its run time.
-#[derive(Debug, Clone)]
-pub struct CostRun {
-    pub result: SoResult,
-    pub elapsed_ms: f64,
-}
-
-/// The optimization stage: every cost `s.cost` asks for, frame by frame (nothing, and a
-/// warning, without inverse dynamics).
-pub fn stage(
-    ctx: &crate::context::Context,
-    geo: &MuscleGeometry,
-    motion: &crate::kinematics::Motion,
-    dynamics: Option<&crate::dynamics::inverse::Dynamics>,
-    (s, ms): (&SoSettings, &MuscleSettings),
-    whole: &WholeCycle,
-) -> Result<Vec<CostRun>> {
-    use crate::context::Stage;
-    use crate::warning::{Code, Warning};
-    let mut warnings = Vec::new();
-    let Some(dynamics) = dynamics else {
-        if s.cost != CostChoice::None {
-            warnings.push(Warning::new(
-                Stage::Optimization,
-                Code::OptimizationSkipped,
-                "static optimization skipped: no inverse dynamics (no force data, or no subject mass)",
-            ));
-        }
-        ctx.warn_all(warnings);
-        return Ok(Vec::new());
-    };
-    let mut runs = Vec::new();
-    for cost in s.cost.costs() {
-        let t0 = std::time::Instant::now();
-        let so = if s.whole_cycle() {
-            ctx.report(
-                Stage::Optimization,
-                0,
-                1,
-                format!("{} over the whole cycle", cost.key().to_uppercase()),
-            );
-            cycle_or_frames(ctx, geo, motion, dynamics, cost, (s, ms), whole, &mut warnings)?
-        } else {
-            let message = format!("{} frame by frame", cost.key().to_uppercase());
-            let mut prog = |done: usize, total: usize| ctx.tick(Stage::Optimization, done, total, 10, &message);
-            solve(geo, motion, dynamics, cost, s, ms, &mut prog)?
-        };
-        let elapsed_ms = t0.elapsed().as_secs_f64() * 1e3;
-        let (inf, fail) = (so.count(SoStatus::Infeasible), so.count(SoStatus::SolverFailure));
-        let res = so.count(SoStatus::SolvedWithReserves);
-        if inf + fail > 0 {
-            warnings.push(Warning::new(
-                Stage::Optimization,
-                Code::OptimizationFailedFrames,
-                format!(
-                    "static optimization ({}): {inf} infeasible and {fail} failed frame(s) of {}; see so_status_{}.csv",
-                    cost.key(),
-                    so.frames.len(),
-                    cost.key()
-                ),
-            ));
-        }
-        if res > 0 {
-            warnings.push(Warning::new(
-                Stage::Optimization,
-                Code::ReservesNeeded,
-                format!(
-                    "static optimization ({}): {res} frame(s) needed reserve torques above {} N·m",
-                    cost.key(),
-                    s.reserve_threshold_nm
-                ),
-            ));
-        }
-        if let Some(t) = so.tendon.filter(|t| !t.converged) {
-            warnings.push(Warning::new(
-                Stage::Optimization,
-                Code::TendonNotConverged,
-                format!(
-                    "static optimization ({}): compliant tendons did not settle in {} passes (last change {:.3} F0); the last pass is reported",
-                    cost.key(),
-                    t.passes,
-                    t.largest_change_f0
-                ),
-            ));
-        }
-        ctx.report(Stage::Optimization, so.frames.len(), so.frames.len(), "done");
-        runs.push(CostRun { result: so, elapsed_ms });
-    }
-    ctx.warn_all(warnings);
-    Ok(runs)
 }

@@ -2,7 +2,7 @@
 //! [`Results`] out. [`run_in`] is the stage chain
 //!
 //! `signal::stage → protocol::measurement::stage → kinematics::stage → dynamics::inverse::stage
-//!  → muscle::stage::stage → optim::static_opt::stage`,
+//!  → muscle::stage::stage → optim::stage::stage`,
 //!
 //! each stage a function of its inputs and settings, with one [`Context`] carrying progress
 //! and cancellation. [`optimize_in`] re-runs the last two on finished results, reusing the
@@ -689,7 +689,7 @@ pub fn optimize_in(ctx: &Context, results: &mut Results, settings: &Settings) ->
         "muscles",
         ms_since(t0),
     );
-    let whole = crate::optim::static_opt::WholeCycle {
+    let whole = crate::optim::stage::WholeCycle {
         period_s: results
             .prepared
             .cycle
@@ -698,7 +698,7 @@ pub fn optimize_in(ctx: &Context, results: &mut Results, settings: &Settings) ->
             .map(|c| c.end_s - c.start_s),
         tracked: tracked_emg(results.emg.as_ref(), &geo),
     };
-    let runs = crate::optim::static_opt::stage(
+    let runs = crate::optim::stage::stage(
         &ctx,
         &geo,
         motion,

@@ -1,0 +1,180 @@
+//! The optimization stage: every cost the settings ask for, frame by frame
+//! ([`super::static_opt`]) or over the whole cycle ([`super::cycle`]), with its warnings.
+
+use super::static_opt::{Cost, CostChoice, SoResult, SoSettings, SoStatus, solve};
+use crate::error::Result;
+use crate::muscle::{MuscleGeometry, MuscleSettings, hill};
+
+/// What a whole-cycle solve needs besides the frames.
+#[derive(Debug, Clone, Default)]
+pub struct WholeCycle {
+    /// The stride's period (s); None for a stance (free ends).
+    pub period_s: Option<f64>,
+    /// EMG the EMG-informed mode tracks (empty: none mapped, or the mode off).
+    pub tracked: Vec<super::cycle::TrackedChannel>,
+}
+
+/// The whole-cycle solve; when clarabel finds no solution of the whole cycle, the frames are
+/// solved one by one instead and a warning says so (one bad frame does not sink the others).
+#[allow(clippy::too_many_arguments)]
+fn cycle_or_frames(
+    ctx: &crate::context::Context,
+    geo: &MuscleGeometry,
+    motion: &crate::kinematics::Motion,
+    dynamics: &crate::dynamics::inverse::Dynamics,
+    cost: Cost,
+    (s, ms): (&SoSettings, &MuscleSettings),
+    whole: &WholeCycle,
+    warnings: &mut Vec<crate::warning::Warning>,
+) -> Result<SoResult> {
+    use crate::context::Stage;
+    use crate::warning::{Code, Warning};
+    if ms.tendon == hill::Tendon::Compliant {
+        warnings.push(Warning::new(
+            Stage::Optimization,
+            Code::CycleSolveFallback,
+            format!(
+                "whole-cycle solve ({}): tendons taken as rigid (the compliant-tendon iteration is frame by frame only)",
+                cost.key()
+            ),
+        ));
+    }
+    let tracked: &[super::cycle::TrackedChannel] = if s.emg_tracking() { &whole.tracked } else { &[] };
+    if s.emg_tracking() && tracked.is_empty() {
+        warnings.push(Warning::new(
+            Stage::Optimization,
+            Code::CycleSolveFallback,
+            format!(
+                "EMG-informed solve ({}): no EMG channel of this trial maps to the model's muscles; solved without EMG",
+                cost.key()
+            ),
+        ));
+    }
+    let rigid = MuscleSettings {
+        tendon: hill::Tendon::Rigid,
+        ..*ms
+    };
+    let why = match super::cycle::solve(geo, motion, dynamics, cost, s, &rigid, whole.period_s, tracked) {
+        Ok(so)
+            if so
+                .frames
+                .iter()
+                .all(|f| !matches!(f.status, SoStatus::SolverFailure | SoStatus::Infeasible)) =>
+        {
+            return Ok(so);
+        }
+        Ok(so) => format!(
+            "clarabel found no solution of the whole cycle ({})",
+            so.cycle
+                .as_ref()
+                .map(|c| c.solver_status.to_string())
+                .unwrap_or_default()
+        ),
+        // A setting named wrongly (an unknown held-out channel) is the user's to mend.
+        Err(e @ (crate::error::Error::Setting { .. } | crate::error::Error::Cancelled)) => return Err(e),
+        Err(e) => e.to_string(),
+    };
+    warnings.push(Warning::new(
+        Stage::Optimization,
+        Code::CycleSolveFallback,
+        format!(
+            "whole-cycle solve ({}): {why}; the frames were solved one by one (static optimization) instead",
+            cost.key()
+        ),
+    ));
+    let message = format!("{} frame by frame", cost.key().to_uppercase());
+    let mut prog = |done: usize, total: usize| ctx.tick(Stage::Optimization, done, total, 10, &message);
+    solve(geo, motion, dynamics, cost, s, ms, &mut prog)
+}
+
+/// One cost's result with its run time.
+#[derive(Debug, Clone)]
+pub struct CostRun {
+    pub result: SoResult,
+    pub elapsed_ms: f64,
+}
+
+/// The optimization stage: every cost `s.cost` asks for, frame by frame (nothing, and a
+/// warning, without inverse dynamics).
+pub fn stage(
+    ctx: &crate::context::Context,
+    geo: &MuscleGeometry,
+    motion: &crate::kinematics::Motion,
+    dynamics: Option<&crate::dynamics::inverse::Dynamics>,
+    (s, ms): (&SoSettings, &MuscleSettings),
+    whole: &WholeCycle,
+) -> Result<Vec<CostRun>> {
+    use crate::context::Stage;
+    use crate::warning::{Code, Warning};
+    let mut warnings = Vec::new();
+    let Some(dynamics) = dynamics else {
+        if s.cost != CostChoice::None {
+            warnings.push(Warning::new(
+                Stage::Optimization,
+                Code::OptimizationSkipped,
+                "static optimization skipped: no inverse dynamics (no force data, or no subject mass)",
+            ));
+        }
+        ctx.warn_all(warnings);
+        return Ok(Vec::new());
+    };
+    let mut runs = Vec::new();
+    for cost in s.cost.costs() {
+        let t0 = std::time::Instant::now();
+        let so = if s.whole_cycle() {
+            ctx.report(
+                Stage::Optimization,
+                0,
+                1,
+                format!("{} over the whole cycle", cost.key().to_uppercase()),
+            );
+            cycle_or_frames(ctx, geo, motion, dynamics, cost, (s, ms), whole, &mut warnings)?
+        } else {
+            let message = format!("{} frame by frame", cost.key().to_uppercase());
+            let mut prog = |done: usize, total: usize| ctx.tick(Stage::Optimization, done, total, 10, &message);
+            solve(geo, motion, dynamics, cost, s, ms, &mut prog)?
+        };
+        let elapsed_ms = t0.elapsed().as_secs_f64() * 1e3;
+        let (inf, fail) = (so.count(SoStatus::Infeasible), so.count(SoStatus::SolverFailure));
+        let res = so.count(SoStatus::SolvedWithReserves);
+        if inf + fail > 0 {
+            warnings.push(Warning::new(
+                Stage::Optimization,
+                Code::OptimizationFailedFrames,
+                format!(
+                    "static optimization ({}): {inf} infeasible and {fail} failed frame(s) of {}; see so_status_{}.csv",
+                    cost.key(),
+                    so.frames.len(),
+                    cost.key()
+                ),
+            ));
+        }
+        if res > 0 {
+            warnings.push(Warning::new(
+                Stage::Optimization,
+                Code::ReservesNeeded,
+                format!(
+                    "static optimization ({}): {res} frame(s) needed reserve torques above {} N·m",
+                    cost.key(),
+                    s.reserve_threshold_nm
+                ),
+            ));
+        }
+        if let Some(t) = so.tendon.filter(|t| !t.converged) {
+            warnings.push(Warning::new(
+                Stage::Optimization,
+                Code::TendonNotConverged,
+                format!(
+                    "static optimization ({}): compliant tendons did not settle in {} passes (last change {:.3} F0); the last pass is reported",
+                    cost.key(),
+                    t.passes,
+                    t.largest_change_f0
+                ),
+            ));
+        }
+        ctx.report(Stage::Optimization, so.frames.len(), so.frames.len(), "done");
+        runs.push(CostRun { result: so, elapsed_ms });
+    }
+    ctx.warn_all(warnings);
+    Ok(runs)
+}
