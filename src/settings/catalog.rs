@@ -165,7 +165,6 @@ pub const ITEMS: &[Item] = &[
         )
     },
     Item {
-        tui: false,
         ..item(
             "optimization.emg_holdout",
             "emg-holdout",

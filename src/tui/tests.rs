@@ -317,6 +317,22 @@ fn the_whole_cycle_solve_is_a_setting_and_every_stride_gets_its_muscles() {
     key(&mut app, KeyCode::Left);
     wait(&mut app);
     assert!(app.results().unwrap().optimization[0].cycle.is_none());
+    // The EMG-informed mode and its hold-out are fields too (the demo has no EMG: the solve
+    // says it ran without, and a named channel it does not have is refused by name).
+    app.field = fi("optimization.emg_informed");
+    key(&mut app, KeyCode::Right);
+    wait(&mut app);
+    let r = app.results().unwrap();
+    assert!(r.optimization[0].cycle.is_some(), "{}", app.message.0);
+    assert!(
+        r.warnings.iter().any(|w| w.message.contains("no EMG channel")),
+        "{:?}",
+        r.warnings
+    );
+    app.field = fi("optimization.emg_holdout");
+    type_into(&mut app, "GMED");
+    wait(&mut app);
+    assert!(app.message.0.contains("GMED"), "{}", app.message.0);
 }
 
 #[test]
