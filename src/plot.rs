@@ -399,6 +399,16 @@ impl SessionCurves {
     pub fn covers(&self, multibody: &SessionCurves) -> bool {
         self.trials > 0 && self.trials == multibody.trials
     }
+    /// These (the segments') curves with the multibody model's muscle activations: the
+    /// muscles are the multibody model's alone, whichever model's joint curves are shown.
+    pub fn with_muscles_of(mut self, multibody: &SessionCurves) -> SessionCurves {
+        for (key, c) in &multibody.curves {
+            if key.0 == crate::cycles::TableKind::Activations {
+                self.curves.insert(*key, c.clone());
+            }
+        }
+        self
+    }
     /// Every cycle's curve of one variable on one side (`knee_flexion`; gaitlab's sign).
     pub fn variable(&self, table: crate::cycles::TableKind, side: crate::trial::Side, variable: &str) -> Vec<&[f64]> {
         let Some(sc) = self.curves.get(&(table, side)) else {

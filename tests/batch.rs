@@ -234,7 +234,19 @@ fn a_batch_pools_every_strides_muscles() {
     // Each trial's own cycles, and the analysed stride among them.
     let (_, own) = csv_rows(&out.join("opensim-rajagopal-walk/cycles/activations_right.csv"));
     assert_eq!(own.len() % 101, 0);
+    // The session report has them in a section of their own, the session figure a row.
+    let html = out.with_extension("html");
+    let r = gaitlab(&["report", &o, "--out", html.to_str().unwrap()]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let text = std::fs::read_to_string(&html).unwrap();
+    assert!(
+        text.contains("id=\"activations\"") && text.contains("soleus activation"),
+        "no muscle section in the report"
+    );
+    let svg = std::fs::read_to_string(out.join("session.svg")).unwrap();
+    assert!(svg.contains("soleus activation"), "session.svg has no muscle row");
     std::fs::remove_dir_all(&out).ok();
+    std::fs::remove_file(&html).ok();
 }
 
 #[test]

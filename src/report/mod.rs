@@ -77,7 +77,10 @@ fn model_curves(dir: &Path, model: ReportModel) -> Result<(SessionCurves, (Repor
     let [multibody, segments] = crate::batch::load_curves(dir)?;
     let covers = segments.covers(&multibody);
     let seg = |why: String| -> Result<(SessionCurves, (ReportModel, String))> {
-        Ok((segments.clone(), (ReportModel::Segments, why)))
+        Ok((
+            segments.clone().with_muscles_of(&multibody),
+            (ReportModel::Segments, why),
+        ))
     };
     match model {
         ReportModel::Segments => seg(format!(
@@ -210,7 +213,16 @@ pub fn session_html(s: &Session, o: &ReportOptions) -> Result<String> {
         (TableKind::JointAngles, "Kinematics", 3),
         (TableKind::JointMoments, "Kinetics: joint moments", 3),
         (TableKind::JointPowers, "Kinetics: joint powers", 3),
+        (
+            TableKind::Activations,
+            "Muscles: activations of every stride with kinetics",
+            4,
+        ),
     ] {
+        // Muscles only when the results have them (a cost was solved).
+        if table == TableKind::Activations && !s.curves.curves.keys().any(|(t, _)| *t == table) {
+            continue;
+        }
         let fig = crate::plot::session_table(
             &s.curves,
             o.normative,

@@ -1088,7 +1088,7 @@ impl App {
         if !segments.is_empty() && segments.len() == included.len() {
             let s = gaitlab::plot::session_curves_segments(&segments, multibody.toe_off_pct);
             if s.covers(&multibody) {
-                return (s, "Plug-in Gait segments");
+                return (s.with_muscles_of(&multibody), "Plug-in Gait segments");
             }
         }
         (multibody, "multibody model")
