@@ -1305,6 +1305,15 @@ fn per_muscle(
                 i,
                 i == 1,
             );
+            // A whole-cycle solve: the excitation its activation lags (what EMG is scored on).
+            if let (true, Some(e)) = (key == "activations", &so.excitations) {
+                p.push(
+                    format!("{} excitation", so.cost.key().to_uppercase()),
+                    zip(&x, e.iter().enumerate().map(|(n, row)| masked(n, row[mi]))),
+                    4 + i,
+                    true,
+                );
+            }
         }
         if key == "activations" {
             p.y_range = Some((0.0, 1.05));

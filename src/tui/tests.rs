@@ -311,6 +311,15 @@ fn the_whole_cycle_solve_is_a_setting_and_every_stride_gets_its_muscles() {
     let so = &app.results().unwrap().optimization[0];
     assert!(so.cycle.is_some() && so.excitations.is_some(), "{}", app.message.0);
     assert!(pane_row(&screen(&app, 160, 48), "solve").contains("cycle"));
+    // The activations view draws the excitation beside the activation.
+    app.view = View::Activations;
+    let fig = ui::current_figure(&app).unwrap();
+    assert!(
+        fig.panels[0].series.iter().any(|s| s.label == "SINMF excitation"),
+        "{:?}",
+        fig.panels[0].series.iter().map(|s| &s.label).collect::<Vec<_>>()
+    );
+    app.view = View::Angles;
     let after = strides(&app);
     assert_eq!(after.len(), before.len());
     assert_ne!(after, before, "the strides were solved again over their whole cycles");
