@@ -16,8 +16,11 @@
 //! channel's normalised envelope and s_c ≥ 0 a per-channel scale that is a variable. For the
 //! excitation to be linear, τ of each interval is fixed from the sign of ȧ of the previous
 //! pass (the first from the envelope's own slope) and the problem re-solved, in place, until
-//! no sign changes (at most [`TRACKING_PASSES`]). Held-out channels keep their rows with a
-//! zero weight, so every leave-one-out run reuses the one solver.
+//! the signs, the activations ([`ACTIVATION_SETTLED`]) or the cost ([`OBJECTIVE_SETTLED`])
+//! settle (at most [`TRACKING_PASSES`]). The excitation cost (`cost_variable = excitation`)
+//! is solved the same way, its first signs from a warm-up solve of the activation cost.
+//! Held-out channels keep their rows with a zero weight, so every leave-one-out run reuses
+//! the one solver. Both legs are independent problems ([`components`]), solved side by side.
 //!
 //! The objective is the per-frame one summed over frames, so with time constants far below
 //! the frame interval the solution is the static optimization's.
