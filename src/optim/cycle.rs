@@ -18,7 +18,7 @@
 //! pass (the first from the envelope's own slope) and the problem re-solved, in place, until
 //! the signs, the activations ([`ACTIVATION_SETTLED`]) or the cost ([`OBJECTIVE_SETTLED`])
 //! settle (at most [`TRACKING_PASSES`]). The excitation cost (`cost_variable = excitation`)
-//! is solved the same way, its first signs from a warm-up solve of the activation cost.
+//! is solved the same way, every rate first taken as rising.
 //! Held-out channels keep their rows with a zero weight, so every leave-one-out run reuses
 //! the one solver. Both legs are independent problems ([`components`]), solved side by side.
 //!
@@ -287,9 +287,6 @@ pub(crate) struct CycleSolver<'a> {
     rising: Vec<bool>,
     solver: Option<DefaultSolver<f64>>,
     snapshot: Option<ProblemSnapshot>,
-    /// The next pass minimises the activations (the excitation cost's first pass: its rate
-    /// signs are the first guess of the excitation passes).
-    warmup: bool,
 }
 
 /// One component's answer, in its local muscle and DOF order.
@@ -361,7 +358,6 @@ impl<'a> CycleSolver<'a> {
             rising,
             solver: None,
             snapshot: None,
-            warmup: cost == Cost::Sinmf && s.cost_variable == CostVariable::Excitation,
         }
     }
 
@@ -385,12 +381,10 @@ impl<'a> CycleSolver<'a> {
         let mut p = UpperSum::new(nv);
         let mut q = vec![0.0; nv];
         let excitation_cost = self.cost == Cost::Sinmf && s.cost_variable == CostVariable::Excitation;
-        // The warm-up pass of the excitation cost is the activation cost's (same pattern).
-        let on_excitation = excitation_cost && !self.warmup;
         for (n, fp) in self.frames.iter().enumerate() {
             for m in 0..l.nm {
                 let v = match self.cost {
-                    Cost::Sinmf if !on_excitation => {
+                    Cost::Sinmf if !excitation_cost => {
                         let k = sinmf_weight(s, &fp.h, self.component.muscles[m]);
                         2.0 * k * k + 2.0 * eps
                     }
@@ -411,7 +405,7 @@ impl<'a> CycleSolver<'a> {
                 for m in 0..l.nm {
                     let k0 = sinmf_weight(s, &self.frames[iv.from].h, self.component.muscles[m]);
                     let k1 = sinmf_weight(s, &self.frames[iv.to].h, self.component.muscles[m]);
-                    let k = if on_excitation { 0.5 * (k0 + k1) } else { 0.0 };
+                    let k = 0.5 * (k0 + k1);
                     let (c0, c1) = self.excitation_coefficients(iv, self.rising[i * l.nm + m]);
                     let (x0, x1) = (l.a(iv.from, m), l.a(iv.to, m));
                     p.push(x0, x0, 2.0 * k * k * c0 * c0);
@@ -628,11 +622,7 @@ impl<'a> CycleSolver<'a> {
     /// Solve with channels `held_out` (indices into the tracked channels) not tracked.
     fn solve(&mut self, held_out: &[usize]) -> Result<Part> {
         let t0 = std::time::Instant::now();
-        let passes_max = if self.layout.signs {
-            TRACKING_PASSES + usize::from(self.warmup)
-        } else {
-            1
-        };
+        let passes_max = if self.layout.signs { TRACKING_PASSES } else { 1 };
         let (mut report, mut iterations, mut passes, mut changes) = (None, 0, 0, 0);
         let mut previous: Option<(Vec<f64>, f64)> = None;
         let mut activation_change = 0.0;
@@ -645,10 +635,6 @@ impl<'a> CycleSolver<'a> {
                 break;
             }
             changes = self.update_signs();
-            if std::mem::take(&mut self.warmup) {
-                // The warm-up's signs are a guess, not a pass to compare with.
-                continue;
-            }
             // Settled: no sign changed, the activations moved less than ACTIVATION_SETTLED, or
             // the cost fell by less than OBJECTIVE_SETTLED (relative) since the last pass.
             let (x, cost) = self

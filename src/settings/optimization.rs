@@ -127,10 +127,10 @@ pub enum CostVariable {
     Activation,
     /// Σ e² over the intervals (OpenSim Moco's MocoInverse effort): smoother excitations.
     /// e is concave in the rate, so each pass fixes τ by the last pass's sign of ȧ — a
-    /// majorizer of the true cost — the first signs from a warm-up solve of the activation
-    /// cost, then re-solved until the signs, the activations or the cost settle (at most 4
-    /// passes after the warm-up: ≈ 4–5 × the time; on the Rajagopal stride the cost still
-    /// falls by more than 0.1 % at the last).
+    /// majorizer of the true cost — re-solved until the signs, the activations or the cost
+    /// settle (at most 4 passes: ≈ 4 × the time; on the Rajagopal stride the cost still falls
+    /// by more than 0.1 % at the 4th). Starting from the activation cost's signs (a warm-up
+    /// solve) was tried: slower, the same EMG scores.
     Excitation,
 }
 
