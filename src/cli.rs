@@ -151,9 +151,9 @@ impl clap::Args for SettingsArgs {
             Arg::new("preset")
                 .long("preset")
                 .value_name("PRESET")
-                .value_parser(["gait2392", "thesis"])
+                .value_parser(["gait2392", "thesis", "mocoinverse"])
                 .help_heading("Settings")
-                .help("The muscle model's values at once: gait2392 (the defaults) or thesis (the thesis' model); flags given beside it win"),
+                .help("The muscle model's values at once: gait2392 (the defaults), thesis (the thesis' model) or mocoinverse (OpenSim Moco's MocoInverse walking example: De Groote curves 1.5 times wider, no passive forces); flags given beside it win"),
         )
         .arg(
             Arg::new("set")

@@ -49,6 +49,11 @@ impl Curves {
         }
     }
 
+    /// f_L with its width scaled by `width` about L0 (1: the curve itself).
+    pub fn force_length_scaled(self, l: f64, width: f64) -> f64 {
+        self.force_length(1.0 + (l - 1.0) / width)
+    }
+
     /// Force–velocity f_V at the fibre velocity `v_l0_per_s` (L0/s, lengthening positive),
     /// `kaplan_max` being the Kaplan curves' maximum velocity.
     pub fn force_velocity(self, v_l0_per_s: f64, kaplan_max: f64) -> f64 {
@@ -224,6 +229,23 @@ mod tests {
         assert!((Curves::Thelen2003.force_velocity(1e6, 15.0) - 1.8).abs() < 1e-3);
         assert!((Curves::Thelen2003.force_velocity(-5.0, 15.0) - 0.5 / (1.0 + 0.5 / 0.3)).abs() < 1e-12);
         assert_eq!(Curves::Kaplan.force_velocity(-7.5, 15.0), force_velocity(-0.5));
+    }
+
+    #[test]
+    fn a_wider_force_length_curve_keeps_its_peak_and_stretches_about_l0() {
+        for c in [Curves::Thelen2003, Curves::Degroote2016, Curves::Kaplan] {
+            assert_eq!(c.force_length_scaled(0.8, 1.0), c.force_length(0.8));
+            assert_eq!(c.force_length_scaled(1.0, 1.5), c.force_length(1.0));
+            for x in [-0.4, -0.2, 0.1, 0.3] {
+                let wide = c.force_length_scaled(1.0 + 1.5 * x, 1.5);
+                assert!((wide - c.force_length(1.0 + x)).abs() < 1e-12, "{c:?} at {x}");
+            }
+            // Away from L0 a wider curve gives more force.
+            assert!(c.force_length_scaled(0.6, 1.5) > c.force_length(0.6) + 0.05, "{c:?}");
+        }
+        // Thelen's Gaussian: exp(−x²/(0.5 w²)).
+        let w: f64 = 1.5;
+        assert!((Curves::Thelen2003.force_length_scaled(1.5, w) - (-0.25 / (0.5 * w * w)).exp()).abs() < 1e-12);
     }
 
     #[test]

@@ -259,7 +259,8 @@ pub(crate) fn hill_frame_stretched(
         };
         let ln = fib.length_m / mu.l0_m;
         let v_l0 = fib.velocity_m_per_s / mu.l0_m;
-        let flv = s.curves.force_length(ln) * s.curves.force_velocity(v_l0, s.max_velocity_l0_per_s);
+        let flv = s.curves.force_length_scaled(ln, s.active_width_scale)
+            * s.curves.force_velocity(v_l0, s.max_velocity_l0_per_s);
         let cos = fib.pennation_rad.cos();
         let path_factor = if s.pennation_in_row { cos } else { 1.0 };
         h.flv[m] = flv;

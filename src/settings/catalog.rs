@@ -182,6 +182,11 @@ pub const ITEMS: &[Item] = &[
         "Reserve actuators at the hip, knee and ankle (on/off)",
     ),
     item("muscles.passive", "passive", "Passive muscle forces (on/off)"),
+    item(
+        "muscles.active_width_scale",
+        "active-width",
+        "Width factor of the active force–length curve about L0 (1: as published; MocoInverse uses 1.5)",
+    ),
     item("emg.highpass_hz", "emg-highpass-hz", "EMG band-pass low edge (Hz)"),
     item(
         "emg.lowpass_hz",

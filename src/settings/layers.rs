@@ -212,7 +212,10 @@ impl Layer {
             };
             if section.is_empty() && key == "preset" {
                 let word = value.as_str().ok_or_else(|| {
-                    Error::setting(spelt.clone(), format!("expected gait2392 or thesis ({})", self.name))
+                    Error::setting(
+                        spelt.clone(),
+                        format!("expected gait2392, thesis or mocoinverse ({})", self.name),
+                    )
                 })?;
                 self.set_preset(Preset::parse(word)?, format!("{spelt} = \"{word}\""));
                 continue;
@@ -782,6 +785,15 @@ mod tests {
         assert_eq!(Preset::of(&s), Some(Preset::Gait2392));
         Preset::Thesis.apply(&mut s);
         assert_eq!(Preset::of(&s), Some(Preset::Thesis));
+        // MocoInverse's model from the thesis': every value of the thesis reset.
+        Preset::Mocoinverse.apply(&mut s);
+        assert_eq!(Preset::of(&s), Some(Preset::Mocoinverse));
+        assert_eq!(s.muscles.paths, super::super::PathModel::Gait2392);
+        assert_eq!(s.kinematics.knee, Settings::default().kinematics.knee);
+        assert!(!s.muscles.passive && s.muscles.active_width_scale == 1.5);
+        // Passive forces back on: no longer MocoInverse's, nor gait2392's.
+        s.muscles.passive = true;
+        assert_eq!(Preset::of(&s), None);
     }
 
     #[test]

@@ -223,16 +223,23 @@ pub enum Preset {
     /// The thesis' model: Table 5.1 paths, Kaplan curves, standing calibration, the
     /// reference F0, every ankle DOF, hinge knees, SINMF of absolute forces.
     Thesis,
+    /// The muscle model of OpenSim Moco's MocoInverse walking example (Dembia et al. 2020,
+    /// example3DWalking): gait2392 paths and parameters, De Groote (2016) curves with the
+    /// active force–length curve 1.5 times wider, no passive fibre forces, rigid tendons.
+    /// With `--solve cycle --set optimization.cost_variable=excitation` it is their
+    /// problem: squared excitations over the cycle with activation dynamics.
+    Mocoinverse,
 }
 
 impl Preset {
     /// Every preset, in the order the TUI cycles them.
-    pub const ALL: [Preset; 2] = [Preset::Gait2392, Preset::Thesis];
+    pub const ALL: [Preset; 3] = [Preset::Gait2392, Preset::Thesis, Preset::Mocoinverse];
     /// The name written in files and on the command line.
     pub fn key(self) -> &'static str {
         match self {
             Preset::Gait2392 => "gait2392",
             Preset::Thesis => "thesis",
+            Preset::Mocoinverse => "mocoinverse",
         }
     }
     /// The preset named `s`.
@@ -240,7 +247,7 @@ impl Preset {
         Preset::ALL
             .into_iter()
             .find(|p| p.key() == s.trim())
-            .ok_or_else(|| Error::setting("preset", format!("'{s}': expected gait2392 or thesis")))
+            .ok_or_else(|| Error::setting("preset", format!("'{s}': expected gait2392, thesis or mocoinverse")))
     }
     /// Set this preset's values in `s`.
     pub fn apply(self, s: &mut Settings) {
@@ -250,6 +257,8 @@ impl Preset {
             Preset::Gait2392 => {
                 m.paths = d.muscles.paths;
                 m.curves = d.muscles.curves;
+                m.active_width_scale = d.muscles.active_width_scale;
+                m.passive = d.muscles.passive;
                 m.calibration = d.muscles.calibration;
                 m.strength = d.muscles.strength;
                 m.tendon = d.muscles.tendon;
@@ -263,16 +272,26 @@ impl Preset {
                 m.calibration = Calibration::Standing;
                 m.strength = Strength::None;
                 m.tendon = Tendon::Rigid;
+                m.active_width_scale = d.muscles.active_width_scale;
+                m.passive = d.muscles.passive;
                 o.ankle_dofs = AnkleDofs::All;
                 o.sinmf_forces = SinmfForces::Absolute;
                 k.knee = KneeModel::Hinge;
             }
+            Preset::Mocoinverse => {
+                Preset::Gait2392.apply(s);
+                s.muscles.curves = Curves::Degroote2016;
+                s.muscles.active_width_scale = 1.5;
+                s.muscles.passive = false;
+            }
         }
     }
     /// The settings paths a preset sets (what [`Preset::apply`] writes).
-    pub const PATHS: [&'static str; 8] = [
+    pub const PATHS: [&'static str; 10] = [
         "muscles.paths",
         "muscles.curves",
+        "muscles.active_width_scale",
+        "muscles.passive",
         "muscles.calibration",
         "muscles.strength",
         "muscles.tendon",

@@ -26,6 +26,10 @@ pub struct MuscleSettings {
     pub paths: PathModel,
     /// Force–length, force–velocity and passive curves (see [`Curves`]).
     pub curves: Curves,
+    /// Width factor w of the active force–length curve: f_L evaluated at 1 + (L_m/L0 − 1)/w,
+    /// the peak kept at L0 (OpenSim's DeGrooteFregly2016Muscle `active_force_width_scale`;
+    /// MocoInverse's walking example uses 1.5). Default 1 (the curve as published).
+    pub active_width_scale: f64,
     /// How L0 and L_T are fitted to the subject (see [`Calibration`]).
     pub calibration: Calibration,
     /// The band of normalised fibre lengths L_m/L0 that `calibration = bounded` keeps every
@@ -168,6 +172,7 @@ impl Default for MuscleSettings {
             standing_fibre_range: (0.7, 1.0),
             paths: PathModel::Gait2392,
             curves: Curves::Thelen2003,
+            active_width_scale: 1.0,
             calibration: Calibration::Bounded,
             walking_fibre_band: (0.55, 1.5),
             strength: Strength::Volume,
@@ -184,6 +189,9 @@ impl MuscleSettings {
     pub fn validate(&self) -> Result<()> {
         if !(self.f0_scale > 0.0 && self.f0_scale <= 100.0) {
             return Err(Error::setting("muscles.f0_scale", "must be in (0, 100]"));
+        }
+        if !(self.active_width_scale >= 0.5 && self.active_width_scale <= 4.0) {
+            return Err(Error::setting("muscles.active_width_scale", "must be in [0.5, 4]"));
         }
         if !(self.max_velocity_l0_per_s > 0.0) {
             return Err(Error::setting("muscles.max_velocity_l0_per_s", "must be > 0"));
