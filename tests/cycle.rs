@@ -246,6 +246,83 @@ fn instantaneous_activation_gives_the_frame_by_frame_solution() {
     }
 }
 
+/// Compliant tendons over the whole cycle: static optimization's fixed point with a
+/// whole-cycle solve per pass. It converges, keeps the equations of motion and the
+/// activation-dynamics bounds, stretches the loaded tendons (shorter fibres than rigid), and
+/// with instantaneous activation ends where the frame-by-frame fixed point ends.
+#[test]
+fn compliant_tendons_over_the_whole_cycle_converge_to_the_frames_fixed_point() {
+    let r = demo();
+    let (geo, m, d) = (
+        r.muscles.as_ref().unwrap(),
+        r.motion.as_ref().unwrap(),
+        r.dynamics.as_ref().unwrap(),
+    );
+    let rigid = gaitlab::muscle::MuscleSettings::default();
+    let compliant = gaitlab::muscle::MuscleSettings {
+        tendon: gaitlab::settings::Tendon::Compliant,
+        ..rigid
+    };
+    let s = SoSettings {
+        solve: SolveMode::Cycle,
+        ..Default::default()
+    };
+    let stiff = cycle::solve(geo, m, d, Cost::Sinmf, &s, &rigid, period_s(r), &[]).unwrap();
+    let soft = cycle::solve(geo, m, d, Cost::Sinmf, &s, &compliant, period_s(r), &[]).unwrap();
+    assert!(stiff.tendon.is_none());
+    let it = soft.tendon.expect("compliant tendons report their passes");
+    assert!(
+        it.converged && it.passes >= 2 && it.passes <= cycle::CYCLE_TENDON_PASSES,
+        "{it:?}"
+    );
+    assert!(it.largest_change_f0 < 0.01, "{it:?}");
+    for (n, f) in soft.frames.iter().enumerate() {
+        assert!(
+            f.equation_residual_rel < 1e-6,
+            "frame {n}: residual {}",
+            f.equation_residual_rel
+        );
+    }
+    let a: Vec<Vec<f64>> = soft.frames.iter().map(|f| f.activations.clone()).collect();
+    assert_activation_dynamics(&m.times, &a, soft.excitations.as_ref().unwrap(), &s, "compliant");
+    // A tendon carrying a tenth of F0 or more is stretched: its fibre is shorter than rigid.
+    let mut loaded = 0;
+    for (fs, fc) in stiff.frames.iter().zip(&soft.frames) {
+        for (k, mu) in geo.set.muscles.iter().enumerate() {
+            if fc.tendon_force_n[k] > 0.1 * mu.f0_n && fs.fibre_length_norm[k].is_finite() {
+                loaded += 1;
+                assert!(
+                    fc.fibre_length_norm[k] < fs.fibre_length_norm[k] - 1e-4,
+                    "{}: fibre {} compliant, {} rigid",
+                    mu.name,
+                    fc.fibre_length_norm[k],
+                    fs.fibre_length_norm[k]
+                );
+            }
+        }
+    }
+    assert!(loaded > 50, "only {loaded} loaded muscle-frames");
+    // Instantaneous activation: the frame-by-frame fixed point.
+    let instant = SoSettings {
+        activation_time_constant_s: 1e-6,
+        deactivation_time_constant_s: 1e-6,
+        ..s
+    };
+    let whole = cycle::solve(geo, m, d, Cost::Sinmf, &instant, &compliant, period_s(r), &[]).unwrap();
+    let frames = static_opt::solve(geo, m, d, Cost::Sinmf, &instant, &compliant, &mut |_, _| true).unwrap();
+    let worst = frames
+        .frames
+        .iter()
+        .zip(&whole.frames)
+        .flat_map(|(a, b)| a.activations.iter().zip(&b.activations).map(|(x, y)| (x - y).abs()))
+        .fold(0.0, f64::max);
+    eprintln!("compliant cycle: {it:?}, {loaded} loaded muscle-frames, frames fixed point within {worst}");
+    assert!(
+        worst < 1e-3,
+        "largest activation difference from the frames' fixed point {worst}"
+    );
+}
+
 /// Both legs' 86 muscles: two independent problems (one per leg), each optimal, and the
 /// same answer for the right leg as the right leg alone.
 #[test]

@@ -24,6 +24,10 @@
 //!
 //! The objective is the per-frame one summed over frames, so with time constants far below
 //! the frame interval the solution is the static optimization's.
+//!
+//! Compliant tendons (`muscles.tendon = compliant`) keep every pass convex: each pass is a
+//! whole-cycle solve with the tendons stretched by the previous pass's forces, the fixed
+//! point of `static_opt::solve` (at most [`CYCLE_TENDON_PASSES`]).
 
 use super::static_opt::{
     self, Cost, Csc, FrameInput, FrameProblem, SoFrame, SoSettings, SolverReport, finished_frame, frame_problem,
@@ -988,53 +992,163 @@ pub fn solve_detailed(
         period_s: period_s.filter(|_| s.periodic),
     };
     let held = held_out_channels(s, tracked)?;
-    let frames: Vec<FrameProblem> = inputs.iter().map(|i| frame_problem(geo, i, s, ms)).collect();
-    let components = components(geo);
-    let mut solvers: Vec<CycleSolver> = components
-        .iter()
-        .map(|c| CycleSolver::new(&frames, c.clone(), &times, cost, s, tracked))
-        .collect();
-    let t0 = std::time::Instant::now();
-    let parts = solve_parts(&mut solvers, &held)?;
-    let main = merged(
-        geo,
-        &inputs,
-        &frames,
-        (&components, parts),
-        (cost, s),
-        t0.elapsed().as_secs_f64() * 1e3,
-    );
-    let mut holdout = Vec::new();
-    if s.emg_holdout == crate::settings::EmgHoldout::All {
-        for (c, ch) in tracked.iter().enumerate() {
-            let t1 = std::time::Instant::now();
-            let parts = solve_parts(&mut solvers, &[c])?;
-            let run = merged(
-                geo,
-                &inputs,
-                &frames,
-                (&components, parts),
-                (cost, s),
-                t1.elapsed().as_secs_f64() * 1e3,
-            );
-            holdout.push(static_opt::HoldoutRun {
-                channel: ch.name.clone(),
-                excitations: run.excitations,
-                report: run.report,
-            });
-        }
+    let pass = |stretch: Option<&[Vec<(f64, f64)>]>, holdout_all: bool| {
+        let run = Run {
+            geo,
+            motion,
+            dynamics,
+            times: &times,
+            tracked,
+            held: &held,
+        };
+        run.pass((cost, s, ms), stretch, holdout_all)
+    };
+    let holdout_all = s.emg_holdout == crate::settings::EmgHoldout::All;
+    if ms.tendon != crate::muscle::hill::Tendon::Compliant {
+        let (main, holdout) = pass(None, holdout_all)?;
+        return Ok(finish((cost, s, ms), main, holdout, None));
     }
+    // Compliant tendons: static optimization's fixed point over whole-cycle solves — each
+    // pass's tendon forces stretch the tendons of the next (under-relaxed; see
+    // `static_opt::solve`), the first pass rigid.
+    let mut stretch: Option<Vec<Vec<(f64, f64)>>> = None;
+    let mut tendon = static_opt::TendonIterations::default();
+    let (mut relax, mut previous_change) = (0.5_f64, f64::INFINITY);
+    let mut last: Option<CycleSolution> = None;
+    for k in 0..CYCLE_TENDON_PASSES {
+        let (main, _) = pass(stretch.as_deref(), false)?;
+        let solved = main.frames.iter().all(|f| {
+            !matches!(
+                f.status,
+                static_opt::SoStatus::SolverFailure | static_opt::SoStatus::Infeasible
+            )
+        });
+        let change = match &last {
+            Some(prev) => static_opt::largest_force_change_f0(geo, ms, &prev.frames, &main.frames),
+            None => f64::INFINITY,
+        };
+        if change > previous_change {
+            relax = (0.5 * relax).max(0.05);
+        }
+        previous_change = change;
+        tendon.passes = k + 1;
+        tendon.largest_change_f0 = change;
+        if !solved {
+            // Keep the last solved pass (the fallback takes over when none solved).
+            if last.is_none() {
+                last = Some(main);
+            }
+            break;
+        }
+        let target = static_opt::tendon_stretches(geo, ms, &motion.times, &main.frames);
+        last = Some(main);
+        if change < 0.01 {
+            tendon.converged = true;
+            break;
+        }
+        stretch = Some(match stretch {
+            None => target,
+            Some(old) => static_opt::relaxed(&old, &target, relax),
+        });
+    }
+    let mut main = last.ok_or_else(|| Error::Numerical("whole-cycle solve: no tendon pass ran".into()))?;
+    let mut holdout = Vec::new();
+    if holdout_all {
+        // The hold-out runs with the tendons the main solution ended with.
+        let runs = pass(stretch.as_deref(), true)?;
+        main = runs.0;
+        holdout = runs.1;
+    }
+    Ok(finish((cost, s, ms), main, holdout, Some(tendon)))
+}
+
+/// Most whole-cycle passes of the compliant-tendon fixed point (each a full solve).
+pub const CYCLE_TENDON_PASSES: usize = 12;
+
+/// What one pass of the whole-cycle solve reads.
+struct Run<'r, 'a> {
+    geo: &'a MuscleGeometry,
+    motion: &'a crate::kinematics::Motion,
+    dynamics: &'a crate::dynamics::inverse::Dynamics,
+    times: &'r CycleTimes<'r>,
+    tracked: &'r [TrackedChannel],
+    held: &'r [usize],
+}
+
+impl Run<'_, '_> {
+    /// One whole-cycle solve with the tendons stretched by `stretch` (None: rigid), and with
+    /// `holdout_all` the leave-one-channel-out runs (the solvers updated in place).
+    fn pass(
+        &self,
+        (cost, s, ms): (Cost, &SoSettings, &MuscleSettings),
+        stretch: Option<&[Vec<(f64, f64)>]>,
+        holdout_all: bool,
+    ) -> Result<(CycleSolution, Vec<static_opt::HoldoutRun>)> {
+        let (geo, tracked) = (self.geo, self.tracked);
+        let mut inputs = inputs(geo, self.motion, self.dynamics);
+        if let Some(st) = stretch {
+            for (i, st) in inputs.iter_mut().zip(st) {
+                i.tendon_stretch = Some(st.as_slice());
+            }
+        }
+        let frames: Vec<FrameProblem> = inputs.iter().map(|i| frame_problem(geo, i, s, ms)).collect();
+        let components = components(geo);
+        let mut solvers: Vec<CycleSolver> = components
+            .iter()
+            .map(|c| CycleSolver::new(&frames, c.clone(), self.times, cost, s, tracked))
+            .collect();
+        let t0 = std::time::Instant::now();
+        let parts = solve_parts(&mut solvers, self.held)?;
+        let main = merged(
+            geo,
+            &inputs,
+            &frames,
+            (&components, parts),
+            (cost, s),
+            t0.elapsed().as_secs_f64() * 1e3,
+        );
+        let mut holdout = Vec::new();
+        if holdout_all {
+            for (c, ch) in tracked.iter().enumerate() {
+                let t1 = std::time::Instant::now();
+                let parts = solve_parts(&mut solvers, &[c])?;
+                let run = merged(
+                    geo,
+                    &inputs,
+                    &frames,
+                    (&components, parts),
+                    (cost, s),
+                    t1.elapsed().as_secs_f64() * 1e3,
+                );
+                holdout.push(static_opt::HoldoutRun {
+                    channel: ch.name.clone(),
+                    excitations: run.excitations,
+                    report: run.report,
+                });
+            }
+        }
+        Ok((main, holdout))
+    }
+}
+
+/// The result of a whole-cycle solve.
+fn finish(
+    (cost, s, ms): (Cost, &SoSettings, &MuscleSettings),
+    main: CycleSolution,
+    holdout: Vec<static_opt::HoldoutRun>,
+    tendon: Option<static_opt::TendonIterations>,
+) -> (static_opt::SoResult, Vec<ProblemSnapshot>) {
     let result = static_opt::SoResult {
         cost,
         settings: *s,
         muscle_settings: *ms,
         frames: main.frames,
-        tendon: None,
+        tendon,
         cycle: Some(main.report),
         excitations: Some(main.excitations),
         holdout,
     };
-    Ok((result, main.problems))
+    (result, main.problems)
 }
 
 /// The tracked channel `emg_holdout` names (none for `none` and `all`), refused by name when

@@ -3,7 +3,7 @@
 
 use super::static_opt::{Cost, CostChoice, SoResult, SoSettings, SoStatus, solve};
 use crate::error::Result;
-use crate::muscle::{MuscleGeometry, MuscleSettings, hill};
+use crate::muscle::{MuscleGeometry, MuscleSettings};
 
 /// What a whole-cycle solve needs besides the frames.
 #[derive(Debug, Clone, Default)]
@@ -29,16 +29,6 @@ fn cycle_or_frames(
 ) -> Result<SoResult> {
     use crate::context::Stage;
     use crate::warning::{Code, Warning};
-    if ms.tendon == hill::Tendon::Compliant {
-        warnings.push(Warning::new(
-            Stage::Optimization,
-            Code::CycleSolveFallback,
-            format!(
-                "whole-cycle solve ({}): tendons taken as rigid (the compliant-tendon iteration is frame by frame only)",
-                cost.key()
-            ),
-        ));
-    }
     let tracked: &[super::cycle::TrackedChannel] = if s.emg_tracking() { &whole.tracked } else { &[] };
     if s.emg_tracking() && tracked.is_empty() {
         warnings.push(Warning::new(
@@ -50,11 +40,7 @@ fn cycle_or_frames(
             ),
         ));
     }
-    let rigid = MuscleSettings {
-        tendon: hill::Tendon::Rigid,
-        ..*ms
-    };
-    let why = match super::cycle::solve(geo, motion, dynamics, cost, s, &rigid, whole.period_s, tracked) {
+    let why = match super::cycle::solve(geo, motion, dynamics, cost, s, ms, whole.period_s, tracked) {
         Ok(so)
             if so
                 .frames

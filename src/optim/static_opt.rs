@@ -890,16 +890,7 @@ pub fn solve(
         let target = tendon_stretches(geo, ms, &motion.times, &frames);
         stretch = Some(match stretch {
             None => target,
-            Some(old) => old
-                .iter()
-                .zip(&target)
-                .map(|(o, t)| {
-                    o.iter()
-                        .zip(t)
-                        .map(|(a, b)| (a.0 + relax * (b.0 - a.0), a.1 + relax * (b.1 - a.1)))
-                        .collect()
-                })
-                .collect(),
+            Some(old) => relaxed(&old, &target, relax),
         });
     }
     Ok(SoResult {
@@ -912,6 +903,19 @@ pub fn solve(
         excitations: None,
         holdout: Vec::new(),
     })
+}
+
+/// Stretches `relax` of the way from `old` to `target` (per frame and muscle, stretch and rate).
+pub(crate) fn relaxed(old: &[Vec<(f64, f64)>], target: &[Vec<(f64, f64)>], relax: f64) -> Vec<Vec<(f64, f64)>> {
+    old.iter()
+        .zip(target)
+        .map(|(o, t)| {
+            o.iter()
+                .zip(t)
+                .map(|(a, b)| (a.0 + relax * (b.0 - a.0), a.1 + relax * (b.1 - a.1)))
+                .collect()
+        })
+        .collect()
 }
 
 /// How the compliant-tendon fixed point went.
@@ -929,7 +933,7 @@ pub struct TendonIterations {
 }
 
 /// Largest |ΔF_T| / F0 over frames and muscles between two passes.
-fn largest_force_change_f0(geo: &MuscleGeometry, ms: &MuscleSettings, a: &[SoFrame], b: &[SoFrame]) -> f64 {
+pub(crate) fn largest_force_change_f0(geo: &MuscleGeometry, ms: &MuscleSettings, a: &[SoFrame], b: &[SoFrame]) -> f64 {
     let mut worst: f64 = 0.0;
     for (fa, fb) in a.iter().zip(b) {
         for (m, mu) in geo.set.muscles.iter().enumerate() {
@@ -944,7 +948,7 @@ fn largest_force_change_f0(geo: &MuscleGeometry, ms: &MuscleSettings, a: &[SoFra
 /// over 5 frames (triangular weights: a frame-to-frame zig-zag of the forces is invisible to
 /// a central difference and would not be damped), and its rate by central differences in
 /// time (one-sided at the ends).
-fn tendon_stretches(
+pub(crate) fn tendon_stretches(
     geo: &MuscleGeometry,
     ms: &MuscleSettings,
     times: &[f64],

@@ -44,7 +44,7 @@ pub struct MuscleSettings {
     /// (Rajagopal et al. 2016, between Arnold et al. 2010's 61 and the 22.5–35 of in-vitro
     /// fibres, which is low for whole muscles in vivo).
     pub specific_tension_n_per_cm2: f64,
-    /// Rigid or compliant tendons in static optimization (see [`Tendon`]).
+    /// Rigid or compliant tendons, frame by frame or over the whole cycle (see [`Tendon`]).
     pub tendon: Tendon,
     /// Tendon strain at F0 (Thelen 2003, gait2392's FmaxTendonStrain). Default 0.033.
     pub tendon_strain_at_f0: f64,
@@ -80,8 +80,9 @@ pub enum Tendon {
     /// Thelen (2003) tendon, solved as a fixed point over the cycle: the previous pass's
     /// tendon forces stretch the tendons, the stretch and its rate (central differences in
     /// time) shorten and slow the fibres, the frames are solved again; until the tendon
-    /// forces change by < 1 % of each F0 (at most 8 passes, reported). A long tendon then
-    /// takes the fast shortening of push-off, as in vivo.
+    /// forces change by < 1 % of each F0 (at most 20 passes, reported). A long tendon then
+    /// takes the fast shortening of push-off, as in vivo. The whole-cycle solve runs the same
+    /// fixed point, one whole-cycle solve per pass (at most 12).
     Compliant,
 }
 
