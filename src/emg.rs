@@ -275,6 +275,8 @@ pub struct MuscleAgreement {
     /// End of the first activation burst minus end of the first EMG burst (s).
     pub offset_lag_s: Option<f64>,
     pub frames: usize,
+    /// The model signal went through `emg.model_filter`'s low-pass.
+    pub filtered: bool,
 }
 
 /// All channels' agreement for one cost.
@@ -293,6 +295,11 @@ pub struct CostAgreement {
     /// What was compared with the EMG: "activation" (frame by frame) or "excitation"
     /// (whole-cycle solve).
     pub signal: &'static str,
+    /// The low-pass the signal went through before the comparison (`emg.model_filter`):
+    /// the envelope's cut-off (Hz), or None (compared as solved).
+    pub signal_lowpass_hz: Option<f64>,
+    /// The scores of the signal as solved, when it was filtered.
+    pub unfiltered: Option<AgreementSummary>,
     /// Channels the solution tracked (EMG-informed mode): their scores above are not
     /// independent of their EMG; `holdout` has the ones that are.
     pub tracked: Vec<String>,
@@ -514,10 +521,13 @@ fn pearson(a: &[f64], b: &[f64]) -> f64 {
     sab / (saa * sbb).sqrt()
 }
 
-/// The agreement of every channel with the activations of its muscles (`activations[k][m]`
-/// at analysed frame k for muscle `muscle_keys[m]`; a channel of several muscles compares
-/// with their mean), activations normalised to their own peak, both on/off by the same
-/// threshold and minimum duration.
+/// Agreement of a cost's model signal (`activations`: per frame and muscle — activations, or
+/// a whole-cycle solve's excitations) with the EMG: per channel the on/off agreement, r and
+/// the lags, and their means. A channel of several muscles compares with their mean; both
+/// signals are normalised to their own peak (and min–max for the second score) and on/off by
+/// the same threshold and minimum duration. The signal first goes through
+/// `emg.model_filter` (the envelope's low-pass by default); `unfiltered` keeps the scores of
+/// the signal as solved.
 pub fn agree(
     emg: &EmgResults,
     cost: &str,
@@ -526,6 +536,60 @@ pub fn agree(
     times: &[f64],
     rate_hz: f64,
 ) -> CostAgreement {
+    let (rows, summary) = score(emg, muscle_keys, activations, times, rate_hz, None);
+    let lowpass = match emg.settings.model_filter {
+        crate::settings::ModelFilter::None => None,
+        crate::settings::ModelFilter::Envelope => {
+            butterworth::design(emg.settings.envelope_hz, rate_hz, CutoffConvention::Matlab)
+                .ok()
+                .map(Iir::from)
+        }
+    };
+    let filtered = lowpass.and_then(|lp| {
+        let (rows, filtered_summary) = score(emg, muscle_keys, activations, times, rate_hz, Some(&lp));
+        // Every channel filtered, or none: a signal with unsolved (NaN) frames stays as solved.
+        rows.iter().all(|r| r.filtered).then_some((rows, filtered_summary))
+    });
+    let (rows, main, unfiltered, lowpass_hz) = match filtered {
+        Some((f_rows, f_summary)) => (f_rows, f_summary, Some(summary), Some(emg.settings.envelope_hz)),
+        None => (rows, summary, None, None),
+    };
+    CostAgreement {
+        cost: cost.into(),
+        mean_on_off: main.mean_on_off,
+        count_at_least_0_8: main.count_at_least_0_8,
+        mean_on_off_min_max: main.mean_on_off_min_max,
+        count_min_max_at_least_0_8: main.count_min_max_at_least_0_8,
+        mean_r: main.mean_r,
+        agreement: rows,
+        signal: "activation",
+        signal_lowpass_hz: lowpass_hz,
+        unfiltered,
+        tracked: Vec::new(),
+        holdout: None,
+    }
+}
+
+/// Means of a cost's per-channel agreement.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct AgreementSummary {
+    pub mean_on_off: f64,
+    pub count_at_least_0_8: usize,
+    pub mean_on_off_min_max: f64,
+    pub count_min_max_at_least_0_8: usize,
+    pub mean_r: f64,
+}
+
+/// Per-channel agreement of the model signal, through `lowpass` when given (forward and back;
+/// a channel whose signal has a non-finite frame is left unfiltered).
+fn score(
+    emg: &EmgResults,
+    muscle_keys: &[String],
+    activations: &[Vec<f64>],
+    times: &[f64],
+    rate_hz: f64,
+    lowpass: Option<&Iir>,
+) -> (Vec<MuscleAgreement>, AgreementSummary) {
     let s = &emg.settings;
     let min_on = (s.min_on_s * rate_hz).round().max(1.0) as usize;
     let mut rows = Vec::new();
@@ -542,7 +606,11 @@ pub fn agree(
             .iter()
             .map(|a| idx.iter().map(|&i| a.get(i).copied().unwrap_or(f64::NAN)).sum::<f64>() / idx.len() as f64)
             .collect();
-        let act = normalise(&act);
+        let smoothed = lowpass
+            .filter(|_| act.iter().all(|v| v.is_finite()))
+            .and_then(|lp| lp.filtfilt(&act, lp.default_padlen()).ok());
+        let filtered = smoothed.is_some();
+        let act = normalise(&smoothed.unwrap_or(act));
         let (on_e, on_a) = (&c.on, on_off(&act, s.threshold, min_on));
         let valid: Vec<usize> = (0..act.len())
             .filter(|&k| act[k].is_finite() && c.envelope[k].is_finite())
@@ -581,6 +649,7 @@ pub fn agree(
             onset_lag_s: onset(&on_a).zip(onset(on_e)).map(|(a, e)| a - e),
             offset_lag_s: offset(&on_a).zip(offset(on_e)).map(|(a, e)| a - e),
             frames: valid.len(),
+            filtered,
         });
     }
     let finite =
@@ -593,23 +662,88 @@ pub fn agree(
         }
     };
     let (plain, min_max, r) = (finite(|a| a.on_off), finite(|a| a.on_off_min_max), finite(|a| a.r));
-    CostAgreement {
-        cost: cost.into(),
+    let summary = AgreementSummary {
         mean_on_off: mean(&plain),
         count_at_least_0_8: plain.iter().filter(|v| **v >= 0.8).count(),
         mean_on_off_min_max: mean(&min_max),
         count_min_max_at_least_0_8: min_max.iter().filter(|v| **v >= 0.8).count(),
         mean_r: mean(&r),
-        agreement: rows,
-        signal: "activation",
-        tracked: Vec::new(),
-        holdout: None,
-    }
+    };
+    (rows, summary)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A model signal that follows the envelope but zig-zags frame to frame (as an excitation
+    /// over intervals does): through the envelope's own low-pass it scores as the envelope
+    /// itself nearly, as solved it scores lower; `model_filter = none` keeps it as solved.
+    #[test]
+    fn the_model_signal_goes_through_the_envelopes_low_pass_before_it_is_compared() {
+        let (n, rate) = (120, 100.0);
+        let times: Vec<f64> = (0..n).map(|k| k as f64 / rate).collect();
+        let env: Vec<f64> = times
+            .iter()
+            .map(|t| 0.1 + (-(t - 0.4f64).powi(2) / 0.005).exp())
+            .collect();
+        let mut s = EmgSettings::default();
+        let min_on = (s.min_on_s * rate).round() as usize;
+        let channel = ChannelEnvelope {
+            name: "SOL".into(),
+            muscles: vec!["soleus".into()],
+            side: None,
+            mapped_by: "name".into(),
+            normalised_to: "peak".into(),
+            mvc_peak_v: None,
+            on: on_off(&normalise(&env), s.threshold, min_on),
+            envelope: env.clone(),
+        };
+        let mut emg = EmgResults {
+            source: "test".into(),
+            settings: s,
+            channels: vec![channel],
+            unmapped: vec![],
+            other_side: vec![],
+            no_mvc: vec![],
+            traces: vec![],
+            agreement: vec![],
+        };
+        let keys = vec!["soleus".to_string()];
+        let zigzag: Vec<Vec<f64>> = env
+            .iter()
+            .enumerate()
+            .map(|(k, e)| vec![(e + if k % 2 == 0 { 0.6 } else { -0.6 } * e).max(0.0)])
+            .collect();
+        let a = agree(&emg, "sinmf", &keys, &zigzag, &times, rate);
+        assert_eq!(a.signal_lowpass_hz, Some(6.0));
+        assert!(a.agreement[0].filtered);
+        let raw = a.unfiltered.expect("the scores as solved are kept");
+        assert!(a.mean_r > 0.98, "filtered r {}", a.mean_r);
+        assert!(
+            raw.mean_r < a.mean_r - 0.1,
+            "raw r {} filtered {}",
+            raw.mean_r,
+            a.mean_r
+        );
+        assert!(
+            a.mean_on_off > raw.mean_on_off,
+            "{} vs {}",
+            a.mean_on_off,
+            raw.mean_on_off
+        );
+        s.model_filter = crate::settings::ModelFilter::None;
+        emg.settings = s;
+        let b = agree(&emg, "sinmf", &keys, &zigzag, &times, rate);
+        assert!(b.signal_lowpass_hz.is_none() && b.unfiltered.is_none() && !b.agreement[0].filtered);
+        assert_eq!(b.mean_r, raw.mean_r);
+        // An unsolved frame (NaN): compared as solved, not smeared by the filter.
+        emg.settings.model_filter = crate::settings::ModelFilter::Envelope;
+        let mut gap = zigzag.clone();
+        gap[50][0] = f64::NAN;
+        let c = agree(&emg, "sinmf", &keys, &gap, &times, rate);
+        assert!(c.signal_lowpass_hz.is_none() && c.agreement[0].frames == n - 1);
+    }
 
     #[test]
     fn min_max_normalisation_lets_a_channel_that_never_rests_turn_off() {

@@ -196,6 +196,8 @@ fn emg_report(v: &mut Value, r: &Results) {
                 "count_min_max_at_least_0_8": a.count_min_max_at_least_0_8,
                 "mean_r": a.mean_r,
                 "signal": a.signal,
+                "signal_lowpass_hz": a.signal_lowpass_hz,
+                "unfiltered": a.unfiltered,
                 "tracked": a.tracked,
                 "holdout": a.holdout,
                 "holdout_mean_on_off": a.holdout.as_ref().map(|h| h.mean_on_off),

@@ -209,6 +209,12 @@ pub const ITEMS: &[Item] = &[
         &["threshold", "hodges_bui"],
         "EMG on/off method: threshold or hodges_bui (Hodges & Bui 1996)",
     ),
+    choice(
+        "emg.model_filter",
+        "emg-model-filter",
+        &["envelope", "none"],
+        "What the model's activation or excitation goes through before it is compared with the EMG: envelope (the envelope's own low-pass) or none",
+    ),
     Item {
         tui: false,
         switch: true,

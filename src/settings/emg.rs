@@ -27,6 +27,9 @@ pub struct EmgSettings {
     pub hodges_bui_window_s: f64,
     /// Hodges–Bui: low-pass of the rectified signal (Hz). Default 50.
     pub hodges_bui_lowpass_hz: f64,
+    /// What the model's signal (activation, or a whole-cycle solve's excitation) goes through
+    /// before it is compared with the envelopes (see [`ModelFilter`]). Default `envelope`.
+    pub model_filter: ModelFilter,
 }
 
 impl Default for EmgSettings {
@@ -41,6 +44,7 @@ impl Default for EmgSettings {
             hodges_bui_sd: 3.0,
             hodges_bui_window_s: 0.025,
             hodges_bui_lowpass_hz: 50.0,
+            model_filter: ModelFilter::Envelope,
         }
     }
 }
@@ -105,4 +109,19 @@ pub enum OnsetMethod {
     /// Hodges & Bui (1996): the mean of a 25 ms window of the 50 Hz low-passed rectified
     /// signal above the quietest 100 ms' mean + 3 SD, for at least the minimum duration.
     HodgesBui,
+}
+
+/// The filter the model's signal goes through before it is compared with the EMG.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ModelFilter {
+    /// The envelope's own low-pass (`envelope_hz`, the same Butterworth, forward and back)
+    /// at the frame rate: an envelope is the neural drive seen through that filter, while a
+    /// solution's excitation or frame-by-frame activation has content up to the frame rate
+    /// (a whole-cycle excitation changes interval by interval). Like is compared with like;
+    /// report.json `emg.<cost>.unfiltered` keeps the scores of the signal as solved. Default.
+    #[default]
+    Envelope,
+    /// The signal as solved.
+    None,
 }
