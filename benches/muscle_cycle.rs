@@ -66,6 +66,18 @@ fn whole_cycle(c: &mut Criterion) {
                 b.iter(|| black_box(cycle::solve(geo, m, d, cost, &s, &ms, period(&r), &[]).unwrap()))
             });
         }
+        // Compliant tendons: the fixed point, one whole-cycle solve per pass.
+        let compliant = gaitlab::muscle::MuscleSettings {
+            tendon: gaitlab::settings::Tendon::Compliant,
+            ..ms
+        };
+        let s = SoSettings {
+            solve: SolveMode::Cycle,
+            ..Default::default()
+        };
+        group.bench_function("cycle SINMF of activations, compliant tendons", |b| {
+            b.iter(|| black_box(cycle::solve(geo, m, d, Cost::Sinmf, &s, &compliant, period(&r), &[]).unwrap()))
+        });
         let s = SoSettings::default();
         group.bench_function("frame by frame SINMF", |b| {
             b.iter(|| black_box(static_opt::solve(geo, m, d, Cost::Sinmf, &s, &ms, &mut |_, _| true).unwrap()))
