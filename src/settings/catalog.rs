@@ -184,7 +184,7 @@ pub const ITEMS: &[Item] = &[
     item("muscles.passive", "passive", "Passive muscle forces (on/off)"),
     item(
         "muscles.active_width_scale",
-        "active-width",
+        "active-width-scale",
         "Width factor of the active force–length curve about L0 (1: as published; MocoInverse uses 1.5)",
     ),
     item("emg.highpass_hz", "emg-highpass-hz", "EMG band-pass low edge (Hz)"),
