@@ -1011,10 +1011,12 @@ pub fn solve_detailed(
     // Compliant tendons: static optimization's fixed point over whole-cycle solves — each
     // pass's tendon forces stretch the tendons of the next (under-relaxed; see
     // `static_opt::solve`), the first pass rigid.
-    let mut stretch: Option<Vec<Vec<(f64, f64)>>> = None;
+    type Stretch = Option<Vec<Vec<(f64, f64)>>>;
+    let mut stretch: Stretch = None;
     let mut tendon = static_opt::TendonIterations::default();
     let (mut relax, mut previous_change) = (0.5_f64, f64::INFINITY);
-    let mut last: Option<CycleSolution> = None;
+    // The latest solved pass and the stretches it was solved with.
+    let mut last: Option<(CycleSolution, Stretch)> = None;
     for k in 0..CYCLE_TENDON_PASSES {
         let (main, _) = pass(stretch.as_deref(), false)?;
         let solved = main.frames.iter().all(|f| {
@@ -1023,8 +1025,16 @@ pub fn solve_detailed(
                 static_opt::SoStatus::SolverFailure | static_opt::SoStatus::Infeasible
             )
         });
+        if !solved {
+            // The iteration ends on the last solved pass (none solved: the fallback takes over).
+            if last.is_none() {
+                tendon.passes = k + 1;
+                last = Some((main, stretch));
+            }
+            break;
+        }
         let change = match &last {
-            Some(prev) => static_opt::largest_force_change_f0(geo, ms, &prev.frames, &main.frames),
+            Some((prev, _)) => static_opt::largest_force_change_f0(geo, ms, &prev.frames, &main.frames),
             None => f64::INFINITY,
         };
         if change > previous_change {
@@ -1033,31 +1043,24 @@ pub fn solve_detailed(
         previous_change = change;
         tendon.passes = k + 1;
         tendon.largest_change_f0 = change;
-        if !solved {
-            // Keep the last solved pass (the fallback takes over when none solved).
-            if last.is_none() {
-                last = Some(main);
-            }
+        tendon.converged = change < 0.01;
+        let used = stretch.take();
+        if tendon.converged || k + 1 == CYCLE_TENDON_PASSES {
+            last = Some((main, used));
             break;
         }
         let target = static_opt::tendon_stretches(geo, ms, &motion.times, &main.frames);
-        last = Some(main);
-        if change < 0.01 {
-            tendon.converged = true;
-            break;
-        }
-        stretch = Some(match stretch {
+        stretch = Some(match &used {
             None => target,
-            Some(old) => static_opt::relaxed(&old, &target, relax),
+            Some(old) => static_opt::relaxed(old, &target, relax),
         });
+        last = Some((main, used));
     }
-    let mut main = last.ok_or_else(|| Error::Numerical("whole-cycle solve: no tendon pass ran".into()))?;
+    let (mut main, used) = last.ok_or_else(|| Error::Numerical("whole-cycle solve: no tendon pass ran".into()))?;
     let mut holdout = Vec::new();
     if holdout_all {
-        // The hold-out runs with the tendons the main solution ended with.
-        let runs = pass(stretch.as_deref(), true)?;
-        main = runs.0;
-        holdout = runs.1;
+        // The hold-out runs need the solvers of the final pass: that pass once more, with them.
+        (main, holdout) = pass(used.as_deref(), true)?;
     }
     Ok(finish((cost, s, ms), main, holdout, Some(tendon)))
 }
