@@ -497,6 +497,32 @@ fn empty_views_say_why_and_the_axis_says_stance_when_only_a_stance_is_analysed()
 /// muscle's channel and draws the on/off bars of the EMG and of the activation; the EMG view
 /// lists the channels and shows raw, band-passed and envelope of the selected one; the EMG
 /// settings are in the settings pane and an edit re-computes the agreement.
+/// The model's signal through the envelope's low-pass (default) or as solved: the agreement
+/// is re-computed and its scores as solved become the main ones.
+fn the_model_filter_rescores_the_agreement(app: &mut App) {
+    let a = &app.results().unwrap().emg.as_ref().unwrap().agreement[0];
+    assert_eq!(a.signal_lowpass_hz, Some(6.0));
+    let as_solved = a.unfiltered.expect("scores as solved").mean_r;
+    app.field = fi("emg.model_filter");
+    key(app, KeyCode::Right);
+    wait(app);
+    let a = &app.results().unwrap().emg.as_ref().unwrap().agreement[0];
+    assert!(
+        a.signal_lowpass_hz.is_none() && a.unfiltered.is_none(),
+        "{}",
+        app.message.0
+    );
+    assert_eq!(a.mean_r, as_solved);
+    assert!(pane_row(&screen(app, 160, 48), "emg-model-filter").contains("none"));
+    key(app, KeyCode::Left);
+    wait(app);
+    assert!(
+        app.results().unwrap().emg.as_ref().unwrap().agreement[0]
+            .signal_lowpass_hz
+            .is_some()
+    );
+}
+
 #[test]
 fn the_emg_overlay_bars_and_view_render() {
     if common::shared_trials().is_none() {
@@ -563,29 +589,7 @@ fn the_emg_overlay_bars_and_view_render() {
     assert_ne!(e.agreement[0].mean_on_off, before);
     let s = screen(&app, 160, 48);
     assert!(s.contains("emg-threshold") && s.contains("0.5"), "{s}");
-    // The model's signal through the envelope's low-pass (default) or as solved: the
-    // agreement is re-computed and its scores as solved become the main ones.
-    let a = &app.results().unwrap().emg.as_ref().unwrap().agreement[0];
-    assert_eq!(a.signal_lowpass_hz, Some(6.0));
-    let as_solved = a.unfiltered.expect("scores as solved").mean_r;
-    app.field = fi("emg.model_filter");
-    key(&mut app, KeyCode::Right);
-    wait(&mut app);
-    let a = &app.results().unwrap().emg.as_ref().unwrap().agreement[0];
-    assert!(
-        a.signal_lowpass_hz.is_none() && a.unfiltered.is_none(),
-        "{}",
-        app.message.0
-    );
-    assert_eq!(a.mean_r, as_solved);
-    assert!(pane_row(&screen(&app, 160, 48), "emg-model-filter").contains("none"));
-    key(&mut app, KeyCode::Left);
-    wait(&mut app);
-    assert!(
-        app.results().unwrap().emg.as_ref().unwrap().agreement[0]
-            .signal_lowpass_hz
-            .is_some()
-    );
+    the_model_filter_rescores_the_agreement(&mut app);
     // What SINMF squares and the tendons re-run the optimization with the new choice.
     app.field = fi("optimization.sinmf_forces");
     key(&mut app, KeyCode::Right);
