@@ -18,6 +18,21 @@ fn demo() -> &'static Results {
     R.get_or_init(common::demo_without_optimization)
 }
 
+/// The muscle geometry, motion and dynamics of analysed results.
+fn parts(
+    r: &Results,
+) -> (
+    &gaitlab::muscle::MuscleGeometry,
+    &gaitlab::kinematics::Motion,
+    &gaitlab::dynamics::inverse::Dynamics,
+) {
+    (
+        r.muscles.as_ref().unwrap(),
+        r.motion.as_ref().unwrap(),
+        r.dynamics.as_ref().unwrap(),
+    )
+}
+
 fn period_s(r: &Results) -> Option<f64> {
     r.prepared
         .cycle
@@ -129,11 +144,7 @@ fn assert_activation_dynamics(times: &[f64], a: &[Vec<f64>], e: &[Vec<f64>], s: 
 
 fn solve_demo(cost: Cost, s: &SoSettings) -> (static_opt::SoResult, Vec<ProblemSnapshot>) {
     let r = demo();
-    let (geo, m, d) = (
-        r.muscles.as_ref().unwrap(),
-        r.motion.as_ref().unwrap(),
-        r.dynamics.as_ref().unwrap(),
-    );
+    let (geo, m, d) = parts(r);
     let ms = gaitlab::muscle::MuscleSettings::default();
     let (so, problems) = cycle::solve_detailed(geo, m, d, cost, (s, &ms), period_s(r), &[]).unwrap();
     // The library entry point solves the same problem.
@@ -206,11 +217,7 @@ fn whole_cycle_solutions_satisfy_kkt_equations_of_motion_and_activation_dynamics
 #[test]
 fn instantaneous_activation_gives_the_frame_by_frame_solution() {
     let r = demo();
-    let (geo, m, d) = (
-        r.muscles.as_ref().unwrap(),
-        r.motion.as_ref().unwrap(),
-        r.dynamics.as_ref().unwrap(),
-    );
+    let (geo, m, d) = parts(r);
     let ms = gaitlab::muscle::MuscleSettings::default();
     for cost in [Cost::Sinmf, Cost::Ciams] {
         let s = SoSettings {
@@ -253,11 +260,7 @@ fn instantaneous_activation_gives_the_frame_by_frame_solution() {
 #[test]
 fn compliant_tendons_over_the_whole_cycle_converge_to_the_frames_fixed_point() {
     let r = demo();
-    let (geo, m, d) = (
-        r.muscles.as_ref().unwrap(),
-        r.motion.as_ref().unwrap(),
-        r.dynamics.as_ref().unwrap(),
-    );
+    let (geo, m, d) = parts(r);
     let rigid = gaitlab::muscle::MuscleSettings::default();
     let compliant = gaitlab::muscle::MuscleSettings {
         tendon: gaitlab::settings::Tendon::Compliant,
@@ -330,11 +333,7 @@ fn both_legs_split_into_one_problem_per_leg() {
     let mut st = common::demo_settings(gaitlab::optim::CostChoice::None);
     st.muscles.legs = gaitlab::muscle::hill::Legs::Both;
     let r = gaitlab::pipeline::run(&common::demo_trial(), &st, None, &Default::default()).unwrap();
-    let (geo, m, d) = (
-        r.muscles.as_ref().unwrap(),
-        r.motion.as_ref().unwrap(),
-        r.dynamics.as_ref().unwrap(),
-    );
+    let (geo, m, d) = parts(&r);
     let parts = cycle::components(geo);
     assert_eq!(parts.len(), 2);
     for p in &parts {
