@@ -33,6 +33,14 @@ fn parts(
     )
 }
 
+/// The largest activation difference between two solutions of the same frames.
+fn largest_activation_difference(a: &[static_opt::SoFrame], b: &[static_opt::SoFrame]) -> f64 {
+    a.iter()
+        .zip(b)
+        .flat_map(|(a, b)| a.activations.iter().zip(&b.activations).map(|(x, y)| (x - y).abs()))
+        .fold(0.0, f64::max)
+}
+
 fn period_s(r: &Results) -> Option<f64> {
     r.prepared
         .cycle
@@ -229,12 +237,7 @@ fn instantaneous_activation_gives_the_frame_by_frame_solution() {
         };
         let frames = static_opt::solve(geo, m, d, cost, &s, &ms, &mut |_, _| true).unwrap();
         let (whole, _) = solve_demo(cost, &s);
-        let mut worst: f64 = 0.0;
-        for (a, b) in frames.frames.iter().zip(&whole.frames) {
-            for (x, y) in a.activations.iter().zip(&b.activations) {
-                worst = worst.max((x - y).abs());
-            }
-        }
+        let worst = largest_activation_difference(&frames.frames, &whole.frames);
         assert!(worst < 2e-3, "{cost:?}: largest activation difference {worst}");
         // Slower muscles change the answer (the bounds bind somewhere).
         let slow = SoSettings {
@@ -243,12 +246,7 @@ fn instantaneous_activation_gives_the_frame_by_frame_solution() {
             ..s
         };
         let (lagged, _) = solve_demo(cost, &slow);
-        let moved = frames
-            .frames
-            .iter()
-            .zip(&lagged.frames)
-            .flat_map(|(a, b)| a.activations.iter().zip(&b.activations).map(|(x, y)| (x - y).abs()))
-            .fold(0.0, f64::max);
+        let moved = largest_activation_difference(&frames.frames, &lagged.frames);
         assert!(moved > 0.01, "{cost:?}: activation dynamics changed nothing ({moved})");
     }
 }
@@ -313,12 +311,7 @@ fn compliant_tendons_over_the_whole_cycle_converge_to_the_frames_fixed_point() {
     };
     let whole = cycle::solve(geo, m, d, Cost::Sinmf, &instant, &compliant, period_s(r), &[]).unwrap();
     let frames = static_opt::solve(geo, m, d, Cost::Sinmf, &instant, &compliant, &mut |_, _| true).unwrap();
-    let worst = frames
-        .frames
-        .iter()
-        .zip(&whole.frames)
-        .flat_map(|(a, b)| a.activations.iter().zip(&b.activations).map(|(x, y)| (x - y).abs()))
-        .fold(0.0, f64::max);
+    let worst = largest_activation_difference(&frames.frames, &whole.frames);
     eprintln!("compliant cycle: {it:?}, {loaded} loaded muscle-frames, frames fixed point within {worst}");
     assert!(
         worst < 1e-3,
