@@ -1019,12 +1019,7 @@ pub fn solve_detailed(
     let mut last: Option<(CycleSolution, Stretch)> = None;
     for k in 0..CYCLE_TENDON_PASSES {
         let (main, _) = pass(stretch.as_deref(), false)?;
-        let solved = main.frames.iter().all(|f| {
-            !matches!(
-                f.status,
-                static_opt::SoStatus::SolverFailure | static_opt::SoStatus::Infeasible
-            )
-        });
+        let solved = main.frames.iter().all(|f| f.status.solved());
         if !solved {
             // The iteration ends on the last solved pass (none solved: the fallback takes over).
             if last.is_none() {

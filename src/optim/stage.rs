@@ -41,14 +41,7 @@ fn cycle_or_frames(
         ));
     }
     let why = match super::cycle::solve(geo, motion, dynamics, cost, s, ms, whole.period_s, tracked) {
-        Ok(so)
-            if so
-                .frames
-                .iter()
-                .all(|f| !matches!(f.status, SoStatus::SolverFailure | SoStatus::Infeasible)) =>
-        {
-            return Ok(so);
-        }
+        Ok(so) if so.frames.iter().all(|f| f.status.solved()) => return Ok(so),
         Ok(so) => format!(
             "clarabel found no solution of the whole cycle ({})",
             so.cycle

@@ -104,6 +104,10 @@ impl SoStatus {
             SoStatus::SolverFailure => "solver_failure",
         }
     }
+    /// The frame has activations (with or without reserves above the threshold).
+    pub fn solved(self) -> bool {
+        matches!(self, SoStatus::Solved | SoStatus::SolvedWithReserves)
+    }
 }
 
 pub use super::report::SolverReport;

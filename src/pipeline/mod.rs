@@ -821,7 +821,6 @@ fn unmeasured_stance_warnings(prepared: &Prepared, motion: &Motion, legs: crate:
     out
 }
 
-/// The EMG's agreement with each cost's activations (nothing without EMG).
 /// The muscles of one stride with kinetics (every cycle's `activations` table): its foot's
 /// leg, scaled and solved with the run's settings and first cost, frame by frame or over the
 /// whole cycle as `optimization.solve` says (without EMG tracking: the EMG envelopes are the
@@ -941,6 +940,8 @@ fn holdout_agreement(
     Some(crate::emg::HoldoutAgreement::of(rows))
 }
 
+/// The EMG's agreement with each cost's activations, or a whole-cycle solve's excitations
+/// (nothing without EMG).
 fn emg_agreement(results: &mut Results) {
     let (Some(emg), Some(m), Some(geo)) = (results.emg.as_mut(), results.motion.as_ref(), results.muscles.as_ref())
     else {
