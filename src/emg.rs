@@ -5,6 +5,7 @@
 //! on/off by threshold or Hodges–Bui; the agreement with the activations.
 
 use crate::error::{Error, Result};
+use crate::settings::MAX_ELECTROMECHANICAL_DELAY_S;
 use crate::signal::butterworth::{self, CutoffConvention};
 use crate::signal::iir::{self, Iir};
 pub use crate::trial::OnsetMethod;
@@ -198,6 +199,47 @@ pub struct ChannelEnvelope {
     /// EMG on at the analysed frames (the settings' onset method).
     #[serde(skip)]
     pub on: Vec<bool>,
+    /// The envelope at the EMG's rate from [`MAX_ELECTROMECHANICAL_DELAY_S`] before the
+    /// first analysed frame: what [`ChannelEnvelope::led_by`] samples.
+    #[serde(skip)]
+    pub window: EnvelopeWindow,
+}
+
+/// A stretch of a channel's envelope at the EMG's own rate (V), with its Hodges–Bui on/off
+/// (1/0) when that is the onset method, and the MVC peak it is divided by.
+#[derive(Debug, Clone, Default)]
+pub struct EnvelopeWindow {
+    pub start_s: f64,
+    pub rate_hz: f64,
+    pub envelope_v: Vec<f64>,
+    pub on: Option<Vec<f64>>,
+    pub mvc_peak_v: Option<f64>,
+}
+
+impl ChannelEnvelope {
+    /// The normalised envelope and its on/off at the times `times` less `delay_s`: the EMG
+    /// that leads a model signal by the electromechanical delay. Before the window the first
+    /// sample holds; without a window (or delay) the envelope at the frames.
+    pub fn led_by(&self, times: &[f64], delay_s: f64, s: &EmgSettings) -> (Vec<f64>, Vec<bool>) {
+        let w = &self.window;
+        if delay_s <= 0.0 || w.envelope_v.len() < 2 || times.len() < 2 {
+            return (self.envelope.clone(), self.on.clone());
+        }
+        let at: Vec<f64> = times.iter().map(|t| (t - delay_s).max(w.start_s)).collect();
+        let raw = resample(&w.envelope_v, w.start_s, w.rate_hz, &at);
+        let by_peak = normalise(&raw);
+        let rate = (times.len() - 1) as f64 / (times[times.len() - 1] - times[0]);
+        let min_on = (s.min_on_s * rate).round().max(1.0) as usize;
+        let on = match &w.on {
+            Some(on) => on_off(&resample(on, w.start_s, w.rate_hz, &at), 0.5, min_on),
+            None => on_off(&by_peak, s.threshold, min_on),
+        };
+        let envelope = match w.mvc_peak_v.filter(|p| *p > 0.0) {
+            Some(p) => raw.iter().map(|v| v / p).collect(),
+            None => by_peak,
+        };
+        (envelope, on)
+    }
 }
 
 /// A channel's raw, band-passed and envelope signals over the whole record, decimated for
@@ -300,6 +342,11 @@ pub struct CostAgreement {
     pub signal_lowpass_hz: Option<f64>,
     /// The scores of the signal as solved, when it was filtered.
     pub unfiltered: Option<AgreementSummary>,
+    /// How much earlier the EMG was taken than the model signal it is compared with (s; the
+    /// electromechanical delay, less the activation dynamics' part for an excitation).
+    pub delay_s: f64,
+    /// The scores against the EMG at the same instant, when `delay_s` is above 0.
+    pub without_delay: Option<AgreementSummary>,
     /// Channels the solution tracked (EMG-informed mode): their scores above are not
     /// independent of their EMG; `holdout` has the ones that are.
     pub tracked: Vec<String>,
@@ -452,12 +499,27 @@ pub fn envelopes(
         traces.push(trace(c, label, side, rec.start_time_s, &band, &env));
         let at = resample(&env, rec.start_time_s, c.rate_hz, times);
         let by_peak = normalise(&at);
+        // The window the delayed comparison samples: from the longest delay before the first
+        // frame (or the record's start) to one sample past the last.
+        let first = (((t_first - MAX_ELECTROMECHANICAL_DELAY_S - rec.start_time_s) * c.rate_hz)
+            .floor()
+            .max(0.0) as usize)
+            .min(env.len());
+        let last = ((((t_last - rec.start_time_s) * c.rate_hz).ceil() as usize) + 2).clamp(first, env.len());
+        let mut window = EnvelopeWindow {
+            start_s: rec.start_time_s + first as f64 / c.rate_hz,
+            rate_hz: c.rate_hz,
+            envelope_v: env[first..last].to_vec(),
+            on: None,
+            mvc_peak_v: None,
+        };
         let on = match s.onset {
             OnsetMethod::Threshold => on_off(&by_peak, s.threshold, min_on),
             OnsetMethod::HodgesBui => {
                 let on_emg = hodges_bui(&band, c.rate_hz, s)?;
                 let at: Vec<f64> = on_emg.iter().map(|&b| if b { 1.0 } else { 0.0 }).collect();
                 let on_frames: Vec<f64> = resample(&at, rec.start_time_s, c.rate_hz, times);
+                window.on = Some(at[first..last.min(at.len())].to_vec());
                 on_off(&on_frames, 0.5, min_on)
             }
         };
@@ -473,6 +535,7 @@ pub fn envelopes(
         if !rec.mvc.is_empty() && mvc_peak.is_none() {
             no_mvc.push(c.name.clone());
         }
+        window.mvc_peak_v = mvc_peak;
         let (envelope, normalised_to) = match mvc_peak.filter(|p| *p > 0.0) {
             Some(p) => (at.iter().map(|v| v / p).collect(), "mvc"),
             None => (by_peak, "peak"),
@@ -486,6 +549,7 @@ pub fn envelopes(
             mvc_peak_v: mvc_peak,
             envelope,
             on,
+            window,
         });
     }
     Ok(EmgResults {
@@ -522,12 +586,13 @@ fn pearson(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// Agreement of a cost's model signal (`activations`: per frame and muscle — activations, or
-/// a whole-cycle solve's excitations) with the EMG: per channel the on/off agreement, r and
-/// the lags, and their means. A channel of several muscles compares with their mean; both
-/// signals are normalised to their own peak (and min–max for the second score) and on/off by
-/// the same threshold and minimum duration. The signal first goes through
-/// `emg.model_filter` (the envelope's low-pass by default); `unfiltered` keeps the scores of
-/// the signal as solved.
+/// a whole-cycle solve's excitations) with the EMG taken `delay_s` earlier (the
+/// electromechanical delay, [`EmgSettings::signal_delay_s`]): per channel the on/off
+/// agreement, r and the lags, and their means. A channel of several muscles compares with
+/// their mean; both signals are normalised to their own peak (and min–max for the second
+/// score) and on/off by the same threshold and minimum duration. The signal first goes
+/// through `emg.model_filter` (the envelope's low-pass by default); `unfiltered` keeps the
+/// scores of the signal as solved, `without_delay` those against the EMG at the same instant.
 pub fn agree(
     emg: &EmgResults,
     cost: &str,
@@ -535,25 +600,50 @@ pub fn agree(
     activations: &[Vec<f64>],
     times: &[f64],
     rate_hz: f64,
+    delay_s: f64,
 ) -> CostAgreement {
-    let (rows, summary) = score(emg, muscle_keys, activations, times, rate_hz, None);
-    let lowpass = match emg.settings.model_filter {
+    let s = &emg.settings;
+    let led: Vec<ChannelEnvelope> = emg
+        .channels
+        .iter()
+        .map(|c| {
+            let (envelope, on) = c.led_by(times, delay_s, s);
+            ChannelEnvelope {
+                envelope,
+                on,
+                ..c.clone()
+            }
+        })
+        .collect();
+    let lowpass = match s.model_filter {
         crate::settings::ModelFilter::None => None,
-        crate::settings::ModelFilter::Envelope => {
-            butterworth::design(emg.settings.envelope_hz, rate_hz, CutoffConvention::Matlab)
-                .ok()
-                .map(Iir::from)
-        }
+        crate::settings::ModelFilter::Envelope => butterworth::design(s.envelope_hz, rate_hz, CutoffConvention::Matlab)
+            .ok()
+            .map(Iir::from),
     };
-    let filtered = lowpass.and_then(|lp| {
-        let (rows, filtered_summary) = score(emg, muscle_keys, activations, times, rate_hz, Some(&lp));
-        // Every channel filtered, or none: a signal with unsolved (NaN) frames stays as solved.
-        rows.iter().all(|r| r.filtered).then_some((rows, filtered_summary))
+    // Every channel filtered, or none: a signal with unsolved (NaN) frames stays as solved.
+    let lowpass = lowpass.filter(|lp| {
+        score(&led, s, muscle_keys, activations, times, rate_hz, Some(lp))
+            .0
+            .iter()
+            .all(|r| r.filtered)
     });
-    let (rows, main, unfiltered, lowpass_hz) = match filtered {
-        Some((f_rows, f_summary)) => (f_rows, f_summary, Some(summary), Some(emg.settings.envelope_hz)),
-        None => (rows, summary, None, None),
-    };
+    let (rows, main) = score(&led, s, muscle_keys, activations, times, rate_hz, lowpass.as_ref());
+    let unfiltered = lowpass
+        .is_some()
+        .then(|| score(&led, s, muscle_keys, activations, times, rate_hz, None).1);
+    let without_delay = (delay_s > 0.0).then(|| {
+        score(
+            &emg.channels,
+            s,
+            muscle_keys,
+            activations,
+            times,
+            rate_hz,
+            lowpass.as_ref(),
+        )
+        .1
+    });
     CostAgreement {
         cost: cost.into(),
         mean_on_off: main.mean_on_off,
@@ -563,8 +653,10 @@ pub fn agree(
         mean_r: main.mean_r,
         agreement: rows,
         signal: "activation",
-        signal_lowpass_hz: lowpass_hz,
+        signal_lowpass_hz: lowpass.is_some().then_some(s.envelope_hz),
         unfiltered,
+        delay_s,
+        without_delay,
         tracked: Vec::new(),
         holdout: None,
     }
@@ -583,17 +675,17 @@ pub struct AgreementSummary {
 /// Per-channel agreement of the model signal, through `lowpass` when given (forward and back;
 /// a channel whose signal has a non-finite frame is left unfiltered).
 fn score(
-    emg: &EmgResults,
+    channels: &[ChannelEnvelope],
+    s: &EmgSettings,
     muscle_keys: &[String],
     activations: &[Vec<f64>],
     times: &[f64],
     rate_hz: f64,
     lowpass: Option<&Iir>,
 ) -> (Vec<MuscleAgreement>, AgreementSummary) {
-    let s = &emg.settings;
     let min_on = (s.min_on_s * rate_hz).round().max(1.0) as usize;
     let mut rows = Vec::new();
-    for c in &emg.channels {
+    for c in channels {
         let idx: Vec<usize> = c
             .muscles
             .iter()
@@ -698,6 +790,7 @@ mod tests {
             mvc_peak_v: None,
             on: on_off(&normalise(&env), s.threshold, min_on),
             envelope: env.clone(),
+            window: EnvelopeWindow::default(),
         };
         let mut emg = EmgResults {
             source: "test".into(),
@@ -715,7 +808,7 @@ mod tests {
             .enumerate()
             .map(|(k, e)| vec![(e + if k % 2 == 0 { 0.6 } else { -0.6 } * e).max(0.0)])
             .collect();
-        let a = agree(&emg, "sinmf", &keys, &zigzag, &times, rate);
+        let a = agree(&emg, "sinmf", &keys, &zigzag, &times, rate, 0.0);
         assert_eq!(a.signal_lowpass_hz, Some(6.0));
         assert!(a.agreement[0].filtered);
         let raw = a.unfiltered.expect("the scores as solved are kept");
@@ -734,15 +827,101 @@ mod tests {
         );
         s.model_filter = crate::settings::ModelFilter::None;
         emg.settings = s;
-        let b = agree(&emg, "sinmf", &keys, &zigzag, &times, rate);
+        let b = agree(&emg, "sinmf", &keys, &zigzag, &times, rate, 0.0);
         assert!(b.signal_lowpass_hz.is_none() && b.unfiltered.is_none() && !b.agreement[0].filtered);
         assert_eq!(b.mean_r, raw.mean_r);
         // An unsolved frame (NaN): compared as solved, not smeared by the filter.
         emg.settings.model_filter = crate::settings::ModelFilter::Envelope;
         let mut gap = zigzag.clone();
         gap[50][0] = f64::NAN;
-        let c = agree(&emg, "sinmf", &keys, &gap, &times, rate);
+        let c = agree(&emg, "sinmf", &keys, &gap, &times, rate, 0.0);
         assert!(c.signal_lowpass_hz.is_none() && c.agreement[0].frames == n - 1);
+    }
+
+    /// An EMG burst 50 ms ahead of the model's activation (a force that follows its EMG by the
+    /// electromechanical delay): taken 50 ms earlier it matches the activation; at the same
+    /// instant it scores lower, and `without_delay` keeps those scores. The window starts
+    /// before the first frame, so the earliest frames sample real EMG; a delay outside
+    /// 0–0.2 s is refused by name, and an excitation's delay is less the dynamics' share.
+    #[test]
+    fn the_emg_is_compared_with_the_model_signal_it_leads_by_the_electromechanical_delay() {
+        let (n, rate, emg_rate) = (120, 100.0, 1000.0);
+        let times: Vec<f64> = (0..n).map(|k| 0.1 + k as f64 / rate).collect();
+        let burst = |t: f64, at: f64| 0.05 + (-(t - at).powi(2) / 0.004).exp();
+        let start = 0.1 - MAX_ELECTROMECHANICAL_DELAY_S;
+        let window: Vec<f64> = (0..1500).map(|k| burst(start + k as f64 / emg_rate, 0.5)).collect();
+        assert_eq!(EmgSettings::default().electromechanical_delay_s, 0.05);
+        // The delay alone: the model signal compared as solved.
+        let s = EmgSettings {
+            model_filter: crate::settings::ModelFilter::None,
+            ..Default::default()
+        };
+        let min_on = (s.min_on_s * rate).round() as usize;
+        let env: Vec<f64> = times.iter().map(|&t| burst(t, 0.5)).collect();
+        let channel = ChannelEnvelope {
+            name: "SOL".into(),
+            muscles: vec!["soleus".into()],
+            side: None,
+            mapped_by: "name".into(),
+            normalised_to: "peak".into(),
+            mvc_peak_v: None,
+            on: on_off(&normalise(&env), s.threshold, min_on),
+            envelope: normalise(&env),
+            window: EnvelopeWindow {
+                start_s: start,
+                rate_hz: emg_rate,
+                envelope_v: window,
+                on: None,
+                mvc_peak_v: None,
+            },
+        };
+        // Each frame takes the EMG 50 ms before it (normalised to the peak, 1.05).
+        let (led, _) = channel.led_by(&times, 0.05, &s);
+        assert!((led[35] * 1.05 - burst(0.40, 0.5)).abs() < 1e-6, "{}", led[35]);
+        assert!((led[0] * 1.05 - burst(0.05, 0.5)).abs() < 1e-6, "{}", led[0]);
+        let emg = EmgResults {
+            source: "test".into(),
+            settings: s,
+            channels: vec![channel],
+            unmapped: vec![],
+            other_side: vec![],
+            no_mvc: vec![],
+            traces: vec![],
+            agreement: vec![],
+        };
+        let keys = vec!["soleus".to_string()];
+        let force_timed: Vec<Vec<f64>> = times.iter().map(|&t| vec![burst(t, 0.55)]).collect();
+        let led = agree(&emg, "sinmf", &keys, &force_timed, &times, rate, 0.05);
+        let same = agree(&emg, "sinmf", &keys, &force_timed, &times, rate, 0.0);
+        assert_eq!(led.delay_s, 0.05);
+        assert!(
+            led.mean_r > 0.999 && led.mean_on_off == 1.0,
+            "{} {}",
+            led.mean_r,
+            led.mean_on_off
+        );
+        assert!(
+            same.mean_r < 0.9 && same.mean_on_off < 0.95,
+            "{} {}",
+            same.mean_r,
+            same.mean_on_off
+        );
+        let without = led.without_delay.expect("scores at the same instant kept");
+        assert_eq!((without.mean_r, without.mean_on_off), (same.mean_r, same.mean_on_off));
+        assert!(same.without_delay.is_none() && same.delay_s == 0.0);
+        let bad = EmgSettings {
+            electromechanical_delay_s: 0.3,
+            ..s
+        };
+        assert!(
+            bad.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("emg.electromechanical_delay_s")
+        );
+        assert_eq!(s.signal_delay_s(false, 0.015, 0.06), 0.05);
+        assert!((s.signal_delay_s(true, 0.015, 0.06) - 0.0125).abs() < 1e-12);
+        assert_eq!(s.signal_delay_s(true, 0.05, 0.2), 0.0);
     }
 
     #[test]

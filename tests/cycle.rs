@@ -432,6 +432,9 @@ fn emg_informed_holdout_scores_each_channel_from_a_run_that_did_not_see_it() {
     }
     let h = i.holdout.as_ref().unwrap();
     assert_eq!(h.agreement.len(), 10);
+    // An excitation is compared with the EMG led by the delay less the activation dynamics'
+    // share (50 ms − (15 + 60)/2 ms by default).
+    assert!((i.delay_s - 0.0125).abs() < 1e-12, "{}", i.delay_s);
     assert!(h.mean_on_off.is_finite() && h.mean_r.is_finite());
     // Every row is its channel's score in its own run, not the tracked run's.
     let keys: Vec<String> = informed
@@ -452,6 +455,7 @@ fn emg_informed_holdout_scores_each_channel_from_a_run_that_did_not_see_it() {
             &run.excitations,
             &m.times,
             1.0 / (m.times[1] - m.times[0]),
+            i.delay_s,
         );
         let r = own.agreement.iter().find(|a| a.channel == row.channel).unwrap();
         assert_eq!(row.channel, run.channel);

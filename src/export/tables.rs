@@ -198,6 +198,8 @@ fn emg_report(v: &mut Value, r: &Results) {
                 "signal": a.signal,
                 "signal_lowpass_hz": a.signal_lowpass_hz,
                 "unfiltered": a.unfiltered,
+                "delay_s": a.delay_s,
+                "without_delay": a.without_delay,
                 "tracked": a.tracked,
                 "holdout": a.holdout,
                 "holdout_mean_on_off": a.holdout.as_ref().map(|h| h.mean_on_off),

@@ -696,7 +696,7 @@ pub fn optimize_in(ctx: &Context, results: &mut Results, settings: &Settings) ->
             .as_ref()
             .filter(|c| !c.is_stance())
             .map(|c| c.end_s - c.start_s),
-        tracked: tracked_emg(results.emg.as_ref(), &geo),
+        tracked: tracked_emg(results.emg.as_ref(), &geo, &motion.times, &settings.optimization),
     };
     let runs = crate::optim::stage::stage(
         &ctx,
@@ -880,14 +880,28 @@ fn stride_activations(
     Ok((names, cols))
 }
 
-/// The EMG channels of `emg` that map to muscles of `geo`, for the EMG-informed solve.
+/// How much earlier the EMG is taken than `so`'s signal (the electromechanical delay, less
+/// the activation dynamics' part for a whole-cycle excitation).
+fn emg_delay_s(emg: &crate::emg::EmgSettings, so: &crate::optim::SoSettings, excitation: bool) -> f64 {
+    emg.signal_delay_s(
+        excitation,
+        so.activation_time_constant_s,
+        so.deactivation_time_constant_s,
+    )
+}
+
+/// The EMG channels of `emg` that map to muscles of `geo`, for the EMG-informed solve: the
+/// envelope led by the electromechanical delay an excitation is compared with.
 fn tracked_emg(
     emg: Option<&crate::emg::EmgResults>,
     geo: &crate::muscle::MuscleGeometry,
+    times: &[f64],
+    so: &crate::optim::SoSettings,
 ) -> Vec<crate::optim::TrackedChannel> {
     let Some(emg) = emg else {
         return Vec::new();
     };
+    let delay_s = emg_delay_s(&emg.settings, so, true);
     emg.channels
         .iter()
         .filter_map(|c| {
@@ -899,7 +913,7 @@ fn tracked_emg(
             (!muscles.is_empty() && c.envelope.len() == geo.frames.len()).then(|| crate::optim::TrackedChannel {
                 name: c.name.clone(),
                 muscles,
-                envelope: c.envelope.clone(),
+                envelope: c.led_by(times, delay_s, &emg.settings).0,
             })
         })
         .collect()
@@ -916,11 +930,12 @@ fn holdout_agreement(
 ) -> Option<crate::emg::HoldoutAgreement> {
     use crate::settings::EmgHoldout;
     let cost = so.cost.key();
+    let delay_s = emg_delay_s(&emg.settings, &so.settings, so.excitations.is_some());
     let rows: Vec<crate::emg::MuscleAgreement> = match so.settings.emg_holdout {
         EmgHoldout::None => return None,
         EmgHoldout::Channel { .. } => {
             let held = so.cycle.as_ref()?.held_out.clone();
-            crate::emg::agree(emg, cost, keys, &so.emg_signal(), times, rate_hz)
+            crate::emg::agree(emg, cost, keys, &so.emg_signal(), times, rate_hz, delay_s)
                 .agreement
                 .into_iter()
                 .filter(|a| held.contains(&a.channel))
@@ -930,7 +945,7 @@ fn holdout_agreement(
             .holdout
             .iter()
             .filter_map(|run| {
-                crate::emg::agree(emg, cost, keys, &run.excitations, times, rate_hz)
+                crate::emg::agree(emg, cost, keys, &run.excitations, times, rate_hz, delay_s)
                     .agreement
                     .into_iter()
                     .find(|a| a.channel == run.channel)
@@ -956,7 +971,8 @@ fn emg_agreement(results: &mut Results) {
         .iter()
         .map(|so| {
             let rate_hz = 1.0 / (m.times[1] - m.times[0]).max(1e-9);
-            let mut a = crate::emg::agree(emg, so.cost.key(), &keys, &so.emg_signal(), &m.times, rate_hz);
+            let delay_s = emg_delay_s(&emg.settings, &so.settings, so.excitations.is_some());
+            let mut a = crate::emg::agree(emg, so.cost.key(), &keys, &so.emg_signal(), &m.times, rate_hz, delay_s);
             // Leave-one-channel-out: each channel scored from the run that did not track it.
             a.holdout = holdout_agreement(emg, so, &keys, &m.times, rate_hz);
             if so.excitations.is_some() {
@@ -964,7 +980,7 @@ fn emg_agreement(results: &mut Results) {
             }
             if so.settings.emg_tracking() {
                 let held = so.cycle.as_ref().map(|c| c.held_out.clone()).unwrap_or_default();
-                a.tracked = tracked_emg(Some(emg), geo)
+                a.tracked = tracked_emg(Some(emg), geo, &m.times, &so.settings)
                     .into_iter()
                     .map(|c| c.name)
                     .filter(|c| !held.contains(c))

@@ -215,6 +215,11 @@ pub const ITEMS: &[Item] = &[
         &["envelope", "none"],
         "What the model's activation or excitation goes through before it is compared with the EMG: envelope (the envelope's own low-pass) or none",
     ),
+    item(
+        "emg.electromechanical_delay_s",
+        "emg-electromechanical-delay-s",
+        "How long EMG leads the force it makes (s, 0–0.2): an activation is compared with the EMG this much earlier, an excitation less the activation dynamics' mean time constant; 0 compares the same instants",
+    ),
     Item {
         tui: false,
         switch: true,

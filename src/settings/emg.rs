@@ -30,7 +30,20 @@ pub struct EmgSettings {
     /// What the model's signal (activation, or a whole-cycle solve's excitation) goes through
     /// before it is compared with the envelopes (see [`ModelFilter`]). Default `envelope`.
     pub model_filter: ModelFilter,
+    /// Electromechanical delay (s): how long a muscle's EMG leads the force it makes (≈ 50 ms
+    /// from EMG onset to force onset; Cavanagh & Komi 1979, Corcos et al. 1992: 30–100 ms).
+    /// A frame-by-frame activation, from a model without activation dynamics, stands for the
+    /// force: it is compared with the EMG this much earlier. A whole-cycle excitation leads its
+    /// activation by the activation dynamics, which hold about (τ_act + τ_deact)/2 of the
+    /// delay: it is compared with the EMG the rest earlier (none when that is negative), and
+    /// the EMG-informed mode tracks the same. At most [`MAX_ELECTROMECHANICAL_DELAY_S`].
+    /// report.json `emg.<cost>.delay_s` says what was used, `emg.<cost>.without_delay` the
+    /// scores at 0. Default 0.05.
+    pub electromechanical_delay_s: f64,
 }
+
+/// The longest electromechanical delay accepted (s): the literature's range ends at 100 ms.
+pub const MAX_ELECTROMECHANICAL_DELAY_S: f64 = 0.2;
 
 impl Default for EmgSettings {
     fn default() -> Self {
@@ -45,6 +58,7 @@ impl Default for EmgSettings {
             hodges_bui_window_s: 0.025,
             hodges_bui_lowpass_hz: 50.0,
             model_filter: ModelFilter::Envelope,
+            electromechanical_delay_s: 0.05,
         }
     }
 }
@@ -95,7 +109,23 @@ impl EmgSettings {
             "emg.hodges_bui_lowpass_hz",
             self.hodges_bui_lowpass_hz > 0.0 && self.hodges_bui_lowpass_hz <= 1000.0,
             "expected 0–1000 Hz, above 0",
+        )?;
+        check(
+            "emg.electromechanical_delay_s",
+            (0.0..=MAX_ELECTROMECHANICAL_DELAY_S).contains(&self.electromechanical_delay_s),
+            "expected 0–0.2 s (EMG leads force by 30–100 ms)",
         )
+    }
+
+    /// How much earlier than the model signal the EMG is taken: the whole delay for an
+    /// activation solved frame by frame, less the activation dynamics' mean time constant for
+    /// a whole-cycle excitation (see `electromechanical_delay_s`).
+    pub fn signal_delay_s(&self, excitation: bool, activation_tau_s: f64, deactivation_tau_s: f64) -> f64 {
+        if excitation {
+            (self.electromechanical_delay_s - 0.5 * (activation_tau_s + deactivation_tau_s)).max(0.0)
+        } else {
+            self.electromechanical_delay_s
+        }
     }
 }
 

@@ -16,7 +16,7 @@ mod muscles;
 mod optimization;
 mod signal;
 
-pub use emg::{EmgSettings, ModelFilter, OnsetMethod};
+pub use emg::{EmgSettings, MAX_ELECTROMECHANICAL_DELAY_S, ModelFilter, OnsetMethod};
 pub use export::ExportOptions;
 pub use kinematics::{DynamicsSettings, KinematicsSettings, KneeModel, ModelChoice, SegmentConstants, SegmentMarkers};
 pub use layers::{Effective, Layer, Layers, Origin, Source};

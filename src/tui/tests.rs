@@ -523,6 +523,36 @@ fn the_model_filter_rescores_the_agreement(app: &mut App) {
     );
 }
 
+/// The electromechanical delay is a settings field: at 0 the EMG is compared at the same
+/// instant and the scores are those the default run kept as `without_delay`; a delay
+/// outside 0–0.2 s is refused by name and nothing re-runs.
+fn the_electromechanical_delay_rescores_the_agreement(app: &mut App) {
+    let a = &app.results().unwrap().emg.as_ref().unwrap().agreement[0];
+    assert_eq!(a.delay_s, 0.05, "frame by frame: the whole delay");
+    let same_instant = a.without_delay.expect("scores at the same instant");
+    app.field = fi("emg.electromechanical_delay_s");
+    type_into(app, "0.5");
+    assert_eq!(app.message.1, Level::Error, "{}", app.message.0);
+    assert!(
+        app.message.0.contains("emg.electromechanical_delay_s"),
+        "{}",
+        app.message.0
+    );
+    assert!(app.job.is_none(), "nothing re-run for a refused value");
+    type_into(app, "0");
+    wait(app);
+    let a = &app.results().unwrap().emg.as_ref().unwrap().agreement[0];
+    assert!(a.delay_s == 0.0 && a.without_delay.is_none(), "{}", app.message.0);
+    assert_eq!(
+        (a.mean_r, a.mean_on_off),
+        (same_instant.mean_r, same_instant.mean_on_off)
+    );
+    assert!(pane_row(&screen(app, 160, 48), "emg-electromechanical-delay-s").contains('0'));
+    type_into(app, "0.05");
+    wait(app);
+    assert_eq!(app.results().unwrap().emg.as_ref().unwrap().agreement[0].delay_s, 0.05);
+}
+
 #[test]
 fn the_emg_overlay_bars_and_view_render() {
     if common::shared_trials().is_none() {
@@ -590,6 +620,7 @@ fn the_emg_overlay_bars_and_view_render() {
     let s = screen(&app, 160, 48);
     assert!(s.contains("emg-threshold") && s.contains("0.5"), "{s}");
     the_model_filter_rescores_the_agreement(&mut app);
+    the_electromechanical_delay_rescores_the_agreement(&mut app);
     // What SINMF squares and the tendons re-run the optimization with the new choice.
     app.field = fi("optimization.sinmf_forces");
     key(&mut app, KeyCode::Right);
