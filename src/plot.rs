@@ -1321,17 +1321,31 @@ fn per_muscle(
             // peak over the cycle or to MVC (same 0–1 axis, labelled as such), dashed; below
             // the axis, on/off bars of the EMG and of each cost's activation.
             if let Some(e) = &r.emg {
-                let channels: Vec<_> = e.channels.iter().filter(|c| c.muscles.contains(name)).collect();
-                for c in &channels {
+                // The EMG as the scores compare it: led by the electromechanical delay.
+                let delay_s = e.agreement.first().map_or(0.0, |a| a.delay_s);
+                let times = r.motion.as_ref().map_or(&[][..], |m| &m.times[..]);
+                let led: Vec<_> = e
+                    .channels
+                    .iter()
+                    .filter(|c| c.muscles.contains(name))
+                    .map(|c| (c, c.led_by(times, delay_s, &e.settings)))
+                    .collect();
+                let earlier = if delay_s > 0.0 {
+                    format!(", t−{:.0} ms", delay_s * 1000.0)
+                } else {
+                    String::new()
+                };
+                for (c, (envelope, _)) in &led {
                     let by = if c.normalised_to == "mvc" { "MVC" } else { "peak" };
                     p.push(
-                        format!("EMG {} (÷ {by})", c.name),
-                        zip(&x, c.envelope.iter().copied()),
+                        format!("EMG {} (÷ {by}{earlier})", c.name),
+                        zip(&x, envelope.iter().copied()),
                         3,
                         true,
                     );
                 }
-                if let Some(c) = channels.first() {
+                let channels: Vec<_> = led.iter().map(|(c, (_, on))| (c, on)).collect();
+                if let Some((c, on)) = channels.first() {
                     p.y_range = Some((-0.04 - 0.06 * r.optimization.len() as f64, 1.05));
                     let bar = |on: &[bool], y: f64| -> Vec<(f64, f64)> {
                         x.iter()
@@ -1339,7 +1353,7 @@ fn per_muscle(
                             .map(|(&xi, &o)| (xi, if o { y } else { f64::NAN }))
                             .collect()
                     };
-                    p.push(format!("EMG {} on", c.name), bar(&c.on, -0.03), 3, false);
+                    p.push(format!("EMG {} on", c.name), bar(on, -0.03), 3, false);
                     let rate = r
                         .motion
                         .as_ref()

@@ -246,7 +246,34 @@ fn the_activation_figure_overlays_the_emg_envelope() {
     let soleus = keys.iter().position(|k| k == "soleus").unwrap();
     let fig = gaitlab::plot::activations(&r, &[soleus]);
     let labels: Vec<&str> = fig.panels[0].series.iter().map(|s| s.label.as_str()).collect();
-    assert!(labels.contains(&"EMG SOL (÷ peak)"), "{labels:?}");
+    assert!(labels.contains(&"EMG SOL (÷ peak, t−50 ms)"), "{labels:?}");
+    // The overlay is the EMG as scored: 50 ms (5 frames at 100 Hz) ahead of the frames'.
+    let overlay = fig.panels[0]
+        .series
+        .iter()
+        .find(|s| s.label.starts_with("EMG SOL ("))
+        .unwrap();
+    let sol = r
+        .emg
+        .as_ref()
+        .unwrap()
+        .channels
+        .iter()
+        .find(|c| c.name == "SOL")
+        .unwrap();
+    let m = r.motion.as_ref().unwrap();
+    assert!(
+        (m.times[1] - m.times[0] - 0.01).abs() < 1e-9,
+        "the trial's markers are at 100 Hz"
+    );
+    let ratios: Vec<f64> = (5..sol.envelope.len())
+        .map(|k| overlay.points[k].1 / sol.envelope[k - 5])
+        .collect();
+    assert!(
+        ratios.iter().all(|q| (q - ratios[0]).abs() < 1e-9),
+        "the envelope 5 frames earlier, to one scale: {:?}",
+        &ratios[..5]
+    );
     assert!(
         labels.contains(&"EMG SOL on") && labels.contains(&"SINMF on"),
         "{labels:?}"

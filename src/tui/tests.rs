@@ -571,7 +571,7 @@ fn the_emg_overlay_bars_and_view_render() {
     app.view = View::Activations;
     app.muscle = soleus;
     let s = screen(&app, 160, 48);
-    assert!(s.contains("EMG SOL (÷ peak)"), "{s}");
+    assert!(s.contains("EMG SOL (÷ peak, t−50 ms)"), "{s}");
     assert!(
         s.contains("EMG SOL on") && s.contains("SINMF on"),
         "on/off bars in the legend\n{s}"
