@@ -239,14 +239,19 @@ fn cycles_of(
 }
 
 /// Re-run on finished results what changed muscle, optimization or EMG settings make stale:
-/// the muscles and optimization (the geometry reused when its paths are unchanged), the EMG
-/// when its settings changed (and the EMG-informed solve after it), and every stride's
-/// muscles (the cycles again) when the muscle or optimization settings changed.
+/// the muscles and optimization (the geometry reused when its paths are unchanged; not for an
+/// EMG edit alone), the EMG when its settings changed (and the EMG-informed solve after it),
+/// and every stride's muscles (the cycles again) when the muscle or optimization settings
+/// changed.
 pub fn reoptimize_in(ctx: &Context, trial: &Trial, results: &mut Results, settings: &Settings) -> Result<()> {
     let emg_changed = results.settings.emg != settings.emg;
     let strides_stale =
         results.settings.muscles != settings.muscles || results.settings.optimization != settings.optimization;
-    optimize_in(ctx, results, settings)?;
+    // An EMG edit alone re-scores the solutions it has (a whole-cycle solve with compliant
+    // tendons takes seconds); only the EMG-informed mode, which tracks the EMG, re-solves.
+    if strides_stale || !emg_changed {
+        optimize_in(ctx, results, settings)?;
+    }
     if emg_changed {
         emg_stage(trial, results, settings);
         if settings.optimization.emg_tracking() {

@@ -717,10 +717,10 @@ impl App {
                             self.cache.remove(0);
                         }
                         self.shown = Some((index, r));
-                        let what = if job.as_ref().is_some_and(|j| j.kind == JobKind::Optimize) {
-                            "optimization re-run"
-                        } else {
-                            "analysed"
+                        let what = match job.as_ref().map(|j| j.kind) {
+                            Some(JobKind::Optimize) => "optimization re-run",
+                            Some(JobKind::Rescore) => "EMG re-scored",
+                            _ => "analysed",
                         };
                         let tail = if warn > 0 {
                             format!(" · {warn} warning(s) in report")
@@ -847,10 +847,19 @@ impl App {
         let label = e.label.clone();
         let panic = std::mem::take(&mut self.panic_in_next_job);
         self.cancel();
-        let kind = if base.is_some() && loaded.is_some() {
-            JobKind::Optimize
-        } else {
-            JobKind::Analyse
+        let kind = match &base {
+            // An EMG edit alone, not tracked by the solution: the solutions are re-scored.
+            Some(b)
+                if loaded.is_some()
+                    && b.settings.muscles == settings.muscles
+                    && b.settings.optimization == settings.optimization
+                    && b.settings.emg != settings.emg
+                    && !settings.optimization.emg_tracking() =>
+            {
+                JobKind::Rescore
+            }
+            Some(_) if loaded.is_some() => JobKind::Optimize,
+            _ => JobKind::Analyse,
         };
         let job = self.jobs.spawn(kind, Some(index), move |scope| {
             #[allow(clippy::panic)] // the test hook exists to show how a job's panic is reported
@@ -888,8 +897,8 @@ impl App {
             }
         });
         self.message = (
-            if kind == JobKind::Optimize {
-                "optimization only…".to_string()
+            if matches!(kind, JobKind::Optimize | JobKind::Rescore) {
+                format!("{}…", kind.name())
             } else {
                 format!("analysing {label}…")
             },

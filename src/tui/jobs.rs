@@ -23,6 +23,9 @@ pub enum JobKind {
     Analyse,
     /// Re-run only the muscle and optimization stages.
     Optimize,
+    /// Re-read the EMG and score the solutions in hand against it (an EMG edit without the
+    /// EMG-informed mode).
+    Rescore,
     /// Write files.
     Export,
     /// Analyse every included trial of the session view.
@@ -36,6 +39,7 @@ impl JobKind {
             JobKind::Check => "checking",
             JobKind::Analyse => "analysing",
             JobKind::Optimize => "optimization only",
+            JobKind::Rescore => "EMG only",
             JobKind::Export => "exporting",
             JobKind::Session => "analysing the session",
         }

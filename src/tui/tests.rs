@@ -540,7 +540,12 @@ fn the_electromechanical_delay_rescores_the_agreement(app: &mut App) {
     );
     assert!(app.job.is_none(), "nothing re-run for a refused value");
     type_into(app, "0");
+    // Nothing the solutions depend on changed: they are re-scored, not re-solved.
+    assert!(app.job.as_ref().is_some_and(|j| j.kind == JobKind::Rescore));
+    let solved = app.results().unwrap().optimization[0].frames[40].activations.clone();
     wait(app);
+    assert!(app.message.0.contains("EMG re-scored"), "{}", app.message.0);
+    assert_eq!(app.results().unwrap().optimization[0].frames[40].activations, solved);
     let a = &app.results().unwrap().emg.as_ref().unwrap().agreement[0];
     assert!(a.delay_s == 0.0 && a.without_delay.is_none(), "{}", app.message.0);
     assert_eq!(
