@@ -199,14 +199,14 @@ pub struct ChannelEnvelope {
     /// EMG on at the analysed frames (the settings' onset method).
     #[serde(skip)]
     pub on: Vec<bool>,
-    /// The envelope at the EMG's rate from [`MAX_ELECTROMECHANICAL_DELAY_S`] before the
-    /// first analysed frame: what [`ChannelEnvelope::led_by`] samples.
+    /// The envelope from [`MAX_ELECTROMECHANICAL_DELAY_S`] before the first analysed frame
+    /// to the last: what [`ChannelEnvelope::led_by`] samples.
     #[serde(skip)]
     pub window: EnvelopeWindow,
 }
 
-/// A stretch of a channel's envelope at the EMG's own rate (V), with its Hodges–Bui on/off
-/// (1/0) when that is the onset method, and the MVC peak it is divided by.
+/// A stretch of a channel's envelope (V; the EMG's samples, every `step`-th), with its
+/// Hodges–Bui on/off (1/0) when that is the onset method, and the MVC peak it is divided by.
 #[derive(Debug, Clone, Default)]
 pub struct EnvelopeWindow {
     pub start_s: f64,
@@ -214,6 +214,42 @@ pub struct EnvelopeWindow {
     pub envelope_v: Vec<f64>,
     pub on: Option<Vec<f64>>,
     pub mvc_peak_v: Option<f64>,
+}
+
+impl EnvelopeWindow {
+    /// The stretch of `envelope` (and Hodges–Bui `on`) sampled from `start_s` at `rate_hz`
+    /// that a delayed comparison of the analysed `frames` (first and last time) samples: from
+    /// the longest delay before the first frame (or the record's start) to past the last.
+    fn of(
+        envelope: &[f64],
+        on: Option<&[f64]>,
+        (start_s, rate_hz): (f64, f64),
+        (t_first, t_last): (f64, f64),
+        envelope_hz: f64,
+    ) -> EnvelopeWindow {
+        let first = (((t_first - MAX_ELECTROMECHANICAL_DELAY_S - start_s) * rate_hz)
+            .floor()
+            .max(0.0) as usize)
+            .min(envelope.len());
+        let last = ((((t_last - start_s) * rate_hz).ceil() as usize) + 2).clamp(first, envelope.len());
+        // Kept at about 20 samples per cycle of the envelope's cut-off, not at the EMG's
+        // rate: a long recording's window would double the memory its raw signal takes.
+        let step = ((rate_hz / (20.0 * envelope_hz)).floor() as usize).max(1);
+        let take = |x: &[f64]| {
+            x[first.min(x.len())..last.min(x.len())]
+                .iter()
+                .step_by(step)
+                .copied()
+                .collect()
+        };
+        EnvelopeWindow {
+            start_s: start_s + first as f64 / rate_hz,
+            rate_hz: rate_hz / step as f64,
+            envelope_v: take(envelope),
+            on: on.map(take),
+            mvc_peak_v: None,
+        }
+    }
 }
 
 impl ChannelEnvelope {
@@ -403,22 +439,8 @@ pub struct EmgResults {
     pub agreement: Vec<CostAgreement>,
 }
 
-/// Envelopes of a recording's mapped channels at the analysed times (s from the first marker
-/// frame), `muscle_keys` being the model's muscles (a manifest mapping to another name is an
-/// error naming it). Refused when the recording does not cover the analysed frames.
-pub fn envelopes(
-    files: &crate::data::Files,
-    rec: &crate::trial::EmgRecording,
-    times: &[f64],
-    muscle_keys: &[String],
-    s: &EmgSettings,
-) -> Result<EmgResults> {
-    let (Some(&t_first), Some(&t_last)) = (times.first(), times.last()) else {
-        return Err(Error::Trial("EMG: no analysed frames".into()));
-    };
-    let mut channels = Vec::new();
-    let mut unmapped = Vec::new();
-    let mut other_side = Vec::new();
+/// The manifest's `[emg.channels]` must name channels of the file and model muscles.
+fn check_mapping(rec: &crate::trial::EmgRecording, muscle_keys: &[String]) -> Result<()> {
     for (name, m) in &rec.mapping {
         if !rec.channels.iter().any(|c| c.name == *name) {
             return Err(Error::Trial(format!(
@@ -435,6 +457,40 @@ pub fn envelopes(
             }
         }
     }
+    Ok(())
+}
+
+/// Largest envelope of a channel over the MVC trial(s) that hold a same-named channel.
+fn mvc_peak_of(rec: &crate::trial::EmgRecording, channel: &str, s: &EmgSettings) -> Result<Option<f64>> {
+    let mut mvc_peak: Option<f64> = None;
+    for (path, chans) in &rec.mvc {
+        if let Some(m) = chans.iter().find(|m| m.name == channel) {
+            let (_, e) = envelope(&m.values_v, m.rate_hz, s)
+                .map_err(|e| Error::Trial(format!("EMG MVC {} channel {}: {e}", path.display(), m.name)))?;
+            let p = e.iter().copied().fold(0.0, f64::max);
+            mvc_peak = Some(mvc_peak.map_or(p, |q| q.max(p)));
+        }
+    }
+    Ok(mvc_peak)
+}
+
+/// Envelopes of a recording's mapped channels at the analysed times (s from the first marker
+/// frame), `muscle_keys` being the model's muscles (a manifest mapping to another name is an
+/// error naming it). Refused when the recording does not cover the analysed frames.
+pub fn envelopes(
+    files: &crate::data::Files,
+    rec: &crate::trial::EmgRecording,
+    times: &[f64],
+    muscle_keys: &[String],
+    s: &EmgSettings,
+) -> Result<EmgResults> {
+    let (Some(&t_first), Some(&t_last)) = (times.first(), times.last()) else {
+        return Err(Error::Trial("EMG: no analysed frames".into()));
+    };
+    let mut channels = Vec::new();
+    let mut unmapped = Vec::new();
+    let mut other_side = Vec::new();
+    check_mapping(rec, muscle_keys)?;
     let rate_hz = if times.len() > 1 {
         (times.len() - 1) as f64 / (t_last - t_first)
     } else {
@@ -499,39 +555,27 @@ pub fn envelopes(
         traces.push(trace(c, label, side, rec.start_time_s, &band, &env));
         let at = resample(&env, rec.start_time_s, c.rate_hz, times);
         let by_peak = normalise(&at);
-        // The window the delayed comparison samples: from the longest delay before the first
-        // frame (or the record's start) to one sample past the last.
-        let first = (((t_first - MAX_ELECTROMECHANICAL_DELAY_S - rec.start_time_s) * c.rate_hz)
-            .floor()
-            .max(0.0) as usize)
-            .min(env.len());
-        let last = ((((t_last - rec.start_time_s) * c.rate_hz).ceil() as usize) + 2).clamp(first, env.len());
-        let mut window = EnvelopeWindow {
-            start_s: rec.start_time_s + first as f64 / c.rate_hz,
-            rate_hz: c.rate_hz,
-            envelope_v: env[first..last].to_vec(),
-            on: None,
-            mvc_peak_v: None,
+        let hodges_bui_on = match s.onset {
+            OnsetMethod::Threshold => None,
+            OnsetMethod::HodgesBui => Some(
+                hodges_bui(&band, c.rate_hz, s)?
+                    .iter()
+                    .map(|&b| if b { 1.0 } else { 0.0 })
+                    .collect::<Vec<f64>>(),
+            ),
         };
-        let on = match s.onset {
-            OnsetMethod::Threshold => on_off(&by_peak, s.threshold, min_on),
-            OnsetMethod::HodgesBui => {
-                let on_emg = hodges_bui(&band, c.rate_hz, s)?;
-                let at: Vec<f64> = on_emg.iter().map(|&b| if b { 1.0 } else { 0.0 }).collect();
-                let on_frames: Vec<f64> = resample(&at, rec.start_time_s, c.rate_hz, times);
-                window.on = Some(at[first..last.min(at.len())].to_vec());
-                on_off(&on_frames, 0.5, min_on)
-            }
+        let on = match &hodges_bui_on {
+            None => on_off(&by_peak, s.threshold, min_on),
+            Some(on_emg) => on_off(&resample(on_emg, rec.start_time_s, c.rate_hz, times), 0.5, min_on),
         };
-        let mut mvc_peak: Option<f64> = None;
-        for (path, chans) in &rec.mvc {
-            if let Some(m) = chans.iter().find(|m| m.name == c.name) {
-                let (_, e) = envelope(&m.values_v, m.rate_hz, s)
-                    .map_err(|e| Error::Trial(format!("EMG MVC {} channel {}: {e}", path.display(), m.name)))?;
-                let p = e.iter().copied().fold(0.0, f64::max);
-                mvc_peak = Some(mvc_peak.map_or(p, |q| q.max(p)));
-            }
-        }
+        let mut window = EnvelopeWindow::of(
+            &env,
+            hodges_bui_on.as_deref(),
+            (rec.start_time_s, c.rate_hz),
+            (t_first, t_last),
+            s.envelope_hz,
+        );
+        let mvc_peak = mvc_peak_of(rec, &c.name, s)?;
         if !rec.mvc.is_empty() && mvc_peak.is_none() {
             no_mvc.push(c.name.clone());
         }
