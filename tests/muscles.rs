@@ -245,6 +245,8 @@ fn sinmf_satisfies_the_kkt_conditions_checked_without_clarabel() {
         (false, SinmfForces::Normalised),
         (true, SinmfForces::Absolute),
         (false, SinmfForces::Absolute),
+        (true, SinmfForces::Volume),
+        (false, SinmfForces::Volume),
     ] {
         // Every DOF a muscle equation (the joint-carried ankle rows are checked by the
         // reserves-alone test below).
@@ -265,10 +267,14 @@ fn sinmf_satisfies_the_kkt_conditions_checked_without_clarabel() {
             let h = static_opt::hill_frame(g, &g.frames[n], &ms);
             let red = static_opt::reduced(g, &g.frames[n], &h, &d.frames[n].lambda);
             let nd = g.dofs.len();
-            // Weights of the objective: a², (F/F0)² = (f_LV a)², or F² in the solver's scaling
+            // Weights of the objective: a², (F/F0)² = (f_LV a)², F² in the solver's scaling, or V a²
             // (F_ref = 1000 N).
+            // Volume: F0 L0 of each muscle over the set's mean, from the muscle table.
+            let volumes: Vec<f64> = g.set.muscles.iter().map(|mu| mu.f0_n * mu.l0_m).collect();
+            let mean_volume = volumes.iter().sum::<f64>() / volumes.len() as f64;
             let w: Vec<f64> = (0..h.flv.len())
                 .map(|i| match forces {
+                    SinmfForces::Volume => volumes[i] / mean_volume,
                     SinmfForces::Activation => 1.0,
                     SinmfForces::Normalised => h.flv[i].powi(2),
                     SinmfForces::Absolute => (h.f0_n[i] * h.flv[i] / s.reference_force_n).powi(2),

@@ -1014,7 +1014,7 @@ pub fn solve_detailed(
     type Stretch = Option<Vec<Vec<(f64, f64)>>>;
     let mut stretch: Stretch = None;
     let mut tendon = static_opt::TendonIterations::default();
-    let (mut relax, mut previous_change) = (0.5_f64, f64::INFINITY);
+    let mut relax = static_opt::Relaxation::default();
     // The latest solved pass and the stretches it was solved with.
     let mut last: Option<(CycleSolution, Stretch)> = None;
     for k in 0..CYCLE_TENDON_PASSES {
@@ -1032,10 +1032,7 @@ pub fn solve_detailed(
             Some((prev, _)) => static_opt::largest_force_change_f0(geo, ms, &prev.frames, &main.frames),
             None => f64::INFINITY,
         };
-        if change > previous_change {
-            relax = (0.5 * relax).max(0.05);
-        }
-        previous_change = change;
+        relax.changed(change);
         tendon.passes = k + 1;
         tendon.largest_change_f0 = change;
         tendon.converged = change < 0.01;
@@ -1047,7 +1044,7 @@ pub fn solve_detailed(
         let target = static_opt::tendon_stretches(geo, ms, &motion.times, &main.frames);
         stretch = Some(match &used {
             None => target,
-            Some(old) => static_opt::relaxed(old, &target, relax),
+            Some(old) => relax.step(old, &target),
         });
         last = Some((main, used));
     }
@@ -1061,7 +1058,7 @@ pub fn solve_detailed(
 }
 
 /// Most whole-cycle passes of the compliant-tendon fixed point (each a full solve).
-pub const CYCLE_TENDON_PASSES: usize = 12;
+pub const CYCLE_TENDON_PASSES: usize = 20;
 
 /// What one pass of the whole-cycle solve reads.
 struct Run<'r, 'a> {

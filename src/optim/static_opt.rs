@@ -53,7 +53,7 @@ impl Cost {
     pub fn objective_unit(self, s: &SoSettings) -> &'static str {
         match (self, s.sinmf_forces) {
             (Cost::Sinmf, SinmfForces::Absolute) => "N^2",
-            (Cost::Sinmf, SinmfForces::Normalised | SinmfForces::Activation) => "dimensionless",
+            (Cost::Sinmf, SinmfForces::Normalised | SinmfForces::Activation | SinmfForces::Volume) => "dimensionless",
             (Cost::Ciams, _) => "MPa^3",
         }
     }
@@ -221,6 +221,15 @@ pub struct HillFrame {
     pub fibre_length_norm: Vec<f64>,
     /// Muscles whose musculotendon is not longer than their tendon.
     pub slack: Vec<usize>,
+    /// Volume F0 L0 relative to the set's mean (the volume-weighted SINMF's weights).
+    pub volume_rel: Vec<f64>,
+}
+
+/// Each muscle's F0 L0 over the set's mean (PCSA × L0 is its volume up to the specific tension).
+fn volume_relative(geo: &MuscleGeometry) -> Vec<f64> {
+    let v: Vec<f64> = geo.set.muscles.iter().map(|m| m.f0_n * m.l0_m).collect();
+    let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
+    v.iter().map(|x| if mean > 0.0 { x / mean } else { 1.0 }).collect()
 }
 
 /// Evaluate the Hill model at a frame (rigid tendons).
@@ -246,6 +255,7 @@ pub(crate) fn hill_frame_stretched(
         passive_path_n: vec![0.0; n],
         fibre_length_norm: vec![f64::NAN; n],
         slack: Vec::new(),
+        volume_rel: volume_relative(geo),
     };
     for (m, mu) in geo.set.muscles.iter().enumerate() {
         let f0 = mu.f0_n * s.f0_scale;
@@ -797,6 +807,7 @@ pub(crate) fn sinmf_weight(s: &SoSettings, h: &HillFrame, m: usize) -> f64 {
         SinmfForces::Absolute => h.f0_n[m] * h.flv[m] / s.reference_force_n,
         SinmfForces::Normalised => h.flv[m],
         SinmfForces::Activation => 1.0,
+        SinmfForces::Volume => h.volume_rel[m].sqrt(),
     }
 }
 
@@ -811,6 +822,7 @@ pub fn objective(cost: Cost, s: &SoSettings, a: &[f64], h: &HillFrame) -> f64 {
                 SinmfForces::Absolute => (a * h.f0_n[m] * h.flv[m]).powi(2),
                 SinmfForces::Normalised => (a * h.flv[m]).powi(2),
                 SinmfForces::Activation => a * a,
+                SinmfForces::Volume => h.volume_rel[m] * a * a,
             })
             .sum(),
         Cost::Ciams => {
@@ -839,6 +851,9 @@ pub fn input<'a>(
     }
 }
 
+/// Most frame-by-frame passes of the compliant-tendon fixed point.
+pub const TENDON_PASSES: usize = 30;
+
 /// Static optimization of every frame for one cost.
 pub fn solve(
     geo: &MuscleGeometry,
@@ -853,14 +868,16 @@ pub fn solve(
     ms.validate()?;
     let mut opt = StaticOptimizer::new(geo, cost, s, ms);
     let n_frames = geo.frames.len();
-    let passes_max = if ms.tendon == hill::Tendon::Compliant { 20 } else { 1 };
+    let passes_max = if ms.tendon == hill::Tendon::Compliant {
+        TENDON_PASSES
+    } else {
+        1
+    };
     let mut stretch: Option<Vec<Vec<(f64, f64)>>> = None;
     let mut frames: Vec<SoFrame> = Vec::new();
     let mut tendon = TendonIterations::default();
-    // Under-relaxation: each pass moves the stretches this far to the new forces' and is
-    // halved whenever the change grows (the stretch rate can feed back into f_V).
-    let mut relax: f64 = 0.5;
-    let mut previous_change = f64::INFINITY;
+    // Under-relaxed per tendon (the stretch rate can feed back into f_V).
+    let mut relax = Relaxation::default();
     for pass in 0..passes_max {
         let mut solved = Vec::with_capacity(n_frames);
         for n in 0..n_frames {
@@ -877,10 +894,7 @@ pub fn solve(
             largest_force_change_f0(geo, ms, &frames, &solved)
         };
         frames = solved;
-        if change > previous_change {
-            relax = (0.5 * relax).max(0.05);
-        }
-        previous_change = change;
+        relax.changed(change);
         tendon.passes = pass + 1;
         tendon.largest_change_f0 = change;
         if passes_max == 1 {
@@ -890,11 +904,11 @@ pub fn solve(
             tendon.converged = true;
             break;
         }
-        // Next stretches from these forces, `relax` of the way from the previous ones.
+        // Next stretches from these forces, part of the way from the previous ones.
         let target = tendon_stretches(geo, ms, &motion.times, &frames);
         stretch = Some(match stretch {
             None => target,
-            Some(old) => relaxed(&old, &target, relax),
+            Some(old) => relax.step(&old, &target),
         });
     }
     Ok(SoResult {
@@ -909,17 +923,68 @@ pub fn solve(
     })
 }
 
-/// Stretches `relax` of the way from `old` to `target` (per frame and muscle, stretch and rate).
-pub(crate) fn relaxed(old: &[Vec<(f64, f64)>], target: &[Vec<(f64, f64)>], relax: f64) -> Vec<Vec<(f64, f64)>> {
-    old.iter()
-        .zip(target)
-        .map(|(o, t)| {
-            o.iter()
-                .zip(t)
-                .map(|(a, b)| (a.0 + relax * (b.0 - a.0), a.1 + relax * (b.1 - a.1)))
-                .collect()
-        })
-        .collect()
+/// Under-relaxation of the compliant-tendon fixed point: each pass moves a tendon's stretch
+/// (and its rate) a factor of the way to the stretch of the new forces. The factor is a
+/// global one — ½, halved (down to 0.05) after a pass that changed the forces more than the
+/// one before — times a factor per frame and muscle, which halves (down to 0.02) when that
+/// tendon's step turns back (it overshot: a long tendon on a short fibre, whose stretch
+/// changes its own force, as the tensor fasciae latae's) and grows back by a quarter, up to
+/// 1, while its steps keep their direction. The global factor alone had to shrink for the
+/// worst tendon and then stalled the others (the volume-weighted cost's loaded tensor fasciae
+/// latae on the Rajagopal trial: still 1.7 % of F0 after 20 passes).
+#[derive(Debug, Clone)]
+pub(crate) struct Relaxation {
+    global: f64,
+    previous_change: f64,
+    local: Vec<Vec<f64>>,
+    last_step: Vec<Vec<f64>>,
+}
+
+impl Default for Relaxation {
+    fn default() -> Self {
+        Relaxation {
+            global: 0.5,
+            previous_change: f64::INFINITY,
+            local: Vec::new(),
+            last_step: Vec::new(),
+        }
+    }
+}
+
+impl Relaxation {
+    /// A pass changed the tendon forces by `change` (F0).
+    pub(crate) fn changed(&mut self, change: f64) {
+        if change > self.previous_change {
+            self.global = (0.5 * self.global).max(0.05);
+        }
+        self.previous_change = change;
+    }
+
+    /// The stretches part of the way from `old` toward `target`; the step is remembered.
+    pub(crate) fn step(&mut self, old: &[Vec<(f64, f64)>], target: &[Vec<(f64, f64)>]) -> Vec<Vec<(f64, f64)>> {
+        if self.local.len() != old.len() {
+            self.local = old.iter().map(|o| vec![1.0; o.len()]).collect();
+            self.last_step = old.iter().map(|o| vec![0.0; o.len()]).collect();
+        }
+        let mut out = Vec::with_capacity(old.len());
+        for (n, (o, t)) in old.iter().zip(target).enumerate() {
+            let mut row = Vec::with_capacity(o.len());
+            for (m, (a, b)) in o.iter().zip(t).enumerate() {
+                let d = b.0 - a.0;
+                let local = &mut self.local[n][m];
+                *local = if d * self.last_step[n][m] < 0.0 {
+                    (0.5 * *local).max(0.04)
+                } else {
+                    (1.25 * *local).min(1.0)
+                };
+                self.last_step[n][m] = d;
+                let r = self.global * *local;
+                row.push((a.0 + r * d, a.1 + r * (b.1 - a.1)));
+            }
+            out.push(row);
+        }
+        out
+    }
 }
 
 /// How the compliant-tendon fixed point went.
@@ -927,10 +992,10 @@ pub(crate) fn relaxed(old: &[Vec<(f64, f64)>], target: &[Vec<(f64, f64)>], relax
 pub struct TendonIterations {
     /// Passes over the cycle (the first with rigid tendons).
     pub passes: usize,
-    /// The last pass changed no tendon force by 1 % of its F0 or more (at most 20 passes;
-    /// each pass moves the stretches half-way to the new forces', less after a pass that
-    /// changed more than the one before — the fixed point is only marginally contractive for
-    /// SINMF).
+    /// The last pass changed no tendon force by 1 % of its F0 or more (at most [`TENDON_PASSES`];
+    /// each pass moves each tendon's stretch at most half-way to the new forces', less after
+    /// it overshot or after a pass that changed more than the one before — the fixed point is
+    /// only marginally contractive for SINMF: [`Relaxation`]).
     pub converged: bool,
     /// The last pass's largest tendon-force change, in F0 of that muscle.
     pub largest_change_f0: f64,

@@ -141,8 +141,8 @@ pub const ITEMS: &[Item] = &[
     choice(
         "optimization.sinmf_forces",
         "sinmf-forces",
-        &["activation", "normalised", "absolute"],
-        "What SINMF squares: activation (Σ a², as OpenSim), normalised (Σ (F/F0)²) or absolute (Σ F² in N, the thesis' Eq. 5.19)",
+        &["volume", "activation", "normalised", "absolute"],
+        "What SINMF squares: volume (Σ (V/V̄) a², activations weighted by muscle volume; default), activation (Σ a², as OpenSim), normalised (Σ (F/F0)²) or absolute (Σ F² in N, the thesis' Eq. 5.19)",
     ),
     choice(
         "optimization.ankle_dofs",

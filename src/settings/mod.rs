@@ -283,6 +283,8 @@ impl Preset {
                 s.muscles.curves = Curves::Degroote2016;
                 s.muscles.active_width_scale = 1.5;
                 s.muscles.passive = false;
+                // MocoInverse's effort: every excitation alike.
+                s.optimization.sinmf_forces = SinmfForces::Activation;
             }
         }
     }

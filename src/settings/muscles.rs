@@ -80,7 +80,7 @@ pub enum Tendon {
     /// Thelen (2003) tendon, solved as a fixed point over the cycle: the previous pass's
     /// tendon forces stretch the tendons, the stretch and its rate (central differences in
     /// time) shorten and slow the fibres, the frames are solved again; until the tendon
-    /// forces change by < 1 % of each F0 (at most 20 passes, reported). A long tendon then
+    /// forces change by < 1 % of each F0 (at most 30 passes, reported). A long tendon then
     /// takes the fast shortening of push-off, as in vivo. The whole-cycle solve runs the same
     /// fixed point, one whole-cycle solve per pass (at most 12).
     Compliant,

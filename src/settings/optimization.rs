@@ -22,8 +22,8 @@ pub enum SinmfForces {
     /// Σ a²: the activations, as OpenSim's static optimization (activation exponent 2). A
     /// muscle working at a poor length or velocity (small f_L f_V) needs more activation for
     /// its force, and the cost counts that effort; Σ (F/F0)² does not, and on push-off
-    /// drives the gastrocnemii (short, shortening fibres) to saturation. Default.
-    #[default]
+    /// drives the gastrocnemii (short, shortening fibres) to saturation. OpenSim's static
+    /// optimization and MocoInverse's effort (`--preset mocoinverse` sets it).
     Activation,
     /// Σ (F_CE/F0)² = Σ (f_L f_V a)²: each force relative to the muscle's strength — the
     /// "normalised" of the thesis' own acronym. Every muscle's activation then grows with
@@ -34,6 +34,15 @@ pub enum SinmfForces {
     Normalised,
     /// Σ F_CE² in newtons (thesis Eq. 5.19 as printed), to reproduce the thesis.
     Absolute,
+    /// Σ (V/V̄) a²: each activation weighted by its muscle's volume V ∝ F0 L0 (PCSA × optimal
+    /// fibre length) relative to the set's mean — the effort measure of Happee (1994) and of
+    /// volume-weighted metabolic models, between Σ a² (every muscle alike) and Σ F² (strong
+    /// muscles dear as F0²). Big muscles' effort counts for more, so a moment is shared less
+    /// by strength alone: on the Rajagopal trial the gluteus medius no longer carries the
+    /// late-stance abductor hump its EMG lacks (GMED r 0.41 → 0.66; docs/emg-validation.md)
+    /// and no muscle saturates. Default.
+    #[default]
+    Volume,
 }
 
 /// Cone used for the cubic cost.
@@ -230,7 +239,7 @@ impl Default for SoSettings {
             tolerance: 1e-9,
             max_iterations: 200,
             ankle_dofs: AnkleDofs::Sagittal,
-            sinmf_forces: SinmfForces::Activation,
+            sinmf_forces: SinmfForces::Volume,
             solve: SolveMode::Frames,
             cost_variable: CostVariable::Activation,
             activation_time_constant_s: 0.015,

@@ -633,7 +633,7 @@ fn the_emg_overlay_bars_and_view_render() {
     let so = &app.results().unwrap().optimization[0];
     assert_eq!(
         so.settings.sinmf_forces,
-        gaitlab::optim::static_opt::SinmfForces::Normalised
+        gaitlab::optim::static_opt::SinmfForces::Activation
     );
     key(&mut app, KeyCode::Left);
     wait(&mut app);
@@ -643,7 +643,7 @@ fn the_emg_overlay_bars_and_view_render() {
     let so = &app.results().unwrap().optimization[0];
     assert_eq!(
         so.settings.sinmf_forces,
-        gaitlab::optim::static_opt::SinmfForces::Activation
+        gaitlab::optim::static_opt::SinmfForces::Volume
     );
     assert!(so.tendon.is_some_and(|t| t.passes >= 2), "{}", app.message.0);
     let s = screen(&app, 160, 48);
@@ -1228,7 +1228,7 @@ fn every_tab_is_reachable_and_named_on_a_small_terminal() {
     let s = screen(&app, 80, 24);
     assert!(s.contains("Trials"));
     // Setting values whole in the narrow pane (the labels give way).
-    for v in ["thelen2003", "gait2392", "activation"] {
+    for v in ["thelen2003", "gait2392", "volume"] {
         assert!(s.contains(v), "80×24: setting value '{v}' cut\n{s}");
     }
     key(&mut app, KeyCode::Char('z'));
