@@ -1231,6 +1231,8 @@ fn every_tab_is_reachable_and_named_on_a_small_terminal() {
     for v in ["thelen2003", "gait2392", "volume"] {
         assert!(s.contains(v), "80×24: setting value '{v}' cut\n{s}");
     }
+    // Two of them: the strength and what SINMF squares.
+    assert!(s.matches("volume").count() >= 2, "80×24: sinmf-forces value cut\n{s}");
     key(&mut app, KeyCode::Char('z'));
     let zoomed = screen(&app, 80, 24);
     assert!(
