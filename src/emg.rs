@@ -812,6 +812,20 @@ fn score(
 mod tests {
     use super::*;
 
+    /// A recording's results holding one channel.
+    fn one_channel(channel: ChannelEnvelope, settings: EmgSettings) -> EmgResults {
+        EmgResults {
+            source: "test".into(),
+            settings,
+            channels: vec![channel],
+            unmapped: vec![],
+            other_side: vec![],
+            no_mvc: vec![],
+            traces: vec![],
+            agreement: vec![],
+        }
+    }
+
     /// A model signal that follows the envelope but zig-zags frame to frame (as an excitation
     /// over intervals does): through the envelope's own low-pass it scores as the envelope
     /// itself nearly, as solved it scores lower; `model_filter = none` keeps it as solved.
@@ -836,16 +850,7 @@ mod tests {
             envelope: env.clone(),
             window: EnvelopeWindow::default(),
         };
-        let mut emg = EmgResults {
-            source: "test".into(),
-            settings: s,
-            channels: vec![channel],
-            unmapped: vec![],
-            other_side: vec![],
-            no_mvc: vec![],
-            traces: vec![],
-            agreement: vec![],
-        };
+        let mut emg = one_channel(channel, s);
         let keys = vec!["soleus".to_string()];
         let zigzag: Vec<Vec<f64>> = env
             .iter()
@@ -923,16 +928,7 @@ mod tests {
         let (led, _) = channel.led_by(&times, 0.05, &s);
         assert!((led[35] * 1.05 - burst(0.40, 0.5)).abs() < 1e-6, "{}", led[35]);
         assert!((led[0] * 1.05 - burst(0.05, 0.5)).abs() < 1e-6, "{}", led[0]);
-        let emg = EmgResults {
-            source: "test".into(),
-            settings: s,
-            channels: vec![channel],
-            unmapped: vec![],
-            other_side: vec![],
-            no_mvc: vec![],
-            traces: vec![],
-            agreement: vec![],
-        };
+        let emg = one_channel(channel, s);
         let keys = vec!["soleus".to_string()];
         let force_timed: Vec<Vec<f64>> = times.iter().map(|&t| vec![burst(t, 0.55)]).collect();
         let led = agree(&emg, "sinmf", &keys, &force_timed, &times, rate, 0.05);
