@@ -812,6 +812,21 @@ fn score(
 mod tests {
     use super::*;
 
+    /// A soleus channel mapped by name, normalised to its peak.
+    fn soleus(envelope: Vec<f64>, on: Vec<bool>, window: EnvelopeWindow) -> ChannelEnvelope {
+        ChannelEnvelope {
+            name: "SOL".into(),
+            muscles: vec!["soleus".into()],
+            side: None,
+            mapped_by: "name".into(),
+            normalised_to: "peak".into(),
+            mvc_peak_v: None,
+            on,
+            envelope,
+            window,
+        }
+    }
+
     /// A recording's results holding one channel.
     fn one_channel(channel: ChannelEnvelope, settings: EmgSettings) -> EmgResults {
         EmgResults {
@@ -839,17 +854,11 @@ mod tests {
             .collect();
         let mut s = EmgSettings::default();
         let min_on = (s.min_on_s * rate).round() as usize;
-        let channel = ChannelEnvelope {
-            name: "SOL".into(),
-            muscles: vec!["soleus".into()],
-            side: None,
-            mapped_by: "name".into(),
-            normalised_to: "peak".into(),
-            mvc_peak_v: None,
-            on: on_off(&normalise(&env), s.threshold, min_on),
-            envelope: env.clone(),
-            window: EnvelopeWindow::default(),
-        };
+        let channel = soleus(
+            env.clone(),
+            on_off(&normalise(&env), s.threshold, min_on),
+            EnvelopeWindow::default(),
+        );
         let mut emg = one_channel(channel, s);
         let keys = vec!["soleus".to_string()];
         let zigzag: Vec<Vec<f64>> = env
@@ -907,23 +916,17 @@ mod tests {
         };
         let min_on = (s.min_on_s * rate).round() as usize;
         let env: Vec<f64> = times.iter().map(|&t| burst(t, 0.5)).collect();
-        let channel = ChannelEnvelope {
-            name: "SOL".into(),
-            muscles: vec!["soleus".into()],
-            side: None,
-            mapped_by: "name".into(),
-            normalised_to: "peak".into(),
-            mvc_peak_v: None,
-            on: on_off(&normalise(&env), s.threshold, min_on),
-            envelope: normalise(&env),
-            window: EnvelopeWindow {
+        let channel = soleus(
+            normalise(&env),
+            on_off(&normalise(&env), s.threshold, min_on),
+            EnvelopeWindow {
                 start_s: start,
                 rate_hz: emg_rate,
                 envelope_v: window,
                 on: None,
                 mvc_peak_v: None,
             },
-        };
+        );
         // Each frame takes the EMG 50 ms before it (normalised to the peak, 1.05).
         let (led, _) = channel.led_by(&times, 0.05, &s);
         assert!((led[35] * 1.05 - burst(0.40, 0.5)).abs() < 1e-6, "{}", led[35]);
