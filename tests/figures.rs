@@ -86,6 +86,20 @@ fn axis_runs(labels: &mut [(f64, f64, String)], descending: bool) -> Vec<Vec<Str
     runs
 }
 
+/// svg_check.py's rule, stricter than `axis_runs`: along one line (a column of y labels, a row
+/// of x labels), whatever panel they belong to, no label next to one that reads the same —
+/// a panel's lowest y tick over the next panel's highest reads as one axis with a tick twice.
+fn neighbours_alike(labels: &[(f64, f64, String)]) -> Option<String> {
+    let mut lines: std::collections::BTreeMap<i64, Vec<(f64, &str)>> = Default::default();
+    for (line, along, s) in labels {
+        lines.entry(line.round() as i64).or_default().push((*along, s));
+    }
+    lines.into_values().find_map(|mut v| {
+        v.sort_by(|a, b| a.0.total_cmp(&b.0));
+        v.windows(2).find(|w| w[0].1 == w[1].1).map(|w| w[0].1.to_string())
+    })
+}
+
 fn check(path: &Path, problems: &mut Vec<String>) {
     let text = std::fs::read_to_string(path).unwrap();
     let doc = roxmltree::Document::parse(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
@@ -136,6 +150,11 @@ fn check(path: &Path, problems: &mut Vec<String>) {
             } else {
                 x_ticks.push((t.y, t.x, t.s));
             }
+        }
+    }
+    for (labels, axis) in [(&y_ticks, "y"), (&x_ticks, "x")] {
+        if let Some(dup) = neighbours_alike(labels) {
+            problems.push(format!("{name}: {axis} tick '{dup}' twice in a row along one line"));
         }
     }
     for (labels, axis) in [(&mut y_ticks, "y"), (&mut x_ticks, "x")] {

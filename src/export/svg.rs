@@ -45,6 +45,8 @@ const LEGEND_CHAR_W: i32 = 6;
 /// Pixels per millimetre at 96 px per inch.
 const PX_PER_MM: f64 = 96.0 / 25.4;
 const FONT: &str = "sans-serif";
+/// Most y tick labels a panel asks plotters for.
+const Y_LABELS: usize = 5;
 
 fn err(e: impl std::fmt::Display) -> Error {
     Error::Trial(format!("SVG drawing failed: {e}"))
@@ -140,13 +142,14 @@ pub fn render_sized(fig: &Figure, width_mm: Option<f64>) -> Result<String> {
             draw_legend(&head, p, title_h as i32, m)?;
         }
         let areas = body.split_evenly((rows, cols));
-        for (area, panel) in areas.iter().zip(&fig.panels) {
+        let y_labels = column_y_labels(&fig.panels, cols);
+        for ((area, panel), labels) in areas.iter().zip(&fig.panels).zip(&y_labels) {
             if shared || !has_legend(panel) {
-                draw_panel(area, panel, m)?;
+                draw_panel(area, panel, labels, m)?;
             } else {
                 let strip = legend_h * own_rows as u32;
                 let (chart, legend) = area.split_vertically(area.dim_in_pixel().1.saturating_sub(strip));
-                draw_panel(&chart, panel, m)?;
+                draw_panel(&chart, panel, labels, m)?;
                 draw_legend(&legend, panel, 0, m)?;
             }
         }
@@ -163,6 +166,44 @@ pub fn render_sized(fig: &Figure, width_mm: Option<f64>) -> Result<String> {
         ),
         1,
     ))
+}
+
+/// The labelled y ticks of a panel: plotters' own tick values for its five labels, less any in
+/// the top 6 % of the panel (it would crowd the caption and read as the next panel's lowest
+/// tick in a column of small multiples).
+fn y_tick_labels(p: &Panel) -> Vec<(f64, String)> {
+    use plotters::coord::ranged1d::Ranged;
+    let (_, (y0, y1)) = p.bounds();
+    let step = crate::plot::nice_step(y1 - y0, 10);
+    plotters::coord::types::RangedCoordf64::from(y0..y1)
+        .key_points(Y_LABELS)
+        .into_iter()
+        .filter(|y| *y <= y1 - 0.06 * (y1 - y0))
+        .map(|y| (y, crate::plot::tick_label(y, step)))
+        .collect()
+}
+
+/// Every panel's y labels, a column of small multiples read top to bottom: a panel's highest
+/// label is dropped when it repeats the lowest label of the panel above it, where the two
+/// would read as one axis with a tick twice.
+fn column_y_labels(panels: &[Panel], cols: usize) -> Vec<Vec<(f64, String)>> {
+    let mut labels: Vec<Vec<(f64, String)>> = panels
+        .iter()
+        .map(|p| if p.is_blank() { Vec::new() } else { y_tick_labels(p) })
+        .collect();
+    for i in cols..labels.len() {
+        let lowest_above = labels[i - cols]
+            .iter()
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .map(|(_, s)| s.clone());
+        let highest = labels[i].iter().enumerate().max_by(|a, b| a.1.0.total_cmp(&b.1.0));
+        if let (Some(above), Some((k, (_, here)))) = (lowest_above, highest)
+            && *here == above
+        {
+            labels[i].remove(k);
+        }
+    }
+    labels
 }
 
 /// The title in lines of the canvas' width (one empty line for an empty title).
@@ -261,7 +302,12 @@ where
     Ok(())
 }
 
-fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>, p: &Panel, m: Metrics) -> Result<()>
+fn draw_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    p: &Panel,
+    y_labels: &[(f64, String)],
+    m: Metrics,
+) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
@@ -270,7 +316,7 @@ where
     }
     let ((x0, x1), (y0, y1)) = p.bounds();
     // Tick labels with the decimals the finest tick step plotters may choose needs.
-    let (x_dec, y_dec) = (crate::plot::nice_step(x1 - x0, 12), crate::plot::nice_step(y1 - y0, 10));
+    let x_dec = crate::plot::nice_step(x1 - x0, 12);
     let caption = clip(
         &p.title,
         (area.dim_in_pixel().0 as f64 / (0.6 * m.px(CAPTION_PX) as f64 * FONT_SCALE)) as usize,
@@ -290,16 +336,12 @@ where
         .label_style((FONT, m.px(LABEL_PX)))
         .axis_desc_style((FONT, m.px(LABEL_PX)))
         .x_labels(6)
-        .y_labels(5)
+        .y_labels(Y_LABELS)
         .x_label_formatter(&|x| crate::plot::tick_label(*x, x_dec))
-        // No label on a tick in the top 6 % of the panel: it would crowd the caption (and
-        // read as the next panel's lowest tick in a column of small multiples).
+        // The labels `column_y_labels` kept; a tick without one stays a bare tick.
         .y_label_formatter(&|y| {
-            if *y > y1 - 0.06 * (y1 - y0) {
-                String::new()
-            } else {
-                crate::plot::tick_label(*y, y_dec)
-            }
+            let near = |(v, _): &&(f64, String)| (v - y).abs() <= 1e-9 * (y1 - y0).abs().max(1e-300);
+            y_labels.iter().find(near).map(|(_, s)| s.clone()).unwrap_or_default()
         })
         .light_line_style(WHITE)
         .bold_line_style(RGBColor(225, 225, 225))
