@@ -369,6 +369,10 @@ fn compliant_tendons_settle_for_both_costs_and_shorten_loaded_fibres() {
     for so in &r.optimization {
         let it = so.tendon.unwrap();
         assert!(it.converged, "{:?}: {it:?}", so.cost);
+        // What settling leaves of the fibre–tendon equilibrium is reported (0.10 F0 on the
+        // demo with SINMF when this was written; see docs/emg-validation.md).
+        let residual = it.largest_residual_f0.expect("a compliant pass reports its residual");
+        assert!(residual.is_finite() && residual < 0.25, "{:?}: {it:?}", so.cost);
         for f in &so.frames {
             for l in f.fibre_length_norm.iter().filter(|l| l.is_finite()) {
                 assert!((0.5..=1.6).contains(l), "{:?}: fibre at {l} L0", so.cost);

@@ -30,6 +30,20 @@ pub(crate) fn tendon_strain(force_norm: f64, strain_at_f0: f64) -> f64 {
     }
 }
 
+/// Tendon force F_T/F0 at a strain ε (Thelen 2003), the inverse of [`tendon_strain`]; 0 for a
+/// slack tendon (ε ≤ 0).
+pub(crate) fn tendon_force_norm(strain: f64, strain_at_f0: f64) -> f64 {
+    let (f_toe, k_toe): (f64, f64) = (0.33, 3.0);
+    let e_toe = 0.609 * strain_at_f0;
+    let k_lin = 1.712 / strain_at_f0;
+    let e = strain.max(0.0);
+    if e <= e_toe {
+        f_toe / (k_toe.exp() - 1.0) * ((k_toe * e / e_toe).exp() - 1.0)
+    } else {
+        f_toe + k_lin * (e - e_toe)
+    }
+}
+
 impl Curves {
     /// Active force–length f_L(L_m/L0).
     pub fn force_length(self, l: f64) -> f64 {
@@ -212,6 +226,7 @@ mod tests {
         for i in 0..=40 {
             let e = 1.5 * e0 * i as f64 / 40.0;
             assert!((tendon_strain(force(e), e0) - e).abs() < 1e-12, "at strain {e}");
+            assert!((tendon_force_norm(e, e0) - force(e)).abs() < 1e-12, "at strain {e}");
         }
     }
 

@@ -1035,6 +1035,9 @@ pub fn solve_detailed(
         relax.changed(change);
         tendon.passes = k + 1;
         tendon.largest_change_f0 = change;
+        tendon.largest_residual_f0 = stretch
+            .as_deref()
+            .map(|st| static_opt::equilibrium_residual_f0(geo, ms, &main.frames, st));
         tendon.converged = change < 0.01;
         let used = stretch.take();
         if tendon.converged || k + 1 == CYCLE_TENDON_PASSES {

@@ -897,6 +897,9 @@ pub fn solve(
         relax.changed(change);
         tendon.passes = pass + 1;
         tendon.largest_change_f0 = change;
+        tendon.largest_residual_f0 = stretch
+            .as_deref()
+            .map(|st| equilibrium_residual_f0(geo, ms, &frames, st));
         if passes_max == 1 {
             break;
         }
@@ -999,6 +1002,31 @@ pub struct TendonIterations {
     pub converged: bool,
     /// The last pass's largest tendon-force change, in F0 of that muscle.
     pub largest_change_f0: f64,
+    /// The last pass's largest |F_T − F0 f_T(ΔL_T / L_T)| / F0: how far a reported tendon force
+    /// is from the force its tendon carries at the stretch its fibre was computed with (none
+    /// for the rigid first pass). The pass-to-pass change above is what `converged` judges;
+    /// this is what it leaves: the stretches are smoothed over 5 frames and under-relaxed, so
+    /// a settled iteration can still be this far from the fibre–tendon equilibrium.
+    pub largest_residual_f0: Option<f64>,
+}
+
+/// Largest |F_T − F0 f_T(ΔL_T / L_T)| / F0 over frames and muscles, `stretch` the tendon
+/// stretches (m, m/s) the frames were solved with: see [`TendonIterations::largest_residual_f0`].
+pub(crate) fn equilibrium_residual_f0(
+    geo: &MuscleGeometry,
+    ms: &MuscleSettings,
+    frames: &[SoFrame],
+    stretch: &[Vec<(f64, f64)>],
+) -> f64 {
+    let mut worst: f64 = 0.0;
+    for (f, st) in frames.iter().zip(stretch) {
+        for ((mu, force), (dl, _)) in geo.set.muscles.iter().zip(&f.tendon_force_n).zip(st) {
+            let f0 = mu.f0_n * ms.f0_scale;
+            let carried = hill::tendon_force_norm(dl / mu.lt_m, ms.tendon_strain_at_f0);
+            worst = worst.max((force / f0 - carried).abs());
+        }
+    }
+    worst
 }
 
 /// Largest |ΔF_T| / F0 over frames and muscles between two passes.
