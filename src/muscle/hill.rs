@@ -16,31 +16,47 @@ impl Legs {
     }
 }
 
-/// Tendon strain ε at a tendon force F_T/F0 (Thelen 2003: exponential toe to 0.33 F0 at
-/// 0.609 ε0, then linear, 1 F0 at ε0), the inverse of the force–strain curve.
+/// Thelen (2003)'s tendon force–strain curve at a strain ε0 at F0: an exponential toe (shape
+/// 3) to 0.33 F0 at 0.609 ε0, then linear with slope 1.712/ε0 (F0 reached at ε0).
+struct ThelenTendon {
+    f_toe: f64,
+    k_toe: f64,
+    e_toe: f64,
+    k_lin: f64,
+}
+
+impl ThelenTendon {
+    fn at(strain_at_f0: f64) -> ThelenTendon {
+        ThelenTendon {
+            f_toe: 0.33,
+            k_toe: 3.0,
+            e_toe: 0.609 * strain_at_f0,
+            k_lin: 1.712 / strain_at_f0,
+        }
+    }
+}
+
+/// Tendon strain ε at a tendon force F_T/F0 (Thelen 2003), the inverse of the force–strain
+/// curve.
 pub(crate) fn tendon_strain(force_norm: f64, strain_at_f0: f64) -> f64 {
-    let (f_toe, k_toe) = (0.33, 3.0);
-    let e_toe = 0.609 * strain_at_f0;
-    let k_lin = 1.712 / strain_at_f0;
+    let t = ThelenTendon::at(strain_at_f0);
     let f = force_norm.max(0.0);
-    if f <= f_toe {
-        e_toe / k_toe * (1.0 + f * (k_toe.exp() - 1.0) / f_toe).ln()
+    if f <= t.f_toe {
+        t.e_toe / t.k_toe * (1.0 + f * (t.k_toe.exp() - 1.0) / t.f_toe).ln()
     } else {
-        e_toe + (f - f_toe) / k_lin
+        t.e_toe + (f - t.f_toe) / t.k_lin
     }
 }
 
 /// Tendon force F_T/F0 at a strain ε (Thelen 2003), the inverse of [`tendon_strain`]; 0 for a
 /// slack tendon (ε ≤ 0).
 pub(crate) fn tendon_force_norm(strain: f64, strain_at_f0: f64) -> f64 {
-    let (f_toe, k_toe): (f64, f64) = (0.33, 3.0);
-    let e_toe = 0.609 * strain_at_f0;
-    let k_lin = 1.712 / strain_at_f0;
+    let t = ThelenTendon::at(strain_at_f0);
     let e = strain.max(0.0);
-    if e <= e_toe {
-        f_toe / (k_toe.exp() - 1.0) * ((k_toe * e / e_toe).exp() - 1.0)
+    if e <= t.e_toe {
+        t.f_toe / (t.k_toe.exp() - 1.0) * ((t.k_toe * e / t.e_toe).exp() - 1.0)
     } else {
-        f_toe + k_lin * (e - e_toe)
+        t.f_toe + t.k_lin * (e - t.e_toe)
     }
 }
 
