@@ -1444,6 +1444,17 @@ pub fn moment_arms(r: &Results, selection: &[usize]) -> Figure {
     }
 }
 
+/// How a compliant-tendon iteration ended, for a status title: whether it settled, in how
+/// many passes, and how far its tendon forces are from the fibre–tendon equilibrium.
+fn tendon_summary(t: &crate::optim::static_opt::TendonIterations) -> String {
+    let settled = if t.converged { "settled" } else { "not settled" };
+    let off = t
+        .largest_residual_f0
+        .map(|r| format!(", ≤ {r:.2} F0 off equilibrium"))
+        .unwrap_or_default();
+    format!("tendons {settled} in {} passes{off}", t.passes)
+}
+
 /// Static-optimization status: reserve torques per DOF, one panel per cost.
 pub fn so_status(r: &Results) -> Figure {
     let (Some(g), Some(_)) = (&r.muscles, &r.motion) else {
@@ -1451,6 +1462,8 @@ pub fn so_status(r: &Results) -> Figure {
     };
     let x = stride_x(r);
     let mut panels = Vec::new();
+    // Compliant tendons' iterations, said once in the figure's title (a panel's is short).
+    let mut tendons: Vec<(String, String)> = Vec::new();
     for so in &r.optimization {
         let n_res = so.count(crate::optim::SoStatus::SolvedWithReserves);
         let n_inf = so.count(crate::optim::SoStatus::Infeasible) + so.count(crate::optim::SoStatus::SolverFailure);
@@ -1497,6 +1510,9 @@ pub fn so_status(r: &Results) -> Figure {
             );
             p.y_range = Some((-1.0, 1.0));
         }
+        if let Some(t) = &so.tendon {
+            tendons.push((so.cost.key().to_uppercase(), tendon_summary(t)));
+        }
         // Infeasible frames as events.
         let mut inf: Vec<(String, f64)> = so
             .frames
@@ -1508,9 +1524,18 @@ pub fn so_status(r: &Results) -> Figure {
         p.events.append(&mut inf);
         panels.push(p);
     }
+    let mut title = "Static optimization: reserves and infeasible frames".to_string();
+    match tendons.as_slice() {
+        [] => {}
+        [(_, t)] => title.push_str(&format!("; {t}")),
+        many => {
+            let each: Vec<String> = many.iter().map(|(cost, t)| format!("{cost} {t}")).collect();
+            title.push_str(&format!("; {}", each.join("; ")));
+        }
+    }
     Figure {
         key: "so_status".into(),
-        title: "Static optimization: reserves and infeasible frames".into(),
+        title,
         panels,
         columns: 1,
         note: None,

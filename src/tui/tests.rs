@@ -558,6 +558,20 @@ fn the_electromechanical_delay_rescores_the_agreement(app: &mut App) {
     assert_eq!(app.results().unwrap().emg.as_ref().unwrap().agreement[0].delay_s, 0.05);
 }
 
+/// With compliant tendons the SO status view says how their iteration ended: settled or
+/// not, in how many passes, and how far the tendon forces are from equilibrium.
+fn the_so_status_says_how_the_tendons_settled(app: &mut App) {
+    let view = app.view;
+    app.view = View::SoStatus;
+    let s = screen(app, 160, 48);
+    assert!(
+        s.contains("tendons settled in") || s.contains("tendons not settled in"),
+        "{s}"
+    );
+    assert!(s.contains("F0 off equilibrium"), "{s}");
+    app.view = view;
+}
+
 #[test]
 fn the_emg_overlay_bars_and_view_render() {
     if common::shared_trials().is_none() {
@@ -648,6 +662,7 @@ fn the_emg_overlay_bars_and_view_render() {
     assert!(so.tendon.is_some_and(|t| t.passes >= 2), "{}", app.message.0);
     let s = screen(&app, 160, 48);
     assert!(s.contains("tendon") && s.contains("compliant"), "{s}");
+    the_so_status_says_how_the_tendons_settled(&mut app);
     key(&mut app, KeyCode::Right);
     wait(&mut app);
     assert!(app.results().unwrap().optimization[0].tendon.is_none());
