@@ -373,6 +373,48 @@ fn both_legs_split_into_one_problem_per_leg() {
     assert!(worst < 1e-4, "right leg alone vs within both: {worst}");
 }
 
+/// `Ends::free_joints`: a leg crossing one is solved with free ends (its activations at the
+/// wrap change, the report is no longer periodic) while the other leg keeps its wrapped answer.
+#[test]
+fn a_leg_on_free_joints_keeps_free_ends_and_the_other_leg_its_wrap() {
+    let mut st = common::demo_settings(gaitlab::optim::CostChoice::None);
+    st.muscles.legs = gaitlab::muscle::hill::Legs::Both;
+    let r = gaitlab::pipeline::run(&common::demo_trial(), &st, None, &Default::default()).unwrap();
+    let (geo, m, d) = parts(&r);
+    let s = SoSettings {
+        solve: SolveMode::Cycle,
+        ..Default::default()
+    };
+    let ms = gaitlab::muscle::MuscleSettings::default();
+    let wrapped = cycle::solve(geo, m, d, Cost::Sinmf, &s, &ms, period_s(&r), &[]).unwrap();
+    let left_joints: Vec<usize> = geo
+        .dofs
+        .iter()
+        .filter(|k| k.name.starts_with("l_"))
+        .map(|k| k.joint)
+        .collect();
+    let ends = cycle::Ends {
+        period_s: period_s(&r),
+        free_joints: left_joints,
+    };
+    let freed = cycle::solve(geo, m, d, Cost::Sinmf, &s, &ms, ends, &[]).unwrap();
+    assert!(wrapped.cycle.as_ref().unwrap().periodic);
+    assert!(!freed.cycle.as_ref().unwrap().periodic);
+    let (mut right, mut left): (f64, f64) = (0.0, 0.0);
+    for (fw, ff) in wrapped.frames.iter().zip(&freed.frames) {
+        for (j, mu) in geo.set.muscles.iter().enumerate() {
+            let diff = (fw.activations[j] - ff.activations[j]).abs();
+            if mu.key.ends_with("_l") {
+                left = left.max(diff);
+            } else {
+                right = right.max(diff);
+            }
+        }
+    }
+    assert!(right < 1e-6, "the right leg's answer moved by {right}");
+    assert!(left > 1e-4, "the left leg's ends freed changed nothing ({left})");
+}
+
 #[test]
 fn holdout_settings_read_and_refuse_what_they_cannot_hold() {
     assert_eq!(EmgHoldout::parse("all").unwrap(), EmgHoldout::All);

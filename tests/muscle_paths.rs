@@ -527,6 +527,56 @@ fn a_leg_in_stance_off_the_plates_is_named() {
     );
 }
 
+/// The whole cycle of both legs on the Rajagopal trial: the left foot's late stance at the
+/// start of the right stride has no plate under it, so the left leg's problem keeps free
+/// ends (a periodic wrap tied its unmeasured 0 % to its measured 100 % and needed up to 62 N·m
+/// of left ankle reserve on both sides of the wrap); every reserve stays ≤ 1 N·m, a warning
+/// names the leg, and the right leg's problem is still wrapped (its answer is the right leg
+/// alone's).
+#[test]
+fn the_whole_cycle_leaves_free_the_ends_of_a_leg_off_the_plates() {
+    let cycle = |s: &mut gaitlab::pipeline::Settings| {
+        s.optimization.cost = gaitlab::optim::CostChoice::Sinmf;
+        s.optimization.solve = gaitlab::settings::SolveMode::Cycle;
+    };
+    let Some(both) = run_shared("opensim-rajagopal-walk.toml", |s| {
+        both_legs(s);
+        cycle(s);
+    }) else {
+        return;
+    };
+    let so = &both.optimization[0];
+    let max = largest_reserve_nm(so);
+    assert!(max <= 1.0, "largest reserve {max} N·m");
+    assert!(!so.cycle.as_ref().unwrap().periodic);
+    let w: Vec<&gaitlab::warning::Warning> = both
+        .warnings
+        .iter()
+        .filter(|w| w.code == gaitlab::warning::Code::CycleEndsFree)
+        .collect();
+    assert_eq!(w.len(), 1, "{:?}", both.warnings);
+    assert!(
+        w[0].message.contains("the left leg's ends left free"),
+        "{}",
+        w[0].message
+    );
+    let right = run_shared("opensim-rajagopal-walk.toml", cycle).unwrap();
+    assert!(right.optimization[0].cycle.as_ref().unwrap().periodic);
+    assert!(
+        !right
+            .warnings
+            .iter()
+            .any(|w| w.code == gaitlab::warning::Code::CycleEndsFree)
+    );
+    let mut worst: f64 = 0.0;
+    for (fr, fb) in right.optimization[0].frames.iter().zip_eq(&so.frames) {
+        for m in 0..43 {
+            worst = worst.max((fr.activations[m] - fb.activations[m]).abs());
+        }
+    }
+    assert!(worst < 1e-4, "the right leg alone vs within both: {worst}");
+}
+
 /// `muscles = both` (and `left`): 86 muscles in one problem per frame, the left leg's columns suffixed
 /// `_l` in the tables, the right leg's solution that of the right leg alone (the legs do not
 /// share DOFs and the costs add up), the left leg without reserves on subject01, and left

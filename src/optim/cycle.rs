@@ -66,6 +66,28 @@ pub struct CycleTimes<'a> {
     pub times: &'a [f64],
     /// The stride's period (s) when the ends are periodic; None leaves them free.
     pub period_s: Option<f64>,
+    /// Model joints a leg's problem must not wrap across (see [`Ends::free_joints`]).
+    pub free_joints: &'a [usize],
+}
+
+/// How a cycle's ends meet.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Ends {
+    /// The stride's period (s) when its ends are periodic; None leaves them free.
+    pub period_s: Option<f64>,
+    /// Model joints whose kinetics are not physical at the first or last frame (a foot in
+    /// stance off the plates): a leg crossing one keeps free ends, since the wrap would tie
+    /// moments that lack the foot's reaction to moments that have it.
+    pub free_joints: Vec<usize>,
+}
+
+impl From<Option<f64>> for Ends {
+    fn from(period_s: Option<f64>) -> Ends {
+        Ends {
+            period_s,
+            free_joints: Vec::new(),
+        }
+    }
 }
 
 pub use super::report::{CycleReport, KktResidual};
@@ -888,6 +910,7 @@ fn merged(
         report.variables += q.variables;
         report.constraints += q.constraints;
         report.iterations += q.iterations;
+        report.periodic &= q.periodic;
         report.passes = report.passes.max(q.passes);
         report.sign_changes_last_pass += q.sign_changes_last_pass;
         report.activation_change_last_pass = report.activation_change_last_pass.max(q.activation_change_last_pass);
@@ -948,10 +971,10 @@ pub fn solve(
     cost: Cost,
     s: &SoSettings,
     ms: &MuscleSettings,
-    period_s: Option<f64>,
+    ends: impl Into<Ends>,
     tracked: &[TrackedChannel],
 ) -> Result<static_opt::SoResult> {
-    solve_detailed(geo, motion, dynamics, cost, (s, ms), period_s, tracked).map(|(so, _)| so)
+    solve_detailed(geo, motion, dynamics, cost, (s, ms), ends, tracked).map(|(so, _)| so)
 }
 
 /// [`solve`], also returning the main run's problems (one per [`Component`]) with clarabel's
@@ -962,9 +985,10 @@ pub fn solve_detailed(
     dynamics: &crate::dynamics::inverse::Dynamics,
     cost: Cost,
     (s, ms): (&SoSettings, &MuscleSettings),
-    period_s: Option<f64>,
+    ends: impl Into<Ends>,
     tracked: &[TrackedChannel],
 ) -> Result<(static_opt::SoResult, Vec<ProblemSnapshot>)> {
+    let ends: Ends = ends.into();
     s.validate()?;
     ms.validate()?;
     let inputs = inputs(geo, motion, dynamics);
@@ -989,7 +1013,8 @@ pub fn solve_detailed(
     }
     let times = CycleTimes {
         times: &motion.times,
-        period_s: period_s.filter(|_| s.periodic),
+        period_s: ends.period_s.filter(|_| s.periodic),
+        free_joints: &ends.free_joints,
     };
     let held = held_out_channels(s, tracked)?;
     let pass = |stretch: Option<&[Vec<(f64, f64)>]>, holdout_all: bool| {
@@ -1093,7 +1118,17 @@ impl Run<'_, '_> {
         let components = components(geo);
         let mut solvers: Vec<CycleSolver> = components
             .iter()
-            .map(|c| CycleSolver::new(&frames, c.clone(), self.times, cost, s, tracked))
+            .map(|c| {
+                let free = c
+                    .dofs
+                    .iter()
+                    .any(|&d| self.times.free_joints.contains(&geo.dofs[d].joint));
+                let times = CycleTimes {
+                    period_s: self.times.period_s.filter(|_| !free),
+                    ..*self.times
+                };
+                CycleSolver::new(&frames, c.clone(), &times, cost, s, tracked)
+            })
             .collect();
         let t0 = std::time::Instant::now();
         let parts = solve_parts(&mut solvers, self.held)?;

@@ -62,7 +62,8 @@ pub struct CycleReport {
     /// Independent problems solved side by side (one per leg).
     pub components: usize,
     pub intervals: usize,
-    /// The ends are tied (a stride with `periodic` on).
+    /// The ends are tied in every component (a stride with `periodic` on, and no leg whose
+    /// kinetics are masked at the first or last frame).
     pub periodic: bool,
     pub activation_time_constant_s: f64,
     pub deactivation_time_constant_s: f64,

@@ -8,8 +8,9 @@ use crate::muscle::{MuscleGeometry, MuscleSettings};
 /// What a whole-cycle solve needs besides the frames.
 #[derive(Debug, Clone, Default)]
 pub struct WholeCycle {
-    /// The stride's period (s); None for a stance (free ends).
-    pub period_s: Option<f64>,
+    /// The stride's period (s; None for a stance: free ends) and the joints a leg's problem
+    /// must not wrap across.
+    pub ends: super::cycle::Ends,
     /// EMG the EMG-informed mode tracks (empty: none mapped, or the mode off).
     pub tracked: Vec<super::cycle::TrackedChannel>,
 }
@@ -40,8 +41,22 @@ fn cycle_or_frames(
             ),
         ));
     }
-    let why = match super::cycle::solve(geo, motion, dynamics, cost, s, ms, whole.period_s, tracked) {
-        Ok(so) if so.frames.iter().all(|f| f.status.solved()) => return Ok(so),
+    let why = match super::cycle::solve(geo, motion, dynamics, cost, s, ms, whole.ends.clone(), tracked) {
+        Ok(so) if so.frames.iter().all(|f| f.status.solved()) => {
+            let wrapped = so.cycle.as_ref().is_some_and(|c| c.periodic);
+            if s.periodic && whole.ends.period_s.is_some() && !wrapped {
+                warnings.push(Warning::new(
+                    Stage::Optimization,
+                    Code::CycleEndsFree,
+                    format!(
+                        "whole-cycle solve ({}): {} ends left free, not periodic: at the cycle's first or last frame a foot in stance off the plates leaves the leg's moments without its ground reaction, which a wrap would tie to measured ones",
+                        cost.key(),
+                        free_legs(geo, &whole.ends.free_joints)
+                    ),
+                ));
+            }
+            return Ok(so);
+        }
         Ok(so) => format!(
             "clarabel found no solution of the whole cycle ({})",
             so.cycle
@@ -64,6 +79,21 @@ fn cycle_or_frames(
     let message = format!("{} frame by frame", cost.key().to_uppercase());
     let mut prog = |done: usize, total: usize| ctx.tick(Stage::Optimization, done, total, 10, &message);
     solve(geo, motion, dynamics, cost, s, ms, &mut prog)
+}
+
+/// The legs whose muscles' DOFs lie on `joints`: "the left leg's", "the right leg's" or
+/// "both legs'".
+fn free_legs(geo: &MuscleGeometry, joints: &[usize]) -> &'static str {
+    let on = |prefix: &str| {
+        geo.dofs
+            .iter()
+            .any(|d| joints.contains(&d.joint) && d.name.starts_with(prefix))
+    };
+    match (on("r_"), on("l_")) {
+        (true, true) => "both legs'",
+        (true, false) => "the right leg's",
+        _ => "the left leg's",
+    }
 }
 
 /// One cost's result with its run time.
