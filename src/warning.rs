@@ -87,9 +87,6 @@ pub enum Code {
     /// The whole-cycle solve did less than asked: no solution (the frames solved one by
     /// one), rigid tendons instead of compliant ones, or no EMG to track.
     CycleSolveFallback,
-    /// A leg's whole-cycle problem was not wrapped periodically: its kinetics at the cycle's
-    /// first or last frame are not physical (a foot in stance off the plates).
-    CycleEndsFree,
     /// A leg with muscles in stance off the force plates: its ground reaction is missing.
     UnmeasuredStance,
     /// Muscle volumes (and so F0) from a stature estimated from the legs: no height given.

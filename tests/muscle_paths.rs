@@ -527,14 +527,16 @@ fn a_leg_in_stance_off_the_plates_is_named() {
     );
 }
 
-/// The whole cycle of both legs on the Rajagopal trial: the left foot's late stance at the
-/// start of the right stride has no plate under it, so the left leg's problem keeps free
-/// ends (a periodic wrap tied its unmeasured 0 % to its measured 100 % and needed up to 62 N·m
-/// of left ankle reserve on both sides of the wrap); every reserve stays ≤ 1 N·m, a warning
-/// names the leg, and the right leg's problem is still wrapped (its answer is the right leg
-/// alone's).
+/// The whole cycle of both legs: only the stride's leg is wrapped periodically. On the
+/// Rajagopal trial the left foot's late stance at the start of the right stride has no plate
+/// under it and the left leg is in push-off at both heel strikes: wrapped, its unmeasured 0 %
+/// was tied to its measured 100 % and its ankle needed up to 62 N·m of reserve on both sides
+/// of the wrap; on subject01 its compliant tendons did not settle in 20 passes (2.4 N·m of
+/// reserve at the wrap). With free ends every reserve stays ≤ 1 N·m, subject01's tendons
+/// settle, and the right leg's answer is the right leg alone's.
 #[test]
-fn the_whole_cycle_leaves_free_the_ends_of_a_leg_off_the_plates() {
+fn the_whole_cycle_wraps_only_the_strides_own_leg() {
+    use gaitlab::warning::Code;
     let cycle = |s: &mut gaitlab::pipeline::Settings| {
         s.optimization.cost = gaitlab::optim::CostChoice::Sinmf;
         s.optimization.solve = gaitlab::settings::SolveMode::Cycle;
@@ -548,26 +550,11 @@ fn the_whole_cycle_leaves_free_the_ends_of_a_leg_off_the_plates() {
     let so = &both.optimization[0];
     let max = largest_reserve_nm(so);
     assert!(max <= 1.0, "largest reserve {max} N·m");
-    assert!(!so.cycle.as_ref().unwrap().periodic);
-    let w: Vec<&gaitlab::warning::Warning> = both
-        .warnings
-        .iter()
-        .filter(|w| w.code == gaitlab::warning::Code::CycleEndsFree)
-        .collect();
-    assert_eq!(w.len(), 1, "{:?}", both.warnings);
-    assert!(
-        w[0].message.contains("the left leg's ends left free"),
-        "{}",
-        w[0].message
-    );
+    let report = so.cycle.as_ref().unwrap();
+    assert_eq!(report.periodic_legs, ["right"]);
+    assert!(!report.periodic);
     let right = run_shared("opensim-rajagopal-walk.toml", cycle).unwrap();
-    assert!(right.optimization[0].cycle.as_ref().unwrap().periodic);
-    assert!(
-        !right
-            .warnings
-            .iter()
-            .any(|w| w.code == gaitlab::warning::Code::CycleEndsFree)
-    );
+    assert_eq!(right.optimization[0].cycle.as_ref().unwrap().periodic_legs, ["right"]);
     let mut worst: f64 = 0.0;
     for (fr, fb) in right.optimization[0].frames.iter().zip_eq(&so.frames) {
         for m in 0..43 {
@@ -575,6 +562,17 @@ fn the_whole_cycle_leaves_free_the_ends_of_a_leg_off_the_plates() {
         }
     }
     assert!(worst < 1e-4, "the right leg alone vs within both: {worst}");
+    let compliant = run_shared("opensim-subject01.toml", |s| {
+        both_legs(s);
+        cycle(s);
+        s.muscles.tendon = gaitlab::muscle::hill::Tendon::Compliant;
+    })
+    .unwrap();
+    let so = &compliant.optimization[0];
+    assert!(so.tendon.is_some_and(|t| t.converged), "{:?}", so.tendon);
+    assert!(!compliant.warnings.iter().any(|w| w.code == Code::TendonNotConverged));
+    let max = largest_reserve_nm(so);
+    assert!(max <= 1.0, "subject01, compliant: largest reserve {max} N·m");
 }
 
 /// `muscles = both` (and `left`): 86 muscles in one problem per frame, the left leg's columns suffixed

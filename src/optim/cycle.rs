@@ -75,9 +75,12 @@ pub struct CycleTimes<'a> {
 pub struct Ends {
     /// The stride's period (s) when its ends are periodic; None leaves them free.
     pub period_s: Option<f64>,
-    /// Model joints whose kinetics are not physical at the first or last frame (a foot in
-    /// stance off the plates): a leg crossing one keeps free ends, since the wrap would tie
-    /// moments that lack the foot's reaction to moments that have it.
+    /// Model joints of the legs that keep free ends. The pipeline frees the other leg than
+    /// the stride's foot's: a stride starts and ends at its foot's heel strikes, where that
+    /// leg's moments are small and slow, but the other leg is then in push-off, whose moments
+    /// change too fast for two consecutive steps to meet (on the Rajagopal trial its foot is
+    /// also off the plates at 0–14 %: wrapped, its ankle needed up to 62 N·m of reserve at the
+    /// wrap; subject01's compliant tendons did not settle).
     pub free_joints: Vec<usize>,
 }
 
@@ -705,6 +708,7 @@ impl<'a> CycleSolver<'a> {
             components: 1,
             intervals: self.intervals.len(),
             periodic: self.tie.is_some() || self.intervals.len() >= l.frames,
+            periodic_legs: Vec::new(),
             activation_time_constant_s: self.settings.activation_time_constant_s,
             deactivation_time_constant_s: self.settings.deactivation_time_constant_s,
             variables: l.n_var(),
@@ -877,6 +881,11 @@ fn solve_parts(solvers: &mut [CycleSolver], held_out: &[usize]) -> Result<Vec<Pa
     })
 }
 
+/// The leg of a DOF, by its name's side prefix (`r_`, `l_`).
+fn leg_of(dof: &crate::muscle::geometry::LegDof) -> &'static str {
+    if dof.name.starts_with("l_") { "left" } else { "right" }
+}
+
 /// The components' answers as one: every frame with its full activations and reserves
 /// (forces, joint reactions and the equations-of-motion residual), the excitations and the
 /// reports combined (sums of sizes and iterations, the worst status and residuals).
@@ -904,6 +913,12 @@ fn merged(
         }
     }
     let mut report = parts[0].report.clone();
+    report.periodic_legs = components
+        .iter()
+        .zip(&parts)
+        .filter(|(_, p)| p.report.periodic)
+        .filter_map(|(c, _)| c.dofs.first().map(|&d| leg_of(&geo.dofs[d]).to_string()))
+        .collect();
     for p in &parts[1..] {
         let q = &p.report;
         report.components += 1;

@@ -62,9 +62,11 @@ pub struct CycleReport {
     /// Independent problems solved side by side (one per leg).
     pub components: usize,
     pub intervals: usize,
-    /// The ends are tied in every component (a stride with `periodic` on, and no leg whose
-    /// kinetics are masked at the first or last frame).
+    /// The ends are tied in every component (a stride with `periodic` on, and no leg left
+    /// free: see [`super::cycle::Ends::free_joints`]).
     pub periodic: bool,
+    /// The legs whose ends are tied ("right", "left").
+    pub periodic_legs: Vec<String>,
     pub activation_time_constant_s: f64,
     pub deactivation_time_constant_s: f64,
     pub variables: usize,

@@ -42,21 +42,7 @@ fn cycle_or_frames(
         ));
     }
     let why = match super::cycle::solve(geo, motion, dynamics, cost, s, ms, whole.ends.clone(), tracked) {
-        Ok(so) if so.frames.iter().all(|f| f.status.solved()) => {
-            let wrapped = so.cycle.as_ref().is_some_and(|c| c.periodic);
-            if s.periodic && whole.ends.period_s.is_some() && !wrapped {
-                warnings.push(Warning::new(
-                    Stage::Optimization,
-                    Code::CycleEndsFree,
-                    format!(
-                        "whole-cycle solve ({}): {} ends left free, not periodic: at the cycle's first or last frame a foot in stance off the plates leaves the leg's moments without its ground reaction, which a wrap would tie to measured ones",
-                        cost.key(),
-                        free_legs(geo, &whole.ends.free_joints)
-                    ),
-                ));
-            }
-            return Ok(so);
-        }
+        Ok(so) if so.frames.iter().all(|f| f.status.solved()) => return Ok(so),
         Ok(so) => format!(
             "clarabel found no solution of the whole cycle ({})",
             so.cycle
@@ -79,21 +65,6 @@ fn cycle_or_frames(
     let message = format!("{} frame by frame", cost.key().to_uppercase());
     let mut prog = |done: usize, total: usize| ctx.tick(Stage::Optimization, done, total, 10, &message);
     solve(geo, motion, dynamics, cost, s, ms, &mut prog)
-}
-
-/// The legs whose muscles' DOFs lie on `joints`: "the left leg's", "the right leg's" or
-/// "both legs'".
-fn free_legs(geo: &MuscleGeometry, joints: &[usize]) -> &'static str {
-    let on = |prefix: &str| {
-        geo.dofs
-            .iter()
-            .any(|d| joints.contains(&d.joint) && d.name.starts_with(prefix))
-    };
-    match (on("r_"), on("l_")) {
-        (true, true) => "both legs'",
-        (true, false) => "the right leg's",
-        _ => "the left leg's",
-    }
 }
 
 /// One cost's result with its run time.

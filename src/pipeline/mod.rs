@@ -214,11 +214,9 @@ fn cycles_of(
     results: &Results,
     settings: &Settings,
 ) -> Vec<crate::cycles::CycleRun> {
-    let stride_muscles =
-        |c: &crate::signal::cycles::GaitCycle,
-         m: &Motion,
-         d: &crate::dynamics::inverse::Dynamics,
-         mask: &crate::dynamics::consistency::KineticsMask| { stride_activations(c, (m, d, mask), settings) };
+    let stride_muscles = |c: &crate::signal::cycles::GaitCycle, m: &Motion, d: &crate::dynamics::inverse::Dynamics| {
+        stride_activations(c, m, d, settings)
+    };
     match (results.protocol.as_ref(), results.motion.as_ref()) {
         (Some(proto), Some(m)) => crate::cycles::analyse(
             ctx,
@@ -696,15 +694,18 @@ pub fn optimize_in(ctx: &Context, results: &mut Results, settings: &Settings) ->
         "muscles",
         ms_since(t0),
     );
+    let stride = results.prepared.cycle.as_ref().filter(|c| !c.is_stance());
+    // The other leg than the stride's foot's keeps free ends (see `Ends::free_joints`).
+    let named = &motion.calibrated.model.tables.named;
+    let other_leg = match stride.map(|c| c.foot) {
+        Some(crate::trial::Side::Right) => vec![named.l_hip, named.l_knee, named.l_ankle],
+        Some(crate::trial::Side::Left) => vec![named.r_hip, named.r_knee, named.r_ankle],
+        None => Vec::new(),
+    };
     let whole = crate::optim::stage::WholeCycle {
         ends: crate::optim::cycle::Ends {
-            period_s: results
-                .prepared
-                .cycle
-                .as_ref()
-                .filter(|c| !c.is_stance())
-                .map(|c| c.end_s - c.start_s),
-            free_joints: joints_masked_at_ends(&results.kinetics_mask, motion.times.len()),
+            period_s: stride.map(|c| c.end_s - c.start_s),
+            free_joints: other_leg,
         },
         tracked: tracked_emg(results.emg.as_ref(), &geo, &motion.times, &settings.optimization),
     };
@@ -831,27 +832,14 @@ fn unmeasured_stance_warnings(prepared: &Prepared, motion: &Motion, legs: crate:
     out
 }
 
-/// The model joints whose kinetics are masked at the first or last of `frames` analysed
-/// frames: a whole-cycle solve keeps free ends for a leg that crosses one.
-fn joints_masked_at_ends(mask: &crate::dynamics::consistency::KineticsMask, frames: usize) -> Vec<usize> {
-    let ends = [0, frames.saturating_sub(1)];
-    let joints = mask.joints.iter().map(Vec::len).max().unwrap_or(0);
-    (0..joints)
-        .filter(|&ji| ends.iter().any(|&n| mask.joint(n, ji)))
-        .collect()
-}
-
 /// The muscles of one stride with kinetics (every cycle's `activations` table): its foot's
 /// leg, scaled and solved with the run's settings and first cost, frame by frame or over the
 /// whole cycle as `optimization.solve` says (without EMG tracking: the EMG envelopes are the
 /// analysed cycle's). Columns are the muscle keys with their side (`soleus_r`, `soleus_l`).
 fn stride_activations(
     cycle: &crate::signal::cycles::GaitCycle,
-    (motion, dynamics, mask): (
-        &Motion,
-        &crate::dynamics::inverse::Dynamics,
-        &crate::dynamics::consistency::KineticsMask,
-    ),
+    motion: &Motion,
+    dynamics: &crate::dynamics::inverse::Dynamics,
     settings: &Settings,
 ) -> std::result::Result<(Vec<String>, Vec<Vec<f64>>), String> {
     use crate::muscle::hill::Legs;
@@ -871,11 +859,8 @@ fn stride_activations(
             emg_holdout: crate::settings::EmgHoldout::None,
             ..settings.optimization
         };
-        let ends = crate::optim::cycle::Ends {
-            period_s: Some((cycle.end_s - cycle.start_s).max(0.0)),
-            free_joints: joints_masked_at_ends(mask, motion.times.len()),
-        };
-        crate::optim::cycle::solve(&geo, motion, dynamics, cost, &s, &ms, ends, &[])
+        let period = (cycle.end_s - cycle.start_s).max(0.0);
+        crate::optim::cycle::solve(&geo, motion, dynamics, cost, &s, &ms, Some(period), &[])
     } else {
         crate::optim::static_opt::solve(
             &geo,
