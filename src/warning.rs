@@ -87,6 +87,9 @@ pub enum Code {
     /// The whole-cycle solve did less than asked: no solution (the frames solved one by
     /// one), rigid tendons instead of compliant ones, or no EMG to track.
     CycleSolveFallback,
+    /// The whole-cycle passes (excitation cost, EMG tracking) stopped at their limit with
+    /// the rate signs still changing: the last pass is reported.
+    CycleNotSettled,
     /// A leg with muscles in stance off the force plates: its ground reaction is missing.
     UnmeasuredStance,
     /// Muscle volumes (and so F0) from a stature estimated from the legs: no height given.

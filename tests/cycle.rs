@@ -186,6 +186,12 @@ fn whole_cycle_solutions_satisfy_kkt_equations_of_motion_and_activation_dynamics
         let report = so.cycle.as_ref().unwrap();
         assert!(report.periodic, "{what}: the demo's stride closes on itself");
         assert_eq!(report.intervals, m.frames.len(), "{what}: n − 1 intervals and the wrap");
+        // The excitation cost's passes (rate signs re-read) end on a stopping rule.
+        assert!(
+            report.settled,
+            "{what}: {} passes, {} sign changes",
+            report.passes, report.sign_changes_last_pass
+        );
         for (n, f) in so.frames.iter().enumerate() {
             assert!(
                 matches!(f.status, SoStatus::Solved | SoStatus::SolvedWithReserves),

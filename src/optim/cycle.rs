@@ -39,8 +39,14 @@ use crate::settings::CostVariable;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 
-/// Solves at most while the rate signs settle (excitation cost, EMG tracking).
-pub const TRACKING_PASSES: usize = 4;
+/// Solves at most while the rate signs settle (excitation cost, EMG tracking): the
+/// excitation cost on the Rajagopal stride settles in 6 (each sign re-read at most
+/// [`FLIPS_BEFORE_FROZEN`] times), the EMG-informed mode in 2–3; a run that reaches the
+/// limit unsettled warns.
+pub const TRACKING_PASSES: usize = 12;
+
+/// Sign changes of one interval's rate after which its sign is kept (see `update_signs`).
+const FLIPS_BEFORE_FROZEN: u8 = 2;
 
 /// The passes stop once no activation moved more than this between two of them …
 pub const ACTIVATION_SETTLED: f64 = 0.01;
@@ -314,6 +320,8 @@ pub(crate) struct CycleSolver<'a> {
     pairs: Vec<(usize, usize)>,
     /// Rate sign per (interval, local muscle): true while activating (τ_act).
     rising: Vec<bool>,
+    /// Per (interval, local muscle): how often its rate sign changed between passes.
+    flips: Vec<u8>,
     solver: Option<DefaultSolver<f64>>,
     snapshot: Option<ProblemSnapshot>,
 }
@@ -361,7 +369,7 @@ impl<'a> CycleSolver<'a> {
             channels: tracked.len(),
         };
         // First guess of the rate signs: a tracked muscle's envelope's slope, else rising.
-        let rising = intervals
+        let rising: Vec<bool> = intervals
             .iter()
             .flat_map(|iv| {
                 let pairs = &pairs;
@@ -384,6 +392,7 @@ impl<'a> CycleSolver<'a> {
             layout,
             tracked,
             pairs,
+            flips: vec![0; rising.len()],
             rising,
             solver: None,
             snapshot: None,
@@ -655,6 +664,7 @@ impl<'a> CycleSolver<'a> {
         let (mut report, mut iterations, mut passes, mut changes) = (None, 0, 0, 0);
         let mut previous: Option<(Vec<f64>, f64)> = None;
         let mut activation_change = 0.0;
+        let mut settled = !self.layout.signs;
         for _ in 0..passes_max {
             let (r, it) = self.solve_once(held_out)?;
             iterations += it;
@@ -682,6 +692,7 @@ impl<'a> CycleSolver<'a> {
                 .map_or(f64::INFINITY, |(_, c)| (c - cost) / cost.abs().max(1e-12));
             activation_change = moved;
             if changes == 0 || moved < ACTIVATION_SETTLED || fell.abs() < OBJECTIVE_SETTLED {
+                settled = true;
                 break;
             }
             previous = Some((x, cost));
@@ -709,6 +720,7 @@ impl<'a> CycleSolver<'a> {
             intervals: self.intervals.len(),
             periodic: self.tie.is_some() || self.intervals.len() >= l.frames,
             periodic_legs: Vec::new(),
+            settled,
             activation_time_constant_s: self.settings.activation_time_constant_s,
             deactivation_time_constant_s: self.settings.deactivation_time_constant_s,
             variables: l.n_var(),
@@ -750,9 +762,13 @@ impl<'a> CycleSolver<'a> {
                     continue;
                 }
                 let rising = rate > 0.0;
-                let slot = &mut self.rising[i * l.nm + m];
-                if *slot != rising {
-                    *slot = rising;
+                let k = i * l.nm + m;
+                // A sign that has gone back and forth stays: the rate there is about zero,
+                // where either τ gives nearly the same excitation, and re-reading it only
+                // makes the passes oscillate.
+                if self.rising[k] != rising && self.flips[k] < FLIPS_BEFORE_FROZEN {
+                    self.rising[k] = rising;
+                    self.flips[k] += 1;
                     changed += 1;
                 }
             }
@@ -926,6 +942,7 @@ fn merged(
         report.constraints += q.constraints;
         report.iterations += q.iterations;
         report.periodic &= q.periodic;
+        report.settled &= q.settled;
         report.passes = report.passes.max(q.passes);
         report.sign_changes_last_pass += q.sign_changes_last_pass;
         report.activation_change_last_pass = report.activation_change_last_pass.max(q.activation_change_last_pass);

@@ -76,6 +76,9 @@ pub struct CycleReport {
     pub kkt: KktResidual,
     /// Solves of the EMG-informed problem (1 without EMG).
     pub passes: usize,
+    /// The passes met a stopping rule (no rate sign changed, the activations or the cost
+    /// settled); false when they stopped at `cycle::TRACKING_PASSES`. True with one pass.
+    pub settled: bool,
     /// Rate signs that changed after the last pass (0: settled).
     pub sign_changes_last_pass: usize,
     /// Largest activation change between the last two passes (0 with one pass).

@@ -42,7 +42,22 @@ fn cycle_or_frames(
         ));
     }
     let why = match super::cycle::solve(geo, motion, dynamics, cost, s, ms, whole.ends.clone(), tracked) {
-        Ok(so) if so.frames.iter().all(|f| f.status.solved()) => return Ok(so),
+        Ok(so) if so.frames.iter().all(|f| f.status.solved()) => {
+            if let Some(c) = so.cycle.as_ref().filter(|c| !c.settled) {
+                warnings.push(Warning::new(
+                    Stage::Optimization,
+                    Code::CycleNotSettled,
+                    format!(
+                        "whole-cycle solve ({}): the rate signs did not settle in {} passes ({} changed after the last, activations moving by up to {:.3}); the last pass is reported",
+                        cost.key(),
+                        c.passes,
+                        c.sign_changes_last_pass,
+                        c.activation_change_last_pass
+                    ),
+                ));
+            }
+            return Ok(so);
+        }
         Ok(so) => format!(
             "clarabel found no solution of the whole cycle ({})",
             so.cycle
