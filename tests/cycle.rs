@@ -257,6 +257,94 @@ fn instantaneous_activation_gives_the_frame_by_frame_solution() {
     }
 }
 
+/// `Ends::masked`: a frame whose leg's kinetics step (a marker jump) is decoupled from its
+/// neighbours — with either cost variable its activations are the frame-by-frame static
+/// optimization's of that frame and its excitation is its activation — while the frames
+/// around it keep their activation dynamics, and the report counts it.
+#[test]
+fn a_masked_frame_is_solved_on_its_own() {
+    let r = demo();
+    let (geo, m, d) = parts(r);
+    let ms = gaitlab::muscle::MuscleSettings::default();
+    let n = m.frames.len();
+    let k = n / 2;
+    let joints = m.calibrated.model.tables.joints.len();
+    let mut masked = vec![vec![false; joints]; n];
+    masked[k] = vec![true; joints];
+    for variable in [CostVariable::Activation, CostVariable::Excitation] {
+        let s = SoSettings {
+            solve: SolveMode::Cycle,
+            cost_variable: variable,
+            ..Default::default()
+        };
+        let ends = cycle::Ends {
+            period_s: period_s(r),
+            free_joints: Vec::new(),
+            masked: masked.clone(),
+        };
+        let so = cycle::solve(geo, m, d, Cost::Sinmf, &s, &ms, ends, &[]).unwrap();
+        let frames = static_opt::solve(geo, m, d, Cost::Sinmf, &s, &ms, &mut |_, _| true).unwrap();
+        let report = so.cycle.as_ref().unwrap();
+        assert_eq!(report.decoupled_frames, 1);
+        assert!(report.periodic, "{variable:?}: the wrap does not touch frame {k}");
+        let worst = largest_activation_difference(&frames.frames[k..=k], &so.frames[k..=k]);
+        assert!(
+            worst < 2e-3,
+            "{variable:?}: frame {k} differs from its own static optimization by {worst}"
+        );
+        let coupled = largest_activation_difference(&frames.frames[k - 2..=k - 1], &so.frames[k - 2..=k - 1]);
+        assert!(
+            coupled > 2e-3,
+            "{variable:?}: its neighbours look decoupled too ({coupled})"
+        );
+        let e = so.excitations.as_ref().unwrap();
+        for (x, y) in e[k].iter().zip(&so.frames[k].activations) {
+            assert!((x - y.clamp(0.0, 1.0)).abs() < 1e-12);
+        }
+        // The intervals that do not touch frame k keep the activation-dynamics bounds.
+        let a: Vec<Vec<f64>> = so.frames.iter().map(|f| f.activations.clone()).collect();
+        assert_activation_dynamics(&m.times[..k], &a[..k], &e[..k], &s, "before the masked frame");
+    }
+}
+
+/// On a capture with a marker jump (the OpenSim walking2 C3D: LTH1, LLFC, LMFC jump at 2.464 s)
+/// the whole-cycle solve of both legs confines the reserves the jump's frames need to them
+/// and the few frames beside them, as frame by frame (without the decoupling they reach the
+/// stride's first frame, 1.4 N·m; before the legs' free ends too, 64 frames over 0–27 % and
+/// 84–100 % of the stride, against frame by frame's 6).
+#[test]
+fn a_marker_jump_does_not_spread_reserves_over_the_cycle() {
+    let Some(shared) = common::shared_trials() else { return };
+    let p = shared.join("c3d-opensim-walking2/walking2.c3d");
+    let src = gaitlab::trial::TrialSource::resolve(&p).unwrap();
+    let t = gaitlab::session::open(&src, &Default::default(), None, false).unwrap();
+    let mut st = gaitlab::pipeline::Settings::for_trial(&t).unwrap();
+    st.muscles.legs = gaitlab::muscle::hill::Legs::Both;
+    st.optimization.solve = SolveMode::Cycle;
+    let r = gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &st).unwrap();
+    let m = r.motion.as_ref().unwrap();
+    let jump: Vec<usize> = (0..m.times.len())
+        .filter(|&n| {
+            r.kinetics_mask.runs.iter().any(|run| {
+                run.reason == gaitlab::dynamics::consistency::MaskReason::MarkerJump
+                    && (run.start_s - 1e-9..=run.end_s + 1e-9).contains(&m.times[n])
+            })
+        })
+        .collect();
+    assert!(!jump.is_empty(), "the jump is masked");
+    let so = &r.optimization[0];
+    for (n, f) in so.frames.iter().enumerate() {
+        let largest = f.reserve_nm.iter().fold(0.0_f64, |a, x| a.max(x.abs()));
+        let near = jump.iter().any(|&j| j.abs_diff(n) <= 6);
+        assert!(
+            near || largest <= 1.0,
+            "frame {n} ({:.3} s): reserve {largest} N·m",
+            m.times[n]
+        );
+    }
+    assert!(so.cycle.as_ref().unwrap().decoupled_frames >= jump.len());
+}
+
 /// Compliant tendons over the whole cycle: static optimization's fixed point with a
 /// whole-cycle solve per pass. It converges, keeps the equations of motion and the
 /// activation-dynamics bounds, stretches the loaded tendons (shorter fibres than rigid), and
@@ -402,6 +490,7 @@ fn a_leg_on_free_joints_keeps_free_ends_and_the_other_leg_its_wrap() {
     let ends = cycle::Ends {
         period_s: period_s(&r),
         free_joints: left_joints,
+        masked: Vec::new(),
     };
     let freed = cycle::solve(geo, m, d, Cost::Sinmf, &s, &ms, ends, &[]).unwrap();
     assert!(wrapped.cycle.as_ref().unwrap().periodic);

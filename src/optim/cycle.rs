@@ -74,6 +74,8 @@ pub struct CycleTimes<'a> {
     pub period_s: Option<f64>,
     /// Model joints a leg's problem must not wrap across (see [`Ends::free_joints`]).
     pub free_joints: &'a [usize],
+    /// Per frame, per model joint: kinetics not physical (see [`Ends::masked`]).
+    pub masked: &'a [Vec<bool>],
 }
 
 /// How a cycle's ends meet.
@@ -86,15 +88,24 @@ pub struct Ends {
     /// leg's moments are small and slow, but the other leg is then in push-off, whose moments
     /// change too fast for two consecutive steps to meet (on the Rajagopal trial its foot is
     /// also off the plates at 0–14 %: wrapped, its ankle needed up to 62 N·m of reserve at the
-    /// wrap; subject01's compliant tendons did not settle).
+    /// wrap; subject01's compliant tendons did not settle). It also frees a leg whose
+    /// kinetics are masked at the first or last frame (the stride's foot landing off the
+    /// plates).
     pub free_joints: Vec<usize>,
+    /// Per frame, per model joint: the kinetics step there, not physical (the pipeline gives
+    /// the frames of a marker jump). A leg's frame whose joints are masked is decoupled from
+    /// its neighbours (no activation dynamics into or out of it, solved as a frame of its
+    /// own), so that its moments, which may need what no muscle gives, do not spread reserves
+    /// over the frames around it (walking2's jump: 64 frames with reserves instead of the
+    /// frames' 6). Empty: none.
+    pub masked: Vec<Vec<bool>>,
 }
 
 impl From<Option<f64>> for Ends {
     fn from(period_s: Option<f64>) -> Ends {
         Ends {
             period_s,
-            free_joints: Vec::new(),
+            ..Ends::default()
         }
     }
 }
@@ -322,6 +333,9 @@ pub(crate) struct CycleSolver<'a> {
     rising: Vec<bool>,
     /// Per (interval, local muscle): how often its rate sign changed between passes.
     flips: Vec<u8>,
+    /// Frames no interval touches (decoupled): their cost is the activation's, whatever
+    /// `cost_variable` says, and their excitation their activation.
+    isolated: Vec<bool>,
     solver: Option<DefaultSolver<f64>>,
     snapshot: Option<ProblemSnapshot>,
 }
@@ -340,12 +354,25 @@ impl<'a> CycleSolver<'a> {
     fn new(
         frames: &'a [FrameProblem],
         component: Component,
-        times: &CycleTimes,
+        (times, decoupled): (&CycleTimes, &[bool]),
         cost: Cost,
         s: &SoSettings,
         tracked: &'a [TrackedChannel],
     ) -> CycleSolver<'a> {
-        let (intervals, tie) = intervals(times);
+        let (mut intervals, mut tie) = intervals(times);
+        // A decoupled frame keeps no interval (see `Ends::masked`).
+        let off = |n: usize| decoupled.get(n).copied().unwrap_or(false);
+        intervals.retain(|iv| !off(iv.from) && !off(iv.to));
+        tie = tie.filter(|&(a, b)| !off(a) && !off(b));
+        let mut isolated = vec![true; frames.len()];
+        for iv in &intervals {
+            isolated[iv.from] = false;
+            isolated[iv.to] = false;
+        }
+        if let Some((a, b)) = tie {
+            isolated[a] = false;
+            isolated[b] = false;
+        }
         let pairs: Vec<(usize, usize)> = tracked
             .iter()
             .enumerate()
@@ -394,6 +421,7 @@ impl<'a> CycleSolver<'a> {
             pairs,
             flips: vec![0; rising.len()],
             rising,
+            isolated,
             solver: None,
             snapshot: None,
         }
@@ -422,7 +450,7 @@ impl<'a> CycleSolver<'a> {
         for (n, fp) in self.frames.iter().enumerate() {
             for m in 0..l.nm {
                 let v = match self.cost {
-                    Cost::Sinmf if !excitation_cost => {
+                    Cost::Sinmf if !excitation_cost || self.isolated[n] => {
                         let k = sinmf_weight(s, &fp.h, self.component.muscles[m]);
                         2.0 * k * k + 2.0 * eps
                     }
@@ -718,7 +746,8 @@ impl<'a> CycleSolver<'a> {
             frames: l.frames,
             components: 1,
             intervals: self.intervals.len(),
-            periodic: self.tie.is_some() || self.intervals.len() >= l.frames,
+            periodic: self.tie.is_some() || self.intervals.iter().any(|iv| iv.to <= iv.from),
+            decoupled_frames: self.isolated.iter().filter(|&&i| i).count(),
             periodic_legs: Vec::new(),
             settled,
             activation_time_constant_s: self.settings.activation_time_constant_s,
@@ -809,6 +838,20 @@ fn excitations(
         .map(|(row, c)| {
             row.into_iter()
                 .map(|v| if c > 0 { v / c as f64 } else { f64::NAN })
+                .collect::<Vec<f64>>()
+        })
+        .enumerate()
+        .map(|(n, row)| {
+            // A frame no interval touches: no dynamics, its excitation is its activation.
+            row.into_iter()
+                .enumerate()
+                .map(|(m, v)| {
+                    if v.is_nan() {
+                        activation(n, m).clamp(0.0, 1.0)
+                    } else {
+                        v
+                    }
+                })
                 .collect()
         })
         .collect()
@@ -943,6 +986,7 @@ fn merged(
         report.iterations += q.iterations;
         report.periodic &= q.periodic;
         report.settled &= q.settled;
+        report.decoupled_frames += q.decoupled_frames;
         report.passes = report.passes.max(q.passes);
         report.sign_changes_last_pass += q.sign_changes_last_pass;
         report.activation_change_last_pass = report.activation_change_last_pass.max(q.activation_change_last_pass);
@@ -1047,6 +1091,7 @@ pub fn solve_detailed(
         times: &motion.times,
         period_s: ends.period_s.filter(|_| s.periodic),
         free_joints: &ends.free_joints,
+        masked: &ends.masked,
     };
     let held = held_out_channels(s, tracked)?;
     let pass = |stretch: Option<&[Vec<(f64, f64)>]>, holdout_all: bool| {
@@ -1159,7 +1204,16 @@ impl Run<'_, '_> {
                     period_s: self.times.period_s.filter(|_| !free),
                     ..*self.times
                 };
-                CycleSolver::new(&frames, c.clone(), &times, cost, s, tracked)
+                let decoupled: Vec<bool> = (0..frames.len())
+                    .map(|n| {
+                        self.times.masked.get(n).is_some_and(|row| {
+                            c.dofs
+                                .iter()
+                                .any(|&d| row.get(geo.dofs[d].joint).copied().unwrap_or(false))
+                        })
+                    })
+                    .collect();
+                CycleSolver::new(&frames, c.clone(), (&times, &decoupled), cost, s, tracked)
             })
             .collect();
         let t0 = std::time::Instant::now();

@@ -67,6 +67,9 @@ pub struct CycleReport {
     pub periodic: bool,
     /// The legs whose ends are tied ("right", "left").
     pub periodic_legs: Vec<String>,
+    /// Frames solved on their own, without activation dynamics to their neighbours, because
+    /// their leg's kinetics are masked there (summed over the legs; see `cycle::Ends::masked`).
+    pub decoupled_frames: usize,
     pub activation_time_constant_s: f64,
     pub deactivation_time_constant_s: f64,
     pub variables: usize,

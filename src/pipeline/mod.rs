@@ -705,7 +705,11 @@ pub fn optimize_in(ctx: &Context, results: &mut Results, settings: &Settings) ->
     let whole = crate::optim::stage::WholeCycle {
         ends: crate::optim::cycle::Ends {
             period_s: stride.map(|c| c.end_s - c.start_s),
-            free_joints: other_leg,
+            free_joints: other_leg
+                .into_iter()
+                .chain(joints_masked_at_ends(&results.kinetics_mask, motion.times.len()))
+                .collect(),
+            masked: jump_masked(&results.kinetics_mask, &motion.times),
         },
         tracked: tracked_emg(results.emg.as_ref(), &geo, &motion.times, &settings.optimization),
     };
@@ -830,6 +834,40 @@ fn unmeasured_stance_warnings(prepared: &Prepared, motion: &Motion, legs: crate:
         ));
     }
     out
+}
+
+/// The model joints whose kinetics are masked at the first or last of `frames` analysed
+/// frames (a foot landing off the plates at the stride's end): a whole-cycle solve keeps
+/// free ends for a leg that crosses one, since the wrap would tie its moments there, which
+/// lack the reaction, to measured ones (walking2: 13–16 N·m of hip reserve at the wrap).
+fn joints_masked_at_ends(mask: &crate::dynamics::consistency::KineticsMask, frames: usize) -> Vec<usize> {
+    let ends = [0, frames.saturating_sub(1)];
+    let joints = mask.joints.iter().map(Vec::len).max().unwrap_or(0);
+    (0..joints)
+        .filter(|&ji| ends.iter().any(|&n| mask.joint(n, ji)))
+        .collect()
+}
+
+/// The kinetics mask of the frames inside a marker jump (the kinematics step there), all
+/// false elsewhere: a whole-cycle solve decouples those frames (`cycle::Ends::masked`). A
+/// foot in stance off the plates is not among them: its leg's moments lack the reaction
+/// but do not step, so the activation dynamics may run through them.
+fn jump_masked(mask: &crate::dynamics::consistency::KineticsMask, times: &[f64]) -> Vec<Vec<bool>> {
+    use crate::dynamics::consistency::MaskReason;
+    let jumps: Vec<(f64, f64)> = mask
+        .runs
+        .iter()
+        .filter(|r| r.reason == MaskReason::MarkerJump)
+        .map(|r| (r.start_s, r.end_s))
+        .collect();
+    mask.joints
+        .iter()
+        .zip(times)
+        .map(|(row, &t)| {
+            let inside = jumps.iter().any(|&(a, b)| t >= a - 1e-9 && t <= b + 1e-9);
+            row.iter().map(|&m| m && inside).collect()
+        })
+        .collect()
 }
 
 /// The muscles of one stride with kinetics (every cycle's `activations` table): its foot's
