@@ -18,6 +18,16 @@ fn demo() -> &'static Results {
     R.get_or_init(common::demo_without_optimization)
 }
 
+/// The demo analysed with both legs' muscles, without optimization.
+fn demo_both_legs() -> &'static Results {
+    static R: OnceLock<Results> = OnceLock::new();
+    R.get_or_init(|| {
+        let mut st = common::demo_settings(gaitlab::optim::CostChoice::None);
+        st.muscles.legs = gaitlab::muscle::hill::Legs::Both;
+        gaitlab::pipeline::run(&common::demo_trial(), &st, None, &Default::default()).unwrap()
+    })
+}
+
 /// The muscle geometry, motion and dynamics of analysed results.
 fn parts(
     r: &Results,
@@ -417,10 +427,8 @@ fn compliant_tendons_over_the_whole_cycle_converge_to_the_frames_fixed_point() {
 /// same answer for the right leg as the right leg alone.
 #[test]
 fn both_legs_split_into_one_problem_per_leg() {
-    let mut st = common::demo_settings(gaitlab::optim::CostChoice::None);
-    st.muscles.legs = gaitlab::muscle::hill::Legs::Both;
-    let r = gaitlab::pipeline::run(&common::demo_trial(), &st, None, &Default::default()).unwrap();
-    let (geo, m, d) = parts(&r);
+    let r = demo_both_legs();
+    let (geo, m, d) = parts(r);
     let parts = cycle::components(geo);
     assert_eq!(parts.len(), 2);
     for p in &parts {
@@ -438,7 +446,7 @@ fn both_legs_split_into_one_problem_per_leg() {
         ..Default::default()
     };
     let ms = gaitlab::muscle::MuscleSettings::default();
-    let (both, problems) = cycle::solve_detailed(geo, m, d, Cost::Sinmf, (&s, &ms), period_s(&r), &[]).unwrap();
+    let (both, problems) = cycle::solve_detailed(geo, m, d, Cost::Sinmf, (&s, &ms), period_s(r), &[]).unwrap();
     assert_eq!(problems.len(), 2);
     for p in &problems {
         assert_kkt(p, "both legs");
@@ -471,16 +479,14 @@ fn both_legs_split_into_one_problem_per_leg() {
 /// wrap change, the report is no longer periodic) while the other leg keeps its wrapped answer.
 #[test]
 fn a_leg_on_free_joints_keeps_free_ends_and_the_other_leg_its_wrap() {
-    let mut st = common::demo_settings(gaitlab::optim::CostChoice::None);
-    st.muscles.legs = gaitlab::muscle::hill::Legs::Both;
-    let r = gaitlab::pipeline::run(&common::demo_trial(), &st, None, &Default::default()).unwrap();
-    let (geo, m, d) = parts(&r);
+    let r = demo_both_legs();
+    let (geo, m, d) = parts(r);
     let s = SoSettings {
         solve: SolveMode::Cycle,
         ..Default::default()
     };
     let ms = gaitlab::muscle::MuscleSettings::default();
-    let wrapped = cycle::solve(geo, m, d, Cost::Sinmf, &s, &ms, period_s(&r), &[]).unwrap();
+    let wrapped = cycle::solve(geo, m, d, Cost::Sinmf, &s, &ms, period_s(r), &[]).unwrap();
     let left_joints: Vec<usize> = geo
         .dofs
         .iter()
@@ -488,7 +494,7 @@ fn a_leg_on_free_joints_keeps_free_ends_and_the_other_leg_its_wrap() {
         .map(|k| k.joint)
         .collect();
     let ends = cycle::Ends {
-        period_s: period_s(&r),
+        period_s: period_s(r),
         free_joints: left_joints,
         masked: Vec::new(),
     };

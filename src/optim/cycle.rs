@@ -807,7 +807,8 @@ impl<'a> CycleSolver<'a> {
 }
 
 /// Excitation per frame and muscle: per interval e = ā + τ ȧ (τ by the sign of ȧ), averaged
-/// over the intervals that touch the frame, within [0, 1].
+/// over the intervals that touch the frame, within [0, 1]; a frame none touches, its
+/// activation.
 fn excitations(
     intervals: &[Interval],
     frames: usize,
@@ -835,21 +836,16 @@ fn excitations(
     }
     sum.into_iter()
         .zip(count)
-        .map(|(row, c)| {
-            row.into_iter()
-                .map(|v| if c > 0 { v / c as f64 } else { f64::NAN })
-                .collect::<Vec<f64>>()
-        })
         .enumerate()
-        .map(|(n, row)| {
-            // A frame no interval touches: no dynamics, its excitation is its activation.
+        .map(|(n, (row, c))| {
             row.into_iter()
                 .enumerate()
+                // A frame no interval touches: no dynamics, its excitation is its activation.
                 .map(|(m, v)| {
-                    if v.is_nan() {
-                        activation(n, m).clamp(0.0, 1.0)
+                    if c > 0 {
+                        v / c as f64
                     } else {
-                        v
+                        activation(n, m).clamp(0.0, 1.0)
                     }
                 })
                 .collect()
