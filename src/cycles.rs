@@ -306,9 +306,16 @@ pub struct CycleInputs<'a> {
     pub muscles: Option<&'a MuscleCurves<'a>>,
 }
 
-/// What [`CycleInputs::muscles`] computes for a cycle from its motion and dynamics.
-pub type MuscleCurves<'a> =
-    dyn Fn(&GaitCycle, &Motion, &Dynamics) -> std::result::Result<(Vec<String>, Vec<Vec<f64>>), String> + Sync + 'a;
+/// What [`CycleInputs::muscles`] computes for a cycle from its motion, dynamics and the
+/// kinetics mask of its frames.
+pub type MuscleCurves<'a> = dyn Fn(
+        &GaitCycle,
+        &Motion,
+        &Dynamics,
+        &crate::dynamics::consistency::KineticsMask,
+    ) -> std::result::Result<(Vec<String>, Vec<Vec<f64>>), String>
+    + Sync
+    + 'a;
 
 /// Analyse every cycle of `inputs.prepared.cycles`, on up to `ctx.threads` threads.
 pub fn analyse(ctx: &Context, inputs: &CycleInputs) -> Vec<CycleRun> {
@@ -440,8 +447,8 @@ fn curves(cycle: &GaitCycle, motion: &Motion, dynamics: Option<&Dynamics>, inp: 
     let mask = dynamics.map(|d| crate::dynamics::consistency::mask_of(d, motion, prepared, &prepared.qa).0);
     let mut series = joint_series(motion, dynamics, mask.as_ref());
     let mut muscle_note = None;
-    if let (Some(d), Some(muscles)) = (dynamics, inp.muscles) {
-        match muscles(cycle, motion, d) {
+    if let (Some(d), Some(muscles), Some(mask)) = (dynamics, inp.muscles, mask.as_ref()) {
+        match muscles(cycle, motion, d, mask) {
             Ok((names, cols)) => series.push((TableKind::Activations, names, cols)),
             Err(why) => muscle_note = Some(why),
         }

@@ -214,9 +214,11 @@ fn cycles_of(
     results: &Results,
     settings: &Settings,
 ) -> Vec<crate::cycles::CycleRun> {
-    let stride_muscles = |c: &crate::signal::cycles::GaitCycle, m: &Motion, d: &crate::dynamics::inverse::Dynamics| {
-        stride_activations(c, m, d, settings)
-    };
+    let stride_muscles =
+        |c: &crate::signal::cycles::GaitCycle,
+         m: &Motion,
+         d: &crate::dynamics::inverse::Dynamics,
+         mask: &crate::dynamics::consistency::KineticsMask| { stride_activations(c, (m, d, mask), settings) };
     match (results.protocol.as_ref(), results.motion.as_ref()) {
         (Some(proto), Some(m)) => crate::cycles::analyse(
             ctx,
@@ -876,8 +878,11 @@ fn jump_masked(mask: &crate::dynamics::consistency::KineticsMask, times: &[f64])
 /// analysed cycle's). Columns are the muscle keys with their side (`soleus_r`, `soleus_l`).
 fn stride_activations(
     cycle: &crate::signal::cycles::GaitCycle,
-    motion: &Motion,
-    dynamics: &crate::dynamics::inverse::Dynamics,
+    (motion, dynamics, mask): (
+        &Motion,
+        &crate::dynamics::inverse::Dynamics,
+        &crate::dynamics::consistency::KineticsMask,
+    ),
     settings: &Settings,
 ) -> std::result::Result<(Vec<String>, Vec<Vec<f64>>), String> {
     use crate::muscle::hill::Legs;
@@ -897,8 +902,14 @@ fn stride_activations(
             emg_holdout: crate::settings::EmgHoldout::None,
             ..settings.optimization
         };
-        let period = (cycle.end_s - cycle.start_s).max(0.0);
-        crate::optim::cycle::solve(&geo, motion, dynamics, cost, &s, &ms, Some(period), &[])
+        // As the analysed stride's: its ends free where its kinetics there are masked, the
+        // frames of a marker jump decoupled (`cycle::Ends`).
+        let ends = crate::optim::cycle::Ends {
+            period_s: Some((cycle.end_s - cycle.start_s).max(0.0)),
+            free_joints: joints_masked_at_ends(mask, motion.times.len()),
+            masked: jump_masked(mask, &motion.times),
+        };
+        crate::optim::cycle::solve(&geo, motion, dynamics, cost, &s, &ms, ends, &[])
     } else {
         crate::optim::static_opt::solve(
             &geo,
