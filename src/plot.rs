@@ -1455,6 +1455,26 @@ fn tendon_summary(t: &crate::optim::static_opt::TendonIterations) -> String {
     format!("tendons {settled} in {} passes{off}", t.passes)
 }
 
+/// How a whole-cycle solve went, for a status title: its passes (settled or not), the legs
+/// wrapped periodically, and the frames decoupled at a marker jump.
+fn cycle_summary(c: &crate::optim::CycleReport) -> String {
+    let passes = match (c.passes, c.settled) {
+        (1, _) => "1 pass".to_string(),
+        (n, true) => format!("{n} passes, settled"),
+        (n, false) => format!("{n} passes, not settled"),
+    };
+    let wrapped = match c.periodic_legs.as_slice() {
+        [] => "ends free".to_string(),
+        [leg] => format!("{leg} leg wrapped"),
+        _ => "both legs wrapped".to_string(),
+    };
+    let decoupled = match c.decoupled_frames {
+        0 => String::new(),
+        n => format!(", {n} frames decoupled"),
+    };
+    format!("whole cycle, {passes}, {wrapped}{decoupled}")
+}
+
 /// Static-optimization status: reserve torques per DOF, one panel per cost.
 pub fn so_status(r: &Results) -> Figure {
     let (Some(g), Some(_)) = (&r.muscles, &r.motion) else {
@@ -1462,8 +1482,9 @@ pub fn so_status(r: &Results) -> Figure {
     };
     let x = stride_x(r);
     let mut panels = Vec::new();
-    // Compliant tendons' iterations, said once in the figure's title (a panel's is short).
-    let mut tendons: Vec<(String, String)> = Vec::new();
+    // The whole-cycle solve and the compliant tendons' iterations, said once in the figure's
+    // title (a panel's is short).
+    let mut notes: Vec<(String, String)> = Vec::new();
     for so in &r.optimization {
         let n_res = so.count(crate::optim::SoStatus::SolvedWithReserves);
         let n_inf = so.count(crate::optim::SoStatus::Infeasible) + so.count(crate::optim::SoStatus::SolverFailure);
@@ -1510,8 +1531,15 @@ pub fn so_status(r: &Results) -> Figure {
             );
             p.y_range = Some((-1.0, 1.0));
         }
-        if let Some(t) = &so.tendon {
-            tendons.push((so.cost.key().to_uppercase(), tendon_summary(t)));
+        let said: Vec<String> = so
+            .cycle
+            .as_ref()
+            .map(cycle_summary)
+            .into_iter()
+            .chain(so.tendon.as_ref().map(tendon_summary))
+            .collect();
+        if !said.is_empty() {
+            notes.push((so.cost.key().to_uppercase(), said.join("; ")));
         }
         // Infeasible frames as events.
         let mut inf: Vec<(String, f64)> = so
@@ -1525,7 +1553,7 @@ pub fn so_status(r: &Results) -> Figure {
         panels.push(p);
     }
     let mut title = "Static optimization: reserves and infeasible frames".to_string();
-    match tendons.as_slice() {
+    match notes.as_slice() {
         [] => {}
         [(_, t)] => title.push_str(&format!("; {t}")),
         many => {

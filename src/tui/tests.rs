@@ -311,6 +311,10 @@ fn the_whole_cycle_solve_is_a_setting_and_every_stride_gets_its_muscles() {
     let so = &app.results().unwrap().optimization[0];
     assert!(so.cycle.is_some() && so.excitations.is_some(), "{}", app.message.0);
     assert!(pane_row(&screen(&app, 160, 48), "solve").contains("cycle"));
+    // The SO status view says how the whole-cycle solve went.
+    app.view = View::SoStatus;
+    let s = screen(&app, 160, 48);
+    assert!(s.contains("whole cycle, 1 pass, right leg wrapped"), "{s}");
     // The activations view draws the excitation beside the activation.
     app.view = View::Activations;
     let fig = ui::current_figure(&app).unwrap();
