@@ -18,6 +18,11 @@ pub(crate) fn right_leg_joints(t: &crate::model::ModelTables) -> [usize; 3] {
     [t.named.r_hip, t.named.r_knee, t.named.r_ankle]
 }
 
+/// The left leg's joints with muscles (hip, knee, ankle).
+pub(crate) fn left_leg_joints(t: &crate::model::ModelTables) -> [usize; 3] {
+    [t.named.l_hip, t.named.l_knee, t.named.l_ankle]
+}
+
 /// A right-leg DOF whose driver is replaced by the muscles.
 #[derive(Debug, Clone)]
 pub struct LegDof {
@@ -71,7 +76,7 @@ pub(crate) fn leg_dofs(motion: &Motion, right: bool, left: bool) -> Vec<LegDof> 
         joints.extend(right_leg_joints(t));
     }
     if left {
-        joints.extend([t.named.l_hip, t.named.l_knee, t.named.l_ankle]);
+        joints.extend(left_leg_joints(t));
     }
     for ji in joints {
         let j = &t.joints[ji];

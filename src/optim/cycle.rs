@@ -101,6 +101,44 @@ pub struct Ends {
     pub masked: Vec<Vec<bool>>,
 }
 
+impl Ends {
+    /// The ends of a cycle whose kinetics `mask` judges, frame by frame at `times`: `period_s`
+    /// (None: free ends), free ends for a leg whose kinetics are masked at the first or last
+    /// frame (the foot landing off the plates: the wrap would tie its moments there, which
+    /// lack the reaction, to measured ones — walking2: 13–16 N·m of hip reserve at the wrap),
+    /// and the frames of a marker jump decoupled. A foot in stance off the plates is not
+    /// decoupled: its leg's moments lack the reaction but do not step, so the activation
+    /// dynamics may run through them.
+    pub fn of_mask(period_s: Option<f64>, mask: &crate::dynamics::consistency::KineticsMask, times: &[f64]) -> Ends {
+        use crate::dynamics::consistency::MaskReason;
+        let last = times.len().saturating_sub(1);
+        let joints = mask.joints.iter().map(Vec::len).max().unwrap_or(0);
+        let free_joints = (0..joints)
+            .filter(|&ji| mask.joint(0, ji) || mask.joint(last, ji))
+            .collect();
+        let jumps: Vec<(f64, f64)> = mask
+            .runs
+            .iter()
+            .filter(|r| r.reason == MaskReason::MarkerJump)
+            .map(|r| (r.start_s, r.end_s))
+            .collect();
+        let masked = mask
+            .joints
+            .iter()
+            .zip(times)
+            .map(|(row, &t)| {
+                let inside = jumps.iter().any(|&(a, b)| t >= a - 1e-9 && t <= b + 1e-9);
+                row.iter().map(|&m| m && inside).collect()
+            })
+            .collect();
+        Ends {
+            period_s,
+            free_joints,
+            masked,
+        }
+    }
+}
+
 impl From<Option<f64>> for Ends {
     fn from(period_s: Option<f64>) -> Ends {
         Ends {

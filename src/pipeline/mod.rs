@@ -697,22 +697,24 @@ pub fn optimize_in(ctx: &Context, results: &mut Results, settings: &Settings) ->
         ms_since(t0),
     );
     let stride = results.prepared.cycle.as_ref().filter(|c| !c.is_stance());
+    let mut ends = crate::optim::cycle::Ends::of_mask(
+        stride.map(|c| c.end_s - c.start_s),
+        &results.kinetics_mask,
+        &motion.times,
+    );
     // The other leg than the stride's foot's keeps free ends (see `Ends::free_joints`).
-    let named = &motion.calibrated.model.tables.named;
-    let other_leg = match stride.map(|c| c.foot) {
-        Some(crate::trial::Side::Right) => vec![named.l_hip, named.l_knee, named.l_ankle],
-        Some(crate::trial::Side::Left) => vec![named.r_hip, named.r_knee, named.r_ankle],
-        None => Vec::new(),
-    };
+    let tables = &motion.calibrated.model.tables;
+    match stride.map(|c| c.foot) {
+        Some(crate::trial::Side::Right) => ends
+            .free_joints
+            .extend(crate::muscle::geometry::left_leg_joints(tables)),
+        Some(crate::trial::Side::Left) => ends
+            .free_joints
+            .extend(crate::muscle::geometry::right_leg_joints(tables)),
+        None => {}
+    }
     let whole = crate::optim::stage::WholeCycle {
-        ends: crate::optim::cycle::Ends {
-            period_s: stride.map(|c| c.end_s - c.start_s),
-            free_joints: other_leg
-                .into_iter()
-                .chain(joints_masked_at_ends(&results.kinetics_mask, motion.times.len()))
-                .collect(),
-            masked: jump_masked(&results.kinetics_mask, &motion.times),
-        },
+        ends,
         tracked: tracked_emg(results.emg.as_ref(), &geo, &motion.times, &settings.optimization),
     };
     let runs = crate::optim::stage::stage(
@@ -838,40 +840,6 @@ fn unmeasured_stance_warnings(prepared: &Prepared, motion: &Motion, legs: crate:
     out
 }
 
-/// The model joints whose kinetics are masked at the first or last of `frames` analysed
-/// frames (a foot landing off the plates at the stride's end): a whole-cycle solve keeps
-/// free ends for a leg that crosses one, since the wrap would tie its moments there, which
-/// lack the reaction, to measured ones (walking2: 13–16 N·m of hip reserve at the wrap).
-fn joints_masked_at_ends(mask: &crate::dynamics::consistency::KineticsMask, frames: usize) -> Vec<usize> {
-    let ends = [0, frames.saturating_sub(1)];
-    let joints = mask.joints.iter().map(Vec::len).max().unwrap_or(0);
-    (0..joints)
-        .filter(|&ji| ends.iter().any(|&n| mask.joint(n, ji)))
-        .collect()
-}
-
-/// The kinetics mask of the frames inside a marker jump (the kinematics step there), all
-/// false elsewhere: a whole-cycle solve decouples those frames (`cycle::Ends::masked`). A
-/// foot in stance off the plates is not among them: its leg's moments lack the reaction
-/// but do not step, so the activation dynamics may run through them.
-fn jump_masked(mask: &crate::dynamics::consistency::KineticsMask, times: &[f64]) -> Vec<Vec<bool>> {
-    use crate::dynamics::consistency::MaskReason;
-    let jumps: Vec<(f64, f64)> = mask
-        .runs
-        .iter()
-        .filter(|r| r.reason == MaskReason::MarkerJump)
-        .map(|r| (r.start_s, r.end_s))
-        .collect();
-    mask.joints
-        .iter()
-        .zip(times)
-        .map(|(row, &t)| {
-            let inside = jumps.iter().any(|&(a, b)| t >= a - 1e-9 && t <= b + 1e-9);
-            row.iter().map(|&m| m && inside).collect()
-        })
-        .collect()
-}
-
 /// The muscles of one stride with kinetics (every cycle's `activations` table): its foot's
 /// leg, scaled and solved with the run's settings and first cost, frame by frame or over the
 /// whole cycle as `optimization.solve` says (without EMG tracking: the EMG envelopes are the
@@ -902,13 +870,9 @@ fn stride_activations(
             emg_holdout: crate::settings::EmgHoldout::None,
             ..settings.optimization
         };
-        // As the analysed stride's: its ends free where its kinetics there are masked, the
-        // frames of a marker jump decoupled (`cycle::Ends`).
-        let ends = crate::optim::cycle::Ends {
-            period_s: Some((cycle.end_s - cycle.start_s).max(0.0)),
-            free_joints: joints_masked_at_ends(mask, motion.times.len()),
-            masked: jump_masked(mask, &motion.times),
-        };
+        // As the analysed stride's (`cycle::Ends::of_mask`).
+        let ends =
+            crate::optim::cycle::Ends::of_mask(Some((cycle.end_s - cycle.start_s).max(0.0)), mask, &motion.times);
         crate::optim::cycle::solve(&geo, motion, dynamics, cost, &s, &ms, ends, &[])
     } else {
         crate::optim::static_opt::solve(
