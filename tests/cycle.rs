@@ -80,7 +80,7 @@ fn products(p: &ProblemSnapshot) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
     (px, ax, atz)
 }
 
-/// KKT of min ½xᵀPx + qᵀx, Ax + s = b, s ∈ K = {0}ᵐ¹ × ℝ₊ᵐ² × K_pow(1/3)ᵐ³ from the data:
+/// KKT of min ½xᵀPx + qᵀx, Ax + s = b, s ∈ K = {0}ᵐ¹ × ℝ₊ᵐ² × K_pow(1/3)ᵐ³ × SOC(3)ᵐ⁴ from the data:
 /// stationarity, primal feasibility, s ∈ K, z ∈ K*, complementarity.
 fn assert_kkt(p: &ProblemSnapshot, what: &str) {
     let (px, ax, atz) = products(p);
@@ -117,6 +117,19 @@ fn assert_kkt(p: &ProblemSnapshot, what: &str) {
         let dual_cone =
             (z[0].max(0.0) / alpha).powf(alpha) * (z[1].max(0.0) / (1.0 - alpha)).powf(1.0 - alpha) - z[2].abs();
         assert!(dual_cone > -1e-7, "{what}: dual outside the dual power cone {c}: {z:?}");
+    }
+    for c in 0..p.second_order_cones {
+        let i = z0 + n1 + 3 * p.power_cones + 3 * c;
+        let (s, z) = (&p.s[i..i + 3], &p.z[i..i + 3]);
+        // The second-order cone is self-dual: x0 ≥ ‖(x1, x2)‖ for slack and dual alike.
+        assert!(
+            s[0] - s[1].hypot(s[2]) > -1e-7,
+            "{what}: slack outside its SOC {c}: {s:?}"
+        );
+        assert!(
+            z[0] - z[1].hypot(z[2]) > -1e-7,
+            "{what}: dual outside its SOC {c}: {z:?}"
+        );
     }
     let gap: f64 = p.s.iter().zip(&p.z).map(|(s, z)| s * z).sum();
     let xpx: f64 = px.iter().zip(&p.x).map(|(a, b)| a * b).sum();
@@ -265,6 +278,35 @@ fn instantaneous_activation_gives_the_frame_by_frame_solution() {
         let moved = largest_activation_difference(&frames.frames, &lagged.frames);
         assert!(moved > 0.01, "{cost:?}: activation dynamics changed nothing ({moved})");
     }
+}
+
+/// `cubic_cone = soc` (two rotated second-order cones per muscle and frame instead of a
+/// power cone) is the same whole-cycle CIAMS problem: the same activations and cost.
+#[test]
+fn ciams_over_the_whole_cycle_is_the_same_with_second_order_cones() {
+    use gaitlab::optim::CubicCone;
+    let power = SoSettings {
+        solve: SolveMode::Cycle,
+        ..Default::default()
+    };
+    let soc = SoSettings {
+        cubic_cone: CubicCone::Soc,
+        ..power
+    };
+    let (a, pa) = solve_demo(Cost::Ciams, &power);
+    let (b, pb) = solve_demo(Cost::Ciams, &soc);
+    assert_eq!((pa[0].power_cones, pa[0].second_order_cones), (pa[0].power_cones, 0));
+    assert_eq!(pb[0].power_cones, 0, "no power cone with cubic_cone = soc");
+    assert_eq!(
+        pb[0].second_order_cones,
+        2 * pa[0].power_cones,
+        "two SOCs per power cone"
+    );
+    let worst = largest_activation_difference(&a.frames, &b.frames);
+    assert!(worst < 2e-3, "largest activation difference {worst}");
+    let cost = |r: &static_opt::SoResult| r.frames.iter().map(|f| f.objective).sum::<f64>();
+    let (ca, cb) = (cost(&a), cost(&b));
+    assert!((ca - cb).abs() <= 1e-3 * ca.abs(), "cost {ca} (power) vs {cb} (SOC)");
 }
 
 /// `Ends::masked`: a frame whose leg's kinetics step (a marker jump) is decoupled from its

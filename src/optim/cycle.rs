@@ -35,7 +35,7 @@ use super::static_opt::{
 };
 use crate::error::{Error, Result};
 use crate::muscle::{MuscleGeometry, MuscleSettings};
-use crate::settings::CostVariable;
+use crate::settings::{CostVariable, CubicCone};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
 
@@ -168,10 +168,12 @@ pub struct ProblemSnapshot {
     pub q: Vec<f64>,
     pub a: CscMatrix<f64>,
     pub b: Vec<f64>,
-    /// Rows of the zero cone, of the nonnegative cone, then power cones of 3 rows each.
+    /// Rows of the zero cone, of the nonnegative cone, then power cones of 3 rows each or
+    /// (`CubicCone::Soc`) second-order cones of 3 rows each.
     pub zero_rows: usize,
     pub nonnegative_rows: usize,
     pub power_cones: usize,
+    pub second_order_cones: usize,
     pub x: Vec<f64>,
     pub z: Vec<f64>,
     pub s: Vec<f64>,
@@ -220,6 +222,8 @@ struct Layout {
     nd: usize,
     nr: usize,
     nt: usize,
+    /// The cubic cost's second variable (y² ≤ w, w² ≤ t y) with `CubicCone::Soc`.
+    nw: usize,
     frames: usize,
     /// The excitations enter the problem (their cost, or EMG tracking): τ of each interval is
     /// fixed by the rate's sign and re-read between passes.
@@ -231,7 +235,7 @@ struct Layout {
 
 impl Layout {
     fn block(&self) -> usize {
-        self.nm + self.nr + self.nt
+        self.nm + self.nr + self.nt + self.nw
     }
     fn a(&self, n: usize, m: usize) -> usize {
         n * self.block() + m
@@ -241,6 +245,9 @@ impl Layout {
     }
     fn t(&self, n: usize, m: usize) -> usize {
         n * self.block() + self.nm + self.nr + m
+    }
+    fn w(&self, n: usize, m: usize) -> usize {
+        n * self.block() + self.nm + self.nr + self.nt + m
     }
     fn u(&self, i: usize, p: usize) -> usize {
         self.frames * self.block() + i * self.pairs + p
@@ -295,7 +302,7 @@ impl Rows {
 }
 
 /// P, q, A, b and the rows of the zero cone, the nonnegative cone and the power cones.
-type CycleData = (CscMatrix<f64>, Vec<f64>, CscMatrix<f64>, Vec<f64>, [usize; 3]);
+type CycleData = (CscMatrix<f64>, Vec<f64>, CscMatrix<f64>, Vec<f64>, [usize; 4]);
 
 /// Muscles and the DOFs only they cross: the whole-cycle problem splits into one independent
 /// problem per component (one per leg), solved side by side.
@@ -427,6 +434,11 @@ impl<'a> CycleSolver<'a> {
             nd,
             nr: if s.reserves { nd } else { 0 },
             nt: if cost == Cost::Ciams { nm } else { 0 },
+            nw: if cost == Cost::Ciams && s.cubic_cone == CubicCone::Soc {
+                nm
+            } else {
+                0
+            },
             frames: frames.len(),
             signs: !pairs.is_empty() || (cost == Cost::Sinmf && s.cost_variable == CostVariable::Excitation),
             pairs: pairs.len(),
@@ -534,7 +546,12 @@ impl<'a> CycleSolver<'a> {
             p.push(l.scale(c), l.scale(c), 2.0 * eps);
         }
         let (zero, nonneg, power) = self.constraint_rows();
-        let counts = [zero.rows.len(), nonneg.rows.len(), power.rows.len() / 3];
+        let cubic_cones = power.rows.len() / 3;
+        let counts = if l.nw > 0 {
+            [zero.rows.len(), nonneg.rows.len(), 0, cubic_cones]
+        } else {
+            [zero.rows.len(), nonneg.rows.len(), cubic_cones, 0]
+        };
         let mut a = Csc::new(zero.rows.len() + nonneg.rows.len() + power.rows.len(), nv);
         let mut b = Vec::new();
         for (r, row) in zero.rows.iter().chain(&nonneg.rows).chain(&power.rows).enumerate() {
@@ -628,10 +645,23 @@ impl<'a> CycleSolver<'a> {
         if self.cost == Cost::Ciams {
             for (n, fp) in self.frames.iter().enumerate() {
                 for m in 0..l.nm {
-                    // (t, 1, f a) ∈ K_pow(1/3): t ≥ (f a)³.
-                    power.push(vec![(l.t(n, m), -1.0)], 0.0);
-                    power.push(vec![], 1.0);
-                    power.push(vec![(l.a(n, m), -fp.h.flv[self.component.muscles[m]])], 0.0);
+                    let f = fp.h.flv[self.component.muscles[m]];
+                    if l.nw == 0 {
+                        // (t, 1, f a) ∈ K_pow(1/3): t ≥ (f a)³.
+                        power.push(vec![(l.t(n, m), -1.0)], 0.0);
+                        power.push(vec![], 1.0);
+                        power.push(vec![(l.a(n, m), -f)], 0.0);
+                    } else {
+                        // As frame by frame: (w + 1, 2y, w − 1) ∈ SOC: y² ≤ w, and
+                        // (t + y, 2w, t − y) ∈ SOC: w² ≤ t y, with y = f a; so t ≥ y³.
+                        let (a, t, w) = (l.a(n, m), l.t(n, m), l.w(n, m));
+                        power.push(vec![(w, -1.0)], 1.0);
+                        power.push(vec![(a, -2.0 * f)], 0.0);
+                        power.push(vec![(w, -1.0)], -1.0);
+                        power.push(vec![(t, -1.0), (a, -f)], 0.0);
+                        power.push(vec![(w, -2.0)], 0.0);
+                        power.push(vec![(t, -1.0), (a, f)], 0.0);
+                    }
                 }
             }
         }
@@ -660,6 +690,7 @@ impl<'a> CycleSolver<'a> {
         ]
         .into_iter()
         .chain((0..counts[2]).map(|_| SupportedConeT::PowerConeT(1.0 / 3.0)))
+        .chain((0..counts[3]).map(|_| SupportedConeT::SecondOrderConeT(3)))
         .collect();
         let solver = match &mut self.solver {
             Some(sv) => {
@@ -716,6 +747,7 @@ impl<'a> CycleSolver<'a> {
             zero_rows: counts[0],
             nonnegative_rows: counts[1],
             power_cones: counts[2],
+            second_order_cones: counts[3],
             x: answer.0,
             z: answer.1,
             s: answer.2,

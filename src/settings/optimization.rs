@@ -74,7 +74,9 @@ pub struct SoSettings {
     pub reserve_threshold_nm: f64,
     /// Force scale of the SINMF objective (conditioning only; N). Default 1000.
     pub reference_force_n: f64,
-    /// Cone form of the cubic cost. Default power cones.
+    /// Cone form of the cubic cost, frame by frame and over the whole cycle. Default power
+    /// cones: over the Rajagopal and demo cycles the second-order form takes as long or
+    /// longer and stops less accurate (AlmostSolved, complementarity ≈ 1e-6 against 1e-9).
     pub cubic_cone: CubicCone,
     /// Solver tolerance (duality gap and feasibility, relative). Default 1e-9.
     pub tolerance: f64,
