@@ -295,7 +295,10 @@ fn ciams_over_the_whole_cycle_is_the_same_with_second_order_cones() {
     };
     let (a, pa) = solve_demo(Cost::Ciams, &power);
     let (b, pb) = solve_demo(Cost::Ciams, &soc);
-    assert_eq!((pa[0].power_cones, pa[0].second_order_cones), (pa[0].power_cones, 0));
+    assert!(
+        pa[0].power_cones > 0 && pa[0].second_order_cones == 0,
+        "power cones by default"
+    );
     assert_eq!(pb[0].power_cones, 0, "no power cone with cubic_cone = soc");
     assert_eq!(
         pb[0].second_order_cones,

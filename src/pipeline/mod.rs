@@ -179,9 +179,6 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
     if let Some(measure) = measure {
         motion_part(&ctx, trial, settings, &tables, &mut results, measure)?;
     }
-    let t = Instant::now();
-    results.cycles = cycles_of(&ctx, trial, &tables, &results, settings);
-    results.timed("cycles", ms_since(t));
     results.warnings = sink.take();
     let duration = results.prepared.frames as f64 / results.prepared.rate_hz.max(1.0);
     results
@@ -202,11 +199,17 @@ pub fn run_in(ctx: &Context, trial: &Trial, settings: &Settings) -> Result<Resul
         optimize_in(&ctx, &mut results, settings)?;
         emg_stage(trial, &mut results, settings);
     }
+    // After the optimization, so that the analysed stride's muscles are its run's.
+    let t = Instant::now();
+    results.cycles = cycles_of(&ctx, trial, &tables, &results, settings);
+    results.timed("cycles", ms_since(t));
+    results.warnings.extend(sink.take());
     Ok(results)
 }
 
 /// Every cycle of the trial (see [`crate::cycles::analyse`]), each with kinetics also with
-/// its leg's muscles ([`stride_activations`]).
+/// its leg's muscles ([`stride_activations`]; the analysed stride's from its own run when that
+/// run solved the same problem, [`analysed_stride_activations`]).
 fn cycles_of(
     ctx: &Context,
     trial: &Trial,
@@ -214,11 +217,17 @@ fn cycles_of(
     results: &Results,
     settings: &Settings,
 ) -> Vec<crate::cycles::CycleRun> {
-    let stride_muscles =
-        |c: &crate::signal::cycles::GaitCycle,
-         m: &Motion,
-         d: &crate::dynamics::inverse::Dynamics,
-         mask: &crate::dynamics::consistency::KineticsMask| { stride_activations(c, (m, d, mask), settings) };
+    let analysed = analysed_stride_activations(results, settings);
+    let stride_muscles = |c: &crate::signal::cycles::GaitCycle,
+                          m: &Motion,
+                          d: &crate::dynamics::inverse::Dynamics,
+                          mask: &crate::dynamics::consistency::KineticsMask| {
+        // The analysed stride's cycle is given the run's own motion (`CycleInputs::primary`).
+        match analysed.as_ref() {
+            Some(cols) if results.motion.as_ref().is_some_and(|own| std::ptr::eq(own, m)) => Ok(cols.clone()),
+            _ => stride_activations(c, (m, d, mask), settings),
+        }
+    };
     match (results.protocol.as_ref(), results.motion.as_ref()) {
         (Some(proto), Some(m)) => crate::cycles::analyse(
             ctx,
@@ -886,6 +895,36 @@ fn stride_activations(
         )
     }
     .map_err(|e| format!("optimization: {e}"))?;
+    Ok(activation_columns(&geo, &so))
+}
+
+/// The analysed stride's activations for its cycle table when the run's optimization solved
+/// the problem [`stride_activations`] would solve again: the first cost, the stride's foot's
+/// leg alone, no EMG tracking (which the strides do not do). None otherwise.
+fn analysed_stride_activations(results: &Results, settings: &Settings) -> Option<(Vec<String>, Vec<Vec<f64>>)> {
+    use crate::muscle::hill::Legs;
+    let cost = settings.optimization.cost.costs().first().copied()?;
+    let cycle = results.prepared.cycle.as_ref()?;
+    let leg = match cycle.foot {
+        crate::trial::Side::Right => Legs::Right,
+        crate::trial::Side::Left => Legs::Left,
+    };
+    let (geo, motion) = (results.muscles.as_ref()?, results.motion.as_ref()?);
+    let so = results.optimization.iter().find(|r| r.cost == cost)?;
+    let same = results.settings.optimization == settings.optimization
+        && results.settings.muscles == settings.muscles
+        && !settings.optimization.emg_tracking()
+        && so.settings.solve == settings.optimization.solve
+        && so.muscle_settings.legs == leg
+        && so.frames.len() == motion.times.len();
+    same.then(|| activation_columns(geo, so))
+}
+
+/// Column names (`<muscle>_r`, `<muscle>_l`) and each muscle's activation per frame.
+fn activation_columns(
+    geo: &crate::muscle::MuscleGeometry,
+    so: &crate::optim::static_opt::SoResult,
+) -> (Vec<String>, Vec<Vec<f64>>) {
     let names = geo
         .set
         .muscles
@@ -901,7 +940,7 @@ fn stride_activations(
     let cols = (0..geo.set.muscles.len())
         .map(|i| so.frames.iter().map(|f| f.activations[i]).collect())
         .collect();
-    Ok((names, cols))
+    (names, cols)
 }
 
 /// How much earlier the EMG is taken than `so`'s signal (the electromechanical delay, less
@@ -1013,4 +1052,56 @@ fn emg_agreement(results: &mut Results) {
             a
         })
         .collect();
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The analysed stride's cycle table takes the run's own activations only where they are
+    /// what a second solve of that stride gives: frame by frame and over the whole cycle.
+    #[test]
+    fn the_analysed_strides_activations_are_what_a_second_solve_gives() {
+        let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("data/demo");
+        let trial =
+            crate::trial::load_trial(&crate::trial::TrialSource::resolve(&dir).unwrap(), &Default::default()).unwrap();
+        for solve in [crate::settings::SolveMode::Frames, crate::settings::SolveMode::Cycle] {
+            let mut s = Settings::default();
+            s.signal.marker_cutoff_hz = None;
+            s.signal.force_cutoff_hz = None;
+            s.kinematics.knee = crate::kinematics::KneeModel::Hinge;
+            s.optimization.cost = crate::optim::CostChoice::Sinmf;
+            s.optimization.solve = solve;
+            let r = run(&trial, &s, None, &Default::default()).unwrap();
+            let (reused_names, reused) = analysed_stride_activations(&r, &s).expect("the run's own solve is reused");
+            let analysed = r.prepared.cycle.as_ref().unwrap();
+            let cycle = r
+                .prepared
+                .cycles
+                .iter()
+                .find(|c| c.foot == analysed.foot && (c.start_s - analysed.start_s).abs() < 1e-9)
+                .unwrap();
+            let (m, d) = (r.motion.as_ref().unwrap(), r.dynamics.as_ref().unwrap());
+            let mask = crate::dynamics::consistency::mask_of(d, m, &r.prepared, &r.prepared.qa).0;
+            let (names, fresh) = stride_activations(cycle, (m, d, &mask), &s).unwrap();
+            assert_eq!(names, reused_names);
+            let worst = fresh
+                .iter()
+                .flatten()
+                .zip(reused.iter().flatten())
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            assert!(
+                worst < 1e-6,
+                "{solve:?}: reused activations differ from a second solve by {worst}"
+            );
+            // Other settings than the run's (both legs, another cost): solved again.
+            let mut both = s.clone();
+            both.muscles.legs = crate::muscle::hill::Legs::Both;
+            assert!(analysed_stride_activations(&r, &both).is_none());
+            let mut ciams = s.clone();
+            ciams.optimization.cost = crate::optim::CostChoice::Ciams;
+            assert!(analysed_stride_activations(&r, &ciams).is_none());
+        }
+    }
 }
