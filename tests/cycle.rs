@@ -678,3 +678,41 @@ fn an_infeasible_cycle_falls_back_to_frame_by_frame_and_says_so() {
     assert!(!infeasible.is_empty() && infeasible.iter().all(|f| !f.unmet.is_empty()));
     assert!(so.frames.iter().any(|f| f.status == SoStatus::Solved));
 }
+
+/// A whole-cycle CIAMS whose power cones stall (clarabel: InsufficientProgress on
+/// c3d-vicon-cgm24-walking, also with its 10 × looser retry) is solved over the whole cycle
+/// in second-order cones — the same problem — rather than frame by frame, and says so; the
+/// result records the form it was solved in. Skipped without ../shared.
+#[test]
+fn a_stalled_power_cone_cycle_is_solved_in_second_order_cones() {
+    use gaitlab::optim::CubicCone;
+    use gaitlab::warning::Code;
+    let Some((_, r)) = common::run_fixture("c3d-vicon-cgm24-walking.toml", |s| {
+        s.optimization.cost = gaitlab::optim::CostChoice::Ciams;
+        s.optimization.solve = SolveMode::Cycle;
+    }) else {
+        return;
+    };
+    let so = &r.optimization[0];
+    let report = so
+        .cycle
+        .as_ref()
+        .expect("solved over the whole cycle, not frame by frame");
+    assert!(so.frames.iter().all(|f| f.status.solved()), "every frame solved");
+    assert!(
+        report.kkt.stationarity_rel < 1e-6 && report.kkt.primal_rel < 1e-6,
+        "{:?}",
+        report.kkt
+    );
+    let fell_back = r
+        .warnings
+        .iter()
+        .any(|w| w.code == Code::CycleSolveFallback && w.message.contains("second-order cones"));
+    // Should a later clarabel solve the power-cone form here, it must say nothing of a switch.
+    assert_eq!(so.settings.cubic_cone == CubicCone::Soc, fell_back, "{:?}", r.warnings);
+    assert!(
+        !r.warnings.iter().any(|w| w.message.contains("one by one")),
+        "fell back to frame by frame: {:?}",
+        r.warnings
+    );
+}

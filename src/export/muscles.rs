@@ -263,6 +263,8 @@ pub(crate) fn report_sections(r: &Results, v: &mut Value) {
                 "iterations_max": res.frames.iter().map(|f| f.iterations).max(),
                 "objective_unit": res.cost.objective_unit(&res.settings),
                 "sinmf_forces": res.settings.sinmf_forces,
+                // As solved: a whole-cycle CIAMS whose power cones stalled is solved in SOC.
+                "cubic_cone": (res.cost == crate::optim::static_opt::Cost::Ciams).then_some(res.settings.cubic_cone),
                 "tendon": res.muscle_settings.tendon,
                 "tendon_iterations": res.tendon,
                 "reserves": res.settings.reserves,

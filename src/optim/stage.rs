@@ -41,8 +41,44 @@ fn cycle_or_frames(
             ),
         ));
     }
-    let why = match super::cycle::solve(geo, motion, dynamics, cost, s, ms, whole.ends.clone(), tracked) {
-        Ok(so) if so.frames.iter().all(|f| f.status.solved()) => {
+    // A solved whole cycle, or why not; a setting named wrongly (an unknown held-out
+    // channel) or a cancellation is the user's and ends the stage.
+    let attempt = |s: &SoSettings| -> Result<std::result::Result<SoResult, String>> {
+        match super::cycle::solve(geo, motion, dynamics, cost, s, ms, whole.ends.clone(), tracked) {
+            Ok(so) if so.frames.iter().all(|f| f.status.solved()) => Ok(Ok(so)),
+            Ok(so) => Ok(Err(format!(
+                "clarabel found no solution of the whole cycle ({})",
+                so.cycle
+                    .as_ref()
+                    .map(|c| c.solver_status.to_string())
+                    .unwrap_or_default()
+            ))),
+            Err(e @ (crate::error::Error::Setting { .. } | crate::error::Error::Cancelled)) => Err(e),
+            Err(e) => Ok(Err(e.to_string())),
+        }
+    };
+    let mut outcome = attempt(s)?;
+    // CIAMS' power cones can stall where the same problem in second-order cones solves
+    // (c3d-vicon-cgm24-walking: InsufficientProgress at iteration 39, twice): try that form
+    // before giving up the whole cycle.
+    if let (Err(why), Cost::Ciams, super::static_opt::CubicCone::Power) = (&outcome, cost, s.cubic_cone) {
+        let soc = SoSettings {
+            cubic_cone: super::static_opt::CubicCone::Soc,
+            ..*s
+        };
+        if let Ok(so) = attempt(&soc)? {
+            warnings.push(Warning::new(
+                Stage::Optimization,
+                Code::CycleSolveFallback,
+                format!(
+                    "whole-cycle solve (ciams): with power cones {why}; solved with second-order cones instead (cubic_cone = soc, the same problem)"
+                ),
+            ));
+            outcome = Ok(so);
+        }
+    }
+    let why = match outcome {
+        Ok(so) => {
             if let Some(c) = so.cycle.as_ref().filter(|c| !c.settled) {
                 warnings.push(Warning::new(
                     Stage::Optimization,
@@ -58,16 +94,7 @@ fn cycle_or_frames(
             }
             return Ok(so);
         }
-        Ok(so) => format!(
-            "clarabel found no solution of the whole cycle ({})",
-            so.cycle
-                .as_ref()
-                .map(|c| c.solver_status.to_string())
-                .unwrap_or_default()
-        ),
-        // A setting named wrongly (an unknown held-out channel) is the user's to mend.
-        Err(e @ (crate::error::Error::Setting { .. } | crate::error::Error::Cancelled)) => return Err(e),
-        Err(e) => e.to_string(),
+        Err(why) => why,
     };
     warnings.push(Warning::new(
         Stage::Optimization,

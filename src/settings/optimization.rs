@@ -76,7 +76,9 @@ pub struct SoSettings {
     pub reference_force_n: f64,
     /// Cone form of the cubic cost, frame by frame and over the whole cycle. Default power
     /// cones: over the Rajagopal and demo cycles the second-order form takes as long or
-    /// longer and stops less accurate (AlmostSolved, complementarity ≈ 1e-6 against 1e-9).
+    /// longer and stops less accurate (AlmostSolved, complementarity ≈ 1e-6 against 1e-9);
+    /// but where the power cones stall over a whole cycle (clarabel InsufficientProgress) it
+    /// solves, and is tried before falling back to frame by frame (a warning says so).
     pub cubic_cone: CubicCone,
     /// Solver tolerance (duality gap and feasibility, relative). Default 1e-9.
     pub tolerance: f64,
