@@ -1458,10 +1458,11 @@ fn tendon_summary(t: &crate::optim::static_opt::TendonIterations) -> String {
 /// How a whole-cycle solve went, for a status title: its passes (settled or not), the legs
 /// wrapped periodically, and the frames decoupled at a marker jump.
 fn cycle_summary(c: &crate::optim::CycleReport) -> String {
-    let passes = match (c.passes, c.settled) {
-        (1, _) => "1 pass".to_string(),
-        (n, true) => format!("{n} passes, settled"),
-        (n, false) => format!("{n} passes, not settled"),
+    let passes = match (c.passes, c.settled, c.failed_pass) {
+        (n, _, Some(failed)) => format!("pass {n} {failed}, pass {} kept", n - 1),
+        (1, _, None) => "1 pass".to_string(),
+        (n, true, None) => format!("{n} passes, settled"),
+        (n, false, None) => format!("{n} passes, not settled"),
     };
     let wrapped = match c.periodic_legs.as_slice() {
         [] => "ends free".to_string(),

@@ -716,3 +716,38 @@ fn a_stalled_power_cone_cycle_is_solved_in_second_order_cones() {
         r.warnings
     );
 }
+
+/// A pass of the excitation cost that clarabel fails (walking2: pass 2 "PrimalInfeasible"
+/// after pass 1 solved — the constraints do not change between passes, so the certificate is
+/// numerical) keeps the last solved pass over the whole cycle, unsettled and said, rather
+/// than solving the frames one by one. Skipped without ../shared.
+#[test]
+fn a_failed_later_pass_keeps_the_last_solved_pass() {
+    use gaitlab::warning::Code;
+    let Some(shared) = common::shared_trials() else { return };
+    let p = shared.join("c3d-opensim-walking2/walking2.c3d");
+    let src = gaitlab::trial::TrialSource::resolve(&p).unwrap();
+    let t = gaitlab::session::open(&src, &Default::default(), None, false).unwrap();
+    let mut st = gaitlab::pipeline::Settings::for_trial(&t).unwrap();
+    st.optimization.solve = SolveMode::Cycle;
+    st.optimization.cost_variable = CostVariable::Excitation;
+    let r = gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &st).unwrap();
+    let so = &r.optimization[0];
+    let c = so
+        .cycle
+        .as_ref()
+        .expect("solved over the whole cycle, not frame by frame");
+    assert!(so.frames.iter().all(|f| f.status.solved()), "every frame solved");
+    assert!(c.kkt.stationarity_rel < 1e-6 && c.kkt.primal_rel < 1e-6, "{:?}", c.kkt);
+    assert!(so.excitations.is_some());
+    if let Some(failed) = c.failed_pass {
+        assert!(c.passes >= 2 && !c.settled, "{c:?}");
+        assert!(
+            r.warnings
+                .iter()
+                .any(|w| w.code == Code::CycleNotSettled && w.message.contains(&failed.to_string())),
+            "{:?}",
+            r.warnings
+        );
+    }
+}

@@ -763,14 +763,27 @@ impl<'a> CycleSolver<'a> {
         let mut previous: Option<(Vec<f64>, f64)> = None;
         let mut activation_change = 0.0;
         let mut settled = !self.layout.signs;
+        // The last solved pass: a later pass has the same constraints (only P and q follow the
+        // rate signs), so its failure is numerical and that pass stands (walking2, excitation
+        // cost: pass 2 "PrimalInfeasible" after pass 1 solved, with its kilo-newton-metre
+        // reserves at a marker jump).
+        let mut last_solved: Option<(SolverReport, ProblemSnapshot)> = None;
+        let mut failed_pass = None;
         for _ in 0..passes_max {
             let (r, it) = self.solve_once(held_out)?;
             iterations += it;
             passes += 1;
             report = Some(r);
-            if !matches!(r.status, SolverStatus::Solved | SolverStatus::AlmostSolved) || !self.layout.signs {
+            if !matches!(r.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+                if let Some((solved, snapshot)) = last_solved.take() {
+                    (report, self.snapshot, failed_pass, settled) = (Some(solved), Some(snapshot), Some(r), false);
+                }
                 break;
             }
+            if !self.layout.signs {
+                break;
+            }
+            last_solved = self.snapshot.clone().map(|snapshot| (r, snapshot));
             changes = self.update_signs();
             // Settled: no sign changed, the activations moved less than ACTIVATION_SETTLED, or
             // the cost fell by less than OBJECTIVE_SETTLED (relative) since the last pass.
@@ -820,6 +833,7 @@ impl<'a> CycleSolver<'a> {
             decoupled_frames: self.isolated.iter().filter(|&&i| i).count(),
             periodic_legs: Vec::new(),
             settled,
+            failed_pass,
             activation_time_constant_s: self.settings.activation_time_constant_s,
             deactivation_time_constant_s: self.settings.deactivation_time_constant_s,
             variables: l.n_var(),
@@ -1060,6 +1074,7 @@ fn merged(
         report.kkt.primal_rel = report.kkt.primal_rel.max(q.kkt.primal_rel);
         report.kkt.complementarity_rel = report.kkt.complementarity_rel.max(q.kkt.complementarity_rel);
         report.emg_scales.extend(q.emg_scales.iter().cloned());
+        report.failed_pass = report.failed_pass.or(q.failed_pass);
         let ok = |st: SolverStatus| matches!(st, SolverStatus::Solved);
         if ok(report.solver_status.status) && !ok(q.solver_status.status) {
             report.solver_status = q.solver_status;

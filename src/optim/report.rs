@@ -86,6 +86,10 @@ pub struct CycleReport {
     pub sign_changes_last_pass: usize,
     /// Largest activation change between the last two passes (0 with one pass).
     pub activation_change_last_pass: f64,
+    /// A pass after the first that clarabel did not solve (its status), although an earlier
+    /// pass solved the same constraints (only the cost's rate signs change between passes):
+    /// the last solved pass is reported, unsettled. None when every pass solved.
+    pub failed_pass: Option<SolverReport>,
     /// Per tracked channel: its scale s_c (excitation per unit normalised envelope).
     pub emg_scales: Vec<(String, f64)>,
     /// Channels whose tracking this solution did not see.

@@ -79,7 +79,17 @@ fn cycle_or_frames(
     }
     let why = match outcome {
         Ok(so) => {
-            if let Some(c) = so.cycle.as_ref().filter(|c| !c.settled) {
+            if let Some((c, failed)) = so.cycle.as_ref().and_then(|c| c.failed_pass.map(|f| (c, f))) {
+                warnings.push(Warning::new(
+                    Stage::Optimization,
+                    Code::CycleNotSettled,
+                    format!(
+                        "whole-cycle solve ({}): pass {} ended {failed} although the pass before it solved the same constraints (only the rate signs of the cost changed): a numerical failure; that last solved pass is reported, unsettled",
+                        cost.key(),
+                        c.passes
+                    ),
+                ));
+            } else if let Some(c) = so.cycle.as_ref().filter(|c| !c.settled) {
                 warnings.push(Warning::new(
                     Stage::Optimization,
                     Code::CycleNotSettled,
