@@ -17,8 +17,9 @@ pub struct WholeCycle {
 
 /// The whole-cycle solve; when clarabel finds no solution of the whole cycle, the frames are
 /// solved one by one instead and a warning says so (one bad frame does not sink the others).
+/// The stage's and every stride's (`pipeline`) way to a whole-cycle solution.
 #[allow(clippy::too_many_arguments)]
-fn cycle_or_frames(
+pub fn cycle_or_frames(
     ctx: &crate::context::Context,
     geo: &MuscleGeometry,
     motion: &crate::kinematics::Motion,

@@ -879,10 +879,22 @@ fn stride_activations(
             emg_holdout: crate::settings::EmgHoldout::None,
             ..settings.optimization
         };
-        // As the analysed stride's (`cycle::Ends::of_mask`).
-        let ends =
-            crate::optim::cycle::Ends::of_mask(Some((cycle.end_s - cycle.start_s).max(0.0)), mask, &motion.times);
-        crate::optim::cycle::solve(&geo, motion, dynamics, cost, &s, &ms, ends, &[])
+        // As the analysed stride's (`cycle::Ends::of_mask`), with the same fallbacks (their
+        // warnings are not kept: a stride's table has none; the analysed stride's run warns).
+        let whole = crate::optim::stage::WholeCycle {
+            ends: crate::optim::cycle::Ends::of_mask(Some((cycle.end_s - cycle.start_s).max(0.0)), mask, &motion.times),
+            tracked: Vec::new(),
+        };
+        crate::optim::stage::cycle_or_frames(
+            &Context::silent(),
+            &geo,
+            motion,
+            dynamics,
+            cost,
+            (&s, &ms),
+            &whole,
+            &mut Vec::new(),
+        )
     } else {
         crate::optim::static_opt::solve(
             &geo,
