@@ -369,14 +369,12 @@ fn a_masked_frame_is_solved_on_its_own() {
 /// 84–100 % of the stride, against frame by frame's 6).
 #[test]
 fn a_marker_jump_does_not_spread_reserves_over_the_cycle() {
-    let Some(shared) = common::shared_trials() else { return };
-    let p = shared.join("c3d-opensim-walking2/walking2.c3d");
-    let src = gaitlab::trial::TrialSource::resolve(&p).unwrap();
-    let t = gaitlab::session::open(&src, &Default::default(), None, false).unwrap();
-    let mut st = gaitlab::pipeline::Settings::for_trial(&t).unwrap();
-    st.muscles.legs = gaitlab::muscle::hill::Legs::Both;
-    st.optimization.solve = SolveMode::Cycle;
-    let r = gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &st).unwrap();
+    let Some(r) = walking2(|st| {
+        st.muscles.legs = gaitlab::muscle::hill::Legs::Both;
+        st.optimization.solve = SolveMode::Cycle;
+    }) else {
+        return;
+    };
     let m = r.motion.as_ref().unwrap();
     let jump: Vec<usize> = (0..m.times.len())
         .filter(|&n| {
@@ -717,6 +715,17 @@ fn a_stalled_power_cone_cycle_is_solved_in_second_order_cones() {
     );
 }
 
+/// walking2 (a bare C3D: its static paired, its subject read from the file) run with its
+/// own settings as `edit` changes them; None, saying so, without ../shared.
+fn walking2(edit: impl Fn(&mut gaitlab::pipeline::Settings)) -> Option<Results> {
+    let shared = common::shared_trials()?;
+    let src = gaitlab::trial::TrialSource::resolve(&shared.join("c3d-opensim-walking2/walking2.c3d")).unwrap();
+    let t = gaitlab::session::open(&src, &Default::default(), None, false).unwrap();
+    let mut st = gaitlab::pipeline::Settings::for_trial(&t).unwrap();
+    edit(&mut st);
+    Some(gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &st).unwrap())
+}
+
 /// A pass of the excitation cost that clarabel fails (walking2: pass 2 "PrimalInfeasible"
 /// after pass 1 solved — the constraints do not change between passes, so the certificate is
 /// numerical) keeps the last solved pass over the whole cycle, unsettled and said, rather
@@ -724,14 +733,12 @@ fn a_stalled_power_cone_cycle_is_solved_in_second_order_cones() {
 #[test]
 fn a_failed_later_pass_keeps_the_last_solved_pass() {
     use gaitlab::warning::Code;
-    let Some(shared) = common::shared_trials() else { return };
-    let p = shared.join("c3d-opensim-walking2/walking2.c3d");
-    let src = gaitlab::trial::TrialSource::resolve(&p).unwrap();
-    let t = gaitlab::session::open(&src, &Default::default(), None, false).unwrap();
-    let mut st = gaitlab::pipeline::Settings::for_trial(&t).unwrap();
-    st.optimization.solve = SolveMode::Cycle;
-    st.optimization.cost_variable = CostVariable::Excitation;
-    let r = gaitlab::pipeline::run_in(&gaitlab::context::Context::silent(), &t, &st).unwrap();
+    let Some(r) = walking2(|st| {
+        st.optimization.solve = SolveMode::Cycle;
+        st.optimization.cost_variable = CostVariable::Excitation;
+    }) else {
+        return;
+    };
     let so = &r.optimization[0];
     let c = so
         .cycle
