@@ -156,6 +156,18 @@ pub const ITEMS: &[Item] = &[
         &["frames", "cycle"],
         "How the muscles are solved: frames (each frame alone, static optimization: the thesis) or cycle (the whole cycle in one problem with activation dynamics; writes excitations_<cost>.csv)",
     ),
+    choice(
+        "optimization.cost_variable",
+        "cost-variable",
+        &["activation", "excitation"],
+        "What a whole-cycle SINMF sums the squares of: activation (one exact solve) or excitation (OpenSim MocoInverse's effort: smoother excitations, solved in passes)",
+    ),
+    choice(
+        "optimization.cubic_cone",
+        "cubic-cone",
+        &["power", "soc"],
+        "Cone form of CIAMS' cubic cost: power (one power cone per muscle and frame) or soc (two second-order cones; tried anyway where a whole cycle's power cones stall)",
+    ),
     Item {
         switch: true,
         ..item(

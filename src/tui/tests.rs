@@ -1304,6 +1304,48 @@ fn trial_names_are_cut_in_the_middle_and_the_status_follows_the_selection() {
     assert!(app.message.0.starts_with(&app.entry().label), "{}", app.message.0);
 }
 
+/// The whole cycle's cost variable and cone form are settings-pane fields as they are flags,
+/// and a whole-cycle pass that clarabel fails (walking2, excitation cost: pass 2) keeps the
+/// last solved pass: the SO status view and the warnings view say so, as the CLI does.
+#[test]
+fn the_tui_keeps_the_last_solved_pass_and_says_so() {
+    let Some(shared) = common::shared_trials() else {
+        eprintln!("skipped: ../shared/trials is absent");
+        return;
+    };
+    let (mut app, out) = analysed(&shared.join("c3d-opensim-walking2/walking2.c3d"), "failed-pass");
+    assert!(app.results().is_some(), "{}", app.message.0);
+    app.focus = Focus::Settings;
+    app.field = fi("optimization.cubic_cone");
+    assert!(pane_row(&screen(&app, 160, 48), "cubic-cone").contains("power"));
+    app.field = fi("optimization.cost_variable");
+    assert!(pane_row(&screen(&app, 160, 48), "cost-variable").contains("activation"));
+    key(&mut app, KeyCode::Right);
+    wait(&mut app);
+    app.field = fi("optimization.solve");
+    key(&mut app, KeyCode::Right);
+    wait(&mut app);
+    let r = app.results().unwrap();
+    let so = &r.optimization[0];
+    assert_eq!(so.settings.cost_variable, gaitlab::settings::CostVariable::Excitation);
+    let c = so
+        .cycle
+        .as_ref()
+        .expect("solved over the whole cycle, not frame by frame");
+    let Some(failed) = c.failed_pass else {
+        eprintln!("this clarabel solved every pass of walking2: nothing to show");
+        return;
+    };
+    let said = format!("pass {} {failed}", c.passes);
+    app.view = View::SoStatus;
+    let s = screen(&app, 160, 48);
+    assert!(s.contains(&said) && s.contains("kept"), "{s}");
+    app.view = View::Warnings;
+    let s = screen(&app, 160, 48);
+    assert!(s.contains("that last solved pass is"), "{s}");
+    let _ = std::fs::remove_dir_all(&out);
+}
+
 /// The warnings view lists every warning of the analysis, whole (wrapped), and scrolls.
 #[test]
 fn the_warnings_view_shows_every_warning_wrapped() {
