@@ -677,6 +677,18 @@ fn an_infeasible_cycle_falls_back_to_frame_by_frame_and_says_so() {
     assert!(so.frames.iter().any(|f| f.status == SoStatus::Solved));
 }
 
+/// `so` solved over the whole cycle (not frame by frame), every frame solved, its KKT
+/// residuals small: its cycle report.
+fn solved_over_the_whole_cycle(so: &static_opt::SoResult) -> &gaitlab::optim::CycleReport {
+    let c = so
+        .cycle
+        .as_ref()
+        .expect("solved over the whole cycle, not frame by frame");
+    assert!(so.frames.iter().all(|f| f.status.solved()), "every frame solved");
+    assert!(c.kkt.stationarity_rel < 1e-6 && c.kkt.primal_rel < 1e-6, "{:?}", c.kkt);
+    c
+}
+
 /// A whole-cycle CIAMS whose power cones stall (clarabel: InsufficientProgress on
 /// c3d-vicon-cgm24-walking, also with its 10 × looser retry) is solved over the whole cycle
 /// in second-order cones — the same problem — rather than frame by frame, and says so; the
@@ -692,16 +704,7 @@ fn a_stalled_power_cone_cycle_is_solved_in_second_order_cones() {
         return;
     };
     let so = &r.optimization[0];
-    let report = so
-        .cycle
-        .as_ref()
-        .expect("solved over the whole cycle, not frame by frame");
-    assert!(so.frames.iter().all(|f| f.status.solved()), "every frame solved");
-    assert!(
-        report.kkt.stationarity_rel < 1e-6 && report.kkt.primal_rel < 1e-6,
-        "{:?}",
-        report.kkt
-    );
+    solved_over_the_whole_cycle(so);
     let fell_back = r
         .warnings
         .iter()
@@ -740,12 +743,7 @@ fn a_failed_later_pass_keeps_the_last_solved_pass() {
         return;
     };
     let so = &r.optimization[0];
-    let c = so
-        .cycle
-        .as_ref()
-        .expect("solved over the whole cycle, not frame by frame");
-    assert!(so.frames.iter().all(|f| f.status.solved()), "every frame solved");
-    assert!(c.kkt.stationarity_rel < 1e-6 && c.kkt.primal_rel < 1e-6, "{:?}", c.kkt);
+    let c = solved_over_the_whole_cycle(so);
     assert!(so.excitations.is_some());
     if let Some(failed) = c.failed_pass {
         assert!(c.passes >= 2 && !c.settled, "{c:?}");
