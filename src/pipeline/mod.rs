@@ -867,10 +867,7 @@ fn stride_activations(
         return Err("no muscles: optimization.cost = none".into());
     };
     let mut ms = settings.muscles;
-    ms.legs = match cycle.foot {
-        crate::trial::Side::Right => Legs::Right,
-        crate::trial::Side::Left => Legs::Left,
-    };
+    ms.legs = Legs::Auto.resolve(Some(cycle.foot));
     let geo =
         crate::muscle::stage::stage(&Context::silent(), motion, &ms, None).map_err(|e| format!("muscles: {e}"))?;
     let so = if settings.optimization.whole_cycle() {
@@ -916,17 +913,12 @@ fn stride_activations(
 fn analysed_stride_activations(results: &Results, settings: &Settings) -> Option<(Vec<String>, Vec<Vec<f64>>)> {
     use crate::muscle::hill::Legs;
     let cost = settings.optimization.cost.costs().first().copied()?;
-    let cycle = results.prepared.cycle.as_ref()?;
-    let leg = match cycle.foot {
-        crate::trial::Side::Right => Legs::Right,
-        crate::trial::Side::Left => Legs::Left,
-    };
+    let leg = Legs::Auto.resolve(Some(results.prepared.cycle.as_ref()?.foot));
     let (geo, motion) = (results.muscles.as_ref()?, results.motion.as_ref()?);
     let so = results.optimization.iter().find(|r| r.cost == cost)?;
     let same = results.settings.optimization == settings.optimization
         && results.settings.muscles == settings.muscles
         && !settings.optimization.emg_tracking()
-        && so.settings.solve == settings.optimization.solve
         && so.muscle_settings.legs == leg
         && so.frames.len() == motion.times.len();
     same.then(|| activation_columns(geo, so))
